@@ -1,0 +1,35 @@
+# OIL — two commands set everything up: `make demo` and `make test`.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+PYTEST_ARGS ?=
+
+.PHONY: demo test bench lint serve clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+## make demo: start the server on SQLite, import a sample building, upload simulated binds, keep serving
+demo: $(STAMP)
+	$(PY) -m cli.demo
+
+## make test: the whole suite (SQLite and PostgreSQL; PostgreSQL tests skip outside CI if unreachable)
+test: $(STAMP)
+	$(PY) -m pytest -n 2 $(PYTEST_ARGS)
+
+## make bench: benchmarks that print figures (not part of make test)
+bench: $(STAMP)
+	$(PY) -m bench
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check oil server client cli tests
+
+serve: $(STAMP)
+	$(VENV)/bin/oil serve
+
+clean:
+	rm -rf $(VENV) .pytest_cache oil.db
