@@ -1,0 +1,459 @@
+"""The shopping-mall floor-plan format of the Indoor Location Competition (``ilc/site1``).
+
+One ``geojson_map.json`` per floor, in WGS84 lon/lat: a MultiPolygon feature is the floor
+outline; every Polygon feature is a *unit* (a shop, a restroom, a void...) with a ``name``
+and ``display``. ``floor_info.json`` gives ``map_info.width``/``height`` in metres.
+
+Conversion (the data README's trace frame)::
+
+    x = (lon - min_lon) / (max_lon - min_lon) * width
+    y = (lat - min_lat) / (max_lat - min_lat) * height
+
+with the min/max over the floor outline. Without ``width``/``height`` an equirectangular
+approximation (111,320 m per degree of longitude times cos(latitude), 110,540 m per degree
+of latitude) is used and reported.
+
+What becomes of a floor:
+
+* **Walkable area** = outline minus the union of the units, *opened* by ``sliver`` metres
+  (buffer in, buffer out) so the slivers units leave between them disappear; each remaining
+  polygon of at least ``min_walk_area`` m² is one space of type ``CORR`` (Corridor), named
+  ``{floor}/walk#{k}`` (k by decreasing area).
+* **Units** become spaces named ``{floor}/{unit name}`` (``#k`` appended, in file order, when a
+  name repeats on the floor). Type codes come from the unit's name (see :data:`UNIT_TYPES`;
+  the pinyin names are the mall's generic labels), else ``SHOP`` (Room), or ``STORE`` (Common)
+  for units of at least ``store_area`` m². Categories via Table 7.1 with :data:`MALL_CATEGORIES`.
+* **Implicit portals** along every stretch of a unit's contour that lies within ``tolerance``
+  metres of the walkable area (units may overlap slightly or leave gaps): one pair per unit
+  edge stretch at least ``min_portal`` long; unit → walk carries the edge index and
+  min/max params on the unit's contour; walk → unit carries them on the walkable polygon's
+  exterior contour, or no position (``edge_index=None``) when the stretch lies on a hole of
+  the walkable polygon (the contour convention covers exterior rings only).
+* **Back rooms** (accessible units with no stretch on the walkable area) get an *explicit*
+  portal pair (a door at the middle of the longest shared wall) to the neighbouring
+  accessible unit sharing the longest wall among those already connected, repeated until no
+  more units can be connected; any unit left over is reported (``unit_unreachable``).
+* No vertical portals: escalators are not drawn. Walkable components that the plan does not
+  connect stay separate; nothing is bridged.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely.geometry import MultiPolygon, Polygon, shape
+
+from oil.floorplan.categories import categorize
+from oil.floorplan.model import Building, Floor, Portal, PortalKind, Space, SpaceCategory
+
+try:  # the shared import-result types (written by the floor-plan helper)
+    from oil.floorplan.validation import ImportResult, ValidationIssue
+except ImportError:  # pragma: no cover - fallback with the same shape until they land
+
+    @dataclass(frozen=True, slots=True)
+    class ValidationIssue:  # type: ignore[no-redef]
+        severity: str
+        code: str
+        message: str
+        space: str | None = None
+        field: str | None = None
+
+    @dataclass(frozen=True, slots=True)
+    class ImportResult:  # type: ignore[no-redef]
+        building: Building
+        report: list = field(default_factory=list)
+
+
+#: Generic unit names of the ILC mall (pinyin) → type code.
+UNIT_TYPES: Mapping[str, str] = {
+    "feikaifangquyu": "CLOSED",  # 非开放区域, non-public area
+    "zhongkong": "VOID",  # 中空, atrium void
+    "fuzhumian": "AUX",  # 辅助面, auxiliary area: escalators, stair/lift cores, service
+    "xishoujianfuzhumian": "LAV",  # 洗手间辅助面, restrooms
+    "xishoujian": "LAV",
+    "xiuxiqu": "LOUNGE",  # 休息区, rest area
+    "kongpu": "VACANT",  # 空铺, vacant shop
+}
+
+#: Category overrides for the mall's type codes (on top of Table 7.1).
+MALL_CATEGORIES: Mapping[str, SpaceCategory] = {
+    "CLOSED": SpaceCategory.INACCESSIBLE,
+    "VOID": SpaceCategory.INACCESSIBLE,
+    "AUX": SpaceCategory.OTHER,
+    "LAV": SpaceCategory.COMMON,
+    "VACANT": SpaceCategory.ROOM,
+    "SHOP": SpaceCategory.ROOM,
+    "STORE": SpaceCategory.COMMON,
+    "CORR": SpaceCategory.CORRIDOR,
+}
+
+WALK_TYPE = "CORR"
+
+
+def _issue(severity: str, code: str, message: str, space: str | None = None,
+           field_: str | None = None) -> Any:
+    return ValidationIssue(severity=severity, code=code, message=message, space=space,
+                           field=field_)
+
+
+def _parse(data: bytes | str | Mapping[str, Any]) -> Mapping[str, Any]:
+    if isinstance(data, Mapping):
+        return data
+    try:
+        return json.loads(data)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ValueError(f"mall floor plan is not JSON: {exc}") from exc
+
+
+def _ccw(poly: Polygon) -> Polygon:
+    poly = shapely.remove_repeated_points(poly, 1e-6)
+    return shapely.geometry.polygon.orient(poly, 1.0)
+
+
+def _polygons(geom: Any) -> list[Polygon]:
+    if geom is None or geom.is_empty:
+        return []
+    if isinstance(geom, Polygon):
+        return [geom]
+    if isinstance(geom, MultiPolygon):
+        return list(geom.geoms)
+    if hasattr(geom, "geoms"):
+        out: list[Polygon] = []
+        for g in geom.geoms:
+            out.extend(_polygons(g))
+        return out
+    return []
+
+
+def _contour_edges(polys: list[Polygon]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """All exterior-contour edges of ``polys``: (owner index, edge index, (m, 2, 2) coords)."""
+    owners, idx, segs = [], [], []
+    for i, p in enumerate(polys):
+        c = np.asarray(p.exterior.coords)[:, :2]
+        n = len(c) - 1
+        owners.append(np.full(n, i))
+        idx.append(np.arange(n))
+        segs.append(np.stack([c[:-1], c[1:]], axis=1))
+    if not segs:
+        return np.empty(0, int), np.empty(0, int), np.empty((0, 2, 2))
+    return np.concatenate(owners), np.concatenate(idx), np.concatenate(segs)
+
+
+def _params(segs: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Projection parameter in [0, 1] of points ``pts`` (m, 2) on segments ``segs`` (m, 2, 2)."""
+    a, b = segs[:, 0], segs[:, 1]
+    d = b - a
+    L2 = np.maximum((d * d).sum(1), 1e-18)
+    return np.clip(((pts - a) * d).sum(1) / L2, 0.0, 1.0)
+
+
+def _stretches(lines: np.ndarray, segs: np.ndarray, min_len: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split intersection results (per segment) into (segment row, tmin, tmax) stretches."""
+    rows, tmin, tmax = [], [], []
+    parts, part_idx = shapely.get_parts(lines, return_index=True)
+    if len(parts) == 0:
+        return np.empty(0, int), np.empty(0), np.empty(0)
+    is_line = shapely.get_type_id(parts) == 1
+    parts, part_idx = parts[is_line], part_idx[is_line]
+    lengths = shapely.length(parts)
+    keep = lengths >= min_len
+    parts, part_idx = parts[keep], part_idx[keep]
+    if len(parts) == 0:
+        return np.empty(0, int), np.empty(0), np.empty(0)
+    p0 = shapely.get_coordinates(shapely.get_point(parts, 0))
+    p1 = shapely.get_coordinates(shapely.get_point(parts, -1))
+    s = segs[part_idx]
+    t0, t1 = _params(s, p0), _params(s, p1)
+    rows.append(part_idx)
+    tmin.append(np.minimum(t0, t1))
+    tmax.append(np.maximum(t0, t1))
+    return np.concatenate(rows), np.concatenate(tmin), np.concatenate(tmax)
+
+
+@dataclass(frozen=True, slots=True)
+class MallOptions:
+    """Tunables of the mall conversion (metres, m²)."""
+
+    tolerance: float = 0.5  # distance within which a unit edge counts as on the walkable area
+    sliver: float = 0.3  # opening radius removing slivers between units
+    min_walk_area: float = 4.0  # smaller walkable pieces are dropped
+    min_portal: float = 0.6  # shortest traversable stretch kept as an implicit portal
+    min_unit_area: float = 0.5  # smaller units are dropped (drawing artefacts)
+    store_area: float = 500.0  # units at least this big are 'STORE' (Common)
+
+
+def _transform(outline: Any, width: float | None, height: float | None
+               ) -> tuple[Any, float, float, dict[str, str]]:
+    minx, miny, maxx, maxy = outline.bounds
+    meta: dict[str, str] = {
+        "min_lon": repr(minx), "min_lat": repr(miny), "max_lon": repr(maxx), "max_lat": repr(maxy)}
+    if width is None or height is None:
+        lat = np.radians((miny + maxy) / 2)
+        width = (maxx - minx) * 111_320.0 * float(np.cos(lat))
+        height = (maxy - miny) * 110_540.0
+        meta["frame"] = "equirectangular approximation (no width/height given)"
+    else:
+        meta["frame"] = "ilc: x=(lon-min_lon)/(max_lon-min_lon)*width, y likewise with lat"
+    sx, sy = width / (maxx - minx), height / (maxy - miny)
+
+    def fn(coords: np.ndarray) -> np.ndarray:
+        return np.column_stack([(coords[:, 0] - minx) * sx, (coords[:, 1] - miny) * sy])
+
+    meta["width_m"], meta["height_m"] = repr(float(width)), repr(float(height))
+    return fn, float(width), float(height), meta
+
+
+def build_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, level: int,
+                     width: float | None = None, height: float | None = None,
+                     elevation: float = 0.0, options: MallOptions | None = None,
+                     ) -> tuple[Floor, list[Any], dict[str, str]]:
+    """Convert one mall floor: the Floor, the report issues and frame metadata."""
+    opt = options or MallOptions()
+    doc = _parse(data)
+    feats = doc.get("features")
+    if not isinstance(feats, list):
+        raise ValueError("mall floor plan: 'features' must be a list")
+    report: list[Any] = []
+    outline_geoms, units = [], []
+    for k, ft in enumerate(feats):
+        geom = ft.get("geometry") if isinstance(ft, Mapping) else None
+        if not geom:
+            report.append(_issue("warning", "feature_without_geometry", f"feature {k} skipped"))
+            continue
+        try:
+            g = shape(geom)
+        except Exception as exc:  # noqa: BLE001 - any malformed geometry is reported
+            report.append(_issue("warning", "bad_geometry", f"feature {k}: {exc}"))
+            continue
+        props = ft.get("properties") or {}
+        if g.geom_type == "MultiPolygon" or props.get("type") == "floor":
+            outline_geoms.append(g)
+        elif g.geom_type == "Polygon":
+            units.append((k, props, g))
+        else:
+            report.append(_issue("warning", "unsupported_geometry",
+                                 f"feature {k}: {g.geom_type} ignored"))
+    if not outline_geoms:
+        raise ValueError("mall floor plan: no floor outline (MultiPolygon feature)")
+    outline_ll = shapely.make_valid(shapely.union_all(outline_geoms))
+    fn, width, height, meta = _transform(outline_ll, width, height)
+    outline = shapely.make_valid(shapely.transform(outline_ll, fn))
+
+    # --- units -------------------------------------------------------------------------
+    raw_names = [str(p.get("name") or p.get("display") or f"unit{k}").strip() for k, p, _ in units]
+    counts: dict[str, int] = {}
+    for n in raw_names:
+        counts[n] = counts.get(n, 0) + 1
+    seen: dict[str, int] = {}
+    unit_polys: list[Polygon] = []
+    unit_spaces_meta: list[tuple[str, str]] = []
+    for (k, props, g), raw in zip(units, raw_names, strict=True):
+        poly = shapely.make_valid(shapely.transform(g, fn))
+        parts = sorted(_polygons(poly), key=lambda p: -p.area)
+        if not parts or parts[0].area < opt.min_unit_area:
+            report.append(_issue("warning", "unit_too_small", f"unit {raw!r} (feature {k}) dropped"))
+            continue
+        poly = _ccw(Polygon(parts[0].exterior))  # units are simple polygons
+        seen[raw] = seen.get(raw, 0) + 1
+        name = f"{floor_name}/{raw}" + (f"#{seen[raw]}" if counts[raw] > 1 else "")
+        code = UNIT_TYPES.get(raw.lower())
+        if code is None:
+            code = "STORE" if poly.area >= opt.store_area else "SHOP"
+        unit_polys.append(poly)
+        unit_spaces_meta.append((name, code))
+    unit_arr = np.array(unit_polys, dtype=object)
+
+    # --- walkable area -----------------------------------------------------------------
+    units_union = shapely.union_all(unit_arr) if len(unit_arr) else Polygon()
+    walk = shapely.difference(outline, units_union)
+    if opt.sliver > 0:
+        walk = walk.buffer(-opt.sliver, join_style="mitre").buffer(opt.sliver, join_style="mitre")
+        walk = shapely.intersection(walk, outline)
+    walk_polys = [p for p in _polygons(shapely.make_valid(walk)) if p.area >= opt.min_walk_area]
+    walk_polys = sorted(walk_polys, key=lambda p: (-round(p.area, 3), p.centroid.x, p.centroid.y))
+    walk_polys = [_ccw(p) for p in walk_polys]
+    walk_names = [f"{floor_name}/walk#{i + 1}" for i in range(len(walk_polys))]
+
+    # --- implicit portals unit <-> walk --------------------------------------------------
+    owner, eidx, segs = _contour_edges(unit_polys)
+    lines = shapely.linestrings(segs)
+    walk_buf = np.array([p.buffer(opt.tolerance) for p in walk_polys], dtype=object)
+    portals: list[Portal] = []
+    connected = np.zeros(len(unit_polys), dtype=bool)
+    categories = [categorize(c, MALL_CATEGORIES) for _, c in unit_spaces_meta]
+    if len(walk_polys) and len(lines):
+        tree = shapely.STRtree(walk_buf)
+        li, wi = tree.query(lines, predicate="intersects")
+        order = np.lexsort((wi, li))
+        li, wi = li[order], wi[order]
+        inter = shapely.intersection(lines[li], walk_buf[wi])
+        rows, t0, t1 = _stretches(inter, segs[li], opt.min_portal)
+        seg_rows = li[rows]
+        w_of = wi[rows]
+        # partner positions on the walkable polygons' exterior contours
+        wown, widx, wsegs = _contour_edges(walk_polys)
+        a = segs[seg_rows, 0] + (segs[seg_rows, 1] - segs[seg_rows, 0]) * t0[:, None]
+        b = segs[seg_rows, 0] + (segs[seg_rows, 1] - segs[seg_rows, 0]) * t1[:, None]
+        mid = shapely.points((a + b) / 2)
+        wlines = shapely.linestrings(wsegs)
+        wtree = shapely.STRtree(wlines)
+        near_w = np.full(len(mid), -1)
+        if len(mid):
+            qi, qj = wtree.query_nearest(mid, max_distance=2 * opt.tolerance + opt.sliver,
+                                         all_matches=False)
+            near_w[qi] = qj
+        for r in range(len(seg_rows)):
+            u = int(owner[seg_rows[r]])
+            w = int(w_of[r])
+            uname = unit_spaces_meta[u][0]
+            wname = walk_names[w]
+            connected[u] = True
+            portals.append(Portal(uname, wname, PortalKind.IMPLICIT,
+                                  edge_index=int(eidx[seg_rows[r]]),
+                                  min_param=float(t0[r]), max_param=float(t1[r])))
+            j = near_w[r]
+            if j >= 0 and wown[j] == w:
+                s = wsegs[j:j + 1]
+                pa, pb = _params(s, a[r:r + 1])[0], _params(s, b[r:r + 1])[0]
+                portals.append(Portal(wname, uname, PortalKind.IMPLICIT, edge_index=int(widx[j]),
+                                      min_param=float(min(pa, pb)), max_param=float(max(pa, pb))))
+            else:
+                portals.append(Portal(wname, uname, PortalKind.IMPLICIT))
+
+    # --- back rooms: doors to a neighbouring connected unit -----------------------------
+    accessible = np.array([c.accessible for c in categories], dtype=bool)
+    todo = accessible & ~connected
+    if todo.any():
+        utree = shapely.STRtree(unit_arr)
+        bi, bj = utree.query(shapely.buffer(unit_arr[todo], opt.tolerance), predicate="intersects")
+        src = np.flatnonzero(todo)[bi]
+        keep = (src != bj) & accessible[bj]
+        src, bj = src[keep], bj[keep]
+        shared = shapely.intersection(shapely.get_exterior_ring(unit_arr[src]),
+                                      shapely.buffer(unit_arr[bj], opt.tolerance))
+        shared_len = shapely.length(shared)
+        good = shared_len >= opt.min_portal
+        src, bj, shared, shared_len = src[good], bj[good], shared[good], shared_len[good]
+        changed = True
+        while changed and todo.any():
+            changed = False
+            cand = todo[src] & connected[bj]
+            if not cand.any():
+                break
+            for u in np.unique(src[cand]):
+                m = np.flatnonzero(cand & (src == u))
+                best = m[np.lexsort((bj[m], -shared_len[m]))[0]]
+                v = int(bj[best])
+                door = _door_on(unit_polys[u], unit_polys[v], shared[best])
+                if door is None:
+                    continue
+                (eu, pu), (ev, pv) = door
+                un, vn = unit_spaces_meta[u][0], unit_spaces_meta[v][0]
+                portals.append(Portal(un, vn, PortalKind.EXPLICIT, edge_index=eu, param=pu))
+                portals.append(Portal(vn, un, PortalKind.EXPLICIT, edge_index=ev, param=pv))
+                connected[u] = True
+                todo[u] = False
+                changed = True
+    for u in np.flatnonzero(accessible & ~connected):
+        report.append(_issue("warning", "unit_unreachable",
+                             "unit has no boundary on the walkable area nor a wall with a "
+                             "connected unit", space=unit_spaces_meta[u][0]))
+
+    spaces: list[Space] = []
+    for p, wn in zip(walk_polys, walk_names, strict=True):
+        c = p.representative_point() if not p.contains(p.centroid) else p.centroid
+        spaces.append(Space(wn, WALK_TYPE, categorize(WALK_TYPE, MALL_CATEGORIES),
+                            (float(c.x), float(c.y)), p))
+    for p, (un, code), cat in zip(unit_polys, unit_spaces_meta, categories, strict=True):
+        c = p.centroid if p.contains(p.centroid) else p.representative_point()
+        spaces.append(Space(un, code, cat, (float(c.x), float(c.y)), p))
+    if len(walk_polys) > 1:
+        report.append(_issue("info", "walkable_components",
+                             f"floor {floor_name}: {len(walk_polys)} walkable polygons "
+                             "(not connected on this floor's plan)"))
+    floor = Floor(floor_name, level, elevation, tuple(spaces), tuple(portals))
+    return floor, report, meta
+
+
+def _door_on(a: Polygon, b: Polygon, shared: Any) -> tuple[tuple[int, float], tuple[int, float]] | None:
+    """A door in the middle of the longest piece of ``shared`` (a's contour near b):
+    (edge, param) on a and on b."""
+    parts = [g for g in shapely.get_parts(shared) if g.geom_type == "LineString"]
+    if not parts:
+        return None
+    piece = max(parts, key=lambda g: g.length)
+    centre = piece.interpolate(0.5, normalized=True)
+    out = []
+    for poly in (a, b):
+        _, ei, segs = _contour_edges([poly])
+        d = shapely.distance(shapely.linestrings(segs), centre)
+        j = int(np.argmin(d))
+        out.append((int(ei[j]), float(_params(segs[j:j + 1], np.array([[centre.x, centre.y]]))[0])))
+    return out[0], out[1]
+
+
+def load_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, level: int,
+                    width: float | None = None, height: float | None = None,
+                    elevation: float = 0.0, building_name: str | None = None,
+                    options: MallOptions | None = None) -> ImportResult:
+    """One mall floor (a ``geojson_map.json`` document) as a one-floor Building."""
+    floor, report, meta = build_mall_floor(data, floor_name=floor_name, level=level, width=width,
+                                           height=height, elevation=elevation, options=options)
+    meta = {"format": "mall", **meta}
+    b = Building(building_name or floor_name, (floor,), meta)
+    return ImportResult(building=b, report=report)
+
+
+def _floor_order(name: str) -> tuple[int, str]:
+    """B2 < B1 < F1 < F2 ... (levels: B1 = -1, F1 = 1); unknown names after, by name."""
+    n = name.upper()
+    if n[:1] in ("B", "F") and n[1:].isdigit():
+        k = int(n[1:])
+        return (-k if n[0] == "B" else k), name
+    if n[:1] == "L" and n[1:].isdigit():
+        return int(n[1:]), name
+    return 10_000, name
+
+
+def load_mall_site(path: str | Path, *, floor_height: float = 5.0,
+                   options: MallOptions | None = None) -> ImportResult:
+    """A mall site folder (one sub-folder per floor holding ``geojson_map.json`` and
+    ``floor_info.json``) as a Building; floors ordered B1 < F1 < F2 ..."""
+    root = Path(path)
+    if not root.is_dir():
+        raise ValueError(f"not a mall site folder: {root}")
+    dirs = sorted((d for d in root.iterdir() if (d / "geojson_map.json").is_file()),
+                  key=lambda d: _floor_order(d.name))
+    if not dirs:
+        raise ValueError(f"no floor sub-folder with geojson_map.json in {root}")
+    floors, report, meta = [], [], {"format": "mall", "source": str(root)}
+    for d in dirs:
+        width = height = None
+        info = d / "floor_info.json"
+        if info.is_file():
+            mi = json.loads(info.read_text()).get("map_info", {})
+            width, height = mi.get("width"), mi.get("height")
+        level, _ = _floor_order(d.name)
+        if level == 10_000:
+            level = len(floors)
+        fl, rep, m = build_mall_floor((d / "geojson_map.json").read_bytes(), floor_name=d.name,
+                                      level=level, width=width, height=height,
+                                      elevation=level * floor_height, options=options)
+        floors.append(fl)
+        report.extend(rep)
+        for k, v in m.items():
+            meta[f"{d.name}.{k}"] = v
+    return ImportResult(building=Building(root.name, tuple(floors), meta), report=report)
+
+
+def is_mall_site(path: str | Path) -> bool:
+    """True if ``path`` is a folder with at least one ``*/geojson_map.json``."""
+    p = Path(path)
+    return p.is_dir() and any((d / "geojson_map.json").is_file() for d in p.iterdir() if d.is_dir())
