@@ -1,0 +1,192 @@
+"""Class-conditional RSSI estimators per (space, access point), discretised to 1 dB bins.
+
+Three estimators of p(s | space, AP), as the thesis defines them (§2.3.2, §4.2.1):
+
+* ``hist``  — the categorical distribution (normalised histogram of the readings);
+* ``gauss`` — a Gaussian with maximum-likelihood mean and variance, integrated over each bin;
+* ``kde``   — a Parzen-window estimate with a Gaussian kernel of width ``b`` (Eq. 4.1),
+  ``p(x) = 1/(n b) sum_i K((x - x_i) / b)``, evaluated on the bin grid.
+
+Each is then regularised by the m-estimate of Eq. 2.5,
+``p(x) = (N p_hat(x) + Phi p_bar(x)) / (N + Phi)`` with a uniform prior ``p_bar`` and
+``Phi`` = the number of bins by default (the thesis used m = 70 bins for -94..-25 dBm; our
+default grid covers -110..0 dBm, which holds what real phones report, Table 4.2).
+
+Everything here is vectorised over a leading axis of (space, AP) pairs: ``counts`` is an
+integer array of shape ``(n_pairs, n_bins)`` holding how many readings fell in each bin.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from scipy.ndimage import convolve1d
+from scipy.special import ndtr
+
+EstimatorKind = Literal["hist", "gauss", "kde"]
+ESTIMATORS: tuple[str, ...] = ("hist", "gauss", "kde")
+
+
+@dataclass(frozen=True)
+class RSSIGrid:
+    """The 1 dB bin grid: bins centred on the integers ``lo..hi`` dBm (inclusive).
+
+    Readings outside the range are clipped into the end bins.
+    """
+
+    lo: int = -110
+    hi: int = 0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.lo, int) and isinstance(self.hi, int)) or self.hi <= self.lo:
+            raise ValueError(f"RSSIGrid needs integers lo < hi, got lo={self.lo!r}, hi={self.hi!r}")
+
+    @property
+    def n_bins(self) -> int:
+        return self.hi - self.lo + 1
+
+    @property
+    def centres(self) -> np.ndarray:
+        return np.arange(self.lo, self.hi + 1, dtype=float)
+
+    def index(self, rssi: np.ndarray | float) -> np.ndarray:
+        """Bin index of each reading (rounded to the nearest dB, clipped to the grid)."""
+        r = np.rint(np.asarray(rssi, dtype=float)).astype(np.int64)
+        return np.clip(r - self.lo, 0, self.n_bins - 1)
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """How a (space, AP) count row becomes a probability mass function.
+
+    Parameters
+    ----------
+    kind : {"hist", "gauss", "kde"}, default="kde"
+        Histogram, Gaussian ML, or Parzen window with a Gaussian kernel (Eq. 4.1).
+    kernel_width : float, default=4.0
+        KDE kernel width ``b`` in dB (Eq. 4.1); the thesis found 3-4 dB best across devices
+        (Fig. 4-4). ``0`` makes ``kde`` identical to ``hist``.
+    m_weight : float or None, default=None
+        The m-estimate weight ``Phi`` of Eq. 2.5; ``None`` means the number of bins (thesis).
+        ``0`` gives the unsmoothed (maximum-likelihood) estimate, ``inf`` the uniform prior.
+    min_std : float, default=0.5
+        Floor on the Gaussian's standard deviation in dB, so one reading is not a point mass
+        narrower than the 1 dB quantisation.
+    grid : RSSIGrid
+        The bin grid (default -110..0 dBm).
+    """
+
+    kind: EstimatorKind = "kde"
+    kernel_width: float = 4.0
+    m_weight: float | None = None
+    min_std: float = 0.5
+    grid: RSSIGrid = field(default_factory=RSSIGrid)
+
+    def __post_init__(self) -> None:
+        if self.kind not in ESTIMATORS:
+            raise ValueError(f"unknown estimator {self.kind!r}; valid: {', '.join(ESTIMATORS)}")
+        if self.kernel_width < 0:
+            raise ValueError(f"kernel_width must be >= 0, got {self.kernel_width}")
+        if self.m_weight is not None and self.m_weight < 0:
+            raise ValueError(f"m_weight must be >= 0, got {self.m_weight}")
+
+    @property
+    def phi(self) -> float:
+        """The effective m-estimate weight (Eq. 2.5)."""
+        return float(self.grid.n_bins if self.m_weight is None else self.m_weight)
+
+
+def histogram_pmf(counts: np.ndarray) -> np.ndarray:
+    """Normalised histogram of each row (rows with no readings give zeros)."""
+    c = np.asarray(counts, dtype=float)
+    n = c.sum(axis=-1, keepdims=True)
+    return np.divide(c, n, out=np.zeros_like(c), where=n > 0)
+
+
+def gaussian_pmf(counts: np.ndarray, grid: RSSIGrid, *, min_std: float = 0.5) -> np.ndarray:
+    """ML Gaussian of each row's readings, integrated over the 1 dB bins and renormalised."""
+    c = np.asarray(counts, dtype=float)
+    x = grid.centres
+    n = c.sum(axis=-1, keepdims=True)
+    safe_n = np.where(n > 0, n, 1.0)
+    mu = (c @ x)[..., None] / safe_n
+    var = (c @ (x**2))[..., None] / safe_n - mu**2
+    sd = np.maximum(np.sqrt(np.maximum(var, 0.0)), min_std)
+    edges = np.concatenate([x - 0.5, [x[-1] + 0.5]])
+    cdf = ndtr((edges - mu) / sd)
+    pmf = np.diff(cdf, axis=-1)
+    tot = pmf.sum(axis=-1, keepdims=True)
+    pmf = np.divide(pmf, tot, out=np.zeros_like(pmf), where=tot > 0)
+    return np.where(n > 0, pmf, 0.0)
+
+
+def kde_pmf(counts: np.ndarray, kernel_width: float) -> np.ndarray:
+    """Parzen-window estimate (Eq. 4.1, Gaussian kernel of width ``b``) on the 1 dB grid.
+
+    Readings are integer dBm, so the estimate is the histogram convolved with the
+    discretised kernel; mass falling off the grid is renormalised back onto it.
+    """
+    if kernel_width <= 0:
+        return histogram_pmf(counts)
+    c = np.asarray(counts, dtype=float)
+    half = int(np.ceil(4 * kernel_width))
+    offs = np.arange(-half, half + 1, dtype=float)
+    kernel = np.exp(-0.5 * (offs / kernel_width) ** 2)
+    kernel /= kernel.sum()
+    smooth = convolve1d(c, kernel, axis=-1, mode="constant", cval=0.0)
+    return histogram_pmf(smooth)
+
+
+def m_estimate(pmf: np.ndarray, n: np.ndarray | float, phi: float, prior: np.ndarray | None = None) -> np.ndarray:
+    """The m-estimate of Eq. 2.5: ``(N p_hat + Phi p_bar) / (N + Phi)``.
+
+    ``prior`` defaults to the uniform distribution over the bins. ``phi = inf`` returns the
+    prior; ``phi = 0`` returns ``pmf`` (where ``N > 0``).
+    """
+    p = np.asarray(pmf, dtype=float)
+    nb = p.shape[-1]
+    bar = np.full(nb, 1.0 / nb) if prior is None else np.asarray(prior, dtype=float)
+    n_arr = np.asarray(n, dtype=float)
+    if n_arr.ndim == p.ndim - 1:
+        n_arr = n_arr[..., None]
+    if np.isinf(phi):
+        return np.broadcast_to(bar, p.shape).copy()
+    denom = n_arr + phi
+    safe = np.where(denom > 0, denom, 1.0)
+    out = (n_arr * p + phi * bar) / safe
+    return np.where(denom > 0, out, bar)
+
+
+def estimate_pmf(counts: np.ndarray, config: EstimatorConfig) -> np.ndarray:
+    """Regularised pmf of each count row under ``config`` (estimator + Eq. 2.5)."""
+    c = np.asarray(counts, dtype=float)
+    if c.shape[-1] != config.grid.n_bins:
+        raise ValueError(f"counts have {c.shape[-1]} bins, grid has {config.grid.n_bins}")
+    if config.kind == "hist":
+        raw = histogram_pmf(c)
+    elif config.kind == "gauss":
+        raw = gaussian_pmf(c, config.grid, min_std=config.min_std)
+    else:
+        raw = kde_pmf(c, config.kernel_width)
+    return m_estimate(raw, c.sum(axis=-1), config.phi)
+
+
+def log_pmf(counts: np.ndarray, config: EstimatorConfig) -> np.ndarray:
+    """``log`` of :func:`estimate_pmf` as float32 (the localizer's look-up table)."""
+    with np.errstate(divide="ignore"):
+        return np.log(estimate_pmf(counts, config)).astype(np.float32)
+
+
+def detection_probability(
+    n_detected: np.ndarray, n_scans: np.ndarray, *, weight: float = 1.0, prior: float = 0.5
+) -> np.ndarray:
+    """Per-(space, AP) detection probability p(J=1 | l) for Eqs. 4.2-4.3, m-estimate smoothed.
+
+    ``(n_detected + weight * prior) / (n_scans + weight)`` — Eq. 2.5 applied to the
+    two-outcome (Bernoulli) distribution, so no probability is exactly 0 or 1.
+    """
+    d = np.asarray(n_detected, dtype=float)
+    n = np.asarray(n_scans, dtype=float)
+    return (d + weight * prior) / (n + weight)

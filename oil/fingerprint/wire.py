@@ -1,0 +1,158 @@
+"""Compact, versioned, JSON-serialisable wire form of a :class:`FingerprintDB`.
+
+Layout (``format_version`` 1)::
+
+    {
+      "format": "oil.fingerprints", "format_version": 1,
+      "version": 42,            # the database version this document brings you to
+      "since": 17,              # 0 for a full snapshot; else the version it is a delta from
+      "grid": {"lo": -110, "hi": 0},
+      "encoding": "counts",     # or "logprob"
+      "spaces": [
+        {"id": "32-G825", "version": 40, "n_scans": 12,       # n_scans = the sample weight
+         "position": [x, y] | null, "pos_sum": [sx, sy, n], "building": "32" | null,
+         "floor": "8" | null,
+         "aps": {"aa:bb:cc:dd:ee:ff": [first_bin, c0, c1, ...], ...}},
+        ...
+      ],
+      "removed": ["old-space", ...]
+    }
+
+Each AP's counts are run-length trimmed: ``first_bin`` is the index of the first non-zero
+bin, followed by the counts up to the last non-zero one. With ``encoding="logprob"`` each AP
+instead carries ``[n_readings, q0, q1, ..., q_last]`` with ``q = round(1000 * log p)`` over
+the whole grid (for consumers that do not want to re-estimate); a ``logprob`` document also
+records the estimator it was made with. Only ``counts`` documents can be merged into a
+:class:`FingerprintDB` (they are the source of truth; log-probs are a derived cache).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from oil.fingerprint.database import FingerprintDB, SpaceFingerprint
+from oil.fingerprint.estimators import EstimatorConfig, RSSIGrid, log_pmf
+
+FORMAT = "oil.fingerprints"
+FORMAT_VERSION = 1
+
+
+def _trim(row: np.ndarray) -> list[int]:
+    nz = np.flatnonzero(row)
+    if nz.size == 0:
+        return [0]
+    lo, hi = int(nz[0]), int(nz[-1])
+    return [lo, *(int(v) for v in row[lo : hi + 1])]
+
+
+def _untrim(enc: list[int], n_bins: int) -> np.ndarray:
+    row = np.zeros(n_bins, dtype=np.int64)
+    lo = int(enc[0])
+    vals = np.asarray(enc[1:], dtype=np.int64)
+    if lo < 0 or lo + len(vals) > n_bins:
+        raise ValueError(f"AP counts {enc[:3]}... do not fit a grid of {n_bins} bins")
+    row[lo : lo + len(vals)] = vals
+    return row
+
+
+def to_wire(
+    db: FingerprintDB,
+    *,
+    since: int = 0,
+    encoding: str = "counts",
+    estimator: EstimatorConfig | None = None,
+) -> dict[str, Any]:
+    """The spaces changed after ``since`` (all of them for ``since=0``) as a JSON-able dict."""
+    if encoding not in ("counts", "logprob"):
+        raise ValueError(f"unknown encoding {encoding!r}; valid: counts, logprob")
+    changed, removed = db.changed_since(since)
+    est = estimator or EstimatorConfig(grid=db.grid)
+    spaces = []
+    for sid in changed:
+        fp = db.space(sid)
+        if encoding == "counts":
+            aps = {a: _trim(r) for a, r in sorted(fp.counts.items())}
+        else:
+            names = sorted(fp.counts)
+            rows = np.array([fp.counts[a] for a in names]).reshape(len(names), db.grid.n_bins)
+            lp = np.rint(1000 * log_pmf(rows, est)).astype(np.int64) if names else rows
+            aps = {}
+            for a, r, q in zip(names, rows, lp, strict=True):
+                aps[a] = [int(r.sum()), *(int(v) for v in q)]
+        spaces.append(
+            {
+                "id": sid,
+                "version": fp.version,
+                "n_scans": fp.n_scans,
+                "position": list(fp.position) if fp.position is not None else None,
+                "pos_sum": [fp.pos_sum[0], fp.pos_sum[1], fp.pos_sum[2]],
+                "building": fp.building,
+                "floor": fp.floor,
+                "aps": aps,
+            }
+        )
+    doc: dict[str, Any] = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "version": db.version,
+        "since": int(since),
+        "grid": {"lo": db.grid.lo, "hi": db.grid.hi},
+        "encoding": encoding,
+        "spaces": spaces,
+        "removed": sorted(removed),
+    }
+    if encoding == "logprob":
+        doc["estimator"] = {"kind": est.kind, "kernel_width": est.kernel_width, "m_weight": est.phi}
+    return doc
+
+
+def _check(doc: dict[str, Any]) -> RSSIGrid:
+    if doc.get("format") != FORMAT:
+        raise ValueError(f"not an {FORMAT} document (format={doc.get('format')!r})")
+    if int(doc.get("format_version", -1)) != FORMAT_VERSION:
+        raise ValueError(f"unsupported format_version {doc.get('format_version')!r}")
+    if doc.get("encoding", "counts") != "counts":
+        raise ValueError("only 'counts' documents can be loaded into a FingerprintDB")
+    g = doc["grid"]
+    return RSSIGrid(int(g["lo"]), int(g["hi"]))
+
+
+def merge_wire(db: FingerprintDB, doc: dict[str, Any]) -> FingerprintDB:
+    """Apply a snapshot or delta document to ``db`` in place (and return it).
+
+    A delta made ``since`` version ``v`` can be applied to a database at any version >= ``v``
+    (applying it twice is harmless: each space is replaced wholesale). A gap — a delta from
+    a version newer than ``db.version`` — raises ``ValueError``.
+    """
+    grid = _check(doc)
+    if grid != db.grid:
+        raise ValueError(f"grid mismatch: document {grid}, database {db.grid}")
+    since = int(doc.get("since", 0))
+    if since > db.version:
+        raise ValueError(f"delta since version {since} cannot apply to a database at {db.version}")
+    for s in doc["spaces"]:
+        fp = SpaceFingerprint(
+            space_id=str(s["id"]),
+            n_scans=int(s["n_scans"]),
+            counts={a: _untrim(enc, grid.n_bins) for a, enc in s["aps"].items()},
+            version=int(s["version"]),
+            position=tuple(s["position"]) if s.get("position") is not None else None,
+            building=s.get("building"),
+            floor=s.get("floor"),
+            pos_sum=tuple(s.get("pos_sum", (0.0, 0.0, 0))),  # type: ignore[arg-type]
+        )
+        db.put_space(fp)
+    for sid in doc.get("removed", []):
+        db.remove_space(str(sid), version=int(doc["version"]))
+    db.version = max(db.version, int(doc["version"]))
+    return db
+
+
+def from_wire(doc: dict[str, Any]) -> FingerprintDB:
+    """A new :class:`FingerprintDB` from a full snapshot (``since == 0``) document."""
+    grid = _check(doc)
+    if int(doc.get("since", 0)) != 0:
+        raise ValueError("from_wire needs a full snapshot (since=0); use merge_wire for deltas")
+    return merge_wire(FingerprintDB(grid), doc)

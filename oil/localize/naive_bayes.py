@@ -1,0 +1,285 @@
+"""Naive-Bayes localizers over per-space fingerprints (thesis §2.3.2, §4.2).
+
+* ``strength``  — Eq. 2.4: ``argmax_l prod_{i in M} p(s_i | l)`` over the heard APs ``M``;
+* ``detection`` — Eq. 4.2: ``argmax_l prod_i p(J_i=1|l)^J_i (1 - p(J_i=1|l))^(1-J_i)``;
+* ``hybrid``    — Eq. 4.3: ``prod_i {p(J_i=1|l) p(s_i|1,l)}^J_i {1 - p(J_i=1|l)}^(alpha (1-J_i))``.
+
+Every term is a log look-up. A scan is scored by gathering, for its heard APs, the rows of
+the (space, AP) pairs that exist (CSR by AP) and summing them per space with one
+``bincount``; pairs that do not exist contribute the m-estimate's N = 0 value (uniform
+strength pmf, prior detection probability), which is folded into per-space constants.
+No Python loop runs over spaces. Only spaces sharing at least one heard AP are candidates.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from oil.fingerprint.database import FingerprintArrays, FingerprintDB
+from oil.fingerprint.estimators import EstimatorConfig, RSSIGrid, detection_probability, log_pmf
+
+Features = Literal["strength", "detection", "hybrid"]
+FEATURES: tuple[str, ...] = ("strength", "detection", "hybrid")
+
+#: Default evidence threshold (nats per heard, fingerprinted AP above a uniform pmf) under
+#: which a scan is "unknown". Calibrated on UJIIndoorLoc (docs/localization.md): the 0.5th
+#: percentile of held-out in-coverage scans with the default KDE estimator.
+DEFAULT_MIN_EVIDENCE = 0.3
+
+
+@dataclass(frozen=True, eq=False)
+class Localization:
+    """The result of localizing one scan ("no match" is a result with a reason).
+
+    ``space_ids``/``posterior`` list the candidate spaces by decreasing posterior (which
+    sums to 1); ``position`` is the posterior-weighted centroid of the ``top_k`` spaces that
+    have a position. ``unknown`` is set, with a ``reason``, when no fingerprinted AP is heard
+    (``"no_fingerprinted_ap"``) or the evidence is below the threshold (``"weak_evidence"``);
+    the posterior is still reported in the latter case.
+    """
+
+    space_ids: tuple[str, ...]
+    posterior: np.ndarray
+    best: str | None
+    top_k: tuple[tuple[str, float], ...]
+    position: tuple[float, float] | None
+    unknown: bool
+    reason: str | None
+    evidence: float
+    n_known_aps: int
+    building: str | None = None
+    floor: str | None = None
+
+    def probability(self, space_id: str) -> float:
+        """Posterior probability of ``space_id`` (0 for a non-candidate)."""
+        try:
+            return float(self.posterior[self.space_ids.index(space_id)])
+        except ValueError:
+            return 0.0
+
+
+def _unknown(reason: str, n_known: int) -> Localization:
+    return Localization((), np.zeros(0), None, (), None, True, reason, float("-inf"), n_known)
+
+
+class NaiveBayesLocalizer:
+    """Naive-Bayes localizer (Eqs. 2.4, 4.2, 4.3) with a uniform or given prior.
+
+    Parameters
+    ----------
+    features : {"strength", "detection", "hybrid"}, default="strength"
+        Which decision rule: Eq. 2.4, Eq. 4.2 or Eq. 4.3.
+    alpha : float, default=1.0
+        Discount of negative evidence in Eq. 4.3 (the thesis set alpha = 1).
+    estimator : EstimatorConfig, default=EstimatorConfig()
+        How count rows become pmfs (KDE, 4 dB, m-estimate weight = number of bins).
+    detection_weight, detection_prior : float, default=1.0, 0.5
+        m-estimate (Eq. 2.5) of the Bernoulli detection probabilities.
+    top_k : int, default=3
+        How many spaces form ``top_k`` and the position centroid.
+    temperature : float, default=1.0
+        The posterior is ``softmax(log-likelihood / temperature + log prior)``; naive Bayes
+        is over-confident, and a temperature > 1 spreads the centroid weights.
+    min_evidence : float, default=DEFAULT_MIN_EVIDENCE
+        Threshold on the best space's mean strength log-likelihood ratio per heard,
+        fingerprinted AP (against the uniform pmf); below it the result is ``unknown``.
+    """
+
+    def __init__(
+        self,
+        features: Features = "strength",
+        *,
+        alpha: float = 1.0,
+        estimator: EstimatorConfig | None = None,
+        detection_weight: float = 1.0,
+        detection_prior: float = 0.5,
+        top_k: int = 3,
+        temperature: float = 1.0,
+        min_evidence: float = DEFAULT_MIN_EVIDENCE,
+    ) -> None:
+        self.features = features
+        self.alpha = alpha
+        self.estimator = estimator
+        self.detection_weight = detection_weight
+        self.detection_prior = detection_prior
+        self.top_k = top_k
+        self.temperature = temperature
+        self.min_evidence = min_evidence
+
+    # -- fitting -------------------------------------------------------------------------
+    def fit(self, fingerprints: FingerprintDB | FingerprintArrays) -> NaiveBayesLocalizer:
+        """Compile the look-up tables from a database (or its arrays)."""
+        if self.features not in FEATURES:
+            raise ValueError(f"unknown features {self.features!r}; valid: {', '.join(FEATURES)}")
+        if not 0.0 <= self.alpha <= 1.0:
+            raise ValueError(f"alpha must be in [0, 1], got {self.alpha}")
+        if self.top_k < 1 or self.temperature <= 0:
+            raise ValueError("top_k must be >= 1 and temperature > 0")
+        arr = fingerprints.to_arrays() if isinstance(fingerprints, FingerprintDB) else fingerprints
+        est = self.estimator or EstimatorConfig(grid=arr.grid)
+        if est.grid != arr.grid:
+            raise ValueError(f"estimator grid {est.grid} differs from the fingerprints' {arr.grid}")
+        self.arrays_ = arr
+        self.grid_: RSSIGrid = arr.grid
+        self.ap_index_ = {a: j for j, a in enumerate(arr.ap_ids)}
+        nb = arr.grid.n_bins
+        self.log_uniform_ = float(-np.log(nb))
+        # Strength (Eq. 2.4 with Eq. 2.5): pair table minus the N = 0 (uniform) value.
+        self.strength_delta_ = (log_pmf(arr.counts, est) - self.log_uniform_).astype(np.float32)
+        # Detection (Eqs. 4.2-4.3): p(J=1|l) per pair, and p0 for spaces that never heard an AP.
+        n_sp = arr.n_scans.astype(float)
+        p = detection_probability(
+            arr.n_detected, n_sp[arr.pair_space], weight=self.detection_weight, prior=self.detection_prior
+        )
+        p0 = detection_probability(
+            np.zeros_like(n_sp), n_sp, weight=self.detection_weight, prior=self.detection_prior
+        )
+        a = self.alpha if self.features == "hybrid" else 1.0
+        h_pair = np.log(p) - a * np.log1p(-p)  # a heard AP's term, absence folded into l1m
+        self.h0_ = np.log(p0) - a * np.log1p(-p0)
+        self.det_delta_ = (h_pair - self.h0_[arr.pair_space]).astype(np.float32)
+        n_obs = np.bincount(arr.pair_space, minlength=arr.n_spaces)
+        l1m = np.bincount(arr.pair_space, weights=np.log1p(-p), minlength=arr.n_spaces)
+        self.l1m_ = a * (l1m + (arr.n_aps - n_obs) * np.log1p(-p0))
+        self.n_scans_ = arr.n_scans
+        return self
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "arrays_"):
+            raise RuntimeError("NaiveBayesLocalizer is not fitted; call fit(db) first")
+
+    # -- scoring -------------------------------------------------------------------------
+    def _gather(self, cols: np.ndarray, rssi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pair indices of the heard APs and the bin of each pair's reading."""
+        ptr = self.arrays_.ap_ptr
+        starts, ends = ptr[cols], ptr[cols + 1]
+        lengths = ends - starts
+        total = int(lengths.sum())
+        offsets = np.repeat(starts - np.cumsum(lengths) + lengths, lengths)
+        idx = offsets + np.arange(total)
+        bins = np.repeat(self.grid_.index(rssi), lengths)
+        return idx, bins
+
+    def log_likelihoods(
+        self, cols: np.ndarray, rssi: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per-space log-likelihood of a scan given as AP column indices and dBm values.
+
+        Returns ``(loglik, strength_loglik_ratio, shared)``: the chosen model's
+        log-likelihood (up to a constant common to all spaces), the strength log-likelihood
+        ratio against the uniform pmf, and how many heard APs each space has fingerprinted.
+        """
+        self._check_fitted()
+        arr = self.arrays_
+        idx, bins = self._gather(cols, rssi)
+        sp = arr.pair_space[idx]
+        n = arr.n_spaces
+        shared = np.bincount(sp, minlength=n)
+        s_llr = np.bincount(sp, weights=self.strength_delta_[idx, bins], minlength=n)
+        if self.features == "strength":
+            return s_llr, s_llr, shared
+        m = len(cols)
+        det = self.l1m_ + m * self.h0_ + np.bincount(sp, weights=self.det_delta_[idx], minlength=n)
+        if self.features == "detection":
+            return det, s_llr, shared
+        return det + s_llr, s_llr, shared
+
+    def encode(self, scan: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
+        """``(cols, rssi)`` of the scan's fingerprinted APs (others are ignored)."""
+        self._check_fitted()
+        items = [(self.ap_index_[a], v) for a, v in scan.items() if a in self.ap_index_]
+        if not items:
+            return np.zeros(0, dtype=np.int64), np.zeros(0)
+        cols, vals = zip(*items, strict=True)
+        return np.asarray(cols, dtype=np.int64), np.asarray(vals, dtype=float)
+
+    def prior_vector(self, prior: Mapping[str, float] | np.ndarray | None) -> np.ndarray | None:
+        """A prior over all fitted spaces as an array (a mapping's missing spaces get 0)."""
+        if prior is None:
+            return None
+        if isinstance(prior, Mapping):
+            vec = np.zeros(self.arrays_.n_spaces)
+            index = {s: i for i, s in enumerate(self.arrays_.space_ids)}
+            for s, v in prior.items():
+                if s in index:
+                    vec[index[s]] = v
+            return vec
+        vec = np.asarray(prior, dtype=float)
+        if vec.shape != (self.arrays_.n_spaces,):
+            raise ValueError(f"prior must have one entry per space ({self.arrays_.n_spaces})")
+        return vec
+
+    def floor_prior(self, building: str | None = None, floor: str | None = None) -> np.ndarray:
+        """A uniform prior over the spaces of a known building and/or floor."""
+        self._check_fitted()
+        arr = self.arrays_
+        ok = np.ones(arr.n_spaces, dtype=bool)
+        if building is not None:
+            ok &= np.array([b == str(building) for b in arr.buildings])
+        if floor is not None:
+            ok &= np.array([f == str(floor) for f in arr.floors])
+        return ok / max(int(ok.sum()), 1)
+
+    def localize(
+        self, scan: Mapping[str, float], *, prior: Mapping[str, float] | np.ndarray | None = None
+    ) -> Localization:
+        """Localize one scan ``{ap_id: dBm}``."""
+        cols, rssi = self.encode(scan)
+        return self.localize_indexed(cols, rssi, prior=self.prior_vector(prior))
+
+    def localize_indexed(
+        self, cols: np.ndarray, rssi: np.ndarray, *, prior: np.ndarray | None = None
+    ) -> Localization:
+        """Localize a scan given as fitted-AP column indices and dBm values."""
+        cols = np.asarray(cols, dtype=np.int64)
+        if cols.size == 0:
+            return _unknown("no_fingerprinted_ap", 0)
+        ll, s_llr, shared = self.log_likelihoods(cols, np.asarray(rssi, dtype=float))
+        cand = np.flatnonzero(shared > 0)
+        score = ll[cand] / self.temperature
+        if prior is not None:
+            with np.errstate(divide="ignore"):
+                score = score + np.log(prior[cand])
+            keep = np.isfinite(score)
+            if not keep.any():
+                return _unknown("prior_excludes_candidates", int(cols.size))
+            cand, score = cand[keep], score[keep]
+        return self._result(cand, score, s_llr, int(cols.size))
+
+    def _result(
+        self, cand: np.ndarray, score: np.ndarray, s_llr: np.ndarray, m: int
+    ) -> Localization:
+        arr = self.arrays_
+        order = np.argsort(-score, kind="stable")
+        cand, score = cand[order], score[order]
+        post = np.exp(score - score[0])
+        post /= post.sum()
+        best = int(cand[0])
+        evidence = float(s_llr[best]) / m
+        k = min(self.top_k, cand.size)
+        top = tuple((arr.space_ids[i], float(p)) for i, p in zip(cand[:k], post[:k], strict=True))
+        pos = arr.positions[cand[:k]]
+        ok = ~np.isnan(pos[:, 0])
+        position = None
+        if ok.any():
+            w = post[:k][ok]
+            xy = (pos[ok] * w[:, None]).sum(axis=0) / w.sum()
+            position = (float(xy[0]), float(xy[1]))
+        weak = evidence < self.min_evidence
+        return Localization(
+            space_ids=tuple(arr.space_ids[i] for i in cand),
+            posterior=post,
+            best=arr.space_ids[best],
+            top_k=top,
+            position=position,
+            unknown=weak,
+            reason="weak_evidence" if weak else None,
+            evidence=evidence,
+            n_known_aps=m,
+            building=arr.buildings[best],
+            floor=arr.floors[best],
+        )
