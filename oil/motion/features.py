@@ -1,0 +1,325 @@
+"""Frame features (thesis §6.4, Table 6.1) over centred windows, and their 7-bin discretisation.
+
+Frames are ``frame_s`` = 333 ms long (3 Hz, §6.2). Every Table 6.1 statistic is computed
+over windows of 1, 2, 4, 8 and 16 frames centred on the frame (4, 8, 16 for the barometer
+and the up-down pattern features, §6.4.1), on signals from :mod:`oil.motion.preprocess`.
+A column is named ``<feature>@<window>``. Features whose sensor is missing are absent
+(``NaN``) and produce no CRF attribute, so the labeller degrades instead of failing.
+
+``feature_set="thesis"`` gives exactly the Table 6.1 list. ``"extended"`` adds features
+that matter for a waist-worn phone (HAPT) and for postural transitions: the mean
+gravity direction in device axes, the tilt change across the window, the spread and
+asymmetry of the gravity-projected (vertical) and horizontal acceleration, the vertical
+step-frequency spectrum, the mean angular speed and the pressure slope.
+
+Discretisation (§6.4.3, :class:`Binner`): each continuous column is cut into 7 bins over
+the 5th-95th percentile range of the training data — equal-width, or symmetric about
+zero for signed quantities (yaw rate, azimuth and pressure changes) — and values beyond
+the range fall in the end bins. Discrete features (counts, the high-low-high flag, the
+peak frequency) are used as they are.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from oil.motion.preprocess import Preprocessed, PreprocessConfig, preprocess
+from oil.motion.sensor_log import SensorLog
+
+EQUAL, SYMMETRIC, DISCRETE = "equal", "symmetric", "discrete"
+
+
+@dataclass(frozen=True)
+class FeatureConfig:
+    """Feature parameters; defaults follow Table 6.1 and §6.4."""
+
+    frame_s: float = 1.0 / 3.0  # 333 ms frames (§6.2)
+    windows: tuple[int, ...] = (1, 2, 4, 8, 16)  # "1-16" features
+    long_windows: tuple[int, ...] = (4, 8, 16)  # "4-16": barometer and pattern features
+    n_bins: int = 7
+    percentiles: tuple[float, float] = (5.0, 95.0)
+    acc_dev_threshold: float = 0.1  # m/s², Table 6.1 note g
+    gyro_threshold_deg: float = 10.0  # deg/s, note k (L1 norm)
+    pattern_threshold: float = 0.5  # m/s² deviation of LPF-H magnitude for up/down patterns
+    hlh_high: float = 1.5  # m/s² range of a "high" third (high-low-high pattern, note h)
+    hlh_low: float = 0.6  # m/s² range of a "low" third
+    nfft: int = 128  # 128-point FFT
+    band_hz: tuple[float, float] = (0.5, 5.0)  # search band of the spectral peak
+    feature_set: str = "extended"  # "thesis" (Table 6.1 only) or "extended"
+    preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
+
+    def __post_init__(self) -> None:
+        if self.feature_set not in ("thesis", "extended"):
+            raise ValueError(f"feature_set must be 'thesis' or 'extended', not {self.feature_set!r}")
+        if self.n_bins < 2:
+            raise ValueError("n_bins must be >= 2")
+        if not self.windows or not self.long_windows:
+            raise ValueError("windows and long_windows must be non-empty")
+
+
+@dataclass(frozen=True)
+class FeatureTable:
+    """Continuous/discrete feature values of one log: ``values`` (n_frames, n_cols)."""
+
+    names: tuple[str, ...]
+    kinds: tuple[str, ...]
+    values: np.ndarray
+    frame_t: np.ndarray  # frame centre times (s)
+
+    @property
+    def n_frames(self) -> int:
+        return self.values.shape[0]
+
+
+def frame_centres(log: SensorLog, frame_s: float = 1.0 / 3.0) -> np.ndarray:
+    """Centre times of the log's frames: frame j spans ``t0 + [j, j+1) * frame_s``."""
+    n = int(np.floor(log.duration / frame_s + 1e-9))
+    return log.t0 + (np.arange(n) + 0.5) * frame_s
+
+
+def labels_at(t: np.ndarray, labels: np.ndarray, frame_t: np.ndarray) -> np.ndarray:
+    """The label of the sample nearest each frame centre (labels given per sample)."""
+    idx = np.clip(np.searchsorted(t, frame_t), 0, len(t) - 1)
+    prev = np.clip(idx - 1, 0, len(t) - 1)
+    idx = np.where(np.abs(t[prev] - frame_t) < np.abs(t[idx] - frame_t), prev, idx)
+    return np.asarray(labels, dtype=object)[idx]
+
+
+class _Windows:
+    """Gathers fixed-length centred sample windows of signals at frame centres."""
+
+    def __init__(self, t: np.ndarray, rate: float, frame_t: np.ndarray, frame_s: float):
+        self.centre = np.clip(np.searchsorted(t, frame_t), 0, len(t) - 1)
+        self.rate = rate
+        self.frame_s = frame_s
+        self.n = len(t)
+
+    def length(self, tau: int) -> int:
+        return max(2, int(round(tau * self.frame_s * self.rate)))
+
+    def gather(self, x: np.ndarray, tau: int) -> np.ndarray:
+        """(n_frames, W) windows of ``x``, edge-padded."""
+        W = self.length(tau)
+        pad = W
+        xp = np.pad(x, (pad, pad), mode="edge")
+        view = np.lib.stride_tricks.sliding_window_view(xp, W)
+        return view[self.centre - W // 2 + pad]
+
+    def window_sum(self, csum: np.ndarray, tau: int) -> np.ndarray:
+        """Sum of a per-sample quantity over the window, from its cumulative sum."""
+        W = self.length(tau)
+        lo = np.clip(self.centre - W // 2, 0, self.n)
+        hi = np.clip(lo + W, 0, self.n)
+        return csum[hi] - csum[lo]
+
+
+def _spectral_peak(win: np.ndarray, rate: float, nfft: int, band: tuple[float, float]
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Peak frequency (Hz) and magnitude of the spectrum of each window row."""
+    W = win.shape[1]
+    n = max(nfft, 1 << int(np.ceil(np.log2(W))))
+    x = (win - win.mean(axis=1, keepdims=True)) * np.hanning(W)
+    spec = np.abs(np.fft.rfft(x, n=n, axis=1)) * (2.0 / max(W, 1))
+    f = np.fft.rfftfreq(n, 1.0 / rate)
+    band_m = (f >= band[0]) & (f <= band[1])
+    if not band_m.any():
+        return np.zeros(len(win)), np.zeros(len(win))
+    sb = spec[:, band_m]
+    k = np.argmax(sb, axis=1)
+    return f[band_m][k], sb[np.arange(len(sb)), k]
+
+
+def _pattern_events(x: np.ndarray, baseline: np.ndarray, thr: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Per-sample indicators of up-down (+ then -) and down-up transitions with hysteresis."""
+    d = x - baseline
+    s = np.where(d > thr, 1, np.where(d < -thr, -1, 0))
+    idx = np.where(s != 0, np.arange(len(s)), 0)
+    np.maximum.accumulate(idx, out=idx)
+    held = s[idx]  # forward-filled state
+    prev = np.concatenate([[0], held[:-1]])
+    up_down = (prev == 1) & (held == -1)
+    down_up = (prev == -1) & (held == 1)
+    return up_down.astype(np.float64), down_up.astype(np.float64)
+
+
+def _csum(x: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(x)])
+
+
+def extract(log: SensorLog, cfg: FeatureConfig | None = None,
+            pre: Preprocessed | None = None, hard_iron: np.ndarray | None = None
+            ) -> FeatureTable:
+    """Table 6.1 features of every frame of ``log`` (``NaN`` where a sensor is missing)."""
+    cfg = cfg or FeatureConfig()
+    p = pre if pre is not None else preprocess(log, cfg.preprocess, hard_iron=hard_iron)
+    frame_t = frame_centres(log, cfg.frame_s)
+    nf = len(frame_t)
+    win = _Windows(p.t, p.rate_hz, frame_t, cfg.frame_s)
+    cols: list[tuple[str, str, np.ndarray]] = []
+
+    def add(name: str, kind: str, v: np.ndarray) -> None:
+        cols.append((name, kind, np.asarray(v, dtype=np.float64)))
+
+    def nan() -> np.ndarray:
+        return np.full(nf, np.nan)
+
+    baseline = _lp_trend(p)
+    ud, du = _pattern_events(p.acc_mag_h, baseline, cfg.pattern_threshold)
+    ud_c, du_c = _csum(ud), _csum(du)
+    gthr = np.deg2rad(cfg.gyro_threshold_deg)
+    for tau in cfg.windows:
+        a = win.gather(p.acc_mag, tau)
+        mean_a = a.mean(axis=1, keepdims=True)
+        add(f"acc_range@{tau}", EQUAL, np.ptp(a, axis=1))
+        add(f"acc_var@{tau}", EQUAL, a.var(axis=1))
+        add(f"acc_dev@{tau}", EQUAL, (np.abs(a - mean_a) > cfg.acc_dev_threshold).mean(axis=1))
+        add(f"acc_median@{tau}", EQUAL, np.median(win.gather(p.acc_mag_h, tau), axis=1))
+        # high-low-high pattern of the LPF magnitude's range over window thirds (note h)
+        W = a.shape[1]
+        th = max(1, W // 3)
+        r1, r2, r3 = np.ptp(a[:, :th], 1), np.ptp(a[:, th:W - th], 1), np.ptp(a[:, W - th:], 1)
+        add(f"acc_hlh@{tau}", DISCRETE,
+            ((r1 > cfg.hlh_high) & (r3 > cfg.hlh_high) & (r2 < cfg.hlh_low)).astype(float))
+        pf, pm = _spectral_peak(win.gather(p.acc_mag, tau), p.rate_hz, cfg.nfft, cfg.band_hz)
+        add(f"acc_peakf@{tau}", DISCRETE, np.round(pf / 0.5))
+        add(f"acc_peakm@{tau}", EQUAL, pm)
+        if p.yaw_h is not None:
+            y = win.gather(p.yaw_h, tau)
+            add(f"yaw_mean@{tau}", SYMMETRIC, y.mean(axis=1))
+            add(f"yaw_maxpos@{tau}", EQUAL, np.maximum(y, 0).max(axis=1))
+            add(f"yaw_minneg@{tau}", EQUAL, np.minimum(y, 0).min(axis=1))
+            add(f"yaw_net@{tau}", SYMMETRIC, y[:, -1] - y[:, 0])
+            g = win.gather(p.gyro_l1, tau)
+            add(f"gyro_over@{tau}", EQUAL, (g > gthr).mean(axis=1))
+        else:
+            for n_, k_ in (("yaw_mean", SYMMETRIC), ("yaw_maxpos", EQUAL), ("yaw_minneg", EQUAL),
+                           ("yaw_net", SYMMETRIC), ("gyro_over", EQUAL)):
+                add(f"{n_}@{tau}", k_, nan())
+        if p.azimuth is not None:
+            z = win.gather(p.azimuth, tau)
+            h = z.shape[1] // 2
+            add(f"az_halfdiff@{tau}", SYMMETRIC, z[:, h:].mean(axis=1) - z[:, :h].mean(axis=1))
+        else:
+            add(f"az_halfdiff@{tau}", SYMMETRIC, nan())
+        if cfg.feature_set == "extended":
+            _extended(add, p, win, tau, cfg, nan)
+    for tau in cfg.long_windows:
+        add(f"acc_updown@{tau}", DISCRETE, np.minimum(win.window_sum(ud_c, tau), 6))
+        add(f"acc_downup@{tau}", DISCRETE, np.minimum(win.window_sum(du_c, tau), 6))
+        if p.pressure is not None:
+            pr = win.gather(p.pressure, tau)
+            h = pr.shape[1] // 2
+            add(f"pres_net@{tau}", SYMMETRIC, pr[:, -1] - pr[:, 0])
+            add(f"pres_halfdiff@{tau}", SYMMETRIC, pr[:, h:].mean(axis=1) - pr[:, :h].mean(axis=1))
+        else:
+            add(f"pres_net@{tau}", SYMMETRIC, nan())
+            add(f"pres_halfdiff@{tau}", SYMMETRIC, nan())
+        if cfg.feature_set == "extended":
+            v = win.gather(p.acc_vert, tau)
+            pf, pm = _spectral_peak(v, p.rate_hz, cfg.nfft, cfg.band_hz)
+            add(f"vert_peakf@{tau}", DISCRETE, np.round(pf / 0.25))
+            add(f"vert_peakm@{tau}", EQUAL, pm)
+    names, kinds, vals = zip(*cols) if cols else ((), (), ())
+    values = np.stack(vals, axis=1) if vals else np.zeros((nf, 0))
+    return FeatureTable(tuple(names), tuple(kinds), values, frame_t)
+
+
+def _lp_trend(p: Preprocessed) -> np.ndarray:
+    """Slow baseline of the acceleration magnitude (the local gravity magnitude)."""
+    from oil.motion.preprocess import lowpass
+
+    return lowpass(np.linalg.norm(p.acc, axis=1), p.rate_hz, 0.2)
+
+
+def _extended(add, p: Preprocessed, win: _Windows, tau: int, cfg: FeatureConfig, nan) -> None:
+    """Beyond Table 6.1: orientation, orientation change, vertical/horizontal dynamics."""
+    for k, ax in enumerate("xyz"):
+        add(f"up_{ax}@{tau}", EQUAL, win.gather(p.up[:, k], tau).mean(axis=1))
+    u0 = win.gather(p.up[:, 0], tau)
+    u1 = win.gather(p.up[:, 1], tau)
+    u2 = win.gather(p.up[:, 2], tau)
+    dot = u0[:, 0] * u0[:, -1] + u1[:, 0] * u1[:, -1] + u2[:, 0] * u2[:, -1]
+    add(f"tilt_change@{tau}", EQUAL, np.degrees(np.arccos(np.clip(dot, -1, 1))))
+    v = win.gather(p.acc_vert, tau)
+    add(f"vert_std@{tau}", EQUAL, v.std(axis=1))
+    add(f"vert_asym@{tau}", SYMMETRIC, v.max(axis=1) + v.min(axis=1))
+    add(f"horiz_std@{tau}", EQUAL, win.gather(p.acc_horiz, tau).std(axis=1))
+    if p.gyro_l1 is not None:
+        add(f"gyro_mean@{tau}", EQUAL, win.gather(p.gyro_l1, tau).mean(axis=1))
+    else:
+        add(f"gyro_mean@{tau}", EQUAL, nan())
+
+
+@dataclass
+class Binner:
+    """7-bin discretisation from the training data's 5th-95th percentiles (§6.4.3)."""
+
+    n_bins: int = 7
+    percentiles: tuple[float, float] = (5.0, 95.0)
+    edges_: dict[str, list[float]] = field(default_factory=dict)
+    kinds_: dict[str, str] = field(default_factory=dict)
+
+    def fit(self, tables: list[FeatureTable]) -> Binner:
+        names = tables[0].names
+        for tab in tables:
+            if tab.names != names:
+                raise ValueError("feature tables have different columns")
+        allv = np.concatenate([t.values for t in tables], axis=0)
+        lo_p, hi_p = self.percentiles
+        self.edges_, self.kinds_ = {}, {}
+        for j, (name, kind) in enumerate(zip(names, tables[0].kinds)):
+            self.kinds_[name] = kind
+            if kind == DISCRETE:
+                continue
+            col = allv[:, j]
+            col = col[np.isfinite(col)]
+            if col.size == 0:
+                lo, hi = 0.0, 1.0
+            else:
+                lo, hi = np.percentile(col, [lo_p, hi_p])
+            if kind == SYMMETRIC:
+                a = max(abs(lo), abs(hi), 1e-12)
+                lo, hi = -a, a
+            if hi <= lo:
+                hi = lo + 1e-9
+            self.edges_[name] = np.linspace(lo, hi, self.n_bins + 1)[1:-1].tolist()
+        return self
+
+    def transform(self, table: FeatureTable) -> np.ndarray:
+        """Integer bins (n_frames, n_cols); ``-1`` where the value is missing."""
+        out = np.full(table.values.shape, -1, dtype=np.int64)
+        for j, name in enumerate(table.names):
+            col = table.values[:, j]
+            ok = np.isfinite(col)
+            if name not in self.kinds_:
+                continue
+            if self.kinds_[name] == DISCRETE:
+                out[ok, j] = col[ok].astype(np.int64)
+            else:
+                out[ok, j] = np.searchsorted(np.asarray(self.edges_[name]), col[ok], side="right")
+        return out
+
+    def to_dict(self) -> dict:
+        return {"n_bins": self.n_bins, "percentiles": list(self.percentiles),
+                "edges": self.edges_, "kinds": self.kinds_}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Binner:
+        b = cls(int(d["n_bins"]), tuple(d["percentiles"]))
+        b.edges_ = {k: list(v) for k, v in d["edges"].items()}
+        b.kinds_ = dict(d["kinds"])
+        return b
+
+
+def attributes(names: tuple[str, ...], bins: np.ndarray) -> list[list[str]]:
+    """CRF attribute strings ``name=bin`` per frame, plus the state-bias attribute."""
+    if bins.shape[1] == 0:
+        return [["bias"] for _ in range(bins.shape[0])]
+    strs = np.char.add(np.array([n + "=" for n in names])[None, :], bins.astype(str))
+    ok = bins >= 0
+    if ok.all():
+        return [["bias", *row] for row in strs.tolist()]
+    return [["bias", *r[m].tolist()] for r, m in zip(strs, ok)]

@@ -1,0 +1,126 @@
+"""Factorised motion labels (thesis §6.1.1) and the HAPT label mapping.
+
+A label is either a basic clause ``Principal × Lateral × Vertical`` or one Auxiliary
+action (exclusive of the three components). Its string form, used by the CRF and in
+files, is ``"Walking,LeftTurn,Flat"`` or ``"DoorOpen"``; an unlabelled frame is ``""``.
+
+``Lying`` is an addition to the thesis's Principal set, needed for HAPT (the thesis's
+data had no lying); everything else is the thesis's vocabulary.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+PRINCIPAL = ("Sitting", "SittingDown", "StandingUp", "Standing", "Walking", "Running", "Lying")
+LATERAL = ("Straight", "LeftTurn", "RightTurn", "LeftUTurn", "RightUTurn")
+VERTICAL = ("Flat", "StairUp", "StairDown", "ElevatorUp", "ElevatorDown")
+AUXILIARY = ("DoorOpen", "ButtonPress")
+UNLABELLED = ""
+
+
+@dataclass(frozen=True, order=True)
+class Motion:
+    """A factorised motion label; ``auxiliary`` set means the other three are ``None``."""
+
+    principal: str | None = None
+    lateral: str | None = None
+    vertical: str | None = None
+    auxiliary: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.auxiliary is not None:
+            if self.auxiliary not in AUXILIARY:
+                raise ValueError(f"auxiliary {self.auxiliary!r} not in {AUXILIARY}")
+            if (self.principal, self.lateral, self.vertical) != (None, None, None):
+                raise ValueError("an Auxiliary action excludes the basic components (§6.1.1)")
+            return
+        for value, allowed, axis in ((self.principal, PRINCIPAL, "principal"),
+                                     (self.lateral, LATERAL, "lateral"),
+                                     (self.vertical, VERTICAL, "vertical")):
+            if value not in allowed:
+                raise ValueError(f"{axis} {value!r} not in {allowed}")
+
+    def __str__(self) -> str:
+        if self.auxiliary is not None:
+            return self.auxiliary
+        return f"{self.principal},{self.lateral},{self.vertical}"
+
+    @classmethod
+    def parse(cls, text: str) -> Motion:
+        """Inverse of ``str``: ``"Walking,LeftTurn,Flat"`` or ``"DoorOpen"``."""
+        text = text.strip().strip("()").replace(" ", "")
+        parts = text.split(",")
+        if len(parts) == 1:
+            return cls(auxiliary=parts[0])
+        if len(parts) != 3:
+            raise ValueError(f"cannot parse motion label {text!r}")
+        return cls(*parts)
+
+    @property
+    def is_turn(self) -> bool:
+        return self.lateral not in (None, "Straight")
+
+
+def motion(principal: str, lateral: str = "Straight", vertical: str = "Flat") -> str:
+    """String form of a basic clause, validated."""
+    return str(Motion(principal, lateral, vertical))
+
+
+def all_labels(include_lying: bool = False) -> list[str]:
+    """All 152 thesis labels (6×5×5 + 2), optionally with the Lying clauses."""
+    principals = PRINCIPAL if include_lying else PRINCIPAL[:-1]
+    out = [f"{p},{lat},{v}" for p in principals for lat in LATERAL for v in VERTICAL]
+    return out + list(AUXILIARY)
+
+
+def component(labels: np.ndarray | list[str], axis: str) -> np.ndarray:
+    """One component (``principal``/``lateral``/``vertical``/``auxiliary``) of each label.
+
+    Auxiliary labels yield ``""`` on the three basic axes and vice versa.
+    """
+    out = []
+    for lab in labels:
+        if lab == UNLABELLED:
+            out.append(UNLABELLED)
+            continue
+        v = getattr(Motion.parse(lab), axis)
+        out.append(v or "")
+    return np.array(out, dtype=object)
+
+
+# HAPT activity ids (README) -> motion labels. Postural transitions map onto the thesis's
+# SittingDown (towards a lower posture) and StandingUp (towards a higher one).
+HAPT_NAMES = {
+    1: "walking", 2: "walking upstairs", 3: "walking downstairs", 4: "sitting",
+    5: "standing", 6: "lying", 7: "stand-to-sit", 8: "sit-to-stand", 9: "sit-to-lie",
+    10: "lie-to-sit", 11: "stand-to-lie", 12: "lie-to-stand",
+}
+HAPT_TO_MOTION = {
+    1: motion("Walking"),
+    2: motion("Walking", vertical="StairUp"),
+    3: motion("Walking", vertical="StairDown"),
+    4: motion("Sitting"),
+    5: motion("Standing"),
+    6: motion("Lying"),
+    7: motion("SittingDown"),
+    8: motion("StandingUp"),
+    9: motion("SittingDown"),
+    10: motion("StandingUp"),
+    11: motion("SittingDown"),
+    12: motion("StandingUp"),
+}
+
+
+def hapt_to_motion(codes: np.ndarray) -> np.ndarray:
+    """Map HAPT integer labels to motion strings (``-1`` → unlabelled ``""``)."""
+    lut = np.array([UNLABELLED] * 13, dtype=object)
+    for k, v in HAPT_TO_MOTION.items():
+        lut[k] = v
+    codes = np.asarray(codes, dtype=np.int64)
+    out = np.full(codes.shape, UNLABELLED, dtype=object)
+    ok = (codes >= 1) & (codes <= 12)
+    out[ok] = lut[codes[ok]]
+    return out
