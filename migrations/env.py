@@ -1,0 +1,71 @@
+"""Alembic environment: the URL comes from the server settings (``OIL_DATABASE_URL``).
+
+An engine handed over by :func:`server.db.migrate` (``config.attributes["engine"]``) is
+used as is; otherwise one is made from ``sqlalchemy.url`` if set, else from the settings.
+On PostgreSQL an advisory lock serialises concurrent upgrades (several server replicas
+starting at once).
+"""
+
+from __future__ import annotations
+
+from alembic import context
+from sqlalchemy import text
+
+from server.db import make_engine
+from server.models import Base
+from server.settings import get_settings
+
+config = context.config
+target_metadata = Base.metadata
+_LOCK_KEY = 0x011_0001  # arbitrary, constant: "OIL migrations"
+
+
+def _url() -> str:
+    return config.get_main_option("sqlalchemy.url") or get_settings().database_url
+
+
+def run_migrations_offline() -> None:
+    context.configure(
+        url=_url(),
+        target_metadata=target_metadata,
+        literal_binds=True,
+        compare_type=True,
+        render_as_batch=True,
+    )
+    with context.begin_transaction():
+        context.run_migrations()
+
+
+def run_migrations_online() -> None:
+    engine = config.attributes.get("engine")
+    owned = engine is None
+    if owned:
+        engine = make_engine(_url())
+    try:
+        with engine.connect() as connection:
+            is_pg = connection.dialect.name == "postgresql"
+            if is_pg:
+                connection.execute(text("SELECT pg_advisory_lock(:k)"), {"k": _LOCK_KEY})
+                connection.commit()
+            try:
+                context.configure(
+                    connection=connection,
+                    target_metadata=target_metadata,
+                    compare_type=True,
+                    render_as_batch=connection.dialect.name == "sqlite",
+                )
+                with context.begin_transaction():
+                    context.run_migrations()
+            finally:
+                if is_pg:
+                    connection.execute(text("SELECT pg_advisory_unlock(:k)"), {"k": _LOCK_KEY})
+                    connection.commit()
+    finally:
+        if owned:
+            engine.dispose()
+
+
+if context.is_offline_mode():
+    run_migrations_offline()
+else:
+    run_migrations_online()

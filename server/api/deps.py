@@ -1,0 +1,71 @@
+"""Request dependencies as ``Annotated`` aliases: session, settings, current user."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Annotated
+
+from fastapi import Depends, Request
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy.orm import Session
+
+from server.auth import authenticate
+from server.models import Role, UserRow
+from server.problems import Problem
+from server.settings import Settings
+
+bearer = HTTPBearer(auto_error=False, description="an OIL API token (`oil admin create-token`)")
+
+
+def get_settings_dep(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+def get_session(request: Request) -> Iterator[Session]:
+    with request.app.state.sessionmaker() as session:
+        yield session
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
+SessionDep = Annotated[Session, Depends(get_session)]
+Credentials = Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]
+
+_CHALLENGE = {"WWW-Authenticate": 'Bearer realm="oil"'}
+
+
+def current_user(session: SessionDep, credentials: Credentials) -> UserRow:
+    """The user of the request's bearer token (401 if missing, unknown or revoked)."""
+    if credentials is None or not credentials.credentials:
+        raise Problem(401, "missing bearer token", field="header.Authorization", headers=_CHALLENGE)
+    user = authenticate(session, credentials.credentials)
+    if user is None:
+        raise Problem(
+            401, "invalid or revoked token", field="header.Authorization", headers=_CHALLENGE
+        )
+    return user
+
+
+def admin_user(user: Annotated[UserRow, Depends(current_user)]) -> UserRow:
+    """The current user, who must be an admin (403 otherwise)."""
+    if user.role != Role.ADMIN.value:
+        raise Problem(403, "this endpoint needs an admin token", field="header.Authorization")
+    return user
+
+
+CurrentUser = Annotated[UserRow, Depends(current_user)]
+AdminUser = Annotated[UserRow, Depends(admin_user)]
+
+
+def require_json(request: Request) -> None:
+    """415 unless the request body is declared JSON (``application/json`` or ``+json``)."""
+    raw = request.headers.get("content-type", "")
+    mt = raw.split(";", 1)[0].strip().lower()
+    if not (mt == "application/json" or (mt.startswith("application/") and mt.endswith("+json"))):
+        raise Problem(
+            415,
+            f"unsupported media type {mt or '(none)'!r}; send application/json",
+            field="header.Content-Type",
+        )
+
+
+JsonBody = Depends(require_json)

@@ -1,0 +1,71 @@
+"""``POST /v1/binds`` (idempotent on the client UUID) and ``GET /v1/binds/{id}``."""
+
+from __future__ import annotations
+
+import uuid
+
+from fastapi import APIRouter, Response, status
+from sqlalchemy.orm import Session
+
+from server.api.deps import CurrentUser, JsonBody, SessionDep, SettingsDep
+from server.api.routes.scans import to_scan_data
+from server.api.schemas import BindIn, BindOut
+from server.models import BindRow, BuildingRow
+from server.services.binds import bind_scan_count, create_bind, device_client_id, get_bind
+
+router = APIRouter(prefix="/v1/binds", tags=["binds"])
+
+
+def bind_out(session: Session, bind: BindRow) -> BindOut:
+    building = session.get(BuildingRow, bind.building_id)
+    return BindOut(
+        id=bind.client_uuid,
+        building=building.name if building else "",
+        space=bind.space_name,
+        space_id=bind.space_id,
+        start=bind.start_time,
+        end=bind.end_time,
+        received_at=bind.received_at,
+        status=bind.status,  # type: ignore[arg-type]
+        cluster=bind.cluster,
+        orphaned=bind.orphaned,
+        device=device_client_id(session, bind=bind),
+        scan_count=bind_scan_count(session, bind=bind),
+        filter_details=bind.filter_details or {},
+    )
+
+
+@router.post(
+    "",
+    dependencies=[JsonBody],
+    status_code=status.HTTP_201_CREATED,
+    response_model=BindOut,
+    responses={201: {"description": "stored (or an identical earlier request replayed)"}},
+)
+def post_bind(
+    body: BindIn, session: SessionDep, user: CurrentUser, settings: SettingsDep, response: Response
+) -> BindOut:
+    """Store an interval bind. Repeating a request with the same ``id`` returns the
+    first result (201 again, with ``Idempotent-Replayed: true``) and stores nothing."""
+    outcome = create_bind(
+        session,
+        user=user,
+        client_uuid=body.id,
+        building=body.building,
+        space=body.space,
+        start=body.start,
+        end=body.end,
+        client_id=body.device.client_id,
+        model=body.device.model,
+        scans=to_scan_data(body.scans) if body.scans is not None else None,
+        max_seconds=settings.max_bind_seconds,
+    )
+    response.headers["Idempotent-Replayed"] = "false" if outcome.created else "true"
+    response.headers["Location"] = f"/v1/binds/{outcome.bind.client_uuid}"
+    return bind_out(session, outcome.bind)
+
+
+@router.get("/{bind_id}", response_model=BindOut)
+def read_bind(bind_id: uuid.UUID, session: SessionDep, user: CurrentUser) -> BindOut:
+    """A bind by its client UUID (users see their own binds; admins see all)."""
+    return bind_out(session, get_bind(session, client_uuid=bind_id, user=user))

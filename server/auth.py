@@ -1,0 +1,72 @@
+"""Bearer tokens: high-entropy random tokens, stored only as their SHA-256 digest.
+
+A token is shown once, when it is made (``oil admin create-token``); the database holds
+``sha256(token)`` so a leaked database does not leak usable tokens. Tokens are 256-bit
+random, so a plain (unsalted) fast hash is enough: there is nothing to brute-force.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import secrets
+from dataclasses import dataclass
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from server.models import ApiTokenRow, Role, UserRow
+
+TOKEN_PREFIX = "oil_"
+
+
+def generate_token() -> str:
+    """A new clear token: ``oil_`` + 43 url-safe characters (256 random bits)."""
+    return TOKEN_PREFIX + secrets.token_urlsafe(32)
+
+
+def hash_token(token: str) -> str:
+    return hashlib.sha256(token.encode("utf-8")).hexdigest()
+
+
+@dataclass(frozen=True, slots=True)
+class IssuedToken:
+    user_id: int
+    user_name: str
+    role: Role
+    token: str  #: the clear token: show it once, never store it
+
+
+def create_token(session: Session, *, name: str, role: Role | str) -> IssuedToken:
+    """Issue a token for user ``name`` (created with ``role`` if new) and commit.
+
+    Raises ``ValueError`` if the user exists with another role.
+    """
+    role = Role(role)
+    name = name.strip()
+    if not name:
+        raise ValueError("user name must not be empty")
+    user = session.scalar(select(UserRow).where(UserRow.name == name))
+    if user is None:
+        user = UserRow(name=name, role=role.value)
+        session.add(user)
+        session.flush()
+    elif user.role != role.value:
+        raise ValueError(f"user {name!r} exists with role {user.role!r}, not {role.value!r}")
+    token = generate_token()
+    session.add(ApiTokenRow(user_id=user.id, token_hash=hash_token(token)))
+    session.commit()
+    return IssuedToken(user_id=user.id, user_name=user.name, role=role, token=token)
+
+
+def authenticate(session: Session, token: str) -> UserRow | None:
+    """The user a clear token belongs to, or None (unknown or revoked)."""
+    digest = hash_token(token)
+    row = session.execute(
+        select(ApiTokenRow, UserRow)
+        .join(UserRow, ApiTokenRow.user_id == UserRow.id)
+        .where(ApiTokenRow.token_hash == digest, ApiTokenRow.revoked.is_(False))
+    ).first()
+    if row is None or not hmac.compare_digest(row[0].token_hash, digest):
+        return None
+    return row[1]

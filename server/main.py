@@ -1,0 +1,65 @@
+"""The FastAPI application factory.
+
+``create_app(settings)`` builds the app on its own engine; with
+``settings.migrate_on_start`` (the default) the database is upgraded to the newest Alembic
+revision when the app starts (``oil serve`` migrates before starting, too).
+``uvicorn server.main:app`` serves an app built from the ``OIL_*`` environment.
+"""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+from starlette.concurrency import run_in_threadpool
+
+from server.api.main import api_router
+from server.db import make_engine, make_sessionmaker, migrate
+from server.middleware import BodySizeLimitMiddleware
+from server.problems import install_problem_handlers
+from server.settings import Settings, get_settings
+
+DESCRIPTION = """\
+OIL — Organic Indoor Location. Upload WiFi scans and interval *binds* ("I am in this
+space, since T1 until T2"), read buildings, floors and spaces (GeoJSON, local metres);
+admins import floor plans. Auth: `Authorization: Bearer <token>` (`oil admin
+create-token`). Errors are `application/problem+json` naming the offending field.
+"""
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """A new OIL app on its own engine and session factory."""
+    settings = settings or get_settings()
+    engine = make_engine(settings.database_url, busy_timeout_ms=settings.sqlite_busy_timeout_ms)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        if settings.migrate_on_start:
+            await run_in_threadpool(migrate, engine)
+        try:
+            yield
+        finally:
+            engine.dispose()
+
+    app = FastAPI(
+        title="OIL",
+        version="1",
+        summary="Organic Indoor Location service",
+        description=DESCRIPTION,
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.engine = engine
+    app.state.sessionmaker = make_sessionmaker(engine)
+    install_problem_handlers(app)
+    app.add_middleware(BodySizeLimitMiddleware, max_bytes=settings.max_body_bytes)
+    app.include_router(api_router)
+    return app
+
+
+def __getattr__(name: str) -> FastAPI:
+    # ``uvicorn server.main:app``: build the app lazily from the environment.
+    if name == "app":
+        return create_app()
+    raise AttributeError(name)

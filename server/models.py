@@ -1,0 +1,298 @@
+"""SQLAlchemy 2 typed ORM: the stored state of the OIL service.
+
+Raw data (buildings' plans, users, devices, scans, binds) is primary. Everything later
+issues derive from it (fingerprints, coverage, route networks, Voronoi cells) goes into
+tables that can be dropped and rebuilt from the raw scans and binds.
+
+Tables::
+
+    buildings ─< floors ─< spaces ─< portals (source/target space)
+    users ─< api_tokens
+    users ─< devices ─< scans ─< scan_readings
+    users ─< binds >─ spaces (nullable: survives re-import by ``space_name``)
+    binds ─< bind_scans >─ scans
+
+Geometry is stored portably (SQLite and PostgreSQL alike): a space's polygon as GeoJSON
+text in metres in the building's local frame, plus its centroid and bounding box as floats.
+"""
+
+from __future__ import annotations
+
+import uuid
+from datetime import UTC, datetime
+from enum import StrEnum
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    Boolean,
+    CheckConstraint,
+    DateTime,
+    Float,
+    ForeignKey,
+    Index,
+    Integer,
+    MetaData,
+    String,
+    Text,
+    TypeDecorator,
+    UniqueConstraint,
+    Uuid,
+)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+NAMING_CONVENTION = {
+    "ix": "ix_%(column_0_label)s",
+    "uq": "uq_%(table_name)s_%(column_0_N_name)s",
+    "ck": "ck_%(table_name)s_%(constraint_name)s",
+    "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
+    "pk": "pk_%(table_name)s",
+}
+
+
+class UTCDateTime(TypeDecorator[datetime]):
+    """Timezone-aware UTC datetimes on every back end (SQLite stores naive UTC)."""
+
+    impl = DateTime(timezone=True)
+    cache_ok = True
+
+    def process_bind_param(self, value: datetime | None, dialect: Any) -> datetime | None:
+        if value is None:
+            return None
+        if value.tzinfo is None:
+            value = value.replace(tzinfo=UTC)
+        value = value.astimezone(UTC)
+        return value.replace(tzinfo=None) if dialect.name == "sqlite" else value
+
+    def process_result_value(self, value: datetime | None, dialect: Any) -> datetime | None:
+        if value is None:
+            return None
+        if value.tzinfo is None:
+            return value.replace(tzinfo=UTC)
+        return value.astimezone(UTC)
+
+
+def utcnow() -> datetime:
+    return datetime.now(UTC)
+
+
+class Role(StrEnum):
+    ADMIN = "admin"
+    USER = "user"
+
+
+class BindStatus(StrEnum):
+    PENDING = "pending"
+    ACCEPTED = "accepted"
+    REJECTED = "rejected"
+
+
+class Base(DeclarativeBase):
+    metadata = MetaData(naming_convention=NAMING_CONVENTION)
+
+
+# --------------------------------------------------------------------------- floor plans
+
+
+class BuildingRow(Base):
+    __tablename__ = "buildings"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(200), unique=True)
+    plan_version: Mapped[int] = mapped_column(Integer, default=0)
+    source_format: Mapped[str | None] = mapped_column(String(32))
+    metadata_json: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+
+    floors: Mapped[list[FloorRow]] = relationship(
+        back_populates="building", cascade="all, delete-orphan", order_by="FloorRow.level"
+    )
+
+
+class FloorRow(Base):
+    __tablename__ = "floors"
+    __table_args__ = (UniqueConstraint("building_id", "name"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    building_id: Mapped[int] = mapped_column(
+        ForeignKey("buildings.id", ondelete="CASCADE"), index=True
+    )
+    name: Mapped[str] = mapped_column(String(200))
+    level: Mapped[int] = mapped_column(Integer)
+    elevation: Mapped[float] = mapped_column(Float, default=0.0)
+
+    building: Mapped[BuildingRow] = relationship(back_populates="floors")
+    spaces: Mapped[list[SpaceRow]] = relationship(
+        back_populates="floor", cascade="all, delete-orphan", order_by="SpaceRow.id"
+    )
+
+
+class SpaceRow(Base):
+    __tablename__ = "spaces"
+    __table_args__ = (UniqueConstraint("building_id", "name"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    building_id: Mapped[int] = mapped_column(ForeignKey("buildings.id", ondelete="CASCADE"))
+    floor_id: Mapped[int] = mapped_column(ForeignKey("floors.id", ondelete="CASCADE"), index=True)
+    name: Mapped[str] = mapped_column(String(200))
+    type_code: Mapped[str] = mapped_column(String(64))
+    category: Mapped[str] = mapped_column(String(16))
+    #: Exterior (and holes) as a GeoJSON Polygon, metres, local frame; None: point-only space.
+    polygon_geojson: Mapped[str | None] = mapped_column(Text)
+    centroid_x: Mapped[float] = mapped_column(Float)
+    centroid_y: Mapped[float] = mapped_column(Float)
+    min_x: Mapped[float | None] = mapped_column(Float)
+    min_y: Mapped[float | None] = mapped_column(Float)
+    max_x: Mapped[float | None] = mapped_column(Float)
+    max_y: Mapped[float | None] = mapped_column(Float)
+    #: Triangulation as indices into the contour points (thesis XML ``<triangle>``).
+    triangles: Mapped[list[list[int]]] = mapped_column(JSON, default=list)
+
+    floor: Mapped[FloorRow] = relationship(back_populates="spaces")
+
+
+class PortalRow(Base):
+    __tablename__ = "portals"
+    __table_args__ = (
+        CheckConstraint("portal_class IN ('horizontal', 'vertical')", name="portal_class"),
+        CheckConstraint(
+            "kind IN ('explicit', 'implicit', 'stair', 'elevator')", name="portal_kind"
+        ),
+        CheckConstraint("direction IS NULL OR direction IN ('up', 'down')", name="direction"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    building_id: Mapped[int] = mapped_column(
+        ForeignKey("buildings.id", ondelete="CASCADE"), index=True
+    )
+    floor_id: Mapped[int] = mapped_column(ForeignKey("floors.id", ondelete="CASCADE"))
+    source_id: Mapped[int] = mapped_column(ForeignKey("spaces.id", ondelete="CASCADE"), index=True)
+    target_id: Mapped[int] = mapped_column(ForeignKey("spaces.id", ondelete="CASCADE"), index=True)
+    portal_class: Mapped[str] = mapped_column(String(16))
+    kind: Mapped[str] = mapped_column(String(16))
+    direction: Mapped[str | None] = mapped_column(String(8))
+    edge_index: Mapped[int | None] = mapped_column(Integer)
+    param: Mapped[float | None] = mapped_column(Float)
+    min_param: Mapped[float | None] = mapped_column(Float)
+    max_param: Mapped[float | None] = mapped_column(Float)
+
+    source: Mapped[SpaceRow] = relationship(foreign_keys=[source_id])
+    target: Mapped[SpaceRow] = relationship(foreign_keys=[target_id])
+
+
+# --------------------------------------------------------------------------- users, auth
+
+
+class UserRow(Base):
+    __tablename__ = "users"
+    __table_args__ = (CheckConstraint("role IN ('admin', 'user')", name="role"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(200), unique=True)
+    role: Mapped[str] = mapped_column(String(16))
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+
+
+class ApiTokenRow(Base):
+    """A bearer token, stored only as the SHA-256 hex digest of the clear token."""
+
+    __tablename__ = "api_tokens"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    user_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"), index=True)
+    token_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    revoked: Mapped[bool] = mapped_column(Boolean, default=False)
+
+    user: Mapped[UserRow] = relationship()
+
+
+class DeviceRow(Base):
+    __tablename__ = "devices"
+    __table_args__ = (UniqueConstraint("user_id", "client_id"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    user_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"))
+    client_id: Mapped[str] = mapped_column(String(200))
+    model: Mapped[str] = mapped_column(String(200), default="unknown")
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+
+
+# --------------------------------------------------------------------------- raw data
+
+
+class ScanRow(Base):
+    """One WiFi scan as the device reported it. Raw scans are never deleted."""
+
+    __tablename__ = "scans"
+    __table_args__ = (Index("ix_scans_device_id_timestamp", "device_id", "timestamp"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    device_id: Mapped[int] = mapped_column(ForeignKey("devices.id", ondelete="CASCADE"))
+    timestamp: Mapped[datetime] = mapped_column(UTCDateTime())
+    received_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+
+    readings: Mapped[list[ReadingRow]] = relationship(
+        back_populates="scan", cascade="all, delete-orphan", order_by="ReadingRow.id"
+    )
+
+
+class ReadingRow(Base):
+    __tablename__ = "scan_readings"
+    __table_args__ = (CheckConstraint("rssi >= -120 AND rssi <= 0", name="rssi_range"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    scan_id: Mapped[int] = mapped_column(ForeignKey("scans.id", ondelete="CASCADE"), index=True)
+    bssid: Mapped[str] = mapped_column(String(17), index=True)
+    rssi: Mapped[float] = mapped_column(Float)
+    frequency: Mapped[int | None] = mapped_column(Integer)
+
+    scan: Mapped[ScanRow] = relationship(back_populates="readings")
+
+
+class BindRow(Base):
+    """An interval bind: "I am in ``space_name`` since ``start`` until ``end``".
+
+    ``space_id`` is re-linked by ``space_name`` on every floor-plan re-import; a bind whose
+    space disappeared keeps its name, gets ``space_id = NULL`` and ``orphaned = True``.
+    """
+
+    __tablename__ = "binds"
+    __table_args__ = (
+        CheckConstraint("status IN ('pending', 'accepted', 'rejected')", name="status"),
+        CheckConstraint("end_time >= start_time", name="interval"),
+        Index("ix_binds_space_id_status", "space_id", "status"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    client_uuid: Mapped[uuid.UUID] = mapped_column(Uuid(), unique=True)
+    user_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"), index=True)
+    device_id: Mapped[int] = mapped_column(ForeignKey("devices.id", ondelete="CASCADE"))
+    building_id: Mapped[int] = mapped_column(ForeignKey("buildings.id"), index=True)
+    space_id: Mapped[int | None] = mapped_column(ForeignKey("spaces.id", ondelete="SET NULL"))
+    space_name: Mapped[str] = mapped_column(String(200))
+    start_time: Mapped[datetime] = mapped_column(UTCDateTime())
+    end_time: Mapped[datetime] = mapped_column(UTCDateTime())
+    received_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    status: Mapped[str] = mapped_column(String(16), default=BindStatus.PENDING.value)
+    cluster: Mapped[int | None] = mapped_column(Integer)
+    filter_details: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    orphaned: Mapped[bool] = mapped_column(Boolean, default=False)
+
+    building: Mapped[BuildingRow] = relationship()
+    space: Mapped[SpaceRow | None] = relationship()
+    scans: Mapped[list[ScanRow]] = relationship(
+        secondary="bind_scans", order_by="ScanRow.timestamp"
+    )
+
+
+class BindScanRow(Base):
+    __tablename__ = "bind_scans"
+
+    bind_id: Mapped[int] = mapped_column(
+        ForeignKey("binds.id", ondelete="CASCADE"), primary_key=True
+    )
+    scan_id: Mapped[int] = mapped_column(
+        ForeignKey("scans.id", ondelete="CASCADE"), primary_key=True, index=True
+    )

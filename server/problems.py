@@ -1,0 +1,189 @@
+"""Errors as RFC 9457 ``application/problem+json``.
+
+Every error response of the API is a problem document::
+
+    {"type": "urn:oil:problem:validation", "title": "Invalid input", "status": 422,
+     "detail": "body.scans.0.readings.1.rssi: Input should be less than or equal to 0",
+     "instance": "/v1/scans", "field": "body.scans.0.readings.1.rssi",
+     "errors": [{"field": "body.scans.0.readings.1.rssi", "message": "...", "code": "..."}]}
+
+Services raise the domain errors below (plain exceptions, no HTTP knowledge beyond the
+status they map to); the handlers here turn them, FastAPI's request-validation errors and
+Starlette's HTTP errors into problem documents. Unexpected exceptions become a 500
+problem (and are a bug: the fuzz test looks for them).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+PROBLEM_JSON = "application/problem+json"
+log = logging.getLogger("oil.server")
+
+_TITLES = {
+    400: "Bad request",
+    401: "Authentication required",
+    403: "Forbidden",
+    404: "Not found",
+    405: "Method not allowed",
+    409: "Conflict",
+    413: "Request body too large",
+    415: "Unsupported media type",
+    422: "Invalid input",
+    500: "Internal server error",
+}
+
+
+class Problem(StarletteHTTPException):
+    """An error with a problem document; ``field`` names the offending input."""
+
+    def __init__(
+        self,
+        status: int,
+        detail: str,
+        *,
+        code: str | None = None,
+        field: str | None = None,
+        title: str | None = None,
+        errors: Sequence[dict[str, Any]] | None = None,
+        headers: dict[str, str] | None = None,
+        extra: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(status_code=status, detail=detail, headers=headers)
+        self.code = code or _default_code(status)
+        self.field = field
+        self.title = title or _TITLES.get(status, "Error")
+        self.errors = (
+            list(errors)
+            if errors is not None
+            else ([{"field": field, "message": detail, "code": self.code}] if field else [])
+        )
+        self.extra = extra or {}
+
+
+class NotFound(Problem):
+    def __init__(self, detail: str, *, field: str | None = None, code: str = "not-found") -> None:
+        super().__init__(404, detail, code=code, field=field)
+
+
+class Conflict(Problem):
+    def __init__(self, detail: str, *, field: str | None = None, code: str = "conflict") -> None:
+        super().__init__(409, detail, code=code, field=field)
+
+
+class InvalidInput(Problem):
+    def __init__(
+        self,
+        detail: str,
+        *,
+        field: str | None = None,
+        code: str = "validation",
+        errors: Sequence[dict[str, Any]] | None = None,
+        extra: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(422, detail, code=code, field=field, errors=errors, extra=extra)
+
+
+def _default_code(status: int) -> str:
+    return {
+        400: "bad-request",
+        401: "unauthenticated",
+        403: "forbidden",
+        404: "not-found",
+        405: "method-not-allowed",
+        409: "conflict",
+        413: "body-too-large",
+        415: "unsupported-media-type",
+        422: "validation",
+    }.get(status, "error" if status < 500 else "server-error")
+
+
+def problem_response(
+    status: int,
+    *,
+    detail: str,
+    instance: str | None = None,
+    code: str | None = None,
+    title: str | None = None,
+    field: str | None = None,
+    errors: Sequence[dict[str, Any]] | None = None,
+    headers: dict[str, str] | None = None,
+    extra: dict[str, Any] | None = None,
+) -> JSONResponse:
+    body: dict[str, Any] = {
+        "type": f"urn:oil:problem:{code or _default_code(status)}",
+        "title": title or _TITLES.get(status, "Error"),
+        "status": status,
+        "detail": detail,
+    }
+    if instance is not None:
+        body["instance"] = instance
+    if field is not None:
+        body["field"] = field
+    if errors:
+        body["errors"] = list(errors)
+    if extra:
+        body.update(extra)
+    return JSONResponse(body, status_code=status, media_type=PROBLEM_JSON, headers=headers)
+
+
+def field_path(loc: Sequence[Any]) -> str:
+    """``("body", "scans", 0, "rssi")`` → ``"body.scans.0.rssi"``."""
+    return ".".join(str(p) for p in loc)
+
+
+async def _http_exception_handler(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, StarletteHTTPException)
+    if isinstance(exc, Problem):
+        return problem_response(
+            exc.status_code,
+            detail=str(exc.detail),
+            instance=request.url.path,
+            code=exc.code,
+            title=exc.title,
+            field=exc.field,
+            errors=exc.errors,
+            headers=exc.headers,
+            extra=exc.extra,
+        )
+    detail = exc.detail if isinstance(exc.detail, str) else _TITLES.get(exc.status_code, "Error")
+    return problem_response(
+        exc.status_code, detail=detail, instance=request.url.path, headers=exc.headers
+    )
+
+
+async def _validation_handler(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, RequestValidationError)
+    errors = []
+    for err in exc.errors():
+        loc = tuple(err.get("loc", ()))
+        errors.append(
+            {
+                "field": field_path(loc),
+                "message": str(err.get("msg", "invalid")),
+                "code": str(err.get("type", "invalid")),
+            }
+        )
+    first = errors[0] if errors else {"field": None, "message": "invalid input"}
+    detail = f"{first['field']}: {first['message']}" if first["field"] else first["message"]
+    return problem_response(
+        422, detail=detail, instance=request.url.path, field=first["field"], errors=errors
+    )
+
+
+async def _unhandled_handler(request: Request, exc: Exception) -> JSONResponse:
+    log.exception("unhandled error on %s %s", request.method, request.url.path, exc_info=exc)
+    return problem_response(500, detail="An unexpected error occurred.", instance=request.url.path)
+
+
+def install_problem_handlers(app: FastAPI) -> None:
+    app.add_exception_handler(StarletteHTTPException, _http_exception_handler)
+    app.add_exception_handler(RequestValidationError, _validation_handler)
+    app.add_exception_handler(Exception, _unhandled_handler)

@@ -1,0 +1,193 @@
+"""Interval binds: storage, idempotency on the client UUID, and the after-store seam.
+
+The seam: :data:`AFTER_BIND_STORED` is a list of hooks ``hook(session, bind)`` run by
+:func:`after_bind_stored` inside the transaction that stores a new bind, after its scans
+are linked and before commit. Later issues append the erroneous-bind filter (which may set
+``bind.status``/``bind.cluster``/``bind.filter_details``), the fingerprint rebuild of the
+bind's space and the floor's Voronoi update there; a hook that raises rolls the whole bind
+back. Hooks must be idempotent per bind and touch only that space, its neighbours and its
+floor.
+"""
+
+from __future__ import annotations
+
+import uuid
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from datetime import datetime
+
+from sqlalchemy import func, select
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from server.models import BindRow, BindScanRow, BuildingRow, DeviceRow, SpaceRow, UserRow
+from server.problems import Conflict, InvalidInput, NotFound
+from server.services.scans import ScanData, add_scans, get_or_create_device, scans_in_interval
+
+BindHook = Callable[[Session, BindRow], None]
+
+#: Hooks run on every newly stored bind, in order, in the storing transaction.
+AFTER_BIND_STORED: list[BindHook] = []
+
+
+def after_bind_stored(session: Session, bind: BindRow) -> None:
+    """Run the registered hooks on a just-stored bind (same transaction)."""
+    for hook in AFTER_BIND_STORED:
+        hook(session, bind)
+
+
+@dataclass(frozen=True, slots=True)
+class BindOutcome:
+    bind: BindRow
+    created: bool  #: False: an idempotent replay of an earlier request
+
+
+def find_bind(session: Session, *, client_uuid: uuid.UUID) -> BindRow | None:
+    return session.scalar(select(BindRow).where(BindRow.client_uuid == client_uuid))
+
+
+def get_bind(session: Session, *, client_uuid: uuid.UUID, user: UserRow) -> BindRow:
+    """A bind by its UUID; users see their own binds, admins all."""
+    bind = find_bind(session, client_uuid=client_uuid)
+    if bind is None or (user.role != "admin" and bind.user_id != user.id):
+        raise NotFound(f"no bind {client_uuid}", field="path.bind_id")
+    return bind
+
+
+def resolve_space(
+    session: Session, *, building: str | None, space: str
+) -> tuple[BuildingRow, SpaceRow]:
+    """The building and space a bind names (building optional if the name is unique)."""
+    if building is not None:
+        b = session.scalar(select(BuildingRow).where(BuildingRow.name == building))
+        if b is None:
+            raise NotFound(f"unknown building {building!r}", field="body.building")
+        s = session.scalar(
+            select(SpaceRow).where(SpaceRow.building_id == b.id, SpaceRow.name == space)
+        )
+        if s is None:
+            raise NotFound(f"unknown space {space!r} in building {building!r}", field="body.space")
+        return b, s
+    matches = list(session.scalars(select(SpaceRow).where(SpaceRow.name == space).limit(2)))
+    if not matches:
+        raise NotFound(f"unknown space {space!r}", field="body.space")
+    if len(matches) > 1:
+        raise InvalidInput(
+            f"space name {space!r} exists in several buildings; give 'building'",
+            field="body.building",
+        )
+    s = matches[0]
+    b = session.get(BuildingRow, s.building_id)
+    assert b is not None
+    return b, s
+
+
+def _replay(
+    existing: BindRow, *, user: UserRow, space: str, start: datetime, end: datetime
+) -> BindOutcome:
+    if existing.user_id != user.id:
+        raise Conflict("this bind id is already taken", field="body.id", code="bind-id-taken")
+    if existing.space_name != space or existing.start_time != start or existing.end_time != end:
+        raise Conflict(
+            "this bind id was already used for a different bind (space or interval differ)",
+            field="body.id",
+            code="bind-id-reused",
+        )
+    return BindOutcome(existing, created=False)
+
+
+def create_bind(
+    session: Session,
+    *,
+    user: UserRow,
+    client_uuid: uuid.UUID,
+    building: str | None,
+    space: str,
+    start: datetime,
+    end: datetime,
+    client_id: str,
+    model: str,
+    scans: Sequence[ScanData] | None,
+    max_seconds: float,
+) -> BindOutcome:
+    """Store an interval bind with its scans in one transaction (idempotent on the UUID).
+
+    Inline ``scans`` are stored as raw scans of the device; without them the device's
+    uploaded scans in [start, end] are linked. A repeat of the same UUID returns the first
+    bind and stores nothing; a concurrent duplicate is caught by the unique constraint.
+    """
+    existing = find_bind(session, client_uuid=client_uuid)
+    if existing is not None:
+        return _replay(existing, user=user, space=space, start=start, end=end)
+    if end < start:
+        raise InvalidInput("end is before start", field="body.end")
+    if (end - start).total_seconds() > max_seconds:
+        raise InvalidInput(
+            f"bind interval is {(end - start).total_seconds():.0f} s, longer than the "
+            f"maximum {max_seconds:.0f} s",
+            field="body.end",
+            code="interval-too-long",
+        )
+    if scans is not None:
+        for i, s in enumerate(scans):
+            if not start <= s.timestamp <= end:
+                raise InvalidInput(
+                    "scan timestamp outside the bind interval [start, end]",
+                    field=f"body.scans.{i}.timestamp",
+                )
+    building_row, space_row = resolve_space(session, building=building, space=space)
+    try:
+        device = get_or_create_device(session, user=user, client_id=client_id, model=model)
+        if scans is not None:
+            scan_rows = add_scans(session, device=device, scans=scans)
+        else:
+            scan_rows = scans_in_interval(session, device=device, start=start, end=end)
+            if not scan_rows:
+                raise InvalidInput(
+                    "no scans given and this device uploaded none in [start, end]",
+                    field="body.scans",
+                    code="no-scans",
+                )
+        bind = BindRow(
+            client_uuid=client_uuid,
+            user_id=user.id,
+            device_id=device.id,
+            building_id=building_row.id,
+            space_id=space_row.id,
+            space_name=space_row.name,
+            start_time=start,
+            end_time=end,
+            filter_details={},
+        )
+        session.add(bind)
+        session.flush()
+        session.add_all(BindScanRow(bind_id=bind.id, scan_id=s.id) for s in scan_rows)
+        session.flush()
+        after_bind_stored(session, bind)
+        session.commit()
+    except IntegrityError:
+        # Lost a race with an identical request: the unique constraint on client_uuid
+        # fired. Nothing of ours is kept; answer with the winner's bind.
+        session.rollback()
+        existing = find_bind(session, client_uuid=client_uuid)
+        if existing is None:
+            raise
+        return _replay(existing, user=user, space=space, start=start, end=end)
+    except BaseException:
+        session.rollback()
+        raise
+    return BindOutcome(bind, created=True)
+
+
+def bind_scan_count(session: Session, *, bind: BindRow) -> int:
+    return int(
+        session.scalar(
+            select(func.count()).select_from(BindScanRow).where(BindScanRow.bind_id == bind.id)
+        )
+        or 0
+    )
+
+
+def device_client_id(session: Session, *, bind: BindRow) -> str:
+    dev = session.get(DeviceRow, bind.device_id)
+    return dev.client_id if dev is not None else ""

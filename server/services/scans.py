@@ -1,0 +1,91 @@
+"""Devices and raw WiFi scans (always kept: every derived table is rebuilt from them)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import datetime
+
+from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session, selectinload
+
+from server.models import DeviceRow, ReadingRow, ScanRow, UserRow
+
+
+@dataclass(frozen=True, slots=True)
+class ReadingData:
+    bssid: str
+    rssi: float
+    frequency: int | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class ScanData:
+    timestamp: datetime
+    readings: tuple[ReadingData, ...]
+
+
+def get_or_create_device(
+    session: Session, *, user: UserRow, client_id: str, model: str
+) -> DeviceRow:
+    """The user's device ``client_id``; created (in a savepoint, race-safe) if new."""
+    stmt = select(DeviceRow).where(DeviceRow.user_id == user.id, DeviceRow.client_id == client_id)
+    device = session.scalar(stmt)
+    if device is not None:
+        if model and model != "unknown" and device.model != model:
+            device.model = model
+        return device
+    try:
+        with session.begin_nested():
+            device = DeviceRow(user_id=user.id, client_id=client_id, model=model or "unknown")
+            session.add(device)
+    except IntegrityError:
+        device = session.scalar(stmt)
+        if device is None:  # pragma: no cover - the conflicting row must exist
+            raise
+    return device
+
+
+def add_scans(session: Session, *, device: DeviceRow, scans: Sequence[ScanData]) -> list[ScanRow]:
+    """Add scans with their readings to the session (flushed, not committed)."""
+    rows = [
+        ScanRow(
+            device_id=device.id,
+            timestamp=s.timestamp,
+            readings=[
+                ReadingRow(bssid=r.bssid, rssi=r.rssi, frequency=r.frequency) for r in s.readings
+            ],
+        )
+        for s in scans
+    ]
+    session.add_all(rows)
+    session.flush()
+    return rows
+
+
+def store_scans(
+    session: Session, *, user: UserRow, client_id: str, model: str, scans: Sequence[ScanData]
+) -> list[int]:
+    """Store a batch of scans from one device in one transaction; their ids, in order."""
+    device = get_or_create_device(session, user=user, client_id=client_id, model=model)
+    rows = add_scans(session, device=device, scans=scans)
+    ids = [r.id for r in rows]
+    session.commit()
+    return ids
+
+
+def scans_in_interval(
+    session: Session, *, device: DeviceRow, start: datetime, end: datetime
+) -> list[ScanRow]:
+    """The device's uploaded scans with ``start <= timestamp <= end``."""
+    return list(
+        session.scalars(
+            select(ScanRow)
+            .where(
+                ScanRow.device_id == device.id, ScanRow.timestamp >= start, ScanRow.timestamp <= end
+            )
+            .order_by(ScanRow.timestamp, ScanRow.id)
+            .options(selectinload(ScanRow.readings))
+        )
+    )
