@@ -1,0 +1,79 @@
+"""``oil sim building``: write the deterministic sample office building as thesis XML and/or
+OIL GeoJSON, and print a summary."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+
+import click
+
+
+def summarize(building) -> dict:  # type: ignore[no-untyped-def]
+    """Counts of floors, spaces per category/type and portals per kind."""
+    spaces = list(building.spaces().values())
+    portals = building.portals()
+    return {
+        "building": building.name,
+        "floors": [{"name": f.name, "level": f.level, "elevation": f.elevation,
+                    "spaces": len(f.spaces), "portals": len(f.portals)}
+                   for f in building.floors],
+        "spaces": len(spaces),
+        "categories": dict(sorted(Counter(s.category.value for s in spaces).items())),
+        "types": dict(sorted(Counter(s.type_code for s in spaces).items())),
+        "portals": len(portals),
+        "portal_kinds": dict(sorted(Counter(p.kind.value for p in portals).items())),
+        "area_m2": round(sum(s.polygon.area for s in spaces if s.polygon is not None), 2),
+    }
+
+
+@click.command("building")
+@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+@click.option("--floors", type=click.IntRange(1, 200), default=3, show_default=True)
+@click.option("--rooms-per-side", type=click.IntRange(1, 500), default=6, show_default=True,
+              help="Rooms on each side of the corridor, per floor.")
+@click.option("--name", default="OIL Sample Office", show_default=True, help="Building name.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              required=True, help="Output directory (created if missing).")
+@click.option("--format", "fmt", type=click.Choice(["xml", "geojson", "both"]), default="both",
+              show_default=True)
+@click.option("--units", type=click.Choice(["m", "ft"]), default="m", show_default=True,
+              help="Units of the thesis XML output (GeoJSON is always metres).")
+@click.option("--json", "json_out", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Also write the summary as JSON here.")
+def building(seed: int, floors: int, rooms_per_side: int, name: str, out_dir: Path, fmt: str,
+             units: str, json_out: Path | None) -> None:
+    """Generate the sample office building (deterministic from --seed)."""
+    from oil.floorplan.geojson import dumps_geojson
+    from oil.floorplan.thesis_xml import dump_thesis_xml
+    from oil.sim.building import generate_office_building
+
+    b = generate_office_building(seed=seed, floors=floors, rooms_per_side=rooms_per_side,
+                                 name=name)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise click.ClickException(f"cannot create {out_dir}: {exc}") from None
+    written = []
+    if fmt in ("xml", "both"):
+        p = out_dir / "building.xml"
+        p.write_bytes(dump_thesis_xml(b, units=units))
+        written.append(p)
+    if fmt in ("geojson", "both"):
+        p = out_dir / "building.geojson"
+        p.write_bytes(dumps_geojson(b, indent=1))
+        written.append(p)
+    summary = summarize(b) | {"seed": seed, "files": [str(p) for p in written]}
+    click.echo(f"{b.name}: {len(b.floors)} floors, {summary['spaces']} spaces, "
+               f"{summary['portals']} portals, {summary['area_m2']} m2 (seed {seed})")
+    for f in summary["floors"]:
+        click.echo(f"  {f['name']} level {f['level']} elevation {f['elevation']:g} m: "
+                   f"{f['spaces']} spaces, {f['portals']} portals")
+    click.echo("  categories: " + ", ".join(f"{k} {v}" for k, v in summary["categories"].items()))
+    click.echo("  portals: " + ", ".join(f"{k} {v}" for k, v in summary["portal_kinds"].items()))
+    for p in written:
+        click.echo(f"wrote {p}")
+    if json_out is not None:
+        json_out.write_text(json.dumps(summary, indent=2))
+        click.echo(f"wrote {json_out}")

@@ -1,0 +1,33 @@
+"""Errors raised by the floor-plan readers for input that cannot be repaired.
+
+``FloorPlanError`` is a ``ValueError`` carrying a machine-readable ``code``, and where known
+the ``space`` and the ``field`` at fault, so the HTTP layer can answer 422 naming them.
+
+Codes: ``unsafe-xml`` (DTD, entity or external reference in XML), ``invalid-xml``,
+``invalid-json``, ``unsupported-format``, ``unexpected-root``, ``ambiguous-building``,
+``missing-attribute``, ``invalid-number``, ``invalid-value``, ``missing-geometry``,
+``invalid-coordinate``, ``degenerate-polygon``, ``invalid-polygon``, ``duplicate-space``,
+``invalid-units``, ``invalid-override``.
+"""
+
+from __future__ import annotations
+
+
+class FloorPlanError(ValueError):
+    """Unrecoverable floor-plan input."""
+
+    def __init__(self, message: str, *, code: str, field: str | None = None,
+                 space: str | None = None) -> None:
+        super().__init__(message)
+        self.message = message
+        self.code = code
+        self.field = field
+        self.space = space
+
+    def as_dict(self) -> dict[str, str | None]:
+        return {"code": self.code, "message": self.message, "space": self.space,
+                "field": self.field}
+
+    def __repr__(self) -> str:
+        return (f"FloorPlanError({self.message!r}, code={self.code!r}, field={self.field!r}, "
+                f"space={self.space!r})")

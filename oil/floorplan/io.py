@@ -1,0 +1,130 @@
+"""One entry point for every floor-plan format: :func:`load_floorplan`.
+
+Formats: ``thesis-xml`` (:mod:`oil.floorplan.thesis_xml`), ``geojson`` (OIL's own lossless
+export, :mod:`oil.floorplan.geojson`), ``mall`` (one ILC shopping-mall ``geojson_map.json``
+floor, :mod:`oil.floorplan.mall`). ``auto`` picks by content: a document starting with ``<``
+is XML; JSON with a top-level ``"oil:building"`` member is OIL GeoJSON; any other GeoJSON
+``FeatureCollection`` is a mall floor.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+from collections.abc import Mapping
+from dataclasses import replace
+from typing import Any
+
+from oil.floorplan.categories import categorize, normalize_type_code
+from oil.floorplan.errors import FloorPlanError
+from oil.floorplan.model import Building
+from oil.floorplan.units import metres_per_unit
+from oil.floorplan.validation import ImportResult, ValidationIssue, validate_and_repair
+
+FORMATS = ("auto", "thesis-xml", "geojson", "mall")
+
+
+def detect_format(data: bytes | str) -> str:
+    """``thesis-xml``, ``geojson`` or ``mall`` from the document's content."""
+    text = data.decode("utf-8-sig", errors="replace") if isinstance(data, bytes) else data
+    head = text.lstrip("\ufeff \t\r\n")
+    if head.startswith("<"):
+        return "thesis-xml"
+    if head.startswith("{"):
+        try:
+            doc = json.loads(head)
+        except ValueError as exc:
+            raise FloorPlanError(f"not JSON: {exc}", code="invalid-json", field="body") from None
+        if isinstance(doc, dict) and "oil:building" in doc:
+            return "geojson"
+        if isinstance(doc, dict) and doc.get("type") == "FeatureCollection":
+            return "mall"
+    raise FloorPlanError("cannot tell the floor-plan format: expected thesis XML, OIL GeoJSON "
+                         "or a mall GeoJSON FeatureCollection", code="unsupported-format",
+                         field="format")
+
+
+def _apply_overrides(b: Building, overrides: Mapping[str, str]) -> Building:
+    keys = {normalize_type_code(k) for k in overrides}
+    floors = []
+    for f in b.floors:
+        spaces = tuple(replace(s, category=categorize(s.type_code, overrides))
+                       if normalize_type_code(s.type_code) in keys else s for s in f.spaces)
+        floors.append(replace(f, spaces=spaces))
+    return replace(b, floors=tuple(floors))
+
+
+def load_floorplan(data: bytes, *, format: str = "auto", units: str | float = "m",
+                   building_name: str | None = None,
+                   type_overrides: Mapping[str, str] | None = None,
+                   floor_name: str | None = None, level: int = 0) -> ImportResult:
+    """Parse, validate and repair a floor plan of any supported format.
+
+    Parameters
+    ----------
+    data : bytes
+        The document.
+    format : {"auto", "thesis-xml", "geojson", "mall"}, default "auto"
+    units : str or float, default "m"
+        Units of the thesis XML ("ft" for the thesis corpus) or metres per unit. OIL GeoJSON is
+        always metres and mall GeoJSON is lon/lat, so both ignore it (reported if not metres).
+    building_name : str, optional
+        Names the resulting building (and picks one of a multi-building XML corpus).
+    type_overrides : mapping of type code → category value, optional
+        Per-import Table 7.1 overrides.
+    floor_name, level : for the mall format (one floor per document), default "F1"/0.
+
+    Raises
+    ------
+    FloorPlanError
+        Unrecoverable input (``code``, ``field`` and ``space`` name the problem).
+    """
+    from oil.floorplan import geojson, thesis_xml
+
+    if format not in FORMATS:
+        raise FloorPlanError(f"unknown format {format!r}; use one of {list(FORMATS)}",
+                             code="unsupported-format", field="format")
+    scale = metres_per_unit(units)
+    thesis_xml._check_overrides(type_overrides)
+    fmt = detect_format(data) if format == "auto" else format
+    extra: list[ValidationIssue] = []
+    if fmt != "thesis-xml" and scale != 1.0:
+        extra.append(ValidationIssue("warning", "units-ignored",
+                                     f"units {units!r} ignored: {fmt} coordinates have fixed "
+                                     "units", None, "units"))
+    if fmt == "thesis-xml":
+        return thesis_xml.load_thesis_xml(data, units=scale, type_overrides=type_overrides,
+                                          building_name=building_name)
+    if fmt == "geojson":
+        res = geojson.load_geojson(data)
+    else:  # mall
+        res = _load_mall(data, building_name=building_name, floor_name=floor_name, level=level)
+    b = res.building
+    if type_overrides:
+        b = _apply_overrides(b, type_overrides)
+    if building_name:
+        b = replace(b, name=building_name)
+    return ImportResult(b, tuple(extra) + tuple(res.report))
+
+
+def _load_mall(data: bytes, *, building_name: str | None, floor_name: str | None,
+               level: int) -> ImportResult:
+    try:
+        mall: Any = importlib.import_module("oil.floorplan.mall")
+    except ImportError:
+        mall = None
+    if mall is None or not hasattr(mall, "load_mall_floor"):
+        raise FloorPlanError("the mall format is not available in this installation",
+                             code="unsupported-format", field="format")
+    try:
+        res = mall.load_mall_floor(data, floor_name=floor_name or "F1", level=level,
+                                   building_name=building_name)
+    except FloorPlanError:
+        raise
+    except (ValueError, KeyError, TypeError) as exc:
+        raise FloorPlanError(f"invalid mall floor plan: {exc}", code="invalid-value",
+                             field="body") from None
+    if isinstance(res, Building):
+        return validate_and_repair(res)
+    checked = validate_and_repair(res.building)
+    return ImportResult(checked.building, tuple(res.report) + checked.report)

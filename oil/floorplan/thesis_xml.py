@@ -1,0 +1,379 @@
+"""The MIT floor-plan XML of the thesis (§7.1, Figure 7-1): reader and writer.
+
+Tree: ``corpus → building → floor → space`` (documents rooted at ``building``, ``floor`` or a
+single ``space`` are accepted too). What is read (tags and attributes are case-insensitive):
+
+* ``<building name>``; a corpus with several buildings needs ``building_name`` to pick one.
+* ``<floor name level elevation>``: ``level`` (int) defaults to the floor's document order,
+  ``elevation`` (in the document's units) to ``level * floor_height`` metres. Floors are
+  sorted by level.
+* ``<space type name [category]>``: ``category`` is an OIL extension (a
+  :class:`~oil.floorplan.model.SpaceCategory` value) written by :func:`dump_thesis_xml`;
+  the category is ``type_overrides`` first, then ``category``, then Table 7.1.
+* ``<contour>`` with ``<centroid x y>`` (recomputed if absent), ``<extent>`` (ignored: derived)
+  and ``<point x y>`` items; a closing point repeating the first is the format's convention and
+  is dropped silently (triangle indices pointing at it are mapped to point 0). A space with no
+  points keeps only its centroid (``polygon=None``).
+* ``<portal type class target [direction]>``: type ``explicit``/``door``, ``implicit``,
+  ``stair``, ``elevator``/``elev``/``lift``; ``class`` is checked against the type;
+  ``direction`` ``UP``/``DOWN``. ``<edge index param>`` (explicit) or
+  ``<edge index minparam maxparam>`` (implicit).
+* ``<triangle v0 v1 v2>`` indices into the contour points.
+
+Coordinates are multiplied by the metres-per-unit of ``units`` ("ft" for the thesis corpus).
+Parsing uses defusedxml only, with DTDs, entities and external references forbidden: such
+documents raise :class:`FloorPlanError` code ``unsafe-xml``.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET  # writing only; parsing goes through defusedxml
+from collections.abc import Mapping
+from typing import Any
+
+import defusedxml
+import defusedxml.ElementTree as DET
+import numpy as np
+from shapely.geometry import Polygon
+
+from oil.floorplan.categories import categorize, normalize_type_code
+from oil.floorplan.errors import FloorPlanError
+from oil.floorplan.model import (
+    Building,
+    Direction,
+    Floor,
+    Portal,
+    PortalKind,
+    Space,
+    SpaceCategory,
+)
+from oil.floorplan.units import metres_per_unit
+from oil.floorplan.validation import ImportResult, ValidationIssue, validate_and_repair
+
+PORTAL_TYPES: Mapping[str, PortalKind] = {
+    "explicit": PortalKind.EXPLICIT, "door": PortalKind.EXPLICIT,
+    "implicit": PortalKind.IMPLICIT,
+    "stair": PortalKind.STAIR, "stairs": PortalKind.STAIR,
+    "elevator": PortalKind.ELEVATOR, "elev": PortalKind.ELEVATOR, "lift": PortalKind.ELEVATOR,
+}
+
+DEFAULT_FLOOR_HEIGHT = 3.5  # metres, when a floor has no elevation attribute
+
+
+def _tag(el: Any) -> str:
+    t = el.tag if isinstance(el.tag, str) else ""
+    return t.rsplit("}", 1)[-1].lower()
+
+
+def _attrs(el: Any) -> dict[str, str]:
+    return {k.rsplit("}", 1)[-1].lower(): v for k, v in el.attrib.items()}
+
+
+def _children(el: Any, tag: str) -> list[Any]:
+    return [c for c in el if _tag(c) == tag]
+
+
+def _num(attrs: Mapping[str, str], key: str, *, space: str | None, field: str,
+         required: bool = True) -> float | None:
+    raw = attrs.get(key)
+    if raw is None:
+        if required:
+            raise FloorPlanError(f"missing attribute {key!r} at {field}",
+                                 code="missing-attribute", space=space, field=f"{field}.{key}")
+        return None
+    try:
+        v = float(raw)
+    except ValueError:
+        raise FloorPlanError(f"{field}.{key}: {raw!r} is not a number", code="invalid-number",
+                             space=space, field=f"{field}.{key}") from None
+    return v
+
+
+def _int(attrs: Mapping[str, str], key: str, *, space: str | None, field: str,
+         required: bool = True) -> int | None:
+    v = _num(attrs, key, space=space, field=field, required=required)
+    if v is None:
+        return None
+    if not math.isfinite(v) or v != int(v):
+        raise FloorPlanError(f"{field}.{key}: {attrs[key]!r} is not an integer",
+                             code="invalid-number", space=space, field=f"{field}.{key}")
+    return int(v)
+
+
+def parse_xml(data: bytes | str) -> Any:
+    """Parse with defusedxml, DTDs/entities/external references forbidden."""
+    try:
+        return DET.fromstring(data, forbid_dtd=True, forbid_entities=True, forbid_external=True)
+    except defusedxml.DefusedXmlException as exc:
+        raise FloorPlanError(f"unsafe XML rejected: {type(exc).__name__}", code="unsafe-xml",
+                             field="body") from None
+    except ET.ParseError as exc:
+        raise FloorPlanError(f"malformed XML: {exc}", code="invalid-xml", field="body") from None
+
+
+class _Reader:
+    def __init__(self, scale: float, overrides: Mapping[str, str] | None,
+                 floor_height: float) -> None:
+        self.scale = scale
+        self.overrides = overrides
+        self.floor_height = floor_height
+        self.report: list[ValidationIssue] = []
+
+    def warn(self, severity: str, code: str, msg: str, space: str | None,
+             field: str | None) -> None:
+        self.report.append(ValidationIssue(severity, code, msg, space, field))  # type: ignore[arg-type]
+
+    def building(self, el: Any, name: str | None) -> Building:
+        floors_el = _children(el, "floor")
+        if not floors_el and _children(el, "space"):
+            floors_el = [el]
+        floors = [self.floor(f, i) for i, f in enumerate(floors_el)]
+        floors.sort(key=lambda f: f.level)
+        return Building(name or "building", tuple(floors))
+
+    def floor(self, el: Any, order: int) -> Floor:
+        a = _attrs(el)
+        name = a.get("name") or str(order)
+        fld = f"floor[{name}]"
+        level = _int(a, "level", space=None, field=fld, required=False)
+        level = order if level is None else level
+        elev = _num(a, "elevation", space=None, field=fld, required=False)
+        if elev is not None and not math.isfinite(elev):
+            raise FloorPlanError(f"{fld}.elevation is not finite", code="invalid-number",
+                                 field=f"{fld}.elevation")
+        elevation = level * self.floor_height if elev is None else elev * self.scale
+        spaces, portals = [], []
+        for sp in el.iter():
+            if _tag(sp) == "space":
+                s, ps = self.space(sp)
+                spaces.append(s)
+                portals.extend(ps)
+        return Floor(name, level, float(elevation), tuple(spaces), tuple(portals))
+
+    def space(self, el: Any) -> tuple[Space, list[Portal]]:
+        a = _attrs(el)
+        name = a.get("name")
+        if not name:
+            raise FloorPlanError("space without a name attribute", code="missing-attribute",
+                                 field="space.name")
+        type_code = a.get("type", "")
+        if not type_code:
+            self.warn("warning", "missing-type", "space without a type; category Other",
+                      name, "space.type")
+        overridden = bool(self.overrides) and normalize_type_code(type_code) in {
+            normalize_type_code(k) for k in self.overrides or {}}
+        category = categorize(type_code, self.overrides)
+        if "category" in a and not overridden:
+            try:
+                category = SpaceCategory(a["category"].strip().lower())
+            except ValueError:
+                self.warn("warning", "invalid-category",
+                          f"unknown category {a['category']!r} ignored", name, "space.category")
+        s = self.scale
+        centroid = (math.nan, math.nan)
+        pts: list[tuple[float, float]] = []
+        contours = _children(el, "contour")
+        if len(contours) > 1:
+            self.warn("warning", "several-contours", "only the first <contour> is used", name,
+                      "contour")
+        if contours:
+            c = contours[0]
+            for ce in _children(c, "centroid")[:1]:
+                ca = _attrs(ce)
+                centroid = (_num(ca, "x", space=name, field="contour.centroid") * s,
+                            _num(ca, "y", space=name, field="contour.centroid") * s)
+            for i, pe in enumerate(_children(c, "point")):
+                pa = _attrs(pe)
+                f = f"contour.point[{i}]"
+                pts.append((_num(pa, "x", space=name, field=f) * s,
+                            _num(pa, "y", space=name, field=f) * s))
+        arr = np.asarray(pts, dtype=float).reshape(-1, 2)
+        if not np.isfinite(arr).all() or not all(math.isfinite(v) or math.isnan(v)
+                                                 for v in centroid):
+            raise FloorPlanError(f"space {name!r}: non-finite coordinate", space=name,
+                                 code="invalid-coordinate", field="contour")
+        n_raw = len(arr)
+        closing = n_raw > 1 and bool(np.all(arr[-1] == arr[0]))
+        if closing:
+            arr = arr[:-1]
+        polygon = None
+        if len(arr) >= 3:
+            polygon = Polygon(arr)
+        elif len(arr):
+            raise FloorPlanError(f"space {name!r}: contour has {len(arr)} point(s), need 3",
+                                 code="degenerate-polygon", space=name, field="contour")
+        tris: list[tuple[int, int, int]] = []
+        for i, te in enumerate(_children(el, "triangle")):
+            ta = _attrs(te)
+            f = f"triangle[{i}]"
+            v = [_int(ta, k, space=name, field=f) for k in ("v0", "v1", "v2")]
+            if closing:
+                v = [0 if x == n_raw - 1 else x for x in v]
+            tris.append((v[0], v[1], v[2]))
+        portals = [p for i, pe in enumerate(_children(el, "portal"))
+                   if (p := self.portal(pe, name, i)) is not None]
+        space = Space(name=name, type_code=type_code, category=category,
+                      centroid=(float(centroid[0]), float(centroid[1])), polygon=polygon,
+                      triangles=tuple(tris))
+        return space, portals
+
+    def portal(self, el: Any, source: str, i: int) -> Portal | None:
+        a = _attrs(el)
+        fld = f"portal[{i}]"
+        target = a.get("target")
+        if not target:
+            self.warn("error", "missing-target", f"{fld} without target; dropped", source,
+                      f"{fld}.target")
+            return None
+        kind = PORTAL_TYPES.get(a.get("type", "").strip().lower())
+        if kind is None:
+            self.warn("error", "unknown-portal-type",
+                      f"{fld} -> {target}: unknown type {a.get('type')!r}; dropped", source,
+                      f"{fld}.type")
+            return None
+        cls = a.get("class", "").strip().lower()
+        if cls and cls != kind.portal_class.value:
+            self.warn("warning", "portal-class-mismatch",
+                      f"{fld} -> {target}: class {cls!r} disagrees with type {kind.value!r}; "
+                      "type kept", source, f"{fld}.class")
+        direction = None
+        if a.get("direction"):
+            try:
+                direction = Direction(a["direction"].strip().lower())
+            except ValueError:
+                self.warn("warning", "invalid-direction",
+                          f"{fld} -> {target}: direction {a['direction']!r} ignored", source,
+                          f"{fld}.direction")
+        edge_index = param = lo = hi = None
+        edges = _children(el, "edge")
+        if len(edges) > 1:
+            self.warn("warning", "several-edges", f"{fld} -> {target}: only the first <edge> "
+                      "is used", source, f"{fld}.edge")
+        if edges:
+            ea = _attrs(edges[0])
+            f = f"{fld}.edge"
+            edge_index = _int(ea, "index", space=source, field=f)
+            param = _num(ea, "param", space=source, field=f, required=False)
+            lo = _num(ea, "minparam", space=source, field=f, required=False)
+            hi = _num(ea, "maxparam", space=source, field=f, required=False)
+        return Portal(source, target, kind, direction, edge_index, param, lo, hi)
+
+
+def _pick_building(root: Any, building_name: str | None) -> tuple[Any, str | None]:
+    tag = _tag(root)
+    if tag == "building":
+        return root, _attrs(root).get("name")
+    if tag in ("floor", "space"):
+        return root, None
+    if tag != "corpus":
+        raise FloorPlanError(f"unexpected root element <{root.tag}>; expected corpus, "
+                             "building, floor or space", code="unexpected-root", field="body")
+    buildings = [b for b in root.iter() if _tag(b) == "building"]
+    if not buildings:
+        if any(_tag(e) == "floor" for e in root):
+            return root, _attrs(root).get("name")
+        raise FloorPlanError("corpus holds no building", code="missing-geometry", field="body")
+    if len(buildings) == 1:
+        return buildings[0], _attrs(buildings[0]).get("name")
+    names = [_attrs(b).get("name") for b in buildings]
+    if building_name in names:
+        return buildings[names.index(building_name)], building_name
+    raise FloorPlanError(f"corpus holds {len(buildings)} buildings {names}; name one with "
+                         "building_name", code="ambiguous-building", field="building")
+
+
+def load_thesis_xml(data: bytes | str, *, units: str | float = "m",
+                    type_overrides: Mapping[str, str] | None = None,
+                    building_name: str | None = None,
+                    floor_height: float = DEFAULT_FLOOR_HEIGHT,
+                    validate: bool = True) -> ImportResult:
+    """Parse a thesis floor-plan XML document into a validated Building (metres).
+
+    ``building_name`` picks a building of a multi-building corpus and names the result.
+    """
+    scale = metres_per_unit(units)
+    _check_overrides(type_overrides)
+    root = parse_xml(data)
+    el, xml_name = _pick_building(root, building_name)
+    reader = _Reader(scale, type_overrides, floor_height)
+    if _tag(el) == "space":
+        s, ps = reader.space(el)
+        b = Building("building", (Floor("0", 0, 0.0, (s,), tuple(ps)),))
+    elif _tag(el) == "floor":
+        b = Building("building", (reader.floor(el, 0),))
+    else:
+        b = reader.building(el, xml_name)
+    name = building_name or xml_name or b.name
+    b = Building(name, b.floors, {"format": "thesis-xml", "metres_per_unit": repr(scale),
+                                  **({"source_name": xml_name} if xml_name else {})})
+    if not validate:
+        return ImportResult(b, tuple(reader.report))
+    res = validate_and_repair(b)
+    return ImportResult(res.building, tuple(reader.report) + res.report)
+
+
+def _check_overrides(overrides: Mapping[str, str] | None) -> None:
+    for k, v in (overrides or {}).items():
+        try:
+            SpaceCategory(v)
+        except ValueError:
+            raise FloorPlanError(
+                f"override {k!r}: unknown category {v!r}; use one of "
+                f"{[c.value for c in SpaceCategory]}", code="invalid-override",
+                field=f"type_overrides.{k}") from None
+
+
+def _f(v: float) -> str:
+    return repr(float(v))
+
+
+def dump_thesis_xml(building: Building, *, units: str | float = "m",
+                    corpus_name: str = "OIL") -> bytes:
+    """Write ``building`` as thesis XML (coordinates divided by ``units``' metres-per-unit).
+
+    Written: corpus/building/floor (name, level, elevation)/space (type, name, category)/
+    contour (centroid, extent, points with the closing point repeated), portals, triangles.
+    Not representable and dropped: polygon holes and building metadata.
+    """
+    scale = metres_per_unit(units)
+    root = ET.Element("corpus", {"name": corpus_name})
+    bel = ET.SubElement(root, "building", {"name": building.name})
+    for fl in building.floors:
+        fel = ET.SubElement(bel, "floor", {"name": fl.name, "level": str(fl.level),
+                                           "elevation": _f(fl.elevation / scale)})
+        by_source: dict[str, list[Portal]] = {}
+        for p in fl.portals:
+            by_source.setdefault(p.source, []).append(p)
+        for s in fl.spaces:
+            sel = ET.SubElement(fel, "space", {"type": s.type_code, "name": s.name,
+                                               "category": s.category.value})
+            cel = ET.SubElement(sel, "contour")
+            ET.SubElement(cel, "centroid", {"x": _f(s.centroid[0] / scale),
+                                            "y": _f(s.centroid[1] / scale)})
+            pts = s.contour / scale
+            if len(pts):
+                lo, hi = pts.min(axis=0), pts.max(axis=0)
+                ET.SubElement(cel, "extent", {"minx": _f(lo[0]), "miny": _f(lo[1]),
+                                              "maxx": _f(hi[0]), "maxy": _f(hi[1])})
+                for x, y in np.vstack([pts, pts[:1]]).tolist():
+                    ET.SubElement(cel, "point", {"x": _f(x), "y": _f(y)})
+            for p in by_source.get(s.name, []):
+                attrs = {"type": p.kind.value, "class": p.portal_class.value,
+                         "target": p.target}
+                if p.direction is not None:
+                    attrs["direction"] = p.direction.value.upper()
+                pel = ET.SubElement(sel, "portal", attrs)
+                if p.edge_index is not None:
+                    ea = {"index": str(p.edge_index)}
+                    if p.param is not None:
+                        ea["param"] = _f(p.param)
+                    if p.min_param is not None:
+                        ea["minparam"] = _f(p.min_param)
+                    if p.max_param is not None:
+                        ea["maxparam"] = _f(p.max_param)
+                    ET.SubElement(pel, "edge", ea)
+            for v0, v1, v2 in s.triangles:
+                ET.SubElement(sel, "triangle", {"v0": str(v0), "v1": str(v1), "v2": str(v2)})
+    ET.indent(root)
+    return ET.tostring(root, encoding="utf-8", xml_declaration=True)

@@ -1,0 +1,569 @@
+"""Validation and repair of a parsed Building, with a report for the caller.
+
+:func:`validate_and_repair` checks and, where it safely can, repairs what floor-plan sources
+get wrong (thesis §7.1 conventions). Every change is reported as a :class:`ValidationIssue`:
+
+* ``repaired`` — the input was fixed: duplicate contour points (consecutive ones and a
+  closing point repeating the first) removed, with portal edge indices and triangle indices
+  remapped; duplicate portals and triangles removed; portal params clamped into [0, 1];
+  ``min_param > max_param`` swapped; missing centroids recomputed; self-intersecting polygons
+  replaced by shapely ``make_valid`` when that gives one polygon of similar area (portals
+  re-projected onto the new contour); missing vertical directions inferred from floor levels;
+  portals listed on the wrong floor moved; missing partners synthesised (opt-in).
+* ``warning`` — kept as is but suspicious: a portal without a partner (thesis §7.1.2 expects a
+  pair, one per source space), a partner of another kind or direction, or at another position.
+* ``error`` — an item was invalid and *dropped* (the import still succeeds): a portal whose
+  edge index is out of range, whose target or source does not exist, or which is unusable;
+  a triangle referencing invalid indices.
+
+Unrecoverable input raises :class:`~oil.floorplan.errors.FloorPlanError` naming the space:
+duplicate space names, non-finite coordinates, a polygon with fewer than three distinct points,
+a self-intersecting polygon that cannot be repaired, a space with neither polygon nor centroid.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
+from typing import Literal
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+from oil.floorplan.errors import FloorPlanError
+from oil.floorplan.model import Building, Direction, Floor, Portal, PortalKind, Space
+
+Severity = Literal["repaired", "warning", "error"]
+
+
+@dataclass(frozen=True, slots=True)
+class ValidationIssue:
+    """One entry of an import report."""
+
+    severity: Severity
+    code: str
+    message: str
+    space: str | None = None
+    field: str | None = None
+
+    def as_dict(self) -> dict[str, str | None]:
+        return {"severity": self.severity, "code": self.code, "message": self.message,
+                "space": self.space, "field": self.field}
+
+
+@dataclass(frozen=True, slots=True)
+class ImportResult:
+    """A parsed, validated building and the report of what was repaired or dropped."""
+
+    building: Building
+    report: tuple[ValidationIssue, ...] = ()
+
+    def issues(self, severity: Severity | None = None,
+               code: str | None = None) -> tuple[ValidationIssue, ...]:
+        return tuple(i for i in self.report if (severity is None or i.severity == severity)
+                     and (code is None or i.code == code))
+
+    def counts(self) -> dict[str, int]:
+        """Number of report entries per severity."""
+        out = {"repaired": 0, "warning": 0, "error": 0}
+        for i in self.report:
+            out[i.severity] = out.get(i.severity, 0) + 1
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class RepairOptions:
+    """Tolerances of :func:`validate_and_repair` (metres unless stated)."""
+
+    point_tolerance: float = 1e-9  #: contour points closer than this are duplicates
+    partner_tolerance: float = 0.5  #: max distance between a portal and its partner
+    area_tolerance: float = 0.05  #: max relative area change accepted from make_valid
+    synthesize_partners: bool = False  #: create a missing reverse portal when it can be placed
+
+
+# --------------------------------------------------------------------------------------------
+# Contour helpers (vectorised over edges)
+
+
+def locate_on_contour(contour: np.ndarray, point: np.ndarray) -> tuple[int, float, float]:
+    """Nearest edge of a contour (n, 2) to ``point``: (edge index, param in [0, 1], distance)."""
+    a = np.asarray(contour, dtype=float)
+    b = np.roll(a, -1, axis=0)
+    ab = b - a
+    p = np.asarray(point, dtype=float)
+    den = np.einsum("ij,ij->i", ab, ab)
+    t = np.where(den > 0, np.einsum("ij,ij->i", p - a, ab) / np.where(den > 0, den, 1.0), 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    d = np.linalg.norm(a + ab * t[:, None] - p, axis=1)
+    i = int(np.argmin(d))
+    return i, float(t[i]), float(d[i])
+
+
+def portal_points(space: Space, portal: Portal) -> np.ndarray | None:
+    """World position of a portal on its source contour: (1, 2) for a door (param), (2, 2)
+    for an implicit segment (min, max), None without a position."""
+    if space.polygon is None or portal.edge_index is None:
+        return None
+    n = len(space.contour)
+    if not 0 <= portal.edge_index < n:
+        return None
+    if portal.min_param is not None and portal.max_param is not None and (
+            portal.kind is PortalKind.IMPLICIT or portal.param is None):
+        return np.stack([space.point_on_edge(portal.edge_index, portal.min_param),
+                         space.point_on_edge(portal.edge_index, portal.max_param)])
+    if portal.param is not None:
+        return space.point_on_edge(portal.edge_index, portal.param)[None, :]
+    return None
+
+
+def _dedupe_ring(pts: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Drop consecutive (cyclic) duplicate points. Returns (points, old→new point index,
+    old edge → new edge index, -1 for a zero-length edge)."""
+    n = len(pts)
+    step = np.linalg.norm(pts - np.roll(pts, 1, axis=0), axis=1)
+    keep = step > tol
+    keep[0] = True
+    kept = np.flatnonzero(keep)
+    # trailing points equal to the first one (closing duplicates) are dropped too
+    while len(kept) > 1 and np.linalg.norm(pts[kept[-1]] - pts[0]) <= tol:
+        keep[kept[-1]] = False
+        kept = kept[:-1]
+    new_idx = np.cumsum(keep) - 1
+    tail = (np.arange(n) > kept[-1]) & (np.linalg.norm(pts - pts[0], axis=1) <= tol)
+    new_idx[tail] = 0
+    degenerate = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1) <= tol
+    edge_map = np.where(degenerate, -1, new_idx)
+    return pts[keep], new_idx, edge_map
+
+
+def _portal_key(p: Portal) -> tuple:
+    return (p.source, p.target, p.kind, p.direction, p.edge_index, p.param, p.min_param,
+            p.max_param)
+
+
+# --------------------------------------------------------------------------------------------
+
+
+class _Repairer:
+    def __init__(self, building: Building, options: RepairOptions) -> None:
+        self.b = building
+        self.o = options
+        self.report: list[ValidationIssue] = []
+        # per space: old edge -> new edge index (-1 dropped), or a geometric remap
+        self.edge_maps: dict[str, np.ndarray] = {}
+        self.old_spaces: dict[str, Space] = {}
+        self.remapped: set[str] = set()  # spaces whose contour was rebuilt by make_valid
+
+    def add(self, severity: Severity, code: str, message: str, space: str | None = None,
+            field: str | None = None) -> None:
+        self.report.append(ValidationIssue(severity, code, message, space, field))
+
+    # -- spaces ------------------------------------------------------------------------------
+
+    def check_names(self) -> None:
+        seen: set[str] = set()
+        for f in self.b.floors:
+            for s in f.spaces:
+                if s.name in seen:
+                    raise FloorPlanError(f"duplicate space name {s.name!r}",
+                                         code="duplicate-space", space=s.name, field="name")
+                seen.add(s.name)
+        floor_names = [f.name for f in self.b.floors]
+        if len(set(floor_names)) != len(floor_names):
+            dup = next(n for n in floor_names if floor_names.count(n) > 1)
+            raise FloorPlanError(f"duplicate floor name {dup!r}", code="duplicate-floor",
+                                 field="floor.name")
+
+    def repair_space(self, s: Space) -> Space:
+        self.old_spaces[s.name] = s
+        centroid = s.centroid
+        if s.polygon is None:
+            if not all(math.isfinite(c) for c in centroid):
+                raise FloorPlanError(f"space {s.name!r} has neither a polygon nor a centroid",
+                                     code="missing-geometry", space=s.name, field="centroid")
+            if s.triangles:
+                self.add("error", "triangles-without-polygon",
+                         f"{len(s.triangles)} triangles dropped: the space has no polygon",
+                         s.name, "triangles")
+                s = replace(s, triangles=())
+            return s
+        pts = np.asarray(s.polygon.exterior.coords, dtype=float)[:, :2]
+        if not np.isfinite(pts).all():
+            raise FloorPlanError(f"space {s.name!r} has non-finite contour coordinates",
+                                 code="invalid-coordinate", space=s.name, field="contour")
+        pts = pts[:-1] if len(pts) > 1 else pts  # shapely's closing point
+        n = len(pts)
+        ring, new_idx, edge_map = _dedupe_ring(pts, self.o.point_tolerance) if n else (
+            pts, np.zeros(0, int), np.zeros(0, int))
+        if len(ring) < n:
+            self.add("repaired", "duplicate-points",
+                     f"{n - len(ring)} duplicate contour point(s) removed", s.name, "contour")
+        if len(ring) < 3:
+            raise FloorPlanError(f"space {s.name!r}: polygon has fewer than 3 distinct points",
+                                 code="degenerate-polygon", space=s.name, field="contour")
+        holes = [np.asarray(h.coords)[:, :2] for h in s.polygon.interiors]
+        poly = Polygon(ring, holes) if len(ring) < n else s.polygon
+        self.edge_maps[s.name] = edge_map
+        tris = self.remap_triangles(s, new_idx, len(ring))
+        if not poly.is_valid:
+            poly, tris = self.make_valid(s, poly, ring, tris)
+        if not all(math.isfinite(c) for c in centroid):
+            c = poly.centroid
+            centroid = (float(c.x), float(c.y))
+            self.add("repaired", "centroid-recomputed", "missing centroid recomputed",
+                     s.name, "centroid")
+        return replace(s, polygon=poly, triangles=tris, centroid=centroid)
+
+    def remap_triangles(self, s: Space, new_idx: np.ndarray, m: int
+                        ) -> tuple[tuple[int, int, int], ...]:
+        if not s.triangles:
+            return ()
+        t = np.asarray(s.triangles, dtype=np.int64).reshape(-1, 3)
+        n = len(new_idx)
+        bad = ((t < 0) | (t >= n)).any(axis=1)
+        mapped = np.where(bad[:, None], -1, new_idx[np.clip(t, 0, max(n - 1, 0))])
+        degenerate = ~bad & ((mapped[:, 0] == mapped[:, 1]) | (mapped[:, 1] == mapped[:, 2])
+                             | (mapped[:, 0] == mapped[:, 2]))
+        if bad.any():
+            self.add("error", "triangle-index-out-of-range",
+                     f"{int(bad.sum())} triangle(s) referencing points outside 0..{n - 1} "
+                     "dropped", s.name, "triangles")
+        if degenerate.any():
+            self.add("repaired", "degenerate-triangles",
+                     f"{int(degenerate.sum())} degenerate triangle(s) dropped", s.name,
+                     "triangles")
+        ok = mapped[~bad & ~degenerate]
+        out: list[tuple[int, int, int]] = []
+        seen: set[frozenset[int]] = set()
+        dups = 0
+        for tri in ok.tolist():
+            key = frozenset(tri)
+            if key in seen:
+                dups += 1
+                continue
+            seen.add(key)
+            out.append((int(tri[0]), int(tri[1]), int(tri[2])))
+        if dups:
+            self.add("repaired", "duplicate-triangles", f"{dups} duplicate triangle(s) removed",
+                     s.name, "triangles")
+        return tuple(out)
+
+    def make_valid(self, s: Space, poly: Polygon, ring: np.ndarray,
+                   tris: tuple[tuple[int, int, int], ...]
+                   ) -> tuple[Polygon, tuple[tuple[int, int, int], ...]]:
+        reason = shapely.is_valid_reason(poly)
+        fixed = shapely.make_valid(poly)
+        parts = [g for g in shapely.get_parts(fixed) if g.geom_type == "Polygon"
+                 and g.area > 0]
+        area = abs(poly.area)
+        ok = len(parts) == 1 and area > 0 and (
+            abs(parts[0].area - area) <= self.o.area_tolerance * area)
+        if not ok:
+            raise FloorPlanError(
+                f"space {s.name!r}: invalid polygon ({reason}) cannot be repaired "
+                f"(make_valid gives {len(parts)} polygon(s))", code="invalid-polygon",
+                space=s.name, field="contour")
+        new = parts[0]
+        new_ring = np.asarray(new.exterior.coords)[:-1, :2]
+        self.add("repaired", "polygon-made-valid",
+                 f"invalid polygon ({reason}) repaired with make_valid; area "
+                 f"{area:.3f} -> {new.area:.3f}", s.name, "contour")
+        self.remapped.add(s.name)
+        # triangles: keep those whose three points are still contour points
+        if tris:
+            d = np.linalg.norm(ring[:, None, :] - new_ring[None, :, :], axis=2)
+            idx = np.where(d.min(axis=1) <= max(self.o.point_tolerance, 1e-9),
+                           d.argmin(axis=1), -1)
+            t = idx[np.asarray(tris)]
+            keep = (t >= 0).all(axis=1)
+            if not keep.all():
+                self.add("error", "triangles-dropped",
+                         f"{int((~keep).sum())} triangle(s) dropped by the polygon repair",
+                         s.name, "triangles")
+            tris = tuple(tuple(int(v) for v in row) for row in t[keep])
+        return new, tris
+
+    # -- portals -----------------------------------------------------------------------------
+
+    def fix_portal(self, p: Portal, spaces: dict[str, Space], floor_of: dict[str, Floor]
+                   ) -> Portal | None:
+        name = p.source
+        where = f"portal {p.source}->{p.target}"
+        if p.source not in spaces:
+            self.add("error", "unknown-source", f"{where}: source space does not exist; dropped",
+                     p.source, "portal.source")
+            return None
+        if p.target not in spaces:
+            self.add("error", "unknown-target", f"{where}: target space does not exist; dropped",
+                     name, "portal.target")
+            return None
+        if p.source == p.target:
+            self.add("error", "self-portal", f"{where}: portal onto its own space; dropped",
+                     name, "portal.target")
+            return None
+        src = spaces[name]
+        # edge index: through the dedupe map, or re-projected after make_valid
+        if p.edge_index is not None:
+            old = self.old_spaces.get(name, src)
+            n_old = len(old.contour)
+            if old.polygon is None or not 0 <= p.edge_index < n_old:
+                self.add("error", "edge-index-out-of-range",
+                         f"{where}: edge index {p.edge_index} outside 0..{n_old - 1}; dropped",
+                         name, "portal.edge.index")
+                return None
+            p = self.fix_params(p, name, where)
+            if p is None:
+                return None
+            if name in self.remapped:
+                p = self.reproject(p, old, src, where)
+                if p is None:
+                    return None
+            else:
+                emap = self.edge_maps.get(name)
+                if emap is not None:
+                    e = int(emap[p.edge_index])
+                    if e < 0:
+                        self.add("error", "portal-on-degenerate-edge",
+                                 f"{where}: lies on a zero-length edge {p.edge_index}; dropped",
+                                 name, "portal.edge.index")
+                        return None
+                    if e != p.edge_index:
+                        p = replace(p, edge_index=e)
+        elif not p.is_vertical:
+            self.add("warning", "portal-without-position",
+                     f"{where}: horizontal portal without an edge position", name,
+                     "portal.edge")
+        if p.is_vertical:
+            lf, lt = floor_of[p.source].level, floor_of[p.target].level
+            implied = Direction.UP if lt > lf else Direction.DOWN if lt < lf else None
+            if p.direction is None and implied is not None:
+                p = replace(p, direction=implied)
+                self.add("repaired", "direction-inferred",
+                         f"{where}: missing direction set to {implied.value.upper()} from the "
+                         "floor levels", name, "portal.direction")
+            elif implied is None:
+                self.add("warning", "vertical-same-level",
+                         f"{where}: vertical portal between spaces on the same level", name,
+                         "portal.target")
+            elif p.direction is not implied:
+                self.add("warning", "direction-mismatch",
+                         f"{where}: direction {p.direction.value.upper()} but the target is "
+                         f"{'above' if implied is Direction.UP else 'below'}", name,
+                         "portal.direction")
+        else:
+            if p.direction is not None:
+                self.add("repaired", "direction-dropped",
+                         f"{where}: horizontal portal had a direction; removed", name,
+                         "portal.direction")
+                p = replace(p, direction=None)
+            if floor_of[p.source].name != floor_of[p.target].name:
+                self.add("warning", "horizontal-across-floors",
+                         f"{where}: horizontal portal to a space on another floor", name,
+                         "portal.target")
+        return p
+
+    def fix_params(self, p: Portal, name: str, where: str) -> Portal | None:
+        vals = {"param": p.param, "min_param": p.min_param, "max_param": p.max_param}
+        for k, v in vals.items():
+            if v is not None and not math.isfinite(v):
+                self.add("error", "invalid-param", f"{where}: {k} is not a number; dropped",
+                         name, f"portal.edge.{k.replace('_', '')}")
+                return None
+        changes: dict[str, float | None] = {}
+        for k, v in vals.items():
+            if v is not None and not 0.0 <= v <= 1.0:
+                c = min(max(v, 0.0), 1.0)
+                changes[k] = c
+                vals[k] = c
+                self.add("repaired", "param-clamped", f"{where}: {k} {v:g} clamped to {c:g}",
+                         name, f"portal.edge.{k.replace('_', '')}")
+        lo, hi = vals["min_param"], vals["max_param"]
+        if lo is not None and hi is not None and lo > hi:
+            changes["min_param"], changes["max_param"] = hi, lo
+            self.add("repaired", "params-swapped", f"{where}: minparam > maxparam; swapped",
+                     name, "portal.edge.minparam")
+        if (lo is None) != (hi is None):
+            v = lo if lo is not None else hi
+            changes["min_param"] = changes["max_param"] = v
+            self.add("repaired", "param-completed",
+                     f"{where}: only one of minparam/maxparam given; used for both", name,
+                     "portal.edge.minparam")
+            lo = hi = v
+        if p.kind is PortalKind.EXPLICIT and vals["param"] is None:
+            if lo is not None and hi is not None:
+                changes["param"] = 0.5 * (min(lo, hi) + max(lo, hi))
+                self.add("repaired", "param-from-range",
+                         f"{where}: explicit portal without param; centre of its range used",
+                         name, "portal.edge.param")
+            else:
+                self.add("warning", "portal-without-position",
+                         f"{where}: explicit portal edge without param", name,
+                         "portal.edge.param")
+        if p.kind is PortalKind.IMPLICIT and lo is None:
+            if vals["param"] is not None:
+                changes["min_param"] = changes["max_param"] = vals["param"]
+                self.add("repaired", "range-from-param",
+                         f"{where}: implicit portal with a single param; used as its range",
+                         name, "portal.edge.minparam")
+            else:
+                changes["min_param"], changes["max_param"] = 0.0, 1.0
+                self.add("repaired", "range-defaulted",
+                         f"{where}: implicit portal without params; whole edge assumed", name,
+                         "portal.edge.minparam")
+        return replace(p, **changes) if changes else p
+
+    def reproject(self, p: Portal, old: Space, new: Space, where: str) -> Portal | None:
+        pts = portal_points(old, p)
+        if pts is None:
+            return p
+        contour = new.contour
+        mid = pts.mean(axis=0)
+        e, _, _ = locate_on_contour(contour, mid)
+        a, b = contour[e], contour[(e + 1) % len(contour)]
+        ab = b - a
+        t = np.clip((pts - a) @ ab / max(float(ab @ ab), 1e-300), 0.0, 1.0)
+        if len(t) == 1:
+            return replace(p, edge_index=e, param=float(t[0]))
+        lo, hi = float(t.min()), float(t.max())
+        return replace(p, edge_index=e, min_param=lo, max_param=hi,
+                       param=p.param if p.param is None else 0.5 * (lo + hi))
+
+    # -- partners ----------------------------------------------------------------------------
+
+    def check_partners(self, portals: list[Portal], spaces: dict[str, Space],
+                       floor_of: dict[str, Floor]) -> list[Portal]:
+        by_pair: dict[tuple[str, str], list[Portal]] = defaultdict(list)
+        for p in portals:
+            by_pair[(p.source, p.target)].append(p)
+        tol = self.o.partner_tolerance
+        extra: list[Portal] = []
+        for p in portals:
+            where = f"portal {p.source}->{p.target}"
+            back = by_pair.get((p.target, p.source), [])
+            if not back:
+                made = self.synthesize(p, spaces) if self.o.synthesize_partners else None
+                if made is not None:
+                    extra.append(made)
+                    by_pair[(made.source, made.target)].append(made)
+                    self.add("repaired", "partner-synthesised",
+                             f"{where}: missing reverse portal {p.target}->{p.source} created",
+                             p.target, "portal")
+                else:
+                    self.add("warning", "missing-partner",
+                             f"{where}: no reverse portal {p.target}->{p.source}", p.source,
+                             "portal.target")
+                continue
+            same = [q for q in back if q.kind is p.kind]
+            if not same:
+                self.add("warning", "partner-kind-mismatch",
+                         f"{where}: the reverse portal(s) are {sorted({q.kind.value for q in back})}"
+                         f", not {p.kind.value}", p.source, "portal.type")
+                continue
+            if p.is_vertical:
+                if not any(q.direction is not None and p.direction is not None
+                           and q.direction is not p.direction for q in same):
+                    self.add("warning", "partner-direction-mismatch",
+                             f"{where}: the reverse portal does not have the opposite direction",
+                             p.source, "portal.direction")
+                continue
+            mine = portal_points(spaces[p.source], p)
+            if mine is None:
+                continue
+            best = math.inf
+            for q in same:
+                theirs = portal_points(spaces[q.source], q)
+                if theirs is None or len(theirs) != len(mine):
+                    continue
+                if len(mine) == 1:
+                    d = float(np.linalg.norm(mine[0] - theirs[0]))
+                else:
+                    d = min(float(np.linalg.norm(mine - theirs, axis=1).max()),
+                            float(np.linalg.norm(mine - theirs[::-1], axis=1).max()))
+                best = min(best, d)
+            if math.isfinite(best) and best > tol:
+                self.add("warning", "partner-position-mismatch",
+                         f"{where}: reverse portal is {best:.3f} m away (tolerance {tol} m)",
+                         p.source, "portal.edge")
+        return extra
+
+    def synthesize(self, p: Portal, spaces: dict[str, Space]) -> Portal | None:
+        if p.is_vertical:
+            d = None if p.direction is None else (
+                Direction.DOWN if p.direction is Direction.UP else Direction.UP)
+            return Portal(p.target, p.source, p.kind, direction=d)
+        pts = portal_points(spaces[p.source], p)
+        tgt = spaces[p.target]
+        if pts is None or tgt.polygon is None:
+            return None
+        contour = tgt.contour
+        e, _, dist = locate_on_contour(contour, pts.mean(axis=0))
+        a, b = contour[e], contour[(e + 1) % len(contour)]
+        ab = b - a
+        t = (pts - a) @ ab / max(float(ab @ ab), 1e-300)
+        proj = a + np.clip(t, 0, 1)[:, None] * ab
+        if dist > self.o.partner_tolerance or (
+                np.linalg.norm(proj - pts, axis=1).max() > self.o.partner_tolerance):
+            return None
+        t = np.clip(t, 0.0, 1.0)
+        if len(t) == 1:
+            return Portal(p.target, p.source, p.kind, edge_index=e, param=float(t[0]))
+        return Portal(p.target, p.source, p.kind, edge_index=e, min_param=float(t.min()),
+                      max_param=float(t.max()))
+
+    # -- driver ------------------------------------------------------------------------------
+
+    def run(self) -> Building:
+        self.check_names()
+        floors = [replace(f, spaces=tuple(self.repair_space(s) for s in f.spaces))
+                  for f in self.b.floors]
+        spaces = {s.name: s for f in floors for s in f.spaces}
+        floor_of = {s.name: f for f in floors for s in f.spaces}
+        fixed: list[Portal] = []
+        for f in floors:
+            for p in f.portals:
+                q = self.fix_portal(p, spaces, floor_of)
+                if q is None:
+                    continue
+                if floor_of[q.source].name != f.name:
+                    self.add("repaired", "portal-floor",
+                             f"portal {q.source}->{q.target} listed on floor {f.name!r}, moved "
+                             f"to {floor_of[q.source].name!r}", q.source, "portal.source")
+                fixed.append(q)
+        seen: set[tuple] = set()
+        unique: list[Portal] = []
+        for p in fixed:
+            k = _portal_key(p)
+            if k in seen:
+                self.add("repaired", "duplicate-portal",
+                         f"duplicate portal {p.source}->{p.target} ({p.kind.value}) removed",
+                         p.source, "portal")
+                continue
+            seen.add(k)
+            unique.append(p)
+        unique.extend(self.check_partners(unique, spaces, floor_of))
+        per_floor: dict[str, list[Portal]] = defaultdict(list)
+        for p in unique:
+            per_floor[floor_of[p.source].name].append(p)
+        out = [replace(f, portals=tuple(per_floor.get(f.name, ()))) for f in floors]
+        out.sort(key=lambda f: f.level)
+        return replace(self.b, floors=tuple(out))
+
+
+def validate_and_repair(building: Building, *, options: RepairOptions | None = None,
+                        **kwargs: float | bool) -> ImportResult:
+    """Validate ``building`` and repair what can be repaired; see the module docstring.
+
+    Tolerances come from ``options`` (a :class:`RepairOptions`) or keyword overrides of its
+    fields, e.g. ``validate_and_repair(b, synthesize_partners=True)``.
+    """
+    opts = replace(options or RepairOptions(), **kwargs)
+    r = _Repairer(building, opts)
+    fixed = r.run()
+    return ImportResult(building=fixed, report=tuple(r.report))
+
+
+def merge_reports(*reports: Iterable[ValidationIssue]) -> tuple[ValidationIssue, ...]:
+    return tuple(i for rep in reports for i in rep)
