@@ -115,14 +115,6 @@ def _do_import(
         )
         for i in result.report
     ]
-    errors = [i for i in report if i.severity == "error"]
-    if errors:
-        raise InvalidInput(
-            errors[0].message,
-            field=f"body.{errors[0].field or 'space'}",
-            code="invalid-floorplan",
-            errors=[i.model_dump() for i in errors],
-        )
     source_format = result.building.metadata.get("source_format", fmt if fmt != "auto" else None)
     outcome = import_building(
         session, name=name, building=result.building, source_format=source_format
@@ -162,7 +154,8 @@ async def import_floorplan(
         list[str], Query(description="type→category override, e.g. 'LAB SP=room'")
     ] = [],  # noqa: B006 - FastAPI copies defaults
 ) -> ImportOut:
-    """Import (or re-import) a building's floor plan; returns the repair report.
+    """Import (or re-import) a building's floor plan; returns the repair report
+    (``repaired``/``warning`` entries, and ``error`` entries for items that were dropped).
 
     A re-import replaces the plan in one transaction; binds follow their space by name,
     and binds whose space disappeared are kept and listed as orphaned.

@@ -1,0 +1,140 @@
+"""Floor-plan import endpoint: formats, report, re-import, orphans, bad input."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from oil.floorplan.geojson import dumps_geojson
+
+URL = "/v1/admin/buildings/tiny/floorplan"
+
+
+def _post(client, token, auth, data: bytes, content_type="application/geo+json", **params):
+    return client.post(
+        URL, content=data, params=params, headers={**auth(token), "Content-Type": content_type}
+    )
+
+
+def test_import_reports_counts_and_version(imported, app_client, user_token, auth) -> None:
+    assert imported["building"] == "tiny"
+    assert imported["plan_version"] == 1
+    assert (imported["floors"], imported["spaces"], imported["portals"]) == (2, 8, 6)
+    assert isinstance(imported["report"], list)
+    r = app_client.get("/v1/buildings/tiny", headers=auth(user_token))
+    assert r.status_code == 200
+    body = r.json()
+    assert [f["name"] for f in body["floors"]] == ["1", "2"]
+    assert body["space_count"] == 8
+
+
+def test_import_needs_admin(app_client, user_token, auth, tiny_building) -> None:
+    r = _post(app_client, user_token, auth, dumps_geojson(tiny_building))
+    assert r.status_code == 403
+    assert r.headers["content-type"].startswith("application/problem+json")
+    r = app_client.post(URL, content=dumps_geojson(tiny_building),
+                        headers={"Content-Type": "application/geo+json"})
+    assert r.status_code == 401
+
+
+def test_reimport_relinks_binds_and_reports_orphans(
+    imported, app_client, admin_token, user_token, auth, tiny_building, post_bind, make_bind
+) -> None:
+    kept = post_bind(make_bind("1-A")).json()
+    doomed = post_bind(make_bind("1-C")).json()
+    assert kept["space_id"] is not None and doomed["space_id"] is not None
+    # Re-import without room 1-C (and without its door).
+    f1 = tiny_building.floors[0]
+    f1b = replace(
+        f1,
+        spaces=tuple(s for s in f1.spaces if s.name != "1-C"),
+        portals=tuple(p for p in f1.portals if "1-C" not in (p.source, p.target)),
+    )
+    smaller = replace(tiny_building, floors=(f1b, tiny_building.floors[1]))
+    r = _post(app_client, admin_token, auth, dumps_geojson(smaller))
+    assert r.status_code == 200, r.text
+    out = r.json()
+    assert out["plan_version"] == 2
+    assert out["spaces"] == 7
+    assert [o["id"] for o in out["orphaned_binds"]] == [doomed["id"]]
+    assert out["orphaned_binds"][0]["space"] == "1-C"
+    a = app_client.get(f"/v1/binds/{kept['id']}", headers=auth(user_token)).json()
+    c = app_client.get(f"/v1/binds/{doomed['id']}", headers=auth(user_token)).json()
+    assert a["space_id"] == kept["space_id"] and not a["orphaned"]  # same id: upserted by name
+    assert c["space_id"] is None and c["orphaned"] and c["space"] == "1-C"
+    # Bring 1-C back: the orphan is re-linked.
+    r = _post(app_client, admin_token, auth, dumps_geojson(tiny_building))
+    assert r.json()["binds_relinked"] == 1 and r.json()["orphaned_binds"] == []
+    c = app_client.get(f"/v1/binds/{doomed['id']}", headers=auth(user_token)).json()
+    assert c["space_id"] is not None and not c["orphaned"]
+
+
+def test_failed_reimport_leaves_previous_plan(imported, app_client, admin_token, auth) -> None:
+    r = _post(app_client, admin_token, auth, b'{"type": "FeatureCollection", "oil:building": 1}')
+    assert r.status_code == 422
+    assert r.headers["content-type"].startswith("application/problem+json")
+    body = app_client.get("/v1/buildings/tiny", headers=auth(admin_token)).json()
+    assert body["plan_version"] == 1 and body["space_count"] == 8
+
+
+def test_type_override_changes_category(app_client, admin_token, auth, tiny_building) -> None:
+    r = _post(app_client, admin_token, auth, dumps_geojson(tiny_building), override="CONF=common")
+    assert r.status_code == 200, r.text
+    fc = app_client.get("/v1/buildings/tiny/floors/1/spaces", headers=auth(admin_token)).json()
+    cats = {f["id"]: f["properties"]["category"] for f in fc["features"]}
+    assert cats["1-C"] == "common" and cats["1-A"] == "room"
+
+
+@pytest.mark.parametrize(
+    ("params", "field"),
+    [({"override": "CONF=nonsense"}, "query.override.0"), ({"override": "CONF"}, "query.override.0"),
+     ({"units": "furlongs"}, "query.units"), ({"format": "dxf"}, "query.format")],
+)
+def test_bad_query_parameters(app_client, admin_token, auth, tiny_building, params, field) -> None:
+    r = _post(app_client, admin_token, auth, dumps_geojson(tiny_building), **params)
+    assert r.status_code == 422
+    assert r.json()["field"] == field
+
+
+def test_unsupported_content_type_is_415(app_client, admin_token, auth, tiny_building) -> None:
+    r = _post(app_client, admin_token, auth, dumps_geojson(tiny_building), content_type="text/csv")
+    assert r.status_code == 415
+    assert r.json()["field"] == "header.Content-Type"
+
+
+def test_empty_body_is_422(app_client, admin_token, auth) -> None:
+    r = _post(app_client, admin_token, auth, b"  ")
+    assert r.status_code == 422 and r.json()["field"] == "body"
+
+
+BILLION_LAUGHS = b"""<?xml version="1.0"?>
+<!DOCTYPE lolz [<!ENTITY lol "lol"><!ENTITY lol2 "&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;">
+<!ENTITY lol3 "&lol2;&lol2;&lol2;&lol2;&lol2;&lol2;&lol2;&lol2;">]>
+<corpus><building name="&lol3;"/></corpus>"""
+
+XXE = b"""<?xml version="1.0"?>
+<!DOCTYPE corpus [<!ENTITY xxe SYSTEM "file:///etc/passwd">]>
+<corpus><building name="&xxe;"/></corpus>"""
+
+
+@pytest.mark.parametrize("doc", [BILLION_LAUGHS, XXE], ids=["entity-expansion", "external-entity"])
+def test_xml_entities_are_refused(app_client, admin_token, auth, doc) -> None:
+    r = _post(app_client, admin_token, auth, doc, content_type="application/xml")
+    assert r.status_code in (400, 422), r.text
+    assert r.json()["type"] == "urn:oil:problem:unsafe-xml"
+    assert app_client.get("/v1/buildings", headers=auth(admin_token)).json() == []
+
+
+def test_thesis_xml_import_in_feet(app_client, admin_token, auth) -> None:
+    xml = b"""<corpus><building name="X"><floor name="1" level="1">
+      <space name="R1" type="OFF"><contour><centroid x="5" y="5"/>
+        <extent minx="0" miny="0" maxx="10" maxy="10"/>
+        <point x="0" y="0"/><point x="10" y="0"/><point x="10" y="10"/><point x="0" y="10"/>
+      </contour></space></floor></building></corpus>"""
+    r = _post(app_client, admin_token, auth, xml, content_type="application/xml", units="ft")
+    assert r.status_code == 200, r.text
+    fc = app_client.get("/v1/buildings/tiny/floors/1/spaces", headers=auth(admin_token)).json()
+    (feat,) = fc["features"]
+    xs = [p[0] for p in feat["geometry"]["coordinates"][0]]
+    assert max(xs) == pytest.approx(3.048)  # 10 ft in metres

@@ -1,0 +1,86 @@
+"""Server test helpers: a building imported through the API, scan payload factories."""
+
+from __future__ import annotations
+
+import uuid
+from collections.abc import Callable
+from datetime import UTC, datetime, timedelta
+from typing import Any
+
+import pytest
+
+T0 = datetime(2026, 1, 5, 9, 0, tzinfo=UTC)
+
+
+def iso(t: datetime) -> str:
+    return t.isoformat().replace("+00:00", "Z")
+
+
+def scan_payload(t: datetime, n: int = 3, rssi: float = -60.0) -> dict[str, Any]:
+    return {
+        "timestamp": iso(t),
+        "readings": [
+            {"bssid": f"00:11:22:33:44:{i:02x}", "rssi": rssi - 5 * i, "frequency": 2412 + 5 * i}
+            for i in range(n)
+        ],
+    }
+
+
+def bind_payload(
+    space: str = "1-A",
+    *,
+    building: str | None = "tiny",
+    start: datetime = T0,
+    seconds: float = 60,
+    scans: int | None = 3,
+    client_id: str = "phone-1",
+    bind_id: uuid.UUID | None = None,
+) -> dict[str, Any]:
+    end = start + timedelta(seconds=seconds)
+    body: dict[str, Any] = {
+        "id": str(bind_id or uuid.uuid4()),
+        "space": space,
+        "start": iso(start),
+        "end": iso(end),
+        "device": {"client_id": client_id, "model": "Pixel 7"},
+    }
+    if building is not None:
+        body["building"] = building
+    if scans:
+        step = seconds / max(scans, 1)
+        body["scans"] = [scan_payload(start + timedelta(seconds=i * step)) for i in range(scans)]
+    return body
+
+
+@pytest.fixture
+def imported(app_client, admin_token, auth, tiny_building) -> dict[str, Any]:
+    """``tiny_building`` imported through the admin endpoint (as OIL GeoJSON)."""
+    from oil.floorplan.geojson import dumps_geojson
+
+    r = app_client.post(
+        "/v1/admin/buildings/tiny/floorplan",
+        content=dumps_geojson(tiny_building),
+        headers={**auth(admin_token), "Content-Type": "application/geo+json"},
+    )
+    assert r.status_code == 200, r.text
+    return r.json()
+
+
+@pytest.fixture
+def post_bind(app_client, user_token, auth) -> Callable[..., Any]:
+    def _post(body: dict[str, Any], token: str | None = None):
+        return app_client.post("/v1/binds", json=body, headers=auth(token or user_token))
+
+    return _post
+
+
+@pytest.fixture
+def make_bind() -> Callable[..., dict[str, Any]]:
+    """``make_bind(space="1-A", *, building="tiny", start=T0, seconds=60, scans=3, ...)``."""
+    return bind_payload
+
+
+@pytest.fixture
+def make_scan() -> Callable[..., dict[str, Any]]:
+    """``make_scan(t, n=3, rssi=-60.0)``: one scan payload with ``n`` readings."""
+    return scan_payload

@@ -1,0 +1,52 @@
+"""Alembic is the only way the schema is made: migrating an empty DB yields the ORM."""
+
+from __future__ import annotations
+
+from alembic.autogenerate import compare_metadata
+from alembic.migration import MigrationContext
+from sqlalchemy import inspect
+
+from server.db import make_engine, migrate
+from server.models import Base
+
+
+def test_migrating_empty_database_yields_exactly_the_orm_metadata(db_url: str) -> None:
+    engine = make_engine(db_url)
+    try:
+        assert inspect(engine).get_table_names() == []
+        migrate(engine)
+        with engine.connect() as conn:
+            ctx = MigrationContext.configure(conn, opts={"compare_type": True})
+            diffs = compare_metadata(ctx, Base.metadata)
+            assert diffs == []
+            assert ctx.get_current_revision() == "0001"
+        tables = set(inspect(engine).get_table_names())
+        assert set(Base.metadata.tables) <= tables
+    finally:
+        engine.dispose()
+
+
+def test_upgrade_is_idempotent_and_downgrade_removes_everything(db_url: str) -> None:
+    from alembic import command
+
+    from server.db import alembic_config
+
+    engine = make_engine(db_url)
+    try:
+        migrate(engine)
+        migrate(engine)  # already at head: a no-op
+        command.downgrade(alembic_config(engine), "base")
+        assert set(inspect(engine).get_table_names()) <= {"alembic_version"}
+    finally:
+        engine.dispose()
+
+
+def test_sqlite_connections_use_wal_and_foreign_keys(tmp_path) -> None:
+    engine = make_engine(f"sqlite:///{tmp_path / 'x.db'}", busy_timeout_ms=1234)
+    try:
+        with engine.connect() as conn:
+            assert conn.exec_driver_sql("PRAGMA journal_mode").scalar() == "wal"
+            assert conn.exec_driver_sql("PRAGMA foreign_keys").scalar() == 1
+            assert conn.exec_driver_sql("PRAGMA busy_timeout").scalar() == 1234
+    finally:
+        engine.dispose()
