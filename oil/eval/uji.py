@@ -88,7 +88,7 @@ def load_uji(path: str | Path) -> UJIData:
     ci = {c: i for i, c in enumerate(cols)}
     rssi = data[:, [ci[w] for w in waps]]
     rssi[rssi == NOT_DETECTED] = np.nan
-    i = lambda c: data[:, ci[c]].astype(np.int64)  # noqa: E731
+    i = lambda c: data[:, ci[c]].astype(np.int64)
     return UJIData(
         rssi=rssi,
         ap_ids=tuple(waps),
@@ -134,7 +134,7 @@ def split(
     n = len(data)
     if kind == "time":
         order = np.argsort(data.timestamp, kind="stable")
-        cut = int(round(n * (1 - test_fraction)))
+        cut = round(n * (1 - test_fraction))
         return np.sort(order[:cut]), np.sort(order[cut:])
     groups = data.user if kind == "user" else data.phone
     rng = np.random.default_rng(seed)

@@ -1,0 +1,183 @@
+"""Device calibration: pairwise linear transforms of RSSI (thesis §4.4.1, Eq. 4.4).
+
+``S_bar^B_{i,l} = beta_A^B S_bar^A_{i,l} + alpha_A^B`` — the mean RSSI a device B reports for
+AP ``i`` at location ``l`` is a linear function of what device A reports. The coefficients
+are fitted by linear least squares on co-located (AP, location) means, excluding pairs
+differing by more than 20 dB (as in the thesis).
+
+:class:`DeviceCalibration` goes one step further for organic data: it learns one transform
+per device model onto a common reference scale from the binds where models overlap (the
+same spaces measured by several models), chaining through models that overlap the already
+calibrated ones. The client applies it to its scans before localizing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+#: Pairs whose means differ by more than this (dB) are excluded from the fit (§4.4.1).
+MAX_PAIR_DIFFERENCE_DB = 20.0
+
+
+@dataclass(frozen=True)
+class LinearCalibration:
+    """``s_target = beta * s_source + alpha`` (Eq. 4.4)."""
+
+    beta: float = 1.0
+    alpha: float = 0.0
+    n_pairs: int = 0
+    residual_db: float = float("nan")
+
+    def apply(self, rssi: np.ndarray | float) -> np.ndarray:
+        """Transform readings (NaN, i.e. not detected, stays NaN)."""
+        return self.beta * np.asarray(rssi, dtype=float) + self.alpha
+
+    def inverse(self) -> LinearCalibration:
+        return LinearCalibration(1.0 / self.beta, -self.alpha / self.beta, self.n_pairs, self.residual_db)
+
+
+def fit_linear_calibration(
+    source_means: np.ndarray,
+    target_means: np.ndarray,
+    *,
+    max_difference: float = MAX_PAIR_DIFFERENCE_DB,
+    min_pairs: int = 3,
+) -> LinearCalibration:
+    """Least-squares fit of Eq. 4.4 on paired mean RSSI values (NaN pairs are ignored).
+
+    Pairs with ``|source - target| > max_difference`` are excluded. With fewer than
+    ``min_pairs`` usable pairs (or no spread in ``source``) the fit falls back to a pure
+    offset, and to the identity with no pairs at all.
+    """
+    s = np.asarray(source_means, dtype=float).ravel()
+    t = np.asarray(target_means, dtype=float).ravel()
+    ok = np.isfinite(s) & np.isfinite(t) & (np.abs(s - t) <= max_difference)
+    s, t = s[ok], t[ok]
+    if s.size == 0:
+        return LinearCalibration()
+    if s.size < min_pairs or np.ptp(s) < 1e-9:
+        off = float(np.mean(t - s))
+        return LinearCalibration(1.0, off, int(s.size), float(np.std(t - s - off)))
+    a = np.c_[s, np.ones_like(s)]
+    (beta, alpha), *_ = np.linalg.lstsq(a, t, rcond=None)
+    res = t - (beta * s + alpha)
+    return LinearCalibration(float(beta), float(alpha), int(s.size), float(np.sqrt(np.mean(res**2))))
+
+
+def location_means(rssi: np.ndarray, location: np.ndarray, n_locations: int | None = None) -> np.ndarray:
+    """Mean RSSI per (location, AP) over the scans that detected the AP (NaN if none).
+
+    ``rssi`` is (n_scans, n_aps) with NaN = not detected; ``location`` integer codes.
+    """
+    r = np.asarray(rssi, dtype=float)
+    loc = np.asarray(location, dtype=np.int64)
+    n_loc = int(loc.max()) + 1 if n_locations is None else n_locations
+    heard = ~np.isnan(r)
+    sums = np.zeros((n_loc, r.shape[1]))
+    cnt = np.zeros((n_loc, r.shape[1]))
+    np.add.at(sums, loc, np.where(heard, r, 0.0))
+    np.add.at(cnt, loc, heard)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(cnt > 0, sums / cnt, np.nan)
+
+
+def fit_pairwise(
+    rssi_a: np.ndarray,
+    loc_a: np.ndarray,
+    rssi_b: np.ndarray,
+    loc_b: np.ndarray,
+    *,
+    max_difference: float = MAX_PAIR_DIFFERENCE_DB,
+) -> LinearCalibration:
+    """Eq. 4.4 from device A to device B on co-located scans (same location codes)."""
+    n = int(max(np.max(loc_a, initial=-1), np.max(loc_b, initial=-1))) + 1
+    return fit_linear_calibration(
+        location_means(rssi_a, loc_a, n), location_means(rssi_b, loc_b, n), max_difference=max_difference
+    )
+
+
+class DeviceCalibration:
+    """Per-device-model calibration onto a common reference scale.
+
+    Parameters
+    ----------
+    reference : str or None, default=None
+        The model whose scale is the reference; ``None`` picks the model with most scans.
+    max_difference : float, default=20.0
+        Pairs differing by more than this are excluded (§4.4.1).
+    min_pairs : int, default=20
+        A model is calibrated only against at least this many co-located (space, AP) pairs;
+        models without enough overlap keep the identity.
+    """
+
+    def __init__(
+        self, *, reference: str | None = None, max_difference: float = MAX_PAIR_DIFFERENCE_DB, min_pairs: int = 20
+    ) -> None:
+        self.reference = reference
+        self.max_difference = max_difference
+        self.min_pairs = min_pairs
+
+    def fit(self, rssi: np.ndarray, location: np.ndarray, model: np.ndarray) -> DeviceCalibration:
+        """Learn transforms from scans ``rssi`` (NaN = not heard) at ``location`` by ``model``."""
+        r = np.asarray(rssi, dtype=float)
+        loc = np.unique(np.asarray(location), return_inverse=True)[1].ravel()
+        models = np.asarray(model).astype(str)
+        names, counts = np.unique(models, return_counts=True)
+        ref = self.reference if self.reference is not None else str(names[np.argmax(counts)])
+        if ref not in names:
+            raise ValueError(f"reference model {ref!r} has no scans")
+        n_loc = int(loc.max()) + 1
+        means = {m: location_means(r[models == m], loc[models == m], n_loc) for m in names}
+        self.reference_ = ref
+        self.transforms_: dict[str, LinearCalibration] = {ref: LinearCalibration()}
+        # Target scale: the mean of the already calibrated models' (transformed) means.
+        acc_sum = np.where(np.isnan(means[ref]), 0.0, means[ref])
+        acc_n = (~np.isnan(means[ref])).astype(float)
+        pending = set(map(str, names)) - {ref}
+        while pending:
+            target = np.where(acc_n > 0, acc_sum / np.maximum(acc_n, 1), np.nan)
+            overlap = {m: int(np.sum(~np.isnan(means[m]) & ~np.isnan(target))) for m in pending}
+            m = max(overlap, key=lambda k: (overlap[k], k))
+            if overlap[m] < self.min_pairs:
+                break
+            cal = fit_linear_calibration(means[m], target, max_difference=self.max_difference)
+            self.transforms_[m] = cal
+            tm = cal.apply(means[m])
+            have = ~np.isnan(tm)
+            acc_sum = acc_sum + np.where(have, tm, 0.0)
+            acc_n = acc_n + have
+            pending.discard(m)
+        self.uncalibrated_ = sorted(pending)
+        return self
+
+    def transform(self, rssi: np.ndarray, model: str) -> np.ndarray:
+        """``rssi`` of device ``model`` on the reference scale (identity for unknown models)."""
+        if not hasattr(self, "transforms_"):
+            raise RuntimeError("DeviceCalibration is not fitted")
+        return self.transforms_.get(str(model), LinearCalibration()).apply(rssi)
+
+    def transform_scan(self, scan: Mapping[str, float], model: str) -> dict[str, float]:
+        cal = self.transforms_.get(str(model), LinearCalibration())
+        return {a: float(cal.beta * v + cal.alpha) for a, v in scan.items()}
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able form (for the client)."""
+        return {
+            "reference": self.reference_,
+            "transforms": {m: {"beta": c.beta, "alpha": c.alpha, "n_pairs": c.n_pairs} for m, c in self.transforms_.items()},
+        }
+
+    @classmethod
+    def from_dict(cls, doc: Mapping[str, Any]) -> DeviceCalibration:
+        self = cls(reference=doc["reference"])
+        self.reference_ = doc["reference"]
+        self.transforms_ = {
+            m: LinearCalibration(float(v["beta"]), float(v["alpha"]), int(v.get("n_pairs", 0)))
+            for m, v in doc["transforms"].items()
+        }
+        self.uncalibrated_ = []
+        return self

@@ -1,0 +1,51 @@
+"""Kullback-Leibler divergence of AP detection between devices (thesis §4.5.2).
+
+AP ``i``'s presence at location ``l`` is a Bernoulli variable; for a test device S and a
+training device T:
+
+* Eq. 4.5: ``D_KL(J_i^S || J_i^T; l) = sum_{x in {0,1}} p^S(x|l) log(p^S(x|l) / p^T(x|l))``;
+* Eq. 4.6: ``D_KL(S || T)`` = Eq. 4.5 summed over all APs and all locations.
+
+Detection probabilities are m-estimate smoothed (Eq. 2.5) so that no probability is 0 and
+the divergence stays finite.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from oil.fingerprint.estimators import detection_probability
+
+
+def bernoulli_kl(p_s: np.ndarray | float, p_t: np.ndarray | float) -> np.ndarray:
+    """Eq. 4.5 elementwise: KL divergence of Bernoulli(p_s) from Bernoulli(p_t), in nats."""
+    ps = np.asarray(p_s, dtype=float)
+    pt = np.asarray(p_t, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.where(ps > 0, ps * np.log(ps / pt), 0.0)
+        b = np.where(ps < 1, (1 - ps) * np.log((1 - ps) / (1 - pt)), 0.0)
+    return a + b
+
+
+def detection_rates(
+    rssi: np.ndarray, location: np.ndarray, n_locations: int, *, weight: float = 1.0, prior: float = 0.5
+) -> np.ndarray:
+    """Smoothed p(J_i = 1 | l) per (location, AP) from scans (NaN = not detected)."""
+    heard = ~np.isnan(np.asarray(rssi, dtype=float))
+    loc = np.asarray(location, dtype=np.int64)
+    det = np.zeros((n_locations, heard.shape[1]))
+    np.add.at(det, loc, heard)
+    n = np.bincount(loc, minlength=n_locations)[:, None]
+    return detection_probability(det, n, weight=weight, prior=prior)
+
+
+def device_divergence(p_s: np.ndarray, p_t: np.ndarray, *, locations: np.ndarray | None = None) -> float:
+    """Eq. 4.6: total detection divergence of test device S w.r.t. training device T.
+
+    ``p_s``, ``p_t``: (n_locations, n_aps) detection probabilities; ``locations`` optionally
+    restricts the sum to locations both devices measured.
+    """
+    kl = bernoulli_kl(p_s, p_t)
+    if locations is not None:
+        kl = kl[np.asarray(locations)]
+    return float(kl.sum())

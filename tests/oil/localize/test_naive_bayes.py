@@ -1,0 +1,152 @@
+"""The localizer against hand-computed examples (2-3 spaces, 2 APs)."""
+
+import numpy as np
+import pytest
+
+from oil.fingerprint.database import FingerprintDB
+from oil.fingerprint.estimators import EstimatorConfig, RSSIGrid
+from oil.localize.naive_bayes import NaiveBayesLocalizer
+
+GRID = RSSIGrid(-10, -1)  # 10 bins: small enough to compute by hand
+HIST = EstimatorConfig(kind="hist", m_weight=10.0, grid=GRID)
+
+
+def _db() -> FingerprintDB:
+    db = FingerprintDB(GRID)
+    # A: AP "x" twice at -5, AP "y" once at -8 (2 scans). B: "x" at -2 (1 scan). C: "y" at -3.
+    db.add_scans("A", [{"x": -5, "y": -8}, {"x": -5}])
+    db.add_scans("B", [{"x": -2}])
+    db.add_scans("C", [{"y": -3}])
+    for s, pos in {"A": (0.0, 0.0), "B": (10.0, 0.0), "C": (0.0, 10.0)}.items():
+        db.set_space_info(s, position=pos, building="0", floor=s)
+    return db
+
+
+def _p(n_hits: int, n: int, phi: float = 10.0, nb: int = 10) -> float:
+    """Eq. 2.5 for one bin of a histogram: (N * hits/N + Phi / nb) / (N + Phi)."""
+    return (n_hits + phi / nb) / (n + phi)
+
+
+def test_strength_matches_hand_computation() -> None:
+    loc = NaiveBayesLocalizer("strength", estimator=HIST, min_evidence=-np.inf, top_k=2).fit(_db())
+    res = loc.localize({"x": -5, "y": -8})
+    # Eq. 2.4: product over heard APs of p(s_i | l)
+    lik = {
+        "A": _p(2, 2) * _p(1, 1),
+        "B": _p(0, 1) * 0.1,  # B never heard y -> uniform (N = 0)
+        "C": 0.1 * _p(0, 1),
+    }
+    z = sum(lik.values())
+    for s, v in lik.items():
+        assert res.probability(s) == pytest.approx(v / z)
+    assert res.best == "A" and not res.unknown
+    assert res.posterior.sum() == pytest.approx(1.0)
+    assert [s for s, _ in res.top_k] == ["A", "B"] or [s for s, _ in res.top_k] == ["A", "C"]
+    # position = posterior-weighted centroid of the top-2
+    (s1, p1), (s2, p2) = res.top_k
+    pos = {"A": (0.0, 0.0), "B": (10.0, 0.0), "C": (0.0, 10.0)}
+    expect = (np.array(pos[s1]) * p1 + np.array(pos[s2]) * p2) / (p1 + p2)
+    assert res.position == pytest.approx(tuple(expect))
+    assert res.floor == "A"
+
+
+def test_detection_and_hybrid_match_hand_computation() -> None:
+    db = _db()
+    w, pr = 1.0, 0.5
+    det = lambda d, n: (d + w * pr) / (n + w)
+    p = {  # p(J=1|l) for (space, ap)
+        ("A", "x"): det(2, 2), ("A", "y"): det(1, 2),
+        ("B", "x"): det(1, 1), ("B", "y"): det(0, 1),
+        ("C", "x"): det(0, 1), ("C", "y"): det(1, 1),
+    }
+    scan = {"x": -2}  # y absent
+    # Eq. 4.2
+    loc = NaiveBayesLocalizer("detection", min_evidence=-np.inf).fit(db)
+    res = loc.localize(scan)
+    lik = {s: p[(s, "x")] * (1 - p[(s, "y")]) for s in "AB"}  # C shares no heard AP
+    z = sum(lik.values())
+    assert res.space_ids == ("B", "A") or res.space_ids == ("A", "B")
+    for s in "AB":
+        assert res.probability(s) == pytest.approx(lik[s] / z)
+    # Eq. 4.3 with alpha = 0.5
+    loc = NaiveBayesLocalizer("hybrid", alpha=0.5, estimator=HIST, min_evidence=-np.inf).fit(db)
+    res = loc.localize(scan)
+    strength = {"A": _p(0, 2), "B": _p(1, 1)}
+    lik = {s: p[(s, "x")] * strength[s] * (1 - p[(s, "y")]) ** 0.5 for s in "AB"}
+    z = sum(lik.values())
+    for s in "AB":
+        assert res.probability(s) == pytest.approx(lik[s] / z)
+    assert res.best == "B"
+
+
+def test_alpha_zero_hybrid_ignores_absence() -> None:
+    db = _db()
+    a0 = NaiveBayesLocalizer("hybrid", alpha=0.0, min_evidence=-np.inf).fit(db)
+    res = a0.localize({"x": -5})
+    # with alpha = 0 only heard APs count: p(J=1|l) p(s|1,l)
+    ll, _, shared = a0.log_likelihoods(*a0.encode({"x": -5}))
+    assert np.isfinite(ll[shared > 0]).all() and res.best == "A"
+
+
+def test_prior_and_floor_prior() -> None:
+    loc = NaiveBayesLocalizer("strength", estimator=HIST, min_evidence=-np.inf).fit(_db())
+    scan = {"x": -5, "y": -8}
+    assert loc.localize(scan).best == "A"
+    res = loc.localize(scan, prior=loc.floor_prior(floor="B"))
+    assert res.best == "B" and res.space_ids == ("B",)
+    res = loc.localize(scan, prior={"C": 1.0})
+    assert res.best == "C"
+
+
+def test_unknown_location() -> None:
+    loc = NaiveBayesLocalizer(estimator=HIST, min_evidence=0.5).fit(_db())
+    res = loc.localize({"zz": -50})
+    assert res.unknown and res.reason == "no_fingerprinted_ap" and res.best is None
+    assert loc.localize({}).unknown
+    # heard, but at a strength no space has seen: weak evidence (posterior still given)
+    weak = loc.localize({"x": -10})
+    assert weak.unknown and weak.reason == "weak_evidence" and weak.best is not None
+    strong = loc.localize({"x": -5, "y": -8})
+    assert not strong.unknown and strong.evidence > 0.5
+
+
+def test_unfitted_and_bad_params() -> None:
+    with pytest.raises(RuntimeError):
+        NaiveBayesLocalizer().localize({"x": -50})
+    with pytest.raises(ValueError, match="valid"):
+        NaiveBayesLocalizer("wifi").fit(_db())  # type: ignore[arg-type]
+    with pytest.raises(ValueError):
+        NaiveBayesLocalizer("hybrid", alpha=2.0).fit(_db())
+
+
+def test_vectorised_equals_bruteforce_on_random_db() -> None:
+    rng = np.random.default_rng(0)
+    db = FingerprintDB()
+    aps = [f"ap{i}" for i in range(12)]
+    for s in range(15):
+        for _ in range(3):
+            heard = rng.choice(aps, size=5, replace=False)
+            db.add_scans(f"s{s}", [{a: float(rng.integers(-95, -40)) for a in heard}])
+    est = EstimatorConfig(kind="kde", kernel_width=3.0)
+    loc = NaiveBayesLocalizer("hybrid", alpha=0.4, estimator=est, min_evidence=-np.inf).fit(db)
+    scan = {a: float(rng.integers(-95, -40)) for a in rng.choice(aps, size=6, replace=False)}
+    ll, _, _ = loc.log_likelihoods(*loc.encode(scan))
+    # brute force Eq. 4.3 over every space and every AP
+    from oil.fingerprint.estimators import estimate_pmf
+
+    arr = loc.arrays_
+    for si, sid in enumerate(arr.space_ids):
+        fp = db.space(sid)
+        tot = 0.0
+        for a in arr.ap_ids:
+            row = fp.counts.get(a, np.zeros(db.grid.n_bins))
+            pdet = (row.sum() + 0.5) / (fp.n_scans + 1.0)
+            if a in scan:
+                pmf = estimate_pmf(row[None], est)[0]
+                tot += np.log(pdet) + np.log(pmf[db.grid.index(scan[a])])
+            else:
+                tot += 0.4 * np.log(1 - pdet)
+        ll_ref = tot
+        if si == 0:
+            offset = ll[0] - ll_ref
+        assert ll[si] - ll_ref == pytest.approx(offset, abs=1e-3)
