@@ -256,21 +256,27 @@ class _Repairer:
                    ) -> tuple[Polygon, tuple[tuple[int, int, int], ...]]:
         reason = shapely.is_valid_reason(poly)
         fixed = shapely.make_valid(poly)
-        parts = [g for g in shapely.get_parts(fixed) if g.geom_type == "Polygon"
-                 and g.area > 0]
+        parts = sorted((g for g in shapely.get_parts(fixed) if g.geom_type == "Polygon"
+                        and g.area > 0), key=lambda g: -g.area)
         area = abs(poly.area)
-        ok = len(parts) == 1 and area > 0 and (
-            abs(parts[0].area - area) <= self.o.area_tolerance * area)
+        tol = self.o.area_tolerance
+        # one polygon of similar area: slivers (other parts) below tol x its area are dropped
+        rest = sum(g.area for g in parts[1:])
+        ok = bool(parts) and area > 0 and rest <= tol * parts[0].area and (
+            abs(parts[0].area - area) <= tol * parts[0].area)
         if not ok:
             raise FloorPlanError(
                 f"space {s.name!r}: invalid polygon ({reason}) cannot be repaired "
-                f"(make_valid gives {len(parts)} polygon(s))", code="invalid-polygon",
-                space=s.name, field="contour")
+                f"(make_valid gives {len(parts)} polygon(s) of areas "
+                f"{[round(g.area, 3) for g in parts[:4]]}, contour area {area:.3f})",
+                code="invalid-polygon", space=s.name, field="contour")
         new = parts[0]
         new_ring = np.asarray(new.exterior.coords)[:-1, :2]
         self.add("repaired", "polygon-made-valid",
                  f"invalid polygon ({reason}) repaired with make_valid; area "
-                 f"{area:.3f} -> {new.area:.3f}", s.name, "contour")
+                 f"{area:.3f} -> {new.area:.3f}"
+                 + (f", {len(parts) - 1} sliver(s) of {rest:.3g} m2 dropped" if rest else ""),
+                 s.name, "contour")
         self.remapped.add(s.name)
         # triangles: keep those whose three points are still contour points
         if tris:

@@ -1,0 +1,120 @@
+"""load_floorplan: format detection, units, naming, overrides, errors."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+from oil.floorplan.errors import FloorPlanError
+from oil.floorplan.geojson import dumps_geojson
+from oil.floorplan.io import detect_format, load_floorplan
+from oil.floorplan.model import SpaceCategory
+from oil.floorplan.thesis_xml import dump_thesis_xml
+from oil.floorplan.units import metres_per_unit
+from oil.sim.building import generate_office_building
+
+FIXTURE = Path(__file__).parent / "fixtures" / "figure_7_1.xml"
+HAS_MALL = importlib.util.find_spec("oil.floorplan.mall") is not None
+
+
+def _mall_doc() -> bytes:
+    lon0, lat0, d = 116.0, 39.9, 1e-4
+
+    def ring(x0, y0, x1, y1):
+        return [[lon0 + x * d, lat0 + y * d] for x, y in
+                ((x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0))]
+
+    return json.dumps({"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {},
+         "geometry": {"type": "MultiPolygon", "coordinates": [[ring(0, 0, 4, 2)]]}},
+        {"type": "Feature", "properties": {"name": "shop a", "display": "A"},
+         "geometry": {"type": "Polygon", "coordinates": [ring(0, 0, 1, 1)]}},
+    ]}).encode()
+
+
+@pytest.fixture(scope="module")
+def office():
+    return generate_office_building(seed=5, floors=2, rooms_per_side=3)
+
+
+def test_detects_each_format(office):
+    assert detect_format(dump_thesis_xml(office)) == "thesis-xml"
+    assert detect_format(b"\xef\xbb\xbf  \n" + dump_thesis_xml(office)) == "thesis-xml"
+    assert detect_format(dumps_geojson(office)) == "geojson"
+    assert detect_format(_mall_doc()) == "mall"
+    for bad in (b"", b"hello", b"[]", b'{"type": "Feature"}'):
+        with pytest.raises(FloorPlanError) as e:
+            detect_format(bad)
+        assert e.value.code in ("unsupported-format", "invalid-json")
+
+
+def test_thesis_xml_in_feet_through_the_dispatcher():
+    res = load_floorplan(FIXTURE.read_bytes(), units="ft")
+    s = res.building.spaces()["32-397"]
+    assert s.polygon.area == pytest.approx(20 * 20 * 0.3048**2)
+    explicit = load_floorplan(FIXTURE.read_bytes(), format="thesis-xml", units=0.3048)
+    assert explicit.building == res.building
+
+
+def test_oil_geojson_round_trip_and_renaming(office):
+    res = load_floorplan(dumps_geojson(office))
+    assert res.building == office and res.report == ()
+    res = load_floorplan(dumps_geojson(office), building_name="HQ", units="ft")
+    assert res.building.name == "HQ"
+    assert res.issues("warning", "units-ignored")
+
+
+def test_type_overrides_apply_to_every_format(office):
+    over = {"OFF": "common", "p_circ": "other"}
+    for data in (dumps_geojson(office), dump_thesis_xml(office)):
+        b = load_floorplan(data, type_overrides=over).building
+        for s in b.spaces().values():
+            if s.type_code == "OFF":
+                assert s.category is SpaceCategory.COMMON
+            elif s.type_code == "P CIRC":
+                assert s.category is SpaceCategory.OTHER
+            elif s.type_code == "STAIR":
+                assert s.category is SpaceCategory.VERTICAL
+    with pytest.raises(FloorPlanError) as e:
+        load_floorplan(dumps_geojson(office), type_overrides={"OFF": "kitchen"})
+    assert (e.value.code, e.value.field) == ("invalid-override", "type_overrides.OFF")
+
+
+@pytest.mark.skipif(not HAS_MALL, reason="oil.floorplan.mall not installed")
+def test_mall_floor_delegates():
+    res = load_floorplan(_mall_doc(), building_name="Mall", type_overrides={"SHOP": "common"})
+    b = res.building
+    assert b.name == "Mall" and len(b.floors) == 1
+    shop = next(s for s in b.spaces().values() if s.type_code == "SHOP")
+    assert shop.category is SpaceCategory.COMMON
+    assert any(p.source == shop.name for p in b.portals())
+    with pytest.raises(FloorPlanError):
+        load_floorplan(b"{not json", format="mall")
+
+
+def test_wrong_explicit_format_is_a_floorplan_error(office):
+    with pytest.raises(FloorPlanError) as e:
+        load_floorplan(dump_thesis_xml(office), format="geojson")
+    assert e.value.code == "invalid-json"
+    with pytest.raises(FloorPlanError) as e:
+        load_floorplan(dumps_geojson(office), format="thesis-xml")
+    assert e.value.code == "invalid-xml"
+    with pytest.raises(FloorPlanError) as e:
+        load_floorplan(b"<corpus/>", format="dxf-or-whatever")
+    assert (e.value.code, e.value.field) == ("unsupported-format", "format")
+
+
+@pytest.mark.parametrize(("units", "scale"), [("m", 1.0), ("ft", 0.3048), ("FEET", 0.3048),
+                                              (2.5, 2.5), ("0.5", 0.5)])
+def test_units(units, scale):
+    assert metres_per_unit(units) == scale
+
+
+@pytest.mark.parametrize("units", ["parsecs", -1.0, 0, float("nan"), float("inf"), True])
+def test_bad_units(units):
+    with pytest.raises(FloorPlanError) as e:
+        load_floorplan(FIXTURE.read_bytes(), units=units)
+    assert (e.value.code, e.value.field) == ("invalid-units", "units")

@@ -1,0 +1,273 @@
+"""validate_and_repair: every repair and rejection is reported."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from shapely.geometry import Polygon
+
+from oil.floorplan.errors import FloorPlanError
+from oil.floorplan.model import (
+    Building,
+    Direction,
+    Floor,
+    Portal,
+    PortalKind,
+    Space,
+    SpaceCategory,
+)
+from oil.floorplan.validation import (
+    ImportResult,
+    ValidationIssue,
+    locate_on_contour,
+    validate_and_repair,
+)
+
+E, I = PortalKind.EXPLICIT, PortalKind.IMPLICIT
+
+
+def room(name: str, x0: float, x1: float, h: float = 4.0, *, coords=None, tris=(),
+         centroid=None) -> Space:
+    pts = coords if coords is not None else [(x0, 0.0), (x1, 0.0), (x1, h), (x0, h)]
+    poly = Polygon(pts)
+    c = centroid if centroid is not None else (poly.centroid.x, poly.centroid.y)
+    return Space(name, "OFF", SpaceCategory.ROOM, c, poly, tuple(tris))
+
+
+def door_pair(a="a", b="b", y=2.0, h=4.0):
+    # a = [0, 3] x [0, h]: east wall is edge 1 (upwards); b = [3, 6]: west wall edge 3 (down)
+    return (Portal(a, b, E, edge_index=1, param=y / h),
+            Portal(b, a, E, edge_index=3, param=(h - y) / h))
+
+
+def plan(spaces, portals, floors=None) -> Building:
+    if floors is not None:
+        return Building("t", tuple(floors))
+    return Building("t", (Floor("0", 0, 0.0, tuple(spaces), tuple(portals)),))
+
+
+def codes(res: ImportResult) -> list[tuple[str, str]]:
+    return [(i.severity, i.code) for i in res.report]
+
+
+def test_clean_plan_is_unchanged_and_silent():
+    b = plan([room("a", 0, 3), room("b", 3, 6)], door_pair())
+    res = validate_and_repair(b)
+    assert res.report == () and res.building == b
+    assert res.counts() == {"repaired": 0, "warning": 0, "error": 0}
+
+
+def test_duplicate_points_removed_and_indices_remapped():
+    # a = square with a repeated point 1 and a closing duplicate of point 0 at the end
+    pts = [(0, 0), (3, 0), (3, 0), (3, 4), (0, 4), (0, 0)]
+    a = Space("a", "OFF", SpaceCategory.ROOM, (1.5, 2.0), Polygon(pts + [(0, 0)]),
+              ((0, 2, 3), (0, 3, 4), (0, 1, 2)))
+    # the door was on the east wall = old edge 2 (from (3,0) to (3,4))
+    ps = (Portal("a", "b", E, edge_index=2, param=0.5),
+          Portal("b", "a", E, edge_index=3, param=0.5))
+    res = validate_and_repair(plan([a, room("b", 3, 6)], ps))
+    s = res.building.spaces()["a"]
+    np.testing.assert_array_equal(s.contour, [[0, 0], [3, 0], [3, 4], [0, 4]])
+    assert ("repaired", "duplicate-points") in codes(res)
+    assert res.issues(code="duplicate-points")[0].space == "a"
+    p = next(p for p in res.building.portals() if p.source == "a")
+    assert p.edge_index == 1 and p.param == 0.5
+    np.testing.assert_allclose(s.point_on_edge(p.edge_index, p.param), [3, 2])
+    # triangles remapped: (0,2,3)->(0,1,2), (0,3,4)->(0,2,3); (0,1,2)->(0,1,1) degenerate
+    assert s.triangles == ((0, 1, 2), (0, 2, 3))
+    assert ("repaired", "degenerate-triangles") in codes(res)
+    assert not res.issues("warning")
+
+
+def test_portal_on_zero_length_edge_dropped():
+    pts = [(0, 0), (3, 0), (3, 0), (3, 4), (0, 4)]
+    a = room("a", 0, 3, coords=pts)
+    res = validate_and_repair(plan([a, room("b", 3, 6)],
+                                   (Portal("a", "b", E, edge_index=1, param=0.5),)))
+    assert ("error", "portal-on-degenerate-edge") in codes(res)
+    assert res.building.portals() == ()
+
+
+def test_duplicate_portals_and_triangles_removed():
+    ab, ba = door_pair()
+    a = room("a", 0, 3, tris=((0, 1, 2), (2, 0, 1), (0, 2, 3)))
+    res = validate_and_repair(plan([a, room("b", 3, 6)], (ab, ab, ba)))
+    assert codes(res).count(("repaired", "duplicate-portal")) == 1
+    assert ("repaired", "duplicate-triangles") in codes(res)
+    assert res.building.spaces()["a"].triangles == ((0, 1, 2), (0, 2, 3))
+    assert len(res.building.portals()) == 2
+
+
+def test_triangles_with_invalid_indices_dropped():
+    a = room("a", 0, 3, tris=((0, 1, 2), (0, 2, 9), (-1, 0, 1)))
+    res = validate_and_repair(plan([a], ()))
+    assert ("error", "triangle-index-out-of-range") in codes(res)
+    assert res.building.spaces()["a"].triangles == ((0, 1, 2),)
+
+
+def test_params_clamped_and_swapped():
+    ps = (Portal("a", "b", E, edge_index=1, param=1.25),
+          Portal("b", "a", E, edge_index=3, param=-0.5),
+          Portal("a", "b", I, edge_index=1, min_param=0.75, max_param=0.25),
+          Portal("b", "a", I, edge_index=3, min_param=0.25, max_param=0.75))
+    res = validate_and_repair(plan([room("a", 0, 3), room("b", 3, 6)], ps))
+    out = {(p.source, p.kind): p for p in res.building.portals()}
+    assert out[("a", E)].param == 1.0 and out[("b", E)].param == 0.0
+    assert (out[("a", I)].min_param, out[("a", I)].max_param) == (0.25, 0.75)
+    assert codes(res).count(("repaired", "param-clamped")) == 2
+    assert ("repaired", "params-swapped") in codes(res)
+    # after clamping, the doors are at (3, 4) and (3, 4): partners agree
+    assert not res.issues("warning")
+
+
+def test_edge_index_out_of_range_drops_the_portal():
+    ab, ba = door_pair()
+    bad = Portal("a", "b", E, edge_index=7, param=0.5)
+    res = validate_and_repair(plan([room("a", 0, 3), room("b", 3, 6)], (ab, ba, bad)))
+    err = res.issues("error", "edge-index-out-of-range")
+    assert len(err) == 1 and err[0].space == "a" and err[0].field == "portal.edge.index"
+    assert set(res.building.portals()) == {ab, ba}
+
+
+def test_unknown_target_and_self_portals_dropped():
+    ps = (Portal("a", "zzz", E, edge_index=1, param=0.5),
+          Portal("a", "a", E, edge_index=1, param=0.5),
+          Portal("ghost", "a", E, edge_index=1, param=0.5))
+    res = validate_and_repair(plan([room("a", 0, 3)], ps))
+    assert {c for s, c in codes(res) if s == "error"} == {
+        "unknown-target", "self-portal", "unknown-source"}
+    assert res.building.portals() == ()
+
+
+def test_missing_partner_warned_or_synthesised():
+    ab, _ = door_pair()
+    spaces = [room("a", 0, 3), room("b", 3, 6)]
+    res = validate_and_repair(plan(spaces, (ab,)))
+    w = res.issues("warning", "missing-partner")
+    assert len(w) == 1 and w[0].space == "a"
+    assert res.building.portals() == (ab,)
+    res = validate_and_repair(plan(spaces, (ab,)), synthesize_partners=True)
+    assert ("repaired", "partner-synthesised") in codes(res)
+    back = next(p for p in res.building.portals() if p.source == "b")
+    assert back.kind is E and back.edge_index == 3 and back.param == pytest.approx(0.5)
+    # an implicit segment is synthesised as a segment
+    imp = Portal("a", "b", I, edge_index=1, min_param=0.25, max_param=0.5)
+    res = validate_and_repair(plan(spaces, (imp,)), synthesize_partners=True)
+    back = next(p for p in res.building.portals() if p.source == "b")
+    assert (back.edge_index, back.min_param, back.max_param) == (3, 0.5, 0.75)
+    # a portal far from the target cannot be synthesised: still a warning
+    far = [room("a", 0, 3), room("b", 10, 13)]
+    res = validate_and_repair(plan(far, (ab,)), synthesize_partners=True)
+    assert res.issues("warning", "missing-partner")
+
+
+def test_partner_kind_and_position_mismatch():
+    ab, _ = door_pair()
+    spaces = [room("a", 0, 3), room("b", 3, 6)]
+    res = validate_and_repair(plan(spaces, (ab, Portal("b", "a", I, edge_index=3,
+                                                       min_param=0, max_param=1))))
+    assert res.issues("warning", "partner-kind-mismatch")
+    far = Portal("b", "a", E, edge_index=3, param=0.9)  # 1.6 m from a's door
+    res = validate_and_repair(plan(spaces, (ab, far)))
+    w = res.issues("warning", "partner-position-mismatch")
+    assert len(w) == 2 and "1.600" in w[0].message
+    res = validate_and_repair(plan(spaces, (ab, far)), partner_tolerance=2.0)
+    assert not res.issues("warning")
+
+
+def _two_floors(p_up: Portal, p_down: Portal | None) -> Building:
+    s0 = room("s0", 0, 3)
+    s1 = room("s1", 0, 3)
+    return plan(None, None, floors=[
+        Floor("1", 0, 0.0, (s0,), (p_up,)),
+        Floor("2", 1, 3.5, (s1,), () if p_down is None else (p_down,))])
+
+
+def test_vertical_partners_and_directions():
+    st = PortalKind.STAIR
+    ok = _two_floors(Portal("s0", "s1", st, Direction.UP), Portal("s1", "s0", st, Direction.DOWN))
+    assert validate_and_repair(ok).report == ()
+    res = validate_and_repair(_two_floors(Portal("s0", "s1", st, Direction.UP),
+                                          Portal("s1", "s0", st, Direction.UP)))
+    assert res.issues("warning", "direction-mismatch")
+    assert res.issues("warning", "partner-direction-mismatch")
+    res = validate_and_repair(_two_floors(Portal("s0", "s1", st, Direction.UP),
+                                          Portal("s1", "s0", PortalKind.ELEVATOR,
+                                                 Direction.DOWN)))
+    assert res.issues("warning", "partner-kind-mismatch")
+    res = validate_and_repair(_two_floors(Portal("s0", "s1", st), None),
+                              synthesize_partners=True)
+    assert ("repaired", "direction-inferred") in codes(res)
+    down = res.building.floor("2").portals
+    assert down == (Portal("s1", "s0", st, Direction.DOWN),)
+
+
+def test_portal_listed_on_wrong_floor_is_moved():
+    st = PortalKind.STAIR
+    b = plan(None, None, floors=[
+        Floor("1", 0, 0.0, (room("s0", 0, 3),),
+              (Portal("s0", "s1", st, Direction.UP), Portal("s1", "s0", st, Direction.DOWN))),
+        Floor("2", 1, 3.5, (room("s1", 0, 3),))])
+    res = validate_and_repair(b)
+    assert res.issues("repaired", "portal-floor")[0].space == "s1"
+    assert res.building.floor("2").portals == (Portal("s1", "s0", st, Direction.DOWN),)
+
+
+def test_self_intersecting_polygon_repaired_when_one_similar_polygon():
+    # a 10 x 4 room whose contour makes a tiny loop (a self-intersection) at the east wall
+    pts = [(0, 0), (10, 0), (10, 2), (10.05, 2.05), (10.05, 1.95), (10, 2.1), (10, 4), (0, 4)]
+    a = room("a", 0, 10, coords=pts)
+    assert not a.polygon.is_valid
+    b = room("b", 10.05, 14)
+    # a door on a's west wall stays on the west wall after the repair
+    ps = (Portal("a", "b", E, edge_index=7, param=0.5),)
+    res = validate_and_repair(plan([a, b], ps))
+    fixed = res.building.spaces()["a"]
+    assert fixed.polygon.is_valid
+    assert fixed.polygon.area == pytest.approx(40.0, rel=0.01)
+    assert res.issues("repaired", "polygon-made-valid")[0].space == "a"
+    p = res.building.portals()[0]
+    np.testing.assert_allclose(fixed.point_on_edge(p.edge_index, p.param), [0, 2], atol=1e-9)
+
+
+def test_bow_tie_rejected_naming_the_space():
+    bow = room("bow", 0, 1, coords=[(0, 0), (2, 2), (2, 0), (0, 2)])
+    with pytest.raises(FloorPlanError) as e:
+        validate_and_repair(plan([bow], ()))
+    assert (e.value.code, e.value.space, e.value.field) == ("invalid-polygon", "bow", "contour")
+
+
+def test_duplicate_space_names_rejected():
+    with pytest.raises(FloorPlanError) as e:
+        validate_and_repair(plan(None, None, floors=[
+            Floor("1", 0, 0.0, (room("a", 0, 3),)), Floor("2", 1, 3.5, (room("a", 0, 3),))]))
+    assert (e.value.code, e.value.space) == ("duplicate-space", "a")
+
+
+def test_degenerate_polygon_after_dedupe_rejected():
+    flat = room("f", 0, 1, coords=[(0, 0), (1, 0), (1, 0), (0, 0), (0, 0)])
+    with pytest.raises(FloorPlanError) as e:
+        validate_and_repair(plan([flat], ()))
+    assert (e.value.code, e.value.space) == ("degenerate-polygon", "f")
+
+
+def test_missing_centroid_recomputed():
+    a = room("a", 0, 3, centroid=(math.nan, math.nan))
+    res = validate_and_repair(plan([a], ()))
+    assert res.building.spaces()["a"].centroid == (1.5, 2.0)
+    assert codes(res) == [("repaired", "centroid-recomputed")]
+
+
+def test_locate_on_contour():
+    c = np.array([[0, 0], [4, 0], [4, 2], [0, 2]], float)
+    assert locate_on_contour(c, np.array([1.0, -1.0])) == (0, 0.25, 1.0)
+    e, t, d = locate_on_contour(c, np.array([4.0, 1.5]))
+    assert (e, t, d) == (1, 0.75, 0.0)
+
+
+def test_issue_as_dict():
+    i = ValidationIssue("warning", "missing-partner", "m", "a", "portal.target")
+    assert i.as_dict() == {"severity": "warning", "code": "missing-partner", "message": "m",
+                           "space": "a", "field": "portal.target"}
