@@ -12,8 +12,8 @@ from pydantic import (
     ConfigDict,
     Field,
     StringConstraints,
+    ValidationInfo,
     field_validator,
-    model_validator,
 )
 
 MAX_SCANS_PER_REQUEST = 10_000
@@ -106,11 +106,13 @@ class BindIn(_In):
         description="inline scans; omit to use this device's uploaded scans in [start, end]",
     )
 
-    @model_validator(mode="after")
-    def _interval(self) -> BindIn:
-        if self.end < self.start:
+    @field_validator("end")
+    @classmethod
+    def _end_after_start(cls, end: datetime, info: ValidationInfo) -> datetime:
+        start = info.data.get("start")
+        if start is not None and end < start:
             raise ValueError("end is before start")
-        return self
+        return end
 
 
 class BindOut(BaseModel):

@@ -1,0 +1,194 @@
+"""POST /v1/binds and GET /v1/binds/{id}: storage, idempotency, races, bad input."""
+
+from __future__ import annotations
+
+import uuid
+from concurrent.futures import ThreadPoolExecutor
+from datetime import UTC, datetime, timedelta
+
+import pytest
+from sqlalchemy import func, select
+
+from server.models import BindRow, BindScanRow, ReadingRow, ScanRow
+
+T0 = datetime(2026, 1, 5, 9, 0, tzinfo=UTC)
+
+
+def _count(app, model) -> int:
+    with app.state.sessionmaker() as s:
+        return int(s.scalar(select(func.count()).select_from(model)))
+
+
+def test_bind_with_inline_scans(imported, post_bind, make_bind, app_client, user_token, auth):
+    body = make_bind("1-B", scans=4)
+    r = post_bind(body)
+    assert r.status_code == 201, r.text
+    out = r.json()
+    assert out["id"] == body["id"] and out["space"] == "1-B" and out["building"] == "tiny"
+    assert out["status"] == "pending" and out["scan_count"] == 4 and out["device"] == "phone-1"
+    assert r.headers["Idempotent-Replayed"] == "false"
+    got = app_client.get(f"/v1/binds/{body['id']}", headers=auth(user_token))
+    assert got.status_code == 200 and got.json() == out
+
+
+def test_bind_referring_to_uploaded_scans(
+    imported, post_bind, make_bind, make_scan, app_client, user_token, auth
+):
+    scans = [make_scan(T0 + timedelta(seconds=10 * i)) for i in range(6)]  # 0..50 s
+    r = app_client.post(
+        "/v1/scans",
+        json={"device": {"client_id": "phone-1", "model": "Pixel 7"}, "scans": scans},
+        headers=auth(user_token),
+    )
+    assert r.status_code == 201 and r.json()["count"] == 6
+    r = post_bind(make_bind("1-A", start=T0 + timedelta(seconds=15), seconds=20, scans=None))
+    assert r.status_code == 201, r.text
+    assert r.json()["scan_count"] == 2  # scans at 20 s and 30 s
+    # Another device's scans do not count.
+    r = post_bind(make_bind("1-A", seconds=60, scans=None, client_id="other-phone"))
+    assert r.status_code == 422 and r.json()["field"] == "body.scans"
+
+
+def test_bind_without_building_when_space_is_unique(imported, post_bind, make_bind):
+    r = post_bind(make_bind("2-HALL", building=None))
+    assert r.status_code == 201 and r.json()["building"] == "tiny"
+
+
+def test_repeat_returns_first_result_and_stores_nothing(imported, post_bind, make_bind, app):
+    body = make_bind("1-A", scans=3)
+    first = post_bind(body)
+    counts = (_count(app, BindRow), _count(app, ScanRow), _count(app, ReadingRow))
+    second = post_bind(body)
+    assert second.status_code == first.status_code == 201
+    assert second.headers["Idempotent-Replayed"] == "true"
+    assert second.json() == first.json()
+    assert (_count(app, BindRow), _count(app, ScanRow), _count(app, ReadingRow)) == counts
+
+
+def test_reused_id_with_other_content_is_409(imported, post_bind, make_bind, make_token):
+    bid = uuid.uuid4()
+    assert post_bind(make_bind("1-A", bind_id=bid)).status_code == 201
+    r = post_bind(make_bind("1-B", bind_id=bid))
+    assert r.status_code == 409 and r.json()["field"] == "body.id"
+    r = post_bind(make_bind("1-A", bind_id=bid), token=make_token("user"))
+    assert r.status_code == 409
+
+
+def test_concurrent_identical_requests_store_one_bind(imported, post_bind, make_bind, app):
+    body = make_bind("1-C", scans=2)
+    with ThreadPoolExecutor(max_workers=6) as pool:
+        responses = list(pool.map(lambda _: post_bind(body), range(6)))
+    assert {r.status_code for r in responses} == {201}, [r.text for r in responses]
+    assert len({r.json()["received_at"] for r in responses}) == 1
+    assert sorted(r.headers["Idempotent-Replayed"] for r in responses) == ["false"] + ["true"] * 5
+    assert _count(app, BindRow) == 1
+    assert _count(app, ScanRow) == 2 and _count(app, BindScanRow) == 2
+
+
+def test_lost_race_is_caught_by_the_unique_constraint(
+    imported, post_bind, make_bind, app, monkeypatch
+):
+    """Simulate the race deterministically: the pre-check misses the winner's row."""
+    import server.services.binds as binds
+
+    body = make_bind("1-A", scans=2)
+    assert post_bind(body).status_code == 201
+    real = binds.find_bind
+    calls = {"n": 0}
+
+    def blind_once(session, *, client_uuid):
+        calls["n"] += 1
+        return None if calls["n"] == 1 else real(session, client_uuid=client_uuid)
+
+    monkeypatch.setattr(binds, "find_bind", blind_once)
+    r = post_bind(body)
+    assert r.status_code == 201 and r.headers["Idempotent-Replayed"] == "true", r.text
+    assert calls["n"] == 2
+    assert _count(app, BindRow) == 1 and _count(app, ScanRow) == 2  # inline scans rolled back
+
+
+def test_after_bind_stored_hooks_run_in_the_transaction(imported, post_bind, make_bind, app):
+    import server.services.binds as binds
+
+    seen = []
+
+    def accept(session, bind):
+        seen.append(bind.space_name)
+        bind.status, bind.cluster = "accepted", 0
+        bind.filter_details = {"hook": "test"}
+
+    binds.AFTER_BIND_STORED.append(accept)
+    try:
+        r = post_bind(make_bind("1-A"))
+    finally:
+        binds.AFTER_BIND_STORED.remove(accept)
+    assert seen == ["1-A"]
+    assert r.json()["status"] == "accepted" and r.json()["filter_details"] == {"hook": "test"}
+
+
+def test_failing_hook_rolls_everything_back(imported, post_bind, make_bind, app):
+    import server.services.binds as binds
+
+    def boom(session, bind):
+        raise RuntimeError("filter crashed")
+
+    binds.AFTER_BIND_STORED.append(boom)
+    try:
+        r = post_bind(make_bind("1-A"))
+    finally:
+        binds.AFTER_BIND_STORED.remove(boom)
+    assert r.status_code == 500
+    assert _count(app, BindRow) == 0 and _count(app, ScanRow) == 0
+
+
+def test_users_see_only_their_binds(imported, post_bind, make_bind, app_client, make_token, auth):
+    body = make_bind("1-A")
+    post_bind(body)
+    other = make_token("user")
+    assert app_client.get(f"/v1/binds/{body['id']}", headers=auth(other)).status_code == 404
+    admin = make_token("admin")
+    assert app_client.get(f"/v1/binds/{body['id']}", headers=auth(admin)).status_code == 200
+
+
+def _mutate(body, path, value):
+    node = body
+    for key in path[:-1]:
+        node = node[key]
+    node[path[-1]] = value
+    return body
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "status", "field"),
+    [
+        (("scans", 0, "readings", 0, "rssi"), -121, 422, "body.scans.0.readings.0.rssi"),
+        (("scans", 0, "readings", 0, "rssi"), 3, 422, "body.scans.0.readings.0.rssi"),
+        (("scans", 0, "readings", 1, "bssid"), "00:11:22:33:44", 422, "body.scans.0.readings.1.bssid"),
+        (("scans", 0, "readings", 1, "bssid"), "zz:11:22:33:44:55", 422, "body.scans.0.readings.1.bssid"),
+        (("end",), "2026-01-05T08:00:00Z", 422, "body.end"),
+        (("end",), "2026-01-05T12:00:00Z", 422, "body.end"),  # 3 h > the 1 h maximum
+        (("space",), "nowhere", 404, "body.space"),
+        (("building",), "nowhere", 404, "body.building"),
+        (("scans",), [], 422, "body.scans"),
+        (("scans", 0, "readings"), [], 422, "body.scans.0.readings"),
+        (("scans", 0, "timestamp"), "2026-01-05T10:00:00Z", 422, "body.scans.0.timestamp"),
+        (("id",), "not-a-uuid", 422, "body.id"),
+    ],
+)
+def test_bad_bind_input_is_a_named_4xx_and_writes_nothing(
+    imported, post_bind, make_bind, app, path, value, status, field
+):
+    body = _mutate(make_bind("1-A", scans=2), path, value)
+    r = post_bind(body)
+    assert r.status_code == status, r.text
+    assert r.headers["content-type"].startswith("application/problem+json")
+    problem = r.json()
+    assert problem["status"] == status and problem["field"] == field
+    assert _count(app, BindRow) == 0 and _count(app, ScanRow) == 0
+
+
+def test_max_interval_is_configurable(imported, app, make_bind, post_bind):
+    app.state.settings = app.state.settings.model_copy(update={"max_bind_seconds": 30.0})
+    r = post_bind(make_bind("1-A", seconds=60))
+    assert r.status_code == 422 and r.json()["field"] == "body.end"
+    assert "maximum" in r.json()["detail"]

@@ -1,0 +1,45 @@
+"""Bearer tokens: hashed at rest, 401 without/with a bad token, 403 for non-admins."""
+
+from __future__ import annotations
+
+import pytest
+from sqlalchemy import select
+
+from server.auth import authenticate, create_token, hash_token
+from server.models import ApiTokenRow
+
+
+def test_tokens_are_stored_hashed(session):
+    issued = create_token(session, name="alice", role="user")
+    stored = session.scalars(select(ApiTokenRow.token_hash)).all()
+    assert stored == [hash_token(issued.token)]
+    assert issued.token not in stored and len(issued.token) >= 40
+    assert authenticate(session, issued.token).name == "alice"
+    assert authenticate(session, issued.token + "x") is None
+
+
+def test_role_mismatch_is_refused(session):
+    create_token(session, name="bob", role="user")
+    with pytest.raises(ValueError, match="role"):
+        create_token(session, name="bob", role="admin")
+    assert create_token(session, name="bob", role="user").user_name == "bob"
+
+
+def test_revoked_token_is_401(app_client, app, make_token, auth):
+    token = make_token("user")
+    assert app_client.get("/v1/buildings", headers=auth(token)).status_code == 200
+    with app.state.sessionmaker() as s:
+        row = s.scalar(select(ApiTokenRow).where(ApiTokenRow.token_hash == hash_token(token)))
+        row.revoked = True
+        s.commit()
+    r = app_client.get("/v1/buildings", headers=auth(token))
+    assert r.status_code == 401 and r.headers["WWW-Authenticate"].startswith("Bearer")
+
+
+@pytest.mark.parametrize("header", [None, "Bearer", "Bearer nope", "Basic dXNlcjpwdw=="])
+def test_missing_or_bad_credentials_are_401_problems(app_client, header):
+    headers = {"Authorization": header} if header else {}
+    r = app_client.get("/v1/buildings", headers=headers)
+    assert r.status_code == 401
+    assert r.headers["content-type"].startswith("application/problem+json")
+    assert r.json()["status"] == 401
