@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -67,7 +67,7 @@ except ImportError:  # pragma: no cover - fallback with the same shape until the
     @dataclass(frozen=True, slots=True)
     class ImportResult:  # type: ignore[no-redef]
         building: Building
-        report: list = field(default_factory=list)
+        report: tuple = ()
 
 
 #: Generic unit names of the ILC mall (pinyin) → type code.
@@ -219,7 +219,7 @@ def build_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, 
     doc = _parse(data)
     feats = doc.get("features")
     if not isinstance(feats, list):
-        raise ValueError("mall floor plan: 'features' must be a list")
+        raise ValueError("mall floor plan: 'features' must be a list")  # noqa: TRY004
     report: list[Any] = []
     outline_geoms, units = [], []
     for k, ft in enumerate(feats):
@@ -375,7 +375,7 @@ def build_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, 
         c = p.centroid if p.contains(p.centroid) else p.representative_point()
         spaces.append(Space(un, code, cat, (float(c.x), float(c.y)), p))
     if len(walk_polys) > 1:
-        report.append(_issue("info", "walkable_components",
+        report.append(_issue("warning", "walkable_components",
                              f"floor {floor_name}: {len(walk_polys)} walkable polygons "
                              "(not connected on this floor's plan)"))
     floor = Floor(floor_name, level, elevation, tuple(spaces), tuple(portals))
@@ -408,7 +408,7 @@ def load_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, l
                                            height=height, elevation=elevation, options=options)
     meta = {"format": "mall", **meta}
     b = Building(building_name or floor_name, (floor,), meta)
-    return ImportResult(building=b, report=report)
+    return ImportResult(building=b, report=tuple(report))
 
 
 def _floor_order(name: str) -> tuple[int, str]:
@@ -450,7 +450,7 @@ def load_mall_site(path: str | Path, *, floor_height: float = 5.0,
         report.extend(rep)
         for k, v in m.items():
             meta[f"{d.name}.{k}"] = v
-    return ImportResult(building=Building(root.name, tuple(floors), meta), report=report)
+    return ImportResult(building=Building(root.name, tuple(floors), meta), report=tuple(report))
 
 
 def is_mall_site(path: str | Path) -> bool:

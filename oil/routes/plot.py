@@ -1,0 +1,90 @@
+"""Figure 7-6-like drawings: spaces coloured by category, the route network over them,
+portal nodes marked (doors as dark-green squares, implicit portal nodes as light dots,
+stair/lift landings as blue triangles)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.collections import LineCollection, PolyCollection
+
+from oil.floorplan.model import Floor, SpaceCategory
+from oil.routes.network import RouteNetwork
+
+#: Fill colours per category (thesis Fig. 7-2 spirit: rooms warm, circulation light).
+CATEGORY_COLORS = {
+    SpaceCategory.INACCESSIBLE: "#9e9e9e",
+    SpaceCategory.ROOM: "#f6d7a7",
+    SpaceCategory.COMMON: "#c5e1a5",
+    SpaceCategory.CORRIDOR: "#e3f2fd",
+    SpaceCategory.VERTICAL: "#90caf9",
+    SpaceCategory.OTHER: "#e1bee7",
+}
+EDGE_COLORS = {"horizontal": "#c62828", "dual": "#6a1b9a", "stair": "#1565c0",
+               "elevator": "#1565c0"}
+
+
+def plot_floor(net: RouteNetwork, floor: Floor, path: str | Path | None = None, *,
+               title: str | None = None, dpi: int = 110, ax: plt.Axes | None = None) -> plt.Figure:
+    """Draw one floor; saved to ``path`` (PNG) when given."""
+    own = ax is None
+    if own:
+        polys = [s.polygon for s in floor.spaces if s.polygon is not None]
+        if polys:
+            b = np.array([p.bounds for p in polys])
+            w, h = b[:, 2].max() - b[:, 0].min(), b[:, 3].max() - b[:, 1].min()
+        else:
+            w = h = 10.0
+        scale = 12.0 / max(w, h, 1e-9)
+        fig, ax = plt.subplots(figsize=(max(4.0, w * scale), max(3.0, h * scale) + 0.6))
+    else:
+        fig = ax.figure
+    # spaces with holes first (e.g. a mall's walkable area), their holes, then the others
+    for layer, holed in ((1.0, True), (1.2, False)):
+        for cat in SpaceCategory:
+            sel = [s for s in floor.spaces if s.polygon is not None and s.category is cat
+                   and bool(len(s.polygon.interiors)) is holed]
+            if not sel:
+                continue
+            verts = [np.asarray(s.polygon.exterior.coords) for s in sel]
+            ax.add_collection(PolyCollection(verts, facecolors=CATEGORY_COLORS[cat],
+                                             edgecolors="#555555", linewidths=0.4, zorder=layer,
+                                             label=None if holed else cat.value))
+            holes = [np.asarray(r.coords) for s in sel for r in s.polygon.interiors]
+            if holes:
+                ax.add_collection(PolyCollection(holes, facecolors="white", edgecolors="#555555",
+                                                 linewidths=0.4, zorder=layer + 0.1))
+    m = net.floor == floor.name
+    e = net.edges
+    on = m[e[:, 0]] & m[e[:, 1]] if len(e) else np.zeros(0, bool)
+    for k, col in EDGE_COLORS.items():
+        sel = on & (net.edge_kind == k)
+        if sel.any():
+            segs = net.xy[e[sel]]
+            ax.add_collection(LineCollection(segs, colors=col, linewidths=0.9, zorder=3))
+    xy = net.xy
+    interior = m & (net.kind == "interior")
+    ax.scatter(*xy[interior].T, s=5, c="#b71c1c", zorder=4, linewidths=0)
+    imp = m & (net.portal_kind == "implicit")
+    ax.scatter(*xy[imp].T, s=7, c="#66bb6a", zorder=5, linewidths=0)
+    door = m & net.door
+    ax.scatter(*xy[door].T, s=14, marker="s", c="#1b5e20", zorder=6, linewidths=0)
+    vert = m & (net.kind == "vertical")
+    ax.scatter(*xy[vert].T, s=40, marker="^", c="#0d47a1", zorder=6, linewidths=0)
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.set_axis_off()
+    n_nodes = int(m.sum())
+    ax.set_title(title or f"{floor.name}: {n_nodes} nodes, {int(on.sum())} edges", fontsize=9)
+    if own:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, frameon=False)
+        fig.tight_layout()
+        if path is not None:
+            fig.savefig(path, dpi=dpi)
+            plt.close(fig)
+    return fig

@@ -1,0 +1,238 @@
+"""Per-space graph creation (§7.2.1): steps 1-3 for all spaces of a floor at once, and
+step 5 (linking portal nodes to at most k interior nodes, links inside the space)."""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+
+import numpy as np
+import shapely
+
+from oil.floorplan.model import Space
+from oil.routes.medial_axis import medial_axis_graph
+from oil.routes.simplify import (
+    CONTOUR_THRESHOLD,
+    DP_TOLERANCE,
+    MERGE_THRESHOLD,
+    Graph,
+    buffered,
+    simplify_graph,
+)
+from oil.routes.triangulation import triangulate_spaces
+
+#: §7.2.1 step 5: each portal node links to at most k = 2 interior nodes (Stata corpus).
+K_LINKS = 2
+
+
+def interior_graphs(spaces: Sequence[Space], *, contour_threshold: float = CONTOUR_THRESHOLD,
+                    merge_threshold: float = MERGE_THRESHOLD, dp_tolerance: float = DP_TOLERANCE,
+                    simplify: bool = True, bpolys: np.ndarray | None = None,
+                    densify: float | None = None, smooth: float | None = None,
+                    prune: bool = False
+                    ) -> tuple[Graph, dict[str, int]]:
+    """Steps 1-3 of §7.2.1: interior (medial-axis) graphs of ``spaces``, owner = index into
+    ``spaces``. Spaces without a polygon get one node at their centroid. Also returns node
+    counts after each step (``raw``, ``simplified``)."""
+    owner, tri = triangulate_spaces(spaces, densify, smooth)
+    xy, own, edges = medial_axis_graph(owner, tri, len(spaces))
+    polys = [s.polygon for s in spaces]
+    stats = {"triangles": len(tri), "raw_nodes": len(xy), "raw_edges": len(edges)}
+    if simplify:
+        bp = buffered(polys) if bpolys is None else bpolys
+        xy, own, edges = simplify_graph((xy, own, edges), polys, contour_threshold=contour_threshold,
+                                        merge_threshold=merge_threshold, dp_tolerance=dp_tolerance,
+                                        prune=prune, bpolys=bp)
+    have = np.zeros(len(spaces), bool)
+    have[own] = True
+    missing = np.flatnonzero(~have)
+    if len(missing):
+        pts = np.array([_inner_point(spaces[i]) for i in missing]).reshape(-1, 2)
+        xy = np.concatenate([xy, pts])
+        own = np.concatenate([own, missing])
+    order = np.argsort(own, kind="stable")
+    inv = np.empty_like(order)
+    inv[order] = np.arange(len(order))
+    xy, own = xy[order], own[order]
+    edges = np.sort(inv[edges], axis=1) if len(edges) else edges.reshape(0, 2)
+    edges = np.unique(edges, axis=0) if len(edges) else edges
+    stats.update(nodes=len(xy), edges=len(edges))
+    return (xy, own.astype(int), edges.astype(int)), stats
+
+
+def _inner_point(space: Space) -> tuple[float, float]:
+    if space.polygon is None:
+        return space.centroid
+    c = shapely.Point(space.centroid)
+    if space.polygon.contains(c):
+        return space.centroid
+    p = space.polygon.representative_point()
+    return float(p.x), float(p.y)
+
+
+def link_nodes(points: np.ndarray, space_of_point: np.ndarray, xy: np.ndarray,
+               owner: np.ndarray, bpolys: np.ndarray, k: int = K_LINKS, candidates: int = 8
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Step 5 of §7.2.1: link each of ``points`` (P, 2) to at most ``k`` nearest interior
+    nodes (``xy``/``owner``) of space ``space_of_point[p]`` such that the link lies inside
+    the (buffered) space polygon ``bpolys[space]``. When no candidate is visible, the
+    nearest node is linked anyway (reported as ``outside`` by the caller's checks).
+
+    Returns ``(pairs, visible)``: (L, 2) rows (point index, node index) and a bool per row.
+    """
+    P = len(points)
+    if P == 0:
+        return np.empty((0, 2), int), np.empty(0, bool)
+    order = np.argsort(owner, kind="stable")
+    so = owner[order]
+    starts = np.searchsorted(so, np.arange(len(bpolys)))
+    ends = np.searchsorted(so, np.arange(len(bpolys)), side="right")
+    req_p, req_n, req_rank = [], [], []
+    full = []
+    for s in np.unique(space_of_point):
+        ps = np.flatnonzero(space_of_point == s)
+        nodes = order[starts[s]:ends[s]]
+        if len(nodes) == 0:
+            continue
+        d = np.linalg.norm(points[ps, None, :] - xy[None, nodes, :], axis=2)
+        c = min(candidates, len(nodes))
+        idx = np.argsort(d, axis=1, kind="stable")[:, :c] if c < len(nodes) else np.argsort(
+            d, axis=1, kind="stable")
+        req_p.append(np.repeat(ps, idx.shape[1]))
+        req_n.append(nodes[idx].reshape(-1))
+        req_rank.append(np.tile(np.arange(idx.shape[1]), len(ps)))
+        full.append((ps, nodes, d))
+    if not req_p:
+        return np.empty((0, 2), int), np.empty(0, bool)
+    rp, rn, rr = np.concatenate(req_p), np.concatenate(req_n), np.concatenate(req_rank)
+    lines = shapely.linestrings(np.stack([points[rp], xy[rn]], axis=1))
+    vis = shapely.covered_by(lines, bpolys[space_of_point[rp]])
+    # first k visible per point (rows are grouped by point, ranked by distance)
+    sel = np.lexsort((rr, ~vis, rp))
+    rp, rn, vis = rp[sel], rn[sel], vis[sel]
+    first = np.r_[True, rp[1:] != rp[:-1]]
+    grp_start = np.maximum.accumulate(np.where(first, np.arange(len(rp)), 0))
+    rank = np.arange(len(rp)) - grp_start
+    take = (rank < k) & (vis | (rank == 0))
+    # a point whose nearest visible node is beyond the candidates: try all nodes
+    has_vis = np.zeros(P, bool)
+    has_vis[rp[vis]] = True
+    pairs = np.column_stack([rp[take & vis], rn[take & vis]])
+    out_vis = [np.ones(len(pairs), bool)]
+    out_pairs = [pairs]
+    missing = np.setdiff1d(np.unique(rp), np.flatnonzero(has_vis))
+    if len(missing):
+        for ps, nodes, d in full:
+            m = np.isin(ps, missing)
+            if not m.any():
+                continue
+            for pi, row in zip(ps[m], d[m], strict=True):
+                o = np.argsort(row, kind="stable")
+                ln = shapely.linestrings(np.stack(
+                    [np.repeat(points[pi][None], len(o), 0), xy[nodes[o]]], axis=1))
+                v = shapely.covered_by(ln, bpolys[space_of_point[pi]])
+                if v.any():
+                    out_pairs.append(np.array([[pi, nodes[o][np.argmax(v)]]]))
+                    out_vis.append(np.ones(1, bool))
+                else:
+                    out_pairs.append(np.array([[pi, nodes[o[0]]]]))
+                    out_vis.append(np.zeros(1, bool))
+    return np.concatenate(out_pairs).astype(int), np.concatenate(out_vis)
+
+
+def project_links(points: np.ndarray, space_of_point: np.ndarray, xy: np.ndarray,
+                  owner: np.ndarray, edges: np.ndarray, bpolys: np.ndarray, *,
+                  snap: float = 0.9, candidates: int = 4
+                  ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray, np.ndarray]:
+    """Beyond the thesis (step 5 variant ``link="project"``): link each portal node to the
+    foot of its perpendicular on the nearest visible edge of the space graph, splitting that
+    edge there (a T junction, as people walk out of a door into a corridor). Feet within
+    ``snap`` of an edge end or of another foot on the same edge are shared. Points with no
+    visible edge (spaces whose graph is a single node) fall back to the thesis's k-nearest
+    links (done by the caller): they are returned in ``unresolved``.
+
+    Returns ``((xy, owner, edges), links, unresolved)``: the grown interior graph,
+    (L, 2) rows (point index, node index), and the indices of unresolved points.
+    """
+    P = len(points)
+    if P == 0 or len(edges) == 0:
+        return (xy, owner, edges), np.empty((0, 2), int), np.arange(P)
+    eo = owner[edges[:, 0]]
+    order = np.argsort(eo, kind="stable")
+    so = eo[order]
+    rp, re, rd, rt = [], [], [], []
+    for s in np.unique(space_of_point):
+        ps = np.flatnonzero(space_of_point == s)
+        lo, hi = np.searchsorted(so, s), np.searchsorted(so, s, side="right")
+        es = order[lo:hi]
+        if len(es) == 0:
+            continue
+        a, b = xy[edges[es, 0]], xy[edges[es, 1]]
+        d = b - a
+        L2 = np.maximum((d * d).sum(1), 1e-18)
+        q = points[ps]
+        t = np.clip((((q[:, None, :] - a[None]) * d[None]).sum(2)) / L2[None], 0, 1)
+        foot = a[None] + t[..., None] * d[None]
+        dist = np.linalg.norm(q[:, None, :] - foot, axis=2)
+        c = min(candidates, len(es))
+        idx = np.argsort(dist, axis=1, kind="stable")[:, :c]
+        rp.append(np.repeat(ps, c))
+        re.append(es[idx].reshape(-1))
+        rd.append(np.take_along_axis(dist, idx, 1).reshape(-1))
+        rt.append(np.take_along_axis(t, idx, 1).reshape(-1))
+    if not rp:
+        return (xy, owner, edges), np.empty((0, 2), int), np.arange(P)
+    rp, re, rd, rt = map(np.concatenate, (rp, re, rd, rt))
+    a, b = xy[edges[re, 0]], xy[edges[re, 1]]
+    foot = a + rt[:, None] * (b - a)
+    vis = shapely.covered_by(shapely.linestrings(np.stack([points[rp], foot], axis=1)),
+                             bpolys[space_of_point[rp]])
+    sel = np.lexsort((rd, ~vis, rp))
+    rp, re, rt, vis = rp[sel], re[sel], rt[sel], vis[sel]
+    first = np.r_[True, rp[1:] != rp[:-1]] & vis
+    rp, re, rt = rp[first], re[first], rt[first]
+    unresolved = np.setdiff1d(np.arange(P), rp)
+    # snap to edge ends, then split edges at the remaining feet
+    elen = np.linalg.norm(xy[edges[re, 1]] - xy[edges[re, 0]], axis=1)
+    s_along = rt * elen
+    node = np.full(len(rp), -1)
+    at_a = s_along <= snap
+    at_b = ~at_a & (elen - s_along <= snap)
+    node[at_a] = edges[re[at_a], 0]
+    node[at_b] = edges[re[at_b], 1]
+    split = node < 0
+    new_xy, new_owner, drop_edge, add_edges = [], [], [], []
+    n0 = len(xy)
+    if split.any():
+        si = np.flatnonzero(split)
+        si = si[np.lexsort((s_along[si], re[si]))]
+        starts = np.flatnonzero(np.r_[True, re[si][1:] != re[si][:-1]])
+        ends = np.r_[starts[1:], len(si)]
+        for st, en in zip(starts, ends, strict=True):
+            grp = si[st:en]
+            e = re[grp[0]]
+            u, v = edges[e]
+            chain = [u]
+            last_s = -np.inf
+            for g in grp:
+                if s_along[g] - last_s < snap and len(chain) > 1:
+                    node[g] = chain[-1]
+                    continue
+                fid = n0 + len(new_xy)
+                new_xy.append(xy[u] + rt[g] * (xy[v] - xy[u]))
+                new_owner.append(owner[u])
+                chain.append(fid)
+                node[g] = fid
+                last_s = s_along[g]
+            if elen[grp[0]] - last_s < snap and len(chain) > 1:
+                # the last foot is close to v: merge it into v
+                pass
+            chain.append(v)
+            drop_edge.append(e)
+            add_edges.extend(itertools.pairwise(chain))
+    keep = np.ones(len(edges), bool)
+    keep[np.asarray(drop_edge, int)] = False
+    xy2 = np.concatenate([xy, np.asarray(new_xy, float).reshape(-1, 2)])
+    own2 = np.concatenate([owner, np.asarray(new_owner, int)])
+    e2 = np.concatenate([edges[keep], np.asarray(add_edges, int).reshape(-1, 2)])
+    return (xy2, own2, e2), np.column_stack([rp, node]), unresolved

@@ -1,0 +1,81 @@
+"""Step 1 of §7.2.1: constrained Delaunay triangulation of every space polygon.
+
+The thesis XML's ``<triangle>`` items are used when a space carries them (indices into the
+contour, §7.1.3); otherwise shapely's (GEOS) constrained Delaunay triangulation, computed
+for all polygons in one vectorised call.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+from oil.floorplan.model import Space
+
+
+def triangulate_polygons(polygons: Sequence[Polygon], densify: float | None = None,
+                         smooth: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Constrained Delaunay triangles of ``polygons``; with ``densify`` (m), contour edges
+    are first split into pieces no longer than that (beyond the thesis: long straight walls
+    then give triangles across the space, so the medial axis runs along long spaces).
+
+    Returns ``(owner, tri)``: ``owner[t]`` is the index of the polygon triangle ``t`` belongs
+    to and ``tri[t]`` its three corner points, shape ``(T, 3, 2)``. Holes are respected.
+    """
+    arr = np.array(list(polygons), dtype=object)
+    if len(arr) == 0:
+        return np.empty(0, int), np.empty((0, 3, 2))
+    if smooth:  # drop contour wiggles below ``smooth`` m (thesis Fig. 7-3c artefacts)
+        sm = shapely.simplify(arr, smooth, preserve_topology=True)
+        ok = shapely.is_valid(sm) & ~shapely.is_empty(sm) & (
+            shapely.get_type_id(sm) == 3) & (shapely.area(sm) > 0.5 * shapely.area(arr))
+        arr = np.where(ok, sm, arr)
+    if densify:
+        arr = shapely.segmentize(arr, densify)
+    coll = shapely.constrained_delaunay_triangles(arr)
+    parts, owner = shapely.get_parts(coll, return_index=True)
+    if len(parts) == 0:
+        return np.empty(0, int), np.empty((0, 3, 2))
+    coords = shapely.get_coordinates(shapely.get_exterior_ring(parts))
+    tri = coords.reshape(len(parts), 4, 2)[:, :3]
+    area = 0.5 * np.abs(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
+    keep = area > 1e-9
+    return owner[keep].astype(int), tri[keep]
+
+
+def triangulate_spaces(spaces: Sequence[Space], densify: float | None = None,
+                       smooth: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Triangles of ``spaces`` (owner = index into ``spaces``): the stored ``<triangle>``
+    items when a space has them (the thesis), else the constrained Delaunay triangulation.
+    With ``densify``, a space whose contour has an edge longer than ``densify`` is
+    re-triangulated on its densified contour instead (its stored triangles cannot follow the
+    extra contour points)."""
+    owners, tris = [], []
+    todo = []
+    for i, s in enumerate(spaces):
+        if s.polygon is None:
+            continue
+        c = s.contour
+        long_edge = densify is not None and len(c) > 1 and float(
+            np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1).max()) > densify
+        if s.triangles and not long_edge:
+            idx = np.asarray(s.triangles, dtype=int)
+            ok = (idx >= 0).all(1) & (idx < len(c)).all(1)
+            t = c[idx[ok]]
+            owners.append(np.full(len(t), i))
+            tris.append(t)
+        else:
+            todo.append(i)
+    if todo:
+        o, t = triangulate_polygons([spaces[i].polygon for i in todo], densify, smooth)
+        owners.append(np.asarray(todo, dtype=int)[o])
+        tris.append(t)
+    if not tris:
+        return np.empty(0, int), np.empty((0, 3, 2))
+    owner = np.concatenate(owners)
+    tri = np.concatenate(tris)
+    order = np.argsort(owner, kind="stable")
+    return owner[order], tri[order]
