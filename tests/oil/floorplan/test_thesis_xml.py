@@ -110,9 +110,9 @@ def test_multi_building_corpus_needs_a_name():
 
 
 def test_type_overrides_and_category_attribute():
-    doc = ('<floor name="1"><space type="WIDGET" name="a" category="common"><contour>'
-           '<centroid x="0" y="0"/></contour></space><space type="OFF" name="b"><contour>'
-           '<centroid x="1" y="0"/></contour></space></floor>').encode()
+    doc = (b'<floor name="1"><space type="WIDGET" name="a" category="common"><contour>'
+           b'<centroid x="0" y="0"/></contour></space><space type="OFF" name="b"><contour>'
+           b'<centroid x="1" y="0"/></contour></space></floor>')
     s = load_thesis_xml(doc).building.spaces()
     assert s["a"].category is SpaceCategory.COMMON  # OIL's category attribute
     assert s["b"].category is SpaceCategory.ROOM
@@ -158,10 +158,10 @@ def test_unsafe_xml_rejected(doc):
      "invalid-number", "R", "contour.point[0].x"),
     (b'<space type="OFF" name="R"><contour><point x="1"/></contour></space>',
      "missing-attribute", "R", "contour.point[0].y"),
-    (b'<space type="OFF" name="R"><contour><point x="0" y="0"/><point x="1" y="0"/>'
-     b"</contour></space>", "degenerate-polygon", "R", "contour"),
-    (b'<space type="OFF" name="R"><contour><point x="nan" y="0"/><point x="1" y="0"/>'
-     b'<point x="1" y="1"/></contour></space>', "invalid-coordinate", "R", "contour"),
+    ((b'<space type="OFF" name="R"><contour><point x="0" y="0"/><point x="1" y="0"/>'
+     b"</contour></space>"), "degenerate-polygon", "R", "contour"),
+    ((b'<space type="OFF" name="R"><contour><point x="nan" y="0"/><point x="1" y="0"/>'
+     b'<point x="1" y="1"/></contour></space>'), "invalid-coordinate", "R", "contour"),
     (b'<space type="OFF" name="R"/>', "missing-geometry", "R", "centroid"),
     (b'<space type="OFF"/>', "missing-attribute", None, "space.name"),
 ])

@@ -194,7 +194,7 @@ def test_any_seed_gives_a_clean_connected_building(seed, floors, rooms):
     assert accessible <= _reachable(b, b.floors[0].spaces[0].name)
     for f in b.floors:
         polys = f.polygons()
-        i, j = shapely.STRtree(polys).query(polys, predicate="overlaps")
+        i, _j = shapely.STRtree(polys).query(polys, predicate="overlaps")
         assert len(i) == 0
         widths = [s.polygon.bounds[2] - s.polygon.bounds[0] for s in f.spaces
                   if s.name.split("-")[1].isdigit()]  # the rooms along the corridor
