@@ -1,0 +1,61 @@
+"""Schemathesis fuzzing against the app's own OpenAPI schema: no input gives a 5xx.
+
+Every operation of the schema gets ``MAX_EXAMPLES`` generated requests (hypothesis,
+derandomised, so the run is bounded and repeatable). Requests carry an admin token
+(admins may call every endpoint) so generated bodies reach the handlers instead of
+stopping at 401; the tiny building is imported first so path parameters can name real
+buildings and floors. Error responses must be problem documents.
+"""
+
+from __future__ import annotations
+
+import pytest
+import schemathesis
+from hypothesis import HealthCheck, given, settings
+
+MAX_EXAMPLES = 20
+
+
+@pytest.fixture
+def api_schema(app, imported):
+    return schemathesis.openapi.from_asgi("/openapi.json", app)
+
+
+def test_schema_lists_every_endpoint(api_schema):
+    ops = {(op.ok().method.upper(), op.ok().path) for op in api_schema.get_all_operations()}
+    assert ("POST", "/v1/binds") in ops and ("POST", "/v1/admin/buildings/{name}/floorplan") in ops
+    assert len(ops) == 9
+
+
+def test_no_input_gives_a_server_error(api_schema, admin_token):
+    headers = {"Authorization": f"Bearer {admin_token}"}
+    failures: list[str] = []
+    seen: dict[str, int] = {}
+    for result in api_schema.get_all_operations():
+        operation = result.ok()
+
+        @given(case=operation.as_strategy())
+        @settings(
+            max_examples=MAX_EXAMPLES,
+            deadline=None,
+            suppress_health_check=list(HealthCheck),
+            derandomize=True,
+            database=None,
+        )
+        def run(case) -> None:
+            response = case.call(headers=headers)
+            key = f"{case.method} {case.path}"
+            seen[key] = seen.get(key, 0) + 1
+            ctype = response.headers.get("content-type", [""])
+            ctype = ctype[0] if isinstance(ctype, list) else ctype
+            if response.status_code >= 500 or (
+                response.status_code >= 400 and not ctype.startswith("application/problem+json")
+            ):
+                failures.append(
+                    f"{key} {case.path_parameters} {case.query} -> {response.status_code}: "
+                    f"{response.text[:300]}"
+                )
+
+        run()
+    assert len(seen) == 9 and all(n >= 1 for n in seen.values()), seen
+    assert not failures, "\n".join(failures[:10])
