@@ -296,3 +296,113 @@ class BindScanRow(Base):
     scan_id: Mapped[int] = mapped_column(
         ForeignKey("scans.id", ondelete="CASCADE"), primary_key=True, index=True
     )
+
+
+# --------------------------------------------------------------------------- derived state
+# (issues 3-5: fingerprints, coverage, route networks; rebuilt from binds and plans, see
+# server/services/organic.py, fingerprints.py, coverage.py, routes.py; migration 0002)
+
+
+class BindFeatureRow(Base):
+    """A bind's signal summary: mean RSSI per AP (§3.2.1) and its 1 dB counts per AP."""
+
+    __tablename__ = "bind_features"
+
+    bind_id: Mapped[int] = mapped_column(
+        ForeignKey("binds.id", ondelete="CASCADE"), primary_key=True
+    )
+    n_scans: Mapped[int] = mapped_column(Integer)
+    #: ``{bssid: mean dBm}`` over the bind's scans.
+    mean: Mapped[dict[str, float]] = mapped_column(JSON, default=dict)
+    #: ``{bssid: [first_bin, c0, c1, ...]}`` on the default RSSI grid (wire-form trimming).
+    counts: Mapped[dict[str, list[int]]] = mapped_column(JSON, default=dict)
+
+
+class OrganicBuildingStateRow(Base):
+    """Per-building fingerprint version counter; its row is the bind transaction's lock."""
+
+    __tablename__ = "organic_building_state"
+
+    building_id: Mapped[int] = mapped_column(
+        ForeignKey("buildings.id", ondelete="CASCADE"), primary_key=True
+    )
+    fingerprint_version: Mapped[int] = mapped_column(Integer, default=0)
+    updated_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+
+
+class OrganicFloorStateRow(Base):
+    """Per-floor versions and the floor's discrete Voronoi diagram (§3.1.1)."""
+
+    __tablename__ = "organic_floor_state"
+
+    floor_id: Mapped[int] = mapped_column(
+        ForeignKey("floors.id", ondelete="CASCADE"), primary_key=True
+    )
+    building_id: Mapped[int] = mapped_column(
+        ForeignKey("buildings.id", ondelete="CASCADE"), index=True
+    )
+    #: The building fingerprint version at which a space of this floor last changed.
+    fingerprint_version: Mapped[int] = mapped_column(Integer, default=0)
+    coverage_version: Mapped[int] = mapped_column(Integer, default=0)
+    #: ``{"bound": [space names], "site": {space: site space}}`` (see coverage service).
+    voronoi: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    updated_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+
+
+class SpaceFingerprintRow(Base):
+    """A space's fingerprint, rebuilt from its accepted binds; ``version`` = the building
+    fingerprint version at which it last changed; ``removed`` rows are tombstones."""
+
+    __tablename__ = "space_fingerprints"
+    __table_args__ = (
+        UniqueConstraint("building_id", "space_name"),
+        Index("ix_space_fingerprints_building_id_version", "building_id", "version"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    building_id: Mapped[int] = mapped_column(ForeignKey("buildings.id", ondelete="CASCADE"))
+    space_name: Mapped[str] = mapped_column(String(200))
+    space_id: Mapped[int | None] = mapped_column(
+        ForeignKey("spaces.id", ondelete="SET NULL"), index=True
+    )
+    floor_id: Mapped[int | None] = mapped_column(
+        ForeignKey("floors.id", ondelete="SET NULL"), index=True
+    )
+    floor_name: Mapped[str | None] = mapped_column(String(200))
+    version: Mapped[int] = mapped_column(Integer)
+    removed: Mapped[bool] = mapped_column(Boolean, default=False)
+    n_scans: Mapped[int] = mapped_column(Integer, default=0)
+    n_binds: Mapped[int] = mapped_column(Integer, default=0)
+    centroid_x: Mapped[float | None] = mapped_column(Float)
+    centroid_y: Mapped[float | None] = mapped_column(Float)
+    #: ``{bssid: [first_bin, c0, ...]}``: the wire form's trimmed counts.
+    aps: Mapped[dict[str, list[int]]] = mapped_column(JSON, default=dict)
+    updated_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+
+
+class FingerprintApRow(Base):
+    """Inverted index AP → fingerprinted spaces (``GET /v1/fingerprints/nearby``)."""
+
+    __tablename__ = "fingerprint_aps"
+
+    fingerprint_id: Mapped[int] = mapped_column(
+        ForeignKey("space_fingerprints.id", ondelete="CASCADE"), primary_key=True
+    )
+    bssid: Mapped[str] = mapped_column(String(17), primary_key=True, index=True)
+    n_readings: Mapped[int] = mapped_column(Integer)
+
+
+class RouteNetworkRow(Base):
+    """A building's route network (GeoJSON), built on every floor-plan import."""
+
+    __tablename__ = "route_networks"
+
+    building_id: Mapped[int] = mapped_column(
+        ForeignKey("buildings.id", ondelete="CASCADE"), primary_key=True
+    )
+    plan_version: Mapped[int] = mapped_column(Integer)
+    geojson: Mapped[dict[str, Any]] = mapped_column(JSON)
+    summary: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    build_s: Mapped[float] = mapped_column(Float, default=0.0)
+    error: Mapped[str | None] = mapped_column(Text)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
+from alembic.script import ScriptDirectory
 from sqlalchemy import inspect
 
-from server.db import make_engine, migrate
+from server.db import alembic_config, make_engine, migrate
 from server.models import Base
 
 
@@ -19,7 +20,8 @@ def test_migrating_empty_database_yields_exactly_the_orm_metadata(db_url: str) -
             ctx = MigrationContext.configure(conn, opts={"compare_type": True})
             diffs = compare_metadata(ctx, Base.metadata)
             assert diffs == []
-            assert ctx.get_current_revision() == "0001"
+            head = ScriptDirectory.from_config(alembic_config()).get_current_head()
+            assert ctx.get_current_revision() == head
         tables = set(inspect(engine).get_table_names())
         assert set(Base.metadata.tables) <= tables
     finally:
