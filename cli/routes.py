@@ -1,0 +1,130 @@
+"""``oil routes build``: the route network of a floor plan (thesis ch. 7), with a summary,
+``--json``, the network as GeoJSON and one PNG per floor."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import click
+
+
+def load_building(path: Path, *, units: str, rooms_layer: str | None = None) -> Any:
+    """A Building from a thesis XML / OIL GeoJSON / mall GeoJSON file, a DXF file or a mall
+    site folder (one sub-folder per floor)."""
+    from oil.floorplan.errors import FloorPlanError
+    from oil.floorplan.mall import is_mall_site, load_mall_site
+
+    try:
+        if path.is_dir():
+            if not is_mall_site(path):
+                raise click.UsageError(
+                    f"{path} is a folder but not a mall site (no */geojson_map.json)")
+            return load_mall_site(path)
+        if path.suffix.lower() == ".dxf":
+            from oil.floorplan.dxf import DxfLayerMap, load_dxf
+
+            lm = DxfLayerMap() if rooms_layer is None else DxfLayerMap(rooms=(rooms_layer,))
+            return load_dxf(path, layers=lm, units=None if units == "auto" else units)
+        from oil.floorplan.io import load_floorplan
+
+        return load_floorplan(path.read_bytes(), units="m" if units == "auto" else units,
+                              floor_name=path.parent.name if path.name == "geojson_map.json"
+                              else None)
+    except (FloorPlanError, ValueError, OSError) as exc:
+        raise click.ClickException(f"cannot read {path}: {exc}") from None
+
+
+def summary(net: Any, building: Any, build_s: float) -> dict[str, Any]:
+    accessible = [s.name for f in building.floors for s in f.spaces if s.category.accessible]
+    floors = []
+    comps = net.components_per_floor()
+    ft = net.metadata.get("floor_timings", {})
+    for f in building.floors:
+        m = net.floor == f.name
+        e = m[net.edges[:, 0]] & m[net.edges[:, 1]] if net.n_edges else m[:0]
+        floors.append({"name": f.name, "level": f.level, "spaces": len(f.spaces),
+                       "nodes": int(m.sum()), "edges": int(e.sum()),
+                       "components": comps.get(f.name, 0), "build_s": round(ft.get(f.name, 0.0), 4)})
+    kinds = {k: int((net.edge_kind == k).sum()) for k in sorted(set(net.edge_kind.tolist()))}
+    return {
+        "building": building.name,
+        "floors": floors,
+        "nodes": net.n_nodes,
+        "edges": net.n_edges,
+        "edge_kinds": kinds,
+        "doors": int(net.door.sum()),
+        "components": comps,
+        "unreachable_spaces": net.unreachable_spaces(accessible),
+        "build_s": round(build_s, 4),
+    }
+
+
+@click.group("routes")
+def routes() -> None:
+    """Route networks from floor plans (thesis ch. 7)."""
+
+
+@routes.command("build")
+@click.argument("file", type=click.Path(exists=True, path_type=Path))
+@click.option("--json", "json_out", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Write the summary as JSON here.")
+@click.option("--geojson", "geojson_out", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Write the network (nodes and edges) as GeoJSON here.")
+@click.option("--png", "png_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=None, help="Draw one PNG per floor into this folder.")
+@click.option("--units", default="auto", show_default=True,
+              help="Units of a thesis XML or DXF file (m, ft, mm...); auto = metres for XML, "
+                   "$INSUNITS for DXF.")
+@click.option("--rooms-layer", default=None, help="DXF: the rooms layer (default ROOMS).")
+@click.option("--thesis", is_flag=True,
+              help="Thesis-only variant: no contour smoothing/densifying, no spur pruning, "
+                   "k-nearest portal links.")
+def build(file: Path, json_out: Path | None, geojson_out: Path | None, png_dir: Path | None,
+          units: str, rooms_layer: str | None, thesis: bool) -> None:
+    """Build the route network of FILE: a thesis XML file, an OIL GeoJSON file, a DXF file,
+    or a mall site folder such as ../shared/data/ilc/site1."""
+    from tqdm import tqdm
+
+    from oil.routes.build import RouteParams, build_route_network
+
+    res = load_building(file, units=units, rooms_layer=rooms_layer)
+    building = res.building
+    if not building.floors:
+        raise click.ClickException(f"{file}: no floors")
+    params = (RouteParams(densify=None, smooth=None, prune=False, link="nearest") if thesis
+              else RouteParams())
+    t0 = time.perf_counter()
+    with tqdm(total=len(building.floors), desc="floors", unit="floor", leave=False) as bar:
+        net = build_route_network(building, params, progress=lambda _n: bar.update(1))
+    build_s = time.perf_counter() - t0
+    out = summary(net, building, build_s)
+    click.echo(f"{building.name}: {out['nodes']} nodes, {out['edges']} edges "
+               f"({', '.join(f'{k} {v}' for k, v in out['edge_kinds'].items())}), "
+               f"built in {build_s:.2f} s")
+    for f in out["floors"]:
+        click.echo(f"  {f['name']:>8}: {f['spaces']:5d} spaces {f['nodes']:6d} nodes "
+                   f"{f['edges']:6d} edges {f['components']:3d} component(s) "
+                   f"{f['build_s']:.3f} s")
+    if out["unreachable_spaces"]:
+        click.echo(f"  unreachable spaces ({len(out['unreachable_spaces'])}): "
+                   + ", ".join(out["unreachable_spaces"][:20]))
+    try:
+        if json_out:
+            json_out.parent.mkdir(parents=True, exist_ok=True)
+            json_out.write_text(json.dumps(out, indent=2))
+        if geojson_out:
+            geojson_out.parent.mkdir(parents=True, exist_ok=True)
+            geojson_out.write_text(json.dumps(net.to_geojson()))
+        if png_dir:
+            from oil.routes.plot import plot_floor
+
+            png_dir.mkdir(parents=True, exist_ok=True)
+            for f in tqdm(building.floors, desc="png", leave=False):
+                safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in f.name)
+                plot_floor(net, f, png_dir / f"routes_{safe}.png")
+            click.echo(f"  PNGs in {png_dir}")
+    except OSError as exc:
+        raise click.ClickException(str(exc)) from None
