@@ -185,3 +185,169 @@ def metrics(
     if truth.has_spaces and pred_space is not None:
         out["space_hit"] = float(np.mean(pred_space == truth.space_keys()))
     return out
+
+
+# --------------------------------------------------------------------------- evaluation
+
+METHODS: tuple[str, ...] = ("oil", "thesis", "knn")
+
+
+def make_localizer(
+    method: str = "oil",
+    *,
+    estimator: str | None = None,
+    kernel_width: float | None = None,
+    features: str | None = None,
+    alpha: float | None = None,
+    m_weight: float | None = None,
+    grid: RSSIGrid | None = None,
+):
+    """The localizer behind ``--method``; unset options take the method's own defaults.
+
+    ``oil``: :class:`~oil.localize.hierarchical.HierarchicalLocalizer` (tuned, hybrid);
+    ``thesis``: :class:`~oil.localize.naive_bayes.NaiveBayesLocalizer` as the thesis defines
+    it (strength, KDE 4 dB, m-estimate weight = number of bins, uniform prior, MAP space).
+    """
+    from oil.fingerprint.estimators import EstimatorConfig
+    from oil.localize.hierarchical import TUNED_ESTIMATOR, HierarchicalLocalizer
+    from oil.localize.naive_bayes import NaiveBayesLocalizer
+
+    grid = grid or RSSIGrid()
+    if method == "oil":
+        est = EstimatorConfig(
+            kind=estimator or TUNED_ESTIMATOR.kind,  # type: ignore[arg-type]
+            kernel_width=TUNED_ESTIMATOR.kernel_width if kernel_width is None else kernel_width,
+            m_weight=TUNED_ESTIMATOR.m_weight if m_weight is None else m_weight,
+            grid=grid,
+        )
+        return HierarchicalLocalizer(
+            features or "hybrid",  # type: ignore[arg-type]
+            alpha=0.3 if alpha is None else alpha,
+            estimator=est,
+        )
+    if method == "thesis":
+        est = EstimatorConfig(
+            kind=estimator or "kde",  # type: ignore[arg-type]
+            kernel_width=4.0 if kernel_width is None else kernel_width,
+            m_weight=m_weight,
+            grid=grid,
+        )
+        return NaiveBayesLocalizer(
+            features or "strength",  # type: ignore[arg-type]
+            alpha=1.0 if alpha is None else alpha,
+            estimator=est,
+            top_k=3,
+        )
+    raise ValueError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
+
+
+def powed(rssi: np.ndarray, *, floor_dbm: float = -104.0, exponent: float = np.e) -> np.ndarray:
+    """The 'powed' RSSI representation of Torres-Sospedra et al. (undetected -> 0)."""
+    r = np.asarray(rssi, dtype=float)
+    v = np.clip((r - floor_dbm) / -floor_dbm, 0.0, 1.0) ** exponent
+    return np.where(np.isnan(r), 0.0, v)
+
+
+def knn_predict(
+    train: UJIData, test: UJIData, *, k: int = 5, batch: int = 512
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Baseline: distance-weighted k-NN over individual training scans (powed RSSI, L2).
+
+    Returns ``(building, floor, xy)``; building and floor by weighted vote, position the
+    weighted mean of the neighbours' positions.
+    """
+    xtr = powed(train.rssi)
+    col = {a: j for j, a in enumerate(test.ap_ids)}
+    xte = np.zeros((len(test), len(train.ap_ids)))
+    for j, a in enumerate(train.ap_ids):
+        if a in col:
+            xte[:, j] = powed(test.rssi[:, col[a]])
+    n2 = (xtr**2).sum(axis=1)
+    codes, bf = np.unique(train.building * 100 + train.floor, return_inverse=True)
+    bf = bf.ravel()
+    out_b = np.empty(len(test), dtype=np.int64)
+    out_f = np.empty(len(test), dtype=np.int64)
+    out_xy = np.empty((len(test), 2))
+    k = min(k, len(train))
+    for s in range(0, len(test), batch):
+        q = xte[s : s + batch]
+        d2 = np.maximum((q**2).sum(axis=1)[:, None] + n2[None, :] - 2 * q @ xtr.T, 0.0)
+        nn = np.argpartition(d2, k - 1, axis=1)[:, :k]
+        w = 1.0 / (np.sqrt(np.take_along_axis(d2, nn, axis=1)) + 1e-6)
+        votes = np.zeros((len(q), len(codes)))
+        np.add.at(votes, (np.arange(len(q))[:, None], bf[nn]), w)
+        pick = codes[votes.argmax(axis=1)]
+        out_b[s : s + batch] = pick // 100
+        out_f[s : s + batch] = pick % 100
+        out_xy[s : s + batch, 0] = (train.x[nn] * w).sum(axis=1) / w.sum(axis=1)
+        out_xy[s : s + batch, 1] = (train.y[nn] * w).sum(axis=1) / w.sum(axis=1)
+    return out_b, out_f, out_xy
+
+
+def run_localizer(localizer, test: UJIData, *, progress=None) -> dict[str, np.ndarray]:
+    """Localize every test scan; per-scan predictions and wall-clock times (seconds)."""
+    import time
+
+    ap_col = np.array([localizer.ap_index_.get(a, -1) for a in test.ap_ids])
+    n = len(test)
+    b = np.full(n, -1, dtype=np.int64)
+    f = np.full(n, -1, dtype=np.int64)
+    xy = np.full((n, 2), np.nan)
+    space = np.full(n, "", dtype=object)
+    unknown = np.zeros(n, dtype=bool)
+    evidence = np.full(n, -np.inf)
+    secs = np.zeros(n)
+    for i in range(n):
+        r = test.rssi[i]
+        h = np.flatnonzero(~np.isnan(r) & (ap_col >= 0))
+        t0 = time.perf_counter()
+        res = localizer.localize_indexed(ap_col[h], r[h])
+        secs[i] = time.perf_counter() - t0
+        unknown[i] = res.unknown
+        evidence[i] = res.evidence
+        if res.best is not None:
+            b[i] = int(res.building) if res.building is not None else -1
+            f[i] = int(res.floor) if res.floor is not None else -1
+            space[i] = res.best
+            if res.position is not None:
+                xy[i] = res.position
+        if progress is not None:
+            progress(1)
+    return {"building": b, "floor": f, "xy": xy, "space": space.astype(str), "unknown": unknown,
+            "evidence": evidence, "seconds": secs}
+
+
+def evaluate(
+    train: UJIData,
+    test: UJIData,
+    *,
+    method: str = "oil",
+    progress=None,
+    **options,
+) -> dict:
+    """Train on ``train`` (one bind per group), localize ``test``; the metrics dict."""
+    import time
+
+    covered = np.isin(test.space_keys(), train.space_keys()) if test.has_spaces else None
+    if method == "knn":
+        t0 = time.perf_counter()
+        b, f, xy = knn_predict(train, test)
+        ms = (time.perf_counter() - t0) / max(len(test), 1) * 1e3
+        out = metrics(test, b, f, xy)
+        out.update({"n_train": len(train), "localize_ms_median": ms, "n_unknown": 0})
+        pred = {"building": b, "floor": f, "xy": xy}
+    else:
+        loc = make_localizer(method, **options).fit(build_db(train))
+        pred = run_localizer(loc, test, progress=progress)
+        out = metrics(test, pred["building"], pred["floor"], pred["xy"], pred["space"])
+        out.update({
+            "n_train": len(train),
+            "localize_ms_median": float(np.median(pred["seconds"]) * 1e3),
+            "n_unknown": int(pred["unknown"].sum()),
+        })
+    if covered is not None and covered.any() and not covered.all():
+        idx = np.flatnonzero(covered)
+        cov = metrics(test.subset(idx), pred["building"][idx], pred["floor"][idx], pred["xy"][idx])
+        out["covered_fraction"] = float(covered.mean())
+        out["covered"] = {k: cov[k] for k in ("building_hit", "floor_hit", "mean_error_m", "median_error_m")}
+    return out

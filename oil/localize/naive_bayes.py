@@ -53,6 +53,9 @@ class Localization:
     n_known_aps: int
     building: str | None = None
     floor: str | None = None
+    #: Posterior mass of the chosen building / floor (hierarchical decisions), if computed.
+    building_probability: float | None = None
+    floor_probability: float | None = None
 
     def probability(self, space_id: str) -> float:
         """Posterior probability of ``space_id`` (0 for a non-candidate)."""
@@ -87,6 +90,10 @@ class NaiveBayesLocalizer:
     min_evidence : float, default=DEFAULT_MIN_EVIDENCE
         Threshold on the best space's mean strength log-likelihood ratio per heard,
         fingerprinted AP (against the uniform pmf); below it the result is ``unknown``.
+    rssi_offsets : tuple of float, default=(0.0,)
+        Beyond the thesis: the strength term of each space is the maximum over these global
+        offsets (dB) added to the scan, a per-scan self-calibration against an unknown
+        device's RSSI offset. ``(0.0,)`` is the thesis's model.
     """
 
     def __init__(
@@ -100,6 +107,7 @@ class NaiveBayesLocalizer:
         top_k: int = 3,
         temperature: float = 1.0,
         min_evidence: float = DEFAULT_MIN_EVIDENCE,
+        rssi_offsets: tuple[float, ...] = (0.0,),
     ) -> None:
         self.features = features
         self.alpha = alpha
@@ -109,6 +117,7 @@ class NaiveBayesLocalizer:
         self.top_k = top_k
         self.temperature = temperature
         self.min_evidence = min_evidence
+        self.rssi_offsets = rssi_offsets
 
     # -- fitting -------------------------------------------------------------------------
     def fit(self, fingerprints: FingerprintDB | FingerprintArrays) -> NaiveBayesLocalizer:
@@ -146,6 +155,9 @@ class NaiveBayesLocalizer:
         l1m = np.bincount(arr.pair_space, weights=np.log1p(-p), minlength=arr.n_spaces)
         self.l1m_ = a * (l1m + (arr.n_aps - n_obs) * np.log1p(-p0))
         self.n_scans_ = arr.n_scans
+        self.offsets_ = np.asarray(self.rssi_offsets, dtype=float).ravel()
+        if self.offsets_.size == 0:
+            raise ValueError("rssi_offsets must hold at least one offset (0.0 for none)")
         return self
 
     def _check_fitted(self) -> None:
@@ -153,16 +165,14 @@ class NaiveBayesLocalizer:
             raise RuntimeError("NaiveBayesLocalizer is not fitted; call fit(db) first")
 
     # -- scoring -------------------------------------------------------------------------
-    def _gather(self, cols: np.ndarray, rssi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Pair indices of the heard APs and the bin of each pair's reading."""
+    def _gather(self, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pair indices of the heard APs, and how many pairs each heard AP has."""
         ptr = self.arrays_.ap_ptr
         starts, ends = ptr[cols], ptr[cols + 1]
         lengths = ends - starts
         total = int(lengths.sum())
-        offsets = np.repeat(starts - np.cumsum(lengths) + lengths, lengths)
-        idx = offsets + np.arange(total)
-        bins = np.repeat(self.grid_.index(rssi), lengths)
-        return idx, bins
+        base = np.repeat(starts - np.cumsum(lengths) + lengths, lengths)
+        return base + np.arange(total), lengths
 
     def log_likelihoods(
         self, cols: np.ndarray, rssi: np.ndarray
@@ -175,11 +185,20 @@ class NaiveBayesLocalizer:
         """
         self._check_fitted()
         arr = self.arrays_
-        idx, bins = self._gather(cols, rssi)
+        idx, lengths = self._gather(cols)
         sp = arr.pair_space[idx]
         n = arr.n_spaces
         shared = np.bincount(sp, minlength=n)
-        s_llr = np.bincount(sp, weights=self.strength_delta_[idx, bins], minlength=n)
+        offs = self.offsets_
+        if offs.size == 1:
+            bins = np.repeat(self.grid_.index(rssi + offs[0]), lengths)
+            s_llr = np.bincount(sp, weights=self.strength_delta_[idx, bins], minlength=n)
+        else:  # per-space max over device offsets, one bincount for all offsets
+            bins = np.repeat(self.grid_.index(rssi[None, :] + offs[:, None]), lengths, axis=1)
+            vals = self.strength_delta_[idx[None, :], bins]
+            key = (np.arange(offs.size)[:, None] * n + sp[None, :]).ravel()
+            s_llr = np.bincount(key, weights=vals.ravel(), minlength=n * offs.size)
+            s_llr = s_llr.reshape(offs.size, n).max(axis=0)
         if self.features == "strength":
             return s_llr, s_llr, shared
         m = len(cols)
@@ -251,7 +270,14 @@ class NaiveBayesLocalizer:
         return self._result(cand, score, s_llr, int(cols.size))
 
     def _result(
-        self, cand: np.ndarray, score: np.ndarray, s_llr: np.ndarray, m: int
+        self,
+        cand: np.ndarray,
+        score: np.ndarray,
+        s_llr: np.ndarray,
+        m: int,
+        *,
+        building_probability: float | None = None,
+        floor_probability: float | None = None,
     ) -> Localization:
         arr = self.arrays_
         order = np.argsort(-score, kind="stable")
@@ -282,4 +308,6 @@ class NaiveBayesLocalizer:
             n_known_aps=m,
             building=arr.buildings[best],
             floor=arr.floors[best],
+            building_probability=building_probability,
+            floor_probability=floor_probability,
         )
