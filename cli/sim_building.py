@@ -28,6 +28,57 @@ def summarize(building) -> dict:  # type: ignore[no-untyped-def]
     }
 
 
+#: Figure 7-6's colours by category.
+CATEGORY_COLOURS = {"room": "#7fc97f", "common": "#fdd866", "corridor": "#bdbdbd",
+                    "vertical": "#6baed6", "inaccessible": "#525252", "other": "#f0f0f0"}
+
+
+def plot_building(building, path: Path) -> None:  # type: ignore[no-untyped-def]
+    """One panel per floor: spaces coloured by category (Figure 7-6), doors as dark-green
+    dots, implicit portals as light-green segments, vertical portals as blue triangles."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from oil.floorplan.validation import portal_points
+
+    n = len(building.floors)
+    fig, axes = plt.subplots(n, 1, figsize=(12, 3.2 * n), squeeze=False)
+    spaces = building.spaces()
+    for ax, fl in zip(axes[:, 0], reversed(building.floors), strict=True):
+        for s in fl.spaces:
+            if s.polygon is None:
+                continue
+            x, y = s.polygon.exterior.xy
+            ax.fill(x, y, color=CATEGORY_COLOURS[s.category.value], ec="k", lw=0.6)
+            ax.text(*s.centroid, f"{s.name}\n{s.type_code}", ha="center", va="center",
+                    fontsize=5)
+        for p in fl.portals:
+            src = spaces[p.source]
+            if p.is_vertical:
+                m = "^" if p.direction is not None and p.direction.value == "up" else "v"
+                ax.plot(*src.centroid, m, color="#08519c", ms=5)
+                continue
+            pts = portal_points(src, p)
+            if pts is None:
+                continue
+            if len(pts) == 1:
+                ax.plot(*pts[0], "o", color="#006d2c", ms=3)
+            else:
+                ax.plot(*np.asarray(pts).T, "-", color="#a1d99b", lw=3)
+        ax.set_title(f"{building.name} — {fl.name} (level {fl.level}, {fl.elevation:g} m)",
+                     fontsize=9)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)", fontsize=7)
+        ax.set_ylabel("y (m)", fontsize=7)
+        ax.tick_params(labelsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
 @click.command("building")
 @click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
 @click.option("--floors", type=click.IntRange(1, 200), default=3, show_default=True)
@@ -42,8 +93,10 @@ def summarize(building) -> dict:  # type: ignore[no-untyped-def]
               help="Units of the thesis XML output (GeoJSON is always metres).")
 @click.option("--json", "json_out", type=click.Path(dir_okay=False, path_type=Path),
               default=None, help="Also write the summary as JSON here.")
+@click.option("--png", "png_out", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Also draw the floors (coloured by category) to this PNG.")
 def building(seed: int, floors: int, rooms_per_side: int, name: str, out_dir: Path, fmt: str,
-             units: str, json_out: Path | None) -> None:
+             units: str, json_out: Path | None, png_out: Path | None) -> None:
     """Generate the sample office building (deterministic from --seed)."""
     from oil.floorplan.geojson import dumps_geojson
     from oil.floorplan.thesis_xml import dump_thesis_xml
@@ -77,3 +130,6 @@ def building(seed: int, floors: int, rooms_per_side: int, name: str, out_dir: Pa
     if json_out is not None:
         json_out.write_text(json.dumps(summary, indent=2))
         click.echo(f"wrote {json_out}")
+    if png_out is not None:
+        plot_building(b, png_out)
+        click.echo(f"wrote {png_out}")

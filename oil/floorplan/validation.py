@@ -481,7 +481,10 @@ class _Repairer:
             best = math.inf
             for q in same:
                 theirs = portal_points(spaces[q.source], q)
-                if theirs is None or len(theirs) != len(mine):
+                if theirs is None:  # a partner without position: nothing to compare
+                    best = -math.inf
+                    break
+                if len(theirs) != len(mine):
                     continue
                 if len(mine) == 1:
                     d = float(np.linalg.norm(mine[0] - theirs[0]))
@@ -489,7 +492,7 @@ class _Repairer:
                     d = min(float(np.linalg.norm(mine - theirs, axis=1).max()),
                             float(np.linalg.norm(mine - theirs[::-1], axis=1).max()))
                 best = min(best, d)
-            if math.isfinite(best) and best > tol:
+            if math.isfinite(best) and best > tol + 1e-9:
                 self.add("warning", "partner-position-mismatch",
                          f"{where}: reverse portal is {best:.3f} m away (tolerance {tol} m)",
                          p.source, "portal.edge")

@@ -178,8 +178,10 @@ def test_cli_writes_files_and_summary(tmp_path):
     summary = json.loads((tmp_path / "s.json").read_text())
     assert summary["spaces"] == len(ref.spaces()) and summary["seed"] == 3
     res = CliRunner().invoke(building, ["--out", str(tmp_path / "x"), "--format", "xml",
-                                        "--units", "ft"])
+                                        "--units", "ft", "--floors", "1",
+                                        "--png", str(tmp_path / "x.png")])
     assert res.exit_code == 0 and (tmp_path / "x" / "building.xml").exists()
+    assert (tmp_path / "x.png").read_bytes()[:4] == b"\x89PNG"
     assert not (tmp_path / "x" / "building.geojson").exists()
     res = CliRunner().invoke(building, ["--out", str(tmp_path), "--floors", "0"])
     assert res.exit_code == 2 and "Traceback" not in res.output

@@ -1,0 +1,58 @@
+"""Floor-plan throughput: generate, write and read thesis XML / OIL GeoJSON, validate.
+
+Run: .venv/bin/python bench/bench_floorplan.py [--floors 10 --rooms-per-side 25 --repeat 3]
+Prints the best of ``repeat`` wall-clock timings per step (no assertions).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+from typing import Any
+
+from oil.floorplan.geojson import dumps_geojson, load_geojson
+from oil.floorplan.io import load_floorplan
+from oil.floorplan.thesis_xml import dump_thesis_xml, load_thesis_xml
+from oil.floorplan.validation import validate_and_repair
+from oil.sim.building import generate_office_building
+
+
+def best(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
+    t_best, out = float("inf"), None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        t_best = min(t_best, time.perf_counter() - t)
+    return t_best, out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--floors", type=int, default=10)
+    ap.add_argument("--rooms-per-side", type=int, default=25)
+    ap.add_argument("--repeat", type=int, default=3)
+    a = ap.parse_args()
+    t, b = best(lambda: generate_office_building(seed=0, floors=a.floors,
+                                                 rooms_per_side=a.rooms_per_side), a.repeat)
+    n_s, n_p = len(b.spaces()), len(b.portals())
+    print(f"building: {a.floors} floors x {a.rooms_per_side} rooms/side = {n_s} spaces, "
+          f"{n_p} portals")
+    rows = [("generate_office_building", t)]
+    t, xml = best(lambda: dump_thesis_xml(b, units="ft"), a.repeat)
+    rows.append((f"dump_thesis_xml ({len(xml) / 1e6:.2f} MB)", t))
+    rows.append(("load_thesis_xml (+validate)",
+                 best(lambda: load_thesis_xml(xml, units="ft"), a.repeat)[0]))
+    t, gj = best(lambda: dumps_geojson(b), a.repeat)
+    rows.append((f"dumps_geojson ({len(gj) / 1e6:.2f} MB)", t))
+    rows.append(("load_geojson (no validation)",
+                 best(lambda: load_geojson(gj, validate=False), a.repeat)[0]))
+    rows.append(("validate_and_repair", best(lambda: validate_and_repair(b), a.repeat)[0]))
+    rows.append(("load_floorplan auto (GeoJSON)",
+                 best(lambda: load_floorplan(gj), a.repeat)[0]))
+    for name, t in rows:
+        print(f"  {name:40s} {t * 1e3:9.1f} ms   {n_s / t:10.0f} spaces/s")
+
+
+if __name__ == "__main__":
+    main()
