@@ -240,6 +240,26 @@ def build_route_network(building: Building, params: RouteParams | None = None, *
     new[~drop] = np.arange((~drop).sum())
     E = new[E].reshape(-1, 2)
     xy, owner, kind, pkind, other = xy[~drop], owner[~drop], kind[~drop], pkind[~drop], other[~drop]
+    # an interior node on top of a portal/landing node (e.g. the centre of a one-node space
+    # holding a lift landing) is merged into it: no zero-length edges
+    if len(E):
+        d = np.linalg.norm(xy[E[:, 0]] - xy[E[:, 1]], axis=1)
+        z = d < 1e-6
+        ia, ib = kind[E[:, 0]] == "interior", kind[E[:, 1]] == "interior"
+        src = np.where(ia, E[:, 0], E[:, 1])[z & (ia ^ ib)]
+        dst = np.where(ia, E[:, 1], E[:, 0])[z & (ia ^ ib)]
+        if len(src):
+            _, first_src = np.unique(src, return_index=True)
+            target = np.arange(len(xy))
+            target[src[first_src]] = dst[first_src]
+            E = target[E]
+            keep_n = np.ones(len(xy), bool)
+            keep_n[src[first_src]] = False
+            new = np.full(len(xy), -1)
+            new[keep_n] = np.arange(keep_n.sum())
+            E = new[E]
+            xy, owner, kind = xy[keep_n], owner[keep_n], kind[keep_n]
+            pkind, other = pkind[keep_n], other[keep_n]
     # canonical edge order, no duplicates (the first role of a duplicate pair is kept)
     if len(E):
         Es = np.sort(E, axis=1)

@@ -13,6 +13,10 @@ from __future__ import annotations
 import numpy as np
 
 
+def _cross2(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+
+
 def medial_axis_graph(owner: np.ndarray, tri: np.ndarray, n_spaces: int
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Raw per-space graphs for triangles ``tri`` (T, 3, 2) owned by spaces ``owner`` (T,).
@@ -72,7 +76,7 @@ def medial_axis_graph(owner: np.ndarray, tri: np.ndarray, n_spaces: int
     present[owner] = True
     lone = np.flatnonzero(present & ~have)
     if len(lone):
-        area = 0.5 * np.abs(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
+        area = 0.5 * np.abs(_cross2(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
         order = np.lexsort((-area, owner))
         first = order[np.searchsorted(owner[order], lone)]
         xy.append(tri[first].mean(axis=1))

@@ -16,6 +16,10 @@ from shapely.geometry import Polygon
 from oil.floorplan.model import Space
 
 
+def _cross2(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+
+
 def triangulate_polygons(polygons: Sequence[Polygon], densify: float | None = None,
                          smooth: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Constrained Delaunay triangles of ``polygons``; with ``densify`` (m), contour edges
@@ -41,7 +45,7 @@ def triangulate_polygons(polygons: Sequence[Polygon], densify: float | None = No
         return np.empty(0, int), np.empty((0, 3, 2))
     coords = shapely.get_coordinates(shapely.get_exterior_ring(parts))
     tri = coords.reshape(len(parts), 4, 2)[:, :3]
-    area = 0.5 * np.abs(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
+    area = 0.5 * np.abs(_cross2(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
     keep = area > 1e-9
     return owner[keep].astype(int), tri[keep]
 

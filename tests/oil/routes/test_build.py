@@ -1,0 +1,116 @@
+import numpy as np
+import pytest
+from scipy.sparse.csgraph import connected_components
+
+from oil.floorplan.model import SpaceCategory
+from oil.routes.build import RouteParams, build_route_network
+from oil.sim.building import generate_office_building
+from tests.oil.routes.conftest import check_geometry, tower
+
+THESIS = RouteParams(densify=None, smooth=None, prune=False, link="nearest")
+
+
+@pytest.fixture(scope="module")
+def office():
+    return generate_office_building(seed=3, floors=3)
+
+
+@pytest.fixture(scope="module", params=["default", "thesis"])
+def office_net(request, office):
+    return build_route_network(office, RouteParams() if request.param == "default" else THESIS)
+
+
+def test_office_every_accessible_space_reachable(office, office_net):
+    net = office_net
+    acc = sorted(s.name for f in office.floors for s in f.spaces if s.category.accessible)
+    assert set(net.space.tolist()) == set(acc)  # inaccessible subgraphs removed
+    _, lab = connected_components(net.adjacency(), directed=False)
+    comps = {lab[np.flatnonzero(net.space == n)[0]] for n in acc}
+    assert len(comps) == 1
+    assert net.unreachable_spaces(acc) == []
+    # without vertical edges, each floor is one component
+    assert set(net.components_per_floor().values()) == {1}
+
+
+def test_office_geometry(office, office_net):
+    check_geometry(office_net, office)
+
+
+def test_office_attributes(office, office_net):
+    net = office_net
+    spaces = office.spaces()
+    for i in range(net.n_nodes):
+        s = spaces[net.space[i]]
+        assert net.space_type[i] == s.type_code
+        assert net.category[i] == s.category.value
+    assert net.door.sum() > 0
+    assert (net.portal_kind[net.door] == "explicit").all()
+    assert set(net.portal_class[net.kind == "portal"]) == {"horizontal"}
+    assert set(net.portal_class[net.kind == "vertical"]) == {"vertical"}
+    assert set(net.portal_kind[net.kind == "vertical"]) <= {"stair", "elevator"}
+    assert (net.length > 0).all()
+    assert set(net.role) <= {"intra", "portal_link", "merge", "vertical"}
+    v = net.role == "vertical"
+    assert v.any()
+    assert (net.floor_diff[v] > 0).all() and (net.direction[v] == "up").all()
+    assert (net.floor_diff[~v] == 0).all()
+
+
+def test_lift_serves_every_floor_and_stairs_are_consecutive():
+    b = tower(4, half_stair=False)
+    net = build_route_network(b)
+    lift = net.edge_kind == "elevator"
+    stair = net.edge_kind == "stair"
+    assert lift.sum() == 6  # every pair of 4 stops
+    assert sorted(net.floor_diff[lift].tolist()) == [1, 1, 1, 2, 2, 3]
+    assert stair.sum() == 3 and (net.floor_diff[stair] == 1).all()
+    # vertical length includes the 4 m floor height
+    assert np.allclose(net.length[stair], 4.0)
+
+
+def test_half_stair_dual_representation():
+    b = tower(2, half_stair=True)
+    net = build_route_network(b)
+    hs = net.space == "L0-HS"
+    assert hs.any()
+    e = net.edges
+    touching = hs[e[:, 0]] & hs[e[:, 1]]
+    assert touching.any()
+    assert set(net.edge_kind[touching]) == {"dual"}
+    # merged horizontally with its neighbours: the landing is reachable on floor L0
+    assert net.components_per_floor()["L0"] == 1
+    check_geometry(net, b)
+
+
+def test_nodes_per_space_nonempty_for_every_accessible_space(three_rooms):
+    net = build_route_network(three_rooms)
+    assert set(net.space.tolist()) == {"C", "R1", "R2"}  # closet (JAN CL) removed
+    assert not (net.other_space == "X").any()
+    assert net.door.sum() == 3  # R1-C, R2-C, R1-R2 merged pairs
+    check_geometry(net, three_rooms)
+
+
+def test_determinism(office):
+    a = build_route_network(office)
+    b = build_route_network(office)
+    assert a.equals(b)
+
+
+def test_thesis_xml_roundtrip_uses_triangles(office):
+    from oil.floorplan.thesis_xml import dump_thesis_xml, load_thesis_xml
+
+    res = load_thesis_xml(dump_thesis_xml(office))
+    net = build_route_network(res.building, THESIS)
+    acc = [s.name for f in res.building.floors for s in f.spaces if s.category.accessible]
+    assert net.unreachable_spaces(acc) == []
+
+
+def test_params_validated():
+    with pytest.raises(ValueError):
+        RouteParams(link="bogus")
+    with pytest.raises(ValueError):
+        RouteParams(implicit_spacing=0)
+
+
+def test_inaccessible_category_enum_used():
+    assert not SpaceCategory.INACCESSIBLE.accessible
