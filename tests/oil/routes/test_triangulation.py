@@ -38,5 +38,5 @@ def test_stored_triangles_used_when_given():
 
 
 def test_round_polygon():
-    owner, tri = triangulate_polygons([Point(0, 0).buffer(5, 16)])
+    _owner, tri = triangulate_polygons([Point(0, 0).buffer(5, 16)])
     assert len(tri) == 62  # n - 2 for 64 points
