@@ -191,3 +191,9 @@ def bind_scan_count(session: Session, *, bind: BindRow) -> int:
 def device_client_id(session: Session, *, bind: BindRow) -> str:
     dev = session.get(DeviceRow, bind.device_id)
     return dev.client_id if dev is not None else ""
+
+
+# Derived state (filter, fingerprints, coverage, routes; issues 3-5) hooks onto the seams.
+from server.services import organic as _organic  # noqa: E402
+
+_organic.register()

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -262,6 +262,11 @@ def _polygon_json(poly: Polygon | None) -> tuple[str | None, tuple[float | None,
     return json.dumps(mapping(poly)), tuple(float(v) for v in poly.bounds)
 
 
+#: Hooks ``hook(session, building_row, building)`` run after a plan is stored, in the
+#: import's transaction, before commit (a hook that raises rolls the import back).
+AFTER_IMPORT: list[Callable[[Session, BuildingRow, Building], None]] = []
+
+
 def import_building(
     session: Session,
     *,
@@ -273,6 +278,8 @@ def import_building(
     _check_plan(building)
     try:
         outcome = _import(session, name=name, building=building, source_format=source_format)
+        for hook in AFTER_IMPORT:  # derived state (routes, fingerprints, coverage)
+            hook(session, outcome.building, building)
         session.commit()
     except BaseException:
         session.rollback()
@@ -428,3 +435,9 @@ def parse_overrides(items: Sequence[str]) -> dict[str, str]:
                 f"unknown category {cat!r} (valid: {valid})", field=f"query.override.{i}"
             ) from None
     return out
+
+
+# Derived state (filter, fingerprints, coverage, routes; issues 3-5) hooks onto the seams.
+from server.services import organic as _organic  # noqa: E402
+
+_organic.register()

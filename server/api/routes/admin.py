@@ -3,19 +3,18 @@
 from __future__ import annotations
 
 import email.message
-import logging
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Path, Query, Request
 from starlette.concurrency import run_in_threadpool
 
 from server.api.deps import AdminUser, SessionDep
-from server.api.schemas import ImportOut, IssueOut, OrphanOut
+from server.api.schemas import ImportOut
 from server.problems import InvalidInput, Problem
-from server.services.buildings import import_building, parse_overrides
+from server.services.buildings import parse_overrides
+from server.services.floorplans import import_floorplan as import_floorplan_service
 
 router = APIRouter(prefix="/v1/admin", tags=["admin"])
-log = logging.getLogger("oil.server")
 
 #: Accepted body media types → the format they suggest (``auto`` sniffs the content).
 MEDIA_TYPES = {
@@ -68,68 +67,14 @@ def _units(value: str) -> str | float:
     return factor
 
 
-def _parse(data: bytes, *, fmt: str, units: str | float, name: str, overrides: dict[str, str]):
-    from oil.floorplan.errors import FloorPlanError
-    from oil.floorplan.io import load_floorplan
-
-    try:
-        return load_floorplan(
-            data, format=fmt, units=units, building_name=name, type_overrides=overrides or None
-        )
-    except FloorPlanError as exc:
-        field = getattr(exc, "field", None)
-        space = getattr(exc, "space", None)
-        code = getattr(exc, "code", None) or "invalid-floorplan"
-        where = field or ("space" if space else "body")
-        detail = str(exc) if not space or space in str(exc) else f"space {space!r}: {exc}"
-        raise InvalidInput(
-            detail,
-            field=f"body.{where}" if not where.startswith("body") else where,
-            code=code,
-            errors=[{"field": where, "space": space, "message": str(exc), "code": code}],
-        ) from exc
-    except Exception as exc:  # the parsers must never turn bad input into a 500
-        log.warning("floor-plan parser failed: %r", exc)
-        raise InvalidInput(
-            f"could not parse the floor plan: {exc}", field="body", code="unparseable"
-        ) from exc
-
-
 def _do_import(
-    session: Any,
-    data: bytes,
-    *,
-    name: str,
-    fmt: str,
-    units: str | float,
+    session: Any, data: bytes, *, name: str, fmt: str, units: str | float,
     overrides: dict[str, str],
 ) -> ImportOut:
-    result = _parse(data, fmt=fmt, units=units, name=name, overrides=overrides)
-    report = [
-        IssueOut(
-            severity=str(i.severity),
-            code=str(i.code),
-            message=str(i.message),
-            space=i.space,
-            field=i.field,
+    return ImportOut.model_validate(
+        import_floorplan_service(
+            session, name=name, data=data, format=fmt, units=units, type_overrides=overrides
         )
-        for i in result.report
-    ]
-    source_format = result.building.metadata.get("source_format", fmt if fmt != "auto" else None)
-    outcome = import_building(
-        session, name=name, building=result.building, source_format=source_format
-    )
-    return ImportOut(
-        building=name,
-        plan_version=outcome.building.plan_version,
-        format=source_format,
-        floors=outcome.floors,
-        spaces=outcome.spaces,
-        portals=outcome.portals,
-        report=report,
-        binds_linked=outcome.binds_linked,
-        binds_relinked=outcome.binds_relinked,
-        orphaned_binds=[OrphanOut(id=u, space=s) for u, s in outcome.orphaned_binds],
     )
 
 

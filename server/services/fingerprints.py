@@ -1,0 +1,379 @@
+"""Fingerprints in SQL: per-bind features, per-space rebuilds, versioned wire documents.
+
+A bind's scans are summarised once, when it is stored (:func:`bind_features`): the mean
+RSSI per AP (the bind vector of §3.2.1, for the filter) and its counts on the 1 dB grid
+(for the fingerprint). A space's fingerprint is the sum of the counts of its *accepted*
+binds (§2.3.2: adding a bind updates only its space's counts), stored in
+``space_fingerprints`` with the building fingerprint version at which it last changed; a
+space that loses its last accepted bind keeps a ``removed`` tombstone so that deltas carry
+the deletion.
+
+:func:`fingerprint_document` serves the :mod:`oil.fingerprint.wire` ``counts`` format
+(a full snapshot for ``since=0``, else the spaces changed after ``since`` plus removals),
+so a client merges it with :func:`oil.fingerprint.wire.merge_wire` as is.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from sqlalchemy import delete, func, select
+from sqlalchemy.orm import Session
+
+from oil.fingerprint.estimators import RSSIGrid
+from oil.fingerprint.wire import FORMAT, FORMAT_VERSION
+from server.models import (
+    BindFeatureRow,
+    BindRow,
+    BindScanRow,
+    BuildingRow,
+    FingerprintApRow,
+    FloorRow,
+    OrganicBuildingStateRow,
+    OrganicFloorStateRow,
+    ReadingRow,
+    SpaceFingerprintRow,
+    SpaceRow,
+    utcnow,
+)
+
+#: The grid every stored count lives on (-110..0 dBm, what real phones report, Table 4.2).
+GRID = RSSIGrid()
+
+
+# --------------------------------------------------------------------------- counts
+
+
+def trim(row: np.ndarray) -> list[int]:
+    """``[first_bin, c_first, ..., c_last]`` (the wire form's run-length trimming)."""
+    nz = np.flatnonzero(row)
+    if nz.size == 0:
+        return [0]
+    lo, hi = int(nz[0]), int(nz[-1])
+    return [lo, *(int(v) for v in row[lo : hi + 1])]
+
+
+def untrim(enc: Sequence[int], n_bins: int = GRID.n_bins) -> np.ndarray:
+    row = np.zeros(n_bins, dtype=np.int64)
+    lo = int(enc[0])
+    vals = np.asarray(enc[1:], dtype=np.int64)
+    row[lo : lo + len(vals)] = vals
+    return row
+
+
+def sum_counts(parts: Iterable[dict[str, list[int]]]) -> dict[str, list[int]]:
+    """Sum trimmed count dictionaries AP by AP."""
+    acc: dict[str, np.ndarray] = {}
+    for part in parts:
+        for ap, enc in part.items():
+            row = untrim(enc)
+            old = acc.get(ap)
+            acc[ap] = row if old is None else old + row
+    return {ap: trim(acc[ap]) for ap in sorted(acc)}
+
+
+@dataclass(frozen=True, slots=True)
+class Features:
+    n_scans: int
+    mean: dict[str, float]
+    counts: dict[str, list[int]]
+
+
+def features_from_readings(
+    scan_ids: Sequence[int], bssids: Sequence[str], rssi: Sequence[float], n_scans: int
+) -> Features:
+    """Mean dBm per AP and 1 dB counts per AP from a bind's readings (vectorised)."""
+    if not bssids:
+        return Features(n_scans, {}, {})
+    names, inv = np.unique(np.asarray(bssids), return_inverse=True)
+    vals = np.asarray(rssi, dtype=float)
+    # One reading per (scan, AP): a repeated BSSID in one scan is averaged first.
+    scan_idx = np.unique(np.asarray(scan_ids), return_inverse=True)[1].ravel()
+    key = scan_idx.astype(np.int64) * len(names) + inv.ravel()
+    uniq, kinv = np.unique(key, return_inverse=True)
+    kinv = kinv.ravel()
+    per = np.bincount(kinv, weights=vals) / np.bincount(kinv)
+    ap_of = uniq % len(names)
+    n_per_ap = np.bincount(ap_of, minlength=len(names))
+    mean = np.bincount(ap_of, weights=per, minlength=len(names)) / np.maximum(n_per_ap, 1)
+    bins = GRID.index(per)
+    mat = np.zeros((len(names), GRID.n_bins), dtype=np.int64)
+    np.add.at(mat, (ap_of, bins), 1)
+    return Features(
+        n_scans=int(n_scans),
+        mean={str(a): round(float(m), 3) for a, m in zip(names, mean, strict=True)},
+        counts={str(a): trim(mat[i]) for i, a in enumerate(names)},
+    )
+
+
+def bind_features(session: Session, *, bind: BindRow) -> BindFeatureRow:
+    """The stored features of ``bind``, computed from its scans on first use."""
+    row = session.get(BindFeatureRow, bind.id)
+    if row is not None:
+        return row
+    rows = session.execute(
+        select(ReadingRow.scan_id, ReadingRow.bssid, ReadingRow.rssi)
+        .join(BindScanRow, BindScanRow.scan_id == ReadingRow.scan_id)
+        .where(BindScanRow.bind_id == bind.id)
+    ).all()
+    n_scans = int(
+        session.scalar(
+            select(func.count()).select_from(BindScanRow).where(BindScanRow.bind_id == bind.id)
+        )
+        or 0
+    )
+    f = features_from_readings(
+        [r[0] for r in rows], [r[1].lower() for r in rows], [r[2] for r in rows], n_scans
+    )
+    row = BindFeatureRow(bind_id=bind.id, n_scans=f.n_scans, mean=f.mean, counts=f.counts)
+    session.add(row)
+    return row
+
+
+# --------------------------------------------------------------------------- state rows
+
+
+def building_state(session: Session, *, building_id: int, lock: bool = False) -> OrganicBuildingStateRow:
+    """The building's organic state row, created if missing; ``lock`` takes it FOR UPDATE
+    (the per-building serialisation point of the bind transaction on PostgreSQL)."""
+    q = select(OrganicBuildingStateRow).where(OrganicBuildingStateRow.building_id == building_id)
+    if lock:
+        q = q.with_for_update()
+    row = session.scalar(q)
+    if row is not None:
+        return row
+    from sqlalchemy.exc import IntegrityError
+
+    try:
+        with session.begin_nested():
+            session.add(OrganicBuildingStateRow(building_id=building_id, fingerprint_version=0))
+    except IntegrityError:
+        pass  # created concurrently: fine
+    row = session.scalar(q.execution_options(populate_existing=True))
+    assert row is not None
+    return row
+
+
+def floor_state(session: Session, *, floor: FloorRow) -> OrganicFloorStateRow:
+    row = session.get(OrganicFloorStateRow, floor.id)
+    if row is None:
+        row = OrganicFloorStateRow(
+            floor_id=floor.id,
+            building_id=floor.building_id,
+            fingerprint_version=0,
+            coverage_version=0,
+            voronoi={},
+        )
+        session.add(row)
+        session.flush()
+    return row
+
+
+# --------------------------------------------------------------------------- rebuild
+
+
+def accepted_counts(session: Session, *, space_id: int) -> tuple[dict[str, list[int]], int, int]:
+    """``(counts, n_scans, n_binds)`` summed over the accepted binds of a space."""
+    rows = session.execute(
+        select(BindFeatureRow.counts, BindFeatureRow.n_scans)
+        .join(BindRow, BindRow.id == BindFeatureRow.bind_id)
+        .where(BindRow.space_id == space_id, BindRow.status == "accepted")
+    ).all()
+    return sum_counts(r[0] for r in rows), int(sum(r[1] for r in rows)), len(rows)
+
+
+def store_fingerprint(
+    session: Session,
+    *,
+    space: SpaceRow,
+    floor_name: str,
+    counts: dict[str, list[int]],
+    n_scans: int,
+    n_binds: int,
+    version: int,
+) -> bool:
+    """Write a space's fingerprint (a tombstone if it has no accepted bind left).
+
+    Returns whether anything changed (only then is the row stamped with ``version``).
+    """
+    row = session.scalar(
+        select(SpaceFingerprintRow).where(
+            SpaceFingerprintRow.building_id == space.building_id,
+            SpaceFingerprintRow.space_name == space.name,
+        )
+    )
+    removed = n_binds == 0
+    if row is None:
+        if removed:
+            return False
+        row = SpaceFingerprintRow(building_id=space.building_id, space_name=space.name)
+        session.add(row)
+    elif (
+        row.removed == removed
+        and row.aps == counts
+        and row.n_scans == n_scans
+        and row.n_binds == n_binds
+        and row.space_id == space.id
+        and row.floor_id == space.floor_id
+        and row.centroid_x == space.centroid_x
+        and row.centroid_y == space.centroid_y
+    ):
+        return False
+    row.space_id, row.floor_id, row.floor_name = space.id, space.floor_id, floor_name
+    row.version, row.removed = version, removed
+    row.n_scans, row.n_binds = n_scans, n_binds
+    row.centroid_x, row.centroid_y = space.centroid_x, space.centroid_y
+    row.aps = {} if removed else counts
+    row.updated_at = utcnow()
+    session.flush()
+    session.execute(delete(FingerprintApRow).where(FingerprintApRow.fingerprint_id == row.id))
+    if not removed:
+        session.add_all(
+            FingerprintApRow(fingerprint_id=row.id, bssid=ap, n_readings=int(sum(enc[1:])))
+            for ap, enc in counts.items()
+        )
+    return True
+
+
+def tombstone_orphans(session: Session, *, building_id: int, version: int) -> int:
+    """Mark fingerprints whose space disappeared (re-import) as removed at ``version``."""
+    n = 0
+    for row in session.scalars(
+        select(SpaceFingerprintRow).where(
+            SpaceFingerprintRow.building_id == building_id,
+            SpaceFingerprintRow.space_id.is_(None),
+            SpaceFingerprintRow.removed.is_(False),
+        )
+    ):
+        row.removed, row.version, row.aps, row.n_binds, row.n_scans = True, version, {}, 0, 0
+        session.execute(delete(FingerprintApRow).where(FingerprintApRow.fingerprint_id == row.id))
+        n += 1
+    return n
+
+
+# --------------------------------------------------------------------------- serving
+
+
+def scope_version(session: Session, *, building: BuildingRow, floor: FloorRow | None) -> int:
+    """The version a document of this scope (building, or one floor) is at."""
+    if floor is None:
+        st = session.get(OrganicBuildingStateRow, building.id)
+        return st.fingerprint_version if st else 0
+    fst = session.get(OrganicFloorStateRow, floor.id)
+    return fst.fingerprint_version if fst else 0
+
+
+def _space_entry(row: SpaceFingerprintRow, building: str) -> dict[str, Any]:
+    pos = (
+        [row.centroid_x, row.centroid_y]
+        if row.centroid_x is not None and row.centroid_y is not None
+        else None
+    )
+    return {
+        "id": row.space_name,
+        "version": row.version,
+        "n_scans": row.n_scans,
+        "position": pos,
+        "pos_sum": [0.0, 0.0, 0],
+        "building": building,
+        "floor": row.floor_name,
+        "aps": row.aps,
+        "n_binds": row.n_binds,
+    }
+
+
+def fingerprint_document(
+    session: Session,
+    *,
+    building: BuildingRow,
+    floor: FloorRow | None = None,
+    since: int = 0,
+) -> dict[str, Any]:
+    """The :mod:`oil.fingerprint.wire` document of a building (or one floor).
+
+    ``since=0``: every fingerprinted space (no tombstones). ``since=v``: the spaces changed
+    after ``v`` and the spaces removed after ``v``. ``version`` is the scope's version.
+    A delta ``since`` a version newer than the scope's is answered as a full snapshot
+    (``since`` 0), so a client can never apply a gap.
+    """
+    version = scope_version(session, building=building, floor=floor)
+    if since > version:
+        since = 0
+    q = select(SpaceFingerprintRow).where(SpaceFingerprintRow.building_id == building.id)
+    if floor is not None:
+        q = q.where(SpaceFingerprintRow.floor_id == floor.id)
+    if since > 0:
+        q = q.where(SpaceFingerprintRow.version > since)
+    else:
+        q = q.where(SpaceFingerprintRow.removed.is_(False))
+    rows = session.scalars(q.order_by(SpaceFingerprintRow.space_name)).all()
+    return {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "version": version,
+        "since": since,
+        "grid": {"lo": GRID.lo, "hi": GRID.hi},
+        "encoding": "counts",
+        "building": building.name,
+        "floor": floor.name if floor is not None else None,
+        "spaces": [_space_entry(r, building.name) for r in rows if not r.removed],
+        "removed": sorted(r.space_name for r in rows if r.removed),
+    }
+
+
+def nearby_spaces(
+    session: Session, *, bssids: Sequence[str], limit: int = 50
+) -> list[dict[str, Any]]:
+    """Fingerprinted spaces that heard any of ``bssids``, most shared APs first.
+
+    Each entry: building, floor, space, shared (how many of the given APs), and the
+    building's and floor's fingerprint versions (so a client knows what it must fetch).
+    """
+    aps = sorted({b.lower() for b in bssids})
+    if not aps:
+        return []
+    shared = func.count(FingerprintApRow.bssid).label("shared")
+    rows = session.execute(
+        select(
+            BuildingRow.name,
+            SpaceFingerprintRow.floor_name,
+            SpaceFingerprintRow.space_name,
+            shared,
+            SpaceFingerprintRow.floor_id,
+            SpaceFingerprintRow.version,
+        )
+        .join(SpaceFingerprintRow, SpaceFingerprintRow.id == FingerprintApRow.fingerprint_id)
+        .join(BuildingRow, BuildingRow.id == SpaceFingerprintRow.building_id)
+        .where(FingerprintApRow.bssid.in_(aps), SpaceFingerprintRow.removed.is_(False))
+        .group_by(
+            BuildingRow.name,
+            SpaceFingerprintRow.floor_name,
+            SpaceFingerprintRow.space_name,
+            SpaceFingerprintRow.floor_id,
+            SpaceFingerprintRow.version,
+        )
+        .order_by(shared.desc(), BuildingRow.name, SpaceFingerprintRow.space_name)
+        .limit(limit)
+    ).all()
+    floor_ids = {r[4] for r in rows if r[4] is not None}
+    fver: dict[int, int] = defaultdict(int)
+    if floor_ids:
+        for st in session.scalars(
+            select(OrganicFloorStateRow).where(OrganicFloorStateRow.floor_id.in_(floor_ids))
+        ):
+            fver[st.floor_id] = st.fingerprint_version
+    return [
+        {
+            "building": b,
+            "floor": f,
+            "space": s,
+            "shared": int(n),
+            "version": int(v),
+            "floor_version": fver.get(fid, 0) if fid is not None else 0,
+        }
+        for b, f, s, n, fid, v in rows
+    ]

@@ -1,0 +1,502 @@
+"""The organic bind pipeline, run inside the transaction that stores a bind.
+
+Registered as a hook of :data:`server.services.binds.AFTER_BIND_STORED`; for a new bind
+(ARCHITECTURE "How data flows", issue 5 §1):
+
+1. serialise: the building's ``organic_building_state`` row is taken ``FOR UPDATE``
+   (PostgreSQL; SQLite writers are serialised by ``BEGIN IMMEDIATE`` already), so two binds
+   of one building, and in particular of one space, are filtered one after the other,
+   each seeing the other's committed bind;
+2. the bind's features are computed once from its scans (bind vector, §3.2.1; counts);
+3. the erroneous-bind filter (:class:`oil.organic.bind_filter.BindFilter`, Algorithm 2)
+   re-examines all binds of the space against the neighbours' accepted binds; statuses,
+   clusters and the filter's reason are stored on every bind of the space;
+4. if the space's accepted set changed, at most ``max_reexamine`` neighbours with binds
+   are re-examined, nearest first, without recursion (bounded: one bind cannot cascade);
+5. the fingerprints of the spaces whose accepted set changed are rebuilt from their
+   accepted binds only, stamped with the next building fingerprint version;
+6. spaces that became bound (or lost their last accepted bind) update the floor's
+   discrete Voronoi diagram incrementally (:mod:`server.services.coverage`).
+
+Everything commits with the bind, or nothing does. :func:`reclassify` re-runs the filter
+over a whole building (``oil admin reclassify``, ``POST /v1/admin/buildings/{b}/reclassify``);
+:func:`after_import` rebuilds fingerprints and coverage after a floor-plan import.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import defaultdict
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from sqlalchemy import or_, select
+from sqlalchemy.orm import Session
+
+from oil.organic.bind_filter import BindFilter, Binds, Decision
+from oil.organic.bind_vector import UNHEARD_DBM
+from server.models import (
+    BindFeatureRow,
+    BindRow,
+    BuildingRow,
+    FloorRow,
+    PortalRow,
+    SpaceRow,
+)
+from server.services import coverage as cov
+from server.services import fingerprints as fps
+
+# --------------------------------------------------------------------------- config
+
+
+@dataclass(frozen=True, slots=True)
+class OrganicConfig:
+    """Filter parameters (defaults: the thesis's, via :class:`BindFilter`).
+
+    Environment: ``OIL_FILTER_METHOD`` (thesis|contrast), ``OIL_FILTER_D_STAR`` (dB),
+    ``OIL_FILTER_RADIUS`` (m), ``OIL_FILTER_MARGIN`` (dB), ``OIL_FILTER_MAX_REEXAMINE``,
+    ``OIL_FILTER_ENABLED`` (0 accepts every bind: fingerprints from all binds).
+    """
+
+    method: str = "thesis"
+    d_star: float = 12.0  # §3.2.2, equal priors
+    radius: float = 20.0  # neighbours: same floor within this many metres, or by portal
+    margin: float = 2.0
+    max_reexamine: int = 8
+    enabled: bool = True
+    #: Neighbours' accepted binds used per neighbour (most recent first), to bound the work.
+    max_neighbour_binds: int = 50
+
+    @classmethod
+    def from_env(cls) -> OrganicConfig:
+        e = os.environ.get
+        return cls(
+            method=e("OIL_FILTER_METHOD", cls.method),
+            d_star=float(e("OIL_FILTER_D_STAR", cls.d_star)),
+            radius=float(e("OIL_FILTER_RADIUS", cls.radius)),
+            margin=float(e("OIL_FILTER_MARGIN", cls.margin)),
+            max_reexamine=int(e("OIL_FILTER_MAX_REEXAMINE", cls.max_reexamine)),
+            enabled=e("OIL_FILTER_ENABLED", "1").lower() not in ("0", "false", "no"),
+        )
+
+    def bind_filter(self) -> BindFilter:
+        return BindFilter(
+            d_star=self.d_star,
+            radius=self.radius,
+            method=self.method,
+            margin=self.margin,
+            max_reexamine=self.max_reexamine,
+        )
+
+
+CONFIG = OrganicConfig.from_env()
+
+
+# --------------------------------------------------------------------------- neighbours
+
+
+def neighbours(session: Session, *, space: SpaceRow, radius: float) -> list[int]:
+    """Spaces on the same floor within ``radius`` of ``space``'s centroid, or linked to it
+    by a horizontal portal, nearest first (ids)."""
+    rows = session.execute(
+        select(SpaceRow.id, SpaceRow.centroid_x, SpaceRow.centroid_y).where(
+            SpaceRow.floor_id == space.floor_id,
+            SpaceRow.id != space.id,
+            SpaceRow.centroid_x.between(space.centroid_x - radius, space.centroid_x + radius),
+            SpaceRow.centroid_y.between(space.centroid_y - radius, space.centroid_y + radius),
+        )
+    ).all()
+    linked = session.execute(
+        select(PortalRow.source_id, PortalRow.target_id).where(
+            PortalRow.portal_class == "horizontal",
+            or_(PortalRow.source_id == space.id, PortalRow.target_id == space.id),
+        )
+    ).all()
+    link_ids = {a if b == space.id else b for a, b in linked} - {space.id}
+    dist: dict[int, float] = {}
+    for sid, x, y in rows:
+        d = float(np.hypot(x - space.centroid_x, y - space.centroid_y))
+        if d <= radius:
+            dist[sid] = d
+    missing = link_ids - set(dist)
+    if missing:
+        for sid, x, y in session.execute(
+            select(SpaceRow.id, SpaceRow.centroid_x, SpaceRow.centroid_y).where(
+                SpaceRow.id.in_(missing)
+            )
+        ).all():
+            dist[sid] = float(np.hypot(x - space.centroid_x, y - space.centroid_y))
+    return [s for s, _ in sorted(dist.items(), key=lambda kv: (kv[1], kv[0]))]
+
+
+# --------------------------------------------------------------------------- vectors
+
+
+class _Vectors:
+    """Bind vectors over a shared AP index (§3.2.1: -100 dBm for unheard APs)."""
+
+    def __init__(self) -> None:
+        self.col: dict[str, int] = {}
+
+    def binds(self, rows: list[tuple[int, dict[str, float]]]) -> list[tuple[int, dict[str, float]]]:
+        for _, mean in rows:
+            for ap in mean:
+                if ap not in self.col:
+                    self.col[ap] = len(self.col)
+        return rows
+
+    def matrix(self, rows: list[tuple[int, dict[str, float]]]) -> Binds:
+        k = len(self.col)
+        mat = np.full((len(rows), k), UNHEARD_DBM)
+        for i, (_, mean) in enumerate(rows):
+            if mean:
+                cols = np.fromiter((self.col[a] for a in mean), dtype=np.int64, count=len(mean))
+                mat[i, cols] = np.fromiter(mean.values(), dtype=float, count=len(mean))
+        return Binds(tuple(r[0] for r in rows), mat.reshape(len(rows), k))
+
+
+def _space_binds(session: Session, space_id: int) -> list[tuple[BindRow, BindFeatureRow]]:
+    rows = session.execute(
+        select(BindRow, BindFeatureRow)
+        .outerjoin(BindFeatureRow, BindFeatureRow.bind_id == BindRow.id)
+        .where(BindRow.space_id == space_id)
+        .order_by(BindRow.id)
+    ).all()
+    out = []
+    for b, f in rows:
+        if f is None:
+            f = fps.bind_features(session, bind=b)
+        out.append((b, f))
+    return out
+
+
+def _accepted_means(
+    session: Session, space_ids: list[int], per_space: int
+) -> dict[int, list[tuple[int, dict[str, float]]]]:
+    if not space_ids:
+        return {}
+    rows = session.execute(
+        select(BindRow.space_id, BindRow.id, BindFeatureRow.mean)
+        .join(BindFeatureRow, BindFeatureRow.bind_id == BindRow.id)
+        .where(BindRow.space_id.in_(space_ids), BindRow.status == "accepted")
+        .order_by(BindRow.id.desc())
+    ).all()
+    out: dict[int, list[tuple[int, dict[str, float]]]] = defaultdict(list)
+    for sid, bid, mean in rows:
+        if len(out[sid]) < per_space:
+            out[sid].append((bid, mean or {}))
+    return out
+
+
+def _floor_context(
+    session: Session, floor_id: int, exclude: int, limit: int = 500
+) -> list[tuple[int, dict[str, float]]]:
+    rows = session.execute(
+        select(BindRow.id, BindFeatureRow.mean)
+        .join(BindFeatureRow, BindFeatureRow.bind_id == BindRow.id)
+        .join(SpaceRow, SpaceRow.id == BindRow.space_id)
+        .where(
+            SpaceRow.floor_id == floor_id,
+            BindRow.status == "accepted",
+            BindRow.space_id != exclude,
+        )
+        .order_by(BindRow.id.desc())
+        .limit(limit)
+    ).all()
+    return [(bid, mean or {}) for bid, mean in rows]
+
+
+# --------------------------------------------------------------------------- examine
+
+
+@dataclass
+class Examined:
+    space_id: int
+    changed: bool  #: the accepted set differs from before (a new bind counts as not accepted)
+    bound_before: bool
+    bound_after: bool
+    decision: Decision | None = None
+
+
+def examine_space(
+    session: Session,
+    *,
+    space: SpaceRow,
+    config: OrganicConfig,
+    new_bind_id: int | None = None,
+    nbr_ids: list[int] | None = None,
+) -> Examined:
+    """Run the filter over all binds of ``space``, store statuses and clusters."""
+    own = _space_binds(session, space.id)
+    before = {b.id for b, _ in own if b.status == "accepted" and b.id != new_bind_id}
+    if not own:
+        return Examined(space.id, False, False, False)
+    if not config.enabled:
+        for b, _ in own:
+            b.status, b.cluster = "accepted", 0
+            b.filter_details = {"reason": "filter-disabled"}
+        after = {b.id for b, _ in own}
+        return Examined(space.id, after != before, bool(before), True)
+    if nbr_ids is None:
+        nbr_ids = neighbours(session, space=space, radius=config.radius)
+    nb_rows = _accepted_means(session, nbr_ids, config.max_neighbour_binds)
+    vec = _Vectors()
+    own_rows = vec.binds([(b.id, f.mean or {}) for b, f in own])
+    for rows in nb_rows.values():
+        vec.binds(rows)
+    ctx_rows: list[tuple[int, dict[str, float]]] | None = None
+    if config.method == "contrast":
+        ctx_rows = vec.binds(_floor_context(session, space.floor_id, space.id))
+    binds = vec.matrix(own_rows)
+    nbr = {str(sid): vec.matrix(rows) for sid, rows in nb_rows.items()}
+    context = vec.matrix(ctx_rows) if ctx_rows is not None else None
+    decision = config.bind_filter().examine(str(space.id), binds, nbr, context)
+    scores = decision.scores
+    for i, (b, _) in enumerate(own):
+        status = "accepted" if bool(decision.accepted[i]) else "rejected"
+        cluster = int(decision.labels[i])
+        details: dict[str, Any] = {
+            "reason": decision.reason,
+            "method": config.method,
+            "chosen": decision.chosen,
+            "neighbours_used": len(nbr),
+        }
+        if config.method == "contrast" and len(scores) == len(own):
+            details["score"] = round(float(scores[i]), 3)
+        elif decision.reason == "eq3.4" and len(scores):
+            details["cluster_scores"] = [round(float(s), 3) for s in scores]
+        if b.status != status:
+            b.status = status
+        if b.cluster != cluster:
+            b.cluster = cluster
+        if b.filter_details != details:
+            b.filter_details = details
+    after = {b.id for b, _ in own if b.status == "accepted"}
+    return Examined(space.id, after != before, bool(before), bool(after), decision)
+
+
+# --------------------------------------------------------------------------- apply
+
+
+@dataclass
+class Outcome:
+    examined: list[int] = field(default_factory=list)
+    fingerprints_changed: list[str] = field(default_factory=list)
+    fingerprint_version: int = 0
+    coverage_floors: list[int] = field(default_factory=list)
+
+
+def _rebuild(
+    session: Session,
+    *,
+    spaces: Iterable[SpaceRow],
+    version: int,
+    floor_names: dict[int, str],
+) -> list[SpaceRow]:
+    changed = []
+    for s in spaces:
+        counts, n_scans, n_binds = fps.accepted_counts(session, space_id=s.id)
+        if fps.store_fingerprint(
+            session,
+            space=s,
+            floor_name=floor_names[s.floor_id],
+            counts=counts,
+            n_scans=n_scans,
+            n_binds=n_binds,
+            version=version,
+        ):
+            changed.append(s)
+    return changed
+
+
+def _floor_names(session: Session, floor_ids: Iterable[int]) -> dict[int, str]:
+    ids = set(floor_ids)
+    if not ids:
+        return {}
+    return dict(session.execute(select(FloorRow.id, FloorRow.name).where(FloorRow.id.in_(ids))).all())
+
+
+def _finish(
+    session: Session,
+    *,
+    building_id: int,
+    state: Any,
+    to_rebuild: dict[int, SpaceRow],
+    bound_changes: dict[int, tuple[bool, bool]],
+    outcome: Outcome,
+) -> Outcome:
+    session.flush()
+    version = state.fingerprint_version + 1
+    names = _floor_names(session, (s.floor_id for s in to_rebuild.values()))
+    changed = _rebuild(session, spaces=to_rebuild.values(), version=version, floor_names=names)
+    if changed:
+        state.fingerprint_version = version
+        for fid in {s.floor_id for s in changed}:
+            fst = fps.floor_state(session, floor=session.get(FloorRow, fid))
+            fst.fingerprint_version = version
+        outcome.fingerprints_changed = sorted(s.name for s in changed)
+    outcome.fingerprint_version = state.fingerprint_version
+    by_floor: dict[int, tuple[list[str], list[str]]] = defaultdict(lambda: ([], []))
+    for sid, (was, now) in bound_changes.items():
+        if was != now:
+            s = to_rebuild.get(sid) or session.get(SpaceRow, sid)
+            by_floor[s.floor_id][0 if now else 1].append(s.name)
+    for fid, (up, down) in by_floor.items():
+        floor = session.get(FloorRow, fid)
+        if cov.update_floor(session, floor=floor, became_bound=up, became_unbound=down):
+            outcome.coverage_floors.append(fid)
+    return outcome
+
+
+def on_bind_stored(session: Session, bind: BindRow, *, config: OrganicConfig | None = None) -> Outcome:
+    """The hook: filter, bounded re-examination, fingerprints, Voronoi (same transaction)."""
+    config = config or CONFIG
+    outcome = Outcome()
+    if bind.space_id is None:
+        return outcome
+    state = fps.building_state(session, building_id=bind.building_id, lock=True)
+    fps.bind_features(session, bind=bind)
+    session.flush()
+    space = session.get(SpaceRow, bind.space_id)
+    assert space is not None
+    nbr_ids = neighbours(session, space=space, radius=config.radius)
+    first = examine_space(
+        session, space=space, config=config, new_bind_id=bind.id, nbr_ids=nbr_ids
+    )
+    outcome.examined.append(space.id)
+    to_rebuild = {space.id: space}
+    bound = {space.id: (first.bound_before, first.bound_after)}
+    if first.changed and config.enabled:
+        with_binds = set(
+            session.scalars(
+                select(BindRow.space_id).where(BindRow.space_id.in_(nbr_ids)).distinct()
+            )
+        )
+        todo = [s for s in nbr_ids if s in with_binds][: config.max_reexamine]
+        for sid in todo:
+            nsp = session.get(SpaceRow, sid)
+            ex = examine_space(session, space=nsp, config=config)
+            outcome.examined.append(sid)
+            if ex.changed:
+                to_rebuild[sid] = nsp
+                bound[sid] = (ex.bound_before, ex.bound_after)
+    return _finish(
+        session,
+        building_id=bind.building_id,
+        state=state,
+        to_rebuild=to_rebuild,
+        bound_changes=bound,
+        outcome=outcome,
+    )
+
+
+def _rebuild_building(session: Session, *, building: BuildingRow, state: Any) -> Outcome:
+    outcome = Outcome()
+    session.flush()
+    version = state.fingerprint_version + 1
+    spaces = list(session.scalars(select(SpaceRow).where(SpaceRow.building_id == building.id)))
+    floors = list(session.scalars(select(FloorRow).where(FloorRow.building_id == building.id)))
+    names = {f.id: f.name for f in floors}
+    changed = _rebuild(session, spaces=spaces, version=version, floor_names=names)
+    n_orphans = fps.tombstone_orphans(session, building_id=building.id, version=version)
+    if changed or n_orphans:
+        state.fingerprint_version = version
+        for fid in {s.floor_id for s in changed}:
+            fps.floor_state(session, floor=session.get(FloorRow, fid)).fingerprint_version = version
+        outcome.fingerprints_changed = sorted(s.name for s in changed)
+    outcome.fingerprint_version = state.fingerprint_version
+    for f in floors:
+        st = fps.floor_state(session, floor=f)
+        if n_orphans:
+            st.fingerprint_version = state.fingerprint_version  # removals may be anywhere
+        if cov.recompute_floor(session, floor=f, bound=cov.bound_spaces(session, f.id)):
+            outcome.coverage_floors.append(f.id)
+    return outcome
+
+
+def reclassify(
+    session: Session, *, building: BuildingRow, config: OrganicConfig | None = None
+) -> dict[str, Any]:
+    """Re-run the filter over every space of ``building`` with binds (one pass, spaces in
+    id order), then rebuild its fingerprints and coverage. Does not commit."""
+    config = config or CONFIG
+    state = fps.building_state(session, building_id=building.id, lock=True)
+    before = dict(
+        session.execute(
+            select(BindRow.id, BindRow.status).where(BindRow.building_id == building.id)
+        ).all()
+    )
+    space_ids = sorted(
+        set(
+            session.scalars(
+                select(BindRow.space_id)
+                .where(BindRow.building_id == building.id, BindRow.space_id.is_not(None))
+                .distinct()
+            )
+        )
+    )
+    for sid in space_ids:
+        examine_space(session, space=session.get(SpaceRow, sid), config=config)
+    session.flush()
+    after = dict(
+        session.execute(
+            select(BindRow.id, BindRow.status).where(BindRow.building_id == building.id)
+        ).all()
+    )
+    out = _rebuild_building(session, building=building, state=state)
+    counts: dict[str, int] = defaultdict(int)
+    for s in after.values():
+        counts[s] += 1
+    return {
+        "building": building.name,
+        "spaces_examined": len(space_ids),
+        "binds": len(after),
+        "changed": sum(1 for k, v in after.items() if before.get(k) != v),
+        "statuses": dict(sorted(counts.items())),
+        "fingerprints_changed": len(out.fingerprints_changed),
+        "fingerprint_version": out.fingerprint_version,
+        "coverage_floors_changed": len(out.coverage_floors),
+        "method": config.method,
+    }
+
+
+def after_import(session: Session, building: BuildingRow) -> Outcome:
+    """After a floor-plan import: fingerprints follow the re-linked binds (statuses are
+    kept; binds never examined are examined), tombstones for spaces that disappeared,
+    and each floor's Voronoi diagram recomputed."""
+    state = fps.building_state(session, building_id=building.id, lock=True)
+    pending = set(
+        session.scalars(
+            select(BindRow.space_id).where(
+                BindRow.building_id == building.id,
+                BindRow.space_id.is_not(None),
+                BindRow.status == "pending",
+            )
+        )
+    )
+    for sid in sorted(pending):
+        examine_space(session, space=session.get(SpaceRow, sid), config=CONFIG)
+    return _rebuild_building(session, building=building, state=state)
+
+
+def register() -> None:
+    """Attach the pipeline to the bind and import seams (idempotent)."""
+    from server.services import binds, buildings
+
+    if _hook not in binds.AFTER_BIND_STORED:
+        binds.AFTER_BIND_STORED.append(_hook)
+    if _import_hook not in buildings.AFTER_IMPORT:
+        buildings.AFTER_IMPORT.append(_import_hook)
+
+
+def _hook(session: Session, bind: BindRow) -> None:
+    on_bind_stored(session, bind)
+
+
+def _import_hook(session: Session, row: BuildingRow, building: Any) -> None:
+    from server.services.routes import build_and_store
+
+    build_and_store(session, row=row, building=building)
+    after_import(session, row)
