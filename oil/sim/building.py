@@ -31,6 +31,7 @@ Floors are ``floor_height`` (3.5 m) apart. Door positions agree on both contours
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,13 +66,11 @@ def _snap(v: float) -> float:
 
 
 def _partition(rng: np.random.Generator, start: float, length: float, n: int,
-               lo: float = 3.0, hi: float = 6.0) -> list[float]:
-    """n widths in [lo, hi] (approximately, snapped to GRID) summing to ``length``; returns
-    the n + 1 boundaries."""
-    mean = length / n
-    w = mean * (1.0 + rng.uniform(-0.25, 0.25, n))
-    w = np.clip(w, lo, hi)
-    w *= length / w.sum()
+               jitter: float = 0.35) -> list[float]:
+    """n widths summing to ``length``, each within ``length / n ± 2 * jitter`` m (zero-sum
+    perturbations), boundaries snapped to GRID; returns the n + 1 boundaries."""
+    u = rng.uniform(-jitter, jitter, n)
+    w = length / n + (u - u.mean())
     edges = start + np.concatenate([[0.0], np.cumsum(w)])
     out = [_snap(e) for e in edges]
     out[0], out[-1] = _snap(start), _snap(start + length)
@@ -123,6 +122,98 @@ class _Floor:
                                        min_param=lo, max_param=hi))
 
 
+@dataclass(frozen=True, slots=True)
+class _Footprint:
+    y_c0: float
+    y_c1: float
+    y_top: float
+    core: float
+    row: float
+    x_open: float
+    x_mid: float
+    x_end: float
+    y_split: float
+    n_seg: int
+
+
+def _door_x(rng: np.random.Generator, x0: float, x1: float, cuts: list[float]) -> float:
+    """A door position on [x0, x1], kept 0.6 m off any corridor split."""
+    x = _snap(0.5 * (x0 + x1) + float(rng.uniform(-0.25, 0.25)) * (x1 - x0 - 1.6))
+    near = [c for c in cuts if abs(c - x) < 0.6]
+    if near:
+        c = near[0]
+        x = _snap(0.5 * (x0 + c) if c - x0 > x1 - c else 0.5 * (c + x1))
+    return x
+
+
+def _build_floor(level: int, prefix: str, rng: np.random.Generator, fp: _Footprint,
+                 rooms_per_side: int, inner_door_prob: float) -> _Floor:
+    y_c0, y_c1, y_top, core, row = fp.y_c0, fp.y_c1, fp.y_top, fp.core, fp.row
+    x_open, x_mid, x_end, y_split, n_seg = fp.x_open, fp.x_mid, fp.x_end, fp.y_split, fp.n_seg
+    fl = _Floor(level, prefix)
+    south = _partition(rng, core, row, rooms_per_side)
+    north = _partition(rng, core, row, rooms_per_side)
+    # corridor segments split at south-row boundaries nearest to equal lengths
+    cands = np.asarray([0.0, 3.5, 6.0] + south)
+    cuts = sorted({float(cands[np.argmin(np.abs(cands - x_open * k / n_seg))])
+                   for k in range(1, n_seg)} - {0.0, x_open})
+    xs = [0.0, *cuts, x_open]
+    segs = []
+    for k in range(len(xs) - 1):
+        t = "CORR" if k == 0 else str(rng.choice(["P CIRC", "CORR"]))
+        segs.append(fl.add(_Box(fl.name(f"C{k + 1}"), t, xs[k], y_c0, xs[k + 1], y_c1)))
+    for a, b in itertools.pairwise(segs):
+        fl.opening(a, b, (a.x1, y_c0), (a.x1, y_c1))
+
+    def to_corridor(box: _Box, y: float) -> None:
+        x = _door_x(rng, box.x0, box.x1, xs[1:-1])
+        seg = next(s for s in segs if s.x0 < x < s.x1)
+        fl.door(box, seg, (x, y))
+
+    # service core (south): stair, lift (+ machine room behind), electrical closet
+    stair = fl.add(_Box(fl.name("S1"), "STAIR", 0.0, 0.0, 3.5, y_c0))
+    elev = fl.add(_Box(fl.name("E1"), "ELEV", 3.5, y_c0 - 2.5, 6.0, y_c0))
+    fl.add(_Box(fl.name("U1"), "U/M", 3.5, 0.0, 6.0, y_c0 - 2.5))
+    elec = fl.add(_Box(fl.name("X1"), "ELEC", 6.0, 0.0, core, y_c0))
+    for b in (stair, elev, elec):
+        to_corridor(b, y_c0)
+    # service core (north): lavatories, janitor closet with a shaft behind
+    mlav = fl.add(_Box(fl.name("L1"), "M LAV", 0.0, y_c1, 3.0, y_top))
+    flav = fl.add(_Box(fl.name("L2"), "F LAV", 3.0, y_c1, 6.0, y_top))
+    jan = fl.add(_Box(fl.name("J1"), "JAN CL", 6.0, y_c1, core, y_c1 + 2.5))
+    fl.add(_Box(fl.name("H1"), "SHAFT", 6.0, y_c1 + 2.5, core, y_top))
+    for b in (mlav, flav, jan):
+        to_corridor(b, y_c1)
+    # rooms
+    types = [str(t) for t in rng.choice(ROOM_TYPES, size=2 * rooms_per_side)]
+    types[int(rng.integers(2 * rooms_per_side))] = "STOR"  # unclassified: category Other
+    rooms_s = [fl.add(_Box(fl.room_name(), types[k], south[k], 0.0, south[k + 1], y_c0))
+               for k in range(rooms_per_side)]
+    rooms_n = [fl.add(_Box(fl.room_name(), types[rooms_per_side + k], north[k], y_c1,
+                           north[k + 1], y_top)) for k in range(rooms_per_side)]
+    for b in rooms_s:
+        to_corridor(b, y_c0)
+    for b in rooms_n:
+        to_corridor(b, y_c1)
+    for side, (y0, y1) in ((rooms_s, (0.0, y_c0)), (rooms_n, (y_c1, y_top))):
+        for a, b in itertools.pairwise(side):
+            if rng.random() < inner_door_prob:
+                fl.door(a, b, (a.x1, _snap(y0 + 0.3 * (y1 - y0))))
+    # open area: 2x2 subspaces, the western ones open onto the corridor's end
+    ot = "LOBBY" if level == 0 else str(rng.choice(OPEN_TYPES_UPPER))
+    sw = fl.add(_Box(fl.name("A.a"), ot, x_open, 0.0, x_mid, y_split))
+    se = fl.add(_Box(fl.name("A.b"), ot, x_mid, 0.0, x_end, y_split))
+    nw = fl.add(_Box(fl.name("A.c"), ot, x_open, y_split, x_mid, y_top))
+    ne = fl.add(_Box(fl.name("A.d"), ot, x_mid, y_split, x_end, y_top))
+    fl.opening(sw, se, (x_mid, 0.0), (x_mid, y_split))
+    fl.opening(nw, ne, (x_mid, y_split), (x_mid, y_top))
+    fl.opening(sw, nw, (x_open, y_split), (x_mid, y_split))
+    fl.opening(se, ne, (x_mid, y_split), (x_end, y_split))
+    fl.opening(segs[-1], sw, (x_open, y_c0), (x_open, y_split))
+    fl.opening(segs[-1], nw, (x_open, y_split), (x_open, y_c1))
+    return fl
+
+
 def generate_office_building(seed: int = 0, floors: int = 3, rooms_per_side: int = 6, *,
                              name: str = "OIL Sample Office", prefix: str = "B",
                              floor_height: float = 3.5, corridor_width: float = 2.0,
@@ -158,80 +249,9 @@ def generate_office_building(seed: int = 0, floors: int = 3, rooms_per_side: int
     y_split = _snap(0.5 * (y_c0 + y_c1))
     n_seg = max(1, int(np.ceil((x_open) / 16.0)))
 
-    built: list[_Floor] = []
-    for level in range(floors):
-        fl = _Floor(level, prefix)
-        south = _partition(rng, core, row, rooms_per_side)
-        north = _partition(rng, core, row, rooms_per_side)
-        # corridor segments split at south-row boundaries nearest to equal lengths
-        cands = np.asarray([0.0, 3.5, 6.0] + south)
-        cuts = sorted({float(cands[np.argmin(np.abs(cands - x_open * k / n_seg))])
-                       for k in range(1, n_seg)} - {0.0, x_open})
-        xs = [0.0, *cuts, x_open]
-        segs = []
-        for k in range(len(xs) - 1):
-            t = "CORR" if k == 0 else str(rng.choice(["P CIRC", "CORR"]))
-            segs.append(fl.add(_Box(fl.name(f"C{k + 1}"), t, xs[k], y_c0, xs[k + 1], y_c1)))
-        for a, b in zip(segs, segs[1:]):
-            fl.opening(a, b, (a.x1, y_c0), (a.x1, y_c1))
-
-        def seg_at(x: float) -> _Box:
-            return next(s for s in segs if s.x0 < x < s.x1)
-
-        def door_x(x0: float, x1: float) -> float:
-            x = _snap(0.5 * (x0 + x1) + float(rng.uniform(-0.25, 0.25)) * (x1 - x0 - 1.6))
-            near = [c for c in xs[1:-1] if abs(c - x) < 0.6]
-            if near:  # keep the door off a corridor split
-                c = near[0]
-                x = _snap(0.5 * (x0 + c) if c - x0 > x1 - c else 0.5 * (c + x1))
-            return x
-
-        def to_corridor(box: _Box, y: float) -> None:
-            x = door_x(box.x0, box.x1)
-            fl.door(box, seg_at(x), (x, y))
-
-        # service core (south): stair, lift (+ machine room behind), electrical closet
-        stair = fl.add(_Box(fl.name("S1"), "STAIR", 0.0, 0.0, 3.5, y_c0))
-        elev = fl.add(_Box(fl.name("E1"), "ELEV", 3.5, y_c0 - 2.5, 6.0, y_c0))
-        fl.add(_Box(fl.name("U1"), "U/M", 3.5, 0.0, 6.0, y_c0 - 2.5))
-        elec = fl.add(_Box(fl.name("X1"), "ELEC", 6.0, 0.0, core, y_c0))
-        for b in (stair, elev, elec):
-            to_corridor(b, y_c0)
-        # service core (north): lavatories, janitor closet with a shaft behind
-        mlav = fl.add(_Box(fl.name("L1"), "M LAV", 0.0, y_c1, 3.0, y_top))
-        flav = fl.add(_Box(fl.name("L2"), "F LAV", 3.0, y_c1, 6.0, y_top))
-        jan = fl.add(_Box(fl.name("J1"), "JAN CL", 6.0, y_c1, core, y_c1 + 2.5))
-        fl.add(_Box(fl.name("H1"), "SHAFT", 6.0, y_c1 + 2.5, core, y_top))
-        for b in (mlav, flav, jan):
-            to_corridor(b, y_c1)
-        # rooms
-        types = [str(t) for t in rng.choice(ROOM_TYPES, size=2 * rooms_per_side)]
-        types[int(rng.integers(2 * rooms_per_side))] = "STOR"  # unclassified: category Other
-        rooms_s = [fl.add(_Box(fl.room_name(), types[k], south[k], 0.0, south[k + 1], y_c0))
-                   for k in range(rooms_per_side)]
-        rooms_n = [fl.add(_Box(fl.room_name(), types[rooms_per_side + k], north[k], y_c1,
-                               north[k + 1], y_top)) for k in range(rooms_per_side)]
-        for b in rooms_s:
-            to_corridor(b, y_c0)
-        for b in rooms_n:
-            to_corridor(b, y_c1)
-        for side, (y0, y1) in ((rooms_s, (0.0, y_c0)), (rooms_n, (y_c1, y_top))):
-            for a, b in zip(side, side[1:]):
-                if rng.random() < inner_door_prob:
-                    fl.door(a, b, (a.x1, _snap(y0 + 0.3 * (y1 - y0))))
-        # open area: 2x2 subspaces, the western ones open onto the corridor's end
-        ot = "LOBBY" if level == 0 else str(rng.choice(OPEN_TYPES_UPPER))
-        sw = fl.add(_Box(fl.name("A.a"), ot, x_open, 0.0, x_mid, y_split))
-        se = fl.add(_Box(fl.name("A.b"), ot, x_mid, 0.0, x_end, y_split))
-        nw = fl.add(_Box(fl.name("A.c"), ot, x_open, y_split, x_mid, y_top))
-        ne = fl.add(_Box(fl.name("A.d"), ot, x_mid, y_split, x_end, y_top))
-        fl.opening(sw, se, (x_mid, 0.0), (x_mid, y_split))
-        fl.opening(nw, ne, (x_mid, y_split), (x_mid, y_top))
-        fl.opening(sw, nw, (x_open, y_split), (x_mid, y_split))
-        fl.opening(se, ne, (x_mid, y_split), (x_end, y_split))
-        fl.opening(segs[-1], sw, (x_open, y_c0), (x_open, y_split))
-        fl.opening(segs[-1], nw, (x_open, y_split), (x_open, y_c1))
-        built.append(fl)
+    fp = _Footprint(y_c0, y_c1, y_top, core, row, x_open, x_mid, x_end, y_split, n_seg)
+    built = [_build_floor(level, prefix, rng, fp, rooms_per_side, inner_door_prob)
+             for level in range(floors)]
 
     # vertical portals: stairs between consecutive floors, the lift to every floor
     for k, fl in enumerate(built):

@@ -60,7 +60,7 @@ def test_geometry_clean(office):
             if s.category is SpaceCategory.CORRIDOR:
                 assert w == pytest.approx(2.0)
             elif s.category in (SpaceCategory.ROOM, SpaceCategory.OTHER):
-                assert 2.5 <= w <= 6.5 and 4.5 <= h <= 8.0, (s.name, w, h)
+                assert 3.0 <= w <= 6.0 and 5.0 <= h <= 7.0, (s.name, w, h)
 
 
 def test_validation_has_nothing_to_report(office):
@@ -201,4 +201,4 @@ def test_any_seed_gives_a_clean_connected_building(seed, floors, rooms):
         widths = [s.polygon.bounds[2] - s.polygon.bounds[0] for s in f.spaces
                   if s.name.split("-")[1].isdigit()]  # the rooms along the corridor
         assert len(widths) == 2 * rooms
-        assert min(widths) >= 2.5 and max(widths) <= 6.5
+        assert min(widths) >= 3.0 and max(widths) <= 6.0
