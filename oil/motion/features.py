@@ -48,6 +48,8 @@ class FeatureConfig:
     nfft: int = 128  # 128-point FFT
     band_hz: tuple[float, float] = (0.5, 5.0)  # search band of the spectral peak
     feature_set: str = "extended"  # "thesis" (Table 6.1 only) or "extended"
+    log_relative: bool = False  # extended: also features relative to the log's own gait
+    gait_std: float = 1.0  # m/s², acc-magnitude std (2 s) above which a sample is "gait"
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
 
     def __post_init__(self) -> None:
@@ -170,6 +172,7 @@ def extract(log: SensorLog, cfg: FeatureConfig | None = None,
     ud, du = _pattern_events(p.acc_mag_h, baseline, cfg.pattern_threshold)
     ud_c, du_c = _csum(ud), _csum(du)
     gthr = np.deg2rad(cfg.gyro_threshold_deg)
+    rel = _gait_reference(p, cfg) if cfg.log_relative else None
     for tau in cfg.windows:
         a = win.gather(p.acc_mag, tau)
         mean_a = a.mean(axis=1, keepdims=True)
@@ -206,6 +209,8 @@ def extract(log: SensorLog, cfg: FeatureConfig | None = None,
             add(f"az_halfdiff@{tau}", SYMMETRIC, nan())
         if cfg.feature_set == "extended":
             _extended(add, p, win, tau, cfg, nan)
+            if cfg.log_relative:
+                _relative(add, p, win, tau, rel, nan)
     for tau in cfg.long_windows:
         add(f"acc_updown@{tau}", DISCRETE, np.minimum(win.window_sum(ud_c, tau), 6))
         add(f"acc_downup@{tau}", DISCRETE, np.minimum(win.window_sum(du_c, tau), 6))
@@ -243,14 +248,60 @@ def _extended(add, p: Preprocessed, win: _Windows, tau: int, cfg: FeatureConfig,
     u2 = win.gather(p.up[:, 2], tau)
     dot = u0[:, 0] * u0[:, -1] + u1[:, 0] * u1[:, -1] + u2[:, 0] * u2[:, -1]
     add(f"tilt_change@{tau}", EQUAL, np.degrees(np.arccos(np.clip(dot, -1, 1))))
+    h = u0.shape[1] // 2
+    for ax, u in zip("xyz", (u0, u1, u2)):  # signed posture change: which way it tilted
+        add(f"up_{ax}_delta@{tau}", SYMMETRIC, u[:, h:].mean(axis=1) - u[:, :h].mean(axis=1))
     v = win.gather(p.acc_vert, tau)
     add(f"vert_std@{tau}", EQUAL, v.std(axis=1))
     add(f"vert_asym@{tau}", SYMMETRIC, v.max(axis=1) + v.min(axis=1))
     add(f"horiz_std@{tau}", EQUAL, win.gather(p.acc_horiz, tau).std(axis=1))
     if p.gyro_l1 is not None:
         add(f"gyro_mean@{tau}", EQUAL, win.gather(p.gyro_l1, tau).mean(axis=1))
+        add(f"gyro_tilt@{tau}", EQUAL, win.gather(p.gyro_tilt, tau).mean(axis=1))
     else:
         add(f"gyro_mean@{tau}", EQUAL, nan())
+        add(f"gyro_tilt@{tau}", EQUAL, nan())
+
+
+def _gait_reference(p: Preprocessed, cfg: FeatureConfig) -> dict | None:
+    """The log's own upright-gait reference: median 'up' and vertical-acc std while in gait.
+
+    Gait samples are found without labels (2-s std of the acceleration magnitude above
+    ``gait_std``); features relative to them are invariant to how this person carries
+    the phone and how vigorously they walk. ``None`` when the log has no gait.
+    """
+    W = max(2, int(2 * p.rate_hz))
+    if len(p.acc_mag) < W:
+        return None
+    c1 = _csum(p.acc_mag)
+    c2 = _csum(p.acc_mag**2)
+    lo = np.clip(np.arange(len(p.acc_mag)) - W // 2, 0, len(p.acc_mag) - W)
+    m1 = (c1[lo + W] - c1[lo]) / W
+    sd = np.sqrt(np.maximum((c2[lo + W] - c2[lo]) / W - m1**2, 0))
+    gait = sd > cfg.gait_std
+    if gait.sum() < 5 * p.rate_hz:
+        return None
+    up = np.median(p.up[gait], axis=0)
+    up /= max(np.linalg.norm(up), 1e-9)
+    return {"up": up, "vert_std": float(np.std(p.acc_vert[gait])),
+            "horiz_std": float(np.std(p.acc_horiz[gait]))}
+
+
+def _relative(add, p: Preprocessed, win: _Windows, tau: int, rel: dict | None, nan) -> None:
+    names = ("rel_tilt", "rel_up_x", "rel_up_y", "rel_up_z", "rel_vert_std", "rel_horiz_std")
+    if rel is None:
+        for n_ in names:
+            add(f"{n_}@{tau}", SYMMETRIC if n_.startswith("rel_up") else EQUAL, nan())
+        return
+    d = p.up - rel["up"]
+    cosang = np.clip(p.up @ rel["up"], -1, 1)
+    add(f"rel_tilt@{tau}", EQUAL, np.degrees(win.gather(np.arccos(cosang), tau).mean(axis=1)))
+    for k, ax in enumerate("xyz"):
+        add(f"rel_up_{ax}@{tau}", SYMMETRIC, win.gather(d[:, k], tau).mean(axis=1))
+    add(f"rel_vert_std@{tau}", EQUAL,
+        win.gather(p.acc_vert, tau).std(axis=1) / max(rel["vert_std"], 1e-6))
+    add(f"rel_horiz_std@{tau}", EQUAL,
+        win.gather(p.acc_horiz, tau).std(axis=1) / max(rel["horiz_std"], 1e-6))
 
 
 @dataclass

@@ -124,3 +124,39 @@ def hapt_to_motion(codes: np.ndarray) -> np.ndarray:
     ok = (codes >= 1) & (codes <= 12)
     out[ok] = lut[codes[ok]]
     return out
+
+
+def write_intervals(intervals: list[tuple[float, float, str]], path) -> None:
+    """Label file: header ``start_s,end_s,label`` then one labelled interval a row."""
+    from pathlib import Path
+
+    rows = ["start_s,end_s,label"] + [f"{a:.4f},{b:.4f},\"{lab}\"" for a, b, lab in intervals]
+    Path(path).write_text("\n".join(rows) + "\n")
+
+
+def read_intervals(path) -> list[tuple[float, float, str]]:
+    """Inverse of :func:`write_intervals` (labels validated)."""
+    import csv
+    from pathlib import Path
+
+    out = []
+    with Path(path).open(newline="") as f:
+        r = csv.reader(f)
+        header = next(r, None)
+        if header != ["start_s", "end_s", "label"]:
+            raise ValueError(f"{path}: expected header start_s,end_s,label, got {header}")
+        for row in r:
+            if not row:
+                continue
+            a, b, lab = float(row[0]), float(row[1]), row[2]
+            Motion.parse(lab)
+            out.append((a, b, lab))
+    return out
+
+
+def intervals_at(intervals: list[tuple[float, float, str]], t: np.ndarray) -> np.ndarray:
+    """Label at each time ``t`` (``""`` outside every interval)."""
+    out = np.full(len(t), UNLABELLED, dtype=object)
+    for a, b, lab in intervals:
+        out[(t >= a) & (t < b)] = lab
+    return out

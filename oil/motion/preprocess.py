@@ -124,6 +124,7 @@ class Preprocessed:
     acc_vert: np.ndarray  # LPF acceleration along 'up', minus its trend (m/s²)
     acc_horiz: np.ndarray  # LPF horizontal acceleration magnitude
     gyro_l1: np.ndarray | None  # LPF L1 norm of angular velocity (rad/s)
+    gyro_tilt: np.ndarray | None  # LPF rate about horizontal axes (pitch/roll), rad/s
     yaw: np.ndarray | None  # LPF yaw rate (rad/s)
     yaw_h: np.ndarray | None  # LPF-H yaw rate
     azimuth: np.ndarray | None  # LPF-H compass azimuth (rad)
@@ -146,12 +147,13 @@ def preprocess(log: SensorLog, cfg: PreprocessConfig | None = None,
     vert_trend = lp(vert_f, cfg.trend_hz)
     acc_vert = vert_f - vert_trend
     horiz = np.linalg.norm(acc_f - vert_f[:, None] * up, axis=1)
-    gyro_l1 = yaw = yaw_h = az = pres = None
+    gyro_l1 = gyro_tilt = yaw = yaw_h = az = pres = None
     if log.gyro is not None:
         g = resample(log.gyro, t)
         g_f = lp(g, cfg.noise_hz)
         gyro_l1 = np.abs(g_f).sum(axis=1)
         yaw = yaw_rate(g_f, up)
+        gyro_tilt = np.linalg.norm(g_f - yaw[:, None] * up, axis=1)
         yaw_h = lp(yaw, cfg.heavy_hz)
     if log.mag is not None:
         off = hard_iron if hard_iron is not None else hard_iron_offset(log.mag.values)[0]
@@ -160,5 +162,6 @@ def preprocess(log: SensorLog, cfg: PreprocessConfig | None = None,
     if log.pressure is not None:
         p = resample(log.pressure, t)[:, 0] * 100.0
         pres = lp(p, cfg.pressure_hz)
-    return Preprocessed(t, rate, acc, mag_f, mag_h, up, acc_vert, horiz, gyro_l1, yaw, yaw_h,
+    return Preprocessed(t, rate, acc, mag_f, mag_h, up, acc_vert, horiz, gyro_l1, gyro_tilt,
+                        yaw, yaw_h,
                         az, pres)

@@ -115,6 +115,13 @@ def ilc_trace_files(site_dir: str | Path) -> list[Path]:
     return files or sorted(site_dir.glob("*.txt*"))
 
 
-def iter_ilc(site_dir: str | Path) -> Iterator[tuple[Path, SensorLog]]:
+def iter_ilc(site_dir: str | Path, skipped: list[tuple[Path, str]] | None = None
+             ) -> Iterator[tuple[Path, SensorLog]]:
+    """Readable traces under ``site_dir``; unreadable ones (e.g. empty files) are skipped
+    and, if ``skipped`` is given, appended to it with the reason."""
     for f in ilc_trace_files(site_dir):
-        yield f, read_ilc_trace(f)
+        try:
+            yield f, read_ilc_trace(f)
+        except (SensorLogError, OSError, EOFError) as e:
+            if skipped is not None:
+                skipped.append((f, str(e)))
