@@ -44,7 +44,8 @@ def detect_format(data: bytes | str) -> str:
                          field="format")
 
 
-def _apply_overrides(b: Building, overrides: Mapping[str, str]) -> Building:
+def apply_type_overrides(b: Building, overrides: Mapping[str, str]) -> Building:
+    """Re-categorise the spaces whose type code has an override (Table 7.1 otherwise kept)."""
     keys = {normalize_type_code(k) for k in overrides}
     floors = []
     for f in b.floors:
@@ -54,7 +55,10 @@ def _apply_overrides(b: Building, overrides: Mapping[str, str]) -> Building:
     return replace(b, floors=tuple(floors))
 
 
-def load_floorplan(data: bytes, *, format: str = "auto", units: str | float = "m",
+_apply_overrides = apply_type_overrides  # former private name, kept for callers
+
+
+def load_floorplan(data: bytes | str, *, format: str = "auto", units: str | float = "m",
                    building_name: str | None = None,
                    type_overrides: Mapping[str, str] | None = None,
                    floor_name: str | None = None, level: int = 0) -> ImportResult:
@@ -101,9 +105,11 @@ def load_floorplan(data: bytes, *, format: str = "auto", units: str | float = "m
         res = _load_mall(data, building_name=building_name, floor_name=floor_name, level=level)
     b = res.building
     if type_overrides:
-        b = _apply_overrides(b, type_overrides)
+        b = apply_type_overrides(b, type_overrides)
     if building_name:
         b = replace(b, name=building_name)
+    if "format" not in b.metadata:
+        b = replace(b, metadata={**b.metadata, "format": fmt})
     return ImportResult(b, tuple(extra) + tuple(res.report))
 
 

@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace as _replace
 
 import numpy as np
 import pytest
+from floorplan_strategies import buildings
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from shapely.geometry import Polygon
 
 from oil.floorplan.errors import FloorPlanError
@@ -271,3 +275,62 @@ def test_issue_as_dict():
     i = ValidationIssue("warning", "missing-partner", "m", "a", "portal.target")
     assert i.as_dict() == {"severity": "warning", "code": "missing-partner", "message": "m",
                            "space": "a", "field": "portal.target"}
+
+
+# --- property: repair(inject_faults(clean)) == clean, and every fault is reported -------------
+
+def _dirty_space(s: Space, i: int, closing: bool, use_dup: bool):
+    """Insert a copy of contour point i after it (and optionally a closing duplicate);
+    return the dirty space and the clean→dirty edge and vertex maps."""
+    pts = [tuple(p) for p in s.contour.tolist()]
+    n = len(pts)
+    dirty = pts[: i + 1] + [pts[i]] + pts[i + 1:] + ([pts[0]] if closing else [])
+    edge = [j if j < i else j + 1 for j in range(n)]
+    vert = [j if j < i else (j + 1 if j > i else (i + 1 if use_dup else i)) for j in range(n)]
+    holes = [list(h.coords) for h in s.polygon.interiors]
+    tris = tuple(tuple(vert[v] for v in t) for t in s.triangles)
+    return _replace(s, polygon=Polygon(dirty, holes), triangles=tris), edge
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(buildings(holes=True), st.data())
+def test_injected_faults_are_repaired_exactly_and_reported(clean, data):
+    floors = []
+    expected: set[str] = set()
+    for f in clean.floors:
+        spaces, edge_maps = [], {}
+        for s in f.spaces:
+            if s.polygon is not None and data.draw(st.booleans()):
+                i = data.draw(st.integers(0, len(s.contour) - 1))
+                closing = data.draw(st.booleans())
+                dirty, emap = _dirty_space(s, i, closing, data.draw(st.booleans()))
+                spaces.append(dirty)
+                edge_maps[s.name] = emap
+                expected.add("duplicate-points")
+                if dirty.triangles and data.draw(st.booleans()):
+                    t = dirty.triangles[0]
+                    spaces[-1] = _replace(dirty, triangles=dirty.triangles + ((t[1], t[2], t[0]),))
+                    expected.add("duplicate-triangles")
+            else:
+                spaces.append(s)
+        portals = []
+        for p in f.portals:
+            if p.edge_index is not None and p.source in edge_maps:
+                p = _replace(p, edge_index=edge_maps[p.source][p.edge_index])
+            if p.min_param is not None and p.min_param < p.max_param and data.draw(st.booleans()):
+                p = _replace(p, min_param=p.max_param, max_param=p.min_param)
+                expected.add("params-swapped")
+            portals.append(p)
+        if portals and data.draw(st.booleans()):
+            portals.append(portals[data.draw(st.integers(0, len(portals) - 1))])
+            expected.add("duplicate-portal")
+        floors.append(_replace(f, spaces=tuple(spaces), portals=tuple(portals)))
+    dirty_b = _replace(clean, floors=tuple(floors))
+    res = validate_and_repair(dirty_b)
+    # the dirty portals were appended after the originals and swapped ones compare equal
+    # after the swap, so the repaired building is exactly the clean one
+    assert res.building == clean
+    assert {i.code for i in res.report} == expected
+    assert {i.severity for i in res.report} <= {"repaired"}
+    # and repairing again is a no-op
+    assert validate_and_repair(res.building).report == ()
