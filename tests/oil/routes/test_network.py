@@ -1,0 +1,41 @@
+import json
+
+import numpy as np
+
+from oil.routes.build import build_route_network
+from oil.routes.network import RouteNetwork
+from tests.oil.routes.conftest import tower
+
+
+def test_geojson_roundtrip_and_properties():
+    net = build_route_network(tower(3))
+    doc = json.loads(json.dumps(net.to_geojson()))
+    assert doc["type"] == "FeatureCollection"
+    nodes = [f for f in doc["features"] if f["properties"]["feature_type"] == "node"]
+    edges = [f for f in doc["features"] if f["properties"]["feature_type"] == "edge"]
+    assert len(nodes) == net.n_nodes and len(edges) == net.n_edges
+    p = nodes[0]["properties"]
+    assert {"space", "space_type", "category", "kind", "portal_class", "portal_kind", "door",
+            "floor", "level"} <= set(p)
+    e = edges[0]["properties"]
+    assert {"source", "target", "length", "kind", "role", "direction", "floor_diff"} <= set(e)
+    back = RouteNetwork.from_geojson(doc)
+    assert back.equals(net)
+
+
+def test_adjacency_and_components():
+    net = build_route_network(tower(3))
+    A = net.adjacency()
+    assert A.shape == (net.n_nodes, net.n_nodes)
+    assert (A != A.T).nnz == 0
+    H = net.adjacency(("horizontal", "dual"))
+    assert H.nnz < A.nnz
+    assert net.components_per_floor() == {"L0": 1, "L1": 1, "L2": 1}
+    assert len(np.unique(net.component_labels())) == 1
+    s = net.summary()
+    assert s["nodes"] == net.n_nodes and s["edges"] == net.n_edges
+
+
+def test_unreachable_spaces_names_isolated_space():
+    net = build_route_network(tower(2))
+    assert net.unreachable_spaces(["L0-C", "L1-C", "ghost"]) == ["ghost"]
