@@ -48,7 +48,7 @@ class FeatureConfig:
     nfft: int = 128  # 128-point FFT
     band_hz: tuple[float, float] = (0.5, 5.0)  # search band of the spectral peak
     feature_set: str = "extended"  # "thesis" (Table 6.1 only) or "extended"
-    log_relative: bool = False  # extended: also features relative to the log's own gait
+    log_relative: bool = True  # extended: also features relative to the log's own gait
     gait_std: float = 1.0  # m/s², acc-magnitude std (2 s) above which a sample is "gait"
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
 
@@ -227,6 +227,8 @@ def extract(log: SensorLog, cfg: FeatureConfig | None = None,
             pf, pm = _spectral_peak(v, p.rate_hz, cfg.nfft, cfg.band_hz)
             add(f"vert_peakf@{tau}", DISCRETE, np.round(pf / 0.25))
             add(f"vert_peakm@{tau}", EQUAL, pm)
+    if cfg.feature_set == "extended" and cfg.log_relative:
+        _relative_cadence(add, cols, cfg)
     names, kinds, vals = zip(*cols) if cols else ((), (), ())
     values = np.stack(vals, axis=1) if vals else np.zeros((nf, 0))
     return FeatureTable(tuple(names), tuple(kinds), values, frame_t)
@@ -302,6 +304,25 @@ def _relative(add, p: Preprocessed, win: _Windows, tau: int, rel: dict | None, n
         win.gather(p.acc_vert, tau).std(axis=1) / max(rel["vert_std"], 1e-6))
     add(f"rel_horiz_std@{tau}", EQUAL,
         win.gather(p.acc_horiz, tau).std(axis=1) / max(rel["horiz_std"], 1e-6))
+
+
+def _relative_cadence(add, cols: list, cfg: FeatureConfig) -> None:
+    """Spectral peak frequency relative to the log's median gait cadence."""
+    d = {n: v for n, _, v in cols}
+    tau_l = max(cfg.long_windows)
+    pf = d.get(f"vert_peakf@{tau_l}")
+    pm = d.get(f"vert_peakm@{tau_l}")
+    for tau in cfg.long_windows:
+        name = f"rel_cadence@{tau}"
+        if pf is None or pm is None:
+            add(name, EQUAL, np.full(len(cols[0][2]), np.nan))
+            continue
+        gait = pm > max(np.percentile(pm, 60), 0.3)
+        if gait.sum() < 15:
+            add(name, EQUAL, np.full(len(pf), np.nan))
+            continue
+        ref = np.median(pf[gait])
+        add(name, EQUAL, d[f"vert_peakf@{tau}"] / max(ref, 1e-6))
 
 
 @dataclass
