@@ -351,3 +351,25 @@ def evaluate(
         out["covered_fraction"] = float(covered.mean())
         out["covered"] = {k: cov[k] for k in ("building_hit", "floor_hit", "mean_error_m", "median_error_m")}
     return out
+
+
+def calibrate_unknown(
+    localizer, train: UJIData, test: UJIData, *, quantile: float = 0.01, held_building: int | None = None
+) -> dict[str, float]:
+    """Calibrate the unknown-location threshold on data.
+
+    The localizer is fitted on ``train`` without ``held_building`` (default: the last
+    building); the threshold is the ``quantile`` of the evidence of ``test`` scans in
+    fingerprinted spaces (so ``1 - quantile`` of them are accepted), and the returned
+    ``rejected_outside`` is the share of ``test`` scans from the held-out building it rejects.
+    """
+    held = int(train.building.max()) if held_building is None else held_building
+    localizer.min_evidence = -np.inf
+    localizer.fit(build_db(train.subset(np.flatnonzero(train.building != held))))
+    inside = test.subset(np.flatnonzero((test.building != held) & np.isin(test.space_keys(), train.space_keys())))
+    outside = test.subset(np.flatnonzero(test.building == held))
+    ev_in = run_localizer(localizer, inside)["evidence"]
+    ev_out = run_localizer(localizer, outside)["evidence"]
+    thr = float(np.quantile(ev_in[np.isfinite(ev_in)], quantile))
+    return {"threshold": thr, "accepted_inside": float(np.mean(ev_in >= thr)),
+            "rejected_outside": float(np.mean(ev_out < thr)), "n_inside": len(inside), "n_outside": len(outside)}

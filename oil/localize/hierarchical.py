@@ -30,7 +30,6 @@ import numpy as np
 from oil.fingerprint.database import FingerprintArrays, FingerprintDB
 from oil.fingerprint.estimators import EstimatorConfig
 from oil.localize.naive_bayes import (
-    DEFAULT_MIN_EVIDENCE,
     Features,
     Localization,
     NaiveBayesLocalizer,
@@ -39,6 +38,11 @@ from oil.localize.naive_bayes import (
 
 #: The tuned estimator of the default method (see the module docstring).
 TUNED_ESTIMATOR = EstimatorConfig(kind="kde", kernel_width=8.0, m_weight=1.0)
+#: Unknown-location threshold for the tuned estimator (sharper pmfs than the thesis's, so a
+#: larger value): the 1st percentile of held-out in-coverage UJIIndoorLoc scans (user,
+#: phone, time splits: 0.75, 0.70, 0.86); it rejects 67-88 % of scans taken in a building
+#: that was not fingerprinted (docs/localization.md).
+TUNED_MIN_EVIDENCE = 0.7
 #: Device-offset self-calibration: each space's strength term is maximised over these (dB).
 TUNED_OFFSETS: tuple[float, ...] = (-6.0, -3.0, 0.0, 3.0, 6.0)
 
@@ -60,7 +64,7 @@ class HierarchicalLocalizer:
         Log-likelihoods are divided by this before normalising.
     top_k : int, default=5
         Spaces in the position centroid (all on the chosen floor).
-    min_evidence : float, default=DEFAULT_MIN_EVIDENCE
+    min_evidence : float, default=TUNED_MIN_EVIDENCE
         Unknown-location threshold (see :class:`NaiveBayesLocalizer`).
     rssi_offsets : tuple of float, default=TUNED_OFFSETS
         Per-scan device-offset self-calibration (see :class:`NaiveBayesLocalizer`).
@@ -76,7 +80,7 @@ class HierarchicalLocalizer:
         detection_prior: float = 0.5,
         temperature: float = 3.0,
         top_k: int = 5,
-        min_evidence: float = DEFAULT_MIN_EVIDENCE,
+        min_evidence: float = TUNED_MIN_EVIDENCE,
         rssi_offsets: tuple[float, ...] = TUNED_OFFSETS,
     ) -> None:
         self.features = features

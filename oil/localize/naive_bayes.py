@@ -26,9 +26,11 @@ Features = Literal["strength", "detection", "hybrid"]
 FEATURES: tuple[str, ...] = ("strength", "detection", "hybrid")
 
 #: Default evidence threshold (nats per heard, fingerprinted AP above a uniform pmf) under
-#: which a scan is "unknown". Calibrated on UJIIndoorLoc (docs/localization.md): the 0.5th
-#: percentile of held-out in-coverage scans with the default KDE estimator.
-DEFAULT_MIN_EVIDENCE = 0.3
+#: which a scan is "unknown", for the thesis's estimator (KDE 4 dB, Phi = number of bins).
+#: Calibrated on UJIIndoorLoc (docs/localization.md): about the 1st percentile of held-out
+#: in-coverage scans on the user, phone and time splits (so >= 99 % of them are accepted);
+#: it rejects 25-45 % of scans from a building that was not fingerprinted.
+DEFAULT_MIN_EVIDENCE = 0.15
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,0 +1,334 @@
+"""Cross-device evaluation on the UJIIndoorLoc phones (thesis §4.4-4.5, Figs. 4-2, 4-4, 4-7, 4-8).
+
+A *device* is a (USERID, PHONEID) pair: each user carried one phone, and a few users
+carried the same phone model (PHONEID 14: users 1, 9 and 16), which gives same-model pairs
+like the thesis's two N810 tablets. For an ordered pair (training device T, test device S)
+the localizer is trained on T's scans only and tested on S's scans taken in the spaces T
+also measured (co-located data); the error of a scan is the distance from its position
+to the centroid of the space the localizer picks (the thesis's "distance from the correct
+room"), in the data set's Mercator metres.
+
+* Fig. 4-2: Gaussian estimator, Gaussian after the pairwise linear transform of Eq. 4.4
+  (fitted S -> T on co-located means, pairs > 20 dB apart excluded), KDE with a 4 dB kernel;
+  per test device for one training device.
+* Fig. 4-4: error against the kernel width 0-10 dB (0 = histogram) and Gaussian, for
+  same-model and different-model pairs.
+* Fig. 4-7: detection (Eq. 4.2), strength (Eq. 2.4) and hybrid (Eq. 4.3, alpha = 1).
+* Fig. 4-8: KL divergence of detection (Eq. 4.6, per co-located location) vs the error.
+
+UJIIndoorLoc has no co-located same-model pair (the three PHONEID 14 users measured
+disjoint spaces), so the homogeneous reference is the *same device*: the earlier half of
+each of its binds' scans trains, the later half tests.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from oil.eval.uji import UJIData, build_db, run_localizer
+from oil.fingerprint.estimators import EstimatorConfig
+from oil.localize.calibration import fit_pairwise
+from oil.localize.divergence import detection_rates, device_divergence
+from oil.localize.naive_bayes import NaiveBayesLocalizer
+
+KERNEL_WIDTHS: tuple[float, ...] = tuple(float(w) for w in range(11))
+GROUPS: tuple[str, ...] = ("same_device", "same_model", "different_model")
+
+
+@dataclass(frozen=True)
+class Device:
+    user: int
+    phone: int
+
+    @property
+    def name(self) -> str:
+        return f"u{self.user}/p{self.phone}"
+
+
+def devices(data: UJIData) -> list[Device]:
+    pairs = np.unique(np.c_[data.user, data.phone], axis=0)
+    return [Device(int(u), int(p)) for u, p in pairs]
+
+
+def colocated_pairs(
+    data: UJIData, *, min_spaces: int = 10, min_test_scans: int = 50
+) -> list[tuple[Device, Device, np.ndarray]]:
+    """Ordered (train, test, shared space keys) pairs with enough co-located data."""
+    keys = data.space_keys()
+    devs = devices(data)
+    spaces = {d: set(keys[(data.user == d.user) & (data.phone == d.phone)]) for d in devs}
+    out = []
+    for t, s in itertools.permutations(devs, 2):
+        shared = spaces[t] & spaces[s]
+        if len(shared) < min_spaces:
+            continue
+        n_test = int(np.sum((data.user == s.user) & (data.phone == s.phone) & np.isin(keys, list(shared))))
+        if n_test >= min_test_scans:
+            out.append((t, s, np.array(sorted(shared))))
+    return out
+
+
+def _mask(data: UJIData, d: Device, shared: np.ndarray | None = None) -> np.ndarray:
+    m = (data.user == d.user) & (data.phone == d.phone)
+    if shared is not None:
+        m &= np.isin(data.space_keys(), shared)
+    return np.flatnonzero(m)
+
+
+def _mean_error(loc: NaiveBayesLocalizer, test: UJIData) -> float:
+    pred = run_localizer(loc, test)
+    err = np.hypot(pred["xy"][:, 0] - test.x, pred["xy"][:, 1] - test.y)
+    return float(np.nanmean(err))
+
+
+def self_split(data: UJIData, dev: Device) -> tuple[np.ndarray, np.ndarray]:
+    """Same-device reference: the earlier half of each bind's scans vs the later half."""
+    idx = _mask(data, dev)
+    binds = data.bind_ids()[idx]
+    order = np.lexsort((data.timestamp[idx], binds))
+    idx, binds = idx[order], binds[order]
+    start = np.r_[0, np.flatnonzero(np.diff(binds)) + 1]
+    size = np.diff(np.r_[start, len(idx)])
+    rank = np.arange(len(idx)) - np.repeat(start, size)
+    early = rank < np.repeat(size, size) / 2
+    return idx[early], idx[~early]
+
+
+def evaluate_pair(
+    data: UJIData,
+    train_dev: Device,
+    test_dev: Device,
+    shared: np.ndarray,
+    *,
+    kernel_widths: tuple[float, ...] = KERNEL_WIDTHS,
+    max_test: int = 300,
+    seed: int = 0,
+    indices: tuple[np.ndarray, np.ndarray] | None = None,
+) -> dict[str, Any]:
+    """Every configuration of Figs. 4-2, 4-4, 4-7 on one ordered device pair.
+
+    At most ``max_test`` test scans (drawn with ``seed``) are localized per configuration.
+    ``indices`` overrides the (train, test) scans (used for the same-device reference).
+    """
+    tr_idx, te_idx = indices if indices is not None else (_mask(data, train_dev), _mask(data, test_dev, shared))
+    if len(te_idx) > max_test:
+        te_idx = np.sort(np.random.default_rng(seed).choice(te_idx, max_test, replace=False))
+    train = data.subset(tr_idx)
+    test = data.subset(te_idx)
+    db = build_db(train)
+    arr = db.to_arrays()
+    group = "same_device" if train_dev == test_dev else (
+        "same_model" if train_dev.phone == test_dev.phone else "different_model")
+    res: dict[str, Any] = {
+        "train": train_dev.name,
+        "test": test_dev.name,
+        "group": group,
+        "n_spaces": len(shared),
+        "n_test": len(test),
+    }
+
+    def nb(features: str = "strength", est: EstimatorConfig | None = None, alpha: float = 1.0) -> NaiveBayesLocalizer:
+        return NaiveBayesLocalizer(features, alpha=alpha, estimator=est, top_k=1, min_evidence=-np.inf).fit(arr)  # type: ignore[arg-type]
+
+    res["kde"] = {str(w): _mean_error(nb(est=EstimatorConfig(kind="kde", kernel_width=w)), test) for w in kernel_widths}
+    res["hist"] = res["kde"].get("0.0", _mean_error(nb(est=EstimatorConfig(kind="hist")), test))
+    gauss = nb(est=EstimatorConfig(kind="gauss"))
+    res["gauss"] = _mean_error(gauss, test)
+    # Eq. 4.4: transform the test device's readings onto the training device's scale.
+    codes = {k: i for i, k in enumerate(shared)}
+    skeys, tkeys = test.space_keys(), train.space_keys()
+    tr_in = np.isin(tkeys, shared)
+    cal = fit_pairwise(
+        test.rssi, np.array([codes[k] for k in skeys]),
+        train.rssi[tr_in], np.array([codes[k] for k in tkeys[tr_in]]),
+    )
+    moved = UJIData(cal.apply(test.rssi), test.ap_ids, test.x, test.y, test.floor, test.building,
+                    test.space, test.relpos, test.user, test.phone, test.timestamp)
+    res["gauss_linear"] = _mean_error(gauss, moved)
+    res["linear"] = {"beta": cal.beta, "alpha": cal.alpha, "n_pairs": cal.n_pairs, "residual_db": cal.residual_db}
+    kde4 = EstimatorConfig(kind="kde", kernel_width=4.0)
+    res["features"] = {
+        "detection": _mean_error(nb("detection", kde4), test),
+        "strength": res["kde"].get("4.0", _mean_error(nb("strength", kde4), test)),
+        "hybrid": _mean_error(nb("hybrid", kde4, alpha=1.0), test),
+    }
+    # Eq. 4.6 over the co-located locations, per location (so pairs are comparable).
+    n_loc = len(shared)
+    ps = detection_rates(test.rssi, np.array([codes[k] for k in skeys]), n_loc)
+    pt = detection_rates(train.rssi[tr_in], np.array([codes[k] for k in tkeys[tr_in]]), n_loc)
+    res["kl"] = device_divergence(ps, pt) / n_loc
+    return res
+
+
+def _pearson(x: list[float], y: list[float]) -> float | None:
+    if len(x) < 3 or np.std(x) == 0 or np.std(y) == 0:
+        return None
+    return float(np.corrcoef(x, y)[0, 1])
+
+
+def summarise(pairs: list[dict[str, Any]], kernel_widths: tuple[float, ...] = KERNEL_WIDTHS) -> dict[str, Any]:
+    """Means per group (same / different model) and the thesis's findings, checked."""
+    out: dict[str, Any] = {}
+    for group in GROUPS:
+        ps = [p for p in pairs if p["group"] == group]
+        if not ps:
+            continue
+        g: dict[str, Any] = {"n_pairs": len(ps)}
+        g["kde"] = {str(w): float(np.mean([p["kde"][str(w)] for p in ps])) for w in kernel_widths}
+        g["hist"] = float(np.mean([p["hist"] for p in ps]))
+        g["gauss"] = float(np.mean([p["gauss"] for p in ps]))
+        g["gauss_linear"] = float(np.mean([p["gauss_linear"] for p in ps]))
+        g["features"] = {f: float(np.mean([p["features"][f] for p in ps])) for f in ("detection", "strength", "hybrid")}
+        out[group] = g
+    cross = [p for p in pairs if p["group"] != "same_device"]
+    kl = [p["kl"] for p in cross]
+    out["kl_error_correlation"] = {f: _pearson(kl, [p["features"][f] for p in cross]) for f in ("detection", "strength", "hybrid")}
+    diff = out.get("different_model")
+    findings: dict[str, Any] = {}
+    if diff:
+        wide = {w: e for w, e in diff["kde"].items() if float(w) >= 3.0}
+        best_w = min(diff["kde"], key=diff["kde"].get)
+        findings["best_kernel_width_db"] = float(best_w)
+        findings["wide_kernel_beats_hist_and_gauss"] = bool(wide) and min(wide.values()) < min(diff["hist"], diff["gauss"])
+        findings["linear_transform_helps_gauss"] = diff["gauss_linear"] < diff["gauss"]
+        f = diff["features"]
+        findings["detection_features_hurt"] = f["detection"] > f["strength"] and f["hybrid"] > f["strength"]
+    out["findings"] = findings
+    return out
+
+
+def run(
+    data: UJIData,
+    *,
+    max_pairs: int | None = 40,
+    kernel_widths: tuple[float, ...] = KERNEL_WIDTHS,
+    max_test: int = 300,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, Any]:
+    """Evaluate up to ``max_pairs`` ordered cross-device pairs (most co-located spaces first)
+    plus the same-device reference of every training device involved."""
+    return run_pairs(data, plan(data, max_pairs=max_pairs), kernel_widths=kernel_widths,
+                     max_test=max_test, progress=progress)
+
+
+def plan(data: UJIData, *, max_pairs: int | None = 40) -> list[tuple[Device, Device, np.ndarray]]:
+    """The pairs :func:`run` evaluates: cross-device pairs, then same-device references."""
+    cand = sorted(colocated_pairs(data), key=lambda c: -len(c[2]))
+    if max_pairs is not None:
+        cand = cand[:max_pairs]
+    keys = data.space_keys()
+    selfs = []
+    for dev in sorted({c[0] for c in cand}, key=lambda d: d.name):
+        selfs.append((dev, dev, np.array(sorted(set(keys[_mask(data, dev)])))))
+    return cand + selfs
+
+
+def run_pairs(
+    data: UJIData,
+    pairs: list[tuple[Device, Device, np.ndarray]],
+    *,
+    kernel_widths: tuple[float, ...] = KERNEL_WIDTHS,
+    max_test: int = 300,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, Any]:
+    results = []
+    for t, s, shared in pairs:
+        idx = self_split(data, t) if t == s else None
+        results.append(evaluate_pair(data, t, s, shared, kernel_widths=kernel_widths, max_test=max_test, indices=idx))
+        if progress is not None:
+            progress(1)
+    return {"pairs": results, "summary": summarise(results, kernel_widths), "kernel_widths": list(kernel_widths)}
+
+
+def plot(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
+    """Figures 4-2, 4-4, 4-7 and 4-8 as PNGs in ``out_dir``; returns the paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    pairs = result["pairs"]
+    summ = result["summary"]
+    widths = result["kernel_widths"]
+    paths = []
+
+    # Fig. 4-2: one training device (the one with most pairs), per test device.
+    cross = [p for p in pairs if p["group"] != "same_device"] or pairs
+    trains = [p["train"] for p in cross]
+    t0 = max(sorted(set(trains)), key=trains.count)
+    ps = [p for p in pairs if p["train"] == t0]
+    fig, ax = plt.subplots(figsize=(max(6, 1.1 * len(ps)), 4))
+    x = np.arange(len(ps))
+    kde_key = "4.0" if "4.0" in ps[0]["kde"] else list(ps[0]["kde"])[-1]
+    for j, (lab, vals) in enumerate([
+        ("Gaussian", [p["gauss"] for p in ps]),
+        ("Gaussian + linear (Eq. 4.4)", [p["gauss_linear"] for p in ps]),
+        (f"KDE {float(kde_key):g} dB", [p["kde"][kde_key] for p in ps]),
+    ]):
+        ax.bar(x + (j - 1) * 0.27, vals, 0.27, label=lab)
+    ax.set_xticks(x, [p["test"] for p in ps], rotation=30)
+    ax.set_ylabel("mean error (m)")
+    ax.set_title(f"Fig. 4-2 on UJIIndoorLoc: trained on {t0}")
+    ax.legend()
+    fig.tight_layout()
+    paths.append(out / "fig4_2_linear_transform.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+
+    # Fig. 4-4: error vs kernel width.
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for group, style in (("same_device", "o-"), ("same_model", "^-"), ("different_model", "s-")):
+        g = summ.get(group)
+        if not g:
+            continue
+        line = ax.plot(widths, [g["kde"][str(float(w))] for w in widths], style, label=f"KDE, {group.replace('_', ' ')} ({g['n_pairs']} pairs)")
+        ax.axhline(g["gauss"], ls="--", color=line[0].get_color(), label=f"Gaussian, {group.replace('_', ' ')}")
+    ax.set_xlabel("kernel width (dB); 0 = histogram")
+    ax.set_ylabel("mean error (m)")
+    ax.set_title("Fig. 4-4 on UJIIndoorLoc: kernel width across devices")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(out / "fig4_4_kernel_width.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+
+    # Fig. 4-7: feature models.
+    fig, ax = plt.subplots(figsize=(6, 4))
+    feats = ("detection", "strength", "hybrid")
+    groups = [g for g in GROUPS if g in summ]
+    wbar = 0.8 / max(len(groups), 1)
+    for j, group in enumerate(groups):
+        ax.bar(np.arange(3) + (j - (len(groups) - 1) / 2) * wbar, [summ[group]["features"][f] for f in feats], wbar, label=group.replace("_", " "))
+    ax.set_xticks(np.arange(3), ["AP detection (4.2)", "signal strength (2.4)", "both (4.3, α=1)"])
+    ax.set_ylabel("mean error (m)")
+    ax.set_title("Fig. 4-7 on UJIIndoorLoc: feature models")
+    ax.legend()
+    fig.tight_layout()
+    paths.append(out / "fig4_7_features.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+
+    # Fig. 4-8: KL divergence vs error.
+    fig, ax = plt.subplots(figsize=(6, 4))
+    kl = [p["kl"] for p in cross]
+    for f, mk in zip(feats, "o^s", strict=True):
+        r = summ["kl_error_correlation"].get(f)
+        lab = f"{f} (r = {r:.2f})" if r is not None else f
+        ax.scatter(kl, [p["features"][f] for p in cross], marker=mk, alpha=0.7, label=lab)
+    ax.set_xlabel("KL divergence of detection per location (Eq. 4.6, nats)")
+    ax.set_ylabel("mean error (m)")
+    ax.set_title("Fig. 4-8 on UJIIndoorLoc: detection divergence vs error")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(out / "fig4_8_kl_vs_error.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+    return paths
