@@ -194,6 +194,6 @@ def device_client_id(session: Session, *, bind: BindRow) -> str:
 
 
 # Derived state (filter, fingerprints, coverage, routes; issues 3-5) hooks onto the seams.
-from server.services import organic as _organic  # noqa: E402
+from server.services import organic as _organic
 
 _organic.register()

@@ -438,6 +438,6 @@ def parse_overrides(items: Sequence[str]) -> dict[str, str]:
 
 
 # Derived state (filter, fingerprints, coverage, routes; issues 3-5) hooks onto the seams.
-from server.services import organic as _organic  # noqa: E402
+from server.services import organic as _organic
 
 _organic.register()

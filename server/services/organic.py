@@ -51,7 +51,7 @@ from server.services import fingerprints as fps
 # --------------------------------------------------------------------------- config
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class OrganicConfig:
     """Filter parameters (defaults: the thesis's, via :class:`BindFilter`).
 
