@@ -92,7 +92,7 @@ def read_ilc_trace(path: str | Path) -> SensorLog:
             name, k = _ILC_TYPES[parts[1]]
             try:
                 t = float(parts[0]) / 1000.0
-                vals = [float(x) for x in parts[2:2 + (4 if name == "rotvec" else k)]]
+                vals = [float(x) for x in parts[2:2 + k]]  # rotvec: x y z (then accuracy)
             except ValueError:
                 continue
             if name == "rotvec" and len(vals) == 3:
