@@ -35,6 +35,7 @@ from typing import Any
 import defusedxml
 import defusedxml.ElementTree as DET
 import numpy as np
+import shapely
 from shapely.geometry import Polygon
 
 from oil.floorplan.categories import categorize, normalize_type_code
@@ -287,10 +288,15 @@ def load_thesis_xml(data: bytes | str, *, units: str | float = "m",
                     type_overrides: Mapping[str, str] | None = None,
                     building_name: str | None = None,
                     floor_height: float = DEFAULT_FLOOR_HEIGHT,
+                    origin: str | tuple[float, float] = "keep",
                     validate: bool = True) -> ImportResult:
     """Parse a thesis floor-plan XML document into a validated Building (metres).
 
     ``building_name`` picks a building of a multi-building corpus and names the result.
+    ``origin``: ``"keep"`` the document's frame; ``"min"`` moves the lower-left corner of all
+    contours to (0, 0); or an (x, y) in document units becomes (0, 0). The shift, in metres,
+    is kept in ``metadata["origin_x"/"origin_y"]`` (``dump_thesis_xml(origin="restore")``
+    writes the original coordinates back).
     """
     scale = metres_per_unit(units)
     _check_overrides(type_overrides)
@@ -305,12 +311,40 @@ def load_thesis_xml(data: bytes | str, *, units: str | float = "m",
     else:
         b = reader.building(el, xml_name)
     name = building_name or xml_name or b.name
-    b = Building(name, b.floors, {"format": "thesis-xml", "metres_per_unit": repr(scale),
-                                  **({"source_name": xml_name} if xml_name else {})})
+    meta = {"format": "thesis-xml", "metres_per_unit": repr(scale),
+            **({"source_name": xml_name} if xml_name else {})}
+    b = Building(name, b.floors, meta)
+    if origin != "keep":
+        if origin == "min":
+            pts = [s.contour if s.polygon is not None else np.asarray([s.centroid])
+                   for f in b.floors for s in f.spaces]
+            allp = np.vstack(pts) if pts else np.zeros((1, 2))
+            dx, dy = (float(v) for v in allp.min(axis=0))
+        elif isinstance(origin, tuple) and len(origin) == 2:
+            dx, dy = float(origin[0]) * scale, float(origin[1]) * scale
+        else:
+            raise FloorPlanError(f"origin must be 'keep', 'min' or (x, y), got {origin!r}",
+                                 code="invalid-value", field="origin")
+        b = translate_building(b, -dx, -dy)
+        b = Building(b.name, b.floors, {**meta, "origin_x": repr(dx), "origin_y": repr(dy)})
     if not validate:
         return ImportResult(b, tuple(reader.report))
     res = validate_and_repair(b)
     return ImportResult(res.building, tuple(reader.report) + res.report)
+
+
+def translate_building(b: Building, dx: float, dy: float) -> Building:
+    """The building moved by (dx, dy) metres (polygons and centroids; portals are relative)."""
+
+    def move(s: Space) -> Space:
+        poly = None if s.polygon is None else shapely.transform(
+            s.polygon, lambda xy: xy + np.array([dx, dy]))
+        return Space(s.name, s.type_code, s.category, (s.centroid[0] + dx, s.centroid[1] + dy),
+                     poly, s.triangles)
+
+    floors = tuple(Floor(f.name, f.level, f.elevation, tuple(move(s) for s in f.spaces),
+                         f.portals) for f in b.floors)
+    return Building(b.name, floors, dict(b.metadata))
 
 
 def _check_overrides(overrides: Mapping[str, str] | None) -> None:
@@ -329,14 +363,22 @@ def _f(v: float) -> str:
 
 
 def dump_thesis_xml(building: Building, *, units: str | float = "m",
-                    corpus_name: str = "OIL") -> bytes:
+                    corpus_name: str = "OIL", origin: str = "keep") -> bytes:
     """Write ``building`` as thesis XML (coordinates divided by ``units``' metres-per-unit).
+
+    ``origin="restore"`` adds back the ``origin_x``/``origin_y`` shift recorded in the
+    metadata by ``load_thesis_xml(origin=...)``.
 
     Written: corpus/building/floor (name, level, elevation)/space (type, name, category)/
     contour (centroid, extent, points with the closing point repeated), portals, triangles.
     Not representable and dropped: polygon holes and building metadata.
     """
     scale = metres_per_unit(units)
+    if origin == "restore" and "origin_x" in building.metadata:
+        building = translate_building(building, float(building.metadata["origin_x"]),
+                                      float(building.metadata.get("origin_y", 0.0)))
+    elif origin not in ("keep", "restore"):
+        raise ValueError(f"origin must be 'keep' or 'restore', got {origin!r}")
     root = ET.Element("corpus", {"name": corpus_name})
     bel = ET.SubElement(root, "building", {"name": building.name})
     for fl in building.floors:

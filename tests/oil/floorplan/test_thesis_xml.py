@@ -232,3 +232,23 @@ def test_round_trip_feet_up_to_float_formatting(b):
                 t.name, t.type_code, t.category, t.triangles)
             np.testing.assert_allclose(t.centroid, s.centroid, rtol=1e-12, atol=1e-9)
             np.testing.assert_allclose(t.contour, s.contour, rtol=1e-12, atol=1e-9)
+
+
+def test_origin_min_gives_a_local_frame_and_restores():
+    data = FIXTURE.read_bytes()
+    res = load_thesis_xml(data, units="ft", origin="min")
+    b = res.building
+    lo = np.vstack([s.contour for s in b.spaces().values()]).min(axis=0)
+    np.testing.assert_allclose(lo, [0.0, 0.0], atol=1e-9)
+    assert float(b.metadata["origin_x"]) == pytest.approx(710440 * FT)
+    np.testing.assert_allclose(b.spaces()["32-397"].centroid, [20 * FT, 10 * FT], atol=1e-6)
+    assert res.report == ()  # portals are relative to contours: unchanged and consistent
+    back = load_thesis_xml(dump_thesis_xml(b, units="ft", origin="restore"), units="ft")
+    ref = load_thesis_xml(data, units="ft").building
+    for s in ref.spaces().values():
+        np.testing.assert_allclose(back.building.spaces()[s.name].contour, s.contour,
+                                   rtol=1e-12)
+    shifted = load_thesis_xml(data, units="ft", origin=(710440, 496420)).building
+    np.testing.assert_allclose(shifted.spaces()["32-397"].contour[0], [10 * FT, 0], atol=1e-6)
+    with pytest.raises(FloorPlanError):
+        load_thesis_xml(data, origin="centre")
