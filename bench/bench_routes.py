@@ -33,25 +33,27 @@ VARIANTS = {
 
 
 def run(name: str, load, repeat: int) -> None:  # type: ignore[no-untyped-def]
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     building = load()
-    load_s = time.perf_counter() - t0
+    load_s, load_cpu = time.perf_counter() - t0, time.process_time() - c0
     n_spaces = sum(len(f.spaces) for f in building.floors)
     print(f"\n{name}: {len(building.floors)} floors, {n_spaces} spaces, "
-          f"parse {load_s:.2f} s")
+          f"parse {load_s:.2f} s wall, {load_cpu:.2f} s CPU")
     acc = [s.name for f in building.floors for s in f.spaces if s.category.accessible]
     for vname, params in VARIANTS.items():
-        times = []
+        times, cpus = [], []
         for _ in range(repeat):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             net = build_route_network(building, params)
             times.append(time.perf_counter() - t0)
-        best = min(times)
+            cpus.append(time.process_time() - c0)
+        best, best_cpu = min(times), min(cpus)
         comps = net.components_per_floor()
         ft = net.metadata["floor_timings"]
         unreachable = net.unreachable_spaces(acc)
-        print(f"  {vname:8s} build best {best:6.2f} s (of {repeat}); parse+build "
-              f"{load_s + best:6.2f} s; {net.n_nodes} nodes, {net.n_edges} edges, "
+        print(f"  {vname:8s} build best {best:6.2f} s wall / {best_cpu:6.2f} s CPU (of "
+              f"{repeat}); parse+build {load_s + best:6.2f} s wall / "
+              f"{load_cpu + best_cpu:6.2f} s CPU; {net.n_nodes} nodes, {net.n_edges} edges, "
               f"unreachable {len(unreachable)}")
         for f in building.floors:
             st = net.metadata["stats"][f.name]

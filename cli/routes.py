@@ -11,7 +11,8 @@ from typing import Any
 import click
 
 
-def load_building(path: Path, *, units: str, rooms_layer: str | None = None) -> Any:
+def load_building(path: Path, *, units: str, rooms_layer: str | None = None,
+                  floor_separator: str | None = None) -> Any:
     """A Building from a thesis XML / OIL GeoJSON / mall GeoJSON file, a DXF file or a mall
     site folder (one sub-folder per floor)."""
     from oil.floorplan.errors import FloorPlanError
@@ -26,7 +27,9 @@ def load_building(path: Path, *, units: str, rooms_layer: str | None = None) -> 
         if path.suffix.lower() == ".dxf":
             from oil.floorplan.dxf import DxfLayerMap, load_dxf
 
-            lm = DxfLayerMap() if rooms_layer is None else DxfLayerMap(rooms=(rooms_layer,))
+            lm = DxfLayerMap(floor_separator=floor_separator)
+            if rooms_layer is not None:
+                lm = DxfLayerMap(rooms=(rooms_layer,), floor_separator=floor_separator)
             return load_dxf(path, layers=lm, units=None if units == "auto" else units)
         from oil.floorplan.io import load_floorplan
 
@@ -79,18 +82,22 @@ def routes() -> None:
               help="Units of a thesis XML or DXF file (m, ft, mm...); auto = metres for XML, "
                    "$INSUNITS for DXF.")
 @click.option("--rooms-layer", default=None, help="DXF: the rooms layer (default ROOMS).")
+@click.option("--floor-separator", default=None,
+              help="DXF: layers are '<floor><sep><layer>' (e.g. '$' for L1$ROOMS).")
 @click.option("--thesis", is_flag=True,
               help="Thesis-only variant: no contour smoothing/densifying, no spur pruning, "
                    "k-nearest portal links.")
 def build(file: Path, json_out: Path | None, geojson_out: Path | None, png_dir: Path | None,
-          units: str, rooms_layer: str | None, thesis: bool) -> None:
+          units: str, rooms_layer: str | None, floor_separator: str | None,
+          thesis: bool) -> None:
     """Build the route network of FILE: a thesis XML file, an OIL GeoJSON file, a DXF file,
     or a mall site folder such as ../shared/data/ilc/site1."""
     from tqdm import tqdm
 
     from oil.routes.build import RouteParams, build_route_network
 
-    res = load_building(file, units=units, rooms_layer=rooms_layer)
+    res = load_building(file, units=units, rooms_layer=rooms_layer,
+                        floor_separator=floor_separator)
     building = res.building
     if not building.floors:
         raise click.ClickException(f"{file}: no floors")

@@ -35,3 +35,17 @@ def test_routes_build_bad_input(tmp_path):
     d.mkdir()
     r = CliRunner().invoke(cli, ["routes", "build", str(d)])
     assert r.exit_code == 2 and "not a mall site" in r.output
+
+
+def test_routes_build_dxf(tmp_path):
+    from tests.oil.floorplan.test_dxf import office_doc
+
+    p = tmp_path / "plan.dxf"
+    office_doc().saveas(p)
+    out = tmp_path / "r.json"
+    r = CliRunner().invoke(cli, ["routes", "build", str(p), "--json", str(out), "--png",
+                                 str(tmp_path / "png")])
+    assert r.exit_code == 0, r.output
+    s = json.loads(out.read_text())
+    assert s["unreachable_spaces"] == [] and s["components"] == {"F1": 1}
+    assert (tmp_path / "png" / "routes_F1.png").is_file()
