@@ -1,0 +1,264 @@
+"""``oil motion train|eval|ablation|kfold`` and ``oil sim imu`` (thesis chapter 6)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+SOURCES = ("--hapt FILE", "--logs DIR", "--sim N")
+
+
+def _progress(desc: str):
+    from tqdm import tqdm
+
+    return lambda it: tqdm(it, desc=desc, leave=False)
+
+
+def _items(hapt: Path | None, logs: Path | None, sim: int | None, people: str | None,
+           floors: str | None, seed: int, duration: float, what: str = "data"):
+    from oil.eval import motion as ev
+    from oil.motion.sensor_log import SensorLogError
+
+    given = [x is not None for x in (hapt, logs, sim)]
+    if sum(given) != 1:
+        raise click.UsageError(f"give exactly one {what} source: {', '.join(SOURCES)}")
+    try:
+        ids = ev.parse_ids(people)
+    except ValueError as e:
+        raise click.UsageError(str(e)) from e
+    try:
+        if hapt is not None:
+            items = ev.hapt_items(hapt, ids)
+            kind = "hapt"
+        elif sim is not None:
+            if sim < 1:
+                raise click.UsageError("--sim needs a positive number of logs")
+            items = ev.sim_items(sim, seed, duration)
+            kind = "sim"
+        else:
+            if not logs.is_dir():
+                raise click.UsageError(f"--logs {logs}: not a directory")
+            if any(logs.glob("*.csv")):
+                items = ev.csv_items(logs)
+                kind = "csv"
+            else:
+                fl = set(floors.split(",")) if floors else None
+                items = ev.ilc_items(logs, fl)
+                kind = "ilc"
+    except (SensorLogError, ValueError, OSError) as e:
+        raise click.ClickException(str(e)) from e
+    if not items:
+        raise click.ClickException("no logs selected (check --people/--floors and the path)")
+    return kind, items
+
+
+def _source_options(f):
+    f = click.option("--duration", default=180.0, show_default=True,
+                     help="Seconds per simulated log (--sim).")(f)
+    f = click.option("--seed", default=0, show_default=True, help="Simulation seed (--sim).")(f)
+    f = click.option("--floors", help="Mall floors to use, e.g. B1,F1 (--logs with traces).")(f)
+    f = click.option("--people", help="HAPT people, e.g. 1-18 or 19-24,3.")(f)
+    f = click.option("--sim", type=int, help="Use N simulated logs.")(f)
+    f = click.option("--logs", type=click.Path(path_type=Path),
+                     help="Directory of OIL CSV logs (+ .labels.csv) or ILC mall traces.")(f)
+    f = click.option("--hapt", type=click.Path(path_type=Path, exists=True, dir_okay=False),
+                     help="A file in the HAPT .npz layout.")(f)
+    return f
+
+
+def _model_options(f):
+    f = click.option("--feature-set", type=click.Choice(["extended", "thesis"]),
+                     default="extended", show_default=True)(f)
+    f = click.option("--max-iterations", default=150, show_default=True)(f)
+    f = click.option("--c2", default=0.01, show_default=True, help="L2 regularisation.")(f)
+    f = click.option("--c1", default=0.05, show_default=True, help="L1 regularisation.")(f)
+    return f
+
+
+def _params(c1: float, c2: float, max_iterations: int, feature_set: str) -> dict:
+    from oil.motion.features import FeatureConfig
+
+    return {"c1": c1, "c2": c2, "max_iterations": max_iterations,
+            "feature_config": FeatureConfig(feature_set=feature_set)}
+
+
+def _write_json(path: Path | None, data: dict) -> None:
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(data, indent=1, default=float))
+
+
+def _summary(r: dict) -> str:
+    return (f"frames {r['n_frames']}: F compensated {r['f_compensated']:.3f}, "
+            f"uncompensated {r['f_uncompensated']:.3f}, macro {r['f_macro']:.3f} "
+            f"(P {r['precision']:.3f}, R {r['recall']:.3f})")
+
+
+@click.group()
+def motion() -> None:
+    """Motion classification: CRF labeller of navigational motions (thesis ch. 6)."""
+
+
+@motion.command()
+@_source_options
+@_model_options
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="Model file (.zip).")
+def train(hapt, logs, sim, people, floors, seed, duration, c1, c2, max_iterations, feature_set,
+          out):
+    """Train a labeller on HAPT, CSV/mall logs or simulated logs and save it as one file."""
+    from oil.eval import motion as ev
+
+    kind, items = _items(hapt, logs, sim, people, floors, seed, duration)
+    params = _params(c1, c2, max_iterations, feature_set)
+    ev.with_features(items, params["feature_config"], _progress("features"))
+    click.echo(f"training on {len(items)} {kind} logs ...", err=True)
+    model = ev.train(items, **params)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    model.save(out)
+    click.echo(f"saved {out} ({len(model.classes_)} labels: {', '.join(model.classes_)})")
+
+
+@motion.command("eval")
+@click.option("--model", "model_path", type=click.Path(path_type=Path, exists=True,
+              dir_okay=False), required=True)
+@_source_options
+@click.option("--json", "json_out", type=click.Path(path_type=Path), help="Write results here.")
+@click.option("--png", type=click.Path(path_type=Path), help="Directory for the confusion PNG.")
+@click.option("--turns", is_flag=True, help="Mall traces: turn detection (> 45°).")
+def eval_(model_path, hapt, logs, sim, people, floors, seed, duration, json_out, png, turns):
+    """Score a saved labeller: per-class P/R/F with and without ±2-frame compensation."""
+    from oil.eval import motion as ev
+    from oil.motion.labeller import MotionLabeller
+
+    try:
+        model = MotionLabeller.load(model_path)
+    except ValueError as e:
+        raise click.ClickException(str(e)) from e
+    kind, items = _items(hapt, logs, sim, people, floors, seed if sim is None else seed, duration)
+    ev.with_features(items, model._cfg, _progress("features"))
+    r = ev.evaluate(model, items)
+    r.update({"source": kind, "model": str(model_path)})
+    click.echo(_summary(r))
+    for c, v in r["per_class"].items():
+        click.echo(f"  {c:34s} n={v['support']:6d}  P {v['precision']:.3f}  R {v['recall']:.3f}"
+                   f"  F {v['f']:.3f}  (uncomp. F {v['f_uncompensated']:.3f})")
+    if turns:
+        if kind != "ilc":
+            raise click.UsageError("--turns needs --logs with mall traces")
+        td = ev.turn_detection(model, items)
+        r["turns"] = td
+        click.echo(f"turns > 45°: {td['detected_right_direction']}/{td['n_turns']} detected with "
+                   f"the right direction ({100 * (td['detection_rate'] or 0):.1f} %), "
+                   f"{td['wrong_direction']} wrong side, {td['missed']} missed, "
+                   f"{td['false_alarms_per_min']:.2f} false alarms/min")
+    if png is not None:
+        png.mkdir(parents=True, exist_ok=True)
+        ev.plot_confusion(r, png / f"motion_confusion_{kind}.png")
+        click.echo(f"wrote {png / f'motion_confusion_{kind}.png'}")
+    _write_json(json_out, r)
+
+
+@motion.command()
+@_source_options
+@_model_options
+@click.option("--test-people", help="HAPT people to test on (train on --people).")
+@click.option("--test-sim", type=int, default=0, help="Simulated test logs (with --sim).")
+@click.option("--json", "json_out", type=click.Path(path_type=Path))
+@click.option("--png", type=click.Path(path_type=Path))
+def ablation(hapt, logs, sim, people, floors, seed, duration, c1, c2, max_iterations,
+             feature_set, test_people, test_sim, json_out, png):
+    """Figure 6-5: short-only vs long-only vs all feature windows (trains three models)."""
+    from oil.eval import motion as ev
+
+    kind, train_items = _items(hapt, logs, sim, people, floors, seed, duration)
+    if kind == "hapt":
+        if not test_people:
+            raise click.UsageError("--test-people is required with --hapt")
+        _, test_items = _items(hapt, None, None, test_people, None, seed, duration)
+    elif kind == "sim":
+        if test_sim < 1:
+            raise click.UsageError("--test-sim N is required with --sim")
+        _, test_items = _items(None, None, test_sim, None, None, seed + 1000, duration)
+    else:
+        cut = max(1, len(train_items) // 3)
+        train_items, test_items = train_items[cut:], train_items[:cut]
+    params = _params(c1, c2, max_iterations, feature_set)
+    ab = ev.ablation(train_items, test_items, progress=_progress("windows"), **params)
+    for mode in ("short", "long", "all"):
+        v = ab[mode]
+        click.echo(f"{mode:5s}: F compensated {v['f_compensated']:.3f}, uncompensated "
+                   f"{v['f_uncompensated']:.3f}, macro {v['f_macro']:.3f}")
+    if png is not None:
+        png.mkdir(parents=True, exist_ok=True)
+        ev.plot_ablation(ab, png / f"motion_windows_{kind}.png")
+    _write_json(json_out, {"source": kind, **ab})
+
+
+@motion.command()
+@_source_options
+@_model_options
+@click.option("--folds", default=4, show_default=True)
+@click.option("--json", "json_out", type=click.Path(path_type=Path))
+def kfold(hapt, logs, sim, people, floors, seed, duration, c1, c2, max_iterations, feature_set,
+          folds, json_out):
+    """Leave-people-out (or leave-floors-out) k-fold cross-validation."""
+    from oil.eval import motion as ev
+
+    kind, items = _items(hapt, logs, sim, people, floors, seed, duration)
+    params = _params(c1, c2, max_iterations, feature_set)
+    ev.with_features(items, params["feature_config"], _progress("features"))
+    r = ev.kfold(items, folds, progress=_progress("folds"), **params)
+    click.echo(_summary(r))
+    for f in r["folds"]:
+        click.echo(f"  test {','.join(f['test_groups'])}: F comp. {f['f_compensated']:.3f}, "
+                   f"uncomp. {f['f_uncompensated']:.3f}, macro {f['f_macro']:.3f}")
+    _write_json(json_out, {"source": kind, **r})
+
+
+@click.command("imu")
+@click.option("--seed", default=0, show_default=True)
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="Output directory.")
+@click.option("--n", "n_logs", default=10, show_default=True, help="Number of logs.")
+@click.option("--duration", default=180.0, show_default=True, help="Seconds per log.")
+@click.option("--compare/--no-compare", default=True, show_default=True,
+              help="Compare signal statistics with HAPT and the mall traces if present.")
+@click.option("--json", "json_out", type=click.Path(path_type=Path))
+def sim_imu(seed, out, n_logs, duration, compare, json_out):
+    """Simulate IMU logs (acc, gyro, mag, baro) with motion labels for the full vocabulary."""
+    import numpy as np
+
+    from oil.datasets import hapt_file, ilc_site
+    from oil.motion.labels import write_intervals
+    from oil.motion.sensor_log import write_csv
+    from oil.sim.imu import simulate_many, statistics
+
+    if n_logs < 1 or duration <= 10:
+        raise click.UsageError("--n must be >= 1 and --duration > 10 s")
+    out.mkdir(parents=True, exist_ok=True)
+    recs = simulate_many(n_logs, seed, duration)
+    for i, r in enumerate(recs):
+        write_csv(r.log, out / f"sim-{i:03d}.csv")
+        write_intervals(list(r.segments), out / f"sim-{i:03d}.labels.csv")
+    click.echo(f"wrote {n_logs} logs to {out}")
+    stats = {"sim": statistics([r.log for r in recs], [r.sample_labels for r in recs])}
+    if compare:
+        if hapt_file().exists():
+            from oil.motion.readers import read_hapt
+
+            h = read_hapt(hapt_file())
+            stats["hapt"] = statistics([r.log for r in h], [r.sample_labels for r in h])
+        if ilc_site().exists():
+            from oil.motion.readers import iter_ilc
+
+            logs = [lg for _, lg in iter_ilc(ilc_site())]
+            stats["ilc"] = statistics(
+                logs, [np.full(len(lg.acc.t), "Walking,Straight,Flat", dtype=object)
+                       for lg in logs])
+    keys = ("step_hz", "walk_acc_std", "rest_acc_std", "rest_gyro_std_deg")
+    click.echo(f"{'':6s}" + "".join(f"{k:>20s}" for k in keys))
+    for name, s in stats.items():
+        vals = "".join(f"{s[k]:20.3f}" if s[k] is not None else f"{'-':>20s}" for k in keys)
+        click.echo(f"{name:6s}{vals}")
+    _write_json(json_out, stats)
