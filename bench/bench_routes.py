@@ -14,17 +14,17 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
-import argparse  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
+import argparse
+import sys
+import time
+from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from oil.datasets import ilc_site  # noqa: E402
-from oil.floorplan.mall import load_mall_site  # noqa: E402
-from oil.routes.build import RouteParams, build_route_network  # noqa: E402
-from oil.sim.building import generate_office_building  # noqa: E402
+from oil.datasets import ilc_site
+from oil.floorplan.mall import load_mall_site
+from oil.routes.build import RouteParams, build_route_network
+from oil.sim.building import generate_office_building
 
 VARIANTS = {
     "default": RouteParams(),
