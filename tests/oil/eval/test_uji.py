@@ -1,0 +1,136 @@
+"""UJIIndoorLoc loader, binds, splits, metrics and a small real-data evaluation."""
+
+import gzip
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from oil.datasets import uji_training
+from oil.eval.uji import build_db, evaluate, load_uji, metrics, split
+
+META = "LONGITUDE,LATITUDE,FLOOR,BUILDINGID,SPACEID,RELATIVEPOSITION,USERID,PHONEID,TIMESTAMP"
+
+
+def _write(path, rows, n_waps=8, gz=False):
+    head = ",".join(f"WAP{i + 1:03d}" for i in range(n_waps)) + "," + META
+    text = head + "\n" + "\n".join(",".join(str(v) for v in r) for r in rows) + "\n"
+    if gz:
+        with gzip.open(path, "wt") as fh:
+            fh.write(text)
+    else:
+        path.write_text(text)
+    return path
+
+
+def _synthetic_rows(rng, n_per=6, space_ids=True):
+    """2 buildings x 2 floors x 3 spaces, 2 users with their own phones; 4 WAPs a building."""
+    rows = []
+    t = 1_370_000_000
+    for b in range(2):
+        for f in range(2):
+            for s in range(3):
+                centre = np.array([100.0 * b + 10 * s, 5.0 * f])
+                base = np.array([-40 - 12 * abs(s - w) - 15 * abs(f - (w % 2)) for w in range(4)])
+                for user, phone in ((1, 11), (2, 22)):
+                    for _ in range(n_per):
+                        r = np.rint(base + rng.normal(0, 2, 4) - (5 if phone == 22 else 0)).astype(int)
+                        r = np.where(r < -100, 100, r)
+                        r = np.r_[r, [100] * 4] if b == 0 else np.r_[[100] * 4, r]
+                        xy = centre + rng.normal(0, 0.5, 2)
+                        rows.append([*r, round(xy[0], 3), round(xy[1], 3), f, b, s + 1 if space_ids else 0, 2,
+                                     user, phone, t])
+                        t += 7
+    return rows
+
+
+def test_loader_binds_and_db(tmp_path) -> None:
+    rng = np.random.default_rng(0)
+    p = _write(tmp_path / "train.csv.gz", _synthetic_rows(rng), gz=True)
+    d = load_uji(p)
+    assert len(d) == 2 * 2 * 3 * 2 * 6 and d.ap_ids[:2] == ("WAP001", "WAP002") and len(d.ap_ids) == 8
+    assert np.isnan(d.rssi).any() or (d.rssi < 0).all()
+    assert d.has_spaces
+    assert len(np.unique(d.bind_ids())) == 2 * 2 * 3 * 2  # (b, f, space, relpos, user, phone)
+    db = build_db(d)
+    assert len(db) == 12
+    fp = db.space("0/1/2/2")
+    assert fp.n_scans == 12 and fp.building == "0" and fp.floor == "1"
+    assert fp.centroid == pytest.approx((10.0, 5.0), abs=0.5)
+
+
+def test_loader_rejects_other_formats(tmp_path) -> None:
+    bad = tmp_path / "bad.csv"
+    bad.write_text("a,b\n1,2\n")
+    with pytest.raises(ValueError, match="UJIIndoorLoc"):
+        load_uji(bad)
+    with pytest.raises(FileNotFoundError):
+        load_uji(tmp_path / "missing.csv")
+
+
+def test_splits_are_disjoint_and_grouped(tmp_path) -> None:
+    d = load_uji(_write(tmp_path / "t.csv", _synthetic_rows(np.random.default_rng(1))))
+    for kind in ("user", "phone", "time"):
+        tr, te = split(d, kind, test_fraction=0.25)
+        assert len(np.intersect1d(tr, te)) == 0 and len(tr) + len(te) == len(d)
+        assert len(te) > 0 and len(tr) > 0
+    tr, te = split(d, "user")
+    assert not set(d.user[tr]) & set(d.user[te])
+    tr, te = split(d, "time")
+    assert d.timestamp[tr].max() <= d.timestamp[te].min()
+    with pytest.raises(ValueError, match="valid"):
+        split(d, "building")
+
+
+def test_metrics_and_no_space_labels(tmp_path) -> None:
+    rng = np.random.default_rng(2)
+    train = load_uji(_write(tmp_path / "a.csv", _synthetic_rows(rng)))
+    test = load_uji(_write(tmp_path / "b.csv", _synthetic_rows(rng, n_per=2, space_ids=False)))
+    assert not test.has_spaces
+    xy = np.c_[test.x + 3.0, test.y + 4.0]
+    m = metrics(test, test.building, test.floor, xy, np.array(["x"] * len(test)))
+    assert m["space_hit"] is None and m["mean_error_m"] == pytest.approx(5.0)
+    assert m["building_hit"] == 1.0 and m["floor_hit"] == 1.0
+    wrong_b = test.building.copy()
+    wrong_b[0] = 7
+    assert metrics(test, wrong_b, test.floor, xy)["floor_hit"] == pytest.approx(1 - 1 / len(test))
+    for method in ("oil", "thesis", "knn"):
+        res = evaluate(train, test, method=method)
+        assert res["space_hit"] is None
+        assert res["building_hit"] == 1.0 and res["floor_hit"] >= 0.9, (method, res)
+        assert res["mean_error_m"] < 10
+
+
+def test_cli_with_test_file(tmp_path) -> None:
+    from cli.eval_uji import uji
+
+    rng = np.random.default_rng(3)
+    tr = _write(tmp_path / "a.csv", _synthetic_rows(rng))
+    te = _write(tmp_path / "b.csv", _synthetic_rows(rng, n_per=2, space_ids=False))
+    out = tmp_path / "r.json"
+    r = CliRunner().invoke(uji, ["--train", str(tr), "--test", str(te), "--method", "thesis", "--estimator",
+                                 "gauss", "--features", "hybrid", "--alpha", "0.3", "--json", str(out)])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(out.read_text())
+    for key in ("building_hit", "floor_hit", "space_hit", "mean_error_m", "median_error_m", "p75_error_m",
+                "n_train", "n_test", "localize_ms_median"):
+        assert key in doc
+    assert doc["space_hit"] is None and doc["n_test"] == 48
+    bad = CliRunner().invoke(uji, ["--train", str(tmp_path / "nope.csv")])
+    assert bad.exit_code != 0 and "no such file" in bad.output and "Traceback" not in bad.output
+
+
+@pytest.mark.data
+@pytest.mark.skipif(not uji_training().exists(), reason=f"UJIIndoorLoc not found at {uji_training()}")
+def test_small_real_subset() -> None:
+    d = load_uji(uji_training())
+    b0 = d.subset(np.flatnonzero(d.building == 0))
+    tr, te = split(b0, "user", seed=0)
+    test = b0.subset(np.random.default_rng(0).choice(te, 150, replace=False))
+    oil = evaluate(b0.subset(tr), test, method="oil")
+    thesis = evaluate(b0.subset(tr), test, method="thesis")
+    assert oil["building_hit"] == 1.0
+    assert oil["floor_hit"] > 0.85
+    assert oil["mean_error_m"] < thesis["mean_error_m"]
+    assert 0 < oil["space_hit"] < 1
