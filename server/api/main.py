@@ -12,3 +12,11 @@ api_router.include_router(scans.router)
 api_router.include_router(binds.router)
 api_router.include_router(buildings.router)
 api_router.include_router(admin.router)
+
+# Derived state (issues 3-5): fingerprints, route networks, coverage, reclassify.
+from server.api.routes import coverage, fingerprints, reclassify, routes
+
+api_router.include_router(fingerprints.router)
+api_router.include_router(routes.router)
+api_router.include_router(coverage.router)
+api_router.include_router(reclassify.router)

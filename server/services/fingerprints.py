@@ -137,7 +137,9 @@ def bind_features(session: Session, *, bind: BindRow) -> BindFeatureRow:
 # --------------------------------------------------------------------------- state rows
 
 
-def building_state(session: Session, *, building_id: int, lock: bool = False) -> OrganicBuildingStateRow:
+def building_state(
+    session: Session, *, building_id: int, lock: bool = False
+) -> OrganicBuildingStateRow:
     """The building's organic state row, created if missing; ``lock`` takes it FOR UPDATE
     (the per-building serialisation point of the bind transaction on PostgreSQL)."""
     q = select(OrganicBuildingStateRow).where(OrganicBuildingStateRow.building_id == building_id)

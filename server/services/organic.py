@@ -315,7 +315,9 @@ def _floor_names(session: Session, floor_ids: Iterable[int]) -> dict[int, str]:
     ids = set(floor_ids)
     if not ids:
         return {}
-    return dict(session.execute(select(FloorRow.id, FloorRow.name).where(FloorRow.id.in_(ids))).all())
+    return dict(
+        session.execute(select(FloorRow.id, FloorRow.name).where(FloorRow.id.in_(ids))).all()
+    )
 
 
 def _finish(
@@ -350,7 +352,9 @@ def _finish(
     return outcome
 
 
-def on_bind_stored(session: Session, bind: BindRow, *, config: OrganicConfig | None = None) -> Outcome:
+def on_bind_stored(
+    session: Session, bind: BindRow, *, config: OrganicConfig | None = None
+) -> Outcome:
     """The hook: filter, bounded re-examination, fingerprints, Voronoi (same transaction)."""
     config = config or CONFIG
     outcome = Outcome()
@@ -362,9 +366,7 @@ def on_bind_stored(session: Session, bind: BindRow, *, config: OrganicConfig | N
     space = session.get(SpaceRow, bind.space_id)
     assert space is not None
     nbr_ids = neighbours(session, space=space, radius=config.radius)
-    first = examine_space(
-        session, space=space, config=config, new_bind_id=bind.id, nbr_ids=nbr_ids
-    )
+    first = examine_space(session, space=space, config=config, new_bind_id=bind.id, nbr_ids=nbr_ids)
     outcome.examined.append(space.id)
     to_rebuild = {space.id: space}
     bound = {space.id: (first.bound_before, first.bound_after)}

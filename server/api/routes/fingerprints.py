@@ -1,0 +1,91 @@
+"""``GET /v1/fingerprints`` (versioned, ETag, ``since`` deltas) and
+``GET /v1/fingerprints/nearby`` (spaces sharing the given APs, for prefetch, §2.3.1)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Query, Request, Response
+from fastapi.responses import JSONResponse
+
+from server.api.deps import CurrentUser, SessionDep
+from server.services import fingerprints as svc
+from server.services.buildings import get_building, get_floor
+
+router = APIRouter(prefix="/v1/fingerprints", tags=["fingerprints"])
+
+CACHE_CONTROL = "private, no-cache"  # cache, but revalidate with If-None-Match
+
+
+def etag_matches(request: Request, etag: str) -> bool:
+    """Whether the request's ``If-None-Match`` names ``etag`` (or ``*``)."""
+    raw = request.headers.get("if-none-match")
+    if not raw:
+        return False
+    tags = {t.strip().removeprefix("W/") for t in raw.split(",")}
+    return "*" in tags or etag in tags
+
+
+def not_modified(etag: str) -> Response:
+    return Response(status_code=304, headers={"ETag": etag, "Cache-Control": CACHE_CONTROL})
+
+
+@router.get(
+    "",
+    responses={
+        200: {"description": "an oil.fingerprints wire document (counts encoding)"},
+        304: {"description": "not modified (If-None-Match matched the ETag)"},
+    },
+)
+def get_fingerprints(
+    request: Request,
+    session: SessionDep,
+    _user: CurrentUser,
+    building: Annotated[str, Query(min_length=1, max_length=200)],
+    floor: Annotated[str | None, Query(min_length=1, max_length=200)] = None,
+    since: Annotated[int, Query(ge=0, description="a version you hold: only later changes")] = 0,
+) -> Any:
+    """Fingerprints of a building (or one floor) in the ``oil.fingerprints`` wire form.
+
+    ``version`` is the scope's fingerprint version; ``since=v`` returns only spaces changed
+    after ``v`` and the names of spaces removed after ``v`` (merge with
+    ``oil.fingerprint.wire.merge_wire``). The ETag is the scope, version and ``since``.
+    """
+    b = get_building(session, name=building)
+    f = get_floor(session, building=b, name=floor) if floor is not None else None
+    version = svc.scope_version(session, building=b, floor=f)
+    eff_since = since if since <= version else 0
+    etag = f'"fp-{b.id}-{f.id if f else "all"}-{version}-{eff_since}"'
+    if etag_matches(request, etag):
+        return not_modified(etag)
+    doc = svc.fingerprint_document(session, building=b, floor=f, since=since)
+    return JSONResponse(doc, headers={"ETag": etag, "Cache-Control": CACHE_CONTROL})
+
+
+@router.get("/nearby")
+def nearby(
+    session: SessionDep,
+    _user: CurrentUser,
+    bssid: Annotated[list[str], Query(min_length=1, max_length=500)],
+    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+) -> dict[str, Any]:
+    """Spaces whose fingerprints contain any of the given BSSIDs, most shared first, and
+    the floors they are on with their versions (what a client should prefetch)."""
+    spaces = svc.nearby_spaces(session, bssids=bssid, limit=limit)
+    floors: dict[tuple[str, str | None], dict[str, Any]] = {}
+    for s in spaces:
+        key = (s["building"], s["floor"])
+        fl = floors.setdefault(
+            key,
+            {
+                "building": s["building"],
+                "floor": s["floor"],
+                "version": s["floor_version"],
+                "spaces": 0,
+                "max_shared": 0,
+            },
+        )
+        fl["spaces"] += 1
+        fl["max_shared"] = max(fl["max_shared"], s["shared"])
+    ranked = sorted(floors.values(), key=lambda f: (-f["max_shared"], -f["spaces"]))
+    return {"bssids": len(set(bssid)), "spaces": spaces, "floors": ranked}

@@ -1,0 +1,32 @@
+"""``POST /v1/admin/buildings/{b}/reclassify``: re-run the erroneous-bind filter over a
+building (Algorithm 2 on every space with binds), then rebuild its fingerprints and
+coverage, in one transaction."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Path
+
+from server.api.deps import AdminUser, SessionDep
+from server.services.buildings import get_building
+from server.services.organic import reclassify
+
+router = APIRouter(prefix="/v1/admin", tags=["admin"])
+
+
+@router.post("/buildings/{building}/reclassify")
+def post_reclassify(
+    building: Annotated[str, Path(min_length=1, max_length=200)],
+    session: SessionDep,
+    _admin: AdminUser,
+) -> dict[str, Any]:
+    """Counts: spaces examined, binds, status changes, statuses, fingerprints changed."""
+    b = get_building(session, name=building)
+    try:
+        out = reclassify(session, building=b)
+        session.commit()
+    except BaseException:
+        session.rollback()
+        raise
+    return out

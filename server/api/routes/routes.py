@@ -1,0 +1,58 @@
+"""``GET /v1/buildings/{b}/routes``: the building's route network as GeoJSON (thesis ch. 7).
+
+Nodes are Points and edges LineStrings, with their properties
+(:meth:`oil.routes.network.RouteNetwork.to_geojson`); the ETag is the plan version.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Path, Request
+from fastapi.responses import JSONResponse
+
+from server.api.deps import CurrentUser, SessionDep
+from server.api.routes.fingerprints import CACHE_CONTROL, etag_matches, not_modified
+from server.problems import NotFound, Problem
+from server.services.buildings import get_building
+from server.services.routes import get_network
+
+router = APIRouter(prefix="/v1/buildings", tags=["routes"])
+
+
+@router.get(
+    "/{building}/routes",
+    responses={
+        200: {"content": {"application/geo+json": {}}},
+        304: {"description": "not modified"},
+        409: {"description": "the plan could not be turned into a route network"},
+    },
+)
+def get_routes(
+    request: Request,
+    building: Annotated[str, Path(min_length=1, max_length=200)],
+    session: SessionDep,
+    _user: CurrentUser,
+) -> Any:
+    """The route network built when the building's current plan was imported."""
+    b = get_building(session, name=building)
+    row = get_network(session, building=b)
+    if row is None or row.plan_version != b.plan_version:
+        raise NotFound(f"no route network for plan version {b.plan_version} of {b.name!r}")
+    if row.error:
+        raise Problem(409, f"route network build failed: {row.error}", code="routes-failed")
+    etag = f'"routes-{b.id}-{row.plan_version}"'
+    if etag_matches(request, etag):
+        return not_modified(etag)
+    doc = dict(row.geojson)
+    doc["properties"] = {
+        **(doc.get("properties") or {}),
+        "plan_version": row.plan_version,
+        "summary": row.summary,
+        "build_s": row.build_s,
+    }
+    return JSONResponse(
+        doc,
+        media_type="application/geo+json",
+        headers={"ETag": etag, "Cache-Control": CACHE_CONTROL},
+    )
