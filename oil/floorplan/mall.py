@@ -27,8 +27,8 @@ What becomes of a floor:
   metres of the walkable area (units may overlap slightly or leave gaps): one pair per unit
   edge stretch at least ``min_portal`` long; unit → walk carries the edge index and
   min/max params on the unit's contour; walk → unit carries them on the walkable polygon's
-  exterior contour, or no position (``edge_index=None``) when the stretch lies on a hole of
-  the walkable polygon (the contour convention covers exterior rings only).
+  exterior contour, or — once per unit — no position (``edge_index=None``) when the stretch
+  lies on a hole of the walkable polygon (the contour convention covers exterior rings only).
 * **Back rooms** (accessible units with no stretch on the walkable area) get an *explicit*
   portal pair (a door at the middle of the longest shared wall) to the neighbouring
   accessible unit sharing the longest wall among those already connected, repeated until no
@@ -309,6 +309,7 @@ def build_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, 
             qi, qj = wtree.query_nearest(mid, max_distance=2 * opt.tolerance + opt.sliver,
                                          all_matches=False)
             near_w[qi] = qj
+        positionless: set[tuple[str, str]] = set()
         for r in range(len(seg_rows)):
             u = int(owner[seg_rows[r]])
             w = int(w_of[r])
@@ -324,7 +325,8 @@ def build_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, 
                 pa, pb = _params(s, a[r:r + 1])[0], _params(s, b[r:r + 1])[0]
                 portals.append(Portal(wname, uname, PortalKind.IMPLICIT, edge_index=int(widx[j]),
                                       min_param=float(min(pa, pb)), max_param=float(max(pa, pb))))
-            else:
+            elif (wname, uname) not in positionless:  # on a hole ring: one, without position
+                positionless.add((wname, uname))
                 portals.append(Portal(wname, uname, PortalKind.IMPLICIT))
 
     # --- back rooms: doors to a neighbouring connected unit -----------------------------
@@ -377,7 +379,7 @@ def build_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, 
     if len(walk_polys) > 1:
         report.append(_issue("warning", "walkable_components",
                              f"floor {floor_name}: {len(walk_polys)} walkable polygons "
-                             "(not connected on this floor's plan)"))
+                             "(outline minus units); they connect through units or not at all"))
     floor = Floor(floor_name, level, elevation, tuple(spaces), tuple(portals))
     return floor, report, meta
 
