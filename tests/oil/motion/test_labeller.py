@@ -1,0 +1,98 @@
+import numpy as np
+import pytest
+from conftest import frame_accuracy
+
+from oil.motion.labeller import MotionLabeller, StreamingLabeller
+from oil.motion.sensor_log import SensorLog, Stream
+
+
+def test_fit_predict_beats_majority_baseline(sim_data, tiny_model):
+    recs, tables, labels = sim_data
+    true = np.concatenate(labels[4:])
+    pred = np.concatenate([tiny_model.predict_table(t) for t in tables[4:]])
+    vals, counts = np.unique(np.concatenate(labels[:4]), return_counts=True)
+    majority = vals[np.argmax(counts)]
+    base = frame_accuracy(true, np.full(len(true), majority, dtype=object))
+    acc = frame_accuracy(true, pred)
+    assert acc > base + 0.25, (acc, base)
+    assert acc > 0.75
+
+
+def test_predict_from_log_matches_table(sim_data, tiny_model):
+    recs, tables, _ = sim_data
+    np.testing.assert_array_equal(tiny_model.predict(recs[4].log), tiny_model.predict_table(tables[4]))
+
+
+def test_save_load_identical(tmp_path, sim_data, tiny_model):
+    recs, tables, _ = sim_data
+    p = tmp_path / "model.zip"
+    tiny_model.save(p)
+    back = MotionLabeller.load(p)
+    assert back.classes_ == tiny_model.classes_
+    assert back.get_params() == tiny_model.get_params()
+    for r in recs[4:]:
+        np.testing.assert_array_equal(back.predict(r.log), tiny_model.predict(r.log))
+
+
+def test_load_rejects_other_files(tmp_path):
+    p = tmp_path / "x.zip"
+    p.write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="not an OIL motion model"):
+        MotionLabeller.load(p)
+
+
+def test_unfitted_and_bad_input(sim_data):
+    recs, tables, labels = sim_data
+    with pytest.raises(RuntimeError, match="not fitted"):
+        MotionLabeller().predict(recs[0].log)
+    with pytest.raises(ValueError, match="frames"):
+        MotionLabeller().fit([recs[0].log], [labels[0][:-3]], [tables[0]])
+
+
+def test_marginals_are_distributions(sim_data, tiny_model):
+    recs, _, _ = sim_data
+    short = recs[5].log.slice(0, 20)
+    classes, m = tiny_model.predict_marginals(short)
+    assert m.shape[1] == len(classes)
+    np.testing.assert_allclose(m.sum(axis=1), 1.0, atol=1e-6)
+
+
+def _chunks(log: SensorLog, seconds: float):
+    t0, t1 = log.t0, log.t1
+    edges = np.arange(t0, t1 + seconds, seconds)
+    for a, b in zip(edges[:-1], edges[1:]):
+        parts = {}
+        for name in ("acc", "gyro", "mag", "pressure"):
+            s = getattr(log, name)
+            if s is None:
+                continue
+            m = (s.t >= a) & (s.t < b)
+            if m.any():
+                parts[name] = Stream(s.t[m], s.values[m])
+        if "acc" in parts:
+            yield SensorLog(parts["acc"], parts.get("gyro"), parts.get("mag"), parts.get("pressure"))
+
+
+def test_streaming_equals_batch_up_to_the_lag(sim_data, tiny_model):
+    recs, _, _ = sim_data
+    log = recs[4].log.slice(0, 60).without("mag")
+    batch = tiny_model.predict(log)
+    lag = 6
+    s = StreamingLabeller(tiny_model, lag=lag)
+    got: dict[int, str] = {}
+    arrival: dict[int, int] = {}
+    for k, chunk in enumerate(_chunks(log, 1.0)):
+        for j, lab in s.push(chunk):
+            assert j not in got  # labels are never revised
+            got[j] = lab
+            arrival[j] = k
+    for j, lab in s.flush():
+        got[j] = lab
+    assert sorted(got) == list(range(len(batch)))
+    stream = np.array([got[j] for j in range(len(batch))], dtype=object)
+    assert (stream == batch).mean() > 0.95
+    # bounded delay: frame j is out by the time lag + look-ahead frames more have arrived
+    look = s._look
+    for j, k in arrival.items():
+        frames_seen = int((k + 1) / tiny_model._cfg.frame_s)
+        assert frames_seen - j <= lag + look + 4
