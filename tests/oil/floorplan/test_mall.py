@@ -153,9 +153,21 @@ def test_real_floor_f1():
     assert len(set(names)) == len(names)
 
 
-@needs_site
-def test_site_floor_order():
-    res = load_mall_site(site)
-    assert [f.name for f in res.building.floors] == ["B1", "F1", "F2", "F3", "F4"]
-    assert [f.level for f in res.building.floors] == [-1, 1, 2, 3, 4]
-    assert not res.building.portals() or not any(p.is_vertical for p in res.building.portals())
+def test_site_folder_floor_order(tmp_path):
+    for name in ("F2", "B1", "F1"):
+        d = tmp_path / name
+        d.mkdir()
+        (d / "geojson_map.json").write_text(json.dumps(mall_doc()))
+        (d / "floor_info.json").write_text(json.dumps({"map_info": {"width": 100.0,
+                                                                   "height": 100.0}}))
+    (tmp_path / "notes").mkdir()
+    res = load_mall_site(tmp_path)
+    b = res.building
+    assert [f.name for f in b.floors] == ["B1", "F1", "F2"]
+    assert [f.level for f in b.floors] == [-1, 1, 2]
+    assert not any(p.is_vertical for p in b.portals())  # escalators are not drawn
+    names = [s.name for f in b.floors for s in f.spaces]
+    assert len(set(names)) == len(names)  # floor-prefixed: building-unique
+    assert np.allclose(b.floors[0].space("B1/A").polygon.bounds, (0, 5, 20, 15), atol=1e-6)
+    with pytest.raises(ValueError):
+        load_mall_site(tmp_path / "notes")

@@ -97,16 +97,17 @@ def check_geometry(net, building, eps: float = 0.05) -> None:
         acc = shapely.union_all([s.polygon for s in f.spaces if s.category.accessible]).buffer(eps)
         m = horiz & (net.floor[e[:, 0]] == f.name)
         assert shapely.covered_by(lines[m], acc).all(), "edge outside the walkable area"
-    # stronger: the edge stays inside the union of its end nodes' spaces and portal sides
-    ends = []
-    for j in np.flatnonzero(horiz):
-        a, b = e[j]
-        names = {net.space[a], net.space[b]}
-        for k in (a, b):
-            if net.other_space[k]:
-                names.add(net.other_space[k])
-        ends.append(names)
-    for j, names in zip(np.flatnonzero(horiz), ends, strict=True):
-        if net.role[j] == "merge" or len(names) <= 2:
-            poly = shapely.union_all([spaces[n].polygon for n in names]).buffer(eps)
-            assert poly.covers(lines[j]), f"edge {j} ({net.role[j]}) crosses a wall"
+    # stronger: each edge stays inside the union of its end nodes' spaces (and, for portal
+    # nodes, the space across): no edge crosses a wall between two rooms
+    idx = np.flatnonzero(horiz)
+    cols = [net.space[e[idx, 0]], net.space[e[idx, 1]],
+            np.where(net.other_space[e[idx, 0]] != "", net.other_space[e[idx, 0]],
+                     net.space[e[idx, 0]]),
+            np.where(net.other_space[e[idx, 1]] != "", net.other_space[e[idx, 1]],
+                     net.space[e[idx, 1]])]
+    buf = {n: spaces[n].polygon.buffer(eps) for n in set(np.concatenate(cols).tolist())}
+    rest = lines[idx]
+    for c in cols:  # what is left of the edge outside each candidate space in turn
+        rest = shapely.difference(rest, np.array([buf[n] for n in c], dtype=object))
+    ok = shapely.is_empty(rest) | (shapely.length(rest) < 1e-6)
+    assert ok.all(), f"edges crossing a wall: {idx[~ok][:5]} ({net.role[idx[~ok]][:5]})"
