@@ -16,7 +16,7 @@ from starlette.concurrency import run_in_threadpool
 
 from server.api.main import api_router
 from server.db import make_engine, make_sessionmaker, migrate
-from server.middleware import BodySizeLimitMiddleware
+from server.middleware import BodySizeLimitMiddleware, RejectNulMiddleware
 from server.problems import install_problem_handlers
 from server.settings import Settings, get_settings
 
@@ -54,6 +54,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.sessionmaker = make_sessionmaker(engine)
     install_problem_handlers(app)
     app.add_middleware(BodySizeLimitMiddleware, max_bytes=settings.max_body_bytes)
+    app.add_middleware(RejectNulMiddleware)
     app.include_router(api_router)
     return app
 

@@ -87,3 +87,38 @@ async def _send_413(scope: Scope, send: Send, limit: int) -> None:
         }
     )
     await send({"type": "http.response.body", "body": body})
+
+
+class RejectNulMiddleware:
+    """422 for a NUL byte in the path or query string (no back end stores one in text;
+    PostgreSQL refuses it outright), before any handler sees the request."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "http":
+            query = scope.get("query_string", b"")
+            where = None
+            if "\x00" in scope.get("path", ""):
+                where = "path"
+            elif b"%00" in query or b"\x00" in query:
+                where = "query"
+            if where is not None:
+                body = json.dumps(
+                    {
+                        "type": "urn:oil:problem:validation",
+                        "title": "Invalid input",
+                        "status": 422,
+                        "detail": f"the {where} contains a NUL character",
+                        "instance": scope.get("path", "").replace("\x00", "\\0"),
+                        "field": where,
+                    }
+                ).encode()
+                await send({"type": "http.response.start", "status": 422, "headers": [
+                    (b"content-type", PROBLEM_JSON.encode()),
+                    (b"content-length", str(len(body)).encode()),
+                ]})
+                await send({"type": "http.response.body", "body": body})
+                return
+        await self.app(scope, receive, send)

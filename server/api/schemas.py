@@ -75,7 +75,7 @@ class ScanIn(_In):
 
 class DeviceIn(_In):
     client_id: Name = Field(description="the device's own stable identifier")
-    model: Annotated[str, StringConstraints(max_length=200)] = "unknown"
+    model: Annotated[str, StringConstraints(max_length=200, pattern=r"^[^\x00-\x1f]*$")] = "unknown"
 
 
 class ScanBatchIn(_In):

@@ -84,3 +84,14 @@ def make_bind() -> Callable[..., dict[str, Any]]:
 def make_scan() -> Callable[..., dict[str, Any]]:
     """``make_scan(t, n=3, rssi=-60.0)``: one scan payload with ``n`` readings."""
     return scan_payload
+
+
+@pytest.fixture
+def no_derived_hooks(monkeypatch) -> None:
+    """Detach the derived-state hooks (bind filter, fingerprints, coverage, routes) so a
+    foundation test exercises storage alone. The fuzz, demo and SDK tests keep them."""
+    from server.services import binds, buildings
+
+    monkeypatch.setattr(binds, "AFTER_BIND_STORED", [])
+    if hasattr(buildings, "AFTER_IMPORT"):
+        monkeypatch.setattr(buildings, "AFTER_IMPORT", [])

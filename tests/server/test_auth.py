@@ -8,6 +8,8 @@ from sqlalchemy import select
 from server.auth import authenticate, create_token, hash_token
 from server.models import ApiTokenRow
 
+pytestmark = pytest.mark.usefixtures("no_derived_hooks")  # storage alone; see conftest
+
 
 def test_tokens_are_stored_hashed(session):
     issued = create_token(session, name="alice", role="user")

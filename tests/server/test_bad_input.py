@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import pytest
 
+pytestmark = pytest.mark.usefixtures("no_derived_hooks")  # storage alone; see conftest
+
 
 @pytest.fixture
 def small_app_client(settings):

@@ -21,17 +21,24 @@ def api_schema(app, imported):
     return schemathesis.openapi.from_asgi("/openapi.json", app)
 
 
-def test_schema_lists_every_endpoint(api_schema):
-    ops = {(op.ok().method.upper(), op.ok().path) for op in api_schema.get_all_operations()}
+@pytest.mark.parametrize("db_backend", ["sqlite"], indirect=True)
+def test_schema_lists_every_endpoint(app):
+    schema = schemathesis.openapi.from_asgi("/openapi.json", app)
+    ops = {(op.ok().method.upper(), op.ok().path) for op in schema.get_all_operations()}
     assert ("POST", "/v1/binds") in ops and ("POST", "/v1/admin/buildings/{name}/floorplan") in ops
-    assert len(ops) == 9
+    mine = {("GET", "/healthz"), ("POST", "/v1/scans"), ("GET", "/v1/binds/{bind_id}"),
+            ("GET", "/v1/buildings"), ("GET", "/v1/buildings/{building}"),
+            ("GET", "/v1/buildings/{building}/floors"),
+            ("GET", "/v1/buildings/{building}/floors/{floor}/spaces")}
+    assert mine <= ops  # later issues add more; the fuzz test covers them all
 
 
 def test_no_input_gives_a_server_error(api_schema, admin_token):
     headers = {"Authorization": f"Bearer {admin_token}"}
     failures: list[str] = []
     seen: dict[str, int] = {}
-    for result in api_schema.get_all_operations():
+    operations = list(api_schema.get_all_operations())
+    for result in operations:
         operation = result.ok()
 
         @given(case=operation.as_strategy())
@@ -57,5 +64,5 @@ def test_no_input_gives_a_server_error(api_schema, admin_token):
                 )
 
         run()
-    assert len(seen) == 9 and all(n >= 1 for n in seen.values()), seen
+    assert len(seen) == len(operations) and all(n >= 1 for n in seen.values()), seen
     assert not failures, "\n".join(failures[:10])

@@ -8,6 +8,8 @@ import pytest
 
 from oil.floorplan.geojson import dumps_geojson
 
+pytestmark = pytest.mark.usefixtures("no_derived_hooks")  # storage alone; see conftest
+
 URL = "/v1/admin/buildings/tiny/floorplan"
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import pytest
 from shapely.geometry import shape
 
+pytestmark = pytest.mark.usefixtures("no_derived_hooks")  # storage alone; see conftest
+
 
 def test_list_and_read(imported, app_client, user_token, auth):
     h = auth(user_token)

@@ -9,6 +9,8 @@ from sqlalchemy import func, select
 
 from server.models import DeviceRow, ReadingRow, ScanRow
 
+pytestmark = pytest.mark.usefixtures("no_derived_hooks")  # storage alone; see conftest
+
 T0 = datetime(2026, 1, 5, 9, 0, tzinfo=UTC)
 
 
