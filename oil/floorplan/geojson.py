@@ -225,6 +225,11 @@ def building_from_geojson(data: bytes | str | Mapping[str, Any]) -> Building:
     if not isinstance(head, Mapping):
         raise _bad("oil:building must be an object", "oil:building")
     floors_doc = doc.get("oil:floors") or []
+    if not isinstance(floors_doc, list):
+        raise _bad("oil:floors must be a list", "oil:floors")
+    features = doc.get("features") or []
+    if not isinstance(features, list):
+        raise _bad("features must be a list", "features")
     order: list[str] = []
     info: dict[str, tuple[int, float]] = {}
     for k, f in enumerate(floors_doc):
@@ -236,14 +241,17 @@ def building_from_geojson(data: bytes | str | Mapping[str, Any]) -> Building:
         order.append(f["name"])
     spaces: dict[str, list[Space]] = {n: [] for n in order}
     portals: dict[str, list[Portal]] = {n: [] for n in order}
-    for i, feat in enumerate(doc.get("features") or []):
+    for i, feat in enumerate(features):
         if not isinstance(feat, Mapping):
             raise _bad(f"features[{i}] is not an object", f"features[{i}]")
         props = feat.get("properties") or {}
+        if not isinstance(props, Mapping):
+            raise _bad(f"features[{i}].properties is not an object",
+                       f"features[{i}].properties")
         floor = props.get("floor")
+        if not isinstance(floor, str):
+            raise _bad(f"features[{i}]: missing floor", f"features[{i}].properties.floor")
         if floor not in spaces:
-            if not isinstance(floor, str):
-                raise _bad(f"features[{i}]: missing floor", f"features[{i}].properties.floor")
             spaces[floor], portals[floor] = [], []
             info[floor] = (len(order), 0.0)
             order.append(floor)
@@ -255,6 +263,8 @@ def building_from_geojson(data: bytes | str | Mapping[str, Any]) -> Building:
     floors = tuple(Floor(n, info[n][0], info[n][1], tuple(spaces[n]), tuple(portals[n]))
                    for n in order)
     meta = head.get("metadata") or {}
+    if not isinstance(meta, Mapping):
+        raise _bad("oil:building.metadata must be an object", "oil:building.metadata")
     return Building(str(head.get("name", "building")), floors,
                     {str(k): str(v) for k, v in meta.items()})
 

@@ -109,7 +109,7 @@ def parse_xml(data: bytes | str) -> Any:
     except defusedxml.DefusedXmlException as exc:
         raise FloorPlanError(f"unsafe XML rejected: {type(exc).__name__}", code="unsafe-xml",
                              field="body") from None
-    except ET.ParseError as exc:
+    except (ET.ParseError, ValueError, LookupError) as exc:  # LookupError: unknown encoding
         raise FloorPlanError(f"malformed XML: {exc}", code="invalid-xml", field="body") from None
 
 

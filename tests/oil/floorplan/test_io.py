@@ -7,12 +7,14 @@ import json
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from oil.floorplan.errors import FloorPlanError
-from oil.floorplan.geojson import dumps_geojson
+from oil.floorplan.geojson import dump_geojson, dumps_geojson, load_geojson
 from oil.floorplan.io import detect_format, load_floorplan
 from oil.floorplan.model import SpaceCategory
-from oil.floorplan.thesis_xml import dump_thesis_xml
+from oil.floorplan.thesis_xml import dump_thesis_xml, load_thesis_xml
 from oil.floorplan.units import metres_per_unit
 from oil.sim.building import generate_office_building
 
@@ -118,3 +120,54 @@ def test_bad_units(units):
     with pytest.raises(FloorPlanError) as e:
         load_floorplan(FIXTURE.read_bytes(), units=units)
     assert (e.value.code, e.value.field) == ("invalid-units", "units")
+
+
+# --- fuzz: damaged documents raise FloorPlanError, never anything else --------------------------
+
+XML = FIXTURE.read_bytes()
+SNIPPETS = [b"<", b">", b'"', b"=", b"/", b"-", b"1e400", b"nan", b'<edge index="99"/>',
+            b'<point x="1" y="1"/>', b'<portal type="stair" target="32-397"/>', b"&amp;",
+            b'<triangle v0="0" v1="1" v2="99"/>', b"<space/>", b"</space>", b'index="-3"']
+FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+@FUZZ
+@given(st.lists(st.tuples(st.integers(0, len(XML) - 1), st.integers(0, 30),
+                          st.sampled_from(SNIPPETS) | st.binary(max_size=4)),
+                min_size=1, max_size=4))
+def test_damaged_xml_raises_only_floorplan_errors(edits):
+    data = bytearray(XML)
+    for at, cut, new in edits:
+        data[at:at + cut] = new
+    try:
+        res = load_thesis_xml(bytes(data), units="ft")
+    except FloorPlanError as exc:
+        assert exc.code
+    else:
+        assert all(i.severity in ("repaired", "warning", "error") for i in res.report)
+
+
+JSON_VALUES = st.sampled_from([None, 0, 1, -1, 2.5, 1e308, 10**20, True, "", "x", "nan",
+                               [], {}, [1], [1, 2], [[0, 0]], [[[0, 0], [1, 0]]]])
+
+
+@FUZZ
+@given(st.data())
+def test_damaged_geojson_raises_only_floorplan_errors(data):
+    doc = json.loads(json.dumps(dump_geojson(generate_office_building(seed=2, floors=2,
+                                                                      rooms_per_side=1))))
+    for _ in range(data.draw(st.integers(1, 3))):
+        node = doc
+        for _depth in range(8):
+            keys = list(node) if isinstance(node, dict) else list(range(len(node)))
+            if not keys:
+                break
+            k = data.draw(st.sampled_from(keys))
+            if not isinstance(node[k], (dict, list)) or data.draw(st.booleans()):
+                node[k] = json.loads(json.dumps(data.draw(JSON_VALUES)))
+                break
+            node = node[k]
+    try:
+        load_geojson(json.dumps(doc).encode())
+    except FloorPlanError as exc:
+        assert exc.code
