@@ -114,3 +114,38 @@ def test_params_validated():
 
 def test_inaccessible_category_enum_used():
     assert not SpaceCategory.INACCESSIBLE.accessible
+
+
+def test_half_stair_between_floor_plans_merged_horizontally():
+    """A half-stair drawn only in L0's plan whose upper end opens (implicit portal) onto a
+    space of L1's plan: merged horizontally, not linked by a vertical edge (§7.2.3)."""
+    from dataclasses import replace
+
+    from shapely.geometry import Polygon
+
+    from oil.floorplan.model import Floor, Portal, PortalKind
+    from tests.oil.routes.conftest import space
+
+    b = tower(2, half_stair=False)
+    hs = space("L0-HS", "STAIR", Polygon([(30, 0), (36, 0), (36, 3), (30, 3)]))
+    up = space("L1-M", "LOBBY", Polygon([(36, 0), (44, 0), (44, 6), (36, 6)]))
+    f0, f1 = b.floors
+    ps0 = [Portal("L0-C", "L0-HS", PortalKind.IMPLICIT, edge_index=1, min_param=0, max_param=1),
+           Portal("L0-HS", "L0-C", PortalKind.IMPLICIT, edge_index=3, min_param=0, max_param=1),
+           Portal("L0-HS", "L1-M", PortalKind.IMPLICIT, edge_index=1, min_param=0, max_param=1)]
+    ps1 = [Portal("L1-M", "L0-HS", PortalKind.IMPLICIT, edge_index=3, min_param=0,
+                  max_param=0.5)]
+    b = replace(b, floors=(Floor(f0.name, f0.level, f0.elevation, (*f0.spaces, hs),
+                                 (*f0.portals, *ps0)),
+                           Floor(f1.name, f1.level, f1.elevation, (*f1.spaces, up),
+                                 (*f1.portals, *ps1))))
+    net = build_route_network(b)
+    cross = (net.kind == "portal") & (
+        ((net.space == "L0-HS") & (net.other_space == "L1-M"))
+        | ((net.space == "L1-M") & (net.other_space == "L0-HS")))
+    assert cross.any()
+    # L0 and L1 connected over horizontal/dual edges alone
+    lab = net.component_labels(("horizontal", "dual"))
+    assert lab[np.flatnonzero(net.space == "L0-C")[0]] == lab[np.flatnonzero(net.space == "L1-M")[0]]
+    hs_edges = (net.space[net.edges[:, 0]] == "L0-HS") & (net.space[net.edges[:, 1]] == "L0-HS")
+    assert set(net.edge_kind[hs_edges]) == {"dual"}
