@@ -11,7 +11,8 @@ get wrong (thesis §7.1 conventions). Every change is reported as a :class:`Vali
   re-projected onto the new contour); missing vertical directions inferred from floor levels;
   portals listed on the wrong floor moved; missing partners synthesised (opt-in).
 * ``warning`` — kept as is but suspicious: a portal without a partner (thesis §7.1.2 expects a
-  pair, one per source space), a partner of another kind or direction, or at another position.
+  pair, one per source space), a partner of another kind or direction, or at another position;
+  two spaces of a floor overlapping by more than ``overlap_tolerance`` of the smaller one.
 * ``error`` — an item was invalid and *dropped* (the import still succeeds): a portal whose
   edge index is out of range, whose target or source does not exist, or which is unusable;
   a triangle referencing invalid indices.
@@ -82,6 +83,7 @@ class RepairOptions:
     partner_tolerance: float = 0.5  #: max distance between a portal and its partner
     area_tolerance: float = 0.05  #: max relative area change accepted from make_valid
     synthesize_partners: bool = False  #: create a missing reverse portal when it can be placed
+    overlap_tolerance: float = 0.05  #: warn when two spaces share more than this of the smaller
 
 
 # --------------------------------------------------------------------------------------------
@@ -291,6 +293,32 @@ class _Repairer:
                          s.name, "triangles")
             tris = tuple(tuple(int(v) for v in row) for row in t[keep])
         return new, tris
+
+    def check_overlaps(self, floor: Floor) -> None:
+        """Warn about spaces of one floor overlapping by more than ``overlap_tolerance`` of the
+        smaller one (vectorised: STRtree candidates, one intersection call)."""
+        polys = floor.polygons()
+        has = np.array([p is not None for p in polys], dtype=bool)
+        if has.sum() < 2:
+            return
+        idx = np.flatnonzero(has)
+        geoms = polys[idx]
+        i, j = shapely.STRtree(geoms).query(geoms, predicate="intersects")
+        keep = i < j
+        i, j = i[keep], j[keep]
+        if not len(i):
+            return
+        inter = shapely.area(shapely.intersection(geoms[i], geoms[j]))
+        smaller = np.minimum(shapely.area(geoms[i]), shapely.area(geoms[j]))
+        frac = inter / np.where(smaller > 0, smaller, 1.0)
+        for a, b, f, ar in zip(i[frac > self.o.overlap_tolerance].tolist(),
+                               j[frac > self.o.overlap_tolerance].tolist(),
+                               frac[frac > self.o.overlap_tolerance].tolist(),
+                               inter[frac > self.o.overlap_tolerance].tolist(), strict=True):
+            sa, sb = floor.spaces[idx[a]].name, floor.spaces[idx[b]].name
+            self.add("warning", "spaces-overlap",
+                     f"spaces {sa!r} and {sb!r} overlap by {ar:.3f} m2 ({100 * f:.1f} % of the "
+                     "smaller)", sa, "polygon")
 
     # -- portals -----------------------------------------------------------------------------
 
@@ -528,6 +556,8 @@ class _Repairer:
         self.check_names()
         floors = [replace(f, spaces=tuple(self.repair_space(s) for s in f.spaces))
                   for f in self.b.floors]
+        for f in floors:
+            self.check_overlaps(f)
         spaces = {s.name: s for f in floors for s in f.spaces}
         floor_of = {s.name: f for f in floors for s in f.spaces}
         fixed: list[Portal] = []

@@ -334,3 +334,11 @@ def test_injected_faults_are_repaired_exactly_and_reported(clean, data):
     assert {i.severity for i in res.report} <= {"repaired"}
     # and repairing again is a no-op
     assert validate_and_repair(res.building).report == ()
+
+
+def test_overlapping_spaces_warned():
+    a, b = room("a", 0, 3), room("b", 2, 6)  # 1 x 4 m overlap: 1/3 of a
+    res = validate_and_repair(plan([a, b, room("c", 6, 9)], ()))
+    w = res.issues("warning", "spaces-overlap")
+    assert len(w) == 1 and w[0].space == "a" and "'b'" in w[0].message and "33.3 %" in w[0].message
+    assert not validate_and_repair(plan([a, b], ()), overlap_tolerance=0.5).report
