@@ -112,7 +112,7 @@ def random_scenario(rng: np.random.Generator, duration_s: float = 180.0,
             add(Segment(_lab("Standing"), rng.uniform(0.7, 1.5)))
             add(Segment("DoorOpen", rng.uniform(1.3, 2.3)))
         elif r < 0.58:
-            up = floor <= 0 if abs(floor) > 1 else rng.random() < 0.5
+            up = rng.random() < (0.5 if floor == 0 else 0.25 if floor > 0 else 0.75)
             v = "StairUp" if up else "StairDown"
             for k in range(int(rng.integers(1, 3))):
                 add(Segment(_lab("Walking", vertical=v), rng.uniform(4, 7), {"floors": 0.5}))
@@ -121,7 +121,7 @@ def random_scenario(rng: np.random.Generator, duration_s: float = 180.0,
                 add(Segment(_lab("Walking", vertical=v), rng.uniform(4, 7), {"floors": 0.5}))
                 floor += 1 if up else -1
         elif r < 0.70:
-            up = floor <= 0 if abs(floor) > 2 else rng.random() < 0.5
+            up = rng.random() < (0.5 if floor == 0 else 0.25 if floor > 0 else 0.75)
             n = int(rng.integers(1, 4))
             add(Segment(_lab("Standing"), rng.uniform(1.0, 2.0)))
             add(Segment("ButtonPress", rng.uniform(0.8, 1.4)))
