@@ -60,6 +60,7 @@ PORTAL_TYPES: Mapping[str, PortalKind] = {
 }
 
 DEFAULT_FLOOR_HEIGHT = 3.5  # metres, when a floor has no elevation attribute
+EXTENT_TOLERANCE = 1e-3  # metres between <extent> and the points' bounding box
 
 
 def _tag(el: Any) -> str:
@@ -174,6 +175,7 @@ class _Reader:
         s = self.scale
         centroid = (math.nan, math.nan)
         pts: list[tuple[float, float]] = []
+        extent: list[float | None] = [None]
         contours = _children(el, "contour")
         if len(contours) > 1:
             self.warn("warning", "several-contours", "only the first <contour> is used", name,
@@ -189,7 +191,18 @@ class _Reader:
                 f = f"contour.point[{i}]"
                 pts.append((_num(pa, "x", space=name, field=f) * s,
                             _num(pa, "y", space=name, field=f) * s))
+            for ee in _children(c, "extent")[:1]:
+                ea = _attrs(ee)
+                extent = [_num(ea, k, space=name, field="contour.extent", required=False)
+                          for k in ("minx", "miny", "maxx", "maxy")]
         arr = np.asarray(pts, dtype=float).reshape(-1, 2)
+        if len(arr) and all(v is not None for v in extent):
+            box = np.concatenate([arr.min(axis=0), arr.max(axis=0)])
+            off = float(np.max(np.abs(box - np.asarray(extent, dtype=float) * s)))
+            if not off <= EXTENT_TOLERANCE:
+                self.warn("warning", "extent-mismatch",
+                          f"<extent> differs from the points' bounding box by {off:.3g} m "
+                          "(ignored: derived from the points)", name, "contour.extent")
         if not np.isfinite(arr).all() or not all(math.isfinite(v) or math.isnan(v)
                                                  for v in centroid):
             raise FloorPlanError(f"space {name!r}: non-finite coordinate", space=name,

@@ -252,3 +252,13 @@ def test_origin_min_gives_a_local_frame_and_restores():
     np.testing.assert_allclose(shifted.spaces()["32-397"].contour[0], [10 * FT, 0], atol=1e-6)
     with pytest.raises(FloorPlanError):
         load_thesis_xml(data, origin="centre")
+
+
+def test_extent_mismatch_warned():
+    doc = (b'<space type="OFF" name="R"><contour><extent minx="0" miny="0" maxx="5" maxy="3"/>'
+           b'<point x="0" y="0"/><point x="4" y="0"/><point x="4" y="3"/><point x="0" y="3"/>'
+           b"</contour></space>")
+    w = load_thesis_xml(doc).issues("warning", "extent-mismatch")
+    assert len(w) == 1 and w[0].space == "R" and "1 m" in w[0].message
+    ok = load_thesis_xml(doc.replace(b'maxx="5"', b'maxx="4"'))
+    assert [i.code for i in ok.report] == ["centroid-recomputed"]
