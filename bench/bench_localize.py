@@ -18,19 +18,19 @@ import os
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from oil.fingerprint.database import FingerprintDB  # noqa: E402
-from oil.localize.hierarchical import HierarchicalLocalizer  # noqa: E402
-from oil.localize.naive_bayes import NaiveBayesLocalizer  # noqa: E402
+from oil.fingerprint.database import FingerprintDB
+from oil.localize.hierarchical import HierarchicalLocalizer
+from oil.localize.naive_bayes import NaiveBayesLocalizer
 
 
 def _pin_one_core() -> None:

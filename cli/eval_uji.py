@@ -61,7 +61,7 @@ def _write_json(path: Path | None, doc: dict[str, Any]) -> None:
               help="Feature model [oil: hybrid, thesis: strength].")
 @click.option("--alpha", type=click.FloatRange(0, 1), default=None, help="Eq. 4.3 discount [oil: 0.3, thesis: 1].")
 @click.option("--m-weight", type=click.FloatRange(min=0), default=None,
-              help="m-estimate weight Phi of Eq. 2.5 [oil: 1, thesis: number of bins].")
+              help="m-estimate weight Phi of Eq. 2.5 [oil: 0.01 x the readings, thesis: number of bins].")
 @click.option("--max-test", type=click.IntRange(min=1), default=None, help="Localize only this many test scans (random).")
 @click.option("--json", "json_out", type=click.Path(path_type=Path), default=None, help="Write the metrics here.")
 def uji(train_path, test_path, split_kind, test_fraction, seed, method, estimator, kernel_width,

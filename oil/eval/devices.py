@@ -274,7 +274,7 @@ def plot(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
         (f"KDE {float(kde_key):g} dB", [p["kde"][kde_key] for p in ps]),
     ]):
         ax.bar(x + (j - 1) * 0.27, vals, 0.27, label=lab)
-    ax.set_xticks(x, [p["test"] for p in ps], rotation=30)
+    ax.set_xticks(x, [p["test"] + (" (self)" if p["group"] == "same_device" else "") for p in ps], rotation=30)
     ax.set_ylabel("mean error (m)")
     ax.set_title(f"Fig. 4-2 on UJIIndoorLoc: trained on {t0}")
     ax.legend()

@@ -218,6 +218,7 @@ def make_localizer(
             kind=estimator or TUNED_ESTIMATOR.kind,  # type: ignore[arg-type]
             kernel_width=TUNED_ESTIMATOR.kernel_width if kernel_width is None else kernel_width,
             m_weight=TUNED_ESTIMATOR.m_weight if m_weight is None else m_weight,
+            m_relative=TUNED_ESTIMATOR.m_relative if m_weight is None else 0.0,
             grid=grid,
         )
         return HierarchicalLocalizer(

@@ -71,6 +71,12 @@ class EstimatorConfig:
     m_weight : float or None, default=None
         The m-estimate weight ``Phi`` of Eq. 2.5; ``None`` means the number of bins (thesis).
         ``0`` gives the unsmoothed (maximum-likelihood) estimate, ``inf`` the uniform prior.
+    m_relative : float, default=0.0
+        Beyond the thesis: add ``m_relative * N`` to ``Phi``, i.e. a prior weight that grows
+        with the number of readings ``N``. With ``m_weight=0`` this is a fixed mixture
+        ``(1 - e) p_hat + e p_bar`` with ``e = m_relative / (1 + m_relative)``, which no longer
+        favours spaces with few readings (Eq. 2.5 with a constant ``Phi`` does: their pmfs
+        stay close to uniform, so they win every AP the well-sampled spaces saw elsewhere).
     min_std : float, default=0.5
         Floor on the Gaussian's standard deviation in dB, so one reading is not a point mass
         narrower than the 1 dB quantisation.
@@ -81,6 +87,7 @@ class EstimatorConfig:
     kind: EstimatorKind = "kde"
     kernel_width: float = 4.0
     m_weight: float | None = None
+    m_relative: float = 0.0
     min_std: float = 0.5
     grid: RSSIGrid = field(default_factory=RSSIGrid)
 
@@ -91,6 +98,8 @@ class EstimatorConfig:
             raise ValueError(f"kernel_width must be >= 0, got {self.kernel_width}")
         if self.m_weight is not None and self.m_weight < 0:
             raise ValueError(f"m_weight must be >= 0, got {self.m_weight}")
+        if self.m_relative < 0:
+            raise ValueError(f"m_relative must be >= 0, got {self.m_relative}")
 
     @property
     def phi(self) -> float:
@@ -139,11 +148,19 @@ def kde_pmf(counts: np.ndarray, kernel_width: float) -> np.ndarray:
     return histogram_pmf(smooth)
 
 
-def m_estimate(pmf: np.ndarray, n: np.ndarray | float, phi: float, prior: np.ndarray | None = None) -> np.ndarray:
+def m_estimate(
+    pmf: np.ndarray,
+    n: np.ndarray | float,
+    phi: float,
+    prior: np.ndarray | None = None,
+    *,
+    relative: float = 0.0,
+) -> np.ndarray:
     """The m-estimate of Eq. 2.5: ``(N p_hat + Phi p_bar) / (N + Phi)``.
 
     ``prior`` defaults to the uniform distribution over the bins. ``phi = inf`` returns the
-    prior; ``phi = 0`` returns ``pmf`` (where ``N > 0``).
+    prior; ``phi = 0`` returns ``pmf`` (where ``N > 0``). ``relative`` adds ``relative * N``
+    to ``Phi`` (see :class:`EstimatorConfig`).
     """
     p = np.asarray(pmf, dtype=float)
     nb = p.shape[-1]
@@ -153,9 +170,10 @@ def m_estimate(pmf: np.ndarray, n: np.ndarray | float, phi: float, prior: np.nda
         n_arr = n_arr[..., None]
     if np.isinf(phi):
         return np.broadcast_to(bar, p.shape).copy()
-    denom = n_arr + phi
+    phi_n = phi + relative * n_arr
+    denom = n_arr + phi_n
     safe = np.where(denom > 0, denom, 1.0)
-    out = (n_arr * p + phi * bar) / safe
+    out = (n_arr * p + phi_n * bar) / safe
     return np.where(denom > 0, out, bar)
 
 
@@ -170,7 +188,7 @@ def estimate_pmf(counts: np.ndarray, config: EstimatorConfig) -> np.ndarray:
         raw = gaussian_pmf(c, config.grid, min_std=config.min_std)
     else:
         raw = kde_pmf(c, config.kernel_width)
-    return m_estimate(raw, c.sum(axis=-1), config.phi)
+    return m_estimate(raw, c.sum(axis=-1), config.phi, relative=config.m_relative)
 
 
 def log_pmf(counts: np.ndarray, config: EstimatorConfig) -> np.ndarray:

@@ -16,9 +16,10 @@ self-calibration that needs no labels and works for unseen phones).
 
 The defaults were chosen on held-out user, phone and time splits of the UJIIndoorLoc
 training file (docs/localization.md): hybrid features (Eq. 4.3) with alpha = 0.3, a wide
-8 dB kernel (Eq. 4.1) and a *small* m-estimate weight (Eq. 2.5, Phi = 1 instead of the
-number of bins: with Phi = 111 a space with a handful of scans has an almost uniform pmf
-and wins every AP that the well-sampled spaces saw at other strengths).
+8 dB kernel (Eq. 4.1) and an m-estimate (Eq. 2.5) whose prior weight is proportional to the
+number of readings (Phi = 0.01 N, a fixed 1 % uniform mixture) instead of Phi = the number
+of bins: with Phi = 111 a space with a handful of scans has an almost uniform pmf and wins
+every AP that the well-sampled spaces saw at other strengths.
 """
 
 from __future__ import annotations
@@ -37,10 +38,10 @@ from oil.localize.naive_bayes import (
 )
 
 #: The tuned estimator of the default method (see the module docstring).
-TUNED_ESTIMATOR = EstimatorConfig(kind="kde", kernel_width=8.0, m_weight=1.0)
+TUNED_ESTIMATOR = EstimatorConfig(kind="kde", kernel_width=8.0, m_weight=0.0, m_relative=0.01)
 #: Unknown-location threshold for the tuned estimator (sharper pmfs than the thesis's, so a
 #: larger value): the 1st percentile of held-out in-coverage UJIIndoorLoc scans (user,
-#: phone, time splits: 0.75, 0.70, 0.86); it rejects 67-88 % of scans taken in a building
+#: phone, time splits: 0.80, 0.74, 0.93); it rejects 67-88 % of scans taken in a building
 #: that was not fingerprinted (docs/localization.md).
 TUNED_MIN_EVIDENCE = 0.7
 #: Device-offset self-calibration: each space's strength term is maximised over these (dB).
@@ -57,7 +58,7 @@ class HierarchicalLocalizer:
     alpha : float, default=0.3
         Discount of negative evidence (Eq. 4.3).
     estimator : EstimatorConfig, default=TUNED_ESTIMATOR
-        KDE 8 dB, m-estimate weight 1.
+        KDE 8 dB, m-estimate weight 0.01 N.
     detection_weight, detection_prior : float, default=1.0, 0.5
         m-estimate of the detection probabilities.
     temperature : float, default=3.0
@@ -101,6 +102,7 @@ class HierarchicalLocalizer:
                 kind=TUNED_ESTIMATOR.kind,
                 kernel_width=TUNED_ESTIMATOR.kernel_width,
                 m_weight=TUNED_ESTIMATOR.m_weight,
+                m_relative=TUNED_ESTIMATOR.m_relative,
                 grid=grid,
             )
         self.nb_ = NaiveBayesLocalizer(

@@ -92,3 +92,15 @@ def test_invalid_config() -> None:
         EstimatorConfig(kind="parzen")  # type: ignore[arg-type]
     with pytest.raises(ValueError):
         EstimatorConfig(kernel_width=-1)
+
+
+def test_relative_m_estimate_is_a_fixed_mixture() -> None:
+    few, many = _counts([-60]), _counts([-60] * 50)
+    cfg = EstimatorConfig(kind="hist", m_weight=0.0, m_relative=0.25)  # e = 0.2
+    for c in (few, many):
+        p = estimate_pmf(c, cfg)[0]
+        assert p[GRID.index(-60)] == pytest.approx(0.8 + 0.2 / GRID.n_bins)
+    # the thesis's constant Phi flattens the few-readings space much more
+    thesis = EstimatorConfig(kind="hist")
+    assert estimate_pmf(few, thesis)[0].max() < estimate_pmf(many, thesis)[0].max()
+    assert np.allclose(estimate_pmf(np.zeros((1, GRID.n_bins)), cfg), 1 / GRID.n_bins)
