@@ -84,6 +84,8 @@ def plot_building(building, path: Path) -> None:  # type: ignore[no-untyped-def]
 @click.option("--floors", type=click.IntRange(1, 200), default=3, show_default=True)
 @click.option("--rooms-per-side", type=click.IntRange(1, 500), default=6, show_default=True,
               help="Rooms on each side of the corridor, per floor.")
+@click.option("--stairwells", type=click.IntRange(1, 2), default=1, show_default=True,
+              help="2 adds a second stairwell (and a pantry) at the corridor's east end.")
 @click.option("--name", default="OIL Sample Office", show_default=True, help="Building name.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               required=True, help="Output directory (created if missing).")
@@ -95,7 +97,8 @@ def plot_building(building, path: Path) -> None:  # type: ignore[no-untyped-def]
               default=None, help="Also write the summary as JSON here.")
 @click.option("--png", "png_out", type=click.Path(dir_okay=False, path_type=Path),
               default=None, help="Also draw the floors (coloured by category) to this PNG.")
-def building(seed: int, floors: int, rooms_per_side: int, name: str, out_dir: Path, fmt: str,
+def building(seed: int, floors: int, rooms_per_side: int, stairwells: int, name: str,
+             out_dir: Path, fmt: str,
              units: str, json_out: Path | None, png_out: Path | None) -> None:
     """Generate the sample office building (deterministic from --seed)."""
     from oil.floorplan.geojson import dumps_geojson
@@ -103,7 +106,7 @@ def building(seed: int, floors: int, rooms_per_side: int, name: str, out_dir: Pa
     from oil.sim.building import generate_office_building
 
     b = generate_office_building(seed=seed, floors=floors, rooms_per_side=rooms_per_side,
-                                 name=name)
+                                 name=name, stairwells=stairwells)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

@@ -21,7 +21,8 @@ Every floor shares one rectilinear footprint (x east, y north, metres)::
 * an open area at the east end (LOBBY on the ground floor, LOUNGE/EXHIB/RECREA above) split into
   a 2x2 grid of subspaces with implicit portals, reached from the corridor's end;
 * a stairwell and a lift at the west end, aligned on every floor: stairs link consecutive
-  floors (UP/DOWN), the lift links to every floor it stops at;
+  floors (UP/DOWN), the lift links to every floor it stops at; optionally (``stairwells=2``)
+  a second stairwell and a pantry (FOOD) at the east end of the corridor;
 * lavatories (M LAV, F LAV), and inaccessible spaces: ELEC and JAN CL with doors, SHAFT and the
   lift machine room (U/M) without.
 
@@ -134,6 +135,7 @@ class _Footprint:
     x_end: float
     y_split: float
     n_seg: int
+    east: float = 0.0
 
 
 def _door_x(rng: np.random.Generator, x0: float, x1: float, cuts: list[float]) -> float:
@@ -154,7 +156,7 @@ def _build_floor(level: int, prefix: str, rng: np.random.Generator, fp: _Footpri
     south = _partition(rng, core, row, rooms_per_side)
     north = _partition(rng, core, row, rooms_per_side)
     # corridor segments split at south-row boundaries nearest to equal lengths
-    cands = np.asarray([0.0, 3.5, 6.0] + south)
+    cands = np.asarray([0.0, 3.5, 6.0, *south, x_open])
     cuts = sorted({float(cands[np.argmin(np.abs(cands - x_open * k / n_seg))])
                    for k in range(1, n_seg)} - {0.0, x_open})
     xs = [0.0, *cuts, x_open]
@@ -199,6 +201,10 @@ def _build_floor(level: int, prefix: str, rng: np.random.Generator, fp: _Footpri
         for a, b in itertools.pairwise(side):
             if rng.random() < inner_door_prob:
                 fl.door(a, b, (a.x1, _snap(y0 + 0.3 * (y1 - y0))))
+    if fp.east:  # east core: a second stairwell and a pantry
+        x_e = _snap(core + row)
+        to_corridor(fl.add(_Box(fl.name("S2"), "STAIR", x_e, 0.0, x_open, y_c0)), y_c0)
+        to_corridor(fl.add(_Box(fl.name("K1"), "FOOD", x_e, y_c1, x_open, y_top)), y_c1)
     # open area: 2x2 subspaces, the western ones open onto the corridor's end
     ot = "LOBBY" if level == 0 else str(rng.choice(OPEN_TYPES_UPPER))
     sw = fl.add(_Box(fl.name("A.a"), ot, x_open, 0.0, x_mid, y_split))
@@ -217,7 +223,7 @@ def _build_floor(level: int, prefix: str, rng: np.random.Generator, fp: _Footpri
 def generate_office_building(seed: int = 0, floors: int = 3, rooms_per_side: int = 6, *,
                              name: str = "OIL Sample Office", prefix: str = "B",
                              floor_height: float = 3.5, corridor_width: float = 2.0,
-                             inner_door_prob: float = 0.3) -> Building:
+                             inner_door_prob: float = 0.3, stairwells: int = 1) -> Building:
     """Generate the sample office building (see the module docstring).
 
     Parameters
@@ -232,9 +238,14 @@ def generate_office_building(seed: int = 0, floors: int = 3, rooms_per_side: int
     corridor_width : float, default 2.0
     inner_door_prob : float, default 0.3
         Chance that two neighbouring rooms also share an inner door.
+    stairwells : {1, 2}, default 1
+        With 2, an east core is added before the open area: a second stairwell (south, ``S2``)
+        and a pantry (``FOOD``, north), 3.5 m wide each.
     """
     if floors < 1 or rooms_per_side < 1:
         raise ValueError("floors and rooms_per_side must be >= 1")
+    if stairwells not in (1, 2):
+        raise ValueError("stairwells must be 1 or 2")
     rng = np.random.default_rng(seed)
     d_south = float(rng.choice([5.0, 5.5, 6.0, 6.5, 7.0]))
     d_north = float(rng.choice([5.0, 5.5, 6.0, 6.5, 7.0]))
@@ -243,25 +254,28 @@ def generate_office_building(seed: int = 0, floors: int = 3, rooms_per_side: int
     y_top = _snap(y_c1 + d_north)
     core = 8.5  # STAIR 3.5 + ELEV 2.5 + ELEC 2.5 (south); M LAV 3 + F LAV 3 + JAN/SHAFT 2.5
     row = _snap(rooms_per_side * float(rng.uniform(3.8, 5.2)))
-    x_open = _snap(core + row)
+    east = 3.5 if stairwells == 2 else 0.0  # second stairwell (south) and pantry (north)
+    x_open = _snap(core + row + east)
     w_open = _snap(float(rng.uniform(8.0, 12.0)))
     x_mid, x_end = _snap(x_open + w_open / 2), _snap(x_open + w_open)
     y_split = _snap(0.5 * (y_c0 + y_c1))
     n_seg = max(1, int(np.ceil((x_open) / 16.0)))
 
-    fp = _Footprint(y_c0, y_c1, y_top, core, row, x_open, x_mid, x_end, y_split, n_seg)
+    fp = _Footprint(y_c0, y_c1, y_top, core, row, x_open, x_mid, x_end, y_split, n_seg, east)
     built = [_build_floor(level, prefix, rng, fp, rooms_per_side, inner_door_prob)
              for level in range(floors)]
 
     # vertical portals: stairs between consecutive floors, the lift to every floor
+    stairs = ["S1", "S2"][:stairwells]
     for k, fl in enumerate(built):
-        here_s, here_e = fl.name("S1"), fl.name("E1")
+        here_e = fl.name("E1")
         for j, other in enumerate(built):
             if j == k:
                 continue
             d = Direction.UP if j > k else Direction.DOWN
             if abs(j - k) == 1:
-                fl.portals.append(Portal(here_s, other.name("S1"), PortalKind.STAIR, d))
+                fl.portals.extend(Portal(fl.name(t), other.name(t), PortalKind.STAIR, d)
+                                  for t in stairs)
             fl.portals.append(Portal(here_e, other.name("E1"), PortalKind.ELEVATOR, d))
 
     out = []
@@ -279,5 +293,5 @@ def generate_office_building(seed: int = 0, floors: int = 3, rooms_per_side: int
                          elevation=fl.level * floor_height, spaces=tuple(spaces),
                          portals=tuple(portals)))
     meta = {"source": "oil.sim.building", "seed": str(seed), "floors": str(floors),
-            "rooms_per_side": str(rooms_per_side), "units": "m"}
+            "rooms_per_side": str(rooms_per_side), "stairwells": str(stairwells), "units": "m"}
     return Building(name=name, floors=tuple(out), metadata=meta)

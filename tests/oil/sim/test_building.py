@@ -18,13 +18,15 @@ from oil.floorplan.thesis_xml import load_thesis_xml
 from oil.floorplan.validation import portal_points, validate_and_repair
 from oil.sim.building import generate_office_building
 
-CASES = [(0, 3, 6), (1, 1, 2), (7, 5, 4), (42, 2, 10)]
+CASES = [(0, 3, 6, 1), (1, 1, 2, 1), (7, 5, 4, 2), (42, 2, 10, 1), (9, 3, 1, 2)]
 
 
-@pytest.fixture(scope="module", params=CASES, ids=lambda c: f"seed{c[0]}-f{c[1]}-r{c[2]}")
+@pytest.fixture(scope="module", params=CASES,
+                ids=lambda c: f"seed{c[0]}-f{c[1]}-r{c[2]}-s{c[3]}")
 def office(request) -> Building:
-    seed, floors, rooms = request.param
-    return generate_office_building(seed=seed, floors=floors, rooms_per_side=rooms)
+    seed, floors, rooms, stairwells = request.param
+    return generate_office_building(seed=seed, floors=floors, rooms_per_side=rooms,
+                                    stairwells=stairwells)
 
 
 def test_deterministic():
@@ -129,7 +131,9 @@ def test_vertical_links(office):
     n = len(office.floors)
     stairs = [p for p in office.portals() if p.kind is PortalKind.STAIR]
     lifts = [p for p in office.portals() if p.kind is PortalKind.ELEVATOR]
-    assert len(stairs) == 2 * (n - 1)  # consecutive floors, both ways
+    wells = int(office.metadata["stairwells"])
+    assert len({p.source for p in stairs}) == (wells * n if n > 1 else 0)
+    assert len(stairs) == 2 * (n - 1) * wells  # consecutive floors, both ways
     assert len(lifts) == n * (n - 1)  # every floor to every other floor
     level = {s.name: f.level for f in office.floors for s in f.spaces}
     for p in stairs:
@@ -188,9 +192,10 @@ def test_cli_writes_files_and_summary(tmp_path):
 
 
 @settings(max_examples=30, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.integers(1, 4), st.integers(1, 12))
-def test_any_seed_gives_a_clean_connected_building(seed, floors, rooms):
-    b = generate_office_building(seed=seed, floors=floors, rooms_per_side=rooms)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 4), st.integers(1, 12), st.sampled_from([1, 2]))
+def test_any_seed_gives_a_clean_connected_building(seed, floors, rooms, stairwells):
+    b = generate_office_building(seed=seed, floors=floors, rooms_per_side=rooms,
+                                 stairwells=stairwells)
     assert validate_and_repair(b).report == ()
     accessible = {n for n, s in b.spaces().items() if s.category.accessible}
     assert accessible <= _reachable(b, b.floors[0].spaces[0].name)
