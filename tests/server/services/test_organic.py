@@ -1,0 +1,191 @@
+"""The organic bind pipeline: filter in the bind transaction, fingerprints from accepted
+binds only, incremental Voronoi == full recompute, reclassify, and concurrency."""
+
+from __future__ import annotations
+
+import threading
+import uuid
+from datetime import timedelta
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from sqlalchemy import select
+
+from server.models import BindRow, SpaceFingerprintRow, SpaceRow
+from server.services import coverage as cov
+from server.services import fingerprints as fps
+from tests.server.conftest import T0, iso
+
+GOOD = {1: -50.0, 2: -60.0, 3: -70.0}
+BAD = {7: -40.0, 8: -50.0, 9: -60.0}  # heard far away: different APs altogether
+
+
+def body(space: str, aps: dict[int, float], *, n: int = 3, shift: float = 0.0) -> dict:
+    return {
+        "id": str(uuid.uuid4()),
+        "building": "tiny",
+        "space": space,
+        "start": iso(T0),
+        "end": iso(T0 + timedelta(seconds=60)),
+        "device": {"client_id": f"phone-{uuid.uuid4().hex[:4]}", "model": "Pixel 7"},
+        "scans": [
+            {
+                "timestamp": iso(T0 + timedelta(seconds=10 * i)),
+                "readings": [
+                    {"bssid": f"aa:bb:cc:00:00:{a:02x}", "rssi": v + shift - i}
+                    for a, v in aps.items()
+                ],
+            }
+            for i in range(n)
+        ],
+    }
+
+
+def statuses(app, space: str) -> dict[str, str]:
+    with app.state.sessionmaker() as s:
+        rows = s.execute(
+            select(BindRow.client_uuid, BindRow.status)
+            .join(SpaceRow, SpaceRow.id == BindRow.space_id)
+            .where(SpaceRow.name == space)
+        ).all()
+        return {str(u): st_ for u, st_ in rows}
+
+
+def assert_consistent(app) -> None:
+    """Every stored fingerprint equals the sum of its space's accepted binds' counts, and
+    every space with accepted binds has a live fingerprint (and no other does)."""
+    with app.state.sessionmaker() as s:
+        for sp in s.scalars(select(SpaceRow)):
+            counts, n_scans, n_binds = fps.accepted_counts(s, space_id=sp.id)
+            fp = s.scalar(select(SpaceFingerprintRow).where(SpaceFingerprintRow.space_id == sp.id))
+            if n_binds == 0:
+                assert fp is None or fp.removed, sp.name
+                continue
+            assert fp is not None and not fp.removed, sp.name
+            assert (fp.aps, fp.n_scans, fp.n_binds) == (counts, n_scans, n_binds), sp.name
+        # Statuses are a fixed point of the filter: re-running it changes nothing.
+        from server.services.buildings import get_building
+        from server.services.organic import reclassify
+
+        out = reclassify(s, building=get_building(s, name="tiny"))
+        s.rollback()
+        assert out["changed"] == 0, out
+
+
+def test_wrong_bind_is_rejected_and_kept_out_of_the_fingerprint(imported, post_bind, app):
+    for sp in ("1-B", "1-C"):
+        assert post_bind(body(sp, GOOD)).json()["status"] == "accepted"
+    good = post_bind(body("1-A", GOOD, shift=2)).json()
+    bad = post_bind(body("1-A", BAD)).json()
+    st_ = statuses(app, "1-A")
+    assert st_ == {good["id"]: "accepted", bad["id"]: "rejected"}
+    # The stored bind carries the filter's reason and its cluster.
+    assert bad["status"] == "rejected" and bad["filter_details"]["reason"] == "eq3.4"
+    with app.state.sessionmaker() as s:
+        fp = s.scalar(
+            select(SpaceFingerprintRow).where(SpaceFingerprintRow.space_name == "1-A")
+        )
+        assert fp.n_binds == 1 and fp.n_scans == 3
+        assert set(fp.aps) == {f"aa:bb:cc:00:00:{a:02x}" for a in GOOD}
+    assert_consistent(app)
+
+
+def test_reclassify_endpoint(imported, post_bind, app_client, auth, admin_token, user_token, app):
+    for sp in ("1-B", "1-C", "1-A"):
+        post_bind(body(sp, GOOD))
+    post_bind(body("1-A", BAD))
+    r = app_client.post("/v1/admin/buildings/tiny/reclassify", headers=auth(user_token))
+    assert r.status_code == 403
+    r = app_client.post("/v1/admin/buildings/tiny/reclassify", headers=auth(admin_token))
+    assert r.status_code == 200, r.text
+    out = r.json()
+    assert out["spaces_examined"] == 3 and out["binds"] == 4 and out["changed"] == 0
+    assert out["statuses"] == {"accepted": 3, "rejected": 1}
+    r = app_client.post("/v1/admin/buildings/nope/reclassify", headers=auth(admin_token))
+    assert r.status_code == 404
+
+
+def test_two_binds_to_one_space_at_the_same_moment_stay_consistent(
+    imported, post_bind, app, monkeypatch
+):
+    """A good and a wrong bind to the same space, released together from two threads
+    (several rounds). Serialised per building, the second to commit sees the first: the
+    wrong one ends rejected, the fingerprint holds the good ones only. Unserialised, each
+    would see only itself ("one bind: accept") and both would stay accepted."""
+    import time
+
+    from server.services import binds
+
+    for sp in ("1-B", "1-C"):
+        post_bind(body(sp, GOOD))
+    # Widen the race window: both binds are stored (uncommitted) before either is
+    # filtered, as on a loaded server.
+    monkeypatch.setattr(
+        binds, "AFTER_BIND_STORED", [lambda s, b: time.sleep(0.05), *binds.AFTER_BIND_STORED]
+    )
+    rounds = 3
+    ids: list[tuple[str, str]] = []
+    for k in range(rounds):
+        pair = [body("1-A", GOOD, shift=k), body("1-A", BAD, shift=k)]
+        barrier = threading.Barrier(2)
+        out: list = [None, None]
+
+        def go(i: int, barrier=barrier, out=out, pair=pair) -> None:
+            barrier.wait()
+            out[i] = post_bind(pair[i])
+
+        threads = [threading.Thread(target=go, args=(i,)) for i in (0, 1)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert [r.status_code for r in out] == [201, 201], [r.text for r in out]
+        ids.append((pair[0]["id"], pair[1]["id"]))
+        # Checked after every round: a later bind must not be what repairs an earlier race.
+        st_ = statuses(app, "1-A")
+        for good_id, bad_id in ids:
+            assert st_[good_id] == "accepted" and st_[bad_id] == "rejected", (k, st_)
+        with app.state.sessionmaker() as s:
+            fp = s.scalar(
+                select(SpaceFingerprintRow).where(SpaceFingerprintRow.space_name == "1-A")
+            )
+            assert fp.n_binds == k + 1 and set(fp.aps) == {
+                f"aa:bb:cc:00:00:{a:02x}" for a in GOOD
+            }
+        assert_consistent(app)
+
+
+# --------------------------------------------------------------------------- Voronoi
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    xy=st.lists(
+        st.tuples(st.integers(0, 20), st.integers(0, 20)), min_size=1, max_size=25, unique=True
+    ),
+    ops=st.lists(st.tuples(st.booleans(), st.integers(0, 24)), max_size=40),
+)
+def test_incremental_voronoi_equals_full_recompute(xy, ops):
+    names = tuple(f"s{i:02d}" for i in range(len(xy)))
+    spaces = cov.FloorSpaces(names, np.array(xy, dtype=float))
+    bound: set[str] = set()
+    site_of = cov.full_voronoi(spaces, bound)
+    for add, i in ops:
+        name = names[i % len(names)]
+        if add:
+            site_of = cov.add_site(spaces, site_of, bound, name)
+        else:
+            site_of = cov.remove_site(spaces, site_of, bound, name)
+        assert site_of == cov.full_voronoi(spaces, bound)
+    for c in cov.cells(spaces, site_of, bound):
+        assert c["n"] == len(c["unbound"]) and c["r"] >= 0
+        assert not set(c["unbound"]) & bound
+
+
+def test_features_average_repeated_readings_and_count_on_the_grid():
+    f = fps.features_from_readings([1, 1, 2, 2, 2], ["a", "b", "a", "b", "b"],
+                                   [-60, -70, -62, -72, -74], 2)
+    assert f.mean == {"a": -61.0, "b": -71.5}
+    assert f.counts["a"] == [fps.GRID.index(-62).item(), 1, 0, 1]
+    assert fps.sum_counts([f.counts, f.counts])["a"][1:] == [2, 0, 2]
