@@ -192,7 +192,10 @@ class _Repairer:
                          s.name, "triangles")
                 s = replace(s, triangles=())
             return s
-        pts = np.asarray(s.polygon.exterior.coords, dtype=float)[:, :2]
+        if s.polygon.is_empty:
+            raise FloorPlanError(f"space {s.name!r}: empty polygon", code="degenerate-polygon",
+                                 space=s.name, field="contour")
+        pts = shapely.get_coordinates(s.polygon.exterior)  # (n, 2), z dropped
         if not np.isfinite(pts).all():
             raise FloorPlanError(f"space {s.name!r} has non-finite contour coordinates",
                                  code="invalid-coordinate", space=s.name, field="contour")
