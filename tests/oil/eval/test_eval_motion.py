@@ -1,0 +1,94 @@
+"""Motion evaluations: data-set adapters, ablation columns, turn truth, CLI end to end."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from oil.datasets import hapt_file, ilc_site
+from oil.eval import motion as ev
+from oil.motion.features import FeatureTable
+
+
+def test_parse_ids():
+    assert ev.parse_ids("1-3,7") == {1, 2, 3, 7}
+    assert ev.parse_ids(None) is None
+    with pytest.raises(ValueError):
+        ev.parse_ids("a-b")
+
+
+def test_window_columns():
+    names = ("acc_var@1", "acc_var@2", "acc_var@16", "pres_net@4", "pres_net@16")
+    tab = FeatureTable(names, ("equal",) * 5, np.zeros((1, 5)), np.zeros(1))
+    assert ev.window_columns(tab, "short") == ("acc_var@1", "pres_net@4")
+    assert ev.window_columns(tab, "long") == ("acc_var@16", "pres_net@16")
+    assert ev.window_columns(tab, "all") == names
+
+
+def test_cli_sim_train_eval(tmp_path):
+    from cli.motion import motion, sim_imu
+
+    r = CliRunner()
+    out = r.invoke(sim_imu, ["--seed", "3", "--out", str(tmp_path / "sim"), "--n", "3",
+                             "--duration", "60", "--no-compare"])
+    assert out.exit_code == 0, out.output
+    assert (tmp_path / "sim" / "sim-000.labels.csv").exists()
+    out = r.invoke(motion, ["train", "--logs", str(tmp_path / "sim"), "--out",
+                            str(tmp_path / "m.zip"), "--max-iterations", "20"])
+    assert out.exit_code == 0, out.output
+    out = r.invoke(motion, ["eval", "--model", str(tmp_path / "m.zip"), "--sim", "1",
+                            "--seed", "5", "--duration", "60", "--json", str(tmp_path / "e.json"),
+                            "--png", str(tmp_path / "png")])
+    assert out.exit_code == 0, out.output
+    res = json.loads((tmp_path / "e.json").read_text())
+    for k in ("f_compensated", "f_uncompensated", "f_macro", "precision", "recall",
+              "per_class", "n_frames"):
+        assert k in res
+    assert res["f_compensated"] >= res["f_uncompensated"]
+    assert (tmp_path / "png" / "motion_confusion_sim.png").exists()
+
+
+def test_cli_errors(tmp_path):
+    from cli.motion import motion
+
+    r = CliRunner()
+    out = r.invoke(motion, ["train", "--out", str(tmp_path / "m.zip")])
+    assert out.exit_code == 2 and "exactly one" in out.output
+    bad = tmp_path / "bad.zip"
+    bad.write_text("x")
+    out = r.invoke(motion, ["eval", "--model", str(bad), "--sim", "1"])
+    assert out.exit_code == 1 and "not an OIL motion model" in out.output
+    out = r.invoke(motion, ["train", "--sim", "1", "--people", "x-y", "--out", str(bad)])
+    assert out.exit_code == 2
+
+
+@pytest.mark.data
+@pytest.mark.skipif(not hapt_file().exists(), reason="HAPT data (../shared/data/hapt) absent")
+def test_hapt_smoke():
+    items = ev.hapt_items(hapt_file(), {1, 2})
+    assert len(items) >= 2 and {i.group for i in items} == {"1", "2"}
+    labs = set(np.concatenate([i.labels for i in items]))
+    assert "Walking,Straight,StairUp" in labs and "SittingDown,Straight,Flat" in labs
+    g = np.linalg.norm(items[0].log.acc.values, axis=1).mean()
+    assert g == pytest.approx(9.8, abs=0.5)  # g converted to m/s²
+    tr, te = [i for i in items if i.group == "1"], [i for i in items if i.group == "2"]
+    model = ev.train(tr, max_iterations=30)
+    r = ev.evaluate(model, te)
+    assert r["f_compensated"] > 0.6
+
+
+@pytest.mark.data
+@pytest.mark.skipif(not ilc_site().exists(), reason="mall traces (../shared/data/ilc) absent")
+def test_ilc_turn_truth_matches_gyro():
+    from oil.motion.preprocess import preprocess
+
+    items = ev.ilc_items(ilc_site(), {"F1"})[:5]
+    turns = [(i, e) for i in items for e in i.extra["turns"]]
+    assert turns
+    for item, e in turns:
+        p = preprocess(item.log)
+        m = (p.t >= e.start_s - 0.5) & (p.t <= e.end_s + 0.5)
+        gyro_deg = np.degrees(p.yaw[m].sum() / p.rate_hz)
+        assert np.sign(gyro_deg) == np.sign(e.angle_deg)
+        assert abs(gyro_deg - e.angle_deg) < 45
