@@ -1,0 +1,231 @@
+"""Erroneous-bind filter (thesis §3.2, Algorithm 2) and a contrastive refinement.
+
+``method="thesis"`` is Algorithm 2 as written: the binds of a space are clustered
+agglomeratively with average linkage (Eq. 3.3) over the normalised signal distance
+(Eq. 3.2) with cut-off ``d_star``; if several clusters remain, the accepted one is the
+cluster closest to the neighbours' accepted clusters (Eq. 3.4).
+
+``method="contrast"`` (beyond the thesis) asks, for every bind, whether its best match in
+signal space *near the claimed space* (the space's other binds and the neighbours' accepted
+binds) is about as good as its best match *anywhere* in the building's accepted binds::
+
+    score(b) = min_{c in local} d_s(b, c) - min_{c in context} d_s(b, c)      [dB]
+
+and rejects it when ``score > margin``. The difference cancels what inflates Eq. 3.2 for
+every comparison of a bind — its phone's offset, detection threshold and the APs it
+happens to hear — which is why a fixed ``d_star`` separates UJIIndoorLoc binds poorly (same-
+space pairs are always from different phones there: median 10.7 dB, while pairs 0-5 m apart
+but in different spaces are at 16 dB and pairs 80 m+ apart at 20 dB). It also does not
+need several binds per space (UJI has about two), only some accepted binds nearby.
+
+Binds are kept with their status: the filter only decides, callers store. The incremental
+API is :meth:`BindFilter.examine` for one space; :class:`oil.organic.bind_store.BindStore`
+keeps the in-process state and does the bounded re-examination of neighbours.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.cluster.hierarchy import fcluster, linkage
+from scipy.spatial.distance import squareform
+
+from oil.organic.signal_distance import pairwise_signal_distance
+
+METHODS = ("thesis", "contrast")
+THESIS_D_STAR = 12.0  # dB, §3.2.2 (equal priors); 15 dB with the 90 %-correct prior
+ACCEPTED = "accepted"
+REJECTED = "rejected"
+
+
+@dataclass(frozen=True)
+class Binds:
+    """Binds as rows of one signal matrix (columns = a shared AP index).
+
+    ``users`` and ``devices`` are optional (empty tuple) or one entry per bind.
+    """
+
+    ids: Sequence[Hashable]
+    vectors: np.ndarray
+    users: tuple[Hashable, ...] = ()
+    devices: tuple[Hashable, ...] = ()
+    stats: tuple[np.ndarray, np.ndarray] | None = None  # signal_stats(vectors), if known
+
+    def __post_init__(self) -> None:
+        v = np.atleast_2d(np.asarray(self.vectors, dtype=float))
+        if len(self.ids) == 0:
+            v = v.reshape(0, v.shape[-1] if v.size else 0)
+        object.__setattr__(self, "vectors", v)
+        if v.shape[0] != len(self.ids):
+            raise ValueError(f"{len(self.ids)} ids but {v.shape[0]} vectors")
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    @classmethod
+    def empty(cls, n_aps: int) -> Binds:
+        return cls((), np.empty((0, n_aps)))
+
+    def subset(self, mask: np.ndarray) -> Binds:
+        idx = np.flatnonzero(mask)
+        pick = lambda t: tuple(t[i] for i in idx) if t else ()
+        return Binds(pick(self.ids), self.vectors[idx], pick(self.users), pick(self.devices))
+
+    @staticmethod
+    def concat(parts: Sequence[Binds], n_aps: int) -> Binds:
+        parts = [p for p in parts if len(p)]
+        if not parts:
+            return Binds.empty(n_aps)
+        ids = tuple(i for p in parts for i in p.ids)
+        return Binds(ids, np.vstack([p.vectors for p in parts]))
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The filter's verdict on all binds of one space.
+
+    ``labels`` is the cluster of each bind (thesis) or 0/1 accepted/rejected (contrast);
+    ``chosen`` the accepted cluster; ``scores`` the Eq. 3.4 sum per cluster (thesis) or the
+    contrast score per bind; ``reason`` names the branch of Algorithm 2 taken.
+    """
+
+    space: str
+    ids: tuple[Hashable, ...]
+    accepted: np.ndarray
+    labels: np.ndarray
+    chosen: int | None
+    reason: str
+    scores: np.ndarray = field(default_factory=lambda: np.empty(0))
+
+    def statuses(self) -> dict[Hashable, str]:
+        return {i: ACCEPTED if a else REJECTED for i, a in zip(self.ids, self.accepted)}
+
+    def to_dict(self) -> dict:
+        return {
+            "space": self.space,
+            "statuses": {str(k): v for k, v in self.statuses().items()},
+            "clusters": {str(i): int(c) for i, c in zip(self.ids, self.labels)},
+            "chosen": self.chosen,
+            "reason": self.reason,
+            "scores": [float(s) for s in self.scores],
+        }
+
+
+class BindFilter:
+    """Erroneous-bind detection for one space at a time.
+
+    Parameters
+    ----------
+    d_star : float, default=12.0
+        Cut-off of the average-linkage clustering in dB (§3.2.2; thesis uses 12 or 15).
+    radius : float, default=20.0
+        Neighbours: spaces within this distance on the same floor (plus portal-linked ones);
+        used by :func:`oil.organic.bind_store.neighbour_graph`.
+    method : {"thesis", "contrast"}, default="thesis"
+    margin : float, default=3.0
+        Contrast method: reject a bind whose best local match is this many dB worse than
+        its best match anywhere in the context.
+    max_reexamine : int, default=8
+        Bound on the neighbours re-examined after a space's accepted set changes.
+    """
+
+    def __init__(
+        self,
+        d_star: float = THESIS_D_STAR,
+        radius: float = 20.0,
+        method: str = "thesis",
+        margin: float = 3.0,
+        max_reexamine: int = 8,
+    ) -> None:
+        self.d_star = d_star
+        self.radius = radius
+        self.method = method
+        self.margin = margin
+        self.max_reexamine = max_reexamine
+
+    def _check(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        if self.d_star <= 0 or self.radius < 0 or self.max_reexamine < 0:
+            raise ValueError("d_star must be > 0, radius and max_reexamine >= 0")
+
+    # --- Eq. 3.2 + 3.3 -------------------------------------------------------------
+    def cluster(self, vectors: np.ndarray) -> np.ndarray:
+        """Average-linkage agglomerative clustering (Eq. 3.3) cut at ``d_star``: labels 0..c-1."""
+        vectors = np.atleast_2d(vectors)
+        if len(vectors) < 2:
+            return np.zeros(len(vectors), dtype=int)
+        d = pairwise_signal_distance(vectors)
+        z = linkage(squareform(d, checks=False), method="average")
+        # Merging stops once every inter-cluster linkage is >= d*: keep merges below d*.
+        labels = fcluster(z, t=np.nextafter(self.d_star, 0), criterion="distance")
+        return np.unique(labels, return_inverse=True)[1].astype(int)
+
+    # --- Algorithm 2 / contrast ----------------------------------------------------
+    def examine(
+        self,
+        space: str,
+        binds: Binds,
+        neighbour_accepted: Mapping[str, Binds],
+        context: Binds | None = None,
+    ) -> Decision:
+        """Decide the status of every bind of ``space``.
+
+        ``neighbour_accepted`` maps each neighbour to its currently accepted binds (C_m^*);
+        ``context`` (contrast method) is the accepted binds of the wider area (floor or
+        building) to contrast against; it must not contain the binds of ``space`` itself.
+        """
+        self._check()
+        n = len(binds)
+        ones = np.ones(n, dtype=bool)
+        zeros = np.zeros(n, dtype=int)
+        nbrs = {m: b for m, b in neighbour_accepted.items() if len(b) and m != space}
+        if n == 0:
+            return Decision(space, (), ones, zeros, None, "empty")
+        if self.method == "thesis":
+            # Algorithm 2, line 5: one bind or no neighbour information → accept all.
+            if n == 1 or not nbrs:
+                return Decision(space, binds.ids, ones, zeros, 0, "no-information")
+            labels = self.cluster(binds.vectors)
+            k = labels.max() + 1
+            if k == 1:
+                return Decision(space, binds.ids, ones, labels, 0, "one-cluster")
+            # Eq. 3.4: the cluster whose summed average linkage to the neighbours'
+            # accepted clusters is smallest.
+            scores = np.zeros(k)
+            for nb in nbrs.values():
+                d = pairwise_signal_distance(binds.vectors, nb.vectors).mean(axis=1)
+                scores += np.bincount(labels, weights=d, minlength=k) / np.bincount(
+                    labels, minlength=k
+                )
+            chosen = int(np.argmin(scores))
+            return Decision(space, binds.ids, labels == chosen, labels, chosen, "eq3.4", scores)
+        return self._contrast(space, binds, nbrs, context)
+
+    def _contrast(
+        self, space: str, binds: Binds, nbrs: Mapping[str, Binds], context: Binds | None
+    ) -> Decision:
+        n = len(binds)
+        k = binds.vectors.shape[1]
+        local = Binds.concat(list(nbrs.values()), k)
+        d_own = pairwise_signal_distance(binds.vectors)
+        np.fill_diagonal(d_own, np.inf)
+        best_local = d_own.min(axis=1) if n > 1 else np.full(n, np.inf)
+        if len(local):
+            best_local = np.minimum(
+                best_local, pairwise_signal_distance(binds.vectors, local.vectors).min(axis=1)
+            )
+        best_any = best_local.copy()
+        if context is not None and len(context):
+            d_ctx = pairwise_signal_distance(binds.vectors, context.vectors, y_stats=context.stats)
+            best_any = np.minimum(best_any, d_ctx.min(axis=1))
+        no_info = ~np.isfinite(best_local)
+        with np.errstate(invalid="ignore"):
+            score = np.where(no_info, 0.0, best_local - best_any)
+        accepted = score <= self.margin
+        reason = "no-information" if no_info.all() else "contrast"
+        return Decision(
+            space, binds.ids, accepted, (~accepted).astype(int), 0, reason, score
+        )

@@ -1,0 +1,168 @@
+"""When to ask a user for a bind (thesis §3.1.2, Algorithm 1), what to suggest, and an
+adaptive per-user prompt rate (beyond the thesis, after its own suggestion in §3.3.2).
+
+:class:`Algorithm1` is the thesis's stability/instability counter machine verbatim. The
+thesis gives no numeric values for C_s^max, C_i^max and n*; the defaults here (3, 3, 0)
+are ours and documented in docs/organic.md.
+
+:class:`Prompter` is what a client runs per user: Algorithm 1, the suggestion ("bind here"
+or "bind a nearby unbound space": the unbound spaces of the current Voronoi cell, nearest
+first), the "don't ask again" windows (5 minutes / 4 hours, §3.1.2) and an adaptive rate:
+after a prompt is ignored the next one is held back for ``backoff * 2**(ignored-1)``
+seconds (at most ``max_backoff``); a bind that helped (a new space covered, or an accepted
+bind) resets the back-off, so contributors whose binds help keep being asked.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable, Sequence
+from dataclasses import dataclass, field
+
+SNOOZE_SHORT_S = 5 * 60.0  # §3.1.2: "5 minutes"
+SNOOZE_LONG_S = 4 * 3600.0  # §3.1.2: "4 hours"
+BIND_HERE = "bind_here"
+BIND_NEARBY = "bind_nearby"
+
+
+class Algorithm1:
+    """Algorithm 1: decide from a stream of location estimates whether to prompt.
+
+    Parameters
+    ----------
+    c_s_max : int, default=3
+        Stability threshold C_s^max (prompt for coverage only when the estimate is stable).
+    c_i_max : int, default=3
+        Instability threshold C_i^max (prompt for accuracy when estimates keep changing).
+    n_star : int, default=0
+        Spatial-uncertainty threshold n*: prompt when n(l) > n*.
+    """
+
+    def __init__(self, c_s_max: int = 3, c_i_max: int = 3, n_star: int = 0) -> None:
+        self.c_s_max = c_s_max
+        self.c_i_max = c_i_max
+        self.n_star = n_star
+        self.reset()
+
+    def reset(self) -> None:
+        """Line 4: C_s <- 0, C_i <- 0, l_p <- Nil."""
+        self.c_s = 0
+        self.c_i = 0
+        self.l_p: Hashable | None = None
+        self.reason: str | None = None
+
+    def step(self, estimate: Hashable, n_uncertain: int) -> bool:
+        """Lines 6-21 for one location estimate ``l`` with ``n(l) = n_uncertain``.
+
+        Sets ``reason`` to ``"uncertainty"`` or ``"instability"`` when prompting.
+        """
+        self.reason = None
+        if self.l_p is None:  # lines 6-7
+            self.l_p = estimate
+            return False
+        if self.l_p == estimate:  # lines 9-10
+            self.c_s += 1
+            self.c_i = max(self.c_i - 1, 0)
+        else:  # lines 11-12
+            self.c_i += 1
+            self.c_s = max(self.c_s - 1, 0)
+        if self.c_s > self.c_s_max and n_uncertain > self.n_star:  # lines 14-15
+            self.c_s = self.c_i = 0
+            self.reason = "uncertainty"
+            return True
+        if self.c_i > self.c_i_max:  # lines 16-17
+            self.c_s = self.c_i = 0
+            self.reason = "instability"
+            return True
+        self.l_p = estimate  # line 19
+        return False
+
+
+@dataclass(frozen=True)
+class Prompt:
+    """A prompt to show: ``kind`` is ``bind_here`` or ``bind_nearby``; ``suggestions`` are
+    space names, the current one first for ``bind_here``, nearest unbound first otherwise."""
+
+    kind: str
+    reason: str
+    estimate: Hashable
+    suggestions: tuple[Hashable, ...] = ()
+
+
+@dataclass
+class AdaptiveRate:
+    """Per-user back-off: ignored prompts hold the next one back, helpful binds reset it.
+
+    ``enabled=False`` gives the thesis's behaviour (no back-off).
+    """
+
+    enabled: bool = True
+    backoff: float = 60.0
+    max_backoff: float = 4 * 3600.0
+    ignored: int = 0
+    helpful: int = 0
+    prompts: int = 0
+    not_before: float = float("-inf")
+
+    def allows(self, now: float) -> bool:
+        return (not self.enabled) or now >= self.not_before
+
+    def record(self, now: float, responded: bool, helped: bool) -> None:
+        self.prompts += 1
+        if helped:
+            self.helpful += 1
+            self.ignored = 0
+            self.not_before = float("-inf")
+        elif not responded:
+            self.ignored += 1
+            wait = min(self.backoff * 2 ** (self.ignored - 1), self.max_backoff)
+            self.not_before = now + wait
+
+    @property
+    def response_rate(self) -> float:
+        return self.helpful / self.prompts if self.prompts else 1.0
+
+
+@dataclass
+class Prompter:
+    """One user's prompting state: Algorithm 1 + suggestions + snooze + adaptive rate."""
+
+    algorithm: Algorithm1 = field(default_factory=Algorithm1)
+    rate: AdaptiveRate = field(default_factory=AdaptiveRate)
+    snoozed_until: float = float("-inf")
+    max_suggestions: int = 5
+
+    def snooze(self, now: float, duration: str | float = "short") -> None:
+        """"Don't ask again" for 5 minutes (``"short"``), 4 hours (``"long"``) or seconds."""
+        if duration == "short":
+            seconds = SNOOZE_SHORT_S
+        elif duration == "long":
+            seconds = SNOOZE_LONG_S
+        elif isinstance(duration, (int, float)):
+            seconds = float(duration)
+        else:
+            raise ValueError("duration must be 'short', 'long' or seconds")
+        self.snoozed_until = max(self.snoozed_until, now + seconds)
+
+    def observe(
+        self,
+        now: float,
+        estimate: Hashable,
+        n_uncertain: int,
+        unbound_nearby: Sequence[Hashable] = (),
+    ) -> Prompt | None:
+        """Feed one location estimate; returns a :class:`Prompt` or None.
+
+        ``unbound_nearby`` are the unbound spaces of the estimate's Voronoi cell, nearest
+        first (:meth:`oil.organic.voronoi.VoronoiFloor.unbound_in_cell`).
+        """
+        fire = self.algorithm.step(estimate, n_uncertain)
+        if not fire or now < self.snoozed_until or not self.rate.allows(now):
+            return None
+        if self.algorithm.reason == "uncertainty" and len(unbound_nearby):
+            sugg = tuple(unbound_nearby[: self.max_suggestions])
+            return Prompt(BIND_NEARBY, "uncertainty", estimate, sugg)
+        return Prompt(BIND_HERE, self.algorithm.reason or "instability", estimate, (estimate,))
+
+    def feedback(self, now: float, responded: bool, helped: bool) -> None:
+        """Tell the adaptive rate how the user answered the last prompt."""
+        self.rate.record(now, responded, helped)

@@ -1,0 +1,200 @@
+"""Discrete Voronoi spatial uncertainty per floor (thesis §3.1.1, Eq. 3.1).
+
+Bound spaces (spaces with at least one accepted bind) are the sites. Every space of the
+floor belongs to the cell of the nearest bound centroid (ties: the lowest space index).
+For each bound space b:
+
+* ``n(b)`` — the number of unbound spaces in its cell (Algorithm 1's uncertainty);
+* ``r(b) = max_{l_c in V(p)} d(l_c, p)`` over the unbound spaces of the cell (Eq. 3.1).
+
+Incremental updates, exact (a property test compares them with :meth:`full_recompute`):
+
+* ``add_site(p)``: a space q can move to p only if ``d(q, p) <= d(q, s)`` for its site s,
+  which needs ``d(s, p) <= 2 * reach(s)`` (reach = farthest member of s's cell). Only the
+  members of those cells are looked at.
+* ``remove_site(p)``: p's members go to their nearest remaining site; with s0 the remaining
+  site nearest p, that site lies within ``2 * reach(p) + d(p, s0)`` of p, so only those
+  sites are candidates and only p's members are looked at.
+
+Distances are squared Euclidean on the centroids, computed the same way everywhere so ties
+resolve identically.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+NO_SITE = -1
+
+
+class VoronoiFloor:
+    """Discrete Voronoi diagram of one floor's spaces with incremental site updates.
+
+    Parameters
+    ----------
+    centroids : array (n, 2)
+        Space centroids in metres.
+    names : sequence of str, optional
+        Space names (default ``"0".."n-1"``).
+    """
+
+    def __init__(self, centroids: np.ndarray, names: Sequence[str] | None = None) -> None:
+        self.xy = np.asarray(centroids, dtype=float).reshape(-1, 2)
+        n = len(self.xy)
+        self.names = tuple(names) if names is not None else tuple(str(i) for i in range(n))
+        if len(self.names) != n:
+            raise ValueError("one name per centroid")
+        self.index = {s: i for i, s in enumerate(self.names)}
+        self.bound = np.zeros(n, dtype=bool)
+        self.owner = np.full(n, NO_SITE, dtype=np.int64)
+        self.dist2 = np.full(n, np.inf)
+        self.members: dict[int, np.ndarray] = {}
+        self.reach2: dict[int, float] = {}
+        self.version = 0
+        self.work = 0  # spaces looked at by incremental updates (for benchmarks)
+
+    def __len__(self) -> int:
+        return len(self.xy)
+
+    def _d2(self, idx: np.ndarray, site: int) -> np.ndarray:
+        d = self.xy[idx] - self.xy[site]
+        return d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
+
+    def _i(self, space: int | str) -> int:
+        return self.index[space] if isinstance(space, str) else int(space)
+
+    # --- incremental ---------------------------------------------------------------
+    def add_site(self, space: int | str) -> None:
+        """Mark a space bound and update the cells it takes spaces from."""
+        p = self._i(space)
+        if self.bound[p]:
+            return
+        sites = np.fromiter(self.members, dtype=np.int64, count=len(self.members))
+        if len(sites):
+            dd = self.xy[sites] - self.xy[p]
+            d2s = dd[:, 0] * dd[:, 0] + dd[:, 1] * dd[:, 1]
+            reach = np.fromiter((self.reach2[s] for s in sites), float, len(sites))
+            cand = sites[d2s <= 4.0 * reach]  # d(s,p) <= 2 reach(s)
+            parts = [self.members[s] for s in cand]
+            pool = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+            pool = np.union1d(pool, [p])
+        else:
+            pool = np.arange(len(self.xy))  # first site: every space
+        self.work += len(pool)
+        d2 = self._d2(pool, p)
+        cur = self.dist2[pool]
+        own = self.owner[pool]
+        take = (d2 < cur) | ((d2 == cur) & ((own == NO_SITE) | (p < own)))
+        moved = pool[take]
+        for s in np.unique(own[take]):
+            if s == NO_SITE:
+                continue
+            keep = np.setdiff1d(self.members[s], moved, assume_unique=True)
+            self.members[s] = keep
+            self.reach2[s] = float(self.dist2[keep].max()) if len(keep) else 0.0
+        self.owner[moved] = p
+        self.dist2[moved] = d2[take]
+        self.members[p] = np.sort(moved)
+        self.reach2[p] = float(d2[take].max()) if len(moved) else 0.0
+        self.bound[p] = True
+        self.version += 1
+
+    def remove_site(self, space: int | str) -> None:
+        """Mark a space unbound (it lost its last accepted bind); reassign its cell."""
+        p = self._i(space)
+        if not self.bound[p]:
+            return
+        self.bound[p] = False
+        mem = self.members.pop(p)
+        r2 = self.reach2.pop(p)
+        self.version += 1
+        self.work += len(mem)
+        if not self.members:
+            self.owner[mem] = NO_SITE
+            self.dist2[mem] = np.inf
+            return
+        sites = np.fromiter(self.members, dtype=np.int64, count=len(self.members))
+        dd = self.xy[sites] - self.xy[p]
+        ds = np.sqrt(dd[:, 0] * dd[:, 0] + dd[:, 1] * dd[:, 1])
+        cand = np.sort(sites[ds <= 2.0 * np.sqrt(r2) + ds.min() + 1e-9])
+        diff = self.xy[mem][:, None, :] - self.xy[cand][None, :, :]
+        d2 = diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1]
+        best = np.argmin(d2, axis=1)  # first minimum = lowest site index (cand sorted)
+        new_own = cand[best]
+        self.owner[mem] = new_own
+        self.dist2[mem] = d2[np.arange(len(mem)), best]
+        for s in np.unique(new_own):
+            got = mem[new_own == s]
+            self.members[s] = np.union1d(self.members[s], got)
+            self.reach2[s] = max(self.reach2[s], float(self.dist2[got].max()))
+
+    def set_bound(self, bound_spaces: Sequence[int | str]) -> None:
+        """Bring the bound set to exactly ``bound_spaces`` with incremental updates."""
+        want = np.zeros(len(self), dtype=bool)
+        want[[self._i(s) for s in bound_spaces]] = True
+        for i in np.flatnonzero(self.bound & ~want):
+            self.remove_site(int(i))
+        for i in np.flatnonzero(want & ~self.bound):
+            self.add_site(int(i))
+
+    # --- reference -----------------------------------------------------------------
+    def full_recompute(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(owner, dist2)`` recomputed from scratch for the current bound set."""
+        sites = np.flatnonzero(self.bound)
+        n = len(self)
+        if len(sites) == 0:
+            return np.full(n, NO_SITE, dtype=np.int64), np.full(n, np.inf)
+        diff = self.xy[:, None, :] - self.xy[sites][None, :, :]
+        d2 = diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1]
+        best = np.argmin(d2, axis=1)
+        return sites[best], d2[np.arange(n), best]
+
+    # --- Eq. 3.1 -------------------------------------------------------------------
+    def cell(self, site: int | str) -> np.ndarray:
+        """Space indices in the cell of a bound space."""
+        return self.members.get(self._i(site), np.zeros(0, dtype=np.int64))
+
+    def unbound_in_cell(self, site: int | str) -> np.ndarray:
+        """Unbound spaces of a site's cell, nearest to the site first."""
+        s = self._i(site)
+        m = self.cell(s)
+        m = m[~self.bound[m]]
+        return m[np.argsort(self.dist2[m], kind="stable")]
+
+    def n(self, site: int | str) -> int:
+        """n(b): unbound spaces in the cell of bound space b."""
+        return len(self.unbound_in_cell(site))
+
+    def r(self, site: int | str) -> float:
+        """r(b), Eq. 3.1: distance from b to the farthest unbound space of its cell."""
+        m = self.unbound_in_cell(site)
+        return float(np.sqrt(self.dist2[m].max())) if len(m) else 0.0
+
+    def site_of(self, space: int | str) -> int:
+        """The bound space whose cell holds ``space`` (NO_SITE when nothing is bound)."""
+        return int(self.owner[self._i(space)])
+
+    @property
+    def coverage(self) -> float:
+        """Fraction of the floor's spaces that are bound."""
+        return float(self.bound.mean()) if len(self) else 0.0
+
+    def to_dict(self) -> dict:
+        """Serialisable form for the coverage endpoint: per site n, r and its cell."""
+        sites = {}
+        for s in sorted(self.members):
+            un = self.unbound_in_cell(s)
+            sites[self.names[s]] = {
+                "n": len(un),
+                "r": float(np.sqrt(self.dist2[un].max())) if len(un) else 0.0,
+                "centroid": [float(v) for v in self.xy[s]],
+                "unbound": [self.names[j] for j in un],
+            }
+        return {
+            "version": self.version,
+            "coverage": self.coverage,
+            "n_spaces": len(self),
+            "sites": sites,
+        }

@@ -1,0 +1,114 @@
+import numpy as np
+import pytest
+
+from oil.organic.bind_filter import BindFilter, Binds
+from oil.organic.bind_store import BindStore, neighbour_graph
+
+RNG = np.random.default_rng(0)
+
+
+def _near(center, n, noise=1.5):
+    return center + RNG.normal(0, noise, (n, len(center)))
+
+
+A = np.array([-45.0, -60.0, -75.0, -100.0, -100.0, -100.0])  # room A's signature
+B = np.array([-100.0, -100.0, -80.0, -62.0, -50.0, -70.0])  # far room B
+
+
+def _binds(vectors, prefix="b"):
+    return Binds(tuple(f"{prefix}{i}" for i in range(len(vectors))), np.asarray(vectors))
+
+
+def test_clustering_separates_planted_outlier():
+    x = np.vstack([_near(A, 5), B[None]])
+    labels = BindFilter(d_star=12).cluster(x)
+    assert len(set(labels[:5])) == 1
+    assert labels[5] != labels[0]
+
+
+def test_algorithm2_rejects_planted_outlier_with_neighbours():
+    f = BindFilter(d_star=12)
+    x = np.vstack([_near(A, 2), B[None]])
+    neighbours = {"A2": _binds(_near(A, 3), "n")}
+    d = f.examine("A", _binds(x), neighbours)
+    assert d.reason == "eq3.4"
+    assert d.accepted.tolist() == [True, True, False]
+    assert d.statuses()["b2"] == "rejected"
+
+
+def test_eq34_picks_cluster_nearest_neighbours_even_if_minority():
+    # one correct bind vs two wrong ones that agree with each other: majority vote would
+    # fail, Eq. 3.4 picks the cluster near the neighbours' accepted binds.
+    f = BindFilter(d_star=12)
+    x = np.vstack([A[None], _near(B, 2, 0.5)])
+    d = f.examine("A", _binds(x), {"N1": _binds(_near(A, 2)), "N2": _binds(_near(A, 1))})
+    assert d.accepted.tolist() == [True, False, False]
+    assert d.scores[d.chosen] == d.scores.min()
+
+
+def test_no_information_accepts_all():
+    f = BindFilter(d_star=12)
+    x = np.vstack([A[None], B[None]])
+    assert f.examine("A", _binds(x), {}).accepted.all()
+    assert f.examine("A", _binds(A[None]), {"N": _binds(B[None])}).accepted.all()
+
+
+def test_contrast_rejects_bind_matching_elsewhere():
+    f = BindFilter(method="contrast", margin=3)
+    local = {"A2": _binds(_near(A, 2), "n")}
+    context = _binds(np.vstack([_near(B, 3), _near(A, 2)]), "c")
+    x = np.vstack([_near(A, 1), B[None] + 1.0])
+    d = f.examine("A", _binds(x), local, context)
+    assert d.accepted.tolist() == [True, False]
+    assert d.scores[1] > 3 >= d.scores[0]
+
+
+def test_invalid_method():
+    with pytest.raises(ValueError, match="method"):
+        BindFilter(method="nope").examine("A", _binds(A[None]), {})
+
+
+def test_neighbour_graph_radius_floor_and_links():
+    g = neighbour_graph(
+        {"a": (0, 0), "b": (5, 0), "c": (50, 0), "d": (1, 0)},
+        {"a": 1, "b": 1, "c": 1, "d": 2},
+        radius=10,
+        links=[("a", "c")],
+    )
+    assert g["a"] == ("b", "c")
+    assert g["d"] == ()
+
+
+def test_store_bounded_reexamination():
+    # a hub space with many neighbours: one bind re-examines at most max_reexamine of them
+    names = [f"s{i}" for i in range(30)]
+    neighbours = {s: tuple(n for n in names if n != s) for s in names}
+    f = BindFilter(d_star=12, max_reexamine=4)
+    store = BindStore(f, neighbours, n_aps=len(A))
+    for i, s in enumerate(names):
+        store.add(s, f"x{i}", _near(A, 1)[0])
+    before = store.examined
+    decisions = store.add("s0", "bad", B)  # changes s0's accepted set → re-examine
+    assert store.status("bad") == "rejected"
+    assert len(decisions) <= 1 + 4
+    assert store.examined - before == len(decisions)
+
+
+def test_store_always_reexamines_without_cascade():
+    names = [f"s{i}" for i in range(10)]
+    neighbours = {s: tuple(n for n in names if n != s) for s in names}
+    store = BindStore(BindFilter(max_reexamine=3), neighbours, len(A), reexamine="always")
+    for i, s in enumerate(names):
+        out = store.add(s, i, _near(A, 1)[0])
+        assert len(out) <= 4
+
+
+def test_store_reclassify_counts_changes():
+    neighbours = {"A": ("N",), "N": ("A",)}
+    store = BindStore(BindFilter(d_star=12), neighbours, len(A))
+    store.add("A", 1, B)  # alone: accepted (no information)
+    store.add("A", 2, A)
+    store.add("N", 3, A + 1)
+    assert store.reclassify() >= 0
+    assert store.status(3) == "accepted"
+    assert store.status(1) == "rejected"

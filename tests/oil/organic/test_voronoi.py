@@ -1,0 +1,86 @@
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from oil.organic.voronoi import NO_SITE, VoronoiFloor
+
+
+def _line():
+    # five spaces on a line at x = 0, 1, 2, 3, 10
+    return VoronoiFloor(np.array([[0, 0], [1, 0], [2, 0], [3, 0], [10, 0]]), list("abcde"))
+
+
+def test_eq31_hand_example():
+    v = _line()
+    v.add_site("a")
+    assert v.n("a") == 4 and v.r("a") == pytest.approx(10.0)
+    v.add_site("d")
+    # a's cell: a, b (b is 1 from a, 2 from d); c is 1 from d -> d's cell: c, d, e
+    assert v.cell("a").tolist() == [0, 1]
+    assert v.n("a") == 1 and v.r("a") == pytest.approx(1.0)
+    assert v.n("d") == 2 and v.r("d") == pytest.approx(7.0)
+    assert [v.names[i] for i in v.unbound_in_cell("d")] == ["c", "e"]
+    v.remove_site("a")
+    assert v.n("d") == 4 and v.r("d") == pytest.approx(7.0)  # a is unbound now
+    assert v.site_of("a") == 3
+    v.remove_site("d")
+    assert v.site_of("a") == NO_SITE
+
+
+def test_tie_goes_to_lowest_index():
+    v = VoronoiFloor(np.array([[0, 0], [1, 0], [2, 0]]))
+    v.add_site(2)
+    v.add_site(0)
+    assert v.site_of(1) == 0
+
+
+def test_to_dict_serialisable():
+    import json
+
+    v = _line()
+    v.add_site("a")
+    d = json.loads(json.dumps(v.to_dict()))
+    assert d["sites"]["a"]["n"] == 4 and d["coverage"] == pytest.approx(0.2)
+
+
+def _check(v: VoronoiFloor) -> None:
+    owner, d2 = v.full_recompute()
+    np.testing.assert_array_equal(v.owner, owner)
+    np.testing.assert_allclose(v.dist2, d2)
+    for s, mem in v.members.items():
+        assert v.bound[s]
+        np.testing.assert_array_equal(np.sort(mem), np.flatnonzero(owner == s))
+        assert v.reach2[s] >= (d2[mem].max() if len(mem) else 0.0) - 1e-9
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(2, 40),
+    grid=st.booleans(),
+    seed=st.integers(0, 10_000),
+    ops=st.lists(st.tuples(st.booleans(), st.integers(0, 39)), min_size=1, max_size=60),
+)
+def test_incremental_equals_full_recompute(n, grid, seed, ops):
+    rng = np.random.default_rng(seed)
+    # integer grids produce many exact ties; random points do not
+    xy = rng.integers(0, 6, (n, 2)).astype(float) if grid else rng.uniform(0, 50, (n, 2))
+    v = VoronoiFloor(xy)
+    for add, i in ops:
+        i %= n
+        if add:
+            v.add_site(i)
+        else:
+            v.remove_site(i)
+        _check(v)
+
+
+def test_incremental_work_is_local():
+    xy = np.stack(np.meshgrid(np.arange(60.0), np.arange(60.0)), -1).reshape(-1, 2)
+    v = VoronoiFloor(xy)
+    rng = np.random.default_rng(0)
+    for i in rng.choice(len(xy), 300, replace=False):
+        v.add_site(int(i))
+    v.work = 0
+    v.add_site(int(np.flatnonzero(~v.bound)[0]))
+    assert v.work < len(xy) / 10
