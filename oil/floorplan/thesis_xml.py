@@ -127,8 +127,8 @@ class _Reader:
         self.report.append(ValidationIssue(severity, code, msg, space, field))  # type: ignore[arg-type]
 
     def building(self, el: Any, name: str | None) -> Building:
-        floors_el = _children(el, "floor")
-        if not floors_el and _children(el, "space"):
+        floors_el = _children(el, "floor") or [e for e in el.iter() if _tag(e) == "floor"]
+        if not floors_el and any(_tag(e) == "space" for e in el.iter()):
             floors_el = [el]
         floors = [self.floor(f, i) for i, f in enumerate(floors_el)]
         floors.sort(key=lambda f: f.level)

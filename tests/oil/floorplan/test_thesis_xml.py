@@ -262,3 +262,10 @@ def test_extent_mismatch_warned():
     assert len(w) == 1 and w[0].space == "R" and "1 m" in w[0].message
     ok = load_thesis_xml(doc.replace(b'maxx="5"', b'maxx="4"'))
     assert [i.code for i in ok.report] == ["centroid-recomputed"]
+
+
+def test_floors_in_a_wrapper_element_are_found():
+    doc = (b'<building name="B"><floors><floor name="L2" level="2"><space type="OFF" name="r">'
+           b'<contour><centroid x="1" y="2"/></contour></space></floor></floors></building>')
+    b = load_thesis_xml(doc).building
+    assert [f.name for f in b.floors] == ["L2"] and b.spaces()["r"].centroid == (1.0, 2.0)
