@@ -40,6 +40,60 @@ def load_building(path: Path, *, units: str, rooms_layer: str | None = None,
         raise click.ClickException(f"cannot read {path}: {exc}") from None
 
 
+def http_client(server: str, token: str | None) -> Any:
+    """The httpx client for ``--building`` (a seam for tests)."""
+    import httpx
+
+    headers = {"Authorization": f"Bearer {token}"} if token else {}
+    return httpx.Client(base_url=server.rstrip("/"), headers=headers, timeout=60.0)
+
+
+def _get(client: Any, path: str) -> Any:
+    import httpx
+
+    try:
+        r = client.get(path)
+    except httpx.HTTPError as exc:
+        raise click.ClickException(f"GET {path}: {exc}") from None
+    if r.status_code != 200:
+        detail = r.text[:300]
+        try:
+            detail = r.json().get("detail") or r.json().get("title") or detail
+        except ValueError:
+            pass
+        raise click.ClickException(f"GET {path}: HTTP {r.status_code}: {detail}")
+    return r.json()
+
+
+def fetch_building(client: Any, name: str) -> tuple[Any, Any]:
+    """A stored building's floors and spaces (``GET /v1/buildings/{b}``, ``.../floors/{f}/
+    spaces``) and the route network the server built on import (``.../routes``). The API
+    serves no portals, so the network is read, not rebuilt."""
+    from urllib.parse import quote
+
+    from shapely.geometry import shape
+
+    from oil.floorplan.model import Building, Floor, Space, SpaceCategory
+    from oil.routes.network import RouteNetwork
+
+    b = quote(name, safe="")
+    info = _get(client, f"/v1/buildings/{b}")
+    floors = []
+    for f in sorted(info.get("floors", []), key=lambda f: f["level"]):
+        doc = _get(client, f"/v1/buildings/{b}/floors/{quote(f['name'], safe='')}/spaces")
+        spaces = []
+        for feat in doc.get("features", []):
+            p = feat["properties"]
+            geom = feat.get("geometry") or {}
+            poly = shape(geom) if geom.get("type") == "Polygon" else None
+            spaces.append(Space(p["name"], p.get("type_code", ""), SpaceCategory(p["category"]),
+                                tuple(p.get("centroid") or (0.0, 0.0)), poly))
+        floors.append(Floor(f["name"], int(f["level"]), float(f.get("elevation") or 0.0),
+                            tuple(spaces)))
+    net = RouteNetwork.from_geojson(_get(client, f"/v1/buildings/{b}/routes"))
+    return Building(info.get("name", name), tuple(floors)), net
+
+
 def summary(net: Any, building: Any, build_s: float) -> dict[str, Any]:
     accessible = [s.name for f in building.floors for s in f.spaces if s.category.accessible]
     floors = []
@@ -71,7 +125,14 @@ def routes() -> None:
 
 
 @routes.command("build")
-@click.argument("file", type=click.Path(exists=True, path_type=Path))
+@click.argument("file", type=click.Path(exists=True, path_type=Path), required=False)
+@click.option("--building", "building_name", default=None,
+              help="Read a stored building from the server instead of FILE: its floors and "
+                   "spaces and the route network the server built on import (the API serves "
+                   "no portals, so it is read, not rebuilt).")
+@click.option("--server", default="http://127.0.0.1:8000", show_default=True,
+              envvar="OIL_SERVER", help="Server URL for --building.")
+@click.option("--token", default=None, envvar="OIL_TOKEN", help="Bearer token for --building.")
 @click.option("--json", "json_out", type=click.Path(dir_okay=False, path_type=Path),
               default=None, help="Write the summary as JSON here.")
 @click.option("--geojson", "geojson_out", type=click.Path(dir_okay=False, path_type=Path),
@@ -87,26 +148,35 @@ def routes() -> None:
 @click.option("--thesis", is_flag=True,
               help="Thesis-only variant: no contour smoothing/densifying, no spur pruning, "
                    "k-nearest portal links.")
-def build(file: Path, json_out: Path | None, geojson_out: Path | None, png_dir: Path | None,
+def build(file: Path | None, building_name: str | None, server: str, token: str | None,
+          json_out: Path | None, geojson_out: Path | None, png_dir: Path | None,
           units: str, rooms_layer: str | None, floor_separator: str | None,
           thesis: bool) -> None:
     """Build the route network of FILE: a thesis XML file, an OIL GeoJSON file, a DXF file,
-    or a mall site folder such as ../shared/data/ilc/site1."""
+    or a mall site folder such as ../shared/data/ilc/site1 — or read a stored building's
+    network with --building."""
     from tqdm import tqdm
 
     from oil.routes.build import RouteParams, build_route_network
 
-    res = load_building(file, units=units, rooms_layer=rooms_layer,
-                        floor_separator=floor_separator)
-    building = res.building
-    if not building.floors:
-        raise click.ClickException(f"{file}: no floors")
-    params = (RouteParams(densify=None, smooth=None, prune=False, link="nearest") if thesis
-              else RouteParams())
-    t0 = time.perf_counter()
-    with tqdm(total=len(building.floors), desc="floors", unit="floor", leave=False) as bar:
-        net = build_route_network(building, params, progress=lambda _n: bar.update(1))
-    build_s = time.perf_counter() - t0
+    if (file is None) == (building_name is None):
+        raise click.UsageError("give either FILE or --building B")
+    if building_name is not None:
+        with http_client(server, token) as client:
+            building, net = fetch_building(client, building_name)
+        build_s = float(net.metadata.get("build_s") or 0.0)
+    else:
+        res = load_building(file, units=units, rooms_layer=rooms_layer,
+                            floor_separator=floor_separator)
+        building = res.building
+        if not building.floors:
+            raise click.ClickException(f"{file}: no floors")
+        params = (RouteParams(densify=None, smooth=None, prune=False, link="nearest")
+                  if thesis else RouteParams())
+        t0 = time.perf_counter()
+        with tqdm(total=len(building.floors), desc="floors", unit="floor", leave=False) as bar:
+            net = build_route_network(building, params, progress=lambda _n: bar.update(1))
+        build_s = time.perf_counter() - t0
     out = summary(net, building, build_s)
     click.echo(f"{building.name}: {out['nodes']} nodes, {out['edges']} edges "
                f"({', '.join(f'{k} {v}' for k, v in out['edge_kinds'].items())}), "
