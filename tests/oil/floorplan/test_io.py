@@ -151,11 +151,14 @@ JSON_VALUES = st.sampled_from([None, 0, 1, -1, 2.5, 1e308, 10**20, True, "", "x"
                                [], {}, [1], [1, 2], [[0, 0]], [[[0, 0], [1, 0]]]])
 
 
+SMALL_DOC = json.dumps(dump_geojson(generate_office_building(seed=2, floors=2,
+                                                             rooms_per_side=1)))
+
+
 @FUZZ
 @given(st.data())
 def test_damaged_geojson_raises_only_floorplan_errors(data):
-    doc = json.loads(json.dumps(dump_geojson(generate_office_building(seed=2, floors=2,
-                                                                      rooms_per_side=1))))
+    doc = json.loads(SMALL_DOC)
     for _ in range(data.draw(st.integers(1, 3))):
         node = doc
         for _depth in range(8):
