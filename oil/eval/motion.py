@@ -21,8 +21,8 @@ from oil.motion.labeller import MotionLabeller
 from oil.motion.labels import UNLABELLED, Motion, intervals_at, read_intervals
 from oil.motion.metrics import report
 from oil.motion.preprocess import lowpass
-from oil.motion.readers import iter_ilc, read_hapt
-from oil.motion.sensor_log import SensorLog, read_csv
+from oil.motion.readers import ilc_trace_files, read_hapt, read_ilc_trace
+from oil.motion.sensor_log import SensorLog, SensorLogError, read_csv
 
 
 @dataclass
@@ -218,10 +218,16 @@ def ilc_items(site_dir: str | Path, floors: set[str] | None = None, frame_s: flo
     from oil.motion.features import frame_centres
 
     out = []
-    for f, log in iter_ilc(site_dir, skipped):
-        floor = f.parent.parent.name
-        if floors is not None and floor not in floors:
+    files = [f for f in ilc_trace_files(site_dir)
+             if floors is None or f.parent.parent.name in floors]
+    for f in files:
+        try:
+            log = read_ilc_trace(f)
+        except (SensorLogError, OSError, EOFError) as e:
+            if skipped is not None:
+                skipped.append((f, str(e)))
             continue
+        floor = f.parent.parent.name
         if log.duration < 6:
             continue
         ft = frame_centres(log, frame_s)

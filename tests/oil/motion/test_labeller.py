@@ -73,26 +73,43 @@ def _chunks(log: SensorLog, seconds: float):
             yield SensorLog(parts["acc"], parts.get("gyro"), parts.get("mag"), parts.get("pressure"))
 
 
-def test_streaming_equals_batch_up_to_the_lag(sim_data, tiny_model):
-    recs, _, _ = sim_data
-    log = recs[4].log.slice(0, 60).without("mag")
-    batch = tiny_model.predict(log)
-    lag = 6
-    s = StreamingLabeller(tiny_model, lag=lag)
+def _stream(model, log, lag, chunk_s=2.0):
+    s = StreamingLabeller(model, lag=lag)
     got: dict[int, str] = {}
-    arrival: dict[int, int] = {}
-    for k, chunk in enumerate(_chunks(log, 1.0)):
+    delay: dict[int, float] = {}
+    for chunk in _chunks(log, chunk_s):
         for j, lab in s.push(chunk):
             assert j not in got  # labels are never revised
             got[j] = lab
-            arrival[j] = k
+            delay[j] = chunk.t1 - (log.t0 + (j + 1) * model._cfg.frame_s)
     for j, lab in s.flush():
         got[j] = lab
+    return s, got, delay
+
+
+def test_streaming_equals_batch_up_to_the_lag(sim_data):
+    recs, tables, labels = sim_data
+    # features without log-level references are causal: streaming must reproduce batch
+    from oil.motion.features import FeatureConfig
+
+    model = MotionLabeller(max_iterations=25, feature_config=FeatureConfig(log_relative=False))
+    model.fit([r.log for r in recs[:2]], [lab for lab in labels[:2]])
+    log = recs[4].log.slice(0, 45).without("mag")
+    batch = model.predict(log)
+    lag = 6
+    s, got, delay = _stream(model, log, lag)
     assert sorted(got) == list(range(len(batch)))
     stream = np.array([got[j] for j in range(len(batch))], dtype=object)
-    assert (stream == batch).mean() > 0.95
-    # bounded delay: frame j is out by the time lag + look-ahead frames more have arrived
-    look = s._look
-    for j, k in arrival.items():
-        frames_seen = int((k + 1) / tiny_model._cfg.frame_s)
-        assert frames_seen - j <= lag + look + 4
+    assert (stream == batch).mean() > 0.97
+    # bounded delay: a frame is out once lag + look-ahead frames (+ one chunk) have arrived
+    fs = model._cfg.frame_s
+    assert max(delay.values()) <= (lag + s._look) * fs + 2.0 + 1e-6
+
+
+def test_streaming_with_log_relative_features_is_close(sim_data, tiny_model):
+    recs, _, _ = sim_data
+    log = recs[5].log.slice(0, 45)
+    batch = tiny_model.predict(log)
+    _, got, _ = _stream(tiny_model, log, 6, chunk_s=3.0)
+    stream = np.array([got[j] for j in range(len(batch))], dtype=object)
+    assert (stream == batch).mean() > 0.8
