@@ -1,5 +1,7 @@
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.sparse.csgraph import connected_components
 
 from oil.floorplan.model import SpaceCategory
@@ -149,3 +151,35 @@ def test_half_stair_between_floor_plans_merged_horizontally():
     assert lab[np.flatnonzero(net.space == "L0-C")[0]] == lab[np.flatnonzero(net.space == "L1-M")[0]]
     hs_edges = (net.space[net.edges[:, 0]] == "L0-HS") & (net.space[net.edges[:, 1]] == "L0-HS")
     assert set(net.edge_kind[hs_edges]) == {"dual"}
+
+
+def _random_floor(widths, door_fracs, depth):
+    from shapely.geometry import Polygon
+
+    from oil.floorplan.model import Building, Floor
+    from tests.oil.routes.conftest import door, space
+
+    xs = np.r_[0, np.cumsum(widths)]
+    corr = space("C", "CORR", Polygon([(0, depth), (xs[-1], depth), (xs[-1], depth + 2),
+                                       (0, depth + 2)]))
+    spaces, portals = [corr], []
+    for k, (x0, x1, f) in enumerate(zip(xs[:-1], xs[1:], door_fracs, strict=True)):
+        r = space(f"R{k}", "OFF", Polygon([(x0, 0), (x1, 0), (x1, depth), (x0, depth)]))
+        spaces.append(r)
+        portals += door(r, corr, (x0 + 0.5 + f * (x1 - x0 - 1.0), depth))
+    return Building("rand", (Floor("F", 0, 0.0, tuple(spaces), tuple(portals)),))
+
+
+@settings(max_examples=15, deadline=None)
+@given(data=st.data())
+def test_random_corridor_floors_connected_and_inside(data):
+    n = data.draw(st.integers(1, 8))
+    widths = data.draw(st.lists(st.floats(2.0, 9.0), min_size=n, max_size=n))
+    fracs = data.draw(st.lists(st.floats(0.0, 1.0), min_size=n, max_size=n))
+    depth = data.draw(st.floats(2.5, 9.0))
+    b = _random_floor(widths, fracs, depth)
+    net = build_route_network(b)
+    assert len(np.unique(net.component_labels())) == 1
+    assert net.door.sum() == n
+    check_geometry(net, b)
+    assert build_route_network(b).equals(net)
