@@ -28,6 +28,13 @@ def summarize(building) -> dict:  # type: ignore[no-untyped-def]
     }
 
 
+def _write(path: Path, data: bytes) -> None:
+    try:
+        path.write_bytes(data)
+    except OSError as exc:
+        raise click.ClickException(f"cannot write {path}: {exc}") from None
+
+
 #: Figure 7-6's colours by category.
 CATEGORY_COLOURS = {"room": "#7fc97f", "common": "#fdd866", "corridor": "#bdbdbd",
                     "vertical": "#6baed6", "inaccessible": "#525252", "other": "#f0f0f0"}
@@ -114,11 +121,11 @@ def building(seed: int, floors: int, rooms_per_side: int, stairwells: int, name:
     written = []
     if fmt in ("xml", "both"):
         p = out_dir / "building.xml"
-        p.write_bytes(dump_thesis_xml(b, units=units))
+        _write(p, dump_thesis_xml(b, units=units))
         written.append(p)
     if fmt in ("geojson", "both"):
         p = out_dir / "building.geojson"
-        p.write_bytes(dumps_geojson(b, indent=1))
+        _write(p, dumps_geojson(b, indent=1))
         written.append(p)
     summary = summarize(b) | {"seed": seed, "files": [str(p) for p in written]}
     click.echo(f"{b.name}: {len(b.floors)} floors, {summary['spaces']} spaces, "
@@ -131,8 +138,11 @@ def building(seed: int, floors: int, rooms_per_side: int, stairwells: int, name:
     for p in written:
         click.echo(f"wrote {p}")
     if json_out is not None:
-        json_out.write_text(json.dumps(summary, indent=2))
+        _write(json_out, json.dumps(summary, indent=2).encode())
         click.echo(f"wrote {json_out}")
     if png_out is not None:
-        plot_building(b, png_out)
+        try:
+            plot_building(b, png_out)
+        except OSError as exc:
+            raise click.ClickException(f"cannot write {png_out}: {exc}") from None
         click.echo(f"wrote {png_out}")

@@ -207,3 +207,16 @@ def test_any_seed_gives_a_clean_connected_building(seed, floors, rooms, stairwel
                   if s.name.split("-")[1].isdigit()]  # the rooms along the corridor
         assert len(widths) == 2 * rooms
         assert min(widths) >= 3.0 and max(widths) <= 6.0
+
+
+def test_cli_unwritable_output_is_a_clear_error(tmp_path):
+    from cli.sim_building import building
+
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    res = CliRunner().invoke(building, ["--out", str(blocker)])
+    assert res.exit_code == 2 and "is a file" in res.output  # click rejects it up front
+    res = CliRunner().invoke(building, ["--out", str(tmp_path / "ok"), "--format", "geojson",
+                                        "--json", str(tmp_path / "missing" / "s.json")])
+    assert res.exit_code == 1 and "cannot write" in res.output
+    assert not isinstance(res.exception, OSError)
