@@ -7,6 +7,7 @@
 The client never imports the server; it runs on a device with only httpx installed.
 """
 
+from client._cache import CacheEntry, FingerprintCache
 from client._client import OilClient
 from client._exceptions import (
     APIError,
@@ -22,7 +23,19 @@ from client._exceptions import (
     UnsupportedMediaTypeError,
     ValidationError,
 )
-from client._models import Bind, Building, Floor, ImportReport, Reading, Scan, Space, ValidationIssue
+from client._localizer import DeviceLocalizer, LocalizeResult, UncertaintyRegion
+from client._models import (
+    Bind,
+    Building,
+    Floor,
+    ImportReport,
+    Reading,
+    Scan,
+    Space,
+    ValidationIssue,
+)
+from client._prefetch import PrefetchReport
+from client._prompting import DevicePrompter
 
 __all__ = [
     "APIError",
@@ -30,19 +43,26 @@ __all__ = [
     "BadRequestError",
     "Bind",
     "Building",
+    "CacheEntry",
     "ConflictError",
+    "DeviceLocalizer",
+    "DevicePrompter",
+    "FingerprintCache",
     "Floor",
     "ImportReport",
+    "LocalizeResult",
     "NotFoundError",
     "OilClient",
     "OilError",
     "PayloadTooLargeError",
     "PermissionDeniedError",
+    "PrefetchReport",
     "Reading",
     "Scan",
     "ServerError",
     "Space",
     "TransportError",
+    "UncertaintyRegion",
     "UnsupportedMediaTypeError",
     "ValidationError",
     "ValidationIssue",

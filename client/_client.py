@@ -13,6 +13,7 @@ from urllib.parse import quote
 
 import httpx
 
+from client._device import DeviceMixin
 from client._exceptions import APIError, ServerError, TransportError, error_for
 from client._models import Bind, Building, Floor, ImportReport, Scan, Space, iso
 
@@ -27,7 +28,7 @@ def _scan_json(s: ScanLike) -> dict[str, Any]:
     return s.to_json() if isinstance(s, Scan) else dict(s)
 
 
-class OilClient:
+class OilClient(DeviceMixin):
     """A client of one OIL server, acting as one user (bearer ``token``) on one device.
 
     Parameters

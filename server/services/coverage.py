@@ -117,7 +117,8 @@ def remove_site(
 def cells(
     spaces: FloorSpaces, site_of: Mapping[str, str | None], bound: set[str]
 ) -> list[dict[str, Any]]:
-    """Per site: centroid, ``n`` (unbound members), ``r`` (Eq. 3.1) and the members."""
+    """Per site: centroid, ``n`` (unbound members), ``r`` (Eq. 3.1) and the unbound
+    members, nearest first."""
     idx = spaces.index()
     out: dict[str, list[str]] = {s: [] for s in sorted(bound) if s in idx}
     for n in spaces.names:
@@ -127,11 +128,10 @@ def cells(
     res = []
     for s, mem in out.items():
         sxy = spaces.xy[idx[s]]
-        r = (
-            float(np.linalg.norm(spaces.xy[[idx[m] for m in mem]] - sxy, axis=1).max())
-            if mem
-            else 0.0
-        )
+        d = np.linalg.norm(spaces.xy[[idx[m] for m in mem]] - sxy, axis=1) if mem else None
+        r = float(d.max()) if d is not None else 0.0
+        if d is not None:  # nearest first (ties by name): what prompting suggests
+            mem = [mem[i] for i in np.lexsort((np.arange(len(mem)), np.round(d, 9)))]
         res.append(
             {
                 "site": s,

@@ -30,7 +30,7 @@ def test_cells_follow_binds_hand_checked(imported, post_bind, make_bind, app_cli
     assert doc["version"] > v0 and doc["bound"] == 1 and doc["coverage"] == 0.2
     (cell,) = doc["cells"]
     assert cell["site"] == "1-A" and cell["n"] == 4
-    assert cell["unbound"] == ["1-B", "1-C", "1-CORR", "1-STAIR"]
+    assert cell["unbound"] == ["1-B", "1-CORR", "1-C", "1-STAIR"]  # nearest first
     assert math.isclose(cell["r"], math.hypot(11, 3), abs_tol=1e-3)  # 1-STAIR at (13, 5)
 
     assert post_bind(make_bind("1-C")).status_code == 201
