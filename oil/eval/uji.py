@@ -255,8 +255,10 @@ def knn_predict(
     """Baseline: distance-weighted k-NN over individual training scans (powed RSSI, L2).
 
     Returns ``(building, floor, xy)``; building and floor by weighted vote, position the
-    weighted mean of the neighbours' positions.
+    weighted mean of the neighbours' positions. Training scans that heard no AP are dropped
+    (they would be every weak scan's nearest neighbour).
     """
+    train = train.subset(np.flatnonzero((~np.isnan(train.rssi)).any(axis=1)))
     xtr = powed(train.rssi)
     col = {a: j for j, a in enumerate(test.ap_ids)}
     xte = np.zeros((len(test), len(train.ap_ids)))
