@@ -12,6 +12,7 @@ get wrong (thesis §7.1 conventions). Every change is reported as a :class:`Vali
   portals listed on the wrong floor moved; missing partners synthesised (opt-in).
 * ``warning`` — kept as is but suspicious: a portal without a partner (thesis §7.1.2 expects a
   pair, one per source space), a partner of another kind or direction, or at another position;
+  a horizontal portal farther than ``partner_tolerance`` from its target's boundary;
   two spaces of a floor overlapping by more than ``overlap_tolerance`` of the smaller one.
 * ``error`` — an item was invalid and *dropped* (the import still succeeds): a portal whose
   edge index is out of range, whose target or source does not exist, or which is unusable;
@@ -479,6 +480,7 @@ class _Repairer:
         extra: list[Portal] = []
         for p in portals:
             where = f"portal {p.source}->{p.target}"
+            self.check_on_target(p, spaces, where)
             back = by_pair.get((p.target, p.source), [])
             if not back:
                 made = self.synthesize(p, spaces) if self.o.synthesize_partners else None
@@ -528,6 +530,20 @@ class _Repairer:
                          f"{where}: reverse portal is {best:.3f} m away (tolerance {tol} m)",
                          p.source, "portal.edge")
         return extra
+
+    def check_on_target(self, p: Portal, spaces: dict[str, Space], where: str) -> None:
+        """A horizontal portal should lie on its target's boundary (a shared wall)."""
+        tgt = spaces[p.target]
+        if p.is_vertical or tgt.polygon is None:
+            return
+        pts = portal_points(spaces[p.source], p)
+        if pts is None:
+            return
+        d = float(shapely.distance(shapely.points(pts), tgt.polygon.boundary).max())
+        if d > self.o.partner_tolerance + 1e-9:
+            self.add("warning", "portal-off-target",
+                     f"{where}: the portal is {d:.3f} m from the target's boundary (tolerance "
+                     f"{self.o.partner_tolerance} m)", p.source, "portal.edge")
 
     def synthesize(self, p: Portal, spaces: dict[str, Space]) -> Portal | None:
         if p.is_vertical:

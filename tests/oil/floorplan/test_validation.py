@@ -342,3 +342,11 @@ def test_overlapping_spaces_warned():
     w = res.issues("warning", "spaces-overlap")
     assert len(w) == 1 and w[0].space == "a" and "'b'" in w[0].message and "33.3 %" in w[0].message
     assert not validate_and_repair(plan([a, b], ()), overlap_tolerance=0.5).report
+
+
+def test_portal_off_its_targets_boundary_warned():
+    _, ba = door_pair()
+    wrong_wall = Portal("a", "b", E, edge_index=3, param=0.5)  # a's west wall, 3 m from b
+    res = validate_and_repair(plan([room("a", 0, 3), room("b", 3, 6)], (wrong_wall, ba)))
+    w = res.issues("warning", "portal-off-target")
+    assert len(w) == 1 and w[0].space == "a" and "3.000 m" in w[0].message
