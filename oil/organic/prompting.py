@@ -15,7 +15,7 @@ bind) resets the back-off, so contributors whose binds help keep being asked.
 
 from __future__ import annotations
 
-from collections.abc import Hashable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
 
 SNOOZE_SHORT_S = 5 * 60.0  # §3.1.2: "5 minutes"
@@ -50,9 +50,10 @@ class Algorithm1:
         self.l_p: Hashable | None = None
         self.reason: str | None = None
 
-    def step(self, estimate: Hashable, n_uncertain: int) -> bool:
+    def step(self, estimate: Hashable, n_uncertain: int | Callable[[], int]) -> bool:
         """Lines 6-21 for one location estimate ``l`` with ``n(l) = n_uncertain``.
 
+        ``n_uncertain`` may be a callable, evaluated only when the estimate is stable.
         Sets ``reason`` to ``"uncertainty"`` or ``"instability"`` when prompting.
         """
         self.reason = None
@@ -65,7 +66,10 @@ class Algorithm1:
         else:  # lines 11-12
             self.c_i += 1
             self.c_s = max(self.c_s - 1, 0)
-        if self.c_s > self.c_s_max and n_uncertain > self.n_star:  # lines 14-15
+        stable = self.c_s > self.c_s_max
+        if stable and callable(n_uncertain):
+            n_uncertain = n_uncertain()
+        if stable and n_uncertain > self.n_star:  # lines 14-15
             self.c_s = self.c_i = 0
             self.reason = "uncertainty"
             return True
@@ -147,7 +151,7 @@ class Prompter:
         self,
         now: float,
         estimate: Hashable,
-        n_uncertain: int,
+        n_uncertain: int | Callable[[], int],
         unbound_nearby: Sequence[Hashable] = (),
     ) -> Prompt | None:
         """Feed one location estimate; returns a :class:`Prompt` or None.

@@ -1,0 +1,228 @@
+"""``oil organic tune-threshold``, ``oil eval organic`` and ``oil sim organic`` (chapter 3)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+
+def _write_json(obj: dict, path: str) -> None:
+    from oil.eval.organic import _clean
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(_clean(obj), indent=2))
+    click.echo(f"wrote {path}")
+
+
+def _load_data(data: str, max_binds: int | None, seed: int, sim_floors: int, sim_rooms: int):
+    """``sim`` → simulated office building binds; otherwise a UJIIndoorLoc-format file."""
+    if data == "sim":
+        import numpy as np  # noqa: F401
+
+        from oil.sim.building import generate_office_building
+        from oil.sim.devices import THESIS_DEVICES
+        from oil.sim.organic import simulated_organic_binds
+        from oil.sim.rf import RFModel, place_access_points
+
+        b = generate_office_building(seed, floors=sim_floors, rooms_per_side=sim_rooms)
+        rf = RFModel(b, place_access_points(b, seed=seed), seed=seed)
+        n_spaces = sum(len(f.spaces) for f in b.floors)
+        n = max_binds or 2 * n_spaces
+        return simulated_organic_binds(b, rf, THESIS_DEVICES, n_binds=n, seed=seed), "sim"
+    from oil.eval.organic import load_uji_binds
+
+    path = Path(data)
+    if not path.exists():
+        raise click.UsageError(f"--data: no such file {data!r} (or use --data sim)")
+    try:
+        return load_uji_binds(path, max_binds=max_binds, seed=seed), "uji"
+    except ValueError as e:
+        raise click.ClickException(f"cannot read {data}: {e}") from e
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        vals = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError as e:
+        raise click.UsageError(f"not a comma-separated list of numbers: {text!r}") from e
+    if any(not 0 <= v <= 1 for v in vals):
+        raise click.UsageError("p_e values must be in [0, 1]")
+    return vals
+
+
+@click.group("organic")
+def organic() -> None:
+    """Organic growth tools (thesis chapter 3)."""
+
+
+@organic.command("tune-threshold")
+@click.option("--data", required=True, help="UJIIndoorLoc-format CSV(.gz), or 'sim'.")
+@click.option("--json", "json_out", required=True, help="Write the report here.")
+@click.option("--method", type=click.Choice(["kde", "hist"]), default="kde", show_default=True)
+@click.option("--seed", default=0, show_default=True)
+@click.option("--png", "png_dir", default=None, help="Directory for the density plot.")
+def tune_threshold(data: str, json_out: str, method: str, seed: int, png_dir: str | None) -> None:
+    """d* where P(same|d) and P(different|d) cross (§3.2.2), equal and 90 %-correct priors."""
+    from oil.organic.threshold import ThresholdTuner, labelled_pair_distances
+
+    ob, name = _load_data(data, None, seed, 3, 8)
+    groups = ob.space_group[ob.space]
+    d_same, d_diff = labelled_pair_distances(ob.vectors, ob.space, groups, seed=seed)
+    tuner = ThresholdTuner(method).fit(d_same, d_diff)
+    rep = {"data": data, **tuner.report()}
+    click.echo(
+        f"d* = {rep['d_star_equal_priors']:.1f} dB (equal priors), "
+        f"{rep['d_star_90pct_correct']:.1f} dB (90 % correct); thesis: 12 and 15 dB"
+    )
+    if png_dir:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(5.5, 4))
+        ax.plot(tuner.grid_, tuner.p_same_, label="P(d | same space)")
+        ax.plot(tuner.grid_, tuner.p_diff_, label="P(d | different spaces)")
+        for k, ls in (("d_star_equal_priors", "--"), ("d_star_90pct_correct", ":")):
+            ax.axvline(rep[k], color="k", ls=ls, lw=0.8, label=f"{k} = {rep[k]:.1f}")
+        ax.set_xlabel("signal distance d (dB, Eq. 3.2)")
+        ax.legend(fontsize=8)
+        Path(png_dir).mkdir(parents=True, exist_ok=True)
+        p = Path(png_dir) / f"fig3-5_threshold_{name}.png"
+        fig.tight_layout()
+        fig.savefig(p, dpi=110)
+        rep["png"] = str(p)
+    _write_json(rep, json_out)
+
+
+@click.command("organic")
+@click.option("--data", required=True, help="UJIIndoorLoc-format CSV(.gz), or 'sim'.")
+@click.option("--p-error", type=click.FloatRange(0, 1), default=0.1, show_default=True)
+@click.option("--error-model", type=click.Choice(["building", "floor"]), default="building",
+              show_default=True)
+@click.option("--seed", default=0, show_default=True)
+@click.option("--method", type=click.Choice(["thesis", "contrast"]), default="contrast",
+              show_default=True, help="Filter for the headline precision/recall and Fig. 3-8.")
+@click.option("--d-star", "d_stars", multiple=True, type=float, default=(12.0, 15.0),
+              show_default=True, help="Thesis-method cut-offs compared in Fig. 3-7.")
+@click.option("--margin", default=3.0, show_default=True, help="Contrast method margin (dB).")
+@click.option("--radius", default=20.0, show_default=True, help="Neighbour radius (m).")
+@click.option("--p-errors", default="0,0.1,0.2,0.3,0.4,0.5,0.6,0.8,1.0", show_default=True,
+              help="Fig. 3-8 sweep ('' to skip).")
+@click.option("--n-test", default=1000, show_default=True, help="Held-out scans per point.")
+@click.option("--prompting-runs", default=300, show_default=True,
+              help="Fig. 3-6 runs per policy (0 to skip).")
+@click.option("--grid", default=100, show_default=True, help="Fig. 3-6 grid size.")
+@click.option("--max-binds", default=None, type=int, help="Use a random subset of binds.")
+@click.option("--json", "json_out", required=True)
+@click.option("--png", "png_dir", default=None)
+def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radius, p_errors,
+                 n_test, prompting_runs, grid, max_binds, json_out, png_dir) -> None:
+    """Figs. 3-6, 3-7, 3-8 on the UJIIndoorLoc organic stream or the simulator."""
+    from tqdm import tqdm
+
+    from oil.eval.organic import accuracy_sweep, filter_comparison, plot_results
+    from oil.organic.bind_filter import BindFilter
+    from oil.sim.organic import prompting_curves
+
+    sweep = _floats(p_errors)
+    if radius < 0 or margin < 0 or any(d <= 0 for d in d_stars):
+        raise click.UsageError("--radius, --margin must be >= 0 and --d-star > 0")
+    ob, name = _load_data(data, max_binds, seed, 4, 10)
+    chosen = BindFilter(d_star=d_stars[0] if d_stars else 12.0, radius=radius, method=method,
+                        margin=margin)
+    filters = {f"thesis_d{d:g}": BindFilter(d_star=d, radius=radius) for d in d_stars}
+    filters[f"contrast_m{margin:g}"] = BindFilter(method="contrast", radius=radius, margin=margin)
+    head = f"thesis_d{chosen.d_star:g}" if method == "thesis" else f"contrast_m{margin:g}"
+    with tqdm(total=len(filters), desc="Fig. 3-7 filters") as bar:
+        comp = filter_comparison(ob, p_error, error_model, filters, seed, progress=bar.update)
+    result = {
+        "data": data, "data_name": name, "n_binds": ob.n_binds, "n_spaces": len(ob.space_names),
+        "p_error": p_error, "error_model": error_model, "seed": seed, "method": method,
+        "headline_filter": head,
+        "precision": comp[head]["precision"], "recall": comp[head]["recall"],
+        "filters": comp,
+    }
+    if sweep:
+        with tqdm(total=len(sweep), desc="Fig. 3-8 p_e sweep") as bar:
+            acc = accuracy_sweep(ob, sweep, error_model, chosen, seed, n_test, progress=bar.update)
+        result["accuracy"] = acc
+        for key in ("accuracy_no_filter", "accuracy_filter", "accuracy_oracle"):
+            result[key] = {f"{r['p_error']:g}": r[key] for r in acc}
+    if prompting_runs > 0:
+        with tqdm(total=4 * prompting_runs, desc="Fig. 3-6 prompting") as bar:
+            pr = prompting_curves(prompting_runs, grid, seed=seed, progress=bar.update)
+        result["prompting"] = pr
+        result["prompts_to_80pct_coverage"] = pr["prompts_to_80pct_coverage"]
+    click.echo(f"{head}: precision {result['precision']:.3f} recall {result['recall']:.3f}")
+    if png_dir:
+        result["png"] = [str(p) for p in plot_results(result, png_dir)]
+    _write_json(result, json_out)
+
+
+@click.command("organic")
+@click.option("--seed", default=0, show_default=True)
+@click.option("--floors", default=3, show_default=True)
+@click.option("--rooms-per-side", default=8, show_default=True)
+@click.option("--users", "n_users", default=12, show_default=True)
+@click.option("--steps", default=300, show_default=True)
+@click.option("--p-error", type=click.FloatRange(0, 1), default=0.1, show_default=True)
+@click.option("--method", type=click.Choice(["thesis", "contrast"]), default="contrast",
+              show_default=True)
+@click.option("--prompting", is_flag=True, help="Run only Fig. 3-6 (grid floor prompting).")
+@click.option("--runs", default=300, show_default=True, help="Fig. 3-6 runs per policy.")
+@click.option("--grid", default=100, show_default=True, help="Fig. 3-6 grid size.")
+@click.option("--json", "json_out", required=True)
+@click.option("--png", "png_dir", default=None)
+def sim_organic(seed, floors, rooms_per_side, n_users, steps, p_error, method, prompting, runs,
+                grid, json_out, png_dir) -> None:
+    """Simulate an organic deployment in process (or, with --prompting, Fig. 3-6)."""
+    import numpy as np
+    from tqdm import tqdm
+
+    from oil.eval.organic import plot_results, precision_recall
+    from oil.organic.bind_filter import BindFilter
+    from oil.sim.organic import InProcessSink, OrganicSimulation, prompting_curves
+
+    if prompting:
+        if runs < 1 or grid < 2:
+            raise click.UsageError("--runs must be >= 1 and --grid >= 2")
+        with tqdm(total=4 * runs, desc="Fig. 3-6 prompting") as bar:
+            pr = prompting_curves(runs, grid, seed=seed, progress=bar.update)
+        result = {"prompting": pr, "prompts_to_80pct_coverage": pr["prompts_to_80pct_coverage"]}
+        for k, v in pr["prompts_to_80pct_coverage"].items():
+            click.echo(f"{k}: {v if v is None else round(v)} prompts to 80 % coverage")
+    else:
+        if floors < 1 or n_users < 1 or steps < 1:
+            raise click.UsageError("--floors, --users and --steps must be >= 1")
+        from oil.sim.building import generate_office_building
+        from oil.sim.devices import THESIS_DEVICES
+        from oil.sim.rf import RFModel, place_access_points
+        from oil.sim.users import make_users
+
+        rng = np.random.default_rng(seed)
+        b = generate_office_building(seed, floors=floors, rooms_per_side=rooms_per_side)
+        rf = RFModel(b, place_access_points(b, seed=seed), seed=seed)
+        users = make_users(n_users, THESIS_DEVICES, rng, p_error=p_error)
+        sim = OrganicSimulation(b, rf, users, seed=seed)
+        sink = InProcessSink(b, BindFilter(method=method))
+        with tqdm(total=steps, desc="simulating") as bar:
+            log = sim.run(sink, steps, progress=bar.update)
+        err = np.array([x["erroneous"] for x in log], dtype=bool)
+        rej = np.array([sink.store.status(x["bind_id"]) == "rejected" for x in log], dtype=bool)
+        p, r = precision_recall(rej, err)
+        result = {
+            "binds": len(log), "erroneous": int(err.sum()), "rejected": int(rej.sum()),
+            "walked_away": int(sum(x["walked_away"] for x in log)),
+            "precision": p, "recall": r, "method": method,
+            "coverage": {f: v.coverage for f, v in sink.floors.items()},
+            "users": {k: sum(u.role == k for u in users) for k in ("active", "passive",
+                                                                    "localize")},
+        }
+        click.echo(f"{len(log)} binds, {int(err.sum())} erroneous, precision {p:.3f} "
+                   f"recall {r:.3f}; coverage {result['coverage']}")
+    if png_dir:
+        result["png"] = [str(x) for x in plot_results(result, png_dir)]
+    _write_json(result, json_out)

@@ -1,0 +1,395 @@
+"""Chapter-3 evaluations: erroneous-bind filtering (Figs. 3-7, 3-8) and prompting (Fig. 3-6).
+
+Organic stream from UJIIndoorLoc: each (building, floor, space, relative position, user,
+phone) group of scans is one bind, replayed in random order. With probability ``p_error``
+a bind's space is replaced by a wrong one — ``"building"``: uniformly from the other
+spaces of the same building (the thesis's "random location"); ``"floor"``: from the
+same floor. Each bind's scans are split alternately: odd scans form the bind vector the
+filter sees and the fingerprint, even scans are held out to measure localization accuracy
+(Fig. 3-8) against the *true* space.
+
+Precision = rejected binds that are erroneous / rejected binds; recall = erroneous binds
+rejected / erroneous binds (positive = erroneous bind rejected), from the statuses after
+the whole stream; the curve over rounds uses the statuses at each round.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from oil.eval.uji import UJIData, load_uji
+from oil.organic.bind_filter import BindFilter
+from oil.organic.bind_store import BindStore, neighbour_graph
+from oil.organic.bind_vector import bind_vectors
+
+ERROR_MODELS = ("building", "floor")
+
+
+# ---------------------------------------------------------------------------------------
+# Data: binds from UJIIndoorLoc
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class OrganicBinds:
+    """Binds as rows: vectors (train half), held-out scans, and labels.
+
+    ``space`` indexes ``space_names``; ``space_xy``/``space_floor``/``space_group`` describe
+    spaces (group = building). ``test_rssi`` rows are held-out scans (NaN = unheard) with
+    their true space ``test_space``.
+    """
+
+    vectors: np.ndarray
+    space: np.ndarray
+    user: np.ndarray
+    device: np.ndarray
+    space_names: tuple[str, ...]
+    space_xy: np.ndarray
+    space_floor: np.ndarray
+    space_group: np.ndarray
+    train_rssi: np.ndarray
+    train_bind: np.ndarray
+    test_rssi: np.ndarray
+    test_space: np.ndarray
+    ap_ids: tuple[str, ...] = ()
+
+    @property
+    def n_binds(self) -> int:
+        return len(self.vectors)
+
+
+def organic_binds(uji: UJIData, max_binds: int | None = None, seed: int = 0) -> OrganicBinds:
+    """UJIIndoorLoc scans (:func:`oil.eval.uji.load_uji`) → :class:`OrganicBinds`.
+
+    One bind per (building, floor, space, relative position, user, phone) group
+    (:meth:`UJIData.bind_ids`); space names are ``UJIData.space_keys`` (Mercator metres).
+    ``max_binds`` keeps a random subset of binds (for quick runs and tests).
+    """
+    bind_of = uji.bind_ids()
+    keys = uji.space_keys()
+    rssi, xy = uji.rssi, np.c_[uji.x, uji.y]
+    b, fl, user, phone = uji.building, uji.floor, uji.user, uji.phone
+    if max_binds is not None and max_binds < bind_of.max() + 1:
+        keep = np.random.default_rng(seed).choice(bind_of.max() + 1, max_binds, replace=False)
+        rows = np.isin(bind_of, keep)
+        rssi, bind_of, xy, keys = rssi[rows], bind_of[rows], xy[rows], keys[rows]
+        b, fl, user, phone = (x[rows] for x in (b, fl, user, phone))
+        bind_of = np.unique(bind_of, return_inverse=True)[1].ravel()
+    # alternate scans of each bind: even ranks train (bind vector), odd ranks held out
+    order = np.argsort(bind_of, kind="stable")
+    starts = np.searchsorted(bind_of[order], bind_of[order])
+    rank = np.empty_like(bind_of)
+    rank[order] = np.arange(len(order)) - starts
+    train = rank % 2 == 0
+    _, vecs = bind_vectors(rssi[train], bind_of[train])
+    first = np.unique(bind_of, return_index=True)[1]
+    names, space_of_row = np.unique(keys, return_inverse=True)
+    space_of_row = space_of_row.ravel()
+    n_sp = len(names)
+    sxy = np.zeros((n_sp, 2))
+    np.add.at(sxy, space_of_row, xy)
+    sxy /= np.bincount(space_of_row, minlength=n_sp)[:, None]
+    srow = np.unique(space_of_row, return_index=True)[1]
+    return OrganicBinds(
+        vectors=vecs,
+        space=space_of_row[first],
+        user=user[first],
+        device=phone[first],
+        space_names=tuple(str(x) for x in names),
+        space_xy=sxy,
+        space_floor=b[srow] * 100 + fl[srow],
+        space_group=b[srow],
+        train_rssi=rssi[train],
+        train_bind=bind_of[train],
+        test_rssi=rssi[~train],
+        test_space=space_of_row[~train],
+        ap_ids=tuple(uji.ap_ids),
+    )
+
+
+def load_uji_binds(path: str | Path, max_binds: int | None = None, seed: int = 0) -> OrganicBinds:
+    """:func:`organic_binds` of a UJIIndoorLoc-format file."""
+    return organic_binds(load_uji(path), max_binds=max_binds, seed=seed)
+
+
+# ---------------------------------------------------------------------------------------
+# The organic stream
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Stream:
+    order: np.ndarray  # bind indices in arrival order
+    claimed: np.ndarray  # claimed space per bind (indexed like binds)
+    erroneous: np.ndarray  # bool per bind
+
+
+def make_stream(
+    data: OrganicBinds, p_error: float, error_model: str, rng: np.random.Generator
+) -> Stream:
+    """Random arrival order; with probability ``p_error`` a bind's space is replaced by a
+    different space of the same building (``"building"``) or floor (``"floor"``)."""
+    if error_model not in ERROR_MODELS:
+        raise ValueError(f"error_model must be one of {ERROR_MODELS}, got {error_model!r}")
+    if not 0.0 <= p_error <= 1.0:
+        raise ValueError("p_error must be in [0, 1]")
+    n = data.n_binds
+    order = rng.permutation(n)
+    err = rng.random(n) < p_error
+    claimed = data.space.copy()
+    key = data.space_group if error_model == "building" else data.space_floor
+    for i in np.flatnonzero(err):
+        pool = np.flatnonzero((key == key[data.space[i]]) & (np.arange(len(key)) != data.space[i]))
+        if len(pool) == 0:
+            err[i] = False
+            continue
+        claimed[i] = rng.choice(pool)
+    return Stream(order, claimed, err)
+
+
+def precision_recall(rejected: np.ndarray, erroneous: np.ndarray) -> tuple[float, float]:
+    """Positive = erroneous bind rejected. NaN precision when nothing is rejected."""
+    tp = float((rejected & erroneous).sum())
+    p = tp / rejected.sum() if rejected.any() else float("nan")
+    r = tp / erroneous.sum() if erroneous.any() else float("nan")
+    return p, r
+
+
+def space_neighbours(data: OrganicBinds, radius: float) -> dict[str, tuple[str, ...]]:
+    names = data.space_names
+    cents = {s: tuple(data.space_xy[i]) for i, s in enumerate(names)}
+    floors = {s: int(data.space_floor[i]) for i, s in enumerate(names)}
+    return neighbour_graph(cents, floors, radius)
+
+
+def run_filter_stream(
+    data: OrganicBinds,
+    stream: Stream,
+    bind_filter: BindFilter | None,
+    neighbours: dict[str, tuple[str, ...]] | None = None,
+    n_checkpoints: int = 20,
+    reexamine: str = "changed",
+    final_reclassify: bool = False,
+    progress: Callable[[Iterable], Iterable] | None = None,
+) -> dict:
+    """Replay the stream through a :class:`BindStore`; returns final statuses and the
+    precision/recall curve over rounds. ``bind_filter=None`` accepts everything."""
+    names = data.space_names
+    accepted = np.ones(data.n_binds, dtype=bool)
+    curve: list[dict] = []
+    if bind_filter is None:
+        return {"accepted": accepted, "curve": curve}
+    if neighbours is None:
+        neighbours = space_neighbours(data, bind_filter.radius)
+    groups = {s: int(data.space_group[i]) for i, s in enumerate(names)}
+    store = BindStore(bind_filter, neighbours, data.vectors.shape[1], groups, reexamine)
+    checkpoints = set(np.linspace(1, data.n_binds, n_checkpoints).astype(int).tolist())
+    it = enumerate(stream.order, start=1)
+    it = progress(it) if progress else it
+    for rnd, i in it:
+        store.add(names[stream.claimed[i]], int(i), data.vectors[i],
+                  int(data.user[i]), int(data.device[i]))
+        if rnd in checkpoints:
+            seen = np.array(store.ids)
+            rej = ~store.accepted
+            p, r = precision_recall(rej, stream.erroneous[seen])
+            curve.append({"round": rnd, "precision": p, "recall": r})
+    if final_reclassify:
+        store.reclassify()
+    ids = np.array(store.ids)
+    accepted[ids] = store.accepted
+    return {"accepted": accepted, "curve": curve, "examined": store.examined}
+
+
+# ---------------------------------------------------------------------------------------
+# Fig. 3-8: localization accuracy from the accepted binds
+# ---------------------------------------------------------------------------------------
+def localization_accuracy(
+    data: OrganicBinds,
+    claimed: np.ndarray,
+    keep: np.ndarray,
+    test_idx: np.ndarray,
+    localizer: str = "thesis",
+) -> float:
+    """Space hit rate of held-out scans ``test_idx`` when fingerprints are built from the
+    train scans of the binds in ``keep``, each under its *claimed* space.
+
+    Uses the localizer of :func:`oil.eval.uji.make_localizer` (``"thesis"``: naive Bayes,
+    Eq. 2.4, KDE 4 dB, m-estimate; ``"oil"``: the tuned hierarchical one).
+    """
+    from oil.eval.uji import make_localizer
+    from oil.fingerprint.database import FingerprintDB
+
+    if not keep.any():
+        return 0.0
+    row_space = claimed[data.train_bind]
+    rows = keep[data.train_bind]
+    db = FingerprintDB()
+    ap_ids = data.ap_ids or tuple(f"ap{j}" for j in range(data.train_rssi.shape[1]))
+    order = np.argsort(row_space[rows], kind="stable")
+    r_idx = np.flatnonzero(rows)[order]
+    sp_sorted = row_space[r_idx]
+    cuts = np.flatnonzero(np.diff(sp_sorted)) + 1
+    for grp in np.split(r_idx, cuts):
+        db.add_matrix(data.space_names[row_space[grp[0]]], data.train_rssi[grp], ap_ids)
+    loc = make_localizer(localizer).fit(db)
+    ap_col = np.array([loc.ap_index_.get(a, -1) for a in ap_ids])
+    hits = 0
+    for i in test_idx:
+        r = data.test_rssi[i]
+        h = np.flatnonzero(~np.isnan(r) & (ap_col >= 0))
+        if len(h) == 0:
+            continue
+        res = loc.localize_indexed(ap_col[h], r[h])
+        hits += res.best == data.space_names[data.test_space[i]]
+    return hits / max(len(test_idx), 1)
+
+
+def _test_subset(data: OrganicBinds, n_test: int | None, rng: np.random.Generator) -> np.ndarray:
+    n = len(data.test_rssi)
+    if n_test is None or n_test >= n:
+        return np.arange(n)
+    return np.sort(rng.choice(n, n_test, replace=False))
+
+
+def accuracy_sweep(
+    data: OrganicBinds,
+    p_errors: Sequence[float],
+    error_model: str,
+    bind_filter: BindFilter,
+    seed: int = 0,
+    n_test: int | None = 1000,
+    localizer: str = "thesis",
+    progress: Callable[[int], None] | None = None,
+) -> list[dict]:
+    """Fig. 3-8: accuracy against p_e for no filter, the clustering/contrast filter and an
+    oracle (exactly the erroneous binds removed)."""
+    rng = np.random.default_rng(seed)
+    test_idx = _test_subset(data, n_test, rng)
+    out = []
+    for pe in p_errors:
+        st = make_stream(data, float(pe), error_model, np.random.default_rng([seed, int(pe * 1000)]))
+        res = run_filter_stream(data, st, bind_filter)
+        p, r = precision_recall(~res["accepted"], st.erroneous)
+        all_ = np.ones(data.n_binds, dtype=bool)
+        row = {
+            "p_error": float(pe),
+            "accuracy_no_filter": localization_accuracy(data, st.claimed, all_, test_idx, localizer),
+            "accuracy_filter": localization_accuracy(data, st.claimed, res["accepted"], test_idx,
+                                                     localizer),
+            "accuracy_oracle": localization_accuracy(data, st.claimed, ~st.erroneous, test_idx,
+                                                     localizer),
+            "precision": p,
+            "recall": r,
+        }
+        row["gain"] = row["accuracy_filter"] - row["accuracy_no_filter"]
+        out.append(row)
+        if progress:
+            progress(1)
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# Fig. 3-7 and the full evaluation
+# ---------------------------------------------------------------------------------------
+def filter_comparison(
+    data: OrganicBinds,
+    p_error: float,
+    error_model: str,
+    filters: dict[str, BindFilter],
+    seed: int = 0,
+    n_checkpoints: int = 20,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, dict]:
+    """Fig. 3-7: precision/recall over rounds and at the end, for each named filter, on the
+    same stream."""
+    st = make_stream(data, p_error, error_model, np.random.default_rng(seed))
+    out = {}
+    for name, f in filters.items():
+        res = run_filter_stream(data, st, f, n_checkpoints=n_checkpoints)
+        p, r = precision_recall(~res["accepted"], st.erroneous)
+        out[name] = {
+            "method": f.method, "d_star": f.d_star, "margin": f.margin, "radius": f.radius,
+            "precision": p, "recall": r, "n_erroneous": int(st.erroneous.sum()),
+            "n_rejected": int((~res["accepted"]).sum()), "curve": res["curve"],
+        }
+        if progress:
+            progress(1)
+    return out
+
+
+def _clean(x):
+    """JSON-safe: NaN → None, numpy scalars → Python."""
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return None if not np.isfinite(x) else float(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
+def plot_results(result: dict, out_dir: str | Path) -> list[Path]:
+    """PNG plots of Figs. 3-6, 3-7 and 3-8 from a result dict (Agg backend)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    tag = result.get("data_name", "data")
+    if "filters" in result:
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        for name, v in result["filters"].items():
+            rounds = [c["round"] for c in v["curve"]]
+            axes[0].plot(rounds, [c["precision"] for c in v["curve"]], label=name)
+            axes[1].plot(rounds, [c["recall"] for c in v["curve"]], label=name)
+        for ax, t in zip(axes, ("precision", "recall")):
+            ax.set_xlabel("round (binds received)")
+            ax.set_ylabel(t)
+            ax.set_ylim(0, 1.02)
+            ax.grid(alpha=0.3)
+        axes[0].legend()
+        fig.suptitle(f"Fig. 3-7 ({tag}, p_e={result['p_error']}, {result['error_model']} model)")
+        p = out_dir / f"fig3-7_{tag}_{result['error_model']}.png"
+        fig.tight_layout()
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
+    if result.get("accuracy"):
+        fig, ax = plt.subplots(figsize=(5.5, 4))
+        pe = [r["p_error"] for r in result["accuracy"]]
+        for k, lab in (("accuracy_oracle", "oracle"), ("accuracy_filter", "filter"),
+                       ("accuracy_no_filter", "no filter")):
+            ax.plot(pe, [r[k] for r in result["accuracy"]], marker="o", label=lab)
+        ax.set_xlabel("fraction of erroneous binds p_e")
+        ax.set_ylabel("localization accuracy (space)")
+        ax.grid(alpha=0.3)
+        ax.legend()
+        ax.set_title(f"Fig. 3-8 ({tag}, {result['error_model']} model)")
+        p = out_dir / f"fig3-8_{tag}_{result['error_model']}.png"
+        fig.tight_layout()
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
+    if result.get("prompting"):
+        fig, ax = plt.subplots(figsize=(5.5, 4))
+        for pol, v in result["prompting"]["policies"].items():
+            ax.plot(v["curve"]["prompts"], v["curve"]["coverage"], label=pol)
+        ax.axhline(result["prompting"]["target"], color="grey", lw=0.8, ls="--")
+        ax.set_xlabel("number of prompts")
+        ax.set_ylabel("coverage")
+        ax.grid(alpha=0.3)
+        ax.legend()
+        size = result["prompting"]["size"]
+        ax.set_title(f"Fig. 3-6 ({size}x{size} grid, {result['prompting']['runs']} runs)")
+        p = out_dir / "fig3-6_prompting.png"
+        fig.tight_layout()
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
+    return paths

@@ -1,0 +1,383 @@
+"""Organic deployment simulations.
+
+* :func:`simulate_prompting` — Fig. 3-6: coverage against the number of prompts on a grid
+  floor, perfect localization, users always bind when prompted (thesis §3.3.2). Policies:
+  ``periodic`` (every ``period`` steps), ``inverse_coverage`` (prompt probability per step
+  proportional to 1 - coverage), ``voronoi_passive`` and ``voronoi_active`` (Algorithm 1 on
+  the Voronoi uncertainty; active users move to a suggested unbound space of the current
+  cell with probability 1/2).
+* :class:`OrganicSimulation` — users with phones walk an RF-simulated building and
+  contribute binds (some erroneous) to a *sink*: in process a :class:`BindStore`; the same
+  interface (:class:`BindSink`) can wrap the client SDK to drive a running server.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import partial
+
+import numpy as np
+
+from oil.organic.prompting import Algorithm1
+from oil.organic.voronoi import NO_SITE, VoronoiFloor
+
+POLICIES = ("periodic", "inverse_coverage", "voronoi_passive", "voronoi_active")
+
+
+def grid_floor(size: int = 100) -> VoronoiFloor:
+    """A ``size x size`` grid of unit spaces (Fig. 3-6's artificial floor)."""
+    ij = np.stack(np.meshgrid(np.arange(size), np.arange(size), indexing="ij"), -1)
+    return VoronoiFloor(ij.reshape(-1, 2).astype(float))
+
+
+@dataclass
+class _Walker:
+    """A user walking between random destinations on the grid and dwelling there."""
+
+    cell: np.ndarray
+    dest: np.ndarray
+    dwell: int = 0
+
+    def step(self, rng: np.random.Generator, size: int, dwell_mean: float) -> None:
+        if self.dwell > 0:
+            self.dwell -= 1
+            return
+        d = self.dest - self.cell
+        if not d.any():
+            self.dest = rng.integers(0, size, 2)
+            self.dwell = int(rng.geometric(1.0 / (1.0 + dwell_mean))) - 1
+            return
+        axis = 0 if (d[1] == 0 or (d[0] != 0 and rng.random() < 0.5)) else 1
+        self.cell[axis] += np.sign(d[axis])
+
+
+@dataclass
+class PromptingResult:
+    policy: str
+    coverage: np.ndarray  # coverage after prompt k (k = 1..len)
+    prompts_to_target: int | None
+    steps: int
+
+
+def simulate_prompting(
+    policy: str,
+    size: int = 100,
+    n_users: int = 5,
+    target: float = 0.8,
+    seed: int | np.random.Generator = 0,
+    max_prompts: int | None = None,
+    period: int = 10,
+    inverse_rate: float = 0.1,
+    algorithm: Callable[[], Algorithm1] = lambda: Algorithm1(c_s_max=3, c_i_max=10**9, n_star=0),
+    p_move: float = 0.5,
+    dwell_mean: float = 5.0,
+) -> PromptingResult:
+    """One Fig. 3-6 run: prompts until coverage reaches ``target`` (or ``max_prompts``)."""
+    if policy not in POLICIES:
+        raise ValueError(f"policy must be one of {POLICIES}, got {policy!r}")
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    floor = grid_floor(size)
+    n = size * size
+    max_prompts = max_prompts or 3 * n
+    users = [_Walker(rng.integers(0, size, 2), rng.integers(0, size, 2)) for _ in range(n_users)]
+    algos = [algorithm() for _ in range(n_users)]
+    coverage: list[float] = []
+    n_bound = 0
+    step = 0
+    target_n = int(np.ceil(target * n))
+    hit: int | None = None
+
+    def bind(cell: int) -> None:
+        nonlocal n_bound
+        if not floor.bound[cell]:
+            floor.add_site(cell)
+            n_bound += 1
+
+    while len(coverage) < max_prompts and hit is None:
+        step += 1
+        for u, w in enumerate(users):
+            w.step(rng, size, dwell_mean)
+            cell = int(w.cell[0] * size + w.cell[1])
+            prompt = False
+            if policy == "periodic":
+                prompt = step % period == 0
+            elif policy == "inverse_coverage":
+                prompt = rng.random() < inverse_rate * (1.0 - n_bound / n)
+            else:
+                est = int(floor.owner[cell])  # perfect localization: nearest bound site
+                if est == NO_SITE:
+                    prompt = True  # empty floor: nothing is known, any bind helps
+                else:
+                    def n_of(s: int = est) -> int:
+                        m = floor.members[s]
+                        return int(np.count_nonzero(~floor.bound[m]))
+                    prompt = algos[u].step(est, n_of)
+            if not prompt:
+                continue
+            target_cell = cell
+            if policy == "voronoi_active" and floor.bound[cell] and rng.random() < p_move:
+                s = int(floor.owner[cell])
+                m = floor.members[s]
+                m = m[~floor.bound[m]]
+                if len(m):
+                    d = np.abs(floor.xy[m] - w.cell).sum(1)
+                    target_cell = int(m[np.argmin(d)])
+                    w.cell[:] = floor.xy[target_cell].astype(int)
+                    w.dest = w.cell.copy()
+            elif policy == "voronoi_active" and rng.random() < p_move:
+                pass  # already in an unbound space: binds here
+            bind(target_cell)
+            coverage.append(n_bound / n)
+            if n_bound >= target_n and hit is None:
+                hit = len(coverage)
+                break
+    return PromptingResult(policy, np.array(coverage), hit, step)
+
+
+def prompting_curves(
+    runs: int = 300,
+    size: int = 100,
+    policies: tuple[str, ...] = POLICIES,
+    seed: int = 0,
+    target: float = 0.8,
+    progress: Callable | None = None,
+    **kw,
+) -> dict:
+    """Fig. 3-6 over ``runs`` runs: mean coverage against prompts and prompts to ``target``."""
+    ss = np.random.SeedSequence(seed)
+    out: dict = {"runs": runs, "size": size, "target": target, "policies": {}}
+    seeds = ss.spawn(runs)
+    for pol in policies:
+        res = []
+        for r in range(runs):
+            res.append(simulate_prompting(pol, size, target=target,
+                                          seed=np.random.default_rng(seeds[r]), **kw))
+            if progress:
+                progress(1)
+        hits = [x.prompts_to_target for x in res if x.prompts_to_target is not None]
+        longest = max(len(x.coverage) for x in res)
+        cov = np.vstack([np.pad(x.coverage, (0, longest - len(x.coverage)), mode="edge")
+                         for x in res if len(x.coverage)])
+        ks = np.unique(np.linspace(1, longest, 50).astype(int))
+        out["policies"][pol] = {
+            "prompts_to_target_mean": float(np.mean(hits)) if hits else None,
+            "prompts_to_target_std": float(np.std(hits)) if hits else None,
+            "reached": len(hits),
+            "steps_mean": float(np.mean([x.steps for x in res])),
+            "curve": {"prompts": ks.tolist(), "coverage": cov.mean(0)[ks - 1].tolist()},
+        }
+    out["prompts_to_80pct_coverage"] = {
+        p: v["prompts_to_target_mean"] for p, v in out["policies"].items()
+    }
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# Organic deployment on an RF-simulated building
+# ---------------------------------------------------------------------------------------
+class BindSink:
+    """Where simulated binds go. In process: :class:`InProcessSink`; a client-SDK sink can
+    implement the same two methods to drive a running server."""
+
+    def submit(self, *, bind_id: str, space: str, scans: list[dict[str, float]], user: str,
+               device: str, t: float) -> None:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def coverage(self, floor: str) -> VoronoiFloor | None:  # pragma: no cover - interface
+        """The floor's current Voronoi diagram (the coverage endpoint), if known."""
+        raise NotImplementedError
+
+
+class InProcessSink(BindSink):
+    """Binds into a :class:`BindStore` (filter included) with Voronoi coverage per floor."""
+
+    def __init__(self, building, bind_filter=None, radius: float = 20.0) -> None:
+        from oil.organic.bind_filter import BindFilter
+        from oil.organic.bind_store import BindStore, building_neighbours
+        from oil.organic.bind_vector import ApIndex
+
+        self.building = building
+        self.filter = bind_filter or BindFilter(method="contrast", radius=radius)
+        self.aps = ApIndex()
+        self.neighbours = building_neighbours(building, self.filter.radius)
+        self._n_aps = 0
+        self.store = BindStore(self.filter, self.neighbours, n_aps=256,
+                               groups={s: building.name for s in self.neighbours})
+        self.floors = {
+            f.name: VoronoiFloor(f.centroids(), f.space_names) for f in building.floors
+        }
+        self.floor_of = {s.name: f.name for f in building.floors for s in f.spaces}
+        self.truth: dict[str, str] = {}
+
+    def submit(self, *, bind_id, space, scans, user, device, t) -> None:
+        v = self.aps.vector(scans)
+        if len(v) > self.store.n_aps:
+            raise ValueError("more than 256 access points: raise InProcessSink n_aps")
+        vec = np.full(self.store.n_aps, -100.0)
+        vec[: len(v)] = v
+        before = self.store.accepted_spaces()
+        self.store.add(space, bind_id, vec, user, device)
+        after = self.store.accepted_spaces()
+        for s in after - before:
+            self.floors[self.floor_of[s]].add_site(s)
+        for s in before - after:
+            self.floors[self.floor_of[s]].remove_site(s)
+
+    def coverage(self, floor: str) -> VoronoiFloor:
+        return self.floors[floor]
+
+
+class OrganicSimulation:
+    """Users with devices walk a building, get prompted (Algorithm 1 on the sink's Voronoi
+    coverage, perfect localization) and submit binds, some erroneous.
+
+    ``run(sink, steps)`` returns the list of submitted binds with their ground truth.
+    """
+
+    def __init__(self, building, rf, users, seed: int = 0, scans_per_bind: int = 8,
+                 p_spontaneous: float = 0.02) -> None:
+        from oil.organic.prompting import Prompter
+        from oil.sim.users import SpaceGraph, Walker
+
+        self.building = building
+        self.rf = rf
+        self.users = users
+        self.rng = np.random.default_rng(seed)
+        self.graph = SpaceGraph(building)
+        self.scans_per_bind = scans_per_bind
+        self.p_spontaneous = p_spontaneous
+        rooms = self.graph.rooms
+        self.walkers = [Walker(u, rooms[self.rng.integers(len(rooms))]) for u in users]
+        self.prompters = [Prompter(Algorithm1(c_s_max=2, c_i_max=10**9, n_star=0))
+                          for _ in users]
+        self.level = {f.name: f.level for f in building.floors}
+        self.log: list[dict] = []
+
+    def _points(self, space: str, n: int) -> np.ndarray:
+        s = self.graph.spaces[space]
+        if s.polygon is None:
+            return np.repeat(np.array(s.centroid)[None], n, 0)
+        x0, y0, x1, y1 = s.polygon.bounds
+        import shapely
+
+        pts = np.empty((0, 2))
+        while len(pts) < n:
+            cand = self.rng.uniform([x0, y0], [x1, y1], (4 * n, 2))
+            pts = np.vstack([pts, cand[shapely.contains_xy(s.polygon, cand[:, 0], cand[:, 1])]])
+        return pts[:n]
+
+    def make_scans(self, user, space: str, walk_away_to: str | None = None) -> list[dict]:
+        n = self.scans_per_bind
+        spaces = [space] * n
+        if walk_away_to is not None:
+            spaces[n // 2:] = [walk_away_to] * (n - n // 2)
+        out = []
+        for sp in dict.fromkeys(spaces):
+            k = spaces.count(sp)
+            fl = self.graph.floor_of[sp]
+            true = self.rf.scans(self._points(sp, k), fl.level, self.rng)
+            obs = user.device.observe(true, self.rf.ap_bands, self.rng)
+            ids = self.rf.ap_ids
+            for row in obs:
+                out.append({ids[j]: float(row[j]) for j in np.flatnonzero(~np.isnan(row))})
+        return out
+
+    def _claim(self, user, space: str) -> str:
+        if self.rng.random() >= user.p_error:
+            return space
+        if self.rng.random() < user.error_floor_share and len(self.building.floors) > 1:
+            pool = [s for s in self.graph.rooms if self.graph.floor_of[s] is not
+                    self.graph.floor_of[space]]
+        else:
+            pool = [s for s in self.graph.same_floor(space) if s != space]
+        return pool[self.rng.integers(len(pool))] if pool else space
+
+    def run(self, sink: BindSink, steps: int, progress: Callable | None = None) -> list[dict]:
+        for t in range(steps):
+            for w, pr in zip(self.walkers, self.prompters):
+                w.step(self.graph, self.rng)
+                u = w.user
+                if u.role == "localize":
+                    continue
+                fl = self.graph.floor_of[w.space]
+                vor = sink.coverage(fl.name)
+                i = vor.index[w.space]
+                est = int(vor.owner[i])
+                if est == NO_SITE:
+                    # empty floor: nothing to localize against; dwelling users are asked
+                    kind, sugg = "bind_here", (w.space,)
+                    fire = w.dwelling and self.rng.random() < 0.2
+                else:
+                    prompt = pr.observe(float(t), est, partial(vor.n, est),
+                                        [vor.names[j] for j in vor.unbound_in_cell(est)])
+                    fire = prompt is not None
+                    kind = prompt.kind if prompt else None
+                    sugg = prompt.suggestions if prompt else ()
+                if not fire and not (w.dwelling and self.rng.random() < self.p_spontaneous):
+                    continue
+                where = w.space
+                if (fire and kind == "bind_nearby" and u.role == "active" and sugg
+                        and self.rng.random() < 0.5):
+                    near = [s for s in sugg if s in self.graph.adj.get(w.space, ())]
+                    if near:
+                        where = near[0]
+                        w.go_to(where)
+                away = None
+                if self.rng.random() < u.p_walk_away and self.graph.adj[where]:
+                    away = sorted(self.graph.adj[where])[self.rng.integers(
+                        len(self.graph.adj[where]))]
+                claimed = self._claim(u, where)
+                bid = f"{u.id}-{len(self.log)}"
+                sink.submit(bind_id=bid, space=claimed, scans=self.make_scans(u, where, away),
+                            user=u.id, device=u.device.name, t=float(t))
+                self.log.append({"bind_id": bid, "space": where, "claimed": claimed,
+                                 "erroneous": claimed != where, "walked_away": away is not None,
+                                 "user": u.id, "t": t})
+            if progress:
+                progress(1)
+        return self.log
+
+
+def simulated_organic_binds(
+    building, rf, devices: dict, n_binds: int = 400, scans_per_bind: int = 10, seed: int = 0
+):
+    """Correct binds on a simulated building as :class:`oil.eval.organic.OrganicBinds`
+    (same layout as the UJI stream: alternate scans held out), one random device each."""
+    from oil.eval.organic import OrganicBinds
+    from oil.organic.bind_vector import bind_vectors
+    from oil.sim.users import SpaceGraph
+
+    rng = np.random.default_rng(seed)
+    graph = SpaceGraph(building)
+    names = tuple(graph.rooms)
+    dev_names = sorted(devices)
+    sim = OrganicSimulation(building, rf, [], seed=seed, scans_per_bind=scans_per_bind)
+    space = rng.integers(len(names), size=n_binds)
+    device = rng.integers(len(dev_names), size=n_binds)
+    rows, bind_of = [], []
+    for b in range(n_binds):
+        sp = names[space[b]]
+        lvl = graph.floor_of[sp].level
+        true = rf.scans(sim._points(sp, scans_per_bind), lvl, rng)
+        rows.append(devices[dev_names[device[b]]].observe(true, rf.ap_bands, rng))
+        bind_of.append(np.full(scans_per_bind, b))
+    rssi, bind_of = np.vstack(rows), np.concatenate(bind_of)
+    rank = np.tile(np.arange(scans_per_bind), n_binds)
+    train = rank % 2 == 0
+    _, vecs = bind_vectors(rssi[train], bind_of[train])
+    return OrganicBinds(
+        vectors=vecs,
+        space=space,
+        user=device.copy(),
+        device=device,
+        space_names=names,
+        space_xy=np.array([graph.spaces[s].centroid for s in names]),
+        space_floor=np.array([graph.floor_of[s].level for s in names]),
+        space_group=np.zeros(len(names), dtype=int),
+        train_rssi=rssi[train],
+        train_bind=bind_of[train],
+        test_rssi=rssi[~train],
+        test_space=np.repeat(space, scans_per_bind)[~train],
+        ap_ids=rf.ap_ids,
+    )
