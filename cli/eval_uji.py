@@ -62,10 +62,12 @@ def _write_json(path: Path | None, doc: dict[str, Any]) -> None:
 @click.option("--alpha", type=click.FloatRange(0, 1), default=None, help="Eq. 4.3 discount [oil: 0.3, thesis: 1].")
 @click.option("--m-weight", type=click.FloatRange(min=0), default=None,
               help="m-estimate weight Phi of Eq. 2.5 [oil: 0.01 x the readings, thesis: number of bins].")
+@click.option("--calibrate/--no-calibrate", default=None,
+              help="Per-phone-model RSSI offsets learned on the training binds [oil: on, others: off].")
 @click.option("--max-test", type=click.IntRange(min=1), default=None, help="Localize only this many test scans (random).")
 @click.option("--json", "json_out", type=click.Path(path_type=Path), default=None, help="Write the metrics here.")
 def uji(train_path, test_path, split_kind, test_fraction, seed, method, estimator, kernel_width,
-        features, alpha, m_weight, max_test, json_out) -> None:
+        features, alpha, m_weight, calibrate, max_test, json_out) -> None:
     """Localization accuracy on UJIIndoorLoc (errors in the data set's Mercator metres)."""
     import numpy as np
     from tqdm import tqdm
@@ -90,7 +92,7 @@ def uji(train_path, test_path, split_kind, test_fraction, seed, method, estimato
     opts = {} if method == "knn" else options
     try:
         with tqdm(total=len(test), desc=f"localizing ({method})", unit="scan", leave=False) as bar:
-            res = evaluate(train, test, method=method, progress=bar.update, **opts)
+            res = evaluate(train, test, method=method, calibrate=calibrate, progress=bar.update, **opts)
     except ValueError as exc:
         raise click.ClickException(str(exc)) from exc
     doc = {"protocol": protocol, "method": method, "options": {k: v for k, v in options.items() if v is not None},
@@ -115,6 +117,8 @@ def uji(train_path, test_path, split_kind, test_fraction, seed, method, estimato
               help="Directory for the PNG figures.")
 @click.option("--max-pairs", type=click.IntRange(min=1), default=40, show_default=True,
               help="Cross-device pairs (most co-located spaces first).")
+@click.option("--calibrate/--no-calibrate", default=None,
+              help="Per-phone-model RSSI offsets learned on the training binds [oil: on, others: off].")
 @click.option("--max-test", type=click.IntRange(min=10), default=300, show_default=True,
               help="Test scans per pair and configuration.")
 @click.option("--quick", is_flag=True, help="3 pairs, widths 0/4/8, 60 scans: a smoke test in seconds.")

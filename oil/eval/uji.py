@@ -320,17 +320,48 @@ def run_localizer(localizer, test: UJIData, *, progress=None) -> dict[str, np.nd
             "evidence": evidence, "seconds": secs}
 
 
+def with_rssi(data: UJIData, rssi: np.ndarray) -> UJIData:
+    """``data`` with its RSSI matrix replaced."""
+    return UJIData(rssi, data.ap_ids, data.x, data.y, data.floor, data.building, data.space,
+                   data.relpos, data.user, data.phone, data.timestamp)
+
+
+def calibrate_devices(train: UJIData, test: UJIData) -> tuple[UJIData, UJIData, dict]:
+    """Per-phone-model offsets (``DeviceCalibration``) learned on ``train``'s co-located binds,
+    applied to both files; phones unseen in ``train`` are left as they are."""
+    from oil.localize.calibration import DeviceCalibration
+
+    dc = DeviceCalibration().fit(train.rssi, train.space_keys(), train.phone)
+
+    def apply(d: UJIData) -> UJIData:
+        r = d.rssi.copy()
+        for ph in np.unique(d.phone):
+            m = d.phone == ph
+            r[m] = dc.transform(r[m], str(ph))
+        return with_rssi(d, r)
+
+    return apply(train), apply(test), dc.to_dict()
+
+
 def evaluate(
     train: UJIData,
     test: UJIData,
     *,
     method: str = "oil",
+    calibrate: bool | None = None,
     progress=None,
     **options,
 ) -> dict:
-    """Train on ``train`` (one bind per group), localize ``test``; the metrics dict."""
+    """Train on ``train`` (one bind per group), localize ``test``; the metrics dict.
+
+    ``calibrate`` (default: on for ``oil``, off otherwise) puts every phone model's readings
+    on a common scale first (:func:`calibrate_devices`).
+    """
     import time
 
+    calibration = None
+    if calibrate if calibrate is not None else method == "oil":
+        train, test, calibration = calibrate_devices(train, test)
     covered = np.isin(test.space_keys(), train.space_keys()) if test.has_spaces else None
     if method == "knn":
         t0 = time.perf_counter()
@@ -348,6 +379,8 @@ def evaluate(
             "localize_ms_median": float(np.median(pred["seconds"]) * 1e3),
             "n_unknown": int(pred["unknown"].sum()),
         })
+    if calibration is not None:
+        out["device_calibration"] = calibration
     if covered is not None and covered.any() and not covered.all():
         idx = np.flatnonzero(covered)
         cov = metrics(test.subset(idx), pred["building"][idx], pred["floor"][idx], pred["xy"][idx])

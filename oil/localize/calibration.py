@@ -46,12 +46,13 @@ def fit_linear_calibration(
     *,
     max_difference: float = MAX_PAIR_DIFFERENCE_DB,
     min_pairs: int = 3,
+    slope: bool = True,
 ) -> LinearCalibration:
     """Least-squares fit of Eq. 4.4 on paired mean RSSI values (NaN pairs are ignored).
 
     Pairs with ``|source - target| > max_difference`` are excluded. With fewer than
-    ``min_pairs`` usable pairs (or no spread in ``source``) the fit falls back to a pure
-    offset, and to the identity with no pairs at all.
+    ``min_pairs`` usable pairs (or no spread in ``source``), or with ``slope=False``, the
+    fit is a pure offset (beta = 1); with no pairs at all it is the identity.
     """
     s = np.asarray(source_means, dtype=float).ravel()
     t = np.asarray(target_means, dtype=float).ravel()
@@ -59,7 +60,7 @@ def fit_linear_calibration(
     s, t = s[ok], t[ok]
     if s.size == 0:
         return LinearCalibration()
-    if s.size < min_pairs or np.ptp(s) < 1e-9:
+    if not slope or s.size < min_pairs or np.ptp(s) < 1e-9:
         off = float(np.mean(t - s))
         return LinearCalibration(1.0, off, int(s.size), float(np.std(t - s - off)))
     a = np.c_[s, np.ones_like(s)]
@@ -112,14 +113,25 @@ class DeviceCalibration:
     min_pairs : int, default=20
         A model is calibrated only against at least this many co-located (space, AP) pairs;
         models without enough overlap keep the identity.
+    slope : bool, default=False
+        Fit Eq. 4.4's slope too. Off by default: on UJIIndoorLoc, least-squares slopes
+        chained through models shrink towards 0 (errors in both variables; beta down to
+        0.14 for some phones), while offsets alone are stable and help a little
+        (docs/localization.md). ``True`` gives the thesis's full linear transform.
     """
 
     def __init__(
-        self, *, reference: str | None = None, max_difference: float = MAX_PAIR_DIFFERENCE_DB, min_pairs: int = 20
+        self,
+        *,
+        reference: str | None = None,
+        max_difference: float = MAX_PAIR_DIFFERENCE_DB,
+        min_pairs: int = 20,
+        slope: bool = False,
     ) -> None:
         self.reference = reference
         self.max_difference = max_difference
         self.min_pairs = min_pairs
+        self.slope = slope
 
     def fit(self, rssi: np.ndarray, location: np.ndarray, model: np.ndarray) -> DeviceCalibration:
         """Learn transforms from scans ``rssi`` (NaN = not heard) at ``location`` by ``model``."""
@@ -144,7 +156,7 @@ class DeviceCalibration:
             m = max(overlap, key=lambda k: (overlap[k], k))
             if overlap[m] < self.min_pairs:
                 break
-            cal = fit_linear_calibration(means[m], target, max_difference=self.max_difference)
+            cal = fit_linear_calibration(means[m], target, max_difference=self.max_difference, slope=self.slope)
             self.transforms_[m] = cal
             tm = cal.apply(means[m])
             have = ~np.isnan(tm)
@@ -161,6 +173,7 @@ class DeviceCalibration:
         return self.transforms_.get(str(model), LinearCalibration()).apply(rssi)
 
     def transform_scan(self, scan: Mapping[str, float], model: str) -> dict[str, float]:
+        """A scan ``{ap: dBm}`` of device ``model`` on the reference scale."""
         cal = self.transforms_.get(str(model), LinearCalibration())
         return {a: float(cal.beta * v + cal.alpha) for a, v in scan.items()}
 
@@ -168,12 +181,13 @@ class DeviceCalibration:
         """JSON-able form (for the client)."""
         return {
             "reference": self.reference_,
+            "slope": self.slope,
             "transforms": {m: {"beta": c.beta, "alpha": c.alpha, "n_pairs": c.n_pairs} for m, c in self.transforms_.items()},
         }
 
     @classmethod
     def from_dict(cls, doc: Mapping[str, Any]) -> DeviceCalibration:
-        self = cls(reference=doc["reference"])
+        self = cls(reference=doc["reference"], slope=bool(doc.get("slope", False)))
         self.reference_ = doc["reference"]
         self.transforms_ = {
             m: LinearCalibration(float(v["beta"]), float(v["alpha"]), int(v.get("n_pairs", 0)))

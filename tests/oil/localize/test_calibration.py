@@ -62,7 +62,7 @@ def test_pairwise_and_per_model_calibration() -> None:
     rssi = np.vstack([ra, rb, rc])
     loc = np.concatenate([la, lb, lc + 6])
     model = np.array(["A"] * len(ra) + ["B"] * len(rb) + ["C"] * len(rc))
-    dc = DeviceCalibration(reference="A").fit(rssi, loc, model)
+    dc = DeviceCalibration(reference="A", slope=True).fit(rssi, loc, model)
     assert dc.reference_ == "A" and set(dc.transforms_) == {"A", "B", "C"}
     x = np.array([-80.0, -50.0])
     assert dc.transform(0.9 * x - 8, "B") == pytest.approx(x, abs=1.0)
@@ -76,3 +76,14 @@ def test_location_means() -> None:
     r = np.array([[-50.0, np.nan], [-60.0, -70.0], [-40.0, np.nan]])
     m = location_means(r, np.array([0, 0, 1]))
     assert m[0, 0] == -55.0 and m[0, 1] == -70.0 and m[1, 0] == -40.0 and np.isnan(m[1, 1])
+
+
+def test_offset_only_per_model_calibration() -> None:
+    rng = np.random.default_rng(3)
+    means = rng.uniform(-90, -40, (10, 25))
+    ra, la = _scans(rng, means, lambda x: x)
+    rb, lb = _scans(rng, means, lambda x: x - 7)
+    dc = DeviceCalibration().fit(np.vstack([ra, rb]), np.concatenate([la, lb]), np.array(["A"] * 40 + ["B"] * 40))
+    assert dc.transforms_["B"].beta == 1.0
+    assert dc.transforms_["B"].alpha == pytest.approx(7.0, abs=0.5)
+    assert fit_linear_calibration(np.array([-80.0, -50.0]), np.array([-70.0, -45.0]), slope=False).alpha == 7.5
