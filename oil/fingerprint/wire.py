@@ -28,6 +28,7 @@ records the estimator it was made with. Only ``counts`` documents can be merged 
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -63,11 +64,19 @@ def to_wire(
     since: int = 0,
     encoding: str = "counts",
     estimator: EstimatorConfig | None = None,
+    spaces: Iterable[str] | None = None,
 ) -> dict[str, Any]:
-    """The spaces changed after ``since`` (all of them for ``since=0``) as a JSON-able dict."""
+    """The spaces changed after ``since`` (all of them for ``since=0``) as a JSON-able dict.
+
+    ``spaces`` restricts the document to those space ids (e.g. one building or floor).
+    """
     if encoding not in ("counts", "logprob"):
         raise ValueError(f"unknown encoding {encoding!r}; valid: counts, logprob")
     changed, removed = db.changed_since(since)
+    if spaces is not None:
+        keep = set(spaces)
+        changed = [s for s in changed if s in keep]
+        removed = [s for s in removed if s in keep]
     est = estimator or EstimatorConfig(grid=db.grid)
     spaces = []
     for sid in changed:

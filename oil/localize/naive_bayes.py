@@ -210,9 +210,9 @@ class NaiveBayesLocalizer:
         return det + s_llr, s_llr, shared
 
     def encode(self, scan: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
-        """``(cols, rssi)`` of the scan's fingerprinted APs (others are ignored)."""
+        """``(cols, rssi)`` of the scan's fingerprinted APs (others, and NaN readings, are ignored)."""
         self._check_fitted()
-        items = [(self.ap_index_[a], v) for a, v in scan.items() if a in self.ap_index_]
+        items = [(self.ap_index_[a], v) for a, v in scan.items() if a in self.ap_index_ and np.isfinite(v)]
         if not items:
             return np.zeros(0, dtype=np.int64), np.zeros(0)
         cols, vals = zip(*items, strict=True)

@@ -73,3 +73,9 @@ def test_logprob_encoding() -> None:
     assert row[0] == 1 and len(row) == 1 + db.grid.n_bins
     expect = log_pmf(db.space("s2").counts["b"][None], EstimatorConfig())[0]
     assert max(abs(q / 1000 - e) for q, e in zip(row[1:], expect)) < 1e-3
+
+
+def test_restrict_to_spaces() -> None:
+    db = _db()
+    doc = to_wire(db, spaces=["s2", "nope"])
+    assert [s["id"] for s in doc["spaces"]] == ["s2"] and doc["version"] == db.version

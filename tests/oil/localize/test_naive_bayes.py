@@ -103,6 +103,7 @@ def test_unknown_location() -> None:
     res = loc.localize({"zz": -50})
     assert res.unknown and res.reason == "no_fingerprinted_ap" and res.best is None
     assert loc.localize({}).unknown
+    assert loc.localize({"x": float("nan")}).reason == "no_fingerprinted_ap"
     # heard, but at a strength no space has seen: weak evidence (posterior still given)
     weak = loc.localize({"x": -10})
     assert weak.unknown and weak.reason == "weak_evidence" and weak.best is not None
