@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 
-from sqlalchemy import func, select
+from sqlalchemy import func, insert, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -139,10 +139,10 @@ def create_bind(
     try:
         device = get_or_create_device(session, user=user, client_id=client_id, model=model)
         if scans is not None:
-            scan_rows = add_scans(session, device=device, scans=scans)
+            scan_ids = add_scans(session, device=device, scans=scans)
         else:
-            scan_rows = scans_in_interval(session, device=device, start=start, end=end)
-            if not scan_rows:
+            scan_ids = scans_in_interval(session, device=device, start=start, end=end)
+            if not scan_ids:
                 raise InvalidInput(
                     "no scans given and this device uploaded none in [start, end]",
                     field="body.scans",
@@ -161,8 +161,9 @@ def create_bind(
         )
         session.add(bind)
         session.flush()
-        session.add_all(BindScanRow(bind_id=bind.id, scan_id=s.id) for s in scan_rows)
-        session.flush()
+        session.execute(
+            insert(BindScanRow), [{"bind_id": bind.id, "scan_id": sid} for sid in scan_ids]
+        )
         after_bind_stored(session, bind)
         session.commit()
     except IntegrityError:

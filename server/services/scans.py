@@ -6,11 +6,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime
 
-from sqlalchemy import select
+from sqlalchemy import insert, select
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import Session, selectinload
+from sqlalchemy.orm import Session
 
-from server.models import DeviceRow, ReadingRow, ScanRow, UserRow
+from server.models import DeviceRow, ReadingRow, ScanRow, UserRow, utcnow
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,21 +47,26 @@ def get_or_create_device(
     return device
 
 
-def add_scans(session: Session, *, device: DeviceRow, scans: Sequence[ScanData]) -> list[ScanRow]:
-    """Add scans with their readings to the session (flushed, not committed)."""
-    rows = [
-        ScanRow(
-            device_id=device.id,
-            timestamp=s.timestamp,
-            readings=[
-                ReadingRow(bssid=r.bssid, rssi=r.rssi, frequency=r.frequency) for r in s.readings
-            ],
+def add_scans(session: Session, *, device: DeviceRow, scans: Sequence[ScanData]) -> list[int]:
+    """Insert scans and their readings (two bulk statements, no commit); their ids in order."""
+    if not scans:
+        return []
+    now = utcnow()
+    ids = list(
+        session.scalars(
+            insert(ScanRow).returning(ScanRow.id, sort_by_parameter_order=True),
+            [{"device_id": device.id, "timestamp": s.timestamp, "received_at": now}
+             for s in scans],
         )
-        for s in scans
+    )
+    rows = [
+        {"scan_id": sid, "bssid": r.bssid, "rssi": float(r.rssi), "frequency": r.frequency}
+        for sid, s in zip(ids, scans, strict=True)
+        for r in s.readings
     ]
-    session.add_all(rows)
-    session.flush()
-    return rows
+    if rows:
+        session.execute(insert(ReadingRow), rows)
+    return ids
 
 
 def store_scans(
@@ -69,23 +74,21 @@ def store_scans(
 ) -> list[int]:
     """Store a batch of scans from one device in one transaction; their ids, in order."""
     device = get_or_create_device(session, user=user, client_id=client_id, model=model)
-    rows = add_scans(session, device=device, scans=scans)
-    ids = [r.id for r in rows]
+    ids = add_scans(session, device=device, scans=scans)
     session.commit()
     return ids
 
 
 def scans_in_interval(
     session: Session, *, device: DeviceRow, start: datetime, end: datetime
-) -> list[ScanRow]:
-    """The device's uploaded scans with ``start <= timestamp <= end``."""
+) -> list[int]:
+    """Ids of the device's uploaded scans with ``start <= timestamp <= end``, in time order."""
     return list(
         session.scalars(
-            select(ScanRow)
+            select(ScanRow.id)
             .where(
                 ScanRow.device_id == device.id, ScanRow.timestamp >= start, ScanRow.timestamp <= end
             )
             .order_by(ScanRow.timestamp, ScanRow.id)
-            .options(selectinload(ScanRow.readings))
         )
     )
