@@ -11,6 +11,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from oil.datasets import ilc_site
 from oil.floorplan.geojson import dumps_geojson, load_geojson
 from oil.floorplan.io import load_floorplan
 from oil.floorplan.thesis_xml import dump_thesis_xml, load_thesis_xml
@@ -52,6 +53,18 @@ def main() -> None:
                  best(lambda: load_floorplan(gj), a.repeat)[0]))
     for name, t in rows:
         print(f"  {name:40s} {t * 1e3:9.1f} ms   {n_s / t:10.0f} spaces/s")
+    mall = ilc_site() / "B1" / "geojson_map.json"
+    if mall.is_file():  # a real floor plan: the ILC mall's B1
+        data = mall.read_bytes()
+        t, res = best(lambda: load_floorplan(data, floor_name="B1"), 1)
+        mb = res.building
+        tv = best(lambda: validate_and_repair(mb), a.repeat)[0]
+        print(f"ILC mall B1: {len(mb.spaces())} spaces, {len(mb.portals())} portals, "
+              f"{len(res.report)} report entries")
+        print(f"  {'load_floorplan mall (parse + validate)':40s} {t * 1e3:9.1f} ms")
+        print(f"  {'validate_and_repair':40s} {tv * 1e3:9.1f} ms")
+    else:
+        print(f"(ILC mall B1 not found under {ilc_site()}: skipped)")
 
 
 if __name__ == "__main__":

@@ -105,21 +105,26 @@ def locate_on_contour(contour: np.ndarray, point: np.ndarray) -> tuple[int, floa
     return i, float(t[i]), float(d[i])
 
 
-def portal_points(space: Space, portal: Portal) -> np.ndarray | None:
+def portal_points(space: Space, portal: Portal, contour: np.ndarray | None = None
+                  ) -> np.ndarray | None:
     """World position of a portal on its source contour: (1, 2) for a door (param), (2, 2)
-    for an implicit segment (min, max), None without a position."""
+    for an implicit segment (min, max), None without a position. ``contour`` may pass
+    ``space.contour`` precomputed."""
     if space.polygon is None or portal.edge_index is None:
         return None
-    n = len(space.contour)
+    c = space.contour if contour is None else contour
+    n = len(c)
     if not 0 <= portal.edge_index < n:
         return None
+    a, b = c[portal.edge_index], c[(portal.edge_index + 1) % n]
     if portal.min_param is not None and portal.max_param is not None and (
             portal.kind is PortalKind.IMPLICIT or portal.param is None):
-        return np.stack([space.point_on_edge(portal.edge_index, portal.min_param),
-                         space.point_on_edge(portal.edge_index, portal.max_param)])
-    if portal.param is not None:
-        return space.point_on_edge(portal.edge_index, portal.param)[None, :]
-    return None
+        t = np.array([[portal.min_param], [portal.max_param]], dtype=float)
+    elif portal.param is not None:
+        t = np.array([[portal.param]], dtype=float)
+    else:
+        return None
+    return a + (b - a) * t
 
 
 def _dedupe_ring(pts: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -159,6 +164,7 @@ class _Repairer:
         self.edge_maps: dict[str, np.ndarray] = {}
         self.old_spaces: dict[str, Space] = {}
         self.remapped: set[str] = set()  # spaces whose contour was rebuilt by make_valid
+        self.contours: dict[str, np.ndarray] = {}  # repaired contours, cached for portals
 
     def add(self, severity: Severity, code: str, message: str, space: str | None = None,
             field: str | None = None) -> None:
@@ -478,9 +484,10 @@ class _Repairer:
             by_pair[(p.source, p.target)].append(p)
         tol = self.o.partner_tolerance
         extra: list[Portal] = []
+        xy = {id(p): self.points(p, spaces) for p in portals}  # positions, computed once
+        self.check_on_targets(portals, spaces, xy)
         for p in portals:
             where = f"portal {p.source}->{p.target}"
-            self.check_on_target(p, spaces, where)
             back = by_pair.get((p.target, p.source), [])
             if not back:
                 made = self.synthesize(p, spaces) if self.o.synthesize_partners else None
@@ -508,42 +515,59 @@ class _Repairer:
                              f"{where}: the reverse portal does not have the opposite direction",
                              p.source, "portal.direction")
                 continue
-            mine = portal_points(spaces[p.source], p)
-            if mine is None:
+            mine = xy[id(p)]
+            theirs = [xy.get(id(q)) for q in same]
+            if mine is None or any(t is None for t in theirs):
+                continue  # a side without position: nothing to compare
+            cand = [t for t in theirs if len(t) == len(mine)]
+            if not cand:
                 continue
-            best = math.inf
-            for q in same:
-                theirs = portal_points(spaces[q.source], q)
-                if theirs is None:  # a partner without position: nothing to compare
-                    best = -math.inf
-                    break
-                if len(theirs) != len(mine):
-                    continue
-                if len(mine) == 1:
-                    d = float(np.linalg.norm(mine[0] - theirs[0]))
-                else:
-                    d = min(float(np.linalg.norm(mine - theirs, axis=1).max()),
-                            float(np.linalg.norm(mine - theirs[::-1], axis=1).max()))
-                best = min(best, d)
-            if math.isfinite(best) and best > tol + 1e-9:
+            th = np.stack(cand)  # (m, L, 2); segments match in either orientation
+            d = np.minimum(np.linalg.norm(th - mine, axis=2).max(axis=1),
+                           np.linalg.norm(th[:, ::-1] - mine, axis=2).max(axis=1))
+            best = float(d.min())
+            if best > tol + 1e-9:
                 self.add("warning", "partner-position-mismatch",
                          f"{where}: reverse portal is {best:.3f} m away (tolerance {tol} m)",
                          p.source, "portal.edge")
         return extra
 
-    def check_on_target(self, p: Portal, spaces: dict[str, Space], where: str) -> None:
-        """A horizontal portal should lie on its target's boundary (a shared wall)."""
-        tgt = spaces[p.target]
-        if p.is_vertical or tgt.polygon is None:
+    def points(self, p: Portal, spaces: dict[str, Space]) -> np.ndarray | None:
+        s = spaces[p.source]
+        if s.polygon is None:
+            return None
+        c = self.contours.get(p.source)
+        if c is None:
+            c = self.contours[p.source] = s.contour
+        return portal_points(s, p, c)
+
+    def check_on_targets(self, portals: list[Portal], spaces: dict[str, Space],
+                         xy: dict[int, np.ndarray | None]) -> None:
+        """Horizontal portals should lie on their target's boundary (a shared wall): one
+        vectorised distance call over every portal end point."""
+        owner, pts, bounds = [], [], []
+        boundary: dict[str, object] = {}
+        for k, p in enumerate(portals):
+            tgt = spaces[p.target]
+            pxy = xy.get(id(p))
+            if p.is_vertical or tgt.polygon is None or pxy is None:
+                continue
+            if p.target not in boundary:
+                boundary[p.target] = tgt.polygon.boundary
+            owner.extend([k] * len(pxy))
+            pts.append(pxy)
+            bounds.extend([boundary[p.target]] * len(pxy))
+        if not owner:
             return
-        pts = portal_points(spaces[p.source], p)
-        if pts is None:
-            return
-        d = float(shapely.distance(shapely.points(pts), tgt.polygon.boundary).max())
-        if d > self.o.partner_tolerance + 1e-9:
+        d = shapely.distance(shapely.points(np.vstack(pts)), np.array(bounds, dtype=object))
+        worst = np.zeros(len(portals))
+        np.maximum.at(worst, np.asarray(owner), d)
+        for k in np.flatnonzero(worst > self.o.partner_tolerance + 1e-9).tolist():
+            p = portals[k]
             self.add("warning", "portal-off-target",
-                     f"{where}: the portal is {d:.3f} m from the target's boundary (tolerance "
-                     f"{self.o.partner_tolerance} m)", p.source, "portal.edge")
+                     f"portal {p.source}->{p.target}: the portal is {worst[k]:.3f} m from the "
+                     f"target's boundary (tolerance {self.o.partner_tolerance} m)", p.source,
+                     "portal.edge")
 
     def synthesize(self, p: Portal, spaces: dict[str, Space]) -> Portal | None:
         if p.is_vertical:
