@@ -18,6 +18,7 @@ from typing import Any
 import shapely
 from shapely.geometry import Polygon, mapping, shape
 from sqlalchemy import delete, func, select, update
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from oil.floorplan.model import (
@@ -276,15 +277,23 @@ def import_building(
 ) -> ImportOutcome:
     """Replace building ``name``'s plan with ``building``, in one transaction (commits)."""
     _check_plan(building)
-    try:
-        outcome = _import(session, name=name, building=building, source_format=source_format)
-        for hook in AFTER_IMPORT:  # derived state (routes, fingerprints, coverage)
-            hook(session, outcome.building, building)
-        session.commit()
-    except BaseException:
-        session.rollback()
-        raise
-    return outcome
+    for attempt in (1, 2):
+        try:
+            outcome = _import(session, name=name, building=building, source_format=source_format)
+            for hook in AFTER_IMPORT:  # derived state (routes, fingerprints, coverage)
+                hook(session, outcome.building, building)
+            session.commit()
+            return outcome
+        except IntegrityError:
+            # Two first imports of one building raced on its unique name: the loser rolls
+            # back and retries once, now finding (and locking) the winner's row.
+            session.rollback()
+            if attempt == 2:
+                raise
+        except BaseException:
+            session.rollback()
+            raise
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def _import(
