@@ -138,12 +138,21 @@ class _Reader:
         a = _attrs(el)
         name = a.get("name") or str(order)
         fld = f"floor[{name}]"
-        level = _int(a, "level", space=None, field=fld, required=False)
+        try:
+            level = _int(a, "level", space=None, field=fld, required=False)
+        except FloorPlanError:
+            level = None
+            self.warn("warning", "invalid-level", f"{fld}: level {a['level']!r} is not an "
+                      f"integer; document order {order} used", None, f"{fld}.level")
         level = order if level is None else level
-        elev = _num(a, "elevation", space=None, field=fld, required=False)
+        try:
+            elev = _num(a, "elevation", space=None, field=fld, required=False)
+        except FloorPlanError:
+            elev = math.nan
         if elev is not None and not math.isfinite(elev):
-            raise FloorPlanError(f"{fld}.elevation is not finite", code="invalid-number",
-                                 field=f"{fld}.elevation")
+            self.warn("warning", "invalid-elevation", f"{fld}: elevation {a['elevation']!r} "
+                      f"unusable; level x {self.floor_height} m used", None, f"{fld}.elevation")
+            elev = None
         elevation = level * self.floor_height if elev is None else elev * self.scale
         spaces, portals = [], []
         for sp in el.iter():

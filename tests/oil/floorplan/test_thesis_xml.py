@@ -269,3 +269,15 @@ def test_floors_in_a_wrapper_element_are_found():
            b'<contour><centroid x="1" y="2"/></contour></space></floor></floors></building>')
     b = load_thesis_xml(doc).building
     assert [f.name for f in b.floors] == ["L2"] and b.spaces()["r"].centroid == (1.0, 2.0)
+
+
+def test_unusable_floor_level_and_elevation_fall_back_with_warnings():
+    doc = (b'<building name="B"><floor name="M" level="mezz" elevation="high">'
+           b'<space type="OFF" name="r"><contour><centroid x="1" y="2"/></contour></space>'
+           b'</floor><floor name="R" level="4" elevation="30"><space type="OFF" name="s">'
+           b'<contour><centroid x="1" y="2"/></contour></space></floor></building>')
+    res = load_thesis_xml(doc, units="ft")
+    assert [(f.name, f.level) for f in res.building.floors] == [("M", 0), ("R", 4)]
+    assert res.building.floor("M").elevation == 0.0
+    assert res.building.floor("R").elevation == pytest.approx(30 * FT)
+    assert {i.code for i in res.report} == {"invalid-level", "invalid-elevation"}
