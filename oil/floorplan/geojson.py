@@ -42,7 +42,12 @@ from oil.floorplan.model import (
     Space,
     SpaceCategory,
 )
-from oil.floorplan.validation import ImportResult, portal_points, validate_and_repair
+from oil.floorplan.validation import (
+    ImportResult,
+    RepairOptions,
+    portal_points,
+    validate_and_repair,
+)
 
 FORMAT = "oil-building"
 VERSION = 1
@@ -269,9 +274,9 @@ def building_from_geojson(data: bytes | str | Mapping[str, Any]) -> Building:
                     {str(k): str(v) for k, v in meta.items()})
 
 
-def load_geojson(data: bytes | str | Mapping[str, Any], *, validate: bool = True
-                 ) -> ImportResult:
+def load_geojson(data: bytes | str | Mapping[str, Any], *, validate: bool = True,
+                 repair_options: RepairOptions | None = None) -> ImportResult:
     """Parse OIL GeoJSON; with ``validate`` the building goes through
     :func:`~oil.floorplan.validation.validate_and_repair` (a clean building is unchanged)."""
     b = building_from_geojson(data)
-    return validate_and_repair(b) if validate else ImportResult(b, ())
+    return validate_and_repair(b, options=repair_options) if validate else ImportResult(b, ())

@@ -19,7 +19,12 @@ from oil.floorplan.categories import categorize, normalize_type_code
 from oil.floorplan.errors import FloorPlanError
 from oil.floorplan.model import Building
 from oil.floorplan.units import metres_per_unit
-from oil.floorplan.validation import ImportResult, ValidationIssue, validate_and_repair
+from oil.floorplan.validation import (
+    ImportResult,
+    RepairOptions,
+    ValidationIssue,
+    validate_and_repair,
+)
 
 FORMATS = ("auto", "thesis-xml", "geojson", "mall")
 
@@ -61,7 +66,8 @@ _apply_overrides = apply_type_overrides  # former private name, kept for callers
 def load_floorplan(data: bytes | str, *, format: str = "auto", units: str | float = "m",
                    building_name: str | None = None,
                    type_overrides: Mapping[str, str] | None = None,
-                   floor_name: str | None = None, level: int = 0) -> ImportResult:
+                   floor_name: str | None = None, level: int = 0,
+                   repair_options: RepairOptions | None = None) -> ImportResult:
     """Parse, validate and repair a floor plan of any supported format.
 
     Parameters
@@ -77,6 +83,8 @@ def load_floorplan(data: bytes | str, *, format: str = "auto", units: str | floa
     type_overrides : mapping of type code → category value, optional
         Per-import Table 7.1 overrides.
     floor_name, level : for the mall format (one floor per document), default "F1"/0.
+    repair_options : RepairOptions, optional
+        Tolerances of the validation, and ``synthesize_partners``.
 
     Raises
     ------
@@ -98,11 +106,13 @@ def load_floorplan(data: bytes | str, *, format: str = "auto", units: str | floa
                                      "units", None, "units"))
     if fmt == "thesis-xml":
         return thesis_xml.load_thesis_xml(data, units=scale, type_overrides=type_overrides,
-                                          building_name=building_name)
+                                          building_name=building_name,
+                                          repair_options=repair_options)
     if fmt == "geojson":
-        res = geojson.load_geojson(data)
+        res = geojson.load_geojson(data, repair_options=repair_options)
     else:  # mall
-        res = _load_mall(data, building_name=building_name, floor_name=floor_name, level=level)
+        res = _load_mall(data, building_name=building_name, floor_name=floor_name, level=level,
+                         options=repair_options)
     b = res.building
     if type_overrides:
         b = apply_type_overrides(b, type_overrides)
@@ -113,8 +123,8 @@ def load_floorplan(data: bytes | str, *, format: str = "auto", units: str | floa
     return ImportResult(b, tuple(extra) + tuple(res.report))
 
 
-def _load_mall(data: bytes, *, building_name: str | None, floor_name: str | None,
-               level: int) -> ImportResult:
+def _load_mall(data: bytes | str, *, building_name: str | None, floor_name: str | None,
+               level: int, options: RepairOptions | None) -> ImportResult:
     try:
         mall: Any = importlib.import_module("oil.floorplan.mall")
     except ImportError:
@@ -131,6 +141,6 @@ def _load_mall(data: bytes, *, building_name: str | None, floor_name: str | None
         raise FloorPlanError(f"invalid mall floor plan: {exc}", code="invalid-value",
                              field="body") from None
     if isinstance(res, Building):
-        return validate_and_repair(res)
-    checked = validate_and_repair(res.building)
+        return validate_and_repair(res, options=options)
+    checked = validate_and_repair(res.building, options=options)
     return ImportResult(checked.building, tuple(res.report) + checked.report)

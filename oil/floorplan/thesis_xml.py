@@ -50,7 +50,12 @@ from oil.floorplan.model import (
     SpaceCategory,
 )
 from oil.floorplan.units import metres_per_unit
-from oil.floorplan.validation import ImportResult, ValidationIssue, validate_and_repair
+from oil.floorplan.validation import (
+    ImportResult,
+    RepairOptions,
+    ValidationIssue,
+    validate_and_repair,
+)
 
 PORTAL_TYPES: Mapping[str, PortalKind] = {
     "explicit": PortalKind.EXPLICIT, "door": PortalKind.EXPLICIT,
@@ -311,14 +316,16 @@ def load_thesis_xml(data: bytes | str, *, units: str | float = "m",
                     building_name: str | None = None,
                     floor_height: float = DEFAULT_FLOOR_HEIGHT,
                     origin: str | tuple[float, float] = "keep",
-                    validate: bool = True) -> ImportResult:
+                    validate: bool = True,
+                    repair_options: RepairOptions | None = None) -> ImportResult:
     """Parse a thesis floor-plan XML document into a validated Building (metres).
 
     ``building_name`` picks a building of a multi-building corpus and names the result.
     ``origin``: ``"keep"`` the document's frame; ``"min"`` moves the lower-left corner of all
     contours to (0, 0); or an (x, y) in document units becomes (0, 0). The shift, in metres,
     is kept in ``metadata["origin_x"/"origin_y"]`` (``dump_thesis_xml(origin="restore")``
-    writes the original coordinates back).
+    writes the original coordinates back). ``repair_options`` tunes
+    :func:`~oil.floorplan.validation.validate_and_repair` (e.g. ``synthesize_partners``).
     """
     scale = metres_per_unit(units)
     _check_overrides(type_overrides)
@@ -351,7 +358,7 @@ def load_thesis_xml(data: bytes | str, *, units: str | float = "m",
         b = Building(b.name, b.floors, {**meta, "origin_x": repr(dx), "origin_y": repr(dy)})
     if not validate:
         return ImportResult(b, tuple(reader.report))
-    res = validate_and_repair(b)
+    res = validate_and_repair(b, options=repair_options)
     return ImportResult(res.building, tuple(reader.report) + res.report)
 
 

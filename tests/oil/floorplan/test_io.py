@@ -16,6 +16,7 @@ from oil.floorplan.io import detect_format, load_floorplan
 from oil.floorplan.model import SpaceCategory
 from oil.floorplan.thesis_xml import dump_thesis_xml, load_thesis_xml
 from oil.floorplan.units import metres_per_unit
+from oil.floorplan.validation import RepairOptions
 from oil.sim.building import generate_office_building
 
 FIXTURE = Path(__file__).parent / "fixtures" / "figure_7_1.xml"
@@ -174,3 +175,15 @@ def test_damaged_geojson_raises_only_floorplan_errors(data):
         load_geojson(json.dumps(doc).encode())
     except FloorPlanError as exc:
         assert exc.code
+
+
+def test_repair_options_reach_the_validation():
+    doc = (b'<floor name="1"><space type="OFF" name="a"><contour><point x="0" y="0"/>'
+           b'<point x="3" y="0"/><point x="3" y="4"/><point x="0" y="4"/></contour>'
+           b'<portal type="explicit" target="b"><edge index="1" param="0.5"/></portal></space>'
+           b'<space type="OFF" name="b"><contour><point x="3" y="0"/><point x="6" y="0"/>'
+           b'<point x="6" y="4"/><point x="3" y="4"/></contour></space></floor>')
+    assert load_floorplan(doc).issues("warning", "missing-partner")
+    res = load_floorplan(doc, repair_options=RepairOptions(synthesize_partners=True))
+    assert res.issues("repaired", "partner-synthesised")
+    assert len(res.building.portals()) == 2
