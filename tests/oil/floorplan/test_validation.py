@@ -350,3 +350,23 @@ def test_portal_off_its_targets_boundary_warned():
     res = validate_and_repair(plan([room("a", 0, 3), room("b", 3, 6)], (wrong_wall, ba)))
     w = res.issues("warning", "portal-off-target")
     assert len(w) == 1 and w[0].space == "a" and "3.000 m" in w[0].message
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.integers(1, 3), min_size=3, max_size=12), st.integers(0, 3))
+def test_dedupe_ring_maps_every_edge_and_point(repeats, closing):
+    from oil.floorplan.validation import _dedupe_ring
+
+    ring = np.array([[np.cos(a), np.sin(a)] for a in np.linspace(0, 6, len(repeats))])
+    pts = np.repeat(ring, repeats, axis=0)
+    pts = np.vstack([pts] + [ring[:1]] * closing)  # trailing copies of the first point
+    out, new_idx, edge_map = _dedupe_ring(pts, 1e-9)
+    np.testing.assert_array_equal(out, ring)
+    np.testing.assert_array_equal(out[new_idx], pts)  # every point maps onto its copy
+    nxt = np.roll(pts, -1, axis=0)
+    for j, e in enumerate(edge_map.tolist()):
+        if e < 0:
+            assert np.array_equal(pts[j], nxt[j])  # only zero-length edges are dropped
+        else:
+            np.testing.assert_array_equal(out[e], pts[j])
+            np.testing.assert_array_equal(out[(e + 1) % len(out)], nxt[j])
