@@ -112,6 +112,8 @@ def tune_threshold(data: str, json_out: str, method: str, seed: int, png_dir: st
 @click.option("--p-errors", default="0,0.1,0.2,0.3,0.4,0.5,0.6,0.8,1.0", show_default=True,
               help="Fig. 3-8 sweep ('' to skip).")
 @click.option("--n-test", default=1000, show_default=True, help="Held-out scans per point.")
+@click.option("--localizer", type=click.Choice(["thesis", "oil"]), default="thesis",
+              show_default=True, help="Fig. 3-8 localizer (oil.eval.uji.make_localizer).")
 @click.option("--prompting-runs", default=300, show_default=True,
               help="Fig. 3-6 runs per policy (0 to skip).")
 @click.option("--grid", default=100, show_default=True, help="Fig. 3-6 grid size.")
@@ -119,7 +121,7 @@ def tune_threshold(data: str, json_out: str, method: str, seed: int, png_dir: st
 @click.option("--json", "json_out", required=True)
 @click.option("--png", "png_dir", default=None)
 def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radius, p_errors,
-                 n_test, prompting_runs, grid, max_binds, json_out, png_dir) -> None:
+                 n_test, localizer, prompting_runs, grid, max_binds, json_out, png_dir) -> None:
     """Figs. 3-6, 3-7, 3-8 on the UJIIndoorLoc organic stream or the simulator."""
     from tqdm import tqdm
 
@@ -141,13 +143,14 @@ def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radi
     result = {
         "data": data, "data_name": name, "n_binds": ob.n_binds, "n_spaces": len(ob.space_names),
         "p_error": p_error, "error_model": error_model, "seed": seed, "method": method,
-        "headline_filter": head,
+        "headline_filter": head, "localizer": localizer,
         "precision": comp[head]["precision"], "recall": comp[head]["recall"],
         "filters": comp,
     }
     if sweep:
         with tqdm(total=len(sweep), desc="Fig. 3-8 p_e sweep") as bar:
-            acc = accuracy_sweep(ob, sweep, error_model, chosen, seed, n_test, progress=bar.update)
+            acc = accuracy_sweep(ob, sweep, error_model, chosen, seed, n_test, localizer,
+                                 progress=bar.update)
         result["accuracy"] = acc
         for key in ("accuracy_no_filter", "accuracy_filter", "accuracy_oracle"):
             result[key] = {f"{r['p_error']:g}": r[key] for r in acc}

@@ -210,9 +210,13 @@ def localization_accuracy(
     keep: np.ndarray,
     test_idx: np.ndarray,
     localizer: str = "thesis",
-) -> float:
+    details: bool = False,
+) -> float | dict:
     """Space hit rate of held-out scans ``test_idx`` when fingerprints are built from the
     train scans of the binds in ``keep``, each under its *claimed* space.
+
+    With ``details``: a dict with ``space`` (hit rate), ``floor`` (floor hit rate) and
+    ``error_m`` (mean distance between predicted and true space centroids, unknown = miss).
 
     Uses the localizer of :func:`oil.eval.uji.make_localizer` (``"thesis"``: naive Bayes,
     Eq. 2.4, KDE 4 dB, m-estimate; ``"oil"``: the tuned hierarchical one).
@@ -221,7 +225,7 @@ def localization_accuracy(
     from oil.fingerprint.database import FingerprintDB
 
     if not keep.any():
-        return 0.0
+        return {"space": 0.0, "floor": 0.0, "error_m": float("nan")} if details else 0.0
     row_space = claimed[data.train_bind]
     rows = keep[data.train_bind]
     db = FingerprintDB()
@@ -234,15 +238,28 @@ def localization_accuracy(
         db.add_matrix(data.space_names[row_space[grp[0]]], data.train_rssi[grp], ap_ids)
     loc = make_localizer(localizer).fit(db)
     ap_col = np.array([loc.ap_index_.get(a, -1) for a in ap_ids])
-    hits = 0
-    for i in test_idx:
+    index = {s: k for k, s in enumerate(data.space_names)}
+    pred = np.full(len(test_idx), -1)
+    for n, i in enumerate(test_idx):
         r = data.test_rssi[i]
         h = np.flatnonzero(~np.isnan(r) & (ap_col >= 0))
         if len(h) == 0:
             continue
         res = loc.localize_indexed(ap_col[h], r[h])
-        hits += res.best == data.space_names[data.test_space[i]]
-    return hits / max(len(test_idx), 1)
+        if res.best is not None:
+            pred[n] = index[res.best]
+    true = data.test_space[test_idx]
+    known = pred >= 0
+    hit = float((pred == true).mean()) if len(true) else 0.0
+    if not details:
+        return hit
+    err = np.linalg.norm(data.space_xy[pred[known]] - data.space_xy[true[known]], axis=1)
+    return {
+        "space": hit,
+        "floor": float((known & (data.space_floor[np.maximum(pred, 0)] ==
+                                 data.space_floor[true])).mean()),
+        "error_m": float(err.mean()) if len(err) else float("nan"),
+    }
 
 
 def _test_subset(data: OrganicBinds, n_test: int | None, rng: np.random.Generator) -> np.ndarray:
@@ -271,18 +288,15 @@ def accuracy_sweep(
         st = make_stream(data, float(pe), error_model, np.random.default_rng([seed, int(pe * 1000)]))
         res = run_filter_stream(data, st, bind_filter)
         p, r = precision_recall(~res["accepted"], st.erroneous)
-        all_ = np.ones(data.n_binds, dtype=bool)
-        row = {
-            "p_error": float(pe),
-            "accuracy_no_filter": localization_accuracy(data, st.claimed, all_, test_idx, localizer),
-            "accuracy_filter": localization_accuracy(data, st.claimed, res["accepted"], test_idx,
-                                                     localizer),
-            "accuracy_oracle": localization_accuracy(data, st.claimed, ~st.erroneous, test_idx,
-                                                     localizer),
-            "precision": p,
-            "recall": r,
-        }
+        row: dict = {"p_error": float(pe), "precision": p, "recall": r}
+        for name, keep in (("no_filter", np.ones(data.n_binds, dtype=bool)),
+                           ("filter", res["accepted"]), ("oracle", ~st.erroneous)):
+            m = localization_accuracy(data, st.claimed, keep, test_idx, localizer, details=True)
+            row[f"accuracy_{name}"] = m["space"]
+            row[f"floor_{name}"] = m["floor"]
+            row[f"error_m_{name}"] = m["error_m"]
         row["gain"] = row["accuracy_filter"] - row["accuracy_no_filter"]
+        row["gain_oracle"] = row["accuracy_oracle"] - row["accuracy_no_filter"]
         out.append(row)
         if progress:
             progress(1)

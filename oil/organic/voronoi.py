@@ -51,7 +51,7 @@ class VoronoiFloor:
         self.owner = np.full(n, NO_SITE, dtype=np.int64)
         self.dist2 = np.full(n, np.inf)
         self.members: dict[int, np.ndarray] = {}
-        self.reach2: dict[int, float] = {}
+        self.reach2 = np.zeros(n)  # per site: squared distance to its farthest member
         self.version = 0
         self.work = 0  # spaces looked at by incremental updates (for benchmarks)
 
@@ -71,15 +71,16 @@ class VoronoiFloor:
         p = self._i(space)
         if self.bound[p]:
             return
-        sites = np.fromiter(self.members, dtype=np.int64, count=len(self.members))
+        sites = np.flatnonzero(self.bound)
         if len(sites):
             dd = self.xy[sites] - self.xy[p]
             d2s = dd[:, 0] * dd[:, 0] + dd[:, 1] * dd[:, 1]
-            reach = np.fromiter((self.reach2[s] for s in sites), float, len(sites))
-            cand = sites[d2s <= 4.0 * reach]  # d(s,p) <= 2 reach(s)
+            reach = self.reach2[sites]
+            cand = sites[d2s <= 4.0 * reach * (1 + 1e-9) + 1e-12]  # d(s,p) <= 2 reach(s)
             parts = [self.members[s] for s in cand]
             pool = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
-            pool = np.union1d(pool, [p])
+            if self.owner[p] == NO_SITE or not len(pool):  # cannot happen once a site exists
+                pool = np.union1d(pool, [p])
         else:
             pool = np.arange(len(self.xy))  # first site: every space
         self.work += len(pool)
@@ -88,14 +89,15 @@ class VoronoiFloor:
         own = self.owner[pool]
         take = (d2 < cur) | ((d2 == cur) & ((own == NO_SITE) | (p < own)))
         moved = pool[take]
+        self.owner[moved] = p
+        self.dist2[moved] = d2[take]
         for s in np.unique(own[take]):
             if s == NO_SITE:
                 continue
-            keep = np.setdiff1d(self.members[s], moved, assume_unique=True)
+            m = self.members[s]
+            keep = m[self.owner[m] == s]
             self.members[s] = keep
             self.reach2[s] = float(self.dist2[keep].max()) if len(keep) else 0.0
-        self.owner[moved] = p
-        self.dist2[moved] = d2[take]
         self.members[p] = np.sort(moved)
         self.reach2[p] = float(d2[take].max()) if len(moved) else 0.0
         self.bound[p] = True
@@ -108,14 +110,15 @@ class VoronoiFloor:
             return
         self.bound[p] = False
         mem = self.members.pop(p)
-        r2 = self.reach2.pop(p)
+        r2 = float(self.reach2[p])
+        self.reach2[p] = 0.0
         self.version += 1
         self.work += len(mem)
         if not self.members:
             self.owner[mem] = NO_SITE
             self.dist2[mem] = np.inf
             return
-        sites = np.fromiter(self.members, dtype=np.int64, count=len(self.members))
+        sites = np.flatnonzero(self.bound)
         dd = self.xy[sites] - self.xy[p]
         ds = np.sqrt(dd[:, 0] * dd[:, 0] + dd[:, 1] * dd[:, 1])
         cand = np.sort(sites[ds <= 2.0 * np.sqrt(r2) + ds.min() + 1e-9])
@@ -127,8 +130,8 @@ class VoronoiFloor:
         self.dist2[mem] = d2[np.arange(len(mem)), best]
         for s in np.unique(new_own):
             got = mem[new_own == s]
-            self.members[s] = np.union1d(self.members[s], got)
-            self.reach2[s] = max(self.reach2[s], float(self.dist2[got].max()))
+            self.members[s] = np.sort(np.concatenate([self.members[s], got]))
+            self.reach2[s] = max(float(self.reach2[s]), float(self.dist2[got].max()))
 
     def set_bound(self, bound_spaces: Sequence[int | str]) -> None:
         """Bring the bound set to exactly ``bound_spaces`` with incremental updates."""

@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import random
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
@@ -31,25 +32,35 @@ def grid_floor(size: int = 100) -> VoronoiFloor:
     return VoronoiFloor(ij.reshape(-1, 2).astype(float))
 
 
-@dataclass
 class _Walker:
-    """A user walking between random destinations on the grid and dwelling there."""
+    """A user walking between random destinations on the grid and dwelling there
+    (plain Python ints: this loop is the simulation's hot path)."""
 
-    cell: np.ndarray
-    dest: np.ndarray
-    dwell: int = 0
+    __slots__ = ("dwell", "dx", "dy", "x", "y")
 
-    def step(self, rng: np.random.Generator, size: int, dwell_mean: float) -> None:
+    def __init__(self, rnd: random.Random, size: int) -> None:
+        self.x, self.y = rnd.randrange(size), rnd.randrange(size)
+        self.dx, self.dy = rnd.randrange(size), rnd.randrange(size)
+        self.dwell = 0
+
+    def step(self, rnd: random.Random, size: int, dwell_mean: float) -> None:
         if self.dwell > 0:
             self.dwell -= 1
             return
-        d = self.dest - self.cell
-        if not d.any():
-            self.dest = rng.integers(0, size, 2)
-            self.dwell = int(rng.geometric(1.0 / (1.0 + dwell_mean))) - 1
+        ex, ey = self.dx - self.x, self.dy - self.y
+        if ex == 0 and ey == 0:
+            self.dx, self.dy = rnd.randrange(size), rnd.randrange(size)
+            # geometric number of dwell steps with mean dwell_mean
+            self.dwell = int(rnd.expovariate(1.0 / dwell_mean)) if dwell_mean > 0 else 0
             return
-        axis = 0 if (d[1] == 0 or (d[0] != 0 and rng.random() < 0.5)) else 1
-        self.cell[axis] += np.sign(d[axis])
+        if ey == 0 or (ex != 0 and rnd.random() < 0.5):
+            self.x += 1 if ex > 0 else -1
+        else:
+            self.y += 1 if ey > 0 else -1
+
+    def go_to(self, x: int, y: int) -> None:
+        self.x, self.y = x, y
+        self.dx, self.dy = x, y
 
 
 @dataclass
@@ -80,7 +91,8 @@ def simulate_prompting(
     floor = grid_floor(size)
     n = size * size
     max_prompts = max_prompts or 3 * n
-    users = [_Walker(rng.integers(0, size, 2), rng.integers(0, size, 2)) for _ in range(n_users)]
+    rnd = random.Random(int(rng.integers(2**62)))
+    users = [_Walker(rnd, size) for _ in range(n_users)]
     algos = [algorithm() for _ in range(n_users)]
     coverage: list[float] = []
     n_bound = 0
@@ -97,13 +109,13 @@ def simulate_prompting(
     while len(coverage) < max_prompts and hit is None:
         step += 1
         for u, w in enumerate(users):
-            w.step(rng, size, dwell_mean)
-            cell = int(w.cell[0] * size + w.cell[1])
+            w.step(rnd, size, dwell_mean)
+            cell = w.x * size + w.y
             prompt = False
             if policy == "periodic":
                 prompt = step % period == 0
             elif policy == "inverse_coverage":
-                prompt = rng.random() < inverse_rate * (1.0 - n_bound / n)
+                prompt = rnd.random() < inverse_rate * (1.0 - n_bound / n)
             else:
                 est = int(floor.owner[cell])  # perfect localization: nearest bound site
                 if est == NO_SITE:
@@ -116,17 +128,16 @@ def simulate_prompting(
             if not prompt:
                 continue
             target_cell = cell
-            if policy == "voronoi_active" and floor.bound[cell] and rng.random() < p_move:
+            if policy == "voronoi_active" and floor.bound[cell] and rnd.random() < p_move:
+                # active user: moves to the suggested unbound space of the cell nearest to
+                # them (Manhattan on the grid) and binds there
                 s = int(floor.owner[cell])
                 m = floor.members[s]
                 m = m[~floor.bound[m]]
                 if len(m):
-                    d = np.abs(floor.xy[m] - w.cell).sum(1)
+                    d = np.abs(floor.xy[m, 0] - w.x) + np.abs(floor.xy[m, 1] - w.y)
                     target_cell = int(m[np.argmin(d)])
-                    w.cell[:] = floor.xy[target_cell].astype(int)
-                    w.dest = w.cell.copy()
-            elif policy == "voronoi_active" and rng.random() < p_move:
-                pass  # already in an unbound space: binds here
+                    w.go_to(target_cell // size, target_cell % size)
             bind(target_cell)
             coverage.append(n_bound / n)
             if n_bound >= target_n and hit is None:
