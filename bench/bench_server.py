@@ -65,8 +65,12 @@ def run(backend: str, *, n_binds: int, n_scans: int, hooks: bool) -> None:
                 admin_t = create_token(s, name="a", role="admin").token
                 user_t = create_token(s, name="u", role="user").token
             admin = OilClient(base_url="http://testserver", token=admin_t, transport=tc._transport)
-            user = OilClient(base_url="http://testserver", token=user_t, transport=tc._transport,
-                             device_id="bench")
+            user = OilClient(
+                base_url="http://testserver",
+                token=user_t,
+                transport=tc._transport,
+                device_id="bench",
+            )
             plan = generate_office_building(seed=0)
             doc = dump_geojson(plan)
             t = time.perf_counter()
@@ -79,23 +83,35 @@ def run(backend: str, *, n_binds: int, n_scans: int, hooks: bool) -> None:
             lat = []
             for k in range(n_binds):
                 start = t0 + timedelta(minutes=k)
-                scans = [Scan(start + timedelta(seconds=j),
-                              tuple(Reading(b, float(rng.integers(-90, -40))) for b in bssids))
-                         for j in range(n_scans)]
+                scans = [
+                    Scan(
+                        start + timedelta(seconds=j),
+                        tuple(Reading(b, float(rng.integers(-90, -40))) for b in bssids),
+                    )
+                    for j in range(n_scans)
+                ]
                 t = time.perf_counter()
-                user.bind(rooms[k % len(rooms)], start, start + timedelta(seconds=n_scans),
-                          scans=scans, bind_id=uuid.uuid4(), building="bench")
+                user.bind(
+                    rooms[k % len(rooms)],
+                    start,
+                    start + timedelta(seconds=n_scans),
+                    scans=scans,
+                    bind_id=uuid.uuid4(),
+                    building="bench",
+                )
                 lat.append(time.perf_counter() - t)
             lat_ms = np.asarray(lat) * 1000
             t = time.perf_counter()
             for _ in range(20):
                 user.spaces("bench", plan.floors[0].name)
             t_spaces = (time.perf_counter() - t) / 20 * 1000
-        print(f"{backend:8s} hooks={'on ' if hooks else 'off'}  import {report.spaces} spaces/"
-              f"{report.portals} portals: {t_import * 1000:7.1f} ms | {n_binds} binds x "
-              f"{n_scans} scans: median {np.median(lat_ms):6.1f} ms, p95 "
-              f"{np.percentile(lat_ms, 95):6.1f} ms, {n_binds / (lat_ms.sum() / 1000):6.1f} "
-              f"binds/s | GET spaces ({len(plan.floors[0].spaces)}): {t_spaces:5.1f} ms")
+        print(
+            f"{backend:8s} hooks={'on ' if hooks else 'off'}  import {report.spaces} spaces/"
+            f"{report.portals} portals: {t_import * 1000:7.1f} ms | {n_binds} binds x "
+            f"{n_scans} scans: median {np.median(lat_ms):6.1f} ms, p95 "
+            f"{np.percentile(lat_ms, 95):6.1f} ms, {n_binds / (lat_ms.sum() / 1000):6.1f} "
+            f"binds/s | GET spaces ({len(plan.floors[0].spaces)}): {t_spaces:5.1f} ms"
+        )
     finally:
         app.state.engine.dispose()
         tmp.cleanup()
@@ -110,7 +126,7 @@ def main() -> None:
     ap.add_argument("--backend", choices=["sqlite", "postgres", "both"], default="both")
     ap.add_argument("--no-hooks", action="store_true")
     args = ap.parse_args()
-    for backend in (["sqlite", "postgres"] if args.backend == "both" else [args.backend]):
+    for backend in ["sqlite", "postgres"] if args.backend == "both" else [args.backend]:
         run(backend, n_binds=args.binds, n_scans=args.scans, hooks=not args.no_hooks)
 
 

@@ -15,8 +15,11 @@ def admin() -> None:
 @admin.command("create-token")
 @click.option("--role", type=click.Choice(["admin", "user"]), required=True)
 @click.option("--name", required=True, help="User name (created if new).")
-@click.option("--database-url", default=None,
-              help="SQLAlchemy URL (default: $OIL_DATABASE_URL, else sqlite:///./oil.db).")
+@click.option(
+    "--database-url",
+    default=None,
+    help="SQLAlchemy URL (default: $OIL_DATABASE_URL, else sqlite:///./oil.db).",
+)
 def create_token_cmd(role: str, name: str, database_url: str | None) -> None:
     """Create an API token and print it (shown once; only its hash is stored)."""
     from server.auth import create_token
@@ -32,6 +35,7 @@ def create_token_cmd(role: str, name: str, database_url: str | None) -> None:
         raise click.ClickException(str(exc)) from exc
     finally:
         engine.dispose()
-    click.echo(f"created a {role} token for {name!r} (store it now: it is shown only once)",
-               err=True)
+    click.echo(
+        f"created a {role} token for {name!r} (store it now: it is shown only once)", err=True
+    )
     click.echo(issued.token)

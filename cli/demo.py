@@ -48,18 +48,23 @@ class LogDistanceAPs:
     noise_db: float = 3.0
     floor_dbm: float = -95.0  # not reported below
 
-    def scan(self, xy: tuple[float, float], level: int, t: datetime,
-             rng: np.random.Generator) -> Scan:
+    def scan(
+        self, xy: tuple[float, float], level: int, t: datetime, rng: np.random.Generator
+    ) -> Scan:
         d = np.maximum(np.hypot(*(self.xy - np.asarray(xy)).T), 1.0)
-        rssi = (self.p0 - 10 * self.exponent * np.log10(d)
-                - self.floor_loss * np.abs(self.level - level)
-                + rng.normal(0.0, self.noise_db, len(d)))
+        rssi = (
+            self.p0
+            - 10 * self.exponent * np.log10(d)
+            - self.floor_loss * np.abs(self.level - level)
+            + rng.normal(0.0, self.noise_db, len(d))
+        )
         seen = np.flatnonzero(rssi >= self.floor_dbm)
         if seen.size == 0:
             seen = np.array([int(np.argmax(rssi))])
         rssi = np.clip(np.round(rssi), -120, 0)
-        return Scan(t, tuple(Reading(self.bssids[i], float(rssi[i]), 2412 + 5 * (i % 11))
-                             for i in seen))
+        return Scan(
+            t, tuple(Reading(self.bssids[i], float(rssi[i]), 2412 + 5 * (i % 11)) for i in seen)
+        )
 
 
 def place_aps(building: Building, *, spacing: float = 10.0) -> LogDistanceAPs:
@@ -69,13 +74,17 @@ def place_aps(building: Building, *, spacing: float = 10.0) -> LogDistanceAPs:
         for s in floor.spaces:
             if s.category in (SpaceCategory.CORRIDOR, SpaceCategory.COMMON):
                 p = np.asarray(s.centroid)
-                if all(np.hypot(*(p - q)) >= spacing for q, lv in zip(xy, level, strict=True)
-                       if lv == floor.level):
+                if all(
+                    np.hypot(*(p - q)) >= spacing
+                    for q, lv in zip(xy, level, strict=True)
+                    if lv == floor.level
+                ):
                     xy.append(p)
                     level.append(floor.level)
     bssids = tuple(f"0a:11:{i // 256:02x}:{i % 256:02x}:00:01" for i in range(len(xy)))
-    return LogDistanceAPs(np.asarray(xy, dtype=float).reshape(-1, 2),
-                          np.asarray(level, dtype=int), bssids)
+    return LogDistanceAPs(
+        np.asarray(xy, dtype=float).reshape(-1, 2), np.asarray(level, dtype=int), bssids
+    )
 
 
 @dataclass
@@ -86,8 +95,14 @@ class DemoSummary:
     binds: list[Bind] = field(default_factory=list)
 
 
-def run_demo_steps(admin: OilClient, user: OilClient, *, seed: int = 0, n_binds: int = 6,
-                   building_name: str = DEMO_BUILDING) -> DemoSummary:
+def run_demo_steps(
+    admin: OilClient,
+    user: OilClient,
+    *,
+    seed: int = 0,
+    n_binds: int = 6,
+    building_name: str = DEMO_BUILDING,
+) -> DemoSummary:
     """Import the generated building through the admin endpoint, then upload binds."""
     from oil.floorplan.geojson import dump_geojson
     from oil.sim.building import generate_office_building
@@ -99,15 +114,21 @@ def run_demo_steps(admin: OilClient, user: OilClient, *, seed: int = 0, n_binds:
 
     aps = place_aps(plan)
     rng = np.random.default_rng(seed)
-    rooms = [(f, s) for f in plan.floors for s in f.spaces
-             if s.category in (SpaceCategory.ROOM, SpaceCategory.COMMON) and s.polygon is not None]
+    rooms = [
+        (f, s)
+        for f in plan.floors
+        for s in f.spaces
+        if s.category in (SpaceCategory.ROOM, SpaceCategory.COMMON) and s.polygon is not None
+    ]
     picks = rng.choice(len(rooms), size=min(n_binds, len(rooms)), replace=False)
     for k, idx in enumerate(picks):
         floor, space = rooms[int(idx)]
         start = T_BASE + timedelta(minutes=10 * k)
         end = start + timedelta(seconds=40)
-        scans = [aps.scan(space.centroid, floor.level, start + timedelta(seconds=10 * j), rng)
-                 for j in range(5)]
+        scans = [
+            aps.scan(space.centroid, floor.level, start + timedelta(seconds=10 * j), rng)
+            for j in range(5)
+        ]
         bind_id = uuid.uuid5(_NS, f"demo-{seed}-{k}")
         if k % 2:  # upload first, then bind by interval (the device's scans in [start, end])
             try:
@@ -116,8 +137,9 @@ def run_demo_steps(admin: OilClient, user: OilClient, *, seed: int = 0, n_binds:
                 user.upload_scans(scans)
             bind = user.bind(space.name, start, end, bind_id=bind_id, building=building_name)
         else:
-            bind = user.bind(space.name, start, end, scans=scans, bind_id=bind_id,
-                             building=building_name)
+            bind = user.bind(
+                space.name, start, end, scans=scans, bind_id=bind_id, building=building_name
+            )
         summary.binds.append(bind)
     return summary
 
@@ -127,16 +149,22 @@ def print_summary(summary: DemoSummary, *, base_url: str, echo=click.echo) -> No
     counts: dict[str, int] = {}
     for i in r.issues:
         counts[i.severity] = counts.get(i.severity, 0) + 1
-    echo(f"building   {summary.building!r}: plan version {r.plan_version}, {r.floors} floors, "
-         f"{r.spaces} spaces, {r.portals} portals; repair report: "
-         + (", ".join(f"{n} {s}" for s, n in sorted(counts.items())) or "clean"))
+    echo(
+        f"building   {summary.building!r}: plan version {r.plan_version}, {r.floors} floors, "
+        f"{r.spaces} spaces, {r.portals} portals; repair report: "
+        + (", ".join(f"{n} {s}" for s, n in sorted(counts.items())) or "clean")
+    )
     for name, level, n in summary.floors:
         echo(f"  floor {name!r} (level {level}): {n} spaces")
-    echo(f"binds      {len(summary.binds)} uploaded through the SDK "
-         f"({sum(b.replayed for b in summary.binds)} idempotent replays of an earlier run):")
+    echo(
+        f"binds      {len(summary.binds)} uploaded through the SDK "
+        f"({sum(b.replayed for b in summary.binds)} idempotent replays of an earlier run):"
+    )
     for b in summary.binds:
-        echo(f"  {b.id}  {b.space:<12s} {b.status:<9s} {b.scan_count} scans"
-             + ("  (replayed)" if b.replayed else ""))
+        echo(
+            f"  {b.id}  {b.space:<12s} {b.status:<9s} {b.scan_count} scans"
+            + ("  (replayed)" if b.replayed else "")
+        )
     echo(f"server     {base_url}  —  API docs at {base_url}/docs")
 
 
@@ -186,10 +214,15 @@ def demo(database: str, host: str, port: int, seed: int, n_binds: int, no_wait: 
     click.echo(f"OIL demo: database {database} (SQLite), server {base_url}")
     click.echo(f"tokens     admin {admin_token}\n           user  {user_token}")
     try:
-        with OilClient(base_url=base_url, token=admin_token) as admin_client, OilClient(
-            base_url=base_url, token=user_token, device_id=f"demo-phone-{seed}",
-            device_model="simulated",
-        ) as user_client:
+        with (
+            OilClient(base_url=base_url, token=admin_token) as admin_client,
+            OilClient(
+                base_url=base_url,
+                token=user_token,
+                device_id=f"demo-phone-{seed}",
+                device_model="simulated",
+            ) as user_client,
+        ):
             summary = run_demo_steps(admin_client, user_client, seed=seed, n_binds=n_binds)
         print_summary(summary, base_url=base_url)
         if no_wait:

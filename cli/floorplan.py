@@ -10,8 +10,11 @@ import click
 
 from cli.serve import migrate_or_fail, settings_for
 
-_CONTENT_TYPES = {"thesis-xml": "application/xml", "geojson": "application/geo+json",
-                  "mall": "application/geo+json"}
+_CONTENT_TYPES = {
+    "thesis-xml": "application/xml",
+    "geojson": "application/geo+json",
+    "mall": "application/geo+json",
+}
 
 
 def format_report(out: dict[str, Any]) -> str:
@@ -28,8 +31,7 @@ def format_report(out: dict[str, Any]) -> str:
     counts: dict[str, int] = {}
     for i in out["report"]:
         counts[i["severity"]] = counts.get(i["severity"], 0) + 1
-    lines.append("report: " + (", ".join(f"{n} {s}" for s, n in sorted(counts.items()))
-                               or "clean"))
+    lines.append("report: " + (", ".join(f"{n} {s}" for s, n in sorted(counts.items())) or "clean"))
     for i in out["report"]:
         where = f" [{i['space']}]" if i.get("space") else ""
         lines.append(f"  {i['severity']:8s} {i['code']}{where}: {i['message']}")
@@ -58,21 +60,50 @@ def _units(value: str) -> str | float:
 @click.command("import-floorplan")
 @click.argument("path", type=click.Path(exists=True, path_type=Path))
 @click.option("--building", required=True, help="Name to store the building under.")
-@click.option("--format", "fmt", default="auto", show_default=True,
-              type=click.Choice(["auto", "thesis-xml", "geojson", "mall"]))
-@click.option("--units", default="m", show_default=True,
-              help="Units of the file: m, ft (the thesis corpus) or a factor to metres.")
-@click.option("--override", multiple=True, metavar="TYPE=CATEGORY",
-              help="Per-import Table 7.1 override, e.g. 'LAB SP=room' (repeatable).")
+@click.option(
+    "--format",
+    "fmt",
+    default="auto",
+    show_default=True,
+    type=click.Choice(["auto", "thesis-xml", "geojson", "mall"]),
+)
+@click.option(
+    "--units",
+    default="m",
+    show_default=True,
+    help="Units of the file: m, ft (the thesis corpus) or a factor to metres.",
+)
+@click.option(
+    "--override",
+    multiple=True,
+    metavar="TYPE=CATEGORY",
+    help="Per-import Table 7.1 override, e.g. 'LAB SP=room' (repeatable).",
+)
 @click.option("--server", default=None, help="Import through this server's admin endpoint.")
 @click.option("--token", default=None, envvar="OIL_TOKEN", help="Admin token (with --server).")
-@click.option("--database-url", default=None,
-              help="Import straight into this database (default: $OIL_DATABASE_URL).")
-@click.option("--json", "json_out", type=click.Path(path_type=Path), default=None,
-              help="Also write the report as JSON to this file.")
-def import_floorplan(path: Path, building: str, fmt: str, units: str, override: tuple[str, ...],
-                     server: str | None, token: str | None, database_url: str | None,
-                     json_out: Path | None) -> None:
+@click.option(
+    "--database-url",
+    default=None,
+    help="Import straight into this database (default: $OIL_DATABASE_URL).",
+)
+@click.option(
+    "--json",
+    "json_out",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Also write the report as JSON to this file.",
+)
+def import_floorplan(
+    path: Path,
+    building: str,
+    fmt: str,
+    units: str,
+    override: tuple[str, ...],
+    server: str | None,
+    token: str | None,
+    database_url: str | None,
+    json_out: Path | None,
+) -> None:
     """Import PATH (a file, or a mall site folder) as building NAME; print the report.
 
     A folder is read as an ILC mall site (one sub-folder per floor).
@@ -95,11 +126,26 @@ def import_floorplan(path: Path, building: str, fmt: str, units: str, override: 
         result = None
         fmt_sent = fmt
     if server:
-        out = _via_server(path, result, server=server, token=token, building=building,
-                          fmt=fmt_sent, units=scale, overrides=overrides)
+        out = _via_server(
+            path,
+            result,
+            server=server,
+            token=token,
+            building=building,
+            fmt=fmt_sent,
+            units=scale,
+            overrides=overrides,
+        )
     else:
-        out = _via_database(path, result, database_url=database_url, building=building,
-                            fmt=fmt_sent, units=scale, overrides=overrides)
+        out = _via_database(
+            path,
+            result,
+            database_url=database_url,
+            building=building,
+            fmt=fmt_sent,
+            units=scale,
+            overrides=overrides,
+        )
     out["report"] = local_report + [i for i in out["report"] if i not in local_report]
     click.echo(format_report(out))
     if json_out:
@@ -116,14 +162,17 @@ def _via_server(path, result, *, server, token, building, fmt, units, overrides)
             if result is not None:  # a mall site parsed here: send OIL's lossless GeoJSON
                 from oil.floorplan.geojson import dump_geojson
 
-                report = oil.import_floorplan(building, dump_geojson(result.building),
-                                              format="geojson", overrides=overrides)
+                report = oil.import_floorplan(
+                    building, dump_geojson(result.building), format="geojson", overrides=overrides
+                )
             else:
                 data = path.read_bytes()
                 ctype = _CONTENT_TYPES.get(fmt) or (
-                    "application/xml" if data.lstrip()[:1] == b"<" else "application/geo+json")
-                report = oil.import_floorplan(building, data, format=fmt, units=units,
-                                              overrides=overrides, content_type=ctype)
+                    "application/xml" if data.lstrip()[:1] == b"<" else "application/geo+json"
+                )
+                report = oil.import_floorplan(
+                    building, data, format=fmt, units=units, overrides=overrides, content_type=ctype
+                )
         except APIError as exc:
             raise click.ClickException(
                 f"server refused the import: {exc.status} {exc.detail}"
@@ -132,12 +181,24 @@ def _via_server(path, result, *, server, token, building, fmt, units, overrides)
         except OilError as exc:
             raise click.ClickException(f"cannot reach {server}: {exc}") from exc
     return {
-        "building": report.building, "plan_version": report.plan_version,
-        "format": report.format, "floors": report.floors, "spaces": report.spaces,
+        "building": report.building,
+        "plan_version": report.plan_version,
+        "format": report.format,
+        "floors": report.floors,
+        "spaces": report.spaces,
         "portals": report.portals,
-        "report": [{"severity": i.severity, "code": i.code, "message": i.message,
-                    "space": i.space, "field": i.field} for i in report.issues],
-        "binds_linked": report.binds_linked, "binds_relinked": report.binds_relinked,
+        "report": [
+            {
+                "severity": i.severity,
+                "code": i.code,
+                "message": i.message,
+                "space": i.space,
+                "field": i.field,
+            }
+            for i in report.issues
+        ],
+        "binds_linked": report.binds_linked,
+        "binds_relinked": report.binds_relinked,
         "orphaned_binds": [{"id": u, "space": s} for u, s in report.orphaned_binds],
     }
 
@@ -161,11 +222,16 @@ def _via_database(path, result, *, database_url, building, fmt, units, overrides
                 if overrides:
                     from oil.floorplan.io import _apply_overrides
 
-                    result = replace(result, building=_apply_overrides(result.building,
-                                                                       overrides))
+                    result = replace(result, building=_apply_overrides(result.building, overrides))
                 return store_floorplan(session, name=building, result=result, format="mall")
-            return import_service(session, name=building, data=path.read_bytes(), format=fmt,
-                                  units=units, type_overrides=overrides)
+            return import_service(
+                session,
+                name=building,
+                data=path.read_bytes(),
+                format=fmt,
+                units=units,
+                type_overrides=overrides,
+            )
     except Problem as exc:
         raise click.ClickException(
             f"import refused: {exc.detail}" + (f" (field {exc.field})" if exc.field else "")

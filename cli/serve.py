@@ -58,8 +58,12 @@ def _safe(url: str) -> str:
     default=None,
     help="SQLAlchemy URL (default: $OIL_DATABASE_URL, else sqlite:///./oil.db).",
 )
-@click.option("--log-level", default="info", show_default=True,
-              type=click.Choice(["critical", "error", "warning", "info", "debug"]))
+@click.option(
+    "--log-level",
+    default="info",
+    show_default=True,
+    type=click.Choice(["critical", "error", "warning", "info", "debug"]),
+)
 def serve(host: str, port: int, database_url: str | None, log_level: str) -> None:
     """Migrate the database, then serve the OIL API (docs at /docs)."""
     import uvicorn
@@ -70,6 +74,9 @@ def serve(host: str, port: int, database_url: str | None, log_level: str) -> Non
     if port_in_use(host, port):
         raise click.ClickException(f"port {port} on {host} is already in use; try --port")
     migrate_or_fail(settings.database_url)
-    click.echo(f"OIL serving {_safe(settings.database_url)} at http://{host}:{port} "
-               f"(docs at http://{host}:{port}/docs)", err=True)
+    click.echo(
+        f"OIL serving {_safe(settings.database_url)} at http://{host}:{port} "
+        f"(docs at http://{host}:{port}/docs)",
+        err=True,
+    )
     uvicorn.run(create_app(settings), host=host, port=port, log_level=log_level)

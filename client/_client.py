@@ -132,7 +132,10 @@ class OilClient(DeviceMixin):
         """
         bid = uuid.UUID(str(bind_id)) if bind_id is not None else uuid.uuid4()
         body: dict[str, Any] = {
-            "id": str(bid), "space": space, "start": iso(start), "end": iso(end),
+            "id": str(bid),
+            "space": space,
+            "start": iso(start),
+            "end": iso(end),
             "device": self._device,
         }
         if building is not None:
@@ -193,8 +196,11 @@ class OilClient(DeviceMixin):
         params: list[tuple[str, str]] = [("format", format), ("units", str(units))]
         params += [("override", f"{k}={v}") for k, v in (overrides or {}).items()]
         r = self._request(
-            "POST", f"/v1/admin/buildings/{_seg(building)}/floorplan", content=data,
-            params=params, headers={"Content-Type": content_type},
+            "POST",
+            f"/v1/admin/buildings/{_seg(building)}/floorplan",
+            content=data,
+            params=params,
+            headers={"Content-Type": content_type},
         )
         return ImportReport.from_json(r.json())
 

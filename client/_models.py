@@ -68,12 +68,20 @@ class Bind:
     @classmethod
     def from_json(cls, d: dict[str, Any], *, replayed: bool = False) -> Bind:
         return cls(
-            id=uuid.UUID(d["id"]), building=d["building"], space=d["space"],
-            start=_ts(d["start"]), end=_ts(d["end"]), status=d["status"],
-            scan_count=int(d["scan_count"]), orphaned=bool(d.get("orphaned", False)),
-            cluster=d.get("cluster"), space_id=d.get("space_id"), device=d.get("device", ""),
+            id=uuid.UUID(d["id"]),
+            building=d["building"],
+            space=d["space"],
+            start=_ts(d["start"]),
+            end=_ts(d["end"]),
+            status=d["status"],
+            scan_count=int(d["scan_count"]),
+            orphaned=bool(d.get("orphaned", False)),
+            cluster=d.get("cluster"),
+            space_id=d.get("space_id"),
+            device=d.get("device", ""),
             received_at=_ts(d["received_at"]) if d.get("received_at") else None,
-            replayed=replayed, filter_details=dict(d.get("filter_details") or {}),
+            replayed=replayed,
+            filter_details=dict(d.get("filter_details") or {}),
         )
 
 
@@ -102,10 +110,13 @@ class Building:
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> Building:
         return cls(
-            name=d["name"], plan_version=int(d["plan_version"]),
-            floor_count=int(d["floor_count"]), space_count=int(d["space_count"]),
+            name=d["name"],
+            plan_version=int(d["plan_version"]),
+            floor_count=int(d["floor_count"]),
+            space_count=int(d["space_count"]),
             floors=tuple(Floor.from_json(f) for f in d.get("floors", ())),
-            source_format=d.get("source_format"), metadata=dict(d.get("metadata") or {}),
+            source_format=d.get("source_format"),
+            metadata=dict(d.get("metadata") or {}),
         )
 
 
@@ -125,11 +136,13 @@ class Space:
         p, g = f["properties"], f["geometry"]
         rings = None
         if g and g.get("type") == "Polygon":
-            rings = tuple(tuple((float(x), float(y)) for x, y, *_ in ring)
-                          for ring in g["coordinates"])
+            rings = tuple(
+                tuple((float(x), float(y)) for x, y, *_ in ring) for ring in g["coordinates"]
+            )
         cx, cy = p["centroid"]
-        return cls(p["name"], p["type_code"], p["category"], (float(cx), float(cy)),
-                   p["floor"], rings)
+        return cls(
+            p["name"], p["type_code"], p["category"], (float(cx), float(cy)), p["floor"], rings
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -159,11 +172,19 @@ class ImportReport:
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> ImportReport:
         return cls(
-            building=d["building"], plan_version=int(d["plan_version"]), format=d.get("format"),
-            floors=int(d["floors"]), spaces=int(d["spaces"]), portals=int(d["portals"]),
-            issues=tuple(ValidationIssue(**{k: i.get(k) for k in
-                                            ("severity", "code", "message", "space", "field")})
-                         for i in d.get("report", ())),
-            binds_linked=int(d["binds_linked"]), binds_relinked=int(d["binds_relinked"]),
+            building=d["building"],
+            plan_version=int(d["plan_version"]),
+            format=d.get("format"),
+            floors=int(d["floors"]),
+            spaces=int(d["spaces"]),
+            portals=int(d["portals"]),
+            issues=tuple(
+                ValidationIssue(
+                    **{k: i.get(k) for k in ("severity", "code", "message", "space", "field")}
+                )
+                for i in d.get("report", ())
+            ),
+            binds_linked=int(d["binds_linked"]),
+            binds_relinked=int(d["binds_relinked"]),
             orphaned_binds=tuple((o["id"], o["space"]) for o in d.get("orphaned_binds", ())),
         )

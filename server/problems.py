@@ -184,8 +184,10 @@ async def _data_error_handler(request: Request, exc: Exception) -> JSONResponse:
     # bad input that slipped past validation, so a 422, not a 500.
     log.warning("database refused a value on %s %s: %s", request.method, request.url.path, exc)
     return problem_response(
-        422, detail="a value is not storable in the database (out of range or invalid)",
-        instance=request.url.path, code="invalid-value",
+        422,
+        detail="a value is not storable in the database (out of range or invalid)",
+        instance=request.url.path,
+        code="invalid-value",
     )
 
 

@@ -319,8 +319,9 @@ def tiny_building():
             Portal("1-A", "1-CORR", PortalKind.EXPLICIT, edge_index=2, param=0.5),
             Portal("1-B", "1-CORR", PortalKind.EXPLICIT, edge_index=2, param=0.5),
             Portal("1-C", "1-CORR", PortalKind.EXPLICIT, edge_index=2, param=0.5),
-            Portal("1-CORR", "1-STAIR", PortalKind.IMPLICIT, edge_index=1, min_param=0.0,
-                   max_param=1.0),
+            Portal(
+                "1-CORR", "1-STAIR", PortalKind.IMPLICIT, edge_index=1, min_param=0.0, max_param=1.0
+            ),
             Portal("1-STAIR", "2-STAIR", PortalKind.STAIR, direction=Direction.UP),
         ),
     )
@@ -331,8 +332,12 @@ def tiny_building():
         spaces=(
             space("2-HALL", "LOBBY", SpaceCategory.COMMON, box(0, 0, 12, 6)),
             space("2-STAIR", "STAIR", SpaceCategory.VERTICAL, box(12, 4, 14, 6)),
-            Space(name="2-AP", type_code="ELEC", category=SpaceCategory.INACCESSIBLE,
-                  centroid=(13.0, 1.0)),
+            Space(
+                name="2-AP",
+                type_code="ELEC",
+                category=SpaceCategory.INACCESSIBLE,
+                centroid=(13.0, 1.0),
+            ),
         ),
         portals=(Portal("2-STAIR", "1-STAIR", PortalKind.STAIR, direction=Direction.DOWN),),
     )

@@ -243,7 +243,7 @@ def _check_plan(building: Building) -> None:
                         {
                             "field": f"floors.{fi}.portals.{pi}.{end}",
                             "space": getattr(p, end),
-                            "message": f"portal {end} {getattr(p, end)!r} is not a space of the building",
+                            "message": f"portal {end} {getattr(p, end)!r} is not a space",
                             "code": "portal-space",
                         }
                     )

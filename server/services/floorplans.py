@@ -33,7 +33,10 @@ def parse_floorplan(
     """Parse, validate and repair (422 :class:`InvalidInput` on unrecoverable input)."""
     try:
         return load_floorplan(
-            data, format=format, units=units, building_name=building_name,
+            data,
+            format=format,
+            units=units,
+            building_name=building_name,
             type_overrides=type_overrides or None,
         )
     except FloorPlanError as exc:
@@ -47,7 +50,9 @@ def parse_floorplan(
 
 def floorplan_problem(exc: FloorPlanError) -> InvalidInput:
     field = exc.field or ("space" if exc.space else None)
-    path = "body" if not field else (field if field.startswith(("body", "query")) else f"body.{field}")
+    path = (
+        "body" if not field else (field if field.startswith(("body", "query")) else f"body.{field}")
+    )
     if field in ("format", "units"):
         path = f"query.{field}"
     detail = str(exc)
@@ -67,8 +72,10 @@ def store_floorplan(
 ) -> dict[str, Any]:
     """Store a parsed plan as building ``name``; the import report as a JSON-ready dict."""
     meta = result.building.metadata
-    source_format = meta.get("source_format") or meta.get("format") or (
-        format if format and format != "auto" else None
+    source_format = (
+        meta.get("source_format")
+        or meta.get("format")
+        or (format if format and format != "auto" else None)
     )
     outcome = import_building(
         session, name=name, building=result.building, source_format=source_format
@@ -81,8 +88,13 @@ def store_floorplan(
         "spaces": outcome.spaces,
         "portals": outcome.portals,
         "report": [
-            {"severity": str(i.severity), "code": str(i.code), "message": str(i.message),
-             "space": i.space, "field": i.field}
+            {
+                "severity": str(i.severity),
+                "code": str(i.code),
+                "message": str(i.message),
+                "space": i.space,
+                "field": i.field,
+            }
             for i in result.report
         ],
         "binds_linked": outcome.binds_linked,

@@ -55,8 +55,7 @@ def add_scans(session: Session, *, device: DeviceRow, scans: Sequence[ScanData])
     ids = list(
         session.scalars(
             insert(ScanRow).returning(ScanRow.id, sort_by_parameter_order=True),
-            [{"device_id": device.id, "timestamp": s.timestamp, "received_at": now}
-             for s in scans],
+            [{"device_id": device.id, "timestamp": s.timestamp, "received_at": now} for s in scans],
         )
     )
     rows = [

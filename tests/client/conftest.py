@@ -16,8 +16,9 @@ def oil_client(app_client) -> Callable[..., object]:
     made = []
 
     def _make(token: str, **kwargs) -> OilClient:
-        c = OilClient(base_url="http://testserver", token=token,
-                      transport=app_client._transport, **kwargs)
+        c = OilClient(
+            base_url="http://testserver", token=token, transport=app_client._transport, **kwargs
+        )
         made.append(c)
         return c
 

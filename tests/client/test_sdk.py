@@ -28,8 +28,10 @@ T0 = datetime(2026, 1, 5, 9, 0, tzinfo=UTC)
 
 def _scans(n: int = 3, start: datetime = T0) -> list[Scan]:
     return [
-        Scan(start + timedelta(seconds=5 * i),
-             (Reading("00:11:22:33:44:55", -55.0 - i, 2412), Reading("00:11:22:33:44:66", -70.0)))
+        Scan(
+            start + timedelta(seconds=5 * i),
+            (Reading("00:11:22:33:44:55", -55.0 - i, 2412), Reading("00:11:22:33:44:66", -70.0)),
+        )
         for i in range(n)
     ]
 
@@ -44,8 +46,13 @@ def test_all_is_sorted_and_complete():
 
 
 def test_exception_tree():
-    for cls in (AuthenticationError, NotFoundError, ValidationError, PermissionDeniedError,
-                ServerError):
+    for cls in (
+        AuthenticationError,
+        NotFoundError,
+        ValidationError,
+        PermissionDeniedError,
+        ServerError,
+    ):
         assert issubclass(cls, APIError) and issubclass(cls, OilError)
     assert issubclass(TransportError, OilError) and not issubclass(TransportError, APIError)
 
@@ -66,9 +73,14 @@ def test_import_read_and_bind(oil_client, admin_token, user_token, tiny_building
     assert spaces["1-A"].centroid == pytest.approx((2.0, 2.0))
 
     bind = user.bind("1-A", T0, T0 + timedelta(seconds=20), scans=_scans(3), building="tiny")
-    assert bind.status in ("pending", "accepted", "rejected") and bind.scan_count == 3 and not bind.replayed
-    again = user.bind("1-A", T0, T0 + timedelta(seconds=20), scans=_scans(3), bind_id=bind.id,
-                      building="tiny")
+    assert (
+        bind.status in ("pending", "accepted", "rejected")
+        and bind.scan_count == 3
+        and not bind.replayed
+    )
+    again = user.bind(
+        "1-A", T0, T0 + timedelta(seconds=20), scans=_scans(3), bind_id=bind.id, building="tiny"
+    )
     assert again.replayed and again.id == bind.id and again.received_at == bind.received_at
     assert user.get_bind(bind.id) == bind
 
@@ -85,8 +97,14 @@ def test_errors_carry_status_problem_and_response(oil_client, user_token, make_t
     assert e.value.status == 404 and e.value.problem["field"] == "path.building"
     assert isinstance(e.value.response, httpx.Response)
     with pytest.raises(ValidationError) as e:
-        user.upload_scans([{"timestamp": "2026-01-01T00:00:00Z",
-                            "readings": [{"bssid": "00:11:22:33:44:55", "rssi": 10}]}])
+        user.upload_scans(
+            [
+                {
+                    "timestamp": "2026-01-01T00:00:00Z",
+                    "readings": [{"bssid": "00:11:22:33:44:55", "rssi": 10}],
+                }
+            ]
+        )
     assert e.value.field == "body.scans.0.readings.0.rssi"
     with pytest.raises(PermissionDeniedError):
         user.import_floorplan("x", b"<corpus/>")
@@ -94,8 +112,9 @@ def test_errors_carry_status_problem_and_response(oil_client, user_token, make_t
         oil_client("oil_wrong").buildings()
 
 
-def test_bind_retries_after_a_lost_response(oil_client, admin_token, user_token, tiny_building,
-                                             app_client):
+def test_bind_retries_after_a_lost_response(
+    oil_client, admin_token, user_token, tiny_building, app_client
+):
     """The first attempt reaches the server but its answer is lost: the retry gets it."""
     from oil.floorplan.geojson import dump_geojson
 
@@ -112,8 +131,13 @@ def test_bind_retries_after_a_lost_response(oil_client, admin_token, user_token,
                 raise httpx.ReadTimeout("lost", request=request)
             return response
 
-    c = OilClient(base_url="http://testserver", token=user_token, transport=Flaky(),
-                  backoff=0.0, device_id="d")
+    c = OilClient(
+        base_url="http://testserver",
+        token=user_token,
+        transport=Flaky(),
+        backoff=0.0,
+        device_id="d",
+    )
     bind = c.bind("1-C", T0, T0 + timedelta(seconds=10), scans=_scans(2), building="tiny")
     assert state["calls"] == 2 and bind.replayed and bind.scan_count == 2
 
@@ -122,8 +146,9 @@ def test_transport_errors_are_wrapped():
     def refuse(request):
         raise httpx.ConnectError("refused", request=request)
 
-    c = OilClient(base_url="http://x", token="t", transport=httpx.MockTransport(refuse),
-                  backoff=0.0)
+    c = OilClient(
+        base_url="http://x", token="t", transport=httpx.MockTransport(refuse), backoff=0.0
+    )
     with pytest.raises(TransportError):
         c.bind("s", T0, T0, scans=_scans(1), bind_id=uuid.uuid4())
     assert c.health() is False
@@ -136,8 +161,13 @@ def test_server_errors_are_retried_then_raised():
         calls.append(request)
         return httpx.Response(503, json={"title": "down", "status": 503, "detail": "maintenance"})
 
-    c = OilClient(base_url="http://x", token="t", transport=httpx.MockTransport(fail),
-                  backoff=0.0, max_retries=2)
+    c = OilClient(
+        base_url="http://x",
+        token="t",
+        transport=httpx.MockTransport(fail),
+        backoff=0.0,
+        max_retries=2,
+    )
     with pytest.raises(ServerError) as e:
         c.buildings()
     assert len(calls) == 3 and e.value.detail == "maintenance"

@@ -24,8 +24,11 @@ def test_body_over_limit_is_413_from_content_length(small_app_client, make_token
 
     with app.state.sessionmaker() as s:
         token = create_token(s, name="u", role="user").token
-    r = client.post("/v1/scans", content=b"{" + b" " * 5000 + b"}",
-                    headers={**auth(token), "Content-Type": "application/json"})
+    r = client.post(
+        "/v1/scans",
+        content=b"{" + b" " * 5000 + b"}",
+        headers={**auth(token), "Content-Type": "application/json"},
+    )
     assert r.status_code == 413
     assert r.headers["content-type"].startswith("application/problem+json")
     assert r.json()["field"] == "body"
@@ -42,8 +45,11 @@ def test_streamed_body_over_limit_is_413(small_app_client, auth):
         for _ in range(10):
             yield b"x" * 500
 
-    r = client.post("/v1/admin/buildings/b/floorplan", content=chunks(),
-                    headers={**auth(token), "Content-Type": "application/xml"})
+    r = client.post(
+        "/v1/admin/buildings/b/floorplan",
+        content=chunks(),
+        headers={**auth(token), "Content-Type": "application/xml"},
+    )
     assert r.status_code == 413, r.text
     assert r.json()["status"] == 413
 
@@ -58,12 +64,19 @@ def test_json_endpoints_refuse_other_media_types(app_client, user_token, auth, c
 
 
 @pytest.mark.parametrize(
-    "raw", [b"{", b'{"device": {"client_id": "p"}, "scans": [{"timestamp": "2026-01-01T00:00:00Z", '
-            b'"readings": [{"bssid": "00:11:22:33:44:55", "rssi": NaN}]}]}', b"[]", b"null"]
+    "raw",
+    [
+        b"{",
+        b'{"device": {"client_id": "p"}, "scans": [{"timestamp": "2026-01-01T00:00:00Z", '
+        b'"readings": [{"bssid": "00:11:22:33:44:55", "rssi": NaN}]}]}',
+        b"[]",
+        b"null",
+    ],
 )
 def test_broken_json_is_422(app_client, user_token, auth, raw):
-    r = app_client.post("/v1/scans", content=raw,
-                        headers={**auth(user_token), "Content-Type": "application/json"})
+    r = app_client.post(
+        "/v1/scans", content=raw, headers={**auth(user_token), "Content-Type": "application/json"}
+    )
     assert r.status_code == 422, r.text
     assert r.headers["content-type"].startswith("application/problem+json")
     assert r.json()["errors"][0]["field"].startswith("body")
@@ -76,7 +89,14 @@ def test_unknown_route_and_method_are_problems(app_client, user_token, auth):
 
 
 def test_out_of_range_timestamps_are_422(app_client, user_token, auth):
-    body = {"device": {"client_id": "p"}, "scans": [{"timestamp": "0001-01-01T00:00:00+14:00",
-            "readings": [{"bssid": "00:11:22:33:44:55", "rssi": -50}]}]}
+    body = {
+        "device": {"client_id": "p"},
+        "scans": [
+            {
+                "timestamp": "0001-01-01T00:00:00+14:00",
+                "readings": [{"bssid": "00:11:22:33:44:55", "rssi": -50}],
+            }
+        ],
+    }
     r = app_client.post("/v1/scans", json=body, headers=auth(user_token))
     assert r.status_code == 422 and r.json()["field"] == "body.scans.0.timestamp"

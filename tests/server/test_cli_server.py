@@ -14,43 +14,92 @@ pytestmark = pytest.mark.usefixtures("no_derived_hooks")
 
 
 def test_create_token_prints_a_working_token(migrated_url, app_client):
-    r = CliRunner().invoke(cli, ["admin", "create-token", "--role", "user", "--name", "eve",
-                                 "--database-url", migrated_url])
+    r = CliRunner().invoke(
+        cli,
+        [
+            "admin",
+            "create-token",
+            "--role",
+            "user",
+            "--name",
+            "eve",
+            "--database-url",
+            migrated_url,
+        ],
+    )
     assert r.exit_code == 0, r.output
     token = r.stdout.strip().splitlines()[-1]
     assert token.startswith("oil_")
-    assert app_client.get("/v1/buildings", headers={"Authorization": f"Bearer {token}"}).status_code == 200
-    r = CliRunner().invoke(cli, ["admin", "create-token", "--role", "admin", "--name", "eve",
-                                 "--database-url", migrated_url])
+    assert (
+        app_client.get("/v1/buildings", headers={"Authorization": f"Bearer {token}"}).status_code
+        == 200
+    )
+    r = CliRunner().invoke(
+        cli,
+        [
+            "admin",
+            "create-token",
+            "--role",
+            "admin",
+            "--name",
+            "eve",
+            "--database-url",
+            migrated_url,
+        ],
+    )
     assert r.exit_code != 0 and "role" in r.output and "Traceback" not in r.output
 
 
-def test_import_floorplan_into_database(migrated_url, tiny_building, tmp_path, app_client,
-                                        user_token, auth):
+def test_import_floorplan_into_database(
+    migrated_url, tiny_building, tmp_path, app_client, user_token, auth
+):
     from oil.floorplan.geojson import dumps_geojson
 
     f = tmp_path / "tiny.geojson"
     f.write_bytes(dumps_geojson(tiny_building))
     out = tmp_path / "r.json"
-    r = CliRunner().invoke(cli, ["import-floorplan", str(f), "--building", "cli-b",
-                                 "--database-url", migrated_url, "--json", str(out)])
+    r = CliRunner().invoke(
+        cli,
+        [
+            "import-floorplan",
+            str(f),
+            "--building",
+            "cli-b",
+            "--database-url",
+            migrated_url,
+            "--json",
+            str(out),
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert "plan version 1" in r.output and "8 spaces" in r.output
     assert json.loads(out.read_text())["spaces"] == 8
-    assert app_client.get("/v1/buildings/cli-b", headers=auth(user_token)).json()["space_count"] == 8
+    assert (
+        app_client.get("/v1/buildings/cli-b", headers=auth(user_token)).json()["space_count"] == 8
+    )
 
 
-def test_import_floorplan_through_server(tiny_building, tmp_path, app_client, admin_token,
-                                         monkeypatch):
+def test_import_floorplan_through_server(
+    tiny_building, tmp_path, app_client, admin_token, monkeypatch
+):
     import client
     from oil.floorplan.geojson import dumps_geojson
 
-    monkeypatch.setattr(client, "OilClient",
-                        functools.partial(client.OilClient, transport=app_client._transport))
+    monkeypatch.setattr(
+        client, "OilClient", functools.partial(client.OilClient, transport=app_client._transport)
+    )
     f = tmp_path / "tiny.geojson"
     f.write_bytes(dumps_geojson(tiny_building))
-    args = ["import-floorplan", str(f), "--building", "srv", "--server", "http://testserver",
-            "--token", admin_token]
+    args = [
+        "import-floorplan",
+        str(f),
+        "--building",
+        "srv",
+        "--server",
+        "http://testserver",
+        "--token",
+        admin_token,
+    ]
     r = CliRunner().invoke(cli, args)
     assert r.exit_code == 0, r.output
     assert "building 'srv': plan version 1" in r.output
@@ -69,6 +118,7 @@ def test_bad_invocations_are_clear_errors(tmp_path, db_backend):
     assert r.exit_code == 2 and "--token" in r.output
     r = runner.invoke(cli, ["import-floorplan", str(f), "--building", "b", "--units", "furlong"])
     assert r.exit_code == 2
-    r = runner.invoke(cli, ["serve", "--database-url", "postgresql+psycopg://nobody@127.0.0.1:1/x",
-                            "--port", "1"])
+    r = runner.invoke(
+        cli, ["serve", "--database-url", "postgresql+psycopg://nobody@127.0.0.1:1/x", "--port", "1"]
+    )
     assert r.exit_code != 0 and "Traceback" not in r.output

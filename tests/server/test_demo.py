@@ -14,8 +14,9 @@ from client import OilClient
 @pytest.fixture
 def demo_clients(app_client, admin_token, user_token):
     def make(token, **kw):
-        return OilClient(base_url="http://testserver", token=token,
-                         transport=app_client._transport, **kw)
+        return OilClient(
+            base_url="http://testserver", token=token, transport=app_client._transport, **kw
+        )
 
     return make(admin_token), make(user_token, device_id="demo-phone", device_model="sim")
 
@@ -43,8 +44,12 @@ def test_demo_steps_import_and_bind_and_rerun(demo_clients, capsys):
 def test_simulated_scans_follow_log_distance():
     from cli.demo import LogDistanceAPs
 
-    aps = LogDistanceAPs(xy=np.array([[0.0, 0.0], [30.0, 0.0]]), level=np.array([0, 0]),
-                         bssids=("0a:00:00:00:00:01", "0a:00:00:00:00:02"), noise_db=0.0)
+    aps = LogDistanceAPs(
+        xy=np.array([[0.0, 0.0], [30.0, 0.0]]),
+        level=np.array([0, 0]),
+        bssids=("0a:00:00:00:00:01", "0a:00:00:00:00:02"),
+        noise_db=0.0,
+    )
     scan = aps.scan((2.0, 0.0), 0, datetime(2026, 1, 1, tzinfo=UTC), np.random.default_rng(0))
     rssi = {r.bssid: r.rssi for r in scan.readings}
     assert rssi["0a:00:00:00:00:01"] == pytest.approx(round(-40 - 30 * np.log10(2)))

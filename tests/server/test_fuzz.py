@@ -26,10 +26,15 @@ def test_schema_lists_every_endpoint(app):
     schema = schemathesis.openapi.from_asgi("/openapi.json", app)
     ops = {(op.ok().method.upper(), op.ok().path) for op in schema.get_all_operations()}
     assert ("POST", "/v1/binds") in ops and ("POST", "/v1/admin/buildings/{name}/floorplan") in ops
-    mine = {("GET", "/healthz"), ("POST", "/v1/scans"), ("GET", "/v1/binds/{bind_id}"),
-            ("GET", "/v1/buildings"), ("GET", "/v1/buildings/{building}"),
-            ("GET", "/v1/buildings/{building}/floors"),
-            ("GET", "/v1/buildings/{building}/floors/{floor}/spaces")}
+    mine = {
+        ("GET", "/healthz"),
+        ("POST", "/v1/scans"),
+        ("GET", "/v1/binds/{bind_id}"),
+        ("GET", "/v1/buildings"),
+        ("GET", "/v1/buildings/{building}"),
+        ("GET", "/v1/buildings/{building}/floors"),
+        ("GET", "/v1/buildings/{building}/floors/{floor}/spaces"),
+    }
     assert mine <= ops  # later issues add more; the fuzz test covers them all
 
 

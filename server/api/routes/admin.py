@@ -68,7 +68,12 @@ def _units(value: str) -> str | float:
 
 
 def _do_import(
-    session: Any, data: bytes, *, name: str, fmt: str, units: str | float,
+    session: Any,
+    data: bytes,
+    *,
+    name: str,
+    fmt: str,
+    units: str | float,
     overrides: dict[str, str],
 ) -> ImportOut:
     return ImportOut.model_validate(

@@ -46,8 +46,9 @@ def test_surviving_spaces_keep_their_ids_and_moves_follow(session, tiny_building
     ids = dict(session.execute(select(SpaceRow.name, SpaceRow.id)).all())
     f1, f2 = tiny_building.floors
     moved = replace(f2, spaces=f2.spaces + (f1.spaces[0],))  # 1-A moves to floor 2
-    plan = replace(tiny_building, floors=(replace(f1, spaces=f1.spaces[1:], portals=f1.portals[1:]),
-                                          moved))
+    plan = replace(
+        tiny_building, floors=(replace(f1, spaces=f1.spaces[1:], portals=f1.portals[1:]), moved)
+    )
     out = import_building(session, name="t", building=plan)
     assert out.building.plan_version == 2
     ids2 = dict(session.execute(select(SpaceRow.name, SpaceRow.id)).all())

@@ -35,8 +35,9 @@ def test_import_needs_admin(app_client, user_token, auth, tiny_building) -> None
     r = _post(app_client, user_token, auth, dumps_geojson(tiny_building))
     assert r.status_code == 403
     assert r.headers["content-type"].startswith("application/problem+json")
-    r = app_client.post(URL, content=dumps_geojson(tiny_building),
-                        headers={"Content-Type": "application/geo+json"})
+    r = app_client.post(
+        URL, content=dumps_geojson(tiny_building), headers={"Content-Type": "application/geo+json"}
+    )
     assert r.status_code == 401
 
 
@@ -90,8 +91,12 @@ def test_type_override_changes_category(app_client, admin_token, auth, tiny_buil
 
 @pytest.mark.parametrize(
     ("params", "field"),
-    [({"override": "CONF=nonsense"}, "query.override.0"), ({"override": "CONF"}, "query.override.0"),
-     ({"units": "furlongs"}, "query.units"), ({"format": "dxf"}, "query.format")],
+    [
+        ({"override": "CONF=nonsense"}, "query.override.0"),
+        ({"override": "CONF"}, "query.override.0"),
+        ({"units": "furlongs"}, "query.units"),
+        ({"format": "dxf"}, "query.format"),
+    ],
 )
 def test_bad_query_parameters(app_client, admin_token, auth, tiny_building, params, field) -> None:
     r = _post(app_client, admin_token, auth, dumps_geojson(tiny_building), **params)

@@ -28,7 +28,11 @@ def test_bind_with_inline_scans(imported, post_bind, make_bind, app_client, user
     out = r.json()
     assert out["id"] == body["id"] and out["space"] == "1-B" and out["building"] == "tiny"
     # The bind filter (issue 5) accepts a lone bind: Algorithm 2, line 5.
-    assert out["status"] in ("pending", "accepted", "rejected") and out["scan_count"] == 4 and out["device"] == "phone-1"
+    assert (
+        out["status"] in ("pending", "accepted", "rejected")
+        and out["scan_count"] == 4
+        and out["device"] == "phone-1"
+    )
     assert r.headers["Idempotent-Replayed"] == "false"
     got = app_client.get(f"/v1/binds/{body['id']}", headers=auth(user_token))
     assert got.status_code == 200 and got.json() == out
@@ -166,8 +170,18 @@ def _mutate(body, path, value):
     [
         (("scans", 0, "readings", 0, "rssi"), -121, 422, "body.scans.0.readings.0.rssi"),
         (("scans", 0, "readings", 0, "rssi"), 3, 422, "body.scans.0.readings.0.rssi"),
-        (("scans", 0, "readings", 1, "bssid"), "00:11:22:33:44", 422, "body.scans.0.readings.1.bssid"),
-        (("scans", 0, "readings", 1, "bssid"), "zz:11:22:33:44:55", 422, "body.scans.0.readings.1.bssid"),
+        (
+            ("scans", 0, "readings", 1, "bssid"),
+            "00:11:22:33:44",
+            422,
+            "body.scans.0.readings.1.bssid",
+        ),
+        (
+            ("scans", 0, "readings", 1, "bssid"),
+            "zz:11:22:33:44:55",
+            422,
+            "body.scans.0.readings.1.bssid",
+        ),
         (("end",), "2026-01-05T08:00:00Z", 422, "body.end"),
         (("end",), "2026-01-05T12:00:00Z", 422, "body.end"),  # 3 h > the 1 h maximum
         (("space",), "nowhere", 404, "body.space"),

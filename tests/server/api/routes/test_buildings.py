@@ -14,7 +14,8 @@ def test_list_and_read(imported, app_client, user_token, auth):
     assert b["name"] == "tiny" and b["floor_count"] == 2 and b["space_count"] == 8
     floors = app_client.get("/v1/buildings/tiny/floors", headers=h).json()
     assert [(f["name"], f["level"], f["elevation"], f["space_count"]) for f in floors] == [
-        ("1", 1, 0.0, 5), ("2", 2, 3.5, 3)
+        ("1", 1, 0.0, 5),
+        ("2", 2, 3.5, 3),
     ]
 
 
@@ -33,8 +34,11 @@ def test_spaces_are_geojson_in_metres(imported, app_client, user_token, auth, ti
 
 @pytest.mark.parametrize(
     ("url", "field"),
-    [("/v1/buildings/nope", "path.building"), ("/v1/buildings/nope/floors", "path.building"),
-     ("/v1/buildings/tiny/floors/9/spaces", "path.floor")],
+    [
+        ("/v1/buildings/nope", "path.building"),
+        ("/v1/buildings/nope/floors", "path.building"),
+        ("/v1/buildings/tiny/floors/9/spaces", "path.floor"),
+    ],
 )
 def test_unknown_names_are_404(imported, app_client, user_token, auth, url, field):
     r = app_client.get(url, headers=auth(user_token))

@@ -16,7 +16,8 @@ T0 = datetime(2026, 1, 5, 9, 0, tzinfo=UTC)
 
 def _post(client, token, auth, scans, client_id="phone-1"):
     return client.post(
-        "/v1/scans", json={"device": {"client_id": client_id, "model": "m"}, "scans": scans},
+        "/v1/scans",
+        json={"device": {"client_id": client_id, "model": "m"}, "scans": scans},
         headers=auth(token),
     )
 
@@ -49,7 +50,10 @@ def test_bssids_are_normalised_to_lower_case(app_client, user_token, auth, make_
     ("mutate", "field"),
     [
         (lambda s: s[1]["readings"][0].update(rssi=-130), "body.scans.1.readings.0.rssi"),
-        (lambda s: s[1]["readings"][0].update(bssid="001122334455"), "body.scans.1.readings.0.bssid"),
+        (
+            lambda s: s[1]["readings"][0].update(bssid="001122334455"),
+            "body.scans.1.readings.0.bssid",
+        ),
         (lambda s: s[1]["readings"][0].update(frequency=0), "body.scans.1.readings.0.frequency"),
         (lambda s: s[1].update(timestamp="yesterday"), "body.scans.1.timestamp"),
         (lambda s: s[1].update(readings=[s[1]["readings"][0]] * 2), "body.scans.1.readings"),
