@@ -168,6 +168,12 @@ class OilClient(DeviceMixin):
         url = f"/v1/buildings/{_seg(building)}/floors/{_seg(floor)}/spaces"
         return self._request("GET", url, retries=self.max_retries).json()
 
+    def floorplan(self, building: str) -> dict[str, Any]:
+        """The building's whole plan as OIL GeoJSON (``oil.floorplan.geojson.load_geojson``
+        reads it back into the model)."""
+        url = f"/v1/buildings/{_seg(building)}/floorplan"
+        return self._request("GET", url, retries=self.max_retries).json()
+
     def spaces(self, building: str, floor: str) -> list[Space]:
         return [Space.from_feature(f) for f in self.spaces_geojson(building, floor)["features"]]
 

@@ -68,6 +68,7 @@ def test_import_read_and_bind(oil_client, admin_token, user_token, tiny_building
     assert b.name == "tiny" and b.space_count == 8
     assert [f.name for f in user.building("tiny").floors] == ["1", "2"]
     assert [f.level for f in user.floors("tiny")] == [1, 2]
+    assert user.floorplan("tiny")["oil:building"]["name"] == "tiny"
     spaces = {s.name: s for s in user.spaces("tiny", "1")}
     assert spaces["1-A"].category == "room" and spaces["1-A"].polygon is not None
     assert spaces["1-A"].centroid == pytest.approx((2.0, 2.0))

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import json
 from typing import Annotated
 
-from fastapi import APIRouter, Path
+from fastapi import APIRouter, Path, Response
 
 from server.api.deps import CurrentUser, SessionDep
 from server.api.schemas import BuildingOut, BuildingSummary, FeatureCollection, FloorOut
@@ -82,4 +83,23 @@ def floor_spaces(
                 "units": "m",
             },
         }
+    )
+
+
+@router.get(
+    "/{building}/floorplan",
+    responses={200: {"content": {"application/geo+json": {}}}},
+)
+def export_floorplan(building: BuildingName, session: SessionDep, _user: CurrentUser) -> Response:
+    """The stored plan as OIL's lossless GeoJSON (re-importable; local metres)."""
+    from oil.floorplan.geojson import dump_geojson
+
+    plan = svc.load_building(session, name=building)
+    b = svc.get_building(session, name=building)
+    doc = dump_geojson(plan)
+    doc["oil:plan_version"] = b.plan_version
+    return Response(
+        json.dumps(doc).encode(),
+        media_type="application/geo+json",
+        headers={"ETag": f'"{b.name}:{b.plan_version}"'},
     )

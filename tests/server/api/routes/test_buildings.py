@@ -63,3 +63,27 @@ def test_stored_plan_round_trips_to_the_model(imported, app, tiny_building):
         assert {(p.source, p.target, p.kind) for p in f0.portals} == {
             (p.source, p.target, p.kind) for p in f1.portals
         }
+
+
+def test_floorplan_export_is_lossless_and_reimportable(
+    imported, app_client, user_token, admin_token, auth, tiny_building
+):
+    from oil.floorplan.geojson import load_geojson
+
+    r = app_client.get("/v1/buildings/tiny/floorplan", headers=auth(user_token))
+    assert r.status_code == 200
+    assert r.headers["content-type"].startswith("application/geo+json")
+    assert r.headers["ETag"] == '"tiny:1"'
+    doc = r.json()
+    assert doc["oil:plan_version"] == 1
+    back = load_geojson(r.content).building
+    assert [f.name for f in back.floors] == [f.name for f in tiny_building.floors]
+    assert back.spaces().keys() == tiny_building.spaces().keys()
+    assert set(back.portals()) == set(tiny_building.portals())
+    r2 = app_client.post(
+        "/v1/admin/buildings/tiny/floorplan",
+        content=r.content,
+        headers={**auth(admin_token), "Content-Type": "application/geo+json"},
+    )
+    assert r2.status_code == 200 and r2.json()["plan_version"] == 2
+    assert r2.json()["spaces"] == 8 and r2.json()["portals"] == 6
