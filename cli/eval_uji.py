@@ -117,8 +117,6 @@ def uji(train_path, test_path, split_kind, test_fraction, seed, method, estimato
               help="Directory for the PNG figures.")
 @click.option("--max-pairs", type=click.IntRange(min=1), default=40, show_default=True,
               help="Cross-device pairs (most co-located spaces first).")
-@click.option("--calibrate/--no-calibrate", default=None,
-              help="Per-phone-model RSSI offsets learned on the training binds [oil: on, others: off].")
 @click.option("--max-test", type=click.IntRange(min=10), default=300, show_default=True,
               help="Test scans per pair and configuration.")
 @click.option("--quick", is_flag=True, help="3 pairs, widths 0/4/8, 60 scans: a smoke test in seconds.")

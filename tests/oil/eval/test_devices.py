@@ -54,3 +54,29 @@ def test_run_and_plots(tmp_path) -> None:
     assert abs(res["pairs"][0]["linear"]["alpha"] - 8.0) < 4.0
     paths = plot(res, tmp_path)
     assert len(paths) == 4 and all(q.stat().st_size > 1000 for q in paths)
+
+
+def test_cli_quick(tmp_path) -> None:
+    import json
+
+    from click.testing import CliRunner
+
+    from cli.eval_uji import devices
+
+    d = _data(np.random.default_rng(2))
+    head = ",".join(d.ap_ids) + ",LONGITUDE,LATITUDE,FLOOR,BUILDINGID,SPACEID,RELATIVEPOSITION,USERID,PHONEID,TIMESTAMP"
+    rows = [
+        ",".join(["100" if np.isnan(v) else str(int(v)) for v in d.rssi[i]]
+                 + [str(d.x[i]), str(d.y[i])]
+                 + [str(int(getattr(d, f)[i])) for f in ("floor", "building", "space", "relpos", "user", "phone", "timestamp")])
+        for i in range(len(d))
+    ]
+    path = tmp_path / "phones.csv"
+    path.write_text(head + "\n" + "\n".join(rows) + "\n")
+    out = tmp_path / "out"
+    # the default pair filter needs >= 10 shared spaces and >= 50 test scans: 12 spaces x 8 scans
+    r = CliRunner().invoke(devices, ["--train", str(path), "--quick", "--out", str(out), "--json", str(tmp_path / "d.json")])
+    assert r.exit_code == 0, r.output
+    doc = json.loads((tmp_path / "d.json").read_text())
+    assert doc["kernel_widths"] == [0.0, 4.0, 8.0] and "findings" in doc["summary"]
+    assert len(list(out.glob("fig4_*.png"))) == 4
