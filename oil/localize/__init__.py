@@ -1,6 +1,31 @@
-"""On-device localizers over fingerprints (naive Bayes, Eqs. 2.4, 4.2, 4.3), device
-calibration (Eq. 4.4) and detection divergence (Eqs. 4.5-4.6)."""
+"""On-device localizers over fingerprints (naive Bayes, Eqs. 2.4, 4.2, 4.3, and OIL's
+hierarchical default), device calibration (Eq. 4.4) and detection divergence (Eqs. 4.5-4.6).
 
+Typical client use::
+
+    from oil.fingerprint import from_wire
+    from oil.localize import HierarchicalLocalizer
+
+    loc = HierarchicalLocalizer().fit(from_wire(doc))
+    result = loc.localize({"aa:bb:cc:dd:ee:ff": -61.0, ...})
+    result.best, result.position, result.unknown, result.reason
+"""
+
+from oil.localize.calibration import DeviceCalibration, LinearCalibration, fit_linear_calibration, fit_pairwise
+from oil.localize.divergence import bernoulli_kl, detection_rates, device_divergence
+from oil.localize.hierarchical import HierarchicalLocalizer
 from oil.localize.naive_bayes import FEATURES, Localization, NaiveBayesLocalizer
 
-__all__ = ["FEATURES", "Localization", "NaiveBayesLocalizer"]
+__all__ = [
+    "FEATURES",
+    "DeviceCalibration",
+    "HierarchicalLocalizer",
+    "LinearCalibration",
+    "Localization",
+    "NaiveBayesLocalizer",
+    "bernoulli_kl",
+    "detection_rates",
+    "device_divergence",
+    "fit_linear_calibration",
+    "fit_pairwise",
+]
