@@ -15,7 +15,9 @@ step-frequency spectrum, the mean angular speed and the pressure slope.
 Discretisation (§6.4.3, :class:`Binner`): each continuous column is cut into 7 bins over
 the 5th-95th percentile range of the training data — equal-width, or symmetric about
 zero for signed quantities (yaw rate, azimuth and pressure changes) — and values beyond
-the range fall in the end bins. Discrete features (counts, the high-low-high flag, the
+the range fall in the end bins. ``extended_binning="quantile"`` gives the extended
+(non-thesis) features equal-frequency bins instead (measured worse on HAPT: 0.937 vs 0.964
+compensated F, people 1-18 → 19-24). Discrete features (counts, the high-low-high flag, the
 peak frequency) are used as they are.
 """
 
@@ -28,7 +30,12 @@ import numpy as np
 from oil.motion.preprocess import Preprocessed, PreprocessConfig, preprocess
 from oil.motion.sensor_log import SensorLog
 
-EQUAL, SYMMETRIC, DISCRETE = "equal", "symmetric", "discrete"
+EQUAL, SYMMETRIC, DISCRETE, QUANTILE = "equal", "symmetric", "discrete", "quantile"
+THESIS_FEATURES = frozenset({
+    "acc_range", "acc_var", "acc_dev", "acc_median", "acc_hlh", "acc_peakf", "acc_peakm",
+    "yaw_mean", "yaw_maxpos", "yaw_minneg", "yaw_net", "gyro_over", "az_halfdiff",
+    "acc_updown", "acc_downup", "pres_net", "pres_halfdiff",
+})
 
 
 @dataclass(frozen=True)
@@ -50,6 +57,7 @@ class FeatureConfig:
     feature_set: str = "extended"  # "thesis" (Table 6.1 only) or "extended"
     log_relative: bool = True  # extended: also features relative to the log's own gait
     gait_std: float = 1.0  # m/s², acc-magnitude std (2 s) above which a sample is "gait"
+    extended_binning: str = "equal"  # non-thesis features: "equal" (7 equal bins) or "quantile"
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
 
     def __post_init__(self) -> None:
@@ -229,6 +237,9 @@ def extract(log: SensorLog, cfg: FeatureConfig | None = None,
             add(f"vert_peakm@{tau}", EQUAL, pm)
     if cfg.feature_set == "extended" and cfg.log_relative:
         _relative_cadence(add, cols, cfg)
+    if cfg.extended_binning == "quantile":
+        cols = [(n, QUANTILE if (k == EQUAL or n.startswith("rel_up"))
+                 and n.rsplit("@", 1)[0] not in THESIS_FEATURES else k, v) for n, k, v in cols]
     names, kinds, vals = zip(*cols) if cols else ((), (), ())
     values = np.stack(vals, axis=1) if vals else np.zeros((nf, 0))
     return FeatureTable(tuple(names), tuple(kinds), values, frame_t)
@@ -352,6 +363,10 @@ class Binner:
                 lo, hi = 0.0, 1.0
             else:
                 lo, hi = np.percentile(col, [lo_p, hi_p])
+            if kind == QUANTILE and col.size:
+                q = np.linspace(0, 100, self.n_bins + 1)[1:-1]
+                self.edges_[name] = np.percentile(col, q).tolist()
+                continue
             if kind == SYMMETRIC:
                 a = max(abs(lo), abs(hi), 1e-12)
                 lo, hi = -a, a
