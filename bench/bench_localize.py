@@ -60,7 +60,9 @@ def synthetic(n_spaces: int = 1000, n_aps: int = 500, seed: int = 0):
         p = rng.uniform(0, 200, 2)
         d = np.hypot(*(ap_xy - p).T)
         near = np.argsort(d)[:20]
-        scans.append({ap_ids[j]: float(-30 - 25 * np.log10(1 + d[j]) + rng.normal(0, 4)) for j in near})
+        scans.append(
+            {ap_ids[j]: float(-30 - 25 * np.log10(1 + d[j]) + rng.normal(0, 4)) for j in near}
+        )
     return db, scans
 
 
@@ -83,13 +85,19 @@ def main() -> None:
     out: dict = {}
 
     db, scans = synthetic()
-    for name, loc in (("thesis_nb", NaiveBayesLocalizer()), ("oil_default", HierarchicalLocalizer())):
+    for name, loc in (
+        ("thesis_nb", NaiveBayesLocalizer()),
+        ("oil_default", HierarchicalLocalizer()),
+    ):
         loc.fit(db)
         for s in scans[:20]:
             loc.localize(s)  # warm up
         ms = _median_ms(loc.localize, scans)
         out[f"synthetic_{name}_ms"] = ms
-        print(f"synthetic 1000 spaces x 500 APs, {name:12s}: median localize {ms:.3f} ms/scan (target <= 0.5)")
+        print(
+            f"synthetic 1000 spaces x 500 APs, {name:12s}: "
+            f"median localize {ms:.3f} ms/scan (target <= 0.5)"
+        )
 
     from oil.datasets import uji_training
 
@@ -116,19 +124,34 @@ def main() -> None:
         out["uji_sklearn_knn1_predict_ms"] = sk_ms
         out["uji_n_train_scans"] = len(train)
         out["uji_n_spaces"] = len(udb)
-        print(f"UJI ({len(train)} training scans, {len(udb)} spaces): sklearn KNeighborsClassifier(1).predict "
-              f"{sk_ms:.3f} ms/scan")
-        for name, loc in (("thesis_nb", NaiveBayesLocalizer()), ("oil_default", HierarchicalLocalizer())):
+        print(
+            f"UJI ({len(train)} training scans, {len(udb)} spaces): "
+            "sklearn KNeighborsClassifier(1).predict "
+            f"{sk_ms:.3f} ms/scan"
+        )
+        for name, loc in (
+            ("thesis_nb", NaiveBayesLocalizer()),
+            ("oil_default", HierarchicalLocalizer()),
+        ):
             loc.fit(udb)
-            dicts = [{a: float(v) for a, v in zip(test.ap_ids, test.rssi[i], strict=True) if not np.isnan(v)}
-                     for i in pick]
+            dicts = [
+                {
+                    a: float(v)
+                    for a, v in zip(test.ap_ids, test.rssi[i], strict=True)
+                    if not np.isnan(v)
+                }
+                for i in pick
+            ]
             for s in dicts[:20]:
                 loc.localize(s)
             ms = _median_ms(loc.localize, dicts)
             out[f"uji_{name}_ms"] = ms
             out[f"uji_{name}_speedup_vs_sklearn"] = sk_ms / ms
-            print(f"UJI {name:12s}: median localize {ms:.3f} ms/scan -> {sk_ms / ms:.1f}x faster than sklearn "
-                  "(target >= 20x)")
+            print(
+                f"UJI {name:12s}: median localize {ms:.3f} ms/scan -> "
+                f"{sk_ms / ms:.1f}x faster than sklearn "
+                "(target >= 20x)"
+            )
     if args.json:
         args.json.write_text(json.dumps(out, indent=2) + "\n")
         print(f"wrote {args.json}")

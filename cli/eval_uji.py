@@ -41,33 +41,106 @@ def _write_json(path: Path | None, doc: dict[str, Any]) -> None:
 
 
 @click.command("uji")
-@click.option("--train", "train_path", type=click.Path(path_type=Path), default=None,
-              help="UJIIndoorLoc-format training CSV(.gz) [default: $OIL_DATA_DIR/ujiindoorloc/trainingData.csv.gz].")
-@click.option("--test", "test_path", type=click.Path(path_type=Path), default=None,
-              help="Any UJIIndoorLoc-format test file (e.g. the official validation split). "
-                   "Without it, a held-out --split of the training file is used.")
-@click.option("--split", "split_kind", type=click.Choice(["user", "phone", "time"]), default="user",
-              show_default=True, help="Held-out split of --train (ignored with --test).")
+@click.option(
+    "--train",
+    "train_path",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="UJIIndoorLoc-format training CSV(.gz) "
+    "[default: $OIL_DATA_DIR/ujiindoorloc/trainingData.csv.gz].",
+)
+@click.option(
+    "--test",
+    "test_path",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Any UJIIndoorLoc-format test file (e.g. the official validation split). "
+    "Without it, a held-out --split of the training file is used.",
+)
+@click.option(
+    "--split",
+    "split_kind",
+    type=click.Choice(["user", "phone", "time"]),
+    default="user",
+    show_default=True,
+    help="Held-out split of --train (ignored with --test).",
+)
 @click.option("--test-fraction", type=click.FloatRange(0.05, 0.5), default=0.25, show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the user/phone split.")
-@click.option("--method", type=click.Choice(["oil", "thesis", "knn"]), default="oil", show_default=True,
-              help="oil: hierarchical tuned naive Bayes (best); thesis: Eq. 2.4/4.2/4.3 as the "
-                   "thesis defines it; knn: weighted 5-NN baseline.")
-@click.option("--estimator", type=click.Choice(["hist", "gauss", "kde"]), default=None,
-              help="RSSI estimator [oil: kde, thesis: kde].")
-@click.option("--kernel-width", type=click.FloatRange(min=0), default=None,
-              help="KDE kernel width in dB [oil: 8, thesis: 4].")
-@click.option("--features", type=click.Choice(["strength", "detection", "hybrid"]), default=None,
-              help="Feature model [oil: hybrid, thesis: strength].")
-@click.option("--alpha", type=click.FloatRange(0, 1), default=None, help="Eq. 4.3 discount [oil: 0.3, thesis: 1].")
-@click.option("--m-weight", type=click.FloatRange(min=0), default=None,
-              help="m-estimate weight Phi of Eq. 2.5 [oil: 0.01 x the readings, thesis: number of bins].")
-@click.option("--calibrate/--no-calibrate", default=None,
-              help="Per-phone-model RSSI offsets learned on the training binds [oil: on, others: off].")
-@click.option("--max-test", type=click.IntRange(min=1), default=None, help="Localize only this many test scans (random).")
-@click.option("--json", "json_out", type=click.Path(path_type=Path), default=None, help="Write the metrics here.")
-def uji(train_path, test_path, split_kind, test_fraction, seed, method, estimator, kernel_width,
-        features, alpha, m_weight, calibrate, max_test, json_out) -> None:
+@click.option(
+    "--seed", type=int, default=0, show_default=True, help="Seed of the user/phone split."
+)
+@click.option(
+    "--method",
+    type=click.Choice(["oil", "thesis", "knn"]),
+    default="oil",
+    show_default=True,
+    help="oil: hierarchical tuned naive Bayes (best); thesis: Eq. 2.4/4.2/4.3 as the "
+    "thesis defines it; knn: weighted 5-NN baseline.",
+)
+@click.option(
+    "--estimator",
+    type=click.Choice(["hist", "gauss", "kde"]),
+    default=None,
+    help="RSSI estimator [oil: kde, thesis: kde].",
+)
+@click.option(
+    "--kernel-width",
+    type=click.FloatRange(min=0),
+    default=None,
+    help="KDE kernel width in dB [oil: 8, thesis: 4].",
+)
+@click.option(
+    "--features",
+    type=click.Choice(["strength", "detection", "hybrid"]),
+    default=None,
+    help="Feature model [oil: hybrid, thesis: strength].",
+)
+@click.option(
+    "--alpha",
+    type=click.FloatRange(0, 1),
+    default=None,
+    help="Eq. 4.3 discount [oil: 0.3, thesis: 1].",
+)
+@click.option(
+    "--m-weight",
+    type=click.FloatRange(min=0),
+    default=None,
+    help="m-estimate weight Phi of Eq. 2.5 [oil: 0.01 x the readings, thesis: number of bins].",
+)
+@click.option(
+    "--calibrate/--no-calibrate",
+    default=None,
+    help="Per-phone-model RSSI offsets learned on the training binds [oil: on, others: off].",
+)
+@click.option(
+    "--max-test",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Localize only this many test scans (random).",
+)
+@click.option(
+    "--json",
+    "json_out",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Write the metrics here.",
+)
+def uji(
+    train_path,
+    test_path,
+    split_kind,
+    test_fraction,
+    seed,
+    method,
+    estimator,
+    kernel_width,
+    features,
+    alpha,
+    m_weight,
+    calibrate,
+    max_test,
+    json_out,
+) -> None:
     """Localization accuracy on UJIIndoorLoc (errors in the data set's Mercator metres)."""
     import numpy as np
     from tqdm import tqdm
@@ -82,25 +155,56 @@ def uji(train_path, test_path, split_kind, test_fraction, seed, method, estimato
     else:
         tr, te = split(data, split_kind, test_fraction=test_fraction, seed=seed)
         train, test = data.subset(tr), data.subset(te)
-        protocol = f"held-out {split_kind} split of {train_path.name} (fraction {test_fraction}, seed {seed})"
+        protocol = (
+            f"held-out {split_kind} split of {train_path.name} "
+            f"(fraction {test_fraction}, seed {seed})"
+        )
     if max_test is not None and max_test < len(test):
-        test = test.subset(np.sort(np.random.default_rng(seed).choice(len(test), max_test, replace=False)))
-    options = {"estimator": estimator, "kernel_width": kernel_width, "features": features,
-               "alpha": alpha, "m_weight": m_weight}
+        test = test.subset(
+            np.sort(np.random.default_rng(seed).choice(len(test), max_test, replace=False))
+        )
+    options = {
+        "estimator": estimator,
+        "kernel_width": kernel_width,
+        "features": features,
+        "alpha": alpha,
+        "m_weight": m_weight,
+    }
     if method == "knn" and any(v is not None for v in options.values()):
-        raise click.UsageError("--estimator/--kernel-width/--features/--alpha/--m-weight do not apply to --method knn")
+        raise click.UsageError(
+            "--estimator/--kernel-width/--features/--alpha/--m-weight do not apply to --method knn"
+        )
     opts = {} if method == "knn" else options
     try:
         with tqdm(total=len(test), desc=f"localizing ({method})", unit="scan", leave=False) as bar:
-            res = evaluate(train, test, method=method, calibrate=calibrate, progress=bar.update, **opts)
+            res = evaluate(
+                train, test, method=method, calibrate=calibrate, progress=bar.update, **opts
+            )
     except ValueError as exc:
         raise click.ClickException(str(exc)) from exc
-    doc = {"protocol": protocol, "method": method, "options": {k: v for k, v in options.items() if v is not None},
-           **res}
+    doc = {
+        "protocol": protocol,
+        "method": method,
+        "options": {k: v for k, v in options.items() if v is not None},
+        **res,
+    }
     rows = [("protocol", protocol), ("method", method)] + [
-        (k, res.get(k)) for k in ("n_train", "n_test", "building_hit", "floor_hit", "space_hit", "mean_error_m",
-                                  "median_error_m", "p75_error_m", "p95_error_m", "n_unplaced", "n_unknown",
-                                  "localize_ms_median", "covered_fraction")
+        (k, res.get(k))
+        for k in (
+            "n_train",
+            "n_test",
+            "building_hit",
+            "floor_hit",
+            "space_hit",
+            "mean_error_m",
+            "median_error_m",
+            "p75_error_m",
+            "p95_error_m",
+            "n_unplaced",
+            "n_unknown",
+            "localize_ms_median",
+            "covered_fraction",
+        )
     ]
     if "covered" in res:
         rows += [(f"covered {k}", v) for k, v in res["covered"].items()]
@@ -111,16 +215,45 @@ def uji(train_path, test_path, split_kind, test_fraction, seed, method, estimato
 
 
 @click.command("devices")
-@click.option("--train", "train_path", type=click.Path(path_type=Path), default=None,
-              help="UJIIndoorLoc-format file [default: $OIL_DATA_DIR/ujiindoorloc/trainingData.csv.gz].")
-@click.option("--out", "out_dir", type=click.Path(path_type=Path), default=Path("devices_out"), show_default=True,
-              help="Directory for the PNG figures.")
-@click.option("--max-pairs", type=click.IntRange(min=1), default=40, show_default=True,
-              help="Cross-device pairs (most co-located spaces first).")
-@click.option("--max-test", type=click.IntRange(min=10), default=300, show_default=True,
-              help="Test scans per pair and configuration.")
-@click.option("--quick", is_flag=True, help="3 pairs, widths 0/4/8, 60 scans: a smoke test in seconds.")
-@click.option("--json", "json_out", type=click.Path(path_type=Path), default=None, help="Write all results here.")
+@click.option(
+    "--train",
+    "train_path",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="UJIIndoorLoc-format file [default: $OIL_DATA_DIR/ujiindoorloc/trainingData.csv.gz].",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(path_type=Path),
+    default=Path("devices_out"),
+    show_default=True,
+    help="Directory for the PNG figures.",
+)
+@click.option(
+    "--max-pairs",
+    type=click.IntRange(min=1),
+    default=40,
+    show_default=True,
+    help="Cross-device pairs (most co-located spaces first).",
+)
+@click.option(
+    "--max-test",
+    type=click.IntRange(min=10),
+    default=300,
+    show_default=True,
+    help="Test scans per pair and configuration.",
+)
+@click.option(
+    "--quick", is_flag=True, help="3 pairs, widths 0/4/8, 60 scans: a smoke test in seconds."
+)
+@click.option(
+    "--json",
+    "json_out",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Write all results here.",
+)
 def devices(train_path, out_dir, max_pairs, max_test, quick, json_out) -> None:
     """Cross-device localization on the UJI phones: Figs. 4-2, 4-4, 4-7, 4-8 of the thesis."""
     from tqdm import tqdm
@@ -135,7 +268,9 @@ def devices(train_path, out_dir, max_pairs, max_test, quick, json_out) -> None:
     if not pairs:
         raise click.ClickException("no device pairs with co-located data in this file")
     with tqdm(total=len(pairs), desc="device pairs", unit="pair") as bar:
-        res = dev.run_pairs(data, pairs, kernel_widths=widths, max_test=max_test, progress=bar.update)
+        res = dev.run_pairs(
+            data, pairs, kernel_widths=widths, max_test=max_test, progress=bar.update
+        )
     paths = dev.plot(res, out_dir)
     s = res["summary"]
     for group in dev.GROUPS:
@@ -144,10 +279,15 @@ def devices(train_path, out_dir, max_pairs, max_test, quick, json_out) -> None:
             continue
         click.echo(f"{group} ({g['n_pairs']} pairs), mean error m:")
         click.echo("  kde  " + "  ".join(f"{float(w):g}dB={e:.2f}" for w, e in g["kde"].items()))
-        click.echo(f"  hist={g['hist']:.2f}  gauss={g['gauss']:.2f}  gauss+linear(Eq.4.4)={g['gauss_linear']:.2f}")
+        click.echo(
+            f"  hist={g['hist']:.2f}  gauss={g['gauss']:.2f}  "
+            f"gauss+linear(Eq.4.4)={g['gauss_linear']:.2f}"
+        )
         click.echo("  features  " + "  ".join(f"{f}={e:.2f}" for f, e in g["features"].items()))
-    click.echo("KL(detection)-error correlation: " + "  ".join(
-        f"{f}={_fmt(r)}" for f, r in s["kl_error_correlation"].items()))
+    click.echo(
+        "KL(detection)-error correlation: "
+        + "  ".join(f"{f}={_fmt(r)}" for f, r in s["kl_error_correlation"].items())
+    )
     for k, v in s["findings"].items():
         click.echo(f"finding: {k} = {v}")
     for p in paths:

@@ -68,7 +68,9 @@ def colocated_pairs(
         shared = spaces[t] & spaces[s]
         if len(shared) < min_spaces:
             continue
-        n_test = int(np.sum((data.user == s.user) & (data.phone == s.phone) & np.isin(keys, list(shared))))
+        n_test = int(
+            np.sum((data.user == s.user) & (data.phone == s.phone) & np.isin(keys, list(shared)))
+        )
         if n_test >= min_test_scans:
             out.append((t, s, np.array(sorted(shared))))
     return out
@@ -116,15 +118,20 @@ def evaluate_pair(
     At most ``max_test`` test scans (drawn with ``seed``) are localized per configuration.
     ``indices`` overrides the (train, test) scans (used for the same-device reference).
     """
-    tr_idx, te_idx = indices if indices is not None else (_mask(data, train_dev), _mask(data, test_dev, shared))
+    tr_idx, te_idx = (
+        indices if indices is not None else (_mask(data, train_dev), _mask(data, test_dev, shared))
+    )
     if len(te_idx) > max_test:
         te_idx = np.sort(np.random.default_rng(seed).choice(te_idx, max_test, replace=False))
     train = data.subset(tr_idx)
     test = data.subset(te_idx)
     db = build_db(train)
     arr = db.to_arrays()
-    group = "same_device" if train_dev == test_dev else (
-        "same_model" if train_dev.phone == test_dev.phone else "different_model")
+    group = (
+        "same_device"
+        if train_dev == test_dev
+        else ("same_model" if train_dev.phone == test_dev.phone else "different_model")
+    )
     res: dict[str, Any] = {
         "train": train_dev.name,
         "test": test_dev.name,
@@ -133,10 +140,17 @@ def evaluate_pair(
         "n_test": len(test),
     }
 
-    def nb(features: str = "strength", est: EstimatorConfig | None = None, alpha: float = 1.0) -> NaiveBayesLocalizer:
-        return NaiveBayesLocalizer(features, alpha=alpha, estimator=est, top_k=1, min_evidence=-np.inf).fit(arr)  # type: ignore[arg-type]
+    def nb(
+        features: str = "strength", est: EstimatorConfig | None = None, alpha: float = 1.0
+    ) -> NaiveBayesLocalizer:
+        return NaiveBayesLocalizer(
+            features, alpha=alpha, estimator=est, top_k=1, min_evidence=-np.inf
+        ).fit(arr)  # type: ignore[arg-type]
 
-    res["kde"] = {str(w): _mean_error(nb(est=EstimatorConfig(kind="kde", kernel_width=w)), test) for w in kernel_widths}
+    res["kde"] = {
+        str(w): _mean_error(nb(est=EstimatorConfig(kind="kde", kernel_width=w)), test)
+        for w in kernel_widths
+    }
     res["hist"] = res["kde"].get("0.0", _mean_error(nb(est=EstimatorConfig(kind="hist")), test))
     gauss = nb(est=EstimatorConfig(kind="gauss"))
     res["gauss"] = _mean_error(gauss, test)
@@ -145,13 +159,31 @@ def evaluate_pair(
     skeys, tkeys = test.space_keys(), train.space_keys()
     tr_in = np.isin(tkeys, shared)
     cal = fit_pairwise(
-        test.rssi, np.array([codes[k] for k in skeys]),
-        train.rssi[tr_in], np.array([codes[k] for k in tkeys[tr_in]]),
+        test.rssi,
+        np.array([codes[k] for k in skeys]),
+        train.rssi[tr_in],
+        np.array([codes[k] for k in tkeys[tr_in]]),
     )
-    moved = UJIData(cal.apply(test.rssi), test.ap_ids, test.x, test.y, test.floor, test.building,
-                    test.space, test.relpos, test.user, test.phone, test.timestamp)
+    moved = UJIData(
+        cal.apply(test.rssi),
+        test.ap_ids,
+        test.x,
+        test.y,
+        test.floor,
+        test.building,
+        test.space,
+        test.relpos,
+        test.user,
+        test.phone,
+        test.timestamp,
+    )
     res["gauss_linear"] = _mean_error(gauss, moved)
-    res["linear"] = {"beta": cal.beta, "alpha": cal.alpha, "n_pairs": cal.n_pairs, "residual_db": cal.residual_db}
+    res["linear"] = {
+        "beta": cal.beta,
+        "alpha": cal.alpha,
+        "n_pairs": cal.n_pairs,
+        "residual_db": cal.residual_db,
+    }
     kde4 = EstimatorConfig(kind="kde", kernel_width=4.0)
     res["features"] = {
         "detection": _mean_error(nb("detection", kde4), test),
@@ -172,7 +204,9 @@ def _pearson(x: list[float], y: list[float]) -> float | None:
     return float(np.corrcoef(x, y)[0, 1])
 
 
-def summarise(pairs: list[dict[str, Any]], kernel_widths: tuple[float, ...] = KERNEL_WIDTHS) -> dict[str, Any]:
+def summarise(
+    pairs: list[dict[str, Any]], kernel_widths: tuple[float, ...] = KERNEL_WIDTHS
+) -> dict[str, Any]:
     """Means per group (same / different model) and the thesis's findings, checked."""
     out: dict[str, Any] = {}
     for group in GROUPS:
@@ -184,21 +218,31 @@ def summarise(pairs: list[dict[str, Any]], kernel_widths: tuple[float, ...] = KE
         g["hist"] = float(np.mean([p["hist"] for p in ps]))
         g["gauss"] = float(np.mean([p["gauss"] for p in ps]))
         g["gauss_linear"] = float(np.mean([p["gauss_linear"] for p in ps]))
-        g["features"] = {f: float(np.mean([p["features"][f] for p in ps])) for f in ("detection", "strength", "hybrid")}
+        g["features"] = {
+            f: float(np.mean([p["features"][f] for p in ps]))
+            for f in ("detection", "strength", "hybrid")
+        }
         out[group] = g
     cross = [p for p in pairs if p["group"] != "same_device"]
     kl = [p["kl"] for p in cross]
-    out["kl_error_correlation"] = {f: _pearson(kl, [p["features"][f] for p in cross]) for f in ("detection", "strength", "hybrid")}
+    out["kl_error_correlation"] = {
+        f: _pearson(kl, [p["features"][f] for p in cross])
+        for f in ("detection", "strength", "hybrid")
+    }
     diff = out.get("different_model")
     findings: dict[str, Any] = {}
     if diff:
         wide = {w: e for w, e in diff["kde"].items() if float(w) >= 3.0}
         best_w = min(diff["kde"], key=diff["kde"].get)
         findings["best_kernel_width_db"] = float(best_w)
-        findings["wide_kernel_beats_hist_and_gauss"] = bool(wide) and min(wide.values()) < min(diff["hist"], diff["gauss"])
+        findings["wide_kernel_beats_hist_and_gauss"] = bool(wide) and min(wide.values()) < min(
+            diff["hist"], diff["gauss"]
+        )
         findings["linear_transform_helps_gauss"] = diff["gauss_linear"] < diff["gauss"]
         f = diff["features"]
-        findings["detection_features_hurt"] = f["detection"] > f["strength"] and f["hybrid"] > f["strength"]
+        findings["detection_features_hurt"] = (
+            f["detection"] > f["strength"] and f["hybrid"] > f["strength"]
+        )
     out["findings"] = findings
     return out
 
@@ -213,8 +257,13 @@ def run(
 ) -> dict[str, Any]:
     """Evaluate up to ``max_pairs`` ordered cross-device pairs (most co-located spaces first)
     plus the same-device reference of every training device involved."""
-    return run_pairs(data, plan(data, max_pairs=max_pairs), kernel_widths=kernel_widths,
-                     max_test=max_test, progress=progress)
+    return run_pairs(
+        data,
+        plan(data, max_pairs=max_pairs),
+        kernel_widths=kernel_widths,
+        max_test=max_test,
+        progress=progress,
+    )
 
 
 def plan(data: UJIData, *, max_pairs: int | None = 40) -> list[tuple[Device, Device, np.ndarray]]:
@@ -240,10 +289,18 @@ def run_pairs(
     results = []
     for t, s, shared in pairs:
         idx = self_split(data, t) if t == s else None
-        results.append(evaluate_pair(data, t, s, shared, kernel_widths=kernel_widths, max_test=max_test, indices=idx))
+        results.append(
+            evaluate_pair(
+                data, t, s, shared, kernel_widths=kernel_widths, max_test=max_test, indices=idx
+            )
+        )
         if progress is not None:
             progress(1)
-    return {"pairs": results, "summary": summarise(results, kernel_widths), "kernel_widths": list(kernel_widths)}
+    return {
+        "pairs": results,
+        "summary": summarise(results, kernel_widths),
+        "kernel_widths": list(kernel_widths),
+    }
 
 
 def plot(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
@@ -268,13 +325,17 @@ def plot(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(max(6, 1.1 * len(ps)), 4))
     x = np.arange(len(ps))
     kde_key = "4.0" if "4.0" in ps[0]["kde"] else list(ps[0]["kde"])[-1]
-    for j, (lab, vals) in enumerate([
-        ("Gaussian", [p["gauss"] for p in ps]),
-        ("Gaussian + linear (Eq. 4.4)", [p["gauss_linear"] for p in ps]),
-        (f"KDE {float(kde_key):g} dB", [p["kde"][kde_key] for p in ps]),
-    ]):
+    for j, (lab, vals) in enumerate(
+        [
+            ("Gaussian", [p["gauss"] for p in ps]),
+            ("Gaussian + linear (Eq. 4.4)", [p["gauss_linear"] for p in ps]),
+            (f"KDE {float(kde_key):g} dB", [p["kde"][kde_key] for p in ps]),
+        ]
+    ):
         ax.bar(x + (j - 1) * 0.27, vals, 0.27, label=lab)
-    ax.set_xticks(x, [p["test"] + (" (self)" if p["group"] == "same_device" else "") for p in ps], rotation=30)
+    ax.set_xticks(
+        x, [p["test"] + (" (self)" if p["group"] == "same_device" else "") for p in ps], rotation=30
+    )
     ax.set_ylabel("mean error (m)")
     ax.set_title(f"Fig. 4-2 on UJIIndoorLoc: trained on {t0}")
     ax.legend()
@@ -289,8 +350,18 @@ def plot(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
         g = summ.get(group)
         if not g:
             continue
-        line = ax.plot(widths, [g["kde"][str(float(w))] for w in widths], style, label=f"KDE, {group.replace('_', ' ')} ({g['n_pairs']} pairs)")
-        ax.axhline(g["gauss"], ls="--", color=line[0].get_color(), label=f"Gaussian, {group.replace('_', ' ')}")
+        line = ax.plot(
+            widths,
+            [g["kde"][str(float(w))] for w in widths],
+            style,
+            label=f"KDE, {group.replace('_', ' ')} ({g['n_pairs']} pairs)",
+        )
+        ax.axhline(
+            g["gauss"],
+            ls="--",
+            color=line[0].get_color(),
+            label=f"Gaussian, {group.replace('_', ' ')}",
+        )
     ax.set_xlabel("kernel width (dB); 0 = histogram")
     ax.set_ylabel("mean error (m)")
     ax.set_title("Fig. 4-4 on UJIIndoorLoc: kernel width across devices")
@@ -306,7 +377,12 @@ def plot(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
     groups = [g for g in GROUPS if g in summ]
     wbar = 0.8 / max(len(groups), 1)
     for j, group in enumerate(groups):
-        ax.bar(np.arange(3) + (j - (len(groups) - 1) / 2) * wbar, [summ[group]["features"][f] for f in feats], wbar, label=group.replace("_", " "))
+        ax.bar(
+            np.arange(3) + (j - (len(groups) - 1) / 2) * wbar,
+            [summ[group]["features"][f] for f in feats],
+            wbar,
+            label=group.replace("_", " "),
+        )
     ax.set_xticks(np.arange(3), ["AP detection (4.2)", "signal strength (2.4)", "both (4.3, α=1)"])
     ax.set_ylabel("mean error (m)")
     ax.set_title("Fig. 4-7 on UJIIndoorLoc: feature models")

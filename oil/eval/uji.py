@@ -21,7 +21,17 @@ from oil.fingerprint.database import FingerprintDB
 from oil.fingerprint.estimators import RSSIGrid
 
 NOT_DETECTED = 100
-META = ("LONGITUDE", "LATITUDE", "FLOOR", "BUILDINGID", "SPACEID", "RELATIVEPOSITION", "USERID", "PHONEID", "TIMESTAMP")
+META = (
+    "LONGITUDE",
+    "LATITUDE",
+    "FLOOR",
+    "BUILDINGID",
+    "SPACEID",
+    "RELATIVEPOSITION",
+    "USERID",
+    "PHONEID",
+    "TIMESTAMP",
+)
 SPLITS: tuple[str, ...] = ("user", "phone", "time")
 
 
@@ -46,8 +56,22 @@ class UJIData:
 
     def subset(self, idx: np.ndarray) -> UJIData:
         return UJIData(
-            self.rssi[idx], self.ap_ids, *(getattr(self, f)[idx] for f in
-            ("x", "y", "floor", "building", "space", "relpos", "user", "phone", "timestamp"))
+            self.rssi[idx],
+            self.ap_ids,
+            *(
+                getattr(self, f)[idx]
+                for f in (
+                    "x",
+                    "y",
+                    "floor",
+                    "building",
+                    "space",
+                    "relpos",
+                    "user",
+                    "phone",
+                    "timestamp",
+                )
+            ),
         )
 
     @property
@@ -58,7 +82,10 @@ class UJIData:
     def space_keys(self) -> np.ndarray:
         """``"building/floor/space/relpos"`` of each scan."""
         return np.char.add(
-            np.char.add(np.char.add(self.building.astype(str), "/"), np.char.add(self.floor.astype(str), "/")),
+            np.char.add(
+                np.char.add(self.building.astype(str), "/"),
+                np.char.add(self.floor.astype(str), "/"),
+            ),
             np.char.add(np.char.add(self.space.astype(str), "/"), self.relpos.astype(str)),
         )
 
@@ -81,7 +108,9 @@ def load_uji(path: str | Path) -> UJIData:
     waps = [c for c in cols if c.startswith("WAP")]
     missing = [c for c in META if c not in cols]
     if not waps or missing:
-        raise ValueError(f"{path} is not in UJIIndoorLoc format (missing: {missing or 'WAP columns'})")
+        raise ValueError(
+            f"{path} is not in UJIIndoorLoc format (missing: {missing or 'WAP columns'})"
+        )
     data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2)
     if data.shape[1] != len(cols):
         raise ValueError(f"{path}: {data.shape[1]} values per row but {len(cols)} columns")
@@ -316,14 +345,32 @@ def run_localizer(localizer, test: UJIData, *, progress=None) -> dict[str, np.nd
                 xy[i] = res.position
         if progress is not None:
             progress(1)
-    return {"building": b, "floor": f, "xy": xy, "space": space.astype(str), "unknown": unknown,
-            "evidence": evidence, "seconds": secs}
+    return {
+        "building": b,
+        "floor": f,
+        "xy": xy,
+        "space": space.astype(str),
+        "unknown": unknown,
+        "evidence": evidence,
+        "seconds": secs,
+    }
 
 
 def with_rssi(data: UJIData, rssi: np.ndarray) -> UJIData:
     """``data`` with its RSSI matrix replaced."""
-    return UJIData(rssi, data.ap_ids, data.x, data.y, data.floor, data.building, data.space,
-                   data.relpos, data.user, data.phone, data.timestamp)
+    return UJIData(
+        rssi,
+        data.ap_ids,
+        data.x,
+        data.y,
+        data.floor,
+        data.building,
+        data.space,
+        data.relpos,
+        data.user,
+        data.phone,
+        data.timestamp,
+    )
 
 
 def calibrate_devices(train: UJIData, test: UJIData) -> tuple[UJIData, UJIData, dict]:
@@ -374,23 +421,32 @@ def evaluate(
         loc = make_localizer(method, **options).fit(build_db(train))
         pred = run_localizer(loc, test, progress=progress)
         out = metrics(test, pred["building"], pred["floor"], pred["xy"], pred["space"])
-        out.update({
-            "n_train": len(train),
-            "localize_ms_median": float(np.median(pred["seconds"]) * 1e3),
-            "n_unknown": int(pred["unknown"].sum()),
-        })
+        out.update(
+            {
+                "n_train": len(train),
+                "localize_ms_median": float(np.median(pred["seconds"]) * 1e3),
+                "n_unknown": int(pred["unknown"].sum()),
+            }
+        )
     if calibration is not None:
         out["device_calibration"] = calibration
     if covered is not None and covered.any() and not covered.all():
         idx = np.flatnonzero(covered)
         cov = metrics(test.subset(idx), pred["building"][idx], pred["floor"][idx], pred["xy"][idx])
         out["covered_fraction"] = float(covered.mean())
-        out["covered"] = {k: cov[k] for k in ("building_hit", "floor_hit", "mean_error_m", "median_error_m")}
+        out["covered"] = {
+            k: cov[k] for k in ("building_hit", "floor_hit", "mean_error_m", "median_error_m")
+        }
     return out
 
 
 def calibrate_unknown(
-    localizer, train: UJIData, test: UJIData, *, quantile: float = 0.01, held_building: int | None = None
+    localizer,
+    train: UJIData,
+    test: UJIData,
+    *,
+    quantile: float = 0.01,
+    held_building: int | None = None,
 ) -> dict[str, float]:
     """Calibrate the unknown-location threshold on data.
 
@@ -402,10 +458,17 @@ def calibrate_unknown(
     held = int(train.building.max()) if held_building is None else held_building
     localizer.min_evidence = -np.inf
     localizer.fit(build_db(train.subset(np.flatnonzero(train.building != held))))
-    inside = test.subset(np.flatnonzero((test.building != held) & np.isin(test.space_keys(), train.space_keys())))
+    inside = test.subset(
+        np.flatnonzero((test.building != held) & np.isin(test.space_keys(), train.space_keys()))
+    )
     outside = test.subset(np.flatnonzero(test.building == held))
     ev_in = run_localizer(localizer, inside)["evidence"]
     ev_out = run_localizer(localizer, outside)["evidence"]
     thr = float(np.quantile(ev_in[np.isfinite(ev_in)], quantile))
-    return {"threshold": thr, "accepted_inside": float(np.mean(ev_in >= thr)),
-            "rejected_outside": float(np.mean(ev_out < thr)), "n_inside": len(inside), "n_outside": len(outside)}
+    return {
+        "threshold": thr,
+        "accepted_inside": float(np.mean(ev_in >= thr)),
+        "rejected_outside": float(np.mean(ev_out < thr)),
+        "n_inside": len(inside),
+        "n_outside": len(outside),
+    }

@@ -113,8 +113,12 @@ def to_wire(
         "removed": sorted(removed),
     }
     if encoding == "logprob":
-        doc["estimator"] = {"kind": est.kind, "kernel_width": est.kernel_width, "m_weight": est.phi,
-                            "m_relative": est.m_relative}
+        doc["estimator"] = {
+            "kind": est.kind,
+            "kernel_width": est.kernel_width,
+            "m_weight": est.phi,
+            "m_relative": est.m_relative,
+        }
     return doc
 
 

@@ -11,7 +11,12 @@ Typical client use::
     result.best, result.position, result.unknown, result.reason
 """
 
-from oil.localize.calibration import DeviceCalibration, LinearCalibration, fit_linear_calibration, fit_pairwise
+from oil.localize.calibration import (
+    DeviceCalibration,
+    LinearCalibration,
+    fit_linear_calibration,
+    fit_pairwise,
+)
 from oil.localize.divergence import bernoulli_kl, detection_rates, device_divergence
 from oil.localize.hierarchical import HierarchicalLocalizer
 from oil.localize.naive_bayes import FEATURES, Localization, NaiveBayesLocalizer

@@ -37,7 +37,9 @@ class LinearCalibration:
         return self.beta * np.asarray(rssi, dtype=float) + self.alpha
 
     def inverse(self) -> LinearCalibration:
-        return LinearCalibration(1.0 / self.beta, -self.alpha / self.beta, self.n_pairs, self.residual_db)
+        return LinearCalibration(
+            1.0 / self.beta, -self.alpha / self.beta, self.n_pairs, self.residual_db
+        )
 
 
 def fit_linear_calibration(
@@ -66,10 +68,14 @@ def fit_linear_calibration(
     a = np.c_[s, np.ones_like(s)]
     (beta, alpha), *_ = np.linalg.lstsq(a, t, rcond=None)
     res = t - (beta * s + alpha)
-    return LinearCalibration(float(beta), float(alpha), int(s.size), float(np.sqrt(np.mean(res**2))))
+    return LinearCalibration(
+        float(beta), float(alpha), int(s.size), float(np.sqrt(np.mean(res**2)))
+    )
 
 
-def location_means(rssi: np.ndarray, location: np.ndarray, n_locations: int | None = None) -> np.ndarray:
+def location_means(
+    rssi: np.ndarray, location: np.ndarray, n_locations: int | None = None
+) -> np.ndarray:
     """Mean RSSI per (location, AP) over the scans that detected the AP (NaN if none).
 
     ``rssi`` is (n_scans, n_aps) with NaN = not detected; ``location`` integer codes.
@@ -97,7 +103,9 @@ def fit_pairwise(
     """Eq. 4.4 from device A to device B on co-located scans (same location codes)."""
     n = int(max(np.max(loc_a, initial=-1), np.max(loc_b, initial=-1))) + 1
     return fit_linear_calibration(
-        location_means(rssi_a, loc_a, n), location_means(rssi_b, loc_b, n), max_difference=max_difference
+        location_means(rssi_a, loc_a, n),
+        location_means(rssi_b, loc_b, n),
+        max_difference=max_difference,
     )
 
 
@@ -156,7 +164,9 @@ class DeviceCalibration:
             m = max(overlap, key=lambda k: (overlap[k], k))
             if overlap[m] < self.min_pairs:
                 break
-            cal = fit_linear_calibration(means[m], target, max_difference=self.max_difference, slope=self.slope)
+            cal = fit_linear_calibration(
+                means[m], target, max_difference=self.max_difference, slope=self.slope
+            )
             self.transforms_[m] = cal
             tm = cal.apply(means[m])
             have = ~np.isnan(tm)
@@ -182,7 +192,10 @@ class DeviceCalibration:
         return {
             "reference": self.reference_,
             "slope": self.slope,
-            "transforms": {m: {"beta": c.beta, "alpha": c.alpha, "n_pairs": c.n_pairs} for m, c in self.transforms_.items()},
+            "transforms": {
+                m: {"beta": c.beta, "alpha": c.alpha, "n_pairs": c.n_pairs}
+                for m, c in self.transforms_.items()
+            },
         }
 
     @classmethod

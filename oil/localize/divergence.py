@@ -28,7 +28,12 @@ def bernoulli_kl(p_s: np.ndarray | float, p_t: np.ndarray | float) -> np.ndarray
 
 
 def detection_rates(
-    rssi: np.ndarray, location: np.ndarray, n_locations: int, *, weight: float = 1.0, prior: float = 0.5
+    rssi: np.ndarray,
+    location: np.ndarray,
+    n_locations: int,
+    *,
+    weight: float = 1.0,
+    prior: float = 0.5,
 ) -> np.ndarray:
     """Smoothed p(J_i = 1 | l) per (location, AP) from scans (NaN = not detected)."""
     heard = ~np.isnan(np.asarray(rssi, dtype=float))
@@ -39,7 +44,9 @@ def detection_rates(
     return detection_probability(det, n, weight=weight, prior=prior)
 
 
-def device_divergence(p_s: np.ndarray, p_t: np.ndarray, *, locations: np.ndarray | None = None) -> float:
+def device_divergence(
+    p_s: np.ndarray, p_t: np.ndarray, *, locations: np.ndarray | None = None
+) -> float:
     """Eq. 4.6: total detection divergence of test device S w.r.t. training device T.
 
     ``p_s``, ``p_t``: (n_locations, n_aps) detection probabilities; ``locations`` optionally

@@ -117,8 +117,12 @@ class HierarchicalLocalizer:
             rssi_offsets=self.rssi_offsets,
         ).fit(fingerprints)
         arr = self.nb_.arrays_
-        self.building_code_ = np.unique(np.array([str(b) for b in arr.buildings]), return_inverse=True)[1].ravel()
-        floor_keys = np.array([f"{b}\x00{f}" for b, f in zip(arr.buildings, arr.floors, strict=True)])
+        self.building_code_ = np.unique(
+            np.array([str(b) for b in arr.buildings]), return_inverse=True
+        )[1].ravel()
+        floor_keys = np.array(
+            [f"{b}\x00{f}" for b, f in zip(arr.buildings, arr.floors, strict=True)]
+        )
         self.floor_code_ = np.unique(floor_keys, return_inverse=True)[1].ravel()
         self.arrays_ = arr
         self.ap_index_ = self.nb_.ap_index_

@@ -144,7 +144,10 @@ class NaiveBayesLocalizer:
         # Detection (Eqs. 4.2-4.3): p(J=1|l) per pair, and p0 for spaces that never heard an AP.
         n_sp = arr.n_scans.astype(float)
         p = detection_probability(
-            arr.n_detected, n_sp[arr.pair_space], weight=self.detection_weight, prior=self.detection_prior
+            arr.n_detected,
+            n_sp[arr.pair_space],
+            weight=self.detection_weight,
+            prior=self.detection_prior,
         )
         p0 = detection_probability(
             np.zeros_like(n_sp), n_sp, weight=self.detection_weight, prior=self.detection_prior
@@ -210,9 +213,13 @@ class NaiveBayesLocalizer:
         return det + s_llr, s_llr, shared
 
     def encode(self, scan: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
-        """``(cols, rssi)`` of the scan's fingerprinted APs (others, and NaN readings, are ignored)."""
+        """``(cols, rssi)`` of the scan's fingerprinted APs (others and NaN readings ignored)."""
         self._check_fitted()
-        items = [(self.ap_index_[a], v) for a, v in scan.items() if a in self.ap_index_ and np.isfinite(v)]
+        items = [
+            (self.ap_index_[a], v)
+            for a, v in scan.items()
+            if a in self.ap_index_ and np.isfinite(v)
+        ]
         if not items:
             return np.zeros(0, dtype=np.int64), np.zeros(0)
         cols, vals = zip(*items, strict=True)

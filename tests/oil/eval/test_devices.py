@@ -23,8 +23,13 @@ def _data(rng) -> UJIData:
                 meta.append((xy[0], xy[1], 0, 0, s + 1, 1, user, phone, t))
                 t += 1
     m = np.array(meta)
-    return UJIData(np.array(rows), tuple(f"WAP{i:03d}" for i in range(1, 7)), m[:, 0], m[:, 1],
-                   *(m[:, j].astype(np.int64) for j in range(2, 9)))
+    return UJIData(
+        np.array(rows),
+        tuple(f"WAP{i:03d}" for i in range(1, 7)),
+        m[:, 0],
+        m[:, 1],
+        *(m[:, j].astype(np.int64) for j in range(2, 9)),
+    )
 
 
 def test_pairs_and_self_split() -> None:
@@ -42,7 +47,11 @@ def test_run_and_plots(tmp_path) -> None:
     shared = plan[0][2]
     plan.append((Device(1, 1), Device(1, 1), shared))
     res = run_pairs(d, plan, kernel_widths=(0.0, 4.0), max_test=40)
-    assert [p["group"] for p in res["pairs"]] == ["different_model", "different_model", "same_device"]
+    assert [p["group"] for p in res["pairs"]] == [
+        "different_model",
+        "different_model",
+        "same_device",
+    ]
     p = res["pairs"][0]
     assert set(p["kde"]) == {"0.0", "4.0"} and p["hist"] == p["kde"]["0.0"]
     assert p["linear"]["n_pairs"] > 0
@@ -64,18 +73,29 @@ def test_cli_quick(tmp_path) -> None:
     from cli.eval_uji import devices
 
     d = _data(np.random.default_rng(2))
-    head = ",".join(d.ap_ids) + ",LONGITUDE,LATITUDE,FLOOR,BUILDINGID,SPACEID,RELATIVEPOSITION,USERID,PHONEID,TIMESTAMP"
+    head = (
+        ",".join(d.ap_ids)
+        + ",LONGITUDE,LATITUDE,FLOOR,BUILDINGID,SPACEID,RELATIVEPOSITION,USERID,PHONEID,TIMESTAMP"
+    )
     rows = [
-        ",".join(["100" if np.isnan(v) else str(int(v)) for v in d.rssi[i]]
-                 + [str(d.x[i]), str(d.y[i])]
-                 + [str(int(getattr(d, f)[i])) for f in ("floor", "building", "space", "relpos", "user", "phone", "timestamp")])
+        ",".join(
+            ["100" if np.isnan(v) else str(int(v)) for v in d.rssi[i]]
+            + [str(d.x[i]), str(d.y[i])]
+            + [
+                str(int(getattr(d, f)[i]))
+                for f in ("floor", "building", "space", "relpos", "user", "phone", "timestamp")
+            ]
+        )
         for i in range(len(d))
     ]
     path = tmp_path / "phones.csv"
     path.write_text(head + "\n" + "\n".join(rows) + "\n")
     out = tmp_path / "out"
     # the default pair filter needs >= 10 shared spaces and >= 50 test scans: 12 spaces x 8 scans
-    r = CliRunner().invoke(devices, ["--train", str(path), "--quick", "--out", str(out), "--json", str(tmp_path / "d.json")])
+    r = CliRunner().invoke(
+        devices,
+        ["--train", str(path), "--quick", "--out", str(out), "--json", str(tmp_path / "d.json")],
+    )
     assert r.exit_code == 0, r.output
     doc = json.loads((tmp_path / "d.json").read_text())
     assert doc["kernel_widths"] == [0.0, 4.0, 8.0] and "findings" in doc["summary"]

@@ -35,12 +35,26 @@ def _synthetic_rows(rng, n_per=6, space_ids=True):
                 base = np.array([-40 - 12 * abs(s - w) - 15 * abs(f - (w % 2)) for w in range(4)])
                 for user, phone in ((1, 11), (2, 22)):
                     for _ in range(n_per):
-                        r = np.rint(base + rng.normal(0, 2, 4) - (5 if phone == 22 else 0)).astype(int)
+                        r = np.rint(base + rng.normal(0, 2, 4) - (5 if phone == 22 else 0)).astype(
+                            int
+                        )
                         r = np.where(r < -100, 100, r)
                         r = np.r_[r, [100] * 4] if b == 0 else np.r_[[100] * 4, r]
                         xy = centre + rng.normal(0, 0.5, 2)
-                        rows.append([*r, round(xy[0], 3), round(xy[1], 3), f, b, s + 1 if space_ids else 0, 2,
-                                     user, phone, t])
+                        rows.append(
+                            [
+                                *r,
+                                round(xy[0], 3),
+                                round(xy[1], 3),
+                                f,
+                                b,
+                                s + 1 if space_ids else 0,
+                                2,
+                                user,
+                                phone,
+                                t,
+                            ]
+                        )
                         t += 7
     return rows
 
@@ -49,7 +63,9 @@ def test_loader_binds_and_db(tmp_path) -> None:
     rng = np.random.default_rng(0)
     p = _write(tmp_path / "train.csv.gz", _synthetic_rows(rng), gz=True)
     d = load_uji(p)
-    assert len(d) == 2 * 2 * 3 * 2 * 6 and d.ap_ids[:2] == ("WAP001", "WAP002") and len(d.ap_ids) == 8
+    assert (
+        len(d) == 2 * 2 * 3 * 2 * 6 and d.ap_ids[:2] == ("WAP001", "WAP002") and len(d.ap_ids) == 8
+    )
     assert np.isnan(d.rssi).any() or (d.rssi < 0).all()
     assert d.has_spaces
     assert len(np.unique(d.bind_ids())) == 2 * 2 * 3 * 2  # (b, f, space, relpos, user, phone)
@@ -109,12 +125,38 @@ def test_cli_with_test_file(tmp_path) -> None:
     tr = _write(tmp_path / "a.csv", _synthetic_rows(rng))
     te = _write(tmp_path / "b.csv", _synthetic_rows(rng, n_per=2, space_ids=False))
     out = tmp_path / "r.json"
-    r = CliRunner().invoke(uji, ["--train", str(tr), "--test", str(te), "--method", "thesis", "--estimator",
-                                 "gauss", "--features", "hybrid", "--alpha", "0.3", "--json", str(out)])
+    r = CliRunner().invoke(
+        uji,
+        [
+            "--train",
+            str(tr),
+            "--test",
+            str(te),
+            "--method",
+            "thesis",
+            "--estimator",
+            "gauss",
+            "--features",
+            "hybrid",
+            "--alpha",
+            "0.3",
+            "--json",
+            str(out),
+        ],
+    )
     assert r.exit_code == 0, r.output
     doc = json.loads(out.read_text())
-    for key in ("building_hit", "floor_hit", "space_hit", "mean_error_m", "median_error_m", "p75_error_m",
-                "n_train", "n_test", "localize_ms_median"):
+    for key in (
+        "building_hit",
+        "floor_hit",
+        "space_hit",
+        "mean_error_m",
+        "median_error_m",
+        "p75_error_m",
+        "n_train",
+        "n_test",
+        "localize_ms_median",
+    ):
         assert key in doc
     assert doc["space_hit"] is None and doc["n_test"] == 48
     bad = CliRunner().invoke(uji, ["--train", str(tmp_path / "nope.csv")])
@@ -122,7 +164,9 @@ def test_cli_with_test_file(tmp_path) -> None:
 
 
 @pytest.mark.data
-@pytest.mark.skipif(not uji_training().exists(), reason=f"UJIIndoorLoc not found at {uji_training()}")
+@pytest.mark.skipif(
+    not uji_training().exists(), reason=f"UJIIndoorLoc not found at {uji_training()}"
+)
 def test_small_real_subset() -> None:
     d = load_uji(uji_training())
     b0 = d.subset(np.flatnonzero(d.building == 0))

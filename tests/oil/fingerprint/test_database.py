@@ -30,8 +30,14 @@ def test_incremental_equals_batch(binds) -> None:
         batch.add_scans(space, scans)
     assert _state(inc) == _state(batch)
     ai, ab = inc.to_arrays(), batch.to_arrays()
-    oi = {(ai.space_ids[s], ai.ap_ids[a]): c.tolist() for s, a, c in zip(ai.pair_space, ai.pair_ap, ai.counts)}
-    ob = {(ab.space_ids[s], ab.ap_ids[a]): c.tolist() for s, a, c in zip(ab.pair_space, ab.pair_ap, ab.counts)}
+    oi = {
+        (ai.space_ids[s], ai.ap_ids[a]): c.tolist()
+        for s, a, c in zip(ai.pair_space, ai.pair_ap, ai.counts)
+    }
+    ob = {
+        (ab.space_ids[s], ab.ap_ids[a]): c.tolist()
+        for s, a, c in zip(ab.pair_space, ab.pair_ap, ab.counts)
+    }
     assert oi == ob
 
 

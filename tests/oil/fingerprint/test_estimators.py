@@ -56,7 +56,9 @@ def test_m_estimate_limits() -> None:
     # weight -> inf gives the uniform prior
     uni = np.full((1, GRID.n_bins), 1 / GRID.n_bins)
     assert np.allclose(estimate_pmf(c, EstimatorConfig(kind="hist", m_weight=np.inf)), uni)
-    assert np.allclose(estimate_pmf(c, EstimatorConfig(kind="hist", m_weight=1e12)), uni, atol=1e-10)
+    assert np.allclose(
+        estimate_pmf(c, EstimatorConfig(kind="hist", m_weight=1e12)), uni, atol=1e-10
+    )
     # Eq. 2.5 by hand: N = 4, Phi = 111 -> p(-60) = (4 * 0.5 + 111 / 111) / 115
     p = estimate_pmf(c, EstimatorConfig(kind="hist"))
     assert p[0, GRID.index(-60)] == pytest.approx((4 * 0.5 + 1) / 115)

@@ -16,8 +16,15 @@ def _db() -> FingerprintDB:
 
 
 def _state(db: FingerprintDB) -> dict:
-    return {s: (db.space(s).n_scans, {a: r.tolist() for a, r in db.space(s).counts.items()}, db.space(s).centroid,
-                db.space(s).floor) for s in db.space_ids}
+    return {
+        s: (
+            db.space(s).n_scans,
+            {a: r.tolist() for a, r in db.space(s).counts.items()},
+            db.space(s).centroid,
+            db.space(s).floor,
+        )
+        for s in db.space_ids
+    }
 
 
 def test_round_trip_through_json() -> None:

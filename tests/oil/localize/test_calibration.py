@@ -69,7 +69,9 @@ def test_pairwise_and_per_model_calibration() -> None:
     assert dc.transform(1.1 * x + 5, "C") == pytest.approx(x, abs=1.0)
     assert dc.transform(x, "unknown-phone") == pytest.approx(x)
     again = DeviceCalibration.from_dict(dc.to_dict())
-    assert again.transform_scan({"ap": -60.0}, "B") == pytest.approx(dc.transform_scan({"ap": -60.0}, "B"))
+    assert again.transform_scan({"ap": -60.0}, "B") == pytest.approx(
+        dc.transform_scan({"ap": -60.0}, "B")
+    )
 
 
 def test_location_means() -> None:
@@ -83,7 +85,14 @@ def test_offset_only_per_model_calibration() -> None:
     means = rng.uniform(-90, -40, (10, 25))
     ra, la = _scans(rng, means, lambda x: x)
     rb, lb = _scans(rng, means, lambda x: x - 7)
-    dc = DeviceCalibration().fit(np.vstack([ra, rb]), np.concatenate([la, lb]), np.array(["A"] * 40 + ["B"] * 40))
+    dc = DeviceCalibration().fit(
+        np.vstack([ra, rb]), np.concatenate([la, lb]), np.array(["A"] * 40 + ["B"] * 40)
+    )
     assert dc.transforms_["B"].beta == 1.0
     assert dc.transforms_["B"].alpha == pytest.approx(7.0, abs=0.5)
-    assert fit_linear_calibration(np.array([-80.0, -50.0]), np.array([-70.0, -45.0]), slope=False).alpha == 7.5
+    assert (
+        fit_linear_calibration(
+            np.array([-80.0, -50.0]), np.array([-70.0, -45.0]), slope=False
+        ).alpha
+        == 7.5
+    )

@@ -55,9 +55,12 @@ def test_detection_and_hybrid_match_hand_computation() -> None:
     w, pr = 1.0, 0.5
     det = lambda d, n: (d + w * pr) / (n + w)
     p = {  # p(J=1|l) for (space, ap)
-        ("A", "x"): det(2, 2), ("A", "y"): det(1, 2),
-        ("B", "x"): det(1, 1), ("B", "y"): det(0, 1),
-        ("C", "x"): det(0, 1), ("C", "y"): det(1, 1),
+        ("A", "x"): det(2, 2),
+        ("A", "y"): det(1, 2),
+        ("B", "x"): det(1, 1),
+        ("B", "y"): det(0, 1),
+        ("C", "x"): det(0, 1),
+        ("C", "y"): det(1, 1),
     }
     scan = {"x": -2}  # y absent
     # Eq. 4.2
