@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from scipy.ndimage import convolve1d
 from scipy.special import ndtr
 
 EstimatorKind = Literal["hist", "gauss", "kde"]
@@ -140,12 +139,15 @@ def kde_pmf(counts: np.ndarray, kernel_width: float) -> np.ndarray:
     if kernel_width <= 0:
         return histogram_pmf(counts)
     c = np.asarray(counts, dtype=float)
+    nb = c.shape[-1]
     half = int(np.ceil(4 * kernel_width))
     offs = np.arange(-half, half + 1, dtype=float)
     kernel = np.exp(-0.5 * (offs / kernel_width) ** 2)
     kernel /= kernel.sum()
-    smooth = convolve1d(c, kernel, axis=-1, mode="constant", cval=0.0)
-    return histogram_pmf(smooth)
+    # Convolution as a product with the banded (Toeplitz) kernel matrix: one BLAS call.
+    d = np.arange(nb)[None, :] - np.arange(nb)[:, None]
+    band = np.where(np.abs(d) <= half, kernel[np.clip(d + half, 0, 2 * half)], 0.0)
+    return histogram_pmf(c @ band)
 
 
 def m_estimate(
