@@ -189,7 +189,14 @@ class BindStore:
         before = self._acc[rows].copy()
         if new is not None:
             before[rows.index(new)] = False  # a new bind counts as "not yet accepted"
-        nb = {m: self.binds_of(m, accepted_only=True) for m in self.neighbours.get(space, ())}
+        nb = {}
+        for m in self.neighbours.get(space, ()):
+            r = self._rows.get(m)
+            if r:
+                ra = np.asarray(r)
+                ra = ra[self._acc[ra]]
+                if len(ra):  # ids are store rows here: only the vectors matter
+                    nb[m] = Binds(ra, self._vec[ra])
         d = self.filter.examine(space, self.binds_of(space), nb, self._context(space))
         self._acc[rows] = d.accepted
         self.examined += 1

@@ -149,10 +149,18 @@ class VoronoiFloor:
         n = len(self)
         if len(sites) == 0:
             return np.full(n, NO_SITE, dtype=np.int64), np.full(n, np.inf)
-        diff = self.xy[:, None, :] - self.xy[sites][None, :, :]
-        d2 = diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1]
-        best = np.argmin(d2, axis=1)
-        return sites[best], d2[np.arange(n), best]
+        owner = np.empty(n, dtype=np.int64)
+        dist2 = np.empty(n)
+        sx, sy = self.xy[sites, 0], self.xy[sites, 1]
+        step = max(1, 2_000_000 // len(sites))  # bounded memory
+        for a in range(0, n, step):
+            dx = self.xy[a:a + step, 0, None] - sx[None, :]
+            dy = self.xy[a:a + step, 1, None] - sy[None, :]
+            d2 = dx * dx + dy * dy
+            best = np.argmin(d2, axis=1)
+            owner[a:a + step] = sites[best]
+            dist2[a:a + step] = d2[np.arange(len(best)), best]
+        return owner, dist2
 
     # --- Eq. 3.1 -------------------------------------------------------------------
     def cell(self, site: int | str) -> np.ndarray:
