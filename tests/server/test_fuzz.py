@@ -12,8 +12,25 @@ from __future__ import annotations
 import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 MAX_EXAMPLES = 20
+
+
+REAL = {"building": "tiny", "name": "tiny", "floor": "1"}
+
+
+def _realistic(case) -> None:
+    """Point path parameters and bind bodies at the imported tiny building."""
+    for key, value in REAL.items():
+        if case.path_parameters and key in case.path_parameters:
+            case.path_parameters[key] = value
+    if isinstance(case.body, dict) and "space" in case.body:
+        case.body["building"], case.body["space"] = "tiny", "1-A"
+        case.body["start"], case.body["end"] = "2026-01-05T09:00:00Z", "2026-01-05T09:01:00Z"
+        for scan in case.body.get("scans") or ():
+            if isinstance(scan, dict):
+                scan["timestamp"] = "2026-01-05T09:00:30Z"
 
 
 @pytest.fixture
@@ -46,7 +63,7 @@ def test_no_input_gives_a_server_error(api_schema, admin_token):
     for result in operations:
         operation = result.ok()
 
-        @given(case=operation.as_strategy())
+        @given(case=operation.as_strategy(), real=st.booleans())
         @settings(
             max_examples=MAX_EXAMPLES,
             deadline=None,
@@ -54,7 +71,9 @@ def test_no_input_gives_a_server_error(api_schema, admin_token):
             derandomize=True,
             database=None,
         )
-        def run(case) -> None:
+        def run(case, real: bool) -> None:
+            if real:  # half the cases name real things, so they get past the 404s
+                _realistic(case)
             response = case.call(headers=headers)
             key = f"{case.method} {case.path}"
             seen[key] = seen.get(key, 0) + 1
