@@ -14,15 +14,15 @@ import os
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
-import argparse  # noqa: E402
-import time  # noqa: E402
+import argparse
+import time
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from oil.datasets import hapt_file  # noqa: E402
-from oil.motion.features import extract, labels_at  # noqa: E402
-from oil.motion.labeller import MotionLabeller  # noqa: E402
-from oil.sim.imu import simulate_many  # noqa: E402
+from oil.datasets import hapt_file
+from oil.motion.features import extract, labels_at
+from oil.motion.labeller import MotionLabeller
+from oil.sim.imu import simulate_many
 
 
 def _time(fn, repeat: int = 3):

@@ -136,7 +136,7 @@ def eval_(model_path, hapt, logs, sim, people, floors, seed, duration, json_out,
         model = MotionLabeller.load(model_path)
     except ValueError as e:
         raise click.ClickException(str(e)) from e
-    kind, items = _items(hapt, logs, sim, people, floors, seed if sim is None else seed, duration)
+    kind, items = _items(hapt, logs, sim, people, floors, seed, duration)
     ev.with_features(items, model._cfg, _progress("features"))
     r = ev.evaluate(model, items)
     r.update({"source": kind, "model": str(model_path)})

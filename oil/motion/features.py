@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from oil.motion.preprocess import Preprocessed, PreprocessConfig, preprocess
+from oil.motion.preprocess import PreprocessConfig, Preprocessed, preprocess
 from oil.motion.sensor_log import SensorLog
 
 EQUAL, SYMMETRIC, DISCRETE, QUANTILE = "equal", "symmetric", "discrete", "quantile"
@@ -107,7 +107,7 @@ class _Windows:
         self.n = len(t)
 
     def length(self, tau: int) -> int:
-        return max(2, int(round(tau * self.frame_s * self.rate)))
+        return max(2, round(tau * self.frame_s * self.rate))
 
     def gather(self, x: np.ndarray, tau: int) -> np.ndarray:
         """(n_frames, W) windows of ``x``, edge-padded."""

@@ -138,7 +138,7 @@ def preprocess(log: SensorLog, cfg: PreprocessConfig | None = None,
     t = log.acc.t
     rate = log.acc.rate_hz
     acc = log.acc.values
-    lp = lambda x, hz: lowpass(x, rate, hz, cfg.order, cfg.zero_phase)  # noqa: E731
+    lp = lambda x, hz: lowpass(x, rate, hz, cfg.order, cfg.zero_phase)
     acc_f = lp(acc, cfg.noise_hz)
     up = gravity_direction(acc, rate, cfg)
     mag_f = np.linalg.norm(acc_f, axis=1)

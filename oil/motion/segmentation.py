@@ -9,6 +9,7 @@ matched to an express or local edge.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -135,7 +136,7 @@ def segment(labels: np.ndarray, frame_t: np.ndarray | None = None, frame_s: floa
         if m.principal == "Walking" and m.lateral == "Straight" and m.vertical == "Flat":
             pieces = max(1, int(np.ceil((t1 - t0) / cfg.max_walk_s - 1e-9)))
         bounds = np.linspace(a, b, pieces + 1).round().astype(int)
-        for pa, pb in zip(bounds[:-1], bounds[1:]):
+        for pa, pb in itertools.pairwise(bounds):
             yaw = None if csum is None else float(np.degrees(csum[pb] - csum[pa]))
             out.append(UnitMotion(lab, float(frame_t[pa] - frame_s / 2),
                                   float(frame_t[pb - 1] + frame_s / 2), _direction(lab), yaw))

@@ -208,7 +208,7 @@ def simulate(segments: list[Segment], seed: int = 0, cfg: ImuConfig | None = Non
     z_level = 0.0
     posture = 0.0  # 0 standing, 1 sitting
     for k, seg in enumerate(segments):
-        a, b = int(round(bounds[k] * fs)), int(round(bounds[k + 1] * fs))
+        a, b = round(bounds[k] * fs), round(bounds[k + 1] * fs)
         b = min(b, n)
         if b <= a:
             continue
@@ -324,7 +324,7 @@ def simulate(segments: list[Segment], seed: int = 0, cfg: ImuConfig | None = Non
     m_dev = np.einsum("nji,nj->ni", R, B)
     # sensors
     def pick(hz: float) -> np.ndarray:
-        step = max(1, int(round(fs / hz)))
+        step = max(1, round(fs / hz))
         return np.arange(0, n, step)
 
     ia, ig, im, ib = pick(cfg.acc_hz), pick(cfg.gyro_hz), pick(cfg.mag_hz), pick(cfg.baro_hz)

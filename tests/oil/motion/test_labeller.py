@@ -1,3 +1,5 @@
+import itertools
+
 import numpy as np
 import pytest
 from conftest import frame_accuracy
@@ -7,7 +9,7 @@ from oil.motion.sensor_log import SensorLog, Stream
 
 
 def test_fit_predict_beats_majority_baseline(sim_data, tiny_model):
-    recs, tables, labels = sim_data
+    _recs, tables, labels = sim_data
     true = np.concatenate(labels[4:])
     pred = np.concatenate([tiny_model.predict_table(t) for t in tables[4:]])
     vals, counts = np.unique(np.concatenate(labels[:4]), return_counts=True)
@@ -24,7 +26,7 @@ def test_predict_from_log_matches_table(sim_data, tiny_model):
 
 
 def test_save_load_identical(tmp_path, sim_data, tiny_model):
-    recs, tables, _ = sim_data
+    recs, _tables, _ = sim_data
     p = tmp_path / "model.zip"
     tiny_model.save(p)
     back = MotionLabeller.load(p)
@@ -60,7 +62,7 @@ def test_marginals_are_distributions(sim_data, tiny_model):
 def _chunks(log: SensorLog, seconds: float):
     t0, t1 = log.t0, log.t1
     edges = np.arange(t0, t1 + seconds, seconds)
-    for a, b in zip(edges[:-1], edges[1:]):
+    for a, b in itertools.pairwise(edges):
         parts = {}
         for name in ("acc", "gyro", "mag", "pressure"):
             s = getattr(log, name)
@@ -88,7 +90,7 @@ def _stream(model, log, lag, chunk_s=2.0):
 
 
 def test_streaming_equals_batch_up_to_the_lag(sim_data):
-    recs, tables, labels = sim_data
+    recs, _tables, labels = sim_data
     # features without log-level references are causal: streaming must reproduce batch
     from oil.motion.features import FeatureConfig
 

@@ -4,8 +4,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from oil.motion.features import (
-    DISCRETE, EQUAL, SYMMETRIC, Binner, FeatureConfig, FeatureTable, attributes, extract,
-    frame_centres, labels_at,
+    DISCRETE,
+    EQUAL,
+    SYMMETRIC,
+    Binner,
+    FeatureConfig,
+    FeatureTable,
+    attributes,
+    extract,
+    frame_centres,
+    labels_at,
 )
 from oil.motion.sensor_log import SensorLog, Stream
 

@@ -4,8 +4,17 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from oil.motion.labels import (
-    AUXILIARY, LATERAL, PRINCIPAL, VERTICAL, Motion, all_labels, component, hapt_to_motion,
-    intervals_at, read_intervals, write_intervals,
+    AUXILIARY,
+    LATERAL,
+    PRINCIPAL,
+    VERTICAL,
+    Motion,
+    all_labels,
+    component,
+    hapt_to_motion,
+    intervals_at,
+    read_intervals,
+    write_intervals,
 )
 
 

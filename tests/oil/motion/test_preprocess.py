@@ -2,8 +2,14 @@ import numpy as np
 import pytest
 
 from oil.motion.preprocess import (
-    PreprocessConfig, azimuth, gravity_direction, hard_iron_offset, lowpass, preprocess,
-    tilt_angle, yaw_rate,
+    PreprocessConfig,
+    azimuth,
+    gravity_direction,
+    hard_iron_offset,
+    lowpass,
+    preprocess,
+    tilt_angle,
+    yaw_rate,
 )
 from oil.motion.sensor_log import SensorLog, Stream
 
