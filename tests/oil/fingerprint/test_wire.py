@@ -1,6 +1,8 @@
 import json
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from oil.fingerprint.database import FingerprintDB
 from oil.fingerprint.estimators import EstimatorConfig, log_pmf
@@ -86,3 +88,29 @@ def test_restrict_to_spaces() -> None:
     db = _db()
     doc = to_wire(db, spaces=["s2", "nope"])
     assert [s["id"] for s in doc["spaces"]] == ["s2"] and doc["version"] == db.version
+
+
+_scan = st.dictionaries(st.sampled_from(["a", "b", "c"]), st.integers(-120, 5), max_size=3)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    first=st.lists(
+        st.tuples(st.sampled_from(["s1", "s2"]), st.lists(_scan, min_size=1, max_size=3)),
+        max_size=4,
+    ),
+    later=st.lists(
+        st.tuples(st.sampled_from(["s2", "s3"]), st.lists(_scan, min_size=1, max_size=3)),
+        max_size=4,
+    ),
+)
+def test_snapshot_plus_delta_equals_server(first, later) -> None:
+    server = FingerprintDB()
+    for space, scans in first:
+        server.add_scans(space, scans)
+    client = from_wire(json.loads(json.dumps(to_wire(server))))
+    v = client.version
+    for space, scans in later:
+        server.add_scans(space, scans)
+    merge_wire(client, json.loads(json.dumps(to_wire(server, since=v))))
+    assert _state(client) == _state(server)
