@@ -389,7 +389,6 @@ class FingerprintApRow(Base):
         ForeignKey("space_fingerprints.id", ondelete="CASCADE"), primary_key=True
     )
     bssid: Mapped[str] = mapped_column(String(17), primary_key=True, index=True)
-    n_readings: Mapped[int] = mapped_column(Integer)
 
 
 class RouteNetworkRow(Base):

@@ -113,7 +113,6 @@ def upgrade() -> None:
         "fingerprint_aps",
         sa.Column("fingerprint_id", sa.Integer(), nullable=False),
         sa.Column("bssid", sa.String(length=17), nullable=False),
-        sa.Column("n_readings", sa.Integer(), nullable=False),
         sa.ForeignKeyConstraint(
             ["fingerprint_id"], ["space_fingerprints.id"],
             name=op.f("fk_fingerprint_aps_fingerprint_id_space_fingerprints"), ondelete="CASCADE",

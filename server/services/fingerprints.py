@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from sqlalchemy import delete, func, select
+from sqlalchemy import delete, func, insert, select, update
 from sqlalchemy.orm import Session
 
 from oil.fingerprint.estimators import RSSIGrid
@@ -110,24 +110,22 @@ def features_from_readings(
     )
 
 
-def bind_features(session: Session, *, bind: BindRow) -> BindFeatureRow:
-    """The stored features of ``bind``, computed from its scans on first use."""
-    row = session.get(BindFeatureRow, bind.id)
-    if row is not None:
-        return row
+def bind_features(session: Session, *, bind: BindRow, new: bool = False) -> BindFeatureRow:
+    """The stored features of ``bind``, computed from its scans on first use (one query:
+    the bind's scans left-joined to their readings). ``new``: known to have none yet."""
+    if not new:
+        row = session.get(BindFeatureRow, bind.id)
+        if row is not None:
+            return row
     rows = session.execute(
-        select(ReadingRow.scan_id, ReadingRow.bssid, ReadingRow.rssi)
-        .join(BindScanRow, BindScanRow.scan_id == ReadingRow.scan_id)
+        select(BindScanRow.scan_id, ReadingRow.bssid, ReadingRow.rssi)
+        .outerjoin(ReadingRow, ReadingRow.scan_id == BindScanRow.scan_id)
         .where(BindScanRow.bind_id == bind.id)
     ).all()
-    n_scans = int(
-        session.scalar(
-            select(func.count()).select_from(BindScanRow).where(BindScanRow.bind_id == bind.id)
-        )
-        or 0
-    )
+    n_scans = len({r[0] for r in rows})
+    heard = [r for r in rows if r[1] is not None]
     f = features_from_readings(
-        [r[0] for r in rows], [r[1].lower() for r in rows], [r[2] for r in rows], n_scans
+        [r[0] for r in heard], [r[1].lower() for r in heard], [r[2] for r in heard], n_scans
     )
     row = BindFeatureRow(bind_id=bind.id, n_scans=f.n_scans, mean=f.mean, counts=f.counts)
     session.add(row)
@@ -160,19 +158,52 @@ def building_state(
     return row
 
 
-def floor_state(session: Session, *, floor: FloorRow) -> OrganicFloorStateRow:
-    row = session.get(OrganicFloorStateRow, floor.id)
-    if row is None:
-        row = OrganicFloorStateRow(
-            floor_id=floor.id,
-            building_id=floor.building_id,
-            fingerprint_version=0,
-            coverage_version=0,
-            voronoi={},
-        )
-        session.add(row)
-        session.flush()
+def floor_state(session: Session, *, floor: FloorRow, lock: bool = False) -> OrganicFloorStateRow:
+    """The floor's organic state row, created if missing; ``lock`` takes it FOR UPDATE
+    (the bind transaction's serialisation point: binds of one floor — hence of one space
+    and its neighbours — are filtered one after the other; other floors run in parallel)."""
+    q = select(OrganicFloorStateRow).where(OrganicFloorStateRow.floor_id == floor.id)
+    if lock:
+        q = q.with_for_update()
+    elif (row := session.get(OrganicFloorStateRow, floor.id)) is not None:
+        return row
+    row = session.scalar(q)
+    if row is not None:
+        return row
+    from sqlalchemy.exc import IntegrityError
+
+    try:
+        with session.begin_nested():
+            session.add(
+                OrganicFloorStateRow(
+                    floor_id=floor.id,
+                    building_id=floor.building_id,
+                    fingerprint_version=0,
+                    coverage_version=0,
+                    voronoi={},
+                )
+            )
+    except IntegrityError:
+        pass  # created concurrently: fine
+    row = session.scalar(q.execution_options(populate_existing=True))
+    assert row is not None
     return row
+
+
+def next_fingerprint_version(session: Session, *, building_id: int) -> int:
+    """Increment and return the building's fingerprint version. The row stays locked until
+    commit, so versions are handed out in commit order (``since`` deltas never miss one)."""
+    building_state(session, building_id=building_id)
+    t = OrganicBuildingStateRow
+    return int(
+        session.execute(
+            update(t)
+            .where(t.building_id == building_id)
+            .values(fingerprint_version=t.fingerprint_version + 1, updated_at=utcnow())
+            .returning(t.fingerprint_version)
+            .execution_options(synchronize_session=False)
+        ).scalar_one()
+    )
 
 
 # --------------------------------------------------------------------------- rebuild
@@ -188,6 +219,16 @@ def accepted_counts(session: Session, *, space_id: int) -> tuple[dict[str, list[
     return sum_counts(r[0] for r in rows), int(sum(r[1] for r in rows)), len(rows)
 
 
+def current_fingerprint(session: Session, *, space: SpaceRow) -> SpaceFingerprintRow | None:
+    """The stored fingerprint row of a space (live or tombstone), if any."""
+    return session.scalar(
+        select(SpaceFingerprintRow).where(
+            SpaceFingerprintRow.building_id == space.building_id,
+            SpaceFingerprintRow.space_name == space.name,
+        )
+    )
+
+
 def store_fingerprint(
     session: Session,
     *,
@@ -197,17 +238,15 @@ def store_fingerprint(
     n_scans: int,
     n_binds: int,
     version: int,
+    row: SpaceFingerprintRow | None | bool = False,
 ) -> bool:
     """Write a space's fingerprint (a tombstone if it has no accepted bind left).
 
+    ``row``: the space's current row if already loaded (None: known to have none).
     Returns whether anything changed (only then is the row stamped with ``version``).
     """
-    row = session.scalar(
-        select(SpaceFingerprintRow).where(
-            SpaceFingerprintRow.building_id == space.building_id,
-            SpaceFingerprintRow.space_name == space.name,
-        )
-    )
+    if row is False:
+        row = current_fingerprint(session, space=space)
     removed = n_binds == 0
     if row is None:
         if removed:
@@ -229,14 +268,23 @@ def store_fingerprint(
     row.version, row.removed = version, removed
     row.n_scans, row.n_binds = n_scans, n_binds
     row.centroid_x, row.centroid_y = space.centroid_x, space.centroid_y
+    old_aps = set(row.aps or {}) if row.id is not None else set()
     row.aps = {} if removed else counts
     row.updated_at = utcnow()
     session.flush()
-    session.execute(delete(FingerprintApRow).where(FingerprintApRow.fingerprint_id == row.id))
-    if not removed:
-        session.add_all(
-            FingerprintApRow(fingerprint_id=row.id, bssid=ap, n_readings=int(sum(enc[1:])))
-            for ap, enc in counts.items()
+    # The AP index changes only where the set of heard APs does.
+    new_aps = set() if removed else set(counts)
+    if old_aps - new_aps:
+        session.execute(
+            delete(FingerprintApRow).where(
+                FingerprintApRow.fingerprint_id == row.id,
+                FingerprintApRow.bssid.in_(sorted(old_aps - new_aps)),
+            )
+        )
+    if new_aps - old_aps:
+        session.execute(
+            insert(FingerprintApRow),
+            [{"fingerprint_id": row.id, "bssid": ap} for ap in sorted(new_aps - old_aps)],
         )
     return True
 

@@ -3,16 +3,20 @@
 Registered as a hook of :data:`server.services.binds.AFTER_BIND_STORED`; for a new bind
 (ARCHITECTURE "How data flows", issue 5 §1):
 
-1. serialise: the building's ``organic_building_state`` row is taken ``FOR UPDATE``
+1. serialise: the floor's ``organic_floor_state`` row is taken ``FOR UPDATE``
    (PostgreSQL; SQLite writers are serialised by ``BEGIN IMMEDIATE`` already), so two binds
-   of one building, and in particular of one space, are filtered one after the other,
-   each seeing the other's committed bind;
+   of one floor — in particular of one space, whose neighbours are on its floor — are
+   filtered one after the other, each seeing the other's committed bind; binds on other
+   floors proceed in parallel and meet only on the building's fingerprint-version row,
+   incremented last (lock order everywhere: floors by id, then the building row);
 2. the bind's features are computed once from its scans (bind vector, §3.2.1; counts);
 3. the erroneous-bind filter (:class:`oil.organic.bind_filter.BindFilter`, Algorithm 2)
    re-examines all binds of the space against the neighbours' accepted binds; statuses,
    clusters and the filter's reason are stored on every bind of the space;
-4. if the space's accepted set changed, at most ``max_reexamine`` neighbours with binds
-   are re-examined, nearest first, without recursion (bounded: one bind cannot cascade);
+4. if the space's accepted cluster changed — an earlier bind of the space changed status,
+   or the space became bound — at most ``max_reexamine`` neighbours with binds are
+   re-examined, nearest first, without recursion (bounded: one bind cannot cascade). A new
+   bind that simply joins the accepted cluster leaves the neighbours' evidence as it was;
 5. the fingerprints of the spaces whose accepted set changed are rebuilt from their
    accepted binds only, stamped with the next building fingerprint version;
 6. spaces that became bound (or lost their last accepted bind) update the floor's
@@ -67,7 +71,7 @@ class OrganicConfig:
     max_reexamine: int = 8
     enabled: bool = True
     #: Neighbours' accepted binds used per neighbour (most recent first), to bound the work.
-    max_neighbour_binds: int = 50
+    max_neighbour_binds: int = 20
 
     @classmethod
     def from_env(cls) -> OrganicConfig:
@@ -129,6 +133,23 @@ def neighbours(session: Session, *, space: SpaceRow, radius: float) -> list[int]
         ).all():
             dist[sid] = float(np.hypot(x - space.centroid_x, y - space.centroid_y))
     return [s for s, _ in sorted(dist.items(), key=lambda kv: (kv[1], kv[0]))]
+
+
+_NEIGHBOURS: dict[tuple[int, int, int, float], list[int]] = {}
+_NEIGHBOURS_MAX = 200_000
+
+
+def cached_neighbours(session: Session, *, space: SpaceRow, radius: float) -> list[int]:
+    """:func:`neighbours`, memoised per (building, plan version, space, radius): the
+    neighbourhood is a function of the plan alone, and every re-import bumps the version."""
+    b = session.get(BuildingRow, space.building_id)
+    key = (space.building_id, b.plan_version if b else -1, space.id, float(radius))
+    hit = _NEIGHBOURS.get(key)
+    if hit is None:
+        if len(_NEIGHBOURS) >= _NEIGHBOURS_MAX:
+            _NEIGHBOURS.clear()
+        hit = _NEIGHBOURS[key] = neighbours(session, space=space, radius=radius)
+    return list(hit)
 
 
 # --------------------------------------------------------------------------- vectors
@@ -218,6 +239,7 @@ class Examined:
     bound_before: bool
     bound_after: bool
     decision: Decision | None = None
+    flipped: bool = False  #: an earlier bind changed status, or the space became bound
 
 
 def examine_space(
@@ -238,9 +260,9 @@ def examine_space(
             b.status, b.cluster = "accepted", 0
             b.filter_details = {"reason": "filter-disabled"}
         after = {b.id for b, _ in own}
-        return Examined(space.id, after != before, bool(before), True)
+        return Examined(space.id, after != before, bool(before), True, None, not before)
     if nbr_ids is None:
-        nbr_ids = neighbours(session, space=space, radius=config.radius)
+        nbr_ids = cached_neighbours(session, space=space, radius=config.radius)
     nb_rows = _accepted_means(session, nbr_ids, config.max_neighbour_binds)
     vec = _Vectors()
     own_rows = vec.binds([(b.id, f.mean or {}) for b, f in own])
@@ -261,20 +283,20 @@ def examine_space(
             "reason": decision.reason,
             "method": config.method,
             "chosen": decision.chosen,
-            "neighbours_used": len(nbr),
+            "neighbours_with_accepted_binds": len(nbr),
         }
         if config.method == "contrast" and len(scores) == len(own):
             details["score"] = round(float(scores[i]), 3)
         elif decision.reason == "eq3.4" and len(scores):
             details["cluster_scores"] = [round(float(s), 3) for s in scores]
-        if b.status != status:
-            b.status = status
-        if b.cluster != cluster:
-            b.cluster = cluster
-        if b.filter_details != details:
-            b.filter_details = details
+        # The details of the decision that set the bind's current status and cluster
+        # (rewritten only then: no write per bind of the space on every new bind).
+        if b.status != status or b.cluster != cluster or b.id == new_bind_id:
+            b.status, b.cluster, b.filter_details = status, cluster, details
     after = {b.id for b, _ in own if b.status == "accepted"}
-    return Examined(space.id, after != before, bool(before), bool(after), decision)
+    old = after - {new_bind_id} if new_bind_id is not None else after
+    flipped = old != before or (not before and bool(after))
+    return Examined(space.id, after != before, bool(before), bool(after), decision, flipped)
 
 
 # --------------------------------------------------------------------------- apply
@@ -294,10 +316,20 @@ def _rebuild(
     spaces: Iterable[SpaceRow],
     version: int,
     floor_names: dict[int, str],
+    increments: dict[int, BindFeatureRow] | None = None,
 ) -> list[SpaceRow]:
+    """Rebuild fingerprints from accepted binds; ``increments[space_id]``: the only change
+    is that accepted bind joining the accepted set (§2.3.2: add its counts, no re-sum)."""
     changed = []
+    increments = increments or {}
     for s in spaces:
-        counts, n_scans, n_binds = fps.accepted_counts(session, space_id=s.id)
+        inc = increments.get(s.id)
+        cur = fps.current_fingerprint(session, space=s)
+        if inc is not None and cur is not None and not cur.removed:
+            counts = fps.sum_counts([cur.aps, inc.counts])
+            n_scans, n_binds = cur.n_scans + inc.n_scans, cur.n_binds + 1
+        else:
+            counts, n_scans, n_binds = fps.accepted_counts(session, space_id=s.id)
         if fps.store_fingerprint(
             session,
             space=s,
@@ -306,47 +338,46 @@ def _rebuild(
             n_scans=n_scans,
             n_binds=n_binds,
             version=version,
+            row=cur,
         ):
             changed.append(s)
     return changed
-
-
-def _floor_names(session: Session, floor_ids: Iterable[int]) -> dict[int, str]:
-    ids = set(floor_ids)
-    if not ids:
-        return {}
-    return dict(
-        session.execute(select(FloorRow.id, FloorRow.name).where(FloorRow.id.in_(ids))).all()
-    )
 
 
 def _finish(
     session: Session,
     *,
     building_id: int,
-    state: Any,
     to_rebuild: dict[int, SpaceRow],
     bound_changes: dict[int, tuple[bool, bool]],
     outcome: Outcome,
+    floors: dict[int, FloorRow],
+    increments: dict[int, BindFeatureRow] | None = None,
 ) -> Outcome:
     session.flush()
-    version = state.fingerprint_version + 1
-    names = _floor_names(session, (s.floor_id for s in to_rebuild.values()))
-    changed = _rebuild(session, spaces=to_rebuild.values(), version=version, floor_names=names)
-    if changed:
-        state.fingerprint_version = version
+    for s in to_rebuild.values():
+        if s.floor_id not in floors:
+            floors[s.floor_id] = session.get(FloorRow, s.floor_id)
+    if to_rebuild:
+        version = fps.next_fingerprint_version(session, building_id=building_id)
+        changed = _rebuild(
+            session,
+            spaces=to_rebuild.values(),
+            version=version,
+            floor_names={fid: f.name for fid, f in floors.items()},
+            increments=increments,
+        )
         for fid in {s.floor_id for s in changed}:
-            fst = fps.floor_state(session, floor=session.get(FloorRow, fid))
-            fst.fingerprint_version = version
+            fps.floor_state(session, floor=floors[fid]).fingerprint_version = version
         outcome.fingerprints_changed = sorted(s.name for s in changed)
-    outcome.fingerprint_version = state.fingerprint_version
+        outcome.fingerprint_version = version
     by_floor: dict[int, tuple[list[str], list[str]]] = defaultdict(lambda: ([], []))
     for sid, (was, now) in bound_changes.items():
         if was != now:
             s = to_rebuild.get(sid) or session.get(SpaceRow, sid)
             by_floor[s.floor_id][0 if now else 1].append(s.name)
     for fid, (up, down) in by_floor.items():
-        floor = session.get(FloorRow, fid)
+        floor = floors.get(fid) or session.get(FloorRow, fid)
         if cov.update_floor(session, floor=floor, became_bound=up, became_unbound=down):
             outcome.coverage_floors.append(fid)
     return outcome
@@ -360,17 +391,24 @@ def on_bind_stored(
     outcome = Outcome()
     if bind.space_id is None:
         return outcome
-    state = fps.building_state(session, building_id=bind.building_id, lock=True)
-    fps.bind_features(session, bind=bind)
-    session.flush()
     space = session.get(SpaceRow, bind.space_id)
     assert space is not None
-    nbr_ids = neighbours(session, space=space, radius=config.radius)
+    floor = session.get(FloorRow, space.floor_id)
+    assert floor is not None
+    fps.floor_state(session, floor=floor, lock=True)  # serialise this floor's binds
+    feat = fps.bind_features(session, bind=bind, new=True)
+    session.flush()
+    nbr_ids = cached_neighbours(session, space=space, radius=config.radius)
     first = examine_space(session, space=space, config=config, new_bind_id=bind.id, nbr_ids=nbr_ids)
     outcome.examined.append(space.id)
-    to_rebuild = {space.id: space}
+    to_rebuild = {space.id: space} if first.changed else {}
+    increments = (
+        {space.id: feat}
+        if first.changed and not first.flipped and bind.status == "accepted"
+        else {}
+    )
     bound = {space.id: (first.bound_before, first.bound_after)}
-    if first.changed and config.enabled:
+    if first.flipped and config.enabled:
         with_binds = set(
             session.scalars(
                 select(BindRow.space_id).where(BindRow.space_id.in_(nbr_ids)).distinct()
@@ -381,40 +419,52 @@ def on_bind_stored(
             nsp = session.get(SpaceRow, sid)
             ex = examine_space(session, space=nsp, config=config)
             outcome.examined.append(sid)
-            if ex.changed:
+            if ex.changed:  # (never recurses: its own neighbours are not re-examined)
                 to_rebuild[sid] = nsp
                 bound[sid] = (ex.bound_before, ex.bound_after)
     return _finish(
         session,
         building_id=bind.building_id,
-        state=state,
         to_rebuild=to_rebuild,
         bound_changes=bound,
         outcome=outcome,
+        floors={floor.id: floor},
+        increments=increments,
     )
 
 
-def _rebuild_building(session: Session, *, building: BuildingRow, state: Any) -> Outcome:
+def _lock_building(session: Session, *, building: BuildingRow) -> list[FloorRow]:
+    """Whole-building work (reclassify, import): every floor's state row FOR UPDATE, in
+    floor-id order (the order binds take them: floor, then the building version row)."""
+    floors = list(
+        session.scalars(
+            select(FloorRow).where(FloorRow.building_id == building.id).order_by(FloorRow.id)
+        )
+    )
+    for f in floors:
+        fps.floor_state(session, floor=f, lock=True)
+    return floors
+
+
+def _rebuild_building(
+    session: Session, *, building: BuildingRow, floors: list[FloorRow]
+) -> Outcome:
     outcome = Outcome()
     session.flush()
-    version = state.fingerprint_version + 1
+    version = fps.next_fingerprint_version(session, building_id=building.id)
     spaces = list(session.scalars(select(SpaceRow).where(SpaceRow.building_id == building.id)))
-    floors = list(session.scalars(select(FloorRow).where(FloorRow.building_id == building.id)))
     names = {f.id: f.name for f in floors}
     changed = _rebuild(session, spaces=spaces, version=version, floor_names=names)
     n_orphans = fps.tombstone_orphans(session, building_id=building.id, version=version)
-    if changed or n_orphans:
-        state.fingerprint_version = version
-        for fid in {s.floor_id for s in changed}:
-            fps.floor_state(session, floor=session.get(FloorRow, fid)).fingerprint_version = version
-        outcome.fingerprints_changed = sorted(s.name for s in changed)
-    outcome.fingerprint_version = state.fingerprint_version
+    changed_floors = {s.floor_id for s in changed}
     for f in floors:
         st = fps.floor_state(session, floor=f)
-        if n_orphans:
-            st.fingerprint_version = state.fingerprint_version  # removals may be anywhere
+        if f.id in changed_floors or n_orphans:  # removals may be on any floor
+            st.fingerprint_version = version
         if cov.recompute_floor(session, floor=f, bound=cov.bound_spaces(session, f.id)):
             outcome.coverage_floors.append(f.id)
+    outcome.fingerprints_changed = sorted(s.name for s in changed)
+    outcome.fingerprint_version = version
     return outcome
 
 
@@ -424,7 +474,7 @@ def reclassify(
     """Re-run the filter over every space of ``building`` with binds (one pass, spaces in
     id order), then rebuild its fingerprints and coverage. Does not commit."""
     config = config or CONFIG
-    state = fps.building_state(session, building_id=building.id, lock=True)
+    floors = _lock_building(session, building=building)
     before = dict(
         session.execute(
             select(BindRow.id, BindRow.status).where(BindRow.building_id == building.id)
@@ -447,7 +497,7 @@ def reclassify(
             select(BindRow.id, BindRow.status).where(BindRow.building_id == building.id)
         ).all()
     )
-    out = _rebuild_building(session, building=building, state=state)
+    out = _rebuild_building(session, building=building, floors=floors)
     counts: dict[str, int] = defaultdict(int)
     for s in after.values():
         counts[s] += 1
@@ -468,7 +518,7 @@ def after_import(session: Session, building: BuildingRow) -> Outcome:
     """After a floor-plan import: fingerprints follow the re-linked binds (statuses are
     kept; binds never examined are examined), tombstones for spaces that disappeared,
     and each floor's Voronoi diagram recomputed."""
-    state = fps.building_state(session, building_id=building.id, lock=True)
+    floors = _lock_building(session, building=building)
     pending = set(
         session.scalars(
             select(BindRow.space_id).where(
@@ -480,7 +530,7 @@ def after_import(session: Session, building: BuildingRow) -> Outcome:
     )
     for sid in sorted(pending):
         examine_space(session, space=session.get(SpaceRow, sid), config=CONFIG)
-    return _rebuild_building(session, building=building, state=state)
+    return _rebuild_building(session, building=building, floors=floors)
 
 
 def register() -> None:

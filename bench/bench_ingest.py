@@ -1,0 +1,298 @@
+"""Bind ingestion with concurrent clients against a real server (issue 5 target: >= 100 binds/s
+sustained on SQLite and PostgreSQL, erroneous-bind filter and Voronoi updates included).
+
+Run: .venv/bin/python bench/bench_ingest.py [--backend sqlite|postgres|both] [--binds 1500]
+       [--clients 8] [--workers 2] [--scans 3] [--aps 12] [--p-error 0.1] [--no-hooks]
+
+Starts ``uvicorn server.main:app`` on 127.0.0.1 with a free port (``--workers`` processes)
+on a fresh database (a temporary SQLite file, or a scratch PostgreSQL database
+``oil_bench_ingest_<pid>`` on 127.0.0.1:5432, dropped afterwards), imports the generated
+office building (3 floors, 81 spaces), then ``--clients`` threads, each its own
+``OilClient`` (own device and user), upload ``--binds`` binds in total as fast as the server
+takes them. Every bind carries ``--scans`` inline scans of the ``--aps`` strongest access
+points of a log-distance model of the building (so the filter clusters real-looking
+signals); with probability ``--p-error`` a bind names a random wrong space of the floor.
+Every bind runs the whole pipeline in its transaction: features, Algorithm 2 over the
+space's binds with the neighbours' accepted binds, bounded re-examination, fingerprint
+rebuild, incremental Voronoi. Prints sustained binds/s (after a warm-up tenth), latency
+percentiles, errors and the final statuses. No assertions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import uuid
+from datetime import UTC, datetime, timedelta
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def pg_database() -> tuple[str, object]:
+    import psycopg
+
+    name = f"oil_bench_ingest_{os.getpid()}"
+    admin = psycopg.connect("postgresql://postgres@127.0.0.1:5432/test", autocommit=True)
+    admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+    admin.execute(f'CREATE DATABASE "{name}"')
+
+    def drop() -> None:
+        admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+        admin.close()
+
+    return f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}", drop
+
+
+def wait_ready(url: str, proc: subprocess.Popen, timeout: float = 60.0) -> None:
+    import httpx
+
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if proc.poll() is not None:
+            raise RuntimeError(f"server exited with {proc.returncode}")
+        try:
+            if httpx.get(url + "/healthz", timeout=1.0).status_code == 200:
+                return
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.2)
+    raise RuntimeError("server did not come up")
+
+
+def signals(plan, n_aps_per_floor: int = 6, seed: int = 0):
+    """Per space: {bssid: mean dBm} from a log-distance model (Eq. 2.1) with wall/floor loss."""
+    rng = np.random.default_rng(seed)
+    aps = []
+    for fi, f in enumerate(plan.floors):
+        xy = np.array([s.centroid for s in f.spaces])
+        lo, hi = xy.min(0), xy.max(0)
+        for k in range(n_aps_per_floor):
+            aps.append((f"0a:00:00:00:{fi:02x}:{k:02x}", fi, lo + (hi - lo) * rng.random(2)))
+    out = {}
+    for fi, f in enumerate(plan.floors):
+        for s in f.spaces:
+            c = np.asarray(s.centroid)
+            sig = {}
+            for b, af, p in aps:
+                d = max(float(np.linalg.norm(c - p)), 1.0)
+                rssi = -35 - 30 * np.log10(d) - 15 * abs(af - fi) + rng.normal(0, 3)
+                if rssi > -92:
+                    sig[b] = rssi
+            out[s.name] = sig
+    return out
+
+
+def run(args: argparse.Namespace, backend: str) -> dict:
+    import httpx
+
+    from client import OilClient, Reading, Scan
+    from oil.floorplan.geojson import dump_geojson
+    from oil.sim.building import generate_office_building
+    from server.auth import create_token
+    from server.db import make_engine, make_sessionmaker, migrate
+
+    tmp = tempfile.TemporaryDirectory()
+    drop = None
+    if backend == "sqlite":
+        db_url = f"sqlite:///{tmp.name}/ingest.db"
+    else:
+        db_url, drop = pg_database()
+    engine = make_engine(db_url)
+    migrate(engine)
+    with make_sessionmaker(engine)() as s:
+        admin_t = create_token(s, name="admin", role="admin").token
+        tokens = [create_token(s, name=f"u{i}", role="user").token for i in range(args.clients)]
+    engine.dispose()
+    port = free_port()
+    base = f"http://127.0.0.1:{port}"
+    env = {**os.environ, "OIL_DATABASE_URL": db_url, "OIL_MIGRATE_ON_START": "false"}
+    if args.no_hooks:
+        env["OIL_FILTER_ENABLED"] = "0"
+    cmd = [
+        sys.executable,
+        "-m",
+        "uvicorn",
+        "server.main:app",
+        "--host",
+        "127.0.0.1",
+        "--port",
+        str(port),
+        "--workers",
+        str(args.workers),
+        "--log-level",
+        "warning",
+        "--no-access-log",
+    ]
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env)
+    try:
+        wait_ready(base, proc)
+        plan = generate_office_building(seed=0)
+        with OilClient(base_url=base, token=admin_t) as admin:
+            admin.import_floorplan("bench", dump_geojson(plan), format="geojson")
+        sig = signals(plan)
+        names = [s.name for f in plan.floors for s in f.spaces if s.category.accessible]
+        floor_of = {s.name: f.name for f in plan.floors for s in f.spaces}
+        by_floor = {
+            f.name: [s.name for s in f.spaces if s.category.accessible] for f in plan.floors
+        }
+        rng = np.random.default_rng(1)
+        t0 = datetime(2026, 1, 5, tzinfo=UTC)
+        jobs = []
+        for k in range(args.binds):
+            true = names[int(rng.integers(len(names)))]
+            claim = true
+            if rng.random() < args.p_error:
+                claim = str(rng.choice(by_floor[floor_of[true]]))
+            top = sorted(sig[true].items(), key=lambda kv: -kv[1])[: args.aps]
+            start = t0 + timedelta(seconds=10 * k)
+            scans = [
+                Scan(
+                    start + timedelta(seconds=j),
+                    tuple(
+                        Reading(b, float(np.clip(v + rng.normal(0, 2), -100, -20)))
+                        for b, v in top
+                        if rng.random() > 0.1
+                    ),
+                )
+                for j in range(args.scans)
+            ]
+            jobs.append((claim, start, start + timedelta(seconds=args.scans), scans))
+        lock = threading.Lock()
+        next_job = [0]
+        lat: list[tuple[float, float]] = []  # (finish time, latency)
+        errors: list[str] = []
+
+        def worker(i: int) -> None:
+            with OilClient(
+                base_url=base,
+                token=tokens[i],
+                device_id=f"dev-{i}",
+                device_model="bench",
+                timeout=60.0,
+            ) as c:
+                while True:
+                    with lock:
+                        k = next_job[0]
+                        next_job[0] += 1
+                    if k >= len(jobs):
+                        return
+                    space, start, end, scans = jobs[k]
+                    t = time.perf_counter()
+                    try:
+                        c.bind(
+                            space, start, end, scans=scans, bind_id=uuid.uuid4(), building="bench"
+                        )
+                    except Exception as exc:  # noqa: BLE001 - counted and reported
+                        errors.append(repr(exc)[:200])
+                    done = time.perf_counter()
+                    lat.append((done, done - t))
+
+        t_start = time.perf_counter()
+        threads = [threading.Thread(target=worker, args=(i,)) for i in range(args.clients)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        wall = time.perf_counter() - t_start
+        fin = np.array(sorted(x[0] for x in lat)) - t_start
+        warm = max(1, len(fin) // 10)
+        sustained = (len(fin) - warm) / (fin[-1] - fin[warm - 1]) if len(fin) > warm else 0.0
+        lat_ms = np.array([x[1] for x in lat]) * 1000
+        with httpx.Client(base_url=base, headers={"Authorization": f"Bearer {admin_t}"}) as h:
+            fp = h.get("/v1/fingerprints", params={"building": "bench"}).json()
+            cov = [
+                h.get(f"/v1/buildings/bench/floors/{f.name}/coverage").json() for f in plan.floors
+            ]
+        engine = make_engine(db_url)
+        from sqlalchemy import func, select
+
+        from server.models import BindRow
+
+        with make_sessionmaker(engine)() as s:
+            st = dict(
+                s.execute(select(BindRow.status, func.count()).group_by(BindRow.status)).all()
+            )
+        engine.dispose()
+        res = {
+            "backend": backend,
+            "binds": args.binds,
+            "clients": args.clients,
+            "workers": args.workers,
+            "hooks": not args.no_hooks,
+            "wall_s": wall,
+            "binds_per_s": args.binds / wall,
+            "sustained_binds_per_s": sustained,
+            "latency_ms_median": float(np.median(lat_ms)),
+            "latency_ms_p95": float(np.percentile(lat_ms, 95)),
+            "errors": len(errors),
+            "statuses": st,
+            "fingerprinted_spaces": len(fp["spaces"]),
+            "fingerprint_version": fp["version"],
+            "coverage": [round(c["coverage"], 3) for c in cov],
+        }
+        print(
+            f"{backend:8s} filter+voronoi={'on ' if not args.no_hooks else 'off'} "
+            f"{args.clients} clients, {args.workers} workers: {args.binds} binds in {wall:6.2f} s"
+            f" = {res['binds_per_s']:6.1f} binds/s (sustained {sustained:6.1f}/s) | latency "
+            f"median {res['latency_ms_median']:6.1f} ms, p95 {res['latency_ms_p95']:6.1f} ms | "
+            f"errors {len(errors)} | statuses {st} | {len(fp['spaces'])} fingerprints at "
+            f"v{fp['version']} | coverage {res['coverage']}",
+            flush=True,
+        )
+        if errors:
+            print("  first errors:", errors[:3])
+        return res
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        tmp.cleanup()
+        if drop:
+            drop()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--backend", choices=["sqlite", "postgres", "both"], default="both")
+    ap.add_argument("--binds", type=int, default=1500)
+    ap.add_argument("--clients", type=int, default=8)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--scans", type=int, default=3)
+    ap.add_argument("--aps", type=int, default=12)
+    ap.add_argument("--p-error", type=float, default=0.1)
+    ap.add_argument(
+        "--no-hooks",
+        action="store_true",
+        help="OIL_FILTER_ENABLED=0: accept every bind (still fingerprints, Voronoi)",
+    )
+    ap.add_argument("--json", type=Path, default=None, help="write the figures as JSON")
+    args = ap.parse_args()
+    out = [
+        run(args, b) for b in (["sqlite", "postgres"] if args.backend == "both" else [args.backend])
+    ]
+    if args.json:
+        import json
+
+        args.json.write_text(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
