@@ -16,6 +16,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 
 from oil.floorplan.model import Building, Portal, PortalClass, Space, SpaceCategory
 from oil.routes.building_merge import direction_of, vertical_edges, vertical_landings
@@ -23,7 +24,13 @@ from oil.routes.floor_merge import DETOUR, MATCH_TOLERANCE, merge_portal_nodes, 
 from oil.routes.network import RouteNetwork
 from oil.routes.portals import IMPLICIT_SPACING, PortalNodes, portal_nodes
 from oil.routes.simplify import CONTOUR_THRESHOLD, DP_TOLERANCE, MERGE_THRESHOLD, buffered
-from oil.routes.space_graph import K_LINKS, interior_graphs, link_nodes, project_links
+from oil.routes.space_graph import (
+    K_LINKS,
+    interior_graphs,
+    link_nodes,
+    project_links,
+    route_via_raw,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -115,6 +122,25 @@ def _half_stairs(spaces: Sequence[Space], index: dict[str, int], portals: Sequen
     return vertical & ~has_vertical
 
 
+def _snap_inside(pts: np.ndarray, psp: np.ndarray, spaces: Sequence[Space],
+                 bpolys: np.ndarray) -> np.ndarray:
+    """Points outside their (buffered) space moved to the nearest point of the space."""
+    if len(pts) == 0:
+        return pts
+    inside = shapely.covered_by(shapely.points(pts), bpolys[psp])
+    out = np.flatnonzero(~inside)
+    if len(out) == 0:
+        return pts
+    polys = np.array([spaces[i].polygon for i in psp[out]], dtype=object)
+    has = np.array([g is not None for g in polys], bool)
+    res = pts.copy()
+    if has.any():
+        o = out[has]
+        line = shapely.shortest_line(polys[has], shapely.points(pts[o]))
+        res[o] = shapely.get_coordinates(shapely.get_point(line, 0))
+    return res
+
+
 def _portal_pass(spaces: Sequence[Space], index: dict[str, int], portals: Sequence[Portal],
                  p: RouteParams) -> PortalNodes:
     """Step 4 and the §7.2.2 merge of matching portal nodes."""
@@ -150,14 +176,19 @@ def build_route_network(building: Building, params: RouteParams | None = None, *
     floor_t: dict[str, float] = {}
     # ---- per floor: per-space graphs (steps 1-3) and portal nodes (step 4, merge) ------------
     gx, go, ge, pns = [], [], [], []
-    offset = n_int = 0
+    rawx, rawo, rawe = [], [], []
+    offset = n_int = n_raw = 0
     for fi, fl in enumerate(building.floors):
         t0 = time.perf_counter()
-        (xy, own, e), st = interior_graphs(
+        (xy, own, e), st, (rx, ro, re_) = interior_graphs(
             fl.spaces, contour_threshold=p.contour_threshold, merge_threshold=p.merge_threshold,
             dp_tolerance=p.dp_tolerance, simplify=p.simplify, densify=p.densify,
-            smooth=p.smooth, prune=p.prune,
+            smooth=p.smooth, prune=p.prune, return_raw=True,
             bpolys=bpolys[offset:offset + len(fl.spaces)])
+        rawx.append(rx)
+        rawo.append(ro + offset)
+        rawe.append(re_ + n_raw)
+        n_raw += len(rx)
         gx.append(xy)
         go.append(own + offset)
         ge.append(e + n_int)
@@ -186,14 +217,32 @@ def build_route_network(building: Building, params: RouteParams | None = None, *
     pts = np.concatenate([pn.xy, pn.xy, vxy])
     psp = np.r_[pn.source, pn.target, vspace].astype(int)
     P = len(pn)
+    # a portal node drawn in a gap between two spaces (e.g. a mall unit's contour a few dm
+    # off the walkable area) is tested for visibility from its nearest point in the space
+    pts = _snap_inside(pts, psp, spaces, bpolys)
     if p.link == "project":
         (ixy, iown, iedges), lk, unresolved = project_links(
             pts, psp, ixy, iown, iedges, bpolys, snap=max(p.merge_threshold, 1e-6))
     else:
         lk, unresolved = np.empty((0, 2), int), np.arange(len(pts))
+    links_blind = 0
     if len(unresolved):
-        pairs, _ = link_nodes(pts[unresolved], psp[unresolved], ixy, iown, bpolys, k=p.k_links)
-        lk = np.concatenate([lk, np.column_stack([unresolved[pairs[:, 0]], pairs[:, 1]])])
+        pairs, vis = link_nodes(pts[unresolved], psp[unresolved], ixy, iown, bpolys,
+                                k=p.k_links)
+        blind = np.unique(pairs[~vis, 0])
+        keep = ~np.isin(pairs[:, 0], blind)
+        lk = np.concatenate([lk, np.column_stack([unresolved[pairs[keep, 0]], pairs[keep, 1]])])
+        if len(blind):  # no visible node: walk the raw medial axis (space_graph.route_via_raw)
+            raw = (np.concatenate(rawx), np.concatenate(rawo).astype(int),
+                   np.concatenate(rawe).astype(int).reshape(-1, 2))
+            req = unresolved[blind]
+            (ixy, iown, iedges), lk2, left = route_via_raw(pts[req], psp[req], (ixy, iown, iedges),
+                                                           raw, bpolys)
+            lk = np.concatenate([lk, np.column_stack([req[lk2[:, 0]], lk2[:, 1]])])
+            if len(left):  # nothing visible at all: the nearest node, counted
+                pairs, _ = link_nodes(pts[req[left]], psp[req[left]], ixy, iown, bpolys, k=1)
+                lk = np.concatenate([lk, np.column_stack([req[left][pairs[:, 0]], pairs[:, 1]])])
+                links_blind = len(left)
     # global node ids: interior, portal, vertical
     n_i = len(ixy)
     req_node = np.r_[n_i + np.arange(P), n_i + np.arange(P), n_i + P + np.arange(len(vxy))]
@@ -296,5 +345,6 @@ def build_route_network(building: Building, params: RouteParams | None = None, *
         edge_kind=ekind.astype(object), role=role.astype(object), direction=direction,
         floor_diff=fdiff.astype(int),
         metadata={"building": building.name, "build_s": total, "link_merge_s": merge_s,
+                  "links_without_visibility": links_blind,
                   "floor_timings": floor_t, "stats": stats},
     )

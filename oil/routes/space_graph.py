@@ -29,13 +29,15 @@ def interior_graphs(spaces: Sequence[Space], *, contour_threshold: float = CONTO
                     merge_threshold: float = MERGE_THRESHOLD, dp_tolerance: float = DP_TOLERANCE,
                     simplify: bool = True, bpolys: np.ndarray | None = None,
                     densify: float | None = None, smooth: float | None = None,
-                    prune: bool = False
+                    prune: bool = False, return_raw: bool = False
                     ) -> tuple[Graph, dict[str, int]]:
     """Steps 1-3 of §7.2.1: interior (medial-axis) graphs of ``spaces``, owner = index into
     ``spaces``. Spaces without a polygon get one node at their centroid. Also returns node
-    counts after each step (``raw``, ``simplified``)."""
+    counts after each step (``raw``, ``simplified``); with ``return_raw`` also the raw
+    medial-axis graph (for :func:`route_via_raw`)."""
     owner, tri = triangulate_spaces(spaces, densify, smooth)
     xy, own, edges = medial_axis_graph(owner, tri, len(spaces))
+    raw = (xy, own, edges)
     polys = [s.polygon for s in spaces]
     stats = {"triangles": len(tri), "raw_nodes": len(xy), "raw_edges": len(edges)}
     if simplify:
@@ -57,6 +59,8 @@ def interior_graphs(spaces: Sequence[Space], *, contour_threshold: float = CONTO
     edges = np.sort(inv[edges], axis=1) if len(edges) else edges.reshape(0, 2)
     edges = np.unique(edges, axis=0) if len(edges) else edges
     stats.update(nodes=len(xy), edges=len(edges))
+    if return_raw:
+        return (xy, own.astype(int), edges.astype(int)), stats, raw  # type: ignore[return-value]
     return (xy, own.astype(int), edges.astype(int)), stats
 
 
@@ -224,9 +228,6 @@ def project_links(points: np.ndarray, space_of_point: np.ndarray, xy: np.ndarray
                 chain.append(fid)
                 node[g] = fid
                 last_s = s_along[g]
-            if elen[grp[0]] - last_s < snap and len(chain) > 1:
-                # the last foot is close to v: merge it into v
-                pass
             chain.append(v)
             drop_edge.append(e)
             add_edges.extend(itertools.pairwise(chain))
@@ -236,3 +237,73 @@ def project_links(points: np.ndarray, space_of_point: np.ndarray, xy: np.ndarray
     own2 = np.concatenate([owner, np.asarray(new_owner, int)])
     e2 = np.concatenate([edges[keep], np.asarray(add_edges, int).reshape(-1, 2)])
     return (xy2, own2, e2), np.column_stack([rp, node]), unresolved
+
+
+def route_via_raw(points: np.ndarray, space_of_point: np.ndarray, graph: Graph, raw: Graph,
+                  bpolys: np.ndarray) -> tuple[Graph, np.ndarray, np.ndarray]:
+    """Fallback of step 5 for portal nodes that see no node of the simplified graph (e.g. in
+    a narrow dead-end alley whose nodes step 3a removed): walk the *raw* medial axis of the
+    space from the nearest raw node the portal sees to the raw node closest (along the raw
+    graph plus a visible last hop) to a simplified node, and add that path to the graph.
+
+    Returns the grown graph, (L, 2) links (point index, node index) and the indices of the
+    points still unresolved (no visible raw node either)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+    from scipy.spatial import cKDTree
+
+    xy, owner, edges = graph
+    rxy, rown, redges = raw
+    new_xy: list[np.ndarray] = []
+    new_own: list[int] = []
+    new_e: list[tuple[int, int]] = []
+    links: list[tuple[int, int]] = []
+    left: list[int] = []
+    for pi in range(len(points)):
+        s = int(space_of_point[pi])
+        R = np.flatnonzero(rown == s)
+        S = np.flatnonzero(owner == s)
+        if len(R) == 0 or len(S) == 0:
+            left.append(pi)
+            continue
+        p = points[pi]
+        seg = shapely.linestrings(np.stack([np.repeat(p[None], len(R), 0), rxy[R]], axis=1))
+        vis = shapely.covered_by(seg, bpolys[s])
+        if not vis.any():
+            left.append(pi)
+            continue
+        d0 = np.linalg.norm(rxy[R] - p, axis=1)
+        r0 = int(np.flatnonzero(vis)[np.argmin(np.where(vis, d0, np.inf)[vis])])
+        local = {int(g): k for k, g in enumerate(R)}
+        m = np.isin(redges, R).all(1)
+        le = np.array([[local[int(a)], local[int(b)]] for a, b in redges[m]], int).reshape(-1, 2)
+        w = np.linalg.norm(rxy[R[le[:, 0]]] - rxy[R[le[:, 1]]], axis=1) if len(le) else []
+        A = coo_matrix((np.r_[w, w], (np.r_[le[:, 0], le[:, 1]], np.r_[le[:, 1], le[:, 0]])),
+                       shape=(len(R), len(R))).tocsr()
+        dist, pred = dijkstra(A, indices=r0, return_predecessors=True)
+        tree = cKDTree(xy[S])
+        dn, jn = tree.query(rxy[R])
+        hop = shapely.linestrings(np.stack([rxy[R], xy[S[jn]]], axis=1))
+        ok = shapely.covered_by(hop, bpolys[s]) & np.isfinite(dist)
+        if not ok.any():
+            left.append(pi)
+            continue
+        cost = np.where(ok, dist + dn, np.inf)
+        rk = int(np.argmin(cost))
+        path = [rk]
+        while path[-1] != r0:
+            path.append(int(pred[path[-1]]))
+        path = path[::-1]
+        ids = []
+        for k in path:
+            ids.append(len(xy) + len(new_xy))
+            new_xy.append(rxy[R[k]])
+            new_own.append(s)
+        new_e.extend(itertools.pairwise(ids))
+        new_e.append((ids[-1], int(S[jn[rk]])))
+        links.append((pi, ids[0]))
+    if new_xy:
+        xy = np.concatenate([xy, np.asarray(new_xy)])
+        owner = np.concatenate([owner, np.asarray(new_own, int)])
+        edges = np.concatenate([edges, np.asarray(new_e, int).reshape(-1, 2)])
+    return (xy, owner, edges), np.asarray(links, int).reshape(-1, 2), np.asarray(left, int)
