@@ -60,6 +60,7 @@ def test_real_floor_f1_network(tmp_path):
     assert _unit_reachability(net, b) == []
     acc = [s.name for s in b.floors[0].spaces if s.category.accessible]
     assert net.unreachable_spaces(acc) == []
+    assert net.metadata["links_without_visibility"] == 0
     check_geometry(net, b, eps=0.6)  # units overlap or leave gaps up to the 0.5 m tolerance
     from oil.routes.plot import plot_floor
 

@@ -39,3 +39,24 @@ def test_adjacency_and_components():
 def test_unreachable_spaces_names_isolated_space():
     net = build_route_network(tower(2))
     assert net.unreachable_spaces(["L0-C", "L1-C", "ghost"]) == ["ghost"]
+
+
+def test_wall_check_catches_an_edge_through_a_wall(three_rooms):
+    """The quality check itself can fail: an edge R1 -> R2 straight through their wall."""
+    from dataclasses import replace
+
+    import pytest
+
+    from tests.oil.routes.conftest import check_geometry
+
+    net = build_route_network(three_rooms)
+    a = int(np.flatnonzero((net.space == "R1") & (net.kind == "interior"))[0])
+    b = int(np.flatnonzero((net.space == "R2") & (net.kind == "interior"))[0])
+    bad = replace(net, edges=np.vstack([net.edges, [a, b]]), length=np.append(net.length, 1.0),
+                  edge_kind=np.append(net.edge_kind, "horizontal").astype(object),
+                  role=np.append(net.role, "intra").astype(object),
+                  direction=np.append(net.direction, "").astype(object),
+                  floor_diff=np.append(net.floor_diff, 0))
+    check_geometry(net, three_rooms)
+    with pytest.raises(AssertionError, match="wall"):
+        check_geometry(bad, three_rooms)
