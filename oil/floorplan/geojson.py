@@ -159,8 +159,9 @@ def _space(props: Mapping[str, Any], geom: Any, i: int) -> Space:
         if not isinstance(geom, Mapping) or geom.get("type") != "Polygon":
             raise _bad(f"space {name!r}: geometry must be a Polygon or null", "geometry", name)
         rings = geom.get("coordinates") or []
-        if not rings:
-            raise _bad(f"space {name!r}: empty polygon", "geometry.coordinates", name)
+        if not isinstance(rings, list) or not rings:
+            raise _bad(f"space {name!r}: Polygon coordinates must be a non-empty list of rings",
+                       "geometry.coordinates", name)
         ext = _coords(rings[0], "geometry.coordinates[0]", name)
         holes = [_coords(r, f"geometry.coordinates[{k + 1}]", name)
                  for k, r in enumerate(rings[1:])]
@@ -174,10 +175,16 @@ def _space(props: Mapping[str, Any], geom: Any, i: int) -> Space:
     else:
         raise _bad(f"space {name!r}: centroid must be [x, y]", "properties.centroid", name)
     tris = []
-    for t in props.get("triangles") or []:
+    raw_tris = props.get("triangles") or []
+    if not isinstance(raw_tris, list):
+        raise _bad(f"space {name!r}: triangles must be a list", "properties.triangles", name)
+    for t in raw_tris:
         if not isinstance(t, (list, tuple)) or len(t) != 3:
             raise _bad(f"space {name!r}: a triangle needs 3 indices", "properties.triangles",
                        name)
+        if any(v is None for v in t):
+            raise _bad(f"space {name!r}: triangle indices must be integers",
+                       "properties.triangles", name)
         tris.append(tuple(_opt_int(v, "properties.triangles", name) for v in t))
     return Space(name=name, type_code=str(props.get("type_code", "")), category=category,
                  centroid=centroid, polygon=polygon, triangles=tuple(tris))

@@ -98,6 +98,9 @@ def _doc_with(**props):
     (_doc_with(portal={"edge_index": 1.5}), "invalid-value", "properties.edge_index"),
     (_doc_with(portal={"param": "half"}), "invalid-value", "properties.param"),
     (_doc_with(space={"centroid": [1]}), "invalid-value", "properties.centroid"),
+    (_doc_with(space={"triangles": [[0, None, 1]]}), "invalid-value", "properties.triangles"),
+    (_doc_with(space={"triangles": 7}), "invalid-value", "properties.triangles"),
+    (_doc_with(space={"triangles": [[0, 1]]}), "invalid-value", "properties.triangles"),
 ])
 def test_bad_documents(doc, code, field):
     with pytest.raises(FloorPlanError) as e:

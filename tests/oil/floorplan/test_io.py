@@ -162,7 +162,12 @@ def test_damaged_geojson_raises_only_floorplan_errors(data):
     doc = json.loads(SMALL_DOC)
     for _ in range(data.draw(st.integers(1, 3))):
         node = doc
+        feats = doc.get("features")
+        if isinstance(feats, list) and feats and data.draw(st.booleans()):
+            node = feats[data.draw(st.integers(0, len(feats) - 1))]  # aim at one feature
         for _depth in range(8):
+            if not isinstance(node, (dict, list)):
+                break
             keys = list(node) if isinstance(node, dict) else list(range(len(node)))
             if not keys:
                 break
