@@ -15,6 +15,9 @@ from collections.abc import Mapping
 from dataclasses import replace
 from typing import Any
 
+import shapely
+import shapely.errors
+
 from oil.floorplan.categories import categorize, normalize_type_code
 from oil.floorplan.errors import FloorPlanError
 from oil.floorplan.model import Building
@@ -137,9 +140,10 @@ def _load_mall(data: bytes | str, *, building_name: str | None, floor_name: str 
                                    building_name=building_name)
     except FloorPlanError:
         raise
-    except (ValueError, KeyError, TypeError) as exc:
-        raise FloorPlanError(f"invalid mall floor plan: {exc}", code="invalid-value",
-                             field="body") from None
+    except (ValueError, KeyError, TypeError, AttributeError, IndexError,
+            shapely.errors.ShapelyError) as exc:  # the mall reader's own checks are terse
+        raise FloorPlanError(f"invalid mall floor plan: {type(exc).__name__}: {exc}",
+                             code="invalid-value", field="body") from None
     if isinstance(res, Building):
         return validate_and_repair(res, options=options)
     checked = validate_and_repair(res.building, options=options)
