@@ -97,17 +97,22 @@ def check_geometry(net, building, eps: float = 0.05) -> None:
         acc = shapely.union_all([s.polygon for s in f.spaces if s.category.accessible]).buffer(eps)
         m = horiz & (net.floor[e[:, 0]] == f.name)
         assert shapely.covered_by(lines[m], acc).all(), "edge outside the walkable area"
-    # stronger: each edge stays inside the union of its end nodes' spaces (and, for portal
-    # nodes, the space across): no edge crosses a wall between two rooms
-    idx = np.flatnonzero(horiz)
-    cols = [net.space[e[idx, 0]], net.space[e[idx, 1]],
-            np.where(net.other_space[e[idx, 0]] != "", net.other_space[e[idx, 0]],
-                     net.space[e[idx, 0]]),
-            np.where(net.other_space[e[idx, 1]] != "", net.other_space[e[idx, 1]],
-                     net.space[e[idx, 1]])]
-    buf = {n: spaces[n].polygon.buffer(eps) for n in set(np.concatenate(cols).tolist())}
-    rest = lines[idx]
-    for c in cols:  # what is left of the edge outside each candidate space in turn
+    # stronger, by role: an intra-space edge joins two nodes of one space and stays inside it;
+    # a portal link stays inside the space of its interior end; a merge edge (across an
+    # implicit portal) inside the union of its two spaces. So no edge crosses the wall between
+    # two rooms, even rooms that share a door elsewhere.
+    buf = {n: spaces[n].polygon.buffer(eps) for n in set(net.space.tolist())}
+    intra = np.flatnonzero(net.role == "intra")
+    assert (net.space[e[intra, 0]] == net.space[e[intra, 1]]).all(), "intra edge across spaces"
+    link = np.flatnonzero(net.role == "portal_link")
+    inner = np.where(net.kind[e[link, 0]] == "interior", e[link, 0], e[link, 1])
+    for idx, owners in ((intra, net.space[e[intra, 0]]), (link, net.space[inner])):
+        polys = np.array([buf[n] for n in owners], dtype=object)
+        ok = shapely.covered_by(lines[idx], polys)
+        assert ok.all(), f"edges crossing a wall: {idx[~ok][:5]} ({net.role[idx[~ok]][:5]})"
+    merge = np.flatnonzero(net.role == "merge")
+    rest = lines[merge]
+    for c in (net.space[e[merge, 0]], net.space[e[merge, 1]]):
         rest = shapely.difference(rest, np.array([buf[n] for n in c], dtype=object))
     ok = shapely.is_empty(rest) | (shapely.length(rest) < 1e-6)
-    assert ok.all(), f"edges crossing a wall: {idx[~ok][:5]} ({net.role[idx[~ok]][:5]})"
+    assert ok.all(), f"merge edges crossing a wall: {merge[~ok][:5]}"

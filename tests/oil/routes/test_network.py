@@ -58,5 +58,16 @@ def test_wall_check_catches_an_edge_through_a_wall(three_rooms):
                   direction=np.append(net.direction, "").astype(object),
                   floor_diff=np.append(net.floor_diff, 0))
     check_geometry(net, three_rooms)
-    with pytest.raises(AssertionError, match="wall"):
+    with pytest.raises(AssertionError, match="across spaces|wall"):
         check_geometry(bad, three_rooms)
+    # a portal link from the corridor door node into R2 through R2's wall with R1
+    door = int(np.flatnonzero(net.door & (net.other_space == "C") & (net.space == "R1")
+                              | net.door & (net.space == "C") & (net.other_space == "R1"))[0])
+    bad2 = replace(net, edges=np.vstack([net.edges, [door, b]]),
+                   length=np.append(net.length, 1.0),
+                   edge_kind=np.append(net.edge_kind, "horizontal").astype(object),
+                   role=np.append(net.role, "portal_link").astype(object),
+                   direction=np.append(net.direction, "").astype(object),
+                   floor_diff=np.append(net.floor_diff, 0))
+    with pytest.raises(AssertionError, match="wall"):
+        check_geometry(bad2, three_rooms)
