@@ -39,3 +39,9 @@ def create_token_cmd(role: str, name: str, database_url: str | None) -> None:
         f"created a {role} token for {name!r} (store it now: it is shown only once)", err=True
     )
     click.echo(issued.token)
+
+
+# Issue 5: re-run the erroneous-bind filter over a building (cli/admin_organic.py).
+from cli.admin_organic import reclassify as _reclassify
+
+admin.add_command(_reclassify)
