@@ -73,3 +73,34 @@ def test_tiny_uji_stream():
     assert res["accepted"].all()
     acc = accuracy_sweep(data, [0.0], "building", BindFilter(method="contrast"), n_test=60)
     assert 0 < acc[0]["accuracy_oracle"] <= 1
+
+
+def test_sim_organic_cli(tmp_path):
+    from cli.organic import sim_organic
+
+    out = tmp_path / "s.json"
+    res = CliRunner().invoke(sim_organic, ["--floors", "1", "--rooms-per-side", "3", "--users",
+                                           "6", "--steps", "30", "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    r = json.loads(out.read_text())
+    assert r["binds"] >= r["erroneous"] >= 0 and "coverage" in r
+    out2 = tmp_path / "p.json"
+    res = CliRunner().invoke(sim_organic, ["--prompting", "--runs", "1", "--grid", "6",
+                                           "--json", str(out2), "--png", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    assert set(json.loads(out2.read_text())["prompts_to_80pct_coverage"]) == {
+        "periodic", "inverse_coverage", "voronoi_passive", "voronoi_active"}
+    assert (tmp_path / "fig3-6_prompting.png").exists()
+
+
+@needs_uji
+@pytest.mark.data
+def test_tune_threshold_cli_on_uji(tmp_path):
+    from cli.organic import organic
+
+    out = tmp_path / "t.json"
+    res = CliRunner().invoke(organic, ["tune-threshold", "--data", str(uji_training()),
+                                       "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    r = json.loads(out.read_text())
+    assert 5 < r["d_star_equal_priors"] < r["d_star_90pct_correct"] < 30
