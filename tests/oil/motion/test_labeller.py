@@ -2,7 +2,7 @@ import itertools
 
 import numpy as np
 import pytest
-from conftest import frame_accuracy
+from tests.oil.motion.conftest import frame_accuracy
 
 from oil.motion.labeller import MotionLabeller, StreamingLabeller
 from oil.motion.sensor_log import SensorLog, Stream
