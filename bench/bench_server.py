@@ -7,7 +7,8 @@ Drives the real app through its ASGI test transport with the SDK. Each bind carr
 ``--scans`` inline scans of 8 readings. ``--no-hooks`` detaches the derived-state hooks
 (bind filter, fingerprints, coverage, route networks) to time storage alone. PostgreSQL:
 a scratch database ``oil_bench_<pid>`` on 127.0.0.1:5432 (dropped afterwards).
-Prints wall-clock figures; no assertions.
+Prints wall-clock figures (and process CPU time per bind, less sensitive to a busy
+machine); no assertions.
 """
 
 from __future__ import annotations
@@ -81,6 +82,7 @@ def run(backend: str, *, n_binds: int, n_scans: int, hooks: bool) -> None:
             t0 = datetime(2026, 1, 5, tzinfo=UTC)
             bssids = [f"0a:00:00:00:00:{i:02x}" for i in range(8)]
             lat = []
+            cpu0 = time.process_time()
             for k in range(n_binds):
                 start = t0 + timedelta(minutes=k)
                 scans = [
@@ -100,6 +102,7 @@ def run(backend: str, *, n_binds: int, n_scans: int, hooks: bool) -> None:
                     building="bench",
                 )
                 lat.append(time.perf_counter() - t)
+            cpu_ms = (time.process_time() - cpu0) / max(n_binds, 1) * 1000
             lat_ms = np.asarray(lat) * 1000
             t = time.perf_counter()
             for _ in range(20):
@@ -110,7 +113,7 @@ def run(backend: str, *, n_binds: int, n_scans: int, hooks: bool) -> None:
             f"{report.portals} portals: {t_import * 1000:7.1f} ms | {n_binds} binds x "
             f"{n_scans} scans: median {np.median(lat_ms):6.1f} ms, p95 "
             f"{np.percentile(lat_ms, 95):6.1f} ms, {n_binds / (lat_ms.sum() / 1000):6.1f} "
-            f"binds/s | GET spaces ({len(plan.floors[0].spaces)}): {t_spaces:5.1f} ms"
+            f"binds/s, {cpu_ms:5.1f} ms CPU/bind | GET spaces ({len(plan.floors[0].spaces)}): {t_spaces:5.1f} ms"
         )
     finally:
         app.state.engine.dispose()
