@@ -114,6 +114,8 @@ def tune_threshold(data: str, json_out: str, method: str, seed: int, png_dir: st
 @click.option("--n-test", default=1000, show_default=True, help="Held-out scans per point.")
 @click.option("--localizer", type=click.Choice(["thesis", "oil"]), default="thesis",
               show_default=True, help="Fig. 3-8 localizer (oil.eval.uji.make_localizer).")
+@click.option("--relabel", is_flag=True,
+              help="Fig. 3-8 also with rejected binds moved to their best-matching space.")
 @click.option("--prompting-runs", default=300, show_default=True,
               help="Fig. 3-6 runs per policy (0 to skip).")
 @click.option("--grid", default=100, show_default=True, help="Fig. 3-6 grid size.")
@@ -121,7 +123,7 @@ def tune_threshold(data: str, json_out: str, method: str, seed: int, png_dir: st
 @click.option("--json", "json_out", required=True)
 @click.option("--png", "png_dir", default=None)
 def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radius, p_errors,
-                 n_test, localizer, prompting_runs, grid, max_binds, json_out, png_dir) -> None:
+                 n_test, localizer, relabel, prompting_runs, grid, max_binds, json_out, png_dir) -> None:
     """Figs. 3-6, 3-7, 3-8 on the UJIIndoorLoc organic stream or the simulator."""
     from tqdm import tqdm
 
@@ -150,7 +152,7 @@ def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radi
     if sweep:
         with tqdm(total=len(sweep), desc="Fig. 3-8 p_e sweep") as bar:
             acc = accuracy_sweep(ob, sweep, error_model, chosen, seed, n_test, localizer,
-                                 progress=bar.update)
+                                 progress=bar.update, relabel=relabel)
         result["accuracy"] = acc
         for key in ("accuracy_no_filter", "accuracy_filter", "accuracy_oracle"):
             result[key] = {f"{r['p_error']:g}": r[key] for r in acc}

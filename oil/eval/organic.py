@@ -269,6 +269,22 @@ def _test_subset(data: OrganicBinds, n_test: int | None, rng: np.random.Generato
     return np.sort(rng.choice(n, n_test, replace=False))
 
 
+def relabel_rejected(data: OrganicBinds, claimed: np.ndarray, accepted: np.ndarray) -> np.ndarray:
+    """Beyond the thesis: move each rejected bind to the space of its nearest accepted bind
+    (Eq. 3.2) in the same building — the contrast method's "best match elsewhere"."""
+    from oil.organic.signal_distance import pairwise_signal_distance
+
+    out = claimed.copy()
+    rej, acc = np.flatnonzero(~accepted), np.flatnonzero(accepted)
+    if len(rej) == 0 or len(acc) == 0:
+        return out
+    d = pairwise_signal_distance(data.vectors[rej], data.vectors[acc])
+    g = data.space_group
+    d[g[claimed[rej]][:, None] != g[claimed[acc]][None, :]] = np.inf
+    out[rej] = claimed[acc[np.argmin(d, axis=1)]]
+    return out
+
+
 def accuracy_sweep(
     data: OrganicBinds,
     p_errors: Sequence[float],
@@ -278,9 +294,11 @@ def accuracy_sweep(
     n_test: int | None = 1000,
     localizer: str = "thesis",
     progress: Callable[[int], None] | None = None,
+    relabel: bool = False,
 ) -> list[dict]:
     """Fig. 3-8: accuracy against p_e for no filter, the clustering/contrast filter and an
-    oracle (exactly the erroneous binds removed)."""
+    oracle (exactly the erroneous binds removed); with ``relabel`` also the filter with
+    rejected binds moved to their best-matching space (:func:`relabel_rejected`)."""
     rng = np.random.default_rng(seed)
     test_idx = _test_subset(data, n_test, rng)
     out = []
@@ -295,6 +313,15 @@ def accuracy_sweep(
             row[f"accuracy_{name}"] = m["space"]
             row[f"floor_{name}"] = m["floor"]
             row[f"error_m_{name}"] = m["error_m"]
+        if relabel:
+            moved = relabel_rejected(data, st.claimed, res["accepted"])
+            m = localization_accuracy(data, moved, np.ones(data.n_binds, dtype=bool), test_idx,
+                                      localizer, details=True)
+            row["accuracy_relabel"] = m["space"]
+            row["error_m_relabel"] = m["error_m"]
+            rej = ~res["accepted"]
+            row["relabel_correct"] = (float((moved[rej] == data.space[rej]).mean())
+                                      if rej.any() else float("nan"))
         row["gain"] = row["accuracy_filter"] - row["accuracy_no_filter"]
         row["gain_oracle"] = row["accuracy_oracle"] - row["accuracy_no_filter"]
         out.append(row)

@@ -30,7 +30,8 @@ def test_tiny_simulated_eval_via_cli(tmp_path):
     out = tmp_path / "r.json"
     res = CliRunner().invoke(eval_organic, [
         "--data", "sim", "--max-binds", "60", "--p-errors", "0,0.5", "--n-test", "40", "--d-star", "12",
-        "--prompting-runs", "1", "--grid", "8", "--json", str(out), "--png", str(tmp_path),
+        "--prompting-runs", "1", "--grid", "8", "--relabel",
+        "--json", str(out), "--png", str(tmp_path),
     ])
     assert res.exit_code == 0, res.output
     r = json.loads(out.read_text())
@@ -38,6 +39,7 @@ def test_tiny_simulated_eval_via_cli(tmp_path):
               "prompts_to_80pct_coverage"):
         assert k in r
     assert set(r["accuracy_oracle"]) == {"0", "0.5"}
+    assert "accuracy_relabel" in r["accuracy"][1]
     assert (tmp_path / "fig3-8_sim_building.png").exists()
 
 
