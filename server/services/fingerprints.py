@@ -193,17 +193,19 @@ def floor_state(session: Session, *, floor: FloorRow, lock: bool = False) -> Org
 def next_fingerprint_version(session: Session, *, building_id: int) -> int:
     """Increment and return the building's fingerprint version. The row stays locked until
     commit, so versions are handed out in commit order (``since`` deltas never miss one)."""
-    building_state(session, building_id=building_id)
     t = OrganicBuildingStateRow
-    return int(
-        session.execute(
-            update(t)
-            .where(t.building_id == building_id)
-            .values(fingerprint_version=t.fingerprint_version + 1, updated_at=utcnow())
-            .returning(t.fingerprint_version)
-            .execution_options(synchronize_session=False)
-        ).scalar_one()
+    stmt = (
+        update(t)
+        .where(t.building_id == building_id)
+        .values(fingerprint_version=t.fingerprint_version + 1, updated_at=utcnow())
+        .returning(t.fingerprint_version)
+        .execution_options(synchronize_session=False)
     )
+    v = session.execute(stmt).scalar_one_or_none()
+    if v is None:  # first time for this building
+        building_state(session, building_id=building_id)
+        v = session.execute(stmt).scalar_one()
+    return int(v)
 
 
 # --------------------------------------------------------------------------- rebuild

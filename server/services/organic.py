@@ -353,6 +353,7 @@ def _finish(
     outcome: Outcome,
     floors: dict[int, FloorRow],
     increments: dict[int, BindFeatureRow] | None = None,
+    keep: tuple[Any, ...] = (),
 ) -> Outcome:
     session.flush()
     for s in to_rebuild.values():
@@ -395,7 +396,8 @@ def on_bind_stored(
     assert space is not None
     floor = session.get(FloorRow, space.floor_id)
     assert floor is not None
-    fps.floor_state(session, floor=floor, lock=True)  # serialise this floor's binds
+    # Serialise this floor's binds (kept referenced: later look-ups hit the identity map).
+    floor_state = fps.floor_state(session, floor=floor, lock=True)
     feat = fps.bind_features(session, bind=bind, new=True)
     session.flush()
     nbr_ids = cached_neighbours(session, space=space, radius=config.radius)
@@ -430,6 +432,7 @@ def on_bind_stored(
         outcome=outcome,
         floors={floor.id: floor},
         increments=increments,
+        keep=(floor_state,),
     )
 
 
