@@ -57,6 +57,7 @@ class FeatureConfig:
     feature_set: str = "extended"  # "thesis" (Table 6.1 only) or "extended"
     log_relative: bool = True  # extended: also features relative to the log's own gait
     gait_std: float = 1.0  # m/s², acc-magnitude std (2 s) above which a sample is "gait"
+    posture_windows: tuple[int, ...] = ()  # extended: extra (longer) windows, orientation only
     extended_binning: str = "equal"  # non-thesis features: "equal" (7 equal bins) or "quantile"
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
 
@@ -217,6 +218,12 @@ def extract(log: SensorLog, cfg: FeatureConfig | None = None,
             add(f"az_halfdiff@{tau}", SYMMETRIC, nan())
         if cfg.feature_set == "extended":
             _extended(add, p, win, tau, cfg, nan)
+            if cfg.log_relative:
+                _relative(add, p, win, tau, rel, nan)
+    if cfg.feature_set == "extended":
+        for tau in cfg.posture_windows:
+            for k, ax in enumerate("xyz"):
+                add(f"up_{ax}@{tau}", EQUAL, win.gather(p.up[:, k], tau).mean(axis=1))
             if cfg.log_relative:
                 _relative(add, p, win, tau, rel, nan)
     for tau in cfg.long_windows:
