@@ -436,7 +436,7 @@ def plot_ablation(ab: dict, path: str | Path) -> None:
     ax.set_xticks(x, short, rotation=60, ha="right", fontsize=7)
     ax.set_ylabel("compensated F")
     ax.set_ylim(0, 1.05)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="lower center", ncol=3, framealpha=0.9)
     ax.set_title("Feature windows (cf. thesis Figure 6-5)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
