@@ -83,11 +83,14 @@ def test_hapt_smoke():
 def test_ilc_turn_truth_matches_gyro():
     from oil.motion.preprocess import preprocess
 
-    items = ev.ilc_items(ilc_site(), {"F1"})[:5]
-    turns = [(i, e) for i in items for e in i.extra["turns"]]
+    from oil.motion.readers import read_ilc_trace
+
+    files = [f for f in ev.ilc_trace_files(ilc_site()) if f.stat().st_size > 1000][:4]
+    logs = [read_ilc_trace(f) for f in files]
+    turns = [(lg, e) for lg in logs for e in ev.ilc_turns(lg)]
     assert turns
-    for item, e in turns:
-        p = preprocess(item.log)
+    for log, e in turns:
+        p = preprocess(log)
         m = (p.t >= e.start_s - 0.5) & (p.t <= e.end_s + 0.5)
         gyro_deg = np.degrees(p.yaw[m].sum() / p.rate_hz)
         assert np.sign(gyro_deg) == np.sign(e.angle_deg)
