@@ -32,7 +32,10 @@ What becomes of a floor:
 * **Back rooms** (accessible units with no stretch on the walkable area) get an *explicit*
   portal pair (a door at the middle of the longest shared wall) to the neighbouring
   accessible unit sharing the longest wall among those already connected, repeated until no
-  more units can be connected; any unit left over is reported (``unit_unreachable``).
+  more units can be connected; any unit left over is reported (``unit_unreachable``). A unit
+  drawn *inside* another (at least half its area overlaps, e.g. a seating area in a shop) gets
+  its door in the middle of its longest edge inside the container, and the container's
+  partner portal has no position (its contour does not pass there).
 * No vertical portals: escalators are not drawn. Walkable components that the plan does not
   connect stay separate; nothing is bridged.
 """
@@ -343,6 +346,8 @@ def build_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, 
         shared_len = shapely.length(shared)
         good = shared_len >= opt.min_portal
         src, bj, shared, shared_len = src[good], bj[good], shared[good], shared_len[good]
+        overlap = shapely.area(shapely.intersection(unit_arr[src], unit_arr[bj]))
+        nested = overlap >= 0.5 * shapely.area(unit_arr[src])
         changed = True
         while changed and todo.any():
             changed = False
@@ -353,13 +358,21 @@ def build_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, 
                 m = np.flatnonzero(cand & (src == u))
                 best = m[np.lexsort((bj[m], -shared_len[m]))[0]]
                 v = int(bj[best])
-                door = _door_on(unit_polys[u], unit_polys[v], shared[best])
-                if door is None:
-                    continue
-                (eu, pu), (ev, pv) = door
                 un, vn = unit_spaces_meta[u][0], unit_spaces_meta[v][0]
-                portals.append(Portal(un, vn, PortalKind.EXPLICIT, edge_index=eu, param=pu))
-                portals.append(Portal(vn, un, PortalKind.EXPLICIT, edge_index=ev, param=pv))
+                if nested[best]:
+                    # a unit drawn inside another (a seating area in a shop): its door is on
+                    # its own contour, facing the container's inside, where the container's
+                    # contour has no position for the partner
+                    eu, pu = _door_inside(unit_polys[u], unit_polys[v])
+                    portals.append(Portal(un, vn, PortalKind.EXPLICIT, edge_index=eu, param=pu))
+                    portals.append(Portal(vn, un, PortalKind.EXPLICIT))
+                else:
+                    door = _door_on(unit_polys[u], unit_polys[v], shared[best])
+                    if door is None:
+                        continue
+                    (eu, pu), (ev, pv) = door
+                    portals.append(Portal(un, vn, PortalKind.EXPLICIT, edge_index=eu, param=pu))
+                    portals.append(Portal(vn, un, PortalKind.EXPLICIT, edge_index=ev, param=pv))
                 connected[u] = True
                 todo[u] = False
                 changed = True
@@ -382,6 +395,17 @@ def build_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, 
                              "(outline minus units); they connect through units or not at all"))
     floor = Floor(floor_name, level, elevation, tuple(spaces), tuple(portals))
     return floor, report, meta
+
+
+def _door_inside(a: Polygon, container: Polygon) -> tuple[int, float]:
+    """(edge, param) of a door on ``a`` (drawn inside ``container``): the middle of a's
+    longest edge lying inside the container."""
+    _, ei, segs = _contour_edges([a])
+    mids = shapely.points(segs.mean(axis=1))
+    inside = shapely.within(mids, container)
+    length = np.linalg.norm(segs[:, 1] - segs[:, 0], axis=1)
+    j = int(np.argmax(np.where(inside, length, -1.0) if inside.any() else length))
+    return int(ei[j]), 0.5
 
 
 def _door_on(a: Polygon, b: Polygon, shared: Any) -> tuple[tuple[int, float], tuple[int, float]] | None:

@@ -171,3 +171,23 @@ def test_site_folder_floor_order(tmp_path):
     assert np.allclose(b.floors[0].space("B1/A").polygon.bounds, (0, 5, 20, 15), atol=1e-6)
     with pytest.raises(ValueError):
         load_mall_site(tmp_path / "notes")
+
+
+def test_unit_inside_another_gets_an_inner_door():
+    doc = mall_doc()
+    doc["features"].append({"type": "Feature", "properties": {"name": "xiuxiqu"},
+                            "geometry": {"type": "Polygon", "coordinates": [_rect(5, 8, 8, 10)]}})
+    f = load_mall_floor(doc, floor_name="F1", level=1, width=100.0, height=100.0).building.floors[0]
+    seat = f.space("F1/xiuxiqu")
+    assert seat.category is SpaceCategory.COMMON
+    out = [p for p in f.portals if p.source == "F1/xiuxiqu"]
+    assert [(p.target, p.kind) for p in out] == [("F1/A", PortalKind.EXPLICIT)]
+    pt = seat.point_on_edge(out[0].edge_index, out[0].param)
+    assert f.space("F1/A").polygon.contains(__import__("shapely").Point(*pt))
+    back = [p for p in f.portals if p.source == "F1/A" and p.target == "F1/xiuxiqu"]
+    assert len(back) == 1 and back[0].edge_index is None
+    from oil.routes.build import build_route_network
+
+    net = build_route_network(load_mall_floor(doc, floor_name="F1", level=1, width=100.0,
+                                              height=100.0).building)
+    assert "F1/xiuxiqu" not in net.unreachable_spaces(["F1/xiuxiqu", "F1/A"])
