@@ -6,12 +6,17 @@ import json
 from typing import Annotated
 
 from fastapi import APIRouter, Path, Response
+from fastapi.responses import JSONResponse
 
 from server.api.deps import CurrentUser, SessionDep
 from server.api.schemas import BuildingOut, BuildingSummary, FeatureCollection, FloorOut
 from server.services import buildings as svc
 
 router = APIRouter(prefix="/v1/buildings", tags=["buildings"])
+
+
+class GeoJSONResponse(JSONResponse):
+    media_type = "application/geo+json"
 
 BuildingName = Annotated[str, Path(min_length=1, max_length=200)]
 FloorName = Annotated[str, Path(min_length=1, max_length=200)]
@@ -62,7 +67,7 @@ def list_floors(building: BuildingName, session: SessionDep, _user: CurrentUser)
 @router.get(
     "/{building}/floors/{floor}/spaces",
     response_model=FeatureCollection,
-    responses={200: {"content": {"application/geo+json": {}}}},
+    response_class=GeoJSONResponse,
 )
 def floor_spaces(
     building: BuildingName, floor: FloorName, session: SessionDep, _user: CurrentUser

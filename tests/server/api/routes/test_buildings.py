@@ -22,6 +22,7 @@ def test_list_and_read(imported, app_client, user_token, auth):
 def test_spaces_are_geojson_in_metres(imported, app_client, user_token, auth, tiny_building):
     r = app_client.get("/v1/buildings/tiny/floors/2/spaces", headers=auth(user_token))
     assert r.status_code == 200
+    assert r.headers["content-type"].startswith("application/geo+json")
     fc = r.json()
     assert fc["type"] == "FeatureCollection" and fc["properties"]["units"] == "m"
     feats = {f["id"]: f for f in fc["features"]}
