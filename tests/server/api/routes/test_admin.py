@@ -145,3 +145,19 @@ def test_thesis_xml_import_in_feet(app_client, admin_token, auth) -> None:
     (feat,) = fc["features"]
     xs = [p[0] for p in feat["geometry"]["coordinates"][0]]
     assert max(xs) == pytest.approx(3.048)  # 10 ft in metres
+
+
+@pytest.mark.data
+def test_mall_floor_import_over_http(app_client, admin_token, auth):
+    from oil.datasets import ilc_site
+
+    path = ilc_site("site1") / "F1" / "geojson_map.json"
+    if not path.is_file():
+        pytest.skip(f"ILC mall data not found at {path}")
+    r = _post(app_client, admin_token, auth, path.read_bytes(), content_type="application/json")
+    assert r.status_code == 200, r.text
+    out = r.json()
+    assert out["format"] in ("mall", None) and out["floors"] == 1
+    assert out["spaces"] > 100 and out["portals"] > 100
+    fc = app_client.get("/v1/buildings/tiny/floors", headers=auth(admin_token)).json()
+    assert len(fc) == 1 and fc[0]["space_count"] == out["spaces"]
