@@ -7,6 +7,7 @@ schema is made: :func:`migrate` upgrades a database to the newest revision.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -84,13 +85,21 @@ def alembic_config(engine: Engine | None = None) -> Any:
     return cfg
 
 
+_MIGRATE_LOCK = threading.Lock()
+
+
 def migrate(engine_or_url: Engine | str, revision: str = "head") -> None:
-    """Upgrade the database to ``revision`` (default: the newest)."""
+    """Upgrade the database to ``revision`` (default: the newest).
+
+    Alembic's ``context`` is process-global, so upgrades in one process run one at a time;
+    across processes the database serialises them (see ``migrations/env.py``).
+    """
     from alembic import command
 
     engine = make_engine(engine_or_url) if isinstance(engine_or_url, str) else engine_or_url
     try:
-        command.upgrade(alembic_config(engine), revision)
+        with _MIGRATE_LOCK:
+            command.upgrade(alembic_config(engine), revision)
     finally:
         if isinstance(engine_or_url, str):
             engine.dispose()

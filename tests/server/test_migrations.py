@@ -52,3 +52,40 @@ def test_sqlite_connections_use_wal_and_foreign_keys(tmp_path) -> None:
             assert conn.exec_driver_sql("PRAGMA busy_timeout").scalar() == 1234
     finally:
         engine.dispose()
+
+
+def test_concurrent_upgrades_of_one_database_all_succeed(db_url: str) -> None:
+    """Several replicas starting at once, as processes (PostgreSQL: advisory lock;
+    SQLite: the write lock) and as threads of one process (a process-wide lock)."""
+    import subprocess
+    import sys
+    import threading
+
+    code = "import sys; from server.db import migrate; migrate(sys.argv[1])"
+    procs = [
+        subprocess.Popen([sys.executable, "-c", code, db_url], stderr=subprocess.PIPE, text=True)
+        for _ in range(3)
+    ]
+    errors = [p.communicate(timeout=120)[1] for p in procs if p.wait(timeout=120) != 0]
+    assert errors == []
+    thread_errors: list[BaseException] = []
+
+    def work() -> None:
+        try:
+            migrate(db_url)
+        except BaseException as exc:  # noqa: BLE001 - collected for the assertion
+            thread_errors.append(exc)
+
+    threads = [threading.Thread(target=work) for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(120)
+    assert thread_errors == []
+    engine = make_engine(db_url)
+    try:
+        with engine.connect() as conn:
+            ctx = MigrationContext.configure(conn, opts={"compare_type": True})
+            assert compare_metadata(ctx, Base.metadata) == []
+    finally:
+        engine.dispose()
