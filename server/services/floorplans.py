@@ -14,7 +14,7 @@ from typing import Any
 from sqlalchemy.orm import Session
 
 from oil.floorplan.errors import FloorPlanError
-from oil.floorplan.io import load_floorplan
+from oil.floorplan.io import detect_format, load_floorplan
 from oil.floorplan.validation import ImportResult
 from server.problems import InvalidInput
 from server.services.buildings import import_building
@@ -116,4 +116,6 @@ def import_floorplan(
     result = parse_floorplan(
         data, format=format, units=units, building_name=name, type_overrides=type_overrides
     )
+    if format == "auto":
+        format = detect_format(data)  # parsed already, so it is one of the formats
     return store_floorplan(session, name=name, result=result, format=format)

@@ -22,6 +22,7 @@ def _post(client, token, auth, data: bytes, content_type="application/geo+json",
 def test_import_reports_counts_and_version(imported, app_client, user_token, auth) -> None:
     assert imported["building"] == "tiny"
     assert imported["plan_version"] == 1
+    assert imported["format"] == "geojson"  # detected
     assert (imported["floors"], imported["spaces"], imported["portals"]) == (2, 8, 6)
     assert isinstance(imported["report"], list)
     r = app_client.get("/v1/buildings/tiny", headers=auth(user_token))
