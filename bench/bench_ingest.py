@@ -15,7 +15,8 @@ signals); with probability ``--p-error`` a bind names a random wrong space of th
 Every bind runs the whole pipeline in its transaction: features, Algorithm 2 over the
 space's binds with the neighbours' accepted binds, bounded re-examination, fingerprint
 rebuild, incremental Voronoi. Prints sustained binds/s (after a warm-up tenth), latency
-percentiles, errors and the final statuses. No assertions.
+percentiles, errors, the final statuses and the server processes' CPU time per bind (the
+figure that does not depend on what else the machine runs). No assertions.
 """
 
 from __future__ import annotations
@@ -75,6 +76,27 @@ def wait_ready(url: str, proc: subprocess.Popen, timeout: float = 60.0) -> None:
     raise RuntimeError("server did not come up")
 
 
+def process_cpu_s(root: int) -> float:
+    """User + system CPU seconds of process ``root`` and its live descendants (Linux /proc)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    stats: dict[int, tuple[int, float]] = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                f = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            stats[int(d.name)] = (int(f[1]), (int(f[11]) + int(f[12])) / tick)
+    keep, frontier = {root}, [root]
+    while frontier:
+        p = frontier.pop()
+        for pid, (ppid, _) in stats.items():
+            if ppid == p and pid not in keep:
+                keep.add(pid)
+                frontier.append(pid)
+    return sum(stats[p][1] for p in keep if p in stats)
+
+
 def signals(plan, n_aps_per_floor: int = 6, seed: int = 0):
     """Per space: {bssid: mean dBm} from a log-distance model (Eq. 2.1) with wall/floor loss."""
     rng = np.random.default_rng(seed)
@@ -124,6 +146,8 @@ def run(args: argparse.Namespace, backend: str) -> dict:
     env = {**os.environ, "OIL_DATABASE_URL": db_url, "OIL_MIGRATE_ON_START": "false"}
     if args.no_hooks:
         env["OIL_FILTER_ENABLED"] = "0"
+    if args.method:
+        env["OIL_FILTER_METHOD"] = args.method
     cmd = [
         sys.executable,
         "-m",
@@ -172,7 +196,16 @@ def run(args: argparse.Namespace, backend: str) -> dict:
                 )
                 for j in range(args.scans)
             ]
-            jobs.append((claim, start, start + timedelta(seconds=args.scans), scans))
+            jobs.append(
+                (
+                    claim,
+                    start,
+                    start + timedelta(seconds=args.scans),
+                    scans,
+                    uuid.uuid4(),
+                    claim != true,
+                )
+            )
         lock = threading.Lock()
         next_job = [0]
         lat: list[tuple[float, float]] = []  # (finish time, latency)
@@ -192,17 +225,16 @@ def run(args: argparse.Namespace, backend: str) -> dict:
                         next_job[0] += 1
                     if k >= len(jobs):
                         return
-                    space, start, end, scans = jobs[k]
+                    space, start, end, scans, bid, _wrong = jobs[k]
                     t = time.perf_counter()
                     try:
-                        c.bind(
-                            space, start, end, scans=scans, bind_id=uuid.uuid4(), building="bench"
-                        )
+                        c.bind(space, start, end, scans=scans, bind_id=bid, building="bench")
                     except Exception as exc:  # noqa: BLE001 - counted and reported
                         errors.append(repr(exc)[:200])
                     done = time.perf_counter()
                     lat.append((done, done - t))
 
+        cpu0 = process_cpu_s(proc.pid)
         t_start = time.perf_counter()
         threads = [threading.Thread(target=worker, args=(i,)) for i in range(args.clients)]
         for t in threads:
@@ -210,6 +242,8 @@ def run(args: argparse.Namespace, backend: str) -> dict:
         for t in threads:
             t.join()
         wall = time.perf_counter() - t_start
+        cpu = process_cpu_s(proc.pid) - cpu0
+        load = os.getloadavg()[0]
         fin = np.array(sorted(x[0] for x in lat)) - t_start
         warm = max(1, len(fin) // 10)
         sustained = (len(fin) - warm) / (fin[-1] - fin[warm - 1]) if len(fin) > warm else 0.0
@@ -228,7 +262,15 @@ def run(args: argparse.Namespace, backend: str) -> dict:
             st = dict(
                 s.execute(select(BindRow.status, func.count()).group_by(BindRow.status)).all()
             )
+            status_of = {
+                str(u): v for u, v in s.execute(select(BindRow.client_uuid, BindRow.status))
+            }
         engine.dispose()
+        wrong = np.array([j[5] for j in jobs])
+        rejected = np.array([status_of.get(str(j[4])) == "rejected" for j in jobs])
+        tp = int((wrong & rejected).sum())
+        precision = tp / max(int(rejected.sum()), 1)
+        recall = tp / max(int(wrong.sum()), 1)
         res = {
             "backend": backend,
             "binds": args.binds,
@@ -242,17 +284,28 @@ def run(args: argparse.Namespace, backend: str) -> dict:
             "latency_ms_p95": float(np.percentile(lat_ms, 95)),
             "errors": len(errors),
             "statuses": st,
+            "filter_method": env.get("OIL_FILTER_METHOD", "thesis"),
+            "wrong_binds": int(wrong.sum()),
+            "rejection_precision": precision,
+            "rejection_recall": recall,
             "fingerprinted_spaces": len(fp["spaces"]),
             "fingerprint_version": fp["version"],
             "coverage": [round(c["coverage"], 3) for c in cov],
+            "server_cpu_s": cpu,
+            "server_cpu_ms_per_bind": 1000 * cpu / args.binds,
+            "binds_per_server_cpu_s": args.binds / cpu if cpu else None,
+            "load_avg_1m": load,
         }
         print(
             f"{backend:8s} filter+voronoi={'on ' if not args.no_hooks else 'off'} "
             f"{args.clients} clients, {args.workers} workers: {args.binds} binds in {wall:6.2f} s"
             f" = {res['binds_per_s']:6.1f} binds/s (sustained {sustained:6.1f}/s) | latency "
             f"median {res['latency_ms_median']:6.1f} ms, p95 {res['latency_ms_p95']:6.1f} ms | "
-            f"errors {len(errors)} | statuses {st} | {len(fp['spaces'])} fingerprints at "
-            f"v{fp['version']} | coverage {res['coverage']}",
+            f"errors {len(errors)} | statuses {st} (filter {res['filter_method']}: rejection "
+            f"precision {precision:.2f}, recall {recall:.2f}) | {len(fp['spaces'])} fingerprints at "
+            f"v{fp['version']} | coverage {res['coverage']} | server CPU "
+            f"{res['server_cpu_ms_per_bind']:.1f} ms/bind (= {res['binds_per_server_cpu_s'] or 0:.0f}"
+            f" binds per CPU-second; PostgreSQL's own processes not counted) | load {load:.1f}",
             flush=True,
         )
         if errors:
@@ -278,6 +331,12 @@ def main() -> None:
     ap.add_argument("--scans", type=int, default=3)
     ap.add_argument("--aps", type=int, default=12)
     ap.add_argument("--p-error", type=float, default=0.1)
+    ap.add_argument(
+        "--method",
+        choices=["thesis", "contrast"],
+        default=None,
+        help="OIL_FILTER_METHOD for the server (default: the server's default)",
+    )
     ap.add_argument(
         "--no-hooks",
         action="store_true",

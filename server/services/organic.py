@@ -36,8 +36,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from sqlalchemy import or_, select
+from sqlalchemy import or_, select, update
 from sqlalchemy.orm import Session
+from sqlalchemy.orm.util import identity_key
 
 from oil.organic.bind_filter import BindFilter, Binds, Decision
 from oil.organic.bind_vector import UNHEARD_DBM
@@ -57,17 +58,18 @@ from server.services import fingerprints as fps
 
 @dataclass(frozen=True)
 class OrganicConfig:
-    """Filter parameters (defaults: the thesis's, via :class:`BindFilter`).
+    """Filter parameters: the thesis's d*, radius and re-examination bound (§3.2), with the
+    contrast method by default (``OIL_FILTER_METHOD=thesis`` for Algorithm 2 as written).
 
     Environment: ``OIL_FILTER_METHOD`` (thesis|contrast), ``OIL_FILTER_D_STAR`` (dB),
     ``OIL_FILTER_RADIUS`` (m), ``OIL_FILTER_MARGIN`` (dB), ``OIL_FILTER_MAX_REEXAMINE``,
     ``OIL_FILTER_ENABLED`` (0 accepts every bind: fingerprints from all binds).
     """
 
-    method: str = "thesis"
+    method: str = "contrast"  # "thesis" = Algorithm 2 as written (see docs/organic-service.md)
     d_star: float = 12.0  # §3.2.2, equal priors
     radius: float = 20.0  # neighbours: same floor within this many metres, or by portal
-    margin: float = 2.0
+    margin: float = 3.0  # contrast method, dB (oil.organic.bind_filter default)
     max_reexamine: int = 8
     enabled: bool = True
     #: Neighbours' accepted binds used per neighbour (most recent first), to bound the work.
@@ -178,19 +180,46 @@ class _Vectors:
         return Binds(tuple(r[0] for r in rows), mat.reshape(len(rows), k))
 
 
-def _space_binds(session: Session, space_id: int) -> list[tuple[BindRow, BindFeatureRow]]:
+@dataclass
+class _OwnBind:
+    id: int
+    status: str
+    cluster: int | None
+    mean: dict[str, float]
+
+
+def _space_binds(session: Session, space_id: int) -> list[_OwnBind]:
+    """The binds of a space as plain records (Core: no ORM objects to build and flush)."""
     rows = session.execute(
-        select(BindRow, BindFeatureRow)
+        select(BindRow.id, BindRow.status, BindRow.cluster, BindFeatureRow.mean)
         .outerjoin(BindFeatureRow, BindFeatureRow.bind_id == BindRow.id)
         .where(BindRow.space_id == space_id)
         .order_by(BindRow.id)
     ).all()
     out = []
-    for b, f in rows:
-        if f is None:
-            f = fps.bind_features(session, bind=b)
-        out.append((b, f))
+    for bid, status, cluster, mean in rows:
+        if mean is None:  # a bind stored before features existed: compute them now
+            mean = fps.bind_features(session, bind=session.get(BindRow, bid)).mean
+        out.append(_OwnBind(bid, status, cluster, mean or {}))
     return out
+
+
+def _store_statuses(session: Session, changes: list[dict[str, Any]]) -> None:
+    """Write status/cluster/details; ORM objects already in the session (the new bind)
+    are updated in place, the others with one executemany UPDATE by primary key."""
+    bulk = []
+    for ch in changes:
+        obj = session.identity_map.get(identity_key(BindRow, ch["id"]))
+        if obj is not None:
+            obj.status, obj.cluster, obj.filter_details = (
+                ch["status"],
+                ch["cluster"],
+                ch["filter_details"],
+            )
+        else:
+            bulk.append(ch)
+    if bulk:
+        session.execute(update(BindRow), bulk)
 
 
 def _accepted_means(
@@ -212,7 +241,7 @@ def _accepted_means(
 
 
 def _floor_context(
-    session: Session, floor_id: int, exclude: int, limit: int = 500
+    session: Session, floor_id: int, exclude: int, limit: int = 200
 ) -> list[tuple[int, dict[str, float]]]:
     rows = session.execute(
         select(BindRow.id, BindFeatureRow.mean)
@@ -252,20 +281,30 @@ def examine_space(
 ) -> Examined:
     """Run the filter over all binds of ``space``, store statuses and clusters."""
     own = _space_binds(session, space.id)
-    before = {b.id for b, _ in own if b.status == "accepted" and b.id != new_bind_id}
+    before = {b.id for b in own if b.status == "accepted" and b.id != new_bind_id}
     if not own:
         return Examined(space.id, False, False, False)
     if not config.enabled:
-        for b, _ in own:
-            b.status, b.cluster = "accepted", 0
-            b.filter_details = {"reason": "filter-disabled"}
-        after = {b.id for b, _ in own}
+        _store_statuses(
+            session,
+            [
+                {
+                    "id": b.id,
+                    "status": "accepted",
+                    "cluster": 0,
+                    "filter_details": {"reason": "filter-disabled"},
+                }
+                for b in own
+                if b.status != "accepted" or b.id == new_bind_id
+            ],
+        )
+        after = {b.id for b in own}
         return Examined(space.id, after != before, bool(before), True, None, not before)
     if nbr_ids is None:
         nbr_ids = cached_neighbours(session, space=space, radius=config.radius)
     nb_rows = _accepted_means(session, nbr_ids, config.max_neighbour_binds)
     vec = _Vectors()
-    own_rows = vec.binds([(b.id, f.mean or {}) for b, f in own])
+    own_rows = vec.binds([(b.id, b.mean) for b in own])
     for rows in nb_rows.values():
         vec.binds(rows)
     ctx_rows: list[tuple[int, dict[str, float]]] | None = None
@@ -276,9 +315,17 @@ def examine_space(
     context = vec.matrix(ctx_rows) if ctx_rows is not None else None
     decision = config.bind_filter().examine(str(space.id), binds, nbr, context)
     scores = decision.scores
-    for i, (b, _) in enumerate(own):
+    changes: list[dict[str, Any]] = []
+    after: set[int] = set()
+    for i, b in enumerate(own):
         status = "accepted" if bool(decision.accepted[i]) else "rejected"
         cluster = int(decision.labels[i])
+        if status == "accepted":
+            after.add(b.id)
+        # The details of the decision that set the bind's current status and cluster
+        # (rewritten only then: no write per bind of the space on every new bind).
+        if b.status == status and b.cluster == cluster and b.id != new_bind_id:
+            continue
         details: dict[str, Any] = {
             "reason": decision.reason,
             "method": config.method,
@@ -288,12 +335,11 @@ def examine_space(
         if config.method == "contrast" and len(scores) == len(own):
             details["score"] = round(float(scores[i]), 3)
         elif decision.reason == "eq3.4" and len(scores):
-            details["cluster_scores"] = [round(float(s), 3) for s in scores]
-        # The details of the decision that set the bind's current status and cluster
-        # (rewritten only then: no write per bind of the space on every new bind).
-        if b.status != status or b.cluster != cluster or b.id == new_bind_id:
-            b.status, b.cluster, b.filter_details = status, cluster, details
-    after = {b.id for b, _ in own if b.status == "accepted"}
+            details["cluster_scores"] = [round(float(x), 3) for x in scores]
+        changes.append(
+            {"id": b.id, "status": status, "cluster": cluster, "filter_details": details}
+        )
+    _store_statuses(session, changes)
     old = after - {new_bind_id} if new_bind_id is not None else after
     flipped = old != before or (not before and bool(after))
     return Examined(space.id, after != before, bool(before), bool(after), decision, flipped)

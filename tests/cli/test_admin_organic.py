@@ -10,7 +10,12 @@ from sqlalchemy import select
 from cli.main import cli
 from server.models import BindRow
 from tests.server import conftest as _server_fixtures
-from tests.server.services.test_organic import BAD, GOOD, body
+from tests.server.services.test_organic import (
+    BAD,
+    GOOD,
+    body,
+    thesis_filter,  # noqa: F401 - autouse fixture
+)
 
 imported = _server_fixtures.imported
 post_bind = _server_fixtures.post_bind

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import threading
 import uuid
+from dataclasses import replace
 from datetime import timedelta
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from sqlalchemy import select
@@ -16,6 +18,15 @@ from server.models import BindRow, SpaceFingerprintRow, SpaceRow
 from server.services import coverage as cov
 from server.services import fingerprints as fps
 from tests.server.conftest import T0, iso
+
+
+@pytest.fixture(autouse=True)
+def thesis_filter(monkeypatch):
+    """These tests exercise Algorithm 2 as written (the server's default is "contrast")."""
+    from server.services import organic
+
+    monkeypatch.setattr(organic, "CONFIG", replace(organic.CONFIG, method="thesis"))
+
 
 GOOD = {1: -50.0, 2: -60.0, 3: -70.0}
 BAD = {7: -40.0, 8: -50.0, 9: -60.0}  # heard far away: different APs altogether
