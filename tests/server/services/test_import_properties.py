@@ -20,10 +20,7 @@ from server.services.binds import create_bind
 from server.services.buildings import import_building, load_building
 from server.services.scans import ReadingData, ScanData
 
-pytestmark = [
-    pytest.mark.usefixtures("no_derived_hooks"),
-    pytest.mark.parametrize("db_backend", ["sqlite"], indirect=True),
-]
+pytestmark = pytest.mark.usefixtures("no_derived_hooks")
 _names = itertools.count()
 T0 = datetime(2026, 1, 5, tzinfo=UTC)
 CATS = list(SpaceCategory)
