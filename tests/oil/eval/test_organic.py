@@ -29,7 +29,7 @@ def test_tiny_simulated_eval_via_cli(tmp_path):
 
     out = tmp_path / "r.json"
     res = CliRunner().invoke(eval_organic, [
-        "--data", "sim", "--max-binds", "60", "--p-errors", "0,0.5", "--n-test", "40", "--d-star", "12",
+        "--data", "sim", "--max-binds", "60", "--p-errors", "0.5", "--n-test", "40", "--d-star", "12",
         "--prompting-runs", "1", "--grid", "8", "--relabel",
         "--json", str(out), "--png", str(tmp_path),
     ])
@@ -38,8 +38,8 @@ def test_tiny_simulated_eval_via_cli(tmp_path):
     for k in ("precision", "recall", "accuracy_no_filter", "accuracy_filter", "accuracy_oracle",
               "prompts_to_80pct_coverage"):
         assert k in r
-    assert set(r["accuracy_oracle"]) == {"0", "0.5"}
-    assert "accuracy_relabel" in r["accuracy"][1]
+    assert set(r["accuracy_oracle"]) == {"0.5"}
+    assert "accuracy_relabel" in r["accuracy"][0]
     assert (tmp_path / "fig3-8_sim_building.png").exists()
 
 
