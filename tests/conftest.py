@@ -109,8 +109,9 @@ class _PgServer:
 
 
 @pytest.fixture(scope="session")
-def _pg(worker_id: str) -> Iterator[_PgServer]:
-    server = _PgServer(worker_id)
+def _pg(request: pytest.FixtureRequest) -> Iterator[_PgServer]:
+    worker = getattr(request.config, "workerinput", {}).get("workerid", "main")  # xdist
+    server = _PgServer(worker)
     yield server
     server.drop_all()
 
