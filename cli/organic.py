@@ -124,7 +124,7 @@ def tune_threshold(data: str, json_out: str, method: str, seed: int, png_dir: st
 @click.option("--png", "png_dir", default=None)
 def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radius, p_errors,
                  n_test, localizer, relabel, prompting_runs, grid, max_binds, json_out, png_dir) -> None:
-    """Figs. 3-6, 3-7, 3-8 on the UJIIndoorLoc organic stream or the simulator."""
+    """Figures 3-6, 3-7, 3-8 on the UJIIndoorLoc organic stream or the simulator."""
     from tqdm import tqdm
 
     from oil.eval.organic import accuracy_sweep, filter_comparison, plot_results
