@@ -284,7 +284,7 @@ def run(args: argparse.Namespace, backend: str) -> dict:
             "latency_ms_p95": float(np.percentile(lat_ms, 95)),
             "errors": len(errors),
             "statuses": st,
-            "filter_method": env.get("OIL_FILTER_METHOD", "thesis"),
+            "filter_method": env.get("OIL_FILTER_METHOD", "contrast (server default)"),
             "wrong_binds": int(wrong.sum()),
             "rejection_precision": precision,
             "rejection_recall": recall,
