@@ -71,11 +71,13 @@ def _write_json(path: Path | None, doc: dict[str, Any]) -> None:
 )
 @click.option(
     "--method",
-    type=click.Choice(["oil", "thesis", "knn"]),
+    type=click.Choice(["oil", "hierarchical", "thesis", "knn", "knn-powed-l2"]),
     default="oil",
     show_default=True,
-    help="oil: hierarchical tuned naive Bayes (best); thesis: Eq. 2.4/4.2/4.3 as the "
-    "thesis defines it; knn: weighted 5-NN baseline.",
+    help="oil: hierarchical naive Bayes + k-NN position on the chosen floor (best); "
+    "hierarchical: the naive-Bayes part alone (positions from space centroids); thesis: "
+    "Eq. 2.4/4.2/4.3 as the thesis defines it; knn: weighted 5-NN baseline (cosine); "
+    "knn-powed-l2: the first, flawed 5-NN baseline (L2 on powed RSSI).",
 )
 @click.option(
     "--estimator",
@@ -170,11 +172,11 @@ def uji(
         "alpha": alpha,
         "m_weight": m_weight,
     }
-    if method == "knn" and any(v is not None for v in options.values()):
+    if method.startswith("knn") and any(v is not None for v in options.values()):
         raise click.UsageError(
             "--estimator/--kernel-width/--features/--alpha/--m-weight do not apply to --method knn"
         )
-    opts = {} if method == "knn" else options
+    opts = {} if method.startswith("knn") else options
     try:
         with tqdm(total=len(test), desc=f"localizing ({method})", unit="scan", leave=False) as bar:
             res = evaluate(
@@ -203,11 +205,14 @@ def uji(
             "n_unplaced",
             "n_unknown",
             "localize_ms_median",
+            "n_no_ap",
             "covered_fraction",
         )
     ]
     if "covered" in res:
         rows += [(f"covered {k}", v) for k, v in res["covered"].items()]
+    if "heard" in res:
+        rows += [(f"heard>=1 AP {k}", v) for k, v in res["heard"].items()]
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         click.echo(f"{k:<{width}}  {_fmt(v)}")

@@ -218,7 +218,7 @@ def metrics(
 
 # --------------------------------------------------------------------------- evaluation
 
-METHODS: tuple[str, ...] = ("oil", "thesis", "knn")
+METHODS: tuple[str, ...] = ("oil", "hierarchical", "thesis", "knn", "knn-powed-l2")
 
 
 def make_localizer(
@@ -233,16 +233,20 @@ def make_localizer(
 ):
     """The localizer behind ``--method``; unset options take the method's own defaults.
 
-    ``oil``: :class:`~oil.localize.hierarchical.HierarchicalLocalizer` (tuned, hybrid);
+    ``oil``: :class:`~oil.localize.hybrid.HybridLocalizer` (hierarchical naive Bayes, position
+    blended with a k-NN over the chosen floor's training scans; fit it with reference scans);
+    ``hierarchical``: :class:`~oil.localize.hierarchical.HierarchicalLocalizer` (tuned, hybrid
+    features, positions from space centroids only: the previous default);
     ``thesis``: :class:`~oil.localize.naive_bayes.NaiveBayesLocalizer` as the thesis defines
     it (strength, KDE 4 dB, m-estimate weight = number of bins, uniform prior, MAP space).
     """
     from oil.fingerprint.estimators import EstimatorConfig
     from oil.localize.hierarchical import TUNED_ESTIMATOR, HierarchicalLocalizer
+    from oil.localize.hybrid import HybridLocalizer
     from oil.localize.naive_bayes import NaiveBayesLocalizer
 
     grid = grid or RSSIGrid()
-    if method == "oil":
+    if method in ("oil", "hierarchical"):
         est = EstimatorConfig(
             kind=estimator or TUNED_ESTIMATOR.kind,  # type: ignore[arg-type]
             kernel_width=TUNED_ESTIMATOR.kernel_width if kernel_width is None else kernel_width,
@@ -250,7 +254,8 @@ def make_localizer(
             m_relative=TUNED_ESTIMATOR.m_relative if m_weight is None else 0.0,
             grid=grid,
         )
-        return HierarchicalLocalizer(
+        cls = HybridLocalizer if method == "oil" else HierarchicalLocalizer
+        return cls(
             features or "hybrid",  # type: ignore[arg-type]
             alpha=0.3 if alpha is None else alpha,
             estimator=est,
@@ -278,22 +283,47 @@ def powed(rssi: np.ndarray, *, floor_dbm: float = -104.0, exponent: float = np.e
     return np.where(np.isnan(r), 0.0, v)
 
 
-def knn_predict(
-    train: UJIData, test: UJIData, *, k: int = 5, batch: int = 512
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Baseline: distance-weighted k-NN over individual training scans (powed RSSI, L2).
+def positive_rep(rssi: np.ndarray, *, shift: float = 105.0) -> np.ndarray:
+    """The 'positive' RSSI representation (``rssi + 105``, undetected -> 0)."""
+    r = np.asarray(rssi, dtype=float)
+    return np.where(np.isnan(r), 0.0, np.maximum(r + shift, 0.0))
 
-    Returns ``(building, floor, xy)``; building and floor by weighted vote, position the
-    weighted mean of the neighbours' positions. Training scans that heard no AP are dropped
-    (they would be every weak scan's nearest neighbour).
+
+def knn_predict(
+    train: UJIData,
+    test: UJIData,
+    *,
+    k: int = 5,
+    metric: str = "cosine",
+    representation: str = "positive",
+    floor_positions: bool = True,
+    batch: int = 512,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Baseline: similarity-weighted k-NN over individual training scans.
+
+    Returns ``(building, floor, xy)``: building and floor by weighted vote; position the
+    weighted mean of the positions of the neighbours *on the voted floor*
+    (``floor_positions``; otherwise of all k, which averages across buildings and floors).
+    ``metric="cosine"`` on the ``positive`` representation is the default; the first version
+    of this baseline (``metric="euclidean"``, ``representation="powed"``,
+    ``floor_positions=False``) made every test scan that hears few APs nearest to training
+    scans that hear few APs anywhere (undetected = 0 is a small L2 distance from any weak
+    scan), and was 2-3x worse (docs/localization.md). Training scans that heard no AP are
+    dropped; test scans that hear none get the first training scan's guess, a miss.
     """
+    if metric not in ("cosine", "euclidean"):
+        raise ValueError(f"unknown metric {metric!r}")
+    rep = {"positive": positive_rep, "powed": powed}[representation]
     train = train.subset(np.flatnonzero((~np.isnan(train.rssi)).any(axis=1)))
-    xtr = powed(train.rssi)
+    xtr = rep(train.rssi).astype(np.float32)
     col = {a: j for j, a in enumerate(test.ap_ids)}
-    xte = np.zeros((len(test), len(train.ap_ids)))
+    xte = np.zeros((len(test), len(train.ap_ids)), dtype=np.float32)
     for j, a in enumerate(train.ap_ids):
         if a in col:
-            xte[:, j] = powed(test.rssi[:, col[a]])
+            xte[:, j] = rep(test.rssi[:, col[a]])
+    if metric == "cosine":
+        xtr /= np.linalg.norm(xtr, axis=1, keepdims=True)
+        xte /= np.maximum(np.linalg.norm(xte, axis=1, keepdims=True), 1e-9)
     n2 = (xtr**2).sum(axis=1)
     codes, bf = np.unique(train.building * 100 + train.floor, return_inverse=True)
     bf = bf.ravel()
@@ -303,17 +333,30 @@ def knn_predict(
     k = min(k, len(train))
     for s in range(0, len(test), batch):
         q = xte[s : s + batch]
-        d2 = np.maximum((q**2).sum(axis=1)[:, None] + n2[None, :] - 2 * q @ xtr.T, 0.0)
-        nn = np.argpartition(d2, k - 1, axis=1)[:, :k]
-        w = 1.0 / (np.sqrt(np.take_along_axis(d2, nn, axis=1)) + 1e-6)
+        if metric == "cosine":
+            d = 1.0 - q @ xtr.T
+        else:
+            d = np.sqrt(np.maximum((q**2).sum(axis=1)[:, None] + n2[None, :] - 2 * q @ xtr.T, 0))
+        nn = np.argpartition(d, k - 1, axis=1)[:, :k]
+        w = 1.0 / (np.maximum(np.take_along_axis(d, nn, axis=1), 0.0) + 1e-6)
         votes = np.zeros((len(q), len(codes)))
         np.add.at(votes, (np.arange(len(q))[:, None], bf[nn]), w)
-        pick = codes[votes.argmax(axis=1)]
+        vote = votes.argmax(axis=1)
+        pick = codes[vote]
         out_b[s : s + batch] = pick // 100
         out_f[s : s + batch] = pick % 100
+        if floor_positions:
+            w = w * (bf[nn] == vote[:, None])
         out_xy[s : s + batch, 0] = (train.x[nn] * w).sum(axis=1) / w.sum(axis=1)
         out_xy[s : s + batch, 1] = (train.y[nn] * w).sum(axis=1) / w.sum(axis=1)
     return out_b, out_f, out_xy
+
+
+def reference_scans(data: UJIData):
+    """The training scans as :class:`~oil.localize.hybrid.ReferenceScans` (space = key)."""
+    from oil.localize.hybrid import ReferenceScans
+
+    return ReferenceScans(data.rssi, data.ap_ids, np.c_[data.x, data.y], data.space_keys())
 
 
 def run_localizer(localizer, test: UJIData, *, progress=None) -> dict[str, np.ndarray]:
@@ -401,24 +444,33 @@ def evaluate(
 ) -> dict:
     """Train on ``train`` (one bind per group), localize ``test``; the metrics dict.
 
-    ``calibrate`` (default: on for ``oil``, off otherwise) puts every phone model's readings
+    ``calibrate`` (default: on for ``oil`` and ``hierarchical``, off otherwise) puts every phone model's readings
     on a common scale first (:func:`calibrate_devices`).
     """
     import time
 
     calibration = None
-    if calibrate if calibrate is not None else method == "oil":
+    if calibrate if calibrate is not None else method in ("oil", "hierarchical"):
         train, test, calibration = calibrate_devices(train, test)
     covered = np.isin(test.space_keys(), train.space_keys()) if test.has_spaces else None
-    if method == "knn":
+    if method in ("knn", "knn-powed-l2"):
         t0 = time.perf_counter()
-        b, f, xy = knn_predict(train, test)
+        if method == "knn":
+            b, f, xy = knn_predict(train, test)
+        else:
+            b, f, xy = knn_predict(
+                train, test, metric="euclidean", representation="powed", floor_positions=False
+            )
         ms = (time.perf_counter() - t0) / max(len(test), 1) * 1e3
         out = metrics(test, b, f, xy)
         out.update({"n_train": len(train), "localize_ms_median": ms, "n_unknown": 0})
         pred = {"building": b, "floor": f, "xy": xy}
     else:
-        loc = make_localizer(method, **options).fit(build_db(train))
+        loc = make_localizer(method, **options)
+        if method == "oil":
+            loc.fit(build_db(train), reference_scans(train))
+        else:
+            loc.fit(build_db(train))
         pred = run_localizer(loc, test, progress=progress)
         out = metrics(test, pred["building"], pred["floor"], pred["xy"], pred["space"])
         out.update(
@@ -428,6 +480,12 @@ def evaluate(
                 "n_unknown": int(pred["unknown"].sum()),
             }
         )
+    heard = (~np.isnan(test.rssi)).any(axis=1)
+    out["n_no_ap"] = int((~heard).sum())  # scans that hear no AP at all: counted as misses
+    if not heard.all() and heard.any():
+        idx = np.flatnonzero(heard)
+        hm = metrics(test.subset(idx), pred["building"][idx], pred["floor"][idx], pred["xy"][idx])
+        out["heard"] = {k: hm[k] for k in ("building_hit", "floor_hit", "mean_error_m")}
     if calibration is not None:
         out["device_calibration"] = calibration
     if covered is not None and covered.any() and not covered.all():

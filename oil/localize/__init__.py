@@ -19,15 +19,19 @@ from oil.localize.calibration import (
 )
 from oil.localize.divergence import bernoulli_kl, detection_rates, device_divergence
 from oil.localize.hierarchical import HierarchicalLocalizer
+from oil.localize.hybrid import HybridLocalizer, ReferenceScans, ScanKNN
 from oil.localize.naive_bayes import FEATURES, Localization, NaiveBayesLocalizer
 
 __all__ = [
     "FEATURES",
     "DeviceCalibration",
     "HierarchicalLocalizer",
+    "HybridLocalizer",
     "LinearCalibration",
     "Localization",
     "NaiveBayesLocalizer",
+    "ReferenceScans",
+    "ScanKNN",
     "bernoulli_kl",
     "detection_rates",
     "device_divergence",

@@ -1,0 +1,252 @@
+"""Naive Bayes fused with a nearest-neighbour search over individual reference scans.
+
+Beyond the thesis (issue 3: "combining the posterior with a nearest-neighbour estimate").
+:class:`~oil.localize.hierarchical.HierarchicalLocalizer` scores *spaces* from per-space
+fingerprints; its position is a centroid of space centroids. Where reference scans with their
+own positions are kept (UJIIndoorLoc: every training scan has one, and positions within a
+space vary), a k-NN over those scans errs differently, and the two are combined:
+
+1. **Floor** (and with it the building): the naive-Bayes posterior mass of each floor
+   (tempered, as in the hierarchical localizer) is mixed with the k-NN vote share of each
+   floor (``vote_k`` most similar scans among those of the ``vote_floors`` floors most
+   likely by naive Bayes, similarity-weighted):
+   ``fused = floor_weight * nb_mass + (1 - floor_weight) * knn_share``; the best floor wins,
+   among floors that have a naive-Bayes candidate (so a prior still restricts it).
+2. **Spaces**: ranked by naive Bayes within the chosen floor (as before).
+3. **Position**: ``blend`` * naive-Bayes centroid of the floor's top-k spaces +
+   (1 - ``blend``) * the similarity-weighted mean position of the ``k`` most similar
+   reference scans *on the chosen floor*.
+
+The k-NN uses cosine similarity on the positive representation ``rssi + 105`` (undetected =
+0), which is insensitive to a global gain factor between phones. Each floor's scans are one
+dense float32 matrix over that floor's APs, AP-major: a scan costs, per searched floor, a
+gather of its heard APs' rows and one vector-matrix product. The defaults were chosen on the user, phone and time splits of UJIIndoorLoc together
+(docs/localization.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+
+from oil.fingerprint.database import FingerprintArrays, FingerprintDB
+from oil.localize.hierarchical import HierarchicalLocalizer
+from oil.localize.naive_bayes import Localization, _unknown
+
+#: Added to dBm readings for the positive representation (UJIIndoorLoc's minimum is -104).
+POSITIVE_SHIFT = 105.0
+
+
+def positive(rssi: np.ndarray, shift: float = POSITIVE_SHIFT) -> np.ndarray:
+    """Positive RSSI representation: ``max(rssi + shift, 0)``, NaN (undetected) -> 0."""
+    r = np.asarray(rssi, dtype=float)
+    return np.where(np.isnan(r), 0.0, np.maximum(r + shift, 0.0))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ReferenceScans:
+    """Individual reference scans with positions: ``rssi`` (n, n_aps) dBm, NaN = undetected,
+    over ``ap_ids``; ``positions`` (n, 2); ``space_ids`` (n,) the space of each scan."""
+
+    rssi: np.ndarray
+    ap_ids: Sequence[str]
+    positions: np.ndarray
+    space_ids: Sequence[str]
+
+
+class ScanKNN:
+    """Cosine similarity of a scan to reference scans, one dense matrix per group (floor).
+
+    Each group's scans are a float32 matrix over the APs heard in that group, stored AP-major,
+    so a scan costs, per searched group, one gather of its heard APs' rows and one
+    vector-matrix product; the search is bounded by the searched groups' scan counts.
+
+    Parameters
+    ----------
+    shift : float, default=POSITIVE_SHIFT
+        Offset of the positive representation.
+    """
+
+    def __init__(self, *, shift: float = POSITIVE_SHIFT) -> None:
+        self.shift = shift
+
+    def fit(self, x: np.ndarray, positions: np.ndarray, groups: np.ndarray) -> ScanKNN:
+        """``x`` (n, n_aps) dBm (NaN = undetected; columns = the caller's AP indices),
+        ``positions`` (n, 2), ``groups`` (n,) non-negative ints (e.g. floor codes).
+        Scans that hear nothing or have no position are dropped."""
+        x = np.asarray(x, dtype=float)
+        pos = np.asarray(positions, dtype=float).reshape(-1, 2)
+        groups = np.asarray(groups, dtype=np.int64)
+        v = positive(x, self.shift)
+        norm = np.linalg.norm(v, axis=1)
+        ok = (norm > 0) & np.isfinite(pos).all(axis=1)
+        v = v[ok] / norm[ok, None]
+        pos, groups = pos[ok], groups[ok]
+        self.n_groups_ = int(groups.max()) + 1 if groups.size else 0
+        self.n_aps_ = x.shape[1]
+        self.matrices_: list[np.ndarray] = []  # (n_group_aps, n_group_scans) float32
+        self.luts_: list[np.ndarray] = []  # AP column -> row of the group's matrix, or -1
+        self.positions_: list[np.ndarray] = []
+        for g in range(self.n_groups_):
+            vg = v[groups == g]
+            local = np.flatnonzero((vg > 0).any(axis=0))
+            lut = np.full(self.n_aps_ + 1, -1, dtype=np.int64)
+            lut[local] = np.arange(local.size)
+            self.matrices_.append(np.ascontiguousarray(vg[:, local].T, dtype=np.float32))
+            self.luts_.append(lut)
+            self.positions_.append(pos[groups == g])
+        return self
+
+    def similarity(self, cols: np.ndarray, rssi: np.ndarray, group: int) -> np.ndarray:
+        """Cosine similarity (up to the scan's own norm) to each scan of ``group``."""
+        if group < 0 or group >= self.n_groups_:
+            return np.zeros(0, dtype=np.float32)
+        rows = self.luts_[group][np.asarray(cols, dtype=np.int64)]
+        ok = rows >= 0
+        q = positive(np.asarray(rssi, dtype=float)[ok], self.shift).astype(np.float32)
+        return q @ self.matrices_[group][rows[ok]]
+
+    @staticmethod
+    def top(sim: np.ndarray, k: int) -> np.ndarray:
+        """Indices of the ``k`` largest similarities (unordered)."""
+        if sim.size <= k:
+            return np.arange(sim.size)
+        return np.argpartition(-sim, k - 1)[:k]
+
+    def position(self, sim: np.ndarray, group: int, k: int) -> tuple[float, float] | None:
+        """Similarity-weighted mean position of the ``k`` most similar scans of ``group``."""
+        nn = self.top(sim, k)
+        w = np.maximum(sim[nn].astype(float), 0.0)
+        if nn.size == 0 or w.sum() <= 0:
+            return None
+        xy = (self.positions_[group][nn] * w[:, None]).sum(axis=0) / w.sum()
+        return float(xy[0]), float(xy[1])
+
+
+class HybridLocalizer(HierarchicalLocalizer):
+    """OIL's default where reference scans are kept: naive Bayes fused with a scan k-NN for
+    the floor; spaces by naive Bayes on that floor; position blended (see the module doc).
+
+    Parameters are :class:`HierarchicalLocalizer`'s, plus
+
+    k : int, default=8
+        Reference scans in the k-NN position (on the chosen floor).
+    vote_k : int, default=10
+        Reference scans voting for the floor.
+    vote_floors : int, default=3
+        The k-NN searches the scans of this many floors, the most likely by naive Bayes.
+    floor_weight : float, default=0.5
+        Weight of the naive-Bayes floor mass against the k-NN vote share (1 = naive Bayes).
+    blend : float, default=0.5
+        Weight of the naive-Bayes position (1 = naive Bayes only, 0 = k-NN only).
+
+    ``fit(fingerprints, scans)``; without ``scans`` it is the hierarchical localizer exactly
+    (e.g. on a client that has only the fingerprints).
+    """
+
+    def __init__(
+        self,
+        features="hybrid",
+        *,
+        k: int = 8,
+        vote_k: int = 10,
+        vote_floors: int = 3,
+        floor_weight: float = 0.5,
+        blend: float = 0.5,
+        **kwargs,
+    ) -> None:
+        super().__init__(features, **kwargs)
+        self.k = k
+        self.vote_k = vote_k
+        self.vote_floors = vote_floors
+        self.floor_weight = floor_weight
+        self.blend = blend
+
+    def fit(
+        self,
+        fingerprints: FingerprintDB | FingerprintArrays,
+        scans: ReferenceScans | None = None,
+    ) -> HybridLocalizer:
+        for name in ("blend", "floor_weight"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        if min(self.k, self.vote_k, self.vote_floors) < 1:
+            raise ValueError("k, vote_k and vote_floors must be >= 1")
+        super().fit(fingerprints)
+        self.n_floors_ = int(self.floor_code_.max()) + 1 if self.floor_code_.size else 0
+        self.floor_building_ = np.zeros(self.n_floors_, dtype=np.int64)
+        self.floor_building_[self.floor_code_] = self.building_code_
+        self.knn_: ScanKNN | None = None
+        if scans is None:
+            return self
+        space_row = {s: i for i, s in enumerate(self.arrays_.space_ids)}
+        rows = np.array([space_row.get(str(s), -1) for s in scans.space_ids], dtype=np.int64)
+        keep = rows >= 0
+        x = np.full((int(keep.sum()), self.arrays_.n_aps), np.nan)
+        src = [j for j, a in enumerate(scans.ap_ids) if a in self.ap_index_]
+        dst = [self.ap_index_[scans.ap_ids[j]] for j in src]
+        x[:, dst] = np.asarray(scans.rssi, dtype=float)[keep][:, src]
+        self.knn_ = ScanKNN().fit(
+            x, np.asarray(scans.positions, dtype=float)[keep], self.floor_code_[rows[keep]]
+        )
+        return self
+
+    def localize_indexed(
+        self, cols: np.ndarray, rssi: np.ndarray, *, prior: np.ndarray | None = None
+    ) -> Localization:
+        if getattr(self, "knn_", None) is None:
+            return super().localize_indexed(cols, rssi, prior=prior)
+        cols = np.asarray(cols, dtype=np.int64)
+        if cols.size == 0:
+            return _unknown("no_fingerprinted_ap", 0)
+        rssi = np.asarray(rssi, dtype=float)
+        ll, s_llr, shared = self.nb_.log_likelihoods(cols, rssi)
+        cand = np.flatnonzero(shared > 0)
+        score = ll[cand] / self.temperature
+        if prior is not None:
+            with np.errstate(divide="ignore"):
+                score = score + np.log(prior[cand])
+            keep = np.isfinite(score)
+            if not keep.any():
+                return _unknown("prior_excludes_candidates", int(cols.size))
+            cand, score = cand[keep], score[keep]
+        p = np.exp(score - score.max())
+        p /= p.sum()
+        fc = self.floor_code_[cand]
+        nb_mass = np.bincount(fc, weights=p, minlength=self.n_floors_)
+        # k-NN votes among the scans of the naive Bayes's most likely floors (bounded search)
+        order = np.argsort(-nb_mass)[: self.vote_floors]
+        searched = order[nb_mass[order] > 0]
+        sims = [self.knn_.similarity(cols, rssi, int(g)) for g in searched]
+        all_sim = np.concatenate(sims)
+        owner = np.repeat(np.arange(searched.size), [s.size for s in sims])
+        nn = ScanKNN.top(all_sim, self.vote_k)
+        votes = np.bincount(
+            owner[nn], weights=np.maximum(all_sim[nn], 0.0), minlength=searched.size
+        )
+        share = votes / votes.sum() if votes.sum() > 0 else votes
+        fused = self.floor_weight * nb_mass[searched] + (1 - self.floor_weight) * share
+        j = int(np.argmax(fused))
+        f = int(searched[j])
+        on_b = self.floor_building_[searched] == self.floor_building_[f]
+        b_mass = float(fused[on_b].sum())
+        on_f = fc == f
+        res = self.nb_._result(
+            cand[on_f],
+            score[on_f],
+            s_llr,
+            int(cols.size),
+            building_probability=b_mass / float(fused.sum()),
+            floor_probability=float(fused[j]) / b_mass if b_mass > 0 else None,
+        )
+        sim = sims[j]
+        kxy = self.knn_.position(sim, f, self.k)
+        if kxy is None or self.blend >= 1.0:
+            return res
+        if res.position is None or self.blend <= 0.0:
+            return dataclasses.replace(res, position=kxy)
+        a, nb = self.blend, res.position
+        pos = (a * nb[0] + (1 - a) * kxy[0], a * nb[1] + (1 - a) * kxy[1])
+        return dataclasses.replace(res, position=pos)
