@@ -72,7 +72,7 @@ def _model_options(f):
     f = click.option("--feature-set", type=click.Choice(["extended", "thesis"]),
                      default="extended", show_default=True)(f)
     f = click.option("--max-iterations", default=150, show_default=True)(f)
-    f = click.option("--c2", default=0.01, show_default=True, help="L2 regularisation.")(f)
+    f = click.option("--c2", default=0.3, show_default=True, help="L2 regularisation.")(f)
     f = click.option("--c1", default=0.05, show_default=True, help="L1 regularisation.")(f)
     return f
 

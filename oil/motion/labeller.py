@@ -46,7 +46,7 @@ class MotionLabeller:
 
     Parameters
     ----------
-    c1, c2 : float, default=0.05, 0.01
+    c1, c2 : float, default=0.05, 0.3
         L1 and L2 regularisation (CRFsuite L-BFGS).
     max_iterations : int, default=150
     feature_config : FeatureConfig, optional
@@ -55,7 +55,7 @@ class MotionLabeller:
         Base feature-name pairs whose bins are conjoined at every shared window.
     """
 
-    def __init__(self, c1: float = 0.05, c2: float = 0.01, max_iterations: int = 150,
+    def __init__(self, c1: float = 0.05, c2: float = 0.3, max_iterations: int = 150,
                  feature_config: FeatureConfig | None = None,
                  conjunctions: Sequence[tuple[str, str]] = ()) -> None:
         self.c1 = c1
@@ -180,8 +180,9 @@ class MotionLabeller:
         p = meta["params"]
         fc = dict(p["feature_config"])
         fc["preprocess"] = PreprocessConfig(**fc["preprocess"])
-        for k in ("windows", "long_windows", "percentiles", "band_hz"):
-            fc[k] = tuple(fc[k])
+        for k, v in fc.items():
+            if isinstance(v, list):
+                fc[k] = tuple(v)
         obj = cls(p["c1"], p["c2"], p["max_iterations"], FeatureConfig(**fc),
                   [tuple(c) for c in p["conjunctions"]])
         obj.binner_ = Binner.from_dict(meta["binner"])
