@@ -188,20 +188,49 @@ class _OwnBind:
     mean: dict[str, float]
 
 
+#: Bind vectors by bind UUID (immutable once computed; UUIDs are globally unique, so the
+#: memo is safe across databases). Bounded: cleared when full.
+_MEANS: dict[Any, dict[str, float]] = {}
+_MEANS_MAX = 50_000
+
+
+def _means(session: Session, rows: list[tuple[int, Any]]) -> dict[int, dict[str, float]]:
+    """``{bind id: mean vector}`` for ``(id, uuid)`` rows, decoding JSON only on a miss."""
+    out: dict[int, dict[str, float]] = {}
+    miss: dict[int, Any] = {}
+    for bid, u in rows:
+        m = _MEANS.get(u)
+        if m is None:
+            miss[bid] = u
+        else:
+            out[bid] = m
+    if miss:
+        got = dict(
+            session.execute(
+                select(BindFeatureRow.bind_id, BindFeatureRow.mean).where(
+                    BindFeatureRow.bind_id.in_(list(miss))
+                )
+            ).all()
+        )
+        if len(_MEANS) + len(miss) > _MEANS_MAX:
+            _MEANS.clear()
+        for bid, u in miss.items():
+            m = got.get(bid)
+            if m is None:  # a bind stored before features existed: compute them now
+                m = fps.bind_features(session, bind=session.get(BindRow, bid)).mean
+            out[bid] = _MEANS[u] = m or {}
+    return out
+
+
 def _space_binds(session: Session, space_id: int) -> list[_OwnBind]:
     """The binds of a space as plain records (Core: no ORM objects to build and flush)."""
     rows = session.execute(
-        select(BindRow.id, BindRow.status, BindRow.cluster, BindFeatureRow.mean)
-        .outerjoin(BindFeatureRow, BindFeatureRow.bind_id == BindRow.id)
+        select(BindRow.id, BindRow.status, BindRow.cluster, BindRow.client_uuid)
         .where(BindRow.space_id == space_id)
         .order_by(BindRow.id)
     ).all()
-    out = []
-    for bid, status, cluster, mean in rows:
-        if mean is None:  # a bind stored before features existed: compute them now
-            mean = fps.bind_features(session, bind=session.get(BindRow, bid)).mean
-        out.append(_OwnBind(bid, status, cluster, mean or {}))
-    return out
+    means = _means(session, [(r[0], r[3]) for r in rows])
+    return [_OwnBind(bid, status, cluster, means[bid]) for bid, status, cluster, _ in rows]
 
 
 def _store_statuses(session: Session, changes: list[dict[str, Any]]) -> None:
@@ -225,27 +254,28 @@ def _store_statuses(session: Session, changes: list[dict[str, Any]]) -> None:
 def _accepted_means(
     session: Session, space_ids: list[int], per_space: int
 ) -> dict[int, list[tuple[int, dict[str, float]]]]:
+    """The most recent ``per_space`` accepted binds of each space, with their vectors."""
     if not space_ids:
         return {}
     rows = session.execute(
-        select(BindRow.space_id, BindRow.id, BindFeatureRow.mean)
-        .join(BindFeatureRow, BindFeatureRow.bind_id == BindRow.id)
+        select(BindRow.space_id, BindRow.id, BindRow.client_uuid)
         .where(BindRow.space_id.in_(space_ids), BindRow.status == "accepted")
         .order_by(BindRow.id.desc())
     ).all()
-    out: dict[int, list[tuple[int, dict[str, float]]]] = defaultdict(list)
-    for sid, bid, mean in rows:
-        if len(out[sid]) < per_space:
-            out[sid].append((bid, mean or {}))
-    return out
+    picked: dict[int, list[tuple[int, Any]]] = defaultdict(list)
+    for sid, bid, u in rows:
+        if len(picked[sid]) < per_space:
+            picked[sid].append((bid, u))
+    means = _means(session, [r for v in picked.values() for r in v])
+    return {sid: [(bid, means[bid]) for bid, _ in v] for sid, v in picked.items()}
 
 
 def _floor_context(
     session: Session, floor_id: int, exclude: int, limit: int = 200
 ) -> list[tuple[int, dict[str, float]]]:
+    """The floor's ``limit`` most recent accepted binds outside ``exclude`` (contrast)."""
     rows = session.execute(
-        select(BindRow.id, BindFeatureRow.mean)
-        .join(BindFeatureRow, BindFeatureRow.bind_id == BindRow.id)
+        select(BindRow.id, BindRow.client_uuid)
         .join(SpaceRow, SpaceRow.id == BindRow.space_id)
         .where(
             SpaceRow.floor_id == floor_id,
@@ -255,7 +285,8 @@ def _floor_context(
         .order_by(BindRow.id.desc())
         .limit(limit)
     ).all()
-    return [(bid, mean or {}) for bid, mean in rows]
+    means = _means(session, [(r[0], r[1]) for r in rows])
+    return [(bid, means[bid]) for bid, _ in rows]
 
 
 # --------------------------------------------------------------------------- examine
