@@ -194,8 +194,12 @@ _MEANS: dict[Any, dict[str, float]] = {}
 _MEANS_MAX = 50_000
 
 
-def _means(session: Session, rows: list[tuple[int, Any]]) -> dict[int, dict[str, float]]:
-    """``{bind id: mean vector}`` for ``(id, uuid)`` rows, decoding JSON only on a miss."""
+def _means(
+    session: Session, rows: list[tuple[int, Any]], fresh: int | None = None
+) -> dict[int, dict[str, float]]:
+    """``{bind id: mean vector}`` for ``(id, uuid)`` rows, decoding JSON only on a miss.
+
+    ``fresh``: the bind of this transaction, never memoised (it may still roll back)."""
     out: dict[int, dict[str, float]] = {}
     miss: dict[int, Any] = {}
     for bid, u in rows:
@@ -218,18 +222,20 @@ def _means(session: Session, rows: list[tuple[int, Any]]) -> dict[int, dict[str,
             m = got.get(bid)
             if m is None:  # a bind stored before features existed: compute them now
                 m = fps.bind_features(session, bind=session.get(BindRow, bid)).mean
-            out[bid] = _MEANS[u] = m or {}
+            out[bid] = m or {}
+            if bid != fresh:
+                _MEANS[u] = out[bid]
     return out
 
 
-def _space_binds(session: Session, space_id: int) -> list[_OwnBind]:
+def _space_binds(session: Session, space_id: int, fresh: int | None = None) -> list[_OwnBind]:
     """The binds of a space as plain records (Core: no ORM objects to build and flush)."""
     rows = session.execute(
         select(BindRow.id, BindRow.status, BindRow.cluster, BindRow.client_uuid)
         .where(BindRow.space_id == space_id)
         .order_by(BindRow.id)
     ).all()
-    means = _means(session, [(r[0], r[3]) for r in rows])
+    means = _means(session, [(r[0], r[3]) for r in rows], fresh)
     return [_OwnBind(bid, status, cluster, means[bid]) for bid, status, cluster, _ in rows]
 
 
@@ -311,7 +317,7 @@ def examine_space(
     nbr_ids: list[int] | None = None,
 ) -> Examined:
     """Run the filter over all binds of ``space``, store statuses and clusters."""
-    own = _space_binds(session, space.id)
+    own = _space_binds(session, space.id, new_bind_id)
     before = {b.id for b in own if b.status == "accepted" and b.id != new_bind_id}
     if not own:
         return Examined(space.id, False, False, False)
