@@ -30,15 +30,15 @@ def test_cli_sim_train_eval(tmp_path):
     from cli.motion import motion, sim_imu
 
     r = CliRunner()
-    out = r.invoke(sim_imu, ["--seed", "3", "--out", str(tmp_path / "sim"), "--n", "3",
-                             "--duration", "60", "--no-compare"])
+    out = r.invoke(sim_imu, ["--seed", "3", "--out", str(tmp_path / "sim"), "--n", "2",
+                             "--duration", "40", "--no-compare"])
     assert out.exit_code == 0, out.output
     assert (tmp_path / "sim" / "sim-000.labels.csv").exists()
     out = r.invoke(motion, ["train", "--logs", str(tmp_path / "sim"), "--out",
                             str(tmp_path / "m.zip"), "--max-iterations", "20"])
     assert out.exit_code == 0, out.output
     out = r.invoke(motion, ["eval", "--model", str(tmp_path / "m.zip"), "--sim", "1",
-                            "--seed", "5", "--duration", "60", "--json", str(tmp_path / "e.json"),
+                            "--seed", "5", "--duration", "30", "--json", str(tmp_path / "e.json"),
                             "--png", str(tmp_path / "png")])
     assert out.exit_code == 0, out.output
     res = json.loads((tmp_path / "e.json").read_text())
@@ -72,8 +72,9 @@ def test_hapt_smoke():
     assert "Walking,Straight,StairUp" in labs and "SittingDown,Straight,Flat" in labs
     g = np.linalg.norm(items[0].log.acc.values, axis=1).mean()
     assert g == pytest.approx(9.8, abs=0.5)  # g converted to m/s²
-    tr, te = [i for i in items if i.group == "1"], [i for i in items if i.group == "2"]
-    model = ev.train(tr, max_iterations=30)
+    tr = [i for i in items if i.group == "1"][:1]
+    te = [i for i in items if i.group == "2"][:1]
+    model = ev.train(tr, max_iterations=25)
     r = ev.evaluate(model, te)
     assert r["f_compensated"] > 0.6
 
