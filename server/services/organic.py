@@ -33,6 +33,7 @@ import os
 from collections import defaultdict
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -347,9 +348,14 @@ def examine_space(
     ctx_rows: list[tuple[int, dict[str, float]]] | None = None
     if config.method == "contrast":
         ctx_rows = vec.binds(_floor_context(session, space.floor_id, space.id))
-    binds = vec.matrix(own_rows)
-    nbr = {str(sid): vec.matrix(rows) for sid, rows in nb_rows.items()}
-    context = vec.matrix(ctx_rows) if ctx_rows is not None else None
+    # One matrix for everything, sliced per group (no per-neighbour matrix building).
+    groups = [own_rows, *nb_rows.values()] + ([ctx_rows] if ctx_rows is not None else [])
+    full = vec.matrix([r for g in groups for r in g])
+    cuts = np.cumsum([0] + [len(g) for g in groups])
+    parts = [Binds(full.ids[a:b], full.vectors[a:b]) for a, b in pairwise(cuts.tolist())]
+    binds = parts[0]
+    nbr = {str(sid): parts[1 + k] for k, sid in enumerate(nb_rows)}
+    context = parts[-1] if ctx_rows is not None else None
     decision = config.bind_filter().examine(str(space.id), binds, nbr, context)
     scores = decision.scores
     changes: list[dict[str, Any]] = []
