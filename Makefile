@@ -23,7 +23,7 @@ test: $(STAMP)
 
 ## make bench: benchmarks that print figures (not part of make test)
 bench: $(STAMP)
-	$(PY) -m bench
+	set -e; for f in bench/bench_*.py; do echo "== $$f"; $(PY) $$f; done
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check oil server client cli tests
