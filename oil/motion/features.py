@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from oil.motion.preprocess import PreprocessConfig, Preprocessed, preprocess
+from oil.motion.preprocess import PreprocessConfig, Preprocessed, lowpass, preprocess
 from oil.motion.sensor_log import SensorLog
 
 EQUAL, SYMMETRIC, DISCRETE, QUANTILE = "equal", "symmetric", "discrete", "quantile"
@@ -254,8 +254,6 @@ def extract(log: SensorLog, cfg: FeatureConfig | None = None,
 
 def _lp_trend(p: Preprocessed) -> np.ndarray:
     """Slow baseline of the acceleration magnitude (the local gravity magnitude)."""
-    from oil.motion.preprocess import lowpass
-
     return lowpass(np.linalg.norm(p.acc, axis=1), p.rate_hz, 0.2)
 
 
