@@ -93,6 +93,7 @@ class DemoSummary:
     report: ImportReport
     floors: list[tuple[str, int, int]] = field(default_factory=list)  # name, level, spaces
     binds: list[Bind] = field(default_factory=list)
+    device_fixes: list = field(default_factory=list)  # cli.demo_device.DeviceFix
 
 
 def run_demo_steps(
@@ -141,6 +142,11 @@ def run_demo_steps(
                 space.name, start, end, scans=scans, bind_id=bind_id, building=building_name
             )
         summary.binds.append(bind)
+    # On the device: prefetch what the phone hears, localize offline (cli/demo_device.py).
+    from cli.demo_device import localize_on_device
+
+    bound = [rooms[int(i)] for i in picks]
+    summary.device_fixes = localize_on_device(user, aps, bound, t0=T_BASE, rng=rng)
     return summary
 
 
@@ -165,6 +171,12 @@ def print_summary(summary: DemoSummary, *, base_url: str, echo=click.echo) -> No
             f"  {b.id}  {b.space:<12s} {b.status:<9s} {b.scan_count} scans"
             + ("  (replayed)" if b.replayed else "")
         )
+    if summary.device_fixes:
+        from cli.demo_device import describe
+
+        echo("localize   on the device (prefetched fingerprints, no server round trip):")
+        for fix in summary.device_fixes:
+            echo(describe(fix))
     echo(f"server     {base_url}  —  API docs at {base_url}/docs")
 
 
