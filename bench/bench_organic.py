@@ -1,7 +1,9 @@
 """Throughput of the pure organic pieces: the bind filter (per bind, neighbours' bounded
 re-examination included) and incremental Voronoi updates, vs a full recompute.
 
-    .venv/bin/python bench/bench_organic.py [--binds N]
+    .venv/bin/python bench/bench_organic.py [--binds N] [--fig36-runs 300 --fig36-grid 30]
+
+Also Fig. 3-6 (prompts to 80 % coverage per policy, ``--fig36-runs 0`` to skip).
 
 Uses the UJIIndoorLoc stream when the data is present (else synthetic binds).
 """
@@ -61,12 +63,27 @@ def bench_voronoi(size: int = 100, n_sites: int = 3000) -> None:
           f"full recompute {1e3 * dt_full:.1f} ms with {int(v.bound.sum())} sites")
 
 
+def bench_prompting(runs: int, size: int) -> None:
+    from oil.sim.organic import prompting_curves
+
+    t = time.perf_counter()
+    res = prompting_curves(runs, size)
+    dt = time.perf_counter() - t
+    print(f"Fig. 3-6 {size}x{size}, {runs} runs ({dt:.0f} s): prompts to 80 % coverage " +
+          ", ".join(f"{k} {v:,.0f}" for k, v in res["prompts_to_80pct_coverage"].items()
+                    if v is not None))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--binds", type=int, default=None, help="subset of UJI binds")
+    ap.add_argument("--fig36-runs", type=int, default=300)
+    ap.add_argument("--fig36-grid", type=int, default=30)
     args = ap.parse_args()
     bench_voronoi()
     bench_filter(args.binds)
+    if args.fig36_runs > 0:
+        bench_prompting(args.fig36_runs, args.fig36_grid)
 
 
 if __name__ == "__main__":
