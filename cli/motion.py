@@ -139,6 +139,8 @@ def eval_(model_path, hapt, logs, sim, people, floors, seed, duration, json_out,
     kind, items = _items(hapt, logs, sim, people, floors, seed, duration)
     ev.with_features(items, model._cfg, _progress("features"))
     r = ev.evaluate(model, items)
+    if r["n_frames"] == 0:
+        raise click.ClickException("no labelled frames to score (missing .labels.csv files?)")
     r.update({"source": kind, "model": str(model_path)})
     click.echo(_summary(r))
     for c, v in r["per_class"].items():
