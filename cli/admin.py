@@ -41,6 +41,32 @@ def create_token_cmd(role: str, name: str, database_url: str | None) -> None:
     click.echo(issued.token)
 
 
+
+@admin.command("revoke-tokens")
+@click.option("--name", required=True, help="User whose tokens are revoked.")
+@click.option(
+    "--database-url",
+    default=None,
+    help="SQLAlchemy URL (default: $OIL_DATABASE_URL, else sqlite:///./oil.db).",
+)
+def revoke_tokens_cmd(name: str, database_url: str | None) -> None:
+    """Revoke every API token of a user (they answer 401 from now on)."""
+    from server.auth import revoke_tokens
+    from server.db import make_engine, make_sessionmaker
+
+    settings = settings_for(database_url)
+    migrate_or_fail(settings.database_url)
+    engine = make_engine(settings.database_url)
+    try:
+        with make_sessionmaker(engine)() as session:
+            n = revoke_tokens(session, name=name)
+    except KeyError:
+        raise click.ClickException(f"no user {name!r}") from None
+    finally:
+        engine.dispose()
+    click.echo(f"revoked {n} token(s) of {name!r}")
+
+
 # Issue 5: re-run the erroneous-bind filter over a building (cli/admin_organic.py).
 from cli.admin_organic import reclassify as _reclassify
 

@@ -70,3 +70,24 @@ def authenticate(session: Session, token: str) -> UserRow | None:
     if row is None or not hmac.compare_digest(row[0].token_hash, digest):
         return None
     return row[1]
+
+
+def revoke_tokens(session: Session, *, name: str) -> int:
+    """Revoke every token of user ``name`` and commit; how many were active.
+
+    Raises ``KeyError`` if there is no such user.
+    """
+    user = session.scalar(select(UserRow).where(UserRow.name == name))
+    if user is None:
+        raise KeyError(name)
+    active = list(
+        session.scalars(
+            select(ApiTokenRow).where(
+                ApiTokenRow.user_id == user.id, ApiTokenRow.revoked.is_(False)
+            )
+        )
+    )
+    for row in active:
+        row.revoked = True
+    session.commit()
+    return len(active)

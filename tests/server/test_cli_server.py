@@ -50,6 +50,20 @@ def test_create_token_prints_a_working_token(migrated_url, app_client):
     assert r.exit_code != 0 and "role" in r.output and "Traceback" not in r.output
 
 
+def test_revoke_tokens(migrated_url, app_client):
+    runner = CliRunner()
+    args = ["--database-url", migrated_url]
+    r = runner.invoke(cli, ["admin", "create-token", "--role", "user", "--name", "mal", *args])
+    token = r.stdout.strip().splitlines()[-1]
+    headers = {"Authorization": f"Bearer {token}"}
+    assert app_client.get("/v1/buildings", headers=headers).status_code == 200
+    r = runner.invoke(cli, ["admin", "revoke-tokens", "--name", "mal", *args])
+    assert r.exit_code == 0 and "revoked 1" in r.output
+    assert app_client.get("/v1/buildings", headers=headers).status_code == 401
+    r = runner.invoke(cli, ["admin", "revoke-tokens", "--name", "nobody", *args])
+    assert r.exit_code != 0 and "no user" in r.output
+
+
 def test_import_floorplan_into_database(
     migrated_url, tiny_building, tmp_path, app_client, user_token, auth
 ):
