@@ -146,6 +146,8 @@ def run(args: argparse.Namespace, backend: str) -> dict:
     env = {**os.environ, "OIL_DATABASE_URL": db_url, "OIL_MIGRATE_ON_START": "false"}
     if args.no_hooks:
         env["OIL_FILTER_ENABLED"] = "0"
+    if args.storage_only:
+        env["OIL_DERIVED_STATE"] = "0"
     if args.method:
         env["OIL_FILTER_METHOD"] = args.method
     cmd = [
@@ -297,8 +299,13 @@ def run(args: argparse.Namespace, backend: str) -> dict:
             "load_avg_1m": load,
         }
         print(
-            f"{backend:8s} filter+voronoi={'on ' if not args.no_hooks else 'off'} "
-            f"{args.clients} clients, {args.workers} workers: {args.binds} binds in {wall:6.2f} s"
+            f"{backend:8s} "
+            + (
+                "storage only "
+                if args.storage_only
+                else f"filter+voronoi={'on ' if not args.no_hooks else 'off'} "
+            )
+            + f"{args.clients} clients, {args.workers} workers: {args.binds} binds in {wall:6.2f} s"
             f" = {res['binds_per_s']:6.1f} binds/s (sustained {sustained:6.1f}/s) | latency "
             f"median {res['latency_ms_median']:6.1f} ms, p95 {res['latency_ms_p95']:6.1f} ms | "
             f"errors {len(errors)} | statuses {st} (filter {res['filter_method']}: rejection "
@@ -331,6 +338,11 @@ def main() -> None:
     ap.add_argument("--scans", type=int, default=3)
     ap.add_argument("--aps", type=int, default=12)
     ap.add_argument("--p-error", type=float, default=0.1)
+    ap.add_argument(
+        "--storage-only",
+        action="store_true",
+        help="OIL_DERIVED_STATE=0: no pipeline at all (the storage baseline)",
+    )
     ap.add_argument(
         "--method",
         choices=["thesis", "contrast"],

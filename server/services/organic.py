@@ -626,8 +626,14 @@ def after_import(session: Session, building: BuildingRow) -> Outcome:
 
 
 def register() -> None:
-    """Attach the pipeline to the bind and import seams (idempotent)."""
+    """Attach the pipeline to the bind and import seams (idempotent).
+
+    ``OIL_DERIVED_STATE=0`` leaves them detached (storage alone: for benchmarks only —
+    no fingerprints, coverage or route networks are then made)."""
     from server.services import binds, buildings
+
+    if os.environ.get("OIL_DERIVED_STATE", "1").lower() in ("0", "false", "no"):
+        return
 
     if _hook not in binds.AFTER_BIND_STORED:
         binds.AFTER_BIND_STORED.append(_hook)
