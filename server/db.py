@@ -24,8 +24,15 @@ def is_sqlite(url: str) -> bool:
     return make_url(url).get_backend_name() == "sqlite"
 
 
-def make_engine(url: str, *, busy_timeout_ms: int = 10_000, **kwargs: Any) -> Engine:
-    """An engine for ``url``; SQLite connections get WAL, foreign keys and a busy timeout."""
+def make_engine(
+    url: str, *, busy_timeout_ms: int = 10_000, immediate: bool = True, **kwargs: Any
+) -> Engine:
+    """An engine for ``url``; SQLite connections get WAL, foreign keys and a busy timeout.
+
+    SQLite transactions begin ``IMMEDIATE`` (take the write lock first) unless
+    ``immediate=False``: a read-only engine whose deferred transactions read a WAL snapshot
+    without waiting for, or blocking, a writer.
+    """
     if is_sqlite(url):
         sa_url = make_url(url)
         database = sa_url.database
@@ -47,11 +54,13 @@ def make_engine(url: str, *, busy_timeout_ms: int = 10_000, **kwargs: Any) -> En
             cur.execute("PRAGMA synchronous=NORMAL")
             cur.close()
 
+        begin = "BEGIN IMMEDIATE" if immediate else "BEGIN"
+
         @event.listens_for(engine, "begin")
         def _sqlite_begin(conn: Any) -> None:  # pragma: no cover - trivial
             # IMMEDIATE: take the write lock up front, so concurrent writers wait on the
             # busy timeout instead of failing with "database is locked" on upgrade.
-            conn.exec_driver_sql("BEGIN IMMEDIATE")
+            conn.exec_driver_sql(begin)
 
         return engine
     kwargs.setdefault("pool_pre_ping", True)

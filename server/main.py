@@ -15,7 +15,7 @@ from fastapi import FastAPI
 from starlette.concurrency import run_in_threadpool
 
 from server.api.main import api_router
-from server.db import make_engine, make_sessionmaker, migrate
+from server.db import is_sqlite, make_engine, make_sessionmaker, migrate
 from server.middleware import BodySizeLimitMiddleware, RejectNulMiddleware
 from server.problems import install_problem_handlers
 from server.settings import Settings, get_settings
@@ -41,6 +41,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             yield
         finally:
             engine.dispose()
+            read_engine.dispose()
 
     app = FastAPI(
         title="OIL",
@@ -52,6 +53,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.engine = engine
     app.state.sessionmaker = make_sessionmaker(engine)
+    # Reads on SQLite use deferred transactions on their own engine (WAL snapshot: they
+    # neither wait for nor block a writer); elsewhere the one engine serves both.
+    read_engine = (
+        make_engine(
+            settings.database_url,
+            busy_timeout_ms=settings.sqlite_busy_timeout_ms,
+            immediate=False,
+        )
+        if is_sqlite(settings.database_url)
+        else engine
+    )
+    app.state.read_engine = read_engine
+    app.state.read_sessionmaker = make_sessionmaker(read_engine)
     install_problem_handlers(app)
     app.add_middleware(BodySizeLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(RejectNulMiddleware)

@@ -22,7 +22,7 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from sqlalchemy.exc import DataError
+from sqlalchemy.exc import DataError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 PROBLEM_JSON = "application/problem+json"
@@ -191,6 +191,23 @@ async def _data_error_handler(request: Request, exc: Exception) -> JSONResponse:
     )
 
 
+async def _operational_handler(request: Request, exc: Exception) -> JSONResponse:
+    # A lock not granted in time (SQLite "database is locked" past the busy timeout, a
+    # PostgreSQL lock or statement timeout) is transient: 503, retry (binds are idempotent).
+    text = str(exc).lower()
+    if "locked" in text or "lock timeout" in text or "deadlock" in text or "timeout" in text:
+        log.warning("database busy on %s %s: %s", request.method, request.url.path, exc)
+        return problem_response(
+            503,
+            detail="the database is busy; retry shortly",
+            instance=request.url.path,
+            code="database-busy",
+            title="Service unavailable",
+            headers={"Retry-After": "1"},
+        )
+    return await _unhandled_handler(request, exc)
+
+
 async def _unhandled_handler(request: Request, exc: Exception) -> JSONResponse:
     log.exception("unhandled error on %s %s", request.method, request.url.path, exc_info=exc)
     return problem_response(500, detail="An unexpected error occurred.", instance=request.url.path)
@@ -200,4 +217,5 @@ def install_problem_handlers(app: FastAPI) -> None:
     app.add_exception_handler(StarletteHTTPException, _http_exception_handler)
     app.add_exception_handler(RequestValidationError, _validation_handler)
     app.add_exception_handler(DataError, _data_error_handler)
+    app.add_exception_handler(OperationalError, _operational_handler)
     app.add_exception_handler(Exception, _unhandled_handler)

@@ -26,18 +26,32 @@ def get_session(request: Request) -> Iterator[Session]:
         yield session
 
 
+def get_read_session(request: Request) -> Iterator[Session]:
+    """A session for read-only endpoints (on SQLite: deferred, never waits for a writer)."""
+    with request.app.state.read_sessionmaker() as session:
+        yield session
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
 SessionDep = Annotated[Session, Depends(get_session)]
+ReadSessionDep = Annotated[Session, Depends(get_read_session)]
 Credentials = Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]
 
 _CHALLENGE = {"WWW-Authenticate": 'Bearer realm="oil"'}
 
 
-def current_user(session: SessionDep, credentials: Credentials) -> UserRow:
-    """The user of the request's bearer token (401 if missing, unknown or revoked)."""
+def current_user(request: Request, credentials: Credentials) -> UserRow:
+    """The user of the request's bearer token (401 if missing, unknown or revoked).
+
+    Looked up in a short read-only session of its own (no write lock on SQLite); the user
+    is returned detached, with its columns loaded.
+    """
     if credentials is None or not credentials.credentials:
         raise Problem(401, "missing bearer token", field="header.Authorization", headers=_CHALLENGE)
-    user = authenticate(session, credentials.credentials)
+    with request.app.state.read_sessionmaker() as session:
+        user = authenticate(session, credentials.credentials)
+        if user is not None:
+            session.expunge(user)
     if user is None:
         raise Problem(
             401, "invalid or revoked token", field="header.Authorization", headers=_CHALLENGE

@@ -7,7 +7,7 @@ import uuid
 from fastapi import APIRouter, Response, status
 from sqlalchemy.orm import Session
 
-from server.api.deps import CurrentUser, JsonBody, SessionDep, SettingsDep
+from server.api.deps import CurrentUser, JsonBody, ReadSessionDep, SessionDep, SettingsDep
 from server.api.routes.scans import to_scan_data
 from server.api.schemas import BindIn, BindOut
 from server.models import BindRow, BuildingRow
@@ -66,6 +66,6 @@ def post_bind(
 
 
 @router.get("/{bind_id}", response_model=BindOut)
-def read_bind(bind_id: uuid.UUID, session: SessionDep, user: CurrentUser) -> BindOut:
+def read_bind(bind_id: uuid.UUID, session: ReadSessionDep, user: CurrentUser) -> BindOut:
     """A bind by its client UUID (users see their own binds; admins see all)."""
     return bind_out(session, get_bind(session, client_uuid=bind_id, user=user))

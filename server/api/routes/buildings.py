@@ -8,7 +8,7 @@ from typing import Annotated
 from fastapi import APIRouter, Path, Response
 from fastapi.responses import JSONResponse
 
-from server.api.deps import CurrentUser, SessionDep
+from server.api.deps import CurrentUser, ReadSessionDep
 from server.api.schemas import BuildingOut, BuildingSummary, FeatureCollection, FloorOut
 from server.services import buildings as svc
 
@@ -18,12 +18,13 @@ router = APIRouter(prefix="/v1/buildings", tags=["buildings"])
 class GeoJSONResponse(JSONResponse):
     media_type = "application/geo+json"
 
+
 BuildingName = Annotated[str, Path(min_length=1, max_length=200)]
 FloorName = Annotated[str, Path(min_length=1, max_length=200)]
 
 
 @router.get("", response_model=list[BuildingSummary])
-def list_buildings(session: SessionDep, _user: CurrentUser) -> list[BuildingSummary]:
+def list_buildings(session: ReadSessionDep, _user: CurrentUser) -> list[BuildingSummary]:
     return [
         BuildingSummary(
             name=b.name,
@@ -37,7 +38,9 @@ def list_buildings(session: SessionDep, _user: CurrentUser) -> list[BuildingSumm
 
 
 @router.get("/{building}", response_model=BuildingOut)
-def read_building(building: BuildingName, session: SessionDep, _user: CurrentUser) -> BuildingOut:
+def read_building(
+    building: BuildingName, session: ReadSessionDep, _user: CurrentUser
+) -> BuildingOut:
     b = svc.get_building(session, name=building)
     floors = [
         FloorOut(name=f.name, level=f.level, elevation=f.elevation, space_count=n)
@@ -56,7 +59,9 @@ def read_building(building: BuildingName, session: SessionDep, _user: CurrentUse
 
 
 @router.get("/{building}/floors", response_model=list[FloorOut])
-def list_floors(building: BuildingName, session: SessionDep, _user: CurrentUser) -> list[FloorOut]:
+def list_floors(
+    building: BuildingName, session: ReadSessionDep, _user: CurrentUser
+) -> list[FloorOut]:
     b = svc.get_building(session, name=building)
     return [
         FloorOut(name=f.name, level=f.level, elevation=f.elevation, space_count=n)
@@ -70,7 +75,7 @@ def list_floors(building: BuildingName, session: SessionDep, _user: CurrentUser)
     response_class=GeoJSONResponse,
 )
 def floor_spaces(
-    building: BuildingName, floor: FloorName, session: SessionDep, _user: CurrentUser
+    building: BuildingName, floor: FloorName, session: ReadSessionDep, _user: CurrentUser
 ) -> FeatureCollection:
     """The floor's spaces as a GeoJSON FeatureCollection (polygons in local metres)."""
     b = svc.get_building(session, name=building)
@@ -95,7 +100,9 @@ def floor_spaces(
     "/{building}/floorplan",
     responses={200: {"content": {"application/geo+json": {}}}},
 )
-def export_floorplan(building: BuildingName, session: SessionDep, _user: CurrentUser) -> Response:
+def export_floorplan(
+    building: BuildingName, session: ReadSessionDep, _user: CurrentUser
+) -> Response:
     """The stored plan as OIL's lossless GeoJSON (re-importable; local metres)."""
     from oil.floorplan.geojson import dump_geojson
 

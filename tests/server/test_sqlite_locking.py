@@ -1,0 +1,58 @@
+"""SQLite under a long write: reads go on (WAL snapshot), writers get a 503 to retry."""
+
+from __future__ import annotations
+
+import sqlite3
+
+import pytest
+from sqlalchemy.engine import make_url
+
+pytestmark = pytest.mark.parametrize("db_backend", ["sqlite"], indirect=True)
+
+
+@pytest.fixture
+def locked_client(settings):
+    from fastapi.testclient import TestClient
+
+    from server.auth import create_token
+    from server.main import create_app
+
+    app = create_app(settings.model_copy(update={"sqlite_busy_timeout_ms": 300}))
+    with TestClient(app, raise_server_exceptions=False) as client:
+        with app.state.sessionmaker() as s:
+            token = create_token(s, name="u", role="user").token
+        path = make_url(settings.database_url).database
+        holder = sqlite3.connect(path, isolation_level=None, timeout=5)
+        holder.execute("BEGIN IMMEDIATE")  # another process in the middle of a long write
+        holder.execute(
+            "INSERT INTO users (name, role, created_at) VALUES ('x', 'user', '2026-01-01')"
+        )
+        try:
+            yield client, {"Authorization": f"Bearer {token}"}
+        finally:
+            holder.execute("ROLLBACK")
+            holder.close()
+
+
+def test_reads_do_not_wait_for_a_writer(locked_client):
+    client, headers = locked_client
+    assert client.get("/healthz").status_code == 200
+    r = client.get("/v1/buildings", headers=headers)
+    assert r.status_code == 200 and r.json() == []
+
+
+def test_writers_past_the_busy_timeout_get_503(locked_client):
+    client, headers = locked_client
+    body = {
+        "device": {"client_id": "p"},
+        "scans": [
+            {
+                "timestamp": "2026-01-01T00:00:00Z",
+                "readings": [{"bssid": "00:11:22:33:44:55", "rssi": -50}],
+            }
+        ],
+    }
+    r = client.post("/v1/scans", json=body, headers=headers)
+    assert r.status_code == 503, r.text
+    assert r.headers["Retry-After"] == "1"
+    assert r.headers["content-type"].startswith("application/problem+json")
