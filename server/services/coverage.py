@@ -149,7 +149,7 @@ def cells(
 
 def floor_spaces(session: Session, *, floor_id: int) -> FloorSpaces:
     """The floor's accessible spaces (Inaccessible ones take no part in coverage)."""
-    rows = session.execute(
+    rows = session.connection().execute(
         select(SpaceRow.name, SpaceRow.centroid_x, SpaceRow.centroid_y)
         .where(SpaceRow.floor_id == floor_id, SpaceRow.category != "inaccessible")
         .order_by(SpaceRow.name)
@@ -161,7 +161,7 @@ def floor_spaces(session: Session, *, floor_id: int) -> FloorSpaces:
 def bound_spaces(session: Session, floor_id: int) -> set[str]:
     """Names of the floor's spaces with at least one accepted bind (the sites)."""
     return set(
-        session.scalars(
+        session.connection().scalars(
             select(SpaceRow.name)
             .join(BindRow, BindRow.space_id == SpaceRow.id)
             .where(SpaceRow.floor_id == floor_id, BindRow.status == "accepted")

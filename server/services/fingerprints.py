@@ -117,7 +117,7 @@ def bind_features(session: Session, *, bind: BindRow, new: bool = False) -> Bind
         row = session.get(BindFeatureRow, bind.id)
         if row is not None:
             return row
-    rows = session.execute(
+    rows = session.connection().execute(
         select(BindScanRow.scan_id, ReadingRow.bssid, ReadingRow.rssi)
         .outerjoin(ReadingRow, ReadingRow.scan_id == BindScanRow.scan_id)
         .where(BindScanRow.bind_id == bind.id)
@@ -213,7 +213,7 @@ def next_fingerprint_version(session: Session, *, building_id: int) -> int:
 
 def accepted_counts(session: Session, *, space_id: int) -> tuple[dict[str, list[int]], int, int]:
     """``(counts, n_scans, n_binds)`` summed over the accepted binds of a space."""
-    rows = session.execute(
+    rows = session.connection().execute(
         select(BindFeatureRow.counts, BindFeatureRow.n_scans)
         .join(BindRow, BindRow.id == BindFeatureRow.bind_id)
         .where(BindRow.space_id == space_id, BindRow.status == "accepted")

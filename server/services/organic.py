@@ -107,7 +107,7 @@ CONFIG = OrganicConfig.from_env()
 def neighbours(session: Session, *, space: SpaceRow, radius: float) -> list[int]:
     """Spaces on the same floor within ``radius`` of ``space``'s centroid, or linked to it
     by a horizontal portal, nearest first (ids)."""
-    rows = session.execute(
+    rows = session.connection().execute(
         select(SpaceRow.id, SpaceRow.centroid_x, SpaceRow.centroid_y).where(
             SpaceRow.floor_id == space.floor_id,
             SpaceRow.id != space.id,
@@ -115,7 +115,7 @@ def neighbours(session: Session, *, space: SpaceRow, radius: float) -> list[int]
             SpaceRow.centroid_y.between(space.centroid_y - radius, space.centroid_y + radius),
         )
     ).all()
-    linked = session.execute(
+    linked = session.connection().execute(
         select(PortalRow.source_id, PortalRow.target_id).where(
             PortalRow.portal_class == "horizontal",
             or_(PortalRow.source_id == space.id, PortalRow.target_id == space.id),
@@ -129,7 +129,7 @@ def neighbours(session: Session, *, space: SpaceRow, radius: float) -> list[int]
             dist[sid] = d
     missing = link_ids - set(dist)
     if missing:
-        for sid, x, y in session.execute(
+        for sid, x, y in session.connection().execute(
             select(SpaceRow.id, SpaceRow.centroid_x, SpaceRow.centroid_y).where(
                 SpaceRow.id.in_(missing)
             )
@@ -211,7 +211,7 @@ def _means(
             out[bid] = m
     if miss:
         got = dict(
-            session.execute(
+            session.connection().execute(
                 select(BindFeatureRow.bind_id, BindFeatureRow.mean).where(
                     BindFeatureRow.bind_id.in_(list(miss))
                 )
@@ -231,7 +231,7 @@ def _means(
 
 def _space_binds(session: Session, space_id: int, fresh: int | None = None) -> list[_OwnBind]:
     """The binds of a space as plain records (Core: no ORM objects to build and flush)."""
-    rows = session.execute(
+    rows = session.connection().execute(
         select(BindRow.id, BindRow.status, BindRow.cluster, BindRow.client_uuid)
         .where(BindRow.space_id == space_id)
         .order_by(BindRow.id)
@@ -264,7 +264,7 @@ def _accepted_means(
     """The most recent ``per_space`` accepted binds of each space, with their vectors."""
     if not space_ids:
         return {}
-    rows = session.execute(
+    rows = session.connection().execute(
         select(BindRow.space_id, BindRow.id, BindRow.client_uuid)
         .where(BindRow.space_id.in_(space_ids), BindRow.status == "accepted")
         .order_by(BindRow.id.desc())
@@ -281,7 +281,7 @@ def _floor_context(
     session: Session, floor_id: int, exclude: int, limit: int = 200
 ) -> list[tuple[int, dict[str, float]]]:
     """The floor's ``limit`` most recent accepted binds outside ``exclude`` (contrast)."""
-    rows = session.execute(
+    rows = session.connection().execute(
         select(BindRow.id, BindRow.client_uuid)
         .join(SpaceRow, SpaceRow.id == BindRow.space_id)
         .where(
@@ -500,6 +500,7 @@ def on_bind_stored(
     )
     bound = {space.id: (first.bound_before, first.bound_after)}
     if first.flipped and config.enabled:
+        session.flush()  # the reads below are Core (no autoflush): make statuses visible
         with_binds = set(
             session.scalars(
                 select(BindRow.space_id).where(BindRow.space_id.in_(nbr_ids)).distinct()
