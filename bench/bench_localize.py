@@ -1,7 +1,8 @@
 """Localize speed: median time per scan on one core.
 
 1. Synthetic: 1,000 spaces x 500 APs (each space hears 40 APs, 20 scans; a scan hears 20),
-   for the thesis's naive Bayes (Eq. 2.4) and OIL's default hierarchical localizer.
+   for the thesis's naive Bayes (Eq. 2.4), the hierarchical localizer and OIL's default
+   ``HybridLocalizer`` (hierarchical + per-floor scan k-NN over the 20,000 reference scans).
    Target: median <= 0.5 ms.
 2. UJIIndoorLoc (if present): our localizers vs scikit-learn's ``KNeighborsClassifier``
    (k = 1, the published baseline) ``predict`` on one scan, side by side, on the same
@@ -30,6 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from oil.fingerprint.database import FingerprintDB
 from oil.localize.hierarchical import HierarchicalLocalizer
+from oil.localize.hybrid import HybridLocalizer, ReferenceScans
 from oil.localize.naive_bayes import NaiveBayesLocalizer
 
 
@@ -47,6 +49,9 @@ def synthetic(n_spaces: int = 1000, n_aps: int = 500, seed: int = 0):
     sp_xy = rng.uniform(0, 200, (n_spaces, 2))
     ap_ids = [f"ap{i:03d}" for i in range(n_aps)]
     db = FingerprintDB()
+    ref_rssi = np.full((n_spaces * 20, n_aps), np.nan)
+    ref_xy = np.repeat(sp_xy, 20, axis=0) + rng.normal(0, 1.5, (n_spaces * 20, 2))
+    ref_space = np.repeat([f"s{s}" for s in range(n_spaces)], 20)
     for s in range(n_spaces):
         d = np.hypot(*(ap_xy - sp_xy[s]).T)
         near = np.argsort(d)[:40]
@@ -54,6 +59,7 @@ def synthetic(n_spaces: int = 1000, n_aps: int = 500, seed: int = 0):
         rssi = mean[None, :] + rng.normal(0, 4, (20, near.size))
         rssi[rng.random(rssi.shape) < 0.3] = np.nan
         db.add_matrix(f"s{s}", rssi, [ap_ids[j] for j in near])
+        ref_rssi[s * 20 : (s + 1) * 20, near] = rssi
         db.set_space_info(f"s{s}", position=tuple(sp_xy[s]), building="0", floor=str(s % 4))
     scans = []
     for _ in range(500):
@@ -63,7 +69,7 @@ def synthetic(n_spaces: int = 1000, n_aps: int = 500, seed: int = 0):
         scans.append(
             {ap_ids[j]: float(-30 - 25 * np.log10(1 + d[j]) + rng.normal(0, 4)) for j in near}
         )
-    return db, scans
+    return db, scans, ReferenceScans(ref_rssi, ap_ids, ref_xy, ref_space)
 
 
 def _median_ms(fn, items, repeat: int = 1) -> float:
@@ -84,18 +90,22 @@ def main() -> None:
     _pin_one_core()
     out: dict = {}
 
-    db, scans = synthetic()
+    db, scans, refs = synthetic()
     for name, loc in (
         ("thesis_nb", NaiveBayesLocalizer()),
-        ("oil_default", HierarchicalLocalizer()),
+        ("oil_hierarchical", HierarchicalLocalizer()),
+        ("oil_default", HybridLocalizer()),
     ):
-        loc.fit(db)
+        if isinstance(loc, HybridLocalizer):
+            loc.fit(db, refs)
+        else:
+            loc.fit(db)
         for s in scans[:20]:
             loc.localize(s)  # warm up
         ms = _median_ms(loc.localize, scans)
         out[f"synthetic_{name}_ms"] = ms
         print(
-            f"synthetic 1000 spaces x 500 APs, {name:12s}: "
+            f"synthetic 1000 spaces x 500 APs, {name:16s}: "
             f"median localize {ms:.3f} ms/scan (target <= 0.5)"
         )
 
@@ -107,7 +117,7 @@ def main() -> None:
     else:
         from sklearn.neighbors import KNeighborsClassifier
 
-        from oil.eval.uji import build_db, load_uji, split
+        from oil.eval.uji import build_db, load_uji, reference_scans, split
 
         data = load_uji(path)
         tr, te = split(data, "user")
@@ -131,9 +141,13 @@ def main() -> None:
         )
         for name, loc in (
             ("thesis_nb", NaiveBayesLocalizer()),
-            ("oil_default", HierarchicalLocalizer()),
+            ("oil_hierarchical", HierarchicalLocalizer()),
+            ("oil_default", HybridLocalizer()),
         ):
-            loc.fit(udb)
+            if isinstance(loc, HybridLocalizer):
+                loc.fit(udb, reference_scans(train))
+            else:
+                loc.fit(udb)
             dicts = [
                 {
                     a: float(v)
@@ -148,7 +162,7 @@ def main() -> None:
             out[f"uji_{name}_ms"] = ms
             out[f"uji_{name}_speedup_vs_sklearn"] = sk_ms / ms
             print(
-                f"UJI {name:12s}: median localize {ms:.3f} ms/scan -> "
+                f"UJI {name:16s}: median localize {ms:.3f} ms/scan -> "
                 f"{sk_ms / ms:.1f}x faster than sklearn "
                 "(target >= 20x)"
             )

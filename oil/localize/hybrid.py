@@ -8,14 +8,14 @@ space vary), a k-NN over those scans errs differently, and the two are combined:
 
 1. **Floor** (and with it the building): the naive-Bayes posterior mass of each floor
    (tempered, as in the hierarchical localizer) is mixed with the k-NN vote share of each
-   floor (``vote_k`` most similar scans among those of the ``vote_floors`` floors most
+   floor (the ``k`` most similar scans among those of the ``vote_floors`` floors most
    likely by naive Bayes, similarity-weighted):
    ``fused = floor_weight * nb_mass + (1 - floor_weight) * knn_share``; the best floor wins,
    among floors that have a naive-Bayes candidate (so a prior still restricts it).
 2. **Spaces**: ranked by naive Bayes within the chosen floor (as before).
 3. **Position**: ``blend`` * naive-Bayes centroid of the floor's top-k spaces +
-   (1 - ``blend``) * the similarity-weighted mean position of the ``k`` most similar
-   reference scans *on the chosen floor*.
+   (1 - ``blend``) * the similarity-weighted mean position of those ``k`` scans that are
+   *on the chosen floor*.
 
 The k-NN uses cosine similarity on the positive representation ``rssi + 105`` (undetected =
 0), which is insensitive to a global gain factor between phones. Each floor's scans are one
@@ -99,29 +99,36 @@ class ScanKNN:
             self.positions_.append(pos[groups == g])
         return self
 
-    def similarity(self, cols: np.ndarray, rssi: np.ndarray, group: int) -> np.ndarray:
-        """Cosine similarity (up to the scan's own norm) to each scan of ``group``."""
+    def similarity(self, cols: np.ndarray, q: np.ndarray, group: int) -> np.ndarray:
+        """Cosine similarity (up to the scan's own norm) to each scan of ``group``; ``q`` is
+        the scan's :func:`positive` representation (float32) at AP columns ``cols``."""
         if group < 0 or group >= self.n_groups_:
             return np.zeros(0, dtype=np.float32)
-        rows = self.luts_[group][np.asarray(cols, dtype=np.int64)]
+        rows = self.luts_[group][cols]
         ok = rows >= 0
-        q = positive(np.asarray(rssi, dtype=float)[ok], self.shift).astype(np.float32)
-        return q @ self.matrices_[group][rows[ok]]
+        return q[ok] @ self.matrices_[group][rows[ok]]
 
     @staticmethod
     def top(sim: np.ndarray, k: int) -> np.ndarray:
         """Indices of the ``k`` largest similarities (unordered)."""
         if sim.size <= k:
             return np.arange(sim.size)
-        return np.argpartition(-sim, k - 1)[:k]
+        return np.argpartition(-sim, k - 1)[:k]  # (faster than kth = n - k with many ties)
 
     def position(self, sim: np.ndarray, group: int, k: int) -> tuple[float, float] | None:
         """Similarity-weighted mean position of the ``k`` most similar scans of ``group``."""
         nn = self.top(sim, k)
-        w = np.maximum(sim[nn].astype(float), 0.0)
-        if nn.size == 0 or w.sum() <= 0:
+        return self.position_of(nn, sim[nn], group)
+
+    def position_of(
+        self, rows: np.ndarray, sim: np.ndarray, group: int
+    ) -> tuple[float, float] | None:
+        """Mean position of ``group``'s scans ``rows`` weighted by their similarities."""
+        w = np.maximum(np.asarray(sim, dtype=float), 0.0)
+        total = w.sum()
+        if rows.size == 0 or total <= 0:
             return None
-        xy = (self.positions_[group][nn] * w[:, None]).sum(axis=0) / w.sum()
+        xy = w @ self.positions_[group][rows] / total
         return float(xy[0]), float(xy[1])
 
 
@@ -131,12 +138,15 @@ class HybridLocalizer(HierarchicalLocalizer):
 
     Parameters are :class:`HierarchicalLocalizer`'s, plus
 
-    k : int, default=8
-        Reference scans in the k-NN position (on the chosen floor).
-    vote_k : int, default=10
-        Reference scans voting for the floor.
-    vote_floors : int, default=3
-        The k-NN searches the scans of this many floors, the most likely by naive Bayes.
+    k : int, default=10
+        Most similar reference scans (over the searched floors): they vote for the floor, and
+        those on the chosen floor give the k-NN position (if none is, the chosen floor's own
+        ``k`` best scans do).
+    vote_floors : int, default=2
+        The k-NN searches the scans of at most this many floors, the most likely by naive
+        Bayes, ...
+    vote_min_mass : float, default=0.01
+        ... whose naive-Bayes mass is at least this fraction of the best floor's.
     floor_weight : float, default=0.5
         Weight of the naive-Bayes floor mass against the k-NN vote share (1 = naive Bayes).
     blend : float, default=0.5
@@ -150,17 +160,17 @@ class HybridLocalizer(HierarchicalLocalizer):
         self,
         features="hybrid",
         *,
-        k: int = 8,
-        vote_k: int = 10,
-        vote_floors: int = 3,
+        k: int = 10,
+        vote_floors: int = 2,
+        vote_min_mass: float = 0.01,
         floor_weight: float = 0.5,
         blend: float = 0.5,
         **kwargs,
     ) -> None:
         super().__init__(features, **kwargs)
         self.k = k
-        self.vote_k = vote_k
         self.vote_floors = vote_floors
+        self.vote_min_mass = vote_min_mass
         self.floor_weight = floor_weight
         self.blend = blend
 
@@ -172,8 +182,8 @@ class HybridLocalizer(HierarchicalLocalizer):
         for name in ("blend", "floor_weight"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
-        if min(self.k, self.vote_k, self.vote_floors) < 1:
-            raise ValueError("k, vote_k and vote_floors must be >= 1")
+        if min(self.k, self.vote_floors) < 1:
+            raise ValueError("k and vote_floors must be >= 1")
         super().fit(fingerprints)
         self.n_floors_ = int(self.floor_code_.max()) + 1 if self.floor_code_.size else 0
         self.floor_building_ = np.zeros(self.n_floors_, dtype=np.int64)
@@ -218,13 +228,15 @@ class HybridLocalizer(HierarchicalLocalizer):
         nb_mass = np.bincount(fc, weights=p, minlength=self.n_floors_)
         # k-NN votes among the scans of the naive Bayes's most likely floors (bounded search)
         order = np.argsort(-nb_mass)[: self.vote_floors]
-        searched = order[nb_mass[order] > 0]
-        sims = [self.knn_.similarity(cols, rssi, int(g)) for g in searched]
-        all_sim = np.concatenate(sims)
-        owner = np.repeat(np.arange(searched.size), [s.size for s in sims])
-        nn = ScanKNN.top(all_sim, self.vote_k)
+        searched = order[nb_mass[order] >= self.vote_min_mass * nb_mass[order[0]]]
+        q = positive(rssi, self.knn_.shift).astype(np.float32)
+        sims = [self.knn_.similarity(cols, q, int(g)) for g in searched]
+        tops = [ScanKNN.top(x, self.k) for x in sims]  # each floor's k best, then the k best
+        top_sim = np.concatenate([x[t] for x, t in zip(sims, tops, strict=True)])
+        owner = np.repeat(np.arange(searched.size), [t.size for t in tops])
+        best = ScanKNN.top(top_sim, self.k)
         votes = np.bincount(
-            owner[nn], weights=np.maximum(all_sim[nn], 0.0), minlength=searched.size
+            owner[best], weights=np.maximum(top_sim[best], 0.0), minlength=searched.size
         )
         share = votes / votes.sum() if votes.sum() > 0 else votes
         fused = self.floor_weight * nb_mass[searched] + (1 - self.floor_weight) * share
@@ -241,8 +253,12 @@ class HybridLocalizer(HierarchicalLocalizer):
             building_probability=b_mass / float(fused.sum()),
             floor_probability=float(fused[j]) / b_mass if b_mass > 0 else None,
         )
-        sim = sims[j]
-        kxy = self.knn_.position(sim, f, self.k)
+        mine = best[owner[best] == j]  # the neighbours on the chosen floor give the position
+        if mine.size:
+            start = sum(t.size for t in tops[:j])
+            kxy = self.knn_.position_of(tops[j][mine - start], top_sim[mine], f)
+        else:  # naive Bayes outvoted the k-NN: the chosen floor's own best scans
+            kxy = self.knn_.position_of(tops[j], sims[j][tops[j]], f)
         if kxy is None or self.blend >= 1.0:
             return res
         if res.position is None or self.blend <= 0.0:

@@ -111,11 +111,31 @@ def test_metrics_and_no_space_labels(tmp_path) -> None:
     wrong_b = test.building.copy()
     wrong_b[0] = 7
     assert metrics(test, wrong_b, test.floor, xy)["floor_hit"] == pytest.approx(1 - 1 / len(test))
-    for method in ("oil", "thesis", "knn"):
+    for method in ("oil", "hierarchical", "thesis", "knn", "knn-powed-l2"):
         res = evaluate(train, test, method=method)
         assert res["space_hit"] is None
         assert res["building_hit"] == 1.0 and res["floor_hit"] >= 0.9, (method, res)
         assert res["mean_error_m"] < 10
+
+
+def test_knn_baseline_positions_stay_on_the_voted_floor(tmp_path) -> None:
+    from oil.eval.uji import knn_predict
+
+    rng = np.random.default_rng(4)
+    train = load_uji(_write(tmp_path / "a.csv", _synthetic_rows(rng)))
+    test = load_uji(_write(tmp_path / "b.csv", _synthetic_rows(rng, n_per=2)))
+    # an empty test scan hears nothing: it is a miss, never a crash
+    test.rssi[0] = np.nan
+    b, f, xy = knn_predict(train, test, k=5)
+    assert np.isfinite(xy[1:]).all() and (b[1:] == test.building[1:]).mean() == 1.0
+    # each position is inside the hull of the voted floor's training positions
+    for i in range(1, len(test)):
+        on = (train.building == b[i]) & (train.floor == f[i])
+        assert train.x[on].min() - 1e-6 <= xy[i, 0] <= train.x[on].max() + 1e-6
+    with pytest.raises(ValueError):
+        knn_predict(train, test, metric="manhattan")
+    res = evaluate(train, test, method="oil")
+    assert res["n_no_ap"] == 1 and res["heard"]["building_hit"] == 1.0
 
 
 def test_cli_with_test_file(tmp_path) -> None:

@@ -1,0 +1,121 @@
+"""HybridLocalizer: naive Bayes fused with a per-floor cosine k-NN over reference scans."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from oil.fingerprint.database import FingerprintDB
+from oil.localize import HierarchicalLocalizer, HybridLocalizer, ReferenceScans, ScanKNN
+from oil.localize.hybrid import positive
+
+APS = [f"ap{i}" for i in range(12)]
+
+
+def _building(seed: int = 0):
+    """Two floors of 6 spaces on a line; each floor hears its own 6 APs (plus a weak leak)."""
+    rng = np.random.default_rng(seed)
+    db = FingerprintDB()
+    rows, xy, sids = [], [], []
+    for floor in (0, 1):
+        for s in range(6):
+            sid = f"f{floor}s{s}"
+            mean = np.full(len(APS), np.nan)
+            own = np.arange(6) + 6 * floor
+            mean[own] = -40 - 6 * np.abs(np.arange(6) - s)
+            mean[(own + 6) % 12] = -95
+            r = mean[None, :] + rng.normal(0, 2, (15, len(APS)))
+            pos = np.c_[10.0 * s + rng.uniform(-4, 4, 15), rng.uniform(0, 3, 15)]
+            db.add_matrix(sid, r, APS, positions=pos)
+            db.set_space_info(sid, building="0", floor=str(floor))
+            rows.append(r)
+            xy.append(pos)
+            sids += [sid] * 15
+    refs = ReferenceScans(np.vstack(rows), APS, np.vstack(xy), np.array(sids))
+    return db, refs
+
+
+def _scan(floor: int, x: float, rng=None) -> dict[str, float]:
+    noise = 0.0 if rng is None else rng.normal(0, 2, 12)
+    r = np.full(12, -95.0)
+    own = np.arange(6) + 6 * floor
+    r[own] = -40 - 6 * np.abs(np.arange(6) - x / 10.0)
+    r = r + noise
+    return {a: float(v) for a, v in zip(APS, r, strict=True)}
+
+
+def test_without_scans_equals_hierarchical() -> None:
+    db, _ = _building()
+    hyb = HybridLocalizer().fit(db)
+    hier = HierarchicalLocalizer().fit(db)
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        s = _scan(int(rng.integers(2)), float(rng.uniform(0, 50)), rng)
+        a, b = hyb.localize(s), hier.localize(s)
+        assert a.best == b.best and a.position == b.position
+
+
+def test_floor_and_position_from_scans() -> None:
+    db, refs = _building()
+    loc = HybridLocalizer().fit(db, refs)
+    knn_only = HybridLocalizer(blend=0.0).fit(db, refs)
+    nb_only = HybridLocalizer(blend=1.0).fit(db, refs)
+    rng = np.random.default_rng(2)
+    errs = {"hyb": [], "knn": []}
+    for _ in range(30):
+        floor, x = int(rng.integers(2)), float(rng.uniform(0, 50))
+        s = _scan(floor, x, rng)
+        res = loc.localize(s)
+        assert res.floor == str(floor) and res.building == "0"
+        assert 0.5 <= res.floor_probability <= 1.0
+        p_k, p_n = knn_only.localize(s).position, nb_only.localize(s).position
+        # the blend is the convex combination of the two positions
+        assert res.position == pytest.approx(tuple(0.5 * np.add(p_k, p_n)))
+        errs["hyb"].append(np.hypot(res.position[0] - x, res.position[1] - 1.5))
+        errs["knn"].append(np.hypot(p_k[0] - x, p_k[1] - 1.5))
+    assert np.mean(errs["knn"]) < 8.0 and np.mean(errs["hyb"]) < 8.0
+
+
+def test_prior_restricts_the_floor() -> None:
+    db, refs = _building()
+    loc = HybridLocalizer().fit(db, refs)
+    s = _scan(0, 20.0)
+    assert loc.localize(s).floor == "0"
+    forced = loc.localize(s, prior=loc.nb_.floor_prior(floor="1"))
+    assert forced.floor == "1" and all(sid.startswith("f1") for sid in forced.space_ids)
+
+
+def test_unknown_and_bad_params() -> None:
+    db, refs = _building()
+    loc = HybridLocalizer().fit(db, refs)
+    res = loc.localize({"nope": -50.0})
+    assert res.unknown and res.reason == "no_fingerprinted_ap"
+    with pytest.raises(ValueError):
+        HybridLocalizer(blend=1.5).fit(db, refs)
+    with pytest.raises(ValueError):
+        HybridLocalizer(k=0).fit(db, refs)
+    with pytest.raises(RuntimeError):
+        HybridLocalizer().localize({"ap0": -50.0})
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    st.integers(0, 10_000),
+    st.floats(0.3, 3.0),
+)
+def test_knn_is_cosine_and_finds_itself(seed: int, gain: float) -> None:
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-100, -30, (20, 8))
+    x[rng.random(x.shape) < 0.4] = np.nan
+    x[:, 0] = rng.uniform(-90, -40, 20)  # every scan hears something
+    groups = np.zeros(20, dtype=np.int64)
+    knn = ScanKNN().fit(x, rng.uniform(0, 10, (20, 2)), groups)
+    i = int(rng.integers(20))
+    heard = np.flatnonzero(~np.isnan(x[i]))
+    q = (positive(x[i, heard]) * gain).astype(np.float32)  # a global gain cancels out
+    sim = knn.similarity(heard, q, 0)
+    v = positive(x)
+    expect = v[:, heard] @ positive(x[i, heard]) * gain / np.linalg.norm(v, axis=1)
+    np.testing.assert_allclose(sim, expect, rtol=1e-4)
+    assert np.argmax(sim) == i or np.isclose(sim.max(), sim[i], rtol=1e-5)
+    assert knn.position(sim, 0, 1) == pytest.approx(tuple(knn.positions_[0][np.argmax(sim)]))
