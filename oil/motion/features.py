@@ -17,7 +17,7 @@ the 5th-95th percentile range of the training data — equal-width, or symmetric
 zero for signed quantities (yaw rate, azimuth and pressure changes) — and values beyond
 the range fall in the end bins. ``extended_binning="quantile"`` gives the extended
 (non-thesis) features equal-frequency bins instead (measured worse on HAPT: 0.937 vs 0.964
-compensated F, people 1-18 → 19-24). Discrete features (counts, the high-low-high flag, the
+compensated F, people 1-18 → 19-24, c2 = 0.01). Discrete features (counts, the high-low-high flag, the
 peak frequency) are used as they are.
 """
 
