@@ -83,7 +83,6 @@ def test_hapt_smoke():
 @pytest.mark.skipif(not ilc_site().exists(), reason="mall traces (../shared/data/ilc) absent")
 def test_ilc_turn_truth_matches_gyro():
     from oil.motion.preprocess import preprocess
-
     from oil.motion.readers import read_ilc_trace
 
     files = [f for f in ev.ilc_trace_files(ilc_site()) if f.stat().st_size > 1000][:4]

@@ -2,10 +2,10 @@ import itertools
 
 import numpy as np
 import pytest
-from tests.oil.motion.conftest import frame_accuracy
 
 from oil.motion.labeller import MotionLabeller, StreamingLabeller
 from oil.motion.sensor_log import SensorLog, Stream
+from tests.oil.motion.conftest import frame_accuracy
 
 
 def test_fit_predict_beats_majority_baseline(sim_data, tiny_model):
