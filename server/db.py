@@ -7,7 +7,10 @@ schema is made: :func:`migrate` upgrades a database to the newest revision.
 
 from __future__ import annotations
 
+import sqlite3
 import threading
+import time
+from collections import deque
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -15,6 +18,7 @@ from typing import Any
 
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
+from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
 MIGRATIONS_DIR = Path(__file__).resolve().parents[1] / "migrations"
@@ -22,6 +26,49 @@ MIGRATIONS_DIR = Path(__file__).resolve().parents[1] / "migrations"
 
 def is_sqlite(url: str) -> bool:
     return make_url(url).get_backend_name() == "sqlite"
+
+
+class FairLock:
+    """A FIFO (ticket) lock: threads acquire it in the order they asked for it.
+
+    SQLite's own busy handler sleeps and retries, so under contention a writer can wait
+    far past its turn (p95 ~1 s, and at worst "database is locked"). Writers of one
+    process queue here instead; SQLite's busy timeout still arbitrates between processes.
+    """
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition(threading.Lock())
+        self._queue: deque[object] = deque()
+        self.holder: object | None = None  #: what holds it (a DBAPI connection), or None
+
+    def acquire(self, timeout: float | None = None, *, holder: object = True) -> bool:
+        """Wait for our turn (at most ``timeout`` s); False on timeout."""
+        me = object()
+        deadline = None if timeout is None else time.monotonic() + timeout
+        with self._cond:
+            self._queue.append(me)
+            try:
+                while self.holder is not None or self._queue[0] is not me:
+                    left = None if deadline is None else deadline - time.monotonic()
+                    if left is not None and left <= 0:
+                        return False
+                    self._cond.wait(left)
+                self.holder = holder
+                return True
+            finally:
+                self._queue.remove(me)
+                self._cond.notify_all()
+
+    def release(self, holder: object = True) -> None:
+        """Release if ``holder`` holds it (a no-op otherwise)."""
+        with self._cond:
+            if self.holder is holder and holder is not None:
+                self.holder = None
+                self._cond.notify_all()
+
+    @property
+    def waiting(self) -> int:
+        return len(self._queue)
 
 
 def make_engine(
@@ -54,14 +101,61 @@ def make_engine(
             cur.execute("PRAGMA synchronous=NORMAL")
             cur.close()
 
-        begin = "BEGIN IMMEDIATE" if immediate else "BEGIN"
+        if not immediate:
+
+            @event.listens_for(engine, "begin")
+            def _sqlite_begin_deferred(conn: Any) -> None:  # pragma: no cover - trivial
+                conn.exec_driver_sql("BEGIN")
+
+            return engine
+
+        # Writers: a fair in-process lock held for the whole write transaction, so the
+        # process's writers queue in arrival order instead of sleeping in SQLite's busy
+        # handler; then BEGIN IMMEDIATE (the file lock, busy timeout against other
+        # processes). A writer that waits past the busy timeout in the queue gets the same
+        # "database is locked" OperationalError as SQLite's (a 503, server/problems.py).
+        writer_lock = FairLock()
+        engine.writer_lock = writer_lock  # type: ignore[attr-defined]
+        timeout_s = busy_timeout_ms / 1000
+        dialect = engine.dialect
+        do_commit, do_rollback = dialect.do_commit, dialect.do_rollback
 
         @event.listens_for(engine, "begin")
-        def _sqlite_begin(conn: Any) -> None:  # pragma: no cover - trivial
-            # IMMEDIATE: take the write lock up front, so concurrent writers wait on the
-            # busy timeout instead of failing with "database is locked" on upgrade.
-            conn.exec_driver_sql(begin)
+        def _sqlite_begin(conn: Any) -> None:
+            dbapi_conn = conn.connection.dbapi_connection
+            if writer_lock.holder is not dbapi_conn and not writer_lock.acquire(
+                timeout_s, holder=dbapi_conn
+            ):
+                raise OperationalError(
+                    "BEGIN IMMEDIATE",
+                    None,
+                    sqlite3.OperationalError("database is locked (in-process writer queue)"),
+                )
+            try:
+                conn.exec_driver_sql("BEGIN IMMEDIATE")
+            except BaseException:
+                writer_lock.release(dbapi_conn)
+                raise
 
+        # Released once COMMIT/ROLLBACK has run (also the pool's reset-on-return rollback:
+        # a connection never goes back to the pool holding the lock).
+        def _raw(c: Any) -> Any:  # the pool's proxy, or the DBAPI connection itself
+            return getattr(c, "dbapi_connection", c)
+
+        def _commit(dbapi_conn: Any) -> None:
+            try:
+                do_commit(dbapi_conn)
+            finally:
+                writer_lock.release(_raw(dbapi_conn))
+
+        def _rollback(dbapi_conn: Any) -> None:
+            try:
+                do_rollback(dbapi_conn)
+            finally:
+                writer_lock.release(_raw(dbapi_conn))
+
+        dialect.do_commit = _commit  # type: ignore[method-assign]
+        dialect.do_rollback = _rollback  # type: ignore[method-assign]
         return engine
     kwargs.setdefault("pool_pre_ping", True)
     return create_engine(url, **kwargs)

@@ -56,3 +56,28 @@ def test_writers_past_the_busy_timeout_get_503(locked_client):
     assert r.status_code == 503, r.text
     assert r.headers["Retry-After"] == "1"
     assert r.headers["content-type"].startswith("application/problem+json")
+
+
+def test_concurrent_binds_with_the_pipeline_never_5xx(app_client, imported, make_token, auth):
+    """Many concurrent writers (binds through the organic pipeline) on one SQLite file:
+    they queue on the fair writer lock; no 500, no 503 at the default busy timeout."""
+    from concurrent.futures import ThreadPoolExecutor
+    from datetime import timedelta
+
+    from tests.server.conftest import T0, bind_payload
+
+    tokens = [make_token() for _ in range(4)]
+    spaces = ["1-A", "1-B", "1-A", "1-C"]
+
+    def post(i: int) -> int:
+        body = bind_payload(
+            spaces[i % len(spaces)], start=T0 + timedelta(minutes=i), client_id=f"p{i % 4}"
+        )
+        r = app_client.post("/v1/binds", json=body, headers=auth(tokens[i % 4]))
+        return r.status_code
+
+    with ThreadPoolExecutor(max_workers=8) as pool:
+        codes = list(pool.map(post, range(48)))
+    assert codes == [201] * 48, codes
+    r = app_client.get("/v1/binds", headers=auth(tokens[0]))
+    assert r.status_code < 500

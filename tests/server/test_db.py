@@ -1,0 +1,55 @@
+"""server/db.py: the fair in-process SQLite writer lock."""
+
+from __future__ import annotations
+
+import pytest
+
+
+def test_fair_lock_serves_waiters_in_arrival_order():
+    import threading
+    import time
+
+    from server.db import FairLock
+
+    lock = FairLock()
+    assert lock.acquire(holder="first")
+    order: list[int] = []
+    threads = []
+    for i in range(5):
+        t = threading.Thread(
+            target=lambda i=i: (lock.acquire(holder=i), order.append(i), lock.release(i))
+        )
+        t.start()
+        threads.append(t)
+        while lock.waiting < i + 1:  # each one queued before the next arrives
+            time.sleep(0.001)
+    lock.release("not-the-holder")  # a no-op
+    assert order == []
+    lock.release("first")
+    for t in threads:
+        t.join(5)
+    assert order == [0, 1, 2, 3, 4]
+    assert not lock.acquire(0.0, holder="a") or lock.release("a") is None
+
+
+def test_writer_queue_past_the_busy_timeout_is_locked_operational_error(tmp_path):
+    from sqlalchemy import text
+    from sqlalchemy.exc import OperationalError
+
+    from server.db import make_engine
+
+    engine = make_engine(f"sqlite:///{tmp_path / 'q.db'}", busy_timeout_ms=50)
+    try:
+        assert engine.writer_lock.acquire(holder="someone")  # another writer of this process
+        with (
+            pytest.raises(OperationalError, match="database is locked"),
+            engine.begin() as conn,
+        ):
+            conn.execute(text("SELECT 1"))
+        engine.writer_lock.release("someone")
+        with engine.begin() as conn:  # and the lock is not leaked by the failed begin
+            conn.execute(text("CREATE TABLE t (x INTEGER)"))
+        assert engine.writer_lock.holder is None
+    finally:
+        engine.dispose()
+
