@@ -220,9 +220,11 @@ def _via_database(path, result, *, database_url, building, fmt, units, overrides
             parse_overrides([f"{k}={v}" for k, v in overrides.items()])  # validates
             if result is not None:
                 if overrides:
-                    from oil.floorplan.io import _apply_overrides
+                    from oil.floorplan.io import apply_type_overrides
 
-                    result = replace(result, building=_apply_overrides(result.building, overrides))
+                    result = replace(
+                        result, building=apply_type_overrides(result.building, overrides)
+                    )
                 return store_floorplan(session, name=building, result=result, format="mall")
             return import_service(
                 session,

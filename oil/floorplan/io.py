@@ -63,7 +63,6 @@ def apply_type_overrides(b: Building, overrides: Mapping[str, str]) -> Building:
     return replace(b, floors=tuple(floors))
 
 
-_apply_overrides = apply_type_overrides  # former private name, kept for callers
 
 
 def load_floorplan(data: bytes | str, *, format: str = "auto", units: str | float = "m",
