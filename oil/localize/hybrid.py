@@ -19,8 +19,8 @@ space vary), a k-NN over those scans errs differently, and the two are combined:
 
 The k-NN uses cosine similarity on the positive representation ``rssi + 105`` (undetected =
 0), which is insensitive to a global gain factor between phones. Each floor's scans are one
-dense float32 matrix over that floor's APs, AP-major: a scan costs, per searched floor, a
-gather of its heard APs' rows and one vector-matrix product. The defaults were chosen on the user, phone and time splits of UJIIndoorLoc together
+sparse AP-major matrix: a scan costs, per searched floor, a gather over its heard APs and one
+``bincount`` (no loop over scans or spaces). The defaults were chosen on the user, phone and time splits of UJIIndoorLoc together
 (docs/localization.md).
 """
 
@@ -57,11 +57,11 @@ class ReferenceScans:
 
 
 class ScanKNN:
-    """Cosine similarity of a scan to reference scans, one dense matrix per group (floor).
+    """Cosine similarity of a scan to reference scans, one sparse AP-major matrix per group.
 
-    Each group's scans are a float32 matrix over the APs heard in that group, stored AP-major,
-    so a scan costs, per searched group, one gather of its heard APs' rows and one
-    vector-matrix product; the search is bounded by the searched groups' scan counts.
+    Each group's (floor's) normalised scans are stored by AP (CSR: for each AP, the scans that
+    heard it and their values), so a scan costs, per searched group, one gather over its heard
+    APs and one ``bincount``: bounded by the searched groups' scans, with no dense matrix.
 
     Parameters
     ----------
@@ -86,27 +86,30 @@ class ScanKNN:
         pos, groups = pos[ok], groups[ok]
         self.n_groups_ = int(groups.max()) + 1 if groups.size else 0
         self.n_aps_ = x.shape[1]
-        self.matrices_: list[np.ndarray] = []  # (n_group_aps, n_group_scans) float32
-        self.luts_: list[np.ndarray] = []  # AP column -> row of the group's matrix, or -1
+        self.csr_: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (ptr, row, val)
+        self.sizes_: list[int] = []
         self.positions_: list[np.ndarray] = []
         for g in range(self.n_groups_):
             vg = v[groups == g]
-            local = np.flatnonzero((vg > 0).any(axis=0))
-            lut = np.full(self.n_aps_ + 1, -1, dtype=np.int64)
-            lut[local] = np.arange(local.size)
-            self.matrices_.append(np.ascontiguousarray(vg[:, local].T, dtype=np.float32))
-            self.luts_.append(lut)
+            ap, row = np.nonzero(vg.T)  # AP-major: for each AP, the group's scans that heard it
+            ptr = np.searchsorted(ap, np.arange(self.n_aps_ + 1)).astype(np.int64)
+            self.csr_.append((ptr, row.astype(np.int64), vg.T[ap, row].astype(np.float32)))
+            self.sizes_.append(vg.shape[0])
             self.positions_.append(pos[groups == g])
         return self
 
     def similarity(self, cols: np.ndarray, q: np.ndarray, group: int) -> np.ndarray:
         """Cosine similarity (up to the scan's own norm) to each scan of ``group``; ``q`` is
-        the scan's :func:`positive` representation (float32) at AP columns ``cols``."""
+        the scan's :func:`positive` representation at AP columns ``cols``."""
         if group < 0 or group >= self.n_groups_:
-            return np.zeros(0, dtype=np.float32)
-        rows = self.luts_[group][cols]
-        ok = rows >= 0
-        return q[ok] @ self.matrices_[group][rows[ok]]
+            return np.zeros(0)
+        ptr, row, val = self.csr_[group]
+        starts = ptr[cols]
+        lengths = ptr[cols + 1] - starts
+        idx = np.repeat(starts - np.cumsum(lengths) + lengths, lengths) + np.arange(lengths.sum())
+        return np.bincount(
+            row[idx], weights=val[idx] * np.repeat(q, lengths), minlength=self.sizes_[group]
+        )
 
     @staticmethod
     def top(sim: np.ndarray, k: int) -> np.ndarray:
@@ -149,7 +152,7 @@ class HybridLocalizer(HierarchicalLocalizer):
         ... whose naive-Bayes mass is at least this fraction of the best floor's.
     floor_weight : float, default=0.5
         Weight of the naive-Bayes floor mass against the k-NN vote share (1 = naive Bayes).
-    blend : float, default=0.5
+    blend : float, default=0.7
         Weight of the naive-Bayes position (1 = naive Bayes only, 0 = k-NN only).
 
     ``fit(fingerprints, scans)``; without ``scans`` it is the hierarchical localizer exactly
@@ -164,7 +167,7 @@ class HybridLocalizer(HierarchicalLocalizer):
         vote_floors: int = 2,
         vote_min_mass: float = 0.01,
         floor_weight: float = 0.5,
-        blend: float = 0.5,
+        blend: float = 0.7,
         **kwargs,
     ) -> None:
         super().__init__(features, **kwargs)
@@ -229,7 +232,7 @@ class HybridLocalizer(HierarchicalLocalizer):
         # k-NN votes among the scans of the naive Bayes's most likely floors (bounded search)
         order = np.argsort(-nb_mass)[: self.vote_floors]
         searched = order[nb_mass[order] >= self.vote_min_mass * nb_mass[order[0]]]
-        q = positive(rssi, self.knn_.shift).astype(np.float32)
+        q = positive(rssi, self.knn_.shift)
         sims = [self.knn_.similarity(cols, q, int(g)) for g in searched]
         tops = [ScanKNN.top(x, self.k) for x in sims]  # each floor's k best, then the k best
         top_sim = np.concatenate([x[t] for x, t in zip(sims, tops, strict=True)])

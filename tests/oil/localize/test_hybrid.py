@@ -70,7 +70,8 @@ def test_floor_and_position_from_scans() -> None:
         assert 0.5 <= res.floor_probability <= 1.0
         p_k, p_n = knn_only.localize(s).position, nb_only.localize(s).position
         # the blend is the convex combination of the two positions
-        assert res.position == pytest.approx(tuple(0.5 * np.add(p_k, p_n)))
+        a = loc.blend
+        assert res.position == pytest.approx(tuple(a * np.array(p_n) + (1 - a) * np.array(p_k)))
         errs["hyb"].append(np.hypot(res.position[0] - x, res.position[1] - 1.5))
         errs["knn"].append(np.hypot(p_k[0] - x, p_k[1] - 1.5))
     assert np.mean(errs["knn"]) < 8.0 and np.mean(errs["hyb"]) < 8.0
