@@ -1,6 +1,9 @@
 """On-device localization: ``oil.localize`` over the cached fingerprints, no network.
 
-:class:`DeviceLocalizer` compiles a :class:`oil.localize.NaiveBayesLocalizer` from every
+:class:`DeviceLocalizer` compiles OIL's best measured localizer (``method="oil"``:
+:class:`oil.localize.HybridLocalizer`, the default of ``oil eval uji``; with only the
+fingerprints on the device, as here, it is the hierarchical naive Bayes exactly), or the
+thesis's :class:`oil.localize.NaiveBayesLocalizer` (``method="thesis"``, Eq. 2.4), from every
 fingerprint scope in the :class:`~client._cache.FingerprintCache` (recompiling only when
 the cache changed), localizes a scan, and attaches the uncertainty region of the best
 space from the cached coverage of its floor (§3.1.1: the bound space's Voronoi cell, its
@@ -12,13 +15,17 @@ buildings can be held at once; results report building and space separately.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 from client._cache import FingerprintCache
 from oil.fingerprint.wire import FORMAT, FORMAT_VERSION, from_wire
-from oil.localize import Localization, NaiveBayesLocalizer
+from oil.localize import HybridLocalizer, Localization, NaiveBayesLocalizer
+
+#: ``method`` names: OIL's best measured localizer, and the thesis's naive Bayes.
+METHODS = ("oil", "thesis")
 
 SEP = "/"
 
@@ -99,29 +106,45 @@ class DeviceLocalizer:
     Parameters
     ----------
     cache : FingerprintCache
-    localizer : NaiveBayesLocalizer, optional
-        An unfitted localizer to use (default: ``NaiveBayesLocalizer()``, the thesis's
-        signal-strength naive Bayes, Eq. 2.4, with the default KDE estimator).
+    method : {"oil", "thesis"}, default="oil"
+        ``"oil"``: :class:`~oil.localize.HybridLocalizer` with its defaults (OIL's best
+        measured method; fitted on fingerprints alone it is the hierarchical naive Bayes:
+        floor first, then spaces on that floor). ``"thesis"``:
+        :class:`~oil.localize.NaiveBayesLocalizer` (signal-strength naive Bayes, Eq. 2.4,
+        default KDE estimator), as the thesis defines it.
+    localizer : optional
+        An unfitted localizer to use instead (any with ``fit(db)`` and
+        ``localize(scan, prior=...)``); copied before every fit. Overrides ``method``.
     """
 
     def __init__(
-        self, cache: FingerprintCache, *, localizer: NaiveBayesLocalizer | None = None
+        self,
+        cache: FingerprintCache,
+        *,
+        method: Literal["oil", "thesis"] = "oil",
+        localizer: Any | None = None,
     ) -> None:
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
         self.cache = cache
+        self.method = method
         self.localizer = localizer
         self._generation = -1
-        self._fitted: NaiveBayesLocalizer | None = None
+        self._fitted: Any | None = None
 
-    def _model(self) -> NaiveBayesLocalizer | None:
+    def _unfitted(self) -> Any:
+        if self.localizer is not None:
+            return copy.deepcopy(self.localizer)
+        return HybridLocalizer() if self.method == "oil" else NaiveBayesLocalizer()
+
+    def _model(self) -> Any | None:
         if self._generation != self.cache.generation or self._fitted is None:
             doc = combined_document(self.cache)
             self._generation = self.cache.generation
             if not doc["spaces"]:
                 self._fitted = None
             else:
-                base = self.localizer or NaiveBayesLocalizer()
-                model = NaiveBayesLocalizer(**_params(base))
-                self._fitted = model.fit(from_wire(doc))
+                self._fitted = self._unfitted().fit(from_wire(doc))
         return self._fitted
 
     def region(self, building: str, floor: str | None, space: str) -> UncertaintyRegion | None:
@@ -170,13 +193,6 @@ class DeviceLocalizer:
             region=self.region(b, loc.floor, s),
             localization=loc,
         )
-
-
-def _params(est: NaiveBayesLocalizer) -> dict[str, Any]:
-    import inspect
-
-    names = [p for p in inspect.signature(NaiveBayesLocalizer.__init__).parameters if p != "self"]
-    return {n: getattr(est, n) for n in names if hasattr(est, n)}
 
 
 def _empty() -> Any:

@@ -78,3 +78,31 @@ def test_prompting_on_localize_results(imported, post_bind, oil_client, user_tok
     assert p.kind == BIND_NEARBY and p.suggestions[0] == "1-B"  # nearest unbound first
     c.prompter.snooze("short")
     assert all(c.prompt(c.localize(here)) is None for _ in range(6))
+
+
+def test_default_is_oils_best_method_and_the_thesis_one_is_selectable(
+    imported, post_bind, oil_client, user_token, tmp_path
+):
+    import pytest
+
+    from client import DeviceLocalizer
+    from oil.localize import HybridLocalizer, NaiveBayesLocalizer
+
+    for sp, aps in SIG.items():
+        post_bind(body(sp, aps))
+    online = oil_client(user_token)
+    online.use_cache(tmp_path)
+    online.fingerprints("tiny")
+    cache = online._oil_cache
+    here = scan({1: -47.0, 2: -71.0, 3: -84.0})
+    best = DeviceLocalizer(cache)
+    thesis = DeviceLocalizer(cache, method="thesis")
+    assert best.localize(here).space == thesis.localize(here).space == "1-A"
+    assert type(best._fitted) is HybridLocalizer
+    assert type(thesis._fitted) is NaiveBayesLocalizer
+    custom = NaiveBayesLocalizer(alpha=0.5)
+    mine = DeviceLocalizer(cache, localizer=custom)
+    assert mine.localize(here).space == "1-A"
+    assert mine._fitted is not custom and not hasattr(custom, "db_")  # copied, never fitted
+    with pytest.raises(ValueError, match="method"):
+        DeviceLocalizer(cache, method="knn")
