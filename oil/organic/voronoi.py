@@ -209,3 +209,80 @@ class VoronoiFloor:
             "n_spaces": len(self),
             "sites": sites,
         }
+
+    # --- state (additive: how the server stores a floor's diagram) -----------------
+    def _adopt(self, bound: np.ndarray, owner: np.ndarray) -> None:
+        """Set the bound mask and the owners; distances, members and reaches follow."""
+        self.bound = np.asarray(bound, dtype=bool).copy()
+        self.owner = np.asarray(owner, dtype=np.int64).copy()
+        has = self.owner != NO_SITE
+        self.dist2 = np.full(len(self), np.inf)
+        if has.any():
+            d = self.xy[has] - self.xy[self.owner[has]]
+            self.dist2[has] = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
+        self.reach2 = np.zeros(len(self))
+        self.members = {}
+        idx = np.flatnonzero(has)
+        if len(idx):
+            order = idx[np.argsort(self.owner[idx], kind="stable")]  # by site, then index
+            own = self.owner[order]
+            cuts = np.flatnonzero(np.diff(own)) + 1
+            for grp in np.split(order, cuts):
+                s = int(self.owner[grp[0]])
+                self.members[s] = grp
+                self.reach2[s] = float(self.dist2[grp].max())
+        for s in np.flatnonzero(self.bound):  # a bound space that owns nothing (a tie)
+            self.members.setdefault(int(s), np.zeros(0, dtype=np.int64))
+
+    @classmethod
+    def from_bound(
+        cls,
+        centroids: np.ndarray,
+        names: Sequence[str] | None = None,
+        bound: Sequence[int | str] = (),
+    ) -> VoronoiFloor:
+        """A diagram with ``bound`` as its sites, by one full recompute."""
+        vf = cls(centroids, names)
+        mask = np.zeros(len(vf), dtype=bool)
+        mask[[vf._i(s) for s in bound if not isinstance(s, str) or s in vf.index]] = True
+        vf.bound = mask
+        owner, _ = vf.full_recompute()
+        vf._adopt(mask, owner)
+        return vf
+
+    @classmethod
+    def from_state(
+        cls, centroids: np.ndarray, names: Sequence[str], state: dict | None
+    ) -> VoronoiFloor:
+        """Rebuild from :meth:`to_state` output (``{"bound": [...], "site": {space:
+        site|None}}``) in O(n), with no distance search. A state that does not fit the
+        spaces (another plan, missing or inconsistent entries) is recomputed from its
+        bound set instead."""
+        vf = cls(centroids, names)
+        state = state or {}
+        bound_names = [b for b in state.get("bound", []) if b in vf.index]
+        site = state.get("site") or {}
+        if set(site) != set(vf.names):
+            return cls.from_bound(centroids, names, bound_names)
+        mask = np.zeros(len(vf), dtype=bool)
+        mask[[vf.index[b] for b in bound_names]] = True
+        owner = np.fromiter(
+            (vf.index.get(site[n], -2) if site[n] is not None else NO_SITE for n in vf.names),
+            dtype=np.int64,
+            count=len(vf),
+        )
+        ok = (owner >= 0) & mask[np.maximum(owner, 0)]
+        if (mask.any() and not ok.all()) or (not mask.any() and (owner != NO_SITE).any()):
+            return cls.from_bound(centroids, names, bound_names)
+        vf._adopt(mask, owner)
+        return vf
+
+    def to_state(self) -> dict:
+        """``{"bound": sorted bound names, "site": {space: its site's name, or None}}``."""
+        return {
+            "bound": sorted(self.names[i] for i in np.flatnonzero(self.bound)),
+            "site": {
+                n: (self.names[o] if o != NO_SITE else None)
+                for n, o in zip(self.names, self.owner.tolist(), strict=True)
+            },
+        }

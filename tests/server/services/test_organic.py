@@ -178,20 +178,55 @@ def test_two_binds_to_one_space_at_the_same_moment_stay_consistent(
     ops=st.lists(st.tuples(st.booleans(), st.integers(0, 24)), max_size=40),
 )
 def test_incremental_voronoi_equals_full_recompute(xy, ops):
+    """The server's path: the diagram rebuilt from its stored state before every update
+    (``from_state``), updated incrementally, stored (``to_state``) == a full recompute."""
+    from oil.organic.voronoi import VoronoiFloor
+
     names = tuple(f"s{i:02d}" for i in range(len(xy)))
     spaces = cov.FloorSpaces(names, np.array(xy, dtype=float))
     bound: set[str] = set()
-    site_of = cov.full_voronoi(spaces, bound)
+    state = spaces.diagram(None).to_state()
+    assert state == {"bound": [], "site": dict.fromkeys(names)}
     for add, i in ops:
         name = names[i % len(names)]
+        vf = spaces.diagram(state)
         if add:
-            site_of = cov.add_site(spaces, site_of, bound, name)
+            vf.add_site(name)
+            bound.add(name)
         else:
-            site_of = cov.remove_site(spaces, site_of, bound, name)
-        assert site_of == cov.full_voronoi(spaces, bound)
-    for c in cov.cells(spaces, site_of, bound):
+            vf.remove_site(name)
+            bound.discard(name)
+        state = vf.to_state()
+        full = VoronoiFloor.from_bound(spaces.xy, names, sorted(bound))
+        assert state == full.to_state()
+        owner, _ = vf.full_recompute()
+        np.testing.assert_array_equal(vf.owner, owner)
+        # nearest site, ties to the name sorting first
+        for n, site in state["site"].items():
+            if bound:
+                p = spaces.xy[names.index(n)]
+                d = {b: float(np.sum((spaces.xy[names.index(b)] - p) ** 2)) for b in bound}
+                assert site == min(sorted(bound), key=lambda b: d[b])
+    for c in cov.cells(spaces.diagram(state)):
         assert c["n"] == len(c["unbound"]) and c["r"] >= 0
         assert not set(c["unbound"]) & bound
+
+
+def test_voronoi_state_that_does_not_fit_is_recomputed():
+    names = ("a", "b", "c")
+    spaces = cov.FloorSpaces(names, np.array([[0.0, 0.0], [1.0, 0.0], [5.0, 0.0]]))
+    good = {"bound": ["a", "c"], "site": {"a": "a", "b": "a", "c": "c"}}
+    assert spaces.diagram(good).to_state() == good
+    for bad in (
+        {"bound": ["a", "c"], "site": {"a": "a", "b": "x", "c": "c"}},  # unknown site
+        {"bound": ["a", "c"], "site": {"a": "a", "b": "b", "c": "c"}},  # b is not bound
+        {"bound": ["a", "c"], "site": {"a": "a"}},  # another plan
+    ):
+        assert spaces.diagram(bad).to_state() == good
+    assert spaces.diagram({"bound": [], "site": {"a": "a", "b": None, "c": None}}).to_state() == {
+        "bound": [],
+        "site": dict.fromkeys(names),
+    }
 
 
 def test_features_average_repeated_readings_and_count_on_the_grid():
