@@ -30,6 +30,7 @@ over a whole building (``oil admin reclassify``, ``POST /v1/admin/buildings/{b}/
 from __future__ import annotations
 
 import os
+import threading
 from collections import defaultdict
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -37,7 +38,7 @@ from itertools import pairwise
 from typing import Any
 
 import numpy as np
-from sqlalchemy import or_, select, update
+from sqlalchemy import bindparam, or_, select, update
 from sqlalchemy.orm import Session
 from sqlalchemy.orm.util import identity_key
 
@@ -158,27 +159,67 @@ def cached_neighbours(session: Session, *, space: SpaceRow, radius: float) -> li
 # --------------------------------------------------------------------------- vectors
 
 
-class _Vectors:
-    """Bind vectors over a shared AP index (§3.2.1: -100 dBm for unheard APs)."""
+# Statements built once (bound parameters): no expression building per bind.
+_Q_MEANS = select(BindFeatureRow.bind_id, BindFeatureRow.mean).where(
+    BindFeatureRow.bind_id.in_(bindparam("ids", expanding=True))
+)
+_Q_SPACE_BINDS = (
+    select(BindRow.id, BindRow.status, BindRow.cluster, BindRow.client_uuid)
+    .where(BindRow.space_id == bindparam("sid"))
+    .order_by(BindRow.id)
+)
+_Q_ACCEPTED = (
+    select(BindRow.space_id, BindRow.id, BindRow.client_uuid)
+    .where(BindRow.space_id.in_(bindparam("ids", expanding=True)), BindRow.status == "accepted")
+    .order_by(BindRow.id.desc())
+)
+_Q_CONTEXT = (
+    select(BindRow.id, BindRow.client_uuid)
+    .join(SpaceRow, SpaceRow.id == BindRow.space_id)
+    .where(
+        SpaceRow.floor_id == bindparam("fid"),
+        BindRow.status == "accepted",
+        BindRow.space_id != bindparam("ex"),
+    )
+    .order_by(BindRow.id.desc())
+    .limit(bindparam("lim"))
+)
+_Q_WITH_BINDS = (
+    select(BindRow.space_id).where(BindRow.space_id.in_(bindparam("ids", expanding=True))).distinct()
+)
 
-    def __init__(self) -> None:
-        self.col: dict[str, int] = {}
 
-    def binds(self, rows: list[tuple[int, dict[str, float]]]) -> list[tuple[int, dict[str, float]]]:
-        for _, mean in rows:
-            for ap in mean:
-                if ap not in self.col:
-                    self.col[ap] = len(self.col)
-        return rows
+#: A bind vector as (global AP column ids, dBm): the AP ids are this process's own
+#: interning of BSSIDs (:data:`_AP`), so matrices are built with array operations only.
+Vec = tuple[np.ndarray, np.ndarray]
+_AP: dict[str, int] = {}
+_AP_LOCK = threading.Lock()  # interning must hand out each id once (threads of a worker)
+_EMPTY: Vec = (np.zeros(0, dtype=np.int64), np.zeros(0))
 
-    def matrix(self, rows: list[tuple[int, dict[str, float]]]) -> Binds:
-        k = len(self.col)
-        mat = np.full((len(rows), k), UNHEARD_DBM)
-        for i, (_, mean) in enumerate(rows):
-            if mean:
-                cols = np.fromiter((self.col[a] for a in mean), dtype=np.int64, count=len(mean))
-                mat[i, cols] = np.fromiter(mean.values(), dtype=float, count=len(mean))
-        return Binds(tuple(r[0] for r in rows), mat.reshape(len(rows), k))
+
+def _vec(mean: dict[str, float] | None) -> Vec:
+    """A bind's mean vector ``{bssid: dBm}`` as interned columns and values."""
+    if not mean:
+        return _EMPTY
+    with _AP_LOCK:
+        cols = np.fromiter(
+            (_AP.setdefault(a, len(_AP)) for a in mean), dtype=np.int64, count=len(mean)
+        )
+    return cols, np.fromiter(mean.values(), dtype=float, count=len(mean))
+
+
+def _matrix(rows: list[tuple[int, Vec]]) -> Binds:
+    """Bind vectors over the union of their APs (§3.2.1: -100 dBm for unheard APs)."""
+    ids = tuple(r[0] for r in rows)
+    if not rows:
+        return Binds(ids, np.full((0, 0), UNHEARD_DBM))
+    lens = np.fromiter((len(v[0]) for _, v in rows), dtype=np.int64, count=len(rows))
+    cols = np.concatenate([v[0] for _, v in rows])
+    vals = np.concatenate([v[1] for _, v in rows])
+    uniq, local = np.unique(cols, return_inverse=True)
+    mat = np.full((len(rows), len(uniq)), UNHEARD_DBM)
+    mat[np.repeat(np.arange(len(rows)), lens), local.ravel()] = vals
+    return Binds(ids, mat)
 
 
 @dataclass
@@ -186,22 +227,22 @@ class _OwnBind:
     id: int
     status: str
     cluster: int | None
-    mean: dict[str, float]
+    mean: Vec
 
 
 #: Bind vectors by bind UUID (immutable once computed; UUIDs are globally unique, so the
 #: memo is safe across databases). Bounded: cleared when full.
-_MEANS: dict[Any, dict[str, float]] = {}
+_MEANS: dict[Any, Vec] = {}
 _MEANS_MAX = 50_000
 
 
 def _means(
     session: Session, rows: list[tuple[int, Any]], fresh: int | None = None
-) -> dict[int, dict[str, float]]:
+) -> dict[int, Vec]:
     """``{bind id: mean vector}`` for ``(id, uuid)`` rows, decoding JSON only on a miss.
 
     ``fresh``: the bind of this transaction, never memoised (it may still roll back)."""
-    out: dict[int, dict[str, float]] = {}
+    out: dict[int, Vec] = {}
     miss: dict[int, Any] = {}
     for bid, u in rows:
         m = _MEANS.get(u)
@@ -210,20 +251,14 @@ def _means(
         else:
             out[bid] = m
     if miss:
-        got = dict(
-            session.connection().execute(
-                select(BindFeatureRow.bind_id, BindFeatureRow.mean).where(
-                    BindFeatureRow.bind_id.in_(list(miss))
-                )
-            ).all()
-        )
+        got = dict(session.connection().execute(_Q_MEANS, {"ids": list(miss)}).all())
         if len(_MEANS) + len(miss) > _MEANS_MAX:
             _MEANS.clear()
         for bid, u in miss.items():
             m = got.get(bid)
             if m is None:  # a bind stored before features existed: compute them now
                 m = fps.bind_features(session, bind=session.get(BindRow, bid)).mean
-            out[bid] = m or {}
+            out[bid] = _vec(m)
             if bid != fresh:
                 _MEANS[u] = out[bid]
     return out
@@ -231,11 +266,7 @@ def _means(
 
 def _space_binds(session: Session, space_id: int, fresh: int | None = None) -> list[_OwnBind]:
     """The binds of a space as plain records (Core: no ORM objects to build and flush)."""
-    rows = session.connection().execute(
-        select(BindRow.id, BindRow.status, BindRow.cluster, BindRow.client_uuid)
-        .where(BindRow.space_id == space_id)
-        .order_by(BindRow.id)
-    ).all()
+    rows = session.connection().execute(_Q_SPACE_BINDS, {"sid": space_id}).all()
     means = _means(session, [(r[0], r[3]) for r in rows], fresh)
     return [_OwnBind(bid, status, cluster, means[bid]) for bid, status, cluster, _ in rows]
 
@@ -260,15 +291,11 @@ def _store_statuses(session: Session, changes: list[dict[str, Any]]) -> None:
 
 def _accepted_means(
     session: Session, space_ids: list[int], per_space: int
-) -> dict[int, list[tuple[int, dict[str, float]]]]:
+) -> dict[int, list[tuple[int, Vec]]]:
     """The most recent ``per_space`` accepted binds of each space, with their vectors."""
     if not space_ids:
         return {}
-    rows = session.connection().execute(
-        select(BindRow.space_id, BindRow.id, BindRow.client_uuid)
-        .where(BindRow.space_id.in_(space_ids), BindRow.status == "accepted")
-        .order_by(BindRow.id.desc())
-    ).all()
+    rows = session.connection().execute(_Q_ACCEPTED, {"ids": list(space_ids)}).all()
     picked: dict[int, list[tuple[int, Any]]] = defaultdict(list)
     for sid, bid, u in rows:
         if len(picked[sid]) < per_space:
@@ -279,18 +306,10 @@ def _accepted_means(
 
 def _floor_context(
     session: Session, floor_id: int, exclude: int, limit: int = 200
-) -> list[tuple[int, dict[str, float]]]:
+) -> list[tuple[int, Vec]]:
     """The floor's ``limit`` most recent accepted binds outside ``exclude`` (contrast)."""
     rows = session.connection().execute(
-        select(BindRow.id, BindRow.client_uuid)
-        .join(SpaceRow, SpaceRow.id == BindRow.space_id)
-        .where(
-            SpaceRow.floor_id == floor_id,
-            BindRow.status == "accepted",
-            BindRow.space_id != exclude,
-        )
-        .order_by(BindRow.id.desc())
-        .limit(limit)
+        _Q_CONTEXT, {"fid": floor_id, "ex": exclude, "lim": limit}
     ).all()
     means = _means(session, [(r[0], r[1]) for r in rows])
     return [(bid, means[bid]) for bid, _ in rows]
@@ -341,16 +360,13 @@ def examine_space(
     if nbr_ids is None:
         nbr_ids = cached_neighbours(session, space=space, radius=config.radius)
     nb_rows = _accepted_means(session, nbr_ids, config.max_neighbour_binds)
-    vec = _Vectors()
-    own_rows = vec.binds([(b.id, b.mean) for b in own])
-    for rows in nb_rows.values():
-        vec.binds(rows)
-    ctx_rows: list[tuple[int, dict[str, float]]] | None = None
+    own_rows = [(b.id, b.mean) for b in own]
+    ctx_rows: list[tuple[int, Vec]] | None = None
     if config.method == "contrast":
-        ctx_rows = vec.binds(_floor_context(session, space.floor_id, space.id))
+        ctx_rows = _floor_context(session, space.floor_id, space.id)
     # One matrix for everything, sliced per group (no per-neighbour matrix building).
     groups = [own_rows, *nb_rows.values()] + ([ctx_rows] if ctx_rows is not None else [])
-    full = vec.matrix([r for g in groups for r in g])
+    full = _matrix([r for g in groups for r in g])
     cuts = np.cumsum([0] + [len(g) for g in groups])
     parts = [Binds(full.ids[a:b], full.vectors[a:b]) for a, b in pairwise(cuts.tolist())]
     binds = parts[0]
@@ -501,11 +517,7 @@ def on_bind_stored(
     bound = {space.id: (first.bound_before, first.bound_after)}
     if first.flipped and config.enabled:
         session.flush()  # the reads below are Core (no autoflush): make statuses visible
-        with_binds = set(
-            session.scalars(
-                select(BindRow.space_id).where(BindRow.space_id.in_(nbr_ids)).distinct()
-            )
-        )
+        with_binds = set(session.connection().scalars(_Q_WITH_BINDS, {"ids": nbr_ids}))
         todo = [s for s in nbr_ids if s in with_binds][: config.max_reexamine]
         for sid in todo:
             nsp = session.get(SpaceRow, sid)
