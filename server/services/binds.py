@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 
-from sqlalchemy import func, insert, select
+from sqlalchemy import bindparam, func, insert, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -42,8 +42,18 @@ class BindOutcome:
     created: bool  #: False: an idempotent replay of an earlier request
 
 
+_Q_BIND_ID = select(BindRow.id).where(BindRow.client_uuid == bindparam("u"))
+
+
 def find_bind(session: Session, *, client_uuid: uuid.UUID) -> BindRow | None:
-    return session.scalar(select(BindRow).where(BindRow.client_uuid == client_uuid))
+    # A Core existence check first: the common case (a new bind) builds no ORM object.
+    bid = session.connection().scalar(_Q_BIND_ID, {"u": client_uuid})
+    return None if bid is None else session.get(BindRow, bid)
+
+
+#: ``session.info`` key: ``{bind id: (scan_ids, bssids, rssi, n_scans)}`` of the inline
+#: scans a bind was stored with, so the hooks need not read them back.
+INLINE_READINGS = "oil_inline_readings"
 
 
 def get_bind(session: Session, *, client_uuid: uuid.UUID, user: UserRow) -> BindRow:
@@ -59,15 +69,18 @@ def resolve_space(
 ) -> tuple[BuildingRow, SpaceRow]:
     """The building and space a bind names (building optional if the name is unique)."""
     if building is not None:
+        # One query for both rows (the common case); the building alone only on a miss.
+        hit = session.execute(
+            select(BuildingRow, SpaceRow)
+            .join(SpaceRow, SpaceRow.building_id == BuildingRow.id)
+            .where(BuildingRow.name == building, SpaceRow.name == space)
+        ).first()
+        if hit is not None:
+            return hit[0], hit[1]
         b = session.scalar(select(BuildingRow).where(BuildingRow.name == building))
         if b is None:
             raise NotFound(f"unknown building {building!r}", field="body.building")
-        s = session.scalar(
-            select(SpaceRow).where(SpaceRow.building_id == b.id, SpaceRow.name == space)
-        )
-        if s is None:
-            raise NotFound(f"unknown space {space!r} in building {building!r}", field="body.space")
-        return b, s
+        raise NotFound(f"unknown space {space!r} in building {building!r}", field="body.space")
     matches = list(session.scalars(select(SpaceRow).where(SpaceRow.name == space).limit(2)))
     if not matches:
         raise NotFound(f"unknown space {space!r}", field="body.space")
@@ -140,6 +153,12 @@ def create_bind(
         device = get_or_create_device(session, user=user, client_id=client_id, model=model)
         if scans is not None:
             scan_ids = add_scans(session, device=device, scans=scans)
+            inline = (
+                [sid for sid, sc in zip(scan_ids, scans, strict=True) for _ in sc.readings],
+                [r.bssid.lower() for sc in scans for r in sc.readings],
+                [float(r.rssi) for sc in scans for r in sc.readings],
+                len(scan_ids),
+            )
         else:
             scan_ids = scans_in_interval(session, device=device, start=start, end=end)
             if not scan_ids:
@@ -164,7 +183,12 @@ def create_bind(
         session.execute(
             insert(BindScanRow), [{"bind_id": bind.id, "scan_id": sid} for sid in scan_ids]
         )
-        after_bind_stored(session, bind)
+        if scans is not None:
+            session.info.setdefault(INLINE_READINGS, {})[bind.id] = inline
+        try:
+            after_bind_stored(session, bind)
+        finally:
+            session.info.get(INLINE_READINGS, {}).pop(bind.id, None)
         session.commit()
     except IntegrityError:
         # Lost a race with an identical request: the unique constraint on client_uuid

@@ -117,16 +117,20 @@ def bind_features(session: Session, *, bind: BindRow, new: bool = False) -> Bind
         row = session.get(BindFeatureRow, bind.id)
         if row is not None:
             return row
-    rows = session.connection().execute(
-        select(BindScanRow.scan_id, ReadingRow.bssid, ReadingRow.rssi)
-        .outerjoin(ReadingRow, ReadingRow.scan_id == BindScanRow.scan_id)
-        .where(BindScanRow.bind_id == bind.id)
-    ).all()
-    n_scans = len({r[0] for r in rows})
-    heard = [r for r in rows if r[1] is not None]
-    f = features_from_readings(
-        [r[0] for r in heard], [r[1].lower() for r in heard], [r[2] for r in heard], n_scans
-    )
+    inline = session.info.get("oil_inline_readings", {}).get(bind.id) if new else None
+    if inline is not None:  # the scans it was stored with (server.services.binds)
+        f = features_from_readings(*inline)
+    else:
+        rows = session.connection().execute(
+            select(BindScanRow.scan_id, ReadingRow.bssid, ReadingRow.rssi)
+            .outerjoin(ReadingRow, ReadingRow.scan_id == BindScanRow.scan_id)
+            .where(BindScanRow.bind_id == bind.id)
+        ).all()
+        n_scans = len({r[0] for r in rows})
+        heard = [r for r in rows if r[1] is not None]
+        f = features_from_readings(
+            [r[0] for r in heard], [r[1].lower() for r in heard], [r[2] for r in heard], n_scans
+        )
     row = BindFeatureRow(bind_id=bind.id, n_scans=f.n_scans, mean=f.mean, counts=f.counts)
     session.add(row)
     return row
