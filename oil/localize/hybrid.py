@@ -148,7 +148,7 @@ class HybridLocalizer(HierarchicalLocalizer):
     vote_floors : int, default=2
         The k-NN searches the scans of at most this many floors, the most likely by naive
         Bayes, ...
-    vote_min_mass : float, default=0.01
+    vote_min_mass : float, default=0.05
         ... whose naive-Bayes mass is at least this fraction of the best floor's.
     floor_weight : float, default=0.5
         Weight of the naive-Bayes floor mass against the k-NN vote share (1 = naive Bayes).
@@ -165,7 +165,7 @@ class HybridLocalizer(HierarchicalLocalizer):
         *,
         k: int = 10,
         vote_floors: int = 2,
-        vote_min_mass: float = 0.01,
+        vote_min_mass: float = 0.05,
         floor_weight: float = 0.5,
         blend: float = 0.7,
         **kwargs,
@@ -232,40 +232,43 @@ class HybridLocalizer(HierarchicalLocalizer):
         # k-NN votes among the scans of the naive Bayes's most likely floors (bounded search)
         order = np.argsort(-nb_mass)[: self.vote_floors]
         searched = order[nb_mass[order] >= self.vote_min_mass * nb_mass[order[0]]]
-        q = positive(rssi, self.knn_.shift)
-        sims = [self.knn_.similarity(cols, q, int(g)) for g in searched]
-        tops = [ScanKNN.top(x, self.k) for x in sims]  # each floor's k best, then the k best
-        top_sim = np.concatenate([x[t] for x, t in zip(sims, tops, strict=True)])
-        owner = np.repeat(np.arange(searched.size), [t.size for t in tops])
-        best = ScanKNN.top(top_sim, self.k)
-        votes = np.bincount(
-            owner[best], weights=np.maximum(top_sim[best], 0.0), minlength=searched.size
-        )
-        share = votes / votes.sum() if votes.sum() > 0 else votes
-        fused = self.floor_weight * nb_mass[searched] + (1 - self.floor_weight) * share
-        j = int(np.argmax(fused))
-        f = int(searched[j])
-        on_b = self.floor_building_[searched] == self.floor_building_[f]
-        b_mass = float(fused[on_b].sum())
+        q = np.maximum(rssi + self.knn_.shift, 0.0)  # positive(); encoded scans have no NaN
+        if searched.size == 1:  # one floor worth searching: no vote needed
+            f = j = int(searched[0])
+            sim = self.knn_.similarity(cols, q, f)
+            nn = ScanKNN.top(sim, self.k)
+            kxy = self.knn_.position_of(nn, sim[nn], f)
+            on_b = self.floor_building_ == self.floor_building_[f]
+            b_mass, f_mass, total = float(nb_mass[on_b].sum()), float(nb_mass[f]), 1.0
+        else:
+            sims = [self.knn_.similarity(cols, q, int(g)) for g in searched]
+            tops = [ScanKNN.top(x, self.k) for x in sims]  # each floor's k best, then the k best
+            top_sim = np.concatenate([x[t] for x, t in zip(sims, tops, strict=True)])
+            owner = np.repeat(np.arange(searched.size), [t.size for t in tops])
+            best = ScanKNN.top(top_sim, self.k)
+            votes = np.bincount(
+                owner[best], weights=np.maximum(top_sim[best], 0.0), minlength=searched.size
+            )
+            share = votes / votes.sum() if votes.sum() > 0 else votes
+            fused = self.floor_weight * nb_mass[searched] + (1 - self.floor_weight) * share
+            j = int(np.argmax(fused))
+            f = int(searched[j])
+            on_b = self.floor_building_[searched] == self.floor_building_[f]
+            b_mass, f_mass, total = float(fused[on_b].sum()), float(fused[j]), float(fused.sum())
+            mine = best[owner[best] == j]  # the neighbours on the chosen floor: the position
+            if mine.size:
+                start = sum(t.size for t in tops[:j])
+                kxy = self.knn_.position_of(tops[j][mine - start], top_sim[mine], f)
+            else:  # naive Bayes outvoted the k-NN: the chosen floor's own best scans
+                kxy = self.knn_.position_of(tops[j], sims[j][tops[j]], f)
         on_f = fc == f
-        res = self.nb_._result(
+        return self.nb_._result(
             cand[on_f],
             score[on_f],
             s_llr,
             int(cols.size),
-            building_probability=b_mass / float(fused.sum()),
-            floor_probability=float(fused[j]) / b_mass if b_mass > 0 else None,
+            building_probability=b_mass / total,
+            floor_probability=f_mass / b_mass if b_mass > 0 else None,
+            other_position=kxy if self.blend < 1.0 else None,
+            blend=self.blend,
         )
-        mine = best[owner[best] == j]  # the neighbours on the chosen floor give the position
-        if mine.size:
-            start = sum(t.size for t in tops[:j])
-            kxy = self.knn_.position_of(tops[j][mine - start], top_sim[mine], f)
-        else:  # naive Bayes outvoted the k-NN: the chosen floor's own best scans
-            kxy = self.knn_.position_of(tops[j], sims[j][tops[j]], f)
-        if kxy is None or self.blend >= 1.0:
-            return res
-        if res.position is None or self.blend <= 0.0:
-            return dataclasses.replace(res, position=kxy)
-        a, nb = self.blend, res.position
-        pos = (a * nb[0] + (1 - a) * kxy[0], a * nb[1] + (1 - a) * kxy[1])
-        return dataclasses.replace(res, position=pos)

@@ -137,6 +137,7 @@ class NaiveBayesLocalizer:
         self.arrays_ = arr
         self.grid_: RSSIGrid = arr.grid
         self.ap_index_ = {a: j for j, a in enumerate(arr.ap_ids)}
+        self.space_id_array_ = np.array(list(arr.space_ids), dtype=object)
         nb = arr.grid.n_bins
         self.log_uniform_ = float(-np.log(nb))
         # Strength (Eq. 2.4 with Eq. 2.5): pair table minus the N = 0 (uniform) value.
@@ -287,7 +288,11 @@ class NaiveBayesLocalizer:
         *,
         building_probability: float | None = None,
         floor_probability: float | None = None,
+        other_position: tuple[float, float] | None = None,
+        blend: float = 1.0,
     ) -> Localization:
+        """The result over candidates ``cand``; with ``other_position`` (e.g. a k-NN estimate)
+        the position is ``blend`` * the centroid + (1 - ``blend``) * ``other_position``."""
         arr = self.arrays_
         order = np.argsort(-score, kind="stable")
         cand, score = cand[order], score[order]
@@ -304,9 +309,18 @@ class NaiveBayesLocalizer:
             w = post[:k][ok]
             xy = (pos[ok] * w[:, None]).sum(axis=0) / w.sum()
             position = (float(xy[0]), float(xy[1]))
+        if other_position is not None:
+            if position is None:
+                position = other_position
+            else:
+                a = blend
+                position = (
+                    a * position[0] + (1 - a) * other_position[0],
+                    a * position[1] + (1 - a) * other_position[1],
+                )
         weak = evidence < self.min_evidence
         return Localization(
-            space_ids=tuple(arr.space_ids[i] for i in cand),
+            space_ids=tuple(self.space_id_array_[cand].tolist()),
             posterior=post,
             best=arr.space_ids[best],
             top_k=top,
