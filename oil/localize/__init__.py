@@ -1,5 +1,6 @@
-"""On-device localizers over fingerprints (naive Bayes, Eqs. 2.4, 4.2, 4.3, and OIL's
-hierarchical default), device calibration (Eq. 4.4) and detection divergence (Eqs. 4.5-4.6).
+"""On-device localizers over fingerprints (naive Bayes, Eqs. 2.4, 4.2, 4.3; OIL's hierarchical
+localizer; and, where reference scans are kept, ``HybridLocalizer``: naive Bayes fused with a
+per-floor scan k-NN), device calibration (Eq. 4.4) and detection divergence (Eqs. 4.5-4.6).
 
 Typical client use::
 
