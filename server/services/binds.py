@@ -190,6 +190,10 @@ def create_bind(
         finally:
             session.info.get(INLINE_READINGS, {}).pop(bind.id, None)
         session.commit()
+        session.info.setdefault(SCAN_COUNTS, {})[bind.id] = len(scan_ids)
+        # The identity map holds objects weakly: keep the rows the answer reads, so it
+        # starts no new transaction after the commit (on SQLite: no writer lock again).
+        session.info.setdefault("oil_keep", []).extend((building_row, space_row, device))
     except IntegrityError:
         # Lost a race with an identical request: the unique constraint on client_uuid
         # fired. Nothing of ours is kept; answer with the winner's bind.
@@ -204,7 +208,16 @@ def create_bind(
     return BindOutcome(bind, created=True)
 
 
+#: ``session.info`` key: ``{bind id: scan count}`` of the binds this session stored, so
+#: answering after the commit starts no new transaction (on SQLite: no second trip through
+#: the writer lock).
+SCAN_COUNTS = "oil_scan_counts"
+
+
 def bind_scan_count(session: Session, *, bind: BindRow) -> int:
+    known = session.info.get(SCAN_COUNTS, {}).get(bind.id)
+    if known is not None:
+        return int(known)
     return int(
         session.scalar(
             select(func.count()).select_from(BindScanRow).where(BindScanRow.bind_id == bind.id)
