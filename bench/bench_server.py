@@ -1,14 +1,16 @@
 """Server throughput in-process (no network): floor-plan import and bind upload.
 
 Run: .venv/bin/python bench/bench_server.py [--binds 200 --scans 5 --backend sqlite|postgres|both]
-       [--no-hooks]
+       [--no-hooks] [--profile N]
 
 Drives the real app through its ASGI test transport with the SDK. Each bind carries
 ``--scans`` inline scans of 8 readings. ``--no-hooks`` detaches the derived-state hooks
 (bind filter, fingerprints, coverage, route networks) to time storage alone. PostgreSQL:
 a scratch database ``oil_bench_<pid>`` on 127.0.0.1:5432 (dropped afterwards).
 Prints wall-clock figures (and process CPU time per bind, less sensitive to a busy
-machine); no assertions.
+machine); no assertions. ``--profile N``: cProfile over the bind loop, the N costliest
+functions by cumulative time over every thread, import included (profiling slows the run:
+its figures are not throughput).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from __future__ import annotations
 import argparse
 import os
 import tempfile
+import threading
 import time
 import uuid
 from datetime import UTC, datetime, timedelta
@@ -38,7 +41,7 @@ def _pg_url() -> tuple[str, callable]:
     return f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}", drop
 
 
-def run(backend: str, *, n_binds: int, n_scans: int, hooks: bool) -> None:
+def run(backend: str, *, n_binds: int, n_scans: int, hooks: bool, profile: int = 0) -> None:
     from fastapi.testclient import TestClient
 
     from client import OilClient, Reading, Scan
@@ -60,6 +63,17 @@ def run(backend: str, *, n_binds: int, n_scans: int, hooks: bool) -> None:
     else:
         url, drop = _pg_url()
     try:
+        profs: list = []
+        if profile:  # every thread (the app runs in the test client's and the threadpool's)
+            import cProfile
+
+            def _start(*_a: object) -> None:
+                p = cProfile.Profile()
+                profs.append(p)
+                p.enable()
+
+            threading.setprofile(_start)
+            _start()
         app = create_app(Settings(database_url=url))
         with TestClient(app) as tc:
             with app.state.sessionmaker() as s:
@@ -103,6 +117,13 @@ def run(backend: str, *, n_binds: int, n_scans: int, hooks: bool) -> None:
                 )
                 lat.append(time.perf_counter() - t)
             cpu_ms = (time.process_time() - cpu0) / max(n_binds, 1) * 1000
+            if profs:
+                import pstats
+
+                threading.setprofile(None)
+                for p in profs:
+                    p.disable()
+                pstats.Stats(*profs).sort_stats("cumulative").print_stats(profile)
             lat_ms = np.asarray(lat) * 1000
             t = time.perf_counter()
             for _ in range(20):
@@ -128,9 +149,16 @@ def main() -> None:
     ap.add_argument("--scans", type=int, default=5)
     ap.add_argument("--backend", choices=["sqlite", "postgres", "both"], default="both")
     ap.add_argument("--no-hooks", action="store_true")
+    ap.add_argument("--profile", type=int, default=0, metavar="N")
     args = ap.parse_args()
     for backend in ["sqlite", "postgres"] if args.backend == "both" else [args.backend]:
-        run(backend, n_binds=args.binds, n_scans=args.scans, hooks=not args.no_hooks)
+        run(
+            backend,
+            n_binds=args.binds,
+            n_scans=args.scans,
+            hooks=not args.no_hooks,
+            profile=args.profile,
+        )
 
 
 if __name__ == "__main__":
