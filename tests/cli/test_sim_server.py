@@ -1,0 +1,73 @@
+"""The organic simulator against the real app through the SDK sink (cli/sim_server.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from client import OilClient
+
+
+def _setup(app_client, admin_token, user_token, *, seed=1):
+    from cli.sim_server import ServerSink
+    from oil.floorplan.geojson import dump_geojson
+    from oil.sim.building import generate_office_building
+    from oil.sim.devices import THESIS_DEVICES
+    from oil.sim.organic import OrganicSimulation
+    from oil.sim.rf import RFModel, place_access_points
+    from oil.sim.users import make_users
+
+    b = generate_office_building(seed, floors=2, rooms_per_side=4, name="Sim HQ")
+    tr = app_client._transport
+    admin = OilClient(base_url="http://testserver", token=admin_token, transport=tr)
+    admin.import_floorplan(b.name, dump_geojson(b), format="geojson")
+    user = OilClient(base_url="http://testserver", token=user_token, transport=tr)
+    rf = RFModel(b, place_access_points(b, seed=seed), seed=seed)
+    users = make_users(4, THESIS_DEVICES, np.random.default_rng(seed), share_active=0.5,
+                       share_passive=0.5, p_error=0.3)
+    sim = OrganicSimulation(b, rf, users, seed=seed, scans_per_bind=4, p_spontaneous=0.2)
+    bands = dict(zip(rf.ap_ids, rf.ap_bands, strict=True))
+    return b, user, sim, lambda **kw: ServerSink(user, b.name, ap_bands=bands, **kw)
+
+
+def test_simulation_through_the_sink_reaches_the_server(app_client, admin_token, user_token):
+    from cli.sim_server import run_against_server
+
+    b, user, sim, make_sink = _setup(app_client, admin_token, user_token)
+    sink = make_sink(limit=15, id_prefix="t-1")
+    log = run_against_server(sim, sink, steps=400)
+    assert len(sink.binds) == 15 == len(sink.by_sim_id)
+    assert len({b_.id for b_ in sink.binds}) == 15
+    for entry in log:
+        bind = sink.by_sim_id.get(entry["bind_id"])
+        if bind is not None:
+            assert bind.space == entry["claimed"] and bind.building == b.name
+            assert 1 <= bind.scan_count <= 4 and not bind.replayed
+    stored = {x.id: user.get_bind(x.id) for x in sink.binds}
+    assert all(s.status in {"pending", "accepted", "rejected"} for s in stored.values())
+    assert any(s.status == "accepted" for s in stored.values())
+    # the server's coverage grew from the binds, and the sink reads it back as a diagram
+    floors = {f.name for f in b.floors}
+    vfs = {f: sink.coverage(f) for f in floors}
+    assert sum(int(v.bound.sum()) for v in vfs.values()) >= 1
+    for f, vf in vfs.items():
+        doc = user.coverage(b.name, f)
+        assert {vf.names[i] for i in np.flatnonzero(vf.bound)} == {c["site"] for c in doc["cells"]}
+        assert vf.coverage == pytest.approx(doc["coverage"])
+    # the devices are the simulated users' own
+    assert {x.device for x in stored.values()} <= {f"sim-{u.id}" for u in sim.users} | {""}
+    assert sink.final_statuses().keys() == stored.keys()
+
+
+def test_rerun_with_the_same_ids_stores_nothing_twice(app_client, admin_token, user_token):
+    from cli.sim_server import run_against_server
+
+    _, user, sim, make_sink = _setup(app_client, admin_token, user_token, seed=2)
+    first = make_sink(limit=8, id_prefix="t-2")
+    run_against_server(sim, first, steps=400)
+    _, _, sim2, make_sink2 = _setup(app_client, admin_token, user_token, seed=2)
+    again = make_sink2(limit=8, id_prefix="t-2", resume=True)
+    run_against_server(sim2, again, steps=400)
+    assert [x.id for x in again.binds] == [x.id for x in first.binds]
+    assert all(x.replayed for x in again.binds)
+    assert [x.space for x in again.binds] == [x.space for x in first.binds]
