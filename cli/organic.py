@@ -181,9 +181,20 @@ def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radi
 @click.option("--grid", default=100, show_default=True, help="Fig. 3-6 grid size.")
 @click.option("--json", "json_out", required=True)
 @click.option("--png", "png_dir", default=None)
+@click.option("--server", default=None,
+              help="Run against this OIL server (URL) through the client SDK, not in process.")
+@click.option("--token", default=None, envvar="OIL_TOKEN", help="With --server: a user token.")
+@click.option("--building", "building_name", default=None,
+              help="With --server: the building to bind in (must exist unless --admin-token).")
+@click.option("--admin-token", default=None, envvar="OIL_ADMIN_TOKEN",
+              help="With --server: import the generated building as --building first.")
+@click.option("--max-binds", default=None, type=click.IntRange(1),
+              help="With --server: stop after this many binds.")
 def sim_organic(seed, floors, rooms_per_side, n_users, steps, p_error, method, prompting, runs,
-                grid, json_out, png_dir) -> None:
-    """Simulate an organic deployment in process (or, with --prompting, Fig. 3-6)."""
+                grid, json_out, png_dir, server, token, building_name, admin_token,
+                max_binds) -> None:
+    """Simulate an organic deployment in process, or against a running server with --server
+    (or, with --prompting, Fig. 3-6)."""
     import numpy as np
     from tqdm import tqdm
 
@@ -199,6 +210,27 @@ def sim_organic(seed, floors, rooms_per_side, n_users, steps, p_error, method, p
         result = {"prompting": pr, "prompts_to_80pct_coverage": pr["prompts_to_80pct_coverage"]}
         for k, v in pr["prompts_to_80pct_coverage"].items():
             click.echo(f"{k}: {v if v is None else round(v)} prompts to 80 % coverage")
+    elif server is not None:
+        if not token or not building_name:
+            raise click.UsageError("--server needs --token and --building")
+        if floors < 1 or n_users < 1 or steps < 1:
+            raise click.UsageError("--floors, --users and --steps must be >= 1")
+        from client import OilError
+        from cli.sim_server import simulate_on_server
+
+        try:
+            with tqdm(total=steps, desc=f"simulating against {server}") as bar:
+                result = simulate_on_server(
+                    server=server, token=token, building=building_name,
+                    admin_token=admin_token, seed=seed, floors=floors,
+                    rooms_per_side=rooms_per_side, n_users=n_users, steps=steps,
+                    p_error=p_error, limit=max_binds, progress=bar.update)
+        except OilError as e:
+            raise click.ClickException(f"{server}: {e}") from e
+        click.echo(f"{result['binds']} binds ({result['replayed']} replayed), "
+                   f"{result['erroneous']} erroneous, statuses {result['statuses']}, precision "
+                   f"{result['precision']:.3f} recall {result['recall']:.3f}; "
+                   f"coverage {result['coverage']}")
     else:
         if floors < 1 or n_users < 1 or steps < 1:
             raise click.UsageError("--floors, --users and --steps must be >= 1")

@@ -171,3 +171,77 @@ def run_against_server(sim: Any, sink: ServerSink, steps: int,
     except EnoughBinds:
         pass
     return sim.log
+
+
+def simulate_on_server(
+    *,
+    server: str,
+    token: str,
+    building: str,
+    admin_token: str | None = None,
+    seed: int = 0,
+    floors: int = 3,
+    rooms_per_side: int = 8,
+    n_users: int = 12,
+    steps: int = 300,
+    p_error: float = 0.1,
+    limit: int | None = None,
+    transport: Any = None,
+    progress: Callable | None = None,
+) -> dict:
+    """``oil sim organic --server``: the organic simulation against a running server.
+
+    With ``admin_token`` the generated office building (``seed``, ``floors``,
+    ``rooms_per_side``) is imported first as ``building``; without, ``building`` must exist
+    on the server and its plan is fetched (``GET .../floorplan``) for the simulation's walk
+    and RF. Bind ids are ``uuid5`` of ``sim-<building>-<seed>-<k>``: a re-run replays.
+    """
+    import numpy as np
+
+    from oil.eval.organic import precision_recall
+    from oil.floorplan.geojson import dump_geojson, load_geojson
+    from oil.sim.building import generate_office_building
+    from oil.sim.devices import THESIS_DEVICES
+    from oil.sim.organic import OrganicSimulation
+    from oil.sim.rf import RFModel, place_access_points
+    from oil.sim.users import make_users
+
+    user = OilClient(base_url=server, token=token, transport=transport)
+    try:
+        if admin_token is not None:
+            plan = generate_office_building(seed, floors=floors, rooms_per_side=rooms_per_side,
+                                            name=building)
+            with OilClient(base_url=server, token=admin_token, transport=transport) as admin:
+                admin.import_floorplan(building, dump_geojson(plan), format="geojson")
+        else:
+            plan = load_geojson(user.floorplan(building)).building
+        rng = np.random.default_rng(seed)
+        rf = RFModel(plan, place_access_points(plan, seed=seed), seed=seed)
+        users = make_users(n_users, THESIS_DEVICES, rng, p_error=p_error)
+        sim = OrganicSimulation(plan, rf, users, seed=seed)
+        sink = ServerSink(user, building, ap_bands=dict(zip(rf.ap_ids, rf.ap_bands, strict=True)),
+                          id_prefix=f"sim-{building}-{seed}", device_prefix=f"sim{seed}",
+                          limit=limit, resume=True)
+        try:
+            log = run_against_server(sim, sink, steps, progress=progress)
+            status = sink.final_statuses()
+            sent = [x for x in log if x["bind_id"] in sink.by_sim_id]
+            err = np.array([x["erroneous"] for x in sent], dtype=bool)
+            rej = np.array([status[sink.by_sim_id[x["bind_id"]].id] == "rejected"
+                            for x in sent], dtype=bool)
+            p, r = precision_recall(rej, err)
+            cov = {f.name: user.coverage(building, f.name)["coverage"] for f in plan.floors}
+        finally:
+            sink.close()
+    finally:
+        user.close()
+    return {
+        "server": server, "building": building, "binds": len(sent),
+        "replayed": sum(b.replayed for b in sink.binds), "skipped_empty": sink.skipped,
+        "erroneous": int(err.sum()), "rejected": int(rej.sum()),
+        "walked_away": int(sum(x["walked_away"] for x in sent)),
+        "precision": p, "recall": r, "method": "server", "coverage": cov,
+        "statuses": {k: sum(v == k for v in status.values())
+                     for k in ("accepted", "rejected", "pending")},
+        "users": {k: sum(u.role == k for u in users) for k in ("active", "passive", "localize")},
+    }

@@ -71,3 +71,35 @@ def test_rerun_with_the_same_ids_stores_nothing_twice(app_client, admin_token, u
     assert [x.id for x in again.binds] == [x.id for x in first.binds]
     assert all(x.replayed for x in again.binds)
     assert [x.space for x in again.binds] == [x.space for x in first.binds]
+
+
+def test_simulate_on_server_imports_then_reruns_from_the_served_plan(
+    app_client, admin_token, user_token, tmp_path
+):
+    from cli.sim_server import simulate_on_server
+
+    kw = dict(server="http://testserver", token=user_token, building="Sim Tower", seed=4,
+              floors=2, rooms_per_side=4, n_users=6, steps=200, p_error=0.3, limit=12,
+              transport=app_client._transport)
+    first = simulate_on_server(admin_token=admin_token, **kw)
+    assert first["binds"] + first["skipped_empty"] >= 12 and first["binds"] >= 10
+    assert first["replayed"] == 0
+    assert sum(first["statuses"].values()) == first["binds"]
+    assert set(first["coverage"]) == {"F1", "F2"}
+    assert any(v > 0 for v in first["coverage"].values())
+    # without an admin token the plan comes from the server; the same seed replays
+    again = simulate_on_server(**kw)
+    assert again["binds"] == first["binds"] and again["replayed"] == again["binds"]
+
+
+def test_sim_organic_server_options_are_checked(tmp_path):
+    from click.testing import CliRunner
+
+    from cli.organic import sim_organic
+
+    r = CliRunner().invoke(sim_organic, ["--server", "http://127.0.0.1:1", "--json",
+                                         str(tmp_path / "x.json")], env={"OIL_TOKEN": ""})
+    assert r.exit_code != 0 and "--token and --building" in r.output
+    r = CliRunner().invoke(sim_organic, ["--server", "http://127.0.0.1:1", "--token", "t",
+                                         "--building", "B", "--json", str(tmp_path / "x.json")])
+    assert r.exit_code != 0 and "http://127.0.0.1:1" in r.output
