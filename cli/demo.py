@@ -5,86 +5,60 @@
 3. starts uvicorn on 127.0.0.1:8000 in a thread (a busy port is a clear error);
 4. generates the sample office building (``oil.sim.building``) and imports it through the
    admin endpoint with the SDK (a re-run re-imports: the plan version increases);
-5. uploads a few simulated binds through the SDK — simple simulated scans: access points
-   along the corridors, log-distance path loss at the bound space's centroid (a later issue
-   replaces this with the organic simulator); bind ids are derived from the seed, so a re-run
-   replays them idempotently instead of storing them twice;
-6. prints what happened and keeps serving (docs at /docs) until Ctrl-C.
+5. runs the organic deployment simulator (``oil.sim``: multi-wall RF, thesis device models,
+   a few walking users, some of whose binds are erroneous) against the server through the
+   SDK (:class:`cli.sim_server.ServerSink`): each user binds from its own simulated phone,
+   prompted by the server's coverage; the server's filter accepts or rejects the binds.
+   Bind ids are derived from the seed and the bind's rank, so a re-run replays them
+   instead of storing them twice;
+6. prints the binds with their (final) statuses, localizes a few fresh scans on the device,
+   and keeps serving (docs at /docs) until Ctrl-C.
 
-:func:`run_demo_steps` is steps 4-5 against any :class:`client.OilClient` (the test runs it
+:func:`run_demo_steps` is steps 4-6 against any :class:`client.OilClient` (the test runs it
 through the app's transport, without a port).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import threading
 import time
 import uuid
 from dataclasses import dataclass, field
-from datetime import UTC, datetime, timedelta
+from datetime import UTC, datetime
+from typing import Any
 
 import click
 import numpy as np
 
 from client import Bind, ImportReport, OilClient, Reading, Scan
-from oil.floorplan.model import Building, SpaceCategory
 
 DEMO_BUILDING = "OIL Sample Office"
 T_BASE = datetime(2026, 1, 5, 9, 0, tzinfo=UTC)
-_NS = uuid.UUID("0b1d5c1e-0000-4000-8000-0000000000d1")
 
 
-@dataclass(frozen=True, slots=True)
-class LogDistanceAPs:
-    """Access points with log-distance path loss: RSSI = P0 - 10 n log10(d) - F |Δlevel|."""
+@dataclass(frozen=True)
+class SimulatedPhone:
+    """A fresh scan of the simulated building's RF as one device model reports it (what
+    :func:`cli.demo_device.localize_on_device` takes a scan with)."""
 
-    xy: np.ndarray  # (n, 2) metres
-    level: np.ndarray  # (n,)
-    bssids: tuple[str, ...]
-    p0: float = -40.0  # dBm at 1 m
-    exponent: float = 3.0
-    floor_loss: float = 15.0  # dB per floor
-    noise_db: float = 3.0
-    floor_dbm: float = -95.0  # not reported below
+    rf: Any  # oil.sim.rf.RFModel
+    device: Any  # oil.sim.devices.DeviceModel
 
-    def scan(
-        self, xy: tuple[float, float], level: int, t: datetime, rng: np.random.Generator
-    ) -> Scan:
-        d = np.maximum(np.hypot(*(self.xy - np.asarray(xy)).T), 1.0)
-        rssi = (
-            self.p0
-            - 10 * self.exponent * np.log10(d)
-            - self.floor_loss * np.abs(self.level - level)
-            + rng.normal(0.0, self.noise_db, len(d))
-        )
-        seen = np.flatnonzero(rssi >= self.floor_dbm)
-        if seen.size == 0:
-            seen = np.array([int(np.argmax(rssi))])
-        rssi = np.clip(np.round(rssi), -120, 0)
-        return Scan(
-            t, tuple(Reading(self.bssids[i], float(rssi[i]), 2412 + 5 * (i % 11)) for i in seen)
-        )
+    def scan(self, xy: tuple[float, float], level: int, t: datetime,
+             rng: np.random.Generator) -> Scan:
+        from cli.sim_server import FREQUENCY, bssid
 
-
-def place_aps(building: Building, *, spacing: float = 10.0) -> LogDistanceAPs:
-    """APs at the centroids of corridor and common spaces, thinned to ~``spacing`` m."""
-    xy, level = [], []
-    for floor in building.floors:
-        for s in floor.spaces:
-            if s.category in (SpaceCategory.CORRIDOR, SpaceCategory.COMMON):
-                p = np.asarray(s.centroid)
-                if all(
-                    np.hypot(*(p - q)) >= spacing
-                    for q, lv in zip(xy, level, strict=True)
-                    if lv == floor.level
-                ):
-                    xy.append(p)
-                    level.append(floor.level)
-    bssids = tuple(f"0a:11:{i // 256:02x}:{i % 256:02x}:00:01" for i in range(len(xy)))
-    return LogDistanceAPs(
-        np.asarray(xy, dtype=float).reshape(-1, 2), np.asarray(level, dtype=int), bssids
-    )
+        ids, bands = self.rf.ap_ids, self.rf.ap_bands
+        for _ in range(20):  # a scan can fail outright (scan_miss): take another
+            true = self.rf.scans(np.asarray([xy], dtype=float), level, rng)
+            row = self.device.observe(true, bands, rng)[0]
+            seen = np.flatnonzero(~np.isnan(row))
+            if seen.size:
+                break
+        return Scan(t, tuple(Reading(bssid(ids[j]), float(row[j]), FREQUENCY.get(bands[j]))
+                             for j in seen))
 
 
 @dataclass
@@ -92,7 +66,9 @@ class DemoSummary:
     building: str
     report: ImportReport
     floors: list[tuple[str, int, int]] = field(default_factory=list)  # name, level, spaces
-    binds: list[Bind] = field(default_factory=list)
+    binds: list[Bind] = field(default_factory=list)  # final statuses
+    truth: dict[uuid.UUID, dict] = field(default_factory=dict)  # the simulator's log entry
+    users: list[tuple[str, str, str]] = field(default_factory=list)  # id, role, device
     device_fixes: list = field(default_factory=list)  # cli.demo_device.DeviceFix
 
 
@@ -101,52 +77,55 @@ def run_demo_steps(
     user: OilClient,
     *,
     seed: int = 0,
-    n_binds: int = 6,
+    n_binds: int = 30,
+    n_users: int = 4,
+    p_error: float = 0.25,
     building_name: str = DEMO_BUILDING,
 ) -> DemoSummary:
-    """Import the generated building through the admin endpoint, then upload binds."""
+    """Import the generated building through the admin endpoint, then run the organic
+    simulator against the server until ``n_binds`` binds were sent."""
+    from cli.sim_server import ServerSink, run_against_server
     from oil.floorplan.geojson import dump_geojson
     from oil.sim.building import generate_office_building
+    from oil.sim.devices import THESIS_DEVICES
+    from oil.sim.organic import OrganicSimulation
+    from oil.sim.rf import RFModel, place_access_points
+    from oil.sim.users import make_users
 
     plan = generate_office_building(seed=seed, name=building_name)
     report = admin.import_floorplan(building_name, dump_geojson(plan), format="geojson")
     summary = DemoSummary(building=building_name, report=report)
     summary.floors = [(f.name, f.level, f.space_count) for f in user.floors(building_name)]
 
-    aps = place_aps(plan)
     rng = np.random.default_rng(seed)
-    rooms = [
-        (f, s)
-        for f in plan.floors
-        for s in f.spaces
-        if s.category in (SpaceCategory.ROOM, SpaceCategory.COMMON) and s.polygon is not None
-    ]
-    picks = rng.choice(len(rooms), size=min(n_binds, len(rooms)), replace=False)
-    for k, idx in enumerate(picks):
-        floor, space = rooms[int(idx)]
-        start = T_BASE + timedelta(minutes=10 * k)
-        end = start + timedelta(seconds=40)
-        scans = [
-            aps.scan(space.centroid, floor.level, start + timedelta(seconds=10 * j), rng)
-            for j in range(5)
-        ]
-        bind_id = uuid.uuid5(_NS, f"demo-{seed}-{k}")
-        if k % 2:  # upload first, then bind by interval (the device's scans in [start, end])
-            try:
-                user.get_bind(bind_id)  # a re-run: don't upload the scans twice
-            except Exception:  # noqa: BLE001 - NotFoundError on a first run
-                user.upload_scans(scans)
-            bind = user.bind(space.name, start, end, bind_id=bind_id, building=building_name)
-        else:
-            bind = user.bind(
-                space.name, start, end, scans=scans, bind_id=bind_id, building=building_name
-            )
-        summary.binds.append(bind)
+    rf = RFModel(plan, place_access_points(plan, seed=seed), seed=seed)
+    # everybody contributes (half active, half passive): a few dozen binds come quickly
+    users = make_users(n_users, THESIS_DEVICES, rng, share_active=0.5, share_passive=0.5,
+                       p_error=p_error)
+    summary.users = [(u.id, u.role, u.device.name) for u in users]
+    sim = OrganicSimulation(plan, rf, users, seed=seed, scans_per_bind=5, p_spontaneous=0.2)
+    sink = ServerSink(user, building_name, ap_bands=dict(zip(rf.ap_ids, rf.ap_bands, strict=True)),
+                      id_prefix=f"demo-{seed}", device_prefix=f"demo-{seed}", t0=T_BASE,
+                      limit=n_binds, resume=True)
+    try:
+        log = run_against_server(sim, sink, steps=max(50, 40 * n_binds)) if n_binds else []
+    finally:
+        sink.close()
+    status = sink.final_statuses()  # the filter may have revised earlier answers
+    summary.binds = [dataclasses.replace(b, status=status[b.id]) for b in sink.binds]
+    summary.truth = {sink.by_sim_id[x["bind_id"]].id: x for x in log
+                     if x["bind_id"] in sink.by_sim_id}
+
     # On the device: prefetch what the phone hears, localize offline (cli/demo_device.py).
     from cli.demo_device import localize_on_device
 
-    bound = [rooms[int(i)] for i in picks]
-    summary.device_fixes = localize_on_device(user, aps, bound, t0=T_BASE, rng=rng)
+    space_of = {s.name: (f, s) for f in plan.floors for s in f.spaces}
+    accepted = [summary.truth[b.id]["space"] for b in summary.binds
+                if b.status == "accepted" and b.id in summary.truth]
+    rooms = [space_of[s] for s in dict.fromkeys(accepted) if space_of[s][1].polygon is not None]
+    phone = SimulatedPhone(rf, users[0].device if users else
+                           next(iter(THESIS_DEVICES.values())))
+    summary.device_fixes = localize_on_device(user, phone, rooms, t0=T_BASE, rng=rng)
     return summary
 
 
@@ -162,15 +141,28 @@ def print_summary(summary: DemoSummary, *, base_url: str, echo=click.echo) -> No
     )
     for name, level, n in summary.floors:
         echo(f"  floor {name!r} (level {level}): {n} spaces")
+    roles = ", ".join(f"{u} {role} on a {dev}" for u, role, dev in summary.users)
+    n_err = sum(t["erroneous"] for t in summary.truth.values())
     echo(
-        f"binds      {len(summary.binds)} uploaded through the SDK "
-        f"({sum(b.replayed for b in summary.binds)} idempotent replays of an earlier run):"
+        f"binds      {len(summary.binds)} from the organic simulator through the SDK "
+        f"({roles}); {n_err} erroneous by construction; "
+        f"{sum(b.replayed for b in summary.binds)} idempotent replays of an earlier run:"
     )
     for b in summary.binds:
+        t = summary.truth.get(b.id, {})
+        note = f"  erroneous (was in {t['space']})" if t.get("erroneous") else ""
+        if t.get("walked_away"):
+            note += "  walked away mid-bind"
         echo(
-            f"  {b.id}  {b.space:<12s} {b.status:<9s} {b.scan_count} scans"
-            + ("  (replayed)" if b.replayed else "")
+            f"  {b.id}  {t.get('user', ''):<4s}{b.space:<12s} {b.status:<9s} "
+            f"{b.scan_count} scans" + ("  (replayed)" if b.replayed else "") + note
         )
+    counts = {k: sum(b.status == k for b in summary.binds) for k in ("accepted", "rejected",
+                                                                      "pending")}
+    caught = sum(b.status == "rejected" and summary.truth.get(b.id, {}).get("erroneous", False)
+                 for b in summary.binds)
+    echo(f"filter     {counts['accepted']} accepted, {counts['rejected']} rejected "
+         f"({caught} of them erroneous), {counts['pending']} pending")
     if summary.device_fixes:
         from cli.demo_device import describe
 
@@ -200,7 +192,8 @@ def _start_server(app, host: str, port: int):
 @click.option("--host", default="127.0.0.1", show_default=True)
 @click.option("--port", default=8000, show_default=True, type=click.IntRange(1, 65535))
 @click.option("--seed", default=0, show_default=True, help="Seed of the sample building.")
-@click.option("--binds", "n_binds", default=6, show_default=True, type=click.IntRange(0, 100))
+@click.option("--binds", "n_binds", default=30, show_default=True, type=click.IntRange(0, 200),
+              help="Simulated binds to send.")
 @click.option("--no-wait", is_flag=True, help="Stop after the demo steps (do not keep serving).")
 def demo(database: str, host: str, port: int, seed: int, n_binds: int, no_wait: bool) -> None:
     """Run the OIL demo on an embedded SQLite database."""

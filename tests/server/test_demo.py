@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import socket
+import time
 from datetime import UTC, datetime
 
 import numpy as np
@@ -26,35 +27,55 @@ def test_demo_steps_import_and_bind_and_rerun(demo_clients, capsys):
     from cli.demo import DEMO_BUILDING, print_summary, run_demo_steps
 
     admin, user = demo_clients
-    first = run_demo_steps(admin, user, seed=3, n_binds=4)
+    t0 = time.monotonic()
+    first = run_demo_steps(admin, user, seed=3, n_binds=24)
+    assert time.monotonic() - t0 < 30
     assert first.report.plan_version == 1 and first.report.floors == 3
     assert sum(n for _, _, n in first.floors) == first.report.spaces > 20
-    assert len(first.binds) == 4 and not any(b.replayed for b in first.binds)
-    assert all(b.scan_count == 5 and b.building == DEMO_BUILDING for b in first.binds)
+    assert len(first.binds) == 24 and not any(b.replayed for b in first.binds)
+    assert all(1 <= b.scan_count <= 5 and b.building == DEMO_BUILDING for b in first.binds)
     assert {b.status for b in first.binds} <= {"pending", "accepted", "rejected"}
-    again = run_demo_steps(admin, user, seed=3, n_binds=4)  # re-runnable
+    assert any(b.status == "accepted" for b in first.binds)
+    # the binds are the organic simulator's: several users' devices, some binds erroneous
+    assert set(first.truth) == {b.id for b in first.binds}
+    assert all(first.truth[b.id]["claimed"] == b.space for b in first.binds)
+    assert any(t["erroneous"] for t in first.truth.values())
+    assert len({b.device for b in first.binds}) >= 2
+    # statuses are the server's, now
+    assert [b.status for b in first.binds] == [user.get_bind(b.id).status for b in first.binds]
+    assert first.device_fixes and all(f.result.space is not None for f in first.device_fixes)
+
+    again = run_demo_steps(admin, user, seed=3, n_binds=24)  # re-runnable
     assert again.report.plan_version == 2
     assert [b.id for b in again.binds] == [b.id for b in first.binds]
+    assert [b.space for b in again.binds] == [b.space for b in first.binds]
     assert all(b.replayed for b in again.binds)
     print_summary(again, base_url="http://127.0.0.1:8000")
     out = capsys.readouterr().out
     assert DEMO_BUILDING in out and "/docs" in out and "replayed" in out
+    assert "accepted" in out and "filter" in out
 
 
-def test_simulated_scans_follow_log_distance():
-    from cli.demo import LogDistanceAPs
+def test_simulated_phone_scans_the_simulated_rf():
+    from cli.demo import SimulatedPhone
+    from cli.sim_server import bssid
+    from oil.sim.building import generate_office_building
+    from oil.sim.devices import THESIS_DEVICES
+    from oil.sim.rf import RFModel, place_access_points
 
-    aps = LogDistanceAPs(
-        xy=np.array([[0.0, 0.0], [30.0, 0.0]]),
-        level=np.array([0, 0]),
-        bssids=("0a:00:00:00:00:01", "0a:00:00:00:00:02"),
-        noise_db=0.0,
-    )
-    scan = aps.scan((2.0, 0.0), 0, datetime(2026, 1, 1, tzinfo=UTC), np.random.default_rng(0))
-    rssi = {r.bssid: r.rssi for r in scan.readings}
-    assert rssi["0a:00:00:00:00:01"] == pytest.approx(round(-40 - 30 * np.log10(2)))
-    assert rssi["0a:00:00:00:00:01"] > rssi["0a:00:00:00:00:02"]
-    assert all(-120 <= r.rssi <= 0 for r in scan.readings)
+    b = generate_office_building(seed=0, floors=2, rooms_per_side=4)
+    rf = RFModel(b, place_access_points(b, seed=0), seed=0)
+    room = next(s for s in b.floors[0].spaces if s.polygon is not None)
+    phone = SimulatedPhone(rf, next(iter(THESIS_DEVICES.values())))
+    t = datetime(2026, 1, 1, tzinfo=UTC)
+    scan = phone.scan(room.centroid, b.floors[0].level, t, np.random.default_rng(0))
+    assert scan.timestamp == t and scan.readings
+    known = {bssid(a): a for a in rf.ap_ids}
+    assert all(r.bssid in known and -120 <= r.rssi <= 0 for r in scan.readings)
+    assert all(r.frequency in (2437, 5180) for r in scan.readings)
+    # the strongest reading comes from an access point on the scan's own floor
+    best = max(scan.readings, key=lambda r: r.rssi)
+    assert known[best.bssid].startswith(b.floors[0].name + "-")
 
 
 def test_busy_port_is_detected_and_reported():
