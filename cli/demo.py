@@ -113,15 +113,18 @@ def run_demo_steps(
         sink.close()
     status = sink.final_statuses()  # the filter may have revised earlier answers
     summary.binds = [dataclasses.replace(b, status=status[b.id]) for b in sink.binds]
+    # ground truth of the binds this run sent (a re-run that walked differently is answered
+    # with the first run's binds: their truth was the first run's)
     summary.truth = {sink.by_sim_id[x["bind_id"]].id: x for x in log
-                     if x["bind_id"] in sink.by_sim_id}
+                     if x["bind_id"] in sink.by_sim_id
+                     and sink.by_sim_id[x["bind_id"]].id not in sink.resumed}
 
     # On the device: prefetch what the phone hears, localize offline (cli/demo_device.py).
     from cli.demo_device import localize_on_device
 
     space_of = {s.name: (f, s) for f in plan.floors for s in f.spaces}
-    accepted = [summary.truth[b.id]["space"] for b in summary.binds
-                if b.status == "accepted" and b.id in summary.truth]
+    accepted = [summary.truth[b.id]["space"] if b.id in summary.truth else b.space
+                for b in summary.binds if b.status == "accepted"]
     rooms = [space_of[s] for s in dict.fromkeys(accepted) if space_of[s][1].polygon is not None]
     phone = SimulatedPhone(rf, users[0].device if users else
                            next(iter(THESIS_DEVICES.values())))
@@ -145,8 +148,12 @@ def print_summary(summary: DemoSummary, *, base_url: str, echo=click.echo) -> No
     n_err = sum(t["erroneous"] for t in summary.truth.values())
     echo(
         f"binds      {len(summary.binds)} from the organic simulator through the SDK "
-        f"({roles}); {n_err} erroneous by construction; "
-        f"{sum(b.replayed for b in summary.binds)} idempotent replays of an earlier run:"
+        f"({roles}); "
+        + (f"{n_err} erroneous by construction" if summary.truth else
+           "which were erroneous only the first run knew")
+        + (f" (of the {len(summary.truth)} whose ground truth this run knows)"
+           if 0 < len(summary.truth) < len(summary.binds) else "")
+        + f"; {sum(b.replayed for b in summary.binds)} idempotent replays of an earlier run:"
     )
     for b in summary.binds:
         t = summary.truth.get(b.id, {})
@@ -161,8 +168,9 @@ def print_summary(summary: DemoSummary, *, base_url: str, echo=click.echo) -> No
                                                                       "pending")}
     caught = sum(b.status == "rejected" and summary.truth.get(b.id, {}).get("erroneous", False)
                  for b in summary.binds)
-    echo(f"filter     {counts['accepted']} accepted, {counts['rejected']} rejected "
-         f"({caught} of them erroneous), {counts['pending']} pending")
+    echo(f"filter     {counts['accepted']} accepted, {counts['rejected']} rejected"
+         + (f" ({caught} of them erroneous)" if summary.truth else "")
+         + f", {counts['pending']} pending")
     if summary.device_fixes:
         from cli.demo_device import describe
 

@@ -40,7 +40,7 @@ T0 = datetime(2026, 1, 5, 9, 0, tzinfo=UTC)
 FREQUENCY = {"2.4": 2437, "5": 5180}
 
 
-class EnoughBinds(Exception):  # noqa: N818 - a signal, not an error
+class EnoughBinds(Exception):
     """The sink's ``limit`` was reached (raised by the submit after the last bind)."""
 
 
@@ -93,6 +93,9 @@ class ServerSink(BindSink):
         self._xy: dict[str, dict[str, tuple[float, float]]] = {}
         self.binds: list[Bind] = []  # the server's answers, in submission order
         self.by_sim_id: dict[str, Bind] = {}  # the simulator's bind id -> the answer
+        #: ids answered with a stored bind of an earlier run that differs from this run's
+        #: (``resume``): this run's ground truth does not describe them
+        self.resumed: set[uuid.UUID] = set()
         self.skipped = 0  # binds whose scans all came back empty (missed scans)
         if getattr(client, "_oil_cache", None) is None:
             client.use_cache(tempfile.mkdtemp(prefix="oil-sim-cache-"))
@@ -122,6 +125,7 @@ class ServerSink(BindSink):
             if not (self.resume and e.code == "bind-id-reused"):
                 raise
             b = dataclasses.replace(c.get_bind(bid), replayed=True)
+            self.resumed.add(b.id)
         self.binds.append(b)
         self.by_sim_id[bind_id] = b
         self._floors.clear()  # statuses (and so coverage) may have changed anywhere
@@ -225,7 +229,8 @@ def simulate_on_server(
         try:
             log = run_against_server(sim, sink, steps, progress=progress)
             status = sink.final_statuses()
-            sent = [x for x in log if x["bind_id"] in sink.by_sim_id]
+            sent = [x for x in log if x["bind_id"] in sink.by_sim_id
+                    and sink.by_sim_id[x["bind_id"]].id not in sink.resumed]
             err = np.array([x["erroneous"] for x in sent], dtype=bool)
             rej = np.array([status[sink.by_sim_id[x["bind_id"]].id] == "rejected"
                             for x in sent], dtype=bool)
@@ -236,8 +241,9 @@ def simulate_on_server(
     finally:
         user.close()
     return {
-        "server": server, "building": building, "binds": len(sent),
+        "server": server, "building": building, "binds": len(sink.binds),
         "replayed": sum(b.replayed for b in sink.binds), "skipped_empty": sink.skipped,
+        "evaluated": len(sent),  # binds this run's ground truth describes (not resumed)
         "erroneous": int(err.sum()), "rejected": int(rej.sum()),
         "walked_away": int(sum(x["walked_away"] for x in sent)),
         "precision": p, "recall": r, "method": "server", "coverage": cov,

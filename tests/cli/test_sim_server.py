@@ -62,7 +62,7 @@ def test_simulation_through_the_sink_reaches_the_server(app_client, admin_token,
 def test_rerun_with_the_same_ids_stores_nothing_twice(app_client, admin_token, user_token):
     from cli.sim_server import run_against_server
 
-    _, user, sim, make_sink = _setup(app_client, admin_token, user_token, seed=2)
+    _, _, sim, make_sink = _setup(app_client, admin_token, user_token, seed=2)
     first = make_sink(limit=8, id_prefix="t-2")
     run_against_server(sim, first, steps=400)
     _, _, sim2, make_sink2 = _setup(app_client, admin_token, user_token, seed=2)
@@ -78,18 +78,18 @@ def test_simulate_on_server_imports_then_reruns_from_the_served_plan(
 ):
     from cli.sim_server import simulate_on_server
 
-    kw = dict(server="http://testserver", token=user_token, building="Sim Tower", seed=4,
-              floors=2, rooms_per_side=4, n_users=6, steps=200, p_error=0.3, limit=12,
-              transport=app_client._transport)
+    kw = {"server": "http://testserver", "token": user_token, "building": "Sim Tower",
+          "seed": 4, "floors": 2, "rooms_per_side": 4, "n_users": 6, "steps": 200,
+          "p_error": 0.3, "limit": 12, "transport": app_client._transport}
     first = simulate_on_server(admin_token=admin_token, **kw)
-    assert first["binds"] + first["skipped_empty"] >= 12 and first["binds"] >= 10
-    assert first["replayed"] == 0
+    assert first["binds"] == first["evaluated"] == 12 and first["replayed"] == 0
     assert sum(first["statuses"].values()) == first["binds"]
     assert set(first["coverage"]) == {"F1", "F2"}
     assert any(v > 0 for v in first["coverage"].values())
     # without an admin token the plan comes from the server; the same seed replays
     again = simulate_on_server(**kw)
     assert again["binds"] == first["binds"] and again["replayed"] == again["binds"]
+    assert sum(again["statuses"].values()) == again["binds"]
 
 
 def test_sim_organic_server_options_are_checked(tmp_path):
