@@ -215,8 +215,8 @@ def sim_organic(seed, floors, rooms_per_side, n_users, steps, p_error, method, p
             raise click.UsageError("--server needs --token and --building")
         if floors < 1 or n_users < 1 or steps < 1:
             raise click.UsageError("--floors, --users and --steps must be >= 1")
-        from client import OilError
         from cli.sim_server import simulate_on_server
+        from client import OilError
 
         try:
             with tqdm(total=steps, desc=f"simulating against {server}") as bar:
@@ -228,7 +228,8 @@ def sim_organic(seed, floors, rooms_per_side, n_users, steps, p_error, method, p
         except OilError as e:
             raise click.ClickException(f"{server}: {e}") from e
         click.echo(f"{result['binds']} binds ({result['replayed']} replayed), "
-                   f"{result['erroneous']} erroneous, statuses {result['statuses']}, precision "
+                   f"{result['erroneous']} of {result['evaluated']} with this run's ground truth "
+                   f"erroneous, statuses {result['statuses']}, precision "
                    f"{result['precision']:.3f} recall {result['recall']:.3f}; "
                    f"coverage {result['coverage']}")
     else:
