@@ -72,10 +72,18 @@ class ScanKNN:
     def __init__(self, *, shift: float = POSITIVE_SHIFT) -> None:
         self.shift = shift
 
-    def fit(self, x: np.ndarray, positions: np.ndarray, groups: np.ndarray) -> ScanKNN:
+    def fit(
+        self,
+        x: np.ndarray,
+        positions: np.ndarray,
+        groups: np.ndarray,
+        *,
+        n_groups: int = 0,
+    ) -> ScanKNN:
         """``x`` (n, n_aps) dBm (NaN = undetected; columns = the caller's AP indices),
-        ``positions`` (n, 2), ``groups`` (n,) non-negative ints (e.g. floor codes).
-        Scans that hear nothing or have no position are dropped."""
+        ``positions`` (n, 2), ``groups`` (n,) non-negative ints (e.g. floor codes), and at
+        least ``n_groups`` groups (some may have no scans). Scans that hear nothing or have no
+        position are dropped."""
         x = np.asarray(x, dtype=float)
         pos = np.asarray(positions, dtype=float).reshape(-1, 2)
         groups = np.asarray(groups, dtype=np.int64)
@@ -84,32 +92,62 @@ class ScanKNN:
         ok = (norm > 0) & np.isfinite(pos).all(axis=1)
         v = v[ok] / norm[ok, None]
         pos, groups = pos[ok], groups[ok]
-        self.n_groups_ = int(groups.max()) + 1 if groups.size else 0
+        self.n_groups_ = max(int(groups.max()) + 1 if groups.size else 0, int(n_groups))
         self.n_aps_ = x.shape[1]
-        self.csr_: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (ptr, row, val)
-        self.sizes_: list[int] = []
-        self.positions_: list[np.ndarray] = []
-        for g in range(self.n_groups_):
-            vg = v[groups == g]
-            ap, row = np.nonzero(vg.T)  # AP-major: for each AP, the group's scans that heard it
-            ptr = np.searchsorted(ap, np.arange(self.n_aps_ + 1)).astype(np.int64)
-            self.csr_.append((ptr, row.astype(np.int64), vg.T[ap, row].astype(np.float32)))
-            self.sizes_.append(vg.shape[0])
-            self.positions_.append(pos[groups == g])
+        # One (group, AP)-major CSR for all groups: key = group * n_aps + AP, and for each key
+        # the group's scans (local row numbers) that heard the AP, with their values. Several
+        # groups are then searched with one gather and one bincount.
+        order = np.argsort(groups, kind="stable")
+        v, pos, groups = v[order], pos[order], groups[order]
+        self.sizes_arr_ = np.bincount(groups, minlength=self.n_groups_).astype(np.intp)
+        first = np.cumsum(self.sizes_arr_) - self.sizes_arr_
+        row, ap = np.nonzero(v)
+        key = groups[row] * self.n_aps_ + ap
+        o = np.argsort(key, kind="stable")  # by key, then by row within a key
+        key, row, ap = key[o], row[o], ap[o]
+        self.ptr_ = np.searchsorted(key, np.arange(self.n_groups_ * self.n_aps_ + 1)).astype(
+            np.intp
+        )
+        self.row_ = (row - first[groups[row]]).astype(np.int32)  # (half the memory traffic)
+        self.val_ = v[row, ap].astype(np.float32)
+        self.sizes_ = self.sizes_arr_.tolist()
+        self.positions_ = [pos[first[g] : first[g] + self.sizes_[g]] for g in range(self.n_groups_)]
         return self
+
+    def similarities(
+        self, cols: np.ndarray, q: np.ndarray, groups: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`similarity` to the scans of several ``groups`` (valid group codes) with one
+        gather: ``(sims, starts)``, group ``groups[i]``'s scans at
+        ``sims[starts[i] : starts[i] + sizes_[groups[i]]]``."""
+        m = cols.size
+        keys = (groups[:, None] * self.n_aps_ + cols[None, :]).ravel()
+        starts = self.ptr_[keys]
+        lengths = self.ptr_[keys + 1] - starts
+        ends = np.cumsum(lengths)
+        idx = np.repeat(starts - ends + lengths, lengths)
+        idx += np.arange(int(ends[-1]) if ends.size else 0)
+        sizes = self.sizes_arr_[groups]
+        out_start = np.cumsum(sizes) - sizes
+        rows = self.row_.take(idx)
+        if groups.size > 1:  # group i's entries are one block: shift them to its output range
+            block = ends[m - 1 :: m].tolist()
+            for i in range(1, groups.size):
+                rows[block[i - 1] : block[i]] += out_start[i]
+        qq = np.tile(q, groups.size) if groups.size > 1 else q
+        sims = np.bincount(
+            rows, weights=self.val_.take(idx) * np.repeat(qq, lengths), minlength=int(sizes.sum())
+        )
+        return sims, out_start
 
     def similarity(self, cols: np.ndarray, q: np.ndarray, group: int) -> np.ndarray:
         """Cosine similarity (up to the scan's own norm) to each scan of ``group``; ``q`` is
         the scan's :func:`positive` representation at AP columns ``cols``."""
         if group < 0 or group >= self.n_groups_:
             return np.zeros(0)
-        ptr, row, val = self.csr_[group]
-        starts = ptr[cols]
-        lengths = ptr[cols + 1] - starts
-        idx = np.repeat(starts - np.cumsum(lengths) + lengths, lengths) + np.arange(lengths.sum())
-        return np.bincount(
-            row[idx], weights=val[idx] * np.repeat(q, lengths), minlength=self.sizes_[group]
-        )
+        cols = np.asarray(cols, dtype=np.intp)
+        q = np.asarray(q, dtype=float)
+        return self.similarities(cols, q, np.array([group], dtype=np.intp))[0]
 
     @staticmethod
     def top(sim: np.ndarray, k: int) -> np.ndarray:
@@ -202,7 +240,10 @@ class HybridLocalizer(HierarchicalLocalizer):
         dst = [self.ap_index_[scans.ap_ids[j]] for j in src]
         x[:, dst] = np.asarray(scans.rssi, dtype=float)[keep][:, src]
         self.knn_ = ScanKNN().fit(
-            x, np.asarray(scans.positions, dtype=float)[keep], self.floor_code_[rows[keep]]
+            x,
+            np.asarray(scans.positions, dtype=float)[keep],
+            self.floor_code_[rows[keep]],
+            n_groups=self.n_floors_,
         )
         return self
 
@@ -232,16 +273,22 @@ class HybridLocalizer(HierarchicalLocalizer):
         # k-NN votes among the scans of the naive Bayes's most likely floors (bounded search)
         order = np.argsort(-nb_mass)[: self.vote_floors]
         searched = order[nb_mass[order] >= self.vote_min_mass * nb_mass[order[0]]]
-        q = np.maximum(rssi + self.knn_.shift, 0.0)  # positive(); encoded scans have no NaN
+        q = rssi + self.knn_.shift  # positive(); encoded scans have no NaN
+        np.maximum(q, 0.0, out=q)
+        knn = self.knn_
         if searched.size == 1:  # one floor worth searching: no vote needed
             f = j = int(searched[0])
-            sim = self.knn_.similarity(cols, q, f)
+            sim = knn.similarities(cols, q, searched)[0]
             nn = ScanKNN.top(sim, self.k)
-            kxy = self.knn_.position_of(nn, sim[nn], f)
+            kxy = knn.position_of(nn, sim[nn], f)
             on_b = self.floor_building_ == self.floor_building_[f]
             b_mass, f_mass, total = float(nb_mass[on_b].sum()), float(nb_mass[f]), 1.0
-        else:
-            sims = [self.knn_.similarity(cols, q, int(g)) for g in searched]
+        else:  # all searched floors' similarities with one gather, then per-floor views
+            allsim, starts = knn.similarities(cols, q, searched)
+            sims = [
+                allsim[a : a + n]
+                for a, n in zip(starts.tolist(), knn.sizes_arr_[searched].tolist(), strict=True)
+            ]
             tops = [ScanKNN.top(x, self.k) for x in sims]  # each floor's k best, then the k best
             top_sim = np.concatenate([x[t] for x, t in zip(sims, tops, strict=True)])
             owner = np.repeat(np.arange(searched.size), [t.size for t in tops])
@@ -249,7 +296,8 @@ class HybridLocalizer(HierarchicalLocalizer):
             votes = np.bincount(
                 owner[best], weights=np.maximum(top_sim[best], 0.0), minlength=searched.size
             )
-            share = votes / votes.sum() if votes.sum() > 0 else votes
+            vsum = votes.sum()
+            share = votes / vsum if vsum > 0 else votes
             fused = self.floor_weight * nb_mass[searched] + (1 - self.floor_weight) * share
             j = int(np.argmax(fused))
             f = int(searched[j])
@@ -258,9 +306,9 @@ class HybridLocalizer(HierarchicalLocalizer):
             mine = best[owner[best] == j]  # the neighbours on the chosen floor: the position
             if mine.size:
                 start = sum(t.size for t in tops[:j])
-                kxy = self.knn_.position_of(tops[j][mine - start], top_sim[mine], f)
+                kxy = knn.position_of(tops[j][mine - start], top_sim[mine], f)
             else:  # naive Bayes outvoted the k-NN: the chosen floor's own best scans
-                kxy = self.knn_.position_of(tops[j], sims[j][tops[j]], f)
+                kxy = knn.position_of(tops[j], sims[j][tops[j]], f)
         on_f = fc == f
         return self.nb_._result(
             cand[on_f],

@@ -13,6 +13,7 @@ No Python loop runs over spaces. Only spaces sharing at least one heard AP are c
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Literal
@@ -138,10 +139,28 @@ class NaiveBayesLocalizer:
         self.grid_: RSSIGrid = arr.grid
         self.ap_index_ = {a: j for j, a in enumerate(arr.ap_ids)}
         self.space_id_array_ = np.array(list(arr.space_ids), dtype=object)
+        self.positions_ = np.asarray(arr.positions, dtype=float)
         nb = arr.grid.n_bins
         self.log_uniform_ = float(-np.log(nb))
         # Strength (Eq. 2.4 with Eq. 2.5): pair table minus the N = 0 (uniform) value.
         self.strength_delta_ = (log_pmf(arr.counts, est) - self.log_uniform_).astype(np.float32)
+        # Flat view for 1-D gathers (``take`` of ``pair * n_bins + bin``: much cheaper than a
+        # 2-D fancy index), the pair -> space map as intp for ``bincount``.
+        # Flat, AP-block-transposed copy for 1-D gathers: AP a's pairs (ptr[a] .. ptr[a+1],
+        # L_a of them) hold their bin-b values contiguously at ptr[a] * n_bins + b * L_a + i,
+        # so a heard AP's look-ups at one bin are one contiguous run (cache friendly; a 2-D
+        # fancy index over (pair, bin) rows touches one cache line per pair).
+        self.pair_space_ = np.ascontiguousarray(arr.pair_space, dtype=np.intp)
+        self.ap_ptr_ = np.ascontiguousarray(arr.ap_ptr, dtype=np.intp)
+        ap_len = np.diff(self.ap_ptr_)
+        pair_ap = np.repeat(np.arange(ap_len.size), ap_len)
+        within = np.arange(pair_ap.size) - self.ap_ptr_[pair_ap]
+        dest = (self.ap_ptr_[pair_ap] * nb + within)[:, None] + np.arange(nb)[None, :] * ap_len[
+            pair_ap
+        ][:, None]
+        self.strength_flat_ = np.empty(self.strength_delta_.size, dtype=np.float32)
+        self.strength_flat_[dest.ravel()] = self.strength_delta_.ravel()
+        self.grid_lo_, self.n_bins_ = int(arr.grid.lo), int(nb)
         # Detection (Eqs. 4.2-4.3): p(J=1|l) per pair, and p0 for spaces that never heard an AP.
         n_sp = arr.n_scans.astype(float)
         p = detection_probability(
@@ -164,6 +183,8 @@ class NaiveBayesLocalizer:
         self.offsets_ = np.asarray(self.rssi_offsets, dtype=float).ravel()
         if self.offsets_.size == 0:
             raise ValueError("rssi_offsets must hold at least one offset (0.0 for none)")
+        # key offsets of the per-offset bincount: offset o's sums land in [o * n, (o + 1) * n)
+        self.offset_keys_ = (np.arange(self.offsets_.size, dtype=np.intp) * arr.n_spaces)[None, :]
         return self
 
     def _check_fitted(self) -> None:
@@ -171,14 +192,24 @@ class NaiveBayesLocalizer:
             raise RuntimeError("NaiveBayesLocalizer is not fitted; call fit(db) first")
 
     # -- scoring -------------------------------------------------------------------------
-    def _gather(self, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Pair indices of the heard APs, and how many pairs each heard AP has."""
-        ptr = self.arrays_.ap_ptr
-        starts, ends = ptr[cols], ptr[cols + 1]
-        lengths = ends - starts
-        total = int(lengths.sum())
-        base = np.repeat(starts - np.cumsum(lengths) + lengths, lengths)
-        return base + np.arange(total), lengths
+    def _gather(self, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pair indices of the heard APs, each heard AP's first pair and number of pairs."""
+        ptr = self.ap_ptr_
+        starts = ptr[cols]
+        lengths = ptr[cols + 1] - starts
+        ends = np.cumsum(lengths)
+        total = int(ends[-1]) if ends.size else 0
+        base = np.repeat(starts - ends + lengths, lengths)
+        base += np.arange(total)
+        return base, starts, lengths
+
+    def _bins(self, x: np.ndarray) -> np.ndarray:
+        """:meth:`RSSIGrid.index` (round to the nearest dB, clip to the grid), with ufuncs."""
+        r = np.rint(x).astype(np.intp)
+        r -= self.grid_lo_
+        np.maximum(r, 0, out=r)
+        np.minimum(r, self.n_bins_ - 1, out=r)
+        return r
 
     def log_likelihoods(
         self, cols: np.ndarray, rssi: np.ndarray
@@ -190,40 +221,55 @@ class NaiveBayesLocalizer:
         ratio against the uniform pmf, and how many heard APs each space has fingerprinted.
         """
         self._check_fitted()
-        arr = self.arrays_
-        idx, lengths = self._gather(cols)
-        sp = arr.pair_space[idx]
-        n = arr.n_spaces
+        idx, starts, lengths = self._gather(cols)
+        sp = self.pair_space_.take(idx)
+        n = self.arrays_.n_spaces
         shared = np.bincount(sp, minlength=n)
         offs = self.offsets_
+        # flat position of (pair, bin) = pair + ptr[a] * (n_bins - 1) + bin * L_a (see fit)
+        base = starts * (self.n_bins_ - 1)
         if offs.size == 1:
-            bins = np.repeat(self.grid_.index(rssi + offs[0]), lengths)
-            s_llr = np.bincount(sp, weights=self.strength_delta_[idx, bins], minlength=n)
+            flat = np.repeat(base + self._bins(rssi + offs[0]) * lengths, lengths)
+            flat += idx
+            s_llr = np.bincount(sp, weights=self.strength_flat_.take(flat), minlength=n)
         else:  # per-space max over device offsets, one bincount for all offsets
-            bins = np.repeat(self.grid_.index(rssi[None, :] + offs[:, None]), lengths, axis=1)
-            vals = self.strength_delta_[idx[None, :], bins]
-            key = (np.arange(offs.size)[:, None] * n + sp[None, :]).ravel()
-            s_llr = np.bincount(key, weights=vals.ravel(), minlength=n * offs.size)
+            # pair-major (n_pairs, n_offsets): the per-(offset, space) sums add the same
+            # values in the same pair order as offset-major, so the floats are identical
+            b = self._bins(rssi[:, None] + offs[None, :])
+            b *= lengths[:, None]
+            b += base[:, None]
+            flat = np.repeat(b, lengths, axis=0)
+            flat += idx[:, None]
+            key = sp[:, None] + self.offset_keys_
+            s_llr = np.bincount(
+                key.ravel(), weights=self.strength_flat_.take(flat.ravel()), minlength=n * offs.size
+            )
             s_llr = s_llr.reshape(offs.size, n).max(axis=0)
         if self.features == "strength":
             return s_llr, s_llr, shared
         m = len(cols)
-        det = self.l1m_ + m * self.h0_ + np.bincount(sp, weights=self.det_delta_[idx], minlength=n)
+        det = m * self.h0_
+        det += self.l1m_  # (same operation order as l1m_ + m * h0_ + sum: identical floats)
+        det += np.bincount(sp, weights=self.det_delta_.take(idx), minlength=n)
         if self.features == "detection":
             return det, s_llr, shared
-        return det + s_llr, s_llr, shared
+        det += s_llr
+        return det, s_llr, shared
 
     def encode(self, scan: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
         """``(cols, rssi)`` of the scan's fingerprinted APs (others and NaN readings ignored)."""
         self._check_fitted()
-        items = [
-            (self.ap_index_[a], v)
-            for a, v in scan.items()
-            if a in self.ap_index_ and np.isfinite(v)
-        ]
-        if not items:
+        index = self.ap_index_
+        isfinite = math.isfinite  # (a Python float test: np.isfinite per reading is slow)
+        cols = []
+        vals = []
+        for a, v in scan.items():
+            j = index.get(a)
+            if j is not None and isfinite(v):
+                cols.append(j)
+                vals.append(v)
+        if not cols:
             return np.zeros(0, dtype=np.int64), np.zeros(0)
-        cols, vals = zip(*items, strict=True)
         return np.asarray(cols, dtype=np.int64), np.asarray(vals, dtype=float)
 
     def prior_vector(self, prior: Mapping[str, float] | np.ndarray | None) -> np.ndarray | None:
@@ -301,11 +347,16 @@ class NaiveBayesLocalizer:
         best = int(cand[0])
         evidence = float(s_llr[best]) / m
         k = min(self.top_k, cand.size)
-        top = tuple((arr.space_ids[i], float(p)) for i, p in zip(cand[:k], post[:k], strict=True))
-        pos = arr.positions[cand[:k]]
+        sids = self.space_id_array_[cand].tolist()
+        top = tuple(zip(sids[:k], post[:k].tolist(), strict=True))
+        pos = self.positions_[cand[:k]]
         ok = ~np.isnan(pos[:, 0])
         position = None
-        if ok.any():
+        if ok.all():
+            w = post[:k]
+            xy = (pos * w[:, None]).sum(axis=0) / w.sum()
+            position = (float(xy[0]), float(xy[1]))
+        elif ok.any():
             w = post[:k][ok]
             xy = (pos[ok] * w[:, None]).sum(axis=0) / w.sum()
             position = (float(xy[0]), float(xy[1]))
@@ -320,7 +371,7 @@ class NaiveBayesLocalizer:
                 )
         weak = evidence < self.min_evidence
         return Localization(
-            space_ids=tuple(self.space_id_array_[cand].tolist()),
+            space_ids=tuple(sids),
             posterior=post,
             best=arr.space_ids[best],
             top_k=top,

@@ -120,3 +120,86 @@ def test_knn_is_cosine_and_finds_itself(seed: int, gain: float) -> None:
     np.testing.assert_allclose(sim, expect, rtol=1e-4)
     assert np.argmax(sim) == i or np.isclose(sim.max(), sim[i], rtol=1e-5)
     assert knn.position(sim, 0, 1) == pytest.approx(tuple(knn.positions_[0][np.argmax(sim)]))
+
+
+def _reference_localize(loc: HybridLocalizer, refs: ReferenceScans, scan: dict[str, float]):
+    """A straightforward (loops and dense matrices) version of the optimised localize path."""
+    nb, arr = loc.nb_, loc.nb_.arrays_
+    cols, rssi = nb.encode(scan)
+    n, offs = arr.n_spaces, nb.offsets_
+    s = np.zeros((offs.size, n))
+    det = np.zeros(n)
+    shared = np.zeros(n, dtype=int)
+    for j, c in enumerate(cols):
+        for p in range(arr.ap_ptr[c], arr.ap_ptr[c + 1]):
+            sp = arr.pair_space[p]
+            shared[sp] += 1
+            det[sp] += nb.det_delta_[p]
+            for o, off in enumerate(offs):
+                s[o, sp] += nb.strength_delta_[p, nb.grid_.index(rssi[j] + off)]
+    s_llr = s.max(axis=0)
+    ll = nb.l1m_ + len(cols) * nb.h0_ + det + s_llr
+    cand = np.flatnonzero(shared)
+    score = ll[cand] / loc.temperature
+    p = np.exp(score - score.max())
+    p /= p.sum()
+    fc = loc.floor_code_[cand]
+    nb_mass = np.bincount(fc, weights=p, minlength=loc.n_floors_)
+    order = np.argsort(-nb_mass, kind="stable")[: loc.vote_floors]
+    searched = order[nb_mass[order] >= loc.vote_min_mass * nb_mass[order[0]]]
+    # dense cosine over the reference scans (values rounded to float32 as stored)
+    x = np.full((len(refs.space_ids), arr.n_aps), np.nan)
+    for j, a in enumerate(refs.ap_ids):
+        x[:, loc.ap_index_[a]] = refs.rssi[:, j]
+    v = positive(x)
+    v = (v / np.linalg.norm(v, axis=1, keepdims=True)).astype(np.float32).astype(float)
+    row_floor = loc.floor_code_[[arr.space_ids.index(sid) for sid in refs.space_ids]]
+    q = positive(rssi)
+    per = {}
+    for g in searched:
+        rows = np.flatnonzero(row_floor == g)
+        sim = v[np.ix_(rows, cols)] @ q
+        top = np.argsort(-sim, kind="stable")[: loc.k]
+        per[int(g)] = (rows[top], sim[top])
+    allrows = np.concatenate([per[int(g)][0] for g in searched])
+    allsim = np.concatenate([per[int(g)][1] for g in searched])
+    owner = np.concatenate([np.full(per[int(g)][0].size, i) for i, g in enumerate(searched)])
+    best = np.argsort(-allsim, kind="stable")[: loc.k]
+    votes = np.bincount(owner[best], weights=np.maximum(allsim[best], 0), minlength=searched.size)
+    share = votes / votes.sum()
+    fused = loc.floor_weight * nb_mass[searched] + (1 - loc.floor_weight) * share
+    if searched.size == 1:
+        fused = nb_mass[searched]
+    j = int(np.argmax(fused))
+    f = int(searched[j])
+    mine = best[owner[best] == j] if searched.size > 1 else best
+    w = np.maximum(allsim[mine], 0)
+    kxy = w @ refs.positions[allrows[mine]] / w.sum()
+    on_f = fc == f
+    c2, s2 = cand[on_f], score[on_f]
+    o = np.argsort(-s2, kind="stable")
+    c2, s2 = c2[o], s2[o]
+    post = np.exp(s2 - s2[0])
+    post /= post.sum()
+    k = min(loc.top_k, c2.size)
+    centroid = post[:k] @ arr.positions[c2[:k]] / post[:k].sum()
+    xy = loc.blend * centroid + (1 - loc.blend) * kxy
+    return arr.space_ids[c2[0]], arr.floors[c2[0]], xy, [arr.space_ids[i] for i in c2], post
+
+
+@pytest.mark.parametrize("offsets", [None, (0.0,)])
+def test_optimised_path_matches_reference(offsets) -> None:
+    db, refs = _building(3)
+    kw = {} if offsets is None else {"rssi_offsets": offsets}
+    loc = HybridLocalizer(vote_min_mass=0.0, **kw).fit(db, refs)  # always search 2 floors
+    one = HybridLocalizer(vote_floors=1, **kw).fit(db, refs)  # always search 1 floor
+    rng = np.random.default_rng(7)
+    for _ in range(25):
+        s = _scan(int(rng.integers(2)), float(rng.uniform(0, 50)), rng)
+        for lz in (loc, one):
+            got = lz.localize(s)
+            best, floor, xy, sids, post = _reference_localize(lz, refs, s)
+            assert (got.best, got.floor) == (best, floor)
+            assert got.position == pytest.approx(tuple(xy), abs=1e-9)
+            assert list(got.space_ids) == sids
+            np.testing.assert_allclose(got.posterior, post, rtol=1e-9, atol=1e-12)
