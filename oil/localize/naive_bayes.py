@@ -183,8 +183,6 @@ class NaiveBayesLocalizer:
         self.offsets_ = np.asarray(self.rssi_offsets, dtype=float).ravel()
         if self.offsets_.size == 0:
             raise ValueError("rssi_offsets must hold at least one offset (0.0 for none)")
-        # key offsets of the per-offset bincount: offset o's sums land in [o * n, (o + 1) * n)
-        self.offset_keys_ = (np.arange(self.offsets_.size, dtype=np.intp) * arr.n_spaces)[None, :]
         return self
 
     def _check_fitted(self) -> None:
@@ -232,19 +230,19 @@ class NaiveBayesLocalizer:
             flat = np.repeat(base + self._bins(rssi + offs[0]) * lengths, lengths)
             flat += idx
             s_llr = np.bincount(sp, weights=self.strength_flat_.take(flat), minlength=n)
-        else:  # per-space max over device offsets, one bincount for all offsets
-            # pair-major (n_pairs, n_offsets): the per-(offset, space) sums add the same
-            # values in the same pair order as offset-major, so the floats are identical
+        else:  # per-space max over device offsets
+            # pair-major (n_pairs, n_offsets) flat positions; per offset, the per-space sums
+            # add the same values in the same pair order as before, so the floats are identical
             b = self._bins(rssi[:, None] + offs[None, :])
             b *= lengths[:, None]
             b += base[:, None]
             flat = np.repeat(b, lengths, axis=0)
             flat += idx[:, None]
-            key = sp[:, None] + self.offset_keys_
-            s_llr = np.bincount(
-                key.ravel(), weights=self.strength_flat_.take(flat.ravel()), minlength=n * offs.size
-            )
-            s_llr = s_llr.reshape(offs.size, n).max(axis=0)
+            vals = self.strength_flat_.take(flat).T  # (n_offsets, n_pairs) view
+            # one small bincount per offset (a handful), each space's max over them
+            s_llr = np.bincount(sp, weights=vals[0], minlength=n)
+            for o in range(1, offs.size):
+                np.maximum(s_llr, np.bincount(sp, weights=vals[o], minlength=n), out=s_llr)
         if self.features == "strength":
             return s_llr, s_llr, shared
         m = len(cols)
