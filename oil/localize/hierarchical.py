@@ -34,7 +34,6 @@ from oil.localize.naive_bayes import (
     Features,
     Localization,
     NaiveBayesLocalizer,
-    _unknown,
 )
 
 #: The tuned estimator of the default method (see the module docstring).
@@ -144,18 +143,10 @@ class HierarchicalLocalizer:
         self, cols: np.ndarray, rssi: np.ndarray, *, prior: np.ndarray | None = None
     ) -> Localization:
         cols = np.asarray(cols, dtype=np.int64)
-        if cols.size == 0:
-            return _unknown("no_fingerprinted_ap", 0)
-        ll, s_llr, shared = self.nb_.log_likelihoods(cols, np.asarray(rssi, dtype=float))
-        cand = np.flatnonzero(shared > 0)
-        score = ll[cand] / self.temperature
-        if prior is not None:
-            with np.errstate(divide="ignore"):
-                score = score + np.log(prior[cand])
-            keep = np.isfinite(score)
-            if not keep.any():
-                return _unknown("prior_excludes_candidates", int(cols.size))
-            cand, score = cand[keep], score[keep]
+        scored = self.nb_.scored_candidates(cols, rssi, prior=prior, temperature=self.temperature)
+        if isinstance(scored, Localization):
+            return scored
+        cand, score, s_llr = scored
         p = np.exp(score - score.max())
         p /= p.sum()
         # building, then floor within it

@@ -33,7 +33,7 @@ import numpy as np
 
 from oil.fingerprint.database import FingerprintArrays, FingerprintDB
 from oil.localize.hierarchical import HierarchicalLocalizer
-from oil.localize.naive_bayes import Localization, _unknown
+from oil.localize.naive_bayes import Localization
 
 #: Added to dBm readings for the positive representation (UJIIndoorLoc's minimum is -104).
 POSITIVE_SHIFT = 105.0
@@ -253,19 +253,11 @@ class HybridLocalizer(HierarchicalLocalizer):
         if getattr(self, "knn_", None) is None:
             return super().localize_indexed(cols, rssi, prior=prior)
         cols = np.asarray(cols, dtype=np.int64)
-        if cols.size == 0:
-            return _unknown("no_fingerprinted_ap", 0)
         rssi = np.asarray(rssi, dtype=float)
-        ll, s_llr, shared = self.nb_.log_likelihoods(cols, rssi)
-        cand = np.flatnonzero(shared > 0)
-        score = ll[cand] / self.temperature
-        if prior is not None:
-            with np.errstate(divide="ignore"):
-                score = score + np.log(prior[cand])
-            keep = np.isfinite(score)
-            if not keep.any():
-                return _unknown("prior_excludes_candidates", int(cols.size))
-            cand, score = cand[keep], score[keep]
+        scored = self.nb_.scored_candidates(cols, rssi, prior=prior, temperature=self.temperature)
+        if isinstance(scored, Localization):
+            return scored
+        cand, score, s_llr = scored
         p = np.exp(score - score.max())
         p /= p.sum()
         fc = self.floor_code_[cand]

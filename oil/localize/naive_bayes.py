@@ -309,11 +309,29 @@ class NaiveBayesLocalizer:
     ) -> Localization:
         """Localize a scan given as fitted-AP column indices and dBm values."""
         cols = np.asarray(cols, dtype=np.int64)
+        scored = self.scored_candidates(cols, rssi, prior=prior)
+        if isinstance(scored, Localization):
+            return scored
+        cand, score, s_llr = scored
+        return self._result(cand, score, s_llr, int(cols.size))
+
+    def scored_candidates(
+        self,
+        cols: np.ndarray,
+        rssi: np.ndarray,
+        *,
+        prior: np.ndarray | None = None,
+        temperature: float | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | Localization:
+        """The spaces sharing an AP with the scan, their tempered log-scores (Eq. 2.4 / 4.2 /
+        4.3, plus the log prior) and the strength log-likelihood ratios — or an "unknown"
+        result when no fingerprinted AP is heard or the prior excludes every candidate."""
+        cols = np.asarray(cols, dtype=np.int64)
         if cols.size == 0:
             return _unknown("no_fingerprinted_ap", 0)
         ll, s_llr, shared = self.log_likelihoods(cols, np.asarray(rssi, dtype=float))
         cand = np.flatnonzero(shared > 0)
-        score = ll[cand] / self.temperature
+        score = ll[cand] / (self.temperature if temperature is None else temperature)
         if prior is not None:
             with np.errstate(divide="ignore"):
                 score = score + np.log(prior[cand])
@@ -321,7 +339,7 @@ class NaiveBayesLocalizer:
             if not keep.any():
                 return _unknown("prior_excludes_candidates", int(cols.size))
             cand, score = cand[keep], score[keep]
-        return self._result(cand, score, s_llr, int(cols.size))
+        return cand, score, s_llr
 
     def _result(
         self,
