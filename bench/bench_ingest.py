@@ -3,6 +3,7 @@ sustained on SQLite and PostgreSQL, erroneous-bind filter and Voronoi updates in
 
 Run: .venv/bin/python bench/bench_ingest.py [--backend sqlite|postgres|both] [--binds 1500]
        [--clients 8] [--workers 2] [--scans 3] [--aps 12] [--p-error 0.1] [--no-hooks]
+       [--error-model floor|building]
 
 Starts ``uvicorn server.main:app`` on 127.0.0.1 with a free port (``--workers`` processes)
 on a fresh database (a temporary SQLite file, or a scratch PostgreSQL database
@@ -11,7 +12,8 @@ office building (3 floors, 81 spaces), then ``--clients`` threads, each its own
 ``OilClient`` (own device and user), upload ``--binds`` binds in total as fast as the server
 takes them. Every bind carries ``--scans`` inline scans of the ``--aps`` strongest access
 points of a log-distance model of the building (so the filter clusters real-looking
-signals); with probability ``--p-error`` a bind names a random wrong space of the floor.
+signals); with probability ``--p-error`` a bind names a random space of the floor
+(``--error-model building``: of the building, so wrong-floor binds too).
 Every bind runs the whole pipeline in its transaction: features, Algorithm 2 over the
 space's binds with the neighbours' accepted binds, bounded re-examination, fingerprint
 rebuild, incremental Voronoi. Prints sustained binds/s (after a warm-up tenth), latency
@@ -184,7 +186,8 @@ def run(args: argparse.Namespace, backend: str) -> dict:
             true = names[int(rng.integers(len(names)))]
             claim = true
             if rng.random() < args.p_error:
-                claim = str(rng.choice(by_floor[floor_of[true]]))
+                pool = names if args.error_model == "building" else by_floor[floor_of[true]]
+                claim = str(rng.choice(pool))
             top = sorted(sig[true].items(), key=lambda kv: -kv[1])[: args.aps]
             start = t0 + timedelta(seconds=10 * k)
             scans = [
@@ -287,6 +290,7 @@ def run(args: argparse.Namespace, backend: str) -> dict:
             "errors": len(errors),
             "statuses": st,
             "filter_method": env.get("OIL_FILTER_METHOD", "contrast (server default)"),
+            "error_model": args.error_model,
             "wrong_binds": int(wrong.sum()),
             "rejection_precision": precision,
             "rejection_recall": recall,
@@ -338,6 +342,12 @@ def main() -> None:
     ap.add_argument("--scans", type=int, default=3)
     ap.add_argument("--aps", type=int, default=12)
     ap.add_argument("--p-error", type=float, default=0.1)
+    ap.add_argument(
+        "--error-model",
+        choices=["floor", "building"],
+        default="floor",
+        help="a wrong bind names a random space of the true floor (default) or of the building",
+    )
     ap.add_argument(
         "--storage-only",
         action="store_true",

@@ -76,6 +76,9 @@ class OrganicConfig:
     enabled: bool = True
     #: Neighbours' accepted binds used per neighbour (most recent first), to bound the work.
     max_neighbour_binds: int = 20
+    #: Contrast context: accepted binds of the whole building, at most this many (most
+    #: recent) per floor, so wrong-floor binds are caught and per-bind work stays bounded.
+    context_per_floor: int = 200
 
     @classmethod
     def from_env(cls) -> OrganicConfig:
@@ -86,6 +89,7 @@ class OrganicConfig:
             radius=float(e("OIL_FILTER_RADIUS", cls.radius)),
             margin=float(e("OIL_FILTER_MARGIN", cls.margin)),
             max_reexamine=int(e("OIL_FILTER_MAX_REEXAMINE", cls.max_reexamine)),
+            context_per_floor=int(e("OIL_FILTER_CONTEXT_PER_FLOOR", cls.context_per_floor)),
             enabled=e("OIL_FILTER_ENABLED", "1").lower() not in ("0", "false", "no"),
         )
 
@@ -108,20 +112,28 @@ CONFIG = OrganicConfig.from_env()
 def neighbours(session: Session, *, space: SpaceRow, radius: float) -> list[int]:
     """Spaces on the same floor within ``radius`` of ``space``'s centroid, or linked to it
     by a horizontal portal, nearest first (ids)."""
-    rows = session.connection().execute(
-        select(SpaceRow.id, SpaceRow.centroid_x, SpaceRow.centroid_y).where(
-            SpaceRow.floor_id == space.floor_id,
-            SpaceRow.id != space.id,
-            SpaceRow.centroid_x.between(space.centroid_x - radius, space.centroid_x + radius),
-            SpaceRow.centroid_y.between(space.centroid_y - radius, space.centroid_y + radius),
+    rows = (
+        session.connection()
+        .execute(
+            select(SpaceRow.id, SpaceRow.centroid_x, SpaceRow.centroid_y).where(
+                SpaceRow.floor_id == space.floor_id,
+                SpaceRow.id != space.id,
+                SpaceRow.centroid_x.between(space.centroid_x - radius, space.centroid_x + radius),
+                SpaceRow.centroid_y.between(space.centroid_y - radius, space.centroid_y + radius),
+            )
         )
-    ).all()
-    linked = session.connection().execute(
-        select(PortalRow.source_id, PortalRow.target_id).where(
-            PortalRow.portal_class == "horizontal",
-            or_(PortalRow.source_id == space.id, PortalRow.target_id == space.id),
+        .all()
+    )
+    linked = (
+        session.connection()
+        .execute(
+            select(PortalRow.source_id, PortalRow.target_id).where(
+                PortalRow.portal_class == "horizontal",
+                or_(PortalRow.source_id == space.id, PortalRow.target_id == space.id),
+            )
         )
-    ).all()
+        .all()
+    )
     link_ids = {a if b == space.id else b for a, b in linked} - {space.id}
     dist: dict[int, float] = {}
     for sid, x, y in rows:
@@ -130,11 +142,15 @@ def neighbours(session: Session, *, space: SpaceRow, radius: float) -> list[int]
             dist[sid] = d
     missing = link_ids - set(dist)
     if missing:
-        for sid, x, y in session.connection().execute(
-            select(SpaceRow.id, SpaceRow.centroid_x, SpaceRow.centroid_y).where(
-                SpaceRow.id.in_(missing)
+        for sid, x, y in (
+            session.connection()
+            .execute(
+                select(SpaceRow.id, SpaceRow.centroid_x, SpaceRow.centroid_y).where(
+                    SpaceRow.id.in_(missing)
+                )
             )
-        ).all():
+            .all()
+        ):
             dist[sid] = float(np.hypot(x - space.centroid_x, y - space.centroid_y))
     return [s for s, _ in sorted(dist.items(), key=lambda kv: (kv[1], kv[0]))]
 
@@ -173,6 +189,10 @@ _Q_ACCEPTED = (
     .where(BindRow.space_id.in_(bindparam("ids", expanding=True)), BindRow.status == "accepted")
     .order_by(BindRow.id.desc())
 )
+#: Contrast context, per floor of the building: that floor's ``lim`` most recent accepted
+#: binds outside the space (one index walk per floor, stopping at ``lim``: bounded per bind
+#: however large the database grows; wrong-floor binds meet their true floor's binds, as
+#: in the science method's building-wide context).
 _Q_CONTEXT = (
     select(BindRow.id, BindRow.client_uuid)
     .join(SpaceRow, SpaceRow.id == BindRow.space_id)
@@ -184,8 +204,13 @@ _Q_CONTEXT = (
     .order_by(BindRow.id.desc())
     .limit(bindparam("lim"))
 )
+_Q_FLOORS = (
+    select(FloorRow.id).where(FloorRow.building_id == bindparam("bid")).order_by(FloorRow.id)
+)
 _Q_WITH_BINDS = (
-    select(BindRow.space_id).where(BindRow.space_id.in_(bindparam("ids", expanding=True))).distinct()
+    select(BindRow.space_id)
+    .where(BindRow.space_id.in_(bindparam("ids", expanding=True)))
+    .distinct()
 )
 
 
@@ -304,13 +329,32 @@ def _accepted_means(
     return {sid: [(bid, means[bid]) for bid, _ in v] for sid, v in picked.items()}
 
 
-def _floor_context(
-    session: Session, floor_id: int, exclude: int, limit: int = 200
+_FLOORS: dict[tuple[int, int], list[int]] = {}
+
+
+def _building_floors(session: Session, building_id: int) -> list[int]:
+    """Floor ids of a building, memoised per plan version (every re-import bumps it)."""
+    b = session.get(BuildingRow, building_id)
+    key = (building_id, b.plan_version if b else -1)
+    hit = _FLOORS.get(key)
+    if hit is None:
+        if len(_FLOORS) > 10_000:
+            _FLOORS.clear()
+        hit = _FLOORS[key] = list(session.connection().scalars(_Q_FLOORS, {"bid": building_id}))
+    return hit
+
+
+def _building_context(
+    session: Session, building_id: int, exclude: int, per_floor: int
 ) -> list[tuple[int, Vec]]:
-    """The floor's ``limit`` most recent accepted binds outside ``exclude`` (contrast)."""
-    rows = session.connection().execute(
-        _Q_CONTEXT, {"fid": floor_id, "ex": exclude, "lim": limit}
-    ).all()
+    """The building's accepted binds outside ``exclude``: the ``per_floor`` most recent
+    of every floor (contrast context)."""
+    conn = session.connection()
+    rows = [
+        r
+        for fid in _building_floors(session, building_id)
+        for r in conn.execute(_Q_CONTEXT, {"fid": fid, "ex": exclude, "lim": per_floor}).all()
+    ]
     means = _means(session, [(r[0], r[1]) for r in rows])
     return [(bid, means[bid]) for bid, _ in rows]
 
@@ -363,7 +407,7 @@ def examine_space(
     own_rows = [(b.id, b.mean) for b in own]
     ctx_rows: list[tuple[int, Vec]] | None = None
     if config.method == "contrast":
-        ctx_rows = _floor_context(session, space.floor_id, space.id)
+        ctx_rows = _building_context(session, space.building_id, space.id, config.context_per_floor)
     # One matrix for everything, sliced per group (no per-neighbour matrix building).
     groups = [own_rows, *nb_rows.values()] + ([ctx_rows] if ctx_rows is not None else [])
     full = _matrix([r for g in groups for r in g])

@@ -235,3 +235,31 @@ def test_features_average_repeated_readings_and_count_on_the_grid():
     assert f.mean == {"a": -61.0, "b": -71.5}
     assert f.counts["a"] == [fps.GRID.index(-62).item(), 1, 0, 1]
     assert fps.sum_counts([f.counts, f.counts])["a"][1:] == [2, 0, 2]
+
+
+def test_wrong_floor_bind_is_rejected_by_the_contrast_pipeline(
+    imported, post_bind, app, monkeypatch
+):
+    """The contrast context is the whole building (issue 5): a bind heard on floor 2 but
+    named as a floor-1 room matches floor 2's accepted binds far better than anything near
+    the claimed room, so it is rejected. A floor-only context would have accepted it."""
+    from server.services import organic
+
+    monkeypatch.setattr(organic, "CONFIG", replace(organic.CONFIG, method="contrast"))
+    for sp in ("1-A", "1-B", "1-C"):
+        assert post_bind(body(sp, GOOD)).json()["status"] == "accepted"
+    for k in range(2):
+        assert post_bind(body("2-HALL", BAD, shift=k)).json()["status"] == "accepted"
+    wrong = post_bind(body("1-A", BAD, shift=1)).json()
+    assert wrong["status"] == "rejected"
+    details = wrong["filter_details"]
+    assert details["method"] == "contrast" and details["reason"] == "contrast"
+    assert details["score"] > organic.CONFIG.margin
+    assert statuses(app, "1-A")[wrong["id"]] == "rejected"
+    # Kept out of the fingerprint: 1-A's fingerprint is its one good bind.
+    with app.state.sessionmaker() as s:
+        fp = s.scalar(
+            select(SpaceFingerprintRow).where(SpaceFingerprintRow.space_name == "1-A")
+        )
+        assert fp.n_binds == 1
+        assert set(fp.aps) == {f"aa:bb:cc:00:00:{a:02x}" for a in GOOD}
