@@ -21,7 +21,7 @@ def test_add_scans_batches_and_returns_ids_in_order(engine, session):
     times = [t0 + timedelta(seconds=s) for s in (5, 1, 3, 1)]
     scans = [ScanData(t, (ReadingData(f"b{i}", -50.0 - i),)) for i, t in enumerate(times)]
     seen: list[str] = []
-    listener = lambda *a: seen.append(a[2])
+    listener = lambda *a: seen.append(a[2])  # noqa: E731
     event.listen(engine, "before_cursor_execute", listener)
     try:
         ids = add_scans(session, device=dev, scans=scans)
