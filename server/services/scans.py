@@ -52,19 +52,12 @@ def add_scans(session: Session, *, device: DeviceRow, scans: Sequence[ScanData])
     if not scans:
         return []
     now = utcnow()
-    values = [{"device_id": device.id, "timestamp": s.timestamp, "received_at": now} for s in scans]
-    if session.get_bind().dialect.name == "sqlite":
-        # SQLAlchemy cannot order a batched RETURNING on SQLite (no sentinel column) and
-        # falls back to one INSERT per scan. One multi-row INSERT instead: SQLite inserts
-        # the VALUES rows in order, each taking a rowid above every existing one, so the
-        # ids sorted ascending are the scans' ids in parameter order.
-        ids = sorted(session.scalars(insert(ScanRow).values(values).returning(ScanRow.id)).all())
-    else:
-        ids = list(
-            session.scalars(
-                insert(ScanRow).returning(ScanRow.id, sort_by_parameter_order=True), values
-            )
+    ids = list(
+        session.scalars(
+            insert(ScanRow).returning(ScanRow.id, sort_by_parameter_order=True),
+            [{"device_id": device.id, "timestamp": s.timestamp, "received_at": now} for s in scans],
         )
+    )
     rows = [
         {"scan_id": sid, "bssid": r.bssid, "rssi": float(r.rssi), "frequency": r.frequency}
         for sid, s in zip(ids, scans, strict=True)
