@@ -32,10 +32,12 @@ import tempfile
 import threading
 import time
 import uuid
+from collections.abc import Callable
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
+from _scratch_postgres import scratch_postgres
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -47,19 +49,8 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def pg_database() -> tuple[str, object]:
-    import psycopg
-
-    name = f"oil_bench_ingest_{os.getpid()}"
-    admin = psycopg.connect("postgresql://postgres@127.0.0.1:5432/test", autocommit=True)
-    admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
-    admin.execute(f'CREATE DATABASE "{name}"')
-
-    def drop() -> None:
-        admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
-        admin.close()
-
-    return f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}", drop
+def pg_database() -> tuple[str, Callable[[], None]]:
+    return scratch_postgres("oil_bench_ingest")
 
 
 def wait_ready(url: str, proc: subprocess.Popen, timeout: float = 60.0) -> None:

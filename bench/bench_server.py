@@ -16,29 +16,19 @@ its figures are not throughput).
 from __future__ import annotations
 
 import argparse
-import os
 import tempfile
 import threading
 import time
 import uuid
+from collections.abc import Callable
 from datetime import UTC, datetime, timedelta
 
 import numpy as np
+from _scratch_postgres import scratch_postgres
 
 
-def _pg_url() -> tuple[str, callable]:
-    import psycopg
-
-    name = f"oil_bench_{os.getpid()}"
-    admin = psycopg.connect("postgresql://postgres@127.0.0.1:5432/test", autocommit=True)
-    admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
-    admin.execute(f'CREATE DATABASE "{name}"')
-
-    def drop() -> None:
-        admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
-        admin.close()
-
-    return f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}", drop
+def _pg_url() -> tuple[str, Callable[[], None]]:
+    return scratch_postgres("oil_bench")
 
 
 def run(backend: str, *, n_binds: int, n_scans: int, hooks: bool, profile: int = 0) -> None:
