@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from oil.eval.figures import save_figure
 from oil.eval.uji import UJIData, build_db, run_localizer
 from oil.fingerprint.estimators import EstimatorConfig
 from oil.localize.calibration import fit_pairwise
@@ -339,10 +340,7 @@ def plot(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
     ax.set_ylabel("mean error (m)")
     ax.set_title(f"Fig. 4-2 on UJIIndoorLoc: trained on {t0}")
     ax.legend()
-    fig.tight_layout()
-    paths.append(out / "fig4_2_linear_transform.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "fig4_2_linear_transform.png"))
 
     # Fig. 4-4: error vs kernel width.
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -366,10 +364,7 @@ def plot(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
     ax.set_ylabel("mean error (m)")
     ax.set_title("Fig. 4-4 on UJIIndoorLoc: kernel width across devices")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append(out / "fig4_4_kernel_width.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "fig4_4_kernel_width.png"))
 
     # Fig. 4-7: feature models.
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -387,10 +382,7 @@ def plot(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
     ax.set_ylabel("mean error (m)")
     ax.set_title("Fig. 4-7 on UJIIndoorLoc: feature models")
     ax.legend()
-    fig.tight_layout()
-    paths.append(out / "fig4_7_features.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "fig4_7_features.png"))
 
     # Fig. 4-8: KL divergence vs error.
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -403,8 +395,5 @@ def plot(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
     ax.set_ylabel("mean error (m)")
     ax.set_title("Fig. 4-8 on UJIIndoorLoc: detection divergence vs error")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append(out / "fig4_8_kl_vs_error.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "fig4_8_kl_vs_error.png"))
     return paths

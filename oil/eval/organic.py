@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from oil.eval.figures import save_figure
 from oil.eval.uji import UJIData, load_uji
 from oil.organic.bind_filter import BindFilter
 from oil.organic.bind_store import BindStore, neighbour_graph
@@ -397,10 +398,7 @@ def plot_results(result: dict, out_dir: str | Path) -> list[Path]:
         axes[0].legend()
         fig.suptitle(f"Fig. 3-7 ({tag}, p_e={result['p_error']}, {result['error_model']} model)")
         p = out_dir / f"fig3-7_{tag}_{result['error_model']}.png"
-        fig.tight_layout()
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(save_figure(fig, p, dpi=110))
     if result.get("accuracy"):
         fig, ax = plt.subplots(figsize=(5.5, 4))
         pe = [r["p_error"] for r in result["accuracy"]]
@@ -413,10 +411,7 @@ def plot_results(result: dict, out_dir: str | Path) -> list[Path]:
         ax.legend()
         ax.set_title(f"Fig. 3-8 ({tag}, {result['error_model']} model)")
         p = out_dir / f"fig3-8_{tag}_{result['error_model']}.png"
-        fig.tight_layout()
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(save_figure(fig, p, dpi=110))
     if result.get("prompting"):
         fig, ax = plt.subplots(figsize=(5.5, 4))
         for pol, v in result["prompting"]["policies"].items():
@@ -429,8 +424,5 @@ def plot_results(result: dict, out_dir: str | Path) -> list[Path]:
         size = result["prompting"]["size"]
         ax.set_title(f"Fig. 3-6 ({size}x{size} grid, {result['prompting']['runs']} runs)")
         p = out_dir / "fig3-6_prompting.png"
-        fig.tight_layout()
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(save_figure(fig, p, dpi=110))
     return paths
