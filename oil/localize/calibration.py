@@ -208,3 +208,62 @@ class DeviceCalibration:
         }
         self.uncalibrated_ = []
         return self
+
+
+def fit_to_fingerprints(
+    pool_sum: np.ndarray,
+    pool_count: np.ndarray,
+    models: Mapping[str, tuple[np.ndarray, np.ndarray]],
+    *,
+    in_pool: bool = True,
+    max_difference: float = MAX_PAIR_DIFFERENCE_DB,
+    min_pairs: int = 20,
+    slope: bool = False,
+) -> DeviceCalibration:
+    """Per-model Eq. 4.4 onto the scale the fingerprints are on (their pooled readings).
+
+    Fingerprints are built from every model's raw readings mixed together, so the scale a
+    scan must be mapped onto before it is compared with them is that mix, per (location,
+    AP): ``pool_sum / pool_count`` (sum and number of the readings behind the
+    fingerprints). ``models[m] = (sum, count)`` are model ``m``'s readings per (location,
+    AP) on the same grid; ``in_pool``: whether they are part of the pool (a server's
+    accepted binds: yes; binds held back only to calibrate, as in ``oil eval
+    calibration``: no). Model ``m`` is fitted on the (location, AP) pairs where it has
+    readings *and* the pool has readings of other models (its overlap: where it is alone
+    the pool is its own scale and says nothing); target = the pooled mean there (which
+    includes ``m``'s own share when ``in_pool``, as the fingerprints do). Pairs differing
+    by more than ``max_difference`` dB are excluded (§4.4.1). With fewer than
+    ``min_pairs`` usable pairs a model keeps the identity and is listed in
+    ``uncalibrated_``; ``pairs_[m]`` is every model's usable pair count.
+
+    Fitting each model against the pool of the *others* instead would swap the scales of
+    two models that share every space evenly (each mapped onto the other's, while the
+    fingerprints are their mix): no better than no calibration.
+    """
+    psum = np.asarray(pool_sum, dtype=float)
+    pcnt = np.asarray(pool_count, dtype=float)
+    self = DeviceCalibration(
+        reference="fingerprints", max_difference=max_difference, min_pairs=min_pairs, slope=slope
+    )
+    self.reference_ = "fingerprints"
+    self.transforms_ = {}
+    self.pairs_: dict[str, int] = {}
+    uncal = []
+    with np.errstate(invalid="ignore", divide="ignore"):
+        target = np.where(pcnt > 0, psum / pcnt, np.nan)
+        for m in sorted(models):
+            msum, mcnt = (np.asarray(a, dtype=float) for a in models[m])
+            mine = np.where(mcnt > 0, msum / mcnt, np.nan)
+            others = pcnt - mcnt if in_pool else pcnt
+            ok = (mcnt > 0) & (others > 0)
+            ok &= np.abs(mine - target) <= max_difference
+            n = int(ok.sum())
+            self.pairs_[m] = n
+            if n < min_pairs:
+                uncal.append(m)
+                continue
+            self.transforms_[m] = fit_linear_calibration(
+                mine[ok], target[ok], max_difference=max_difference, slope=slope
+            )
+    self.uncalibrated_ = uncal
+    return self
