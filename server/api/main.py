@@ -20,3 +20,8 @@ api_router.include_router(fingerprints.router)
 api_router.include_router(routes.router)
 api_router.include_router(coverage.router)
 api_router.include_router(reclassify.router)
+
+# Per-device-model calibration (issue 3, §4.4.1).
+from server.api.routes import calibration
+
+api_router.include_router(calibration.router)

@@ -1,0 +1,90 @@
+"""``GET /v1/buildings/{b}/calibration``: per-device-model RSSI transforms (Eq. 4.4) onto
+the building's fingerprint scale, learned from its accepted binds where models overlap
+(server/services/calibration.py). Versioned by the building's fingerprint version,
+cacheable by ETag (``If-None-Match`` → 304)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Path, Request, Response
+from pydantic import BaseModel, ConfigDict, Field
+
+from server.api.deps import CurrentUser, ReadSessionDep
+from server.api.routes.fingerprints import CACHE_CONTROL, etag_matches, not_modified
+from server.services import calibration as svc
+from server.services.buildings import get_building
+
+router = APIRouter(prefix="/v1/buildings", tags=["calibration"])
+
+
+class ModelCalibration(BaseModel):
+    """``s_fingerprints = beta * s_raw + alpha`` for one device model."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    beta: float = Field(description="slope (1 unless the building fits slopes)")
+    alpha: float = Field(description="offset in dB")
+    calibrated: bool = Field(
+        description="false: too little overlap with other models, the identity is served"
+    )
+    n_pairs: int = Field(
+        description="co-located (space, AP) pairs shared with other models, within 20 dB"
+    )
+    n_binds: int = Field(description="this model's accepted binds in the building")
+    residual_db: float | None = Field(description="RMS residual of the fit (dB)")
+
+
+class BuildingCalibration(BaseModel):
+    """The calibration document of a building."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    building: str
+    version: int = Field(description="the building's fingerprint version it was computed at")
+    scale: Literal["fingerprints"] = Field(
+        description="transforms map a model's raw RSSI onto the pooled scale of the fingerprints"
+    )
+    slope: bool = Field(description="whether Eq. 4.4's slope is fitted (else offsets only)")
+    min_pairs: int = Field(description="pairs a model needs to be calibrated")
+    max_difference_db: float = Field(description="pairs differing by more are excluded")
+    n_binds: int = Field(description="accepted binds the document was learned from")
+    models: dict[str, ModelCalibration] = Field(
+        description="by device model; a model not listed (or not calibrated): identity"
+    )
+
+
+@router.get(
+    "/{building}/calibration",
+    response_model=BuildingCalibration,
+    responses={
+        304: {"description": "not modified (If-None-Match matched the ETag)"},
+        404: {"description": "unknown building (problem+json, field path.building)"},
+    },
+)
+def get_calibration(
+    request: Request,
+    response: Response,
+    building: Annotated[str, Path(min_length=1, max_length=200)],
+    session: ReadSessionDep,
+    _user: CurrentUser,
+) -> BuildingCalibration | Response:
+    """Per-device-model calibration of ``building``: apply ``models[<your model>]`` to a
+    scan's RSSI (``beta * rssi + alpha``) before comparing it with the building's
+    fingerprints. Learned lazily from the accepted binds (co-location = same space; each
+    model fitted on its per-(space, AP) means against the pooled means of the space's
+    accepted binds, where other models are in the pool too; Eq. 4.4, 20 dB rule) and
+    recomputed only after the building's fingerprint version changed. The ETag is the
+    building and that version."""
+    b = get_building(session, name=building)
+    version = svc.building_version(session, building=b)
+    etag = svc.etag(b, version)
+    if etag_matches(request, etag):
+        return not_modified(etag)
+    cache = getattr(request.app.state, "calibration_cache", None)
+    if cache is None:
+        cache = request.app.state.calibration_cache = svc.CalibrationCache()
+    doc = svc.building_calibration(session, building=b, version=version, cache=cache)
+    response.headers["ETag"] = etag
+    response.headers["Cache-Control"] = CACHE_CONTROL
+    return BuildingCalibration.model_validate(doc)
