@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import sqlite3
 import threading
-import time
 from collections import deque
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -29,42 +28,53 @@ def is_sqlite(url: str) -> bool:
 
 
 class FairLock:
-    """A FIFO (ticket) lock: threads acquire it in the order they asked for it.
+    """A FIFO lock with direct hand-off: threads acquire it in the order they asked for it.
 
     SQLite's own busy handler sleeps and retries, so under contention a writer can wait
     far past its turn (p95 ~1 s, and at worst "database is locked"). Writers of one
     process queue here instead; SQLite's busy timeout still arbitrates between processes.
+    Each waiter sleeps on its own primitive lock and ``release`` wakes only the next one
+    (it becomes the holder at once): no thundering herd of woken threads fighting for the
+    GIL on every commit.
     """
 
     def __init__(self) -> None:
-        self._cond = threading.Condition(threading.Lock())
-        self._queue: deque[object] = deque()
+        self._mutex = threading.Lock()
+        self._queue: deque[list[Any]] = deque()  # [wake-up lock, holder, granted]
         self.holder: object | None = None  #: what holds it (a DBAPI connection), or None
 
     def acquire(self, timeout: float | None = None, *, holder: object = True) -> bool:
         """Wait for our turn (at most ``timeout`` s); False on timeout."""
-        me = object()
-        deadline = None if timeout is None else time.monotonic() + timeout
-        with self._cond:
-            self._queue.append(me)
-            try:
-                while self.holder is not None or self._queue[0] is not me:
-                    left = None if deadline is None else deadline - time.monotonic()
-                    if left is not None and left <= 0:
-                        return False
-                    self._cond.wait(left)
+        with self._mutex:
+            if self.holder is None and not self._queue:
                 self.holder = holder
                 return True
-            finally:
-                self._queue.remove(me)
-                self._cond.notify_all()
+            wake = threading.Lock()
+            wake.acquire()
+            me = [wake, holder, False]
+            self._queue.append(me)
+        if timeout is None:
+            wake.acquire()
+        else:
+            wake.acquire(timeout=max(timeout, 0.0))
+        with self._mutex:
+            if me[2]:  # granted (possibly just as we timed out)
+                return True
+            self._queue.remove(me)
+            return False
 
     def release(self, holder: object = True) -> None:
-        """Release if ``holder`` holds it (a no-op otherwise)."""
-        with self._cond:
-            if self.holder is holder and holder is not None:
+        """Release if ``holder`` holds it (a no-op otherwise); hand it to the next waiter."""
+        with self._mutex:
+            if self.holder is not holder or holder is None:
+                return
+            if self._queue:
+                nxt = self._queue.popleft()
+                nxt[2] = True
+                self.holder = nxt[1]
+                nxt[0].release()
+            else:
                 self.holder = None
-                self._cond.notify_all()
 
     @property
     def waiting(self) -> int:
