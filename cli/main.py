@@ -28,6 +28,7 @@ COMMANDS: dict[str, Any] = {
         "_help": "Evaluations on real and simulated data (each with --json).",
         "uji": "cli.eval_uji:uji",
         "devices": "cli.eval_uji:devices",
+        "calibration": "cli.eval_calibration:calibration",
         "organic": "cli.organic:eval_organic",
     },
     "routes": "cli.routes:routes",

@@ -1,0 +1,217 @@
+"""Per-device-model calibration learned from a few binds, on UJIIndoorLoc (``oil eval
+calibration``).
+
+The service's scheme (server/services/calibration.py): fingerprints are built from every
+phone's raw readings, unchanged; each phone model gets one Eq. 4.4 transform onto the scale
+of those pooled readings (:func:`oil.localize.calibration.fit_to_fingerprints`), fitted on
+its binds where other models measured the same spaces, and the client applies it to its
+scans before localizing.
+
+The experiment: the held-out phones of a ``phone`` split (:func:`oil.eval.uji.split`) are
+new phone models. Each contributes ``K`` of its binds ((space, user, phone) groups of scans)
+used *only* to fit its calibration, never added to the fingerprints; the localizer is
+OIL's default (``method="oil"``, fitted once on the training phones' raw scans). So that
+every ``K`` is scored on the same scans, the ``max(K)`` groups drawn per phone are removed
+from the test set for all ``K``; ``K = 0`` is no calibration.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from oil.eval.uji import (
+    UJIData,
+    build_db,
+    make_localizer,
+    metrics,
+    reference_scans,
+    run_localizer,
+    split,
+    with_rssi,
+)
+from oil.localize.calibration import fit_to_fingerprints
+
+DEFAULT_KS: tuple[int, ...] = (0, 1, 2, 5, 10)
+SCHEMES: tuple[str, ...] = ("offset", "linear")
+#: Same default as the service (server.services.calibration.MIN_PAIRS).
+MIN_PAIRS = 20
+
+
+def reading_sums(data: UJIData, codes: np.ndarray, n_loc: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sum and number of readings per (location code, AP); scans with code < 0 skipped."""
+    keep = codes >= 0
+    r = data.rssi[keep]
+    loc = codes[keep]
+    heard = ~np.isnan(r)
+    s = np.zeros((n_loc, r.shape[1]))
+    c = np.zeros((n_loc, r.shape[1]))
+    np.add.at(s, loc, np.where(heard, r, 0.0))
+    np.add.at(c, loc, heard)
+    return s, c
+
+
+def draw_groups(test: UJIData, k_max: int, *, seed: int = 0) -> dict[int, list[np.ndarray]]:
+    """Per held-out phone, ``k_max`` of its binds (scan index arrays) in random order."""
+    rng = np.random.default_rng(seed)
+    groups = test.bind_ids()
+    out: dict[int, list[np.ndarray]] = {}
+    for ph in np.unique(test.phone):
+        ids = np.unique(groups[test.phone == ph])
+        picked = rng.permutation(ids)[:k_max]
+        out[int(ph)] = [np.flatnonzero(groups == g) for g in picked]
+    return out
+
+
+def evaluate_calibration(
+    data: UJIData,
+    *,
+    ks: Sequence[int] = DEFAULT_KS,
+    schemes: Sequence[str] = SCHEMES,
+    split_seed: int = 0,
+    seed: int = 0,
+    test_fraction: float = 0.25,
+    min_pairs: int = MIN_PAIRS,
+    method: str = "oil",
+    self_calibration: bool = True,
+    max_test: int | None = None,
+    progress: Callable[[int], Any] | None = None,
+) -> dict[str, Any]:
+    """Floor hit and errors of the held-out phones against ``K`` calibration binds each.
+
+    Returns ``{"protocol", "phones", "n_train", "n_test", "results": [{"k", "scheme",
+    building_hit, floor_hit, mean_error_m, ..., "transforms": {phone: {beta, alpha,
+    n_pairs}}, "calibrated_phones"}]}``. ``method``: ``"oil"`` (with the training scans as
+    reference scans, as ``oil eval uji``) or ``"hierarchical"`` (fingerprints only: what the
+    client runs on the device). ``self_calibration=False`` turns off the localizer's per-scan
+    offset search (``rssi_offsets = (0,)``), to see what calibration does without it.
+    ``max_test`` scores a random subset of the test
+    scans (fast runs). ``progress(n)`` is called per localized scan.
+    """
+    bad = [s for s in schemes if s not in SCHEMES]
+    if bad:
+        raise ValueError(f"unknown scheme(s) {bad}; valid: {', '.join(SCHEMES)}")
+    if any(k < 0 for k in ks):
+        raise ValueError("K must be >= 0")
+    tr, te = split(data, "phone", test_fraction=test_fraction, seed=split_seed)
+    train, test = data.subset(tr), data.subset(te)
+    k_max = max(ks, default=0)
+    drawn = draw_groups(test, k_max, seed=seed)
+    held = np.zeros(len(test), dtype=bool)
+    for gs in drawn.values():
+        for g in gs:
+            held[g] = True
+    eval_idx = np.flatnonzero(~held)
+    if max_test is not None and max_test < eval_idx.size:
+        eval_idx = np.sort(np.random.default_rng(seed).choice(eval_idx, max_test, replace=False))
+    scored = test.subset(eval_idx)
+
+    if method not in ("oil", "hierarchical"):
+        raise ValueError(f"unknown method {method!r}; valid: oil, hierarchical")
+    loc = make_localizer(method)
+    if not self_calibration:
+        loc.rssi_offsets = (0.0,)
+    if method == "oil":
+        loc.fit(build_db(train), reference_scans(train))
+    else:
+        loc.fit(build_db(train))
+
+    # The fingerprint scale: the training phones' readings pooled per (space, AP).
+    keys = np.unique(train.space_keys())
+    code_of = {k: i for i, k in enumerate(keys)}
+    pool_sum, pool_cnt = reading_sums(train, _codes(train, code_of), len(keys))
+    test_codes = _codes(test, code_of)
+
+    results: list[dict[str, Any]] = []
+    runs = [(0, "none")] + [(k, s) for k in ks if k > 0 for s in schemes]
+    for k, scheme in runs:
+        transforms: dict[str, dict[str, float | int]] = {}
+        rssi = scored.rssi
+        if k > 0:
+            models = {}
+            for ph, gs in drawn.items():
+                idx = np.concatenate(gs[:k]) if gs[:k] else np.zeros(0, dtype=np.int64)
+                sub = test.subset(idx)
+                models[str(ph)] = reading_sums(sub, test_codes[idx], len(keys))
+            cal = fit_to_fingerprints(
+                pool_sum,
+                pool_cnt,
+                models,
+                in_pool=False,
+                min_pairs=min_pairs,
+                slope=scheme == "linear",
+            )
+            rssi = scored.rssi.copy()
+            for ph in np.unique(scored.phone):
+                m = scored.phone == ph
+                rssi[m] = cal.transform(rssi[m], str(ph))
+            for ph in models:
+                c = cal.transforms_.get(ph)
+                transforms[ph] = {
+                    "beta": c.beta if c else 1.0,
+                    "alpha": c.alpha if c else 0.0,
+                    "n_pairs": cal.pairs_[ph],
+                    "calibrated": c is not None,
+                }
+        pred = run_localizer(loc, with_rssi(scored, rssi), progress=progress)
+        row = metrics(scored, pred["building"], pred["floor"], pred["xy"], pred["space"])
+        row.update(
+            {
+                "k": k,
+                "scheme": scheme,
+                "calibrated_phones": sum(bool(t["calibrated"]) for t in transforms.values()),
+                "transforms": transforms,
+            }
+        )
+        results.append(row)
+    return {
+        "protocol": (
+            f"phone split (fraction {test_fraction}, seed {split_seed}); per held-out phone "
+            f"K of {k_max} randomly drawn binds (seed {seed}) fit its calibration only; all K "
+            f"scored on the remaining test scans; localizer: method {method} on raw training "
+            f"scans{'' if self_calibration else ', per-scan offset search off'}"
+        ),
+        "method": method,
+        "self_calibration": self_calibration,
+        "phones": sorted(int(p) for p in drawn),
+        "ks": list(ks),
+        "schemes": list(schemes),
+        "min_pairs": min_pairs,
+        "n_train": len(train),
+        "n_test": len(scored),
+        "n_calibration_scans": int(held.sum()),
+        "results": results,
+    }
+
+
+def _codes(data: UJIData, code_of: dict[str, int]) -> np.ndarray:
+    """Location code of each scan (-1: a space without training data)."""
+    return np.array([code_of.get(k, -1) for k in data.space_keys()], dtype=np.int64)
+
+
+def plot_calibration(doc: dict[str, Any]):
+    """Floor hit and mean error against K, one line per scheme (K = 0: no calibration)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    base = next(r for r in doc["results"] if r["k"] == 0)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.6))
+    for scheme in doc["schemes"]:
+        rows = [base] + [r for r in doc["results"] if r["scheme"] == scheme]
+        ks = [r["k"] for r in rows]
+        ax1.plot(ks, [100 * r["floor_hit"] for r in rows], "o-", label=scheme)
+        ax2.plot(ks, [r["mean_error_m"] for r in rows], "o-", label=scheme)
+    ax1.set(xlabel="calibration binds per held-out phone (K)", ylabel="floor hit (%)")
+    ax2.set(xlabel="calibration binds per held-out phone (K)", ylabel="mean error (m)")
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+        ax.legend()
+    title = f"UJIIndoorLoc phone split, {doc.get('method', 'oil')}"
+    if not doc.get("self_calibration", True):
+        title += " (no per-scan offsets)"
+    fig.suptitle(title + ": per-model calibration from K binds")
+    return fig
