@@ -115,6 +115,12 @@ def _write_json(path: Path | None, doc: dict[str, Any]) -> None:
     help="Per-phone-model RSSI offsets learned on the training binds [oil: on, others: off].",
 )
 @click.option(
+    "--self-calibrate",
+    is_flag=True,
+    help="Treat each test phone as an unseen device that calibrates its RSSI offset on its own "
+    "unlabelled scans, causally in TIMESTAMP order (SelfCalibration; not for knn).",
+)
+@click.option(
     "--max-test",
     type=click.IntRange(min=1),
     default=None,
@@ -140,6 +146,7 @@ def uji(
     alpha,
     m_weight,
     calibrate,
+    self_calibrate,
     max_test,
     json_out,
 ) -> None:
@@ -177,6 +184,10 @@ def uji(
             "--estimator/--kernel-width/--features/--alpha/--m-weight do not apply to --method knn"
         )
     opts = {} if method.startswith("knn") else options
+    if self_calibrate:
+        if method.startswith("knn"):
+            raise click.UsageError("--self-calibrate does not apply to --method knn")
+        opts = {**opts, "self_calibrate": True}
     try:
         with tqdm(total=len(test), desc=f"localizing ({method})", unit="scan", leave=False) as bar:
             res = evaluate(
@@ -188,6 +199,7 @@ def uji(
         "protocol": protocol,
         "method": method,
         "options": {k: v for k, v in options.items() if v is not None},
+        "self_calibrate": self_calibrate,
         **res,
     }
     rows = [("protocol", protocol), ("method", method)] + [

@@ -359,10 +359,22 @@ def reference_scans(data: UJIData):
     return ReferenceScans(data.rssi, data.ap_ids, np.c_[data.x, data.y], data.space_keys())
 
 
-def run_localizer(localizer, test: UJIData, *, progress=None) -> dict[str, np.ndarray]:
-    """Localize every test scan; per-scan predictions and wall-clock times (seconds)."""
+def run_localizer(
+    localizer, test: UJIData, *, progress=None, self_calibration: dict | None = None
+) -> dict[str, np.ndarray]:
+    """Localize every test scan; per-scan predictions and wall-clock times (seconds).
+
+    With ``self_calibration`` (a dict of :class:`~oil.localize.self_calibration.SelfCalibration`
+    parameters, ``{}`` for the defaults) each test phone is an unseen device calibrating
+    itself, transductively but causally: its scans are taken in TIMESTAMP order and each is
+    localized with the estimate from that phone's earlier scans only, then added to it
+    (:meth:`~oil.localize.self_calibration.SelfCalibration.localize_and_update`). The times
+    then include the update; the final estimates are in ``"self_calibration"``.
+    """
     import time
 
+    if self_calibration is not None:
+        return _run_self_calibrated(localizer, test, self_calibration, progress)
     ap_col = np.array([localizer.ap_index_.get(a, -1) for a in test.ap_ids])
     n = len(test)
     b = np.full(n, -1, dtype=np.int64)
@@ -396,6 +408,56 @@ def run_localizer(localizer, test: UJIData, *, progress=None) -> dict[str, np.nd
         "unknown": unknown,
         "evidence": evidence,
         "seconds": secs,
+    }
+
+
+def _run_self_calibrated(localizer, test: UJIData, params: dict, progress) -> dict:
+    import time
+
+    from oil.localize.self_calibration import SelfCalibration
+
+    n = len(test)
+    b = np.full(n, -1, dtype=np.int64)
+    f = np.full(n, -1, dtype=np.int64)
+    xy = np.full((n, 2), np.nan)
+    space = np.full(n, "", dtype=object)
+    unknown = np.zeros(n, dtype=bool)
+    evidence = np.full(n, -np.inf)
+    secs = np.zeros(n)
+    estimates = {}
+    for ph in np.unique(test.phone):
+        rows = np.flatnonzero(test.phone == ph)
+        rows = rows[np.argsort(test.timestamp[rows], kind="stable")]
+        sc = SelfCalibration(localizer, ap_ids=test.ap_ids, **params)
+        for i in rows:
+            t0 = time.perf_counter()
+            res = sc.localize_and_update(test.rssi[i])
+            secs[i] = time.perf_counter() - t0
+            unknown[i] = res.unknown
+            evidence[i] = res.evidence
+            if res.best is not None:
+                b[i] = int(res.building) if res.building is not None else -1
+                f[i] = int(res.floor) if res.floor is not None else -1
+                space[i] = res.best
+                if res.position is not None:
+                    xy[i] = res.position
+            if progress is not None:
+                progress(1)
+        estimates[str(ph)] = {
+            "beta": sc.coef_,
+            "alpha": sc.intercept_,
+            "n_pairs": sc.n_pairs_,
+            "n_scans": sc.n_scans_,
+        }
+    return {
+        "building": b,
+        "floor": f,
+        "xy": xy,
+        "space": space.astype(str),
+        "unknown": unknown,
+        "evidence": evidence,
+        "seconds": secs,
+        "self_calibration": estimates,
     }
 
 
@@ -439,13 +501,17 @@ def evaluate(
     *,
     method: str = "oil",
     calibrate: bool | None = None,
+    self_calibrate: bool | dict = False,
     progress=None,
     **options,
 ) -> dict:
     """Train on ``train`` (one bind per group), localize ``test``; the metrics dict.
 
     ``calibrate`` (default: on for ``oil`` and ``hierarchical``, off otherwise) puts every phone model's readings
-    on a common scale first (:func:`calibrate_devices`).
+    on a common scale first (:func:`calibrate_devices`). ``self_calibrate`` (True or a dict of
+    :class:`~oil.localize.self_calibration.SelfCalibration` parameters; not for the k-NN
+    baselines) lets every test phone calibrate itself on its own unlabelled scans, causally
+    (:func:`run_localizer`).
     """
     import time
 
@@ -454,6 +520,8 @@ def evaluate(
         train, test, calibration = calibrate_devices(train, test)
     covered = np.isin(test.space_keys(), train.space_keys()) if test.has_spaces else None
     if method in ("knn", "knn-powed-l2"):
+        if self_calibrate is not False:
+            raise ValueError("self-calibration needs a naive-Bayes method (not knn)")
         t0 = time.perf_counter()
         if method == "knn":
             b, f, xy = knn_predict(train, test)
@@ -471,8 +539,13 @@ def evaluate(
             loc.fit(build_db(train), reference_scans(train))
         else:
             loc.fit(build_db(train))
-        pred = run_localizer(loc, test, progress=progress)
+        sc = None
+        if self_calibrate is not False:
+            sc = dict(self_calibrate) if isinstance(self_calibrate, dict) else {}
+        pred = run_localizer(loc, test, progress=progress, self_calibration=sc)
         out = metrics(test, pred["building"], pred["floor"], pred["xy"], pred["space"])
+        if sc is not None:
+            out["self_calibration"] = pred["self_calibration"]
         out.update(
             {
                 "n_train": len(train),

@@ -198,3 +198,31 @@ def test_small_real_subset() -> None:
     assert oil["floor_hit"] > 0.85
     assert oil["mean_error_m"] < thesis["mean_error_m"]
     assert 0 < oil["space_hit"] < 1
+
+
+def test_self_calibrated_evaluation_is_per_phone_and_causal(tmp_path) -> None:
+    from cli.eval_uji import uji
+
+    rng = np.random.default_rng(5)
+    train = load_uji(_write(tmp_path / "a.csv", _synthetic_rows(rng)))
+    rows = _synthetic_rows(rng, n_per=4)
+    for r in rows:  # phone 22 of the test file now reads 8 dB lower than in training
+        if r[-2] == 22:
+            r[:8] = [v if v == 100 else v - 8 for v in r[:8]]
+    test = load_uji(_write(tmp_path / "b.csv", rows))
+    res = evaluate(train, test, method="thesis", self_calibrate=True)
+    est = res["self_calibration"]
+    assert set(est) == {"11", "22"} and est["22"]["n_scans"] == 48
+    assert est["22"]["alpha"] > est["11"]["alpha"] + 3.0  # the low phone is pushed up
+    assert est["22"]["beta"] == 1.0
+    with pytest.raises(ValueError, match="knn"):
+        evaluate(train, test, method="knn", self_calibrate=True)
+    out = tmp_path / "r.json"
+    r = CliRunner().invoke(
+        uji,
+        ["--train", str(tmp_path / "a.csv"), "--test", str(tmp_path / "b.csv")]
+        + ["--method", "hierarchical", "--self-calibrate", "--json", str(out)],
+    )
+    assert r.exit_code == 0, r.output
+    doc = json.loads(out.read_text())
+    assert doc["self_calibrate"] is True and set(doc["self_calibration"]) == {"11", "22"}
