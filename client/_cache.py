@@ -1,10 +1,11 @@
-"""The on-device cache: versioned fingerprints, route networks and coverage, on disk.
+"""The on-device cache: versioned fingerprints, route networks, coverage and calibration.
 
 One SQLite file (standard library ``sqlite3``) in a cache directory holds one entry per
-``(kind, building, floor)`` scope — ``kind`` is ``fingerprints``, ``routes`` or
-``coverage``; ``floor`` is ``""`` for a building-wide scope — with the document (JSON),
-its version and ETag, its size, when it was last used and when it was last *relevant*
-(among the floors the device heard, §2.3.1). It survives restarts and needs no network.
+``(kind, building, floor)`` scope — ``kind`` is ``fingerprints``, ``routes``,
+``coverage`` or ``calibration`` (a building's per-device-model RSSI transforms); ``floor``
+is ``""`` for a building-wide scope — with the document (JSON), its version and ETag, its
+size, when it was last used and when it was last *relevant* (among the floors the device
+heard, §2.3.1). It survives restarts and needs no network.
 
 Deltas: :meth:`FingerprintCache.apply_fingerprints` merges a ``since`` delta of the
 :mod:`oil.fingerprint.wire` format into the stored snapshot (spaces replaced wholesale,
@@ -26,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Self
 
-KINDS = ("fingerprints", "routes", "coverage")
+KINDS = ("fingerprints", "routes", "coverage", "calibration")
 
 
 @dataclass(frozen=True, slots=True)

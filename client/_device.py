@@ -1,11 +1,19 @@
 """The on-device half of :class:`client.OilClient`: cached, versioned downloads
-(fingerprints, route networks, coverage), prefetch, localization and prompting.
+(fingerprints, route networks, coverage, device calibration), prefetch, localization and
+prompting.
 
 Every download is conditional: the cached ETag goes out as ``If-None-Match`` (304: the
 cache is current) and fingerprints ask only for changes ``since`` the cached version.
 When the network is down each method answers from the cache (and raises
 :class:`~client.TransportError` only if nothing is cached). ``localize`` never touches
 the network.
+
+Calibration: :meth:`DeviceMixin.calibration` downloads a building's per-device-model RSSI
+transforms (Eq. 4.4, learned by the server from binds where models overlap);
+:meth:`DeviceMixin.prefetch` refreshes them for the buildings it prefetches, and
+:meth:`DeviceMixin.localize` applies this device's (``device_model``) to the scan first,
+unless told otherwise (``calibration=`` an explicit :class:`~client.RSSITransform`, or
+``None``; :attr:`DeviceMixin.calibration_mode` sets the default).
 
 The cache lives in ``OIL_CACHE_DIR`` (default ``~/.cache/oil/<server>``) unless
 :meth:`DeviceMixin.use_cache` is given another directory or cache.
@@ -16,14 +24,15 @@ from __future__ import annotations
 import hashlib
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 from urllib.parse import quote
 
 import httpx
 
 from client._cache import FingerprintCache
 from client._exceptions import TransportError, error_for
-from client._localizer import DeviceLocalizer, LocalizeResult, scan_mapping
+from client._localizer import CalibrationChoice, DeviceLocalizer, LocalizeResult, scan_mapping
+from client._models import Calibration
 from client._prefetch import PrefetchReport, prefetch
 from client._prompting import DevicePrompter
 
@@ -37,7 +46,11 @@ class DeviceMixin:
 
     base_url: str
     max_retries: int
+    device_model: str
     _http: httpx.Client
+    #: Default ``calibration`` of :meth:`localize`: ``"auto"`` (the cached transform of
+    #: ``device_model`` in the scan's building), an explicit transform, or None (off).
+    calibration_mode: CalibrationChoice = "auto"
 
     # -- cache ----------------------------------------------------------------------------
     def use_cache(self, cache: FingerprintCache | str | Path, **kwargs: Any) -> FingerprintCache:
@@ -45,7 +58,9 @@ class DeviceMixin:
         self._oil_cache = (
             cache if isinstance(cache, FingerprintCache) else FingerprintCache(cache, **kwargs)
         )
-        self._oil_localizer = DeviceLocalizer(self._oil_cache)
+        self._oil_localizer = DeviceLocalizer(
+            self._oil_cache, device_model=self.device_model, calibration=self.calibration_mode
+        )
         return self._oil_cache
 
     @property
@@ -61,7 +76,9 @@ class DeviceMixin:
     @property
     def device_localizer(self) -> DeviceLocalizer:
         self.cache  # noqa: B018 - creates the localizer with the cache
-        return self._oil_localizer
+        loc = self._oil_localizer
+        loc.device_model, loc.calibration = self.device_model, self.calibration_mode
+        return loc
 
     @property
     def prompter(self) -> DevicePrompter:
@@ -146,15 +163,39 @@ class DeviceMixin:
         url = f"/v1/buildings/{_seg(building)}/floors/{_seg(floor)}/coverage"
         return self._document("coverage", url, building, floor)
 
+    def calibration(self, building: str) -> Calibration:
+        """The building's per-device-model RSSI transforms (cached by version, ETag
+        revalidated; from the cache alone when offline)."""
+        url = f"/v1/buildings/{_seg(building)}/calibration"
+        return Calibration.from_json(self._document("calibration", url, building, None))
+
     # -- on the device --------------------------------------------------------------------
     def prefetch(self, scan: Any, **kwargs: Any) -> PrefetchReport:
-        """§2.3.1: fetch fingerprints (and coverage) of the floors hearing ``scan``'s APs."""
-        return prefetch(self, scan_mapping(scan), **kwargs)  # type: ignore[arg-type]
+        """§2.3.1: fetch fingerprints (and coverage) of the floors hearing ``scan``'s APs,
+        and the calibration of their buildings."""
+        report = prefetch(self, scan_mapping(scan), **kwargs)  # type: ignore[arg-type]
+        if not report.offline:
+            for b in dict.fromkeys(b for b, _ in report.floors):
+                try:
+                    self.calibration(b)
+                    self.cache.touch("calibration", b, relevant=True)
+                except TransportError:
+                    report.offline = True
+                    break
+        return report
 
-    def localize(self, scan: Any, *, prior: Any = None) -> LocalizeResult:
+    def localize(
+        self,
+        scan: Any,
+        *,
+        prior: Any = None,
+        calibration: CalibrationChoice | Literal["default"] = "default",
+    ) -> LocalizeResult:
         """Localize ``scan`` on the device from the cache (no network), with the
-        uncertainty region of the best space."""
-        return self.device_localizer.localize(scan, prior=prior)
+        uncertainty region of the best space. ``calibration``: ``"auto"``, an
+        :class:`~client.RSSITransform` or None for this call (default:
+        :attr:`calibration_mode`)."""
+        return self.device_localizer.localize(scan, prior=prior, calibration=calibration)
 
     def prompt(self, result: LocalizeResult) -> Any:
         """Run Algorithm 1 on a localize result: a ``Prompt`` to show, or None."""

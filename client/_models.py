@@ -11,7 +11,7 @@ from typing import Any
 def _ts(value: str | datetime) -> datetime:
     if isinstance(value, datetime):
         return value if value.tzinfo else value.replace(tzinfo=UTC)
-    return datetime.fromisoformat(value.replace("Z", "+00:00"))
+    return datetime.fromisoformat(value)
 
 
 def iso(t: datetime) -> str:
@@ -187,4 +187,58 @@ class ImportReport:
             binds_linked=int(d["binds_linked"]),
             binds_relinked=int(d["binds_relinked"]),
             orphaned_binds=tuple((o["id"], o["space"]) for o in d.get("orphaned_binds", ())),
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class RSSITransform:
+    """``rssi_on_fingerprint_scale = beta * rssi + alpha`` for one device model (Eq. 4.4).
+
+    ``calibrated`` False: the server had too little overlap for this model (identity).
+    """
+
+    beta: float = 1.0
+    alpha: float = 0.0
+    calibrated: bool = True
+    n_pairs: int = 0
+
+    def apply(self, rssi: float) -> float:
+        return self.beta * float(rssi) + self.alpha
+
+    @property
+    def is_identity(self) -> bool:
+        return self.beta == 1.0 and self.alpha == 0.0
+
+
+IDENTITY = RSSITransform(calibrated=False)
+
+
+@dataclass(frozen=True, slots=True)
+class Calibration:
+    """A building's per-device-model transforms onto its fingerprint scale
+    (``GET /v1/buildings/{b}/calibration``), at the building's fingerprint ``version``."""
+
+    building: str
+    version: int
+    models: dict[str, RSSITransform] = field(default_factory=dict)
+
+    def for_model(self, model: str) -> RSSITransform:
+        """The transform of ``model`` (identity if unknown to the server or uncalibrated)."""
+        t = self.models.get(model)
+        return t if t is not None and t.calibrated else IDENTITY
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> Calibration:
+        return cls(
+            building=d["building"],
+            version=int(d.get("version", 0)),
+            models={
+                m: RSSITransform(
+                    float(t["beta"]),
+                    float(t["alpha"]),
+                    bool(t.get("calibrated", True)),
+                    int(t.get("n_pairs", 0)),
+                )
+                for m, t in (d.get("models") or {}).items()
+            },
         )

@@ -53,8 +53,9 @@ def test_prefetch_fetches_heard_floors_and_then_only_deltas(imported, post_bind,
     rep = c.prefetch(scan(F1))  # nothing changed
     assert rep.up_to_date == [("tiny", "1")] and rep.fetched == []
     assert [p for _, p, _, _ in rec.log] == ["/v1/fingerprints/nearby",
-                                             "/v1/buildings/tiny/floors/1/coverage"]
-    assert rec.log[-1][3] == 304
+                                             "/v1/buildings/tiny/floors/1/coverage",
+                                             "/v1/buildings/tiny/calibration"]
+    assert rec.log[-1][3] == 304 and rec.log[-2][3] == 304
 
     v = c.cache.version("fingerprints", "tiny", "1")
     post_bind(body("1-B", {1: -70.0, 2: -45.0}))
