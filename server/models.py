@@ -263,6 +263,7 @@ class BindRow(Base):
         CheckConstraint("status IN ('pending', 'accepted', 'rejected')", name="status"),
         CheckConstraint("end_time >= start_time", name="interval"),
         Index("ix_binds_space_id_status", "space_id", "status"),
+        Index("ix_binds_building_id_status_version", "building_id", "status_version"),
     )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
@@ -279,6 +280,9 @@ class BindRow(Base):
     cluster: Mapped[int | None] = mapped_column(Integer)
     filter_details: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     orphaned: Mapped[bool] = mapped_column(Boolean, default=False)
+    #: Building fingerprint version of the transaction that last changed this bind's
+    #: status (migration 0003; the accepted-bind cache's delta key, services/organic.py).
+    status_version: Mapped[int | None] = mapped_column(Integer)
 
     building: Mapped[BuildingRow] = relationship()
     space: Mapped[SpaceRow | None] = relationship()

@@ -28,6 +28,9 @@ BindHook = Callable[[Session, BindRow], None]
 
 #: Hooks run on every newly stored bind, in order, in the storing transaction.
 AFTER_BIND_STORED: list[BindHook] = []
+#: Hooks run once that transaction has committed (in-process caches; must not raise
+#: for the bind's sake: the bind is stored).
+AFTER_BIND_COMMITTED: list[Callable[[Session], None]] = []
 
 
 def after_bind_stored(session: Session, bind: BindRow) -> None:
@@ -190,6 +193,8 @@ def create_bind(
         finally:
             session.info.get(INLINE_READINGS, {}).pop(bind.id, None)
         session.commit()
+        for committed in AFTER_BIND_COMMITTED:
+            committed(session)
         session.info.setdefault(SCAN_COUNTS, {})[bind.id] = len(scan_ids)
         # The identity map holds objects weakly: keep the rows the answer reads, so it
         # starts no new transaction after the commit (on SQLite: no writer lock again).

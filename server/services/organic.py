@@ -29,8 +29,10 @@ over a whole building (``oil admin reclassify``, ``POST /v1/admin/buildings/{b}/
 
 from __future__ import annotations
 
+import bisect
 import os
 import threading
+import weakref
 from collections import defaultdict
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -38,7 +40,7 @@ from itertools import pairwise
 from typing import Any
 
 import numpy as np
-from sqlalchemy import bindparam, or_, select, update
+from sqlalchemy import bindparam, func, or_, select, update
 from sqlalchemy.orm import Session
 from sqlalchemy.orm.util import identity_key
 
@@ -49,6 +51,7 @@ from server.models import (
     BindRow,
     BuildingRow,
     FloorRow,
+    OrganicBuildingStateRow,
     PortalRow,
     SpaceRow,
 )
@@ -296,11 +299,14 @@ def _space_binds(session: Session, space_id: int, fresh: int | None = None) -> l
     return [_OwnBind(bid, status, cluster, means[bid]) for bid, status, cluster, _ in rows]
 
 
-def _store_statuses(session: Session, changes: list[dict[str, Any]]) -> None:
+def _store_statuses(session: Session, changes: list[dict[str, Any]], space_id: int) -> None:
     """Write status/cluster/details; ORM objects already in the session (the new bind)
-    are updated in place, the others with one executemany UPDATE by primary key."""
+    are updated in place, the others with one executemany UPDATE by primary key. Each
+    write is remembered (:data:`STATUS_CHANGES`) for the status-version stamp."""
     bulk = []
+    log = session.info.setdefault(STATUS_CHANGES, {})
     for ch in changes:
+        log[ch["id"]] = (space_id, ch["status"])
         obj = session.identity_map.get(identity_key(BindRow, ch["id"]))
         if obj is not None:
             obj.status, obj.cluster, obj.filter_details = (
@@ -359,6 +365,321 @@ def _building_context(
     return [(bid, means[bid]) for bid, _ in rows]
 
 
+# --------------------------------------------------------------------------- cache
+
+#: ``session.info`` keys: ``{bind id: (space id, status)}`` of this transaction's status
+#: writes (stamped with the building version, migration 0003), and the cache update to
+#: apply once the bind has committed.
+STATUS_CHANGES = "oil_status_changes"
+CACHE_PENDING = "oil_cache_pending"
+
+
+class AcceptedCache:
+    """A building's accepted binds as of building fingerprint version ``version``: their
+    vectors as rows of one dense matrix over the building's APs (§3.2.1: -100 dBm where
+    unheard), per space (most recent first) and per floor, so the filter's neighbour and
+    context binds are array slices instead of queries and JSON decoding on every bind.
+
+    Per process (and engine); every use is validated in the bind's transaction, after the
+    floor lock, against ``organic_building_state.fingerprint_version`` (the version moves
+    in every transaction that changes any accepted set) and the building's plan version;
+    when behind, the binds whose ``status_version`` is newer are fetched (one indexed
+    query) and applied. A bind's own transaction applies its changes after commit only if
+    the cache is at the version just before its own (no other commit in between).
+    Read the version first, then rows: a row newer than the version read only makes the
+    next check fetch it again (applying is idempotent), never misses one.
+    """
+
+    def __init__(self, building_id: int, plan_version: int, floor_of: dict[int, int]) -> None:
+        self.lock = threading.Lock()
+        self.building_id = building_id
+        self.plan_version = plan_version
+        self.version = -1
+        self.floor_of = floor_of  # space id -> floor id
+        self.col: dict[str, int] = {}
+        self.mat = np.full((256, 16), UNHEARD_DBM)
+        self.sq = np.zeros(256)  # signal_stats of each row (Eq. 3.2's norms, heard counts)
+        self.nh = np.zeros(256)
+        self.n = 0
+        self.row_of: dict[int, int] = {}  # bind id -> row (any bind whose vector we hold)
+        self.space_of: dict[int, int] = {}  # accepted bind -> space
+        self.by_space: dict[int, list[int]] = defaultdict(list)  # accepted, id descending
+        self._floor: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    # rows ------------------------------------------------------------------------
+    def _cols(self, mean: dict[str, float]) -> np.ndarray:
+        col = self.col
+        cols = np.fromiter((col.setdefault(a, len(col)) for a in mean), np.int64, len(mean))
+        if len(col) > self.mat.shape[1]:
+            grown = np.full((self.mat.shape[0], max(2 * self.mat.shape[1], len(col))), UNHEARD_DBM)
+            grown[:, : self.mat.shape[1]] = self.mat
+            self.mat = grown
+        return cols
+
+    def dense(self, mean: dict[str, float] | None) -> np.ndarray:
+        """A vector over the building's columns (interning its APs), not stored."""
+        cols = self._cols(mean) if mean else None
+        row = np.full(self.mat.shape[1], UNHEARD_DBM)
+        if mean:
+            row[cols] = np.fromiter(mean.values(), float, len(mean))
+        return row
+
+    def add_row(self, bid: int, mean: dict[str, float] | None) -> int:
+        r = self.row_of.get(bid)
+        if r is not None:
+            return r
+        if self.n == self.mat.shape[0]:
+            cap = 2 * self.n
+            grown = np.full((cap, self.mat.shape[1]), UNHEARD_DBM)
+            grown[: self.n] = self.mat
+            self.mat = grown
+            self.sq = np.concatenate([self.sq, np.zeros(cap - self.n)])
+            self.nh = np.concatenate([self.nh, np.zeros(cap - self.n)])
+        r = self.n
+        if mean:
+            cols = self._cols(mean)
+            vals = np.fromiter(mean.values(), float, len(mean))
+            self.mat[r, cols] = vals
+            shifted = np.maximum(self.mat[r] - UNHEARD_DBM, 0.0)
+            self.sq[r], self.nh[r] = float(shifted @ shifted), float((shifted > 0).sum())
+        self.row_of[bid] = r
+        self.n += 1
+        return r
+
+    def set_status(self, bid: int, space_id: int | None, accepted: bool) -> None:
+        """Apply a bind's current status (idempotent); its row must be held if accepted."""
+        old = self.space_of.pop(bid, None)
+        if old is not None:
+            self.by_space[old].remove(bid)
+            self._floor.pop(self.floor_of.get(old, -1), None)
+        if accepted and space_id is not None and space_id in self.floor_of:
+            lst = self.by_space[space_id]
+            if not lst or lst[-1] > bid:
+                lst.append(bid)
+            else:
+                bisect.insort(lst, bid, key=lambda b: -b)  # most recent (highest id) first
+            self.space_of[bid] = space_id
+            self._floor.pop(self.floor_of[space_id], None)
+
+    # reads (under ``lock``) ----------------------------------------------------------
+    def neighbour_rows(self, space_ids: list[int], per_space: int) -> dict[int, list[int]]:
+        out = {}
+        for sid in space_ids:
+            ids = self.by_space.get(sid)
+            if ids:
+                out[sid] = [self.row_of[b] for b in ids[:per_space]]
+        return out
+
+    def _floor_arrays(self, fid: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        hit = self._floor.get(fid)
+        if hit is None:
+            pairs = [
+                (b, sid)
+                for sid, ids in self.by_space.items()
+                if ids and self.floor_of.get(sid) == fid
+                for b in ids
+            ]
+            pairs.sort(reverse=True)
+            ids = np.fromiter((p[0] for p in pairs), np.int64, len(pairs))
+            sps = np.fromiter((p[1] for p in pairs), np.int64, len(pairs))
+            rows = np.fromiter((self.row_of[p[0]] for p in pairs), np.int64, len(pairs))
+            hit = self._floor[fid] = (ids, sps, rows)
+        return hit
+
+    def context_rows(self, exclude: int, per_floor: int) -> tuple[np.ndarray, np.ndarray]:
+        """The ``per_floor`` most recent accepted binds of every floor outside ``exclude``
+        (as ``_Q_CONTEXT`` per floor, floors in id order): (bind ids, rows)."""
+        ids, rows = [], []
+        for fid in sorted(set(self.floor_of.values())):
+            fi, fs, fr = self._floor_arrays(fid)
+            keep = fs != exclude
+            ids.append(fi[keep][:per_floor])
+            rows.append(fr[keep][:per_floor])
+        if not ids:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        return np.concatenate(ids), np.concatenate(rows)
+
+
+_CACHES: weakref.WeakKeyDictionary[Any, dict[int, AcceptedCache]] = weakref.WeakKeyDictionary()
+_CACHES_LOCK = threading.Lock()
+_CACHE_ENABLED = os.environ.get("OIL_FILTER_CACHE", "1").lower() not in ("0", "false", "no")
+#: A building with more accepted binds than this is filtered from SQL (no cache).
+CACHE_MAX_BINDS = int(os.environ.get("OIL_FILTER_CACHE_MAX_BINDS", "200000"))
+
+_Q_VERSION = select(OrganicBuildingStateRow.fingerprint_version).where(
+    OrganicBuildingStateRow.building_id == bindparam("bid")
+)
+_Q_CACHE_SPACES = select(SpaceRow.id, SpaceRow.floor_id).where(
+    SpaceRow.building_id == bindparam("bid")
+)
+_Q_CACHE_FULL = (
+    select(BindRow.id, BindRow.space_id, BindRow.status, BindFeatureRow.mean)
+    .outerjoin(BindFeatureRow, BindFeatureRow.bind_id == BindRow.id)
+    .where(
+        BindRow.building_id == bindparam("bid"),
+        BindRow.status == "accepted",
+        BindRow.space_id.is_not(None),
+    )
+)
+_Q_CACHE_COUNT = select(func.count()).where(
+    BindRow.building_id == bindparam("bid"), BindRow.status == "accepted"
+)
+_Q_CACHE_DELTA = (
+    select(BindRow.id, BindRow.space_id, BindRow.status, BindFeatureRow.mean)
+    .outerjoin(BindFeatureRow, BindFeatureRow.bind_id == BindRow.id)
+    .where(BindRow.building_id == bindparam("bid"), BindRow.status_version > bindparam("v"))
+)
+_Q_OWN = (
+    select(BindRow.id, BindRow.status, BindRow.cluster)
+    .where(BindRow.space_id == bindparam("sid"))
+    .order_by(BindRow.id)
+)
+
+
+def _apply_rows(session: Session, cache: AcceptedCache, rows: Iterable[Any]) -> None:
+    for bid, sid, status, mean in rows:
+        if status == "accepted":
+            if mean is None:  # a bind stored before features existed
+                mean = fps.bind_features(session, bind=session.get(BindRow, bid)).mean
+            cache.add_row(bid, mean)
+        cache.set_status(bid, sid, status == "accepted")
+
+
+def building_cache(session: Session, building: BuildingRow) -> AcceptedCache | None:
+    """The validated accepted-bind cache of ``building``, its ``lock`` held (release it!);
+    None: caching is off or the building is too large (filter from SQL)."""
+    if not _CACHE_ENABLED:
+        return None
+    engine = session.get_bind()
+    conn = session.connection()
+    version = conn.scalar(_Q_VERSION, {"bid": building.id})
+    if version is None:
+        return None
+    with _CACHES_LOCK:
+        per = _CACHES.setdefault(engine, {})
+        cache = per.get(building.id)
+        if cache is None or cache.plan_version != building.plan_version:
+            floor_of = dict(conn.execute(_Q_CACHE_SPACES, {"bid": building.id}).all())
+            cache = per[building.id] = AcceptedCache(building.id, building.plan_version, floor_of)
+    cache.lock.acquire()
+    try:
+        if cache.version == version:
+            return cache
+        if cache.version < 0 or cache.version > version:
+            if (conn.scalar(_Q_CACHE_COUNT, {"bid": building.id}) or 0) > CACHE_MAX_BINDS:
+                cache.lock.release()
+                return None
+            fresh = AcceptedCache(building.id, building.plan_version, cache.floor_of)
+            _apply_rows(session, fresh, conn.execute(_Q_CACHE_FULL, {"bid": building.id}))
+            cache.__dict__.update({k: v for k, v in fresh.__dict__.items() if k != "lock"})
+        else:
+            _apply_rows(
+                session,
+                cache,
+                conn.execute(_Q_CACHE_DELTA, {"bid": building.id, "v": cache.version}),
+            )
+        cache.version = version
+        return cache
+    except BaseException:
+        cache.version = -1  # half applied: reload next time
+        cache.lock.release()
+        raise
+
+
+def _drop_cache(session: Session, building_id: int) -> None:
+    with _CACHES_LOCK:
+        _CACHES.get(session.get_bind(), {}).pop(building_id, None)
+
+
+def on_bind_committed(session: Session) -> None:
+    """After the bind's commit: its accepted-set changes go into the cache, if the cache is
+    at the version just before this transaction's (else the next bind fetches them)."""
+    pending = session.info.pop(CACHE_PENDING, None)
+    if pending is None:
+        return
+    cache, version, changes, means = pending
+    with cache.lock:
+        if cache.version != version - 1:
+            return
+        for bid, (sid, status) in changes.items():
+            if status == "accepted" and bid not in cache.row_of:
+                if bid not in means:  # a vector we never held: load it all next time
+                    cache.version = -1
+                    return
+                cache.add_row(bid, means[bid])
+            cache.set_status(bid, sid, status == "accepted")
+        cache.version = version
+
+
+def _stamp(session: Session, version: int) -> dict[int, tuple[int | None, str]]:
+    """Stamp this transaction's status writes with the building version (0003)."""
+    ch: dict[int, tuple[int | None, str]] = session.info.pop(STATUS_CHANGES, None) or {}
+    ids = []
+    for bid in ch:
+        obj = session.identity_map.get(identity_key(BindRow, bid))
+        if obj is not None:
+            obj.status_version = version
+        else:
+            ids.append(bid)
+    for k in range(0, len(ids), 500):
+        session.execute(
+            update(BindRow)
+            .where(BindRow.id.in_(ids[k : k + 500]))
+            .values(status_version=version)
+            .execution_options(synchronize_session=False)
+        )
+    return ch
+
+
+def _cached_groups(
+    session: Session,
+    cache: AcceptedCache,
+    *,
+    space: SpaceRow,
+    own: list[tuple[int, str, int | None]],
+    new_bind_id: int | None,
+    fresh_mean: dict[str, float] | None,
+    nbr_ids: list[int],
+    config: OrganicConfig,
+) -> tuple[Binds, dict[str, Binds], Binds | None]:
+    """The filter's inputs from the cache (its lock held): the space's binds, the
+    neighbours' accepted binds and the building context, over the columns heard by the
+    space's and neighbours' binds (the context's Eq. 3.2 norms are of its full rows)."""
+    missing = [b for b, _, _ in own if b != new_bind_id and b not in cache.row_of]
+    if missing:
+        got = dict(session.connection().execute(_Q_MEANS, {"ids": missing}).all())
+        for bid in missing:
+            m = got.get(bid)
+            if m is None:
+                m = fps.bind_features(session, bind=session.get(BindRow, bid)).mean
+            cache.add_row(bid, m)
+    fresh_row = cache.dense(fresh_mean) if new_bind_id is not None else None
+    nb = cache.neighbour_rows(nbr_ids, config.max_neighbour_binds)
+    own_rows = [cache.row_of.get(b, 0) for b, _, _ in own]
+    local = np.asarray(own_rows + [r for v in nb.values() for r in v], dtype=np.int64)
+    x = cache.mat[local]
+    if fresh_row is not None:
+        x[[i for i, (b, _, _) in enumerate(own) if b == new_bind_id]] = fresh_row
+    cols = np.flatnonzero((x > UNHEARD_DBM).any(axis=0))
+    x = x[:, cols]
+    n_own = len(own)
+    binds = Binds(tuple(b for b, _, _ in own), x[:n_own])
+    nbr: dict[str, Binds] = {}
+    at = n_own
+    for sid, rows in nb.items():
+        nbr[str(sid)] = Binds(tuple(range(len(rows))), x[at : at + len(rows)])
+        at += len(rows)
+    context = None
+    if config.method == "contrast":
+        cids, crows = cache.context_rows(space.id, config.context_per_floor)
+        context = Binds(
+            tuple(cids.tolist()),
+            cache.mat[np.ix_(crows, cols)],
+            stats=(cache.sq[crows], cache.nh[crows]),
+        )
+    return binds, nbr, context
+
+
 # --------------------------------------------------------------------------- examine
 
 
@@ -372,6 +693,29 @@ class Examined:
     flipped: bool = False  #: an earlier bind changed status, or the space became bound
 
 
+def _sql_groups(
+    session: Session,
+    *,
+    space: SpaceRow,
+    own: list[_OwnBind],
+    nbr_ids: list[int],
+    config: OrganicConfig,
+) -> tuple[Binds, dict[str, Binds], Binds | None]:
+    """The filter's inputs read from SQL (what the transaction sees, its writes included)."""
+    nb_rows = _accepted_means(session, nbr_ids, config.max_neighbour_binds)
+    own_rows = [(b.id, b.mean) for b in own]
+    ctx_rows: list[tuple[int, Vec]] | None = None
+    if config.method == "contrast":
+        ctx_rows = _building_context(session, space.building_id, space.id, config.context_per_floor)
+    # One matrix for everything, sliced per group (no per-neighbour matrix building).
+    groups = [own_rows, *nb_rows.values()] + ([ctx_rows] if ctx_rows is not None else [])
+    full = _matrix([r for g in groups for r in g])
+    cuts = np.cumsum([0] + [len(g) for g in groups])
+    parts = [Binds(full.ids[a:b], full.vectors[a:b]) for a, b in pairwise(cuts.tolist())]
+    nbr = {str(sid): parts[1 + k] for k, sid in enumerate(nb_rows)}
+    return parts[0], nbr, (parts[-1] if ctx_rows is not None else None)
+
+
 def examine_space(
     session: Session,
     *,
@@ -379,9 +723,19 @@ def examine_space(
     config: OrganicConfig,
     new_bind_id: int | None = None,
     nbr_ids: list[int] | None = None,
+    cache: AcceptedCache | None = None,
+    fresh_mean: dict[str, float] | None = None,
 ) -> Examined:
-    """Run the filter over all binds of ``space``, store statuses and clusters."""
-    own = _space_binds(session, space.id, new_bind_id)
+    """Run the filter over all binds of ``space``, store statuses and clusters.
+
+    ``cache`` (validated, lock held; the space's and its neighbours' accepted sets as
+    committed): neighbour and context binds come from it; ``fresh_mean`` is the new bind's
+    vector. Without it everything is read from SQL (this transaction's writes included)."""
+    if cache is not None and config.enabled:
+        rows = session.connection().execute(_Q_OWN, {"sid": space.id}).all()
+        own = [_OwnBind(bid, status, cluster, _EMPTY) for bid, status, cluster in rows]
+    else:
+        own = _space_binds(session, space.id, new_bind_id)
     before = {b.id for b in own if b.status == "accepted" and b.id != new_bind_id}
     if not own:
         return Examined(space.id, False, False, False)
@@ -398,24 +752,27 @@ def examine_space(
                 for b in own
                 if b.status != "accepted" or b.id == new_bind_id
             ],
+            space.id,
         )
         after = {b.id for b in own}
         return Examined(space.id, after != before, bool(before), True, None, not before)
     if nbr_ids is None:
         nbr_ids = cached_neighbours(session, space=space, radius=config.radius)
-    nb_rows = _accepted_means(session, nbr_ids, config.max_neighbour_binds)
-    own_rows = [(b.id, b.mean) for b in own]
-    ctx_rows: list[tuple[int, Vec]] | None = None
-    if config.method == "contrast":
-        ctx_rows = _building_context(session, space.building_id, space.id, config.context_per_floor)
-    # One matrix for everything, sliced per group (no per-neighbour matrix building).
-    groups = [own_rows, *nb_rows.values()] + ([ctx_rows] if ctx_rows is not None else [])
-    full = _matrix([r for g in groups for r in g])
-    cuts = np.cumsum([0] + [len(g) for g in groups])
-    parts = [Binds(full.ids[a:b], full.vectors[a:b]) for a, b in pairwise(cuts.tolist())]
-    binds = parts[0]
-    nbr = {str(sid): parts[1 + k] for k, sid in enumerate(nb_rows)}
-    context = parts[-1] if ctx_rows is not None else None
+    if cache is not None:
+        binds, nbr, context = _cached_groups(
+            session,
+            cache,
+            space=space,
+            own=[(b.id, b.status, b.cluster) for b in own],
+            new_bind_id=new_bind_id,
+            fresh_mean=fresh_mean,
+            nbr_ids=nbr_ids,
+            config=config,
+        )
+    else:
+        binds, nbr, context = _sql_groups(
+            session, space=space, own=own, nbr_ids=nbr_ids, config=config
+        )
     decision = config.bind_filter().examine(str(space.id), binds, nbr, context)
     scores = decision.scores
     changes: list[dict[str, Any]] = []
@@ -442,7 +799,7 @@ def examine_space(
         changes.append(
             {"id": b.id, "status": status, "cluster": cluster, "filter_details": details}
         )
-    _store_statuses(session, changes)
+    _store_statuses(session, changes, space.id)
     old = after - {new_bind_id} if new_bind_id is not None else after
     flipped = old != before or (not before and bool(after))
     return Examined(space.id, after != before, bool(before), bool(after), decision, flipped)
@@ -457,6 +814,8 @@ class Outcome:
     fingerprints_changed: list[str] = field(default_factory=list)
     fingerprint_version: int = 0
     coverage_floors: list[int] = field(default_factory=list)
+    #: ``{bind id: (space id, status)}`` written and stamped with ``fingerprint_version``
+    status_changes: dict[int, tuple[int | None, str]] = field(default_factory=dict)
 
 
 def _rebuild(
@@ -510,6 +869,7 @@ def _finish(
             floors[s.floor_id] = session.get(FloorRow, s.floor_id)
     if to_rebuild:
         version = fps.next_fingerprint_version(session, building_id=building_id)
+        outcome.status_changes = _stamp(session, version)
         changed = _rebuild(
             session,
             spaces=to_rebuild.values(),
@@ -530,6 +890,7 @@ def _finish(
         floor = floors.get(fid) or session.get(FloorRow, fid)
         if cov.update_floor(session, floor=floor, became_bound=up, became_unbound=down):
             outcome.coverage_floors.append(fid)
+    session.info.pop(STATUS_CHANGES, None)  # no accepted set changed: nothing to stamp
     return outcome
 
 
@@ -539,6 +900,8 @@ def on_bind_stored(
     """The hook: filter, bounded re-examination, fingerprints, Voronoi (same transaction)."""
     config = config or CONFIG
     outcome = Outcome()
+    session.info.pop(STATUS_CHANGES, None)
+    session.info.pop(CACHE_PENDING, None)
     if bind.space_id is None:
         return outcome
     space = session.get(SpaceRow, bind.space_id)
@@ -550,7 +913,23 @@ def on_bind_stored(
     feat = fps.bind_features(session, bind=bind, new=True)
     session.flush()
     nbr_ids = cached_neighbours(session, space=space, radius=config.radius)
-    first = examine_space(session, space=space, config=config, new_bind_id=bind.id, nbr_ids=nbr_ids)
+    # Validated after the floor lock: the space's and its neighbours' accepted sets are
+    # as committed by the binds before us.
+    building = session.get(BuildingRow, space.building_id)
+    cache = building_cache(session, building) if building is not None else None
+    try:
+        first = examine_space(
+            session,
+            space=space,
+            config=config,
+            new_bind_id=bind.id,
+            nbr_ids=nbr_ids,
+            cache=cache,
+            fresh_mean=feat.mean,
+        )
+    finally:
+        if cache is not None:
+            cache.lock.release()
     outcome.examined.append(space.id)
     to_rebuild = {space.id: space} if first.changed else {}
     increments = (
@@ -570,7 +949,7 @@ def on_bind_stored(
             if ex.changed:  # (never recurses: its own neighbours are not re-examined)
                 to_rebuild[sid] = nsp
                 bound[sid] = (ex.bound_before, ex.bound_after)
-    return _finish(
+    _finish(
         session,
         building_id=bind.building_id,
         to_rebuild=to_rebuild,
@@ -580,6 +959,14 @@ def on_bind_stored(
         increments=increments,
         keep=(floor_state,),
     )
+    if cache is not None and outcome.status_changes:
+        session.info[CACHE_PENDING] = (
+            cache,
+            outcome.fingerprint_version,
+            outcome.status_changes,
+            {bind.id: feat.mean},
+        )
+    return outcome
 
 
 def _lock_building(session: Session, *, building: BuildingRow) -> list[FloorRow]:
@@ -601,6 +988,7 @@ def _rebuild_building(
     outcome = Outcome()
     session.flush()
     version = fps.next_fingerprint_version(session, building_id=building.id)
+    _stamp(session, version)
     spaces = list(session.scalars(select(SpaceRow).where(SpaceRow.building_id == building.id)))
     names = {f.id: f.name for f in floors}
     changed = _rebuild(session, spaces=spaces, version=version, floor_names=names)
@@ -623,6 +1011,7 @@ def reclassify(
     """Re-run the filter over every space of ``building`` with binds (one pass, spaces in
     id order), then rebuild its fingerprints and coverage. Does not commit."""
     config = config or CONFIG
+    session.info.pop(STATUS_CHANGES, None)
     floors = _lock_building(session, building=building)
     before = dict(
         session.execute(
@@ -667,6 +1056,7 @@ def after_import(session: Session, building: BuildingRow) -> Outcome:
     """After a floor-plan import: fingerprints follow the re-linked binds (statuses are
     kept; binds never examined are examined), tombstones for spaces that disappeared,
     and each floor's Voronoi diagram recomputed."""
+    session.info.pop(STATUS_CHANGES, None)
     floors = _lock_building(session, building=building)
     pending = set(
         session.scalars(
@@ -694,6 +1084,8 @@ def register() -> None:
 
     if _hook not in binds.AFTER_BIND_STORED:
         binds.AFTER_BIND_STORED.append(_hook)
+    if on_bind_committed not in binds.AFTER_BIND_COMMITTED:
+        binds.AFTER_BIND_COMMITTED.append(on_bind_committed)
     if _import_hook not in buildings.AFTER_IMPORT:
         buildings.AFTER_IMPORT.append(_import_hook)
 
