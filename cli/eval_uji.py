@@ -115,6 +115,12 @@ def _write_json(path: Path | None, doc: dict[str, Any]) -> None:
     help="Per-phone-model RSSI offsets learned on the training binds [oil: on, others: off].",
 )
 @click.option(
+    "--rssi-offsets",
+    default=None,
+    help="Per-scan device-offset search, comma-separated dB, e.g. 0 for none "
+    "[oil/hierarchical: -6,-3,0,3,6; thesis: 0].",
+)
+@click.option(
     "--self-calibrate",
     is_flag=True,
     help="Treat each test phone as an unseen device that calibrates its RSSI offset on its own "
@@ -146,6 +152,7 @@ def uji(
     alpha,
     m_weight,
     calibrate,
+    rssi_offsets,
     self_calibrate,
     max_test,
     json_out,
@@ -179,9 +186,18 @@ def uji(
         "alpha": alpha,
         "m_weight": m_weight,
     }
+    if rssi_offsets is not None:
+        try:
+            options["rssi_offsets"] = tuple(float(v) for v in rssi_offsets.split(","))
+        except ValueError:
+            raise click.BadParameter(
+                f"comma-separated numbers expected, got {rssi_offsets!r}",
+                param_hint="--rssi-offsets",
+            ) from None
     if method.startswith("knn") and any(v is not None for v in options.values()):
         raise click.UsageError(
-            "--estimator/--kernel-width/--features/--alpha/--m-weight do not apply to --method knn"
+            "--estimator/--kernel-width/--features/--alpha/--m-weight/--rssi-offsets do not apply "
+            "to --method knn"
         )
     opts = {} if method.startswith("knn") else options
     if self_calibrate:

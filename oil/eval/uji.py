@@ -229,6 +229,7 @@ def make_localizer(
     features: str | None = None,
     alpha: float | None = None,
     m_weight: float | None = None,
+    rssi_offsets: tuple[float, ...] | None = None,
     grid: RSSIGrid | None = None,
 ):
     """The localizer behind ``--method``; unset options take the method's own defaults.
@@ -239,6 +240,9 @@ def make_localizer(
     features, positions from space centroids only: the previous default);
     ``thesis``: :class:`~oil.localize.naive_bayes.NaiveBayesLocalizer` as the thesis defines
     it (strength, KDE 4 dB, m-estimate weight = number of bins, uniform prior, MAP space).
+    ``rssi_offsets``: the per-scan offset search (oil / hierarchical: -6..+6 dB in 3 dB steps;
+    thesis: none, ``(0,)``); ``(0,)`` with self-calibration replaces the search by a per-device
+    estimate (docs/localization.md).
     """
     from oil.fingerprint.estimators import EstimatorConfig
     from oil.localize.hierarchical import TUNED_ESTIMATOR, HierarchicalLocalizer
@@ -255,10 +259,12 @@ def make_localizer(
             grid=grid,
         )
         cls = HybridLocalizer if method == "oil" else HierarchicalLocalizer
+        extra = {} if rssi_offsets is None else {"rssi_offsets": tuple(rssi_offsets)}
         return cls(
             features or "hybrid",  # type: ignore[arg-type]
             alpha=0.3 if alpha is None else alpha,
             estimator=est,
+            **extra,
         )
     if method == "thesis":
         est = EstimatorConfig(
@@ -272,6 +278,7 @@ def make_localizer(
             alpha=1.0 if alpha is None else alpha,
             estimator=est,
             top_k=3,
+            rssi_offsets=(0.0,) if rssi_offsets is None else tuple(rssi_offsets),
         )
     raise ValueError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
 

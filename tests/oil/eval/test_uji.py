@@ -221,8 +221,23 @@ def test_self_calibrated_evaluation_is_per_phone_and_causal(tmp_path) -> None:
     r = CliRunner().invoke(
         uji,
         ["--train", str(tmp_path / "a.csv"), "--test", str(tmp_path / "b.csv")]
-        + ["--method", "hierarchical", "--self-calibrate", "--json", str(out)],
+        + ["--method", "hierarchical", "--self-calibrate", "--rssi-offsets", "0"]
+        + ["--json", str(out)],
     )
     assert r.exit_code == 0, r.output
     doc = json.loads(out.read_text())
     assert doc["self_calibrate"] is True and set(doc["self_calibration"]) == {"11", "22"}
+    assert doc["options"]["rssi_offsets"] == [0.0]
+    bad = CliRunner().invoke(
+        uji, ["--train", str(tmp_path / "a.csv"), "--rssi-offsets", "0,x", "--max-test", "3"]
+    )
+    assert bad.exit_code == 2 and "rssi-offsets" in bad.output
+
+
+def test_make_localizer_rssi_offsets() -> None:
+    from oil.eval.uji import make_localizer
+
+    assert make_localizer("oil").rssi_offsets == (-6.0, -3.0, 0.0, 3.0, 6.0)
+    assert make_localizer("oil", rssi_offsets=(0.0,)).rssi_offsets == (0.0,)
+    assert make_localizer("thesis").rssi_offsets == (0.0,)
+    assert make_localizer("hierarchical", rssi_offsets=[-2.0, 2.0]).rssi_offsets == (-2.0, 2.0)
