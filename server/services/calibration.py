@@ -18,18 +18,24 @@ Pooled means are detection-weighted, as the fingerprints' counts are: per bind, 
 mean per AP (``bind_features.mean``) times the number of its readings of that AP (the sum
 of ``bind_features.counts``).
 
-Cost and freshness: nothing is added to bind ingestion. The document is computed on the
-first request after the building's fingerprint version changed (the version increases in
-the same transaction as any change to the accepted binds, server/services/organic.py) and
-kept in the caller's in-process cache under ``(building id, version)``; one query over the
-building's accepted binds and their features. (Renaming a device's model does not bump the
-version; the next accepted bind does.)
+Cost and freshness: nothing is added to bind ingestion. The document is computed on a
+request after the building's fingerprint version changed (the version increases in the
+same transaction as any change to the accepted binds, server/services/organic.py) and kept
+in the caller's in-process :class:`CalibrationCache`; while binds keep arriving, a document
+younger than :data:`MIN_INTERVAL_S` is served as it is (its ``version`` and ETag name the
+version it was learned at). One query lists the accepted binds (id, UUID, space, model);
+features are decoded only for binds this process has not seen (per-bind contributions are
+memoised by UUID: features never change), and the sums are vectorised (20,000 binds x 30
+APs, 1,000 spaces, 16 models: see docs/server.md). Renaming a device's model does not bump
+the version; the next change to the accepted binds does.
 """
 
 from __future__ import annotations
 
 import threading
+import time
 from collections import OrderedDict
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -47,23 +53,72 @@ MIN_PAIRS = 20
 SLOPE = False
 #: Device models that are not a model (no transform; their readings still pool).
 UNKNOWN_MODELS = frozenset({"", "unknown"})
+#: Seconds a computed document is served while newer binds arrive (CalibrationCache).
+MIN_INTERVAL_S = 30.0
 #: Part of the ETag: documents computed with other parameters are other documents.
 PARAMS_TAG = f"p{MIN_PAIRS}{'s' if SLOPE else 'o'}"
 
 _Q_ACCEPTED = (
-    select(BindRow.space_id, DeviceRow.model, BindFeatureRow.mean, BindFeatureRow.counts)
+    select(BindRow.id, BindRow.client_uuid, BindRow.space_id, DeviceRow.model)
     .join(DeviceRow, DeviceRow.id == BindRow.device_id)
-    .join(BindFeatureRow, BindFeatureRow.bind_id == BindRow.id)
     .where(
         BindRow.building_id == bindparam("bid"),
         BindRow.status == "accepted",
         BindRow.space_id.is_not(None),
     )
 )
+_Q_FEATURES = select(BindFeatureRow.bind_id, BindFeatureRow.mean, BindFeatureRow.counts).where(
+    BindFeatureRow.bind_id.in_(bindparam("ids", expanding=True))
+)
+_CHUNK = 2000
+
+#: A bind's readings as (interned AP ids, sum of dBm, number of readings) per AP.
+Contribution = tuple[np.ndarray, np.ndarray, np.ndarray]
+#: Per-bind contributions by bind UUID: a bind's features never change once stored, and
+#: UUIDs are globally unique, so the memo is safe across databases. Bounded (cleared when
+#: full). AP ids are this process's interning of BSSIDs.
+_CONTRIB: dict[Any, Contribution] = {}
+_CONTRIB_MAX = 200_000
+_AP: dict[str, int] = {}
+_LOCK = threading.Lock()
 
 
 def etag(building: BuildingRow, version: int) -> str:
     return f'"cal-{building.id}-{version}-{PARAMS_TAG}"'
+
+
+def _contribution(
+    mean: dict[str, float] | None, counts: dict[str, list[int]] | None
+) -> Contribution:
+    """Detection-weighted readings of one bind: its mean per AP x its readings of the AP."""
+    if not mean:
+        z = np.zeros(0)
+        return z.astype(np.int64), z, z
+    counts = counts or {}
+    with _LOCK:
+        cols = np.fromiter((_AP.setdefault(a, len(_AP)) for a in mean), np.int64, len(mean))
+    n = np.fromiter(
+        ((sum(c) - c[0]) if (c := counts.get(a)) else 1 for a in mean), float, len(mean)
+    )
+    vals = np.fromiter(mean.values(), float, len(mean))
+    keep = n > 0
+    return cols[keep], vals[keep] * n[keep], n[keep]
+
+
+def _contributions(session: Session, rows: list[Any]) -> list[Contribution | None]:
+    """Each accepted bind's contribution, decoding features only for binds not memoised
+    (None: a bind without stored features, skipped)."""
+    out: list[Contribution | None] = [_CONTRIB.get(r.client_uuid) for r in rows]
+    miss = {r.id: i for i, r in enumerate(rows) if out[i] is None}
+    ids = list(miss)
+    for k in range(0, len(ids), _CHUNK):
+        feats = session.execute(_Q_FEATURES, {"ids": ids[k : k + _CHUNK]}).all()
+        if len(_CONTRIB) + len(feats) > _CONTRIB_MAX:
+            _CONTRIB.clear()
+        for bid, mean, counts in feats:
+            i = miss[bid]
+            out[i] = _CONTRIB[rows[i].client_uuid] = _contribution(mean, counts)
+    return out
 
 
 def compute_calibration(
@@ -76,46 +131,44 @@ def compute_calibration(
 ) -> dict[str, Any]:
     """The calibration document of ``building`` from its accepted binds (see module doc)."""
     rows = session.execute(_Q_ACCEPTED, {"bid": building.id}).all()
-    space_code: dict[int, int] = {}
-    ap_code: dict[str, int] = {}
-    model_code: dict[str, int] = {}
-    loc: list[int] = []
-    ap: list[int] = []
-    mod: list[int] = []
-    val: list[float] = []
-    cnt: list[float] = []
+    contrib = _contributions(session, rows)
+    used = [(r, c) for r, c in zip(rows, contrib, strict=True) if c is not None]
+    names = sorted({r.model or "unknown" for r, _ in used})
+    model_of = {m: j for j, m in enumerate(names)}
+    spaces = {r.space_id for r, _ in used}
+    space_of = {sid: i for i, sid in enumerate(sorted(spaces))}
     binds_of: dict[str, int] = {}
-    for space_id, model, mean, counts in rows:
-        s = space_code.setdefault(space_id, len(space_code))
-        m = model_code.setdefault(model or "unknown", len(model_code))
-        binds_of[model or "unknown"] = binds_of.get(model or "unknown", 0) + 1
-        for bssid, v in (mean or {}).items():
-            c = counts.get(bssid) if counts else None
-            n = float(sum(c[1:])) if c else 1.0
-            if n <= 0:
-                continue
-            loc.append(s)
-            ap.append(ap_code.setdefault(bssid, len(ap_code)))
-            mod.append(m)
-            val.append(float(v) * n)
-            cnt.append(n)
-    shape = (len(space_code), len(ap_code))
-    names = list(model_code)
+    for r, _ in used:
+        binds_of[r.model or "unknown"] = binds_of.get(r.model or "unknown", 0) + 1
+    lens = np.fromiter((c[0].size for _, c in used), np.int64, len(used))
+    if lens.sum() > 0:
+        ap_g = np.concatenate([c[0] for _, c in used])
+        vs = np.concatenate([c[1] for _, c in used])
+        cs = np.concatenate([c[2] for _, c in used])
+        li = np.repeat(np.fromiter((space_of[r.space_id] for r, _ in used), np.int64), lens)
+        mi = np.repeat(
+            np.fromiter((model_of[r.model or "unknown"] for r, _ in used), np.int64), lens
+        )
+        aps, ai = np.unique(ap_g, return_inverse=True)
+        ai = ai.ravel()
+    else:
+        li = mi = ai = np.zeros(0, dtype=np.int64)
+        vs = cs = np.zeros(0)
+        aps = np.zeros(0)
+    shape = (len(space_of), len(aps))
+    flat = li * shape[1] + ai
+    size = shape[0] * shape[1]
+
+    def grid(w: np.ndarray, sel: np.ndarray | None = None) -> np.ndarray:
+        idx, ww = (flat, w) if sel is None else (flat[sel], w[sel])
+        return np.bincount(idx, weights=ww, minlength=size).reshape(shape)
+
+    pool_sum, pool_cnt = grid(vs), grid(cs)
     models: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    pool_sum, pool_cnt = np.zeros(shape), np.zeros(shape)
-    if val:
-        li, ai, mi = np.asarray(loc), np.asarray(ap), np.asarray(mod)
-        vs, cs = np.asarray(val), np.asarray(cnt)
-        np.add.at(pool_sum, (li, ai), vs)
-        np.add.at(pool_cnt, (li, ai), cs)
-        for j, name in enumerate(names):
-            if name in UNKNOWN_MODELS:
-                continue
+    for name, j in model_of.items():
+        if name not in UNKNOWN_MODELS:
             sel = mi == j
-            ms, mc = np.zeros(shape), np.zeros(shape)
-            np.add.at(ms, (li[sel], ai[sel]), vs[sel])
-            np.add.at(mc, (li[sel], ai[sel]), cs[sel])
-            models[name] = (ms, mc)
+            models[name] = (grid(vs, sel), grid(cs, sel))
     cal = fit_to_fingerprints(
         pool_sum, pool_cnt, models, in_pool=True, min_pairs=min_pairs, slope=slope
     )
@@ -138,33 +191,58 @@ def compute_calibration(
         "slope": slope,
         "min_pairs": min_pairs,
         "max_difference_db": MAX_PAIR_DIFFERENCE_DB,
-        "n_binds": len(rows),
+        "n_binds": len(used),
         "models": out_models,
     }
 
 
-class CalibrationCache:
-    """Computed documents by ``(building id, version)``, the ``max_entries`` most recent
-    (thread-safe: sync endpoints run in a thread pool)."""
+@dataclass(frozen=True)
+class CachedCalibration:
+    version: int
+    computed_at: float
+    doc: dict[str, Any]
 
-    def __init__(self, max_entries: int = 64) -> None:
+
+class CalibrationCache:
+    """Each building's latest computed document, for the ``max_entries`` most recently
+    used buildings (thread-safe: sync endpoints run in a thread pool).
+
+    ``min_interval`` (seconds): a document younger than this is served although the
+    building's version moved on (its own ``version`` and ETag say which it is), so a
+    building taking binds continuously costs at most one computation per interval per
+    worker; a calibration moves slowly with the binds. 0: always current.
+    """
+
+    def __init__(
+        self, *, max_entries: int = 64, min_interval: float = MIN_INTERVAL_S, clock=time.monotonic
+    ) -> None:
         self.max_entries = max_entries
-        self._docs: OrderedDict[tuple[int, int], dict[str, Any]] = OrderedDict()
+        self.min_interval = min_interval
+        self.clock = clock
+        self._docs: OrderedDict[int, CachedCalibration] = OrderedDict()
         self._lock = threading.Lock()
 
-    def get(self, key: tuple[int, int]) -> dict[str, Any] | None:
+    def usable(self, building_id: int, version: int) -> CachedCalibration | None:
+        """The cached document if it is at ``version`` or younger than ``min_interval``."""
         with self._lock:
-            doc = self._docs.get(key)
-            if doc is not None:
-                self._docs.move_to_end(key)
-            return doc
+            hit = self._docs.get(building_id)
+            if hit is None:
+                return None
+            if hit.version != version and self.clock() - hit.computed_at >= self.min_interval:
+                return None
+            self._docs.move_to_end(building_id)
+            return hit
 
-    def put(self, key: tuple[int, int], doc: dict[str, Any]) -> None:
+    def put(self, building_id: int, version: int, doc: dict[str, Any]) -> CachedCalibration:
+        entry = CachedCalibration(version, self.clock(), doc)
         with self._lock:
-            self._docs[key] = doc
-            self._docs.move_to_end(key)
+            old = self._docs.get(building_id)
+            if old is None or old.version <= version:  # never replace by an older one
+                self._docs[building_id] = entry
+            self._docs.move_to_end(building_id)
             while len(self._docs) > self.max_entries:
                 self._docs.popitem(last=False)
+        return entry
 
     def __len__(self) -> int:
         return len(self._docs)
@@ -177,12 +255,13 @@ def building_version(session: Session, *, building: BuildingRow) -> int:
 
 def building_calibration(
     session: Session, *, building: BuildingRow, version: int, cache: CalibrationCache | None
-) -> dict[str, Any]:
-    """The document at ``version``: from ``cache`` or computed (and cached)."""
-    key = (building.id, version)
-    doc = cache.get(key) if cache is not None else None
-    if doc is None:
-        doc = compute_calibration(session, building=building, version=version)
-        if cache is not None:
-            cache.put(key, doc)
-    return doc
+) -> CachedCalibration:
+    """The document to serve at the building's ``version``: a usable cached one, or
+    computed now (and cached)."""
+    hit = cache.usable(building.id, version) if cache is not None else None
+    if hit is not None:
+        return hit
+    doc = compute_calibration(session, building=building, version=version)
+    if cache is None:
+        return CachedCalibration(version, 0.0, doc)
+    return cache.put(building.id, version, doc)

@@ -74,17 +74,21 @@ def get_calibration(
     fingerprints. Learned lazily from the accepted binds (co-location = same space; each
     model fitted on its per-(space, AP) means against the pooled means of the space's
     accepted binds, where other models are in the pool too; Eq. 4.4, 20 dB rule) and
-    recomputed only after the building's fingerprint version changed. The ETag is the
-    building and that version."""
+    recomputed only after the building's fingerprint version changed, at most every 30 s
+    per server process while binds keep arriving (``version`` says which fingerprint
+    version a document was learned at). The ETag is the building and that version."""
     b = get_building(session, name=building)
     version = svc.building_version(session, building=b)
-    etag = svc.etag(b, version)
-    if etag_matches(request, etag):
-        return not_modified(etag)
+    current = svc.etag(b, version)
+    if etag_matches(request, current):
+        return not_modified(current)
     cache = getattr(request.app.state, "calibration_cache", None)
     if cache is None:
         cache = request.app.state.calibration_cache = svc.CalibrationCache()
-    doc = svc.building_calibration(session, building=b, version=version, cache=cache)
+    served = svc.building_calibration(session, building=b, version=version, cache=cache)
+    etag = svc.etag(b, served.version)
+    if etag_matches(request, etag):
+        return not_modified(etag)
     response.headers["ETag"] = etag
     response.headers["Cache-Control"] = CACHE_CONTROL
-    return BuildingCalibration.model_validate(doc)
+    return BuildingCalibration.model_validate(served.doc)

@@ -9,7 +9,11 @@ from datetime import timedelta
 import pytest
 
 from server.models import BuildingRow
-from server.services.calibration import building_version, compute_calibration
+from server.services.calibration import (
+    CalibrationCache,
+    building_version,
+    compute_calibration,
+)
 from tests.server.conftest import T0, iso
 
 SPACES = ("1-A", "1-B", "1-C")
@@ -78,7 +82,8 @@ def test_two_models_with_a_known_offset(imported, post_bind, app_client, auth, u
     assert a["alpha"] - b["alpha"] == pytest.approx(5.0, abs=1e-3)
 
 
-def test_etag_304_and_lazy_recompute(imported, post_bind, app_client, auth, user_token):
+def test_etag_304_and_lazy_recompute(app, imported, post_bind, app_client, auth, user_token):
+    app.state.calibration_cache = CalibrationCache(min_interval=0)  # always current
     post_models(post_bind, {"A": lambda x: x, "B": lambda x: x - 4.0})
     r = get_cal(app_client, auth, user_token)
     etag = r.headers["ETag"]
@@ -119,6 +124,24 @@ def test_no_binds_yet_and_unknown_building(imported, app_client, auth, user_toke
     assert r.headers["content-type"].startswith("application/problem+json")
     assert r.json()["field"] == "path.building"
     assert app_client.get("/v1/buildings/tiny/calibration").status_code == 401
+
+
+def test_a_recent_document_is_served_while_binds_arrive(
+    app, imported, post_bind, app_client, auth, user_token
+):
+    now = [1000.0]
+    app.state.calibration_cache = CalibrationCache(min_interval=30, clock=lambda: now[0])
+    post_models(post_bind, {"A": lambda x: x, "B": lambda x: x + 2.0})
+    first = get_cal(app_client, auth, user_token)
+    post_bind(bind_body("1-A", "C", lambda x: x))
+    now[0] += 10  # within the interval: the same document, ETag and version
+    r = get_cal(app_client, auth, user_token)
+    assert r.json() == first.json() and r.headers["ETag"] == first.headers["ETag"]
+    assert get_cal(app_client, auth, user_token, etag=first.headers["ETag"]).status_code == 304
+    now[0] += 25  # past it: recomputed at the current version, with C
+    r = get_cal(app_client, auth, user_token, etag=first.headers["ETag"])
+    assert r.status_code == 200 and "C" in r.json()["models"]
+    assert r.json()["version"] > first.json()["version"]
 
 
 def test_slope_fit_recovers_a_known_linear_transform(app, imported, post_bind):
