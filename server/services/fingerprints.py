@@ -21,8 +21,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from sqlalchemy import delete, func, insert, select, update
+from sqlalchemy import bindparam, delete, func, insert, select, update
 from sqlalchemy.orm import Session
+from sqlalchemy.orm.util import identity_key
 
 from oil.fingerprint.estimators import RSSIGrid
 from oil.fingerprint.wire import FORMAT, FORMAT_VERSION
@@ -110,6 +111,21 @@ def features_from_readings(
     )
 
 
+def new_bind_features(session: Session, *, bind_id: int) -> Features:
+    """Compute and store the features of a bind stored in this transaction from the
+    inline scans it was stored with (one Core INSERT; no ORM object to flush)."""
+    inline = session.info.get("oil_inline_readings", {}).get(bind_id)
+    if inline is None:
+        row = bind_features(session, bind=session.get(BindRow, bind_id), new=True)
+        return Features(row.n_scans, row.mean, row.counts)
+    f = features_from_readings(*inline)
+    session.execute(
+        insert(BindFeatureRow),
+        [{"bind_id": bind_id, "n_scans": f.n_scans, "mean": f.mean, "counts": f.counts}],
+    )
+    return f
+
+
 def bind_features(session: Session, *, bind: BindRow, new: bool = False) -> BindFeatureRow:
     """The stored features of ``bind``, computed from its scans on first use (one query:
     the bind's scans left-joined to their readings). ``new``: known to have none yet."""
@@ -121,11 +137,15 @@ def bind_features(session: Session, *, bind: BindRow, new: bool = False) -> Bind
     if inline is not None:  # the scans it was stored with (server.services.binds)
         f = features_from_readings(*inline)
     else:
-        rows = session.connection().execute(
-            select(BindScanRow.scan_id, ReadingRow.bssid, ReadingRow.rssi)
-            .outerjoin(ReadingRow, ReadingRow.scan_id == BindScanRow.scan_id)
-            .where(BindScanRow.bind_id == bind.id)
-        ).all()
+        rows = (
+            session.connection()
+            .execute(
+                select(BindScanRow.scan_id, ReadingRow.bssid, ReadingRow.rssi)
+                .outerjoin(ReadingRow, ReadingRow.scan_id == BindScanRow.scan_id)
+                .where(BindScanRow.bind_id == bind.id)
+            )
+            .all()
+        )
         n_scans = len({r[0] for r in rows})
         heard = [r for r in rows if r[1] is not None]
         f = features_from_readings(
@@ -194,6 +214,34 @@ def floor_state(session: Session, *, floor: FloorRow, lock: bool = False) -> Org
     return row
 
 
+_Q_LOCK_FLOOR = (
+    select(OrganicFloorStateRow.floor_id)
+    .where(OrganicFloorStateRow.floor_id == bindparam("fid"))
+    .with_for_update()
+)
+
+
+def lock_floor_state(session: Session, *, floor: FloorRow) -> None:
+    """Take the floor's state row ``FOR UPDATE`` (created if missing) without loading it
+    (its Voronoi JSON is read only when coverage changes)."""
+    if session.connection().scalar(_Q_LOCK_FLOOR, {"fid": floor.id}) is None:
+        floor_state(session, floor=floor, lock=True)
+
+
+def set_floor_fingerprint_version(session: Session, *, floor_id: int, version: int) -> None:
+    """The floor's fingerprint version (the building version of its last change)."""
+    row = session.identity_map.get(identity_key(OrganicFloorStateRow, floor_id))
+    if row is not None:
+        row.fingerprint_version = version
+        return
+    session.execute(
+        update(OrganicFloorStateRow)
+        .where(OrganicFloorStateRow.floor_id == floor_id)
+        .values(fingerprint_version=version, updated_at=utcnow())
+        .execution_options(synchronize_session=False)
+    )
+
+
 def next_fingerprint_version(session: Session, *, building_id: int) -> int:
     """Increment and return the building's fingerprint version. The row stays locked until
     commit, so versions are handed out in commit order (``since`` deltas never miss one)."""
@@ -217,12 +265,68 @@ def next_fingerprint_version(session: Session, *, building_id: int) -> int:
 
 def accepted_counts(session: Session, *, space_id: int) -> tuple[dict[str, list[int]], int, int]:
     """``(counts, n_scans, n_binds)`` summed over the accepted binds of a space."""
-    rows = session.connection().execute(
-        select(BindFeatureRow.counts, BindFeatureRow.n_scans)
-        .join(BindRow, BindRow.id == BindFeatureRow.bind_id)
-        .where(BindRow.space_id == space_id, BindRow.status == "accepted")
-    ).all()
+    rows = (
+        session.connection()
+        .execute(
+            select(BindFeatureRow.counts, BindFeatureRow.n_scans)
+            .join(BindRow, BindRow.id == BindFeatureRow.bind_id)
+            .where(BindRow.space_id == space_id, BindRow.status == "accepted")
+        )
+        .all()
+    )
     return sum_counts(r[0] for r in rows), int(sum(r[1] for r in rows)), len(rows)
+
+
+_FP = SpaceFingerprintRow
+_Q_FP_CORE = select(_FP.id, _FP.aps, _FP.n_scans, _FP.n_binds, _FP.removed).where(
+    _FP.building_id == bindparam("bid"), _FP.space_name == bindparam("name")
+)
+
+
+def add_to_fingerprint(
+    session: Session,
+    *,
+    space: SpaceRow,
+    floor_name: str,
+    counts: dict[str, list[int]],
+    n_scans: int,
+    version: int,
+) -> bool:
+    """§2.3.2: one accepted bind joins a space's live fingerprint — its counts are added
+    (Core: one SELECT, one UPDATE, the AP index only for new APs). False: the space has
+    no live fingerprint yet (the caller rebuilds it)."""
+    cur = session.connection().execute(_Q_FP_CORE, {"bid": space.building_id, "name": space.name})
+    row = cur.first()
+    if row is None or row[4]:
+        return False
+    fid, aps, old_scans, old_binds, _ = row
+    new = sum_counts([aps, counts])
+    session.execute(
+        update(_FP)
+        .where(_FP.id == fid)
+        .values(
+            aps=new,
+            n_scans=old_scans + n_scans,
+            n_binds=old_binds + 1,
+            version=version,
+            space_id=space.id,
+            floor_id=space.floor_id,
+            floor_name=floor_name,
+            centroid_x=space.centroid_x,
+            centroid_y=space.centroid_y,
+            updated_at=utcnow(),
+        )
+        .execution_options(synchronize_session=False)
+    )
+    obj = session.identity_map.get(identity_key(_FP, fid))
+    if obj is not None:
+        session.expire(obj)
+    added = sorted(set(new) - set(aps))
+    if added:
+        session.execute(
+            insert(FingerprintApRow), [{"fingerprint_id": fid, "bssid": ap} for ap in added]
+        )
+    return True
 
 
 def current_fingerprint(session: Session, *, space: SpaceRow) -> SpaceFingerprintRow | None:

@@ -824,7 +824,7 @@ def _rebuild(
     spaces: Iterable[SpaceRow],
     version: int,
     floor_names: dict[int, str],
-    increments: dict[int, BindFeatureRow] | None = None,
+    increments: dict[int, fps.Features] | None = None,
 ) -> list[SpaceRow]:
     """Rebuild fingerprints from accepted binds; ``increments[space_id]``: the only change
     is that accepted bind joining the accepted set (§2.3.2: add its counts, no re-sum)."""
@@ -832,12 +832,18 @@ def _rebuild(
     increments = increments or {}
     for s in spaces:
         inc = increments.get(s.id)
+        if inc is not None and fps.add_to_fingerprint(
+            session,
+            space=s,
+            floor_name=floor_names[s.floor_id],
+            counts=inc.counts,
+            n_scans=inc.n_scans,
+            version=version,
+        ):
+            changed.append(s)
+            continue
         cur = fps.current_fingerprint(session, space=s)
-        if inc is not None and cur is not None and not cur.removed:
-            counts = fps.sum_counts([cur.aps, inc.counts])
-            n_scans, n_binds = cur.n_scans + inc.n_scans, cur.n_binds + 1
-        else:
-            counts, n_scans, n_binds = fps.accepted_counts(session, space_id=s.id)
+        counts, n_scans, n_binds = fps.accepted_counts(session, space_id=s.id)
         if fps.store_fingerprint(
             session,
             space=s,
@@ -860,16 +866,18 @@ def _finish(
     bound_changes: dict[int, tuple[bool, bool]],
     outcome: Outcome,
     floors: dict[int, FloorRow],
-    increments: dict[int, BindFeatureRow] | None = None,
-    keep: tuple[Any, ...] = (),
+    increments: dict[int, fps.Features] | None = None,
 ) -> Outcome:
-    session.flush()
     for s in to_rebuild.values():
         if s.floor_id not in floors:
             floors[s.floor_id] = session.get(FloorRow, s.floor_id)
     if to_rebuild:
-        version = fps.next_fingerprint_version(session, building_id=building_id)
-        outcome.status_changes = _stamp(session, version)
+        # The version first (lock order: floor rows, then this row), so the status
+        # writes carry their stamp in the same UPDATE; then flush for the reads below.
+        with session.no_autoflush:
+            version = fps.next_fingerprint_version(session, building_id=building_id)
+            outcome.status_changes = _stamp(session, version)
+        session.flush()
         changed = _rebuild(
             session,
             spaces=to_rebuild.values(),
@@ -878,7 +886,7 @@ def _finish(
             increments=increments,
         )
         for fid in {s.floor_id for s in changed}:
-            fps.floor_state(session, floor=floors[fid]).fingerprint_version = version
+            fps.set_floor_fingerprint_version(session, floor_id=fid, version=version)
         outcome.fingerprints_changed = sorted(s.name for s in changed)
         outcome.fingerprint_version = version
     by_floor: dict[int, tuple[list[str], list[str]]] = defaultdict(lambda: ([], []))
@@ -908,10 +916,10 @@ def on_bind_stored(
     assert space is not None
     floor = session.get(FloorRow, space.floor_id)
     assert floor is not None
-    # Serialise this floor's binds (kept referenced: later look-ups hit the identity map).
-    floor_state = fps.floor_state(session, floor=floor, lock=True)
-    feat = fps.bind_features(session, bind=bind, new=True)
-    session.flush()
+    # Serialise this floor's binds (the state row itself is loaded only if coverage
+    # changes).
+    fps.lock_floor_state(session, floor=floor)
+    feat = fps.new_bind_features(session, bind_id=bind.id)
     nbr_ids = cached_neighbours(session, space=space, radius=config.radius)
     # Validated after the floor lock: the space's and its neighbours' accepted sets are
     # as committed by the binds before us.
@@ -957,7 +965,6 @@ def on_bind_stored(
         outcome=outcome,
         floors={floor.id: floor},
         increments=increments,
-        keep=(floor_state,),
     )
     if cache is not None and outcome.status_changes:
         session.info[CACHE_PENDING] = (
