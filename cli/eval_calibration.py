@@ -60,6 +60,14 @@ from cli.eval_uji import _default_train, _fmt, _load, _write_json
     help="The localizer's per-scan offset search (rssi_offsets -6..6 dB).",
 )
 @click.option(
+    "--shift-held",
+    "shift_db",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Stress test: add this many dB to the held-out phones' readings.",
+)
+@click.option(
     "--max-test",
     type=click.IntRange(min=1),
     default=None,
@@ -89,6 +97,7 @@ def calibration(
     min_pairs,
     method,
     self_calibration,
+    shift_db,
     max_test,
     json_out,
     png_dir,
@@ -114,6 +123,7 @@ def calibration(
                 min_pairs=min_pairs,
                 method=method,
                 self_calibration=self_calibration,
+                shift_db=shift_db,
                 max_test=max_test,
                 progress=bar.update,
             )
@@ -136,6 +146,7 @@ def calibration(
         )
     if png_dir is not None:
         png_dir.mkdir(parents=True, exist_ok=True)
-        name = f"calibration_k_{method}{'' if self_calibration else '_noself'}.png"
+        name = f"calibration_k_{method}{'' if self_calibration else '_noself'}"
+        name += f"_shift{shift_db:+g}.png" if shift_db else ".png"
         click.echo(f"wrote {save_figure(plot_calibration(doc), png_dir / name)}")
     _write_json(json_out, doc)

@@ -76,6 +76,7 @@ def evaluate_calibration(
     min_pairs: int = MIN_PAIRS,
     method: str = "oil",
     self_calibration: bool = True,
+    shift_db: float = 0.0,
     max_test: int | None = None,
     progress: Callable[[int], Any] | None = None,
 ) -> dict[str, Any]:
@@ -87,6 +88,9 @@ def evaluate_calibration(
     reference scans, as ``oil eval uji``) or ``"hierarchical"`` (fingerprints only: what the
     client runs on the device). ``self_calibration=False`` turns off the localizer's per-scan
     offset search (``rssi_offsets = (0,)``), to see what calibration does without it.
+    ``shift_db`` adds that many dB to every reading of the held-out phones (a stress test:
+    phones further off than the per-scan offset search reaches; detections are kept as
+    they are, so a weaker phone's lost weak APs are not simulated).
     ``max_test`` scores a random subset of the test
     scans (fast runs). ``progress(n)`` is called per localized scan.
     """
@@ -97,6 +101,8 @@ def evaluate_calibration(
         raise ValueError("K must be >= 0")
     tr, te = split(data, "phone", test_fraction=test_fraction, seed=split_seed)
     train, test = data.subset(tr), data.subset(te)
+    if shift_db:
+        test = with_rssi(test, test.rssi + shift_db)
     k_max = max(ks, default=0)
     drawn = draw_groups(test, k_max, seed=seed)
     held = np.zeros(len(test), dtype=bool)
@@ -172,9 +178,11 @@ def evaluate_calibration(
             f"K of {k_max} randomly drawn binds (seed {seed}) fit its calibration only; all K "
             f"scored on the remaining test scans; localizer: method {method} on raw training "
             f"scans{'' if self_calibration else ', per-scan offset search off'}"
+            f"{f'; held-out phones shifted {shift_db:+g} dB' if shift_db else ''}"
         ),
         "method": method,
         "self_calibration": self_calibration,
+        "shift_db": shift_db,
         "phones": sorted(int(p) for p in drawn),
         "ks": list(ks),
         "schemes": list(schemes),
@@ -213,5 +221,7 @@ def plot_calibration(doc: dict[str, Any]):
     title = f"UJIIndoorLoc phone split, {doc.get('method', 'oil')}"
     if not doc.get("self_calibration", True):
         title += " (no per-scan offsets)"
+    if doc.get("shift_db"):
+        title += f", held-out phones {doc['shift_db']:+g} dB"
     fig.suptitle(title + ": per-model calibration from K binds")
     return fig
