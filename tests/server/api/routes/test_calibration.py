@@ -107,16 +107,10 @@ def test_etag_304_and_lazy_recompute(app, imported, post_bind, app_client, auth,
     assert r2.json()["version"] > r.json()["version"]
 
 
-def test_alone_and_unknown_models(imported, post_bind, app_client, auth, user_token):
-    for space in SPACES:
-        post_bind(bind_body(space, "A", lambda x: x))
-    post_bind(bind_body("1-A", "unknown", lambda x: x + 3.0))
-    doc = get_cal(app_client, auth, user_token).json()
-    assert set(doc["models"]) == {"A"}  # "unknown" pools but gets no transform
-    assert doc["models"]["A"]["n_pairs"] == N_AP and not doc["models"]["A"]["calibrated"]
-
-
-def test_no_binds_yet_and_unknown_building(imported, app_client, auth, user_token):
+def test_no_binds_unknown_building_alone_and_unknown_models(
+    app, imported, post_bind, app_client, auth, user_token
+):
+    app.state.calibration_cache = CalibrationCache(min_interval=0)
     r = get_cal(app_client, auth, user_token)
     assert r.status_code == 200 and r.json()["models"] == {} and r.json()["n_binds"] == 0
     r = get_cal(app_client, auth, user_token, building="nowhere")
@@ -124,6 +118,14 @@ def test_no_binds_yet_and_unknown_building(imported, app_client, auth, user_toke
     assert r.headers["content-type"].startswith("application/problem+json")
     assert r.json()["field"] == "path.building"
     assert app_client.get("/v1/buildings/tiny/calibration").status_code == 401
+    # A alone in its spaces but for one "unknown" bind: 8 pairs, identity; "unknown" pools
+    # but gets no transform.
+    for space in SPACES:
+        post_bind(bind_body(space, "A", lambda x: x))
+    post_bind(bind_body("1-A", "unknown", lambda x: x + 3.0))
+    doc = get_cal(app_client, auth, user_token).json()
+    assert set(doc["models"]) == {"A"} and doc["n_binds"] == 4
+    assert doc["models"]["A"]["n_pairs"] == N_AP and not doc["models"]["A"]["calibrated"]
 
 
 def test_a_recent_document_is_served_while_binds_arrive(
@@ -158,6 +160,7 @@ def test_slope_fit_recovers_a_known_linear_transform(app, imported, post_bind):
     assert a["residual_db"] < 0.1
 
 
+@pytest.mark.parametrize("db_backend", ["sqlite"], indirect=True)
 def test_openapi_describes_the_endpoint(app_client):
     spec = app_client.get("/openapi.json").json()
     op = spec["paths"]["/v1/buildings/{building}/calibration"]["get"]
