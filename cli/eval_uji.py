@@ -115,6 +115,21 @@ def _write_json(path: Path | None, doc: dict[str, Any]) -> None:
     help="Per-phone-model RSSI offsets learned on the training binds [oil: on, others: off].",
 )
 @click.option(
+    "--stream-window",
+    type=click.FloatRange(min=0),
+    default=None,
+    help="Seconds: each test phone is a causal stream; a scan within this time of the same "
+    "phone's previous scan gets a prior on that scan's floor (off by default; UJI's "
+    "consecutive scans are mostly bursts at one spot, so report it apart).",
+)
+@click.option(
+    "--stream-stay",
+    type=click.FloatRange(0, 1, max_open=True),
+    default=0.5,
+    show_default=True,
+    help="Prior mass on the previous scan's floor (with --stream-window).",
+)
+@click.option(
     "--rssi-offsets",
     default=None,
     help="Per-scan device-offset search, comma-separated dB, e.g. 0 for none "
@@ -153,6 +168,8 @@ def uji(
     m_weight,
     calibrate,
     rssi_offsets,
+    stream_window,
+    stream_stay,
     self_calibrate,
     max_test,
     json_out,
@@ -204,6 +221,10 @@ def uji(
         if method.startswith("knn"):
             raise click.UsageError("--self-calibrate does not apply to --method knn")
         opts = {**opts, "self_calibrate": True}
+    if stream_window is not None:
+        if method.startswith("knn"):
+            raise click.UsageError("--stream-window does not apply to --method knn")
+        opts = {**opts, "stream_window": stream_window, "stream_stay": stream_stay}
     try:
         with tqdm(total=len(test), desc=f"localizing ({method})", unit="scan", leave=False) as bar:
             res = evaluate(

@@ -367,7 +367,13 @@ def reference_scans(data: UJIData):
 
 
 def run_localizer(
-    localizer, test: UJIData, *, progress=None, self_calibration: dict | None = None
+    localizer,
+    test: UJIData,
+    *,
+    progress=None,
+    self_calibration: dict | None = None,
+    stream_window: float | None = None,
+    stream_stay: float = 0.5,
 ) -> dict[str, np.ndarray]:
     """Localize every test scan; per-scan predictions and wall-clock times (seconds).
 
@@ -377,11 +383,17 @@ def run_localizer(
     localized with the estimate from that phone's earlier scans only, then added to it
     (:meth:`~oil.localize.self_calibration.SelfCalibration.localize_and_update`). The times
     then include the update; the final estimates are in ``"self_calibration"``.
+
+    With ``stream_window`` (seconds) each test phone is also a causal stream for the floor:
+    a scan taken within ``stream_window`` s of the same phone's previous scan gets a prior
+    putting ``stream_stay`` of the mass on that scan's floor (uniform over its spaces) and
+    the rest on all spaces (one forward step of a floor HMM). Separate from the per-scan
+    figures: in UJIIndoorLoc consecutive scans are mostly taken in bursts at one spot.
     """
     import time
 
-    if self_calibration is not None:
-        return _run_self_calibrated(localizer, test, self_calibration, progress)
+    if self_calibration is not None or stream_window is not None:
+        return _run_stream(localizer, test, self_calibration, stream_window, stream_stay, progress)
     ap_col = np.array([localizer.ap_index_.get(a, -1) for a in test.ap_ids])
     n = len(test)
     b = np.full(n, -1, dtype=np.int64)
@@ -418,10 +430,26 @@ def run_localizer(
     }
 
 
-def _run_self_calibrated(localizer, test: UJIData, params: dict, progress) -> dict:
+def _run_stream(
+    localizer,
+    test: UJIData,
+    params: dict | None,
+    window: float | None,
+    stay: float,
+    progress,
+) -> dict:
     import time
 
     from oil.localize.self_calibration import SelfCalibration
+
+    arr = localizer.arrays_
+    floor_key = np.array([f"{b}\x00{f}" for b, f in zip(arr.buildings, arr.floors, strict=True)])
+    floor_of, floor_code = np.unique(floor_key, return_inverse=True)
+    floor_code = floor_code.ravel()
+    floor_size = np.bincount(floor_code, minlength=floor_of.size)
+    base = np.full(arr.n_spaces, (1.0 - stay) / arr.n_spaces)
+    space_row = {sid: j for j, sid in enumerate(arr.space_ids)}
+    ap_col = np.array([localizer.ap_index_.get(a, -1) for a in test.ap_ids])
 
     n = len(test)
     b = np.full(n, -1, dtype=np.int64)
@@ -435,11 +463,30 @@ def _run_self_calibrated(localizer, test: UJIData, params: dict, progress) -> di
     for ph in np.unique(test.phone):
         rows = np.flatnonzero(test.phone == ph)
         rows = rows[np.argsort(test.timestamp[rows], kind="stable")]
-        sc = SelfCalibration(localizer, ap_ids=test.ap_ids, **params)
+        if params is not None:
+            sc = SelfCalibration(localizer, ap_ids=test.ap_ids, **params)
+            step = sc.localize_and_update
+        else:  # the floor stream alone
+            sc = None
+
+            def step(r, prior=None):
+                h = np.flatnonzero(~np.isnan(r) & (ap_col >= 0))
+                return localizer.localize_indexed(ap_col[h], r[h], prior=prior)
+
+        last_t, last_floor = None, None
         for i in rows:
+            prior = None
+            if (
+                window is not None
+                and last_floor is not None
+                and test.timestamp[i] - last_t <= window
+            ):
+                prior = base + stay * (floor_code == last_floor) / floor_size[last_floor]
             t0 = time.perf_counter()
-            res = sc.localize_and_update(test.rssi[i])
+            res = step(test.rssi[i], prior=prior)
             secs[i] = time.perf_counter() - t0
+            if res.best is not None:
+                last_t, last_floor = test.timestamp[i], int(floor_code[space_row[res.best]])
             unknown[i] = res.unknown
             evidence[i] = res.evidence
             if res.best is not None:
@@ -450,6 +497,8 @@ def _run_self_calibrated(localizer, test: UJIData, params: dict, progress) -> di
                     xy[i] = res.position
             if progress is not None:
                 progress(1)
+        if sc is None:
+            continue
         estimates[str(ph)] = {
             "beta": sc.coef_,
             "alpha": sc.intercept_,
@@ -509,6 +558,8 @@ def evaluate(
     method: str = "oil",
     calibrate: bool | None = None,
     self_calibrate: bool | dict = False,
+    stream_window: float | None = None,
+    stream_stay: float = 0.5,
     progress=None,
     **options,
 ) -> dict:
@@ -518,7 +569,8 @@ def evaluate(
     on a common scale first (:func:`calibrate_devices`). ``self_calibrate`` (True or a dict of
     :class:`~oil.localize.self_calibration.SelfCalibration` parameters; not for the k-NN
     baselines) lets every test phone calibrate itself on its own unlabelled scans, causally
-    (:func:`run_localizer`).
+    (:func:`run_localizer`). ``stream_window`` / ``stream_stay``: the causal per-phone floor
+    prior of :func:`run_localizer` (off by default; not for the k-NN baselines).
     """
     import time
 
@@ -527,8 +579,8 @@ def evaluate(
         train, test, calibration = calibrate_devices(train, test)
     covered = np.isin(test.space_keys(), train.space_keys()) if test.has_spaces else None
     if method in ("knn", "knn-powed-l2"):
-        if self_calibrate is not False:
-            raise ValueError("self-calibration needs a naive-Bayes method (not knn)")
+        if self_calibrate is not False or stream_window is not None:
+            raise ValueError("self-calibration and streams need a naive-Bayes method (not knn)")
         t0 = time.perf_counter()
         if method == "knn":
             b, f, xy = knn_predict(train, test)
@@ -549,8 +601,17 @@ def evaluate(
         sc = None
         if self_calibrate is not False:
             sc = dict(self_calibrate) if isinstance(self_calibrate, dict) else {}
-        pred = run_localizer(loc, test, progress=progress, self_calibration=sc)
+        pred = run_localizer(
+            loc,
+            test,
+            progress=progress,
+            self_calibration=sc,
+            stream_window=stream_window,
+            stream_stay=stream_stay,
+        )
         out = metrics(test, pred["building"], pred["floor"], pred["xy"], pred["space"])
+        if stream_window is not None:
+            out["stream"] = {"window_s": stream_window, "stay": stream_stay}
         if sc is not None:
             out["self_calibration"] = pred["self_calibration"]
         out.update(

@@ -192,21 +192,22 @@ class SelfCalibration:
             )
         return x
 
-    def _localize_row(self, r: np.ndarray):
+    def _localize_row(self, r: np.ndarray, prior: np.ndarray | None = None):
         h = np.flatnonzero(~np.isnan(r) & (self.cols_ >= 0))
         cols, raw = self.cols_[h], r[h]
-        res = self.localizer.localize_indexed(cols, self.coef_ * raw + self.intercept_)
+        res = self.localizer.localize_indexed(cols, self.coef_ * raw + self.intercept_, prior=prior)
         return cols, raw, res
 
     # -- sklearn-style API -------------------------------------------------------------------
-    def localize_and_update(self, scan: np.ndarray):
+    def localize_and_update(self, scan: np.ndarray, *, prior: np.ndarray | None = None):
         """The on-device step, one localization per scan: localize the scan (one row over
-        ``ap_ids``) transformed with the estimate from the scans before it, then add its
-        pairs to the estimate. Returns the :class:`~oil.localize.naive_bayes.Localization`."""
+        ``ap_ids``; ``prior`` over the localizer's spaces, optional) transformed with the
+        estimate from the scans before it, then add its pairs to the estimate. Returns the
+        :class:`~oil.localize.naive_bayes.Localization`."""
         if not hasattr(self, "stats_"):
             self._setup()
         r = self._rows(scan)[0]
-        cols, raw, res = self._localize_row(r)
+        cols, raw, res = self._localize_row(r, prior)
         self.n_scans_ += 1
         if res.best is not None and not res.unknown:
             self.n_localized_ += 1

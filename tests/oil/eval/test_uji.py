@@ -222,12 +222,13 @@ def test_self_calibrated_evaluation_is_per_phone_and_causal(tmp_path) -> None:
         uji,
         ["--train", str(tmp_path / "a.csv"), "--test", str(tmp_path / "b.csv")]
         + ["--method", "hierarchical", "--self-calibrate", "--rssi-offsets", "0"]
-        + ["--json", str(out)],
+        + ["--stream-window", "30", "--json", str(out)],
     )
     assert r.exit_code == 0, r.output
     doc = json.loads(out.read_text())
     assert doc["self_calibrate"] is True and set(doc["self_calibration"]) == {"11", "22"}
     assert doc["options"]["rssi_offsets"] == [0.0]
+    assert doc["stream"] == {"window_s": 30.0, "stay": 0.5}
     bad = CliRunner().invoke(
         uji, ["--train", str(tmp_path / "a.csv"), "--rssi-offsets", "0,x", "--max-test", "3"]
     )
@@ -241,3 +242,44 @@ def test_make_localizer_rssi_offsets() -> None:
     assert make_localizer("oil", rssi_offsets=(0.0,)).rssi_offsets == (0.0,)
     assert make_localizer("thesis").rssi_offsets == (0.0,)
     assert make_localizer("hierarchical", rssi_offsets=[-2.0, 2.0]).rssi_offsets == (-2.0, 2.0)
+
+
+def test_stream_floor_prior_is_causal_and_per_phone(tmp_path) -> None:
+    from oil.eval.uji import make_localizer, run_localizer
+
+    rng = np.random.default_rng(6)
+    train = load_uji(_write(tmp_path / "a.csv", _synthetic_rows(rng)))
+    test = load_uji(_write(tmp_path / "b.csv", _synthetic_rows(rng, n_per=3)))
+    loc = make_localizer("hierarchical").fit(build_db(train))
+    # phone 11's scans on floor 0 of building 0, then an ambiguous scan (its four APs at one
+    # level) that the localizer alone puts on floor 1
+    prefix = np.flatnonzero((test.phone == 11) & (test.building == 0) & (test.floor == 0))
+    amb = np.full(8, np.nan)
+    amb[:4] = -60.0
+
+    def stream(gap, phone):
+        t = test.subset(np.r_[prefix, prefix[0]])
+        r, ts, ph = t.rssi.copy(), t.timestamp.copy(), t.phone.copy()
+        r[-1], ts[-1], ph[-1] = amb, ts[-2] + gap, phone
+        return uji_with(t, r, ts, ph)
+
+    t = stream(1, 11)
+    plain = run_localizer(loc, t)
+    assert plain["floor"][-1] == 1 and (plain["floor"][:-1] == 0).all()
+    streamed = run_localizer(loc, t, stream_window=30.0, stream_stay=0.9)
+    assert streamed["floor"][-1] == 0  # the stream's floor prior wins
+    for gap, phone in ((10_000, 11), (1, 22)):  # too late, or another device: no prior
+        assert run_localizer(loc, stream(gap, phone), stream_window=30.0)["floor"][-1] == 1
+    head = run_localizer(loc, test.subset(prefix), stream_window=30.0, stream_stay=0.9)
+    np.testing.assert_array_equal(head["floor"], streamed["floor"][:-1])  # causal
+    res = evaluate(train, test, method="oil", stream_window=30.0)
+    assert res["stream"] == {"window_s": 30.0, "stay": 0.5}
+    with pytest.raises(ValueError, match="knn"):
+        evaluate(train, test, method="knn", stream_window=30.0)
+
+
+def uji_with(d, rssi, timestamp, phone):
+    from oil.eval.uji import UJIData
+
+    fields = ("x", "y", "floor", "building", "space", "relpos", "user")
+    return UJIData(rssi, d.ap_ids, *(getattr(d, k) for k in fields), phone, timestamp)
