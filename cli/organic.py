@@ -16,8 +16,16 @@ def _write_json(obj: dict, path: str) -> None:
     click.echo(f"wrote {path}")
 
 
-def _load_data(data: str, max_binds: int | None, seed: int, sim_floors: int, sim_rooms: int):
-    """``sim`` → simulated office building binds; otherwise a UJIIndoorLoc-format file."""
+def _load_data(data: str, max_binds: int | None, seed: int, sim_floors: int, sim_rooms: int,
+               binds_per_space: int | None = None, sim_devices: str | None = None):
+    """``sim`` → simulated office building binds (``binds_per_space`` per room on average,
+    default two per space of the building); otherwise a UJIIndoorLoc-format file."""
+    if binds_per_space is not None and data != "sim":
+        raise click.UsageError("--binds-per-space is only for --data sim")
+    if sim_devices is not None and data != "sim":
+        raise click.UsageError("--sim-devices is only for --data sim")
+    if binds_per_space is not None and max_binds is not None:
+        raise click.UsageError("give --binds-per-space or --max-binds, not both")
     if data == "sim":
         import numpy as np  # noqa: F401
 
@@ -26,11 +34,20 @@ def _load_data(data: str, max_binds: int | None, seed: int, sim_floors: int, sim
         from oil.sim.organic import simulated_organic_binds
         from oil.sim.rf import RFModel, place_access_points
 
+        devices = THESIS_DEVICES
+        if sim_devices is not None:
+            names = [x.strip() for x in sim_devices.split(",") if x.strip()]
+            bad = [x for x in names if x not in THESIS_DEVICES]
+            if bad or not names:
+                raise click.UsageError(f"--sim-devices: unknown device(s) {bad}; choose from "
+                                       f"{', '.join(THESIS_DEVICES)}")
+            devices = {x: THESIS_DEVICES[x] for x in names}
         b = generate_office_building(seed, floors=sim_floors, rooms_per_side=sim_rooms)
         rf = RFModel(b, place_access_points(b, seed=seed), seed=seed)
         n_spaces = sum(len(f.spaces) for f in b.floors)
         n = max_binds or 2 * n_spaces
-        return simulated_organic_binds(b, rf, THESIS_DEVICES, n_binds=n, seed=seed), "sim"
+        return simulated_organic_binds(b, rf, devices, n_binds=n, seed=seed,
+                                       binds_per_space=binds_per_space), "sim"
     from oil.eval.organic import load_uji_binds
 
     path = Path(data)
@@ -120,10 +137,17 @@ def tune_threshold(data: str, json_out: str, method: str, seed: int, png_dir: st
               help="Fig. 3-6 runs per policy (0 to skip).")
 @click.option("--grid", default=100, show_default=True, help="Fig. 3-6 grid size.")
 @click.option("--max-binds", default=None, type=int, help="Use a random subset of binds.")
+@click.option("--binds-per-space", default=None, type=click.IntRange(1),
+              help="--data sim: this many binds per room on average (thesis-like density; "
+                   "default: two per space of the building, 288 binds on 128 rooms).")
+@click.option("--sim-devices", default=None,
+              help="--data sim: comma-separated device models binding (default: all six "
+                   "thesis models; the thesis's deployment used N810 tablets: N810,N810b).")
 @click.option("--json", "json_out", required=True)
 @click.option("--png", "png_dir", default=None)
 def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radius, p_errors,
-                 n_test, localizer, relabel, prompting_runs, grid, max_binds, json_out, png_dir) -> None:
+                 n_test, localizer, relabel, prompting_runs, grid, max_binds, binds_per_space,
+                 sim_devices, json_out, png_dir) -> None:
     """Figures 3-6, 3-7, 3-8 on the UJIIndoorLoc organic stream or the simulator."""
     from tqdm import tqdm
 
@@ -134,7 +158,7 @@ def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radi
     sweep = _floats(p_errors)
     if radius < 0 or margin < 0 or any(d <= 0 for d in d_stars):
         raise click.UsageError("--radius, --margin must be >= 0 and --d-star > 0")
-    ob, name = _load_data(data, max_binds, seed, 4, 10)
+    ob, name = _load_data(data, max_binds, seed, 4, 10, binds_per_space, sim_devices)
     chosen = BindFilter(d_star=d_stars[0] if d_stars else 12.0, radius=radius, method=method,
                         margin=margin)
     filters = {f"thesis_d{d:g}": BindFilter(d_star=d, radius=radius) for d in d_stars}
@@ -146,6 +170,8 @@ def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radi
         "data": data, "data_name": name, "n_binds": ob.n_binds, "n_spaces": len(ob.space_names),
         "p_error": p_error, "error_model": error_model, "seed": seed, "method": method,
         "headline_filter": head, "localizer": localizer,
+        "binds_per_space_option": binds_per_space, "sim_devices": sim_devices,
+        "mean_binds_per_bound_space": ob.n_binds / max(len(set(ob.space.tolist())), 1),
         "precision": comp[head]["precision"], "recall": comp[head]["recall"],
         "filters": comp,
     }

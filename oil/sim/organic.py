@@ -351,10 +351,16 @@ class OrganicSimulation:
 
 
 def simulated_organic_binds(
-    building, rf, devices: dict, n_binds: int = 400, scans_per_bind: int = 10, seed: int = 0
+    building, rf, devices: dict, n_binds: int = 400, scans_per_bind: int = 10, seed: int = 0,
+    binds_per_space: int | None = None,
 ):
     """Correct binds on a simulated building as :class:`oil.eval.organic.OrganicBinds`
-    (same layout as the UJI stream: alternate scans held out), one random device each."""
+    (same layout as the UJI stream: alternate scans held out), one random device each.
+
+    Each bind's room is drawn uniformly from the building's rooms. ``binds_per_space``
+    (if given, instead of ``n_binds``) makes ``binds_per_space * rooms`` binds: on average
+    that many per room, as in the thesis's 20-day deployment with many binds per space
+    (§3.3.3), rather than UJIIndoorLoc's two."""
     from oil.eval.organic import OrganicBinds
     from oil.organic.bind_vector import bind_vectors
     from oil.sim.users import SpaceGraph
@@ -362,6 +368,10 @@ def simulated_organic_binds(
     rng = np.random.default_rng(seed)
     graph = SpaceGraph(building)
     names = tuple(graph.rooms)
+    if binds_per_space is not None:
+        if binds_per_space < 1:
+            raise ValueError(f"binds_per_space must be >= 1, got {binds_per_space}")
+        n_binds = int(binds_per_space) * len(names)
     dev_names = sorted(devices)
     sim = OrganicSimulation(building, rf, [], seed=seed, scans_per_bind=scans_per_bind)
     space = rng.integers(len(names), size=n_binds)

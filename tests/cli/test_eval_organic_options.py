@@ -1,0 +1,64 @@
+"""``oil eval organic --data sim`` density and device options (issue 5, Fig. 3-8 conditions)."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from cli.organic import _load_data, eval_organic
+from oil.sim.building import generate_office_building
+from oil.sim.devices import THESIS_DEVICES
+from oil.sim.organic import simulated_organic_binds
+from oil.sim.rf import RFModel, place_access_points
+from oil.sim.users import SpaceGraph
+
+
+def test_binds_per_space_sets_the_number_of_binds():
+    b = generate_office_building(0, floors=1, rooms_per_side=3)
+    rf = RFModel(b, place_access_points(b, seed=0), seed=0)
+    rooms = len(SpaceGraph(b).rooms)
+    ob = simulated_organic_binds(b, rf, THESIS_DEVICES, n_binds=5, scans_per_bind=2, seed=0,
+                                 binds_per_space=3)
+    assert ob.n_binds == 3 * rooms
+    assert len(np.unique(ob.space)) > 1
+    with pytest.raises(ValueError, match="binds_per_space"):
+        simulated_organic_binds(b, rf, THESIS_DEVICES, binds_per_space=0)
+
+
+def test_load_sim_with_density_and_one_device_model():
+    # a one-floor building keeps this fast; the command uses 4 floors, 10 rooms a side
+    ob, name = _load_data("sim", None, 0, 1, 3, binds_per_space=2, sim_devices="N810")
+    assert name == "sim"
+    assert ob.n_binds == 2 * len(ob.space_names)
+    assert set(ob.device.tolist()) == {0}  # every bind from the one model
+    mixed, _ = _load_data("sim", None, 0, 1, 3, binds_per_space=2)
+    assert len(set(mixed.device.tolist())) > 1
+
+
+def test_cli_binds_per_space_in_json(tmp_path):
+    out = tmp_path / "r.json"
+    res = CliRunner().invoke(eval_organic, [
+        "--data", "sim", "--binds-per-space", "1", "--sim-devices", "N810,N810b",
+        "--p-errors", "", "--d-star", "12", "--prompting-runs", "0", "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    r = json.loads(out.read_text())
+    assert r["n_binds"] == r["n_spaces"] == 128
+    assert r["binds_per_space_option"] == 1 and r["sim_devices"] == "N810,N810b"
+    assert r["mean_binds_per_bound_space"] > 1  # random rooms: some get none, some several
+    for k in ("precision", "recall", "filters"):
+        assert k in r
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--data", "x.csv", "--binds-per-space", "4"], "only for --data sim"),
+    (["--data", "sim", "--binds-per-space", "4", "--max-binds", "10"], "not both"),
+    (["--data", "sim", "--binds-per-space", "0"], "binds-per-space"),
+    (["--data", "sim", "--sim-devices", "N810,iPhone"], "iPhone"),
+    (["--data", "x.csv", "--sim-devices", "N810"], "only for --data sim"),
+])
+def test_cli_rejects_bad_density_options(tmp_path, args, message):
+    res = CliRunner().invoke(eval_organic, [*args, "--json", str(tmp_path / "r.json")])
+    assert res.exit_code == 2, res.output
+    assert message in res.output
+    assert "Traceback" not in res.output
