@@ -402,6 +402,7 @@ class AcceptedCache:
         self.nh = np.zeros(256)
         self.n = 0
         self.row_of: dict[int, int] = {}  # bind id -> row (any bind whose vector we hold)
+        self.fresh_rows: dict[int, int] = {}  # uncommitted binds' rows (add_fresh)
         self.space_of: dict[int, int] = {}  # accepted bind -> space
         self.by_space: dict[int, list[int]] = defaultdict(list)  # accepted, id descending
         self._floor: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -416,18 +417,7 @@ class AcceptedCache:
             self.mat = grown
         return cols
 
-    def dense(self, mean: dict[str, float] | None) -> np.ndarray:
-        """A vector over the building's columns (interning its APs), not stored."""
-        cols = self._cols(mean) if mean else None
-        row = np.full(self.mat.shape[1], UNHEARD_DBM)
-        if mean:
-            row[cols] = np.fromiter(mean.values(), float, len(mean))
-        return row
-
-    def add_row(self, bid: int, mean: dict[str, float] | None) -> int:
-        r = self.row_of.get(bid)
-        if r is not None:
-            return r
+    def _new_row(self, mean: dict[str, float] | None) -> int:
         if self.n == self.mat.shape[0]:
             cap = 2 * self.n
             grown = np.full((cap, self.mat.shape[1]), UNHEARD_DBM)
@@ -442,8 +432,21 @@ class AcceptedCache:
             self.mat[r, cols] = vals
             shifted = np.maximum(self.mat[r] - UNHEARD_DBM, 0.0)
             self.sq[r], self.nh[r] = float(shifted @ shifted), float((shifted > 0).sum())
-        self.row_of[bid] = r
         self.n += 1
+        return r
+
+    def add_row(self, bid: int, mean: dict[str, float] | None) -> int:
+        """The row of a committed bind (vectors never change: added once)."""
+        r = self.row_of.get(bid)
+        if r is None:
+            r = self.row_of[bid] = self._new_row(mean)
+        return r
+
+    def add_fresh(self, bid: int, mean: dict[str, float] | None) -> int:
+        """A row for the bind of an uncommitted transaction: kept apart (``fresh_rows``)
+        until it commits, so an id that SQLite hands out again after a rollback never
+        maps to it."""
+        r = self.fresh_rows[bid] = self._new_row(mean)
         return r
 
     def set_status(self, bid: int, space_id: int | None, accepted: bool) -> None:
@@ -462,36 +465,77 @@ class AcceptedCache:
             self._floor.pop(self.floor_of[space_id], None)
 
     # reads (under ``lock``) ----------------------------------------------------------
-    def neighbour_rows(self, space_ids: list[int], per_space: int) -> dict[int, list[int]]:
+    # ``ov``: this transaction's status writes by space, ``{space: {bind: status}}``, over
+    # the committed state; ``extra``: rows of binds not in ``row_of`` (its new bind).
+    def _accepted(self, sid: int, ov: dict[int, dict[int, str]] | None) -> list[int]:
+        base = self.by_space.get(sid) or []
+        ch = ov.get(sid) if ov else None
+        if not ch:
+            return base
+        keep = [b for b in base if ch.get(b, "accepted") == "accepted"]
+        have = set(keep)
+        keep += [b for b, st in ch.items() if st == "accepted" and b not in have]
+        keep.sort(reverse=True)
+        return keep
+
+    def _row(self, bid: int, extra: dict[int, int] | None) -> int:
+        r = self.row_of.get(bid)
+        return r if r is not None or extra is None else extra[bid]
+
+    def neighbour_rows(
+        self,
+        space_ids: list[int],
+        per_space: int,
+        ov: dict[int, dict[int, str]] | None = None,
+        extra: dict[int, int] | None = None,
+    ) -> dict[int, list[int]]:
         out = {}
         for sid in space_ids:
-            ids = self.by_space.get(sid)
+            ids = self._accepted(sid, ov)
             if ids:
-                out[sid] = [self.row_of[b] for b in ids[:per_space]]
+                out[sid] = [self._row(b, extra) for b in ids[:per_space]]
         return out
 
-    def _floor_arrays(self, fid: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        hit = self._floor.get(fid)
+    def _floor_arrays(
+        self,
+        fid: int,
+        ov: dict[int, dict[int, str]] | None = None,
+        extra: dict[int, int] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        hit = None if ov else self._floor.get(fid)
         if hit is None:
+            spaces = set(self.by_space) | set(ov or ())
             pairs = [
                 (b, sid)
-                for sid, ids in self.by_space.items()
-                if ids and self.floor_of.get(sid) == fid
-                for b in ids
+                for sid in spaces
+                if self.floor_of.get(sid) == fid
+                for b in self._accepted(sid, ov)
             ]
             pairs.sort(reverse=True)
             ids = np.fromiter((p[0] for p in pairs), np.int64, len(pairs))
             sps = np.fromiter((p[1] for p in pairs), np.int64, len(pairs))
-            rows = np.fromiter((self.row_of[p[0]] for p in pairs), np.int64, len(pairs))
-            hit = self._floor[fid] = (ids, sps, rows)
+            rows = np.fromiter((self._row(p[0], extra) for p in pairs), np.int64, len(pairs))
+            hit = (ids, sps, rows)
+            if not ov:
+                self._floor[fid] = hit
         return hit
 
-    def context_rows(self, exclude: int, per_floor: int) -> tuple[np.ndarray, np.ndarray]:
+    def context_rows(
+        self,
+        exclude: int,
+        per_floor: int,
+        ov: dict[int, dict[int, str]] | None = None,
+        extra: dict[int, int] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The ``per_floor`` most recent accepted binds of every floor outside ``exclude``
         (as ``_Q_CONTEXT`` per floor, floors in id order): (bind ids, rows)."""
+        touched = {self.floor_of.get(sid) for sid in ov} if ov else set()
         ids, rows = [], []
         for fid in sorted(set(self.floor_of.values())):
-            fi, fs, fr = self._floor_arrays(fid)
+            if fid in touched:
+                fi, fs, fr = self._floor_arrays(fid, ov, extra)
+            else:
+                fi, fs, fr = self._floor_arrays(fid)
             keep = fs != exclude
             ids.append(fi[keep][:per_floor])
             rows.append(fr[keep][:per_floor])
@@ -597,16 +641,17 @@ def on_bind_committed(session: Session) -> None:
     pending = session.info.pop(CACHE_PENDING, None)
     if pending is None:
         return
-    cache, version, changes, means = pending
+    cache, version, changes, fresh = pending
     with cache.lock:
+        rows = {bid: cache.fresh_rows.pop(bid) for bid in fresh if bid in cache.fresh_rows}
         if cache.version != version - 1:
             return
         for bid, (sid, status) in changes.items():
             if status == "accepted" and bid not in cache.row_of:
-                if bid not in means:  # a vector we never held: load it all next time
+                if bid not in rows:  # a vector we never held: load it all next time
                     cache.version = -1
                     return
-                cache.add_row(bid, means[bid])
+                cache.row_of[bid] = rows[bid]
             cache.set_status(bid, sid, status == "accepted")
         cache.version = version
 
@@ -641,11 +686,22 @@ def _cached_groups(
     fresh_mean: dict[str, float] | None,
     nbr_ids: list[int],
     config: OrganicConfig,
+    overlay: dict[int, tuple[int | None, str]] | None = None,
+    extra: dict[int, int] | None = None,
 ) -> tuple[Binds, dict[str, Binds], Binds | None]:
     """The filter's inputs from the cache (its lock held): the space's binds, the
     neighbours' accepted binds and the building context, over the columns heard by the
-    space's and neighbours' binds (the context's Eq. 3.2 norms are of its full rows)."""
-    missing = [b for b, _, _ in own if b != new_bind_id and b not in cache.row_of]
+    space's and neighbours' binds (the context's Eq. 3.2 norms are of its full rows).
+    ``overlay``: this transaction's status writes (re-examination sees them, as SQL
+    would); ``extra``: rows of its uncommitted binds."""
+    ov: dict[int, dict[int, str]] = defaultdict(dict)
+    for bid, (sid, st_) in (overlay or {}).items():
+        if sid is not None:
+            ov[sid][bid] = st_
+    extra = dict(extra or {})
+    if new_bind_id is not None:
+        extra[new_bind_id] = cache.add_fresh(new_bind_id, fresh_mean)
+    missing = [b for b, _, _ in own if b not in extra and b not in cache.row_of]
     if missing:
         got = dict(session.connection().execute(_Q_MEANS, {"ids": missing}).all())
         for bid in missing:
@@ -653,13 +709,10 @@ def _cached_groups(
             if m is None:
                 m = fps.bind_features(session, bind=session.get(BindRow, bid)).mean
             cache.add_row(bid, m)
-    fresh_row = cache.dense(fresh_mean) if new_bind_id is not None else None
-    nb = cache.neighbour_rows(nbr_ids, config.max_neighbour_binds)
-    own_rows = [cache.row_of.get(b, 0) for b, _, _ in own]
+    nb = cache.neighbour_rows(nbr_ids, config.max_neighbour_binds, ov, extra)
+    own_rows = [cache._row(b, extra) for b, _, _ in own]
     local = np.asarray(own_rows + [r for v in nb.values() for r in v], dtype=np.int64)
     x = cache.mat[local]
-    if fresh_row is not None:
-        x[[i for i, (b, _, _) in enumerate(own) if b == new_bind_id]] = fresh_row
     cols = np.flatnonzero((x > UNHEARD_DBM).any(axis=0))
     x = x[:, cols]
     n_own = len(own)
@@ -671,7 +724,7 @@ def _cached_groups(
         at += len(rows)
     context = None
     if config.method == "contrast":
-        cids, crows = cache.context_rows(space.id, config.context_per_floor)
+        cids, crows = cache.context_rows(space.id, config.context_per_floor, ov, extra)
         context = Binds(
             tuple(cids.tolist()),
             cache.mat[np.ix_(crows, cols)],
@@ -725,6 +778,7 @@ def examine_space(
     nbr_ids: list[int] | None = None,
     cache: AcceptedCache | None = None,
     fresh_mean: dict[str, float] | None = None,
+    extra: dict[int, int] | None = None,
 ) -> Examined:
     """Run the filter over all binds of ``space``, store statuses and clusters.
 
@@ -768,6 +822,8 @@ def examine_space(
             fresh_mean=fresh_mean,
             nbr_ids=nbr_ids,
             config=config,
+            overlay=session.info.get(STATUS_CHANGES),
+            extra=extra,
         )
     else:
         binds, nbr, context = _sql_groups(
@@ -947,16 +1003,25 @@ def on_bind_stored(
     )
     bound = {space.id: (first.bound_before, first.bound_after)}
     if first.flipped and config.enabled:
-        session.flush()  # the reads below are Core (no autoflush): make statuses visible
+        session.flush()  # the reads below see this transaction's statuses
         with_binds = set(session.connection().scalars(_Q_WITH_BINDS, {"ids": nbr_ids}))
         todo = [s for s in nbr_ids if s in with_binds][: config.max_reexamine]
-        for sid in todo:
-            nsp = session.get(SpaceRow, sid)
-            ex = examine_space(session, space=nsp, config=config)
-            outcome.examined.append(sid)
-            if ex.changed:  # (never recurses: its own neighbours are not re-examined)
-                to_rebuild[sid] = nsp
-                bound[sid] = (ex.bound_before, ex.bound_after)
+        if cache is not None:
+            cache.lock.acquire()
+        try:
+            # From the cache with this transaction's status writes over it, or from SQL.
+            use = cache if cache is not None and cache.version >= 0 else None
+            extra = {bind.id: cache.fresh_rows[bind.id]} if use is not None else None
+            for sid in todo:
+                nsp = session.get(SpaceRow, sid)
+                ex = examine_space(session, space=nsp, config=config, cache=use, extra=extra)
+                outcome.examined.append(sid)
+                if ex.changed:  # (never recurses: its own neighbours are not re-examined)
+                    to_rebuild[sid] = nsp
+                    bound[sid] = (ex.bound_before, ex.bound_after)
+        finally:
+            if cache is not None:
+                cache.lock.release()
     _finish(
         session,
         building_id=bind.building_id,
@@ -971,8 +1036,11 @@ def on_bind_stored(
             cache,
             outcome.fingerprint_version,
             outcome.status_changes,
-            {bind.id: feat.mean},
+            [bind.id],
         )
+    elif cache is not None:
+        with cache.lock:
+            cache.fresh_rows.pop(bind.id, None)
     return outcome
 
 

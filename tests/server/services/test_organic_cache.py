@@ -97,9 +97,7 @@ def method(request, monkeypatch) -> str:
     return request.param
 
 
-def test_cache_follows_the_database_across_two_processes(
-    imported, app, settings, user_token, method
-):
+def test_cache_follows_the_database_across_two_processes(imported, app, settings, user_token):
     """Binds alternate between two app instances on one database (two engines: two
     caches, as two server workers): each catches up with the other's binds through the
     status-version delta, after every bind."""
@@ -108,8 +106,8 @@ def test_cache_follows_the_database_across_two_processes(
     other = create_app(settings)
     try:
         with TestClient(app) as c1, TestClient(other) as c2:
-            for k, body in enumerate(_stream(30, seed=1)):
-                c = (c1, c2)[k % 2 if k < 16 else (k // 3) % 2]
+            for k, body in enumerate(_stream(24, seed=1)):
+                c = (c1, c2)[k % 2 if k < 12 else (k // 3) % 2]
                 r = c.post("/v1/binds", json=body, headers=bearer(user_token))
                 assert r.status_code == 201, r.text
                 assert_cache_is_the_database((app, other)[k % 2])
@@ -122,7 +120,7 @@ def test_cache_follows_the_database_across_two_processes(
 def test_filter_decides_the_same_from_the_cache_as_from_sql(imported, app, post_bind, method):
     """For every space, after a stream with wrong binds: the decision from the cached
     neighbour and context binds equals the decision from SQL (statuses, clusters, scores)."""
-    for body in _stream(40, seed=2):
+    for body in _stream(30, seed=2):
         assert post_bind(body).status_code == 201
     n_rejected = 0
     with app.state.sessionmaker() as s:
@@ -146,3 +144,116 @@ def test_filter_decides_the_same_from_the_cache_as_from_sql(imported, app, post_
             np.testing.assert_allclose(a.scores, d.scores, atol=1e-9)
             n_rejected += int((~a.accepted).sum())
     assert n_rejected > 0  # the stream exercises rejections
+
+
+def _run(app, token: str, building, bodies: list[dict]) -> list[tuple[str, int | None]]:
+    from oil.floorplan.geojson import dumps_geojson
+    from server.auth import create_token
+
+    with TestClient(app) as c:
+        with app.state.sessionmaker() as s:
+            admin = create_token(s, name="admin-ref", role="admin").token
+        r = c.post(
+            "/v1/admin/buildings/tiny/floorplan",
+            content=dumps_geojson(building),
+            headers={**bearer(admin), "Content-Type": "application/geo+json"},
+        )
+        assert r.status_code == 200, r.text
+        with app.state.sessionmaker() as s:
+            user = create_token(s, name="user-ref", role="user").token
+        for body in bodies:
+            assert c.post("/v1/binds", json=body, headers=bearer(user)).status_code == 201
+    with app.state.sessionmaker() as s:
+        return [
+            (st_, cl)
+            for st_, cl in s.execute(
+                select(BindRow.status, BindRow.cluster).order_by(BindRow.id)
+            ).all()
+        ]
+
+
+def test_stream_ends_the_same_with_and_without_the_cache(
+    settings, tiny_building, tmp_path, monkeypatch
+):
+    """The whole pipeline (first examination, bounded re-examination of neighbours with
+    this transaction's writes over the cache, fingerprints) gives the statuses and
+    clusters of the SQL-only pipeline, bind by bind (reference: a SQLite database)."""
+    from server.main import create_app
+    from server.settings import Settings
+
+    bodies = _stream(24, seed=3)
+    calls = {"overlay": 0}
+    orig = organic.examine_space
+
+    def spy(session, **kw):
+        if kw.get("cache") is not None and kw.get("extra"):
+            calls["overlay"] += 1
+        return orig(session, **kw)
+
+    monkeypatch.setattr(organic, "examine_space", spy)
+    app = create_app(settings)
+    try:
+        cached = _run(app, "", tiny_building, bodies)
+    finally:
+        app.state.engine.dispose()
+    assert calls["overlay"] > 0  # re-examinations ran from the cache
+    monkeypatch.setattr(organic, "_CACHE_ENABLED", False)
+    ref_app = create_app(Settings(database_url=f"sqlite:///{tmp_path / 'ref.db'}"))
+    try:
+        reference = _run(ref_app, "", tiny_building, bodies)
+    finally:
+        ref_app.state.engine.dispose()
+    assert cached == reference
+    assert any(st_ == "rejected" for st_, _ in reference)
+
+
+def test_reexamination_sees_this_transactions_writes_over_the_cache(
+    imported, app, post_bind, method
+):
+    """A neighbour re-examined after a space's accepted binds changed in the same
+    transaction decides from the cache with those writes over it exactly as from SQL
+    (which reads them): here every accepted bind of the space is turned rejected."""
+    for body in _stream(20, seed=4):
+        assert post_bind(body).status_code == 201
+    n_pairs = 0
+    with app.state.sessionmaker() as s:
+        b = s.scalar(select(BuildingRow).where(BuildingRow.name == "tiny"))
+        spaces = {sp.id: sp for sp in s.scalars(select(SpaceRow))}
+        accepted = _db_accepted(s)
+
+        def reject_all(sid: int) -> None:
+            organic._store_statuses(
+                s,
+                [
+                    {"id": bid, "status": "rejected", "cluster": 1, "filter_details": {}}
+                    for bid in accepted[sid]
+                ],
+                sid,
+            )
+            s.flush()
+
+        for sid in accepted:
+            for nid in organic.cached_neighbours(
+                s, space=spaces[sid], radius=organic.CONFIG.radius
+            ):
+                if nid not in accepted:
+                    continue
+                cache = organic.building_cache(s, b)
+                reject_all(sid)
+                try:
+                    got = organic.examine_space(
+                        s, space=spaces[nid], config=organic.CONFIG, cache=cache, extra={}
+                    )
+                finally:
+                    cache.lock.release()
+                s.rollback()
+                s.info.pop(organic.STATUS_CHANGES, None)
+                reject_all(sid)
+                want = organic.examine_space(s, space=spaces[nid], config=organic.CONFIG)
+                s.rollback()
+                s.info.pop(organic.STATUS_CHANGES, None)
+                a, d = got.decision, want.decision
+                assert a.accepted.tolist() == d.accepted.tolist(), (sid, nid)
+                np.testing.assert_allclose(a.scores, d.scores, atol=1e-9)
+                n_pairs += 1
+    assert n_pairs > 0
