@@ -67,7 +67,9 @@ class LocalizeResult:
     top_k: tuple[tuple[str, str, float], ...]  #: (building, space, posterior)
     region: UncertaintyRegion | None
     localization: Localization = field(repr=False)
-    #: The transform applied to the scan's RSSI (None: calibration off or not available).
+    #: The transform applied to the scan's RSSI: None when calibration is off or no
+    #: calibration of the scan's building is cached; the identity with ``calibrated``
+    #: False when the server could not calibrate this device model.
     calibration: RSSITransform | None = None
 
 
