@@ -48,15 +48,15 @@ from server.services.fingerprints import scope_version
 
 #: Overlapping (space, AP) pairs a model needs before it is calibrated (else identity).
 MIN_PAIRS = 20
-#: Fit Eq. 4.4's slope too. Off: offsets only (``oil eval calibration`` on UJIIndoorLoc,
-#: docs/localization.md "Devices").
+#: Fit Eq. 4.4's slope too. Off by default: offsets only (``oil eval calibration`` on
+#: UJIIndoorLoc, docs/localization.md "Devices"); ``?slope=true`` on the endpoint.
 SLOPE = False
 #: Device models that are not a model (no transform; their readings still pool).
 UNKNOWN_MODELS = frozenset({"", "unknown"})
 #: Seconds a computed document is served while newer binds arrive (CalibrationCache).
 MIN_INTERVAL_S = 30.0
 #: Part of the ETag: documents computed with other parameters are other documents.
-PARAMS_TAG = f"p{MIN_PAIRS}{'s' if SLOPE else 'o'}"
+PARAMS_TAG = f"p{MIN_PAIRS}"
 
 _Q_ACCEPTED = (
     select(BindRow.id, BindRow.client_uuid, BindRow.space_id, DeviceRow.model)
@@ -83,8 +83,8 @@ _AP: dict[str, int] = {}
 _LOCK = threading.Lock()
 
 
-def etag(building: BuildingRow, version: int) -> str:
-    return f'"cal-{building.id}-{version}-{PARAMS_TAG}"'
+def etag(building: BuildingRow, version: int, slope: bool = SLOPE) -> str:
+    return f'"cal-{building.id}-{version}-{PARAMS_TAG}{"s" if slope else "o"}"'
 
 
 def _contribution(
@@ -219,27 +219,33 @@ class CalibrationCache:
         self.max_entries = max_entries
         self.min_interval = min_interval
         self.clock = clock
-        self._docs: OrderedDict[int, CachedCalibration] = OrderedDict()
+        self._docs: OrderedDict[tuple[int, bool], CachedCalibration] = OrderedDict()
         self._lock = threading.Lock()
 
-    def usable(self, building_id: int, version: int) -> CachedCalibration | None:
+    def usable(
+        self, building_id: int, version: int, slope: bool = SLOPE
+    ) -> CachedCalibration | None:
         """The cached document if it is at ``version`` or younger than ``min_interval``."""
+        key = (building_id, slope)
         with self._lock:
-            hit = self._docs.get(building_id)
+            hit = self._docs.get(key)
             if hit is None:
                 return None
             if hit.version != version and self.clock() - hit.computed_at >= self.min_interval:
                 return None
-            self._docs.move_to_end(building_id)
+            self._docs.move_to_end(key)
             return hit
 
-    def put(self, building_id: int, version: int, doc: dict[str, Any]) -> CachedCalibration:
+    def put(
+        self, building_id: int, version: int, doc: dict[str, Any], slope: bool = SLOPE
+    ) -> CachedCalibration:
+        key = (building_id, slope)
         entry = CachedCalibration(version, self.clock(), doc)
         with self._lock:
-            old = self._docs.get(building_id)
+            old = self._docs.get(key)
             if old is None or old.version <= version:  # never replace by an older one
-                self._docs[building_id] = entry
-            self._docs.move_to_end(building_id)
+                self._docs[key] = entry
+            self._docs.move_to_end(key)
             while len(self._docs) > self.max_entries:
                 self._docs.popitem(last=False)
         return entry
@@ -254,14 +260,19 @@ def building_version(session: Session, *, building: BuildingRow) -> int:
 
 
 def building_calibration(
-    session: Session, *, building: BuildingRow, version: int, cache: CalibrationCache | None
+    session: Session,
+    *,
+    building: BuildingRow,
+    version: int,
+    cache: CalibrationCache | None,
+    slope: bool = SLOPE,
 ) -> CachedCalibration:
     """The document to serve at the building's ``version``: a usable cached one, or
     computed now (and cached)."""
-    hit = cache.usable(building.id, version) if cache is not None else None
+    hit = cache.usable(building.id, version, slope) if cache is not None else None
     if hit is not None:
         return hit
-    doc = compute_calibration(session, building=building, version=version)
+    doc = compute_calibration(session, building=building, version=version, slope=slope)
     if cache is None:
         return CachedCalibration(version, 0.0, doc)
-    return cache.put(building.id, version, doc)
+    return cache.put(building.id, version, doc, slope)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Path, Request, Response
+from fastapi import APIRouter, Path, Query, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 
 from server.api.deps import CurrentUser, ReadSessionDep
@@ -68,6 +68,10 @@ def get_calibration(
     building: Annotated[str, Path(min_length=1, max_length=200)],
     session: ReadSessionDep,
     _user: CurrentUser,
+    slope: Annotated[
+        bool,
+        Query(description="fit Eq. 4.4's slope too (default: offsets only, beta = 1)"),
+    ] = svc.SLOPE,
 ) -> BuildingCalibration | Response:
     """Per-device-model calibration of ``building``: apply ``models[<your model>]`` to a
     scan's RSSI (``beta * rssi + alpha``) before comparing it with the building's
@@ -79,14 +83,16 @@ def get_calibration(
     version a document was learned at). The ETag is the building and that version."""
     b = get_building(session, name=building)
     version = svc.building_version(session, building=b)
-    current = svc.etag(b, version)
+    current = svc.etag(b, version, slope)
     if etag_matches(request, current):
         return not_modified(current)
     cache = getattr(request.app.state, "calibration_cache", None)
     if cache is None:
         cache = request.app.state.calibration_cache = svc.CalibrationCache()
-    served = svc.building_calibration(session, building=b, version=version, cache=cache)
-    etag = svc.etag(b, served.version)
+    served = svc.building_calibration(
+        session, building=b, version=version, cache=cache, slope=slope
+    )
+    etag = svc.etag(b, served.version, slope)
     if etag_matches(request, etag):
         return not_modified(etag)
     response.headers["ETag"] = etag

@@ -146,18 +146,28 @@ def test_a_recent_document_is_served_while_binds_arrive(
     assert r.json()["version"] > first.json()["version"]
 
 
-def test_slope_fit_recovers_a_known_linear_transform(app, imported, post_bind):
-    # B = 0.8 A - 10: fitted with slopes, the two transforms compose to exactly that.
+def test_slope_fit_recovers_a_known_linear_transform(
+    app, imported, post_bind, app_client, auth, user_token
+):
+    # B = 0.8 A - 10: fitted with slopes, the two served transforms compose to exactly that.
     post_models(post_bind, {"A": lambda x: x, "B": lambda x: 0.8 * x - 10.0})
-    with app.state.sessionmaker() as s:
-        b = s.query(BuildingRow).filter_by(name="tiny").one()
-        doc = compute_calibration(
-            s, building=b, version=building_version(s, building=b), slope=True
-        )
+    r = app_client.get(
+        "/v1/buildings/tiny/calibration", params={"slope": "true"}, headers=auth(user_token)
+    )
+    doc = r.json()
+    assert (
+        doc["slope"] and r.headers["ETag"] != get_cal(app_client, auth, user_token).headers["ETag"]
+    )
     a, bb = doc["models"]["A"], doc["models"]["B"]
     beta, alpha = a["beta"] / bb["beta"], (a["alpha"] - bb["alpha"]) / bb["beta"]
     assert beta == pytest.approx(0.8, abs=0.01) and alpha == pytest.approx(-10.0, abs=0.5)
     assert a["residual_db"] < 0.1
+    with app.state.sessionmaker() as s:  # the service function gives the same
+        b = s.query(BuildingRow).filter_by(name="tiny").one()
+        same = compute_calibration(
+            s, building=b, version=building_version(s, building=b), slope=True
+        )
+    assert same == doc
 
 
 @pytest.mark.parametrize("db_backend", ["sqlite"], indirect=True)
