@@ -131,10 +131,13 @@ def test_two_binds_to_one_space_at_the_same_moment_stay_consistent(
     for sp in ("1-B", "1-C"):
         post_bind(body(sp, GOOD))
     # Widen the race window: both binds are stored (uncommitted) before either is
-    # filtered, as on a loaded server.
-    monkeypatch.setattr(
-        binds, "AFTER_BIND_STORED", [lambda s, b: time.sleep(0.05), *binds.AFTER_BIND_STORED]
-    )
+    # filtered, and each commits well after its filter ran, as on a loaded server (so
+    # in-process serialisation of the filter step alone, e.g. a cache lock, cannot
+    # pass for the floor lock).
+    def pause(s, b) -> None:
+        time.sleep(0.05)
+
+    monkeypatch.setattr(binds, "AFTER_BIND_STORED", [pause, *binds.AFTER_BIND_STORED, pause])
     rounds = 3
     ids: list[tuple[str, str]] = []
     for k in range(rounds):
