@@ -208,6 +208,18 @@ class SelfCalibration:
             self._setup()
         r = self._rows(scan)[0]
         cols, raw, res = self._localize_row(r, prior)
+        return self._update(cols, raw, res)
+
+    def localize_scan(self, scan: Mapping[str, float], *, prior: np.ndarray | None = None):
+        """:meth:`localize_and_update` for a scan ``{ap_id: dBm}`` (the client's form; APs the
+        localizer does not know are ignored)."""
+        if not hasattr(self, "stats_"):
+            self._setup()
+        cols, raw = self.localizer.encode(scan)
+        res = self.localizer.localize_indexed(cols, self.coef_ * raw + self.intercept_, prior=prior)
+        return self._update(cols, raw, res)
+
+    def _update(self, cols: np.ndarray, raw: np.ndarray, res):
         self.n_scans_ += 1
         if res.best is not None and not res.unknown:
             self.n_localized_ += 1

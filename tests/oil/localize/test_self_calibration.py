@@ -130,3 +130,17 @@ def test_works_with_oil_localizers_and_validates_input() -> None:
         sc.partial_fit(scans)  # 16 columns, 17 expected
     with pytest.raises(RuntimeError, match="fitted"):
         SelfCalibration(HierarchicalLocalizer()).partial_fit(scans)
+
+
+def test_mapping_scans_match_matrix_rows() -> None:
+    rng = np.random.default_rng(5)
+    means = _means(rng)
+    loc = _thesis(_db(means, rng))
+    scans, _ = _device(means, rng, 60, alpha=6.0)
+    rows = SelfCalibration(loc, ap_ids=APS)
+    maps = SelfCalibration(loc)
+    for r in scans:
+        a = rows.localize_and_update(r)
+        b = maps.localize_scan({APS[j]: float(r[j]) for j in np.flatnonzero(~np.isnan(r))})
+        assert a.best == b.best
+    assert maps.intercept_ == pytest.approx(rows.intercept_) and maps.intercept_ > 3.0
