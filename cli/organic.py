@@ -126,6 +126,9 @@ def tune_threshold(data: str, json_out: str, method: str, seed: int, png_dir: st
               show_default=True, help="Thesis-method cut-offs compared in Fig. 3-7.")
 @click.option("--margin", default=3.0, show_default=True, help="Contrast method margin (dB).")
 @click.option("--radius", default=20.0, show_default=True, help="Neighbour radius (m).")
+@click.option("--local-binds", default=None, type=click.IntRange(1),
+              help="Contrast method: nearest neighbours only until this many binds are local "
+                   "(density-adaptive; default: every neighbour within --radius).")
 @click.option("--p-errors", default="0,0.1,0.2,0.3,0.4,0.5,0.6,0.8,1.0", show_default=True,
               help="Fig. 3-8 sweep ('' to skip).")
 @click.option("--n-test", default=1000, show_default=True, help="Held-out scans per point.")
@@ -145,7 +148,8 @@ def tune_threshold(data: str, json_out: str, method: str, seed: int, png_dir: st
                    "thesis models; the thesis's deployment used N810 tablets: N810,N810b).")
 @click.option("--json", "json_out", required=True)
 @click.option("--png", "png_dir", default=None)
-def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radius, p_errors,
+def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radius, local_binds,
+                 p_errors,
                  n_test, localizer, relabel, prompting_runs, grid, max_binds, binds_per_space,
                  sim_devices, json_out, png_dir) -> None:
     """Figures 3-6, 3-7, 3-8 on the UJIIndoorLoc organic stream or the simulator."""
@@ -160,10 +164,12 @@ def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radi
         raise click.UsageError("--radius, --margin must be >= 0 and --d-star > 0")
     ob, name = _load_data(data, max_binds, seed, 4, 10, binds_per_space, sim_devices)
     chosen = BindFilter(d_star=d_stars[0] if d_stars else 12.0, radius=radius, method=method,
-                        margin=margin)
+                        margin=margin, local_binds=local_binds)
     filters = {f"thesis_d{d:g}": BindFilter(d_star=d, radius=radius) for d in d_stars}
-    filters[f"contrast_m{margin:g}"] = BindFilter(method="contrast", radius=radius, margin=margin)
-    head = f"thesis_d{chosen.d_star:g}" if method == "thesis" else f"contrast_m{margin:g}"
+    contrast = f"contrast_m{margin:g}" + (f"_k{local_binds}" if local_binds else "")
+    filters[contrast] = BindFilter(method="contrast", radius=radius, margin=margin,
+                                   local_binds=local_binds)
+    head = f"thesis_d{chosen.d_star:g}" if method == "thesis" else contrast
     with tqdm(total=len(filters), desc="Fig. 3-7 filters") as bar:
         comp = filter_comparison(ob, p_error, error_model, filters, seed, progress=bar.update)
     result = {
@@ -171,6 +177,7 @@ def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radi
         "p_error": p_error, "error_model": error_model, "seed": seed, "method": method,
         "headline_filter": head, "localizer": localizer,
         "binds_per_space_option": binds_per_space, "sim_devices": sim_devices,
+        "local_binds": local_binds,
         "mean_binds_per_bound_space": ob.n_binds / max(len(set(ob.space.tolist())), 1),
         "precision": comp[head]["precision"], "recall": comp[head]["recall"],
         "filters": comp,

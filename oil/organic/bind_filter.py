@@ -18,6 +18,13 @@ space pairs are always from different phones there: median 10.7 dB, while pairs 
 but in different spaces are at 16 dB and pairs 80 m+ apart at 20 dB). It also does not
 need several binds per space (UJI has about two), only some accepted binds nearby.
 
+``local_binds=K`` (beyond the thesis; off by default) makes *local* density-adaptive: the
+space's own binds plus the nearest neighbours' accepted binds, neighbour by neighbour, only
+until K binds are gathered. In a sparse database (UJI: ~2 binds a space) that is still the
+whole radius; in a dense one only the adjacent rooms, so a bind from a room 10-20 m away —
+inside the radius, where a same-floor error usually lands — no longer counts as a local
+match (measured in docs/organic.md, Fig. 3-8 on the simulator).
+
 Binds are kept with their status: the filter only decides, callers store. The incremental
 API is :meth:`BindFilter.examine` for one space; :class:`oil.organic.bind_store.BindStore`
 keeps the in-process state and does the bounded re-examination of neighbours.
@@ -129,6 +136,10 @@ class BindFilter:
         its best match anywhere in the context.
     max_reexamine : int, default=8
         Bound on the neighbours re-examined after a space's accepted set changes.
+    local_binds : int or None, default=None
+        Contrast method: use only the nearest neighbours (``neighbour_accepted`` is taken in
+        its order, nearest first) until the space's other binds plus theirs number at least
+        this many; ``None`` uses every neighbour within ``radius``.
     """
 
     def __init__(
@@ -138,18 +149,22 @@ class BindFilter:
         method: str = "thesis",
         margin: float = 3.0,
         max_reexamine: int = 8,
+        local_binds: int | None = None,
     ) -> None:
         self.d_star = d_star
         self.radius = radius
         self.method = method
         self.margin = margin
         self.max_reexamine = max_reexamine
+        self.local_binds = local_binds
 
     def _check(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
         if self.d_star <= 0 or self.radius < 0 or self.max_reexamine < 0:
             raise ValueError("d_star must be > 0, radius and max_reexamine >= 0")
+        if self.local_binds is not None and self.local_binds < 1:
+            raise ValueError(f"local_binds must be >= 1 or None, got {self.local_binds}")
 
     # --- Eq. 3.2 + 3.3 -------------------------------------------------------------
     def cluster(self, vectors: np.ndarray) -> np.ndarray:
@@ -209,7 +224,17 @@ class BindFilter:
     ) -> Decision:
         n = len(binds)
         k = binds.vectors.shape[1]
-        local = Binds.concat(list(nbrs.values()), k)
+        parts = list(nbrs.values())
+        if self.local_binds is not None:
+            # density-adaptive neighbourhood: nearest neighbours until K binds are local
+            have, near = n - 1, []
+            for b in parts:
+                if have >= self.local_binds:
+                    break
+                near.append(b)
+                have += len(b)
+            parts = near
+        local = Binds.concat(parts, k)
         d_own = pairwise_signal_distance(binds.vectors)
         np.fill_diagonal(d_own, np.inf)
         best_local = d_own.min(axis=1) if n > 1 else np.full(n, np.inf)

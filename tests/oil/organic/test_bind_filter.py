@@ -63,6 +63,26 @@ def test_contrast_rejects_bind_matching_elsewhere():
     assert d.scores[1] > 3 >= d.scores[0]
 
 
+def test_contrast_local_binds_drops_far_neighbours_once_enough_binds_are_local():
+    # a bind from room C claimed in A: C is a neighbour of A (inside the radius) but farther
+    # than N1; with every neighbour it matches C "locally" and is kept; with local_binds=4 the
+    # own binds + N1 are local enough, C's binds count only as context, and it is rejected
+    C = np.array([-100.0, -70.0, -55.0, -100.0, -65.0, -100.0])
+    own = np.vstack([_near(A, 3), C[None] + 0.5])
+    nbrs = {"N1": _binds(_near(A, 3), "n"), "C": _binds(_near(C, 3), "c")}  # nearest first
+    context = Binds.concat([nbrs["N1"], nbrs["C"], _binds(_near(B, 3), "f")], len(A))
+    plain = BindFilter(method="contrast").examine("A", _binds(own), nbrs, context)
+    assert plain.accepted.all()
+    adaptive = BindFilter(method="contrast", local_binds=4).examine("A", _binds(own), nbrs, context)
+    assert adaptive.accepted.tolist() == [True, True, True, False]
+    # a sparse space still reaches out to every neighbour it needs
+    sparse = BindFilter(method="contrast", local_binds=4).examine(
+        "A", _binds(C[None] + 0.5), nbrs, context)
+    assert sparse.accepted.all()
+    with pytest.raises(ValueError, match="local_binds"):
+        BindFilter(method="contrast", local_binds=0).examine("A", _binds(own), nbrs, context)
+
+
 def test_invalid_method():
     with pytest.raises(ValueError, match="method"):
         BindFilter(method="nope").examine("A", _binds(A[None]), {})
