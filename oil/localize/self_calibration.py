@@ -17,8 +17,9 @@ Online (:meth:`SelfCalibration.partial_fit`): the estimate after scan n uses onl
 Two details matter:
 
 * **Errors in variables.** A single reading has ~4 dB of noise, the fingerprint mean
-  almost none. Regressing the reference mean on the reading attenuates the slope (beta ~0.85
-  on UJIIndoorLoc even for an unbiased phone), so the reading is regressed on the reference
+  almost none. Regressing the reference mean on the reading attenuates the slope (0.84 for
+  UJIIndoorLoc's training scans against their own spaces' means, where it is 1; the inverse
+  regression gives 1.000), so the reading is regressed on the reference
   (``s_dev = c * s_ref + d``, noise in the dependent variable: unbiased) and inverted,
   ``beta = 1 / c``, ``alpha = -d / c``.
 * **Few scans.** The fit is a ridge towards the identity with the weight of ``prior_pairs``
@@ -30,7 +31,8 @@ Only sufficient statistics are kept (five sums), so an update costs one localiza
 O(heard APs). Measured on UJIIndoorLoc (docs/localization.md): it recovers almost all of
 an oracle (labelled) calibration's gain for the thesis's model (no offset search); for OIL's
 localizers, whose per-scan offset search and cosine k-NN already absorb the held-out phones'
-offsets, even the oracle gains nothing, and self-calibration costs ~0.05 m.
+offsets, even the oracle gains nothing: on top of the search it costs ~0.05 m, and in place
+of it (``rssi_offsets=(0.0,)``) it gives the same accuracy at a single offset's cost.
 """
 
 from __future__ import annotations
