@@ -66,15 +66,43 @@ def untrim(enc: Sequence[int], n_bins: int = GRID.n_bins) -> np.ndarray:
     return row
 
 
+def _add_trimmed(a: list[int], b: Sequence[int]) -> list[int]:
+    """Two ``[first_bin, c...]`` rows added (result possibly with zero ends)."""
+    na, nb = len(a) - 1, len(b) - 1
+    if nb <= 0:
+        return a
+    if na <= 0:
+        return list(b)
+    la, lb = int(a[0]), int(b[0])
+    lo = min(la, lb)
+    row = [0] * (max(la + na, lb + nb) - lo)
+    for i in range(na):
+        row[la - lo + i] += a[1 + i]
+    for i in range(nb):
+        row[lb - lo + i] += b[1 + i]
+    return [lo, *row]
+
+
+def _retrim(enc: list[int]) -> list[int]:
+    a, b = 1, len(enc) - 1
+    while a <= b and not enc[a]:
+        a += 1
+    if a > b:
+        return [0]
+    while not enc[b]:
+        b -= 1
+    return [int(enc[0]) + a - 1, *map(int, enc[a : b + 1])]
+
+
 def sum_counts(parts: Iterable[dict[str, list[int]]]) -> dict[str, list[int]]:
-    """Sum trimmed count dictionaries AP by AP."""
-    acc: dict[str, np.ndarray] = {}
+    """Sum trimmed count dictionaries AP by AP (plain lists: a fingerprint has tens of
+    APs of tens of bins, where array set-up per AP cost more than the sums)."""
+    acc: dict[str, list[int]] = {}
     for part in parts:
         for ap, enc in part.items():
-            row = untrim(enc)
-            old = acc.get(ap)
-            acc[ap] = row if old is None else old + row
-    return {ap: trim(acc[ap]) for ap in sorted(acc)}
+            cur = acc.get(ap)
+            acc[ap] = list(enc) if cur is None else _add_trimmed(cur, enc)
+    return {ap: _retrim(acc[ap]) for ap in sorted(acc)}
 
 
 @dataclass(frozen=True, slots=True)
@@ -240,35 +268,44 @@ def lock_floor_state(session: Session, *, floor: FloorRow) -> None:
         floor_state(session, floor=floor, lock=True)
 
 
+_FST = OrganicFloorStateRow.__table__
+_Q_FLOOR_VERSION = (
+    update(_FST)
+    .where(_FST.c.floor_id == bindparam("fid"))
+    .values(fingerprint_version=bindparam("v"), updated_at=bindparam("now"))
+)
+
+
 def set_floor_fingerprint_version(session: Session, *, floor_id: int, version: int) -> None:
     """The floor's fingerprint version (the building version of its last change)."""
     row = session.identity_map.get(identity_key(OrganicFloorStateRow, floor_id))
     if row is not None:
         row.fingerprint_version = version
         return
-    session.execute(
-        update(OrganicFloorStateRow)
-        .where(OrganicFloorStateRow.floor_id == floor_id)
-        .values(fingerprint_version=version, updated_at=utcnow())
-        .execution_options(synchronize_session=False)
-    )
+    session.connection().execute(_Q_FLOOR_VERSION, {"fid": floor_id, "v": version, "now": utcnow()})
+
+
+_BST = OrganicBuildingStateRow.__table__
+#: Prebuilt Core statements (bound parameters, compiled once; no ORM bulk-update path).
+_Q_NEXT_VERSION = (
+    update(_BST)
+    .where(_BST.c.building_id == bindparam("bid"))
+    .values(fingerprint_version=_BST.c.fingerprint_version + 1, updated_at=bindparam("now"))
+    .returning(_BST.c.fingerprint_version)
+)
 
 
 def next_fingerprint_version(session: Session, *, building_id: int) -> int:
     """Increment and return the building's fingerprint version. The row stays locked until
     commit, so versions are handed out in commit order (``since`` deltas never miss one)."""
-    t = OrganicBuildingStateRow
-    stmt = (
-        update(t)
-        .where(t.building_id == building_id)
-        .values(fingerprint_version=t.fingerprint_version + 1, updated_at=utcnow())
-        .returning(t.fingerprint_version)
-        .execution_options(synchronize_session=False)
-    )
-    v = session.execute(stmt).scalar_one_or_none()
+    params = {"bid": building_id, "now": utcnow()}
+    v = session.connection().execute(_Q_NEXT_VERSION, params).scalar_one_or_none()
     if v is None:  # first time for this building
         building_state(session, building_id=building_id)
-        v = session.execute(stmt).scalar_one()
+        v = session.connection().execute(_Q_NEXT_VERSION, params).scalar_one()
+    obj = session.identity_map.get(identity_key(OrganicBuildingStateRow, building_id))
+    if obj is not None:
+        session.expire(obj)
     return int(v)
 
 
@@ -295,6 +332,25 @@ _Q_FP_CORE = select(_FP.id, _FP.aps, _FP.n_scans, _FP.n_binds, _FP.removed).wher
 )
 
 
+_FPT = SpaceFingerprintRow.__table__
+_Q_FP_ADD = (
+    update(_FPT)
+    .where(_FPT.c.id == bindparam("fp"))
+    .values(
+        aps=bindparam("aps"),
+        n_scans=bindparam("n_scans"),
+        n_binds=bindparam("n_binds"),
+        version=bindparam("version"),
+        space_id=bindparam("space_id"),
+        floor_id=bindparam("floor_id"),
+        floor_name=bindparam("floor_name"),
+        centroid_x=bindparam("cx"),
+        centroid_y=bindparam("cy"),
+        updated_at=bindparam("now"),
+    )
+)
+
+
 def add_to_fingerprint(
     session: Session,
     *,
@@ -313,22 +369,21 @@ def add_to_fingerprint(
         return False
     fid, aps, old_scans, old_binds, _ = row
     new = sum_counts([aps, counts])
-    session.execute(
-        update(_FP)
-        .where(_FP.id == fid)
-        .values(
-            aps=new,
-            n_scans=old_scans + n_scans,
-            n_binds=old_binds + 1,
-            version=version,
-            space_id=space.id,
-            floor_id=space.floor_id,
-            floor_name=floor_name,
-            centroid_x=space.centroid_x,
-            centroid_y=space.centroid_y,
-            updated_at=utcnow(),
-        )
-        .execution_options(synchronize_session=False)
+    session.connection().execute(
+        _Q_FP_ADD,
+        {
+            "fp": fid,
+            "aps": new,
+            "n_scans": old_scans + n_scans,
+            "n_binds": old_binds + 1,
+            "version": version,
+            "space_id": space.id,
+            "floor_id": space.floor_id,
+            "floor_name": floor_name,
+            "cx": space.centroid_x,
+            "cy": space.centroid_y,
+            "now": utcnow(),
+        },
     )
     obj = session.identity_map.get(identity_key(_FP, fid))
     if obj is not None:
