@@ -261,10 +261,12 @@ _Q_LOCK_FLOOR = (
 )
 
 
-def lock_floor_state(session: Session, *, floor: FloorRow) -> None:
+def lock_floor_state(session: Session, *, floor_id: int) -> None:
     """Take the floor's state row ``FOR UPDATE`` (created if missing) without loading it
     (its Voronoi JSON is read only when coverage changes)."""
-    if session.connection().scalar(_Q_LOCK_FLOOR, {"fid": floor.id}) is None:
+    if session.connection().scalar(_Q_LOCK_FLOOR, {"fid": floor_id}) is None:
+        floor = session.get(FloorRow, floor_id)
+        assert floor is not None
         floor_state(session, floor=floor, lock=True)
 
 

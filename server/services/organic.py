@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 from sqlalchemy import bindparam, func, or_, select, update
 from sqlalchemy.orm import Session
+from sqlalchemy.orm.attributes import set_committed_value
 from sqlalchemy.orm.util import identity_key
 
 from oil.organic.bind_filter import BindFilter, Binds, Decision
@@ -299,25 +300,48 @@ def _space_binds(session: Session, space_id: int, fresh: int | None = None) -> l
     return [_OwnBind(bid, status, cluster, means[bid]) for bid, status, cluster, _ in rows]
 
 
+_BT = BindRow.__table__
+#: Status writes and stamps as prebuilt Core statements (no ORM unit of work per bind).
+_Q_SET_STATUS = (
+    update(_BT)
+    .where(_BT.c.id == bindparam("b_id"))
+    .values(
+        status=bindparam("b_status"),
+        cluster=bindparam("b_cluster"),
+        filter_details=bindparam("b_details"),
+    )
+)
+_Q_STAMP = (
+    update(_BT)
+    .where(_BT.c.id.in_(bindparam("ids", expanding=True)))
+    .values(status_version=bindparam("v"))
+)
+
+
 def _store_statuses(session: Session, changes: list[dict[str, Any]], space_id: int) -> None:
-    """Write status/cluster/details; ORM objects already in the session (the new bind)
-    are updated in place, the others with one executemany UPDATE by primary key. Each
-    write is remembered (:data:`STATUS_CHANGES`) for the status-version stamp."""
-    bulk = []
+    """Write status/cluster/details with one executemany UPDATE by primary key (visible
+    to this transaction's reads at once); ORM objects in the session (the new bind) get
+    the values as committed state (no second UPDATE at flush). Each write is remembered
+    (:data:`STATUS_CHANGES`) for the status-version stamp."""
+    rows = []
     log = session.info.setdefault(STATUS_CHANGES, {})
     for ch in changes:
         log[ch["id"]] = (space_id, ch["status"])
         obj = session.identity_map.get(identity_key(BindRow, ch["id"]))
         if obj is not None:
-            obj.status, obj.cluster, obj.filter_details = (
-                ch["status"],
-                ch["cluster"],
-                ch["filter_details"],
-            )
-        else:
-            bulk.append(ch)
-    if bulk:
-        session.execute(update(BindRow), bulk)
+            set_committed_value(obj, "status", ch["status"])
+            set_committed_value(obj, "cluster", ch["cluster"])
+            set_committed_value(obj, "filter_details", ch["filter_details"])
+        rows.append(
+            {
+                "b_id": ch["id"],
+                "b_status": ch["status"],
+                "b_cluster": ch["cluster"],
+                "b_details": ch["filter_details"],
+            }
+        )
+    if rows:
+        session.connection().execute(_Q_SET_STATUS, rows)
 
 
 def _accepted_means(
@@ -336,6 +360,22 @@ def _accepted_means(
 
 
 _FLOORS: dict[tuple[int, int], list[int]] = {}
+_FLOOR_NAMES: dict[tuple[int, int], dict[int, str]] = {}
+_Q_FLOOR_NAMES = select(FloorRow.id, FloorRow.name).where(FloorRow.building_id == bindparam("bid"))
+
+
+def _floor_names(session: Session, building_id: int) -> dict[int, str]:
+    """``{floor id: name}`` of a building, memoised per plan version."""
+    b = session.get(BuildingRow, building_id)
+    key = (building_id, b.plan_version if b else -1)
+    hit = _FLOOR_NAMES.get(key)
+    if hit is None:
+        if len(_FLOOR_NAMES) > 10_000:
+            _FLOOR_NAMES.clear()
+        hit = _FLOOR_NAMES[key] = dict(
+            session.connection().execute(_Q_FLOOR_NAMES, {"bid": building_id}).all()
+        )
+    return hit
 
 
 def _building_floors(session: Session, building_id: int) -> list[int]:
@@ -462,7 +502,18 @@ class AcceptedCache:
             else:
                 bisect.insort(lst, bid, key=lambda b: -b)  # most recent (highest id) first
             self.space_of[bid] = space_id
-            self._floor.pop(self.floor_of[space_id], None)
+            fid = self.floor_of[space_id]
+            hit = self._floor.get(fid)
+            if hit is not None and (not len(hit[0]) or bid > hit[0][0]):
+                # The usual case, a new bind (the highest id): put it first, no re-sort.
+                ids, sps, rows = hit
+                self._floor[fid] = (
+                    np.concatenate(([bid], ids)),
+                    np.concatenate(([space_id], sps)),
+                    np.concatenate(([self.row_of[bid]], rows)),
+                )
+            else:
+                self._floor.pop(fid, None)
 
     # reads (under ``lock``) ----------------------------------------------------------
     # ``ov``: this transaction's status writes by space, ``{space: {bind: status}}``, over
@@ -659,20 +710,13 @@ def on_bind_committed(session: Session) -> None:
 def _stamp(session: Session, version: int) -> dict[int, tuple[int | None, str]]:
     """Stamp this transaction's status writes with the building version (0003)."""
     ch: dict[int, tuple[int | None, str]] = session.info.pop(STATUS_CHANGES, None) or {}
-    ids = []
-    for bid in ch:
+    ids = list(ch)
+    for bid in ids:
         obj = session.identity_map.get(identity_key(BindRow, bid))
         if obj is not None:
-            obj.status_version = version
-        else:
-            ids.append(bid)
+            set_committed_value(obj, "status_version", version)
     for k in range(0, len(ids), 500):
-        session.execute(
-            update(BindRow)
-            .where(BindRow.id.in_(ids[k : k + 500]))
-            .values(status_version=version)
-            .execution_options(synchronize_session=False)
-        )
+        session.connection().execute(_Q_STAMP, {"ids": ids[k : k + 500], "v": version})
     return ch
 
 
@@ -921,15 +965,10 @@ def _finish(
     to_rebuild: dict[int, SpaceRow],
     bound_changes: dict[int, tuple[bool, bool]],
     outcome: Outcome,
-    floors: dict[int, FloorRow],
     increments: dict[int, fps.Features] | None = None,
 ) -> Outcome:
-    for s in to_rebuild.values():
-        if s.floor_id not in floors:
-            floors[s.floor_id] = session.get(FloorRow, s.floor_id)
     if to_rebuild:
-        # The version first (lock order: floor rows, then this row), so the status
-        # writes carry their stamp in the same UPDATE; then flush for the reads below.
+        # Lock order: floor rows (taken before), then the building's version row.
         with session.no_autoflush:
             version = fps.next_fingerprint_version(session, building_id=building_id)
             outcome.status_changes = _stamp(session, version)
@@ -938,7 +977,7 @@ def _finish(
             session,
             spaces=to_rebuild.values(),
             version=version,
-            floor_names={fid: f.name for fid, f in floors.items()},
+            floor_names=_floor_names(session, building_id),
             increments=increments,
         )
         for fid in {s.floor_id for s in changed}:
@@ -951,7 +990,7 @@ def _finish(
             s = to_rebuild.get(sid) or session.get(SpaceRow, sid)
             by_floor[s.floor_id][0 if now else 1].append(s.name)
     for fid, (up, down) in by_floor.items():
-        floor = floors.get(fid) or session.get(FloorRow, fid)
+        floor = session.get(FloorRow, fid)
         if cov.update_floor(session, floor=floor, became_bound=up, became_unbound=down):
             outcome.coverage_floors.append(fid)
     session.info.pop(STATUS_CHANGES, None)  # no accepted set changed: nothing to stamp
@@ -970,11 +1009,9 @@ def on_bind_stored(
         return outcome
     space = session.get(SpaceRow, bind.space_id)
     assert space is not None
-    floor = session.get(FloorRow, space.floor_id)
-    assert floor is not None
     # Serialise this floor's binds (the state row itself is loaded only if coverage
     # changes).
-    fps.lock_floor_state(session, floor=floor)
+    fps.lock_floor_state(session, floor_id=space.floor_id)
     feat = fps.new_bind_features(session, bind_id=bind.id)
     nbr_ids = cached_neighbours(session, space=space, radius=config.radius)
     # Validated after the floor lock: the space's and its neighbours' accepted sets are
@@ -1028,7 +1065,6 @@ def on_bind_stored(
         to_rebuild=to_rebuild,
         bound_changes=bound,
         outcome=outcome,
-        floors={floor.id: floor},
         increments=increments,
     )
     if cache is not None and outcome.status_changes:
