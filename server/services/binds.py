@@ -15,12 +15,22 @@ import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import datetime
+from typing import Any
 
 from sqlalchemy import bindparam, func, insert, select
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, make_transient_to_detached
 
-from server.models import BindRow, BindScanRow, BuildingRow, DeviceRow, SpaceRow, UserRow
+from server.models import (
+    BindRow,
+    BindScanRow,
+    BindStatus,
+    BuildingRow,
+    DeviceRow,
+    SpaceRow,
+    UserRow,
+    utcnow,
+)
 from server.problems import Conflict, InvalidInput, NotFound
 from server.services.scans import ScanData, add_scans, get_or_create_device, scans_in_interval
 
@@ -46,6 +56,8 @@ class BindOutcome:
 
 
 _Q_BIND_ID = select(BindRow.id).where(BindRow.client_uuid == bindparam("u"))
+_INSERT_BIND = insert(BindRow.__table__).returning(BindRow.__table__.c.id)
+_INSERT_BIND_SCANS = insert(BindScanRow.__table__)
 
 
 def find_bind(session: Session, *, client_uuid: uuid.UUID) -> BindRow | None:
@@ -170,22 +182,29 @@ def create_bind(
                     field="body.scans",
                     code="no-scans",
                 )
-        bind = BindRow(
-            client_uuid=client_uuid,
-            user_id=user.id,
-            device_id=device.id,
-            building_id=building_row.id,
-            space_id=space_row.id,
-            space_name=space_row.name,
-            start_time=start,
-            end_time=end,
-            filter_details={},
-        )
+        # Core INSERT ... RETURNING id, then the row enters the session as persistent
+        # (no unit-of-work INSERT; the hooks and the answer read the ORM object).
+        values: dict[str, Any] = {
+            "client_uuid": client_uuid,
+            "user_id": user.id,
+            "device_id": device.id,
+            "building_id": building_row.id,
+            "space_id": space_row.id,
+            "space_name": space_row.name,
+            "start_time": start,
+            "end_time": end,
+            "received_at": utcnow(),
+            "status": BindStatus.PENDING.value,
+            "cluster": None,
+            "filter_details": {},
+            "orphaned": False,
+            "status_version": None,
+        }
+        conn = session.connection()
+        bind = BindRow(id=conn.execute(_INSERT_BIND, values).scalar_one(), **values)
+        make_transient_to_detached(bind)
         session.add(bind)
-        session.flush()
-        session.execute(
-            insert(BindScanRow), [{"bind_id": bind.id, "scan_id": sid} for sid in scan_ids]
-        )
+        conn.execute(_INSERT_BIND_SCANS, [{"bind_id": bind.id, "scan_id": sid} for sid in scan_ids])
         if scans is not None:
             session.info.setdefault(INLINE_READINGS, {})[bind.id] = inline
         try:

@@ -159,7 +159,18 @@ def neighbours(session: Session, *, space: SpaceRow, radius: float) -> list[int]
     return [s for s, _ in sorted(dist.items(), key=lambda kv: (kv[1], kv[0]))]
 
 
-_NEIGHBOURS: dict[tuple[int, int, int, float], list[int]] = {}
+#: Per-engine memos (a plan's neighbourhoods, floor ids and names): keyed by the engine
+#: as well, since building and floor ids repeat across databases.
+_MEMOS: weakref.WeakKeyDictionary[Any, dict[str, dict[Any, Any]]] = weakref.WeakKeyDictionary()
+_MEMOS_LOCK = threading.Lock()
+
+
+def _memo(session: Session, name: str) -> dict[Any, Any]:
+    engine = session.get_bind()
+    with _MEMOS_LOCK:
+        return _MEMOS.setdefault(engine, {}).setdefault(name, {})
+
+
 _NEIGHBOURS_MAX = 200_000
 
 
@@ -168,11 +179,12 @@ def cached_neighbours(session: Session, *, space: SpaceRow, radius: float) -> li
     neighbourhood is a function of the plan alone, and every re-import bumps the version."""
     b = session.get(BuildingRow, space.building_id)
     key = (space.building_id, b.plan_version if b else -1, space.id, float(radius))
-    hit = _NEIGHBOURS.get(key)
+    memo = _memo(session, "neighbours")
+    hit = memo.get(key)
     if hit is None:
-        if len(_NEIGHBOURS) >= _NEIGHBOURS_MAX:
-            _NEIGHBOURS.clear()
-        hit = _NEIGHBOURS[key] = neighbours(session, space=space, radius=radius)
+        if len(memo) >= _NEIGHBOURS_MAX:
+            memo.clear()
+        hit = memo[key] = neighbours(session, space=space, radius=radius)
     return list(hit)
 
 
@@ -359,8 +371,6 @@ def _accepted_means(
     return {sid: [(bid, means[bid]) for bid, _ in v] for sid, v in picked.items()}
 
 
-_FLOORS: dict[tuple[int, int], list[int]] = {}
-_FLOOR_NAMES: dict[tuple[int, int], dict[int, str]] = {}
 _Q_FLOOR_NAMES = select(FloorRow.id, FloorRow.name).where(FloorRow.building_id == bindparam("bid"))
 
 
@@ -368,11 +378,12 @@ def _floor_names(session: Session, building_id: int) -> dict[int, str]:
     """``{floor id: name}`` of a building, memoised per plan version."""
     b = session.get(BuildingRow, building_id)
     key = (building_id, b.plan_version if b else -1)
-    hit = _FLOOR_NAMES.get(key)
+    memo = _memo(session, "floor_names")
+    hit = memo.get(key)
     if hit is None:
-        if len(_FLOOR_NAMES) > 10_000:
-            _FLOOR_NAMES.clear()
-        hit = _FLOOR_NAMES[key] = dict(
+        if len(memo) > 10_000:
+            memo.clear()
+        hit = memo[key] = dict(
             session.connection().execute(_Q_FLOOR_NAMES, {"bid": building_id}).all()
         )
     return hit
@@ -382,11 +393,12 @@ def _building_floors(session: Session, building_id: int) -> list[int]:
     """Floor ids of a building, memoised per plan version (every re-import bumps it)."""
     b = session.get(BuildingRow, building_id)
     key = (building_id, b.plan_version if b else -1)
-    hit = _FLOORS.get(key)
+    memo = _memo(session, "floors")
+    hit = memo.get(key)
     if hit is None:
-        if len(_FLOORS) > 10_000:
-            _FLOORS.clear()
-        hit = _FLOORS[key] = list(session.connection().scalars(_Q_FLOORS, {"bid": building_id}))
+        if len(memo) > 10_000:
+            memo.clear()
+        hit = memo[key] = list(session.connection().scalars(_Q_FLOORS, {"bid": building_id}))
     return hit
 
 
