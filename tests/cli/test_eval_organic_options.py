@@ -40,7 +40,8 @@ def test_cli_binds_per_space_in_json(tmp_path):
     out = tmp_path / "r.json"
     res = CliRunner().invoke(eval_organic, [
         "--data", "sim", "--binds-per-space", "1", "--sim-devices", "N810,N810b",
-        "--p-errors", "", "--d-star", "12", "--prompting-runs", "0", "--json", str(out)])
+        "--local-binds", "24", "--p-errors", "", "--d-star", "12", "--prompting-runs", "0",
+        "--json", str(out)])
     assert res.exit_code == 0, res.output
     r = json.loads(out.read_text())
     assert r["n_binds"] == r["n_spaces"] == 128
@@ -48,6 +49,8 @@ def test_cli_binds_per_space_in_json(tmp_path):
     assert r["mean_binds_per_bound_space"] > 1  # random rooms: some get none, some several
     for k in ("precision", "recall", "filters"):
         assert k in r
+    assert r["local_binds"] == 24 and r["headline_filter"] == "contrast_m3_k24"
+    assert set(r["filters"]) == {"thesis_d12", "contrast_m3_k24"}
 
 
 @pytest.mark.parametrize("args, message", [
@@ -56,6 +59,7 @@ def test_cli_binds_per_space_in_json(tmp_path):
     (["--data", "sim", "--binds-per-space", "0"], "binds-per-space"),
     (["--data", "sim", "--sim-devices", "N810,iPhone"], "iPhone"),
     (["--data", "x.csv", "--sim-devices", "N810"], "only for --data sim"),
+    (["--data", "sim", "--local-binds", "0"], "local-binds"),
 ])
 def test_cli_rejects_bad_density_options(tmp_path, args, message):
     res = CliRunner().invoke(eval_organic, [*args, "--json", str(tmp_path / "r.json")])
