@@ -151,6 +151,9 @@ def features_from_readings(
     return Features(n_scans=int(n_scans), mean=mean, counts=counts)
 
 
+_INSERT_FEATURES = insert(BindFeatureRow.__table__)
+
+
 def new_bind_features(session: Session, *, bind_id: int) -> Features:
     """Compute and store the features of a bind stored in this transaction from the
     inline scans it was stored with (one Core INSERT; no ORM object to flush)."""
@@ -159,9 +162,9 @@ def new_bind_features(session: Session, *, bind_id: int) -> Features:
         row = bind_features(session, bind=session.get(BindRow, bind_id), new=True)
         return Features(row.n_scans, row.mean, row.counts)
     f = features_from_readings(*inline)
-    session.execute(
-        insert(BindFeatureRow),
-        [{"bind_id": bind_id, "n_scans": f.n_scans, "mean": f.mean, "counts": f.counts}],
+    session.connection().execute(
+        _INSERT_FEATURES,
+        {"bind_id": bind_id, "n_scans": f.n_scans, "mean": f.mean, "counts": f.counts},
     )
     return f
 

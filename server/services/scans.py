@@ -47,14 +47,21 @@ def get_or_create_device(
     return device
 
 
+_INSERT_SCANS = insert(ScanRow.__table__).returning(
+    ScanRow.__table__.c.id, sort_by_parameter_order=True
+)
+_INSERT_READINGS = insert(ReadingRow.__table__)
+
+
 def add_scans(session: Session, *, device: DeviceRow, scans: Sequence[ScanData]) -> list[int]:
     """Insert scans and their readings (two bulk statements, no commit); their ids in order."""
     if not scans:
         return []
     now = utcnow()
+    conn = session.connection()  # Core (no ORM bulk-insert layer): the same statements
     ids = list(
-        session.scalars(
-            insert(ScanRow).returning(ScanRow.id, sort_by_parameter_order=True),
+        conn.scalars(
+            _INSERT_SCANS,
             [{"device_id": device.id, "timestamp": s.timestamp, "received_at": now} for s in scans],
         )
     )
@@ -64,7 +71,7 @@ def add_scans(session: Session, *, device: DeviceRow, scans: Sequence[ScanData])
         for r in s.readings
     ]
     if rows:
-        session.execute(insert(ReadingRow), rows)
+        conn.execute(_INSERT_READINGS, rows)
     return ids
 
 
