@@ -79,17 +79,20 @@ def get_bind(session: Session, *, client_uuid: uuid.UUID, user: UserRow) -> Bind
     return bind
 
 
+_Q_BUILDING_SPACE = (
+    select(BuildingRow, SpaceRow)
+    .join(SpaceRow, SpaceRow.building_id == BuildingRow.id)
+    .where(BuildingRow.name == bindparam("b"), SpaceRow.name == bindparam("s"))
+)
+
+
 def resolve_space(
     session: Session, *, building: str | None, space: str
 ) -> tuple[BuildingRow, SpaceRow]:
     """The building and space a bind names (building optional if the name is unique)."""
     if building is not None:
         # One query for both rows (the common case); the building alone only on a miss.
-        hit = session.execute(
-            select(BuildingRow, SpaceRow)
-            .join(SpaceRow, SpaceRow.building_id == BuildingRow.id)
-            .where(BuildingRow.name == building, SpaceRow.name == space)
-        ).first()
+        hit = session.execute(_Q_BUILDING_SPACE, {"b": building, "s": space}).first()
         if hit is not None:
             return hit[0], hit[1]
         b = session.scalar(select(BuildingRow).where(BuildingRow.name == building))

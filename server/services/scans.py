@@ -6,7 +6,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime
 
-from sqlalchemy import insert, select
+from sqlalchemy import bindparam, insert, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -26,11 +26,16 @@ class ScanData:
     readings: tuple[ReadingData, ...]
 
 
+_Q_DEVICE = select(DeviceRow).where(
+    DeviceRow.user_id == bindparam("u"), DeviceRow.client_id == bindparam("c")
+)
+
+
 def get_or_create_device(
     session: Session, *, user: UserRow, client_id: str, model: str
 ) -> DeviceRow:
     """The user's device ``client_id``; created (in a savepoint, race-safe) if new."""
-    stmt = select(DeviceRow).where(DeviceRow.user_id == user.id, DeviceRow.client_id == client_id)
+    stmt = _Q_DEVICE.params(u=user.id, c=client_id)
     device = session.scalar(stmt)
     if device is not None:
         if model and model != "unknown" and device.model != model:
