@@ -20,11 +20,15 @@ _CONTENT_TYPES = {
 def format_report(out: dict[str, Any]) -> str:
     """A human-readable import report."""
     lines = [
-        f"building {out['building']!r}: plan version {out['plan_version']} "
-        f"({out.get('format') or 'auto'}) — {out['floors']} floors, {out['spaces']} spaces, "
-        f"{out['portals']} portals",
-        f"binds: {out['binds_linked']} linked, {out['binds_relinked']} re-linked, "
-        f"{len(out['orphaned_binds'])} orphaned",
+        (
+            f"building {out['building']!r}: plan version {out['plan_version']} "
+            f"({out.get('format') or 'auto'}) — {out['floors']} floors, {out['spaces']} spaces, "
+            f"{out['portals']} portals"
+        ),
+        (
+            f"binds: {out['binds_linked']} linked, {out['binds_relinked']} re-linked, "
+            f"{len(out['orphaned_binds'])} orphaned"
+        ),
     ]
     for o in out["orphaned_binds"]:
         lines.append(f"  orphaned bind {o['id']} (space {o['space']!r} is gone)")

@@ -336,19 +336,19 @@ def _import(
         fid = floor_rows[fl.name].id
         for sp in fl.spaces:
             poly_json, (minx, miny, maxx, maxy) = _polygon_json(sp.polygon)
-            values = dict(
-                floor_id=fid,
-                type_code=sp.type_code,
-                category=SpaceCategory(sp.category).value,
-                polygon_geojson=poly_json,
-                centroid_x=float(sp.centroid[0]),
-                centroid_y=float(sp.centroid[1]),
-                min_x=minx,
-                min_y=miny,
-                max_x=maxx,
-                max_y=maxy,
-                triangles=[list(map(int, t)) for t in sp.triangles],
-            )
+            values = {
+                "floor_id": fid,
+                "type_code": sp.type_code,
+                "category": SpaceCategory(sp.category).value,
+                "polygon_geojson": poly_json,
+                "centroid_x": float(sp.centroid[0]),
+                "centroid_y": float(sp.centroid[1]),
+                "min_x": minx,
+                "min_y": miny,
+                "max_x": maxx,
+                "max_y": maxy,
+                "triangles": [list(map(int, t)) for t in sp.triangles],
+            }
             row = old_spaces.get(sp.name)
             if row is None:
                 row = SpaceRow(building_id=b.id, name=sp.name, **values)

@@ -67,8 +67,10 @@ def test_json_endpoints_refuse_other_media_types(app_client, user_token, auth, c
     "raw",
     [
         b"{",
-        b'{"device": {"client_id": "p"}, "scans": [{"timestamp": "2026-01-01T00:00:00Z", '
-        b'"readings": [{"bssid": "00:11:22:33:44:55", "rssi": NaN}]}]}',
+        (
+            b'{"device": {"client_id": "p"}, "scans": [{"timestamp": "2026-01-01T00:00:00Z", '
+            b'"readings": [{"bssid": "00:11:22:33:44:55", "rssi": NaN}]}]}'
+        ),
         b"[]",
         b"null",
     ],

@@ -96,7 +96,7 @@ def test_lost_race_is_caught_by_the_unique_constraint(
     imported, post_bind, make_bind, app, monkeypatch
 ):
     """Simulate the race deterministically: the pre-check misses the winner's row."""
-    import server.services.binds as binds
+    from server.services import binds
 
     body = make_bind("1-A", scans=2)
     assert post_bind(body).status_code == 201
@@ -115,7 +115,7 @@ def test_lost_race_is_caught_by_the_unique_constraint(
 
 
 def test_after_bind_stored_hooks_run_in_the_transaction(imported, post_bind, make_bind, app):
-    import server.services.binds as binds
+    from server.services import binds
 
     seen = []
 
@@ -134,7 +134,7 @@ def test_after_bind_stored_hooks_run_in_the_transaction(imported, post_bind, mak
 
 
 def test_failing_hook_rolls_everything_back(imported, post_bind, make_bind, app):
-    import server.services.binds as binds
+    from server.services import binds
 
     def boom(session, bind):
         raise RuntimeError("filter crashed")
