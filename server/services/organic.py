@@ -670,13 +670,17 @@ def building_cache(session: Session, building: BuildingRow) -> AcceptedCache | N
             cache = per[building.id] = AcceptedCache(building.id, building.plan_version, floor_of)
     cache.lock.acquire()
     try:
+        if cache.n > CACHE_MAX_BINDS:  # grown past the bound: reload (or give up) below
+            cache.version = -1
         if cache.version == version:
             return cache
         if cache.version < 0 or cache.version > version:
+            fresh = AcceptedCache(building.id, building.plan_version, cache.floor_of)
             if (conn.scalar(_Q_CACHE_COUNT, {"bid": building.id}) or 0) > CACHE_MAX_BINDS:
+                # Too large to hold: filter from SQL; keep only an empty, invalid cache.
+                cache.__dict__.update({k: v for k, v in fresh.__dict__.items() if k != "lock"})
                 cache.lock.release()
                 return None
-            fresh = AcceptedCache(building.id, building.plan_version, cache.floor_of)
             _apply_rows(session, fresh, conn.execute(_Q_CACHE_FULL, {"bid": building.id}))
             cache.__dict__.update({k: v for k, v in fresh.__dict__.items() if k != "lock"})
         else:
@@ -691,11 +695,6 @@ def building_cache(session: Session, building: BuildingRow) -> AcceptedCache | N
         cache.version = -1  # half applied: reload next time
         cache.lock.release()
         raise
-
-
-def _drop_cache(session: Session, building_id: int) -> None:
-    with _CACHES_LOCK:
-        _CACHES.get(session.get_bind(), {}).pop(building_id, None)
 
 
 def on_bind_committed(session: Session) -> None:

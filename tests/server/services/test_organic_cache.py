@@ -257,3 +257,20 @@ def test_reexamination_sees_this_transactions_writes_over_the_cache(
                 np.testing.assert_allclose(a.scores, d.scores, atol=1e-9)
                 n_pairs += 1
     assert n_pairs > 0
+
+
+def test_a_building_past_the_bound_is_filtered_from_sql(imported, app, post_bind, monkeypatch):
+    """Past ``CACHE_MAX_BINDS`` accepted binds the cache gives up (and frees its rows):
+    the pipeline reads from SQL and still decides."""
+    bodies = _stream(8, seed=5)
+    for body in bodies[:4]:
+        assert post_bind(body).status_code == 201
+    monkeypatch.setattr(organic, "CACHE_MAX_BINDS", 2)
+    for body in bodies[4:]:
+        assert post_bind(body).status_code == 201
+    with app.state.sessionmaker() as s:
+        b = s.scalar(select(BuildingRow).where(BuildingRow.name == "tiny"))
+        assert organic.building_cache(s, b) is None
+        cache = organic._CACHES[s.get_bind()][b.id]
+        assert cache.n == 0 and cache.version == -1
+        assert s.scalar(select(BindRow.id).where(BindRow.status == "pending")) is None
