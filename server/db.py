@@ -7,8 +7,11 @@ schema is made: :func:`migrate` upgrades a database to the newest revision.
 
 from __future__ import annotations
 
+import fcntl
+import os
 import sqlite3
 import threading
+import time
 from collections import deque
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -81,6 +84,38 @@ class FairLock:
         return len(self._queue)
 
 
+class FileWriterLock:
+    """An exclusive ``flock`` on ``<database>.writers.lock``, polled every millisecond up to
+    a deadline (flock has no timeout). Reopened after a fork (a lock is per open file).
+    The kernel drops it if the process dies."""
+
+    def __init__(self, database: str) -> None:
+        self.path = str(Path(database).expanduser().resolve()) + ".writers.lock"
+        self._fd: int | None = None
+        self._pid = 0
+
+    def _file(self) -> int:
+        if self._fd is None or self._pid != os.getpid():
+            self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            self._pid = os.getpid()
+        return self._fd
+
+    def acquire(self, deadline: float) -> bool:
+        fd = self._file()
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                return True
+            except BlockingIOError:
+                if time.monotonic() >= deadline:
+                    return False
+                time.sleep(0.001)
+
+    def release(self) -> None:
+        if self._fd is not None and self._pid == os.getpid():
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+
+
 def make_engine(
     url: str, *, busy_timeout_ms: int = 10_000, immediate: bool = True, **kwargs: Any
 ) -> Engine:
@@ -129,23 +164,43 @@ def make_engine(
         timeout_s = busy_timeout_ms / 1000
         dialect = engine.dialect
         do_commit, do_rollback = dialect.do_commit, dialect.do_rollback
+        # Between processes (uvicorn workers): an flock on a file next to the database,
+        # taken by the holder of the in-process lock and polled every millisecond, so a
+        # writer of another process starts within ~1 ms of the commit instead of after
+        # SQLite's busy-handler back-off (sleeps of up to 100 ms).
+        files = FileWriterLock(database) if database and database != ":memory:" else None
+        if files is not None and database.startswith("file:"):
+            files = None
 
         @event.listens_for(engine, "begin")
         def _sqlite_begin(conn: Any) -> None:
             dbapi_conn = conn.connection.dbapi_connection
-            if writer_lock.holder is not dbapi_conn and not writer_lock.acquire(
-                timeout_s, holder=dbapi_conn
-            ):
-                raise OperationalError(
-                    "BEGIN IMMEDIATE",
-                    None,
-                    sqlite3.OperationalError("database is locked (in-process writer queue)"),
-                )
+            if writer_lock.holder is not dbapi_conn:
+                deadline = time.monotonic() + timeout_s
+                if not writer_lock.acquire(timeout_s, holder=dbapi_conn):
+                    raise OperationalError(
+                        "BEGIN IMMEDIATE",
+                        None,
+                        sqlite3.OperationalError("database is locked (in-process writer queue)"),
+                    )
+                if files is not None and not files.acquire(deadline):
+                    writer_lock.release(dbapi_conn)
+                    raise OperationalError(
+                        "BEGIN IMMEDIATE",
+                        None,
+                        sqlite3.OperationalError("database is locked (writer file lock)"),
+                    )
             try:
                 conn.exec_driver_sql("BEGIN IMMEDIATE")
             except BaseException:
-                writer_lock.release(dbapi_conn)
+                _release(dbapi_conn)
                 raise
+
+        def _release(raw: Any) -> None:
+            if writer_lock.holder is raw and raw is not None:
+                if files is not None:
+                    files.release()
+                writer_lock.release(raw)
 
         # Released once COMMIT/ROLLBACK has run (also the pool's reset-on-return rollback:
         # a connection never goes back to the pool holding the lock).
@@ -156,13 +211,13 @@ def make_engine(
             try:
                 do_commit(dbapi_conn)
             finally:
-                writer_lock.release(_raw(dbapi_conn))
+                _release(_raw(dbapi_conn))
 
         def _rollback(dbapi_conn: Any) -> None:
             try:
                 do_rollback(dbapi_conn)
             finally:
-                writer_lock.release(_raw(dbapi_conn))
+                _release(_raw(dbapi_conn))
 
         dialect.do_commit = _commit  # type: ignore[method-assign]
         dialect.do_rollback = _rollback  # type: ignore[method-assign]

@@ -1,4 +1,4 @@
-"""server/db.py: the fair in-process SQLite writer lock."""
+"""server/db.py: the fair in-process SQLite writer lock and the writers' file lock."""
 
 from __future__ import annotations
 
@@ -53,3 +53,32 @@ def test_writer_queue_past_the_busy_timeout_is_locked_operational_error(tmp_path
     finally:
         engine.dispose()
 
+
+
+def test_writers_of_two_processes_meet_on_the_file_lock(tmp_path):
+    """Two engines on one file (as two worker processes: each its own lock file handle):
+    the second writer waits on the flock next to the database, not in SQLite's busy
+    handler, times out as a locked OperationalError, and gets in once the first commits."""
+    from sqlalchemy import text
+    from sqlalchemy.exc import OperationalError
+
+    from server.db import make_engine
+
+    url = f"sqlite:///{tmp_path / 'w.db'}"
+    a, b = make_engine(url, busy_timeout_ms=300), make_engine(url, busy_timeout_ms=300)
+    try:
+        with a.begin() as ca:
+            ca.execute(text("CREATE TABLE t (x INTEGER)"))
+        assert (tmp_path / "w.db.writers.lock").exists()
+        with a.begin() as ca:
+            ca.execute(text("INSERT INTO t VALUES (1)"))
+            with pytest.raises(OperationalError, match="writer file lock"), b.begin() as cb:
+                cb.execute(text("INSERT INTO t VALUES (2)"))
+        with b.begin() as cb:  # a committed: the file lock is free again
+            cb.execute(text("INSERT INTO t VALUES (2)"))
+        with a.connect() as ca:
+            assert ca.execute(text("SELECT count(*) FROM t")).scalar() == 2
+        assert a.writer_lock.holder is None and b.writer_lock.holder is None
+    finally:
+        a.dispose()
+        b.dispose()
