@@ -143,6 +143,8 @@ def run(args: argparse.Namespace, backend: str) -> dict:
         env["OIL_DERIVED_STATE"] = "0"
     if args.method:
         env["OIL_FILTER_METHOD"] = args.method
+    if args.local_binds is not None:
+        env["OIL_FILTER_LOCAL_BINDS"] = str(args.local_binds)
     cmd = [
         sys.executable,
         "-m",
@@ -281,6 +283,7 @@ def run(args: argparse.Namespace, backend: str) -> dict:
             "errors": len(errors),
             "statuses": st,
             "filter_method": env.get("OIL_FILTER_METHOD", "contrast (server default)"),
+            "filter_local_binds": env.get("OIL_FILTER_LOCAL_BINDS", "server default"),
             "error_model": args.error_model,
             "wrong_binds": int(wrong.sum()),
             "rejection_precision": precision,
@@ -349,6 +352,12 @@ def main() -> None:
         choices=["thesis", "contrast"],
         default=None,
         help="OIL_FILTER_METHOD for the server (default: the server's default)",
+    )
+    ap.add_argument(
+        "--local-binds",
+        type=int,
+        default=None,
+        help="OIL_FILTER_LOCAL_BINDS for the server (0: off; default: the server's default)",
     )
     ap.add_argument(
         "--no-hooks",
