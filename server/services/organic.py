@@ -69,7 +69,9 @@ class OrganicConfig:
 
     Environment: ``OIL_FILTER_METHOD`` (thesis|contrast), ``OIL_FILTER_D_STAR`` (dB),
     ``OIL_FILTER_RADIUS`` (m), ``OIL_FILTER_MARGIN`` (dB), ``OIL_FILTER_MAX_REEXAMINE``,
-    ``OIL_FILTER_ENABLED`` (0 accepts every bind: fingerprints from all binds).
+    ``OIL_FILTER_ENABLED`` (0 accepts every bind: fingerprints from all binds),
+    ``OIL_FILTER_LOCAL_BINDS`` (contrast method: K for the density-adaptive neighbourhood,
+    :class:`BindFilter` ``local_binds``; 0 or ``none``: every neighbour within the radius).
     """
 
     method: str = "contrast"  # "thesis" = Algorithm 2 as written (see docs/organic-service.md)
@@ -83,6 +85,9 @@ class OrganicConfig:
     #: Contrast context: accepted binds of the whole building, at most this many (most
     #: recent) per floor, so wrong-floor binds are caught and per-bind work stays bounded.
     context_per_floor: int = 200
+    #: Contrast method: *local* = the space's binds plus the nearest neighbours' accepted
+    #: binds until this many (``BindFilter(local_binds=K)``; beyond the thesis); None: all.
+    local_binds: int | None = None
 
     @classmethod
     def from_env(cls) -> OrganicConfig:
@@ -95,6 +100,7 @@ class OrganicConfig:
             max_reexamine=int(e("OIL_FILTER_MAX_REEXAMINE", cls.max_reexamine)),
             context_per_floor=int(e("OIL_FILTER_CONTEXT_PER_FLOOR", cls.context_per_floor)),
             enabled=e("OIL_FILTER_ENABLED", "1").lower() not in ("0", "false", "no"),
+            local_binds=_local_binds(e("OIL_FILTER_LOCAL_BINDS"), cls.local_binds),
         )
 
     def bind_filter(self) -> BindFilter:
@@ -104,7 +110,20 @@ class OrganicConfig:
             method=self.method,
             margin=self.margin,
             max_reexamine=self.max_reexamine,
+            local_binds=self.local_binds,
         )
+
+
+def _local_binds(raw: str | None, default: int | None) -> int | None:
+    """``OIL_FILTER_LOCAL_BINDS``: unset → ``default``; ``0``/``none``/``off`` → None."""
+    if raw is None or not raw.strip():
+        return default
+    if raw.strip().lower() in ("0", "none", "off", "false", "no"):
+        return None
+    k = int(raw)
+    if k < 1:
+        raise ValueError(f"OIL_FILTER_LOCAL_BINDS must be >= 1 (or 0/none: off), got {raw!r}")
+    return k
 
 
 CONFIG = OrganicConfig.from_env()
@@ -115,11 +134,12 @@ CONFIG = OrganicConfig.from_env()
 
 def neighbours(session: Session, *, space: SpaceRow, radius: float) -> list[int]:
     """Spaces on the same floor within ``radius`` of ``space``'s centroid, or linked to it
-    by a horizontal portal, nearest first (ids)."""
+    by a horizontal portal, nearest first by centroid distance, ties by name (ids) — the
+    order of :func:`oil.organic.bind_store.neighbour_graph`, which ``local_binds`` relies on."""
     rows = (
         session.connection()
         .execute(
-            select(SpaceRow.id, SpaceRow.centroid_x, SpaceRow.centroid_y).where(
+            select(SpaceRow.id, SpaceRow.centroid_x, SpaceRow.centroid_y, SpaceRow.name).where(
                 SpaceRow.floor_id == space.floor_id,
                 SpaceRow.id != space.id,
                 SpaceRow.centroid_x.between(space.centroid_x - radius, space.centroid_x + radius),
@@ -139,24 +159,24 @@ def neighbours(session: Session, *, space: SpaceRow, radius: float) -> list[int]
         .all()
     )
     link_ids = {a if b == space.id else b for a, b in linked} - {space.id}
-    dist: dict[int, float] = {}
-    for sid, x, y in rows:
+    dist: dict[int, tuple[float, str, int]] = {}
+    for sid, x, y, name in rows:
         d = float(np.hypot(x - space.centroid_x, y - space.centroid_y))
         if d <= radius:
-            dist[sid] = d
+            dist[sid] = (d, name, sid)
     missing = link_ids - set(dist)
     if missing:
-        for sid, x, y in (
+        for sid, x, y, name in (
             session.connection()
             .execute(
-                select(SpaceRow.id, SpaceRow.centroid_x, SpaceRow.centroid_y).where(
+                select(SpaceRow.id, SpaceRow.centroid_x, SpaceRow.centroid_y, SpaceRow.name).where(
                     SpaceRow.id.in_(missing)
                 )
             )
             .all()
         ):
-            dist[sid] = float(np.hypot(x - space.centroid_x, y - space.centroid_y))
-    return [s for s, _ in sorted(dist.items(), key=lambda kv: (kv[1], kv[0]))]
+            dist[sid] = (float(np.hypot(x - space.centroid_x, y - space.centroid_y)), name, sid)
+    return [s for s, _ in sorted(dist.items(), key=lambda kv: kv[1])]
 
 
 #: Per-engine memos (a plan's neighbourhoods, floor ids and names): keyed by the engine
@@ -359,7 +379,9 @@ def _store_statuses(session: Session, changes: list[dict[str, Any]], space_id: i
 def _accepted_means(
     session: Session, space_ids: list[int], per_space: int
 ) -> dict[int, list[tuple[int, Vec]]]:
-    """The most recent ``per_space`` accepted binds of each space, with their vectors."""
+    """The most recent ``per_space`` accepted binds of each space, with their vectors, in
+    the order of ``space_ids`` (nearest first: ``local_binds`` takes neighbours in order,
+    as the cache path does), spaces without accepted binds left out."""
     if not space_ids:
         return {}
     rows = session.connection().execute(_Q_ACCEPTED, {"ids": list(space_ids)}).all()
@@ -367,8 +389,9 @@ def _accepted_means(
     for sid, bid, u in rows:
         if len(picked[sid]) < per_space:
             picked[sid].append((bid, u))
-    means = _means(session, [r for v in picked.values() for r in v])
-    return {sid: [(bid, means[bid]) for bid, _ in v] for sid, v in picked.items()}
+    order = [sid for sid in dict.fromkeys(space_ids) if sid in picked]
+    means = _means(session, [r for sid in order for r in picked[sid]])
+    return {sid: [(bid, means[bid]) for bid, _ in picked[sid]] for sid in order}
 
 
 _Q_FLOOR_NAMES = select(FloorRow.id, FloorRow.name).where(FloorRow.building_id == bindparam("bid"))
