@@ -1,0 +1,181 @@
+"""The density-adaptive neighbourhood in the server's filter (issue 5): neighbours reach the
+filter nearest first on both input paths (cache and SQL), and with ``local_binds=K`` the
+server decides as the science filter ``BindFilter(local_binds=K)`` does on the same binds."""
+
+from __future__ import annotations
+
+import uuid
+from dataclasses import replace
+from datetime import timedelta
+
+import numpy as np
+import pytest
+from sqlalchemy import select
+
+from oil.organic.bind_filter import BindFilter, Binds
+from oil.organic.bind_store import building_neighbours
+from oil.organic.signal_distance import UNHEARD_DBM
+from server.models import BindFeatureRow, BindRow, BuildingRow, SpaceRow
+from server.services import organic
+from tests.server.conftest import T0, iso
+
+GOOD = {1: -50.0, 2: -60.0, 3: -70.0}
+FAR = {7: -40.0, 8: -50.0, 9: -60.0}  # another area's APs altogether
+
+
+def body(space: str, aps: dict[int, float], k: int) -> dict:
+    t = T0 + timedelta(minutes=k)
+    return {
+        "id": str(uuid.uuid4()),
+        "building": "tiny",
+        "space": space,
+        "start": iso(t),
+        "end": iso(t + timedelta(seconds=30)),
+        "device": {"client_id": f"phone-{k}", "model": "Pixel 7"},
+        "scans": [
+            {
+                "timestamp": iso(t + timedelta(seconds=10 * i)),
+                "readings": [
+                    {"bssid": f"aa:bb:cc:00:02:{a:02x}", "rssi": v - i} for a, v in aps.items()
+                ],
+            }
+            for i in range(2)
+        ],
+    }
+
+
+def _use(monkeypatch, **kw) -> organic.OrganicConfig:
+    cfg = replace(organic.CONFIG, method="contrast", **kw)
+    monkeypatch.setattr(organic, "CONFIG", cfg)
+    return cfg
+
+
+def _spaces(s) -> tuple[BuildingRow, dict[str, SpaceRow]]:
+    b = s.scalar(select(BuildingRow).where(BuildingRow.name == "tiny"))
+    rows = s.scalars(select(SpaceRow).where(SpaceRow.building_id == b.id))
+    return b, {sp.name: sp for sp in rows}
+
+
+def test_env_local_binds(monkeypatch):
+    monkeypatch.setenv("OIL_FILTER_LOCAL_BINDS", "24")
+    cfg = organic.OrganicConfig.from_env()
+    assert cfg.local_binds == 24 and cfg.bind_filter().local_binds == 24
+    for off in ("0", "none"):
+        monkeypatch.setenv("OIL_FILTER_LOCAL_BINDS", off)
+        assert organic.OrganicConfig.from_env().bind_filter().local_binds is None
+    monkeypatch.setenv("OIL_FILTER_LOCAL_BINDS", "-3")
+    with pytest.raises(ValueError, match="OIL_FILTER_LOCAL_BINDS"):
+        organic.OrganicConfig.from_env()
+    monkeypatch.delenv("OIL_FILTER_LOCAL_BINDS")
+    assert organic.OrganicConfig.from_env().local_binds == organic.OrganicConfig.local_binds
+
+
+def test_neighbours_reach_the_filter_nearest_first_on_both_paths(
+    imported, app, post_bind, tiny_building, monkeypatch
+):
+    """Binds arrive farthest neighbour last (SQL's most-recent-first row order is then far
+    to near); both paths hand the filter 1-A's neighbours as neighbour_graph orders them."""
+    cfg = _use(monkeypatch)
+    for k, sp in enumerate(["1-B", "1-B", "1-CORR", "1-C", "1-C", "1-A"]):
+        assert post_bind(body(sp, GOOD, k)).status_code == 201
+    graph = building_neighbours(tiny_building, radius=cfg.radius)
+    with app.state.sessionmaker() as s:
+        b, by_name = _spaces(s)
+        name_of = {sp.id: n for n, sp in by_name.items()}
+        with_binds = set(s.scalars(select(BindRow.space_id).where(BindRow.status == "accepted")))
+        checked = 0
+        for name, sp in by_name.items():
+            nbr_ids = organic.cached_neighbours(s, space=sp, radius=cfg.radius)
+            assert [name_of[i] for i in nbr_ids] == list(graph[name]), name
+            own = organic._space_binds(s, sp.id)
+            _, sql, _ = organic._sql_groups(s, space=sp, own=own, nbr_ids=nbr_ids, config=cfg)
+            cache = organic.building_cache(s, b)
+            try:
+                _, cached, _ = organic._cached_groups(
+                    s,
+                    cache,
+                    space=sp,
+                    own=[(o.id, o.status, o.cluster) for o in own],
+                    new_bind_id=None,
+                    fresh_mean=None,
+                    nbr_ids=nbr_ids,
+                    config=cfg,
+                )
+            finally:
+                cache.lock.release()
+            want = [n for n in graph[name] if by_name[n].id in with_binds]
+            assert [name_of[int(k)] for k in sql] == want, name
+            assert [name_of[int(k)] for k in cached] == want, name
+            checked += len(want) > 1
+        s.rollback()
+    assert checked >= 3  # orders of several neighbours were compared
+
+
+def _science_inputs(s, by_name, space: str, graph, per_space: int):
+    """The same binds as the science filter takes them: the space's binds, its neighbours'
+    accepted binds (neighbour_graph order, most recent first), the building's other
+    accepted binds as the context; one matrix over all their APs (-100 dBm unheard)."""
+    rows = s.execute(
+        select(BindRow.id, BindRow.space_id, BindRow.status, BindFeatureRow.mean)
+        .join(BindFeatureRow, BindFeatureRow.bind_id == BindRow.id)
+        .order_by(BindRow.id.desc())
+    ).all()
+    aps = sorted({a for *_, m in rows for a in m})
+    col = {a: j for j, a in enumerate(aps)}
+
+    def binds(sel) -> Binds:
+        v = np.full((len(sel), len(aps)), UNHEARD_DBM)
+        for i, (*_, m) in enumerate(sel):
+            for a, x in m.items():
+                v[i, col[a]] = x
+        return Binds(tuple(r[0] for r in sel), v)
+
+    sid = by_name[space].id
+    own = sorted((r for r in rows if r[1] == sid), key=lambda r: r[0])
+    acc = [r for r in rows if r[2] == "accepted" and r[1] != sid]
+    nbrs = {n: binds([r for r in acc if r[1] == by_name[n].id][:per_space]) for n in graph[space]}
+    return binds(own), nbrs, binds(acc)
+
+
+@pytest.mark.parametrize("k", [None, 2])
+def test_server_decides_as_the_science_filter_with_local_binds(
+    imported, app, post_bind, tiny_building, monkeypatch, k
+):
+    """Planted: 1-B (4 m from 1-A) hears GOOD, 1-C (8 m) hears FAR, and 1-C's binds are the
+    most recent. A FAR bind named 1-A has 1-C in its neighbourhood with every neighbour
+    (accepted), but with K = 2 the local binds stop at 1-B — the nearest — and it is
+    rejected (FAR matches 1-C's binds in the context far better). The server's stored
+    statuses and its decisions from the cache and from SQL equal the science filter's."""
+    cfg = _use(monkeypatch, local_binds=k)
+    stream = [("1-B", GOOD), ("1-B", GOOD), ("1-C", FAR), ("1-C", FAR), ("1-A", GOOD)]
+    for i, (sp, aps) in enumerate(stream):
+        assert post_bind(body(sp, aps, i)).json()["status"] == "accepted", (i, sp)
+    planted = post_bind(body("1-A", FAR, len(stream))).json()
+    assert planted["status"] == ("accepted" if k is None else "rejected")
+
+    graph = building_neighbours(tiny_building, radius=cfg.radius)
+    with app.state.sessionmaker() as s:
+        b, by_name = _spaces(s)
+        own, nbrs, context = _science_inputs(s, by_name, "1-A", graph, cfg.max_neighbour_binds)
+        want = BindFilter(method="contrast", margin=cfg.margin, local_binds=k).examine(
+            "1-A", own, nbrs, context
+        )
+        want_st = dict(zip(own.ids, want.accepted.tolist()))
+        stored = dict(
+            s.execute(
+                select(BindRow.id, BindRow.status).where(BindRow.space_id == by_name["1-A"].id)
+            ).all()
+        )
+        assert {i: st == "accepted" for i, st in stored.items()} == want_st
+        cache = organic.building_cache(s, b)
+        try:
+            cached = organic.examine_space(s, space=by_name["1-A"], config=cfg, cache=cache)
+        finally:
+            cache.lock.release()
+        s.rollback()
+        sql = organic.examine_space(s, space=by_name["1-A"], config=cfg)
+        s.rollback()
+    for got in (cached.decision, sql.decision):
+        assert dict(zip(got.ids, got.accepted.tolist())) == want_st
+        by_id = dict(zip(got.ids, got.scores.tolist()))
+        np.testing.assert_allclose([by_id[i] for i in own.ids], want.scores, atol=1e-9)
