@@ -70,8 +70,9 @@ class OrganicConfig:
     Environment: ``OIL_FILTER_METHOD`` (thesis|contrast), ``OIL_FILTER_D_STAR`` (dB),
     ``OIL_FILTER_RADIUS`` (m), ``OIL_FILTER_MARGIN`` (dB), ``OIL_FILTER_MAX_REEXAMINE``,
     ``OIL_FILTER_ENABLED`` (0 accepts every bind: fingerprints from all binds),
-    ``OIL_FILTER_LOCAL_BINDS`` (contrast method: K for the density-adaptive neighbourhood,
-    :class:`BindFilter` ``local_binds``; 0 or ``none``: every neighbour within the radius).
+    ``OIL_FILTER_LOCAL_BINDS`` (contrast method: K of the density-adaptive neighbourhood,
+    :class:`BindFilter` ``local_binds``, default 24; 0 or ``none``: every neighbour within
+    the radius).
     """
 
     method: str = "contrast"  # "thesis" = Algorithm 2 as written (see docs/organic-service.md)
@@ -87,7 +88,9 @@ class OrganicConfig:
     context_per_floor: int = 200
     #: Contrast method: *local* = the space's binds plus the nearest neighbours' accepted
     #: binds until this many (``BindFilter(local_binds=K)``; beyond the thesis); None: all.
-    local_binds: int | None = None
+    #: 24 by measurement (docs/organic-service.md): ingestion bench recall 0.18 → 0.94
+    #: (floor errors), 0.81 → 0.97 (building errors), precision 1.00 both.
+    local_binds: int | None = 24
 
     @classmethod
     def from_env(cls) -> OrganicConfig:
