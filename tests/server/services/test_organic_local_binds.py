@@ -179,3 +179,32 @@ def test_server_decides_as_the_science_filter_with_local_binds(
         assert dict(zip(got.ids, got.accepted.tolist())) == want_st
         by_id = dict(zip(got.ids, got.scores.tolist()))
         np.testing.assert_allclose([by_id[i] for i in own.ids], want.scores, atol=1e-9)
+
+
+def test_neighbours_at_equal_distance_are_ordered_by_name(app_client, admin_token, auth, app):
+    """Ties by name, as neighbour_graph (not by id): "1-Z" is imported first (lower id)."""
+    from shapely.geometry import Polygon
+
+    from oil.floorplan.geojson import dumps_geojson
+    from oil.floorplan.model import Building, Floor, Space, SpaceCategory
+
+    def room(name: str, x: float) -> Space:
+        poly = Polygon([(x, 0), (x + 4, 0), (x + 4, 4), (x, 4)])
+        c = poly.centroid
+        return Space(name, "OFF", SpaceCategory.ROOM, centroid=(c.x, c.y), polygon=poly)
+
+    spaces = (room("1-Z", 0), room("1-M", 4), room("1-A", 8))
+    plan = Building(name="ties", floors=(Floor(name="1", level=1, elevation=0.0, spaces=spaces),))
+    r = app_client.post(
+        "/v1/admin/buildings/ties/floorplan",
+        content=dumps_geojson(plan),
+        headers={**auth(admin_token), "Content-Type": "application/geo+json"},
+    )
+    assert r.status_code == 200, r.text
+    with app.state.sessionmaker() as s:
+        rows = s.scalars(select(SpaceRow).join(BuildingRow).where(BuildingRow.name == "ties"))
+        by_name = {sp.name: sp for sp in rows}
+        assert by_name["1-Z"].id < by_name["1-A"].id
+        name_of = {sp.id: n for n, sp in by_name.items()}
+        got = organic.neighbours(s, space=by_name["1-M"], radius=20.0)
+        assert [name_of[i] for i in got] == ["1-A", "1-Z"]
