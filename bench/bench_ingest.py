@@ -18,7 +18,10 @@ Every bind runs the whole pipeline in its transaction: features, Algorithm 2 ove
 space's binds with the neighbours' accepted binds, bounded re-examination, fingerprint
 rebuild, incremental Voronoi. Prints sustained binds/s (after a warm-up tenth), latency
 percentiles, errors, the final statuses and the server processes' CPU time per bind (the
-figure that does not depend on what else the machine runs). No assertions.
+figure that does not depend on what else the machine runs), and, to see where the
+machine's CPU goes during the upload, the PostgreSQL processes' CPU per bind (every
+``postgres`` process: run on an otherwise idle database server) and this benchmark client's
+own. No assertions.
 """
 
 from __future__ import annotations
@@ -88,6 +91,23 @@ def process_cpu_s(root: int) -> float:
                 keep.add(pid)
                 frontier.append(pid)
     return sum(stats[p][1] for p in keep if p in stats)
+
+
+def postgres_cpu_s() -> float:
+    """User + system CPU seconds of the live ``postgres`` processes (server and backends;
+    every database's, so run on an otherwise idle server). Linux /proc; 0 if none."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                head, tail = (d / "stat").read_text().rsplit(")", 1)
+            except OSError:
+                continue
+            if head.partition("(")[2] == "postgres":
+                f = tail.split()
+                total += (int(f[11]) + int(f[12])) / tick
+    return total
 
 
 def signals(plan, n_aps_per_floor: int = 6, seed: int = 0):
@@ -233,6 +253,8 @@ def run(args: argparse.Namespace, backend: str) -> dict:
                     lat.append((done, done - t))
 
         cpu0 = process_cpu_s(proc.pid)
+        pg0 = postgres_cpu_s() if backend == "postgres" else 0.0
+        client0 = time.process_time()
         t_start = time.perf_counter()
         threads = [threading.Thread(target=worker, args=(i,)) for i in range(args.clients)]
         for t in threads:
@@ -241,6 +263,8 @@ def run(args: argparse.Namespace, backend: str) -> dict:
             t.join()
         wall = time.perf_counter() - t_start
         cpu = process_cpu_s(proc.pid) - cpu0
+        client_cpu = time.process_time() - client0
+        pg_cpu = postgres_cpu_s() - pg0 if backend == "postgres" else 0.0
         load = os.getloadavg()[0]
         fin = np.array(sorted(x[0] for x in lat)) - t_start
         warm = max(1, len(fin) // 10)
@@ -294,6 +318,8 @@ def run(args: argparse.Namespace, backend: str) -> dict:
             "server_cpu_s": cpu,
             "server_cpu_ms_per_bind": 1000 * cpu / args.binds,
             "binds_per_server_cpu_s": args.binds / cpu if cpu else None,
+            "client_cpu_ms_per_bind": 1000 * client_cpu / args.binds,
+            "postgres_cpu_ms_per_bind": 1000 * pg_cpu / args.binds,
             "load_avg_1m": load,
         }
         print(
@@ -310,7 +336,9 @@ def run(args: argparse.Namespace, backend: str) -> dict:
             f"precision {precision:.2f}, recall {recall:.2f}) | {len(fp['spaces'])} fingerprints at "
             f"v{fp['version']} | coverage {res['coverage']} | server CPU "
             f"{res['server_cpu_ms_per_bind']:.1f} ms/bind (= {res['binds_per_server_cpu_s'] or 0:.0f}"
-            f" binds per CPU-second; PostgreSQL's own processes not counted) | load {load:.1f}",
+            f" binds per CPU-second; PostgreSQL's own processes not counted) | PostgreSQL CPU "
+            f"{res['postgres_cpu_ms_per_bind']:.1f} ms/bind | bench client CPU "
+            f"{res['client_cpu_ms_per_bind']:.1f} ms/bind | load {load:.1f}",
             flush=True,
         )
         if errors:
