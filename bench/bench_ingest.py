@@ -336,8 +336,13 @@ def run(args: argparse.Namespace, backend: str) -> dict:
             f"precision {precision:.2f}, recall {recall:.2f}) | {len(fp['spaces'])} fingerprints at "
             f"v{fp['version']} | coverage {res['coverage']} | server CPU "
             f"{res['server_cpu_ms_per_bind']:.1f} ms/bind (= {res['binds_per_server_cpu_s'] or 0:.0f}"
-            f" binds per CPU-second; PostgreSQL's own processes not counted) | PostgreSQL CPU "
-            f"{res['postgres_cpu_ms_per_bind']:.1f} ms/bind | bench client CPU "
+            f" binds per CPU-second; PostgreSQL's own processes not counted) | "
+            + (
+                f"PostgreSQL CPU {res['postgres_cpu_ms_per_bind']:.1f} ms/bind | "
+                if backend == "postgres"
+                else ""
+            )
+            + "bench client CPU "
             f"{res['client_cpu_ms_per_bind']:.1f} ms/bind | load {load:.1f}",
             flush=True,
         )
