@@ -366,6 +366,41 @@ def reference_scans(data: UJIData):
     return ReferenceScans(data.rssi, data.ap_ids, np.c_[data.x, data.y], data.space_keys())
 
 
+class _Predictions:
+    """Per-scan localizer outputs of an evaluation run, filled one scan at a time."""
+
+    def __init__(self, n: int) -> None:
+        self.building = np.full(n, -1, dtype=np.int64)
+        self.floor = np.full(n, -1, dtype=np.int64)
+        self.xy = np.full((n, 2), np.nan)
+        self.space = np.full(n, "", dtype=object)
+        self.unknown = np.zeros(n, dtype=bool)
+        self.evidence = np.full(n, -np.inf)
+        self.seconds = np.zeros(n)
+
+    def record(self, i: int, res, seconds: float) -> None:
+        self.seconds[i] = seconds
+        self.unknown[i] = res.unknown
+        self.evidence[i] = res.evidence
+        if res.best is not None:
+            self.building[i] = int(res.building) if res.building is not None else -1
+            self.floor[i] = int(res.floor) if res.floor is not None else -1
+            self.space[i] = res.best
+            if res.position is not None:
+                self.xy[i] = res.position
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return {
+            "building": self.building,
+            "floor": self.floor,
+            "xy": self.xy,
+            "space": self.space.astype(str),
+            "unknown": self.unknown,
+            "evidence": self.evidence,
+            "seconds": self.seconds,
+        }
+
+
 def run_localizer(
     localizer,
     test: UJIData,
@@ -395,39 +430,16 @@ def run_localizer(
     if self_calibration is not None or stream_window is not None:
         return _run_stream(localizer, test, self_calibration, stream_window, stream_stay, progress)
     ap_col = np.array([localizer.ap_index_.get(a, -1) for a in test.ap_ids])
-    n = len(test)
-    b = np.full(n, -1, dtype=np.int64)
-    f = np.full(n, -1, dtype=np.int64)
-    xy = np.full((n, 2), np.nan)
-    space = np.full(n, "", dtype=object)
-    unknown = np.zeros(n, dtype=bool)
-    evidence = np.full(n, -np.inf)
-    secs = np.zeros(n)
-    for i in range(n):
+    out = _Predictions(len(test))
+    for i in range(len(test)):
         r = test.rssi[i]
         h = np.flatnonzero(~np.isnan(r) & (ap_col >= 0))
         t0 = time.perf_counter()
         res = localizer.localize_indexed(ap_col[h], r[h])
-        secs[i] = time.perf_counter() - t0
-        unknown[i] = res.unknown
-        evidence[i] = res.evidence
-        if res.best is not None:
-            b[i] = int(res.building) if res.building is not None else -1
-            f[i] = int(res.floor) if res.floor is not None else -1
-            space[i] = res.best
-            if res.position is not None:
-                xy[i] = res.position
+        out.record(i, res, time.perf_counter() - t0)
         if progress is not None:
             progress(1)
-    return {
-        "building": b,
-        "floor": f,
-        "xy": xy,
-        "space": space.astype(str),
-        "unknown": unknown,
-        "evidence": evidence,
-        "seconds": secs,
-    }
+    return out.as_dict()
 
 
 def _run_stream(
@@ -451,14 +463,7 @@ def _run_stream(
     space_row = {sid: j for j, sid in enumerate(arr.space_ids)}
     ap_col = np.array([localizer.ap_index_.get(a, -1) for a in test.ap_ids])
 
-    n = len(test)
-    b = np.full(n, -1, dtype=np.int64)
-    f = np.full(n, -1, dtype=np.int64)
-    xy = np.full((n, 2), np.nan)
-    space = np.full(n, "", dtype=object)
-    unknown = np.zeros(n, dtype=bool)
-    evidence = np.full(n, -np.inf)
-    secs = np.zeros(n)
+    out = _Predictions(len(test))
     estimates = {}
     for ph in np.unique(test.phone):
         rows = np.flatnonzero(test.phone == ph)
@@ -484,17 +489,9 @@ def _run_stream(
                 prior = base + stay * (floor_code == last_floor) / floor_size[last_floor]
             t0 = time.perf_counter()
             res = step(test.rssi[i], prior=prior)
-            secs[i] = time.perf_counter() - t0
+            out.record(i, res, time.perf_counter() - t0)
             if res.best is not None:
                 last_t, last_floor = test.timestamp[i], int(floor_code[space_row[res.best]])
-            unknown[i] = res.unknown
-            evidence[i] = res.evidence
-            if res.best is not None:
-                b[i] = int(res.building) if res.building is not None else -1
-                f[i] = int(res.floor) if res.floor is not None else -1
-                space[i] = res.best
-                if res.position is not None:
-                    xy[i] = res.position
             if progress is not None:
                 progress(1)
         if sc is None:
@@ -505,16 +502,7 @@ def _run_stream(
             "n_pairs": sc.n_pairs_,
             "n_scans": sc.n_scans_,
         }
-    return {
-        "building": b,
-        "floor": f,
-        "xy": xy,
-        "space": space.astype(str),
-        "unknown": unknown,
-        "evidence": evidence,
-        "seconds": secs,
-        "self_calibration": estimates,
-    }
+    return {**out.as_dict(), "self_calibration": estimates}
 
 
 def with_rssi(data: UJIData, rssi: np.ndarray) -> UJIData:
