@@ -113,6 +113,16 @@ class DeviceMixin:
                 continue
             raise err
 
+    def _revalidate(self, url: str, cur: Any, *, params: Any = None) -> httpx.Response | None:
+        """A fresh response for the cached entry ``cur``; None when the cache stands (304, or
+        offline with something cached). Offline with nothing cached raises TransportError."""
+        try:
+            return self._get_cached(url, params=params, etag=cur.etag if cur else None)
+        except TransportError:
+            if cur is None:
+                raise
+            return None
+
     # -- downloads ------------------------------------------------------------------------
     def fingerprints(self, building: str, floor: str | None = None) -> dict[str, Any]:
         """The fingerprints of a building (or one floor) as a full wire snapshot, brought
@@ -124,12 +134,7 @@ class DeviceMixin:
             params["floor"] = floor
         if cur is not None:
             params["since"] = cur.version
-        try:
-            r = self._get_cached("/v1/fingerprints", params=params, etag=cur.etag if cur else None)
-        except TransportError:
-            if cur is None:
-                raise
-            return cur.doc
+        r = self._revalidate("/v1/fingerprints", cur, params=params)
         if r is None:
             assert cur is not None
             return cur.doc
@@ -139,12 +144,7 @@ class DeviceMixin:
     def _document(self, kind: str, url: str, building: str, floor: str | None) -> dict[str, Any]:
         cache = self.cache
         cur = cache.get(kind, building, floor)
-        try:
-            r = self._get_cached(url, etag=cur.etag if cur else None)
-        except TransportError:
-            if cur is None:
-                raise
-            return cur.doc
+        r = self._revalidate(url, cur)
         if r is None:
             assert cur is not None
             return cur.doc
