@@ -236,6 +236,7 @@ def run(args: argparse.Namespace, backend: str) -> dict:
                 device_id=f"dev-{i}",
                 device_model="bench",
                 timeout=60.0,
+                max_retries=0,  # a 5xx is an error here, not a silent retry
             ) as c:
                 while True:
                     with lock:

@@ -41,6 +41,14 @@ AFTER_BIND_STORED: list[BindHook] = []
 #: Hooks run once that transaction has committed (in-process caches; must not raise
 #: for the bind's sake: the bind is stored).
 AFTER_BIND_COMMITTED: list[Callable[[Session], None]] = []
+#: Hooks run after that transaction rolled back (in-process caches; must not raise).
+AFTER_BIND_ROLLED_BACK: list[Callable[[Session], None]] = []
+
+
+def _rolled_back(session: Session) -> None:
+    session.rollback()
+    for hook in AFTER_BIND_ROLLED_BACK:
+        hook(session)
 
 
 def after_bind_stored(session: Session, bind: BindRow) -> None:
@@ -224,13 +232,13 @@ def create_bind(
     except IntegrityError:
         # Lost a race with an identical request: the unique constraint on client_uuid
         # fired. Nothing of ours is kept; answer with the winner's bind.
-        session.rollback()
+        _rolled_back(session)
         existing = find_bind(session, client_uuid=client_uuid)
         if existing is None:
             raise
         return _replay(existing, user=user, space=space, start=start, end=end)
     except BaseException:
-        session.rollback()
+        _rolled_back(session)
         raise
     return BindOutcome(bind, created=True)
 

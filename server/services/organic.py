@@ -450,6 +450,9 @@ def _building_context(
 #: apply once the bind has committed.
 STATUS_CHANGES = "oil_status_changes"
 CACHE_PENDING = "oil_cache_pending"
+#: ``session.info`` key: ``(cache, bind id)`` while the cache holds that bind's
+#: uncommitted row (dropped after the commit, or the rollback).
+CACHE_FRESH = "oil_cache_fresh"
 
 
 class AcceptedCache:
@@ -481,6 +484,7 @@ class AcceptedCache:
         self.n = 0
         self.row_of: dict[int, int] = {}  # bind id -> row (any bind whose vector we hold)
         self.fresh_rows: dict[int, int] = {}  # uncommitted binds' rows (add_fresh)
+        self.fresh_means: dict[int, dict[str, float] | None] = {}  # ... and their vectors
         self.space_of: dict[int, int] = {}  # accepted bind -> space
         self.by_space: dict[int, list[int]] = defaultdict(list)  # accepted, id descending
         self._floor: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -525,7 +529,19 @@ class AcceptedCache:
         until it commits, so an id that SQLite hands out again after a rollback never
         maps to it."""
         r = self.fresh_rows[bid] = self._new_row(mean)
+        self.fresh_means[bid] = mean
         return r
+
+    def pop_fresh(self, bid: int) -> int | None:
+        """Forget an uncommitted bind's row (its transaction ended); the row, if held."""
+        self.fresh_means.pop(bid, None)
+        return self.fresh_rows.pop(bid, None)
+
+    def adopt_fresh(self, old: AcceptedCache) -> None:
+        """Carry the uncommitted binds' rows of ``old`` over into this (reloaded) cache:
+        transactions still in flight hold their ids and look their rows up again."""
+        for bid, mean in old.fresh_means.items():
+            self.add_fresh(bid, mean)
 
     def set_status(self, bid: int, space_id: int | None, accepted: bool) -> None:
         """Apply a bind's current status (idempotent); its row must be held if accepted."""
@@ -696,6 +712,10 @@ def building_cache(session: Session, building: BuildingRow) -> AcceptedCache | N
             cache = per[building.id] = AcceptedCache(building.id, building.plan_version, floor_of)
     cache.lock.acquire()
     try:
+        if cache.version > version:
+            # Another floor's bind committed between our version read and the cache lock
+            # (PostgreSQL, READ COMMITTED): its commit is visible now, read again.
+            version = conn.scalar(_Q_VERSION, {"bid": building.id})
         if cache.n > CACHE_MAX_BINDS:  # grown past the bound: reload (or give up) below
             cache.version = -1
         if cache.version == version:
@@ -708,6 +728,7 @@ def building_cache(session: Session, building: BuildingRow) -> AcceptedCache | N
                 cache.lock.release()
                 return None
             _apply_rows(session, fresh, conn.execute(_Q_CACHE_FULL, {"bid": building.id}))
+            fresh.adopt_fresh(cache)
             cache.__dict__.update({k: v for k, v in fresh.__dict__.items() if k != "lock"})
         else:
             _apply_rows(
@@ -726,22 +747,35 @@ def building_cache(session: Session, building: BuildingRow) -> AcceptedCache | N
 def on_bind_committed(session: Session) -> None:
     """After the bind's commit: its accepted-set changes go into the cache, if the cache is
     at the version just before this transaction's (else the next bind fetches them)."""
+    session.info.pop(CACHE_FRESH, None)
     pending = session.info.pop(CACHE_PENDING, None)
     if pending is None:
         return
     cache, version, changes, fresh = pending
     with cache.lock:
-        rows = {bid: cache.fresh_rows.pop(bid) for bid in fresh if bid in cache.fresh_rows}
+        rows = {bid: r for bid in fresh if (r := cache.pop_fresh(bid)) is not None}
         if cache.version != version - 1:
             return
+        if any(
+            status == "accepted" and bid not in cache.row_of and bid not in rows
+            for bid, (_, status) in changes.items()
+        ):
+            return  # a vector we do not hold: the next bind's delta fetch brings it
         for bid, (sid, status) in changes.items():
             if status == "accepted" and bid not in cache.row_of:
-                if bid not in rows:  # a vector we never held: load it all next time
-                    cache.version = -1
-                    return
                 cache.row_of[bid] = rows[bid]
             cache.set_status(bid, sid, status == "accepted")
         cache.version = version
+
+
+def on_bind_rolled_back(session: Session) -> None:
+    """The bind's transaction rolled back: its uncommitted row is nobody's."""
+    session.info.pop(CACHE_PENDING, None)
+    held = session.info.pop(CACHE_FRESH, None)
+    if held is not None:
+        cache, bid = held
+        with cache.lock:
+            cache.pop_fresh(bid)
 
 
 def _stamp(session: Session, version: int) -> dict[int, tuple[int | None, str]]:
@@ -1055,6 +1089,8 @@ def on_bind_stored(
     # as committed by the binds before us.
     building = session.get(BuildingRow, space.building_id)
     cache = building_cache(session, building) if building is not None else None
+    if cache is not None:
+        session.info[CACHE_FRESH] = (cache, bind.id)
     try:
         first = examine_space(
             session,
@@ -1113,7 +1149,8 @@ def on_bind_stored(
         )
     elif cache is not None:
         with cache.lock:
-            cache.fresh_rows.pop(bind.id, None)
+            cache.pop_fresh(bind.id)
+        session.info.pop(CACHE_FRESH, None)
     return outcome
 
 
@@ -1234,6 +1271,8 @@ def register() -> None:
         binds.AFTER_BIND_STORED.append(_hook)
     if on_bind_committed not in binds.AFTER_BIND_COMMITTED:
         binds.AFTER_BIND_COMMITTED.append(on_bind_committed)
+    if on_bind_rolled_back not in binds.AFTER_BIND_ROLLED_BACK:
+        binds.AFTER_BIND_ROLLED_BACK.append(on_bind_rolled_back)
     if _import_hook not in buildings.AFTER_IMPORT:
         buildings.AFTER_IMPORT.append(_import_hook)
 

@@ -274,3 +274,53 @@ def test_a_building_past_the_bound_is_filtered_from_sql(imported, app, post_bind
         cache = organic._CACHES[s.get_bind()][b.id]
         assert cache.n == 0 and cache.version == -1
         assert s.scalar(select(BindRow.id).where(BindRow.status == "pending")) is None
+
+
+def test_a_reload_keeps_the_rows_of_transactions_in_flight(imported, app, post_bind):
+    """A full reload (another transaction found the cache invalid) while a bind's
+    transaction holds an uncommitted row: the row is carried over with its vector, so
+    that transaction's later look-up (its re-examination) finds it."""
+    for body in _stream(6, seed=6):
+        assert post_bind(body).status_code == 201
+    with app.state.sessionmaker() as s:
+        b = s.scalar(select(BuildingRow).where(BuildingRow.name == "tiny"))
+        cache = organic.building_cache(s, b)
+        assert cache is not None
+        try:
+            cache.add_fresh(10**9, {"aa:bb:cc:00:01:ff": -42.0})
+            cache.version = -1  # as after a half-applied delta
+        finally:
+            cache.lock.release()
+        s.rollback()
+    with app.state.sessionmaker() as s:
+        b = s.scalar(select(BuildingRow).where(BuildingRow.name == "tiny"))
+        cache = organic.building_cache(s, b)
+        assert cache is not None
+        try:
+            row = cache.mat[cache.fresh_rows[10**9]]
+            assert row[cache.col["aa:bb:cc:00:01:ff"]] == -42.0
+            assert int((row > -100).sum()) == 1
+            assert cache.pop_fresh(10**9) is not None and not cache.fresh_means
+        finally:
+            cache.lock.release()
+        s.rollback()
+    assert_cache_is_the_database(app)
+
+
+def test_a_failed_bind_leaves_no_row_in_the_cache(imported, app, post_bind, monkeypatch):
+    """A hook after the filter fails (a bug: 500): the bind rolls back and its
+    uncommitted row leaves the cache."""
+    from server.services import binds
+
+    for body in _stream(4, seed=7):
+        assert post_bind(body).status_code == 201
+
+    def boom(session, bind):
+        raise RuntimeError("after the filter")
+
+    monkeypatch.setattr(binds, "AFTER_BIND_STORED", [*binds.AFTER_BIND_STORED, boom])
+    assert post_bind(_stream(5, seed=8)[4]).status_code == 500
+    with app.state.sessionmaker() as s:
+        b = s.scalar(select(BuildingRow).where(BuildingRow.name == "tiny"))
+        cache = organic._CACHES[s.get_bind()][b.id]
+        assert cache.fresh_rows == {} and cache.fresh_means == {}
