@@ -59,6 +59,21 @@ def current_user(request: Request, credentials: Credentials) -> UserRow:
     return user
 
 
+def writer_user(credentials: Credentials, session: SessionDep) -> UserRow:
+    """:func:`current_user` looked up in the request's own (write) session: for the hot
+    write endpoints, one connection and transaction per request instead of two (on
+    PostgreSQL two round trips fewer: no second pool ping, no second rollback)."""
+    if credentials is None or not credentials.credentials:
+        raise Problem(401, "missing bearer token", field="header.Authorization", headers=_CHALLENGE)
+    user = authenticate(session, credentials.credentials)
+    if user is None:
+        session.rollback()  # SQLite: the writer lock is not held for a refused request
+        raise Problem(
+            401, "invalid or revoked token", field="header.Authorization", headers=_CHALLENGE
+        )
+    return user
+
+
 def admin_user(user: Annotated[UserRow, Depends(current_user)]) -> UserRow:
     """The current user, who must be an admin (403 otherwise)."""
     if user.role != Role.ADMIN.value:
@@ -67,6 +82,7 @@ def admin_user(user: Annotated[UserRow, Depends(current_user)]) -> UserRow:
 
 
 CurrentUser = Annotated[UserRow, Depends(current_user)]
+WriterUser = Annotated[UserRow, Depends(writer_user)]
 AdminUser = Annotated[UserRow, Depends(admin_user)]
 
 

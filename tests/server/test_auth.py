@@ -45,3 +45,31 @@ def test_missing_or_bad_credentials_are_401_problems(app_client, header):
     assert r.status_code == 401
     assert r.headers["content-type"].startswith("application/problem+json")
     assert r.json()["status"] == 401
+
+
+@pytest.mark.parametrize("header", [None, "Bearer", "Bearer nope", "revoked"])
+def test_bind_upload_authenticates_in_its_own_session(
+    app_client, app, imported, make_bind, make_token, header
+):
+    """``POST /v1/binds`` looks the token up in its write session (``writer_user``):
+    the same 401 problems, and a refused upload stores nothing."""
+    from server.models import BindRow
+
+    if header == "revoked":
+        token = make_token("user")
+        with app.state.sessionmaker() as s:
+            row = s.scalar(select(ApiTokenRow).where(ApiTokenRow.token_hash == hash_token(token)))
+            row.revoked = True
+            s.commit()
+        header = f"Bearer {token}"
+    headers = {"Authorization": header} if header else {}
+    r = app_client.post("/v1/binds", json=make_bind(), headers=headers)
+    assert r.status_code == 401, r.text
+    assert r.headers["content-type"].startswith("application/problem+json")
+    assert r.json()["field"] == "header.Authorization"
+    with app.state.sessionmaker() as s:
+        assert s.scalar(select(BindRow.id)) is None
+    good = app_client.post(
+        "/v1/binds", json=make_bind(), headers={"Authorization": f"Bearer {make_token('user')}"}
+    )
+    assert good.status_code == 201, good.text

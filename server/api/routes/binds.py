@@ -7,7 +7,14 @@ import uuid
 from fastapi import APIRouter, Response, status
 from sqlalchemy.orm import Session
 
-from server.api.deps import CurrentUser, JsonBody, ReadSessionDep, SessionDep, SettingsDep
+from server.api.deps import (
+    CurrentUser,
+    JsonBody,
+    ReadSessionDep,
+    SessionDep,
+    SettingsDep,
+    WriterUser,
+)
 from server.api.routes.scans import to_scan_data
 from server.api.schemas import BindIn, BindOut
 from server.models import BindRow, BuildingRow
@@ -43,7 +50,7 @@ def bind_out(session: Session, bind: BindRow) -> BindOut:
     responses={201: {"description": "stored (or an identical earlier request replayed)"}},
 )
 def post_bind(
-    body: BindIn, session: SessionDep, user: CurrentUser, settings: SettingsDep, response: Response
+    body: BindIn, session: SessionDep, user: WriterUser, settings: SettingsDep, response: Response
 ) -> BindOut:
     """Store an interval bind. Repeating a request with the same ``id`` returns the
     first result (201 again, with ``Idempotent-Replayed: true``) and stores nothing."""
