@@ -1086,7 +1086,9 @@ def on_bind_stored(
     feat = fps.new_bind_features(session, bind_id=bind.id)
     nbr_ids = cached_neighbours(session, space=space, radius=config.radius)
     # Validated after the floor lock: the space's and its neighbours' accepted sets are
-    # as committed by the binds before us.
+    # as committed by the binds before us. (The version is read by a statement of its
+    # own: read inside the FOR UPDATE statement it would come from that statement's
+    # snapshot, taken before the lock wait, under READ COMMITTED.)
     building = session.get(BuildingRow, space.building_id)
     cache = building_cache(session, building) if building is not None else None
     if cache is not None:
