@@ -40,22 +40,28 @@ Credentials = Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]
 _CHALLENGE = {"WWW-Authenticate": 'Bearer realm="oil"'}
 
 
+def _token_user(session: Session, credentials: HTTPAuthorizationCredentials | None) -> UserRow:
+    """The user of a bearer token, looked up in ``session`` (401 if missing, unknown or
+    revoked)."""
+    if credentials is None or not credentials.credentials:
+        raise Problem(401, "missing bearer token", field="header.Authorization", headers=_CHALLENGE)
+    user = authenticate(session, credentials.credentials)
+    if user is None:
+        raise Problem(
+            401, "invalid or revoked token", field="header.Authorization", headers=_CHALLENGE
+        )
+    return user
+
+
 def current_user(request: Request, credentials: Credentials) -> UserRow:
     """The user of the request's bearer token (401 if missing, unknown or revoked).
 
     Looked up in a short read-only session of its own (no write lock on SQLite); the user
     is returned detached, with its columns loaded.
     """
-    if credentials is None or not credentials.credentials:
-        raise Problem(401, "missing bearer token", field="header.Authorization", headers=_CHALLENGE)
     with request.app.state.read_sessionmaker() as session:
-        user = authenticate(session, credentials.credentials)
-        if user is not None:
-            session.expunge(user)
-    if user is None:
-        raise Problem(
-            401, "invalid or revoked token", field="header.Authorization", headers=_CHALLENGE
-        )
+        user = _token_user(session, credentials)
+        session.expunge(user)
     return user
 
 
@@ -63,15 +69,11 @@ def writer_user(credentials: Credentials, session: SessionDep) -> UserRow:
     """:func:`current_user` looked up in the request's own (write) session: for the hot
     write endpoints, one connection and transaction per request instead of two (on
     PostgreSQL two round trips fewer: no second pool ping, no second rollback)."""
-    if credentials is None or not credentials.credentials:
-        raise Problem(401, "missing bearer token", field="header.Authorization", headers=_CHALLENGE)
-    user = authenticate(session, credentials.credentials)
-    if user is None:
+    try:
+        return _token_user(session, credentials)
+    except Problem:
         session.rollback()  # SQLite: the writer lock is not held for a refused request
-        raise Problem(
-            401, "invalid or revoked token", field="header.Authorization", headers=_CHALLENGE
-        )
-    return user
+        raise
 
 
 def admin_user(user: Annotated[UserRow, Depends(current_user)]) -> UserRow:
