@@ -65,10 +65,14 @@ def current_user(request: Request, credentials: Credentials) -> UserRow:
     return user
 
 
-def writer_user(credentials: Credentials, session: SessionDep) -> UserRow:
-    """:func:`current_user` looked up in the request's own (write) session: for the hot
-    write endpoints, one connection and transaction per request instead of two (on
-    PostgreSQL two round trips fewer: no second pool ping, no second rollback)."""
+def writer_user(request: Request, credentials: Credentials, session: SessionDep) -> UserRow:
+    """:func:`current_user` for the hot write endpoints: on PostgreSQL looked up in the
+    request's own (write) session — one connection and transaction per request instead of
+    two (no second pool ping, no second rollback); on SQLite in the read session as
+    before, since a write session's first statement takes the writer lock, which would
+    then be held through the rest of the request's set-up (measured: fewer binds/s)."""
+    if session.get_bind().dialect.name == "sqlite":
+        return current_user(request, credentials)
     try:
         return _token_user(session, credentials)
     except Problem:
