@@ -17,13 +17,17 @@ def _write_json(obj: dict, path: str) -> None:
 
 
 def _load_data(data: str, max_binds: int | None, seed: int, sim_floors: int, sim_rooms: int,
-               binds_per_space: int | None = None, sim_devices: str | None = None):
+               binds_per_space: int | None = None, sim_devices: str | None = None,
+               sim_held_out: str = "binds"):
     """``sim`` → simulated office building binds (``binds_per_space`` per room on average,
-    default two per space of the building); otherwise a UJIIndoorLoc-format file."""
+    default two per space of the building; held-out scans per ``sim_held_out``, see
+    :func:`oil.sim.organic.simulated_organic_binds`); otherwise a UJIIndoorLoc-format file."""
     if binds_per_space is not None and data != "sim":
         raise click.UsageError("--binds-per-space is only for --data sim")
     if sim_devices is not None and data != "sim":
         raise click.UsageError("--sim-devices is only for --data sim")
+    if sim_held_out != "binds" and data != "sim":
+        raise click.UsageError("--sim-held-out is only for --data sim")
     if binds_per_space is not None and max_binds is not None:
         raise click.UsageError("give --binds-per-space or --max-binds, not both")
     if data == "sim":
@@ -47,7 +51,8 @@ def _load_data(data: str, max_binds: int | None, seed: int, sim_floors: int, sim
         n_spaces = sum(len(f.spaces) for f in b.floors)
         n = max_binds or 2 * n_spaces
         return simulated_organic_binds(b, rf, devices, n_binds=n, seed=seed,
-                                       binds_per_space=binds_per_space), "sim"
+                                       binds_per_space=binds_per_space,
+                                       held_out=sim_held_out), "sim"
     from oil.eval.organic import load_uji_binds
 
     path = Path(data)
@@ -146,12 +151,18 @@ def tune_threshold(data: str, json_out: str, method: str, seed: int, png_dir: st
 @click.option("--sim-devices", default=None,
               help="--data sim: comma-separated device models binding (default: all six "
                    "thesis models; the thesis's deployment used N810 tablets: N810,N810b).")
+@click.option("--sim-held-out", type=click.Choice(["binds", "fresh"]), default="binds",
+              show_default=True,
+              help="--data sim: Fig. 3-8 test scans from the training binds themselves "
+                   "('binds', favours sparse streams: each test scan's own bind and device "
+                   "are in its room's fingerprint) or from two extra binds per room that no "
+                   "fingerprint holds ('fresh': the same test scans at any --binds-per-space).")
 @click.option("--json", "json_out", required=True)
 @click.option("--png", "png_dir", default=None)
 def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radius, local_binds,
                  p_errors,
                  n_test, localizer, relabel, prompting_runs, grid, max_binds, binds_per_space,
-                 sim_devices, json_out, png_dir) -> None:
+                 sim_devices, sim_held_out, json_out, png_dir) -> None:
     """Figures 3-6, 3-7, 3-8 on the UJIIndoorLoc organic stream or the simulator."""
     from tqdm import tqdm
 
@@ -162,7 +173,8 @@ def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radi
     sweep = _floats(p_errors)
     if radius < 0 or margin < 0 or any(d <= 0 for d in d_stars):
         raise click.UsageError("--radius, --margin must be >= 0 and --d-star > 0")
-    ob, name = _load_data(data, max_binds, seed, 4, 10, binds_per_space, sim_devices)
+    ob, name = _load_data(data, max_binds, seed, 4, 10, binds_per_space, sim_devices,
+                          sim_held_out)
     chosen = BindFilter(d_star=d_stars[0] if d_stars else 12.0, radius=radius, method=method,
                         margin=margin, local_binds=local_binds)
     filters = {f"thesis_d{d:g}": BindFilter(d_star=d, radius=radius) for d in d_stars}
@@ -177,6 +189,7 @@ def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radi
         "p_error": p_error, "error_model": error_model, "seed": seed, "method": method,
         "headline_filter": head, "localizer": localizer,
         "binds_per_space_option": binds_per_space, "sim_devices": sim_devices,
+        "sim_held_out": sim_held_out if name == "sim" else None,
         "local_binds": local_binds,
         "mean_binds_per_bound_space": ob.n_binds / max(len(set(ob.space.tolist())), 1),
         "precision": comp[head]["precision"], "recall": comp[head]["recall"],

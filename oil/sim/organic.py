@@ -265,7 +265,9 @@ class OrganicSimulation:
         self.level = {f.name: f.level for f in building.floors}
         self.log: list[dict] = []
 
-    def _points(self, space: str, n: int) -> np.ndarray:
+    def _points(self, space: str, n: int, rng: np.random.Generator | None = None) -> np.ndarray:
+        """``n`` uniform points in ``space`` (from ``rng``, default the simulation's own)."""
+        rng = self.rng if rng is None else rng
         s = self.graph.spaces[space]
         if s.polygon is None:
             return np.repeat(np.array(s.centroid)[None], n, 0)
@@ -274,7 +276,7 @@ class OrganicSimulation:
 
         pts = np.empty((0, 2))
         while len(pts) < n:
-            cand = self.rng.uniform([x0, y0], [x1, y1], (4 * n, 2))
+            cand = rng.uniform([x0, y0], [x1, y1], (4 * n, 2))
             pts = np.vstack([pts, cand[shapely.contains_xy(s.polygon, cand[:, 0], cand[:, 1])]])
         return pts[:n]
 
@@ -350,9 +352,12 @@ class OrganicSimulation:
         return self.log
 
 
+HELD_OUT = ("binds", "fresh")
+
+
 def simulated_organic_binds(
     building, rf, devices: dict, n_binds: int = 400, scans_per_bind: int = 10, seed: int = 0,
-    binds_per_space: int | None = None,
+    binds_per_space: int | None = None, held_out: str = "binds", test_binds_per_space: int = 2,
 ):
     """Correct binds on a simulated building as :class:`oil.eval.organic.OrganicBinds`
     (same layout as the UJI stream: alternate scans held out), one random device each.
@@ -360,7 +365,21 @@ def simulated_organic_binds(
     Each bind's room is drawn uniformly from the building's rooms. ``binds_per_space``
     (if given, instead of ``n_binds``) makes ``binds_per_space * rooms`` binds: on average
     that many per room, as in the thesis's 20-day deployment with many binds per space
-    (§3.3.3), rather than UJIIndoorLoc's two."""
+    (§3.3.3), rather than UJIIndoorLoc's two.
+
+    ``held_out`` says where the held-out (test) scans come from. ``"binds"`` (as before):
+    the odd-ranked scans of the training binds themselves, so each test scan's room
+    fingerprint contains its own bind and device model; that share, and with it the
+    accuracy, falls as binds per room grow (docs/organic.md, Fig. 3-8 on the simulator).
+    ``"fresh"``: the odd-ranked scans of ``test_binds_per_space`` extra binds in *every*
+    room, each from a random device model, drawn from their own random stream: the same
+    test scans for any ``n_binds`` / ``binds_per_space`` (with the same building, RF,
+    devices and seed), never part of a fingerprint. The training binds are identical in
+    both modes."""
+    if held_out not in HELD_OUT:
+        raise ValueError(f"held_out must be one of {HELD_OUT}, got {held_out!r}")
+    if test_binds_per_space < 1:
+        raise ValueError(f"test_binds_per_space must be >= 1, got {test_binds_per_space}")
     from oil.eval.organic import OrganicBinds
     from oil.organic.bind_vector import bind_vectors
     from oil.sim.users import SpaceGraph
@@ -387,6 +406,20 @@ def simulated_organic_binds(
     rank = np.tile(np.arange(scans_per_bind), n_binds)
     train = rank % 2 == 0
     _, vecs = bind_vectors(rssi[train], bind_of[train])
+    test_rssi, test_space = rssi[~train], np.repeat(space, scans_per_bind)[~train]
+    if held_out == "fresh":
+        t_rng = np.random.default_rng([seed, 1])
+        t_space = np.repeat(np.arange(len(names)), test_binds_per_space)
+        t_device = t_rng.integers(len(dev_names), size=len(t_space))
+        t_rows = []
+        for sp_i, dev in zip(t_space, t_device):
+            sp = names[sp_i]
+            true = rf.scans(sim._points(sp, scans_per_bind, t_rng), graph.floor_of[sp].level,
+                            t_rng)
+            t_rows.append(devices[dev_names[dev]].observe(true, rf.ap_bands, t_rng))
+        t_rank = np.tile(np.arange(scans_per_bind), len(t_space))
+        test_rssi = np.vstack(t_rows)[t_rank % 2 == 1]
+        test_space = np.repeat(t_space, scans_per_bind)[t_rank % 2 == 1]
     return OrganicBinds(
         vectors=vecs,
         space=space,
@@ -398,7 +431,7 @@ def simulated_organic_binds(
         space_group=np.zeros(len(names), dtype=int),
         train_rssi=rssi[train],
         train_bind=bind_of[train],
-        test_rssi=rssi[~train],
-        test_space=np.repeat(space, scans_per_bind)[~train],
+        test_rssi=test_rssi,
+        test_space=test_space,
         ap_ids=rf.ap_ids,
     )

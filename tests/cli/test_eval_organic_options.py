@@ -36,6 +36,16 @@ def test_load_sim_with_density_and_one_device_model():
     assert len(set(mixed.device.tolist())) > 1
 
 
+def test_load_sim_fresh_held_out_is_one_test_set_for_every_density():
+    sparse, _ = _load_data("sim", None, 0, 1, 3, binds_per_space=1, sim_held_out="fresh")
+    dense, _ = _load_data("sim", None, 0, 1, 3, binds_per_space=3, sim_held_out="fresh")
+    np.testing.assert_array_equal(sparse.test_rssi, dense.test_rssi)
+    np.testing.assert_array_equal(sparse.test_space, dense.test_space)
+    own, _ = _load_data("sim", None, 0, 1, 3, binds_per_space=3)
+    np.testing.assert_array_equal(own.vectors, dense.vectors)  # same training binds
+    assert len(own.test_rssi) != len(sparse.test_rssi)
+
+
 def test_cli_binds_per_space_in_json(tmp_path):
     out = tmp_path / "r.json"
     res = CliRunner().invoke(eval_organic, [
@@ -60,6 +70,8 @@ def test_cli_binds_per_space_in_json(tmp_path):
     (["--data", "sim", "--sim-devices", "N810,iPhone"], "iPhone"),
     (["--data", "x.csv", "--sim-devices", "N810"], "only for --data sim"),
     (["--data", "sim", "--local-binds", "0"], "local-binds"),
+    (["--data", "x.csv", "--sim-held-out", "fresh"], "only for --data sim"),
+    (["--data", "sim", "--sim-held-out", "train"], "sim-held-out"),
 ])
 def test_cli_rejects_bad_density_options(tmp_path, args, message):
     res = CliRunner().invoke(eval_organic, [*args, "--json", str(tmp_path / "r.json")])

@@ -76,3 +76,25 @@ def test_simulated_binds_layout(small):
     assert ob.vectors.shape == (30, len(rf.aps))
     assert len(ob.test_rssi) == 60 and len(ob.train_rssi) == 60
     assert ob.vectors.max() <= -20
+
+
+def test_fresh_held_out_scans_do_not_depend_on_the_training_binds(small):
+    # Fig. 3-8 across densities needs one test set: with held_out="binds" the test scans are
+    # the training binds' own odd scans, so they change with n_binds (and each test scan's
+    # room fingerprint holds its own bind and device model, favouring sparse streams)
+    b, rf = small
+    kw = {"scans_per_bind": 4, "seed": 3}
+    own = [simulated_organic_binds(b, rf, THESIS_DEVICES, n_binds=n, **kw) for n in (6, 20)]
+    fresh = [simulated_organic_binds(b, rf, THESIS_DEVICES, n_binds=n, held_out="fresh", **kw)
+             for n in (6, 20)]
+    assert len(own[0].test_rssi) != len(own[1].test_rssi)
+    np.testing.assert_array_equal(fresh[0].test_rssi, fresh[1].test_rssi)
+    np.testing.assert_array_equal(fresh[0].test_space, fresh[1].test_space)
+    rooms = len(fresh[0].space_names)
+    assert len(fresh[0].test_rssi) == 2 * rooms * 2  # 2 binds per room, 2 of 4 scans each
+    np.testing.assert_array_equal(np.bincount(fresh[0].test_space, minlength=rooms), 4)
+    for o, f in zip(own, fresh):  # the training binds are the same in both modes
+        np.testing.assert_array_equal(o.vectors, f.vectors)
+        np.testing.assert_array_equal(o.train_rssi, f.train_rssi)
+    with pytest.raises(ValueError, match="held_out"):
+        simulated_organic_binds(b, rf, THESIS_DEVICES, n_binds=2, held_out="train")
