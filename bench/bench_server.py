@@ -44,8 +44,8 @@ def run(backend: str, *, n_binds: int, n_scans: int, hooks: bool, profile: int =
 
     if not hooks:
         binds.AFTER_BIND_STORED[:] = []
-        if hasattr(buildings, "AFTER_IMPORT"):
-            buildings.AFTER_IMPORT[:] = []
+        buildings.BEFORE_IMPORT[:] = []
+        buildings.AFTER_IMPORT[:] = []
     drop = None
     tmp = tempfile.TemporaryDirectory()
     if backend == "sqlite":

@@ -263,6 +263,11 @@ def _polygon_json(poly: Polygon | None) -> tuple[str | None, tuple[float | None,
     return json.dumps(mapping(poly)), tuple(float(v) for v in poly.bounds)
 
 
+#: Hooks ``prepare(building) -> store`` run on the parsed plan *before* the import's
+#: transaction begins (pure work, e.g. the route network: outside SQLite's writer lock and
+#: PostgreSQL's row locks); each returns ``store(session, building_row)``, run in the
+#: transaction after the plan is stored and before :data:`AFTER_IMPORT`.
+BEFORE_IMPORT: list[Callable[[Building], Callable[[Session, BuildingRow], None]]] = []
 #: Hooks ``hook(session, building_row, building)`` run after a plan is stored, in the
 #: import's transaction, before commit (a hook that raises rolls the import back).
 AFTER_IMPORT: list[Callable[[Session, BuildingRow, Building], None]] = []
@@ -277,10 +282,13 @@ def import_building(
 ) -> ImportOutcome:
     """Replace building ``name``'s plan with ``building``, in one transaction (commits)."""
     _check_plan(building)
+    stores = [prepare(building) for prepare in BEFORE_IMPORT]  # no transaction yet
     for attempt in (1, 2):
         try:
             outcome = _import(session, name=name, building=building, source_format=source_format)
-            for hook in AFTER_IMPORT:  # derived state (routes, fingerprints, coverage)
+            for store in stores:  # what was prepared (the route network)
+                store(session, outcome.building)
+            for hook in AFTER_IMPORT:  # derived state (fingerprints, coverage)
                 hook(session, outcome.building, building)
             session.commit()
             return outcome

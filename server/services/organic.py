@@ -1275,6 +1275,10 @@ def register() -> None:
         binds.AFTER_BIND_COMMITTED.append(on_bind_committed)
     if on_bind_rolled_back not in binds.AFTER_BIND_ROLLED_BACK:
         binds.AFTER_BIND_ROLLED_BACK.append(on_bind_rolled_back)
+    from server.services.routes import prepare_import
+
+    if prepare_import not in buildings.BEFORE_IMPORT:
+        buildings.BEFORE_IMPORT.append(prepare_import)
     if _import_hook not in buildings.AFTER_IMPORT:
         buildings.AFTER_IMPORT.append(_import_hook)
 
@@ -1284,7 +1288,4 @@ def _hook(session: Session, bind: BindRow) -> None:
 
 
 def _import_hook(session: Session, row: BuildingRow, building: Any) -> None:
-    from server.services.routes import build_and_store
-
-    build_and_store(session, row=row, building=building)
-    after_import(session, row)
+    after_import(session, row)  # (the route network: prepared before, see register)

@@ -1,9 +1,10 @@
 """Route networks in SQL: built on every floor-plan import, stored with the plan version.
 
-:func:`build_and_store` runs :func:`oil.routes.build.build_route_network` on the imported
-plan (thesis §7.2) inside the import's transaction and keeps its GeoJSON (nodes and
-edges with their properties, :meth:`oil.routes.network.RouteNetwork.to_geojson`), so the
-network's version is always the plan's. A plan the builder cannot handle does not fail
+:func:`prepare_import` runs :func:`oil.routes.build.build_route_network` on the parsed
+plan (thesis §7.2) before the import's transaction begins (seconds for a large plan: not
+under the database's locks), and the import's transaction stores its GeoJSON (nodes and
+edges with their properties, :meth:`oil.routes.network.RouteNetwork.to_geojson`) with
+the plan, so the network's version is always the plan's. A plan the builder cannot handle does not fail
 the import: the row records the error and ``GET /v1/buildings/{b}/routes`` answers 409.
 """
 
@@ -11,6 +12,8 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from sqlalchemy.orm import Session
@@ -21,36 +24,61 @@ from server.models import BuildingRow, RouteNetworkRow, utcnow
 log = logging.getLogger("oil.server")
 
 
-def build_and_store(session: Session, *, row: BuildingRow, building: Building) -> RouteNetworkRow:
-    """Build ``building``'s route network and store it at ``row.plan_version``."""
+@dataclass(frozen=True)
+class BuiltNetwork:
+    """A route network built from a plan, ready to store (or the builder's error)."""
+
+    geojson: dict[str, Any]
+    summary: dict[str, Any]
+    build_s: float
+    error: str | None = None
+
+
+def build(building: Building) -> BuiltNetwork:
+    """Build ``building``'s route network (no database: run it outside transactions)."""
     from oil.routes.build import build_route_network
 
     t0 = time.perf_counter()
-    geojson: dict[str, Any]
-    summary: dict[str, Any]
-    error: str | None = None
     try:
         net = build_route_network(building)
-        geojson = net.to_geojson()
         summary = net.summary()
         summary["unreachable_spaces"] = net.unreachable_spaces()
+        return BuiltNetwork(net.to_geojson(), summary, time.perf_counter() - t0)
     except Exception as exc:  # noqa: BLE001 - recorded, the import itself stands
-        log.warning("route network build failed for %r: %r", row.name, exc)
-        geojson, summary, error = {"type": "FeatureCollection", "features": []}, {}, repr(exc)
-    build_s = time.perf_counter() - t0
-    geojson.setdefault("properties", {})
-    geojson["properties"].update(
-        {"building": row.name, "plan_version": row.plan_version, "units": "m"}
-    )
+        log.warning("route network build failed for %r: %r", building.name, exc)
+        empty = {"type": "FeatureCollection", "features": []}
+        return BuiltNetwork(empty, {}, time.perf_counter() - t0, repr(exc))
+
+
+def prepare_import(building: Building) -> Callable[[Session, BuildingRow], None]:
+    """The :data:`server.services.buildings.BEFORE_IMPORT` hook: build now, store in the
+    import's transaction."""
+    built = build(building)
+
+    def store_built(session: Session, row: BuildingRow) -> None:
+        store(session, row=row, built=built)
+
+    return store_built
+
+
+def store(session: Session, *, row: BuildingRow, built: BuiltNetwork) -> RouteNetworkRow:
+    """Store a built network at ``row.plan_version`` (replacing the building's previous one)."""
+    geojson = dict(built.geojson)
+    geojson["properties"] = {
+        **geojson.get("properties", {}),
+        "building": row.name,
+        "plan_version": row.plan_version,
+        "units": "m",
+    }
     net_row = session.get(RouteNetworkRow, row.id)
     if net_row is None:
         net_row = RouteNetworkRow(building_id=row.id)
         session.add(net_row)
     net_row.plan_version = row.plan_version
     net_row.geojson = geojson
-    net_row.summary = _jsonable(summary)
-    net_row.build_s = build_s
-    net_row.error = error
+    net_row.summary = _jsonable(built.summary)
+    net_row.build_s = built.build_s
+    net_row.error = built.error
     net_row.created_at = utcnow()
     return net_row
 

@@ -93,5 +93,5 @@ def no_derived_hooks(monkeypatch) -> None:
     from server.services import binds, buildings
 
     monkeypatch.setattr(binds, "AFTER_BIND_STORED", [])
-    if hasattr(buildings, "AFTER_IMPORT"):
-        monkeypatch.setattr(buildings, "AFTER_IMPORT", [])
+    monkeypatch.setattr(buildings, "BEFORE_IMPORT", [])
+    monkeypatch.setattr(buildings, "AFTER_IMPORT", [])

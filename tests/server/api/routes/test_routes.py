@@ -63,3 +63,35 @@ def test_unknown_building_and_auth(app_client, auth, user_token):
     r = app_client.get("/v1/buildings/nope/routes", headers=auth(user_token))
     assert r.status_code == 404
     assert app_client.get("/v1/buildings/nope/routes").status_code == 401
+
+
+def test_the_network_is_built_before_the_import_transaction(
+    app_client, auth, admin_token, user_token, tiny_building, monkeypatch
+):
+    """The route build (seconds for a large plan) runs on the parsed plan before the
+    import's transaction stores anything, so no database lock is held while it runs."""
+    from oil.floorplan.geojson import dumps_geojson
+    from server.services import buildings, routes
+
+    order: list[str] = []
+    build, store_plan = routes.build, buildings._import
+
+    def spy_build(building):
+        order.append("build")
+        return build(building)
+
+    def spy_import(session, **kw):
+        order.append("transaction" if session.in_transaction() else "store")
+        return store_plan(session, **kw)
+
+    monkeypatch.setattr(routes, "build", spy_build)
+    monkeypatch.setattr(buildings, "_import", spy_import)
+    r = app_client.post(
+        "/v1/admin/buildings/tiny/floorplan",
+        content=dumps_geojson(tiny_building),
+        headers={**auth(admin_token), "Content-Type": "application/geo+json"},
+    )
+    assert r.status_code in (200, 201), r.text
+    assert order == ["build", "store"]  # built first; the transaction began after it
+    doc = _routes(app_client, auth, user_token).json()
+    assert doc["properties"]["plan_version"] == 1 and doc["features"]
