@@ -2,8 +2,8 @@
 
 An engine handed over by :func:`server.db.migrate` (``config.attributes["engine"]``) is
 used as is; otherwise one is made from ``sqlalchemy.url`` if set, else from the settings.
-On PostgreSQL an advisory lock serialises concurrent upgrades (several server replicas
-starting at once).
+Concurrent upgrades (several server replicas starting at once) are serialised: on
+PostgreSQL by an advisory lock, on SQLite by a file lock next to the database.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from __future__ import annotations
 from alembic import context
 from sqlalchemy import text
 
-from server.db import make_engine
+from server.db import make_engine, sqlite_migration_lock
 from server.models import Base
 from server.settings import get_settings
 
@@ -42,7 +42,7 @@ def run_migrations_online() -> None:
     if owned:
         engine = make_engine(_url())
     try:
-        with engine.connect() as connection:
+        with sqlite_migration_lock(engine), engine.connect() as connection:
             is_pg = connection.dialect.name == "postgresql"
             if is_pg:
                 connection.execute(text("SELECT pg_advisory_lock(:k)"), {"k": _LOCK_KEY})

@@ -116,6 +116,27 @@ class FileWriterLock:
             fcntl.flock(self._fd, fcntl.LOCK_UN)
 
 
+@contextmanager
+def sqlite_migration_lock(engine: Engine) -> Iterator[None]:
+    """Serialise schema upgrades of one SQLite database across processes: an exclusive
+    ``flock`` on ``<database>.migrate.lock``, held around the whole upgrade (Alembic reads
+    the current revision outside the write lock on SQLite, so two replicas starting at once
+    could both run the same migration). No-op for other back ends and in-memory databases
+    (PostgreSQL takes an advisory lock in ``migrations/env.py``). Blocks like that lock; the
+    kernel drops it with a dead process."""
+    database = engine.url.database if engine.dialect.name == "sqlite" else None
+    if not database or database == ":memory:" or database.startswith("file:"):
+        yield
+        return
+    path = str(Path(database).expanduser().resolve()) + ".migrate.lock"
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing the file releases the lock
+
+
 def make_engine(
     url: str, *, busy_timeout_ms: int = 10_000, immediate: bool = True, **kwargs: Any
 ) -> Engine:
