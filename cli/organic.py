@@ -18,16 +18,22 @@ def _write_json(obj: dict, path: str) -> None:
 
 def _load_data(data: str, max_binds: int | None, seed: int, sim_floors: int, sim_rooms: int,
                binds_per_space: int | None = None, sim_devices: str | None = None,
-               sim_held_out: str = "binds"):
+               sim_held_out: str = "binds", uji_held_out: str = "binds",
+               uji_held_out_fraction: float = 0.15):
     """``sim`` → simulated office building binds (``binds_per_space`` per room on average,
     default two per space of the building; held-out scans per ``sim_held_out``, see
-    :func:`oil.sim.organic.simulated_organic_binds`); otherwise a UJIIndoorLoc-format file."""
+    :func:`oil.sim.organic.simulated_organic_binds`); otherwise a UJIIndoorLoc-format file
+    (held-out scans per ``uji_held_out``, see :func:`oil.eval.organic.organic_binds`)."""
     if binds_per_space is not None and data != "sim":
         raise click.UsageError("--binds-per-space is only for --data sim")
     if sim_devices is not None and data != "sim":
         raise click.UsageError("--sim-devices is only for --data sim")
     if sim_held_out != "binds" and data != "sim":
         raise click.UsageError("--sim-held-out is only for --data sim")
+    if uji_held_out != "binds" and data == "sim":
+        raise click.UsageError("--uji-held-out is only for a UJIIndoorLoc file (not --data sim)")
+    if not 0 < uji_held_out_fraction < 1:
+        raise click.UsageError("--uji-held-out-fraction must be in (0, 1)")
     if binds_per_space is not None and max_binds is not None:
         raise click.UsageError("give --binds-per-space or --max-binds, not both")
     if data == "sim":
@@ -59,7 +65,8 @@ def _load_data(data: str, max_binds: int | None, seed: int, sim_floors: int, sim
     if not path.exists():
         raise click.UsageError(f"--data: no such file {data!r} (or use --data sim)")
     try:
-        return load_uji_binds(path, max_binds=max_binds, seed=seed), "uji"
+        return load_uji_binds(path, max_binds=max_binds, seed=seed, held_out=uji_held_out,
+                              held_out_fraction=uji_held_out_fraction), "uji"
     except ValueError as e:
         raise click.ClickException(f"cannot read {data}: {e}") from e
 
@@ -157,12 +164,21 @@ def tune_threshold(data: str, json_out: str, method: str, seed: int, png_dir: st
                    "('binds', favours sparse streams: each test scan's own bind and device "
                    "are in its room's fingerprint) or from two extra binds per room that no "
                    "fingerprint holds ('fresh': the same test scans at any --binds-per-space).")
+@click.option("--uji-held-out", type=click.Choice(["binds", "whole"]), default="binds",
+              show_default=True,
+              help="UJIIndoorLoc file: Fig. 3-8 test scans are every bind's odd-ranked scans "
+                   "('binds': each test scan's own bind is in its space's fingerprint) or all "
+                   "scans of a seeded random share of whole binds kept out of the stream "
+                   "('whole': never in a fingerprint, never made erroneous).")
+@click.option("--uji-held-out-fraction", default=0.15, show_default=True,
+              help="--uji-held-out whole: share of the binds held out (never a space's last).")
 @click.option("--json", "json_out", required=True)
 @click.option("--png", "png_dir", default=None)
 def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radius, local_binds,
                  p_errors,
                  n_test, localizer, relabel, prompting_runs, grid, max_binds, binds_per_space,
-                 sim_devices, sim_held_out, json_out, png_dir) -> None:
+                 sim_devices, sim_held_out, uji_held_out, uji_held_out_fraction, json_out,
+                 png_dir) -> None:
     """Figures 3-6, 3-7, 3-8 on the UJIIndoorLoc organic stream or the simulator."""
     from tqdm import tqdm
 
@@ -174,7 +190,7 @@ def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radi
     if radius < 0 or margin < 0 or any(d <= 0 for d in d_stars):
         raise click.UsageError("--radius, --margin must be >= 0 and --d-star > 0")
     ob, name = _load_data(data, max_binds, seed, 4, 10, binds_per_space, sim_devices,
-                          sim_held_out)
+                          sim_held_out, uji_held_out, uji_held_out_fraction)
     chosen = BindFilter(d_star=d_stars[0] if d_stars else 12.0, radius=radius, method=method,
                         margin=margin, local_binds=local_binds)
     filters = {f"thesis_d{d:g}": BindFilter(d_star=d, radius=radius) for d in d_stars}
@@ -190,6 +206,10 @@ def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radi
         "headline_filter": head, "localizer": localizer,
         "binds_per_space_option": binds_per_space, "sim_devices": sim_devices,
         "sim_held_out": sim_held_out if name == "sim" else None,
+        "uji_held_out": uji_held_out if name == "uji" else None,
+        "uji_held_out_fraction": (uji_held_out_fraction
+                                  if name == "uji" and uji_held_out == "whole" else None),
+        "n_test_scans": len(ob.test_rssi),
         "local_binds": local_binds,
         "mean_binds_per_bound_space": ob.n_binds / max(len(set(ob.space.tolist())), 1),
         "precision": comp[head]["precision"], "recall": comp[head]["recall"],

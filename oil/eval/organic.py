@@ -4,9 +4,11 @@ Organic stream from UJIIndoorLoc: each (building, floor, space, relative positio
 phone) group of scans is one bind, replayed in random order. With probability ``p_error``
 a bind's space is replaced by a wrong one — ``"building"``: uniformly from the other
 spaces of the same building (the thesis's "random location"); ``"floor"``: from the
-same floor. Each bind's scans are split alternately: odd scans form the bind vector the
-filter sees and the fingerprint, even scans are held out to measure localization accuracy
-(Fig. 3-8) against the *true* space.
+same floor. Each bind's scans are split alternately: even-ranked scans form the bind vector
+the filter sees and the fingerprint, odd-ranked scans are held out to measure localization
+accuracy (Fig. 3-8) against the *true* space (``held_out="binds"``, the default); with
+``held_out="whole"`` the test scans are instead all scans of a seeded random share of
+whole binds that never enter the stream (:func:`organic_binds`).
 
 Precision = rejected binds that are erroneous / rejected binds; recall = erroneous binds
 rejected / erroneous binds (positive = erroneous bind rejected), from the statuses after
@@ -28,6 +30,7 @@ from oil.organic.bind_store import BindStore, neighbour_graph
 from oil.organic.bind_vector import bind_vectors
 
 ERROR_MODELS = ("building", "floor")
+HELD_OUT = ("binds", "whole")
 
 
 # ---------------------------------------------------------------------------------------
@@ -61,13 +64,46 @@ class OrganicBinds:
         return len(self.vectors)
 
 
-def organic_binds(uji: UJIData, max_binds: int | None = None, seed: int = 0) -> OrganicBinds:
+def _whole_binds_held_out(bind_space: np.ndarray, fraction: float,
+                          rng: np.random.Generator) -> np.ndarray:
+    """Bool per bind: ``round(fraction * binds)`` binds taken in a random order, skipping any
+    whose space would be left without a bind in the stream (fewer if too few spaces have
+    two or more binds)."""
+    held = np.zeros(len(bind_space), dtype=bool)
+    left = np.bincount(bind_space)
+    want, n = round(fraction * len(bind_space)), 0
+    for i in rng.permutation(len(bind_space)):
+        if n >= want:
+            break
+        if left[bind_space[i]] > 1:
+            held[i] = True
+            left[bind_space[i]] -= 1
+            n += 1
+    return held
+
+
+def organic_binds(uji: UJIData, max_binds: int | None = None, seed: int = 0,
+                  held_out: str = "binds", held_out_fraction: float = 0.15) -> OrganicBinds:
     """UJIIndoorLoc scans (:func:`oil.eval.uji.load_uji`) → :class:`OrganicBinds`.
 
     One bind per (building, floor, space, relative position, user, phone) group
     (:meth:`UJIData.bind_ids`); space names are ``UJIData.space_keys`` (Mercator metres).
     ``max_binds`` keeps a random subset of binds (for quick runs and tests).
+
+    ``held_out`` says where the Fig. 3-8 test scans come from. ``"binds"`` (as before): the
+    odd-ranked scans of every bind, so each test scan's own bind (same phone, user, place
+    and minutes) is in its space's fingerprint. ``"whole"``: all scans of
+    ``held_out_fraction`` of the binds, drawn with ``seed`` (never a space's last bind, so
+    every test space keeps a fingerprint at p_e = 0); those binds are not in the stream
+    (``vectors``, ``train_rssi``), so no fingerprint and no erroneous-bind injection ever
+    touches them. The stream binds keep the even-ranked scans as bind vector and fingerprint
+    rows (their odd-ranked scans are unused), so every stream bind is exactly as under
+    ``"binds"`` and only the test scans differ.
     """
+    if held_out not in HELD_OUT:
+        raise ValueError(f"held_out must be one of {HELD_OUT}, got {held_out!r}")
+    if not 0.0 < held_out_fraction < 1.0:
+        raise ValueError(f"held_out_fraction must be in (0, 1), got {held_out_fraction}")
     bind_of = uji.bind_ids()
     keys = uji.space_keys()
     rssi, xy = uji.rssi, np.c_[uji.x, uji.y]
@@ -83,11 +119,21 @@ def organic_binds(uji: UJIData, max_binds: int | None = None, seed: int = 0) -> 
     starts = np.searchsorted(bind_of[order], bind_of[order])
     rank = np.empty_like(bind_of)
     rank[order] = np.arange(len(order)) - starts
-    train = rank % 2 == 0
-    _, vecs = bind_vectors(rssi[train], bind_of[train])
     first = np.unique(bind_of, return_index=True)[1]
     names, space_of_row = np.unique(keys, return_inverse=True)
     space_of_row = space_of_row.ravel()
+    if held_out == "binds":
+        held = np.zeros(len(first), dtype=bool)
+        train, test = rank % 2 == 0, rank % 2 == 1
+    else:
+        held = _whole_binds_held_out(space_of_row[first], held_out_fraction,
+                                     np.random.default_rng([seed, 2]))
+        test = held[bind_of]
+        train = ~test & (rank % 2 == 0)
+    stream = np.flatnonzero(~held)
+    new_id = np.full(len(first), -1)
+    new_id[stream] = np.arange(len(stream))
+    _, vecs = bind_vectors(rssi[train], new_id[bind_of[train]])
     n_sp = len(names)
     sxy = np.zeros((n_sp, 2))
     np.add.at(sxy, space_of_row, xy)
@@ -95,24 +141,26 @@ def organic_binds(uji: UJIData, max_binds: int | None = None, seed: int = 0) -> 
     srow = np.unique(space_of_row, return_index=True)[1]
     return OrganicBinds(
         vectors=vecs,
-        space=space_of_row[first],
-        user=user[first],
-        device=phone[first],
+        space=space_of_row[first[stream]],
+        user=user[first[stream]],
+        device=phone[first[stream]],
         space_names=tuple(str(x) for x in names),
         space_xy=sxy,
         space_floor=b[srow] * 100 + fl[srow],
         space_group=b[srow],
         train_rssi=rssi[train],
-        train_bind=bind_of[train],
-        test_rssi=rssi[~train],
-        test_space=space_of_row[~train],
+        train_bind=new_id[bind_of[train]],
+        test_rssi=rssi[test],
+        test_space=space_of_row[test],
         ap_ids=tuple(uji.ap_ids),
     )
 
 
-def load_uji_binds(path: str | Path, max_binds: int | None = None, seed: int = 0) -> OrganicBinds:
+def load_uji_binds(path: str | Path, max_binds: int | None = None, seed: int = 0,
+                   held_out: str = "binds", held_out_fraction: float = 0.15) -> OrganicBinds:
     """:func:`organic_binds` of a UJIIndoorLoc-format file."""
-    return organic_binds(load_uji(path), max_binds=max_binds, seed=seed)
+    return organic_binds(load_uji(path), max_binds=max_binds, seed=seed, held_out=held_out,
+                         held_out_fraction=held_out_fraction)
 
 
 # ---------------------------------------------------------------------------------------

@@ -78,3 +78,60 @@ def test_cli_rejects_bad_density_options(tmp_path, args, message):
     assert res.exit_code == 2, res.output
     assert message in res.output
     assert "Traceback" not in res.output
+
+
+def _tiny_uji_csv(path, spaces=(3, 3, 2, 2, 1), scans=4):
+    """A UJIIndoorLoc-format CSV: ``spaces[k]`` binds (users) in space k on one floor, bind j
+    the only one to hear WAP j."""
+    n_b = sum(spaces)
+    cols = [f"WAP{j + 1:03d}" for j in range(n_b)] + [
+        "LONGITUDE", "LATITUDE", "FLOOR", "BUILDINGID", "SPACEID", "RELATIVEPOSITION",
+        "USERID", "PHONEID", "TIMESTAMP"]
+    lines, j = [",".join(cols)], 0
+    for k, n in enumerate(spaces):
+        for u in range(n):
+            for s in range(scans):
+                rssi = ["-50" if i == j else "100" for i in range(n_b)]
+                lines.append(",".join([*rssi, f"{5.0 * k}", "0", "0", "0", f"{k + 1}", "1",
+                                       f"{u + 1}", "1", f"{100 * j + s}"]))
+            j += 1
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_cli_uji_whole_binds_held_out(tmp_path):
+    csv = _tiny_uji_csv(tmp_path / "uji.csv")
+    own, name = _load_data(str(csv), None, 0, 1, 3)
+    whole, _ = _load_data(str(csv), None, 0, 1, 3, uji_held_out="whole",
+                          uji_held_out_fraction=0.25)
+    assert name == "uji" and own.n_binds == 11 and whole.n_binds == 11 - 3
+    held = set(np.flatnonzero(~np.isnan(whole.test_rssi).all(0)).tolist())
+    assert len(held) == 3 and not held & set(np.flatnonzero((whole.vectors > -100).any(0)))
+    out = tmp_path / "r.json"
+    res = CliRunner().invoke(eval_organic, [
+        "--data", str(csv), "--uji-held-out", "whole", "--uji-held-out-fraction", "0.25",
+        "--p-errors", "0,0.5", "--d-star", "12", "--prompting-runs", "0", "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    r = json.loads(out.read_text())
+    assert r["uji_held_out"] == "whole" and r["uji_held_out_fraction"] == 0.25
+    assert r["n_binds"] == 8 and r["n_test_scans"] == 12 and r["sim_held_out"] is None
+    res = CliRunner().invoke(eval_organic, [
+        "--data", str(csv), "--p-errors", "", "--d-star", "12", "--prompting-runs", "0",
+        "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    r = json.loads(out.read_text())
+    assert r["uji_held_out"] == "binds" and r["uji_held_out_fraction"] is None
+    assert r["n_binds"] == 11
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--data", "sim", "--uji-held-out", "whole"], "only for a UJIIndoorLoc file"),
+    (["--data", "x.csv", "--uji-held-out", "all"], "uji-held-out"),
+    (["--data", "x.csv", "--uji-held-out", "whole", "--uji-held-out-fraction", "1"],
+     "uji-held-out-fraction"),
+])
+def test_cli_rejects_bad_uji_held_out_options(tmp_path, args, message):
+    res = CliRunner().invoke(eval_organic, [*args, "--json", str(tmp_path / "r.json")])
+    assert res.exit_code == 2, res.output
+    assert message in res.output
+    assert "Traceback" not in res.output

@@ -10,9 +10,11 @@ from oil.eval.organic import (
     filter_comparison,
     load_uji_binds,
     make_stream,
+    organic_binds,
     precision_recall,
     run_filter_stream,
 )
+from oil.eval.uji import UJIData
 from oil.organic.bind_filter import BindFilter
 
 
@@ -22,6 +24,50 @@ def test_precision_recall_definition():
     assert precision_recall(rej, err) == (0.5, 0.5)
     p, r = precision_recall(np.zeros(2, bool), np.array([True, False]))
     assert np.isnan(p) and r == 0.0
+
+
+def _tagged_uji(spaces=(3, 3, 3, 2, 2, 1), scans=4) -> UJIData:
+    """Binds on one floor, ``spaces[k]`` binds (users) in space k, ``scans`` each; bind j is
+    the only one to hear AP j, so every scan names its bind."""
+    rows = [(k, u) for k, n in enumerate(spaces) for u in range(n)]
+    n = len(rows) * scans
+    rssi = np.full((n, len(rows)), np.nan)
+    rssi[np.arange(n), np.repeat(np.arange(len(rows)), scans)] = -50.0
+    sp, us = (np.repeat([r[i] for r in rows], scans) for i in (0, 1))
+    z = np.zeros(n, dtype=np.int64)
+    return UJIData(rssi, tuple(f"WAP{j:03d}" for j in range(len(rows))), sp * 5.0, z * 1.0,
+                   z, z, sp, z + 1, us, z, np.arange(n))
+
+
+def test_whole_binds_held_out_never_reach_the_stream():
+    # Fig. 3-8 with held_out="binds" tests each scan against a fingerprint holding its own
+    # bind; "whole" holds out whole binds: none in a fingerprint or the stream, at any p_e
+    uji = _tagged_uji()
+    own = organic_binds(uji)
+    heard = lambda x: set(np.flatnonzero(~np.isnan(x).all(0)).tolist())
+    assert heard(own.test_rssi) <= heard(own.train_rssi)  # the old protocol's bias
+    data = organic_binds(uji, seed=1, held_out="whole", held_out_fraction=0.3)
+    test_binds = heard(data.test_rssi)
+    stream_binds = set(np.flatnonzero((data.vectors > -100).any(0)).tolist())
+    assert len(test_binds) == 4 and data.n_binds == 14 - 4  # round(0.3 * 14) binds out
+    assert not test_binds & stream_binds and not test_binds & heard(data.train_rssi)
+    assert len(data.test_rssi) == 4 * 4  # all scans of the held-out binds
+    assert set(data.test_space.tolist()) <= set(data.space.tolist())  # none a space's last
+    assert 5 in data.space.tolist()  # the one-bind space keeps its bind
+    kept = np.isin(np.arange(len(own.vectors)), sorted(stream_binds))
+    np.testing.assert_array_equal(data.vectors, own.vectors[kept])  # same even-scan vectors
+    again = organic_binds(uji, seed=1, held_out="whole", held_out_fraction=0.3)
+    np.testing.assert_array_equal(again.test_rssi, data.test_rssi)
+    for pe in (0.0, 1.0):  # p_e makes stream binds erroneous, never a held-out one
+        st = make_stream(data, pe, "building", np.random.default_rng([1, int(pe * 1000)]))
+        assert len(st.erroneous) == data.n_binds and st.erroneous.all() == (pe == 1.0)
+        assert not test_binds & heard(data.train_rssi[st.erroneous[data.train_bind]])
+    other = organic_binds(uji, seed=2, held_out="whole", held_out_fraction=0.3)
+    assert heard(other.test_rssi) != test_binds
+    with pytest.raises(ValueError, match="held_out"):
+        organic_binds(uji, held_out="fresh")
+    with pytest.raises(ValueError, match="held_out_fraction"):
+        organic_binds(uji, held_out="whole", held_out_fraction=1.0)
 
 
 def test_tiny_simulated_eval_via_cli(tmp_path):
