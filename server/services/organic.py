@@ -34,7 +34,7 @@ import os
 import threading
 import weakref
 from collections import defaultdict
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from itertools import pairwise
 from typing import Any
@@ -400,32 +400,37 @@ def _accepted_means(
 _Q_FLOOR_NAMES = select(FloorRow.id, FloorRow.name).where(FloorRow.building_id == bindparam("bid"))
 
 
-def _floor_names(session: Session, building_id: int) -> dict[int, str]:
-    """``{floor id: name}`` of a building, memoised per plan version."""
+def _per_plan(session: Session, building_id: int, name: str, load: Callable[[], Any]) -> Any:
+    """``load()`` memoised per (building, plan version): every re-import bumps the version."""
     b = session.get(BuildingRow, building_id)
     key = (building_id, b.plan_version if b else -1)
-    memo = _memo(session, "floor_names")
+    memo = _memo(session, name)
     hit = memo.get(key)
     if hit is None:
         if len(memo) > 10_000:
             memo.clear()
-        hit = memo[key] = dict(
-            session.connection().execute(_Q_FLOOR_NAMES, {"bid": building_id}).all()
-        )
+        hit = memo[key] = load()
     return hit
+
+
+def _floor_names(session: Session, building_id: int) -> dict[int, str]:
+    """``{floor id: name}`` of a building, memoised per plan version."""
+    return _per_plan(
+        session,
+        building_id,
+        "floor_names",
+        lambda: dict(session.connection().execute(_Q_FLOOR_NAMES, {"bid": building_id}).all()),
+    )
 
 
 def _building_floors(session: Session, building_id: int) -> list[int]:
-    """Floor ids of a building, memoised per plan version (every re-import bumps it)."""
-    b = session.get(BuildingRow, building_id)
-    key = (building_id, b.plan_version if b else -1)
-    memo = _memo(session, "floors")
-    hit = memo.get(key)
-    if hit is None:
-        if len(memo) > 10_000:
-            memo.clear()
-        hit = memo[key] = list(session.connection().scalars(_Q_FLOORS, {"bid": building_id}))
-    return hit
+    """Floor ids of a building, memoised per plan version."""
+    return _per_plan(
+        session,
+        building_id,
+        "floors",
+        lambda: list(session.connection().scalars(_Q_FLOORS, {"bid": building_id})),
+    )
 
 
 def _building_context(
