@@ -17,7 +17,8 @@ from server.settings import Settings
 bearer = HTTPBearer(auto_error=False, description="an OIL API token (`oil admin create-token`)")
 
 
-def get_settings_dep(request: Request) -> Settings:
+async def get_settings_dep(request: Request) -> Settings:
+    # ``async``: no I/O, so no worker-thread hop (FastAPI runs a sync dependency in one).
     return request.app.state.settings
 
 
@@ -65,18 +66,21 @@ def current_user(request: Request, credentials: Credentials) -> UserRow:
     return user
 
 
-def writer_user(request: Request, credentials: Credentials, session: SessionDep) -> UserRow:
-    """:func:`current_user` for the hot write endpoints: on PostgreSQL looked up in the
-    request's own (write) session — one connection and transaction per request instead of
-    two (no second pool ping, no second rollback); on SQLite in the read session as
-    before, since a write session's first statement takes the writer lock, which would
-    then be held through the rest of the request's set-up (measured: fewer binds/s)."""
+def writer_user_in(
+    session: Session, request: Request, credentials: HTTPAuthorizationCredentials | None
+) -> UserRow:
+    """:func:`current_user` for the hot write endpoints, given the request's write session:
+    on PostgreSQL looked up in that session — one connection and transaction per request
+    instead of two (no second pool ping, no second rollback); on SQLite in the read
+    session as before, since a write session's first statement takes the writer lock,
+    which would then be held through the rest of the request's set-up (measured: fewer
+    binds/s)."""
     if session.get_bind().dialect.name == "sqlite":
         return current_user(request, credentials)
     try:
         return _token_user(session, credentials)
     except Problem:
-        session.rollback()  # SQLite: the writer lock is not held for a refused request
+        session.rollback()
         raise
 
 
@@ -88,11 +92,10 @@ def admin_user(user: Annotated[UserRow, Depends(current_user)]) -> UserRow:
 
 
 CurrentUser = Annotated[UserRow, Depends(current_user)]
-WriterUser = Annotated[UserRow, Depends(writer_user)]
 AdminUser = Annotated[UserRow, Depends(admin_user)]
 
 
-def require_json(request: Request) -> None:
+async def require_json(request: Request) -> None:  # (no I/O: no thread hop)
     """415 unless the request body is declared JSON (``application/json`` or ``+json``)."""
     raw = request.headers.get("content-type", "")
     mt = raw.split(";", 1)[0].strip().lower()

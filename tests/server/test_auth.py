@@ -51,7 +51,7 @@ def test_missing_or_bad_credentials_are_401_problems(app_client, header):
 def test_bind_upload_authenticates_in_its_own_session(
     app_client, app, imported, make_bind, make_token, header
 ):
-    """``POST /v1/binds`` looks the token up in its write session (``writer_user``):
+    """``POST /v1/binds`` looks the token up in its write session (``writer_user_in``):
     the same 401 problems, and a refused upload stores nothing."""
     from server.models import BindRow
 

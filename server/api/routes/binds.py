@@ -4,21 +4,23 @@ from __future__ import annotations
 
 import uuid
 
-from fastapi import APIRouter, Response, status
+from fastapi import APIRouter, Request, Response, status
 from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 
 from server.api.deps import (
+    Credentials,
     CurrentUser,
     JsonBody,
     ReadSessionDep,
-    SessionDep,
     SettingsDep,
-    WriterUser,
+    writer_user_in,
 )
 from server.api.routes.scans import to_scan_data
 from server.api.schemas import BindIn, BindOut
 from server.models import BindRow, BuildingRow
 from server.services.binds import bind_scan_count, create_bind, device_client_id, get_bind
+from server.settings import Settings
 
 router = APIRouter(prefix="/v1/binds", tags=["binds"])
 
@@ -49,27 +51,43 @@ def bind_out(session: Session, bind: BindRow) -> BindOut:
     response_model=BindOut,
     responses={201: {"description": "stored (or an identical earlier request replayed)"}},
 )
-def post_bind(
-    body: BindIn, session: SessionDep, user: WriterUser, settings: SettingsDep, response: Response
+async def post_bind(
+    request: Request,
+    body: BindIn,
+    credentials: Credentials,
+    settings: SettingsDep,
+    response: Response,
 ) -> BindOut:
     """Store an interval bind. Repeating a request with the same ``id`` returns the
     first result (201 again, with ``Idempotent-Replayed: true``) and stores nothing."""
-    outcome = create_bind(
-        session,
-        user=user,
-        client_uuid=body.id,
-        building=body.building,
-        space=body.space,
-        start=body.start,
-        end=body.end,
-        client_id=body.device.client_id,
-        model=body.device.model,
-        scans=to_scan_data(body.scans) if body.scans is not None else None,
-        max_seconds=settings.max_bind_seconds,
-    )
-    response.headers["Idempotent-Replayed"] = "false" if outcome.created else "true"
-    response.headers["Location"] = f"/v1/binds/{outcome.bind.client_uuid}"
-    return bind_out(session, outcome.bind)
+    # The whole request in one worker-thread hop (session, token, store, answer): sync
+    # dependencies and a sync endpoint would each take a hop of their own (measured in
+    # bench/bench_ingest.py: 8.9-9.8 -> 6.5-6.8 ms of server CPU per bind on SQLite).
+    out, created = await run_in_threadpool(_store_bind, request, body, credentials, settings)
+    response.headers["Idempotent-Replayed"] = "false" if created else "true"
+    response.headers["Location"] = f"/v1/binds/{out.id}"
+    return out
+
+
+def _store_bind(
+    request: Request, body: BindIn, credentials: Credentials, settings: Settings
+) -> tuple[BindOut, bool]:
+    with request.app.state.sessionmaker() as session:
+        user = writer_user_in(session, request, credentials)
+        outcome = create_bind(
+            session,
+            user=user,
+            client_uuid=body.id,
+            building=body.building,
+            space=body.space,
+            start=body.start,
+            end=body.end,
+            client_id=body.device.client_id,
+            model=body.device.model,
+            scans=to_scan_data(body.scans) if body.scans is not None else None,
+            max_seconds=settings.max_bind_seconds,
+        )
+        return bind_out(session, outcome.bind), outcome.created
 
 
 @router.get("/{bind_id}", response_model=BindOut)
