@@ -8,11 +8,10 @@ random, so a plain (unsalted) fast hash is enough: there is nothing to brute-for
 from __future__ import annotations
 
 import hashlib
-import hmac
 import secrets
 from dataclasses import dataclass
 
-from sqlalchemy import select
+from sqlalchemy import bindparam, select
 from sqlalchemy.orm import Session
 
 from server.models import ApiTokenRow, Role, UserRow
@@ -59,17 +58,17 @@ def create_token(session: Session, *, name: str, role: Role | str) -> IssuedToke
     return IssuedToken(user_id=user.id, user_name=user.name, role=role, token=token)
 
 
+#: Built once (every request runs it): the user of an active token, by the token's digest.
+_Q_TOKEN_USER = (
+    select(UserRow)
+    .join(ApiTokenRow, ApiTokenRow.user_id == UserRow.id)
+    .where(ApiTokenRow.token_hash == bindparam("digest"), ApiTokenRow.revoked.is_(False))
+)
+
+
 def authenticate(session: Session, token: str) -> UserRow | None:
     """The user a clear token belongs to, or None (unknown or revoked)."""
-    digest = hash_token(token)
-    row = session.execute(
-        select(ApiTokenRow, UserRow)
-        .join(UserRow, ApiTokenRow.user_id == UserRow.id)
-        .where(ApiTokenRow.token_hash == digest, ApiTokenRow.revoked.is_(False))
-    ).first()
-    if row is None or not hmac.compare_digest(row[0].token_hash, digest):
-        return None
-    return row[1]
+    return session.scalars(_Q_TOKEN_USER, {"digest": hash_token(token)}).first()
 
 
 def revoke_tokens(session: Session, *, name: str) -> int:
