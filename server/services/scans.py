@@ -6,7 +6,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime
 
-from sqlalchemy import bindparam, insert, select
+from sqlalchemy import Float, Integer, String, bindparam, func, insert, select
+from sqlalchemy.dialects.postgresql import ARRAY
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -56,6 +57,19 @@ _INSERT_SCANS = insert(ScanRow.__table__).returning(
     ScanRow.__table__.c.id, sort_by_parameter_order=True
 )
 _INSERT_READINGS = insert(ReadingRow.__table__)
+_READING_COLS = ("scan_id", "bssid", "rssi", "frequency")
+#: PostgreSQL: all of a request's readings in one statement, one array per column
+#: (``INSERT ... SELECT * FROM unnest(...)``): an executemany costs the driver a round of
+#: parameter handling per row (36 rows: 0.62-0.73 ms of CPU against 0.24-0.27 ms).
+_READINGS_UNNEST = func.unnest(
+    bindparam("scan_id", type_=ARRAY(Integer)),
+    bindparam("bssid", type_=ARRAY(String)),
+    bindparam("rssi", type_=ARRAY(Float)),
+    bindparam("frequency", type_=ARRAY(Integer)),
+).table_valued(*_READING_COLS).render_derived()
+_INSERT_READINGS_PG = insert(ReadingRow.__table__).from_select(
+    list(_READING_COLS), select(*(_READINGS_UNNEST.c[c] for c in _READING_COLS))
+)
 
 
 def add_scans(session: Session, *, device: DeviceRow, scans: Sequence[ScanData]) -> list[int]:
@@ -70,6 +84,18 @@ def add_scans(session: Session, *, device: DeviceRow, scans: Sequence[ScanData])
             [{"device_id": device.id, "timestamp": s.timestamp, "received_at": now} for s in scans],
         )
     )
+    if conn.dialect.name == "postgresql":
+        if any(s.readings for s in scans):
+            conn.execute(
+                _INSERT_READINGS_PG,
+                {
+                    "scan_id": [sid for sid, s in zip(ids, scans, strict=True) for _ in s.readings],
+                    "bssid": [r.bssid for s in scans for r in s.readings],
+                    "rssi": [float(r.rssi) for s in scans for r in s.readings],
+                    "frequency": [r.frequency for s in scans for r in s.readings],
+                },
+            )
+        return ids
     rows = [
         {"scan_id": sid, "bssid": r.bssid, "rssi": float(r.rssi), "frequency": r.frequency}
         for sid, s in zip(ids, scans, strict=True)
