@@ -346,6 +346,18 @@ _Q_SET_STATUS = (
         filter_details=bindparam("b_details"),
     )
 )
+#: The new bind's status written with its stamp (one UPDATE instead of two; see
+#: :data:`STATUS_DEFERRED`).
+_Q_SET_STATUS_STAMPED = (
+    update(_BT)
+    .where(_BT.c.id == bindparam("b_id"))
+    .values(
+        status=bindparam("b_status"),
+        cluster=bindparam("b_cluster"),
+        filter_details=bindparam("b_details"),
+        status_version=bindparam("b_version"),
+    )
+)
 _Q_STAMP = (
     update(_BT)
     .where(_BT.c.id.in_(bindparam("ids", expanding=True)))
@@ -353,11 +365,14 @@ _Q_STAMP = (
 )
 
 
-def _store_statuses(session: Session, changes: list[dict[str, Any]], space_id: int) -> None:
+def _store_statuses(
+    session: Session, changes: list[dict[str, Any]], space_id: int, *, defer: bool = False
+) -> None:
     """Write status/cluster/details with one executemany UPDATE by primary key (visible
     to this transaction's reads at once); ORM objects in the session (the new bind) get
     the values as committed state (no second UPDATE at flush). Each write is remembered
-    (:data:`STATUS_CHANGES`) for the status-version stamp."""
+    (:data:`STATUS_CHANGES`) for the status-version stamp. ``defer``: held back until
+    :func:`_write_deferred` (only for rows no other transaction can see)."""
     rows = []
     log = session.info.setdefault(STATUS_CHANGES, {})
     for ch in changes:
@@ -375,8 +390,24 @@ def _store_statuses(session: Session, changes: list[dict[str, Any]], space_id: i
                 "b_details": ch["filter_details"],
             }
         )
-    if rows:
+    if rows and defer:
+        session.info.setdefault(STATUS_DEFERRED, []).extend(rows)
+    elif rows:
         session.connection().execute(_Q_SET_STATUS, rows)
+
+
+def _write_deferred(session: Session, version: int | None = None) -> set[int]:
+    """Write the held-back status rows, stamped with ``version`` if given; their ids."""
+    rows = session.info.pop(STATUS_DEFERRED, None)
+    if not rows:
+        return set()
+    if version is None:
+        session.connection().execute(_Q_SET_STATUS, rows)
+    else:
+        session.connection().execute(
+            _Q_SET_STATUS_STAMPED, [{**r, "b_version": version} for r in rows]
+        )
+    return {r["b_id"] for r in rows}
 
 
 def _accepted_means(
@@ -454,6 +485,10 @@ def _building_context(
 #: writes (stamped with the building version, migration 0003), and the cache update to
 #: apply once the bind has committed.
 STATUS_CHANGES = "oil_status_changes"
+#: ``session.info`` key: status rows of the new bind not yet written. Its first
+#: examination usually changes only its own row, which no other transaction can see (nor
+#: lock), so it is written once, with its stamp, after the version is taken.
+STATUS_DEFERRED = "oil_status_deferred"
 CACHE_PENDING = "oil_cache_pending"
 #: ``session.info`` key: ``(cache, bind id)`` while the cache holds that bind's
 #: uncommitted row (dropped after the commit, or the rollback).
@@ -783,14 +818,17 @@ def on_bind_rolled_back(session: Session) -> None:
             cache.pop_fresh(bid)
 
 
-def _stamp(session: Session, version: int) -> dict[int, tuple[int | None, str]]:
-    """Stamp this transaction's status writes with the building version (0003)."""
+def _stamp(
+    session: Session, version: int, stamped: set[int] | None = None
+) -> dict[int, tuple[int | None, str]]:
+    """Stamp this transaction's status writes with the building version (0003);
+    ``stamped``: rows already written with it."""
     ch: dict[int, tuple[int | None, str]] = session.info.pop(STATUS_CHANGES, None) or {}
-    ids = list(ch)
-    for bid in ids:
+    for bid in ch:
         obj = session.identity_map.get(identity_key(BindRow, bid))
         if obj is not None:
             set_committed_value(obj, "status_version", version)
+    ids = [bid for bid in ch if not stamped or bid not in stamped]
     for k in range(0, len(ids), 500):
         session.connection().execute(_Q_STAMP, {"ids": ids[k : k + 500], "v": version})
     return ch
@@ -899,12 +937,15 @@ def examine_space(
     cache: AcceptedCache | None = None,
     fresh_mean: dict[str, float] | None = None,
     extra: dict[int, int] | None = None,
+    defer_new: bool = False,
 ) -> Examined:
     """Run the filter over all binds of ``space``, store statuses and clusters.
 
     ``cache`` (validated, lock held; the space's and its neighbours' accepted sets as
     committed): neighbour and context binds come from it; ``fresh_mean`` is the new bind's
-    vector. Without it everything is read from SQL (this transaction's writes included)."""
+    vector. Without it everything is read from SQL (this transaction's writes included).
+    ``defer_new``: if only the new bind's row changes, hold its write back
+    (:data:`STATUS_DEFERRED`)."""
     if cache is not None and config.enabled:
         rows = session.connection().execute(_Q_OWN, {"sid": space.id}).all()
         own = [_OwnBind(bid, status, cluster, _EMPTY) for bid, status, cluster in rows]
@@ -975,7 +1016,8 @@ def examine_space(
         changes.append(
             {"id": b.id, "status": status, "cluster": cluster, "filter_details": details}
         )
-    _store_statuses(session, changes, space.id)
+    defer = defer_new and all(ch["id"] == new_bind_id for ch in changes)
+    _store_statuses(session, changes, space.id, defer=defer)
     old = after - {new_bind_id} if new_bind_id is not None else after
     flipped = old != before or (not before and bool(after))
     return Examined(space.id, after != before, bool(before), bool(after), decision, flipped)
@@ -1047,7 +1089,8 @@ def _finish(
         # Lock order: floor rows (taken before), then the building's version row.
         with session.no_autoflush:
             version = fps.next_fingerprint_version(session, building_id=building_id)
-            outcome.status_changes = _stamp(session, version)
+            stamped = _write_deferred(session, version)
+            outcome.status_changes = _stamp(session, version, stamped)
         session.flush()
         changed = _rebuild(
             session,
@@ -1060,6 +1103,8 @@ def _finish(
             fps.set_floor_fingerprint_version(session, floor_id=fid, version=version)
         outcome.fingerprints_changed = sorted(s.name for s in changed)
         outcome.fingerprint_version = version
+    else:
+        _write_deferred(session)  # no accepted set changed: written without a stamp
     by_floor: dict[int, tuple[list[str], list[str]]] = defaultdict(lambda: ([], []))
     for sid, (was, now) in bound_changes.items():
         if was != now:
@@ -1080,6 +1125,7 @@ def on_bind_stored(
     config = config or CONFIG
     outcome = Outcome()
     session.info.pop(STATUS_CHANGES, None)
+    session.info.pop(STATUS_DEFERRED, None)
     session.info.pop(CACHE_PENDING, None)
     if bind.space_id is None:
         return outcome
@@ -1107,6 +1153,7 @@ def on_bind_stored(
             nbr_ids=nbr_ids,
             cache=cache,
             fresh_mean=feat.mean,
+            defer_new=True,
         )
     finally:
         if cache is not None:
@@ -1120,6 +1167,7 @@ def on_bind_stored(
     )
     bound = {space.id: (first.bound_before, first.bound_after)}
     if first.flipped and config.enabled:
+        _write_deferred(session)
         session.flush()  # the reads below see this transaction's statuses
         with_binds = set(session.connection().scalars(_Q_WITH_BINDS, {"ids": nbr_ids}))
         todo = [s for s in nbr_ids if s in with_binds][: config.max_reexamine]
