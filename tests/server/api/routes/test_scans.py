@@ -38,6 +38,32 @@ def test_upload_batch(app_client, user_token, auth, make_scan, app):
         assert scan.timestamp == T0  # timezone-aware UTC on both back ends
 
 
+def test_every_reading_is_stored_with_its_scan_and_values(
+    app_client, user_token, auth, make_scan, app
+):
+    """Scans of different sizes, a reading without a frequency: each reading row keeps its
+    scan, BSSID, RSSI and frequency, in upload order (PostgreSQL stores them with one
+    array INSERT, SQLite with an executemany)."""
+    scans = [
+        make_scan(T0 + timedelta(seconds=i), n=n, rssi=-50.0 - i) for i, n in enumerate((1, 4, 2))
+    ]
+    del scans[1]["readings"][2]["frequency"]
+    r = _post(app_client, user_token, auth, scans)
+    assert r.status_code == 201, r.text
+    ids = r.json()["scan_ids"]
+    want = [
+        (sid, x["bssid"], x["rssi"], x.get("frequency"))
+        for sid, sc in zip(ids, scans, strict=True)
+        for x in sc["readings"]
+    ]
+    with app.state.sessionmaker() as s:
+        got = [
+            (r.scan_id, r.bssid, r.rssi, r.frequency)
+            for r in s.scalars(select(ReadingRow).order_by(ReadingRow.id))
+        ]
+    assert got == want
+
+
 def test_bssids_are_normalised_to_lower_case(app_client, user_token, auth, make_scan, app):
     scan = make_scan(T0, n=1)
     scan["readings"][0]["bssid"] = "AA:BB:CC:DD:EE:FF"
