@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Annotated
 
 from fastapi import Depends, Request
@@ -82,6 +83,17 @@ def writer_user_in(
     except Problem:
         session.rollback()
         raise
+
+
+@contextmanager
+def writer_session(
+    request: Request, credentials: HTTPAuthorizationCredentials | None
+) -> Iterator[tuple[Session, UserRow]]:
+    """A write session and the request's user, for a hot write endpoint that runs its
+    whole request in one worker-thread hop (``run_in_threadpool``) instead of one hop per
+    sync dependency."""
+    with request.app.state.sessionmaker() as session:
+        yield session, writer_user_in(session, request, credentials)
 
 
 def admin_user(user: Annotated[UserRow, Depends(current_user)]) -> UserRow:

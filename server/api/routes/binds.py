@@ -14,7 +14,7 @@ from server.api.deps import (
     JsonBody,
     ReadSessionDep,
     SettingsDep,
-    writer_user_in,
+    writer_session,
 )
 from server.api.routes.scans import to_scan_data
 from server.api.schemas import BindIn, BindOut
@@ -72,8 +72,7 @@ async def post_bind(
 def _store_bind(
     request: Request, body: BindIn, credentials: Credentials, settings: Settings
 ) -> tuple[BindOut, bool]:
-    with request.app.state.sessionmaker() as session:
-        user = writer_user_in(session, request, credentials)
+    with writer_session(request, credentials) as (session, user):
         outcome = create_bind(
             session,
             user=user,

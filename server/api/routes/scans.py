@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, status
+from fastapi import APIRouter, Request, status
+from starlette.concurrency import run_in_threadpool
 
-from server.api.deps import CurrentUser, JsonBody, SessionDep
+from server.api.deps import Credentials, JsonBody, writer_session
 from server.api.schemas import ScanBatchIn, ScanBatchOut, ScanIn
 from server.services.scans import ReadingData, ScanData, store_scans
 
@@ -22,13 +23,20 @@ def to_scan_data(scans: list[ScanIn]) -> list[ScanData]:
 
 
 @router.post("", status_code=status.HTTP_201_CREATED, response_model=ScanBatchOut)
-def upload_scans(body: ScanBatchIn, session: SessionDep, user: CurrentUser) -> ScanBatchOut:
+async def upload_scans(
+    request: Request, body: ScanBatchIn, credentials: Credentials
+) -> ScanBatchOut:
     """Store a batch of scans of one device (all or nothing)."""
-    ids = store_scans(
-        session,
-        user=user,
-        client_id=body.device.client_id,
-        model=body.device.model,
-        scans=to_scan_data(body.scans),
-    )
+    ids = await run_in_threadpool(_store_scans, request, body, credentials)  # one hop
     return ScanBatchOut(count=len(ids), scan_ids=ids)
+
+
+def _store_scans(request: Request, body: ScanBatchIn, credentials: Credentials) -> list[int]:
+    with writer_session(request, credentials) as (session, user):
+        return store_scans(
+            session,
+            user=user,
+            client_id=body.device.client_id,
+            model=body.device.model,
+            scans=to_scan_data(body.scans),
+        )
