@@ -246,6 +246,7 @@ _Q_CONTEXT = (
 _Q_FLOORS = (
     select(FloorRow.id).where(FloorRow.building_id == bindparam("bid")).order_by(FloorRow.id)
 )
+_Q_SPACES = select(SpaceRow).where(SpaceRow.id.in_(bindparam("ids", expanding=True)))
 _Q_WITH_BINDS = (
     select(BindRow.space_id)
     .where(BindRow.space_id.in_(bindparam("ids", expanding=True)))
@@ -1177,8 +1178,10 @@ def on_bind_stored(
             # From the cache with this transaction's status writes over it, or from SQL.
             use = cache if cache is not None and cache.version >= 0 else None
             extra = {bind.id: cache.fresh_rows[bind.id]} if use is not None else None
+            # The neighbours' rows in one SELECT (not a look-up each).
+            loaded = {sp.id: sp for sp in session.scalars(_Q_SPACES, {"ids": todo})} if todo else {}
             for sid in todo:
-                nsp = session.get(SpaceRow, sid)
+                nsp = loaded[sid]
                 ex = examine_space(session, space=nsp, config=config, cache=use, extra=extra)
                 outcome.examined.append(sid)
                 if ex.changed:  # (never recurses: its own neighbours are not re-examined)
