@@ -36,8 +36,8 @@ def get_or_create_device(
     session: Session, *, user: UserRow, client_id: str, model: str
 ) -> DeviceRow:
     """The user's device ``client_id``; created (in a savepoint, race-safe) if new."""
-    stmt = _Q_DEVICE.params(u=user.id, c=client_id)
-    device = session.scalar(stmt)
+    params = {"u": user.id, "c": client_id}
+    device = session.scalar(_Q_DEVICE, params)
     if device is not None:
         if model and model != "unknown" and device.model != model:
             device.model = model
@@ -47,7 +47,7 @@ def get_or_create_device(
             device = DeviceRow(user_id=user.id, client_id=client_id, model=model or "unknown")
             session.add(device)
     except IntegrityError:
-        device = session.scalar(stmt)
+        device = session.scalar(_Q_DEVICE, params)
         if device is None:  # pragma: no cover - the conflicting row must exist
             raise
     return device
