@@ -141,6 +141,10 @@ def tune_threshold(data: str, json_out: str, method: str, seed: int, png_dir: st
 @click.option("--local-binds", default=None, type=click.IntRange(1),
               help="Contrast method: nearest neighbours only until this many binds are local "
                    "(density-adaptive; default: every neighbour within --radius).")
+@click.option("--support-fraction", default=0.05, show_default=True,
+              type=click.FloatRange(0, 1, max_open=True),
+              help="Contrast method: a bind's match is its k-th nearest bind, k = 1 + "
+                   "floor(f * n) in a space of n binds (0: the nearest match alone).")
 @click.option("--p-errors", default="0,0.1,0.2,0.3,0.4,0.5,0.6,0.8,1.0", show_default=True,
               help="Fig. 3-8 sweep ('' to skip).")
 @click.option("--n-test", default=1000, show_default=True, help="Held-out scans per point.")
@@ -175,7 +179,7 @@ def tune_threshold(data: str, json_out: str, method: str, seed: int, png_dir: st
 @click.option("--json", "json_out", required=True)
 @click.option("--png", "png_dir", default=None)
 def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radius, local_binds,
-                 p_errors,
+                 support_fraction, p_errors,
                  n_test, localizer, relabel, prompting_runs, grid, max_binds, binds_per_space,
                  sim_devices, sim_held_out, uji_held_out, uji_held_out_fraction, json_out,
                  png_dir) -> None:
@@ -192,11 +196,12 @@ def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radi
     ob, name = _load_data(data, max_binds, seed, 4, 10, binds_per_space, sim_devices,
                           sim_held_out, uji_held_out, uji_held_out_fraction)
     chosen = BindFilter(d_star=d_stars[0] if d_stars else 12.0, radius=radius, method=method,
-                        margin=margin, local_binds=local_binds)
+                        margin=margin, local_binds=local_binds,
+                        support_fraction=support_fraction)
     filters = {f"thesis_d{d:g}": BindFilter(d_star=d, radius=radius) for d in d_stars}
     contrast = f"contrast_m{margin:g}" + (f"_k{local_binds}" if local_binds else "")
     filters[contrast] = BindFilter(method="contrast", radius=radius, margin=margin,
-                                   local_binds=local_binds)
+                                   local_binds=local_binds, support_fraction=support_fraction)
     head = f"thesis_d{chosen.d_star:g}" if method == "thesis" else contrast
     with tqdm(total=len(filters), desc="Fig. 3-7 filters") as bar:
         comp = filter_comparison(ob, p_error, error_model, filters, seed, progress=bar.update)
@@ -211,6 +216,7 @@ def eval_organic(data, p_error, error_model, seed, method, d_stars, margin, radi
                                   if name == "uji" and uji_held_out == "whole" else None),
         "n_test_scans": len(ob.test_rssi),
         "local_binds": local_binds,
+        "support_fraction": support_fraction,
         "mean_binds_per_bound_space": ob.n_binds / max(len(set(ob.space.tolist())), 1),
         "precision": comp[head]["precision"], "recall": comp[head]["recall"],
         "filters": comp,

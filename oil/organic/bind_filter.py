@@ -140,6 +140,13 @@ class BindFilter:
         Contrast method: use only the nearest neighbours (``neighbour_accepted`` is taken in
         its order, nearest first) until the space's other binds plus theirs number at least
         this many; ``None`` uses every neighbour within ``radius``.
+    support_fraction : float, default=0.05
+        Contrast method (beyond the thesis: evidence weighed by how many binds support
+        it): a bind's match is its k-th nearest bind, k = 1 + floor(support_fraction * n)
+        in a space of n binds, locally and over local plus context alike. In a busy space
+        a few wrong binds from one room that match each other cannot vouch for each other
+        (ingestion bench, 6,000 binds: rejection recall 0.70 -> 0.99 at precision 1.00);
+        below 1 / support_fraction binds k is 1, the nearest match. 0: always the nearest.
     """
 
     def __init__(
@@ -150,6 +157,7 @@ class BindFilter:
         margin: float = 3.0,
         max_reexamine: int = 8,
         local_binds: int | None = None,
+        support_fraction: float = 0.05,
     ) -> None:
         self.d_star = d_star
         self.radius = radius
@@ -157,6 +165,7 @@ class BindFilter:
         self.margin = margin
         self.max_reexamine = max_reexamine
         self.local_binds = local_binds
+        self.support_fraction = support_fraction
 
     def _check(self) -> None:
         if self.method not in METHODS:
@@ -165,6 +174,8 @@ class BindFilter:
             raise ValueError("d_star must be > 0, radius and max_reexamine >= 0")
         if self.local_binds is not None and self.local_binds < 1:
             raise ValueError(f"local_binds must be >= 1 or None, got {self.local_binds}")
+        if not 0 <= self.support_fraction < 1:
+            raise ValueError(f"support_fraction must be in [0, 1), got {self.support_fraction}")
 
     # --- Eq. 3.2 + 3.3 -------------------------------------------------------------
     def cluster(self, vectors: np.ndarray) -> np.ndarray:
@@ -236,16 +247,16 @@ class BindFilter:
             parts = near
         local = Binds.concat(parts, k)
         d_own = pairwise_signal_distance(binds.vectors)
-        np.fill_diagonal(d_own, np.inf)
-        best_local = d_own.min(axis=1) if n > 1 else np.full(n, np.inf)
+        np.fill_diagonal(d_own, np.inf)  # (a bind does not support itself)
+        d_local = d_own
         if len(local):
-            best_local = np.minimum(
-                best_local, pairwise_signal_distance(binds.vectors, local.vectors).min(axis=1)
-            )
-        best_any = best_local.copy()
+            d_local = np.hstack([d_own, pairwise_signal_distance(binds.vectors, local.vectors)])
+        support = 1 + int(self.support_fraction * n)
+        best_local = _kth_smallest(d_local, support)
+        best_any = best_local
         if context is not None and len(context):
             d_ctx = pairwise_signal_distance(binds.vectors, context.vectors, y_stats=context.stats)
-            best_any = np.minimum(best_any, d_ctx.min(axis=1))
+            best_any = _kth_smallest(np.hstack([d_local, d_ctx]), support)
         no_info = ~np.isfinite(best_local)
         with np.errstate(invalid="ignore"):
             score = np.where(no_info, 0.0, best_local - best_any)
@@ -254,3 +265,11 @@ class BindFilter:
         return Decision(
             space, binds.ids, accepted, (~accepted).astype(int), 0, reason, score
         )
+
+
+def _kth_smallest(d: np.ndarray, k: int) -> np.ndarray:
+    """Per row, the k-th smallest entry (k clipped to the row length; inf if empty)."""
+    if d.shape[1] == 0:
+        return np.full(len(d), np.inf)
+    k = min(k, d.shape[1])
+    return np.partition(d, k - 1, axis=1)[:, k - 1]

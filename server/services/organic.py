@@ -72,7 +72,8 @@ class OrganicConfig:
     ``OIL_FILTER_ENABLED`` (0 accepts every bind: fingerprints from all binds),
     ``OIL_FILTER_LOCAL_BINDS`` (contrast method: K of the density-adaptive neighbourhood,
     :class:`BindFilter` ``local_binds``, default 24; 0 or ``none``: every neighbour within
-    the radius).
+    the radius), ``OIL_FILTER_SUPPORT_FRACTION`` (contrast method: :class:`BindFilter`
+    ``support_fraction``, default 0.05; 0: the nearest match alone).
     """
 
     method: str = "contrast"  # "thesis" = Algorithm 2 as written (see docs/organic-service.md)
@@ -91,6 +92,10 @@ class OrganicConfig:
     #: 24 by measurement (docs/organic-service.md): ingestion bench recall 0.18 → 0.94
     #: (floor errors), 0.81 → 0.97 (building errors), precision 1.00 both.
     local_binds: int | None = 24
+    #: Contrast method: a bind's match is its k-th nearest, k = 1 + floor(f * n) in a space
+    #: of n binds (``BindFilter(support_fraction=f)``; beyond the thesis). 0.05 by
+    #: measurement: ingestion bench at 6,000 binds, rejection recall 0.70 -> 0.99.
+    support_fraction: float = 0.05
 
     @classmethod
     def from_env(cls) -> OrganicConfig:
@@ -104,6 +109,7 @@ class OrganicConfig:
             context_per_floor=int(e("OIL_FILTER_CONTEXT_PER_FLOOR", cls.context_per_floor)),
             enabled=e("OIL_FILTER_ENABLED", "1").lower() not in ("0", "false", "no"),
             local_binds=_local_binds(e("OIL_FILTER_LOCAL_BINDS"), cls.local_binds),
+            support_fraction=float(e("OIL_FILTER_SUPPORT_FRACTION", cls.support_fraction)),
         )
 
     def bind_filter(self) -> BindFilter:
@@ -114,6 +120,7 @@ class OrganicConfig:
             margin=self.margin,
             max_reexamine=self.max_reexamine,
             local_binds=self.local_binds,
+            support_fraction=self.support_fraction,
         )
 
 
