@@ -40,7 +40,7 @@ from itertools import pairwise
 from typing import Any
 
 import numpy as np
-from sqlalchemy import bindparam, func, or_, select, update
+from sqlalchemy import Integer, bindparam, func, or_, select, update
 from sqlalchemy.orm import Session
 from sqlalchemy.orm.attributes import set_committed_value
 from sqlalchemy.orm.util import identity_key
@@ -73,7 +73,9 @@ class OrganicConfig:
     ``OIL_FILTER_LOCAL_BINDS`` (contrast method: K of the density-adaptive neighbourhood,
     :class:`BindFilter` ``local_binds``, default 24; 0 or ``none``: every neighbour within
     the radius), ``OIL_FILTER_SUPPORT_FRACTION`` (contrast method: :class:`BindFilter`
-    ``support_fraction``, default 0.05; 0: the nearest match alone).
+    ``support_fraction``, default 0.05; 0: the nearest match alone),
+    ``OIL_FILTER_MAX_SPACE_BINDS`` (the newest binds of a space the filter decides,
+    default 100).
     """
 
     method: str = "contrast"  # "thesis" = Algorithm 2 as written (see docs/organic-service.md)
@@ -96,6 +98,10 @@ class OrganicConfig:
     #: of n binds (``BindFilter(support_fraction=f)``; beyond the thesis). 0.05 by
     #: measurement: ingestion bench at 6,000 binds, rejection recall 0.70 -> 0.99.
     support_fraction: float = 0.05
+    #: The filter decides a space's newest binds, at most this many (older ones keep their
+    #: status; beyond the thesis): per-bind work stays bounded as a busy room's binds pile
+    #: up (one examination of n binds is O(n^2): 2 ms at 100, 34 ms at 1,000).
+    max_space_binds: int = 100
 
     @classmethod
     def from_env(cls) -> OrganicConfig:
@@ -110,6 +116,7 @@ class OrganicConfig:
             enabled=e("OIL_FILTER_ENABLED", "1").lower() not in ("0", "false", "no"),
             local_binds=_local_binds(e("OIL_FILTER_LOCAL_BINDS"), cls.local_binds),
             support_fraction=float(e("OIL_FILTER_SUPPORT_FRACTION", cls.support_fraction)),
+            max_space_binds=int(e("OIL_FILTER_MAX_SPACE_BINDS", cls.max_space_binds)),
         )
 
     def bind_filter(self) -> BindFilter:
@@ -225,10 +232,12 @@ def cached_neighbours(session: Session, *, space: SpaceRow, radius: float) -> li
 _Q_MEANS = select(BindFeatureRow.bind_id, BindFeatureRow.mean).where(
     BindFeatureRow.bind_id.in_(bindparam("ids", expanding=True))
 )
+#: A space's binds, newest first, at most ``w`` (:attr:`OrganicConfig.max_space_binds`).
 _Q_SPACE_BINDS = (
     select(BindRow.id, BindRow.status, BindRow.cluster, BindRow.client_uuid)
     .where(BindRow.space_id == bindparam("sid"))
-    .order_by(BindRow.id)
+    .order_by(BindRow.id.desc())
+    .limit(bindparam("w", type_=Integer))
 )
 _Q_ACCEPTED = (
     select(BindRow.space_id, BindRow.id, BindRow.client_uuid)
@@ -336,9 +345,39 @@ def _means(
     return out
 
 
-def _space_binds(session: Session, space_id: int, fresh: int | None = None) -> list[_OwnBind]:
-    """The binds of a space as plain records (Core: no ORM objects to build and flush)."""
-    rows = session.connection().execute(_Q_SPACE_BINDS, {"sid": space_id}).all()
+_Q_ACCEPTED_BEFORE = (
+    select(BindRow.id)
+    .where(
+        BindRow.space_id == bindparam("sid"),
+        BindRow.id < bindparam("below"),
+        BindRow.status == "accepted",
+    )
+    .limit(1)
+)
+
+
+def _accepted_before(session: Session, space_id: int, below: int) -> bool:
+    """Whether the space has an accepted bind older than bind ``below`` (outside the
+    filter's window)."""
+    q = session.connection().scalar(_Q_ACCEPTED_BEFORE, {"sid": space_id, "below": below})
+    return q is not None
+
+
+def _own_bind(session: Session, bind_id: int, *, cached: bool) -> _OwnBind:
+    """This transaction's new bind as a record (its vector only for the SQL path)."""
+    b = session.get(BindRow, bind_id)
+    assert b is not None
+    mean = _EMPTY if cached else _means(session, [(b.id, b.client_uuid)], bind_id)[b.id]
+    return _OwnBind(b.id, b.status, b.cluster, mean)
+
+
+def _space_binds(
+    session: Session, space_id: int, window: int, fresh: int | None = None
+) -> list[_OwnBind]:
+    """The ``window`` newest binds of a space, oldest first, as plain records (Core: no
+    ORM objects to build and flush)."""
+    rows = session.connection().execute(_Q_SPACE_BINDS, {"sid": space_id, "w": window}).all()
+    rows.reverse()
     means = _means(session, [(r[0], r[3]) for r in rows], fresh)
     return [_OwnBind(bid, status, cluster, means[bid]) for bid, status, cluster, _ in rows]
 
@@ -726,10 +765,11 @@ _Q_CACHE_DELTA = (
     .outerjoin(BindFeatureRow, BindFeatureRow.bind_id == BindRow.id)
     .where(BindRow.building_id == bindparam("bid"), BindRow.status_version > bindparam("v"))
 )
-_Q_OWN = (
+_Q_OWN = (  # (newest first, at most ``w``, as _Q_SPACE_BINDS)
     select(BindRow.id, BindRow.status, BindRow.cluster)
     .where(BindRow.space_id == bindparam("sid"))
-    .order_by(BindRow.id)
+    .order_by(BindRow.id.desc())
+    .limit(bindparam("w", type_=Integer))
 )
 
 
@@ -955,10 +995,22 @@ def examine_space(
     ``defer_new``: if only the new bind's row changes, hold its write back
     (:data:`STATUS_DEFERRED`)."""
     if cache is not None and config.enabled:
-        rows = session.connection().execute(_Q_OWN, {"sid": space.id}).all()
-        own = [_OwnBind(bid, status, cluster, _EMPTY) for bid, status, cluster in rows]
+        rows = (
+            session.connection()
+            .execute(_Q_OWN, {"sid": space.id, "w": config.max_space_binds})
+            .all()
+        )
+        own = [_OwnBind(bid, status, cluster, _EMPTY) for bid, status, cluster in reversed(rows)]
     else:
-        own = _space_binds(session, space.id, new_bind_id)
+        own = _space_binds(session, space.id, config.max_space_binds, new_bind_id)
+    # The window: older binds keep their status, but still make the space bound.
+    older = len(own) >= config.max_space_binds and _accepted_before(
+        session, space.id, min(b.id for b in own)
+    )
+    if new_bind_id is not None and all(b.id != new_bind_id for b in own):
+        # A window's worth of binds committed after ours was inserted (rare): it is
+        # decided all the same.
+        own.append(_own_bind(session, new_bind_id, cached=cache is not None and config.enabled))
     before = {b.id for b in own if b.status == "accepted" and b.id != new_bind_id}
     if not own:
         return Examined(space.id, False, False, False)
@@ -978,7 +1030,8 @@ def examine_space(
             space.id,
         )
         after = {b.id for b in own}
-        return Examined(space.id, after != before, bool(before), True, None, not before)
+        bound = bool(before) or older
+        return Examined(space.id, after != before, bound, True, None, not bound)
     if nbr_ids is None:
         nbr_ids = cached_neighbours(session, space=space, radius=config.radius)
     if cache is not None:
@@ -1027,8 +1080,11 @@ def examine_space(
     defer = defer_new and all(ch["id"] == new_bind_id for ch in changes)
     _store_statuses(session, changes, space.id, defer=defer)
     old = after - {new_bind_id} if new_bind_id is not None else after
-    flipped = old != before or (not before and bool(after))
-    return Examined(space.id, after != before, bool(before), bool(after), decision, flipped)
+    bound_before = bool(before) or older
+    flipped = old != before or (not bound_before and bool(after))
+    return Examined(
+        space.id, after != before, bound_before, bool(after) or older, decision, flipped
+    )
 
 
 # --------------------------------------------------------------------------- apply

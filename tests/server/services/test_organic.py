@@ -14,7 +14,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from sqlalchemy import select
 
-from server.models import BindRow, SpaceFingerprintRow, SpaceRow
+from server.models import (
+    BindRow,
+    FloorRow,
+    OrganicFloorStateRow,
+    SpaceFingerprintRow,
+    SpaceRow,
+)
 from server.services import coverage as cov
 from server.services import fingerprints as fps
 from tests.server.conftest import T0, iso
@@ -63,9 +69,10 @@ def statuses(app, space: str) -> dict[str, str]:
         return {str(u): st_ for u, st_ in rows}
 
 
-def assert_consistent(app) -> None:
-    """Every stored fingerprint equals the sum of its space's accepted binds' counts, and
-    every space with accepted binds has a live fingerprint (and no other does)."""
+def assert_consistent(app, *, fixed_point: bool = True) -> None:
+    """Every stored fingerprint equals the sum of its space's accepted binds' counts,
+    every space with accepted binds has a live fingerprint (and no other does) and is a
+    Voronoi site; ``fixed_point``: a reclassify changes no status."""
     with app.state.sessionmaker() as s:
         for sp in s.scalars(select(SpaceRow)):
             counts, n_scans, n_binds = fps.accepted_counts(s, space_id=sp.id)
@@ -75,6 +82,13 @@ def assert_consistent(app) -> None:
                 continue
             assert fp is not None and not fp.removed, sp.name
             assert (fp.aps, fp.n_scans, fp.n_binds) == (counts, n_scans, n_binds), sp.name
+        # The stored Voronoi sites are the spaces with accepted binds.
+        for fl in s.scalars(select(FloorRow)):
+            st = s.get(OrganicFloorStateRow, fl.id)
+            stored = set((st.voronoi or {}).get("bound", [])) if st else set()
+            assert stored == cov.bound_spaces(s, fl.id), fl.name
+        if not fixed_point:
+            return
         # Statuses are a fixed point of the filter: re-running it changes nothing.
         from server.services.buildings import get_building
         from server.services.organic import reclassify
@@ -94,11 +108,97 @@ def test_wrong_bind_is_rejected_and_kept_out_of_the_fingerprint(imported, post_b
     # The stored bind carries the filter's reason and its cluster.
     assert bad["status"] == "rejected" and bad["filter_details"]["reason"] == "eq3.4"
     with app.state.sessionmaker() as s:
-        fp = s.scalar(
-            select(SpaceFingerprintRow).where(SpaceFingerprintRow.space_name == "1-A")
-        )
+        fp = s.scalar(select(SpaceFingerprintRow).where(SpaceFingerprintRow.space_name == "1-A"))
         assert fp.n_binds == 1 and fp.n_scans == 3
         assert set(fp.aps) == {f"aa:bb:cc:00:00:{a:02x}" for a in GOOD}
+    assert_consistent(app)
+
+
+def test_filter_decides_only_the_newest_binds_of_a_busy_space(
+    imported, post_bind, app, monkeypatch
+):
+    """``max_space_binds``: each examination sees at most the space's newest W binds (so
+    per-bind work stays bounded); older binds keep their status and fingerprint share."""
+    from oil.organic.bind_filter import BindFilter
+    from server.services import organic
+
+    monkeypatch.setattr(organic, "CONFIG", replace(organic.CONFIG, max_space_binds=3))
+    seen: list[int] = []
+    examine = BindFilter.examine
+
+    def spy(self, space, binds, *args, **kwargs):
+        seen.append(len(binds))
+        return examine(self, space, binds, *args, **kwargs)
+
+    monkeypatch.setattr(BindFilter, "examine", spy)
+    for sp in ("1-B", "1-C"):
+        post_bind(body(sp, GOOD))
+    good = [post_bind(body("1-A", GOOD, shift=i)).json()["id"] for i in range(5)]
+    bad = post_bind(body("1-A", BAD)).json()
+    assert max(seen) == 3 and seen[-1] == 3
+    assert bad["status"] == "rejected"
+    assert statuses(app, "1-A") == {**{g: "accepted" for g in good}, bad["id"]: "rejected"}
+    with app.state.sessionmaker() as s:
+        fp = s.scalar(select(SpaceFingerprintRow).where(SpaceFingerprintRow.space_name == "1-A"))
+        assert fp.n_binds == 5
+    assert_consistent(app)
+
+
+@pytest.mark.parametrize("cached", [True, False])
+def test_new_bind_outside_the_window_is_still_decided(
+    imported, post_bind, app, monkeypatch, cached
+):
+    """A window's worth of binds committed after the new bind was inserted: the new bind
+    is decided all the same (never left pending), on the cache and on the SQL path."""
+    from server.services import binds as binds_service
+    from server.services import organic
+
+    post_bind(body("1-B", GOOD))
+    hooks = binds_service.AFTER_BIND_STORED
+    monkeypatch.setattr(binds_service, "AFTER_BIND_STORED", [])  # stored, not yet examined
+    late = post_bind(body("1-A", GOOD)).json()
+    post_bind(body("1-A", GOOD, shift=1))  # newer, committed first
+    monkeypatch.setattr(binds_service, "AFTER_BIND_STORED", hooks)
+    if not cached:
+        monkeypatch.setattr(organic, "_CACHE_ENABLED", False)
+    with app.state.sessionmaker() as s:
+        row = s.scalar(select(BindRow).where(BindRow.client_uuid == uuid.UUID(late["id"])))
+        assert row.status == "pending"
+        organic.on_bind_stored(s, row, config=replace(organic.CONFIG, max_space_binds=1))
+        s.commit()
+        organic.on_bind_committed(s)
+    assert statuses(app, "1-A")[late["id"]] == "accepted"
+
+
+def test_older_accepted_binds_keep_a_space_bound_when_its_window_is_rejected(
+    imported, post_bind, app, monkeypatch
+):
+    """Window of 2: 1-A's good bind falls out of the window, and the two binds in it, one
+    of them accepted until then, are rejected (each matches a room of floor 2); the good
+    bind stays accepted, so 1-A stays bound: a Voronoi site with a live fingerprint."""
+    from server.services import organic
+
+    cfg = replace(
+        organic.CONFIG,
+        method="contrast",
+        max_space_binds=2,
+        support_fraction=0.0,
+        local_binds=None,
+        radius=0.0,  # neighbours by portal only: floor 2's lone binds stay accepted
+    )
+    monkeypatch.setattr(organic, "CONFIG", cfg)
+    bad2 = {4: -45.0, 5: -55.0, 6: -65.0}  # a third signature
+    good = post_bind(body("1-A", GOOD)).json()
+    first = post_bind(body("1-A", BAD)).json()
+    assert first["status"] == "accepted"  # nothing to contrast it with yet
+    post_bind(body("2-HALL", BAD))
+    post_bind(body("2-STAIR", bad2))
+    second = post_bind(body("1-A", bad2)).json()
+    assert statuses(app, "1-A") == {
+        good["id"]: "accepted",
+        first["id"]: "rejected",
+        second["id"]: "rejected",
+    }
     assert_consistent(app)
 
 
@@ -130,6 +230,7 @@ def test_two_binds_to_one_space_at_the_same_moment_stay_consistent(
 
     for sp in ("1-B", "1-C"):
         post_bind(body(sp, GOOD))
+
     # Widen the race window: both binds are stored (uncommitted) before either is
     # filtered, and each commits well after its filter ran, as on a loaded server (so
     # in-process serialisation of the filter step alone, e.g. a cache lock, cannot
@@ -164,9 +265,7 @@ def test_two_binds_to_one_space_at_the_same_moment_stay_consistent(
             fp = s.scalar(
                 select(SpaceFingerprintRow).where(SpaceFingerprintRow.space_name == "1-A")
             )
-            assert fp.n_binds == k + 1 and set(fp.aps) == {
-                f"aa:bb:cc:00:00:{a:02x}" for a in GOOD
-            }
+            assert fp.n_binds == k + 1 and set(fp.aps) == {f"aa:bb:cc:00:00:{a:02x}" for a in GOOD}
         assert_consistent(app)
 
 
@@ -233,8 +332,9 @@ def test_voronoi_state_that_does_not_fit_is_recomputed():
 
 
 def test_features_average_repeated_readings_and_count_on_the_grid():
-    f = fps.features_from_readings([1, 1, 2, 2, 2], ["a", "b", "a", "b", "b"],
-                                   [-60, -70, -62, -72, -74], 2)
+    f = fps.features_from_readings(
+        [1, 1, 2, 2, 2], ["a", "b", "a", "b", "b"], [-60, -70, -62, -72, -74], 2
+    )
     assert f.mean == {"a": -61.0, "b": -71.5}
     assert f.counts["a"] == [fps.GRID.index(-62).item(), 1, 0, 1]
     assert fps.sum_counts([f.counts, f.counts])["a"][1:] == [2, 0, 2]
@@ -261,8 +361,6 @@ def test_wrong_floor_bind_is_rejected_by_the_contrast_pipeline(
     assert statuses(app, "1-A")[wrong["id"]] == "rejected"
     # Kept out of the fingerprint: 1-A's fingerprint is its one good bind.
     with app.state.sessionmaker() as s:
-        fp = s.scalar(
-            select(SpaceFingerprintRow).where(SpaceFingerprintRow.space_name == "1-A")
-        )
+        fp = s.scalar(select(SpaceFingerprintRow).where(SpaceFingerprintRow.space_name == "1-A"))
         assert fp.n_binds == 1
         assert set(fp.aps) == {f"aa:bb:cc:00:00:{a:02x}" for a in GOOD}

@@ -87,7 +87,7 @@ def test_neighbours_reach_the_filter_nearest_first_on_both_paths(
         for name, sp in by_name.items():
             nbr_ids = organic.cached_neighbours(s, space=sp, radius=cfg.radius)
             assert [name_of[i] for i in nbr_ids] == list(graph[name]), name
-            own = organic._space_binds(s, sp.id)
+            own = organic._space_binds(s, sp.id, cfg.max_space_binds)
             _, sql, _ = organic._sql_groups(s, space=sp, own=own, nbr_ids=nbr_ids, config=cfg)
             cache = organic.building_cache(s, b)
             try:
