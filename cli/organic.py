@@ -141,7 +141,7 @@ def tune_threshold(data: str, json_out: str, method: str, seed: int, png_dir: st
 @click.option("--local-binds", default=None, type=click.IntRange(1),
               help="Contrast method: nearest neighbours only until this many binds are local "
                    "(density-adaptive; default: every neighbour within --radius).")
-@click.option("--support-fraction", default=0.05, show_default=True,
+@click.option("--support-fraction", default=0.025, show_default=True,
               type=click.FloatRange(0, 1, max_open=True),
               help="Contrast method: a bind's match is its k-th nearest bind, k = 1 + "
                    "floor(f * n) in a space of n binds (0: the nearest match alone).")

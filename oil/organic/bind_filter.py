@@ -140,13 +140,15 @@ class BindFilter:
         Contrast method: use only the nearest neighbours (``neighbour_accepted`` is taken in
         its order, nearest first) until the space's other binds plus theirs number at least
         this many; ``None`` uses every neighbour within ``radius``.
-    support_fraction : float, default=0.05
+    support_fraction : float, default=0.025
         Contrast method (beyond the thesis: evidence weighed by how many binds support
         it): a bind's match is its k-th nearest bind, k = 1 + floor(support_fraction * n)
         in a space of n binds, locally and over local plus context alike. In a busy space
         a few wrong binds from one room that match each other cannot vouch for each other
-        (ingestion bench, 6,000 binds: rejection recall 0.70 -> 0.99 at precision 1.00);
-        below 1 / support_fraction binds k is 1, the nearest match. 0: always the nearest.
+        (ingestion bench, 6,000 binds: rejection recall 0.70 -> 0.99 at precision 1.00;
+        simulator at 40 binds a room: 0.956 / 0.978 -> 0.948 / 0.985, and 0.934 / 0.985 at
+        0.05); below 1 / support_fraction binds (40) k is 1, the nearest match. 0: always
+        the nearest.
     """
 
     def __init__(
@@ -157,7 +159,7 @@ class BindFilter:
         margin: float = 3.0,
         max_reexamine: int = 8,
         local_binds: int | None = None,
-        support_fraction: float = 0.05,
+        support_fraction: float = 0.025,
     ) -> None:
         self.d_star = d_star
         self.radius = radius

@@ -73,7 +73,7 @@ class OrganicConfig:
     ``OIL_FILTER_LOCAL_BINDS`` (contrast method: K of the density-adaptive neighbourhood,
     :class:`BindFilter` ``local_binds``, default 24; 0 or ``none``: every neighbour within
     the radius), ``OIL_FILTER_SUPPORT_FRACTION`` (contrast method: :class:`BindFilter`
-    ``support_fraction``, default 0.05; 0: the nearest match alone),
+    ``support_fraction``, default 0.025; 0: the nearest match alone),
     ``OIL_FILTER_MAX_SPACE_BINDS`` (the newest binds of a space the filter decides,
     default 100).
     """
@@ -95,9 +95,10 @@ class OrganicConfig:
     #: (floor errors), 0.81 → 0.97 (building errors), precision 1.00 both.
     local_binds: int | None = 24
     #: Contrast method: a bind's match is its k-th nearest, k = 1 + floor(f * n) in a space
-    #: of n binds (``BindFilter(support_fraction=f)``; beyond the thesis). 0.05 by
-    #: measurement: ingestion bench at 6,000 binds, rejection recall 0.70 -> 0.99.
-    support_fraction: float = 0.05
+    #: of n binds (``BindFilter(support_fraction=f)``; beyond the thesis). 0.025 by
+    #: measurement (docs/organic-service.md): ingestion bench at 6,000 binds, rejection
+    #: recall 0.70 -> 0.99 at precision 1.00 (0.05 the same; simulator precision lower).
+    support_fraction: float = 0.025
     #: The filter decides a space's newest binds, at most this many (older ones keep their
     #: status; beyond the thesis): per-bind work stays bounded as a busy room's binds pile
     #: up (one examination of n binds is O(n^2): 2 ms at 100, 34 ms at 1,000).

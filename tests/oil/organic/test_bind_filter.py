@@ -87,7 +87,7 @@ def test_contrast_support_fraction_stops_wrong_binds_vouching_for_each_other():
     # a busy space: 40 correct binds of room A and two wrong ones from room B (claimed in A
     # by mistake) that match each other closely; B's binds are in the context. With the
     # nearest match alone each wrong bind's best local match is the other one, and both
-    # are kept; with k = 1 + floor(0.05 * 42) = 3 supporting binds they are rejected
+    # are kept; with k = 1 + floor(0.025 * 42) = 2 supporting binds they are rejected
     own = np.vstack([_near(A, 40), B[None] + 0.3, B[None] - 0.3])
     context = _binds(np.vstack([_near(B, 6), _near(A, 3)]), "c")
     nearest = BindFilter(method="contrast", support_fraction=0).examine(
@@ -95,7 +95,7 @@ def test_contrast_support_fraction_stops_wrong_binds_vouching_for_each_other():
     assert nearest.accepted.all()
     supported = BindFilter(method="contrast").examine("A", _binds(own), {}, context)
     assert supported.accepted.tolist() == [True] * 40 + [False, False]
-    # a sparse space (fewer than 20 binds) is decided by the nearest match, as before
+    # a sparse space (fewer than 40 binds) is decided by the nearest match, as before
     sparse = np.vstack([_near(A, 5), B[None] + 0.3])
     d = BindFilter(method="contrast").examine("A", _binds(sparse), {}, context)
     assert d.accepted.tolist() == [True] * 5 + [False]
