@@ -3,7 +3,7 @@ sustained on SQLite and PostgreSQL, erroneous-bind filter and Voronoi updates in
 
 Run: .venv/bin/python bench/bench_ingest.py [--backend sqlite|postgres|both] [--binds 1500]
        [--clients 8] [--workers 2] [--scans 3] [--aps 12] [--p-error 0.1] [--no-hooks]
-       [--error-model floor|building]
+       [--error-model floor|building] [--spaces N]
 
 Starts ``uvicorn server.main:app`` on 127.0.0.1 with a free port (``--workers`` processes)
 on a fresh database (a temporary SQLite file, or a scratch PostgreSQL database
@@ -188,9 +188,11 @@ def run(args: argparse.Namespace, backend: str) -> dict:
             admin.import_floorplan("bench", dump_geojson(plan), format="geojson")
         sig = signals(plan)
         names = [s.name for f in plan.floors for s in f.spaces if s.category.accessible]
+        if args.spaces:  # busy rooms: every bind (and every wrong claim) among a few spaces
+            names = names[:: max(1, len(names) // args.spaces)][: args.spaces]
         floor_of = {s.name: f.name for f in plan.floors for s in f.spaces}
         by_floor = {
-            f.name: [s.name for s in f.spaces if s.category.accessible] for f in plan.floors
+            f.name: [s.name for s in f.spaces if s.name in names] or names for f in plan.floors
         }
         rng = np.random.default_rng(1)
         t0 = datetime(2026, 1, 5, tzinfo=UTC)
@@ -309,6 +311,8 @@ def run(args: argparse.Namespace, backend: str) -> dict:
             "statuses": st,
             "filter_method": env.get("OIL_FILTER_METHOD", "contrast (server default)"),
             "filter_local_binds": env.get("OIL_FILTER_LOCAL_BINDS", "server default"),
+            "filter_max_space_binds": env.get("OIL_FILTER_MAX_SPACE_BINDS", "server default"),
+            "spaces": len(names),
             "error_model": args.error_model,
             "wrong_binds": int(wrong.sum()),
             "rejection_precision": precision,
@@ -392,6 +396,13 @@ def main() -> None:
         type=int,
         default=None,
         help="OIL_FILTER_LOCAL_BINDS for the server (0: off; default: the server's default)",
+    )
+    ap.add_argument(
+        "--spaces",
+        type=int,
+        default=None,
+        help="bind to this many spaces only, spread over the floors (busy rooms: with "
+        "OIL_FILTER_MAX_SPACE_BINDS the filter's window; default: every accessible space)",
     )
     ap.add_argument(
         "--no-hooks",

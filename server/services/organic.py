@@ -75,7 +75,7 @@ class OrganicConfig:
     the radius), ``OIL_FILTER_SUPPORT_FRACTION`` (contrast method: :class:`BindFilter`
     ``support_fraction``, default 0.025; 0: the nearest match alone),
     ``OIL_FILTER_MAX_SPACE_BINDS`` (the newest binds of a space the filter decides,
-    default 100).
+    default 50).
     """
 
     method: str = "contrast"  # "thesis" = Algorithm 2 as written (see docs/organic-service.md)
@@ -101,8 +101,10 @@ class OrganicConfig:
     support_fraction: float = 0.025
     #: The filter decides a space's newest binds, at most this many (older ones keep their
     #: status; beyond the thesis): per-bind work stays bounded as a busy room's binds pile
-    #: up (one examination of n binds is O(n^2): 2 ms at 100, 34 ms at 1,000).
-    max_space_binds: int = 100
+    #: up (one examination of n binds is O(n^2): 2 ms at 100, 34 ms at 1,000). 50 by
+    #: measurement (docs/organic-service.md): 6,000 binds on 20 rooms, 136.7 binds/s
+    #: (100: 80.8; no window: 56.3) at the same rejection recall.
+    max_space_binds: int = 50
 
     @classmethod
     def from_env(cls) -> OrganicConfig:
