@@ -398,16 +398,7 @@ _Q_SET_STATUS = (
 )
 #: The new bind's status written with its stamp (one UPDATE instead of two; see
 #: :data:`STATUS_DEFERRED`).
-_Q_SET_STATUS_STAMPED = (
-    update(_BT)
-    .where(_BT.c.id == bindparam("b_id"))
-    .values(
-        status=bindparam("b_status"),
-        cluster=bindparam("b_cluster"),
-        filter_details=bindparam("b_details"),
-        status_version=bindparam("b_version"),
-    )
-)
+_Q_SET_STATUS_STAMPED = _Q_SET_STATUS.values(status_version=bindparam("b_version"))
 _Q_STAMP = (
     update(_BT)
     .where(_BT.c.id.in_(bindparam("ids", expanding=True)))
