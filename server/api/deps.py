@@ -85,6 +85,18 @@ def writer_user_in(
         raise
 
 
+async def bearer_credentials(credentials: Credentials) -> HTTPAuthorizationCredentials:
+    """The request's bearer credentials; 401 at once when there are none (no I/O, so it
+    runs before the body is read: a request without a token learns nothing about its
+    body). A present token is looked up later, in the request's worker-thread hop."""
+    if credentials is None or not credentials.credentials:
+        raise Problem(401, "missing bearer token", field="header.Authorization", headers=_CHALLENGE)
+    return credentials
+
+
+BearerCredentials = Annotated[HTTPAuthorizationCredentials, Depends(bearer_credentials)]
+
+
 @contextmanager
 def writer_session(
     request: Request, credentials: HTTPAuthorizationCredentials | None

@@ -73,3 +73,13 @@ def test_bind_upload_authenticates_in_its_own_session(
         "/v1/binds", json=make_bind(), headers={"Authorization": f"Bearer {make_token('user')}"}
     )
     assert good.status_code == 201, good.text
+
+
+@pytest.mark.parametrize("path", ["/v1/binds", "/v1/scans"])
+def test_upload_without_a_token_is_401_before_its_body_is_validated(app_client, path):
+    """The upload endpoints look a token up inside their one worker-thread hop, but a
+    request without one is refused first: it learns nothing about its body."""
+    r = app_client.post(path, json={"nonsense": True})
+    assert r.status_code == 401, r.text
+    assert r.json()["field"] == "header.Authorization"
+    assert r.headers["www-authenticate"].startswith("Bearer")

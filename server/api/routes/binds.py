@@ -9,7 +9,7 @@ from sqlalchemy.orm import Session
 from starlette.concurrency import run_in_threadpool
 
 from server.api.deps import (
-    Credentials,
+    BearerCredentials,
     CurrentUser,
     JsonBody,
     ReadSessionDep,
@@ -54,7 +54,7 @@ def bind_out(session: Session, bind: BindRow) -> BindOut:
 async def post_bind(
     request: Request,
     body: BindIn,
-    credentials: Credentials,
+    credentials: BearerCredentials,
     settings: SettingsDep,
     response: Response,
 ) -> BindOut:
@@ -70,7 +70,7 @@ async def post_bind(
 
 
 def _store_bind(
-    request: Request, body: BindIn, credentials: Credentials, settings: Settings
+    request: Request, body: BindIn, credentials: BearerCredentials, settings: Settings
 ) -> tuple[BindOut, bool]:
     with writer_session(request, credentials) as (session, user):
         outcome = create_bind(

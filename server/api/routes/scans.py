@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Request, status
 from starlette.concurrency import run_in_threadpool
 
-from server.api.deps import Credentials, JsonBody, writer_session
+from server.api.deps import BearerCredentials, JsonBody, writer_session
 from server.api.schemas import ScanBatchIn, ScanBatchOut, ScanIn
 from server.services.scans import ReadingData, ScanData, store_scans
 
@@ -24,14 +24,14 @@ def to_scan_data(scans: list[ScanIn]) -> list[ScanData]:
 
 @router.post("", status_code=status.HTTP_201_CREATED, response_model=ScanBatchOut)
 async def upload_scans(
-    request: Request, body: ScanBatchIn, credentials: Credentials
+    request: Request, body: ScanBatchIn, credentials: BearerCredentials
 ) -> ScanBatchOut:
     """Store a batch of scans of one device (all or nothing)."""
     ids = await run_in_threadpool(_store_scans, request, body, credentials)  # one hop
     return ScanBatchOut(count=len(ids), scan_ids=ids)
 
 
-def _store_scans(request: Request, body: ScanBatchIn, credentials: Credentials) -> list[int]:
+def _store_scans(request: Request, body: ScanBatchIn, credentials: BearerCredentials) -> list[int]:
     with writer_session(request, credentials) as (session, user):
         return store_scans(
             session,
