@@ -981,7 +981,8 @@ def examine_space(
     extra: dict[int, int] | None = None,
     defer_new: bool = False,
 ) -> Examined:
-    """Run the filter over all binds of ``space``, store statuses and clusters.
+    """Run the filter over the newest ``config.max_space_binds`` binds of ``space`` (the
+    new bind among them), store statuses and clusters; older binds keep theirs.
 
     ``cache`` (validated, lock held; the space's and its neighbours' accepted sets as
     committed): neighbour and context binds come from it; ``fresh_mean`` is the new bind's
@@ -1308,8 +1309,9 @@ def _rebuild_building(
 def reclassify(
     session: Session, *, building: BuildingRow, config: OrganicConfig | None = None
 ) -> dict[str, Any]:
-    """Re-run the filter over every space of ``building`` with binds (one pass, spaces in
-    id order), then rebuild its fingerprints and coverage. Does not commit."""
+    """Re-run the filter over every space of ``building`` with binds (each space's newest
+    ``max_space_binds``, as on a new bind; one pass, spaces in id order), then rebuild its
+    fingerprints and coverage. Does not commit."""
     config = config or CONFIG
     session.info.pop(STATUS_CHANGES, None)
     floors = _lock_building(session, building=building)

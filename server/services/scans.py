@@ -61,12 +61,16 @@ _READING_COLS = ("scan_id", "bssid", "rssi", "frequency")
 #: PostgreSQL: all of a request's readings in one statement, one array per column
 #: (``INSERT ... SELECT * FROM unnest(...)``): an executemany costs the driver a round of
 #: parameter handling per row (36 rows: 0.62-0.73 ms of CPU against 0.24-0.27 ms).
-_READINGS_UNNEST = func.unnest(
-    bindparam("scan_id", type_=ARRAY(Integer)),
-    bindparam("bssid", type_=ARRAY(String)),
-    bindparam("rssi", type_=ARRAY(Float)),
-    bindparam("frequency", type_=ARRAY(Integer)),
-).table_valued(*_READING_COLS).render_derived()
+_READINGS_UNNEST = (
+    func.unnest(
+        bindparam("scan_id", type_=ARRAY(Integer)),
+        bindparam("bssid", type_=ARRAY(String)),
+        bindparam("rssi", type_=ARRAY(Float)),
+        bindparam("frequency", type_=ARRAY(Integer)),
+    )
+    .table_valued(*_READING_COLS)
+    .render_derived()
+)
 _INSERT_READINGS_PG = insert(ReadingRow.__table__).from_select(
     list(_READING_COLS), select(*(_READINGS_UNNEST.c[c] for c in _READING_COLS))
 )

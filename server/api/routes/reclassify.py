@@ -1,5 +1,6 @@
 """``POST /v1/admin/buildings/{b}/reclassify``: re-run the erroneous-bind filter over a
-building (Algorithm 2 on every space with binds), then rebuild its fingerprints and
+building (the configured filter on every space with binds: its newest
+``OIL_FILTER_MAX_SPACE_BINDS`` binds, as on a new bind), then rebuild its fingerprints and
 coverage, in one transaction."""
 
 from __future__ import annotations
