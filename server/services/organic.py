@@ -998,10 +998,13 @@ def examine_space(
         own = [_OwnBind(bid, status, cluster, _EMPTY) for bid, status, cluster in reversed(rows)]
     else:
         own = _space_binds(session, space.id, config.max_space_binds, new_bind_id)
-    # The window: older binds keep their status, but still make the space bound.
-    older = len(own) >= config.max_space_binds and _accepted_before(
-        session, space.id, min(b.id for b in own)
-    )
+    # The window: older binds keep their status, but still make the space bound (asked
+    # only when the window alone would call the space unbound).
+    full, oldest = len(own) >= config.max_space_binds, min((b.id for b in own), default=0)
+
+    def older() -> bool:
+        return full and _accepted_before(session, space.id, oldest)
+
     if new_bind_id is not None and all(b.id != new_bind_id for b in own):
         # A window's worth of binds committed after ours was inserted (rare): it is
         # decided all the same.
@@ -1025,7 +1028,7 @@ def examine_space(
             space.id,
         )
         after = {b.id for b in own}
-        bound = bool(before) or older
+        bound = bool(before) or older()
         return Examined(space.id, after != before, bound, True, None, not bound)
     if nbr_ids is None:
         nbr_ids = cached_neighbours(session, space=space, radius=config.radius)
@@ -1075,11 +1078,10 @@ def examine_space(
     defer = defer_new and all(ch["id"] == new_bind_id for ch in changes)
     _store_statuses(session, changes, space.id, defer=defer)
     old = after - {new_bind_id} if new_bind_id is not None else after
-    bound_before = bool(before) or older
+    bound_before = bool(before) or older()
+    bound_after = bool(after) or (bound_before if not before else older())
     flipped = old != before or (not bound_before and bool(after))
-    return Examined(
-        space.id, after != before, bound_before, bool(after) or older, decision, flipped
-    )
+    return Examined(space.id, after != before, bound_before, bound_after, decision, flipped)
 
 
 # --------------------------------------------------------------------------- apply
