@@ -5,14 +5,13 @@ with it and in the wrong one without; explicit and disabled overrides."""
 from __future__ import annotations
 
 import uuid
-from datetime import timedelta
 
 import httpx
 import pytest
 
 from client import Calibration, OilClient, RSSITransform
 from tests.server import conftest as _server_fixtures
-from tests.server.conftest import T0, iso
+from tests.server.conftest import bind_payload
 
 imported = _server_fixtures.imported
 post_bind = _server_fixtures.post_bind
@@ -33,24 +32,14 @@ SHARED = {"1-C": pattern(8, -45.0), "1-CORR": pattern(16, -47.0), "2-HALL": patt
 
 
 def body(space: str, aps: dict[int, float], model: str, shift: float = 0.0) -> dict:
-    return {
-        "id": str(uuid.uuid4()),
-        "building": "tiny",
-        "space": space,
-        "start": iso(T0),
-        "end": iso(T0 + timedelta(seconds=60)),
-        "device": {"client_id": f"{model}-{uuid.uuid4().hex[:4]}", "model": model},
-        "scans": [
-            {
-                "timestamp": iso(T0 + timedelta(seconds=10 * i)),
-                "readings": [
-                    {"bssid": AP.format(a), "rssi": v + shift + (i - 1) * 0.5}
-                    for a, v in aps.items()
-                ],
-            }
-            for i in range(3)
+    return bind_payload(
+        space,
+        client_id=f"{model}-{uuid.uuid4().hex[:4]}",
+        model=model,
+        readings=[
+            {AP.format(a): v + shift + (i - 1) * 0.5 for a, v in aps.items()} for i in range(3)
         ],
-    }
+    )
 
 
 @pytest.fixture

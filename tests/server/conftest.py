@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from datetime import UTC, datetime, timedelta
 from typing import Any
 
@@ -34,19 +34,32 @@ def bind_payload(
     seconds: float = 60,
     scans: int | None = 3,
     client_id: str = "phone-1",
+    model: str = "Pixel 7",
     bind_id: uuid.UUID | None = None,
+    readings: Sequence[Mapping[str, float]] | None = None,
 ) -> dict[str, Any]:
+    """A ``POST /v1/binds`` body; ``readings``: one ``{bssid: dBm}`` per inline scan
+    (instead of ``scans`` scans of :func:`scan_payload`'s fixed readings)."""
     end = start + timedelta(seconds=seconds)
     body: dict[str, Any] = {
         "id": str(bind_id or uuid.uuid4()),
         "space": space,
         "start": iso(start),
         "end": iso(end),
-        "device": {"client_id": client_id, "model": "Pixel 7"},
+        "device": {"client_id": client_id, "model": model},
     }
     if building is not None:
         body["building"] = building
-    if scans:
+    if readings is not None:
+        step = seconds / max(len(readings), 1)
+        body["scans"] = [
+            {
+                "timestamp": iso(start + timedelta(seconds=i * step)),
+                "readings": [{"bssid": b, "rssi": v} for b, v in scan.items()],
+            }
+            for i, scan in enumerate(readings)
+        ]
+    elif scans:
         step = seconds / max(scans, 1)
         body["scans"] = [scan_payload(start + timedelta(seconds=i * step)) for i in range(scans)]
     return body

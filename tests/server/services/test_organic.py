@@ -6,7 +6,6 @@ from __future__ import annotations
 import threading
 import uuid
 from dataclasses import replace
-from datetime import timedelta
 
 import numpy as np
 import pytest
@@ -23,7 +22,7 @@ from server.models import (
 )
 from server.services import coverage as cov
 from server.services import fingerprints as fps
-from tests.server.conftest import T0, iso
+from tests.server.conftest import bind_payload
 
 
 @pytest.fixture(autouse=True)
@@ -39,24 +38,13 @@ BAD = {7: -40.0, 8: -50.0, 9: -60.0}  # heard far away: different APs altogether
 
 
 def body(space: str, aps: dict[int, float], *, n: int = 3, shift: float = 0.0) -> dict:
-    return {
-        "id": str(uuid.uuid4()),
-        "building": "tiny",
-        "space": space,
-        "start": iso(T0),
-        "end": iso(T0 + timedelta(seconds=60)),
-        "device": {"client_id": f"phone-{uuid.uuid4().hex[:4]}", "model": "Pixel 7"},
-        "scans": [
-            {
-                "timestamp": iso(T0 + timedelta(seconds=10 * i)),
-                "readings": [
-                    {"bssid": f"aa:bb:cc:00:00:{a:02x}", "rssi": v + shift - i}
-                    for a, v in aps.items()
-                ],
-            }
-            for i in range(n)
+    return bind_payload(
+        space,
+        client_id=f"phone-{uuid.uuid4().hex[:4]}",
+        readings=[
+            {f"aa:bb:cc:00:00:{a:02x}": v + shift - i for a, v in aps.items()} for i in range(n)
         ],
-    }
+    )
 
 
 def statuses(app, space: str) -> dict[str, str]:

@@ -18,7 +18,7 @@ from sqlalchemy import select
 from server.models import BindFeatureRow, BindRow, BuildingRow, SpaceRow
 from server.services import organic
 from tests.conftest import bearer
-from tests.server.conftest import T0, iso
+from tests.server.conftest import T0, bind_payload
 
 SPACES = ["1-A", "1-B", "1-C", "1-CORR", "2-HALL"]
 
@@ -38,24 +38,17 @@ def _stream(n: int, seed: int = 0) -> list[dict]:
         claim = SPACES[int(rng.integers(len(SPACES)))] if rng.random() < 0.2 else true
         t = T0 + timedelta(minutes=k)
         out.append(
-            {
-                "id": str(uuid.UUID(int=int(rng.integers(1 << 62)))),
-                "building": "tiny",
-                "space": claim,
-                "start": iso(t),
-                "end": iso(t + timedelta(seconds=30)),
-                "device": {"client_id": f"phone-{k % 3}", "model": "Pixel 7"},
-                "scans": [
-                    {
-                        "timestamp": iso(t + timedelta(seconds=10 * i)),
-                        "readings": [
-                            {"bssid": f"aa:bb:cc:00:01:{a:02x}", "rssi": v + rng.normal(0, 2)}
-                            for a, v in sig[true].items()
-                        ],
-                    }
-                    for i in range(2)
+            bind_payload(
+                claim,
+                start=t,
+                seconds=30,
+                client_id=f"phone-{k % 3}",
+                bind_id=uuid.UUID(int=int(rng.integers(1 << 62))),  # (drawn before the noise)
+                readings=[
+                    {f"aa:bb:cc:00:01:{a:02x}": v + rng.normal(0, 2) for a, v in sig[true].items()}
+                    for _ in range(2)
                 ],
-            }
+            )
         )
     return out
 

@@ -4,7 +4,6 @@ server decides as the science filter ``BindFilter(local_binds=K)`` does on the s
 
 from __future__ import annotations
 
-import uuid
 from dataclasses import replace
 from datetime import timedelta
 
@@ -17,31 +16,20 @@ from oil.organic.bind_store import building_neighbours
 from oil.organic.signal_distance import UNHEARD_DBM
 from server.models import BindFeatureRow, BindRow, BuildingRow, SpaceRow
 from server.services import organic
-from tests.server.conftest import T0, iso
+from tests.server.conftest import T0, bind_payload
 
 GOOD = {1: -50.0, 2: -60.0, 3: -70.0}
 FAR = {7: -40.0, 8: -50.0, 9: -60.0}  # another area's APs altogether
 
 
 def body(space: str, aps: dict[int, float], k: int) -> dict:
-    t = T0 + timedelta(minutes=k)
-    return {
-        "id": str(uuid.uuid4()),
-        "building": "tiny",
-        "space": space,
-        "start": iso(t),
-        "end": iso(t + timedelta(seconds=30)),
-        "device": {"client_id": f"phone-{k}", "model": "Pixel 7"},
-        "scans": [
-            {
-                "timestamp": iso(t + timedelta(seconds=10 * i)),
-                "readings": [
-                    {"bssid": f"aa:bb:cc:00:02:{a:02x}", "rssi": v - i} for a, v in aps.items()
-                ],
-            }
-            for i in range(2)
-        ],
-    }
+    return bind_payload(
+        space,
+        start=T0 + timedelta(minutes=k),
+        seconds=30,
+        client_id=f"phone-{k}",
+        readings=[{f"aa:bb:cc:00:02:{a:02x}": v - i for a, v in aps.items()} for i in range(2)],
+    )
 
 
 def _use(monkeypatch, **kw) -> organic.OrganicConfig:

@@ -4,7 +4,6 @@ from accepted binds where models share spaces; ETag/304, lazy recompute, 404."""
 from __future__ import annotations
 
 import uuid
-from datetime import timedelta
 
 import pytest
 
@@ -14,7 +13,7 @@ from server.services.calibration import (
     building_version,
     compute_calibration,
 )
-from tests.server.conftest import T0, iso
+from tests.server.conftest import bind_payload
 
 SPACES = ("1-A", "1-B", "1-C")
 N_AP = 8  # 3 spaces x 8 APs = 24 co-located pairs (>= MIN_PAIRS = 20)
@@ -26,27 +25,15 @@ def level(space: str, ap: int) -> float:
 
 
 def bind_body(space: str, model: str, transform, *, aps=range(N_AP), n: int = 3) -> dict:
-    return {
-        "id": str(uuid.uuid4()),
-        "building": "tiny",
-        "space": space,
-        "start": iso(T0),
-        "end": iso(T0 + timedelta(seconds=60)),
-        "device": {"client_id": f"{model}-{uuid.uuid4().hex[:4]}", "model": model},
-        "scans": [
-            {
-                "timestamp": iso(T0 + timedelta(seconds=10 * i)),
-                "readings": [
-                    {
-                        "bssid": f"aa:bb:cc:00:01:{a:02x}",
-                        "rssi": round(transform(level(space, a)) + i - 1, 1),
-                    }
-                    for a in aps
-                ],
-            }
+    return bind_payload(
+        space,
+        client_id=f"{model}-{uuid.uuid4().hex[:4]}",
+        model=model,
+        readings=[
+            {f"aa:bb:cc:00:01:{a:02x}": round(transform(level(space, a)) + i - 1, 1) for a in aps}
             for i in range(n)
         ],
-    }
+    )
 
 
 def post_models(post_bind, transforms: dict) -> None:
