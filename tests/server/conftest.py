@@ -65,16 +65,21 @@ def bind_payload(
     return body
 
 
+def import_plan(client: Any, headers: dict[str, str], name: str, building: Any) -> Any:
+    """``POST /v1/admin/buildings/{name}/floorplan`` with ``building`` as OIL GeoJSON."""
+    from oil.floorplan.geojson import dumps_geojson
+
+    return client.post(
+        f"/v1/admin/buildings/{name}/floorplan",
+        content=dumps_geojson(building),
+        headers={**headers, "Content-Type": "application/geo+json"},
+    )
+
+
 @pytest.fixture
 def imported(app_client, admin_token, auth, tiny_building) -> dict[str, Any]:
     """``tiny_building`` imported through the admin endpoint (as OIL GeoJSON)."""
-    from oil.floorplan.geojson import dumps_geojson
-
-    r = app_client.post(
-        "/v1/admin/buildings/tiny/floorplan",
-        content=dumps_geojson(tiny_building),
-        headers={**auth(admin_token), "Content-Type": "application/geo+json"},
-    )
+    r = import_plan(app_client, auth(admin_token), "tiny", tiny_building)
     assert r.status_code == 200, r.text
     return r.json()
 

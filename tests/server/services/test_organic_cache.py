@@ -18,7 +18,7 @@ from sqlalchemy import select
 from server.models import BindFeatureRow, BindRow, BuildingRow, SpaceRow
 from server.services import organic
 from tests.conftest import bearer
-from tests.server.conftest import T0, bind_payload
+from tests.server.conftest import T0, bind_payload, import_plan
 
 SPACES = ["1-A", "1-B", "1-C", "1-CORR", "2-HALL"]
 
@@ -140,17 +140,12 @@ def test_filter_decides_the_same_from_the_cache_as_from_sql(imported, app, post_
 
 
 def _run(app, token: str, building, bodies: list[dict]) -> list[tuple[str, int | None]]:
-    from oil.floorplan.geojson import dumps_geojson
     from server.auth import create_token
 
     with TestClient(app) as c:
         with app.state.sessionmaker() as s:
             admin = create_token(s, name="admin-ref", role="admin").token
-        r = c.post(
-            "/v1/admin/buildings/tiny/floorplan",
-            content=dumps_geojson(building),
-            headers={**bearer(admin), "Content-Type": "application/geo+json"},
-        )
+        r = import_plan(c, bearer(admin), "tiny", building)
         assert r.status_code == 200, r.text
         with app.state.sessionmaker() as s:
             user = create_token(s, name="user-ref", role="user").token

@@ -16,7 +16,7 @@ from oil.organic.bind_store import building_neighbours
 from oil.organic.signal_distance import UNHEARD_DBM
 from server.models import BindFeatureRow, BindRow, BuildingRow, SpaceRow
 from server.services import organic
-from tests.server.conftest import T0, bind_payload
+from tests.server.conftest import T0, bind_payload, import_plan
 
 GOOD = {1: -50.0, 2: -60.0, 3: -70.0}
 FAR = {7: -40.0, 8: -50.0, 9: -60.0}  # another area's APs altogether
@@ -173,7 +173,6 @@ def test_neighbours_at_equal_distance_are_ordered_by_name(app_client, admin_toke
     """Ties by name, as neighbour_graph (not by id): "1-Z" is imported first (lower id)."""
     from shapely.geometry import Polygon
 
-    from oil.floorplan.geojson import dumps_geojson
     from oil.floorplan.model import Building, Floor, Space, SpaceCategory
 
     def room(name: str, x: float) -> Space:
@@ -183,11 +182,7 @@ def test_neighbours_at_equal_distance_are_ordered_by_name(app_client, admin_toke
 
     spaces = (room("1-Z", 0), room("1-M", 4), room("1-A", 8))
     plan = Building(name="ties", floors=(Floor(name="1", level=1, elevation=0.0, spaces=spaces),))
-    r = app_client.post(
-        "/v1/admin/buildings/ties/floorplan",
-        content=dumps_geojson(plan),
-        headers={**auth(admin_token), "Content-Type": "application/geo+json"},
-    )
+    r = import_plan(app_client, auth(admin_token), "ties", plan)
     assert r.status_code == 200, r.text
     with app.state.sessionmaker() as s:
         rows = s.scalars(select(SpaceRow).join(BuildingRow).where(BuildingRow.name == "ties"))

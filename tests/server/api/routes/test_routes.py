@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from tests.server.conftest import import_plan
+
 
 def _routes(app_client, auth, token, etag=None):
     headers = auth(token)
@@ -10,8 +12,9 @@ def _routes(app_client, auth, token, etag=None):
     return app_client.get("/v1/buildings/tiny/routes", headers=headers)
 
 
-def test_route_network_is_built_on_import_and_served(imported, app_client, auth, user_token,
-                                                     tiny_building):
+def test_route_network_is_built_on_import_and_served(
+    imported, app_client, auth, user_token, tiny_building
+):
     r = _routes(app_client, auth, user_token)
     assert r.status_code == 200, r.text
     assert r.headers["content-type"].startswith("application/geo+json")
@@ -39,18 +42,13 @@ def test_route_network_is_built_on_import_and_served(imported, app_client, auth,
     assert net.n_nodes == len(nodes) and net.n_edges == len(edges)
 
 
-def test_etag_follows_the_plan_version(imported, app_client, auth, user_token, admin_token,
-                                       tiny_building):
-    from oil.floorplan.geojson import dumps_geojson
-
+def test_etag_follows_the_plan_version(
+    imported, app_client, auth, user_token, admin_token, tiny_building
+):
     r1 = _routes(app_client, auth, user_token)
     etag = r1.headers["ETag"]
     assert _routes(app_client, auth, user_token, etag).status_code == 304
-    r = app_client.post(
-        "/v1/admin/buildings/tiny/floorplan",
-        content=dumps_geojson(tiny_building),
-        headers={**auth(admin_token), "Content-Type": "application/geo+json"},
-    )
+    r = import_plan(app_client, auth(admin_token), "tiny", tiny_building)
     assert r.status_code == 200 and r.json()["plan_version"] == 2
     r2 = _routes(app_client, auth, user_token, etag)
     assert r2.status_code == 200 and r2.headers["ETag"] != etag
