@@ -38,24 +38,39 @@ def main() -> None:
     ap.add_argument("--rooms-per-side", type=int, default=25)
     ap.add_argument("--repeat", type=int, default=3)
     a = ap.parse_args()
-    t, b = best(lambda: generate_office_building(seed=0, floors=a.floors,
-                                                 rooms_per_side=a.rooms_per_side), a.repeat)
+    t, b = best(
+        lambda: generate_office_building(seed=0, floors=a.floors, rooms_per_side=a.rooms_per_side),
+        a.repeat,
+    )
     n_s, n_p = len(b.spaces()), len(b.portals())
-    print(f"building: {a.floors} floors x {a.rooms_per_side} rooms/side = {n_s} spaces, "
-          f"{n_p} portals")
+    print(
+        f"building: {a.floors} floors x {a.rooms_per_side} rooms/side = {n_s} spaces, {n_p} portals"
+    )
     rows = [("generate_office_building", t, best.cpu)]
     t, xml = best(lambda: dump_thesis_xml(b, units="ft"), a.repeat)
     rows.append((f"dump_thesis_xml ({len(xml) / 1e6:.2f} MB)", t, best.cpu))
-    rows.append(("load_thesis_xml (+validate)",
-                 best(lambda: load_thesis_xml(xml, units="ft"), a.repeat)[0], best.cpu))
+    rows.append(
+        (
+            "load_thesis_xml (+validate)",
+            best(lambda: load_thesis_xml(xml, units="ft"), a.repeat)[0],
+            best.cpu,
+        )
+    )
     t, gj = best(lambda: dumps_geojson(b), a.repeat)
     rows.append((f"dumps_geojson ({len(gj) / 1e6:.2f} MB)", t, best.cpu))
-    rows.append(("load_geojson (no validation)",
-                 best(lambda: load_geojson(gj, validate=False), a.repeat)[0], best.cpu))
-    rows.append(("validate_and_repair", best(lambda: validate_and_repair(b), a.repeat)[0],
-                 best.cpu))
-    rows.append(("load_floorplan auto (GeoJSON)",
-                 best(lambda: load_floorplan(gj), a.repeat)[0], best.cpu))
+    rows.append(
+        (
+            "load_geojson (no validation)",
+            best(lambda: load_geojson(gj, validate=False), a.repeat)[0],
+            best.cpu,
+        )
+    )
+    rows.append(
+        ("validate_and_repair", best(lambda: validate_and_repair(b), a.repeat)[0], best.cpu)
+    )
+    rows.append(
+        ("load_floorplan auto (GeoJSON)", best(lambda: load_floorplan(gj), a.repeat)[0], best.cpu)
+    )
     print(f"  {'step':40s} {'wall ms':>9s} {'CPU ms':>9s}")
     for name, t, c in rows:
         print(f"  {name:40s} {t * 1e3:9.1f} {c * 1e3:9.1f}")
@@ -67,8 +82,10 @@ def main() -> None:
         mb = res.building
         tv = best(lambda: validate_and_repair(mb), a.repeat)[0]
         cv = best.cpu
-        print(f"ILC mall B1: {len(mb.spaces())} spaces, {len(mb.portals())} portals, "
-              f"{len(res.report)} report entries")
+        print(
+            f"ILC mall B1: {len(mb.spaces())} spaces, {len(mb.portals())} portals, "
+            f"{len(res.report)} report entries"
+        )
         print(f"  {'load_floorplan mall (parse + validate)':40s} {t * 1e3:9.1f} {c * 1e3:9.1f}")
         print(f"  {'validate_and_repair':40s} {tv * 1e3:9.1f} {cv * 1e3:9.1f}")
     else:

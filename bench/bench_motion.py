@@ -38,9 +38,11 @@ def bench(name: str, model: MotionLabeller, log) -> None:
     tf, table = _time(lambda: model.features(log))
     td, _ = _time(lambda: model.predict_table(table))
     dur = log.duration
-    print(f"{name:28s} {dur / 60:6.1f} min  features {tf:6.3f} s  decoding {td:6.3f} s  "
-          f"total {tf + td:6.3f} s  -> {dur / (tf + td):7.0f}x real time "
-          f"({table.n_frames} frames, {len(table.names)} feature columns)")
+    print(
+        f"{name:28s} {dur / 60:6.1f} min  features {tf:6.3f} s  decoding {td:6.3f} s  "
+        f"total {tf + td:6.3f} s  -> {dur / (tf + td):7.0f}x real time "
+        f"({table.n_frames} frames, {len(table.names)} feature columns)"
+    )
 
 
 def main() -> None:

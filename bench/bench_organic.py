@@ -28,14 +28,19 @@ def bench_filter(max_binds: int | None) -> None:
         return
     data = load_uji_binds(uji_training(), max_binds=max_binds)
     st = make_stream(data, 0.1, "building", np.random.default_rng(0))
-    for name, f in (("thesis d*=12", BindFilter(12.0)), ("thesis d*=15", BindFilter(15.0)),
-                    ("contrast m=3", BindFilter(method="contrast"))):
+    for name, f in (
+        ("thesis d*=12", BindFilter(12.0)),
+        ("thesis d*=15", BindFilter(15.0)),
+        ("contrast m=3", BindFilter(method="contrast")),
+    ):
         t = time.perf_counter()
         res = run_filter_stream(data, st, f, n_checkpoints=2)
         dt = time.perf_counter() - t
-        print(f"filter {name:13s}: {data.n_binds} binds in {dt:.2f} s = "
-              f"{data.n_binds / dt:,.0f} binds/s ({res['examined'] / data.n_binds:.1f} "
-              f"space examinations per bind)")
+        print(
+            f"filter {name:13s}: {data.n_binds} binds in {dt:.2f} s = "
+            f"{data.n_binds / dt:,.0f} binds/s ({res['examined'] / data.n_binds:.1f} "
+            f"space examinations per bind)"
+        )
 
 
 def bench_voronoi(size: int = 100, n_sites: int = 3000) -> None:
@@ -57,10 +62,12 @@ def bench_voronoi(size: int = 100, n_sites: int = 3000) -> None:
     for _ in range(5):
         v.full_recompute()
     dt_full = (time.perf_counter() - t) / 5
-    print(f"voronoi {size}x{size} grid: add_site {n_sites / dt_add:,.0f}/s "
-          f"({1e3 * dt_add / n_sites:.2f} ms, {work_add:.0f} spaces looked at on average), "
-          f"remove_site {len(rm) / dt_rm:,.0f}/s ({v.work / len(rm):.0f} spaces), "
-          f"full recompute {1e3 * dt_full:.1f} ms with {int(v.bound.sum())} sites")
+    print(
+        f"voronoi {size}x{size} grid: add_site {n_sites / dt_add:,.0f}/s "
+        f"({1e3 * dt_add / n_sites:.2f} ms, {work_add:.0f} spaces looked at on average), "
+        f"remove_site {len(rm) / dt_rm:,.0f}/s ({v.work / len(rm):.0f} spaces), "
+        f"full recompute {1e3 * dt_full:.1f} ms with {int(v.bound.sum())} sites"
+    )
 
 
 def bench_prompting(runs: int, size: int) -> None:
@@ -69,9 +76,12 @@ def bench_prompting(runs: int, size: int) -> None:
     t = time.perf_counter()
     res = prompting_curves(runs, size)
     dt = time.perf_counter() - t
-    print(f"Fig. 3-6 {size}x{size}, {runs} runs ({dt:.0f} s): prompts to 80 % coverage " +
-          ", ".join(f"{k} {v:,.0f}" for k, v in res["prompts_to_80pct_coverage"].items()
-                    if v is not None))
+    print(
+        f"Fig. 3-6 {size}x{size}, {runs} runs ({dt:.0f} s): prompts to 80 % coverage "
+        + ", ".join(
+            f"{k} {v:,.0f}" for k, v in res["prompts_to_80pct_coverage"].items() if v is not None
+        )
+    )
 
 
 def main() -> None:

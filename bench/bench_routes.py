@@ -37,8 +37,10 @@ def run(name: str, load, repeat: int) -> None:  # type: ignore[no-untyped-def]
     building = load()
     load_s, load_cpu = time.perf_counter() - t0, time.process_time() - c0
     n_spaces = sum(len(f.spaces) for f in building.floors)
-    print(f"\n{name}: {len(building.floors)} floors, {n_spaces} spaces, "
-          f"parse {load_s:.2f} s wall, {load_cpu:.2f} s CPU")
+    print(
+        f"\n{name}: {len(building.floors)} floors, {n_spaces} spaces, "
+        f"parse {load_s:.2f} s wall, {load_cpu:.2f} s CPU"
+    )
     acc = [s.name for f in building.floors for s in f.spaces if s.category.accessible]
     for vname, params in VARIANTS.items():
         times, cpus = [], []
@@ -51,15 +53,19 @@ def run(name: str, load, repeat: int) -> None:  # type: ignore[no-untyped-def]
         comps = net.components_per_floor()
         ft = net.metadata["floor_timings"]
         unreachable = net.unreachable_spaces(acc)
-        print(f"  {vname:8s} build best {best:6.2f} s wall / {best_cpu:6.2f} s CPU (of "
-              f"{repeat}); parse+build {load_s + best:6.2f} s wall / "
-              f"{load_cpu + best_cpu:6.2f} s CPU; {net.n_nodes} nodes, {net.n_edges} edges, "
-              f"unreachable {len(unreachable)}")
+        print(
+            f"  {vname:8s} build best {best:6.2f} s wall / {best_cpu:6.2f} s CPU (of "
+            f"{repeat}); parse+build {load_s + best:6.2f} s wall / "
+            f"{load_cpu + best_cpu:6.2f} s CPU; {net.n_nodes} nodes, {net.n_edges} edges, "
+            f"unreachable {len(unreachable)}"
+        )
         for f in building.floors:
             st = net.metadata["stats"][f.name]
-            print(f"    {f.name:>6}: {ft[f.name]:5.2f} s  raw {st['raw_nodes']:6d} -> "
-                  f"{st['nodes']:6d} interior nodes, {int((net.floor == f.name).sum()):6d} "
-                  f"nodes, components {comps[f.name]}")
+            print(
+                f"    {f.name:>6}: {ft[f.name]:5.2f} s  raw {st['raw_nodes']:6d} -> "
+                f"{st['nodes']:6d} interior nodes, {int((net.floor == f.name).sum()):6d} "
+                f"nodes, components {comps[f.name]}"
+            )
         print(f"    link+merge (building): {net.metadata['link_merge_s']:.2f} s")
 
 
@@ -73,8 +79,7 @@ def main() -> None:
         run(f"mall {a.site.name}", lambda: load_mall_site(a.site).building, a.repeat)
     else:
         print(f"mall data not found in {a.site}: skipped")
-    run("office (seed 0, 5 floors)", lambda: generate_office_building(seed=0, floors=5),
-        a.repeat)
+    run("office (seed 0, 5 floors)", lambda: generate_office_building(seed=0, floors=5), a.repeat)
 
 
 if __name__ == "__main__":

@@ -41,7 +41,6 @@ def create_token_cmd(role: str, name: str, database_url: str | None) -> None:
     click.echo(issued.token)
 
 
-
 @admin.command("revoke-tokens")
 @click.option("--name", required=True, help="User whose tokens are revoked.")
 @click.option(

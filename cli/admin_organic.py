@@ -28,11 +28,20 @@ from cli.serve import migrate_or_fail, settings_for
     default=None,
     help="Filter method (default: $OIL_FILTER_METHOD, else thesis = Algorithm 2).",
 )
-@click.option("--d-star", type=click.FloatRange(min=0, min_open=True), default=None,
-              help="Clustering cut-off d* in dB (default 12, §3.2.2).")
+@click.option(
+    "--d-star",
+    type=click.FloatRange(min=0, min_open=True),
+    default=None,
+    help="Clustering cut-off d* in dB (default 12, §3.2.2).",
+)
 @click.option("--dry-run", is_flag=True, help="Report what would change; store nothing.")
-@click.option("--json", "json_out", type=click.Path(dir_okay=False, path_type=Path),
-              default=None, help="Also write the summary as JSON.")
+@click.option(
+    "--json",
+    "json_out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Also write the summary as JSON.",
+)
 def reclassify(
     building: str,
     database_url: str | None,

@@ -46,8 +46,9 @@ class SimulatedPhone:
     rf: Any  # oil.sim.rf.RFModel
     device: Any  # oil.sim.devices.DeviceModel
 
-    def scan(self, xy: tuple[float, float], level: int, t: datetime,
-             rng: np.random.Generator) -> Scan:
+    def scan(
+        self, xy: tuple[float, float], level: int, t: datetime, rng: np.random.Generator
+    ) -> Scan:
         from cli.sim_server import FREQUENCY, bssid
 
         ids, bands = self.rf.ap_ids, self.rf.ap_bands
@@ -57,8 +58,9 @@ class SimulatedPhone:
             seen = np.flatnonzero(~np.isnan(row))
             if seen.size:
                 break
-        return Scan(t, tuple(Reading(bssid(ids[j]), float(row[j]), FREQUENCY.get(bands[j]))
-                             for j in seen))
+        return Scan(
+            t, tuple(Reading(bssid(ids[j]), float(row[j]), FREQUENCY.get(bands[j])) for j in seen)
+        )
 
 
 @dataclass
@@ -100,13 +102,21 @@ def run_demo_steps(
     rng = np.random.default_rng(seed)
     rf = RFModel(plan, place_access_points(plan, seed=seed), seed=seed)
     # everybody contributes (half active, half passive): a few dozen binds come quickly
-    users = make_users(n_users, THESIS_DEVICES, rng, share_active=0.5, share_passive=0.5,
-                       p_error=p_error)
+    users = make_users(
+        n_users, THESIS_DEVICES, rng, share_active=0.5, share_passive=0.5, p_error=p_error
+    )
     summary.users = [(u.id, u.role, u.device.name) for u in users]
     sim = OrganicSimulation(plan, rf, users, seed=seed, scans_per_bind=5, p_spontaneous=0.2)
-    sink = ServerSink(user, building_name, ap_bands=dict(zip(rf.ap_ids, rf.ap_bands, strict=True)),
-                      id_prefix=f"demo-{seed}", device_prefix=f"demo-{seed}", t0=T_BASE,
-                      limit=n_binds, resume=True)
+    sink = ServerSink(
+        user,
+        building_name,
+        ap_bands=dict(zip(rf.ap_ids, rf.ap_bands, strict=True)),
+        id_prefix=f"demo-{seed}",
+        device_prefix=f"demo-{seed}",
+        t0=T_BASE,
+        limit=n_binds,
+        resume=True,
+    )
     try:
         log = run_against_server(sim, sink, steps=max(50, 40 * n_binds)) if n_binds else []
     finally:
@@ -115,19 +125,23 @@ def run_demo_steps(
     summary.binds = [dataclasses.replace(b, status=status[b.id]) for b in sink.binds]
     # ground truth of the binds this run sent (a re-run that walked differently is answered
     # with the first run's binds: their truth was the first run's)
-    summary.truth = {sink.by_sim_id[x["bind_id"]].id: x for x in log
-                     if x["bind_id"] in sink.by_sim_id
-                     and sink.by_sim_id[x["bind_id"]].id not in sink.resumed}
+    summary.truth = {
+        sink.by_sim_id[x["bind_id"]].id: x
+        for x in log
+        if x["bind_id"] in sink.by_sim_id and sink.by_sim_id[x["bind_id"]].id not in sink.resumed
+    }
 
     # On the device: prefetch what the phone hears, localize offline (cli/demo_device.py).
     from cli.demo_device import localize_on_device
 
     space_of = {s.name: (f, s) for f in plan.floors for s in f.spaces}
-    accepted = [summary.truth[b.id]["space"] if b.id in summary.truth else b.space
-                for b in summary.binds if b.status == "accepted"]
+    accepted = [
+        summary.truth[b.id]["space"] if b.id in summary.truth else b.space
+        for b in summary.binds
+        if b.status == "accepted"
+    ]
     rooms = [space_of[s] for s in dict.fromkeys(accepted) if space_of[s][1].polygon is not None]
-    phone = SimulatedPhone(rf, users[0].device if users else
-                           next(iter(THESIS_DEVICES.values())))
+    phone = SimulatedPhone(rf, users[0].device if users else next(iter(THESIS_DEVICES.values())))
     summary.device_fixes = localize_on_device(user, phone, rooms, t0=T_BASE, rng=rng)
     return summary
 
@@ -149,10 +163,16 @@ def print_summary(summary: DemoSummary, *, base_url: str, echo=click.echo) -> No
     echo(
         f"binds      {len(summary.binds)} from the organic simulator through the SDK "
         f"({roles}); "
-        + (f"{n_err} erroneous by construction" if summary.truth else
-           "which were erroneous only the first run knew")
-        + (f" (of the {len(summary.truth)} whose ground truth this run knows)"
-           if 0 < len(summary.truth) < len(summary.binds) else "")
+        + (
+            f"{n_err} erroneous by construction"
+            if summary.truth
+            else "which were erroneous only the first run knew"
+        )
+        + (
+            f" (of the {len(summary.truth)} whose ground truth this run knows)"
+            if 0 < len(summary.truth) < len(summary.binds)
+            else ""
+        )
         + f"; {sum(b.replayed for b in summary.binds)} idempotent replays of an earlier run:"
     )
     for b in summary.binds:
@@ -164,13 +184,18 @@ def print_summary(summary: DemoSummary, *, base_url: str, echo=click.echo) -> No
             f"  {b.id}  {t.get('user', ''):<4s}{b.space:<12s} {b.status:<9s} "
             f"{b.scan_count} scans" + ("  (replayed)" if b.replayed else "") + note
         )
-    counts = {k: sum(b.status == k for b in summary.binds) for k in ("accepted", "rejected",
-                                                                      "pending")}
-    caught = sum(b.status == "rejected" and summary.truth.get(b.id, {}).get("erroneous", False)
-                 for b in summary.binds)
-    echo(f"filter     {counts['accepted']} accepted, {counts['rejected']} rejected"
-         + (f" ({caught} of them erroneous)" if summary.truth else "")
-         + f", {counts['pending']} pending")
+    counts = {
+        k: sum(b.status == k for b in summary.binds) for k in ("accepted", "rejected", "pending")
+    }
+    caught = sum(
+        b.status == "rejected" and summary.truth.get(b.id, {}).get("erroneous", False)
+        for b in summary.binds
+    )
+    echo(
+        f"filter     {counts['accepted']} accepted, {counts['rejected']} rejected"
+        + (f" ({caught} of them erroneous)" if summary.truth else "")
+        + f", {counts['pending']} pending"
+    )
     if summary.device_fixes:
         from cli.demo_device import describe
 
@@ -200,8 +225,14 @@ def _start_server(app, host: str, port: int):
 @click.option("--host", default="127.0.0.1", show_default=True)
 @click.option("--port", default=8000, show_default=True, type=click.IntRange(1, 65535))
 @click.option("--seed", default=0, show_default=True, help="Seed of the sample building.")
-@click.option("--binds", "n_binds", default=30, show_default=True, type=click.IntRange(0, 200),
-              help="Simulated binds to send.")
+@click.option(
+    "--binds",
+    "n_binds",
+    default=30,
+    show_default=True,
+    type=click.IntRange(0, 200),
+    help="Simulated binds to send.",
+)
 @click.option("--no-wait", is_flag=True, help="Stop after the demo steps (do not keep serving).")
 def demo(database: str, host: str, port: int, seed: int, n_binds: int, no_wait: bool) -> None:
     """Run the OIL demo on an embedded SQLite database."""

@@ -16,8 +16,16 @@ def _progress(desc: str):
     return lambda it: tqdm(it, desc=desc, leave=False)
 
 
-def _items(hapt: Path | None, logs: Path | None, sim: int | None, people: str | None,
-           floors: str | None, seed: int, duration: float, what: str = "data"):
+def _items(
+    hapt: Path | None,
+    logs: Path | None,
+    sim: int | None,
+    people: str | None,
+    floors: str | None,
+    seed: int,
+    duration: float,
+    what: str = "data",
+):
     from oil.eval import motion as ev
     from oil.motion.sensor_log import SensorLogError
 
@@ -55,22 +63,33 @@ def _items(hapt: Path | None, logs: Path | None, sim: int | None, people: str | 
 
 
 def _source_options(f):
-    f = click.option("--duration", default=180.0, show_default=True,
-                     help="Seconds per simulated log (--sim).")(f)
+    f = click.option(
+        "--duration", default=180.0, show_default=True, help="Seconds per simulated log (--sim)."
+    )(f)
     f = click.option("--seed", default=0, show_default=True, help="Simulation seed (--sim).")(f)
     f = click.option("--floors", help="Mall floors to use, e.g. B1,F1 (--logs with traces).")(f)
     f = click.option("--people", help="HAPT people, e.g. 1-18 or 19-24,3.")(f)
     f = click.option("--sim", type=int, help="Use N simulated logs.")(f)
-    f = click.option("--logs", type=click.Path(path_type=Path),
-                     help="Directory of OIL CSV logs (+ .labels.csv) or ILC mall traces.")(f)
-    f = click.option("--hapt", type=click.Path(path_type=Path, exists=True, dir_okay=False),
-                     help="A file in the HAPT .npz layout.")(f)
+    f = click.option(
+        "--logs",
+        type=click.Path(path_type=Path),
+        help="Directory of OIL CSV logs (+ .labels.csv) or ILC mall traces.",
+    )(f)
+    f = click.option(
+        "--hapt",
+        type=click.Path(path_type=Path, exists=True, dir_okay=False),
+        help="A file in the HAPT .npz layout.",
+    )(f)
     return f
 
 
 def _model_options(f):
-    f = click.option("--feature-set", type=click.Choice(["extended", "thesis"]),
-                     default="extended", show_default=True)(f)
+    f = click.option(
+        "--feature-set",
+        type=click.Choice(["extended", "thesis"]),
+        default="extended",
+        show_default=True,
+    )(f)
     f = click.option("--max-iterations", default=150, show_default=True)(f)
     f = click.option("--c2", default=0.3, show_default=True, help="L2 regularisation.")(f)
     f = click.option("--c1", default=0.05, show_default=True, help="L1 regularisation.")(f)
@@ -80,8 +99,12 @@ def _model_options(f):
 def _params(c1: float, c2: float, max_iterations: int, feature_set: str) -> dict:
     from oil.motion.features import FeatureConfig
 
-    return {"c1": c1, "c2": c2, "max_iterations": max_iterations,
-            "feature_config": FeatureConfig(feature_set=feature_set)}
+    return {
+        "c1": c1,
+        "c2": c2,
+        "max_iterations": max_iterations,
+        "feature_config": FeatureConfig(feature_set=feature_set),
+    }
 
 
 def _write_json(path: Path | None, data: dict) -> None:
@@ -91,9 +114,11 @@ def _write_json(path: Path | None, data: dict) -> None:
 
 
 def _summary(r: dict) -> str:
-    return (f"frames {r['n_frames']}: F compensated {r['f_compensated']:.3f}, "
-            f"uncompensated {r['f_uncompensated']:.3f}, macro {r['f_macro']:.3f} "
-            f"(P {r['precision']:.3f}, R {r['recall']:.3f})")
+    return (
+        f"frames {r['n_frames']}: F compensated {r['f_compensated']:.3f}, "
+        f"uncompensated {r['f_uncompensated']:.3f}, macro {r['f_macro']:.3f} "
+        f"(P {r['precision']:.3f}, R {r['recall']:.3f})"
+    )
 
 
 @click.group()
@@ -105,8 +130,9 @@ def motion() -> None:
 @_source_options
 @_model_options
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="Model file (.zip).")
-def train(hapt, logs, sim, people, floors, seed, duration, c1, c2, max_iterations, feature_set,
-          out):
+def train(
+    hapt, logs, sim, people, floors, seed, duration, c1, c2, max_iterations, feature_set, out
+):
     """Train a labeller on HAPT, CSV/mall logs or simulated logs and save it as one file."""
     from oil.eval import motion as ev
 
@@ -121,8 +147,12 @@ def train(hapt, logs, sim, people, floors, seed, duration, c1, c2, max_iteration
 
 
 @motion.command("eval")
-@click.option("--model", "model_path", type=click.Path(path_type=Path, exists=True,
-              dir_okay=False), required=True)
+@click.option(
+    "--model",
+    "model_path",
+    type=click.Path(path_type=Path, exists=True, dir_okay=False),
+    required=True,
+)
 @_source_options
 @click.option("--json", "json_out", type=click.Path(path_type=Path), help="Write results here.")
 @click.option("--png", type=click.Path(path_type=Path), help="Directory for the confusion PNG.")
@@ -144,17 +174,21 @@ def eval_(model_path, hapt, logs, sim, people, floors, seed, duration, json_out,
     r.update({"source": kind, "model": str(model_path)})
     click.echo(_summary(r))
     for c, v in r["per_class"].items():
-        click.echo(f"  {c:34s} n={v['support']:6d}  P {v['precision']:.3f}  R {v['recall']:.3f}"
-                   f"  F {v['f']:.3f}  (uncomp. F {v['f_uncompensated']:.3f})")
+        click.echo(
+            f"  {c:34s} n={v['support']:6d}  P {v['precision']:.3f}  R {v['recall']:.3f}"
+            f"  F {v['f']:.3f}  (uncomp. F {v['f_uncompensated']:.3f})"
+        )
     if turns:
         if kind != "ilc":
             raise click.UsageError("--turns needs --logs with mall traces")
         td = ev.turn_detection(model, items)
         r["turns"] = td
-        click.echo(f"turns > 45°: {td['detected_right_direction']}/{td['n_turns']} detected with "
-                   f"the right direction ({100 * (td['detection_rate'] or 0):.1f} %), "
-                   f"{td['wrong_direction']} wrong side, {td['missed']} missed, "
-                   f"{td['false_alarms_per_min']:.2f} false alarms/min")
+        click.echo(
+            f"turns > 45°: {td['detected_right_direction']}/{td['n_turns']} detected with "
+            f"the right direction ({100 * (td['detection_rate'] or 0):.1f} %), "
+            f"{td['wrong_direction']} wrong side, {td['missed']} missed, "
+            f"{td['false_alarms_per_min']:.2f} false alarms/min"
+        )
     if png is not None:
         png.mkdir(parents=True, exist_ok=True)
         ev.plot_confusion(r, png / f"motion_confusion_{kind}.png")
@@ -169,8 +203,23 @@ def eval_(model_path, hapt, logs, sim, people, floors, seed, duration, json_out,
 @click.option("--test-sim", type=int, default=0, help="Simulated test logs (with --sim).")
 @click.option("--json", "json_out", type=click.Path(path_type=Path))
 @click.option("--png", type=click.Path(path_type=Path))
-def ablation(hapt, logs, sim, people, floors, seed, duration, c1, c2, max_iterations,
-             feature_set, test_people, test_sim, json_out, png):
+def ablation(
+    hapt,
+    logs,
+    sim,
+    people,
+    floors,
+    seed,
+    duration,
+    c1,
+    c2,
+    max_iterations,
+    feature_set,
+    test_people,
+    test_sim,
+    json_out,
+    png,
+):
     """Figure 6-5: short-only vs long-only vs all feature windows (trains three models)."""
     from oil.eval import motion as ev
 
@@ -190,8 +239,10 @@ def ablation(hapt, logs, sim, people, floors, seed, duration, c1, c2, max_iterat
     ab = ev.ablation(train_items, test_items, progress=_progress("windows"), **params)
     for mode in ("short", "long", "all"):
         v = ab[mode]
-        click.echo(f"{mode:5s}: F compensated {v['f_compensated']:.3f}, uncompensated "
-                   f"{v['f_uncompensated']:.3f}, macro {v['f_macro']:.3f}")
+        click.echo(
+            f"{mode:5s}: F compensated {v['f_compensated']:.3f}, uncompensated "
+            f"{v['f_uncompensated']:.3f}, macro {v['f_macro']:.3f}"
+        )
     if png is not None:
         png.mkdir(parents=True, exist_ok=True)
         ev.plot_ablation(ab, png / f"motion_windows_{kind}.png")
@@ -203,8 +254,21 @@ def ablation(hapt, logs, sim, people, floors, seed, duration, c1, c2, max_iterat
 @_model_options
 @click.option("--folds", default=4, show_default=True)
 @click.option("--json", "json_out", type=click.Path(path_type=Path))
-def kfold(hapt, logs, sim, people, floors, seed, duration, c1, c2, max_iterations, feature_set,
-          folds, json_out):
+def kfold(
+    hapt,
+    logs,
+    sim,
+    people,
+    floors,
+    seed,
+    duration,
+    c1,
+    c2,
+    max_iterations,
+    feature_set,
+    folds,
+    json_out,
+):
     """Leave-people-out (or leave-floors-out) k-fold cross-validation."""
     from oil.eval import motion as ev
 
@@ -214,8 +278,10 @@ def kfold(hapt, logs, sim, people, floors, seed, duration, c1, c2, max_iteration
     r = ev.kfold(items, folds, progress=_progress("folds"), **params)
     click.echo(_summary(r))
     for f in r["folds"]:
-        click.echo(f"  test {','.join(f['test_groups'])}: F comp. {f['f_compensated']:.3f}, "
-                   f"uncomp. {f['f_uncompensated']:.3f}, macro {f['f_macro']:.3f}")
+        click.echo(
+            f"  test {','.join(f['test_groups'])}: F comp. {f['f_compensated']:.3f}, "
+            f"uncomp. {f['f_uncompensated']:.3f}, macro {f['f_macro']:.3f}"
+        )
     _write_json(json_out, {"source": kind, **r})
 
 
@@ -224,8 +290,12 @@ def kfold(hapt, logs, sim, people, floors, seed, duration, c1, c2, max_iteration
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="Output directory.")
 @click.option("--n", "n_logs", default=10, show_default=True, help="Number of logs.")
 @click.option("--duration", default=180.0, show_default=True, help="Seconds per log.")
-@click.option("--compare/--no-compare", default=True, show_default=True,
-              help="Compare signal statistics with HAPT and the mall traces if present.")
+@click.option(
+    "--compare/--no-compare",
+    default=True,
+    show_default=True,
+    help="Compare signal statistics with HAPT and the mall traces if present.",
+)
 @click.option("--json", "json_out", type=click.Path(path_type=Path))
 def sim_imu(seed, out, n_logs, duration, compare, json_out):
     """Simulate IMU logs (acc, gyro, mag, baro) with motion labels for the full vocabulary."""
@@ -256,8 +326,8 @@ def sim_imu(seed, out, n_logs, duration, compare, json_out):
 
             logs = [lg for _, lg in iter_ilc(ilc_site())]
             stats["ilc"] = statistics(
-                logs, [np.full(len(lg.acc.t), "Walking,Straight,Flat", dtype=object)
-                       for lg in logs])
+                logs, [np.full(len(lg.acc.t), "Walking,Straight,Flat", dtype=object) for lg in logs]
+            )
     keys = ("step_hz", "walk_acc_std", "rest_acc_std", "rest_gyro_std_deg")
     click.echo(f"{'':6s}" + "".join(f"{k:>20s}" for k in keys))
     for name, s in stats.items():

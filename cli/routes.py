@@ -11,8 +11,9 @@ from typing import Any
 import click
 
 
-def load_building(path: Path, *, units: str, rooms_layer: str | None = None,
-                  floor_separator: str | None = None) -> Any:
+def load_building(
+    path: Path, *, units: str, rooms_layer: str | None = None, floor_separator: str | None = None
+) -> Any:
     """A Building from a thesis XML / OIL GeoJSON / mall GeoJSON file, a DXF file or a mall
     site folder (one sub-folder per floor)."""
     from oil.floorplan.errors import FloorPlanError
@@ -22,7 +23,8 @@ def load_building(path: Path, *, units: str, rooms_layer: str | None = None,
         if path.is_dir():
             if not is_mall_site(path):
                 raise click.UsageError(
-                    f"{path} is a folder but not a mall site (no */geojson_map.json)")
+                    f"{path} is a folder but not a mall site (no */geojson_map.json)"
+                )
             return load_mall_site(path)
         if path.suffix.lower() == ".dxf":
             from oil.floorplan.dxf import DxfLayerMap, load_dxf
@@ -33,9 +35,11 @@ def load_building(path: Path, *, units: str, rooms_layer: str | None = None,
             return load_dxf(path, layers=lm, units=None if units == "auto" else units)
         from oil.floorplan.io import load_floorplan
 
-        return load_floorplan(path.read_bytes(), units="m" if units == "auto" else units,
-                              floor_name=path.parent.name if path.name == "geojson_map.json"
-                              else None)
+        return load_floorplan(
+            path.read_bytes(),
+            units="m" if units == "auto" else units,
+            floor_name=path.parent.name if path.name == "geojson_map.json" else None,
+        )
     except (FloorPlanError, ValueError, OSError) as exc:
         raise click.ClickException(f"cannot read {path}: {exc}") from None
 
@@ -86,10 +90,18 @@ def fetch_building(client: Any, name: str) -> tuple[Any, Any]:
             p = feat["properties"]
             geom = feat.get("geometry") or {}
             poly = shape(geom) if geom.get("type") == "Polygon" else None
-            spaces.append(Space(p["name"], p.get("type_code", ""), SpaceCategory(p["category"]),
-                                tuple(p.get("centroid") or (0.0, 0.0)), poly))
-        floors.append(Floor(f["name"], int(f["level"]), float(f.get("elevation") or 0.0),
-                            tuple(spaces)))
+            spaces.append(
+                Space(
+                    p["name"],
+                    p.get("type_code", ""),
+                    SpaceCategory(p["category"]),
+                    tuple(p.get("centroid") or (0.0, 0.0)),
+                    poly,
+                )
+            )
+        floors.append(
+            Floor(f["name"], int(f["level"]), float(f.get("elevation") or 0.0), tuple(spaces))
+        )
     net = RouteNetwork.from_geojson(_get(client, f"/v1/buildings/{b}/routes"))
     return Building(info.get("name", name), tuple(floors)), net
 
@@ -102,9 +114,17 @@ def summary(net: Any, building: Any, build_s: float) -> dict[str, Any]:
     for f in building.floors:
         m = net.floor == f.name
         e = m[net.edges[:, 0]] & m[net.edges[:, 1]] if net.n_edges else m[:0]
-        floors.append({"name": f.name, "level": f.level, "spaces": len(f.spaces),
-                       "nodes": int(m.sum()), "edges": int(e.sum()),
-                       "components": comps.get(f.name, 0), "build_s": round(ft.get(f.name, 0.0), 4)})
+        floors.append(
+            {
+                "name": f.name,
+                "level": f.level,
+                "spaces": len(f.spaces),
+                "nodes": int(m.sum()),
+                "edges": int(e.sum()),
+                "components": comps.get(f.name, 0),
+                "build_s": round(ft.get(f.name, 0.0), 4),
+            }
+        )
     kinds = {k: int((net.edge_kind == k).sum()) for k in sorted(set(net.edge_kind.tolist()))}
     return {
         "building": building.name,
@@ -126,32 +146,75 @@ def routes() -> None:
 
 @routes.command("build")
 @click.argument("file", type=click.Path(exists=True, path_type=Path), required=False)
-@click.option("--building", "building_name", default=None,
-              help="Read a stored building from the server instead of FILE: its floors and "
-                   "spaces and the route network the server built on import (the API serves "
-                   "no portals, so it is read, not rebuilt).")
-@click.option("--server", default="http://127.0.0.1:8000", show_default=True,
-              envvar="OIL_SERVER", help="Server URL for --building.")
+@click.option(
+    "--building",
+    "building_name",
+    default=None,
+    help="Read a stored building from the server instead of FILE: its floors and "
+    "spaces and the route network the server built on import (the API serves "
+    "no portals, so it is read, not rebuilt).",
+)
+@click.option(
+    "--server",
+    default="http://127.0.0.1:8000",
+    show_default=True,
+    envvar="OIL_SERVER",
+    help="Server URL for --building.",
+)
 @click.option("--token", default=None, envvar="OIL_TOKEN", help="Bearer token for --building.")
-@click.option("--json", "json_out", type=click.Path(dir_okay=False, path_type=Path),
-              default=None, help="Write the summary as JSON here.")
-@click.option("--geojson", "geojson_out", type=click.Path(dir_okay=False, path_type=Path),
-              default=None, help="Write the network (nodes and edges) as GeoJSON here.")
-@click.option("--png", "png_dir", type=click.Path(file_okay=False, path_type=Path),
-              default=None, help="Draw one PNG per floor into this folder.")
-@click.option("--units", default="auto", show_default=True,
-              help="Units of a thesis XML or DXF file (m, ft, mm...); auto = metres for XML, "
-                   "$INSUNITS for DXF.")
+@click.option(
+    "--json",
+    "json_out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Write the summary as JSON here.",
+)
+@click.option(
+    "--geojson",
+    "geojson_out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Write the network (nodes and edges) as GeoJSON here.",
+)
+@click.option(
+    "--png",
+    "png_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Draw one PNG per floor into this folder.",
+)
+@click.option(
+    "--units",
+    default="auto",
+    show_default=True,
+    help="Units of a thesis XML or DXF file (m, ft, mm...); auto = metres for XML, "
+    "$INSUNITS for DXF.",
+)
 @click.option("--rooms-layer", default=None, help="DXF: the rooms layer (default ROOMS).")
-@click.option("--floor-separator", default=None,
-              help="DXF: layers are '<floor><sep><layer>' (e.g. '$' for L1$ROOMS).")
-@click.option("--thesis", is_flag=True,
-              help="Thesis-only variant: no contour smoothing/densifying, no spur pruning, "
-                   "k-nearest portal links.")
-def build(file: Path | None, building_name: str | None, server: str, token: str | None,
-          json_out: Path | None, geojson_out: Path | None, png_dir: Path | None,
-          units: str, rooms_layer: str | None, floor_separator: str | None,
-          thesis: bool) -> None:
+@click.option(
+    "--floor-separator",
+    default=None,
+    help="DXF: layers are '<floor><sep><layer>' (e.g. '$' for L1$ROOMS).",
+)
+@click.option(
+    "--thesis",
+    is_flag=True,
+    help="Thesis-only variant: no contour smoothing/densifying, no spur pruning, "
+    "k-nearest portal links.",
+)
+def build(
+    file: Path | None,
+    building_name: str | None,
+    server: str,
+    token: str | None,
+    json_out: Path | None,
+    geojson_out: Path | None,
+    png_dir: Path | None,
+    units: str,
+    rooms_layer: str | None,
+    floor_separator: str | None,
+    thesis: bool,
+) -> None:
     """Build the route network of FILE: a thesis XML file, an OIL GeoJSON file, a DXF file,
     or a mall site folder such as ../shared/data/ilc/site1 — or read a stored building's
     network with --building."""
@@ -166,28 +229,38 @@ def build(file: Path | None, building_name: str | None, server: str, token: str 
             building, net = fetch_building(client, building_name)
         build_s = float(net.metadata.get("build_s") or 0.0)
     else:
-        res = load_building(file, units=units, rooms_layer=rooms_layer,
-                            floor_separator=floor_separator)
+        res = load_building(
+            file, units=units, rooms_layer=rooms_layer, floor_separator=floor_separator
+        )
         building = res.building
         if not building.floors:
             raise click.ClickException(f"{file}: no floors")
-        params = (RouteParams(densify=None, smooth=None, prune=False, link="nearest")
-                  if thesis else RouteParams())
+        params = (
+            RouteParams(densify=None, smooth=None, prune=False, link="nearest")
+            if thesis
+            else RouteParams()
+        )
         t0 = time.perf_counter()
         with tqdm(total=len(building.floors), desc="floors", unit="floor", leave=False) as bar:
             net = build_route_network(building, params, progress=lambda _n: bar.update(1))
         build_s = time.perf_counter() - t0
     out = summary(net, building, build_s)
-    click.echo(f"{building.name}: {out['nodes']} nodes, {out['edges']} edges "
-               f"({', '.join(f'{k} {v}' for k, v in out['edge_kinds'].items())}), "
-               f"built in {build_s:.2f} s")
+    click.echo(
+        f"{building.name}: {out['nodes']} nodes, {out['edges']} edges "
+        f"({', '.join(f'{k} {v}' for k, v in out['edge_kinds'].items())}), "
+        f"built in {build_s:.2f} s"
+    )
     for f in out["floors"]:
-        click.echo(f"  {f['name']:>8}: {f['spaces']:5d} spaces {f['nodes']:6d} nodes "
-                   f"{f['edges']:6d} edges {f['components']:3d} component(s) "
-                   f"{f['build_s']:.3f} s")
+        click.echo(
+            f"  {f['name']:>8}: {f['spaces']:5d} spaces {f['nodes']:6d} nodes "
+            f"{f['edges']:6d} edges {f['components']:3d} component(s) "
+            f"{f['build_s']:.3f} s"
+        )
     if out["unreachable_spaces"]:
-        click.echo(f"  unreachable spaces ({len(out['unreachable_spaces'])}): "
-                   + ", ".join(out["unreachable_spaces"][:20]))
+        click.echo(
+            f"  unreachable spaces ({len(out['unreachable_spaces'])}): "
+            + ", ".join(out["unreachable_spaces"][:20])
+        )
     try:
         if json_out:
             json_out.parent.mkdir(parents=True, exist_ok=True)

@@ -16,9 +16,16 @@ def summarize(building) -> dict:  # type: ignore[no-untyped-def]
     portals = building.portals()
     return {
         "building": building.name,
-        "floors": [{"name": f.name, "level": f.level, "elevation": f.elevation,
-                    "spaces": len(f.spaces), "portals": len(f.portals)}
-                   for f in building.floors],
+        "floors": [
+            {
+                "name": f.name,
+                "level": f.level,
+                "elevation": f.elevation,
+                "spaces": len(f.spaces),
+                "portals": len(f.portals),
+            }
+            for f in building.floors
+        ],
         "spaces": len(spaces),
         "categories": dict(sorted(Counter(s.category.value for s in spaces).items())),
         "types": dict(sorted(Counter(s.type_code for s in spaces).items())),
@@ -36,8 +43,14 @@ def _write(path: Path, data: bytes) -> None:
 
 
 #: Figure 7-6's colours by category.
-CATEGORY_COLOURS = {"room": "#7fc97f", "common": "#fdd866", "corridor": "#bdbdbd",
-                    "vertical": "#6baed6", "inaccessible": "#525252", "other": "#f0f0f0"}
+CATEGORY_COLOURS = {
+    "room": "#7fc97f",
+    "common": "#fdd866",
+    "corridor": "#bdbdbd",
+    "vertical": "#6baed6",
+    "inaccessible": "#525252",
+    "other": "#f0f0f0",
+}
 
 
 def plot_building(building, path: Path) -> None:  # type: ignore[no-untyped-def]
@@ -60,8 +73,7 @@ def plot_building(building, path: Path) -> None:  # type: ignore[no-untyped-def]
                 continue
             x, y = s.polygon.exterior.xy
             ax.fill(x, y, color=CATEGORY_COLOURS[s.category.value], ec="k", lw=0.6)
-            ax.text(*s.centroid, f"{s.name}\n{s.type_code}", ha="center", va="center",
-                    fontsize=5)
+            ax.text(*s.centroid, f"{s.name}\n{s.type_code}", ha="center", va="center", fontsize=5)
         for p in fl.portals:
             src = spaces[p.source]
             if p.is_vertical:
@@ -75,8 +87,9 @@ def plot_building(building, path: Path) -> None:  # type: ignore[no-untyped-def]
                 ax.plot(*pts[0], "o", color="#006d2c", ms=3)
             else:
                 ax.plot(*np.asarray(pts).T, "-", color="#a1d99b", lw=3)
-        ax.set_title(f"{building.name} — {fl.name} (level {fl.level}, {fl.elevation:g} m)",
-                     fontsize=9)
+        ax.set_title(
+            f"{building.name} — {fl.name} (level {fl.level}, {fl.elevation:g} m)", fontsize=9
+        )
         ax.set_aspect("equal")
         ax.set_xlabel("x (m)", fontsize=7)
         ax.set_ylabel("y (m)", fontsize=7)
@@ -89,31 +102,76 @@ def plot_building(building, path: Path) -> None:  # type: ignore[no-untyped-def]
 @click.command("building")
 @click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
 @click.option("--floors", type=click.IntRange(1, 200), default=3, show_default=True)
-@click.option("--rooms-per-side", type=click.IntRange(1, 500), default=6, show_default=True,
-              help="Rooms on each side of the corridor, per floor.")
-@click.option("--stairwells", type=click.IntRange(1, 2), default=1, show_default=True,
-              help="2 adds a second stairwell (and a pantry) at the corridor's east end.")
+@click.option(
+    "--rooms-per-side",
+    type=click.IntRange(1, 500),
+    default=6,
+    show_default=True,
+    help="Rooms on each side of the corridor, per floor.",
+)
+@click.option(
+    "--stairwells",
+    type=click.IntRange(1, 2),
+    default=1,
+    show_default=True,
+    help="2 adds a second stairwell (and a pantry) at the corridor's east end.",
+)
 @click.option("--name", default="OIL Sample Office", show_default=True, help="Building name.")
-@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
-              required=True, help="Output directory (created if missing).")
-@click.option("--format", "fmt", type=click.Choice(["xml", "geojson", "both"]), default="both",
-              show_default=True)
-@click.option("--units", type=click.Choice(["m", "ft"]), default="m", show_default=True,
-              help="Units of the thesis XML output (GeoJSON is always metres).")
-@click.option("--json", "json_out", type=click.Path(dir_okay=False, path_type=Path),
-              default=None, help="Also write the summary as JSON here.")
-@click.option("--png", "png_out", type=click.Path(dir_okay=False, path_type=Path),
-              default=None, help="Also draw the floors (coloured by category) to this PNG.")
-def building(seed: int, floors: int, rooms_per_side: int, stairwells: int, name: str,
-             out_dir: Path, fmt: str,
-             units: str, json_out: Path | None, png_out: Path | None) -> None:
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Output directory (created if missing).",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["xml", "geojson", "both"]),
+    default="both",
+    show_default=True,
+)
+@click.option(
+    "--units",
+    type=click.Choice(["m", "ft"]),
+    default="m",
+    show_default=True,
+    help="Units of the thesis XML output (GeoJSON is always metres).",
+)
+@click.option(
+    "--json",
+    "json_out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Also write the summary as JSON here.",
+)
+@click.option(
+    "--png",
+    "png_out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Also draw the floors (coloured by category) to this PNG.",
+)
+def building(
+    seed: int,
+    floors: int,
+    rooms_per_side: int,
+    stairwells: int,
+    name: str,
+    out_dir: Path,
+    fmt: str,
+    units: str,
+    json_out: Path | None,
+    png_out: Path | None,
+) -> None:
     """Generate the sample office building (deterministic from --seed)."""
     from oil.floorplan.geojson import dumps_geojson
     from oil.floorplan.thesis_xml import dump_thesis_xml
     from oil.sim.building import generate_office_building
 
-    b = generate_office_building(seed=seed, floors=floors, rooms_per_side=rooms_per_side,
-                                 name=name, stairwells=stairwells)
+    b = generate_office_building(
+        seed=seed, floors=floors, rooms_per_side=rooms_per_side, name=name, stairwells=stairwells
+    )
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -128,11 +186,15 @@ def building(seed: int, floors: int, rooms_per_side: int, stairwells: int, name:
         _write(p, dumps_geojson(b, indent=1))
         written.append(p)
     summary = summarize(b) | {"seed": seed, "files": [str(p) for p in written]}
-    click.echo(f"{b.name}: {len(b.floors)} floors, {summary['spaces']} spaces, "
-               f"{summary['portals']} portals, {summary['area_m2']} m2 (seed {seed})")
+    click.echo(
+        f"{b.name}: {len(b.floors)} floors, {summary['spaces']} spaces, "
+        f"{summary['portals']} portals, {summary['area_m2']} m2 (seed {seed})"
+    )
     for f in summary["floors"]:
-        click.echo(f"  {f['name']} level {f['level']} elevation {f['elevation']:g} m: "
-                   f"{f['spaces']} spaces, {f['portals']} portals")
+        click.echo(
+            f"  {f['name']} level {f['level']} elevation {f['elevation']:g} m: "
+            f"{f['spaces']} spaces, {f['portals']} portals"
+        )
     click.echo("  categories: " + ", ".join(f"{k} {v}" for k, v in summary["categories"].items()))
     click.echo("  portals: " + ", ".join(f"{k} {v}" for k, v in summary["portal_kinds"].items()))
     for p in written:

@@ -52,9 +52,14 @@ def bssid(ap_id: str) -> str:
 
 def sibling(client: OilClient, *, device_id: str, device_model: str) -> OilClient:
     """A client of the same server, token and transport, on another device."""
-    c = OilClient(base_url=client.base_url, token="-", transport=client._http._transport,
-                  device_id=device_id, device_model=device_model,
-                  max_retries=client.max_retries)
+    c = OilClient(
+        base_url=client.base_url,
+        token="-",
+        transport=client._http._transport,
+        device_id=device_id,
+        device_model=device_model,
+        max_retries=client.max_retries,
+    )
     c._http.headers["Authorization"] = client._http.headers["Authorization"]
     return c
 
@@ -85,8 +90,9 @@ class ServerSink(BindSink):
         self.t0, self.step_seconds, self.scan_seconds = t0, step_seconds, scan_seconds
         self.limit, self.resume = limit, resume
         self._client_for = client_for or (
-            lambda user, model: sibling(client, device_id=f"{device_prefix}-{user}",
-                                        device_model=model)
+            lambda user, model: sibling(
+                client, device_id=f"{device_prefix}-{user}", device_model=model
+            )
         )
         self._clients: dict[str, OilClient] = {}
         self._floors: dict[str, VoronoiFloor] = {}
@@ -101,15 +107,27 @@ class ServerSink(BindSink):
             client.use_cache(tempfile.mkdtemp(prefix="oil-sim-cache-"))
 
     # -- the BindSink protocol --------------------------------------------------------
-    def submit(self, *, bind_id: str, space: str, scans: list[dict[str, float]], user: str,
-               device: str, t: float) -> None:
+    def submit(
+        self,
+        *,
+        bind_id: str,
+        space: str,
+        scans: list[dict[str, float]],
+        user: str,
+        device: str,
+        t: float,
+    ) -> None:
         if self.limit is not None and len(self.binds) >= self.limit:
             raise EnoughBinds
         start = self.t0 + timedelta(seconds=t * self.step_seconds)
         sdk_scans = [
-            Scan(start + timedelta(seconds=j * self.scan_seconds),
-                 tuple(Reading(bssid(a), float(v), FREQUENCY.get(self.ap_bands.get(a, "")))
-                       for a, v in sorted(s.items())))
+            Scan(
+                start + timedelta(seconds=j * self.scan_seconds),
+                tuple(
+                    Reading(bssid(a), float(v), FREQUENCY.get(self.ap_bands.get(a, "")))
+                    for a, v in sorted(s.items())
+                ),
+            )
             for j, s in enumerate(scans)
         ]
         sdk_scans = [s for s in sdk_scans if s.readings]
@@ -150,8 +168,7 @@ class ServerSink(BindSink):
 
     def _centroids(self, floor: str) -> dict[str, tuple[float, float]]:
         if floor not in self._xy:
-            self._xy[floor] = {s.name: s.centroid
-                               for s in self.client.spaces(self.building, floor)}
+            self._xy[floor] = {s.name: s.centroid for s in self.client.spaces(self.building, floor)}
         return self._xy[floor]
 
     def final_statuses(self) -> dict[uuid.UUID, str]:
@@ -165,8 +182,9 @@ class ServerSink(BindSink):
         self._clients.clear()
 
 
-def run_against_server(sim: Any, sink: ServerSink, steps: int,
-                       progress: Callable | None = None) -> list[dict]:
+def run_against_server(
+    sim: Any, sink: ServerSink, steps: int, progress: Callable | None = None
+) -> list[dict]:
     """``sim.run(sink, steps)`` until ``steps`` or the sink's ``limit``; the simulator's log
     (ground truth per bind; ``sink.by_sim_id`` maps its ``bind_id`` to the server's answer,
     absent for a bind whose scans all came back empty)."""
@@ -213,8 +231,9 @@ def simulate_on_server(
     user = OilClient(base_url=server, token=token, transport=transport)
     try:
         if admin_token is not None:
-            plan = generate_office_building(seed, floors=floors, rooms_per_side=rooms_per_side,
-                                            name=building)
+            plan = generate_office_building(
+                seed, floors=floors, rooms_per_side=rooms_per_side, name=building
+            )
             with OilClient(base_url=server, token=admin_token, transport=transport) as admin:
                 admin.import_floorplan(building, dump_geojson(plan), format="geojson")
         else:
@@ -223,17 +242,28 @@ def simulate_on_server(
         rf = RFModel(plan, place_access_points(plan, seed=seed), seed=seed)
         users = make_users(n_users, THESIS_DEVICES, rng, p_error=p_error)
         sim = OrganicSimulation(plan, rf, users, seed=seed)
-        sink = ServerSink(user, building, ap_bands=dict(zip(rf.ap_ids, rf.ap_bands, strict=True)),
-                          id_prefix=f"sim-{building}-{seed}", device_prefix=f"sim{seed}",
-                          limit=limit, resume=True)
+        sink = ServerSink(
+            user,
+            building,
+            ap_bands=dict(zip(rf.ap_ids, rf.ap_bands, strict=True)),
+            id_prefix=f"sim-{building}-{seed}",
+            device_prefix=f"sim{seed}",
+            limit=limit,
+            resume=True,
+        )
         try:
             log = run_against_server(sim, sink, steps, progress=progress)
             status = sink.final_statuses()
-            sent = [x for x in log if x["bind_id"] in sink.by_sim_id
-                    and sink.by_sim_id[x["bind_id"]].id not in sink.resumed]
+            sent = [
+                x
+                for x in log
+                if x["bind_id"] in sink.by_sim_id
+                and sink.by_sim_id[x["bind_id"]].id not in sink.resumed
+            ]
             err = np.array([x["erroneous"] for x in sent], dtype=bool)
-            rej = np.array([status[sink.by_sim_id[x["bind_id"]].id] == "rejected"
-                            for x in sent], dtype=bool)
+            rej = np.array(
+                [status[sink.by_sim_id[x["bind_id"]].id] == "rejected" for x in sent], dtype=bool
+            )
             p, r = precision_recall(rej, err)
             cov = {f.name: user.coverage(building, f.name)["coverage"] for f in plan.floors}
         finally:
@@ -241,13 +271,21 @@ def simulate_on_server(
     finally:
         user.close()
     return {
-        "server": server, "building": building, "binds": len(sink.binds),
-        "replayed": sum(b.replayed for b in sink.binds), "skipped_empty": sink.skipped,
+        "server": server,
+        "building": building,
+        "binds": len(sink.binds),
+        "replayed": sum(b.replayed for b in sink.binds),
+        "skipped_empty": sink.skipped,
         "evaluated": len(sent),  # binds this run's ground truth describes (not resumed)
-        "erroneous": int(err.sum()), "rejected": int(rej.sum()),
+        "erroneous": int(err.sum()),
+        "rejected": int(rej.sum()),
         "walked_away": int(sum(x["walked_away"] for x in sent)),
-        "precision": p, "recall": r, "method": "server", "coverage": cov,
-        "statuses": {k: sum(v == k for v in status.values())
-                     for k in ("accepted", "rejected", "pending")},
+        "precision": p,
+        "recall": r,
+        "method": "server",
+        "coverage": cov,
+        "statuses": {
+            k: sum(v == k for v in status.values()) for k in ("accepted", "rejected", "pending")
+        },
         "users": {k: sum(u.role == k for u in users) for k in ("active", "passive", "localize")},
     }

@@ -25,7 +25,20 @@ def _imports(package: str) -> list[tuple[str, str]]:
 @pytest.mark.parametrize(
     ("package", "forbidden"),
     [
-        ("oil", ("fastapi", "sqlalchemy", "alembic", "starlette", "uvicorn", "httpx", "server", "client", "cli")),
+        (
+            "oil",
+            (
+                "fastapi",
+                "sqlalchemy",
+                "alembic",
+                "starlette",
+                "uvicorn",
+                "httpx",
+                "server",
+                "client",
+                "cli",
+            ),
+        ),
         ("client", ("fastapi", "sqlalchemy", "alembic", "starlette", "uvicorn", "server", "cli")),
     ],
 )

@@ -2,6 +2,7 @@
 
 .venv/bin/python docs/organic/plot_fig38_summary.py docs/organic/results docs/organic/fig3-8_sim_summary.png
 """
+
 import json
 import sys
 
@@ -27,8 +28,20 @@ for ax, model in zip(axes[:2], ("building", "floor")):
     for loc, c in (("oil", "C0"), ("thesis", "C1")):
         base = load(f"sim8_{model}_{loc}")
         k24 = load(f"sim8_{model}_{loc}_k24")
-        ax.plot(*gain(base, "accuracy_filter"), color=c, ls=":", marker=".", label=f"{loc} loc.: contrast")
-        ax.plot(*gain(k24, "accuracy_filter"), color=c, ls="-", marker="o", label=f"{loc} loc.: contrast, K=24")
+        ax.plot(
+            *gain(base, "accuracy_filter"),
+            color=c,
+            ls=":",
+            marker=".",
+            label=f"{loc} loc.: contrast",
+        )
+        ax.plot(
+            *gain(k24, "accuracy_filter"),
+            color=c,
+            ls="-",
+            marker="o",
+            label=f"{loc} loc.: contrast, K=24",
+        )
         ax.plot(*gain(base, "accuracy_oracle"), color=c, ls="--", label=f"{loc} loc.: oracle")
     ax.axhspan(5, 9, color="grey", alpha=0.15, lw=0)
     ax.set_title(f"8 binds/room, {model} error model")
@@ -40,7 +53,12 @@ ax = axes[2]
 lab = {"default": "2.25 (default)", "4": "4", "8": "8"}
 for bps, c in (("default", "C2"), ("4", "C3"), ("8", "C4")):
     k24 = load(f"sim{bps}_building_oil_k24")
-    ax.plot(*gain(k24, "accuracy_filter"), color=c, marker="o", label=f"{lab[bps]} binds/room: contrast K=24")
+    ax.plot(
+        *gain(k24, "accuracy_filter"),
+        color=c,
+        marker="o",
+        label=f"{lab[bps]} binds/room: contrast K=24",
+    )
     ax.plot(*gain(k24, "accuracy_oracle"), color=c, ls="--", label=f"{lab[bps]} binds/room: oracle")
 ax.axhspan(5, 9, color="grey", alpha=0.15, lw=0)
 ax.set_title("OIL localizer, building model, density")

@@ -52,8 +52,11 @@ def parse_ids(text: str | None) -> set[int] | None:
     return out
 
 
-def with_features(items: list[LabelledLog], cfg: FeatureConfig | None = None,
-                  progress: Callable[[Iterable], Iterable] | None = None) -> list[LabelledLog]:
+def with_features(
+    items: list[LabelledLog],
+    cfg: FeatureConfig | None = None,
+    progress: Callable[[Iterable], Iterable] | None = None,
+) -> list[LabelledLog]:
     """Compute (once) each item's feature table."""
     it = progress(items) if progress else items
     for item in it:
@@ -62,28 +65,37 @@ def with_features(items: list[LabelledLog], cfg: FeatureConfig | None = None,
     return items
 
 
-def hapt_items(path: str | Path, people: set[int] | None = None,
-               frame_s: float = 1 / 3) -> list[LabelledLog]:
+def hapt_items(
+    path: str | Path, people: set[int] | None = None, frame_s: float = 1 / 3
+) -> list[LabelledLog]:
     out = []
     for r in read_hapt(path, people):
         from oil.motion.features import frame_centres
 
         ft = frame_centres(r.log, frame_s)
-        out.append(LabelledLog(r.name, str(r.person), r.log,
-                               labels_at(r.log.acc.t, r.sample_labels, ft)))
+        out.append(
+            LabelledLog(r.name, str(r.person), r.log, labels_at(r.log.acc.t, r.sample_labels, ft))
+        )
     return out
 
 
-def sim_items(n: int, seed: int = 0, duration_s: float = 180.0, frame_s: float = 1 / 3
-              ) -> list[LabelledLog]:
+def sim_items(
+    n: int, seed: int = 0, duration_s: float = 180.0, frame_s: float = 1 / 3
+) -> list[LabelledLog]:
     from oil.motion.features import frame_centres
     from oil.sim.imu import simulate_many
 
     out = []
     for i, r in enumerate(simulate_many(n, seed, duration_s)):
         ft = frame_centres(r.log, frame_s)
-        out.append(LabelledLog(f"sim-{seed}-{i:03d}", f"{seed}-{i}", r.log,
-                               labels_at(r.sample_t, r.sample_labels, ft)))
+        out.append(
+            LabelledLog(
+                f"sim-{seed}-{i:03d}",
+                f"{seed}-{i}",
+                r.log,
+                labels_at(r.sample_t, r.sample_labels, ft),
+            )
+        )
     return out
 
 
@@ -98,14 +110,18 @@ def csv_items(directory: str | Path, frame_s: float = 1 / 3) -> list[LabelledLog
         lab = f.with_name(f.name[:-4] + ".labels.csv")
         log = read_csv(f)
         ft = frame_centres(log, frame_s)
-        labels = (intervals_at(read_intervals(lab), ft) if lab.exists()
-                  else np.full(len(ft), UNLABELLED, dtype=object))
+        labels = (
+            intervals_at(read_intervals(lab), ft)
+            if lab.exists()
+            else np.full(len(ft), UNLABELLED, dtype=object)
+        )
         out.append(LabelledLog(f.stem, f.stem, log, labels))
     return out
 
 
 # ---------------------------------------------------------------------------------------
 # mall traces: turn truth from the rotation vector and the waypoint path
+
 
 @dataclass(frozen=True)
 class TurnEvent:
@@ -148,8 +164,9 @@ def _course(wp_t: np.ndarray, wp_xy: np.ndarray, t: float, before: bool) -> floa
     return float(np.arctan2(-d[0], d[1]))
 
 
-def ilc_turns(log: SensorLog, rate_thr_deg: float = 20.0, min_angle_deg: float = 45.0,
-              gap_s: float = 0.6) -> list[TurnEvent]:
+def ilc_turns(
+    log: SensorLog, rate_thr_deg: float = 20.0, min_angle_deg: float = 45.0, gap_s: float = 0.6
+) -> list[TurnEvent]:
     """Turns of the walker: bursts of heading change of the (flat-held) phone.
 
     The rotation-vector heading is low-passed (1 Hz, zero phase); runs with
@@ -194,8 +211,9 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
 
 
-def ilc_frame_labels(log: SensorLog, frame_t: np.ndarray, turns: list[TurnEvent],
-                     still_std: float = 0.4) -> np.ndarray:
+def ilc_frame_labels(
+    log: SensorLog, frame_t: np.ndarray, turns: list[TurnEvent], still_std: float = 0.4
+) -> np.ndarray:
     """Per-frame labels for a mall trace: Walking/Standing × Straight/turns, Flat."""
     a = np.linalg.norm(log.acc.values, axis=1)
     W = max(2, int(2 * log.acc.rate_hz))
@@ -213,13 +231,18 @@ def ilc_frame_labels(log: SensorLog, frame_t: np.ndarray, turns: list[TurnEvent]
     return np.array([f"{p},{lat},Flat" for p, lat in zip(principal, lateral)], dtype=object)
 
 
-def ilc_items(site_dir: str | Path, floors: set[str] | None = None, frame_s: float = 1 / 3,
-              skipped: list | None = None) -> list[LabelledLog]:
+def ilc_items(
+    site_dir: str | Path,
+    floors: set[str] | None = None,
+    frame_s: float = 1 / 3,
+    skipped: list | None = None,
+) -> list[LabelledLog]:
     from oil.motion.features import frame_centres
 
     out = []
-    files = [f for f in ilc_trace_files(site_dir)
-             if floors is None or f.parent.parent.name in floors]
+    files = [
+        f for f in ilc_trace_files(site_dir) if floors is None or f.parent.parent.name in floors
+    ]
     for f in files:
         try:
             log = read_ilc_trace(f)
@@ -232,20 +255,27 @@ def ilc_items(site_dir: str | Path, floors: set[str] | None = None, frame_s: flo
             continue
         ft = frame_centres(log, frame_s)
         turns = ilc_turns(log)
-        out.append(LabelledLog(f.name.split(".")[0], floor, log,
-                               ilc_frame_labels(log, ft, turns), extra={"turns": turns}))
+        out.append(
+            LabelledLog(
+                f.name.split(".")[0],
+                floor,
+                log,
+                ilc_frame_labels(log, ft, turns),
+                extra={"turns": turns},
+            )
+        )
     return out
 
 
 # ---------------------------------------------------------------------------------------
 # training and scoring
 
+
 def train(items: list[LabelledLog], **params) -> MotionLabeller:
     cfg = params.pop("feature_config", None)
     model = MotionLabeller(feature_config=cfg, **params)
     with_features(items, model._cfg)
-    return model.fit([i.log for i in items], [i.labels for i in items],
-                     [i.table for i in items])
+    return model.fit([i.log for i in items], [i.labels for i in items], [i.table for i in items])
 
 
 def predict_items(model: MotionLabeller, items: list[LabelledLog]) -> list[np.ndarray]:
@@ -258,8 +288,12 @@ def _select(table: FeatureTable, names: tuple[str, ...]) -> FeatureTable:
         return table
     idx = {n: j for j, n in enumerate(table.names)}
     cols = [idx[n] for n in names if n in idx]
-    return FeatureTable(tuple(table.names[j] for j in cols), tuple(table.kinds[j] for j in cols),
-                        table.values[:, cols], table.frame_t)
+    return FeatureTable(
+        tuple(table.names[j] for j in cols),
+        tuple(table.kinds[j] for j in cols),
+        table.values[:, cols],
+        table.frame_t,
+    )
 
 
 def evaluate(model: MotionLabeller, items: list[LabelledLog], tolerance: int = 2) -> dict:
@@ -287,42 +321,64 @@ def window_columns(table: FeatureTable, mode: str) -> tuple[str, ...]:
     return tuple(pick(v)[1] for v in by_base.values())
 
 
-def ablation(train_items: list[LabelledLog], test_items: list[LabelledLog],
-             progress: Callable[[Iterable], Iterable] | None = None, **params) -> dict:
+def ablation(
+    train_items: list[LabelledLog],
+    test_items: list[LabelledLog],
+    progress: Callable[[Iterable], Iterable] | None = None,
+    **params,
+) -> dict:
     """Figure 6-5: train/test with short-only, long-only and all windows."""
     cfg = params.pop("feature_config", None)
     with_features(train_items + test_items, cfg)
     out = {}
     modes = ("short", "long", "all")
-    for mode in (progress(modes) if progress else modes):
+    for mode in progress(modes) if progress else modes:
         cols = window_columns(train_items[0].table, mode)
         model = MotionLabeller(feature_config=cfg, **params)
-        model.fit([i.log for i in train_items], [i.labels for i in train_items],
-                  [_select(i.table, cols) for i in train_items])
+        model.fit(
+            [i.log for i in train_items],
+            [i.labels for i in train_items],
+            [_select(i.table, cols) for i in train_items],
+        )
         r = evaluate(model, test_items)
-        out[mode] = {"f_compensated": r["f_compensated"], "f_uncompensated": r["f_uncompensated"],
-                     "f_macro": r["f_macro"], "precision": r["precision"], "recall": r["recall"],
-                     "n_columns": len(cols),
-                     "per_class": {c: v["f"] for c, v in r["per_class"].items()}}
+        out[mode] = {
+            "f_compensated": r["f_compensated"],
+            "f_uncompensated": r["f_uncompensated"],
+            "f_macro": r["f_macro"],
+            "precision": r["precision"],
+            "recall": r["recall"],
+            "n_columns": len(cols),
+            "per_class": {c: v["f"] for c, v in r["per_class"].items()},
+        }
     return out
 
 
-def kfold(items: list[LabelledLog], k: int = 4,
-          progress: Callable[[Iterable], Iterable] | None = None, **params) -> dict:
+def kfold(
+    items: list[LabelledLog],
+    k: int = 4,
+    progress: Callable[[Iterable], Iterable] | None = None,
+    **params,
+) -> dict:
     """Leave-groups-out k-fold: groups (people) sorted and dealt into ``k`` folds."""
     groups = sorted({i.group for i in items}, key=lambda g: (len(g), g))
     folds = [groups[j::k] for j in range(k)]
     cfg = params.get("feature_config")
     with_features(items, cfg)
     true, pred, per_fold = [], [], []
-    for fold in (progress(folds) if progress else folds):
+    for fold in progress(folds) if progress else folds:
         tr = [i for i in items if i.group not in fold]
         te = [i for i in items if i.group in fold]
         model = train(tr, **dict(params))
         p = predict_items(model, te)
         r = report(np.concatenate([i.labels for i in te]), np.concatenate(p))
-        per_fold.append({"test_groups": fold, "f_compensated": r["f_compensated"],
-                         "f_uncompensated": r["f_uncompensated"], "f_macro": r["f_macro"]})
+        per_fold.append(
+            {
+                "test_groups": fold,
+                "f_compensated": r["f_compensated"],
+                "f_uncompensated": r["f_uncompensated"],
+                "f_macro": r["f_macro"],
+            }
+        )
         true += [i.labels for i in te]
         pred += p
     out = report(np.concatenate(true), np.concatenate(pred))
@@ -330,8 +386,12 @@ def kfold(items: list[LabelledLog], k: int = 4,
     return out
 
 
-def turn_detection(model: MotionLabeller, items: list[LabelledLog], slack_s: float = 1.0,
-                   min_angle_deg: float = 45.0) -> dict:
+def turn_detection(
+    model: MotionLabeller,
+    items: list[LabelledLog],
+    slack_s: float = 1.0,
+    min_angle_deg: float = 45.0,
+) -> dict:
     """Share of true turns over ``min_angle_deg`` detected with the right direction.
 
     A true turn is detected when a predicted turn run (frames whose lateral component is
@@ -348,8 +408,9 @@ def turn_detection(model: MotionLabeller, items: list[LabelledLog], slack_s: flo
         minutes += item.log.duration / 60
         ft = item.table.frame_t
         lat = [Motion.parse(p).lateral or "Straight" for p in pred]
-        side = np.array([1 if x.startswith("Left") else -1 if x.startswith("Right") else 0
-                         for x in lat])
+        side = np.array(
+            [1 if x.startswith("Left") else -1 if x.startswith("Right") else 0 for x in lat]
+        )
         runs = []
         for sgn in (1, -1):
             m = side == sgn
@@ -378,17 +439,24 @@ def turn_detection(model: MotionLabeller, items: list[LabelledLog], slack_s: flo
         for r in bridged:
             if not any(r[1] <= e.end_s + slack_s and r[2] >= e.start_s - slack_s for e in weak):
                 false_alarm += 1
-    return {"n_turns": n_true, "detected_right_direction": hit, "wrong_direction": wrong,
-            "missed": n_true - hit - wrong,
-            "detection_rate": hit / n_true if n_true else None,
-            "false_alarms": false_alarm,
-            "false_alarms_per_min": false_alarm / minutes if minutes else None,
-            "truth_path_agreement": agree / n_path if n_path else None,
-            "truth_with_path": n_path, "minutes": minutes, "n_logs": len(items)}
+    return {
+        "n_turns": n_true,
+        "detected_right_direction": hit,
+        "wrong_direction": wrong,
+        "missed": n_true - hit - wrong,
+        "detection_rate": hit / n_true if n_true else None,
+        "false_alarms": false_alarm,
+        "false_alarms_per_min": false_alarm / minutes if minutes else None,
+        "truth_path_agreement": agree / n_path if n_path else None,
+        "truth_with_path": n_path,
+        "minutes": minutes,
+        "n_logs": len(items),
+    }
 
 
 # ---------------------------------------------------------------------------------------
 # plots (matplotlib, Agg)
+
 
 def plot_confusion(rep: dict, path: str | Path, title: str = "") -> None:
     import matplotlib
@@ -405,14 +473,23 @@ def plot_confusion(rep: dict, path: str | Path, title: str = "") -> None:
     for i in range(k):
         for j in range(k):
             if cm[i, j]:
-                ax.text(j, i, int(cm[i, j]), ha="center", va="center", fontsize=7,
-                        color="white" if norm[i, j] > 0.5 else "black")
+                ax.text(
+                    j,
+                    i,
+                    int(cm[i, j]),
+                    ha="center",
+                    va="center",
+                    fontsize=7,
+                    color="white" if norm[i, j] > 0.5 else "black",
+                )
     short = [c.replace(",Straight", "").replace(",Flat", "") or c for c in classes]
     ax.set_xticks(range(k), short, rotation=60, ha="right", fontsize=7)
     ax.set_yticks(range(k), short, fontsize=7)
     ax.set_xlabel("predicted")
     ax.set_ylabel("true")
-    ax.set_title(title or f"F comp. {rep['f_compensated']:.3f}, uncomp. {rep['f_uncompensated']:.3f}")
+    ax.set_title(
+        title or f"F comp. {rep['f_compensated']:.3f}, uncomp. {rep['f_uncompensated']:.3f}"
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -429,9 +506,14 @@ def plot_ablation(ab: dict, path: str | Path) -> None:
     fig, ax = plt.subplots(figsize=(max(6, 0.5 * len(classes) + 3), 4))
     for k, mode in enumerate(("short", "long", "all")):
         vals = [ab[mode]["per_class"].get(c, 0.0) for c in classes]
-        ax.bar(x + (k - 1) * 0.27, vals, 0.27,
-               label=f"{mode} only ({ab[mode]['f_compensated']:.3f})" if mode != "all"
-               else f"all ({ab[mode]['f_compensated']:.3f})")
+        ax.bar(
+            x + (k - 1) * 0.27,
+            vals,
+            0.27,
+            label=f"{mode} only ({ab[mode]['f_compensated']:.3f})"
+            if mode != "all"
+            else f"all ({ab[mode]['f_compensated']:.3f})",
+        )
     short = [c.replace(",Straight", "").replace(",Flat", "") for c in classes]
     ax.set_xticks(x, short, rotation=60, ha="right", fontsize=7)
     ax.set_ylabel("compensated F")

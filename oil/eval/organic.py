@@ -64,8 +64,9 @@ class OrganicBinds:
         return len(self.vectors)
 
 
-def _whole_binds_held_out(bind_space: np.ndarray, fraction: float,
-                          rng: np.random.Generator) -> np.ndarray:
+def _whole_binds_held_out(
+    bind_space: np.ndarray, fraction: float, rng: np.random.Generator
+) -> np.ndarray:
     """Bool per bind: ``round(fraction * binds)`` binds taken in a random order, skipping any
     whose space would be left without a bind in the stream (fewer if too few spaces have
     two or more binds)."""
@@ -82,8 +83,13 @@ def _whole_binds_held_out(bind_space: np.ndarray, fraction: float,
     return held
 
 
-def organic_binds(uji: UJIData, max_binds: int | None = None, seed: int = 0,
-                  held_out: str = "binds", held_out_fraction: float = 0.15) -> OrganicBinds:
+def organic_binds(
+    uji: UJIData,
+    max_binds: int | None = None,
+    seed: int = 0,
+    held_out: str = "binds",
+    held_out_fraction: float = 0.15,
+) -> OrganicBinds:
     """UJIIndoorLoc scans (:func:`oil.eval.uji.load_uji`) → :class:`OrganicBinds`.
 
     One bind per (building, floor, space, relative position, user, phone) group
@@ -126,8 +132,9 @@ def organic_binds(uji: UJIData, max_binds: int | None = None, seed: int = 0,
         held = np.zeros(len(first), dtype=bool)
         train, test = rank % 2 == 0, rank % 2 == 1
     else:
-        held = _whole_binds_held_out(space_of_row[first], held_out_fraction,
-                                     np.random.default_rng([seed, 2]))
+        held = _whole_binds_held_out(
+            space_of_row[first], held_out_fraction, np.random.default_rng([seed, 2])
+        )
         test = held[bind_of]
         train = ~test & (rank % 2 == 0)
     stream = np.flatnonzero(~held)
@@ -156,11 +163,21 @@ def organic_binds(uji: UJIData, max_binds: int | None = None, seed: int = 0,
     )
 
 
-def load_uji_binds(path: str | Path, max_binds: int | None = None, seed: int = 0,
-                   held_out: str = "binds", held_out_fraction: float = 0.15) -> OrganicBinds:
+def load_uji_binds(
+    path: str | Path,
+    max_binds: int | None = None,
+    seed: int = 0,
+    held_out: str = "binds",
+    held_out_fraction: float = 0.15,
+) -> OrganicBinds:
     """:func:`organic_binds` of a UJIIndoorLoc-format file."""
-    return organic_binds(load_uji(path), max_binds=max_binds, seed=seed, held_out=held_out,
-                         held_out_fraction=held_out_fraction)
+    return organic_binds(
+        load_uji(path),
+        max_binds=max_binds,
+        seed=seed,
+        held_out=held_out,
+        held_out_fraction=held_out_fraction,
+    )
 
 
 # ---------------------------------------------------------------------------------------
@@ -236,8 +253,13 @@ def run_filter_stream(
     it = enumerate(stream.order, start=1)
     it = progress(it) if progress else it
     for rnd, i in it:
-        store.add(names[stream.claimed[i]], int(i), data.vectors[i],
-                  int(data.user[i]), int(data.device[i]))
+        store.add(
+            names[stream.claimed[i]],
+            int(i),
+            data.vectors[i],
+            int(data.user[i]),
+            int(data.device[i]),
+        )
         if rnd in checkpoints:
             seen = np.array(store.ids)
             rej = ~store.accepted
@@ -305,8 +327,9 @@ def localization_accuracy(
     err = np.linalg.norm(data.space_xy[pred[known]] - data.space_xy[true[known]], axis=1)
     return {
         "space": hit,
-        "floor": float((known & (data.space_floor[np.maximum(pred, 0)] ==
-                                 data.space_floor[true])).mean()),
+        "floor": float(
+            (known & (data.space_floor[np.maximum(pred, 0)] == data.space_floor[true])).mean()
+        ),
         "error_m": float(err.mean()) if len(err) else float("nan"),
     }
 
@@ -352,25 +375,32 @@ def accuracy_sweep(
     test_idx = _test_subset(data, n_test, rng)
     out = []
     for pe in p_errors:
-        st = make_stream(data, float(pe), error_model, np.random.default_rng([seed, int(pe * 1000)]))
+        st = make_stream(
+            data, float(pe), error_model, np.random.default_rng([seed, int(pe * 1000)])
+        )
         res = run_filter_stream(data, st, bind_filter)
         p, r = precision_recall(~res["accepted"], st.erroneous)
         row: dict = {"p_error": float(pe), "precision": p, "recall": r}
-        for name, keep in (("no_filter", np.ones(data.n_binds, dtype=bool)),
-                           ("filter", res["accepted"]), ("oracle", ~st.erroneous)):
+        for name, keep in (
+            ("no_filter", np.ones(data.n_binds, dtype=bool)),
+            ("filter", res["accepted"]),
+            ("oracle", ~st.erroneous),
+        ):
             m = localization_accuracy(data, st.claimed, keep, test_idx, localizer, details=True)
             row[f"accuracy_{name}"] = m["space"]
             row[f"floor_{name}"] = m["floor"]
             row[f"error_m_{name}"] = m["error_m"]
         if relabel:
             moved = relabel_rejected(data, st.claimed, res["accepted"])
-            m = localization_accuracy(data, moved, np.ones(data.n_binds, dtype=bool), test_idx,
-                                      localizer, details=True)
+            m = localization_accuracy(
+                data, moved, np.ones(data.n_binds, dtype=bool), test_idx, localizer, details=True
+            )
             row["accuracy_relabel"] = m["space"]
             row["error_m_relabel"] = m["error_m"]
             rej = ~res["accepted"]
-            row["relabel_correct"] = (float((moved[rej] == data.space[rej]).mean())
-                                      if rej.any() else float("nan"))
+            row["relabel_correct"] = (
+                float((moved[rej] == data.space[rej]).mean()) if rej.any() else float("nan")
+            )
         row["gain"] = row["accuracy_filter"] - row["accuracy_no_filter"]
         row["gain_oracle"] = row["accuracy_oracle"] - row["accuracy_no_filter"]
         out.append(row)
@@ -399,9 +429,15 @@ def filter_comparison(
         res = run_filter_stream(data, st, f, n_checkpoints=n_checkpoints)
         p, r = precision_recall(~res["accepted"], st.erroneous)
         out[name] = {
-            "method": f.method, "d_star": f.d_star, "margin": f.margin, "radius": f.radius,
-            "precision": p, "recall": r, "n_erroneous": int(st.erroneous.sum()),
-            "n_rejected": int((~res["accepted"]).sum()), "curve": res["curve"],
+            "method": f.method,
+            "d_star": f.d_star,
+            "margin": f.margin,
+            "radius": f.radius,
+            "precision": p,
+            "recall": r,
+            "n_erroneous": int(st.erroneous.sum()),
+            "n_rejected": int((~res["accepted"]).sum()),
+            "curve": res["curve"],
         }
         if progress:
             progress(1)
@@ -450,8 +486,11 @@ def plot_results(result: dict, out_dir: str | Path) -> list[Path]:
     if result.get("accuracy"):
         fig, ax = plt.subplots(figsize=(5.5, 4))
         pe = [r["p_error"] for r in result["accuracy"]]
-        for k, lab in (("accuracy_oracle", "oracle"), ("accuracy_filter", "filter"),
-                       ("accuracy_no_filter", "no filter")):
+        for k, lab in (
+            ("accuracy_oracle", "oracle"),
+            ("accuracy_filter", "filter"),
+            ("accuracy_no_filter", "no filter"),
+        ):
             ax.plot(pe, [r[k] for r in result["accuracy"]], marker="o", label=lab)
         ax.set_xlabel("fraction of erroneous binds p_e")
         ax.set_ylabel("localization accuracy (space)")

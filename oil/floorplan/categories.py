@@ -12,20 +12,40 @@ C = SpaceCategory
 #: blanks → one blank), so "P_CIRC" and "P CIRC" are the same type.
 TABLE_7_1: Mapping[str, SpaceCategory] = {
     # Inaccessible
-    "ELEC": C.INACCESSIBLE, "CMP SV": C.INACCESSIBLE, "CMPUTR": C.INACCESSIBLE,
-    "U/M": C.INACCESSIBLE, "JAN CL": C.INACCESSIBLE, "FOODSV": C.INACCESSIBLE,
+    "ELEC": C.INACCESSIBLE,
+    "CMP SV": C.INACCESSIBLE,
+    "CMPUTR": C.INACCESSIBLE,
+    "U/M": C.INACCESSIBLE,
+    "JAN CL": C.INACCESSIBLE,
+    "FOODSV": C.INACCESSIBLE,
     "SHAFT": C.INACCESSIBLE,
     # Room
-    "RES LO": C.ROOM, "OFF": C.ROOM, "CONF": C.ROOM, "STUDY": C.ROOM, "SECY/R": C.ROOM,
-    "CLASS": C.ROOM, "LECT H": C.ROOM,
+    "RES LO": C.ROOM,
+    "OFF": C.ROOM,
+    "CONF": C.ROOM,
+    "STUDY": C.ROOM,
+    "SECY/R": C.ROOM,
+    "CLASS": C.ROOM,
+    "LECT H": C.ROOM,
     # Common
-    "RS LAB": C.COMMON, "OFF SV": C.COMMON, "CLA SV": C.COMMON, "M LAV": C.COMMON,
-    "F LAV": C.COMMON, "LOUNGE": C.COMMON, "LAB SP": C.COMMON, "LOBBY": C.COMMON,
-    "FOOD": C.COMMON, "EXHIB": C.COMMON, "RECREA": C.COMMON,
+    "RS LAB": C.COMMON,
+    "OFF SV": C.COMMON,
+    "CLA SV": C.COMMON,
+    "M LAV": C.COMMON,
+    "F LAV": C.COMMON,
+    "LOUNGE": C.COMMON,
+    "LAB SP": C.COMMON,
+    "LOBBY": C.COMMON,
+    "FOOD": C.COMMON,
+    "EXHIB": C.COMMON,
+    "RECREA": C.COMMON,
     # Corridor
-    "LAB SV": C.CORRIDOR, "P CIRC": C.CORRIDOR, "CORR": C.CORRIDOR,
+    "LAB SV": C.CORRIDOR,
+    "P CIRC": C.CORRIDOR,
+    "CORR": C.CORRIDOR,
     # Vertical
-    "ELEV": C.VERTICAL, "STAIR": C.VERTICAL,
+    "ELEV": C.VERTICAL,
+    "STAIR": C.VERTICAL,
 }
 
 
@@ -33,7 +53,9 @@ def normalize_type_code(code: str) -> str:
     return " ".join(code.replace("_", " ").upper().split())
 
 
-def categorize(code: str, overrides: Mapping[str, SpaceCategory | str] | None = None) -> SpaceCategory:
+def categorize(
+    code: str, overrides: Mapping[str, SpaceCategory | str] | None = None
+) -> SpaceCategory:
     """Category of a space-type code: per-import ``overrides`` first, then Table 7.1,
     else ``Other`` (Table 7.1's "other unclassified types")."""
     key = normalize_type_code(code)

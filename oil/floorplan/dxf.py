@@ -66,8 +66,20 @@ from oil.floorplan.units import metres_per_unit
 from oil.floorplan.validation import ImportResult, ValidationIssue, locate_on_contour
 
 #: $INSUNITS codes → metres per unit (DXF reference).
-INSUNITS = {1: 0.0254, 2: 0.3048, 3: 1609.344, 4: 0.001, 5: 0.01, 6: 1.0, 7: 1000.0,
-            8: 2.54e-8, 9: 2.54e-5, 10: 0.9144, 14: 0.1, 15: 10.0}
+INSUNITS = {
+    1: 0.0254,
+    2: 0.3048,
+    3: 1609.344,
+    4: 0.001,
+    5: 0.01,
+    6: 1.0,
+    7: 1000.0,
+    8: 2.54e-8,
+    9: 2.54e-5,
+    10: 0.9144,
+    14: 0.1,
+    15: 10.0,
+}
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,8 +120,9 @@ class DxfOptions:
     floor_height: float = 3.5
 
 
-def _issue(sev: str, code: str, msg: str, space: str | None = None,
-           field: str | None = None) -> ValidationIssue:
+def _issue(
+    sev: str, code: str, msg: str, space: str | None = None, field: str | None = None
+) -> ValidationIssue:
     return ValidationIssue(sev, code, msg, space, field)  # type: ignore[arg-type]
 
 
@@ -138,9 +151,14 @@ def _scale(doc: Any, units: str | float | None, report: list[ValidationIssue]) -
     code = int(doc.header.get("$INSUNITS", 0) or 0)
     if code in INSUNITS:
         return INSUNITS[code]
-    report.append(_issue("warning", "units_assumed",
-                         f"$INSUNITS={code} (unitless/unknown): coordinates taken as metres",
-                         field="units"))
+    report.append(
+        _issue(
+            "warning",
+            "units_assumed",
+            f"$INSUNITS={code} (unitless/unknown): coordinates taken as metres",
+            field="units",
+        )
+    )
     return 1.0
 
 
@@ -172,8 +190,9 @@ NAME_TAGS = ("NAME", "ROOM", "NUMBER", "ROOMNO", "ID")
 TYPE_TAGS = ("TYPE", "USE", "CODE", "SPACETYPE")
 
 
-def _name_type(items: list[tuple[str, str | None]], known: set[str]
-               ) -> tuple[str | None, str | None]:
+def _name_type(
+    items: list[tuple[str, str | None]], known: set[str]
+) -> tuple[str | None, str | None]:
     name = typ = None
     for text, tag in items:
         if tag in NAME_TAGS and name is None:
@@ -202,8 +221,9 @@ def _door_point(e: Any, scale: float) -> np.ndarray | None:
 
     t = e.dxftype()
     if t == "LINE":
-        return scale * np.array([(e.dxf.start.x + e.dxf.end.x) / 2,
-                                 (e.dxf.start.y + e.dxf.end.y) / 2])
+        return scale * np.array(
+            [(e.dxf.start.x + e.dxf.end.x) / 2, (e.dxf.start.y + e.dxf.end.y) / 2]
+        )
     if t in ("LWPOLYLINE", "POLYLINE"):
         pts, _ = _polyline_points(e)
         return scale * pts.mean(axis=0) if len(pts) else None
@@ -241,8 +261,9 @@ class _FloorDraft:
     doors: list[Any]
 
 
-def _collect(doc: Any, layers: DxfLayerMap, report: list[ValidationIssue],
-             single_floor: str) -> dict[str, _FloorDraft]:
+def _collect(
+    doc: Any, layers: DxfLayerMap, report: list[ValidationIssue], single_floor: str
+) -> dict[str, _FloorDraft]:
     drafts: dict[str, _FloorDraft] = {}
     unknown: dict[str, int] = {}
     msp = doc.modelspace()
@@ -253,8 +274,9 @@ def _collect(doc: Any, layers: DxfLayerMap, report: list[ValidationIssue],
         role = layers.role(base)
         d = drafts.setdefault(floor, _FloorDraft(floor, [], [], []))
         t = e.dxftype()
-        if t == "INSERT" and any(fnmatch.fnmatchcase(e.dxf.name.upper(), p.upper())
-                                 for p in layers.door_blocks):
+        if t == "INSERT" and any(
+            fnmatch.fnmatchcase(e.dxf.name.upper(), p.upper()) for p in layers.door_blocks
+        ):
             d.doors.append(e)
             continue
         if role == "ignore":
@@ -273,25 +295,45 @@ def _collect(doc: Any, layers: DxfLayerMap, report: list[ValidationIssue],
             continue
         unknown[layer] = unknown.get(layer, 0) + 1
     for layer in sorted(unknown):
-        report.append(_issue("warning", "unknown_layer",
-                             f"layer {layer!r}: {unknown[layer]} entities not read (not in the "
-                             "layer map)", field="layers"))
+        report.append(
+            _issue(
+                "warning",
+                "unknown_layer",
+                f"layer {layer!r}: {unknown[layer]} entities not read (not in the layer map)",
+                field="layers",
+            )
+        )
     return {k: v for k, v in drafts.items() if v.rooms or v.doors or v.labels}
 
 
-def _build_floor(d: _FloorDraft, level: int, scale: float, opt: DxfOptions,
-                 report: list[ValidationIssue], used_names: set[str]) -> Floor:
-    known = set(TABLE_7_1) | {normalize_type_code(c) for c in opt.type_codes} | {
-        normalize_type_code(c) for c in (opt.type_overrides or {})}
+def _build_floor(
+    d: _FloorDraft,
+    level: int,
+    scale: float,
+    opt: DxfOptions,
+    report: list[ValidationIssue],
+    used_names: set[str],
+) -> Floor:
+    known = (
+        set(TABLE_7_1)
+        | {normalize_type_code(c) for c in opt.type_codes}
+        | {normalize_type_code(c) for c in (opt.type_overrides or {})}
+    )
     polys: list[Polygon] = []
     for _, e in d.rooms:
         pts, closed = _polyline_points(e)
         if not closed and len(pts) > 3 and np.allclose(pts[0], pts[-1]):
             closed = True
         if not closed:
-            report.append(_issue("warning", "open_polyline",
-                                 f"floor {d.name}: open polyline on a rooms layer skipped "
-                                 f"(handle {e.dxf.handle})", field="rooms"))
+            report.append(
+                _issue(
+                    "warning",
+                    "open_polyline",
+                    f"floor {d.name}: open polyline on a rooms layer skipped "
+                    f"(handle {e.dxf.handle})",
+                    field="rooms",
+                )
+            )
             continue
         pts = pts * scale
         if len(pts) > 1 and np.allclose(pts[0], pts[-1]):
@@ -303,12 +345,22 @@ def _build_floor(d: _FloorDraft, level: int, scale: float, opt: DxfOptions,
             fixed = shapely.make_valid(poly)
             parts = [g for g in getattr(fixed, "geoms", [fixed]) if g.geom_type == "Polygon"]
             if not parts:
-                report.append(_issue("error", "invalid_polygon",
-                                     f"floor {d.name}: room polygon {e.dxf.handle} unusable"))
+                report.append(
+                    _issue(
+                        "error",
+                        "invalid_polygon",
+                        f"floor {d.name}: room polygon {e.dxf.handle} unusable",
+                    )
+                )
                 continue
             poly = max(parts, key=lambda g: g.area)
-            report.append(_issue("repaired", "invalid_polygon",
-                                 f"floor {d.name}: room polygon {e.dxf.handle} repaired"))
+            report.append(
+                _issue(
+                    "repaired",
+                    "invalid_polygon",
+                    f"floor {d.name}: room polygon {e.dxf.handle} repaired",
+                )
+            )
         poly = shapely.geometry.polygon.orient(Polygon(poly.exterior), 1.0)
         polys.append(poly)
     arr = np.array(polys, dtype=object)
@@ -327,9 +379,14 @@ def _build_floor(d: _FloorDraft, level: int, scale: float, opt: DxfOptions,
             for p, r in sorted(best.items()):
                 items[r].append((d.labels[p][0], d.labels[p][2]))
             for p in sorted(set(range(len(pts))) - set(best)):
-                report.append(_issue("warning", "label_outside_rooms",
-                                     f"floor {d.name}: text {d.labels[p][0]!r} inside no room",
-                                     field="labels"))
+                report.append(
+                    _issue(
+                        "warning",
+                        "label_outside_rooms",
+                        f"floor {d.name}: text {d.labels[p][0]!r} inside no room",
+                        field="labels",
+                    )
+                )
     spaces: list[Space] = []
     for k, (poly, its) in enumerate(zip(polys, items, strict=True)):
         name, typ = _name_type(its, known)
@@ -341,13 +398,25 @@ def _build_floor(d: _FloorDraft, level: int, scale: float, opt: DxfOptions,
             name = f"{base}#{j}"
             j += 1
         if name != base:
-            report.append(_issue("repaired", "duplicate_name",
-                                 f"room name {base!r} repeated: renamed {name!r}", space=name))
+            report.append(
+                _issue(
+                    "repaired",
+                    "duplicate_name",
+                    f"room name {base!r} repeated: renamed {name!r}",
+                    space=name,
+                )
+            )
         used_names.add(name)
         if not typ:
             typ = opt.default_type
-            report.append(_issue("warning", "space_without_type",
-                                 f"no type text inside room {name!r}: {typ!r} used", space=name))
+            report.append(
+                _issue(
+                    "warning",
+                    "space_without_type",
+                    f"no type text inside room {name!r}: {typ!r} used",
+                    space=name,
+                )
+            )
         cat = categorize(typ, opt.type_overrides)
         c = poly.centroid if poly.contains(poly.centroid) else poly.representative_point()
         spaces.append(Space(name, normalize_type_code(typ), cat, (float(c.x), float(c.y)), poly))
@@ -361,22 +430,36 @@ def _build_floor(d: _FloorDraft, level: int, scale: float, opt: DxfOptions,
                 continue
             pair = _door_pair(pt, arr, tree, opt.door_tolerance)
             if pair is None:
-                report.append(_issue("warning", "door_unmatched",
-                                     f"floor {d.name}: door at ({pt[0]:.2f}, {pt[1]:.2f}) is "
-                                     "near no wall shared by two rooms", field="doors"))
+                report.append(
+                    _issue(
+                        "warning",
+                        "door_unmatched",
+                        f"floor {d.name}: door at ({pt[0]:.2f}, {pt[1]:.2f}) is "
+                        "near no wall shared by two rooms",
+                        field="doors",
+                    )
+                )
                 continue
             a, b, q = pair
             for s, t in ((a, b), (b, a)):
                 ei, par, _ = locate_on_contour(spaces[s].contour, q)
-                portals.append(Portal(spaces[s].name, spaces[t].name, PortalKind.EXPLICIT,
-                                      edge_index=ei, param=par))
+                portals.append(
+                    Portal(
+                        spaces[s].name,
+                        spaces[t].name,
+                        PortalKind.EXPLICIT,
+                        edge_index=ei,
+                        param=par,
+                    )
+                )
         if opt.implicit_open:
             portals.extend(_implicit(spaces, arr, tree, opt.min_implicit))
     return Floor(d.name, level, level * opt.floor_height, tuple(spaces), tuple(portals))
 
 
-def _door_pair(pt: np.ndarray, arr: np.ndarray, tree: Any, tol: float
-               ) -> tuple[int, int, np.ndarray] | None:
+def _door_pair(
+    pt: np.ndarray, arr: np.ndarray, tree: Any, tol: float
+) -> tuple[int, int, np.ndarray] | None:
     """The two rooms whose shared wall is nearest ``pt`` (within ``tol``) and the door point
     projected onto that wall."""
     p = Point(*pt)
@@ -401,8 +484,9 @@ def _implicit(spaces: Sequence[Space], arr: np.ndarray, tree: Any, min_len: floa
     open_cat = (SpaceCategory.CORRIDOR, SpaceCategory.COMMON)
     out: list[Portal] = []
     ai, bi = tree.query(shapely.buffer(arr, 0.05), predicate="intersects")
-    for a, b in sorted({(int(min(x, y)), int(max(x, y))) for x, y in zip(ai, bi, strict=True)
-                        if x != y}):
+    for a, b in sorted(
+        {(int(min(x, y)), int(max(x, y))) for x, y in zip(ai, bi, strict=True) if x != y}
+    ):
         if spaces[a].category not in open_cat or spaces[b].category not in open_cat:
             continue
         for s, t in ((a, b), (b, a)):
@@ -416,8 +500,16 @@ def _implicit(spaces: Sequence[Space], arr: np.ndarray, tree: Any, min_len: floa
                 coords = shapely.get_coordinates(part)
                 L = seg.length
                 ts = [seg.project(Point(*q)) / L for q in coords]
-                out.append(Portal(spaces[s].name, spaces[t].name, PortalKind.IMPLICIT,
-                                  edge_index=ei, min_param=float(min(ts)), max_param=float(max(ts))))
+                out.append(
+                    Portal(
+                        spaces[s].name,
+                        spaces[t].name,
+                        PortalKind.IMPLICIT,
+                        edge_index=ei,
+                        min_param=float(min(ts)),
+                        max_param=float(max(ts)),
+                    )
+                )
     return out
 
 
@@ -436,14 +528,23 @@ def _vertical(floors: list[Floor]) -> list[Floor]:
                     if ov >= 0.5 * min(s.polygon.area, t.polygon.area):
                         extra[i].append(Portal(s.name, t.name, kind, Direction.UP))
                         extra[i + 1].append(Portal(t.name, s.name, kind, Direction.DOWN))
-    return [Floor(f.name, f.level, f.elevation, f.spaces, f.portals + tuple(x))
-            for f, x in zip(floors, extra, strict=True)]
+    return [
+        Floor(f.name, f.level, f.elevation, f.spaces, f.portals + tuple(x))
+        for f, x in zip(floors, extra, strict=True)
+    ]
 
 
-def load_dxf(source: str | Path | bytes, *, layers: DxfLayerMap | None = None,
-             units: str | float | None = None, floor_name: str = "F1", level: int = 0,
-             building_name: str | None = None, floor_order: Sequence[str] | None = None,
-             options: DxfOptions | None = None) -> ImportResult:
+def load_dxf(
+    source: str | Path | bytes,
+    *,
+    layers: DxfLayerMap | None = None,
+    units: str | float | None = None,
+    floor_name: str = "F1",
+    level: int = 0,
+    building_name: str | None = None,
+    floor_order: Sequence[str] | None = None,
+    options: DxfOptions | None = None,
+) -> ImportResult:
     """A DXF floor plan: one floor, or several under the layer floor-prefix convention."""
     lm = layers or DxfLayerMap()
     opt = options or DxfOptions()
@@ -452,8 +553,9 @@ def load_dxf(source: str | Path | bytes, *, layers: DxfLayerMap | None = None,
     scale = _scale(doc, units, report)
     drafts = _collect(doc, lm, report, floor_name)
     if not drafts or not any(d.rooms for d in drafts.values()):
-        raise FloorPlanError(f"no closed room polylines on layers {list(lm.rooms)}",
-                             code="no-spaces", field="layers")
+        raise FloorPlanError(
+            f"no closed room polylines on layers {list(lm.rooms)}", code="no-spaces", field="layers"
+        )
     names = list(drafts)
     if floor_order:
         missing = [n for n in names if n not in floor_order]
@@ -462,18 +564,24 @@ def load_dxf(source: str | Path | bytes, *, layers: DxfLayerMap | None = None,
         names = sorted(names, key=_natural)
     used: set[str] = set()
     multi = len(names) > 1
-    floors = [_build_floor(drafts[n], (i if multi else level), scale, opt, report, used)
-              for i, n in enumerate(names)]
+    floors = [
+        _build_floor(drafts[n], (i if multi else level), scale, opt, report, used)
+        for i, n in enumerate(names)
+    ]
     floors = _vertical(floors)
     name = building_name or (Path(source).stem if isinstance(source, (str, Path)) else "dxf")
     meta = {"format": "dxf", "metres_per_unit": repr(scale)}
     return ImportResult(Building(name, tuple(floors), meta), tuple(report))
 
 
-def load_dxf_floors(files: Iterable[tuple[str | Path | bytes, str, int]], *,
-                    layers: DxfLayerMap | None = None, units: str | float | None = None,
-                    building_name: str = "dxf", options: DxfOptions | None = None
-                    ) -> ImportResult:
+def load_dxf_floors(
+    files: Iterable[tuple[str | Path | bytes, str, int]],
+    *,
+    layers: DxfLayerMap | None = None,
+    units: str | float | None = None,
+    building_name: str = "dxf",
+    options: DxfOptions | None = None,
+) -> ImportResult:
     """One DXF file per floor: ``(source, floor name, level)`` items, ordered by level;
     vertical portals between overlapping stairs/lifts of consecutive floors."""
     floors: list[Floor] = []
@@ -484,11 +592,16 @@ def load_dxf_floors(files: Iterable[tuple[str | Path | bytes, str, int]], *,
     for src, fname, lvl in sorted(files, key=lambda t: t[2]):
         doc = _read(src)
         scale = _scale(doc, units, report)
-        drafts = _collect(doc, DxfLayerMap(lm.rooms, lm.labels, lm.doors, lm.door_blocks,
-                                           lm.ignore, None), report, fname)
+        drafts = _collect(
+            doc,
+            DxfLayerMap(lm.rooms, lm.labels, lm.doors, lm.door_blocks, lm.ignore, None),
+            report,
+            fname,
+        )
         if fname not in drafts:
-            raise FloorPlanError(f"floor {fname}: no room polylines", code="no-spaces",
-                                 field="layers")
+            raise FloorPlanError(
+                f"floor {fname}: no room polylines", code="no-spaces", field="layers"
+            )
         floors.append(_build_floor(drafts[fname], lvl, scale, opt, report, used))
     floors = _vertical(floors)
     return ImportResult(Building(building_name, tuple(floors), {"format": "dxf"}), tuple(report))

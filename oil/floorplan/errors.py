@@ -16,8 +16,9 @@ from __future__ import annotations
 class FloorPlanError(ValueError):
     """Unrecoverable floor-plan input."""
 
-    def __init__(self, message: str, *, code: str, field: str | None = None,
-                 space: str | None = None) -> None:
+    def __init__(
+        self, message: str, *, code: str, field: str | None = None, space: str | None = None
+    ) -> None:
         super().__init__(message)
         self.message = message
         self.code = code
@@ -25,9 +26,15 @@ class FloorPlanError(ValueError):
         self.space = space
 
     def as_dict(self) -> dict[str, str | None]:
-        return {"code": self.code, "message": self.message, "space": self.space,
-                "field": self.field}
+        return {
+            "code": self.code,
+            "message": self.message,
+            "space": self.space,
+            "field": self.field,
+        }
 
     def __repr__(self) -> str:
-        return (f"FloorPlanError({self.message!r}, code={self.code!r}, field={self.field!r}, "
-                f"space={self.space!r})")
+        return (
+            f"FloorPlanError({self.message!r}, code={self.code!r}, field={self.field!r}, "
+            f"space={self.space!r})"
+        )

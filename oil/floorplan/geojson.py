@@ -60,30 +60,54 @@ def _ring(coords: Any) -> list[list[float]]:
 def _space_feature(s: Space, floor: str) -> dict[str, Any]:
     geom = None
     if s.polygon is not None:
-        geom = {"type": "Polygon",
-                "coordinates": [_ring(s.polygon.exterior.coords)]
-                + [_ring(h.coords) for h in s.polygon.interiors]}
-    return {"type": "Feature", "id": s.name, "geometry": geom,
-            "properties": {"oil:feature": "space", "floor": floor, "name": s.name,
-                           "type_code": s.type_code, "category": s.category.value,
-                           "centroid": [float(s.centroid[0]), float(s.centroid[1])],
-                           "triangles": [list(t) for t in s.triangles]}}
+        geom = {
+            "type": "Polygon",
+            "coordinates": [_ring(s.polygon.exterior.coords)]
+            + [_ring(h.coords) for h in s.polygon.interiors],
+        }
+    return {
+        "type": "Feature",
+        "id": s.name,
+        "geometry": geom,
+        "properties": {
+            "oil:feature": "space",
+            "floor": floor,
+            "name": s.name,
+            "type_code": s.type_code,
+            "category": s.category.value,
+            "centroid": [float(s.centroid[0]), float(s.centroid[1])],
+            "triangles": [list(t) for t in s.triangles],
+        },
+    }
 
 
-def _portal_feature(p: Portal, floor: str, k: int, spaces: Mapping[str, Space]
-                    ) -> dict[str, Any]:
+def _portal_feature(p: Portal, floor: str, k: int, spaces: Mapping[str, Space]) -> dict[str, Any]:
     geom = None
     src = spaces.get(p.source)
     pts = portal_points(src, p) if src is not None else None
     if pts is not None:
-        geom = ({"type": "Point", "coordinates": [float(v) for v in pts[0]]} if len(pts) == 1
-                else {"type": "LineString", "coordinates": pts.tolist()})
-    return {"type": "Feature", "id": f"{p.source}->{p.target}#{k}", "geometry": geom,
-            "properties": {"oil:feature": "portal", "floor": floor, "source": p.source,
-                           "target": p.target, "kind": p.kind.value,
-                           "direction": None if p.direction is None else p.direction.value,
-                           "edge_index": p.edge_index, "param": p.param,
-                           "min_param": p.min_param, "max_param": p.max_param}}
+        geom = (
+            {"type": "Point", "coordinates": [float(v) for v in pts[0]]}
+            if len(pts) == 1
+            else {"type": "LineString", "coordinates": pts.tolist()}
+        )
+    return {
+        "type": "Feature",
+        "id": f"{p.source}->{p.target}#{k}",
+        "geometry": geom,
+        "properties": {
+            "oil:feature": "portal",
+            "floor": floor,
+            "source": p.source,
+            "target": p.target,
+            "kind": p.kind.value,
+            "direction": None if p.direction is None else p.direction.value,
+            "edge_index": p.edge_index,
+            "param": p.param,
+            "min_param": p.min_param,
+            "max_param": p.max_param,
+        },
+    }
 
 
 def dump_geojson(building: Building) -> dict[str, Any]:
@@ -93,11 +117,16 @@ def dump_geojson(building: Building) -> dict[str, Any]:
     for f in building.floors:
         features.extend(_space_feature(s, f.name) for s in f.spaces)
         features.extend(_portal_feature(p, f.name, k, spaces) for k, p in enumerate(f.portals))
-    return {"type": "FeatureCollection", "oil:format": FORMAT, "oil:version": VERSION,
-            "oil:building": {"name": building.name, "metadata": dict(building.metadata)},
-            "oil:floors": [{"name": f.name, "level": f.level, "elevation": f.elevation}
-                           for f in building.floors],
-            "features": features}
+    return {
+        "type": "FeatureCollection",
+        "oil:format": FORMAT,
+        "oil:version": VERSION,
+        "oil:building": {"name": building.name, "metadata": dict(building.metadata)},
+        "oil:floors": [
+            {"name": f.name, "level": f.level, "elevation": f.elevation} for f in building.floors
+        ],
+        "features": features,
+    }
 
 
 def dumps_geojson(building: Building, **kwargs: Any) -> bytes:
@@ -137,11 +166,16 @@ def _coords(ring: Any, field: str, space: str) -> np.ndarray:
     except (TypeError, ValueError):
         raise _bad(f"{field}: malformed coordinates", field, space) from None
     if arr.ndim != 2 or arr.shape[1] < 2 or len(arr) < 4:
-        raise FloorPlanError(f"{field}: a ring needs at least 4 [x, y] positions",
-                             code="degenerate-polygon", field=field, space=space)
+        raise FloorPlanError(
+            f"{field}: a ring needs at least 4 [x, y] positions",
+            code="degenerate-polygon",
+            field=field,
+            space=space,
+        )
     if not np.isfinite(arr).all():
-        raise FloorPlanError(f"{field}: non-finite coordinate", code="invalid-coordinate",
-                             field=field, space=space)
+        raise FloorPlanError(
+            f"{field}: non-finite coordinate", code="invalid-coordinate", field=field, space=space
+        )
     return arr[:, :2]
 
 
@@ -152,26 +186,35 @@ def _space(props: Mapping[str, Any], geom: Any, i: int) -> Space:
     try:
         category = SpaceCategory(props.get("category"))
     except ValueError:
-        raise _bad(f"space {name!r}: unknown category {props.get('category')!r}",
-                   "properties.category", name) from None
+        raise _bad(
+            f"space {name!r}: unknown category {props.get('category')!r}",
+            "properties.category",
+            name,
+        ) from None
     polygon = None
     if geom is not None:
         if not isinstance(geom, Mapping) or geom.get("type") != "Polygon":
             raise _bad(f"space {name!r}: geometry must be a Polygon or null", "geometry", name)
         rings = geom.get("coordinates") or []
         if not isinstance(rings, list) or not rings:
-            raise _bad(f"space {name!r}: Polygon coordinates must be a non-empty list of rings",
-                       "geometry.coordinates", name)
+            raise _bad(
+                f"space {name!r}: Polygon coordinates must be a non-empty list of rings",
+                "geometry.coordinates",
+                name,
+            )
         ext = _coords(rings[0], "geometry.coordinates[0]", name)
-        holes = [_coords(r, f"geometry.coordinates[{k + 1}]", name)
-                 for k, r in enumerate(rings[1:])]
+        holes = [
+            _coords(r, f"geometry.coordinates[{k + 1}]", name) for k, r in enumerate(rings[1:])
+        ]
         polygon = Polygon(ext, holes)
     c = props.get("centroid")
     if c is None:
         centroid = (math.nan, math.nan)
     elif isinstance(c, (list, tuple)) and len(c) == 2:
-        centroid = (_float(c[0], "properties.centroid", name),
-                    _float(c[1], "properties.centroid", name))
+        centroid = (
+            _float(c[0], "properties.centroid", name),
+            _float(c[1], "properties.centroid", name),
+        )
     else:
         raise _bad(f"space {name!r}: centroid must be [x, y]", "properties.centroid", name)
     tris = []
@@ -180,14 +223,20 @@ def _space(props: Mapping[str, Any], geom: Any, i: int) -> Space:
         raise _bad(f"space {name!r}: triangles must be a list", "properties.triangles", name)
     for t in raw_tris:
         if not isinstance(t, (list, tuple)) or len(t) != 3:
-            raise _bad(f"space {name!r}: a triangle needs 3 indices", "properties.triangles",
-                       name)
+            raise _bad(f"space {name!r}: a triangle needs 3 indices", "properties.triangles", name)
         if any(v is None for v in t):
-            raise _bad(f"space {name!r}: triangle indices must be integers",
-                       "properties.triangles", name)
+            raise _bad(
+                f"space {name!r}: triangle indices must be integers", "properties.triangles", name
+            )
         tris.append(tuple(_opt_int(v, "properties.triangles", name) for v in t))
-    return Space(name=name, type_code=str(props.get("type_code", "")), category=category,
-                 centroid=centroid, polygon=polygon, triangles=tuple(tris))
+    return Space(
+        name=name,
+        type_code=str(props.get("type_code", "")),
+        category=category,
+        centroid=centroid,
+        polygon=polygon,
+        triangles=tuple(tris),
+    )
 
 
 def _portal(props: Mapping[str, Any]) -> Portal:
@@ -195,20 +244,26 @@ def _portal(props: Mapping[str, Any]) -> Portal:
     try:
         kind = PortalKind(props.get("kind"))
     except ValueError:
-        raise _bad(f"portal from {src!r}: unknown kind {props.get('kind')!r}",
-                   "properties.kind", src) from None
+        raise _bad(
+            f"portal from {src!r}: unknown kind {props.get('kind')!r}", "properties.kind", src
+        ) from None
     d = props.get("direction")
     try:
         direction = None if d is None else Direction(d)
     except ValueError:
-        raise _bad(f"portal from {src!r}: unknown direction {d!r}", "properties.direction",
-                   src) from None
-    return Portal(source=str(src), target=str(props.get("target")), kind=kind,
-                  direction=direction,
-                  edge_index=_opt_int(props.get("edge_index"), "properties.edge_index", src),
-                  param=_opt_float(props.get("param"), "properties.param", src),
-                  min_param=_opt_float(props.get("min_param"), "properties.min_param", src),
-                  max_param=_opt_float(props.get("max_param"), "properties.max_param", src))
+        raise _bad(
+            f"portal from {src!r}: unknown direction {d!r}", "properties.direction", src
+        ) from None
+    return Portal(
+        source=str(src),
+        target=str(props.get("target")),
+        kind=kind,
+        direction=direction,
+        edge_index=_opt_int(props.get("edge_index"), "properties.edge_index", src),
+        param=_opt_float(props.get("param"), "properties.param", src),
+        min_param=_opt_float(props.get("min_param"), "properties.min_param", src),
+        max_param=_opt_float(props.get("max_param"), "properties.max_param", src),
+    )
 
 
 def _parse(data: bytes | str | Mapping[str, Any]) -> Mapping[str, Any]:
@@ -219,8 +274,9 @@ def _parse(data: bytes | str | Mapping[str, Any]) -> Mapping[str, Any]:
     except (ValueError, UnicodeDecodeError) as exc:
         raise FloorPlanError(f"not JSON: {exc}", code="invalid-json", field="body") from None
     if not isinstance(doc, Mapping):
-        raise FloorPlanError("GeoJSON document must be an object", code="invalid-json",
-                             field="body")
+        raise FloorPlanError(
+            "GeoJSON document must be an object", code="invalid-json", field="body"
+        )
     return doc
 
 
@@ -228,11 +284,17 @@ def building_from_geojson(data: bytes | str | Mapping[str, Any]) -> Building:
     """The Building of an OIL GeoJSON document, exactly as written (no validation)."""
     doc = _parse(data)
     if not is_oil_geojson(doc):
-        raise FloorPlanError("not an OIL building GeoJSON (no 'oil:building' member)",
-                             code="unsupported-format", field="oil:building")
+        raise FloorPlanError(
+            "not an OIL building GeoJSON (no 'oil:building' member)",
+            code="unsupported-format",
+            field="oil:building",
+        )
     if doc.get("oil:version", VERSION) != VERSION:
-        raise FloorPlanError(f"unsupported oil:version {doc.get('oil:version')!r}",
-                             code="unsupported-format", field="oil:version")
+        raise FloorPlanError(
+            f"unsupported oil:version {doc.get('oil:version')!r}",
+            code="unsupported-format",
+            field="oil:version",
+        )
     head = doc["oil:building"] or {}
     if not isinstance(head, Mapping):
         raise _bad("oil:building must be an object", "oil:building")
@@ -248,8 +310,10 @@ def building_from_geojson(data: bytes | str | Mapping[str, Any]) -> Building:
         if not isinstance(f, Mapping) or not isinstance(f.get("name"), str):
             raise _bad(f"oil:floors[{k}] needs a name", f"oil:floors[{k}].name")
         lvl = _opt_int(f.get("level", k), f"oil:floors[{k}].level", None)
-        info[f["name"]] = (k if lvl is None else lvl,
-                           _float(f.get("elevation", 0.0), f"oil:floors[{k}].elevation"))
+        info[f["name"]] = (
+            k if lvl is None else lvl,
+            _float(f.get("elevation", 0.0), f"oil:floors[{k}].elevation"),
+        )
         order.append(f["name"])
     spaces: dict[str, list[Space]] = {n: [] for n in order}
     portals: dict[str, list[Portal]] = {n: [] for n in order}
@@ -258,8 +322,7 @@ def building_from_geojson(data: bytes | str | Mapping[str, Any]) -> Building:
             raise _bad(f"features[{i}] is not an object", f"features[{i}]")
         props = feat.get("properties") or {}
         if not isinstance(props, Mapping):
-            raise _bad(f"features[{i}].properties is not an object",
-                       f"features[{i}].properties")
+            raise _bad(f"features[{i}].properties is not an object", f"features[{i}].properties")
         floor = props.get("floor")
         if not isinstance(floor, str):
             raise _bad(f"features[{i}]: missing floor", f"features[{i}].properties.floor")
@@ -272,17 +335,23 @@ def building_from_geojson(data: bytes | str | Mapping[str, Any]) -> Building:
             spaces[floor].append(_space(props, feat.get("geometry"), i))
         elif kind == "portal":
             portals[floor].append(_portal(props))
-    floors = tuple(Floor(n, info[n][0], info[n][1], tuple(spaces[n]), tuple(portals[n]))
-                   for n in order)
+    floors = tuple(
+        Floor(n, info[n][0], info[n][1], tuple(spaces[n]), tuple(portals[n])) for n in order
+    )
     meta = head.get("metadata") or {}
     if not isinstance(meta, Mapping):
         raise _bad("oil:building.metadata must be an object", "oil:building.metadata")
-    return Building(str(head.get("name", "building")), floors,
-                    {str(k): str(v) for k, v in meta.items()})
+    return Building(
+        str(head.get("name", "building")), floors, {str(k): str(v) for k, v in meta.items()}
+    )
 
 
-def load_geojson(data: bytes | str | Mapping[str, Any], *, validate: bool = True,
-                 repair_options: RepairOptions | None = None) -> ImportResult:
+def load_geojson(
+    data: bytes | str | Mapping[str, Any],
+    *,
+    validate: bool = True,
+    repair_options: RepairOptions | None = None,
+) -> ImportResult:
     """Parse OIL GeoJSON; with ``validate`` the building goes through
     :func:`~oil.floorplan.validation.validate_and_repair` (a clean building is unchanged)."""
     b = building_from_geojson(data)

@@ -47,9 +47,12 @@ def detect_format(data: bytes | str) -> str:
             return "geojson"
         if isinstance(doc, dict) and doc.get("type") == "FeatureCollection":
             return "mall"
-    raise FloorPlanError("cannot tell the floor-plan format: expected thesis XML, OIL GeoJSON "
-                         "or a mall GeoJSON FeatureCollection", code="unsupported-format",
-                         field="format")
+    raise FloorPlanError(
+        "cannot tell the floor-plan format: expected thesis XML, OIL GeoJSON "
+        "or a mall GeoJSON FeatureCollection",
+        code="unsupported-format",
+        field="format",
+    )
 
 
 def apply_type_overrides(b: Building, overrides: Mapping[str, str]) -> Building:
@@ -57,19 +60,27 @@ def apply_type_overrides(b: Building, overrides: Mapping[str, str]) -> Building:
     keys = {normalize_type_code(k) for k in overrides}
     floors = []
     for f in b.floors:
-        spaces = tuple(replace(s, category=categorize(s.type_code, overrides))
-                       if normalize_type_code(s.type_code) in keys else s for s in f.spaces)
+        spaces = tuple(
+            replace(s, category=categorize(s.type_code, overrides))
+            if normalize_type_code(s.type_code) in keys
+            else s
+            for s in f.spaces
+        )
         floors.append(replace(f, spaces=spaces))
     return replace(b, floors=tuple(floors))
 
 
-
-
-def load_floorplan(data: bytes | str, *, format: str = "auto", units: str | float = "m",
-                   building_name: str | None = None,
-                   type_overrides: Mapping[str, str] | None = None,
-                   floor_name: str | None = None, level: int = 0,
-                   repair_options: RepairOptions | None = None) -> ImportResult:
+def load_floorplan(
+    data: bytes | str,
+    *,
+    format: str = "auto",
+    units: str | float = "m",
+    building_name: str | None = None,
+    type_overrides: Mapping[str, str] | None = None,
+    floor_name: str | None = None,
+    level: int = 0,
+    repair_options: RepairOptions | None = None,
+) -> ImportResult:
     """Parse, validate and repair a floor plan of any supported format.
 
     Parameters
@@ -96,25 +107,43 @@ def load_floorplan(data: bytes | str, *, format: str = "auto", units: str | floa
     from oil.floorplan import geojson, thesis_xml
 
     if format not in FORMATS:
-        raise FloorPlanError(f"unknown format {format!r}; use one of {list(FORMATS)}",
-                             code="unsupported-format", field="format")
+        raise FloorPlanError(
+            f"unknown format {format!r}; use one of {list(FORMATS)}",
+            code="unsupported-format",
+            field="format",
+        )
     scale = metres_per_unit(units)
     thesis_xml._check_overrides(type_overrides)
     fmt = detect_format(data) if format == "auto" else format
     extra: list[ValidationIssue] = []
     if fmt != "thesis-xml" and scale != 1.0:
-        extra.append(ValidationIssue("warning", "units-ignored",
-                                     f"units {units!r} ignored: {fmt} coordinates have fixed "
-                                     "units", None, "units"))
+        extra.append(
+            ValidationIssue(
+                "warning",
+                "units-ignored",
+                f"units {units!r} ignored: {fmt} coordinates have fixed units",
+                None,
+                "units",
+            )
+        )
     if fmt == "thesis-xml":
-        return thesis_xml.load_thesis_xml(data, units=scale, type_overrides=type_overrides,
-                                          building_name=building_name,
-                                          repair_options=repair_options)
+        return thesis_xml.load_thesis_xml(
+            data,
+            units=scale,
+            type_overrides=type_overrides,
+            building_name=building_name,
+            repair_options=repair_options,
+        )
     if fmt == "geojson":
         res = geojson.load_geojson(data, repair_options=repair_options)
     else:  # mall
-        res = _load_mall(data, building_name=building_name, floor_name=floor_name, level=level,
-                         options=repair_options)
+        res = _load_mall(
+            data,
+            building_name=building_name,
+            floor_name=floor_name,
+            level=level,
+            options=repair_options,
+        )
     b = res.building
     if type_overrides:
         b = apply_type_overrides(b, type_overrides)
@@ -125,24 +154,43 @@ def load_floorplan(data: bytes | str, *, format: str = "auto", units: str | floa
     return ImportResult(b, tuple(extra) + tuple(res.report))
 
 
-def _load_mall(data: bytes | str, *, building_name: str | None, floor_name: str | None,
-               level: int, options: RepairOptions | None) -> ImportResult:
+def _load_mall(
+    data: bytes | str,
+    *,
+    building_name: str | None,
+    floor_name: str | None,
+    level: int,
+    options: RepairOptions | None,
+) -> ImportResult:
     try:
         mall: Any = importlib.import_module("oil.floorplan.mall")
     except ImportError:
         mall = None
     if mall is None or not hasattr(mall, "load_mall_floor"):
-        raise FloorPlanError("the mall format is not available in this installation",
-                             code="unsupported-format", field="format")
+        raise FloorPlanError(
+            "the mall format is not available in this installation",
+            code="unsupported-format",
+            field="format",
+        )
     try:
-        res = mall.load_mall_floor(data, floor_name=floor_name or "F1", level=level,
-                                   building_name=building_name)
+        res = mall.load_mall_floor(
+            data, floor_name=floor_name or "F1", level=level, building_name=building_name
+        )
     except FloorPlanError:
         raise
-    except (ValueError, KeyError, TypeError, AttributeError, IndexError,
-            shapely.errors.ShapelyError) as exc:  # the mall reader's own checks are terse
-        raise FloorPlanError(f"invalid mall floor plan: {type(exc).__name__}: {exc}",
-                             code="invalid-value", field="body") from None
+    except (
+        ValueError,
+        KeyError,
+        TypeError,
+        AttributeError,
+        IndexError,
+        shapely.errors.ShapelyError,
+    ) as exc:  # the mall reader's own checks are terse
+        raise FloorPlanError(
+            f"invalid mall floor plan: {type(exc).__name__}: {exc}",
+            code="invalid-value",
+            field="body",
+        ) from None
     if isinstance(res, Building):
         return validate_and_repair(res, options=options)
     checked = validate_and_repair(res.building, options=options)

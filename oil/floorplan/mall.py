@@ -99,10 +99,10 @@ MALL_CATEGORIES: Mapping[str, SpaceCategory] = {
 WALK_TYPE = "CORR"
 
 
-def _issue(severity: str, code: str, message: str, space: str | None = None,
-           field_: str | None = None) -> Any:
-    return ValidationIssue(severity=severity, code=code, message=message, space=space,
-                           field=field_)
+def _issue(
+    severity: str, code: str, message: str, space: str | None = None, field_: str | None = None
+) -> Any:
+    return ValidationIssue(severity=severity, code=code, message=message, space=space, field=field_)
 
 
 def _parse(data: bytes | str | Mapping[str, Any]) -> Mapping[str, Any]:
@@ -156,8 +156,9 @@ def _params(segs: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return np.clip(((pts - a) * d).sum(1) / L2, 0.0, 1.0)
 
 
-def _stretches(lines: np.ndarray, segs: np.ndarray, min_len: float
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _stretches(
+    lines: np.ndarray, segs: np.ndarray, min_len: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Split intersection results (per segment) into (segment row, tmin, tmax) stretches."""
     rows, tmin, tmax = [], [], []
     parts, part_idx = shapely.get_parts(lines, return_index=True)
@@ -192,11 +193,16 @@ class MallOptions:
     store_area: float = 500.0  # units at least this big are 'STORE' (Common)
 
 
-def _transform(outline: Any, width: float | None, height: float | None
-               ) -> tuple[Any, float, float, dict[str, str]]:
+def _transform(
+    outline: Any, width: float | None, height: float | None
+) -> tuple[Any, float, float, dict[str, str]]:
     minx, miny, maxx, maxy = outline.bounds
     meta: dict[str, str] = {
-        "min_lon": repr(minx), "min_lat": repr(miny), "max_lon": repr(maxx), "max_lat": repr(maxy)}
+        "min_lon": repr(minx),
+        "min_lat": repr(miny),
+        "max_lon": repr(maxx),
+        "max_lat": repr(maxy),
+    }
     if width is None or height is None:
         lat = np.radians((miny + maxy) / 2)
         width = (maxx - minx) * 111_320.0 * float(np.cos(lat))
@@ -213,10 +219,16 @@ def _transform(outline: Any, width: float | None, height: float | None
     return fn, float(width), float(height), meta
 
 
-def build_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, level: int,
-                     width: float | None = None, height: float | None = None,
-                     elevation: float = 0.0, options: MallOptions | None = None,
-                     ) -> tuple[Floor, list[Any], dict[str, str]]:
+def build_mall_floor(
+    data: bytes | str | Mapping[str, Any],
+    *,
+    floor_name: str,
+    level: int,
+    width: float | None = None,
+    height: float | None = None,
+    elevation: float = 0.0,
+    options: MallOptions | None = None,
+) -> tuple[Floor, list[Any], dict[str, str]]:
     """Convert one mall floor: the Floor, the report issues and frame metadata."""
     opt = options or MallOptions()
     doc = _parse(data)
@@ -241,8 +253,9 @@ def build_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, 
         elif g.geom_type == "Polygon":
             units.append((k, props, g))
         else:
-            report.append(_issue("warning", "unsupported_geometry",
-                                 f"feature {k}: {g.geom_type} ignored"))
+            report.append(
+                _issue("warning", "unsupported_geometry", f"feature {k}: {g.geom_type} ignored")
+            )
     if not outline_geoms:
         raise ValueError("mall floor plan: no floor outline (MultiPolygon feature)")
     outline_ll = shapely.make_valid(shapely.union_all(outline_geoms))
@@ -261,7 +274,9 @@ def build_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, 
         poly = shapely.make_valid(shapely.transform(g, fn))
         parts = sorted(_polygons(poly), key=lambda p: -p.area)
         if not parts or parts[0].area < opt.min_unit_area:
-            report.append(_issue("warning", "unit_too_small", f"unit {raw!r} (feature {k}) dropped"))
+            report.append(
+                _issue("warning", "unit_too_small", f"unit {raw!r} (feature {k}) dropped")
+            )
             continue
         poly = _ccw(Polygon(parts[0].exterior))  # units are simple polygons
         seen[raw] = seen.get(raw, 0) + 1
@@ -309,8 +324,9 @@ def build_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, 
         wtree = shapely.STRtree(wlines)
         near_w = np.full(len(mid), -1)
         if len(mid):
-            qi, qj = wtree.query_nearest(mid, max_distance=2 * opt.tolerance + opt.sliver,
-                                         all_matches=False)
+            qi, qj = wtree.query_nearest(
+                mid, max_distance=2 * opt.tolerance + opt.sliver, all_matches=False
+            )
             near_w[qi] = qj
         positionless: set[tuple[str, str]] = set()
         for r in range(len(seg_rows)):
@@ -319,15 +335,30 @@ def build_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, 
             uname = unit_spaces_meta[u][0]
             wname = walk_names[w]
             connected[u] = True
-            portals.append(Portal(uname, wname, PortalKind.IMPLICIT,
-                                  edge_index=int(eidx[seg_rows[r]]),
-                                  min_param=float(t0[r]), max_param=float(t1[r])))
+            portals.append(
+                Portal(
+                    uname,
+                    wname,
+                    PortalKind.IMPLICIT,
+                    edge_index=int(eidx[seg_rows[r]]),
+                    min_param=float(t0[r]),
+                    max_param=float(t1[r]),
+                )
+            )
             j = near_w[r]
             if j >= 0 and wown[j] == w:
-                s = wsegs[j:j + 1]
-                pa, pb = _params(s, a[r:r + 1])[0], _params(s, b[r:r + 1])[0]
-                portals.append(Portal(wname, uname, PortalKind.IMPLICIT, edge_index=int(widx[j]),
-                                      min_param=float(min(pa, pb)), max_param=float(max(pa, pb))))
+                s = wsegs[j : j + 1]
+                pa, pb = _params(s, a[r : r + 1])[0], _params(s, b[r : r + 1])[0]
+                portals.append(
+                    Portal(
+                        wname,
+                        uname,
+                        PortalKind.IMPLICIT,
+                        edge_index=int(widx[j]),
+                        min_param=float(min(pa, pb)),
+                        max_param=float(max(pa, pb)),
+                    )
+                )
             elif (wname, uname) not in positionless:  # on a hole ring: one, without position
                 positionless.add((wname, uname))
                 portals.append(Portal(wname, uname, PortalKind.IMPLICIT))
@@ -341,8 +372,9 @@ def build_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, 
         src = np.flatnonzero(todo)[bi]
         keep = (src != bj) & accessible[bj]
         src, bj = src[keep], bj[keep]
-        shared = shapely.intersection(shapely.get_exterior_ring(unit_arr[src]),
-                                      shapely.buffer(unit_arr[bj], opt.tolerance))
+        shared = shapely.intersection(
+            shapely.get_exterior_ring(unit_arr[src]), shapely.buffer(unit_arr[bj], opt.tolerance)
+        )
         shared_len = shapely.length(shared)
         good = shared_len >= opt.min_portal
         src, bj, shared, shared_len = src[good], bj[good], shared[good], shared_len[good]
@@ -377,22 +409,35 @@ def build_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, 
                 todo[u] = False
                 changed = True
     for u in np.flatnonzero(accessible & ~connected):
-        report.append(_issue("warning", "unit_unreachable",
-                             "unit has no boundary on the walkable area nor a wall with a "
-                             "connected unit", space=unit_spaces_meta[u][0]))
+        report.append(
+            _issue(
+                "warning",
+                "unit_unreachable",
+                "unit has no boundary on the walkable area nor a wall with a connected unit",
+                space=unit_spaces_meta[u][0],
+            )
+        )
 
     spaces: list[Space] = []
     for p, wn in zip(walk_polys, walk_names, strict=True):
         c = p.representative_point() if not p.contains(p.centroid) else p.centroid
-        spaces.append(Space(wn, WALK_TYPE, categorize(WALK_TYPE, MALL_CATEGORIES),
-                            (float(c.x), float(c.y)), p))
+        spaces.append(
+            Space(
+                wn, WALK_TYPE, categorize(WALK_TYPE, MALL_CATEGORIES), (float(c.x), float(c.y)), p
+            )
+        )
     for p, (un, code), cat in zip(unit_polys, unit_spaces_meta, categories, strict=True):
         c = p.centroid if p.contains(p.centroid) else p.representative_point()
         spaces.append(Space(un, code, cat, (float(c.x), float(c.y)), p))
     if len(walk_polys) > 1:
-        report.append(_issue("warning", "walkable_components",
-                             f"floor {floor_name}: {len(walk_polys)} walkable polygons "
-                             "(outline minus units); they connect through units or not at all"))
+        report.append(
+            _issue(
+                "warning",
+                "walkable_components",
+                f"floor {floor_name}: {len(walk_polys)} walkable polygons "
+                "(outline minus units); they connect through units or not at all",
+            )
+        )
     floor = Floor(floor_name, level, elevation, tuple(spaces), tuple(portals))
     return floor, report, meta
 
@@ -408,7 +453,9 @@ def _door_inside(a: Polygon, container: Polygon) -> tuple[int, float]:
     return int(ei[j]), 0.5
 
 
-def _door_on(a: Polygon, b: Polygon, shared: Any) -> tuple[tuple[int, float], tuple[int, float]] | None:
+def _door_on(
+    a: Polygon, b: Polygon, shared: Any
+) -> tuple[tuple[int, float], tuple[int, float]] | None:
     """A door in the middle of the longest piece of ``shared`` (a's contour near b):
     (edge, param) on a and on b."""
     parts = [g for g in shapely.get_parts(shared) if g.geom_type == "LineString"]
@@ -421,17 +468,33 @@ def _door_on(a: Polygon, b: Polygon, shared: Any) -> tuple[tuple[int, float], tu
         _, ei, segs = _contour_edges([poly])
         d = shapely.distance(shapely.linestrings(segs), centre)
         j = int(np.argmin(d))
-        out.append((int(ei[j]), float(_params(segs[j:j + 1], np.array([[centre.x, centre.y]]))[0])))
+        out.append(
+            (int(ei[j]), float(_params(segs[j : j + 1], np.array([[centre.x, centre.y]]))[0]))
+        )
     return out[0], out[1]
 
 
-def load_mall_floor(data: bytes | str | Mapping[str, Any], *, floor_name: str, level: int,
-                    width: float | None = None, height: float | None = None,
-                    elevation: float = 0.0, building_name: str | None = None,
-                    options: MallOptions | None = None) -> ImportResult:
+def load_mall_floor(
+    data: bytes | str | Mapping[str, Any],
+    *,
+    floor_name: str,
+    level: int,
+    width: float | None = None,
+    height: float | None = None,
+    elevation: float = 0.0,
+    building_name: str | None = None,
+    options: MallOptions | None = None,
+) -> ImportResult:
     """One mall floor (a ``geojson_map.json`` document) as a one-floor Building."""
-    floor, report, meta = build_mall_floor(data, floor_name=floor_name, level=level, width=width,
-                                           height=height, elevation=elevation, options=options)
+    floor, report, meta = build_mall_floor(
+        data,
+        floor_name=floor_name,
+        level=level,
+        width=width,
+        height=height,
+        elevation=elevation,
+        options=options,
+    )
     meta = {"format": "mall", **meta}
     b = Building(building_name or floor_name, (floor,), meta)
     return ImportResult(building=b, report=tuple(report))
@@ -448,15 +511,18 @@ def _floor_order(name: str) -> tuple[int, str]:
     return 10_000, name
 
 
-def load_mall_site(path: str | Path, *, floor_height: float = 5.0,
-                   options: MallOptions | None = None) -> ImportResult:
+def load_mall_site(
+    path: str | Path, *, floor_height: float = 5.0, options: MallOptions | None = None
+) -> ImportResult:
     """A mall site folder (one sub-folder per floor holding ``geojson_map.json`` and
     ``floor_info.json``) as a Building; floors ordered B1 < F1 < F2 ..."""
     root = Path(path)
     if not root.is_dir():
         raise ValueError(f"not a mall site folder: {root}")
-    dirs = sorted((d for d in root.iterdir() if (d / "geojson_map.json").is_file()),
-                  key=lambda d: _floor_order(d.name))
+    dirs = sorted(
+        (d for d in root.iterdir() if (d / "geojson_map.json").is_file()),
+        key=lambda d: _floor_order(d.name),
+    )
     if not dirs:
         raise ValueError(f"no floor sub-folder with geojson_map.json in {root}")
     floors, report, meta = [], [], {"format": "mall", "source": str(root)}
@@ -469,9 +535,15 @@ def load_mall_site(path: str | Path, *, floor_height: float = 5.0,
         level, _ = _floor_order(d.name)
         if level == 10_000:
             level = len(floors)
-        fl, rep, m = build_mall_floor((d / "geojson_map.json").read_bytes(), floor_name=d.name,
-                                      level=level, width=width, height=height,
-                                      elevation=level * floor_height, options=options)
+        fl, rep, m = build_mall_floor(
+            (d / "geojson_map.json").read_bytes(),
+            floor_name=d.name,
+            level=level,
+            width=width,
+            height=height,
+            elevation=level * floor_height,
+            options=options,
+        )
         floors.append(fl)
         report.extend(rep)
         for k, v in m.items():

@@ -58,10 +58,14 @@ from oil.floorplan.validation import (
 )
 
 PORTAL_TYPES: Mapping[str, PortalKind] = {
-    "explicit": PortalKind.EXPLICIT, "door": PortalKind.EXPLICIT,
+    "explicit": PortalKind.EXPLICIT,
+    "door": PortalKind.EXPLICIT,
     "implicit": PortalKind.IMPLICIT,
-    "stair": PortalKind.STAIR, "stairs": PortalKind.STAIR,
-    "elevator": PortalKind.ELEVATOR, "elev": PortalKind.ELEVATOR, "lift": PortalKind.ELEVATOR,
+    "stair": PortalKind.STAIR,
+    "stairs": PortalKind.STAIR,
+    "elevator": PortalKind.ELEVATOR,
+    "elev": PortalKind.ELEVATOR,
+    "lift": PortalKind.ELEVATOR,
 }
 
 DEFAULT_FLOOR_HEIGHT = 3.5  # metres, when a floor has no elevation attribute
@@ -81,30 +85,44 @@ def _children(el: Any, tag: str) -> list[Any]:
     return [c for c in el if _tag(c) == tag]
 
 
-def _num(attrs: Mapping[str, str], key: str, *, space: str | None, field: str,
-         required: bool = True) -> float | None:
+def _num(
+    attrs: Mapping[str, str], key: str, *, space: str | None, field: str, required: bool = True
+) -> float | None:
     raw = attrs.get(key)
     if raw is None:
         if required:
-            raise FloorPlanError(f"missing attribute {key!r} at {field}",
-                                 code="missing-attribute", space=space, field=f"{field}.{key}")
+            raise FloorPlanError(
+                f"missing attribute {key!r} at {field}",
+                code="missing-attribute",
+                space=space,
+                field=f"{field}.{key}",
+            )
         return None
     try:
         v = float(raw)
     except ValueError:
-        raise FloorPlanError(f"{field}.{key}: {raw!r} is not a number", code="invalid-number",
-                             space=space, field=f"{field}.{key}") from None
+        raise FloorPlanError(
+            f"{field}.{key}: {raw!r} is not a number",
+            code="invalid-number",
+            space=space,
+            field=f"{field}.{key}",
+        ) from None
     return v
 
 
-def _int(attrs: Mapping[str, str], key: str, *, space: str | None, field: str,
-         required: bool = True) -> int | None:
+def _int(
+    attrs: Mapping[str, str], key: str, *, space: str | None, field: str, required: bool = True
+) -> int | None:
     v = _num(attrs, key, space=space, field=field, required=required)
     if v is None:
         return None
     if not math.isfinite(v) or v != int(v):
-        raise FloorPlanError(f"{field}.{key}: {attrs[key]!r} is not an integer",
-                             code="invalid-number", space=space, field=f"{field}.{key}")
+        raise FloorPlanError(
+            f"{field}.{key}: {attrs[key]!r} is not an integer",
+            code="invalid-number",
+            space=space,
+            field=f"{field}.{key}",
+        )
     return int(v)
 
 
@@ -113,22 +131,25 @@ def parse_xml(data: bytes | str) -> Any:
     try:
         return DET.fromstring(data, forbid_dtd=True, forbid_entities=True, forbid_external=True)
     except defusedxml.DefusedXmlException as exc:
-        raise FloorPlanError(f"unsafe XML rejected: {type(exc).__name__}", code="unsafe-xml",
-                             field="body") from None
+        raise FloorPlanError(
+            f"unsafe XML rejected: {type(exc).__name__}", code="unsafe-xml", field="body"
+        ) from None
     except (ET.ParseError, ValueError, LookupError) as exc:  # LookupError: unknown encoding
         raise FloorPlanError(f"malformed XML: {exc}", code="invalid-xml", field="body") from None
 
 
 class _Reader:
-    def __init__(self, scale: float, overrides: Mapping[str, str] | None,
-                 floor_height: float) -> None:
+    def __init__(
+        self, scale: float, overrides: Mapping[str, str] | None, floor_height: float
+    ) -> None:
         self.scale = scale
         self.overrides = overrides
         self.floor_height = floor_height
         self.report: list[ValidationIssue] = []
 
-    def warn(self, severity: str, code: str, msg: str, space: str | None,
-             field: str | None) -> None:
+    def warn(
+        self, severity: str, code: str, msg: str, space: str | None, field: str | None
+    ) -> None:
         self.report.append(ValidationIssue(severity, code, msg, space, field))  # type: ignore[arg-type]
 
     def building(self, el: Any, name: str | None) -> Building:
@@ -147,16 +168,26 @@ class _Reader:
             level = _int(a, "level", space=None, field=fld, required=False)
         except FloorPlanError:
             level = None
-            self.warn("warning", "invalid-level", f"{fld}: level {a['level']!r} is not an "
-                      f"integer; document order {order} used", None, f"{fld}.level")
+            self.warn(
+                "warning",
+                "invalid-level",
+                f"{fld}: level {a['level']!r} is not an integer; document order {order} used",
+                None,
+                f"{fld}.level",
+            )
         level = order if level is None else level
         try:
             elev = _num(a, "elevation", space=None, field=fld, required=False)
         except FloorPlanError:
             elev = math.nan
         if elev is not None and not math.isfinite(elev):
-            self.warn("warning", "invalid-elevation", f"{fld}: elevation {a['elevation']!r} "
-                      f"unusable; level x {self.floor_height} m used", None, f"{fld}.elevation")
+            self.warn(
+                "warning",
+                "invalid-elevation",
+                f"{fld}: elevation {a['elevation']!r} unusable; level x {self.floor_height} m used",
+                None,
+                f"{fld}.elevation",
+            )
             elev = None
         elevation = level * self.floor_height if elev is None else elev * self.scale
         spaces, portals = [], []
@@ -171,56 +202,84 @@ class _Reader:
         a = _attrs(el)
         name = a.get("name")
         if not name:
-            raise FloorPlanError("space without a name attribute", code="missing-attribute",
-                                 field="space.name")
+            raise FloorPlanError(
+                "space without a name attribute", code="missing-attribute", field="space.name"
+            )
         type_code = a.get("type", "")
         if not type_code:
-            self.warn("warning", "missing-type", "space without a type; category Other",
-                      name, "space.type")
+            self.warn(
+                "warning",
+                "missing-type",
+                "space without a type; category Other",
+                name,
+                "space.type",
+            )
         overridden = bool(self.overrides) and normalize_type_code(type_code) in {
-            normalize_type_code(k) for k in self.overrides or {}}
+            normalize_type_code(k) for k in self.overrides or {}
+        }
         category = categorize(type_code, self.overrides)
         if "category" in a and not overridden:
             try:
                 category = SpaceCategory(a["category"].strip().lower())
             except ValueError:
-                self.warn("warning", "invalid-category",
-                          f"unknown category {a['category']!r} ignored", name, "space.category")
+                self.warn(
+                    "warning",
+                    "invalid-category",
+                    f"unknown category {a['category']!r} ignored",
+                    name,
+                    "space.category",
+                )
         s = self.scale
         centroid = (math.nan, math.nan)
         pts: list[tuple[float, float]] = []
         extent: list[float | None] = [None]
         contours = _children(el, "contour")
         if len(contours) > 1:
-            self.warn("warning", "several-contours", "only the first <contour> is used", name,
-                      "contour")
+            self.warn(
+                "warning", "several-contours", "only the first <contour> is used", name, "contour"
+            )
         if contours:
             c = contours[0]
             for ce in _children(c, "centroid")[:1]:
                 ca = _attrs(ce)
-                centroid = (_num(ca, "x", space=name, field="contour.centroid") * s,
-                            _num(ca, "y", space=name, field="contour.centroid") * s)
+                centroid = (
+                    _num(ca, "x", space=name, field="contour.centroid") * s,
+                    _num(ca, "y", space=name, field="contour.centroid") * s,
+                )
             for i, pe in enumerate(_children(c, "point")):
                 pa = _attrs(pe)
                 f = f"contour.point[{i}]"
-                pts.append((_num(pa, "x", space=name, field=f) * s,
-                            _num(pa, "y", space=name, field=f) * s))
+                pts.append(
+                    (_num(pa, "x", space=name, field=f) * s, _num(pa, "y", space=name, field=f) * s)
+                )
             for ee in _children(c, "extent")[:1]:
                 ea = _attrs(ee)
-                extent = [_num(ea, k, space=name, field="contour.extent", required=False)
-                          for k in ("minx", "miny", "maxx", "maxy")]
+                extent = [
+                    _num(ea, k, space=name, field="contour.extent", required=False)
+                    for k in ("minx", "miny", "maxx", "maxy")
+                ]
         arr = np.asarray(pts, dtype=float).reshape(-1, 2)
         if len(arr) and all(v is not None for v in extent):
             box = np.concatenate([arr.min(axis=0), arr.max(axis=0)])
             off = float(np.max(np.abs(box - np.asarray(extent, dtype=float) * s)))
             if not off <= EXTENT_TOLERANCE:
-                self.warn("warning", "extent-mismatch",
-                          f"<extent> differs from the points' bounding box by {off:.3g} m "
-                          "(ignored: derived from the points)", name, "contour.extent")
-        if not np.isfinite(arr).all() or not all(math.isfinite(v) or math.isnan(v)
-                                                 for v in centroid):
-            raise FloorPlanError(f"space {name!r}: non-finite coordinate", space=name,
-                                 code="invalid-coordinate", field="contour")
+                self.warn(
+                    "warning",
+                    "extent-mismatch",
+                    f"<extent> differs from the points' bounding box by {off:.3g} m "
+                    "(ignored: derived from the points)",
+                    name,
+                    "contour.extent",
+                )
+        if not np.isfinite(arr).all() or not all(
+            math.isfinite(v) or math.isnan(v) for v in centroid
+        ):
+            raise FloorPlanError(
+                f"space {name!r}: non-finite coordinate",
+                space=name,
+                code="invalid-coordinate",
+                field="contour",
+            )
         n_raw = len(arr)
         closing = n_raw > 1 and bool(np.all(arr[-1] == arr[0]))
         if closing:
@@ -229,8 +288,12 @@ class _Reader:
         if len(arr) >= 3:
             polygon = Polygon(arr)
         elif len(arr):
-            raise FloorPlanError(f"space {name!r}: contour has {len(arr)} point(s), need 3",
-                                 code="degenerate-polygon", space=name, field="contour")
+            raise FloorPlanError(
+                f"space {name!r}: contour has {len(arr)} point(s), need 3",
+                code="degenerate-polygon",
+                space=name,
+                field="contour",
+            )
         tris: list[tuple[int, int, int]] = []
         for i, te in enumerate(_children(el, "triangle")):
             ta = _attrs(te)
@@ -239,11 +302,19 @@ class _Reader:
             if closing:
                 v = [0 if x == n_raw - 1 else x for x in v]
             tris.append((v[0], v[1], v[2]))
-        portals = [p for i, pe in enumerate(_children(el, "portal"))
-                   if (p := self.portal(pe, name, i)) is not None]
-        space = Space(name=name, type_code=type_code, category=category,
-                      centroid=(float(centroid[0]), float(centroid[1])), polygon=polygon,
-                      triangles=tuple(tris))
+        portals = [
+            p
+            for i, pe in enumerate(_children(el, "portal"))
+            if (p := self.portal(pe, name, i)) is not None
+        ]
+        space = Space(
+            name=name,
+            type_code=type_code,
+            category=category,
+            centroid=(float(centroid[0]), float(centroid[1])),
+            polygon=polygon,
+            triangles=tuple(tris),
+        )
         return space, portals
 
     def portal(self, el: Any, source: str, i: int) -> Portal | None:
@@ -251,33 +322,51 @@ class _Reader:
         fld = f"portal[{i}]"
         target = a.get("target")
         if not target:
-            self.warn("error", "missing-target", f"{fld} without target; dropped", source,
-                      f"{fld}.target")
+            self.warn(
+                "error", "missing-target", f"{fld} without target; dropped", source, f"{fld}.target"
+            )
             return None
         kind = PORTAL_TYPES.get(a.get("type", "").strip().lower())
         if kind is None:
-            self.warn("error", "unknown-portal-type",
-                      f"{fld} -> {target}: unknown type {a.get('type')!r}; dropped", source,
-                      f"{fld}.type")
+            self.warn(
+                "error",
+                "unknown-portal-type",
+                f"{fld} -> {target}: unknown type {a.get('type')!r}; dropped",
+                source,
+                f"{fld}.type",
+            )
             return None
         cls = a.get("class", "").strip().lower()
         if cls and cls != kind.portal_class.value:
-            self.warn("warning", "portal-class-mismatch",
-                      f"{fld} -> {target}: class {cls!r} disagrees with type {kind.value!r}; "
-                      "type kept", source, f"{fld}.class")
+            self.warn(
+                "warning",
+                "portal-class-mismatch",
+                f"{fld} -> {target}: class {cls!r} disagrees with type {kind.value!r}; type kept",
+                source,
+                f"{fld}.class",
+            )
         direction = None
         if a.get("direction"):
             try:
                 direction = Direction(a["direction"].strip().lower())
             except ValueError:
-                self.warn("warning", "invalid-direction",
-                          f"{fld} -> {target}: direction {a['direction']!r} ignored", source,
-                          f"{fld}.direction")
+                self.warn(
+                    "warning",
+                    "invalid-direction",
+                    f"{fld} -> {target}: direction {a['direction']!r} ignored",
+                    source,
+                    f"{fld}.direction",
+                )
         edge_index = param = lo = hi = None
         edges = _children(el, "edge")
         if len(edges) > 1:
-            self.warn("warning", "several-edges", f"{fld} -> {target}: only the first <edge> "
-                      "is used", source, f"{fld}.edge")
+            self.warn(
+                "warning",
+                "several-edges",
+                f"{fld} -> {target}: only the first <edge> is used",
+                source,
+                f"{fld}.edge",
+            )
         if edges:
             ea = _attrs(edges[0])
             f = f"{fld}.edge"
@@ -295,8 +384,11 @@ def _pick_building(root: Any, building_name: str | None) -> tuple[Any, str | Non
     if tag in ("floor", "space"):
         return root, None
     if tag != "corpus":
-        raise FloorPlanError(f"unexpected root element <{root.tag}>; expected corpus, "
-                             "building, floor or space", code="unexpected-root", field="body")
+        raise FloorPlanError(
+            f"unexpected root element <{root.tag}>; expected corpus, building, floor or space",
+            code="unexpected-root",
+            field="body",
+        )
     buildings = [b for b in root.iter() if _tag(b) == "building"]
     if not buildings:
         if any(_tag(e) == "floor" for e in root):
@@ -307,17 +399,24 @@ def _pick_building(root: Any, building_name: str | None) -> tuple[Any, str | Non
     names = [_attrs(b).get("name") for b in buildings]
     if building_name in names:
         return buildings[names.index(building_name)], building_name
-    raise FloorPlanError(f"corpus holds {len(buildings)} buildings {names}; name one with "
-                         "building_name", code="ambiguous-building", field="building")
+    raise FloorPlanError(
+        f"corpus holds {len(buildings)} buildings {names}; name one with building_name",
+        code="ambiguous-building",
+        field="building",
+    )
 
 
-def load_thesis_xml(data: bytes | str, *, units: str | float = "m",
-                    type_overrides: Mapping[str, str] | None = None,
-                    building_name: str | None = None,
-                    floor_height: float = DEFAULT_FLOOR_HEIGHT,
-                    origin: str | tuple[float, float] = "keep",
-                    validate: bool = True,
-                    repair_options: RepairOptions | None = None) -> ImportResult:
+def load_thesis_xml(
+    data: bytes | str,
+    *,
+    units: str | float = "m",
+    type_overrides: Mapping[str, str] | None = None,
+    building_name: str | None = None,
+    floor_height: float = DEFAULT_FLOOR_HEIGHT,
+    origin: str | tuple[float, float] = "keep",
+    validate: bool = True,
+    repair_options: RepairOptions | None = None,
+) -> ImportResult:
     """Parse a thesis floor-plan XML document into a validated Building (metres).
 
     ``building_name`` picks a building of a multi-building corpus and names the result.
@@ -340,20 +439,29 @@ def load_thesis_xml(data: bytes | str, *, units: str | float = "m",
     else:
         b = reader.building(el, xml_name)
     name = building_name or xml_name or b.name
-    meta = {"format": "thesis-xml", "metres_per_unit": repr(scale),
-            **({"source_name": xml_name} if xml_name else {})}
+    meta = {
+        "format": "thesis-xml",
+        "metres_per_unit": repr(scale),
+        **({"source_name": xml_name} if xml_name else {}),
+    }
     b = Building(name, b.floors, meta)
     if origin != "keep":
         if origin == "min":
-            pts = [s.contour if s.polygon is not None else np.asarray([s.centroid])
-                   for f in b.floors for s in f.spaces]
+            pts = [
+                s.contour if s.polygon is not None else np.asarray([s.centroid])
+                for f in b.floors
+                for s in f.spaces
+            ]
             allp = np.vstack(pts) if pts else np.zeros((1, 2))
             dx, dy = (float(v) for v in allp.min(axis=0))
         elif isinstance(origin, tuple) and len(origin) == 2:
             dx, dy = float(origin[0]) * scale, float(origin[1]) * scale
         else:
-            raise FloorPlanError(f"origin must be 'keep', 'min' or (x, y), got {origin!r}",
-                                 code="invalid-value", field="origin")
+            raise FloorPlanError(
+                f"origin must be 'keep', 'min' or (x, y), got {origin!r}",
+                code="invalid-value",
+                field="origin",
+            )
         b = translate_building(b, -dx, -dy)
         b = Building(b.name, b.floors, {**meta, "origin_x": repr(dx), "origin_y": repr(dy)})
     if not validate:
@@ -366,13 +474,24 @@ def translate_building(b: Building, dx: float, dy: float) -> Building:
     """The building moved by (dx, dy) metres (polygons and centroids; portals are relative)."""
 
     def move(s: Space) -> Space:
-        poly = None if s.polygon is None else shapely.transform(
-            s.polygon, lambda xy: xy + np.array([dx, dy]))
-        return Space(s.name, s.type_code, s.category, (s.centroid[0] + dx, s.centroid[1] + dy),
-                     poly, s.triangles)
+        poly = (
+            None
+            if s.polygon is None
+            else shapely.transform(s.polygon, lambda xy: xy + np.array([dx, dy]))
+        )
+        return Space(
+            s.name,
+            s.type_code,
+            s.category,
+            (s.centroid[0] + dx, s.centroid[1] + dy),
+            poly,
+            s.triangles,
+        )
 
-    floors = tuple(Floor(f.name, f.level, f.elevation, tuple(move(s) for s in f.spaces),
-                         f.portals) for f in b.floors)
+    floors = tuple(
+        Floor(f.name, f.level, f.elevation, tuple(move(s) for s in f.spaces), f.portals)
+        for f in b.floors
+    )
     return Building(b.name, floors, dict(b.metadata))
 
 
@@ -383,16 +502,19 @@ def _check_overrides(overrides: Mapping[str, str] | None) -> None:
         except ValueError:
             raise FloorPlanError(
                 f"override {k!r}: unknown category {v!r}; use one of "
-                f"{[c.value for c in SpaceCategory]}", code="invalid-override",
-                field=f"type_overrides.{k}") from None
+                f"{[c.value for c in SpaceCategory]}",
+                code="invalid-override",
+                field=f"type_overrides.{k}",
+            ) from None
 
 
 def _f(v: float) -> str:
     return repr(float(v))
 
 
-def dump_thesis_xml(building: Building, *, units: str | float = "m",
-                    corpus_name: str = "OIL", origin: str = "keep") -> bytes:
+def dump_thesis_xml(
+    building: Building, *, units: str | float = "m", corpus_name: str = "OIL", origin: str = "keep"
+) -> bytes:
     """Write ``building`` as thesis XML (coordinates divided by ``units``' metres-per-unit).
 
     ``origin="restore"`` adds back the ``origin_x``/``origin_y`` shift recorded in the
@@ -404,34 +526,44 @@ def dump_thesis_xml(building: Building, *, units: str | float = "m",
     """
     scale = metres_per_unit(units)
     if origin == "restore" and "origin_x" in building.metadata:
-        building = translate_building(building, float(building.metadata["origin_x"]),
-                                      float(building.metadata.get("origin_y", 0.0)))
+        building = translate_building(
+            building,
+            float(building.metadata["origin_x"]),
+            float(building.metadata.get("origin_y", 0.0)),
+        )
     elif origin not in ("keep", "restore"):
         raise ValueError(f"origin must be 'keep' or 'restore', got {origin!r}")
     root = ET.Element("corpus", {"name": corpus_name})
     bel = ET.SubElement(root, "building", {"name": building.name})
     for fl in building.floors:
-        fel = ET.SubElement(bel, "floor", {"name": fl.name, "level": str(fl.level),
-                                           "elevation": _f(fl.elevation / scale)})
+        fel = ET.SubElement(
+            bel,
+            "floor",
+            {"name": fl.name, "level": str(fl.level), "elevation": _f(fl.elevation / scale)},
+        )
         by_source: dict[str, list[Portal]] = {}
         for p in fl.portals:
             by_source.setdefault(p.source, []).append(p)
         for s in fl.spaces:
-            sel = ET.SubElement(fel, "space", {"type": s.type_code, "name": s.name,
-                                               "category": s.category.value})
+            sel = ET.SubElement(
+                fel, "space", {"type": s.type_code, "name": s.name, "category": s.category.value}
+            )
             cel = ET.SubElement(sel, "contour")
-            ET.SubElement(cel, "centroid", {"x": _f(s.centroid[0] / scale),
-                                            "y": _f(s.centroid[1] / scale)})
+            ET.SubElement(
+                cel, "centroid", {"x": _f(s.centroid[0] / scale), "y": _f(s.centroid[1] / scale)}
+            )
             pts = s.contour / scale
             if len(pts):
                 lo, hi = pts.min(axis=0), pts.max(axis=0)
-                ET.SubElement(cel, "extent", {"minx": _f(lo[0]), "miny": _f(lo[1]),
-                                              "maxx": _f(hi[0]), "maxy": _f(hi[1])})
+                ET.SubElement(
+                    cel,
+                    "extent",
+                    {"minx": _f(lo[0]), "miny": _f(lo[1]), "maxx": _f(hi[0]), "maxy": _f(hi[1])},
+                )
                 for x, y in np.vstack([pts, pts[:1]]).tolist():
                     ET.SubElement(cel, "point", {"x": _f(x), "y": _f(y)})
             for p in by_source.get(s.name, []):
-                attrs = {"type": p.kind.value, "class": p.portal_class.value,
-                         "target": p.target}
+                attrs = {"type": p.kind.value, "class": p.portal_class.value, "target": p.target}
                 if p.direction is not None:
                     attrs["direction"] = p.direction.value.upper()
                 pel = ET.SubElement(sel, "portal", attrs)

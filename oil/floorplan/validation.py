@@ -52,8 +52,13 @@ class ValidationIssue:
     field: str | None = None
 
     def as_dict(self) -> dict[str, str | None]:
-        return {"severity": self.severity, "code": self.code, "message": self.message,
-                "space": self.space, "field": self.field}
+        return {
+            "severity": self.severity,
+            "code": self.code,
+            "message": self.message,
+            "space": self.space,
+            "field": self.field,
+        }
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,10 +68,14 @@ class ImportResult:
     building: Building
     report: tuple[ValidationIssue, ...] = ()
 
-    def issues(self, severity: Severity | None = None,
-               code: str | None = None) -> tuple[ValidationIssue, ...]:
-        return tuple(i for i in self.report if (severity is None or i.severity == severity)
-                     and (code is None or i.code == code))
+    def issues(
+        self, severity: Severity | None = None, code: str | None = None
+    ) -> tuple[ValidationIssue, ...]:
+        return tuple(
+            i
+            for i in self.report
+            if (severity is None or i.severity == severity) and (code is None or i.code == code)
+        )
 
     def counts(self) -> dict[str, int]:
         """Number of report entries per severity."""
@@ -105,8 +114,9 @@ def locate_on_contour(contour: np.ndarray, point: np.ndarray) -> tuple[int, floa
     return i, float(t[i]), float(d[i])
 
 
-def portal_points(space: Space, portal: Portal, contour: np.ndarray | None = None
-                  ) -> np.ndarray | None:
+def portal_points(
+    space: Space, portal: Portal, contour: np.ndarray | None = None
+) -> np.ndarray | None:
     """World position of a portal on its source contour: (1, 2) for a door (param), (2, 2)
     for an implicit segment (min, max), None without a position. ``contour`` may pass
     ``space.contour`` precomputed."""
@@ -117,8 +127,11 @@ def portal_points(space: Space, portal: Portal, contour: np.ndarray | None = Non
     if not 0 <= portal.edge_index < n:
         return None
     a, b = c[portal.edge_index], c[(portal.edge_index + 1) % n]
-    if portal.min_param is not None and portal.max_param is not None and (
-            portal.kind is PortalKind.IMPLICIT or portal.param is None):
+    if (
+        portal.min_param is not None
+        and portal.max_param is not None
+        and (portal.kind is PortalKind.IMPLICIT or portal.param is None)
+    ):
         t = np.array([[portal.min_param], [portal.max_param]], dtype=float)
     elif portal.param is not None:
         t = np.array([[portal.param]], dtype=float)
@@ -148,8 +161,16 @@ def _dedupe_ring(pts: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray, n
 
 
 def _portal_key(p: Portal) -> tuple:
-    return (p.source, p.target, p.kind, p.direction, p.edge_index, p.param, p.min_param,
-            p.max_param)
+    return (
+        p.source,
+        p.target,
+        p.kind,
+        p.direction,
+        p.edge_index,
+        p.param,
+        p.min_param,
+        p.max_param,
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -166,8 +187,14 @@ class _Repairer:
         self.remapped: set[str] = set()  # spaces whose contour was rebuilt by make_valid
         self.contours: dict[str, np.ndarray] = {}  # repaired contours, cached for portals
 
-    def add(self, severity: Severity, code: str, message: str, space: str | None = None,
-            field: str | None = None) -> None:
+    def add(
+        self,
+        severity: Severity,
+        code: str,
+        message: str,
+        space: str | None = None,
+        field: str | None = None,
+    ) -> None:
         self.report.append(ValidationIssue(severity, code, message, space, field))
 
     # -- spaces ------------------------------------------------------------------------------
@@ -177,45 +204,78 @@ class _Repairer:
         for f in self.b.floors:
             for s in f.spaces:
                 if s.name in seen:
-                    raise FloorPlanError(f"duplicate space name {s.name!r}",
-                                         code="duplicate-space", space=s.name, field="name")
+                    raise FloorPlanError(
+                        f"duplicate space name {s.name!r}",
+                        code="duplicate-space",
+                        space=s.name,
+                        field="name",
+                    )
                 seen.add(s.name)
         floor_names = [f.name for f in self.b.floors]
         if len(set(floor_names)) != len(floor_names):
             dup = next(n for n in floor_names if floor_names.count(n) > 1)
-            raise FloorPlanError(f"duplicate floor name {dup!r}", code="duplicate-floor",
-                                 field="floor.name")
+            raise FloorPlanError(
+                f"duplicate floor name {dup!r}", code="duplicate-floor", field="floor.name"
+            )
 
     def repair_space(self, s: Space) -> Space:
         self.old_spaces[s.name] = s
         centroid = s.centroid
         if s.polygon is None:
             if not all(math.isfinite(c) for c in centroid):
-                raise FloorPlanError(f"space {s.name!r} has neither a polygon nor a centroid",
-                                     code="missing-geometry", space=s.name, field="centroid")
+                raise FloorPlanError(
+                    f"space {s.name!r} has neither a polygon nor a centroid",
+                    code="missing-geometry",
+                    space=s.name,
+                    field="centroid",
+                )
             if s.triangles:
-                self.add("error", "triangles-without-polygon",
-                         f"{len(s.triangles)} triangles dropped: the space has no polygon",
-                         s.name, "triangles")
+                self.add(
+                    "error",
+                    "triangles-without-polygon",
+                    f"{len(s.triangles)} triangles dropped: the space has no polygon",
+                    s.name,
+                    "triangles",
+                )
                 s = replace(s, triangles=())
             return s
         if s.polygon.is_empty:
-            raise FloorPlanError(f"space {s.name!r}: empty polygon", code="degenerate-polygon",
-                                 space=s.name, field="contour")
+            raise FloorPlanError(
+                f"space {s.name!r}: empty polygon",
+                code="degenerate-polygon",
+                space=s.name,
+                field="contour",
+            )
         pts = shapely.get_coordinates(s.polygon.exterior)  # (n, 2), z dropped
         if not np.isfinite(pts).all():
-            raise FloorPlanError(f"space {s.name!r} has non-finite contour coordinates",
-                                 code="invalid-coordinate", space=s.name, field="contour")
+            raise FloorPlanError(
+                f"space {s.name!r} has non-finite contour coordinates",
+                code="invalid-coordinate",
+                space=s.name,
+                field="contour",
+            )
         pts = pts[:-1] if len(pts) > 1 else pts  # shapely's closing point
         n = len(pts)
-        ring, new_idx, edge_map = _dedupe_ring(pts, self.o.point_tolerance) if n else (
-            pts, np.zeros(0, int), np.zeros(0, int))
+        ring, new_idx, edge_map = (
+            _dedupe_ring(pts, self.o.point_tolerance)
+            if n
+            else (pts, np.zeros(0, int), np.zeros(0, int))
+        )
         if len(ring) < n:
-            self.add("repaired", "duplicate-points",
-                     f"{n - len(ring)} duplicate contour point(s) removed", s.name, "contour")
+            self.add(
+                "repaired",
+                "duplicate-points",
+                f"{n - len(ring)} duplicate contour point(s) removed",
+                s.name,
+                "contour",
+            )
         if len(ring) < 3:
-            raise FloorPlanError(f"space {s.name!r}: polygon has fewer than 3 distinct points",
-                                 code="degenerate-polygon", space=s.name, field="contour")
+            raise FloorPlanError(
+                f"space {s.name!r}: polygon has fewer than 3 distinct points",
+                code="degenerate-polygon",
+                space=s.name,
+                field="contour",
+            )
         holes = [np.asarray(h.coords)[:, :2] for h in s.polygon.interiors]
         poly = Polygon(ring, holes) if len(ring) < n else s.polygon
         self.edge_maps[s.name] = edge_map
@@ -225,28 +285,41 @@ class _Repairer:
         if not all(math.isfinite(c) for c in centroid):
             c = poly.centroid
             centroid = (float(c.x), float(c.y))
-            self.add("repaired", "centroid-recomputed", "missing centroid recomputed",
-                     s.name, "centroid")
+            self.add(
+                "repaired", "centroid-recomputed", "missing centroid recomputed", s.name, "centroid"
+            )
         return replace(s, polygon=poly, triangles=tris, centroid=centroid)
 
-    def remap_triangles(self, s: Space, new_idx: np.ndarray, m: int
-                        ) -> tuple[tuple[int, int, int], ...]:
+    def remap_triangles(
+        self, s: Space, new_idx: np.ndarray, m: int
+    ) -> tuple[tuple[int, int, int], ...]:
         if not s.triangles:
             return ()
         t = np.asarray(s.triangles, dtype=np.int64).reshape(-1, 3)
         n = len(new_idx)
         bad = ((t < 0) | (t >= n)).any(axis=1)
         mapped = np.where(bad[:, None], -1, new_idx[np.clip(t, 0, max(n - 1, 0))])
-        degenerate = ~bad & ((mapped[:, 0] == mapped[:, 1]) | (mapped[:, 1] == mapped[:, 2])
-                             | (mapped[:, 0] == mapped[:, 2]))
+        degenerate = ~bad & (
+            (mapped[:, 0] == mapped[:, 1])
+            | (mapped[:, 1] == mapped[:, 2])
+            | (mapped[:, 0] == mapped[:, 2])
+        )
         if bad.any():
-            self.add("error", "triangle-index-out-of-range",
-                     f"{int(bad.sum())} triangle(s) referencing points outside 0..{n - 1} "
-                     "dropped", s.name, "triangles")
+            self.add(
+                "error",
+                "triangle-index-out-of-range",
+                f"{int(bad.sum())} triangle(s) referencing points outside 0..{n - 1} dropped",
+                s.name,
+                "triangles",
+            )
         if degenerate.any():
-            self.add("repaired", "degenerate-triangles",
-                     f"{int(degenerate.sum())} degenerate triangle(s) dropped", s.name,
-                     "triangles")
+            self.add(
+                "repaired",
+                "degenerate-triangles",
+                f"{int(degenerate.sum())} degenerate triangle(s) dropped",
+                s.name,
+                "triangles",
+            )
         ok = mapped[~bad & ~degenerate]
         out: list[tuple[int, int, int]] = []
         seen: set[frozenset[int]] = set()
@@ -259,48 +332,69 @@ class _Repairer:
             seen.add(key)
             out.append((int(tri[0]), int(tri[1]), int(tri[2])))
         if dups:
-            self.add("repaired", "duplicate-triangles", f"{dups} duplicate triangle(s) removed",
-                     s.name, "triangles")
+            self.add(
+                "repaired",
+                "duplicate-triangles",
+                f"{dups} duplicate triangle(s) removed",
+                s.name,
+                "triangles",
+            )
         return tuple(out)
 
-    def make_valid(self, s: Space, poly: Polygon, ring: np.ndarray,
-                   tris: tuple[tuple[int, int, int], ...]
-                   ) -> tuple[Polygon, tuple[tuple[int, int, int], ...]]:
+    def make_valid(
+        self, s: Space, poly: Polygon, ring: np.ndarray, tris: tuple[tuple[int, int, int], ...]
+    ) -> tuple[Polygon, tuple[tuple[int, int, int], ...]]:
         reason = shapely.is_valid_reason(poly)
         fixed = shapely.make_valid(poly)
-        parts = sorted((g for g in shapely.get_parts(fixed) if g.geom_type == "Polygon"
-                        and g.area > 0), key=lambda g: -g.area)
+        parts = sorted(
+            (g for g in shapely.get_parts(fixed) if g.geom_type == "Polygon" and g.area > 0),
+            key=lambda g: -g.area,
+        )
         area = abs(poly.area)
         tol = self.o.area_tolerance
         # one polygon of similar area: slivers (other parts) below tol x its area are dropped
         rest = sum(g.area for g in parts[1:])
-        ok = bool(parts) and area > 0 and rest <= tol * parts[0].area and (
-            abs(parts[0].area - area) <= tol * parts[0].area)
+        ok = (
+            bool(parts)
+            and area > 0
+            and rest <= tol * parts[0].area
+            and (abs(parts[0].area - area) <= tol * parts[0].area)
+        )
         if not ok:
             raise FloorPlanError(
                 f"space {s.name!r}: invalid polygon ({reason}) cannot be repaired "
                 f"(make_valid gives {len(parts)} polygon(s) of areas "
                 f"{[round(g.area, 3) for g in parts[:4]]}, contour area {area:.3f})",
-                code="invalid-polygon", space=s.name, field="contour")
+                code="invalid-polygon",
+                space=s.name,
+                field="contour",
+            )
         new = parts[0]
         new_ring = np.asarray(new.exterior.coords)[:-1, :2]
-        self.add("repaired", "polygon-made-valid",
-                 f"invalid polygon ({reason}) repaired with make_valid; area "
-                 f"{area:.3f} -> {new.area:.3f}"
-                 + (f", {len(parts) - 1} sliver(s) of {rest:.3g} m2 dropped" if rest else ""),
-                 s.name, "contour")
+        self.add(
+            "repaired",
+            "polygon-made-valid",
+            f"invalid polygon ({reason}) repaired with make_valid; area "
+            f"{area:.3f} -> {new.area:.3f}"
+            + (f", {len(parts) - 1} sliver(s) of {rest:.3g} m2 dropped" if rest else ""),
+            s.name,
+            "contour",
+        )
         self.remapped.add(s.name)
         # triangles: keep those whose three points are still contour points
         if tris:
             d = np.linalg.norm(ring[:, None, :] - new_ring[None, :, :], axis=2)
-            idx = np.where(d.min(axis=1) <= max(self.o.point_tolerance, 1e-9),
-                           d.argmin(axis=1), -1)
+            idx = np.where(d.min(axis=1) <= max(self.o.point_tolerance, 1e-9), d.argmin(axis=1), -1)
             t = idx[np.asarray(tris)]
             keep = (t >= 0).all(axis=1)
             if not keep.all():
-                self.add("error", "triangles-dropped",
-                         f"{int((~keep).sum())} triangle(s) dropped by the polygon repair",
-                         s.name, "triangles")
+                self.add(
+                    "error",
+                    "triangles-dropped",
+                    f"{int((~keep).sum())} triangle(s) dropped by the polygon repair",
+                    s.name,
+                    "triangles",
+                )
             tris = tuple(tuple(int(v) for v in row) for row in t[keep])
         return new, tris
 
@@ -321,32 +415,55 @@ class _Repairer:
         inter = shapely.area(shapely.intersection(geoms[i], geoms[j]))
         smaller = np.minimum(shapely.area(geoms[i]), shapely.area(geoms[j]))
         frac = inter / np.where(smaller > 0, smaller, 1.0)
-        for a, b, f, ar in zip(i[frac > self.o.overlap_tolerance].tolist(),
-                               j[frac > self.o.overlap_tolerance].tolist(),
-                               frac[frac > self.o.overlap_tolerance].tolist(),
-                               inter[frac > self.o.overlap_tolerance].tolist(), strict=True):
+        for a, b, f, ar in zip(
+            i[frac > self.o.overlap_tolerance].tolist(),
+            j[frac > self.o.overlap_tolerance].tolist(),
+            frac[frac > self.o.overlap_tolerance].tolist(),
+            inter[frac > self.o.overlap_tolerance].tolist(),
+            strict=True,
+        ):
             sa, sb = floor.spaces[idx[a]].name, floor.spaces[idx[b]].name
-            self.add("warning", "spaces-overlap",
-                     f"spaces {sa!r} and {sb!r} overlap by {ar:.3f} m2 ({100 * f:.1f} % of the "
-                     "smaller)", sa, "polygon")
+            self.add(
+                "warning",
+                "spaces-overlap",
+                f"spaces {sa!r} and {sb!r} overlap by {ar:.3f} m2 ({100 * f:.1f} % of the smaller)",
+                sa,
+                "polygon",
+            )
 
     # -- portals -----------------------------------------------------------------------------
 
-    def fix_portal(self, p: Portal, spaces: dict[str, Space], floor_of: dict[str, Floor]
-                   ) -> Portal | None:
+    def fix_portal(
+        self, p: Portal, spaces: dict[str, Space], floor_of: dict[str, Floor]
+    ) -> Portal | None:
         name = p.source
         where = f"portal {p.source}->{p.target}"
         if p.source not in spaces:
-            self.add("error", "unknown-source", f"{where}: source space does not exist; dropped",
-                     p.source, "portal.source")
+            self.add(
+                "error",
+                "unknown-source",
+                f"{where}: source space does not exist; dropped",
+                p.source,
+                "portal.source",
+            )
             return None
         if p.target not in spaces:
-            self.add("error", "unknown-target", f"{where}: target space does not exist; dropped",
-                     name, "portal.target")
+            self.add(
+                "error",
+                "unknown-target",
+                f"{where}: target space does not exist; dropped",
+                name,
+                "portal.target",
+            )
             return None
         if p.source == p.target:
-            self.add("error", "self-portal", f"{where}: portal onto its own space; dropped",
-                     name, "portal.target")
+            self.add(
+                "error",
+                "self-portal",
+                f"{where}: portal onto its own space; dropped",
+                name,
+                "portal.target",
+            )
             return None
         src = spaces[name]
         # edge index: through the dedupe map, or re-projected after make_valid
@@ -354,9 +471,13 @@ class _Repairer:
             old = self.old_spaces.get(name, src)
             n_old = len(old.contour)
             if old.polygon is None or not 0 <= p.edge_index < n_old:
-                self.add("error", "edge-index-out-of-range",
-                         f"{where}: edge index {p.edge_index} outside 0..{n_old - 1}; dropped",
-                         name, "portal.edge.index")
+                self.add(
+                    "error",
+                    "edge-index-out-of-range",
+                    f"{where}: edge index {p.edge_index} outside 0..{n_old - 1}; dropped",
+                    name,
+                    "portal.edge.index",
+                )
                 return None
             p = self.fix_params(p, name, where)
             if p is None:
@@ -370,51 +491,85 @@ class _Repairer:
                 if emap is not None:
                     e = int(emap[p.edge_index])
                     if e < 0:
-                        self.add("error", "portal-on-degenerate-edge",
-                                 f"{where}: lies on a zero-length edge {p.edge_index}; dropped",
-                                 name, "portal.edge.index")
+                        self.add(
+                            "error",
+                            "portal-on-degenerate-edge",
+                            f"{where}: lies on a zero-length edge {p.edge_index}; dropped",
+                            name,
+                            "portal.edge.index",
+                        )
                         return None
                     if e != p.edge_index:
                         p = replace(p, edge_index=e)
         elif not p.is_vertical:
-            self.add("warning", "portal-without-position",
-                     f"{where}: horizontal portal without an edge position", name,
-                     "portal.edge")
+            self.add(
+                "warning",
+                "portal-without-position",
+                f"{where}: horizontal portal without an edge position",
+                name,
+                "portal.edge",
+            )
         if p.is_vertical:
             lf, lt = floor_of[p.source].level, floor_of[p.target].level
             implied = Direction.UP if lt > lf else Direction.DOWN if lt < lf else None
             if p.direction is None and implied is not None:
                 p = replace(p, direction=implied)
-                self.add("repaired", "direction-inferred",
-                         f"{where}: missing direction set to {implied.value.upper()} from the "
-                         "floor levels", name, "portal.direction")
+                self.add(
+                    "repaired",
+                    "direction-inferred",
+                    f"{where}: missing direction set to {implied.value.upper()} from the "
+                    "floor levels",
+                    name,
+                    "portal.direction",
+                )
             elif implied is None:
-                self.add("warning", "vertical-same-level",
-                         f"{where}: vertical portal between spaces on the same level", name,
-                         "portal.target")
+                self.add(
+                    "warning",
+                    "vertical-same-level",
+                    f"{where}: vertical portal between spaces on the same level",
+                    name,
+                    "portal.target",
+                )
             elif p.direction is not implied:
-                self.add("warning", "direction-mismatch",
-                         f"{where}: direction {p.direction.value.upper()} but the target is "
-                         f"{'above' if implied is Direction.UP else 'below'}", name,
-                         "portal.direction")
+                self.add(
+                    "warning",
+                    "direction-mismatch",
+                    f"{where}: direction {p.direction.value.upper()} but the target is "
+                    f"{'above' if implied is Direction.UP else 'below'}",
+                    name,
+                    "portal.direction",
+                )
         else:
             if p.direction is not None:
-                self.add("repaired", "direction-dropped",
-                         f"{where}: horizontal portal had a direction; removed", name,
-                         "portal.direction")
+                self.add(
+                    "repaired",
+                    "direction-dropped",
+                    f"{where}: horizontal portal had a direction; removed",
+                    name,
+                    "portal.direction",
+                )
                 p = replace(p, direction=None)
             if floor_of[p.source].name != floor_of[p.target].name:
-                self.add("warning", "horizontal-across-floors",
-                         f"{where}: horizontal portal to a space on another floor", name,
-                         "portal.target")
+                self.add(
+                    "warning",
+                    "horizontal-across-floors",
+                    f"{where}: horizontal portal to a space on another floor",
+                    name,
+                    "portal.target",
+                )
         return p
 
     def fix_params(self, p: Portal, name: str, where: str) -> Portal | None:
         vals = {"param": p.param, "min_param": p.min_param, "max_param": p.max_param}
         for k, v in vals.items():
             if v is not None and not math.isfinite(v):
-                self.add("error", "invalid-param", f"{where}: {k} is not a number; dropped",
-                         name, f"portal.edge.{k.replace('_', '')}")
+                self.add(
+                    "error",
+                    "invalid-param",
+                    f"{where}: {k} is not a number; dropped",
+                    name,
+                    f"portal.edge.{k.replace('_', '')}",
+                )
                 return None
         changes: dict[str, float | None] = {}
         for k, v in vals.items():
@@ -422,41 +577,71 @@ class _Repairer:
                 c = min(max(v, 0.0), 1.0)
                 changes[k] = c
                 vals[k] = c
-                self.add("repaired", "param-clamped", f"{where}: {k} {v:g} clamped to {c:g}",
-                         name, f"portal.edge.{k.replace('_', '')}")
+                self.add(
+                    "repaired",
+                    "param-clamped",
+                    f"{where}: {k} {v:g} clamped to {c:g}",
+                    name,
+                    f"portal.edge.{k.replace('_', '')}",
+                )
         lo, hi = vals["min_param"], vals["max_param"]
         if lo is not None and hi is not None and lo > hi:
             changes["min_param"], changes["max_param"] = hi, lo
-            self.add("repaired", "params-swapped", f"{where}: minparam > maxparam; swapped",
-                     name, "portal.edge.minparam")
+            self.add(
+                "repaired",
+                "params-swapped",
+                f"{where}: minparam > maxparam; swapped",
+                name,
+                "portal.edge.minparam",
+            )
         if (lo is None) != (hi is None):
             v = lo if lo is not None else hi
             changes["min_param"] = changes["max_param"] = v
-            self.add("repaired", "param-completed",
-                     f"{where}: only one of minparam/maxparam given; used for both", name,
-                     "portal.edge.minparam")
+            self.add(
+                "repaired",
+                "param-completed",
+                f"{where}: only one of minparam/maxparam given; used for both",
+                name,
+                "portal.edge.minparam",
+            )
             lo = hi = v
         if p.kind is PortalKind.EXPLICIT and vals["param"] is None:
             if lo is not None and hi is not None:
                 changes["param"] = 0.5 * (min(lo, hi) + max(lo, hi))
-                self.add("repaired", "param-from-range",
-                         f"{where}: explicit portal without param; centre of its range used",
-                         name, "portal.edge.param")
+                self.add(
+                    "repaired",
+                    "param-from-range",
+                    f"{where}: explicit portal without param; centre of its range used",
+                    name,
+                    "portal.edge.param",
+                )
             else:
-                self.add("warning", "portal-without-position",
-                         f"{where}: explicit portal edge without param", name,
-                         "portal.edge.param")
+                self.add(
+                    "warning",
+                    "portal-without-position",
+                    f"{where}: explicit portal edge without param",
+                    name,
+                    "portal.edge.param",
+                )
         if p.kind is PortalKind.IMPLICIT and lo is None:
             if vals["param"] is not None:
                 changes["min_param"] = changes["max_param"] = vals["param"]
-                self.add("repaired", "range-from-param",
-                         f"{where}: implicit portal with a single param; used as its range",
-                         name, "portal.edge.minparam")
+                self.add(
+                    "repaired",
+                    "range-from-param",
+                    f"{where}: implicit portal with a single param; used as its range",
+                    name,
+                    "portal.edge.minparam",
+                )
             else:
                 changes["min_param"], changes["max_param"] = 0.0, 1.0
-                self.add("repaired", "range-defaulted",
-                         f"{where}: implicit portal without params; whole edge assumed", name,
-                         "portal.edge.minparam")
+                self.add(
+                    "repaired",
+                    "range-defaulted",
+                    f"{where}: implicit portal without params; whole edge assumed",
+                    name,
+                    "portal.edge.minparam",
+                )
         return replace(p, **changes) if changes else p
 
     def reproject(self, p: Portal, old: Space, new: Space, where: str) -> Portal | None:
@@ -472,13 +657,19 @@ class _Repairer:
         if len(t) == 1:
             return replace(p, edge_index=e, param=float(t[0]))
         lo, hi = float(t.min()), float(t.max())
-        return replace(p, edge_index=e, min_param=lo, max_param=hi,
-                       param=p.param if p.param is None else 0.5 * (lo + hi))
+        return replace(
+            p,
+            edge_index=e,
+            min_param=lo,
+            max_param=hi,
+            param=p.param if p.param is None else 0.5 * (lo + hi),
+        )
 
     # -- partners ----------------------------------------------------------------------------
 
-    def check_partners(self, portals: list[Portal], spaces: dict[str, Space],
-                       floor_of: dict[str, Floor]) -> list[Portal]:
+    def check_partners(
+        self, portals: list[Portal], spaces: dict[str, Space], floor_of: dict[str, Floor]
+    ) -> list[Portal]:
         by_pair: dict[tuple[str, str], list[Portal]] = defaultdict(list)
         for p in portals:
             by_pair[(p.source, p.target)].append(p)
@@ -494,26 +685,47 @@ class _Repairer:
                 if made is not None:
                     extra.append(made)
                     by_pair[(made.source, made.target)].append(made)
-                    self.add("repaired", "partner-synthesised",
-                             f"{where}: missing reverse portal {p.target}->{p.source} created",
-                             p.target, "portal")
+                    self.add(
+                        "repaired",
+                        "partner-synthesised",
+                        f"{where}: missing reverse portal {p.target}->{p.source} created",
+                        p.target,
+                        "portal",
+                    )
                 else:
-                    self.add("warning", "missing-partner",
-                             f"{where}: no reverse portal {p.target}->{p.source}", p.source,
-                             "portal.target")
+                    self.add(
+                        "warning",
+                        "missing-partner",
+                        f"{where}: no reverse portal {p.target}->{p.source}",
+                        p.source,
+                        "portal.target",
+                    )
                 continue
             same = [q for q in back if q.kind is p.kind]
             if not same:
-                self.add("warning", "partner-kind-mismatch",
-                         f"{where}: the reverse portal(s) are {sorted({q.kind.value for q in back})}"
-                         f", not {p.kind.value}", p.source, "portal.type")
+                self.add(
+                    "warning",
+                    "partner-kind-mismatch",
+                    f"{where}: the reverse portal(s) are {sorted({q.kind.value for q in back})}"
+                    f", not {p.kind.value}",
+                    p.source,
+                    "portal.type",
+                )
                 continue
             if p.is_vertical:
-                if not any(q.direction is not None and p.direction is not None
-                           and q.direction is not p.direction for q in same):
-                    self.add("warning", "partner-direction-mismatch",
-                             f"{where}: the reverse portal does not have the opposite direction",
-                             p.source, "portal.direction")
+                if not any(
+                    q.direction is not None
+                    and p.direction is not None
+                    and q.direction is not p.direction
+                    for q in same
+                ):
+                    self.add(
+                        "warning",
+                        "partner-direction-mismatch",
+                        f"{where}: the reverse portal does not have the opposite direction",
+                        p.source,
+                        "portal.direction",
+                    )
                 continue
             mine = xy[id(p)]
             theirs = [xy.get(id(q)) for q in same]
@@ -523,13 +735,19 @@ class _Repairer:
             if not cand:
                 continue
             th = np.stack(cand)  # (m, L, 2); segments match in either orientation
-            d = np.minimum(np.linalg.norm(th - mine, axis=2).max(axis=1),
-                           np.linalg.norm(th[:, ::-1] - mine, axis=2).max(axis=1))
+            d = np.minimum(
+                np.linalg.norm(th - mine, axis=2).max(axis=1),
+                np.linalg.norm(th[:, ::-1] - mine, axis=2).max(axis=1),
+            )
             best = float(d.min())
             if best > tol + 1e-9:
-                self.add("warning", "partner-position-mismatch",
-                         f"{where}: reverse portal is {best:.3f} m away (tolerance {tol} m)",
-                         p.source, "portal.edge")
+                self.add(
+                    "warning",
+                    "partner-position-mismatch",
+                    f"{where}: reverse portal is {best:.3f} m away (tolerance {tol} m)",
+                    p.source,
+                    "portal.edge",
+                )
         return extra
 
     def points(self, p: Portal, spaces: dict[str, Space]) -> np.ndarray | None:
@@ -541,8 +759,9 @@ class _Repairer:
             c = self.contours[p.source] = s.contour
         return portal_points(s, p, c)
 
-    def check_on_targets(self, portals: list[Portal], spaces: dict[str, Space],
-                         xy: dict[int, np.ndarray | None]) -> None:
+    def check_on_targets(
+        self, portals: list[Portal], spaces: dict[str, Space], xy: dict[int, np.ndarray | None]
+    ) -> None:
         """Horizontal portals should lie on their target's boundary (a shared wall): one
         vectorised distance call over every portal end point."""
         owner, pts, bounds = [], [], []
@@ -564,15 +783,22 @@ class _Repairer:
         np.maximum.at(worst, np.asarray(owner), d)
         for k in np.flatnonzero(worst > self.o.partner_tolerance + 1e-9).tolist():
             p = portals[k]
-            self.add("warning", "portal-off-target",
-                     f"portal {p.source}->{p.target}: the portal is {worst[k]:.3f} m from the "
-                     f"target's boundary (tolerance {self.o.partner_tolerance} m)", p.source,
-                     "portal.edge")
+            self.add(
+                "warning",
+                "portal-off-target",
+                f"portal {p.source}->{p.target}: the portal is {worst[k]:.3f} m from the "
+                f"target's boundary (tolerance {self.o.partner_tolerance} m)",
+                p.source,
+                "portal.edge",
+            )
 
     def synthesize(self, p: Portal, spaces: dict[str, Space]) -> Portal | None:
         if p.is_vertical:
-            d = None if p.direction is None else (
-                Direction.DOWN if p.direction is Direction.UP else Direction.UP)
+            d = (
+                None
+                if p.direction is None
+                else (Direction.DOWN if p.direction is Direction.UP else Direction.UP)
+            )
             return Portal(p.target, p.source, p.kind, direction=d)
         pts = portal_points(spaces[p.source], p)
         tgt = spaces[p.target]
@@ -585,20 +811,28 @@ class _Repairer:
         t = (pts - a) @ ab / max(float(ab @ ab), 1e-300)
         proj = a + np.clip(t, 0, 1)[:, None] * ab
         if dist > self.o.partner_tolerance or (
-                np.linalg.norm(proj - pts, axis=1).max() > self.o.partner_tolerance):
+            np.linalg.norm(proj - pts, axis=1).max() > self.o.partner_tolerance
+        ):
             return None
         t = np.clip(t, 0.0, 1.0)
         if len(t) == 1:
             return Portal(p.target, p.source, p.kind, edge_index=e, param=float(t[0]))
-        return Portal(p.target, p.source, p.kind, edge_index=e, min_param=float(t.min()),
-                      max_param=float(t.max()))
+        return Portal(
+            p.target,
+            p.source,
+            p.kind,
+            edge_index=e,
+            min_param=float(t.min()),
+            max_param=float(t.max()),
+        )
 
     # -- driver ------------------------------------------------------------------------------
 
     def run(self) -> Building:
         self.check_names()
-        floors = [replace(f, spaces=tuple(self.repair_space(s) for s in f.spaces))
-                  for f in self.b.floors]
+        floors = [
+            replace(f, spaces=tuple(self.repair_space(s) for s in f.spaces)) for f in self.b.floors
+        ]
         for f in floors:
             self.check_overlaps(f)
         spaces = {s.name: s for f in floors for s in f.spaces}
@@ -610,18 +844,27 @@ class _Repairer:
                 if q is None:
                     continue
                 if floor_of[q.source].name != f.name:
-                    self.add("repaired", "portal-floor",
-                             f"portal {q.source}->{q.target} listed on floor {f.name!r}, moved "
-                             f"to {floor_of[q.source].name!r}", q.source, "portal.source")
+                    self.add(
+                        "repaired",
+                        "portal-floor",
+                        f"portal {q.source}->{q.target} listed on floor {f.name!r}, moved "
+                        f"to {floor_of[q.source].name!r}",
+                        q.source,
+                        "portal.source",
+                    )
                 fixed.append(q)
         seen: set[tuple] = set()
         unique: list[Portal] = []
         for p in fixed:
             k = _portal_key(p)
             if k in seen:
-                self.add("repaired", "duplicate-portal",
-                         f"duplicate portal {p.source}->{p.target} ({p.kind.value}) removed",
-                         p.source, "portal")
+                self.add(
+                    "repaired",
+                    "duplicate-portal",
+                    f"duplicate portal {p.source}->{p.target} ({p.kind.value}) removed",
+                    p.source,
+                    "portal",
+                )
                 continue
             seen.add(k)
             unique.append(p)
@@ -634,8 +877,9 @@ class _Repairer:
         return replace(self.b, floors=tuple(out))
 
 
-def validate_and_repair(building: Building, *, options: RepairOptions | None = None,
-                        **kwargs: float | bool) -> ImportResult:
+def validate_and_repair(
+    building: Building, *, options: RepairOptions | None = None, **kwargs: float | bool
+) -> ImportResult:
     """Validate ``building`` and repair what can be repaired; see the module docstring.
 
     Tolerances come from ``options`` (a :class:`RepairOptions`) or keyword overrides of its

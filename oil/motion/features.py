@@ -31,11 +31,27 @@ from oil.motion.preprocess import PreprocessConfig, Preprocessed, lowpass, prepr
 from oil.motion.sensor_log import SensorLog
 
 EQUAL, SYMMETRIC, DISCRETE, QUANTILE = "equal", "symmetric", "discrete", "quantile"
-THESIS_FEATURES = frozenset({
-    "acc_range", "acc_var", "acc_dev", "acc_median", "acc_hlh", "acc_peakf", "acc_peakm",
-    "yaw_mean", "yaw_maxpos", "yaw_minneg", "yaw_net", "gyro_over", "az_halfdiff",
-    "acc_updown", "acc_downup", "pres_net", "pres_halfdiff",
-})
+THESIS_FEATURES = frozenset(
+    {
+        "acc_range",
+        "acc_var",
+        "acc_dev",
+        "acc_median",
+        "acc_hlh",
+        "acc_peakf",
+        "acc_peakm",
+        "yaw_mean",
+        "yaw_maxpos",
+        "yaw_minneg",
+        "yaw_net",
+        "gyro_over",
+        "az_halfdiff",
+        "acc_updown",
+        "acc_downup",
+        "pres_net",
+        "pres_halfdiff",
+    }
+)
 
 
 @dataclass(frozen=True)
@@ -63,7 +79,9 @@ class FeatureConfig:
 
     def __post_init__(self) -> None:
         if self.feature_set not in ("thesis", "extended"):
-            raise ValueError(f"feature_set must be 'thesis' or 'extended', not {self.feature_set!r}")
+            raise ValueError(
+                f"feature_set must be 'thesis' or 'extended', not {self.feature_set!r}"
+            )
         if self.n_bins < 2:
             raise ValueError("n_bins must be >= 2")
         if not self.windows or not self.long_windows:
@@ -126,8 +144,9 @@ class _Windows:
         return csum[hi] - csum[lo]
 
 
-def _spectral_peak(win: np.ndarray, rate: float, nfft: int, band: tuple[float, float]
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def _spectral_peak(
+    win: np.ndarray, rate: float, nfft: int, band: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray]:
     """Peak frequency (Hz) and magnitude of the spectrum of each window row."""
     W = win.shape[1]
     n = max(nfft, 1 << int(np.ceil(np.log2(W))))
@@ -142,8 +161,9 @@ def _spectral_peak(win: np.ndarray, rate: float, nfft: int, band: tuple[float, f
     return f[band_m][k], sb[np.arange(len(sb)), k]
 
 
-def _pattern_events(x: np.ndarray, baseline: np.ndarray, thr: float
-                    ) -> tuple[np.ndarray, np.ndarray]:
+def _pattern_events(
+    x: np.ndarray, baseline: np.ndarray, thr: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Per-sample indicators of up-down (+ then -) and down-up transitions with hysteresis."""
     d = x - baseline
     s = np.where(d > thr, 1, np.where(d < -thr, -1, 0))
@@ -160,9 +180,12 @@ def _csum(x: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(x)])
 
 
-def extract(log: SensorLog, cfg: FeatureConfig | None = None,
-            pre: Preprocessed | None = None, hard_iron: np.ndarray | None = None
-            ) -> FeatureTable:
+def extract(
+    log: SensorLog,
+    cfg: FeatureConfig | None = None,
+    pre: Preprocessed | None = None,
+    hard_iron: np.ndarray | None = None,
+) -> FeatureTable:
     """Table 6.1 features of every frame of ``log`` (``NaN`` where a sensor is missing)."""
     cfg = cfg or FeatureConfig()
     p = pre if pre is not None else preprocess(log, cfg.preprocess, hard_iron=hard_iron)
@@ -192,9 +215,12 @@ def extract(log: SensorLog, cfg: FeatureConfig | None = None,
         # high-low-high pattern of the LPF magnitude's range over window thirds (note h)
         W = a.shape[1]
         th = max(1, W // 3)
-        r1, r2, r3 = np.ptp(a[:, :th], 1), np.ptp(a[:, th:W - th], 1), np.ptp(a[:, W - th:], 1)
-        add(f"acc_hlh@{tau}", DISCRETE,
-            ((r1 > cfg.hlh_high) & (r3 > cfg.hlh_high) & (r2 < cfg.hlh_low)).astype(float))
+        r1, r2, r3 = np.ptp(a[:, :th], 1), np.ptp(a[:, th : W - th], 1), np.ptp(a[:, W - th :], 1)
+        add(
+            f"acc_hlh@{tau}",
+            DISCRETE,
+            ((r1 > cfg.hlh_high) & (r3 > cfg.hlh_high) & (r2 < cfg.hlh_low)).astype(float),
+        )
         pf, pm = _spectral_peak(win.gather(p.acc_mag, tau), p.rate_hz, cfg.nfft, cfg.band_hz)
         add(f"acc_peakf@{tau}", DISCRETE, np.round(pf / 0.5))
         add(f"acc_peakm@{tau}", EQUAL, pm)
@@ -207,8 +233,13 @@ def extract(log: SensorLog, cfg: FeatureConfig | None = None,
             g = win.gather(p.gyro_l1, tau)
             add(f"gyro_over@{tau}", EQUAL, (g > gthr).mean(axis=1))
         else:
-            for n_, k_ in (("yaw_mean", SYMMETRIC), ("yaw_maxpos", EQUAL), ("yaw_minneg", EQUAL),
-                           ("yaw_net", SYMMETRIC), ("gyro_over", EQUAL)):
+            for n_, k_ in (
+                ("yaw_mean", SYMMETRIC),
+                ("yaw_maxpos", EQUAL),
+                ("yaw_minneg", EQUAL),
+                ("yaw_net", SYMMETRIC),
+                ("gyro_over", EQUAL),
+            ):
                 add(f"{n_}@{tau}", k_, nan())
         if p.azimuth is not None:
             z = win.gather(p.azimuth, tau)
@@ -245,8 +276,17 @@ def extract(log: SensorLog, cfg: FeatureConfig | None = None,
     if cfg.feature_set == "extended" and cfg.log_relative:
         _relative_cadence(add, cols, cfg)
     if cfg.extended_binning == "quantile":
-        cols = [(n, QUANTILE if (k == EQUAL or n.startswith("rel_up"))
-                 and n.rsplit("@", 1)[0] not in THESIS_FEATURES else k, v) for n, k, v in cols]
+        cols = [
+            (
+                n,
+                QUANTILE
+                if (k == EQUAL or n.startswith("rel_up"))
+                and n.rsplit("@", 1)[0] not in THESIS_FEATURES
+                else k,
+                v,
+            )
+            for n, k, v in cols
+        ]
     names, kinds, vals = zip(*cols) if cols else ((), (), ())
     values = np.stack(vals, axis=1) if vals else np.zeros((nf, 0))
     return FeatureTable(tuple(names), tuple(kinds), values, frame_t)
@@ -301,8 +341,11 @@ def _gait_reference(p: Preprocessed, cfg: FeatureConfig) -> dict | None:
         return None
     up = np.median(p.up[gait], axis=0)
     up /= max(np.linalg.norm(up), 1e-9)
-    return {"up": up, "vert_std": float(np.std(p.acc_vert[gait])),
-            "horiz_std": float(np.std(p.acc_horiz[gait]))}
+    return {
+        "up": up,
+        "vert_std": float(np.std(p.acc_vert[gait])),
+        "horiz_std": float(np.std(p.acc_horiz[gait])),
+    }
 
 
 def _relative(add, p: Preprocessed, win: _Windows, tau: int, rel: dict | None, nan) -> None:
@@ -316,10 +359,16 @@ def _relative(add, p: Preprocessed, win: _Windows, tau: int, rel: dict | None, n
     add(f"rel_tilt@{tau}", EQUAL, np.degrees(win.gather(np.arccos(cosang), tau).mean(axis=1)))
     for k, ax in enumerate("xyz"):
         add(f"rel_up_{ax}@{tau}", SYMMETRIC, win.gather(d[:, k], tau).mean(axis=1))
-    add(f"rel_vert_std@{tau}", EQUAL,
-        win.gather(p.acc_vert, tau).std(axis=1) / max(rel["vert_std"], 1e-6))
-    add(f"rel_horiz_std@{tau}", EQUAL,
-        win.gather(p.acc_horiz, tau).std(axis=1) / max(rel["horiz_std"], 1e-6))
+    add(
+        f"rel_vert_std@{tau}",
+        EQUAL,
+        win.gather(p.acc_vert, tau).std(axis=1) / max(rel["vert_std"], 1e-6),
+    )
+    add(
+        f"rel_horiz_std@{tau}",
+        EQUAL,
+        win.gather(p.acc_horiz, tau).std(axis=1) / max(rel["horiz_std"], 1e-6),
+    )
 
 
 def _relative_cadence(add, cols: list, cfg: FeatureConfig) -> None:
@@ -395,8 +444,12 @@ class Binner:
         return out
 
     def to_dict(self) -> dict:
-        return {"n_bins": self.n_bins, "percentiles": list(self.percentiles),
-                "edges": self.edges_, "kinds": self.kinds_}
+        return {
+            "n_bins": self.n_bins,
+            "percentiles": list(self.percentiles),
+            "edges": self.edges_,
+            "kinds": self.kinds_,
+        }
 
     @classmethod
     def from_dict(cls, d: dict) -> Binner:

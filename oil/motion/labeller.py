@@ -55,9 +55,14 @@ class MotionLabeller:
         Base feature-name pairs whose bins are conjoined at every shared window.
     """
 
-    def __init__(self, c1: float = 0.05, c2: float = 0.3, max_iterations: int = 150,
-                 feature_config: FeatureConfig | None = None,
-                 conjunctions: Sequence[tuple[str, str]] = ()) -> None:
+    def __init__(
+        self,
+        c1: float = 0.05,
+        c2: float = 0.3,
+        max_iterations: int = 150,
+        feature_config: FeatureConfig | None = None,
+        conjunctions: Sequence[tuple[str, str]] = (),
+    ) -> None:
         self.c1 = c1
         self.c2 = c2
         self.max_iterations = max_iterations
@@ -89,8 +94,12 @@ class MotionLabeller:
         return rows
 
     # -- fit / predict -----------------------------------------------------------------
-    def fit(self, logs: Sequence[SensorLog], labels: Sequence[np.ndarray],
-            tables: Sequence[FeatureTable] | None = None) -> MotionLabeller:
+    def fit(
+        self,
+        logs: Sequence[SensorLog],
+        labels: Sequence[np.ndarray],
+        tables: Sequence[FeatureTable] | None = None,
+    ) -> MotionLabeller:
         """Train on logs with per-frame labels (``""`` = unlabelled, not trained on)."""
         if len(logs) != len(labels) or not logs:
             raise ValueError("fit needs as many label sequences as logs (at least one)")
@@ -110,9 +119,14 @@ class MotionLabeller:
                 seen.update(lab[a:b].tolist())
         if not seen:
             raise ValueError("no labelled frames to train on")
-        trainer.set_params({"c1": self.c1, "c2": self.c2,
-                            "max_iterations": self.max_iterations,
-                            "feature.possible_transitions": True})
+        trainer.set_params(
+            {
+                "c1": self.c1,
+                "c2": self.c2,
+                "max_iterations": self.max_iterations,
+                "feature.possible_transitions": True,
+            }
+        )
         fd, tmp = tempfile.mkstemp(suffix=".crfsuite")
         os.close(fd)
         try:
@@ -147,21 +161,32 @@ class MotionLabeller:
         self._check()
         attrs = self._attrs(self.features(log))
         self.tagger_.set(attrs)
-        m = np.array([[self.tagger_.marginal(c, i) for c in self.classes_]
-                      for i in range(len(attrs))])
+        m = np.array(
+            [[self.tagger_.marginal(c, i) for c in self.classes_] for i in range(len(attrs))]
+        )
         return self.classes_, m
 
     # -- persistence -----------------------------------------------------------------
     def get_params(self) -> dict:
         cfg = dataclasses.asdict(self._cfg)
-        return {"c1": self.c1, "c2": self.c2, "max_iterations": self.max_iterations,
-                "feature_config": cfg, "conjunctions": [list(p) for p in self.conjunctions]}
+        return {
+            "c1": self.c1,
+            "c2": self.c2,
+            "max_iterations": self.max_iterations,
+            "feature_config": cfg,
+            "conjunctions": [list(p) for p in self.conjunctions],
+        }
 
     def save(self, path: str | Path) -> None:
         """Write the fitted model as one zip file."""
         self._check()
-        meta = {"format": FORMAT, "params": self.get_params(), "binner": self.binner_.to_dict(),
-                "feature_names": list(self.feature_names_), "classes": list(self.classes_)}
+        meta = {
+            "format": FORMAT,
+            "params": self.get_params(),
+            "binner": self.binner_.to_dict(),
+            "feature_names": list(self.feature_names_),
+            "classes": list(self.classes_),
+        }
         with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("model.crfsuite", self.model_bytes_)
             z.writestr("params.json", json.dumps(meta, indent=1))
@@ -183,8 +208,13 @@ class MotionLabeller:
         for k, v in fc.items():
             if isinstance(v, list):
                 fc[k] = tuple(v)
-        obj = cls(p["c1"], p["c2"], p["max_iterations"], FeatureConfig(**fc),
-                  [tuple(c) for c in p["conjunctions"]])
+        obj = cls(
+            p["c1"],
+            p["c2"],
+            p["max_iterations"],
+            FeatureConfig(**fc),
+            [tuple(c) for c in p["conjunctions"]],
+        )
         obj.binner_ = Binner.from_dict(meta["binner"])
         obj.feature_names_ = tuple(meta["feature_names"])
         obj.model_bytes_ = model

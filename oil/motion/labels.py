@@ -37,9 +37,11 @@ class Motion:
             if (self.principal, self.lateral, self.vertical) != (None, None, None):
                 raise ValueError("an Auxiliary action excludes the basic components (§6.1.1)")
             return
-        for value, allowed, axis in ((self.principal, PRINCIPAL, "principal"),
-                                     (self.lateral, LATERAL, "lateral"),
-                                     (self.vertical, VERTICAL, "vertical")):
+        for value, allowed, axis in (
+            (self.principal, PRINCIPAL, "principal"),
+            (self.lateral, LATERAL, "lateral"),
+            (self.vertical, VERTICAL, "vertical"),
+        ):
             if value not in allowed:
                 raise ValueError(f"{axis} {value!r} not in {allowed}")
 
@@ -94,9 +96,18 @@ def component(labels: np.ndarray | list[str], axis: str) -> np.ndarray:
 # HAPT activity ids (README) -> motion labels. Postural transitions map onto the thesis's
 # SittingDown (towards a lower posture) and StandingUp (towards a higher one).
 HAPT_NAMES = {
-    1: "walking", 2: "walking upstairs", 3: "walking downstairs", 4: "sitting",
-    5: "standing", 6: "lying", 7: "stand-to-sit", 8: "sit-to-stand", 9: "sit-to-lie",
-    10: "lie-to-sit", 11: "stand-to-lie", 12: "lie-to-stand",
+    1: "walking",
+    2: "walking upstairs",
+    3: "walking downstairs",
+    4: "sitting",
+    5: "standing",
+    6: "lying",
+    7: "stand-to-sit",
+    8: "sit-to-stand",
+    9: "sit-to-lie",
+    10: "lie-to-sit",
+    11: "stand-to-lie",
+    12: "lie-to-stand",
 }
 HAPT_TO_MOTION = {
     1: motion("Walking"),
@@ -130,7 +141,7 @@ def write_intervals(intervals: list[tuple[float, float, str]], path) -> None:
     """Label file: header ``start_s,end_s,label`` then one labelled interval a row."""
     from pathlib import Path
 
-    rows = ["start_s,end_s,label"] + [f"{a:.4f},{b:.4f},\"{lab}\"" for a, b, lab in intervals]
+    rows = ["start_s,end_s,label"] + [f'{a:.4f},{b:.4f},"{lab}"' for a, b, lab in intervals]
     Path(path).write_text("\n".join(rows) + "\n")
 
 

@@ -27,7 +27,7 @@ def compensate(true: np.ndarray, pred: np.ndarray, tolerance: int = 2) -> np.nda
     hit = np.zeros(n, dtype=bool)
     for k in range(-tolerance, tolerance + 1):
         lo, hi = max(0, -k), min(n, n - k)
-        src = true[lo + k:hi + k]
+        src = true[lo + k : hi + k]
         hit[lo:hi] |= (src == pred[lo:hi]) & (src != UNLABELLED)
     out = true.copy()
     keep = true != UNLABELLED
@@ -62,8 +62,9 @@ class Scores:
         return float(np.trace(self.confusion) / max(self.confusion.sum(), 1))
 
 
-def confusion(true: np.ndarray, pred: np.ndarray,
-              classes: tuple[str, ...] | None = None) -> tuple[tuple[str, ...], np.ndarray]:
+def confusion(
+    true: np.ndarray, pred: np.ndarray, classes: tuple[str, ...] | None = None
+) -> tuple[tuple[str, ...], np.ndarray]:
     """Confusion matrix over labelled frames; ``classes`` sorted by true frequency."""
     true = np.asarray(true, dtype=object)
     pred = np.asarray(pred, dtype=object)
@@ -83,8 +84,9 @@ def confusion(true: np.ndarray, pred: np.ndarray,
     return classes, cm
 
 
-def scores(true: np.ndarray, pred: np.ndarray, tolerance: int = 0,
-           classes: tuple[str, ...] | None = None) -> Scores:
+def scores(
+    true: np.ndarray, pred: np.ndarray, tolerance: int = 0, classes: tuple[str, ...] | None = None
+) -> Scores:
     """Per-class precision/recall/F (Eq. 6.3-6.5); ``tolerance=2`` for compensated."""
     if len(true) != len(pred):
         raise ValueError(f"true has {len(true)} frames, pred {len(pred)}")
@@ -109,22 +111,32 @@ def report(true: np.ndarray, pred: np.ndarray, tolerance: int = 2) -> dict:
     s0 = scores(true, pred, 0)
     s2 = scores(true, pred, tolerance, s0.classes)
     per_class = {
-        c: {"support": int(s0.support[i]),
-            "precision": float(s2.precision[i]), "recall": float(s2.recall[i]),
+        c: {
+            "support": int(s0.support[i]),
+            "precision": float(s2.precision[i]),
+            "recall": float(s2.recall[i]),
             "f": float(s2.f[i]),
             "precision_uncompensated": float(s0.precision[i]),
-            "recall_uncompensated": float(s0.recall[i]), "f_uncompensated": float(s0.f[i])}
-        for i, c in enumerate(s0.classes) if s0.support[i] > 0 or s0.confusion[:, i].sum() > 0
+            "recall_uncompensated": float(s0.recall[i]),
+            "f_uncompensated": float(s0.f[i]),
+        }
+        for i, c in enumerate(s0.classes)
+        if s0.support[i] > 0 or s0.confusion[:, i].sum() > 0
     }
     return {
         "n_frames": int(s0.support.sum()),
-        "f_compensated": s2.weighted("f"), "f_uncompensated": s0.weighted("f"),
-        "precision": s2.weighted("precision"), "recall": s2.weighted("recall"),
+        "f_compensated": s2.weighted("f"),
+        "f_uncompensated": s0.weighted("f"),
+        "precision": s2.weighted("precision"),
+        "recall": s2.weighted("recall"),
         "precision_uncompensated": s0.weighted("precision"),
         "recall_uncompensated": s0.weighted("recall"),
-        "f_macro": s2.macro("f"), "f_macro_uncompensated": s0.macro("f"),
-        "accuracy": s0.accuracy, "accuracy_compensated": s2.accuracy,
+        "f_macro": s2.macro("f"),
+        "f_macro_uncompensated": s0.macro("f"),
+        "accuracy": s0.accuracy,
+        "accuracy_compensated": s2.accuracy,
         "tolerance_frames": tolerance,
         "per_class": per_class,
-        "classes": list(s0.classes), "confusion": s0.confusion.tolist(),
+        "classes": list(s0.classes),
+        "confusion": s0.confusion.tolist(),
     }

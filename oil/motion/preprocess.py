@@ -29,8 +29,9 @@ class PreprocessConfig:
     zero_phase: bool = False
 
 
-def lowpass(x: np.ndarray, rate_hz: float, cutoff_hz: float, order: int = 3,
-            zero_phase: bool = False) -> np.ndarray:
+def lowpass(
+    x: np.ndarray, rate_hz: float, cutoff_hz: float, order: int = 3, zero_phase: bool = False
+) -> np.ndarray:
     """Butterworth low-pass along axis 0; initial state settled on the first sample."""
     x = np.asarray(x, dtype=np.float64)
     nyq = 0.5 * rate_hz
@@ -50,8 +51,7 @@ def lowpass(x: np.ndarray, rate_hz: float, cutoff_hz: float, order: int = 3,
 
 def resample(s: Stream, t: np.ndarray) -> np.ndarray:
     """Linear interpolation of each column of ``s`` at times ``t`` (held at the ends)."""
-    return np.stack([np.interp(t, s.t, s.values[:, j]) for j in range(s.values.shape[1])],
-                    axis=1)
+    return np.stack([np.interp(t, s.t, s.values[:, j]) for j in range(s.values.shape[1])], axis=1)
 
 
 def gravity_direction(acc: np.ndarray, rate_hz: float, cfg: PreprocessConfig) -> np.ndarray:
@@ -131,8 +131,9 @@ class Preprocessed:
     pressure: np.ndarray | None  # LPF pressure (Pa), on the acc clock
 
 
-def preprocess(log: SensorLog, cfg: PreprocessConfig | None = None,
-               hard_iron: np.ndarray | None = None) -> Preprocessed:
+def preprocess(
+    log: SensorLog, cfg: PreprocessConfig | None = None, hard_iron: np.ndarray | None = None
+) -> Preprocessed:
     """Run §6.4.2 on ``log``. Missing sensors give ``None`` signals."""
     cfg = cfg or PreprocessConfig()
     t = log.acc.t
@@ -162,6 +163,6 @@ def preprocess(log: SensorLog, cfg: PreprocessConfig | None = None,
     if log.pressure is not None:
         p = resample(log.pressure, t)[:, 0] * 100.0
         pres = lp(p, cfg.pressure_hz)
-    return Preprocessed(t, rate, acc, mag_f, mag_h, up, acc_vert, horiz, gyro_l1, gyro_tilt,
-                        yaw, yaw_h,
-                        az, pres)
+    return Preprocessed(
+        t, rate, acc, mag_f, mag_h, up, acc_vert, horiz, gyro_l1, gyro_tilt, yaw, yaw_h, az, pres
+    )

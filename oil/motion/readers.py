@@ -48,9 +48,11 @@ def read_hapt(path: str | Path, people: set[int] | None = None) -> list[Recordin
             continue
         a, b = int(start[i]), int(start[i + 1])
         t = np.arange(b - a) / rate
-        log = SensorLog(Stream(t, acc[a:b].astype(np.float64) * GRAVITY),
-                        Stream(t, gyro[a:b].astype(np.float64)),
-                        meta={"source": "hapt", "person": str(person), "recording": str(i)})
+        log = SensorLog(
+            Stream(t, acc[a:b].astype(np.float64) * GRAVITY),
+            Stream(t, gyro[a:b].astype(np.float64)),
+            meta={"source": "hapt", "person": str(person), "recording": str(i)},
+        )
         out.append(Recording(log, hapt_to_motion(label[a:b]), int(person), f"hapt-{i:02d}"))
     return out
 
@@ -92,7 +94,7 @@ def read_ilc_trace(path: str | Path) -> SensorLog:
             name, k = _ILC_TYPES[parts[1]]
             try:
                 t = float(parts[0]) / 1000.0
-                vals = [float(x) for x in parts[2:2 + k]]  # rotvec: x y z (then accuracy)
+                vals = [float(x) for x in parts[2 : 2 + k]]  # rotvec: x y z (then accuracy)
             except ValueError:
                 continue
             if name == "rotvec" and len(vals) == 3:
@@ -115,8 +117,9 @@ def ilc_trace_files(site_dir: str | Path) -> list[Path]:
     return files or sorted(site_dir.glob("*.txt*"))
 
 
-def iter_ilc(site_dir: str | Path, skipped: list[tuple[Path, str]] | None = None
-             ) -> Iterator[tuple[Path, SensorLog]]:
+def iter_ilc(
+    site_dir: str | Path, skipped: list[tuple[Path, str]] | None = None
+) -> Iterator[tuple[Path, SensorLog]]:
     """Readable traces under ``site_dir``; unreadable ones (e.g. empty files) are skipped
     and, if ``skipped`` is given, appended to it with the reason."""
     for f in ilc_trace_files(site_dir):

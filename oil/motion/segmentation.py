@@ -85,9 +85,13 @@ def runs(labels: np.ndarray) -> list[tuple[str, int, int]]:
     return [(str(labels[a]), int(a), int(b)) for a, b in zip(starts, ends)]
 
 
-def segment(labels: np.ndarray, frame_t: np.ndarray | None = None, frame_s: float = 1 / 3,
-            yaw_rate: np.ndarray | None = None, cfg: SegmentationConfig | None = None
-            ) -> list[UnitMotion]:
+def segment(
+    labels: np.ndarray,
+    frame_t: np.ndarray | None = None,
+    frame_s: float = 1 / 3,
+    yaw_rate: np.ndarray | None = None,
+    cfg: SegmentationConfig | None = None,
+) -> list[UnitMotion]:
     """Unit motions from per-frame labels (``frame_t``: frame centres, default from 0).
 
     ``yaw_rate`` (per frame, rad/s), if given, fills ``yaw_change_deg`` of each motion.
@@ -138,6 +142,13 @@ def segment(labels: np.ndarray, frame_t: np.ndarray | None = None, frame_s: floa
         bounds = np.linspace(a, b, pieces + 1).round().astype(int)
         for pa, pb in itertools.pairwise(bounds):
             yaw = None if csum is None else float(np.degrees(csum[pb] - csum[pa]))
-            out.append(UnitMotion(lab, float(frame_t[pa] - frame_s / 2),
-                                  float(frame_t[pb - 1] + frame_s / 2), _direction(lab), yaw))
+            out.append(
+                UnitMotion(
+                    lab,
+                    float(frame_t[pa] - frame_s / 2),
+                    float(frame_t[pb - 1] + frame_s / 2),
+                    _direction(lab),
+                    yaw,
+                )
+            )
     return out

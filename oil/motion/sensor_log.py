@@ -142,8 +142,9 @@ class SensorLog:
         if acc is None:
             raise SensorLogError(f"acc: no samples in [{t_start}, {t_end})")
         extras = {k: c for k, v in self.extras.items() if (c := cut(v)) is not None}
-        return SensorLog(acc, cut(self.gyro), cut(self.mag), cut(self.pressure), extras,
-                         dict(self.meta))
+        return SensorLog(
+            acc, cut(self.gyro), cut(self.mag), cut(self.pressure), extras, dict(self.meta)
+        )
 
     def without(self, *sensors: str) -> SensorLog:
         """The same log with the named sensors removed (``acc`` cannot be removed)."""
@@ -186,7 +187,7 @@ def read_csv(path: str | Path) -> SensorLog:
             continue
         body_start = i
         break
-    reader = csv.reader(lines[body_start + 1:])
+    reader = csv.reader(lines[body_start + 1 :])
     data: dict[str, tuple[list[float], list[list[float]]]] = {}
     for lineno, row in enumerate(reader, start=body_start + 2):
         if not row:
@@ -208,5 +209,11 @@ def read_csv(path: str | Path) -> SensorLog:
     if "acc" not in streams:
         raise SensorLogError(f"{path}: no 'acc' rows (the accelerometer stream is required)")
     extras = {k: v for k, v in streams.items() if k not in SENSORS}
-    return SensorLog(streams["acc"], streams.get("gyro"), streams.get("mag"),
-                     streams.get("pressure"), extras, meta)
+    return SensorLog(
+        streams["acc"],
+        streams.get("gyro"),
+        streams.get("mag"),
+        streams.get("pressure"),
+        extras,
+        meta,
+    )

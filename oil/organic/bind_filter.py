@@ -264,9 +264,7 @@ class BindFilter:
             score = np.where(no_info, 0.0, best_local - best_any)
         accepted = score <= self.margin
         reason = "no-information" if no_info.all() else "contrast"
-        return Decision(
-            space, binds.ids, accepted, (~accepted).astype(int), 0, reason, score
-        )
+        return Decision(space, binds.ids, accepted, (~accepted).astype(int), 0, reason, score)
 
 
 def _kth_smallest(d: np.ndarray, k: int) -> np.ndarray:

@@ -42,9 +42,9 @@ def bind_vector(scans: np.ndarray, unheard: float = UNHEARD_DBM) -> np.ndarray:
     return np.where(n > 0, mean, unheard)
 
 
-def bind_vectors(scans: np.ndarray, groups: np.ndarray, unheard: float = UNHEARD_DBM) -> tuple[
-    np.ndarray, np.ndarray
-]:
+def bind_vectors(
+    scans: np.ndarray, groups: np.ndarray, unheard: float = UNHEARD_DBM
+) -> tuple[np.ndarray, np.ndarray]:
     """Bind vectors of many binds at once: ``groups[i]`` is the bind of scan row ``i``.
 
     Returns ``(group_ids, vectors)`` with one row per distinct group, in sorted order.

@@ -136,7 +136,7 @@ class Prompter:
     max_suggestions: int = 5
 
     def snooze(self, now: float, duration: str | float = "short") -> None:
-        """"Don't ask again" for 5 minutes (``"short"``), 4 hours (``"long"``) or seconds."""
+        """ "Don't ask again" for 5 minutes (``"short"``), 4 hours (``"long"``) or seconds."""
         if duration == "short":
             seconds = SNOOZE_SHORT_S
         elif duration == "long":

@@ -57,8 +57,9 @@ class ThresholdTuner:
         KDE bandwidth factor (scipy's ``bw_method``); None = Scott's rule.
     """
 
-    def __init__(self, method: str = "kde", bin_width: float = 0.5,
-                 bandwidth: float | None = None) -> None:
+    def __init__(
+        self, method: str = "kde", bin_width: float = 0.5, bandwidth: float | None = None
+    ) -> None:
         self.method = method
         self.bin_width = bin_width
         self.bandwidth = bandwidth

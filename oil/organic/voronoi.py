@@ -154,12 +154,12 @@ class VoronoiFloor:
         sx, sy = self.xy[sites, 0], self.xy[sites, 1]
         step = max(1, 2_000_000 // len(sites))  # bounded memory
         for a in range(0, n, step):
-            dx = self.xy[a:a + step, 0, None] - sx[None, :]
-            dy = self.xy[a:a + step, 1, None] - sy[None, :]
+            dx = self.xy[a : a + step, 0, None] - sx[None, :]
+            dy = self.xy[a : a + step, 1, None] - sy[None, :]
             d2 = dx * dx + dy * dy
             best = np.argmin(d2, axis=1)
-            owner[a:a + step] = sites[best]
-            dist2[a:a + step] = d2[np.arange(len(best)), best]
+            owner[a : a + step] = sites[best]
+            dist2[a : a + step] = d2[np.arange(len(best)), best]
         return owner, dist2
 
     # --- Eq. 3.1 -------------------------------------------------------------------

@@ -58,8 +58,14 @@ class RouteParams:
     inside_eps: float = 1e-3  # buffer for 'segment inside the space' tests
 
     def __post_init__(self) -> None:
-        for f in ("contour_threshold", "merge_threshold", "dp_tolerance", "match_tolerance",
-                  "detour", "inside_eps"):
+        for f in (
+            "contour_threshold",
+            "merge_threshold",
+            "dp_tolerance",
+            "match_tolerance",
+            "detour",
+            "inside_eps",
+        ):
             if getattr(self, f) < 0:
                 raise ValueError(f"RouteParams.{f} must be >= 0")
         if self.implicit_spacing <= 0 or self.k_links < 1:
@@ -84,8 +90,14 @@ class _Acc:
         self.role: list[np.ndarray] = []
         self.ekind: list[np.ndarray] = []
 
-    def nodes(self, xy: np.ndarray, owner: np.ndarray, kind: str, pkind: np.ndarray | None = None,
-              other: np.ndarray | None = None) -> np.ndarray:
+    def nodes(
+        self,
+        xy: np.ndarray,
+        owner: np.ndarray,
+        kind: str,
+        pkind: np.ndarray | None = None,
+        other: np.ndarray | None = None,
+    ) -> np.ndarray:
         k = len(xy)
         self.xy.append(np.asarray(xy, float).reshape(-1, 2))
         self.owner.append(np.asarray(owner, int))
@@ -100,8 +112,11 @@ class _Acc:
         e = np.asarray(e, int).reshape(-1, 2)
         self.edges.append(e)
         self.role.append(np.full(len(e), role, dtype=object))
-        self.ekind.append(np.full(len(e), kind, dtype=object) if isinstance(kind, str)
-                          else np.asarray(kind, dtype=object))
+        self.ekind.append(
+            np.full(len(e), kind, dtype=object)
+            if isinstance(kind, str)
+            else np.asarray(kind, dtype=object)
+        )
 
     def cat(self, name: str) -> np.ndarray:
         parts = getattr(self, name)
@@ -110,8 +125,9 @@ class _Acc:
         return np.concatenate(parts)
 
 
-def _half_stairs(spaces: Sequence[Space], index: dict[str, int], portals: Sequence[Portal]
-                 ) -> np.ndarray:
+def _half_stairs(
+    spaces: Sequence[Space], index: dict[str, int], portals: Sequence[Portal]
+) -> np.ndarray:
     has_vertical = np.zeros(len(spaces), bool)
     for p in portals:
         if p.is_vertical:
@@ -122,8 +138,9 @@ def _half_stairs(spaces: Sequence[Space], index: dict[str, int], portals: Sequen
     return vertical & ~has_vertical
 
 
-def _snap_inside(pts: np.ndarray, psp: np.ndarray, spaces: Sequence[Space],
-                 bpolys: np.ndarray) -> np.ndarray:
+def _snap_inside(
+    pts: np.ndarray, psp: np.ndarray, spaces: Sequence[Space], bpolys: np.ndarray
+) -> np.ndarray:
     """Points outside their (buffered) space moved to the nearest point of the space."""
     if len(pts) == 0:
         return pts
@@ -141,8 +158,9 @@ def _snap_inside(pts: np.ndarray, psp: np.ndarray, spaces: Sequence[Space],
     return res
 
 
-def _portal_pass(spaces: Sequence[Space], index: dict[str, int], portals: Sequence[Portal],
-                 p: RouteParams) -> PortalNodes:
+def _portal_pass(
+    spaces: Sequence[Space], index: dict[str, int], portals: Sequence[Portal], p: RouteParams
+) -> PortalNodes:
     """Step 4 and the §7.2.2 merge of matching portal nodes."""
     pn, positionless = portal_nodes(spaces, index, portals, spacing=p.implicit_spacing)
     return merge_portal_nodes(pn, spaces, index, positionless, match_tolerance=p.match_tolerance)
@@ -152,14 +170,20 @@ def _cat_pn(parts: list[PortalNodes]) -> PortalNodes:
     parts = [q for q in parts if len(q)]
     if not parts:
         return PortalNodes.empty()
-    return PortalNodes(np.concatenate([q.xy for q in parts]),
-                       np.concatenate([q.source for q in parts]),
-                       np.concatenate([q.target for q in parts]),
-                       np.concatenate([q.kind for q in parts]))
+    return PortalNodes(
+        np.concatenate([q.xy for q in parts]),
+        np.concatenate([q.source for q in parts]),
+        np.concatenate([q.target for q in parts]),
+        np.concatenate([q.kind for q in parts]),
+    )
 
 
-def build_route_network(building: Building, params: RouteParams | None = None, *,
-                        progress: Callable[[str], None] | None = None) -> RouteNetwork:
+def build_route_network(
+    building: Building,
+    params: RouteParams | None = None,
+    *,
+    progress: Callable[[str], None] | None = None,
+) -> RouteNetwork:
     """The route network of ``building`` (thesis §7.2), with per-floor timings in
     ``metadata['floor_timings']`` and step statistics in ``metadata['stats']``."""
     p = params or RouteParams()
@@ -181,10 +205,17 @@ def build_route_network(building: Building, params: RouteParams | None = None, *
     for fi, fl in enumerate(building.floors):
         t0 = time.perf_counter()
         (xy, own, e), st, (rx, ro, re_) = interior_graphs(
-            fl.spaces, contour_threshold=p.contour_threshold, merge_threshold=p.merge_threshold,
-            dp_tolerance=p.dp_tolerance, simplify=p.simplify, densify=p.densify,
-            smooth=p.smooth, prune=p.prune, return_raw=True,
-            bpolys=bpolys[offset:offset + len(fl.spaces)])
+            fl.spaces,
+            contour_threshold=p.contour_threshold,
+            merge_threshold=p.merge_threshold,
+            dp_tolerance=p.dp_tolerance,
+            simplify=p.simplify,
+            densify=p.densify,
+            smooth=p.smooth,
+            prune=p.prune,
+            return_raw=True,
+            bpolys=bpolys[offset : offset + len(fl.spaces)],
+        )
         rawx.append(rx)
         rawo.append(ro + offset)
         rawe.append(re_ + n_raw)
@@ -194,18 +225,28 @@ def build_route_network(building: Building, params: RouteParams | None = None, *
         ge.append(e + n_int)
         n_int += len(xy)
         offset += len(fl.spaces)
-        same = [q for q in fl.portals if q.portal_class is PortalClass.HORIZONTAL
-                and q.source in index and q.target in index
-                and space_floor[index[q.source]] == space_floor[index[q.target]] == fi]
+        same = [
+            q
+            for q in fl.portals
+            if q.portal_class is PortalClass.HORIZONTAL
+            and q.source in index
+            and q.target in index
+            and space_floor[index[q.source]] == space_floor[index[q.target]] == fi
+        ]
         pns.append(_portal_pass(spaces, index, same, p))
         floor_t[fl.name] = time.perf_counter() - t0
         stats[fl.name] = {**st, "portal_nodes": len(pns[-1])}
         if progress:
             progress(fl.name)
     t0 = time.perf_counter()
-    cross = [q for q in all_portals if q.portal_class is PortalClass.HORIZONTAL
-             and q.source in index and q.target in index
-             and space_floor[index[q.source]] != space_floor[index[q.target]]]
+    cross = [
+        q
+        for q in all_portals
+        if q.portal_class is PortalClass.HORIZONTAL
+        and q.source in index
+        and q.target in index
+        and space_floor[index[q.source]] != space_floor[index[q.target]]
+    ]
     if cross:  # half-stairs whose partner lies in another floor plan: merged horizontally
         pns.append(_portal_pass(spaces, index, cross, p))
     pn = _cat_pn(pns)
@@ -222,22 +263,26 @@ def build_route_network(building: Building, params: RouteParams | None = None, *
     pts = _snap_inside(pts, psp, spaces, bpolys)
     if p.link == "project":
         (ixy, iown, iedges), lk, unresolved = project_links(
-            pts, psp, ixy, iown, iedges, bpolys, snap=max(p.merge_threshold, 1e-6))
+            pts, psp, ixy, iown, iedges, bpolys, snap=max(p.merge_threshold, 1e-6)
+        )
     else:
         lk, unresolved = np.empty((0, 2), int), np.arange(len(pts))
     links_blind = 0
     if len(unresolved):
-        pairs, vis = link_nodes(pts[unresolved], psp[unresolved], ixy, iown, bpolys,
-                                k=p.k_links)
+        pairs, vis = link_nodes(pts[unresolved], psp[unresolved], ixy, iown, bpolys, k=p.k_links)
         blind = np.unique(pairs[~vis, 0])
         keep = ~np.isin(pairs[:, 0], blind)
         lk = np.concatenate([lk, np.column_stack([unresolved[pairs[keep, 0]], pairs[keep, 1]])])
         if len(blind):  # no visible node: walk the raw medial axis (space_graph.route_via_raw)
-            raw = (np.concatenate(rawx), np.concatenate(rawo).astype(int),
-                   np.concatenate(rawe).astype(int).reshape(-1, 2))
+            raw = (
+                np.concatenate(rawx),
+                np.concatenate(rawo).astype(int),
+                np.concatenate(rawe).astype(int).reshape(-1, 2),
+            )
             req = unresolved[blind]
-            (ixy, iown, iedges), lk2, left = route_via_raw(pts[req], psp[req], (ixy, iown, iedges),
-                                                           raw, bpolys)
+            (ixy, iown, iedges), lk2, left = route_via_raw(
+                pts[req], psp[req], (ixy, iown, iedges), raw, bpolys
+            )
             lk = np.concatenate([lk, np.column_stack([req[lk2[:, 0]], lk2[:, 1]])])
             if len(left):  # nothing visible at all: the nearest node, counted
                 pairs, _ = link_nodes(pts[req[left]], psp[req[left]], ixy, iown, bpolys, k=1)
@@ -250,12 +295,17 @@ def build_route_network(building: Building, params: RouteParams | None = None, *
     LS = iown[lk[:, 1]] if len(lk) else np.empty(0, int)
     xy = np.concatenate([ixy, pn.xy, vxy])
     owner = np.r_[iown, pn.source, vspace].astype(int)
-    kind = np.r_[np.full(n_i, "interior", dtype=object), np.full(P, "portal", dtype=object),
-                 np.full(len(vxy), "vertical", dtype=object)]
+    kind = np.r_[
+        np.full(n_i, "interior", dtype=object),
+        np.full(P, "portal", dtype=object),
+        np.full(len(vxy), "vertical", dtype=object),
+    ]
     pkind = np.r_[np.full(n_i, "", dtype=object), pn.kind.astype(object), vkind.astype(object)]
     other = np.r_[np.full(n_i, -1), pn.target, np.full(len(vxy), -1)].astype(int)
     E = np.concatenate([iedges, L])
-    role = np.r_[np.full(len(iedges), "intra", dtype=object), np.full(len(L), "portal_link", dtype=object)]
+    role = np.r_[
+        np.full(len(iedges), "intra", dtype=object), np.full(len(L), "portal_link", dtype=object)
+    ]
     half_e = half[owner[E[:, 0]]] & half[owner[E[:, 1]]] if len(E) else np.zeros(0, bool)
     half_e |= np.r_[np.zeros(len(iedges), bool), half[LS]] if len(E) else half_e
     ekind = np.where(half_e, "dual", "horizontal").astype(object)
@@ -268,8 +318,9 @@ def build_route_network(building: Building, params: RouteParams | None = None, *
     if p.refine and len(L):
         # only across implicit portals: a straight line through a door's wall is not a path
         ok = ~drop[L].any(1) & portal_mask[L[:, 0]] & (pkind[L[:, 0]] == "implicit")
-        se = straight_edges(xy, L[ok], LS[ok], bpolys, detour=p.detour,
-                            max_offset=p.implicit_spacing / 2)
+        se = straight_edges(
+            xy, L[ok], LS[ok], bpolys, detour=p.detour, max_offset=p.implicit_spacing / 2
+        )
         if len(se):
             E = np.concatenate([E, se])
             role = np.r_[role, np.full(len(se), "merge", dtype=object)]
@@ -336,15 +387,29 @@ def build_route_network(building: Building, params: RouteParams | None = None, *
     merge_s = time.perf_counter() - t0
     total = time.perf_counter() - t_start
     return RouteNetwork(
-        xy=xy, floor=floor_names[fl_of], level=lv.astype(int), space=sname[owner],
-        space_type=stype[owner], category=scat[owner], kind=kind.astype(object),
-        portal_class=pclass.astype(object), portal_kind=pkind.astype(object),
+        xy=xy,
+        floor=floor_names[fl_of],
+        level=lv.astype(int),
+        space=sname[owner],
+        space_type=stype[owner],
+        category=scat[owner],
+        kind=kind.astype(object),
+        portal_class=pclass.astype(object),
+        portal_kind=pkind.astype(object),
         door=(pkind == "explicit").astype(bool),
         other_space=np.where(other >= 0, sname[np.maximum(other, 0)], "").astype(object),
-        edges=E.astype(int).reshape(-1, 2), length=length.astype(float),
-        edge_kind=ekind.astype(object), role=role.astype(object), direction=direction,
+        edges=E.astype(int).reshape(-1, 2),
+        length=length.astype(float),
+        edge_kind=ekind.astype(object),
+        role=role.astype(object),
+        direction=direction,
         floor_diff=fdiff.astype(int),
-        metadata={"building": building.name, "build_s": total, "link_merge_s": merge_s,
-                  "links_without_visibility": links_blind,
-                  "floor_timings": floor_t, "stats": stats},
+        metadata={
+            "building": building.name,
+            "build_s": total,
+            "link_merge_s": merge_s,
+            "links_without_visibility": links_blind,
+            "floor_timings": floor_t,
+            "stats": stats,
+        },
     )

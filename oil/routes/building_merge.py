@@ -27,8 +27,9 @@ from scipy.sparse.csgraph import connected_components
 from oil.floorplan.model import Direction, Portal, PortalKind, Space
 
 
-def vertical_landings(spaces: Sequence[Space], index: dict[str, int], portals: Sequence[Portal]
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[int, int, str]]]:
+def vertical_landings(
+    spaces: Sequence[Space], index: dict[str, int], portals: Sequence[Portal]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[int, int, str]]]:
     """Landing nodes: positions (V, 2), space index (V,), kind (V,) and the vertical
     (space, space, kind) pairs named by the portals (deduplicated, unordered)."""
     land: dict[tuple[int, str], np.ndarray] = {}
@@ -64,24 +65,36 @@ def vertical_landings(spaces: Sequence[Space], index: dict[str, int], portals: S
                 c = sp.polygon.representative_point()
             pos = np.array([c.x, c.y])
         xy.append(pos)
-    return (np.asarray(xy, float).reshape(-1, 2), np.array([k[0] for k in keys], int),
-            np.array([k[1] for k in keys], dtype=object), sorted(pairs))
+    return (
+        np.asarray(xy, float).reshape(-1, 2),
+        np.array([k[0] for k in keys], int),
+        np.array([k[1] for k in keys], dtype=object),
+        sorted(pairs),
+    )
 
 
-def vertical_edges(landing_space: np.ndarray, landing_kind: np.ndarray,
-                   pairs: list[tuple[int, int, str]], level: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def vertical_edges(
+    landing_space: np.ndarray,
+    landing_kind: np.ndarray,
+    pairs: list[tuple[int, int, str]],
+    level: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
     """Edges between landings (indices into the landing arrays) and their kinds. Stairs:
     the named pairs; elevators: every pair of landings of one shaft."""
-    where = {(int(s), str(k)): i for i, (s, k) in enumerate(zip(landing_space, landing_kind,
-                                                                   strict=True))}
+    where = {
+        (int(s), str(k)): i
+        for i, (s, k) in enumerate(zip(landing_space, landing_kind, strict=True))
+    }
     edges, kinds = [], []
     stair = [(a, b) for a, b, k in pairs if k == PortalKind.STAIR.value]
     for a, b in stair:
         edges.append((where[(a, "stair")], where[(b, "stair")]))
         kinds.append("stair")
-    lift = [(where[(a, "elevator")], where[(b, "elevator")]) for a, b, k in pairs
-            if k == PortalKind.ELEVATOR.value]
+    lift = [
+        (where[(a, "elevator")], where[(b, "elevator")])
+        for a, b, k in pairs
+        if k == PortalKind.ELEVATOR.value
+    ]
     if lift:
         n = len(landing_space)
         e = np.array(lift)
@@ -105,5 +118,6 @@ def vertical_edges(landing_space: np.ndarray, landing_kind: np.ndarray,
 
 
 def direction_of(floor_diff: np.ndarray) -> np.ndarray:
-    return np.where(floor_diff > 0, Direction.UP.value,
-                    np.where(floor_diff < 0, Direction.DOWN.value, "")).astype(object)
+    return np.where(
+        floor_diff > 0, Direction.UP.value, np.where(floor_diff < 0, Direction.DOWN.value, "")
+    ).astype(object)

@@ -31,9 +31,13 @@ MATCH_TOLERANCE = 1.0
 DETOUR = 0.05
 
 
-def merge_portal_nodes(nodes: PortalNodes, spaces: Sequence[Space], index: dict[str, int],
-                       positionless: Sequence[Portal], match_tolerance: float = MATCH_TOLERANCE
-                       ) -> PortalNodes:
+def merge_portal_nodes(
+    nodes: PortalNodes,
+    spaces: Sequence[Space],
+    index: dict[str, int],
+    positionless: Sequence[Portal],
+    match_tolerance: float = MATCH_TOLERANCE,
+) -> PortalNodes:
     """Merge the two directions' portal nodes; result: one node per physical portal
     position, ``source``/``target`` = its two spaces (canonical order)."""
     area = np.array([s.polygon.area if s.polygon is not None else 0.0 for s in spaces])
@@ -65,8 +69,13 @@ def merge_portal_nodes(nodes: PortalNodes, spaces: Sequence[Space], index: dict[
                 xy[keepers[j[hit]]] = (xy[keepers[j[hit]]] + xy[others[hit]]) / 2
     out = PortalNodes(xy[keep], a[keep], b[keep], nodes.kind[keep])
     # fallback for pairs without any position
-    have = set(zip(np.minimum(out.source, out.target).tolist(),
-                   np.maximum(out.source, out.target).tolist(), strict=True))
+    have = set(
+        zip(
+            np.minimum(out.source, out.target).tolist(),
+            np.maximum(out.source, out.target).tolist(),
+            strict=True,
+        )
+    )
     extra_xy, extra_s, extra_t, extra_k = [], [], [], []
     for p in sorted(positionless, key=lambda q: (q.source, q.target, q.kind.value)):
         s, t = index.get(p.source), index.get(p.target)
@@ -87,16 +96,23 @@ def merge_portal_nodes(nodes: PortalNodes, spaces: Sequence[Space], index: dict[
         extra_t.append(t)
         extra_k.append(p.kind.value)
     if extra_xy:
-        out = PortalNodes(np.concatenate([out.xy, np.asarray(extra_xy).reshape(-1, 2)]),
-                          np.r_[out.source, extra_s].astype(int),
-                          np.r_[out.target, extra_t].astype(int),
-                          np.r_[out.kind, np.asarray(extra_k, dtype=object)])
+        out = PortalNodes(
+            np.concatenate([out.xy, np.asarray(extra_xy).reshape(-1, 2)]),
+            np.r_[out.source, extra_s].astype(int),
+            np.r_[out.target, extra_t].astype(int),
+            np.r_[out.kind, np.asarray(extra_k, dtype=object)],
+        )
     return out
 
 
-def straight_edges(xy: np.ndarray, links: np.ndarray, link_space: np.ndarray,
-                   bpolys: np.ndarray, detour: float = DETOUR, max_offset: float = np.inf
-                   ) -> np.ndarray:
+def straight_edges(
+    xy: np.ndarray,
+    links: np.ndarray,
+    link_space: np.ndarray,
+    bpolys: np.ndarray,
+    detour: float = DETOUR,
+    max_offset: float = np.inf,
+) -> np.ndarray:
     """§7.2.2 step 2. ``links``: (L, 2) rows (implicit portal node, interior node),
     ``link_space`` the space of the interior node. Returns new (interior, interior) edges
     across adjacent spaces: the segment stays inside the two spaces and passes within
@@ -115,8 +131,11 @@ def straight_edges(xy: np.ndarray, links: np.ndarray, link_space: np.ndarray,
         i, j = i + st, j + st
         diff = S[i] != S[j]
         if diff.any():
-            cand.append(np.column_stack([L[i[diff], 0], L[i[diff], 1], L[j[diff], 1],
-                                         S[i[diff]], S[j[diff]]]))
+            cand.append(
+                np.column_stack(
+                    [L[i[diff], 0], L[i[diff], 1], L[j[diff], 1], S[i[diff]], S[j[diff]]]
+                )
+            )
     if not cand:
         return np.empty((0, 2), int)
     c = np.concatenate(cand)

@@ -17,8 +17,9 @@ def _cross2(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
 
 
-def medial_axis_graph(owner: np.ndarray, tri: np.ndarray, n_spaces: int
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def medial_axis_graph(
+    owner: np.ndarray, tri: np.ndarray, n_spaces: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Raw per-space graphs for triangles ``tri`` (T, 3, 2) owned by spaces ``owner`` (T,).
 
     Returns ``(xy, node_owner, edges)``: node positions (N, 2), the owning space of each

@@ -22,8 +22,16 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
-NODE_STR_FIELDS = ("floor", "space", "space_type", "category", "kind", "portal_class",
-                   "portal_kind", "other_space")
+NODE_STR_FIELDS = (
+    "floor",
+    "space",
+    "space_type",
+    "category",
+    "kind",
+    "portal_class",
+    "portal_kind",
+    "other_space",
+)
 EDGE_STR_FIELDS = ("kind", "role", "direction")
 HORIZONTAL_KINDS = ("horizontal", "dual")
 
@@ -67,8 +75,9 @@ class RouteNetwork:
         w = self.length[m] if weighted else np.ones(len(e))
         w = np.maximum(w, 1e-9)
         n = self.n_nodes
-        return csr_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
-                          shape=(n, n))
+        return csr_matrix(
+            (np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n)
+        )
 
     def component_labels(self, kinds: tuple[str, ...] | None = None) -> np.ndarray:
         if self.n_nodes == 0:
@@ -115,8 +124,12 @@ class RouteNetwork:
             "nodes": self.n_nodes,
             "edges": self.n_edges,
             "components": self.components_per_floor(),
-            "nodes_by_kind": {k: int((self.kind == k).sum()) for k in ("interior", "portal", "vertical")},
-            "edges_by_kind": {k: int((self.edge_kind == k).sum()) for k in np.unique(self.edge_kind).tolist()},
+            "nodes_by_kind": {
+                k: int((self.kind == k).sum()) for k in ("interior", "portal", "vertical")
+            },
+            "edges_by_kind": {
+                k: int((self.edge_kind == k).sum()) for k in np.unique(self.edge_kind).tolist()
+            },
         }
 
     # ---- GeoJSON --------------------------------------------------------------------
@@ -130,31 +143,70 @@ class RouteNetwork:
         for i in range(self.n_nodes):
             props = {"feature_type": "node", "id": i, "level": lv[i], "door": dr[i]}
             props.update({f: cols[f][i] for f in NODE_STR_FIELDS})
-            feats.append({"type": "Feature", "id": f"n{i}",
-                          "geometry": {"type": "Point", "coordinates": xy[i]}, "properties": props})
+            feats.append(
+                {
+                    "type": "Feature",
+                    "id": f"n{i}",
+                    "geometry": {"type": "Point", "coordinates": xy[i]},
+                    "properties": props,
+                }
+            )
         e, L = self.edges.tolist(), self.length.tolist()
-        ek, ro, di, fd = (self.edge_kind.tolist(), self.role.tolist(), self.direction.tolist(),
-                          self.floor_diff.tolist())
+        ek, ro, di, fd = (
+            self.edge_kind.tolist(),
+            self.role.tolist(),
+            self.direction.tolist(),
+            self.floor_diff.tolist(),
+        )
         for j in range(self.n_edges):
             a, b = e[j]
-            feats.append({"type": "Feature", "id": f"e{j}",
-                          "geometry": {"type": "LineString", "coordinates": [xy[a], xy[b]]},
-                          "properties": {"feature_type": "edge", "source": a, "target": b,
-                                         "length": L[j], "kind": ek[j], "role": ro[j],
-                                         "direction": di[j], "floor_diff": fd[j],
-                                         "floor": cols["floor"][a], "floor_to": cols["floor"][b]}})
-        return {"type": "FeatureCollection", "features": feats,
-                "properties": {k: v for k, v in self.metadata.items()
-                               if isinstance(v, str | int | float | bool)}}
+            feats.append(
+                {
+                    "type": "Feature",
+                    "id": f"e{j}",
+                    "geometry": {"type": "LineString", "coordinates": [xy[a], xy[b]]},
+                    "properties": {
+                        "feature_type": "edge",
+                        "source": a,
+                        "target": b,
+                        "length": L[j],
+                        "kind": ek[j],
+                        "role": ro[j],
+                        "direction": di[j],
+                        "floor_diff": fd[j],
+                        "floor": cols["floor"][a],
+                        "floor_to": cols["floor"][b],
+                    },
+                }
+            )
+        return {
+            "type": "FeatureCollection",
+            "features": feats,
+            "properties": {
+                k: v for k, v in self.metadata.items() if isinstance(v, str | int | float | bool)
+            },
+        }
 
     @classmethod
     def from_geojson(cls, doc: dict[str, Any]) -> RouteNetwork:
-        nodes = sorted((f["properties"] for f in doc["features"]
-                        if f["properties"].get("feature_type") == "node"), key=lambda p: p["id"])
-        xy_by = {f["properties"]["id"]: f["geometry"]["coordinates"] for f in doc["features"]
-                 if f["properties"].get("feature_type") == "node"}
-        edges = [f["properties"] for f in doc["features"]
-                 if f["properties"].get("feature_type") == "edge"]
+        nodes = sorted(
+            (
+                f["properties"]
+                for f in doc["features"]
+                if f["properties"].get("feature_type") == "node"
+            ),
+            key=lambda p: p["id"],
+        )
+        xy_by = {
+            f["properties"]["id"]: f["geometry"]["coordinates"]
+            for f in doc["features"]
+            if f["properties"].get("feature_type") == "node"
+        }
+        edges = [
+            f["properties"]
+            for f in doc["features"]
+            if f["properties"].get("feature_type") == "edge"
+        ]
         ids = [p["id"] for p in nodes]
         if ids != list(range(len(ids))):
             raise ValueError("route GeoJSON: node ids must be 0..N-1")
@@ -164,14 +216,21 @@ class RouteNetwork:
 
         return cls(
             xy=np.array([xy_by[i] for i in ids], float).reshape(-1, 2),
-            floor=col(nodes, "floor"), level=col(nodes, "level", int), space=col(nodes, "space"),
-            space_type=col(nodes, "space_type"), category=col(nodes, "category"),
-            kind=col(nodes, "kind"), portal_class=col(nodes, "portal_class"),
-            portal_kind=col(nodes, "portal_kind"), door=col(nodes, "door", bool),
+            floor=col(nodes, "floor"),
+            level=col(nodes, "level", int),
+            space=col(nodes, "space"),
+            space_type=col(nodes, "space_type"),
+            category=col(nodes, "category"),
+            kind=col(nodes, "kind"),
+            portal_class=col(nodes, "portal_class"),
+            portal_kind=col(nodes, "portal_kind"),
+            door=col(nodes, "door", bool),
             other_space=col(nodes, "other_space"),
             edges=np.array([[e["source"], e["target"]] for e in edges], int).reshape(-1, 2),
-            length=col(edges, "length", float), edge_kind=col(edges, "kind"),
-            role=col(edges, "role"), direction=col(edges, "direction"),
+            length=col(edges, "length", float),
+            edge_kind=col(edges, "kind"),
+            role=col(edges, "role"),
+            direction=col(edges, "direction"),
             floor_diff=col(edges, "floor_diff", int),
             metadata=dict(doc.get("properties") or {}),
         )
@@ -181,10 +240,13 @@ class RouteNetwork:
         if self.n_nodes != other.n_nodes or self.n_edges != other.n_edges:
             return False
         if not np.allclose(self.xy, other.xy, atol=atol) or not np.allclose(
-                self.length, other.length, atol=atol):
+            self.length, other.length, atol=atol
+        ):
             return False
         for f in (*NODE_STR_FIELDS, "level", "door"):
             if not np.array_equal(getattr(self, f), getattr(other, f)):
                 return False
-        return all(np.array_equal(getattr(self, f), getattr(other, f))
-                   for f in ("edges", "edge_kind", "role", "direction", "floor_diff"))
+        return all(
+            np.array_equal(getattr(self, f), getattr(other, f))
+            for f in ("edges", "edge_kind", "role", "direction", "floor_diff")
+        )

@@ -25,12 +25,23 @@ CATEGORY_COLORS = {
     SpaceCategory.VERTICAL: "#90caf9",
     SpaceCategory.OTHER: "#e1bee7",
 }
-EDGE_COLORS = {"horizontal": "#c62828", "dual": "#6a1b9a", "stair": "#1565c0",
-               "elevator": "#1565c0"}
+EDGE_COLORS = {
+    "horizontal": "#c62828",
+    "dual": "#6a1b9a",
+    "stair": "#1565c0",
+    "elevator": "#1565c0",
+}
 
 
-def plot_floor(net: RouteNetwork, floor: Floor, path: str | Path | None = None, *,
-               title: str | None = None, dpi: int = 110, ax: plt.Axes | None = None) -> plt.Figure:
+def plot_floor(
+    net: RouteNetwork,
+    floor: Floor,
+    path: str | Path | None = None,
+    *,
+    title: str | None = None,
+    dpi: int = 110,
+    ax: plt.Axes | None = None,
+) -> plt.Figure:
     """Draw one floor; saved to ``path`` (PNG) when given."""
     own = ax is None
     if own:
@@ -47,18 +58,37 @@ def plot_floor(net: RouteNetwork, floor: Floor, path: str | Path | None = None, 
     # spaces with holes first (e.g. a mall's walkable area), their holes, then the others
     for layer, holed in ((1.0, True), (1.2, False)):
         for cat in SpaceCategory:
-            sel = [s for s in floor.spaces if s.polygon is not None and s.category is cat
-                   and bool(len(s.polygon.interiors)) is holed]
+            sel = [
+                s
+                for s in floor.spaces
+                if s.polygon is not None
+                and s.category is cat
+                and bool(len(s.polygon.interiors)) is holed
+            ]
             if not sel:
                 continue
             verts = [np.asarray(s.polygon.exterior.coords) for s in sel]
-            ax.add_collection(PolyCollection(verts, facecolors=CATEGORY_COLORS[cat],
-                                             edgecolors="#555555", linewidths=0.4, zorder=layer,
-                                             label=None if holed else cat.value))
+            ax.add_collection(
+                PolyCollection(
+                    verts,
+                    facecolors=CATEGORY_COLORS[cat],
+                    edgecolors="#555555",
+                    linewidths=0.4,
+                    zorder=layer,
+                    label=None if holed else cat.value,
+                )
+            )
             holes = [np.asarray(r.coords) for s in sel for r in s.polygon.interiors]
             if holes:
-                ax.add_collection(PolyCollection(holes, facecolors="white", edgecolors="#555555",
-                                                 linewidths=0.4, zorder=layer + 0.1))
+                ax.add_collection(
+                    PolyCollection(
+                        holes,
+                        facecolors="white",
+                        edgecolors="#555555",
+                        linewidths=0.4,
+                        zorder=layer + 0.1,
+                    )
+                )
     m = net.floor == floor.name
     e = net.edges
     on = m[e[:, 0]] & m[e[:, 1]] if len(e) else np.zeros(0, bool)

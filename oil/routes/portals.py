@@ -63,9 +63,13 @@ def _merge_intervals(iv: np.ndarray, perimeter: float, gap: float) -> list[tuple
     return [(a, b) for a, b in out]
 
 
-def portal_nodes(spaces: Sequence[Space], index: Mapping[str, int], portals: Sequence[Portal],
-                 spacing: float = IMPLICIT_SPACING, join_gap: float = JOIN_GAP
-                 ) -> tuple[PortalNodes, list[Portal]]:
+def portal_nodes(
+    spaces: Sequence[Space],
+    index: Mapping[str, int],
+    portals: Sequence[Portal],
+    spacing: float = IMPLICIT_SPACING,
+    join_gap: float = JOIN_GAP,
+) -> tuple[PortalNodes, list[Portal]]:
     """Nodes of the horizontal ``portals`` that carry a position on their source contour.
 
     Returns the nodes and the horizontal portals without a usable position (left to the
@@ -98,7 +102,7 @@ def portal_nodes(spaces: Sequence[Space], index: Mapping[str, int], portals: Seq
             lo = 0.0 if p.min_param is None else float(np.clip(p.min_param, 0, 1))
             hi = 1.0 if p.max_param is None else float(np.clip(p.max_param, 0, 1))
             implicit.setdefault((s, t), []).append((p.edge_index, min(lo, hi), max(lo, hi)))
-    for (s, t) in sorted(implicit):
+    for s, t in sorted(implicit):
         sp = spaces[s]
         cum, perim = _ring_lengths(sp)
         seg = np.diff(np.r_[cum, perim])
@@ -118,5 +122,9 @@ def portal_nodes(spaces: Sequence[Space], index: Mapping[str, int], portals: Seq
             kinds.extend(["implicit"] * k)
     if not xs:
         return PortalNodes.empty(), positionless
-    return PortalNodes(np.asarray(xs, float).reshape(-1, 2), np.asarray(src, int),
-                       np.asarray(tgt, int), np.asarray(kinds, dtype=object)), positionless
+    return PortalNodes(
+        np.asarray(xs, float).reshape(-1, 2),
+        np.asarray(src, int),
+        np.asarray(tgt, int),
+        np.asarray(kinds, dtype=object),
+    ), positionless

@@ -43,8 +43,11 @@ def components(n: int, edges: np.ndarray) -> np.ndarray:
     """Connected-component label of each of ``n`` nodes."""
     if n == 0:
         return np.empty(0, int)
-    m = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n)) if len(
-        edges) else coo_matrix((n, n))
+    m = (
+        coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
+        if len(edges)
+        else coo_matrix((n, n))
+    )
     return connected_components(m, directed=False)[1]
 
 
@@ -89,15 +92,20 @@ def buffered(polygons: Sequence[Polygon | None], eps: float = 1e-6) -> np.ndarra
     return out
 
 
-def remove_near_contour(graph: Graph, polygons: Sequence[Polygon | None], bpolys: np.ndarray,
-                        threshold: float = CONTOUR_THRESHOLD) -> Graph:
+def remove_near_contour(
+    graph: Graph,
+    polygons: Sequence[Polygon | None],
+    bpolys: np.ndarray,
+    threshold: float = CONTOUR_THRESHOLD,
+) -> Graph:
     """§7.2.1 step 3a, guarded so no space's graph empties or splits."""
     xy, owner, edges = graph
     if len(xy) == 0 or threshold <= 0:
         return graph
     n_spaces = len(polygons)
-    rings = np.array([shapely.boundary(p) if p is not None else None for p in polygons],
-                     dtype=object)
+    rings = np.array(
+        [shapely.boundary(p) if p is not None else None for p in polygons], dtype=object
+    )
     dist = shapely.distance(shapely.points(xy), rings[owner])
     drop = np.nan_to_num(dist, nan=np.inf) < threshold
     if not drop.any():
@@ -136,14 +144,24 @@ def remove_near_contour(graph: Graph, polygons: Sequence[Polygon | None], bpolys
     bad &= before > 0
     if bad.any():
         keep = keep | bad[owner]
-        cand = _compact(xy, owner, _clean_edges(np.concatenate(
-            [edges, all_edges[len(edges):][~bad[owner[all_edges[len(edges):, 0]]]]])
-            if len(all_edges) > len(edges) else edges), keep)
+        cand = _compact(
+            xy,
+            owner,
+            _clean_edges(
+                np.concatenate(
+                    [edges, all_edges[len(edges) :][~bad[owner[all_edges[len(edges) :, 0]]]]]
+                )
+                if len(all_edges) > len(edges)
+                else edges
+            ),
+            keep,
+        )
     return cand
 
 
-def merge_close(graph: Graph, bpolys: np.ndarray, threshold: float = MERGE_THRESHOLD,
-                max_rounds: int = 20) -> Graph:
+def merge_close(
+    graph: Graph, bpolys: np.ndarray, threshold: float = MERGE_THRESHOLD, max_rounds: int = 20
+) -> Graph:
     """§7.2.1 step 3b: repeatedly merge the closest pairs of nodes of a space within
     ``threshold`` (a greedy matching per round) into their midpoint, until none is left.
     A merge whose node or re-routed edges would leave the space is skipped."""
@@ -212,7 +230,7 @@ def _dp(points: np.ndarray, tol: float) -> np.ndarray:
         if e - s < 2:
             continue
         a, b = points[s], points[e]
-        seg = points[s + 1:e] - a
+        seg = points[s + 1 : e] - a
         d = b - a
         L = np.hypot(*d)
         if L < 1e-12:
@@ -277,8 +295,9 @@ def chains(n: int, edges: np.ndarray) -> list[list[int]]:
     return out
 
 
-def douglas_peucker_chains(graph: Graph, bpolys: np.ndarray, tolerance: float = DP_TOLERANCE
-                           ) -> Graph:
+def douglas_peucker_chains(
+    graph: Graph, bpolys: np.ndarray, tolerance: float = DP_TOLERANCE
+) -> Graph:
     """§7.2.1 step 3c: replace every chain of degree-2 nodes by its Douglas-Peucker
     simplification; a shortcut leaving the space keeps the chain's original nodes there."""
     xy, owner, edges = graph
@@ -325,8 +344,9 @@ def douglas_peucker_chains(graph: Graph, bpolys: np.ndarray, tolerance: float = 
     return _compact(xy, owner, e, keep)
 
 
-def prune_spurs(graph: Graph, polygons: Sequence[Polygon | None], tolerance: float = 0.05,
-                max_rounds: int = 50) -> Graph:
+def prune_spurs(
+    graph: Graph, polygons: Sequence[Polygon | None], tolerance: float = 0.05, max_rounds: int = 50
+) -> Graph:
     """Beyond the thesis: repeatedly remove leaves that are closer to the contour than their
     neighbour (by more than ``tolerance``): the medial-axis branches running into convex
     corners, which no one walks. A leaf of a two-node graph is removed only if it is the one
@@ -334,8 +354,9 @@ def prune_spurs(graph: Graph, polygons: Sequence[Polygon | None], tolerance: flo
     xy, owner, edges = graph
     if len(edges) == 0:
         return graph
-    rings = np.array([shapely.boundary(p) if p is not None else None for p in polygons],
-                     dtype=object)
+    rings = np.array(
+        [shapely.boundary(p) if p is not None else None for p in polygons], dtype=object
+    )
     clear = np.nan_to_num(shapely.distance(shapely.points(xy), rings[owner]), nan=np.inf)
     alive = np.ones(len(xy), bool)
     e = edges.copy()
@@ -358,8 +379,9 @@ def prune_spurs(graph: Graph, polygons: Sequence[Polygon | None], tolerance: flo
     return _compact(xy, owner, e, alive)
 
 
-def smooth_chains(graph: Graph, bpolys: np.ndarray, iterations: int = 10,
-                  weight: float = 0.5) -> Graph:
+def smooth_chains(
+    graph: Graph, bpolys: np.ndarray, iterations: int = 10, weight: float = 0.5
+) -> Graph:
     """Beyond the thesis: Laplacian smoothing of degree-2 nodes (each moves towards the
     mean of its two neighbours, ``iterations`` times), which removes the zigzag that fan
     triangulations at reflex corners leave in the medial axis; Douglas-Peucker then keeps
@@ -397,11 +419,16 @@ def smooth_chains(graph: Graph, bpolys: np.ndarray, iterations: int = 10,
     return new, owner, edges
 
 
-def simplify_graph(graph: Graph, polygons: Sequence[Polygon | None], *,
-                   contour_threshold: float = CONTOUR_THRESHOLD,
-                   merge_threshold: float = MERGE_THRESHOLD,
-                   dp_tolerance: float = DP_TOLERANCE, prune: bool = True,
-                   bpolys: np.ndarray | None = None) -> Graph:
+def simplify_graph(
+    graph: Graph,
+    polygons: Sequence[Polygon | None],
+    *,
+    contour_threshold: float = CONTOUR_THRESHOLD,
+    merge_threshold: float = MERGE_THRESHOLD,
+    dp_tolerance: float = DP_TOLERANCE,
+    prune: bool = True,
+    bpolys: np.ndarray | None = None,
+) -> Graph:
     """Steps 3a-3c of §7.2.1 in order (with ``prune``, beyond the thesis, spur pruning and
     chain smoothing before 3c)."""
     bp = buffered(polygons) if bpolys is None else bpolys

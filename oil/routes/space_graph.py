@@ -25,12 +25,19 @@ from oil.routes.triangulation import triangulate_spaces
 K_LINKS = 2
 
 
-def interior_graphs(spaces: Sequence[Space], *, contour_threshold: float = CONTOUR_THRESHOLD,
-                    merge_threshold: float = MERGE_THRESHOLD, dp_tolerance: float = DP_TOLERANCE,
-                    simplify: bool = True, bpolys: np.ndarray | None = None,
-                    densify: float | None = None, smooth: float | None = None,
-                    prune: bool = False, return_raw: bool = False
-                    ) -> tuple[Graph, dict[str, int]]:
+def interior_graphs(
+    spaces: Sequence[Space],
+    *,
+    contour_threshold: float = CONTOUR_THRESHOLD,
+    merge_threshold: float = MERGE_THRESHOLD,
+    dp_tolerance: float = DP_TOLERANCE,
+    simplify: bool = True,
+    bpolys: np.ndarray | None = None,
+    densify: float | None = None,
+    smooth: float | None = None,
+    prune: bool = False,
+    return_raw: bool = False,
+) -> tuple[Graph, dict[str, int]]:
     """Steps 1-3 of §7.2.1: interior (medial-axis) graphs of ``spaces``, owner = index into
     ``spaces``. Spaces without a polygon get one node at their centroid. Also returns node
     counts after each step (``raw``, ``simplified``); with ``return_raw`` also the raw
@@ -42,9 +49,15 @@ def interior_graphs(spaces: Sequence[Space], *, contour_threshold: float = CONTO
     stats = {"triangles": len(tri), "raw_nodes": len(xy), "raw_edges": len(edges)}
     if simplify:
         bp = buffered(polys) if bpolys is None else bpolys
-        xy, own, edges = simplify_graph((xy, own, edges), polys, contour_threshold=contour_threshold,
-                                        merge_threshold=merge_threshold, dp_tolerance=dp_tolerance,
-                                        prune=prune, bpolys=bp)
+        xy, own, edges = simplify_graph(
+            (xy, own, edges),
+            polys,
+            contour_threshold=contour_threshold,
+            merge_threshold=merge_threshold,
+            dp_tolerance=dp_tolerance,
+            prune=prune,
+            bpolys=bp,
+        )
     have = np.zeros(len(spaces), bool)
     have[own] = True
     missing = np.flatnonzero(~have)
@@ -74,9 +87,15 @@ def _inner_point(space: Space) -> tuple[float, float]:
     return float(p.x), float(p.y)
 
 
-def link_nodes(points: np.ndarray, space_of_point: np.ndarray, xy: np.ndarray,
-               owner: np.ndarray, bpolys: np.ndarray, k: int = K_LINKS, candidates: int = 8
-               ) -> tuple[np.ndarray, np.ndarray]:
+def link_nodes(
+    points: np.ndarray,
+    space_of_point: np.ndarray,
+    xy: np.ndarray,
+    owner: np.ndarray,
+    bpolys: np.ndarray,
+    k: int = K_LINKS,
+    candidates: int = 8,
+) -> tuple[np.ndarray, np.ndarray]:
     """Step 5 of §7.2.1: link each of ``points`` (P, 2) to at most ``k`` nearest interior
     nodes (``xy``/``owner``) of space ``space_of_point[p]`` such that the link lies inside
     the (buffered) space polygon ``bpolys[space]``. When no candidate is visible, the
@@ -95,13 +114,16 @@ def link_nodes(points: np.ndarray, space_of_point: np.ndarray, xy: np.ndarray,
     full = []
     for s in np.unique(space_of_point):
         ps = np.flatnonzero(space_of_point == s)
-        nodes = order[starts[s]:ends[s]]
+        nodes = order[starts[s] : ends[s]]
         if len(nodes) == 0:
             continue
         d = np.linalg.norm(points[ps, None, :] - xy[None, nodes, :], axis=2)
         c = min(candidates, len(nodes))
-        idx = np.argsort(d, axis=1, kind="stable")[:, :c] if c < len(nodes) else np.argsort(
-            d, axis=1, kind="stable")
+        idx = (
+            np.argsort(d, axis=1, kind="stable")[:, :c]
+            if c < len(nodes)
+            else np.argsort(d, axis=1, kind="stable")
+        )
         req_p.append(np.repeat(ps, idx.shape[1]))
         req_n.append(nodes[idx].reshape(-1))
         req_rank.append(np.tile(np.arange(idx.shape[1]), len(ps)))
@@ -132,8 +154,9 @@ def link_nodes(points: np.ndarray, space_of_point: np.ndarray, xy: np.ndarray,
                 continue
             for pi, row in zip(ps[m], d[m], strict=True):
                 o = np.argsort(row, kind="stable")
-                ln = shapely.linestrings(np.stack(
-                    [np.repeat(points[pi][None], len(o), 0), xy[nodes[o]]], axis=1))
+                ln = shapely.linestrings(
+                    np.stack([np.repeat(points[pi][None], len(o), 0), xy[nodes[o]]], axis=1)
+                )
                 v = shapely.covered_by(ln, bpolys[space_of_point[pi]])
                 if v.any():
                     out_pairs.append(np.array([[pi, nodes[o][np.argmax(v)]]]))
@@ -144,10 +167,17 @@ def link_nodes(points: np.ndarray, space_of_point: np.ndarray, xy: np.ndarray,
     return np.concatenate(out_pairs).astype(int), np.concatenate(out_vis)
 
 
-def project_links(points: np.ndarray, space_of_point: np.ndarray, xy: np.ndarray,
-                  owner: np.ndarray, edges: np.ndarray, bpolys: np.ndarray, *,
-                  snap: float = 0.9, candidates: int = 4
-                  ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray, np.ndarray]:
+def project_links(
+    points: np.ndarray,
+    space_of_point: np.ndarray,
+    xy: np.ndarray,
+    owner: np.ndarray,
+    edges: np.ndarray,
+    bpolys: np.ndarray,
+    *,
+    snap: float = 0.9,
+    candidates: int = 4,
+) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray, np.ndarray]:
     """Beyond the thesis (step 5 variant ``link="project"``): link each portal node to the
     foot of its perpendicular on the nearest visible edge of the space graph, splitting that
     edge there (a T junction, as people walk out of a door into a corridor). Feet within
@@ -189,8 +219,9 @@ def project_links(points: np.ndarray, space_of_point: np.ndarray, xy: np.ndarray
     rp, re, rd, rt = map(np.concatenate, (rp, re, rd, rt))
     a, b = xy[edges[re, 0]], xy[edges[re, 1]]
     foot = a + rt[:, None] * (b - a)
-    vis = shapely.covered_by(shapely.linestrings(np.stack([points[rp], foot], axis=1)),
-                             bpolys[space_of_point[rp]])
+    vis = shapely.covered_by(
+        shapely.linestrings(np.stack([points[rp], foot], axis=1)), bpolys[space_of_point[rp]]
+    )
     sel = np.lexsort((rd, ~vis, rp))
     rp, re, rt, vis = rp[sel], re[sel], rt[sel], vis[sel]
     first = np.r_[True, rp[1:] != rp[:-1]] & vis
@@ -239,8 +270,9 @@ def project_links(points: np.ndarray, space_of_point: np.ndarray, xy: np.ndarray
     return (xy2, own2, e2), np.column_stack([rp, node]), unresolved
 
 
-def route_via_raw(points: np.ndarray, space_of_point: np.ndarray, graph: Graph, raw: Graph,
-                  bpolys: np.ndarray) -> tuple[Graph, np.ndarray, np.ndarray]:
+def route_via_raw(
+    points: np.ndarray, space_of_point: np.ndarray, graph: Graph, raw: Graph, bpolys: np.ndarray
+) -> tuple[Graph, np.ndarray, np.ndarray]:
     """Fallback of step 5 for portal nodes that see no node of the simplified graph (e.g. in
     a narrow dead-end alley whose nodes step 3a removed): walk the *raw* medial axis of the
     space from the nearest raw node the portal sees to the raw node closest (along the raw
@@ -278,8 +310,10 @@ def route_via_raw(points: np.ndarray, space_of_point: np.ndarray, graph: Graph, 
         m = np.isin(redges, R).all(1)
         le = np.array([[local[int(a)], local[int(b)]] for a, b in redges[m]], int).reshape(-1, 2)
         w = np.linalg.norm(rxy[R[le[:, 0]]] - rxy[R[le[:, 1]]], axis=1) if len(le) else []
-        A = coo_matrix((np.r_[w, w], (np.r_[le[:, 0], le[:, 1]], np.r_[le[:, 1], le[:, 0]])),
-                       shape=(len(R), len(R))).tocsr()
+        A = coo_matrix(
+            (np.r_[w, w], (np.r_[le[:, 0], le[:, 1]], np.r_[le[:, 1], le[:, 0]])),
+            shape=(len(R), len(R)),
+        ).tocsr()
         dist, pred = dijkstra(A, indices=r0, return_predecessors=True)
         tree = cKDTree(xy[S])
         dn, jn = tree.query(rxy[R])

@@ -20,8 +20,9 @@ def _cross2(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
 
 
-def triangulate_polygons(polygons: Sequence[Polygon], densify: float | None = None,
-                         smooth: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def triangulate_polygons(
+    polygons: Sequence[Polygon], densify: float | None = None, smooth: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Constrained Delaunay triangles of ``polygons``; with ``densify`` (m), contour edges
     are first split into pieces no longer than that (beyond the thesis: long straight walls
     then give triangles across the space, so the medial axis runs along long spaces).
@@ -34,8 +35,12 @@ def triangulate_polygons(polygons: Sequence[Polygon], densify: float | None = No
         return np.empty(0, int), np.empty((0, 3, 2))
     if smooth:  # drop contour wiggles below ``smooth`` m (thesis Fig. 7-3c artefacts)
         sm = shapely.simplify(arr, smooth, preserve_topology=True)
-        ok = shapely.is_valid(sm) & ~shapely.is_empty(sm) & (
-            shapely.get_type_id(sm) == 3) & (shapely.area(sm) > 0.5 * shapely.area(arr))
+        ok = (
+            shapely.is_valid(sm)
+            & ~shapely.is_empty(sm)
+            & (shapely.get_type_id(sm) == 3)
+            & (shapely.area(sm) > 0.5 * shapely.area(arr))
+        )
         arr = np.where(ok, sm, arr)
     if densify:
         arr = shapely.segmentize(arr, densify)
@@ -50,8 +55,9 @@ def triangulate_polygons(polygons: Sequence[Polygon], densify: float | None = No
     return owner[keep].astype(int), tri[keep]
 
 
-def triangulate_spaces(spaces: Sequence[Space], densify: float | None = None,
-                       smooth: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def triangulate_spaces(
+    spaces: Sequence[Space], densify: float | None = None, smooth: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Triangles of ``spaces`` (owner = index into ``spaces``): the stored ``<triangle>``
     items when a space has them (the thesis), else the constrained Delaunay triangulation.
     With ``densify``, a space whose contour has an edge longer than ``densify`` is
@@ -63,8 +69,11 @@ def triangulate_spaces(spaces: Sequence[Space], densify: float | None = None,
         if s.polygon is None:
             continue
         c = s.contour
-        long_edge = densify is not None and len(c) > 1 and float(
-            np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1).max()) > densify
+        long_edge = (
+            densify is not None
+            and len(c) > 1
+            and float(np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1).max()) > densify
+        )
         if s.triangles and not long_edge:
             idx = np.asarray(s.triangles, dtype=int)
             ok = (idx >= 0).all(1) & (idx < len(c)).all(1)

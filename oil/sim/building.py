@@ -42,8 +42,21 @@ from oil.floorplan.categories import categorize
 from oil.floorplan.model import Building, Direction, Floor, Portal, PortalKind, Space
 from oil.floorplan.validation import locate_on_contour
 
-ROOM_TYPES = ("OFF", "OFF", "OFF", "OFF", "CONF", "CONF", "CLASS", "RES LO", "RES LO", "STUDY",
-              "SECY/R", "OFF SV", "RS LAB")
+ROOM_TYPES = (
+    "OFF",
+    "OFF",
+    "OFF",
+    "OFF",
+    "CONF",
+    "CONF",
+    "CLASS",
+    "RES LO",
+    "RES LO",
+    "STUDY",
+    "SECY/R",
+    "OFF SV",
+    "RS LAB",
+)
 OPEN_TYPES_UPPER = ("LOUNGE", "LOUNGE", "EXHIB", "RECREA", "LAB SP")
 GRID = 0.05  # room boundaries snap to 5 cm
 
@@ -58,16 +71,18 @@ class _Box:
     y1: float
 
     def polygon(self) -> Polygon:
-        return Polygon([(self.x0, self.y0), (self.x1, self.y0), (self.x1, self.y1),
-                        (self.x0, self.y1)])
+        return Polygon(
+            [(self.x0, self.y0), (self.x1, self.y0), (self.x1, self.y1), (self.x0, self.y1)]
+        )
 
 
 def _snap(v: float) -> float:
     return round(round(v / GRID) * GRID, 6)
 
 
-def _partition(rng: np.random.Generator, start: float, length: float, n: int,
-               jitter: float = 0.35) -> list[float]:
+def _partition(
+    rng: np.random.Generator, start: float, length: float, n: int, jitter: float = 0.35
+) -> list[float]:
     """n widths summing to ``length``, each within ``length / n ± 2 * jitter`` m (zero-sum
     perturbations), boundaries snapped to GRID; returns the n + 1 boundaries."""
     u = rng.uniform(-jitter, jitter, n)
@@ -104,8 +119,9 @@ class _Floor:
         for s, t in ((a, b), (b, a)):
             e, param, d = locate_on_contour(self._contours[s.name], np.asarray(point))
             assert d < 1e-9, (s.name, point)
-            self.portals.append(Portal(s.name, t.name, PortalKind.EXPLICIT, edge_index=e,
-                                       param=param))
+            self.portals.append(
+                Portal(s.name, t.name, PortalKind.EXPLICIT, edge_index=e, param=param)
+            )
 
     def opening(self, a: _Box, b: _Box, p: tuple[float, float], q: tuple[float, float]) -> None:
         """An implicit portal pair over the segment p-q of the boundary shared by a and b."""
@@ -119,8 +135,11 @@ class _Floor:
             tp = float((np.asarray(p) - u) @ uv / (uv @ uv))
             tq = float((np.asarray(q) - u) @ uv / (uv @ uv))
             lo, hi = sorted((min(max(tp, 0.0), 1.0), min(max(tq, 0.0), 1.0)))
-            self.portals.append(Portal(s.name, t.name, PortalKind.IMPLICIT, edge_index=e,
-                                       min_param=lo, max_param=hi))
+            self.portals.append(
+                Portal(
+                    s.name, t.name, PortalKind.IMPLICIT, edge_index=e, min_param=lo, max_param=hi
+                )
+            )
 
 
 @dataclass(frozen=True, slots=True)
@@ -148,8 +167,14 @@ def _door_x(rng: np.random.Generator, x0: float, x1: float, cuts: list[float]) -
     return x
 
 
-def _build_floor(level: int, prefix: str, rng: np.random.Generator, fp: _Footprint,
-                 rooms_per_side: int, inner_door_prob: float) -> _Floor:
+def _build_floor(
+    level: int,
+    prefix: str,
+    rng: np.random.Generator,
+    fp: _Footprint,
+    rooms_per_side: int,
+    inner_door_prob: float,
+) -> _Floor:
     y_c0, y_c1, y_top, core, row = fp.y_c0, fp.y_c1, fp.y_top, fp.core, fp.row
     x_open, x_mid, x_end, y_split, n_seg = fp.x_open, fp.x_mid, fp.x_end, fp.y_split, fp.n_seg
     fl = _Floor(level, prefix)
@@ -157,8 +182,10 @@ def _build_floor(level: int, prefix: str, rng: np.random.Generator, fp: _Footpri
     north = _partition(rng, core, row, rooms_per_side)
     # corridor segments split at south-row boundaries nearest to equal lengths
     cands = np.asarray([0.0, 3.5, 6.0, *south, x_open])
-    cuts = sorted({float(cands[np.argmin(np.abs(cands - x_open * k / n_seg))])
-                   for k in range(1, n_seg)} - {0.0, x_open})
+    cuts = sorted(
+        {float(cands[np.argmin(np.abs(cands - x_open * k / n_seg))]) for k in range(1, n_seg)}
+        - {0.0, x_open}
+    )
     xs = [0.0, *cuts, x_open]
     segs = []
     for k in range(len(xs) - 1):
@@ -189,10 +216,14 @@ def _build_floor(level: int, prefix: str, rng: np.random.Generator, fp: _Footpri
     # rooms
     types = [str(t) for t in rng.choice(ROOM_TYPES, size=2 * rooms_per_side)]
     types[int(rng.integers(2 * rooms_per_side))] = "STOR"  # unclassified: category Other
-    rooms_s = [fl.add(_Box(fl.room_name(), types[k], south[k], 0.0, south[k + 1], y_c0))
-               for k in range(rooms_per_side)]
-    rooms_n = [fl.add(_Box(fl.room_name(), types[rooms_per_side + k], north[k], y_c1,
-                           north[k + 1], y_top)) for k in range(rooms_per_side)]
+    rooms_s = [
+        fl.add(_Box(fl.room_name(), types[k], south[k], 0.0, south[k + 1], y_c0))
+        for k in range(rooms_per_side)
+    ]
+    rooms_n = [
+        fl.add(_Box(fl.room_name(), types[rooms_per_side + k], north[k], y_c1, north[k + 1], y_top))
+        for k in range(rooms_per_side)
+    ]
     for b in rooms_s:
         to_corridor(b, y_c0)
     for b in rooms_n:
@@ -220,10 +251,18 @@ def _build_floor(level: int, prefix: str, rng: np.random.Generator, fp: _Footpri
     return fl
 
 
-def generate_office_building(seed: int = 0, floors: int = 3, rooms_per_side: int = 6, *,
-                             name: str = "OIL Sample Office", prefix: str = "B",
-                             floor_height: float = 3.5, corridor_width: float = 2.0,
-                             inner_door_prob: float = 0.3, stairwells: int = 1) -> Building:
+def generate_office_building(
+    seed: int = 0,
+    floors: int = 3,
+    rooms_per_side: int = 6,
+    *,
+    name: str = "OIL Sample Office",
+    prefix: str = "B",
+    floor_height: float = 3.5,
+    corridor_width: float = 2.0,
+    inner_door_prob: float = 0.3,
+    stairwells: int = 1,
+) -> Building:
     """Generate the sample office building (see the module docstring).
 
     Parameters
@@ -262,8 +301,10 @@ def generate_office_building(seed: int = 0, floors: int = 3, rooms_per_side: int
     n_seg = max(1, int(np.ceil((x_open) / 16.0)))
 
     fp = _Footprint(y_c0, y_c1, y_top, core, row, x_open, x_mid, x_end, y_split, n_seg, east)
-    built = [_build_floor(level, prefix, rng, fp, rooms_per_side, inner_door_prob)
-             for level in range(floors)]
+    built = [
+        _build_floor(level, prefix, rng, fp, rooms_per_side, inner_door_prob)
+        for level in range(floors)
+    ]
 
     # vertical portals: stairs between consecutive floors, the lift to every floor
     stairs = ["S1", "S2"][:stairwells]
@@ -274,8 +315,9 @@ def generate_office_building(seed: int = 0, floors: int = 3, rooms_per_side: int
                 continue
             d = Direction.UP if j > k else Direction.DOWN
             if abs(j - k) == 1:
-                fl.portals.extend(Portal(fl.name(t), other.name(t), PortalKind.STAIR, d)
-                                  for t in stairs)
+                fl.portals.extend(
+                    Portal(fl.name(t), other.name(t), PortalKind.STAIR, d) for t in stairs
+                )
             fl.portals.append(Portal(here_e, other.name("E1"), PortalKind.ELEVATOR, d))
 
     out = []
@@ -283,15 +325,33 @@ def generate_office_building(seed: int = 0, floors: int = 3, rooms_per_side: int
         spaces = []
         for b in fl.boxes:
             poly = b.polygon()
-            spaces.append(Space(name=b.name, type_code=b.type_code,
-                                category=categorize(b.type_code),
-                                centroid=(0.5 * (b.x0 + b.x1), 0.5 * (b.y0 + b.y1)),
-                                polygon=poly, triangles=((0, 1, 2), (0, 2, 3))))
+            spaces.append(
+                Space(
+                    name=b.name,
+                    type_code=b.type_code,
+                    category=categorize(b.type_code),
+                    centroid=(0.5 * (b.x0 + b.x1), 0.5 * (b.y0 + b.y1)),
+                    polygon=poly,
+                    triangles=((0, 1, 2), (0, 2, 3)),
+                )
+            )
         order = {b.name: k for k, b in enumerate(fl.boxes)}  # portals grouped by source,
         portals = sorted(fl.portals, key=lambda p: order[p.source])  # as the XML lists them
-        out.append(Floor(name=f"F{fl.level + 1}", level=fl.level,
-                         elevation=fl.level * floor_height, spaces=tuple(spaces),
-                         portals=tuple(portals)))
-    meta = {"source": "oil.sim.building", "seed": str(seed), "floors": str(floors),
-            "rooms_per_side": str(rooms_per_side), "stairwells": str(stairwells), "units": "m"}
+        out.append(
+            Floor(
+                name=f"F{fl.level + 1}",
+                level=fl.level,
+                elevation=fl.level * floor_height,
+                spaces=tuple(spaces),
+                portals=tuple(portals),
+            )
+        )
+    meta = {
+        "source": "oil.sim.building",
+        "seed": str(seed),
+        "floors": str(floors),
+        "rooms_per_side": str(rooms_per_side),
+        "stairwells": str(stairwells),
+        "units": "m",
+    }
     return Building(name=name, floors=tuple(out), metadata=meta)

@@ -82,12 +82,14 @@ class SimRecording:
 # ---------------------------------------------------------------------------------------
 # scenarios
 
+
 def _lab(p: str, lat: str = "Straight", vertical: str = "Flat") -> str:
     return str(Motion(p, lat, vertical))
 
 
-def random_scenario(rng: np.random.Generator, duration_s: float = 180.0,
-                    floor_h: float = 3.5) -> list[Segment]:
+def random_scenario(
+    rng: np.random.Generator, duration_s: float = 180.0, floor_h: float = 3.5
+) -> list[Segment]:
     """A plausible indoor walk covering the whole vocabulary, about ``duration_s`` long."""
     segs: list[Segment] = [Segment(_lab("Standing"), rng.uniform(2, 4))]
     total = segs[0].duration
@@ -103,11 +105,21 @@ def random_scenario(rng: np.random.Generator, duration_s: float = 180.0,
         r = rng.random()
         side = "Left" if rng.random() < 0.5 else "Right"
         if r < 0.28:
-            add(Segment(_lab("Walking", f"{side}Turn"), rng.uniform(1.0, 2.0),
-                        {"angle": rng.uniform(60, 110)}))
+            add(
+                Segment(
+                    _lab("Walking", f"{side}Turn"),
+                    rng.uniform(1.0, 2.0),
+                    {"angle": rng.uniform(60, 110)},
+                )
+            )
         elif r < 0.36:
-            add(Segment(_lab("Walking", f"{side}UTurn"), rng.uniform(2.3, 3.5),
-                        {"angle": rng.uniform(160, 200)}))
+            add(
+                Segment(
+                    _lab("Walking", f"{side}UTurn"),
+                    rng.uniform(2.3, 3.5),
+                    {"angle": rng.uniform(160, 200)},
+                )
+            )
         elif r < 0.46:
             add(Segment(_lab("Standing"), rng.uniform(0.7, 1.5)))
             add(Segment("DoorOpen", rng.uniform(1.3, 2.3)))
@@ -116,8 +128,13 @@ def random_scenario(rng: np.random.Generator, duration_s: float = 180.0,
             v = "StairUp" if up else "StairDown"
             for k in range(int(rng.integers(1, 3))):
                 add(Segment(_lab("Walking", vertical=v), rng.uniform(4, 7), {"floors": 0.5}))
-                add(Segment(_lab("Walking", f"{side}Turn", v), rng.uniform(1.2, 2.0),
-                            {"angle": rng.uniform(150, 190)}))
+                add(
+                    Segment(
+                        _lab("Walking", f"{side}Turn", v),
+                        rng.uniform(1.2, 2.0),
+                        {"angle": rng.uniform(150, 190)},
+                    )
+                )
                 add(Segment(_lab("Walking", vertical=v), rng.uniform(4, 7), {"floors": 0.5}))
                 floor += 1 if up else -1
         elif r < 0.70:
@@ -128,8 +145,13 @@ def random_scenario(rng: np.random.Generator, duration_s: float = 180.0,
             add(Segment(_lab("Standing"), rng.uniform(3, 7)))
             v = "ElevatorUp" if up else "ElevatorDown"
             speed = rng.uniform(1.0, 1.6)
-            add(Segment(_lab("Standing", vertical=v), n * floor_h / speed + 2.0,
-                        {"floors": n, "speed": speed}))
+            add(
+                Segment(
+                    _lab("Standing", vertical=v),
+                    n * floor_h / speed + 2.0,
+                    {"floors": n, "speed": speed},
+                )
+            )
             add(Segment(_lab("Standing"), rng.uniform(1.5, 3)))
             floor += n if up else -n
         elif r < 0.80:
@@ -140,8 +162,13 @@ def random_scenario(rng: np.random.Generator, duration_s: float = 180.0,
             add(Segment(_lab("Standing"), rng.uniform(1, 2)))
         elif r < 0.88:
             add(Segment(_lab("Standing"), rng.uniform(1, 3)))
-            add(Segment(_lab("Standing", f"{side}Turn"), rng.uniform(1.3, 2.2),
-                        {"angle": rng.uniform(60, 120)}))
+            add(
+                Segment(
+                    _lab("Standing", f"{side}Turn"),
+                    rng.uniform(1.3, 2.2),
+                    {"angle": rng.uniform(60, 120)},
+                )
+            )
             add(Segment(_lab("Standing"), rng.uniform(1, 3)))
         elif r < 0.92:
             add(Segment(_lab("Running"), rng.uniform(3, 6)))
@@ -154,6 +181,7 @@ def random_scenario(rng: np.random.Generator, duration_s: float = 180.0,
 # ---------------------------------------------------------------------------------------
 # kinematics
 
+
 def _min_jerk(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Minimum-jerk position s(τ) and its second derivative d²s/dτ², τ in [0, 1]."""
     s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
@@ -165,7 +193,7 @@ def _smooth_noise(rng: np.random.Generator, n: int, hz: float, base_hz: float) -
     """Unit-std smooth noise band-limited to about ``hz`` (Gaussian-filtered white noise)."""
     sigma = base_hz / (2 * np.pi * max(hz, 1e-3))
     pad = int(4 * sigma) + 1
-    y = gaussian_filter1d(rng.standard_normal(n + 2 * pad), sigma)[pad:pad + n]
+    y = gaussian_filter1d(rng.standard_normal(n + 2 * pad), sigma)[pad : pad + n]
     return y / max(y.std(), 1e-9)
 
 
@@ -175,17 +203,28 @@ def _rot(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
     cp, sp = np.cos(pitch), np.sin(pitch)
     cr, sr = np.cos(roll), np.sin(roll)
     n = len(yaw)
-    Rz = np.zeros((n, 3, 3)); Rz[:, 0, 0] = cy; Rz[:, 0, 1] = -sy; Rz[:, 1, 0] = sy
-    Rz[:, 1, 1] = cy; Rz[:, 2, 2] = 1
-    Rx = np.zeros((n, 3, 3)); Rx[:, 0, 0] = 1; Rx[:, 1, 1] = cp; Rx[:, 1, 2] = -sp
-    Rx[:, 2, 1] = sp; Rx[:, 2, 2] = cp
-    Ry = np.zeros((n, 3, 3)); Ry[:, 0, 0] = cr; Ry[:, 0, 2] = sr; Ry[:, 1, 1] = 1
-    Ry[:, 2, 0] = -sr; Ry[:, 2, 2] = cr
+    Rz = np.zeros((n, 3, 3))
+    Rz[:, 0, 0] = cy
+    Rz[:, 0, 1] = -sy
+    Rz[:, 1, 0] = sy
+    Rz[:, 1, 1] = cy
+    Rz[:, 2, 2] = 1
+    Rx = np.zeros((n, 3, 3))
+    Rx[:, 0, 0] = 1
+    Rx[:, 1, 1] = cp
+    Rx[:, 1, 2] = -sp
+    Rx[:, 2, 1] = sp
+    Rx[:, 2, 2] = cp
+    Ry = np.zeros((n, 3, 3))
+    Ry[:, 0, 0] = cr
+    Ry[:, 0, 2] = sr
+    Ry[:, 1, 1] = 1
+    Ry[:, 2, 0] = -sr
+    Ry[:, 2, 2] = cr
     return Rz @ Rx @ Ry
 
 
-def simulate(segments: list[Segment], seed: int = 0, cfg: ImuConfig | None = None
-             ) -> SimRecording:
+def simulate(segments: list[Segment], seed: int = 0, cfg: ImuConfig | None = None) -> SimRecording:
     """Synthesise the sensor log and per-sample labels of a scenario."""
     cfg = cfg or ImuConfig()
     rng = np.random.default_rng(seed)
@@ -293,26 +332,34 @@ def simulate(segments: list[Segment], seed: int = 0, cfg: ImuConfig | None = Non
     heading = np.cumsum(yaw_rate) / fs + rng.uniform(0, 2 * np.pi)
     # hand wobble (loosely held phone) + gait-coupled wobble
     rest_w = np.where(pitch_post > 0.5 * pitch_sit, 0.4, 1.0)  # arms rest while seated
-    wob = np.deg2rad(cfg.wobble_deg) * rest_w[:, None] * np.stack(
-        [_smooth_noise(rng, n, 0.4, fs) for _ in range(3)], 1)
+    wob = (
+        np.deg2rad(cfg.wobble_deg)
+        * rest_w[:, None]
+        * np.stack([_smooth_noise(rng, n, 0.4, fs) for _ in range(3)], 1)
+    )
     gait_phase = 2 * np.pi * step_hz * t
     wob[:, 1] += np.deg2rad(2.0) * gait_amp * np.sin(gait_phase)
     wob[:, 2] += np.deg2rad(2.5) * gait_amp * np.sin(gait_phase / 2)
     hold = np.deg2rad(rng.uniform(*cfg.hold_pitch_deg))
-    R = _rot(heading + wob[:, 0] + arm_rot[:, 0], hold + pitch_post + wob[:, 1] + arm_rot[:, 1],
-             wob[:, 2] + arm_rot[:, 2])
+    R = _rot(
+        heading + wob[:, 0] + arm_rot[:, 0],
+        hold + pitch_post + wob[:, 1] + arm_rot[:, 1],
+        wob[:, 2] + arm_rot[:, 2],
+    )
     # body-frame (forward, left, up) accelerations to world ENU
     ch, sh = np.cos(heading), np.sin(heading)
     body = acc_w + arm
     # forward = (-sin ψ, cos ψ), left = (-cos ψ, -sin ψ): the device y axis at zero pitch
-    a_world = np.stack([-sh * body[:, 0] - ch * body[:, 1],
-                        ch * body[:, 0] - sh * body[:, 1], body[:, 2]], axis=1)
+    a_world = np.stack(
+        [-sh * body[:, 0] - ch * body[:, 1], ch * body[:, 0] - sh * body[:, 1], body[:, 2]], axis=1
+    )
     spec = a_world + np.array([0, 0, G])
     f_dev = np.einsum("nji,nj->ni", R, spec)
     # body angular velocity in device axes from consecutive orientations
     dR = np.einsum("nji,njk->nik", R[:-1], R[1:])  # R_k^T R_{k+1}
-    w = np.stack([dR[:, 2, 1] - dR[:, 1, 2], dR[:, 0, 2] - dR[:, 2, 0],
-                  dR[:, 1, 0] - dR[:, 0, 1]], 1) * (fs / 2)
+    w = np.stack(
+        [dR[:, 2, 1] - dR[:, 1, 2], dR[:, 0, 2] - dR[:, 2, 0], dR[:, 1, 0] - dR[:, 0, 1]], 1
+    ) * (fs / 2)
     w = np.vstack([w, w[-1:]])
     # position for the magnetic disturbance
     pos = np.cumsum(np.stack([-sh, ch], 1) * (gait_amp * cfg.speed)[:, None], axis=0) / fs
@@ -322,6 +369,7 @@ def simulate(segments: list[Segment], seed: int = 0, cfg: ImuConfig | None = Non
     dist = np.sin(pos @ kvec.T + ph) @ amps
     B = np.array(cfg.earth_field) + dist
     m_dev = np.einsum("nji,nj->ni", R, B)
+
     # sensors
     def pick(hz: float) -> np.ndarray:
         step = max(1, round(fs / hz))
@@ -330,22 +378,33 @@ def simulate(segments: list[Segment], seed: int = 0, cfg: ImuConfig | None = Non
     ia, ig, im, ib = pick(cfg.acc_hz), pick(cfg.gyro_hz), pick(cfg.mag_hz), pick(cfg.baro_hz)
     acc = f_dev[ia] + rng.normal(0, cfg.acc_bias, 3) + rng.normal(0, cfg.acc_noise, (len(ia), 3))
     gb = np.deg2rad(cfg.gyro_bias_deg) * rng.standard_normal(3)
-    drift = np.cumsum(rng.standard_normal((len(ig), 3)), 0) * np.deg2rad(cfg.gyro_drift_deg) \
+    drift = (
+        np.cumsum(rng.standard_normal((len(ig), 3)), 0)
+        * np.deg2rad(cfg.gyro_drift_deg)
         / np.sqrt(cfg.gyro_hz)
+    )
     gyro = w[ig] + gb + drift + np.deg2rad(cfg.gyro_noise_deg) * rng.standard_normal((len(ig), 3))
     mag = m_dev[im] + rng.normal(0, cfg.hard_iron, 3) + rng.normal(0, cfg.mag_noise, (len(im), 3))
     pa_per_m = cfg.pa_per_floor / cfg.floor_h
-    weather = np.cumsum(rng.standard_normal(len(ib))) * cfg.baro_drift_pa / np.sqrt(60 * cfg.baro_hz)
+    weather = (
+        np.cumsum(rng.standard_normal(len(ib))) * cfg.baro_drift_pa / np.sqrt(60 * cfg.baro_hz)
+    )
     pres = cfg.p0_hpa * 100 - pa_per_m * z[ib] + weather + rng.normal(0, cfg.baro_noise_pa, len(ib))
-    log = SensorLog(Stream(t[ia], acc), Stream(t[ig], gyro), Stream(t[im], mag),
-                    Stream(t[ib], pres[:, None] / 100.0), meta={"source": "sim", "seed": str(seed)})
+    log = SensorLog(
+        Stream(t[ia], acc),
+        Stream(t[ig], gyro),
+        Stream(t[im], mag),
+        Stream(t[ib], pres[:, None] / 100.0),
+        meta={"source": "sim", "seed": str(seed)},
+    )
     labels = np.array([segments[i].label for i in seg_id[ia]], dtype=object)
     segs = tuple((float(bounds[k]), float(bounds[k + 1]), s.label) for k, s in enumerate(segments))
     return SimRecording(log, t[ia], labels, segs)
 
 
-def simulate_many(n: int, seed: int = 0, duration_s: float = 180.0,
-                  cfg: ImuConfig | None = None) -> list[SimRecording]:
+def simulate_many(
+    n: int, seed: int = 0, duration_s: float = 180.0, cfg: ImuConfig | None = None
+) -> list[SimRecording]:
     """``n`` independent random walks (each its own person, phone and building)."""
     out = []
     for i in range(n):
@@ -357,6 +416,7 @@ def simulate_many(n: int, seed: int = 0, duration_s: float = 180.0,
 
 # ---------------------------------------------------------------------------------------
 # statistics vs the real sets
+
 
 def _step_frequency(acc_mag: np.ndarray, rate: float, win_s: float = 5.0) -> np.ndarray:
     W = int(win_s * rate)
@@ -383,8 +443,9 @@ def statistics(logs: list[SensorLog], labels: list[np.ndarray]) -> dict:
         mag = np.linalg.norm(log.acc.values, axis=1)
         lab = np.asarray(lab, dtype=object)
         walking = lab == "Walking,Straight,Flat"
-        rest = np.isin(lab, ["Standing,Straight,Flat", "Sitting,Straight,Flat",
-                             "Lying,Straight,Flat"])
+        rest = np.isin(
+            lab, ["Standing,Straight,Flat", "Sitting,Straight,Flat", "Lying,Straight,Flat"]
+        )
         W = int(2 * rate)
         for mask, kind in ((walking, "walk"), (rest, "rest")):
             for a, b in _mask_runs(mask):
@@ -405,9 +466,14 @@ def statistics(logs: list[SensorLog], labels: list[np.ndarray]) -> dict:
     def med(x: list[float]) -> float | None:
         return float(np.median(x)) if x else None
 
-    return {"step_hz": med(walk_f), "walk_acc_std": med(walk_std),
-            "rest_acc_std": med(rest_acc), "rest_gyro_std_deg": med(rest_gyro),
-            "n_walk_windows": len(walk_f), "n_rest_windows": len(rest_acc)}
+    return {
+        "step_hz": med(walk_f),
+        "walk_acc_std": med(walk_std),
+        "rest_acc_std": med(rest_acc),
+        "rest_gyro_std_deg": med(rest_gyro),
+        "n_walk_windows": len(walk_f),
+        "n_rest_windows": len(rest_acc),
+    }
 
 
 def _mask_runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -416,5 +482,12 @@ def _mask_runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
 
 
-__all__ = ["ImuConfig", "Segment", "SimRecording", "random_scenario", "simulate",
-           "simulate_many", "statistics"]
+__all__ = [
+    "ImuConfig",
+    "Segment",
+    "SimRecording",
+    "random_scenario",
+    "simulate",
+    "simulate_many",
+    "statistics",
+]

@@ -121,9 +121,11 @@ def simulate_prompting(
                 if est == NO_SITE:
                     prompt = True  # empty floor: nothing is known, any bind helps
                 else:
+
                     def n_of(s: int = est) -> int:
                         m = floor.members[s]
                         return int(np.count_nonzero(~floor.bound[m]))
+
                     prompt = algos[u].step(est, n_of)
             if not prompt:
                 continue
@@ -162,14 +164,22 @@ def prompting_curves(
     for pol in policies:
         res = []
         for r in range(runs):
-            res.append(simulate_prompting(pol, size, target=target,
-                                          seed=np.random.default_rng(seeds[r]), **kw))
+            res.append(
+                simulate_prompting(
+                    pol, size, target=target, seed=np.random.default_rng(seeds[r]), **kw
+                )
+            )
             if progress:
                 progress(1)
         hits = [x.prompts_to_target for x in res if x.prompts_to_target is not None]
         longest = max(len(x.coverage) for x in res)
-        cov = np.vstack([np.pad(x.coverage, (0, longest - len(x.coverage)), mode="edge")
-                         for x in res if len(x.coverage)])
+        cov = np.vstack(
+            [
+                np.pad(x.coverage, (0, longest - len(x.coverage)), mode="edge")
+                for x in res
+                if len(x.coverage)
+            ]
+        )
         ks = np.unique(np.linspace(1, longest, 50).astype(int))
         out["policies"][pol] = {
             "prompts_to_target_mean": float(np.mean(hits)) if hits else None,
@@ -191,8 +201,16 @@ class BindSink:
     """Where simulated binds go. In process: :class:`InProcessSink`; a client-SDK sink can
     implement the same two methods to drive a running server."""
 
-    def submit(self, *, bind_id: str, space: str, scans: list[dict[str, float]], user: str,
-               device: str, t: float) -> None:  # pragma: no cover - interface
+    def submit(
+        self,
+        *,
+        bind_id: str,
+        space: str,
+        scans: list[dict[str, float]],
+        user: str,
+        device: str,
+        t: float,
+    ) -> None:  # pragma: no cover - interface
         raise NotImplementedError
 
     def coverage(self, floor: str) -> VoronoiFloor | None:  # pragma: no cover - interface
@@ -213,11 +231,13 @@ class InProcessSink(BindSink):
         self.aps = ApIndex()
         self.neighbours = building_neighbours(building, self.filter.radius)
         self._n_aps = 0
-        self.store = BindStore(self.filter, self.neighbours, n_aps=256,
-                               groups={s: building.name for s in self.neighbours})
-        self.floors = {
-            f.name: VoronoiFloor(f.centroids(), f.space_names) for f in building.floors
-        }
+        self.store = BindStore(
+            self.filter,
+            self.neighbours,
+            n_aps=256,
+            groups=dict.fromkeys(self.neighbours, building.name),
+        )
+        self.floors = {f.name: VoronoiFloor(f.centroids(), f.space_names) for f in building.floors}
         self.floor_of = {s.name: f.name for f in building.floors for s in f.spaces}
         self.truth: dict[str, str] = {}
 
@@ -246,8 +266,15 @@ class OrganicSimulation:
     ``run(sink, steps)`` returns the list of submitted binds with their ground truth.
     """
 
-    def __init__(self, building, rf, users, seed: int = 0, scans_per_bind: int = 8,
-                 p_spontaneous: float = 0.02) -> None:
+    def __init__(
+        self,
+        building,
+        rf,
+        users,
+        seed: int = 0,
+        scans_per_bind: int = 8,
+        p_spontaneous: float = 0.02,
+    ) -> None:
         from oil.organic.prompting import Prompter
         from oil.sim.users import SpaceGraph, Walker
 
@@ -260,8 +287,7 @@ class OrganicSimulation:
         self.p_spontaneous = p_spontaneous
         rooms = self.graph.rooms
         self.walkers = [Walker(u, rooms[self.rng.integers(len(rooms))]) for u in users]
-        self.prompters = [Prompter(Algorithm1(c_s_max=2, c_i_max=10**9, n_star=0))
-                          for _ in users]
+        self.prompters = [Prompter(Algorithm1(c_s_max=2, c_i_max=10**9, n_star=0)) for _ in users]
         self.level = {f.name: f.level for f in building.floors}
         self.log: list[dict] = []
 
@@ -284,7 +310,7 @@ class OrganicSimulation:
         n = self.scans_per_bind
         spaces = [space] * n
         if walk_away_to is not None:
-            spaces[n // 2:] = [walk_away_to] * (n - n // 2)
+            spaces[n // 2 :] = [walk_away_to] * (n - n // 2)
         out = []
         for sp in dict.fromkeys(spaces):
             k = spaces.count(sp)
@@ -300,8 +326,11 @@ class OrganicSimulation:
         if self.rng.random() >= user.p_error:
             return space
         if self.rng.random() < user.error_floor_share and len(self.building.floors) > 1:
-            pool = [s for s in self.graph.rooms if self.graph.floor_of[s] is not
-                    self.graph.floor_of[space]]
+            pool = [
+                s
+                for s in self.graph.rooms
+                if self.graph.floor_of[s] is not self.graph.floor_of[space]
+            ]
         else:
             pool = [s for s in self.graph.same_floor(space) if s != space]
         return pool[self.rng.integers(len(pool))] if pool else space
@@ -322,31 +351,55 @@ class OrganicSimulation:
                     kind, sugg = "bind_here", (w.space,)
                     fire = w.dwelling and self.rng.random() < 0.2
                 else:
-                    prompt = pr.observe(float(t), est, partial(vor.n, est),
-                                        [vor.names[j] for j in vor.unbound_in_cell(est)])
+                    prompt = pr.observe(
+                        float(t),
+                        est,
+                        partial(vor.n, est),
+                        [vor.names[j] for j in vor.unbound_in_cell(est)],
+                    )
                     fire = prompt is not None
                     kind = prompt.kind if prompt else None
                     sugg = prompt.suggestions if prompt else ()
                 if not fire and not (w.dwelling and self.rng.random() < self.p_spontaneous):
                     continue
                 where = w.space
-                if (fire and kind == "bind_nearby" and u.role == "active" and sugg
-                        and self.rng.random() < 0.5):
+                if (
+                    fire
+                    and kind == "bind_nearby"
+                    and u.role == "active"
+                    and sugg
+                    and self.rng.random() < 0.5
+                ):
                     near = [s for s in sugg if s in self.graph.adj.get(w.space, ())]
                     if near:
                         where = near[0]
                         w.go_to(where)
                 away = None
                 if self.rng.random() < u.p_walk_away and self.graph.adj[where]:
-                    away = sorted(self.graph.adj[where])[self.rng.integers(
-                        len(self.graph.adj[where]))]
+                    away = sorted(self.graph.adj[where])[
+                        self.rng.integers(len(self.graph.adj[where]))
+                    ]
                 claimed = self._claim(u, where)
                 bid = f"{u.id}-{len(self.log)}"
-                sink.submit(bind_id=bid, space=claimed, scans=self.make_scans(u, where, away),
-                            user=u.id, device=u.device.name, t=float(t))
-                self.log.append({"bind_id": bid, "space": where, "claimed": claimed,
-                                 "erroneous": claimed != where, "walked_away": away is not None,
-                                 "user": u.id, "t": t})
+                sink.submit(
+                    bind_id=bid,
+                    space=claimed,
+                    scans=self.make_scans(u, where, away),
+                    user=u.id,
+                    device=u.device.name,
+                    t=float(t),
+                )
+                self.log.append(
+                    {
+                        "bind_id": bid,
+                        "space": where,
+                        "claimed": claimed,
+                        "erroneous": claimed != where,
+                        "walked_away": away is not None,
+                        "user": u.id,
+                        "t": t,
+                    }
+                )
             if progress:
                 progress(1)
         return self.log
@@ -356,8 +409,15 @@ HELD_OUT = ("binds", "fresh")
 
 
 def simulated_organic_binds(
-    building, rf, devices: dict, n_binds: int = 400, scans_per_bind: int = 10, seed: int = 0,
-    binds_per_space: int | None = None, held_out: str = "binds", test_binds_per_space: int = 2,
+    building,
+    rf,
+    devices: dict,
+    n_binds: int = 400,
+    scans_per_bind: int = 10,
+    seed: int = 0,
+    binds_per_space: int | None = None,
+    held_out: str = "binds",
+    test_binds_per_space: int = 2,
 ):
     """Correct binds on a simulated building as :class:`oil.eval.organic.OrganicBinds`
     (same layout as the UJI stream: alternate scans held out), one random device each.
@@ -414,8 +474,7 @@ def simulated_organic_binds(
         t_rows = []
         for sp_i, dev in zip(t_space, t_device):
             sp = names[sp_i]
-            true = rf.scans(sim._points(sp, scans_per_bind, t_rng), graph.floor_of[sp].level,
-                            t_rng)
+            true = rf.scans(sim._points(sp, scans_per_bind, t_rng), graph.floor_of[sp].level, t_rng)
             t_rows.append(devices[dev_names[dev]].observe(true, rf.ap_bands, t_rng))
         t_rank = np.tile(np.arange(scans_per_bind), len(t_space))
         test_rssi = np.vstack(t_rows)[t_rank % 2 == 1]

@@ -126,8 +126,10 @@ class RFModel:
         self.shadow = field / np.where(sd > 0, sd, 1.0) * shadow_sigma
         self._level_index = {f.level: i for i, f in enumerate(building.floors)}
         self._polys = {
-            f.level: (np.array([s.polygon for s in f.spaces if s.polygon is not None],
-                               dtype=object)) for f in building.floors
+            f.level: (
+                np.array([s.polygon for s in f.spaces if s.polygon is not None], dtype=object)
+            )
+            for f in building.floors
         }
 
     @property
@@ -147,8 +149,10 @@ class RFModel:
         if polys is None or len(polys) == 0:
             return np.zeros((len(pts), len(self.aps)), dtype=int)
         t = np.linspace(0.0, 1.0, samples)
-        path = ap_xy[None, :, None, :] + (pts[:, None, None, :] - ap_xy[None, :, None, :]) * \
-            t[None, None, :, None]
+        path = (
+            ap_xy[None, :, None, :]
+            + (pts[:, None, None, :] - ap_xy[None, :, None, :]) * t[None, None, :, None]
+        )
         flat = path.reshape(-1, 2)
         which = np.full(len(flat), -1)
         for k, poly in enumerate(polys):

@@ -123,8 +123,20 @@ def make_users(
     out = []
     for i in range(n_users):
         r = rng.random()
-        role = "active" if r < share_active else "passive" if r < share_active + share_passive \
+        role = (
+            "active"
+            if r < share_active
+            else "passive"
+            if r < share_active + share_passive
             else "localize"
-        out.append(UserProfile(f"u{i}", devices[names[rng.integers(len(names))]], role,
-                               p_error, p_walk_away=p_walk_away))
+        )
+        out.append(
+            UserProfile(
+                f"u{i}",
+                devices[names[rng.integers(len(names))]],
+                role,
+                p_error,
+                p_walk_away=p_walk_away,
+            )
+        )
     return out

@@ -64,10 +64,15 @@ def cells(vf: VoronoiFloor) -> list[dict[str, Any]]:
 
 def floor_spaces(session: Session, *, floor_id: int) -> FloorSpaces:
     """The floor's accessible spaces (Inaccessible ones take no part in coverage)."""
-    rows = session.connection().execute(
-        select(SpaceRow.name, SpaceRow.centroid_x, SpaceRow.centroid_y)
-        .where(SpaceRow.floor_id == floor_id, SpaceRow.category != "inaccessible")
-    ).all()
+    rows = (
+        session.connection()
+        .execute(
+            select(SpaceRow.name, SpaceRow.centroid_x, SpaceRow.centroid_y).where(
+                SpaceRow.floor_id == floor_id, SpaceRow.category != "inaccessible"
+            )
+        )
+        .all()
+    )
     rows = sorted(rows, key=lambda r: r[0])  # Python's order (not the database collation's)
     xy = np.array([[r[1], r[2]] for r in rows], dtype=float).reshape(-1, 2)
     return FloorSpaces(tuple(r[0] for r in rows), xy)

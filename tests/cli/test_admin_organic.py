@@ -33,8 +33,19 @@ def test_reclassify_command(imported, post_bind, app, migrated_url, tmp_path, db
         s.commit()
     runner = CliRunner()
     out_json = tmp_path / "r.json"
-    r = runner.invoke(cli, ["admin", "reclassify", "tiny", "--database-url", migrated_url,
-                            "--dry-run", "--json", str(out_json)])
+    r = runner.invoke(
+        cli,
+        [
+            "admin",
+            "reclassify",
+            "tiny",
+            "--database-url",
+            migrated_url,
+            "--dry-run",
+            "--json",
+            str(out_json),
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert "1 status changes" in r.output and "dry run" in r.output
     assert json.loads(out_json.read_text())["statuses"] == {"accepted": 3, "rejected": 1}

@@ -18,8 +18,9 @@ def test_binds_per_space_sets_the_number_of_binds():
     b = generate_office_building(0, floors=1, rooms_per_side=3)
     rf = RFModel(b, place_access_points(b, seed=0), seed=0)
     rooms = len(SpaceGraph(b).rooms)
-    ob = simulated_organic_binds(b, rf, THESIS_DEVICES, n_binds=5, scans_per_bind=2, seed=0,
-                                 binds_per_space=3)
+    ob = simulated_organic_binds(
+        b, rf, THESIS_DEVICES, n_binds=5, scans_per_bind=2, seed=0, binds_per_space=3
+    )
     assert ob.n_binds == 3 * rooms
     assert len(np.unique(ob.space)) > 1
     with pytest.raises(ValueError, match="binds_per_space"):
@@ -48,10 +49,27 @@ def test_load_sim_fresh_held_out_is_one_test_set_for_every_density():
 
 def test_cli_binds_per_space_in_json(tmp_path):
     out = tmp_path / "r.json"
-    res = CliRunner().invoke(eval_organic, [
-        "--data", "sim", "--binds-per-space", "1", "--sim-devices", "N810,N810b",
-        "--local-binds", "24", "--p-errors", "", "--d-star", "12", "--prompting-runs", "0",
-        "--json", str(out)])
+    res = CliRunner().invoke(
+        eval_organic,
+        [
+            "--data",
+            "sim",
+            "--binds-per-space",
+            "1",
+            "--sim-devices",
+            "N810,N810b",
+            "--local-binds",
+            "24",
+            "--p-errors",
+            "",
+            "--d-star",
+            "12",
+            "--prompting-runs",
+            "0",
+            "--json",
+            str(out),
+        ],
+    )
     assert res.exit_code == 0, res.output
     r = json.loads(out.read_text())
     assert r["n_binds"] == r["n_spaces"] == 128
@@ -63,16 +81,19 @@ def test_cli_binds_per_space_in_json(tmp_path):
     assert set(r["filters"]) == {"thesis_d12", "contrast_m3_k24"}
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--data", "x.csv", "--binds-per-space", "4"], "only for --data sim"),
-    (["--data", "sim", "--binds-per-space", "4", "--max-binds", "10"], "not both"),
-    (["--data", "sim", "--binds-per-space", "0"], "binds-per-space"),
-    (["--data", "sim", "--sim-devices", "N810,iPhone"], "iPhone"),
-    (["--data", "x.csv", "--sim-devices", "N810"], "only for --data sim"),
-    (["--data", "sim", "--local-binds", "0"], "local-binds"),
-    (["--data", "x.csv", "--sim-held-out", "fresh"], "only for --data sim"),
-    (["--data", "sim", "--sim-held-out", "train"], "sim-held-out"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--data", "x.csv", "--binds-per-space", "4"], "only for --data sim"),
+        (["--data", "sim", "--binds-per-space", "4", "--max-binds", "10"], "not both"),
+        (["--data", "sim", "--binds-per-space", "0"], "binds-per-space"),
+        (["--data", "sim", "--sim-devices", "N810,iPhone"], "iPhone"),
+        (["--data", "x.csv", "--sim-devices", "N810"], "only for --data sim"),
+        (["--data", "sim", "--local-binds", "0"], "local-binds"),
+        (["--data", "x.csv", "--sim-held-out", "fresh"], "only for --data sim"),
+        (["--data", "sim", "--sim-held-out", "train"], "sim-held-out"),
+    ],
+)
 def test_cli_rejects_bad_density_options(tmp_path, args, message):
     res = CliRunner().invoke(eval_organic, [*args, "--json", str(tmp_path / "r.json")])
     assert res.exit_code == 2, res.output
@@ -85,15 +106,37 @@ def _tiny_uji_csv(path, spaces=(3, 3, 2, 2, 1), scans=4):
     the only one to hear WAP j."""
     n_b = sum(spaces)
     cols = [f"WAP{j + 1:03d}" for j in range(n_b)] + [
-        "LONGITUDE", "LATITUDE", "FLOOR", "BUILDINGID", "SPACEID", "RELATIVEPOSITION",
-        "USERID", "PHONEID", "TIMESTAMP"]
+        "LONGITUDE",
+        "LATITUDE",
+        "FLOOR",
+        "BUILDINGID",
+        "SPACEID",
+        "RELATIVEPOSITION",
+        "USERID",
+        "PHONEID",
+        "TIMESTAMP",
+    ]
     lines, j = [",".join(cols)], 0
     for k, n in enumerate(spaces):
         for u in range(n):
             for s in range(scans):
                 rssi = ["-50" if i == j else "100" for i in range(n_b)]
-                lines.append(",".join([*rssi, f"{5.0 * k}", "0", "0", "0", f"{k + 1}", "1",
-                                       f"{u + 1}", "1", f"{100 * j + s}"]))
+                lines.append(
+                    ",".join(
+                        [
+                            *rssi,
+                            f"{5.0 * k}",
+                            "0",
+                            "0",
+                            "0",
+                            f"{k + 1}",
+                            "1",
+                            f"{u + 1}",
+                            "1",
+                            f"{100 * j + s}",
+                        ]
+                    )
+                )
             j += 1
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -102,34 +145,66 @@ def _tiny_uji_csv(path, spaces=(3, 3, 2, 2, 1), scans=4):
 def test_cli_uji_whole_binds_held_out(tmp_path):
     csv = _tiny_uji_csv(tmp_path / "uji.csv")
     own, name = _load_data(str(csv), None, 0, 1, 3)
-    whole, _ = _load_data(str(csv), None, 0, 1, 3, uji_held_out="whole",
-                          uji_held_out_fraction=0.25)
+    whole, _ = _load_data(str(csv), None, 0, 1, 3, uji_held_out="whole", uji_held_out_fraction=0.25)
     assert name == "uji" and own.n_binds == 11 and whole.n_binds == 11 - 3
     held = set(np.flatnonzero(~np.isnan(whole.test_rssi).all(0)).tolist())
     assert len(held) == 3 and not held & set(np.flatnonzero((whole.vectors > -100).any(0)))
     out = tmp_path / "r.json"
-    res = CliRunner().invoke(eval_organic, [
-        "--data", str(csv), "--uji-held-out", "whole", "--uji-held-out-fraction", "0.25",
-        "--p-errors", "0,0.5", "--d-star", "12", "--prompting-runs", "0", "--json", str(out)])
+    res = CliRunner().invoke(
+        eval_organic,
+        [
+            "--data",
+            str(csv),
+            "--uji-held-out",
+            "whole",
+            "--uji-held-out-fraction",
+            "0.25",
+            "--p-errors",
+            "0,0.5",
+            "--d-star",
+            "12",
+            "--prompting-runs",
+            "0",
+            "--json",
+            str(out),
+        ],
+    )
     assert res.exit_code == 0, res.output
     r = json.loads(out.read_text())
     assert r["uji_held_out"] == "whole" and r["uji_held_out_fraction"] == 0.25
     assert r["n_binds"] == 8 and r["n_test_scans"] == 12 and r["sim_held_out"] is None
-    res = CliRunner().invoke(eval_organic, [
-        "--data", str(csv), "--p-errors", "", "--d-star", "12", "--prompting-runs", "0",
-        "--json", str(out)])
+    res = CliRunner().invoke(
+        eval_organic,
+        [
+            "--data",
+            str(csv),
+            "--p-errors",
+            "",
+            "--d-star",
+            "12",
+            "--prompting-runs",
+            "0",
+            "--json",
+            str(out),
+        ],
+    )
     assert res.exit_code == 0, res.output
     r = json.loads(out.read_text())
     assert r["uji_held_out"] == "binds" and r["uji_held_out_fraction"] is None
     assert r["n_binds"] == 11
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--data", "sim", "--uji-held-out", "whole"], "only for a UJIIndoorLoc file"),
-    (["--data", "x.csv", "--uji-held-out", "all"], "uji-held-out"),
-    (["--data", "x.csv", "--uji-held-out", "whole", "--uji-held-out-fraction", "1"],
-     "uji-held-out-fraction"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--data", "sim", "--uji-held-out", "whole"], "only for a UJIIndoorLoc file"),
+        (["--data", "x.csv", "--uji-held-out", "all"], "uji-held-out"),
+        (
+            ["--data", "x.csv", "--uji-held-out", "whole", "--uji-held-out-fraction", "1"],
+            "uji-held-out-fraction",
+        ),
+    ],
+)
 def test_cli_rejects_bad_uji_held_out_options(tmp_path, args, message):
     res = CliRunner().invoke(eval_organic, [*args, "--json", str(tmp_path / "r.json")])
     assert res.exit_code == 2, res.output

@@ -23,8 +23,14 @@ def _setup(app_client, admin_token, user_token, *, seed=1):
     admin.import_floorplan(b.name, dump_geojson(b), format="geojson")
     user = OilClient(base_url="http://testserver", token=user_token, transport=tr)
     rf = RFModel(b, place_access_points(b, seed=seed), seed=seed)
-    users = make_users(4, THESIS_DEVICES, np.random.default_rng(seed), share_active=0.5,
-                       share_passive=0.5, p_error=0.3)
+    users = make_users(
+        4,
+        THESIS_DEVICES,
+        np.random.default_rng(seed),
+        share_active=0.5,
+        share_passive=0.5,
+        p_error=0.3,
+    )
     sim = OrganicSimulation(b, rf, users, seed=seed, scans_per_bind=4, p_spontaneous=0.2)
     bands = dict(zip(rf.ap_ids, rf.ap_bands, strict=True))
     return b, user, sim, lambda **kw: ServerSink(user, b.name, ap_bands=bands, **kw)
@@ -78,9 +84,19 @@ def test_simulate_on_server_imports_then_reruns_from_the_served_plan(
 ):
     from cli.sim_server import simulate_on_server
 
-    kw = {"server": "http://testserver", "token": user_token, "building": "Sim Tower",
-          "seed": 4, "floors": 2, "rooms_per_side": 4, "n_users": 6, "steps": 200,
-          "p_error": 0.3, "limit": 12, "transport": app_client._transport}
+    kw = {
+        "server": "http://testserver",
+        "token": user_token,
+        "building": "Sim Tower",
+        "seed": 4,
+        "floors": 2,
+        "rooms_per_side": 4,
+        "n_users": 6,
+        "steps": 200,
+        "p_error": 0.3,
+        "limit": 12,
+        "transport": app_client._transport,
+    }
     first = simulate_on_server(admin_token=admin_token, **kw)
     assert first["binds"] == first["evaluated"] == 12 and first["replayed"] == 0
     assert sum(first["statuses"].values()) == first["binds"]
@@ -97,9 +113,23 @@ def test_sim_organic_server_options_are_checked(tmp_path):
 
     from cli.organic import sim_organic
 
-    r = CliRunner().invoke(sim_organic, ["--server", "http://127.0.0.1:1", "--json",
-                                         str(tmp_path / "x.json")], env={"OIL_TOKEN": ""})
+    r = CliRunner().invoke(
+        sim_organic,
+        ["--server", "http://127.0.0.1:1", "--json", str(tmp_path / "x.json")],
+        env={"OIL_TOKEN": ""},
+    )
     assert r.exit_code != 0 and "--token and --building" in r.output
-    r = CliRunner().invoke(sim_organic, ["--server", "http://127.0.0.1:1", "--token", "t",
-                                         "--building", "B", "--json", str(tmp_path / "x.json")])
+    r = CliRunner().invoke(
+        sim_organic,
+        [
+            "--server",
+            "http://127.0.0.1:1",
+            "--token",
+            "t",
+            "--building",
+            "B",
+            "--json",
+            str(tmp_path / "x.json"),
+        ],
+    )
     assert r.exit_code != 0 and "http://127.0.0.1:1" in r.output

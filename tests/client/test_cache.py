@@ -26,10 +26,13 @@ class Clock:
 
 def snap(version: int, ids: list[str], since: int = 0, removed=()) -> dict:
     return {
-        "format": "oil.fingerprints", "format_version": 1, "version": version, "since": since,
-        "grid": {"lo": -110, "hi": 0}, "encoding": "counts",
-        "spaces": [{"id": i, "version": version, "n_scans": 1, "aps": {"a": [50, 1]}}
-                   for i in ids],
+        "format": "oil.fingerprints",
+        "format_version": 1,
+        "version": version,
+        "since": since,
+        "grid": {"lo": -110, "hi": 0},
+        "encoding": "counts",
+        "spaces": [{"id": i, "version": version, "n_scans": 1, "aps": {"a": [50, 1]}} for i in ids],
         "removed": list(removed),
     }
 
@@ -92,8 +95,9 @@ def _offline() -> httpx.MockTransport:
     return httpx.MockTransport(handler)
 
 
-def test_client_answers_from_the_cache_offline(imported, post_bind, make_bind, oil_client,
-                                               user_token, tmp_path):
+def test_client_answers_from_the_cache_offline(
+    imported, post_bind, make_bind, oil_client, user_token, tmp_path
+):
     post_bind(make_bind("1-A"))
     online = oil_client(user_token)
     online.use_cache(tmp_path / "cache")
@@ -102,8 +106,9 @@ def test_client_answers_from_the_cache_offline(imported, post_bind, make_bind, o
     cov = online.coverage("tiny", "1")
     online.cache.close()
     # "Restart" with no network: a new client, same cache directory.
-    off = OilClient(base_url="http://testserver", token=user_token, transport=_offline(),
-                    max_retries=0)
+    off = OilClient(
+        base_url="http://testserver", token=user_token, transport=_offline(), max_retries=0
+    )
     off.use_cache(tmp_path / "cache")
     assert off.fingerprints("tiny") == doc
     assert off.routes("tiny") == routes and off.coverage("tiny", "1") == cov

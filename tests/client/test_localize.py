@@ -27,14 +27,14 @@ def _offline(token, tmp_path) -> OilClient:
     def down(request: httpx.Request) -> httpx.Response:
         raise httpx.ConnectError("down", request=request)
 
-    c = OilClient(base_url="http://x", token=token, transport=httpx.MockTransport(down),
-                  max_retries=0)
+    c = OilClient(
+        base_url="http://x", token=token, transport=httpx.MockTransport(down), max_retries=0
+    )
     c.use_cache(tmp_path)
     return c
 
 
-def test_localize_on_the_device_with_region(imported, post_bind, oil_client, user_token,
-                                            tmp_path):
+def test_localize_on_the_device_with_region(imported, post_bind, oil_client, user_token, tmp_path):
     for sp, aps in SIG.items():
         post_bind(body(sp, aps))
     online = oil_client(user_token)

@@ -36,8 +36,9 @@ def scan(aps: dict[int, float]) -> dict[str, float]:
     return {f"aa:bb:cc:00:00:{a:02x}": v for a, v in aps.items()}
 
 
-def test_prefetch_fetches_heard_floors_and_then_only_deltas(imported, post_bind, app_client,
-                                                            user_token, tmp_path):
+def test_prefetch_fetches_heard_floors_and_then_only_deltas(
+    imported, post_bind, app_client, user_token, tmp_path
+):
     post_bind(body("1-A", F1))
     post_bind(body("2-HALL", F2))
     rec = Recorder(app_client._transport)
@@ -52,9 +53,11 @@ def test_prefetch_fetches_heard_floors_and_then_only_deltas(imported, post_bind,
     rec.log.clear()
     rep = c.prefetch(scan(F1))  # nothing changed
     assert rep.up_to_date == [("tiny", "1")] and rep.fetched == []
-    assert [p for _, p, _, _ in rec.log] == ["/v1/fingerprints/nearby",
-                                             "/v1/buildings/tiny/floors/1/coverage",
-                                             "/v1/buildings/tiny/calibration"]
+    assert [p for _, p, _, _ in rec.log] == [
+        "/v1/fingerprints/nearby",
+        "/v1/buildings/tiny/floors/1/coverage",
+        "/v1/buildings/tiny/calibration",
+    ]
     assert rec.log[-1][3] == 304 and rec.log[-2][3] == 304
 
     v = c.cache.version("fingerprints", "tiny", "1")
@@ -72,8 +75,9 @@ def test_prefetch_offline_does_nothing_and_says_so(tmp_path):
     def down(request: httpx.Request) -> httpx.Response:
         raise httpx.ConnectError("down", request=request)
 
-    c = OilClient(base_url="http://testserver", token="t", transport=httpx.MockTransport(down),
-                  max_retries=0)
+    c = OilClient(
+        base_url="http://testserver", token="t", transport=httpx.MockTransport(down), max_retries=0
+    )
     c.use_cache(tmp_path)
     rep = c.prefetch(scan(F1))
     assert rep.offline and rep.fetched == [] and c.cache.entries() == []

@@ -54,7 +54,6 @@ def test_writer_queue_past_the_busy_timeout_is_locked_operational_error(tmp_path
         engine.dispose()
 
 
-
 def test_writers_of_two_processes_meet_on_the_file_lock(tmp_path):
     """Two engines on one file (as two worker processes: each its own lock file handle):
     the second writer waits on the flock next to the database, not in SQLite's busy

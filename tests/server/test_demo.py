@@ -51,7 +51,9 @@ def test_demo_steps_import_and_bind_and_rerun(demo_clients, capsys):
     assert [b.space for b in again.binds] == [b.space for b in first.binds]
     assert all(b.replayed for b in again.binds)
     # what this re-run's own walk knows is consistent with the stored binds it replays
-    assert all(again.truth[i]["claimed"] == b.space for b in again.binds if (i := b.id) in again.truth)
+    assert all(
+        again.truth[i]["claimed"] == b.space for b in again.binds if (i := b.id) in again.truth
+    )
     print_summary(again, base_url="http://127.0.0.1:8000")
     out = capsys.readouterr().out
     assert DEMO_BUILDING in out and "/docs" in out and "replayed" in out

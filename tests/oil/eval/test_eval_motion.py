@@ -30,20 +30,64 @@ def test_cli_sim_train_eval(tmp_path):
     from cli.motion import motion, sim_imu
 
     r = CliRunner()
-    out = r.invoke(sim_imu, ["--seed", "3", "--out", str(tmp_path / "sim"), "--n", "2",
-                             "--duration", "40", "--no-compare"])
+    out = r.invoke(
+        sim_imu,
+        [
+            "--seed",
+            "3",
+            "--out",
+            str(tmp_path / "sim"),
+            "--n",
+            "2",
+            "--duration",
+            "40",
+            "--no-compare",
+        ],
+    )
     assert out.exit_code == 0, out.output
     assert (tmp_path / "sim" / "sim-000.labels.csv").exists()
-    out = r.invoke(motion, ["train", "--logs", str(tmp_path / "sim"), "--out",
-                            str(tmp_path / "m.zip"), "--max-iterations", "20"])
+    out = r.invoke(
+        motion,
+        [
+            "train",
+            "--logs",
+            str(tmp_path / "sim"),
+            "--out",
+            str(tmp_path / "m.zip"),
+            "--max-iterations",
+            "20",
+        ],
+    )
     assert out.exit_code == 0, out.output
-    out = r.invoke(motion, ["eval", "--model", str(tmp_path / "m.zip"), "--sim", "1",
-                            "--seed", "5", "--duration", "30", "--json", str(tmp_path / "e.json"),
-                            "--png", str(tmp_path / "png")])
+    out = r.invoke(
+        motion,
+        [
+            "eval",
+            "--model",
+            str(tmp_path / "m.zip"),
+            "--sim",
+            "1",
+            "--seed",
+            "5",
+            "--duration",
+            "30",
+            "--json",
+            str(tmp_path / "e.json"),
+            "--png",
+            str(tmp_path / "png"),
+        ],
+    )
     assert out.exit_code == 0, out.output
     res = json.loads((tmp_path / "e.json").read_text())
-    for k in ("f_compensated", "f_uncompensated", "f_macro", "precision", "recall",
-              "per_class", "n_frames"):
+    for k in (
+        "f_compensated",
+        "f_uncompensated",
+        "f_macro",
+        "precision",
+        "recall",
+        "per_class",
+        "n_frames",
+    ):
         assert k in res
     assert res["f_compensated"] >= res["f_uncompensated"]
     assert (tmp_path / "png" / "motion_confusion_sim.png").exists()

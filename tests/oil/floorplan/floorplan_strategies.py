@@ -26,7 +26,9 @@ from oil.floorplan.model import (
 coord = st.floats(min_value=-1e5, max_value=1e5, allow_nan=False, allow_infinity=False)
 length = st.floats(min_value=0.5, max_value=40.0, allow_nan=False, allow_infinity=False)
 unit = st.floats(min_value=0.05, max_value=0.95, allow_nan=False)
-text = st.text(st.characters(codec="utf-8", exclude_categories=("Cs", "Cc", "Cn", "Co")), max_size=8)
+text = st.text(
+    st.characters(codec="utf-8", exclude_categories=("Cs", "Cc", "Cn", "Co")), max_size=8
+)
 type_codes = st.sampled_from(sorted(TABLE_7_1) + ["STOR", "WEIRD TYPE"])
 
 
@@ -49,18 +51,35 @@ def floors_of(draw: st.DrawFn, level: int, name: str, holes: bool) -> Floor:
         hole = []
         if holes and draw(st.booleans()) and b - a > 2 and h > 2:
             cx, cy = 0.5 * (a + b), 0.5 * h
-            hole = [[(cx - 0.5, cy - 0.5), (cx - 0.5, cy + 0.5), (cx + 0.5, cy + 0.5),
-                     (cx + 0.5, cy - 0.5)]]
+            hole = [
+                [
+                    (cx - 0.5, cy - 0.5),
+                    (cx - 0.5, cy + 0.5),
+                    (cx + 0.5, cy + 0.5),
+                    (cx + 0.5, cy - 0.5),
+                ]
+            ]
         poly = Polygon(ring, hole)
         c = poly.centroid
-        spaces.append(Space(name=f"{name}-{i}", type_code=draw(type_codes),
-                            category=draw(st.sampled_from(list(SpaceCategory))),
-                            centroid=(c.x, c.y), polygon=poly,
-                            triangles=((0, 1, 2), (0, 2, 3)) if draw(st.booleans()) else ()))
+        spaces.append(
+            Space(
+                name=f"{name}-{i}",
+                type_code=draw(type_codes),
+                category=draw(st.sampled_from(list(SpaceCategory))),
+                centroid=(c.x, c.y),
+                polygon=poly,
+                triangles=((0, 1, 2), (0, 2, 3)) if draw(st.booleans()) else (),
+            )
+        )
     for k in range(draw(st.integers(0, 2))):
-        spaces.append(Space(name=f"{name}-p{k}", type_code=draw(type_codes),
-                            category=draw(st.sampled_from(list(SpaceCategory))),
-                            centroid=(draw(coord), draw(coord))))
+        spaces.append(
+            Space(
+                name=f"{name}-p{k}",
+                type_code=draw(type_codes),
+                category=draw(st.sampled_from(list(SpaceCategory))),
+                centroid=(draw(coord), draw(coord)),
+            )
+        )
     portals: list[Portal] = []
     for i in range(n - 1):
         sa, sb = spaces[i], spaces[i + 1]
@@ -69,17 +88,36 @@ def floors_of(draw: st.DrawFn, level: int, name: str, holes: bool) -> Floor:
         kind = draw(st.sampled_from(["door", "opening", "none"]))
         if kind == "door":
             y = draw(unit) * m
-            portals.append(Portal(sa.name, sb.name, PortalKind.EXPLICIT, edge_index=1,
-                                  param=y / ha))
-            portals.append(Portal(sb.name, sa.name, PortalKind.EXPLICIT, edge_index=3,
-                                  param=(hb - y) / hb))
+            portals.append(
+                Portal(sa.name, sb.name, PortalKind.EXPLICIT, edge_index=1, param=y / ha)
+            )
+            portals.append(
+                Portal(sb.name, sa.name, PortalKind.EXPLICIT, edge_index=3, param=(hb - y) / hb)
+            )
         elif kind == "opening":
-            portals.append(Portal(sa.name, sb.name, PortalKind.IMPLICIT, edge_index=1,
-                                  min_param=0.0, max_param=m / ha))
-            portals.append(Portal(sb.name, sa.name, PortalKind.IMPLICIT, edge_index=3,
-                                  min_param=(hb - m) / hb, max_param=1.0))
-    return Floor(name=name, level=level, elevation=draw(coord), spaces=tuple(spaces),
-                 portals=tuple(portals))
+            portals.append(
+                Portal(
+                    sa.name,
+                    sb.name,
+                    PortalKind.IMPLICIT,
+                    edge_index=1,
+                    min_param=0.0,
+                    max_param=m / ha,
+                )
+            )
+            portals.append(
+                Portal(
+                    sb.name,
+                    sa.name,
+                    PortalKind.IMPLICIT,
+                    edge_index=3,
+                    min_param=(hb - m) / hb,
+                    max_param=1.0,
+                )
+            )
+    return Floor(
+        name=name, level=level, elevation=draw(coord), spaces=tuple(spaces), portals=tuple(portals)
+    )
 
 
 @st.composite
@@ -92,12 +130,20 @@ def buildings(draw: st.DrawFn, holes: bool = False) -> Building:
         if kind is None:
             continue
         lo, hi = floors[k].spaces[0].name, floors[k + 1].spaces[0].name
-        floors[k] = Floor(floors[k].name, floors[k].level, floors[k].elevation,
-                          floors[k].spaces,
-                          floors[k].portals + (Portal(lo, hi, kind, Direction.UP),))
-        floors[k + 1] = Floor(floors[k + 1].name, floors[k + 1].level, floors[k + 1].elevation,
-                              floors[k + 1].spaces,
-                              floors[k + 1].portals + (Portal(hi, lo, kind, Direction.DOWN),))
+        floors[k] = Floor(
+            floors[k].name,
+            floors[k].level,
+            floors[k].elevation,
+            floors[k].spaces,
+            floors[k].portals + (Portal(lo, hi, kind, Direction.UP),),
+        )
+        floors[k + 1] = Floor(
+            floors[k + 1].name,
+            floors[k + 1].level,
+            floors[k + 1].elevation,
+            floors[k + 1].spaces,
+            floors[k + 1].portals + (Portal(hi, lo, kind, Direction.DOWN),),
+        )
     meta = draw(st.dictionaries(text, text, max_size=3))
     return Building(name=draw(text.filter(bool)), floors=tuple(floors), metadata=meta)
 

@@ -12,8 +12,9 @@ from oil.floorplan.model import PortalKind, SpaceCategory
 
 
 def _rect(msp, x0, y0, x1, y1, layer="ROOMS"):
-    msp.add_lwpolyline([(x0, y0), (x1, y0), (x1, y1), (x0, y1)], close=True,
-                       dxfattribs={"layer": layer})
+    msp.add_lwpolyline(
+        [(x0, y0), (x1, y0), (x1, y1), (x0, y1)], close=True, dxfattribs={"layer": layer}
+    )
 
 
 def office_doc(prefix: str = "", insunits: int = 6, scale: float = 1.0, stair: bool = True):
@@ -23,7 +24,7 @@ def office_doc(prefix: str = "", insunits: int = 6, scale: float = 1.0, stair: b
     doc.header["$INSUNITS"] = insunits
     msp = doc.modelspace()
     s = scale
-    L = (lambda n: f"{prefix}{n}")
+    L = lambda n: f"{prefix}{n}"
     _rect(msp, 0, 5 * s, 20 * s, 7 * s, L("ROOMS"))
     _rect(msp, 0, 0, 8 * s, 5 * s, L("ROOMS"))
     _rect(msp, 8 * s, 0, 16 * s, 5 * s, L("ROOMS"))
@@ -127,7 +128,9 @@ def test_floors_as_layer_prefixes_with_vertical_portals(tmp_path):
     assert [f.name for f in b.floors] == ["L1", "L2"]
     vp = [q for q in b.portals() if q.is_vertical]
     assert {(q.source, q.target, q.direction.value) for q in vp} == {
-        ("L1$ST", "ST2", "up"), ("ST2", "L1$ST", "down")}
+        ("L1$ST", "ST2", "up"),
+        ("ST2", "L1$ST", "down"),
+    }
     from oil.routes.build import build_route_network
 
     net = build_route_network(b)
@@ -141,8 +144,9 @@ def test_one_file_per_floor(tmp_path):
     for k in (1, 2):
         p = tmp_path / f"f{k}.dxf"
         d = office_doc()
-        d.modelspace().add_text(f"E{k} ELEV", dxfattribs={"layer": "ROOM-TEXT",
-                                                          "insert": (100, 100)})
+        d.modelspace().add_text(
+            f"E{k} ELEV", dxfattribs={"layer": "ROOM-TEXT", "insert": (100, 100)}
+        )
         _rect(d.modelspace(), 98, 98, 102, 102)
         for e in d.modelspace().query("TEXT MTEXT INSERT"):
             if e.dxftype() == "INSERT" and e.dxf.name == "ROOMTAG":

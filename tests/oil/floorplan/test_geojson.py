@@ -76,10 +76,21 @@ def test_point_only_space_and_missing_centroid():
 
 
 def _doc_with(**props):
-    b = Building("x", (Floor("0", 0, 0.0, (
-        Space("a", "OFF", SpaceCategory.ROOM, (0.5, 0.5)),
-        Space("b", "OFF", SpaceCategory.ROOM, (1.5, 0.5))),
-        (Portal("a", "b", PortalKind.EXPLICIT),)),))
+    b = Building(
+        "x",
+        (
+            Floor(
+                "0",
+                0,
+                0.0,
+                (
+                    Space("a", "OFF", SpaceCategory.ROOM, (0.5, 0.5)),
+                    Space("b", "OFF", SpaceCategory.ROOM, (1.5, 0.5)),
+                ),
+                (Portal("a", "b", PortalKind.EXPLICIT),),
+            ),
+        ),
+    )
     doc = dump_geojson(b)
     for feature, updates in props.items():
         idx = {"space": 0, "portal": 2}[feature]
@@ -87,21 +98,24 @@ def _doc_with(**props):
     return doc
 
 
-@pytest.mark.parametrize(("doc", "code", "field"), [
-    (b"not json", "invalid-json", "body"),
-    (b"[1, 2]", "invalid-json", "body"),
-    (b'{"type": "FeatureCollection", "features": []}', "unsupported-format", "oil:building"),
-    (b'{"oil:building": {}, "oil:version": 7}', "unsupported-format", "oil:version"),
-    (_doc_with(space={"category": "nope"}), "invalid-value", "properties.category"),
-    (_doc_with(portal={"kind": "wormhole"}), "invalid-value", "properties.kind"),
-    (_doc_with(portal={"direction": "sideways"}), "invalid-value", "properties.direction"),
-    (_doc_with(portal={"edge_index": 1.5}), "invalid-value", "properties.edge_index"),
-    (_doc_with(portal={"param": "half"}), "invalid-value", "properties.param"),
-    (_doc_with(space={"centroid": [1]}), "invalid-value", "properties.centroid"),
-    (_doc_with(space={"triangles": [[0, None, 1]]}), "invalid-value", "properties.triangles"),
-    (_doc_with(space={"triangles": 7}), "invalid-value", "properties.triangles"),
-    (_doc_with(space={"triangles": [[0, 1]]}), "invalid-value", "properties.triangles"),
-])
+@pytest.mark.parametrize(
+    ("doc", "code", "field"),
+    [
+        (b"not json", "invalid-json", "body"),
+        (b"[1, 2]", "invalid-json", "body"),
+        (b'{"type": "FeatureCollection", "features": []}', "unsupported-format", "oil:building"),
+        (b'{"oil:building": {}, "oil:version": 7}', "unsupported-format", "oil:version"),
+        (_doc_with(space={"category": "nope"}), "invalid-value", "properties.category"),
+        (_doc_with(portal={"kind": "wormhole"}), "invalid-value", "properties.kind"),
+        (_doc_with(portal={"direction": "sideways"}), "invalid-value", "properties.direction"),
+        (_doc_with(portal={"edge_index": 1.5}), "invalid-value", "properties.edge_index"),
+        (_doc_with(portal={"param": "half"}), "invalid-value", "properties.param"),
+        (_doc_with(space={"centroid": [1]}), "invalid-value", "properties.centroid"),
+        (_doc_with(space={"triangles": [[0, None, 1]]}), "invalid-value", "properties.triangles"),
+        (_doc_with(space={"triangles": 7}), "invalid-value", "properties.triangles"),
+        (_doc_with(space={"triangles": [[0, 1]]}), "invalid-value", "properties.triangles"),
+    ],
+)
 def test_bad_documents(doc, code, field):
     with pytest.raises(FloorPlanError) as e:
         load_geojson(doc)
@@ -114,8 +128,10 @@ def test_bad_polygon_geometry_names_the_space():
     with pytest.raises(FloorPlanError) as e:
         load_geojson(doc)
     assert (e.value.code, e.value.space) == ("degenerate-polygon", "a")
-    doc["features"][0]["geometry"] = {"type": "Polygon", "coordinates": [
-        [[0, 0], [1, 1], [1, 0], [0, 1], [0, 0]]]}  # a bow tie: not repairable
+    doc["features"][0]["geometry"] = {
+        "type": "Polygon",
+        "coordinates": [[[0, 0], [1, 1], [1, 0], [0, 1], [0, 0]]],
+    }  # a bow tie: not repairable
     with pytest.raises(FloorPlanError) as e:
         load_geojson(doc)
     assert (e.value.code, e.value.space) == ("invalid-polygon", "a")

@@ -27,15 +27,28 @@ def _mall_doc() -> bytes:
     lon0, lat0, d = 116.0, 39.9, 1e-4
 
     def ring(x0, y0, x1, y1):
-        return [[lon0 + x * d, lat0 + y * d] for x, y in
-                ((x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0))]
+        return [
+            [lon0 + x * d, lat0 + y * d]
+            for x, y in ((x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0))
+        ]
 
-    return json.dumps({"type": "FeatureCollection", "features": [
-        {"type": "Feature", "properties": {},
-         "geometry": {"type": "MultiPolygon", "coordinates": [[ring(0, 0, 4, 2)]]}},
-        {"type": "Feature", "properties": {"name": "shop a", "display": "A"},
-         "geometry": {"type": "Polygon", "coordinates": [ring(0, 0, 1, 1)]}},
-    ]}).encode()
+    return json.dumps(
+        {
+            "type": "FeatureCollection",
+            "features": [
+                {
+                    "type": "Feature",
+                    "properties": {},
+                    "geometry": {"type": "MultiPolygon", "coordinates": [[ring(0, 0, 4, 2)]]},
+                },
+                {
+                    "type": "Feature",
+                    "properties": {"name": "shop a", "display": "A"},
+                    "geometry": {"type": "Polygon", "coordinates": [ring(0, 0, 1, 1)]},
+                },
+            ],
+        }
+    ).encode()
 
 
 @pytest.fixture(scope="module")
@@ -110,8 +123,9 @@ def test_wrong_explicit_format_is_a_floorplan_error(office):
     assert (e.value.code, e.value.field) == ("unsupported-format", "format")
 
 
-@pytest.mark.parametrize(("units", "scale"), [("m", 1.0), ("ft", 0.3048), ("FEET", 0.3048),
-                                              (2.5, 2.5), ("0.5", 0.5)])
+@pytest.mark.parametrize(
+    ("units", "scale"), [("m", 1.0), ("ft", 0.3048), ("FEET", 0.3048), (2.5, 2.5), ("0.5", 0.5)]
+)
 def test_units(units, scale):
     assert metres_per_unit(units) == scale
 
@@ -126,20 +140,43 @@ def test_bad_units(units):
 # --- fuzz: damaged documents raise FloorPlanError, never anything else --------------------------
 
 XML = FIXTURE.read_bytes()
-SNIPPETS = [b"<", b">", b'"', b"=", b"/", b"-", b"1e400", b"nan", b'<edge index="99"/>',
-            b'<point x="1" y="1"/>', b'<portal type="stair" target="32-397"/>', b"&amp;",
-            b'<triangle v0="0" v1="1" v2="99"/>', b"<space/>", b"</space>", b'index="-3"']
+SNIPPETS = [
+    b"<",
+    b">",
+    b'"',
+    b"=",
+    b"/",
+    b"-",
+    b"1e400",
+    b"nan",
+    b'<edge index="99"/>',
+    b'<point x="1" y="1"/>',
+    b'<portal type="stair" target="32-397"/>',
+    b"&amp;",
+    b'<triangle v0="0" v1="1" v2="99"/>',
+    b"<space/>",
+    b"</space>",
+    b'index="-3"',
+]
 FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @FUZZ
-@given(st.lists(st.tuples(st.integers(0, len(XML) - 1), st.integers(0, 30),
-                          st.sampled_from(SNIPPETS) | st.binary(max_size=4)),
-                min_size=1, max_size=4))
+@given(
+    st.lists(
+        st.tuples(
+            st.integers(0, len(XML) - 1),
+            st.integers(0, 30),
+            st.sampled_from(SNIPPETS) | st.binary(max_size=4),
+        ),
+        min_size=1,
+        max_size=4,
+    )
+)
 def test_damaged_xml_raises_only_floorplan_errors(edits):
     data = bytearray(XML)
     for at, cut, new in edits:
-        data[at:at + cut] = new
+        data[at : at + cut] = new
     try:
         res = load_thesis_xml(bytes(data), units="ft")
     except FloorPlanError as exc:
@@ -148,12 +185,30 @@ def test_damaged_xml_raises_only_floorplan_errors(edits):
         assert all(i.severity in ("repaired", "warning", "error") for i in res.report)
 
 
-JSON_VALUES = st.sampled_from([None, 0, 1, -1, 2.5, 1e308, 10**20, True, "", "x", "nan",
-                               [], {}, [1], [1, 2], [[0, 0]], [[[0, 0], [1, 0]]]])
+JSON_VALUES = st.sampled_from(
+    [
+        None,
+        0,
+        1,
+        -1,
+        2.5,
+        1e308,
+        10**20,
+        True,
+        "",
+        "x",
+        "nan",
+        [],
+        {},
+        [1],
+        [1, 2],
+        [[0, 0]],
+        [[[0, 0], [1, 0]]],
+    ]
+)
 
 
-SMALL_DOC = json.dumps(dump_geojson(generate_office_building(seed=2, floors=2,
-                                                             rooms_per_side=1)))
+SMALL_DOC = json.dumps(dump_geojson(generate_office_building(seed=2, floors=2, rooms_per_side=1)))
 
 
 @FUZZ
@@ -183,11 +238,13 @@ def test_damaged_geojson_raises_only_floorplan_errors(data):
 
 
 def test_repair_options_reach_the_validation():
-    doc = (b'<floor name="1"><space type="OFF" name="a"><contour><point x="0" y="0"/>'
-           b'<point x="3" y="0"/><point x="3" y="4"/><point x="0" y="4"/></contour>'
-           b'<portal type="explicit" target="b"><edge index="1" param="0.5"/></portal></space>'
-           b'<space type="OFF" name="b"><contour><point x="3" y="0"/><point x="6" y="0"/>'
-           b'<point x="6" y="4"/><point x="3" y="4"/></contour></space></floor>')
+    doc = (
+        b'<floor name="1"><space type="OFF" name="a"><contour><point x="0" y="0"/>'
+        b'<point x="3" y="0"/><point x="3" y="4"/><point x="0" y="4"/></contour>'
+        b'<portal type="explicit" target="b"><edge index="1" param="0.5"/></portal></space>'
+        b'<space type="OFF" name="b"><contour><point x="3" y="0"/><point x="6" y="0"/>'
+        b'<point x="6" y="4"/><point x="3" y="4"/></contour></space></floor>'
+    )
     assert load_floorplan(doc).issues("warning", "missing-partner")
     res = load_floorplan(doc, repair_options=RepairOptions(synthesize_partners=True))
     assert res.issues("repaired", "partner-synthesised")

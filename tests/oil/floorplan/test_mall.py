@@ -24,22 +24,41 @@ def _rect(x0, y0, x1, y1):
 def mall_doc() -> dict:
     """Two outline parts (0-60 and 70-100 m wide, 100 m tall, frame 100 x 100 m); units: a
     back room B behind shop A, shop C, an atrium void, a kiosk in the walkway, shop E."""
-    feats = [{"type": "Feature", "properties": {"type": "floor", "name": "F1"},
-              "geometry": {"type": "MultiPolygon",
-                           "coordinates": [[_rect(0, 0, 60, 100)], [_rect(70, 0, 100, 100)]]}}]
-    units = {"B": (0, 0, 20, 5), "A": (0, 5, 20, 15), "C": (20, 0, 40, 15),
-             "zhongkong": (25, 40, 35, 60), "kiosk": (10, 70, 14, 74), "E": (70, 0, 100, 20),
-             "fuzhumian": (50, 90, 60, 100)}
+    feats = [
+        {
+            "type": "Feature",
+            "properties": {"type": "floor", "name": "F1"},
+            "geometry": {
+                "type": "MultiPolygon",
+                "coordinates": [[_rect(0, 0, 60, 100)], [_rect(70, 0, 100, 100)]],
+            },
+        }
+    ]
+    units = {
+        "B": (0, 0, 20, 5),
+        "A": (0, 5, 20, 15),
+        "C": (20, 0, 40, 15),
+        "zhongkong": (25, 40, 35, 60),
+        "kiosk": (10, 70, 14, 74),
+        "E": (70, 0, 100, 20),
+        "fuzhumian": (50, 90, 60, 100),
+    }
     for name, r in units.items():
-        feats.append({"type": "Feature", "properties": {"name": name, "display": name},
-                      "geometry": {"type": "Polygon", "coordinates": [_rect(*r)]}})
+        feats.append(
+            {
+                "type": "Feature",
+                "properties": {"name": name, "display": name},
+                "geometry": {"type": "Polygon", "coordinates": [_rect(*r)]},
+            }
+        )
     return {"type": "FeatureCollection", "features": feats}
 
 
 @pytest.fixture
 def floor():
-    res = load_mall_floor(json.dumps(mall_doc()).encode(), floor_name="F1", level=1,
-                          width=100.0, height=100.0)
+    res = load_mall_floor(
+        json.dumps(mall_doc()).encode(), floor_name="F1", level=1, width=100.0, height=100.0
+    )
     return res
 
 
@@ -68,8 +87,10 @@ def test_implicit_portals_on_shared_boundary(floor):
     for p in ps:
         assert p.target.startswith("F1/walk#")
         assert 0 <= p.min_param <= p.max_param <= 1
-        pa, pb = a.point_on_edge(p.edge_index, p.min_param), a.point_on_edge(p.edge_index,
-                                                                              p.max_param)
+        pa, pb = (
+            a.point_on_edge(p.edge_index, p.min_param),
+            a.point_on_edge(p.edge_index, p.max_param),
+        )
         walk = f.space(p.target).polygon
         assert walk.distance(__import__("shapely").Point(*((pa + pb) / 2))) < 0.6
     # the partner on the walkable side
@@ -94,13 +115,20 @@ def test_isolated_unit_reported():
     doc = mall_doc()
     # a unit enclosed by inaccessible units only
     doc["features"] += [
-        {"type": "Feature", "properties": {"name": "feikaifangquyu"},
-         "geometry": {"type": "Polygon", "coordinates": [_rect(80, 50, 90, 60)]}},
+        {
+            "type": "Feature",
+            "properties": {"name": "feikaifangquyu"},
+            "geometry": {"type": "Polygon", "coordinates": [_rect(80, 50, 90, 60)]},
+        },
     ]
     doc["features"][0]["geometry"]["coordinates"].append([_rect(200, 200, 210, 210)])
-    doc["features"].append({"type": "Feature", "properties": {"name": "island"},
-                            "geometry": {"type": "Polygon",
-                                         "coordinates": [_rect(200, 200, 210, 210)]}})
+    doc["features"].append(
+        {
+            "type": "Feature",
+            "properties": {"name": "island"},
+            "geometry": {"type": "Polygon", "coordinates": [_rect(200, 200, 210, 210)]},
+        }
+    )
     res = load_mall_floor(doc, floor_name="F1", level=1, width=210.0, height=210.0)
     assert [i.space for i in res.report if i.code == "unit_unreachable"] == ["F1/island"]
 
@@ -109,8 +137,7 @@ def test_without_width_uses_equirectangular():
     res = load_mall_floor(mall_doc(), floor_name="F1", level=0)
     b = res.building.floors[0].space("F1/A").polygon.bounds
     # 20 m of 1e-5 deg longitude at 30 deg N ~ 19.3 m
-    assert b[2] - b[0] == pytest.approx(20 * 1e-5 * 111_320 * np.cos(np.radians(30.0005)),
-                                        rel=1e-3)
+    assert b[2] - b[0] == pytest.approx(20 * 1e-5 * 111_320 * np.cos(np.radians(30.0005)), rel=1e-3)
     assert "equirectangular" in res.building.metadata["frame"]
 
 
@@ -122,8 +149,14 @@ def test_bad_input():
 
 
 def test_options_tolerance_changes_nothing_structural(floor):
-    res = load_mall_floor(mall_doc(), floor_name="F1", level=1, width=100.0, height=100.0,
-                          options=MallOptions(tolerance=0.3))
+    res = load_mall_floor(
+        mall_doc(),
+        floor_name="F1",
+        level=1,
+        width=100.0,
+        height=100.0,
+        options=MallOptions(tolerance=0.3),
+    )
     assert res.building.floors[0].space_names == floor.building.floors[0].space_names
 
 
@@ -135,15 +168,21 @@ def test_io_dispatches_mall_format():
 
 
 site = ilc_site("site1")
-needs_site = pytest.mark.skipif(not (site / "F1" / "geojson_map.json").is_file(),
-                                reason=f"ILC mall data not found in {site}")
+needs_site = pytest.mark.skipif(
+    not (site / "F1" / "geojson_map.json").is_file(), reason=f"ILC mall data not found in {site}"
+)
 
 
 @needs_site
 def test_real_floor_f1():
     info = json.loads((site / "F1" / "floor_info.json").read_text())["map_info"]
-    res = load_mall_floor((site / "F1" / "geojson_map.json").read_bytes(), floor_name="F1",
-                          level=1, width=info["width"], height=info["height"])
+    res = load_mall_floor(
+        (site / "F1" / "geojson_map.json").read_bytes(),
+        floor_name="F1",
+        level=1,
+        width=info["width"],
+        height=info["height"],
+    )
     f = res.building.floors[0]
     xs = np.concatenate([s.contour[:, 0] for s in f.spaces if s.name.startswith("F1/walk")])
     assert xs.min() >= -1 and xs.max() <= info["width"] + 1
@@ -158,8 +197,9 @@ def test_site_folder_floor_order(tmp_path):
         d = tmp_path / name
         d.mkdir()
         (d / "geojson_map.json").write_text(json.dumps(mall_doc()))
-        (d / "floor_info.json").write_text(json.dumps({"map_info": {"width": 100.0,
-                                                                   "height": 100.0}}))
+        (d / "floor_info.json").write_text(
+            json.dumps({"map_info": {"width": 100.0, "height": 100.0}})
+        )
     (tmp_path / "notes").mkdir()
     res = load_mall_site(tmp_path)
     b = res.building
@@ -175,8 +215,13 @@ def test_site_folder_floor_order(tmp_path):
 
 def test_unit_inside_another_gets_an_inner_door():
     doc = mall_doc()
-    doc["features"].append({"type": "Feature", "properties": {"name": "xiuxiqu"},
-                            "geometry": {"type": "Polygon", "coordinates": [_rect(5, 8, 8, 10)]}})
+    doc["features"].append(
+        {
+            "type": "Feature",
+            "properties": {"name": "xiuxiqu"},
+            "geometry": {"type": "Polygon", "coordinates": [_rect(5, 8, 8, 10)]},
+        }
+    )
     f = load_mall_floor(doc, floor_name="F1", level=1, width=100.0, height=100.0).building.floors[0]
     seat = f.space("F1/xiuxiqu")
     assert seat.category is SpaceCategory.COMMON
@@ -188,6 +233,7 @@ def test_unit_inside_another_gets_an_inner_door():
     assert len(back) == 1 and back[0].edge_index is None
     from oil.routes.build import build_route_network
 
-    net = build_route_network(load_mall_floor(doc, floor_name="F1", level=1, width=100.0,
-                                              height=100.0).building)
+    net = build_route_network(
+        load_mall_floor(doc, floor_name="F1", level=1, width=100.0, height=100.0).building
+    )
     assert "F1/xiuxiqu" not in net.unreachable_spaces(["F1/xiuxiqu", "F1/A"])

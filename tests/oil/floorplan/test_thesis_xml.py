@@ -85,11 +85,15 @@ def test_units_float_and_metres():
 
 @pytest.mark.parametrize("root", ["building", "floor", "space"])
 def test_other_roots(root):
-    space = ('<space type="OFF" name="R1"><contour><point x="0" y="0"/><point x="4" y="0"/>'
-             '<point x="4" y="3"/><point x="0" y="3"/></contour></space>')
-    doc = {"space": space, "floor": f'<floor name="L1" level="1">{space}</floor>',
-           "building": f'<building name="B"><floor name="L1" level="1">{space}</floor>'
-                       "</building>"}[root]
+    space = (
+        '<space type="OFF" name="R1"><contour><point x="0" y="0"/><point x="4" y="0"/>'
+        '<point x="4" y="3"/><point x="0" y="3"/></contour></space>'
+    )
+    doc = {
+        "space": space,
+        "floor": f'<floor name="L1" level="1">{space}</floor>',
+        "building": f'<building name="B"><floor name="L1" level="1">{space}</floor></building>',
+    }[root]
     res = load_thesis_xml(doc.encode(), building_name="Named")
     assert res.building.name == "Named"
     s = res.building.spaces()["R1"]
@@ -98,8 +102,10 @@ def test_other_roots(root):
 
 
 def test_multi_building_corpus_needs_a_name():
-    one = '<building name="{n}"><floor name="1"><space type="OFF" name="{n}-1"><contour>' \
-          '<centroid x="1" y="1"/></contour></space></floor></building>'
+    one = (
+        '<building name="{n}"><floor name="1"><space type="OFF" name="{n}-1"><contour>'
+        '<centroid x="1" y="1"/></contour></space></floor></building>'
+    )
     doc = f"<corpus>{one.format(n='A')}{one.format(n='B')}</corpus>".encode()
     with pytest.raises(FloorPlanError) as e:
         load_thesis_xml(doc)
@@ -110,14 +116,17 @@ def test_multi_building_corpus_needs_a_name():
 
 
 def test_type_overrides_and_category_attribute():
-    doc = (b'<floor name="1"><space type="WIDGET" name="a" category="common"><contour>'
-           b'<centroid x="0" y="0"/></contour></space><space type="OFF" name="b"><contour>'
-           b'<centroid x="1" y="0"/></contour></space></floor>')
+    doc = (
+        b'<floor name="1"><space type="WIDGET" name="a" category="common"><contour>'
+        b'<centroid x="0" y="0"/></contour></space><space type="OFF" name="b"><contour>'
+        b'<centroid x="1" y="0"/></contour></space></floor>'
+    )
     s = load_thesis_xml(doc).building.spaces()
     assert s["a"].category is SpaceCategory.COMMON  # OIL's category attribute
     assert s["b"].category is SpaceCategory.ROOM
-    s = load_thesis_xml(doc, type_overrides={"widget": "vertical", "OFF": "other"}
-                        ).building.spaces()
+    s = load_thesis_xml(
+        doc, type_overrides={"widget": "vertical", "OFF": "other"}
+    ).building.spaces()
     assert s["a"].category is SpaceCategory.VERTICAL  # overrides win over the attribute
     assert s["b"].category is SpaceCategory.OTHER
     with pytest.raises(FloorPlanError) as e:
@@ -143,28 +152,56 @@ DTD_ONLY = b"""<?xml version="1.0"?>
 <corpus/>"""
 
 
-@pytest.mark.parametrize("doc", [BILLION_LAUGHS, EXTERNAL, DTD_ONLY],
-                         ids=["billion-laughs", "external-entity", "external-dtd"])
+@pytest.mark.parametrize(
+    "doc",
+    [BILLION_LAUGHS, EXTERNAL, DTD_ONLY],
+    ids=["billion-laughs", "external-entity", "external-dtd"],
+)
 def test_unsafe_xml_rejected(doc):
     with pytest.raises(FloorPlanError) as e:
         load_thesis_xml(doc)
     assert e.value.code == "unsafe-xml"
 
 
-@pytest.mark.parametrize(("doc", "code", "space", "field"), [
-    (b"<corpus><building", "invalid-xml", None, "body"),
-    (b"<map/>", "unexpected-root", None, "body"),
-    (b'<space type="OFF" name="R"><contour><point x="zero" y="0"/></contour></space>',
-     "invalid-number", "R", "contour.point[0].x"),
-    (b'<space type="OFF" name="R"><contour><point x="1"/></contour></space>',
-     "missing-attribute", "R", "contour.point[0].y"),
-    ((b'<space type="OFF" name="R"><contour><point x="0" y="0"/><point x="1" y="0"/>'
-     b"</contour></space>"), "degenerate-polygon", "R", "contour"),
-    ((b'<space type="OFF" name="R"><contour><point x="nan" y="0"/><point x="1" y="0"/>'
-     b'<point x="1" y="1"/></contour></space>'), "invalid-coordinate", "R", "contour"),
-    (b'<space type="OFF" name="R"/>', "missing-geometry", "R", "centroid"),
-    (b'<space type="OFF"/>', "missing-attribute", None, "space.name"),
-])
+@pytest.mark.parametrize(
+    ("doc", "code", "space", "field"),
+    [
+        (b"<corpus><building", "invalid-xml", None, "body"),
+        (b"<map/>", "unexpected-root", None, "body"),
+        (
+            b'<space type="OFF" name="R"><contour><point x="zero" y="0"/></contour></space>',
+            "invalid-number",
+            "R",
+            "contour.point[0].x",
+        ),
+        (
+            b'<space type="OFF" name="R"><contour><point x="1"/></contour></space>',
+            "missing-attribute",
+            "R",
+            "contour.point[0].y",
+        ),
+        (
+            (
+                b'<space type="OFF" name="R"><contour><point x="0" y="0"/><point x="1" y="0"/>'
+                b"</contour></space>"
+            ),
+            "degenerate-polygon",
+            "R",
+            "contour",
+        ),
+        (
+            (
+                b'<space type="OFF" name="R"><contour><point x="nan" y="0"/><point x="1" y="0"/>'
+                b'<point x="1" y="1"/></contour></space>'
+            ),
+            "invalid-coordinate",
+            "R",
+            "contour",
+        ),
+        (b'<space type="OFF" name="R"/>', "missing-geometry", "R", "centroid"),
+        (b'<space type="OFF"/>', "missing-attribute", None, "space.name"),
+    ],
+)
 def test_bad_documents_name_the_problem(doc, code, space, field):
     with pytest.raises(FloorPlanError) as e:
         load_thesis_xml(doc)
@@ -217,8 +254,9 @@ def test_round_trip_metres_is_exact(b):
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(buildings())
 def test_round_trip_feet_up_to_float_formatting(b):
-    back = load_thesis_xml(dump_thesis_xml(b, units="ft"), units="ft",
-                           building_name=b.name).building
+    back = load_thesis_xml(
+        dump_thesis_xml(b, units="ft"), units="ft", building_name=b.name
+    ).building
     ref = by_source(b)
     assert [f.name for f in back.floors] == [f.name for f in ref.floors]
     for f, g in zip(ref.floors, back.floors, strict=True):
@@ -226,10 +264,18 @@ def test_round_trip_feet_up_to_float_formatting(b):
         assert [p for p in f.portals if p.is_vertical] == [p for p in g.portals if p.is_vertical]
         for p, q in zip(f.portals, g.portals, strict=True):
             assert (p.source, p.target, p.kind, p.edge_index) == (
-                q.source, q.target, q.kind, q.edge_index)
+                q.source,
+                q.target,
+                q.kind,
+                q.edge_index,
+            )
         for s, t in zip(f.spaces, g.spaces, strict=True):
             assert (s.name, s.type_code, s.category, s.triangles) == (
-                t.name, t.type_code, t.category, t.triangles)
+                t.name,
+                t.type_code,
+                t.category,
+                t.triangles,
+            )
             np.testing.assert_allclose(t.centroid, s.centroid, rtol=1e-12, atol=1e-9)
             np.testing.assert_allclose(t.contour, s.contour, rtol=1e-12, atol=1e-9)
 
@@ -246,8 +292,7 @@ def test_origin_min_gives_a_local_frame_and_restores():
     back = load_thesis_xml(dump_thesis_xml(b, units="ft", origin="restore"), units="ft")
     ref = load_thesis_xml(data, units="ft").building
     for s in ref.spaces().values():
-        np.testing.assert_allclose(back.building.spaces()[s.name].contour, s.contour,
-                                   rtol=1e-12)
+        np.testing.assert_allclose(back.building.spaces()[s.name].contour, s.contour, rtol=1e-12)
     shifted = load_thesis_xml(data, units="ft", origin=(710440, 496420)).building
     np.testing.assert_allclose(shifted.spaces()["32-397"].contour[0], [10 * FT, 0], atol=1e-6)
     with pytest.raises(FloorPlanError):
@@ -255,9 +300,11 @@ def test_origin_min_gives_a_local_frame_and_restores():
 
 
 def test_extent_mismatch_warned():
-    doc = (b'<space type="OFF" name="R"><contour><extent minx="0" miny="0" maxx="5" maxy="3"/>'
-           b'<point x="0" y="0"/><point x="4" y="0"/><point x="4" y="3"/><point x="0" y="3"/>'
-           b"</contour></space>")
+    doc = (
+        b'<space type="OFF" name="R"><contour><extent minx="0" miny="0" maxx="5" maxy="3"/>'
+        b'<point x="0" y="0"/><point x="4" y="0"/><point x="4" y="3"/><point x="0" y="3"/>'
+        b"</contour></space>"
+    )
     w = load_thesis_xml(doc).issues("warning", "extent-mismatch")
     assert len(w) == 1 and w[0].space == "R" and "1 m" in w[0].message
     ok = load_thesis_xml(doc.replace(b'maxx="5"', b'maxx="4"'))
@@ -265,17 +312,21 @@ def test_extent_mismatch_warned():
 
 
 def test_floors_in_a_wrapper_element_are_found():
-    doc = (b'<building name="B"><floors><floor name="L2" level="2"><space type="OFF" name="r">'
-           b'<contour><centroid x="1" y="2"/></contour></space></floor></floors></building>')
+    doc = (
+        b'<building name="B"><floors><floor name="L2" level="2"><space type="OFF" name="r">'
+        b'<contour><centroid x="1" y="2"/></contour></space></floor></floors></building>'
+    )
     b = load_thesis_xml(doc).building
     assert [f.name for f in b.floors] == ["L2"] and b.spaces()["r"].centroid == (1.0, 2.0)
 
 
 def test_unusable_floor_level_and_elevation_fall_back_with_warnings():
-    doc = (b'<building name="B"><floor name="M" level="mezz" elevation="high">'
-           b'<space type="OFF" name="r"><contour><centroid x="1" y="2"/></contour></space>'
-           b'</floor><floor name="R" level="4" elevation="30"><space type="OFF" name="s">'
-           b'<contour><centroid x="1" y="2"/></contour></space></floor></building>')
+    doc = (
+        b'<building name="B"><floor name="M" level="mezz" elevation="high">'
+        b'<space type="OFF" name="r"><contour><centroid x="1" y="2"/></contour></space>'
+        b'</floor><floor name="R" level="4" elevation="30"><space type="OFF" name="s">'
+        b'<contour><centroid x="1" y="2"/></contour></space></floor></building>'
+    )
     res = load_thesis_xml(doc, units="ft")
     assert [(f.name, f.level) for f in res.building.floors] == [("M", 0), ("R", 4)]
     assert res.building.floor("M").elevation == 0.0

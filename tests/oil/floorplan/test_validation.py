@@ -32,8 +32,9 @@ from oil.floorplan.validation import (
 E, I = PortalKind.EXPLICIT, PortalKind.IMPLICIT
 
 
-def room(name: str, x0: float, x1: float, h: float = 4.0, *, coords=None, tris=(),
-         centroid=None) -> Space:
+def room(
+    name: str, x0: float, x1: float, h: float = 4.0, *, coords=None, tris=(), centroid=None
+) -> Space:
     pts = coords if coords is not None else [(x0, 0.0), (x1, 0.0), (x1, h), (x0, h)]
     poly = Polygon(pts)
     c = centroid if centroid is not None else (poly.centroid.x, poly.centroid.y)
@@ -42,8 +43,10 @@ def room(name: str, x0: float, x1: float, h: float = 4.0, *, coords=None, tris=(
 
 def door_pair(a="a", b="b", y=2.0, h=4.0):
     # a = [0, 3] x [0, h]: east wall is edge 1 (upwards); b = [3, 6]: west wall edge 3 (down)
-    return (Portal(a, b, E, edge_index=1, param=y / h),
-            Portal(b, a, E, edge_index=3, param=(h - y) / h))
+    return (
+        Portal(a, b, E, edge_index=1, param=y / h),
+        Portal(b, a, E, edge_index=3, param=(h - y) / h),
+    )
 
 
 def plan(spaces, portals, floors=None) -> Building:
@@ -66,11 +69,19 @@ def test_clean_plan_is_unchanged_and_silent():
 def test_duplicate_points_removed_and_indices_remapped():
     # a = square with a repeated point 1 and a closing duplicate of point 0 at the end
     pts = [(0, 0), (3, 0), (3, 0), (3, 4), (0, 4), (0, 0)]
-    a = Space("a", "OFF", SpaceCategory.ROOM, (1.5, 2.0), Polygon(pts + [(0, 0)]),
-              ((0, 2, 3), (0, 3, 4), (0, 1, 2)))
+    a = Space(
+        "a",
+        "OFF",
+        SpaceCategory.ROOM,
+        (1.5, 2.0),
+        Polygon(pts + [(0, 0)]),
+        ((0, 2, 3), (0, 3, 4), (0, 1, 2)),
+    )
     # the door was on the east wall = old edge 2 (from (3,0) to (3,4))
-    ps = (Portal("a", "b", E, edge_index=2, param=0.5),
-          Portal("b", "a", E, edge_index=3, param=0.5))
+    ps = (
+        Portal("a", "b", E, edge_index=2, param=0.5),
+        Portal("b", "a", E, edge_index=3, param=0.5),
+    )
     res = validate_and_repair(plan([a, room("b", 3, 6)], ps))
     s = res.building.spaces()["a"]
     np.testing.assert_array_equal(s.contour, [[0, 0], [3, 0], [3, 4], [0, 4]])
@@ -88,8 +99,9 @@ def test_duplicate_points_removed_and_indices_remapped():
 def test_portal_on_zero_length_edge_dropped():
     pts = [(0, 0), (3, 0), (3, 0), (3, 4), (0, 4)]
     a = room("a", 0, 3, coords=pts)
-    res = validate_and_repair(plan([a, room("b", 3, 6)],
-                                   (Portal("a", "b", E, edge_index=1, param=0.5),)))
+    res = validate_and_repair(
+        plan([a, room("b", 3, 6)], (Portal("a", "b", E, edge_index=1, param=0.5),))
+    )
     assert ("error", "portal-on-degenerate-edge") in codes(res)
     assert res.building.portals() == ()
 
@@ -112,10 +124,12 @@ def test_triangles_with_invalid_indices_dropped():
 
 
 def test_params_clamped_and_swapped():
-    ps = (Portal("a", "b", E, edge_index=1, param=1.25),
-          Portal("b", "a", E, edge_index=3, param=-0.5),
-          Portal("a", "b", I, edge_index=1, min_param=0.75, max_param=0.25),
-          Portal("b", "a", I, edge_index=3, min_param=0.25, max_param=0.75))
+    ps = (
+        Portal("a", "b", E, edge_index=1, param=1.25),
+        Portal("b", "a", E, edge_index=3, param=-0.5),
+        Portal("a", "b", I, edge_index=1, min_param=0.75, max_param=0.25),
+        Portal("b", "a", I, edge_index=3, min_param=0.25, max_param=0.75),
+    )
     res = validate_and_repair(plan([room("a", 0, 3), room("b", 3, 6)], ps))
     out = {(p.source, p.kind): p for p in res.building.portals()}
     assert out[("a", E)].param == 1.0 and out[("b", E)].param == 0.0
@@ -136,12 +150,17 @@ def test_edge_index_out_of_range_drops_the_portal():
 
 
 def test_unknown_target_and_self_portals_dropped():
-    ps = (Portal("a", "zzz", E, edge_index=1, param=0.5),
-          Portal("a", "a", E, edge_index=1, param=0.5),
-          Portal("ghost", "a", E, edge_index=1, param=0.5))
+    ps = (
+        Portal("a", "zzz", E, edge_index=1, param=0.5),
+        Portal("a", "a", E, edge_index=1, param=0.5),
+        Portal("ghost", "a", E, edge_index=1, param=0.5),
+    )
     res = validate_and_repair(plan([room("a", 0, 3)], ps))
     assert {c for s, c in codes(res) if s == "error"} == {
-        "unknown-target", "self-portal", "unknown-source"}
+        "unknown-target",
+        "self-portal",
+        "unknown-source",
+    }
     assert res.building.portals() == ()
 
 
@@ -170,8 +189,9 @@ def test_missing_partner_warned_or_synthesised():
 def test_partner_kind_and_position_mismatch():
     ab, _ = door_pair()
     spaces = [room("a", 0, 3), room("b", 3, 6)]
-    res = validate_and_repair(plan(spaces, (ab, Portal("b", "a", I, edge_index=3,
-                                                       min_param=0, max_param=1))))
+    res = validate_and_repair(
+        plan(spaces, (ab, Portal("b", "a", I, edge_index=3, min_param=0, max_param=1)))
+    )
     assert res.issues("warning", "partner-kind-mismatch")
     far = Portal("b", "a", E, edge_index=3, param=0.9)  # 1.6 m from a's door
     res = validate_and_repair(plan(spaces, (ab, far)))
@@ -184,25 +204,33 @@ def test_partner_kind_and_position_mismatch():
 def _two_floors(p_up: Portal, p_down: Portal | None) -> Building:
     s0 = room("s0", 0, 3)
     s1 = room("s1", 0, 3)
-    return plan(None, None, floors=[
-        Floor("1", 0, 0.0, (s0,), (p_up,)),
-        Floor("2", 1, 3.5, (s1,), () if p_down is None else (p_down,))])
+    return plan(
+        None,
+        None,
+        floors=[
+            Floor("1", 0, 0.0, (s0,), (p_up,)),
+            Floor("2", 1, 3.5, (s1,), () if p_down is None else (p_down,)),
+        ],
+    )
 
 
 def test_vertical_partners_and_directions():
     st = PortalKind.STAIR
     ok = _two_floors(Portal("s0", "s1", st, Direction.UP), Portal("s1", "s0", st, Direction.DOWN))
     assert validate_and_repair(ok).report == ()
-    res = validate_and_repair(_two_floors(Portal("s0", "s1", st, Direction.UP),
-                                          Portal("s1", "s0", st, Direction.UP)))
+    res = validate_and_repair(
+        _two_floors(Portal("s0", "s1", st, Direction.UP), Portal("s1", "s0", st, Direction.UP))
+    )
     assert res.issues("warning", "direction-mismatch")
     assert res.issues("warning", "partner-direction-mismatch")
-    res = validate_and_repair(_two_floors(Portal("s0", "s1", st, Direction.UP),
-                                          Portal("s1", "s0", PortalKind.ELEVATOR,
-                                                 Direction.DOWN)))
+    res = validate_and_repair(
+        _two_floors(
+            Portal("s0", "s1", st, Direction.UP),
+            Portal("s1", "s0", PortalKind.ELEVATOR, Direction.DOWN),
+        )
+    )
     assert res.issues("warning", "partner-kind-mismatch")
-    res = validate_and_repair(_two_floors(Portal("s0", "s1", st), None),
-                              synthesize_partners=True)
+    res = validate_and_repair(_two_floors(Portal("s0", "s1", st), None), synthesize_partners=True)
     assert ("repaired", "direction-inferred") in codes(res)
     down = res.building.floor("2").portals
     assert down == (Portal("s1", "s0", st, Direction.DOWN),)
@@ -210,10 +238,20 @@ def test_vertical_partners_and_directions():
 
 def test_portal_listed_on_wrong_floor_is_moved():
     st = PortalKind.STAIR
-    b = plan(None, None, floors=[
-        Floor("1", 0, 0.0, (room("s0", 0, 3),),
-              (Portal("s0", "s1", st, Direction.UP), Portal("s1", "s0", st, Direction.DOWN))),
-        Floor("2", 1, 3.5, (room("s1", 0, 3),))])
+    b = plan(
+        None,
+        None,
+        floors=[
+            Floor(
+                "1",
+                0,
+                0.0,
+                (room("s0", 0, 3),),
+                (Portal("s0", "s1", st, Direction.UP), Portal("s1", "s0", st, Direction.DOWN)),
+            ),
+            Floor("2", 1, 3.5, (room("s1", 0, 3),)),
+        ],
+    )
     res = validate_and_repair(b)
     assert res.issues("repaired", "portal-floor")[0].space == "s1"
     assert res.building.floor("2").portals == (Portal("s1", "s0", st, Direction.DOWN),)
@@ -245,8 +283,16 @@ def test_bow_tie_rejected_naming_the_space():
 
 def test_duplicate_space_names_rejected():
     with pytest.raises(FloorPlanError) as e:
-        validate_and_repair(plan(None, None, floors=[
-            Floor("1", 0, 0.0, (room("a", 0, 3),)), Floor("2", 1, 3.5, (room("a", 0, 3),))]))
+        validate_and_repair(
+            plan(
+                None,
+                None,
+                floors=[
+                    Floor("1", 0, 0.0, (room("a", 0, 3),)),
+                    Floor("2", 1, 3.5, (room("a", 0, 3),)),
+                ],
+            )
+        )
     assert (e.value.code, e.value.space) == ("duplicate-space", "a")
 
 
@@ -273,18 +319,24 @@ def test_locate_on_contour():
 
 def test_issue_as_dict():
     i = ValidationIssue("warning", "missing-partner", "m", "a", "portal.target")
-    assert i.as_dict() == {"severity": "warning", "code": "missing-partner", "message": "m",
-                           "space": "a", "field": "portal.target"}
+    assert i.as_dict() == {
+        "severity": "warning",
+        "code": "missing-partner",
+        "message": "m",
+        "space": "a",
+        "field": "portal.target",
+    }
 
 
 # --- property: repair(inject_faults(clean)) == clean, and every fault is reported -------------
+
 
 def _dirty_space(s: Space, i: int, closing: bool, use_dup: bool):
     """Insert a copy of contour point i after it (and optionally a closing duplicate);
     return the dirty space and the clean→dirty edge and vertex maps."""
     pts = [tuple(p) for p in s.contour.tolist()]
     n = len(pts)
-    dirty = pts[: i + 1] + [pts[i]] + pts[i + 1:] + ([pts[0]] if closing else [])
+    dirty = pts[: i + 1] + [pts[i]] + pts[i + 1 :] + ([pts[0]] if closing else [])
     edge = [j if j < i else j + 1 for j in range(n)]
     vert = [j if j < i else (j + 1 if j > i else (i + 1 if use_dup else i)) for j in range(n)]
     holes = [list(h.coords) for h in s.polygon.interiors]

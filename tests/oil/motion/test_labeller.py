@@ -22,7 +22,9 @@ def test_fit_predict_beats_majority_baseline(sim_data, tiny_model):
 
 def test_predict_from_log_matches_table(sim_data, tiny_model):
     recs, tables, _ = sim_data
-    np.testing.assert_array_equal(tiny_model.predict(recs[4].log), tiny_model.predict_table(tables[4]))
+    np.testing.assert_array_equal(
+        tiny_model.predict(recs[4].log), tiny_model.predict_table(tables[4])
+    )
 
 
 def test_save_load_identical(tmp_path, sim_data, tiny_model):
@@ -72,7 +74,9 @@ def _chunks(log: SensorLog, seconds: float):
             if m.any():
                 parts[name] = Stream(s.t[m], s.values[m])
         if "acc" in parts:
-            yield SensorLog(parts["acc"], parts.get("gyro"), parts.get("mag"), parts.get("pressure"))
+            yield SensorLog(
+                parts["acc"], parts.get("gyro"), parts.get("mag"), parts.get("pressure")
+            )
 
 
 def _stream(model, log, lag, chunk_s=2.0):

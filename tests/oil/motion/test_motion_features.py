@@ -54,14 +54,17 @@ def test_gait_raises_variance_and_spectral_peak():
     tab = extract(_log())
     v = tab.values[:, tab.names.index("acc_var@8")]
     n = tab.n_frames
-    assert v[int(0.8 * n):].mean() > 10 * v[: int(0.3 * n)].mean()
+    assert v[int(0.8 * n) :].mean() > 10 * v[: int(0.3 * n)].mean()
     pf = tab.values[:, tab.names.index("acc_peakf@16")] * 0.5
-    assert np.median(pf[int(0.8 * n):]) == pytest.approx(2.0, abs=0.5)
+    assert np.median(pf[int(0.8 * n) :]) == pytest.approx(2.0, abs=0.5)
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.lists(st.floats(-1e3, 1e3, allow_nan=False), min_size=20, max_size=200),
-       st.sampled_from([EQUAL, SYMMETRIC]), st.integers(2, 9))
+@given(
+    st.lists(st.floats(-1e3, 1e3, allow_nan=False), min_size=20, max_size=200),
+    st.sampled_from([EQUAL, SYMMETRIC]),
+    st.integers(2, 9),
+)
 def test_binning_invariants(values, kind, n_bins):
     x = np.array(values)
     tab = FeatureTable(("f@1",), (kind,), x[:, None], np.arange(len(x), dtype=float))
@@ -74,8 +77,11 @@ def test_binning_invariants(values, kind, n_bins):
     assert len(edges) == n_bins - 1 and (np.diff(edges) >= 0).all()
     if kind == SYMMETRIC:
         np.testing.assert_allclose(edges, -edges[::-1], atol=1e-9 * (1 + abs(edges).max()))
-        assert b.transform(FeatureTable(("f@1",), (kind,), np.zeros((1, 1)), np.zeros(1)))[0, 0] \
-            == n_bins // 2 or n_bins % 2 == 0
+        assert (
+            b.transform(FeatureTable(("f@1",), (kind,), np.zeros((1, 1)), np.zeros(1)))[0, 0]
+            == n_bins // 2
+            or n_bins % 2 == 0
+        )
     # the 5th-95th percentile range is split equally
     lo, hi = np.percentile(x, [5, 95])
     if kind == EQUAL and hi > lo:
@@ -91,7 +97,11 @@ def test_binner_missing_and_discrete_and_round_trip():
     b2 = Binner.from_dict(b.to_dict())
     np.testing.assert_array_equal(b2.transform(tab), out)
     attrs = attributes(tab.names, out)
-    assert attrs[0][0] == "bias" and "a@1=0" in attrs[0] and not any(a.startswith("a@1") for a in attrs[1])
+    assert (
+        attrs[0][0] == "bias"
+        and "a@1=0" in attrs[0]
+        and not any(a.startswith("a@1") for a in attrs[1])
+    )
 
 
 def test_labels_at_nearest_sample():

@@ -58,5 +58,8 @@ def test_intervals_round_trip(tmp_path):
     iv = [(0.0, 1.5, "Walking,Straight,Flat"), (1.5, 2.0, "DoorOpen")]
     write_intervals(iv, tmp_path / "x.labels.csv")
     assert read_intervals(tmp_path / "x.labels.csv") == iv
-    assert list(intervals_at(iv, np.array([0.1, 1.7, 3.0]))) == ["Walking,Straight,Flat",
-                                                                  "DoorOpen", ""]
+    assert list(intervals_at(iv, np.array([0.1, 1.7, 3.0]))) == [
+        "Walking,Straight,Flat",
+        "DoorOpen",
+        "",
+    ]

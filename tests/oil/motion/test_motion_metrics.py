@@ -41,7 +41,14 @@ def test_unlabelled_never_matches():
 
 def test_report_keys():
     r = report(np.array([A, B], dtype=object), np.array([A, A], dtype=object))
-    for k in ("f_compensated", "f_uncompensated", "f_macro", "precision", "recall",
-              "per_class", "n_frames"):
+    for k in (
+        "f_compensated",
+        "f_uncompensated",
+        "f_macro",
+        "precision",
+        "recall",
+        "per_class",
+        "n_frames",
+    ):
         assert k in r
     assert r["per_class"][B]["recall"] == 0.0

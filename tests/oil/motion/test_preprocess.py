@@ -72,8 +72,12 @@ def test_azimuth_follows_rotation_after_compensation():
     offset = np.array([15.0, -8.0, 3.0])
     # world -> device for yaw psi: rotate vectors by -psi about z
     c, s = np.cos(ang), np.sin(ang)
-    mdev = np.stack([c * north[0] + s * north[1], -s * north[0] + c * north[1],
-                     np.full(n, north[2])], 1) + offset
+    mdev = (
+        np.stack(
+            [c * north[0] + s * north[1], -s * north[0] + c * north[1], np.full(n, north[2])], 1
+        )
+        + offset
+    )
     up = np.tile([0.0, 0.0, 1.0], (n, 1))
     az = azimuth(mdev, up, offset)
     assert np.degrees(az[-1] - az[0]) == pytest.approx(90.0, abs=0.5)

@@ -19,7 +19,9 @@ def test_valid_log_properties():
 
 def test_non_monotonic_time_is_named():
     t = np.array([0.0, 0.1, 0.05, 0.2])
-    with pytest.raises(SensorLogError, match=r"gyro: timestamps not strictly increasing at index 2"):
+    with pytest.raises(
+        SensorLogError, match=r"gyro: timestamps not strictly increasing at index 2"
+    ):
         SensorLog(_acc(), gyro=Stream(t, np.zeros((4, 3))))
 
 
@@ -50,10 +52,13 @@ def test_without_and_slice():
 def test_csv_round_trip(tmp_path):
     rng = np.random.default_rng(0)
     t = np.cumsum(rng.uniform(0.005, 0.015, 40))
-    log = SensorLog(Stream(t, rng.normal(size=(40, 3))), gyro=Stream(t[::2], rng.normal(size=(20, 3))),
-                    pressure=Stream(t[::10], 1000 + rng.normal(size=(4, 1))),
-                    extras={"rotvec": Stream(t[::4], rng.normal(size=(10, 4)))},
-                    meta={"device": "test"})
+    log = SensorLog(
+        Stream(t, rng.normal(size=(40, 3))),
+        gyro=Stream(t[::2], rng.normal(size=(20, 3))),
+        pressure=Stream(t[::10], 1000 + rng.normal(size=(4, 1))),
+        extras={"rotvec": Stream(t[::4], rng.normal(size=(10, 4)))},
+        meta={"device": "test"},
+    )
     p = tmp_path / "log.csv"
     write_csv(log, p)
     back = read_csv(p)

@@ -77,7 +77,8 @@ def test_contrast_local_binds_drops_far_neighbours_once_enough_binds_are_local()
     assert adaptive.accepted.tolist() == [True, True, True, False]
     # a sparse space still reaches out to every neighbour it needs
     sparse = BindFilter(method="contrast", local_binds=4).examine(
-        "A", _binds(C[None] + 0.5), nbrs, context)
+        "A", _binds(C[None] + 0.5), nbrs, context
+    )
     assert sparse.accepted.all()
     with pytest.raises(ValueError, match="local_binds"):
         BindFilter(method="contrast", local_binds=0).examine("A", _binds(own), nbrs, context)
@@ -91,7 +92,8 @@ def test_contrast_support_fraction_stops_wrong_binds_vouching_for_each_other():
     own = np.vstack([_near(A, 40), B[None] + 0.3, B[None] - 0.3])
     context = _binds(np.vstack([_near(B, 6), _near(A, 3)]), "c")
     nearest = BindFilter(method="contrast", support_fraction=0).examine(
-        "A", _binds(own), {}, context)
+        "A", _binds(own), {}, context
+    )
     assert nearest.accepted.all()
     supported = BindFilter(method="contrast").examine("A", _binds(own), {}, context)
     assert supported.accepted.tolist() == [True] * 40 + [False, False]

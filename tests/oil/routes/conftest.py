@@ -16,8 +16,9 @@ def space(name: str, code: str, poly: Polygon) -> Space:
     return Space(name, code, categorize(code), (c.x, c.y), poly)
 
 
-def door(a: Space, b: Space, pt: tuple[float, float], kind: PortalKind = PortalKind.EXPLICIT
-         ) -> list[Portal]:
+def door(
+    a: Space, b: Space, pt: tuple[float, float], kind: PortalKind = PortalKind.EXPLICIT
+) -> list[Portal]:
     """A portal pair at world point ``pt`` (explicit) or along the shared boundary (implicit)."""
     out = []
     for s, t in ((a, b), (b, a)):
@@ -31,8 +32,9 @@ def door(a: Space, b: Space, pt: tuple[float, float], kind: PortalKind = PortalK
                 p0, p1 = c[i], c[(i + 1) % len(c)]
                 m = (p0 + p1) / 2
                 if shared.distance(Point(m)) < 1e-6 and shared.distance(Point(p0)) < 1e-6:
-                    out.append(Portal(s.name, t.name, kind, edge_index=i, min_param=0.0,
-                                      max_param=1.0))
+                    out.append(
+                        Portal(s.name, t.name, kind, edge_index=i, min_param=0.0, max_param=1.0)
+                    )
     return out
 
 
@@ -42,8 +44,12 @@ def three_room_building() -> Building:
     r1 = space("R1", "OFF", Polygon([(0, 0), (8, 0), (8, 5), (0, 5)]))
     r2 = space("R2", "CONF", Polygon([(8, 0), (20, 0), (20, 5), (8, 5)]))
     cl = space("X", "JAN CL", Polygon([(5, 7), (8, 7), (8, 10), (5, 10)]))
-    portals = (door(r1, corr, (4, 5)) + door(r2, corr, (14, 5)) + door(cl, corr, (6.5, 7))
-               + door(r1, r2, (8, 2.5)))
+    portals = (
+        door(r1, corr, (4, 5))
+        + door(r2, corr, (14, 5))
+        + door(cl, corr, (6.5, 7))
+        + door(r1, r2, (8, 2.5))
+    )
     return Building("three", (Floor("F1", 0, 0.0, (corr, r1, r2, cl), tuple(portals)),))
 
 
@@ -69,8 +75,14 @@ def tower(floors: int = 3, half_stair: bool = True) -> Building:
             portals.append(Portal(st.name, f"L{k - 1}-S", PortalKind.STAIR, Direction.DOWN))
         for j in range(floors):
             if j != k:
-                portals.append(Portal(lift.name, f"L{j}-E", PortalKind.ELEVATOR,
-                                      Direction.UP if j > k else Direction.DOWN))
+                portals.append(
+                    Portal(
+                        lift.name,
+                        f"L{j}-E",
+                        PortalKind.ELEVATOR,
+                        Direction.UP if j > k else Direction.DOWN,
+                    )
+                )
         if half_stair and k == 0:
             hs = space(p + "HS", "STAIR", Polygon([(30, 0), (36, 0), (36, 3), (30, 3)]))
             land = space(p + "M", "LOBBY", Polygon([(36, 0), (44, 0), (44, 6), (36, 6)]))

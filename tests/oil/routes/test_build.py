@@ -132,23 +132,30 @@ def test_half_stair_between_floor_plans_merged_horizontally():
     hs = space("L0-HS", "STAIR", Polygon([(30, 0), (36, 0), (36, 3), (30, 3)]))
     up = space("L1-M", "LOBBY", Polygon([(36, 0), (44, 0), (44, 6), (36, 6)]))
     f0, f1 = b.floors
-    ps0 = [Portal("L0-C", "L0-HS", PortalKind.IMPLICIT, edge_index=1, min_param=0, max_param=1),
-           Portal("L0-HS", "L0-C", PortalKind.IMPLICIT, edge_index=3, min_param=0, max_param=1),
-           Portal("L0-HS", "L1-M", PortalKind.IMPLICIT, edge_index=1, min_param=0, max_param=1)]
-    ps1 = [Portal("L1-M", "L0-HS", PortalKind.IMPLICIT, edge_index=3, min_param=0,
-                  max_param=0.5)]
-    b = replace(b, floors=(Floor(f0.name, f0.level, f0.elevation, (*f0.spaces, hs),
-                                 (*f0.portals, *ps0)),
-                           Floor(f1.name, f1.level, f1.elevation, (*f1.spaces, up),
-                                 (*f1.portals, *ps1))))
+    ps0 = [
+        Portal("L0-C", "L0-HS", PortalKind.IMPLICIT, edge_index=1, min_param=0, max_param=1),
+        Portal("L0-HS", "L0-C", PortalKind.IMPLICIT, edge_index=3, min_param=0, max_param=1),
+        Portal("L0-HS", "L1-M", PortalKind.IMPLICIT, edge_index=1, min_param=0, max_param=1),
+    ]
+    ps1 = [Portal("L1-M", "L0-HS", PortalKind.IMPLICIT, edge_index=3, min_param=0, max_param=0.5)]
+    b = replace(
+        b,
+        floors=(
+            Floor(f0.name, f0.level, f0.elevation, (*f0.spaces, hs), (*f0.portals, *ps0)),
+            Floor(f1.name, f1.level, f1.elevation, (*f1.spaces, up), (*f1.portals, *ps1)),
+        ),
+    )
     net = build_route_network(b)
     cross = (net.kind == "portal") & (
         ((net.space == "L0-HS") & (net.other_space == "L1-M"))
-        | ((net.space == "L1-M") & (net.other_space == "L0-HS")))
+        | ((net.space == "L1-M") & (net.other_space == "L0-HS"))
+    )
     assert cross.any()
     # L0 and L1 connected over horizontal/dual edges alone
     lab = net.component_labels(("horizontal", "dual"))
-    assert lab[np.flatnonzero(net.space == "L0-C")[0]] == lab[np.flatnonzero(net.space == "L1-M")[0]]
+    assert (
+        lab[np.flatnonzero(net.space == "L0-C")[0]] == lab[np.flatnonzero(net.space == "L1-M")[0]]
+    )
     hs_edges = (net.space[net.edges[:, 0]] == "L0-HS") & (net.space[net.edges[:, 1]] == "L0-HS")
     assert set(net.edge_kind[hs_edges]) == {"dual"}
 
@@ -160,8 +167,9 @@ def _random_floor(widths, door_fracs, depth):
     from tests.oil.routes.conftest import door, space
 
     xs = np.r_[0, np.cumsum(widths)]
-    corr = space("C", "CORR", Polygon([(0, depth), (xs[-1], depth), (xs[-1], depth + 2),
-                                       (0, depth + 2)]))
+    corr = space(
+        "C", "CORR", Polygon([(0, depth), (xs[-1], depth), (xs[-1], depth + 2), (0, depth + 2)])
+    )
     spaces, portals = [corr], []
     for k, (x0, x1, f) in enumerate(zip(xs[:-1], xs[1:], door_fracs, strict=True)):
         r = space(f"R{k}", "OFF", Polygon([(x0, 0), (x1, 0), (x1, depth), (x0, depth)]))

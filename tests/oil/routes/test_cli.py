@@ -13,8 +13,10 @@ def test_routes_build_thesis_xml(tmp_path):
     data = dump_thesis_xml(generate_office_building(seed=1, floors=2))
     xml.write_bytes(data if isinstance(data, bytes) else data.encode())
     out, geo, png = tmp_path / "r.json", tmp_path / "net.geojson", tmp_path / "png"
-    r = CliRunner().invoke(cli, ["routes", "build", str(xml), "--json", str(out),
-                                 "--geojson", str(geo), "--png", str(png)])
+    r = CliRunner().invoke(
+        cli,
+        ["routes", "build", str(xml), "--json", str(out), "--geojson", str(geo), "--png", str(png)],
+    )
     assert r.exit_code == 0, r.output
     assert "nodes" in r.output and "component" in r.output
     s = json.loads(out.read_text())
@@ -43,8 +45,9 @@ def test_routes_build_dxf(tmp_path):
     p = tmp_path / "plan.dxf"
     office_doc().saveas(p)
     out = tmp_path / "r.json"
-    r = CliRunner().invoke(cli, ["routes", "build", str(p), "--json", str(out), "--png",
-                                 str(tmp_path / "png")])
+    r = CliRunner().invoke(
+        cli, ["routes", "build", str(p), "--json", str(out), "--png", str(tmp_path / "png")]
+    )
     assert r.exit_code == 0, r.output
     s = json.loads(out.read_text())
     assert s["unreachable_spaces"] == [] and s["components"] == {"F1": 1}
@@ -67,48 +70,95 @@ def test_routes_build_from_server(monkeypatch, tmp_path):
         seen.append((request.url.path, request.headers.get("authorization")))
         path = request.url.path
         if path == "/v1/buildings/tower":
-            return httpx.Response(200, json={"name": "tower", "floors": [
-                {"name": f.name, "level": f.level, "elevation": f.elevation} for f in b.floors]})
+            return httpx.Response(
+                200,
+                json={
+                    "name": "tower",
+                    "floors": [
+                        {"name": f.name, "level": f.level, "elevation": f.elevation}
+                        for f in b.floors
+                    ],
+                },
+            )
         for f in b.floors:
             if path == f"/v1/buildings/tower/floors/{f.name}/spaces":
-                return httpx.Response(200, json={"type": "FeatureCollection", "features": [
-                    {"type": "Feature", "geometry": s.polygon.__geo_interface__,
-                     "properties": {"name": s.name, "type_code": s.type_code,
+                return httpx.Response(
+                    200,
+                    json={
+                        "type": "FeatureCollection",
+                        "features": [
+                            {
+                                "type": "Feature",
+                                "geometry": s.polygon.__geo_interface__,
+                                "properties": {
+                                    "name": s.name,
+                                    "type_code": s.type_code,
                                     "category": s.category.value,
-                                    "centroid": list(s.centroid)}} for s in f.spaces]})
+                                    "centroid": list(s.centroid),
+                                },
+                            }
+                            for s in f.spaces
+                        ],
+                    },
+                )
         if path == "/v1/buildings/tower/routes":
             doc = net.to_geojson()
             doc["properties"] = {"build_s": 0.01, "plan_version": 1}
             return httpx.Response(200, json=doc)
         return httpx.Response(404, json={"detail": "no such building"})
 
-    monkeypatch.setattr(cr, "http_client", lambda server, token: httpx.Client(
-        base_url=server, transport=httpx.MockTransport(handler),
-        headers={"Authorization": f"Bearer {token}"}))
+    monkeypatch.setattr(
+        cr,
+        "http_client",
+        lambda server, token: httpx.Client(
+            base_url=server,
+            transport=httpx.MockTransport(handler),
+            headers={"Authorization": f"Bearer {token}"},
+        ),
+    )
     out = tmp_path / "r.json"
-    r = CliRunner().invoke(cli, ["routes", "build", "--building", "tower", "--server",
-                                 "http://oil.test", "--token", "t0k", "--json", str(out),
-                                 "--png", str(tmp_path / "png")])
+    r = CliRunner().invoke(
+        cli,
+        [
+            "routes",
+            "build",
+            "--building",
+            "tower",
+            "--server",
+            "http://oil.test",
+            "--token",
+            "t0k",
+            "--json",
+            str(out),
+            "--png",
+            str(tmp_path / "png"),
+        ],
+    )
     assert r.exit_code == 0, r.output
     s = json.loads(out.read_text())
     assert s["nodes"] == net.n_nodes and s["components"] == {"L0": 1, "L1": 1}
     assert all(auth == "Bearer t0k" for _, auth in seen)
     assert len(list((tmp_path / "png").glob("*.png"))) == 2
-    r = CliRunner().invoke(cli, ["routes", "build", "--building", "nope", "--server",
-                                 "http://oil.test"])
+    r = CliRunner().invoke(
+        cli, ["routes", "build", "--building", "nope", "--server", "http://oil.test"]
+    )
     assert r.exit_code == 1 and "HTTP 404" in r.output and "Traceback" not in r.output
     r = CliRunner().invoke(cli, ["routes", "build"])
     assert r.exit_code == 2
 
 
-def test_routes_build_from_the_real_app(monkeypatch, tmp_path, app_client, admin_token,
-                                        user_token, auth, tiny_building):
+def test_routes_build_from_the_real_app(
+    monkeypatch, tmp_path, app_client, admin_token, user_token, auth, tiny_building
+):
     """End to end: import through the admin API, then read with --building."""
     import cli.routes as cr
     from oil.floorplan.geojson import dumps_geojson
 
-    r = app_client.post("/v1/admin/buildings/tiny/floorplan", content=dumps_geojson(tiny_building),
-                        headers={**auth(admin_token), "Content-Type": "application/geo+json"})
+    r = app_client.post(
+        "/v1/admin/buildings/tiny/floorplan",
+        content=dumps_geojson(tiny_building),
+        headers={**auth(admin_token), "Content-Type": "application/geo+json"},
+    )
     assert r.status_code == 200, r.text
     app_client.headers.update(auth(user_token))
     monkeypatch.setattr(cr, "http_client", lambda server, token: app_client)

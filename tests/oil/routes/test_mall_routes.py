@@ -20,8 +20,13 @@ def _unit_reachability(net, building):
     lab = net.component_labels(("horizontal", "dual"))
     bad = []
     for f in building.floors:
-        walk_comps = set(lab[np.isin(net.space, [s.name for s in f.spaces
-                                                 if s.name.startswith(f"{f.name}/walk#")])])
+        walk_comps = set(
+            lab[
+                np.isin(
+                    net.space, [s.name for s in f.spaces if s.name.startswith(f"{f.name}/walk#")]
+                )
+            ]
+        )
         for s in f.spaces:
             if not s.category.accessible or s.name.startswith(f"{f.name}/walk#"):
                 continue
@@ -47,12 +52,18 @@ def test_synthetic_mall_network():
 site = ilc_site("site1")
 
 
-@pytest.mark.skipif(not (site / "F1" / "geojson_map.json").is_file(),
-                    reason=f"ILC mall data not found in {site}")
+@pytest.mark.skipif(
+    not (site / "F1" / "geojson_map.json").is_file(), reason=f"ILC mall data not found in {site}"
+)
 def test_real_floor_f1_network(tmp_path):
     info = json.loads((site / "F1" / "floor_info.json").read_text())["map_info"]
-    res = load_mall_floor((site / "F1" / "geojson_map.json").read_bytes(), floor_name="F1",
-                          level=1, width=info["width"], height=info["height"])
+    res = load_mall_floor(
+        (site / "F1" / "geojson_map.json").read_bytes(),
+        floor_name="F1",
+        level=1,
+        width=info["width"],
+        height=info["height"],
+    )
     b = res.building
     net = build_route_network(b)
     # F1's outline has two separate parts (the plan image shows two buildings)

@@ -15,8 +15,17 @@ def test_geojson_roundtrip_and_properties():
     edges = [f for f in doc["features"] if f["properties"]["feature_type"] == "edge"]
     assert len(nodes) == net.n_nodes and len(edges) == net.n_edges
     p = nodes[0]["properties"]
-    assert {"space", "space_type", "category", "kind", "portal_class", "portal_kind", "door",
-            "floor", "level"} <= set(p)
+    assert {
+        "space",
+        "space_type",
+        "category",
+        "kind",
+        "portal_class",
+        "portal_kind",
+        "door",
+        "floor",
+        "level",
+    } <= set(p)
     e = edges[0]["properties"]
     assert {"source", "target", "length", "kind", "role", "direction", "floor_diff"} <= set(e)
     back = RouteNetwork.from_geojson(doc)
@@ -52,22 +61,33 @@ def test_wall_check_catches_an_edge_through_a_wall(three_rooms):
     net = build_route_network(three_rooms)
     a = int(np.flatnonzero((net.space == "R1") & (net.kind == "interior"))[0])
     b = int(np.flatnonzero((net.space == "R2") & (net.kind == "interior"))[0])
-    bad = replace(net, edges=np.vstack([net.edges, [a, b]]), length=np.append(net.length, 1.0),
-                  edge_kind=np.append(net.edge_kind, "horizontal").astype(object),
-                  role=np.append(net.role, "intra").astype(object),
-                  direction=np.append(net.direction, "").astype(object),
-                  floor_diff=np.append(net.floor_diff, 0))
+    bad = replace(
+        net,
+        edges=np.vstack([net.edges, [a, b]]),
+        length=np.append(net.length, 1.0),
+        edge_kind=np.append(net.edge_kind, "horizontal").astype(object),
+        role=np.append(net.role, "intra").astype(object),
+        direction=np.append(net.direction, "").astype(object),
+        floor_diff=np.append(net.floor_diff, 0),
+    )
     check_geometry(net, three_rooms)
     with pytest.raises(AssertionError, match="across spaces|wall"):
         check_geometry(bad, three_rooms)
     # a portal link from the corridor door node into R2 through R2's wall with R1
-    door = int(np.flatnonzero(net.door & (net.other_space == "C") & (net.space == "R1")
-                              | net.door & (net.space == "C") & (net.other_space == "R1"))[0])
-    bad2 = replace(net, edges=np.vstack([net.edges, [door, b]]),
-                   length=np.append(net.length, 1.0),
-                   edge_kind=np.append(net.edge_kind, "horizontal").astype(object),
-                   role=np.append(net.role, "portal_link").astype(object),
-                   direction=np.append(net.direction, "").astype(object),
-                   floor_diff=np.append(net.floor_diff, 0))
+    door = int(
+        np.flatnonzero(
+            net.door & (net.other_space == "C") & (net.space == "R1")
+            | net.door & (net.space == "C") & (net.other_space == "R1")
+        )[0]
+    )
+    bad2 = replace(
+        net,
+        edges=np.vstack([net.edges, [door, b]]),
+        length=np.append(net.length, 1.0),
+        edge_kind=np.append(net.edge_kind, "horizontal").astype(object),
+        role=np.append(net.role, "portal_link").astype(object),
+        direction=np.append(net.direction, "").astype(object),
+        floor_diff=np.append(net.floor_diff, 0),
+    )
     with pytest.raises(AssertionError, match="wall"):
         check_geometry(bad2, three_rooms)

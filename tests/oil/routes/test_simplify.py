@@ -72,8 +72,7 @@ def test_dp_keeps_corners():
 
 
 @settings(max_examples=25, deadline=None)
-@given(w=st.floats(1.0, 8.0), h=st.floats(2.0, 40.0), n=st.integers(2, 40),
-       amp=st.floats(0.0, 0.4))
+@given(w=st.floats(1.0, 8.0), h=st.floats(2.0, 40.0), n=st.integers(2, 40), amp=st.floats(0.0, 0.4))
 def test_simplification_never_disconnects_or_empties(w, h, n, amp):
     # an L-shaped room whose long wall is jagged
     jag = [(x, h + (amp if i % 2 else 0.0)) for i, x in enumerate(np.linspace(w, 0, n))]

@@ -31,6 +31,7 @@ def test_densify_adds_points_on_long_walls():
 def test_stored_triangles_used_when_given():
     s = space("A", "OFF", Polygon([(0, 0), (4, 0), (4, 3), (0, 3)]))
     from dataclasses import replace
+
     s2 = replace(s, triangles=((0, 1, 2), (0, 2, 3)))
     owner, tri = triangulate_spaces([s2])
     assert len(tri) == 2 and (owner == 0).all()

@@ -21,12 +21,12 @@ from oil.sim.building import generate_office_building
 CASES = [(0, 3, 6, 1), (1, 1, 2, 1), (7, 5, 4, 2), (42, 2, 10, 1), (9, 3, 1, 2)]
 
 
-@pytest.fixture(scope="module", params=CASES,
-                ids=lambda c: f"seed{c[0]}-f{c[1]}-r{c[2]}-s{c[3]}")
+@pytest.fixture(scope="module", params=CASES, ids=lambda c: f"seed{c[0]}-f{c[1]}-r{c[2]}-s{c[3]}")
 def office(request) -> Building:
     seed, floors, rooms, stairwells = request.param
-    return generate_office_building(seed=seed, floors=floors, rooms_per_side=rooms,
-                                    stairwells=stairwells)
+    return generate_office_building(
+        seed=seed, floors=floors, rooms_per_side=rooms, stairwells=stairwells
+    )
 
 
 def test_deterministic():
@@ -81,14 +81,20 @@ def test_portal_positions_agree_on_both_contours(office):
         if kind.portal_class.value == "vertical":
             for p in ps:
                 assert {q.direction for q in back} == {
-                    Direction.DOWN if p.direction is Direction.UP else Direction.UP}
+                    Direction.DOWN if p.direction is Direction.UP else Direction.UP
+                }
             continue
         for p in ps:
             mine = portal_points(spaces[a], p)
-            d = min(np.abs(mine - portal_points(spaces[b], q)).max() if len(mine) == 1 else
-                    min(np.abs(mine - portal_points(spaces[b], q)).max(),
-                        np.abs(mine - portal_points(spaces[b], q)[::-1]).max())
-                    for q in back)
+            d = min(
+                np.abs(mine - portal_points(spaces[b], q)).max()
+                if len(mine) == 1
+                else min(
+                    np.abs(mine - portal_points(spaces[b], q)).max(),
+                    np.abs(mine - portal_points(spaces[b], q)[::-1]).max(),
+                )
+                for q in back
+            )
             assert d < 1e-9
 
 
@@ -118,12 +124,21 @@ def test_every_category_and_key_types_present(office):
     cats = {s.category for s in office.spaces().values()}
     assert cats == set(SpaceCategory)
     types = {s.type_code for s in office.spaces().values()}
-    assert {"CORR", "STAIR", "ELEV", "M LAV", "F LAV", "ELEC", "JAN CL", "SHAFT", "LOBBY",
-            "STOR"} <= types
+    assert {
+        "CORR",
+        "STAIR",
+        "ELEV",
+        "M LAV",
+        "F LAV",
+        "ELEC",
+        "JAN CL",
+        "SHAFT",
+        "LOBBY",
+        "STOR",
+    } <= types
     # inaccessible spaces with and without doors
     doors = {p.source for p in office.portals()}
-    inacc = [s.name for s in office.spaces().values()
-             if s.category is SpaceCategory.INACCESSIBLE]
+    inacc = [s.name for s in office.spaces().values() if s.category is SpaceCategory.INACCESSIBLE]
     assert any(n in doors for n in inacc) and any(n not in doors for n in inacc)
 
 
@@ -171,19 +186,34 @@ def test_cli_writes_files_and_summary(tmp_path):
     from cli.sim_building import building
 
     out = tmp_path / "plan"
-    res = CliRunner().invoke(building, ["--seed", "3", "--floors", "2", "--out", str(out),
-                                        "--json", str(tmp_path / "s.json")])
+    res = CliRunner().invoke(
+        building,
+        ["--seed", "3", "--floors", "2", "--out", str(out), "--json", str(tmp_path / "s.json")],
+    )
     assert res.exit_code == 0, res.output
     assert "2 floors" in res.output
     ref = generate_office_building(seed=3, floors=2)
     assert load_geojson((out / "building.geojson").read_bytes()).building == ref
-    assert load_thesis_xml((out / "building.xml").read_bytes(),
-                           building_name=ref.name).building == ref
+    assert (
+        load_thesis_xml((out / "building.xml").read_bytes(), building_name=ref.name).building == ref
+    )
     summary = json.loads((tmp_path / "s.json").read_text())
     assert summary["spaces"] == len(ref.spaces()) and summary["seed"] == 3
-    res = CliRunner().invoke(building, ["--out", str(tmp_path / "x"), "--format", "xml",
-                                        "--units", "ft", "--floors", "1",
-                                        "--png", str(tmp_path / "x.png")])
+    res = CliRunner().invoke(
+        building,
+        [
+            "--out",
+            str(tmp_path / "x"),
+            "--format",
+            "xml",
+            "--units",
+            "ft",
+            "--floors",
+            "1",
+            "--png",
+            str(tmp_path / "x.png"),
+        ],
+    )
     assert res.exit_code == 0 and (tmp_path / "x" / "building.xml").exists()
     assert (tmp_path / "x.png").read_bytes()[:4] == b"\x89PNG"
     assert not (tmp_path / "x" / "building.geojson").exists()
@@ -194,8 +224,9 @@ def test_cli_writes_files_and_summary(tmp_path):
 @settings(max_examples=30, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(1, 4), st.integers(1, 12), st.sampled_from([1, 2]))
 def test_any_seed_gives_a_clean_connected_building(seed, floors, rooms, stairwells):
-    b = generate_office_building(seed=seed, floors=floors, rooms_per_side=rooms,
-                                 stairwells=stairwells)
+    b = generate_office_building(
+        seed=seed, floors=floors, rooms_per_side=rooms, stairwells=stairwells
+    )
     assert validate_and_repair(b).report == ()
     accessible = {n for n, s in b.spaces().items() if s.category.accessible}
     assert accessible <= _reachable(b, b.floors[0].spaces[0].name)
@@ -203,8 +234,11 @@ def test_any_seed_gives_a_clean_connected_building(seed, floors, rooms, stairwel
         polys = f.polygons()
         i, _j = shapely.STRtree(polys).query(polys, predicate="overlaps")
         assert len(i) == 0
-        widths = [s.polygon.bounds[2] - s.polygon.bounds[0] for s in f.spaces
-                  if s.name.split("-")[1].isdigit()]  # the rooms along the corridor
+        widths = [
+            s.polygon.bounds[2] - s.polygon.bounds[0]
+            for s in f.spaces
+            if s.name.split("-")[1].isdigit()
+        ]  # the rooms along the corridor
         assert len(widths) == 2 * rooms
         assert min(widths) >= 3.0 and max(widths) <= 6.0
 
@@ -216,7 +250,16 @@ def test_cli_unwritable_output_is_a_clear_error(tmp_path):
     blocker.write_text("x")
     res = CliRunner().invoke(building, ["--out", str(blocker)])
     assert res.exit_code == 2 and "is a file" in res.output  # click rejects it up front
-    res = CliRunner().invoke(building, ["--out", str(tmp_path / "ok"), "--format", "geojson",
-                                        "--json", str(tmp_path / "missing" / "s.json")])
+    res = CliRunner().invoke(
+        building,
+        [
+            "--out",
+            str(tmp_path / "ok"),
+            "--format",
+            "geojson",
+            "--json",
+            str(tmp_path / "missing" / "s.json"),
+        ],
+    )
     assert res.exit_code == 1 and "cannot write" in res.output
     assert not isinstance(res.exception, OSError)

@@ -10,15 +10,21 @@ S = "Standing,Straight,Flat"
 
 def test_pressure_change_per_floor_in_lift_and_stairs():
     cfg = ImuConfig()
-    segs = [Segment(S, 5), Segment("Standing,Straight,ElevatorUp", 2 * 3.5 / 1.2 + 2,
-                                   {"floors": 2, "speed": 1.2}), Segment(S, 5)]
+    segs = [
+        Segment(S, 5),
+        Segment("Standing,Straight,ElevatorUp", 2 * 3.5 / 1.2 + 2, {"floors": 2, "speed": 1.2}),
+        Segment(S, 5),
+    ]
     rec = simulate(segs, seed=1)
     p = rec.log.pressure
     before = p.values[p.t < 4, 0].mean()
     after = p.values[p.t > rec.log.t1 - 4, 0].mean()
     assert (before - after) * 100 == pytest.approx(2 * cfg.pa_per_floor, abs=6)  # ~50 Pa/floor
-    stairs = [Segment(W, 3), Segment("Walking,Straight,StairDown", 8, {"floors": 1.0}),
-              Segment(W, 3)]
+    stairs = [
+        Segment(W, 3),
+        Segment("Walking,Straight,StairDown", 8, {"floors": 1.0}),
+        Segment(W, 3),
+    ]
     rec = simulate(stairs, seed=2)
     p = rec.log.pressure
     drop = p.values[p.t > rec.log.t1 - 2, 0].mean() - p.values[p.t < 2, 0].mean()
@@ -72,9 +78,17 @@ def test_indoor_magnetic_disturbance_varies_the_field():
 def test_scenarios_cover_vocabulary_and_are_seeded():
     recs = simulate_many(8, seed=1, duration_s=150)
     labs = set().union(*[set(r.sample_labels) for r in recs])
-    for want in ("DoorOpen", "ButtonPress", "Walking,LeftTurn,Flat", "Walking,RightTurn,Flat",
-                 "Standing,Straight,ElevatorUp", "Standing,Straight,ElevatorDown",
-                 "Walking,Straight,StairUp", "Walking,Straight,StairDown", "SittingDown,Straight,Flat"):
+    for want in (
+        "DoorOpen",
+        "ButtonPress",
+        "Walking,LeftTurn,Flat",
+        "Walking,RightTurn,Flat",
+        "Standing,Straight,ElevatorUp",
+        "Standing,Straight,ElevatorDown",
+        "Walking,Straight,StairUp",
+        "Walking,Straight,StairDown",
+        "SittingDown,Straight,Flat",
+    ):
         assert want in labs, want
     assert all(Motion.parse(lab) for lab in labs)
     again = simulate_many(1, seed=1, duration_s=150)[0]

@@ -43,8 +43,9 @@ def test_simulate_prompting_coverage_counts_prompts():
 def test_deployment_runs_and_labels_errors(small):
     b, rf = small
     rng = np.random.default_rng(0)
-    users = make_users(6, THESIS_DEVICES, rng, share_active=0.5, share_passive=0.5,
-                       p_error=0.3, p_walk_away=0.2)
+    users = make_users(
+        6, THESIS_DEVICES, rng, share_active=0.5, share_passive=0.5, p_error=0.3, p_walk_away=0.2
+    )
     sim = OrganicSimulation(b, rf, users, seed=0, scans_per_bind=4, p_spontaneous=0.1)
     sink = InProcessSink(b, BindFilter(method="contrast"))
     log = sim.run(sink, 40)
@@ -85,8 +86,10 @@ def test_fresh_held_out_scans_do_not_depend_on_the_training_binds(small):
     b, rf = small
     kw = {"scans_per_bind": 4, "seed": 3}
     own = [simulated_organic_binds(b, rf, THESIS_DEVICES, n_binds=n, **kw) for n in (6, 20)]
-    fresh = [simulated_organic_binds(b, rf, THESIS_DEVICES, n_binds=n, held_out="fresh", **kw)
-             for n in (6, 20)]
+    fresh = [
+        simulated_organic_binds(b, rf, THESIS_DEVICES, n_binds=n, held_out="fresh", **kw)
+        for n in (6, 20)
+    ]
     assert len(own[0].test_rssi) != len(own[1].test_rssi)
     np.testing.assert_array_equal(fresh[0].test_rssi, fresh[1].test_rssi)
     np.testing.assert_array_equal(fresh[0].test_space, fresh[1].test_space)

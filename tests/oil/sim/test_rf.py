@@ -8,8 +8,9 @@ from oil.sim.rf import AccessPoint, BandParams, RFModel
 
 def _floor(rooms):
     spaces = tuple(
-        Space(f"r{i}", "OFF", SpaceCategory.ROOM, ((x0 + x1) / 2, (y0 + y1) / 2),
-              box(x0, y0, x1, y1))
+        Space(
+            f"r{i}", "OFF", SpaceCategory.ROOM, ((x0 + x1) / 2, (y0 + y1) / 2), box(x0, y0, x1, y1)
+        )
         for i, (x0, y0, x1, y1) in enumerate(rooms)
     )
     return Building("t", (Floor("F1", 1, 0.0, spaces),))
@@ -67,8 +68,7 @@ def test_shadowing_correlation_decays_with_distance():
 
 def test_scans_add_fading():
     b = _floor([(0, 0, 40, 10)])
-    rf = RFModel(b, [AccessPoint("a", (1.0, 5.0), 1)], BANDS, shadow_sigma=0.0,
-                 fading_sigma=2.0)
+    rf = RFModel(b, [AccessPoint("a", (1.0, 5.0), 1)], BANDS, shadow_sigma=0.0, fading_sigma=2.0)
     pts = np.repeat([[20.0, 5.0]], 2000, 0)
     s = rf.scans(pts, 1, np.random.default_rng(0))[:, 0]
     assert s.std() == pytest.approx(2.0, rel=0.1)

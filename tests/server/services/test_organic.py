@@ -125,7 +125,7 @@ def test_filter_decides_only_the_newest_binds_of_a_busy_space(
     bad = post_bind(body("1-A", BAD)).json()
     assert max(seen) == 3 and seen[-1] == 3
     assert bad["status"] == "rejected"
-    assert statuses(app, "1-A") == {**{g: "accepted" for g in good}, bad["id"]: "rejected"}
+    assert statuses(app, "1-A") == {**dict.fromkeys(good, "accepted"), bad["id"]: "rejected"}
     with app.state.sessionmaker() as s:
         fp = s.scalar(select(SpaceFingerprintRow).where(SpaceFingerprintRow.space_name == "1-A"))
         assert fp.n_binds == 5

@@ -22,8 +22,9 @@ def test_empty_floor_has_no_sites(imported, app_client, auth, user_token):
     assert _cov(app_client, auth, user_token, floor="2").json()["spaces"] == 2
 
 
-def test_cells_follow_binds_hand_checked(imported, post_bind, make_bind, app_client, auth,
-                                         user_token):
+def test_cells_follow_binds_hand_checked(
+    imported, post_bind, make_bind, app_client, auth, user_token
+):
     v0 = _cov(app_client, auth, user_token).json()["version"]
     assert post_bind(make_bind("1-A")).status_code == 201
     doc = _cov(app_client, auth, user_token).json()

@@ -40,8 +40,9 @@ def get(app_client, auth, token, **params):
     return app_client.get("/v1/fingerprints", params=params, headers=headers)
 
 
-def test_bind_builds_the_space_fingerprint(imported, post_bind, make_bind, app_client, auth,
-                                           user_token):
+def test_bind_builds_the_space_fingerprint(
+    imported, post_bind, make_bind, app_client, auth, user_token
+):
     assert post_bind(bind(make_bind, "1-A", {1: -50, 2: -70})).status_code == 201
     r = get(app_client, auth, user_token, building="tiny")
     assert r.status_code == 200, r.text
@@ -142,8 +143,9 @@ def test_reimport_without_a_space_sends_its_removal(
     assert [s["id"] for s in full["spaces"]] == ["1-A"]
 
 
-def test_nearby_ranks_spaces_by_shared_aps(imported, post_bind, make_bind, app_client, auth,
-                                           user_token):
+def test_nearby_ranks_spaces_by_shared_aps(
+    imported, post_bind, make_bind, app_client, auth, user_token
+):
     post_bind(bind(make_bind, "1-A", {1: -50, 2: -60, 3: -70}))
     post_bind(bind(make_bind, "1-B", {3: -50, 4: -60}))
     post_bind(bind(make_bind, "2-HALL", {9: -50}))
