@@ -249,7 +249,7 @@ def run(args: argparse.Namespace, backend: str) -> dict:
                     space, start, end, scans, bid, _wrong = jobs[k]
                     t = time.perf_counter()
                     try:
-                        c.bind(space, start, end, scans=scans, bind_id=bid, building="bench")
+                        c.submit_bind(space, start, end, scans=scans, bind_id=bid, building="bench")
                     except Exception as exc:  # noqa: BLE001 - counted and reported
                         errors.append(repr(exc)[:200])
                     done = time.perf_counter()

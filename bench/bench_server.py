@@ -97,7 +97,7 @@ def run(backend: str, *, n_binds: int, n_scans: int, hooks: bool, profile: int =
                     for j in range(n_scans)
                 ]
                 t = time.perf_counter()
-                user.bind(
+                user.submit_bind(
                     rooms[k % len(rooms)],
                     start,
                     start + timedelta(seconds=n_scans),

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from client import LocalizeResult, OilClient
+from client import LocalizeResult, OilClient, OilDevice
 
 
 @dataclass(frozen=True, slots=True)
@@ -35,13 +35,13 @@ def localize_on_device(
     n: int = 3,
 ) -> list[DeviceFix]:
     """Prefetch + localize a fresh scan in up to ``n`` of ``rooms`` ((floor, space) pairs)."""
-    if getattr(user, "_oil_cache", None) is None:
-        user.use_cache(tempfile.mkdtemp(prefix="oil-demo-cache-"))
+    device = OilDevice(user, cache=tempfile.mkdtemp(prefix="oil-demo-cache-"))
     out = []
     for k, (floor, space) in enumerate(rooms[:n]):
         scan = aps.scan(space.centroid, floor.level, t0 + timedelta(hours=1, seconds=k), rng)
-        report = user.prefetch(scan)
-        out.append(DeviceFix(space.name, user.localize(scan), len(report.fetched)))
+        report = device.prefetch(scan)
+        out.append(DeviceFix(space.name, device.localize(scan), len(report.fetched)))
+    device.close()
     return out
 
 

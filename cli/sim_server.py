@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import tempfile
 import uuid
 from collections.abc import Callable, Mapping
 from datetime import UTC, datetime, timedelta
@@ -103,8 +102,6 @@ class ServerSink(BindSink):
         #: (``resume``): this run's ground truth does not describe them
         self.resumed: set[uuid.UUID] = set()
         self.skipped = 0  # binds whose scans all came back empty (missed scans)
-        if getattr(client, "_oil_cache", None) is None:
-            client.use_cache(tempfile.mkdtemp(prefix="oil-sim-cache-"))
 
     # -- the BindSink protocol --------------------------------------------------------
     def submit(
@@ -138,11 +135,13 @@ class ServerSink(BindSink):
         bid = uuid.uuid5(NAMESPACE, f"{self.id_prefix}-{len(self.binds)}")
         c = self._device(user, device)
         try:
-            b = c.bind(space, start, end, scans=sdk_scans, bind_id=bid, building=self.building)
+            b = c.submit_bind(
+                space, start, end, scans=sdk_scans, bind_id=bid, building=self.building
+            )
         except ConflictError as e:
             if not (self.resume and e.code == "bind-id-reused"):
                 raise
-            b = dataclasses.replace(c.get_bind(bid), replayed=True)
+            b = dataclasses.replace(c.bind(bid), replayed=True)
             self.resumed.add(b.id)
         self.binds.append(b)
         self.by_sim_id[bind_id] = b
@@ -151,10 +150,10 @@ class ServerSink(BindSink):
     def coverage(self, floor: str) -> VoronoiFloor:
         vf = self._floors.get(floor)
         if vf is None:
-            doc = self.client.coverage(self.building, floor)
+            cov = self.client.coverage(self.building, floor).value
             xy = self._centroids(floor)
-            names = sorted(doc["site_of"])
-            state = {"bound": [c["site"] for c in doc["cells"]], "site": doc["site_of"]}
+            names = sorted(cov.site_of)
+            state = {"bound": [c.site for c in cov.cells], "site": dict(cov.site_of)}
             vf = VoronoiFloor.from_state([xy[n] for n in names], names, state)
             self._floors[floor] = vf
         return vf
@@ -173,7 +172,7 @@ class ServerSink(BindSink):
 
     def final_statuses(self) -> dict[uuid.UUID, str]:
         """Each submitted bind's status now (the filter may have revised earlier answers)."""
-        return {b.id: self.client.get_bind(b.id).status for b in self.binds}
+        return {b.id: self.client.bind(b.id).status for b in self.binds}
 
     def close(self) -> None:
         for c in self._clients.values():
@@ -221,7 +220,7 @@ def simulate_on_server(
     import numpy as np
 
     from oil.eval.organic import precision_recall
-    from oil.floorplan.geojson import dump_geojson, load_geojson
+    from oil.floorplan.geojson import dump_geojson
     from oil.sim.building import generate_office_building
     from oil.sim.devices import THESIS_DEVICES
     from oil.sim.organic import OrganicSimulation
@@ -237,7 +236,7 @@ def simulate_on_server(
             with OilClient(base_url=server, token=admin_token, transport=transport) as admin:
                 admin.import_floorplan(building, dump_geojson(plan), format="geojson")
         else:
-            plan = load_geojson(user.floorplan(building)).building
+            plan = user.floorplan(building)
         rng = np.random.default_rng(seed)
         rf = RFModel(plan, place_access_points(plan, seed=seed), seed=seed)
         users = make_users(n_users, THESIS_DEVICES, rng, p_error=p_error)
@@ -265,7 +264,7 @@ def simulate_on_server(
                 [status[sink.by_sim_id[x["bind_id"]].id] == "rejected" for x in sent], dtype=bool
             )
             p, r = precision_recall(rej, err)
-            cov = {f.name: user.coverage(building, f.name)["coverage"] for f in plan.floors}
+            cov = {f.name: user.coverage(building, f.name).value.coverage for f in plan.floors}
         finally:
             sink.close()
     finally:

@@ -1,42 +1,54 @@
-"""OIL client SDK v1: upload scans and binds, read buildings, floors and spaces.
+"""OIL client SDK: talk to an OIL server, and localize on the device.
 
->>> from client import OilClient                                     # doctest: +SKIP
+>>> from client import OilClient, OilDevice                          # doctest: +SKIP
 >>> with OilClient(base_url="http://127.0.0.1:8000", token=TOKEN) as oil:
-...     oil.bind("32-G825", start, end, scans=[Scan(t, (Reading("aa:bb:cc:dd:ee:ff", -60),))])
+...     device = OilDevice(oil, cache="~/.cache/oil-demo")
+...     device.prefetch(scan)               # the floors this scan hears (§2.3.1)
+...     device.localize(scan).space         # on the device, no network
 
-The client never imports the server; it runs on a device with only httpx installed.
+:class:`OilClient` makes the remote calls (one request funnel: retries, backoff, 304,
+errors); :class:`OilDevice` owns the cache, prefetch, the localizer and prompting. The
+client never imports the server; it runs on a device with the base ``pip install oil``.
 """
 
-from client._cache import CacheEntry, FingerprintCache
+from client._cache import CacheEntry, DeviceCache
 from client._client import OilClient
+from client._device import OilDevice, PrefetchReport
 from client._exceptions import (
     APIError,
     AuthenticationError,
     BadRequestError,
     ConflictError,
+    NoResponseError,
     NotFoundError,
     OilError,
     PayloadTooLargeError,
     PermissionDeniedError,
     ServerError,
-    TransportError,
+    UnprocessableEntityError,
     UnsupportedMediaTypeError,
-    ValidationError,
 )
-from client._localizer import DeviceLocalizer, LocalizeResult, UncertaintyRegion
+from client._localizer import DeviceLocalizer, LocalizeResult
 from client._models import (
     Bind,
     Building,
     Calibration,
+    Coverage,
+    Fetched,
+    FingerprintSet,
+    FingerprintSpace,
     Floor,
     ImportReport,
+    Nearby,
+    NearbyFloor,
+    NearbySpace,
     Reading,
     RSSITransform,
     Scan,
     Space,
+    UncertaintyRegion,
     ValidationIssue,
 )
-from client._prefetch import PrefetchReport
 from client._prompting import DevicePrompter
 
 __all__ = [
@@ -48,14 +60,23 @@ __all__ = [
     "CacheEntry",
     "Calibration",
     "ConflictError",
+    "Coverage",
+    "DeviceCache",
     "DeviceLocalizer",
     "DevicePrompter",
-    "FingerprintCache",
+    "Fetched",
+    "FingerprintSet",
+    "FingerprintSpace",
     "Floor",
     "ImportReport",
     "LocalizeResult",
+    "Nearby",
+    "NearbyFloor",
+    "NearbySpace",
+    "NoResponseError",
     "NotFoundError",
     "OilClient",
+    "OilDevice",
     "OilError",
     "PayloadTooLargeError",
     "PermissionDeniedError",
@@ -65,9 +86,8 @@ __all__ = [
     "Scan",
     "ServerError",
     "Space",
-    "TransportError",
     "UncertaintyRegion",
+    "UnprocessableEntityError",
     "UnsupportedMediaTypeError",
-    "ValidationError",
     "ValidationIssue",
 ]

@@ -2,36 +2,45 @@
 
 One SQLite file (standard library ``sqlite3``) in a cache directory holds one entry per
 ``(kind, building, floor)`` scope — ``kind`` is ``fingerprints``, ``routes``,
-``coverage`` or ``calibration`` (a building's per-device-model RSSI transforms); ``floor``
-is ``""`` for a building-wide scope — with the document (JSON), its version and ETag, its
-size, when it was last used and when it was last *relevant* (among the floors the device
-heard, §2.3.1). It survives restarts and needs no network.
+``coverage`` or ``calibration``; ``floor`` is ``""`` for a building-wide scope — with the
+document (JSON text, as the server sent it or merged), its version and ETag, its size,
+when it was last used and when it was last *relevant* (among the floors the device heard,
+§2.3.1). It survives restarts and needs no network.
 
-Deltas: :meth:`FingerprintCache.apply_fingerprints` merges a ``since`` delta of the
-:mod:`oil.fingerprint.wire` format into the stored snapshot (spaces replaced wholesale,
-removed spaces dropped), so the cache always holds a full snapshot per scope.
+Reading never writes: "used" and "relevant" are marked by :meth:`DeviceCache.touch`
+(prefetch does it), so localizing from the cache costs no disk write. Each kind has a
+generation, increased by every write of that kind: a reader holding a parsed copy re-reads
+only when the generation of its kind moved.
 
-Bounded: :meth:`FingerprintCache.evict` drops entries not used for ``max_age`` seconds
+Bounded: :meth:`DeviceCache.evict` drops entries not used for ``max_age`` seconds
 (stale), then — while the total exceeds ``max_bytes`` — those least recently relevant
 (distant: floors the device has not heard for longest), least recently used first.
 """
 
 from __future__ import annotations
 
-import json
 import sqlite3
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Self
+from typing import Literal, Self, get_args
 
-KINDS = ("fingerprints", "routes", "coverage", "calibration")
+#: What the cache holds.
+Kind = Literal["fingerprints", "routes", "coverage", "calibration"]
+KINDS: tuple[Kind, ...] = get_args(Kind)
+
+#: A cache key: (kind, building, floor or None).
+Key = tuple[str, str, str | None]
+
+_COLUMNS = "kind, building, floor, version, etag, size, last_used, last_relevant, doc"
 
 
 @dataclass(frozen=True, slots=True)
 class CacheEntry:
+    """One cached document: its scope, version, ETag, size, use times and JSON text."""
+
     kind: str
     building: str
     floor: str | None
@@ -40,34 +49,10 @@ class CacheEntry:
     size: int
     last_used: float
     last_relevant: float
-    doc: dict[str, Any]
+    text: str
 
 
-def merge_fingerprint_docs(base: dict[str, Any], delta: dict[str, Any]) -> dict[str, Any]:
-    """Apply a wire-form delta (or snapshot) to a stored snapshot; returns a new snapshot.
-
-    A snapshot (``since`` 0) replaces the base. A delta from a version newer than the
-    base raises ``ValueError`` (a gap: fetch a snapshot instead).
-    """
-    since = int(delta.get("since", 0))
-    if since == 0:
-        return dict(delta)
-    if since > int(base.get("version", 0)):
-        raise ValueError(f"delta since {since} cannot apply to a snapshot at {base['version']}")
-    spaces = {s["id"]: s for s in base.get("spaces", [])}
-    for s in delta.get("spaces", []):
-        spaces[s["id"]] = s
-    for sid in delta.get("removed", []):
-        spaces.pop(sid, None)
-    out = dict(base)
-    out["spaces"] = [spaces[k] for k in sorted(spaces)]
-    out["removed"] = []
-    out["since"] = 0
-    out["version"] = max(int(base.get("version", 0)), int(delta["version"]))
-    return out
-
-
-class FingerprintCache:
+class DeviceCache:
     """On-disk cache of server documents, keyed by (kind, building, floor).
 
     Parameters
@@ -87,7 +72,7 @@ class FingerprintCache:
         *,
         max_bytes: int = 64 * 1024 * 1024,
         max_age: float = 30 * 86400.0,
-        clock: Any = time.time,
+        clock: Callable[[], float] = time.time,
     ) -> None:
         self.directory = Path(directory)
         self.max_bytes = int(max_bytes)
@@ -105,7 +90,7 @@ class FingerprintCache:
             " last_used REAL NOT NULL, last_relevant REAL NOT NULL, doc TEXT NOT NULL,"
             " PRIMARY KEY (kind, building, floor))"
         )
-        self.generation = 0  #: increases on every write (the localizer recompiles on change)
+        self._generation = dict.fromkeys(KINDS, 0)
 
     # -- plumbing -------------------------------------------------------------------------
     def close(self) -> None:
@@ -125,29 +110,30 @@ class FingerprintCache:
         return kind, building, floor or ""
 
     @staticmethod
-    def _entry(row: tuple[Any, ...]) -> CacheEntry:
+    def _entry(row: tuple[str, str, str, int, str | None, int, float, float, str]) -> CacheEntry:
         kind, b, f, v, etag, size, used, rel, doc = row
-        return CacheEntry(kind, b, f or None, int(v), etag, int(size), used, rel, json.loads(doc))
+        return CacheEntry(kind, b, f or None, int(v), etag, int(size), used, rel, doc)
 
-    # -- reading --------------------------------------------------------------------------
-    def get(self, kind: str, building: str, floor: str | None = None) -> CacheEntry | None:
-        """The cached entry of a scope (marks it used), or None."""
+    def _bump(self, kind: str) -> None:
+        for k in KINDS:
+            if k == kind:
+                self._generation[k] += 1
+
+    # -- reading (never writes) -----------------------------------------------------------
+    def generation(self, kind: Kind) -> int:
+        """How many writes of ``kind`` this cache object has made (in memory, no I/O)."""
+        return self._generation[kind]
+
+    def get(self, kind: Kind, building: str, floor: str | None = None) -> CacheEntry | None:
+        """The cached entry of a scope, or None."""
         k = self._key(kind, building, floor)
         with self._lock:
             row = self._db.execute(
-                "SELECT kind, building, floor, version, etag, size, last_used, last_relevant, doc"
-                " FROM entries WHERE kind=? AND building=? AND floor=?",
-                k,
+                f"SELECT {_COLUMNS} FROM entries WHERE kind=? AND building=? AND floor=?", k
             ).fetchone()
-            if row is None:
-                return None
-            self._db.execute(
-                "UPDATE entries SET last_used=? WHERE kind=? AND building=? AND floor=?",
-                (self.clock(), *k),
-            )
-        return self._entry(row)
+        return None if row is None else self._entry(row)
 
-    def version(self, kind: str, building: str, floor: str | None = None) -> int | None:
+    def version(self, kind: Kind, building: str, floor: str | None = None) -> int | None:
         k = self._key(kind, building, floor)
         with self._lock:
             row = self._db.execute(
@@ -155,13 +141,10 @@ class FingerprintCache:
             ).fetchone()
         return None if row is None else int(row[0])
 
-    def entries(self, kind: str | None = None) -> list[CacheEntry]:
-        """Every entry (of one kind), without marking them used."""
-        q = (
-            "SELECT kind, building, floor, version, etag, size, last_used, last_relevant, doc"
-            " FROM entries"
-        )
-        args: tuple[Any, ...] = ()
+    def entries(self, kind: Kind | None = None) -> list[CacheEntry]:
+        """Every entry (of one kind), in (kind, building, floor) order."""
+        q = f"SELECT {_COLUMNS} FROM entries"
+        args: tuple[str, ...] = ()
         if kind is not None:
             q, args = q + " WHERE kind=?", (kind,)
         with self._lock:
@@ -178,45 +161,34 @@ class FingerprintCache:
     # -- writing --------------------------------------------------------------------------
     def put(
         self,
-        kind: str,
+        kind: Kind,
         building: str,
         floor: str | None,
-        doc: dict[str, Any],
+        text: str,
         *,
         version: int,
         etag: str | None = None,
         relevant: bool = True,
     ) -> CacheEntry:
-        """Store (replace) a scope's document."""
+        """Store (replace) a scope's document (JSON text)."""
         k = self._key(kind, building, floor)
-        text = json.dumps(doc, separators=(",", ":"))
         now = self.clock()
         with self._lock:
             old = self._db.execute(
                 "SELECT last_relevant FROM entries WHERE kind=? AND building=? AND floor=?", k
             ).fetchone()
-            rel = now if relevant or old is None else old[0]
+            rel = now if relevant or old is None else float(old[0])
             self._db.execute(
                 "INSERT OR REPLACE INTO entries VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (*k, int(version), etag, len(text), now, rel, text),
             )
-            self.generation += 1
+            self._bump(kind)
         return CacheEntry(
-            k[0], building, floor or None, int(version), etag, len(text), now, rel, doc
-        )
-
-    def apply_fingerprints(
-        self, building: str, floor: str | None, doc: dict[str, Any], *, etag: str | None = None
-    ) -> CacheEntry:
-        """Merge a fingerprint snapshot or ``since`` delta into the cached scope."""
-        cur = self.get("fingerprints", building, floor)
-        merged = merge_fingerprint_docs(cur.doc if cur else {"version": 0, "spaces": []}, doc)
-        return self.put(
-            "fingerprints", building, floor, merged, version=int(merged["version"]), etag=etag
+            kind, building, floor or None, int(version), etag, len(text), now, rel, text
         )
 
     def touch(
-        self, kind: str, building: str, floor: str | None = None, *, relevant: bool = False
+        self, kind: Kind, building: str, floor: str | None = None, *, relevant: bool = False
     ) -> None:
         """Mark a scope used (and, with ``relevant``, heard nearby now)."""
         k = self._key(kind, building, floor)
@@ -228,40 +200,38 @@ class FingerprintCache:
                 f"UPDATE entries SET {col} WHERE kind=? AND building=? AND floor=?", (*args, *k)
             )
 
-    def delete(self, kind: str, building: str, floor: str | None = None) -> None:
+    def delete(self, kind: Kind, building: str, floor: str | None = None) -> None:
         with self._lock:
             self._db.execute(
                 "DELETE FROM entries WHERE kind=? AND building=? AND floor=?",
                 self._key(kind, building, floor),
             )
-            self.generation += 1
+            self._bump(kind)
 
-    def evict(
-        self, *, keep: set[tuple[str, str | None]] | None = None
-    ) -> list[tuple[str, str, str | None]]:
+    def evict(self, *, keep: set[tuple[str, str | None]] | None = None) -> list[Key]:
         """Drop stale entries, then distant ones until under ``max_bytes``.
 
         ``keep``: ``(building, floor)`` scopes never evicted in this call (the floors the
         device hears now). Returns the evicted keys.
         """
-        keep = {(b, f or "") for b, f in (keep or set())}
+        kept = {(b, f or "") for b, f in (keep or set())}
         now = self.clock()
-        gone: list[tuple[str, str, str | None]] = []
+        gone: list[Key] = []
         with self._lock:
             rows = self._db.execute(
-                "SELECT kind, building, floor, size, last_used, last_relevant FROM entries"
+                "SELECT kind, building, floor, size, last_used FROM entries"
                 " ORDER BY last_relevant, last_used, size DESC"
             ).fetchall()
             total = sum(r[3] for r in rows)
-            for kind, b, f, size, used, _rel in rows:
-                protected = (b, f) in keep or (b, "") in keep
+            for kind, b, f, size, used in rows:
+                protected = (b, f) in kept or (b, "") in kept
                 if not protected and now - used > self.max_age:
                     gone.append((kind, b, f or None))
                     total -= size
-            for kind, b, f, size, _used, _rel in rows:
+            for kind, b, f, size, _used in rows:
                 if total <= self.max_bytes:
                     break
-                if (kind, b, f or None) in gone or (b, f) in keep or (b, "") in keep:
+                if (kind, b, f or None) in gone or (b, f) in kept or (b, "") in kept:
                     continue
                 gone.append((kind, b, f or None))
                 total -= size
@@ -270,6 +240,5 @@ class FingerprintCache:
                     "DELETE FROM entries WHERE kind=? AND building=? AND floor=?",
                     (kind, b, f or ""),
                 )
-            if gone:
-                self.generation += 1
+                self._bump(kind)
         return gone

@@ -1,4 +1,14 @@
-"""``OilClient``: the HTTP client of the OIL service (httpx, sync)."""
+"""``OilClient``: the HTTP client of the OIL service (httpx, sync); remote calls only.
+
+Every request goes through one funnel (:meth:`OilClient._send`): it adds the auth and
+``If-None-Match`` headers, retries idempotent requests after a lost connection or a 5xx
+with exponential backoff, answers a 304 with None, and maps every other error status to
+the SDK's exception tree (:mod:`client._exceptions`). The on-device work — cache,
+prefetch, localization, prompting — is :class:`client.OilDevice`'s, built on top of this.
+
+Naming: reads are nouns (``building``, ``bind``, ``coverage``), writes are verbs
+(``upload_scans``, ``submit_bind``, ``import_floorplan``); options are keyword-only.
+"""
 
 from __future__ import annotations
 
@@ -8,27 +18,52 @@ import uuid
 from collections.abc import Iterable, Mapping, Sequence
 from datetime import datetime
 from pathlib import Path
-from typing import Any, Self
+from typing import TYPE_CHECKING, Self, overload
 from urllib.parse import quote
 
 import httpx
 
-from client._device import DeviceMixin
-from client._exceptions import APIError, ServerError, TransportError, error_for
-from client._models import Bind, Building, Floor, ImportReport, Scan, Space, iso
+from client._exceptions import APIError, NoResponseError, ServerError, error_for
+from client._models import (
+    Bind,
+    Building,
+    Calibration,
+    Coverage,
+    Fetched,
+    FingerprintSet,
+    Floor,
+    ImportReport,
+    Nearby,
+    Scan,
+    Space,
+    iso,
+)
 
-ScanLike = Scan | Mapping[str, Any]
+if TYPE_CHECKING:
+    from oil.floorplan.model import Building as FloorPlan
+    from oil.routes.network import RouteNetwork
+
+#: A scan to upload: a :class:`Scan`, or its JSON form (``{"timestamp", "readings"}``).
+ScanLike = Scan | Mapping[str, object]
+
+#: Query parameters as httpx takes them.
+Params = list[tuple[str, str | int | float | bool | None]]
 
 
 def _seg(name: str) -> str:
     return quote(name, safe="")
 
 
-def _scan_json(s: ScanLike) -> dict[str, Any]:
+def _scan_json(s: ScanLike) -> dict[str, object]:
     return s.to_json() if isinstance(s, Scan) else dict(s)
 
 
-class OilClient(DeviceMixin):
+def _etag(r: httpx.Response) -> str | None:
+    etag: str | None = r.headers.get("ETag")
+    return etag
+
+
+class OilClient:
     """A client of one OIL server, acting as one user (bearer ``token``) on one device.
 
     Parameters
@@ -41,11 +76,14 @@ class OilClient(DeviceMixin):
         e.g. ``httpx.MockTransport`` or the app's ASGI transport in tests.
     device_id : str, optional
         This device's stable id (default: a random UUID for this client object).
-    device_model : str, default "unknown"
-    timeout : float, default 10.0
+    device_model : str, default="unknown"
+        Sent with scans and binds (the server calibrates per device model).
+    timeout : float, default=10.0
         Seconds per request.
-    max_retries : int, default 2
-        Retries of an idempotent request (bind, reads) after a transport error or 5xx.
+    max_retries : int, default=2
+        Retries of an idempotent request (bind, reads) after no response or a 5xx.
+    backoff : float, default=0.2
+        Seconds before the first retry; doubled before each further one.
     """
 
     def __init__(
@@ -83,25 +121,52 @@ class OilClient(DeviceMixin):
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def _request(self, method: str, url: str, *, retries: int = 0, **kwargs: Any) -> httpx.Response:
-        attempt = 0
-        while True:
+    def _send(
+        self,
+        method: str,
+        url: str,
+        *,
+        idempotent: bool,
+        params: Params | None = None,
+        json_body: object = None,
+        content: bytes | None = None,
+        headers: Mapping[str, str] | None = None,
+        etag: str | None = None,
+    ) -> httpx.Response | None:
+        """The one request funnel; None only for a 304 to an ``etag`` revalidation."""
+        hdrs = dict(headers or {})
+        if etag is not None:
+            hdrs["If-None-Match"] = etag
+        retries = self.max_retries if idempotent else 0
+        for attempt in range(retries + 1):
+            if attempt:
+                time.sleep(self.backoff * 2 ** (attempt - 1))
             try:
-                response = self._http.request(method, url, **kwargs)
+                r = self._http.request(
+                    method, url, params=params, json=json_body, content=content, headers=hdrs
+                )
             except httpx.TransportError as exc:
                 if attempt < retries:
-                    attempt += 1
-                    time.sleep(self.backoff * 2 ** (attempt - 1))
                     continue
-                raise TransportError(f"{method} {url}: {exc}", request=exc.request) from exc
-            if response.is_success:
-                return response
-            error = error_for(response)
+                raise NoResponseError(f"{method} {url}: {exc}", request=exc.request) from exc
+            if r.status_code == 304 and etag is not None:
+                return None
+            if r.is_success:
+                return r
+            error = error_for(r)
             if isinstance(error, ServerError) and attempt < retries:
-                attempt += 1
-                time.sleep(self.backoff * 2 ** (attempt - 1))
                 continue
             raise error
+        raise AssertionError("unreachable: the last attempt returns or raises")
+
+    def _call(self, method: str, url: str, **kwargs: object) -> httpx.Response:
+        """A request that cannot answer 304 (no ``etag``)."""
+        r = self._send(method, url, **kwargs)  # type: ignore[arg-type]
+        assert r is not None
+        return r
+
+    def _get(self, url: str, params: Params | None = None) -> httpx.Response:
+        return self._call("GET", url, idempotent=True, params=params)
 
     @property
     def _device(self) -> dict[str, str]:
@@ -112,16 +177,17 @@ class OilClient(DeviceMixin):
     def upload_scans(self, scans: Iterable[ScanLike]) -> list[int]:
         """Upload a batch of this device's scans; the server's scan ids, in order."""
         body = {"device": self._device, "scans": [_scan_json(s) for s in scans]}
-        return list(self._request("POST", "/v1/scans", json=body).json()["scan_ids"])
+        r = self._call("POST", "/v1/scans", idempotent=False, json_body=body)
+        return [int(i) for i in r.json()["scan_ids"]]
 
-    def bind(
+    def submit_bind(
         self,
         space: str,
         start: datetime,
         end: datetime,
+        *,
         scans: Sequence[ScanLike] | None = None,
         bind_id: uuid.UUID | str | None = None,
-        *,
         building: str | None = None,
     ) -> Bind:
         """Bind "I am in ``space`` since ``start`` until ``end``".
@@ -131,7 +197,7 @@ class OilClient(DeviceMixin):
         retry after a lost response is safe: the server answers with the first result.
         """
         bid = uuid.UUID(str(bind_id)) if bind_id is not None else uuid.uuid4()
-        body: dict[str, Any] = {
+        body: dict[str, object] = {
             "id": str(bid),
             "space": space,
             "start": iso(start),
@@ -142,47 +208,119 @@ class OilClient(DeviceMixin):
             body["building"] = building
         if scans is not None:
             body["scans"] = [_scan_json(s) for s in scans]
-        r = self._request("POST", "/v1/binds", json=body, retries=self.max_retries)
+        r = self._call("POST", "/v1/binds", idempotent=True, json_body=body)
         return Bind.from_json(r.json(), replayed=r.headers.get("Idempotent-Replayed") == "true")
-
-    def get_bind(self, bind_id: uuid.UUID | str) -> Bind:
-        r = self._request("GET", f"/v1/binds/{uuid.UUID(str(bind_id))}", retries=self.max_retries)
-        return Bind.from_json(r.json())
 
     # -- reads ----------------------------------------------------------------------------
 
+    def bind(self, bind_id: uuid.UUID | str) -> Bind:
+        """A stored bind, with its current filter status."""
+        return Bind.from_json(self._get(f"/v1/binds/{uuid.UUID(str(bind_id))}").json())
+
     def buildings(self) -> list[Building]:
-        r = self._request("GET", "/v1/buildings", retries=self.max_retries)
-        return [Building.from_json(b) for b in r.json()]
+        return [Building.from_json(b) for b in self._get("/v1/buildings").json()]
 
     def building(self, name: str) -> Building:
-        r = self._request("GET", f"/v1/buildings/{_seg(name)}", retries=self.max_retries)
-        return Building.from_json(r.json())
+        return Building.from_json(self._get(f"/v1/buildings/{_seg(name)}").json())
 
     def floors(self, building: str) -> list[Floor]:
-        r = self._request("GET", f"/v1/buildings/{_seg(building)}/floors", retries=self.max_retries)
+        r = self._get(f"/v1/buildings/{_seg(building)}/floors")
         return [Floor.from_json(f) for f in r.json()]
 
-    def spaces_geojson(self, building: str, floor: str) -> dict[str, Any]:
-        """The floor's spaces as the server's GeoJSON FeatureCollection (local metres)."""
-        url = f"/v1/buildings/{_seg(building)}/floors/{_seg(floor)}/spaces"
-        return self._request("GET", url, retries=self.max_retries).json()
-
-    def floorplan(self, building: str) -> dict[str, Any]:
-        """The building's whole plan as OIL GeoJSON (``oil.floorplan.geojson.load_geojson``
-        reads it back into the model)."""
-        url = f"/v1/buildings/{_seg(building)}/floorplan"
-        return self._request("GET", url, retries=self.max_retries).json()
-
     def spaces(self, building: str, floor: str) -> list[Space]:
-        return [Space.from_feature(f) for f in self.spaces_geojson(building, floor)["features"]]
+        """The floor's spaces (polygons in local metres)."""
+        r = self._get(f"/v1/buildings/{_seg(building)}/floors/{_seg(floor)}/spaces")
+        return [Space.from_feature(f) for f in r.json()["features"]]
+
+    def floorplan(self, building: str) -> FloorPlan:
+        """The building's whole plan as an :class:`oil.floorplan.model.Building`
+        (needs shapely, as the floor-plan model does)."""
+        from oil.floorplan.geojson import building_from_geojson
+
+        r = self._get(f"/v1/buildings/{_seg(building)}/floorplan")
+        return building_from_geojson(r.content)
+
+    def nearby(self, bssids: Iterable[str], *, limit: int = 100) -> Nearby:
+        """Fingerprinted spaces sharing any of ``bssids`` (at most 500 are sent), and their
+        floors with versions: what a device near them should prefetch (§2.3.1)."""
+        params: Params = [("bssid", b) for b in sorted(set(bssids))[:500]]
+        params.append(("limit", limit))
+        return Nearby.from_json(self._get("/v1/fingerprints/nearby", params).json())
+
+    # -- versioned reads (ETag revalidation: None when ``etag`` is still current) --------
+
+    @overload
+    def fingerprints(
+        self, building: str, *, floor: str | None = ..., since: int = ..., etag: None = ...
+    ) -> Fetched[FingerprintSet]: ...
+    @overload
+    def fingerprints(
+        self, building: str, *, floor: str | None = ..., since: int = ..., etag: str
+    ) -> Fetched[FingerprintSet] | None: ...
+    def fingerprints(
+        self, building: str, *, floor: str | None = None, since: int = 0, etag: str | None = None
+    ) -> Fetched[FingerprintSet] | None:
+        """A scope's fingerprints: a snapshot, or with ``since`` the changes after it."""
+        params: Params = [("building", building)]
+        if floor is not None:
+            params.append(("floor", floor))
+        if since:
+            params.append(("since", since))
+        r = self._send("GET", "/v1/fingerprints", idempotent=True, params=params, etag=etag)
+        if r is None:
+            return None
+        fs = FingerprintSet.from_json(r.json())
+        return Fetched(fs, fs.version, _etag(r))
+
+    @overload
+    def coverage(self, building: str, floor: str, *, etag: None = ...) -> Fetched[Coverage]: ...
+    @overload
+    def coverage(self, building: str, floor: str, *, etag: str) -> Fetched[Coverage] | None: ...
+    def coverage(
+        self, building: str, floor: str, *, etag: str | None = None
+    ) -> Fetched[Coverage] | None:
+        """The floor's Voronoi coverage (cells, n(b), r(b))."""
+        url = f"/v1/buildings/{_seg(building)}/floors/{_seg(floor)}/coverage"
+        r = self._send("GET", url, idempotent=True, etag=etag)
+        if r is None:
+            return None
+        cov = Coverage.from_json(r.json())
+        return Fetched(cov, cov.version, _etag(r))
+
+    @overload
+    def calibration(self, building: str, *, etag: None = ...) -> Fetched[Calibration]: ...
+    @overload
+    def calibration(self, building: str, *, etag: str) -> Fetched[Calibration] | None: ...
+    def calibration(self, building: str, *, etag: str | None = None) -> Fetched[Calibration] | None:
+        """The building's per-device-model RSSI transforms (Eq. 4.4)."""
+        url = f"/v1/buildings/{_seg(building)}/calibration"
+        r = self._send("GET", url, idempotent=True, etag=etag)
+        if r is None:
+            return None
+        cal = Calibration.from_json(r.json())
+        return Fetched(cal, cal.version, _etag(r))
+
+    @overload
+    def routes(self, building: str, *, etag: None = ...) -> Fetched[RouteNetwork]: ...
+    @overload
+    def routes(self, building: str, *, etag: str) -> Fetched[RouteNetwork] | None: ...
+    def routes(self, building: str, *, etag: str | None = None) -> Fetched[RouteNetwork] | None:
+        """The building's route network (versioned by the floor plan's version)."""
+        from oil.routes.network import RouteNetwork
+
+        url = f"/v1/buildings/{_seg(building)}/routes"
+        r = self._send("GET", url, idempotent=True, etag=etag)
+        if r is None:
+            return None
+        net = RouteNetwork.from_geojson(r.json())
+        return Fetched(net, int(net.metadata.get("plan_version", 0)), _etag(r))
 
     # -- admin ----------------------------------------------------------------------------
 
     def import_floorplan(
         self,
         building: str,
-        data: bytes | str | Path | Mapping[str, Any],
+        data: bytes | str | Path | Mapping[str, object],
         *,
         format: str = "auto",
         units: str | float = "m",
@@ -199,11 +337,12 @@ class OilClient(DeviceMixin):
         if content_type is None:
             head = data.lstrip()[:1]
             content_type = "application/xml" if head == b"<" else "application/geo+json"
-        params: list[tuple[str, str]] = [("format", format), ("units", str(units))]
+        params: Params = [("format", format), ("units", str(units))]
         params += [("override", f"{k}={v}") for k, v in (overrides or {}).items()]
-        r = self._request(
+        r = self._call(
             "POST",
             f"/v1/admin/buildings/{_seg(building)}/floorplan",
+            idempotent=False,
             content=data,
             params=params,
             headers={"Content-Type": content_type},
@@ -213,6 +352,7 @@ class OilClient(DeviceMixin):
     def health(self) -> bool:
         """True if the server answers and reaches its database."""
         try:
-            return self._request("GET", "/healthz").json().get("status") == "ok"
-        except (TransportError, APIError):
+            r = self._call("GET", "/healthz", idempotent=False)
+        except (NoResponseError, APIError):
             return False
+        return bool(r.json().get("status") == "ok")

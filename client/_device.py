@@ -1,202 +1,349 @@
-"""The on-device half of :class:`client.OilClient`: cached, versioned downloads
-(fingerprints, route networks, coverage, device calibration), prefetch, localization and
-prompting.
+"""``OilDevice``: the on-device half of OIL — cache, prefetch, localization, prompting.
 
-Every download is conditional: the cached ETag goes out as ``If-None-Match`` (304: the
-cache is current) and fingerprints ask only for changes ``since`` the cached version.
-When the network is down each method answers from the cache (and raises
-:class:`~client.TransportError` only if nothing is cached). ``localize`` never touches
-the network.
+An :class:`OilDevice` is built on an :class:`~client.OilClient` (its only way to the
+server) and owns, built in its constructor, a :class:`~client.DeviceCache` (on disk), a
+:class:`~client.DeviceLocalizer` and a :class:`~client.DevicePrompter`. Dependencies run
+one way: device → client → models; the client knows nothing of the device.
 
-Calibration: :meth:`DeviceMixin.calibration` downloads a building's per-device-model RSSI
-transforms (Eq. 4.4, learned by the server from binds where models overlap);
-:meth:`DeviceMixin.prefetch` refreshes them for the buildings it prefetches, and
-:meth:`DeviceMixin.localize` applies this device's (``device_model``) to the scan first,
-unless told otherwise (``calibration=`` an explicit :class:`~client.RSSITransform`, or
-``None``; :attr:`DeviceMixin.calibration_mode` sets the default).
+Downloads are conditional: the cached ETag goes out as ``If-None-Match`` (304: the cache
+is current) and fingerprints ask only for the changes ``since`` the cached version. When
+the network is down each read answers from the cache (and raises
+:class:`~client.NoResponseError` only if nothing is cached).
 
-The cache lives in ``OIL_CACHE_DIR`` (default ``~/.cache/oil/<server>``) unless
-:meth:`DeviceMixin.use_cache` is given another directory or cache.
+:meth:`OilDevice.localize` never touches the network and writes nothing to disk: the
+fitted model, the parsed coverage and the calibrations are held in memory and re-read
+from the cache only when the cache's generation of that kind moved (the model is refitted
+only when fingerprints changed). "Last used" and "relevant" are marked by
+:meth:`OilDevice.prefetch` (thesis §2.3.1), which also evicts.
+
+Calibration (thesis §4.4.1, Eq. 4.4): :meth:`OilDevice.prefetch` refreshes the
+per-device-model RSSI transforms of the buildings it prefetches; :meth:`OilDevice.localize`
+applies this device's to the scan first unless told otherwise (``calibration=``; the
+default is the constructor's, kept in ``device.localizer.calibration``).
+
+The cache lives in ``OIL_CACHE_DIR`` (default ``~/.cache/oil``), one directory per server,
+unless ``cache=`` names another directory or cache.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import os
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Literal
-from urllib.parse import quote
+from typing import TYPE_CHECKING, Literal, TypeVar
 
-import httpx
-
-from client._cache import FingerprintCache
-from client._exceptions import TransportError, error_for
-from client._localizer import CalibrationChoice, DeviceLocalizer, LocalizeResult, scan_mapping
-from client._models import Calibration
-from client._prefetch import PrefetchReport, prefetch
+from client._cache import DeviceCache, Kind
+from client._client import OilClient
+from client._exceptions import NoResponseError
+from client._localizer import (
+    CalibrationChoice,
+    DeviceLocalizer,
+    Localizer,
+    LocalizeResult,
+    ScanInput,
+    scan_mapping,
+)
+from client._models import EMPTY_FINGERPRINTS, Calibration, Coverage, Fetched, FingerprintSet
 from client._prompting import DevicePrompter
+from oil.organic.prompting import Prompt, Prompter
+
+if TYPE_CHECKING:
+    from oil.routes.network import RouteNetwork
+
+T = TypeVar("T")
 
 
-def _seg(name: str) -> str:
-    return quote(name, safe="")
+@dataclass
+class PrefetchReport:
+    """What one :meth:`OilDevice.prefetch` did."""
+
+    offline: bool = False
+    floors: list[tuple[str, str]] = field(default_factory=list)  #: the relevant floors
+    fetched: list[tuple[str, str]] = field(default_factory=list)  #: fingerprints transferred
+    up_to_date: list[tuple[str, str]] = field(default_factory=list)
+    evicted: list[tuple[str, str, str | None]] = field(default_factory=list)
+    spaces: int = 0  #: nearby spaces the server reported
 
 
-class DeviceMixin:
-    """Methods :class:`client.OilClient` gets for the on-device work (see module doc)."""
+def default_cache_dir(base_url: str) -> Path:
+    """``$OIL_CACHE_DIR`` (default ``~/.cache/oil``) / a short hash of the server URL."""
+    root = os.environ.get("OIL_CACHE_DIR") or str(Path.home() / ".cache" / "oil")
+    return Path(root) / hashlib.sha1(base_url.encode()).hexdigest()[:12]
 
-    base_url: str
-    max_retries: int
-    device_model: str
-    _http: httpx.Client
-    #: Default ``calibration`` of :meth:`localize`: ``"auto"`` (the cached transform of
-    #: ``device_model`` in the scan's building), an explicit transform, or None (off).
-    calibration_mode: CalibrationChoice = "auto"
 
-    # -- cache ----------------------------------------------------------------------------
-    def use_cache(self, cache: FingerprintCache | str | Path, **kwargs: Any) -> FingerprintCache:
-        """Use ``cache`` (or a cache in that directory) from now on."""
-        self._oil_cache = (
-            cache if isinstance(cache, FingerprintCache) else FingerprintCache(cache, **kwargs)
+class OilDevice:
+    """One device's OIL: cached downloads, prefetch, localization and prompting.
+
+    Parameters
+    ----------
+    client : OilClient
+        The way to the server (this device's user and token).
+    cache : DeviceCache, str or Path, optional
+        The cache, or its directory (default: :func:`default_cache_dir` of the server).
+    device_model : str, optional
+        Selects this device's calibration transform (default: ``client.device_model``).
+    calibration : RSSITransform, "auto" or None, default="auto"
+        Default calibration of :meth:`localize` (see :class:`~client.DeviceLocalizer`).
+    method : {"oil", "thesis"}, default="oil"
+        The localizer (see :class:`~client.DeviceLocalizer`).
+    localizer : Localizer, optional
+        An unfitted localizer to use instead of ``method``'s.
+    prompter : oil.organic.prompting.Prompter, optional
+        Algorithm 1's state (default: the thesis's defaults).
+    max_floors : int, default=3
+        Prefetch: the floors sharing most access points with the scan, at most this many.
+    min_shared : int, default=1
+        Prefetch: a floor must share at least this many access points with the scan.
+    prefetch_coverage : bool, default=True
+        Prefetch also the coverage of those floors (the uncertainty regions).
+    clock : callable, default=time.time
+        For prompting's timers.
+    """
+
+    def __init__(
+        self,
+        client: OilClient,
+        *,
+        cache: DeviceCache | str | Path | None = None,
+        device_model: str | None = None,
+        calibration: CalibrationChoice = "auto",
+        method: Literal["oil", "thesis"] = "oil",
+        localizer: Localizer | None = None,
+        prompter: Prompter | None = None,
+        max_floors: int = 3,
+        min_shared: int = 1,
+        prefetch_coverage: bool = True,
+        clock: Callable[[], float] = time.time,
+    ) -> None:
+        self.client = client
+        if not isinstance(cache, DeviceCache):
+            cache = DeviceCache(cache if cache is not None else default_cache_dir(client.base_url))
+        self.cache = cache
+        self.device_model = device_model if device_model is not None else client.device_model
+        self.localizer = DeviceLocalizer(
+            method=method,
+            localizer=localizer,
+            device_model=self.device_model,
+            calibration=calibration,
         )
-        self._oil_localizer = DeviceLocalizer(
-            self._oil_cache, device_model=self.device_model, calibration=self.calibration_mode
-        )
-        return self._oil_cache
+        self.prompter = DevicePrompter(prompter=prompter, clock=clock)
+        self.max_floors = max_floors
+        self.min_shared = min_shared
+        self.prefetch_coverage = prefetch_coverage
+        # What the hot path holds in memory, with the cache generation it was read at.
+        self._seen: dict[Kind, int] = {"fingerprints": -1, "coverage": -1, "calibration": -1}
+        self._coverage: dict[tuple[str, str], Coverage] = {}
+        self._routes: dict[str, tuple[int, RouteNetwork]] = {}
 
-    @property
-    def cache(self) -> FingerprintCache:
-        """The on-disk cache (created on first use)."""
-        c = getattr(self, "_oil_cache", None)
-        if c is None:
-            root = os.environ.get("OIL_CACHE_DIR") or str(Path.home() / ".cache" / "oil")
-            key = hashlib.sha1(self.base_url.encode()).hexdigest()[:12]
-            c = self.use_cache(Path(root) / key)
-        return c
+    def close(self) -> None:
+        self.cache.close()
 
-    @property
-    def device_localizer(self) -> DeviceLocalizer:
-        self.cache  # noqa: B018 - creates the localizer with the cache
-        loc = self._oil_localizer
-        loc.device_model, loc.calibration = self.device_model, self.calibration_mode
-        return loc
-
-    @property
-    def prompter(self) -> DevicePrompter:
-        """This user's prompting state (Algorithm 1 on every :meth:`localize` result)."""
-        p = getattr(self, "_oil_prompter", None)
-        if p is None:
-            p = self._oil_prompter = DevicePrompter()
-        return p
-
-    # -- conditional GET ------------------------------------------------------------------
-    def _get_cached(
-        self, url: str, *, params: Any = None, etag: str | None = None
-    ) -> httpx.Response | None:
-        """GET with ``If-None-Match``; None on 304. Raises the SDK's exceptions."""
-        headers = {"If-None-Match": etag} if etag else {}
-        attempt = 0
-        while True:
-            try:
-                r = self._http.get(url, params=params, headers=headers)
-            except httpx.TransportError as exc:
-                if attempt < self.max_retries:
-                    attempt += 1
-                    continue
-                raise TransportError(f"GET {url}: {exc}", request=exc.request) from exc
-            if r.status_code == 304:
-                return None
-            if r.is_success:
-                return r
-            err = error_for(r)
-            if r.status_code >= 500 and attempt < self.max_retries:
-                attempt += 1
-                continue
-            raise err
-
-    def _revalidate(self, url: str, cur: Any, *, params: Any = None) -> httpx.Response | None:
-        """A fresh response for the cached entry ``cur``; None when the cache stands (304, or
-        offline with something cached). Offline with nothing cached raises TransportError."""
+    # -- cached reads (offline: from the cache) -------------------------------------------
+    def _revalidated(
+        self,
+        kind: Kind,
+        building: str,
+        floor: str | None,
+        fetch: Callable[[str | None], Fetched[T] | None],
+        parse: Callable[[str], T],
+    ) -> tuple[T, Fetched[T] | None]:
+        """The cached value, revalidated against the server; (value, the download if
+        it changed)."""
+        cur = self.cache.get(kind, building, floor)
         try:
-            return self._get_cached(url, params=params, etag=cur.etag if cur else None)
-        except TransportError:
+            got = fetch(cur.etag if cur is not None else None)
+        except NoResponseError:
             if cur is None:
                 raise
-            return None
+            return parse(cur.text), None
+        if got is None:
+            assert cur is not None  # a 304 answers only a revalidation
+            return parse(cur.text), None
+        return got.value, got
 
-    # -- downloads ------------------------------------------------------------------------
-    def fingerprints(self, building: str, floor: str | None = None) -> dict[str, Any]:
-        """The fingerprints of a building (or one floor) as a full wire snapshot, brought
-        up to date with a ``since`` delta; from the cache alone when offline."""
-        cache = self.cache
-        cur = cache.get("fingerprints", building, floor)
-        params: dict[str, Any] = {"building": building}
-        if floor is not None:
-            params["floor"] = floor
-        if cur is not None:
-            params["since"] = cur.version
-        r = self._revalidate("/v1/fingerprints", cur, params=params)
-        if r is None:
-            assert cur is not None
-            return cur.doc
-        entry = cache.apply_fingerprints(building, floor, r.json(), etag=r.headers.get("ETag"))
-        return entry.doc
+    def fingerprints(self, building: str, floor: str | None = None) -> FingerprintSet:
+        """A building's (or one floor's) fingerprints as a full snapshot, brought up to
+        date with a ``since`` delta; from the cache alone when offline."""
+        cur = self.cache.get("fingerprints", building, floor)
+        base = _fingerprints(cur.text) if cur is not None else EMPTY_FINGERPRINTS
+        try:
+            got = self.client.fingerprints(
+                building, floor=floor, since=base.version, etag=cur.etag if cur else None
+            )
+        except NoResponseError:
+            if cur is None:
+                raise
+            return base
+        if got is None:
+            return base
+        try:
+            merged = base.merged(got.value)
+        except ValueError:  # a gap: the server's history no longer reaches our version
+            got = self.client.fingerprints(building, floor=floor)
+            merged = got.value
+        text = json.dumps(merged.to_json(), separators=(",", ":"))
+        self.cache.put("fingerprints", building, floor, text, version=merged.version, etag=got.etag)
+        return merged
 
-    def _document(self, kind: str, url: str, building: str, floor: str | None) -> dict[str, Any]:
-        cache = self.cache
-        cur = cache.get(kind, building, floor)
-        r = self._revalidate(url, cur)
-        if r is None:
-            assert cur is not None
-            return cur.doc
-        doc = r.json()
-        version = (doc.get("properties") or {}).get("plan_version") if kind == "routes" else None
-        version = doc.get("version", 0) if version is None else version
-        cache.put(kind, building, floor, doc, version=int(version), etag=r.headers.get("ETag"))
-        return doc
-
-    def routes(self, building: str) -> dict[str, Any]:
-        """The building's route network (GeoJSON nodes + edges), cached by plan version."""
-        return self._document("routes", f"/v1/buildings/{_seg(building)}/routes", building, None)
-
-    def coverage(self, building: str, floor: str) -> dict[str, Any]:
+    def coverage(self, building: str, floor: str) -> Coverage:
         """The floor's Voronoi coverage (cells, n(b), r(b)), cached by version."""
-        url = f"/v1/buildings/{_seg(building)}/floors/{_seg(floor)}/coverage"
-        return self._document("coverage", url, building, floor)
+        cov, changed = self._revalidated(
+            "coverage",
+            building,
+            floor,
+            lambda etag: self.client.coverage(building, floor, etag=etag),
+            lambda text: Coverage.from_json(json.loads(text)),
+        )
+        if changed is not None:
+            text = json.dumps(cov.to_json(), separators=(",", ":"))
+            self.cache.put(
+                "coverage", building, floor, text, version=cov.version, etag=changed.etag
+            )
+        return cov
 
-    def calibration(self, building: str) -> Calibration:
-        """The building's per-device-model RSSI transforms (cached by version, ETag
-        revalidated; from the cache alone when offline)."""
-        url = f"/v1/buildings/{_seg(building)}/calibration"
-        return Calibration.from_json(self._document("calibration", url, building, None))
+    def device_calibration(self, building: str) -> Calibration:
+        """The building's per-device-model RSSI transforms (Eq. 4.4), cached by version."""
+        cal, changed = self._revalidated(
+            "calibration",
+            building,
+            None,
+            lambda etag: self.client.calibration(building, etag=etag),
+            lambda text: Calibration.from_json(json.loads(text)),
+        )
+        if changed is not None:
+            text = json.dumps(cal.to_json(), separators=(",", ":"))
+            self.cache.put(
+                "calibration", building, None, text, version=cal.version, etag=changed.etag
+            )
+        return cal
 
-    # -- on the device --------------------------------------------------------------------
-    def prefetch(self, scan: Any, **kwargs: Any) -> PrefetchReport:
-        """§2.3.1: fetch fingerprints (and coverage) of the floors hearing ``scan``'s APs,
-        and the calibration of their buildings."""
-        report = prefetch(self, scan_mapping(scan), **kwargs)  # type: ignore[arg-type]
-        if not report.offline:
+    def routes(self, building: str) -> RouteNetwork:
+        """The building's route network, cached by plan version (and held in memory)."""
+        from oil.routes.network import RouteNetwork
+
+        cur = self.cache.get("routes", building)
+        try:
+            got = self.client.routes(building, etag=cur.etag if cur is not None else None)
+        except NoResponseError:
+            if cur is None:
+                raise
+            got = None
+        if got is not None:
+            text = json.dumps(got.value.to_geojson(), separators=(",", ":"))
+            self.cache.put("routes", building, None, text, version=got.version, etag=got.etag)
+            self._routes[building] = (got.version, got.value)
+            return got.value
+        assert cur is not None
+        held = self._routes.get(building)
+        if held is None or held[0] != cur.version:
+            held = (cur.version, RouteNetwork.from_geojson(json.loads(cur.text)))
+            self._routes[building] = held
+        return held[1]
+
+    # -- prefetch (§2.3.1) ----------------------------------------------------------------
+    def prefetch(self, scan: ScanInput) -> PrefetchReport:
+        """Bring the cache up to date for the floors hearing ``scan``'s access points.
+
+        "The OIL client maintains a set of fingerprints adaptively, by receiving new
+        fingerprints from the server based on similarity to the fingerprint at the current
+        location, and by removing stale cached entries" (§2.3.1): the scan's BSSIDs go to
+        ``GET /v1/fingerprints/nearby``; for the ``max_floors`` floors sharing most access
+        points it fetches only what changed (nothing when the cached version is current, a
+        ``since`` delta otherwise), their coverage and their buildings' calibration, marks
+        them relevant and evicts stale and distant entries. Offline it does nothing and
+        says so: localization keeps working from the cache.
+        """
+        report = PrefetchReport()
+        bssids = scan_mapping(scan)
+        if not bssids:
+            return report
+        try:
+            near = self.client.nearby(bssids)
+        except NoResponseError:
+            report.offline = True
+            return report
+        report.spaces = len(near.spaces)
+        for f in near.floors:
+            if f.floor is not None and f.max_shared >= self.min_shared:
+                report.floors.append((f.building, f.floor))
+        report.floors = report.floors[: self.max_floors]
+        versions = {(f.building, f.floor): f.version for f in near.floors}
+        try:
+            for b, fl in report.floors:
+                self._prefetch_floor(b, fl, versions[(b, fl)], report)
             for b in dict.fromkeys(b for b, _ in report.floors):
-                try:
-                    self.calibration(b)
-                    self.cache.touch("calibration", b, relevant=True)
-                except TransportError:
-                    report.offline = True
-                    break
+                self.device_calibration(b)
+                self.cache.touch("calibration", b, relevant=True)
+        except NoResponseError:
+            report.offline = True
+        report.evicted = self.cache.evict(keep=set(report.floors))
         return report
+
+    def _prefetch_floor(self, b: str, fl: str, version: int, report: PrefetchReport) -> None:
+        if self.cache.version("fingerprints", b, fl) == version:
+            self.cache.touch("fingerprints", b, fl, relevant=True)
+            report.up_to_date.append((b, fl))
+        else:
+            self.fingerprints(b, fl)
+            report.fetched.append((b, fl))
+        if self.prefetch_coverage:
+            self.coverage(b, fl)
+            self.cache.touch("coverage", b, fl, relevant=True)
+
+    # -- the hot path: no network, no disk write, refit only on new fingerprints ---------
+    def _refresh(self) -> None:
+        gen = self.cache.generation
+        if self._seen["fingerprints"] != gen("fingerprints"):
+            self._seen["fingerprints"] = gen("fingerprints")
+            scopes = [
+                (e.building, _fingerprints(e.text)) for e in self.cache.entries("fingerprints")
+            ]
+            self.localizer.fit(scopes, self.localizer.calibrations_)
+        if self._seen["calibration"] != gen("calibration"):
+            self._seen["calibration"] = gen("calibration")
+            self.localizer.set_calibrations(
+                {
+                    e.building: Calibration.from_json(json.loads(e.text))
+                    for e in self.cache.entries("calibration")
+                }
+            )
+        if self._seen["coverage"] != gen("coverage"):
+            self._seen["coverage"] = gen("coverage")
+            self._coverage = {
+                (e.building, e.floor or ""): Coverage.from_json(json.loads(e.text))
+                for e in self.cache.entries("coverage")
+            }
 
     def localize(
         self,
-        scan: Any,
+        scan: ScanInput,
         *,
-        prior: Any = None,
+        prior: Mapping[str, float] | None = None,
         calibration: CalibrationChoice | Literal["default"] = "default",
     ) -> LocalizeResult:
-        """Localize ``scan`` on the device from the cache (no network), with the
-        uncertainty region of the best space. ``calibration``: ``"auto"``, an
-        :class:`~client.RSSITransform` or None for this call (default:
-        :attr:`calibration_mode`)."""
-        return self.device_localizer.localize(scan, prior=prior, calibration=calibration)
+        """Localize ``scan`` on the device (no network), with the uncertainty region of
+        the best space from its floor's cached coverage (§3.1.1). ``calibration``:
+        ``"auto"``, an :class:`~client.RSSITransform` or None for this call."""
+        self._refresh()
+        res = self.localizer.localize(scan, prior=prior, calibration=calibration)
+        if res.building is None or res.floor is None or res.space is None:
+            return res
+        cov = self._coverage.get((res.building, res.floor))
+        return replace(res, region=cov.region(res.space) if cov is not None else None)
 
-    def prompt(self, result: LocalizeResult) -> Any:
-        """Run Algorithm 1 on a localize result: a ``Prompt`` to show, or None."""
+    def prompt(self, result: LocalizeResult) -> Prompt | None:
+        """Run Algorithm 1 (§3.1.2) on a localize result: a ``Prompt`` to show, or None."""
         return self.prompter.observe(result)
+
+    # -- tracking (the matcher, online) ---------------------------------------------------
+    # ``OilDevice.track`` belongs here: the HMM matcher of oil.matching over
+    # ``self.routes(building)`` (held in memory per plan version), fed unit motions from
+    # oil.motion's labeller and, as an extra emission, this device's localize results.
+
+
+def _fingerprints(text: str) -> FingerprintSet:
+    return FingerprintSet.from_json(json.loads(text))

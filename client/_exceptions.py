@@ -1,24 +1,25 @@
-"""The SDK's one exception tree; every error carries what it came from.
+"""The SDK's one exception tree; every error carries the request (and response) it came from.
 
 ::
 
     OilError
-    ├── TransportError          network failure, timeout (``.request``)
-    └── APIError                an error response (``.status``, ``.problem``, ``.response``)
-        ├── BadRequestError         400
-        ├── AuthenticationError     401
-        ├── PermissionDeniedError   403
-        ├── NotFoundError           404
-        ├── ConflictError           409
-        ├── PayloadTooLargeError    413
-        ├── UnsupportedMediaTypeError 415
-        ├── ValidationError         422 (``.field`` names the offending input)
-        └── ServerError             5xx
+    ├── NoResponseError             no response: connection refused, timeout (``.request``)
+    └── APIError                    an error response (``.status``, ``.problem``, ``.response``)
+        ├── BadRequestError             400
+        ├── AuthenticationError         401
+        ├── PermissionDeniedError       403
+        ├── NotFoundError               404
+        ├── ConflictError               409
+        ├── PayloadTooLargeError        413
+        ├── UnsupportedMediaTypeError   415
+        ├── UnprocessableEntityError    422 (``.field`` names the offending input)
+        └── ServerError                 5xx
+
+No name shadows one of httpx's (``httpx.TransportError``) or pydantic's
+(``pydantic.ValidationError``): code that imports both never mixes them up.
 """
 
 from __future__ import annotations
-
-from typing import Any
 
 import httpx
 
@@ -27,8 +28,8 @@ class OilError(Exception):
     """Base of every error raised by the OIL client."""
 
 
-class TransportError(OilError):
-    """The request did not get a response (connection refused, timeout...)."""
+class NoResponseError(OilError):
+    """The request got no response (connection refused, timeout, network down)."""
 
     def __init__(self, message: str, *, request: httpx.Request | None = None) -> None:
         super().__init__(message)
@@ -38,51 +39,53 @@ class TransportError(OilError):
 class APIError(OilError):
     """The server answered with an error status; ``problem`` is its problem document."""
 
-    def __init__(self, response: httpx.Response, problem: dict[str, Any]) -> None:
+    def __init__(self, response: httpx.Response, problem: dict[str, object]) -> None:
         self.response = response
-        self.request = response.request if response is not None else None
+        self.request = response.request
         self.status = response.status_code
         self.problem = problem
-        self.detail = str(problem.get("detail") or problem.get("title") or response.reason_phrase)
-        self.field: str | None = problem.get("field")
+        detail = problem.get("detail") or problem.get("title") or response.reason_phrase
+        self.detail = str(detail)
+        field = problem.get("field")
+        self.field: str | None = str(field) if field is not None else None
         self.code: str | None = str(problem.get("type", "")).rsplit(":", 1)[-1] or None
         super().__init__(f"{self.status} {self.detail}")
 
 
 class BadRequestError(APIError):
-    pass
+    """400: the request is malformed."""
 
 
 class AuthenticationError(APIError):
-    pass
+    """401: no token, or a token the server does not know."""
 
 
 class PermissionDeniedError(APIError):
-    pass
+    """403: the token may not do this (e.g. an admin endpoint)."""
 
 
 class NotFoundError(APIError):
-    pass
+    """404: no such building, floor, space or bind."""
 
 
 class ConflictError(APIError):
-    pass
+    """409: the request contradicts stored state (e.g. a bind id reused with other data)."""
 
 
 class PayloadTooLargeError(APIError):
-    pass
+    """413: the body exceeds the server's limit."""
 
 
 class UnsupportedMediaTypeError(APIError):
-    pass
+    """415: the body's content type is not accepted here."""
 
 
-class ValidationError(APIError):
-    pass
+class UnprocessableEntityError(APIError):
+    """422: a well-formed request with an invalid value; ``field`` names it."""
 
 
 class ServerError(APIError):
-    pass
+    """5xx: the server failed (retried for idempotent requests)."""
 
 
 _BY_STATUS: dict[int, type[APIError]] = {
@@ -93,7 +96,7 @@ _BY_STATUS: dict[int, type[APIError]] = {
     409: ConflictError,
     413: PayloadTooLargeError,
     415: UnsupportedMediaTypeError,
-    422: ValidationError,
+    422: UnprocessableEntityError,
 }
 
 
@@ -101,7 +104,9 @@ def error_for(response: httpx.Response) -> APIError:
     """The exception for an error response (its problem document parsed if present)."""
     try:
         body = response.json()
-        problem = body if isinstance(body, dict) else {"detail": str(body)}
+        problem: dict[str, object] = (
+            {str(k): v for k, v in body.items()} if isinstance(body, dict) else {"detail": body}
+        )
     except ValueError:
         problem = {"detail": response.text[:500] or response.reason_phrase}
     cls = _BY_STATUS.get(response.status_code)

@@ -1,11 +1,21 @@
-"""Plain, frozen data classes for what the SDK sends and receives."""
+"""Plain, frozen data classes for what the SDK sends and receives.
+
+Each model reads the server's JSON with ``from_json`` (and the wire models write it back
+with ``to_json``, for the device cache); nothing public hands out a raw dict.
+"""
 
 from __future__ import annotations
 
 import uuid
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from typing import Any
+from typing import Any, Generic, TypeVar
+
+T = TypeVar("T")
+
+#: A JSON object as ``json.loads`` returns it.
+JSONObject = Mapping[str, object]
 
 
 def _ts(value: str | datetime) -> datetime:
@@ -28,8 +38,8 @@ class Reading:
     rssi: float
     frequency: int | None = None
 
-    def to_json(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"bssid": self.bssid, "rssi": float(self.rssi)}
+    def to_json(self) -> dict[str, object]:
+        out: dict[str, object] = {"bssid": self.bssid, "rssi": float(self.rssi)}
         if self.frequency is not None:
             out["frequency"] = int(self.frequency)
         return out
@@ -42,7 +52,7 @@ class Scan:
     timestamp: datetime
     readings: tuple[Reading, ...]
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, object]:
         return {"timestamp": iso(self.timestamp), "readings": [r.to_json() for r in self.readings]}
 
 
@@ -63,10 +73,11 @@ class Bind:
     device: str = ""
     received_at: datetime | None = None
     replayed: bool = False  #: True when the server answered an earlier identical request
-    filter_details: dict[str, Any] = field(default_factory=dict)
+    filter_details: Mapping[str, object] = field(default_factory=dict)
 
     @classmethod
-    def from_json(cls, d: dict[str, Any], *, replayed: bool = False) -> Bind:
+    def from_json(cls, data: JSONObject, *, replayed: bool = False) -> Bind:
+        d: Any = data
         return cls(
             id=uuid.UUID(d["id"]),
             building=d["building"],
@@ -93,7 +104,8 @@ class Floor:
     space_count: int
 
     @classmethod
-    def from_json(cls, d: dict[str, Any]) -> Floor:
+    def from_json(cls, data: JSONObject) -> Floor:
+        d: Any = data
         return cls(d["name"], int(d["level"]), float(d["elevation"]), int(d["space_count"]))
 
 
@@ -105,10 +117,11 @@ class Building:
     space_count: int
     floors: tuple[Floor, ...] = ()
     source_format: str | None = None
-    metadata: dict[str, Any] = field(default_factory=dict)
+    metadata: Mapping[str, object] = field(default_factory=dict)
 
     @classmethod
-    def from_json(cls, d: dict[str, Any]) -> Building:
+    def from_json(cls, data: JSONObject) -> Building:
+        d: Any = data
         return cls(
             name=d["name"],
             plan_version=int(d["plan_version"]),
@@ -132,7 +145,8 @@ class Space:
     polygon: tuple[tuple[tuple[float, float], ...], ...] | None = None
 
     @classmethod
-    def from_feature(cls, f: dict[str, Any]) -> Space:
+    def from_feature(cls, feature: JSONObject) -> Space:
+        f: Any = feature
         p, g = f["properties"], f["geometry"]
         rings = None
         if g and g.get("type") == "Polygon":
@@ -170,7 +184,8 @@ class ImportReport:
     orphaned_binds: tuple[tuple[str, str], ...]  #: (bind id, space name)
 
     @classmethod
-    def from_json(cls, d: dict[str, Any]) -> ImportReport:
+    def from_json(cls, data: JSONObject) -> ImportReport:
+        d: Any = data
         return cls(
             building=d["building"],
             plan_version=int(d["plan_version"]),
@@ -220,15 +235,32 @@ class Calibration:
 
     building: str
     version: int
-    models: dict[str, RSSITransform] = field(default_factory=dict)
+    models: Mapping[str, RSSITransform] = field(default_factory=dict)
 
     def for_model(self, model: str) -> RSSITransform:
         """The transform of ``model`` (identity if unknown to the server or uncalibrated)."""
         t = self.models.get(model)
         return t if t is not None and t.calibrated else IDENTITY
 
+    def to_json(self) -> dict[str, object]:
+        """The server's JSON form (what :meth:`from_json` reads)."""
+        return {
+            "building": self.building,
+            "version": self.version,
+            "models": {
+                m: {
+                    "beta": t.beta,
+                    "alpha": t.alpha,
+                    "calibrated": t.calibrated,
+                    "n_pairs": t.n_pairs,
+                }
+                for m, t in self.models.items()
+            },
+        }
+
     @classmethod
-    def from_json(cls, d: dict[str, Any]) -> Calibration:
+    def from_json(cls, data: JSONObject) -> Calibration:
+        d: Any = data
         return cls(
             building=d["building"],
             version=int(d.get("version", 0)),
@@ -241,4 +273,279 @@ class Calibration:
                 )
                 for m, t in (d.get("models") or {}).items()
             },
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class Fetched(Generic[T]):
+    """A versioned download: the parsed ``value``, its ``version`` and the ``etag`` to
+    revalidate it with (``If-None-Match``)."""
+
+    value: T
+    version: int
+    etag: str | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class FingerprintSpace:
+    """One space's fingerprint in the ``oil.fingerprints`` wire form (counts encoding):
+    per AP ``(first_bin, c0, c1, ...)``, run-length trimmed RSSI-bin counts."""
+
+    id: str
+    version: int
+    n_scans: int
+    aps: Mapping[str, tuple[int, ...]]
+    position: tuple[float, float] | None = None
+    pos_sum: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    building: str | None = None
+    floor: str | None = None
+
+    @classmethod
+    def from_json(cls, data: JSONObject) -> FingerprintSpace:
+        d: Any = data
+        pos = d.get("position")
+        ps = d.get("pos_sum") or (0.0, 0.0, 0.0)
+        return cls(
+            id=str(d["id"]),
+            version=int(d["version"]),
+            n_scans=int(d["n_scans"]),
+            aps={str(a): tuple(int(v) for v in c) for a, c in d["aps"].items()},
+            position=(float(pos[0]), float(pos[1])) if pos is not None else None,
+            pos_sum=(float(ps[0]), float(ps[1]), float(ps[2])),
+            building=d.get("building"),
+            floor=d.get("floor"),
+        )
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "id": self.id,
+            "version": self.version,
+            "n_scans": self.n_scans,
+            "position": list(self.position) if self.position is not None else None,
+            "pos_sum": list(self.pos_sum),
+            "building": self.building,
+            "floor": self.floor,
+            "aps": {a: list(c) for a, c in self.aps.items()},
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class FingerprintSet:
+    """A scope's fingerprints (``GET /v1/fingerprints``): a full snapshot (``since`` 0)
+    or the changes after version ``since`` with the spaces ``removed`` since then."""
+
+    version: int
+    since: int
+    grid: tuple[int, int]  #: (lo, hi) dBm of the RSSI bins
+    spaces: tuple[FingerprintSpace, ...]
+    removed: tuple[str, ...] = ()
+
+    FORMAT = "oil.fingerprints"
+    FORMAT_VERSION = 1
+
+    @classmethod
+    def from_json(cls, data: JSONObject) -> FingerprintSet:
+        d: Any = data
+        if d.get("format", cls.FORMAT) != cls.FORMAT or d.get("encoding", "counts") != "counts":
+            raise ValueError("not an oil.fingerprints document in the counts encoding")
+        g = d.get("grid") or {"lo": -110, "hi": 0}
+        return cls(
+            version=int(d.get("version", 0)),
+            since=int(d.get("since", 0)),
+            grid=(int(g["lo"]), int(g["hi"])),
+            spaces=tuple(FingerprintSpace.from_json(s) for s in d.get("spaces", ())),
+            removed=tuple(str(r) for r in d.get("removed", ())),
+        )
+
+    def to_json(self) -> dict[str, object]:
+        """The wire document (``oil.fingerprint.wire.from_wire`` reads it)."""
+        return {
+            "format": self.FORMAT,
+            "format_version": self.FORMAT_VERSION,
+            "version": self.version,
+            "since": self.since,
+            "grid": {"lo": self.grid[0], "hi": self.grid[1]},
+            "encoding": "counts",
+            "spaces": [s.to_json() for s in self.spaces],
+            "removed": list(self.removed),
+        }
+
+    def merged(self, delta: FingerprintSet) -> FingerprintSet:
+        """This snapshot brought up to date by ``delta`` (a snapshot replaces it; a delta
+        replaces its spaces wholesale and drops the removed ones).
+
+        Raises ``ValueError`` for a delta from a version newer than this one (a gap: fetch
+        a snapshot instead).
+        """
+        if delta.since == 0:
+            return delta
+        if delta.since > self.version:
+            raise ValueError(
+                f"delta since {delta.since} cannot apply to a snapshot at {self.version}"
+            )
+        spaces = {s.id: s for s in self.spaces}
+        spaces.update((s.id, s) for s in delta.spaces)
+        for sid in delta.removed:
+            spaces.pop(sid, None)
+        return FingerprintSet(
+            version=max(self.version, delta.version),
+            since=0,
+            grid=self.grid,
+            spaces=tuple(spaces[k] for k in sorted(spaces)),
+        )
+
+
+EMPTY_FINGERPRINTS = FingerprintSet(version=0, since=0, grid=(-110, 0), spaces=())
+
+
+@dataclass(frozen=True, slots=True)
+class UncertaintyRegion:
+    """The Voronoi cell of a bound space (§3.1.1): its site, n(b), r(b) (Eq. 3.1) and
+    the unbound members, nearest first."""
+
+    site: str
+    centroid: tuple[float, float]
+    n: int
+    r: float
+    unbound: tuple[str, ...]
+    coverage_version: int
+
+
+@dataclass(frozen=True, slots=True)
+class Coverage:
+    """A floor's Voronoi coverage (``GET .../floors/{f}/coverage``): one cell per bound
+    space, and the site each space falls to."""
+
+    building: str
+    floor: str
+    version: int
+    plan_version: int
+    spaces: int
+    bound: int
+    coverage: float  #: the fraction of the floor's spaces that are bound
+    cells: tuple[UncertaintyRegion, ...]
+    unassigned: tuple[str, ...]
+    site_of: Mapping[str, str | None]
+    _by_site: Mapping[str, UncertaintyRegion] = field(
+        init=False, repr=False, compare=False, default_factory=dict
+    )
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_by_site", {c.site: c for c in self.cells})
+
+    @classmethod
+    def from_json(cls, data: JSONObject) -> Coverage:
+        d: Any = data
+        version = int(d.get("version", 0))
+        return cls(
+            building=str(d["building"]),
+            floor=str(d["floor"]),
+            version=version,
+            plan_version=int(d.get("plan_version", 0)),
+            spaces=int(d.get("spaces", 0)),
+            bound=int(d.get("bound", 0)),
+            coverage=float(d.get("coverage", 0.0)),
+            cells=tuple(
+                UncertaintyRegion(
+                    site=str(c["site"]),
+                    centroid=(float(c["centroid"][0]), float(c["centroid"][1])),
+                    n=int(c["n"]),
+                    r=float(c["r"]),
+                    unbound=tuple(str(u) for u in c.get("unbound", ())),
+                    coverage_version=version,
+                )
+                for c in d.get("cells", ())
+            ),
+            unassigned=tuple(str(u) for u in d.get("unassigned", ())),
+            site_of={str(k): (None if v is None else str(v)) for k, v in d["site_of"].items()},
+        )
+
+    def to_json(self) -> dict[str, object]:
+        """The server's JSON form (what :meth:`from_json` reads)."""
+        return {
+            "building": self.building,
+            "floor": self.floor,
+            "version": self.version,
+            "plan_version": self.plan_version,
+            "spaces": self.spaces,
+            "bound": self.bound,
+            "coverage": self.coverage,
+            "cells": [
+                {
+                    "site": c.site,
+                    "centroid": list(c.centroid),
+                    "n": c.n,
+                    "r": c.r,
+                    "unbound": list(c.unbound),
+                }
+                for c in self.cells
+            ],
+            "unassigned": list(self.unassigned),
+            "site_of": dict(self.site_of),
+        }
+
+    def region(self, space: str) -> UncertaintyRegion | None:
+        """The cell ``space`` falls in (its own when bound), or None."""
+        site = self.site_of.get(space, space)
+        return None if site is None else self._by_site.get(site)
+
+
+@dataclass(frozen=True, slots=True)
+class NearbySpace:
+    """A fingerprinted space that heard some of the asked access points."""
+
+    building: str
+    floor: str | None
+    space: str
+    shared: int  #: how many of the asked access points it holds
+    version: int
+    floor_version: int
+
+
+@dataclass(frozen=True, slots=True)
+class NearbyFloor:
+    """A floor holding nearby spaces, with its fingerprint version (what to prefetch)."""
+
+    building: str
+    floor: str | None
+    version: int
+    spaces: int
+    max_shared: int
+
+
+@dataclass(frozen=True, slots=True)
+class Nearby:
+    """``GET /v1/fingerprints/nearby``: spaces sharing the asked APs, most shared first,
+    and their floors ranked by shared APs."""
+
+    bssids: int
+    spaces: tuple[NearbySpace, ...]
+    floors: tuple[NearbyFloor, ...]
+
+    @classmethod
+    def from_json(cls, data: JSONObject) -> Nearby:
+        d: Any = data
+        return cls(
+            bssids=int(d.get("bssids", 0)),
+            spaces=tuple(
+                NearbySpace(
+                    str(s["building"]),
+                    s.get("floor"),
+                    str(s["space"]),
+                    int(s["shared"]),
+                    int(s["version"]),
+                    int(s.get("floor_version", 0)),
+                )
+                for s in d.get("spaces", ())
+            ),
+            floors=tuple(
+                NearbyFloor(
+                    str(f["building"]),
+                    f.get("floor"),
+                    int(f["version"]),
+                    int(f.get("spaces", 0)),
+                    int(f.get("max_shared", 0)),
+                )
+                for f in d.get("floors", ())
+            ),
         )

@@ -28,7 +28,7 @@ class DevicePrompter:
     """
 
     def __init__(
-        self, prompter: Prompter | None = None, *, clock: Callable[[], float] = time.time
+        self, *, prompter: Prompter | None = None, clock: Callable[[], float] = time.time
     ) -> None:
         self.prompter = prompter or Prompter()
         self.clock = clock

@@ -49,7 +49,7 @@ def test_simulation_through_the_sink_reaches_the_server(app_client, admin_token,
         if bind is not None:
             assert bind.space == entry["claimed"] and bind.building == b.name
             assert 1 <= bind.scan_count <= 4 and not bind.replayed
-    stored = {x.id: user.get_bind(x.id) for x in sink.binds}
+    stored = {x.id: user.bind(x.id) for x in sink.binds}
     assert all(s.status in {"pending", "accepted", "rejected"} for s in stored.values())
     assert any(s.status == "accepted" for s in stored.values())
     # the server's coverage grew from the binds, and the sink reads it back as a diagram
@@ -57,9 +57,9 @@ def test_simulation_through_the_sink_reaches_the_server(app_client, admin_token,
     vfs = {f: sink.coverage(f) for f in floors}
     assert sum(int(v.bound.sum()) for v in vfs.values()) >= 1
     for f, vf in vfs.items():
-        doc = user.coverage(b.name, f)
-        assert {vf.names[i] for i in np.flatnonzero(vf.bound)} == {c["site"] for c in doc["cells"]}
-        assert vf.coverage == pytest.approx(doc["coverage"])
+        cov = user.coverage(b.name, f).value
+        assert {vf.names[i] for i in np.flatnonzero(vf.bound)} == {c.site for c in cov.cells}
+        assert vf.coverage == pytest.approx(cov.coverage)
     # the devices are the simulated users' own
     assert {x.device for x in stored.values()} <= {f"sim-{u.id}" for u in sim.users} | {""}
     assert sink.final_statuses().keys() == stored.keys()

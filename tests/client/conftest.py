@@ -3,17 +3,18 @@ transport (no network, no port)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
+import httpx
 import pytest
+
+from client import OilClient
 
 
 @pytest.fixture
-def oil_client(app_client) -> Callable[..., object]:
+def oil_client(app_client) -> Iterator[Callable[..., OilClient]]:
     """``oil_client(token, **kwargs) -> client.OilClient`` talking to ``app``."""
-    from client import OilClient
-
-    made = []
+    made: list[OilClient] = []
 
     def _make(token: str, **kwargs) -> OilClient:
         c = OilClient(
@@ -23,3 +24,20 @@ def oil_client(app_client) -> Callable[..., object]:
         return c
 
     yield _make
+    for c in made:
+        c.close()
+
+
+def offline_client(token: str = "t", **kwargs) -> OilClient:
+    """A client whose network is down (every request: connection refused), no retries."""
+
+    def down(request: httpx.Request) -> httpx.Response:
+        raise httpx.ConnectError("network is down", request=request)
+
+    return OilClient(
+        base_url="http://testserver",
+        token=token,
+        transport=httpx.MockTransport(down),
+        max_retries=0,
+        **kwargs,
+    )

@@ -3,11 +3,12 @@ and the client answers from it when the network is gone."""
 
 from __future__ import annotations
 
-import httpx
+import json
+
 import pytest
 
-from client import FingerprintCache, OilClient, TransportError
-from client._cache import merge_fingerprint_docs
+from client import DeviceCache, FingerprintSet, NoResponseError, OilDevice
+from tests.client.conftest import offline_client
 from tests.server import conftest as _server_fixtures
 
 # The server tests' fixtures: a building imported through the API, bind posting.
@@ -24,7 +25,11 @@ class Clock:
         return self.t
 
 
-def snap(version: int, ids: list[str], since: int = 0, removed=()) -> dict:
+def snap(version: int, ids: list[str], since: int = 0, removed=()) -> str:
+    return json.dumps(doc(version, ids, since, removed))
+
+
+def doc(version: int, ids: list[str], since: int = 0, removed=()) -> dict:
     return {
         "format": "oil.fingerprints",
         "format_version": 1,
@@ -38,33 +43,50 @@ def snap(version: int, ids: list[str], since: int = 0, removed=()) -> dict:
 
 
 def test_entries_survive_a_restart(tmp_path):
-    with FingerprintCache(tmp_path) as c:
+    with DeviceCache(tmp_path) as c:
         c.put("fingerprints", "B", "1", snap(3, ["x"]), version=3, etag='"e3"')
-        c.put("routes", "B", None, {"type": "FeatureCollection", "features": []}, version=2)
-    with FingerprintCache(tmp_path) as c:
+        c.put("routes", "B", None, '{"type":"FeatureCollection","features":[]}', version=2)
+    with DeviceCache(tmp_path) as c:
         e = c.get("fingerprints", "B", "1")
-        assert e.version == 3 and e.etag == '"e3"' and [s["id"] for s in e.doc["spaces"]] == ["x"]
+        assert e.version == 3 and e.etag == '"e3"' and e.text == snap(3, ["x"])
         assert c.get("routes", "B").version == 2 and c.get("coverage", "B", "1") is None
         assert c.total_bytes() == sum(x.size for x in c.entries())
     with pytest.raises(ValueError, match="kind"):
-        FingerprintCache(tmp_path).get("nope", "B")
+        DeviceCache(tmp_path).get("nope", "B")
 
 
 def test_delta_merge_replaces_adds_and_removes():
-    base = snap(3, ["a", "b"])
-    delta = snap(5, ["b", "c"], since=3, removed=["a"])
-    out = merge_fingerprint_docs(base, delta)
-    assert out["version"] == 5 and out["since"] == 0
-    assert [s["id"] for s in out["spaces"]] == ["b", "c"]
-    assert all(s["version"] == 5 for s in out["spaces"])
+    base = FingerprintSet.from_json(doc(3, ["a", "b"]))
+    delta = FingerprintSet.from_json(doc(5, ["b", "c"], since=3, removed=["a"]))
+    out = base.merged(delta)
+    assert out.version == 5 and out.since == 0 and out.removed == ()
+    assert [s.id for s in out.spaces] == ["b", "c"]
+    assert [s.version for s in out.spaces] == [5, 5]
     with pytest.raises(ValueError, match="cannot apply"):
-        merge_fingerprint_docs(base, snap(9, ["z"], since=7))
-    assert merge_fingerprint_docs(base, snap(9, ["z"]))["spaces"][0]["id"] == "z"
+        base.merged(FingerprintSet.from_json(doc(9, ["z"], since=7)))
+    assert [s.id for s in base.merged(FingerprintSet.from_json(doc(9, ["z"]))).spaces] == ["z"]
+    assert FingerprintSet.from_json(out.to_json()) == out  # the cache's round trip
+
+
+def test_reads_never_write_and_generations_are_per_kind(tmp_path):
+    clock = Clock()
+    c = DeviceCache(tmp_path, clock=clock)
+    c.put("fingerprints", "B", "1", snap(1, ["a"]), version=1)
+    used = c.get("fingerprints", "B", "1").last_used
+    clock.t += 10
+    c.get("fingerprints", "B", "1")
+    c.entries()
+    assert c.get("fingerprints", "B", "1").last_used == used  # reading marks nothing
+    c.touch("fingerprints", "B", "1")
+    assert c.get("fingerprints", "B", "1").last_used == used + 10
+    c.put("coverage", "B", "1", "{}", version=1)
+    assert (c.generation("fingerprints"), c.generation("coverage")) == (1, 1)
+    assert c.generation("routes") == 0
 
 
 def test_eviction_drops_stale_then_distant_entries(tmp_path):
     clock = Clock()
-    c = FingerprintCache(tmp_path, max_bytes=10**9, max_age=100.0, clock=clock)
+    c = DeviceCache(tmp_path, max_bytes=10**9, max_age=100.0, clock=clock)
     c.put("fingerprints", "B", "1", snap(1, ["a"]), version=1)
     clock.t += 50
     c.put("fingerprints", "B", "2", snap(1, ["b"]), version=1)
@@ -88,31 +110,21 @@ def test_eviction_drops_stale_then_distant_entries(tmp_path):
     assert {e.floor for e in c.entries()} == {"5", "6"} and c.total_bytes() <= c.max_bytes
 
 
-def _offline() -> httpx.MockTransport:
-    def handler(request: httpx.Request) -> httpx.Response:
-        raise httpx.ConnectError("network is down", request=request)
-
-    return httpx.MockTransport(handler)
-
-
 def test_client_answers_from_the_cache_offline(
     imported, post_bind, make_bind, oil_client, user_token, tmp_path
 ):
     post_bind(make_bind("1-A"))
-    online = oil_client(user_token)
-    online.use_cache(tmp_path / "cache")
-    doc = online.fingerprints("tiny")
+    online = OilDevice(oil_client(user_token), cache=tmp_path / "cache")
+    fps = online.fingerprints("tiny")
     routes = online.routes("tiny")
     cov = online.coverage("tiny", "1")
-    online.cache.close()
-    # "Restart" with no network: a new client, same cache directory.
-    off = OilClient(
-        base_url="http://testserver", token=user_token, transport=_offline(), max_retries=0
-    )
-    off.use_cache(tmp_path / "cache")
-    assert off.fingerprints("tiny") == doc
-    assert off.routes("tiny") == routes and off.coverage("tiny", "1") == cov
-    with pytest.raises(TransportError):
+    assert [s.id for s in fps.spaces] == ["1-A"] and routes.n_nodes > 0
+    online.close()
+    # "Restart" with no network: a new client and device, same cache directory.
+    off = OilDevice(offline_client(user_token), cache=tmp_path / "cache")
+    assert off.fingerprints("tiny") == fps
+    assert off.routes("tiny").equals(routes) and off.coverage("tiny", "1") == cov
+    with pytest.raises(NoResponseError):
         off.fingerprints("tiny", "2")  # never fetched: nothing to answer with
     res = off.localize({"00:11:22:33:44:00": -60, "00:11:22:33:44:01": -65})
     assert res.space == "1-A" and res.building == "tiny"

@@ -6,10 +6,10 @@ from __future__ import annotations
 
 import uuid
 
-import httpx
 import pytest
 
-from client import Calibration, OilClient, RSSITransform
+from client import Calibration, NoResponseError, NotFoundError, OilDevice, RSSITransform
+from tests.client.conftest import offline_client
 from tests.server import conftest as _server_fixtures
 from tests.server.conftest import bind_payload
 
@@ -53,19 +53,8 @@ def deployment(imported, post_bind):
         assert post_bind(body(space, aps, "W", -WEAK)).json()["status"] == "accepted"
 
 
-def offline(token: str, tmp_path, model: str) -> OilClient:
-    def down(request: httpx.Request) -> httpx.Response:
-        raise httpx.ConnectError("down", request=request)
-
-    c = OilClient(
-        base_url="http://x",
-        token=token,
-        transport=httpx.MockTransport(down),
-        max_retries=0,
-        device_model=model,
-    )
-    c.use_cache(tmp_path)
-    return c
+def offline(token: str, tmp_path, model: str) -> OilDevice:
+    return OilDevice(offline_client(token, device_model=model), cache=tmp_path)
 
 
 def weak_scan_in_1a() -> dict[str, float]:
@@ -75,11 +64,10 @@ def weak_scan_in_1a() -> dict[str, float]:
 def test_prefetch_caches_calibration_and_offline_localize_applies_it(
     deployment, oil_client, user_token, tmp_path
 ):
-    online = oil_client(user_token, device_model="W")
-    online.use_cache(tmp_path)
+    online = OilDevice(oil_client(user_token, device_model="W"), cache=tmp_path)
     report = online.prefetch(weak_scan_in_1a())
     assert not report.offline and ("tiny", "1") in report.floors
-    cal = online.calibration("tiny")  # now a 304 revalidation
+    cal = online.device_calibration("tiny")  # now a 304 revalidation
     assert isinstance(cal, Calibration) and cal.building == "tiny"
     w = cal.for_model("W")
     # W's binds are a quarter of the pooled readings where it bound: lifted by 3/4 of 16 dB.
@@ -97,26 +85,23 @@ def test_prefetch_caches_calibration_and_offline_localize_applies_it(
     # An explicit transform, and the client-wide default switched off.
     mine = RSSITransform(1.0, WEAK)
     assert off.localize(weak_scan_in_1a(), calibration=mine).calibration == mine
-    off.calibration_mode = None
+    off.localizer.calibration = None
     assert off.localize(weak_scan_in_1a()).space == "1-B"
     # Another model's client on the same cache gets its own (A: pulled down 4 dB).
     a = offline(user_token, tmp_path, "A").localize({AP.format(0): -48.0, AP.format(1): -52.0})
     assert a.calibration is not None and a.calibration.alpha == pytest.approx(-4.0, abs=0.01)
-    assert Calibration.from_json(off.cache.get("calibration", "tiny").doc) == cal
+    assert off.device_calibration("tiny") == cal
 
 
 def test_calibration_offline_and_errors(imported, oil_client, user_token, tmp_path):
-    from client import NotFoundError, TransportError
-
-    c = oil_client(user_token, device_model="W")
-    c.use_cache(tmp_path)
+    c = OilDevice(oil_client(user_token, device_model="W"), cache=tmp_path)
     with pytest.raises(NotFoundError):
-        c.calibration("nowhere")
-    empty = c.calibration("tiny")  # no binds: no models, identity for everyone
+        c.device_calibration("nowhere")
+    empty = c.device_calibration("tiny")  # no binds: no models, identity for everyone
     assert empty.models == {} and empty.for_model("W") == RSSITransform(calibrated=False)
     off = offline(user_token, tmp_path, "W")
-    assert off.calibration("tiny") == empty  # served from the cache
-    with pytest.raises(TransportError):
-        offline(user_token, tmp_path / "other", "W").calibration("tiny")
+    assert off.device_calibration("tiny") == empty  # served from the cache
+    with pytest.raises(NoResponseError):
+        offline(user_token, tmp_path / "other", "W").device_calibration("tiny")
     with pytest.raises(ValueError, match="calibration must be"):
         off.localize({AP.format(0): -50.0}, calibration="sometimes")  # type: ignore[arg-type]

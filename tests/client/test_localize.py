@@ -3,10 +3,12 @@ region (coverage cell), unknown with no fingerprints, and Algorithm 1 prompting.
 
 from __future__ import annotations
 
-import httpx
+import pytest
 
-from client import OilClient
+from client import DeviceLocalizer, FingerprintSet, OilDevice
+from oil.localize import HybridLocalizer, NaiveBayesLocalizer
 from oil.organic.prompting import BIND_NEARBY, Algorithm1, Prompter
+from tests.client.conftest import offline_client
 from tests.client.test_prefetch import scan
 from tests.server import conftest as _server_fixtures
 from tests.server.services.test_organic import body
@@ -23,22 +25,14 @@ SIG = {
 }
 
 
-def _offline(token, tmp_path) -> OilClient:
-    def down(request: httpx.Request) -> httpx.Response:
-        raise httpx.ConnectError("down", request=request)
-
-    c = OilClient(
-        base_url="http://x", token=token, transport=httpx.MockTransport(down), max_retries=0
-    )
-    c.use_cache(tmp_path)
-    return c
+def _offline(token, tmp_path) -> OilDevice:
+    return OilDevice(offline_client(token), cache=tmp_path)
 
 
 def test_localize_on_the_device_with_region(imported, post_bind, oil_client, user_token, tmp_path):
     for sp, aps in SIG.items():
         post_bind(body(sp, aps))
-    online = oil_client(user_token)
-    online.use_cache(tmp_path)
+    online = OilDevice(oil_client(user_token), cache=tmp_path)
     online.fingerprints("tiny")
     for fl in ("1", "2"):
         online.coverage("tiny", fl)
@@ -65,11 +59,13 @@ def test_empty_cache_gives_unknown(tmp_path):
 
 def test_prompting_on_localize_results(imported, post_bind, oil_client, user_token, tmp_path):
     post_bind(body("1-A", SIG["1-A"]))
-    c = oil_client(user_token)
-    c.use_cache(tmp_path)
+    c = OilDevice(
+        oil_client(user_token),
+        cache=tmp_path,
+        prompter=Prompter(algorithm=Algorithm1(c_s_max=2, c_i_max=2, n_star=0)),
+    )
     c.fingerprints("tiny")
     c.coverage("tiny", "1")
-    c.prompter.prompter = Prompter(algorithm=Algorithm1(c_s_max=2, c_i_max=2, n_star=0))
     here = scan({1: -46.0, 2: -70.0, 3: -85.0})
     prompts = [c.prompt(c.localize(here)) for _ in range(5)]
     # Estimates 1..4 are stable (C_s = 0,1,2,3): the 4th exceeds C_s^max = 2 with n(l) = 4.
@@ -83,26 +79,45 @@ def test_prompting_on_localize_results(imported, post_bind, oil_client, user_tok
 def test_default_is_oils_best_method_and_the_thesis_one_is_selectable(
     imported, post_bind, oil_client, user_token, tmp_path
 ):
-    import pytest
-
-    from client import DeviceLocalizer
-    from oil.localize import HybridLocalizer, NaiveBayesLocalizer
-
     for sp, aps in SIG.items():
         post_bind(body(sp, aps))
-    online = oil_client(user_token)
-    online.use_cache(tmp_path)
-    online.fingerprints("tiny")
-    cache = online._oil_cache
+    fps = oil_client(user_token).fingerprints("tiny").value
     here = scan({1: -47.0, 2: -71.0, 3: -84.0})
-    best = DeviceLocalizer(cache)
-    thesis = DeviceLocalizer(cache, method="thesis")
+    scopes = [("tiny", fps)]
+    best = DeviceLocalizer().fit(scopes)
+    thesis = DeviceLocalizer(method="thesis").fit(scopes)
     assert best.localize(here).space == thesis.localize(here).space == "1-A"
-    assert type(best._fitted) is HybridLocalizer
-    assert type(thesis._fitted) is NaiveBayesLocalizer
+    assert type(best.model_) is HybridLocalizer
+    assert type(thesis.model_) is NaiveBayesLocalizer
     custom = NaiveBayesLocalizer(alpha=0.5)
-    mine = DeviceLocalizer(cache, localizer=custom)
+    mine = DeviceLocalizer(localizer=custom).fit(scopes)
     assert mine.localize(here).space == "1-A"
-    assert mine._fitted is not custom and not hasattr(custom, "db_")  # copied, never fitted
+    assert mine.model_ is not custom and not hasattr(custom, "db_")  # copied, never fitted
+    assert DeviceLocalizer().fit([("tiny", FingerprintSet(1, 0, (-110, 0), ()))]).model_ is None
     with pytest.raises(ValueError, match="method"):
-        DeviceLocalizer(cache, method="knn")
+        DeviceLocalizer(method="knn")
+
+
+def test_localize_refits_only_when_fingerprints_change(
+    imported, post_bind, oil_client, user_token, tmp_path
+):
+    post_bind(body("1-A", SIG["1-A"]))
+    dev = OilDevice(oil_client(user_token), cache=tmp_path)
+    dev.fingerprints("tiny")
+    here = scan({1: -46.0, 2: -70.0, 3: -85.0})
+    dev.localize(here)
+    model = dev.localizer.model_
+    db_mtime = (tmp_path / "oil-cache.sqlite3").stat().st_mtime_ns
+    wal = tmp_path / "oil-cache.sqlite3-wal"
+    wal_size = wal.stat().st_size if wal.exists() else 0
+    for _ in range(3):
+        dev.localize(here)
+    assert dev.localizer.model_ is model  # no refit
+    assert (tmp_path / "oil-cache.sqlite3").stat().st_mtime_ns == db_mtime
+    assert (wal.stat().st_size if wal.exists() else 0) == wal_size  # no disk write
+    dev.coverage("tiny", "1")  # new coverage: region appears, model kept
+    assert dev.localize(here).region is not None and dev.localizer.model_ is model
+    post_bind(body("1-C", SIG["1-C"]))
+    dev.fingerprints("tiny")
+    assert dev.localize(scan({1: -85.0, 2: -70.0, 3: -45.0})).space == "1-C"
+    assert dev.localizer.model_ is not model  # refitted on the new fingerprints

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import httpx
 
-from client import OilClient
+from client import OilClient, OilDevice
+from tests.client.conftest import offline_client
 from tests.server import conftest as _server_fixtures
 from tests.server.services.test_organic import body
 
@@ -42,8 +43,9 @@ def test_prefetch_fetches_heard_floors_and_then_only_deltas(
     post_bind(body("1-A", F1))
     post_bind(body("2-HALL", F2))
     rec = Recorder(app_client._transport)
-    c = OilClient(base_url="http://testserver", token=user_token, transport=rec)
-    c.use_cache(tmp_path)
+    c = OilDevice(
+        OilClient(base_url="http://testserver", token=user_token, transport=rec), cache=tmp_path
+    )
     rep = c.prefetch(scan(F1))
     assert rep.floors == [("tiny", "1")] and rep.fetched == [("tiny", "1")] and not rep.offline
     assert c.cache.get("fingerprints", "tiny", "2") is None  # not heard: not fetched
@@ -67,18 +69,12 @@ def test_prefetch_fetches_heard_floors_and_then_only_deltas(
     assert rep.fetched == [("tiny", "1")]
     (fp_req,) = [x for x in rec.log if x[1] == "/v1/fingerprints"]
     assert fp_req[2]["since"] == str(v) and fp_req[3] == 200  # a delta, not a snapshot
-    doc = c.cache.get("fingerprints", "tiny", "1").doc
-    assert sorted(s["id"] for s in doc["spaces"]) == ["1-A", "1-B"]
+    assert sorted(s.id for s in c.fingerprints("tiny", "1").spaces) == ["1-A", "1-B"]
+    assert c.localize(scan({1: -70.0, 2: -45.0})).space == "1-B"  # refitted on the delta
 
 
 def test_prefetch_offline_does_nothing_and_says_so(tmp_path):
-    def down(request: httpx.Request) -> httpx.Response:
-        raise httpx.ConnectError("down", request=request)
-
-    c = OilClient(
-        base_url="http://testserver", token="t", transport=httpx.MockTransport(down), max_retries=0
-    )
-    c.use_cache(tmp_path)
+    c = OilDevice(offline_client(), cache=tmp_path)
     rep = c.prefetch(scan(F1))
     assert rep.offline and rep.fetched == [] and c.cache.entries() == []
     assert c.prefetch({}).floors == []

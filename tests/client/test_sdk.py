@@ -11,6 +11,7 @@ import pytest
 import client
 from client import (
     APIError,
+    NoResponseError,
     AuthenticationError,
     NotFoundError,
     OilClient,
@@ -19,8 +20,7 @@ from client import (
     Reading,
     Scan,
     ServerError,
-    TransportError,
-    ValidationError,
+    UnprocessableEntityError,
 )
 
 T0 = datetime(2026, 1, 5, 9, 0, tzinfo=UTC)
@@ -39,22 +39,28 @@ def _scans(n: int = 3, start: datetime = T0) -> list[Scan]:
 def test_all_is_sorted_and_complete():
     assert client.__all__ == sorted(client.__all__)
     public = {n for n in dir(client) if not n.startswith("_")}
-    modules = {"_client", "_exceptions", "_models"}
-    assert set(client.__all__) == public - modules
+    assert set(client.__all__) == public  # no stray public name, no private module leaked
     for name in client.__all__:
         assert getattr(client, name).__module__.startswith("client.")
+
+
+def test_exception_names_shadow_neither_httpx_nor_pydantic():
+    import pydantic
+
+    clash = {n for n in client.__all__ if hasattr(httpx, n) or hasattr(pydantic, n)}
+    assert clash == set()
 
 
 def test_exception_tree():
     for cls in (
         AuthenticationError,
         NotFoundError,
-        ValidationError,
+        UnprocessableEntityError,
         PermissionDeniedError,
         ServerError,
     ):
         assert issubclass(cls, APIError) and issubclass(cls, OilError)
-    assert issubclass(TransportError, OilError) and not issubclass(TransportError, APIError)
+    assert issubclass(NoResponseError, OilError) and not issubclass(NoResponseError, APIError)
 
 
 def test_import_read_and_bind(oil_client, admin_token, user_token, tiny_building):
@@ -68,26 +74,27 @@ def test_import_read_and_bind(oil_client, admin_token, user_token, tiny_building
     assert b.name == "tiny" and b.space_count == 8
     assert [f.name for f in user.building("tiny").floors] == ["1", "2"]
     assert [f.level for f in user.floors("tiny")] == [1, 2]
-    assert user.floorplan("tiny")["oil:building"]["name"] == "tiny"
+    plan = user.floorplan("tiny")
+    assert plan.name == "tiny" and [f.name for f in plan.floors] == ["1", "2"]
     spaces = {s.name: s for s in user.spaces("tiny", "1")}
     assert spaces["1-A"].category == "room" and spaces["1-A"].polygon is not None
     assert spaces["1-A"].centroid == pytest.approx((2.0, 2.0))
 
-    bind = user.bind("1-A", T0, T0 + timedelta(seconds=20), scans=_scans(3), building="tiny")
+    bind = user.submit_bind("1-A", T0, T0 + timedelta(seconds=20), scans=_scans(3), building="tiny")
     assert (
         bind.status in ("pending", "accepted", "rejected")
         and bind.scan_count == 3
         and not bind.replayed
     )
-    again = user.bind(
+    again = user.submit_bind(
         "1-A", T0, T0 + timedelta(seconds=20), scans=_scans(3), bind_id=bind.id, building="tiny"
     )
     assert again.replayed and again.id == bind.id and again.received_at == bind.received_at
-    assert user.get_bind(bind.id) == bind
+    assert user.bind(bind.id) == bind
 
     ids = user.upload_scans(_scans(4, start=T0 + timedelta(minutes=5)))
     assert len(ids) == 4
-    later = user.bind("1-B", T0 + timedelta(minutes=5), T0 + timedelta(minutes=6))
+    later = user.submit_bind("1-B", T0 + timedelta(minutes=5), T0 + timedelta(minutes=6))
     assert later.scan_count == 4 and later.building == "tiny"
 
 
@@ -97,7 +104,7 @@ def test_errors_carry_status_problem_and_response(oil_client, user_token, make_t
         user.building("nowhere")
     assert e.value.status == 404 and e.value.problem["field"] == "path.building"
     assert isinstance(e.value.response, httpx.Response)
-    with pytest.raises(ValidationError) as e:
+    with pytest.raises(UnprocessableEntityError) as e:
         user.upload_scans(
             [
                 {
@@ -139,7 +146,7 @@ def test_bind_retries_after_a_lost_response(
         backoff=0.0,
         device_id="d",
     )
-    bind = c.bind("1-C", T0, T0 + timedelta(seconds=10), scans=_scans(2), building="tiny")
+    bind = c.submit_bind("1-C", T0, T0 + timedelta(seconds=10), scans=_scans(2), building="tiny")
     assert state["calls"] == 2 and bind.replayed and bind.scan_count == 2
 
 
@@ -150,8 +157,8 @@ def test_transport_errors_are_wrapped():
     c = OilClient(
         base_url="http://x", token="t", transport=httpx.MockTransport(refuse), backoff=0.0
     )
-    with pytest.raises(TransportError):
-        c.bind("s", T0, T0, scans=_scans(1), bind_id=uuid.uuid4())
+    with pytest.raises(NoResponseError):
+        c.submit_bind("s", T0, T0, scans=_scans(1), bind_id=uuid.uuid4())
     assert c.health() is False
 
 

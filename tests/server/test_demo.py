@@ -42,7 +42,7 @@ def test_demo_steps_import_and_bind_and_rerun(demo_clients, capsys):
     assert any(t["erroneous"] for t in first.truth.values())
     assert len({b.device for b in first.binds}) >= 2
     # statuses are the server's, now
-    assert [b.status for b in first.binds] == [user.get_bind(b.id).status for b in first.binds]
+    assert [b.status for b in first.binds] == [user.bind(b.id).status for b in first.binds]
     assert first.device_fixes and all(f.result.space is not None for f in first.device_fixes)
 
     again = run_demo_steps(admin, user, seed=3, n_binds=24)  # re-runnable
