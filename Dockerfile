@@ -1,4 +1,5 @@
 # The OIL server image: `docker compose up` runs it against PostgreSQL 16.
+# It installs the server extras only (no plots, no progress bars: docs/sdk.md, "Install").
 FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 \
@@ -12,7 +13,7 @@ COPY server ./server
 COPY client ./client
 COPY cli ./cli
 COPY migrations ./migrations
-RUN pip install . && useradd --create-home oil
+RUN pip install ".[server]" && useradd --create-home oil
 USER oil
 
 EXPOSE 8000

@@ -21,8 +21,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Self, overload
 from urllib.parse import quote
 
-import httpx
-
 from client._exceptions import APIError, NoResponseError, ServerError, error_for
 from client._models import (
     Bind,
@@ -39,7 +37,9 @@ from client._models import (
     iso,
 )
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # httpx loads with the first client (``import client`` stays fast)
+    import httpx
+
     from oil.floorplan.model import Building as FloorPlan
     from oil.routes.network import RouteNetwork
 
@@ -103,6 +103,8 @@ class OilClient:
         self.device_model = device_model
         self.max_retries = max_retries
         self.backoff = backoff
+        import httpx
+
         self._http = httpx.Client(
             base_url=self.base_url,
             headers={"Authorization": f"Bearer {token}", "Accept": "application/json"},
@@ -134,6 +136,8 @@ class OilClient:
         etag: str | None = None,
     ) -> httpx.Response | None:
         """The one request funnel; None only for a 304 to an ``etag`` revalidation."""
+        import httpx
+
         hdrs = dict(headers or {})
         if etag is not None:
             hdrs["If-None-Match"] = etag
@@ -234,8 +238,13 @@ class OilClient:
 
     def floorplan(self, building: str) -> FloorPlan:
         """The building's whole plan as an :class:`oil.floorplan.model.Building`
-        (needs shapely, as the floor-plan model does)."""
-        from oil.floorplan.geojson import building_from_geojson
+        (needs shapely, as the floor-plan model does: ``pip install 'oil[floorplan]'``)."""
+        try:
+            from oil.floorplan.geojson import building_from_geojson
+        except ModuleNotFoundError as exc:
+            raise ModuleNotFoundError(
+                f"OilClient.floorplan needs {exc.name}: pip install 'oil[floorplan]'"
+            ) from exc
 
         r = self._get(f"/v1/buildings/{_seg(building)}/floorplan")
         return building_from_geojson(r.content)

@@ -49,9 +49,9 @@ from client._localizer import (
 )
 from client._models import EMPTY_FINGERPRINTS, Calibration, Coverage, Fetched, FingerprintSet
 from client._prompting import DevicePrompter
-from oil.organic.prompting import Prompt, Prompter
 
 if TYPE_CHECKING:
+    from oil.organic.prompting import Prompt, Prompter
     from oil.routes.network import RouteNetwork
 
 T = TypeVar("T")

@@ -21,7 +21,10 @@ No name shadows one of httpx's (``httpx.TransportError``) or pydantic's
 
 from __future__ import annotations
 
-import httpx
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import httpx
 
 
 class OilError(Exception):

@@ -21,14 +21,13 @@ from __future__ import annotations
 import copy
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Literal, Protocol, Self
-
-import numpy as np
+from typing import TYPE_CHECKING, Literal, Protocol, Self
 
 from client._models import Calibration, FingerprintSet, RSSITransform, Scan, UncertaintyRegion
-from oil.fingerprint.database import FingerprintDB
-from oil.fingerprint.wire import from_wire
-from oil.localize import HybridLocalizer, Localization, NaiveBayesLocalizer
+
+if TYPE_CHECKING:  # numpy, scipy and oil.localize load on the first fit (a fast import)
+    from oil.fingerprint.database import FingerprintDB
+    from oil.localize import Localization
 
 #: ``method`` names: OIL's best measured localizer, and the thesis's naive Bayes.
 METHODS = ("oil", "thesis")
@@ -152,6 +151,8 @@ class DeviceLocalizer:
         self.calibrations_: dict[str, Calibration] = {}
 
     def _unfitted(self) -> Localizer:
+        from oil.localize import HybridLocalizer, NaiveBayesLocalizer
+
         if self.localizer is not None:
             return copy.deepcopy(self.localizer)
         return HybridLocalizer() if self.method == "oil" else NaiveBayesLocalizer()
@@ -162,6 +163,8 @@ class DeviceLocalizer:
         calibrations: Mapping[str, Calibration] | None = None,
     ) -> Self:
         """Fit on fingerprint scopes ``(building, snapshot)``; ``calibrations`` by building."""
+        from oil.fingerprint.wire import from_wire
+
         doc = combined_document(scopes)
         spaces = doc["spaces"]
         assert isinstance(spaces, list)
@@ -201,6 +204,10 @@ class DeviceLocalizer:
         choice = self.calibration if calibration == "default" else calibration
         _check_choice(choice)
         if self.model_ is None:
+            import numpy as np
+
+            from oil.localize import Localization
+
             loc = Localization(
                 (), np.zeros(0), None, (), None, True, "no_fingerprints", float("-inf"), 0
             )

@@ -12,9 +12,12 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from client._localizer import LocalizeResult
-from oil.organic.prompting import Prompt, Prompter
+
+if TYPE_CHECKING:
+    from oil.organic.prompting import Prompt, Prompter
 
 
 class DevicePrompter:
@@ -30,6 +33,8 @@ class DevicePrompter:
     def __init__(
         self, *, prompter: Prompter | None = None, clock: Callable[[], float] = time.time
     ) -> None:
+        from oil.organic.prompting import Prompter
+
         self.prompter = prompter or Prompter()
         self.clock = clock
         self.last: Prompt | None = None

@@ -11,8 +11,8 @@ import pytest
 import client
 from client import (
     APIError,
-    NoResponseError,
     AuthenticationError,
+    NoResponseError,
     NotFoundError,
     OilClient,
     OilError,
