@@ -13,6 +13,7 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 from starlette.concurrency import run_in_threadpool
+from starlette.middleware.gzip import GZipMiddleware
 
 from server.api.main import api_router
 from server.db import is_sqlite, make_engine, make_sessionmaker, migrate
@@ -69,6 +70,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_problem_handlers(app)
     app.add_middleware(BodySizeLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(RejectNulMiddleware)
+    app.add_middleware(GZipMiddleware, minimum_size=1024)  # fingerprints, routes travel gzipped
     app.include_router(api_router)
     return app
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import gzip
+import json
 import uuid
 from datetime import UTC, datetime, timedelta
 
@@ -179,3 +181,34 @@ def test_server_errors_are_retried_then_raised():
     with pytest.raises(ServerError) as e:
         c.buildings()
     assert len(calls) == 3 and e.value.detail == "maintenance"
+
+
+def test_large_documents_travel_gzipped(
+    oil_client, admin_token, user_token, tiny_building, app_client
+):
+    """The server gzips what is worth it (the route network, the floor plan); the SDK's
+    httpx asks for gzip and reads it transparently."""
+    from oil.floorplan.geojson import dump_geojson
+
+    oil_client(admin_token).import_floorplan("tiny", dump_geojson(tiny_building))
+    inner = app_client._transport
+    seen: list[tuple[str, str | None, bytes]] = []
+
+    class Spy(httpx.BaseTransport):
+        def handle_request(self, request):
+            r = inner.handle_request(request)
+            raw = b"".join(r.stream)
+            seen.append((request.url.path, r.headers.get("content-encoding"), raw))
+            return httpx.Response(r.status_code, headers=r.headers, content=raw, request=request)
+
+    spied = OilClient(base_url="http://testserver", token=user_token, transport=Spy())
+    net = spied.routes("tiny").value
+    plan = spied.floorplan("tiny")
+    assert net.n_nodes > 0 and plan.name == "tiny"
+    assert [(p, enc) for p, enc, _ in seen] == [
+        ("/v1/buildings/tiny/routes", "gzip"),
+        ("/v1/buildings/tiny/floorplan", "gzip"),
+    ]
+    for _, _, raw in seen:
+        text = gzip.decompress(raw)
+        assert json.loads(text) and len(raw) < len(text) / 2
