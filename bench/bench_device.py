@@ -96,11 +96,14 @@ def install_sizes(tmp: Path) -> tuple[dict[str, object], Path]:
 
 
 # -- 2. cold import --------------------------------------------------------------------------
-IMPORT = "import time; t = time.perf_counter(); {stmt}; print(time.perf_counter() - t)"
+IMPORT = (
+    "import time; t, c = time.perf_counter(), time.process_time(); {stmt}; "
+    "print(time.perf_counter() - t, time.process_time() - c)"
+)
 
 
 def cold_import(py: Path, stmt: str, runs: int) -> dict[str, float]:
-    times = []
+    times, cpus = [], []
     for _ in range(runs):
         out = subprocess.run(
             [str(py), "-c", IMPORT.format(stmt=stmt)],
@@ -109,8 +112,15 @@ def cold_import(py: Path, stmt: str, runs: int) -> dict[str, float]:
             check=True,
             cwd=tempfile.gettempdir(),  # not the repository: the installed packages
         )
-        times.append(float(out.stdout))
-    return {"median_s": round(statistics.median(times), 3), "min_s": round(min(times), 3)}
+        wall, cpu = (float(v) for v in out.stdout.split())
+        times.append(wall)
+        cpus.append(cpu)
+    return {
+        "median_s": round(statistics.median(times), 3),
+        "min_s": round(min(times), 3),
+        "median_cpu_s": round(statistics.median(cpus), 3),
+        "load_average_1min": round(os.getloadavg()[0], 1),
+    }
 
 
 # -- 3. UJIIndoorLoc-size fingerprints -------------------------------------------------------

@@ -165,7 +165,7 @@ class OilDevice:
             return parse(cur.text), None
         return got.value, got
 
-    def fingerprints(self, building: str, floor: str | None = None) -> FingerprintSet:
+    def fingerprints(self, building: str, *, floor: str | None = None) -> FingerprintSet:
         """A building's (or one floor's) fingerprints as a full snapshot, brought up to
         date with a ``since`` delta; from the cache alone when offline."""
         cur = self.cache.get("fingerprints", building, floor)
@@ -288,7 +288,7 @@ class OilDevice:
             self.cache.touch("fingerprints", b, fl, relevant=True)
             report.up_to_date.append((b, fl))
         else:
-            self.fingerprints(b, fl)
+            self.fingerprints(b, floor=fl)
             report.fetched.append((b, fl))
         if self.prefetch_coverage:
             self.coverage(b, fl)
@@ -302,7 +302,7 @@ class OilDevice:
             scopes = [
                 (e.building, _fingerprints(e.text)) for e in self.cache.entries("fingerprints")
             ]
-            self.localizer.fit(scopes, self.localizer.calibrations_)
+            self.localizer.fit(scopes, calibrations=self.localizer.calibrations_)
         if self._seen["calibration"] != gen("calibration"):
             self._seen["calibration"] = gen("calibration")
             self.localizer.set_calibrations(

@@ -160,6 +160,7 @@ class DeviceLocalizer:
     def fit(
         self,
         scopes: Iterable[tuple[str, FingerprintSet]],
+        *,
         calibrations: Mapping[str, Calibration] | None = None,
     ) -> Self:
         """Fit on fingerprint scopes ``(building, snapshot)``; ``calibrations`` by building."""

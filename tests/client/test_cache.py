@@ -125,6 +125,6 @@ def test_client_answers_from_the_cache_offline(
     assert off.fingerprints("tiny") == fps
     assert off.routes("tiny").equals(routes) and off.coverage("tiny", "1") == cov
     with pytest.raises(NoResponseError):
-        off.fingerprints("tiny", "2")  # never fetched: nothing to answer with
+        off.fingerprints("tiny", floor="2")  # never fetched: nothing to answer with
     res = off.localize({"00:11:22:33:44:00": -60, "00:11:22:33:44:01": -65})
     assert res.space == "1-A" and res.building == "tiny"

@@ -69,7 +69,7 @@ def test_prefetch_fetches_heard_floors_and_then_only_deltas(
     assert rep.fetched == [("tiny", "1")]
     (fp_req,) = [x for x in rec.log if x[1] == "/v1/fingerprints"]
     assert fp_req[2]["since"] == str(v) and fp_req[3] == 200  # a delta, not a snapshot
-    assert sorted(s.id for s in c.fingerprints("tiny", "1").spaces) == ["1-A", "1-B"]
+    assert sorted(s.id for s in c.fingerprints("tiny", floor="1").spaces) == ["1-A", "1-B"]
     assert c.localize(scan({1: -70.0, 2: -45.0})).space == "1-B"  # refitted on the delta
 
 
