@@ -163,10 +163,29 @@ class OilClient:
             raise error
         raise AssertionError("unreachable: the last attempt returns or raises")
 
-    def _call(self, method: str, url: str, **kwargs: object) -> httpx.Response:
-        """A request that cannot answer 304 (no ``etag``)."""
-        r = self._send(method, url, **kwargs)  # type: ignore[arg-type]
-        assert r is not None
+    def _call(
+        self,
+        method: str,
+        url: str,
+        *,
+        idempotent: bool,
+        params: Params | None = None,
+        json_body: object = None,
+        content: bytes | None = None,
+        headers: Mapping[str, str] | None = None,
+    ) -> httpx.Response:
+        """:meth:`_send` without ``etag``: it never answers None."""
+        r = self._send(
+            method,
+            url,
+            idempotent=idempotent,
+            params=params,
+            json_body=json_body,
+            content=content,
+            headers=headers,
+        )
+        if r is None:
+            raise AssertionError("a 304 to a request without If-None-Match")
         return r
 
     def _get(self, url: str, params: Params | None = None) -> httpx.Response:

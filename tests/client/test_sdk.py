@@ -212,3 +212,33 @@ def test_large_documents_travel_gzipped(
     for _, _, raw in seen:
         text = gzip.decompress(raw)
         assert json.loads(text) and len(raw) < len(text) / 2
+
+
+def test_one_funnel_retries_revalidations_with_backoff(monkeypatch):
+    """A versioned read goes through the same funnel: 5xx retried with doubling backoff,
+    then the 304 answered as None (the cached copy stands)."""
+    import client._client as funnel
+
+    sleeps: list[float] = []
+    monkeypatch.setattr(funnel.time, "sleep", sleeps.append)
+    calls: list[str | None] = []
+
+    def flaky(request):
+        calls.append(request.headers.get("if-none-match"))
+        if len(calls) < 3:
+            return httpx.Response(503, json={"title": "busy", "status": 503})
+        return httpx.Response(304, headers={"ETag": '"cov-1"'})
+
+    c = OilClient(base_url="http://x", token="t", transport=httpx.MockTransport(flaky))
+    assert c.coverage("b", "1", etag='"cov-1"') is None
+    assert calls == ['"cov-1"'] * 3 and sleeps == [0.2, 0.4]
+    calls.clear()
+    with pytest.raises(ServerError):  # without an ETag a 304 is no answer; 5xx exhausts
+        OilClient(
+            base_url="http://x",
+            token="t",
+            transport=httpx.MockTransport(lambda r: httpx.Response(500)),
+            max_retries=1,
+            backoff=0.5,
+        ).coverage("b", "1")
+    assert sleeps == [0.2, 0.4, 0.5]
