@@ -39,13 +39,8 @@ def run(backend: str, *, n_binds: int, n_scans: int, hooks: bool, profile: int =
     from oil.sim.building import generate_office_building
     from server.auth import create_token
     from server.main import create_app
-    from server.services import binds, buildings
     from server.settings import Settings
 
-    if not hooks:
-        binds.AFTER_BIND_STORED[:] = []
-        buildings.BEFORE_IMPORT[:] = []
-        buildings.AFTER_IMPORT[:] = []
     drop = None
     tmp = tempfile.TemporaryDirectory()
     if backend == "sqlite":
@@ -64,7 +59,7 @@ def run(backend: str, *, n_binds: int, n_scans: int, hooks: bool, profile: int =
 
             threading.setprofile(_start)
             _start()
-        app = create_app(Settings(database_url=url))
+        app = create_app(Settings(database_url=url, derived_state=hooks))
         with TestClient(app) as tc:
             with app.state.sessionmaker() as s:
                 admin_t = create_token(s, name="a", role="admin").token

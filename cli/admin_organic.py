@@ -54,17 +54,17 @@ def reclassify(
     from dataclasses import replace
 
     from server.db import make_engine, make_sessionmaker
-    from server.problems import NotFound
+    from server.errors import NotFound
+    from server.organic.pipeline import BindPipeline
     from server.services.buildings import get_building
-    from server.services.organic import CONFIG
-    from server.services.organic import reclassify as run
 
-    config = CONFIG
+    settings = settings_for(database_url)
+    pipeline = BindPipeline.from_settings(settings.organic)
+    config = pipeline.config
     if method is not None:
         config = replace(config, method=method)
     if d_star is not None:
         config = replace(config, d_star=d_star)
-    settings = settings_for(database_url)
     migrate_or_fail(settings.database_url)
     engine = make_engine(settings.database_url)
     try:
@@ -73,7 +73,7 @@ def reclassify(
                 b = get_building(session, name=building)
             except NotFound as exc:
                 raise click.ClickException(f"unknown building {building!r}") from exc
-            out = run(session, building=b, config=config)
+            out = pipeline.reclassify(session, building=b, config=config)
             if dry_run:
                 session.rollback()
             else:

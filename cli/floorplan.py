@@ -211,12 +211,14 @@ def _via_database(path, result, *, database_url, building, fmt, units, overrides
     from dataclasses import replace
 
     from server.db import make_engine, make_sessionmaker
-    from server.problems import Problem
+    from server.errors import DomainError
+    from server.organic.pipeline import BindPipeline
     from server.services.buildings import parse_overrides
-    from server.services.floorplans import import_floorplan as import_service
-    from server.services.floorplans import store_floorplan
+    from server.services.ingest import import_floorplan as import_service
+    from server.services.ingest import store_floorplan
 
     settings = settings_for(database_url)
+    pipeline = BindPipeline.from_settings(settings.organic) if settings.derived_state else None
     migrate_or_fail(settings.database_url)
     engine = make_engine(settings.database_url)
     try:
@@ -229,16 +231,19 @@ def _via_database(path, result, *, database_url, building, fmt, units, overrides
                     result = replace(
                         result, building=apply_type_overrides(result.building, overrides)
                     )
-                return store_floorplan(session, name=building, result=result, format="mall")
+                return store_floorplan(
+                    session, pipeline=pipeline, name=building, result=result, format="mall"
+                )
             return import_service(
                 session,
+                pipeline=pipeline,
                 name=building,
                 data=path.read_bytes(),
                 format=fmt,
                 units=units,
                 type_overrides=overrides,
             )
-    except Problem as exc:
+    except DomainError as exc:
         raise click.ClickException(
             f"import refused: {exc.detail}" + (f" (field {exc.field})" if exc.field else "")
         ) from exc

@@ -17,6 +17,7 @@ from starlette.concurrency import run_in_threadpool
 from server.api.main import api_router
 from server.db import is_sqlite, make_engine, make_sessionmaker, migrate
 from server.middleware import BodySizeLimitMiddleware, RejectNulMiddleware
+from server.organic.pipeline import BindPipeline
 from server.problems import install_problem_handlers
 from server.settings import Settings, get_settings
 
@@ -51,6 +52,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.state.settings = settings
+    # The bind pipeline (filter, fingerprints, coverage; route networks on import), built
+    # once; absent when derived state is switched off.
+    app.state.pipeline = (
+        BindPipeline.from_settings(settings.organic) if settings.derived_state else None
+    )
     app.state.engine = engine
     app.state.sessionmaker = make_sessionmaker(engine)
     # Reads on SQLite use deferred transactions on their own engine (WAL snapshot: they

@@ -7,9 +7,10 @@ Every error response of the API is a problem document::
      "instance": "/v1/scans", "field": "body.scans.0.readings.1.rssi",
      "errors": [{"field": "body.scans.0.readings.1.rssi", "message": "...", "code": "..."}]}
 
-Services raise the domain errors below (plain exceptions, no HTTP knowledge beyond the
-status they map to); the handlers here turn them, FastAPI's request-validation errors and
-Starlette's HTTP errors into problem documents. Unexpected exceptions become a 500
+Services raise the domain errors of :mod:`server.errors` (plain exceptions); the
+HTTP layer raises :class:`Problem` for what only it knows (401, 403, 415). The handlers
+here turn both, FastAPI's request-validation errors and Starlette's HTTP errors into
+problem documents. Unexpected exceptions become a 500
 problem (and are a bug: the fuzz test looks for them).
 """
 
@@ -24,6 +25,8 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from sqlalchemy.exc import DataError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from server.errors import Conflict, DomainError, InvalidInput, NotFound
 
 PROBLEM_JSON = "application/problem+json"
 log = logging.getLogger("oil.server")
@@ -67,29 +70,6 @@ class Problem(StarletteHTTPException):
             else ([{"field": field, "message": detail, "code": self.code}] if field else [])
         )
         self.extra = extra or {}
-
-
-class NotFound(Problem):
-    def __init__(self, detail: str, *, field: str | None = None, code: str = "not-found") -> None:
-        super().__init__(404, detail, code=code, field=field)
-
-
-class Conflict(Problem):
-    def __init__(self, detail: str, *, field: str | None = None, code: str = "conflict") -> None:
-        super().__init__(409, detail, code=code, field=field)
-
-
-class InvalidInput(Problem):
-    def __init__(
-        self,
-        detail: str,
-        *,
-        field: str | None = None,
-        code: str = "validation",
-        errors: Sequence[dict[str, Any]] | None = None,
-        extra: dict[str, Any] | None = None,
-    ) -> None:
-        super().__init__(422, detail, code=code, field=field, errors=errors, extra=extra)
 
 
 def _default_code(status: int) -> str:
@@ -160,6 +140,31 @@ async def _http_exception_handler(request: Request, exc: Exception) -> JSONRespo
     )
 
 
+#: The status each domain error maps to.
+DOMAIN_STATUS: dict[type[DomainError], int] = {NotFound: 404, Conflict: 409, InvalidInput: 422}
+
+
+def domain_status(exc: DomainError) -> int:
+    """The HTTP status of a domain error (its nearest mapped class; 400 otherwise)."""
+    for cls in type(exc).__mro__:
+        if cls in DOMAIN_STATUS:
+            return DOMAIN_STATUS[cls]  # type: ignore[index]
+    return 400
+
+
+async def _domain_handler(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, DomainError)
+    return problem_response(
+        domain_status(exc),
+        detail=exc.detail,
+        instance=request.url.path,
+        code=exc.code,
+        field=exc.field,
+        errors=exc.errors,
+        extra=exc.extra,
+    )
+
+
 async def _validation_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, RequestValidationError)
     errors = []
@@ -215,6 +220,7 @@ async def _unhandled_handler(request: Request, exc: Exception) -> JSONResponse:
 
 def install_problem_handlers(app: FastAPI) -> None:
     app.add_exception_handler(StarletteHTTPException, _http_exception_handler)
+    app.add_exception_handler(DomainError, _domain_handler)
     app.add_exception_handler(RequestValidationError, _validation_handler)
     app.add_exception_handler(DataError, _data_error_handler)
     app.add_exception_handler(OperationalError, _operational_handler)

@@ -12,6 +12,7 @@ from sqlalchemy.orm import Session
 
 from server.auth import authenticate
 from server.models import Role, UserRow
+from server.organic.pipeline import BindPipeline
 from server.problems import Problem
 from server.settings import Settings
 
@@ -34,7 +35,17 @@ def get_read_session(request: Request) -> Iterator[Session]:
         yield session
 
 
+async def get_pipeline(request: Request) -> BindPipeline | None:
+    """The app's bind pipeline (None: derived state switched off)."""
+    return request.app.state.pipeline
+
+
+def pipeline_of(request: Request) -> BindPipeline | None:
+    return request.app.state.pipeline
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
+PipelineDep = Annotated[BindPipeline | None, Depends(get_pipeline)]
 SessionDep = Annotated[Session, Depends(get_session)]
 ReadSessionDep = Annotated[Session, Depends(get_read_session)]
 Credentials = Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]

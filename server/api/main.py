@@ -4,24 +4,30 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from server.api.routes import admin, binds, buildings, health, scans
+from server.api.routes import (
+    admin,
+    binds,
+    buildings,
+    calibration,
+    coverage,
+    fingerprints,
+    health,
+    reclassify,
+    routes,
+    scans,
+)
 
 api_router = APIRouter()
-api_router.include_router(health.router)
-api_router.include_router(scans.router)
-api_router.include_router(binds.router)
-api_router.include_router(buildings.router)
-api_router.include_router(admin.router)
-
-# Derived state (issues 3-5): fingerprints, route networks, coverage, reclassify.
-from server.api.routes import coverage, fingerprints, reclassify, routes
-
-api_router.include_router(fingerprints.router)
-api_router.include_router(routes.router)
-api_router.include_router(coverage.router)
-api_router.include_router(reclassify.router)
-
-# Per-device-model calibration (issue 3, §4.4.1).
-from server.api.routes import calibration
-
-api_router.include_router(calibration.router)
+for _module in (
+    health,
+    scans,
+    binds,
+    buildings,
+    admin,
+    fingerprints,  # derived state: fingerprints, route networks, coverage, reclassify
+    routes,
+    coverage,
+    reclassify,
+    calibration,  # per-device-model calibration (§4.4.1)
+):
+    api_router.include_router(_module.router)

@@ -1,6 +1,7 @@
 """Buildings, floors and spaces: reading them, and storing an imported floor plan.
 
-:func:`import_building` replaces a building's plan in one transaction. Floors and spaces
+:func:`store_plan` replaces a building's plan (in the caller's transaction;
+:mod:`server.services.ingest` runs the import and commits). Floors and spaces
 are upserted by name, so a space that survives a re-import keeps its id (derived tables
 keyed on it stay valid); portals are replaced; binds refer to spaces by stable name and
 are re-linked; binds whose space disappeared keep their ``space_name`` and are flagged
@@ -11,14 +12,13 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import shapely
 from shapely.geometry import Polygon, mapping, shape
 from sqlalchemy import delete, func, select, update
-from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from oil.floorplan.model import (
@@ -30,8 +30,8 @@ from oil.floorplan.model import (
     Space,
     SpaceCategory,
 )
+from server.errors import InvalidInput, NotFound
 from server.models import BindRow, BuildingRow, FloorRow, PortalRow, SpaceRow, utcnow
-from server.problems import InvalidInput, NotFound
 
 # --------------------------------------------------------------------------- reading
 
@@ -182,7 +182,50 @@ class ImportOutcome:
     orphaned_binds: list[tuple[str, str]] = field(default_factory=list)  #: (uuid, space name)
 
 
-def _check_plan(building: Building) -> None:
+def _problem(field: str, message: str, code: str, space: str | None = None) -> dict[str, Any]:
+    out: dict[str, Any] = {"field": field, "message": message, "code": code}
+    if space is not None:
+        out = {"field": field, "space": space, "message": message, "code": code}
+    return out
+
+
+def _space_problems(sp: Space, where: str, seen: set[str]) -> list[dict[str, Any]]:
+    """A space's name (unique, non-empty), polygon (valid) and centroid (finite)."""
+    errors = []
+    if not sp.name or sp.name in seen:
+        errors.append(
+            _problem(
+                f"{where}.name", f"duplicate or empty space name {sp.name!r}", "space-name", sp.name
+            )
+        )
+    seen.add(sp.name)
+    poly = sp.polygon
+    if poly is not None and (
+        not isinstance(poly, Polygon) or poly.is_empty or not shapely.is_valid(poly)
+    ):
+        reason = shapely.is_valid_reason(poly) if isinstance(poly, Polygon) else "not a polygon"
+        errors.append(
+            _problem(
+                f"{where}.polygon",
+                f"invalid polygon for space {sp.name!r}: {reason}",
+                "invalid-polygon",
+                sp.name,
+            )
+        )
+    cx, cy = sp.centroid
+    if not (_finite(cx) and _finite(cy)):
+        errors.append(
+            _problem(
+                f"{where}.centroid",
+                f"non-finite centroid for space {sp.name!r}",
+                "invalid-centroid",
+                sp.name,
+            )
+        )
+    return errors
+
+
+def check_plan(building: Building) -> None:
     """Server-side guards the parsers should already ensure (422 naming space/field)."""
     errors: list[dict[str, Any]] = []
     floor_names: set[str] = set()
@@ -190,62 +233,26 @@ def _check_plan(building: Building) -> None:
     for fi, floor in enumerate(building.floors):
         if not floor.name or floor.name in floor_names:
             errors.append(
-                {
-                    "field": f"floors.{fi}.name",
-                    "message": f"duplicate or empty floor name {floor.name!r}",
-                    "code": "floor-name",
-                }
+                _problem(
+                    f"floors.{fi}.name",
+                    f"duplicate or empty floor name {floor.name!r}",
+                    "floor-name",
+                )
             )
         floor_names.add(floor.name)
         for si, sp in enumerate(floor.spaces):
-            where = f"floors.{fi}.spaces.{si}"
-            if not sp.name or sp.name in space_names:
-                errors.append(
-                    {
-                        "field": f"{where}.name",
-                        "space": sp.name,
-                        "message": f"duplicate or empty space name {sp.name!r}",
-                        "code": "space-name",
-                    }
-                )
-            space_names.add(sp.name)
-            if sp.polygon is not None:
-                poly = sp.polygon
-                if not isinstance(poly, Polygon) or poly.is_empty or not shapely.is_valid(poly):
-                    reason = (
-                        shapely.is_valid_reason(poly)
-                        if isinstance(poly, Polygon)
-                        else "not a polygon"
-                    )
-                    errors.append(
-                        {
-                            "field": f"{where}.polygon",
-                            "space": sp.name,
-                            "message": f"invalid polygon for space {sp.name!r}: {reason}",
-                            "code": "invalid-polygon",
-                        }
-                    )
-            cx, cy = sp.centroid
-            if not (_finite(cx) and _finite(cy)):
-                errors.append(
-                    {
-                        "field": f"{where}.centroid",
-                        "space": sp.name,
-                        "message": f"non-finite centroid for space {sp.name!r}",
-                        "code": "invalid-centroid",
-                    }
-                )
+            errors += _space_problems(sp, f"floors.{fi}.spaces.{si}", space_names)
     for fi, floor in enumerate(building.floors):
         for pi, p in enumerate(floor.portals):
             for end in ("source", "target"):
                 if getattr(p, end) not in space_names:
                     errors.append(
-                        {
-                            "field": f"floors.{fi}.portals.{pi}.{end}",
-                            "space": getattr(p, end),
-                            "message": f"portal {end} {getattr(p, end)!r} is not a space",
-                            "code": "portal-space",
-                        }
+                        _problem(
+                            f"floors.{fi}.portals.{pi}.{end}",
+                            f"portal {end} {getattr(p, end)!r} is not a space",
+                            "portal-space",
+                            getattr(p, end),
+                        )
                     )
     if errors:
         raise InvalidInput(
@@ -263,111 +270,22 @@ def _polygon_json(poly: Polygon | None) -> tuple[str | None, tuple[float | None,
     return json.dumps(mapping(poly)), tuple(float(v) for v in poly.bounds)
 
 
-#: Hooks ``prepare(building) -> store`` run on the parsed plan *before* the import's
-#: transaction begins (pure work, e.g. the route network: outside SQLite's writer lock and
-#: PostgreSQL's row locks); each returns ``store(session, building_row)``, run in the
-#: transaction after the plan is stored and before :data:`AFTER_IMPORT`.
-BEFORE_IMPORT: list[Callable[[Building], Callable[[Session, BuildingRow], None]]] = []
-#: Hooks ``hook(session, building_row, building)`` run after a plan is stored, in the
-#: import's transaction, before commit (a hook that raises rolls the import back).
-AFTER_IMPORT: list[Callable[[Session, BuildingRow, Building], None]] = []
-
-
-def import_building(
-    session: Session,
-    *,
-    name: str,
-    building: Building,
-    source_format: str | None = None,
-) -> ImportOutcome:
-    """Replace building ``name``'s plan with ``building``, in one transaction (commits)."""
-    _check_plan(building)
-    stores = [prepare(building) for prepare in BEFORE_IMPORT]  # no transaction yet
-    for attempt in (1, 2):
-        try:
-            outcome = _import(session, name=name, building=building, source_format=source_format)
-            for store in stores:  # what was prepared (the route network)
-                store(session, outcome.building)
-            for hook in AFTER_IMPORT:  # derived state (fingerprints, coverage)
-                hook(session, outcome.building, building)
-            session.commit()
-            return outcome
-        except IntegrityError:
-            # Two first imports of one building raced on its unique name: the loser rolls
-            # back and retries once, now finding (and locking) the winner's row.
-            session.rollback()
-            if attempt == 2:
-                raise
-        except BaseException:
-            session.rollback()
-            raise
-    raise AssertionError("unreachable")  # pragma: no cover
-
-
-def _import(
+def store_plan(
     session: Session, *, name: str, building: Building, source_format: str | None
 ) -> ImportOutcome:
-    b = session.scalar(select(BuildingRow).where(BuildingRow.name == name).with_for_update())
-    if b is None:
-        b = BuildingRow(name=name, plan_version=0, metadata_json={})
-        session.add(b)
-        session.flush()
-    b.plan_version = (b.plan_version or 0) + 1
-    b.source_format = source_format
-    b.metadata_json = dict(building.metadata)
-    b.updated_at = utcnow()
-
-    # Floors: upsert by name.
+    """Replace building ``name``'s plan with ``building`` in the session's transaction
+    (no commit); the building row is locked ``FOR UPDATE``."""
+    b = _building_row(session, name=name, building=building, source_format=source_format)
     old_floors = {
         f.name: f for f in session.scalars(select(FloorRow).where(FloorRow.building_id == b.id))
     }
-    floor_rows: dict[str, FloorRow] = {}
-    for fl in building.floors:
-        row = old_floors.get(fl.name)
-        if row is None:
-            row = FloorRow(building_id=b.id, name=fl.name, level=fl.level, elevation=fl.elevation)
-            session.add(row)
-        else:
-            row.level, row.elevation = fl.level, fl.elevation
-        floor_rows[fl.name] = row
-    session.flush()
-
+    floor_rows = _upsert_floors(session, b, building, old_floors)
     # Portals are replaced wholesale (they reference spaces by id).
     session.execute(delete(PortalRow).where(PortalRow.building_id == b.id))
-
-    # Spaces: upsert by stable name (surviving spaces keep their ids).
     old_spaces = {
         s.name: s for s in session.scalars(select(SpaceRow).where(SpaceRow.building_id == b.id))
     }
-    rows_by_name: dict[str, SpaceRow] = {}
-    for fl in building.floors:
-        fid = floor_rows[fl.name].id
-        for sp in fl.spaces:
-            poly_json, (minx, miny, maxx, maxy) = _polygon_json(sp.polygon)
-            values = {
-                "floor_id": fid,
-                "type_code": sp.type_code,
-                "category": SpaceCategory(sp.category).value,
-                "polygon_geojson": poly_json,
-                "centroid_x": float(sp.centroid[0]),
-                "centroid_y": float(sp.centroid[1]),
-                "min_x": minx,
-                "min_y": miny,
-                "max_x": maxx,
-                "max_y": maxy,
-                "triangles": [list(map(int, t)) for t in sp.triangles],
-            }
-            row = old_spaces.get(sp.name)
-            if row is None:
-                row = SpaceRow(building_id=b.id, name=sp.name, **values)
-                session.add(row)
-            else:
-                for k, v in values.items():
-                    setattr(row, k, v)
-            rows_by_name[sp.name] = row
-    session.flush()
-    space_ids = {n: r.id for n, r in rows_by_name.items()}
-
+    space_ids = _upsert_spaces(session, b, building, floor_rows, old_spaces)
     # Spaces that disappeared: their binds become orphans (kept, space_name retained).
     gone = [s.id for n, s in old_spaces.items() if n not in space_ids]
     if gone:
@@ -378,7 +296,110 @@ def _import(
     gone_floors = [f.id for n, f in old_floors.items() if n not in floor_rows]
     if gone_floors:
         session.execute(delete(FloorRow).where(FloorRow.id.in_(gone_floors)))
+    n_portals = _store_portals(session, b, building, floor_rows, space_ids)
+    relinked, orphans = _relink_orphans(session, b, space_ids)
+    linked = int(
+        session.scalar(
+            select(func.count())
+            .select_from(BindRow)
+            .where(BindRow.building_id == b.id, BindRow.space_id.is_not(None))
+        )
+        or 0
+    )
+    session.expire_all()
+    return ImportOutcome(
+        building=b,
+        floors=len(building.floors),
+        spaces=len(space_ids),
+        portals=n_portals,
+        binds_linked=linked,
+        binds_relinked=relinked,
+        orphaned_binds=orphans,
+    )
 
+
+def _building_row(
+    session: Session, *, name: str, building: Building, source_format: str | None
+) -> BuildingRow:
+    """The building's row, locked (created on a first import), at the next plan version."""
+    b = session.scalar(select(BuildingRow).where(BuildingRow.name == name).with_for_update())
+    if b is None:
+        b = BuildingRow(name=name, plan_version=0, metadata_json={})
+        session.add(b)
+        session.flush()
+    b.plan_version = (b.plan_version or 0) + 1
+    b.source_format = source_format
+    b.metadata_json = dict(building.metadata)
+    b.updated_at = utcnow()
+    return b
+
+
+def _upsert_floors(
+    session: Session, b: BuildingRow, building: Building, old: dict[str, FloorRow]
+) -> dict[str, FloorRow]:
+    """Floors upserted by name."""
+    floor_rows: dict[str, FloorRow] = {}
+    for fl in building.floors:
+        row = old.get(fl.name)
+        if row is None:
+            row = FloorRow(building_id=b.id, name=fl.name, level=fl.level, elevation=fl.elevation)
+            session.add(row)
+        else:
+            row.level, row.elevation = fl.level, fl.elevation
+        floor_rows[fl.name] = row
+    session.flush()
+    return floor_rows
+
+
+def _space_values(sp: Space, floor_id: int) -> dict[str, Any]:
+    poly_json, (minx, miny, maxx, maxy) = _polygon_json(sp.polygon)
+    return {
+        "floor_id": floor_id,
+        "type_code": sp.type_code,
+        "category": SpaceCategory(sp.category).value,
+        "polygon_geojson": poly_json,
+        "centroid_x": float(sp.centroid[0]),
+        "centroid_y": float(sp.centroid[1]),
+        "min_x": minx,
+        "min_y": miny,
+        "max_x": maxx,
+        "max_y": maxy,
+        "triangles": [list(map(int, t)) for t in sp.triangles],
+    }
+
+
+def _upsert_spaces(
+    session: Session,
+    b: BuildingRow,
+    building: Building,
+    floor_rows: dict[str, FloorRow],
+    old: dict[str, SpaceRow],
+) -> dict[str, int]:
+    """Spaces upserted by stable name (surviving spaces keep their ids); name -> id."""
+    rows_by_name: dict[str, SpaceRow] = {}
+    for fl in building.floors:
+        fid = floor_rows[fl.name].id
+        for sp in fl.spaces:
+            values = _space_values(sp, fid)
+            row = old.get(sp.name)
+            if row is None:
+                row = SpaceRow(building_id=b.id, name=sp.name, **values)
+                session.add(row)
+            else:
+                for k, v in values.items():
+                    setattr(row, k, v)
+            rows_by_name[sp.name] = row
+    session.flush()
+    return {n: r.id for n, r in rows_by_name.items()}
+
+
+def _store_portals(
+    session: Session,
+    b: BuildingRow,
+    building: Building,
+    floor_rows: dict[str, FloorRow],
+    space_ids: dict[str, int],
+) -> int:
     n_portals = 0
     for fl in building.floors:
         fid = floor_rows[fl.name].id
@@ -400,8 +421,13 @@ def _import(
                 )
             )
             n_portals += 1
+    return n_portals
 
-    # Re-link orphaned binds whose space name is back.
+
+def _relink_orphans(
+    session: Session, b: BuildingRow, space_ids: dict[str, int]
+) -> tuple[int, list[tuple[str, str]]]:
+    """Orphaned binds whose space name is back are re-linked; the rest stay orphans."""
     relinked = 0
     orphans: list[tuple[str, str]] = []
     for bind in session.scalars(
@@ -415,24 +441,7 @@ def _import(
             bind.orphaned = True
             orphans.append((str(bind.client_uuid), bind.space_name))
     session.flush()
-    linked = int(
-        session.scalar(
-            select(func.count())
-            .select_from(BindRow)
-            .where(BindRow.building_id == b.id, BindRow.space_id.is_not(None))
-        )
-        or 0
-    )
-    session.expire_all()
-    return ImportOutcome(
-        building=b,
-        floors=len(building.floors),
-        spaces=len(space_ids),
-        portals=n_portals,
-        binds_linked=linked,
-        binds_relinked=relinked,
-        orphaned_binds=orphans,
-    )
+    return relinked, orphans
 
 
 def parse_overrides(items: Sequence[str]) -> dict[str, str]:
@@ -452,9 +461,3 @@ def parse_overrides(items: Sequence[str]) -> dict[str, str]:
                 f"unknown category {cat!r} (valid: {valid})", field=f"query.override.{i}"
             ) from None
     return out
-
-
-# Derived state (filter, fingerprints, coverage, routes; issues 3-5) hooks onto the seams.
-from server.services import organic as _organic
-
-_organic.register()

@@ -27,6 +27,7 @@ from sqlalchemy.orm import Session
 
 from oil.organic.voronoi import VoronoiFloor
 from server.models import BindRow, BuildingRow, FloorRow, OrganicFloorStateRow, SpaceRow, utcnow
+from server.services.organic_state import floor_state
 
 
 @dataclass(frozen=True)
@@ -91,8 +92,6 @@ def bound_spaces(session: Session, floor_id: int) -> set[str]:
 
 
 def _state(session: Session, floor: FloorRow) -> OrganicFloorStateRow:
-    from server.services.fingerprints import floor_state
-
     return floor_state(session, floor=floor)
 
 

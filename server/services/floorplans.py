@@ -1,8 +1,7 @@
-"""Floor-plan import: parse with ``oil.floorplan`` (any format), then store.
+"""Floor-plan parsing with ``oil.floorplan`` (any format) and the import report.
 
-Used by the admin endpoint and by ``oil import-floorplan --database-url``. Parser errors
-become 422 problems naming the space and field; nothing is written unless the whole plan
-is stored (:func:`server.services.buildings.import_building` is one transaction).
+Parser errors become :class:`~server.errors.InvalidInput` naming the space and field;
+:func:`server.services.ingest.import_floorplan` parses and stores in one transaction.
 """
 
 from __future__ import annotations
@@ -11,13 +10,11 @@ import logging
 from collections.abc import Mapping
 from typing import Any
 
-from sqlalchemy.orm import Session
-
 from oil.floorplan.errors import FloorPlanError
-from oil.floorplan.io import detect_format, load_floorplan
+from oil.floorplan.io import load_floorplan
 from oil.floorplan.validation import ImportResult
-from server.problems import InvalidInput
-from server.services.buildings import import_building
+from server.errors import InvalidInput
+from server.services.buildings import ImportOutcome
 
 log = logging.getLogger("oil.server")
 
@@ -67,19 +64,20 @@ def floorplan_problem(exc: FloorPlanError) -> InvalidInput:
     )
 
 
-def store_floorplan(
-    session: Session, *, name: str, result: ImportResult, format: str | None
-) -> dict[str, Any]:
-    """Store a parsed plan as building ``name``; the import report as a JSON-ready dict."""
+def source_format(result: ImportResult, format: str | None) -> str | None:
+    """The plan's source format: as the parser recorded it, else as asked."""
     meta = result.building.metadata
-    source_format = (
+    return (
         meta.get("source_format")
         or meta.get("format")
         or (format if format and format != "auto" else None)
     )
-    outcome = import_building(
-        session, name=name, building=result.building, source_format=source_format
-    )
+
+
+def import_report(
+    name: str, result: ImportResult, outcome: ImportOutcome, source_format: str | None
+) -> dict[str, Any]:
+    """The import report as a JSON-ready dict (the admin endpoint's answer)."""
     return {
         "building": name,
         "plan_version": outcome.building.plan_version,
@@ -101,21 +99,3 @@ def store_floorplan(
         "binds_relinked": outcome.binds_relinked,
         "orphaned_binds": [{"id": u, "space": s} for u, s in outcome.orphaned_binds],
     }
-
-
-def import_floorplan(
-    session: Session,
-    *,
-    name: str,
-    data: bytes,
-    format: str = "auto",
-    units: str | float = "m",
-    type_overrides: Mapping[str, str] | None = None,
-) -> dict[str, Any]:
-    """Parse ``data`` and store it as building ``name`` (see :func:`store_floorplan`)."""
-    result = parse_floorplan(
-        data, format=format, units=units, building_name=name, type_overrides=type_overrides
-    )
-    if format == "auto":
-        format = detect_format(data)  # parsed already, so it is one of the formats
-    return store_floorplan(session, name=name, result=result, format=format)

@@ -1,18 +1,18 @@
 """Route networks in SQL: built on every floor-plan import, stored with the plan version.
 
-:func:`prepare_import` runs :func:`oil.routes.build.build_route_network` on the parsed
+:func:`build` runs :func:`oil.routes.build.build_route_network` on the parsed
 plan (thesis §7.2) before the import's transaction begins (seconds for a large plan: not
 under the database's locks), and the import's transaction stores its GeoJSON (nodes and
 edges with their properties, :meth:`oil.routes.network.RouteNetwork.to_geojson`) with
-the plan, so the network's version is always the plan's. A plan the builder cannot handle does not fail
-the import: the row records the error and ``GET /v1/buildings/{b}/routes`` answers 409.
+the plan, so the network's version is always the plan's. A plan the builder cannot
+handle does not fail the import: the row records the error and
+``GET /v1/buildings/{b}/routes`` answers 409.
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -48,17 +48,6 @@ def build(building: Building) -> BuiltNetwork:
         log.warning("route network build failed for %r: %r", building.name, exc)
         empty = {"type": "FeatureCollection", "features": []}
         return BuiltNetwork(empty, {}, time.perf_counter() - t0, repr(exc))
-
-
-def prepare_import(building: Building) -> Callable[[Session, BuildingRow], None]:
-    """The :data:`server.services.buildings.BEFORE_IMPORT` hook: build now, store in the
-    import's transaction."""
-    built = build(building)
-
-    def store_built(session: Session, row: BuildingRow) -> None:
-        store(session, row=row, built=built)
-
-    return store_built
 
 
 def store(session: Session, *, row: BuildingRow, built: BuiltNetwork) -> RouteNetworkRow:

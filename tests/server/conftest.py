@@ -105,11 +105,76 @@ def make_scan() -> Callable[..., dict[str, Any]]:
 
 
 @pytest.fixture
-def no_derived_hooks(monkeypatch) -> None:
-    """Detach the derived-state hooks (bind filter, fingerprints, coverage, routes) so a
-    foundation test exercises storage alone. The fuzz, demo and SDK tests keep them."""
-    from server.services import binds, buildings
+def no_derived_hooks() -> bool:
+    """Marks a test as storage alone: its app is built with ``derived_state=False`` (no
+    bind pipeline, no route networks; see the ``settings`` fixture below). The fuzz, demo
+    and SDK tests keep derived state."""
+    return True
 
-    monkeypatch.setattr(binds, "AFTER_BIND_STORED", [])
-    monkeypatch.setattr(buildings, "BEFORE_IMPORT", [])
-    monkeypatch.setattr(buildings, "AFTER_IMPORT", [])
+
+@pytest.fixture
+def settings(settings, request):
+    """The root ``settings``, with ``derived_state=False`` for tests that ask for
+    ``no_derived_hooks``."""
+    if "no_derived_hooks" in request.fixturenames:
+        return settings.model_copy(update={"derived_state": False})
+    return settings
+
+
+def use_config(app: Any, **changes: Any) -> Any:
+    """Rebuild ``app``'s bind pipeline with these filter parameters (fresh memos and
+    caches, as a restarted server with those settings); the new pipeline."""
+    from dataclasses import replace
+
+    from server.organic.pipeline import BindPipeline
+
+    old = app.state.pipeline
+    app.state.pipeline = BindPipeline(
+        replace(old.config, **changes),
+        cache=old.caches.enabled,
+        cache_max_binds=old.caches.max_binds,
+    )
+    return app.state.pipeline
+
+
+class WrappedPipeline:
+    """A bind pipeline wrapped: ``before``/``after`` run around ``on_bind_stored`` (in the
+    bind's transaction); ``committed`` and ``rolled_back`` pass through."""
+
+    def __init__(self, inner: Any, *, before: Any = None, after: Any = None) -> None:
+        self.inner, self.before, self.after = inner, before, after
+
+    def on_bind_stored(self, session: Any, tx: Any) -> Any:
+        if self.before is not None:
+            self.before(session, tx.bind)
+        out = self.inner.on_bind_stored(session, tx)
+        if self.after is not None:
+            self.after(session, tx.bind)
+        return out
+
+    def committed(self, tx: Any) -> None:
+        self.inner.committed(tx)
+
+    def rolled_back(self, tx: Any) -> None:
+        self.inner.rolled_back(tx)
+
+
+def examine(
+    session: Any, pipeline: Any, space: Any, *, cache: Any = None, writes: Any = None, **kw: Any
+) -> Any:
+    """One examination of ``space`` by ``pipeline`` (its config), from ``cache`` (lock
+    held) or from SQL; ``writes``: this transaction's status writes so far."""
+    from server.organic.examine import examine_space
+    from server.organic.inputs import CacheInputs
+    from server.organic.statuses import StatusWrites
+
+    inputs = CacheInputs(cache, extra=kw.pop("extra", None)) if cache is not None else pipeline.sql
+    return examine_space(
+        session,
+        space=space,
+        config=kw.pop("config", pipeline.config),
+        inputs=inputs,
+        writes=writes if writes is not None else StatusWrites(),
+        nbr_ids=pipeline.neighbours(session, space),
+        **kw,
+    )

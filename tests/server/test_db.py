@@ -9,7 +9,7 @@ def test_fair_lock_serves_waiters_in_arrival_order():
     import threading
     import time
 
-    from server.db import FairLock
+    from server.sqlite_writer import FairLock
 
     lock = FairLock()
     assert lock.acquire(holder="first")

@@ -8,11 +8,13 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Path, Query, Request
 from starlette.concurrency import run_in_threadpool
 
-from server.api.deps import AdminUser, SessionDep
+from server.api.deps import AdminUser, PipelineDep, SessionDep
 from server.api.schemas import ImportOut
-from server.problems import InvalidInput, Problem
+from server.errors import InvalidInput
+from server.organic.pipeline import BindPipeline
+from server.problems import Problem
 from server.services.buildings import parse_overrides
-from server.services.floorplans import import_floorplan as import_floorplan_service
+from server.services.ingest import import_floorplan as import_floorplan_service
 
 router = APIRouter(prefix="/v1/admin", tags=["admin"])
 
@@ -69,6 +71,7 @@ def _units(value: str) -> str | float:
 
 def _do_import(
     session: Any,
+    pipeline: BindPipeline | None,
     data: bytes,
     *,
     name: str,
@@ -78,7 +81,13 @@ def _do_import(
 ) -> ImportOut:
     return ImportOut.model_validate(
         import_floorplan_service(
-            session, name=name, data=data, format=fmt, units=units, type_overrides=overrides
+            session,
+            pipeline=pipeline,
+            name=name,
+            data=data,
+            format=fmt,
+            units=units,
+            type_overrides=overrides,
         )
     )
 
@@ -93,6 +102,7 @@ async def import_floorplan(
     request: Request,
     name: Annotated[str, Path(min_length=1, max_length=200, pattern=r"^[^\x00-\x1f/]+$")],
     session: SessionDep,
+    pipeline: PipelineDep,
     _admin: AdminUser,
     format: Annotated[
         Literal["auto", "thesis-xml", "geojson", "mall"], Query(description="file format")
@@ -120,5 +130,5 @@ async def import_floorplan(
     if fmt == "auto" and MEDIA_TYPES[media_type] == "thesis-xml":
         fmt = "thesis-xml"
     return await run_in_threadpool(
-        _do_import, session, data, name=name, fmt=fmt, units=factor, overrides=overrides
+        _do_import, session, pipeline, data, name=name, fmt=fmt, units=factor, overrides=overrides
     )

@@ -14,18 +14,20 @@ from server.api.deps import (
     JsonBody,
     ReadSessionDep,
     SettingsDep,
+    pipeline_of,
     writer_session,
 )
 from server.api.routes.scans import to_scan_data
 from server.api.schemas import BindIn, BindOut
 from server.models import BindRow, BuildingRow
-from server.services.binds import bind_scan_count, create_bind, device_client_id, get_bind
+from server.services.binds import BindRequest, bind_scan_count, device_client_id, get_bind
+from server.services.ingest import ingest_bind
 from server.settings import Settings
 
 router = APIRouter(prefix="/v1/binds", tags=["binds"])
 
 
-def bind_out(session: Session, bind: BindRow) -> BindOut:
+def bind_out(session: Session, bind: BindRow, scan_count: int | None = None) -> BindOut:
     building = session.get(BuildingRow, bind.building_id)
     return BindOut(
         id=bind.client_uuid,
@@ -39,7 +41,7 @@ def bind_out(session: Session, bind: BindRow) -> BindOut:
         cluster=bind.cluster,
         orphaned=bind.orphaned,
         device=device_client_id(session, bind=bind),
-        scan_count=bind_scan_count(session, bind=bind),
+        scan_count=scan_count if scan_count is not None else bind_scan_count(session, bind=bind),
         filter_details=bind.filter_details or {},
     )
 
@@ -72,21 +74,25 @@ async def post_bind(
 def _store_bind(
     request: Request, body: BindIn, credentials: BearerCredentials, settings: Settings
 ) -> tuple[BindOut, bool]:
+    bind = BindRequest(
+        client_uuid=body.id,
+        building=body.building,
+        space=body.space,
+        start=body.start,
+        end=body.end,
+        client_id=body.device.client_id,
+        model=body.device.model,
+        scans=to_scan_data(body.scans) if body.scans is not None else None,
+    )
     with writer_session(request, credentials) as (session, user):
-        outcome = create_bind(
+        outcome = ingest_bind(
             session,
+            pipeline=pipeline_of(request),
             user=user,
-            client_uuid=body.id,
-            building=body.building,
-            space=body.space,
-            start=body.start,
-            end=body.end,
-            client_id=body.device.client_id,
-            model=body.device.model,
-            scans=to_scan_data(body.scans) if body.scans is not None else None,
+            request=bind,
             max_seconds=settings.max_bind_seconds,
         )
-        return bind_out(session, outcome.bind), outcome.created
+        return bind_out(session, outcome.bind, outcome.scan_count), outcome.created
 
 
 @router.get("/{bind_id}", response_model=BindOut)

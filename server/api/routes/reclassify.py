@@ -9,9 +9,9 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Path
 
-from server.api.deps import AdminUser, SessionDep
+from server.api.deps import AdminUser, PipelineDep, SessionDep
+from server.errors import Conflict
 from server.services.buildings import get_building
-from server.services.organic import reclassify
 
 router = APIRouter(prefix="/v1/admin", tags=["admin"])
 
@@ -20,12 +20,15 @@ router = APIRouter(prefix="/v1/admin", tags=["admin"])
 def post_reclassify(
     building: Annotated[str, Path(min_length=1, max_length=200)],
     session: SessionDep,
+    pipeline: PipelineDep,
     _admin: AdminUser,
 ) -> dict[str, Any]:
     """Counts: spaces examined, binds, status changes, statuses, fingerprints changed."""
     b = get_building(session, name=building)
+    if pipeline is None:
+        raise Conflict("derived state is switched off on this server", code="derived-state-off")
     try:
-        out = reclassify(session, building=b)
+        out = pipeline.reclassify(session, building=b)
         session.commit()
     except BaseException:
         session.rollback()

@@ -13,7 +13,8 @@ from fastapi.responses import JSONResponse
 
 from server.api.deps import CurrentUser, SessionDep
 from server.api.routes.fingerprints import CACHE_CONTROL, etag_matches, not_modified
-from server.problems import NotFound, Problem
+from server.errors import NotFound
+from server.problems import Problem
 from server.services.buildings import get_building
 from server.services.routes import get_network
 

@@ -9,9 +9,11 @@ import pytest
 from sqlalchemy import select
 
 from server.db import make_sessionmaker
+from server.errors import InvalidInput
 from server.models import BuildingRow, SpaceRow
-from server.problems import InvalidInput
-from server.services.buildings import import_building, load_building
+from server.problems import domain_status
+from server.services.buildings import load_building
+from server.services.ingest import import_building
 
 pytestmark = pytest.mark.usefixtures("no_derived_hooks")
 
@@ -25,7 +27,7 @@ def test_concurrent_first_imports_both_succeed(engine, tiny_building):
         try:
             barrier.wait(5)
             with factory() as s:
-                import_building(s, name="race", building=tiny_building)
+                import_building(s, pipeline=None, name="race", building=tiny_building)
         except BaseException as exc:  # noqa: BLE001 - collected for the assertion
             errors.append(exc)
 
@@ -42,14 +44,14 @@ def test_concurrent_first_imports_both_succeed(engine, tiny_building):
 
 
 def test_surviving_spaces_keep_their_ids_and_moves_follow(session, tiny_building):
-    import_building(session, name="t", building=tiny_building)
+    import_building(session, pipeline=None, name="t", building=tiny_building)
     ids = dict(session.execute(select(SpaceRow.name, SpaceRow.id)).all())
     f1, f2 = tiny_building.floors
     moved = replace(f2, spaces=f2.spaces + (f1.spaces[0],))  # 1-A moves to floor 2
     plan = replace(
         tiny_building, floors=(replace(f1, spaces=f1.spaces[1:], portals=f1.portals[1:]), moved)
     )
-    out = import_building(session, name="t", building=plan)
+    out = import_building(session, pipeline=None, name="t", building=plan)
     assert out.building.plan_version == 2
     ids2 = dict(session.execute(select(SpaceRow.name, SpaceRow.id)).all())
     assert ids2 == ids
@@ -64,7 +66,9 @@ def test_invalid_polygon_is_422_naming_the_space(session, tiny_building):
     f1 = tiny_building.floors[0]
     bad = replace(f1, spaces=(replace(f1.spaces[0], polygon=bow),) + f1.spaces[1:])
     with pytest.raises(InvalidInput) as e:
-        import_building(session, name="t", building=replace(tiny_building, floors=(bad,)))
-    assert e.value.status_code == 422 and "1-A" in e.value.detail
+        import_building(
+            session, pipeline=None, name="t", building=replace(tiny_building, floors=(bad,))
+        )
+    assert domain_status(e.value) == 422 and "1-A" in e.value.detail
     assert e.value.field == "floors.0.spaces.0.polygon"
     assert session.scalars(select(BuildingRow)).all() == []

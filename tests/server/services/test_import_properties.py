@@ -16,8 +16,9 @@ from sqlalchemy import select
 from oil.floorplan.model import Building, Floor, Portal, PortalKind, Space, SpaceCategory
 from server.auth import create_token
 from server.models import BindRow, UserRow
-from server.services.binds import create_bind
-from server.services.buildings import import_building, load_building
+from server.services.binds import BindRequest
+from server.services.buildings import load_building
+from server.services.ingest import import_building, ingest_bind
 from server.services.scans import ReadingData, ScanData
 
 pytestmark = pytest.mark.usefixtures("no_derived_hooks")
@@ -83,7 +84,7 @@ def _same(a: Building, b: Building) -> None:
 @given(plan=buildings())
 def test_store_and_load_is_lossless(session, plan):
     name = f"b{next(_names)}"
-    import_building(session, name=name, building=plan)
+    import_building(session, pipeline=None, name=name, building=plan)
     _same(plan, load_building(session, name=name))
 
 
@@ -91,7 +92,7 @@ def test_store_and_load_is_lossless(session, plan):
 @given(plan=buildings(), data=st.data())
 def test_reimport_orphans_exactly_the_vanished_spaces(session, plan, data):
     name = f"b{next(_names)}"
-    import_building(session, name=name, building=plan)
+    import_building(session, pipeline=None, name=name, building=plan)
     user = session.scalar(select(UserRow).where(UserRow.name == "prop"))
     if user is None:
         create_token(session, name="prop", role="user")
@@ -99,17 +100,20 @@ def test_reimport_orphans_exactly_the_vanished_spaces(session, plan, data):
     names = list(plan.spaces())
     scan = (ScanData(T0, (ReadingData("00:11:22:33:44:55", -50.0),)),)
     for n in names:
-        create_bind(
+        ingest_bind(
             session,
+            pipeline=None,
             user=user,
-            client_uuid=uuid.uuid4(),
-            building=name,
-            space=n,
-            start=T0,
-            end=T0 + timedelta(seconds=1),
-            client_id="d",
-            model="m",
-            scans=scan,
+            request=BindRequest(
+                client_uuid=uuid.uuid4(),
+                building=name,
+                space=n,
+                start=T0,
+                end=T0 + timedelta(seconds=1),
+                client_id="d",
+                model="m",
+                scans=scan,
+            ),
             max_seconds=3600,
         )
     keep = set(data.draw(st.lists(st.sampled_from(names), unique=True, min_size=1)))
@@ -127,10 +131,10 @@ def test_reimport_orphans_exactly_the_vanished_spaces(session, plan, data):
                 )
             )
     smaller = Building(name="h", floors=tuple(floors))
-    out = import_building(session, name=name, building=smaller)
+    out = import_building(session, pipeline=None, name=name, building=smaller)
     assert sorted(s for _, s in out.orphaned_binds) == sorted(set(names) - keep)
     assert out.binds_linked == len(keep)
-    back = import_building(session, name=name, building=plan)
+    back = import_building(session, pipeline=None, name=name, building=plan)
     assert back.orphaned_binds == [] and back.binds_relinked == len(set(names) - keep)
     rows = session.scalars(
         select(BindRow).join(BindRow.building).where(BindRow.building.has(name=name))

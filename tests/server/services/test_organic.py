@@ -9,10 +9,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
+from hypothesis import settings as hypothesis_settings
 from hypothesis import strategies as st
 from sqlalchemy import select
 
+from oil.fingerprint import counts as fpc
 from server.models import (
     BindRow,
     FloorRow,
@@ -21,16 +23,16 @@ from server.models import (
     SpaceRow,
 )
 from server.services import coverage as cov
-from server.services import fingerprints as fps
-from tests.server.conftest import bind_payload
+from server.services import fingerprint_store as fps
+from tests.server.conftest import WrappedPipeline, bind_payload, use_config
 
 
 @pytest.fixture(autouse=True)
 def thesis_filter(monkeypatch):
-    """These tests exercise Algorithm 2 as written (the server's default is "contrast")."""
-    from server.services import organic
-
-    monkeypatch.setattr(organic, "CONFIG", replace(organic.CONFIG, method="thesis"))
+    """These tests exercise Algorithm 2 as written (the server's default is "contrast"):
+    ``OIL_FILTER_METHOD=thesis`` for every settings object built in the test (the app's,
+    and a CLI command's)."""
+    monkeypatch.setenv("OIL_FILTER_METHOD", "thesis")
 
 
 GOOD = {1: -50.0, 2: -60.0, 3: -70.0}
@@ -79,9 +81,9 @@ def assert_consistent(app, *, fixed_point: bool = True) -> None:
             return
         # Statuses are a fixed point of the filter: re-running it changes nothing.
         from server.services.buildings import get_building
-        from server.services.organic import reclassify
 
-        out = reclassify(s, building=get_building(s, name="tiny"))
+        pipeline = getattr(app.state.pipeline, "inner", app.state.pipeline)  # (unwrapped)
+        out = pipeline.reclassify(s, building=get_building(s, name="tiny"))
         s.rollback()
         assert out["changed"] == 0, out
 
@@ -108,9 +110,8 @@ def test_filter_decides_only_the_newest_binds_of_a_busy_space(
     """``max_space_binds``: each examination sees at most the space's newest W binds (so
     per-bind work stays bounded); older binds keep their status and fingerprint share."""
     from oil.organic.bind_filter import BindFilter
-    from server.services import organic
 
-    monkeypatch.setattr(organic, "CONFIG", replace(organic.CONFIG, max_space_binds=3))
+    use_config(app, max_space_binds=3)
     seen: list[int] = []
     examine = BindFilter.examine
 
@@ -138,23 +139,22 @@ def test_new_bind_outside_the_window_is_still_decided(
 ):
     """A window's worth of binds committed after the new bind was inserted: the new bind
     is decided all the same (never left pending), on the cache and on the SQL path."""
-    from server.services import binds as binds_service
-    from server.services import organic
+    from server.organic.pipeline import BindPipeline, BindTransaction
 
     post_bind(body("1-B", GOOD))
-    hooks = binds_service.AFTER_BIND_STORED
-    monkeypatch.setattr(binds_service, "AFTER_BIND_STORED", [])  # stored, not yet examined
+    pipeline = app.state.pipeline
+    app.state.pipeline = None  # stored, not yet examined
     late = post_bind(body("1-A", GOOD)).json()
     post_bind(body("1-A", GOOD, shift=1))  # newer, committed first
-    monkeypatch.setattr(binds_service, "AFTER_BIND_STORED", hooks)
-    if not cached:
-        monkeypatch.setattr(organic, "_CACHE_ENABLED", False)
+    app.state.pipeline = pipeline
+    one = BindPipeline(replace(pipeline.config, max_space_binds=1), cache=cached)
     with app.state.sessionmaker() as s:
         row = s.scalar(select(BindRow).where(BindRow.client_uuid == uuid.UUID(late["id"])))
         assert row.status == "pending"
-        organic.on_bind_stored(s, row, config=replace(organic.CONFIG, max_space_binds=1))
+        tx = BindTransaction(row)
+        one.on_bind_stored(s, tx)
         s.commit()
-        organic.on_bind_committed(s)
+        one.committed(tx)
     assert statuses(app, "1-A")[late["id"]] == "accepted"
 
 
@@ -164,17 +164,14 @@ def test_older_accepted_binds_keep_a_space_bound_when_its_window_is_rejected(
     """Window of 2: 1-A's good bind falls out of the window, and the two binds in it, one
     of them accepted until then, are rejected (each matches a room of floor 2); the good
     bind stays accepted, so 1-A stays bound: a Voronoi site with a live fingerprint."""
-    from server.services import organic
-
-    cfg = replace(
-        organic.CONFIG,
+    use_config(
+        app,
         method="contrast",
         max_space_binds=2,
         support_fraction=0.0,
         local_binds=None,
         radius=0.0,  # neighbours by portal only: floor 2's lone binds stay accepted
     )
-    monkeypatch.setattr(organic, "CONFIG", cfg)
     bad2 = {4: -45.0, 5: -55.0, 6: -65.0}  # a third signature
     good = post_bind(body("1-A", GOOD)).json()
     first = post_bind(body("1-A", BAD)).json()
@@ -214,8 +211,6 @@ def test_two_binds_to_one_space_at_the_same_moment_stay_consistent(
     would see only itself ("one bind: accept") and both would stay accepted."""
     import time
 
-    from server.services import binds
-
     for sp in ("1-B", "1-C"):
         post_bind(body(sp, GOOD))
 
@@ -226,7 +221,7 @@ def test_two_binds_to_one_space_at_the_same_moment_stay_consistent(
     def pause(s, b) -> None:
         time.sleep(0.05)
 
-    monkeypatch.setattr(binds, "AFTER_BIND_STORED", [pause, *binds.AFTER_BIND_STORED, pause])
+    app.state.pipeline = WrappedPipeline(app.state.pipeline, before=pause, after=pause)
     rounds = 3
     ids: list[tuple[str, str]] = []
     for k in range(rounds):
@@ -260,7 +255,7 @@ def test_two_binds_to_one_space_at_the_same_moment_stay_consistent(
 # --------------------------------------------------------------------------- Voronoi
 
 
-@settings(max_examples=60, deadline=None)
+@hypothesis_settings(max_examples=60, deadline=None)
 @given(
     xy=st.lists(
         st.tuples(st.integers(0, 20), st.integers(0, 20)), min_size=1, max_size=25, unique=True
@@ -320,12 +315,12 @@ def test_voronoi_state_that_does_not_fit_is_recomputed():
 
 
 def test_features_average_repeated_readings_and_count_on_the_grid():
-    f = fps.features_from_readings(
-        [1, 1, 2, 2, 2], ["a", "b", "a", "b", "b"], [-60, -70, -62, -72, -74], 2
+    f = fpc.features_from_readings(
+        fpc.Readings([1, 1, 2, 2, 2], ["a", "b", "a", "b", "b"], [-60, -70, -62, -72, -74], 2)
     )
     assert f.mean == {"a": -61.0, "b": -71.5}
-    assert f.counts["a"] == [fps.GRID.index(-62).item(), 1, 0, 1]
-    assert fps.sum_counts([f.counts, f.counts])["a"][1:] == [2, 0, 2]
+    assert f.counts["a"] == [fpc.GRID.index(-62).item(), 1, 0, 1]
+    assert fpc.sum_counts([f.counts, f.counts])["a"][1:] == [2, 0, 2]
 
 
 def test_wrong_floor_bind_is_rejected_by_the_contrast_pipeline(
@@ -334,9 +329,7 @@ def test_wrong_floor_bind_is_rejected_by_the_contrast_pipeline(
     """The contrast context is the whole building (issue 5): a bind heard on floor 2 but
     named as a floor-1 room matches floor 2's accepted binds far better than anything near
     the claimed room, so it is rejected. A floor-only context would have accepted it."""
-    from server.services import organic
-
-    monkeypatch.setattr(organic, "CONFIG", replace(organic.CONFIG, method="contrast"))
+    pipeline = use_config(app, method="contrast")
     for sp in ("1-A", "1-B", "1-C"):
         assert post_bind(body(sp, GOOD)).json()["status"] == "accepted"
     for k in range(2):
@@ -345,7 +338,7 @@ def test_wrong_floor_bind_is_rejected_by_the_contrast_pipeline(
     assert wrong["status"] == "rejected"
     details = wrong["filter_details"]
     assert details["method"] == "contrast" and details["reason"] == "contrast"
-    assert details["score"] > organic.CONFIG.margin
+    assert details["score"] > pipeline.config.margin
     assert statuses(app, "1-A")[wrong["id"]] == "rejected"
     # Kept out of the fingerprint: 1-A's fingerprint is its one good bind.
     with app.state.sessionmaker() as s:

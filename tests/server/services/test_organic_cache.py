@@ -1,4 +1,4 @@
-"""The accepted-bind cache of the bind pipeline (server/services/organic.py): its view is
+"""The accepted-bind cache of the bind pipeline (server/organic/cache.py): its view is
 the database's accepted binds after every bind, also when another process (another
 engine, hence another cache) stored binds in between, and the filter decides the same
 from it as from SQL."""
@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import uuid
 from collections import defaultdict
-from dataclasses import replace
 from datetime import timedelta
 
 import numpy as np
@@ -16,9 +15,9 @@ from fastapi.testclient import TestClient
 from sqlalchemy import select
 
 from server.models import BindFeatureRow, BindRow, BuildingRow, SpaceRow
-from server.services import organic
+from server.organic.statuses import StatusChange, StatusWrites, store_statuses
 from tests.conftest import bearer
-from tests.server.conftest import T0, bind_payload, import_plan
+from tests.server.conftest import T0, WrappedPipeline, bind_payload, examine, import_plan
 
 SPACES = ["1-A", "1-B", "1-C", "1-CORR", "2-HALL"]
 
@@ -69,25 +68,30 @@ def assert_cache_is_the_database(app) -> None:
     space, most recent first) with their stored vectors."""
     with app.state.sessionmaker() as s:
         b = s.scalar(select(BuildingRow).where(BuildingRow.name == "tiny"))
-        cache = organic.building_cache(s, b)
-        assert cache is not None
-        try:
+        with app.state.pipeline.caches.validated(s, b) as cache:
+            assert cache is not None
             assert {k: v for k, v in cache.by_space.items() if v} == _db_accepted(s)
             means = dict(s.execute(select(BindFeatureRow.bind_id, BindFeatureRow.mean)).all())
             for bid, sid in cache.space_of.items():
-                row = cache.mat[cache.row_of[bid]]
+                row = cache.m.mat[cache.row_of[bid]]
                 for ap, v in means[bid].items():
-                    assert row[cache.col[ap]] == pytest.approx(v), (bid, sid, ap)
+                    assert row[cache.m.aps.column(ap)] == pytest.approx(v), (bid, sid, ap)
                 assert int((row > -100).sum()) == len(means[bid])
-        finally:
-            cache.lock.release()
         s.rollback()
 
 
 @pytest.fixture(params=["contrast", "thesis"])
-def method(request, monkeypatch) -> str:
-    monkeypatch.setattr(organic, "CONFIG", replace(organic.CONFIG, method=request.param))
+def method(request) -> str:
     return request.param
+
+
+@pytest.fixture
+def settings(settings, request):
+    """With ``method``: the filter method it names."""
+    if "method" not in request.fixturenames:
+        return settings
+    organic = settings.organic.model_copy(update={"method": request.getfixturevalue("method")})
+    return settings.model_copy(update={"organic": organic})
 
 
 def test_cache_follows_the_database_across_two_processes(imported, app, settings, user_token):
@@ -118,14 +122,12 @@ def test_filter_decides_the_same_from_the_cache_as_from_sql(imported, app, post_
     n_rejected = 0
     with app.state.sessionmaker() as s:
         b = s.scalar(select(BuildingRow).where(BuildingRow.name == "tiny"))
+        pipeline = app.state.pipeline
         for sp in s.scalars(select(SpaceRow).where(SpaceRow.building_id == b.id)):
-            cache = organic.building_cache(s, b)
-            try:
-                cached = organic.examine_space(s, space=sp, config=organic.CONFIG, cache=cache)
-            finally:
-                cache.lock.release()
+            with pipeline.caches.validated(s, b) as cache:
+                cached = examine(s, pipeline, sp, cache=cache)
             s.rollback()
-            sql = organic.examine_space(s, space=sp, config=organic.CONFIG)
+            sql = examine(s, pipeline, sp)
             s.rollback()
             if cached.decision is None or sql.decision is None:
                 assert cached.decision is sql.decision is None
@@ -167,26 +169,32 @@ def test_stream_ends_the_same_with_and_without_the_cache(
     this transaction's writes over the cache, fingerprints) gives the statuses and
     clusters of the SQL-only pipeline, bind by bind (reference: a SQLite database)."""
     from server.main import create_app
+    from server.organic import pipeline as pipeline_module
     from server.settings import Settings
 
     bodies = _stream(24, seed=3)
     calls = {"overlay": 0}
-    orig = organic.examine_space
 
-    def spy(session, **kw):
-        if kw.get("cache") is not None and kw.get("extra"):
-            calls["overlay"] += 1
-        return orig(session, **kw)
+    class Spy(pipeline_module.CacheInputs):
+        def __init__(self, cache, **kw):
+            if kw.get("extra"):
+                calls["overlay"] += 1
+            super().__init__(cache, **kw)
 
-    monkeypatch.setattr(organic, "examine_space", spy)
+    monkeypatch.setattr(pipeline_module, "CacheInputs", Spy)
     app = create_app(settings)
     try:
         cached = _run(app, "", tiny_building, bodies)
     finally:
         app.state.engine.dispose()
     assert calls["overlay"] > 0  # re-examinations ran from the cache
-    monkeypatch.setattr(organic, "_CACHE_ENABLED", False)
-    ref_app = create_app(Settings(database_url=f"sqlite:///{tmp_path / 'ref.db'}"))
+    ref_app = create_app(
+        Settings(
+            database_url=f"sqlite:///{tmp_path / 'ref.db'}",
+            organic=settings.organic.model_copy(update={"cache": False}),
+        )
+    )
+    assert not ref_app.state.pipeline.caches.enabled
     try:
         reference = _run(ref_app, "", tiny_building, bodies)
     finally:
@@ -204,42 +212,31 @@ def test_reexamination_sees_this_transactions_writes_over_the_cache(
     for body in _stream(20, seed=4):
         assert post_bind(body).status_code == 201
     n_pairs = 0
+    pipeline = app.state.pipeline
     with app.state.sessionmaker() as s:
         b = s.scalar(select(BuildingRow).where(BuildingRow.name == "tiny"))
         spaces = {sp.id: sp for sp in s.scalars(select(SpaceRow))}
         accepted = _db_accepted(s)
 
-        def reject_all(sid: int) -> None:
-            organic._store_statuses(
-                s,
-                [
-                    {"id": bid, "status": "rejected", "cluster": 1, "filter_details": {}}
-                    for bid in accepted[sid]
-                ],
-                sid,
+        def reject_all(sid: int) -> StatusWrites:
+            writes = StatusWrites()
+            store_statuses(
+                s, writes, [StatusChange(bid, "rejected", 1, {}) for bid in accepted[sid]], sid
             )
             s.flush()
+            return writes
 
         for sid in accepted:
-            for nid in organic.cached_neighbours(
-                s, space=spaces[sid], radius=organic.CONFIG.radius
-            ):
+            for nid in pipeline.neighbours(s, spaces[sid]):
                 if nid not in accepted:
                     continue
-                cache = organic.building_cache(s, b)
-                reject_all(sid)
-                try:
-                    got = organic.examine_space(
-                        s, space=spaces[nid], config=organic.CONFIG, cache=cache, extra={}
-                    )
-                finally:
-                    cache.lock.release()
+                with pipeline.caches.validated(s, b) as cache:
+                    writes = reject_all(sid)
+                    got = examine(s, pipeline, spaces[nid], cache=cache, writes=writes, extra={})
                 s.rollback()
-                s.info.pop(organic.STATUS_CHANGES, None)
-                reject_all(sid)
-                want = organic.examine_space(s, space=spaces[nid], config=organic.CONFIG)
+                writes = reject_all(sid)
+                want = examine(s, pipeline, spaces[nid], writes=writes)
                 s.rollback()
-                s.info.pop(organic.STATUS_CHANGES, None)
                 a, d = got.decision, want.decision
                 assert a.accepted.tolist() == d.accepted.tolist(), (sid, nid)
                 np.testing.assert_allclose(a.scores, d.scores, atol=1e-9)
@@ -253,14 +250,16 @@ def test_a_building_past_the_bound_is_filtered_from_sql(imported, app, post_bind
     bodies = _stream(8, seed=5)
     for body in bodies[:4]:
         assert post_bind(body).status_code == 201
-    monkeypatch.setattr(organic, "CACHE_MAX_BINDS", 2)
+    caches = app.state.pipeline.caches
+    caches.max_binds = 2  # (as a server started with OIL_FILTER_CACHE_MAX_BINDS=2 now)
     for body in bodies[4:]:
         assert post_bind(body).status_code == 201
     with app.state.sessionmaker() as s:
         b = s.scalar(select(BuildingRow).where(BuildingRow.name == "tiny"))
-        assert organic.building_cache(s, b) is None
-        cache = organic._CACHES[s.get_bind()][b.id]
-        assert cache.n == 0 and cache.version == -1
+        with caches.validated(s, b) as got:
+            assert got is None
+        cache = caches.caches[b.id]
+        assert cache.m.n == 0 and cache.version == -1
         assert s.scalar(select(BindRow.id).where(BindRow.status == "pending")) is None
 
 
@@ -270,45 +269,39 @@ def test_a_reload_keeps_the_rows_of_transactions_in_flight(imported, app, post_b
     that transaction's later look-up (its re-examination) finds it."""
     for body in _stream(6, seed=6):
         assert post_bind(body).status_code == 201
+    caches = app.state.pipeline.caches
     with app.state.sessionmaker() as s:
         b = s.scalar(select(BuildingRow).where(BuildingRow.name == "tiny"))
-        cache = organic.building_cache(s, b)
-        assert cache is not None
-        try:
+        with caches.validated(s, b) as cache:
+            assert cache is not None
             cache.add_fresh(10**9, {"aa:bb:cc:00:01:ff": -42.0})
             cache.version = -1  # as after a half-applied delta
-        finally:
-            cache.lock.release()
         s.rollback()
     with app.state.sessionmaker() as s:
         b = s.scalar(select(BuildingRow).where(BuildingRow.name == "tiny"))
-        cache = organic.building_cache(s, b)
-        assert cache is not None
-        try:
-            row = cache.mat[cache.fresh_rows[10**9]]
-            assert row[cache.col["aa:bb:cc:00:01:ff"]] == -42.0
+        with caches.validated(s, b) as cache:
+            assert cache is not None
+            row = cache.m.mat[cache.fresh_rows[10**9]]
+            assert row[cache.m.aps.column("aa:bb:cc:00:01:ff")] == -42.0
             assert int((row > -100).sum()) == 1
             assert cache.pop_fresh(10**9) is not None and not cache.fresh_means
-        finally:
-            cache.lock.release()
         s.rollback()
     assert_cache_is_the_database(app)
 
 
 def test_a_failed_bind_leaves_no_row_in_the_cache(imported, app, post_bind, monkeypatch):
-    """A hook after the filter fails (a bug: 500): the bind rolls back and its
+    """A step after the filter fails (a bug: 500): the bind rolls back and its
     uncommitted row leaves the cache."""
-    from server.services import binds
-
     for body in _stream(4, seed=7):
         assert post_bind(body).status_code == 201
+    pipeline = app.state.pipeline
 
     def boom(session, bind):
         raise RuntimeError("after the filter")
 
-    monkeypatch.setattr(binds, "AFTER_BIND_STORED", [*binds.AFTER_BIND_STORED, boom])
+    app.state.pipeline = WrappedPipeline(pipeline, after=boom)
     assert post_bind(_stream(5, seed=8)[4]).status_code == 500
     with app.state.sessionmaker() as s:
         b = s.scalar(select(BuildingRow).where(BuildingRow.name == "tiny"))
-        cache = organic._CACHES[s.get_bind()][b.id]
+        cache = pipeline.caches.caches[b.id]
         assert cache.fresh_rows == {} and cache.fresh_means == {}

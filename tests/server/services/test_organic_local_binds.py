@@ -4,7 +4,6 @@ server decides as the science filter ``BindFilter(local_binds=K)`` does on the s
 
 from __future__ import annotations
 
-from dataclasses import replace
 from datetime import timedelta
 
 import numpy as np
@@ -15,8 +14,11 @@ from oil.organic.bind_filter import BindFilter, Binds
 from oil.organic.bind_store import building_neighbours
 from oil.organic.signal_distance import UNHEARD_DBM
 from server.models import BindFeatureRow, BindRow, BuildingRow, SpaceRow
-from server.services import organic
-from tests.server.conftest import T0, bind_payload, import_plan
+from server.organic.config import OrganicConfig
+from server.organic.inputs import CacheInputs
+from server.organic.statuses import StatusWrites
+from server.settings import OrganicSettings
+from tests.server.conftest import T0, bind_payload, examine, import_plan, use_config
 
 GOOD = {1: -50.0, 2: -60.0, 3: -70.0}
 FAR = {7: -40.0, 8: -50.0, 9: -60.0}  # another area's APs altogether
@@ -32,10 +34,8 @@ def body(space: str, aps: dict[int, float], k: int) -> dict:
     )
 
 
-def _use(monkeypatch, **kw) -> organic.OrganicConfig:
-    cfg = replace(organic.CONFIG, method="contrast", **kw)
-    monkeypatch.setattr(organic, "CONFIG", cfg)
-    return cfg
+def _use(app, **kw) -> OrganicConfig:
+    return use_config(app, method="contrast", **kw).config
 
 
 def _spaces(s) -> tuple[BuildingRow, dict[str, SpaceRow]]:
@@ -44,18 +44,22 @@ def _spaces(s) -> tuple[BuildingRow, dict[str, SpaceRow]]:
     return b, {sp.name: sp for sp in rows}
 
 
+def _from_env() -> OrganicConfig:
+    return OrganicConfig.from_settings(OrganicSettings())
+
+
 def test_env_local_binds(monkeypatch):
     monkeypatch.setenv("OIL_FILTER_LOCAL_BINDS", "24")
-    cfg = organic.OrganicConfig.from_env()
+    cfg = _from_env()
     assert cfg.local_binds == 24 and cfg.bind_filter().local_binds == 24
     for off in ("0", "none"):
         monkeypatch.setenv("OIL_FILTER_LOCAL_BINDS", off)
-        assert organic.OrganicConfig.from_env().bind_filter().local_binds is None
+        assert _from_env().bind_filter().local_binds is None
     monkeypatch.setenv("OIL_FILTER_LOCAL_BINDS", "-3")
     with pytest.raises(ValueError, match="OIL_FILTER_LOCAL_BINDS"):
-        organic.OrganicConfig.from_env()
+        _from_env()
     monkeypatch.delenv("OIL_FILTER_LOCAL_BINDS")
-    assert organic.OrganicConfig.from_env().local_binds == organic.OrganicConfig.local_binds
+    assert _from_env().local_binds == OrganicConfig.local_binds == 24
 
 
 def test_neighbours_reach_the_filter_nearest_first_on_both_paths(
@@ -63,7 +67,8 @@ def test_neighbours_reach_the_filter_nearest_first_on_both_paths(
 ):
     """Binds arrive farthest neighbour last (SQL's most-recent-first row order is then far
     to near); both paths hand the filter 1-A's neighbours as neighbour_graph orders them."""
-    cfg = _use(monkeypatch)
+    cfg = _use(app)
+    pipeline = app.state.pipeline
     for k, sp in enumerate(["1-B", "1-B", "1-CORR", "1-C", "1-C", "1-A"]):
         assert post_bind(body(sp, GOOD, k)).status_code == 201
     graph = building_neighbours(tiny_building, radius=cfg.radius)
@@ -73,24 +78,13 @@ def test_neighbours_reach_the_filter_nearest_first_on_both_paths(
         with_binds = set(s.scalars(select(BindRow.space_id).where(BindRow.status == "accepted")))
         checked = 0
         for name, sp in by_name.items():
-            nbr_ids = organic.cached_neighbours(s, space=sp, radius=cfg.radius)
+            nbr_ids = pipeline.neighbours(s, sp)
             assert [name_of[i] for i in nbr_ids] == list(graph[name]), name
-            own = organic._space_binds(s, sp.id, cfg.max_space_binds)
-            _, sql, _ = organic._sql_groups(s, space=sp, own=own, nbr_ids=nbr_ids, config=cfg)
-            cache = organic.building_cache(s, b)
-            try:
-                _, cached, _ = organic._cached_groups(
-                    s,
-                    cache,
-                    space=sp,
-                    own=[(o.id, o.status, o.cluster) for o in own],
-                    new_bind_id=None,
-                    fresh_mean=None,
-                    nbr_ids=nbr_ids,
-                    config=cfg,
-                )
-            finally:
-                cache.lock.release()
+            own = pipeline.sql.own_binds(s, sp.id, cfg.max_space_binds, None)
+            groups = {"space": sp, "own": own, "nbr_ids": nbr_ids, "config": cfg}
+            _, sql, _ = pipeline.sql.groups(s, **groups, writes=StatusWrites())
+            with pipeline.caches.validated(s, b) as cache:
+                _, cached, _ = CacheInputs(cache).groups(s, **groups, writes=StatusWrites())
             want = [n for n in graph[name] if by_name[n].id in with_binds]
             assert [name_of[int(k)] for k in sql] == want, name
             assert [name_of[int(k)] for k in cached] == want, name
@@ -134,7 +128,8 @@ def test_server_decides_as_the_science_filter_with_local_binds(
     (accepted), but with K = 2 the local binds stop at 1-B — the nearest — and it is
     rejected (FAR matches 1-C's binds in the context far better). The server's stored
     statuses and its decisions from the cache and from SQL equal the science filter's."""
-    cfg = _use(monkeypatch, local_binds=k)
+    cfg = _use(app, local_binds=k)
+    pipeline = app.state.pipeline
     stream = [("1-B", GOOD), ("1-B", GOOD), ("1-C", FAR), ("1-C", FAR), ("1-A", GOOD)]
     for i, (sp, aps) in enumerate(stream):
         assert post_bind(body(sp, aps, i)).json()["status"] == "accepted", (i, sp)
@@ -148,24 +143,21 @@ def test_server_decides_as_the_science_filter_with_local_binds(
         want = BindFilter(method="contrast", margin=cfg.margin, local_binds=k).examine(
             "1-A", own, nbrs, context
         )
-        want_st = dict(zip(own.ids, want.accepted.tolist()))
+        want_st = dict(zip(own.ids, want.accepted.tolist(), strict=True))
         stored = dict(
             s.execute(
                 select(BindRow.id, BindRow.status).where(BindRow.space_id == by_name["1-A"].id)
             ).all()
         )
         assert {i: st == "accepted" for i, st in stored.items()} == want_st
-        cache = organic.building_cache(s, b)
-        try:
-            cached = organic.examine_space(s, space=by_name["1-A"], config=cfg, cache=cache)
-        finally:
-            cache.lock.release()
+        with pipeline.caches.validated(s, b) as cache:
+            cached = examine(s, pipeline, by_name["1-A"], cache=cache)
         s.rollback()
-        sql = organic.examine_space(s, space=by_name["1-A"], config=cfg)
+        sql = examine(s, pipeline, by_name["1-A"])
         s.rollback()
     for got in (cached.decision, sql.decision):
-        assert dict(zip(got.ids, got.accepted.tolist())) == want_st
-        by_id = dict(zip(got.ids, got.scores.tolist()))
+        assert dict(zip(got.ids, got.accepted.tolist(), strict=True)) == want_st
+        by_id = dict(zip(got.ids, got.scores.tolist(), strict=True))
         np.testing.assert_allclose([by_id[i] for i in own.ids], want.scores, atol=1e-9)
 
 
@@ -189,5 +181,7 @@ def test_neighbours_at_equal_distance_are_ordered_by_name(app_client, admin_toke
         by_name = {sp.name: sp for sp in rows}
         assert by_name["1-Z"].id < by_name["1-A"].id
         name_of = {sp.id: n for n, sp in by_name.items()}
-        got = organic.neighbours(s, space=by_name["1-M"], radius=20.0)
+        got = app.state.pipeline.plan.neighbours(
+            s, building_id=by_name["1-M"].building_id, space_id=by_name["1-M"].id, radius=20.0
+        )
         assert [name_of[i] for i in got] == ["1-A", "1-Z"]

@@ -114,9 +114,28 @@ def test_lost_race_is_caught_by_the_unique_constraint(
     assert _count(app, BindRow) == 1 and _count(app, ScanRow) == 2  # inline scans rolled back
 
 
-def test_after_bind_stored_hooks_run_in_the_transaction(imported, post_bind, make_bind, app):
-    from server.services import binds
+class _RecordingPipeline:
+    """A pipeline that runs ``on_stored(session, bind)`` and records what the orchestration
+    told it (:mod:`server.services.ingest`)."""
 
+    def __init__(self, on_stored):
+        self.on_stored = on_stored
+        self.events: list[str] = []
+
+    def on_bind_stored(self, session, tx):
+        self.events.append("stored" if session.in_transaction() else "stored-outside")
+        self.on_stored(session, tx.bind)
+
+    def committed(self, tx):
+        self.events.append("committed")
+
+    def rolled_back(self, tx):
+        self.events.append("rolled back")
+
+
+def test_the_pipeline_runs_in_the_transaction_then_hears_the_commit(
+    imported, post_bind, make_bind, app
+):
     seen = []
 
     def accept(session, bind):
@@ -124,27 +143,20 @@ def test_after_bind_stored_hooks_run_in_the_transaction(imported, post_bind, mak
         bind.status, bind.cluster = "accepted", 0
         bind.filter_details = {"hook": "test"}
 
-    binds.AFTER_BIND_STORED.append(accept)
-    try:
-        r = post_bind(make_bind("1-A"))
-    finally:
-        binds.AFTER_BIND_STORED.remove(accept)
-    assert seen == ["1-A"]
+    app.state.pipeline = pipeline = _RecordingPipeline(accept)
+    r = post_bind(make_bind("1-A"))
+    assert seen == ["1-A"] and pipeline.events == ["stored", "committed"]
     assert r.json()["status"] == "accepted" and r.json()["filter_details"] == {"hook": "test"}
 
 
-def test_failing_hook_rolls_everything_back(imported, post_bind, make_bind, app):
-    from server.services import binds
-
+def test_a_failing_pipeline_rolls_everything_back(imported, post_bind, make_bind, app):
     def boom(session, bind):
         raise RuntimeError("filter crashed")
 
-    binds.AFTER_BIND_STORED.append(boom)
-    try:
-        r = post_bind(make_bind("1-A"))
-    finally:
-        binds.AFTER_BIND_STORED.remove(boom)
+    app.state.pipeline = pipeline = _RecordingPipeline(boom)
+    r = post_bind(make_bind("1-A"))
     assert r.status_code == 500
+    assert pipeline.events == ["stored", "rolled back"]
     assert _count(app, BindRow) == 0 and _count(app, ScanRow) == 0
 
 

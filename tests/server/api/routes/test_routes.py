@@ -72,7 +72,7 @@ def test_the_network_is_built_before_the_import_transaction(
     from server.services import buildings, routes
 
     order: list[str] = []
-    build, store_plan = routes.build, buildings._import
+    build, store_plan = routes.build, buildings.store_plan
 
     def spy_build(building):
         order.append("build")
@@ -83,7 +83,7 @@ def test_the_network_is_built_before_the_import_transaction(
         return store_plan(session, **kw)
 
     monkeypatch.setattr(routes, "build", spy_build)
-    monkeypatch.setattr(buildings, "_import", spy_import)
+    monkeypatch.setattr(buildings, "store_plan", spy_import)
     r = app_client.post(
         "/v1/admin/buildings/tiny/floorplan",
         content=dumps_geojson(tiny_building),
