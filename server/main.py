@@ -19,6 +19,7 @@ from server.db import is_sqlite, make_engine, make_sessionmaker, migrate
 from server.middleware import BodySizeLimitMiddleware, RejectNulMiddleware
 from server.organic.pipeline import BindPipeline
 from server.problems import install_problem_handlers
+from server.services.calibration import CalibrationCache
 from server.settings import Settings, get_settings
 
 DESCRIPTION = """\
@@ -57,6 +58,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.pipeline = (
         BindPipeline.from_settings(settings.organic) if settings.derived_state else None
     )
+    app.state.calibration_cache = CalibrationCache()  # per-device-model transforms, §4.4.1
     app.state.engine = engine
     app.state.sessionmaker = make_sessionmaker(engine)
     # Reads on SQLite use deferred transactions on their own engine (WAL snapshot: they

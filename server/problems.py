@@ -131,12 +131,15 @@ async def _http_exception_handler(request: Request, exc: Exception) -> JSONRespo
             title=exc.title,
             field=exc.field,
             errors=exc.errors,
-            headers=exc.headers,
+            headers=dict(exc.headers) if exc.headers else None,
             extra=exc.extra,
         )
     detail = exc.detail if isinstance(exc.detail, str) else _TITLES.get(exc.status_code, "Error")
     return problem_response(
-        exc.status_code, detail=detail, instance=request.url.path, headers=exc.headers
+        exc.status_code,
+        detail=detail,
+        instance=request.url.path,
+        headers=dict(exc.headers) if exc.headers else None,
     )
 
 
@@ -178,7 +181,7 @@ async def _validation_handler(request: Request, exc: Exception) -> JSONResponse:
             }
         )
     first = errors[0] if errors else {"field": None, "message": "invalid input"}
-    detail = f"{first['field']}: {first['message']}" if first["field"] else first["message"]
+    detail = f"{first['field']}: {first['message']}" if first["field"] else str(first["message"])
     return problem_response(
         422, detail=detail, instance=request.url.path, field=first["field"], errors=errors
     )

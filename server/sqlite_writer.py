@@ -183,5 +183,5 @@ class SQLiteWriterQueue:
             finally:
                 self.release(_raw(dbapi_conn))
 
-        dialect.do_commit = _commit  # type: ignore[method-assign]
-        dialect.do_rollback = _rollback  # type: ignore[method-assign]
+        dialect.do_commit = _commit  # type: ignore[method-assign, assignment]
+        dialect.do_rollback = _rollback  # type: ignore[method-assign, assignment]

@@ -148,7 +148,10 @@ class AcceptedCache:
 
     def row(self, bid: int, extra: dict[int, int] | None) -> int:
         r = self.row_of.get(bid)
-        return r if r is not None or extra is None else extra[bid]
+        if r is None:
+            assert extra is not None, bid
+            return extra[bid]
+        return r
 
     def neighbour_rows(
         self,
@@ -256,7 +259,7 @@ class CacheRegistry:
             if cache.version > version:
                 # Another floor's bind committed between our version read and the cache
                 # lock (PostgreSQL, READ COMMITTED): its commit is visible now, read again.
-                version = conn.scalar(q.VERSION, {"bid": bid})
+                version = int(conn.scalar(q.VERSION, {"bid": bid}) or 0)
             if cache.m.n > self.max_binds:  # grown past the bound: reload (or give up)
                 cache.version = -1
             if cache.version == version:

@@ -106,13 +106,14 @@ def finish(
         outcome.fingerprint_version = version
     else:
         write_deferred(session, writes)  # no accepted set changed: written without a stamp
-    _update_coverage(session, to_rebuild, bound_changes, outcome)
+    _update_coverage(session, plan, to_rebuild, bound_changes, outcome)
     writes.log.clear()  # no accepted set changed: nothing to stamp
     return outcome
 
 
 def _update_coverage(
     session: Session,
+    plan: PlanMemo,
     to_rebuild: dict[int, SpaceRow],
     bound_changes: dict[int, tuple[bool, bool]],
     outcome: Outcome,
@@ -126,7 +127,10 @@ def _update_coverage(
     for fid, (up, down) in by_floor.items():
         floor = session.get(FloorRow, fid)
         assert floor is not None
-        if cov.update_floor(session, floor=floor, became_bound=up, became_unbound=down):
+        spaces = plan.floor_spaces(session, floor)
+        if cov.update_floor(
+            session, floor=floor, became_bound=up, became_unbound=down, spaces=spaces
+        ):
             outcome.coverage_floors.append(fid)
 
 

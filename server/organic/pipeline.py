@@ -286,13 +286,13 @@ class BindPipeline:
         statuses = select(BindRow.id, BindRow.status).where(BindRow.building_id == building.id)
         before = dict(session.execute(statuses).all())
         space_ids = sorted(
-            set(
-                session.scalars(
-                    select(BindRow.space_id)
-                    .where(BindRow.building_id == building.id, BindRow.space_id.is_not(None))
-                    .distinct()
-                )
+            sid
+            for sid in session.scalars(
+                select(BindRow.space_id)
+                .where(BindRow.building_id == building.id, BindRow.space_id.is_not(None))
+                .distinct()
             )
+            if sid is not None
         )
         self._examine_all(session, writes, space_ids, config)
         session.flush()
@@ -319,14 +319,16 @@ class BindPipeline:
         and each floor's Voronoi diagram recomputed."""
         writes = StatusWrites()
         floors = lock_building(session, building=building)
-        pending = set(
-            session.scalars(
+        pending = {
+            sid
+            for sid in session.scalars(
                 select(BindRow.space_id).where(
                     BindRow.building_id == building.id,
                     BindRow.space_id.is_not(None),
                     BindRow.status == "pending",
                 )
             )
-        )
+            if sid is not None
+        }
         self._examine_all(session, writes, sorted(pending), self.config)
         return rebuild_building(session, writes=writes, building=building, floors=floors)

@@ -15,8 +15,9 @@ from typing import Any
 from sqlalchemy.orm import Session
 
 from oil.organic.bind_store import neighbour_graph
-from server.models import BuildingRow
+from server.models import BuildingRow, FloorRow
 from server.organic import queries as q
+from server.services.coverage import FloorSpaces, floor_spaces
 
 
 class PlanMemo:
@@ -61,6 +62,15 @@ class PlanMemo:
             ("floor_names",),
             building_id,
             lambda: dict(session.connection().execute(q.FLOOR_NAMES, {"bid": building_id}).all()),
+        )
+
+    def floor_spaces(self, session: Session, floor: FloorRow) -> FloorSpaces:
+        """The floor's accessible spaces, names and centroids (coverage's sites)."""
+        return self.get(
+            session,
+            ("floor_spaces", floor.id),
+            floor.building_id,
+            lambda: floor_spaces(session, floor_id=floor.id),
         )
 
     def floors(self, session: Session, building_id: int) -> list[int]:

@@ -11,6 +11,7 @@ from server.models import (
     OrganicBuildingStateRow,
     PortalRow,
     SpaceRow,
+    table,
 )
 
 # ------------------------------------------------------------------------ the plan
@@ -73,7 +74,7 @@ ACCEPTED_BEFORE = (
 )
 
 # ------------------------------------------------------------------------ statuses
-_BT = BindRow.__table__
+_BT = table(BindRow)
 SET_STATUS = (
     update(_BT)
     .where(_BT.c.id == bindparam("b_id"))

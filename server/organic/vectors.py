@@ -63,10 +63,10 @@ class VectorStore:
             if len(self._by_uuid) + len(miss) > self.max_vectors:
                 self._by_uuid.clear()
         for bid, u in miss.items():
-            m = got.get(bid)
-            if m is None:  # a bind stored before features existed: compute them now
-                m = bind_features(session, bind=_bind(session, bid)).mean
-            out[bid] = self.aps.vector(m)
+            mean = got.get(bid)
+            if mean is None:  # a bind stored before features existed: compute them now
+                mean = bind_features(session, bind=_bind(session, bid)).mean
+            out[bid] = self.aps.vector(mean)
             if bid != fresh:
                 self._by_uuid[u] = out[bid]
         return out
@@ -85,7 +85,9 @@ class VectorStore:
         self, session: Session, space_id: int, window: int, fresh: int | None = None
     ) -> list[OwnBind]:
         """The ``window`` newest binds of a space, oldest first, as plain records."""
-        rows = session.connection().execute(q.SPACE_BINDS, {"sid": space_id, "w": window}).all()
+        rows = list(
+            session.connection().execute(q.SPACE_BINDS, {"sid": space_id, "w": window}).all()
+        )
         rows.reverse()
         means = self.means(session, [(r[0], r[3]) for r in rows], fresh)
         return [OwnBind(bid, status, cluster, means[bid]) for bid, status, cluster, _ in rows]
@@ -100,9 +102,9 @@ class VectorStore:
             return {}
         rows = session.connection().execute(q.ACCEPTED, {"ids": list(space_ids)}).all()
         picked: dict[int, list[tuple[int, Any]]] = defaultdict(list)
-        for sid, bid, u in rows:
-            if len(picked[sid]) < per_space:
-                picked[sid].append((bid, u))
+        for sid, bid, u in rows:  # (space_id is not NULL: selected by it)
+            if len(picked[sid]) < per_space:  # type: ignore[index]
+                picked[sid].append((bid, u))  # type: ignore[index]
         order = [sid for sid in dict.fromkeys(space_ids) if sid in picked]
         means = self.means(session, [r for sid in order for r in picked[sid]])
         return {sid: [(bid, means[bid]) for bid, _ in picked[sid]] for sid in order}

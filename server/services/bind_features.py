@@ -11,9 +11,9 @@ from sqlalchemy import insert, select
 from sqlalchemy.orm import Session
 
 from oil.fingerprint.counts import Features, Readings, features_from_readings
-from server.models import BindFeatureRow, BindRow, BindScanRow, ReadingRow
+from server.models import BindFeatureRow, BindRow, BindScanRow, ReadingRow, table
 
-_INSERT_FEATURES = insert(BindFeatureRow.__table__)
+_INSERT_FEATURES = insert(table(BindFeatureRow))
 
 
 def new_bind_features(session: Session, *, bind_id: int, readings: Readings | None) -> Features:

@@ -26,6 +26,7 @@ from server.models import (
     DeviceRow,
     SpaceRow,
     UserRow,
+    table,
     utcnow,
 )
 from server.services.scans import ScanData, add_scans, get_or_create_device, scans_in_interval
@@ -58,8 +59,8 @@ class BindOutcome:
 
 
 _Q_BIND_ID = select(BindRow.id).where(BindRow.client_uuid == bindparam("u"))
-_INSERT_BIND = insert(BindRow.__table__).returning(BindRow.__table__.c.id)
-_INSERT_BIND_SCANS = insert(BindScanRow.__table__)
+_INSERT_BIND = insert(table(BindRow)).returning(table(BindRow).c.id)
+_INSERT_BIND_SCANS = insert(table(BindScanRow))
 
 
 def find_bind(session: Session, *, client_uuid: uuid.UUID) -> BindRow | None:

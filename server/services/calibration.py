@@ -131,7 +131,7 @@ def compute_calibration(
 ) -> dict[str, Any]:
     """The calibration document of ``building`` from its accepted binds (see module doc)."""
     rows = session.execute(_Q_ACCEPTED, {"bid": building.id}).all()
-    contrib = _contributions(session, rows)
+    contrib = _contributions(session, list(rows))
     used = [(r, c) for r, c in zip(rows, contrib, strict=True) if c is not None]
     names = sorted({r.model or "unknown" for r, _ in used})
     model_of = {m: j for j, m in enumerate(names)}
@@ -180,7 +180,7 @@ def compute_calibration(
             "beta": c.beta if c is not None else 1.0,
             "alpha": c.alpha if c is not None else 0.0,
             "calibrated": c is not None,
-            "n_pairs": cal.pairs_[name],
+            "n_pairs": cal.pairs_[name],  # type: ignore[attr-defined]  # (set by the fit)
             "n_binds": binds_of.get(name, 0),
             "residual_db": None if not np.isfinite(res) else round(float(res), 3),
         }

@@ -101,13 +101,15 @@ def update_floor(
     floor: FloorRow,
     became_bound: Iterable[str] = (),
     became_unbound: Iterable[str] = (),
+    spaces: FloorSpaces | None = None,
 ) -> bool:
-    """Apply bound/unbound changes of the floor's spaces incrementally; bump the version."""
+    """Apply bound/unbound changes of the floor's spaces incrementally; bump the version.
+    ``spaces``: the floor's :func:`floor_spaces` if known (a function of the plan)."""
     became_bound, became_unbound = list(became_bound), list(became_unbound)
     if not became_bound and not became_unbound:
         return False
     st = _state(session, floor)
-    sp = floor_spaces(session, floor_id=floor.id)
+    sp = spaces if spaces is not None else floor_spaces(session, floor_id=floor.id)
     vor = st.voronoi or {}
     if set(vor.get("site") or {}) != set(sp.names) or not vor:  # no state yet, or a new plan
         return recompute_floor(session, floor=floor, bound=bound_spaces(session, floor.id))

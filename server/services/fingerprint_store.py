@@ -20,6 +20,7 @@ from server.models import (
     FingerprintApRow,
     SpaceFingerprintRow,
     SpaceRow,
+    table,
     utcnow,
 )
 
@@ -44,7 +45,7 @@ _Q_FP_CORE = select(_FP.id, _FP.aps, _FP.n_scans, _FP.n_binds, _FP.removed).wher
 )
 
 
-_FPT = SpaceFingerprintRow.__table__
+_FPT = table(SpaceFingerprintRow)
 _Q_FP_ADD = (
     update(_FPT)
     .where(_FPT.c.id == bindparam("fp"))
@@ -134,7 +135,7 @@ def store_fingerprint(
     ``row``: the space's current row if already loaded (None: known to have none).
     Returns whether anything changed (only then is the row stamped with ``version``).
     """
-    if row is False:
+    if row is False or row is True:
         row = current_fingerprint(session, space=space)
     removed = n_binds == 0
     if row is None:

@@ -13,7 +13,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 from sqlalchemy.orm.util import identity_key
 
-from server.models import FloorRow, OrganicBuildingStateRow, OrganicFloorStateRow, utcnow
+from server.models import FloorRow, OrganicBuildingStateRow, OrganicFloorStateRow, table, utcnow
 
 
 def building_state(
@@ -83,7 +83,7 @@ def lock_floor_state(session: Session, *, floor_id: int) -> None:
         floor_state(session, floor=floor, lock=True)
 
 
-_FST = OrganicFloorStateRow.__table__
+_FST = table(OrganicFloorStateRow)
 _Q_FLOOR_VERSION = (
     update(_FST)
     .where(_FST.c.floor_id == bindparam("fid"))
@@ -100,7 +100,7 @@ def set_floor_fingerprint_version(session: Session, *, floor_id: int, version: i
     session.connection().execute(_Q_FLOOR_VERSION, {"fid": floor_id, "v": version, "now": utcnow()})
 
 
-_BST = OrganicBuildingStateRow.__table__
+_BST = table(OrganicBuildingStateRow)
 #: Prebuilt Core statements (bound parameters, compiled once; no ORM bulk-update path).
 _Q_NEXT_VERSION = (
     update(_BST)

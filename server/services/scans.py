@@ -11,7 +11,7 @@ from sqlalchemy.dialects.postgresql import ARRAY
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from server.models import DeviceRow, ReadingRow, ScanRow, UserRow, utcnow
+from server.models import DeviceRow, ReadingRow, ScanRow, UserRow, table, utcnow
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,10 +53,8 @@ def get_or_create_device(
     return device
 
 
-_INSERT_SCANS = insert(ScanRow.__table__).returning(
-    ScanRow.__table__.c.id, sort_by_parameter_order=True
-)
-_INSERT_READINGS = insert(ReadingRow.__table__)
+_INSERT_SCANS = insert(table(ScanRow)).returning(table(ScanRow).c.id, sort_by_parameter_order=True)
+_INSERT_READINGS = insert(table(ReadingRow))
 _READING_COLS = ("scan_id", "bssid", "rssi", "frequency")
 #: PostgreSQL: all of a request's readings in one statement, one array per column
 #: (``INSERT ... SELECT * FROM unnest(...)``): an executemany costs the driver a round of
@@ -71,7 +69,7 @@ _READINGS_UNNEST = (
     .table_valued(*_READING_COLS)
     .render_derived()
 )
-_INSERT_READINGS_PG = insert(ReadingRow.__table__).from_select(
+_INSERT_READINGS_PG = insert(table(ReadingRow)).from_select(
     list(_READING_COLS), select(*(_READINGS_UNNEST.c[c] for c in _READING_COLS))
 )
 

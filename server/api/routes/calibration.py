@@ -86,9 +86,7 @@ def get_calibration(
     current = svc.etag(b, version, slope)
     if etag_matches(request, current):
         return not_modified(current)
-    cache = getattr(request.app.state, "calibration_cache", None)
-    if cache is None:
-        cache = request.app.state.calibration_cache = svc.CalibrationCache()
+    cache = request.app.state.calibration_cache  # built in create_app
     served = svc.building_calibration(
         session, building=b, version=version, cache=cache, slope=slope
     )

@@ -1,0 +1,86 @@
+"""One settings object, one error model: what server/ reads and raises."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+from server.errors import Conflict, DomainError, InvalidInput, NotFound
+from server.problems import domain_status
+from server.settings import OrganicSettings, Settings
+
+SERVER = Path(__file__).resolve().parents[2] / "server"
+
+
+def test_filter_settings_are_read_from_oil_filter_variables(monkeypatch):
+    monkeypatch.setenv("OIL_FILTER_METHOD", "thesis")
+    monkeypatch.setenv("OIL_FILTER_D_STAR", "9.5")
+    monkeypatch.setenv("OIL_FILTER_CACHE", "0")
+    monkeypatch.setenv("OIL_DERIVED_STATE", "false")
+    s = Settings()
+    assert s.organic.method == "thesis" and s.organic.d_star == 9.5
+    assert s.organic.cache is False and s.derived_state is False
+    monkeypatch.setenv("OIL_FILTER_METHOD", "nonsense")
+    with pytest.raises(ValueError, match="method"):
+        OrganicSettings()
+
+
+def test_derived_state_off_means_no_pipeline(settings, app, imported, admin_token, auth):
+    from fastapi.testclient import TestClient
+
+    from server.main import create_app
+
+    assert app.state.pipeline is not None  # the default: derived state on
+    off = create_app(settings.model_copy(update={"derived_state": False}))
+    try:
+        assert off.state.pipeline is None
+        with TestClient(off) as c:
+            r = c.post("/v1/admin/buildings/tiny/reclassify", headers=auth(admin_token))
+        assert r.status_code == 409 and r.json()["type"] == "urn:oil:problem:derived-state-off"
+    finally:
+        off.state.engine.dispose()
+
+
+def test_domain_errors_map_to_their_status():
+    assert [domain_status(e("x")) for e in (NotFound, Conflict, InvalidInput)] == [404, 409, 422]
+    assert domain_status(DomainError("x")) == 400
+    err = InvalidInput("bad", field="body.space")
+    assert err.errors == [{"field": "body.space", "message": "bad", "code": "validation"}]
+
+
+def _calls(tree: ast.AST) -> set[str]:
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and node.attr in ("environ", "getenv", "info"):
+            base = node.value
+            names.add(f"{getattr(base, 'id', getattr(base, 'attr', '?'))}.{node.attr}")
+    return names
+
+
+def test_no_environment_read_nor_session_info_outside_settings():
+    """Every OIL_* variable is read in server/settings.py; no session.info side channel."""
+    found = {}
+    for path in SERVER.rglob("*.py"):
+        if path.name == "settings.py":
+            continue
+        hits = _calls(ast.parse(path.read_text())) & {"os.environ", "os.getenv", "session.info"}
+        if hits:
+            found[str(path.relative_to(SERVER))] = sorted(hits)
+    assert found == {}
+
+
+def test_services_import_nothing_from_the_http_layer():
+    for pkg in ("services", "organic"):
+        for path in (SERVER / pkg).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.ImportFrom | ast.Import):
+                    mods = (
+                        [node.module or ""]
+                        if isinstance(node, ast.ImportFrom)
+                        else [a.name for a in node.names]
+                    )
+                    for m in mods:
+                        assert not m.startswith(("fastapi", "starlette", "server.api")), (path, m)
+                        assert m != "server.problems", path
