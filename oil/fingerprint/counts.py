@@ -34,7 +34,7 @@ def trim(row: np.ndarray) -> list[int]:
 
 
 def untrim(enc: Sequence[int], n_bins: int = GRID.n_bins) -> np.ndarray:
-    """The dense count row of a trimmed one.
+    """The dense count row of a trimmed one (ValueError if it does not fit the grid).
 
     >>> untrim([2, 2, 0, 1], 6).tolist()
     [0, 0, 2, 0, 1, 0]
@@ -42,6 +42,8 @@ def untrim(enc: Sequence[int], n_bins: int = GRID.n_bins) -> np.ndarray:
     row = np.zeros(n_bins, dtype=np.int64)
     lo = int(enc[0])
     vals = np.asarray(enc[1:], dtype=np.int64)
+    if lo < 0 or lo + len(vals) > n_bins:
+        raise ValueError(f"AP counts {list(enc[:3])}... do not fit a grid of {n_bins} bins")
     row[lo : lo + len(vals)] = vals
     return row
 

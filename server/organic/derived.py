@@ -17,6 +17,7 @@ from sqlalchemy.orm import Session
 
 from oil.fingerprint.counts import Features
 from server.models import BuildingRow, FloorRow, SpaceRow
+from server.organic.diagrams import Diagram, DiagramMemo, update_floor
 from server.organic.plan import PlanMemo
 from server.organic.statuses import StatusLog, StatusWrites, stamp, write_deferred
 from server.services import coverage as cov
@@ -30,6 +31,8 @@ class Outcome:
     fingerprints_changed: list[str] = field(default_factory=list)
     fingerprint_version: int = 0
     coverage_floors: list[int] = field(default_factory=list)
+    #: the floors' new diagrams, for the pipeline's memo once the bind has committed
+    diagrams: list[Diagram] = field(default_factory=list)
     #: ``{bind id: (space id, status)}`` written and stamped with ``fingerprint_version``
     status_changes: StatusLog = field(default_factory=dict)
 
@@ -78,6 +81,7 @@ def finish(
     session: Session,
     *,
     plan: PlanMemo,
+    diagrams: DiagramMemo,
     writes: StatusWrites,
     building_id: int,
     to_rebuild: dict[int, SpaceRow],
@@ -106,7 +110,7 @@ def finish(
         outcome.fingerprint_version = version
     else:
         write_deferred(session, writes)  # no accepted set changed: written without a stamp
-    _update_coverage(session, plan, to_rebuild, bound_changes, outcome)
+    _update_coverage(session, plan, diagrams, to_rebuild, bound_changes, outcome)
     writes.log.clear()  # no accepted set changed: nothing to stamp
     return outcome
 
@@ -114,6 +118,7 @@ def finish(
 def _update_coverage(
     session: Session,
     plan: PlanMemo,
+    diagrams: DiagramMemo,
     to_rebuild: dict[int, SpaceRow],
     bound_changes: dict[int, tuple[bool, bool]],
     outcome: Outcome,
@@ -127,11 +132,19 @@ def _update_coverage(
     for fid, (up, down) in by_floor.items():
         floor = session.get(FloorRow, fid)
         assert floor is not None
-        spaces = plan.floor_spaces(session, floor)
-        if cov.update_floor(
-            session, floor=floor, became_bound=up, became_unbound=down, spaces=spaces
-        ):
+        building = session.get(BuildingRow, floor.building_id)
+        new = update_floor(
+            session,
+            memo=diagrams,
+            floor=floor,
+            spaces=plan.floor_spaces(session, floor),
+            plan_version=building.plan_version if building is not None else -1,
+            became_bound=up,
+            became_unbound=down,
+        )
+        if new is not None:
             outcome.coverage_floors.append(fid)
+            outcome.diagrams.append(new)
 
 
 def lock_building(session: Session, *, building: BuildingRow) -> list[FloorRow]:

@@ -38,6 +38,7 @@ from server.organic import queries as q
 from server.organic.cache import AcceptedCache, CacheRegistry
 from server.organic.config import OrganicConfig
 from server.organic.derived import Outcome, finish, lock_building, rebuild_building
+from server.organic.diagrams import DiagramMemo
 from server.organic.examine import Examined, examine_space
 from server.organic.inputs import CacheInputs, FilterInputs, SqlInputs
 from server.organic.plan import PlanMemo
@@ -93,6 +94,7 @@ class BindPipeline:
     ) -> None:
         self.config = config
         self.plan = PlanMemo()
+        self.diagrams = DiagramMemo()
         self.vectors = VectorStore()
         self.caches = CacheRegistry(enabled=cache, max_binds=cache_max_binds)
         self.sql = SqlInputs(self.vectors, self.plan)
@@ -133,6 +135,7 @@ class BindPipeline:
         finish(
             session,
             plan=self.plan,
+            diagrams=self.diagrams,
             writes=tx.writes,
             building_id=bind.building_id,
             to_rebuild=to_rebuild,
@@ -227,8 +230,11 @@ class BindPipeline:
     def committed(self, tx: BindTransaction) -> None:
         """After the bind's commit: its accepted-set changes go into the cache, if the
         cache is at the version just before this transaction's (else the next bind
-        fetches them). Never raises for the bind's sake: the bind is stored."""
+        fetches them); its floors' new Voronoi diagrams go into the memo. Never raises for
+        the bind's sake: the bind is stored."""
         tx.fresh = None
+        for d in tx.outcome.diagrams if tx.outcome is not None else ():
+            self.diagrams.put(d)
         up, tx.pending = tx.pending, None
         if up is None:
             return

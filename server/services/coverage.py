@@ -22,11 +22,21 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from sqlalchemy import select
+from sqlalchemy import bindparam, select, update
 from sqlalchemy.orm import Session
+from sqlalchemy.orm.attributes import set_committed_value
+from sqlalchemy.orm.util import identity_key
 
 from oil.organic.voronoi import VoronoiFloor
-from server.models import BindRow, BuildingRow, FloorRow, OrganicFloorStateRow, SpaceRow, utcnow
+from server.models import (
+    BindRow,
+    BuildingRow,
+    FloorRow,
+    OrganicFloorStateRow,
+    SpaceRow,
+    table,
+    utcnow,
+)
 from server.services.organic_state import floor_state
 
 
@@ -127,6 +137,34 @@ def update_floor(
     st.coverage_version = (st.coverage_version or 0) + 1
     st.updated_at = utcnow()
     return True
+
+
+_FST = table(OrganicFloorStateRow)
+_Q_COVERAGE_VERSION = select(_FST.c.coverage_version).where(_FST.c.floor_id == bindparam("fid"))
+_Q_WRITE_DIAGRAM = (
+    update(_FST)
+    .where(_FST.c.floor_id == bindparam("fid"))
+    .values(voronoi=bindparam("vor"), coverage_version=bindparam("v"), updated_at=bindparam("now"))
+)
+
+
+def coverage_version(session: Session, *, floor_id: int) -> int | None:
+    """The floor's coverage version (None: no state row), without loading its diagram."""
+    v = session.connection().scalar(_Q_COVERAGE_VERSION, {"fid": floor_id})
+    return None if v is None else int(v)
+
+
+def write_diagram(session: Session, *, floor_id: int, diagram: VoronoiFloor, version: int) -> None:
+    """Store the floor's diagram at ``version`` (one UPDATE; a state row in the session
+    gets the values as committed state, its other pending changes kept)."""
+    state = diagram.to_state()
+    session.connection().execute(
+        _Q_WRITE_DIAGRAM, {"fid": floor_id, "vor": state, "v": version, "now": utcnow()}
+    )
+    row = session.identity_map.get(identity_key(OrganicFloorStateRow, floor_id))
+    if row is not None:
+        set_committed_value(row, "voronoi", state)
+        set_committed_value(row, "coverage_version", version)
 
 
 def recompute_floor(session: Session, *, floor: FloorRow, bound: Iterable[str]) -> bool:
