@@ -22,11 +22,22 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from sqlalchemy import select
+from sqlalchemy import bindparam, select, update
 from sqlalchemy.orm import Session
+from sqlalchemy.orm.attributes import set_committed_value
+from sqlalchemy.orm.util import identity_key
 
 from oil.organic.voronoi import VoronoiFloor
-from server.models import BindRow, BuildingRow, FloorRow, OrganicFloorStateRow, SpaceRow, utcnow
+from server.models import (
+    BindRow,
+    BuildingRow,
+    FloorRow,
+    OrganicFloorStateRow,
+    SpaceRow,
+    table,
+    utcnow,
+)
+from server.services.organic_state import floor_state
 
 
 @dataclass(frozen=True)
@@ -91,8 +102,6 @@ def bound_spaces(session: Session, floor_id: int) -> set[str]:
 
 
 def _state(session: Session, floor: FloorRow) -> OrganicFloorStateRow:
-    from server.services.fingerprints import floor_state
-
     return floor_state(session, floor=floor)
 
 
@@ -102,13 +111,15 @@ def update_floor(
     floor: FloorRow,
     became_bound: Iterable[str] = (),
     became_unbound: Iterable[str] = (),
+    spaces: FloorSpaces | None = None,
 ) -> bool:
-    """Apply bound/unbound changes of the floor's spaces incrementally; bump the version."""
+    """Apply bound/unbound changes of the floor's spaces incrementally; bump the version.
+    ``spaces``: the floor's :func:`floor_spaces` if known (a function of the plan)."""
     became_bound, became_unbound = list(became_bound), list(became_unbound)
     if not became_bound and not became_unbound:
         return False
     st = _state(session, floor)
-    sp = floor_spaces(session, floor_id=floor.id)
+    sp = spaces if spaces is not None else floor_spaces(session, floor_id=floor.id)
     vor = st.voronoi or {}
     if set(vor.get("site") or {}) != set(sp.names) or not vor:  # no state yet, or a new plan
         return recompute_floor(session, floor=floor, bound=bound_spaces(session, floor.id))
@@ -126,6 +137,34 @@ def update_floor(
     st.coverage_version = (st.coverage_version or 0) + 1
     st.updated_at = utcnow()
     return True
+
+
+_FST = table(OrganicFloorStateRow)
+_Q_COVERAGE_VERSION = select(_FST.c.coverage_version).where(_FST.c.floor_id == bindparam("fid"))
+_Q_WRITE_DIAGRAM = (
+    update(_FST)
+    .where(_FST.c.floor_id == bindparam("fid"))
+    .values(voronoi=bindparam("vor"), coverage_version=bindparam("v"), updated_at=bindparam("now"))
+)
+
+
+def coverage_version(session: Session, *, floor_id: int) -> int | None:
+    """The floor's coverage version (None: no state row), without loading its diagram."""
+    v = session.connection().scalar(_Q_COVERAGE_VERSION, {"fid": floor_id})
+    return None if v is None else int(v)
+
+
+def write_diagram(session: Session, *, floor_id: int, diagram: VoronoiFloor, version: int) -> None:
+    """Store the floor's diagram at ``version`` (one UPDATE; a state row in the session
+    gets the values as committed state, its other pending changes kept)."""
+    state = diagram.to_state()
+    session.connection().execute(
+        _Q_WRITE_DIAGRAM, {"fid": floor_id, "vor": state, "v": version, "now": utcnow()}
+    )
+    row = session.identity_map.get(identity_key(OrganicFloorStateRow, floor_id))
+    if row is not None:
+        set_committed_value(row, "voronoi", state)
+        set_committed_value(row, "coverage_version", version)
 
 
 def recompute_floor(session: Session, *, floor: FloorRow, bound: Iterable[str]) -> bool:
