@@ -1,0 +1,440 @@
+"""Sparse HMM decoders in log space (thesis §8.3.1).
+
+The route-network HMM has N states but only a handful of allowed moves per state, so every
+algorithm here works on the stored entries of a sparse transition matrix: one step costs
+O(nnz), never O(N^2), and there is no Python loop over states (loops run over time only).
+
+Conventions, shared by every function:
+
+- ``log_prior`` (N,): log p(x_1), the distribution of the state at the *first* observation
+  (as in hmmlearn's ``startprob_``); a caller with a prior over an earlier state x_0 pushes it
+  through its first transition itself.
+- ``log_trans`` (N, N) ``scipy.sparse`` CSR: ``data`` = log p(x_t = j | x_{t-1} = i) in row i,
+  column j; the *stored* entries are the allowed moves (an explicit 0.0 is a move of
+  probability one). Rows may sum to less than one: the missing mass is the thesis's dead-end
+  state (Eqs. 8.4-8.5), which emits nothing and is never decoded. Any function also accepts a
+  prepared :class:`Transitions` (build it once with :func:`prepare` and reuse it), or a
+  sequence of T-1 of either, one per step, for motion-dependent transitions (Eq. 8.2: the
+  transition into step t is ``log_trans[t-1]``).
+- ``log_emis`` (T, N): log p(z_t | x_t); ``-inf`` marks an impossible state.
+
+Max-plus step (Viterbi): for every stored entry (i -> j) the candidate ``delta[i] + log p``;
+entries are kept in column (destination) order, so ``np.maximum.reduceat`` gives each
+destination's best and the first entry equal to it is the back-pointer.
+Sum-product step (forward): ``P^T alpha`` with P = exp(log_trans) as a CSR of the transpose
+(the CSC arrays read as CSR), in scaled probability space.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+from scipy import sparse
+
+__all__ = [
+    "DecodeResult",
+    "OnlineDecoder",
+    "Transitions",
+    "forward",
+    "forward_backward",
+    "fixed_lag",
+    "k_best",
+    "prepare",
+    "viterbi",
+]
+
+NEG_INF = -np.inf
+
+
+@dataclass(frozen=True)
+class DecodeResult:
+    """A decoded state path and its joint log-probability log p(x_{1:T}, z_{1:T}).
+
+    ``gap`` is the log-score margin: for the best of :func:`k_best` its margin over the
+    runner-up (the thesis's confidence measure, §8.3.1), for the others how far they are
+    behind the best; ``nan`` when not computed. A path with ``log_score == -inf`` means no
+    state sequence is compatible with the observations ("no match", not an exception).
+    """
+
+    states: np.ndarray  # (T,) int
+    log_score: float
+    gap: float = float("nan")
+
+
+@dataclass(frozen=True, eq=False)
+class Transitions:
+    """A sparse log-transition matrix prepared for O(nnz) max-plus and sum-product steps.
+
+    Entries are stored in column order (CSC): ``src[e]`` is the source of entry e,
+    ``log_p[e]`` its log-probability; the non-empty columns are ``dest`` with their entries
+    starting at ``starts``; ``seg[e]`` is the index in ``dest`` of entry e's column.
+    """
+
+    n: int
+    src: np.ndarray  # (nnz,) int32
+    log_p: np.ndarray  # (nnz,) float64
+    indptr: np.ndarray  # (N+1,) CSC column pointer
+    starts: np.ndarray  # (S,) start of each non-empty column's entries
+    dest: np.ndarray  # (S,) the non-empty columns
+    seg: np.ndarray  # (nnz,) int32, position in ``dest`` of each entry's column
+    _csr: sparse.csr_matrix | None = field(default=None, repr=False)
+
+    @property
+    def nnz(self) -> int:
+        return len(self.src)
+
+    @cached_property
+    def prob_t(self) -> sparse.csr_matrix:
+        """exp(log_trans)^T as CSR: ``prob_t @ alpha`` is the forward prediction."""
+        return sparse.csr_matrix(
+            (np.exp(self.log_p), self.src, self.indptr), shape=(self.n, self.n)
+        )
+
+    @cached_property
+    def prob(self) -> sparse.csr_matrix:
+        """exp(log_trans) as CSR: ``prob @ b`` is the backward recursion."""
+        return self.prob_t.T.tocsr()
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the prepared arrays (proportional to nnz + N)."""
+        arrays = (self.src, self.log_p, self.indptr, self.starts, self.dest, self.seg)
+        return int(sum(a.nbytes for a in arrays))
+
+
+def prepare(log_trans: sparse.spmatrix | sparse.sparray | Transitions) -> Transitions:
+    """Prepare a sparse log-transition matrix once (column order, segment tables)."""
+    if isinstance(log_trans, Transitions):
+        return log_trans
+    if not sparse.issparse(log_trans):
+        raise TypeError("log_trans must be a scipy.sparse matrix or a prepared Transitions")
+    n_rows, n_cols = log_trans.shape
+    if n_rows != n_cols:
+        raise ValueError(f"log_trans must be square, got {log_trans.shape}")
+    csc = sparse.csc_matrix(log_trans)  # keeps explicit zeros (log p = 0 is a sure move)
+    csc.sum_duplicates()
+    csc.sort_indices()
+    indptr = csc.indptr.astype(np.int64)
+    counts = np.diff(indptr)
+    dest = np.flatnonzero(counts)
+    seg = np.repeat(np.arange(len(dest), dtype=np.int32), counts[dest])
+    return Transitions(
+        n=n_rows,
+        src=csc.indices.astype(np.int32),
+        log_p=np.asarray(csc.data, dtype=np.float64),
+        indptr=indptr,
+        starts=indptr[dest],
+        dest=dest,
+        seg=seg,
+    )
+
+
+def _per_step(log_trans, n_steps: int) -> list[Transitions]:
+    """One prepared matrix per transition (t = 1..T-1), sharing a single one if fixed."""
+    if isinstance(log_trans, Sequence) and not isinstance(log_trans, Transitions):
+        if len(log_trans) != n_steps:
+            raise ValueError(f"need {n_steps} transition matrices, got {len(log_trans)}")
+        return [prepare(m) for m in log_trans]
+    one = prepare(log_trans)
+    return [one] * n_steps
+
+
+def _check(log_prior: np.ndarray, log_emis: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    log_prior = np.asarray(log_prior, dtype=np.float64)
+    log_emis = np.asarray(log_emis, dtype=np.float64)
+    if log_emis.ndim != 2 or log_emis.shape[1] != n or log_prior.shape != (n,):
+        raise ValueError(
+            f"shapes: log_prior {log_prior.shape}, log_emis {log_emis.shape}, {n} states"
+        )
+    if len(log_emis) == 0:
+        raise ValueError("log_emis has no time steps")
+    return log_prior, log_emis
+
+
+def _n_states(log_trans) -> int:
+    first = log_trans[0] if isinstance(log_trans, Sequence) else log_trans
+    return first.n if isinstance(first, Transitions) else first.shape[0]
+
+
+# --- max-plus (Viterbi) ------------------------------------------------------------------
+
+
+def _segment_argmax(vals: np.ndarray, starts: np.ndarray, seg: np.ndarray):
+    """Per segment (contiguous, non-empty) the maximum and the first entry attaining it."""
+    best = np.maximum.reduceat(vals, starts)
+    hit = np.flatnonzero(vals == best[seg])
+    hs = seg[hit]
+    first = hit[np.r_[True, hs[1:] != hs[:-1]]]
+    return best, first
+
+
+def maxplus_step(tr: Transitions, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """max_i (delta[i] + log p(j | i)) for every j, and the arg-max source (-1: none)."""
+    out = np.full(tr.n, NEG_INF)
+    back = np.full(tr.n, -1, dtype=np.int32)
+    if tr.nnz == 0:
+        return out, back
+    best, first = _segment_argmax(delta[tr.src] + tr.log_p, tr.starts, tr.seg)
+    out[tr.dest] = best
+    back[tr.dest] = tr.src[first]
+    return out, back
+
+
+def _backtrack(back: np.ndarray, last: int) -> np.ndarray:
+    states = np.empty(len(back) + 1, dtype=np.int64)
+    states[-1] = last
+    for t in range(len(back) - 1, -1, -1):
+        states[t] = back[t][states[t + 1]]
+    return states
+
+
+def viterbi(log_prior: np.ndarray, log_trans, log_emis: np.ndarray) -> DecodeResult:
+    """The most likely state path (max-plus Viterbi, O(nnz) per step, O(N·T) back-pointers)."""
+    n = _n_states(log_trans)
+    log_prior, log_emis = _check(log_prior, log_emis, n)
+    steps = _per_step(log_trans, len(log_emis) - 1)
+    delta = log_prior + log_emis[0]
+    back = np.empty((len(log_emis) - 1, n), dtype=np.int32)
+    for t, tr in enumerate(steps, start=1):
+        delta, back[t - 1] = maxplus_step(tr, delta)
+        delta += log_emis[t]
+    last = int(np.argmax(delta))
+    score = float(delta[last])
+    if score == NEG_INF:
+        return DecodeResult(np.full(len(log_emis), -1, dtype=np.int64), NEG_INF)
+    return DecodeResult(_backtrack(back, last), score)
+
+
+# --- sum-product (forward, backward) -------------------------------------------------------
+
+
+def _scaled_emission(log_emis_t: np.ndarray) -> tuple[np.ndarray, float]:
+    """exp(log_emis_t - max) and the max (emission likelihoods up to a known factor)."""
+    top = float(np.max(log_emis_t))
+    if top == NEG_INF:
+        return np.zeros_like(log_emis_t), NEG_INF
+    return np.exp(log_emis_t - top), top
+
+
+def _normalise(a: np.ndarray) -> tuple[np.ndarray, float]:
+    s = float(a.sum())
+    if s <= 0.0 or not np.isfinite(s):
+        return np.zeros_like(a), NEG_INF
+    return a / s, float(np.log(s))
+
+
+def _prior_prob(log_prior: np.ndarray) -> np.ndarray:
+    top = float(np.max(log_prior))
+    if top == NEG_INF:
+        raise ValueError("log_prior gives no state a positive probability")
+    return np.exp(log_prior - top)
+
+
+def forward(log_prior: np.ndarray, log_trans, log_emis: np.ndarray) -> tuple[np.ndarray, float]:
+    """Filtered posteriors p(x_t | z_{1:t}) (T, N) and the log-likelihood log p(z_{1:T})."""
+    n = _n_states(log_trans)
+    log_prior, log_emis = _check(log_prior, log_emis, n)
+    alphas, _, loglik = _forward_pass(log_prior, _per_step(log_trans, len(log_emis) - 1), log_emis)
+    return alphas, loglik
+
+
+def _forward_pass(log_prior, steps, log_emis):
+    """Scaled forward pass: alphas (T, N) normalised, emissions exp-scaled, log-likelihood."""
+    n_t, n = log_emis.shape
+    alphas = np.empty((n_t, n))
+    emis = np.empty((n_t, n))
+    top_prior = float(np.max(log_prior))
+    loglik = top_prior
+    pred = _prior_prob(log_prior)
+    for t in range(n_t):
+        if t > 0:
+            pred = steps[t - 1].prob_t @ alphas[t - 1]
+        emis[t], top = _scaled_emission(log_emis[t])
+        alphas[t], log_s = _normalise(pred * emis[t])
+        loglik += top + log_s
+    return alphas, emis, loglik
+
+
+def forward_backward(log_prior: np.ndarray, log_trans, log_emis: np.ndarray) -> np.ndarray:
+    """Smoothed posteriors p(x_t | z_{1:T}) (T, N), scaled forward-backward."""
+    n = _n_states(log_trans)
+    log_prior, log_emis = _check(log_prior, log_emis, n)
+    steps = _per_step(log_trans, len(log_emis) - 1)
+    alphas, emis, _ = _forward_pass(log_prior, steps, log_emis)
+    post = np.empty_like(alphas)
+    beta = np.ones(n)
+    post[-1] = alphas[-1]
+    for t in range(len(log_emis) - 2, -1, -1):
+        beta = steps[t].prob @ (beta * emis[t + 1])
+        m = beta.max()
+        beta = beta / m if m > 0 else beta
+        post[t], _ = _normalise(alphas[t] * beta)
+    return post
+
+
+def fixed_lag(log_prior: np.ndarray, log_trans, log_emis: np.ndarray, lag: int = 3) -> np.ndarray:
+    """Fixed-lag smoothed posteriors p(x_t | z_{1:min(t+lag, T)}) (T, N).
+
+    ``lag=0`` is the filter, ``lag >= T-1`` the full forward-backward smoother; cost
+    O(T·lag·nnz).
+    """
+    if lag < 0:
+        raise ValueError("lag must be >= 0")
+    n = _n_states(log_trans)
+    log_prior, log_emis = _check(log_prior, log_emis, n)
+    steps = _per_step(log_trans, len(log_emis) - 1)
+    alphas, emis, _ = _forward_pass(log_prior, steps, log_emis)
+    n_t = len(log_emis)
+    post = alphas.copy()
+    for t in range(n_t - 1):
+        beta = np.ones(n)
+        for s in range(min(t + lag, n_t - 1), t, -1):
+            beta = steps[s - 1].prob @ (beta * emis[s])
+            m = beta.max()
+            beta = beta / m if m > 0 else beta
+        post[t], _ = _normalise(alphas[t] * beta)
+    return post
+
+
+# --- k best paths (parallel list Viterbi) ---------------------------------------------------
+
+
+def _kbest_step(tr: Transitions, delta: np.ndarray, k: int):
+    """Top-k of max-plus per destination over (entry, rank) candidates, sorted descending."""
+    n = tr.n
+    out = np.full((n, k), NEG_INF)
+    back_state = np.full((n, k), -1, dtype=np.int32)
+    back_rank = np.zeros((n, k), dtype=np.int16)
+    if tr.nnz == 0:
+        return out, back_state, back_rank
+    vals = (delta[tr.src] + tr.log_p[:, None]).ravel()  # entry-major, rank-minor
+    starts = tr.starts * k
+    seg = np.repeat(tr.seg, k)
+    for r in range(k):
+        best, first = _segment_argmax(vals, starts, seg)
+        out[tr.dest, r] = best
+        back_state[tr.dest, r] = tr.src[first // k]
+        back_rank[tr.dest, r] = first % k
+        vals[first] = NEG_INF
+    return out, back_state, back_rank
+
+
+def k_best(
+    log_prior: np.ndarray, log_trans, log_emis: np.ndarray, k: int = 2
+) -> list[DecodeResult]:
+    """The k most likely distinct state paths, best first (parallel list Viterbi).
+
+    The best result's ``gap`` is its log-score margin over the runner-up: a confidence
+    measure (§8.3.1). Fewer than k results when fewer compatible paths exist.
+    """
+    if k < 1:
+        raise ValueError("k must be >= 1")
+    n = _n_states(log_trans)
+    log_prior, log_emis = _check(log_prior, log_emis, n)
+    steps = _per_step(log_trans, len(log_emis) - 1)
+    delta = np.full((n, k), NEG_INF)
+    delta[:, 0] = log_prior + log_emis[0]
+    backs = []
+    for t, tr in enumerate(steps, start=1):
+        delta, bs, br = _kbest_step(tr, delta, k)
+        delta += log_emis[t][:, None]
+        backs.append((bs, br))
+    flat = delta.ravel()
+    order = np.argsort(-flat, kind="stable")[:k]
+    order = order[np.isfinite(flat[order])]
+    results = []
+    for idx in order:
+        state, rank = divmod(int(idx), k)
+        states = np.empty(len(log_emis), dtype=np.int64)
+        states[-1] = state
+        for t in range(len(backs) - 1, -1, -1):
+            bs, br = backs[t]
+            state, rank = int(bs[state, rank]), int(br[state, rank])
+            states[t] = state
+        results.append((states, float(flat[idx])))
+    if not results:
+        return []
+    best = results[0][1]
+    runner_up = results[1][1] if len(results) > 1 else NEG_INF
+    out = [DecodeResult(results[0][0], best, best - runner_up)]
+    out += [DecodeResult(s, sc, best - sc) for s, sc in results[1:]]
+    return out
+
+
+# --- online ------------------------------------------------------------------------------
+
+
+class OnlineDecoder:
+    """Incremental forward filter and Viterbi decode: each :meth:`step` costs O(nnz).
+
+    The first step combines the prior with the first emission; each later step applies the
+    transition (the constructor's, or ``log_trans`` given to that step, e.g. a
+    motion-dependent one). ``posterior`` is the filtered p(x_t | z_{1:t}); ``best_path()``
+    the Viterbi path so far. Back-pointers grow by N int32 per step.
+    """
+
+    def __init__(self, log_trans, log_prior: np.ndarray) -> None:
+        self.log_trans = log_trans
+        self.log_prior = log_prior
+        self._trans = prepare(log_trans)
+        n = self._trans.n
+        prior = np.asarray(log_prior, dtype=np.float64)
+        if prior.shape != (n,):
+            raise ValueError(f"log_prior must have shape ({n},), got {prior.shape}")
+        self._log_prior = prior
+        self._alpha: np.ndarray | None = None
+        self._delta: np.ndarray | None = None
+        self._delta_offset = 0.0
+        self._backs: list[np.ndarray] = []
+        self.log_likelihood = 0.0
+        self.n_steps = 0
+
+    @property
+    def n_states(self) -> int:
+        return self._trans.n
+
+    def step(self, log_emis_t: np.ndarray, log_trans=None) -> np.ndarray:
+        """Add one observation; return the filtered posterior (N,)."""
+        e = np.asarray(log_emis_t, dtype=np.float64)
+        if e.shape != (self.n_states,):
+            raise ValueError(f"log_emis_t must have shape ({self.n_states},), got {e.shape}")
+        emis, top = _scaled_emission(e)
+        if self._alpha is None:
+            pred = _prior_prob(self._log_prior)
+            self.log_likelihood = float(np.max(self._log_prior))
+            delta = self._log_prior + e
+        else:
+            tr = self._trans if log_trans is None else prepare(log_trans)
+            pred = tr.prob_t @ self._alpha
+            delta, back = maxplus_step(tr, self._delta)
+            delta += e
+            self._backs.append(back)
+        self._alpha, log_s = _normalise(pred * emis)
+        self.log_likelihood += top + log_s
+        top_delta = float(np.max(delta))
+        if np.isfinite(top_delta):  # keep delta near 0; the offset restores the score
+            delta -= top_delta
+            self._delta_offset += top_delta
+        self._delta = delta
+        self.n_steps += 1
+        return self._alpha
+
+    @property
+    def posterior(self) -> np.ndarray:
+        """Filtered p(x_t | z_{1:t}), normalised (all zeros if nothing is compatible)."""
+        if self._alpha is None:
+            return np.exp(self._log_prior - np.logaddexp.reduce(self._log_prior))
+        return self._alpha
+
+    def best_path(self) -> DecodeResult:
+        """The Viterbi path over all steps so far."""
+        if self._delta is None:
+            raise RuntimeError("no step yet")
+        last = int(np.argmax(self._delta))
+        score = float(self._delta[last])
+        if score == NEG_INF:
+            return DecodeResult(np.full(self.n_steps, -1, dtype=np.int64), NEG_INF)
+        return DecodeResult(_backtrack(self._backs, last), score + self._delta_offset)

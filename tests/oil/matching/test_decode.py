@@ -1,0 +1,225 @@
+"""Sparse decoders against a hand-checked five-state HMM and brute-force enumeration."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy import sparse
+
+from oil.matching.decode import (
+    OnlineDecoder,
+    fixed_lag,
+    forward,
+    forward_backward,
+    k_best,
+    prepare,
+    viterbi,
+)
+
+LOG = np.log
+
+
+def chain5() -> tuple[np.ndarray, sparse.csr_matrix, np.ndarray]:
+    """Five states on a line: stay or step right (1/2 each), state 4 absorbing.
+
+    Emissions favour 0, then 2 (but 0 -> 2 is not a move, so 1), then 2, then 3 over 2.
+    Best path by hand: 0 -> 1 -> 2 -> 3; the runner-up ends in 2 instead (0.40 vs 0.50).
+    """
+    rows, cols, p = [], [], []
+    for i in range(4):
+        rows += [i, i]
+        cols += [i, i + 1]
+        p += [0.5, 0.5]
+    rows.append(4)
+    cols.append(4)
+    p.append(1.0)
+    trans = sparse.csr_matrix((LOG(p), (rows, cols)), shape=(5, 5))
+    emis = np.array(
+        [
+            [0.90, 0.05, 0.02, 0.02, 0.01],
+            [0.10, 0.40, 0.45, 0.04, 0.01],
+            [0.05, 0.10, 0.80, 0.04, 0.01],
+            [0.01, 0.04, 0.40, 0.50, 0.05],
+        ]
+    )
+    return np.full(5, LOG(0.2)), trans, LOG(emis)
+
+
+def brute_force(log_prior, log_trans, log_emis):
+    """Every path's joint log-probability (dense), for small N and T."""
+    dense = np.full(log_trans.shape, -np.inf)
+    coo = log_trans.tocoo()
+    dense[coo.row, coo.col] = coo.data
+    n_t, n = log_emis.shape
+    paths = np.array(list(itertools.product(range(n), repeat=n_t)))
+    score = log_prior[paths[:, 0]] + log_emis[0, paths[:, 0]]
+    for t in range(1, n_t):
+        score = score + dense[paths[:, t - 1], paths[:, t]] + log_emis[t, paths[:, t]]
+    return paths, score
+
+
+def random_hmm(rng, n=4, n_t=5, density=0.5, dead_end=0.2):
+    """A random sparse HMM whose rows sum to 1 - dead_end (the dead-end state's share)."""
+    mask = rng.random((n, n)) < density
+    mask[np.arange(n), rng.integers(0, n, n)] = True  # every row has a move
+    w = np.where(mask, rng.random((n, n)) + 0.1, 0.0)
+    w = w / w.sum(1, keepdims=True) * (1 - dead_end)
+    r, c = np.nonzero(mask)
+    trans = sparse.csr_matrix((LOG(w[r, c]), (r, c)), shape=(n, n))
+    emis = LOG(rng.random((n_t, n)) + 1e-3)
+    emis[rng.random((n_t, n)) < 0.15] = -np.inf  # some impossible states
+    prior = LOG(rng.dirichlet(np.ones(n)))
+    return prior, trans, emis
+
+
+def test_viterbi_five_state_known_path():
+    prior, trans, emis = chain5()
+    res = viterbi(prior, trans, emis)
+    assert res.states.tolist() == [0, 1, 2, 3]
+    expected = LOG(0.2 * 0.9 * 0.5 * 0.40 * 0.5 * 0.80 * 0.5 * 0.50)
+    assert res.log_score == pytest.approx(expected)
+
+
+def test_viterbi_matches_brute_force():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        prior, trans, emis = random_hmm(rng)
+        paths, score = brute_force(prior, trans, emis)
+        res = viterbi(prior, trans, emis)
+        best = float(np.max(score))
+        assert res.log_score == pytest.approx(best)
+        if np.isfinite(best):
+            i = np.flatnonzero(np.isclose(score, best))
+            assert any((paths[j] == res.states).all() for j in i)
+
+
+def test_explicit_zero_log_probability_is_a_move():
+    trans = sparse.csr_matrix(([0.0, 0.0], ([0, 1], [1, 0])), shape=(2, 2))
+    emis = np.zeros((3, 2))
+    res = viterbi(np.array([0.0, -np.inf]), trans, emis)
+    assert res.states.tolist() == [0, 1, 0]
+    assert res.log_score == 0.0
+
+
+def test_no_compatible_path_is_a_result():
+    prior, trans, emis = chain5()
+    emis = emis.copy()
+    emis[2, :] = -np.inf
+    res = viterbi(prior, trans, emis)
+    assert res.log_score == -np.inf
+    assert (res.states == -1).all()
+
+
+def test_forward_and_smoothing_match_brute_force():
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        prior, trans, emis = random_hmm(rng)
+        paths, score = brute_force(prior, trans, emis)
+        if not np.isfinite(score).any():
+            continue
+        w = np.exp(score - score.max())
+        n_t, n = emis.shape
+        smooth = np.array([np.bincount(paths[:, t], w, n) / w.sum() for t in range(n_t)])
+        np.testing.assert_allclose(forward_backward(prior, trans, emis), smooth, atol=1e-10)
+        alphas, loglik = forward(prior, trans, emis)
+        assert loglik == pytest.approx(np.log(np.exp(score).sum()))
+        # filtered at t = smoothed of the truncated problem
+        for t in range(n_t):
+            p2, s2 = brute_force(prior, trans, emis[: t + 1])
+            w2 = np.exp(s2 - s2.max())
+            np.testing.assert_allclose(alphas[t], np.bincount(p2[:, t], w2, n) / w2.sum())
+
+
+def test_fixed_lag_between_filter_and_smoother():
+    rng = np.random.default_rng(11)
+    prior, trans, emis = random_hmm(rng, n=4, n_t=6, dead_end=0.0)
+    emis[np.isinf(emis)] = LOG(1e-3)
+    alphas, _ = forward(prior, trans, emis)
+    np.testing.assert_allclose(fixed_lag(prior, trans, emis, lag=0), alphas)
+    np.testing.assert_allclose(
+        fixed_lag(prior, trans, emis, lag=5), forward_backward(prior, trans, emis), atol=1e-12
+    )
+    lag2 = fixed_lag(prior, trans, emis, lag=2)
+    paths, score = brute_force(prior, trans, emis[:4])  # t=1 sees z_1..z_4 (indices 0..3)
+    w = np.exp(score - score.max())
+    np.testing.assert_allclose(lag2[1], np.bincount(paths[:, 1], w, 4) / w.sum(), atol=1e-12)
+
+
+def test_k_best_matches_brute_force_order():
+    rng = np.random.default_rng(8)
+    for _ in range(10):
+        prior, trans, emis = random_hmm(rng)
+        paths, score = brute_force(prior, trans, emis)
+        order = np.argsort(-score, kind="stable")
+        finite = np.isfinite(score[order])
+        res = k_best(prior, trans, emis, k=4)
+        expect = score[order][finite][:4]
+        assert [r.log_score for r in res] == pytest.approx(expect.tolist())
+        assert len({tuple(r.states) for r in res}) == len(res)  # distinct paths
+        for r in res:  # each returned path really has its score
+            j = np.flatnonzero((paths == r.states).all(1))[0]
+            assert score[j] == pytest.approx(r.log_score)
+        if len(res) > 1:
+            assert res[0].gap == pytest.approx(expect[0] - expect[1])
+
+
+def test_k_best_five_state_gap():
+    prior, trans, emis = chain5()
+    res = k_best(prior, trans, emis, k=2)
+    assert res[0].states.tolist() == [0, 1, 2, 3]
+    # runner-up: 0 -> 1 -> 2 -> 2 (0.40 instead of 0.50 at the end)
+    assert res[1].states.tolist() == [0, 1, 2, 2]
+    assert res[0].gap == pytest.approx(LOG(0.50 / 0.40))
+
+
+def test_online_decoder_equals_batch():
+    rng = np.random.default_rng(2)
+    prior, trans, emis = random_hmm(rng, n=5, n_t=6, dead_end=0.1)
+    emis[np.isinf(emis)] = LOG(1e-4)
+    dec = OnlineDecoder(trans, prior)
+    alphas, _ = forward(prior, trans, emis)
+    for t in range(len(emis)):
+        post = dec.step(emis[t])
+        np.testing.assert_allclose(post, alphas[t])
+        batch = viterbi(prior, trans, emis[: t + 1])
+        online = dec.best_path()
+        assert online.states.tolist() == batch.states.tolist()
+        assert online.log_score == pytest.approx(batch.log_score)
+    assert dec.log_likelihood == pytest.approx(forward(prior, trans, emis)[1])
+
+
+def test_per_step_transitions():
+    prior, trans, emis = chain5()
+    stay = sparse.csr_matrix((np.zeros(5), (np.arange(5), np.arange(5))), shape=(5, 5))
+    steps = [trans, prepare(stay), trans]
+    res = viterbi(prior, steps, emis)
+    paths, score = brute_force(prior, trans, emis)
+    ok = paths[:, 1] == paths[:, 2]  # the second move must stay
+    stay_pen = np.where(ok, LOG(2.0), -np.inf)  # 'stay' has p = 1, not 1/2
+    best = np.argmax(score + stay_pen)
+    assert res.states.tolist() == paths[best].tolist()
+    dec = OnlineDecoder(trans, prior)
+    for t in range(4):
+        dec.step(emis[t], log_trans=None if t != 2 else stay)
+    assert dec.best_path().states.tolist() == res.states.tolist()
+
+
+def test_prepare_memory_proportional_to_nnz():
+    n = 1000
+    r = np.arange(n)
+    trans = sparse.csr_matrix((np.zeros(2 * n), (np.r_[r, r], np.r_[r, (r + 1) % n])), (n, n))
+    tr = prepare(trans)
+    assert tr.nnz == 2 * n
+    assert tr.nbytes <= 2 * n * (4 + 8 + 4) + (n + 1) * 8 + 2 * n * 8
+
+
+def test_shape_errors():
+    prior, trans, emis = chain5()
+    with pytest.raises(ValueError):
+        viterbi(prior[:4], trans, emis)
+    with pytest.raises(ValueError):
+        viterbi(prior, [trans], emis)  # needs T-1 = 3 matrices
+    with pytest.raises(TypeError):
+        prepare(np.zeros((5, 5)))
