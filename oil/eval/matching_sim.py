@@ -1,0 +1,534 @@
+"""Evaluation 5(a): the trajectory matcher on generated buildings, motion only (thesis §8.4).
+
+Walks of about two minutes on the route network of a generated four-floor office building:
+a start node, then shortest paths to random destinations (monotonicity, §8.1), at least two
+thirds of the walks with a vertical transition (stairs or lift). Each walk becomes a motion
+sequence with realistic errors — the user's own walking speed and its variation per walk
+segment, segmentation jitter of the motion boundaries, noisy turn angles (weak turns
+missed), missed and spurious door openings, stair flights reported as flight + landing turn
++ flight — and a ground-truth trajectory at 3 Hz.
+
+The error is the thesis's trajectory error (§8.4.2): at time t, the estimate made from the
+motions completed by t, compared frame by frame (3 Hz) with the truth up to then, and the
+median of those pointwise errors. Pointwise error is 3-D: horizontal distance and the
+floors' height difference.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from oil.matching.model import MatchConfig, MatchModel
+from oil.matching.states import StateGraph, build_state_graph
+from oil.matching.tracker import OnlineTracker
+from oil.motion.segmentation import UnitMotion
+from oil.routes.network import RouteNetwork
+
+__all__ = [
+    "SimConfig",
+    "SimWalk",
+    "evaluate",
+    "run_walk",
+    "simulate_walk",
+    "simulate_walks",
+    "summarise",
+]
+
+FLOOR_H = 3.5
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulated user and motion-labeller errors."""
+
+    duration_s: float = 135.0
+    speed_range: tuple[float, float] = (1.1, 1.5)  # each user's own mean speed (m/s)
+    speed_jitter: float = 0.08  # relative speed variation per walk segment
+    boundary_jitter_s: float = 0.3  # segmentation error of motion boundaries
+    turn_threshold_deg: float = 35.0  # smaller heading changes are walked through
+    turn_noise_deg: float = 15.0
+    weak_turn_miss: float = 0.5  # turns under 60 degrees missed with this probability
+    door_detect: float = 0.6  # a door passed is reported as opened
+    false_door: float = 0.02  # per node passed, a spurious door opening
+    stop_prob: float = 0.04  # per node passed, a stop (Standing)
+    lift_weight_m: float = 25.0  # route cost of a lift ride (prefers stairs for one floor)
+    vertical_share: float = 0.75
+
+
+@dataclass
+class SimWalk:
+    motions: list[UnitMotion]
+    truth_t: np.ndarray
+    truth_xy: np.ndarray
+    truth_level: np.ndarray
+    salient: dict[str, list[float]] = field(default_factory=dict)  # kind -> times
+    start_floor: str = ""
+    vertical: bool = False
+
+
+class _Builder:
+    """Accumulates ground-truth keyframes and observed motions along a walk."""
+
+    def __init__(self, rng: np.random.Generator, cfg: SimConfig) -> None:
+        self.rng, self.cfg = rng, cfg
+        self.t = 0.0
+        self.keys: list[tuple[float, float, float, float]] = []
+        self.motions: list[tuple[str, float, float, float | None]] = []
+        self.salient: dict[str, list[float]] = {"turn": [], "vertical": [], "door": []}
+
+    def key(self, xy, level) -> None:
+        self.keys.append((self.t, float(xy[0]), float(xy[1]), float(level)))
+
+    def motion(self, label: str, dur: float, yaw: float | None = None) -> None:
+        self.motions.append((label, self.t, self.t + dur, yaw))
+        self.t += dur
+
+
+def _heading(a, b) -> float:
+    d = np.asarray(b) - np.asarray(a)
+    return float(np.arctan2(d[1], d[0]))
+
+
+def _wrap(a: float) -> float:
+    return float(np.angle(np.exp(1j * a)))
+
+
+def _turn_label(delta: float) -> str:
+    side = "Left" if delta > 0 else "Right"
+    return (
+        f"Walking,{side}UTurn,Flat" if abs(delta) > np.radians(135) else f"Walking,{side}Turn,Flat"
+    )
+
+
+def _graph(net: RouteNetwork, cfg: SimConfig) -> csr_matrix:
+    w = np.where(net.edge_kind == "elevator", cfg.lift_weight_m, np.maximum(net.length, 1e-3))
+    e = net.edges
+    n = net.n_nodes
+    return csr_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), (n, n))
+
+
+def _walk_path(net, rng, cfg, vertical: bool, dist_fn) -> list[int]:
+    """Node path: a start node, then shortest paths to random destinations."""
+    cand = np.flatnonzero((net.kind == "interior") & (net.category != "vertical"))
+    cur = int(rng.choice(cand))
+    path = [cur]
+    length = 0.0
+    need_vertical = vertical
+    target_len = cfg.duration_s * 1.6  # metres, generous: stops and turns take time
+    while length < target_len:
+        here = net.level[cur]
+        if need_vertical:
+            pool = cand[net.level[cand] != here]
+            need_vertical = False
+        else:
+            pool = cand[net.level[cand] == here] if rng.random() < 0.8 else cand
+        dest = int(rng.choice(pool))
+        dist, pred = dist_fn(cur)
+        if not np.isfinite(dist[dest]) or dest == cur:
+            continue
+        seg = [dest]
+        while seg[-1] != cur:
+            seg.append(int(pred[seg[-1]]))
+        seg = seg[::-1]
+        path += seg[1:]
+        length += float(dist[dest])
+        cur = dest
+    return path
+
+
+def _edge_index(net: RouteNetwork) -> dict[tuple[int, int], int]:
+    out = {}
+    for j, (a, b) in enumerate(net.edges.tolist()):
+        out[(a, b)] = out[(b, a)] = j
+    return out
+
+
+def _vertical(b: _Builder, net, j, u, v) -> None:
+    rng = b.rng
+    floors = abs(int(net.level[v]) - int(net.level[u]))
+    up = net.level[v] > net.level[u]
+    b.salient["vertical"].append(b.t)
+    if net.edge_kind[j] == "elevator":
+        b.motion("Standing,Straight,Flat", float(rng.uniform(3, 10)))
+        b.key(net.xy[u], net.level[u])
+        d = floors * FLOOR_H / float(rng.uniform(1.0, 1.6)) + 2.0
+        b.motion(f"Standing,Straight,{'ElevatorUp' if up else 'ElevatorDown'}", d)
+        b.key(net.xy[v], net.level[v])
+        b.motion("Standing,Straight,Flat", float(rng.uniform(1.5, 3)))
+        b.key(net.xy[v], net.level[v])
+    else:
+        lab = f"Walking,Straight,{'StairUp' if up else 'StairDown'}"
+        half = floors * float(rng.uniform(4.5, 6.5))
+        b.motion(lab, half)
+        side = "Left" if rng.random() < 0.5 else "Right"
+        b.motion(f"Walking,{side}Turn,{'StairUp' if up else 'StairDown'}", 1.5, 180.0)
+        b.motion(lab, half)
+        b.key(net.xy[v], net.level[v])
+
+
+def _node_events(b: _Builder, net, v, walk_end) -> bool:
+    """Door openings and stops at node v; True if the walk run must end here."""
+    cfg, rng = b.cfg, b.rng
+    stop = False
+    if net.door[v] and rng.random() < cfg.door_detect:
+        walk_end()
+        b.salient["door"].append(b.t)
+        b.motion("DoorOpen", float(rng.uniform(1.2, 2.2)))
+        stop = True
+    elif not net.door[v] and rng.random() < cfg.false_door:
+        walk_end()
+        b.motion("DoorOpen", float(rng.uniform(1.2, 2.2)))
+        stop = True
+    if rng.random() < cfg.stop_prob:
+        walk_end()
+        b.motion("Standing,Straight,Flat", float(rng.uniform(2, 8)))
+        stop = True
+    return stop
+
+
+def simulate_walk(
+    net: RouteNetwork,
+    rng: np.random.Generator,
+    *,
+    vertical: bool,
+    cfg: SimConfig | None = None,
+    dist_fn=None,
+) -> SimWalk:
+    """One simulated walk (see the module docstring)."""
+    cfg = cfg or SimConfig()
+    if dist_fn is None:
+        g = _graph(net, cfg)
+
+        def dist_fn(src):
+            return dijkstra(g, indices=src, return_predecessors=True)
+
+    path = _walk_path(net, rng, cfg, vertical, dist_fn)
+    eidx = _edge_index(net)
+    b = _Builder(rng, cfg)
+    speed = float(rng.uniform(*cfg.speed_range))
+    b.key(net.xy[path[0]], net.level[path[0]])
+    b.motion("Standing,Straight,Flat", float(rng.uniform(2, 5)))
+    b.key(net.xy[path[0]], net.level[path[0]])
+    run = [0.0]  # walk length pending
+    heading: list[float | None] = [None]
+
+    def walk_end():
+        if run[0] > 0.05:
+            v = speed * (1 + cfg.speed_jitter * float(rng.standard_normal()))
+            b.motion("Walking,Straight,Flat", run[0] / max(v, 0.3))
+            run[0] = 0.0
+
+    for u, v in zip(path[:-1], path[1:], strict=True):
+        if b.t + run[0] / speed > cfg.duration_s:
+            break
+        j = eidx[(u, v)]
+        if net.edge_kind[j] in ("stair", "elevator"):
+            walk_end()
+            b.key(net.xy[u], net.level[u])
+            _vertical(b, net, j, u, v)
+            heading[0] = None
+            continue
+        h = _heading(net.xy[u], net.xy[v])
+        if heading[0] is not None:
+            delta = _wrap(h - heading[0])
+            weak = abs(delta) < np.radians(60) and rng.random() < cfg.weak_turn_miss
+            if abs(delta) > np.radians(cfg.turn_threshold_deg) and not weak:
+                walk_end()
+                b.key(net.xy[u], net.level[u])
+                b.salient["turn"].append(b.t)
+                yaw = np.degrees(delta) + cfg.turn_noise_deg * float(rng.standard_normal())
+                b.motion(_turn_label(delta), float(rng.uniform(1.0, 2.0)), float(yaw))
+        heading[0] = h
+        run[0] += float(net.length[j])
+        # keyframe at the node reached once the pending walk is emitted
+        if _node_events(b, net, v, lambda: (walk_end(), b.key(net.xy[v], net.level[v]))):
+            b.key(net.xy[v], net.level[v])
+            continue
+        # no event: keyframe at v when the walk ends later; track position by length
+        b.keys.append((np.nan, float(net.xy[v][0]), float(net.xy[v][1]), float(net.level[v])))
+    walk_end()
+    last_xy, last_level = b.keys[-1][1:3], b.keys[-1][3]
+    b.key(last_xy, last_level)
+    b.motion("Standing,Straight,Flat", float(rng.uniform(2, 4)))
+    b.key(last_xy, last_level)
+    return _finish(b, net, path, cfg)
+
+
+def _finish(b: _Builder, net, path, cfg: SimConfig) -> SimWalk:
+    """Resolve keyframe times (nodes passed mid-walk: by distance) and jitter motions."""
+    keys = np.array(b.keys, float)
+    t = keys[:, 0].copy()
+    # nodes passed inside a walk run get times by linear distance between timed keys
+    known = np.flatnonzero(np.isfinite(t))
+    cum = np.r_[0.0, np.cumsum(np.hypot(*np.diff(keys[:, 1:3], axis=0).T))]
+    for a, c in zip(known[:-1], known[1:], strict=True):
+        if c - a > 1:
+            span = cum[c] - cum[a]
+            frac = (
+                (cum[a + 1 : c] - cum[a]) / span if span > 0 else np.linspace(0, 1, c - a + 1)[1:-1]
+            )
+            t[a + 1 : c] = t[a] + frac * (t[c] - t[a])
+    keys[:, 0] = t
+    keys = keys[np.isfinite(t)]
+    end = b.t
+    ft = np.arange(0.0, end, 1 / 3)
+    order = np.argsort(keys[:, 0], kind="stable")
+    keys = keys[order]
+    x = np.interp(ft, keys[:, 0], keys[:, 1])
+    y = np.interp(ft, keys[:, 0], keys[:, 2])
+    lev = np.interp(ft, keys[:, 0], keys[:, 3])
+    rng = b.rng
+    motions = []
+    bounds = np.array([m[1] for m in b.motions] + [b.motions[-1][2]])
+    jit = bounds + cfg.boundary_jitter_s * rng.standard_normal(len(bounds))
+    jit[0], jit[-1] = bounds[0], bounds[-1]
+    jit = np.maximum.accumulate(jit)
+    for (lab, _, _, yaw), s, e in zip(b.motions, jit[:-1], jit[1:], strict=True):
+        if e - s > 0.2:
+            motions.append(UnitMotion(lab, float(s), float(e), "", yaw))
+    return SimWalk(
+        motions=motions,
+        truth_t=ft,
+        truth_xy=np.column_stack([x, y]),
+        truth_level=np.round(lev).astype(int),
+        salient=b.salient,
+        start_floor=str(net.floor[path[0]]),
+        vertical=bool(len(b.salient["vertical"])),
+    )
+
+
+def simulate_walks(
+    net: RouteNetwork, n: int, seed: int = 0, cfg: SimConfig | None = None
+) -> list[SimWalk]:
+    """``n`` walks, the first ``vertical_share`` of them with a vertical transition."""
+    cfg = cfg or SimConfig()
+    rng = np.random.default_rng(seed)
+    g = _graph(net, cfg)
+    cache: dict[int, tuple] = {}
+
+    def dist_fn(src):
+        if src not in cache:
+            cache[src] = dijkstra(g, indices=src, return_predecessors=True)
+        return cache[src]
+
+    n_vert = int(np.ceil(cfg.vertical_share * n))
+    return [
+        simulate_walk(net, rng, vertical=i < n_vert, cfg=cfg, dist_fn=dist_fn) for i in range(n)
+    ]
+
+
+# ---- running and scoring -----------------------------------------------------------------
+
+
+def _error_curve(tracker_states, graph, walk: SimWalk, obs, upto: float) -> float:
+    from oil.matching.tracker import _positions
+
+    sel = walk.truth_t <= upto
+    if not sel.any():
+        return float("nan")
+    t = walk.truth_t[sel]
+    x, y, level, _, _, _ = _positions(graph, tracker_states, obs, t)
+    d = np.sqrt(
+        (x - walk.truth_xy[sel, 0]) ** 2
+        + (y - walk.truth_xy[sel, 1]) ** 2
+        + (FLOOR_H * (level - walk.truth_level[sel])) ** 2
+    )
+    return float(np.median(d))
+
+
+def run_walk(
+    graph: StateGraph,
+    model: MatchModel,
+    walk: SimWalk,
+    *,
+    known_floor: bool = False,
+    extra: list[np.ndarray] | None = None,
+) -> dict[str, Any]:
+    """Feed one walk motion by motion; the trajectory error after each update."""
+    tr = OnlineTracker(graph, model.config, model=model)
+    prior = model.prior(floor=walk.start_floor) if known_floor else None
+    tr.reset(prior)
+    times, errors, step_ms = [], [], []
+    for i, m in enumerate(walk.motions):
+        n0 = tr.n_steps
+        t0 = time.perf_counter()
+        tr.update(m, None if extra is None else extra[i])
+        dt = time.perf_counter() - t0
+        if tr.n_steps > n0:
+            step_ms.append(1e3 * dt / (tr.n_steps - n0))
+            upto = tr.observations_[-1].end_s
+            errors.append(_error_curve(tr.best_path(), graph, walk, tr.observations_, upto))
+            times.append(upto)
+    tr.flush()
+    return {
+        "times": times,
+        "errors": errors,
+        "step_ms": step_ms,
+        "final_ll": tr._dec.log_likelihood,
+    }
+
+
+def error_at(result: dict[str, Any], grid: np.ndarray) -> np.ndarray:
+    """The stair-step error curve on a time grid (inf before the first estimate)."""
+    t = np.asarray(result["times"])
+    e = np.asarray(result["errors"])
+    k = np.searchsorted(t, grid, side="right") - 1
+    out = np.where(k >= 0, e[np.clip(k, 0, None)] if len(e) else np.inf, np.inf)
+    return np.where(np.isnan(out), np.inf, out)
+
+
+def _time_to(median: np.ndarray, grid: np.ndarray, thr: float = 5.0) -> float | None:
+    """First time after which the median stays below ``thr`` (to the end of the grid)."""
+    below = median < thr
+    if not below[-1]:
+        return None
+    k = len(below) - 1
+    while k > 0 and below[k - 1]:
+        k -= 1
+    return float(grid[k])
+
+
+def _salient_effect(walks, results, grid) -> dict[str, dict[str, float]]:
+    """Median error against the number of salient motions experienced (Fig. 8-7)."""
+    out: dict[str, dict[str, float]] = {}
+    for kind in ("turn", "vertical", "door"):
+        by: dict[int, list[float]] = {}
+        for w, r in zip(walks, results, strict=True):
+            e = error_at(r, grid)
+            cnt = np.searchsorted(np.sort(w.salient[kind]), grid, side="right")
+            for c, v in zip(cnt.tolist(), e.tolist(), strict=True):
+                by.setdefault(min(c, 8), []).append(v)
+        out[kind] = {str(c): float(np.median(v)) for c, v in sorted(by.items())}
+    return out
+
+
+def summarise(walks, results, grid) -> dict[str, Any]:
+    curves = np.array([error_at(r, grid) for r in results])
+    med = np.median(curves, axis=0)
+    q1, q3 = np.percentile(curves, [25, 75], axis=0)
+    i120 = int(np.searchsorted(grid, 120.0))
+    return {
+        "grid_s": grid.tolist(),
+        "median": med,
+        "q1": q1,
+        "q3": q3,
+        "time_to_5m_s": _time_to(med, grid[: i120 + 1] if i120 < len(grid) else grid),
+        "share_below_5m_at_120s": float((curves[:, min(i120, len(grid) - 1)] < 5.0).mean()),
+        "curves": curves,
+    }
+
+
+def _finite(a) -> list[float | None]:
+    return [float(v) if np.isfinite(v) else None for v in np.asarray(a, float)]
+
+
+def evaluate(
+    net: RouteNetwork,
+    *,
+    n_walks: int = 30,
+    seed: int = 0,
+    config: MatchConfig | None = None,
+    sim: SimConfig | None = None,
+    graph: StateGraph | None = None,
+    png_dir: str | Path | None = None,
+    progress=None,
+) -> dict[str, Any]:
+    """The 5(a) protocol: unknown start and known floor; errors, salient effects, timing."""
+    sim = sim or SimConfig()
+    graph = graph or build_state_graph(net)
+    model = MatchModel(graph, config or MatchConfig())
+    walks = simulate_walks(net, n_walks, seed=seed, cfg=sim)
+    grid = np.arange(0.0, 121.0, 1.0)
+    res_u, res_f = [], []
+    for i, w in enumerate(walks):
+        res_u.append(run_walk(graph, model, w))
+        res_f.append(run_walk(graph, model, w, known_floor=True))
+        if progress:
+            progress(f"walk {i + 1}/{len(walks)}: error at end {res_u[-1]['errors'][-1]:.1f} m")
+    su, sf = summarise(walks, res_u, grid), summarise(walks, res_f, grid)
+    step_ms = np.concatenate([r["step_ms"] for r in res_u])
+    out = {
+        "n_walks": len(walks),
+        "n_vertical": int(sum(w.vertical for w in walks)),
+        "mean_duration_s": float(np.mean([w.truth_t[-1] for w in walks])),
+        "n_states": graph.n_states,
+        "n_moves": graph.n_moves,
+        "grid_s": grid.tolist(),
+        "error_median_by_time": _finite(su["median"]),
+        "error_q1_by_time": _finite(su["q1"]),
+        "error_q3_by_time": _finite(su["q3"]),
+        "error_median_by_time_known_floor": _finite(sf["median"]),
+        "time_to_5m_s": su["time_to_5m_s"],
+        "time_to_5m_known_floor_s": sf["time_to_5m_s"],
+        "share_below_5m_at_120s": su["share_below_5m_at_120s"],
+        "share_below_5m_at_120s_known_floor": sf["share_below_5m_at_120s"],
+        "salient": _salient_effect(walks, res_u, grid),
+        "per_motion_ms": {
+            "mean": float(step_ms.mean()),
+            "median": float(np.median(step_ms)),
+            "p95": float(np.percentile(step_ms, 95)),
+        },
+        "config": asdict(model.config),
+        "sim": asdict(sim),
+    }
+    if png_dir is not None:
+        _figures(Path(png_dir), out, su, sf, res_u)
+    return out
+
+
+def _figures(d: Path, out, su, sf, res_u) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from oil.eval.figures import save_figure
+
+    d.mkdir(parents=True, exist_ok=True)
+    grid = np.asarray(out["grid_s"])
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    clip = 60.0
+    ax[0].fill_between(grid, np.minimum(su["q1"], clip), np.minimum(su["q3"], clip), alpha=0.3)
+    ax[0].plot(grid, np.minimum(su["median"], clip), label="median")
+    ax[0].axhline(5, ls=":", c="k")
+    ax[0].set(xlabel="time (s)", ylabel="trajectory error (m)", title="Fig. 8-6a analogue")
+    bins = [0, 2, 5, 10, 20, np.inf]
+    curves = su["curves"]
+    shares = np.array([((curves >= a) & (curves < b)).mean(0) for a, b in zip(bins[:-1], bins[1:])])
+    ax[1].stackplot(grid, shares, labels=["<2 m", "2-5 m", "5-10 m", "10-20 m", ">20 m"])
+    ax[1].set(xlabel="time (s)", ylabel="share of walks", title="Fig. 8-6b analogue")
+    ax[1].legend(loc="upper right", fontsize=7)
+    save_figure(fig, d / "fig8-6_error_over_time.png")
+
+    fig, ax = plt.subplots(1, 3, figsize=(12, 3.5))
+    for a, kind in zip(ax, ("turn", "vertical", "door"), strict=True):
+        eff = out["salient"][kind]
+        a.bar(list(eff), [min(v, clip) for v in eff.values()])
+        a.set(xlabel=f"{kind} motions so far", ylabel="median error (m)", title=f"Fig. 8-7 {kind}")
+    save_figure(fig, d / "fig8-7_salient.png")
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(grid, np.minimum(su["median"], clip), label="floor unknown")
+    ax.plot(grid, np.minimum(sf["median"], clip), label="floor known")
+    ax.axhline(5, ls=":", c="k")
+    ax.set(xlabel="time (s)", ylabel="median trajectory error (m)", title="Fig. 8-8 analogue")
+    ax.legend()
+    save_figure(fig, d / "fig8-8_known_floor.png")
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for r in res_u[:10]:
+        ax.plot(np.arange(1, len(r["step_ms"]) + 1), np.cumsum(r["step_ms"]), lw=0.8)
+    ax.set(xlabel="motions T", ylabel="cumulative update time (ms)", title="Fig. 8-9a analogue")
+    save_figure(fig, d / "fig8-9a_time_vs_T.png")
+
+
+def write_json(out: dict[str, Any], path: str | Path) -> None:
+    Path(path).write_text(json.dumps(out, indent=1))

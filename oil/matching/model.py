@@ -1,0 +1,395 @@
+"""The matching model (thesis §8.2.4-8.2.6): observations, transitions, emissions, priors.
+
+A unit motion becomes an :class:`Observation` (§8.2.2: kind, duration, quantised turn,
+vertical direction) after the §8.1 preconditioning (:func:`precondition`). The model
+(:class:`MatchModel`) turns each observation into
+
+- a sparse log-transition matrix (Eqs. 8.3-8.5 for horizontal motions, 8.10 for vertical
+  ones), restricted to the destination states the observation can emit from, computed once
+  per (kind, quantised turn) and cached;
+- a log-emission vector over the states (Eqs. 8.6-8.11).
+
+Every tunable is in :class:`MatchConfig`, with the thesis's values where it gives them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy import sparse
+
+from oil.matching.decode import Transitions, prepare
+from oil.matching.states import StateGraph
+from oil.motion.labels import Motion
+
+__all__ = [
+    "KINDS",
+    "MatchConfig",
+    "MatchModel",
+    "Observation",
+    "observations_from_motions",
+    "precondition",
+]
+
+FT = 0.3048
+KINDS = ("stationary", "turn", "door", "walk", "stair", "lift")
+_TURN_RAD = {
+    "LeftTurn": np.pi / 2,
+    "RightTurn": -np.pi / 2,
+    "LeftUTurn": np.pi,
+    "RightUTurn": -np.pi,
+}
+
+
+@dataclass(frozen=True)
+class MatchConfig:
+    """All matcher parameters, validated; defaults are the thesis's where it states them.
+
+    sigma_a : angle compatibility parameter of Eq. 8.3 (rad); the thesis gives no figure.
+    mu_s, sigma_s : walking speed N(mu_s, sigma_s^2) of Eq. 8.7 (m/s); §8.2.6's "15 s, about
+        20 m" gives mu_s ~ 1.33 m/s.
+    sigma_d_min : minimum spread of the projected walking distance, Eq. 8.8: 3 ft (0.91 m).
+    alpha : door preference of Eq. 8.11 (alpha >> 1).
+    max_walk_s : long walks are split into pieces of at most 15 s (§8.2.6).
+    stair_s_per_floor, stair_sigma_floors : Eq. 8.10's emission — floors climbed estimated
+        from a stair transit's duration, Gaussian compatibility with the edge's floors.
+    lift_overhead_s, lift_s_per_floor, lift_sigma_floors : the same for lift rides (§8.2.5).
+    spiral_mismatch : compatibility of a stair whose annotated spiral sense disagrees with
+        the observed one (1 = ignore spiral sense).
+    min_lift_s, min_stair_s : §8.1 smoothness: shorter vertical motions are erroneous and
+        treated as stationary (lift) or walking (stairs).
+    running_factor : a run covers this many times a walk's distance per second.
+    mu_s_bounds : the range hard-EM (§8.3.2) may move mu_s within.
+    """
+
+    sigma_a: float = 0.5
+    mu_s: float = 1.33
+    sigma_s: float = 0.2
+    sigma_d_min: float = 3 * FT
+    alpha: float = 20.0
+    max_walk_s: float = 15.0
+    stair_s_per_floor: float = 11.0
+    stair_sigma_floors: float = 0.5
+    lift_overhead_s: float = 2.0
+    lift_s_per_floor: float = 2.8
+    lift_sigma_floors: float = 0.6
+    spiral_mismatch: float = 0.2
+    min_lift_s: float = 4.0
+    min_stair_s: float = 2.0
+    running_factor: float = 2.0
+    mu_s_bounds: tuple[float, float] = (0.8, 1.8)
+
+    def __post_init__(self) -> None:
+        positive = (
+            "sigma_a",
+            "mu_s",
+            "sigma_s",
+            "sigma_d_min",
+            "max_walk_s",
+            "stair_s_per_floor",
+            "stair_sigma_floors",
+            "lift_s_per_floor",
+            "lift_sigma_floors",
+            "running_factor",
+        )
+        bad = [k for k in positive if not getattr(self, k) > 0]
+        if bad:
+            raise ValueError(f"MatchConfig: must be > 0: {', '.join(bad)}")
+        if self.alpha < 1:
+            raise ValueError("MatchConfig: alpha must be >= 1 (a preference for doors)")
+        if not 0 < self.spiral_mismatch <= 1:
+            raise ValueError("MatchConfig: spiral_mismatch must be in (0, 1]")
+        lo, hi = self.mu_s_bounds
+        if not 0 < lo <= self.mu_s <= hi:
+            raise ValueError("MatchConfig: need 0 < mu_s_bounds[0] <= mu_s <= mu_s_bounds[1]")
+
+    def with_(self, **kw) -> MatchConfig:
+        return replace(self, **kw)
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One preconditioned unit motion (§8.2.2).
+
+    kind : one of :data:`KINDS`; turn_q : the turn quantised to multiples of pi/4, as an
+    integer in -3..4 (turns only, else 0); vdir : +1 up, -1 down (vertical only);
+    spiral : +1 counter-clockwise, -1 clockwise, 0 straight/unknown (stairs);
+    speed_factor : distance per second relative to walking (running).
+    """
+
+    kind: str
+    start_s: float
+    end_s: float
+    turn_q: int = 0
+    vdir: int = 0
+    spiral: int = 0
+    speed_factor: float = 1.0
+    label: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"observation kind {self.kind!r} not in {KINDS}")
+
+    @property
+    def duration_s(self) -> float:
+        return self.end_s - self.start_s
+
+
+def quantise_turn(rad: float) -> int:
+    """A turn angle as a multiple of pi/4 in -3..4 (§8.2.4: "quantized to a multiple")."""
+    q = int(np.round(rad / (np.pi / 4)))
+    return ((q + 3) % 8) - 3
+
+
+def _classify(label: str, yaw_deg: float | None) -> tuple[str, int, int, float]:
+    """(kind, turn_q, vdir, speed factor) of one motion label."""
+    m = Motion.parse(label)
+    if m.auxiliary == "DoorOpen":
+        return "door", 0, 0, 1.0
+    if m.auxiliary is not None:  # ButtonPress: stationary (§8.2.2 removes it)
+        return "stationary", 0, 0, 1.0
+    if m.vertical in ("ElevatorUp", "ElevatorDown"):
+        return "lift", 0, 1 if m.vertical == "ElevatorUp" else -1, 1.0
+    if m.vertical in ("StairUp", "StairDown"):
+        return "stair", 0, 1 if m.vertical == "StairUp" else -1, 1.0
+    if m.lateral != "Straight":
+        rad = np.radians(yaw_deg) if yaw_deg is not None else _TURN_RAD[m.lateral]
+        q = quantise_turn(rad)
+        if q == 0:  # a weak turn while walking stays a walk
+            return ("walk" if m.principal in ("Walking", "Running") else "stationary"), 0, 0, 1.0
+        return "turn", q, 0, 1.0
+    if m.principal == "Walking":
+        return "walk", 0, 0, 1.0
+    if m.principal == "Running":
+        return "walk", 0, 0, -1.0  # marker: running, resolved by the config
+    return "stationary", 0, 0, 1.0
+
+
+def observations_from_motions(
+    motions: Sequence, cfg: MatchConfig | None = None
+) -> list[Observation]:
+    """Unit motions (``oil.motion.segmentation.UnitMotion`` or anything with ``label``,
+    ``start_s``, ``end_s`` and optionally ``yaw_change_deg``) -> raw observations."""
+    cfg = cfg or MatchConfig()
+    out = []
+    for m in motions:
+        yaw = getattr(m, "yaw_change_deg", None)
+        kind, q, vdir, sf = _classify(m.label, yaw)
+        spiral = 0
+        if kind == "stair" and yaw is not None and abs(yaw) > 90:
+            spiral = 1 if yaw > 0 else -1
+        sf = cfg.running_factor if sf < 0 else sf
+        out.append(
+            Observation(kind, float(m.start_s), float(m.end_s), q, vdir, spiral, sf, m.label)
+        )
+    return out
+
+
+def _merge_runs(obs: list[Observation]) -> list[Observation]:
+    """Join consecutive stationary motions, and consecutive vertical motions of one kind
+    and direction (a flight of stairs summarised as one transit, §8.2.5)."""
+    out: list[Observation] = []
+    for o in obs:
+        prev = out[-1] if out else None
+        same_vertical = (
+            prev is not None
+            and o.kind in ("stair", "lift")
+            and prev.kind == o.kind
+            and prev.vdir == o.vdir
+        )
+        if prev is not None and o.kind == "stationary" and prev.kind == "stationary":
+            out[-1] = replace(prev, end_s=o.end_s)
+        elif same_vertical:
+            out[-1] = replace(prev, end_s=o.end_s, spiral=prev.spiral or o.spiral)
+        else:
+            out.append(o)
+    return out
+
+
+def precondition(obs: Sequence[Observation], cfg: MatchConfig | None = None) -> list[Observation]:
+    """§8.1 preconditioning of raw observations.
+
+    Smoothness: lift rides shorter than ``min_lift_s`` become stationary, stair transits
+    shorter than ``min_stair_s`` walks; continuity/monotonicity: consecutive stationary
+    motions are one, a flight of stairs (stair motions of one direction, with the turns
+    on its landings) is one abstract stair transit whose spiral sense is the landing turns'
+    direction (§8.2.5); walks longer than ``max_walk_s`` are split into equal pieces
+    (§8.2.6).
+    """
+    cfg = cfg or MatchConfig()
+    fixed: list[Observation] = []
+    for o in obs:
+        if o.kind == "lift" and o.duration_s < cfg.min_lift_s:
+            o = replace(o, kind="stationary", vdir=0)
+        elif o.kind == "stair" and o.duration_s < cfg.min_stair_s:
+            o = replace(o, kind="walk", vdir=0)
+        fixed.append(o)
+    # turns inside a flight (between stair motions of one direction) give its spiral sense
+    merged: list[Observation] = []
+    for k, o in enumerate(fixed):
+        if (
+            o.kind == "turn"
+            and merged
+            and merged[-1].kind == "stair"
+            and k + 1 < len(fixed)
+            and fixed[k + 1].kind == "stair"
+            and fixed[k + 1].vdir == merged[-1].vdir
+        ):
+            merged[-1] = replace(merged[-1], end_s=o.end_s, spiral=int(np.sign(o.turn_q)))
+            continue
+        merged.append(o)
+    out = []
+    for o in _merge_runs(merged):
+        if o.kind == "walk" and o.duration_s > cfg.max_walk_s:
+            pieces = int(np.ceil(o.duration_s / cfg.max_walk_s - 1e-9))
+            b = np.linspace(o.start_s, o.end_s, pieces + 1)
+            out += [replace(o, start_s=float(b[i]), end_s=float(b[i + 1])) for i in range(pieces)]
+        else:
+            out.append(o)
+    return out
+
+
+# ---- the model ------------------------------------------------------------------------
+
+
+@dataclass(eq=False)
+class MatchModel:
+    """Transitions and emissions over a state graph for a configuration (§8.2.4-8.2.6).
+
+    Transition matrices are built once per (kind class, quantised turn) and cached.
+    """
+
+    graph: StateGraph
+    config: MatchConfig = field(default_factory=MatchConfig)
+
+    def __post_init__(self) -> None:
+        g = self.graph
+        self._cache: dict[tuple, Transitions] = {}
+        self._zeta = max(g.zeta, 1)
+        self._eta = max(g.eta, 1)
+        self.node_states = ~g.is_edge
+        self.walk_states = g.is_edge & np.isin(g.vkind, ("", "dual"))
+        self._stair = g.is_edge & np.isin(g.vkind, ("stair", "dual"))
+        self._lift = g.is_edge & (g.vkind == "elevator")
+        self._vertical_dst = np.isin(g.vkind[g.move_dst], ("stair", "elevator", "dual"))
+
+    @property
+    def n_states(self) -> int:
+        return self.graph.n_states
+
+    def with_config(self, config: MatchConfig) -> MatchModel:
+        """A model with another configuration; transition caches are kept when the
+        transition parameters (sigma_a) are unchanged."""
+        other = MatchModel(self.graph, config)
+        if config.sigma_a == self.config.sigma_a:
+            other._cache = self._cache
+        return other
+
+    # -- transitions (Eqs. 8.3-8.5, 8.10)
+    def _dest_mask(self, kind: str, vdir: int) -> np.ndarray:
+        g = self.graph
+        if kind in ("stationary", "turn", "door"):
+            return self.node_states
+        if kind == "walk":
+            return self.walk_states
+        if kind == "stair":
+            return self._stair & ((np.sign(g.floor_diff) == vdir) | (g.vkind == "dual"))
+        return self._lift & (np.sign(g.floor_diff) == vdir)
+
+    def transitions(self, obs: Observation) -> Transitions:
+        """The prepared log-transition matrix into the states ``obs`` can emit from."""
+        key = (obs.kind if obs.kind in ("walk", "stair", "lift") else "node", obs.turn_q, obs.vdir)
+        tr = self._cache.get(key)
+        if tr is None:
+            tr = self._cache[key] = self._build_transitions(obs.kind, obs.turn_q, obs.vdir)
+        return tr
+
+    def _build_transitions(self, kind: str, turn_q: int, vdir: int) -> Transitions:
+        g = self.graph
+        keep = self._dest_mask(kind, vdir)[g.move_dst]
+        src, dst = g.move_src[keep], g.move_dst[keep]
+        if kind in ("stair", "lift"):  # Eq. 8.10: direction-matched moves, 1/eta each
+            logp = np.full(len(src), -np.log(self._eta))
+        else:  # Eqs. 8.3-8.4: 1/zeta discounted by the angle compatibility
+            psi_c = turn_q * (np.pi / 4)
+            diff = np.angle(np.exp(1j * (psi_c - g.move_psi[keep])))
+            diff = np.where(np.isnan(diff), 0.0, diff)  # no heading defined: no constraint
+            logp = -np.log(self._zeta) - diff**2 / self.config.sigma_a**2
+        n = g.n_states
+        # rows sum to nu <= 1 (Eq. 8.5); the rest is the dead-end state's, left implicit
+        return prepare(sparse.csr_matrix((logp, (src, dst)), shape=(n, n)))
+
+    # -- emissions (Eqs. 8.6-8.11)
+    def log_emission(self, obs: Observation, mu_s: float | None = None) -> np.ndarray:
+        """log p(z_t | x_t) up to a constant, (N,); -inf where impossible."""
+        c = self.config
+        g = self.graph
+        out = np.full(g.n_states, -np.inf)
+        if obs.kind in ("stationary", "turn"):  # Eq. 8.6
+            out[self.node_states] = 0.0
+        elif obs.kind == "door":  # Eq. 8.11
+            out[self.node_states] = 0.0
+            out[self.node_states & g.door] = np.log(c.alpha)
+        elif obs.kind == "walk":  # Eqs. 8.7-8.9
+            mu = (c.mu_s if mu_s is None else mu_s) * obs.speed_factor
+            dt = obs.duration_s
+            sigma_d = max(c.sigma_s * obs.speed_factor * dt, c.sigma_d_min)
+            m = self.walk_states
+            out[m] = -((g.length[m] - mu * dt) ** 2) / (2 * sigma_d**2)
+        else:  # vertical: floors from duration, Gaussian compatibility (§8.2.5)
+            m = self._dest_mask(obs.kind, obs.vdir)
+            if obs.kind == "lift":
+                n_est = (obs.duration_s - c.lift_overhead_s) / c.lift_s_per_floor
+                sig = c.lift_sigma_floors
+            else:
+                n_est = obs.duration_s / c.stair_s_per_floor
+                sig = c.stair_sigma_floors
+            floors = np.abs(g.floor_diff[m]).astype(float)
+            floors[g.vkind[m] == "dual"] = 0.5
+            val = -((floors - n_est) ** 2) / (2 * sig**2)
+            if obs.kind == "stair" and obs.spiral != 0:
+                clash = (g.spiral[m] != 0) & (g.spiral[m] != obs.spiral)
+                val[clash] += np.log(c.spiral_mismatch)
+            out[m] = val
+        return out
+
+    # -- priors (§8.2.1, §8.4.5)
+    def prior(
+        self,
+        *,
+        floor: str | None = None,
+        start_node: int | None = None,
+        start_xy: tuple[float, float] | None = None,
+        radius_m: float = 3.0,
+        state_probs: np.ndarray | None = None,
+        space_probs: dict[str, float] | None = None,
+    ) -> np.ndarray:
+        """log p(x_0) over the states: uniform (no argument), uniform on a known floor, at a
+        known start (a node, or within ``radius_m`` of a point on ``floor``), or an external
+        posterior — over states, or over spaces (e.g. the WiFi localizer's), spread evenly
+        over each space's states. Only node-states start (the user is at a point)."""
+        g = self.graph
+        w = self.node_states.astype(float)
+        if floor is not None:
+            w = w * (g.floor == floor)
+        if start_node is not None:
+            w = w * (g.node == start_node)
+        if start_xy is not None:
+            d = np.hypot(*(g.state_xy() - np.asarray(start_xy, float)).T)
+            w = w * (d <= radius_m)
+        if state_probs is not None:
+            w = w * np.asarray(state_probs, float)
+        if space_probs is not None:
+            sp = np.array([space_probs.get(s, 0.0) for s in g.space.tolist()])
+            per = {
+                s: c for s, c in zip(*np.unique(g.space[w > 0], return_counts=True), strict=True)
+            }
+            cnt = np.array([per.get(s, 1) for s in g.space.tolist()], float)
+            w = w * sp / cnt
+        total = w.sum()
+        if total <= 0:
+            raise ValueError("prior: no state is compatible with the given start information")
+        with np.errstate(divide="ignore"):
+            return np.log(w / total)

@@ -1,0 +1,365 @@
+"""The matcher's state graph over a route network (thesis §8.2.3).
+
+States represent location and heading at the end of a unit motion:
+
+- *node-states*: eight per route-network node, one per heading quantised to pi/4 (the
+  heading a user has after turning on the spot there); index ``8 * node + h``;
+- *edge-states*: two per route edge (one per direction), for local edges, vertical
+  connections (stairs, lifts, half-stair ``dual`` edges) and *express* edges: chains of
+  horizontal edges that are together nearly straight, found by breadth-first search from
+  each node with the Douglas-Peucker criterion (every inner node within ``tolerance`` of
+  the chord, in order along it); index ``8 * n_nodes + e``.
+
+Each state carries what the models need (length, heading, floor, space, category, door,
+vertical kind and direction, floor difference) and the one-action reachability of §8.2.4:
+node-state on A -> node-states on A and edge-states leaving A; edge-state A->B ->
+node-states on B and (consecutive walks, e.g. a long walk split at 15 s) edge-states
+leaving B other than B->A (monotonicity, §8.1). Each move has its expected turn angle.
+
+The graph is built once per route-network version (:func:`network_key`), saved as one
+``.npz`` (:meth:`StateGraph.save` / :meth:`StateGraph.load`) and cached by key
+(:func:`cached_state_graph`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections import deque
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from oil.routes.network import RouteNetwork
+
+__all__ = [
+    "N_HEADINGS",
+    "StateGraph",
+    "StateParams",
+    "build_state_graph",
+    "cached_state_graph",
+    "express_edges",
+    "network_key",
+]
+
+N_HEADINGS = 8  # §8.2.3: eight relative headings per node
+FORMAT_VERSION = 1
+VERTICAL_KINDS = ("stair", "elevator", "dual")
+
+
+@dataclass(frozen=True)
+class StateParams:
+    """State-model parameters (§8.2.3).
+
+    tolerance_m : float, default 1.0
+        Douglas-Peucker criterion for express edges: the largest distance of an inner node
+        from the chord (the thesis gives no figure; about half a corridor's width).
+    express_max_m : float, default 30.0
+        Longest express edge; longer straight walks are split at 15 s (§8.2.6, about 20 m).
+    """
+
+    tolerance_m: float = 1.0
+    express_max_m: float = 30.0
+
+    def __post_init__(self) -> None:
+        if self.tolerance_m < 0 or self.express_max_m <= 0:
+            raise ValueError("tolerance_m must be >= 0 and express_max_m > 0")
+
+
+@dataclass(frozen=True, eq=False)
+class StateGraph:
+    """Node- and edge-states with their properties and the one-action moves (see module)."""
+
+    n_nodes: int
+    # per state (S,)
+    is_edge: np.ndarray  # bool
+    node: np.ndarray  # node of a node-state, -1 for edge-states
+    heading_q: np.ndarray  # 0..7 for node-states, -1 for edge-states
+    src_node: np.ndarray  # edge-states: start node; node-states: the node
+    dst_node: np.ndarray  # edge-states: end node; node-states: the node
+    heading: np.ndarray  # rad (map frame, x east = 0, counter-clockwise); nan: vertical
+    length: np.ndarray  # m (0 for node-states)
+    level: np.ndarray  # level at the end of the state (dst node)
+    floor: np.ndarray  # floor name at the end (str)
+    space: np.ndarray  # parent space at the end (str)
+    category: np.ndarray  # space category at the end (str)
+    door: np.ndarray  # bool: a node-state on a door node
+    vkind: np.ndarray  # '' | stair | elevator | dual
+    floor_diff: np.ndarray  # signed level difference along the edge-state (0 for horizontal)
+    express: np.ndarray  # bool
+    spiral: np.ndarray  # int8: +1 counter-clockwise, -1 clockwise, 0 straight/unknown
+    # express/local edge polylines: nodes of edge-state e are path_nodes[path_ptr[e]:...]
+    path_ptr: np.ndarray
+    path_nodes: np.ndarray
+    # node positions (for trajectories)
+    node_xy: np.ndarray  # (n_nodes, 2)
+    node_level: np.ndarray
+    node_floor: np.ndarray
+    node_space: np.ndarray
+    # moves (M,): src state -> dst state, expected turn angle (nan: none defined)
+    move_src: np.ndarray
+    move_dst: np.ndarray
+    move_psi: np.ndarray
+    key: str = ""
+
+    @property
+    def n_states(self) -> int:
+        return len(self.is_edge)
+
+    @property
+    def n_moves(self) -> int:
+        return len(self.move_src)
+
+    @property
+    def zeta(self) -> int:
+        """Largest number of states reachable from one state (1/zeta, §8.2.4)."""
+        horizontal = self.vkind[self.move_dst] != "elevator"
+        horizontal &= self.vkind[self.move_dst] != "stair"
+        return int(np.bincount(self.move_src[horizontal], minlength=self.n_states).max())
+
+    @property
+    def eta(self) -> int:
+        """Largest number of vertical edge-states reachable from one state (Eq. 8.10)."""
+        vert = np.isin(self.vkind[self.move_dst], ("stair", "elevator", "dual"))
+        if not vert.any():
+            return 1
+        return int(np.bincount(self.move_src[vert], minlength=self.n_states).max())
+
+    def state_xy(self, which: str = "end") -> np.ndarray:
+        """(S, 2) position at the end (or ``start``) of each state."""
+        nodes = self.dst_node if which == "end" else self.src_node
+        return self.node_xy[nodes]
+
+    def summary(self) -> dict[str, int]:
+        return {
+            "states": self.n_states,
+            "node_states": int((~self.is_edge).sum()),
+            "edge_states": int(self.is_edge.sum()),
+            "express_states": int(self.express.sum()),
+            "vertical_states": int((self.vkind != "").sum()),
+            "moves": self.n_moves,
+            "zeta": self.zeta,
+        }
+
+    # ---- serialisation ------------------------------------------------------------------
+    def save(self, path: str | Path) -> Path:
+        """One compressed ``.npz`` (no pickles): arrays plus a JSON header."""
+        path = Path(path)
+        arrays = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, np.ndarray):
+                arrays[f.name] = v.astype(str) if v.dtype == object else v
+        header = {"format": FORMAT_VERSION, "n_nodes": self.n_nodes, "key": self.key}
+        arrays["_header"] = np.array(json.dumps(header))
+        np.savez_compressed(path, **arrays)
+        return path if path.suffix == ".npz" else path.with_suffix(path.suffix + ".npz")
+
+    @classmethod
+    def load(cls, path: str | Path) -> StateGraph:
+        with np.load(path, allow_pickle=False) as z:
+            header = json.loads(str(z["_header"]))
+            if header.get("format") != FORMAT_VERSION:
+                raise ValueError(f"{path}: state graph format {header.get('format')}")
+            kw = {}
+            for f in fields(cls):
+                if f.name in ("n_nodes", "key"):
+                    continue
+                a = z[f.name]
+                kw[f.name] = a.astype(object) if a.dtype.kind == "U" else a
+        return cls(n_nodes=int(header["n_nodes"]), key=str(header["key"]), **kw)
+
+
+def network_key(net: RouteNetwork, params: StateParams | None = None) -> str:
+    """Content hash of a route network (and state parameters): the cache key."""
+    h = hashlib.sha1()
+    for a in (net.xy, net.level, net.edges, net.length, net.floor_diff, net.door):
+        h.update(np.ascontiguousarray(a).tobytes())
+    for a in (net.floor, net.space, net.category, net.edge_kind, net.kind):
+        h.update("\x1f".join(map(str, a.tolist())).encode())
+    h.update(repr(params or StateParams()).encode())
+    h.update(str(FORMAT_VERSION).encode())
+    return h.hexdigest()[:20]
+
+
+# ---- express edges ----------------------------------------------------------------------
+
+
+def _straight(xy: np.ndarray, path: list[int], tol: float) -> bool:
+    """Douglas-Peucker criterion: inner nodes within ``tol`` of the chord, in order."""
+    p = xy[path]
+    a, b = p[0], p[-1]
+    d = b - a
+    chord = float(np.hypot(*d))
+    if chord < 1e-9:
+        return False
+    u = d / chord
+    rel = p[1:-1] - a
+    along = rel @ u
+    across = np.abs(rel[:, 0] * u[1] - rel[:, 1] * u[0])
+    prog = np.r_[0.0, along, chord]
+    return bool((across <= tol).all() and (np.diff(prog) > 0).all())
+
+
+def express_edges(
+    net: RouteNetwork, params: StateParams | None = None
+) -> list[tuple[list[int], float]]:
+    """Express edges (§8.2.3): (node path of >= 3 nodes, length), one per unordered pair.
+
+    Breadth-first search from every node over horizontal edges of one floor, extending a
+    path while it stays straight; of several straight paths between two nodes the shortest.
+    """
+    p = params or StateParams()
+    horiz = net.edge_kind == "horizontal"
+    adj: list[list[tuple[int, float]]] = [[] for _ in range(net.n_nodes)]
+    for (a, b), length in zip(net.edges[horiz].tolist(), net.length[horiz].tolist(), strict=True):
+        adj[a].append((b, length))
+        adj[b].append((a, length))
+    best: dict[tuple[int, int], tuple[list[int], float]] = {}
+    for s in range(net.n_nodes):
+        queue: deque[tuple[list[int], float]] = deque([([s], 0.0)])
+        while queue:
+            path, length = queue.popleft()
+            for v, el in adj[path[-1]]:
+                total = length + el
+                if v in path or total > p.express_max_m:
+                    continue
+                ext = [*path, v]
+                if len(ext) >= 3:
+                    if not _straight(net.xy, ext, p.tolerance_m):
+                        continue
+                    key = (min(s, v), max(s, v))
+                    if key not in best or total < best[key][1] - 1e-9:
+                        best[key] = (ext if s < v else ext[::-1], total)
+                queue.append((ext, total))
+    return [best[k] for k in sorted(best)]
+
+
+# ---- building ---------------------------------------------------------------------------
+
+
+def _ragged_pairs(
+    left_key: np.ndarray, right_key: np.ndarray, n_keys: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """All (i, j) with left_key[i] == right_key[j] (vectorised join)."""
+    order = np.argsort(right_key, kind="stable")
+    counts = np.bincount(right_key, minlength=n_keys)
+    ptr = np.r_[0, np.cumsum(counts)]
+    reps = counts[left_key]
+    i = np.repeat(np.arange(len(left_key)), reps)
+    offs = np.arange(int(reps.sum())) - np.repeat(np.cumsum(reps) - reps, reps)
+    j = order[ptr[left_key[i]] + offs] if len(i) else np.empty(0, int)
+    return i, j
+
+
+def _edge_tables(net: RouteNetwork, params: StateParams):
+    """Directed edge-states: endpoints, kind, floor difference, polylines, express flag."""
+    local = net.edges
+    kinds = np.where(net.edge_kind == "horizontal", "", net.edge_kind).astype(object)
+    exp = express_edges(net, params)
+    paths = [[int(a), int(b)] for a, b in local.tolist()] + [pth for pth, _ in exp]
+    lengths = np.r_[net.length, [ln for _, ln in exp]]
+    kind = np.r_[kinds, np.full(len(exp), "", object)].astype(object)
+    is_exp = np.r_[np.zeros(len(local), bool), np.ones(len(exp), bool)]
+    # both directions
+    fwd_paths = paths + [pth[::-1] for pth in paths]
+    return (
+        fwd_paths,
+        np.r_[lengths, lengths],
+        np.r_[kind, kind].astype(object),
+        np.r_[is_exp, is_exp],
+    )
+
+
+def build_state_graph(net: RouteNetwork, params: StateParams | None = None) -> StateGraph:
+    """The state graph of ``net`` (§8.2.3; see the module docstring)."""
+    p = params or StateParams()
+    n_nodes = net.n_nodes
+    paths, e_len, e_kind, e_exp = _edge_tables(net, p)
+    n_e = len(paths)
+    e_src = np.array([pth[0] for pth in paths], int)
+    e_dst = np.array([pth[-1] for pth in paths], int)
+    d = net.xy[e_dst] - net.xy[e_src]
+    e_head = np.arctan2(d[:, 1], d[:, 0])
+    vertical = np.isin(e_kind, ("stair", "elevator")) | (np.hypot(d[:, 0], d[:, 1]) < 1e-6)
+    e_head[vertical] = np.nan
+    e_fd = net.level[e_dst] - net.level[e_src]
+
+    nn = N_HEADINGS * n_nodes
+    node_of = np.repeat(np.arange(n_nodes), N_HEADINGS)
+    hq = np.tile(np.arange(N_HEADINGS), n_nodes)
+    is_edge = np.r_[np.zeros(nn, bool), np.ones(n_e, bool)]
+    src_node = np.r_[node_of, e_src]
+    dst_node = np.r_[node_of, e_dst]
+    heading = np.r_[hq * (np.pi / 4), e_head]
+    ptr = np.r_[0, np.cumsum([len(pth) for pth in paths])].astype(np.int64)
+    flat = np.array([v for pth in paths for v in pth], np.int64)
+
+    # moves, with the expected turn angle of each
+    h = np.arange(N_HEADINGS)
+    nn_src = np.repeat(np.arange(nn), N_HEADINGS)  # node-states on A -> node-states on A
+    nn_dst = node_of[nn_src] * N_HEADINGS + np.tile(h, nn)
+    ne_e = np.repeat(np.arange(n_e), N_HEADINGS)  # node-states on A -> edge-states from A
+    ne_src = e_src[ne_e] * N_HEADINGS + np.tile(h, n_e)
+    en_e = ne_e  # edge-state A->B -> node-states on B
+    en_dst = e_dst[en_e] * N_HEADINGS + np.tile(h, n_e)
+    i, j = _ragged_pairs(e_dst, e_src, n_nodes)  # edge A->B -> edge B->C, C != A
+    keep = e_dst[j] != e_src[i]
+    i, j = i[keep], j[keep]
+    move_src = np.r_[nn_src, ne_src, nn + en_e, nn + i]
+    move_dst = np.r_[nn_dst, nn + ne_e, en_dst, nn + j]
+    move_psi = heading[move_dst] - heading[move_src]
+    move_psi = np.angle(np.exp(1j * move_psi))  # wrap to (-pi, pi]
+    order = np.lexsort((move_dst, move_src))
+
+    floor = np.r_[net.floor[node_of], net.floor[e_dst]].astype(object)
+    return StateGraph(
+        n_nodes=n_nodes,
+        is_edge=is_edge,
+        node=np.r_[node_of, np.full(n_e, -1)],
+        heading_q=np.r_[hq, np.full(n_e, -1)],
+        src_node=src_node,
+        dst_node=dst_node,
+        heading=heading,
+        length=np.r_[np.zeros(nn), e_len],
+        level=net.level[dst_node].astype(int),
+        floor=floor,
+        space=net.space[dst_node].astype(object),
+        category=net.category[dst_node].astype(object),
+        door=np.r_[net.door[node_of].astype(bool), np.zeros(n_e, bool)],
+        vkind=np.r_[np.full(nn, "", object), e_kind].astype(object),
+        floor_diff=np.r_[np.zeros(nn, int), e_fd].astype(int),
+        express=np.r_[np.zeros(nn, bool), e_exp],
+        spiral=np.zeros(nn + n_e, np.int8),
+        path_ptr=ptr,
+        path_nodes=flat,
+        node_xy=np.asarray(net.xy, float),
+        node_level=np.asarray(net.level, int),
+        node_floor=net.floor.astype(object),
+        node_space=net.space.astype(object),
+        move_src=move_src[order],
+        move_dst=move_dst[order],
+        move_psi=move_psi[order],
+        key=network_key(net, p),
+    )
+
+
+def cached_state_graph(
+    net: RouteNetwork, cache_dir: str | Path | None, params: StateParams | None = None
+) -> StateGraph:
+    """The state graph of ``net``, loaded from ``cache_dir/<key>.npz`` or built and saved."""
+    key = network_key(net, params)
+    if cache_dir is None:
+        return build_state_graph(net, params)
+    path = Path(cache_dir) / f"states-{key}.npz"
+    if path.exists():
+        g = StateGraph.load(path)
+        if g.key == key:
+            return g
+    path.parent.mkdir(parents=True, exist_ok=True)
+    g = build_state_graph(net, params)
+    tmp = path.with_name(path.stem + ".tmp.npz")
+    g.save(tmp)
+    tmp.replace(path)
+    return g

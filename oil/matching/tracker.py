@@ -1,0 +1,387 @@
+"""The trajectory matcher as an estimator (thesis §8.3): online tracking and batch matching.
+
+:class:`OnlineTracker` is what a device runs: feed unit motions as they come
+(:meth:`~OnlineTracker.update`), optionally with an extra log-emission per motion (the hook
+for WiFi fusion: ``extra_log_emis``), read the current estimate (the forward filter's mode,
+:attr:`~OnlineTracker.current`) and the Viterbi trajectory so far
+(:meth:`~OnlineTracker.trajectory`). :class:`TrajectoryMatcher` decodes whole sequences with
+the same code and learns the walking speed by hard EM (Viterbi training, §8.3.2).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from oil.matching.decode import OnlineDecoder, forward_backward
+from oil.matching.model import (
+    MatchConfig,
+    MatchModel,
+    Observation,
+    observations_from_motions,
+    precondition,
+)
+from oil.matching.states import N_HEADINGS, StateGraph
+
+__all__ = ["Estimate", "OnlineTracker", "Trajectory", "TrajectoryMatcher", "stable_prefix"]
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A point estimate: where the user is at ``t`` and the state's probability."""
+
+    t: float
+    state: int
+    x: float
+    y: float
+    floor: str
+    space: str
+    probability: float
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A trajectory sampled at a fixed rate: (time, x, y, floor, space, probability)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    floor: np.ndarray  # str
+    level: np.ndarray
+    space: np.ndarray  # str
+    probability: np.ndarray
+    states: np.ndarray  # per observation (x_0 first)
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def rows(self) -> list[tuple[float, float, float, str, str, float]]:
+        return [
+            (float(a), float(b), float(c), str(d), str(e), float(f))
+            for a, b, c, d, e, f in zip(
+                self.t, self.x, self.y, self.floor, self.space, self.probability, strict=True
+            )
+        ]
+
+    def to_geojson(self) -> dict[str, Any]:
+        """A FeatureCollection: one LineString per stay on a floor, with its times."""
+        feats = []
+        if len(self.t):
+            cut = np.flatnonzero(self.floor[1:] != self.floor[:-1]) + 1
+            for a, b in zip(np.r_[0, cut], np.r_[cut, len(self.t)], strict=True):
+                coords = np.column_stack([self.x[a:b], self.y[a:b]]).round(3).tolist()
+                if len(coords) == 1:
+                    coords = coords * 2
+                feats.append(
+                    {
+                        "type": "Feature",
+                        "geometry": {"type": "LineString", "coordinates": coords},
+                        "properties": {
+                            "floor": str(self.floor[a]),
+                            "level": int(self.level[a]),
+                            "t_start": float(self.t[a]),
+                            "t_end": float(self.t[b - 1]),
+                            "times": self.t[a:b].round(3).tolist(),
+                            "spaces": self.space[a:b].tolist(),
+                            "probability": self.probability[a:b].round(4).tolist(),
+                        },
+                    }
+                )
+        return {"type": "FeatureCollection", "features": feats}
+
+
+def stable_prefix(obs: Sequence[Observation]) -> int:
+    """How many leading preconditioned observations later motions cannot change.
+
+    A trailing stationary, stair or lift motion may still merge with the next one, and a
+    turn after a stair transit may be a landing inside a flight (see ``precondition``).
+    """
+    n = len(obs)
+    if n == 0:
+        return 0
+    last = obs[-1].kind
+    if last in ("stationary", "stair", "lift"):
+        return n - 1
+    if last == "turn" and n >= 2 and obs[-2].kind == "stair":
+        return n - 2
+    return n
+
+
+def _positions(graph: StateGraph, states: np.ndarray, obs: Sequence[Observation], t: np.ndarray):
+    """x, y, level, floor, space of the path ``states`` (x_0 first) at times ``t``."""
+    g = graph
+    starts = np.array([o.start_s for o in obs])
+    ends = np.array([o.end_s for o in obs])
+    k = np.searchsorted(starts, t, side="right")  # 0: before the first motion (x_0)
+    node = g.dst_node[states[k]]  # default: at the end of the current/last state
+    x, y = g.node_xy[node, 0].copy(), g.node_xy[node, 1].copy()
+    level = g.node_level[node].copy()
+    floor = g.node_floor[node].astype(object)
+    space = g.node_space[node].astype(object)
+    for j in np.unique(k[k > 0]):
+        s = int(states[j])
+        if not g.is_edge[s]:
+            continue
+        o = obs[j - 1]
+        sel = np.flatnonzero((k == j) & (t < ends[j - 1]))
+        if not len(sel):
+            continue
+        frac = np.clip((t[sel] - o.start_s) / max(o.duration_s, 1e-9), 0, 1)
+        e = s - N_HEADINGS * g.n_nodes
+        path = g.path_nodes[g.path_ptr[e] : g.path_ptr[e + 1]]
+        pts = g.node_xy[path]
+        seg = np.r_[0.0, np.cumsum(np.hypot(*np.diff(pts, axis=0).T))]
+        along = frac * seg[-1] if seg[-1] > 0 else frac
+        ref = seg if seg[-1] > 0 else np.linspace(0, 1, len(path))
+        x[sel] = np.interp(along, ref, pts[:, 0])
+        y[sel] = np.interp(along, ref, pts[:, 1])
+        first = frac < 0.5
+        level[sel] = np.where(first, g.node_level[path[0]], g.node_level[path[-1]])
+        floor[sel] = np.where(first, g.node_floor[path[0]], g.node_floor[path[-1]])
+        space[sel] = np.where(first, g.node_space[path[0]], g.node_space[path[-1]])
+    return x, y, level, floor, space, k
+
+
+class OnlineTracker:
+    """Online trajectory matching over a state graph (the device's estimator).
+
+    Parameters
+    ----------
+    graph : StateGraph
+        Built once per route-network version (``oil.matching.states``).
+    config : MatchConfig, optional
+        Model parameters (thesis defaults).
+    mu_s : float, optional
+        A learned walking speed overriding ``config.mu_s`` (e.g. ``TrajectoryMatcher.mu_s_``).
+    model : MatchModel, optional
+        A model to share (its cached transition matrices) between trackers.
+    """
+
+    def __init__(
+        self,
+        graph: StateGraph,
+        config: MatchConfig | None = None,
+        *,
+        mu_s: float | None = None,
+        model: MatchModel | None = None,
+    ) -> None:
+        self.graph = graph
+        self.config = config or MatchConfig()
+        self.mu_s = mu_s
+        self.model = model if model is not None else MatchModel(graph, self.config)
+        self.reset()
+
+    def reset(self, log_prior: np.ndarray | None = None) -> OnlineTracker:
+        """Start over from ``log_prior`` over x_0 (default uniform, ``MatchModel.prior``)."""
+        prior = self.model.prior() if log_prior is None else np.asarray(log_prior, float)
+        self.log_prior_ = prior
+        stay = Observation("stationary", 0.0, 0.0)
+        self._dec = OnlineDecoder(self.model.transitions(stay), prior)
+        self._dec.step(np.zeros(self.model.n_states))  # x_0: the prior alone
+        self.raw_: list[Observation] = []
+        self.observations_: list[Observation] = []
+        self._extra: list[np.ndarray | None] = []
+        self._pending_extra: dict[int, np.ndarray] = {}
+        self.step_log_likelihood_: list[float] = []
+        return self
+
+    # -- feeding
+    def update(self, motions, extra_log_emis: np.ndarray | None = None) -> Estimate:
+        """Add one or more unit motions (or observations); return the current estimate.
+
+        ``extra_log_emis`` (N,) is added to the emission of the (last) motion given: an
+        independent observation at its end, e.g. ``log p(wifi scan | state)``.
+        """
+        items = motions if isinstance(motions, Sequence) else [motions]
+        for m in items:
+            if isinstance(m, Observation):
+                self.raw_.append(m)
+            else:
+                self.raw_ += observations_from_motions([m], self.config)
+        if extra_log_emis is not None:
+            self._pending_extra[len(self.raw_) - 1] = np.asarray(extra_log_emis, float)
+        self._commit(flush=False)
+        return self.current
+
+    def flush(self) -> Estimate:
+        """Commit motions held back for possible merging (end of a sequence)."""
+        self._commit(flush=True)
+        return self.current
+
+    def _commit(self, flush: bool) -> None:
+        pre = precondition(self.raw_, self.config)
+        n_stable = len(pre) if flush else stable_prefix(pre)
+        # extra emissions attach to the preconditioned observation covering their motion
+        ends = np.array([o.end_s for o in pre])
+        for i in range(len(self.observations_), n_stable):
+            o = pre[i]
+            extra = None
+            for r, e in list(self._pending_extra.items()):
+                raw_end = self.raw_[r].end_s
+                j = int(np.searchsorted(ends, raw_end - 1e-9))
+                if j == i:
+                    extra = e if extra is None else extra + e
+                    del self._pending_extra[r]
+            emis = self.model.log_emission(o, self.mu_s)
+            if extra is not None:
+                emis = emis + extra
+            before = self._dec.log_likelihood
+            self._dec.step(emis, log_trans=self.model.transitions(o))
+            self.step_log_likelihood_.append(self._dec.log_likelihood - before)
+            self.observations_.append(o)
+            self._extra.append(extra)
+
+    # -- reading
+    @property
+    def n_steps(self) -> int:
+        return len(self.observations_)
+
+    @property
+    def posterior(self) -> np.ndarray:
+        """Filtered p(x_t | z_{1:t}) over the states (all zeros if nothing matches)."""
+        return self._dec.posterior
+
+    @property
+    def lost(self) -> bool:
+        """True when no state is compatible with the motions so far."""
+        return not np.isfinite(self._dec.log_likelihood)
+
+    @property
+    def current(self) -> Estimate:
+        """The forward filter's most probable state now (the causal estimate)."""
+        post = self.posterior
+        s = int(np.argmax(post))
+        g = self.graph
+        node = g.dst_node[s]
+        t = self.observations_[-1].end_s if self.observations_ else 0.0
+        return Estimate(
+            t,
+            s,
+            float(g.node_xy[node, 0]),
+            float(g.node_xy[node, 1]),
+            str(g.node_floor[node]),
+            str(g.node_space[node]),
+            float(post[s]),
+        )
+
+    def best_path(self) -> np.ndarray:
+        """Viterbi states x_0..x_T of the committed observations."""
+        return self._dec.best_path().states
+
+    def trajectory(
+        self, hz: float = 3.0, *, smoothed: bool = True, t_end: float | None = None
+    ) -> Trajectory:
+        """The Viterbi trajectory sampled at ``hz`` (3 Hz, §8.4.2), with each sample's
+        state probability: smoothed (forward-backward) or, if ``smoothed=False``, none
+        computed (``nan``)."""
+        states = self.best_path()
+        obs = self.observations_
+        end = t_end if t_end is not None else (obs[-1].end_s if obs else 0.0)
+        t = np.arange(0.0, end + 1e-9, 1.0 / hz)
+        x, y, level, floor, space, k = _positions(self.graph, states, obs, t)
+        prob = np.full(len(t), np.nan)
+        if smoothed and states[0] >= 0:
+            post = self.smoothed_posteriors()
+            prob = post[k, states[k]]
+        return Trajectory(t, x, y, floor, level, space, prob, states)
+
+    def smoothed_posteriors(self) -> np.ndarray:
+        """p(x_t | z_{1:T}) for t = 0..T (T+1, N), by forward-backward."""
+        n = self.model.n_states
+        emis = np.zeros((len(self.observations_) + 1, n))
+        for i, (o, e) in enumerate(zip(self.observations_, self._extra, strict=True), start=1):
+            emis[i] = self.model.log_emission(o, self.mu_s)
+            if e is not None:
+                emis[i] += e
+        trans = [self.model.transitions(o) for o in self.observations_]
+        if not trans:
+            return np.exp(self.log_prior_)[None, :]
+        return forward_backward(self.log_prior_, trans, emis)
+
+
+class TrajectoryMatcher:
+    """Batch trajectory matching and hard-EM learning of the walking speed (§8.3).
+
+    Parameters
+    ----------
+    graph : StateGraph
+    config : MatchConfig, optional
+    max_iter : int, default 10
+        Hard-EM iterations at most.
+    tol : float, default 1e-3
+        Stop when the walking speed changes less than this (m/s).
+    """
+
+    def __init__(
+        self,
+        graph: StateGraph,
+        config: MatchConfig | None = None,
+        *,
+        max_iter: int = 10,
+        tol: float = 1e-3,
+    ) -> None:
+        self.graph = graph
+        self.config = config
+        self.max_iter = max_iter
+        self.tol = tol
+
+    def _model(self) -> MatchModel:
+        if not hasattr(self, "_model_"):
+            self._model_ = MatchModel(self.graph, self.config or MatchConfig())
+        return self._model_
+
+    def track(self, motions, log_prior: np.ndarray | None = None) -> OnlineTracker:
+        """An :class:`OnlineTracker` fed with all of ``motions`` and flushed."""
+        m = self._model()
+        tr = OnlineTracker(self.graph, m.config, mu_s=getattr(self, "mu_s_", None), model=m)
+        tr.reset(log_prior)
+        tr.update(list(motions))
+        tr.flush()
+        return tr
+
+    def predict(self, motions, log_prior: np.ndarray | None = None, hz: float = 3.0) -> Trajectory:
+        """The most likely trajectory of one motion sequence."""
+        return self.track(motions, log_prior).trajectory(hz)
+
+    def fit(self, sequences: Sequence, log_priors: Sequence | None = None) -> TrajectoryMatcher:
+        """Hard EM (Viterbi training, Eq. 8.12) of the walking speed mu_s within
+        ``config.mu_s_bounds``: decode every sequence, re-estimate mu_s from the decoded
+        walk edges (weighted least squares of Eq. 8.7), repeat until it settles."""
+        cfg = self._model().config
+        lo, hi = cfg.mu_s_bounds
+        mu = cfg.mu_s
+        self.mu_s_history_ = [mu]
+        for _ in range(self.max_iter):
+            self.mu_s_ = mu
+            num = den = 0.0
+            for i, seq in enumerate(sequences):
+                prior = None if log_priors is None else log_priors[i]
+                tr = self.track(seq, prior)
+                states = tr.best_path()
+                if states[0] < 0:
+                    continue
+                for o, s in zip(tr.observations_, states[1:], strict=True):
+                    if o.kind != "walk":
+                        continue
+                    dt = o.duration_s * o.speed_factor
+                    w = 1.0 / max(cfg.sigma_s * dt, cfg.sigma_d_min) ** 2
+                    num += w * self.graph.length[s] * dt
+                    den += w * dt * dt
+            new = float(np.clip(num / den, lo, hi)) if den > 0 else mu
+            self.mu_s_history_.append(new)
+            converged = abs(new - mu) < self.tol
+            mu = new
+            if converged:
+                break
+        self.mu_s_ = mu
+        self.n_iter_ = len(self.mu_s_history_) - 1
+        return self
+
+    def with_mu(self, mu_s: float) -> TrajectoryMatcher:
+        out = TrajectoryMatcher(self.graph, self.config, max_iter=self.max_iter, tol=self.tol)
+        out._model_ = self._model()
+        out.mu_s_ = mu_s
+        return out
