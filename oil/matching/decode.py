@@ -48,6 +48,11 @@ __all__ = [
 
 NEG_INF = -np.inf
 
+try:  # optional accelerator: the same loops compiled; numpy is the reference and fallback
+    import numba as _numba
+except ImportError:  # pragma: no cover - exercised where numba is absent
+    _numba = None
+
 
 @dataclass(frozen=True)
 class DecodeResult:
@@ -87,11 +92,14 @@ class Transitions:
         return len(self.src)
 
     @cached_property
+    def p(self) -> np.ndarray:
+        """exp(log_p): the stored transition probabilities, in column order."""
+        return np.exp(self.log_p)
+
+    @cached_property
     def prob_t(self) -> sparse.csr_matrix:
         """exp(log_trans)^T as CSR: ``prob_t @ alpha`` is the forward prediction."""
-        return sparse.csr_matrix(
-            (np.exp(self.log_p), self.src, self.indptr), shape=(self.n, self.n)
-        )
+        return sparse.csr_matrix((self.p, self.src, self.indptr), shape=(self.n, self.n))
 
     @cached_property
     def prob(self) -> sparse.csr_matrix:
@@ -171,8 +179,42 @@ def _segment_argmax(vals: np.ndarray, starts: np.ndarray, seg: np.ndarray):
     return best, first
 
 
-def maxplus_step(tr: Transitions, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _maxplus_loops(indptr, src, log_p, delta, alpha, prob, out, back, pred):
+    """Per destination column: best source (max-plus) and, if ``alpha`` is given, the
+    forward prediction sum_i alpha[i] p(j | i), in one pass over the stored entries."""
+    n = len(indptr) - 1
+    fused = len(alpha) > 0
+    for j in range(n):
+        best = -np.inf
+        arg = -1
+        acc = 0.0
+        for e in range(indptr[j], indptr[j + 1]):
+            i = src[e]
+            v = delta[i] + log_p[e]
+            if v > best:
+                best = v
+                arg = i
+            if fused:
+                acc += alpha[i] * prob[e]
+        out[j] = best
+        back[j] = arg
+        if fused:
+            pred[j] = acc
+
+
+_EMPTY = np.empty(0)
+_kernel = _numba.njit(cache=True, nogil=True)(_maxplus_loops) if _numba is not None else None
+
+
+def maxplus_step(
+    tr: Transitions, delta: np.ndarray, *, accelerated: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
     """max_i (delta[i] + log p(j | i)) for every j, and the arg-max source (-1: none)."""
+    if accelerated and _kernel is not None:
+        out = np.empty(tr.n)
+        back = np.empty(tr.n, dtype=np.int32)
+        _kernel(tr.indptr, tr.src, tr.log_p, delta, _EMPTY, _EMPTY, out, back, _EMPTY)
+        return out, back
     out = np.full(tr.n, NEG_INF)
     back = np.full(tr.n, -1, dtype=np.int32)
     if tr.nnz == 0:
@@ -216,7 +258,10 @@ def _scaled_emission(log_emis_t: np.ndarray) -> tuple[np.ndarray, float]:
     top = float(np.max(log_emis_t))
     if top == NEG_INF:
         return np.zeros_like(log_emis_t), NEG_INF
-    return np.exp(log_emis_t - top), top
+    out = np.zeros_like(log_emis_t)
+    ok = log_emis_t > NEG_INF
+    out[ok] = np.exp(log_emis_t[ok] - top)
+    return out, top
 
 
 def _normalise(a: np.ndarray) -> tuple[np.ndarray, float]:
@@ -408,8 +453,16 @@ class OnlineDecoder:
             delta = self._log_prior + e
         else:
             tr = self._trans if log_trans is None else prepare(log_trans)
-            pred = tr.prob_t @ self._alpha
-            delta, back = maxplus_step(tr, self._delta)
+            if _kernel is not None:  # one pass for the filter and the Viterbi step
+                delta = np.empty(tr.n)
+                back = np.empty(tr.n, dtype=np.int32)
+                pred = np.empty(tr.n)
+                _kernel(
+                    tr.indptr, tr.src, tr.log_p, self._delta, self._alpha, tr.p, delta, back, pred
+                )
+            else:
+                pred = tr.prob_t @ self._alpha
+                delta, back = maxplus_step(tr, self._delta)
             delta += e
             self._backs.append(back)
         self._alpha, log_s = _normalise(pred * emis)

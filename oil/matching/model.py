@@ -62,6 +62,8 @@ class MatchConfig:
         treated as stationary (lift) or walking (stairs).
     running_factor : a run covers this many times a walk's distance per second.
     mu_s_bounds : the range hard-EM (§8.3.2) may move mu_s within.
+    angle_cutoff : moves whose angle compatibility (Eq. 8.3) is below this are not stored
+        (their mass goes to the dead-end state): a sparsity cut, 0 keeps every move.
     """
 
     sigma_a: float = 0.5
@@ -80,6 +82,7 @@ class MatchConfig:
     min_stair_s: float = 2.0
     running_factor: float = 2.0
     mu_s_bounds: tuple[float, float] = (0.8, 1.8)
+    angle_cutoff: float = 1e-8
 
     def __post_init__(self) -> None:
         positive = (
@@ -99,6 +102,8 @@ class MatchConfig:
             raise ValueError(f"MatchConfig: must be > 0: {', '.join(bad)}")
         if self.alpha < 1:
             raise ValueError("MatchConfig: alpha must be >= 1 (a preference for doors)")
+        if not 0 <= self.angle_cutoff < 1:
+            raise ValueError("MatchConfig: angle_cutoff must be in [0, 1)")
         if not 0 < self.spiral_mismatch <= 1:
             raise ValueError("MatchConfig: spiral_mismatch must be in (0, 1]")
         lo, hi = self.mu_s_bounds
@@ -219,29 +224,29 @@ def precondition(obs: Sequence[Observation], cfg: MatchConfig | None = None) -> 
     (§8.2.6).
     """
     cfg = cfg or MatchConfig()
+    # turns inside a flight (between stair motions of one direction) give its spiral sense
+    merged: list[Observation] = []
+    for k, o in enumerate(obs):
+        if (
+            o.kind == "turn"
+            and merged
+            and merged[-1].kind == "stair"
+            and k + 1 < len(obs)
+            and obs[k + 1].kind == "stair"
+            and obs[k + 1].vdir == merged[-1].vdir
+        ):
+            merged[-1] = replace(merged[-1], end_s=o.end_s, spiral=int(np.sign(o.turn_q)))
+            continue
+        merged.append(o)
     fixed: list[Observation] = []
-    for o in obs:
+    for o in _merge_runs(merged):
         if o.kind == "lift" and o.duration_s < cfg.min_lift_s:
             o = replace(o, kind="stationary", vdir=0)
         elif o.kind == "stair" and o.duration_s < cfg.min_stair_s:
             o = replace(o, kind="walk", vdir=0)
         fixed.append(o)
-    # turns inside a flight (between stair motions of one direction) give its spiral sense
-    merged: list[Observation] = []
-    for k, o in enumerate(fixed):
-        if (
-            o.kind == "turn"
-            and merged
-            and merged[-1].kind == "stair"
-            and k + 1 < len(fixed)
-            and fixed[k + 1].kind == "stair"
-            and fixed[k + 1].vdir == merged[-1].vdir
-        ):
-            merged[-1] = replace(merged[-1], end_s=o.end_s, spiral=int(np.sign(o.turn_q)))
-            continue
-        merged.append(o)
     out = []
-    for o in _merge_runs(merged):
+    for o in _merge_runs(fixed):
         if o.kind == "walk" and o.duration_s > cfg.max_walk_s:
             pieces = int(np.ceil(o.duration_s / cfg.max_walk_s - 1e-9))
             b = np.linspace(o.start_s, o.end_s, pieces + 1)
@@ -283,7 +288,7 @@ class MatchModel:
         """A model with another configuration; transition caches are kept when the
         transition parameters (sigma_a) are unchanged."""
         other = MatchModel(self.graph, config)
-        if config.sigma_a == self.config.sigma_a:
+        if (config.sigma_a, config.angle_cutoff) == (self.config.sigma_a, self.config.angle_cutoff):
             other._cache = self._cache
         return other
 
@@ -316,7 +321,11 @@ class MatchModel:
             psi_c = turn_q * (np.pi / 4)
             diff = np.angle(np.exp(1j * (psi_c - g.move_psi[keep])))
             diff = np.where(np.isnan(diff), 0.0, diff)  # no heading defined: no constraint
-            logp = -np.log(self._zeta) - diff**2 / self.config.sigma_a**2
+            log_f = -(diff**2) / self.config.sigma_a**2
+            if self.config.angle_cutoff > 0:
+                kept = log_f >= np.log(self.config.angle_cutoff)
+                src, dst, log_f = src[kept], dst[kept], log_f[kept]
+            logp = -np.log(self._zeta) + log_f
         n = g.n_states
         # rows sum to nu <= 1 (Eq. 8.5); the rest is the dead-end state's, left implicit
         return prepare(sparse.csr_matrix((logp, (src, dst)), shape=(n, n)))

@@ -182,6 +182,7 @@ class OnlineTracker:
         self._dec = OnlineDecoder(self.model.transitions(stay), prior)
         self._dec.step(np.zeros(self.model.n_states))  # x_0: the prior alone
         self.raw_: list[Observation] = []
+        self._raw_done = 0  # raw observations consumed by committed ones
         self.observations_: list[Observation] = []
         self._extra: list[np.ndarray | None] = []
         self._pending_extra: dict[int, np.ndarray] = {}
@@ -212,17 +213,18 @@ class OnlineTracker:
         return self.current
 
     def _commit(self, flush: bool) -> None:
-        pre = precondition(self.raw_, self.config)
+        # preconditioning is local: only the raw motions not yet consumed are redone
+        pre = precondition(self.raw_[self._raw_done :], self.config)
         n_stable = len(pre) if flush else stable_prefix(pre)
         # extra emissions attach to the preconditioned observation covering their motion
         ends = np.array([o.end_s for o in pre])
-        for i in range(len(self.observations_), n_stable):
+        for i in range(n_stable):
             o = pre[i]
             extra = None
             for r, e in list(self._pending_extra.items()):
                 raw_end = self.raw_[r].end_s
                 j = int(np.searchsorted(ends, raw_end - 1e-9))
-                if j == i:
+                if j <= i:
                     extra = e if extra is None else extra + e
                     del self._pending_extra[r]
             emis = self.model.log_emission(o, self.mu_s)
@@ -233,6 +235,10 @@ class OnlineTracker:
             self.step_log_likelihood_.append(self._dec.log_likelihood - before)
             self.observations_.append(o)
             self._extra.append(extra)
+        if n_stable:
+            last_end = pre[n_stable - 1].end_s + 1e-9
+            while self._raw_done < len(self.raw_) and self.raw_[self._raw_done].end_s <= last_end:
+                self._raw_done += 1
 
     # -- reading
     @property
