@@ -33,6 +33,7 @@ COMMANDS: dict[str, Any] = {
     },
     "routes": "cli.routes:routes",
     "motion": "cli.motion:motion",
+    "match": "cli.match:match",
     "organic": "cli.organic:organic",
 }
 

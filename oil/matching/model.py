@@ -311,6 +311,22 @@ class MatchModel:
             tr = self._cache[key] = self._build_transitions(obs.kind, obs.turn_q, obs.vdir)
         return tr
 
+    def precompute(self) -> MatchModel:
+        """Build every cached transition matrix now (8 turns, walks, stairs and lifts up and
+        down), so that no online update pays for one."""
+        for q in range(-3, 5):
+            self.transitions(Observation("turn", 0.0, 0.0, turn_q=q))
+        self.transitions(Observation("walk", 0.0, 0.0))
+        for kind in ("stair", "lift"):
+            for v in (1, -1):
+                self.transitions(Observation(kind, 0.0, 0.0, vdir=v))
+        return self
+
+    @property
+    def transition_bytes(self) -> int:
+        """Bytes held by the cached transition matrices."""
+        return sum(t.nbytes for t in self._cache.values())
+
     def _build_transitions(self, kind: str, turn_q: int, vdir: int) -> Transitions:
         g = self.graph
         keep = self._dest_mask(kind, vdir)[g.move_dst]

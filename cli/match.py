@@ -1,0 +1,64 @@
+"""``oil match``: the trajectory matcher (thesis ch. 8) — ``oil match eval --data sim``."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import click
+
+
+@click.group(help="Trajectory matching on a route network (thesis ch. 8).")
+def match() -> None:
+    pass
+
+
+@match.command("eval")
+@click.option("--data", type=click.Choice(["sim"]), default="sim", show_default=True)
+@click.option("--walks", type=int, default=30, show_default=True, help="Simulated walks.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--floors", type=int, default=4, show_default=True)
+@click.option("--rooms-per-side", type=int, default=8, show_default=True)
+@click.option("--json", "json_out", type=click.Path(path_type=Path), default=None)
+@click.option("--png", "png_dir", type=click.Path(path_type=Path), default=None)
+@click.option("--quiet", is_flag=True)
+def eval_cmd(
+    data: str,
+    walks: int,
+    seed: int,
+    floors: int,
+    rooms_per_side: int,
+    json_out: Path | None,
+    png_dir: Path | None,
+    quiet: bool,
+) -> None:
+    """Evaluation 5(a): simulated walks on a generated building, motion only."""
+    from oil.eval.matching_sim import evaluate
+    from oil.matching.states import build_state_graph
+    from oil.routes.build import build_route_network
+    from oil.sim.building import generate_office_building
+
+    t0 = time.perf_counter()
+    building = generate_office_building(
+        seed=seed, floors=floors, rooms_per_side=rooms_per_side, stairwells=2
+    )
+    net = build_route_network(building)
+    graph = build_state_graph(net)
+    say = None if quiet else click.echo
+    click.echo(f"{data}: {net.n_nodes} nodes, {graph.n_states} states, {graph.n_moves} moves")
+    out = evaluate(net, n_walks=walks, seed=seed, graph=graph, png_dir=png_dir, progress=say)
+    out["wall_s"] = time.perf_counter() - t0
+    keys = (
+        "time_to_5m_s",
+        "time_to_5m_known_floor_s",
+        "share_below_5m_at_120s",
+        "share_below_5m_at_120s_known_floor",
+        "per_motion_ms",
+    )
+    for k in keys:
+        click.echo(f"{k}: {out[k]}")
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(out, indent=1))
+        click.echo(f"wrote {json_out}")
