@@ -223,3 +223,16 @@ def test_shape_errors():
         viterbi(prior, [trans], emis)  # needs T-1 = 3 matrices
     with pytest.raises(TypeError):
         prepare(np.zeros((5, 5)))
+
+
+def test_compiled_and_numpy_steps_agree():
+    from oil.matching.decode import maxplus_step
+
+    rng = np.random.default_rng(4)
+    prior, trans, emis = random_hmm(rng, n=30, n_t=2, density=0.2)
+    tr = prepare(trans)
+    delta = prior + emis[0]
+    a, ba = maxplus_step(tr, delta, accelerated=True)
+    b, bb = maxplus_step(tr, delta, accelerated=False)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(ba[np.isfinite(a)], bb[np.isfinite(b)])
