@@ -248,8 +248,13 @@ def simulate_walk(
                 b.motion(_turn_label(delta), float(rng.uniform(1.0, 2.0)), float(yaw))
         heading[0] = h
         run[0] += float(net.length[j])
+
         # keyframe at the node reached once the pending walk is emitted
-        if _node_events(b, net, v, lambda: (walk_end(), b.key(net.xy[v], net.level[v]))):
+        def end_here(v=v):
+            walk_end()
+            b.key(net.xy[v], net.level[v])
+
+        if _node_events(b, net, v, end_here):
             b.key(net.xy[v], net.level[v])
             continue
         # no event: keyframe at v when the walk ends later; track position by length
@@ -412,8 +417,9 @@ def _salient_effect(walks, results, grid) -> dict[str, dict[str, float]]:
 
 def summarise(walks, results, grid) -> dict[str, Any]:
     curves = np.array([error_at(r, grid) for r in results])
-    med = np.median(curves, axis=0)
-    q1, q3 = np.percentile(curves, [25, 75], axis=0)
+    with np.errstate(invalid="ignore"):  # inf (no estimate yet) is a valid worst error
+        med = np.median(curves, axis=0)
+        q1, q3 = np.percentile(curves, [25, 75], axis=0, method="lower")
     i120 = int(np.searchsorted(grid, 120.0))
     return {
         "grid_s": grid.tolist(),
@@ -502,7 +508,9 @@ def _figures(d: Path, out, su, sf, res_u) -> None:
     ax[0].set(xlabel="time (s)", ylabel="trajectory error (m)", title="Fig. 8-6a analogue")
     bins = [0, 2, 5, 10, 20, np.inf]
     curves = su["curves"]
-    shares = np.array([((curves >= a) & (curves < b)).mean(0) for a, b in zip(bins[:-1], bins[1:])])
+    shares = np.array(
+        [((curves >= a) & (curves < b)).mean(0) for a, b in zip(bins[:-1], bins[1:], strict=True)]
+    )
     ax[1].stackplot(grid, shares, labels=["<2 m", "2-5 m", "5-10 m", "10-20 m", ">20 m"])
     ax[1].set(xlabel="time (s)", ylabel="share of walks", title="Fig. 8-6b analogue")
     ax[1].legend(loc="upper right", fontsize=7)

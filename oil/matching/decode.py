@@ -102,6 +102,16 @@ class Transitions:
         return sparse.csr_matrix((self.p, self.src, self.indptr), shape=(self.n, self.n))
 
     @cached_property
+    def by_source(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Row (source) order: (indptr, destination, log p, p) for active-set steps."""
+        csr = self.prob_t.T.tocsr()
+        csr.sort_indices()
+        logp = sparse.csr_matrix((self.log_p, self.src, self.indptr), shape=(self.n, self.n))
+        logp = logp.T.tocsr()
+        logp.sort_indices()
+        return csr.indptr.astype(np.int64), csr.indices.astype(np.int32), logp.data, csr.data
+
+    @cached_property
     def prob(self) -> sparse.csr_matrix:
         """exp(log_trans) as CSR: ``prob @ b`` is the backward recursion."""
         return self.prob_t.T.tocsr()
@@ -202,7 +212,23 @@ def _maxplus_loops(indptr, src, log_p, delta, alpha, prob, out, back, pred):
             pred[j] = acc
 
 
+def _active_loops(indptr, dst, log_p, prob, active, delta, alpha, out, back, pred):
+    """The fused step over the out-moves of the ``active`` sources only (scatter form)."""
+    for k in range(len(active)):
+        i = active[k]
+        di = delta[i]
+        ai = alpha[i]
+        for e in range(indptr[i], indptr[i + 1]):
+            j = dst[e]
+            v = di + log_p[e]
+            if v > out[j]:
+                out[j] = v
+                back[j] = i
+            pred[j] += ai * prob[e]
+
+
 _EMPTY = np.empty(0)
+_active_kernel = _numba.njit(cache=True, nogil=True)(_active_loops) if _numba is not None else None
 _kernel = _numba.njit(cache=True, nogil=True)(_maxplus_loops) if _numba is not None else None
 
 
@@ -421,9 +447,10 @@ class OnlineDecoder:
     the Viterbi path so far. Back-pointers grow by N int32 per step.
     """
 
-    def __init__(self, log_trans, log_prior: np.ndarray) -> None:
+    def __init__(self, log_trans, log_prior: np.ndarray, *, beam: float | None = None) -> None:
         self.log_trans = log_trans
         self.log_prior = log_prior
+        self.beam = beam
         self._trans = prepare(log_trans)
         n = self._trans.n
         prior = np.asarray(log_prior, dtype=np.float64)
@@ -453,7 +480,10 @@ class OnlineDecoder:
             delta = self._log_prior + e
         else:
             tr = self._trans if log_trans is None else prepare(log_trans)
-            if _kernel is not None:  # one pass for the filter and the Viterbi step
+            active = self._active() if self.beam is not None else None
+            if active is not None:
+                delta, back, pred = self._active_step(tr, active)
+            elif _kernel is not None:  # one pass for the filter and the Viterbi step
                 delta = np.empty(tr.n)
                 back = np.empty(tr.n, dtype=np.int32)
                 pred = np.empty(tr.n)
@@ -474,6 +504,39 @@ class OnlineDecoder:
         self._delta = delta
         self.n_steps += 1
         return self._alpha
+
+    def _active(self) -> np.ndarray | None:
+        """Sources within ``beam`` nats of the best Viterbi score or with filtered
+        probability above exp(-beam); None when that is most states (a full step is
+        cheaper)."""
+        keep = (self._delta >= -self.beam) | (self._alpha > np.exp(-self.beam))
+        active = np.flatnonzero(keep).astype(np.int32)
+        return active if len(active) < 0.3 * self.n_states else None
+
+    def _active_step(self, tr: Transitions, active: np.ndarray):
+        indptr, dst, log_p, prob = tr.by_source
+        delta = np.full(tr.n, NEG_INF)
+        back = np.full(tr.n, -1, dtype=np.int32)
+        pred = np.zeros(tr.n)
+        if _active_kernel is not None:
+            _active_kernel(
+                indptr, dst, log_p, prob, active, self._delta, self._alpha, delta, back, pred
+            )
+            return delta, back, pred
+        # numpy: the same scatter over the active rows' entries
+        counts = indptr[active + 1] - indptr[active]
+        rows = np.repeat(active, counts)
+        ent = np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
+        ent = ent + np.repeat(indptr[active], counts)
+        v = self._delta[rows] + log_p[ent]
+        j = dst[ent]
+        order = np.lexsort((-v, j))
+        j_sorted = j[order]
+        first = order[np.r_[True, j_sorted[1:] != j_sorted[:-1]]]
+        delta[j[first]] = v[first]
+        back[j[first]] = rows[first]
+        np.add.at(pred, j, self._alpha[rows] * prob[ent])
+        return delta, back, pred
 
     @property
     def posterior(self) -> np.ndarray:

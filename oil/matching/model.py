@@ -62,13 +62,15 @@ class MatchConfig:
         treated as stationary (lift) or walking (stairs).
     running_factor : a run covers this many times a walk's distance per second.
     mu_s_bounds : the range hard-EM (§8.3.2) may move mu_s within.
+    beam : online steps visit only the states within ``beam`` nats of the best Viterbi
+        score or with filtered probability above exp(-beam) (None: every state, exact).
     angle_cutoff : moves whose angle compatibility (Eq. 8.3) is below this are not stored
         (their mass goes to the dead-end state): a sparsity cut, 0 keeps every move.
     """
 
-    sigma_a: float = 0.5
+    sigma_a: float = 0.7
     mu_s: float = 1.33
-    sigma_s: float = 0.2
+    sigma_s: float = 0.3
     sigma_d_min: float = 3 * FT
     alpha: float = 20.0
     max_walk_s: float = 15.0
@@ -83,6 +85,7 @@ class MatchConfig:
     running_factor: float = 2.0
     mu_s_bounds: tuple[float, float] = (0.8, 1.8)
     angle_cutoff: float = 1e-8
+    beam: float | None = 60.0
 
     def __post_init__(self) -> None:
         positive = (
@@ -102,6 +105,8 @@ class MatchConfig:
             raise ValueError(f"MatchConfig: must be > 0: {', '.join(bad)}")
         if self.alpha < 1:
             raise ValueError("MatchConfig: alpha must be >= 1 (a preference for doors)")
+        if self.beam is not None and not self.beam > 0:
+            raise ValueError("MatchConfig: beam must be > 0 or None")
         if not 0 <= self.angle_cutoff < 1:
             raise ValueError("MatchConfig: angle_cutoff must be in [0, 1)")
         if not 0 < self.spiral_mismatch <= 1:
@@ -408,9 +413,7 @@ class MatchModel:
             w = w * np.asarray(state_probs, float)
         if space_probs is not None:
             sp = np.array([space_probs.get(s, 0.0) for s in g.space.tolist()])
-            per = {
-                s: c for s, c in zip(*np.unique(g.space[w > 0], return_counts=True), strict=True)
-            }
+            per = dict(zip(*np.unique(g.space[w > 0], return_counts=True), strict=True))
             cnt = np.array([per.get(s, 1) for s in g.space.tolist()], float)
             w = w * sp / cnt
         total = w.sum()

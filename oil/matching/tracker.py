@@ -179,7 +179,7 @@ class OnlineTracker:
         prior = self.model.prior() if log_prior is None else np.asarray(log_prior, float)
         self.log_prior_ = prior
         stay = Observation("stationary", 0.0, 0.0)
-        self._dec = OnlineDecoder(self.model.transitions(stay), prior)
+        self._dec = OnlineDecoder(self.model.transitions(stay), prior, beam=self.config.beam)
         self._dec.step(np.zeros(self.model.n_states))  # x_0: the prior alone
         self.raw_: list[Observation] = []
         self._raw_done = 0  # raw observations consumed by committed ones

@@ -236,3 +236,26 @@ def test_compiled_and_numpy_steps_agree():
     b, bb = maxplus_step(tr, delta, accelerated=False)
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(ba[np.isfinite(a)], bb[np.isfinite(b)])
+
+
+def test_beam_step_equals_full_step_on_the_active_set():
+    import oil.matching.decode as dec
+
+    rng = np.random.default_rng(6)
+    prior, trans, emis = random_hmm(rng, n=60, n_t=8, density=0.1, dead_end=0.1)
+    emis[np.isinf(emis)] = LOG(1e-4)
+    emis[0, 10:] = -np.inf  # few states start: the active set is small
+    exact = OnlineDecoder(trans, prior)
+    beamed = OnlineDecoder(trans, prior, beam=1e6)  # a beam that keeps every live state
+    for t in range(len(emis)):
+        np.testing.assert_allclose(beamed.step(emis[t]), exact.step(emis[t]), atol=1e-12)
+    assert beamed.best_path().states.tolist() == exact.best_path().states.tolist()
+    if dec._active_kernel is not None:  # the numpy scatter gives the same step
+        saved, dec._active_kernel = dec._active_kernel, None
+        try:
+            numpy_beam = OnlineDecoder(trans, prior, beam=1e6)
+            for t in range(len(emis)):
+                numpy_beam.step(emis[t])
+            assert numpy_beam.best_path().states.tolist() == exact.best_path().states.tolist()
+        finally:
+            dec._active_kernel = saved

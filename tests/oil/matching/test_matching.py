@@ -34,9 +34,15 @@ def test_express_edge_and_state_counts(tiny_net, tiny_graph):
     assert g.summary()["node_states"] == 6 * 8
     assert g.summary()["edge_states"] == 2 * (5 + 1)
     e = np.flatnonzero(g.is_edge & g.express)
-    assert sorted(zip(g.src_node[e].tolist(), g.dst_node[e].tolist())) == [(0, 2), (2, 0)]
+    assert sorted(zip(g.src_node[e].tolist(), g.dst_node[e].tolist(), strict=True)) == [
+        (0, 2),
+        (2, 0),
+    ]
     up = np.flatnonzero(g.vkind == "stair")
-    assert dict(zip(g.src_node[up].tolist(), g.floor_diff[up].tolist())) == {0: 1, 4: -1}
+    assert dict(zip(g.src_node[up].tolist(), g.floor_diff[up].tolist(), strict=True)) == {
+        0: 1,
+        4: -1,
+    }
     assert np.isnan(g.heading[up]).all()
     # node 1 (degree 2) has the most moves: 8 node-states + edges leaving... from a node-state
     # on node 0: 8 node-states + 0->1, 0->2 (express), 0->4 (stairs) = 11
@@ -116,7 +122,7 @@ def test_emissions_and_transitions_values(tiny_graph):
     walk = Observation("walk", 0.0, 10.0)
     e = m.log_emission(walk)
     assert np.isneginf(e[~g.is_edge]).all()  # Eq. 8.9: walks only on edge-states
-    sigma_d = 0.2 * 10  # Eq. 8.8: max(sigma_s dt, 0.91)
+    sigma_d = 0.3 * 10  # Eq. 8.8: max(sigma_s dt, 0.91)
     lengths = g.length[g.is_edge & (g.vkind == "")]
     np.testing.assert_allclose(
         e[g.is_edge & (g.vkind == "")], -((lengths - 10.0) ** 2) / (2 * sigma_d**2)
@@ -131,7 +137,7 @@ def test_emissions_and_transitions_values(tiny_graph):
     dense = tr.prob_t.T.toarray()
     e01 = np.flatnonzero(g.is_edge & (g.src_node == 0) & (g.dst_node == 1))[0]
     assert dense[0, e01] == pytest.approx(1 / 11)
-    assert dense[2, e01] == pytest.approx(np.exp(-((np.pi / 2) ** 2) / 0.25) / 11)
+    assert dense[2, e01] == pytest.approx(np.exp(-((np.pi / 2) ** 2) / 0.49) / 11)
     assert dense.sum(1).max() <= 1 + 1e-12  # the rest goes to the dead end (Eq. 8.5)
     up = m.transitions(Observation("stair", 0.0, 11.0, vdir=1)).prob_t.T.toarray()
     s_up = np.flatnonzero(g.vkind == "stair")
