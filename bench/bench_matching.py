@@ -3,7 +3,8 @@
     .venv/bin/python bench/bench_matching.py [--quick] [--json OUT]
 
 - online update (one committed motion: emission, transition, filter + Viterbi step) at
-  about 10,000 and 100,000 states, on generated office buildings, with real simulated walks;
+  about 10,000 and 100,000 states, on generated office buildings, with real simulated walks,
+  from a uniform prior and from a known start floor;
 - full decode of 400 motions at about 100,000 states;
 - the same fixed-transition HMM decoded sparse (oil.matching.decode.viterbi) and dense
   (hmmlearn, or a dense numpy Viterbi if hmmlearn is absent) at about 4,000 states;
@@ -52,7 +53,7 @@ def network(size: str):
     return net, g, time.perf_counter() - t0
 
 
-def online(net, g, n_walks: int = 4) -> dict:
+def online(net, g, n_walks: int = 4, known_floor: bool = False) -> dict:
     model = MatchModel(g).precompute()
     walks = simulate_walks(net, n_walks + 1, seed=3)
     tr = OnlineTracker(g, model=model)
@@ -60,7 +61,7 @@ def online(net, g, n_walks: int = 4) -> dict:
     tr.flush()
     ms = []
     for w in walks[1:]:
-        tr.reset()
+        tr.reset(model.prior(floor=w.start_floor) if known_floor else None)
         for m in w.motions:
             n0 = tr.n_steps
             t0 = time.perf_counter()
@@ -198,6 +199,8 @@ def main() -> None:
         if size != "4k":
             row["online"] = online(net, g)
             print(f"  online update: {row['online']}", flush=True)
+            row["online_known_floor"] = online(net, g, known_floor=True)
+            print(f"  online update, floor known: {row['online_known_floor']}", flush=True)
         if size == "4k":
             row["dense_vs_sparse"] = dense_vs_sparse(g)
             print(f"  dense vs sparse: {row['dense_vs_sparse']}", flush=True)

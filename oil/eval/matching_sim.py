@@ -60,6 +60,7 @@ class SimConfig:
     false_door: float = 0.02  # per node passed, a spurious door opening
     stop_prob: float = 0.04  # per node passed, a stop (Standing)
     lift_weight_m: float = 25.0  # route cost of a lift ride (prefers stairs for one floor)
+    lift_user_share: float = 0.5  # users who prefer lifts (a ride costs 2 m of walking)
     vertical_share: float = 0.75
 
 
@@ -108,8 +109,9 @@ def _turn_label(delta: float) -> str:
     )
 
 
-def _graph(net: RouteNetwork, cfg: SimConfig) -> csr_matrix:
-    w = np.where(net.edge_kind == "elevator", cfg.lift_weight_m, np.maximum(net.length, 1e-3))
+def _graph(net: RouteNetwork, cfg: SimConfig, lift_m: float | None = None) -> csr_matrix:
+    lift = cfg.lift_weight_m if lift_m is None else lift_m
+    w = np.where(net.edge_kind == "elevator", lift, np.maximum(net.length, 1e-3))
     e = net.edges
     n = net.n_nodes
     return csr_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), (n, n))
@@ -316,18 +318,26 @@ def simulate_walks(
     """``n`` walks, the first ``vertical_share`` of them with a vertical transition."""
     cfg = cfg or SimConfig()
     rng = np.random.default_rng(seed)
-    g = _graph(net, cfg)
-    cache: dict[int, tuple] = {}
+    graphs = {False: _graph(net, cfg), True: _graph(net, cfg, lift_m=2.0)}
+    caches: dict[bool, dict[int, tuple]] = {False: {}, True: {}}
 
-    def dist_fn(src):
-        if src not in cache:
-            cache[src] = dijkstra(g, indices=src, return_predecessors=True)
-        return cache[src]
+    def dist_for(lift_user: bool):
+        def dist_fn(src):
+            cache = caches[lift_user]
+            if src not in cache:
+                cache[src] = dijkstra(graphs[lift_user], indices=src, return_predecessors=True)
+            return cache[src]
+
+        return dist_fn
 
     n_vert = int(np.ceil(cfg.vertical_share * n))
-    return [
-        simulate_walk(net, rng, vertical=i < n_vert, cfg=cfg, dist_fn=dist_fn) for i in range(n)
-    ]
+    out = []
+    for i in range(n):
+        lift_user = bool(rng.random() < cfg.lift_user_share)
+        out.append(
+            simulate_walk(net, rng, vertical=i < n_vert, cfg=cfg, dist_fn=dist_for(lift_user))
+        )
+    return out
 
 
 # ---- running and scoring -----------------------------------------------------------------
@@ -450,8 +460,9 @@ def evaluate(
     """The 5(a) protocol: unknown start and known floor; errors, salient effects, timing."""
     sim = sim or SimConfig()
     graph = graph or build_state_graph(net)
-    model = MatchModel(graph, config or MatchConfig())
+    model = MatchModel(graph, config or MatchConfig()).precompute()
     walks = simulate_walks(net, n_walks, seed=seed, cfg=sim)
+    run_walk(graph, model, walks[0])  # warm-up (compiled kernels) before anything is timed
     grid = np.arange(0.0, 121.0, 1.0)
     res_u, res_f = [], []
     for i, w in enumerate(walks):

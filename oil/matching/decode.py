@@ -102,6 +102,17 @@ class Transitions:
         return sparse.csr_matrix((self.p, self.src, self.indptr), shape=(self.n, self.n))
 
     @cached_property
+    def compact(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Column order in 32-bit form for the online fused step: (indptr, src, log p, p).
+        Half the memory traffic of the float64 arrays; scores are accumulated in float64."""
+        return (
+            self.indptr.astype(np.int32 if self.nnz < 2**31 else np.int64),
+            self.src,
+            self.log_p.astype(np.float32),
+            self.p.astype(np.float32),
+        )
+
+    @cached_property
     def by_source(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Row (source) order: (indptr, destination, log p, p) for active-set steps."""
         csr = self.prob_t.T.tocsr()
@@ -109,7 +120,12 @@ class Transitions:
         logp = sparse.csr_matrix((self.log_p, self.src, self.indptr), shape=(self.n, self.n))
         logp = logp.T.tocsr()
         logp.sort_indices()
-        return csr.indptr.astype(np.int64), csr.indices.astype(np.int32), logp.data, csr.data
+        return (
+            csr.indptr.astype(np.int64),
+            csr.indices.astype(np.int32),
+            logp.data.astype(np.float32),
+            csr.data.astype(np.float32),
+        )
 
     @cached_property
     def prob(self) -> sparse.csr_matrix:
@@ -487,9 +503,8 @@ class OnlineDecoder:
                 delta = np.empty(tr.n)
                 back = np.empty(tr.n, dtype=np.int32)
                 pred = np.empty(tr.n)
-                _kernel(
-                    tr.indptr, tr.src, tr.log_p, self._delta, self._alpha, tr.p, delta, back, pred
-                )
+                ip, src, lp, p = tr.compact
+                _kernel(ip, src, lp, self._delta, self._alpha, p, delta, back, pred)
             else:
                 pred = tr.prob_t @ self._alpha
                 delta, back = maxplus_step(tr, self._delta)

@@ -8,7 +8,8 @@ States represent location and heading at the end of a unit motion:
   connections (stairs, lifts, half-stair ``dual`` edges) and *express* edges: chains of
   horizontal edges that are together nearly straight, found by breadth-first search from
   each node with the Douglas-Peucker criterion (every inner node within ``tolerance`` of
-  the chord, in order along it); index ``8 * n_nodes + e``.
+  the chord, in order along it), and stairwell transits over several flights (one stair
+  motion summarises a whole transit, §8.2.5); index ``8 * n_nodes + e``.
 
 Each state carries what the models need (length, heading, floor, space, category, door,
 vertical kind and direction, floor difference) and the one-action reachability of §8.2.4:
@@ -40,11 +41,12 @@ __all__ = [
     "build_state_graph",
     "cached_state_graph",
     "express_edges",
+    "stair_chains",
     "network_key",
 ]
 
 N_HEADINGS = 8  # §8.2.3: eight relative headings per node
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 VERTICAL_KINDS = ("stair", "elevator", "dual")
 
 
@@ -253,15 +255,41 @@ def _ragged_pairs(
     return i, j
 
 
+def stair_chains(net: RouteNetwork) -> list[tuple[list[int], float]]:
+    """Stairwell transits over more than one flight: chains of stair edges climbing one
+    level each through shared landings (node path bottom to top, 3-D length). A stair
+    motion summarises a whole transit (§8.2.5), so it matches these like a single flight."""
+    st = np.flatnonzero(net.edge_kind == "stair")
+    up: dict[int, list[tuple[int, float]]] = {}
+    for j in st.tolist():
+        a, b = (int(v) for v in net.edges[j])
+        if net.level[a] > net.level[b]:
+            a, b = b, a
+        up.setdefault(a, []).append((b, float(net.length[j])))
+    out = []
+    for start in sorted(up):
+        stack = [([start], 0.0)]
+        while stack:
+            path, length = stack.pop()
+            for v, el in up.get(path[-1], []):
+                ext = ([*path, v], length + el)
+                if len(ext[0]) >= 3:
+                    out.append(ext)
+                stack.append(ext)
+    return out
+
+
 def _edge_tables(net: RouteNetwork, params: StateParams):
     """Directed edge-states: endpoints, kind, floor difference, polylines, express flag."""
     local = net.edges
     kinds = np.where(net.edge_kind == "horizontal", "", net.edge_kind).astype(object)
     exp = express_edges(net, params)
-    paths = [[int(a), int(b)] for a, b in local.tolist()] + [pth for pth, _ in exp]
-    lengths = np.r_[net.length, [ln for _, ln in exp]]
-    kind = np.r_[kinds, np.full(len(exp), "", object)].astype(object)
-    is_exp = np.r_[np.zeros(len(local), bool), np.ones(len(exp), bool)]
+    chains = stair_chains(net)
+    paths = [[int(a), int(b)] for a, b in local.tolist()] + [pth for pth, _ in exp + chains]
+    lengths = np.r_[net.length, [ln for _, ln in exp + chains]]
+    kind = np.r_[kinds, np.full(len(exp), "", object), np.full(len(chains), "stair", object)]
+    kind = kind.astype(object)
+    is_exp = np.r_[np.zeros(len(local), bool), np.ones(len(exp) + len(chains), bool)]
     # both directions
     fwd_paths = paths + [pth[::-1] for pth in paths]
     return (
