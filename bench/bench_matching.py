@@ -32,12 +32,11 @@ from scipy import sparse
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from oil.eval.matching_sim import simulate_walks
+from oil.eval.matching_sim import SimConfig, simulate_walks
 from oil.matching.decode import viterbi
 from oil.matching.model import MatchModel, Observation
 from oil.matching.states import build_state_graph
 from oil.matching.tracker import OnlineTracker
-from oil.motion.segmentation import UnitMotion
 from oil.routes.build import build_route_network
 from oil.sim.building import generate_office_building
 
@@ -79,21 +78,15 @@ def online(net, g, n_walks: int = 4, known_floor: bool = False) -> dict:
 
 
 def full_decode(net, g, n_motions: int = 400) -> dict:
-    """Feed motions until ``n_motions`` observations are committed, then backtrack."""
+    """One long simulated walk; feed motions until ``n_motions`` observations are
+    committed, then backtrack the Viterbi path."""
     model = MatchModel(g).precompute()
-    motions: list[UnitMotion] = []
-    offset = 0.0
-    for w in simulate_walks(net, 14, seed=5):
-        for m in w.motions:
-            motions.append(
-                UnitMotion(m.label, m.start_s + offset, m.end_s + offset, "", m.yaw_change_deg)
-            )
-        offset = motions[-1].end_s
+    walk = simulate_walks(net, 1, seed=5, cfg=SimConfig(duration_s=2400.0))[0]
     tr = OnlineTracker(g, model=model)
-    tr.update(motions[:50])  # warm-up: JIT and the transition cache
+    tr.update(walk.motions[:30])  # warm-up
     tr.reset()
     t0 = time.perf_counter()
-    for m in motions:
+    for m in walk.motions:
         tr.update(m)
         if tr.n_steps >= n_motions:
             break

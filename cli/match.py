@@ -22,6 +22,11 @@ def match() -> None:
 @click.option("--rooms-per-side", type=int, default=8, show_default=True)
 @click.option("--json", "json_out", type=click.Path(path_type=Path), default=None)
 @click.option("--png", "png_dir", type=click.Path(path_type=Path), default=None)
+@click.option(
+    "--end-to-end",
+    is_flag=True,
+    help="Also through the IMU simulator and a CRF labeller trained on simulated scenarios.",
+)
 @click.option("--quiet", is_flag=True)
 def eval_cmd(
     data: str,
@@ -31,6 +36,7 @@ def eval_cmd(
     rooms_per_side: int,
     json_out: Path | None,
     png_dir: Path | None,
+    end_to_end: bool,
     quiet: bool,
 ) -> None:
     """Evaluation 5(a): simulated walks on a generated building, motion only."""
@@ -47,7 +53,16 @@ def eval_cmd(
     graph = build_state_graph(net)
     say = None if quiet else click.echo
     click.echo(f"{data}: {net.n_nodes} nodes, {graph.n_states} states, {graph.n_moves} moves")
-    out = evaluate(net, n_walks=walks, seed=seed, graph=graph, png_dir=png_dir, progress=say)
+    labeller = None
+    if end_to_end:
+        from oil.eval.matching_sim import train_labeller
+
+        t1 = time.perf_counter()
+        labeller = train_labeller(seed=seed + 100)
+        click.echo(f"labeller trained on simulated scenarios in {time.perf_counter() - t1:.0f} s")
+    out = evaluate(
+        net, n_walks=walks, seed=seed, graph=graph, png_dir=png_dir, progress=say, labeller=labeller
+    )
     out["wall_s"] = time.perf_counter() - t0
     keys = (
         "time_to_5m_s",
@@ -58,6 +73,11 @@ def eval_cmd(
     )
     for k in keys:
         click.echo(f"{k}: {out[k]}")
+    if "end_to_end" in out:
+        e = out["end_to_end"]
+        click.echo(
+            f"end to end: time_to_5m_s {e['time_to_5m_s']}, share {e['share_below_5m_at_120s']}"
+        )
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps(out, indent=1))

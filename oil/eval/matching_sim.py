@@ -73,6 +73,7 @@ class SimWalk:
     salient: dict[str, list[float]] = field(default_factory=dict)  # kind -> times
     start_floor: str = ""
     vertical: bool = False
+    segments: list[tuple[str, float, dict]] = field(default_factory=list)  # true motions
 
 
 class _Builder:
@@ -83,13 +84,17 @@ class _Builder:
         self.t = 0.0
         self.keys: list[tuple[float, float, float, float]] = []
         self.motions: list[tuple[str, float, float, float | None]] = []
+        self.params: list[dict] = []
         self.salient: dict[str, list[float]] = {"turn": [], "vertical": [], "door": []}
 
     def key(self, xy, level) -> None:
         self.keys.append((self.t, float(xy[0]), float(xy[1]), float(level)))
 
-    def motion(self, label: str, dur: float, yaw: float | None = None) -> None:
+    def motion(self, label: str, dur: float, yaw: float | None = None, **params) -> None:
         self.motions.append((label, self.t, self.t + dur, yaw))
+        if yaw is not None:
+            params.setdefault("angle", abs(float(yaw)))
+        self.params.append(params)
         self.t += dur
 
 
@@ -162,17 +167,17 @@ def _vertical(b: _Builder, net, j, u, v) -> None:
         b.motion("Standing,Straight,Flat", float(rng.uniform(3, 10)))
         b.key(net.xy[u], net.level[u])
         d = floors * FLOOR_H / float(rng.uniform(1.0, 1.6)) + 2.0
-        b.motion(f"Standing,Straight,{'ElevatorUp' if up else 'ElevatorDown'}", d)
+        b.motion(f"Standing,Straight,{'ElevatorUp' if up else 'ElevatorDown'}", d, floors=floors)
         b.key(net.xy[v], net.level[v])
         b.motion("Standing,Straight,Flat", float(rng.uniform(1.5, 3)))
         b.key(net.xy[v], net.level[v])
     else:
         lab = f"Walking,Straight,{'StairUp' if up else 'StairDown'}"
         half = floors * float(rng.uniform(4.5, 6.5))
-        b.motion(lab, half)
+        b.motion(lab, half, floors=0.5 * floors)
         side = "Left" if rng.random() < 0.5 else "Right"
         b.motion(f"Walking,{side}Turn,{'StairUp' if up else 'StairDown'}", 1.5, 180.0)
-        b.motion(lab, half)
+        b.motion(lab, half, floors=0.5 * floors)
         b.key(net.xy[v], net.level[v])
 
 
@@ -309,6 +314,7 @@ def _finish(b: _Builder, net, path, cfg: SimConfig) -> SimWalk:
         salient=b.salient,
         start_floor=str(net.floor[path[0]]),
         vertical=bool(len(b.salient["vertical"])),
+        segments=[(m[0], m[2] - m[1], p) for m, p in zip(b.motions, b.params, strict=True)],
     )
 
 
@@ -338,6 +344,37 @@ def simulate_walks(
             simulate_walk(net, rng, vertical=i < n_vert, cfg=cfg, dist_fn=dist_for(lift_user))
         )
     return out
+
+
+# ---- end to end: IMU simulator -> CRF labeller -> segmentation ---------------------------
+
+
+def train_labeller(
+    n: int = 8, seed: int = 100, duration_s: float = 180.0, max_iterations: int = 80
+):
+    """A CRF motion labeller trained on the IMU simulator's own random scenarios."""
+    from oil.motion.features import FeatureConfig, extract, labels_at
+    from oil.motion.labeller import MotionLabeller
+    from oil.sim.imu import simulate_many
+
+    recs = simulate_many(n, seed=seed, duration_s=duration_s)
+    cfg = FeatureConfig()
+    tables = [extract(r.log, cfg) for r in recs]
+    labels = [
+        labels_at(r.sample_t, r.sample_labels, t.frame_t) for r, t in zip(recs, tables, strict=True)
+    ]
+    return MotionLabeller(max_iterations=max_iterations).fit([r.log for r in recs], labels, tables)
+
+
+def end_to_end_motions(walk: SimWalk, labeller, seed: int = 0) -> list[UnitMotion]:
+    """The walk's true motions through the IMU simulator, the labeller and segmentation."""
+    from oil.motion.segmentation import segment
+    from oil.sim.imu import Segment, simulate
+
+    rec = simulate([Segment(lab, dur, dict(p)) for lab, dur, p in walk.segments], seed=seed)
+    table = labeller.features(rec.log)
+    labels = labeller.predict_table(table)
+    return segment(labels, table.frame_t - rec.log.t0)
 
 
 # ---- running and scoring -----------------------------------------------------------------
@@ -456,8 +493,11 @@ def evaluate(
     graph: StateGraph | None = None,
     png_dir: str | Path | None = None,
     progress=None,
+    labeller=None,
 ) -> dict[str, Any]:
-    """The 5(a) protocol: unknown start and known floor; errors, salient effects, timing."""
+    """The 5(a) protocol: unknown start and known floor; errors, salient effects, timing.
+    With a fitted ``labeller``, also end to end: each walk's true motions through the IMU
+    simulator, the labeller and segmentation into the matcher (unknown start)."""
     sim = sim or SimConfig()
     graph = graph or build_state_graph(net)
     model = MatchModel(graph, config or MatchConfig()).precompute()
@@ -496,6 +536,21 @@ def evaluate(
         "config": asdict(model.config),
         "sim": asdict(sim),
     }
+    if labeller is not None:
+        res_e = []
+        for i, w in enumerate(walks):
+            e2e = SimWalk(
+                end_to_end_motions(w, labeller, seed=seed + i), w.truth_t, w.truth_xy, w.truth_level
+            )
+            res_e.append(run_walk(graph, model, e2e))
+            if progress:
+                progress(f"end to end {i + 1}/{len(walks)}: {len(e2e.motions)} motions")
+        se = summarise(walks, res_e, grid)
+        out["end_to_end"] = {
+            "error_median_by_time": _finite(se["median"]),
+            "time_to_5m_s": se["time_to_5m_s"],
+            "share_below_5m_at_120s": se["share_below_5m_at_120s"],
+        }
     if png_dir is not None:
         _figures(Path(png_dir), out, su, sf, res_u)
     return out

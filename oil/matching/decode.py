@@ -132,10 +132,25 @@ class Transitions:
         """exp(log_trans) as CSR: ``prob @ b`` is the backward recursion."""
         return self.prob_t.T.tocsr()
 
+    def warm(self) -> Transitions:
+        """Compute the derived forms now (the online step's compact and by-source arrays,
+        the forward matrix) so that no later step pays for them."""
+        _ = self.compact, self.by_source, self.prob_t
+        return self
+
     @property
     def nbytes(self) -> int:
-        """Bytes held by the prepared arrays (proportional to nnz + N)."""
-        arrays = (self.src, self.log_p, self.indptr, self.starts, self.dest, self.seg)
+        """Bytes held by the prepared arrays and the derived forms computed so far
+        (proportional to nnz + N)."""
+        arrays = [self.src, self.log_p, self.indptr, self.starts, self.dest, self.seg]
+        for name in ("p", "compact", "by_source", "prob_t", "prob"):
+            v = self.__dict__.get(name)
+            if isinstance(v, np.ndarray):
+                arrays.append(v)
+            elif isinstance(v, tuple):
+                arrays += list(v)
+            elif v is not None:
+                arrays += [v.data, v.indices, v.indptr]
         return int(sum(a.nbytes for a in arrays))
 
 

@@ -318,13 +318,13 @@ class MatchModel:
 
     def precompute(self) -> MatchModel:
         """Build every cached transition matrix now (8 turns, walks, stairs and lifts up and
-        down), so that no online update pays for one."""
+        down) with its derived forms, so that no online update pays for one."""
         for q in range(-3, 5):
-            self.transitions(Observation("turn", 0.0, 0.0, turn_q=q))
-        self.transitions(Observation("walk", 0.0, 0.0))
+            self.transitions(Observation("turn", 0.0, 0.0, turn_q=q)).warm()
+        self.transitions(Observation("walk", 0.0, 0.0)).warm()
         for kind in ("stair", "lift"):
             for v in (1, -1):
-                self.transitions(Observation(kind, 0.0, 0.0, vdir=v))
+                self.transitions(Observation(kind, 0.0, 0.0, vdir=v)).warm()
         return self
 
     @property

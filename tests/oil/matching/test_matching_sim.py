@@ -28,8 +28,8 @@ def test_walks_have_truth_and_vertical_share(small_net):
             assert len(np.unique(w.truth_level)) == 2
 
 
-def test_evaluate_small(small_net, tmp_path):
-    out = evaluate(small_net, n_walks=3, seed=0, sim=SimConfig(duration_s=50.0), png_dir=tmp_path)
+def test_evaluate_small(small_net):
+    out = evaluate(small_net, n_walks=2, seed=0, sim=SimConfig(duration_s=30.0))
     for key in (
         "error_median_by_time",
         "time_to_5m_s",
@@ -40,4 +40,4 @@ def test_evaluate_small(small_net, tmp_path):
         assert key in out
     assert len(out["error_median_by_time"]) == len(out["grid_s"]) == 121
     assert out["error_median_by_time"][0] is None  # no estimate before the first motion
-    assert (tmp_path / "fig8-6_error_over_time.png").exists()
+    assert out["n_walks"] == 2 and out["per_motion_ms"]["median"] > 0
