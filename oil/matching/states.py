@@ -14,8 +14,8 @@ States represent location and heading at the end of a unit motion:
 Each state carries what the models need (length, heading, floor, space, category, door,
 vertical kind and direction, floor difference) and the one-action reachability of §8.2.4:
 node-state on A -> node-states on A and edge-states leaving A; edge-state A->B ->
-node-states on B and (consecutive walks, e.g. a long walk split at 15 s) edge-states
-leaving B other than B->A (monotonicity, §8.1). Each move has its expected turn angle.
+node-states on B (and, with ``StateParams.continuation``, edge-states leaving B other than
+B->A: monotonicity, §8.1). Each move has its expected turn angle.
 
 The graph is built once per route-network version (:func:`network_key`), saved as one
 ``.npz`` (:meth:`StateGraph.save` / :meth:`StateGraph.load`) and cached by key
@@ -46,7 +46,7 @@ __all__ = [
 ]
 
 N_HEADINGS = 8  # §8.2.3: eight relative headings per node
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 VERTICAL_KINDS = ("stair", "elevator", "dual")
 
 
@@ -59,10 +59,17 @@ class StateParams:
         from the chord (the thesis gives no figure; about half a corridor's width).
     express_max_m : float, default 30.0
         Longest express edge; longer straight walks are split at 15 s (§8.2.6, about 20 m).
+    continuation : bool, default False
+        Also store edge-state A->B -> edge-states leaving B (consecutive walks without a
+        node-state between). Off, the thesis's moves only; the tracker then passes two
+        consecutive edge motions through a node-state at their junction (a zero-length
+        stationary step), which needs far fewer moves in long corridors (k nodes in a line
+        have ~k^2 express edges, and continuations would pair them all).
     """
 
     tolerance_m: float = 1.0
     express_max_m: float = 30.0
+    continuation: bool = False
 
     def __post_init__(self) -> None:
         if self.tolerance_m < 0 or self.express_max_m <= 0:
@@ -119,6 +126,11 @@ class StateGraph:
         horizontal = self.vkind[self.move_dst] != "elevator"
         horizontal &= self.vkind[self.move_dst] != "stair"
         return int(np.bincount(self.move_src[horizontal], minlength=self.n_states).max())
+
+    @property
+    def has_continuation(self) -> bool:
+        """Whether edge-states lead straight on to edge-states (``StateParams.continuation``)."""
+        return bool((self.is_edge[self.move_src] & self.is_edge[self.move_dst]).any())
 
     @property
     def eta(self) -> int:
@@ -333,7 +345,7 @@ def build_state_graph(net: RouteNetwork, params: StateParams | None = None) -> S
     en_e = ne_e  # edge-state A->B -> node-states on B
     en_dst = e_dst[en_e] * N_HEADINGS + np.tile(h, n_e)
     i, j = _ragged_pairs(e_dst, e_src, n_nodes)  # edge A->B -> edge B->C, C != A
-    keep = e_dst[j] != e_src[i]
+    keep = (e_dst[j] != e_src[i]) & p.continuation
     i, j = i[keep], j[keep]
     move_src = np.r_[nn_src, ne_src, nn + en_e, nn + i]
     move_dst = np.r_[nn_dst, nn + ne_e, en_dst, nn + j]

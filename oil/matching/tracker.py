@@ -26,6 +26,8 @@ from oil.matching.model import (
 )
 from oil.matching.states import N_HEADINGS, StateGraph
 
+_EDGE_KINDS = ("walk", "stair", "lift")
+
 __all__ = ["Estimate", "OnlineTracker", "Trajectory", "TrajectoryMatcher", "stable_prefix"]
 
 
@@ -172,6 +174,7 @@ class OnlineTracker:
         self.config = config or MatchConfig()
         self.mu_s = mu_s
         self.model = model if model is not None else MatchModel(graph, self.config)
+        self._junctions = not graph.has_continuation
         self.reset()
 
     def reset(self, log_prior: np.ndarray | None = None) -> OnlineTracker:
@@ -227,18 +230,25 @@ class OnlineTracker:
                 if j <= i:
                     extra = e if extra is None else extra + e
                     del self._pending_extra[r]
-            emis = self.model.log_emission(o, self.mu_s)
-            if extra is not None:
-                emis = emis + extra
-            before = self._dec.log_likelihood
-            self._dec.step(emis, log_trans=self.model.transitions(o))
-            self.step_log_likelihood_.append(self._dec.log_likelihood - before)
-            self.observations_.append(o)
-            self._extra.append(extra)
+            prev = self.observations_[-1].kind if self.observations_ else ""
+            if self._junctions and o.kind in _EDGE_KINDS and prev in _EDGE_KINDS:
+                self._step(Observation("stationary", o.start_s, o.start_s), None)
+            self._step(o, extra)
         if n_stable:
             last_end = pre[n_stable - 1].end_s + 1e-9
             while self._raw_done < len(self.raw_) and self.raw_[self._raw_done].end_s <= last_end:
                 self._raw_done += 1
+
+    def _step(self, o: Observation, extra: np.ndarray | None) -> None:
+        """One decoder step for one committed observation."""
+        emis = self.model.log_emission(o, self.mu_s)
+        if extra is not None:
+            emis = emis + extra
+        before = self._dec.log_likelihood
+        self._dec.step(emis, log_trans=self.model.transitions(o))
+        self.step_log_likelihood_.append(self._dec.log_likelihood - before)
+        self.observations_.append(o)
+        self._extra.append(extra)
 
     # -- reading
     @property

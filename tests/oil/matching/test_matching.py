@@ -13,7 +13,14 @@ from oil.matching.model import (
     precondition,
     quantise_turn,
 )
-from oil.matching.states import StateGraph, cached_state_graph, express_edges, network_key
+from oil.matching.states import (
+    StateGraph,
+    StateParams,
+    build_state_graph,
+    cached_state_graph,
+    express_edges,
+    network_key,
+)
 from oil.matching.tracker import OnlineTracker, TrajectoryMatcher
 from oil.motion.segmentation import UnitMotion
 
@@ -49,7 +56,7 @@ def test_express_edge_and_state_counts(tiny_net, tiny_graph):
     assert g.zeta == 11
 
 
-def test_moves_follow_the_thesis_reachability(tiny_graph):
+def test_moves_follow_the_thesis_reachability(tiny_net, tiny_graph):
     g = tiny_graph
     s = 8 * 1 + 0  # node-state on node 1, heading east
     dst = g.move_dst[g.move_src == s]
@@ -57,9 +64,13 @@ def test_moves_follow_the_thesis_reachability(tiny_graph):
     assert sorted(g.dst_node[dst[g.is_edge[dst]]].tolist()) == [0, 2]
     e01 = np.flatnonzero(g.is_edge & (g.src_node == 0) & (g.dst_node == 1))[0]
     dst = g.move_dst[g.move_src == e01]
-    # edge 0->1 -> node-states on 1, and edge 1->2 (not back to 0: monotonicity)
-    assert set(g.node[dst[~g.is_edge[dst]]].tolist()) == {1}
-    assert [(g.src_node[d], g.dst_node[d]) for d in dst[g.is_edge[dst]]] == [(1, 2)]
+    # edge 0->1 -> node-states on 1 only (the thesis's moves)
+    assert set(g.node[dst].tolist()) == {1} and not g.has_continuation
+    # with continuation: also edge 1->2 (not back to 0: monotonicity)
+    gc = build_state_graph(tiny_net, StateParams(continuation=True))
+    e01 = np.flatnonzero(gc.is_edge & (gc.src_node == 0) & (gc.dst_node == 1))[0]
+    dst = gc.move_dst[gc.move_src == e01]
+    assert [(gc.src_node[d], gc.dst_node[d]) for d in dst[gc.is_edge[dst]]] == [(1, 2)]
 
 
 def test_state_graph_roundtrip_and_cache(tiny_net, tiny_graph, tmp_path):
@@ -162,6 +173,7 @@ def test_tracker_recovers_the_l_path(tiny_graph):
     g = tiny_graph
     states = tr.best_path()
     assert [int(g.dst_node[s]) for s in states] == [0, 0, 2, 2, 3, 3]
+    assert [o.kind for o in tr.observations_] == ["stationary", "walk", "turn", "walk", "door"]
     assert g.express[states[2]]  # 0 -> 2 in one walk: the express edge
     traj = tr.trajectory(3.0)
     assert traj.t[1] - traj.t[0] == pytest.approx(1 / 3)
@@ -183,6 +195,9 @@ def test_tracker_stairs_and_priors(tiny_graph):
     tr.update(seq)
     est = tr.flush()
     assert (est.x, est.y, est.floor) == (6.0, 0.0, "F2")
+    # stairs then a walk: a zero-length stop at the landing joins the two edge motions
+    assert [o.kind for o in tr.observations_] == ["stationary", "stair", "stationary", "walk"]
+    assert tr.observations_[2].duration_s == 0.0
     m = tr.model
     p = np.exp(m.prior(floor="F2"))
     assert p[tiny_graph.floor != "F2"].sum() == 0 and p.sum() == pytest.approx(1)
