@@ -136,7 +136,8 @@ def _walk_path(net, rng, cfg, vertical: bool, dist_fn) -> list[int]:
             pool = cand[net.level[cand] != here]
             need_vertical = False
         else:
-            pool = cand[net.level[cand] == here] if rng.random() < 0.8 else cand
+            same_floor = not vertical or rng.random() < 0.8  # a flat walk stays on its floor
+            pool = cand[net.level[cand] == here] if same_floor else cand
         dest = int(rng.choice(pool))
         dist, pred = dist_fn(cur)
         if not np.isfinite(dist[dest]) or dest == cur:
