@@ -46,7 +46,7 @@ __all__ = [
 ]
 
 N_HEADINGS = 8  # §8.2.3: eight relative headings per node
-FORMAT_VERSION = 3
+FORMAT_VERSION = 4
 VERTICAL_KINDS = ("stair", "elevator", "dual")
 
 
@@ -59,6 +59,10 @@ class StateParams:
         from the chord (the thesis gives no figure; about half a corridor's width).
     express_max_m : float, default 30.0
         Longest express edge; longer straight walks are split at 15 s (§8.2.6, about 20 m).
+    landing_reach_m : float, default 3.0
+        Stairs and lifts are also reachable from (and lead to) the node-states of nodes one
+        horizontal edge of at most this length from their landing: the short walk between a
+        stairwell's door and its landing is often not detected as a motion of its own.
     continuation : bool, default False
         Also store edge-state A->B -> edge-states leaving B (consecutive walks without a
         node-state between). Off, the thesis's moves only; the tracker then passes two
@@ -70,6 +74,7 @@ class StateParams:
     tolerance_m: float = 1.0
     express_max_m: float = 30.0
     continuation: bool = False
+    landing_reach_m: float = 3.0
 
     def __post_init__(self) -> None:
         if self.tolerance_m < 0 or self.express_max_m <= 0:
@@ -312,6 +317,20 @@ def _edge_tables(net: RouteNetwork, params: StateParams):
     )
 
 
+def _landing_neighbours(
+    net: RouteNetwork, landing: np.ndarray, e_kind: np.ndarray, reach: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(vertical edge-state, node) pairs: nodes one short horizontal edge from the landing."""
+    vert = np.flatnonzero(np.isin(e_kind, ("stair", "elevator")))
+    short = (net.edge_kind == "horizontal") & (net.length <= reach)
+    a, b = net.edges[short, 0], net.edges[short, 1]
+    ha, hb = np.r_[a, b], np.r_[b, a]  # both directions: hb is the landing side
+    if reach <= 0 or not len(vert) or not len(ha):
+        return np.empty(0, int), np.empty(0, int)
+    k, j = _ragged_pairs(landing[vert], hb, net.n_nodes)
+    return vert[k], ha[j]
+
+
 def build_state_graph(net: RouteNetwork, params: StateParams | None = None) -> StateGraph:
     """The state graph of ``net`` (§8.2.3; see the module docstring)."""
     p = params or StateParams()
@@ -347,11 +366,29 @@ def build_state_graph(net: RouteNetwork, params: StateParams | None = None) -> S
     i, j = _ragged_pairs(e_dst, e_src, n_nodes)  # edge A->B -> edge B->C, C != A
     keep = (e_dst[j] != e_src[i]) & p.continuation
     i, j = i[keep], j[keep]
-    move_src = np.r_[nn_src, ne_src, nn + en_e, nn + i]
-    move_dst = np.r_[nn_dst, nn + ne_e, en_dst, nn + j]
+    vi, vn = _landing_neighbours(net, e_src, e_kind, p.landing_reach_m)  # near -> vertical
+    wi, wn = _landing_neighbours(net, e_dst, e_kind, p.landing_reach_m)  # vertical -> near
+    move_src = np.r_[
+        nn_src,
+        ne_src,
+        nn + en_e,
+        nn + i,
+        (vn[:, None] * N_HEADINGS + h).ravel(),
+        np.repeat(nn + wi, N_HEADINGS),
+    ]
+    move_dst = np.r_[
+        nn_dst,
+        nn + ne_e,
+        en_dst,
+        nn + j,
+        np.repeat(nn + vi, N_HEADINGS),
+        (wn[:, None] * N_HEADINGS + h).ravel(),
+    ]
     move_psi = heading[move_dst] - heading[move_src]
     move_psi = np.angle(np.exp(1j * move_psi))  # wrap to (-pi, pi]
     order = np.lexsort((move_dst, move_src))
+    pairs = np.column_stack([move_src[order], move_dst[order]])
+    order = order[np.r_[True, (np.diff(pairs, axis=0) != 0).any(1)]]  # each move once
 
     floor = np.r_[net.floor[node_of], net.floor[e_dst]].astype(object)
     return StateGraph(

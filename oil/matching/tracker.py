@@ -181,9 +181,12 @@ class OnlineTracker:
         """Start over from ``log_prior`` over x_0 (default uniform, ``MatchModel.prior``)."""
         prior = self.model.prior() if log_prior is None else np.asarray(log_prior, float)
         self.log_prior_ = prior
-        stay = Observation("stationary", 0.0, 0.0)
-        self._dec = OnlineDecoder(self.model.transitions(stay), prior, beam=self.config.beam)
-        self._dec.step(np.zeros(self.model.n_states))  # x_0: the prior alone
+        self._dec = self._decoder(prior)
+        # finished segments (a restart after losing track): paths and first observations
+        self._segments: list[tuple[int, np.ndarray, np.ndarray]] = []
+        self._seg_start = 0
+        self._seg_prior = prior
+        self.recoveries_ = 0
         self.raw_: list[Observation] = []
         self._raw_done = 0  # raw observations consumed by committed ones
         self.observations_: list[Observation] = []
@@ -239,13 +242,35 @@ class OnlineTracker:
             while self._raw_done < len(self.raw_) and self.raw_[self._raw_done].end_s <= last_end:
                 self._raw_done += 1
 
+    def _decoder(self, prior: np.ndarray) -> OnlineDecoder:
+        stay = Observation("stationary", 0.0, 0.0)
+        dec = OnlineDecoder(self.model.transitions(stay), prior, beam=self.config.beam)
+        dec.step(np.zeros(self.model.n_states))  # x_0: the prior alone
+        return dec
+
     def _step(self, o: Observation, extra: np.ndarray | None) -> None:
-        """One decoder step for one committed observation."""
+        """One decoder step for one committed observation; if no state stays compatible,
+        the path so far is kept and matching restarts from the uniform prior."""
         emis = self.model.log_emission(o, self.mu_s)
         if extra is not None:
             emis = emis + extra
-        before = self._dec.log_likelihood
-        self._dec.step(emis, log_trans=self.model.transitions(o))
+        trans = self.model.transitions(o)
+        dec = self._dec
+        before = dec.log_likelihood
+        saved = (dec._delta, dec._alpha, dec._delta_offset, dec.log_likelihood, dec.n_steps)
+        dec.step(emis, log_trans=trans)
+        if np.isfinite(before) and not np.isfinite(dec.log_likelihood):
+            fresh = self._decoder(self.model.prior())
+            fresh.step(emis, log_trans=trans)
+            if np.isfinite(fresh.log_likelihood):  # restart: close the segment so far
+                dec._delta, dec._alpha, dec._delta_offset, dec.log_likelihood, dec.n_steps = saved
+                dec._backs.pop()
+                self._segments.append((self._seg_start, self._seg_prior, dec.best_path().states))
+                self._seg_start = len(self.observations_)
+                self._seg_prior = self.model.prior()
+                self._dec = fresh
+                self.recoveries_ += 1
+                before = 0.0
         self.step_log_likelihood_.append(self._dec.log_likelihood - before)
         self.observations_.append(o)
         self._extra.append(extra)
@@ -284,8 +309,12 @@ class OnlineTracker:
         )
 
     def best_path(self) -> np.ndarray:
-        """Viterbi states x_0..x_T of the committed observations."""
-        return self._dec.best_path().states
+        """Viterbi states x_0..x_T of the committed observations (segments joined after a
+        restart; each restart's own x_0 dropped)."""
+        parts = [seg[2] if k == 0 else seg[2][1:] for k, seg in enumerate(self._segments)]
+        cur = self._dec.best_path().states
+        parts.append(cur if not self._segments else cur[1:])
+        return np.concatenate(parts)
 
     def trajectory(
         self, hz: float = 3.0, *, smoothed: bool = True, t_end: float | None = None
@@ -305,17 +334,27 @@ class OnlineTracker:
         return Trajectory(t, x, y, floor, level, space, prob, states)
 
     def smoothed_posteriors(self) -> np.ndarray:
-        """p(x_t | z_{1:T}) for t = 0..T (T+1, N), by forward-backward."""
+        """p(x_t | z_{1:T}) for t = 0..T (T+1, N), by forward-backward per segment."""
+        bounds = [(a, pr) for a, pr, _ in self._segments] + [(self._seg_start, self._seg_prior)]
+        ends = [a for a, _ in bounds[1:]] + [len(self.observations_)]
+        rows = []
+        for k, ((a, prior), b) in enumerate(zip(bounds, ends, strict=True)):
+            post = self._segment_posteriors(prior, a, b)
+            rows.append(post if k == 0 else post[1:])
+        return np.concatenate(rows)
+
+    def _segment_posteriors(self, prior: np.ndarray, a: int, b: int) -> np.ndarray:
         n = self.model.n_states
-        emis = np.zeros((len(self.observations_) + 1, n))
-        for i, (o, e) in enumerate(zip(self.observations_, self._extra, strict=True), start=1):
+        obs, extra = self.observations_[a:b], self._extra[a:b]
+        emis = np.zeros((len(obs) + 1, n))
+        for i, (o, e) in enumerate(zip(obs, extra, strict=True), start=1):
             emis[i] = self.model.log_emission(o, self.mu_s)
             if e is not None:
                 emis[i] += e
-        trans = [self.model.transitions(o) for o in self.observations_]
+        trans = [self.model.transitions(o) for o in obs]
         if not trans:
-            return np.exp(self.log_prior_)[None, :]
-        return forward_backward(self.log_prior_, trans, emis)
+            return np.exp(prior)[None, :]
+        return forward_backward(prior, trans, emis)
 
 
 class TrajectoryMatcher:

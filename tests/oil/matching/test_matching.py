@@ -201,10 +201,16 @@ def test_tracker_stairs_and_priors(tiny_graph):
     m = tr.model
     p = np.exp(m.prior(floor="F2"))
     assert p[tiny_graph.floor != "F2"].sum() == 0 and p.sum() == pytest.approx(1)
-    tr.reset(m.prior(floor="F2"))  # starting on F2 there are no stairs up: lost
+    tr.reset(m.prior(floor="F2"))  # a wrong prior: from F2 there are no stairs up
     tr.update(seq)
-    tr.flush()
-    assert tr.lost
+    est = tr.flush()  # lost at the stairs, restarted from the uniform prior
+    assert tr.recoveries_ == 1 and not tr.lost
+    assert (est.x, est.y, est.floor) == (6.0, 0.0, "F2")
+    states = tr.best_path()
+    assert len(states) == len(tr.observations_) + 1
+    assert tiny_graph.floor[states[1]] == "F2"  # the first segment stayed on F2
+    assert tiny_graph.vkind[states[2]] == "stair"
+    assert tr.smoothed_posteriors().shape == (len(states), tiny_graph.n_states)
     # an external per-step factor (the WiFi hook) moves the estimate
     tr.reset()
     extra = np.where(tiny_graph.dst_node == 1, 0.0, -5.0)
@@ -227,3 +233,15 @@ def test_hard_em_learns_walking_speed(tiny_graph):
     assert m.mu_s_history_[0] == 1.0 and m.n_iter_ >= 2
     bounded = TrajectoryMatcher(tiny_graph, CFG.with_(mu_s_bounds=(0.5, 1.1))).fit([seq])
     assert bounded.mu_s_ == 1.1
+
+
+def test_landing_reach(tiny_net):
+    # node 1 is 5 m from the stair landing (node 0): reached with a 6 m reach only
+    near = build_state_graph(tiny_net, StateParams(landing_reach_m=6.0))
+    up = np.flatnonzero((near.vkind == "stair") & (near.floor_diff == 1))[0]
+    assert set(near.node[near.move_src[near.move_dst == up]].tolist()) == {0, 1}
+    far = build_state_graph(tiny_net)
+    up = np.flatnonzero((far.vkind == "stair") & (far.floor_diff == 1))[0]
+    assert set(far.node[far.move_src[far.move_dst == up]].tolist()) == {0}
+    pairs = np.column_stack([near.move_src, near.move_dst])
+    assert len(np.unique(pairs, axis=0)) == len(pairs)
