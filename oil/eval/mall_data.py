@@ -1,0 +1,250 @@
+"""The mall traces of ``ilc/site1`` as arrays: IMU, WiFi readings and waypoints, one pass.
+
+:func:`oil.motion.readers.read_ilc_trace` gives a :class:`~oil.motion.sensor_log.SensorLog`
+without the radio; the matcher needs the WiFi too, so this reader keeps every
+``TYPE_WIFI`` line as one *reading* (scan time, BSSID, RSSI, ``last_seen``). Many readings
+of a scan are seconds older than the scan (the phone reports its cache): ``last_seen`` is
+when the AP was really heard, and the same (BSSID, ``last_seen``) pair repeats in later
+scans. :meth:`MallTrace.fresh_scans` keeps, per scan, the readings at most ``max_age``
+seconds old.
+
+Times are seconds from the trace's first accelerometer sample.
+"""
+
+from __future__ import annotations
+
+import gzip
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+_IMU = {
+    "TYPE_ACCELEROMETER": "acc",
+    "TYPE_GYROSCOPE": "gyro",
+    "TYPE_MAGNETIC_FIELD": "mag",
+    "TYPE_ROTATION_VECTOR": "rotvec",
+}
+
+
+@dataclass(frozen=True, eq=False)
+class Scan:
+    """One WiFi scan: its time and the readings kept (BSSIDs, RSSI dBm, when heard)."""
+
+    t: float
+    bssids: tuple[str, ...]
+    rssi: np.ndarray  # (k,) dBm
+    heard: np.ndarray  # (k,) s, last_seen
+
+
+@dataclass(frozen=True, eq=False)
+class MallTrace:
+    """One walk: IMU streams ``(t, values)``, WiFi readings, ground-truth waypoints."""
+
+    name: str
+    floor: str
+    acc_t: np.ndarray
+    acc: np.ndarray  # (n, 3) m/s^2
+    gyro_t: np.ndarray
+    gyro: np.ndarray  # (n, 3) rad/s
+    rot_t: np.ndarray
+    rot: np.ndarray  # (n, 4) unit quaternion x, y, z, w
+    wifi_t: np.ndarray  # (m,) scan time of each reading
+    wifi_bssid: np.ndarray  # (m,) str
+    wifi_rssi: np.ndarray  # (m,) dBm
+    wifi_seen: np.ndarray  # (m,) last_seen (s)
+    way_t: np.ndarray  # (w,)
+    way_xy: np.ndarray  # (w, 2) metres in the floor's frame
+    t0_unix_ms: int = 0
+
+    @property
+    def duration(self) -> float:
+        return float(self.acc_t[-1]) if len(self.acc_t) else 0.0
+
+    def fresh_scans(self, max_age: float = 5.0) -> list[Scan]:
+        """Scans in time order, each with its readings heard at most ``max_age`` s before
+        the scan (stale cache entries dropped); scans left empty are dropped."""
+        out = []
+        times, starts = np.unique(self.wifi_t, return_index=True)
+        bounds = np.r_[starts, len(self.wifi_t)]
+        for k, t in enumerate(times.tolist()):
+            sl = slice(bounds[k], bounds[k + 1])
+            age = t - self.wifi_seen[sl]
+            keep = age <= max_age
+            if keep.any():
+                out.append(
+                    Scan(
+                        t,
+                        tuple(self.wifi_bssid[sl][keep].tolist()),
+                        self.wifi_rssi[sl][keep],
+                        self.wifi_seen[sl][keep],
+                    )
+                )
+        return out
+
+    def unique_readings(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each distinct (BSSID, last_seen) reading once: (heard time, BSSID, RSSI)."""
+        key = np.char.add(self.wifi_bssid.astype(str), self.wifi_seen.round(3).astype(str))
+        _, first = np.unique(key, return_index=True)
+        first = np.sort(first)
+        return self.wifi_seen[first], self.wifi_bssid[first], self.wifi_rssi[first]
+
+
+def _floats(rows: list[list[str]], k: int) -> np.ndarray:
+    if not rows:
+        return np.empty((0, k))
+    return np.array([r[:k] for r in rows], dtype=float)
+
+
+def _sorted_unique(t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    order = np.argsort(t, kind="stable")
+    t, v = t[order], v[order]
+    keep = np.r_[True, np.diff(t) > 0] if len(t) else np.zeros(0, bool)
+    return t[keep], v[keep]
+
+
+def _quaternion(rv: np.ndarray) -> np.ndarray:
+    """(x, y, z[, w]) rotation-vector rows as unit quaternions (w from the norm if absent)."""
+    xyz = rv[:, :3]
+    w = np.sqrt(np.clip(1.0 - (xyz**2).sum(1), 0.0, None))
+    q = np.column_stack([xyz, w])
+    return q / np.maximum(np.linalg.norm(q, axis=1, keepdims=True), 1e-12)
+
+
+def read_mall_trace(path: str | Path, floor: str | None = None) -> MallTrace:
+    """One ``*.txt[.gz]`` trace; ``floor`` defaults to the header's ``FloorName`` (else the
+    name of the folder above ``traces/``)."""
+    path = Path(path)
+    opener = gzip.open if path.suffix == ".gz" else open
+    rows: dict[str, list[list[str]]] = {k: [] for k in (*_IMU.values(), "wifi", "way")}
+    times: dict[str, list[str]] = {k: [] for k in rows}
+    header_floor = None
+    with opener(path, "rt", encoding="utf-8", errors="replace") as f:
+        for line in f:
+            if line.startswith("#"):
+                if "FloorName:" in line:
+                    header_floor = line.split("FloorName:", 1)[1].split("\t")[0].strip()
+                continue
+            parts = line.rstrip("\n").split("\t")
+            if len(parts) < 3:
+                continue
+            kind = parts[1]
+            name = _IMU.get(kind) or (
+                "wifi" if kind == "TYPE_WIFI" else "way" if kind == "TYPE_WAYPOINT" else None
+            )
+            if name is None:
+                continue
+            if name == "wifi":
+                if len(parts) < 7:
+                    continue
+                rows[name].append([parts[3], parts[4], parts[6]])  # bssid, rssi, last_seen
+            else:
+                rows[name].append(parts[2:6])
+            times[name].append(parts[0])
+    if not rows["acc"]:
+        raise ValueError(f"{path}: no TYPE_ACCELEROMETER lines")
+    t0 = int(min(times["acc"], key=int))
+
+    def clock(name: str) -> np.ndarray:
+        return (np.array(times[name], dtype=np.int64) - t0) / 1000.0
+
+    imu = {}
+    for name, k in (("acc", 3), ("gyro", 3), ("rotvec", 4)):
+        vals = [r + ["nan"] * (4 - len(r)) for r in rows[name]] if name == "rotvec" else rows[name]
+        imu[name] = _sorted_unique(clock(name), _floats(vals, k)) if vals else (
+            np.empty(0),
+            np.empty((0, k)),
+        )
+    rt, rv = imu["rotvec"]
+    rot = _quaternion(np.nan_to_num(rv[:, :3])) if len(rv) else np.empty((0, 4))
+    w = rows["wifi"]
+    wifi_t = clock("wifi")
+    order = np.argsort(wifi_t, kind="stable")
+    bssid = np.array([r[0] for r in w], dtype=object)[order] if w else np.empty(0, object)
+    rssi = np.array([r[1] for r in w], dtype=float)[order] if w else np.empty(0)
+    seen = (np.array([r[2] for r in w], dtype=np.int64)[order] - t0) / 1000.0 if w else np.empty(0)
+    way_t, way_xy = _sorted_unique(clock("way"), _floats(rows["way"], 2))
+    fl = floor or header_floor or path.parent.parent.name
+    return MallTrace(
+        name=path.name.split(".")[0],
+        floor=fl,
+        acc_t=imu["acc"][0],
+        acc=imu["acc"][1],
+        gyro_t=imu["gyro"][0],
+        gyro=imu["gyro"][1],
+        rot_t=rt,
+        rot=rot,
+        wifi_t=wifi_t[order],
+        wifi_bssid=bssid,
+        wifi_rssi=rssi,
+        wifi_seen=seen,
+        way_t=way_t,
+        way_xy=way_xy,
+        t0_unix_ms=t0,
+    )
+
+
+_ARRAYS = (
+    "acc_t", "acc", "gyro_t", "gyro", "rot_t", "rot", "wifi_t", "wifi_bssid", "wifi_rssi",
+    "wifi_seen", "way_t", "way_xy",
+)  # fmt: skip
+
+
+def _cache_path(path: Path, cache_dir: Path) -> Path:
+    st = path.stat()
+    return cache_dir / f"{path.parent.parent.name}-{path.name}-{st.st_size}-{int(st.st_mtime)}.npz"
+
+
+def load_mall_trace(
+    path: str | Path, floor: str | None = None, cache_dir: str | Path | None = None
+) -> MallTrace:
+    """:func:`read_mall_trace`, through a cache of parsed arrays (``.npz`` per trace, keyed
+    by file name, size and mtime) in ``cache_dir`` when given."""
+    path = Path(path)
+    if cache_dir is None:
+        return read_mall_trace(path, floor)
+    cdir = Path(cache_dir)
+    cp = _cache_path(path, cdir)
+    if cp.is_file():
+        with np.load(cp, allow_pickle=False) as d:
+            kw = {k: d[k] for k in _ARRAYS}
+            kw["wifi_bssid"] = kw["wifi_bssid"].astype(object)
+            return MallTrace(
+                name=str(d["name"]), floor=str(d["floor"]), t0_unix_ms=int(d["t0"]), **kw
+            )
+    tr = read_mall_trace(path, floor)
+    cdir.mkdir(parents=True, exist_ok=True)
+    arrays = {k: getattr(tr, k) for k in _ARRAYS}
+    arrays["wifi_bssid"] = arrays["wifi_bssid"].astype(str)
+    tmp = cp.with_suffix(".tmp.npz")
+    np.savez(tmp, name=tr.name, floor=tr.floor, t0=tr.t0_unix_ms, **arrays)
+    tmp.replace(cp)
+    return tr
+
+
+def mall_floors(site_dir: str | Path) -> list[str]:
+    """Floor folder names of a mall site that hold traces, sorted."""
+    return sorted(d.name for d in Path(site_dir).iterdir() if (d / "traces").is_dir())
+
+
+def iter_mall_traces(
+    site_dir: str | Path,
+    floor: str,
+    limit: int | None = None,
+    cache_dir: str | Path | None = None,
+) -> Iterator[MallTrace]:
+    """The readable traces of one floor with waypoints and WiFi (sorted by file name), at
+    most ``limit``; parsed arrays cached in ``cache_dir`` if given."""
+    files = sorted((Path(site_dir) / floor / "traces").glob("*.txt*"))
+    n = 0
+    for f in files:
+        if limit is not None and n >= limit:
+            return
+        try:
+            tr = load_mall_trace(f, floor, cache_dir)
+        except (ValueError, OSError, EOFError):
+            continue
+        if len(tr.way_t) >= 2 and len(tr.wifi_t):
+            n += 1
+            yield tr
