@@ -1,0 +1,303 @@
+"""The mall evaluation (issue 13 §5b): real traces, WiFi and motion, five folds per floor.
+
+Protocol, per floor: the traces are split into ``folds`` folds (by trace, seeded); for each
+fold, every floor's cell fingerprints (:mod:`oil.fingerprint.cells`) are learned from that
+floor's *training* traces (each scan placed by its walk's waypoints interpolated at the time
+its APs were heard), and so are the PDR stride and the building's heading offset
+(:func:`oil.motion.pdr.fit_pdr`) and the WiFi temperature (fitted on one half of the training
+walks against fingerprints of the other half). Each test trace is then localized from its own
+IMU and WiFi only:
+
+1. the floor, from the WiFi of the whole walk against every floor's fingerprints;
+2. on that floor's route-network cells, an HMM with step-displacement transitions
+   (:mod:`oil.matching.pdr_model`) and WiFi emissions (:mod:`oil.matching.wifi`) over time
+   bins of ``bin_s`` seconds, decoded by :mod:`oil.matching.decode`: the smoothed estimate
+   is the forward-backward posterior mean, the online one the forward (causal) posterior
+   mean of the bin in progress;
+3. the WiFi-only baseline: each scan's posterior-mean position from the same fingerprints,
+   interpolated between scans (smoothed) or held since the last scan (online).
+
+Errors are measured at the test trace's waypoints (positions there interpolated from the
+estimate). No step uses the test trace's waypoints or the training waypoints as states.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from oil.eval.mall_data import MallTrace, iter_mall_traces, mall_floors
+from oil.fingerprint.cells import (
+    CellFingerprints,
+    RouteCells,
+    fit_cell_fingerprints,
+    place_scans,
+    positions_at,
+    route_cells,
+)
+from oil.matching.decode import forward_backward, forward
+from oil.matching.pdr_model import CellMotionModel, DisplacementParams
+from oil.matching.wifi import CellWiFiModel, floor_scores, posterior_positions
+from oil.motion.pdr import PDRParams, StepTrack, binned_displacement, fit_pdr, step_track, step_vectors
+from oil.routes.network import RouteNetwork
+
+
+@dataclass(frozen=True, slots=True)
+class MallConfig:
+    """Everything the mall matcher and its evaluation are tuned by."""
+
+    spacing: float = 1.0  # m, cell length along route edges
+    bandwidth: float = 2.0  # m, fingerprint kernel
+    prior_weight: float = 0.05  # m-estimate weight towards the floor's mean scan
+    max_age: float = 5.0  # s, readings older than this at scan time are dropped
+    bin_s: float = 1.0  # s, HMM time step
+    min_readings: int = 5  # APs heard fewer times in training are dropped
+    displacement: DisplacementParams = field(default_factory=DisplacementParams)
+    pdr: PDRParams = field(default_factory=PDRParams)
+    folds: int = 5
+    seed: int = 0
+
+
+@dataclass(frozen=True, eq=False)
+class TraceInput:
+    """What a phone has of one walk: its steps and its WiFi scans (no ground truth)."""
+
+    name: str
+    duration: float
+    steps: StepTrack
+    scans: list[tuple[tuple[str, ...], np.ndarray, float]]  # bssids, rssi, heard time
+
+
+def trace_input(tr: MallTrace, cfg: MallConfig) -> TraceInput:
+    steps = step_track(tr.acc_t, tr.acc, rot_t=tr.rot_t, rot=tr.rot, params=cfg.pdr)
+    scans = [(s.bssids, s.rssi, float(np.median(s.heard))) for s in tr.fresh_scans(cfg.max_age)]
+    return TraceInput(tr.name, tr.duration, steps, scans)
+
+
+@dataclass(frozen=True, eq=False)
+class FloorModel:
+    """One floor's device-side model: cells, fingerprints + WiFi emission, motion."""
+
+    floor: str
+    cells: RouteCells
+    fingerprints: CellFingerprints
+    wifi: CellWiFiModel
+    motion: CellMotionModel
+
+
+@dataclass(frozen=True, eq=False)
+class TrackEstimate:
+    """A decoded walk: bin centres with smoothed / online positions and the WiFi-only
+    per-scan positions; ``floor`` the identified floor."""
+
+    floor: str
+    t: np.ndarray
+    smoothed: np.ndarray  # (T, 2)
+    online: np.ndarray  # (T, 2)
+    wifi_t: np.ndarray
+    wifi_xy: np.ndarray  # (S, 2)
+    states: np.ndarray  # (T,) MAP cell per bin of the smoothed posterior
+    pdr_t: np.ndarray  # step times
+    pdr_cum: np.ndarray  # (n_steps, 2) cumulative step displacement
+
+    def online_at(self, t: np.ndarray) -> np.ndarray:
+        """Causal positions at times ``t``: the last filtered estimate at or before each
+        time, moved on by the steps taken since."""
+        k = np.searchsorted(self.t, t, side="right") - 1
+        base = self.online[np.clip(k, 0, len(self.t) - 1)]
+        since = np.where(k >= 0, self.t[np.clip(k, 0, None)], -np.inf)
+        return base + self._cum(t) - self._cum(since)
+
+    def _cum(self, t: np.ndarray) -> np.ndarray:
+        if len(self.pdr_t) == 0:
+            return np.zeros((len(t), 2))
+        j = np.searchsorted(self.pdr_t, t, side="right") - 1
+        return np.where(j[:, None] >= 0, self.pdr_cum[np.clip(j, 0, None)], 0.0)
+
+
+def _truth_cells(cells: RouteCells, xy: np.ndarray) -> np.ndarray:
+    from scipy.spatial import cKDTree
+
+    return cKDTree(cells.xy).query(xy)[1]
+
+
+def fit_floor(
+    cells: RouteCells,
+    train: Sequence[tuple[TraceInput, MallTrace]],
+    cfg: MallConfig,
+) -> FloorModel:
+    """Fingerprints, WiFi temperature and motion model of one floor from training walks."""
+    walks = [(ti.scans, tr.way_t, tr.way_xy) for ti, tr in train]
+    placed = place_scans(walks, min_readings=cfg.min_readings)
+    # temperature: fingerprints from even walks, scored on the odd ones
+    half = np.arange(len(walks)) % 2 == 0
+    a = place_scans([w for w, h in zip(walks, half, strict=True) if h], min_readings=1)
+    b_scans, b_xy = [], []
+    for (ti, tr), h in zip(train, half, strict=True):
+        if h:
+            continue
+        t = np.array([s[2] for s in ti.scans])
+        ok = (t >= tr.way_t[0]) & (t <= tr.way_t[-1])
+        b_scans += [(s[0], s[1]) for s, k in zip(ti.scans, ok, strict=True) if k]
+        b_xy.append(positions_at(t[ok], tr.way_t, tr.way_xy))
+    fp_a = fit_cell_fingerprints(
+        cells, a, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight
+    )
+    model_a = CellWiFiModel(fp_a)
+    beta, eps = model_a.fit_beta(model_a.batch(b_scans), np.concatenate(b_xy))
+    fp = fit_cell_fingerprints(cells, placed, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight)
+    return FloorModel(cells.floor, cells, fp, CellWiFiModel(fp, beta, eps), CellMotionModel(cells, cfg.displacement))
+
+
+def identify_floor(models: Sequence[FloorModel], ti: TraceInput) -> int:
+    """Index of the floor whose fingerprints fit the walk's scans best."""
+    scans = [(s[0], s[1]) for s in ti.scans]
+    return int(np.argmin(floor_scores([m.wifi for m in models], scans)))
+
+
+def track(model: FloorModel, ti: TraceInput, cfg: MallConfig) -> TrackEstimate:
+    """Decode one walk on one floor (smoothed, online, WiFi-only)."""
+    n_bins = max(2, int(np.ceil(ti.duration / cfg.bin_s)))
+    edges = np.arange(n_bins + 1) * cfg.bin_s
+    times = edges[1:]  # state t is the position at the end of bin t
+    disp = binned_displacement(ti.steps, edges, cfg.pdr)
+    log_emis = np.zeros((n_bins, model.cells.n))
+    wifi_t = np.array([s[2] for s in ti.scans])
+    wifi_xy = np.empty((0, 2))
+    if ti.scans:
+        d = model.wifi.sq_distance(model.wifi.batch([(s[0], s[1]) for s in ti.scans]))
+        le = model.wifi.emission(d)
+        k = np.clip(np.rint(wifi_t / cfg.bin_s).astype(int) - 1, 0, n_bins - 1)
+        np.add.at(log_emis, k, le)
+        wifi_xy = posterior_positions(-model.wifi.beta * d, model.cells.xy)
+    # the transition into state t carries the steps of bin t (uniform prior at state 0)
+    trans = [model.motion.transitions(d) for d in disp[1:]]
+    log_prior = np.zeros(model.cells.n)
+    alphas, _ = forward(log_prior, trans, log_emis)
+    post = forward_backward(log_prior, trans, log_emis)
+    xy = model.cells.xy
+    vec = step_vectors(ti.steps, cfg.pdr)
+    return TrackEstimate(
+        model.floor, times, post @ xy, alphas @ xy, wifi_t, wifi_xy, post.argmax(axis=1),
+        ti.steps.t, np.cumsum(vec, axis=0),
+    )  # fmt: skip
+
+
+def _interp_xy(t: np.ndarray, src_t: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    return positions_at(t, src_t, xy)
+
+
+def _hold_xy(t: np.ndarray, src_t: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Causal: the last estimate at or before each time (the first before any)."""
+    k = np.clip(np.searchsorted(src_t, t, side="right") - 1, 0, len(src_t) - 1)
+    return xy[k]
+
+
+def waypoint_errors(est: TrackEstimate, tr: MallTrace) -> dict[str, np.ndarray]:
+    """Errors (m) at the trace's waypoints: fused smoothed/online, WiFi-only smoothed/online."""
+    wt, wxy = tr.way_t, tr.way_xy
+    out = {"fused": _interp_xy(wt, est.t, est.smoothed), "fused_online": est.online_at(wt)}
+    if len(est.wifi_t):
+        out["wifi"] = _interp_xy(wt, est.wifi_t, est.wifi_xy)
+        out["wifi_online"] = _hold_xy(wt, est.wifi_t, est.wifi_xy)
+    else:
+        out["wifi"] = out["wifi_online"] = np.full_like(wxy, np.nan)
+    return {k: np.linalg.norm(v - wxy, axis=1) for k, v in out.items()}
+
+
+def summarize(errors: np.ndarray) -> dict[str, float]:
+    e = errors[np.isfinite(errors)]
+    if len(e) == 0:
+        return {"mean_error_m": float("nan"), "median_error_m": float("nan"), "p90_error_m": float("nan")}
+    return {
+        "mean_error_m": round(float(e.mean()), 3),
+        "median_error_m": round(float(np.median(e)), 3),
+        "p90_error_m": round(float(np.percentile(e, 90)), 3),
+    }
+
+
+def evaluate_mall(
+    site_dir: str | Path,
+    net: RouteNetwork,
+    *,
+    floors: Sequence[str] | None = None,
+    limit: int | None = None,
+    cfg: MallConfig | None = None,
+    cache_dir: str | Path | None = None,
+    progress: Callable[[int], None] | None = None,
+    on_total: Callable[[int], None] | None = None,
+) -> dict[str, Any]:
+    """Run the protocol; returns the JSON-able report (fused and WiFi-only figures)."""
+    cfg = cfg or MallConfig()
+    names = list(floors) if floors else mall_floors(site_dir)
+    traces = {f: list(iter_mall_traces(site_dir, f, limit, cache_dir)) for f in names}
+    inputs = {f: [trace_input(tr, cfg) for tr in traces[f]] for f in names}
+    if on_total:
+        on_total(sum(len(v) for v in traces.values()))
+    cells = {f: route_cells(net, f, cfg.spacing) for f in names}
+    rng = np.random.default_rng(cfg.seed)
+    fold_of = {f: rng.permutation(len(traces[f])) % cfg.folds for f in names}
+    errs: dict[str, list[np.ndarray]] = {k: [] for k in ("fused", "fused_online", "wifi", "wifi_online")}
+    per_floor: dict[str, dict[str, list[np.ndarray]]] = {f: {"fused": [], "wifi": []} for f in names}
+    floor_hit: list[bool] = []
+    pdr_fits = []
+    for k in range(cfg.folds):
+        train_pairs = {
+            f: [(inputs[f][i], traces[f][i]) for i in np.flatnonzero(fold_of[f] != k)]
+            for f in names
+        }
+        all_train = [p for f in names for p in train_pairs[f]]
+        pdr = fit_pdr([ti.steps for ti, _ in all_train], [(tr.way_t, tr.way_xy) for _, tr in all_train], cfg.pdr)
+        pdr_fits.append((pdr.stride, pdr.heading_offset))
+        fcfg = replace(cfg, pdr=pdr)
+        models = [fit_floor(cells[f], train_pairs[f], fcfg) for f in names]
+        for fi, f in enumerate(names):
+            for i in np.flatnonzero(fold_of[f] == k):
+                ti, tr = inputs[f][i], traces[f][i]
+                g = identify_floor(models, ti)
+                floor_hit.append(g == fi)
+                est = track(models[g], ti, fcfg)
+                e = waypoint_errors(est, tr)
+                for key, v in e.items():
+                    errs[key].append(v)
+                per_floor[f]["fused"].append(e["fused"])
+                per_floor[f]["wifi"].append(e["wifi"])
+                if progress:
+                    progress(1)
+    cat = {k: np.concatenate(v) if v else np.empty(0) for k, v in errs.items()}
+    fused, wifi = summarize(cat["fused"]), summarize(cat["wifi"])
+    hit = float(np.mean(floor_hit)) if floor_hit else float("nan")
+    report: dict[str, Any] = {
+        **fused,
+        "floor_hit_trace": round(hit, 4),
+        "online_mean_error_m": summarize(cat["fused_online"])["mean_error_m"],
+        "online_median_error_m": summarize(cat["fused_online"])["median_error_m"],
+        "wifi_only": {
+            **wifi,
+            "floor_hit_trace": round(hit, 4),
+            "online_mean_error_m": summarize(cat["wifi_online"])["mean_error_m"],
+            "online_median_error_m": summarize(cat["wifi_online"])["median_error_m"],
+        },
+        "per_floor": {
+            f: {
+                "traces": len(traces[f]),
+                "fused": summarize(np.concatenate(v["fused"])) if v["fused"] else {},
+                "wifi_only": summarize(np.concatenate(v["wifi"])) if v["wifi"] else {},
+            }
+            for f, v in per_floor.items()
+        },
+        "n_traces": int(sum(len(v) for v in traces.values())),
+        "n_waypoints": int(len(cat["fused"])),
+        "pdr_fits": [{"stride_m": round(s, 4), "heading_offset_rad": round(o, 4)} for s, o in pdr_fits],
+        "config": _config_dict(cfg),
+    }
+    return report
+
+
+def _config_dict(cfg: MallConfig) -> dict[str, Any]:
+    d = asdict(cfg)
+    return {k: v for k, v in d.items()}

@@ -1,0 +1,174 @@
+"""WiFi as an emission factor on route-network cell states (WiFi fusion, issue 13 §3).
+
+The thesis leaves radio out of the matcher (future work, §8.5). Here a scan observed at
+time t adds ``log p(scan | cell)`` to the emission of every cell state, from the per-cell
+fingerprints of :mod:`oil.fingerprint.cells`:
+
+    log p(x | c) = -beta * ||x - mu_c||^2        (an isotropic Gaussian in dB, up to a constant)
+
+with ``x = max(rssi + 100, 0)`` over the floor's APs (0 = not heard, so a missing strong AP
+costs as much as a wrong reading). APs the floor's fingerprints do not know add ``x_a^2`` to
+every cell alike: nothing for the position, but it counts against the floor when floors are
+compared (:func:`floor_scores`). ``beta`` (1 / 2 sigma^2) is learned from held-out survey
+walks by maximising the softmax log-likelihood of the true cell (:meth:`CellWiFiModel.fit_beta`),
+since per-AP readings are far from independent and the nominal per-reading variance would make
+the HMM trust each scan too much.
+
+Everything is a dense matrix product over (scans x APs) x (APs x cells): no loop over cells.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+from scipy.spatial import cKDTree
+from scipy.special import logsumexp
+
+from oil.fingerprint.cells import RSSI_FLOOR, CellFingerprints
+
+#: A dB-scale sigma of about 10 dB per AP; refit with :meth:`CellWiFiModel.fit_beta`.
+DEFAULT_BETA = 1.0 / (2 * 10.0**2)
+
+
+@dataclass(frozen=True, eq=False)
+class ScanBatch:
+    """Scans as vectors over one floor's APs plus the energy of the APs it does not know."""
+
+    x: sparse.csr_matrix  # (S, A)
+    foreign: np.ndarray  # (S,) sum of x^2 over unknown APs
+
+
+class CellWiFiModel:
+    """WiFi emission over cells.
+
+    Parameters
+    ----------
+    fingerprints : CellFingerprints
+        The floor's per-cell mean scan vectors.
+    beta : float, default=DEFAULT_BETA
+        Inverse temperature of the Gaussian (1 / 2 sigma^2, per dB^2).
+    """
+
+    def __init__(
+        self, fingerprints: CellFingerprints, beta: float = DEFAULT_BETA, eps: float = 1e-4
+    ) -> None:
+        if beta <= 0 or not 0 <= eps < 1:
+            raise ValueError("beta must be > 0 and eps in [0, 1)")
+        self.fingerprints = fingerprints
+        self.beta = beta
+        self.eps = eps
+        self.index_ = {b: j for j, b in enumerate(fingerprints.ap_ids)}
+        self.mu_ = np.ascontiguousarray(fingerprints.mu, dtype=np.float32)
+        self.mu_t_ = np.ascontiguousarray(self.mu_.T)  # (A, N) for sparse @ dense
+        self.mu_sq_ = (self.mu_.astype(np.float64) ** 2).sum(axis=1)
+
+    @property
+    def n_cells(self) -> int:
+        return len(self.mu_)
+
+    def batch(self, scans: Sequence[tuple[Sequence[str], np.ndarray]]) -> ScanBatch:
+        """Vectorise scans ``(bssids, rssi)`` over this floor's APs."""
+        rows, cols, vals, foreign = [], [], [], np.zeros(len(scans))
+        for i, (bssids, rssi) in enumerate(scans):
+            v = np.maximum(np.asarray(rssi, float) - RSSI_FLOOR, 0.0)
+            idx = np.array([self.index_.get(b, -1) for b in bssids], dtype=np.int64)
+            ok = idx >= 0
+            # one value per AP (the strongest if a BSSID repeats)
+            order = np.argsort(idx[ok], kind="stable")
+            u, first = np.unique(idx[ok][order], return_index=True)
+            vv = np.maximum.reduceat(v[ok][order], first) if len(u) else np.empty(0)
+            rows.append(np.full(len(u), i))
+            cols.append(u)
+            vals.append(vv)
+            foreign[i] = float((v[~ok] ** 2).sum())
+        r = np.concatenate(rows) if rows else np.empty(0, int)
+        c = np.concatenate(cols) if cols else np.empty(0, int)
+        d = np.concatenate(vals) if vals else np.empty(0)
+        x = sparse.csr_matrix((d, (r, c)), shape=(len(scans), self.mu_.shape[1]))
+        return ScanBatch(x, foreign)
+
+    def sq_distance(self, batch: ScanBatch) -> np.ndarray:
+        """(S, N) squared distance ``||x - mu_c||^2`` including the unknown APs' energy."""
+        x = batch.x
+        x_sq = np.asarray(x.multiply(x).sum(axis=1)).ravel() + batch.foreign
+        cross = np.asarray(x.astype(np.float32) @ self.mu_t_, dtype=np.float64)
+        return np.maximum(x_sq[:, None] - 2.0 * cross + self.mu_sq_[None, :], 0.0)
+
+    def log_emission(self, batch: ScanBatch) -> np.ndarray:
+        """(S, N) robust log p(scan | cell), up to a per-scan constant:
+        ``log(eps + (1 - eps) exp(-beta (D_c - min D)))``."""
+        return self.emission(self.sq_distance(batch))
+
+    def emission(self, d: np.ndarray) -> np.ndarray:
+        """:meth:`log_emission` from precomputed squared distances ``d`` (S, N)."""
+        return _robust(d, self.beta, self.eps)
+
+    def fit_beta(
+        self,
+        batch: ScanBatch,
+        true_xy: np.ndarray,
+        radius: float = 3.0,
+        betas: np.ndarray | None = None,
+        epss: np.ndarray | None = None,
+        max_scans: int = 300,
+    ) -> tuple[float, float]:
+        """The (beta, eps) maximising the mean log posterior mass of the cells within
+        ``radius`` m of the true positions of held-out scans (their fingerprints must not
+        include them); sets and returns them. At most ``max_scans`` scans (evenly spaced)
+        are scored."""
+        if batch.x.shape[0] > max_scans:
+            pick = np.linspace(0, batch.x.shape[0] - 1, max_scans).astype(int)
+            batch = ScanBatch(batch.x[pick], batch.foreign[pick])
+            true_xy = true_xy[pick]
+        d = self.sq_distance(batch)
+        near = cKDTree(self.fingerprints.xy).query_ball_point(true_xy, radius)
+        rows = np.repeat(np.arange(len(d)), [len(n) for n in near])
+        cols = np.concatenate([np.asarray(n, dtype=np.int64) for n in near])
+        mask = np.zeros(d.shape, bool)
+        mask[rows, cols] = True
+        ok = mask.any(axis=1)
+        d, mask = d[ok], mask[ok]
+        betas = np.geomspace(1e-4, 1e-1, 13) if betas is None else betas
+        epss = np.array([1e-6, 1e-4, 1e-3, 1e-2]) if epss is None else epss
+        delta = d - d.min(axis=1, keepdims=True)
+        n_near = mask.sum(axis=1)
+        best, arg = -np.inf, (self.beta, self.eps)
+        for b in betas:
+            g = np.exp(-float(b) * delta)  # the Gaussian part, 1 at the best cell
+            g_all, g_near = g.sum(axis=1), np.where(mask, g, 0.0).sum(axis=1)
+            for e in epss:
+                # sum_c eps + (1 - eps) g_c, over the near cells and over all cells
+                near = n_near * e + (1 - e) * g_near
+                total = d.shape[1] * e + (1 - e) * g_all
+                score = float(np.mean(np.log(near) - np.log(total)))
+                if score > best:
+                    best, arg = score, (float(b), float(e))
+        self.beta, self.eps = arg
+        return arg
+
+
+def _robust(d: np.ndarray, beta: float, eps: float) -> np.ndarray:
+    z = -beta * (d - d.min(axis=1, keepdims=True))
+    return np.logaddexp(np.log(eps), np.log1p(-eps) + z) if eps > 0 else z
+
+
+def floor_scores(models: Sequence[CellWiFiModel], scans: Sequence[tuple[Sequence[str], np.ndarray]]) -> np.ndarray:
+    """(n_floors,) mean over the scans of the best cell's squared distance on each floor
+    (lower is better); comparable across floors because unknown APs count as not heard."""
+    out = np.empty(len(models))
+    for k, m in enumerate(models):
+        d = m.sq_distance(m.batch(scans))
+        out[k] = float(np.mean(d.min(axis=1))) if len(d) else np.inf
+    return out
+
+
+def posterior_positions(log_emis: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """(S, 2) posterior-mean positions of softmax(log_emis) per row (a WiFi-only estimate
+    uses the Gaussian part alone, ``-beta * D``: the outlier floor would pull every mean
+    towards the middle of the floor)."""
+    p = np.exp(log_emis - log_emis.max(axis=1, keepdims=True))
+    p /= p.sum(axis=1, keepdims=True)
+    return p @ xy
