@@ -63,6 +63,10 @@ def route_cells(net: RouteNetwork, floor: str, spacing: float = 1.0) -> RouteCel
     on = net.floor == floor
     e_ok = on[net.edges[:, 0]] & on[net.edges[:, 1]] & np.isin(net.edge_kind, HORIZONTAL_KINDS)
     eid = np.flatnonzero(e_ok)
+    if len(eid) == 0:
+        empty = sparse.csr_matrix((0, 0), dtype=bool)
+        z = np.empty(0)
+        return RouteCells(floor, np.empty((0, 2)), z.astype(int), z, z.astype(object), empty, spacing)
     a, b = net.xy[net.edges[eid, 0]], net.xy[net.edges[eid, 1]]
     length = np.linalg.norm(b - a, axis=1)
     k = np.maximum(1, np.ceil(length / spacing).astype(int))

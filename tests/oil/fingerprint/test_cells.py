@@ -1,0 +1,111 @@
+"""Route-network cells and the per-cell fingerprints learned from placed scans."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from oil.fingerprint.cells import (
+    CellFingerprints,
+    fit_cell_fingerprints,
+    place_scans,
+    positions_at,
+    route_cells,
+)
+from oil.routes.network import RouteNetwork
+
+
+def l_network(floor: str = "F1") -> RouteNetwork:
+    """(0,0) - (10,0) - (10,10): an L of two 10 m edges, plus a stair edge to ignore."""
+    xy = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [10.0, 10.0]])
+    n = len(xy)
+    s = np.array(["a", "a", "a", "st"], dtype=object)
+    return RouteNetwork(
+        xy=xy,
+        floor=np.array([floor, floor, floor, "F2"], dtype=object),
+        level=np.array([1, 1, 1, 2]),
+        space=s,
+        space_type=np.array(["CORR"] * n, dtype=object),
+        category=np.array(["corridor"] * n, dtype=object),
+        kind=np.array(["interior"] * n, dtype=object),
+        portal_class=np.array([""] * n, dtype=object),
+        portal_kind=np.array([""] * n, dtype=object),
+        door=np.zeros(n, bool),
+        other_space=np.array([""] * n, dtype=object),
+        edges=np.array([[0, 1], [1, 2], [2, 3]]),
+        length=np.array([10.0, 10.0, 5.0]),
+        edge_kind=np.array(["horizontal", "horizontal", "stair"], dtype=object),
+        role=np.array(["intra", "intra", "vertical"], dtype=object),
+        direction=np.array(["", "", "up"], dtype=object),
+        floor_diff=np.array([0, 0, 1]),
+    )
+
+
+def test_route_cells_cut_edges_and_link_them():
+    cells = route_cells(l_network(), "F1", spacing=2.0)
+    assert cells.n == 10  # 5 per edge; the stair edge is not horizontal
+    assert np.allclose(cells.xy[:5], [[1, 0], [3, 0], [5, 0], [7, 0], [9, 0]])
+    assert np.allclose(cells.xy[5:], [[10, 1], [10, 3], [10, 5], [10, 7], [10, 9]])
+    adj = cells.adjacency.toarray()
+    assert (adj == adj.T).all() and not adj.diagonal().any()
+    assert adj[0, 1] and adj[3, 4] and not adj[0, 2]
+    assert adj[4, 5]  # the two end cells meet at node 1
+    assert adj.sum() == 2 * 9  # a chain of ten cells
+    assert route_cells(l_network(), "F2").n == 0
+
+
+def test_positions_at_interpolates_waypoints():
+    p = positions_at(np.array([-1.0, 0.5, 1.5, 9.0]), np.array([0.0, 1.0, 2.0]),
+                     np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]]))  # fmt: skip
+    assert np.allclose(p, [[0, 0], [1, 0], [2, 1], [2, 2]])
+
+
+def _survey():
+    """One walk along the L at 1 m/s; AP 'a' strong near the start, 'b' near the end."""
+    wt = np.array([0.0, 10.0, 20.0])
+    wxy = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    scans = []
+    for t in np.arange(0.0, 20.0, 1.0):
+        x = positions_at(np.array([t]), wt, wxy)[0]
+        da, db = np.hypot(*x), np.hypot(*(x - [10.0, 10.0]))
+        scans.append((("a", "b", "rare"), np.array([-40 - 2 * da, -40 - 2 * db, -90.0]), t))
+    return scans, wt, wxy
+
+
+def test_place_scans_and_fit_fingerprints():
+    scans, wt, wxy = _survey()
+    placed = place_scans([(scans, wt, wxy)], min_readings=5)
+    assert placed.ap_ids == ("a", "b", "rare")
+    assert placed.x.shape == (20, 3)
+    assert np.allclose(placed.xy[3], [3.0, 0.0])
+    assert placed.x[0, 0] == pytest.approx(60.0)  # -40 dBm -> 60 above the floor
+    cells = route_cells(l_network(), "F1", spacing=2.0)
+    fp = fit_cell_fingerprints(cells, placed, bandwidth=1.0, prior_weight=0.0)
+    a, b = fp.mu[:, 0], fp.mu[:, 1]
+    assert a[0] > a[4] > a[9] and b[9] > b[5] > b[0]
+    # cell (5, 0): scans at x = 2..8 weigh symmetrically, and 'a' is linear in x there
+    assert a[2] == pytest.approx(60 - 2 * 5.0, abs=1e-4)
+    assert (fp.weight > 0).all()
+
+
+def test_prior_weight_shrinks_unsupported_cells_to_the_floor_mean():
+    scans, wt, wxy = _survey()
+    placed = place_scans([(scans[:5], wt, wxy)], min_readings=1)  # only the first 4 m
+    cells = route_cells(l_network(), "F1", spacing=2.0)
+    fp = fit_cell_fingerprints(cells, placed, bandwidth=1.0, prior_weight=0.05)
+    mean = np.asarray(placed.x.mean(axis=0)).ravel()
+    assert fp.weight[9] == 0.0
+    assert np.allclose(fp.mu[9], mean, atol=1e-4)
+    assert not np.allclose(fp.mu[0], mean, atol=1.0)
+
+
+def test_wire_round_trip():
+    scans, wt, wxy = _survey()
+    cells = route_cells(l_network(), "F1", spacing=2.0)
+    fp = fit_cell_fingerprints(cells, place_scans([(scans, wt, wxy)]), version=7)
+    back = CellFingerprints.from_wire(fp.to_wire())
+    assert back.version == 7 and back.ap_ids == fp.ap_ids and back.floor == "F1"
+    assert np.allclose(back.mu, fp.mu, atol=0.05)
+    assert np.allclose(back.xy, fp.xy)
+    with pytest.raises(ValueError):
+        CellFingerprints.from_wire({"kind": "room"})

@@ -1,0 +1,61 @@
+"""WiFi emission over cells: distances, robust emission, temperature fit, floor scores."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from oil.fingerprint.cells import CellFingerprints
+from oil.matching.wifi import CellWiFiModel, floor_scores, posterior_positions
+
+
+def _fp(mu, floor="F1", aps=("a", "b")) -> CellFingerprints:
+    mu = np.asarray(mu, np.float32)
+    xy = np.column_stack([np.arange(len(mu), dtype=float), np.zeros(len(mu))])
+    return CellFingerprints(floor, aps, xy, mu, np.ones(len(mu)), 2.0)
+
+
+def test_sq_distance_by_hand():
+    m = CellWiFiModel(_fp([[60.0, 0.0], [0.0, 60.0], [30.0, 30.0]]))
+    # heard a at -40 (60), b not heard, 'z' unknown to the floor at -70 (30)
+    d = m.sq_distance(m.batch([(("a", "z"), np.array([-40.0, -70.0]))]))
+    assert np.allclose(d, [[0 + 0 + 900, 3600 + 3600 + 900, 900 + 900 + 900]])
+    # a BSSID twice in one scan counts once, with its strongest reading
+    d2 = m.sq_distance(m.batch([(("a", "a"), np.array([-45.0, -40.0]))]))
+    assert np.isclose(d2[0, 0], 0.0)
+
+
+def test_robust_emission_floor_and_peak():
+    m = CellWiFiModel(_fp([[60.0, 0.0], [0.0, 60.0]]), beta=0.01, eps=1e-3)
+    le = m.log_emission(m.batch([(("a",), np.array([-40.0]))]))
+    assert le[0, 0] == pytest.approx(0.0, abs=1e-12)  # the best cell: log(eps + 1 - eps)
+    # the other cell: D = 7200 -> exp(-72) is negligible next to eps
+    assert le[0, 1] == pytest.approx(np.log(1e-3), rel=1e-6)
+    g = CellWiFiModel(_fp([[60.0, 0.0], [0.0, 60.0]]), beta=0.01, eps=0.0)
+    assert g.log_emission(g.batch([(("a",), np.array([-40.0]))]))[0, 1] == pytest.approx(-72.0)
+
+
+def test_fit_beta_prefers_sharp_when_scans_are_clean():
+    # ten cells 1 m apart, AP 'a' falling 6 dB a metre: clean scans identify their cell
+    mu = np.column_stack([60.0 - 6 * np.arange(10), 6 * np.arange(10)])
+    m = CellWiFiModel(_fp(mu))
+    scans = [(("a", "b"), np.array([r[0] - 100, r[1] - 100])) for r in mu[1:-1]]
+    truth = np.column_stack([np.arange(1, 9, dtype=float), np.zeros(8)])
+    beta, eps = m.fit_beta(m.batch(scans), truth, radius=0.5)
+    assert beta == pytest.approx(0.1) and eps == pytest.approx(1e-6)
+    assert (m.beta, m.eps) == (beta, eps)
+
+
+def test_floor_scores_pick_the_floor_that_knows_the_aps():
+    f1 = CellWiFiModel(_fp([[60.0, 40.0]], "F1"))
+    f2 = CellWiFiModel(_fp([[50.0, 50.0]], "F2", aps=("c", "d")))
+    scans = [(("a", "b"), np.array([-42.0, -61.0])), (("a",), np.array([-40.0]))]
+    s = floor_scores([f1, f2], scans)
+    assert int(np.argmin(s)) == 0
+    assert s[0] == pytest.approx(((2**2 + 1**2) + 40**2) / 2)
+
+
+def test_posterior_positions():
+    xy = np.array([[0.0, 0.0], [10.0, 0.0]])
+    p = posterior_positions(np.array([[0.0, 0.0], [0.0, -np.inf]]), xy)
+    assert np.allclose(p, [[5.0, 0.0], [0.0, 0.0]])
