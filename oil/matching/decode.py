@@ -48,6 +48,11 @@ __all__ = [
 
 NEG_INF = -np.inf
 
+try:  # optional accelerator: the same loops compiled; numpy is the reference and fallback
+    import numba as _numba
+except ImportError:  # pragma: no cover - exercised where numba is absent
+    _numba = None
+
 
 @dataclass(frozen=True)
 class DecodeResult:
@@ -87,10 +92,39 @@ class Transitions:
         return len(self.src)
 
     @cached_property
+    def p(self) -> np.ndarray:
+        """exp(log_p): the stored transition probabilities, in column order."""
+        return np.exp(self.log_p)
+
+    @cached_property
     def prob_t(self) -> sparse.csr_matrix:
         """exp(log_trans)^T as CSR: ``prob_t @ alpha`` is the forward prediction."""
-        return sparse.csr_matrix(
-            (np.exp(self.log_p), self.src, self.indptr), shape=(self.n, self.n)
+        return sparse.csr_matrix((self.p, self.src, self.indptr), shape=(self.n, self.n))
+
+    @cached_property
+    def compact(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Column order in 32-bit form for the online fused step: (indptr, src, log p, p).
+        Half the memory traffic of the float64 arrays; scores are accumulated in float64."""
+        return (
+            self.indptr.astype(np.int32 if self.nnz < 2**31 else np.int64),
+            self.src,
+            self.log_p.astype(np.float32),
+            self.p.astype(np.float32),
+        )
+
+    @cached_property
+    def by_source(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Row (source) order: (indptr, destination, log p, p) for active-set steps."""
+        csr = self.prob_t.T.tocsr()
+        csr.sort_indices()
+        logp = sparse.csr_matrix((self.log_p, self.src, self.indptr), shape=(self.n, self.n))
+        logp = logp.T.tocsr()
+        logp.sort_indices()
+        return (
+            csr.indptr.astype(np.int64),
+            csr.indices.astype(np.int32),
+            logp.data.astype(np.float32),
+            csr.data.astype(np.float32),
         )
 
     @cached_property
@@ -171,8 +205,58 @@ def _segment_argmax(vals: np.ndarray, starts: np.ndarray, seg: np.ndarray):
     return best, first
 
 
-def maxplus_step(tr: Transitions, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _maxplus_loops(indptr, src, log_p, delta, alpha, prob, out, back, pred):
+    """Per destination column: best source (max-plus) and, if ``alpha`` is given, the
+    forward prediction sum_i alpha[i] p(j | i), in one pass over the stored entries."""
+    n = len(indptr) - 1
+    fused = len(alpha) > 0
+    for j in range(n):
+        best = -np.inf
+        arg = -1
+        acc = 0.0
+        for e in range(indptr[j], indptr[j + 1]):
+            i = src[e]
+            v = delta[i] + log_p[e]
+            if v > best:
+                best = v
+                arg = i
+            if fused:
+                acc += alpha[i] * prob[e]
+        out[j] = best
+        back[j] = arg
+        if fused:
+            pred[j] = acc
+
+
+def _active_loops(indptr, dst, log_p, prob, active, delta, alpha, out, back, pred):
+    """The fused step over the out-moves of the ``active`` sources only (scatter form)."""
+    for k in range(len(active)):
+        i = active[k]
+        di = delta[i]
+        ai = alpha[i]
+        for e in range(indptr[i], indptr[i + 1]):
+            j = dst[e]
+            v = di + log_p[e]
+            if v > out[j]:
+                out[j] = v
+                back[j] = i
+            pred[j] += ai * prob[e]
+
+
+_EMPTY = np.empty(0)
+_active_kernel = _numba.njit(cache=True, nogil=True)(_active_loops) if _numba is not None else None
+_kernel = _numba.njit(cache=True, nogil=True)(_maxplus_loops) if _numba is not None else None
+
+
+def maxplus_step(
+    tr: Transitions, delta: np.ndarray, *, accelerated: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
     """max_i (delta[i] + log p(j | i)) for every j, and the arg-max source (-1: none)."""
+    if accelerated and _kernel is not None:
+        out = np.empty(tr.n)
+        back = np.empty(tr.n, dtype=np.int32)
+        _kernel(tr.indptr, tr.src, tr.log_p, delta, _EMPTY, _EMPTY, out, back, _EMPTY)
+        return out, back
     out = np.full(tr.n, NEG_INF)
     back = np.full(tr.n, -1, dtype=np.int32)
     if tr.nnz == 0:
@@ -216,7 +300,10 @@ def _scaled_emission(log_emis_t: np.ndarray) -> tuple[np.ndarray, float]:
     top = float(np.max(log_emis_t))
     if top == NEG_INF:
         return np.zeros_like(log_emis_t), NEG_INF
-    return np.exp(log_emis_t - top), top
+    out = np.zeros_like(log_emis_t)
+    ok = log_emis_t > NEG_INF
+    out[ok] = np.exp(log_emis_t[ok] - top)
+    return out, top
 
 
 def _normalise(a: np.ndarray) -> tuple[np.ndarray, float]:
@@ -376,9 +463,10 @@ class OnlineDecoder:
     the Viterbi path so far. Back-pointers grow by N int32 per step.
     """
 
-    def __init__(self, log_trans, log_prior: np.ndarray) -> None:
+    def __init__(self, log_trans, log_prior: np.ndarray, *, beam: float | None = None) -> None:
         self.log_trans = log_trans
         self.log_prior = log_prior
+        self.beam = beam
         self._trans = prepare(log_trans)
         n = self._trans.n
         prior = np.asarray(log_prior, dtype=np.float64)
@@ -408,8 +496,18 @@ class OnlineDecoder:
             delta = self._log_prior + e
         else:
             tr = self._trans if log_trans is None else prepare(log_trans)
-            pred = tr.prob_t @ self._alpha
-            delta, back = maxplus_step(tr, self._delta)
+            active = self._active() if self.beam is not None else None
+            if active is not None:
+                delta, back, pred = self._active_step(tr, active)
+            elif _kernel is not None:  # one pass for the filter and the Viterbi step
+                delta = np.empty(tr.n)
+                back = np.empty(tr.n, dtype=np.int32)
+                pred = np.empty(tr.n)
+                ip, src, lp, p = tr.compact
+                _kernel(ip, src, lp, self._delta, self._alpha, p, delta, back, pred)
+            else:
+                pred = tr.prob_t @ self._alpha
+                delta, back = maxplus_step(tr, self._delta)
             delta += e
             self._backs.append(back)
         self._alpha, log_s = _normalise(pred * emis)
@@ -421,6 +519,39 @@ class OnlineDecoder:
         self._delta = delta
         self.n_steps += 1
         return self._alpha
+
+    def _active(self) -> np.ndarray | None:
+        """Sources within ``beam`` nats of the best Viterbi score or with filtered
+        probability above exp(-beam); None when that is most states (a full step is
+        cheaper)."""
+        keep = (self._delta >= -self.beam) | (self._alpha > np.exp(-self.beam))
+        active = np.flatnonzero(keep).astype(np.int32)
+        return active if len(active) < 0.3 * self.n_states else None
+
+    def _active_step(self, tr: Transitions, active: np.ndarray):
+        indptr, dst, log_p, prob = tr.by_source
+        delta = np.full(tr.n, NEG_INF)
+        back = np.full(tr.n, -1, dtype=np.int32)
+        pred = np.zeros(tr.n)
+        if _active_kernel is not None:
+            _active_kernel(
+                indptr, dst, log_p, prob, active, self._delta, self._alpha, delta, back, pred
+            )
+            return delta, back, pred
+        # numpy: the same scatter over the active rows' entries
+        counts = indptr[active + 1] - indptr[active]
+        rows = np.repeat(active, counts)
+        ent = np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
+        ent = ent + np.repeat(indptr[active], counts)
+        v = self._delta[rows] + log_p[ent]
+        j = dst[ent]
+        order = np.lexsort((-v, j))
+        j_sorted = j[order]
+        first = order[np.r_[True, j_sorted[1:] != j_sorted[:-1]]]
+        delta[j[first]] = v[first]
+        back[j[first]] = rows[first]
+        np.add.at(pred, j, self._alpha[rows] * prob[ent])
+        return delta, back, pred
 
     @property
     def posterior(self) -> np.ndarray:

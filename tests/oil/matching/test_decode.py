@@ -223,3 +223,39 @@ def test_shape_errors():
         viterbi(prior, [trans], emis)  # needs T-1 = 3 matrices
     with pytest.raises(TypeError):
         prepare(np.zeros((5, 5)))
+
+
+def test_compiled_and_numpy_steps_agree():
+    from oil.matching.decode import maxplus_step
+
+    rng = np.random.default_rng(4)
+    prior, trans, emis = random_hmm(rng, n=30, n_t=2, density=0.2)
+    tr = prepare(trans)
+    delta = prior + emis[0]
+    a, ba = maxplus_step(tr, delta, accelerated=True)
+    b, bb = maxplus_step(tr, delta, accelerated=False)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(ba[np.isfinite(a)], bb[np.isfinite(b)])
+
+
+def test_beam_step_equals_full_step_on_the_active_set():
+    import oil.matching.decode as dec
+
+    rng = np.random.default_rng(6)
+    prior, trans, emis = random_hmm(rng, n=60, n_t=8, density=0.1, dead_end=0.1)
+    emis[np.isinf(emis)] = LOG(1e-4)
+    emis[0, 10:] = -np.inf  # few states start: the active set is small
+    exact = OnlineDecoder(trans, prior)
+    beamed = OnlineDecoder(trans, prior, beam=1e6)  # a beam that keeps every live state
+    for t in range(len(emis)):
+        np.testing.assert_allclose(beamed.step(emis[t]), exact.step(emis[t]), atol=1e-12)
+    assert beamed.best_path().states.tolist() == exact.best_path().states.tolist()
+    if dec._active_kernel is not None:  # the numpy scatter gives the same step
+        saved, dec._active_kernel = dec._active_kernel, None
+        try:
+            numpy_beam = OnlineDecoder(trans, prior, beam=1e6)
+            for t in range(len(emis)):
+                numpy_beam.step(emis[t])
+            assert numpy_beam.best_path().states.tolist() == exact.best_path().states.tolist()
+        finally:
+            dec._active_kernel = saved
