@@ -15,7 +15,7 @@ def match() -> None:
 
 
 @match.command("eval")
-@click.option("--data", type=click.Choice(["sim"]), default="sim", show_default=True)
+@click.option("--data", type=click.Choice(["sim", "mall"]), default="sim", show_default=True)
 @click.option("--walks", type=int, default=30, show_default=True, help="Simulated walks.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--floors", type=int, default=4, show_default=True)
@@ -23,6 +23,12 @@ def match() -> None:
 @click.option("--json", "json_out", type=click.Path(path_type=Path), default=None)
 @click.option("--png", "png_dir", type=click.Path(path_type=Path), default=None)
 @click.option("--quiet", is_flag=True)
+@click.option("--site", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="mall: site folder (default $OIL_DATA_DIR/ilc/site1).")  # fmt: skip
+@click.option("--mall-floors", default=None, help="mall: comma-separated floors (default all).")
+@click.option("--limit", type=int, default=None, help="mall: traces per floor (default all).")
+@click.option("--cache", "cache_dir", type=click.Path(path_type=Path), default=None,
+              help="mall: cache folder for parsed traces.")  # fmt: skip
 def eval_cmd(
     data: str,
     walks: int,
@@ -32,8 +38,19 @@ def eval_cmd(
     json_out: Path | None,
     png_dir: Path | None,
     quiet: bool,
+    site: Path | None,
+    mall_floors: str | None,
+    limit: int | None,
+    cache_dir: Path | None,
 ) -> None:
-    """Evaluation 5(a): simulated walks on a generated building, motion only."""
+    """Evaluation 5(a): simulated walks on a generated building, motion only;
+    ``--data mall``: evaluation 5(b), the mall traces with WiFi and motion."""
+    if data == "mall":
+        from cli.match_mall import mall_eval
+
+        mall_eval(site=site, floors=mall_floors, limit=limit, json_out=json_out,
+                  png_dir=png_dir, cache_dir=cache_dir, quiet=quiet)  # fmt: skip
+        return
     from oil.eval.matching_sim import evaluate
     from oil.matching.states import build_state_graph
     from oil.routes.build import build_route_network
@@ -62,3 +79,12 @@ def eval_cmd(
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps(out, indent=1))
         click.echo(f"wrote {json_out}")
+
+
+def _register_mall() -> None:
+    from cli.match_mall import run
+
+    match.add_command(run)
+
+
+_register_mall()

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -34,15 +35,24 @@ from oil.eval.mall_data import MallTrace, iter_mall_traces, mall_floors
 from oil.fingerprint.cells import (
     CellFingerprints,
     RouteCells,
+    area_cells,
     fit_cell_fingerprints,
     place_scans,
     positions_at,
     route_cells,
 )
-from oil.matching.decode import forward_backward, forward
+from oil.floorplan.model import Building, Floor
+from oil.matching.decode import forward, forward_backward
 from oil.matching.pdr_model import CellMotionModel, DisplacementParams
-from oil.matching.wifi import CellWiFiModel, floor_scores, posterior_positions
-from oil.motion.pdr import PDRParams, StepTrack, binned_displacement, fit_pdr, step_track, step_vectors
+from oil.matching.wifi import CellWiFiModel, floor_scores
+from oil.motion.pdr import (
+    PDRParams,
+    StepTrack,
+    binned_displacement,
+    fit_pdr,
+    step_track,
+    step_vectors,
+)
 from oil.routes.network import RouteNetwork
 
 
@@ -50,13 +60,21 @@ from oil.routes.network import RouteNetwork
 class MallConfig:
     """Everything the mall matcher and its evaluation are tuned by."""
 
-    spacing: float = 1.0  # m, cell length along route edges
-    bandwidth: float = 2.0  # m, fingerprint kernel
+    cells: str = "area"  # "area": walkable grid around the network; "route": along its edges
+    spacing: float = 1.5  # m, grid step ("area") or cell length along route edges ("route")
+    area_radius: float = 6.0  # m, "area" cells lie within this distance of a route edge
+    bandwidth: float = 1.5  # m, fingerprint kernel
     prior_weight: float = 0.05  # m-estimate weight towards the floor's mean scan
-    max_age: float = 5.0  # s, readings older than this at scan time are dropped
+    max_age: float = 8.0  # s, readings older than this at scan time are dropped
     bin_s: float = 1.0  # s, HMM time step
+    #: point estimate of a posterior: its mean over the cells within this radius (m) of
+    #: its mode (a multimodal posterior's global mean can fall between the modes);
+    #: ``None`` = the global mean
+    local_radius: float | None = 6.0
     min_readings: int = 5  # APs heard fewer times in training are dropped
-    displacement: DisplacementParams = field(default_factory=DisplacementParams)
+    displacement: DisplacementParams = field(
+        default_factory=lambda: DisplacementParams(sigma0=0.3, sigma_per_m=0.1)
+    )
     pdr: PDRParams = field(default_factory=PDRParams)
     folds: int = 5
     seed: int = 0
@@ -103,6 +121,7 @@ class TrackEstimate:
     states: np.ndarray  # (T,) MAP cell per bin of the smoothed posterior
     pdr_t: np.ndarray  # step times
     pdr_cum: np.ndarray  # (n_steps, 2) cumulative step displacement
+    mass: np.ndarray  # (T,) smoothed posterior mass near the estimate (a confidence)
 
     def online_at(self, t: np.ndarray) -> np.ndarray:
         """Causal positions at times ``t``: the last filtered estimate at or before each
@@ -125,6 +144,15 @@ def _truth_cells(cells: RouteCells, xy: np.ndarray) -> np.ndarray:
     return cKDTree(cells.xy).query(xy)[1]
 
 
+def floor_cells(net: RouteNetwork, floor: Floor, cfg: MallConfig) -> RouteCells:
+    """The state cells of one floor, as configured."""
+    if cfg.cells == "area":
+        return area_cells(net, floor, cfg.spacing, cfg.area_radius)
+    if cfg.cells == "route":
+        return route_cells(net, floor.name, cfg.spacing)
+    raise ValueError(f"MallConfig.cells must be 'area' or 'route', not {cfg.cells!r}")
+
+
 def fit_floor(
     cells: RouteCells,
     train: Sequence[tuple[TraceInput, MallTrace]],
@@ -144,13 +172,17 @@ def fit_floor(
         ok = (t >= tr.way_t[0]) & (t <= tr.way_t[-1])
         b_scans += [(s[0], s[1]) for s, k in zip(ti.scans, ok, strict=True) if k]
         b_xy.append(positions_at(t[ok], tr.way_t, tr.way_xy))
-    fp_a = fit_cell_fingerprints(
-        cells, a, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight
-    )
+    fp_a = fit_cell_fingerprints(cells, a, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight)
     model_a = CellWiFiModel(fp_a)
-    beta, eps = model_a.fit_beta(model_a.batch(b_scans), np.concatenate(b_xy))
-    fp = fit_cell_fingerprints(cells, placed, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight)
-    return FloorModel(cells.floor, cells, fp, CellWiFiModel(fp, beta, eps), CellMotionModel(cells, cfg.displacement))
+    batch_b, xy_b = model_a.batch(b_scans), np.concatenate(b_xy)
+    beta, eps = model_a.fit_beta(batch_b, xy_b)
+    point_beta = model_a.fit_point_beta(batch_b, xy_b)
+    fp = fit_cell_fingerprints(
+        cells, placed, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight
+    )
+    wifi = CellWiFiModel(fp, beta, eps)
+    wifi.point_beta = point_beta
+    return FloorModel(cells.floor, cells, fp, wifi, CellMotionModel(cells, cfg.displacement))
 
 
 def identify_floor(models: Sequence[FloorModel], ti: TraceInput) -> int:
@@ -173,18 +205,34 @@ def track(model: FloorModel, ti: TraceInput, cfg: MallConfig) -> TrackEstimate:
         le = model.wifi.emission(d)
         k = np.clip(np.rint(wifi_t / cfg.bin_s).astype(int) - 1, 0, n_bins - 1)
         np.add.at(log_emis, k, le)
-        wifi_xy = posterior_positions(-model.wifi.beta * d, model.cells.xy)
+        wifi_xy = model.wifi.positions(d)
     # the transition into state t carries the steps of bin t (uniform prior at state 0)
     trans = [model.motion.transitions(d) for d in disp[1:]]
     log_prior = np.zeros(model.cells.n)
     alphas, _ = forward(log_prior, trans, log_emis)
     post = forward_backward(log_prior, trans, log_emis)
     xy = model.cells.xy
+    point = partial(point_estimates, xy=xy, radius=cfg.local_radius)
     vec = step_vectors(ti.steps, cfg.pdr)
+    (smooth, mass), (online, _) = point(post), point(alphas)
     return TrackEstimate(
-        model.floor, times, post @ xy, alphas @ xy, wifi_t, wifi_xy, post.argmax(axis=1),
-        ti.steps.t, np.cumsum(vec, axis=0),
+        model.floor, times, smooth, online, wifi_t, wifi_xy, post.argmax(axis=1),
+        ti.steps.t, np.cumsum(vec, axis=0), mass,
     )  # fmt: skip
+
+
+def point_estimates(
+    post: np.ndarray, xy: np.ndarray, radius: float | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 2) posterior means, over all cells or over the cells within ``radius`` of each
+    row's mode, and (T,) the posterior mass they stand for."""
+    if radius is None:
+        return post @ xy, post.sum(axis=1)
+    mode = xy[post.argmax(axis=1)]
+    near = ((xy[None, :, :] - mode[:, None, :]) ** 2).sum(axis=2) <= radius**2
+    w = np.where(near, post, 0.0)
+    mass = w.sum(axis=1)
+    return (w @ xy) / np.maximum(mass[:, None], 1e-300), mass
 
 
 def _interp_xy(t: np.ndarray, src_t: np.ndarray, xy: np.ndarray) -> np.ndarray:
@@ -212,7 +260,11 @@ def waypoint_errors(est: TrackEstimate, tr: MallTrace) -> dict[str, np.ndarray]:
 def summarize(errors: np.ndarray) -> dict[str, float]:
     e = errors[np.isfinite(errors)]
     if len(e) == 0:
-        return {"mean_error_m": float("nan"), "median_error_m": float("nan"), "p90_error_m": float("nan")}
+        return {
+            "mean_error_m": float("nan"),
+            "median_error_m": float("nan"),
+            "p90_error_m": float("nan"),
+        }
     return {
         "mean_error_m": round(float(e.mean()), 3),
         "median_error_m": round(float(np.median(e)), 3),
@@ -222,6 +274,7 @@ def summarize(errors: np.ndarray) -> dict[str, float]:
 
 def evaluate_mall(
     site_dir: str | Path,
+    building: Building,
     net: RouteNetwork,
     *,
     floors: Sequence[str] | None = None,
@@ -230,19 +283,26 @@ def evaluate_mall(
     cache_dir: str | Path | None = None,
     progress: Callable[[int], None] | None = None,
     on_total: Callable[[int], None] | None = None,
+    errors_out: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Run the protocol; returns the JSON-able report (fused and WiFi-only figures)."""
+    """Run the protocol; returns the JSON-able report (fused and WiFi-only figures).
+    ``errors_out``, if given, receives every waypoint error by estimator."""
     cfg = cfg or MallConfig()
     names = list(floors) if floors else mall_floors(site_dir)
     traces = {f: list(iter_mall_traces(site_dir, f, limit, cache_dir)) for f in names}
     inputs = {f: [trace_input(tr, cfg) for tr in traces[f]] for f in names}
     if on_total:
         on_total(sum(len(v) for v in traces.values()))
-    cells = {f: route_cells(net, f, cfg.spacing) for f in names}
+    by_name = {fl.name: fl for fl in building.floors}
+    cells = {f: floor_cells(net, by_name[f], cfg) for f in names}
     rng = np.random.default_rng(cfg.seed)
     fold_of = {f: rng.permutation(len(traces[f])) % cfg.folds for f in names}
-    errs: dict[str, list[np.ndarray]] = {k: [] for k in ("fused", "fused_online", "wifi", "wifi_online")}
-    per_floor: dict[str, dict[str, list[np.ndarray]]] = {f: {"fused": [], "wifi": []} for f in names}
+    errs: dict[str, list[np.ndarray]] = {
+        k: [] for k in ("fused", "fused_online", "wifi", "wifi_online")
+    }
+    per_floor: dict[str, dict[str, list[np.ndarray]]] = {
+        f: {"fused": [], "wifi": []} for f in names
+    }
     floor_hit: list[bool] = []
     pdr_fits = []
     for k in range(cfg.folds):
@@ -251,7 +311,11 @@ def evaluate_mall(
             for f in names
         }
         all_train = [p for f in names for p in train_pairs[f]]
-        pdr = fit_pdr([ti.steps for ti, _ in all_train], [(tr.way_t, tr.way_xy) for _, tr in all_train], cfg.pdr)
+        pdr = fit_pdr(
+            [ti.steps for ti, _ in all_train],
+            [(tr.way_t, tr.way_xy) for _, tr in all_train],
+            cfg.pdr,
+        )
         pdr_fits.append((pdr.stride, pdr.heading_offset))
         fcfg = replace(cfg, pdr=pdr)
         models = [fit_floor(cells[f], train_pairs[f], fcfg) for f in names]
@@ -269,6 +333,8 @@ def evaluate_mall(
                 if progress:
                     progress(1)
     cat = {k: np.concatenate(v) if v else np.empty(0) for k, v in errs.items()}
+    if errors_out is not None:
+        errors_out.update(cat)
     fused, wifi = summarize(cat["fused"]), summarize(cat["wifi"])
     hit = float(np.mean(floor_hit)) if floor_hit else float("nan")
     report: dict[str, Any] = {
@@ -292,12 +358,13 @@ def evaluate_mall(
         },
         "n_traces": int(sum(len(v) for v in traces.values())),
         "n_waypoints": int(len(cat["fused"])),
-        "pdr_fits": [{"stride_m": round(s, 4), "heading_offset_rad": round(o, 4)} for s, o in pdr_fits],
+        "pdr_fits": [
+            {"stride_m": round(s, 4), "heading_offset_rad": round(o, 4)} for s, o in pdr_fits
+        ],
         "config": _config_dict(cfg),
     }
     return report
 
 
 def _config_dict(cfg: MallConfig) -> dict[str, Any]:
-    d = asdict(cfg)
-    return {k: v for k, v in d.items()}
+    return asdict(cfg)

@@ -152,9 +152,13 @@ def read_mall_trace(path: str | Path, floor: str | None = None) -> MallTrace:
     imu = {}
     for name, k in (("acc", 3), ("gyro", 3), ("rotvec", 4)):
         vals = [r + ["nan"] * (4 - len(r)) for r in rows[name]] if name == "rotvec" else rows[name]
-        imu[name] = _sorted_unique(clock(name), _floats(vals, k)) if vals else (
-            np.empty(0),
-            np.empty((0, k)),
+        imu[name] = (
+            _sorted_unique(clock(name), _floats(vals, k))
+            if vals
+            else (
+                np.empty(0),
+                np.empty((0, k)),
+            )
         )
     rt, rv = imu["rotvec"]
     rot = _quaternion(np.nan_to_num(rv[:, :3])) if len(rv) else np.empty((0, 4))

@@ -29,9 +29,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import shapely
 from scipy import sparse
 from scipy.spatial import cKDTree
 
+from oil.floorplan.model import Floor
 from oil.routes.network import HORIZONTAL_KINDS, RouteNetwork
 
 RSSI_FLOOR = -100.0  # dBm: "not heard"
@@ -66,7 +68,9 @@ def route_cells(net: RouteNetwork, floor: str, spacing: float = 1.0) -> RouteCel
     if len(eid) == 0:
         empty = sparse.csr_matrix((0, 0), dtype=bool)
         z = np.empty(0)
-        return RouteCells(floor, np.empty((0, 2)), z.astype(int), z, z.astype(object), empty, spacing)
+        return RouteCells(
+            floor, np.empty((0, 2)), z.astype(int), z, z.astype(object), empty, spacing
+        )
     a, b = net.xy[net.edges[eid, 0]], net.xy[net.edges[eid, 1]]
     length = np.linalg.norm(b - a, axis=1)
     k = np.maximum(1, np.ceil(length / spacing).astype(int))
@@ -108,11 +112,70 @@ def route_cells(net: RouteNetwork, floor: str, spacing: float = 1.0) -> RouteCel
     )
 
 
+def area_cells(
+    net: RouteNetwork,
+    floor: Floor,
+    spacing: float = 1.5,
+    radius: float = 6.0,
+) -> RouteCells:
+    """Cells on a square grid of ``spacing`` m over the floor's accessible spaces, within
+    ``radius`` m of one of its horizontal route edges: the walkable area discretised around
+    the route network (wide halls are walked across, not only along their medial axis).
+    Neighbours (8-connected) are adjacent when the midpoint between them is accessible too;
+    each cell records its nearest route edge (``edge``, ``along``) and its space."""
+    if spacing <= 0 or radius < 0:
+        raise ValueError("spacing must be > 0 and radius >= 0")
+    polys = [s.polygon for s in floor.spaces if s.polygon is not None and s.category.accessible]
+    names = np.array(
+        [s.name for s in floor.spaces if s.polygon is not None and s.category.accessible],
+        dtype=object,
+    )
+    on = net.floor == floor.name
+    e_ok = on[net.edges[:, 0]] & on[net.edges[:, 1]] & np.isin(net.edge_kind, HORIZONTAL_KINDS)
+    eid = np.flatnonzero(e_ok)
+    if not polys or len(eid) == 0:
+        return route_cells(net, floor.name, spacing) if len(eid) else route_cells(net, "", spacing)
+    area = shapely.union_all(polys)
+    x0, y0, x1, y1 = area.bounds
+    gx = np.arange(x0 + spacing / 2, x1, spacing)
+    gy = np.arange(y0 + spacing / 2, y1, spacing)
+    ij = np.stack(np.meshgrid(np.arange(len(gx)), np.arange(len(gy)), indexing="ij"), -1).reshape(
+        -1, 2
+    )
+    pts = np.column_stack([gx[ij[:, 0]], gy[ij[:, 1]]])
+    shapely.prepare(area)
+    inside = shapely.contains_xy(area, pts[:, 0], pts[:, 1])
+    lines = shapely.linestrings(np.stack([net.xy[net.edges[eid, 0]], net.xy[net.edges[eid, 1]]], 1))
+    tree = shapely.STRtree(lines)
+    q_pts = shapely.points(pts[inside])
+    near_i, near_e = tree.query_nearest(q_pts, max_distance=radius, all_matches=False)
+    keep = np.flatnonzero(inside)[near_i]
+    pts, ij = pts[keep], ij[keep]
+    edge = eid[near_e]
+    along = shapely.line_locate_point(lines[near_e], shapely.points(pts), normalized=True)
+    sidx = shapely.STRtree(polys).query_nearest(shapely.points(pts), all_matches=False)[1]
+    # 8-neighbour adjacency through accessible midpoints
+    lut = -np.ones((len(gx) + 2, len(gy) + 2), dtype=np.int64)
+    lut[ij[:, 0] + 1, ij[:, 1] + 1] = np.arange(len(pts))
+    rows, cols = [], []
+    for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):
+        nb = lut[ij[:, 0] + 1 + di, ij[:, 1] + 1 + dj]
+        ok = nb >= 0
+        a, b = np.flatnonzero(ok), nb[ok]
+        mid = (pts[a] + pts[b]) / 2
+        fine = shapely.contains_xy(area, mid[:, 0], mid[:, 1])
+        rows.append(a[fine])
+        cols.append(b[fine])
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    n = len(pts)
+    adj = sparse.csr_matrix((np.ones(len(r), bool), (r, c)), shape=(n, n), dtype=bool)
+    adj = (adj + adj.T).astype(bool).tocsr()
+    return RouteCells(floor.name, pts, edge, along, names[sidx], adj, float(spacing))
+
+
 def positions_at(t: np.ndarray, way_t: np.ndarray, way_xy: np.ndarray) -> np.ndarray:
     """Positions at times ``t`` interpolated linearly between waypoints (held at the ends)."""
-    return np.column_stack(
-        [np.interp(t, way_t, way_xy[:, 0]), np.interp(t, way_t, way_xy[:, 1])]
-    )
+    return np.column_stack([np.interp(t, way_t, way_xy[:, 0]), np.interp(t, way_t, way_xy[:, 1])])
 
 
 @dataclass(frozen=True, eq=False)
@@ -148,7 +211,9 @@ def scan_matrix(
 
 
 def place_scans(
-    walks: Sequence[tuple[Sequence[tuple[Sequence[str], np.ndarray, float]], np.ndarray, np.ndarray]],
+    walks: Sequence[
+        tuple[Sequence[tuple[Sequence[str], np.ndarray, float]], np.ndarray, np.ndarray]
+    ],
     *,
     min_readings: int = 5,
 ) -> PlacedScans:

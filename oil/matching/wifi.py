@@ -25,7 +25,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 from scipy.spatial import cKDTree
-from scipy.special import logsumexp
 
 from oil.fingerprint.cells import RSSI_FLOOR, CellFingerprints
 
@@ -60,6 +59,7 @@ class CellWiFiModel:
         self.fingerprints = fingerprints
         self.beta = beta
         self.eps = eps
+        self.point_beta = 10 * beta
         self.index_ = {b: j for j, b in enumerate(fingerprints.ap_ids)}
         self.mu_ = np.ascontiguousarray(fingerprints.mu, dtype=np.float32)
         self.mu_t_ = np.ascontiguousarray(self.mu_.T)  # (A, N) for sparse @ dense
@@ -149,13 +149,39 @@ class CellWiFiModel:
         self.beta, self.eps = arg
         return arg
 
+    def fit_point_beta(
+        self, batch: ScanBatch, true_xy: np.ndarray, betas: np.ndarray | None = None
+    ) -> float:
+        """The beta whose posterior-mean position (the WiFi-only estimate) has the least
+        mean error on held-out scans; sets ``point_beta`` and returns it."""
+        d = self.sq_distance(batch)
+        betas = np.geomspace(1e-4, 1e-1, 13) if betas is None else betas
+        errs = [
+            float(
+                np.mean(
+                    np.linalg.norm(
+                        posterior_positions(-b * d, self.fingerprints.xy) - true_xy, axis=1
+                    )
+                )
+            )
+            for b in betas
+        ]
+        self.point_beta = float(betas[int(np.argmin(errs))])
+        return self.point_beta
+
+    def positions(self, d: np.ndarray) -> np.ndarray:
+        """(S, 2) WiFi-only position of each scan from its squared distances ``d``."""
+        return posterior_positions(-self.point_beta * d, self.fingerprints.xy)
+
 
 def _robust(d: np.ndarray, beta: float, eps: float) -> np.ndarray:
     z = -beta * (d - d.min(axis=1, keepdims=True))
     return np.logaddexp(np.log(eps), np.log1p(-eps) + z) if eps > 0 else z
 
 
-def floor_scores(models: Sequence[CellWiFiModel], scans: Sequence[tuple[Sequence[str], np.ndarray]]) -> np.ndarray:
+def floor_scores(
+    models: Sequence[CellWiFiModel], scans: Sequence[tuple[Sequence[str], np.ndarray]]
+) -> np.ndarray:
     """(n_floors,) mean over the scans of the best cell's squared distance on each floor
     (lower is better); comparable across floors because unknown APs count as not heard."""
     out = np.empty(len(models))

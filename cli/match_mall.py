@@ -1,0 +1,156 @@
+"""The mall parts of ``oil match``: ``eval --data mall`` and ``run LOG`` (a mall trace)."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import click
+
+from oil.datasets import ilc_site
+
+
+def _network(site: Path) -> tuple[Any, Any]:
+    from oil.floorplan.mall import load_mall_site
+    from oil.routes.build import build_route_network
+
+    building = load_mall_site(site).building
+    return building, build_route_network(building)
+
+
+def _plot_errors(report: dict[str, Any], errors: dict[str, Any], png_dir: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    for key, label in (
+        ("fused", "WiFi + motion (smoothed)"),
+        ("fused_online", "WiFi + motion (online)"),
+        ("wifi", "WiFi only"),
+    ):
+        e = np.sort(np.asarray(errors[key]))
+        e = e[np.isfinite(e)]
+        ax.plot(e, np.arange(1, len(e) + 1) / len(e), label=f"{label}: median {np.median(e):.2f} m")
+    ax.set_xlim(0, 20)
+    ax.set_xlabel("error at waypoints (m)")
+    ax.set_ylabel("share of waypoints")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    ax.set_title(f"mall, {report['n_traces']} traces, five folds per floor", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(png_dir / "mall_error_cdf.png", dpi=120)
+    plt.close(fig)
+
+
+def mall_eval(
+    *,
+    site: Path | None,
+    floors: str | None,
+    limit: int | None,
+    json_out: Path | None,
+    png_dir: Path | None,
+    cache_dir: Path | None,
+    quiet: bool,
+) -> dict[str, Any]:
+    """Evaluation 5(b): the mall traces, WiFi and motion, five folds per floor."""
+    from tqdm import tqdm
+
+    from oil.eval.mall import evaluate_mall
+
+    t0 = time.perf_counter()
+    site = site or ilc_site("site1")
+    building, net = _network(site)
+    bar = tqdm(total=0, unit="trace", file=sys.stderr, disable=quiet, desc="mall")
+    errors: dict[str, Any] = {}
+
+    def on_total(n: int) -> None:
+        bar.total = n
+        bar.refresh()
+
+    report = evaluate_mall(
+        site,
+        building,
+        net,
+        floors=floors.split(",") if floors else None,
+        limit=limit,
+        cache_dir=cache_dir,
+        progress=bar.update,
+        on_total=on_total,
+        errors_out=errors,
+    )
+    bar.close()
+    report["wall_s"] = round(time.perf_counter() - t0, 1)
+    w = report["wifi_only"]
+    click.echo(
+        f"mall: {report['n_traces']} traces, {report['n_waypoints']} waypoints\n"
+        f"  WiFi + motion: mean {report['mean_error_m']} m, median {report['median_error_m']} m,"
+        f" p90 {report['p90_error_m']} m, online mean {report['online_mean_error_m']} m\n"
+        f"  WiFi only:     mean {w['mean_error_m']} m, median {w['median_error_m']} m,"
+        f" p90 {w['p90_error_m']} m, online mean {w['online_mean_error_m']} m\n"
+        f"  floor per trace {report['floor_hit_trace']}, {report['wall_s']} s"
+    )
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(report, indent=1))
+        click.echo(f"wrote {json_out}")
+    if png_dir is not None:
+        png_dir.mkdir(parents=True, exist_ok=True)
+        _plot_errors(report, errors, png_dir)
+        click.echo(f"wrote {png_dir / 'mall_error_cdf.png'}")
+    return report
+
+
+@click.command("run")
+@click.argument("log", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option(
+    "--site",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Mall site folder (default: $OIL_DATA_DIR/ilc/site1).",
+)
+@click.option("--out", "out_dir", type=click.Path(path_type=Path), default=Path("."),
+              show_default=True, help="Folder for <trace>.geojson and <trace>.png.")  # fmt: skip
+@click.option("--train-limit", type=int, default=None, help="Training walks per floor.")
+@click.option("--cache", "cache_dir", type=click.Path(path_type=Path), default=None,
+              help="Cache of parsed traces (.npz), e.g. /tmp/oil-mall-cache.")  # fmt: skip
+def run(
+    log: Path, site: Path | None, out_dir: Path, train_limit: int | None, cache_dir: Path | None
+) -> None:
+    """Decode one mall trace LOG (an ILC ``.txt[.gz]``): fingerprints and PDR learned from
+    the site's other walks, then a GeoJSON trajectory and a PNG on the floor plan."""
+    from oil.eval.mall import MallConfig
+    from oil.eval.mall_data import load_mall_trace
+    from oil.eval.mall_run import (
+        plot_track,
+        run_trace,
+        train_site,
+        trajectory_geojson,
+        trajectory_rows,
+    )
+
+    site = site or ilc_site("site1")
+    building, net = _network(site)
+    name = load_mall_trace(log).name
+    models, cfg = train_site(
+        site, building, net, MallConfig(), exclude={name}, limit=train_limit, cache_dir=cache_dir,
+        progress=click.echo,
+    )  # fmt: skip
+    est, tr, errs, model = run_trace(log, models, cfg)
+    rows = trajectory_rows(est, model)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    gj = out_dir / f"{name}.geojson"
+    gj.write_text(json.dumps(trajectory_geojson(est, rows, errs)))
+    floor = next(f for f in building.floors if f.name == est.floor)
+    png = out_dir / f"{name}.png"
+    plot_track(net, floor, est, tr if est.floor == tr.floor else None, png)
+    click.echo(f"{name}: floor {est.floor} (truth {tr.floor}), {len(rows)} points at 3 Hz")
+    if errs:
+        for k in ("fused", "fused_online", "wifi"):
+            click.echo(f"  {k}: mean {errs[k].mean():.2f} m at {len(errs[k])} waypoints")
+    click.echo(f"wrote {gj} and {png}")
