@@ -122,14 +122,16 @@ class TrackEstimate:
     pdr_t: np.ndarray  # step times
     pdr_cum: np.ndarray  # (n_steps, 2) cumulative step displacement
     mass: np.ndarray  # (T,) smoothed posterior mass near the estimate (a confidence)
+    first_fix: int = 0  # first state with a WiFi emission
 
     def online_at(self, t: np.ndarray) -> np.ndarray:
         """Causal positions at times ``t``: the last filtered estimate at or before each
-        time, moved on by the steps taken since."""
-        k = np.searchsorted(self.t, t, side="right") - 1
-        base = self.online[np.clip(k, 0, len(self.t) - 1)]
-        since = np.where(k >= 0, self.t[np.clip(k, 0, None)], -np.inf)
-        return base + self._cum(t) - self._cum(since)
+        time, moved on by the steps taken since. Before the first fix (the first state
+        with a scan) nothing is known yet: those times take the first fix, moved back by
+        the steps in between."""
+        k = np.maximum(np.searchsorted(self.t, t, side="right") - 1, self.first_fix)
+        k = np.minimum(k, len(self.t) - 1)
+        return self.online[k] + self._cum(t) - self._cum(self.t[k])
 
     def _cum(self, t: np.ndarray) -> np.ndarray:
         if len(self.pdr_t) == 0:
@@ -185,14 +187,20 @@ def fit_floor(
     return FloorModel(cells.floor, cells, fp, wifi, CellMotionModel(cells, cfg.displacement))
 
 
-def identify_floor(models: Sequence[FloorModel], ti: TraceInput) -> int:
-    """Index of the floor whose fingerprints fit the walk's scans best."""
+def identify_floor(
+    models: Sequence[FloorModel], ti: TraceInput, distances: list[np.ndarray] | None = None
+) -> int:
+    """Index of the floor whose fingerprints fit the walk's scans best (``distances``
+    receives every floor's scan-to-cell squared distances, for :func:`track`)."""
     scans = [(s[0], s[1]) for s in ti.scans]
-    return int(np.argmin(floor_scores([m.wifi for m in models], scans)))
+    return int(np.argmin(floor_scores([m.wifi for m in models], scans, distances)))
 
 
-def track(model: FloorModel, ti: TraceInput, cfg: MallConfig) -> TrackEstimate:
-    """Decode one walk on one floor (smoothed, online, WiFi-only)."""
+def track(
+    model: FloorModel, ti: TraceInput, cfg: MallConfig, distances: np.ndarray | None = None
+) -> TrackEstimate:
+    """Decode one walk on one floor (smoothed, online, WiFi-only); ``distances`` are the
+    scans' squared distances to the floor's cells if already computed."""
     n_bins = max(2, int(np.ceil(ti.duration / cfg.bin_s)))
     edges = np.arange(n_bins + 1) * cfg.bin_s
     times = edges[1:]  # state t is the position at the end of bin t
@@ -200,11 +208,15 @@ def track(model: FloorModel, ti: TraceInput, cfg: MallConfig) -> TrackEstimate:
     log_emis = np.zeros((n_bins, model.cells.n))
     wifi_t = np.array([s[2] for s in ti.scans])
     wifi_xy = np.empty((0, 2))
+    first_fix = 0
     if ti.scans:
-        d = model.wifi.sq_distance(model.wifi.batch([(s[0], s[1]) for s in ti.scans]))
+        d = distances
+        if d is None:
+            d = model.wifi.sq_distance(model.wifi.batch([(s[0], s[1]) for s in ti.scans]))
         le = model.wifi.emission(d)
         k = np.clip(np.rint(wifi_t / cfg.bin_s).astype(int) - 1, 0, n_bins - 1)
         np.add.at(log_emis, k, le)
+        first_fix = int(k.min())
         wifi_xy = model.wifi.positions(d)
     # the transition into state t carries the steps of bin t (uniform prior at state 0)
     trans = [model.motion.transitions(d) for d in disp[1:]]
@@ -217,7 +229,7 @@ def track(model: FloorModel, ti: TraceInput, cfg: MallConfig) -> TrackEstimate:
     (smooth, mass), (online, _) = point(post), point(alphas)
     return TrackEstimate(
         model.floor, times, smooth, online, wifi_t, wifi_xy, post.argmax(axis=1),
-        ti.steps.t, np.cumsum(vec, axis=0), mass,
+        ti.steps.t, np.cumsum(vec, axis=0), mass, first_fix,
     )  # fmt: skip
 
 
@@ -322,9 +334,10 @@ def evaluate_mall(
         for fi, f in enumerate(names):
             for i in np.flatnonzero(fold_of[f] == k):
                 ti, tr = inputs[f][i], traces[f][i]
-                g = identify_floor(models, ti)
+                dists: list[np.ndarray] = []
+                g = identify_floor(models, ti, dists)
                 floor_hit.append(g == fi)
-                est = track(models[g], ti, fcfg)
+                est = track(models[g], ti, fcfg, dists[g] if ti.scans else None)
                 e = waypoint_errors(est, tr)
                 for key, v in e.items():
                     errs[key].append(v)

@@ -149,7 +149,9 @@ def run_trace(
     """Decode one trace file: the floor from its WiFi, then the track on that floor."""
     tr = load_mall_trace(trace_path)
     ti = trace_input(tr, cfg)
-    model = models[identify_floor(models, ti)]
-    est = track(model, ti, cfg)
+    dists: list[np.ndarray] = []
+    g = identify_floor(models, ti, dists)
+    model = models[g]
+    est = track(model, ti, cfg, dists[g] if ti.scans else None)
     errs = waypoint_errors(est, tr) if len(tr.way_t) >= 1 and est.floor == tr.floor else None
     return est, tr, errs, model

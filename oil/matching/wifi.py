@@ -119,10 +119,7 @@ class CellWiFiModel:
         ``radius`` m of the true positions of held-out scans (their fingerprints must not
         include them); sets and returns them. At most ``max_scans`` scans (evenly spaced)
         are scored."""
-        if batch.x.shape[0] > max_scans:
-            pick = np.linspace(0, batch.x.shape[0] - 1, max_scans).astype(int)
-            batch = ScanBatch(batch.x[pick], batch.foreign[pick])
-            true_xy = true_xy[pick]
+        batch, true_xy = _subsample(batch, true_xy, max_scans)
         d = self.sq_distance(batch)
         near = cKDTree(self.fingerprints.xy).query_ball_point(true_xy, radius)
         rows = np.repeat(np.arange(len(d)), [len(n) for n in near])
@@ -150,10 +147,16 @@ class CellWiFiModel:
         return arg
 
     def fit_point_beta(
-        self, batch: ScanBatch, true_xy: np.ndarray, betas: np.ndarray | None = None
+        self,
+        batch: ScanBatch,
+        true_xy: np.ndarray,
+        betas: np.ndarray | None = None,
+        max_scans: int = 300,
     ) -> float:
         """The beta whose posterior-mean position (the WiFi-only estimate) has the least
-        mean error on held-out scans; sets ``point_beta`` and returns it."""
+        mean error on held-out scans (at most ``max_scans``, evenly spaced); sets
+        ``point_beta`` and returns it."""
+        batch, true_xy = _subsample(batch, true_xy, max_scans)
         d = self.sq_distance(batch)
         betas = np.geomspace(1e-4, 1e-1, 13) if betas is None else betas
         errs = [
@@ -174,20 +177,34 @@ class CellWiFiModel:
         return posterior_positions(-self.point_beta * d, self.fingerprints.xy)
 
 
+def _subsample(
+    batch: ScanBatch, true_xy: np.ndarray, max_scans: int
+) -> tuple[ScanBatch, np.ndarray]:
+    if batch.x.shape[0] <= max_scans:
+        return batch, true_xy
+    pick = np.linspace(0, batch.x.shape[0] - 1, max_scans).astype(int)
+    return ScanBatch(batch.x[pick], batch.foreign[pick]), true_xy[pick]
+
+
 def _robust(d: np.ndarray, beta: float, eps: float) -> np.ndarray:
     z = -beta * (d - d.min(axis=1, keepdims=True))
     return np.logaddexp(np.log(eps), np.log1p(-eps) + z) if eps > 0 else z
 
 
 def floor_scores(
-    models: Sequence[CellWiFiModel], scans: Sequence[tuple[Sequence[str], np.ndarray]]
+    models: Sequence[CellWiFiModel],
+    scans: Sequence[tuple[Sequence[str], np.ndarray]],
+    distances: list[np.ndarray] | None = None,
 ) -> np.ndarray:
     """(n_floors,) mean over the scans of the best cell's squared distance on each floor
-    (lower is better); comparable across floors because unknown APs count as not heard."""
+    (lower is better); comparable across floors because unknown APs count as not heard.
+    ``distances``, if given, receives each floor's (S, N) squared distances."""
     out = np.empty(len(models))
     for k, m in enumerate(models):
         d = m.sq_distance(m.batch(scans))
         out[k] = float(np.mean(d.min(axis=1))) if len(d) else np.inf
+        if distances is not None:
+            distances.append(d)
     return out
 
 

@@ -1,0 +1,116 @@
+"""The mall evaluation on real traces: one floor, a few walks (the full run is the CLI's)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from oil.datasets import ilc_site
+from oil.eval.mall import MallConfig, evaluate_mall
+from oil.eval.mall_data import iter_mall_traces, read_mall_trace
+from oil.floorplan.mall import load_mall_floor
+from oil.routes.build import build_route_network
+
+site = ilc_site("site1")
+needs_data = pytest.mark.skipif(
+    not (site / "F4" / "traces").is_dir(), reason=f"ILC mall traces not found in {site}"
+)
+
+
+@pytest.fixture(scope="module")
+def f4():
+    info = json.loads((site / "F4" / "floor_info.json").read_text())["map_info"]
+    res = load_mall_floor(
+        (site / "F4" / "geojson_map.json").read_bytes(),
+        floor_name="F4",
+        level=4,
+        width=info["width"],
+        height=info["height"],
+    )
+    return res.building, build_route_network(res.building)
+
+
+@needs_data
+def test_read_mall_trace_streams():
+    f = sorted((site / "F4" / "traces").glob("*.txt.gz"))[0]
+    tr = read_mall_trace(f)
+    assert tr.floor == "F4"
+    assert len(tr.acc_t) > 500 and tr.acc.shape == (len(tr.acc_t), 3)
+    assert np.allclose(np.linalg.norm(tr.rot, axis=1), 1.0)
+    assert len(tr.way_t) >= 2 and np.all(np.diff(tr.way_t) > 0)
+    scans = tr.fresh_scans(max_age=5.0)
+    assert scans and all(np.all(s.t - s.heard <= 5.0) for s in scans)
+    t, b, r = tr.unique_readings()
+    assert len(t) < len(tr.wifi_t)  # cached readings repeat across scans
+    assert len(set(zip(b.tolist(), t.round(3).tolist(), strict=True))) == len(t)
+
+
+@needs_data
+def test_mall_protocol_one_floor(f4):
+    building, net = f4
+    traces = list(iter_mall_traces(site, "F4", limit=12))
+    assert len(traces) == 12
+    errors: dict = {}
+    cfg = MallConfig(folds=3, spacing=2.0)  # 8 training walks a fold: coarse fingerprints
+    r = evaluate_mall(site, building, net, floors=["F4"], limit=12, cfg=cfg, errors_out=errors)
+    assert r["n_traces"] == 12 and r["n_waypoints"] == len(errors["fused"]) == 114
+    assert r["floor_hit_trace"] == 1.0  # one floor
+    # measured: mean 7.16, median 3.93, online mean 8.53, WiFi-only mean 7.75 m
+    assert r["mean_error_m"] < 7.6
+    assert r["median_error_m"] < 4.3
+    assert r["online_mean_error_m"] < 9.0
+    assert r["mean_error_m"] < r["wifi_only"]["mean_error_m"]  # fusion beats WiFi alone
+    s = r["pdr_fits"][0]
+    assert 0.55 < s["stride_m"] < 0.75 and abs(s["heading_offset_rad"]) < 0.2
+
+
+def _estimate():
+    from oil.eval.mall import TrackEstimate
+
+    t = np.array([1.0, 2.0, 3.0, 4.0])
+    xy = np.column_stack([t, np.zeros(4)])  # 1 m/s east
+    steps_t = np.array([0.5, 1.5, 2.5, 3.5])
+    return TrackEstimate(
+        floor="F1",
+        t=t,
+        smoothed=xy,
+        online=xy + [0.0, 1.0],
+        wifi_t=np.array([2.0]),
+        wifi_xy=np.array([[2.0, 0.0]]),
+        states=np.zeros(4, int),
+        pdr_t=steps_t,
+        pdr_cum=np.column_stack([np.arange(1.0, 5.0), np.zeros(4)]),
+        mass=np.array([0.5, 0.6, 0.7, 0.8]),
+        first_fix=1,
+    )
+
+
+def test_online_is_causal_and_starts_at_the_first_fix():
+    est = _estimate()
+    # at 3.2 s: the filtered state of 3 s, moved by the steps after it (none until 3.5 s)
+    # at 3.6 s: plus the step at 3.5 s; before the first fix (state 1, 2 s): moved back
+    got = est.online_at(np.array([3.2, 3.6, 0.0, 2.0]))
+    assert np.allclose(got, [[3.0, 1.0], [4.0, 1.0], [0.0, 1.0], [2.0, 1.0]])
+
+
+def test_trajectory_rows_and_geojson():
+    from types import SimpleNamespace
+
+    from oil.eval.mall_run import trajectory_geojson, trajectory_rows
+
+    est = _estimate()
+    cells = SimpleNamespace(
+        xy=np.array([[1.0, 0.0], [4.0, 0.0]]), space=np.array(["F1/a", "F1/b"], dtype=object)
+    )
+    rows = trajectory_rows(est, SimpleNamespace(cells=cells), hz=3.0)
+    assert len(rows) == 10  # 1 s .. 4 s at 3 Hz
+    assert rows[0] == {"t": 1.0, "x": 1.0, "y": 0.0, "floor": "F1", "space": "F1/a",
+                       "probability": 0.5}  # fmt: skip
+    assert rows[-1]["space"] == "F1/b" and rows[-1]["probability"] == 0.8
+    gj = trajectory_geojson(est, rows, {"fused": np.array([1.0, 2.0])})
+    kinds = [f["properties"]["feature_type"] for f in gj["features"]]
+    assert kinds[:2] == ["smoothed", "online"] and kinds.count("estimate") == 10
+    assert gj["features"][0]["geometry"]["coordinates"][-1] == [4.0, 0.0]
+    assert gj["properties"]["waypoint_errors_m"] == {"fused": [1.0, 2.0]}
