@@ -2,19 +2,20 @@
 
 The thesis leaves radio out of the matcher (future work, §8.5). Here a scan observed at
 time t adds ``log p(scan | cell)`` to the emission of every cell state, from the per-cell
-fingerprints of :mod:`oil.fingerprint.cells`:
+fingerprints of :mod:`oil.fingerprint.cells`. With ``D_c = ||x - mu_c||^2``:
 
-    log p(x | c) = -beta * ||x - mu_c||^2        (an isotropic Gaussian in dB, up to a constant)
+    log p(x | c) = log(eps + (1 - eps) exp(-beta (D_c - min_c D_c)))     (up to a constant)
 
-with ``x = max(rssi + 100, 0)`` over the floor's APs (0 = not heard, so a missing strong AP
-costs as much as a wrong reading). APs the floor's fingerprints do not know add ``x_a^2`` to
-every cell alike: nothing for the position, but it counts against the floor when floors are
-compared (:func:`floor_scores`). ``beta`` (1 / 2 sigma^2) is learned from held-out survey
-walks by maximising the softmax log-likelihood of the true cell (:meth:`CellWiFiModel.fit_beta`),
-since per-AP readings are far from independent and the nominal per-reading variance would make
-the HMM trust each scan too much.
+an isotropic Gaussian in dB with an outlier floor ``eps`` (a scan that matches nowhere well
+must not veto the motion), where ``x = max(rssi + 100, 0)`` over the floor's APs (0 = not
+heard, so a missing strong AP costs as much as a wrong reading). APs the floor's
+fingerprints do not know add ``x_a^2`` to every cell alike: nothing for the position, but
+it counts against the floor when floors are compared (:func:`floor_scores`). ``beta`` and
+``eps`` are learned from held-out survey walks (:meth:`CellWiFiModel.fit_beta`) by
+maximising the posterior mass near the true positions: per-AP readings are far from
+independent, and their nominal variance would make the HMM trust each scan too much.
 
-Everything is a dense matrix product over (scans x APs) x (APs x cells): no loop over cells.
+Everything is a matrix product over (scans x APs) x (APs x cells): no loop over cells.
 """
 
 from __future__ import annotations
