@@ -14,8 +14,8 @@ States represent location and heading at the end of a unit motion:
 Each state carries what the models need (length, heading, floor, space, category, door,
 vertical kind and direction, floor difference) and the one-action reachability of §8.2.4:
 node-state on A -> node-states on A and edge-states leaving A; edge-state A->B ->
-node-states on B and (consecutive walks, e.g. a long walk split at 15 s) edge-states
-leaving B other than B->A (monotonicity, §8.1). Each move has its expected turn angle.
+node-states on B (and, with ``StateParams.continuation``, edge-states leaving B other than
+B->A: monotonicity, §8.1). Each move has its expected turn angle.
 
 The graph is built once per route-network version (:func:`network_key`), saved as one
 ``.npz`` (:meth:`StateGraph.save` / :meth:`StateGraph.load`) and cached by key
@@ -46,7 +46,7 @@ __all__ = [
 ]
 
 N_HEADINGS = 8  # §8.2.3: eight relative headings per node
-FORMAT_VERSION = 2
+FORMAT_VERSION = 4
 VERTICAL_KINDS = ("stair", "elevator", "dual")
 
 
@@ -59,10 +59,22 @@ class StateParams:
         from the chord (the thesis gives no figure; about half a corridor's width).
     express_max_m : float, default 30.0
         Longest express edge; longer straight walks are split at 15 s (§8.2.6, about 20 m).
+    landing_reach_m : float, default 3.0
+        Stairs and lifts are also reachable from (and lead to) the node-states of nodes one
+        horizontal edge of at most this length from their landing: the short walk between a
+        stairwell's door and its landing is often not detected as a motion of its own.
+    continuation : bool, default False
+        Also store edge-state A->B -> edge-states leaving B (consecutive walks without a
+        node-state between). Off, the thesis's moves only; the tracker then passes two
+        consecutive edge motions through a node-state at their junction (a zero-length
+        stationary step), which needs far fewer moves in long corridors (k nodes in a line
+        have ~k^2 express edges, and continuations would pair them all).
     """
 
     tolerance_m: float = 1.0
     express_max_m: float = 30.0
+    continuation: bool = False
+    landing_reach_m: float = 3.0
 
     def __post_init__(self) -> None:
         if self.tolerance_m < 0 or self.express_max_m <= 0:
@@ -119,6 +131,11 @@ class StateGraph:
         horizontal = self.vkind[self.move_dst] != "elevator"
         horizontal &= self.vkind[self.move_dst] != "stair"
         return int(np.bincount(self.move_src[horizontal], minlength=self.n_states).max())
+
+    @property
+    def has_continuation(self) -> bool:
+        """Whether edge-states lead straight on to edge-states (``StateParams.continuation``)."""
+        return bool((self.is_edge[self.move_src] & self.is_edge[self.move_dst]).any())
 
     @property
     def eta(self) -> int:
@@ -300,6 +317,20 @@ def _edge_tables(net: RouteNetwork, params: StateParams):
     )
 
 
+def _landing_neighbours(
+    net: RouteNetwork, landing: np.ndarray, e_kind: np.ndarray, reach: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(vertical edge-state, node) pairs: nodes one short horizontal edge from the landing."""
+    vert = np.flatnonzero(np.isin(e_kind, ("stair", "elevator")))
+    short = (net.edge_kind == "horizontal") & (net.length <= reach)
+    a, b = net.edges[short, 0], net.edges[short, 1]
+    ha, hb = np.r_[a, b], np.r_[b, a]  # both directions: hb is the landing side
+    if reach <= 0 or not len(vert) or not len(ha):
+        return np.empty(0, int), np.empty(0, int)
+    k, j = _ragged_pairs(landing[vert], hb, net.n_nodes)
+    return vert[k], ha[j]
+
+
 def build_state_graph(net: RouteNetwork, params: StateParams | None = None) -> StateGraph:
     """The state graph of ``net`` (§8.2.3; see the module docstring)."""
     p = params or StateParams()
@@ -333,13 +364,31 @@ def build_state_graph(net: RouteNetwork, params: StateParams | None = None) -> S
     en_e = ne_e  # edge-state A->B -> node-states on B
     en_dst = e_dst[en_e] * N_HEADINGS + np.tile(h, n_e)
     i, j = _ragged_pairs(e_dst, e_src, n_nodes)  # edge A->B -> edge B->C, C != A
-    keep = e_dst[j] != e_src[i]
+    keep = (e_dst[j] != e_src[i]) & p.continuation
     i, j = i[keep], j[keep]
-    move_src = np.r_[nn_src, ne_src, nn + en_e, nn + i]
-    move_dst = np.r_[nn_dst, nn + ne_e, en_dst, nn + j]
+    vi, vn = _landing_neighbours(net, e_src, e_kind, p.landing_reach_m)  # near -> vertical
+    wi, wn = _landing_neighbours(net, e_dst, e_kind, p.landing_reach_m)  # vertical -> near
+    move_src = np.r_[
+        nn_src,
+        ne_src,
+        nn + en_e,
+        nn + i,
+        (vn[:, None] * N_HEADINGS + h).ravel(),
+        np.repeat(nn + wi, N_HEADINGS),
+    ]
+    move_dst = np.r_[
+        nn_dst,
+        nn + ne_e,
+        en_dst,
+        nn + j,
+        np.repeat(nn + vi, N_HEADINGS),
+        (wn[:, None] * N_HEADINGS + h).ravel(),
+    ]
     move_psi = heading[move_dst] - heading[move_src]
     move_psi = np.angle(np.exp(1j * move_psi))  # wrap to (-pi, pi]
     order = np.lexsort((move_dst, move_src))
+    pairs = np.column_stack([move_src[order], move_dst[order]])
+    order = order[np.r_[True, (np.diff(pairs, axis=0) != 0).any(1)]]  # each move once
 
     floor = np.r_[net.floor[node_of], net.floor[e_dst]].astype(object)
     return StateGraph(
