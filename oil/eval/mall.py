@@ -348,9 +348,21 @@ def evaluate_mall(
     cat = {k: np.concatenate(v) if v else np.empty(0) for k, v in errs.items()}
     if errors_out is not None:
         errors_out.update(cat)
+    return _report(cat, floor_hit, per_floor, {f: len(v) for f, v in traces.items()}, pdr_fits, cfg)
+
+
+def _report(
+    cat: dict[str, np.ndarray],
+    floor_hit: list[bool],
+    per_floor: dict[str, dict[str, list[np.ndarray]]],
+    n_traces: dict[str, int],
+    pdr_fits: list[tuple[float, float]],
+    cfg: MallConfig,
+) -> dict[str, Any]:
+    """The JSON-able report of :func:`evaluate_mall`."""
     fused, wifi = summarize(cat["fused"]), summarize(cat["wifi"])
     hit = float(np.mean(floor_hit)) if floor_hit else float("nan")
-    report: dict[str, Any] = {
+    return {
         **fused,
         "floor_hit_trace": round(hit, 4),
         "online_mean_error_m": summarize(cat["fused_online"])["mean_error_m"],
@@ -363,20 +375,19 @@ def evaluate_mall(
         },
         "per_floor": {
             f: {
-                "traces": len(traces[f]),
+                "traces": n_traces[f],
                 "fused": summarize(np.concatenate(v["fused"])) if v["fused"] else {},
                 "wifi_only": summarize(np.concatenate(v["wifi"])) if v["wifi"] else {},
             }
             for f, v in per_floor.items()
         },
-        "n_traces": int(sum(len(v) for v in traces.values())),
+        "n_traces": int(sum(n_traces.values())),
         "n_waypoints": int(len(cat["fused"])),
         "pdr_fits": [
             {"stride_m": round(s, 4), "heading_offset_rad": round(o, 4)} for s, o in pdr_fits
         ],
         "config": _config_dict(cfg),
     }
-    return report
 
 
 def _config_dict(cfg: MallConfig) -> dict[str, Any]:
