@@ -7,7 +7,8 @@
 ...     device.localize(scan).space         # on the device, no network
 
 :class:`OilClient` makes the remote calls (one request funnel: retries, backoff, 304,
-errors); :class:`OilDevice` owns the cache, prefetch, the localizer and prompting. The
+errors); :class:`OilDevice` owns the cache, prefetch, the localizer, prompting and
+tracking (:meth:`OilDevice.track`, the route-network HMM online, fused with WiFi). The
 client never imports the server; it runs on a device with the base ``pip install oil``.
 """
 
@@ -50,6 +51,7 @@ from client._models import (
     ValidationIssue,
 )
 from client._prompting import DevicePrompter
+from client._tracking import DeviceTracker
 
 __all__ = [
     "APIError",
@@ -64,6 +66,7 @@ __all__ = [
     "DeviceCache",
     "DeviceLocalizer",
     "DevicePrompter",
+    "DeviceTracker",
     "Fetched",
     "FingerprintSet",
     "FingerprintSpace",

@@ -1,4 +1,5 @@
-"""``OilDevice``: the on-device half of OIL — cache, prefetch, localization, prompting.
+"""``OilDevice``: the on-device half of OIL — cache, prefetch, localization, prompting,
+tracking.
 
 An :class:`OilDevice` is built on an :class:`~client.OilClient` (its only way to the
 server) and owns, built in its constructor, a :class:`~client.DeviceCache` (on disk), a
@@ -51,6 +52,8 @@ from client._models import EMPTY_FINGERPRINTS, Calibration, Coverage, Fetched, F
 from client._prompting import DevicePrompter
 
 if TYPE_CHECKING:
+    from client._tracking import DeviceTracker
+    from oil.matching.model import MatchConfig
     from oil.organic.prompting import Prompt, Prompter
     from oil.routes.network import RouteNetwork
 
@@ -340,9 +343,30 @@ class OilDevice:
         return self.prompter.observe(result)
 
     # -- tracking (the matcher, online) ---------------------------------------------------
-    # ``OilDevice.track`` belongs here: the HMM matcher of oil.matching over
-    # ``self.routes(building)`` (held in memory per plan version), fed unit motions from
-    # oil.motion's labeller and, as an extra emission, this device's localize results.
+    def track(
+        self,
+        building: str,
+        *,
+        config: MatchConfig | None = None,
+        floor: str | None = None,
+        wifi_weight: float = 1.0,
+        wifi_floor: float = 0.01,
+    ) -> DeviceTracker:
+        """Start tracking a walk in ``building`` (thesis ch. 8): the HMM over the cached
+        route network, fed motions and WiFi scans as they come (see
+        :class:`~client.DeviceTracker`). Works offline once the network is cached."""
+        from client._tracking import DeviceTracker
+
+        return DeviceTracker(
+            building,
+            self.routes(building),
+            localize=self.localize,
+            cache_dir=self.cache.directory / "states",
+            config=config,
+            floor=floor,
+            wifi_weight=wifi_weight,
+            wifi_floor=wifi_floor,
+        )
 
 
 def _fingerprints(text: str) -> FingerprintSet:

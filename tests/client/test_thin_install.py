@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from client import OilDevice
+from tests.client.conftest import offline_client
 from tests.client.test_localize import SIG
 from tests.client.test_prefetch import scan
 from tests.server import conftest as _server_fixtures
@@ -57,7 +58,13 @@ ON_DEVICE = textwrap.dedent(
     client = OilClient(base_url="http://127.0.0.1:9", token="t", max_retries=0, timeout=1)
     device = OilDevice(client, cache=cache)
     res = device.localize(json.loads(here))
-    labels = MotionLabeller.load(model).predict(read_csv(log)).tolist()
+    labeller = MotionLabeller.load(model)
+    labels = labeller.predict(read_csv(log)).tolist()
+    tracker = device.track("tiny")  # the matcher, from the cached route network
+    tracker.add_scan(json.loads(here))
+    tracker.add_sensor_log(read_csv(log), labeller)
+    tracker.finish()
+    rows = tracker.trajectory().rows()
     imported = sorted({m.split(".")[0] for m in sys.modules} & set(forbidden))
     print(json.dumps({
         "importable": importable,
@@ -66,6 +73,9 @@ ON_DEVICE = textwrap.dedent(
         "probability": res.probability,
         "region": res.region.site if res.region else None,
         "labels": labels,
+        "track_rows": len(rows),
+        "track_floors": sorted({r[3] for r in rows}),
+        "track_states": tracker.n_states,
         "prefix": sys.prefix,
     }))
     """
@@ -101,6 +111,7 @@ def test_client_alone_localizes_offline_and_labels_motion(
     device = OilDevice(oil_client(user_token), cache=tmp_path / "cache")
     device.fingerprints("tiny")
     device.coverage("tiny", "1")
+    device.routes("tiny")
     here = scan({1: -47.0, 2: -71.0, 3: -84.0})
     expected = device.localize(here)
     device.close()
@@ -117,6 +128,13 @@ def test_client_alone_localizes_offline_and_labels_motion(
     short = recs[2].log.slice(recs[2].log.t0, recs[2].log.t0 + 20.0)
     write_csv(short, tmp_path / "walk.csv")
     expected_labels = model.predict(short).tolist()
+    device = OilDevice(offline_client(user_token), cache=tmp_path / "cache")
+    tracker = device.track("tiny")
+    tracker.add_scan(here)
+    tracker.add_sensor_log(short, model)
+    tracker.finish()
+    expected_rows = tracker.trajectory().rows()
+    device.close()
 
     venv = tmp_path / "device-venv"
     py = _client_venv(venv)
@@ -145,6 +163,10 @@ def test_client_alone_localizes_offline_and_labels_motion(
     assert got["probability"] == pytest.approx(expected.probability, rel=1e-12)
     assert len(got["labels"]) == len(expected_labels) > 30
     assert got["labels"] == expected_labels
+    # The walk tracked on the device: the same state graph, the same trajectory shape.
+    assert got["track_states"] == tracker.n_states > 0
+    assert got["track_rows"] == len(expected_rows) > 30
+    assert got["track_floors"] == sorted({r[3] for r in expected_rows})
 
 
 def test_importing_client_loads_no_heavy_or_server_module():

@@ -1,0 +1,151 @@
+"""``DeviceTracker``: the route-network HMM (thesis ch. 8) online on the device.
+
+Built by :meth:`client.OilDevice.track` from the cached route network; the state graph is
+built once per network version and kept in the device's cache directory, so a restart
+loads it instead of rebuilding it. Motions (unit motions, or a sensor log through a fitted
+motion labeller) advance the decoder; WiFi scans are localized on the device and enter as
+an extra emission factor on the states of the spaces they point at, so that radio and
+motion cover each other's weak spots. Nothing here touches the network.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from client._localizer import LocalizeResult, ScanInput
+    from oil.matching.model import MatchConfig
+    from oil.matching.states import StateGraph
+    from oil.matching.tracker import Estimate, OnlineTracker, Trajectory
+    from oil.motion.labeller import MotionLabeller
+    from oil.motion.segmentation import UnitMotion
+    from oil.motion.sensor_log import SensorLog
+    from oil.routes.network import RouteNetwork
+
+
+class DeviceTracker:
+    """Online trajectory matching of one walk in one building, fused with WiFi.
+
+    Parameters
+    ----------
+    building : str
+        The building walked in (its route network is ``network``).
+    network : RouteNetwork
+        The building's route network (the device's cached copy).
+    localize : callable
+        Scan -> :class:`~client.LocalizeResult`, the device's localizer.
+    cache_dir : str or Path, optional
+        Where the state graph is kept between runs (built once per network version).
+    config : MatchConfig, optional
+        The matcher's parameters (default: the thesis's).
+    floor : str, optional
+        A known start floor (thesis §8.4.5); default: unknown.
+    wifi_weight : float, default=1.0
+        Exponent on the WiFi factor (0 switches WiFi fusion off).
+    wifi_floor : float, default=0.01
+        Probability given to spaces outside the localizer's top candidates, so that one
+        wrong scan cannot rule the true state out.
+    """
+
+    def __init__(
+        self,
+        building: str,
+        network: RouteNetwork,
+        *,
+        localize: Callable[[ScanInput], LocalizeResult],
+        cache_dir: str | Path | None = None,
+        config: MatchConfig | None = None,
+        floor: str | None = None,
+        wifi_weight: float = 1.0,
+        wifi_floor: float = 0.01,
+    ) -> None:
+        import numpy as np
+
+        from oil.matching.states import cached_state_graph
+        from oil.matching.tracker import OnlineTracker
+
+        if wifi_weight < 0:
+            raise ValueError(f"wifi_weight must be >= 0, got {wifi_weight}")
+        if not 0 < wifi_floor < 1:
+            raise ValueError(f"wifi_floor must be in (0, 1), got {wifi_floor}")
+        self.building = building
+        self.wifi_weight = wifi_weight
+        self.wifi_floor = wifi_floor
+        self._localize = localize
+        self.graph: StateGraph = cached_state_graph(network, cache_dir)
+        self.tracker: OnlineTracker = OnlineTracker(self.graph, config)
+        if floor is not None:
+            self.tracker.reset(self.tracker.model.prior(floor=floor))
+        self._spaces, self._space_of_state = np.unique(
+            self.graph.space.astype(str), return_inverse=True
+        )
+        self._pending: np.ndarray | None = None
+
+    @property
+    def n_states(self) -> int:
+        return int(self.graph.n_states)
+
+    def add_motions(self, motions: UnitMotion | Sequence[UnitMotion]) -> Estimate:
+        """Advance the decode by unit motions; a WiFi factor held since the last scan
+        attaches to the last of them. Returns the causal (filtered) estimate."""
+        items = [motions] if not isinstance(motions, Sequence) else list(motions)
+        if not items:
+            return self.tracker.current
+        extra, self._pending = self._pending, None
+        return self.tracker.update(items, extra_log_emis=extra)
+
+    def add_sensor_log(self, log: SensorLog, labeller: MotionLabeller) -> Estimate:
+        """Label ``log`` with a fitted motion labeller, segment it into unit motions
+        (§8.2.6) and advance the decode by them."""
+        from oil.motion.segmentation import segment
+
+        table = labeller.features(log)
+        labels = labeller.predict_table(table)
+        return self.add_motions(segment(labels, table.frame_t - log.t0))
+
+    def add_scan(self, scan: ScanInput) -> LocalizeResult:
+        """Localize ``scan`` on the device and hold its factor for the next motions."""
+        res = self._localize(scan)
+        factor = self.wifi_log_factor(res)
+        if factor is not None:
+            self._pending = factor if self._pending is None else self._pending + factor
+        return res
+
+    def wifi_log_factor(self, result: LocalizeResult) -> np.ndarray | None:
+        """log p(scan | state) up to a constant, from a localize result's candidates:
+        each state takes its space's posterior (at least ``wifi_floor``), to the power
+        ``wifi_weight``. None when the scan says nothing about this building."""
+        import numpy as np
+
+        if self.wifi_weight == 0 or result.unknown:
+            return None
+        probs = np.full(len(self._spaces), self.wifi_floor)
+        idx = {s: i for i, s in enumerate(self._spaces.tolist())}
+        hit = False
+        for b, space, p in result.top_k:
+            i = idx.get(space)
+            if b == self.building and i is not None:
+                probs[i] = max(probs[i], float(p))
+                hit = True
+        if not hit:
+            return None
+        factor: np.ndarray = self.wifi_weight * np.log(probs)[self._space_of_state]
+        return factor
+
+    def finish(self) -> Estimate:
+        """Commit motions held back for possible merging (the walk has ended)."""
+        return self.tracker.flush()
+
+    @property
+    def current(self) -> Estimate:
+        """The forward filter's estimate now (time, state, x, y, floor, space, p)."""
+        return self.tracker.current
+
+    def trajectory(self, hz: float = 3.0) -> Trajectory:
+        """The smoothed trajectory so far: rows (time, x, y, floor, space, probability)
+        at ``hz``, and ``to_geojson()``."""
+        return self.tracker.trajectory(hz)

@@ -1,0 +1,80 @@
+"""On-device tracking (``OilDevice.track``): the route-network HMM from the cached network,
+offline, with WiFi scans entering as an extra emission factor."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from client import DeviceTracker, OilDevice
+from oil.motion.segmentation import UnitMotion
+from tests.client.conftest import offline_client
+from tests.client.test_localize import SIG, imported, post_bind  # noqa: F401 - fixtures
+from tests.client.test_prefetch import scan
+from tests.server.services.test_organic import body
+
+STAND = "Standing,Straight,Flat"
+
+
+@pytest.fixture
+def offline_device(imported, post_bind, oil_client, user_token, tmp_path) -> OilDevice:  # noqa: F811
+    """A device that cached the tiny building's fingerprints and route network, then lost
+    its network."""
+    for sp, aps in SIG.items():
+        post_bind(body(sp, aps))
+    online = OilDevice(oil_client(user_token), cache=tmp_path)
+    online.fingerprints("tiny")
+    online.routes("tiny")
+    online.close()
+    return OilDevice(offline_client(user_token), cache=tmp_path)
+
+
+def test_track_offline_fuses_wifi(offline_device):
+    motion_only = offline_device.track("tiny", wifi_weight=0.0)
+    fused = offline_device.track("tiny")
+    assert isinstance(fused, DeviceTracker) and fused.n_states == motion_only.n_states > 0
+    near_1a = scan({1: -47.0, 2: -71.0, 3: -84.0})
+    for tr in (motion_only, fused):
+        res = tr.add_scan(near_1a)
+        assert res.space == "1-A"
+        tr.add_motions(UnitMotion(STAND, 0.0, 2.0, "Straight"))
+        assert tr.current.t == 0.0  # a trailing stop may still merge: held back online
+        tr.finish()
+    # Standing says nothing about where: motion alone stays spread over the building;
+    # the scan puts the user in 1-A.
+    assert motion_only.current.probability < 0.5
+    est = fused.current
+    assert (est.floor, est.space) == ("1", "1-A")
+    assert est.probability > motion_only.current.probability
+
+
+def test_wifi_factor_follows_the_localizer(offline_device):
+    tr = offline_device.track("tiny", wifi_floor=0.05)
+    res = offline_device.localize(scan({7: -52.0, 8: -54.0}))
+    factor = tr.wifi_log_factor(res)
+    spaces = tr.graph.space.astype(str)
+    p_hall = {s: p for b, s, p in res.top_k if b == "tiny"}["2-HALL"]
+    assert np.allclose(factor[spaces == "2-HALL"], np.log(p_hall))
+    others = ~np.isin(spaces, [s for _, s, _ in res.top_k])
+    assert others.any() and np.allclose(factor[others], np.log(0.05))
+    unknown = offline_device.localize(scan({99: -40.0}))
+    assert tr.wifi_log_factor(unknown) is None
+
+
+def test_trajectory_at_3_hz_and_state_graph_cached(offline_device):
+    tr = offline_device.track("tiny", floor="1")
+    tr.add_motions([UnitMotion(STAND, 0.0, 3.0, "Straight")])
+    tr.finish()
+    rows = tr.trajectory(3.0).rows()
+    t = np.array([r[0] for r in rows])
+    assert len(rows) >= 9 and np.allclose(np.diff(t), 1 / 3)
+    assert {r[3] for r in rows} == {"1"}  # the known floor holds
+    cached = list((offline_device.cache.directory / "states").glob("states-*.npz"))
+    assert len(cached) == 1  # built once per network version, kept for the next start
+
+
+def test_bad_parameters_are_refused(offline_device):
+    with pytest.raises(ValueError, match="wifi_weight"):
+        offline_device.track("tiny", wifi_weight=-1.0)
+    with pytest.raises(ValueError, match="wifi_floor"):
+        offline_device.track("tiny", wifi_floor=0.0)
