@@ -35,6 +35,15 @@ databases ``oil_t_<uuid8>_<worker>_{e,m}`` from that connection and drops them a
 end, so parallel runs (and other people's runs) never share state. If PostgreSQL is
 unreachable the postgres cases skip with the reason, except when ``CI=true``: then they
 fail.
+
+Real data (``/work/shared/data``, ``$OIL_DATA_DIR``): mark a test
+``@pytest.mark.data(path, ...)`` with the files or folders it reads (or call
+:func:`require_data` inside it). Absent paths skip the test with the reason, except when
+``CI=true``: then it fails, as the PostgreSQL cases do.
+
+Hypothesis: the ``ci`` profile (selected when ``CI=true``, or with
+``HYPOTHESIS_PROFILE=ci``) is derandomised, so CI runs the same examples every time;
+known hard cases are pinned with ``@example`` on the property tests themselves.
 """
 
 from __future__ import annotations
@@ -46,9 +55,42 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
 
 PG_ADMIN_URL = os.environ.get("OIL_TEST_PG_URL", "postgresql://postgres@127.0.0.1:5432/test")
 BACKENDS = ["sqlite", "postgres"]
+
+
+def _ci() -> bool:
+    return os.environ.get("CI", "").lower() == "true"
+
+
+# --------------------------------------------------------------------------- hypothesis
+
+settings.register_profile(
+    "ci", derandomize=True, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
+settings.register_profile("dev", deadline=None)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci" if _ci() else "dev"))
+
+
+# --------------------------------------------------------------------------- real data
+
+
+def require_data(*paths: Path | str) -> None:
+    """Skip (fail under ``CI=true``) unless every path exists."""
+    missing = [str(p) for p in paths if not Path(p).exists()]
+    if not missing:
+        return
+    reason = f"real data not found: {', '.join(missing)} (OIL_DATA_DIR / ../shared/data)"
+    if _ci():
+        pytest.fail(f"{reason} (CI=true: data tests must run)")
+    pytest.skip(reason)
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    for mark in item.iter_markers("data"):
+        require_data(*mark.args)
 
 
 # --------------------------------------------------------------------------- postgres
@@ -88,7 +130,7 @@ class _PgServer:
     def require(self) -> None:
         if self.error is None:
             return
-        if os.environ.get("CI", "").lower() == "true":
+        if _ci():
             pytest.fail(f"{self.error} (CI=true: PostgreSQL tests must run)")
         pytest.skip(self.error)
 

@@ -10,9 +10,7 @@ import pytest
 
 from oil.datasets import uji_training
 
-needs_uji = pytest.mark.skipif(
-    not uji_training().exists(), reason=f"UJIIndoorLoc not found at {uji_training()}"
-)
+needs_uji = pytest.mark.data(uji_training())
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +26,6 @@ def weak_phones():
     return with_rssi(b0, rssi), np.unique(b0.phone[te])
 
 
-@pytest.mark.data
 @needs_uji
 def test_calibration_from_binds_recovers_a_weak_phone(weak_phones):
     from oil.eval.calibration import evaluate_calibration

@@ -107,8 +107,7 @@ def test_cli_errors(tmp_path):
     assert out.exit_code == 2
 
 
-@pytest.mark.data
-@pytest.mark.skipif(not hapt_file().exists(), reason="HAPT data (../shared/data/hapt) absent")
+@pytest.mark.data(hapt_file())
 def test_hapt_smoke():
     items = ev.hapt_items(hapt_file(), {1, 2})
     assert len(items) >= 2 and {i.group for i in items} == {"1", "2"}
@@ -123,8 +122,7 @@ def test_hapt_smoke():
     assert r["f_compensated"] > 0.6
 
 
-@pytest.mark.data
-@pytest.mark.skipif(not ilc_site().exists(), reason="mall traces (../shared/data/ilc) absent")
+@pytest.mark.data(ilc_site())
 def test_ilc_turn_truth_matches_gyro():
     from oil.motion.preprocess import preprocess
     from oil.motion.readers import read_ilc_trace

@@ -55,7 +55,10 @@ def test_whole_binds_held_out_never_reach_the_stream():
     # bind; "whole" holds out whole binds: none in a fingerprint or the stream, at any p_e
     uji = _tagged_uji()
     own = organic_binds(uji)
-    heard = lambda x: set(np.flatnonzero(~np.isnan(x).all(0)).tolist())
+
+    def heard(x):
+        return set(np.flatnonzero(~np.isnan(x).all(0)).tolist())
+
     assert heard(own.test_rssi) <= heard(own.train_rssi)  # the old protocol's bias
     data = organic_binds(uji, seed=1, held_out="whole", held_out_fraction=0.3)
     test_binds = heard(data.test_rssi)
@@ -135,13 +138,10 @@ def test_cli_rejects_bad_input(tmp_path):
     assert "Traceback" not in res.output
 
 
-needs_uji = pytest.mark.skipif(
-    not uji_training().exists(), reason=f"UJIIndoorLoc not found at {uji_training()}"
-)
+needs_uji = pytest.mark.data(uji_training())
 
 
 @needs_uji
-@pytest.mark.data
 def test_tiny_uji_stream():
     data = load_uji_binds(uji_training(), max_binds=250, seed=0)
     assert data.n_binds == 250
@@ -204,7 +204,6 @@ def test_sim_organic_cli(tmp_path):
 
 
 @needs_uji
-@pytest.mark.data
 def test_tune_threshold_cli_on_uji(tmp_path):
     from cli.organic import organic
 

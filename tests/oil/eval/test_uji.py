@@ -183,10 +183,7 @@ def test_cli_with_test_file(tmp_path) -> None:
     assert bad.exit_code != 0 and "no such file" in bad.output and "Traceback" not in bad.output
 
 
-@pytest.mark.data
-@pytest.mark.skipif(
-    not uji_training().exists(), reason=f"UJIIndoorLoc not found at {uji_training()}"
-)
+@pytest.mark.data(uji_training())
 def test_small_real_subset() -> None:
     d = load_uji(uji_training())
     b0 = d.subset(np.flatnonzero(d.building == 0))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -20,7 +19,6 @@ from oil.floorplan.validation import RepairOptions
 from oil.sim.building import generate_office_building
 
 FIXTURE = Path(__file__).parent / "fixtures" / "figure_7_1.xml"
-HAS_MALL = importlib.util.find_spec("oil.floorplan.mall") is not None
 
 
 def _mall_doc() -> bytes:
@@ -99,7 +97,6 @@ def test_type_overrides_apply_to_every_format(office):
     assert (e.value.code, e.value.field) == ("invalid-override", "type_overrides.OFF")
 
 
-@pytest.mark.skipif(not HAS_MALL, reason="oil.floorplan.mall not installed")
 def test_mall_floor_delegates():
     res = load_floorplan(_mall_doc(), building_name="Mall", type_overrides={"SHOP": "common"})
     b = res.building

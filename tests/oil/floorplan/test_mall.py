@@ -168,9 +168,7 @@ def test_io_dispatches_mall_format():
 
 
 site = ilc_site("site1")
-needs_site = pytest.mark.skipif(
-    not (site / "F1" / "geojson_map.json").is_file(), reason=f"ILC mall data not found in {site}"
-)
+needs_site = pytest.mark.data(site / "F1" / "geojson_map.json", site / "F1" / "floor_info.json")
 
 
 @needs_site

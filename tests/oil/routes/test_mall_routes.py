@@ -52,9 +52,7 @@ def test_synthetic_mall_network():
 site = ilc_site("site1")
 
 
-@pytest.mark.skipif(
-    not (site / "F1" / "geojson_map.json").is_file(), reason=f"ILC mall data not found in {site}"
-)
+@pytest.mark.data(site / "F1" / "geojson_map.json", site / "F1" / "floor_info.json")
 def test_real_floor_f1_network(tmp_path):
     info = json.loads((site / "F1" / "floor_info.json").read_text())["map_info"]
     res = load_mall_floor(

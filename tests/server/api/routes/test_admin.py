@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import pytest
 
+from oil.datasets import ilc_site
 from oil.floorplan.geojson import dumps_geojson
 
 pytestmark = pytest.mark.usefixtures("no_derived_hooks")  # storage alone; see conftest
@@ -148,13 +149,9 @@ def test_thesis_xml_import_in_feet(app_client, admin_token, auth) -> None:
     assert max(xs) == pytest.approx(3.048)  # 10 ft in metres
 
 
-@pytest.mark.data
+@pytest.mark.data(ilc_site("site1") / "F1" / "geojson_map.json")
 def test_mall_floor_import_over_http(app_client, admin_token, auth):
-    from oil.datasets import ilc_site
-
     path = ilc_site("site1") / "F1" / "geojson_map.json"
-    if not path.is_file():
-        pytest.skip(f"ILC mall data not found at {path}")
     r = _post(app_client, admin_token, auth, path.read_bytes(), content_type="application/json")
     assert r.status_code == 200, r.text
     out = r.json()
