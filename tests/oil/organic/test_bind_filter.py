@@ -150,7 +150,38 @@ def test_store_reclassify_counts_changes():
     store = BindStore(BindFilter(d_star=12), neighbours, len(A))
     store.add("A", 1, B)  # alone: accepted (no information)
     store.add("A", 2, A)
-    store.add("N", 3, A + 1)
-    assert store.reclassify() >= 0
-    assert store.status(3) == "accepted"
-    assert store.status(1) == "rejected"
+    store.add("N", 3, A + 1)  # N's bind re-examines A at once: bind 1 rejected already
+    assert store.status(1) == "rejected" and store.status(3) == "accepted"
+    assert store.reclassify() == 0
+    # without re-examination A keeps its stale decision until reclassify() fixes it
+    lazy = BindStore(BindFilter(d_star=12, max_reexamine=0), neighbours, len(A))
+    lazy.add("A", 1, B)
+    lazy.add("A", 2, A)
+    lazy.add("N", 3, A + 1)
+    assert lazy.status(1) == "accepted"
+    assert lazy.reclassify() == 1
+    assert lazy.status(1) == "rejected" and lazy.status(2) == "accepted"
+    assert lazy.reclassify() == 0
+
+
+def test_documented_defaults():
+    # the thesis's d* and radius (§3.2.2), and the contrast method's documented margin and
+    # support fraction: literal values, so a changed default fails here
+    f = BindFilter()
+    assert (f.d_star, f.radius, f.method) == (12.0, 20.0, "thesis")
+    assert (f.margin, f.max_reexamine, f.local_binds, f.support_fraction) == (3.0, 8, None, 0.025)
+
+
+@pytest.mark.parametrize(
+    "shift, accepted",
+    [(0.0, True), (2.0, True), (3.0, True), (3.5, False), (6.0, False), (8.5, False)],
+)
+def test_contrast_default_margin_is_3_db(shift, accepted):
+    # one bind b; its only local match is b + shift on every AP (Eq. 3.2 distance = shift)
+    # and the context holds b itself (distance 0): score = shift - 0, rejected above 3 dB
+    b = A[None]
+    d = BindFilter(method="contrast").examine(
+        "A", _binds(b), {"N": _binds(b + shift, "n")}, _binds(b, "c")
+    )
+    assert d.scores.tolist() == pytest.approx([shift])
+    assert d.accepted.tolist() == [accepted]

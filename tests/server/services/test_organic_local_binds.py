@@ -55,7 +55,18 @@ def test_env_local_binds(monkeypatch):
     with pytest.raises(ValueError, match="OIL_FILTER_LOCAL_BINDS"):
         organic.OrganicConfig.from_env()
     monkeypatch.delenv("OIL_FILTER_LOCAL_BINDS")
-    assert organic.OrganicConfig.from_env().local_binds == organic.OrganicConfig.local_binds
+    assert organic.OrganicConfig.from_env().local_binds == 24
+
+
+def test_documented_filter_defaults(monkeypatch):
+    """The documented defaults as literals: K = 24, window 50, support 0.025, margin 3 dB."""
+    for var in ("LOCAL_BINDS", "MAX_SPACE_BINDS", "SUPPORT_FRACTION", "MARGIN", "METHOD"):
+        monkeypatch.delenv(f"OIL_FILTER_{var}", raising=False)
+    for cfg in (organic.OrganicConfig(), organic.OrganicConfig.from_env()):
+        assert (cfg.local_binds, cfg.max_space_binds) == (24, 50)
+        assert (cfg.support_fraction, cfg.margin, cfg.method) == (0.025, 3.0, "contrast")
+        f = cfg.bind_filter()
+        assert (f.local_binds, f.support_fraction, f.margin) == (24, 0.025, 3.0)
 
 
 def test_neighbours_reach_the_filter_nearest_first_on_both_paths(
