@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from oil.organic.voronoi import NO_SITE, VoronoiFloor
@@ -54,7 +54,27 @@ def _check(v: VoronoiFloor) -> None:
         assert v.reach2[s] >= (d2[mem].max() if len(mem) else 0.0) - 1e-9
 
 
+def test_remove_site_reassigns_each_member_to_its_own_nearest_site():
+    # 13 spaces at x = 0..12, sites at 0, 5 and 12; 5's cell is x = 3..8. Removing 5: its
+    # members split between 0 (x <= 6; 6 is a tie, the lower index wins) and 12 (x >= 7),
+    # not all to 0, the remaining site nearest to 5
+    v = VoronoiFloor(np.array([[x, 0.0] for x in range(13)]))
+    for s in (0, 5, 12):
+        v.add_site(s)
+    assert v.owner.tolist() == [0] * 3 + [5] * 6 + [12] * 4
+    v.remove_site(5)
+    assert v.owner.tolist() == [0] * 7 + [12] * 6
+    assert v.cell(12).tolist() == list(range(7, 13))
+    assert v.r(0) == pytest.approx(6.0) and v.r(12) == pytest.approx(5.0)
+    _check(v)
+
+
+# hard cases kept as explicit examples (CI runs derandomised, tests/conftest.py): a removed
+# site whose members belong to several remaining sites, on random points and on a tie grid
 @settings(max_examples=60, deadline=None)
+@example(n=12, grid=False, seed=3, ops=[(True, 0), (True, 1), (True, 2), (False, 1)])
+@example(n=12, grid=True, seed=2, ops=[(True, 0), (True, 1), (True, 2), (False, 1)])
+@example(n=13, grid=True, seed=0, ops=[(True, i) for i in range(13)] + [(False, 6), (False, 3)])
 @given(
     n=st.integers(2, 40),
     grid=st.booleans(),
