@@ -191,3 +191,27 @@ def test_random_corridor_floors_connected_and_inside(data):
     assert net.door.sum() == n
     check_geometry(net, b)
     assert build_route_network(b).equals(net)
+
+
+def test_medial_axis_runs_along_each_space(three_rooms):
+    """§7.2.1 steps 1-3 on hand-checkable rectangles: the corridor (20 x 2 m at y 5-7) is a
+    chain of interior nodes on its centre line y = 6 from x = 1 to 19, the 12 x 5 m room R2
+    one on y = 2.5 from x = 11 to 17 (ends 1 m and 2.5 m from the walls, contour simplified
+    at 2 ft); door to door along the corridor is 1 + 10 + 1 m."""
+    from scipy.sparse.csgraph import shortest_path
+
+    net = build_route_network(three_rooms)
+    e = net.edges
+    for name, n, y, x0, x1 in (("C", 5, 6.0, 1.0, 19.0), ("R2", 3, 2.5, 11.0, 17.0)):
+        inner = (net.space == name) & (net.kind == "interior")
+        xy = net.xy[inner]
+        assert inner.sum() == n, name
+        np.testing.assert_allclose(xy[:, 1], y, atol=1e-6)
+        assert (xy[:, 0].min(), xy[:, 0].max()) == pytest.approx((x0, x1), abs=1e-6)
+        intra = (net.role == "intra") & (net.space[e[:, 0]] == name)
+        assert intra.sum() == n - 1  # a chain
+        assert net.length[intra].sum() == pytest.approx(x1 - x0, abs=1e-6)
+    doors = np.flatnonzero(net.door & (net.space == "C"))
+    np.testing.assert_allclose(net.xy[doors], [[4.0, 5.0], [14.0, 5.0]], atol=1e-6)
+    d = shortest_path(net.adjacency(), directed=False, indices=doors)[:, doors]
+    assert d[0, 1] == pytest.approx(12.0, abs=1e-6)
