@@ -191,10 +191,17 @@ def test_small_real_subset() -> None:
     test = b0.subset(np.random.default_rng(0).choice(te, 150, replace=False))
     oil = evaluate(b0.subset(tr), test, method="oil")
     thesis = evaluate(b0.subset(tr), test, method="thesis")
+    # seeded split and sample, so the figures are exact; the bands (about 10 %, a few
+    # scans of 150) leave room for small honest changes and none for a broken localizer
+    # (a localizer returning its first candidate: mean error 32.4 m, space hit 0.02)
     assert oil["building_hit"] == 1.0
-    assert oil["floor_hit"] > 0.85
-    assert oil["mean_error_m"] < thesis["mean_error_m"]
-    assert 0 < oil["space_hit"] < 1
+    assert oil["floor_hit"] >= 0.96  # measured 0.98
+    assert oil["space_hit"] == pytest.approx(0.26, abs=0.04)
+    assert oil["mean_error_m"] == pytest.approx(5.24, abs=0.5)
+    assert oil["median_error_m"] == pytest.approx(4.21, abs=0.5)
+    assert thesis["floor_hit"] == pytest.approx(0.673, abs=0.05)
+    assert thesis["space_hit"] == pytest.approx(0.08, abs=0.04)
+    assert thesis["mean_error_m"] == pytest.approx(13.39, abs=1.3)
 
 
 def test_self_calibrated_evaluation_is_per_phone_and_causal(tmp_path) -> None:
