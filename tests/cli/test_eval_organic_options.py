@@ -75,8 +75,12 @@ def test_cli_binds_per_space_in_json(tmp_path):
     assert r["n_binds"] == r["n_spaces"] == 128
     assert r["binds_per_space_option"] == 1 and r["sim_devices"] == "N810,N810b"
     assert r["mean_binds_per_bound_space"] > 1  # random rooms: some get none, some several
-    for k in ("precision", "recall", "filters"):
-        assert k in r
+    # seeded: 13 erroneous binds of 128
+    contrast, thesis = r["filters"]["contrast_m3_k24"], r["filters"]["thesis_d12"]
+    assert (contrast["n_erroneous"], contrast["n_rejected"]) == (13, 10)
+    assert (r["precision"], r["recall"]) == (1.0, pytest.approx(10 / 13))
+    assert (thesis["n_rejected"], thesis["precision"]) == (13, pytest.approx(10 / 13))
+    assert r["mean_binds_per_bound_space"] == pytest.approx(32 / 21)
     assert r["local_binds"] == 24 and r["headline_filter"] == "contrast_m3_k24"
     assert set(r["filters"]) == {"thesis_d12", "contrast_m3_k24"}
 

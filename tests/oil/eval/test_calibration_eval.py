@@ -42,9 +42,12 @@ def test_calibration_from_binds_recovers_a_weak_phone(weak_phones):
     fitted = [t for t in cal["transforms"].values() if t["calibrated"]]
     assert fitted and all(t["n_pairs"] >= doc["min_pairs"] for t in fitted)
     # Each weak phone is lifted by about the 12 dB it lost (plus its own offset).
-    assert all(6.0 < t["alpha"] < 18.0 and t["beta"] == 1.0 for t in fitted)
-    assert cal["mean_error_m"] < none["mean_error_m"]
-    assert cal["floor_hit"] >= none["floor_hit"]
+    # measured: phone 13 (25 pairs) lifted by 16.9 dB (12 dB + its own offset); the mean
+    # error falls 8.90 -> 4.63 m, the floor hit rises 0.88 -> 0.96
+    assert [(t["alpha"], t["beta"]) for t in fitted] == [(pytest.approx(16.9, abs=1.5), 1.0)]
+    assert none["mean_error_m"] == pytest.approx(8.90, abs=0.9)
+    assert cal["mean_error_m"] == pytest.approx(4.63, abs=0.6)
+    assert (none["floor_hit"], cal["floor_hit"]) == pytest.approx((0.88, 0.96), abs=0.03)
 
 
 def _rows(rng):

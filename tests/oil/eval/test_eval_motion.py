@@ -79,17 +79,14 @@ def test_cli_sim_train_eval(tmp_path):
     )
     assert out.exit_code == 0, out.output
     res = json.loads((tmp_path / "e.json").read_text())
-    for k in (
-        "f_compensated",
-        "f_uncompensated",
-        "f_macro",
-        "precision",
-        "recall",
-        "per_class",
-        "n_frames",
-    ):
-        assert k in res
-    assert res["f_compensated"] >= res["f_uncompensated"]
+    # seeded, 20 iterations on one simulated trace: weak, but exactly this weak
+    assert res["n_frames"] == 116
+    assert res["f_compensated"] == pytest.approx(0.531, abs=0.04)
+    assert res["f_uncompensated"] == pytest.approx(0.508, abs=0.04)
+    assert res["f_macro"] == pytest.approx(0.363, abs=0.04)
+    walk, stand = (res["per_class"][c] for c in ("Walking,Straight,Flat", "Standing,Straight,Flat"))
+    assert (walk["support"], walk["recall"]) == (49, 1.0)
+    assert (stand["support"], stand["f"]) == (21, pytest.approx(0.976, abs=0.03))
     assert (tmp_path / "png" / "motion_confusion_sim.png").exists()
 
 
@@ -119,7 +116,8 @@ def test_hapt_smoke():
     te = [i for i in items if i.group == "2"][:1]
     model = ev.train(tr, max_iterations=25)
     r = ev.evaluate(model, te)
-    assert r["f_compensated"] > 0.6
+    assert r["f_compensated"] == pytest.approx(0.797, abs=0.04)  # measured 0.797 (778 frames)
+    assert r["f_uncompensated"] == pytest.approx(0.782, abs=0.04)
 
 
 @pytest.mark.data(ilc_site())

@@ -114,16 +114,21 @@ def test_tiny_simulated_eval_via_cli(tmp_path):
     )
     assert res.exit_code == 0, res.output
     r = json.loads(out.read_text())
-    for k in (
-        "precision",
-        "recall",
-        "accuracy_no_filter",
-        "accuracy_filter",
-        "accuracy_oracle",
-        "prompts_to_80pct_coverage",
-    ):
-        assert k in r
-    assert set(r["accuracy_oracle"]) == {"0.5"}
+    # seeded: 60 binds, 6 of them erroneous; 40 test scans (one scan = 0.025)
+    contrast, thesis = r["filters"]["contrast_m3"], r["filters"]["thesis_d12"]
+    assert (contrast["n_erroneous"], contrast["n_rejected"]) == (6, 5)
+    assert (r["precision"], r["recall"]) == (1.0, pytest.approx(5 / 6))
+    assert (contrast["precision"], contrast["recall"]) == (1.0, pytest.approx(5 / 6))
+    assert (thesis["n_rejected"], thesis["precision"], thesis["recall"]) == (4, 0.75, 0.5)
+    assert r["accuracy_no_filter"] == {"0.5": pytest.approx(0.3, abs=0.05)}
+    assert r["accuracy_filter"] == {"0.5": pytest.approx(0.375, abs=0.05)}
+    assert r["accuracy_oracle"] == {"0.5": pytest.approx(0.475, abs=0.05)}
+    prompts = r["prompts_to_80pct_coverage"]
+    assert prompts == pytest.approx(
+        {"periodic": 101, "inverse_coverage": 128, "voronoi_passive": 114, "voronoi_active": 68},
+        rel=0.15,
+    )
+    assert min(prompts, key=prompts.get) == "voronoi_active"  # Fig. 3-6: active prompts fewest
     assert "accuracy_relabel" in r["accuracy"][0]
     assert (tmp_path / "fig3-8_sim_building.png").exists()
 
@@ -159,11 +164,20 @@ def test_tiny_uji_stream():
         n_checkpoints=4,
     )
     assert len(comp["thesis"]["curve"]) == 4
-    assert comp["contrast"]["recall"] > 0.3
+    # measured (65 erroneous binds of 250): contrast recall 0.754 at precision 0.70, thesis
+    # (d* 15) recall 0.569 at precision 0.925; bands of about 4 binds
+    assert comp["contrast"]["n_erroneous"] == comp["thesis"]["n_erroneous"] == 65
+    assert comp["contrast"]["recall"] == pytest.approx(0.754, abs=0.06)
+    assert comp["contrast"]["precision"] == pytest.approx(0.70, abs=0.06)
+    assert comp["thesis"]["recall"] == pytest.approx(0.569, abs=0.06)
+    assert comp["thesis"]["precision"] == pytest.approx(0.925, abs=0.05)
     res = run_filter_stream(data, st, None)
     assert res["accepted"].all()
     acc = accuracy_sweep(data, [0.0], "building", BindFilter(method="contrast"), n_test=60)
-    assert 0 < acc[0]["accuracy_oracle"] <= 1
+    # no error injected: the filter can only lose accuracy (0.767 -> 0.733 of 60 scans)
+    assert acc[0]["accuracy_oracle"] == acc[0]["accuracy_no_filter"]
+    assert acc[0]["accuracy_no_filter"] == pytest.approx(0.767, abs=0.05)
+    assert acc[0]["accuracy_filter"] == pytest.approx(0.733, abs=0.05)
 
 
 def test_sim_organic_cli(tmp_path):
@@ -187,7 +201,8 @@ def test_sim_organic_cli(tmp_path):
     )
     assert res.exit_code == 0, res.output
     r = json.loads(out.read_text())
-    assert r["binds"] >= r["erroneous"] >= 0 and "coverage" in r
+    assert (r["binds"], r["erroneous"], r["rejected"]) == (15, 2, 0)  # seeded
+    assert r["coverage"] == {"F1": pytest.approx(0.45)}
     out2 = tmp_path / "p.json"
     res = CliRunner().invoke(
         sim_organic,
@@ -213,4 +228,7 @@ def test_tune_threshold_cli_on_uji(tmp_path):
     )
     assert res.exit_code == 0, res.output
     r = json.loads(out.read_text())
-    assert 5 < r["d_star_equal_priors"] < r["d_star_90pct_correct"] < 30
+    # measured 15.54 and 17.98 dB (992 same-space pairs, KDE); the thesis: 12 and 15 dB
+    assert r["d_star_equal_priors"] == pytest.approx(15.5, abs=0.8)
+    assert r["d_star_90pct_correct"] == pytest.approx(18.0, abs=0.9)
+    assert r["n_same_pairs"] == 992

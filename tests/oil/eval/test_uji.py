@@ -166,19 +166,12 @@ def test_cli_with_test_file(tmp_path) -> None:
     )
     assert r.exit_code == 0, r.output
     doc = json.loads(out.read_text())
-    for key in (
-        "building_hit",
-        "floor_hit",
-        "space_hit",
-        "mean_error_m",
-        "median_error_m",
-        "p75_error_m",
-        "n_train",
-        "n_test",
-        "localize_ms_median",
-    ):
-        assert key in doc
-    assert doc["space_hit"] is None and doc["n_test"] == 48
+    assert doc["space_hit"] is None and (doc["n_test"], doc["n_train"]) == (48, 144)
+    assert (doc["building_hit"], doc["floor_hit"], doc["n_unknown"]) == (1.0, 1.0, 0)
+    assert doc["mean_error_m"] == pytest.approx(3.43, abs=0.3)  # seeded synthetic rows
+    assert doc["median_error_m"] == pytest.approx(3.45, abs=0.3)
+    assert doc["p75_error_m"] == pytest.approx(4.26, abs=0.4)
+    assert doc["localize_ms_median"] > 0
     bad = CliRunner().invoke(uji, ["--train", str(tmp_path / "nope.csv")])
     assert bad.exit_code != 0 and "no such file" in bad.output and "Traceback" not in bad.output
 

@@ -74,7 +74,9 @@ def test_floor_and_position_from_scans() -> None:
         assert res.position == pytest.approx(tuple(a * np.array(p_n) + (1 - a) * np.array(p_k)))
         errs["hyb"].append(np.hypot(res.position[0] - x, res.position[1] - 1.5))
         errs["knn"].append(np.hypot(p_k[0] - x, p_k[1] - 1.5))
-    assert np.mean(errs["knn"]) < 8.0 and np.mean(errs["hyb"]) < 8.0
+    # measured 1.31 m (k-NN) and 1.51 m (blend) with rooms 10 m apart; 0.4 m of slack
+    assert np.mean(errs["knn"]) == pytest.approx(1.31, abs=0.4)
+    assert np.mean(errs["hyb"]) == pytest.approx(1.51, abs=0.4)
 
 
 def test_prior_restricts_the_floor() -> None:
