@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: demo test bench lint serve clean
+.PHONY: demo test bench lint serve clean mutation mutation-score
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -25,6 +25,21 @@ test: $(STAMP)
 bench: $(STAMP)
 	set -e; for f in bench/bench_*.py; do echo "== $$f"; $(PY) $$f; done
 
+## make mutation [MODULE=oil/organic] [MUTANTS='oil.organic.voronoi.*'] [JOBS=1]: mutmut over the
+## science core with the fast tests of each module (config: [tool.mutmut] in pyproject.toml;
+## not part of make test; docs/testing.md), then the score per module and the survivors
+MUTATION_MODULES := oil/organic oil/localize oil/routes oil/motion
+MODULE  ?=
+JOBS    ?= 1
+MUTANTS ?= $(if $(MODULE),$(subst /,.,$(MODULE)).*,)
+mutation: $(STAMP)
+	$(VENV)/bin/mutmut run --max-children $(JOBS) $(if $(MUTANTS),'$(MUTANTS)',)
+	$(PY) tools/mutation_score.py $(or $(MODULE),$(MUTATION_MODULES))
+
+## make mutation-score [MODULE=...]: print the scores of the last run again
+mutation-score: $(STAMP)
+	$(PY) tools/mutation_score.py $(or $(MODULE),$(MUTATION_MODULES))
+
 lint: $(STAMP)
 	$(VENV)/bin/ruff check oil server client cli tests
 
@@ -32,4 +47,4 @@ serve: $(STAMP)
 	$(VENV)/bin/oil serve
 
 clean:
-	rm -rf $(VENV) .pytest_cache oil.db
+	rm -rf $(VENV) .pytest_cache oil.db mutants

@@ -50,8 +50,8 @@ def test_simulation_through_the_sink_reaches_the_server(app_client, admin_token,
             assert bind.space == entry["claimed"] and bind.building == b.name
             assert 1 <= bind.scan_count <= 4 and not bind.replayed
     stored = {x.id: user.get_bind(x.id) for x in sink.binds}
-    assert all(s.status in {"pending", "accepted", "rejected"} for s in stored.values())
-    assert any(s.status == "accepted" for s in stored.values())
+    statuses = sorted(s.status for s in stored.values())  # seeded simulation and filter
+    assert statuses == ["accepted"] * 13 + ["rejected"] * 2
     # the server's coverage grew from the binds, and the sink reads it back as a diagram
     floors = {f.name for f in b.floors}
     vfs = {f: sink.coverage(f) for f in floors}

@@ -74,11 +74,8 @@ def test_import_read_and_bind(oil_client, admin_token, user_token, tiny_building
     assert spaces["1-A"].centroid == pytest.approx((2.0, 2.0))
 
     bind = user.bind("1-A", T0, T0 + timedelta(seconds=20), scans=_scans(3), building="tiny")
-    assert (
-        bind.status in ("pending", "accepted", "rejected")
-        and bind.scan_count == 3
-        and not bind.replayed
-    )
+    # the space's only bind: Algorithm 2, line 5 (no information) accepts it
+    assert (bind.status, bind.scan_count, bind.replayed) == ("accepted", 3, False)
     again = user.bind(
         "1-A", T0, T0 + timedelta(seconds=20), scans=_scans(3), bind_id=bind.id, building="tiny"
     )

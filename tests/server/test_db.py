@@ -21,7 +21,9 @@ def test_fair_lock_serves_waiters_in_arrival_order():
         )
         t.start()
         threads.append(t)
+        deadline = time.monotonic() + 10.0
         while lock.waiting < i + 1:  # each one queued before the next arrives
+            assert time.monotonic() < deadline, f"waiter {i} never queued"
             time.sleep(0.001)
     lock.release("not-the-holder")  # a no-op
     assert order == []
@@ -29,7 +31,12 @@ def test_fair_lock_serves_waiters_in_arrival_order():
     for t in threads:
         t.join(5)
     assert order == [0, 1, 2, 3, 4]
-    assert not lock.acquire(0.0, holder="a") or lock.release("a") is None
+    assert lock.waiting == 0
+    assert lock.acquire(0.0, holder="a")  # free again once every waiter has released
+    assert not lock.acquire(0.0, holder="b")  # held: a zero timeout fails at once
+    lock.release("a")
+    assert lock.acquire(0.0, holder="b")
+    lock.release("b")
 
 
 def test_writer_queue_past_the_busy_timeout_is_locked_operational_error(tmp_path):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import socket
-import time
 from datetime import UTC, datetime
 
 import numpy as np
@@ -27,9 +26,7 @@ def test_demo_steps_import_and_bind_and_rerun(demo_clients, capsys):
     from cli.demo import DEMO_BUILDING, print_summary, run_demo_steps
 
     admin, user = demo_clients
-    t0 = time.monotonic()
-    first = run_demo_steps(admin, user, seed=3, n_binds=24)
-    assert time.monotonic() - t0 < 30
+    first = run_demo_steps(admin, user, seed=3, n_binds=24)  # timed in bench/bench_demo.py
     assert first.report.plan_version == 1 and first.report.floors == 3
     assert sum(n for _, _, n in first.floors) == first.report.spaces > 20
     assert len(first.binds) == 24 and not any(b.replayed for b in first.binds)

@@ -69,15 +69,18 @@ def test_concurrent_binds_with_the_pipeline_never_5xx(app_client, imported, make
     tokens = [make_token() for _ in range(4)]
     spaces = ["1-A", "1-B", "1-A", "1-C"]
 
-    def post(i: int) -> int:
+    def post(i: int) -> tuple[int, int | None]:
         body = bind_payload(
             spaces[i % len(spaces)], start=T0 + timedelta(minutes=i), client_id=f"p{i % 4}"
         )
         r = app_client.post("/v1/binds", json=body, headers=auth(tokens[i % 4]))
-        return r.status_code
+        return r.status_code, r.json().get("id")
 
     with ThreadPoolExecutor(max_workers=8) as pool:
-        codes = list(pool.map(post, range(48)))
-    assert codes == [201] * 48, codes
-    r = app_client.get("/v1/binds", headers=auth(tokens[0]))
-    assert r.status_code < 500
+        out = list(pool.map(post, range(48)))
+    assert [c for c, _ in out] == [201] * 48, out
+    ids = [i for _, i in out]
+    assert len(set(ids)) == 48  # 48 distinct binds stored, each readable with its space
+    got = [app_client.get(f"/v1/binds/{i}", headers=auth(tokens[k % 4])) for k, i in enumerate(ids)]
+    assert [r.status_code for r in got] == [200] * 48
+    assert [r.json()["space"] for r in got] == [spaces[k % len(spaces)] for k in range(48)]

@@ -77,11 +77,16 @@ def test_binning_invariants(values, kind, n_bins):
     assert len(edges) == n_bins - 1 and (np.diff(edges) >= 0).all()
     if kind == SYMMETRIC:
         np.testing.assert_allclose(edges, -edges[::-1], atol=1e-9 * (1 + abs(edges).max()))
-        assert (
-            b.transform(FeatureTable(("f@1",), (kind,), np.zeros((1, 1)), np.zeros(1)))[0, 0]
-            == n_bins // 2
-            or n_bins % 2 == 0
-        )
+        # the middle of the symmetric range: the middle bin (odd n); for even n, 0 is the
+        # middle edge, with the bins n/2 - 1 and n/2 on either side of it
+        a = max(float(np.abs(np.percentile(x, [5, 95])).max()), 1e-12)  # half-range (fit)
+        probe = np.array([[-1e-3 * a], [0.0], [1e-3 * a]])
+        got = b.transform(FeatureTable(("f@1",), (kind,), probe, np.zeros(3)))[:, 0].tolist()
+        h = n_bins // 2
+        if n_bins % 2:
+            assert got == [h, h, h]
+        else:
+            assert got[0] == h - 1 and got[2] == h and got[1] in (h - 1, h)
     # the 5th-95th percentile range is split equally
     lo, hi = np.percentile(x, [5, 95])
     if kind == EQUAL and hi > lo:

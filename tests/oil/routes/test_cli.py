@@ -164,11 +164,7 @@ def test_routes_build_from_the_real_app(
     monkeypatch.setattr(cr, "http_client", lambda server, token: app_client)
     out = tmp_path / "r.json"
     res = CliRunner().invoke(cli, ["routes", "build", "--building", "tiny", "--json", str(out)])
-    if res.exit_code != 0 and "HTTP 404" in res.output:
-        import pytest
-
-        pytest.skip("this server build stores no route network on import")
-    assert res.exit_code == 0, res.output
+    assert res.exit_code == 0, res.output  # a 404 here: the import stored no route network
     s = json.loads(out.read_text())
     assert s["nodes"] > 0
     assert s["unreachable_spaces"] == ["2-HALL"]  # the fixture gives the hall no portal

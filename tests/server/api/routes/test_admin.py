@@ -25,7 +25,10 @@ def test_import_reports_counts_and_version(imported, app_client, user_token, aut
     assert imported["plan_version"] == 1
     assert imported["format"] == "geojson"  # detected
     assert (imported["floors"], imported["spaces"], imported["portals"]) == (2, 8, 6)
-    assert isinstance(imported["report"], list)
+    # the fixture draws each door once: one missing-partner warning per one-way portal
+    assert [(e["severity"], e["code"], e["space"]) for e in imported["report"]] == [
+        ("warning", "missing-partner", sp) for sp in ("1-A", "1-B", "1-C", "1-CORR")
+    ]
     r = app_client.get("/v1/buildings/tiny", headers=auth(user_token))
     assert r.status_code == 200
     body = r.json()

@@ -27,12 +27,8 @@ def test_bind_with_inline_scans(imported, post_bind, make_bind, app_client, user
     assert r.status_code == 201, r.text
     out = r.json()
     assert out["id"] == body["id"] and out["space"] == "1-B" and out["building"] == "tiny"
-    # The bind filter (issue 5) accepts a lone bind: Algorithm 2, line 5.
-    assert (
-        out["status"] in ("pending", "accepted", "rejected")
-        and out["scan_count"] == 4
-        and out["device"] == "phone-1"
-    )
+    # storage alone here (no_derived_hooks): no filter has decided, the bind is pending
+    assert (out["status"], out["scan_count"], out["device"]) == ("pending", 4, "phone-1")
     assert r.headers["Idempotent-Replayed"] == "false"
     got = app_client.get(f"/v1/binds/{body['id']}", headers=auth(user_token))
     assert got.status_code == 200 and got.json() == out
