@@ -45,8 +45,8 @@ def test_voronoi_state_round_trip_is_exact():
     "state",
     [
         {"bound": ["a", "d"], "site": {"a": "a", "b": "a", "c": "d", "d": "d"}},  # missing e
-        {"bound": ["a", "d"], "site": {n: "c" for n in "abcde"}},  # c is not bound
-        {"bound": ["a", "d"], "site": {n: "zz" for n in "abcde"}},  # unknown site
+        {"bound": ["a", "d"], "site": dict.fromkeys("abcde", "c")},  # c is not bound
+        {"bound": ["a", "d"], "site": dict.fromkeys("abcde", "zz")},  # unknown site
         {"bound": ["a", "d", "nope"], "site": {}},  # another plan
     ],
 )
