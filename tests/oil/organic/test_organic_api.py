@@ -232,3 +232,48 @@ def test_threshold_report_and_pair_distances_exact():
     assert ThresholdTuner().bin_width == 0.5 and ThresholdTuner().method == "kde"
     with pytest.raises(ValueError, match="two distances"):
         ThresholdTuner().fit([1.0], [2.0, 3.0])
+
+
+def test_kth_smallest_per_row():
+    from oil.organic.bind_filter import _kth_smallest
+
+    rng = np.random.default_rng(0)
+    d = np.vstack([rng.permutation(10).astype(float) for _ in range(20)])
+    for k in (1, 2, 3, 7, 10, 15):  # k past the row length is clipped to the largest
+        np.testing.assert_array_equal(_kth_smallest(d, k), np.sort(d, axis=1)[:, min(k, 10) - 1])
+    np.testing.assert_array_equal(_kth_smallest(np.array([[3.0], [1.0]]), 1), [3.0, 1.0])
+    np.testing.assert_array_equal(_kth_smallest(np.zeros((2, 0)), 1), [np.inf, np.inf])
+
+
+def test_store_reclassify_only_the_given_spaces():
+    a = np.array([-45.0, -60.0, -75.0, -100.0])
+    b = np.array([-100.0, -100.0, -80.0, -50.0])
+    from oil.organic.bind_store import BindStore
+
+    lazy = BindStore(BindFilter(max_reexamine=0), {"A": ("N",), "N": ("A",)}, 4)
+    lazy.add("A", 1, b)
+    lazy.add("A", 2, a)
+    lazy.add("N", 3, a + 1)
+    assert lazy.reclassify(["N"]) == 0 and lazy.status(1) == "accepted"
+    assert lazy.reclassify(["A"]) == 1 and lazy.status(1) == "rejected"
+
+
+def test_average_linkage_exact():
+    from oil.organic.signal_distance import average_linkage
+
+    x = np.array([[-50.0, -60.0]])
+    y = np.array([[-54.0, -60.0], [-50.0, -66.0]])
+    # Eq. 3.3: the mean of sqrt(16 / 2) and sqrt(36 / 2)
+    assert average_linkage(x, y) == pytest.approx((np.sqrt(8.0) + np.sqrt(18.0)) / 2)
+    assert average_linkage(x, y[:0]) == np.inf and average_linkage(x[:0], y) == np.inf
+    # an AP at the unheard value in both binds is not counted (M = 1 with unheard = -60)
+    assert average_linkage(x, y[:1], unheard=-60.0) == pytest.approx(4.0)
+
+
+def test_threshold_fit_needs_two_distances_of_each_kind():
+    assert ThresholdTuner().fit([1.0, 2.0], [3.0, 4.0]).n_same_ == 2
+    for same, diff in (([1.0, 2.0], [3.0]), ([1.0], [3.0, 4.0])):
+        with pytest.raises(ValueError, match="need at least two distances of each kind"):
+            ThresholdTuner().fit(same, diff)
+    with pytest.raises(ValueError, match="method must be 'kde' or 'hist'"):
+        ThresholdTuner("nope").fit([1.0, 2.0], [3.0, 4.0])
