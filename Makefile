@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: demo test bench lint serve clean mutation mutation-score
+.PHONY: demo test bench lint serve clean mutation mutation-recheck mutation-score
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -34,6 +34,11 @@ JOBS    ?= 1
 MUTANTS ?= $(if $(MODULE),$(subst /,.,$(MODULE)).*,)
 mutation: $(STAMP)
 	$(VENV)/bin/mutmut run --max-children $(JOBS) $(if $(MUTANTS),'$(MUTANTS)',)
+	$(PY) tools/mutation_score.py $(or $(MODULE),$(MUTATION_MODULES))
+
+## make mutation-recheck MODULE=oil/organic: re-run only the functions that had survivors
+mutation-recheck: $(STAMP)
+	$(VENV)/bin/mutmut run --max-children $(JOBS) $$($(PY) tools/mutation_score.py --survivor-globs $(MODULE))
 	$(PY) tools/mutation_score.py $(or $(MODULE),$(MUTATION_MODULES))
 
 ## make mutation-score [MODULE=...]: print the scores of the last run again

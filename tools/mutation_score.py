@@ -2,7 +2,9 @@
 
 score = (killed + timeout) / (mutants checked - skipped); a mutant no test executes
 ("no tests") counts as a survivor. Prints one line per module and per file, then the
-surviving mutants (``mutmut show NAME`` prints the diff of one).
+surviving mutants (``mutmut show NAME`` prints the diff of one). With ``--survivor-globs``
+prints instead one mutmut name pattern per function that has survivors, for
+``make mutation-recheck`` (re-runs those functions' mutants after new tests).
 """
 
 from __future__ import annotations
@@ -42,8 +44,23 @@ def _line(label: str, statuses: list[str]) -> str:
     )
 
 
+def _survivor_globs(modules: list[str]) -> list[str]:
+    names = {
+        k.rsplit("__mutmut_", 1)[0] + "__mutmut_*"
+        for m in modules
+        for res in _results(m).values()
+        for k, s in res.items()
+        if s in ("survived", "no tests")
+    }
+    return sorted(names)
+
+
 def main(argv: list[str]) -> int:
-    modules = [a.rstrip("/") for a in argv] or list(MODULES)
+    globs = "--survivor-globs" in argv
+    modules = [a.rstrip("/") for a in argv if a != "--survivor-globs"] or list(MODULES)
+    if globs:
+        print(" ".join(_survivor_globs(modules)))
+        return 0
     survivors: list[str] = []
     for module in modules:
         files = _results(module)
