@@ -185,3 +185,43 @@ def test_contrast_default_margin_is_3_db(shift, accepted):
     )
     assert d.scores.tolist() == pytest.approx([shift])
     assert d.accepted.tolist() == [accepted]
+
+
+def test_store_contrast_context_is_the_group_minus_the_space():
+    # building G1: A and its neighbour N share A's signature, B (far, not a neighbour) has
+    # B's; building G2: C and its neighbour M. A bind from B claimed in A is rejected: its
+    # best match is in the context (B's binds, same building). The same vector claimed in C
+    # is kept: G1's binds are not C's context, and locally it matches nothing better.
+    groups = {"A": "G1", "N": "G1", "B": "G1", "C": "G2", "M": "G2"}
+    nbrs = {"A": ("N",), "N": ("A",), "B": (), "C": ("M",), "M": ("C",)}
+    store = BindStore(BindFilter(method="contrast"), nbrs, len(A), groups=groups)
+    store.add("B", "b0", B, user="u1", device="d1")
+    store.add("B", "b1", B + 0.5)
+    store.add("N", "n0", A)
+    store.add("M", "m0", A)
+    out = store.add("A", "a0", A + 1.0)
+    assert [d.space for d in out] == ["A", "N"]  # a new accepted bind re-examines N
+    out = store.add("A", "bad", B + 0.3)
+    assert store.status("bad") == "rejected" and store.status("a0") == "accepted"
+    assert out[0].scores[1] > 3.0 >= out[0].scores[0]
+    out = store.add("C", "c0", B + 0.3)
+    assert store.status("c0") == "accepted" and out[0].scores.tolist() == [0.0]
+    assert store.accepted_spaces() == {"A", "B", "C", "M", "N"}
+    assert store.binds_of("A").ids == ("a0", "bad")
+    assert store.binds_of("A", accepted_only=True).ids == ("a0",)
+    assert store.binds_of("B").users == ("u1", None) and store.binds_of("B").devices == ("d1", None)
+    ctx = store._context("A")
+    np.testing.assert_array_equal(np.sort(ctx.ids), [0, 1, 2])  # b0, b1, n0: not M, not A's
+    assert BindStore(BindFilter(), nbrs, len(A))._context("A") is None  # thesis: no context
+    with pytest.raises(ValueError, match="duplicate bind id 'bad'"):
+        store.add("A", "bad", A)
+
+
+def test_store_grows_past_its_first_block():
+    store = BindStore(BindFilter(d_star=12), {"A": ()}, len(A))
+    vecs = _near(A, 70, 0.5)
+    for i, v in enumerate(vecs):
+        store.add("A", i, v, user=i % 3)
+    assert len(store) == 70 and store.accepted.all()
+    np.testing.assert_array_equal(store.vectors, vecs)
+    assert store.binds_of("A").users[:4] == (0, 1, 2, 0)
