@@ -1,6 +1,7 @@
 """Cross-device evaluation (Figs. 4-2, 4-4, 4-7, 4-8) on a synthetic two-phone data set."""
 
 import numpy as np
+import pytest
 
 from oil.eval.devices import Device, colocated_pairs, plot, run_pairs, self_split
 from oil.eval.uji import UJIData
@@ -98,5 +99,17 @@ def test_cli_quick(tmp_path) -> None:
     )
     assert r.exit_code == 0, r.output
     doc = json.loads((tmp_path / "d.json").read_text())
-    assert doc["kernel_widths"] == [0.0, 4.0, 8.0] and "findings" in doc["summary"]
+    assert doc["kernel_widths"] == [0.0, 4.0, 8.0]
+    # seeded: 2 pairs of each kind; the widest kernel wins, detection features do not hurt
+    s = doc["summary"]
+    assert s["findings"] == {
+        "best_kernel_width_db": 8.0,
+        "wide_kernel_beats_hist_and_gauss": True,
+        "linear_transform_helps_gauss": True,
+        "detection_features_hurt": False,
+    }
+    assert s["different_model"]["n_pairs"] == s["same_device"]["n_pairs"] == 2
+    assert s["different_model"]["kde"] == pytest.approx(
+        {"0.0": 20.69, "4.0": 17.09, "8.0": 13.04}, abs=1.0
+    )
     assert len(list(out.glob("fig4_*.png"))) == 4

@@ -129,7 +129,7 @@ def test_tiny_simulated_eval_via_cli(tmp_path):
         rel=0.15,
     )
     assert min(prompts, key=prompts.get) == "voronoi_active"  # Fig. 3-6: active prompts fewest
-    assert "accuracy_relabel" in r["accuracy"][0]
+    assert r["accuracy"][0]["accuracy_relabel"] == pytest.approx(0.35, abs=0.05)
     assert (tmp_path / "fig3-8_sim_building.png").exists()
 
 
