@@ -166,27 +166,17 @@ def test_cli_with_test_file(tmp_path) -> None:
     )
     assert r.exit_code == 0, r.output
     doc = json.loads(out.read_text())
-    for key in (
-        "building_hit",
-        "floor_hit",
-        "space_hit",
-        "mean_error_m",
-        "median_error_m",
-        "p75_error_m",
-        "n_train",
-        "n_test",
-        "localize_ms_median",
-    ):
-        assert key in doc
-    assert doc["space_hit"] is None and doc["n_test"] == 48
+    assert doc["space_hit"] is None and (doc["n_test"], doc["n_train"]) == (48, 144)
+    assert (doc["building_hit"], doc["floor_hit"], doc["n_unknown"]) == (1.0, 1.0, 0)
+    assert doc["mean_error_m"] == pytest.approx(3.43, abs=0.3)  # seeded synthetic rows
+    assert doc["median_error_m"] == pytest.approx(3.45, abs=0.3)
+    assert doc["p75_error_m"] == pytest.approx(4.26, abs=0.4)
+    assert doc["localize_ms_median"] > 0
     bad = CliRunner().invoke(uji, ["--train", str(tmp_path / "nope.csv")])
     assert bad.exit_code != 0 and "no such file" in bad.output and "Traceback" not in bad.output
 
 
-@pytest.mark.data
-@pytest.mark.skipif(
-    not uji_training().exists(), reason=f"UJIIndoorLoc not found at {uji_training()}"
-)
+@pytest.mark.data(uji_training())
 def test_small_real_subset() -> None:
     d = load_uji(uji_training())
     b0 = d.subset(np.flatnonzero(d.building == 0))
@@ -194,10 +184,17 @@ def test_small_real_subset() -> None:
     test = b0.subset(np.random.default_rng(0).choice(te, 150, replace=False))
     oil = evaluate(b0.subset(tr), test, method="oil")
     thesis = evaluate(b0.subset(tr), test, method="thesis")
+    # seeded split and sample, so the figures are exact; the bands (about 10 %, a few
+    # scans of 150) leave room for small honest changes and none for a broken localizer
+    # (a localizer returning its first candidate: mean error 32.4 m, space hit 0.02)
     assert oil["building_hit"] == 1.0
-    assert oil["floor_hit"] > 0.85
-    assert oil["mean_error_m"] < thesis["mean_error_m"]
-    assert 0 < oil["space_hit"] < 1
+    assert oil["floor_hit"] >= 0.96  # measured 0.98
+    assert oil["space_hit"] == pytest.approx(0.26, abs=0.04)
+    assert oil["mean_error_m"] == pytest.approx(5.24, abs=0.5)
+    assert oil["median_error_m"] == pytest.approx(4.21, abs=0.5)
+    assert thesis["floor_hit"] == pytest.approx(0.673, abs=0.05)
+    assert thesis["space_hit"] == pytest.approx(0.08, abs=0.04)
+    assert thesis["mean_error_m"] == pytest.approx(13.39, abs=1.3)
 
 
 def test_self_calibrated_evaluation_is_per_phone_and_causal(tmp_path) -> None:

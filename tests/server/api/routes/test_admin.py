@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import pytest
 
+from oil.datasets import ilc_site
 from oil.floorplan.geojson import dumps_geojson
 
 pytestmark = pytest.mark.usefixtures("no_derived_hooks")  # storage alone; see conftest
@@ -24,7 +25,10 @@ def test_import_reports_counts_and_version(imported, app_client, user_token, aut
     assert imported["plan_version"] == 1
     assert imported["format"] == "geojson"  # detected
     assert (imported["floors"], imported["spaces"], imported["portals"]) == (2, 8, 6)
-    assert isinstance(imported["report"], list)
+    # the fixture draws each door once: one missing-partner warning per one-way portal
+    assert [(e["severity"], e["code"], e["space"]) for e in imported["report"]] == [
+        ("warning", "missing-partner", sp) for sp in ("1-A", "1-B", "1-C", "1-CORR")
+    ]
     r = app_client.get("/v1/buildings/tiny", headers=auth(user_token))
     assert r.status_code == 200
     body = r.json()
@@ -148,13 +152,9 @@ def test_thesis_xml_import_in_feet(app_client, admin_token, auth) -> None:
     assert max(xs) == pytest.approx(3.048)  # 10 ft in metres
 
 
-@pytest.mark.data
+@pytest.mark.data(ilc_site("site1") / "F1" / "geojson_map.json")
 def test_mall_floor_import_over_http(app_client, admin_token, auth):
-    from oil.datasets import ilc_site
-
     path = ilc_site("site1") / "F1" / "geojson_map.json"
-    if not path.is_file():
-        pytest.skip(f"ILC mall data not found at {path}")
     r = _post(app_client, admin_token, auth, path.read_bytes(), content_type="application/json")
     assert r.status_code == 200, r.text
     out = r.json()
