@@ -25,8 +25,11 @@ test: $(STAMP)
 bench: $(STAMP)
 	set -e; for f in bench/bench_*.py; do echo "== $$f"; $(PY) $$f; done
 
+## make lint: ruff (rules in pyproject.toml), the ruff formatter and mypy (strict for oil/ and client/)
 lint: $(STAMP)
-	$(VENV)/bin/ruff check oil server client cli tests
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy oil client server cli
 
 serve: $(STAMP)
 	$(VENV)/bin/oil serve

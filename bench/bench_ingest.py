@@ -338,9 +338,10 @@ def run(args: argparse.Namespace, backend: str) -> dict:
             f" = {res['binds_per_s']:6.1f} binds/s (sustained {sustained:6.1f}/s) | latency "
             f"median {res['latency_ms_median']:6.1f} ms, p95 {res['latency_ms_p95']:6.1f} ms | "
             f"errors {len(errors)} | statuses {st} (filter {res['filter_method']}: rejection "
-            f"precision {precision:.2f}, recall {recall:.2f}) | {len(fp['spaces'])} fingerprints at "
-            f"v{fp['version']} | coverage {res['coverage']} | server CPU "
-            f"{res['server_cpu_ms_per_bind']:.1f} ms/bind (= {res['binds_per_server_cpu_s'] or 0:.0f}"
+            f"precision {precision:.2f}, recall {recall:.2f}) | {len(fp['spaces'])} "
+            f"fingerprints at v{fp['version']} | coverage {res['coverage']} | server CPU "
+            f"{res['server_cpu_ms_per_bind']:.1f} ms/bind "
+            f"(= {res['binds_per_server_cpu_s'] or 0:.0f}"
             f" binds per CPU-second; PostgreSQL's own processes not counted) | "
             + (
                 f"PostgreSQL CPU {res['postgres_cpu_ms_per_bind']:.1f} ms/bind | "

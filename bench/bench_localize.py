@@ -20,6 +20,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import argparse
+import contextlib
 import json
 import sys
 import time
@@ -37,10 +38,8 @@ from oil.localize.naive_bayes import NaiveBayesLocalizer
 
 def _pin_one_core() -> None:
     if hasattr(os, "sched_setaffinity"):
-        try:
+        with contextlib.suppress(OSError):
             os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-        except OSError:
-            pass
 
 
 def synthetic(n_spaces: int = 1000, n_aps: int = 500, seed: int = 0):

@@ -51,7 +51,9 @@ def main() -> None:
     a = ap.parse_args()
     train = simulate_many(6, seed=11, duration_s=120)
     tabs = [extract(r.log) for r in train]
-    labs = [labels_at(r.sample_t, r.sample_labels, t.frame_t) for r, t in zip(train, tabs)]
+    labs = [
+        labels_at(r.sample_t, r.sample_labels, t.frame_t) for r, t in zip(train, tabs, strict=True)
+    ]
     model = MotionLabeller(max_iterations=60).fit([r.log for r in train], labs, tabs)
     test = simulate_many(1, seed=12, duration_s=a.minutes * 60)[0]
     bench("simulated (acc+gyro+mag+baro)", model, test.log)

@@ -124,7 +124,8 @@ def run(backend: str, *, n_binds: int, n_scans: int, hooks: bool, profile: int =
             f"{report.portals} portals: {t_import * 1000:7.1f} ms | {n_binds} binds x "
             f"{n_scans} scans: median {np.median(lat_ms):6.1f} ms, p95 "
             f"{np.percentile(lat_ms, 95):6.1f} ms, {n_binds / (lat_ms.sum() / 1000):6.1f} "
-            f"binds/s, {cpu_ms:5.1f} ms CPU/bind | GET spaces ({len(plan.floors[0].spaces)}): {t_spaces:5.1f} ms"
+            f"binds/s, {cpu_ms:5.1f} ms CPU/bind | "
+            f"GET spaces ({len(plan.floors[0].spaces)}): {t_spaces:5.1f} ms"
         )
     finally:
         app.state.engine.dispose()

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from pathlib import Path
@@ -61,10 +62,8 @@ def _get(client: Any, path: str) -> Any:
         raise click.ClickException(f"GET {path}: {exc}") from None
     if r.status_code != 200:
         detail = r.text[:300]
-        try:
+        with contextlib.suppress(ValueError):
             detail = r.json().get("detail") or r.json().get("title") or detail
-        except ValueError:
-            pass
         raise click.ClickException(f"GET {path}: HTTP {r.status_code}: {detail}")
     return r.json()
 

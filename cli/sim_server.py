@@ -23,6 +23,7 @@ the next ``submit``, nothing more is sent); :func:`run_against_server` catches i
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import tempfile
@@ -188,10 +189,8 @@ def run_against_server(
     """``sim.run(sink, steps)`` until ``steps`` or the sink's ``limit``; the simulator's log
     (ground truth per bind; ``sink.by_sim_id`` maps its ``bind_id`` to the server's answer,
     absent for a bind whose scans all came back empty)."""
-    try:
+    with contextlib.suppress(EnoughBinds):
         sim.run(sink, steps, progress=progress)
-    except EnoughBinds:
-        pass
     return sim.log
 
 

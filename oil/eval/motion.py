@@ -208,7 +208,7 @@ def ilc_turns(
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     m = np.concatenate([[False], mask, [False]]).astype(np.int8)
     d = np.diff(m)
-    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
 
 
 def ilc_frame_labels(
@@ -228,7 +228,9 @@ def ilc_frame_labels(
         kind = "UTurn" if abs(ev.angle_deg) > 135 else "Turn"
         sel = (frame_t >= ev.start_s) & (frame_t <= ev.end_s)
         lateral[sel] = ev.direction + kind
-    return np.array([f"{p},{lat},Flat" for p, lat in zip(principal, lateral)], dtype=object)
+    return np.array(
+        [f"{p},{lat},Flat" for p, lat in zip(principal, lateral, strict=True)], dtype=object
+    )
 
 
 def ilc_items(
@@ -404,7 +406,7 @@ def turn_detection(
     false_alarm = 0
     agree = n_path = 0
     minutes = 0.0
-    for item, pred in zip(items, preds):
+    for item, pred in zip(items, preds, strict=True):
         minutes += item.log.duration / 60
         ft = item.table.frame_t
         lat = [Motion.parse(p).lateral or "Straight" for p in pred]

@@ -474,7 +474,7 @@ def plot_results(result: dict, out_dir: str | Path) -> list[Path]:
             rounds = [c["round"] for c in v["curve"]]
             axes[0].plot(rounds, [c["precision"] for c in v["curve"]], label=name)
             axes[1].plot(rounds, [c["recall"] for c in v["curve"]], label=name)
-        for ax, t in zip(axes, ("precision", "recall")):
+        for ax, t in zip(axes, ("precision", "recall"), strict=True):
             ax.set_xlabel("round (binds received)")
             ax.set_ylabel(t)
             ax.set_ylim(0, 1.02)

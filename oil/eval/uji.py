@@ -117,7 +117,10 @@ def load_uji(path: str | Path) -> UJIData:
     ci = {c: i for i, c in enumerate(cols)}
     rssi = data[:, [ci[w] for w in waps]]
     rssi[rssi == NOT_DETECTED] = np.nan
-    i = lambda c: data[:, ci[c]].astype(np.int64)
+
+    def i(c: str) -> np.ndarray:
+        return data[:, ci[c]].astype(np.int64)
+
     return UJIData(
         rssi=rssi,
         ap_ids=tuple(waps),
@@ -553,8 +556,8 @@ def evaluate(
 ) -> dict:
     """Train on ``train`` (one bind per group), localize ``test``; the metrics dict.
 
-    ``calibrate`` (default: on for ``oil`` and ``hierarchical``, off otherwise) puts every phone model's readings
-    on a common scale first (:func:`calibrate_devices`). ``self_calibrate`` (True or a dict of
+    ``calibrate`` (default: on for ``oil`` and ``hierarchical``, off otherwise) puts every
+    phone model's readings on a common scale first (:func:`calibrate_devices`). ``self_calibrate`` (True or a dict of
     :class:`~oil.localize.self_calibration.SelfCalibration` parameters; not for the k-NN
     baselines) lets every test phone calibrate itself on its own unlabelled scans, causally
     (:func:`run_localizer`). ``stream_window`` / ``stream_stay``: the causal per-phone floor

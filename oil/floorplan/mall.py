@@ -270,7 +270,7 @@ def build_mall_floor(
     seen: dict[str, int] = {}
     unit_polys: list[Polygon] = []
     unit_spaces_meta: list[tuple[str, str]] = []
-    for (k, props, g), raw in zip(units, raw_names, strict=True):
+    for (k, _props, g), raw in zip(units, raw_names, strict=True):
         poly = shapely.make_valid(shapely.transform(g, fn))
         parts = sorted(_polygons(poly), key=lambda p: -p.area)
         if not parts or parts[0].area < opt.min_unit_area:

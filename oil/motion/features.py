@@ -16,9 +16,8 @@ Discretisation (§6.4.3, :class:`Binner`): each continuous column is cut into 7 
 the 5th-95th percentile range of the training data — equal-width, or symmetric about
 zero for signed quantities (yaw rate, azimuth and pressure changes) — and values beyond
 the range fall in the end bins. ``extended_binning="quantile"`` gives the extended
-(non-thesis) features equal-frequency bins instead (measured worse on HAPT: 0.937 vs 0.964
-compensated F, people 1-18 → 19-24, c2 = 0.01). Discrete features (counts, the high-low-high flag, the
-peak frequency) are used as they are.
+(non-thesis) features equal-frequency bins instead (measured worse on HAPT, docs/motion.md).
+Discrete features (counts, the high-low-high flag, the peak frequency) are used as they are.
 """
 
 from __future__ import annotations
@@ -287,7 +286,7 @@ def extract(
             )
             for n, k, v in cols
         ]
-    names, kinds, vals = zip(*cols) if cols else ((), (), ())
+    names, kinds, vals = zip(*cols, strict=True) if cols else ((), (), ())
     values = np.stack(vals, axis=1) if vals else np.zeros((nf, 0))
     return FeatureTable(tuple(names), tuple(kinds), values, frame_t)
 
@@ -307,7 +306,9 @@ def _extended(add, p: Preprocessed, win: _Windows, tau: int, cfg: FeatureConfig,
     dot = u0[:, 0] * u0[:, -1] + u1[:, 0] * u1[:, -1] + u2[:, 0] * u2[:, -1]
     add(f"tilt_change@{tau}", EQUAL, np.degrees(np.arccos(np.clip(dot, -1, 1))))
     h = u0.shape[1] // 2
-    for ax, u in zip("xyz", (u0, u1, u2)):  # signed posture change: which way it tilted
+    for ax, u in zip(
+        "xyz", (u0, u1, u2), strict=True
+    ):  # signed posture change: which way it tilted
         add(f"up_{ax}_delta@{tau}", SYMMETRIC, u[:, h:].mean(axis=1) - u[:, :h].mean(axis=1))
     v = win.gather(p.acc_vert, tau)
     add(f"vert_std@{tau}", EQUAL, v.std(axis=1))
@@ -407,7 +408,7 @@ class Binner:
         allv = np.concatenate([t.values for t in tables], axis=0)
         lo_p, hi_p = self.percentiles
         self.edges_, self.kinds_ = {}, {}
-        for j, (name, kind) in enumerate(zip(names, tables[0].kinds)):
+        for j, (name, kind) in enumerate(zip(names, tables[0].kinds, strict=True)):
             self.kinds_[name] = kind
             if kind == DISCRETE:
                 continue
@@ -467,4 +468,4 @@ def attributes(names: tuple[str, ...], bins: np.ndarray) -> list[list[str]]:
     ok = bins >= 0
     if ok.all():
         return [["bias", *row] for row in strs.tolist()]
-    return [["bias", *r[m].tolist()] for r, m in zip(strs, ok)]
+    return [["bias", *r[m].tolist()] for r, m in zip(strs, ok, strict=True)]

@@ -38,7 +38,7 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """[start, end) runs where ``mask`` is true."""
     m = np.concatenate([[False], mask, [False]]).astype(np.int8)
     d = np.diff(m)
-    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
 
 
 class MotionLabeller:
@@ -104,14 +104,14 @@ class MotionLabeller:
         if len(logs) != len(labels) or not logs:
             raise ValueError("fit needs as many label sequences as logs (at least one)")
         tables = list(tables) if tables is not None else [self.features(lg) for lg in logs]
-        for tab, lab in zip(tables, labels):
+        for tab, lab in zip(tables, labels, strict=True):
             if len(lab) != tab.n_frames:
                 raise ValueError(f"label sequence has {len(lab)} frames, log has {tab.n_frames}")
         self.binner_ = Binner(self._cfg.n_bins, self._cfg.percentiles).fit(tables)
         self.feature_names_ = tables[0].names
         trainer = pycrfsuite.Trainer(verbose=False)
         seen: set[str] = set()
-        for tab, lab in zip(tables, labels):
+        for tab, lab in zip(tables, labels, strict=True):
             lab = np.asarray(lab, dtype=object)
             attrs = self._attrs(tab)
             for a, b in _runs(lab != UNLABELLED):

@@ -72,7 +72,7 @@ def confusion(
     t, p = true[m], pred[m]
     if classes is None:
         tv, tc = np.unique(t.astype(str), return_counts=True) if len(t) else ([], [])
-        order = [str(c) for _, c in sorted(zip(-np.asarray(tc), tv))]
+        order = [str(c) for _, c in sorted(zip(-np.asarray(tc), tv, strict=True))]
         extra = sorted(set(p.astype(str).tolist()) - set(order))
         classes = tuple(order + extra)
     index = {c: i for i, c in enumerate(classes)}

@@ -139,7 +139,10 @@ def preprocess(
     t = log.acc.t
     rate = log.acc.rate_hz
     acc = log.acc.values
-    lp = lambda x, hz: lowpass(x, rate, hz, cfg.order, cfg.zero_phase)
+
+    def lp(x: np.ndarray, hz: float) -> np.ndarray:
+        return lowpass(x, rate, hz, cfg.order, cfg.zero_phase)
+
     acc_f = lp(acc, cfg.noise_hz)
     up = gravity_direction(acc, rate, cfg)
     mag_f = np.linalg.norm(acc_f, axis=1)

@@ -82,7 +82,7 @@ def runs(labels: np.ndarray) -> list[tuple[str, int, int]]:
     change = np.flatnonzero(labels[1:] != labels[:-1]) + 1
     starts = np.concatenate([[0], change])
     ends = np.concatenate([change, [len(labels)]])
-    return [(str(labels[a]), int(a), int(b)) for a, b in zip(starts, ends)]
+    return [(str(labels[a]), int(a), int(b)) for a, b in zip(starts, ends, strict=True)]
 
 
 def segment(

@@ -167,7 +167,7 @@ def write_csv(log: SensorLog, path: str | Path) -> None:
         cols = [np.char.mod("%.6f", s.t), np.full(len(s.t), name)]
         cols += [np.char.mod("%.7g", s.values[:, j]) for j in range(k)]
         cols += [np.full(len(s.t), "")] * max(0, 3 - k)
-        buf.writelines(",".join(r) + "\n" for r in zip(*cols))
+        buf.writelines(",".join(r) + "\n" for r in zip(*cols, strict=True))
     Path(path).write_text(buf.getvalue())
 
 

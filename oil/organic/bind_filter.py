@@ -34,6 +34,7 @@ from __future__ import annotations
 
 from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
@@ -77,7 +78,10 @@ class Binds:
 
     def subset(self, mask: np.ndarray) -> Binds:
         idx = np.flatnonzero(mask)
-        pick = lambda t: tuple(t[i] for i in idx) if t else ()
+
+        def pick(t: tuple[Any, ...]) -> tuple[Any, ...]:
+            return tuple(t[i] for i in idx) if t else ()
+
         return Binds(pick(self.ids), self.vectors[idx], pick(self.users), pick(self.devices))
 
     @staticmethod
@@ -107,13 +111,15 @@ class Decision:
     scores: np.ndarray = field(default_factory=lambda: np.empty(0))
 
     def statuses(self) -> dict[Hashable, str]:
-        return {i: ACCEPTED if a else REJECTED for i, a in zip(self.ids, self.accepted)}
+        return {
+            i: ACCEPTED if a else REJECTED for i, a in zip(self.ids, self.accepted, strict=True)
+        }
 
     def to_dict(self) -> dict:
         return {
             "space": self.space,
             "statuses": {str(k): v for k, v in self.statuses().items()},
-            "clusters": {str(i): int(c) for i, c in zip(self.ids, self.labels)},
+            "clusters": {str(i): int(c) for i, c in zip(self.ids, self.labels, strict=True)},
             "chosen": self.chosen,
             "reason": self.reason,
             "scores": [float(s) for s in self.scores],

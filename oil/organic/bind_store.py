@@ -36,10 +36,10 @@ def neighbour_graph(
     for f in np.unique(fl):
         idx = np.flatnonzero(fl == f)
         d = np.linalg.norm(xy[idx, None] - xy[None, idx], axis=2)
-        for a, row in zip(idx, d):
+        for a, row in zip(idx, d, strict=True):
             near = np.flatnonzero(row <= radius)
             out[names[a]] = [(row[j], names[idx[j]]) for j in near if idx[j] != a]
-    pos = dict(zip(names, xy))
+    pos = dict(zip(names, xy, strict=True))
     for a, b in links:
         if a in out and b in out and a != b:
             dist = float(np.linalg.norm(pos[a] - pos[b]))

@@ -126,7 +126,7 @@ def random_scenario(
         elif r < 0.58:
             up = rng.random() < (0.5 if floor == 0 else 0.25 if floor > 0 else 0.75)
             v = "StairUp" if up else "StairDown"
-            for k in range(int(rng.integers(1, 3))):
+            for _ in range(int(rng.integers(1, 3))):
                 add(Segment(_lab("Walking", vertical=v), rng.uniform(4, 7), {"floors": 0.5}))
                 add(
                     Segment(
@@ -438,7 +438,7 @@ def statistics(logs: list[SensorLog], labels: list[np.ndarray]) -> dict:
     rest = Standing/Sitting/Lying straight flat.
     """
     walk_f, walk_std, rest_acc, rest_gyro = [], [], [], []
-    for log, lab in zip(logs, labels):
+    for log, lab in zip(logs, labels, strict=True):
         rate = log.acc.rate_hz
         mag = np.linalg.norm(log.acc.values, axis=1)
         lab = np.asarray(lab, dtype=object)
@@ -479,7 +479,7 @@ def statistics(logs: list[SensorLog], labels: list[np.ndarray]) -> dict:
 def _mask_runs(mask: np.ndarray) -> list[tuple[int, int]]:
     m = np.concatenate([[False], mask, [False]]).astype(np.int8)
     d = np.diff(m)
-    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
 
 
 __all__ = [

@@ -337,7 +337,7 @@ class OrganicSimulation:
 
     def run(self, sink: BindSink, steps: int, progress: Callable | None = None) -> list[dict]:
         for t in range(steps):
-            for w, pr in zip(self.walkers, self.prompters):
+            for w, pr in zip(self.walkers, self.prompters, strict=True):
                 w.step(self.graph, self.rng)
                 u = w.user
                 if u.role == "localize":
@@ -472,7 +472,7 @@ def simulated_organic_binds(
         t_space = np.repeat(np.arange(len(names)), test_binds_per_space)
         t_device = t_rng.integers(len(dev_names), size=len(t_space))
         t_rows = []
-        for sp_i, dev in zip(t_space, t_device):
+        for sp_i, dev in zip(t_space, t_device, strict=True):
             sp = names[sp_i]
             true = rf.scans(sim._points(sp, scans_per_bind, t_rng), graph.floor_of[sp].level, t_rng)
             t_rows.append(devices[dev_names[dev]].observe(true, rf.ap_bands, t_rng))

@@ -55,7 +55,10 @@ def test_whole_binds_held_out_never_reach_the_stream():
     # bind; "whole" holds out whole binds: none in a fingerprint or the stream, at any p_e
     uji = _tagged_uji()
     own = organic_binds(uji)
-    heard = lambda x: set(np.flatnonzero(~np.isnan(x).all(0)).tolist())
+
+    def heard(x):
+        return set(np.flatnonzero(~np.isnan(x).all(0)).tolist())
+
     assert heard(own.test_rssi) <= heard(own.train_rssi)  # the old protocol's bias
     data = organic_binds(uji, seed=1, held_out="whole", held_out_fraction=0.3)
     test_binds = heard(data.test_rssi)

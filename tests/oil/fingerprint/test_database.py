@@ -32,11 +32,11 @@ def test_incremental_equals_batch(binds) -> None:
     ai, ab = inc.to_arrays(), batch.to_arrays()
     oi = {
         (ai.space_ids[s], ai.ap_ids[a]): c.tolist()
-        for s, a, c in zip(ai.pair_space, ai.pair_ap, ai.counts)
+        for s, a, c in zip(ai.pair_space, ai.pair_ap, ai.counts, strict=True)
     }
     ob = {
         (ab.space_ids[s], ab.ap_ids[a]): c.tolist()
-        for s, a, c in zip(ab.pair_space, ab.pair_ap, ab.counts)
+        for s, a, c in zip(ab.pair_space, ab.pair_ap, ab.counts, strict=True)
     }
     assert oi == ob
 

@@ -81,7 +81,7 @@ def test_logprob_encoding() -> None:
     row = s2["aps"]["b"]
     assert row[0] == 1 and len(row) == 1 + db.grid.n_bins
     expect = log_pmf(db.space("s2").counts["b"][None], EstimatorConfig())[0]
-    assert max(abs(q / 1000 - e) for q, e in zip(row[1:], expect)) < 1e-3
+    assert max(abs(q / 1000 - e) for q, e in zip(row[1:], expect, strict=True)) < 1e-3
 
 
 def test_restrict_to_spaces() -> None:

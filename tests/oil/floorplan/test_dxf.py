@@ -24,7 +24,10 @@ def office_doc(prefix: str = "", insunits: int = 6, scale: float = 1.0, stair: b
     doc.header["$INSUNITS"] = insunits
     msp = doc.modelspace()
     s = scale
-    L = lambda n: f"{prefix}{n}"
+
+    def L(n):
+        return f"{prefix}{n}"
+
     _rect(msp, 0, 5 * s, 20 * s, 7 * s, L("ROOMS"))
     _rect(msp, 0, 0, 8 * s, 5 * s, L("ROOMS"))
     _rect(msp, 8 * s, 0, 16 * s, 5 * s, L("ROOMS"))

@@ -29,7 +29,7 @@ from oil.floorplan.validation import (
     validate_and_repair,
 )
 
-E, I = PortalKind.EXPLICIT, PortalKind.IMPLICIT
+E, IMP = PortalKind.EXPLICIT, PortalKind.IMPLICIT
 
 
 def room(
@@ -127,13 +127,13 @@ def test_params_clamped_and_swapped():
     ps = (
         Portal("a", "b", E, edge_index=1, param=1.25),
         Portal("b", "a", E, edge_index=3, param=-0.5),
-        Portal("a", "b", I, edge_index=1, min_param=0.75, max_param=0.25),
-        Portal("b", "a", I, edge_index=3, min_param=0.25, max_param=0.75),
+        Portal("a", "b", IMP, edge_index=1, min_param=0.75, max_param=0.25),
+        Portal("b", "a", IMP, edge_index=3, min_param=0.25, max_param=0.75),
     )
     res = validate_and_repair(plan([room("a", 0, 3), room("b", 3, 6)], ps))
     out = {(p.source, p.kind): p for p in res.building.portals()}
     assert out[("a", E)].param == 1.0 and out[("b", E)].param == 0.0
-    assert (out[("a", I)].min_param, out[("a", I)].max_param) == (0.25, 0.75)
+    assert (out[("a", IMP)].min_param, out[("a", IMP)].max_param) == (0.25, 0.75)
     assert codes(res).count(("repaired", "param-clamped")) == 2
     assert ("repaired", "params-swapped") in codes(res)
     # after clamping, the doors are at (3, 4) and (3, 4): partners agree
@@ -176,7 +176,7 @@ def test_missing_partner_warned_or_synthesised():
     back = next(p for p in res.building.portals() if p.source == "b")
     assert back.kind is E and back.edge_index == 3 and back.param == pytest.approx(0.5)
     # an implicit segment is synthesised as a segment
-    imp = Portal("a", "b", I, edge_index=1, min_param=0.25, max_param=0.5)
+    imp = Portal("a", "b", IMP, edge_index=1, min_param=0.25, max_param=0.5)
     res = validate_and_repair(plan(spaces, (imp,)), synthesize_partners=True)
     back = next(p for p in res.building.portals() if p.source == "b")
     assert (back.edge_index, back.min_param, back.max_param) == (3, 0.5, 0.75)
@@ -190,7 +190,7 @@ def test_partner_kind_and_position_mismatch():
     ab, _ = door_pair()
     spaces = [room("a", 0, 3), room("b", 3, 6)]
     res = validate_and_repair(
-        plan(spaces, (ab, Portal("b", "a", I, edge_index=3, min_param=0, max_param=1)))
+        plan(spaces, (ab, Portal("b", "a", IMP, edge_index=3, min_param=0, max_param=1)))
     )
     assert res.issues("warning", "partner-kind-mismatch")
     far = Portal("b", "a", E, edge_index=3, param=0.9)  # 1.6 m from a's door

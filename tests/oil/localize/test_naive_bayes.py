@@ -53,7 +53,10 @@ def test_strength_matches_hand_computation() -> None:
 def test_detection_and_hybrid_match_hand_computation() -> None:
     db = _db()
     w, pr = 1.0, 0.5
-    det = lambda d, n: (d + w * pr) / (n + w)
+
+    def det(d, n):
+        return (d + w * pr) / (n + w)
+
     p = {  # p(J=1|l) for (space, ap)
         ("A", "x"): det(2, 2),
         ("A", "y"): det(1, 2),

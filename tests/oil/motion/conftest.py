@@ -15,7 +15,9 @@ def sim_data():
     recs = simulate_many(6, seed=7, duration_s=100.0)
     cfg = FeatureConfig()
     tables = [extract(r.log, cfg) for r in recs]
-    labels = [labels_at(r.sample_t, r.sample_labels, t.frame_t) for r, t in zip(recs, tables)]
+    labels = [
+        labels_at(r.sample_t, r.sample_labels, t.frame_t) for r, t in zip(recs, tables, strict=True)
+    ]
     return recs, tables, labels
 
 

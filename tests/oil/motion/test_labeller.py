@@ -99,7 +99,7 @@ def test_streaming_equals_batch_up_to_the_lag(sim_data):
     from oil.motion.features import FeatureConfig
 
     model = MotionLabeller(max_iterations=25, feature_config=FeatureConfig(log_relative=False))
-    model.fit([r.log for r in recs[:2]], [lab for lab in labels[:2]])
+    model.fit([r.log for r in recs[:2]], list(labels[:2]))
     log = recs[4].log.slice(0, 45).without("mag")
     batch = model.predict(log)
     lag = 6

@@ -96,7 +96,7 @@ def test_fresh_held_out_scans_do_not_depend_on_the_training_binds(small):
     rooms = len(fresh[0].space_names)
     assert len(fresh[0].test_rssi) == 2 * rooms * 2  # 2 binds per room, 2 of 4 scans each
     np.testing.assert_array_equal(np.bincount(fresh[0].test_space, minlength=rooms), 4)
-    for o, f in zip(own, fresh):  # the training binds are the same in both modes
+    for o, f in zip(own, fresh, strict=True):  # the training binds are the same in both modes
         np.testing.assert_array_equal(o.vectors, f.vectors)
         np.testing.assert_array_equal(o.train_rssi, f.train_rssi)
     with pytest.raises(ValueError, match="held_out"):

@@ -148,7 +148,7 @@ def test_server_decides_as_the_science_filter_with_local_binds(
         want = BindFilter(method="contrast", margin=cfg.margin, local_binds=k).examine(
             "1-A", own, nbrs, context
         )
-        want_st = dict(zip(own.ids, want.accepted.tolist()))
+        want_st = dict(zip(own.ids, want.accepted.tolist(), strict=True))
         stored = dict(
             s.execute(
                 select(BindRow.id, BindRow.status).where(BindRow.space_id == by_name["1-A"].id)
@@ -164,8 +164,8 @@ def test_server_decides_as_the_science_filter_with_local_binds(
         sql = organic.examine_space(s, space=by_name["1-A"], config=cfg)
         s.rollback()
     for got in (cached.decision, sql.decision):
-        assert dict(zip(got.ids, got.accepted.tolist())) == want_st
-        by_id = dict(zip(got.ids, got.scores.tolist()))
+        assert dict(zip(got.ids, got.accepted.tolist(), strict=True)) == want_st
+        by_id = dict(zip(got.ids, got.scores.tolist(), strict=True))
         np.testing.assert_allclose([by_id[i] for i in own.ids], want.scores, atol=1e-9)
 
 
