@@ -43,35 +43,19 @@ What becomes of a floor:
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import shapely
 from shapely.geometry import MultiPolygon, Polygon, shape
+from shapely.geometry.base import BaseGeometry
 
 from oil.floorplan.categories import categorize
 from oil.floorplan.model import Building, Floor, Portal, PortalKind, Space, SpaceCategory
-
-try:  # the shared import-result types (written by the floor-plan helper)
-    from oil.floorplan.validation import ImportResult, ValidationIssue
-except ImportError:  # pragma: no cover - fallback with the same shape until they land
-
-    @dataclass(frozen=True, slots=True)
-    class ValidationIssue:  # type: ignore[no-redef]
-        severity: str
-        code: str
-        message: str
-        space: str | None = None
-        field: str | None = None
-
-    @dataclass(frozen=True, slots=True)
-    class ImportResult:  # type: ignore[no-redef]
-        building: Building
-        report: tuple = ()
-
+from oil.floorplan.validation import ImportResult, Severity, ValidationIssue
 
 #: Generic unit names of the ILC mall (pinyin) → type code.
 UNIT_TYPES: Mapping[str, str] = {
@@ -100,8 +84,12 @@ WALK_TYPE = "CORR"
 
 
 def _issue(
-    severity: str, code: str, message: str, space: str | None = None, field_: str | None = None
-) -> Any:
+    severity: Severity,
+    code: str,
+    message: str,
+    space: str | None = None,
+    field_: str | None = None,
+) -> ValidationIssue:
     return ValidationIssue(severity=severity, code=code, message=message, space=space, field=field_)
 
 
@@ -219,24 +207,17 @@ def _transform(
     return fn, float(width), float(height), meta
 
 
-def build_mall_floor(
-    data: bytes | str | Mapping[str, Any],
-    *,
-    floor_name: str,
-    level: int,
-    width: float | None = None,
-    height: float | None = None,
-    elevation: float = 0.0,
-    options: MallOptions | None = None,
-) -> tuple[Floor, list[Any], dict[str, str]]:
-    """Convert one mall floor: the Floor, the report issues and frame metadata."""
-    opt = options or MallOptions()
-    doc = _parse(data)
+def _read_features(
+    doc: Mapping[str, Any],
+) -> tuple[list[BaseGeometry], list[tuple[int, Mapping[str, Any], Polygon]], list[Any]]:
+    """The floor outline's geometries, the unit polygons (feature index, properties,
+    polygon) and the issues of features skipped."""
     feats = doc.get("features")
     if not isinstance(feats, list):
         raise ValueError("mall floor plan: 'features' must be a list")  # noqa: TRY004
     report: list[Any] = []
-    outline_geoms, units = [], []
+    outline_geoms: list[BaseGeometry] = []
+    units: list[tuple[int, Mapping[str, Any], Polygon]] = []
     for k, ft in enumerate(feats):
         geom = ft.get("geometry") if isinstance(ft, Mapping) else None
         if not geom:
@@ -250,7 +231,7 @@ def build_mall_floor(
         props = ft.get("properties") or {}
         if g.geom_type == "MultiPolygon" or props.get("type") == "floor":
             outline_geoms.append(g)
-        elif g.geom_type == "Polygon":
+        elif isinstance(g, Polygon):
             units.append((k, props, g))
         else:
             report.append(
@@ -258,11 +239,18 @@ def build_mall_floor(
             )
     if not outline_geoms:
         raise ValueError("mall floor plan: no floor outline (MultiPolygon feature)")
-    outline_ll = shapely.make_valid(shapely.union_all(outline_geoms))
-    fn, width, height, meta = _transform(outline_ll, width, height)
-    outline = shapely.make_valid(shapely.transform(outline_ll, fn))
+    return outline_geoms, units, report
 
-    # --- units -------------------------------------------------------------------------
+
+def _unit_polygons(
+    units: list[tuple[int, Mapping[str, Any], Polygon]],
+    fn: Callable[[np.ndarray], np.ndarray],
+    floor_name: str,
+    opt: MallOptions,
+    report: list[Any],
+) -> tuple[list[Polygon], list[tuple[str, str]]]:
+    """Units in metres as simple counter-clockwise polygons with their (space name, type
+    code); names repeated on a floor get ``#n``, units under ``min_unit_area`` are dropped."""
     raw_names = [str(p.get("name") or p.get("display") or f"unit{k}").strip() for k, p, _ in units]
     counts: dict[str, int] = {}
     for n in raw_names:
@@ -286,9 +274,14 @@ def build_mall_floor(
             code = "STORE" if poly.area >= opt.store_area else "SHOP"
         unit_polys.append(poly)
         unit_spaces_meta.append((name, code))
-    unit_arr = np.array(unit_polys, dtype=object)
+    return unit_polys, unit_spaces_meta
 
-    # --- walkable area -----------------------------------------------------------------
+
+def _walkable(
+    outline: BaseGeometry, unit_arr: np.ndarray, opt: MallOptions, floor_name: str
+) -> tuple[list[Polygon], list[str]]:
+    """The walkable polygons (outline minus units, slivers removed), largest first, and
+    their space names."""
     units_union = shapely.union_all(unit_arr) if len(unit_arr) else Polygon()
     walk = shapely.difference(outline, units_union)
     if opt.sliver > 0:
@@ -297,127 +290,168 @@ def build_mall_floor(
     walk_polys = [p for p in _polygons(shapely.make_valid(walk)) if p.area >= opt.min_walk_area]
     walk_polys = sorted(walk_polys, key=lambda p: (-round(p.area, 3), p.centroid.x, p.centroid.y))
     walk_polys = [_ccw(p) for p in walk_polys]
-    walk_names = [f"{floor_name}/walk#{i + 1}" for i in range(len(walk_polys))]
+    return walk_polys, [f"{floor_name}/walk#{i + 1}" for i in range(len(walk_polys))]
 
-    # --- implicit portals unit <-> walk --------------------------------------------------
+
+def _walk_portals(
+    unit_polys: list[Polygon],
+    unit_names: list[str],
+    walk_polys: list[Polygon],
+    walk_names: list[str],
+    opt: MallOptions,
+) -> tuple[list[Portal], np.ndarray]:
+    """Implicit portals unit <-> walkable area along every stretch of a unit's contour
+    within ``tolerance`` of the walkable area, with the partner's position on the walkable
+    polygon's exterior (or none, once per pair, on a hole ring). Also which units got one."""
     owner, eidx, segs = _contour_edges(unit_polys)
-    lines = shapely.linestrings(segs)
+    lines = cast(np.ndarray, shapely.linestrings(segs))
     walk_buf = np.array([p.buffer(opt.tolerance) for p in walk_polys], dtype=object)
     portals: list[Portal] = []
     connected = np.zeros(len(unit_polys), dtype=bool)
-    categories = [categorize(c, MALL_CATEGORIES) for _, c in unit_spaces_meta]
-    if len(walk_polys) and len(lines):
-        tree = shapely.STRtree(walk_buf)
-        li, wi = tree.query(lines, predicate="intersects")
-        order = np.lexsort((wi, li))
-        li, wi = li[order], wi[order]
-        inter = shapely.intersection(lines[li], walk_buf[wi])
-        rows, t0, t1 = _stretches(inter, segs[li], opt.min_portal)
-        seg_rows = li[rows]
-        w_of = wi[rows]
-        # partner positions on the walkable polygons' exterior contours
-        wown, widx, wsegs = _contour_edges(walk_polys)
-        a = segs[seg_rows, 0] + (segs[seg_rows, 1] - segs[seg_rows, 0]) * t0[:, None]
-        b = segs[seg_rows, 0] + (segs[seg_rows, 1] - segs[seg_rows, 0]) * t1[:, None]
-        mid = shapely.points((a + b) / 2)
-        wlines = shapely.linestrings(wsegs)
-        wtree = shapely.STRtree(wlines)
-        near_w = np.full(len(mid), -1)
-        if len(mid):
-            qi, qj = wtree.query_nearest(
-                mid, max_distance=2 * opt.tolerance + opt.sliver, all_matches=False
+    if not (len(walk_polys) and len(lines)):
+        return portals, connected
+    tree = shapely.STRtree(walk_buf)
+    li, wi = tree.query(lines, predicate="intersects")
+    order = np.lexsort((wi, li))
+    li, wi = li[order], wi[order]
+    inter = cast(np.ndarray, shapely.intersection(lines[li], walk_buf[wi]))
+    rows, t0, t1 = _stretches(inter, segs[li], opt.min_portal)
+    seg_rows = li[rows]
+    w_of = wi[rows]
+    # partner positions on the walkable polygons' exterior contours
+    wown, widx, wsegs = _contour_edges(walk_polys)
+    a = segs[seg_rows, 0] + (segs[seg_rows, 1] - segs[seg_rows, 0]) * t0[:, None]
+    b = segs[seg_rows, 0] + (segs[seg_rows, 1] - segs[seg_rows, 0]) * t1[:, None]
+    mid = shapely.points((a + b) / 2)
+    wtree = shapely.STRtree(cast(np.ndarray, shapely.linestrings(wsegs)))
+    near_w = np.full(len(mid), -1)
+    if len(mid):
+        qi, qj = wtree.query_nearest(
+            mid, max_distance=2 * opt.tolerance + opt.sliver, all_matches=False
+        )
+        near_w[qi] = qj
+    positionless: set[tuple[str, str]] = set()
+    for r in range(len(seg_rows)):
+        u = int(owner[seg_rows[r]])
+        w = int(w_of[r])
+        uname, wname = unit_names[u], walk_names[w]
+        connected[u] = True
+        portals.append(
+            Portal(
+                uname,
+                wname,
+                PortalKind.IMPLICIT,
+                edge_index=int(eidx[seg_rows[r]]),
+                min_param=float(t0[r]),
+                max_param=float(t1[r]),
             )
-            near_w[qi] = qj
-        positionless: set[tuple[str, str]] = set()
-        for r in range(len(seg_rows)):
-            u = int(owner[seg_rows[r]])
-            w = int(w_of[r])
-            uname = unit_spaces_meta[u][0]
-            wname = walk_names[w]
-            connected[u] = True
+        )
+        j = near_w[r]
+        if j >= 0 and wown[j] == w:
+            s = wsegs[j : j + 1]
+            pa, pb = _params(s, a[r : r + 1])[0], _params(s, b[r : r + 1])[0]
             portals.append(
                 Portal(
-                    uname,
                     wname,
+                    uname,
                     PortalKind.IMPLICIT,
-                    edge_index=int(eidx[seg_rows[r]]),
-                    min_param=float(t0[r]),
-                    max_param=float(t1[r]),
+                    edge_index=int(widx[j]),
+                    min_param=float(min(pa, pb)),
+                    max_param=float(max(pa, pb)),
                 )
             )
-            j = near_w[r]
-            if j >= 0 and wown[j] == w:
-                s = wsegs[j : j + 1]
-                pa, pb = _params(s, a[r : r + 1])[0], _params(s, b[r : r + 1])[0]
-                portals.append(
-                    Portal(
-                        wname,
-                        uname,
-                        PortalKind.IMPLICIT,
-                        edge_index=int(widx[j]),
-                        min_param=float(min(pa, pb)),
-                        max_param=float(max(pa, pb)),
-                    )
-                )
-            elif (wname, uname) not in positionless:  # on a hole ring: one, without position
-                positionless.add((wname, uname))
-                portals.append(Portal(wname, uname, PortalKind.IMPLICIT))
+        elif (wname, uname) not in positionless:  # on a hole ring: one, without position
+            positionless.add((wname, uname))
+            portals.append(Portal(wname, uname, PortalKind.IMPLICIT))
+    return portals, connected
 
-    # --- back rooms: doors to a neighbouring connected unit -----------------------------
-    accessible = np.array([c.accessible for c in categories], dtype=bool)
+
+def _back_room_doors(
+    unit_polys: list[Polygon],
+    unit_names: list[str],
+    accessible: np.ndarray,
+    connected: np.ndarray,
+    opt: MallOptions,
+) -> list[Portal]:
+    """Doors from accessible units without a walkable boundary (back rooms) to a
+    neighbouring connected unit, the longest shared wall first, repeated until no unit
+    gains a door; ``connected`` is updated in place."""
+    unit_arr = np.array(unit_polys, dtype=object)
     todo = accessible & ~connected
-    if todo.any():
-        utree = shapely.STRtree(unit_arr)
-        bi, bj = utree.query(shapely.buffer(unit_arr[todo], opt.tolerance), predicate="intersects")
-        src = np.flatnonzero(todo)[bi]
-        keep = (src != bj) & accessible[bj]
-        src, bj = src[keep], bj[keep]
-        shared = shapely.intersection(
-            shapely.get_exterior_ring(unit_arr[src]), shapely.buffer(unit_arr[bj], opt.tolerance)
-        )
-        shared_len = shapely.length(shared)
-        good = shared_len >= opt.min_portal
-        src, bj, shared, shared_len = src[good], bj[good], shared[good], shared_len[good]
-        overlap = shapely.area(shapely.intersection(unit_arr[src], unit_arr[bj]))
-        nested = overlap >= 0.5 * shapely.area(unit_arr[src])
-        changed = True
-        while changed and todo.any():
-            changed = False
-            cand = todo[src] & connected[bj]
-            if not cand.any():
-                break
-            for u in np.unique(src[cand]):
-                m = np.flatnonzero(cand & (src == u))
-                best = m[np.lexsort((bj[m], -shared_len[m]))[0]]
-                v = int(bj[best])
-                un, vn = unit_spaces_meta[u][0], unit_spaces_meta[v][0]
-                if nested[best]:
-                    # a unit drawn inside another (a seating area in a shop): its door is on
-                    # its own contour, facing the container's inside, where the container's
-                    # contour has no position for the partner
-                    eu, pu = _door_inside(unit_polys[u], unit_polys[v])
-                    portals.append(Portal(un, vn, PortalKind.EXPLICIT, edge_index=eu, param=pu))
-                    portals.append(Portal(vn, un, PortalKind.EXPLICIT))
-                else:
-                    door = _door_on(unit_polys[u], unit_polys[v], shared[best])
-                    if door is None:
-                        continue
-                    (eu, pu), (ev, pv) = door
-                    portals.append(Portal(un, vn, PortalKind.EXPLICIT, edge_index=eu, param=pu))
-                    portals.append(Portal(vn, un, PortalKind.EXPLICIT, edge_index=ev, param=pv))
-                connected[u] = True
-                todo[u] = False
-                changed = True
-    for u in np.flatnonzero(accessible & ~connected):
-        report.append(
-            _issue(
-                "warning",
-                "unit_unreachable",
-                "unit has no boundary on the walkable area nor a wall with a connected unit",
-                space=unit_spaces_meta[u][0],
+    portals: list[Portal] = []
+    if not todo.any():
+        return portals
+    utree = shapely.STRtree(unit_arr)
+    bi, bj = utree.query(shapely.buffer(unit_arr[todo], opt.tolerance), predicate="intersects")
+    src = np.flatnonzero(todo)[bi]
+    keep = (src != bj) & accessible[bj]
+    src, bj = src[keep], bj[keep]
+    shared = shapely.intersection(
+        shapely.get_exterior_ring(unit_arr[src]), shapely.buffer(unit_arr[bj], opt.tolerance)
+    )
+    shared_len = shapely.length(shared)
+    good = shared_len >= opt.min_portal
+    src, bj, shared, shared_len = src[good], bj[good], shared[good], shared_len[good]
+    overlap = shapely.area(shapely.intersection(unit_arr[src], unit_arr[bj]))
+    nested = overlap >= 0.5 * shapely.area(unit_arr[src])
+    changed = True
+    while changed and todo.any():
+        changed = False
+        cand = todo[src] & connected[bj]
+        if not cand.any():
+            break
+        for u in np.unique(src[cand]):
+            m = np.flatnonzero(cand & (src == u))
+            best = m[np.lexsort((bj[m], -shared_len[m]))[0]]
+            door = _door_between(
+                unit_polys, unit_names, int(u), int(bj[best]), shared[best], bool(nested[best])
             )
-        )
+            if door is None:
+                continue
+            portals.extend(door)
+            connected[u] = True
+            todo[u] = False
+            changed = True
+    return portals
 
+
+def _door_between(
+    unit_polys: list[Polygon],
+    unit_names: list[str],
+    u: int,
+    v: int,
+    shared: BaseGeometry,
+    nested: bool,
+) -> tuple[Portal, Portal] | None:
+    """The explicit door pair from unit ``u`` to unit ``v`` on their shared wall, or None."""
+    un, vn = unit_names[u], unit_names[v]
+    if nested:
+        # a unit drawn inside another (a seating area in a shop): its door is on its own
+        # contour, facing the container's inside, where the container's contour has no
+        # position for the partner
+        eu, pu = _door_inside(unit_polys[u], unit_polys[v])
+        return (
+            Portal(un, vn, PortalKind.EXPLICIT, edge_index=eu, param=pu),
+            Portal(vn, un, PortalKind.EXPLICIT),
+        )
+    door = _door_on(unit_polys[u], unit_polys[v], shared)
+    if door is None:
+        return None
+    (eu, pu), (ev, pv) = door
+    return (
+        Portal(un, vn, PortalKind.EXPLICIT, edge_index=eu, param=pu),
+        Portal(vn, un, PortalKind.EXPLICIT, edge_index=ev, param=pv),
+    )
+
+
+def _mall_spaces(
+    walk_polys: list[Polygon],
+    walk_names: list[str],
+    unit_polys: list[Polygon],
+    unit_spaces_meta: list[tuple[str, str]],
+    categories: list[SpaceCategory],
+) -> list[Space]:
+    """Walkable spaces, then units, each with a centroid inside its polygon."""
     spaces: list[Space] = []
     for p, wn in zip(walk_polys, walk_names, strict=True):
         c = p.representative_point() if not p.contains(p.centroid) else p.centroid
@@ -429,6 +463,43 @@ def build_mall_floor(
     for p, (un, code), cat in zip(unit_polys, unit_spaces_meta, categories, strict=True):
         c = p.centroid if p.contains(p.centroid) else p.representative_point()
         spaces.append(Space(un, code, cat, (float(c.x), float(c.y)), p))
+    return spaces
+
+
+def build_mall_floor(
+    data: bytes | str | Mapping[str, Any],
+    *,
+    floor_name: str,
+    level: int,
+    width: float | None = None,
+    height: float | None = None,
+    elevation: float = 0.0,
+    options: MallOptions | None = None,
+) -> tuple[Floor, list[Any], dict[str, str]]:
+    """Convert one mall floor: the Floor, the report issues and frame metadata."""
+    opt = options or MallOptions()
+    outline_geoms, units, report = _read_features(_parse(data))
+    outline_ll = shapely.make_valid(shapely.union_all(outline_geoms))
+    fn, width, height, meta = _transform(outline_ll, width, height)
+    outline = shapely.make_valid(shapely.transform(outline_ll, fn))
+    unit_polys, unit_spaces_meta = _unit_polygons(units, fn, floor_name, opt, report)
+    unit_names = [n for n, _ in unit_spaces_meta]
+    unit_arr = np.array(unit_polys, dtype=object)
+    walk_polys, walk_names = _walkable(outline, unit_arr, opt, floor_name)
+    portals, connected = _walk_portals(unit_polys, unit_names, walk_polys, walk_names, opt)
+    categories = [categorize(c, MALL_CATEGORIES) for _, c in unit_spaces_meta]
+    accessible = np.array([c.accessible for c in categories], dtype=bool)
+    portals += _back_room_doors(unit_polys, unit_names, accessible, connected, opt)
+    for u in np.flatnonzero(accessible & ~connected):
+        report.append(
+            _issue(
+                "warning",
+                "unit_unreachable",
+                "unit has no boundary on the walkable area nor a wall with a connected unit",
+                space=unit_names[u],
+            )
+        )
+    spaces = _mall_spaces(walk_polys, walk_names, unit_polys, unit_spaces_meta, categories)
     if len(walk_polys) > 1:
         report.append(
             _issue(
@@ -525,7 +596,9 @@ def load_mall_site(
     )
     if not dirs:
         raise ValueError(f"no floor sub-folder with geojson_map.json in {root}")
-    floors, report, meta = [], [], {"format": "mall", "source": str(root)}
+    floors: list[Floor] = []
+    report: list[ValidationIssue] = []
+    meta = {"format": "mall", "source": str(root)}
     for d in dirs:
         width = height = None
         info = d / "floor_info.json"
