@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from cli.admin_organic import reclassify as _reclassify
 from cli.serve import migrate_or_fail, settings_for
 
 
@@ -66,7 +67,6 @@ def revoke_tokens_cmd(name: str, database_url: str | None) -> None:
     click.echo(f"revoked {n} token(s) of {name!r}")
 
 
-# Issue 5: re-run the erroneous-bind filter over a building (cli/admin_organic.py).
-from cli.admin_organic import reclassify as _reclassify
-
+# Re-run the erroneous-bind filter over a building (its own module: it needs the server's
+# organic pipeline).
 admin.add_command(_reclassify)

@@ -13,24 +13,14 @@ from typing import Any
 
 import click
 
-# name -> "module:attribute", or a nested mapping for a command group.
+# name -> "module:attribute" of a command or command group (one module per group), or a
+# nested mapping for a group whose commands live in several modules.
 COMMANDS: dict[str, Any] = {
     "serve": "cli.serve:serve",
     "admin": "cli.admin:admin",
     "import-floorplan": "cli.floorplan:import_floorplan",
-    "sim": {
-        "_help": "Simulators: buildings, organic deployments, IMU signals.",
-        "building": "cli.sim_building:building",
-        "organic": "cli.organic:sim_organic",
-        "imu": "cli.motion:sim_imu",
-    },
-    "eval": {
-        "_help": "Evaluations on real and simulated data (each with --json).",
-        "uji": "cli.eval_uji:uji",
-        "devices": "cli.eval_uji:devices",
-        "calibration": "cli.eval_calibration:calibration",
-        "organic": "cli.organic:eval_organic",
-    },
+    "sim": "cli.sim:sim",
+    "eval": "cli.eval:eval_",
     "routes": "cli.routes:routes",
     "motion": "cli.motion:motion",
     "organic": "cli.organic:organic",

@@ -1,11 +1,13 @@
-"""``oil motion train|eval|ablation|kfold`` and ``oil sim imu`` (thesis chapter 6)."""
+"""``oil motion train|eval|ablation|kfold`` (thesis chapter 6); ``oil sim imu`` is in
+:mod:`cli.sim`."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
+
+from cli.options import json_option, png_option, seed_option, write_json
 
 SOURCES = ("--hapt FILE", "--logs DIR", "--sim N")
 
@@ -46,7 +48,7 @@ def _items(
             items = ev.sim_items(sim, seed, duration)
             kind = "sim"
         else:
-            if not logs.is_dir():
+            if logs is None or not logs.is_dir():
                 raise click.UsageError(f"--logs {logs}: not a directory")
             if any(logs.glob("*.csv")):
                 items = ev.csv_items(logs)
@@ -66,7 +68,7 @@ def _source_options(f):
     f = click.option(
         "--duration", default=180.0, show_default=True, help="Seconds per simulated log (--sim)."
     )(f)
-    f = click.option("--seed", default=0, show_default=True, help="Simulation seed (--sim).")(f)
+    f = seed_option(help="Simulation seed (--sim).")(f)
     f = click.option("--floors", help="Mall floors to use, e.g. B1,F1 (--logs with traces).")(f)
     f = click.option("--people", help="HAPT people, e.g. 1-18 or 19-24,3.")(f)
     f = click.option("--sim", type=int, help="Use N simulated logs.")(f)
@@ -105,12 +107,6 @@ def _params(c1: float, c2: float, max_iterations: int, feature_set: str) -> dict
         "max_iterations": max_iterations,
         "feature_config": FeatureConfig(feature_set=feature_set),
     }
-
-
-def _write_json(path: Path | None, data: dict) -> None:
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(data, indent=1, default=float))
 
 
 def _summary(r: dict) -> str:
@@ -154,10 +150,10 @@ def train(
     required=True,
 )
 @_source_options
-@click.option("--json", "json_out", type=click.Path(path_type=Path), help="Write results here.")
-@click.option("--png", type=click.Path(path_type=Path), help="Directory for the confusion PNG.")
+@json_option()
+@png_option(help="Directory for the confusion PNG.")
 @click.option("--turns", is_flag=True, help="Mall traces: turn detection (> 45°).")
-def eval_(model_path, hapt, logs, sim, people, floors, seed, duration, json_out, png, turns):
+def eval_(model_path, hapt, logs, sim, people, floors, seed, duration, json_out, png_dir, turns):
     """Score a saved labeller: per-class P/R/F with and without ±2-frame compensation."""
     from oil.eval import motion as ev
     from oil.motion.labeller import MotionLabeller
@@ -189,11 +185,11 @@ def eval_(model_path, hapt, logs, sim, people, floors, seed, duration, json_out,
             f"{td['wrong_direction']} wrong side, {td['missed']} missed, "
             f"{td['false_alarms_per_min']:.2f} false alarms/min"
         )
-    if png is not None:
-        png.mkdir(parents=True, exist_ok=True)
-        ev.plot_confusion(r, png / f"motion_confusion_{kind}.png")
-        click.echo(f"wrote {png / f'motion_confusion_{kind}.png'}")
-    _write_json(json_out, r)
+    if png_dir is not None:
+        png_dir.mkdir(parents=True, exist_ok=True)
+        ev.plot_confusion(r, png_dir / f"motion_confusion_{kind}.png")
+        click.echo(f"wrote {png_dir / f'motion_confusion_{kind}.png'}")
+    write_json(json_out, r)
 
 
 @motion.command()
@@ -201,8 +197,8 @@ def eval_(model_path, hapt, logs, sim, people, floors, seed, duration, json_out,
 @_model_options
 @click.option("--test-people", help="HAPT people to test on (train on --people).")
 @click.option("--test-sim", type=int, default=0, help="Simulated test logs (with --sim).")
-@click.option("--json", "json_out", type=click.Path(path_type=Path))
-@click.option("--png", type=click.Path(path_type=Path))
+@json_option()
+@png_option()
 def ablation(
     hapt,
     logs,
@@ -218,7 +214,7 @@ def ablation(
     test_people,
     test_sim,
     json_out,
-    png,
+    png_dir,
 ):
     """Figure 6-5: short-only vs long-only vs all feature windows (trains three models)."""
     from oil.eval import motion as ev
@@ -243,17 +239,17 @@ def ablation(
             f"{mode:5s}: F compensated {v['f_compensated']:.3f}, uncompensated "
             f"{v['f_uncompensated']:.3f}, macro {v['f_macro']:.3f}"
         )
-    if png is not None:
-        png.mkdir(parents=True, exist_ok=True)
-        ev.plot_ablation(ab, png / f"motion_windows_{kind}.png")
-    _write_json(json_out, {"source": kind, **ab})
+    if png_dir is not None:
+        png_dir.mkdir(parents=True, exist_ok=True)
+        ev.plot_ablation(ab, png_dir / f"motion_windows_{kind}.png")
+    write_json(json_out, {"source": kind, **ab})
 
 
 @motion.command()
 @_source_options
 @_model_options
 @click.option("--folds", default=4, show_default=True)
-@click.option("--json", "json_out", type=click.Path(path_type=Path))
+@json_option()
 def kfold(
     hapt,
     logs,
@@ -282,55 +278,4 @@ def kfold(
             f"  test {','.join(f['test_groups'])}: F comp. {f['f_compensated']:.3f}, "
             f"uncomp. {f['f_uncompensated']:.3f}, macro {f['f_macro']:.3f}"
         )
-    _write_json(json_out, {"source": kind, **r})
-
-
-@click.command("imu")
-@click.option("--seed", default=0, show_default=True)
-@click.option("--out", type=click.Path(path_type=Path), required=True, help="Output directory.")
-@click.option("--n", "n_logs", default=10, show_default=True, help="Number of logs.")
-@click.option("--duration", default=180.0, show_default=True, help="Seconds per log.")
-@click.option(
-    "--compare/--no-compare",
-    default=True,
-    show_default=True,
-    help="Compare signal statistics with HAPT and the mall traces if present.",
-)
-@click.option("--json", "json_out", type=click.Path(path_type=Path))
-def sim_imu(seed, out, n_logs, duration, compare, json_out):
-    """Simulate IMU logs (acc, gyro, mag, baro) with motion labels for the full vocabulary."""
-    import numpy as np
-
-    from oil.datasets import hapt_file, ilc_site
-    from oil.motion.labels import write_intervals
-    from oil.motion.sensor_log import write_csv
-    from oil.sim.imu import simulate_many, statistics
-
-    if n_logs < 1 or duration <= 10:
-        raise click.UsageError("--n must be >= 1 and --duration > 10 s")
-    out.mkdir(parents=True, exist_ok=True)
-    recs = simulate_many(n_logs, seed, duration)
-    for i, r in enumerate(recs):
-        write_csv(r.log, out / f"sim-{i:03d}.csv")
-        write_intervals(list(r.segments), out / f"sim-{i:03d}.labels.csv")
-    click.echo(f"wrote {n_logs} logs to {out}")
-    stats = {"sim": statistics([r.log for r in recs], [r.sample_labels for r in recs])}
-    if compare:
-        if hapt_file().exists():
-            from oil.motion.readers import read_hapt
-
-            h = read_hapt(hapt_file())
-            stats["hapt"] = statistics([r.log for r in h], [r.sample_labels for r in h])
-        if ilc_site().exists():
-            from oil.motion.readers import iter_ilc
-
-            logs = [lg for _, lg in iter_ilc(ilc_site())]
-            stats["ilc"] = statistics(
-                logs, [np.full(len(lg.acc.t), "Walking,Straight,Flat", dtype=object) for lg in logs]
-            )
-    keys = ("step_hz", "walk_acc_std", "rest_acc_std", "rest_gyro_std_deg")
-    click.echo(f"{'':6s}" + "".join(f"{k:>20s}" for k in keys))
-    for name, s in stats.items():
-        vals = "".join(f"{s[k]:20.3f}" if s[k] is not None else f"{'-':>20s}" for k in keys)
-        click.echo(f"{name:6s}{vals}")
-    _write_json(json_out, stats)
+    write_json(json_out, {"source": kind, **r})

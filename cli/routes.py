@@ -7,7 +7,7 @@ import contextlib
 import json
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import click
 
@@ -74,7 +74,7 @@ def fetch_building(client: Any, name: str) -> tuple[Any, Any]:
     serves no portals, so the network is read, not rebuilt."""
     from urllib.parse import quote
 
-    from shapely.geometry import shape
+    from shapely.geometry import Polygon, shape
 
     from oil.floorplan.model import Building, Floor, Space, SpaceCategory
     from oil.routes.network import RouteNetwork
@@ -88,7 +88,7 @@ def fetch_building(client: Any, name: str) -> tuple[Any, Any]:
         for feat in doc.get("features", []):
             p = feat["properties"]
             geom = feat.get("geometry") or {}
-            poly = shape(geom) if geom.get("type") == "Polygon" else None
+            poly = cast(Polygon, shape(geom)) if geom.get("type") == "Polygon" else None
             spaces.append(
                 Space(
                     p["name"],
@@ -228,6 +228,7 @@ def build(
             building, net = fetch_building(client, building_name)
         build_s = float(net.metadata.get("build_s") or 0.0)
     else:
+        assert file is not None  # one of FILE and --building, checked above
         res = load_building(
             file, units=units, rooms_layer=rooms_layer, floor_separator=floor_separator
         )

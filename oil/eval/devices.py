@@ -254,7 +254,7 @@ def run(
     max_pairs: int | None = 40,
     kernel_widths: tuple[float, ...] = KERNEL_WIDTHS,
     max_test: int = 300,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> dict[str, Any]:
     """Evaluate up to ``max_pairs`` ordered cross-device pairs (most co-located spaces first)
     plus the same-device reference of every training device involved."""
@@ -285,7 +285,7 @@ def run_pairs(
     *,
     kernel_widths: tuple[float, ...] = KERNEL_WIDTHS,
     max_test: int = 300,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> dict[str, Any]:
     results = []
     for t, s, shared in pairs:

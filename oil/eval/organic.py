@@ -365,7 +365,7 @@ def accuracy_sweep(
     seed: int = 0,
     n_test: int | None = 1000,
     localizer: str = "thesis",
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
     relabel: bool = False,
 ) -> list[dict]:
     """Fig. 3-8: accuracy against p_e for no filter, the clustering/contrast filter and an
@@ -419,7 +419,7 @@ def filter_comparison(
     filters: dict[str, BindFilter],
     seed: int = 0,
     n_checkpoints: int = 20,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> dict[str, dict]:
     """Fig. 3-7: precision/recall over rounds and at the end, for each named filter, on the
     same stream."""

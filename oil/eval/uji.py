@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import gzip
 import io
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -557,7 +559,8 @@ def evaluate(
     """Train on ``train`` (one bind per group), localize ``test``; the metrics dict.
 
     ``calibrate`` (default: on for ``oil`` and ``hierarchical``, off otherwise) puts every
-    phone model's readings on a common scale first (:func:`calibrate_devices`). ``self_calibrate`` (True or a dict of
+    phone model's readings on a common scale first (:func:`calibrate_devices`).
+    ``self_calibrate`` (True or a dict of
     :class:`~oil.localize.self_calibration.SelfCalibration` parameters; not for the k-NN
     baselines) lets every test phone calibrate itself on its own unlabelled scans, causally
     (:func:`run_localizer`). ``stream_window`` / ``stream_stay``: the causal per-phone floor
@@ -661,4 +664,141 @@ def calibrate_unknown(
         "rejected_outside": float(np.mean(ev_out < thr)),
         "n_inside": len(inside),
         "n_outside": len(outside),
+    }
+
+
+@dataclass(frozen=True, slots=True)
+class UjiEvalConfig:
+    """Options of one localization evaluation on UJIIndoorLoc (``oil eval uji``).
+
+    Parameters
+    ----------
+    method : str, default="oil"
+        One of :data:`METHODS` (:func:`make_localizer`, or a k-NN baseline).
+    split : {"user", "phone", "time"}, default="user"
+        Held-out split of the training file when no test file is given (:func:`split`).
+    test_fraction : float, default=0.25
+        Share of the scans held out by the split.
+    seed : int, default=0
+        Seed of the split and of the ``max_test`` subset.
+    calibrate : bool or None, default=None
+        Per-phone-model RSSI offsets (None: on for ``oil`` and ``hierarchical``).
+    estimator, kernel_width, features, alpha, m_weight, rssi_offsets : default=None
+        Localizer options (None: the method's default); not for the k-NN baselines.
+    stream_window : float or None, default=None
+        Seconds: each test phone is a causal stream with a floor prior.
+    stream_stay : float, default=0.5
+        Prior mass on the previous scan's floor (with ``stream_window``).
+    self_calibrate : bool, default=False
+        Each test phone calibrates its RSSI offset on its own unlabelled scans.
+    max_test : int or None, default=None
+        Localize only this many test scans (random).
+
+    Examples
+    --------
+    >>> UjiEvalConfig(kernel_width=4.0).localizer_options()
+    {'kernel_width': 4.0}
+    >>> UjiEvalConfig(method="knn", alpha=0.5)
+    Traceback (most recent call last):
+    ...
+    ValueError: estimator/kernel_width/features/alpha/m_weight/rssi_offsets do not apply to knn
+    """
+
+    method: str = "oil"
+    split: str = "user"
+    test_fraction: float = 0.25
+    seed: int = 0
+    calibrate: bool | None = None
+    estimator: str | None = None
+    kernel_width: float | None = None
+    features: str | None = None
+    alpha: float | None = None
+    m_weight: float | None = None
+    rssi_offsets: tuple[float, ...] | None = None
+    stream_window: float | None = None
+    stream_stay: float = 0.5
+    self_calibrate: bool = False
+    max_test: int | None = None
+
+    def __post_init__(self) -> None:
+        knn = self.method.startswith("knn")
+        if knn and self.localizer_options():
+            raise ValueError(
+                "estimator/kernel_width/features/alpha/m_weight/rssi_offsets do not apply to knn"
+            )
+        if knn and self.self_calibrate:
+            raise ValueError("self_calibrate does not apply to knn")
+        if knn and self.stream_window is not None:
+            raise ValueError("stream_window does not apply to knn")
+
+    def localizer_options(self) -> dict[str, Any]:
+        """The localizer options given (None = the method's default, left out)."""
+        opts = {
+            "estimator": self.estimator,
+            "kernel_width": self.kernel_width,
+            "features": self.features,
+            "alpha": self.alpha,
+            "m_weight": self.m_weight,
+            "rssi_offsets": self.rssi_offsets,
+        }
+        return {k: v for k, v in opts.items() if v is not None}
+
+    def evaluate_options(self) -> dict[str, Any]:
+        """Keyword arguments of :func:`evaluate` beyond the method and calibration."""
+        opts: dict[str, Any] = dict(self.localizer_options())
+        if self.self_calibrate:
+            opts["self_calibrate"] = True
+        if self.stream_window is not None:
+            opts.update(stream_window=self.stream_window, stream_stay=self.stream_stay)
+        return opts
+
+
+def uji_protocol(
+    cfg: UjiEvalConfig,
+    data: UJIData,
+    test: UJIData | None = None,
+    *,
+    data_name: str = "the training file",
+    test_name: str | None = None,
+) -> tuple[UJIData, UJIData, str]:
+    """``(train, test, protocol)``: ``data`` against ``test``, or ``cfg.split``'s held-out
+    part of ``data``; at most ``cfg.max_test`` test scans (seeded random subset)."""
+    if test is not None:
+        train, protocol = data, f"test file {test_name}"
+    else:
+        tr, te = split(data, cfg.split, test_fraction=cfg.test_fraction, seed=cfg.seed)
+        train, test = data.subset(tr), data.subset(te)
+        protocol = (
+            f"held-out {cfg.split} split of {data_name} "
+            f"(fraction {cfg.test_fraction}, seed {cfg.seed})"
+        )
+    if cfg.max_test is not None and cfg.max_test < len(test):
+        rng = np.random.default_rng(cfg.seed)
+        test = test.subset(np.sort(rng.choice(len(test), cfg.max_test, replace=False)))
+    return train, test, protocol
+
+
+def evaluate_uji(
+    cfg: UjiEvalConfig,
+    train: UJIData,
+    test: UJIData,
+    *,
+    protocol: str = "",
+    progress: Callable[[int], object] | None = None,
+) -> dict[str, Any]:
+    """:func:`evaluate` under ``cfg``: the metrics with the protocol and options used."""
+    res = evaluate(
+        train,
+        test,
+        method=cfg.method,
+        calibrate=cfg.calibrate,
+        progress=progress,
+        **cfg.evaluate_options(),
+    )
+    return {
+        "protocol": protocol,
+        "method": cfg.method,
+        "options": cfg.localizer_options(),
+        "self_calibrate": cfg.self_calibrate,
+        **res,
     }

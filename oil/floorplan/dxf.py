@@ -29,9 +29,10 @@ Floors and vertical portals: one file per floor (:func:`load_dxf_floors`, floors
 the level given with each file), or one file whose layers carry a floor prefix
 ``{floor}{floor_separator}`` (e.g. ``L1$ROOMS``, ``L2$DOORS`` with ``floor_separator="$"``;
 DXF forbids ``:`` in layer names; floors ordered naturally by name, or by ``floor_order``).
-Stairs (type ``STAIR``) and lifts (``ELEV``) on consecutive floors whose outlines overlap by at least half the smaller area are joined by vertical
-portal pairs (UP/DOWN); a lift's landings chain floor to floor, and the route builder lets
-one shaft serve every floor it stops at.
+Stairs (type ``STAIR``) and lifts (``ELEV``) on consecutive floors whose outlines overlap by
+at least half the smaller area are joined by vertical portal pairs (UP/DOWN); a lift's
+landings chain floor to floor, and the route builder lets one shaft serve every floor it
+stops at.
 
 Units: ``units`` when given (name or metres per unit), else the header's ``$INSUNITS``
 (unitless → metres, reported).

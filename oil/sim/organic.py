@@ -17,6 +17,7 @@ import random
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 import numpy as np
 
@@ -494,3 +495,51 @@ def simulated_organic_binds(
         test_space=test_space,
         ap_ids=rf.ap_ids,
     )
+
+
+def simulate_deployment(
+    *,
+    seed: int = 0,
+    floors: int = 3,
+    rooms_per_side: int = 8,
+    n_users: int = 12,
+    steps: int = 300,
+    p_error: float = 0.1,
+    method: str = "contrast",
+    progress: Callable[[int], object] | None = None,
+) -> dict[str, Any]:
+    """An organic deployment on a simulated office building, in process (chapter 3).
+
+    ``n_users`` users (the thesis's devices, a share ``p_error`` of their binds erroneous)
+    walk and bind for ``steps`` rounds into an :class:`InProcessSink` filtering with
+    ``method``. Returns the counts of binds, erroneous, rejected and walked-away binds,
+    the filter's precision and recall, the Voronoi coverage per floor and the users per role.
+    """
+    from oil.eval.organic import precision_recall
+    from oil.organic.bind_filter import BindFilter
+    from oil.sim.building import generate_office_building
+    from oil.sim.devices import THESIS_DEVICES
+    from oil.sim.rf import RFModel, place_access_points
+    from oil.sim.users import make_users
+
+    rng = np.random.default_rng(seed)
+    b = generate_office_building(seed, floors=floors, rooms_per_side=rooms_per_side)
+    rf = RFModel(b, place_access_points(b, seed=seed), seed=seed)
+    users = make_users(n_users, THESIS_DEVICES, rng, p_error=p_error)
+    sim = OrganicSimulation(b, rf, users, seed=seed)
+    sink = InProcessSink(b, BindFilter(method=method))
+    log = sim.run(sink, steps, progress=progress)
+    err = np.array([x["erroneous"] for x in log], dtype=bool)
+    rej = np.array([sink.store.status(x["bind_id"]) == "rejected" for x in log], dtype=bool)
+    p, r = precision_recall(rej, err)
+    return {
+        "binds": len(log),
+        "erroneous": int(err.sum()),
+        "rejected": int(rej.sum()),
+        "walked_away": int(sum(x["walked_away"] for x in log)),
+        "precision": p,
+        "recall": r,
+        "method": method,
+        "coverage": {f: v.coverage for f, v in sink.floors.items()},
+        "users": {k: sum(u.role == k for u in users) for k in ("active", "passive", "localize")},
+    }

@@ -1,4 +1,4 @@
-"""``oil eval organic --data sim`` density and device options (issue 5, Fig. 3-8 conditions)."""
+"""``oil eval organic sim|uji``: data options (density, devices, held-out scans; Fig. 3-8)."""
 
 import json
 
@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from cli.organic import _load_data, eval_organic
+from cli.eval import organic as eval_organic
+from oil.eval.organic_study import SimBinds, UjiBinds
 from oil.sim.building import generate_office_building
 from oil.sim.devices import THESIS_DEVICES
 from oil.sim.organic import simulated_organic_binds
@@ -29,20 +30,19 @@ def test_binds_per_space_sets_the_number_of_binds():
 
 def test_load_sim_with_density_and_one_device_model():
     # a one-floor building keeps this fast; the command uses 4 floors, 10 rooms a side
-    ob, name = _load_data("sim", None, 0, 1, 3, binds_per_space=2, sim_devices="N810")
-    assert name == "sim"
+    ob = SimBinds(floors=1, rooms_per_side=3, binds_per_space=2, devices=("N810",)).load()
     assert ob.n_binds == 2 * len(ob.space_names)
     assert set(ob.device.tolist()) == {0}  # every bind from the one model
-    mixed, _ = _load_data("sim", None, 0, 1, 3, binds_per_space=2)
+    mixed = SimBinds(floors=1, rooms_per_side=3, binds_per_space=2).load()
     assert len(set(mixed.device.tolist())) > 1
 
 
 def test_load_sim_fresh_held_out_is_one_test_set_for_every_density():
-    sparse, _ = _load_data("sim", None, 0, 1, 3, binds_per_space=1, sim_held_out="fresh")
-    dense, _ = _load_data("sim", None, 0, 1, 3, binds_per_space=3, sim_held_out="fresh")
+    sparse = SimBinds(floors=1, rooms_per_side=3, binds_per_space=1, held_out="fresh").load()
+    dense = SimBinds(floors=1, rooms_per_side=3, binds_per_space=3, held_out="fresh").load()
     np.testing.assert_array_equal(sparse.test_rssi, dense.test_rssi)
     np.testing.assert_array_equal(sparse.test_space, dense.test_space)
-    own, _ = _load_data("sim", None, 0, 1, 3, binds_per_space=3)
+    own = SimBinds(floors=1, rooms_per_side=3, binds_per_space=3).load()
     np.testing.assert_array_equal(own.vectors, dense.vectors)  # same training binds
     assert len(own.test_rssi) != len(sparse.test_rssi)
 
@@ -52,11 +52,10 @@ def test_cli_binds_per_space_in_json(tmp_path):
     res = CliRunner().invoke(
         eval_organic,
         [
-            "--data",
             "sim",
             "--binds-per-space",
             "1",
-            "--sim-devices",
+            "--devices",
             "N810,N810b",
             "--local-binds",
             "24",
@@ -84,14 +83,14 @@ def test_cli_binds_per_space_in_json(tmp_path):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--data", "x.csv", "--binds-per-space", "4"], "only for --data sim"),
-        (["--data", "sim", "--binds-per-space", "4", "--max-binds", "10"], "not both"),
-        (["--data", "sim", "--binds-per-space", "0"], "binds-per-space"),
-        (["--data", "sim", "--sim-devices", "N810,iPhone"], "iPhone"),
-        (["--data", "x.csv", "--sim-devices", "N810"], "only for --data sim"),
-        (["--data", "sim", "--local-binds", "0"], "local-binds"),
-        (["--data", "x.csv", "--sim-held-out", "fresh"], "only for --data sim"),
-        (["--data", "sim", "--sim-held-out", "train"], "sim-held-out"),
+        (["uji", "x.csv", "--binds-per-space", "4"], "No such option '--binds-per-space'"),
+        (["sim", "--binds-per-space", "4", "--max-binds", "10"], "not both"),
+        (["sim", "--binds-per-space", "0"], "binds-per-space"),
+        (["sim", "--devices", "N810,iPhone"], "iPhone"),
+        (["uji", "x.csv", "--devices", "N810"], "No such option '--devices'"),
+        (["sim", "--local-binds", "0"], "local-binds"),
+        (["uji", "x.csv", "--held-out", "fresh"], "'fresh' is not one of 'binds', 'whole'"),
+        (["sim", "--held-out", "train"], "held-out"),
     ],
 )
 def test_cli_rejects_bad_density_options(tmp_path, args, message):
@@ -144,20 +143,20 @@ def _tiny_uji_csv(path, spaces=(3, 3, 2, 2, 1), scans=4):
 
 def test_cli_uji_whole_binds_held_out(tmp_path):
     csv = _tiny_uji_csv(tmp_path / "uji.csv")
-    own, name = _load_data(str(csv), None, 0, 1, 3)
-    whole, _ = _load_data(str(csv), None, 0, 1, 3, uji_held_out="whole", uji_held_out_fraction=0.25)
-    assert name == "uji" and own.n_binds == 11 and whole.n_binds == 11 - 3
+    own = UjiBinds(csv).load()
+    whole = UjiBinds(csv, held_out="whole", held_out_fraction=0.25).load()
+    assert own.n_binds == 11 and whole.n_binds == 11 - 3
     held = set(np.flatnonzero(~np.isnan(whole.test_rssi).all(0)).tolist())
     assert len(held) == 3 and not held & set(np.flatnonzero((whole.vectors > -100).any(0)))
     out = tmp_path / "r.json"
     res = CliRunner().invoke(
         eval_organic,
         [
-            "--data",
+            "uji",
             str(csv),
-            "--uji-held-out",
+            "--held-out",
             "whole",
-            "--uji-held-out-fraction",
+            "--held-out-fraction",
             "0.25",
             "--p-errors",
             "0,0.5",
@@ -176,7 +175,7 @@ def test_cli_uji_whole_binds_held_out(tmp_path):
     res = CliRunner().invoke(
         eval_organic,
         [
-            "--data",
+            "uji",
             str(csv),
             "--p-errors",
             "",
@@ -197,11 +196,11 @@ def test_cli_uji_whole_binds_held_out(tmp_path):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--data", "sim", "--uji-held-out", "whole"], "only for a UJIIndoorLoc file"),
-        (["--data", "x.csv", "--uji-held-out", "all"], "uji-held-out"),
+        (["sim", "--held-out", "whole"], "'whole' is not one of 'binds', 'fresh'"),
+        (["uji", "x.csv", "--held-out", "all"], "held-out"),
         (
-            ["--data", "x.csv", "--uji-held-out", "whole", "--uji-held-out-fraction", "1"],
-            "uji-held-out-fraction",
+            ["uji", "x.csv", "--held-out", "whole", "--held-out-fraction", "1"],
+            "held-out-fraction",
         ),
     ],
 )

@@ -111,7 +111,7 @@ def test_simulate_on_server_imports_then_reruns_from_the_served_plan(
 def test_sim_organic_server_options_are_checked(tmp_path):
     from click.testing import CliRunner
 
-    from cli.organic import sim_organic
+    from cli.sim import sim_organic
 
     r = CliRunner().invoke(
         sim_organic,

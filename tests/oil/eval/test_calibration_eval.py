@@ -70,7 +70,7 @@ def _rows(rng):
 def test_cli_writes_json_and_png(tmp_path):
     from click.testing import CliRunner
 
-    from cli.eval_calibration import calibration
+    from cli.eval import calibration
     from tests.oil.eval.test_uji import _write
 
     csv = _write(tmp_path / "tiny.csv", _rows(np.random.default_rng(0)))

@@ -70,7 +70,7 @@ def test_cli_quick(tmp_path) -> None:
 
     from click.testing import CliRunner
 
-    from cli.eval_uji import devices
+    from cli.eval import devices
 
     d = _data(np.random.default_rng(2))
     head = (

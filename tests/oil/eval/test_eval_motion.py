@@ -27,7 +27,8 @@ def test_window_columns():
 
 
 def test_cli_sim_train_eval(tmp_path):
-    from cli.motion import motion, sim_imu
+    from cli.motion import motion
+    from cli.sim import sim_imu
 
     r = CliRunner()
     out = r.invoke(

@@ -85,13 +85,12 @@ def test_whole_binds_held_out_never_reach_the_stream():
 
 
 def test_tiny_simulated_eval_via_cli(tmp_path):
-    from cli.organic import eval_organic
+    from cli.eval import organic as eval_organic
 
     out = tmp_path / "r.json"
     res = CliRunner().invoke(
         eval_organic,
         [
-            "--data",
             "sim",
             "--max-binds",
             "60",
@@ -129,10 +128,10 @@ def test_tiny_simulated_eval_via_cli(tmp_path):
 
 
 def test_cli_rejects_bad_input(tmp_path):
-    from cli.organic import eval_organic
+    from cli.eval import organic as eval_organic
 
     res = CliRunner().invoke(
-        eval_organic, ["--data", str(tmp_path / "none.csv"), "--json", str(tmp_path / "x.json")]
+        eval_organic, ["uji", str(tmp_path / "none.csv"), "--json", str(tmp_path / "x.json")]
     )
     assert res.exit_code != 0 and "no such file" in res.output
     assert "Traceback" not in res.output
@@ -170,7 +169,7 @@ def test_tiny_uji_stream():
 
 
 def test_sim_organic_cli(tmp_path):
-    from cli.organic import sim_organic
+    from cli.sim import sim_organic
 
     out = tmp_path / "s.json"
     res = CliRunner().invoke(

@@ -139,7 +139,7 @@ def test_knn_baseline_positions_stay_on_the_voted_floor(tmp_path) -> None:
 
 
 def test_cli_with_test_file(tmp_path) -> None:
-    from cli.eval_uji import uji
+    from cli.eval import uji
 
     rng = np.random.default_rng(3)
     tr = _write(tmp_path / "a.csv", _synthetic_rows(rng))
@@ -201,7 +201,7 @@ def test_small_real_subset() -> None:
 
 
 def test_self_calibrated_evaluation_is_per_phone_and_causal(tmp_path) -> None:
-    from cli.eval_uji import uji
+    from cli.eval import uji
 
     rng = np.random.default_rng(5)
     train = load_uji(_write(tmp_path / "a.csv", _synthetic_rows(rng)))

@@ -183,7 +183,7 @@ def test_exports_round_trip(office):
 
 
 def test_cli_writes_files_and_summary(tmp_path):
-    from cli.sim_building import building
+    from cli.sim import building
 
     out = tmp_path / "plan"
     res = CliRunner().invoke(
@@ -244,7 +244,7 @@ def test_any_seed_gives_a_clean_connected_building(seed, floors, rooms, stairwel
 
 
 def test_cli_unwritable_output_is_a_clear_error(tmp_path):
-    from cli.sim_building import building
+    from cli.sim import building
 
     blocker = tmp_path / "file"
     blocker.write_text("x")
@@ -258,7 +258,7 @@ def test_cli_unwritable_output_is_a_clear_error(tmp_path):
             "--format",
             "geojson",
             "--json",
-            str(tmp_path / "missing" / "s.json"),
+            str(blocker / "s.json"),  # under a file: no directory can be made there
         ],
     )
     assert res.exit_code == 1 and "cannot write" in res.output

@@ -1,0 +1,650 @@
+"""``oil eval``: evaluations on real and simulated data, each writing its results with --json.
+
+``uji`` and ``devices`` (WiFi localization on UJIIndoorLoc, chapters 2 and 4),
+``calibration`` (per-phone-model calibration from K binds), ``organic sim`` and
+``organic uji`` (chapter 3 on the simulator or a UJIIndoorLoc-format file). Each command maps
+its options onto a configuration object of :mod:`oil.eval`, calls it and prints a summary.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import click
+
+from cli.options import (
+    json_option,
+    max_test_option,
+    png_option,
+    progress_bar,
+    seed_option,
+    write_json,
+)
+
+
+@click.group("eval")
+def eval_() -> None:
+    """Evaluations on real and simulated data (each with --json)."""
+
+
+def _load(path: Path) -> Any:
+    from oil.eval.uji import load_uji
+
+    try:
+        return load_uji(path)
+    except (OSError, ValueError) as exc:
+        raise click.ClickException(str(exc)) from exc
+
+
+def _default_train() -> Path:
+    from oil.datasets import uji_training
+
+    return uji_training()
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, float):
+        return f"{v:.4f}" if abs(v) < 1 else f"{v:.2f}"
+    return str(v)
+
+
+def _offsets(text: str | None) -> tuple[float, ...] | None:
+    if text is None:
+        return None
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise click.BadParameter(
+            f"comma-separated numbers expected, got {text!r}", param_hint="--rssi-offsets"
+        ) from None
+
+
+_UJI_ROWS = (
+    "n_train",
+    "n_test",
+    "building_hit",
+    "floor_hit",
+    "space_hit",
+    "mean_error_m",
+    "median_error_m",
+    "p75_error_m",
+    "p95_error_m",
+    "n_unplaced",
+    "n_unknown",
+    "localize_ms_median",
+    "n_no_ap",
+    "covered_fraction",
+)
+
+
+def _print_uji(doc: dict[str, Any]) -> None:
+    rows = [("protocol", doc["protocol"]), ("method", doc["method"])]
+    rows += [(k, doc.get(k)) for k in _UJI_ROWS]
+    if "covered" in doc:
+        rows += [(f"covered {k}", v) for k, v in doc["covered"].items()]
+    if "heard" in doc:
+        rows += [(f"heard>=1 AP {k}", v) for k, v in doc["heard"].items()]
+    width = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        click.echo(f"{k:<{width}}  {_fmt(v)}")
+
+
+@eval_.command("uji")
+@click.option(
+    "--train",
+    "train_path",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="UJIIndoorLoc-format training CSV(.gz) "
+    "[default: $OIL_DATA_DIR/ujiindoorloc/trainingData.csv.gz].",
+)
+@click.option(
+    "--test",
+    "test_path",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Any UJIIndoorLoc-format test file (e.g. the official validation split). "
+    "Without it, a held-out --split of the training file is used.",
+)
+@click.option(
+    "--split",
+    "split_kind",
+    type=click.Choice(["user", "phone", "time"]),
+    default="user",
+    show_default=True,
+    help="Held-out split of --train (ignored with --test).",
+)
+@click.option("--test-fraction", type=click.FloatRange(0.05, 0.5), default=0.25, show_default=True)
+@seed_option(help="Seed of the user/phone split.")
+@click.option(
+    "--method",
+    type=click.Choice(["oil", "hierarchical", "thesis", "knn", "knn-powed-l2"]),
+    default="oil",
+    show_default=True,
+    help="oil: hierarchical naive Bayes + k-NN position on the chosen floor (best); "
+    "hierarchical: the naive-Bayes part alone (positions from space centroids); thesis: "
+    "Eq. 2.4/4.2/4.3 as the thesis defines it; knn: weighted 5-NN baseline (cosine); "
+    "knn-powed-l2: the first, flawed 5-NN baseline (L2 on powed RSSI).",
+)
+@click.option(
+    "--estimator",
+    type=click.Choice(["hist", "gauss", "kde"]),
+    default=None,
+    help="RSSI estimator [oil: kde, thesis: kde].",
+)
+@click.option(
+    "--kernel-width",
+    type=click.FloatRange(min=0),
+    default=None,
+    help="KDE kernel width in dB [oil: 8, thesis: 4].",
+)
+@click.option(
+    "--features",
+    type=click.Choice(["strength", "detection", "hybrid"]),
+    default=None,
+    help="Feature model [oil: hybrid, thesis: strength].",
+)
+@click.option(
+    "--alpha",
+    type=click.FloatRange(0, 1),
+    default=None,
+    help="Eq. 4.3 discount [oil: 0.3, thesis: 1].",
+)
+@click.option(
+    "--m-weight",
+    type=click.FloatRange(min=0),
+    default=None,
+    help="m-estimate weight Phi of Eq. 2.5 [oil: 0.01 x the readings, thesis: number of bins].",
+)
+@click.option(
+    "--calibrate/--no-calibrate",
+    default=None,
+    help="Per-phone-model RSSI offsets learned on the training binds [oil: on, others: off].",
+)
+@click.option(
+    "--stream-window",
+    type=click.FloatRange(min=0),
+    default=None,
+    help="Seconds: each test phone is a causal stream; a scan within this time of the same "
+    "phone's previous scan gets a prior on that scan's floor (off by default; UJI's "
+    "consecutive scans are mostly bursts at one spot, so report it apart).",
+)
+@click.option(
+    "--stream-stay",
+    type=click.FloatRange(0, 1, max_open=True),
+    default=0.5,
+    show_default=True,
+    help="Prior mass on the previous scan's floor (with --stream-window).",
+)
+@click.option(
+    "--rssi-offsets",
+    default=None,
+    help="Per-scan device-offset search, comma-separated dB, e.g. 0 for none "
+    "[oil/hierarchical: -6,-3,0,3,6; thesis: 0].",
+)
+@click.option(
+    "--self-calibrate",
+    is_flag=True,
+    help="Treat each test phone as an unseen device that calibrates its RSSI offset on its own "
+    "unlabelled scans, causally in TIMESTAMP order (SelfCalibration; not for knn).",
+)
+@max_test_option(help="Localize only this many test scans (random).")
+@json_option(help="Write the metrics here.")
+def uji(
+    train_path: Path | None,
+    test_path: Path | None,
+    split_kind: str,
+    test_fraction: float,
+    seed: int,
+    method: str,
+    rssi_offsets: str | None,
+    max_test: int | None,
+    json_out: Path | None,
+    **options: Any,
+) -> None:
+    """Localization accuracy on UJIIndoorLoc (errors in the data set's Mercator metres)."""
+    from oil.eval.uji import UjiEvalConfig, evaluate_uji, uji_protocol
+
+    try:
+        cfg = UjiEvalConfig(
+            method=method,
+            split=split_kind,
+            test_fraction=test_fraction,
+            seed=seed,
+            rssi_offsets=_offsets(rssi_offsets),
+            max_test=max_test,
+            **options,
+        )
+    except ValueError as exc:
+        raise click.UsageError(f"{exc} (--method {method})") from None
+    train_path = train_path or _default_train()
+    data = _load(train_path)
+    given = _load(test_path) if test_path is not None else None
+    train, test, protocol = uji_protocol(
+        cfg, data, given, data_name=train_path.name, test_name=str(test_path)
+    )
+    try:
+        with progress_bar(f"localizing ({method})", len(test), unit="scan", leave=False) as step:
+            doc = evaluate_uji(cfg, train, test, protocol=protocol, progress=step)
+    except ValueError as exc:
+        raise click.ClickException(str(exc)) from exc
+    _print_uji(doc)
+    write_json(json_out, doc)
+
+
+@eval_.command("devices")
+@click.option(
+    "--train",
+    "train_path",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="UJIIndoorLoc-format file [default: $OIL_DATA_DIR/ujiindoorloc/trainingData.csv.gz].",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(path_type=Path),
+    default=Path("devices_out"),
+    show_default=True,
+    help="Directory for the PNG figures.",
+)
+@click.option(
+    "--max-pairs",
+    type=click.IntRange(min=1),
+    default=40,
+    show_default=True,
+    help="Cross-device pairs (most co-located spaces first).",
+)
+@max_test_option(default=300, minimum=10, help="Test scans per pair and configuration.")
+@click.option(
+    "--quick", is_flag=True, help="3 pairs, widths 0/4/8, 60 scans: a smoke test in seconds."
+)
+@json_option(help="Write all results here.")
+def devices(train_path, out_dir, max_pairs, max_test, quick, json_out) -> None:
+    """Cross-device localization on the UJI phones: Figs. 4-2, 4-4, 4-7, 4-8 of the thesis."""
+    from tqdm import tqdm
+
+    from oil.eval import devices as dev
+
+    data = _load(train_path or _default_train())
+    widths = (0.0, 4.0, 8.0) if quick else dev.KERNEL_WIDTHS
+    if quick:
+        max_pairs, max_test = 3, 60
+    pairs = dev.plan(data, max_pairs=max_pairs)
+    if not pairs:
+        raise click.ClickException("no device pairs with co-located data in this file")
+    with tqdm(total=len(pairs), desc="device pairs", unit="pair") as bar:
+        res = dev.run_pairs(
+            data, pairs, kernel_widths=widths, max_test=max_test, progress=bar.update
+        )
+    paths = dev.plot(res, out_dir)
+    s = res["summary"]
+    for group in dev.GROUPS:
+        g = s.get(group)
+        if not g:
+            continue
+        click.echo(f"{group} ({g['n_pairs']} pairs), mean error m:")
+        click.echo("  kde  " + "  ".join(f"{float(w):g}dB={e:.2f}" for w, e in g["kde"].items()))
+        click.echo(
+            f"  hist={g['hist']:.2f}  gauss={g['gauss']:.2f}  "
+            f"gauss+linear(Eq.4.4)={g['gauss_linear']:.2f}"
+        )
+        click.echo("  features  " + "  ".join(f"{f}={e:.2f}" for f, e in g["features"].items()))
+    click.echo(
+        "KL(detection)-error correlation: "
+        + "  ".join(f"{f}={_fmt(r)}" for f, r in s["kl_error_correlation"].items())
+    )
+    for k, v in s["findings"].items():
+        click.echo(f"finding: {k} = {v}")
+    for p in paths:
+        click.echo(f"wrote {p}")
+    write_json(json_out, res)
+
+
+@eval_.command("calibration")
+@click.option(
+    "--train",
+    "train_path",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="UJIIndoorLoc-format file [default: $OIL_DATA_DIR/ujiindoorloc/trainingData.csv.gz].",
+)
+@click.option(
+    "--k",
+    "ks",
+    type=click.IntRange(min=0),
+    multiple=True,
+    default=(0, 1, 2, 5, 10),
+    show_default=True,
+    help="Calibration binds per held-out phone (repeat the option).",
+)
+@click.option(
+    "--scheme",
+    "schemes",
+    type=click.Choice(["offset", "linear"]),
+    multiple=True,
+    default=("offset", "linear"),
+    show_default=True,
+    help="offset: Eq. 4.4 with beta = 1 (the service's default); linear: beta fitted too.",
+)
+@click.option("--split-seed", type=int, default=0, show_default=True, help="Phone split seed.")
+@seed_option(help="Seed of the K binds drawn.")
+@click.option("--test-fraction", type=click.FloatRange(0.05, 0.5), default=0.25, show_default=True)
+@click.option(
+    "--min-pairs",
+    type=click.IntRange(min=1),
+    default=20,
+    show_default=True,
+    help="Overlapping (space, AP) pairs a phone needs to be calibrated.",
+)
+@click.option(
+    "--method",
+    type=click.Choice(["oil", "hierarchical"]),
+    default="oil",
+    show_default=True,
+    help="oil: with the training scans as reference scans (oil eval uji's default); "
+    "hierarchical: fingerprints only, what the client runs on the device.",
+)
+@click.option(
+    "--self-calibration/--no-self-calibration",
+    default=True,
+    show_default=True,
+    help="The localizer's per-scan offset search (rssi_offsets -6..6 dB).",
+)
+@click.option(
+    "--shift-held",
+    "shift_db",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Stress test: add this many dB to the held-out phones' readings.",
+)
+@max_test_option(help="Score only this many test scans (random).")
+@json_option(help="Write the results here.")
+@png_option(help="Write calibration_k_<method>[_noself].png (floor hit, mean error vs K) here.")
+def calibration(
+    train_path,
+    ks,
+    schemes,
+    split_seed,
+    seed,
+    test_fraction,
+    min_pairs,
+    method,
+    self_calibration,
+    shift_db,
+    max_test,
+    json_out,
+    png_dir,
+) -> None:
+    """Held-out phones calibrated from K binds each: floor hit and mean error vs K."""
+    from tqdm import tqdm
+
+    from oil.eval.calibration import evaluate_calibration, plot_calibration
+    from oil.eval.figures import save_figure
+
+    data = _load(train_path or _default_train())
+    runs = 1 + sum(1 for k in ks if k > 0) * len(schemes)
+    # The test-set size is known only after the split: the bar counts scans over all runs.
+    with tqdm(desc="localizing (all K)", unit="scan") as bar:
+        try:
+            doc = evaluate_calibration(
+                data,
+                ks=sorted(set(ks)),
+                schemes=list(dict.fromkeys(schemes)),
+                split_seed=split_seed,
+                seed=seed,
+                test_fraction=test_fraction,
+                min_pairs=min_pairs,
+                method=method,
+                self_calibration=self_calibration,
+                shift_db=shift_db,
+                max_test=max_test,
+                progress=bar.update,
+            )
+        except ValueError as exc:
+            raise click.ClickException(str(exc)) from exc
+    click.echo(doc["protocol"])
+    click.echo(
+        f"train {doc['n_train']} scans, scored {doc['n_test']} scans of phones "
+        f"{doc['phones']} ({runs} runs)"
+    )
+    click.echo(
+        f"{'K':>3}  {'scheme':<7} {'calibrated':>10} {'building':>9} {'floor':>7} "
+        f"{'mean m':>7} {'median m':>8}"
+    )
+    for r in doc["results"]:
+        click.echo(
+            f"{r['k']:>3}  {r['scheme']:<7} {r['calibrated_phones']:>10} "
+            f"{100 * r['building_hit']:>8.2f}% {100 * r['floor_hit']:>6.2f}% "
+            f"{_fmt(r['mean_error_m']):>7} {_fmt(r['median_error_m']):>8}"
+        )
+    if png_dir is not None:
+        png_dir.mkdir(parents=True, exist_ok=True)
+        name = f"calibration_k_{method}{'' if self_calibration else '_noself'}"
+        name += f"_shift{shift_db:+g}.png" if shift_db else ".png"
+        click.echo(f"wrote {save_figure(plot_calibration(doc), png_dir / name)}")
+    write_json(json_out, doc)
+
+
+# --- oil eval organic sim | uji ------------------------------------------------------------
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError as e:
+        raise click.UsageError(f"not a comma-separated list of numbers: {text!r}") from e
+
+
+_ORGANIC_OPTIONS = (
+    click.option("--p-error", type=click.FloatRange(0, 1), default=0.1, show_default=True),
+    click.option(
+        "--error-model",
+        type=click.Choice(["building", "floor"]),
+        default="building",
+        show_default=True,
+    ),
+    seed_option(),
+    click.option(
+        "--method",
+        type=click.Choice(["thesis", "contrast"]),
+        default="contrast",
+        show_default=True,
+        help="Filter for the headline precision/recall and Fig. 3-8.",
+    ),
+    click.option(
+        "--d-star",
+        "d_stars",
+        multiple=True,
+        type=float,
+        default=(12.0, 15.0),
+        show_default=True,
+        help="Thesis-method cut-offs compared in Fig. 3-7.",
+    ),
+    click.option("--margin", default=3.0, show_default=True, help="Contrast method margin (dB)."),
+    click.option("--radius", default=20.0, show_default=True, help="Neighbour radius (m)."),
+    click.option(
+        "--local-binds",
+        default=None,
+        type=click.IntRange(1),
+        help="Contrast method: nearest neighbours only until this many binds are local "
+        "(density-adaptive; default: every neighbour within --radius).",
+    ),
+    click.option(
+        "--support-fraction",
+        default=0.025,
+        show_default=True,
+        type=click.FloatRange(0, 1, max_open=True),
+        help="Contrast method: a bind's match is its k-th nearest bind, k = 1 + "
+        "floor(f * n) in a space of n binds (0: the nearest match alone).",
+    ),
+    click.option(
+        "--p-errors",
+        default="0,0.1,0.2,0.3,0.4,0.5,0.6,0.8,1.0",
+        show_default=True,
+        help="Fig. 3-8 sweep ('' to skip).",
+    ),
+    click.option("--n-test", default=1000, show_default=True, help="Held-out scans per point."),
+    click.option(
+        "--localizer",
+        type=click.Choice(["thesis", "oil"]),
+        default="thesis",
+        show_default=True,
+        help="Fig. 3-8 localizer (oil.eval.uji.make_localizer).",
+    ),
+    click.option(
+        "--relabel",
+        is_flag=True,
+        help="Fig. 3-8 also with rejected binds moved to their best-matching space.",
+    ),
+    click.option(
+        "--prompting-runs",
+        default=300,
+        show_default=True,
+        help="Fig. 3-6 runs per policy (0 to skip).",
+    ),
+    click.option("--grid", default=100, show_default=True, help="Fig. 3-6 grid size."),
+    click.option("--max-binds", default=None, type=click.IntRange(1), help="Number of binds."),
+    json_option(required=True),
+    png_option(),
+)
+
+
+def _organic_options(f: Any) -> Any:
+    """The options shared by ``eval organic sim`` and ``eval organic uji``."""
+    for option in reversed(_ORGANIC_OPTIONS):
+        f = option(f)
+    return f
+
+
+def _run_organic(data: Any, *, json_out: Path, png_dir: Path | None, **opts: Any) -> None:
+    from oil.eval.organic import plot_results
+    from oil.eval.organic_study import OrganicEvalConfig, evaluate_organic
+
+    try:
+        cfg = OrganicEvalConfig(p_errors=_floats(opts.pop("p_errors")), **opts)
+    except ValueError as exc:
+        raise click.UsageError(str(exc)) from None
+    try:
+        binds = data.load()
+    except (OSError, ValueError) as exc:
+        raise click.ClickException(f"cannot read {data}: {exc}") from exc
+    result = evaluate_organic(cfg, data, binds=binds, progress=progress_bar)
+    click.echo(
+        f"{result['headline_filter']}: precision {result['precision']:.3f} "
+        f"recall {result['recall']:.3f}"
+    )
+    if png_dir:
+        result["png"] = [str(p) for p in plot_results(result, png_dir)]
+    write_json(json_out, result)
+
+
+@eval_.group("organic")
+def organic() -> None:
+    """Figures 3-6, 3-7, 3-8 (chapter 3) on the simulator or a UJIIndoorLoc-format file."""
+
+
+@organic.command("sim")
+@click.option("--floors", default=4, show_default=True, type=click.IntRange(1))
+@click.option("--rooms-per-side", default=10, show_default=True, type=click.IntRange(1))
+@click.option(
+    "--binds-per-space",
+    default=None,
+    type=click.IntRange(1),
+    help="This many binds per room on average (thesis-like density; default: two per "
+    "space of the building, 288 binds on 128 rooms). Not with --max-binds.",
+)
+@click.option(
+    "--devices",
+    default=None,
+    help="Comma-separated device models binding (default: all six thesis models; the "
+    "thesis's deployment used N810 tablets: N810,N810b).",
+)
+@click.option(
+    "--held-out",
+    type=click.Choice(["binds", "fresh"]),
+    default="binds",
+    show_default=True,
+    help="Fig. 3-8 test scans from the training binds themselves ('binds', favours sparse "
+    "streams: each test scan's own bind and device are in its room's fingerprint) or from "
+    "two extra binds per room that no fingerprint holds ('fresh': the same test scans at "
+    "any --binds-per-space).",
+)
+@_organic_options
+def organic_sim(
+    floors: int,
+    rooms_per_side: int,
+    binds_per_space: int | None,
+    devices: str | None,
+    held_out: str,
+    max_binds: int | None,
+    seed: int,
+    **opts: Any,
+) -> None:
+    """Chapter 3 on binds of a simulated office building."""
+    from oil.eval.organic_study import SimBinds
+
+    names = None
+    if devices is not None:
+        names = tuple(x.strip() for x in devices.split(",") if x.strip())
+    try:
+        data = SimBinds(
+            seed=seed,
+            floors=floors,
+            rooms_per_side=rooms_per_side,
+            max_binds=max_binds,
+            binds_per_space=binds_per_space,
+            devices=names,
+            held_out=held_out,
+        )
+    except ValueError as exc:
+        raise click.UsageError(str(exc)) from None
+    _run_organic(data, seed=seed, **opts)
+
+
+@organic.command("uji")
+@click.argument("data_path", metavar="DATA", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--held-out",
+    type=click.Choice(["binds", "whole"]),
+    default="binds",
+    show_default=True,
+    help="Fig. 3-8 test scans are every bind's odd-ranked scans ('binds': each test scan's "
+    "own bind is in its space's fingerprint) or all scans of a seeded random share of whole "
+    "binds kept out of the stream ('whole': never in a fingerprint, never made erroneous).",
+)
+@click.option(
+    "--held-out-fraction",
+    default=0.15,
+    show_default=True,
+    help="With --held-out whole: share of the binds held out (never a space's last).",
+)
+@_organic_options
+def organic_uji(
+    data_path: Path,
+    held_out: str,
+    held_out_fraction: float,
+    max_binds: int | None,
+    seed: int,
+    **opts: Any,
+) -> None:
+    """Chapter 3 on the organic stream of a UJIIndoorLoc-format CSV(.gz) DATA."""
+    from oil.eval.organic_study import UjiBinds
+
+    try:
+        data = UjiBinds(
+            data_path,
+            max_binds=max_binds,
+            seed=seed,
+            held_out=held_out,
+            held_out_fraction=held_out_fraction,
+        )
+    except ValueError as exc:
+        raise click.UsageError(f"{exc} (--held-out-fraction)") from None
+    if not data_path.exists():
+        raise click.UsageError(f"DATA: no such file {str(data_path)!r}")
+    _run_organic(data, seed=seed, **opts)

@@ -1,0 +1,100 @@
+"""Options shared by several commands, declared once, and the one JSON writer.
+
+Each factory returns a click decorator, so a command reads
+``@json_option(help="Write the metrics here.")`` and the parameter name, type and
+path handling are the same everywhere (``json_out``, ``png_dir``, ``seed``, ``max_test``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, TypeVar
+
+import click
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def json_option(
+    *, required: bool = False, help: str = "Write the results here."
+) -> Callable[[F], F]:
+    """``--json PATH``: where the command writes its results (parameter ``json_out``)."""
+    return click.option(
+        "--json",
+        "json_out",
+        type=click.Path(dir_okay=False, path_type=Path),
+        required=required,
+        default=None,
+        help=help,
+    )
+
+
+def png_option(*, help: str = "Directory for the figures.") -> Callable[[F], F]:
+    """``--png DIR``: where the command writes its figures (parameter ``png_dir``)."""
+    return click.option(
+        "--png",
+        "png_dir",
+        type=click.Path(file_okay=False, path_type=Path),
+        default=None,
+        help=help,
+    )
+
+
+def seed_option(*, help: str = "Random seed.", name: str = "--seed") -> Callable[[F], F]:
+    """``--seed N`` (default 0)."""
+    return click.option(name, type=int, default=0, show_default=True, help=help)
+
+
+def max_test_option(
+    *, default: int | None = None, minimum: int = 1, help: str = "Score only this many test scans."
+) -> Callable[[F], F]:
+    """``--max-test N``: a random subset of the test scans (parameter ``max_test``)."""
+    return click.option(
+        "--max-test",
+        type=click.IntRange(min=minimum),
+        default=default,
+        show_default=default is not None,
+        help=help,
+    )
+
+
+def _finite(obj: Any) -> Any:
+    """JSON-safe copy: numpy scalars and arrays as Python values, NaN and inf as null."""
+    if isinstance(obj, dict):
+        return {str(k): _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    if hasattr(obj, "tolist"):  # numpy array or scalar
+        return _finite(obj.tolist())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def write_json(path: Path | str | None, doc: dict[str, Any]) -> None:
+    """Write ``doc`` to ``path`` (parents created; nothing when ``path`` is None) and say so;
+    a path that cannot be written is a clear error, not a traceback."""
+    if path is None:
+        return
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(_finite(doc), indent=2) + "\n")
+    except OSError as exc:
+        raise click.ClickException(f"cannot write {path}: {exc}") from None
+    click.echo(f"wrote {path}")
+
+
+@contextmanager
+def progress_bar(description: str, total: int | None, **tqdm_options: Any) -> Iterator[Any]:
+    """A tqdm bar for ``total`` steps; yields its ``update`` (call it with the steps done)."""
+    from tqdm import tqdm
+
+    with tqdm(total=total, desc=description, **tqdm_options) as bar:
+        yield bar.update
