@@ -33,6 +33,12 @@ class RSSIGrid:
     """The 1 dB bin grid: bins centred on the integers ``lo..hi`` dBm (inclusive).
 
     Readings outside the range are clipped into the end bins.
+
+    Examples
+    --------
+    >>> g = RSSIGrid(-100, -40)
+    >>> g.n_bins, g.index([-120.0, -60.4, -30.0]).tolist()
+    (61, [0, 40, 60])
     """
 
     lo: int = -110
@@ -81,6 +87,13 @@ class EstimatorConfig:
         narrower than the 1 dB quantisation.
     grid : RSSIGrid
         The bin grid (default -110..0 dBm).
+
+    Examples
+    --------
+    >>> EstimatorConfig().phi  # Eq. 2.5's Phi defaults to the number of bins
+    111.0
+    >>> EstimatorConfig(kind="gauss", m_weight=0).phi
+    0.0
     """
 
     kind: EstimatorKind = "kde"
@@ -107,14 +120,28 @@ class EstimatorConfig:
 
 
 def histogram_pmf(counts: np.ndarray) -> np.ndarray:
-    """Normalised histogram of each row (rows with no readings give zeros)."""
+    """Normalised histogram of each row (rows with no readings give zeros).
+
+    Examples
+    --------
+    >>> histogram_pmf(np.array([[1, 3, 0], [0, 0, 0]])).tolist()
+    [[0.25, 0.75, 0.0], [0.0, 0.0, 0.0]]
+    """
     c = np.asarray(counts, dtype=float)
     n = c.sum(axis=-1, keepdims=True)
     return np.divide(c, n, out=np.zeros_like(c), where=n > 0)
 
 
 def gaussian_pmf(counts: np.ndarray, grid: RSSIGrid, *, min_std: float = 0.5) -> np.ndarray:
-    """ML Gaussian of each row's readings, integrated over the 1 dB bins and renormalised."""
+    """ML Gaussian of each row's readings, integrated over the 1 dB bins and renormalised.
+
+    Examples
+    --------
+    >>> g = RSSIGrid(-5, 5)
+    >>> p = gaussian_pmf(np.eye(11)[[4, 6]].sum(0), g)  # readings at -1 and +1 dBm
+    >>> round(float(p.sum()), 6), int(np.argmax(p)) - 5, bool(p[4] == p[6])
+    (1.0, 0, True)
+    """
     c = np.asarray(counts, dtype=float)
     x = grid.centres
     n = c.sum(axis=-1, keepdims=True)
@@ -135,6 +162,12 @@ def kde_pmf(counts: np.ndarray, kernel_width: float) -> np.ndarray:
 
     Readings are integer dBm, so the estimate is the histogram convolved with the
     discretised kernel; mass falling off the grid is renormalised back onto it.
+
+    Examples
+    --------
+    >>> p = kde_pmf(np.eye(21)[10], kernel_width=2.0)  # one reading in the middle bin
+    >>> round(float(p.sum()), 6), int(np.argmax(p)), bool(p[8] == p[12] > 0)
+    (1.0, 10, True)
     """
     if kernel_width <= 0:
         return histogram_pmf(counts)
@@ -163,6 +196,11 @@ def m_estimate(
     ``prior`` defaults to the uniform distribution over the bins. ``phi = inf`` returns the
     prior; ``phi = 0`` returns ``pmf`` (where ``N > 0``). ``relative`` adds ``relative * N``
     to ``Phi`` (see :class:`EstimatorConfig`).
+
+    Examples
+    --------
+    >>> m_estimate(np.array([1.0, 0.0]), n=2, phi=2).tolist()  # (2 * p + 2 * 0.5) / 4
+    [0.75, 0.25]
     """
     p = np.asarray(pmf, dtype=float)
     nb = p.shape[-1]
@@ -180,7 +218,14 @@ def m_estimate(
 
 
 def estimate_pmf(counts: np.ndarray, config: EstimatorConfig) -> np.ndarray:
-    """Regularised pmf of each count row under ``config`` (estimator + Eq. 2.5)."""
+    """Regularised pmf of each count row under ``config`` (estimator + Eq. 2.5).
+
+    Examples
+    --------
+    >>> cfg = EstimatorConfig(kind="hist", m_weight=3.0, grid=RSSIGrid(-2, 0))
+    >>> estimate_pmf(np.array([3, 0, 0]), cfg).round(4).tolist()  # (3 * [1, 0, 0] + 1) / 6
+    [0.6667, 0.1667, 0.1667]
+    """
     c = np.asarray(counts, dtype=float)
     if c.shape[-1] != config.grid.n_bins:
         raise ValueError(f"counts have {c.shape[-1]} bins, grid has {config.grid.n_bins}")
@@ -194,7 +239,15 @@ def estimate_pmf(counts: np.ndarray, config: EstimatorConfig) -> np.ndarray:
 
 
 def log_pmf(counts: np.ndarray, config: EstimatorConfig) -> np.ndarray:
-    """``log`` of :func:`estimate_pmf` as float32 (the localizer's look-up table)."""
+    """``log`` of :func:`estimate_pmf` as float32 (the localizer's look-up table).
+
+    Examples
+    --------
+    >>> cfg = EstimatorConfig(kind="hist", m_weight=0.0, grid=RSSIGrid(-1, 0))
+    >>> t = log_pmf(np.array([1, 1]), cfg)
+    >>> t.dtype.name, np.exp(t).tolist()
+    ('float32', [0.5, 0.5])
+    """
     with np.errstate(divide="ignore"):
         return np.log(estimate_pmf(counts, config)).astype(np.float32)
 
@@ -206,6 +259,11 @@ def detection_probability(
 
     ``(n_detected + weight * prior) / (n_scans + weight)`` — Eq. 2.5 applied to the
     two-outcome (Bernoulli) distribution, so no probability is exactly 0 or 1.
+
+    Examples
+    --------
+    >>> detection_probability(np.array([0, 3]), np.array([3, 3])).tolist()
+    [0.125, 0.875]
     """
     d = np.asarray(n_detected, dtype=float)
     n = np.asarray(n_scans, dtype=float)
