@@ -40,7 +40,6 @@ KNOWN_LONG: frozenset[tuple[str, str]] = frozenset(
         ("oil/sim/building.py", "_build_floor"),
         ("oil/sim/building.py", "generate_office_building"),
         ("oil/sim/imu.py", "random_scenario"),
-        ("oil/sim/imu.py", "simulate"),
         ("oil/sim/organic.py", "simulated_organic_binds"),
         ("cli/sim_server.py", "simulate_on_server"),
         ("tests/oil/floorplan/floorplan_strategies.py", "floors_of"),

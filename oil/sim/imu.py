@@ -68,7 +68,7 @@ class ImuConfig:
 class Segment:
     label: str
     duration: float
-    params: dict = field(default_factory=dict)
+    params: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -224,153 +224,218 @@ def _rot(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
     return Rz @ Rx @ Ry
 
 
-def simulate(segments: list[Segment], seed: int = 0, cfg: ImuConfig | None = None) -> SimRecording:
-    """Synthesise the sensor log and per-sample labels of a scenario."""
-    cfg = cfg or ImuConfig()
-    rng = np.random.default_rng(seed)
+@dataclass(slots=True)
+class _Body:
+    """Per-sample body signals of a scenario, filled segment by segment."""
+
+    acc: np.ndarray  # linear acceleration in body axes (forward, left, up)
+    yaw_rate: np.ndarray
+    z: np.ndarray  # height (m)
+    pitch_post: np.ndarray  # posture-related change in hold pitch
+    arm: np.ndarray  # arm/hand accelerations in body axes (f, l, up)
+    arm_rot: np.ndarray  # extra hand rotation (yaw, pitch, roll) rad
+    gait_amp: np.ndarray
+    z_level: float = 0.0
+    posture: float = 0.0  # 0 standing, 1 sitting
+
+    @classmethod
+    def zeros(cls, n: int) -> _Body:
+        return cls(
+            np.zeros((n, 3)),
+            np.zeros(n),
+            np.zeros(n),
+            np.zeros(n),
+            np.zeros((n, 3)),
+            np.zeros((n, 3)),
+            np.zeros(n),
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class _Span:
+    """One segment's samples ``a:b``: its motion, time from its start ``tt``, duration ``T``
+    and normalised time ``tau``."""
+
+    a: int
+    b: int
+    m: Motion
+    seg: Segment
+    tt: np.ndarray
+    T: float
+    tau: np.ndarray
+
+
+def _gait(
+    body: _Body, s: _Span, rng: np.random.Generator, fs: float, step_hz: float, walk_amp: float
+) -> None:
+    """Step accelerations while walking or running (faster/stronger on stairs), sway at rest."""
+    a, b, m, tt = s.a, s.b, s.m, s.tt
+    if m.principal in ("Walking", "Running"):
+        hz, amp = step_hz, walk_amp
+        if m.principal == "Running":
+            hz, amp = step_hz * 1.45, walk_amp * 2.4
+        if m.vertical == "StairUp":
+            hz, amp = step_hz * 0.82, walk_amp * 1.15
+        elif m.vertical == "StairDown":
+            hz, amp = step_hz * 1.08, walk_amp * 1.35
+        phase = 2 * np.pi * hz * tt + rng.uniform(0, 2 * np.pi)
+        jit = 1 + 0.12 * _smooth_noise(rng, b - a, 0.5, fs)
+        up = amp * jit * (np.sin(phase) + 0.3 * np.sin(2 * phase + 0.6))
+        if m.vertical == "StairDown":  # heel impacts: sharper downward peaks
+            up += 0.5 * amp * (np.maximum(np.sin(phase), 0) ** 4 - 0.25)
+        fwd = 0.55 * amp * jit * np.sin(phase + np.pi / 2)
+        lat = 0.35 * amp * np.sin(phase / 2)
+        body.acc[a:b] = np.stack([fwd, lat, up], axis=1)
+        body.gait_amp[a:b] = 1.0
+    elif m.principal in ("Standing", "Sitting"):
+        sway = 0.05 if m.principal == "Standing" else 0.012
+        body.acc[a:b] = sway * np.stack([_smooth_noise(rng, b - a, 0.7, fs) for _ in range(3)], 1)
+
+
+def _turn(body: _Body, s: _Span) -> None:
+    """A turn's yaw rate: a raised-cosine profile integrating to the turn's angle."""
+    a, b, m = s.a, s.b, s.m
+    if not m.is_turn or m.lateral is None:
+        return
+    ang = np.deg2rad(s.seg.params.get("angle", 180 if "UTurn" in m.lateral else 90))
+    sign = 1.0 if m.lateral.startswith("Left") else -1.0
+    body.yaw_rate[a:b] = sign * ang * (1 - np.cos(2 * np.pi * s.tau)) / s.T
+    if m.principal == "Standing":  # turning on the spot: shuffling steps
+        body.acc[a:b, 2] += 0.5 * np.sin(2 * np.pi * 1.5 * s.tt) * np.sin(np.pi * s.tau)
+
+
+def _vertical(body: _Body, s: _Span, cfg: ImuConfig, fs: float) -> None:
+    """Height over stairs (linear) and lifts (minimum-jerk ramps, with the vertical
+    acceleration they cause); level elsewhere."""
+    a, b, m, tt, T, tau = s.a, s.b, s.m, s.tt, s.T, s.tau
+    if m.vertical in ("StairUp", "StairDown"):
+        sgn = 1.0 if m.vertical == "StairUp" else -1.0
+        dz = sgn * s.seg.params.get("floors", 0.5) * cfg.floor_h
+        if m.lateral != "Straight":
+            dz = sgn * 0.1 * cfg.floor_h  # a few steps while turning on the landing
+        body.z[a:b] = body.z_level + dz * tau
+        body.z_level += dz
+    elif m.vertical in ("ElevatorUp", "ElevatorDown"):
+        sgn = 1.0 if m.vertical == "ElevatorUp" else -1.0
+        D = s.seg.params.get("floors", 1) * cfg.floor_h
+        ta = min(1.8, T / 3)
+        v = D / max(T - ta, 1e-3)
+        # velocity: smooth ramp up over ta, cruise, smooth ramp down over ta
+        ramp_up = np.clip(tt / ta, 0, 1)
+        ramp_dn = np.clip((T - tt) / ta, 0, 1)
+        vel = v * np.minimum(_min_jerk(ramp_up)[0], _min_jerk(ramp_dn)[0])
+        zz = np.concatenate([[0.0], np.cumsum(vel[:-1]) / fs])
+        body.z[a:b] = body.z_level + sgn * zz * (D / max(zz[-1], 1e-9))
+        body.z_level += sgn * D
+        body.acc[a:b, 2] += sgn * np.gradient(vel, 1 / fs)
+    else:
+        body.z[a:b] = body.z_level
+
+
+def _posture(body: _Body, s: _Span, pitch_sit: float) -> None:
+    """Sitting down and standing up: the drop, the lean and the hold pitch they change."""
+    a, b, m, T, tau = s.a, s.b, s.m, s.T, s.tau
+    if m.principal not in ("SittingDown", "StandingUp"):
+        body.pitch_post[a:b] = pitch_sit * body.posture
+        return
+    sm, dds = _min_jerk(tau)
+    sgn = -1.0 if m.principal == "SittingDown" else 1.0
+    drop = 0.45
+    body.acc[a:b, 2] += sgn * drop * dds / T**2
+    # leaning forward and back: a forward surge, then back
+    body.acc[a:b, 0] += 0.8 * np.sin(2 * np.pi * tau) * (1 if sgn < 0 else -1)
+    target = 1.0 if m.principal == "SittingDown" else 0.0
+    body.pitch_post[a:b] = pitch_sit * (body.posture + (target - body.posture) * sm)
+    body.pitch_post[a:b] += np.deg2rad(12) * np.sin(np.pi * tau)  # lean
+    body.posture = target
+
+
+def _auxiliary(body: _Body, s: _Span) -> None:
+    """Door opening (reach, grab, pull: a body twist and a hand roll) and button presses."""
+    a, b, tau = s.a, s.b, s.tau
+    w = np.sin(np.pi * tau) ** 2
+    if s.m.auxiliary == "DoorOpen":
+        body.arm[a:b, 0] = 2.2 * np.sin(2 * np.pi * tau) * np.sin(np.pi * tau)
+        body.arm[a:b, 1] = 1.4 * np.sin(4 * np.pi * tau) * w
+        body.arm_rot[a:b, 0] = np.deg2rad(22) * np.sin(2 * np.pi * tau) * w
+        body.arm_rot[a:b, 2] = np.deg2rad(15) * w
+    elif s.m.auxiliary == "ButtonPress":
+        body.arm[a:b, 0] = 1.6 * np.sin(2 * np.pi * tau) * w
+        body.arm[a:b, 2] = 0.6 * np.sin(4 * np.pi * tau) * w
+        body.arm_rot[a:b, 1] = np.deg2rad(14) * w
+
+
+def _orientation(
+    body: _Body,
+    rng: np.random.Generator,
+    cfg: ImuConfig,
+    t: np.ndarray,
+    step_hz: float,
+    pitch_sit: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Heading and device→world rotations: the turns, a loosely held phone's wobble (also
+    gait-coupled), posture and hand movements on top of the hold pitch."""
     fs = cfg.base_hz
-    durs = np.array([s.duration for s in segments])
-    bounds = np.concatenate([[0.0], np.cumsum(durs)])
-    n = int(bounds[-1] * fs)
-    t = np.arange(n) / fs
-    seg_id = np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, len(segments) - 1)
-    acc_w = np.zeros((n, 3))  # world linear acceleration (body frame axes f/l/up first)
-    yaw_rate = np.zeros(n)
-    z = np.zeros(n)  # height (m), integrated per segment
-    pitch_post = np.zeros(n)  # posture-related change in hold pitch
-    arm = np.zeros((n, 3))  # arm/hand accelerations in body frame (f, l, up)
-    arm_rot = np.zeros((n, 3))  # extra hand rotation (yaw, pitch, roll) rad
-    gait_amp = np.zeros(n)
-    step_hz = rng.uniform(*cfg.step_hz)
-    walk_amp = rng.uniform(*cfg.walk_amp)
-    pitch_sit = np.deg2rad(rng.uniform(20, 35))
-    z_level = 0.0
-    posture = 0.0  # 0 standing, 1 sitting
-    for k, seg in enumerate(segments):
-        a, b = round(bounds[k] * fs), round(bounds[k + 1] * fs)
-        b = min(b, n)
-        if b <= a:
-            continue
-        m = Motion.parse(seg.label)
-        tt = t[a:b] - t[a]
-        T = max(tt[-1], 1e-3) if len(tt) > 1 else 1e-3
-        tau = tt / T
-        hz = step_hz
-        amp = walk_amp
-        if m.principal in ("Walking", "Running"):
-            if m.principal == "Running":
-                hz, amp = step_hz * 1.45, walk_amp * 2.4
-            if m.vertical == "StairUp":
-                hz, amp = step_hz * 0.82, walk_amp * 1.15
-            elif m.vertical == "StairDown":
-                hz, amp = step_hz * 1.08, walk_amp * 1.35
-            phase = 2 * np.pi * hz * tt + rng.uniform(0, 2 * np.pi)
-            jit = 1 + 0.12 * _smooth_noise(rng, b - a, 0.5, fs)
-            up = amp * jit * (np.sin(phase) + 0.3 * np.sin(2 * phase + 0.6))
-            if m.vertical == "StairDown":  # heel impacts: sharper downward peaks
-                up += 0.5 * amp * (np.maximum(np.sin(phase), 0) ** 4 - 0.25)
-            fwd = 0.55 * amp * jit * np.sin(phase + np.pi / 2)
-            lat = 0.35 * amp * np.sin(phase / 2)
-            acc_w[a:b] = np.stack([fwd, lat, up], axis=1)
-            gait_amp[a:b] = 1.0
-        elif m.principal in ("Standing", "Sitting"):
-            sway = 0.05 if m.principal == "Standing" else 0.012
-            acc_w[a:b] = sway * np.stack([_smooth_noise(rng, b - a, 0.7, fs) for _ in range(3)], 1)
-        if m.is_turn:
-            ang = np.deg2rad(seg.params.get("angle", 180 if "UTurn" in m.lateral else 90))
-            sign = 1.0 if m.lateral.startswith("Left") else -1.0
-            yaw_rate[a:b] = sign * ang * (1 - np.cos(2 * np.pi * tau)) / T
-            if m.principal == "Standing":  # turning on the spot: shuffling steps
-                acc_w[a:b, 2] += 0.5 * np.sin(2 * np.pi * 1.5 * tt) * np.sin(np.pi * tau)
-        if m.vertical in ("StairUp", "StairDown"):
-            sgn = 1.0 if m.vertical == "StairUp" else -1.0
-            dz = sgn * seg.params.get("floors", 0.5) * cfg.floor_h
-            if m.lateral != "Straight":
-                dz = sgn * 0.1 * cfg.floor_h  # a few steps while turning on the landing
-            z[a:b] = z_level + dz * tau
-            z_level += dz
-        elif m.vertical in ("ElevatorUp", "ElevatorDown"):
-            sgn = 1.0 if m.vertical == "ElevatorUp" else -1.0
-            D = seg.params.get("floors", 1) * cfg.floor_h
-            ta = min(1.8, T / 3)
-            v = D / max(T - ta, 1e-3)
-            # velocity: smooth ramp up over ta, cruise, smooth ramp down over ta
-            ramp_up = np.clip(tt / ta, 0, 1)
-            ramp_dn = np.clip((T - tt) / ta, 0, 1)
-            vel = v * np.minimum(_min_jerk(ramp_up)[0], _min_jerk(ramp_dn)[0])
-            zz = np.concatenate([[0.0], np.cumsum(vel[:-1]) / fs])
-            z[a:b] = z_level + sgn * zz * (D / max(zz[-1], 1e-9))
-            z_level += sgn * D
-            acc_w[a:b, 2] += sgn * np.gradient(vel, 1 / fs)
-        else:
-            z[a:b] = z_level
-        if m.principal in ("SittingDown", "StandingUp"):
-            s, dds = _min_jerk(tau)
-            sgn = -1.0 if m.principal == "SittingDown" else 1.0
-            drop = 0.45
-            acc_w[a:b, 2] += sgn * drop * dds / T**2
-            # leaning forward and back: a forward surge, then back
-            acc_w[a:b, 0] += 0.8 * np.sin(2 * np.pi * tau) * (1 if sgn < 0 else -1)
-            target = 1.0 if m.principal == "SittingDown" else 0.0
-            pitch_post[a:b] = pitch_sit * (posture + (target - posture) * s)
-            pitch_post[a:b] += np.deg2rad(12) * np.sin(np.pi * tau)  # lean
-            posture = target
-        else:
-            pitch_post[a:b] = pitch_sit * posture
-        if m.auxiliary == "DoorOpen":
-            # reach forward, grab, pull back: a body twist and a hand roll
-            w = np.sin(np.pi * tau) ** 2
-            arm[a:b, 0] = 2.2 * np.sin(2 * np.pi * tau) * np.sin(np.pi * tau)
-            arm[a:b, 1] = 1.4 * np.sin(4 * np.pi * tau) * w
-            arm_rot[a:b, 0] = np.deg2rad(22) * np.sin(2 * np.pi * tau) * w
-            arm_rot[a:b, 2] = np.deg2rad(15) * w
-        elif m.auxiliary == "ButtonPress":
-            w = np.sin(np.pi * tau) ** 2
-            arm[a:b, 0] = 1.6 * np.sin(2 * np.pi * tau) * w
-            arm[a:b, 2] = 0.6 * np.sin(4 * np.pi * tau) * w
-            arm_rot[a:b, 1] = np.deg2rad(14) * w
-    heading = np.cumsum(yaw_rate) / fs + rng.uniform(0, 2 * np.pi)
-    # hand wobble (loosely held phone) + gait-coupled wobble
-    rest_w = np.where(pitch_post > 0.5 * pitch_sit, 0.4, 1.0)  # arms rest while seated
+    n = len(t)
+    heading = np.cumsum(body.yaw_rate) / fs + rng.uniform(0, 2 * np.pi)
+    rest_w = np.where(body.pitch_post > 0.5 * pitch_sit, 0.4, 1.0)  # arms rest while seated
     wob = (
         np.deg2rad(cfg.wobble_deg)
         * rest_w[:, None]
         * np.stack([_smooth_noise(rng, n, 0.4, fs) for _ in range(3)], 1)
     )
     gait_phase = 2 * np.pi * step_hz * t
-    wob[:, 1] += np.deg2rad(2.0) * gait_amp * np.sin(gait_phase)
-    wob[:, 2] += np.deg2rad(2.5) * gait_amp * np.sin(gait_phase / 2)
+    wob[:, 1] += np.deg2rad(2.0) * body.gait_amp * np.sin(gait_phase)
+    wob[:, 2] += np.deg2rad(2.5) * body.gait_amp * np.sin(gait_phase / 2)
     hold = np.deg2rad(rng.uniform(*cfg.hold_pitch_deg))
     R = _rot(
-        heading + wob[:, 0] + arm_rot[:, 0],
-        hold + pitch_post + wob[:, 1] + arm_rot[:, 1],
-        wob[:, 2] + arm_rot[:, 2],
+        heading + wob[:, 0] + body.arm_rot[:, 0],
+        hold + body.pitch_post + wob[:, 1] + body.arm_rot[:, 1],
+        wob[:, 2] + body.arm_rot[:, 2],
     )
-    # body-frame (forward, left, up) accelerations to world ENU
+    return heading, R
+
+
+def _device_signals(
+    body: _Body, heading: np.ndarray, R: np.ndarray, rng: np.random.Generator, cfg: ImuConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Noise-free specific force, angular velocity and magnetic field in device axes (the
+    field disturbed by a random smooth pattern over the walked path)."""
+    fs = cfg.base_hz
     ch, sh = np.cos(heading), np.sin(heading)
-    body = acc_w + arm
+    acc = body.acc + body.arm
     # forward = (-sin ψ, cos ψ), left = (-cos ψ, -sin ψ): the device y axis at zero pitch
     a_world = np.stack(
-        [-sh * body[:, 0] - ch * body[:, 1], ch * body[:, 0] - sh * body[:, 1], body[:, 2]], axis=1
+        [-sh * acc[:, 0] - ch * acc[:, 1], ch * acc[:, 0] - sh * acc[:, 1], acc[:, 2]], axis=1
     )
-    spec = a_world + np.array([0, 0, G])
-    f_dev = np.einsum("nji,nj->ni", R, spec)
+    f_dev = np.einsum("nji,nj->ni", R, a_world + np.array([0, 0, G]))
     # body angular velocity in device axes from consecutive orientations
     dR = np.einsum("nji,njk->nik", R[:-1], R[1:])  # R_k^T R_{k+1}
     w = np.stack(
         [dR[:, 2, 1] - dR[:, 1, 2], dR[:, 0, 2] - dR[:, 2, 0], dR[:, 1, 0] - dR[:, 0, 1]], 1
     ) * (fs / 2)
     w = np.vstack([w, w[-1:]])
-    # position for the magnetic disturbance
-    pos = np.cumsum(np.stack([-sh, ch], 1) * (gait_amp * cfg.speed)[:, None], axis=0) / fs
+    pos = np.cumsum(np.stack([-sh, ch], 1) * (body.gait_amp * cfg.speed)[:, None], axis=0) / fs
     kvec = rng.normal(0, 2 * np.pi / 6.0, size=(4, 2))
     amps = rng.normal(0, cfg.mag_disturbance / 2, size=(4, 3))
     ph = rng.uniform(0, 2 * np.pi, 4)
-    dist = np.sin(pos @ kvec.T + ph) @ amps
-    B = np.array(cfg.earth_field) + dist
-    m_dev = np.einsum("nji,nj->ni", R, B)
+    B = np.array(cfg.earth_field) + np.sin(pos @ kvec.T + ph) @ amps
+    return f_dev, w, np.einsum("nji,nj->ni", R, B)
 
-    # sensors
+
+def _sensor_log(
+    t: np.ndarray,
+    signals: tuple[np.ndarray, np.ndarray, np.ndarray],
+    z: np.ndarray,
+    rng: np.random.Generator,
+    cfg: ImuConfig,
+    seed: int,
+) -> tuple[SensorLog, np.ndarray]:
+    """Sample each sensor at its rate with its bias, drift and noise; also the accelerometer
+    sample indices (the label times)."""
+    f_dev, w, m_dev = signals
+    fs, n = cfg.base_hz, len(t)
+
     def pick(hz: float) -> np.ndarray:
         step = max(1, round(fs / hz))
         return np.arange(0, n, step)
@@ -397,6 +462,39 @@ def simulate(segments: list[Segment], seed: int = 0, cfg: ImuConfig | None = Non
         Stream(t[ib], pres[:, None] / 100.0),
         meta={"source": "sim", "seed": str(seed)},
     )
+    return log, ia
+
+
+def simulate(segments: list[Segment], seed: int = 0, cfg: ImuConfig | None = None) -> SimRecording:
+    """Synthesise the sensor log and per-sample labels of a scenario."""
+    cfg = cfg or ImuConfig()
+    rng = np.random.default_rng(seed)
+    fs = cfg.base_hz
+    durs = np.array([s.duration for s in segments])
+    bounds = np.concatenate([[0.0], np.cumsum(durs)])
+    n = int(bounds[-1] * fs)
+    t = np.arange(n) / fs
+    seg_id = np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, len(segments) - 1)
+    body = _Body.zeros(n)
+    step_hz = rng.uniform(*cfg.step_hz)
+    walk_amp = rng.uniform(*cfg.walk_amp)
+    pitch_sit = np.deg2rad(rng.uniform(20, 35))
+    for k, seg in enumerate(segments):
+        a, b = round(bounds[k] * fs), round(bounds[k + 1] * fs)
+        b = min(b, n)
+        if b <= a:
+            continue
+        tt = t[a:b] - t[a]
+        T = max(tt[-1], 1e-3) if len(tt) > 1 else 1e-3
+        span = _Span(a, b, Motion.parse(seg.label), seg, tt, T, tt / T)
+        _gait(body, span, rng, fs, step_hz, walk_amp)
+        _turn(body, span)
+        _vertical(body, span, cfg, fs)
+        _posture(body, span, pitch_sit)
+        _auxiliary(body, span)
+    heading, R = _orientation(body, rng, cfg, t, step_hz, pitch_sit)
+    signals = _device_signals(body, heading, R, rng, cfg)
+    log, ia = _sensor_log(t, signals, body.z, rng, cfg, seed)
     labels = np.array([segments[i].label for i in seg_id[ia]], dtype=object)
     segs = tuple((float(bounds[k]), float(bounds[k + 1]), s.label) for k, s in enumerate(segments))
     return SimRecording(log, t[ia], labels, segs)
@@ -431,7 +529,7 @@ def _step_frequency(acc_mag: np.ndarray, rate: float, win_s: float = 5.0) -> np.
     return f[band][np.argmax(spec[:, band], axis=1)]
 
 
-def statistics(logs: list[SensorLog], labels: list[np.ndarray]) -> dict:
+def statistics(logs: list[SensorLog], labels: list[np.ndarray]) -> dict[str, float | None]:
     """Step frequency and acc std while walking; acc and gyro std at rest (median of 2-s windows).
 
     ``labels`` are per-acc-sample motion strings; walking = ``Walking,Straight,Flat``,
