@@ -28,7 +28,6 @@ KNOWN_LONG: frozenset[tuple[str, str]] = frozenset(
         ("oil/eval/devices.py", "evaluate_pair"),
         ("oil/eval/devices.py", "plot"),
         ("oil/eval/uji.py", "evaluate"),
-        ("oil/floorplan/dxf.py", "_build_floor"),
         ("oil/floorplan/io.py", "load_floorplan"),
         ("oil/floorplan/thesis_xml.py", "_Reader.space"),
         ("oil/floorplan/validation.py", "_Repairer.fix_portal"),

@@ -128,21 +128,22 @@ def _issue(
 
 
 def _read(source: str | Path | bytes) -> Any:
-    import ezdxf
     from ezdxf import recover
+    from ezdxf.filemanagement import read, readfile
+    from ezdxf.lldxf.const import DXFError, DXFStructureError
 
     try:
         if isinstance(source, bytes):
             import io
 
             stream = io.StringIO(source.decode("utf-8", errors="replace"))
-            return ezdxf.read(stream)
+            return read(stream)
         try:
-            return ezdxf.readfile(str(source))
-        except ezdxf.DXFStructureError:
+            return readfile(str(source))
+        except DXFStructureError:
             doc, _ = recover.readfile(str(source))
             return doc
-    except (OSError, ezdxf.DXFError, UnicodeDecodeError) as exc:
+    except (OSError, DXFError, UnicodeDecodeError) as exc:
         raise FloorPlanError(f"cannot read DXF: {exc}", code="invalid-dxf", field="body") from None
 
 
@@ -307,6 +308,169 @@ def _collect(
     return {k: v for k, v in drafts.items() if v.rooms or v.doors or v.labels}
 
 
+def _room_polygon(
+    e: Any, scale: float, floor_name: str, report: list[ValidationIssue]
+) -> Polygon | None:
+    """A rooms-layer polyline as a counter-clockwise simple polygon in metres (an invalid
+    one repaired to its largest part), or None (open, degenerate or unusable; reported)."""
+    pts, closed = _polyline_points(e)
+    if not closed and len(pts) > 3 and np.allclose(pts[0], pts[-1]):
+        closed = True
+    if not closed:
+        report.append(
+            _issue(
+                "warning",
+                "open_polyline",
+                f"floor {floor_name}: open polyline on a rooms layer skipped "
+                f"(handle {e.dxf.handle})",
+                field="rooms",
+            )
+        )
+        return None
+    pts = pts * scale
+    if len(pts) > 1 and np.allclose(pts[0], pts[-1]):
+        pts = pts[:-1]
+    if len(pts) < 3:
+        return None
+    poly = Polygon(pts)
+    if not poly.is_valid:
+        fixed = shapely.make_valid(poly)
+        parts = [g for g in getattr(fixed, "geoms", [fixed]) if g.geom_type == "Polygon"]
+        if not parts:
+            report.append(
+                _issue(
+                    "error",
+                    "invalid_polygon",
+                    f"floor {floor_name}: room polygon {e.dxf.handle} unusable",
+                )
+            )
+            return None
+        poly = max(parts, key=lambda g: g.area)
+        report.append(
+            _issue(
+                "repaired",
+                "invalid_polygon",
+                f"floor {floor_name}: room polygon {e.dxf.handle} repaired",
+            )
+        )
+    return shapely.geometry.polygon.orient(Polygon(poly.exterior), 1.0)
+
+
+def _room_labels(
+    d: _FloorDraft, arr: np.ndarray, scale: float, report: list[ValidationIssue]
+) -> list[list[tuple[str, str | None]]]:
+    """The label texts inside each room (the smallest containing room wins, for nested
+    outlines); labels inside no room are reported."""
+    items: list[list[tuple[str, str | None]]] = [[] for _ in range(len(arr))]
+    pts = np.array([p for _, p, _ in d.labels], float).reshape(-1, 2) * scale
+    if not (len(arr) and len(pts)):
+        return items
+    tree = shapely.STRtree(arr)
+    pi, ri = tree.query(shapely.points(pts), predicate="within")
+    area = shapely.area(arr)
+    best: dict[int, int] = {}
+    for p, r in zip(pi.tolist(), ri.tolist(), strict=True):
+        if p not in best or area[r] < area[best[p]]:
+            best[p] = r
+    for p, r in sorted(best.items()):
+        items[r].append((d.labels[p][0], d.labels[p][2]))
+    for p in sorted(set(range(len(pts))) - set(best)):
+        report.append(
+            _issue(
+                "warning",
+                "label_outside_rooms",
+                f"floor {d.name}: text {d.labels[p][0]!r} inside no room",
+                field="labels",
+            )
+        )
+    return items
+
+
+def _unique_name(name: str, used_names: set[str], report: list[ValidationIssue]) -> str:
+    """``name``, or ``name#2``, ``name#3``, ... when taken (reported); marked as used."""
+    base, j = name, 2
+    while name in used_names:
+        name = f"{base}#{j}"
+        j += 1
+    if name != base:
+        report.append(
+            _issue(
+                "repaired",
+                "duplicate_name",
+                f"room name {base!r} repeated: renamed {name!r}",
+                space=name,
+            )
+        )
+    used_names.add(name)
+    return name
+
+
+def _room_space(
+    poly: Polygon,
+    name: str,
+    typ: str | None,
+    opt: DxfOptions,
+    report: list[ValidationIssue],
+) -> Space:
+    """The space of one room: its type (the default type when no text gave one, reported),
+    Table 7.1 category and a centroid inside it."""
+    if not typ:
+        typ = opt.default_type
+        report.append(
+            _issue(
+                "warning",
+                "space_without_type",
+                f"no type text inside room {name!r}: {typ!r} used",
+                space=name,
+            )
+        )
+    cat = categorize(typ, opt.type_overrides)
+    c = poly.centroid if poly.contains(poly.centroid) else poly.representative_point()
+    return Space(name, normalize_type_code(typ), cat, (float(c.x), float(c.y)), poly)
+
+
+def _door_portals(
+    d: _FloorDraft,
+    spaces: list[Space],
+    arr: np.ndarray,
+    scale: float,
+    opt: DxfOptions,
+    report: list[ValidationIssue],
+) -> list[Portal]:
+    """Explicit portal pairs where a door lies on the wall shared by two rooms, and (with
+    ``implicit_open``) implicit portals along long shared walls."""
+    portals: list[Portal] = []
+    walls = shapely.union_all([s.polygon.exterior for s in spaces if s.polygon is not None])
+    tree = shapely.STRtree(arr)
+    for e in d.doors:
+        pt = _arc_door(e, scale, walls) if e.dxftype() == "ARC" else _door_point(e, scale)
+        if pt is None:
+            continue
+        pair = _door_pair(pt, arr, tree, opt.door_tolerance)
+        if pair is None:
+            report.append(
+                _issue(
+                    "warning",
+                    "door_unmatched",
+                    f"floor {d.name}: door at ({pt[0]:.2f}, {pt[1]:.2f}) is "
+                    "near no wall shared by two rooms",
+                    field="doors",
+                )
+            )
+            continue
+        a, b, q = pair
+        for s, t in ((a, b), (b, a)):
+            ei, par, _ = locate_on_contour(spaces[s].contour, q)
+            portals.append(
+                Portal(
+                    spaces[s].name, spaces[t].name, PortalKind.EXPLICIT, edge_index=ei, param=par
+                )
+            )
+    if opt.implicit_open:
+        portals.extend(_implicit(spaces, arr, tree, opt.min_implicit))
+    return portals
+
+
 def _build_floor(
     d: _FloorDraft,
     level: int,
@@ -320,141 +484,15 @@ def _build_floor(
         | {normalize_type_code(c) for c in opt.type_codes}
         | {normalize_type_code(c) for c in (opt.type_overrides or {})}
     )
-    polys: list[Polygon] = []
-    for _, e in d.rooms:
-        pts, closed = _polyline_points(e)
-        if not closed and len(pts) > 3 and np.allclose(pts[0], pts[-1]):
-            closed = True
-        if not closed:
-            report.append(
-                _issue(
-                    "warning",
-                    "open_polyline",
-                    f"floor {d.name}: open polyline on a rooms layer skipped "
-                    f"(handle {e.dxf.handle})",
-                    field="rooms",
-                )
-            )
-            continue
-        pts = pts * scale
-        if len(pts) > 1 and np.allclose(pts[0], pts[-1]):
-            pts = pts[:-1]
-        if len(pts) < 3:
-            continue
-        poly = Polygon(pts)
-        if not poly.is_valid:
-            fixed = shapely.make_valid(poly)
-            parts = [g for g in getattr(fixed, "geoms", [fixed]) if g.geom_type == "Polygon"]
-            if not parts:
-                report.append(
-                    _issue(
-                        "error",
-                        "invalid_polygon",
-                        f"floor {d.name}: room polygon {e.dxf.handle} unusable",
-                    )
-                )
-                continue
-            poly = max(parts, key=lambda g: g.area)
-            report.append(
-                _issue(
-                    "repaired",
-                    "invalid_polygon",
-                    f"floor {d.name}: room polygon {e.dxf.handle} repaired",
-                )
-            )
-        poly = shapely.geometry.polygon.orient(Polygon(poly.exterior), 1.0)
-        polys.append(poly)
+    polys = [p for _, e in d.rooms if (p := _room_polygon(e, scale, d.name, report)) is not None]
     arr = np.array(polys, dtype=object)
-    # labels → rooms (smallest containing room wins, for nested outlines)
-    items: list[list[tuple[str, str | None]]] = [[] for _ in polys]
-    if len(arr):
-        tree = shapely.STRtree(arr)
-        pts = np.array([p for _, p, _ in d.labels], float).reshape(-1, 2) * scale
-        if len(pts):
-            pi, ri = tree.query(shapely.points(pts), predicate="within")
-            area = shapely.area(arr)
-            best: dict[int, int] = {}
-            for p, r in zip(pi.tolist(), ri.tolist(), strict=True):
-                if p not in best or area[r] < area[best[p]]:
-                    best[p] = r
-            for p, r in sorted(best.items()):
-                items[r].append((d.labels[p][0], d.labels[p][2]))
-            for p in sorted(set(range(len(pts))) - set(best)):
-                report.append(
-                    _issue(
-                        "warning",
-                        "label_outside_rooms",
-                        f"floor {d.name}: text {d.labels[p][0]!r} inside no room",
-                        field="labels",
-                    )
-                )
+    items = _room_labels(d, arr, scale, report)
     spaces: list[Space] = []
     for k, (poly, its) in enumerate(zip(polys, items, strict=True)):
         name, typ = _name_type(its, known)
-        if not name:
-            name = f"{d.name}-R{k + 1}"
-        base = name
-        j = 2
-        while name in used_names:
-            name = f"{base}#{j}"
-            j += 1
-        if name != base:
-            report.append(
-                _issue(
-                    "repaired",
-                    "duplicate_name",
-                    f"room name {base!r} repeated: renamed {name!r}",
-                    space=name,
-                )
-            )
-        used_names.add(name)
-        if not typ:
-            typ = opt.default_type
-            report.append(
-                _issue(
-                    "warning",
-                    "space_without_type",
-                    f"no type text inside room {name!r}: {typ!r} used",
-                    space=name,
-                )
-            )
-        cat = categorize(typ, opt.type_overrides)
-        c = poly.centroid if poly.contains(poly.centroid) else poly.representative_point()
-        spaces.append(Space(name, normalize_type_code(typ), cat, (float(c.x), float(c.y)), poly))
-    portals: list[Portal] = []
-    if spaces:
-        walls = shapely.union_all([s.polygon.exterior for s in spaces])
-        tree = shapely.STRtree(arr)
-        for e in d.doors:
-            pt = _arc_door(e, scale, walls) if e.dxftype() == "ARC" else _door_point(e, scale)
-            if pt is None:
-                continue
-            pair = _door_pair(pt, arr, tree, opt.door_tolerance)
-            if pair is None:
-                report.append(
-                    _issue(
-                        "warning",
-                        "door_unmatched",
-                        f"floor {d.name}: door at ({pt[0]:.2f}, {pt[1]:.2f}) is "
-                        "near no wall shared by two rooms",
-                        field="doors",
-                    )
-                )
-                continue
-            a, b, q = pair
-            for s, t in ((a, b), (b, a)):
-                ei, par, _ = locate_on_contour(spaces[s].contour, q)
-                portals.append(
-                    Portal(
-                        spaces[s].name,
-                        spaces[t].name,
-                        PortalKind.EXPLICIT,
-                        edge_index=ei,
-                        param=par,
-                    )
-                )
-        if opt.implicit_open:
-            portals.extend(_implicit(spaces, arr, tree, opt.min_implicit))
+        name = _unique_name(name or f"{d.name}-R{k + 1}", used_names, report)
+        spaces.append(_room_space(poly, name, typ, opt, report))
+    portals = _door_portals(d, spaces, arr, scale, opt, report) if spaces else []
     return Floor(d.name, level, level * opt.floor_height, tuple(spaces), tuple(portals))
 
 
@@ -521,12 +559,12 @@ def _vertical(floors: list[Floor]) -> list[Floor]:
     for i in range(len(floors) - 1):
         lo, hi = floors[i], floors[i + 1]
         for code, kind in kinds.items():
-            a = [s for s in lo.spaces if s.type_code == code and s.polygon is not None]
-            b = [s for s in hi.spaces if s.type_code == code and s.polygon is not None]
-            for s in a:
-                for t in b:
-                    ov = s.polygon.intersection(t.polygon).area
-                    if ov >= 0.5 * min(s.polygon.area, t.polygon.area):
+            a = [(s, p) for s in lo.spaces if s.type_code == code and (p := s.polygon) is not None]
+            b = [(t, p) for t in hi.spaces if t.type_code == code and (p := t.polygon) is not None]
+            for s, sp in a:
+                for t, tp in b:
+                    ov = sp.intersection(tp).area
+                    if ov >= 0.5 * min(sp.area, tp.area):
                         extra[i].append(Portal(s.name, t.name, kind, Direction.UP))
                         extra[i + 1].append(Portal(t.name, s.name, kind, Direction.DOWN))
     return [
