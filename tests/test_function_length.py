@@ -24,7 +24,6 @@ KNOWN_LONG: frozenset[tuple[str, str]] = frozenset(
         ("server/services/organic.py", "examine_space"),
         ("server/services/organic.py", "on_bind_stored"),
         # oil/, cli/, tests/ (quality: being split)
-        ("oil/eval/calibration.py", "evaluate_calibration"),
         ("oil/eval/devices.py", "evaluate_pair"),
         ("oil/eval/devices.py", "plot"),
         ("oil/eval/uji.py", "evaluate"),

@@ -18,7 +18,8 @@ from the test set for all ``K``; ``K = 0`` is no calibration.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -33,6 +34,9 @@ from oil.eval.uji import (
     with_rssi,
 )
 from oil.localize.calibration import fit_to_fingerprints
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 DEFAULT_KS: tuple[int, ...] = (0, 1, 2, 5, 10)
 SCHEMES: tuple[str, ...] = ("offset", "linear")
@@ -90,79 +94,36 @@ def evaluate_calibration(
     offset search (``rssi_offsets = (0,)``), to see what calibration does without it.
     ``shift_db`` adds that many dB to every reading of the held-out phones (a stress test:
     phones further off than the per-scan offset search reaches; detections are kept as
-    they are, so a weaker phone's lost weak APs are not simulated).
-    ``max_test`` scores a random subset of the test
-    scans (fast runs). ``progress(n)`` is called per localized scan.
+    they are, so a weaker phone's lost weak APs are not simulated). ``max_test`` scores a
+    random subset of the test scans (fast runs). ``progress(n)`` is called per localized scan.
     """
     bad = [s for s in schemes if s not in SCHEMES]
     if bad:
         raise ValueError(f"unknown scheme(s) {bad}; valid: {', '.join(SCHEMES)}")
     if any(k < 0 for k in ks):
         raise ValueError("K must be >= 0")
+    if method not in ("oil", "hierarchical"):
+        raise ValueError(f"unknown method {method!r}; valid: oil, hierarchical")
     tr, te = split(data, "phone", test_fraction=test_fraction, seed=split_seed)
     train, test = data.subset(tr), data.subset(te)
     if shift_db:
         test = with_rssi(test, test.rssi + shift_db)
     k_max = max(ks, default=0)
     drawn = draw_groups(test, k_max, seed=seed)
-    held = np.zeros(len(test), dtype=bool)
-    for gs in drawn.values():
-        for g in gs:
-            held[g] = True
-    eval_idx = np.flatnonzero(~held)
-    if max_test is not None and max_test < eval_idx.size:
-        eval_idx = np.sort(np.random.default_rng(seed).choice(eval_idx, max_test, replace=False))
-    scored = test.subset(eval_idx)
-
-    if method not in ("oil", "hierarchical"):
-        raise ValueError(f"unknown method {method!r}; valid: oil, hierarchical")
-    loc = make_localizer(method)
-    if not self_calibration:
-        loc.rssi_offsets = (0.0,)
-    if method == "oil":
-        loc.fit(build_db(train), reference_scans(train))
-    else:
-        loc.fit(build_db(train))
-
-    # The fingerprint scale: the training phones' readings pooled per (space, AP).
-    keys = np.unique(train.space_keys())
-    code_of = {k: i for i, k in enumerate(keys)}
-    pool_sum, pool_cnt = reading_sums(train, _codes(train, code_of), len(keys))
-    test_codes = _codes(test, code_of)
-
+    held, scored = _scored_scans(test, drawn, max_test, seed)
+    loc = _fitted_localizer(train, method, self_calibration)
+    scale = _FingerprintScale.of(train, test)
     results: list[dict[str, Any]] = []
     runs = [(0, "none")] + [(k, s) for k in ks if k > 0 for s in schemes]
     for k, scheme in runs:
+        rssi: np.ndarray = scored.rssi
         transforms: dict[str, dict[str, float | int]] = {}
-        rssi = scored.rssi
         if k > 0:
-            models = {}
-            for ph, gs in drawn.items():
-                idx = np.concatenate(gs[:k]) if gs[:k] else np.zeros(0, dtype=np.int64)
-                sub = test.subset(idx)
-                models[str(ph)] = reading_sums(sub, test_codes[idx], len(keys))
-            cal = fit_to_fingerprints(
-                pool_sum,
-                pool_cnt,
-                models,
-                in_pool=False,
-                min_pairs=min_pairs,
-                slope=scheme == "linear",
-            )
-            rssi = scored.rssi.copy()
-            for ph in np.unique(scored.phone):
-                m = scored.phone == ph
-                rssi[m] = cal.transform(rssi[m], str(ph))
-            for ph in models:
-                c = cal.transforms_.get(ph)
-                transforms[ph] = {
-                    "beta": c.beta if c else 1.0,
-                    "alpha": c.alpha if c else 0.0,
-                    "n_pairs": cal.pairs_[ph],
-                    "calibrated": c is not None,
-                }
+            rssi, transforms = _calibrated(scored, test, drawn, k, scheme, scale, min_pairs)
         pred = run_localizer(loc, with_rssi(scored, rssi), progress=progress)
-        row = metrics(scored, pred["building"], pred["floor"], pred["xy"], pred["space"])
+        row: dict[str, Any] = dict(
+            metrics(scored, pred["building"], pred["floor"], pred["xy"], pred["space"])
+        )
         row.update(
             {
                 "k": k,
@@ -173,12 +134,8 @@ def evaluate_calibration(
         )
         results.append(row)
     return {
-        "protocol": (
-            f"phone split (fraction {test_fraction}, seed {split_seed}); per held-out phone "
-            f"K of {k_max} randomly drawn binds (seed {seed}) fit its calibration only; all K "
-            f"scored on the remaining test scans; localizer: method {method} on raw training "
-            f"scans{'' if self_calibration else ', per-scan offset search off'}"
-            f"{f'; held-out phones shifted {shift_db:+g} dB' if shift_db else ''}"
+        "protocol": _protocol(
+            test_fraction, split_seed, k_max, seed, method, self_calibration, shift_db
         ),
         "method": method,
         "self_calibration": self_calibration,
@@ -194,12 +151,116 @@ def evaluate_calibration(
     }
 
 
+def _protocol(
+    test_fraction: float,
+    split_seed: int,
+    k_max: int,
+    seed: int,
+    method: str,
+    self_calibration: bool,
+    shift_db: float,
+) -> str:
+    return (
+        f"phone split (fraction {test_fraction}, seed {split_seed}); per held-out phone "
+        f"K of {k_max} randomly drawn binds (seed {seed}) fit its calibration only; all K "
+        f"scored on the remaining test scans; localizer: method {method} on raw training "
+        f"scans{'' if self_calibration else ', per-scan offset search off'}"
+        f"{f'; held-out phones shifted {shift_db:+g} dB' if shift_db else ''}"
+    )
+
+
+def _scored_scans(
+    test: UJIData, drawn: dict[int, list[np.ndarray]], max_test: int | None, seed: int
+) -> tuple[np.ndarray, UJIData]:
+    """The calibration scans (mask over ``test``) and the test scans scored: the others,
+    at most ``max_test`` of them (seeded random subset)."""
+    held = np.zeros(len(test), dtype=bool)
+    for gs in drawn.values():
+        for g in gs:
+            held[g] = True
+    eval_idx = np.flatnonzero(~held)
+    if max_test is not None and max_test < eval_idx.size:
+        eval_idx = np.sort(np.random.default_rng(seed).choice(eval_idx, max_test, replace=False))
+    return held, test.subset(eval_idx)
+
+
+def _fitted_localizer(train: UJIData, method: str, self_calibration: bool) -> Any:
+    """``method``'s localizer fitted on the raw training scans (``oil``: with them as
+    reference scans too); without the per-scan offset search unless ``self_calibration``."""
+    loc = make_localizer(method)
+    if not self_calibration:
+        loc.rssi_offsets = (0.0,)
+    if method == "oil":
+        loc.fit(build_db(train), reference_scans(train))
+    else:
+        loc.fit(build_db(train))
+    return loc
+
+
+@dataclass(frozen=True, slots=True)
+class _FingerprintScale:
+    """The fingerprint scale: the training phones' readings pooled per (space, AP), and
+    the location code of each test scan."""
+
+    n_keys: int
+    pool_sum: np.ndarray
+    pool_cnt: np.ndarray
+    test_codes: np.ndarray
+
+    @classmethod
+    def of(cls, train: UJIData, test: UJIData) -> _FingerprintScale:
+        keys = np.unique(train.space_keys())
+        code_of = {k: i for i, k in enumerate(keys)}
+        pool_sum, pool_cnt = reading_sums(train, _codes(train, code_of), len(keys))
+        return cls(len(keys), pool_sum, pool_cnt, _codes(test, code_of))
+
+
+def _calibrated(
+    scored: UJIData,
+    test: UJIData,
+    drawn: dict[int, list[np.ndarray]],
+    k: int,
+    scheme: str,
+    scale: _FingerprintScale,
+    min_pairs: int,
+) -> tuple[np.ndarray, dict[str, dict[str, float | int]]]:
+    """The scored readings with each held-out phone calibrated (Eq. 4.4, ``scheme``) from
+    its first ``k`` drawn binds, and each phone's transform."""
+    models = {}
+    for ph, gs in drawn.items():
+        idx = np.concatenate(gs[:k]) if gs[:k] else np.zeros(0, dtype=np.int64)
+        sub = test.subset(idx)
+        models[str(ph)] = reading_sums(sub, scale.test_codes[idx], scale.n_keys)
+    cal = fit_to_fingerprints(
+        scale.pool_sum,
+        scale.pool_cnt,
+        models,
+        in_pool=False,
+        min_pairs=min_pairs,
+        slope=scheme == "linear",
+    )
+    rssi = scored.rssi.copy()
+    for ph in np.unique(scored.phone):
+        m = scored.phone == ph
+        rssi[m] = cal.transform(rssi[m], str(ph))
+    transforms: dict[str, dict[str, float | int]] = {}
+    for name in models:
+        c = cal.transforms_.get(name)
+        transforms[name] = {
+            "beta": c.beta if c else 1.0,
+            "alpha": c.alpha if c else 0.0,
+            "n_pairs": cal.pairs_[name],
+            "calibrated": c is not None,
+        }
+    return rssi, transforms
+
+
 def _codes(data: UJIData, code_of: dict[str, int]) -> np.ndarray:
     """Location code of each scan (-1: a space without training data)."""
     return np.array([code_of.get(k, -1) for k in data.space_keys()], dtype=np.int64)
 
 
-def plot_calibration(doc: dict[str, Any]):
+def plot_calibration(doc: dict[str, Any]) -> Figure:
     """Floor hit and mean error against K, one line per scheme (K = 0: no calibration)."""
     import matplotlib
 

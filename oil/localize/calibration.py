@@ -128,6 +128,9 @@ class DeviceCalibration:
         (docs/localization.md). ``True`` gives the thesis's full linear transform.
     """
 
+    #: Usable (space, AP) pair count per model (set by :func:`fit_to_fingerprints`).
+    pairs_: dict[str, int]
+
     def __init__(
         self,
         *,
@@ -247,7 +250,7 @@ def fit_to_fingerprints(
     )
     self.reference_ = "fingerprints"
     self.transforms_ = {}
-    self.pairs_: dict[str, int] = {}
+    self.pairs_ = {}
     uncal = []
     with np.errstate(invalid="ignore", divide="ignore"):
         target = np.where(pcnt > 0, psum / pcnt, np.nan)
