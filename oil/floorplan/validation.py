@@ -436,8 +436,29 @@ class _Repairer:
     def fix_portal(
         self, p: Portal, spaces: dict[str, Space], floor_of: dict[str, Floor]
     ) -> Portal | None:
-        name = p.source
+        """The repaired portal, or None when it must be dropped (each case reported)."""
         where = f"portal {p.source}->{p.target}"
+        if not self.ends_ok(p, spaces, where):
+            return None
+        fixed: Portal | None = p
+        if p.edge_index is not None:
+            fixed = self.fix_edge(p, spaces[p.source], where)
+        elif not p.is_vertical:
+            self.add(
+                "warning",
+                "portal-without-position",
+                f"{where}: horizontal portal without an edge position",
+                p.source,
+                "portal.edge",
+            )
+        if fixed is None:
+            return None
+        if fixed.is_vertical:
+            return self.fix_vertical(fixed, floor_of, where)
+        return self.fix_horizontal(fixed, floor_of, where)
+
+    def ends_ok(self, p: Portal, spaces: dict[str, Space], where: str) -> bool:
+        """Both spaces exist and differ (otherwise reported)."""
         if p.source not in spaces:
             self.add(
                 "error",
@@ -446,117 +467,116 @@ class _Repairer:
                 p.source,
                 "portal.source",
             )
-            return None
+            return False
         if p.target not in spaces:
             self.add(
                 "error",
                 "unknown-target",
                 f"{where}: target space does not exist; dropped",
-                name,
+                p.source,
                 "portal.target",
             )
-            return None
+            return False
         if p.source == p.target:
             self.add(
                 "error",
                 "self-portal",
                 f"{where}: portal onto its own space; dropped",
-                name,
+                p.source,
                 "portal.target",
             )
+            return False
+        return True
+
+    def fix_edge(self, p: Portal, src: Space, where: str) -> Portal | None:
+        """The portal's edge position checked and carried onto the repaired contour: through
+        the dedupe map, or re-projected after make_valid."""
+        name = p.source
+        assert p.edge_index is not None
+        old = self.old_spaces.get(name, src)
+        n_old = len(old.contour)
+        if old.polygon is None or not 0 <= p.edge_index < n_old:
+            self.add(
+                "error",
+                "edge-index-out-of-range",
+                f"{where}: edge index {p.edge_index} outside 0..{n_old - 1}; dropped",
+                name,
+                "portal.edge.index",
+            )
             return None
-        src = spaces[name]
-        # edge index: through the dedupe map, or re-projected after make_valid
-        if p.edge_index is not None:
-            old = self.old_spaces.get(name, src)
-            n_old = len(old.contour)
-            if old.polygon is None or not 0 <= p.edge_index < n_old:
-                self.add(
-                    "error",
-                    "edge-index-out-of-range",
-                    f"{where}: edge index {p.edge_index} outside 0..{n_old - 1}; dropped",
-                    name,
-                    "portal.edge.index",
-                )
-                return None
-            p = self.fix_params(p, name, where)
-            if p is None:
-                return None
-            if name in self.remapped:
-                p = self.reproject(p, old, src, where)
-                if p is None:
-                    return None
-            else:
-                emap = self.edge_maps.get(name)
-                if emap is not None:
-                    e = int(emap[p.edge_index])
-                    if e < 0:
-                        self.add(
-                            "error",
-                            "portal-on-degenerate-edge",
-                            f"{where}: lies on a zero-length edge {p.edge_index}; dropped",
-                            name,
-                            "portal.edge.index",
-                        )
-                        return None
-                    if e != p.edge_index:
-                        p = replace(p, edge_index=e)
-        elif not p.is_vertical:
+        q = self.fix_params(p, name, where)
+        if q is None:
+            return None
+        if name in self.remapped:
+            return self.reproject(q, old, src, where)
+        emap = self.edge_maps.get(name)
+        if emap is None or q.edge_index is None:
+            return q
+        e = int(emap[q.edge_index])
+        if e < 0:
+            self.add(
+                "error",
+                "portal-on-degenerate-edge",
+                f"{where}: lies on a zero-length edge {q.edge_index}; dropped",
+                name,
+                "portal.edge.index",
+            )
+            return None
+        return replace(q, edge_index=e) if e != q.edge_index else q
+
+    def fix_vertical(self, p: Portal, floor_of: dict[str, Floor], where: str) -> Portal:
+        """A vertical portal's direction: inferred from the floor levels when missing;
+        a mismatch or the same level reported."""
+        lf, lt = floor_of[p.source].level, floor_of[p.target].level
+        implied = Direction.UP if lt > lf else Direction.DOWN if lt < lf else None
+        if p.direction is None and implied is not None:
+            self.add(
+                "repaired",
+                "direction-inferred",
+                f"{where}: missing direction set to {implied.value.upper()} from the floor levels",
+                p.source,
+                "portal.direction",
+            )
+            return replace(p, direction=implied)
+        if implied is None:
             self.add(
                 "warning",
-                "portal-without-position",
-                f"{where}: horizontal portal without an edge position",
-                name,
-                "portal.edge",
+                "vertical-same-level",
+                f"{where}: vertical portal between spaces on the same level",
+                p.source,
+                "portal.target",
             )
-        if p.is_vertical:
-            lf, lt = floor_of[p.source].level, floor_of[p.target].level
-            implied = Direction.UP if lt > lf else Direction.DOWN if lt < lf else None
-            if p.direction is None and implied is not None:
-                p = replace(p, direction=implied)
-                self.add(
-                    "repaired",
-                    "direction-inferred",
-                    f"{where}: missing direction set to {implied.value.upper()} from the "
-                    "floor levels",
-                    name,
-                    "portal.direction",
-                )
-            elif implied is None:
-                self.add(
-                    "warning",
-                    "vertical-same-level",
-                    f"{where}: vertical portal between spaces on the same level",
-                    name,
-                    "portal.target",
-                )
-            elif p.direction is not implied:
-                self.add(
-                    "warning",
-                    "direction-mismatch",
-                    f"{where}: direction {p.direction.value.upper()} but the target is "
-                    f"{'above' if implied is Direction.UP else 'below'}",
-                    name,
-                    "portal.direction",
-                )
-        else:
-            if p.direction is not None:
-                self.add(
-                    "repaired",
-                    "direction-dropped",
-                    f"{where}: horizontal portal had a direction; removed",
-                    name,
-                    "portal.direction",
-                )
-                p = replace(p, direction=None)
-            if floor_of[p.source].name != floor_of[p.target].name:
-                self.add(
-                    "warning",
-                    "horizontal-across-floors",
-                    f"{where}: horizontal portal to a space on another floor",
-                    name,
-                    "portal.target",
-                )
+        elif p.direction is not implied:
+            assert p.direction is not None
+            self.add(
+                "warning",
+                "direction-mismatch",
+                f"{where}: direction {p.direction.value.upper()} but the target is "
+                f"{'above' if implied is Direction.UP else 'below'}",
+                p.source,
+                "portal.direction",
+            )
+        return p
+
+    def fix_horizontal(self, p: Portal, floor_of: dict[str, Floor], where: str) -> Portal:
+        """A horizontal portal has no direction (removed) and stays on its floor (reported)."""
+        if p.direction is not None:
+            self.add(
+                "repaired",
+                "direction-dropped",
+                f"{where}: horizontal portal had a direction; removed",
+                p.source,
+                "portal.direction",
+            )
+            p = replace(p, direction=None)
+        if floor_of[p.source].name != floor_of[p.target].name:
+            self.add(
+                "warning",
+                "horizontal-across-floors",
+                f"{where}: horizontal portal to a space on another floor",
+                p.source,
+                "portal.target",
+            )
         return p
 
     def fix_params(self, p: Portal, name: str, where: str) -> Portal | None:
