@@ -28,7 +28,6 @@ KNOWN_LONG: frozenset[tuple[str, str]] = frozenset(
         ("oil/eval/devices.py", "plot"),
         ("oil/eval/uji.py", "evaluate"),
         ("oil/floorplan/io.py", "load_floorplan"),
-        ("oil/floorplan/thesis_xml.py", "_Reader.space"),
         ("oil/floorplan/validation.py", "_Repairer.fix_params"),
         ("oil/floorplan/validation.py", "_Repairer.check_partners"),
         ("oil/motion/features.py", "extract"),

@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET  # writing only; parsing goes through defusedxml
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, Literal, overload
 
 import defusedxml
 import defusedxml.ElementTree as DET
@@ -85,6 +85,19 @@ def _children(el: Any, tag: str) -> list[Any]:
     return [c for c in el if _tag(c) == tag]
 
 
+@overload
+def _num(
+    attrs: Mapping[str, str],
+    key: str,
+    *,
+    space: str | None,
+    field: str,
+    required: Literal[True] = ...,
+) -> float: ...
+@overload
+def _num(
+    attrs: Mapping[str, str], key: str, *, space: str | None, field: str, required: bool
+) -> float | None: ...
 def _num(
     attrs: Mapping[str, str], key: str, *, space: str | None, field: str, required: bool = True
 ) -> float | None:
@@ -110,6 +123,19 @@ def _num(
     return v
 
 
+@overload
+def _int(
+    attrs: Mapping[str, str],
+    key: str,
+    *,
+    space: str | None,
+    field: str,
+    required: Literal[True] = ...,
+) -> int: ...
+@overload
+def _int(
+    attrs: Mapping[str, str], key: str, *, space: str | None, field: str, required: bool
+) -> int | None: ...
 def _int(
     attrs: Mapping[str, str], key: str, *, space: str | None, field: str, required: bool = True
 ) -> int | None:
@@ -206,6 +232,48 @@ class _Reader:
                 "space without a name attribute", code="missing-attribute", field="space.name"
             )
         type_code = a.get("type", "")
+        category = self.category(a, name, type_code)
+        centroid, arr = self.contour(el, name)
+        n_raw = len(arr)
+        closing = n_raw > 1 and bool(np.all(arr[-1] == arr[0]))
+        if closing:
+            arr = arr[:-1]
+        polygon = None
+        if len(arr) >= 3:
+            polygon = Polygon(arr)
+        elif len(arr):
+            raise FloorPlanError(
+                f"space {name!r}: contour has {len(arr)} point(s), need 3",
+                code="degenerate-polygon",
+                space=name,
+                field="contour",
+            )
+        tris: list[tuple[int, int, int]] = []
+        for i, te in enumerate(_children(el, "triangle")):
+            ta = _attrs(te)
+            f = f"triangle[{i}]"
+            v = [_int(ta, k, space=name, field=f) for k in ("v0", "v1", "v2")]
+            if closing:  # the repeated closing point is dropped: its index is point 0's
+                v = [0 if x == n_raw - 1 else x for x in v]
+            tris.append((v[0], v[1], v[2]))
+        portals = [
+            p
+            for i, pe in enumerate(_children(el, "portal"))
+            if (p := self.portal(pe, name, i)) is not None
+        ]
+        space = Space(
+            name=name,
+            type_code=type_code,
+            category=category,
+            centroid=(float(centroid[0]), float(centroid[1])),
+            polygon=polygon,
+            triangles=tuple(tris),
+        )
+        return space, portals
+
+    def category(self, a: dict[str, str], name: str, type_code: str) -> SpaceCategory:
+        """Table 7.1's category of ``type_code`` (the overrides first), else the file's
+        ``category`` attribute when it names one."""
         if not type_code:
             self.warn(
                 "warning",
@@ -229,6 +297,11 @@ class _Reader:
                     name,
                     "space.category",
                 )
+        return category
+
+    def contour(self, el: Any, name: str) -> tuple[tuple[float, float], np.ndarray]:
+        """The first ``<contour>``'s centroid (NaN when absent) and points, in metres; its
+        ``<extent>`` only checked against the points."""
         s = self.scale
         centroid = (math.nan, math.nan)
         pts: list[tuple[float, float]] = []
@@ -259,18 +332,7 @@ class _Reader:
                     for k in ("minx", "miny", "maxx", "maxy")
                 ]
         arr = np.asarray(pts, dtype=float).reshape(-1, 2)
-        if len(arr) and all(v is not None for v in extent):
-            box = np.concatenate([arr.min(axis=0), arr.max(axis=0)])
-            off = float(np.max(np.abs(box - np.asarray(extent, dtype=float) * s)))
-            if not off <= EXTENT_TOLERANCE:
-                self.warn(
-                    "warning",
-                    "extent-mismatch",
-                    f"<extent> differs from the points' bounding box by {off:.3g} m "
-                    "(ignored: derived from the points)",
-                    name,
-                    "contour.extent",
-                )
+        self.check_extent(arr, extent, name)
         if not np.isfinite(arr).all() or not all(
             math.isfinite(v) or math.isnan(v) for v in centroid
         ):
@@ -280,42 +342,23 @@ class _Reader:
                 code="invalid-coordinate",
                 field="contour",
             )
-        n_raw = len(arr)
-        closing = n_raw > 1 and bool(np.all(arr[-1] == arr[0]))
-        if closing:
-            arr = arr[:-1]
-        polygon = None
-        if len(arr) >= 3:
-            polygon = Polygon(arr)
-        elif len(arr):
-            raise FloorPlanError(
-                f"space {name!r}: contour has {len(arr)} point(s), need 3",
-                code="degenerate-polygon",
-                space=name,
-                field="contour",
+        return centroid, arr
+
+    def check_extent(self, arr: np.ndarray, extent: list[float | None], name: str) -> None:
+        """Warn when the file's ``<extent>`` is off the points' bounding box."""
+        if not len(arr) or any(v is None for v in extent):
+            return
+        box = np.concatenate([arr.min(axis=0), arr.max(axis=0)])
+        off = float(np.max(np.abs(box - np.asarray(extent, dtype=float) * self.scale)))
+        if not off <= EXTENT_TOLERANCE:
+            self.warn(
+                "warning",
+                "extent-mismatch",
+                f"<extent> differs from the points' bounding box by {off:.3g} m "
+                "(ignored: derived from the points)",
+                name,
+                "contour.extent",
             )
-        tris: list[tuple[int, int, int]] = []
-        for i, te in enumerate(_children(el, "triangle")):
-            ta = _attrs(te)
-            f = f"triangle[{i}]"
-            v = [_int(ta, k, space=name, field=f) for k in ("v0", "v1", "v2")]
-            if closing:
-                v = [0 if x == n_raw - 1 else x for x in v]
-            tris.append((v[0], v[1], v[2]))
-        portals = [
-            p
-            for i, pe in enumerate(_children(el, "portal"))
-            if (p := self.portal(pe, name, i)) is not None
-        ]
-        space = Space(
-            name=name,
-            type_code=type_code,
-            category=category,
-            centroid=(float(centroid[0]), float(centroid[1])),
-            polygon=polygon,
-            triangles=tuple(tris),
-        )
-        return space, portals
 
     def portal(self, el: Any, source: str, i: int) -> Portal | None:
         a = _attrs(el)
@@ -512,6 +555,44 @@ def _f(v: float) -> str:
     return repr(float(v))
 
 
+def _dump_space(fel: Any, s: Space, portals: list[Portal], scale: float) -> None:
+    """One ``<space>``: contour (centroid, extent, points with the closing point repeated),
+    its outgoing portals and its triangles."""
+    sel = ET.SubElement(
+        fel, "space", {"type": s.type_code, "name": s.name, "category": s.category.value}
+    )
+    cel = ET.SubElement(sel, "contour")
+    ET.SubElement(cel, "centroid", {"x": _f(s.centroid[0] / scale), "y": _f(s.centroid[1] / scale)})
+    pts = s.contour / scale
+    if len(pts):
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        ET.SubElement(
+            cel,
+            "extent",
+            {"minx": _f(lo[0]), "miny": _f(lo[1]), "maxx": _f(hi[0]), "maxy": _f(hi[1])},
+        )
+        for x, y in np.vstack([pts, pts[:1]]).tolist():
+            ET.SubElement(cel, "point", {"x": _f(x), "y": _f(y)})
+    for p in portals:
+        _dump_portal(sel, p)
+    for v0, v1, v2 in s.triangles:
+        ET.SubElement(sel, "triangle", {"v0": str(v0), "v1": str(v1), "v2": str(v2)})
+
+
+def _dump_portal(sel: Any, p: Portal) -> None:
+    attrs = {"type": p.kind.value, "class": p.portal_class.value, "target": p.target}
+    if p.direction is not None:
+        attrs["direction"] = p.direction.value.upper()
+    pel = ET.SubElement(sel, "portal", attrs)
+    if p.edge_index is None:
+        return
+    ea = {"index": str(p.edge_index)}
+    for key, v in (("param", p.param), ("minparam", p.min_param), ("maxparam", p.max_param)):
+        if v is not None:
+            ea[key] = _f(v)
+    ET.SubElement(pel, "edge", ea)
+
+
 def dump_thesis_xml(
     building: Building, *, units: str | float = "m", corpus_name: str = "OIL", origin: str = "keep"
 ) -> bytes:
@@ -545,38 +626,6 @@ def dump_thesis_xml(
         for p in fl.portals:
             by_source.setdefault(p.source, []).append(p)
         for s in fl.spaces:
-            sel = ET.SubElement(
-                fel, "space", {"type": s.type_code, "name": s.name, "category": s.category.value}
-            )
-            cel = ET.SubElement(sel, "contour")
-            ET.SubElement(
-                cel, "centroid", {"x": _f(s.centroid[0] / scale), "y": _f(s.centroid[1] / scale)}
-            )
-            pts = s.contour / scale
-            if len(pts):
-                lo, hi = pts.min(axis=0), pts.max(axis=0)
-                ET.SubElement(
-                    cel,
-                    "extent",
-                    {"minx": _f(lo[0]), "miny": _f(lo[1]), "maxx": _f(hi[0]), "maxy": _f(hi[1])},
-                )
-                for x, y in np.vstack([pts, pts[:1]]).tolist():
-                    ET.SubElement(cel, "point", {"x": _f(x), "y": _f(y)})
-            for p in by_source.get(s.name, []):
-                attrs = {"type": p.kind.value, "class": p.portal_class.value, "target": p.target}
-                if p.direction is not None:
-                    attrs["direction"] = p.direction.value.upper()
-                pel = ET.SubElement(sel, "portal", attrs)
-                if p.edge_index is not None:
-                    ea = {"index": str(p.edge_index)}
-                    if p.param is not None:
-                        ea["param"] = _f(p.param)
-                    if p.min_param is not None:
-                        ea["minparam"] = _f(p.min_param)
-                    if p.max_param is not None:
-                        ea["maxparam"] = _f(p.max_param)
-                    ET.SubElement(pel, "edge", ea)
-            for v0, v1, v2 in s.triangles:
-                ET.SubElement(sel, "triangle", {"v0": str(v0), "v1": str(v1), "v2": str(v2)})
+            _dump_space(fel, s, by_source.get(s.name, []), scale)
     ET.indent(root)
     return ET.tostring(root, encoding="utf-8", xml_declaration=True)
