@@ -30,7 +30,6 @@ KNOWN_LONG: frozenset[tuple[str, str]] = frozenset(
         ("oil/floorplan/io.py", "load_floorplan"),
         ("oil/floorplan/validation.py", "_Repairer.fix_params"),
         ("oil/floorplan/validation.py", "_Repairer.check_partners"),
-        ("oil/motion/features.py", "extract"),
         ("oil/routes/plot.py", "plot_floor"),
         ("oil/routes/space_graph.py", "project_links"),
         ("oil/sim/building.py", "_build_floor"),

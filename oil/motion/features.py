@@ -22,7 +22,9 @@ Discrete features (counts, the high-low-high flag, the peak frequency) are used 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -202,93 +204,141 @@ def extract(
     baseline = _lp_trend(p)
     ud, du = _pattern_events(p.acc_mag_h, baseline, cfg.pattern_threshold)
     ud_c, du_c = _csum(ud), _csum(du)
-    gthr = np.deg2rad(cfg.gyro_threshold_deg)
     rel = _gait_reference(p, cfg) if cfg.log_relative else None
     for tau in cfg.windows:
-        a = win.gather(p.acc_mag, tau)
-        mean_a = a.mean(axis=1, keepdims=True)
-        add(f"acc_range@{tau}", EQUAL, np.ptp(a, axis=1))
-        add(f"acc_var@{tau}", EQUAL, a.var(axis=1))
-        add(f"acc_dev@{tau}", EQUAL, (np.abs(a - mean_a) > cfg.acc_dev_threshold).mean(axis=1))
-        add(f"acc_median@{tau}", EQUAL, np.median(win.gather(p.acc_mag_h, tau), axis=1))
-        # high-low-high pattern of the LPF magnitude's range over window thirds (note h)
-        W = a.shape[1]
-        th = max(1, W // 3)
-        r1, r2, r3 = np.ptp(a[:, :th], 1), np.ptp(a[:, th : W - th], 1), np.ptp(a[:, W - th :], 1)
-        add(
-            f"acc_hlh@{tau}",
-            DISCRETE,
-            ((r1 > cfg.hlh_high) & (r3 > cfg.hlh_high) & (r2 < cfg.hlh_low)).astype(float),
-        )
-        pf, pm = _spectral_peak(win.gather(p.acc_mag, tau), p.rate_hz, cfg.nfft, cfg.band_hz)
-        add(f"acc_peakf@{tau}", DISCRETE, np.round(pf / 0.5))
-        add(f"acc_peakm@{tau}", EQUAL, pm)
-        if p.yaw_h is not None:
-            y = win.gather(p.yaw_h, tau)
-            add(f"yaw_mean@{tau}", SYMMETRIC, y.mean(axis=1))
-            add(f"yaw_maxpos@{tau}", EQUAL, np.maximum(y, 0).max(axis=1))
-            add(f"yaw_minneg@{tau}", EQUAL, np.minimum(y, 0).min(axis=1))
-            add(f"yaw_net@{tau}", SYMMETRIC, y[:, -1] - y[:, 0])
-            g = win.gather(p.gyro_l1, tau)
-            add(f"gyro_over@{tau}", EQUAL, (g > gthr).mean(axis=1))
-        else:
-            for n_, k_ in (
-                ("yaw_mean", SYMMETRIC),
-                ("yaw_maxpos", EQUAL),
-                ("yaw_minneg", EQUAL),
-                ("yaw_net", SYMMETRIC),
-                ("gyro_over", EQUAL),
-            ):
-                add(f"{n_}@{tau}", k_, nan())
-        if p.azimuth is not None:
-            z = win.gather(p.azimuth, tau)
-            h = z.shape[1] // 2
-            add(f"az_halfdiff@{tau}", SYMMETRIC, z[:, h:].mean(axis=1) - z[:, :h].mean(axis=1))
-        else:
-            add(f"az_halfdiff@{tau}", SYMMETRIC, nan())
+        _short_window(add, p, win, tau, cfg, nan)
         if cfg.feature_set == "extended":
             _extended(add, p, win, tau, cfg, nan)
             if cfg.log_relative:
                 _relative(add, p, win, tau, rel, nan)
     if cfg.feature_set == "extended":
-        for tau in cfg.posture_windows:
-            for k, ax in enumerate("xyz"):
-                add(f"up_{ax}@{tau}", EQUAL, win.gather(p.up[:, k], tau).mean(axis=1))
-            if cfg.log_relative:
-                _relative(add, p, win, tau, rel, nan)
+        _posture_windows(add, p, win, cfg, rel, nan)
     for tau in cfg.long_windows:
-        add(f"acc_updown@{tau}", DISCRETE, np.minimum(win.window_sum(ud_c, tau), 6))
-        add(f"acc_downup@{tau}", DISCRETE, np.minimum(win.window_sum(du_c, tau), 6))
-        if p.pressure is not None:
-            pr = win.gather(p.pressure, tau)
-            h = pr.shape[1] // 2
-            add(f"pres_net@{tau}", SYMMETRIC, pr[:, -1] - pr[:, 0])
-            add(f"pres_halfdiff@{tau}", SYMMETRIC, pr[:, h:].mean(axis=1) - pr[:, :h].mean(axis=1))
-        else:
-            add(f"pres_net@{tau}", SYMMETRIC, nan())
-            add(f"pres_halfdiff@{tau}", SYMMETRIC, nan())
-        if cfg.feature_set == "extended":
-            v = win.gather(p.acc_vert, tau)
-            pf, pm = _spectral_peak(v, p.rate_hz, cfg.nfft, cfg.band_hz)
-            add(f"vert_peakf@{tau}", DISCRETE, np.round(pf / 0.25))
-            add(f"vert_peakm@{tau}", EQUAL, pm)
+        _long_window(add, p, win, tau, cfg, nan, (ud_c, du_c))
     if cfg.feature_set == "extended" and cfg.log_relative:
         _relative_cadence(add, cols, cfg)
     if cfg.extended_binning == "quantile":
-        cols = [
-            (
-                n,
-                QUANTILE
-                if (k == EQUAL or n.startswith("rel_up"))
-                and n.rsplit("@", 1)[0] not in THESIS_FEATURES
-                else k,
-                v,
-            )
-            for n, k, v in cols
-        ]
+        cols = _quantile_kinds(cols)
     names, kinds, vals = zip(*cols, strict=True) if cols else ((), (), ())
     values = np.stack(vals, axis=1) if vals else np.zeros((nf, 0))
     return FeatureTable(tuple(names), tuple(kinds), values, frame_t)
+
+
+_Add = Callable[[str, str, np.ndarray], None]
+
+
+def _short_window(
+    add: _Add,
+    p: Preprocessed,
+    win: _Windows,
+    tau: int,
+    cfg: FeatureConfig,
+    nan: Callable[[], np.ndarray],
+) -> None:
+    """Table 6.1's short-window features: acceleration magnitude statistics, the
+    high-low-high pattern, the spectral peak, yaw and gyro activity, the azimuth change."""
+    a = win.gather(p.acc_mag, tau)
+    mean_a = a.mean(axis=1, keepdims=True)
+    add(f"acc_range@{tau}", EQUAL, np.ptp(a, axis=1))
+    add(f"acc_var@{tau}", EQUAL, a.var(axis=1))
+    add(f"acc_dev@{tau}", EQUAL, (np.abs(a - mean_a) > cfg.acc_dev_threshold).mean(axis=1))
+    add(f"acc_median@{tau}", EQUAL, np.median(win.gather(p.acc_mag_h, tau), axis=1))
+    # high-low-high pattern of the LPF magnitude's range over window thirds (note h)
+    W = a.shape[1]
+    th = max(1, W // 3)
+    r1, r2, r3 = np.ptp(a[:, :th], 1), np.ptp(a[:, th : W - th], 1), np.ptp(a[:, W - th :], 1)
+    add(
+        f"acc_hlh@{tau}",
+        DISCRETE,
+        ((r1 > cfg.hlh_high) & (r3 > cfg.hlh_high) & (r2 < cfg.hlh_low)).astype(float),
+    )
+    pf, pm = _spectral_peak(win.gather(p.acc_mag, tau), p.rate_hz, cfg.nfft, cfg.band_hz)
+    add(f"acc_peakf@{tau}", DISCRETE, np.round(pf / 0.5))
+    add(f"acc_peakm@{tau}", EQUAL, pm)
+    if p.yaw_h is not None:
+        y = win.gather(p.yaw_h, tau)
+        add(f"yaw_mean@{tau}", SYMMETRIC, y.mean(axis=1))
+        add(f"yaw_maxpos@{tau}", EQUAL, np.maximum(y, 0).max(axis=1))
+        add(f"yaw_minneg@{tau}", EQUAL, np.minimum(y, 0).min(axis=1))
+        add(f"yaw_net@{tau}", SYMMETRIC, y[:, -1] - y[:, 0])
+        g = win.gather(p.gyro_l1, tau)
+        add(f"gyro_over@{tau}", EQUAL, (g > np.deg2rad(cfg.gyro_threshold_deg)).mean(axis=1))
+    else:
+        for n_, k_ in (
+            ("yaw_mean", SYMMETRIC),
+            ("yaw_maxpos", EQUAL),
+            ("yaw_minneg", EQUAL),
+            ("yaw_net", SYMMETRIC),
+            ("gyro_over", EQUAL),
+        ):
+            add(f"{n_}@{tau}", k_, nan())
+    if p.azimuth is not None:
+        z = win.gather(p.azimuth, tau)
+        h = z.shape[1] // 2
+        add(f"az_halfdiff@{tau}", SYMMETRIC, z[:, h:].mean(axis=1) - z[:, :h].mean(axis=1))
+    else:
+        add(f"az_halfdiff@{tau}", SYMMETRIC, nan())
+
+
+def _posture_windows(
+    add: _Add,
+    p: Preprocessed,
+    win: _Windows,
+    cfg: FeatureConfig,
+    rel: dict[str, Any] | None,
+    nan: Callable[[], np.ndarray],
+) -> None:
+    """Extended: the mean up direction in device axes over each posture window."""
+    for tau in cfg.posture_windows:
+        for k, ax in enumerate("xyz"):
+            add(f"up_{ax}@{tau}", EQUAL, win.gather(p.up[:, k], tau).mean(axis=1))
+        if cfg.log_relative:
+            _relative(add, p, win, tau, rel, nan)
+
+
+def _long_window(
+    add: _Add,
+    p: Preprocessed,
+    win: _Windows,
+    tau: int,
+    cfg: FeatureConfig,
+    nan: Callable[[], np.ndarray],
+    pattern_sums: tuple[np.ndarray, np.ndarray],
+) -> None:
+    """Table 6.1's long-window features: up-down / down-up pattern counts and the pressure
+    change; extended: the vertical acceleration's spectral peak."""
+    ud_c, du_c = pattern_sums
+    add(f"acc_updown@{tau}", DISCRETE, np.minimum(win.window_sum(ud_c, tau), 6))
+    add(f"acc_downup@{tau}", DISCRETE, np.minimum(win.window_sum(du_c, tau), 6))
+    if p.pressure is not None:
+        pr = win.gather(p.pressure, tau)
+        h = pr.shape[1] // 2
+        add(f"pres_net@{tau}", SYMMETRIC, pr[:, -1] - pr[:, 0])
+        add(f"pres_halfdiff@{tau}", SYMMETRIC, pr[:, h:].mean(axis=1) - pr[:, :h].mean(axis=1))
+    else:
+        add(f"pres_net@{tau}", SYMMETRIC, nan())
+        add(f"pres_halfdiff@{tau}", SYMMETRIC, nan())
+    if cfg.feature_set == "extended":
+        v = win.gather(p.acc_vert, tau)
+        pf, pm = _spectral_peak(v, p.rate_hz, cfg.nfft, cfg.band_hz)
+        add(f"vert_peakf@{tau}", DISCRETE, np.round(pf / 0.25))
+        add(f"vert_peakm@{tau}", EQUAL, pm)
+
+
+def _quantile_kinds(
+    cols: list[tuple[str, str, np.ndarray]],
+) -> list[tuple[str, str, np.ndarray]]:
+    """Equal-frequency bins for the extended (non-thesis) continuous features."""
+    return [
+        (
+            n,
+            QUANTILE
+            if (k == EQUAL or n.startswith("rel_up")) and n.rsplit("@", 1)[0] not in THESIS_FEATURES
+            else k,
+            v,
+        )
+        for n, k, v in cols
+    ]
 
 
 def _lp_trend(p: Preprocessed) -> np.ndarray:
