@@ -251,6 +251,46 @@ def _build_floor(
     return fl
 
 
+def _vertical_portals(built: list[_Floor], stairs: list[str]) -> None:
+    """Stairs between consecutive floors, the lift from every floor to every other."""
+    for k, fl in enumerate(built):
+        here_e = fl.name("E1")
+        for j, other in enumerate(built):
+            if j == k:
+                continue
+            d = Direction.UP if j > k else Direction.DOWN
+            if abs(j - k) == 1:
+                fl.portals.extend(
+                    Portal(fl.name(t), other.name(t), PortalKind.STAIR, d) for t in stairs
+                )
+            fl.portals.append(Portal(here_e, other.name("E1"), PortalKind.ELEVATOR, d))
+
+
+def _floor(fl: _Floor, floor_height: float) -> Floor:
+    """The Floor of a drafted one: rectangles as spaces (two triangles each), portals
+    grouped by source space as the thesis XML lists them."""
+    spaces = [
+        Space(
+            name=b.name,
+            type_code=b.type_code,
+            category=categorize(b.type_code),
+            centroid=(0.5 * (b.x0 + b.x1), 0.5 * (b.y0 + b.y1)),
+            polygon=b.polygon(),
+            triangles=((0, 1, 2), (0, 2, 3)),
+        )
+        for b in fl.boxes
+    ]
+    order = {b.name: k for k, b in enumerate(fl.boxes)}
+    portals = sorted(fl.portals, key=lambda p: order[p.source])
+    return Floor(
+        name=f"F{fl.level + 1}",
+        level=fl.level,
+        elevation=fl.level * floor_height,
+        spaces=tuple(spaces),
+        portals=tuple(portals),
+    )
+
+
 def generate_office_building(
     seed: int = 0,
     floors: int = 3,
@@ -306,46 +346,8 @@ def generate_office_building(
         for level in range(floors)
     ]
 
-    # vertical portals: stairs between consecutive floors, the lift to every floor
-    stairs = ["S1", "S2"][:stairwells]
-    for k, fl in enumerate(built):
-        here_e = fl.name("E1")
-        for j, other in enumerate(built):
-            if j == k:
-                continue
-            d = Direction.UP if j > k else Direction.DOWN
-            if abs(j - k) == 1:
-                fl.portals.extend(
-                    Portal(fl.name(t), other.name(t), PortalKind.STAIR, d) for t in stairs
-                )
-            fl.portals.append(Portal(here_e, other.name("E1"), PortalKind.ELEVATOR, d))
-
-    out = []
-    for fl in built:
-        spaces = []
-        for b in fl.boxes:
-            poly = b.polygon()
-            spaces.append(
-                Space(
-                    name=b.name,
-                    type_code=b.type_code,
-                    category=categorize(b.type_code),
-                    centroid=(0.5 * (b.x0 + b.x1), 0.5 * (b.y0 + b.y1)),
-                    polygon=poly,
-                    triangles=((0, 1, 2), (0, 2, 3)),
-                )
-            )
-        order = {b.name: k for k, b in enumerate(fl.boxes)}  # portals grouped by source,
-        portals = sorted(fl.portals, key=lambda p: order[p.source])  # as the XML lists them
-        out.append(
-            Floor(
-                name=f"F{fl.level + 1}",
-                level=fl.level,
-                elevation=fl.level * floor_height,
-                spaces=tuple(spaces),
-                portals=tuple(portals),
-            )
-        )
+    _vertical_portals(built, ["S1", "S2"][:stairwells])
+    out = [_floor(fl, floor_height) for fl in built]
     meta = {
         "source": "oil.sim.building",
         "seed": str(seed),
