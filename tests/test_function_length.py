@@ -32,7 +32,6 @@ KNOWN_LONG: frozenset[tuple[str, str]] = frozenset(
         ("oil/floorplan/validation.py", "_Repairer.check_partners"),
         ("oil/routes/plot.py", "plot_floor"),
         ("oil/routes/space_graph.py", "project_links"),
-        ("oil/sim/building.py", "_build_floor"),
         ("oil/sim/imu.py", "random_scenario"),
         ("oil/sim/organic.py", "simulated_organic_binds"),
         ("cli/sim_server.py", "simulate_on_server"),

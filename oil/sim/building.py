@@ -176,7 +176,7 @@ def _build_floor(
     inner_door_prob: float,
 ) -> _Floor:
     y_c0, y_c1, y_top, core, row = fp.y_c0, fp.y_c1, fp.y_top, fp.core, fp.row
-    x_open, x_mid, x_end, y_split, n_seg = fp.x_open, fp.x_mid, fp.x_end, fp.y_split, fp.n_seg
+    x_open, n_seg = fp.x_open, fp.n_seg
     fl = _Floor(level, prefix)
     south = _partition(rng, core, row, rooms_per_side)
     north = _partition(rng, core, row, rooms_per_side)
@@ -236,8 +236,16 @@ def _build_floor(
         x_e = _snap(core + row)
         to_corridor(fl.add(_Box(fl.name("S2"), "STAIR", x_e, 0.0, x_open, y_c0)), y_c0)
         to_corridor(fl.add(_Box(fl.name("K1"), "FOOD", x_e, y_c1, x_open, y_top)), y_c1)
-    # open area: 2x2 subspaces, the western ones open onto the corridor's end
-    ot = "LOBBY" if level == 0 else str(rng.choice(OPEN_TYPES_UPPER))
+    _open_area(fl, rng, fp, segs[-1])
+    return fl
+
+
+def _open_area(fl: _Floor, rng: np.random.Generator, fp: _Footprint, corridor_end: _Box) -> None:
+    """The open area: 2x2 subspaces (a lobby on the ground floor), the western ones open
+    onto the corridor's end."""
+    x_open, x_mid, x_end, y_split = fp.x_open, fp.x_mid, fp.x_end, fp.y_split
+    y_c0, y_c1, y_top = fp.y_c0, fp.y_c1, fp.y_top
+    ot = "LOBBY" if fl.level == 0 else str(rng.choice(OPEN_TYPES_UPPER))
     sw = fl.add(_Box(fl.name("A.a"), ot, x_open, 0.0, x_mid, y_split))
     se = fl.add(_Box(fl.name("A.b"), ot, x_mid, 0.0, x_end, y_split))
     nw = fl.add(_Box(fl.name("A.c"), ot, x_open, y_split, x_mid, y_top))
@@ -246,9 +254,8 @@ def _build_floor(
     fl.opening(nw, ne, (x_mid, y_split), (x_mid, y_top))
     fl.opening(sw, nw, (x_open, y_split), (x_mid, y_split))
     fl.opening(se, ne, (x_mid, y_split), (x_end, y_split))
-    fl.opening(segs[-1], sw, (x_open, y_c0), (x_open, y_split))
-    fl.opening(segs[-1], nw, (x_open, y_split), (x_open, y_c1))
-    return fl
+    fl.opening(corridor_end, sw, (x_open, y_c0), (x_open, y_split))
+    fl.opening(corridor_end, nw, (x_open, y_split), (x_open, y_c1))
 
 
 def _vertical_portals(built: list[_Floor], stairs: list[str]) -> None:
