@@ -26,7 +26,6 @@ KNOWN_LONG: frozenset[tuple[str, str]] = frozenset(
         # oil/, cli/, tests/ (quality: being split)
         ("oil/eval/devices.py", "evaluate_pair"),
         ("oil/eval/devices.py", "plot"),
-        ("oil/eval/uji.py", "evaluate"),
         ("oil/floorplan/io.py", "load_floorplan"),
         ("oil/floorplan/validation.py", "_Repairer.fix_params"),
         ("oil/floorplan/validation.py", "_Repairer.check_partners"),

@@ -615,8 +615,22 @@ def evaluate(
                 "n_unknown": int(pred["unknown"].sum()),
             }
         )
+    _subset_metrics(out, test, pred, covered, calibration)
+    return out
+
+
+def _subset_metrics(
+    out: dict[str, Any],
+    test: UJIData,
+    pred: dict[str, Any],
+    covered: np.ndarray | None,
+    calibration: dict[str, Any] | None,
+) -> None:
+    """Scans that hear no AP at all (counted as misses) and the metrics over the scans that
+    hear one (``heard``) and over those whose space has training data (``covered``); the
+    device calibration used, if any."""
     heard = (~np.isnan(test.rssi)).any(axis=1)
-    out["n_no_ap"] = int((~heard).sum())  # scans that hear no AP at all: counted as misses
+    out["n_no_ap"] = int((~heard).sum())
     if not heard.all() and heard.any():
         idx = np.flatnonzero(heard)
         hm = metrics(test.subset(idx), pred["building"][idx], pred["floor"][idx], pred["xy"][idx])
@@ -630,7 +644,6 @@ def evaluate(
         out["covered"] = {
             k: cov[k] for k in ("building_hit", "floor_hit", "mean_error_m", "median_error_m")
         }
-    return out
 
 
 def calibrate_unknown(
