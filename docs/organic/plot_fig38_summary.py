@@ -1,6 +1,7 @@
 """Summary of the Fig. 3-8 sweeps on the simulator, from the JSONs in docs/organic/results/.
 
-.venv/bin/python docs/organic/plot_fig38_summary.py docs/organic/results docs/organic/fig3-8_sim_summary.png
+.venv/bin/python docs/organic/plot_fig38_summary.py \
+    docs/organic/results docs/organic/fig3-8_sim_summary.png
 """
 
 import json
@@ -24,7 +25,7 @@ def gain(rows, key):
 
 
 fig, axes = plt.subplots(1, 3, figsize=(14, 4), sharey=True)
-for ax, model in zip(axes[:2], ("building", "floor")):
+for ax, model in zip(axes[:2], ("building", "floor"), strict=True):
     for loc, c in (("oil", "C0"), ("thesis", "C1")):
         base = load(f"sim8_{model}_{loc}")
         k24 = load(f"sim8_{model}_{loc}_k24")

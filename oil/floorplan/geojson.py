@@ -280,30 +280,9 @@ def _parse(data: bytes | str | Mapping[str, Any]) -> Mapping[str, Any]:
     return doc
 
 
-def building_from_geojson(data: bytes | str | Mapping[str, Any]) -> Building:
-    """The Building of an OIL GeoJSON document, exactly as written (no validation)."""
-    doc = _parse(data)
-    if not is_oil_geojson(doc):
-        raise FloorPlanError(
-            "not an OIL building GeoJSON (no 'oil:building' member)",
-            code="unsupported-format",
-            field="oil:building",
-        )
-    if doc.get("oil:version", VERSION) != VERSION:
-        raise FloorPlanError(
-            f"unsupported oil:version {doc.get('oil:version')!r}",
-            code="unsupported-format",
-            field="oil:version",
-        )
-    head = doc["oil:building"] or {}
-    if not isinstance(head, Mapping):
-        raise _bad("oil:building must be an object", "oil:building")
-    floors_doc = doc.get("oil:floors") or []
-    if not isinstance(floors_doc, list):
-        raise _bad("oil:floors must be a list", "oil:floors")
-    features = doc.get("features") or []
-    if not isinstance(features, list):
-        raise _bad("features must be a list", "features")
+def _floors(floors_doc: list[Any], features: list[Any]) -> tuple[Floor, ...]:
+    """The floors in document order (``oil:floors``, then floors only features name), each
+    with its space and portal features."""
     order: list[str] = []
     info: dict[str, tuple[int, float]] = {}
     for k, f in enumerate(floors_doc):
@@ -335,9 +314,36 @@ def building_from_geojson(data: bytes | str | Mapping[str, Any]) -> Building:
             spaces[floor].append(_space(props, feat.get("geometry"), i))
         elif kind == "portal":
             portals[floor].append(_portal(props))
-    floors = tuple(
+    return tuple(
         Floor(n, info[n][0], info[n][1], tuple(spaces[n]), tuple(portals[n])) for n in order
     )
+
+
+def building_from_geojson(data: bytes | str | Mapping[str, Any]) -> Building:
+    """The Building of an OIL GeoJSON document, exactly as written (no validation)."""
+    doc = _parse(data)
+    if not is_oil_geojson(doc):
+        raise FloorPlanError(
+            "not an OIL building GeoJSON (no 'oil:building' member)",
+            code="unsupported-format",
+            field="oil:building",
+        )
+    if doc.get("oil:version", VERSION) != VERSION:
+        raise FloorPlanError(
+            f"unsupported oil:version {doc.get('oil:version')!r}",
+            code="unsupported-format",
+            field="oil:version",
+        )
+    head = doc["oil:building"] or {}
+    if not isinstance(head, Mapping):
+        raise _bad("oil:building must be an object", "oil:building")
+    floors_doc = doc.get("oil:floors") or []
+    if not isinstance(floors_doc, list):
+        raise _bad("oil:floors must be a list", "oil:floors")
+    features = doc.get("features") or []
+    if not isinstance(features, list):
+        raise _bad("features must be a list", "features")
+    floors = _floors(floors_doc, features)
     meta = head.get("metadata") or {}
     if not isinstance(meta, Mapping):
         raise _bad("oil:building.metadata must be an object", "oil:building.metadata")
