@@ -72,6 +72,33 @@ class PromptingResult:
     steps: int
 
 
+def _voronoi_prompt(floor: VoronoiFloor, cell: int, algo: Algorithm1) -> bool:
+    """Algorithm 1's decision at ``cell`` with perfect localization (the nearest bound
+    site); on an empty floor nothing is known and any bind helps."""
+    est = int(floor.owner[cell])
+    if est == NO_SITE:
+        return True
+
+    def n_of(s: int = est) -> int:
+        m = floor.members[s]
+        return int(np.count_nonzero(~floor.bound[m]))
+
+    return bool(algo.step(est, n_of))
+
+
+def _move_to_suggestion(floor: VoronoiFloor, cell: int, w: _Walker, size: int) -> int:
+    """An active user moves to the suggested unbound space of the cell nearest to them
+    (Manhattan on the grid) and binds there; ``cell`` when the cell has none."""
+    m = floor.members[int(floor.owner[cell])]
+    m = m[~floor.bound[m]]
+    if not len(m):
+        return cell
+    d = np.abs(floor.xy[m, 0] - w.x) + np.abs(floor.xy[m, 1] - w.y)
+    target = int(m[np.argmin(d)])
+    w.go_to(target // size, target % size)
+    return target
+
+
 def simulate_prompting(
     policy: str,
     size: int = 100,
@@ -112,35 +139,17 @@ def simulate_prompting(
         for u, w in enumerate(users):
             w.step(rnd, size, dwell_mean)
             cell = w.x * size + w.y
-            prompt = False
             if policy == "periodic":
                 prompt = step % period == 0
             elif policy == "inverse_coverage":
                 prompt = rnd.random() < inverse_rate * (1.0 - n_bound / n)
             else:
-                est = int(floor.owner[cell])  # perfect localization: nearest bound site
-                if est == NO_SITE:
-                    prompt = True  # empty floor: nothing is known, any bind helps
-                else:
-
-                    def n_of(s: int = est) -> int:
-                        m = floor.members[s]
-                        return int(np.count_nonzero(~floor.bound[m]))
-
-                    prompt = algos[u].step(est, n_of)
+                prompt = _voronoi_prompt(floor, cell, algos[u])
             if not prompt:
                 continue
             target_cell = cell
             if policy == "voronoi_active" and floor.bound[cell] and rnd.random() < p_move:
-                # active user: moves to the suggested unbound space of the cell nearest to
-                # them (Manhattan on the grid) and binds there
-                s = int(floor.owner[cell])
-                m = floor.members[s]
-                m = m[~floor.bound[m]]
-                if len(m):
-                    d = np.abs(floor.xy[m, 0] - w.x) + np.abs(floor.xy[m, 1] - w.y)
-                    target_cell = int(m[np.argmin(d)])
-                    w.go_to(target_cell // size, target_cell % size)
+                target_cell = _move_to_suggestion(floor, cell, w, size)
             bind(target_cell)
             coverage.append(n_bound / n)
             if n_bound >= target_n and hit is None:
