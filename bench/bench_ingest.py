@@ -38,6 +38,7 @@ import uuid
 from collections.abc import Callable
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from _scratch_postgres import scratch_postgres
@@ -133,10 +134,70 @@ def signals(plan, n_aps_per_floor: int = 6, seed: int = 0):
     return out
 
 
+def _server_env(args: argparse.Namespace, db_url: str) -> dict[str, str]:
+    """The server's environment: the database and the pipeline switches of the options."""
+    env = {**os.environ, "OIL_DATABASE_URL": db_url, "OIL_MIGRATE_ON_START": "false"}
+    if args.no_hooks:
+        env["OIL_FILTER_ENABLED"] = "0"
+    if args.storage_only:
+        env["OIL_DERIVED_STATE"] = "0"
+    if args.method:
+        env["OIL_FILTER_METHOD"] = args.method
+    if args.local_binds is not None:
+        env["OIL_FILTER_LOCAL_BINDS"] = str(args.local_binds)
+    return env
+
+
+def _jobs(args: argparse.Namespace, plan: Any) -> tuple[list[tuple[Any, ...]], int]:
+    """The binds to send: (claimed space, start, end, scans, id, wrong?), a share
+    ``p_error`` of them claiming a wrong space (seeded); and the number of spaces bound."""
+    from client import Reading, Scan
+
+    sig = signals(plan)
+    names = [s.name for f in plan.floors for s in f.spaces if s.category.accessible]
+    if args.spaces:  # busy rooms: every bind (and every wrong claim) among a few spaces
+        names = names[:: max(1, len(names) // args.spaces)][: args.spaces]
+    floor_of = {s.name: f.name for f in plan.floors for s in f.spaces}
+    by_floor = {f.name: [s.name for s in f.spaces if s.name in names] or names for f in plan.floors}
+    rng = np.random.default_rng(1)
+    t0 = datetime(2026, 1, 5, tzinfo=UTC)
+    jobs = []
+    for k in range(args.binds):
+        true = names[int(rng.integers(len(names)))]
+        claim = true
+        if rng.random() < args.p_error:
+            pool = names if args.error_model == "building" else by_floor[floor_of[true]]
+            claim = str(rng.choice(pool))
+        top = sorted(sig[true].items(), key=lambda kv: -kv[1])[: args.aps]
+        start = t0 + timedelta(seconds=10 * k)
+        scans = [
+            Scan(
+                start + timedelta(seconds=j),
+                tuple(
+                    Reading(b, float(np.clip(v + rng.normal(0, 2), -100, -20)))
+                    for b, v in top
+                    if rng.random() > 0.1
+                ),
+            )
+            for j in range(args.scans)
+        ]
+        jobs.append(
+            (
+                claim,
+                start,
+                start + timedelta(seconds=args.scans),
+                scans,
+                uuid.uuid4(),
+                claim != true,
+            )
+        )
+    return jobs, len(names)
+
+
 def run(args: argparse.Namespace, backend: str) -> dict:
     import httpx
 
-    from client import OilClient, Reading, Scan
+    from client import OilClient
     from oil.floorplan.geojson import dump_geojson
     from oil.sim.building import generate_office_building
     from server.auth import create_token
@@ -156,15 +217,7 @@ def run(args: argparse.Namespace, backend: str) -> dict:
     engine.dispose()
     port = free_port()
     base = f"http://127.0.0.1:{port}"
-    env = {**os.environ, "OIL_DATABASE_URL": db_url, "OIL_MIGRATE_ON_START": "false"}
-    if args.no_hooks:
-        env["OIL_FILTER_ENABLED"] = "0"
-    if args.storage_only:
-        env["OIL_DERIVED_STATE"] = "0"
-    if args.method:
-        env["OIL_FILTER_METHOD"] = args.method
-    if args.local_binds is not None:
-        env["OIL_FILTER_LOCAL_BINDS"] = str(args.local_binds)
+    env = _server_env(args, db_url)
     cmd = [
         sys.executable,
         "-m",
@@ -186,46 +239,7 @@ def run(args: argparse.Namespace, backend: str) -> dict:
         plan = generate_office_building(seed=0)
         with OilClient(base_url=base, token=admin_t) as admin:
             admin.import_floorplan("bench", dump_geojson(plan), format="geojson")
-        sig = signals(plan)
-        names = [s.name for f in plan.floors for s in f.spaces if s.category.accessible]
-        if args.spaces:  # busy rooms: every bind (and every wrong claim) among a few spaces
-            names = names[:: max(1, len(names) // args.spaces)][: args.spaces]
-        floor_of = {s.name: f.name for f in plan.floors for s in f.spaces}
-        by_floor = {
-            f.name: [s.name for s in f.spaces if s.name in names] or names for f in plan.floors
-        }
-        rng = np.random.default_rng(1)
-        t0 = datetime(2026, 1, 5, tzinfo=UTC)
-        jobs = []
-        for k in range(args.binds):
-            true = names[int(rng.integers(len(names)))]
-            claim = true
-            if rng.random() < args.p_error:
-                pool = names if args.error_model == "building" else by_floor[floor_of[true]]
-                claim = str(rng.choice(pool))
-            top = sorted(sig[true].items(), key=lambda kv: -kv[1])[: args.aps]
-            start = t0 + timedelta(seconds=10 * k)
-            scans = [
-                Scan(
-                    start + timedelta(seconds=j),
-                    tuple(
-                        Reading(b, float(np.clip(v + rng.normal(0, 2), -100, -20)))
-                        for b, v in top
-                        if rng.random() > 0.1
-                    ),
-                )
-                for j in range(args.scans)
-            ]
-            jobs.append(
-                (
-                    claim,
-                    start,
-                    start + timedelta(seconds=args.scans),
-                    scans,
-                    uuid.uuid4(),
-                    claim != true,
-                )
-            )
+        jobs, n_spaces = _jobs(args, plan)
         lock = threading.Lock()
         next_job = [0]
         lat: list[tuple[float, float]] = []  # (finish time, latency)
@@ -312,7 +326,7 @@ def run(args: argparse.Namespace, backend: str) -> dict:
             "filter_method": env.get("OIL_FILTER_METHOD", "contrast (server default)"),
             "filter_local_binds": env.get("OIL_FILTER_LOCAL_BINDS", "server default"),
             "filter_max_space_binds": env.get("OIL_FILTER_MAX_SPACE_BINDS", "server default"),
-            "spaces": len(names),
+            "spaces": n_spaces,
             "error_model": args.error_model,
             "wrong_binds": int(wrong.sum()),
             "rejection_precision": precision,
