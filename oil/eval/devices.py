@@ -145,8 +145,12 @@ def evaluate_pair(
         features: str = "strength", est: EstimatorConfig | None = None, alpha: float = 1.0
     ) -> NaiveBayesLocalizer:
         return NaiveBayesLocalizer(
-            features, alpha=alpha, estimator=est, top_k=1, min_evidence=-np.inf
-        ).fit(arr)  # type: ignore[arg-type]
+            features,  # type: ignore[arg-type]
+            alpha=alpha,
+            estimator=est,
+            top_k=1,
+            min_evidence=-np.inf,
+        ).fit(arr)
 
     res["kde"] = {
         str(w): _mean_error(nb(est=EstimatorConfig(kind="kde", kernel_width=w)), test)

@@ -78,7 +78,7 @@ def to_wire(
         changed = [s for s in changed if s in keep]
         removed = [s for s in removed if s in keep]
     est = estimator or EstimatorConfig(grid=db.grid)
-    spaces = []
+    entries: list[dict[str, Any]] = []
     for sid in changed:
         fp = db.space(sid)
         if encoding == "counts":
@@ -90,7 +90,7 @@ def to_wire(
             aps = {}
             for a, r, q in zip(names, rows, lp, strict=True):
                 aps[a] = [int(r.sum()), *(int(v) for v in q)]
-        spaces.append(
+        entries.append(
             {
                 "id": sid,
                 "version": fp.version,
@@ -109,7 +109,7 @@ def to_wire(
         "since": int(since),
         "grid": {"lo": db.grid.lo, "hi": db.grid.hi},
         "encoding": encoding,
-        "spaces": spaces,
+        "spaces": entries,
         "removed": sorted(removed),
     }
     if encoding == "logprob":
@@ -155,7 +155,7 @@ def merge_wire(db: FingerprintDB, doc: dict[str, Any]) -> FingerprintDB:
             position=tuple(s["position"]) if s.get("position") is not None else None,
             building=s.get("building"),
             floor=s.get("floor"),
-            pos_sum=tuple(s.get("pos_sum", (0.0, 0.0, 0))),  # type: ignore[arg-type]
+            pos_sum=tuple(s.get("pos_sum", (0.0, 0.0, 0))),
         )
         db.put_space(fp)
     for sid in doc.get("removed", []):

@@ -11,6 +11,7 @@ data had no lying); everything else is the thesis's vocabulary.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -137,7 +138,7 @@ def hapt_to_motion(codes: np.ndarray) -> np.ndarray:
     return out
 
 
-def write_intervals(intervals: list[tuple[float, float, str]], path) -> None:
+def write_intervals(intervals: list[tuple[float, float, str]], path: str | Path) -> None:
     """Label file: header ``start_s,end_s,label`` then one labelled interval a row."""
     from pathlib import Path
 
@@ -145,7 +146,7 @@ def write_intervals(intervals: list[tuple[float, float, str]], path) -> None:
     Path(path).write_text("\n".join(rows) + "\n")
 
 
-def read_intervals(path) -> list[tuple[float, float, str]]:
+def read_intervals(path: str | Path) -> list[tuple[float, float, str]]:
     """Inverse of :func:`write_intervals` (labels validated)."""
     import csv
     from pathlib import Path

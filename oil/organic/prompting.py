@@ -69,7 +69,7 @@ class Algorithm1:
         stable = self.c_s > self.c_s_max
         if stable and callable(n_uncertain):
             n_uncertain = n_uncertain()
-        if stable and n_uncertain > self.n_star:  # lines 14-15
+        if stable and int(n_uncertain) > self.n_star:  # type: ignore[arg-type]  # lines 14-15
             self.c_s = self.c_i = 0
             self.reason = "uncertainty"
             return True

@@ -9,6 +9,8 @@ Two priors, as in the thesis: equal (P(H0) = 1/2) and "90 % of binds correct"
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from scipy.stats import gaussian_kde
 
@@ -100,7 +102,7 @@ class ThresholdTuner:
         t = f0 / (f0 - f1) if f0 != f1 else 0.0
         return float(self.grid_[j - 1] + t * self.bin_width)
 
-    def report(self) -> dict:
+    def report(self) -> dict[str, Any]:
         return {
             "method": self.method,
             "n_same_pairs": int(self.n_same_),

@@ -109,6 +109,7 @@ def portal_nodes(
         rows = np.array(implicit[(s, t)], dtype=float)
         e = rows[:, 0].astype(int)
         iv = np.column_stack([cum[e] + rows[:, 1] * seg[e], cum[e] + rows[:, 2] * seg[e]])
+        assert sp.polygon is not None  # implicit portals lie on a contour
         ring = sp.polygon.exterior
         for a, b in _merge_intervals(iv, perim, join_gap):
             L = b - a

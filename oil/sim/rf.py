@@ -158,9 +158,9 @@ class RFModel:
         for k, poly in enumerate(polys):
             inside = shapely.contains_xy(poly, flat[:, 0], flat[:, 1])
             which[inside & (which < 0)] = k
-        which = which.reshape(len(pts), len(self.aps), samples)
-        valid = which >= 0
-        change = (which[..., 1:] != which[..., :-1]) & valid[..., 1:] & valid[..., :-1]
+        which3 = which.reshape(len(pts), len(self.aps), samples)
+        valid = which3 >= 0
+        change = (which3[..., 1:] != which3[..., :-1]) & valid[..., 1:] & valid[..., :-1]
         # leaving a space into a gap and entering another counts as one wall
         gap = valid[..., :-1] & ~valid[..., 1:]
         return change.sum(-1) + gap.sum(-1)

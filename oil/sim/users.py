@@ -56,7 +56,7 @@ class SpaceGraph:
 
     def path(self, a: str, b: str) -> list[str]:
         """Shortest portal path from a to b (BFS), excluding a; [] if unreachable."""
-        prev = {a: None}
+        prev: dict[str, str] = {a: a}
         q = deque([a])
         while q:
             x = q.popleft()
@@ -68,7 +68,7 @@ class SpaceGraph:
                     q.append(y)
         if b not in prev:
             return []
-        out = []
+        out: list[str] = []
         while b != a:
             out.append(b)
             b = prev[b]
