@@ -165,7 +165,18 @@ def merge_wire(db: FingerprintDB, doc: dict[str, Any]) -> FingerprintDB:
 
 
 def from_wire(doc: dict[str, Any]) -> FingerprintDB:
-    """A new :class:`FingerprintDB` from a full snapshot (``since == 0``) document."""
+    """A new :class:`FingerprintDB` from a full snapshot (``since == 0``) document.
+
+    Examples
+    --------
+    >>> db = FingerprintDB()
+    >>> db.add_scans("kitchen", [{"aa": -50, "bb": -80}] * 5)
+    >>> doc = to_wire(db)
+    >>> doc["format"], [s["id"] for s in doc["spaces"]]
+    ('oil.fingerprints', ['kitchen'])
+    >>> from_wire(doc).space("kitchen").n_scans
+    5
+    """
     grid = _check(doc)
     if int(doc.get("since", 0)) != 0:
         raise ValueError("from_wire needs a full snapshot (since=0); use merge_wire for deltas")

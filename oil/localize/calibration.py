@@ -25,7 +25,14 @@ MAX_PAIR_DIFFERENCE_DB = 20.0
 
 @dataclass(frozen=True)
 class LinearCalibration:
-    """``s_target = beta * s_source + alpha`` (Eq. 4.4)."""
+    """``s_target = beta * s_source + alpha`` (Eq. 4.4).
+
+    Examples
+    --------
+    >>> cal = LinearCalibration(beta=1.0, alpha=-3.0)
+    >>> cal.apply([-60.0, np.nan]).tolist(), cal.inverse().alpha
+    ([-63.0, nan], 3.0)
+    """
 
     beta: float = 1.0
     alpha: float = 0.0
@@ -55,6 +62,15 @@ def fit_linear_calibration(
     Pairs with ``|source - target| > max_difference`` are excluded. With fewer than
     ``min_pairs`` usable pairs (or no spread in ``source``), or with ``slope=False``, the
     fit is a pure offset (beta = 1); with no pairs at all it is the identity.
+
+    Examples
+    --------
+    >>> src = np.array([-80.0, -70.0, -60.0, -50.0])
+    >>> cal = fit_linear_calibration(src, 0.9 * src - 8.0)
+    >>> round(cal.beta, 6), round(cal.alpha, 6), cal.n_pairs
+    (0.9, -8.0, 4)
+    >>> fit_linear_calibration(src, src + 4.0, slope=False).alpha
+    4.0
     """
     s = np.asarray(source_means, dtype=float).ravel()
     t = np.asarray(target_means, dtype=float).ravel()

@@ -18,7 +18,13 @@ from oil.fingerprint.estimators import detection_probability
 
 
 def bernoulli_kl(p_s: np.ndarray | float, p_t: np.ndarray | float) -> np.ndarray:
-    """Eq. 4.5 elementwise: KL divergence of Bernoulli(p_s) from Bernoulli(p_t), in nats."""
+    """Eq. 4.5 elementwise: KL divergence of Bernoulli(p_s) from Bernoulli(p_t), in nats.
+
+    Examples
+    --------
+    >>> bernoulli_kl([0.5, 0.9], [0.5, 0.5]).round(4).tolist()
+    [0.0, 0.3681]
+    """
     ps = np.asarray(p_s, dtype=float)
     pt = np.asarray(p_t, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -35,7 +41,14 @@ def detection_rates(
     weight: float = 1.0,
     prior: float = 0.5,
 ) -> np.ndarray:
-    """Smoothed p(J_i = 1 | l) per (location, AP) from scans (NaN = not detected)."""
+    """Smoothed p(J_i = 1 | l) per (location, AP) from scans (NaN = not detected).
+
+    Examples
+    --------
+    >>> rssi = np.array([[-60.0, np.nan], [-62.0, -80.0], [np.nan, -70.0]])
+    >>> detection_rates(rssi, np.array([0, 0, 1]), 2).tolist()  # (heard + 0.5) / (n + 1)
+    [[0.8333333333333334, 0.5], [0.25, 0.75]]
+    """
     heard = ~np.isnan(np.asarray(rssi, dtype=float))
     loc = np.asarray(location, dtype=np.int64)
     det = np.zeros((n_locations, heard.shape[1]))
@@ -51,6 +64,12 @@ def device_divergence(
 
     ``p_s``, ``p_t``: (n_locations, n_aps) detection probabilities; ``locations`` optionally
     restricts the sum to locations both devices measured.
+
+    Examples
+    --------
+    >>> p = np.array([[0.5, 0.9], [0.2, 0.2]])
+    >>> device_divergence(p, p), round(device_divergence(p, np.full((2, 2), 0.5)), 4)
+    (0.0, 0.7536)
     """
     kl = bernoulli_kl(p_s, p_t)
     if locations is not None:

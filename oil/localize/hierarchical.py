@@ -68,6 +68,18 @@ class HierarchicalLocalizer:
         Unknown-location threshold (see :class:`NaiveBayesLocalizer`).
     rssi_offsets : tuple of float, default=TUNED_OFFSETS
         Per-scan device-offset self-calibration (see :class:`NaiveBayesLocalizer`).
+
+    Examples
+    --------
+    >>> from oil.fingerprint import FingerprintDB
+    >>> db = FingerprintDB()
+    >>> db.add_scans("kitchen", [{"aa": -50, "bb": -80}] * 5)
+    >>> db.add_scans("office", [{"aa": -85, "bb": -45}] * 5)
+    >>> for space, x in (("kitchen", 0.0), ("office", 10.0)):
+    ...     db.set_space_info(space, position=(x, 0.0), building="B", floor="1")
+    >>> r = HierarchicalLocalizer().fit(db).localize({"aa": -84, "bb": -46})
+    >>> r.best, r.building, r.floor, r.unknown
+    ('office', 'B', '1', False)
     """
 
     def __init__(

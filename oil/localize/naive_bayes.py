@@ -97,6 +97,16 @@ class NaiveBayesLocalizer:
         Beyond the thesis: the strength term of each space is the maximum over these global
         offsets (dB) added to the scan, a per-scan self-calibration against an unknown
         device's RSSI offset. ``(0.0,)`` is the thesis's model.
+
+    Examples
+    --------
+    >>> from oil.fingerprint import FingerprintDB
+    >>> db = FingerprintDB()
+    >>> db.add_scans("kitchen", [{"aa": -50, "bb": -80}] * 5)
+    >>> db.add_scans("office", [{"aa": -85, "bb": -45}] * 5)
+    >>> r = NaiveBayesLocalizer().fit(db).localize({"aa": -52, "bb": -79})
+    >>> r.best, r.unknown, r.probability("kitchen") > r.probability("office")
+    ('kitchen', False, True)
     """
 
     def __init__(
