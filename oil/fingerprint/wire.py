@@ -139,6 +139,16 @@ def merge_wire(db: FingerprintDB, doc: dict[str, Any]) -> FingerprintDB:
     A delta made ``since`` version ``v`` can be applied to a database at any version >= ``v``
     (applying it twice is harmless: each space is replaced wholesale). A gap — a delta from
     a version newer than ``db.version`` — raises ``ValueError``.
+
+    Examples
+    --------
+    >>> db = FingerprintDB()
+    >>> db.add_scans("kitchen", [{"aa": -50}] * 3)
+    >>> client, seen = from_wire(to_wire(db)), db.version
+    >>> db.add_scans("office", [{"bb": -45}] * 3)
+    >>> delta = to_wire(db, since=seen)
+    >>> [s["id"] for s in delta["spaces"]], sorted(merge_wire(client, delta).space_ids)
+    (['office'], ['kitchen', 'office'])
     """
     grid = _check(doc)
     if grid != db.grid:

@@ -142,6 +142,19 @@ class DeviceCalibration:
         chained through models shrink towards 0 (errors in both variables; beta down to
         0.14 for some phones), while offsets alone are stable and help a little
         (docs/localization.md). ``True`` gives the thesis's full linear transform.
+
+    Examples
+    --------
+    Phone ``b`` reads 6 dB below phone ``a`` at the same 30 locations:
+
+    >>> rng = np.random.default_rng(0)
+    >>> loc = np.repeat(np.arange(30), 4)
+    >>> model = np.tile(np.array(["a", "a", "b", "b"]), 30)
+    >>> rssi = rng.uniform(-90, -40, (30, 6))[loc] - 6.0 * (model == "b")[:, None]
+    >>> cal = DeviceCalibration(reference="a", min_pairs=5).fit(rssi, loc, model)
+    >>> fixed = cal.transform(rssi[2:3], "b")
+    >>> round(cal.transforms_["b"].alpha, 3), bool(np.allclose(fixed, rssi[0:1]))
+    (6.0, True)
     """
 
     #: Usable (space, AP) pair count per model (set by :func:`fit_to_fingerprints`).
