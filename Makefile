@@ -45,8 +45,11 @@ mutation-recheck: $(STAMP)
 mutation-score: $(STAMP)
 	$(PY) tools/mutation_score.py $(or $(MODULE),$(MUTATION_MODULES))
 
+## make lint: ruff (rules in pyproject.toml), the ruff formatter and mypy (strict for oil/ and client/)
 lint: $(STAMP)
-	$(VENV)/bin/ruff check oil server client cli tests
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy oil client server cli
 
 serve: $(STAMP)
 	$(VENV)/bin/oil serve

@@ -3,10 +3,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import click
 
@@ -61,10 +62,8 @@ def _get(client: Any, path: str) -> Any:
         raise click.ClickException(f"GET {path}: {exc}") from None
     if r.status_code != 200:
         detail = r.text[:300]
-        try:
+        with contextlib.suppress(ValueError):
             detail = r.json().get("detail") or r.json().get("title") or detail
-        except ValueError:
-            pass
         raise click.ClickException(f"GET {path}: HTTP {r.status_code}: {detail}")
     return r.json()
 
@@ -75,7 +74,7 @@ def fetch_building(client: Any, name: str) -> tuple[Any, Any]:
     serves no portals, so the network is read, not rebuilt."""
     from urllib.parse import quote
 
-    from shapely.geometry import shape
+    from shapely.geometry import Polygon, shape
 
     from oil.floorplan.model import Building, Floor, Space, SpaceCategory
     from oil.routes.network import RouteNetwork
@@ -89,7 +88,7 @@ def fetch_building(client: Any, name: str) -> tuple[Any, Any]:
         for feat in doc.get("features", []):
             p = feat["properties"]
             geom = feat.get("geometry") or {}
-            poly = shape(geom) if geom.get("type") == "Polygon" else None
+            poly = cast(Polygon, shape(geom)) if geom.get("type") == "Polygon" else None
             spaces.append(
                 Space(
                     p["name"],
@@ -229,6 +228,7 @@ def build(
             building, net = fetch_building(client, building_name)
         build_s = float(net.metadata.get("build_s") or 0.0)
     else:
+        assert file is not None  # one of FILE and --building, checked above
         res = load_building(
             file, units=units, rooms_layer=rooms_layer, floor_separator=floor_separator
         )

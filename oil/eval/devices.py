@@ -145,8 +145,12 @@ def evaluate_pair(
         features: str = "strength", est: EstimatorConfig | None = None, alpha: float = 1.0
     ) -> NaiveBayesLocalizer:
         return NaiveBayesLocalizer(
-            features, alpha=alpha, estimator=est, top_k=1, min_evidence=-np.inf
-        ).fit(arr)  # type: ignore[arg-type]
+            features,  # type: ignore[arg-type]
+            alpha=alpha,
+            estimator=est,
+            top_k=1,
+            min_evidence=-np.inf,
+        ).fit(arr)
 
     res["kde"] = {
         str(w): _mean_error(nb(est=EstimatorConfig(kind="kde", kernel_width=w)), test)
@@ -254,7 +258,7 @@ def run(
     max_pairs: int | None = 40,
     kernel_widths: tuple[float, ...] = KERNEL_WIDTHS,
     max_test: int = 300,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> dict[str, Any]:
     """Evaluate up to ``max_pairs`` ordered cross-device pairs (most co-located spaces first)
     plus the same-device reference of every training device involved."""
@@ -285,7 +289,7 @@ def run_pairs(
     *,
     kernel_widths: tuple[float, ...] = KERNEL_WIDTHS,
     max_test: int = 300,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> dict[str, Any]:
     results = []
     for t, s, shared in pairs:

@@ -78,7 +78,7 @@ def to_wire(
         changed = [s for s in changed if s in keep]
         removed = [s for s in removed if s in keep]
     est = estimator or EstimatorConfig(grid=db.grid)
-    spaces = []
+    entries: list[dict[str, Any]] = []
     for sid in changed:
         fp = db.space(sid)
         if encoding == "counts":
@@ -90,7 +90,7 @@ def to_wire(
             aps = {}
             for a, r, q in zip(names, rows, lp, strict=True):
                 aps[a] = [int(r.sum()), *(int(v) for v in q)]
-        spaces.append(
+        entries.append(
             {
                 "id": sid,
                 "version": fp.version,
@@ -109,7 +109,7 @@ def to_wire(
         "since": int(since),
         "grid": {"lo": db.grid.lo, "hi": db.grid.hi},
         "encoding": encoding,
-        "spaces": spaces,
+        "spaces": entries,
         "removed": sorted(removed),
     }
     if encoding == "logprob":
@@ -139,6 +139,16 @@ def merge_wire(db: FingerprintDB, doc: dict[str, Any]) -> FingerprintDB:
     A delta made ``since`` version ``v`` can be applied to a database at any version >= ``v``
     (applying it twice is harmless: each space is replaced wholesale). A gap — a delta from
     a version newer than ``db.version`` — raises ``ValueError``.
+
+    Examples
+    --------
+    >>> db = FingerprintDB()
+    >>> db.add_scans("kitchen", [{"aa": -50}] * 3)
+    >>> client, seen = from_wire(to_wire(db)), db.version
+    >>> db.add_scans("office", [{"bb": -45}] * 3)
+    >>> delta = to_wire(db, since=seen)
+    >>> [s["id"] for s in delta["spaces"]], sorted(merge_wire(client, delta).space_ids)
+    (['office'], ['kitchen', 'office'])
     """
     grid = _check(doc)
     if grid != db.grid:
@@ -155,7 +165,7 @@ def merge_wire(db: FingerprintDB, doc: dict[str, Any]) -> FingerprintDB:
             position=tuple(s["position"]) if s.get("position") is not None else None,
             building=s.get("building"),
             floor=s.get("floor"),
-            pos_sum=tuple(s.get("pos_sum", (0.0, 0.0, 0))),  # type: ignore[arg-type]
+            pos_sum=tuple(s.get("pos_sum", (0.0, 0.0, 0))),
         )
         db.put_space(fp)
     for sid in doc.get("removed", []):
@@ -165,7 +175,18 @@ def merge_wire(db: FingerprintDB, doc: dict[str, Any]) -> FingerprintDB:
 
 
 def from_wire(doc: dict[str, Any]) -> FingerprintDB:
-    """A new :class:`FingerprintDB` from a full snapshot (``since == 0``) document."""
+    """A new :class:`FingerprintDB` from a full snapshot (``since == 0``) document.
+
+    Examples
+    --------
+    >>> db = FingerprintDB()
+    >>> db.add_scans("kitchen", [{"aa": -50, "bb": -80}] * 5)
+    >>> doc = to_wire(db)
+    >>> doc["format"], [s["id"] for s in doc["spaces"]]
+    ('oil.fingerprints', ['kitchen'])
+    >>> from_wire(doc).space("kitchen").n_scans
+    5
+    """
     grid = _check(doc)
     if int(doc.get("since", 0)) != 0:
         raise ValueError("from_wire needs a full snapshot (since=0); use merge_wire for deltas")

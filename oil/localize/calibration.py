@@ -25,7 +25,14 @@ MAX_PAIR_DIFFERENCE_DB = 20.0
 
 @dataclass(frozen=True)
 class LinearCalibration:
-    """``s_target = beta * s_source + alpha`` (Eq. 4.4)."""
+    """``s_target = beta * s_source + alpha`` (Eq. 4.4).
+
+    Examples
+    --------
+    >>> cal = LinearCalibration(beta=1.0, alpha=-3.0)
+    >>> cal.apply([-60.0, np.nan]).tolist(), cal.inverse().alpha
+    ([-63.0, nan], 3.0)
+    """
 
     beta: float = 1.0
     alpha: float = 0.0
@@ -55,6 +62,15 @@ def fit_linear_calibration(
     Pairs with ``|source - target| > max_difference`` are excluded. With fewer than
     ``min_pairs`` usable pairs (or no spread in ``source``), or with ``slope=False``, the
     fit is a pure offset (beta = 1); with no pairs at all it is the identity.
+
+    Examples
+    --------
+    >>> src = np.array([-80.0, -70.0, -60.0, -50.0])
+    >>> cal = fit_linear_calibration(src, 0.9 * src - 8.0)
+    >>> round(cal.beta, 6), round(cal.alpha, 6), cal.n_pairs
+    (0.9, -8.0, 4)
+    >>> fit_linear_calibration(src, src + 4.0, slope=False).alpha
+    4.0
     """
     s = np.asarray(source_means, dtype=float).ravel()
     t = np.asarray(target_means, dtype=float).ravel()
@@ -126,7 +142,23 @@ class DeviceCalibration:
         chained through models shrink towards 0 (errors in both variables; beta down to
         0.14 for some phones), while offsets alone are stable and help a little
         (docs/localization.md). ``True`` gives the thesis's full linear transform.
+
+    Examples
+    --------
+    Phone ``b`` reads 6 dB below phone ``a`` at the same 30 locations:
+
+    >>> rng = np.random.default_rng(0)
+    >>> loc = np.repeat(np.arange(30), 4)
+    >>> model = np.tile(np.array(["a", "a", "b", "b"]), 30)
+    >>> rssi = rng.uniform(-90, -40, (30, 6))[loc] - 6.0 * (model == "b")[:, None]
+    >>> cal = DeviceCalibration(reference="a", min_pairs=5).fit(rssi, loc, model)
+    >>> fixed = cal.transform(rssi[2:3], "b")
+    >>> round(cal.transforms_["b"].alpha, 3), bool(np.allclose(fixed, rssi[0:1]))
+    (6.0, True)
     """
+
+    #: Usable (space, AP) pair count per model (set by :func:`fit_to_fingerprints`).
+    pairs_: dict[str, int]
 
     def __init__(
         self,
@@ -247,7 +279,7 @@ def fit_to_fingerprints(
     )
     self.reference_ = "fingerprints"
     self.transforms_ = {}
-    self.pairs_: dict[str, int] = {}
+    self.pairs_ = {}
     uncal = []
     with np.errstate(invalid="ignore", divide="ignore"):
         target = np.where(pcnt > 0, psum / pcnt, np.nan)

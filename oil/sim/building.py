@@ -176,7 +176,7 @@ def _build_floor(
     inner_door_prob: float,
 ) -> _Floor:
     y_c0, y_c1, y_top, core, row = fp.y_c0, fp.y_c1, fp.y_top, fp.core, fp.row
-    x_open, x_mid, x_end, y_split, n_seg = fp.x_open, fp.x_mid, fp.x_end, fp.y_split, fp.n_seg
+    x_open, n_seg = fp.x_open, fp.n_seg
     fl = _Floor(level, prefix)
     south = _partition(rng, core, row, rooms_per_side)
     north = _partition(rng, core, row, rooms_per_side)
@@ -236,8 +236,16 @@ def _build_floor(
         x_e = _snap(core + row)
         to_corridor(fl.add(_Box(fl.name("S2"), "STAIR", x_e, 0.0, x_open, y_c0)), y_c0)
         to_corridor(fl.add(_Box(fl.name("K1"), "FOOD", x_e, y_c1, x_open, y_top)), y_c1)
-    # open area: 2x2 subspaces, the western ones open onto the corridor's end
-    ot = "LOBBY" if level == 0 else str(rng.choice(OPEN_TYPES_UPPER))
+    _open_area(fl, rng, fp, segs[-1])
+    return fl
+
+
+def _open_area(fl: _Floor, rng: np.random.Generator, fp: _Footprint, corridor_end: _Box) -> None:
+    """The open area: 2x2 subspaces (a lobby on the ground floor), the western ones open
+    onto the corridor's end."""
+    x_open, x_mid, x_end, y_split = fp.x_open, fp.x_mid, fp.x_end, fp.y_split
+    y_c0, y_c1, y_top = fp.y_c0, fp.y_c1, fp.y_top
+    ot = "LOBBY" if fl.level == 0 else str(rng.choice(OPEN_TYPES_UPPER))
     sw = fl.add(_Box(fl.name("A.a"), ot, x_open, 0.0, x_mid, y_split))
     se = fl.add(_Box(fl.name("A.b"), ot, x_mid, 0.0, x_end, y_split))
     nw = fl.add(_Box(fl.name("A.c"), ot, x_open, y_split, x_mid, y_top))
@@ -246,9 +254,48 @@ def _build_floor(
     fl.opening(nw, ne, (x_mid, y_split), (x_mid, y_top))
     fl.opening(sw, nw, (x_open, y_split), (x_mid, y_split))
     fl.opening(se, ne, (x_mid, y_split), (x_end, y_split))
-    fl.opening(segs[-1], sw, (x_open, y_c0), (x_open, y_split))
-    fl.opening(segs[-1], nw, (x_open, y_split), (x_open, y_c1))
-    return fl
+    fl.opening(corridor_end, sw, (x_open, y_c0), (x_open, y_split))
+    fl.opening(corridor_end, nw, (x_open, y_split), (x_open, y_c1))
+
+
+def _vertical_portals(built: list[_Floor], stairs: list[str]) -> None:
+    """Stairs between consecutive floors, the lift from every floor to every other."""
+    for k, fl in enumerate(built):
+        here_e = fl.name("E1")
+        for j, other in enumerate(built):
+            if j == k:
+                continue
+            d = Direction.UP if j > k else Direction.DOWN
+            if abs(j - k) == 1:
+                fl.portals.extend(
+                    Portal(fl.name(t), other.name(t), PortalKind.STAIR, d) for t in stairs
+                )
+            fl.portals.append(Portal(here_e, other.name("E1"), PortalKind.ELEVATOR, d))
+
+
+def _floor(fl: _Floor, floor_height: float) -> Floor:
+    """The Floor of a drafted one: rectangles as spaces (two triangles each), portals
+    grouped by source space as the thesis XML lists them."""
+    spaces = [
+        Space(
+            name=b.name,
+            type_code=b.type_code,
+            category=categorize(b.type_code),
+            centroid=(0.5 * (b.x0 + b.x1), 0.5 * (b.y0 + b.y1)),
+            polygon=b.polygon(),
+            triangles=((0, 1, 2), (0, 2, 3)),
+        )
+        for b in fl.boxes
+    ]
+    order = {b.name: k for k, b in enumerate(fl.boxes)}
+    portals = sorted(fl.portals, key=lambda p: order[p.source])
+    return Floor(
+        name=f"F{fl.level + 1}",
+        level=fl.level,
+        elevation=fl.level * floor_height,
+        spaces=tuple(spaces),
+        portals=tuple(portals),
+    )
 
 
 def generate_office_building(
@@ -306,46 +353,8 @@ def generate_office_building(
         for level in range(floors)
     ]
 
-    # vertical portals: stairs between consecutive floors, the lift to every floor
-    stairs = ["S1", "S2"][:stairwells]
-    for k, fl in enumerate(built):
-        here_e = fl.name("E1")
-        for j, other in enumerate(built):
-            if j == k:
-                continue
-            d = Direction.UP if j > k else Direction.DOWN
-            if abs(j - k) == 1:
-                fl.portals.extend(
-                    Portal(fl.name(t), other.name(t), PortalKind.STAIR, d) for t in stairs
-                )
-            fl.portals.append(Portal(here_e, other.name("E1"), PortalKind.ELEVATOR, d))
-
-    out = []
-    for fl in built:
-        spaces = []
-        for b in fl.boxes:
-            poly = b.polygon()
-            spaces.append(
-                Space(
-                    name=b.name,
-                    type_code=b.type_code,
-                    category=categorize(b.type_code),
-                    centroid=(0.5 * (b.x0 + b.x1), 0.5 * (b.y0 + b.y1)),
-                    polygon=poly,
-                    triangles=((0, 1, 2), (0, 2, 3)),
-                )
-            )
-        order = {b.name: k for k, b in enumerate(fl.boxes)}  # portals grouped by source,
-        portals = sorted(fl.portals, key=lambda p: order[p.source])  # as the XML lists them
-        out.append(
-            Floor(
-                name=f"F{fl.level + 1}",
-                level=fl.level,
-                elevation=fl.level * floor_height,
-                spaces=tuple(spaces),
-                portals=tuple(portals),
-            )
-        )
+    _vertical_portals(built, ["S1", "S2"][:stairwells])
+    out = [_floor(fl, floor_height) for fl in built]
     meta = {
         "source": "oil.sim.building",
         "seed": str(seed),

@@ -17,6 +17,7 @@ import random
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 import numpy as np
 
@@ -71,6 +72,33 @@ class PromptingResult:
     steps: int
 
 
+def _voronoi_prompt(floor: VoronoiFloor, cell: int, algo: Algorithm1) -> bool:
+    """Algorithm 1's decision at ``cell`` with perfect localization (the nearest bound
+    site); on an empty floor nothing is known and any bind helps."""
+    est = int(floor.owner[cell])
+    if est == NO_SITE:
+        return True
+
+    def n_of(s: int = est) -> int:
+        m = floor.members[s]
+        return int(np.count_nonzero(~floor.bound[m]))
+
+    return bool(algo.step(est, n_of))
+
+
+def _move_to_suggestion(floor: VoronoiFloor, cell: int, w: _Walker, size: int) -> int:
+    """An active user moves to the suggested unbound space of the cell nearest to them
+    (Manhattan on the grid) and binds there; ``cell`` when the cell has none."""
+    m = floor.members[int(floor.owner[cell])]
+    m = m[~floor.bound[m]]
+    if not len(m):
+        return cell
+    d = np.abs(floor.xy[m, 0] - w.x) + np.abs(floor.xy[m, 1] - w.y)
+    target = int(m[np.argmin(d)])
+    w.go_to(target // size, target % size)
+    return target
+
+
 def simulate_prompting(
     policy: str,
     size: int = 100,
@@ -111,35 +139,17 @@ def simulate_prompting(
         for u, w in enumerate(users):
             w.step(rnd, size, dwell_mean)
             cell = w.x * size + w.y
-            prompt = False
             if policy == "periodic":
                 prompt = step % period == 0
             elif policy == "inverse_coverage":
                 prompt = rnd.random() < inverse_rate * (1.0 - n_bound / n)
             else:
-                est = int(floor.owner[cell])  # perfect localization: nearest bound site
-                if est == NO_SITE:
-                    prompt = True  # empty floor: nothing is known, any bind helps
-                else:
-
-                    def n_of(s: int = est) -> int:
-                        m = floor.members[s]
-                        return int(np.count_nonzero(~floor.bound[m]))
-
-                    prompt = algos[u].step(est, n_of)
+                prompt = _voronoi_prompt(floor, cell, algos[u])
             if not prompt:
                 continue
             target_cell = cell
             if policy == "voronoi_active" and floor.bound[cell] and rnd.random() < p_move:
-                # active user: moves to the suggested unbound space of the cell nearest to
-                # them (Manhattan on the grid) and binds there
-                s = int(floor.owner[cell])
-                m = floor.members[s]
-                m = m[~floor.bound[m]]
-                if len(m):
-                    d = np.abs(floor.xy[m, 0] - w.x) + np.abs(floor.xy[m, 1] - w.y)
-                    target_cell = int(m[np.argmin(d)])
-                    w.go_to(target_cell // size, target_cell % size)
+                target_cell = _move_to_suggestion(floor, cell, w, size)
             bind(target_cell)
             coverage.append(n_bound / n)
             if n_bound >= target_n and hit is None:
@@ -337,7 +347,7 @@ class OrganicSimulation:
 
     def run(self, sink: BindSink, steps: int, progress: Callable | None = None) -> list[dict]:
         for t in range(steps):
-            for w, pr in zip(self.walkers, self.prompters):
+            for w, pr in zip(self.walkers, self.prompters, strict=True):
                 w.step(self.graph, self.rng)
                 u = w.user
                 if u.role == "localize":
@@ -472,7 +482,7 @@ def simulated_organic_binds(
         t_space = np.repeat(np.arange(len(names)), test_binds_per_space)
         t_device = t_rng.integers(len(dev_names), size=len(t_space))
         t_rows = []
-        for sp_i, dev in zip(t_space, t_device):
+        for sp_i, dev in zip(t_space, t_device, strict=True):
             sp = names[sp_i]
             true = rf.scans(sim._points(sp, scans_per_bind, t_rng), graph.floor_of[sp].level, t_rng)
             t_rows.append(devices[dev_names[dev]].observe(true, rf.ap_bands, t_rng))
@@ -494,3 +504,51 @@ def simulated_organic_binds(
         test_space=test_space,
         ap_ids=rf.ap_ids,
     )
+
+
+def simulate_deployment(
+    *,
+    seed: int = 0,
+    floors: int = 3,
+    rooms_per_side: int = 8,
+    n_users: int = 12,
+    steps: int = 300,
+    p_error: float = 0.1,
+    method: str = "contrast",
+    progress: Callable[[int], object] | None = None,
+) -> dict[str, Any]:
+    """An organic deployment on a simulated office building, in process (chapter 3).
+
+    ``n_users`` users (the thesis's devices, a share ``p_error`` of their binds erroneous)
+    walk and bind for ``steps`` rounds into an :class:`InProcessSink` filtering with
+    ``method``. Returns the counts of binds, erroneous, rejected and walked-away binds,
+    the filter's precision and recall, the Voronoi coverage per floor and the users per role.
+    """
+    from oil.eval.organic import precision_recall
+    from oil.organic.bind_filter import BindFilter
+    from oil.sim.building import generate_office_building
+    from oil.sim.devices import THESIS_DEVICES
+    from oil.sim.rf import RFModel, place_access_points
+    from oil.sim.users import make_users
+
+    rng = np.random.default_rng(seed)
+    b = generate_office_building(seed, floors=floors, rooms_per_side=rooms_per_side)
+    rf = RFModel(b, place_access_points(b, seed=seed), seed=seed)
+    users = make_users(n_users, THESIS_DEVICES, rng, p_error=p_error)
+    sim = OrganicSimulation(b, rf, users, seed=seed)
+    sink = InProcessSink(b, BindFilter(method=method))
+    log = sim.run(sink, steps, progress=progress)
+    err = np.array([x["erroneous"] for x in log], dtype=bool)
+    rej = np.array([sink.store.status(x["bind_id"]) == "rejected" for x in log], dtype=bool)
+    p, r = precision_recall(rej, err)
+    return {
+        "binds": len(log),
+        "erroneous": int(err.sum()),
+        "rejected": int(rej.sum()),
+        "walked_away": int(sum(x["walked_away"] for x in log)),
+        "precision": p,
+        "recall": r,
+        "method": method,
+        "coverage": {f: v.coverage for f, v in sink.floors.items()},
+        "users": {k: sum(u.role == k for u in users) for k in ("active", "passive", "localize")},
+    }
