@@ -21,7 +21,6 @@ through the app's transport, without a port).
 from __future__ import annotations
 
 import dataclasses
-import sys
 import threading
 import time
 import uuid
@@ -286,4 +285,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()

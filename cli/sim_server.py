@@ -31,6 +31,8 @@ from collections.abc import Callable, Mapping
 from datetime import UTC, datetime, timedelta
 from typing import Any
 
+import numpy as np
+
 from client import Bind, ConflictError, OilClient, Reading, Scan
 from oil.organic.voronoi import VoronoiFloor
 from oil.sim.organic import BindSink
@@ -155,7 +157,7 @@ class ServerSink(BindSink):
             xy = self._centroids(floor)
             names = sorted(cov.site_of)
             state = {"bound": [c.site for c in cov.cells], "site": dict(cov.site_of)}
-            vf = VoronoiFloor.from_state([xy[n] for n in names], names, state)
+            vf = VoronoiFloor.from_state(np.asarray([xy[n] for n in names]), names, state)
             self._floors[floor] = vf
         return vf
 

@@ -151,7 +151,7 @@ def domain_status(exc: DomainError) -> int:
     """The HTTP status of a domain error (its nearest mapped class; 400 otherwise)."""
     for cls in type(exc).__mro__:
         if cls in DOMAIN_STATUS:
-            return DOMAIN_STATUS[cls]  # type: ignore[index]
+            return DOMAIN_STATUS[cls]
     return 400
 
 

@@ -17,12 +17,6 @@ PACKAGES = ("oil", "server", "client", "cli", "tests")
 #: (path, qualified name) of functions still over MAX_LINES, to be split by their owners.
 KNOWN_LONG: frozenset[tuple[str, str]] = frozenset(
     {
-        # server/ (arch)
-        ("server/db.py", "make_engine"),
-        ("server/services/binds.py", "create_bind"),
-        ("server/services/buildings.py", "_import"),
-        ("server/services/organic.py", "examine_space"),
-        ("server/services/organic.py", "on_bind_stored"),
         # oil/, cli/, tests/ (quality: being split)
         ("oil/eval/devices.py", "evaluate_pair"),
         ("oil/eval/devices.py", "plot"),

@@ -331,31 +331,18 @@ def _landing_neighbours(
     return vert[k], ha[j]
 
 
-def build_state_graph(net: RouteNetwork, params: StateParams | None = None) -> StateGraph:
-    """The state graph of ``net`` (§8.2.3; see the module docstring)."""
-    p = params or StateParams()
-    n_nodes = net.n_nodes
-    paths, e_len, e_kind, e_exp = _edge_tables(net, p)
-    n_e = len(paths)
-    e_src = np.array([pth[0] for pth in paths], int)
-    e_dst = np.array([pth[-1] for pth in paths], int)
-    d = net.xy[e_dst] - net.xy[e_src]
-    e_head = np.arctan2(d[:, 1], d[:, 0])
-    vertical = np.isin(e_kind, ("stair", "elevator")) | (np.hypot(d[:, 0], d[:, 1]) < 1e-6)
-    e_head[vertical] = np.nan
-    e_fd = net.level[e_dst] - net.level[e_src]
-
+def _moves(
+    net: RouteNetwork,
+    p: StateParams,
+    node_of: np.ndarray,
+    e_src: np.ndarray,
+    e_dst: np.ndarray,
+    e_kind: np.ndarray,
+    heading: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The moves (src state, dst state, expected turn angle), each once, sorted (§8.2.4)."""
+    n_nodes, n_e = net.n_nodes, len(e_src)
     nn = N_HEADINGS * n_nodes
-    node_of = np.repeat(np.arange(n_nodes), N_HEADINGS)
-    hq = np.tile(np.arange(N_HEADINGS), n_nodes)
-    is_edge = np.r_[np.zeros(nn, bool), np.ones(n_e, bool)]
-    src_node = np.r_[node_of, e_src]
-    dst_node = np.r_[node_of, e_dst]
-    heading = np.r_[hq * (np.pi / 4), e_head]
-    ptr = np.r_[0, np.cumsum([len(pth) for pth in paths])].astype(np.int64)
-    flat = np.array([v for pth in paths for v in pth], np.int64)
-
-    # moves, with the expected turn angle of each
     h = np.arange(N_HEADINGS)
     nn_src = np.repeat(np.arange(nn), N_HEADINGS)  # node-states on A -> node-states on A
     nn_dst = node_of[nn_src] * N_HEADINGS + np.tile(h, nn)
@@ -390,6 +377,35 @@ def build_state_graph(net: RouteNetwork, params: StateParams | None = None) -> S
     pairs = np.column_stack([move_src[order], move_dst[order]])
     order = order[np.r_[True, (np.diff(pairs, axis=0) != 0).any(1)]]  # each move once
 
+    return move_src[order], move_dst[order], move_psi[order]
+
+
+def build_state_graph(net: RouteNetwork, params: StateParams | None = None) -> StateGraph:
+    """The state graph of ``net`` (§8.2.3; see the module docstring)."""
+    p = params or StateParams()
+    n_nodes = net.n_nodes
+    paths, e_len, e_kind, e_exp = _edge_tables(net, p)
+    n_e = len(paths)
+    e_src = np.array([pth[0] for pth in paths], int)
+    e_dst = np.array([pth[-1] for pth in paths], int)
+    d = net.xy[e_dst] - net.xy[e_src]
+    e_head = np.arctan2(d[:, 1], d[:, 0])
+    vertical = np.isin(e_kind, ("stair", "elevator")) | (np.hypot(d[:, 0], d[:, 1]) < 1e-6)
+    e_head[vertical] = np.nan
+    e_fd = net.level[e_dst] - net.level[e_src]
+
+    nn = N_HEADINGS * n_nodes
+    node_of = np.repeat(np.arange(n_nodes), N_HEADINGS)
+    hq = np.tile(np.arange(N_HEADINGS), n_nodes)
+    is_edge = np.r_[np.zeros(nn, bool), np.ones(n_e, bool)]
+    src_node = np.r_[node_of, e_src]
+    dst_node = np.r_[node_of, e_dst]
+    heading = np.r_[hq * (np.pi / 4), e_head]
+    ptr = np.r_[0, np.cumsum([len(pth) for pth in paths])].astype(np.int64)
+    flat = np.array([v for pth in paths for v in pth], np.int64)
+
+    move_src, move_dst, move_psi = _moves(net, p, node_of, e_src, e_dst, e_kind, heading)
+
     floor = np.r_[net.floor[node_of], net.floor[e_dst]].astype(object)
     return StateGraph(
         n_nodes=n_nodes,
@@ -415,9 +431,9 @@ def build_state_graph(net: RouteNetwork, params: StateParams | None = None) -> S
         node_level=np.asarray(net.level, int),
         node_floor=net.floor.astype(object),
         node_space=net.space.astype(object),
-        move_src=move_src[order],
-        move_dst=move_dst[order],
-        move_psi=move_psi[order],
+        move_src=move_src,
+        move_dst=move_dst,
+        move_psi=move_psi,
         key=network_key(net, p),
     )
 

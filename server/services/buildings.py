@@ -14,7 +14,7 @@ import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import shapely
 from shapely.geometry import Polygon, mapping, shape
@@ -127,7 +127,8 @@ def load_building(session: Session, *, name: str) -> Building:
     names = {s.id: s.name for s in spaces}
     by_floor: dict[int, list[Space]] = {f.id: [] for f in floors}
     for s in spaces:
-        polygon = shape(json.loads(s.polygon_geojson)) if s.polygon_geojson else None
+        geom = shape(json.loads(s.polygon_geojson)) if s.polygon_geojson else None
+        polygon = cast("Polygon | None", geom)  # spaces are stored as polygons
         by_floor[s.floor_id].append(
             Space(
                 name=s.name,

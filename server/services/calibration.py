@@ -180,7 +180,7 @@ def compute_calibration(
             "beta": c.beta if c is not None else 1.0,
             "alpha": c.alpha if c is not None else 0.0,
             "calibrated": c is not None,
-            "n_pairs": cal.pairs_[name],  # type: ignore[attr-defined]  # (set by the fit)
+            "n_pairs": cal.pairs_[name],
             "n_binds": binds_of.get(name, 0),
             "residual_db": None if not np.isfinite(res) else round(float(res), 3),
         }

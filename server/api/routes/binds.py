@@ -37,7 +37,7 @@ def bind_out(session: Session, bind: BindRow, scan_count: int | None = None) -> 
         start=bind.start_time,
         end=bind.end_time,
         received_at=bind.received_at,
-        status=bind.status,  # type: ignore[arg-type]
+        status=bind.status,
         cluster=bind.cluster,
         orphaned=bind.orphaned,
         device=device_client_id(session, bind=bind),
