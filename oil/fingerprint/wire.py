@@ -33,29 +33,12 @@ from typing import Any
 
 import numpy as np
 
+from oil.fingerprint.counts import trim, untrim
 from oil.fingerprint.database import FingerprintDB, SpaceFingerprint
 from oil.fingerprint.estimators import EstimatorConfig, RSSIGrid, log_pmf
 
 FORMAT = "oil.fingerprints"
 FORMAT_VERSION = 1
-
-
-def _trim(row: np.ndarray) -> list[int]:
-    nz = np.flatnonzero(row)
-    if nz.size == 0:
-        return [0]
-    lo, hi = int(nz[0]), int(nz[-1])
-    return [lo, *(int(v) for v in row[lo : hi + 1])]
-
-
-def _untrim(enc: list[int], n_bins: int) -> np.ndarray:
-    row = np.zeros(n_bins, dtype=np.int64)
-    lo = int(enc[0])
-    vals = np.asarray(enc[1:], dtype=np.int64)
-    if lo < 0 or lo + len(vals) > n_bins:
-        raise ValueError(f"AP counts {enc[:3]}... do not fit a grid of {n_bins} bins")
-    row[lo : lo + len(vals)] = vals
-    return row
 
 
 def to_wire(
@@ -82,7 +65,7 @@ def to_wire(
     for sid in changed:
         fp = db.space(sid)
         if encoding == "counts":
-            aps = {a: _trim(r) for a, r in sorted(fp.counts.items())}
+            aps = {a: trim(r) for a, r in sorted(fp.counts.items())}
         else:
             names = sorted(fp.counts)
             rows = np.array([fp.counts[a] for a in names]).reshape(len(names), db.grid.n_bins)
@@ -160,7 +143,7 @@ def merge_wire(db: FingerprintDB, doc: dict[str, Any]) -> FingerprintDB:
         fp = SpaceFingerprint(
             space_id=str(s["id"]),
             n_scans=int(s["n_scans"]),
-            counts={a: _untrim(enc, grid.n_bins) for a, enc in s["aps"].items()},
+            counts={a: untrim(enc, grid.n_bins) for a, enc in s["aps"].items()},
             version=int(s["version"]),
             position=tuple(s["position"]) if s.get("position") is not None else None,
             building=s.get("building"),
