@@ -11,6 +11,8 @@ from typing import Any, cast
 
 import click
 
+from cli.options import json_option, png_option, write_json
+
 
 def load_building(
     path: Path, *, units: str, rooms_layer: str | None = None, floor_separator: str | None = None
@@ -161,13 +163,7 @@ def routes() -> None:
     help="Server URL for --building.",
 )
 @click.option("--token", default=None, envvar="OIL_TOKEN", help="Bearer token for --building.")
-@click.option(
-    "--json",
-    "json_out",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Write the summary as JSON here.",
-)
+@json_option(help="Write the summary as JSON here.")
 @click.option(
     "--geojson",
     "geojson_out",
@@ -175,13 +171,7 @@ def routes() -> None:
     default=None,
     help="Write the network (nodes and edges) as GeoJSON here.",
 )
-@click.option(
-    "--png",
-    "png_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Draw one PNG per floor into this folder.",
-)
+@png_option(help="Draw one PNG per floor into this folder.")
 @click.option(
     "--units",
     default="auto",
@@ -262,9 +252,7 @@ def build(
             + ", ".join(out["unreachable_spaces"][:20])
         )
     try:
-        if json_out:
-            json_out.parent.mkdir(parents=True, exist_ok=True)
-            json_out.write_text(json.dumps(out, indent=2))
+        write_json(json_out, out)
         if geojson_out:
             geojson_out.parent.mkdir(parents=True, exist_ok=True)
             geojson_out.write_text(json.dumps(net.to_geojson()))
