@@ -1,8 +1,8 @@
 """Domain errors: what services raise (plain exceptions, no HTTP knowledge).
 
 One handler in the HTTP layer (:mod:`server.problems`) maps them to problem documents:
-:class:`NotFound` 404, :class:`Conflict` 409, :class:`InvalidInput` 422. ``field`` names
-the offending input (``body.space``, ``path.building``, ``query.units``...).
+:class:`Forbidden` 403, :class:`NotFound` 404, :class:`Conflict` 409, :class:`InvalidInput`
+422. ``field`` names the offending input (``body.space``, ``path.building``, ``query.units``...).
 """
 
 from __future__ import annotations
@@ -35,6 +35,12 @@ class DomainError(Exception):
             else ([{"field": field, "message": detail, "code": self.code}] if field else [])
         )
         self.extra = dict(extra or {})
+
+
+class Forbidden(DomainError):
+    """The caller may see the thing but not do this to it (e.g. no consent given)."""
+
+    default_code = "forbidden"
 
 
 class NotFound(DomainError):

@@ -9,6 +9,7 @@ Tables::
     buildings ─< floors ─< spaces ─< portals (source/target space)
     users ─< api_tokens
     users ─< devices ─< scans ─< scan_readings
+    devices ─< positions (opt-in per device: ``devices.positions_consent``)
     users ─< binds >─ spaces (nullable: survives re-import by ``space_name``)
     binds ─< bind_scans >─ scans
 
@@ -91,6 +92,19 @@ class BindStatus(StrEnum):
     PENDING = "pending"
     ACCEPTED = "accepted"
     REJECTED = "rejected"
+
+
+class BindOverride(StrEnum):
+    """An administrator's manual decision on a bind (``auto``: the filter decides)."""
+
+    ACCEPT = "accept"
+    REJECT = "reject"
+    AUTO = "auto"
+
+
+class PositionSource(StrEnum):
+    WIFI = "wifi"  #: the device's WiFi localizer
+    MATCHED = "matched"  #: the on-device trajectory matcher's output
 
 
 class Base(DeclarativeBase):
@@ -223,6 +237,8 @@ class DeviceRow(Base):
     client_id: Mapped[str] = mapped_column(String(200))
     model: Mapped[str] = mapped_column(String(200), default="unknown")
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    #: The owner's opt-in to storing this device's position reports (personal data).
+    positions_consent: Mapped[bool] = mapped_column(Boolean, default=False)
 
 
 # --------------------------------------------------------------------------- raw data
@@ -268,6 +284,7 @@ class BindRow(Base):
     __table_args__ = (
         CheckConstraint("status IN ('pending', 'accepted', 'rejected')", name="status"),
         CheckConstraint("end_time >= start_time", name="interval"),
+        CheckConstraint("override IS NULL OR override IN ('accept', 'reject')", name="override"),
         Index("ix_binds_space_id_status", "space_id", "status"),
         Index("ix_binds_building_id_status_version", "building_id", "status_version"),
     )
@@ -289,6 +306,9 @@ class BindRow(Base):
     #: Building fingerprint version of the transaction that last changed this bind's
     #: status (migration 0003; the accepted-bind cache's delta key, services/organic.py).
     status_version: Mapped[int | None] = mapped_column(Integer)
+    #: An administrator's override (``accept``/``reject``; NULL: the filter decides). The
+    #: filter never changes an overridden bind's status (server/organic/examine.py).
+    override: Mapped[str | None] = mapped_column(String(8))
 
     building: Mapped[BuildingRow] = relationship()
     space: Mapped[SpaceRow | None] = relationship()
@@ -306,6 +326,32 @@ class BindScanRow(Base):
     scan_id: Mapped[int] = mapped_column(
         ForeignKey("scans.id", ondelete="CASCADE"), primary_key=True, index=True
     )
+
+
+class PositionRow(Base):
+    """A device's own location estimate, reported with its owner's consent (personal
+    data: purged after ``OIL_POSITION_RETENTION_HOURS``, deletable by the owner)."""
+
+    __tablename__ = "positions"
+    __table_args__ = (
+        CheckConstraint("source IN ('wifi', 'matched')", name="source"),
+        Index("ix_positions_device_id_time", "device_id", "time"),
+        Index("ix_positions_floor_id_time", "floor_id", "time"),
+        Index("ix_positions_time", "time"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    device_id: Mapped[int] = mapped_column(ForeignKey("devices.id", ondelete="CASCADE"))
+    building_id: Mapped[int] = mapped_column(ForeignKey("buildings.id", ondelete="CASCADE"))
+    floor_id: Mapped[int] = mapped_column(ForeignKey("floors.id", ondelete="CASCADE"))
+    space_name: Mapped[str | None] = mapped_column(String(200))
+    x: Mapped[float] = mapped_column(Float)
+    y: Mapped[float] = mapped_column(Float)
+    probability: Mapped[float | None] = mapped_column(Float)
+    uncertainty_m: Mapped[float | None] = mapped_column(Float)
+    time: Mapped[datetime] = mapped_column(UTCDateTime())
+    source: Mapped[str] = mapped_column(String(16), default=PositionSource.WIFI.value)
+    received_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
 
 # --------------------------------------------------------------------------- derived state

@@ -26,7 +26,7 @@ from fastapi.responses import JSONResponse
 from sqlalchemy.exc import DataError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from server.errors import Conflict, DomainError, InvalidInput, NotFound
+from server.errors import Conflict, DomainError, Forbidden, InvalidInput, NotFound
 
 PROBLEM_JSON = "application/problem+json"
 log = logging.getLogger("oil.server")
@@ -144,7 +144,12 @@ async def _http_exception_handler(request: Request, exc: Exception) -> JSONRespo
 
 
 #: The status each domain error maps to.
-DOMAIN_STATUS: dict[type[DomainError], int] = {NotFound: 404, Conflict: 409, InvalidInput: 422}
+DOMAIN_STATUS: dict[type[DomainError], int] = {
+    Forbidden: 403,
+    NotFound: 404,
+    Conflict: 409,
+    InvalidInput: 422,
+}
 
 
 def domain_status(exc: DomainError) -> int:

@@ -85,6 +85,12 @@ class Settings(BaseSettings):
         description="False: storage alone, no bind pipeline and no route networks "
         "(a benchmark baseline).",
     )
+    position_retention_hours: float = Field(
+        default=24.0,
+        gt=0,
+        le=24 * 366,
+        description="Positions (personal data) older than this are purged and never served.",
+    )
     organic: OrganicSettings = Field(default_factory=OrganicSettings)
 
 

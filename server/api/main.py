@@ -5,13 +5,18 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from server.api.routes import (
+    access_points,
     admin,
+    bind_review,
     binds,
     buildings,
     calibration,
     coverage,
+    devices,
     fingerprints,
     health,
+    me,
+    positions,
     reclassify,
     routes,
     scans,
@@ -29,5 +34,10 @@ for _module in (
     coverage,
     reclassify,
     calibration,  # per-device-model calibration (§4.4.1)
+    me,  # the web map's: who am I, bind review, positions, access points
+    bind_review,
+    positions,
+    devices,
+    access_points,
 ):
     api_router.include_router(_module.router)

@@ -3,6 +3,11 @@
 :func:`examine_space` runs :class:`oil.organic.bind_filter.BindFilter` (Algorithm 2, or
 the contrast method) over the newest ``max_space_binds`` binds of a space against its
 neighbours' accepted binds, and stores every changed status, cluster and reason.
+
+An administrator's override (``binds.override``) outranks the decision: an overridden
+bind takes part in the clustering like any other, but its status is the override's
+(its details keep the filter's reason and verdict, ``filter_status``); the filter never
+changes it, on a new bind or a reclassify.
 """
 
 from __future__ import annotations
@@ -28,6 +33,14 @@ class Examined:
     bound_after: bool
     decision: Decision | None = None
     flipped: bool = False  #: an earlier bind changed status, or the space became bound
+
+
+_FORCED = {"accept": "accepted", "reject": "rejected"}
+
+
+def forced_status(override: str | None, verdict: str) -> str:
+    """The status a bind gets: its ``override``'s, else the filter's ``verdict``."""
+    return _FORCED.get(override or "", verdict)
 
 
 @dataclass(frozen=True)
@@ -68,15 +81,27 @@ def _accept_all(
     new_bind_id: int | None,
 ) -> Examined:
     """The filter switched off: every bind accepted (fingerprints from all binds)."""
+    reason = {"reason": "filter-disabled"}
     changes = [
-        StatusChange(b.id, "accepted", 0, {"reason": "filter-disabled"})
+        StatusChange(
+            b.id, forced_status(b.override, "accepted"), 0, _details(b, "accepted", reason)
+        )
         for b in win.own
-        if b.status != "accepted" or b.id == new_bind_id
+        if b.status != forced_status(b.override, "accepted") or b.id == new_bind_id
     ]
     store_statuses(session, writes, changes, space_id)
-    after = {b.id for b in win.own}
+    after = {b.id for b in win.own if forced_status(b.override, "accepted") == "accepted"}
     bound = bool(before) or win.older(session, space_id)
-    return Examined(space_id, after != before, bound, True, None, not bound)
+    bound_after = bool(after) or win.older(session, space_id)
+    return Examined(space_id, after != before, bound, bound_after, None, bound_after and not bound)
+
+
+def _details(b: OwnBind, verdict: str, details: dict[str, Any]) -> dict[str, Any]:
+    """The details of a decision; an overridden bind's also name the override and what
+    the filter said."""
+    if b.override:
+        return {**details, "override": b.override, "filter_status": verdict}
+    return details
 
 
 def _changes(
@@ -93,7 +118,8 @@ def _changes(
     changes: list[StatusChange] = []
     after: set[int] = set()
     for i, b in enumerate(own):
-        status = "accepted" if bool(decision.accepted[i]) else "rejected"
+        verdict = "accepted" if bool(decision.accepted[i]) else "rejected"
+        status = forced_status(b.override, verdict)
         cluster = int(decision.labels[i])
         if status == "accepted":
             after.add(b.id)
@@ -109,7 +135,7 @@ def _changes(
             details["score"] = round(float(scores[i]), 3)
         elif decision.reason == "eq3.4" and len(scores):
             details["cluster_scores"] = [round(float(x), 3) for x in scores]
-        changes.append(StatusChange(b.id, status, cluster, details))
+        changes.append(StatusChange(b.id, status, cluster, _details(b, verdict, details)))
     return changes, after
 
 

@@ -121,12 +121,14 @@ class CacheInputs:
         self, session: Session, space_id: int, window: int, new_bind_id: int | None
     ) -> list[OwnBind]:
         rows = session.connection().execute(q.OWN, {"sid": space_id, "w": window}).all()
-        return [OwnBind(bid, st, cluster, EMPTY_VECTOR) for bid, st, cluster in reversed(rows)]
+        return [
+            OwnBind(bid, st, cluster, EMPTY_VECTOR, ov) for bid, st, cluster, ov in reversed(rows)
+        ]
 
     def new_bind(self, session: Session, bind_id: int) -> OwnBind:
         b = session.get(BindRow, bind_id)
         assert b is not None
-        return OwnBind(b.id, b.status, b.cluster, EMPTY_VECTOR)
+        return OwnBind(b.id, b.status, b.cluster, EMPTY_VECTOR, b.override)
 
     def _hold_own(self, session: Session, own: list[OwnBind], extra: dict[int, int]) -> None:
         """Rows for the space's binds the cache does not hold yet (rejected ones)."""

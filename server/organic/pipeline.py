@@ -39,11 +39,11 @@ from server.organic.cache import AcceptedCache, CacheRegistry
 from server.organic.config import OrganicConfig
 from server.organic.derived import Outcome, finish, lock_building, rebuild_building
 from server.organic.diagrams import DiagramMemo
-from server.organic.examine import Examined, examine_space
+from server.organic.examine import Examined, examine_space, forced_status
 from server.organic.inputs import CacheInputs, FilterInputs, SqlInputs
 from server.organic.plan import PlanMemo
 from server.organic.statuses import StatusLog, StatusWrites, write_deferred
-from server.organic.vectors import VectorStore
+from server.organic.vectors import VectorStore, space_is_bound
 from server.services import organic_state as state
 from server.services.bind_features import new_bind_features
 from server.settings import OrganicSettings
@@ -318,6 +318,55 @@ class BindPipeline:
             "coverage_floors_changed": len(out.coverage_floors),
             "method": config.method,
         }
+
+    def set_override(self, session: Session, *, bind: BindRow, override: str | None) -> Outcome:
+        """An administrator's override of ``bind`` (``accept``/``reject``; None: back to
+        the filter), then its space re-examined (the bind decided even when outside the
+        window), its fingerprint rebuilt and its floor's coverage updated, in the
+        caller's transaction (no commit; then :meth:`remember`)."""
+        outcome = Outcome()
+        space = session.get(SpaceRow, bind.space_id) if bind.space_id is not None else None
+        if space is None:  # orphaned: no space, no fingerprint; the status follows
+            details = dict(bind.filter_details or {})
+            verdict = details.pop("filter_status", bind.status)
+            details.pop("override", None)
+            if override:
+                details.update(override=override, filter_status=verdict)
+            bind.override, bind.filter_details = override, details
+            bind.status = forced_status(override, verdict)
+            session.flush()
+            return outcome
+        state.lock_floor_state(session, floor_id=space.floor_id)
+        was = space_is_bound(session, space.id)
+        bind.override = override
+        session.flush()
+        writes = StatusWrites()
+        examine_space(
+            session,
+            space=space,
+            config=self.config,
+            inputs=self.sql,
+            writes=writes,
+            nbr_ids=self.neighbours(session, space),
+            new_bind_id=bind.id,  # (decided, and its row written, whatever the window)
+        )
+        session.flush()
+        finish(
+            session,
+            plan=self.plan,
+            diagrams=self.diagrams,
+            writes=writes,
+            building_id=bind.building_id,
+            to_rebuild={space.id: space},
+            bound_changes={space.id: (was, space_is_bound(session, space.id))},
+            outcome=outcome,
+        )
+        return outcome
+
+    def remember(self, outcome: Outcome) -> None:
+        """After an override's commit: its floors' new Voronoi diagrams into the memo."""
+        for d in outcome.diagrams:
+            self.diagrams.put(d)
 
     def after_import(self, session: Session, building: BuildingRow) -> Outcome:
         """After a floor-plan import: fingerprints follow the re-linked binds (statuses are

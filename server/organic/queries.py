@@ -34,7 +34,7 @@ MEANS = select(BindFeatureRow.bind_id, BindFeatureRow.mean).where(
 )
 #: A space's binds, newest first, at most ``w`` (the filter's window).
 SPACE_BINDS = (
-    select(BindRow.id, BindRow.status, BindRow.cluster, BindRow.client_uuid)
+    select(BindRow.id, BindRow.status, BindRow.cluster, BindRow.client_uuid, BindRow.override)
     .where(BindRow.space_id == bindparam("sid"))
     .order_by(BindRow.id.desc())
     .limit(bindparam("w", type_=Integer))
@@ -70,6 +70,12 @@ ACCEPTED_BEFORE = (
         BindRow.id < bindparam("below"),
         BindRow.status == "accepted",
     )
+    .limit(1)
+)
+
+ANY_ACCEPTED = (
+    select(BindRow.id)
+    .where(BindRow.space_id == bindparam("sid"), BindRow.status == "accepted")
     .limit(1)
 )
 
@@ -115,7 +121,7 @@ CACHE_DELTA = (
 )
 #: A space's binds without their vectors (newest first, at most ``w``, as SPACE_BINDS).
 OWN = (
-    select(BindRow.id, BindRow.status, BindRow.cluster)
+    select(BindRow.id, BindRow.status, BindRow.cluster, BindRow.override)
     .where(BindRow.space_id == bindparam("sid"))
     .order_by(BindRow.id.desc())
     .limit(bindparam("w", type_=Integer))

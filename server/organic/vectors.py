@@ -30,6 +30,8 @@ class OwnBind:
     status: str
     cluster: int | None
     mean: SparseVector
+    #: an administrator's override (``accept``/``reject``), or None: the filter decides
+    override: str | None = None
 
 
 class VectorStore:
@@ -79,7 +81,7 @@ class VectorStore:
             if with_vector
             else EMPTY_VECTOR
         )
-        return OwnBind(b.id, b.status, b.cluster, mean)
+        return OwnBind(b.id, b.status, b.cluster, mean, b.override)
 
     def space_binds(
         self, session: Session, space_id: int, window: int, fresh: int | None = None
@@ -90,7 +92,10 @@ class VectorStore:
         )
         rows.reverse()
         means = self.means(session, [(r[0], r[3]) for r in rows], fresh)
-        return [OwnBind(bid, status, cluster, means[bid]) for bid, status, cluster, _ in rows]
+        return [
+            OwnBind(bid, status, cluster, means[bid], override)
+            for bid, status, cluster, _, override in rows
+        ]
 
     def accepted(
         self, session: Session, space_ids: list[int], per_space: int
@@ -128,6 +133,12 @@ def accepted_before(session: Session, space_id: int, below: int) -> bool:
     """Whether the space has an accepted bind older than bind ``below`` (outside the
     filter's window)."""
     hit = session.connection().scalar(q.ACCEPTED_BEFORE, {"sid": space_id, "below": below})
+    return hit is not None
+
+
+def space_is_bound(session: Session, space_id: int) -> bool:
+    """Whether the space has any accepted bind (a Voronoi site, §3.1.1)."""
+    hit = session.connection().scalar(q.ANY_ACCEPTED, {"sid": space_id})
     return hit is not None
 
 

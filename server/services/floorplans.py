@@ -10,10 +10,14 @@ import logging
 from collections.abc import Mapping
 from typing import Any
 
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
 from oil.floorplan.errors import FloorPlanError
 from oil.floorplan.io import load_floorplan
 from oil.floorplan.validation import ImportResult
 from server.errors import InvalidInput
+from server.models import BindRow, BuildingRow
 from server.services.buildings import ImportOutcome
 
 log = logging.getLogger("oil.server")
@@ -74,27 +78,65 @@ def source_format(result: ImportResult, format: str | None) -> str | None:
     )
 
 
+def _issues(result: ImportResult) -> list[dict[str, Any]]:
+    return [
+        {
+            "severity": str(i.severity),
+            "code": str(i.code),
+            "message": str(i.message),
+            "space": i.space,
+            "field": i.field,
+        }
+        for i in result.report
+    ]
+
+
+def dry_run_report(
+    session: Session, *, name: str, result: ImportResult, source_format: str | None
+) -> dict[str, Any]:
+    """What importing ``result`` as building ``name`` would do, read-only: the repair
+    report, the counts, and the binds it would re-link or orphan (binds follow their space
+    by name, as :func:`server.services.buildings.store_plan` does)."""
+    plan = result.building
+    names = {sp.name for fl in plan.floors for sp in fl.spaces}
+    b = session.scalar(select(BuildingRow).where(BuildingRow.name == name))
+    binds = (
+        session.execute(
+            select(BindRow.client_uuid, BindRow.space_name, BindRow.space_id)
+            .where(BindRow.building_id == b.id)
+            .order_by(BindRow.id)
+        ).all()
+        if b is not None
+        else []
+    )
+    return {
+        "building": name,
+        "dry_run": True,
+        "plan_version": (b.plan_version + 1) if b is not None else 1,
+        "format": source_format,
+        "floors": len(plan.floors),
+        "spaces": len(names),
+        "portals": sum(len(fl.portals) for fl in plan.floors),
+        "report": _issues(result),
+        "binds_linked": sum(1 for _, s, _ in binds if s in names),
+        "binds_relinked": sum(1 for _, s, sid in binds if sid is None and s in names),
+        "orphaned_binds": [{"id": str(u), "space": s} for u, s, _ in binds if s not in names],
+    }
+
+
 def import_report(
     name: str, result: ImportResult, outcome: ImportOutcome, source_format: str | None
 ) -> dict[str, Any]:
     """The import report as a JSON-ready dict (the admin endpoint's answer)."""
     return {
+        "dry_run": False,
         "building": name,
         "plan_version": outcome.building.plan_version,
         "format": source_format,
         "floors": outcome.floors,
         "spaces": outcome.spaces,
         "portals": outcome.portals,
-        "report": [
-            {
-                "severity": str(i.severity),
-                "code": str(i.code),
-                "message": str(i.message),
-                "space": i.space,
-                "field": i.field,
-            }
-            for i in result.report
-        ],
+        "report": _issues(result),
         "binds_linked": outcome.binds_linked,
         "binds_relinked": outcome.binds_relinked,
         "orphaned_binds": [{"id": u, "space": s} for u, s in outcome.orphaned_binds],

@@ -14,6 +14,7 @@ Everything one step hands to the next is an explicit value: the
 
 from __future__ import annotations
 
+import uuid
 from collections.abc import Mapping
 from typing import Any
 
@@ -24,8 +25,9 @@ from oil.floorplan.io import detect_format
 from oil.floorplan.model import Building
 from oil.floorplan.validation import ImportResult
 from server.models import UserRow
+from server.organic.derived import Outcome
 from server.organic.pipeline import BindPipeline, BindTransaction
-from server.services import binds, buildings, floorplans, routes
+from server.services import bind_review, binds, buildings, floorplans, routes
 from server.services.binds import BindOutcome, BindRequest
 from server.services.buildings import ImportOutcome
 
@@ -132,11 +134,44 @@ def import_floorplan(
     format: str = "auto",
     units: str | float = "m",
     type_overrides: Mapping[str, str] | None = None,
+    dry_run: bool = False,
 ) -> dict[str, Any]:
-    """Parse ``data`` and store it as building ``name`` (see :func:`store_floorplan`)."""
+    """Parse ``data`` and store it as building ``name`` (see :func:`store_floorplan`);
+    ``dry_run``: check it the same way and report what the import would do, storing
+    nothing (:func:`server.services.floorplans.dry_run_report`)."""
     result = floorplans.parse_floorplan(
         data, format=format, units=units, building_name=name, type_overrides=type_overrides
     )
     if format == "auto":
         format = detect_format(data)  # parsed already, so it is one of the formats
+    if dry_run:
+        buildings.check_plan(result.building)
+        try:
+            return floorplans.dry_run_report(
+                session,
+                name=name,
+                result=result,
+                source_format=floorplans.source_format(result, format),
+            )
+        finally:
+            session.rollback()  # (read only: nothing to keep)
     return store_floorplan(session, pipeline=pipeline, name=name, result=result, format=format)
+
+
+def override_bind(
+    session: Session, *, pipeline: BindPipeline, client_uuid: uuid.UUID, override: str
+) -> tuple[dict[str, Any], Outcome]:
+    """An administrator's override of a bind (``accept``/``reject``/``auto``), its space's
+    fingerprint and coverage rebuilt, and commit; the bind's review row and the outcome."""
+    try:
+        bind = bind_review.find_bind(session, client_uuid=client_uuid)
+        outcome = pipeline.set_override(
+            session, bind=bind, override=None if override == "auto" else override
+        )
+        (row,) = bind_review.bind_rows(session, [bind.id])
+        session.commit()
+    except BaseException:
+        session.rollback()
+        raise
+    pipeline.remember(outcome)
+    return row, outcome

@@ -84,3 +84,19 @@ def _jsonable(v: Any) -> Any:
 
 def get_network(session: Session, *, building: BuildingRow) -> RouteNetworkRow | None:
     return session.get(RouteNetworkRow, building.id)
+
+
+def floor_subset(doc: dict[str, Any], floor: str) -> dict[str, Any]:
+    """A route-network GeoJSON cut to one floor: its nodes and the edges with an end on it
+    (``floor`` or ``floor_to``); ids and properties unchanged."""
+    feats = []
+    for feat in doc.get("features", ()):
+        p = feat.get("properties") or {}
+        if p.get("feature_type") == "node":
+            keep = p.get("floor") == floor
+        else:
+            keep = floor in (p.get("floor"), p.get("floor_to"))
+        if keep:
+            feats.append(feat)
+    props = {**(doc.get("properties") or {}), "floor": floor}
+    return {**doc, "features": feats, "properties": props}

@@ -9,7 +9,8 @@ from fastapi import APIRouter, Path, Query, Request
 from starlette.concurrency import run_in_threadpool
 
 from server.api.deps import AdminUser, PipelineDep, SessionDep
-from server.api.schemas import ImportOut
+from server.api.responses import problems
+from server.api.web_schemas import DryRunImportOut
 from server.errors import InvalidInput
 from server.organic.pipeline import BindPipeline
 from server.problems import Problem
@@ -78,8 +79,9 @@ def _do_import(
     fmt: str,
     units: str | float,
     overrides: dict[str, str],
-) -> ImportOut:
-    return ImportOut.model_validate(
+    dry_run: bool,
+) -> DryRunImportOut:
+    return DryRunImportOut.model_validate(
         import_floorplan_service(
             session,
             pipeline=pipeline,
@@ -88,15 +90,17 @@ def _do_import(
             format=fmt,
             units=units,
             type_overrides=overrides,
+            dry_run=dry_run,
         )
     )
 
 
 @router.post(
     "/buildings/{name}/floorplan",
-    response_model=ImportOut,
+    response_model=DryRunImportOut,
     openapi_extra=_BODY_DOC,
-    responses={415: {"description": "unsupported media type"}},
+    summary="Import a floor plan (or check one: dry_run)",
+    responses=problems(401, 403, 415, 422),
 )
 async def import_floorplan(
     request: Request,
@@ -113,12 +117,17 @@ async def import_floorplan(
     override: Annotated[
         list[str], Query(description="type→category override, e.g. 'LAB SP=room'")
     ] = [],  # noqa: B006 - FastAPI copies defaults
-) -> ImportOut:
+    dry_run: Annotated[
+        bool, Query(description="true: report what the import would do, store nothing")
+    ] = False,
+) -> DryRunImportOut:
     """Import (or re-import) a building's floor plan; returns the repair report
     (``repaired``/``warning`` entries, and ``error`` entries for items that were dropped).
 
     A re-import replaces the plan in one transaction; binds follow their space by name,
-    and binds whose space disappeared are kept and listed as orphaned.
+    and binds whose space disappeared are kept and listed as orphaned. ``dry_run=true``
+    parses and checks the file the same way and answers with the same report (the plan
+    version it would get, the binds it would re-link or orphan), storing nothing.
     """
     media_type = _media_type(request)
     data = await request.body()
@@ -130,5 +139,13 @@ async def import_floorplan(
     if fmt == "auto" and MEDIA_TYPES[media_type] == "thesis-xml":
         fmt = "thesis-xml"
     return await run_in_threadpool(
-        _do_import, session, pipeline, data, name=name, fmt=fmt, units=factor, overrides=overrides
+        _do_import,
+        session,
+        pipeline,
+        data,
+        name=name,
+        fmt=fmt,
+        units=factor,
+        overrides=overrides,
+        dry_run=dry_run,
     )

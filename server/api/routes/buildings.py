@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from typing import Annotated
 
-from fastapi import APIRouter, Path, Response
+from fastapi import APIRouter, Path, Query, Response
 from fastapi.responses import JSONResponse
 
 from server.api.deps import CurrentUser, ReadSessionDep
@@ -101,17 +101,30 @@ def floor_spaces(
     responses={200: {"content": {"application/geo+json": {}}}},
 )
 def export_floorplan(
-    building: BuildingName, session: ReadSessionDep, _user: CurrentUser
+    building: BuildingName,
+    session: ReadSessionDep,
+    _user: CurrentUser,
+    floor: Annotated[
+        str | None,
+        Query(min_length=1, max_length=200, description="only this floor's spaces and portals"),
+    ] = None,
 ) -> Response:
-    """The stored plan as OIL's lossless GeoJSON (re-importable; local metres)."""
+    """The stored plan as OIL's lossless GeoJSON (re-importable; local metres). With
+    ``floor``: that floor's spaces and portals only (``oil:floors`` lists it alone; not a
+    whole building to re-import)."""
     from oil.floorplan.geojson import dump_geojson
 
     plan = svc.load_building(session, name=building)
     b = svc.get_building(session, name=building)
     doc = dump_geojson(plan)
+    if floor is not None:
+        f = svc.get_floor(session, building=b, name=floor)
+        doc["features"] = [x for x in doc["features"] if x["properties"].get("floor") == f.name]
+        doc["oil:floors"] = [x for x in doc["oil:floors"] if x["name"] == f.name]
     doc["oil:plan_version"] = b.plan_version
+    tag = b.plan_version if floor is None else f"{b.plan_version}:{floor}"
     return Response(
         json.dumps(doc).encode(),
         media_type="application/geo+json",
-        headers={"ETag": f'"{b.name}:{b.plan_version}"'},
+        headers={"ETag": f'"{b.name}:{tag}"'},
     )

@@ -1,0 +1,344 @@
+"""Devices' own location estimates: personal data, stored only with consent.
+
+A device's owner opts it in (``devices.positions_consent``); its reports are kept at most
+``retention`` (``OIL_POSITION_RETENTION_HOURS``): every write purges older rows, and no
+read returns them. Owners (and admins) delete them at will; withdrawing consent deletes
+them too. Users see their own devices' positions, admins everyone's; another user's
+device is answered as unknown (404), so its existence is not revealed.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+from typing import Any
+
+from sqlalchemy import delete, func, insert, select
+from sqlalchemy.orm import Session
+
+from server.errors import Forbidden, InvalidInput, NotFound
+from server.models import (
+    BuildingRow,
+    DeviceRow,
+    FloorRow,
+    PositionRow,
+    Role,
+    SpaceRow,
+    UserRow,
+    table,
+    utcnow,
+)
+from server.services.scans import get_or_create_device
+
+#: How far ahead of the server's clock a report may be (device clocks drift).
+MAX_CLOCK_SKEW = timedelta(minutes=5)
+
+
+@dataclass(frozen=True, slots=True)
+class PositionData:
+    """One report as a device sends it (names, local metres, UTC time)."""
+
+    building: str
+    floor: str
+    space: str | None
+    x: float
+    y: float
+    probability: float | None
+    uncertainty_m: float | None
+    time: datetime
+    source: str
+
+
+def _is_admin(user: UserRow) -> bool:
+    return user.role == Role.ADMIN.value
+
+
+def get_device(
+    session: Session, *, device_id: int, user: UserRow, admin_may: bool = True
+) -> DeviceRow:
+    """The device, if ``user`` owns it (or is an admin and ``admin_may``); else 404."""
+    dev = session.get(DeviceRow, device_id)
+    if dev is None or (dev.user_id != user.id and not (admin_may and _is_admin(user))):
+        raise NotFound(f"no device {device_id}", field="path.device_id")
+    return dev
+
+
+def user_devices(session: Session, *, user: UserRow) -> list[DeviceRow]:
+    return list(
+        session.scalars(
+            select(DeviceRow).where(DeviceRow.user_id == user.id).order_by(DeviceRow.id)
+        )
+    )
+
+
+def register_device(
+    session: Session, *, user: UserRow, client_id: str, model: str
+) -> tuple[DeviceRow, bool]:
+    """The user's device ``client_id``, created if new (no commit); whether it was."""
+    known = session.scalar(
+        select(DeviceRow.id).where(DeviceRow.user_id == user.id, DeviceRow.client_id == client_id)
+    )
+    dev = get_or_create_device(session, user=user, client_id=client_id, model=model)
+    session.flush()
+    return dev, known is None
+
+
+def delete_positions(session: Session, *, device_ids: Sequence[int]) -> int:
+    """Delete every stored position of these devices (no commit); how many."""
+    if not device_ids:
+        return 0
+    res = session.execute(delete(PositionRow).where(PositionRow.device_id.in_(list(device_ids))))
+    return int(res.rowcount or 0)  # type: ignore[attr-defined]
+
+
+def set_consent(session: Session, *, device: DeviceRow, consent: bool) -> int:
+    """Opt the device in or out (no commit); opting out deletes its positions (how many)."""
+    device.positions_consent = consent
+    return 0 if consent else delete_positions(session, device_ids=[device.id])
+
+
+def purge(session: Session, *, retention: timedelta, now: datetime | None = None) -> int:
+    """Delete positions older than the retention limit (no commit); how many."""
+    cutoff = (now or utcnow()) - retention
+    res = session.execute(delete(PositionRow).where(PositionRow.time < cutoff))
+    return int(res.rowcount or 0)  # type: ignore[attr-defined]
+
+
+def _resolve(
+    session: Session,
+    p: PositionData,
+    i: int,
+    memo: dict[tuple[str, str], tuple[int, int, set[str]]],
+) -> tuple[int, int]:
+    """(building id, floor id) of a report, its space checked (422 naming the field)."""
+    key = (p.building, p.floor)
+    hit = memo.get(key)
+    if hit is None:
+        b = session.scalar(select(BuildingRow).where(BuildingRow.name == p.building))
+        if b is None:
+            raise NotFound(f"unknown building {p.building!r}", field=f"body.positions.{i}.building")
+        f = session.scalar(
+            select(FloorRow).where(FloorRow.building_id == b.id, FloorRow.name == p.floor)
+        )
+        if f is None:
+            raise NotFound(f"unknown floor {p.floor!r}", field=f"body.positions.{i}.floor")
+        names = set(session.scalars(select(SpaceRow.name).where(SpaceRow.floor_id == f.id)))
+        hit = memo[key] = (b.id, f.id, names)
+    if p.space is not None and p.space not in hit[2]:
+        raise NotFound(
+            f"no space {p.space!r} on floor {p.floor!r}", field=f"body.positions.{i}.space"
+        )
+    return hit[0], hit[1]
+
+
+def store_positions(
+    session: Session,
+    *,
+    user: UserRow,
+    device_id: int,
+    positions: Sequence[PositionData],
+    retention: timedelta,
+) -> list[int]:
+    """Store a consenting device's reports (its owner only) after purging expired rows
+    (no commit); their ids, in order."""
+    dev = session.get(DeviceRow, device_id)
+    if dev is None or dev.user_id != user.id:
+        raise NotFound(f"no device {device_id} of yours", field="body.device_id")
+    if not dev.positions_consent:
+        raise Forbidden(
+            "this device has not opted in to position reports "
+            "(PUT /v1/devices/{id}/positions-consent)",
+            field="body.device_id",
+            code="positions-consent-required",
+        )
+    now = utcnow()
+    memo: dict[tuple[str, str], tuple[int, int, set[str]]] = {}
+    rows = []
+    for i, p in enumerate(positions):
+        if p.time < now - retention:
+            raise InvalidInput(
+                "older than the server's position retention limit",
+                field=f"body.positions.{i}.time",
+                code="position-expired",
+            )
+        if p.time > now + MAX_CLOCK_SKEW:
+            raise InvalidInput(
+                "more than 5 minutes in the future", field=f"body.positions.{i}.time"
+            )
+        bid, fid = _resolve(session, p, i, memo)
+        rows.append(
+            {
+                "device_id": dev.id,
+                "building_id": bid,
+                "floor_id": fid,
+                "space_name": p.space,
+                "x": p.x,
+                "y": p.y,
+                "probability": p.probability,
+                "uncertainty_m": p.uncertainty_m,
+                "time": p.time,
+                "source": p.source,
+                "received_at": now,
+            }
+        )
+    purge(session, retention=retention, now=now)
+    stmt = insert(table(PositionRow)).returning(
+        table(PositionRow).c.id, sort_by_parameter_order=True
+    )
+    return list(session.scalars(stmt, rows))
+
+
+def _out(p: PositionRow) -> dict[str, Any]:
+    return {
+        "id": p.id,
+        "time": p.time,
+        "x": p.x,
+        "y": p.y,
+        "space": p.space_name,
+        "probability": p.probability,
+        "uncertainty_m": p.uncertainty_m,
+        "source": p.source,
+    }
+
+
+def floor_positions(
+    session: Session,
+    *,
+    floor: FloorRow,
+    viewer: UserRow,
+    since: datetime,
+    trail: int,
+) -> list[dict[str, Any]]:
+    """Per visible device whose latest position (at or after ``since``) is on ``floor``:
+    that position and its trail, the ``trail`` latest on the floor, oldest first."""
+    rank = (
+        func.row_number()
+        .over(
+            partition_by=PositionRow.device_id,
+            order_by=(PositionRow.time.desc(), PositionRow.id.desc()),
+        )
+        .label("rank")
+    )
+    scope = select(PositionRow.id, rank).where(
+        PositionRow.floor_id == floor.id, PositionRow.time >= since
+    )
+    if not _is_admin(viewer):
+        mine = select(DeviceRow.id).where(DeviceRow.user_id == viewer.id)
+        scope = scope.where(PositionRow.device_id.in_(mine))
+    ranked = scope.subquery()
+    rows = session.scalars(
+        select(PositionRow)
+        .join(ranked, ranked.c.id == PositionRow.id)
+        .where(ranked.c.rank <= trail)
+        .order_by(PositionRow.device_id, PositionRow.time, PositionRow.id)
+    ).all()
+    by_device: dict[int, list[PositionRow]] = defaultdict(list)
+    for p in rows:
+        by_device[p.device_id].append(p)
+    if not by_device:
+        return []
+    # Devices seen on another floor later than here are there now, not here.
+    latest_anywhere = dict(
+        session.execute(
+            select(PositionRow.device_id, func.max(PositionRow.time))
+            .where(PositionRow.device_id.in_(list(by_device)), PositionRow.time >= since)
+            .group_by(PositionRow.device_id)
+        ).all()
+    )
+    devices = {
+        d.id: (d, name)
+        for d, name in session.execute(
+            select(DeviceRow, UserRow.name)
+            .join(UserRow, UserRow.id == DeviceRow.user_id)
+            .where(DeviceRow.id.in_(list(by_device)))
+        ).all()
+    }
+    out = []
+    for did, trail_rows in sorted(by_device.items()):
+        last = trail_rows[-1]
+        anywhere = latest_anywhere.get(did)
+        if anywhere is not None and _utc(anywhere) > last.time:
+            continue
+        dev, owner = devices[did]
+        out.append(
+            {
+                "device_id": did,
+                "client_id": dev.client_id,
+                "model": dev.model,
+                "user": owner,
+                "latest": _out(last),
+                "trail": [_out(p) for p in trail_rows],
+            }
+        )
+    return out
+
+
+def _utc(t: datetime) -> datetime:
+    """An aggregate's datetime (SQLite returns naive UTC, or even text, for ``max``)."""
+    if isinstance(t, str):
+        t = datetime.fromisoformat(t)
+    from datetime import UTC
+
+    return t.replace(tzinfo=UTC) if t.tzinfo is None else t.astimezone(UTC)
+
+
+def track(
+    session: Session, *, device: DeviceRow, start: datetime, end: datetime, since: datetime
+) -> dict[str, Any]:
+    """The device's track in [start, end] as a GeoJSON FeatureCollection: the trajectory
+    matcher's positions (``matched``) when there are any in the interval, else the WiFi
+    ones; one LineString per run on one floor (a Point for a run of one)."""
+    q = (
+        select(PositionRow, BuildingRow.name, FloorRow.name)
+        .join(BuildingRow, BuildingRow.id == PositionRow.building_id)
+        .join(FloorRow, FloorRow.id == PositionRow.floor_id)
+        .where(
+            PositionRow.device_id == device.id,
+            PositionRow.time >= max(start, since),
+            PositionRow.time <= end,
+        )
+        .order_by(PositionRow.time, PositionRow.id)
+    )
+    rows = session.execute(q).all()
+    source = "matched" if any(p.source == "matched" for p, _, _ in rows) else "wifi"
+    rows = [r for r in rows if r[0].source == source]
+    runs: list[tuple[str, str, list[PositionRow]]] = []
+    for p, b, f in rows:
+        if not runs or runs[-1][:2] != (b, f):
+            runs.append((b, f, []))
+        runs[-1][2].append(p)
+    features = []
+    for k, (b, f, ps) in enumerate(runs):
+        coords = [[p.x, p.y] for p in ps]
+        geometry = (
+            {"type": "Point", "coordinates": coords[0]}
+            if len(coords) == 1
+            else {"type": "LineString", "coordinates": coords}
+        )
+        features.append(
+            {
+                "type": "Feature",
+                "id": f"seg{k}",
+                "geometry": geometry,
+                "properties": {
+                    "building": b,
+                    "floor": f,
+                    "source": source,
+                    "times": [p.time.isoformat().replace("+00:00", "Z") for p in ps],
+                    "spaces": [p.space_name for p in ps],
+                },
+            }
+        )
+    return {
+        "type": "FeatureCollection",
+        "properties": {
+            "device_id": device.id,
+            "start": start.isoformat().replace("+00:00", "Z"),
+            "end": end.isoformat().replace("+00:00", "Z"),
+            "source": source if rows else None,
+            "count": len(rows),
+        },
+        "features": features,
+    }
