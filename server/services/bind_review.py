@@ -183,7 +183,7 @@ def bind_stats(session: Session, *, floor: FloorRow) -> list[dict[str, Any]]:
         .where(SpaceRow.floor_id == floor.id)
         .group_by(BindRow.space_id, BindRow.status, BindRow.override.is_not(None))
     ).all():
-        c = counts[int(sid)]  # (not NULL: joined on it)
+        c = counts[sid]  # type: ignore[index]  # (not NULL: joined on it)
         c[status] = c.get(status, 0) + int(n)
         if overridden:
             c["overridden"] = c.get("overridden", 0) + int(n)

@@ -75,12 +75,15 @@ def list_floors(session: Session, *, building: BuildingRow) -> list[tuple[FloorR
     return [(f, int(n)) for f, n in rows]
 
 
-def get_floor(session: Session, *, building: BuildingRow, name: str) -> FloorRow:
+def get_floor(
+    session: Session, *, building: BuildingRow, name: str, field: str = "path.floor"
+) -> FloorRow:
+    """The building's floor ``name`` (404 naming ``field``, the input that named it)."""
     f = session.scalar(
         select(FloorRow).where(FloorRow.building_id == building.id, FloorRow.name == name)
     )
     if f is None:
-        raise NotFound(f"unknown floor {name!r} in building {building.name!r}", field="path.floor")
+        raise NotFound(f"unknown floor {name!r} in building {building.name!r}", field=field)
     return f
 
 

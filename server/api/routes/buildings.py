@@ -118,7 +118,7 @@ def export_floorplan(
     b = svc.get_building(session, name=building)
     doc = dump_geojson(plan)
     if floor is not None:
-        f = svc.get_floor(session, building=b, name=floor)
+        f = svc.get_floor(session, building=b, name=floor, field="query.floor")
         doc["features"] = [x for x in doc["features"] if x["properties"].get("floor") == f.name]
         doc["oil:floors"] = [x for x in doc["oil:floors"] if x["name"] == f.name]
     doc["oil:plan_version"] = b.plan_version

@@ -47,7 +47,11 @@ def get_routes(
     ``floor``, the nodes of that floor and the edges touching it (vertical edges keep
     ``floor``/``floor_to``; node ids are the network's)."""
     b = get_building(session, name=building)
-    f = get_floor(session, building=b, name=floor) if floor is not None else None
+    f = (
+        get_floor(session, building=b, name=floor, field="query.floor")
+        if floor is not None
+        else None
+    )
     row = get_network(session, building=b)
     if row is None or row.plan_version != b.plan_version:
         raise NotFound(f"no route network for plan version {b.plan_version} of {b.name!r}")

@@ -162,3 +162,58 @@ def test_mall_floor_import_over_http(app_client, admin_token, auth):
     assert out["spaces"] > 100 and out["portals"] > 100
     fc = app_client.get("/v1/buildings/tiny/floors", headers=auth(admin_token)).json()
     assert len(fc) == 1 and fc[0]["space_count"] == out["spaces"]
+
+
+def _snapshot(app) -> dict:
+    """Every table's rows (what a dry run must leave as it was)."""
+    from sqlalchemy import select
+
+    from server.models import Base
+
+    with app.state.sessionmaker() as s:
+        return {
+            name: sorted(map(repr, s.execute(select(t)).all()))
+            for name, t in Base.metadata.tables.items()
+        }
+
+
+def test_dry_run_reports_orphans_and_writes_nothing(
+    imported, app, app_client, admin_token, auth, tiny_building, post_bind, make_bind
+) -> None:
+    post_bind(make_bind("1-A"))
+    doomed = post_bind(make_bind("1-C")).json()
+    f1 = tiny_building.floors[0]
+    f1b = replace(
+        f1,
+        spaces=tuple(s for s in f1.spaces if s.name != "1-C"),
+        portals=tuple(p for p in f1.portals if "1-C" not in (p.source, p.target)),
+    )
+    smaller = replace(tiny_building, floors=(f1b, tiny_building.floors[1]))
+    before = _snapshot(app)
+    r = _post(app_client, admin_token, auth, dumps_geojson(smaller), dry_run="true")
+    assert r.status_code == 200, r.text
+    dry = r.json()
+    assert dry["dry_run"] is True
+    assert _snapshot(app) == before  # nothing stored
+    # The dry run's answer is the real import's, but for dry_run.
+    real = _post(app_client, admin_token, auth, dumps_geojson(smaller)).json()
+    assert real["dry_run"] is False
+    assert {**dry, "dry_run": False} == real
+    assert [o["id"] for o in dry["orphaned_binds"]] == [doomed["id"]]
+    assert (dry["plan_version"], dry["spaces"], dry["binds_linked"]) == (2, 7, 1)
+    # Bringing 1-C back would re-link the orphan.
+    back = _post(app_client, admin_token, auth, dumps_geojson(tiny_building), dry_run="true").json()
+    assert back["binds_relinked"] == 1 and back["orphaned_binds"] == []
+
+
+def test_dry_run_of_a_new_building_and_bad_files(app, app_client, admin_token, auth, tiny_building):
+    before = _snapshot(app)
+    r = _post(app_client, admin_token, auth, dumps_geojson(tiny_building), dry_run="true")
+    assert r.status_code == 200, r.text
+    assert r.json()["plan_version"] == 1 and r.json()["orphaned_binds"] == []
+    assert _snapshot(app) == before
+    r = _post(app_client, admin_token, auth, b'{"type": "FeatureCollection"', dry_run="true")
+    assert r.status_code == 422 and r.json()["field"].startswith("body")
+    r = _post(app_client, admin_token, auth, dumps_geojson(tiny_building), dry_run="maybe")
+    assert r.status_code == 422 and r.json()["field"] == "query.dry_run"
+    assert _snapshot(app) == before

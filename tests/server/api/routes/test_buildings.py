@@ -88,3 +88,27 @@ def test_floorplan_export_is_lossless_and_reimportable(
     )
     assert r2.status_code == 200 and r2.json()["plan_version"] == 2
     assert r2.json()["spaces"] == 8 and r2.json()["portals"] == 6
+
+
+def test_floorplan_export_of_one_floor(imported, app_client, auth, user_token):
+    r = app_client.get(
+        "/v1/buildings/tiny/floorplan", params={"floor": "2"}, headers=auth(user_token)
+    )
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    assert [f["name"] for f in doc["oil:floors"]] == ["2"]
+    assert doc["features"] and {f["properties"]["floor"] for f in doc["features"]} == {"2"}
+    spaces = {
+        f["properties"]["name"]
+        for f in doc["features"]
+        if f["properties"]["oil:feature"] == "space"
+    }
+    assert spaces == {"2-HALL", "2-AP", "2-STAIR"}
+    assert (
+        r.headers["ETag"]
+        != app_client.get("/v1/buildings/tiny/floorplan", headers=auth(user_token)).headers["ETag"]
+    )
+    r = app_client.get(
+        "/v1/buildings/tiny/floorplan", params={"floor": "9"}, headers=auth(user_token)
+    )
+    assert r.status_code == 404 and r.json()["field"] == "query.floor"

@@ -93,3 +93,34 @@ def test_the_network_is_built_before_the_import_transaction(
     assert order == ["build", "store"]  # built first; the transaction began after it
     doc = _routes(app_client, auth, user_token).json()
     assert doc["properties"]["plan_version"] == 1 and doc["features"]
+
+
+def test_floor_filter_keeps_that_floors_nodes_and_edges_touching_it(
+    imported, app_client, auth, user_token
+):
+    full = _routes(app_client, auth, user_token).json()
+    r = app_client.get("/v1/buildings/tiny/routes", params={"floor": "1"}, headers=auth(user_token))
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    node = lambda f: f["properties"]["feature_type"] == "node"  # noqa: E731
+    want_nodes = {f["id"] for f in full["features"] if node(f) and f["properties"]["floor"] == "1"}
+    want_edges = {
+        f["id"]
+        for f in full["features"]
+        if not node(f) and "1" in (f["properties"]["floor"], f["properties"]["floor_to"])
+    }
+    assert {f["id"] for f in doc["features"] if node(f)} == want_nodes
+    assert {f["id"] for f in doc["features"] if not node(f)} == want_edges
+    assert want_nodes and len(want_nodes) < sum(1 for f in full["features"] if node(f))
+    assert any(f["properties"]["kind"] == "stair" for f in doc["features"] if not node(f))
+    assert doc["properties"]["floor"] == "1"
+    etag = r.headers["ETag"]
+    assert etag != _routes(app_client, auth, user_token).headers["ETag"]
+    again = app_client.get(
+        "/v1/buildings/tiny/routes",
+        params={"floor": "1"},
+        headers={**auth(user_token), "If-None-Match": etag},
+    )
+    assert again.status_code == 304
+    r = app_client.get("/v1/buildings/tiny/routes", params={"floor": "9"}, headers=auth(user_token))
+    assert r.status_code == 404 and r.json()["field"] == "query.floor"
