@@ -50,6 +50,7 @@ from client._models import (
     UncertaintyRegion,
     ValidationIssue,
 )
+from client._positions import DeviceInfo, Me, Position
 from client._prompting import DevicePrompter
 from client._tracking import DeviceTracker
 
@@ -64,6 +65,7 @@ __all__ = [
     "ConflictError",
     "Coverage",
     "DeviceCache",
+    "DeviceInfo",
     "DeviceLocalizer",
     "DevicePrompter",
     "DeviceTracker",
@@ -73,6 +75,7 @@ __all__ = [
     "Floor",
     "ImportReport",
     "LocalizeResult",
+    "Me",
     "Nearby",
     "NearbyFloor",
     "NearbySpace",
@@ -83,6 +86,7 @@ __all__ = [
     "OilError",
     "PayloadTooLargeError",
     "PermissionDeniedError",
+    "Position",
     "PrefetchReport",
     "RSSITransform",
     "Reading",

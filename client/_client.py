@@ -36,6 +36,7 @@ from client._models import (
     Space,
     iso,
 )
+from client._positions import DeviceInfo, Me, Position
 
 if TYPE_CHECKING:  # httpx loads with the first client (``import client`` stays fast)
     import httpx
@@ -103,6 +104,7 @@ class OilClient:
         self.device_model = device_model
         self.max_retries = max_retries
         self.backoff = backoff
+        self._server_device: DeviceInfo | None = None  #: this device, once registered
         import httpx
 
         self._http = httpx.Client(
@@ -342,6 +344,61 @@ class OilClient:
             return None
         net = RouteNetwork.from_geojson(r.json())
         return Fetched(net, int(net.metadata.get("plan_version", 0)), _etag(r))
+
+    # -- who am I; this device's positions (opt-in, personal data) ------------------------
+
+    def me(self) -> Me:
+        """The token's user: id, name, role (``admin``/``user``) and devices."""
+        return Me.from_json(self._get("/v1/me").json())
+
+    def register_device(self) -> DeviceInfo:
+        """This device (``device_id``, ``device_model``) as the server knows it, registered
+        if new (idempotent)."""
+        r = self._call("POST", "/v1/me/devices", idempotent=True, json_body=self._device)
+        self._server_device = DeviceInfo.from_json(r.json())
+        return self._server_device
+
+    def _server_device_id(self, device: int | None) -> int:
+        if device is not None:
+            return device
+        if self._server_device is None:
+            self.register_device()
+        assert self._server_device is not None
+        return self._server_device.id
+
+    def set_positions_consent(self, consent: bool, *, device: int | None = None) -> DeviceInfo:
+        """Opt a device of yours (default: this one) in to position reports, or out:
+        ``False`` also deletes the positions stored."""
+        did = self._server_device_id(device)
+        r = self._call(
+            "PUT",
+            f"/v1/devices/{did}/positions-consent",
+            idempotent=True,
+            json_body={"consent": bool(consent)},
+        )
+        info = DeviceInfo.from_json(r.json())
+        if self._server_device is not None and info.id == self._server_device.id:
+            self._server_device = info
+        return info
+
+    def report_positions(self, positions: Sequence[Position]) -> list[int]:
+        """Report this device's location estimates (1..1000; the device must have opted
+        in: else :class:`~client.PermissionDeniedError`); the server's ids, in order."""
+        body = {
+            "device_id": self._server_device_id(None),
+            "positions": [p.to_json() for p in positions],
+        }
+        r = self._call("POST", "/v1/positions", idempotent=False, json_body=body)
+        return [int(i) for i in r.json()["ids"]]
+
+    def delete_positions(self, *, device: int | None = None, all_devices: bool = False) -> int:
+        """Delete the stored positions of a device (default: this one), or of every
+        device of yours (``all_devices``); how many were deleted."""
+        if all_devices:
+            url = "/v1/me/positions"
+        else:
+            url = f"/v1/devices/{self._server_device_id(device)}/positions"
+        return int(self._call("DELETE", url, idempotent=True).json()["deleted"])
 
     # -- admin ----------------------------------------------------------------------------
 

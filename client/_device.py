@@ -22,6 +22,10 @@ per-device-model RSSI transforms of the buildings it prefetches; :meth:`OilDevic
 applies this device's to the scan first unless told otherwise (``calibration=``; the
 default is the constructor's, kept in ``device.localizer.calibration``).
 
+Position reports (personal data) are off until :meth:`OilDevice.enable_position_reports`
+opts this device in on the server; then :meth:`OilDevice.report_position` sends a
+localize result's estimate (dropped, not queued, when offline).
+
 The cache lives in ``OIL_CACHE_DIR`` (default ``~/.cache/oil``), one directory per server,
 unless ``cache=`` names another directory or cache.
 """
@@ -34,6 +38,7 @@ import os
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal, TypeVar
 
@@ -49,6 +54,7 @@ from client._localizer import (
     scan_mapping,
 )
 from client._models import EMPTY_FINGERPRINTS, Calibration, Coverage, Fetched, FingerprintSet
+from client._positions import DeviceInfo, Position, PositionSource
 from client._prompting import DevicePrompter
 
 if TYPE_CHECKING:
@@ -141,6 +147,8 @@ class OilDevice:
         self._seen: dict[Kind, int] = {"fingerprints": -1, "coverage": -1, "calibration": -1}
         self._coverage: dict[tuple[str, str], Coverage] = {}
         self._routes: dict[str, tuple[int, RouteNetwork]] = {}
+        #: Whether this device reports its estimates (:meth:`enable_position_reports`).
+        self.reports_positions = False
 
     def close(self) -> None:
         self.cache.close()
@@ -341,6 +349,45 @@ class OilDevice:
     def prompt(self, result: LocalizeResult) -> Prompt | None:
         """Run Algorithm 1 (§3.1.2) on a localize result: a ``Prompt`` to show, or None."""
         return self.prompter.observe(result)
+
+    # -- position reports (opt-in) --------------------------------------------------------
+    def enable_position_reports(self, enabled: bool = True) -> DeviceInfo:
+        """Opt this device in to reporting its estimates to the server (``False``: out,
+        which also deletes the positions stored there)."""
+        info = self.client.set_positions_consent(enabled)
+        self.reports_positions = info.positions_consent
+        return info
+
+    def report_position(
+        self,
+        result: LocalizeResult,
+        *,
+        time: datetime | None = None,
+        source: PositionSource = "wifi",
+    ) -> int | None:
+        """Report a localize result's estimate (floor, space, x/y, probability, and the
+        uncertainty region's radius r(b), Eq. 3.1) if this device opted in; the server's
+        id, or None: not opted in, no position in the result, or offline (not queued)."""
+        if not self.reports_positions or result.unknown or result.position is None:
+            return None
+        if result.building is None or result.floor is None:
+            return None
+        pos = Position(
+            building=result.building,
+            floor=result.floor,
+            x=float(result.position[0]),
+            y=float(result.position[1]),
+            time=time or datetime.now(UTC),
+            space=result.space,
+            probability=float(result.probability),
+            uncertainty_m=float(result.region.r) if result.region is not None else None,
+            source=source,
+        )
+        try:
+            (pid,) = self.client.report_positions([pos])
+        except NoResponseError:
+            return None
+        return pid
 
     # -- tracking (the matcher, online) ---------------------------------------------------
     def track(
