@@ -213,6 +213,8 @@ def test_override_accept_rebuilds_fingerprint_and_survives_the_filter(
     assert {f"aa:bb:cc:00:00:{a:02x}" for a in BAD} <= set(after.aps)
     # New binds in the space and a building-wide reclassify leave the override alone.
     post_bind(body("1-A", GOOD, shift=1))
+    row = _list(app_client, auth, admin_token, space="1-A", status="accepted").json()["items"]
+    assert reviewed["bad"] in {x["id"] for x in row}
     r = app_client.post("/v1/admin/buildings/tiny/reclassify", headers=auth(admin_token))
     assert r.status_code == 200
     row = _list(app_client, auth, admin_token, space="1-A", status="accepted").json()["items"]
@@ -290,3 +292,39 @@ def test_bind_stats(reviewed, app_client, auth, admin_token, user_token):
     assert by["1-CORR"]["total"] == 0 and by["1-CORR"]["rejection_ratio"] is None
     r = app_client.get("/v1/buildings/tiny/floors/9/bind-stats", headers=auth(user_token))
     assert r.status_code == 404 and r.json()["field"] == "path.floor"
+
+
+def test_override_of_an_orphaned_bind(reviewed, app, app_client, auth, admin_token, tiny_building):
+    from dataclasses import replace
+
+    from tests.server.conftest import import_plan
+
+    f1 = tiny_building.floors[0]
+    f1b = replace(
+        f1,
+        spaces=tuple(s for s in f1.spaces if s.name != "1-A"),
+        portals=tuple(p for p in f1.portals if "1-A" not in (p.source, p.target)),
+    )
+    r = import_plan(
+        app_client,
+        auth(admin_token),
+        "tiny",
+        replace(tiny_building, floors=(f1b, tiny_building.floors[1])),
+    )
+    assert r.status_code == 200, r.text
+    orphans = _list(app_client, auth, admin_token, orphaned="true").json()["items"]
+    assert {x["id"] for x in orphans} == {reviewed["good"], reviewed["bad"]}
+    assert all(x["floor"] is None for x in orphans)
+    r = _patch(app_client, auth, admin_token, reviewed["bad"], "accept")
+    assert r.status_code == 200, r.text
+    b = r.json()["bind"]
+    assert (b["status"], b["override"], b["filter_status"], b["orphaned"]) == (
+        "accepted",
+        "accept",
+        "rejected",
+        True,
+    )
+    assert r.json()["fingerprints_changed"] == [] and r.json()["coverage_changed"] is False
+    b = _patch(app_client, auth, admin_token, reviewed["bad"], "auto").json()["bind"]
+    assert (b["status"], b["override"], b["filter_status"]) == ("rejected", "auto", "rejected")
+    assert_consistent(app)
