@@ -336,7 +336,7 @@ class PositionRow(Base):
     __table_args__ = (
         CheckConstraint("source IN ('wifi', 'matched')", name="source"),
         Index("ix_positions_device_id_time", "device_id", "time"),
-        Index("ix_positions_floor_id_time", "floor_id", "time"),
+        Index("ix_positions_floor_id_device_id_time", "floor_id", "device_id", "time"),
         Index("ix_positions_time", "time"),
     )
 

@@ -69,13 +69,15 @@ def upgrade() -> None:
         sa.PrimaryKeyConstraint("id", name=op.f("pk_positions")),
     )
     op.create_index("ix_positions_device_id_time", "positions", ["device_id", "time"])
-    op.create_index("ix_positions_floor_id_time", "positions", ["floor_id", "time"])
+    op.create_index(
+        "ix_positions_floor_id_device_id_time", "positions", ["floor_id", "device_id", "time"]
+    )
     op.create_index("ix_positions_time", "positions", ["time"])
 
 
 def downgrade() -> None:
     op.drop_index("ix_positions_time", table_name="positions")
-    op.drop_index("ix_positions_floor_id_time", table_name="positions")
+    op.drop_index("ix_positions_floor_id_device_id_time", table_name="positions")
     op.drop_index("ix_positions_device_id_time", table_name="positions")
     op.drop_table("positions")
     with op.batch_alter_table("devices") as batch:

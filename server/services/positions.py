@@ -9,13 +9,12 @@ device is answered as unknown (404), so its existence is not revealed.
 
 from __future__ import annotations
 
-from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass
-from datetime import datetime, timedelta
+from datetime import UTC, datetime, timedelta
 from typing import Any
 
-from sqlalchemy import delete, func, insert, select
+from sqlalchemy import Integer, bindparam, delete, func, insert, select
 from sqlalchemy.orm import Session
 
 from server.errors import Forbidden, InvalidInput, NotFound
@@ -203,6 +202,38 @@ def _out(p: PositionRow) -> dict[str, Any]:
     }
 
 
+def _floor_devices(
+    session: Session, *, floor: FloorRow, viewer: UserRow, since: datetime
+) -> list[int]:
+    """The visible devices with a position on the floor at or after ``since`` (an
+    index-only scan of ``(floor_id, device_id, time)``)."""
+    q = (
+        select(PositionRow.device_id)
+        .where(PositionRow.floor_id == floor.id, PositionRow.time >= since)
+        .distinct()
+    )
+    if not _is_admin(viewer):
+        mine = select(DeviceRow.id).where(DeviceRow.user_id == viewer.id)
+        q = q.where(PositionRow.device_id.in_(mine))
+    return sorted(session.scalars(q))
+
+
+_Q_TRAIL = (
+    select(PositionRow)
+    .where(
+        PositionRow.floor_id == bindparam("fid"),
+        PositionRow.device_id == bindparam("did"),
+        PositionRow.time >= bindparam("since", type_=PositionRow.time.type),
+    )
+    .order_by(PositionRow.time.desc(), PositionRow.id.desc())
+    .limit(bindparam("n", type_=Integer))
+)
+_Q_LATEST_ANYWHERE = select(func.max(PositionRow.time)).where(
+    PositionRow.device_id == bindparam("did"),
+    PositionRow.time >= bindparam("since", type_=PositionRow.time.type),
+)
+
+
 def floor_positions(
     session: Session,
     *,
@@ -212,56 +243,33 @@ def floor_positions(
     trail: int,
 ) -> list[dict[str, Any]]:
     """Per visible device whose latest position (at or after ``since``) is on ``floor``:
-    that position and its trail, the ``trail`` latest on the floor, oldest first."""
-    rank = (
-        func.row_number()
-        .over(
-            partition_by=PositionRow.device_id,
-            order_by=(PositionRow.time.desc(), PositionRow.id.desc()),
-        )
-        .label("rank")
-    )
-    scope = select(PositionRow.id, rank).where(
-        PositionRow.floor_id == floor.id, PositionRow.time >= since
-    )
-    if not _is_admin(viewer):
-        mine = select(DeviceRow.id).where(DeviceRow.user_id == viewer.id)
-        scope = scope.where(PositionRow.device_id.in_(mine))
-    ranked = scope.subquery()
-    rows = session.scalars(
-        select(PositionRow)
-        .join(ranked, ranked.c.id == PositionRow.id)
-        .where(ranked.c.rank <= trail)
-        .order_by(PositionRow.device_id, PositionRow.time, PositionRow.id)
-    ).all()
-    by_device: dict[int, list[PositionRow]] = defaultdict(list)
-    for p in rows:
-        by_device[p.device_id].append(p)
-    if not by_device:
-        return []
-    # Devices seen on another floor later than here are there now, not here.
-    latest_anywhere = dict(
-        session.execute(
-            select(PositionRow.device_id, func.max(PositionRow.time))
-            .where(PositionRow.device_id.in_(list(by_device)), PositionRow.time >= since)
-            .group_by(PositionRow.device_id)
-        ).all()
-    )
-    devices = {
-        d.id: (d, name)
-        for d, name in session.execute(
-            select(DeviceRow, UserRow.name)
-            .join(UserRow, UserRow.id == DeviceRow.user_id)
-            .where(DeviceRow.id.in_(list(by_device)))
-        ).all()
-    }
+    that position and its trail, the ``trail`` latest on the floor, oldest first. Two
+    index look-ups per device (its trail here; its latest anywhere), never a scan of the
+    floor's positions."""
     out = []
-    for did, trail_rows in sorted(by_device.items()):
-        last = trail_rows[-1]
-        anywhere = latest_anywhere.get(did)
-        if anywhere is not None and _utc(anywhere) > last.time:
+    owners: dict[int, tuple[DeviceRow, str]] | None = None
+    ids = _floor_devices(session, floor=floor, viewer=viewer, since=since)
+    for did in ids:
+        rows = list(
+            session.scalars(_Q_TRAIL, {"fid": floor.id, "did": did, "since": since, "n": trail})
+        )
+        if not rows:
             continue
-        dev, owner = devices[did]
+        rows.reverse()
+        last = rows[-1]
+        anywhere = session.scalar(_Q_LATEST_ANYWHERE, {"did": did, "since": since})
+        if anywhere is not None and _utc(anywhere) > last.time:
+            continue  # seen on another floor later: it is there now
+        if owners is None:
+            owners = {
+                d.id: (d, name)
+                for d, name in session.execute(
+                    select(DeviceRow, UserRow.name)
+                    .join(UserRow, UserRow.id == DeviceRow.user_id)
+                    .where(DeviceRow.id.in_(ids))
+                ).all()
+            }
+        dev, owner = owners[did]
         out.append(
             {
                 "device_id": did,
@@ -269,18 +277,30 @@ def floor_positions(
                 "model": dev.model,
                 "user": owner,
                 "latest": _out(last),
-                "trail": [_out(p) for p in trail_rows],
+                "trail": [_out(p) for p in rows],
             }
         )
     return out
 
 
-def _utc(t: datetime) -> datetime:
-    """An aggregate's datetime (SQLite returns naive UTC, or even text, for ``max``)."""
+def floor_positions_key(
+    session: Session, *, floor: FloorRow, viewer: UserRow, since: datetime
+) -> tuple[Any, ...]:
+    """What the floor's answer depends on, cheaply (for its ETag): the newest position id
+    and the number of positions (any floor: a device moving, or positions deleted,
+    elsewhere change who is here), and the floor's positions in the window (they age
+    out of it)."""
+    newest, total = session.execute(select(func.max(PositionRow.id), func.count())).one()
+    here = session.scalar(
+        select(func.count()).where(PositionRow.floor_id == floor.id, PositionRow.time >= since)
+    )
+    return (newest, total, here, viewer.id if not _is_admin(viewer) else "admin")
+
+
+def _utc(t: datetime | str) -> datetime:
+    """An aggregate's datetime (SQLite may hand back naive UTC or text for ``max``)."""
     if isinstance(t, str):
         t = datetime.fromisoformat(t)
-    from datetime import UTC
-
     return t.replace(tzinfo=UTC) if t.tzinfo is None else t.astimezone(UTC)
 
 

@@ -97,13 +97,15 @@ def floor_positions(
     f = get_floor(session, building=b, name=floor)
     cutoff = utcnow() - timedelta(hours=settings.position_retention_hours)
     eff = max(since, cutoff) if since is not None else cutoff
+    # The ETag is of what the answer depends on (not of the moving default ``since``),
+    # read cheaply first: a 304 costs two aggregate queries.
+    depends = svc.floor_positions_key(session, floor=f, viewer=user, since=eff)
+    key = json.dumps([*depends, f.id, str(since), trail], default=str)
+    etag = '"pos-' + hashlib.sha256(key.encode()).hexdigest()[:32] + '"'
+    if etag_matches(request, etag):
+        return not_modified(etag)
     devices = svc.floor_positions(session, floor=f, viewer=user, since=eff, trail=trail)
     body = jsonable_encoder(
         FloorPositionsOut(building=b.name, floor=f.name, since=eff, devices=devices)
     )
-    # The ETag is of what changes (not of the moving default ``since``).
-    key = json.dumps([body["devices"], building, floor, str(since), trail, user.id])
-    etag = '"pos-' + hashlib.sha256(key.encode()).hexdigest()[:32] + '"'
-    if etag_matches(request, etag):
-        return not_modified(etag)
     return JSONResponse(body, headers={"ETag": etag, "Cache-Control": CACHE_CONTROL})

@@ -122,6 +122,8 @@ def test_a_device_that_moved_to_another_floor_is_shown_there(
     dev = _device(app_client, auth, user_token)
     t = _now() - timedelta(minutes=2)
     _post(app_client, auth, user_token, dev, pos(t=t))
+    etag = _floor(app_client, auth, user_token, floor="1").headers["ETag"]
+    assert _floor(app_client, auth, user_token, floor="1", etag=etag).status_code == 304
     _post(
         app_client,
         auth,
@@ -129,9 +131,14 @@ def test_a_device_that_moved_to_another_floor_is_shown_there(
         dev,
         pos(floor="2", space="2-HALL", t=t + timedelta(seconds=30)),
     )
-    assert _floor(app_client, auth, user_token, floor="1").json()["devices"] == []
+    r = _floor(app_client, auth, user_token, floor="1", etag=etag)  # moved: a new answer
+    assert r.status_code == 200 and r.json()["devices"] == []
     (d,) = _floor(app_client, auth, user_token, floor="2").json()["devices"]
     assert d["latest"]["space"] == "2-HALL"
+    etag = _floor(app_client, auth, user_token, floor="2").headers["ETag"]
+    app_client.delete(f"/v1/devices/{dev}/positions", headers=auth(user_token))
+    r = _floor(app_client, auth, user_token, floor="2", etag=etag)  # deleted: a new answer
+    assert r.status_code == 200 and r.json()["devices"] == []
 
 
 def test_users_see_their_own_admins_see_all(
