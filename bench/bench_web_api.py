@@ -114,7 +114,8 @@ def _seed(app, n_binds: int, n_devices: int, per_device: int) -> str:  # type: i
                     "orphaned": False,
                 }
             )
-        s.execute(insert(table(BindRow)), rows)
+        if rows:
+            s.execute(insert(table(BindRow)), rows)
         now = datetime.now(UTC)
         prow = []
         for k, d in enumerate(devs[:n_devices]):

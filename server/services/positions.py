@@ -189,10 +189,16 @@ def store_positions(
     return list(session.scalars(stmt, rows))
 
 
-def _out(p: PositionRow) -> dict[str, Any]:
+def iso_z(t: datetime) -> str:
+    return t.astimezone(UTC).isoformat().replace("+00:00", "Z")
+
+
+def _row_json(p: Any) -> dict[str, Any]:
+    """A position row as JSON (the answer is built as JSON: hundreds of devices' trails
+    through pydantic and ``jsonable_encoder`` cost more than the queries)."""
     return {
         "id": p.id,
-        "time": p.time,
+        "time": iso_z(p.time),
         "x": p.x,
         "y": p.y,
         "space": p.space_name,
@@ -218,8 +224,19 @@ def _floor_devices(
     return sorted(session.scalars(q))
 
 
+_P = table(PositionRow).c
+#: A device's latest positions on a floor (JSON-ready columns, newest first).
 _Q_TRAIL = (
-    select(PositionRow)
+    select(
+        _P.id,
+        _P.time,
+        _P.x,
+        _P.y,
+        _P.space_name,
+        _P.probability,
+        _P.uncertainty_m,
+        _P.source,
+    )
     .where(
         PositionRow.floor_id == bindparam("fid"),
         PositionRow.device_id == bindparam("did"),
@@ -249,15 +266,14 @@ def floor_positions(
     out = []
     owners: dict[int, tuple[DeviceRow, str]] | None = None
     ids = _floor_devices(session, floor=floor, viewer=viewer, since=since)
+    conn = session.connection()
     for did in ids:
-        rows = list(
-            session.scalars(_Q_TRAIL, {"fid": floor.id, "did": did, "since": since, "n": trail})
-        )
+        params = {"fid": floor.id, "did": did, "since": since, "n": trail}
+        rows = list(reversed(conn.execute(_Q_TRAIL, params).all()))  # oldest first
         if not rows:
             continue
-        rows.reverse()
         last = rows[-1]
-        anywhere = session.scalar(_Q_LATEST_ANYWHERE, {"did": did, "since": since})
+        anywhere = conn.scalar(_Q_LATEST_ANYWHERE, {"did": did, "since": since})
         if anywhere is not None and _utc(anywhere) > last.time:
             continue  # seen on another floor later: it is there now
         if owners is None:
@@ -276,8 +292,8 @@ def floor_positions(
                 "client_id": dev.client_id,
                 "model": dev.model,
                 "user": owner,
-                "latest": _out(last),
-                "trail": [_out(p) for p in rows],
+                "latest": _row_json(last),
+                "trail": [_row_json(p) for p in rows],
             }
         )
     return out
@@ -346,7 +362,7 @@ def track(
                     "building": b,
                     "floor": f,
                     "source": source,
-                    "times": [p.time.isoformat().replace("+00:00", "Z") for p in ps],
+                    "times": [iso_z(p.time) for p in ps],
                     "spaces": [p.space_name for p in ps],
                 },
             }
@@ -355,8 +371,8 @@ def track(
         "type": "FeatureCollection",
         "properties": {
             "device_id": device.id,
-            "start": start.isoformat().replace("+00:00", "Z"),
-            "end": end.isoformat().replace("+00:00", "Z"),
+            "start": iso_z(start),
+            "end": iso_z(end),
             "source": source if rows else None,
             "count": len(rows),
         },

@@ -10,7 +10,6 @@ from datetime import timedelta
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Path, Query, Request, status
-from fastapi.encoders import jsonable_encoder
 from fastapi.responses import JSONResponse
 
 from server.api.deps import CurrentUser, JsonBody, ReadSessionDep, SessionDep, SettingsDep
@@ -105,7 +104,6 @@ def floor_positions(
     if etag_matches(request, etag):
         return not_modified(etag)
     devices = svc.floor_positions(session, floor=f, viewer=user, since=eff, trail=trail)
-    body = jsonable_encoder(
-        FloorPositionsOut(building=b.name, floor=f.name, since=eff, devices=devices)
-    )
+    # Built as JSON by the service (FloorPositionsOut documents it; the tests check it).
+    body = {"building": b.name, "floor": f.name, "since": svc.iso_z(eff), "devices": devices}
     return JSONResponse(body, headers={"ETag": etag, "Cache-Control": CACHE_CONTROL})

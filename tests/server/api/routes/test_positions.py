@@ -9,6 +9,7 @@ from datetime import UTC, datetime, timedelta
 import pytest
 from sqlalchemy import func, select
 
+from server.api.web_schemas import FloorPositionsOut
 from server.models import PositionRow
 from tests.server.conftest import iso
 
@@ -102,6 +103,7 @@ def test_posted_position_appears_with_a_trail_and_etag(imported, app_client, aut
     r = _floor(app_client, auth, user_token, trail=3)
     assert r.status_code == 200, r.text
     doc = r.json()
+    assert FloorPositionsOut.model_validate(doc).model_dump(mode="json") == doc  # as documented
     assert (doc["building"], doc["floor"]) == ("tiny", "1")
     (d,) = doc["devices"]
     assert d["device_id"] == dev and d["client_id"] == "phone-1" and d["model"] == "Pixel 7"
