@@ -229,7 +229,13 @@ class DeviceRow(Base):
 
 
 class ScanRow(Base):
-    """One WiFi scan as the device reported it. Raw scans are never deleted."""
+    """One WiFi scan as the device reported it. Raw scans are never deleted.
+
+    ``client_uuid`` (migration 0004): the device's own id of the scan, which makes an
+    upload idempotent; ``digest`` fingerprints its content (timestamp and readings) so a
+    reused id with other content is told apart from a replay. Both NULL for scans sent
+    without an id.
+    """
 
     __tablename__ = "scans"
     __table_args__ = (Index("ix_scans_device_id_timestamp", "device_id", "timestamp"),)
@@ -238,6 +244,8 @@ class ScanRow(Base):
     device_id: Mapped[int] = mapped_column(ForeignKey("devices.id", ondelete="CASCADE"))
     timestamp: Mapped[datetime] = mapped_column(UTCDateTime())
     received_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    client_uuid: Mapped[uuid.UUID | None] = mapped_column(Uuid(), unique=True, index=True)
+    digest: Mapped[str | None] = mapped_column(String(64))
 
     readings: Mapped[list[ReadingRow]] = relationship(
         back_populates="scan", cascade="all, delete-orphan", order_by="ReadingRow.id"
@@ -298,13 +306,16 @@ class BindRow(Base):
 
 
 class BindScanRow(Base):
+    """A scan of a bind. A scan belongs to at most one bind (the unique index on
+    ``scan_id``, migration 0004): the first bind to claim it keeps it."""
+
     __tablename__ = "bind_scans"
 
     bind_id: Mapped[int] = mapped_column(
         ForeignKey("binds.id", ondelete="CASCADE"), primary_key=True
     )
     scan_id: Mapped[int] = mapped_column(
-        ForeignKey("scans.id", ondelete="CASCADE"), primary_key=True, index=True
+        ForeignKey("scans.id", ondelete="CASCADE"), primary_key=True, index=True, unique=True
     )
 
 

@@ -59,6 +59,11 @@ class ReadingIn(_In):
 
 
 class ScanIn(_In):
+    id: uuid.UUID | None = Field(
+        default=None,
+        description="the device's id of this scan: sending it again (same content) is a "
+        "replay, not a second scan; omit it and every upload stores the scan anew",
+    )
     timestamp: UTCTimestamp
     readings: list[ReadingIn] = Field(min_length=1, max_length=MAX_READINGS_PER_SCAN)
 
@@ -86,6 +91,9 @@ class ScanBatchIn(_In):
 class ScanBatchOut(BaseModel):
     count: int
     scan_ids: list[int]
+    replayed: int = Field(
+        default=0, description="how many of the scans were stored by an earlier request"
+    )
 
 
 class BindIn(_In):

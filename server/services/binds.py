@@ -29,7 +29,13 @@ from server.models import (
     table,
     utcnow,
 )
-from server.services.scans import ScanData, add_scans, get_or_create_device, scans_in_interval
+from server.services.scans import (
+    ScanData,
+    bound_scans,
+    get_or_create_device,
+    put_scans,
+    scans_in_interval,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -151,11 +157,24 @@ def check_bind(request: BindRequest, *, max_seconds: float) -> None:
 def _link_scans(
     session: Session, *, device: DeviceRow, request: BindRequest
 ) -> tuple[list[int], Readings | None]:
-    """The bind's scans: the inline ones stored now (with their readings), or the
-    device's uploads in [start, end]."""
+    """The bind's scans: the inline ones (stored now, or the stored scans their ids name,
+    with their readings), or the device's uploads in [start, end] that no bind holds.
+
+    A scan backs at most one bind: inline scans another bind holds are a 409; of the
+    uploads in the interval the bind takes those still free (the first bind to claim a
+    scan keeps it), and a 409 if every one is taken.
+    """
     scans = request.scans
     if scans is not None:
-        scan_ids = add_scans(session, device=device, scans=scans)
+        scan_ids = put_scans(session, device=device, scans=scans).ids
+        taken = bound_scans(session, scan_ids=scan_ids)
+        if taken:
+            i = next(i for i, sid in enumerate(scan_ids) if sid in taken)
+            raise Conflict(
+                f"{len(taken)} of these scans already belong to another bind",
+                field=f"body.scans.{i}.id",
+                code="scans-already-bound",
+            )
         readings = Readings(
             [sid for sid, sc in zip(scan_ids, scans, strict=True) for _ in sc.readings],
             [r.bssid.lower() for sc in scans for r in sc.readings],
@@ -163,7 +182,16 @@ def _link_scans(
             len(scan_ids),
         )
         return scan_ids, readings
-    scan_ids = scans_in_interval(session, device=device, start=request.start, end=request.end)
+    scan_ids, n_taken = scans_in_interval(
+        session, device=device, start=request.start, end=request.end
+    )
+    if not scan_ids and n_taken:
+        raise Conflict(
+            f"all {n_taken} scans this device uploaded in [start, end] already belong to "
+            "other binds",
+            field="body.start",
+            code="scans-already-bound",
+        )
     if not scan_ids:
         raise InvalidInput(
             "no scans given and this device uploaded none in [start, end]",
@@ -179,9 +207,10 @@ def store_bind(
     """Store an interval bind with its scans in the session's transaction (no commit).
 
     Inline ``scans`` are stored as raw scans of the device; without them the device's
-    uploaded scans in [start, end] are linked. A repeat of the same UUID returns the first
-    bind and stores nothing (``created`` False); a concurrent duplicate is caught by the
-    unique constraint (an ``IntegrityError``, here or at commit).
+    uploaded scans in [start, end] that no other bind holds are linked (see
+    :func:`_link_scans`). A repeat of the same UUID returns the first bind and stores
+    nothing (``created`` False); a concurrent duplicate, or a concurrent bind claiming the
+    same scans, is caught by a unique index (an ``IntegrityError``, here or at commit).
     """
     existing = find_bind(session, client_uuid=request.client_uuid)
     if existing is not None:

@@ -38,30 +38,34 @@ def ingest_bind(
     request: BindRequest,
     max_seconds: float,
 ) -> BindOutcome:
-    """Store a bind, run the pipeline on it and commit (idempotent on its UUID)."""
-    tx: BindTransaction | None = None
-    try:
-        outcome = binds.store_bind(session, user=user, request=request, max_seconds=max_seconds)
-        if not outcome.created:
-            return outcome
-        if pipeline is not None:
-            tx = BindTransaction(outcome.bind, readings=outcome.readings)
-            pipeline.on_bind_stored(session, tx)
-        session.commit()
-    except IntegrityError:
-        # Lost a race with an identical request: the unique constraint on client_uuid
-        # fired. Nothing of ours is kept; answer with the winner's bind.
-        _rolled_back(session, pipeline, tx)
-        existing = binds.find_bind(session, client_uuid=request.client_uuid)
-        if existing is None:
+    """Store a bind, run the pipeline on it and commit (idempotent on its UUID).
+
+    A lost race shows up as an ``IntegrityError`` (a unique index: the bind's UUID, a
+    scan's id, or a scan already claimed by another bind): everything is rolled back and
+    the request runs once more, now seeing the winner's rows (a replay, or a 409).
+    """
+    for attempt in (1, 2):
+        tx: BindTransaction | None = None
+        try:
+            outcome = binds.store_bind(session, user=user, request=request, max_seconds=max_seconds)
+            if not outcome.created:
+                return outcome
+            if pipeline is not None:
+                tx = BindTransaction(outcome.bind, readings=outcome.readings)
+                pipeline.on_bind_stored(session, tx)
+            session.commit()
+        except IntegrityError:
+            _rolled_back(session, pipeline, tx)
+            if attempt == 2:
+                raise
+            continue
+        except BaseException:
+            _rolled_back(session, pipeline, tx)
             raise
-        return binds.replay(existing, user=user, request=request)
-    except BaseException:
-        _rolled_back(session, pipeline, tx)
-        raise
-    if pipeline is not None and tx is not None:
-        pipeline.committed(tx)
-    return outcome
+        if pipeline is not None and tx is not None:
+            pipeline.committed(tx)
+        return outcome
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def _rolled_back(

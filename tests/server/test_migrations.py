@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 from alembic.script import ScriptDirectory
@@ -87,5 +88,93 @@ def test_concurrent_upgrades_of_one_database_all_succeed(db_url: str) -> None:
         with engine.connect() as conn:
             ctx = MigrationContext.configure(conn, opts={"compare_type": True})
             assert compare_metadata(ctx, Base.metadata) == []
+    finally:
+        engine.dispose()
+
+
+def test_0004_keeps_each_scan_with_its_earliest_bind(db_url: str) -> None:
+    """Links made before scans had owners (the same uploads behind two binds) are
+    resolved on upgrade: the earliest bind keeps the scan, the later bind loses the link
+    and its stored features (recomputed on next use); then the index is unique."""
+    import uuid
+    from datetime import UTC, datetime
+
+    from sqlalchemy import JSON, Boolean, DateTime, Uuid, column, insert, select, table, text
+    from sqlalchemy.exc import IntegrityError
+
+    def rows(name: str, *records: dict) -> None:
+        types = {"client_uuid": Uuid(), "filter_details": JSON(), "mean": JSON(), "counts": JSON()}
+        types |= {"metadata_json": JSON(), "orphaned": Boolean()}
+        cols = [
+            column(k, types.get(k, DateTime(timezone=True) if isinstance(v, datetime) else None))
+            for k, v in records[0].items()
+        ]
+        c.execute(insert(table(name, *cols)), list(records))
+
+    now = datetime(2026, 1, 5, 9, tzinfo=UTC)
+    engine = make_engine(db_url)
+    try:
+        migrate(engine, "0003")
+        with engine.begin() as c:
+            rows("users", {"id": 1, "name": "u", "role": "user", "created_at": now})
+            rows(
+                "devices",
+                {"id": 1, "user_id": 1, "client_id": "d", "model": "m", "created_at": now},
+            )
+            rows(
+                "buildings",
+                {
+                    "id": 1,
+                    "name": "b",
+                    "plan_version": 1,
+                    "metadata_json": {},
+                    "created_at": now,
+                    "updated_at": now,
+                },
+            )
+            rows(
+                "scans",
+                *(
+                    {"id": i, "device_id": 1, "timestamp": now, "received_at": now}
+                    for i in (1, 2, 3)
+                ),
+            )
+            rows(
+                "binds",
+                *(
+                    {
+                        "id": b,
+                        "client_uuid": uuid.uuid4(),
+                        "user_id": 1,
+                        "device_id": 1,
+                        "building_id": 1,
+                        "space_name": "s",
+                        "start_time": now,
+                        "end_time": now,
+                        "received_at": now,
+                        "status": "accepted",
+                        "filter_details": {},
+                        "orphaned": False,
+                    }
+                    for b in (1, 2)
+                ),
+            )
+            rows(
+                "bind_features",
+                *({"bind_id": b, "n_scans": 2, "mean": {}, "counts": {}} for b in (1, 2)),
+            )
+            rows(
+                "bind_scans",
+                *({"bind_id": b, "scan_id": s} for b, s in ((1, 1), (1, 2), (2, 2), (2, 3))),
+            )
+        migrate(engine)
+        with engine.begin() as c:
+            links = c.execute(text("SELECT bind_id, scan_id FROM bind_scans ORDER BY scan_id"))
+            assert [tuple(r) for r in links] == [(1, 1), (1, 2), (2, 3)]
+            assert list(
+                c.scalars(select(column("bind_id")).select_from(table("bind_features")))
+            ) == [1]
+        with pytest.raises(IntegrityError), engine.begin() as c:
+            rows("bind_scans", {"bind_id": 1, "scan_id": 3})
     finally:
         engine.dispose()

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Request, status
+from fastapi import APIRouter, Request, Response, status
 from starlette.concurrency import run_in_threadpool
 
 from server.api.deps import BearerCredentials, JsonBody, writer_session
 from server.api.schemas import ScanBatchIn, ScanBatchOut, ScanIn
-from server.services.scans import ReadingData, ScanData, store_scans
+from server.services.scans import ReadingData, ScanData, StoredScans, store_scans
 
 router = APIRouter(prefix="/v1/scans", tags=["scans"], dependencies=[JsonBody])
 
@@ -17,21 +17,34 @@ def to_scan_data(scans: list[ScanIn]) -> list[ScanData]:
         ScanData(
             timestamp=s.timestamp,
             readings=tuple(ReadingData(r.bssid, r.rssi, r.frequency) for r in s.readings),
+            client_uuid=s.id,
         )
         for s in scans
     ]
 
 
-@router.post("", status_code=status.HTTP_201_CREATED, response_model=ScanBatchOut)
+@router.post(
+    "",
+    status_code=status.HTTP_201_CREATED,
+    response_model=ScanBatchOut,
+    responses={201: {"description": "stored (scans whose id was stored already: replayed)"}},
+)
 async def upload_scans(
-    request: Request, body: ScanBatchIn, credentials: BearerCredentials
+    request: Request, body: ScanBatchIn, credentials: BearerCredentials, response: Response
 ) -> ScanBatchOut:
-    """Store a batch of scans of one device (all or nothing)."""
-    ids = await run_in_threadpool(_store_scans, request, body, credentials)  # one hop
-    return ScanBatchOut(count=len(ids), scan_ids=ids)
+    """Store a batch of scans of one device (all or nothing). A scan with an ``id`` this
+    device already uploaded with the same content is a replay: its stored id answers and
+    nothing is written (``Idempotent-Replayed: true`` when every scan of the batch was);
+    the same ``id`` with other content, or from another device, is a 409."""
+    stored = await run_in_threadpool(_store_scans, request, body, credentials)  # one hop
+    every = stored.replayed == len(stored.ids)
+    response.headers["Idempotent-Replayed"] = "true" if every else "false"
+    return ScanBatchOut(count=len(stored.ids), scan_ids=stored.ids, replayed=stored.replayed)
 
 
-def _store_scans(request: Request, body: ScanBatchIn, credentials: BearerCredentials) -> list[int]:
+def _store_scans(
+    request: Request, body: ScanBatchIn, credentials: BearerCredentials
+) -> StoredScans:
     with writer_session(request, credentials) as (session, user):
         return store_scans(
             session,

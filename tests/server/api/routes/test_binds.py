@@ -217,3 +217,105 @@ def test_max_interval_is_configurable(imported, app, make_bind, post_bind):
     r = post_bind(make_bind("1-A", seconds=60))
     assert r.status_code == 422 and r.json()["field"] == "body.end"
     assert "maximum" in r.json()["detail"]
+
+
+# --------------------------------------------------------------------------- scan ownership
+
+
+def _upload(app_client, user_token, auth, scans, client_id="phone-1"):
+    r = app_client.post(
+        "/v1/scans",
+        json={"device": {"client_id": client_id, "model": "Pixel 7"}, "scans": scans},
+        headers=auth(user_token),
+    )
+    assert r.status_code == 201, r.text
+    return r.json()["scan_ids"]
+
+
+def _bound(app) -> list[tuple[str, int]]:
+    with app.state.sessionmaker() as s:
+        rows = s.execute(
+            select(BindRow.space_name, BindScanRow.scan_id)
+            .join(BindRow, BindRow.id == BindScanRow.bind_id)
+            .order_by(BindScanRow.scan_id)
+        )
+        return [(a, int(b)) for a, b in rows]
+
+
+def test_uploaded_scans_back_at_most_one_bind(
+    imported, post_bind, make_bind, make_scan, app_client, user_token, auth, app
+):
+    """The first bind over uploaded scans keeps them: a later bind over the same interval
+    (another room) is a 409; one overlapping it takes only the scans still free."""
+    ids = _upload(
+        app_client, user_token, auth, [make_scan(T0 + timedelta(seconds=10 * i)) for i in range(6)]
+    )
+    a = post_bind(make_bind("1-A", seconds=30, scans=None))  # 0..30 s: 4 scans
+    assert a.status_code == 201 and a.json()["scan_count"] == 4
+    b = post_bind(make_bind("1-B", seconds=30, scans=None))
+    assert b.status_code == 409, b.text
+    assert (b.json()["field"], b.json()["type"].rsplit(":", 1)[-1]) == (
+        "body.start",
+        "scans-already-bound",
+    )
+    c = post_bind(make_bind("1-C", start=T0 + timedelta(seconds=20), seconds=40, scans=None))
+    assert c.status_code == 201 and c.json()["scan_count"] == 2  # 40 s and 50 s
+    assert _bound(app) == [("1-A", i) for i in ids[:4]] + [("1-C", i) for i in ids[4:]]
+    assert _count(app, BindRow) == 2
+
+
+def test_inline_scans_may_name_uploaded_scans_but_not_bound_ones(
+    imported, post_bind, make_bind, make_scan, app_client, user_token, auth, app
+):
+    scans = [{**make_scan(T0 + timedelta(seconds=i)), "id": str(uuid.uuid4())} for i in range(3)]
+    ids = _upload(app_client, user_token, auth, scans)
+    body = make_bind("1-A", seconds=10, scans=None)
+    body["scans"] = scans  # the same scans again, inline: linked, not stored twice
+    r = post_bind(body)
+    assert r.status_code == 201 and r.json()["scan_count"] == 3, r.text
+    assert _count(app, ScanRow) == 3 and _bound(app) == [("1-A", i) for i in ids]
+    other = make_bind("1-B", seconds=10, scans=None)
+    other["scans"] = scans[1:]
+    r = post_bind(other)
+    assert r.status_code == 409 and r.json()["field"] == "body.scans.0.id", r.text
+    assert r.json()["type"].endswith("scans-already-bound")
+    assert _count(app, BindRow) == 1 and _count(app, ScanRow) == 3
+
+
+def test_concurrent_binds_over_the_same_scans_link_each_scan_once(
+    imported, post_bind, make_bind, make_scan, app_client, user_token, auth, app
+):
+    _upload(
+        app_client, user_token, auth, [make_scan(T0 + timedelta(seconds=10 * i)) for i in range(4)]
+    )
+    bodies = [make_bind(sp, seconds=30, scans=None) for sp in ("1-A", "1-B", "1-C", "2-HALL")]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        rs = list(pool.map(post_bind, bodies))
+    assert sorted(r.status_code for r in rs) == [201, 409, 409, 409], [r.text for r in rs]
+    assert _count(app, BindRow) == 1 and _count(app, BindScanRow) == 4
+
+
+def test_a_lost_scan_claim_race_is_caught_by_the_unique_index(
+    imported, post_bind, make_bind, make_scan, app_client, user_token, auth, app, monkeypatch
+):
+    """Two workers claiming the same uploads, made deterministic: the second bind's
+    lookup of free scans misses the first's links once, its insert hits the unique index
+    on ``bind_scans.scan_id``, and the retried request answers 409."""
+    from server.services import binds
+
+    _upload(app_client, user_token, auth, [make_scan(T0 + timedelta(seconds=5))])
+    assert post_bind(make_bind("1-A", seconds=10, scans=None)).status_code == 201
+    real, calls = binds.scans_in_interval, {"n": 0}
+
+    def blind_once(session, *, device, start, end):
+        calls["n"] += 1
+        if calls["n"] == 1:  # every scan of the device looks free
+            return list(
+                session.scalars(select(ScanRow.id).where(ScanRow.device_id == device.id))
+            ), 0
+        return real(session, device=device, start=start, end=end)
+
+    monkeypatch.setattr(binds, "scans_in_interval", blind_once)
+    r = post_bind(make_bind("1-B", seconds=10, scans=None))
+    assert r.status_code == 409 and r.json()["type"].endswith("scans-already-bound"), r.text
+    assert calls["n"] == 2 and _count(app, BindRow) == 1 and _count(app, BindScanRow) == 1
