@@ -8,13 +8,15 @@
 
 :class:`OilClient` makes the remote calls (one request funnel: retries, backoff, 304,
 errors); :class:`OilDevice` owns the cache, prefetch, the localizer, prompting and
-tracking (:meth:`OilDevice.track`, the route-network HMM online, fused with WiFi). The
-client never imports the server; it runs on a device with the base ``pip install oil``.
+tracking (:meth:`OilDevice.track`, the route-network HMM online, fused with WiFi) and the
+outbox: binds and scans made offline are kept on the device and delivered exactly once
+(:meth:`OilDevice.submit_bind`, :meth:`OilDevice.flush`). The client never imports the
+server; it runs on a device with the base ``pip install oil``.
 """
 
 from client._cache import CacheEntry, DeviceCache
 from client._client import OilClient
-from client._device import OilDevice, PrefetchReport
+from client._device import Delivery, OilDevice, PrefetchReport
 from client._exceptions import (
     APIError,
     AuthenticationError,
@@ -26,6 +28,7 @@ from client._exceptions import (
     PayloadTooLargeError,
     PermissionDeniedError,
     ServerError,
+    TooManyRequestsError,
     UnprocessableEntityError,
     UnsupportedMediaTypeError,
 )
@@ -50,6 +53,7 @@ from client._models import (
     UncertaintyRegion,
     ValidationIssue,
 )
+from client._outbox import Outbox, OutboxEntry
 from client._prompting import DevicePrompter
 from client._tracking import DeviceTracker
 
@@ -63,6 +67,7 @@ __all__ = [
     "Calibration",
     "ConflictError",
     "Coverage",
+    "Delivery",
     "DeviceCache",
     "DeviceLocalizer",
     "DevicePrompter",
@@ -81,6 +86,8 @@ __all__ = [
     "OilClient",
     "OilDevice",
     "OilError",
+    "Outbox",
+    "OutboxEntry",
     "PayloadTooLargeError",
     "PermissionDeniedError",
     "PrefetchReport",
@@ -89,6 +96,7 @@ __all__ = [
     "Scan",
     "ServerError",
     "Space",
+    "TooManyRequestsError",
     "UncertaintyRegion",
     "UnprocessableEntityError",
     "UnsupportedMediaTypeError",

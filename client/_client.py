@@ -1,10 +1,19 @@
 """``OilClient``: the HTTP client of the OIL service (httpx, sync); remote calls only.
 
 Every request goes through one funnel (:meth:`OilClient._send`): it adds the auth and
-``If-None-Match`` headers, retries idempotent requests after a lost connection or a 5xx
-with exponential backoff, answers a 304 with None, and maps every other error status to
-the SDK's exception tree (:mod:`client._exceptions`). The on-device work — cache,
-prefetch, localization, prompting — is :class:`client.OilDevice`'s, built on top of this.
+``If-None-Match`` headers, retries idempotent requests after a lost connection, a 5xx or
+a 429 with exponential backoff and jitter until a time horizon (``retry_horizon``, 30 s
+by default: longer than a server restart), answers a 304 with None, and maps every other
+error status to the SDK's exception tree (:mod:`client._exceptions`).
+
+Idempotent are the reads, and the writes that carry ids the SDK generates before the
+first attempt: ``submit_bind`` (the bind's UUID, and its inline scans' ids) and
+``upload_scans`` (one UUID per scan). The server stores each id once and answers a repeat
+with the stored result, so a retry after a lost response never stores a second copy. When
+a write still fails, the exception carries those ids (``exc.bind_id``, ``exc.scan_ids``)
+for the caller to send the same write again later. The on-device work — cache, prefetch,
+localization, prompting, the offline queue — is :class:`client.OilDevice`'s, built on top
+of this.
 
 Naming: reads are nouns (``building``, ``bind``, ``coverage``), writes are verbs
 (``upload_scans``, ``submit_bind``, ``import_floorplan``); options are keyword-only.
@@ -13,6 +22,7 @@ Naming: reads are nouns (``building``, ``bind``, ``coverage``), writes are verbs
 from __future__ import annotations
 
 import json
+import random
 import time
 import uuid
 from collections.abc import Iterable, Mapping, Sequence
@@ -21,7 +31,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Self, overload
 from urllib.parse import quote
 
-from client._exceptions import APIError, NoResponseError, ServerError, error_for
+from client._exceptions import (
+    APIError,
+    NoResponseError,
+    OilError,
+    ServerError,
+    TooManyRequestsError,
+    error_for,
+)
 from client._models import (
     Bind,
     Building,
@@ -58,6 +75,32 @@ def _scan_json(s: ScanLike) -> dict[str, object]:
     return s.to_json() if isinstance(s, Scan) else dict(s)
 
 
+def _with_ids(
+    scans: Iterable[ScanLike], scan_ids: Sequence[uuid.UUID | str] | None
+) -> tuple[list[dict[str, object]], tuple[uuid.UUID, ...]]:
+    """The scans' JSON, each with an ``id``: from ``scan_ids``, else the scan's own, else
+    a new UUID (made here, before any attempt, so every retry sends the same ids)."""
+    out = [_scan_json(s) for s in scans]
+    if scan_ids is not None and len(scan_ids) != len(out):
+        raise ValueError(f"{len(scan_ids)} scan_ids for {len(out)} scans")
+    ids: list[uuid.UUID] = []
+    for i, body in enumerate(out):
+        given = scan_ids[i] if scan_ids is not None else body.get("id")
+        sid = uuid.UUID(str(given)) if given is not None else uuid.uuid4()
+        body["id"] = str(sid)
+        ids.append(sid)
+    return out, tuple(ids)
+
+
+def _retry_after(r: httpx.Response) -> float | None:
+    """``Retry-After`` in seconds (the delta-seconds form; an HTTP date is ignored)."""
+    value = r.headers.get("Retry-After")
+    try:
+        return max(0.0, float(value)) if value is not None else None
+    except ValueError:
+        return None
+
+
 def _etag(r: httpx.Response) -> str | None:
     etag: str | None = r.headers.get("ETag")
     return etag
@@ -80,10 +123,21 @@ class OilClient:
         Sent with scans and binds (the server calibrates per device model).
     timeout : float, default=10.0
         Seconds per request.
-    max_retries : int, default=2
-        Retries of an idempotent request (bind, reads) after no response or a 5xx.
+    retry_horizon : float, default=30.0
+        Idempotent requests (reads, ``submit_bind``, ``upload_scans``) are retried after
+        no response, a 5xx or a 429 until this many seconds have passed since the first
+        attempt (a retry whose wait would end later is not made). 0: no retries.
+    max_retries : int, optional
+        A cap on the number of retries as well (default: the horizon alone bounds them).
     backoff : float, default=0.2
-        Seconds before the first retry; doubled before each further one.
+        Seconds before the first retry; doubled before each further one ...
+    max_backoff : float, default=5.0
+        ... up to this; a ``Retry-After`` of the server lengthens a wait, never shortens it.
+    jitter : float, default=0.5
+        Each wait is shortened by a random fraction in [0, ``jitter``) of it, so devices
+        that lost the server together do not come back together.
+    seed : int, optional
+        Seeds the jitter (reproducible tests).
     """
 
     def __init__(
@@ -95,14 +149,24 @@ class OilClient:
         device_id: str | None = None,
         device_model: str = "unknown",
         timeout: float = 10.0,
-        max_retries: int = 2,
+        retry_horizon: float = 30.0,
+        max_retries: int | None = None,
         backoff: float = 0.2,
+        max_backoff: float = 5.0,
+        jitter: float = 0.5,
+        seed: int | None = None,
     ) -> None:
+        if not 0.0 <= jitter <= 1.0:
+            raise ValueError(f"jitter must be in [0, 1], got {jitter}")
         self.base_url = base_url.rstrip("/")
         self.device_id = device_id or str(uuid.uuid4())
         self.device_model = device_model
+        self.retry_horizon = float(retry_horizon)
         self.max_retries = max_retries
-        self.backoff = backoff
+        self.backoff = float(backoff)
+        self.max_backoff = float(max_backoff)
+        self.jitter = float(jitter)
+        self._rng = random.Random(seed)
         import httpx
 
         self._http = httpx.Client(
@@ -123,6 +187,13 @@ class OilClient:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def _wait(self, retry: int, retry_after: float | None) -> float:
+        """Seconds before retry number ``retry`` (0-based): exponential, capped, jittered;
+        at least the server's ``Retry-After``."""
+        d = min(self.max_backoff, self.backoff * 2.0 ** min(retry, 64))
+        d *= 1.0 - self.jitter * self._rng.random()
+        return max(d, retry_after) if retry_after is not None else d
+
     def _send(
         self,
         method: str,
@@ -134,34 +205,45 @@ class OilClient:
         content: bytes | None = None,
         headers: Mapping[str, str] | None = None,
         etag: str | None = None,
+        horizon: float | None = None,
     ) -> httpx.Response | None:
-        """The one request funnel; None only for a 304 to an ``etag`` revalidation."""
+        """The one request funnel; None only for a 304 to an ``etag`` revalidation.
+        ``horizon``: this request's retry horizon instead of the client's."""
         import httpx
 
         hdrs = dict(headers or {})
         if etag is not None:
             hdrs["If-None-Match"] = etag
-        retries = self.max_retries if idempotent else 0
-        for attempt in range(retries + 1):
-            if attempt:
-                time.sleep(self.backoff * 2 ** (attempt - 1))
+        horizon = self.retry_horizon if horizon is None else horizon
+        t0, slept, retry = time.monotonic(), 0.0, 0
+        while True:
+            retry_after: float | None = None
             try:
                 r = self._http.request(
                     method, url, params=params, json=json_body, content=content, headers=hdrs
                 )
             except httpx.TransportError as exc:
-                if attempt < retries:
-                    continue
-                raise NoResponseError(f"{method} {url}: {exc}", request=exc.request) from exc
-            if r.status_code == 304 and etag is not None:
-                return None
-            if r.is_success:
-                return r
-            error = error_for(r)
-            if isinstance(error, ServerError) and attempt < retries:
-                continue
-            raise error
-        raise AssertionError("unreachable: the last attempt returns or raises")
+                failure: OilError = NoResponseError(f"{method} {url}: {exc}", request=exc.request)
+                failure.__cause__ = exc
+            else:
+                if r.status_code == 304 and etag is not None:
+                    return None
+                if r.is_success:
+                    return r
+                failure = error_for(r)
+                if not isinstance(failure, ServerError | TooManyRequestsError):
+                    raise failure
+                retry_after = _retry_after(r)
+            wait = self._wait(retry, retry_after)
+            # Elapsed: the clock, or the waits alone if the clock stands still (a test's sleep).
+            elapsed = max(time.monotonic() - t0, slept)
+            capped = self.max_retries is not None and retry >= self.max_retries
+            if not idempotent or capped or elapsed + wait > horizon:
+                failure.attempts = retry + 1
+                raise failure
+            time.sleep(wait)
+            slept += wait
+            retry += 1
 
     def _call(
         self,
@@ -173,6 +255,7 @@ class OilClient:
         json_body: object = None,
         content: bytes | None = None,
         headers: Mapping[str, str] | None = None,
+        horizon: float | None = None,
     ) -> httpx.Response:
         """:meth:`_send` without ``etag``: it never answers None."""
         r = self._send(
@@ -183,6 +266,7 @@ class OilClient:
             json_body=json_body,
             content=content,
             headers=headers,
+            horizon=horizon,
         )
         if r is None:
             raise AssertionError("a 304 to a request without If-None-Match")
@@ -197,10 +281,31 @@ class OilClient:
 
     # -- uploads --------------------------------------------------------------------------
 
-    def upload_scans(self, scans: Iterable[ScanLike]) -> list[int]:
-        """Upload a batch of this device's scans; the server's scan ids, in order."""
-        body = {"device": self._device, "scans": [_scan_json(s) for s in scans]}
-        r = self._call("POST", "/v1/scans", idempotent=False, json_body=body)
+    def upload_scans(
+        self, scans: Iterable[ScanLike], *, scan_ids: Sequence[uuid.UUID | str] | None = None
+    ) -> list[int]:
+        """Upload a batch of this device's scans; the server's scan ids, in order.
+
+        Each scan gets an id before the first attempt (``scan_ids``, else the scan's own
+        ``id``, else a new UUID), so retries and repeats are replays: a scan is stored
+        once however often it is sent. On failure the exception's ``scan_ids`` are the
+        ids to send again (``upload_scans(scans, scan_ids=exc.scan_ids)``).
+        """
+        body, ids = self._scans_body(scans, scan_ids)
+        try:
+            return self._post_scans(body)
+        except OilError as exc:
+            exc.scan_ids = ids
+            raise
+
+    def _scans_body(
+        self, scans: Iterable[ScanLike], scan_ids: Sequence[uuid.UUID | str] | None = None
+    ) -> tuple[dict[str, object], tuple[uuid.UUID, ...]]:
+        items, ids = _with_ids(scans, scan_ids)
+        return {"device": self._device, "scans": items}, ids
+
+    def _post_scans(self, body: Mapping[str, object], *, horizon: float | None = None) -> list[int]:
+        r = self._call("POST", "/v1/scans", idempotent=True, json_body=body, horizon=horizon)
         return [int(i) for i in r.json()["scan_ids"]]
 
     def submit_bind(
@@ -212,13 +317,36 @@ class OilClient:
         scans: Sequence[ScanLike] | None = None,
         bind_id: uuid.UUID | str | None = None,
         building: str | None = None,
+        scan_ids: Sequence[uuid.UUID | str] | None = None,
     ) -> Bind:
         """Bind "I am in ``space`` since ``start`` until ``end``".
 
-        With ``scans`` the scans travel inline; without, the server links this device's
-        uploaded scans in [start, end]. The bind id is generated here (or given), so a
-        retry after a lost response is safe: the server answers with the first result.
+        With ``scans`` the scans travel inline (with ids, as in :meth:`upload_scans`);
+        without, the server links this device's uploaded scans in [start, end] that no
+        other bind holds. The bind id is generated here (or given) before the first
+        attempt, so retries are safe: the server answers a repeat with the first result.
+        On failure ``exc.bind_id`` (and ``exc.scan_ids``) are the ids to send again.
         """
+        body, bid, ids = self._bind_body(
+            space, start, end, scans=scans, bind_id=bind_id, building=building, scan_ids=scan_ids
+        )
+        try:
+            return self._post_bind(body)
+        except OilError as exc:
+            exc.bind_id, exc.scan_ids = bid, ids
+            raise
+
+    def _bind_body(
+        self,
+        space: str,
+        start: datetime,
+        end: datetime,
+        *,
+        scans: Sequence[ScanLike] | None = None,
+        bind_id: uuid.UUID | str | None = None,
+        building: str | None = None,
+        scan_ids: Sequence[uuid.UUID | str] | None = None,
+    ) -> tuple[dict[str, object], uuid.UUID, tuple[uuid.UUID, ...]]:
         bid = uuid.UUID(str(bind_id)) if bind_id is not None else uuid.uuid4()
         body: dict[str, object] = {
             "id": str(bid),
@@ -229,9 +357,13 @@ class OilClient:
         }
         if building is not None:
             body["building"] = building
+        ids: tuple[uuid.UUID, ...] = ()
         if scans is not None:
-            body["scans"] = [_scan_json(s) for s in scans]
-        r = self._call("POST", "/v1/binds", idempotent=True, json_body=body)
+            body["scans"], ids = _with_ids(scans, scan_ids)
+        return body, bid, ids
+
+    def _post_bind(self, body: Mapping[str, object], *, horizon: float | None = None) -> Bind:
+        r = self._call("POST", "/v1/binds", idempotent=True, json_body=body, horizon=horizon)
         return Bind.from_json(r.json(), replayed=r.headers.get("Idempotent-Replayed") == "true")
 
     # -- reads ----------------------------------------------------------------------------

@@ -1,5 +1,5 @@
 """``OilDevice``: the on-device half of OIL — cache, prefetch, localization, prompting,
-tracking.
+tracking, and the offline queue of binds and scans.
 
 An :class:`OilDevice` is built on an :class:`~client.OilClient` (its only way to the
 server) and owns, built in its constructor, a :class:`~client.DeviceCache` (on disk), a
@@ -24,6 +24,15 @@ default is the constructor's, kept in ``device.localizer.calibration``).
 
 The cache lives in ``OIL_CACHE_DIR`` (default ``~/.cache/oil``), one directory per server,
 unless ``cache=`` names another directory or cache.
+
+Writes made through the device (:meth:`OilDevice.submit_bind`,
+:meth:`OilDevice.upload_scans`) go to its outbox first (:mod:`client._outbox`, a file in
+the cache directory, on disk before the call goes on), ids and all, then are sent in the
+order they were made. What the server has not acknowledged stays queued — offline, after
+a lost response, across restarts — and is sent again by :meth:`OilDevice.flush` and after
+the next successful network call of the device; the server stores each id once, so every
+bind and scan is stored exactly once. Order matters and is kept: a bind over uploaded
+scans is sent only after those scans.
 """
 
 from __future__ import annotations
@@ -31,15 +40,25 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import threading
 import time
-from collections.abc import Callable, Mapping
+import uuid
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from datetime import datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal, TypeVar
 
 from client._cache import DeviceCache, Kind
-from client._client import OilClient
-from client._exceptions import NoResponseError
+from client._client import OilClient, ScanLike
+from client._exceptions import (
+    APIError,
+    AuthenticationError,
+    NoResponseError,
+    PermissionDeniedError,
+    ServerError,
+    TooManyRequestsError,
+)
 from client._localizer import (
     CalibrationChoice,
     DeviceLocalizer,
@@ -48,7 +67,15 @@ from client._localizer import (
     ScanInput,
     scan_mapping,
 )
-from client._models import EMPTY_FINGERPRINTS, Calibration, Coverage, Fetched, FingerprintSet
+from client._models import (
+    EMPTY_FINGERPRINTS,
+    Bind,
+    Calibration,
+    Coverage,
+    Fetched,
+    FingerprintSet,
+)
+from client._outbox import EntryKind, Outbox, OutboxEntry
 from client._prompting import DevicePrompter
 
 if TYPE_CHECKING:
@@ -70,6 +97,35 @@ class PrefetchReport:
     up_to_date: list[tuple[str, str]] = field(default_factory=list)
     evicted: list[tuple[str, str, str | None]] = field(default_factory=list)
     spaces: int = 0  #: nearby spaces the server reported
+
+
+@dataclass(frozen=True, slots=True)
+class Delivery:
+    """What became of a bind or a scan batch handed to the device (or found in its outbox).
+
+    ``state``: ``"delivered"`` (the server stored it, now or by an earlier attempt),
+    ``"queued"`` (not acknowledged yet: it will be sent again) or ``"failed"`` (the server
+    refused it for good; ``error`` says why; it stays in the outbox until discarded).
+    """
+
+    kind: EntryKind
+    id: uuid.UUID  #: the bind's UUID, or the batch's (the device's own)
+    state: Literal["delivered", "queued", "failed"]
+    bind: Bind | None = None  #: a delivered bind as the server answered it
+    scan_ids: tuple[uuid.UUID, ...] = ()  #: the device's ids of the scans it carries
+    server_ids: tuple[int, ...] = ()  #: a delivered batch: the server's scan ids
+    error: str | None = None
+
+
+#: Errors after which an outbox entry stays queued (the next flush sends it again);
+#: any other error response fails the entry for good.
+_TRANSIENT = (
+    NoResponseError,
+    ServerError,
+    TooManyRequestsError,
+    AuthenticationError,
+    PermissionDeniedError,
+)
 
 
 def default_cache_dir(base_url: str) -> Path:
@@ -105,6 +161,12 @@ class OilDevice:
         Prefetch also the coverage of those floors (the uncertainty regions).
     clock : callable, default=time.time
         For prompting's timers.
+    outbox : Outbox, str or Path, optional
+        The queue of binds and scans for the server, or its directory (default: the
+        cache's directory).
+    delivery_horizon : float, default=0.0
+        Retry horizon of each outbox delivery (seconds; 0: one attempt per entry and
+        flush — the outbox itself is the retry: what fails stays queued).
     """
 
     def __init__(
@@ -121,6 +183,8 @@ class OilDevice:
         min_shared: int = 1,
         prefetch_coverage: bool = True,
         clock: Callable[[], float] = time.time,
+        outbox: Outbox | str | Path | None = None,
+        delivery_horizon: float = 0.0,
     ) -> None:
         self.client = client
         if not isinstance(cache, DeviceCache):
@@ -141,9 +205,93 @@ class OilDevice:
         self._seen: dict[Kind, int] = {"fingerprints": -1, "coverage": -1, "calibration": -1}
         self._coverage: dict[tuple[str, str], Coverage] = {}
         self._routes: dict[str, tuple[int, RouteNetwork]] = {}
+        if not isinstance(outbox, Outbox):
+            outbox = Outbox(outbox if outbox is not None else self.cache.directory)
+        self.outbox = outbox
+        self.delivery_horizon = float(delivery_horizon)
+        self._flushing = threading.Lock()
 
     def close(self) -> None:
         self.cache.close()
+        self.outbox.close()
+
+    # -- writes: the outbox (offline-safe, exactly once) ----------------------------------
+    def submit_bind(
+        self,
+        space: str,
+        start: datetime,
+        end: datetime,
+        *,
+        scans: Sequence[ScanLike] | None = None,
+        bind_id: uuid.UUID | str | None = None,
+        building: str | None = None,
+    ) -> Delivery:
+        """Bind "I am in ``space`` since ``start`` until ``end``" (as
+        :meth:`OilClient.submit_bind`), through the outbox: stored on the device first,
+        then sent after everything made before it. Offline it answers ``"queued"``."""
+        body, bid, _ = self.client._bind_body(
+            space, start, end, scans=scans, bind_id=bind_id, building=building
+        )
+        self.outbox.put("bind", bid, body)
+        return self._sent(bid)
+
+    def upload_scans(
+        self, scans: Iterable[ScanLike], *, scan_ids: Sequence[uuid.UUID | str] | None = None
+    ) -> Delivery:
+        """Upload a batch of scans (as :meth:`OilClient.upload_scans`), through the
+        outbox: ids assigned and stored on the device first, then sent in order."""
+        body, _ = self.client._scans_body(scans, scan_ids)
+        key = uuid.uuid4()
+        self.outbox.put("scans", key, body)
+        return self._sent(key)
+
+    def flush(self, *, horizon: float | None = None) -> list[Delivery]:
+        """Send the queued entries, oldest first, until one gets no answer (it and the
+        rest stay queued, in order); entries the server refuses for good are marked
+        failed and skipped. What happened to each entry tried. ``horizon``: the retry
+        horizon of each delivery (default: ``delivery_horizon``)."""
+        done: list[Delivery] = []
+        with self._flushing:
+            for entry in self.outbox.entries("queued"):
+                d = self._deliver(entry, self.delivery_horizon if horizon is None else horizon)
+                done.append(d)
+                if d.state == "queued":
+                    break
+        return done
+
+    def pending(self) -> list[Delivery]:
+        """The outbox: entries queued or failed, oldest first."""
+        return [_delivery(e, e.state, error=e.error) for e in self.outbox.entries()]
+
+    def _deliver(self, entry: OutboxEntry, horizon: float) -> Delivery:
+        try:
+            if entry.kind == "bind":
+                bind = self.client._post_bind(entry.body, horizon=horizon)
+                self.outbox.done(entry.key)
+                return _delivery(entry, "delivered", bind=bind)
+            ids = self.client._post_scans(entry.body, horizon=horizon)
+            self.outbox.done(entry.key)
+            return _delivery(entry, "delivered", server_ids=tuple(ids))
+        except _TRANSIENT as exc:
+            self.outbox.attempted(entry.key, str(exc))
+            return _delivery(entry, "queued", error=str(exc))
+        except APIError as exc:
+            self.outbox.failed(entry.key, str(exc))
+            return _delivery(entry, "failed", error=str(exc))
+
+    def _sent(self, key: uuid.UUID) -> Delivery:
+        for d in self.flush():
+            if d.id == key:
+                return d
+        entry = self.outbox.get(key)
+        if entry is None:  # delivered by a flush of another thread
+            return Delivery("bind", key, "delivered")
+        return _delivery(entry, entry.state, error=entry.error)
+
+    def _online(self) -> None:
+        """A network call succeeded: deliver what waits in the outbox."""
+        if self.outbox.queued():
+            self.flush()
 
     # -- cached reads (offline: from the cache) -------------------------------------------
     def _revalidated(
@@ -163,6 +311,7 @@ class OilDevice:
             if cur is None:
                 raise
             return parse(cur.text), None
+        self._online()
         if got is None:
             assert cur is not None  # a 304 answers only a revalidation
             return parse(cur.text), None
@@ -181,6 +330,7 @@ class OilDevice:
             if cur is None:
                 raise
             return base
+        self._online()
         if got is None:
             return base
         try:
@@ -235,6 +385,8 @@ class OilDevice:
             if cur is None:
                 raise
             got = None
+        else:
+            self._online()
         if got is not None:
             text = json.dumps(got.value.to_geojson(), separators=(",", ":"))
             self.cache.put("routes", building, None, text, version=got.version, etag=got.etag)
@@ -269,6 +421,7 @@ class OilDevice:
         except NoResponseError:
             report.offline = True
             return report
+        self._online()
         report.spaces = len(near.spaces)
         for f in near.floors:
             if f.floor is not None and f.max_shared >= self.min_shared:
@@ -367,6 +520,19 @@ class OilDevice:
             wifi_weight=wifi_weight,
             wifi_floor=wifi_floor,
         )
+
+
+def _delivery(
+    entry: OutboxEntry,
+    state: Literal["delivered", "queued", "failed"],
+    *,
+    bind: Bind | None = None,
+    server_ids: tuple[int, ...] = (),
+    error: str | None = None,
+) -> Delivery:
+    scans = entry.body.get("scans")
+    ids = tuple(uuid.UUID(str(s["id"])) for s in scans) if isinstance(scans, list) else ()
+    return Delivery(entry.kind, entry.key, state, bind, ids, server_ids, error)
 
 
 def _fingerprints(text: str) -> FingerprintSet:

@@ -13,7 +13,11 @@
         ├── PayloadTooLargeError        413
         ├── UnsupportedMediaTypeError   415
         ├── UnprocessableEntityError    422 (``.field`` names the offending input)
+        ├── TooManyRequestsError        429
         └── ServerError                 5xx
+
+Errors of writes also carry ``.bind_id`` / ``.scan_ids`` (the ids to send again) and
+``.attempts``.
 
 No name shadows one of httpx's (``httpx.TransportError``) or pydantic's
 (``pydantic.ValidationError``): code that imports both never mixes them up.
@@ -21,6 +25,7 @@ No name shadows one of httpx's (``httpx.TransportError``) or pydantic's
 
 from __future__ import annotations
 
+import uuid
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -28,7 +33,17 @@ if TYPE_CHECKING:
 
 
 class OilError(Exception):
-    """Base of every error raised by the OIL client."""
+    """Base of every error raised by the OIL client.
+
+    Raised by a write, it carries the ids the SDK generated for it, so the caller can
+    send the very same write again (a replay, never a second copy): ``bind_id`` (by
+    ``submit_bind``) and ``scan_ids`` (by ``upload_scans`` and ``submit_bind``'s inline
+    scans). ``attempts``: how many requests were made (1 + retries).
+    """
+
+    bind_id: uuid.UUID | None = None
+    scan_ids: tuple[uuid.UUID, ...] = ()
+    attempts: int = 1
 
 
 class NoResponseError(OilError):
@@ -87,6 +102,10 @@ class UnprocessableEntityError(APIError):
     """422: a well-formed request with an invalid value; ``field`` names it."""
 
 
+class TooManyRequestsError(APIError):
+    """429: slow down (retried like a 5xx, after ``Retry-After`` if the server sent it)."""
+
+
 class ServerError(APIError):
     """5xx: the server failed (retried for idempotent requests)."""
 
@@ -100,6 +119,7 @@ _BY_STATUS: dict[int, type[APIError]] = {
     413: PayloadTooLargeError,
     415: UnsupportedMediaTypeError,
     422: UnprocessableEntityError,
+    429: TooManyRequestsError,
 }
 
 

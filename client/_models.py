@@ -47,13 +47,21 @@ class Reading:
 
 @dataclass(frozen=True, slots=True)
 class Scan:
-    """A WiFi scan: when, and what was seen."""
+    """A WiFi scan: when, and what was seen; ``id``: the device's id of the scan (the
+    SDK assigns one before the first upload when it is None)."""
 
     timestamp: datetime
     readings: tuple[Reading, ...]
+    id: uuid.UUID | None = None
 
     def to_json(self) -> dict[str, object]:
-        return {"timestamp": iso(self.timestamp), "readings": [r.to_json() for r in self.readings]}
+        out: dict[str, object] = {
+            "timestamp": iso(self.timestamp),
+            "readings": [r.to_json() for r in self.readings],
+        }
+        if self.id is not None:
+            out["id"] = str(self.id)
+        return out
 
 
 @dataclass(frozen=True, slots=True)

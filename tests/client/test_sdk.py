@@ -154,7 +154,7 @@ def test_transport_errors_are_wrapped():
         raise httpx.ConnectError("refused", request=request)
 
     c = OilClient(
-        base_url="http://x", token="t", transport=httpx.MockTransport(refuse), backoff=0.0
+        base_url="http://x", token="t", transport=httpx.MockTransport(refuse), retry_horizon=0
     )
     with pytest.raises(NoResponseError):
         c.submit_bind("s", T0, T0, scans=_scans(1), bind_id=uuid.uuid4())
@@ -226,7 +226,7 @@ def test_one_funnel_retries_revalidations_with_backoff(monkeypatch):
             return httpx.Response(503, json={"title": "busy", "status": 503})
         return httpx.Response(304, headers={"ETag": '"cov-1"'})
 
-    c = OilClient(base_url="http://x", token="t", transport=httpx.MockTransport(flaky))
+    c = OilClient(base_url="http://x", token="t", transport=httpx.MockTransport(flaky), jitter=0)
     assert c.coverage("b", "1", etag='"cov-1"') is None
     assert calls == ['"cov-1"'] * 3 and sleeps == [0.2, 0.4]
     calls.clear()
@@ -237,5 +237,6 @@ def test_one_funnel_retries_revalidations_with_backoff(monkeypatch):
             transport=httpx.MockTransport(lambda r: httpx.Response(500)),
             max_retries=1,
             backoff=0.5,
+            jitter=0,
         ).coverage("b", "1")
     assert sleeps == [0.2, 0.4, 0.5]

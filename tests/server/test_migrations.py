@@ -92,89 +92,63 @@ def test_concurrent_upgrades_of_one_database_all_succeed(db_url: str) -> None:
         engine.dispose()
 
 
+def _insert(conn, name: str, *records: dict) -> None:
+    """Rows into a table of an older revision (no ORM: the models are the newest)."""
+    from datetime import datetime
+
+    from sqlalchemy import JSON, Boolean, DateTime, Uuid, column, insert, table
+
+    types = {"client_uuid": Uuid(), "filter_details": JSON(), "mean": JSON(), "counts": JSON()}
+    types |= {"metadata_json": JSON(), "orphaned": Boolean()}
+    cols = [
+        column(k, types.get(k, DateTime(timezone=True) if isinstance(v, datetime) else None))
+        for k, v in records[0].items()
+    ]
+    conn.execute(insert(table(name, *cols)), list(records))
+
+
+def _two_binds_sharing_a_scan(conn) -> None:
+    """At revision 0003: binds 1 and 2 both linked to scan 2 (and each to one more)."""
+    import uuid
+    from datetime import UTC, datetime
+
+    now = datetime(2026, 1, 5, 9, tzinfo=UTC)
+    _insert(conn, "users", {"id": 1, "name": "u", "role": "user", "created_at": now})
+    _insert(
+        conn, "devices", {"id": 1, "user_id": 1, "client_id": "d", "model": "m", "created_at": now}
+    )
+    building = {"id": 1, "name": "b", "plan_version": 1, "metadata_json": {}}
+    _insert(conn, "buildings", {**building, "created_at": now, "updated_at": now})
+    scan = {"device_id": 1, "timestamp": now, "received_at": now}
+    _insert(conn, "scans", *({"id": i, **scan} for i in (1, 2, 3)))
+    bind = {"user_id": 1, "device_id": 1, "building_id": 1, "space_name": "s"}
+    bind |= {"start_time": now, "end_time": now, "received_at": now, "status": "accepted"}
+    bind |= {"filter_details": {}, "orphaned": False}
+    _insert(conn, "binds", *({"id": b, "client_uuid": uuid.uuid4(), **bind} for b in (1, 2)))
+    features = {"n_scans": 2, "mean": {}, "counts": {}}
+    _insert(conn, "bind_features", *({"bind_id": b, **features} for b in (1, 2)))
+    links = ((1, 1), (1, 2), (2, 2), (2, 3))
+    _insert(conn, "bind_scans", *({"bind_id": b, "scan_id": s} for b, s in links))
+
+
 def test_0004_keeps_each_scan_with_its_earliest_bind(db_url: str) -> None:
     """Links made before scans had owners (the same uploads behind two binds) are
     resolved on upgrade: the earliest bind keeps the scan, the later bind loses the link
     and its stored features (recomputed on next use); then the index is unique."""
-    import uuid
-    from datetime import UTC, datetime
-
-    from sqlalchemy import JSON, Boolean, DateTime, Uuid, column, insert, select, table, text
+    from sqlalchemy import text
     from sqlalchemy.exc import IntegrityError
 
-    def rows(name: str, *records: dict) -> None:
-        types = {"client_uuid": Uuid(), "filter_details": JSON(), "mean": JSON(), "counts": JSON()}
-        types |= {"metadata_json": JSON(), "orphaned": Boolean()}
-        cols = [
-            column(k, types.get(k, DateTime(timezone=True) if isinstance(v, datetime) else None))
-            for k, v in records[0].items()
-        ]
-        c.execute(insert(table(name, *cols)), list(records))
-
-    now = datetime(2026, 1, 5, 9, tzinfo=UTC)
     engine = make_engine(db_url)
     try:
         migrate(engine, "0003")
         with engine.begin() as c:
-            rows("users", {"id": 1, "name": "u", "role": "user", "created_at": now})
-            rows(
-                "devices",
-                {"id": 1, "user_id": 1, "client_id": "d", "model": "m", "created_at": now},
-            )
-            rows(
-                "buildings",
-                {
-                    "id": 1,
-                    "name": "b",
-                    "plan_version": 1,
-                    "metadata_json": {},
-                    "created_at": now,
-                    "updated_at": now,
-                },
-            )
-            rows(
-                "scans",
-                *(
-                    {"id": i, "device_id": 1, "timestamp": now, "received_at": now}
-                    for i in (1, 2, 3)
-                ),
-            )
-            rows(
-                "binds",
-                *(
-                    {
-                        "id": b,
-                        "client_uuid": uuid.uuid4(),
-                        "user_id": 1,
-                        "device_id": 1,
-                        "building_id": 1,
-                        "space_name": "s",
-                        "start_time": now,
-                        "end_time": now,
-                        "received_at": now,
-                        "status": "accepted",
-                        "filter_details": {},
-                        "orphaned": False,
-                    }
-                    for b in (1, 2)
-                ),
-            )
-            rows(
-                "bind_features",
-                *({"bind_id": b, "n_scans": 2, "mean": {}, "counts": {}} for b in (1, 2)),
-            )
-            rows(
-                "bind_scans",
-                *({"bind_id": b, "scan_id": s} for b, s in ((1, 1), (1, 2), (2, 2), (2, 3))),
-            )
+            _two_binds_sharing_a_scan(c)
         migrate(engine)
         with engine.begin() as c:
             links = c.execute(text("SELECT bind_id, scan_id FROM bind_scans ORDER BY scan_id"))
             assert [tuple(r) for r in links] == [(1, 1), (1, 2), (2, 3)]
-            assert list(
-                c.scalars(select(column("bind_id")).select_from(table("bind_features")))
-            ) == [1]
+            assert list(c.scalars(text("SELECT bind_id FROM bind_features"))) == [1]
         with pytest.raises(IntegrityError), engine.begin() as c:
-            rows("bind_scans", {"bind_id": 1, "scan_id": 3})
+            _insert(c, "bind_scans", {"bind_id": 1, "scan_id": 3})
     finally:
         engine.dispose()

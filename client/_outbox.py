@@ -1,0 +1,150 @@
+"""The device's outbox: binds and scan batches waiting for the server, on disk.
+
+One SQLite file (standard library ``sqlite3``, ``synchronous=FULL``: a write is on disk
+when :meth:`Outbox.put` returns) in the device's cache directory holds, in the order they
+were made, the requests not yet acknowledged by the server: each the exact JSON body to
+send, ids included (the bind's UUID, every scan's UUID), so sending it again is a replay
+on the server, never a second copy. An entry leaves the outbox only after a 2xx for it
+(a replay's too); an entry the server refuses for good (a 4xx other than 401/403/429)
+stays, marked ``failed`` with the server's reason, until discarded.
+
+Delivery is at least once (an entry is sent again until acknowledged; the process may die
+between the server's commit and the local delete) and the server stores each id once: the
+two together store every bind and scan exactly once.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+import time
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+#: What an entry holds: a bind, or a batch of scans.
+EntryKind = Literal["bind", "scans"]
+
+
+@dataclass(frozen=True, slots=True)
+class OutboxEntry:
+    """One request waiting in the outbox."""
+
+    seq: int  #: its place in the order things were made
+    kind: EntryKind
+    key: uuid.UUID  #: the bind's UUID, or the batch's (the outbox's own)
+    body: dict[str, object]  #: the JSON to send, ids included
+    created: float
+    attempts: int
+    state: Literal["queued", "failed"]
+    error: str | None
+
+
+class Outbox:
+    """Durable FIFO of requests for the server (see the module doc).
+
+    Parameters
+    ----------
+    directory : str or Path
+        Where ``oil-outbox.sqlite3`` lives (created if missing).
+    """
+
+    def __init__(self, directory: str | Path) -> None:
+        self.directory = Path(directory)
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self.path = self.directory / "oil-outbox.sqlite3"
+        self._lock = threading.Lock()
+        self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
+        self._db.execute("PRAGMA journal_mode=WAL")
+        self._db.execute("PRAGMA synchronous=FULL")
+        self._db.execute(
+            "CREATE TABLE IF NOT EXISTS outbox ("
+            " seq INTEGER PRIMARY KEY AUTOINCREMENT, kind TEXT NOT NULL,"
+            " key TEXT NOT NULL UNIQUE, body TEXT NOT NULL, created REAL NOT NULL,"
+            " attempts INTEGER NOT NULL DEFAULT 0, state TEXT NOT NULL DEFAULT 'queued',"
+            " error TEXT)"
+        )
+
+    def close(self) -> None:
+        with self._lock:
+            self._db.close()
+
+    def put(self, kind: EntryKind, key: uuid.UUID, body: dict[str, object]) -> OutboxEntry:
+        """Append a request (durable on return). The same ``key`` again is a no-op."""
+        now = time.time()
+        with self._lock:
+            self._db.execute(
+                "INSERT OR IGNORE INTO outbox (kind, key, body, created) VALUES (?, ?, ?, ?)",
+                (kind, str(key), json.dumps(body, separators=(",", ":")), now),
+            )
+        entry = self.get(key)
+        assert entry is not None
+        return entry
+
+    def get(self, key: uuid.UUID) -> OutboxEntry | None:
+        with self._lock:
+            row = self._db.execute(
+                "SELECT seq, kind, key, body, created, attempts, state, error FROM outbox"
+                " WHERE key=?",
+                (str(key),),
+            ).fetchone()
+        return None if row is None else _entry(row)
+
+    def entries(self, state: Literal["queued", "failed"] | None = None) -> list[OutboxEntry]:
+        """The entries (of one state), oldest first."""
+        q = "SELECT seq, kind, key, body, created, attempts, state, error FROM outbox"
+        args: tuple[str, ...] = ()
+        if state is not None:
+            q, args = q + " WHERE state=?", (state,)
+        with self._lock:
+            rows = self._db.execute(q + " ORDER BY seq", args).fetchall()
+        return [_entry(r) for r in rows]
+
+    def queued(self) -> int:
+        """How many entries wait for delivery (one indexed count, no write)."""
+        with self._lock:
+            row = self._db.execute("SELECT count(*) FROM outbox WHERE state='queued'").fetchone()
+        return int(row[0])
+
+    def attempted(self, key: uuid.UUID, error: str) -> None:
+        """One more attempt without an answer (stays queued)."""
+        with self._lock:
+            self._db.execute(
+                "UPDATE outbox SET attempts=attempts+1, error=? WHERE key=?", (error, str(key))
+            )
+
+    def failed(self, key: uuid.UUID, error: str) -> None:
+        """The server refused it for good: kept, marked failed, no longer sent."""
+        with self._lock:
+            self._db.execute(
+                "UPDATE outbox SET attempts=attempts+1, state='failed', error=? WHERE key=?",
+                (error, str(key)),
+            )
+
+    def done(self, key: uuid.UUID) -> None:
+        """The server acknowledged it: gone."""
+        with self._lock:
+            self._db.execute("DELETE FROM outbox WHERE key=?", (str(key),))
+
+    def discard_failed(self) -> int:
+        """Drop the failed entries; how many."""
+        with self._lock:
+            cur = self._db.execute("DELETE FROM outbox WHERE state='failed'")
+        return int(cur.rowcount)
+
+
+def _entry(row: tuple[int, str, str, str, float, int, str, str | None]) -> OutboxEntry:
+    seq, kind, key, body, created, attempts, state, error = row
+    assert kind in ("bind", "scans") and state in ("queued", "failed")
+    return OutboxEntry(
+        int(seq),
+        "bind" if kind == "bind" else "scans",
+        uuid.UUID(key),
+        json.loads(body),
+        float(created),
+        int(attempts),
+        "queued" if state == "queued" else "failed",
+        error,
+    )

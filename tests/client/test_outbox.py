@@ -1,0 +1,166 @@
+"""The device's outbox: binds and scans made offline are kept on disk, in order, and
+delivered exactly once — by ``flush()``, after the next successful call, after a restart
+of the app, after a lost response."""
+
+from __future__ import annotations
+
+import uuid
+from datetime import UTC, datetime, timedelta
+
+import httpx
+import pytest
+from sqlalchemy import func, select
+
+from client import NoResponseError, OilClient, OilDevice, Outbox, Reading, Scan
+from server.models import BindRow, BindScanRow, ScanRow
+
+T0 = datetime(2026, 1, 5, 9, 0, tzinfo=UTC)
+
+
+def _scans(n: int = 3, start: datetime = T0) -> list[Scan]:
+    return [
+        Scan(
+            start + timedelta(seconds=5 * i),
+            (Reading("00:11:22:33:44:55", -55.0 - i), Reading("00:11:22:33:44:66", -70.0)),
+        )
+        for i in range(n)
+    ]
+
+
+def _count(app, model) -> int:
+    with app.state.sessionmaker() as s:
+        return int(s.scalar(select(func.count()).select_from(model)))
+
+
+class Switch(httpx.BaseTransport):
+    """The real app behind a network that is up or down; ``lose`` responses are lost
+    after the server handled the request."""
+
+    def __init__(self, inner: httpx.BaseTransport) -> None:
+        self.inner, self.up, self.lose = inner, True, 0
+        self.paths: list[str] = []
+
+    def handle_request(self, request: httpx.Request) -> httpx.Response:
+        if not self.up:
+            raise httpx.ConnectError("network is down", request=request)
+        self.paths.append(request.url.path)
+        r = self.inner.handle_request(request)
+        if self.lose:
+            self.lose -= 1
+            r.read()
+            raise httpx.ReadError("connection reset", request=request)
+        return r
+
+
+@pytest.fixture
+def net(app_client, oil_client, admin_token, tiny_building) -> Switch:
+    from oil.floorplan.geojson import dump_geojson
+
+    oil_client(admin_token).import_floorplan("tiny", dump_geojson(tiny_building))
+    return Switch(app_client._transport)
+
+
+def _device(net: Switch, token: str, directory, **kwargs) -> OilDevice:
+    c = OilClient(
+        base_url="http://testserver",
+        token=token,
+        transport=net,
+        device_id="phone-1",
+        retry_horizon=0,
+    )
+    return OilDevice(c, cache=directory, **kwargs)
+
+
+def test_offline_writes_wait_on_disk_and_arrive_once_after_a_restart(
+    net, user_token, tmp_path, app
+):
+    net.up = False
+    device = _device(net, user_token, tmp_path)
+    batch = device.upload_scans(_scans(4))
+    over = device.submit_bind("1-A", T0, T0 + timedelta(seconds=20), building="tiny")
+    inline = device.submit_bind(
+        "1-B",
+        T0 + timedelta(minutes=5),
+        T0 + timedelta(minutes=6),
+        scans=_scans(2, T0 + timedelta(minutes=5)),
+        building="tiny",
+    )
+    assert [d.state for d in (batch, over, inline)] == ["queued"] * 3
+    assert [(d.kind, d.id) for d in device.pending()] == [
+        ("scans", batch.id),
+        ("bind", over.id),
+        ("bind", inline.id),
+    ]
+    assert len(batch.scan_ids) == 4 and len(inline.scan_ids) == 2
+    device.close()  # the app is closed (or killed): the outbox is on disk
+    assert _count(app, ScanRow) == 0
+
+    net.up = True
+    again = _device(net, user_token, tmp_path)
+    out = again.flush()
+    assert [(d.id, d.state) for d in out] == [(x.id, "delivered") for x in (batch, over, inline)]
+    assert out[1].bind is not None and out[1].bind.scan_count == 4  # the scans went first
+    assert out[0].server_ids and len(out[0].server_ids) == 4
+    assert again.pending() == [] and again.flush() == []
+    assert _count(app, ScanRow) == 6 and _count(app, BindRow) == 2
+    assert _count(app, BindScanRow) == 6
+
+
+def test_a_lost_response_is_sent_again_and_replayed(net, user_token, tmp_path, app):
+    device = _device(net, user_token, tmp_path)
+    net.lose = 1
+    d = device.submit_bind("1-C", T0, T0 + timedelta(seconds=10), scans=_scans(2), building="tiny")
+    assert d.state == "queued" and "connection reset" in (d.error or "")
+    assert _count(app, BindRow) == 1  # the server has it; the device does not know yet
+    (sent,) = device.flush()
+    assert sent.state == "delivered" and sent.bind is not None and sent.bind.replayed
+    assert _count(app, BindRow) == 1 and _count(app, ScanRow) == 2
+
+
+def test_queued_writes_go_out_after_the_next_successful_call(net, user_token, tmp_path, app):
+    device = _device(net, user_token, tmp_path)
+    net.up = False
+    assert device.upload_scans(_scans(3)).state == "queued"
+    with pytest.raises(NoResponseError):  # offline with nothing cached
+        device.coverage("tiny", "1")
+    net.up = True
+    device.coverage("tiny", "1")  # a read: then the outbox is delivered
+    assert net.paths[-1] == "/v1/scans" and device.pending() == []
+    assert _count(app, ScanRow) == 3
+
+
+def test_an_entry_refused_for_good_is_kept_aside_and_the_rest_flows(net, user_token, tmp_path, app):
+    device = _device(net, user_token, tmp_path)
+    bad = device.submit_bind(
+        "no-such-room", T0, T0 + timedelta(seconds=5), scans=_scans(1), building="tiny"
+    )
+    assert bad.state == "failed" and "no-such-room" in (bad.error or "")
+    good = device.submit_bind(
+        "1-A", T0, T0 + timedelta(seconds=5), scans=_scans(1), building="tiny"
+    )
+    assert good.state == "delivered"
+    (kept,) = device.pending()
+    assert (kept.id, kept.state) == (bad.id, "failed") and device.flush() == []
+    assert device.outbox.discard_failed() == 1 and device.pending() == []
+
+
+def test_the_outbox_is_durable_fifo_and_idempotent_on_its_keys(tmp_path):
+    box = Outbox(tmp_path)
+    keys = [uuid.uuid4() for _ in range(3)]
+    for i, k in enumerate(keys):
+        box.put("bind", k, {"n": i})
+    box.put("bind", keys[0], {"n": 99})  # the same key again: nothing new
+    box.attempted(keys[1], "timeout")
+    box.close()
+    box = Outbox(tmp_path)
+    got = box.entries()
+    assert [(e.key, e.body, e.attempts) for e in got] == [
+        (keys[0], {"n": 0}, 0),
+        (keys[1], {"n": 1}, 1),
+        (keys[2], {"n": 2}, 0),
+    ]
+    assert box._db.execute("PRAGMA synchronous").fetchone()[0] == 2  # FULL
+    box.done(keys[0])
+    box.failed(keys[1], "422")
+    assert box.queued() == 1 and [e.key for e in box.entries("failed")] == [keys[1]]
+    box.close()
