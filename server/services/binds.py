@@ -166,8 +166,11 @@ def _link_scans(
     """
     scans = request.scans
     if scans is not None:
-        scan_ids = put_scans(session, device=device, scans=scans).ids
-        taken = bound_scans(session, scan_ids=scan_ids)
+        stored = put_scans(session, device=device, scans=scans)
+        scan_ids = stored.ids
+        # Only scans stored before (named by id) can belong to another bind already.
+        known = [sid for sid, new in zip(scan_ids, stored.created, strict=True) if not new]
+        taken = bound_scans(session, scan_ids=known) if known else set()
         if taken:
             i = next(i for i, sid in enumerate(scan_ids) if sid in taken)
             raise Conflict(

@@ -70,7 +70,7 @@ def test_a_bind_survives_a_server_restart(imported, app_client, user_token, app,
     is stored once."""
     clock = VirtualTime(monkeypatch)
     net = Outage(app_client._transport, clock, until=3.0)
-    c = OilClient(base_url="http://testserver", token=user_token, transport=net, seed=1)
+    c = OilClient(base_url="http://testserver", token=user_token, transport=net)
     bind = c.submit_bind("1-A", T0, T0 + timedelta(seconds=10), scans=_scans(), building="tiny")
     assert not bind.replayed and bind.scan_count == 3
     assert net.calls == len(clock.sleeps) + 1 and 3.0 <= sum(clock.sleeps) < 30.0
