@@ -233,7 +233,7 @@ class OilDevice:
             space, start, end, scans=scans, bind_id=bind_id, building=building
         )
         self.outbox.put("bind", bid, body)
-        return self._sent(bid)
+        return self._sent("bind", bid)
 
     def upload_scans(
         self, scans: Iterable[ScanLike], *, scan_ids: Sequence[uuid.UUID | str] | None = None
@@ -243,7 +243,7 @@ class OilDevice:
         body, _ = self.client._scans_body(scans, scan_ids)
         key = uuid.uuid4()
         self.outbox.put("scans", key, body)
-        return self._sent(key)
+        return self._sent("scans", key)
 
     def flush(self, *, horizon: float | None = None) -> list[Delivery]:
         """Send the queued entries, oldest first, until one gets no answer (it and the
@@ -279,13 +279,13 @@ class OilDevice:
             self.outbox.failed(entry.key, str(exc))
             return _delivery(entry, "failed", error=str(exc))
 
-    def _sent(self, key: uuid.UUID) -> Delivery:
+    def _sent(self, kind: EntryKind, key: uuid.UUID) -> Delivery:
         for d in self.flush():
             if d.id == key:
                 return d
         entry = self.outbox.get(key)
         if entry is None:  # delivered by a flush of another thread
-            return Delivery("bind", key, "delivered")
+            return Delivery(kind, key, "delivered")
         return _delivery(entry, entry.state, error=entry.error)
 
     def _online(self) -> None:

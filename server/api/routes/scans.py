@@ -27,7 +27,10 @@ def to_scan_data(scans: list[ScanIn]) -> list[ScanData]:
     "",
     status_code=status.HTTP_201_CREATED,
     response_model=ScanBatchOut,
-    responses={201: {"description": "stored (scans whose id was stored already: replayed)"}},
+    responses={
+        201: {"description": "stored (scans whose id was stored already: replayed)"},
+        409: {"description": "a scan id already used for another scan or by another device"},
+    },
 )
 async def upload_scans(
     request: Request, body: ScanBatchIn, credentials: BearerCredentials, response: Response
