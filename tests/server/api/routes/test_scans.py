@@ -226,3 +226,27 @@ def test_a_lost_scan_race_is_caught_by_the_unique_index(
     assert r.status_code == 201 and r.headers["Idempotent-Replayed"] == "true", r.text
     assert r.json()["scan_ids"] == first.json()["scan_ids"] and calls["n"] == 2
     assert _rows(app) == 3 and _rows(app, ReadingRow) == 9
+
+
+def test_identical_batches_through_two_workers_store_each_scan_once(
+    app_client, user_token, auth, make_scan, app, settings
+):
+    """Two apps on one database (as two worker processes: their own engines, pools and,
+    on SQLite, their own handles on the writer file lock) take the same batch at once."""
+    from fastapi.testclient import TestClient
+
+    from server.main import create_app
+
+    other = create_app(settings)
+    scans = _with_ids([make_scan(T0 + timedelta(seconds=i), n=2) for i in range(4)])
+    try:
+        with TestClient(other, raise_server_exceptions=False) as second:
+            clients = [app_client, second] * 3
+            with ThreadPoolExecutor(max_workers=6) as pool:
+                rs = list(pool.map(lambda c: _post(c, user_token, auth, scans), clients))
+    finally:
+        other.state.engine.dispose()
+    assert {r.status_code for r in rs} == {201}, [r.text for r in rs]
+    assert len({tuple(r.json()["scan_ids"]) for r in rs}) == 1
+    assert sorted(r.headers["Idempotent-Replayed"] for r in rs) == ["false"] + ["true"] * 5
+    assert _rows(app) == 4 and _rows(app, ReadingRow) == 8
