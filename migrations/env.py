@@ -36,6 +36,12 @@ def run_migrations_offline() -> None:
         context.run_migrations()
 
 
+def _sqlite_foreign_keys(connection, *, on: bool) -> None:
+    """Switch SQLite's foreign-key enforcement on this connection, outside a transaction."""
+    raw = connection.connection.driver_connection
+    raw.execute(f"PRAGMA foreign_keys={'ON' if on else 'OFF'}")
+
+
 def run_migrations_online() -> None:
     engine = config.attributes.get("engine")
     owned = engine is None
@@ -47,6 +53,12 @@ def run_migrations_online() -> None:
             if is_pg:
                 connection.execute(text("SELECT pg_advisory_lock(:k)"), {"k": _LOCK_KEY})
                 connection.commit()
+            if not is_pg:
+                # Batch mode rebuilds SQLite tables (copy, drop, rename): with foreign keys
+                # on, the drop would cascade and delete the rows that reference them
+                # (bind_scans of binds, binds of devices). The pragma is a no-op inside a
+                # transaction, so it is set on the raw connection before the migration's.
+                _sqlite_foreign_keys(connection, on=False)
             try:
                 context.configure(
                     connection=connection,
@@ -60,6 +72,8 @@ def run_migrations_online() -> None:
                 if is_pg:
                     connection.execute(text("SELECT pg_advisory_unlock(:k)"), {"k": _LOCK_KEY})
                     connection.commit()
+                else:
+                    _sqlite_foreign_keys(connection, on=True)
     finally:
         if owned:
             engine.dispose()
