@@ -37,9 +37,16 @@ def run_migrations_offline() -> None:
 
 
 def _sqlite_foreign_keys(connection, *, on: bool) -> None:
-    """Switch SQLite's foreign-key enforcement on this connection, outside a transaction."""
+    """Switch SQLite's foreign-key enforcement on this connection, outside a transaction
+    (inside one the pragma is silently ignored). Switching back on, a connection that
+    cannot be switched is discarded, so the pool never hands out one without foreign keys
+    (ON DELETE SET NULL / CASCADE would silently not run)."""
+    if connection.in_transaction():
+        connection.commit()
     raw = connection.connection.driver_connection
     raw.execute(f"PRAGMA foreign_keys={'ON' if on else 'OFF'}")
+    if on and raw.execute("PRAGMA foreign_keys").fetchone()[0] != 1:
+        connection.invalidate()
 
 
 def run_migrations_online() -> None:
