@@ -1,7 +1,8 @@
 """``oil admin reclassify``: re-run the erroneous-bind filter over a building.
 
-Acts directly on the database (like ``oil admin create-token``): Algorithm 2 over every
-space of the building with binds, then its fingerprints and Voronoi coverage rebuilt, in
+Acts directly on the database (like ``oil admin create-token``): the configured filter
+(``contrast`` unless ``OIL_FILTER_METHOD`` or ``--method`` says ``thesis``, Algorithm 2)
+over every space of the building with binds, then its fingerprints and Voronoi coverage rebuilt, in
 one transaction (the same as ``POST /v1/admin/buildings/{b}/reclassify``).
 """
 
@@ -13,6 +14,10 @@ from pathlib import Path
 import click
 
 from cli.serve import migrate_or_fail, settings_for
+
+#: The server's default filter method (``OrganicSettings.method``; the server is imported
+#: only when the command runs, and a test holds the two equal).
+DEFAULT_METHOD = "contrast"
 
 
 @click.command("reclassify")
@@ -26,7 +31,10 @@ from cli.serve import migrate_or_fail, settings_for
     "--method",
     type=click.Choice(["thesis", "contrast"]),
     default=None,
-    help="Filter method (default: $OIL_FILTER_METHOD, else thesis = Algorithm 2).",
+    help=(
+        "Filter method (default: $OIL_FILTER_METHOD, else "
+        f"{DEFAULT_METHOD}; thesis = Algorithm 2 as written)."
+    ),
 )
 @click.option(
     "--d-star",

@@ -16,6 +16,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.middleware.gzip import GZipMiddleware
 
 from server.api.main import api_router
+from server.api.responses import install_openapi
 from server.db import is_sqlite, make_engine, make_sessionmaker, migrate
 from server.middleware import BodySizeLimitMiddleware, RejectNulMiddleware
 from server.organic.pipeline import BindPipeline
@@ -76,6 +77,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.read_engine = read_engine
     app.state.read_sessionmaker = make_sessionmaker(read_engine)
     install_problem_handlers(app)
+    install_openapi(app)  # every error response documented as a Problem
     app.add_middleware(BodySizeLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(RejectNulMiddleware)
     app.add_middleware(GZipMiddleware, minimum_size=1024)  # fingerprints, routes travel gzipped

@@ -17,15 +17,17 @@ problem (and are a bug: the fuzz test looks for them).
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from sqlalchemy.exc import DataError, OperationalError
+from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from server.auth import authenticate
 from server.errors import Conflict, DomainError, InvalidInput, NotFound
 
 PROBLEM_JSON = "application/problem+json"
@@ -120,8 +122,36 @@ def field_path(loc: Sequence[Any]) -> str:
     return ".".join(str(p) for p in loc)
 
 
+def _unreadable_body(exc: StarletteHTTPException) -> tuple[str, str] | None:
+    """(detail, code) when ``exc`` is FastAPI's 400 for a body ``json.loads`` cannot read
+    (not UTF-8, a number too long to convert): a 422 naming ``body``, as for any other
+    malformed JSON."""
+    cause = exc.__cause__
+    if exc.status_code != 400 or cause is None:
+        return None
+    if isinstance(cause, UnicodeDecodeError):
+        return f"the body is not valid UTF-8 (byte {cause.start}: {cause.reason})", "invalid-utf8"
+    if isinstance(cause, ValueError | RecursionError):
+        return f"the body is not readable JSON: {str(cause).split(';')[0]}", "json_invalid"
+    return None
+
+
 async def _http_exception_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, StarletteHTTPException)
+    unreadable = _unreadable_body(exc)
+    if unreadable is not None:
+        if (denied := await _bad_token(request)) is not None:
+            return denied
+        detail, code = unreadable
+        return problem_response(
+            422,
+            detail=detail,
+            instance=request.url.path,
+            field="body",
+            errors=[{"field": "body", "message": detail, "code": code}],
+        )
+    if exc.status_code == 415 and (denied := await _bad_token(request)) is not None:
+        return denied
     if isinstance(exc, Problem):
         return problem_response(
             exc.status_code,
@@ -168,18 +198,70 @@ async def _domain_handler(request: Request, exc: Exception) -> JSONResponse:
     )
 
 
+_CHALLENGE = {"WWW-Authenticate": 'Bearer realm="oil"'}
+
+
+async def _bad_token(request: Request) -> JSONResponse | None:
+    """A 401 when the request carries a bearer token that is unknown or revoked.
+
+    Authentication comes before validation: endpoints that look their token up late
+    (binds and scans, in their one worker-thread hop) would otherwise answer a request
+    with a wrong token and a bad body with the body's 422. Runs only on the error path.
+    """
+    raw = request.headers.get("authorization", "")
+    scheme, _, token = raw.partition(" ")
+    if scheme.lower() != "bearer" or not token.strip() or not request.url.path.startswith("/v1/"):
+        return None
+    maker = getattr(request.app.state, "read_sessionmaker", None)
+    if maker is None:
+        return None
+
+    def lookup() -> bool:
+        with maker() as session:
+            return authenticate(session, token.strip()) is not None
+
+    if await run_in_threadpool(lookup):
+        return None
+    return problem_response(
+        401,
+        detail="invalid or revoked token",
+        instance=request.url.path,
+        field="header.Authorization",
+        errors=[
+            {
+                "field": "header.Authorization",
+                "message": "invalid or revoked token",
+                "code": "unauthenticated",
+            }
+        ],
+        headers=_CHALLENGE,
+    )
+
+
+def _validation_item(err: Mapping[str, Any]) -> dict[str, Any]:
+    loc = tuple(err.get("loc", ()))
+    if err.get("type") == "json_invalid":
+        # FastAPI's loc is ("body", <character offset>): an offset, not an index.
+        at = loc[1] if len(loc) > 1 else None
+        reason = (err.get("ctx") or {}).get("error") or err.get("msg", "JSON decode error")
+        where = f" at character {at}" if at is not None else ""
+        return {
+            "field": "body",
+            "message": f"malformed JSON{where}: {reason}",
+            "code": "json_invalid",
+        }
+    return {
+        "field": field_path(loc),
+        "message": str(err.get("msg", "invalid")),
+        "code": str(err.get("type", "invalid")),
+    }
+
+
 async def _validation_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, RequestValidationError)
-    errors = []
-    for err in exc.errors():
-        loc = tuple(err.get("loc", ()))
-        errors.append(
-            {
-                "field": field_path(loc),
-                "message": str(err.get("msg", "invalid")),
-                "code": str(err.get("type", "invalid")),
-            }
-        )
+    if (denied := await _bad_token(request)) is not None:
+        return denied
+    errors = [_validation_item(err) for err in exc.errors()]
     first = errors[0] if errors else {"field": None, "message": "invalid input"}
     detail = f"{first['field']}: {first['message']}" if first["field"] else str(first["message"])
     return problem_response(

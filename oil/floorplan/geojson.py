@@ -33,6 +33,7 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from oil.floorplan.errors import FloorPlanError
+from oil.floorplan.limits import elevation_problem, level_problem
 from oil.floorplan.model import (
     Building,
     Direction,
@@ -289,10 +290,15 @@ def _floors(floors_doc: list[Any], features: list[Any]) -> tuple[Floor, ...]:
         if not isinstance(f, Mapping) or not isinstance(f.get("name"), str):
             raise _bad(f"oil:floors[{k}] needs a name", f"oil:floors[{k}].name")
         lvl = _opt_int(f.get("level", k), f"oil:floors[{k}].level", None)
-        info[f["name"]] = (
-            k if lvl is None else lvl,
-            _float(f.get("elevation", 0.0), f"oil:floors[{k}].elevation"),
-        )
+        lvl = k if lvl is None else lvl
+        elevation = _float(f.get("elevation", 0.0), f"oil:floors[{k}].elevation")
+        for key, problem in (
+            ("level", level_problem(lvl)),
+            ("elevation", elevation_problem(elevation)),
+        ):
+            if problem:
+                raise _bad(f"oil:floors[{k}].{key}: {problem}", f"oil:floors[{k}].{key}")
+        info[f["name"]] = (lvl, elevation)
         order.append(f["name"])
     spaces: dict[str, list[Space]] = {n: [] for n in order}
     portals: dict[str, list[Portal]] = {n: [] for n in order}

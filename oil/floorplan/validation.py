@@ -19,8 +19,9 @@ get wrong (thesis §7.1 conventions). Every change is reported as a :class:`Vali
   a triangle referencing invalid indices.
 
 Unrecoverable input raises :class:`~oil.floorplan.errors.FloorPlanError` naming the space:
-duplicate space names, non-finite coordinates, a polygon with fewer than three distinct points,
-a self-intersecting polygon that cannot be repaired, a space with neither polygon nor centroid.
+a name, type code, level or elevation outside :mod:`oil.floorplan.limits`, duplicate space
+names, non-finite coordinates, a polygon with fewer than three distinct points, a
+self-intersecting polygon that cannot be repaired, a space with neither polygon nor centroid.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ import shapely
 from shapely.geometry import Polygon
 
 from oil.floorplan.errors import FloorPlanError
+from oil.floorplan.limits import elevation_problem, level_problem, name_problem, type_code_problem
 from oil.floorplan.model import Building, Direction, Floor, Portal, PortalKind, Space
 
 Severity = Literal["repaired", "warning", "error"]
@@ -160,6 +162,16 @@ def _dedupe_ring(pts: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray, n
     return pts[keep], new_idx, edge_map
 
 
+def exceeds(distance: float, tolerance: float) -> bool:
+    """Whether ``distance`` is beyond ``tolerance`` at the millimetre the report prints
+    (``0.5004 m`` is ``0.500 m``: within a 0.5 m tolerance, not a warning).
+
+    >>> exceeds(0.5004, 0.5), exceeds(0.5006, 0.5), exceeds(0.2, 0.5)
+    (False, True, False)
+    """
+    return round(distance, 3) > tolerance
+
+
 def _portal_key(p: Portal) -> tuple:
     return (
         p.source,
@@ -200,6 +212,9 @@ class _Repairer:
     # -- spaces ------------------------------------------------------------------------------
 
     def check_names(self) -> None:
+        """Names, type codes, levels and elevations within :mod:`oil.floorplan.limits`;
+        space and floor names unique."""
+        self.check_limits()
         seen: set[str] = set()
         for f in self.b.floors:
             for s in f.spaces:
@@ -217,6 +232,38 @@ class _Repairer:
             raise FloorPlanError(
                 f"duplicate floor name {dup!r}", code="duplicate-floor", field="floor.name"
             )
+
+    def check_limits(self) -> None:
+        problem = name_problem(self.b.name, "building") if self.b.name else None
+        if problem:
+            raise FloorPlanError(problem, code="invalid-name", field="building.name")
+        for k, f in enumerate(self.b.floors):
+            where = f"floors.{k}"
+            for field, problem in (
+                ("name", name_problem(f.name, "floor")),
+                ("level", level_problem(f.level)),
+                ("elevation", elevation_problem(f.elevation)),
+            ):
+                if problem:
+                    raise FloorPlanError(
+                        f"floor {f.name!r}: {problem}" if field != "name" else problem,
+                        code="invalid-name" if field == "name" else f"invalid-{field}",
+                        field=f"{where}.{field}",
+                    )
+            for i, s in enumerate(f.spaces):
+                problem = name_problem(s.name, "space")
+                if problem:
+                    raise FloorPlanError(
+                        problem, code="invalid-name", field=f"{where}.spaces.{i}.name"
+                    )
+                problem = type_code_problem(s.type_code)
+                if problem:
+                    raise FloorPlanError(
+                        problem,
+                        code="invalid-type-code",
+                        space=s.name,
+                        field=f"{where}.spaces.{i}.type_code",
+                    )
 
     def repair_space(self, s: Space) -> Space:
         self.old_spaces[s.name] = s
@@ -760,7 +807,7 @@ class _Repairer:
                 np.linalg.norm(th[:, ::-1] - mine, axis=2).max(axis=1),
             )
             best = float(d.min())
-            if best > tol + 1e-9:
+            if exceeds(best, tol):
                 self.add(
                     "warning",
                     "partner-position-mismatch",
@@ -801,7 +848,8 @@ class _Repairer:
         d = shapely.distance(shapely.points(np.vstack(pts)), np.array(bounds, dtype=object))
         worst = np.zeros(len(portals))
         np.maximum.at(worst, np.asarray(owner), d)
-        for k in np.flatnonzero(worst > self.o.partner_tolerance + 1e-9).tolist():
+        beyond = [exceeds(float(w), self.o.partner_tolerance) for w in worst]
+        for k in np.flatnonzero(beyond).tolist():
             p = portals[k]
             self.add(
                 "warning",

@@ -6,10 +6,11 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Annotated
 
-from fastapi import Depends, Request
+from fastapi import Depends, Path, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
+from oil.floorplan.limits import MAX_NAME_LENGTH
 from server.auth import authenticate
 from server.models import Role, UserRow
 from server.organic.pipeline import BindPipeline
@@ -143,3 +144,19 @@ async def require_json(request: Request) -> None:  # (no I/O: no thread hop)
 
 
 JsonBody = Depends(require_json)
+
+
+#: Path parameters naming a building or a floor (the limits of oil.floorplan.limits).
+BuildingPath = Annotated[
+    str,
+    Path(
+        min_length=1,
+        max_length=MAX_NAME_LENGTH,
+        description="the building's name",
+        examples=["32"],
+    ),
+]
+FloorPath = Annotated[
+    str,
+    Path(min_length=1, max_length=MAX_NAME_LENGTH, description="the floor's name", examples=["1"]),
+]

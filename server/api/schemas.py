@@ -9,12 +9,16 @@ from typing import Annotated, Any, Literal
 from pydantic import (
     AfterValidator,
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Field,
     StringConstraints,
     ValidationInfo,
+    WithJsonSchema,
     field_validator,
 )
+
+from oil.floorplan.limits import CONTROL_CHARS, MAX_NAME_LENGTH, NAME_PATTERN
 
 MAX_SCANS_PER_REQUEST = 10_000
 MAX_READINGS_PER_SCAN = 1_000
@@ -32,14 +36,36 @@ def _to_utc(value: datetime) -> datetime:
     return out
 
 
-#: A timestamp (ISO 8601); naive ones are taken as UTC. Always returned in UTC.
-UTCTimestamp = Annotated[datetime, AfterValidator(_to_utc)]
+def _iso_text(value: object) -> object:
+    # Only ISO 8601 text: pydantic would read a bare number as Unix seconds (12345 ->
+    # 1970-01-01T03:25:45Z), which no client means (the SDK sends ISO 8601 with "Z").
+    if not isinstance(value, str | datetime):
+        raise ValueError(
+            "a timestamp must be an ISO 8601 string, e.g. 2026-01-05T09:00:00Z, "
+            f"not {type(value).__name__}"
+        )
+    if isinstance(value, str) and value.strip().lstrip("+-").replace(".", "", 1).isdigit():
+        raise ValueError("a timestamp must be an ISO 8601 string, not a number in a string")
+    return value
+
+
+#: A timestamp (ISO 8601 text); naive ones are taken as UTC. Always returned in UTC.
+UTCTimestamp = Annotated[
+    datetime,
+    BeforeValidator(_iso_text),
+    AfterValidator(_to_utc),
+    WithJsonSchema({"type": "string", "format": "date-time", "examples": ["2026-01-05T09:00:00Z"]}),
+]
 BSSID = Annotated[
     str,
     StringConstraints(pattern=r"^[0-9A-Fa-f]{2}(:[0-9A-Fa-f]{2}){5}$"),
     AfterValidator(str.lower),
 ]
-Name = Annotated[str, StringConstraints(min_length=1, max_length=200, pattern=r"^[^\x00-\x1f]+$")]
+#: A building, floor or space name as binds name it: the limits of
+#: :mod:`oil.floorplan.limits`, which every imported name satisfies.
+Name = Annotated[
+    str, StringConstraints(min_length=1, max_length=MAX_NAME_LENGTH, pattern=NAME_PATTERN)
+]
 
 
 class _In(BaseModel):
@@ -75,7 +101,9 @@ class ScanIn(_In):
 
 class DeviceIn(_In):
     client_id: Name = Field(description="the device's own stable identifier")
-    model: Annotated[str, StringConstraints(max_length=200, pattern=r"^[^\x00-\x1f]*$")] = "unknown"
+    model: Annotated[
+        str, StringConstraints(max_length=MAX_NAME_LENGTH, pattern=f"^[^{CONTROL_CHARS}]*$")
+    ] = "unknown"
 
 
 class ScanBatchIn(_In):

@@ -8,13 +8,14 @@ commits.
 from __future__ import annotations
 
 import uuid
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
 
 from sqlalchemy import bindparam, func, insert, select
-from sqlalchemy.orm import Session, make_transient_to_detached
+from sqlalchemy.orm import Session, make_transient_to_detached, object_session
 
 from oil.fingerprint.counts import Readings
 from server.errors import Conflict, InvalidInput, NotFound
@@ -24,6 +25,8 @@ from server.models import (
     BindStatus,
     BuildingRow,
     DeviceRow,
+    ReadingRow,
+    ScanRow,
     SpaceRow,
     UserRow,
     table,
@@ -125,7 +128,47 @@ def replay(existing: BindRow, *, user: UserRow, request: BindRequest) -> BindOut
             field="body.id",
             code="bind-id-reused",
         )
+    session = object_session(existing)
+    if session is not None:
+        differs = _replay_difference(session, existing, request)
+        if differs:
+            raise Conflict(
+                f"this bind id was already used for a different bind ({differs} differ)",
+                field="body.id",
+                code="bind-id-reused",
+            )
     return BindOutcome(existing, created=False)
+
+
+def _scan_key(timestamp: datetime, readings: Any) -> tuple[Any, ...]:
+    return (timestamp, tuple(sorted((b.lower(), float(r), f) for b, r, f in readings)))
+
+
+def _replay_difference(session: Session, existing: BindRow, request: BindRequest) -> str | None:
+    """What a repeat of ``existing``'s UUID changes besides space and interval: the device,
+    or (when it sends inline scans) the scans; None when it is the same bind."""
+    device = session.get(DeviceRow, existing.device_id)
+    if device is not None and device.client_id != request.client_id:
+        return "device"
+    if request.scans is None:
+        return None
+    rows = session.execute(
+        select(
+            ScanRow.id, ScanRow.timestamp, ReadingRow.bssid, ReadingRow.rssi, ReadingRow.frequency
+        )
+        .join(BindScanRow, BindScanRow.scan_id == ScanRow.id)
+        .join(ReadingRow, ReadingRow.scan_id == ScanRow.id)
+        .where(BindScanRow.bind_id == existing.id)
+    ).all()
+    stored: dict[int, tuple[datetime, list[tuple[str, float, int | None]]]] = {}
+    for sid, ts, bssid, rssi, freq in rows:
+        stored.setdefault(sid, (ts, []))[1].append((bssid, rssi, freq))
+    mine = Counter(_scan_key(ts, readings) for ts, readings in stored.values())
+    theirs = Counter(
+        _scan_key(sc.timestamp, ((r.bssid, r.rssi, r.frequency) for r in sc.readings))
+        for sc in request.scans
+    )
+    return None if mine == theirs else "scans"
 
 
 def check_bind(request: BindRequest, *, max_seconds: float) -> None:

@@ -66,7 +66,7 @@ def bind_payload(
 
 
 def import_plan(client: Any, headers: dict[str, str], name: str, building: Any) -> Any:
-    """``POST /v1/admin/buildings/{name}/floorplan`` with ``building`` as OIL GeoJSON."""
+    """``POST /v1/admin/buildings/{building}/floorplan`` with ``building`` as OIL GeoJSON."""
     from oil.floorplan.geojson import dumps_geojson
 
     return client.post(

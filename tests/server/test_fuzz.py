@@ -42,7 +42,10 @@ def api_schema(app, imported):
 def test_schema_lists_every_endpoint(app):
     schema = schemathesis.openapi.from_asgi("/openapi.json", app)
     ops = {(op.ok().method.upper(), op.ok().path) for op in schema.get_all_operations()}
-    assert ("POST", "/v1/binds") in ops and ("POST", "/v1/admin/buildings/{name}/floorplan") in ops
+    assert ("POST", "/v1/binds") in ops and (
+        "POST",
+        "/v1/admin/buildings/{building}/floorplan",
+    ) in ops
     mine = {
         ("GET", "/healthz"),
         ("POST", "/v1/scans"),

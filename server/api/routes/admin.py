@@ -1,4 +1,4 @@
-"""Admin endpoints: floor-plan import (``POST /v1/admin/buildings/{name}/floorplan``)."""
+"""Admin endpoints: floor-plan import (``POST /v1/admin/buildings/{building}/floorplan``)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,9 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Path, Query, Request
 from starlette.concurrency import run_in_threadpool
 
+from oil.floorplan.limits import MAX_NAME_LENGTH, SEGMENT_PATTERN, name_problem
 from server.api.deps import AdminUser, PipelineDep, SessionDep
+from server.api.responses import ADMIN, errors
 from server.api.schemas import ImportOut
 from server.errors import InvalidInput
 from server.organic.pipeline import BindPipeline
@@ -93,14 +95,31 @@ def _do_import(
 
 
 @router.post(
-    "/buildings/{name}/floorplan",
+    "/buildings/{building}/floorplan",
     response_model=ImportOut,
     openapi_extra=_BODY_DOC,
-    responses={415: {"description": "unsupported media type"}},
+    summary="Import a building's floor plan",
+    response_description="the import report",
+    responses=errors(
+        *ADMIN,
+        413,
+        415,
+        s415="not XML, GeoJSON or JSON (field header.Content-Type)",
+        s422="a plan that cannot be imported: `field` and `space` name the item",
+    ),
 )
 async def import_floorplan(
     request: Request,
-    name: Annotated[str, Path(min_length=1, max_length=200, pattern=r"^[^\x00-\x1f/]+$")],
+    building: Annotated[
+        str,
+        Path(
+            min_length=1,
+            max_length=MAX_NAME_LENGTH,
+            pattern=SEGMENT_PATTERN,
+            description="the building's name (created on its first import)",
+            examples=["32"],
+        ),
+    ],
     session: SessionDep,
     pipeline: PipelineDep,
     _admin: AdminUser,
@@ -120,15 +139,41 @@ async def import_floorplan(
     A re-import replaces the plan in one transaction; binds follow their space by name,
     and binds whose space disappeared are kept and listed as orphaned.
     """
+    problem = name_problem(building, "building")
+    if problem:
+        raise InvalidInput(problem, field="path.building", code="invalid-name")
     media_type = _media_type(request)
     data = await request.body()
     if not data.strip():
         raise InvalidInput("the request body is empty", field="body")
     factor = _units(units)
     overrides = parse_overrides(override)
-    fmt = format
-    if fmt == "auto" and MEDIA_TYPES[media_type] == "thesis-xml":
-        fmt = "thesis-xml"
+    fmt = _format(format, media_type, data)
     return await run_in_threadpool(
-        _do_import, session, pipeline, data, name=name, fmt=fmt, units=factor, overrides=overrides
+        _do_import,
+        session,
+        pipeline,
+        data,
+        name=building,
+        fmt=fmt,
+        units=factor,
+        overrides=overrides,
     )
+
+
+def _format(format: str, media_type: str, data: bytes) -> str:
+    """The format to parse: the asked one, else what the media type says (XML), else
+    sniffed among the JSON formats; a body that is not what its media type declares
+    (XML sent as GeoJSON) is refused, not sniffed."""
+    declared = MEDIA_TYPES[media_type]
+    if format == "auto" and declared == "thesis-xml":
+        return "thesis-xml"
+    if declared == "geojson" and format in ("auto", "geojson", "mall"):
+        head = data.lstrip(b"\xef\xbb\xbf \t\r\n")[:1]
+        if head != b"{":
+            raise InvalidInput(
+                f"the body is not a JSON object, but the Content-Type says {media_type}",
+                field="body",
+                code="invalid-json",
+            )
+    return format

@@ -17,6 +17,7 @@ from server.api.deps import (
     pipeline_of,
     writer_session,
 )
+from server.api.responses import AUTH, errors
 from server.api.routes.scans import to_scan_data
 from server.api.schemas import BindIn, BindOut
 from server.models import BindRow, BuildingRow
@@ -51,7 +52,17 @@ def bind_out(session: Session, bind: BindRow, scan_count: int | None = None) -> 
     dependencies=[JsonBody],
     status_code=status.HTTP_201_CREATED,
     response_model=BindOut,
-    responses={201: {"description": "stored (or an identical earlier request replayed)"}},
+    summary="Store an interval bind",
+    response_description="stored (or an identical earlier request replayed)",
+    responses=errors(
+        *AUTH,
+        404,
+        409,
+        413,
+        415,
+        s404="unknown building or space (field body.building or body.space)",
+        s409="the bind id was already used for another bind (field body.id)",
+    ),
 )
 async def post_bind(
     request: Request,
@@ -95,7 +106,12 @@ def _store_bind(
         return bind_out(session, outcome.bind, outcome.scan_count), outcome.created
 
 
-@router.get("/{bind_id}", response_model=BindOut)
+@router.get(
+    "/{bind_id}",
+    response_model=BindOut,
+    summary="Read a bind",
+    responses=errors(*AUTH, 404, s404="no such bind (or not yours)"),
+)
 def read_bind(bind_id: uuid.UUID, session: ReadSessionDep, user: CurrentUser) -> BindOut:
     """A bind by its client UUID (users see their own binds; admins see all)."""
     return bind_out(session, get_bind(session, client_uuid=bind_id, user=user))

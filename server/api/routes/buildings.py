@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
-from typing import Annotated
 
-from fastapi import APIRouter, Path, Response
+from fastapi import APIRouter, Response
 from fastapi.responses import JSONResponse
 
-from server.api.deps import CurrentUser, ReadSessionDep
+from server.api.deps import BuildingPath, CurrentUser, FloorPath, ReadSessionDep
+from server.api.documents import GeoFeatureCollection
+from server.api.responses import AUTH, errors
 from server.api.schemas import BuildingOut, BuildingSummary, FeatureCollection, FloorOut
+from server.models import BuildingRow
 from server.services import buildings as svc
 
 router = APIRouter(prefix="/v1/buildings", tags=["buildings"])
@@ -19,12 +22,21 @@ class GeoJSONResponse(JSONResponse):
     media_type = "application/geo+json"
 
 
-BuildingName = Annotated[str, Path(min_length=1, max_length=200)]
-FloorName = Annotated[str, Path(min_length=1, max_length=200)]
+def plan_etag(building: BuildingRow) -> str:
+    """The export's ETag: a hash of the building's id, name and plan version (names may
+    hold any character a header may not, such as ``"`` or non-Latin-1 text)."""
+    key = f"{building.id}\x00{building.name}\x00{building.plan_version}".encode()
+    return f'"plan-{hashlib.sha256(key).hexdigest()[:24]}"'
 
 
-@router.get("", response_model=list[BuildingSummary])
+@router.get(
+    "",
+    response_model=list[BuildingSummary],
+    summary="List the buildings",
+    responses=errors(*AUTH),
+)
 def list_buildings(session: ReadSessionDep, _user: CurrentUser) -> list[BuildingSummary]:
+    """Every building with its plan version and floor and space counts, by name."""
     return [
         BuildingSummary(
             name=b.name,
@@ -37,10 +49,16 @@ def list_buildings(session: ReadSessionDep, _user: CurrentUser) -> list[Building
     ]
 
 
-@router.get("/{building}", response_model=BuildingOut)
+@router.get(
+    "/{building}",
+    response_model=BuildingOut,
+    summary="Read a building",
+    responses=errors(*AUTH, 404),
+)
 def read_building(
-    building: BuildingName, session: ReadSessionDep, _user: CurrentUser
+    building: BuildingPath, session: ReadSessionDep, _user: CurrentUser
 ) -> BuildingOut:
+    """A building: plan version, source format, metadata and its floors."""
     b = svc.get_building(session, name=building)
     floors = [
         FloorOut(name=f.name, level=f.level, elevation=f.elevation, space_count=n)
@@ -58,10 +76,16 @@ def read_building(
     )
 
 
-@router.get("/{building}/floors", response_model=list[FloorOut])
+@router.get(
+    "/{building}/floors",
+    response_model=list[FloorOut],
+    summary="List a building's floors",
+    responses=errors(*AUTH, 404),
+)
 def list_floors(
-    building: BuildingName, session: ReadSessionDep, _user: CurrentUser
+    building: BuildingPath, session: ReadSessionDep, _user: CurrentUser
 ) -> list[FloorOut]:
+    """The building's floors by level: name, level, elevation (m) and space count."""
     b = svc.get_building(session, name=building)
     return [
         FloorOut(name=f.name, level=f.level, elevation=f.elevation, space_count=n)
@@ -73,9 +97,11 @@ def list_floors(
     "/{building}/floors/{floor}/spaces",
     response_model=FeatureCollection,
     response_class=GeoJSONResponse,
+    summary="A floor's spaces as GeoJSON",
+    responses=errors(*AUTH, 404),
 )
 def floor_spaces(
-    building: BuildingName, floor: FloorName, session: ReadSessionDep, _user: CurrentUser
+    building: BuildingPath, floor: FloorPath, session: ReadSessionDep, _user: CurrentUser
 ) -> FeatureCollection:
     """The floor's spaces as a GeoJSON FeatureCollection (polygons in local metres)."""
     b = svc.get_building(session, name=building)
@@ -98,10 +124,14 @@ def floor_spaces(
 
 @router.get(
     "/{building}/floorplan",
-    responses={200: {"content": {"application/geo+json": {}}}},
+    response_model=GeoFeatureCollection,
+    response_class=GeoJSONResponse,
+    summary="Export a building's floor plan",
+    response_description="the plan as OIL GeoJSON (`ETag`: a hash of building and version)",
+    responses=errors(*AUTH, 404),
 )
 def export_floorplan(
-    building: BuildingName, session: ReadSessionDep, _user: CurrentUser
+    building: BuildingPath, session: ReadSessionDep, _user: CurrentUser
 ) -> Response:
     """The stored plan as OIL's lossless GeoJSON (re-importable; local metres)."""
     from oil.floorplan.geojson import dump_geojson
@@ -113,5 +143,5 @@ def export_floorplan(
     return Response(
         json.dumps(doc).encode(),
         media_type="application/geo+json",
-        headers={"ETag": f'"{b.name}:{b.plan_version}"'},
+        headers={"ETag": plan_etag(b)},
     )

@@ -7,10 +7,12 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Path, Query, Request, Response
+from fastapi import APIRouter, Query, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 
-from server.api.deps import CurrentUser, ReadSessionDep
+from server.api.deps import BuildingPath, CurrentUser, ReadSessionDep
+from server.api.responses import AUTH, errors
+from server.api.responses import not_modified as not_modified_doc
 from server.api.routes.fingerprints import CACHE_CONTROL, etag_matches, not_modified
 from server.services import calibration as svc
 from server.services.buildings import get_building
@@ -57,15 +59,13 @@ class BuildingCalibration(BaseModel):
 @router.get(
     "/{building}/calibration",
     response_model=BuildingCalibration,
-    responses={
-        304: {"description": "not modified (If-None-Match matched the ETag)"},
-        404: {"description": "unknown building (problem+json, field path.building)"},
-    },
+    summary="Per-device-model calibration of a building",
+    responses={**not_modified_doc(), **errors(*AUTH, 404)},
 )
 def get_calibration(
     request: Request,
     response: Response,
-    building: Annotated[str, Path(min_length=1, max_length=200)],
+    building: BuildingPath,
     session: ReadSessionDep,
     _user: CurrentUser,
     slope: Annotated[

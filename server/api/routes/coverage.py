@@ -4,12 +4,15 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Any
 
-from fastapi import APIRouter, Path, Request
+from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
 
-from server.api.deps import CurrentUser, SessionDep
+from server.api.deps import BuildingPath, CurrentUser, FloorPath, SessionDep
+from server.api.documents import CoverageOut
+from server.api.responses import AUTH, errors
+from server.api.responses import not_modified as not_modified_doc
 from server.api.routes.fingerprints import CACHE_CONTROL, etag_matches, not_modified
 from server.models import OrganicFloorStateRow
 from server.services.buildings import get_building, get_floor
@@ -18,14 +21,21 @@ from server.services.coverage import coverage_document
 router = APIRouter(prefix="/v1/buildings", tags=["coverage"])
 
 
-@router.get("/{building}/floors/{floor}/coverage", responses={304: {"description": "not modified"}})
+@router.get(
+    "/{building}/floors/{floor}/coverage",
+    response_model=CoverageOut,
+    summary="A floor's Voronoi coverage",
+    responses={**not_modified_doc(), **errors(*AUTH, 404)},
+)
 def get_coverage(
     request: Request,
-    building: Annotated[str, Path(min_length=1, max_length=200)],
-    floor: Annotated[str, Path(min_length=1, max_length=200)],
+    building: BuildingPath,
+    floor: FloorPath,
     session: SessionDep,
     _user: CurrentUser,
 ) -> Any:
+    """Per bound space its Voronoi cell of unbound spaces, n(b) and r(b) (Eq. 3.1): where
+    a bind would help most. Cacheable: ``If-None-Match`` → 304."""
     b = get_building(session, name=building)
     f = get_floor(session, building=b, name=floor)
     st = session.get(OrganicFloorStateRow, f.id)

@@ -9,12 +9,17 @@ from fastapi import APIRouter, Query, Request, Response
 from fastapi.responses import JSONResponse
 
 from server.api.deps import CurrentUser, SessionDep
+from server.api.documents import FingerprintsOut, NearbyOut
+from server.api.responses import AUTH, errors
+from server.api.responses import not_modified as not_modified_doc
 from server.services import fingerprints as svc
 from server.services.buildings import get_building, get_floor
 
 router = APIRouter(prefix="/v1/fingerprints", tags=["fingerprints"])
 
 CACHE_CONTROL = "private, no-cache"  # cache, but revalidate with If-None-Match
+#: Most BSSIDs one nearby query may name (more: 422 naming query.bssid).
+MAX_NEARBY_BSSIDS = 500
 
 
 def etag_matches(request: Request, etag: str) -> bool:
@@ -32,10 +37,10 @@ def not_modified(etag: str) -> Response:
 
 @router.get(
     "",
-    responses={
-        200: {"description": "an oil.fingerprints wire document (counts encoding)"},
-        304: {"description": "not modified (If-None-Match matched the ETag)"},
-    },
+    response_model=FingerprintsOut,
+    summary="Fingerprints of a building or floor",
+    response_description="an oil.fingerprints wire document (counts encoding)",
+    responses={**not_modified_doc(), **errors(*AUTH, 404)},
 )
 def get_fingerprints(
     request: Request,
@@ -62,11 +67,23 @@ def get_fingerprints(
     return JSONResponse(doc, headers={"ETag": etag, "Cache-Control": CACHE_CONTROL})
 
 
-@router.get("/nearby")
+@router.get(
+    "/nearby",
+    response_model=NearbyOut,
+    summary="Spaces and floors that hear given access points",
+    responses=errors(*AUTH),
+)
 def nearby(
     session: SessionDep,
     _user: CurrentUser,
-    bssid: Annotated[list[str], Query(min_length=1, max_length=500)],
+    bssid: Annotated[
+        list[str],
+        Query(
+            min_length=1,
+            max_length=MAX_NEARBY_BSSIDS,
+            description=f"a BSSID heard (repeat the parameter; at most {MAX_NEARBY_BSSIDS})",
+        ),
+    ],
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
 ) -> dict[str, Any]:
     """Spaces whose fingerprints contain any of the given BSSIDs, most shared first, and

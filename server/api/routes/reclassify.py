@@ -5,25 +5,34 @@ coverage, in one transaction."""
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Any
 
-from fastapi import APIRouter, Path
+from fastapi import APIRouter
 
-from server.api.deps import AdminUser, PipelineDep, SessionDep
+from server.api.deps import AdminUser, BuildingPath, PipelineDep, SessionDep
+from server.api.documents import ReclassifyOut
+from server.api.responses import ADMIN, errors
 from server.errors import Conflict
 from server.services.buildings import get_building
 
 router = APIRouter(prefix="/v1/admin", tags=["admin"])
 
 
-@router.post("/buildings/{building}/reclassify")
+@router.post(
+    "/buildings/{building}/reclassify",
+    response_model=ReclassifyOut,
+    summary="Re-run the bind filter over a building",
+    responses=errors(*ADMIN, 404, 409, s409="derived state is switched off on this server"),
+)
 def post_reclassify(
-    building: Annotated[str, Path(min_length=1, max_length=200)],
+    building: BuildingPath,
     session: SessionDep,
     pipeline: PipelineDep,
     _admin: AdminUser,
 ) -> dict[str, Any]:
-    """Counts: spaces examined, binds, status changes, statuses, fingerprints changed."""
+    """The configured filter over every space of the building with binds, then its
+    fingerprints and coverage rebuilt, in one transaction. Counts: spaces examined,
+    binds, status changes, statuses, fingerprints changed."""
     b = get_building(session, name=building)
     if pipeline is None:
         raise Conflict("derived state is switched off on this server", code="derived-state-off")

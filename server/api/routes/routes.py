@@ -6,12 +6,16 @@ Nodes are Points and edges LineStrings, with their properties
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Any
 
-from fastapi import APIRouter, Path, Request
+from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
 
-from server.api.deps import CurrentUser, SessionDep
+from server.api.deps import BuildingPath, CurrentUser, SessionDep
+from server.api.documents import GeoFeatureCollection
+from server.api.responses import AUTH, errors
+from server.api.responses import not_modified as not_modified_doc
+from server.api.routes.buildings import GeoJSONResponse
 from server.api.routes.fingerprints import CACHE_CONTROL, etag_matches, not_modified
 from server.errors import NotFound
 from server.problems import Problem
@@ -23,15 +27,24 @@ router = APIRouter(prefix="/v1/buildings", tags=["routes"])
 
 @router.get(
     "/{building}/routes",
+    response_model=GeoFeatureCollection,
+    response_class=GeoJSONResponse,
+    summary="A building's route network",
+    response_description="nodes (Points) and edges (LineStrings) as GeoJSON, local metres",
     responses={
-        200: {"content": {"application/geo+json": {}}},
-        304: {"description": "not modified"},
-        409: {"description": "the plan could not be turned into a route network"},
+        **not_modified_doc(),
+        **errors(
+            *AUTH,
+            404,
+            409,
+            s404="unknown building, or no route network for its current plan",
+            s409="the plan could not be turned into a route network",
+        ),
     },
 )
 def get_routes(
     request: Request,
-    building: Annotated[str, Path(min_length=1, max_length=200)],
+    building: BuildingPath,
     session: SessionDep,
     _user: CurrentUser,
 ) -> Any:

@@ -6,6 +6,7 @@ from fastapi import APIRouter, Request, status
 from starlette.concurrency import run_in_threadpool
 
 from server.api.deps import BearerCredentials, JsonBody, writer_session
+from server.api.responses import AUTH, errors
 from server.api.schemas import ScanBatchIn, ScanBatchOut, ScanIn
 from server.services.scans import ReadingData, ScanData, store_scans
 
@@ -22,7 +23,14 @@ def to_scan_data(scans: list[ScanIn]) -> list[ScanData]:
     ]
 
 
-@router.post("", status_code=status.HTTP_201_CREATED, response_model=ScanBatchOut)
+@router.post(
+    "",
+    status_code=status.HTTP_201_CREATED,
+    response_model=ScanBatchOut,
+    summary="Upload a batch of scans",
+    response_description="the batch, stored",
+    responses=errors(*AUTH, 413, 415),
+)
 async def upload_scans(
     request: Request, body: ScanBatchIn, credentials: BearerCredentials
 ) -> ScanBatchOut:

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from shapely.geometry import Polygon
 
 from oil.floorplan.categories import TABLE_7_1
+from oil.floorplan.limits import MAX_ABS_ELEVATION, name_problem
 from oil.floorplan.model import (
     Building,
     Direction,
@@ -29,6 +30,9 @@ unit = st.floats(min_value=0.05, max_value=0.95, allow_nan=False)
 text = st.text(
     st.characters(codec="utf-8", exclude_categories=("Cs", "Cc", "Cn", "Co")), max_size=8
 )
+#: Elevations and building names within oil.floorplan.limits (what an import accepts).
+elevations = st.floats(-MAX_ABS_ELEVATION, MAX_ABS_ELEVATION, allow_nan=False)
+building_names = text.filter(lambda n: name_problem(n, "building") is None)
 type_codes = st.sampled_from(sorted(TABLE_7_1) + ["STOR", "WEIRD TYPE"])
 
 
@@ -116,7 +120,11 @@ def floors_of(draw: st.DrawFn, level: int, name: str, holes: bool) -> Floor:
                 )
             )
     return Floor(
-        name=name, level=level, elevation=draw(coord), spaces=tuple(spaces), portals=tuple(portals)
+        name=name,
+        level=level,
+        elevation=draw(elevations),
+        spaces=tuple(spaces),
+        portals=tuple(portals),
     )
 
 
@@ -145,7 +153,7 @@ def buildings(draw: st.DrawFn, holes: bool = False) -> Building:
             floors[k + 1].portals + (Portal(hi, lo, kind, Direction.DOWN),),
         )
     meta = draw(st.dictionaries(text, text, max_size=3))
-    return Building(name=draw(text.filter(bool)), floors=tuple(floors), metadata=meta)
+    return Building(name=draw(building_names), floors=tuple(floors), metadata=meta)
 
 
 def by_source(b: Building) -> Building:

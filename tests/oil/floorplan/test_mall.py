@@ -11,6 +11,7 @@ import pytest
 from oil.datasets import ilc_site
 from oil.floorplan.mall import MallOptions, load_mall_floor, load_mall_site
 from oil.floorplan.model import PortalKind, SpaceCategory
+from oil.floorplan.validation import validate_and_repair
 
 
 def _ll(pts):
@@ -235,3 +236,19 @@ def test_unit_inside_another_gets_an_inner_door():
         load_mall_floor(doc, floor_name="F1", level=1, width=100.0, height=100.0).building
     )
     assert "F1/xiuxiqu" not in net.unreachable_spaces(["F1/xiuxiqu", "F1/A"])
+
+
+@needs_site
+def test_real_floor_f1_has_no_within_tolerance_warnings():
+    # Partner distances of 0.5004 m were reported "0.500 m away (tolerance 0.5 m)": 32 on F1.
+    info = json.loads((site / "F1" / "floor_info.json").read_text())["map_info"]
+    res = load_mall_floor(
+        (site / "F1" / "geojson_map.json").read_bytes(),
+        floor_name="F1",
+        level=1,
+        width=info["width"],
+        height=info["height"],
+    )
+    checked = validate_and_repair(res.building)  # as oil.floorplan.io's import runs it
+    printed = [i.message for i in checked.report if "(tolerance 0.5 m)" in i.message]
+    assert not [m for m in printed if " 0.500 m " in m], printed[:3]

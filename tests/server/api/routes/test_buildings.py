@@ -74,7 +74,7 @@ def test_floorplan_export_is_lossless_and_reimportable(
     r = app_client.get("/v1/buildings/tiny/floorplan", headers=auth(user_token))
     assert r.status_code == 200
     assert r.headers["content-type"].startswith("application/geo+json")
-    assert r.headers["ETag"] == '"tiny:1"'
+    assert r.headers["ETag"].startswith('"plan-')  # a hash of id, name and plan version
     doc = r.json()
     assert doc["oil:plan_version"] == 1
     back = load_geojson(r.content).building

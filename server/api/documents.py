@@ -1,0 +1,165 @@
+"""Response models of the derived-state documents (fingerprints, nearby, coverage, route
+networks, reclassify, the floor-plan export, health).
+
+Their routes build the JSON themselves (cached, ETagged documents); these models are the
+contract the OpenAPI document states for them and that the schema-conformance fuzz test
+checks the answers against. Members not listed may be added later (``extra`` allowed).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class _Doc(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+
+class HealthOut(_Doc):
+    status: Literal["ok"] = Field(examples=["ok"])
+
+
+class SpaceFingerprint(_Doc):
+    """One space's fingerprint in the counts encoding of :mod:`oil.fingerprint.wire`."""
+
+    id: str = Field(description="the space's name")
+    version: int
+    n_scans: int
+    n_binds: int | None = None
+    position: list[float] | None = Field(description="centroid [x, y], local metres")
+    pos_sum: list[float]
+    building: str
+    floor: str | None
+    aps: dict[str, Any] = Field(description="per BSSID: the trimmed signal-strength counts")
+
+
+class FingerprintsOut(_Doc):
+    """An ``oil.fingerprints`` wire document of a building or one floor."""
+
+    model_config = ConfigDict(
+        extra="allow",
+        json_schema_extra={
+            "examples": [
+                {
+                    "format": "oil.fingerprints",
+                    "format_version": 2,
+                    "version": 7,
+                    "since": 0,
+                    "grid": {"lo": -120, "hi": 0},
+                    "encoding": "counts",
+                    "building": "32",
+                    "floor": None,
+                    "spaces": [],
+                    "removed": [],
+                }
+            ]
+        },
+    )
+
+    format: str
+    format_version: int
+    version: int = Field(description="the scope's fingerprint version")
+    since: int = Field(description="the version this delta starts after (0: a snapshot)")
+    grid: dict[str, float]
+    encoding: str
+    building: str
+    floor: str | None
+    spaces: list[SpaceFingerprint]
+    removed: list[str] = Field(description="spaces whose fingerprint was removed after since")
+
+
+class NearbySpace(_Doc):
+    building: str
+    floor: str | None
+    space: str
+    shared: int = Field(description="how many of the given BSSIDs the space's fingerprint has")
+    version: int
+    floor_version: int
+
+
+class NearbyFloor(_Doc):
+    building: str
+    floor: str | None
+    version: int = Field(description="the floor's fingerprint version")
+    spaces: int
+    max_shared: int
+
+
+class NearbyOut(_Doc):
+    """What a client should prefetch for the access points it hears (§2.3.1)."""
+
+    bssids: int = Field(description="distinct BSSIDs asked for")
+    spaces: list[NearbySpace]
+    floors: list[NearbyFloor] = Field(description="floors by most shared APs first")
+
+
+class CoverageCell(_Doc):
+    site: str = Field(description="a bound space")
+    centroid: list[float]
+    n: int = Field(description="unbound spaces in its Voronoi cell, n(b)")
+    r: float = Field(description="the cell's radius r(b), Eq. 3.1")
+    unbound: list[str] = Field(description="the cell's unbound spaces, nearest first")
+
+
+class CoverageOut(_Doc):
+    """A floor's discrete Voronoi diagram over its bound spaces (§3.1.1)."""
+
+    building: str
+    floor: str
+    version: int
+    plan_version: int
+    spaces: int
+    bound: int
+    coverage: float = Field(description="bound / spaces")
+    cells: list[CoverageCell]
+    unassigned: list[str]
+    site_of: dict[str, str | None]
+
+
+class GeoFeature(_Doc):
+    type: Literal["Feature"]
+    id: str | int | None = None
+    geometry: dict[str, Any] | None
+    properties: dict[str, Any] | None
+
+
+class GeoFeatureCollection(_Doc):
+    """A GeoJSON FeatureCollection in the building's local frame (metres)."""
+
+    type: Literal["FeatureCollection"]
+    features: list[GeoFeature]
+
+
+class ReclassifyOut(_Doc):
+    """What a re-run of the erroneous-bind filter over a building changed."""
+
+    model_config = ConfigDict(
+        extra="allow",
+        json_schema_extra={
+            "examples": [
+                {
+                    "building": "32",
+                    "spaces_examined": 12,
+                    "binds": 140,
+                    "changed": 3,
+                    "statuses": {"accepted": 131, "rejected": 9},
+                    "fingerprints_changed": 2,
+                    "fingerprint_version": 41,
+                    "coverage_floors_changed": 1,
+                    "method": "contrast",
+                }
+            ]
+        },
+    )
+
+    building: str
+    spaces_examined: int
+    binds: int
+    changed: int = Field(description="binds whose status changed")
+    statuses: dict[str, int]
+    fingerprints_changed: int
+    fingerprint_version: int | None
+    coverage_floors_changed: int
+    method: str
