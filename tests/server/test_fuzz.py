@@ -1,10 +1,12 @@
-"""Schemathesis fuzzing against the app's own OpenAPI schema: no input gives a 5xx.
+"""Schemathesis fuzzing against the app's own OpenAPI schema: the document is the contract.
 
 Every operation of the schema gets ``MAX_EXAMPLES`` generated requests (hypothesis,
 derandomised, so the run is bounded and repeatable). Requests carry an admin token
 (admins may call every endpoint) so generated bodies reach the handlers instead of
 stopping at 401; the tiny building is imported first so path parameters can name real
-buildings and floors. Error responses must be problem documents.
+buildings and floors. Every response must conform to the schema: no 5xx, a status the
+operation declares, a declared content type, a body valid against the declared schema
+(error responses: the Problem schema, as ``application/problem+json``).
 """
 
 from __future__ import annotations
@@ -13,11 +15,22 @@ import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from schemathesis.checks import (
+    content_type_conformance,
+    not_a_server_error,
+    response_schema_conformance,
+    status_code_conformance,
+)
 
 MAX_EXAMPLES = 20
+CHECKS = [
+    not_a_server_error,
+    status_code_conformance,
+    content_type_conformance,
+    response_schema_conformance,
+]
 
-
-REAL = {"building": "tiny", "name": "tiny", "floor": "1"}
+REAL = {"building": "tiny", "floor": "1"}
 
 
 def _realistic(case) -> None:
@@ -58,10 +71,11 @@ def test_schema_lists_every_endpoint(app):
     assert mine <= ops  # later issues add more; the fuzz test covers them all
 
 
-def test_no_input_gives_a_server_error(api_schema, admin_token):
+def test_every_response_conforms_to_the_schema(api_schema, admin_token):
     headers = {"Authorization": f"Bearer {admin_token}"}
     failures: list[str] = []
     seen: dict[str, int] = {}
+    observed: dict[str, set[int]] = {}
     operations = list(api_schema.get_all_operations())
     for result in operations:
         operation = result.ok()
@@ -80,16 +94,29 @@ def test_no_input_gives_a_server_error(api_schema, admin_token):
             response = case.call(headers=headers)
             key = f"{case.method} {case.path}"
             seen[key] = seen.get(key, 0) + 1
-            ctype = response.headers.get("content-type", [""])
-            ctype = ctype[0] if isinstance(ctype, list) else ctype
-            if response.status_code >= 500 or (
-                response.status_code >= 400 and not ctype.startswith("application/problem+json")
-            ):
+            observed.setdefault(key, set()).add(response.status_code)
+            try:
+                case.validate_response(response, checks=CHECKS)
+            except Exception as exc:  # a failed check: collected, reported together
                 failures.append(
                     f"{key} {case.path_parameters} {case.query} -> {response.status_code}: "
-                    f"{response.text[:300]}"
+                    f"{type(exc).__name__}: {str(exc)[:400]} | {response.text[:200]}"
                 )
 
         run()
     assert len(seen) == len(operations) and all(n >= 1 for n in seen.values()), seen
+    undeclared = _undeclared(api_schema.raw_schema, observed)
+    assert not undeclared, undeclared
     assert not failures, "\n".join(failures[:10])
+
+
+def _undeclared(doc: dict, observed: dict[str, set[int]]) -> dict[str, set[int]]:
+    """Per operation, the observed statuses its responses do not declare."""
+    out = {}
+    for key, statuses in observed.items():
+        method, path = key.split(" ", 1)
+        declared = doc["paths"][path][method.lower()]["responses"]
+        missing = {s for s in statuses if str(s) not in declared and "default" not in declared}
+        if missing:
+            out[key] = missing
+    return out
