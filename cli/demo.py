@@ -207,7 +207,9 @@ def print_summary(summary: DemoSummary, *, base_url: str, echo=click.echo) -> No
 def _start_server(app, host: str, port: int):
     import uvicorn
 
-    config = uvicorn.Config(app, host=host, port=port, log_level="warning")
+    from server.http_protocols import http_protocol
+
+    config = uvicorn.Config(app, host=host, port=port, log_level="warning", http=http_protocol())
     server = uvicorn.Server(config)
     thread = threading.Thread(target=server.run, name="oil-uvicorn", daemon=True)
     thread.start()

@@ -68,6 +68,7 @@ def serve(host: str, port: int, database_url: str | None, log_level: str) -> Non
     """Migrate the database, then serve the OIL API (docs at /docs)."""
     import uvicorn
 
+    from server.http_protocols import http_protocol
     from server.main import create_app
 
     settings = settings_for(database_url)
@@ -79,4 +80,10 @@ def serve(host: str, port: int, database_url: str | None, log_level: str) -> Non
         f"(docs at http://{host}:{port}/docs)",
         err=True,
     )
-    uvicorn.run(create_app(settings), host=host, port=port, log_level=log_level)
+    uvicorn.run(
+        create_app(settings),
+        host=host,
+        port=port,
+        log_level=log_level,
+        http=http_protocol(),  # its own 400s as problem documents
+    )
