@@ -64,7 +64,7 @@ except ImportError:  # pragma: no cover - depends on the installation
 
 if HttpToolsProtocol is not None:
 
-    class ProblemHttpToolsProtocol(HttpToolsProtocol):  # type: ignore[misc,valid-type]
+    class ProblemHttpToolsProtocol(HttpToolsProtocol):
         """uvicorn's httptools protocol; an unparseable request gets a 400 problem."""
 
         def send_400_response(self, msg: str) -> None:
