@@ -89,6 +89,23 @@ AUTH = (401,)
 ADMIN = (401, 403)
 
 
+#: Headers that come with some errors.
+ERROR_HEADERS: dict[int, dict[str, Any]] = {
+    401: {
+        "WWW-Authenticate": {
+            "description": "the auth scheme: `Bearer`",
+            "schema": {"type": "string"},
+        }
+    },
+    503: {
+        "Retry-After": {
+            "description": "seconds to wait before retrying",
+            "schema": {"type": "string"},
+        }
+    },
+}
+
+
 def errors(*statuses: int, **descriptions: str) -> dict[int | str, dict[str, Any]]:
     """``responses=`` for a route: each status described (``s409="..."`` overrides the
     default text of status 409); :func:`install_openapi` adds the Problem schema."""
@@ -96,11 +113,28 @@ def errors(*statuses: int, **descriptions: str) -> dict[int | str, dict[str, Any
     for status in sorted(set(statuses) | set(COMMON)):
         text = descriptions.get(f"s{status}", ERROR_DESCRIPTIONS.get(status, "error"))
         out[status] = {"description": text}
+        if status in ERROR_HEADERS:
+            out[status]["headers"] = ERROR_HEADERS[status]
     return out
 
 
+#: Headers of a versioned, cacheable document.
+ETAG_HEADERS = {
+    "ETag": {"description": "the document's version tag", "schema": {"type": "string"}},
+    "Cache-Control": {"description": "revalidate with If-None-Match", "schema": {"type": "string"}},
+}
+
+
 def not_modified() -> dict[int | str, dict[str, Any]]:
-    return {304: {"description": "not modified (If-None-Match matched the ETag)"}}
+    """``responses=`` of a versioned document: its 200 carries the ETag; 304 when the
+    request's ``If-None-Match`` names it."""
+    return {
+        200: {"headers": ETAG_HEADERS},
+        304: {
+            "description": "not modified (If-None-Match matched the ETag)",
+            "headers": ETAG_HEADERS,
+        },
+    }
 
 
 def _problem_content(components: dict[str, Any]) -> dict[str, Any]:

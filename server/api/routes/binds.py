@@ -54,15 +54,26 @@ def bind_out(session: Session, bind: BindRow, scan_count: int | None = None) -> 
     response_model=BindOut,
     summary="Store an interval bind",
     response_description="stored (or an identical earlier request replayed)",
-    responses=errors(
-        *AUTH,
-        404,
-        409,
-        413,
-        415,
-        s404="unknown building or space (field body.building or body.space)",
-        s409="the bind id was already used for another bind (field body.id)",
-    ),
+    responses={
+        201: {
+            "headers": {
+                "Idempotent-Replayed": {
+                    "description": "`true` when an identical earlier request is answered again",
+                    "schema": {"type": "string", "enum": ["true", "false"]},
+                },
+                "Location": {"description": "the bind's URL", "schema": {"type": "string"}},
+            }
+        },
+        **errors(
+            *AUTH,
+            404,
+            409,
+            413,
+            415,
+            s404="unknown building or space (field body.building or body.space)",
+            s409="the bind id was already used for another bind (field body.id)",
+        ),
+    },
 )
 async def post_bind(
     request: Request,

@@ -10,7 +10,7 @@ from fastapi.responses import JSONResponse
 
 from server.api.deps import BuildingPath, CurrentUser, FloorPath, ReadSessionDep
 from server.api.documents import GeoFeatureCollection
-from server.api.responses import AUTH, errors
+from server.api.responses import AUTH, ETAG_HEADERS, errors
 from server.api.schemas import BuildingOut, BuildingSummary, FeatureCollection, FloorOut
 from server.models import BuildingRow
 from server.services import buildings as svc
@@ -128,7 +128,7 @@ def floor_spaces(
     response_class=GeoJSONResponse,
     summary="Export a building's floor plan",
     response_description="the plan as OIL GeoJSON (`ETag`: a hash of building and version)",
-    responses=errors(*AUTH, 404),
+    responses={200: {"headers": {"ETag": ETAG_HEADERS["ETag"]}}, **errors(*AUTH, 404)},
 )
 def export_floorplan(
     building: BuildingPath, session: ReadSessionDep, _user: CurrentUser

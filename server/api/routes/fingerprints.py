@@ -8,6 +8,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Request, Response
 from fastapi.responses import JSONResponse
 
+from oil.floorplan.limits import MAX_NAME_LENGTH
 from server.api.deps import CurrentUser, SessionDep
 from server.api.documents import FingerprintsOut, NearbyOut
 from server.api.responses import AUTH, errors
@@ -46,8 +47,13 @@ def get_fingerprints(
     request: Request,
     session: SessionDep,
     _user: CurrentUser,
-    building: Annotated[str, Query(min_length=1, max_length=200)],
-    floor: Annotated[str | None, Query(min_length=1, max_length=200)] = None,
+    building: Annotated[
+        str, Query(min_length=1, max_length=MAX_NAME_LENGTH, description="the building's name")
+    ],
+    floor: Annotated[
+        str | None,
+        Query(min_length=1, max_length=MAX_NAME_LENGTH, description="one floor (default: all)"),
+    ] = None,
     since: Annotated[int, Query(ge=0, description="a version you hold: only later changes")] = 0,
 ) -> Any:
     """Fingerprints of a building (or one floor) in the ``oil.fingerprints`` wire form.
