@@ -30,7 +30,7 @@ def mall_like() -> Building:
             "一楼/星巴克",
             "一楼/走廊",
             PortalKind.IMPLICIT,
-            edge_index=1,
+            edge_index=0,
             min_param=0.2,
             max_param=0.8,
         ),
@@ -38,7 +38,7 @@ def mall_like() -> Building:
             "一楼/走廊",
             "一楼/星巴克",
             PortalKind.IMPLICIT,
-            edge_index=3,
+            edge_index=2,
             min_param=0.2,
             max_param=0.8,
         ),
@@ -57,7 +57,7 @@ def test_chinese_names_import_and_export_with_a_hashed_etag(app_client, admin_to
     h = auth(admin_token)
     for name in ("商场", 'mall "one"'):
         r = _post(app_client, h, name, dump_geojson(mall_like()))
-        assert r.status_code == 200, r.text
+        assert r.status_code == 200 and r.json()["report"] == [], r.text
         out = app_client.get(f"/v1/buildings/{name}/floorplan", headers=h)
         assert out.status_code == 200, out.text
         etag = out.headers["etag"]
