@@ -58,3 +58,14 @@ def test_reclassify_command(imported, post_bind, app, migrated_url, tmp_path, db
     assert st[bad] == "rejected"
     r = runner.invoke(cli, ["admin", "reclassify", "nope", "--database-url", migrated_url])
     assert r.exit_code != 0 and "unknown building" in r.output and "Traceback" not in r.output
+
+
+def test_reclassify_help_names_the_servers_default_method():
+    from cli.admin_organic import DEFAULT_METHOD
+    from server.settings import OrganicSettings
+
+    assert OrganicSettings.model_fields["method"].default == DEFAULT_METHOD == "contrast"
+    out = CliRunner().invoke(cli, ["admin", "reclassify", "--help"])
+    assert out.exit_code == 0
+    text = " ".join(out.output.split())
+    assert "else contrast" in text and "else thesis" not in text

@@ -24,13 +24,6 @@ def doc(the_app):
     return the_app.openapi()
 
 
-@pytest.fixture(scope="module")
-def app_routes(the_app):
-    from fastapi.routing import APIRoute
-
-    return [r for r in the_app.routes if isinstance(r, APIRoute) and r.include_in_schema]
-
-
 def _operations(doc):
     for path, item in doc["paths"].items():
         for method, op in item.items():
@@ -68,12 +61,15 @@ def test_every_success_response_has_a_schema(doc):
             )
 
 
-def test_summaries_are_written_not_generated(app_routes):
-    # FastAPI's own summary is the function's name title-cased ("Post Bind").
-    for route in app_routes:
-        assert route.summary, route.path
-        assert route.summary != route.name.replace("_", " ").title(), route.path
-        assert route.description, route.path
+def test_summaries_are_written_not_generated(doc):
+    # FastAPI's own summary is the function's name title-cased ("Post Bind"); the
+    # function's name is the operationId without its path and method.
+    for method, path, op in _operations(doc):
+        tail = "_" + re.sub(r"\W", "_", path).lstrip("_") + "_" + method.lower()
+        name = op["operationId"].removesuffix(tail).rstrip("_")
+        assert op.get("summary"), (method, path)
+        assert op["summary"] != name.replace("_", " ").title(), (method, path, op["summary"])
+        assert op.get("description"), (method, path)
 
 
 def test_errors_are_declared_where_they_can_happen(doc):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -15,6 +16,7 @@ from oil.floorplan.limits import MAX_NAME_LENGTH
 from oil.floorplan.model import Building, Floor, Portal, PortalKind, Space, SpaceCategory
 
 pytestmark = pytest.mark.usefixtures("no_derived_hooks")
+FIXTURES = Path(__file__).parents[3] / "oil" / "floorplan" / "fixtures"
 GEOJSON = {"Content-Type": "application/geo+json"}
 
 
@@ -147,7 +149,12 @@ def test_a_space_name_binds_accept_imports(app_client, admin_token, user_token, 
 
 @pytest.mark.parametrize("ctype", ["application/geo+json", "application/json"])
 def test_xml_sent_as_json_is_refused_not_sniffed(app_client, admin_token, auth, ctype):
-    xml = b'<?xml version="1.0"?><buildings><building name="x"/></buildings>'
+    xml = (FIXTURES / "figure_7_1.xml").read_bytes()  # a valid thesis plan
+    as_xml = {**auth(admin_token), "Content-Type": "application/xml"}
+    assert (
+        app_client.post("/v1/admin/buildings/x/floorplan", content=xml, headers=as_xml).status_code
+        == 200
+    )
     r = app_client.post(
         "/v1/admin/buildings/x/floorplan",
         content=xml,
