@@ -75,7 +75,7 @@ def test_summaries_are_written_not_generated(doc):
 def test_errors_are_declared_where_they_can_happen(doc):
     for method, path, op in _operations(doc):
         statuses = set(op["responses"])
-        if path != "/healthz":
+        if op.get("security"):  # a bearer token is needed: 401 is possible
             assert "401" in statuses, (method, path)
         if path.startswith("/v1/admin/"):
             assert "403" in statuses, (method, path)
@@ -84,6 +84,11 @@ def test_errors_are_declared_where_they_can_happen(doc):
             assert "404" in statuses or method == "POST", (method, path)
     binds = doc["paths"]["/v1/binds"]["post"]["responses"]
     assert {"201", "401", "404", "409", "413", "415", "422"} <= set(binds)
+
+
+def test_the_token_is_needed_everywhere_but_health(doc):
+    for method, path, op in _operations(doc):
+        assert bool(op.get("security")) is path.startswith("/v1/"), (method, path)
 
 
 def test_path_parameters_have_one_name(doc):
