@@ -8,7 +8,7 @@ from typing import Annotated
 from fastapi import APIRouter, Path
 
 from server.api.deps import CurrentUser, ReadSessionDep
-from server.api.responses import problems
+from server.api.responses import errors
 from server.api.web_schemas import (
     AccessPointOut,
     AccessPointSpacesOut,
@@ -34,7 +34,7 @@ BssidPath = Annotated[
     summary="The access points of a floor",
     description="Every BSSID in the floor's fingerprints: how many spaces hold it and its "
     "mean dBm over all their detections; most widespread first.",
-    responses=problems(401, 404, 422),
+    responses=errors(401, 404, 422),
 )
 def floor_access_points(
     building: BuildingName, floor: FloorName, session: ReadSessionDep, _user: CurrentUser
@@ -58,7 +58,7 @@ def floor_access_points(
     description="Exactly the spaces whose fingerprints hold the BSSID: mean dBm, "
     "detections, scans and detection rate (detections / scans). An unheard BSSID: no "
     "spaces.",
-    responses=problems(401, 404, 422),
+    responses=errors(401, 404, 422),
 )
 def access_point_spaces(
     building: BuildingName,

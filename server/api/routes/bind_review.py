@@ -17,7 +17,7 @@ from server.api.deps import (
     ReadSessionDep,
     SessionDep,
 )
-from server.api.responses import problems
+from server.api.responses import errors
 from server.api.schemas import UTCTimestamp
 from server.api.web_schemas import (
     AdminBindOut,
@@ -45,7 +45,7 @@ NameQ = Query(min_length=1, max_length=200)
     description="Binds filtered by building, floor, space, status, orphaned and start "
     "time (`since <= start < until`), newest first; `next_cursor` fetches the next page "
     "(keyset: no bind is repeated or skipped while binds arrive). Admins only.",
-    responses=problems(401, 403, 404, 422),
+    responses=errors(401, 403, 404, 422),
 )
 def list_binds(
     session: ReadSessionDep,
@@ -84,7 +84,7 @@ def list_binds(
     "binds, reclassify) never changes; `auto`: back to the filter, which decides it now. "
     "The space's fingerprint and its floor's coverage are rebuilt in the same "
     "transaction. Admins only; 409 when the server runs without derived state.",
-    responses=problems(401, 403, 404, 409, 415, 422),
+    responses=errors(401, 403, 404, 409, 415, 422),
 )
 def patch_bind(
     bind_id: Annotated[uuid.UUID, Path(description="the bind's client UUID")],
@@ -113,7 +113,7 @@ def patch_bind(
     description="Every space of the floor with its accepted, rejected and pending binds, "
     "how many are overridden, and the rejection ratio rejected / (accepted + rejected) "
     "(null when neither).",
-    responses=problems(401, 404, 422),
+    responses=errors(401, 404, 422),
 )
 def bind_stats(
     building: Annotated[str, Path(min_length=1, max_length=200)],

@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 from typing import Annotated
 
-from fastapi import APIRouter, Path, Query, Response
+from fastapi import APIRouter, Query, Response
 from fastapi.responses import JSONResponse
 
-from server.api.deps import CurrentUser, ReadSessionDep
+from server.api.deps import BuildingPath, CurrentUser, FloorPath, ReadSessionDep
+from server.api.documents import GeoFeatureCollection
+from server.api.responses import AUTH, ETAG_HEADERS, errors
 from server.api.schemas import BuildingOut, BuildingSummary, FeatureCollection, FloorOut
+from server.models import BuildingRow
 from server.services import buildings as svc
 
 router = APIRouter(prefix="/v1/buildings", tags=["buildings"])
@@ -19,12 +23,24 @@ class GeoJSONResponse(JSONResponse):
     media_type = "application/geo+json"
 
 
-BuildingName = Annotated[str, Path(min_length=1, max_length=200)]
-FloorName = Annotated[str, Path(min_length=1, max_length=200)]
+def plan_etag(building: BuildingRow, floor: str | None = None) -> str:
+    """The export's ETag: a hash of the building's id, name and plan version, and of the
+    floor for one floor's export (names may hold any character a header may not, such as
+    ``"`` or non-Latin-1 text)."""
+    key = f"{building.id}\x00{building.name}\x00{building.plan_version}".encode()
+    if floor is not None:
+        key += f"\x00{floor}".encode()
+    return f'"plan-{hashlib.sha256(key).hexdigest()[:24]}"'
 
 
-@router.get("", response_model=list[BuildingSummary])
+@router.get(
+    "",
+    response_model=list[BuildingSummary],
+    summary="List the buildings",
+    responses=errors(*AUTH),
+)
 def list_buildings(session: ReadSessionDep, _user: CurrentUser) -> list[BuildingSummary]:
+    """Every building with its plan version and floor and space counts, by name."""
     return [
         BuildingSummary(
             name=b.name,
@@ -37,10 +53,16 @@ def list_buildings(session: ReadSessionDep, _user: CurrentUser) -> list[Building
     ]
 
 
-@router.get("/{building}", response_model=BuildingOut)
+@router.get(
+    "/{building}",
+    response_model=BuildingOut,
+    summary="Read a building",
+    responses=errors(*AUTH, 404),
+)
 def read_building(
-    building: BuildingName, session: ReadSessionDep, _user: CurrentUser
+    building: BuildingPath, session: ReadSessionDep, _user: CurrentUser
 ) -> BuildingOut:
+    """A building: plan version, source format, metadata and its floors."""
     b = svc.get_building(session, name=building)
     floors = [
         FloorOut(name=f.name, level=f.level, elevation=f.elevation, space_count=n)
@@ -58,10 +80,16 @@ def read_building(
     )
 
 
-@router.get("/{building}/floors", response_model=list[FloorOut])
+@router.get(
+    "/{building}/floors",
+    response_model=list[FloorOut],
+    summary="List a building's floors",
+    responses=errors(*AUTH, 404),
+)
 def list_floors(
-    building: BuildingName, session: ReadSessionDep, _user: CurrentUser
+    building: BuildingPath, session: ReadSessionDep, _user: CurrentUser
 ) -> list[FloorOut]:
+    """The building's floors by level: name, level, elevation (m) and space count."""
     b = svc.get_building(session, name=building)
     return [
         FloorOut(name=f.name, level=f.level, elevation=f.elevation, space_count=n)
@@ -73,9 +101,11 @@ def list_floors(
     "/{building}/floors/{floor}/spaces",
     response_model=FeatureCollection,
     response_class=GeoJSONResponse,
+    summary="A floor's spaces as GeoJSON",
+    responses=errors(*AUTH, 404),
 )
 def floor_spaces(
-    building: BuildingName, floor: FloorName, session: ReadSessionDep, _user: CurrentUser
+    building: BuildingPath, floor: FloorPath, session: ReadSessionDep, _user: CurrentUser
 ) -> FeatureCollection:
     """The floor's spaces as a GeoJSON FeatureCollection (polygons in local metres)."""
     b = svc.get_building(session, name=building)
@@ -98,10 +128,14 @@ def floor_spaces(
 
 @router.get(
     "/{building}/floorplan",
-    responses={200: {"content": {"application/geo+json": {}}}},
+    response_model=GeoFeatureCollection,
+    response_class=GeoJSONResponse,
+    summary="Export a building's floor plan",
+    response_description="the plan as OIL GeoJSON (`ETag`: a hash of building and version)",
+    responses={200: {"headers": {"ETag": ETAG_HEADERS["ETag"]}}, **errors(*AUTH, 404)},
 )
 def export_floorplan(
-    building: BuildingName,
+    building: BuildingPath,
     session: ReadSessionDep,
     _user: CurrentUser,
     floor: Annotated[
@@ -122,9 +156,8 @@ def export_floorplan(
         doc["features"] = [x for x in doc["features"] if x["properties"].get("floor") == f.name]
         doc["oil:floors"] = [x for x in doc["oil:floors"] if x["name"] == f.name]
     doc["oil:plan_version"] = b.plan_version
-    tag = b.plan_version if floor is None else f"{b.plan_version}:{floor}"
     return Response(
         json.dumps(doc).encode(),
         media_type="application/geo+json",
-        headers={"ETag": f'"{b.name}:{tag}"'},
+        headers={"ETag": plan_etag(b, floor)},
     )

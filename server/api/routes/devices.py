@@ -10,7 +10,7 @@ from fastapi import APIRouter, Path, Query
 from fastapi.responses import JSONResponse
 
 from server.api.deps import CurrentUser, JsonBody, ReadSessionDep, SessionDep, SettingsDep
-from server.api.responses import problems
+from server.api.responses import errors
 from server.api.routes.me import device_out
 from server.api.schemas import UTCTimestamp
 from server.api.web_schemas import ConsentIn, DeletedOut, DeviceOut, TrackOut
@@ -30,7 +30,7 @@ DeviceId = Annotated[int, Path(ge=1, le=2**31 - 1, description="the server's dev
     summary="Opt a device in to (or out of) position reports",
     description="Only the device's owner. `consent: false` stops storing its reports and "
     "deletes the ones stored.",
-    responses=problems(401, 404, 415, 422),
+    responses=errors(401, 404, 415, 422),
 )
 def put_consent(
     device_id: DeviceId, body: ConsentIn, session: SessionDep, user: CurrentUser
@@ -52,7 +52,7 @@ def put_consent(
     response_model=DeletedOut,
     summary="Delete a device's positions",
     description="Every stored position of the device (its owner, or an admin).",
-    responses=problems(401, 404, 422),
+    responses=errors(401, 404, 422),
 )
 def delete_device_positions(
     device_id: DeviceId, session: SessionDep, user: CurrentUser
@@ -76,10 +76,7 @@ def delete_device_positions(
     "positions on one floor (a Point for a run of one). When the interval holds positions "
     "from the on-device trajectory matcher (`source: matched`), the track is those only; "
     "else the WiFi ones. The device's owner, or an admin.",
-    responses={
-        200: {"content": {"application/geo+json": {}}},
-        **problems(401, 404, 422),
-    },
+    responses=errors(401, 404, 422),
 )
 def get_track(
     device_id: DeviceId,

@@ -8,13 +8,19 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Request, Response
 from fastapi.responses import JSONResponse
 
+from oil.floorplan.limits import MAX_NAME_LENGTH
 from server.api.deps import CurrentUser, SessionDep
+from server.api.documents import FingerprintsOut, NearbyOut
+from server.api.responses import AUTH, errors
+from server.api.responses import not_modified as not_modified_doc
 from server.services import fingerprints as svc
 from server.services.buildings import get_building, get_floor
 
 router = APIRouter(prefix="/v1/fingerprints", tags=["fingerprints"])
 
 CACHE_CONTROL = "private, no-cache"  # cache, but revalidate with If-None-Match
+#: Most BSSIDs one nearby query may name (more: 422 naming query.bssid).
+MAX_NEARBY_BSSIDS = 500
 
 
 def etag_matches(request: Request, etag: str) -> bool:
@@ -32,17 +38,22 @@ def not_modified(etag: str) -> Response:
 
 @router.get(
     "",
-    responses={
-        200: {"description": "an oil.fingerprints wire document (counts encoding)"},
-        304: {"description": "not modified (If-None-Match matched the ETag)"},
-    },
+    response_model=FingerprintsOut,
+    summary="Fingerprints of a building or floor",
+    response_description="an oil.fingerprints wire document (counts encoding)",
+    responses={**not_modified_doc(), **errors(*AUTH, 404)},
 )
 def get_fingerprints(
     request: Request,
     session: SessionDep,
     _user: CurrentUser,
-    building: Annotated[str, Query(min_length=1, max_length=200)],
-    floor: Annotated[str | None, Query(min_length=1, max_length=200)] = None,
+    building: Annotated[
+        str, Query(min_length=1, max_length=MAX_NAME_LENGTH, description="the building's name")
+    ],
+    floor: Annotated[
+        str | None,
+        Query(min_length=1, max_length=MAX_NAME_LENGTH, description="one floor (default: all)"),
+    ] = None,
     since: Annotated[int, Query(ge=0, description="a version you hold: only later changes")] = 0,
 ) -> Any:
     """Fingerprints of a building (or one floor) in the ``oil.fingerprints`` wire form.
@@ -62,11 +73,23 @@ def get_fingerprints(
     return JSONResponse(doc, headers={"ETag": etag, "Cache-Control": CACHE_CONTROL})
 
 
-@router.get("/nearby")
+@router.get(
+    "/nearby",
+    response_model=NearbyOut,
+    summary="Spaces and floors that hear given access points",
+    responses=errors(*AUTH),
+)
 def nearby(
     session: SessionDep,
     _user: CurrentUser,
-    bssid: Annotated[list[str], Query(min_length=1, max_length=500)],
+    bssid: Annotated[
+        list[str],
+        Query(
+            min_length=1,
+            max_length=MAX_NEARBY_BSSIDS,
+            description=f"a BSSID heard (repeat the parameter; at most {MAX_NEARBY_BSSIDS})",
+        ),
+    ],
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
 ) -> dict[str, Any]:
     """Spaces whose fingerprints contain any of the given BSSIDs, most shared first, and

@@ -6,7 +6,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Response, status
 
 from server.api.deps import CurrentUser, JsonBody, ReadSessionDep, SessionDep
-from server.api.responses import problems
+from server.api.responses import errors
 from server.api.web_schemas import DeletedOut, DeviceOut, DeviceRegisterIn, MeOut
 from server.models import DeviceRow
 from server.services import positions as svc
@@ -30,7 +30,7 @@ def device_out(d: DeviceRow) -> DeviceOut:
     summary="Who the token is",
     description="The token's user (id, name, role `admin` or `user`) and their devices "
     "with each one's position-report consent.",
-    responses=problems(401),
+    responses=errors(401),
 )
 def read_me(session: ReadSessionDep, user: CurrentUser) -> MeOut:
     return MeOut(
@@ -50,7 +50,10 @@ def read_me(session: ReadSessionDep, user: CurrentUser) -> MeOut:
     description="Idempotent on `client_id`: 201 when the device is new, 200 with the "
     "existing device otherwise (its model updated when given). Devices are also created "
     "by their first scan or bind upload.",
-    responses={200: {"description": "the device existed already"}, **problems(401, 415, 422)},
+    responses={
+        200: {"description": "the device existed already", "model": DeviceOut},
+        **errors(401, 415, 422),
+    },
 )
 def register_device(
     body: DeviceRegisterIn, session: SessionDep, user: CurrentUser, response: Response
@@ -74,7 +77,7 @@ def register_device(
     response_model=DeletedOut,
     summary="Delete all your positions",
     description="Every stored position of every device of the caller, deleted now.",
-    responses=problems(401),
+    responses=errors(401),
 )
 def delete_my_positions(session: SessionDep, user: CurrentUser) -> DeletedOut:
     try:

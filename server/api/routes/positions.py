@@ -13,7 +13,7 @@ from fastapi import APIRouter, Path, Query, Request, status
 from fastapi.responses import JSONResponse
 
 from server.api.deps import CurrentUser, JsonBody, ReadSessionDep, SessionDep, SettingsDep
-from server.api.responses import problems
+from server.api.responses import errors
 from server.api.routes.fingerprints import CACHE_CONTROL, etag_matches, not_modified
 from server.api.schemas import UTCTimestamp
 from server.api.web_schemas import FloorPositionsOut, PositionBatchIn, PositionBatchOut
@@ -38,7 +38,7 @@ FloorName = Annotated[str, Path(min_length=1, max_length=200)]
     "device's owner, and only once the device opted in (403 "
     "`positions-consent-required`). Positions older than the server's retention limit "
     "(`OIL_POSITION_RETENTION_HOURS`) are refused, and purged on every write.",
-    responses=problems(401, 403, 404, 415, 422),
+    responses=errors(401, 403, 404, 415, 422),
 )
 def post_positions(
     body: PositionBatchIn, session: SessionDep, user: CurrentUser, settings: SettingsDep
@@ -80,7 +80,7 @@ def post_positions(
     "that position and its trail (the `trail` latest here, oldest first). Admins see "
     "every device, users their own. The ETag changes with the answer: poll with "
     "`If-None-Match` (304 when nothing changed).",
-    responses={304: {"description": "not modified"}, **problems(401, 404, 422)},
+    responses={304: {"description": "not modified"}, **errors(401, 404, 422)},
 )
 def floor_positions(
     request: Request,

@@ -6,6 +6,7 @@ from fastapi import APIRouter, Request, Response, status
 from starlette.concurrency import run_in_threadpool
 
 from server.api.deps import BearerCredentials, JsonBody, writer_session
+from server.api.responses import AUTH, errors
 from server.api.schemas import ScanBatchIn, ScanBatchOut, ScanIn
 from server.services.scans import ReadingData, ScanData, StoredScans, store_scans
 
@@ -27,9 +28,17 @@ def to_scan_data(scans: list[ScanIn]) -> list[ScanData]:
     "",
     status_code=status.HTTP_201_CREATED,
     response_model=ScanBatchOut,
+    summary="Upload a batch of scans",
+    response_description="the batch, stored",
     responses={
         201: {"description": "stored (scans whose id was stored already: replayed)"},
-        409: {"description": "a scan id already used for another scan or by another device"},
+        **errors(
+            *AUTH,
+            409,
+            413,
+            415,
+            s409="a scan id already used for another scan or by another device",
+        ),
     },
 )
 async def upload_scans(
