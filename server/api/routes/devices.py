@@ -7,10 +7,10 @@ from datetime import timedelta
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Path, Query
-from fastapi.responses import JSONResponse
 
 from server.api.deps import CurrentUser, JsonBody, ReadSessionDep, SessionDep, SettingsDep
 from server.api.responses import errors
+from server.api.routes.buildings import GeoJSONResponse
 from server.api.routes.me import device_out
 from server.api.schemas import UTCTimestamp
 from server.api.web_schemas import ConsentIn, DeletedOut, DeviceOut, TrackOut
@@ -70,7 +70,7 @@ def delete_device_positions(
 @router.get(
     "/{device_id}/track",
     response_model=TrackOut,
-    response_class=JSONResponse,
+    response_class=GeoJSONResponse,
     summary="A device's track between two times",
     description="GeoJSON FeatureCollection (local metres): one LineString per run of "
     "positions on one floor (a Point for a run of one). When the interval holds positions "
@@ -91,4 +91,4 @@ def get_track(
     dev = svc.get_device(session, device_id=device_id, user=user)
     since = utcnow() - timedelta(hours=settings.position_retention_hours)
     doc = svc.track(session, device=dev, start=start, end=end, since=since)
-    return JSONResponse(doc, media_type="application/geo+json")
+    return GeoJSONResponse(doc)
