@@ -20,11 +20,6 @@ KNOWN_LONG: frozenset[tuple[str, str]] = frozenset(
         # oil/, cli/, tests/ (quality: being split)
         ("oil/eval/devices.py", "evaluate_pair"),
         ("oil/eval/devices.py", "plot"),
-        ("oil/floorplan/io.py", "load_floorplan"),
-        ("oil/floorplan/validation.py", "_Repairer.fix_params"),
-        ("oil/floorplan/validation.py", "_Repairer.check_partners"),
-        ("oil/routes/plot.py", "plot_floor"),
-        ("oil/routes/space_graph.py", "project_links"),
         ("oil/sim/imu.py", "random_scenario"),
         ("oil/sim/organic.py", "simulated_organic_binds"),
         ("cli/sim_server.py", "simulate_on_server"),

@@ -115,17 +115,6 @@ def load_floorplan(
     scale = metres_per_unit(units)
     thesis_xml._check_overrides(type_overrides)
     fmt = detect_format(data) if format == "auto" else format
-    extra: list[ValidationIssue] = []
-    if fmt != "thesis-xml" and scale != 1.0:
-        extra.append(
-            ValidationIssue(
-                "warning",
-                "units-ignored",
-                f"units {units!r} ignored: {fmt} coordinates have fixed units",
-                None,
-                "units",
-            )
-        )
     if fmt == "thesis-xml":
         return thesis_xml.load_thesis_xml(
             data,
@@ -151,7 +140,22 @@ def load_floorplan(
         b = replace(b, name=building_name)
     if "format" not in b.metadata:
         b = replace(b, metadata={**b.metadata, "format": fmt})
-    return ImportResult(b, tuple(extra) + tuple(res.report))
+    return ImportResult(b, _units_ignored(fmt, scale, units) + tuple(res.report))
+
+
+def _units_ignored(fmt: str, scale: float, units: str | float) -> tuple[ValidationIssue, ...]:
+    """The warning that ``units`` does not apply: GeoJSON and mall coordinates have fixed units."""
+    if fmt == "thesis-xml" or scale == 1.0:
+        return ()
+    return (
+        ValidationIssue(
+            "warning",
+            "units-ignored",
+            f"units {units!r} ignored: {fmt} coordinates have fixed units",
+            None,
+            "units",
+        ),
+    )
 
 
 def _load_mall(

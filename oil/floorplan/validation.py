@@ -580,7 +580,22 @@ class _Repairer:
         return p
 
     def fix_params(self, p: Portal, name: str, where: str) -> Portal | None:
+        """The portal's edge parameters repaired, or None (dropped) when one is not a number:
+        each in [0, 1], an ordered and complete range, and what its kind needs (a position for
+        an explicit portal, a range for an implicit one)."""
         vals = {"param": p.param, "min_param": p.min_param, "max_param": p.max_param}
+        if not self.params_finite(vals, name, where):
+            return None
+        changes = self.clamp_params(vals, name, where)
+        lo, hi = self.fix_range(vals, changes, name, where)
+        if p.kind is PortalKind.EXPLICIT and vals["param"] is None:
+            self.param_from_range(lo, hi, changes, name, where)
+        if p.kind is PortalKind.IMPLICIT and lo is None:
+            self.range_from_param(vals["param"], changes, name, where)
+        return replace(p, **changes) if changes else p
+
+    def params_finite(self, vals: dict[str, float | None], name: str, where: str) -> bool:
+        """False (and an error reported) when a given parameter is not a finite number."""
         for k, v in vals.items():
             if v is not None and not math.isfinite(v):
                 self.add(
@@ -590,7 +605,13 @@ class _Repairer:
                     name,
                     f"portal.edge.{k.replace('_', '')}",
                 )
-                return None
+                return False
+        return True
+
+    def clamp_params(
+        self, vals: dict[str, float | None], name: str, where: str
+    ) -> dict[str, float | None]:
+        """Parameters outside [0, 1] clamped, in ``vals`` and in the returned changes."""
         changes: dict[str, float | None] = {}
         for k, v in vals.items():
             if v is not None and not 0.0 <= v <= 1.0:
@@ -604,6 +625,17 @@ class _Repairer:
                     name,
                     f"portal.edge.{k.replace('_', '')}",
                 )
+        return changes
+
+    def fix_range(
+        self,
+        vals: dict[str, float | None],
+        changes: dict[str, float | None],
+        name: str,
+        where: str,
+    ) -> tuple[float | None, float | None]:
+        """A reversed range swapped and a half range completed (into ``changes``); the range's
+        two ends as given, or both the one given end when only one was."""
         lo, hi = vals["min_param"], vals["max_param"]
         if lo is not None and hi is not None and lo > hi:
             changes["min_param"], changes["max_param"] = hi, lo
@@ -625,44 +657,58 @@ class _Repairer:
                 "portal.edge.minparam",
             )
             lo = hi = v
-        if p.kind is PortalKind.EXPLICIT and vals["param"] is None:
-            if lo is not None and hi is not None:
-                changes["param"] = 0.5 * (min(lo, hi) + max(lo, hi))
-                self.add(
-                    "repaired",
-                    "param-from-range",
-                    f"{where}: explicit portal without param; centre of its range used",
-                    name,
-                    "portal.edge.param",
-                )
-            else:
-                self.add(
-                    "warning",
-                    "portal-without-position",
-                    f"{where}: explicit portal edge without param",
-                    name,
-                    "portal.edge.param",
-                )
-        if p.kind is PortalKind.IMPLICIT and lo is None:
-            if vals["param"] is not None:
-                changes["min_param"] = changes["max_param"] = vals["param"]
-                self.add(
-                    "repaired",
-                    "range-from-param",
-                    f"{where}: implicit portal with a single param; used as its range",
-                    name,
-                    "portal.edge.minparam",
-                )
-            else:
-                changes["min_param"], changes["max_param"] = 0.0, 1.0
-                self.add(
-                    "repaired",
-                    "range-defaulted",
-                    f"{where}: implicit portal without params; whole edge assumed",
-                    name,
-                    "portal.edge.minparam",
-                )
-        return replace(p, **changes) if changes else p
+        return lo, hi
+
+    def param_from_range(
+        self,
+        lo: float | None,
+        hi: float | None,
+        changes: dict[str, float | None],
+        name: str,
+        where: str,
+    ) -> None:
+        """An explicit portal without param: the centre of its range, else a warning."""
+        if lo is not None and hi is not None:
+            changes["param"] = 0.5 * (min(lo, hi) + max(lo, hi))
+            self.add(
+                "repaired",
+                "param-from-range",
+                f"{where}: explicit portal without param; centre of its range used",
+                name,
+                "portal.edge.param",
+            )
+        else:
+            self.add(
+                "warning",
+                "portal-without-position",
+                f"{where}: explicit portal edge without param",
+                name,
+                "portal.edge.param",
+            )
+
+    def range_from_param(
+        self, param: float | None, changes: dict[str, float | None], name: str, where: str
+    ) -> None:
+        """An implicit portal without range: its single param as the range, else the whole
+        edge."""
+        if param is not None:
+            changes["min_param"] = changes["max_param"] = param
+            self.add(
+                "repaired",
+                "range-from-param",
+                f"{where}: implicit portal with a single param; used as its range",
+                name,
+                "portal.edge.minparam",
+            )
+        else:
+            changes["min_param"], changes["max_param"] = 0.0, 1.0
+            self.add(
+                "repaired",
+                "range-defaulted",
+                f"{where}: implicit portal without params; whole edge assumed",
+                name,
+                "portal.edge.minparam",
+            )
 
     def reproject(self, p: Portal, old: Space, new: Space, where: str) -> Portal | None:
         pts = portal_points(old, p)
@@ -693,7 +739,6 @@ class _Repairer:
         by_pair: dict[tuple[str, str], list[Portal]] = defaultdict(list)
         for p in portals:
             by_pair[(p.source, p.target)].append(p)
-        tol = self.o.partner_tolerance
         extra: list[Portal] = []
         xy = {id(p): self.points(p, spaces) for p in portals}  # positions, computed once
         self.check_on_targets(portals, spaces, xy)
@@ -701,25 +746,10 @@ class _Repairer:
             where = f"portal {p.source}->{p.target}"
             back = by_pair.get((p.target, p.source), [])
             if not back:
-                made = self.synthesize(p, spaces) if self.o.synthesize_partners else None
+                made = self.missing_partner(p, spaces, where)
                 if made is not None:
                     extra.append(made)
                     by_pair[(made.source, made.target)].append(made)
-                    self.add(
-                        "repaired",
-                        "partner-synthesised",
-                        f"{where}: missing reverse portal {p.target}->{p.source} created",
-                        p.target,
-                        "portal",
-                    )
-                else:
-                    self.add(
-                        "warning",
-                        "missing-partner",
-                        f"{where}: no reverse portal {p.target}->{p.source}",
-                        p.source,
-                        "portal.target",
-                    )
                 continue
             same = [q for q in back if q.kind is p.kind]
             if not same:
@@ -747,28 +777,58 @@ class _Repairer:
                         "portal.direction",
                     )
                 continue
-            mine = xy[id(p)]
-            theirs = [xy.get(id(q)) for q in same]
-            if mine is None or any(t is None for t in theirs):
-                continue  # a side without position: nothing to compare
-            cand = [t for t in theirs if len(t) == len(mine)]
-            if not cand:
-                continue
-            th = np.stack(cand)  # (m, L, 2); segments match in either orientation
-            d = np.minimum(
-                np.linalg.norm(th - mine, axis=2).max(axis=1),
-                np.linalg.norm(th[:, ::-1] - mine, axis=2).max(axis=1),
-            )
-            best = float(d.min())
-            if best > tol + 1e-9:
-                self.add(
-                    "warning",
-                    "partner-position-mismatch",
-                    f"{where}: reverse portal is {best:.3f} m away (tolerance {tol} m)",
-                    p.source,
-                    "portal.edge",
-                )
+            self.check_partner_position(p, same, xy, where)
         return extra
+
+    def missing_partner(self, p: Portal, spaces: dict[str, Space], where: str) -> Portal | None:
+        """The reverse portal synthesised (when the options say so and it can be), else a
+        warning that it is missing."""
+        made = self.synthesize(p, spaces) if self.o.synthesize_partners else None
+        if made is not None:
+            self.add(
+                "repaired",
+                "partner-synthesised",
+                f"{where}: missing reverse portal {p.target}->{p.source} created",
+                p.target,
+                "portal",
+            )
+        else:
+            self.add(
+                "warning",
+                "missing-partner",
+                f"{where}: no reverse portal {p.target}->{p.source}",
+                p.source,
+                "portal.target",
+            )
+        return made
+
+    def check_partner_position(
+        self, p: Portal, same: list[Portal], xy: dict[int, np.ndarray | None], where: str
+    ) -> None:
+        """A warning when no reverse portal of the same kind lies within the partner tolerance
+        of ``p`` (segments match in either orientation)."""
+        tol = self.o.partner_tolerance
+        mine = xy[id(p)]
+        theirs = [xy.get(id(q)) for q in same]
+        if mine is None or any(t is None for t in theirs):
+            return  # a side without position: nothing to compare
+        cand = [t for t in theirs if t is not None and len(t) == len(mine)]
+        if not cand:
+            return
+        th = np.stack(cand)  # (m, L, 2)
+        d = np.minimum(
+            np.linalg.norm(th - mine, axis=2).max(axis=1),
+            np.linalg.norm(th[:, ::-1] - mine, axis=2).max(axis=1),
+        )
+        best = float(d.min())
+        if best > tol + 1e-9:
+            self.add(
+                "warning",
+                "partner-position-mismatch",
+                f"{where}: reverse portal is {best:.3f} m away (tolerance {tol} m)",
+                p.source,
+                "portal.edge",
+            )
 
     def points(self, p: Portal, spaces: dict[str, Space]) -> np.ndarray | None:
         s = spaces[p.source]

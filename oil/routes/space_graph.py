@@ -62,7 +62,7 @@ def interior_graphs(
     have[own] = True
     missing = np.flatnonzero(~have)
     if len(missing):
-        pts = np.array([_inner_point(spaces[i]) for i in missing]).reshape(-1, 2)
+        pts = np.array([_inner_point(spaces[int(i)]) for i in missing]).reshape(-1, 2)
         xy = np.concatenate([xy, pts])
         own = np.concatenate([own, missing])
     order = np.argsort(own, kind="stable")
@@ -191,6 +191,26 @@ def project_links(
     P = len(points)
     if P == 0 or len(edges) == 0:
         return (xy, owner, edges), np.empty((0, 2), int), np.arange(P)
+    cand = _candidate_feet(points, space_of_point, xy, owner, edges, candidates)
+    if cand is None:
+        return (xy, owner, edges), np.empty((0, 2), int), np.arange(P)
+    rp, re, rt = _nearest_visible(points, space_of_point, xy, edges, bpolys, *cand)
+    unresolved = np.setdiff1d(np.arange(P), rp)
+    graph, node = _split_at_feet(xy, owner, edges, re, rt, snap)
+    return graph, np.column_stack([rp, node]), unresolved
+
+
+def _candidate_feet(
+    points: np.ndarray,
+    space_of_point: np.ndarray,
+    xy: np.ndarray,
+    owner: np.ndarray,
+    edges: np.ndarray,
+    candidates: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """For each point, its ``candidates`` nearest edges of its own space's graph: (point,
+    edge, distance to the foot, foot's parameter on the edge) rows, or None when no point's
+    space has an edge."""
     eo = owner[edges[:, 0]]
     order = np.argsort(eo, kind="stable")
     so = eo[order]
@@ -215,8 +235,23 @@ def project_links(
         rd.append(np.take_along_axis(dist, idx, 1).reshape(-1))
         rt.append(np.take_along_axis(t, idx, 1).reshape(-1))
     if not rp:
-        return (xy, owner, edges), np.empty((0, 2), int), np.arange(P)
-    rp, re, rd, rt = map(np.concatenate, (rp, re, rd, rt))
+        return None
+    return (np.concatenate(rp), np.concatenate(re), np.concatenate(rd), np.concatenate(rt))
+
+
+def _nearest_visible(
+    points: np.ndarray,
+    space_of_point: np.ndarray,
+    xy: np.ndarray,
+    edges: np.ndarray,
+    bpolys: np.ndarray,
+    rp: np.ndarray,
+    re: np.ndarray,
+    rd: np.ndarray,
+    rt: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per point, the nearest candidate whose straight link to the foot stays inside the
+    space's buffered polygon: (point, edge, foot parameter); points without one are left out."""
     a, b = xy[edges[re, 0]], xy[edges[re, 1]]
     foot = a + rt[:, None] * (b - a)
     vis = shapely.covered_by(
@@ -225,18 +260,32 @@ def project_links(
     sel = np.lexsort((rd, ~vis, rp))
     rp, re, rt, vis = rp[sel], re[sel], rt[sel], vis[sel]
     first = np.r_[True, rp[1:] != rp[:-1]] & vis
-    rp, re, rt = rp[first], re[first], rt[first]
-    unresolved = np.setdiff1d(np.arange(P), rp)
-    # snap to edge ends, then split edges at the remaining feet
+    return rp[first], re[first], rt[first]
+
+
+def _split_at_feet(
+    xy: np.ndarray,
+    owner: np.ndarray,
+    edges: np.ndarray,
+    re: np.ndarray,
+    rt: np.ndarray,
+    snap: float,
+) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+    """Feet within ``snap`` of an edge end snapped to it; the other feet split their edge
+    (feet within ``snap`` of the previous foot on the same edge share its node). Returns the
+    grown graph ``(xy, owner, edges)`` and the node of each foot."""
     elen = np.linalg.norm(xy[edges[re, 1]] - xy[edges[re, 0]], axis=1)
     s_along = rt * elen
-    node = np.full(len(rp), -1)
+    node = np.full(len(re), -1)
     at_a = s_along <= snap
     at_b = ~at_a & (elen - s_along <= snap)
     node[at_a] = edges[re[at_a], 0]
     node[at_b] = edges[re[at_b], 1]
     split = node < 0
-    new_xy, new_owner, drop_edge, add_edges = [], [], [], []
+    new_xy: list[np.ndarray] = []
+    new_owner: list[int] = []
+    drop_edge: list[int] = []
+    add_edges: list[tuple[int, int]] = []
     n0 = len(xy)
     if split.any():
         si = np.flatnonzero(split)
@@ -267,7 +316,7 @@ def project_links(
     xy2 = np.concatenate([xy, np.asarray(new_xy, float).reshape(-1, 2)])
     own2 = np.concatenate([owner, np.asarray(new_owner, int)])
     e2 = np.concatenate([edges[keep], np.asarray(add_edges, int).reshape(-1, 2)])
-    return (xy2, own2, e2), np.column_stack([rp, node]), unresolved
+    return (xy2, own2, e2), node
 
 
 def route_via_raw(
@@ -314,9 +363,11 @@ def route_via_raw(
             (np.r_[w, w], (np.r_[le[:, 0], le[:, 1]], np.r_[le[:, 1], le[:, 0]])),
             shape=(len(R), len(R)),
         ).tocsr()
-        dist, pred = dijkstra(A, indices=r0, return_predecessors=True)
+        dists, preds = dijkstra(A, indices=[r0], return_predecessors=True)
+        dist, pred = dists[0], preds[0]
         tree = cKDTree(xy[S])
-        dn, jn = tree.query(rxy[R])
+        dn, jq = tree.query(rxy[R])
+        jn = np.asarray(jq)
         hop = shapely.linestrings(np.stack([rxy[R], xy[S[jn]]], axis=1))
         ok = shapely.covered_by(hop, bpolys[s]) & np.isfinite(dist)
         if not ok.any():
