@@ -218,11 +218,7 @@ def simulate_on_server(
     on the server and its plan is fetched (``GET .../floorplan``) for the simulation's walk
     and RF. Bind ids are ``uuid5`` of ``sim-<building>-<seed>-<k>``: a re-run replays.
     """
-    import numpy as np
-
     from oil.eval.organic import precision_recall
-    from oil.floorplan.geojson import dump_geojson
-    from oil.sim.building import generate_office_building
     from oil.sim.devices import THESIS_DEVICES
     from oil.sim.organic import OrganicSimulation
     from oil.sim.rf import RFModel, place_access_points
@@ -231,11 +227,9 @@ def simulate_on_server(
     user = OilClient(base_url=server, token=token, transport=transport)
     try:
         if admin_token is not None:
-            plan = generate_office_building(
-                seed, floors=floors, rooms_per_side=rooms_per_side, name=building
+            plan = _import_office_building(
+                server, admin_token, building, seed, floors, rooms_per_side, transport
             )
-            with OilClient(base_url=server, token=admin_token, transport=transport) as admin:
-                admin.import_floorplan(building, dump_geojson(plan), format="geojson")
         else:
             plan = user.floorplan(building)
         rng = np.random.default_rng(seed)
@@ -254,16 +248,7 @@ def simulate_on_server(
         try:
             log = run_against_server(sim, sink, steps, progress=progress)
             status = sink.final_statuses()
-            sent = [
-                x
-                for x in log
-                if x["bind_id"] in sink.by_sim_id
-                and sink.by_sim_id[x["bind_id"]].id not in sink.resumed
-            ]
-            err = np.array([x["erroneous"] for x in sent], dtype=bool)
-            rej = np.array(
-                [status[sink.by_sim_id[x["bind_id"]].id] == "rejected" for x in sent], dtype=bool
-            )
+            sent, err, rej = _filter_outcome(log, sink, status)
             p, r = precision_recall(rej, err)
             cov = {f.name: user.coverage(building, f.name).value.coverage for f in plan.floors}
         finally:
@@ -289,3 +274,41 @@ def simulate_on_server(
         },
         "users": {k: sum(u.role == k for u in users) for k in ("active", "passive", "localize")},
     }
+
+
+def _import_office_building(
+    server: str,
+    admin_token: str,
+    building: str,
+    seed: int,
+    floors: int,
+    rooms_per_side: int,
+    transport: Any,
+) -> Any:
+    """The generated office building, imported on the server as ``building``."""
+    from oil.floorplan.geojson import dump_geojson
+    from oil.sim.building import generate_office_building
+
+    plan = generate_office_building(
+        seed, floors=floors, rooms_per_side=rooms_per_side, name=building
+    )
+    with OilClient(base_url=server, token=admin_token, transport=transport) as admin:
+        admin.import_floorplan(building, dump_geojson(plan), format="geojson")
+    return plan
+
+
+def _filter_outcome(
+    log: list[dict], sink: ServerSink, status: Mapping[uuid.UUID, str]
+) -> tuple[list[dict], np.ndarray, np.ndarray]:
+    """The binds this run sent (not resumed ones), whether each was erroneous (ground truth)
+    and whether the server rejected it."""
+    sent = [
+        x
+        for x in log
+        if x["bind_id"] in sink.by_sim_id and sink.by_sim_id[x["bind_id"]].id not in sink.resumed
+    ]
+    err = np.array([x["erroneous"] for x in sent], dtype=bool)
+    rej = np.array(
+        [status[sink.by_sim_id[x["bind_id"]].id] == "rejected" for x in sent], dtype=bool
+    )
+    return sent, err, rej

@@ -15,18 +15,7 @@ MAX_LINES = 80
 PACKAGES = ("oil", "server", "client", "cli", "tests")
 
 #: (path, qualified name) of functions still over MAX_LINES, to be split by their owners.
-KNOWN_LONG: frozenset[tuple[str, str]] = frozenset(
-    {
-        # oil/, cli/, tests/ (quality: being split)
-        ("oil/eval/devices.py", "evaluate_pair"),
-        ("oil/eval/devices.py", "plot"),
-        ("oil/sim/imu.py", "random_scenario"),
-        ("oil/sim/organic.py", "simulated_organic_binds"),
-        ("cli/sim_server.py", "simulate_on_server"),
-        ("tests/oil/floorplan/floorplan_strategies.py", "floors_of"),
-        ("tests/oil/routes/test_cli.py", "test_routes_build_from_server"),
-    }
-)
+KNOWN_LONG: frozenset[tuple[str, str]] = frozenset()
 
 
 def _functions(tree: ast.AST, prefix: str = ""):

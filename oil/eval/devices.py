@@ -40,6 +40,7 @@ from oil.localize.naive_bayes import NaiveBayesLocalizer
 
 KERNEL_WIDTHS: tuple[float, ...] = tuple(float(w) for w in range(11))
 GROUPS: tuple[str, ...] = ("same_device", "same_model", "different_model")
+_FEATURES = ("detection", "strength", "hybrid")
 
 
 @dataclass(frozen=True)
@@ -144,13 +145,7 @@ def evaluate_pair(
     def nb(
         features: str = "strength", est: EstimatorConfig | None = None, alpha: float = 1.0
     ) -> NaiveBayesLocalizer:
-        return NaiveBayesLocalizer(
-            features,  # type: ignore[arg-type]
-            alpha=alpha,
-            estimator=est,
-            top_k=1,
-            min_evidence=-np.inf,
-        ).fit(arr)
+        return _fit_nb(arr, features, est, alpha)
 
     res["kde"] = {
         str(w): _mean_error(nb(est=EstimatorConfig(kind="kde", kernel_width=w)), test)
@@ -159,7 +154,35 @@ def evaluate_pair(
     res["hist"] = res["kde"].get("0.0", _mean_error(nb(est=EstimatorConfig(kind="hist")), test))
     gauss = nb(est=EstimatorConfig(kind="gauss"))
     res["gauss"] = _mean_error(gauss, test)
-    # Eq. 4.4: transform the test device's readings onto the training device's scale.
+    res["gauss_linear"], res["linear"] = _gauss_linear(gauss, train, test, shared)
+    kde4 = EstimatorConfig(kind="kde", kernel_width=4.0)
+    res["features"] = {
+        "detection": _mean_error(nb("detection", kde4), test),
+        "strength": res["kde"].get("4.0", _mean_error(nb("strength", kde4), test)),
+        "hybrid": _mean_error(nb("hybrid", kde4, alpha=1.0), test),
+    }
+    res["kl"] = _detection_divergence(train, test, shared)
+    return res
+
+
+def _fit_nb(
+    arr: Any, features: str, est: EstimatorConfig | None, alpha: float
+) -> NaiveBayesLocalizer:
+    """The top-1 localizer of one configuration, every scan answered (no evidence floor)."""
+    return NaiveBayesLocalizer(
+        features,  # type: ignore[arg-type]
+        alpha=alpha,
+        estimator=est,
+        top_k=1,
+        min_evidence=-np.inf,
+    ).fit(arr)
+
+
+def _gauss_linear(
+    gauss: NaiveBayesLocalizer, train: UJIData, test: UJIData, shared: np.ndarray
+) -> tuple[float, dict[str, Any]]:
+    """Eq. 4.4: the test device's readings moved onto the training device's scale (fitted on
+    the co-located spaces), then localized by the Gaussian; (mean error, the fit)."""
     codes = {k: i for i, k in enumerate(shared)}
     skeys, tkeys = test.space_keys(), train.space_keys()
     tr_in = np.isin(tkeys, shared)
@@ -182,25 +205,24 @@ def evaluate_pair(
         test.phone,
         test.timestamp,
     )
-    res["gauss_linear"] = _mean_error(gauss, moved)
-    res["linear"] = {
+    fit = {
         "beta": cal.beta,
         "alpha": cal.alpha,
         "n_pairs": cal.n_pairs,
         "residual_db": cal.residual_db,
     }
-    kde4 = EstimatorConfig(kind="kde", kernel_width=4.0)
-    res["features"] = {
-        "detection": _mean_error(nb("detection", kde4), test),
-        "strength": res["kde"].get("4.0", _mean_error(nb("strength", kde4), test)),
-        "hybrid": _mean_error(nb("hybrid", kde4, alpha=1.0), test),
-    }
-    # Eq. 4.6 over the co-located locations, per location (so pairs are comparable).
+    return _mean_error(gauss, moved), fit
+
+
+def _detection_divergence(train: UJIData, test: UJIData, shared: np.ndarray) -> float:
+    """Eq. 4.6 over the co-located locations, per location (so pairs are comparable)."""
+    codes = {k: i for i, k in enumerate(shared)}
+    skeys, tkeys = test.space_keys(), train.space_keys()
+    tr_in = np.isin(tkeys, shared)
     n_loc = len(shared)
     ps = detection_rates(test.rssi, np.array([codes[k] for k in skeys]), n_loc)
     pt = detection_rates(train.rssi[tr_in], np.array([codes[k] for k in tkeys[tr_in]]), n_loc)
-    res["kl"] = device_divergence(ps, pt) / n_loc
-    return res
+    return float(device_divergence(ps, pt) / n_loc)
 
 
 def _pearson(x: list[float], y: list[float]) -> float | None:
@@ -313,18 +335,29 @@ def plot(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     pairs = result["pairs"]
     summ = result["summary"]
-    widths = result["kernel_widths"]
-    paths = []
+    return [
+        _plot_fig4_2(pairs, out),
+        _plot_fig4_4(summ, result["kernel_widths"], out),
+        _plot_fig4_7(summ, out),
+        _plot_fig4_8(pairs, summ, out),
+    ]
 
-    # Fig. 4-2: one training device (the one with most pairs), per test device.
-    cross = [p for p in pairs if p["group"] != "same_device"] or pairs
-    trains = [p["train"] for p in cross]
+
+def _cross_pairs(pairs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The pairs of two different devices (all pairs when there are none)."""
+    return [p for p in pairs if p["group"] != "same_device"] or pairs
+
+
+def _plot_fig4_2(pairs: list[dict[str, Any]], out: Path) -> Path:
+    """Fig. 4-2: one training device (the one with most pairs), per test device."""
+    import matplotlib.pyplot as plt
+
+    trains = [p["train"] for p in _cross_pairs(pairs)]
     t0 = max(sorted(set(trains)), key=trains.count)
     ps = [p for p in pairs if p["train"] == t0]
     fig, ax = plt.subplots(figsize=(max(6, 1.1 * len(ps)), 4))
@@ -344,9 +377,13 @@ def plot(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
     ax.set_ylabel("mean error (m)")
     ax.set_title(f"Fig. 4-2 on UJIIndoorLoc: trained on {t0}")
     ax.legend()
-    paths.append(save_figure(fig, out / "fig4_2_linear_transform.png"))
+    return save_figure(fig, out / "fig4_2_linear_transform.png")
 
-    # Fig. 4-4: error vs kernel width.
+
+def _plot_fig4_4(summ: dict[str, Any], widths: list[float], out: Path) -> Path:
+    """Fig. 4-4: error against the kernel width, per group, with the Gaussian as a line."""
+    import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(figsize=(6, 4))
     for group, style in (("same_device", "o-"), ("same_model", "^-"), ("different_model", "s-")):
         g = summ.get(group)
@@ -368,17 +405,20 @@ def plot(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
     ax.set_ylabel("mean error (m)")
     ax.set_title("Fig. 4-4 on UJIIndoorLoc: kernel width across devices")
     ax.legend(fontsize=8)
-    paths.append(save_figure(fig, out / "fig4_4_kernel_width.png"))
+    return save_figure(fig, out / "fig4_4_kernel_width.png")
 
-    # Fig. 4-7: feature models.
+
+def _plot_fig4_7(summ: dict[str, Any], out: Path) -> Path:
+    """Fig. 4-7: the three feature models, per group."""
+    import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(figsize=(6, 4))
-    feats = ("detection", "strength", "hybrid")
     groups = [g for g in GROUPS if g in summ]
     wbar = 0.8 / max(len(groups), 1)
     for j, group in enumerate(groups):
         ax.bar(
             np.arange(3) + (j - (len(groups) - 1) / 2) * wbar,
-            [summ[group]["features"][f] for f in feats],
+            [summ[group]["features"][f] for f in _FEATURES],
             wbar,
             label=group.replace("_", " "),
         )
@@ -386,12 +426,17 @@ def plot(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
     ax.set_ylabel("mean error (m)")
     ax.set_title("Fig. 4-7 on UJIIndoorLoc: feature models")
     ax.legend()
-    paths.append(save_figure(fig, out / "fig4_7_features.png"))
+    return save_figure(fig, out / "fig4_7_features.png")
 
-    # Fig. 4-8: KL divergence vs error.
+
+def _plot_fig4_8(pairs: list[dict[str, Any]], summ: dict[str, Any], out: Path) -> Path:
+    """Fig. 4-8: KL divergence of detection against the error, per feature model."""
+    import matplotlib.pyplot as plt
+
+    cross = _cross_pairs(pairs)
     fig, ax = plt.subplots(figsize=(6, 4))
     kl = [p["kl"] for p in cross]
-    for f, mk in zip(feats, "o^s", strict=True):
+    for f, mk in zip(_FEATURES, "o^s", strict=True):
         r = summ["kl_error_correlation"].get(f)
         lab = f"{f} (r = {r:.2f})" if r is not None else f
         ax.scatter(kl, [p["features"][f] for p in cross], marker=mk, alpha=0.7, label=lab)
@@ -399,5 +444,4 @@ def plot(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
     ax.set_ylabel("mean error (m)")
     ax.set_title("Fig. 4-8 on UJIIndoorLoc: detection divergence vs error")
     ax.legend(fontsize=8)
-    paths.append(save_figure(fig, out / "fig4_8_kl_vs_error.png"))
-    return paths
+    return save_figure(fig, out / "fig4_8_kl_vs_error.png")

@@ -128,7 +128,9 @@ def plot_track(
     ax.plot(*est.smoothed.T, "-", color="#0d47a1", lw=1.6, zorder=8, label="WiFi + motion")
     ax.plot(*est.online.T, ":", color="#00838f", lw=1.0, zorder=8, label="online")
     if len(est.wifi_xy):
-        ax.scatter(*est.wifi_xy.T, s=10, c="#ef6c00", zorder=8, label="WiFi only")
+        ax.scatter(
+            est.wifi_xy[:, 0], est.wifi_xy[:, 1], s=10, c="#ef6c00", zorder=8, label="WiFi only"
+        )
     if trace is not None and len(trace.way_xy):
         ax.plot(*trace.way_xy.T, "-o", color="black", ms=3, lw=0.8, zorder=9, label="truth")
         pad = 15.0

@@ -104,78 +104,90 @@ def random_scenario(
         add(Segment(_lab("Walking"), rng.uniform(3, 10)))
         r = rng.random()
         side = "Left" if rng.random() < 0.5 else "Right"
-        if r < 0.28:
-            add(
-                Segment(
-                    _lab("Walking", f"{side}Turn"),
-                    rng.uniform(1.0, 2.0),
-                    {"angle": rng.uniform(60, 110)},
-                )
-            )
-        elif r < 0.36:
-            add(
-                Segment(
-                    _lab("Walking", f"{side}UTurn"),
-                    rng.uniform(2.3, 3.5),
-                    {"angle": rng.uniform(160, 200)},
-                )
-            )
-        elif r < 0.46:
-            add(Segment(_lab("Standing"), rng.uniform(0.7, 1.5)))
-            add(Segment("DoorOpen", rng.uniform(1.3, 2.3)))
-        elif r < 0.58:
-            up = rng.random() < (0.5 if floor == 0 else 0.25 if floor > 0 else 0.75)
-            v = "StairUp" if up else "StairDown"
-            for _ in range(int(rng.integers(1, 3))):
-                add(Segment(_lab("Walking", vertical=v), rng.uniform(4, 7), {"floors": 0.5}))
-                add(
-                    Segment(
-                        _lab("Walking", f"{side}Turn", v),
-                        rng.uniform(1.2, 2.0),
-                        {"angle": rng.uniform(150, 190)},
-                    )
-                )
-                add(Segment(_lab("Walking", vertical=v), rng.uniform(4, 7), {"floors": 0.5}))
-                floor += 1 if up else -1
-        elif r < 0.70:
-            up = rng.random() < (0.5 if floor == 0 else 0.25 if floor > 0 else 0.75)
-            n = int(rng.integers(1, 4))
-            add(Segment(_lab("Standing"), rng.uniform(1.0, 2.0)))
-            add(Segment("ButtonPress", rng.uniform(0.8, 1.4)))
-            add(Segment(_lab("Standing"), rng.uniform(3, 7)))
-            v = "ElevatorUp" if up else "ElevatorDown"
-            speed = rng.uniform(1.0, 1.6)
-            add(
-                Segment(
-                    _lab("Standing", vertical=v),
-                    n * floor_h / speed + 2.0,
-                    {"floors": n, "speed": speed},
-                )
-            )
-            add(Segment(_lab("Standing"), rng.uniform(1.5, 3)))
-            floor += n if up else -n
-        elif r < 0.80:
-            add(Segment(_lab("Standing"), rng.uniform(1, 2)))
-            add(Segment(_lab("SittingDown"), rng.uniform(1.5, 2.5)))
-            add(Segment(_lab("Sitting"), rng.uniform(5, 20)))
-            add(Segment(_lab("StandingUp"), rng.uniform(1.5, 2.5)))
-            add(Segment(_lab("Standing"), rng.uniform(1, 2)))
-        elif r < 0.88:
-            add(Segment(_lab("Standing"), rng.uniform(1, 3)))
-            add(
-                Segment(
-                    _lab("Standing", f"{side}Turn"),
-                    rng.uniform(1.3, 2.2),
-                    {"angle": rng.uniform(60, 120)},
-                )
-            )
-            add(Segment(_lab("Standing"), rng.uniform(1, 3)))
-        elif r < 0.92:
-            add(Segment(_lab("Running"), rng.uniform(3, 6)))
-        else:
-            add(Segment(_lab("Standing"), rng.uniform(2, 6)))
+        episode, floor = _episode(rng, r, side, floor, floor_h)
+        for s in episode:
+            add(s)
     add(Segment(_lab("Standing"), rng.uniform(2, 4)))
     return segs
+
+
+def _episode(
+    rng: np.random.Generator, r: float, side: str, floor: int, floor_h: float
+) -> tuple[list[Segment], int]:
+    """What follows a walk, picked by ``r`` in [0, 1): a turn, a U-turn, a door, stairs, a
+    lift, sitting, turning on the spot, running or standing; (segments, floor afterwards)."""
+    if r < 0.28:
+        dur = rng.uniform(1.0, 2.0)
+        return [
+            Segment(_lab("Walking", f"{side}Turn"), dur, {"angle": rng.uniform(60, 110)})
+        ], floor
+    if r < 0.36:
+        dur = rng.uniform(2.3, 3.5)
+        return [
+            Segment(_lab("Walking", f"{side}UTurn"), dur, {"angle": rng.uniform(160, 200)})
+        ], floor
+    if r < 0.46:
+        return [
+            Segment(_lab("Standing"), rng.uniform(0.7, 1.5)),
+            Segment("DoorOpen", rng.uniform(1.3, 2.3)),
+        ], floor
+    if r < 0.58:
+        return _stairs(rng, side, floor)
+    if r < 0.70:
+        return _elevator(rng, floor, floor_h)
+    if r < 0.80:
+        return [
+            Segment(_lab("Standing"), rng.uniform(1, 2)),
+            Segment(_lab("SittingDown"), rng.uniform(1.5, 2.5)),
+            Segment(_lab("Sitting"), rng.uniform(5, 20)),
+            Segment(_lab("StandingUp"), rng.uniform(1.5, 2.5)),
+            Segment(_lab("Standing"), rng.uniform(1, 2)),
+        ], floor
+    if r < 0.88:
+        before = Segment(_lab("Standing"), rng.uniform(1, 3))
+        dur = rng.uniform(1.3, 2.2)
+        turn = Segment(_lab("Standing", f"{side}Turn"), dur, {"angle": rng.uniform(60, 120)})
+        return [before, turn, Segment(_lab("Standing"), rng.uniform(1, 3))], floor
+    if r < 0.92:
+        return [Segment(_lab("Running"), rng.uniform(3, 6))], floor
+    return [Segment(_lab("Standing"), rng.uniform(2, 6))], floor
+
+
+def _going_up(rng: np.random.Generator, floor: int) -> bool:
+    """Up or down, drawn so that walks drift back towards the ground floor."""
+    return bool(rng.random() < (0.5 if floor == 0 else 0.25 if floor > 0 else 0.75))
+
+
+def _stairs(rng: np.random.Generator, side: str, floor: int) -> tuple[list[Segment], int]:
+    """One or two storeys of stairs, each two half-flights around a landing turn."""
+    up = _going_up(rng, floor)
+    v = "StairUp" if up else "StairDown"
+    segs: list[Segment] = []
+    for _ in range(int(rng.integers(1, 3))):
+        segs.append(Segment(_lab("Walking", vertical=v), rng.uniform(4, 7), {"floors": 0.5}))
+        dur = rng.uniform(1.2, 2.0)
+        angle = {"angle": rng.uniform(150, 190)}
+        segs.append(Segment(_lab("Walking", f"{side}Turn", v), dur, angle))
+        segs.append(Segment(_lab("Walking", vertical=v), rng.uniform(4, 7), {"floors": 0.5}))
+        floor += 1 if up else -1
+    return segs, floor
+
+
+def _elevator(rng: np.random.Generator, floor: int, floor_h: float) -> tuple[list[Segment], int]:
+    """A lift ride of one to three storeys: wait, press, wait, ride, step out."""
+    up = _going_up(rng, floor)
+    n = int(rng.integers(1, 4))
+    segs = [
+        Segment(_lab("Standing"), rng.uniform(1.0, 2.0)),
+        Segment("ButtonPress", rng.uniform(0.8, 1.4)),
+        Segment(_lab("Standing"), rng.uniform(3, 7)),
+    ]
+    v = "ElevatorUp" if up else "ElevatorDown"
+    speed = rng.uniform(1.0, 1.6)
+    ride = {"floors": n, "speed": speed}
+    segs.append(Segment(_lab("Standing", vertical=v), n * floor_h / speed + 2.0, ride))
+    segs.append(Segment(_lab("Standing"), rng.uniform(1.5, 3)))
+    return segs, floor + (n if up else -n)
 
 
 # ---------------------------------------------------------------------------------------

@@ -465,30 +465,17 @@ def simulated_organic_binds(
     sim = OrganicSimulation(building, rf, [], seed=seed, scans_per_bind=scans_per_bind)
     space = rng.integers(len(names), size=n_binds)
     device = rng.integers(len(dev_names), size=n_binds)
-    rows, bind_of = [], []
-    for b in range(n_binds):
-        sp = names[space[b]]
-        lvl = graph.floor_of[sp].level
-        true = rf.scans(sim._points(sp, scans_per_bind), lvl, rng)
-        rows.append(devices[dev_names[device[b]]].observe(true, rf.ap_bands, rng))
-        bind_of.append(np.full(scans_per_bind, b))
-    rssi, bind_of = np.vstack(rows), np.concatenate(bind_of)
+    rssi, bind_of = _scans_of_binds(
+        sim, graph, rf, [devices[dev_names[d]] for d in device], names, space, rng
+    )
     rank = np.tile(np.arange(scans_per_bind), n_binds)
     train = rank % 2 == 0
     _, vecs = bind_vectors(rssi[train], bind_of[train])
     test_rssi, test_space = rssi[~train], np.repeat(space, scans_per_bind)[~train]
     if held_out == "fresh":
-        t_rng = np.random.default_rng([seed, 1])
-        t_space = np.repeat(np.arange(len(names)), test_binds_per_space)
-        t_device = t_rng.integers(len(dev_names), size=len(t_space))
-        t_rows = []
-        for sp_i, dev in zip(t_space, t_device, strict=True):
-            sp = names[sp_i]
-            true = rf.scans(sim._points(sp, scans_per_bind, t_rng), graph.floor_of[sp].level, t_rng)
-            t_rows.append(devices[dev_names[dev]].observe(true, rf.ap_bands, t_rng))
-        t_rank = np.tile(np.arange(scans_per_bind), len(t_space))
-        test_rssi = np.vstack(t_rows)[t_rank % 2 == 1]
-        test_space = np.repeat(t_space, scans_per_bind)[t_rank % 2 == 1]
+        test_rssi, test_space = _fresh_test_scans(
+            sim, graph, rf, devices, names, seed, test_binds_per_space
+        )
     return OrganicBinds(
         vectors=vecs,
         space=space,
@@ -504,6 +491,54 @@ def simulated_organic_binds(
         test_space=test_space,
         ap_ids=rf.ap_ids,
     )
+
+
+def _fresh_test_scans(
+    sim: OrganicSimulation,
+    graph: Any,
+    rf: Any,
+    devices: dict[str, Any],
+    names: tuple[str, ...],
+    seed: int,
+    binds_per_space: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Held-out scans of their own: the odd-ranked scans of ``binds_per_space`` binds in
+    every room, each from a random device model, from the stream ``[seed, 1]``; (readings,
+    room index of each scan)."""
+    dev_names = sorted(devices)
+    n = sim.scans_per_bind
+    t_rng = np.random.default_rng([seed, 1])
+    t_space = np.repeat(np.arange(len(names)), binds_per_space)
+    t_device = t_rng.integers(len(dev_names), size=len(t_space))
+    t_devices = [devices[dev_names[d]] for d in t_device]
+    t_rssi, _ = _scans_of_binds(sim, graph, rf, t_devices, names, t_space, t_rng, fresh=True)
+    odd = np.tile(np.arange(n), len(t_space)) % 2 == 1
+    return t_rssi[odd], np.repeat(t_space, n)[odd]
+
+
+def _scans_of_binds(
+    sim: OrganicSimulation,
+    graph: Any,
+    rf: Any,
+    devices: list[Any],
+    names: tuple[str, ...],
+    space: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    fresh: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The scans of one bind per entry of ``space`` (a room index), each taken by its device
+    of ``devices``: (scans x APs readings, bind index of each scan). ``fresh`` draws the scan
+    points from ``rng`` too (the held-out binds' own stream); otherwise from the simulation's."""
+    n = sim.scans_per_bind
+    rows, bind_of = [], []
+    for b, (sp_i, dev) in enumerate(zip(space, devices, strict=True)):
+        sp = names[sp_i]
+        pts = sim._points(sp, n, rng) if fresh else sim._points(sp, n)
+        true = rf.scans(pts, graph.floor_of[sp].level, rng)
+        rows.append(dev.observe(true, rf.ap_bands, rng))
+        bind_of.append(np.full(n, b))
+    return np.vstack(rows), np.concatenate(bind_of)
 
 
 def simulate_deployment(

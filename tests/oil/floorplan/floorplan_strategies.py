@@ -47,30 +47,7 @@ def floors_of(draw: st.DrawFn, level: int, name: str, holes: bool) -> Floor:
         if not (b > a):  # float absorption at large offsets
             b = a + 1.0
             xs[i + 1] = b
-        ring = [(a, 0.0), (b, 0.0), (b, h), (a, h)]
-        hole = []
-        if holes and draw(st.booleans()) and b - a > 2 and h > 2:
-            cx, cy = 0.5 * (a + b), 0.5 * h
-            hole = [
-                [
-                    (cx - 0.5, cy - 0.5),
-                    (cx - 0.5, cy + 0.5),
-                    (cx + 0.5, cy + 0.5),
-                    (cx + 0.5, cy - 0.5),
-                ]
-            ]
-        poly = Polygon(ring, hole)
-        c = poly.centroid
-        spaces.append(
-            Space(
-                name=f"{name}-{i}",
-                type_code=draw(type_codes),
-                category=draw(st.sampled_from(list(SpaceCategory))),
-                centroid=(c.x, c.y),
-                polygon=poly,
-                triangles=((0, 1, 2), (0, 2, 3)) if draw(st.booleans()) else (),
-            )
-        )
+        spaces.append(_rectangle(draw, f"{name}-{i}", a, b, h, holes))
     for k in range(draw(st.integers(0, 2))):
         spaces.append(
             Space(
@@ -84,40 +61,56 @@ def floors_of(draw: st.DrawFn, level: int, name: str, holes: bool) -> Floor:
     for i in range(n - 1):
         sa, sb = spaces[i], spaces[i + 1]
         ha, hb = heights[i], heights[i + 1]
-        m = min(ha, hb)
-        kind = draw(st.sampled_from(["door", "opening", "none"]))
-        if kind == "door":
-            y = draw(unit) * m
-            portals.append(
-                Portal(sa.name, sb.name, PortalKind.EXPLICIT, edge_index=1, param=y / ha)
-            )
-            portals.append(
-                Portal(sb.name, sa.name, PortalKind.EXPLICIT, edge_index=3, param=(hb - y) / hb)
-            )
-        elif kind == "opening":
-            portals.append(
-                Portal(
-                    sa.name,
-                    sb.name,
-                    PortalKind.IMPLICIT,
-                    edge_index=1,
-                    min_param=0.0,
-                    max_param=m / ha,
-                )
-            )
-            portals.append(
-                Portal(
-                    sb.name,
-                    sa.name,
-                    PortalKind.IMPLICIT,
-                    edge_index=3,
-                    min_param=(hb - m) / hb,
-                    max_param=1.0,
-                )
-            )
+        portals.extend(_wall_portals(draw, sa.name, sb.name, ha, hb))
     return Floor(
         name=name, level=level, elevation=draw(coord), spaces=tuple(spaces), portals=tuple(portals)
     )
+
+
+def _rectangle(draw: st.DrawFn, name: str, a: float, b: float, h: float, holes: bool) -> Space:
+    """The space [a, b] x [0, h], with a 1 m square hole in its middle when drawn so."""
+    ring = [(a, 0.0), (b, 0.0), (b, h), (a, h)]
+    hole = []
+    if holes and draw(st.booleans()) and b - a > 2 and h > 2:
+        cx, cy = 0.5 * (a + b), 0.5 * h
+        hole = [
+            [
+                (cx - 0.5, cy - 0.5),
+                (cx - 0.5, cy + 0.5),
+                (cx + 0.5, cy + 0.5),
+                (cx + 0.5, cy - 0.5),
+            ]
+        ]
+    poly = Polygon(ring, hole)
+    c = poly.centroid
+    return Space(
+        name=name,
+        type_code=draw(type_codes),
+        category=draw(st.sampled_from(list(SpaceCategory))),
+        centroid=(c.x, c.y),
+        polygon=poly,
+        triangles=((0, 1, 2), (0, 2, 3)) if draw(st.booleans()) else (),
+    )
+
+
+def _wall_portals(draw: st.DrawFn, a: str, b: str, ha: float, hb: float) -> list[Portal]:
+    """A door, an opening or nothing on the wall between neighbours ``a`` (east wall, edge 1,
+    height ``ha``) and ``b`` (west wall, edge 3, height ``hb``): both directions, positions
+    consistent on both contours."""
+    m = min(ha, hb)
+    kind = draw(st.sampled_from(["door", "opening", "none"]))
+    if kind == "door":
+        y = draw(unit) * m
+        return [
+            Portal(a, b, PortalKind.EXPLICIT, edge_index=1, param=y / ha),
+            Portal(b, a, PortalKind.EXPLICIT, edge_index=3, param=(hb - y) / hb),
+        ]
+    if kind == "opening":
+        return [
+            Portal(a, b, PortalKind.IMPLICIT, edge_index=1, min_param=0.0, max_param=m / ha),
+            Portal(b, a, PortalKind.IMPLICIT, edge_index=3, min_param=(hb - m) / hb, max_param=1.0),
+        ]
+    return []
 
 
 @st.composite

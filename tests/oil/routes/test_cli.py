@@ -54,6 +54,51 @@ def test_routes_build_dxf(tmp_path):
     assert (tmp_path / "png" / "routes_F1.png").is_file()
 
 
+def _spaces_doc(floor):
+    """A floor's spaces as ``GET .../floors/{f}/spaces`` serves them."""
+    return {
+        "type": "FeatureCollection",
+        "features": [
+            {
+                "type": "Feature",
+                "geometry": s.polygon.__geo_interface__,
+                "properties": {
+                    "name": s.name,
+                    "type_code": s.type_code,
+                    "category": s.category.value,
+                    "centroid": list(s.centroid),
+                },
+            }
+            for s in floor.spaces
+        ],
+    }
+
+
+def _fake_server(b, net, seen):
+    """An HTTP handler serving building ``tower`` (``b``, its network ``net``); each request's
+    path and authorization header is appended to ``seen``."""
+    import httpx
+
+    def handler(request: httpx.Request) -> httpx.Response:
+        seen.append((request.url.path, request.headers.get("authorization")))
+        path = request.url.path
+        if path == "/v1/buildings/tower":
+            floors = [
+                {"name": f.name, "level": f.level, "elevation": f.elevation} for f in b.floors
+            ]
+            return httpx.Response(200, json={"name": "tower", "floors": floors})
+        for f in b.floors:
+            if path == f"/v1/buildings/tower/floors/{f.name}/spaces":
+                return httpx.Response(200, json=_spaces_doc(f))
+        if path == "/v1/buildings/tower/routes":
+            doc = net.to_geojson()
+            doc["properties"] = {"build_s": 0.01, "plan_version": 1}
+            return httpx.Response(200, json=doc)
+        return httpx.Response(404, json={"detail": "no such building"})
+
+    return handler
+
+
 def test_routes_build_from_server(monkeypatch, tmp_path):
     """--building reads floors, spaces and the stored network over plain HTTP."""
     import httpx
@@ -66,47 +111,7 @@ def test_routes_build_from_server(monkeypatch, tmp_path):
     net = build_route_network(b)
     seen = []
 
-    def handler(request: httpx.Request) -> httpx.Response:
-        seen.append((request.url.path, request.headers.get("authorization")))
-        path = request.url.path
-        if path == "/v1/buildings/tower":
-            return httpx.Response(
-                200,
-                json={
-                    "name": "tower",
-                    "floors": [
-                        {"name": f.name, "level": f.level, "elevation": f.elevation}
-                        for f in b.floors
-                    ],
-                },
-            )
-        for f in b.floors:
-            if path == f"/v1/buildings/tower/floors/{f.name}/spaces":
-                return httpx.Response(
-                    200,
-                    json={
-                        "type": "FeatureCollection",
-                        "features": [
-                            {
-                                "type": "Feature",
-                                "geometry": s.polygon.__geo_interface__,
-                                "properties": {
-                                    "name": s.name,
-                                    "type_code": s.type_code,
-                                    "category": s.category.value,
-                                    "centroid": list(s.centroid),
-                                },
-                            }
-                            for s in f.spaces
-                        ],
-                    },
-                )
-        if path == "/v1/buildings/tower/routes":
-            doc = net.to_geojson()
-            doc["properties"] = {"build_s": 0.01, "plan_version": 1}
-            return httpx.Response(200, json=doc)
-        return httpx.Response(404, json={"detail": "no such building"})
-
+    handler = _fake_server(b, net, seen)
     monkeypatch.setattr(
         cr,
         "http_client",
