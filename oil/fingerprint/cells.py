@@ -66,7 +66,7 @@ def route_cells(net: RouteNetwork, floor: str, spacing: float = 1.0) -> RouteCel
     e_ok = on[net.edges[:, 0]] & on[net.edges[:, 1]] & np.isin(net.edge_kind, HORIZONTAL_KINDS)
     eid = np.flatnonzero(e_ok)
     if len(eid) == 0:
-        empty = sparse.csr_matrix((0, 0), dtype=bool)
+        empty = sparse.csr_matrix(np.zeros((0, 0), dtype=bool))
         z = np.empty(0)
         return RouteCells(
             floor, np.empty((0, 2)), z.astype(int), z, z.astype(object), empty, spacing
@@ -82,7 +82,8 @@ def route_cells(net: RouteNetwork, floor: str, spacing: float = 1.0) -> RouteCel
     n = len(xy)
     # consecutive cells of one edge
     nxt = np.flatnonzero(rank[1:] > 0) + 1
-    rows, cols = [nxt - 1], [nxt]
+    rows: list[np.ndarray] = [nxt - 1]
+    cols: list[np.ndarray] = [nxt]
     # end cells meet at the route node: link every pair of end cells of one node
     last = first + k - 1
     ends = np.r_[first, last]
@@ -145,14 +146,18 @@ def area_cells(
     pts = np.column_stack([gx[ij[:, 0]], gy[ij[:, 1]]])
     shapely.prepare(area)
     inside = shapely.contains_xy(area, pts[:, 0], pts[:, 1])
-    lines = shapely.linestrings(np.stack([net.xy[net.edges[eid, 0]], net.xy[net.edges[eid, 1]]], 1))
+    lines = np.asarray(
+        shapely.linestrings(np.stack([net.xy[net.edges[eid, 0]], net.xy[net.edges[eid, 1]]], 1))
+    )
     tree = shapely.STRtree(lines)
     q_pts = shapely.points(pts[inside])
     near_i, near_e = tree.query_nearest(q_pts, max_distance=radius, all_matches=False)
     keep = np.flatnonzero(inside)[near_i]
     pts, ij = pts[keep], ij[keep]
     edge = eid[near_e]
-    along = shapely.line_locate_point(lines[near_e], shapely.points(pts), normalized=True)
+    along = np.asarray(
+        shapely.line_locate_point(lines[near_e], shapely.points(pts), normalized=True)
+    )
     sidx = shapely.STRtree(polys).query_nearest(shapely.points(pts), all_matches=False)[1]
     # 8-neighbour adjacency through accessible midpoints
     lut = -np.ones((len(gx) + 2, len(gy) + 2), dtype=np.int64)
@@ -200,7 +205,7 @@ def scan_matrix(
         cols.append(idx[ok])
         vals.append(np.maximum(np.asarray(rssi, float)[ok] - RSSI_FLOOR, 0.0))
     if not rows:
-        return sparse.csr_matrix((0, len(ap_index)), dtype=np.float32)
+        return sparse.csr_matrix(np.zeros((0, len(ap_index)), dtype=np.float32))
     m = sparse.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
         shape=(len(scans), len(ap_index)),
@@ -227,7 +232,9 @@ def place_scans(
                 counts[b] = counts.get(b, 0) + 1
     ap_ids = tuple(sorted(b for b, c in counts.items() if c >= min_readings))
     index = {b: j for j, b in enumerate(ap_ids)}
-    flat, xy, group = [], [], []
+    flat: list[tuple[Sequence[str], np.ndarray]] = []
+    xy: list[np.ndarray] = []
+    group: list[np.ndarray] = []
     for g, (scans, wt, wxy) in enumerate(walks):
         if not scans:
             continue
@@ -318,11 +325,11 @@ def fit_cell_fingerprints(
     kern = sparse.csr_matrix(
         (np.exp(-0.5 * (d / bandwidth) ** 2), (w.col, w.row)), shape=(n, len(placed.xy))
     )
-    exact = tree.query(cells.xy, distance_upper_bound=1e-9)
-    hit = np.isfinite(exact[0])
+    exact_d, exact_i = tree.query(cells.xy, distance_upper_bound=1e-9)
+    hit = np.isfinite(exact_d)
     if hit.any():
         kern = kern + sparse.csr_matrix(
-            (np.ones(hit.sum()), (np.flatnonzero(hit), exact[1][hit])), shape=kern.shape
+            (np.ones(hit.sum()), (np.flatnonzero(hit), np.asarray(exact_i)[hit])), shape=kern.shape
         )
     wsum = np.asarray(kern.sum(axis=1)).ravel()
     mean = np.asarray(placed.x.mean(axis=0)).ravel()

@@ -27,9 +27,11 @@ Sum-product step (forward): ``P^T alpha`` with P = exp(log_trans) as a CSR of th
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import importlib
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any, TypeAlias
 
 import numpy as np
 from scipy import sparse
@@ -49,7 +51,7 @@ __all__ = [
 NEG_INF = -np.inf
 
 try:  # optional accelerator: the same loops compiled; numpy is the reference and fallback
-    import numba as _numba
+    _numba: Any = importlib.import_module("numba")
 except ImportError:  # pragma: no cover - exercised where numba is absent
     _numba = None
 
@@ -154,15 +156,27 @@ class Transitions:
         return int(sum(a.nbytes for a in arrays))
 
 
+#: A log-transition matrix: scipy.sparse, or prepared once by :func:`prepare`.
+LogTrans: TypeAlias = "sparse.spmatrix | sparse.sparray | Transitions"
+#: One matrix for every step, or one per step (T-1 of them).
+LogTransSteps: TypeAlias = "LogTrans | Sequence[LogTrans]"
+
+
+def _shape(m: sparse.spmatrix | sparse.sparray) -> tuple[int, int]:
+    """A sparse matrix's shape (scipy-stubs declare ``shape`` on spmatrix only)."""
+    shape = m.shape  # type: ignore[union-attr]
+    return int(shape[0]), int(shape[1])
+
+
 def prepare(log_trans: sparse.spmatrix | sparse.sparray | Transitions) -> Transitions:
     """Prepare a sparse log-transition matrix once (column order, segment tables)."""
     if isinstance(log_trans, Transitions):
         return log_trans
     if not sparse.issparse(log_trans):
         raise TypeError("log_trans must be a scipy.sparse matrix or a prepared Transitions")
-    n_rows, n_cols = log_trans.shape
+    n_rows, n_cols = _shape(log_trans)
     if n_rows != n_cols:
-        raise ValueError(f"log_trans must be square, got {log_trans.shape}")
+        raise ValueError(f"log_trans must be square, got {(n_rows, n_cols)}")
     csc = sparse.csc_matrix(log_trans)  # keeps explicit zeros (log p = 0 is a sure move)
     csc.sum_duplicates()
     csc.sort_indices()
@@ -181,7 +195,7 @@ def prepare(log_trans: sparse.spmatrix | sparse.sparray | Transitions) -> Transi
     )
 
 
-def _per_step(log_trans, n_steps: int) -> list[Transitions]:
+def _per_step(log_trans: LogTransSteps, n_steps: int) -> list[Transitions]:
     """One prepared matrix per transition (t = 1..T-1), sharing a single one if fixed."""
     if isinstance(log_trans, Sequence) and not isinstance(log_trans, Transitions):
         if len(log_trans) != n_steps:
@@ -203,15 +217,17 @@ def _check(log_prior: np.ndarray, log_emis: np.ndarray, n: int) -> tuple[np.ndar
     return log_prior, log_emis
 
 
-def _n_states(log_trans) -> int:
+def _n_states(log_trans: LogTransSteps) -> int:
     first = log_trans[0] if isinstance(log_trans, Sequence) else log_trans
-    return first.n if isinstance(first, Transitions) else first.shape[0]
+    return first.n if isinstance(first, Transitions) else _shape(first)[0]
 
 
 # --- max-plus (Viterbi) ------------------------------------------------------------------
 
 
-def _segment_argmax(vals: np.ndarray, starts: np.ndarray, seg: np.ndarray):
+def _segment_argmax(
+    vals: np.ndarray, starts: np.ndarray, seg: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Per segment (contiguous, non-empty) the maximum and the first entry attaining it."""
     best = np.maximum.reduceat(vals, starts)
     hit = np.flatnonzero(vals == best[seg])
@@ -220,7 +236,17 @@ def _segment_argmax(vals: np.ndarray, starts: np.ndarray, seg: np.ndarray):
     return best, first
 
 
-def _maxplus_loops(indptr, src, log_p, delta, alpha, prob, out, back, pred):
+def _maxplus_loops(
+    indptr: np.ndarray,
+    src: np.ndarray,
+    log_p: np.ndarray,
+    delta: np.ndarray,
+    alpha: np.ndarray,
+    prob: np.ndarray,
+    out: np.ndarray,
+    back: np.ndarray,
+    pred: np.ndarray,
+) -> None:
     """Per destination column: best source (max-plus) and, if ``alpha`` is given, the
     forward prediction sum_i alpha[i] p(j | i), in one pass over the stored entries."""
     n = len(indptr) - 1
@@ -243,7 +269,18 @@ def _maxplus_loops(indptr, src, log_p, delta, alpha, prob, out, back, pred):
             pred[j] = acc
 
 
-def _active_loops(indptr, dst, log_p, prob, active, delta, alpha, out, back, pred):
+def _active_loops(
+    indptr: np.ndarray,
+    dst: np.ndarray,
+    log_p: np.ndarray,
+    prob: np.ndarray,
+    active: np.ndarray,
+    delta: np.ndarray,
+    alpha: np.ndarray,
+    out: np.ndarray,
+    back: np.ndarray,
+    pred: np.ndarray,
+) -> None:
     """The fused step over the out-moves of the ``active`` sources only (scatter form)."""
     for k in range(len(active)):
         i = active[k]
@@ -259,8 +296,12 @@ def _active_loops(indptr, dst, log_p, prob, active, delta, alpha, out, back, pre
 
 
 _EMPTY = np.empty(0)
-_active_kernel = _numba.njit(cache=True, nogil=True)(_active_loops) if _numba is not None else None
-_kernel = _numba.njit(cache=True, nogil=True)(_maxplus_loops) if _numba is not None else None
+_active_kernel: Callable[..., None] | None = (
+    _numba.njit(cache=True, nogil=True)(_active_loops) if _numba is not None else None
+)
+_kernel: Callable[..., None] | None = (
+    _numba.njit(cache=True, nogil=True)(_maxplus_loops) if _numba is not None else None
+)
 
 
 def maxplus_step(
@@ -282,7 +323,7 @@ def maxplus_step(
     return out, back
 
 
-def _backtrack(back: np.ndarray, last: int) -> np.ndarray:
+def _backtrack(back: np.ndarray | Sequence[np.ndarray], last: int) -> np.ndarray:
     states = np.empty(len(back) + 1, dtype=np.int64)
     states[-1] = last
     for t in range(len(back) - 1, -1, -1):
@@ -290,7 +331,7 @@ def _backtrack(back: np.ndarray, last: int) -> np.ndarray:
     return states
 
 
-def viterbi(log_prior: np.ndarray, log_trans, log_emis: np.ndarray) -> DecodeResult:
+def viterbi(log_prior: np.ndarray, log_trans: LogTransSteps, log_emis: np.ndarray) -> DecodeResult:
     """The most likely state path (max-plus Viterbi, O(nnz) per step, O(N·T) back-pointers)."""
     n = _n_states(log_trans)
     log_prior, log_emis = _check(log_prior, log_emis, n)
@@ -335,7 +376,9 @@ def _prior_prob(log_prior: np.ndarray) -> np.ndarray:
     return np.exp(log_prior - top)
 
 
-def forward(log_prior: np.ndarray, log_trans, log_emis: np.ndarray) -> tuple[np.ndarray, float]:
+def forward(
+    log_prior: np.ndarray, log_trans: LogTransSteps, log_emis: np.ndarray
+) -> tuple[np.ndarray, float]:
     """Filtered posteriors p(x_t | z_{1:t}) (T, N) and the log-likelihood log p(z_{1:T})."""
     n = _n_states(log_trans)
     log_prior, log_emis = _check(log_prior, log_emis, n)
@@ -343,7 +386,9 @@ def forward(log_prior: np.ndarray, log_trans, log_emis: np.ndarray) -> tuple[np.
     return alphas, loglik
 
 
-def _forward_pass(log_prior, steps, log_emis):
+def _forward_pass(
+    log_prior: np.ndarray, steps: Sequence[Transitions], log_emis: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, float]:
     """Scaled forward pass: alphas (T, N) normalised, emissions exp-scaled, log-likelihood."""
     n_t, n = log_emis.shape
     alphas = np.empty((n_t, n))
@@ -360,7 +405,9 @@ def _forward_pass(log_prior, steps, log_emis):
     return alphas, emis, loglik
 
 
-def forward_backward(log_prior: np.ndarray, log_trans, log_emis: np.ndarray) -> np.ndarray:
+def forward_backward(
+    log_prior: np.ndarray, log_trans: LogTransSteps, log_emis: np.ndarray
+) -> np.ndarray:
     """Smoothed posteriors p(x_t | z_{1:T}) (T, N), scaled forward-backward."""
     n = _n_states(log_trans)
     log_prior, log_emis = _check(log_prior, log_emis, n)
@@ -377,7 +424,9 @@ def forward_backward(log_prior: np.ndarray, log_trans, log_emis: np.ndarray) -> 
     return post
 
 
-def fixed_lag(log_prior: np.ndarray, log_trans, log_emis: np.ndarray, lag: int = 3) -> np.ndarray:
+def fixed_lag(
+    log_prior: np.ndarray, log_trans: LogTransSteps, log_emis: np.ndarray, lag: int = 3
+) -> np.ndarray:
     """Fixed-lag smoothed posteriors p(x_t | z_{1:min(t+lag, T)}) (T, N).
 
     ``lag=0`` is the filter, ``lag >= T-1`` the full forward-backward smoother; cost
@@ -404,7 +453,9 @@ def fixed_lag(log_prior: np.ndarray, log_trans, log_emis: np.ndarray, lag: int =
 # --- k best paths (parallel list Viterbi) ---------------------------------------------------
 
 
-def _kbest_step(tr: Transitions, delta: np.ndarray, k: int):
+def _kbest_step(
+    tr: Transitions, delta: np.ndarray, k: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Top-k of max-plus per destination over (entry, rank) candidates, sorted descending."""
     n = tr.n
     out = np.full((n, k), NEG_INF)
@@ -425,7 +476,7 @@ def _kbest_step(tr: Transitions, delta: np.ndarray, k: int):
 
 
 def k_best(
-    log_prior: np.ndarray, log_trans, log_emis: np.ndarray, k: int = 2
+    log_prior: np.ndarray, log_trans: LogTransSteps, log_emis: np.ndarray, k: int = 2
 ) -> list[DecodeResult]:
     """The k most likely distinct state paths, best first (parallel list Viterbi).
 
@@ -469,6 +520,35 @@ def k_best(
 # --- online ------------------------------------------------------------------------------
 
 
+def _active_step(
+    tr: Transitions, active: np.ndarray, prev: np.ndarray, alpha: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The online step over the out-moves of the ``active`` sources only: (Viterbi scores,
+    back-pointers, forward prediction) from the previous scores ``prev`` and filter
+    ``alpha``."""
+    indptr, dst, log_p, prob = tr.by_source
+    delta = np.full(tr.n, NEG_INF)
+    back = np.full(tr.n, -1, dtype=np.int32)
+    pred = np.zeros(tr.n)
+    if _active_kernel is not None:
+        _active_kernel(indptr, dst, log_p, prob, active, prev, alpha, delta, back, pred)
+        return delta, back, pred
+    # numpy: the same scatter over the active rows' entries
+    counts = indptr[active + 1] - indptr[active]
+    rows = np.repeat(active, counts)
+    ent = np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
+    ent = ent + np.repeat(indptr[active], counts)
+    v = prev[rows] + log_p[ent]
+    j = dst[ent]
+    order = np.lexsort((-v, j))
+    j_sorted = j[order]
+    first = order[np.r_[True, j_sorted[1:] != j_sorted[:-1]]]
+    delta[j[first]] = v[first]
+    back[j[first]] = rows[first]
+    np.add.at(pred, j, alpha[rows] * prob[ent])
+    return delta, back, pred
+
+
 class OnlineDecoder:
     """Incremental forward filter and Viterbi decode: each :meth:`step` costs O(nnz).
 
@@ -478,7 +558,9 @@ class OnlineDecoder:
     the Viterbi path so far. Back-pointers grow by N int32 per step.
     """
 
-    def __init__(self, log_trans, log_prior: np.ndarray, *, beam: float | None = None) -> None:
+    def __init__(
+        self, log_trans: LogTrans, log_prior: np.ndarray, *, beam: float | None = None
+    ) -> None:
         self.log_trans = log_trans
         self.log_prior = log_prior
         self.beam = beam
@@ -499,30 +581,31 @@ class OnlineDecoder:
     def n_states(self) -> int:
         return self._trans.n
 
-    def step(self, log_emis_t: np.ndarray, log_trans=None) -> np.ndarray:
+    def step(self, log_emis_t: np.ndarray, log_trans: LogTrans | None = None) -> np.ndarray:
         """Add one observation; return the filtered posterior (N,)."""
         e = np.asarray(log_emis_t, dtype=np.float64)
         if e.shape != (self.n_states,):
             raise ValueError(f"log_emis_t must have shape ({self.n_states},), got {e.shape}")
         emis, top = _scaled_emission(e)
-        if self._alpha is None:
+        if self._alpha is None or self._delta is None:  # set together, by the first step
             pred = _prior_prob(self._log_prior)
             self.log_likelihood = float(np.max(self._log_prior))
             delta = self._log_prior + e
         else:
             tr = self._trans if log_trans is None else prepare(log_trans)
-            active = self._active() if self.beam is not None else None
+            alpha, prev = self._alpha, self._delta
+            active = self._active(prev, alpha, self.beam) if self.beam is not None else None
             if active is not None:
-                delta, back, pred = self._active_step(tr, active)
+                delta, back, pred = _active_step(tr, active, prev, alpha)
             elif _kernel is not None:  # one pass for the filter and the Viterbi step
                 delta = np.empty(tr.n)
                 back = np.empty(tr.n, dtype=np.int32)
                 pred = np.empty(tr.n)
                 ip, src, lp, p = tr.compact
-                _kernel(ip, src, lp, self._delta, self._alpha, p, delta, back, pred)
+                _kernel(ip, src, lp, prev, alpha, p, delta, back, pred)
             else:
-                pred = tr.prob_t @ self._alpha
-                delta, back = maxplus_step(tr, self._delta)
+                pred = tr.prob_t @ alpha
+                delta, back = maxplus_step(tr, prev)
             delta += e
             self._backs.append(back)
         self._alpha, log_s = _normalise(pred * emis)
@@ -535,38 +618,13 @@ class OnlineDecoder:
         self.n_steps += 1
         return self._alpha
 
-    def _active(self) -> np.ndarray | None:
+    def _active(self, delta: np.ndarray, alpha: np.ndarray, beam: float) -> np.ndarray | None:
         """Sources within ``beam`` nats of the best Viterbi score or with filtered
         probability above exp(-beam); None when that is most states (a full step is
         cheaper)."""
-        keep = (self._delta >= -self.beam) | (self._alpha > np.exp(-self.beam))
+        keep = (delta >= -beam) | (alpha > np.exp(-beam))
         active = np.flatnonzero(keep).astype(np.int32)
         return active if len(active) < 0.3 * self.n_states else None
-
-    def _active_step(self, tr: Transitions, active: np.ndarray):
-        indptr, dst, log_p, prob = tr.by_source
-        delta = np.full(tr.n, NEG_INF)
-        back = np.full(tr.n, -1, dtype=np.int32)
-        pred = np.zeros(tr.n)
-        if _active_kernel is not None:
-            _active_kernel(
-                indptr, dst, log_p, prob, active, self._delta, self._alpha, delta, back, pred
-            )
-            return delta, back, pred
-        # numpy: the same scatter over the active rows' entries
-        counts = indptr[active + 1] - indptr[active]
-        rows = np.repeat(active, counts)
-        ent = np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
-        ent = ent + np.repeat(indptr[active], counts)
-        v = self._delta[rows] + log_p[ent]
-        j = dst[ent]
-        order = np.lexsort((-v, j))
-        j_sorted = j[order]
-        first = order[np.r_[True, j_sorted[1:] != j_sorted[:-1]]]
-        delta[j[first]] = v[first]
-        back[j[first]] = rows[first]
-        np.add.at(pred, j, self._alpha[rows] * prob[ent])
-        return delta, back, pred
 
     @property
     def posterior(self) -> np.ndarray:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from scipy import sparse
@@ -115,7 +116,7 @@ class MatchConfig:
         if not 0 < lo <= self.mu_s <= hi:
             raise ValueError("MatchConfig: need 0 < mu_s_bounds[0] <= mu_s <= mu_s_bounds[1]")
 
-    def with_(self, **kw) -> MatchConfig:
+    def with_(self, **kw: Any) -> MatchConfig:
         return replace(self, **kw)
 
 
@@ -164,7 +165,7 @@ def _classify(label: str, yaw_deg: float | None) -> tuple[str, int, int, float]:
         return "lift", 0, 1 if m.vertical == "ElevatorUp" else -1, 1.0
     if m.vertical in ("StairUp", "StairDown"):
         return "stair", 0, 1 if m.vertical == "StairUp" else -1, 1.0
-    if m.lateral != "Straight":
+    if m.lateral is not None and m.lateral != "Straight":  # set unless auxiliary
         rad = np.radians(yaw_deg) if yaw_deg is not None else _TURN_RAD[m.lateral]
         q = quantise_turn(rad)
         if q == 0:  # a weak turn while walking stays a walk
@@ -178,7 +179,7 @@ def _classify(label: str, yaw_deg: float | None) -> tuple[str, int, int, float]:
 
 
 def observations_from_motions(
-    motions: Sequence, cfg: MatchConfig | None = None
+    motions: Sequence[Any], cfg: MatchConfig | None = None
 ) -> list[Observation]:
     """Unit motions (``oil.motion.segmentation.UnitMotion`` or anything with ``label``,
     ``start_s``, ``end_s`` and optionally ``yaw_change_deg``) -> raw observations."""
@@ -211,7 +212,7 @@ def _merge_runs(obs: list[Observation]) -> list[Observation]:
         )
         if prev is not None and o.kind == "stationary" and prev.kind == "stationary":
             out[-1] = replace(prev, end_s=o.end_s)
-        elif same_vertical:
+        elif same_vertical and prev is not None:
             out[-1] = replace(prev, end_s=o.end_s, spiral=prev.spiral or o.spiral)
         else:
             out.append(o)
@@ -276,7 +277,7 @@ class MatchModel:
 
     def __post_init__(self) -> None:
         g = self.graph
-        self._cache: dict[tuple, Transitions] = {}
+        self._cache: dict[tuple[Any, ...], Transitions] = {}
         self._zeta = max(g.zeta, 1)
         self._eta = max(g.eta, 1)
         self.node_states = ~g.is_edge

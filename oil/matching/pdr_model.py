@@ -55,10 +55,10 @@ class CellMotionModel:
         reach = step
         for _ in range(max(0, hops - 1)):
             reach = (reach @ step).astype(bool).astype(np.float32)
-        reach = reach.tocoo()
-        off = cells.xy[reach.col] - cells.xy[reach.row]
+        pairs = reach.tocoo()
+        off = cells.xy[pairs.col] - cells.xy[pairs.row]
         keep = np.hypot(off[:, 0], off[:, 1]) <= p.max_move
-        rows, cols = reach.row[keep], reach.col[keep]
+        rows, cols = pairs.row[keep], pairs.col[keep]
         self.offsets_ = off[keep]
         ids = sparse.csr_matrix(
             (np.arange(1, len(rows) + 1, dtype=np.float64), (rows, cols)), shape=(cells.n, cells.n)

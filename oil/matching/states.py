@@ -29,6 +29,7 @@ import json
 from collections import deque
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -165,7 +166,7 @@ class StateGraph:
     def save(self, path: str | Path) -> Path:
         """One compressed ``.npz`` (no pickles): arrays plus a JSON header."""
         path = Path(path)
-        arrays = {}
+        arrays: dict[str, Any] = {}
         for f in fields(self):
             v = getattr(self, f.name)
             if isinstance(v, np.ndarray):
@@ -296,7 +297,9 @@ def stair_chains(net: RouteNetwork) -> list[tuple[list[int], float]]:
     return out
 
 
-def _edge_tables(net: RouteNetwork, params: StateParams):
+def _edge_tables(
+    net: RouteNetwork, params: StateParams
+) -> tuple[list[list[int]], np.ndarray, np.ndarray, np.ndarray]:
     """Directed edge-states: endpoints, kind, floor difference, polylines, express flag."""
     local = net.edges
     kinds = np.where(net.edge_kind == "horizontal", "", net.edge_kind).astype(object)

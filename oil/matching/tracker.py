@@ -10,7 +10,7 @@ the same code and learns the walking speed by hard EM (Viterbi training, §8.3.2
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -112,7 +112,9 @@ def stable_prefix(obs: Sequence[Observation]) -> int:
     return n
 
 
-def _positions(graph: StateGraph, states: np.ndarray, obs: Sequence[Observation], t: np.ndarray):
+def _positions(
+    graph: StateGraph, states: np.ndarray, obs: Sequence[Observation], t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """x, y, level, floor, space of the path ``states`` (x_0 first) at times ``t``."""
     g = graph
     starts = np.array([o.start_s for o in obs])
@@ -196,7 +198,7 @@ class OnlineTracker:
         return self
 
     # -- feeding
-    def update(self, motions, extra_log_emis: np.ndarray | None = None) -> Estimate:
+    def update(self, motions: Any, extra_log_emis: np.ndarray | None = None) -> Estimate:
         """Add one or more unit motions (or observations); return the current estimate.
 
         ``extra_log_emis`` (N,) is added to the emission of the (last) motion given: an
@@ -388,7 +390,7 @@ class TrajectoryMatcher:
             self._model_ = MatchModel(self.graph, self.config or MatchConfig())
         return self._model_
 
-    def track(self, motions, log_prior: np.ndarray | None = None) -> OnlineTracker:
+    def track(self, motions: Iterable[Any], log_prior: np.ndarray | None = None) -> OnlineTracker:
         """An :class:`OnlineTracker` fed with all of ``motions`` and flushed."""
         m = self._model()
         tr = OnlineTracker(self.graph, m.config, mu_s=getattr(self, "mu_s_", None), model=m)
@@ -397,11 +399,17 @@ class TrajectoryMatcher:
         tr.flush()
         return tr
 
-    def predict(self, motions, log_prior: np.ndarray | None = None, hz: float = 3.0) -> Trajectory:
+    def predict(
+        self, motions: Iterable[Any], log_prior: np.ndarray | None = None, hz: float = 3.0
+    ) -> Trajectory:
         """The most likely trajectory of one motion sequence."""
         return self.track(motions, log_prior).trajectory(hz)
 
-    def fit(self, sequences: Sequence, log_priors: Sequence | None = None) -> TrajectoryMatcher:
+    def fit(
+        self,
+        sequences: Sequence[Sequence[Any]],
+        log_priors: Sequence[np.ndarray | None] | None = None,
+    ) -> TrajectoryMatcher:
         """Hard EM (Viterbi training, Eq. 8.12) of the walking speed mu_s within
         ``config.mu_s_bounds``: decode every sequence, re-estimate mu_s from the decoded
         walk edges (weighted least squares of Eq. 8.7), repeat until it settles."""
