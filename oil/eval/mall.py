@@ -143,7 +143,7 @@ class TrackEstimate:
 def _truth_cells(cells: RouteCells, xy: np.ndarray) -> np.ndarray:
     from scipy.spatial import cKDTree
 
-    return cKDTree(cells.xy).query(xy)[1]
+    return np.asarray(cKDTree(cells.xy).query(xy)[1])
 
 
 def floor_cells(net: RouteNetwork, floor: Floor, cfg: MallConfig) -> RouteCells:

@@ -185,7 +185,7 @@ class FingerprintDB:
         for j in cols:
             bins = self.grid.index(m[heard[:, j], j])
             row = np.bincount(bins, minlength=nb).astype(np.int64)
-            ap = str(ap_ids[j])
+            ap = str(ap_ids[int(j)])
             old = fp.counts.get(ap)
             fp.counts[ap] = row if old is None else old + row
         if positions is not None:

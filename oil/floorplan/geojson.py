@@ -184,7 +184,8 @@ def _space(props: Mapping[str, Any], geom: Any, i: int) -> Space:
     if not isinstance(name, str) or not name:
         raise _bad(f"features[{i}]: space without a name", f"features[{i}].properties.name")
     try:
-        category = SpaceCategory(props.get("category"))
+        raw_category: Any = props.get("category")
+        category = SpaceCategory(raw_category)
     except ValueError:
         raise _bad(
             f"space {name!r}: unknown category {props.get('category')!r}",
@@ -217,7 +218,7 @@ def _space(props: Mapping[str, Any], geom: Any, i: int) -> Space:
         )
     else:
         raise _bad(f"space {name!r}: centroid must be [x, y]", "properties.centroid", name)
-    tris = []
+    tris: list[tuple[int, int, int]] = []
     raw_tris = props.get("triangles") or []
     if not isinstance(raw_tris, list):
         raise _bad(f"space {name!r}: triangles must be a list", "properties.triangles", name)
@@ -228,7 +229,9 @@ def _space(props: Mapping[str, Any], geom: Any, i: int) -> Space:
             raise _bad(
                 f"space {name!r}: triangle indices must be integers", "properties.triangles", name
             )
-        tris.append(tuple(_opt_int(v, "properties.triangles", name) for v in t))
+        i0, i1, i2 = (_opt_int(v, "properties.triangles", name) for v in t)
+        assert i0 is not None and i1 is not None and i2 is not None  # None rejected above
+        tris.append((i0, i1, i2))
     return Space(
         name=name,
         type_code=str(props.get("type_code", "")),
@@ -242,7 +245,8 @@ def _space(props: Mapping[str, Any], geom: Any, i: int) -> Space:
 def _portal(props: Mapping[str, Any]) -> Portal:
     src = props.get("source")
     try:
-        kind = PortalKind(props.get("kind"))
+        raw_kind: Any = props.get("kind")
+        kind = PortalKind(raw_kind)
     except ValueError:
         raise _bad(
             f"portal from {src!r}: unknown kind {props.get('kind')!r}", "properties.kind", src

@@ -22,6 +22,7 @@ import tempfile
 import zipfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pycrfsuite
@@ -167,7 +168,7 @@ class MotionLabeller:
         return self.classes_, m
 
     # -- persistence -----------------------------------------------------------------
-    def get_params(self) -> dict:
+    def get_params(self) -> dict[str, Any]:
         cfg = dataclasses.asdict(self._cfg)
         return {
             "c1": self.c1,
@@ -300,6 +301,7 @@ class StreamingLabeller:
         if excess <= 0:
             return
         self._base += excess
+        assert self._t0 is not None  # set by the first chunk, before any frame is emitted
         cut = self._t0 + self._base * fs
         for name, (ts, vs) in list(self._buf.items()):
             t, v = np.concatenate(ts), np.concatenate(vs)

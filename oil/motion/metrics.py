@@ -11,6 +11,7 @@ never a match for compensation).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -72,7 +73,7 @@ def confusion(
     t, p = true[m], pred[m]
     if classes is None:
         tv, tc = np.unique(t.astype(str), return_counts=True) if len(t) else ([], [])
-        order = [str(c) for _, c in sorted(zip(-np.asarray(tc), tv, strict=True))]
+        order = [str(c) for _, c in sorted(zip(-np.asarray(tc), np.asarray(tv), strict=True))]
         extra = sorted(set(p.astype(str).tolist()) - set(order))
         classes = tuple(order + extra)
     index = {c: i for i, c in enumerate(classes)}
@@ -106,7 +107,7 @@ def scores(
     return Scores(classes, cm, prec, rec, f, cm0.sum(axis=1))
 
 
-def report(true: np.ndarray, pred: np.ndarray, tolerance: int = 2) -> dict:
+def report(true: np.ndarray, pred: np.ndarray, tolerance: int = 2) -> dict[str, Any]:
     """The evaluation JSON block: compensated and uncompensated, weighted and macro."""
     s0 = scores(true, pred, 0)
     s2 = scores(true, pred, tolerance, s0.classes)

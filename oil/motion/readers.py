@@ -91,10 +91,10 @@ def read_ilc_trace(path: str | Path) -> SensorLog:
             parts = line.rstrip("\n").split("\t")
             if len(parts) < 3 or parts[1] not in _ILC_TYPES:
                 continue
-            name, k = _ILC_TYPES[parts[1]]
+            name, n_vals = _ILC_TYPES[parts[1]]
             try:
                 t = float(parts[0]) / 1000.0
-                vals = [float(x) for x in parts[2 : 2 + k]]  # rotvec: x y z (then accuracy)
+                vals = [float(x) for x in parts[2 : 2 + n_vals]]  # rotvec: x y z (then accuracy)
             except ValueError:
                 continue
             if name == "rotvec" and len(vals) == 3:
@@ -106,7 +106,7 @@ def read_ilc_trace(path: str | Path) -> SensorLog:
         raise SensorLogError(f"{path}: no TYPE_ACCELEROMETER lines")
     t0 = min(rows["acc"][0])
     streams = {n: _dedupe(np.array(ts) - t0, np.array(vs)) for n, (ts, vs) in rows.items()}
-    extras = {k: streams[k] for k in ("rotvec", "waypoint") if k in streams}
+    extras: dict[str, Stream] = {k: streams[k] for k in ("rotvec", "waypoint") if k in streams}
     return SensorLog(streams["acc"], streams.get("gyro"), streams.get("mag"), None, extras, meta)
 
 

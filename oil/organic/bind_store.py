@@ -13,6 +13,7 @@ evaluations use, and a reference for the server's bind transaction:
 from __future__ import annotations
 
 from collections.abc import Hashable, Iterable, Mapping, Sequence
+from typing import cast
 
 import numpy as np
 
@@ -36,9 +37,9 @@ def neighbour_graph(
     for f in np.unique(fl):
         idx = np.flatnonzero(fl == f)
         d = np.linalg.norm(xy[idx, None] - xy[None, idx], axis=2)
-        for a, row in zip(idx, d, strict=True):
+        for i, row in zip(idx, d, strict=True):
             near = np.flatnonzero(row <= radius)
-            out[names[a]] = [(row[j], names[idx[j]]) for j in near if idx[j] != a]
+            out[names[i]] = [(row[j], names[idx[j]]) for j in near if idx[j] != i]
     pos = dict(zip(names, xy, strict=True))
     for a, b in links:
         if a in out and b in out and a != b:
@@ -143,7 +144,8 @@ class BindStore:
         s = self._space_codes.get(space, -1)
         mask = self._acc[:n] & (self._grp[:n] == g) & (self._sidx[:n] != s)
         rows = np.flatnonzero(mask)
-        return Binds(rows, self._vec[rows], stats=(self._sq[rows], self._nh[rows]))
+        ids = cast(Sequence[Hashable], rows)  # an index array serves as the ids
+        return Binds(ids, self._vec[rows], stats=(self._sq[rows], self._nh[rows]))
 
     # --- operations ----------------------------------------------------------------
     def add(

@@ -23,6 +23,7 @@ resolve identically.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -192,7 +193,7 @@ class VoronoiFloor:
         """Fraction of the floor's spaces that are bound."""
         return float(self.bound.mean()) if len(self) else 0.0
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """Serialisable form for the coverage endpoint: per site n, r and its cell."""
         sites = {}
         for s in sorted(self.members):
@@ -231,8 +232,8 @@ class VoronoiFloor:
                 s = int(self.owner[grp[0]])
                 self.members[s] = grp
                 self.reach2[s] = float(self.dist2[grp].max())
-        for s in np.flatnonzero(self.bound):  # a bound space that owns nothing (a tie)
-            self.members.setdefault(int(s), np.zeros(0, dtype=np.int64))
+        for b in np.flatnonzero(self.bound):  # a bound space that owns nothing (a tie)
+            self.members.setdefault(int(b), np.zeros(0, dtype=np.int64))
 
     @classmethod
     def from_bound(
@@ -252,7 +253,7 @@ class VoronoiFloor:
 
     @classmethod
     def from_state(
-        cls, centroids: np.ndarray, names: Sequence[str], state: dict | None
+        cls, centroids: np.ndarray, names: Sequence[str], state: dict[str, Any] | None
     ) -> VoronoiFloor:
         """Rebuild from :meth:`to_state` output (``{"bound": [...], "site": {space:
         site|None}}``) in O(n), with no distance search. A state that does not fit the
@@ -277,7 +278,7 @@ class VoronoiFloor:
         vf._adopt(mask, owner)
         return vf
 
-    def to_state(self) -> dict:
+    def to_state(self) -> dict[str, Any]:
         """``{"bound": sorted bound names, "site": {space: its site's name, or None}}``."""
         return {
             "bound": sorted(self.names[i] for i in np.flatnonzero(self.bound)),

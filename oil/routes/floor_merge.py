@@ -63,7 +63,8 @@ def merge_portal_nodes(
                 keep[others] = False
             else:
                 tree = cKDTree(xy[keepers])
-                d, j = tree.query(xy[others], distance_upper_bound=match_tolerance)
+                d, jq = tree.query(xy[others], distance_upper_bound=match_tolerance)
+                j = np.asarray(jq)
                 hit = np.isfinite(d)
                 keep[others[hit]] = False
                 xy[keepers[j[hit]]] = (xy[keepers[j[hit]]] + xy[others[hit]]) / 2
@@ -146,7 +147,7 @@ def straight_edges(
     if len(c) == 0:
         return np.empty((0, 2), int)
     p, u, v, su, sv = c.T
-    lines = shapely.linestrings(np.stack([xy[u], xy[v]], axis=1))
+    lines = np.asarray(shapely.linestrings(np.stack([xy[u], xy[v]], axis=1)))
     near = shapely.distance(lines, shapely.points(xy[p])) <= max_offset
     c, lines = c[near], lines[near]
     if len(c) == 0:

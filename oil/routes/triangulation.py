@@ -64,7 +64,8 @@ def triangulate_spaces(
     re-triangulated on its densified contour instead (its stored triangles cannot follow the
     extra contour points)."""
     owners, tris = [], []
-    todo = []
+    todo: list[int] = []
+    todo_polygons: list[Polygon] = []
     for i, s in enumerate(spaces):
         if s.polygon is None:
             continue
@@ -82,8 +83,9 @@ def triangulate_spaces(
             tris.append(t)
         else:
             todo.append(i)
+            todo_polygons.append(s.polygon)
     if todo:
-        o, t = triangulate_polygons([spaces[i].polygon for i in todo], densify, smooth)
+        o, t = triangulate_polygons(todo_polygons, densify, smooth)
         owners.append(np.asarray(todo, dtype=int)[o])
         tris.append(t)
     if not tris:
