@@ -1,64 +1,21 @@
 """Bind vectors as rows of one dense matrix over interned access points (§3.2.1).
 
 The erroneous-bind filter compares bind vectors over the union of the APs they heard,
--100 dBm where a bind did not hear an AP (§3.2.1). :class:`ApColumns` gives every AP
-identifier a stable column; :func:`dense_bind_matrix` lays sparse bind vectors out over
-the union of their columns; :class:`BindMatrix` is a growable matrix of bind vectors with
-each row's :func:`~oil.organic.signal_distance.signal_stats` (the norms of Eq. 3.2) kept
-beside it, so a filter's inputs are array slices.
+-100 dBm where a bind did not hear an AP (§3.2.1). :class:`~oil.organic.bind_vector.ApColumns`
+gives every AP identifier a stable column; :func:`dense_bind_matrix` lays sparse bind
+vectors out over the union of their columns; :class:`BindMatrix` is a growable matrix of
+bind vectors with each row's :func:`~oil.organic.signal_distance.signal_stats` (the norms of
+Eq. 3.2) kept beside it, so a filter's inputs are array slices.
 """
 
 from __future__ import annotations
 
-import threading
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from oil.organic.bind_vector import UNHEARD_DBM
+from oil.organic.bind_vector import UNHEARD_DBM, ApColumns, SparseVector
 from oil.organic.signal_distance import signal_stats
-
-#: A sparse bind vector: (AP column ids, dBm), as :meth:`ApColumns.vector` makes it.
-SparseVector = tuple[np.ndarray, np.ndarray]
-EMPTY_VECTOR: SparseVector = (np.zeros(0, dtype=np.int64), np.zeros(0))
-
-
-class ApColumns:
-    """Stable column numbers for AP identifiers (BSSIDs), handed out once each, in order
-    of first sight; safe to share between threads.
-
-    >>> cols = ApColumns()
-    >>> cols.columns(["a", "b", "a"]).tolist()
-    [0, 1, 0]
-    >>> len(cols)
-    2
-    """
-
-    def __init__(self) -> None:
-        self._col: dict[str, int] = {}
-        self._lock = threading.Lock()
-
-    def __len__(self) -> int:
-        return len(self._col)
-
-    def columns(self, aps: Iterable[str]) -> np.ndarray:
-        """The columns of ``aps`` (new APs get the next free columns)."""
-        aps = list(aps)
-        col = self._col
-        with self._lock:
-            return np.fromiter(
-                (col.setdefault(a, len(col)) for a in aps), dtype=np.int64, count=len(aps)
-            )
-
-    def column(self, ap: str) -> int:
-        """The column of a known AP (KeyError if never seen)."""
-        return self._col[ap]
-
-    def vector(self, mean: Mapping[str, float] | None) -> SparseVector:
-        """A bind vector ``{ap: dBm}`` as (columns, values)."""
-        if not mean:
-            return EMPTY_VECTOR
-        return self.columns(mean), np.fromiter(mean.values(), dtype=float, count=len(mean))
 
 
 def dense_bind_matrix(vectors: Sequence[SparseVector], unheard: float = UNHEARD_DBM) -> np.ndarray:

@@ -5,14 +5,14 @@ vector with one component per access point: the mean RSSI of that AP over the bi
 and a fixed -100 dBm for APs the bind never heard (range, channel collision, missed scans).
 
 Scans come either as a dense array (``n_scans x n_aps``, NaN where an AP was not heard) or
-as mappings ``{ap_id: rssi}``; :class:`ApIndex` turns AP identifiers into stable columns so
-all binds of a building live in one matrix.
+as mappings ``{ap_id: rssi}``; :class:`ApColumns` turns AP identifiers into stable columns
+so all binds of a building live in one matrix (the one interning of APs in OIL).
 """
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -62,37 +62,64 @@ def bind_vectors(
     return ids, np.where(n > 0, mean, unheard)
 
 
-@dataclass
-class ApIndex:
-    """Stable column numbers for access-point identifiers (e.g. BSSIDs), grown on demand."""
+#: A sparse bind vector: (AP column ids, dBm), as :meth:`ApColumns.vector` makes it.
+SparseVector = tuple[np.ndarray, np.ndarray]
+EMPTY_VECTOR: SparseVector = (np.zeros(0, dtype=np.int64), np.zeros(0))
 
-    columns: dict[str, int] = field(default_factory=dict)
+
+class ApColumns:
+    """Stable column numbers for AP identifiers (BSSIDs), handed out once each, in order
+    of first sight; safe to share between threads.
+
+    >>> cols = ApColumns()
+    >>> cols.columns(["a", "b", "a"]).tolist()
+    [0, 1, 0]
+    >>> len(cols)
+    2
+    """
+
+    def __init__(self) -> None:
+        self._col: dict[str, int] = {}
+        self._lock = threading.Lock()
 
     def __len__(self) -> int:
-        return len(self.columns)
+        return len(self._col)
 
-    def add(self, aps: Iterable[str]) -> None:
-        for ap in aps:
-            if ap not in self.columns:
-                self.columns[ap] = len(self.columns)
+    def columns(self, aps: Iterable[str]) -> np.ndarray:
+        """The columns of ``aps`` (new APs get the next free columns)."""
+        aps = list(aps)
+        col = self._col
+        with self._lock:
+            return np.fromiter(
+                (col.setdefault(a, len(col)) for a in aps), dtype=np.int64, count=len(aps)
+            )
 
-    def vector(
-        self, scans: Sequence[Mapping[str, float]], unheard: float = UNHEARD_DBM
-    ) -> np.ndarray:
-        """The bind vector of scans given as ``{ap: rssi}`` mappings (unknown APs are added)."""
-        for s in scans:
-            self.add(s)
-        dense = np.full((max(len(scans), 1), len(self.columns)), np.nan)
-        for row, s in enumerate(scans):
-            if s:
-                cols = np.fromiter((self.columns[a] for a in s), dtype=int, count=len(s))
-                dense[row, cols] = np.fromiter(s.values(), dtype=float, count=len(s))
-        return bind_vector(dense, unheard)
+    def column(self, ap: str) -> int:
+        """The column of a known AP (KeyError if never seen)."""
+        return self._col[ap]
 
-    def pad(self, vectors: np.ndarray, unheard: float = UNHEARD_DBM) -> np.ndarray:
-        """Widen vectors made when the index was smaller to the current number of columns."""
-        vectors = np.atleast_2d(np.asarray(vectors, dtype=float))
-        extra = len(self.columns) - vectors.shape[1]
-        if extra <= 0:
-            return vectors
-        return np.hstack([vectors, np.full((vectors.shape[0], extra), unheard)])
+    def vector(self, mean: Mapping[str, float] | None) -> SparseVector:
+        """A bind vector ``{ap: dBm}`` as (columns, values)."""
+        if not mean:
+            return EMPTY_VECTOR
+        return self.columns(mean), np.fromiter(mean.values(), dtype=float, count=len(mean))
+
+
+def scans_bind_vector(
+    aps: ApColumns, scans: Sequence[Mapping[str, float]], unheard: float = UNHEARD_DBM
+) -> np.ndarray:
+    """The bind vector of scans given as ``{ap: rssi}`` mappings, over all of ``aps``'s
+    columns (APs not seen before get new columns, so later vectors may be longer).
+
+    >>> aps = ApColumns()
+    >>> scans_bind_vector(aps, [{"a": -50.0}, {"a": -60.0, "b": -70.0}]).tolist()
+    [-55.0, -70.0]
+    >>> scans_bind_vector(aps, [{"c": -40.0}]).tolist()
+    [-100.0, -100.0, -40.0]
+    """
+    cols = [aps.columns(s) for s in scans]
+    dense = np.full((max(len(scans), 1), len(aps)), np.nan)
+    for row, (s, c) in enumerate(zip(scans, cols, strict=True)):
+        if s:
+            dense[row, c] = np.fromiter(s.values(), dtype=float, count=len(s))
+    return bind_vector(dense, unheard)

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from oil.organic.bind_vector import ApColumns, scans_bind_vector
 from oil.organic.prompting import Algorithm1
 from oil.organic.voronoi import NO_SITE, VoronoiFloor
 
@@ -234,11 +235,10 @@ class InProcessSink(BindSink):
     def __init__(self, building, bind_filter=None, radius: float = 20.0) -> None:
         from oil.organic.bind_filter import BindFilter
         from oil.organic.bind_store import BindStore, building_neighbours
-        from oil.organic.bind_vector import ApIndex
 
         self.building = building
         self.filter = bind_filter or BindFilter(method="contrast", radius=radius)
-        self.aps = ApIndex()
+        self.aps = ApColumns()
         self.neighbours = building_neighbours(building, self.filter.radius)
         self._n_aps = 0
         self.store = BindStore(
@@ -252,7 +252,7 @@ class InProcessSink(BindSink):
         self.truth: dict[str, str] = {}
 
     def submit(self, *, bind_id, space, scans, user, device, t) -> None:
-        v = self.aps.vector(scans)
+        v = scans_bind_vector(self.aps, scans)
         if len(v) > self.store.n_aps:
             raise ValueError("more than 256 access points: raise InProcessSink n_aps")
         vec = np.full(self.store.n_aps, -100.0)

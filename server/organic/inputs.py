@@ -15,8 +15,8 @@ import numpy as np
 from sqlalchemy.orm import Session
 
 from oil.organic.bind_filter import Binds
-from oil.organic.bind_matrix import EMPTY_VECTOR, SparseVector, dense_bind_matrix
-from oil.organic.bind_vector import UNHEARD_DBM
+from oil.organic.bind_matrix import dense_bind_matrix
+from oil.organic.bind_vector import EMPTY_VECTOR, UNHEARD_DBM, SparseVector
 from server.models import BindRow, SpaceRow
 from server.organic import queries as q
 from server.organic.cache import AcceptedCache

@@ -1,7 +1,7 @@
 """Bind vectors from SQL: a bind's mean vector decoded once per process, then memoised.
 
-A vector is an :data:`oil.organic.bind_matrix.SparseVector` over the pipeline's own
-interning of BSSIDs (:class:`oil.organic.bind_matrix.ApColumns`), so the filter's input
+A vector is an :data:`oil.organic.bind_vector.SparseVector` over the pipeline's own
+interning of BSSIDs (:class:`oil.organic.bind_vector.ApColumns`), so the filter's input
 matrices are built with array operations only
 (:func:`oil.organic.bind_matrix.dense_bind_matrix`).
 """
@@ -15,7 +15,7 @@ from typing import Any
 
 from sqlalchemy.orm import Session
 
-from oil.organic.bind_matrix import EMPTY_VECTOR, ApColumns, SparseVector
+from oil.organic.bind_vector import EMPTY_VECTOR, ApColumns, SparseVector
 from server.models import BindRow
 from server.organic import queries as q
 from server.organic.plan import PlanMemo

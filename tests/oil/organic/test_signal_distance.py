@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from oil.organic.bind_vector import ApIndex, bind_vector, bind_vectors
+from oil.organic.bind_vector import ApColumns, bind_vector, bind_vectors, scans_bind_vector
 from oil.organic.signal_distance import (
     average_linkage,
     pairwise_signal_distance,
@@ -65,10 +65,11 @@ def test_bind_vectors_grouped():
     np.testing.assert_allclose(v, [[-100.0, -40.0], [-55.0, -80.0]])
 
 
-def test_ap_index_grows_and_pads():
-    idx = ApIndex()
-    v1 = idx.vector([{"a": -50}, {"a": -60, "b": -70}])
-    v2 = idx.vector([{"c": -40}])
+def test_scans_bind_vector_grows_the_columns():
+    aps = ApColumns()
+    v1 = scans_bind_vector(aps, [{"a": -50}, {"a": -60, "b": -70}])
+    v2 = scans_bind_vector(aps, [{"c": -40}, {}])
     assert v1.tolist() == [-55.0, -70.0]
     assert v2.tolist() == [-100.0, -100.0, -40.0]
-    assert idx.pad(v1).tolist() == [[-55.0, -70.0, -100.0]]
+    assert aps.columns(["c", "b", "a"]).tolist() == [2, 1, 0]
+    assert scans_bind_vector(aps, []).tolist() == [-100.0, -100.0, -100.0]
