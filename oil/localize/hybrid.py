@@ -40,7 +40,13 @@ POSITIVE_SHIFT = 105.0
 
 
 def positive(rssi: np.ndarray, shift: float = POSITIVE_SHIFT) -> np.ndarray:
-    """Positive RSSI representation: ``max(rssi + shift, 0)``, NaN (undetected) -> 0."""
+    """Positive RSSI representation: ``max(rssi + shift, 0)``, NaN (undetected) -> 0.
+
+    Examples
+    --------
+    >>> positive(np.array([-40.0, np.nan, -100.0]), shift=105.0).tolist()
+    [65.0, 0.0, 5.0]
+    """
     r = np.asarray(rssi, dtype=float)
     return np.where(np.isnan(r), 0.0, np.maximum(r + shift, 0.0))
 

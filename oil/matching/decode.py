@@ -332,7 +332,33 @@ def _backtrack(back: np.ndarray | Sequence[np.ndarray], last: int) -> np.ndarray
 
 
 def viterbi(log_prior: np.ndarray, log_trans: LogTransSteps, log_emis: np.ndarray) -> DecodeResult:
-    """The most likely state path (max-plus Viterbi, O(nnz) per step, O(N·T) back-pointers)."""
+    """The most likely state path (max-plus Viterbi, O(nnz) per step, O(N·T) back-pointers).
+
+    Parameters
+    ----------
+    log_prior : array (N,)
+        log p(x_1).
+    log_trans : sparse (N, N), Transitions, or a sequence of T-1 of them
+        log p(x_t = j | x_{t-1} = i) at row i, column j (module docstring).
+    log_emis : array (T, N)
+        log p(z_t | x_t).
+
+    Returns
+    -------
+    DecodeResult
+        The path and its joint log-probability (``-inf`` and states ``-1``: no path).
+
+    Examples
+    --------
+    Two sticky states; the second and third observations favour state 1:
+
+    >>> from scipy import sparse
+    >>> log_trans = sparse.csr_matrix(np.log([[0.9, 0.1], [0.2, 0.8]]))
+    >>> log_emis = np.log([[0.9, 0.1], [0.2, 0.8], [0.2, 0.8]])
+    >>> best = viterbi(np.log([0.5, 0.5]), log_trans, log_emis)
+    >>> best.states.tolist(), round(best.log_score, 3)
+    ([0, 1, 1], -3.771)
+    """
     n = _n_states(log_trans)
     log_prior, log_emis = _check(log_prior, log_emis, n)
     steps = _per_step(log_trans, len(log_emis) - 1)
@@ -379,7 +405,19 @@ def _prior_prob(log_prior: np.ndarray) -> np.ndarray:
 def forward(
     log_prior: np.ndarray, log_trans: LogTransSteps, log_emis: np.ndarray
 ) -> tuple[np.ndarray, float]:
-    """Filtered posteriors p(x_t | z_{1:t}) (T, N) and the log-likelihood log p(z_{1:T})."""
+    """Filtered posteriors p(x_t | z_{1:t}) (T, N) and the log-likelihood log p(z_{1:T}).
+
+    Parameters are those of :func:`viterbi`.
+
+    Examples
+    --------
+    >>> from scipy import sparse
+    >>> log_trans = sparse.csr_matrix(np.log([[0.9, 0.1], [0.2, 0.8]]))
+    >>> log_emis = np.log([[0.9, 0.1], [0.2, 0.8], [0.2, 0.8]])
+    >>> alphas, loglik = forward(np.log([0.5, 0.5]), log_trans, log_emis)
+    >>> alphas.round(2).tolist(), round(loglik, 3)
+    ([[0.9, 0.1], [0.55, 0.45], [0.26, 0.74]], -2.691)
+    """
     n = _n_states(log_trans)
     log_prior, log_emis = _check(log_prior, log_emis, n)
     alphas, _, loglik = _forward_pass(log_prior, _per_step(log_trans, len(log_emis) - 1), log_emis)
@@ -408,7 +446,18 @@ def _forward_pass(
 def forward_backward(
     log_prior: np.ndarray, log_trans: LogTransSteps, log_emis: np.ndarray
 ) -> np.ndarray:
-    """Smoothed posteriors p(x_t | z_{1:T}) (T, N), scaled forward-backward."""
+    """Smoothed posteriors p(x_t | z_{1:T}) (T, N), scaled forward-backward.
+
+    Parameters are those of :func:`viterbi`.
+
+    Examples
+    --------
+    >>> from scipy import sparse
+    >>> log_trans = sparse.csr_matrix(np.log([[0.9, 0.1], [0.2, 0.8]]))
+    >>> log_emis = np.log([[0.9, 0.1], [0.2, 0.8], [0.2, 0.8]])
+    >>> forward_backward(np.log([0.5, 0.5]), log_trans, log_emis).round(2).tolist()
+    [[0.67, 0.33], [0.32, 0.68], [0.26, 0.74]]
+    """
     n = _n_states(log_trans)
     log_prior, log_emis = _check(log_prior, log_emis, n)
     steps = _per_step(log_trans, len(log_emis) - 1)
@@ -481,7 +530,17 @@ def k_best(
     """The k most likely distinct state paths, best first (parallel list Viterbi).
 
     The best result's ``gap`` is its log-score margin over the runner-up: a confidence
-    measure (§8.3.1). Fewer than k results when fewer compatible paths exist.
+    measure (§8.3.1). Fewer than k results when fewer compatible paths exist. The other
+    parameters are those of :func:`viterbi`.
+
+    Examples
+    --------
+    >>> from scipy import sparse
+    >>> log_trans = sparse.csr_matrix(np.log([[0.9, 0.1], [0.2, 0.8]]))
+    >>> log_emis = np.log([[0.9, 0.1], [0.2, 0.8], [0.2, 0.8]])
+    >>> best, second = k_best(np.log([0.5, 0.5]), log_trans, log_emis, k=2)
+    >>> best.states.tolist(), second.states.tolist(), round(best.gap, 3)
+    ([0, 1, 1], [1, 1, 1], 0.118)
     """
     if k < 1:
         raise ValueError("k must be >= 1")

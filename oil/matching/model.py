@@ -149,7 +149,23 @@ class Observation:
 
 
 def quantise_turn(rad: float) -> int:
-    """A turn angle as a multiple of pi/4 in -3..4 (§8.2.4: "quantized to a multiple")."""
+    """A turn angle as a multiple of pi/4 in -3..4 (§8.2.4: "quantized to a multiple").
+
+    Parameters
+    ----------
+    rad : float
+        The turn angle in radians, positive to the left.
+
+    Returns
+    -------
+    int
+        The nearest multiple of pi/4, wrapped to -3..4 (4: a U-turn).
+
+    Examples
+    --------
+    >>> quantise_turn(np.pi / 2), quantise_turn(-np.pi / 4), quantise_turn(np.pi)
+    (2, -1, 4)
+    """
     q = int(np.round(rad / (np.pi / 4)))
     return ((q + 3) % 8) - 3
 

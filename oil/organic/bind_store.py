@@ -29,7 +29,29 @@ def neighbour_graph(
     links: Iterable[tuple[str, str]] = (),
 ) -> dict[str, tuple[str, ...]]:
     """Neighbours of every space: same floor within ``radius`` or linked (e.g. by a portal),
-    nearest first. Vectorised per floor."""
+    nearest first. Vectorised per floor.
+
+    Parameters
+    ----------
+    centroids : mapping of space name to (x, y)
+        Space centroids in metres.
+    floors : mapping of space name to a floor key
+        Only spaces of one floor are neighbours by distance.
+    radius : float
+        Neighbour distance in metres.
+    links : iterable of (space, space), optional
+        Pairs that are neighbours whatever their distance (both ways).
+
+    Returns
+    -------
+    dict of space name to tuple of space names
+
+    Examples
+    --------
+    >>> centroids = {"a": (0.0, 0.0), "b": (5.0, 0.0), "c": (30.0, 0.0)}
+    >>> neighbour_graph(centroids, dict.fromkeys(centroids, 0), 10.0, links=[("b", "c")])
+    {'a': ('b',), 'b': ('a', 'c'), 'c': ('b',)}
+    """
     names = list(centroids)
     xy = np.array([centroids[s] for s in names], dtype=float).reshape(-1, 2)
     fl = np.array([hash(floors[s]) for s in names])

@@ -32,6 +32,11 @@ def bind_vector(scans: np.ndarray, unheard: float = UNHEARD_DBM) -> np.ndarray:
     Returns
     -------
     array (n_aps,)
+
+    Examples
+    --------
+    >>> bind_vector(np.array([[-50.0, np.nan], [-60.0, np.nan]])).tolist()
+    [-55.0, -100.0]
     """
     scans = np.atleast_2d(np.asarray(scans, dtype=float))
     heard = ~np.isnan(scans)
@@ -49,6 +54,22 @@ def bind_vectors(
 
     Returns ``(group_ids, vectors)`` with one row per distinct group, in sorted order.
     Vectorised with ``np.add.at`` (no loop over binds).
+
+    Parameters
+    ----------
+    scans : array (n_scans, n_aps)
+        RSSI in dBm, NaN where the AP was not heard in that scan.
+    groups : array (n_scans,)
+        The bind of each scan.
+    unheard : float, default=-100
+        Value of APs a bind heard in none of its scans.
+
+    Examples
+    --------
+    >>> scans = np.array([[-50.0, np.nan], [-60.0, -80.0], [np.nan, -40.0]])
+    >>> ids, vectors = bind_vectors(scans, np.array([7, 7, 3]))
+    >>> ids.tolist(), vectors.tolist()
+    ([3, 7], [[-100.0, -40.0], [-55.0, -80.0]])
     """
     scans = np.asarray(scans, dtype=float)
     ids, inv = np.unique(np.asarray(groups), return_inverse=True)

@@ -35,6 +35,15 @@ class Algorithm1:
         Instability threshold C_i^max (prompt for accuracy when estimates keep changing).
     n_star : int, default=0
         Spatial-uncertainty threshold n*: prompt when n(l) > n*.
+
+    Examples
+    --------
+    A stable estimate in a space whose Voronoi cell holds 3 unbound spaces prompts once
+    the estimate has been stable long enough:
+
+    >>> alg = Algorithm1(c_s_max=2)
+    >>> [alg.step("kitchen", 3) for _ in range(4)], alg.reason
+    ([False, False, False, True], 'uncertainty')
     """
 
     def __init__(self, c_s_max: int = 3, c_i_max: int = 3, n_star: int = 0) -> None:

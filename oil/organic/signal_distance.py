@@ -14,12 +14,51 @@ from oil.organic.bind_vector import UNHEARD_DBM
 
 
 def signal_distance(a: np.ndarray, b: np.ndarray, unheard: float = UNHEARD_DBM) -> float:
-    """Eq. 3.2 between two bind vectors."""
+    """Eq. 3.2 between two bind vectors.
+
+    Parameters
+    ----------
+    a, b : array (n_aps,)
+        Bind vectors in dBm over the same APs, ``unheard`` where an AP was not heard.
+    unheard : float, default=-100
+        The value of an unheard AP.
+
+    Returns
+    -------
+    float
+        The root mean squared difference over the APs heard in either bind (0 if none).
+
+    Examples
+    --------
+    >>> a = np.array([-40.0, -100.0, -70.0])
+    >>> b = np.array([-50.0, -60.0, -100.0])
+    >>> round(signal_distance(a, b), 2)  # sqrt((10² + 40² + 30²) / 3)
+    29.44
+    """
     return float(pairwise_signal_distance(np.atleast_2d(a), np.atleast_2d(b), unheard)[0, 0])
 
 
 def signal_stats(x: np.ndarray, unheard: float = UNHEARD_DBM) -> tuple[np.ndarray, np.ndarray]:
-    """Per-row ``(sum of squared shifted RSSI, number of heard APs)``, reusable across calls."""
+    """Per-row ``(sum of squared shifted RSSI, number of heard APs)``, reusable across calls.
+
+    Parameters
+    ----------
+    x : array (n, n_aps) or (n_aps,)
+        Bind vectors in dBm.
+    unheard : float, default=-100
+        The value of an unheard AP (shifted to 0).
+
+    Returns
+    -------
+    sq, heard : arrays (n,)
+        The norms :func:`pairwise_signal_distance` takes as ``y_stats``.
+
+    Examples
+    --------
+    >>> sq, heard = signal_stats(np.array([[-40.0, -100.0], [-100.0, -100.0]]))
+    >>> sq.tolist(), heard.tolist()
+    ([3600.0, 0.0], [1.0, 0.0])
+    """
     xs = np.maximum(np.atleast_2d(x) - unheard, 0.0)
     return (xs * xs).sum(1), (xs > 0).sum(1).astype(float)
 
@@ -36,6 +75,27 @@ def pairwise_signal_distance(
     and ``M = |h_x| + |h_y| - h_x.h_y`` from the heard masks. The cross terms only need
     the columns ``x`` heard; ``y_stats`` (from :func:`signal_stats`) saves the full pass
     over ``y`` when the same ``y`` is reused.
+
+    Parameters
+    ----------
+    x : array (n, k)
+        Bind vectors in dBm.
+    y : array (m, k), optional
+        Other bind vectors over the same APs; default ``x`` (zero diagonal).
+    unheard : float, default=-100
+        The value of an unheard AP.
+    y_stats : (array (m,), array (m,)), optional
+        :func:`signal_stats` of ``y``.
+
+    Returns
+    -------
+    array (n, m)
+
+    Examples
+    --------
+    >>> x = np.array([[-40.0, -100.0], [-50.0, -60.0]])
+    >>> pairwise_signal_distance(x).round(2).tolist()
+    [[0.0, 29.15], [29.15, 0.0]]
     """
     x = np.atleast_2d(np.asarray(x, dtype=float))
     same = y is None
@@ -57,7 +117,26 @@ def pairwise_signal_distance(
 
 
 def average_linkage(x: np.ndarray, y: np.ndarray, unheard: float = UNHEARD_DBM) -> float:
-    """Eq. 3.3: mean Eq. 3.2 distance over all pairs between two clusters of binds."""
+    """Eq. 3.3: mean Eq. 3.2 distance over all pairs between two clusters of binds.
+
+    Parameters
+    ----------
+    x, y : arrays (n, k), (m, k)
+        The two clusters' bind vectors.
+    unheard : float, default=-100
+        The value of an unheard AP.
+
+    Returns
+    -------
+    float
+        ``inf`` when a cluster is empty.
+
+    Examples
+    --------
+    >>> x = np.array([[-40.0, -100.0], [-50.0, -60.0]])
+    >>> round(average_linkage(x[:1], x), 2)  # (0 + 29.15) / 2
+    14.58
+    """
     if len(x) == 0 or len(y) == 0:
         return float("inf")
     return float(pairwise_signal_distance(x, y, unheard).mean())

@@ -39,6 +39,19 @@ class VoronoiFloor:
         Space centroids in metres.
     names : sequence of str, optional
         Space names (default ``"0".."n-1"``).
+
+    Examples
+    --------
+    Four spaces in a row; binding ``a`` puts every space in its cell, binding ``d`` then
+    moves only the spaces nearer to ``d``:
+
+    >>> vf = VoronoiFloor(np.array([[0.0, 0.0], [1.0, 0.0], [5.0, 0.0], [6.0, 0.0]]), "abcd")
+    >>> vf.add_site("a")
+    >>> vf.n("a"), vf.r("a")  # Eq. 3.1: unbound spaces of the cell, farthest distance
+    (3, 6.0)
+    >>> vf.add_site("d")
+    >>> vf.to_state()["site"], vf.coverage
+    ({'a': 'a', 'b': 'a', 'c': 'd', 'd': 'd'}, 0.5)
     """
 
     def __init__(self, centroids: np.ndarray, names: Sequence[str] | None = None) -> None:

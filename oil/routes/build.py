@@ -458,7 +458,37 @@ def build_route_network(
     progress: Callable[[str], object] | None = None,
 ) -> RouteNetwork:
     """The route network of ``building`` (thesis §7.2), with per-floor timings in
-    ``metadata['floor_timings']`` and step statistics in ``metadata['stats']``."""
+    ``metadata['floor_timings']`` and step statistics in ``metadata['stats']``.
+
+    Parameters
+    ----------
+    building : Building
+        A validated floor plan (:func:`oil.floorplan.io.load_floorplan`).
+    params : RouteParams, optional
+        Thresholds of the graph steps; default the thesis's.
+    progress : callable, optional
+        Called with a short message as each floor is done.
+
+    Returns
+    -------
+    RouteNetwork
+
+    Examples
+    --------
+    A generated two-floor office: each floor's network is one piece, joined by stairs and
+    a lift, and every accessible space is reachable:
+
+    >>> from oil.sim.building import generate_office_building
+    >>> b = generate_office_building(seed=0, floors=2, rooms_per_side=2)
+    >>> net = build_route_network(b)
+    >>> net.components_per_floor()
+    {'F1': 1, 'F2': 1}
+    >>> sorted(set(net.edge_kind.tolist()))
+    ['elevator', 'horizontal', 'stair']
+    >>> rooms = [s.name for f in b.floors for s in f.spaces if s.category.accessible]
+    >>> net.unreachable_spaces(rooms)
+    []
+    """
     p = params or RouteParams()
     t_start = time.perf_counter()
     sp = _Spaces.of(building, p)

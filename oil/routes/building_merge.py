@@ -118,6 +118,23 @@ def vertical_edges(
 
 
 def direction_of(floor_diff: np.ndarray) -> np.ndarray:
+    """The direction of vertical moves from their floor-level differences.
+
+    Parameters
+    ----------
+    floor_diff : array (n,)
+        Target level minus source level.
+
+    Returns
+    -------
+    array (n,) of str (object)
+        ``"up"``, ``"down"`` or ``""`` (no change of level).
+
+    Examples
+    --------
+    >>> direction_of(np.array([1, -1, 0])).tolist()
+    ['up', 'down', '']
+    """
     return np.where(
         floor_diff > 0, Direction.UP.value, np.where(floor_diff < 0, Direction.DOWN.value, "")
     ).astype(object)

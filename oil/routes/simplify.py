@@ -40,7 +40,25 @@ Graph = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
 def components(n: int, edges: np.ndarray) -> np.ndarray:
-    """Connected-component label of each of ``n`` nodes."""
+    """Connected-component label of each of ``n`` nodes.
+
+    Parameters
+    ----------
+    n : int
+        Number of nodes.
+    edges : array (E, 2) of int
+        Undirected edges as node pairs.
+
+    Returns
+    -------
+    array (n,) of int
+        Labels 0, 1, ... in order of each component's lowest node.
+
+    Examples
+    --------
+    >>> components(5, np.array([[0, 1], [1, 2], [3, 4]])).tolist()
+    [0, 0, 0, 1, 1]
+    """
     if n == 0:
         return np.empty(0, int)
     m = (
@@ -52,7 +70,29 @@ def components(n: int, edges: np.ndarray) -> np.ndarray:
 
 
 def components_per_owner(owner: np.ndarray, edges: np.ndarray, n_spaces: int) -> np.ndarray:
-    """Number of connected components of each space's graph (0 if it has no node)."""
+    """Number of connected components of each space's graph (0 if it has no node).
+
+    Parameters
+    ----------
+    owner : array (n,) of int
+        The space of each node.
+    edges : array (E, 2) of int
+        Undirected edges as node pairs.
+    n_spaces : int
+        Number of spaces.
+
+    Returns
+    -------
+    array (n_spaces,) of int
+
+    Examples
+    --------
+    Space 0 has nodes 0-2 with one edge (two parts), space 1 nodes 3-4 joined, space 2 none:
+
+    >>> owner = np.array([0, 0, 0, 1, 1])
+    >>> components_per_owner(owner, np.array([[0, 1], [3, 4]]), 3).tolist()
+    [2, 1, 0]
+    """
     lab = components(len(owner), edges)
     if len(owner) == 0:
         return np.zeros(n_spaces, int)
