@@ -29,7 +29,7 @@ import math
 from collections import defaultdict
 from collections.abc import Iterable
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 import shapely
@@ -160,7 +160,7 @@ def _dedupe_ring(pts: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray, n
     return pts[keep], new_idx, edge_map
 
 
-def _portal_key(p: Portal) -> tuple:
+def _portal_key(p: Portal) -> tuple[object, ...]:
     return (
         p.source,
         p.target,
@@ -297,7 +297,7 @@ class _Repairer:
             return ()
         t = np.asarray(s.triangles, dtype=np.int64).reshape(-1, 3)
         n = len(new_idx)
-        bad = ((t < 0) | (t >= n)).any(axis=1)
+        bad = np.asarray(((t < 0) | (t >= n)).any(axis=1))
         mapped = np.where(bad[:, None], -1, new_idx[np.clip(t, 0, max(n - 1, 0))])
         degenerate = ~bad & (
             (mapped[:, 0] == mapped[:, 1])
@@ -395,7 +395,7 @@ class _Repairer:
                     s.name,
                     "triangles",
                 )
-            tris = tuple(tuple(int(v) for v in row) for row in t[keep])
+            tris = tuple((int(r[0]), int(r[1]), int(r[2])) for r in t[keep])
         return new, tris
 
     def check_overlaps(self, floor: Floor) -> None:
@@ -592,7 +592,7 @@ class _Repairer:
             self.param_from_range(lo, hi, changes, name, where)
         if p.kind is PortalKind.IMPLICIT and lo is None:
             self.range_from_param(vals["param"], changes, name, where)
-        return replace(p, **changes) if changes else p
+        return replace(p, **cast(dict[str, Any], changes)) if changes else p
 
     def params_finite(self, vals: dict[str, float | None], name: str, where: str) -> bool:
         """False (and an error reported) when a given parameter is not a finite number."""
@@ -933,7 +933,7 @@ class _Repairer:
                         "portal.source",
                     )
                 fixed.append(q)
-        seen: set[tuple] = set()
+        seen: set[tuple[object, ...]] = set()
         unique: list[Portal] = []
         for p in fixed:
             k = _portal_key(p)
@@ -965,7 +965,7 @@ def validate_and_repair(
     Tolerances come from ``options`` (a :class:`RepairOptions`) or keyword overrides of its
     fields, e.g. ``validate_and_repair(b, synthesize_partners=True)``.
     """
-    opts = replace(options or RepairOptions(), **kwargs)
+    opts = replace(options or RepairOptions(), **cast(dict[str, Any], kwargs))
     r = _Repairer(building, opts)
     fixed = r.run()
     return ImportResult(building=fixed, report=tuple(r.report))
