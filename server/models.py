@@ -341,7 +341,8 @@ class OrganicBuildingStateRow(Base):
 
 
 class OrganicFloorStateRow(Base):
-    """Per-floor versions and the floor's discrete Voronoi diagram (§3.1.1)."""
+    """Per-floor versions; the floor's discrete Voronoi diagram is in
+    :class:`OrganicVoronoiCellRow` (§3.1.1)."""
 
     __tablename__ = "organic_floor_state"
 
@@ -354,9 +355,22 @@ class OrganicFloorStateRow(Base):
     #: The building fingerprint version at which a space of this floor last changed.
     fingerprint_version: Mapped[int] = mapped_column(Integer, default=0)
     coverage_version: Mapped[int] = mapped_column(Integer, default=0)
-    #: ``{"bound": [space names], "site": {space: site space}}`` (see coverage service).
-    voronoi: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     updated_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+
+
+class OrganicVoronoiCellRow(Base):
+    """One accessible space of a floor in the floor's discrete Voronoi diagram (§3.1.1):
+    whether it is bound (a site) and the site whose cell holds it (None: no site yet). One
+    row per space, so a change of the diagram writes only the spaces whose cell changed."""
+
+    __tablename__ = "organic_voronoi_cells"
+
+    floor_id: Mapped[int] = mapped_column(
+        ForeignKey("floors.id", ondelete="CASCADE"), primary_key=True
+    )
+    space: Mapped[str] = mapped_column(String(200), primary_key=True)
+    site: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    bound: Mapped[bool] = mapped_column(Boolean, default=False)
 
 
 class SpaceFingerprintRow(Base):

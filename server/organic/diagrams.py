@@ -1,8 +1,9 @@
 """The floors' Voronoi diagrams kept in memory between binds (§3.1.1).
 
 A bind that changes which spaces are bound updates its floor's diagram incrementally
-(:meth:`oil.organic.voronoi.VoronoiFloor.add_site` / ``remove_site``). The diagram stored
-in ``organic_floor_state.voronoi`` is read (and rebuilt with ``from_state``) only when the
+(:meth:`oil.organic.voronoi.VoronoiFloor.add_site` / ``remove_site``) and writes only the
+spaces whose cell changed. The diagram stored in ``organic_voronoi_cells`` is read (and
+rebuilt with ``from_state``) only when the
 pipeline does not hold the floor's diagram at the stored ``coverage_version``: a diagram
 enters :class:`DiagramMemo` only once the transaction that wrote it has committed (or, if
 unchanged, as read), keyed by floor, plan version and coverage version, so a diagram of
@@ -72,13 +73,14 @@ def update_floor(
     vf = memo.take(floor.id, plan_version, version) if version is not None else None
     if vf is None:
         st = floor_state(session, floor=floor)
-        vor = st.voronoi or {}
+        vor = cov.read_cells(session, floor_id=floor.id)
         if set(vor.get("site") or {}) != set(spaces.names) or not vor:
             # No state yet, or a new plan: recomputed in full (the next bind reads it).
             cov.recompute_floor(session, floor=floor, bound=cov.bound_spaces(session, floor.id))
             return None
         vf, version = spaces.diagram(vor), int(st.coverage_version or 0)
     before = vf.bound.copy()
+    old = vf.to_state()
     for s in became_unbound:
         if s in vf.index:
             vf.remove_site(s)
@@ -89,5 +91,5 @@ def update_floor(
     if np.array_equal(before, vf.bound):  # (the diagram is a function of the bound set)
         memo.put(Diagram(floor.id, plan_version, version, vf))
         return None
-    cov.write_diagram(session, floor_id=floor.id, diagram=vf, version=version + 1)
+    cov.write_diagram(session, floor_id=floor.id, old=old, diagram=vf, version=version + 1)
     return Diagram(floor.id, plan_version, version + 1, vf)

@@ -8,11 +8,13 @@ name sorts first). Per site ``b``: ``n(b)`` = the unbound spaces of its cell and
 The diagram itself is :class:`oil.organic.voronoi.VoronoiFloor` (the one implementation:
 exact incremental ``add_site``/``remove_site``, §3.1.1 "linear in the number of spaces held
 by any cells adjacent to the newly bound space"). It is stored in
-``organic_floor_state.voronoi`` as its :meth:`~oil.organic.voronoi.VoronoiFloor.to_state`,
-``{"bound": [...], "site": {space: site}}``, and rebuilt from it per update with
-:meth:`~oil.organic.voronoi.VoronoiFloor.from_state` (O(n), no distance search). The
-floor's spaces are indexed in name order, so the class's "lowest index" tie rule is the
-"name sorting first" rule above.
+``organic_voronoi_cells``, one row per space (bound or not, and its cell's site): its
+:meth:`~oil.organic.voronoi.VoronoiFloor.to_state` ``{"bound": [...], "site": {space:
+site}}`` as rows, read back with :func:`read_cells` and rebuilt with
+:meth:`~oil.organic.voronoi.VoronoiFloor.from_state` (O(n), no distance search). A change
+writes only the rows of the spaces whose cell or bound flag changed (:func:`write_cells`).
+The floor's spaces are indexed in name order, so the class's "lowest index" tie rule is
+the "name sorting first" rule above.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from sqlalchemy import bindparam, select, update
+from sqlalchemy import bindparam, delete, insert, select, update
 from sqlalchemy.orm import Session
 from sqlalchemy.orm.attributes import set_committed_value
 from sqlalchemy.orm.util import identity_key
@@ -33,6 +35,7 @@ from server.models import (
     BuildingRow,
     FloorRow,
     OrganicFloorStateRow,
+    OrganicVoronoiCellRow,
     SpaceRow,
     table,
     utcnow,
@@ -105,6 +108,61 @@ def _state(session: Session, floor: FloorRow) -> OrganicFloorStateRow:
     return floor_state(session, floor=floor)
 
 
+_CELLS = table(OrganicVoronoiCellRow)
+_Q_CELLS = select(_CELLS.c.space, _CELLS.c.site, _CELLS.c.bound).where(
+    _CELLS.c.floor_id == bindparam("fid")
+)
+_Q_INSERT_CELL = insert(_CELLS)
+_Q_UPDATE_CELL = (
+    update(_CELLS)
+    .where(_CELLS.c.floor_id == bindparam("fid"), _CELLS.c.space == bindparam("sp"))
+    .values(site=bindparam("site"), bound=bindparam("b"))
+)
+_Q_DELETE_CELL = delete(_CELLS).where(
+    _CELLS.c.floor_id == bindparam("fid"), _CELLS.c.space == bindparam("sp")
+)
+
+
+def read_cells(session: Session, *, floor_id: int) -> dict[str, Any]:
+    """The floor's stored diagram as :meth:`VoronoiFloor.to_state` gives it, ``{}`` if
+    none is stored."""
+    rows = session.connection().execute(_Q_CELLS, {"fid": floor_id}).all()
+    if not rows:
+        return {}
+    return {
+        "bound": sorted(r.space for r in rows if r.bound),
+        "site": {r.space: r.site for r in rows},
+    }
+
+
+def write_cells(
+    session: Session, *, floor_id: int, old: dict[str, Any], new: dict[str, Any]
+) -> int:
+    """Store diagram ``new`` over the stored ``old`` (both as ``to_state`` gives them),
+    writing only the spaces that appear, disappear or whose site or bound flag changed;
+    the number of rows written."""
+    old_site, new_site = old.get("site") or {}, new.get("site") or {}
+    old_bound, new_bound = set(old.get("bound") or ()), set(new.get("bound") or ())
+    added = [
+        {"floor_id": floor_id, "space": s, "site": new_site[s], "bound": s in new_bound}
+        for s in new_site.keys() - old_site.keys()
+    ]
+    changed = [
+        {"fid": floor_id, "sp": s, "site": new_site[s], "b": s in new_bound}
+        for s in new_site.keys() & old_site.keys()
+        if new_site[s] != old_site[s] or (s in new_bound) != (s in old_bound)
+    ]
+    gone = [{"fid": floor_id, "sp": s} for s in old_site.keys() - new_site.keys()]
+    conn = session.connection()
+    if gone:
+        conn.execute(_Q_DELETE_CELL, gone)
+    if changed:
+        conn.execute(_Q_UPDATE_CELL, changed)
+    if added:
+        conn.execute(_Q_INSERT_CELL, added)
+    return len(added) + len(changed) + len(gone)
+
+
 def update_floor(
     session: Session,
     *,
@@ -120,7 +178,7 @@ def update_floor(
         return False
     st = _state(session, floor)
     sp = spaces if spaces is not None else floor_spaces(session, floor_id=floor.id)
-    vor = st.voronoi or {}
+    vor = read_cells(session, floor_id=floor.id)
     if set(vor.get("site") or {}) != set(sp.names) or not vor:  # no state yet, or a new plan
         return recompute_floor(session, floor=floor, bound=bound_spaces(session, floor.id))
     vf = sp.diagram(vor)
@@ -133,7 +191,7 @@ def update_floor(
     new = vf.to_state()
     if new == {"bound": sorted(vor.get("bound", [])), "site": vor.get("site")}:
         return False
-    st.voronoi = new
+    write_cells(session, floor_id=floor.id, old=vor, new=new)
     st.coverage_version = (st.coverage_version or 0) + 1
     st.updated_at = utcnow()
     return True
@@ -141,10 +199,10 @@ def update_floor(
 
 _FST = table(OrganicFloorStateRow)
 _Q_COVERAGE_VERSION = select(_FST.c.coverage_version).where(_FST.c.floor_id == bindparam("fid"))
-_Q_WRITE_DIAGRAM = (
+_Q_WRITE_VERSION = (
     update(_FST)
     .where(_FST.c.floor_id == bindparam("fid"))
-    .values(voronoi=bindparam("vor"), coverage_version=bindparam("v"), updated_at=bindparam("now"))
+    .values(coverage_version=bindparam("v"), updated_at=bindparam("now"))
 )
 
 
@@ -154,16 +212,16 @@ def coverage_version(session: Session, *, floor_id: int) -> int | None:
     return None if v is None else int(v)
 
 
-def write_diagram(session: Session, *, floor_id: int, diagram: VoronoiFloor, version: int) -> None:
-    """Store the floor's diagram at ``version`` (one UPDATE; a state row in the session
-    gets the values as committed state, its other pending changes kept)."""
-    state = diagram.to_state()
-    session.connection().execute(
-        _Q_WRITE_DIAGRAM, {"fid": floor_id, "vor": state, "v": version, "now": utcnow()}
-    )
+def write_diagram(
+    session: Session, *, floor_id: int, old: dict[str, Any], diagram: VoronoiFloor, version: int
+) -> None:
+    """Store the floor's diagram at ``version`` over the stored ``old`` state: the changed
+    cells (:func:`write_cells`) and one UPDATE of the version (a state row in the session
+    gets it as committed state, its other pending changes kept)."""
+    write_cells(session, floor_id=floor_id, old=old, new=diagram.to_state())
+    session.connection().execute(_Q_WRITE_VERSION, {"fid": floor_id, "v": version, "now": utcnow()})
     row = session.identity_map.get(identity_key(OrganicFloorStateRow, floor_id))
     if row is not None:
-        set_committed_value(row, "voronoi", state)
         set_committed_value(row, "coverage_version", version)
 
 
@@ -173,9 +231,10 @@ def recompute_floor(session: Session, *, floor: FloorRow, bound: Iterable[str]) 
     sp = floor_spaces(session, floor_id=floor.id)
     b = sorted(set(bound) & set(sp.names))
     vor = VoronoiFloor.from_bound(sp.xy, sp.names, b).to_state()
-    if st.voronoi == vor and st.coverage_version:
+    old = read_cells(session, floor_id=floor.id)
+    if old == vor and st.coverage_version:
         return False
-    st.voronoi = vor
+    write_cells(session, floor_id=floor.id, old=old, new=vor)
     st.coverage_version = (st.coverage_version or 0) + 1
     st.updated_at = utcnow()
     return True
@@ -187,7 +246,7 @@ def coverage_document(
     """``GET /v1/buildings/{b}/floors/{f}/coverage``: versioned Voronoi cells of a floor."""
     st = session.get(OrganicFloorStateRow, floor.id)
     sp = floor_spaces(session, floor_id=floor.id)
-    vf = sp.diagram((st.voronoi if st else None) or {})
+    vf = sp.diagram(read_cells(session, floor_id=floor.id))
     site_of = vf.to_state()["site"]
     bound = set(vf.to_state()["bound"])
     n_all = len(sp.names)

@@ -57,7 +57,6 @@ def floor_state(session: Session, *, floor: FloorRow, lock: bool = False) -> Org
                     building_id=floor.building_id,
                     fingerprint_version=0,
                     coverage_version=0,
-                    voronoi={},
                 )
             )
     except IntegrityError:
@@ -76,7 +75,7 @@ _Q_LOCK_FLOOR = (
 
 def lock_floor_state(session: Session, *, floor_id: int) -> None:
     """Take the floor's state row ``FOR UPDATE`` (created if missing) without loading it
-    (its Voronoi JSON is read only when coverage changes)."""
+    (its Voronoi cells are read only when coverage changes)."""
     if session.connection().scalar(_Q_LOCK_FLOOR, {"fid": floor_id}) is None:
         floor = session.get(FloorRow, floor_id)
         assert floor is not None

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+from datetime import UTC, datetime
+
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 from alembic.script import ScriptDirectory
@@ -87,5 +90,55 @@ def test_concurrent_upgrades_of_one_database_all_succeed(db_url: str) -> None:
         with engine.connect() as conn:
             ctx = MigrationContext.configure(conn, opts={"compare_type": True})
             assert compare_metadata(ctx, Base.metadata) == []
+    finally:
+        engine.dispose()
+
+
+def test_0004_carries_stored_diagrams_to_cell_rows_and_back(db_url: str) -> None:
+    """0004 turns each floor's Voronoi JSON into one row per space; downgrading rebuilds it."""
+    from alembic import command
+    from sqlalchemy import text
+
+    engine = make_engine(db_url)
+    state = {"bound": ["a"], "site": {"a": "a", "b": "a", "c": None}}
+    try:
+        migrate(engine, "0003")
+        with engine.begin() as conn:
+            conn.execute(
+                text(
+                    "INSERT INTO buildings (id, name, plan_version, metadata_json, created_at,"
+                    " updated_at) VALUES (1, 'b', 1, '{}', :t, :t)"
+                ),
+                {"t": datetime(2026, 1, 1, tzinfo=UTC)},
+            )
+            conn.execute(
+                text(
+                    "INSERT INTO floors (id, building_id, name, level, elevation)"
+                    " VALUES (7, 1, 'F', 0, 0.0)"
+                )
+            )
+            conn.execute(
+                text(
+                    "INSERT INTO organic_floor_state (floor_id, building_id, fingerprint_version,"
+                    " coverage_version, voronoi, updated_at) VALUES (7, 1, 0, 3, :v, :t)"
+                ),
+                {"v": json.dumps(state), "t": datetime(2026, 1, 1, tzinfo=UTC)},
+            )
+        migrate(engine)
+        with engine.connect() as conn:
+            rows = conn.execute(
+                text("SELECT space, site, bound FROM organic_voronoi_cells WHERE floor_id = 7")
+            ).all()
+        assert sorted((r[0], r[1], bool(r[2])) for r in rows) == [
+            ("a", "a", True),
+            ("b", "a", False),
+            ("c", None, False),
+        ]
+        command.downgrade(alembic_config(engine), "0003")
+        with engine.connect() as conn:
+            back = conn.execute(
+                text("SELECT voronoi FROM organic_floor_state WHERE floor_id = 7")
+            ).scalar()
+        assert (json.loads(back) if isinstance(back, str) else back) == state
     finally:
         engine.dispose()

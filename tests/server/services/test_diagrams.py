@@ -40,7 +40,7 @@ def stored_is_recomputed(app) -> int:
         st = s.get(OrganicFloorStateRow, fl.id)
         sp = cov.floor_spaces(s, floor_id=fl.id)
         want = VoronoiFloor.from_bound(sp.xy, sp.names, sorted(cov.bound_spaces(s, fl.id)))
-        assert st.voronoi == want.to_state()
+        assert cov.read_cells(s, floor_id=fl.id) == want.to_state()
         return int(st.coverage_version)
 
 

@@ -18,7 +18,6 @@ from oil.fingerprint import counts as fpc
 from server.models import (
     BindRow,
     FloorRow,
-    OrganicFloorStateRow,
     SpaceFingerprintRow,
     SpaceRow,
 )
@@ -74,8 +73,7 @@ def assert_consistent(app, *, fixed_point: bool = True) -> None:
             assert (fp.aps, fp.n_scans, fp.n_binds) == (counts, n_scans, n_binds), sp.name
         # The stored Voronoi sites are the spaces with accepted binds.
         for fl in s.scalars(select(FloorRow)):
-            st = s.get(OrganicFloorStateRow, fl.id)
-            stored = set((st.voronoi or {}).get("bound", [])) if st else set()
+            stored = set(cov.read_cells(s, floor_id=fl.id).get("bound", []))
             assert stored == cov.bound_spaces(s, fl.id), fl.name
         if not fixed_point:
             return
