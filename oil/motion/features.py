@@ -225,6 +225,7 @@ def extract(
 
 
 _Add = Callable[[str, str, np.ndarray], None]
+_Nan = Callable[[], np.ndarray]
 
 
 def _short_window(
@@ -255,7 +256,7 @@ def _short_window(
     pf, pm = _spectral_peak(win.gather(p.acc_mag, tau), p.rate_hz, cfg.nfft, cfg.band_hz)
     add(f"acc_peakf@{tau}", DISCRETE, np.round(pf / 0.5))
     add(f"acc_peakm@{tau}", EQUAL, pm)
-    if p.yaw_h is not None:
+    if p.yaw_h is not None and p.gyro_l1 is not None:  # (both from the gyroscope)
         y = win.gather(p.yaw_h, tau)
         add(f"yaw_mean@{tau}", SYMMETRIC, y.mean(axis=1))
         add(f"yaw_maxpos@{tau}", EQUAL, np.maximum(y, 0).max(axis=1))
@@ -346,7 +347,9 @@ def _lp_trend(p: Preprocessed) -> np.ndarray:
     return lowpass(np.linalg.norm(p.acc, axis=1), p.rate_hz, 0.2)
 
 
-def _extended(add, p: Preprocessed, win: _Windows, tau: int, cfg: FeatureConfig, nan) -> None:
+def _extended(
+    add: _Add, p: Preprocessed, win: _Windows, tau: int, cfg: FeatureConfig, nan: _Nan
+) -> None:
     """Beyond Table 6.1: orientation, orientation change, vertical/horizontal dynamics."""
     for k, ax in enumerate("xyz"):
         add(f"up_{ax}@{tau}", EQUAL, win.gather(p.up[:, k], tau).mean(axis=1))
@@ -364,7 +367,7 @@ def _extended(add, p: Preprocessed, win: _Windows, tau: int, cfg: FeatureConfig,
     add(f"vert_std@{tau}", EQUAL, v.std(axis=1))
     add(f"vert_asym@{tau}", SYMMETRIC, v.max(axis=1) + v.min(axis=1))
     add(f"horiz_std@{tau}", EQUAL, win.gather(p.acc_horiz, tau).std(axis=1))
-    if p.gyro_l1 is not None:
+    if p.gyro_l1 is not None and p.gyro_tilt is not None:  # (both from the gyroscope)
         add(f"gyro_mean@{tau}", EQUAL, win.gather(p.gyro_l1, tau).mean(axis=1))
         add(f"gyro_tilt@{tau}", EQUAL, win.gather(p.gyro_tilt, tau).mean(axis=1))
     else:
@@ -372,7 +375,7 @@ def _extended(add, p: Preprocessed, win: _Windows, tau: int, cfg: FeatureConfig,
         add(f"gyro_tilt@{tau}", EQUAL, nan())
 
 
-def _gait_reference(p: Preprocessed, cfg: FeatureConfig) -> dict | None:
+def _gait_reference(p: Preprocessed, cfg: FeatureConfig) -> dict[str, Any] | None:
     """The log's own upright-gait reference: median 'up' and vertical-acc std while in gait.
 
     Gait samples are found without labels (2-s std of the acceleration magnitude above
@@ -399,7 +402,9 @@ def _gait_reference(p: Preprocessed, cfg: FeatureConfig) -> dict | None:
     }
 
 
-def _relative(add, p: Preprocessed, win: _Windows, tau: int, rel: dict | None, nan) -> None:
+def _relative(
+    add: _Add, p: Preprocessed, win: _Windows, tau: int, rel: dict[str, Any] | None, nan: _Nan
+) -> None:
     names = ("rel_tilt", "rel_up_x", "rel_up_y", "rel_up_z", "rel_vert_std", "rel_horiz_std")
     if rel is None:
         for n_ in names:
@@ -422,7 +427,9 @@ def _relative(add, p: Preprocessed, win: _Windows, tau: int, rel: dict | None, n
     )
 
 
-def _relative_cadence(add, cols: list, cfg: FeatureConfig) -> None:
+def _relative_cadence(
+    add: _Add, cols: list[tuple[str, str, np.ndarray]], cfg: FeatureConfig
+) -> None:
     """Spectral peak frequency relative to the log's median gait cadence."""
     d = {n: v for n, _, v in cols}
     tau_l = max(cfg.long_windows)
@@ -494,7 +501,7 @@ class Binner:
                 out[ok, j] = np.searchsorted(np.asarray(self.edges_[name]), col[ok], side="right")
         return out
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "n_bins": self.n_bins,
             "percentiles": list(self.percentiles),
@@ -503,7 +510,7 @@ class Binner:
         }
 
     @classmethod
-    def from_dict(cls, d: dict) -> Binner:
+    def from_dict(cls, d: dict[str, Any]) -> Binner:
         b = cls(int(d["n_bins"]), tuple(d["percentiles"]))
         b.edges_ = {k: list(v) for k, v in d["edges"].items()}
         b.kinds_ = dict(d["kinds"])

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -46,7 +47,7 @@ class SegmentationConfig:
     min_uturn_s: float = 1.0
     min_other_s: float = 0.6
     max_walk_s: float = 15.0  # §8.2.6: "a threshold of 15 seconds (about 20 meters)"
-    kinds: dict = field(default_factory=dict)
+    kinds: dict[str, float] = field(default_factory=dict)
 
     def minimum(self, label: str) -> float:
         if label in self.kinds:
@@ -67,9 +68,10 @@ def _direction(label: str) -> str:
     m = Motion.parse(label)
     if m.auxiliary:
         return m.auxiliary
-    if m.lateral != "Straight":
+    # without an auxiliary action, lateral and vertical are set (Motion validates them)
+    if m.lateral is not None and m.lateral != "Straight":
         return m.lateral
-    if m.vertical != "Flat":
+    if m.vertical is not None and m.vertical != "Flat":
         return m.vertical
     return "Straight"
 
@@ -103,7 +105,7 @@ def segment(
     n = len(labels)
     if frame_t is None:
         frame_t = (np.arange(n) + 0.5) * frame_s
-    segs = [[lab, a, b] for lab, a, b in runs(labels) if lab != UNLABELLED]
+    segs: list[list[Any]] = [[lab, a, b] for lab, a, b in runs(labels) if lab != UNLABELLED]
     # merge implausibly short motions, shortest relative to its minimum first
     while len(segs) > 1:
         ratio = [(b - a) * frame_s / max(cfg.minimum(lab), 1e-9) for lab, a, b in segs]
@@ -115,13 +117,14 @@ def segment(
         if left is None and right is None:
             segs.pop(k)
             continue
-        if right is None or (left is not None and left[2] - left[1] >= right[2] - right[1]):
-            left[2] = segs[k][2]
+        if left is not None and (right is None or left[2] - left[1] >= right[2] - right[1]):
+            left[2] = segs[k][2]  # into the longer neighbour (the left one on a tie)
         else:
+            assert right is not None  # not both None (handled above)
             right[1] = segs[k][1]
         segs.pop(k)
         # re-join equal neighbours created by the merge
-        joined: list[list] = []
+        joined: list[list[Any]] = []
         for s in segs:
             if joined and joined[-1][0] == s[0] and joined[-1][2] == s[1]:
                 joined[-1][2] = s[2]
