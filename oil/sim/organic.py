@@ -14,16 +14,24 @@
 from __future__ import annotations
 
 import random
-from collections.abc import Callable
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from functools import partial
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from oil.organic.bind_vector import ApColumns, scans_bind_vector
 from oil.organic.prompting import Algorithm1
 from oil.organic.voronoi import NO_SITE, VoronoiFloor
+
+if TYPE_CHECKING:
+    from oil.eval.organic import OrganicBinds
+    from oil.floorplan.model import Building
+    from oil.organic.bind_filter import BindFilter
+    from oil.sim.devices import DeviceModel
+    from oil.sim.rf import RFModel
+    from oil.sim.users import UserProfile
 
 POLICIES = ("periodic", "inverse_coverage", "voronoi_passive", "voronoi_active")
 
@@ -165,12 +173,12 @@ def prompting_curves(
     policies: tuple[str, ...] = POLICIES,
     seed: int = 0,
     target: float = 0.8,
-    progress: Callable | None = None,
-    **kw,
-) -> dict:
+    progress: Callable[[int], object] | None = None,
+    **kw: Any,
+) -> dict[str, Any]:
     """Fig. 3-6 over ``runs`` runs: mean coverage against prompts and prompts to ``target``."""
     ss = np.random.SeedSequence(seed)
-    out: dict = {"runs": runs, "size": size, "target": target, "policies": {}}
+    out: dict[str, Any] = {"runs": runs, "size": size, "target": target, "policies": {}}
     seeds = ss.spawn(runs)
     for pol in policies:
         res = []
@@ -224,15 +232,17 @@ class BindSink:
     ) -> None:  # pragma: no cover - interface
         raise NotImplementedError
 
-    def coverage(self, floor: str) -> VoronoiFloor | None:  # pragma: no cover - interface
-        """The floor's current Voronoi diagram (the coverage endpoint), if known."""
+    def coverage(self, floor: str) -> VoronoiFloor:  # pragma: no cover - interface
+        """The floor's current Voronoi diagram (the coverage endpoint)."""
         raise NotImplementedError
 
 
 class InProcessSink(BindSink):
     """Binds into a :class:`BindStore` (filter included) with Voronoi coverage per floor."""
 
-    def __init__(self, building, bind_filter=None, radius: float = 20.0) -> None:
+    def __init__(
+        self, building: Building, bind_filter: BindFilter | None = None, radius: float = 20.0
+    ) -> None:
         from oil.organic.bind_filter import BindFilter
         from oil.organic.bind_store import BindStore, building_neighbours
 
@@ -251,7 +261,16 @@ class InProcessSink(BindSink):
         self.floor_of = {s.name: f.name for f in building.floors for s in f.spaces}
         self.truth: dict[str, str] = {}
 
-    def submit(self, *, bind_id, space, scans, user, device, t) -> None:
+    def submit(
+        self,
+        *,
+        bind_id: str,
+        space: str,
+        scans: list[dict[str, float]],
+        user: str,
+        device: str,
+        t: float,
+    ) -> None:
         v = scans_bind_vector(self.aps, scans)
         if len(v) > self.store.n_aps:
             raise ValueError("more than 256 access points: raise InProcessSink n_aps")
@@ -278,9 +297,9 @@ class OrganicSimulation:
 
     def __init__(
         self,
-        building,
-        rf,
-        users,
+        building: Building,
+        rf: RFModel,
+        users: list[UserProfile],
         seed: int = 0,
         scans_per_bind: int = 8,
         p_spontaneous: float = 0.02,
@@ -299,7 +318,7 @@ class OrganicSimulation:
         self.walkers = [Walker(u, rooms[self.rng.integers(len(rooms))]) for u in users]
         self.prompters = [Prompter(Algorithm1(c_s_max=2, c_i_max=10**9, n_star=0)) for _ in users]
         self.level = {f.name: f.level for f in building.floors}
-        self.log: list[dict] = []
+        self.log: list[dict[str, Any]] = []
 
     def _points(self, space: str, n: int, rng: np.random.Generator | None = None) -> np.ndarray:
         """``n`` uniform points in ``space`` (from ``rng``, default the simulation's own)."""
@@ -316,7 +335,9 @@ class OrganicSimulation:
             pts = np.vstack([pts, cand[shapely.contains_xy(s.polygon, cand[:, 0], cand[:, 1])]])
         return pts[:n]
 
-    def make_scans(self, user, space: str, walk_away_to: str | None = None) -> list[dict]:
+    def make_scans(
+        self, user: UserProfile, space: str, walk_away_to: str | None = None
+    ) -> list[dict[str, float]]:
         n = self.scans_per_bind
         spaces = [space] * n
         if walk_away_to is not None:
@@ -332,7 +353,7 @@ class OrganicSimulation:
                 out.append({ids[j]: float(row[j]) for j in np.flatnonzero(~np.isnan(row))})
         return out
 
-    def _claim(self, user, space: str) -> str:
+    def _claim(self, user: UserProfile, space: str) -> str:
         if self.rng.random() >= user.p_error:
             return space
         if self.rng.random() < user.error_floor_share and len(self.building.floors) > 1:
@@ -345,7 +366,9 @@ class OrganicSimulation:
             pool = [s for s in self.graph.same_floor(space) if s != space]
         return pool[self.rng.integers(len(pool))] if pool else space
 
-    def run(self, sink: BindSink, steps: int, progress: Callable | None = None) -> list[dict]:
+    def run(
+        self, sink: BindSink, steps: int, progress: Callable[[int], object] | None = None
+    ) -> list[dict[str, Any]]:
         for t in range(steps):
             for w, pr in zip(self.walkers, self.prompters, strict=True):
                 w.step(self.graph, self.rng)
@@ -358,7 +381,8 @@ class OrganicSimulation:
                 est = int(vor.owner[i])
                 if est == NO_SITE:
                     # empty floor: nothing to localize against; dwelling users are asked
-                    kind, sugg = "bind_here", (w.space,)
+                    kind: str | None = "bind_here"
+                    sugg: tuple[Hashable, ...] = (w.space,)
                     fire = w.dwelling and self.rng.random() < 0.2
                 else:
                     prompt = pr.observe(
@@ -380,7 +404,7 @@ class OrganicSimulation:
                     and sugg
                     and self.rng.random() < 0.5
                 ):
-                    near = [s for s in sugg if s in self.graph.adj.get(w.space, ())]
+                    near = [str(s) for s in sugg if s in self.graph.adj.get(w.space, ())]
                     if near:
                         where = near[0]
                         w.go_to(where)
@@ -419,16 +443,16 @@ HELD_OUT = ("binds", "fresh")
 
 
 def simulated_organic_binds(
-    building,
-    rf,
-    devices: dict,
+    building: Building,
+    rf: RFModel,
+    devices: dict[str, DeviceModel],
     n_binds: int = 400,
     scans_per_bind: int = 10,
     seed: int = 0,
     binds_per_space: int | None = None,
     held_out: str = "binds",
     test_binds_per_space: int = 2,
-):
+) -> OrganicBinds:
     """Correct binds on a simulated building as :class:`oil.eval.organic.OrganicBinds`
     (same layout as the UJI stream: alternate scans held out), one random device each.
 
