@@ -95,6 +95,25 @@ def location_means(
     """Mean RSSI per (location, AP) over the scans that detected the AP (NaN if none).
 
     ``rssi`` is (n_scans, n_aps) with NaN = not detected; ``location`` integer codes.
+
+    Parameters
+    ----------
+    rssi : array (n_scans, n_aps)
+        Readings in dBm, NaN where the AP was not detected.
+    location : array (n_scans,) of int
+        Location code of each scan.
+    n_locations : int, optional
+        Number of rows (default: the largest code + 1).
+
+    Returns
+    -------
+    array (n_locations, n_aps)
+
+    Examples
+    --------
+    >>> rssi = np.array([[-50.0, np.nan], [-60.0, -70.0], [-40.0, np.nan]])
+    >>> location_means(rssi, np.array([0, 0, 1])).tolist()
+    [[-55.0, -70.0], [-40.0, nan]]
     """
     r = np.asarray(rssi, dtype=float)
     loc = np.asarray(location, dtype=np.int64)
@@ -116,7 +135,31 @@ def fit_pairwise(
     *,
     max_difference: float = MAX_PAIR_DIFFERENCE_DB,
 ) -> LinearCalibration:
-    """Eq. 4.4 from device A to device B on co-located scans (same location codes)."""
+    """Eq. 4.4 from device A to device B on co-located scans (same location codes).
+
+    Parameters
+    ----------
+    rssi_a, loc_a : arrays (n_a, n_aps), (n_a,)
+        Device A's scans and their location codes.
+    rssi_b, loc_b : arrays (n_b, n_aps), (n_b,)
+        Device B's scans over the same APs and codes.
+    max_difference : float, default=20.0
+        (location, AP) pairs whose means differ by more (dB) are left out of the fit.
+
+    Returns
+    -------
+    LinearCalibration
+        ``beta * s_a + alpha`` approximates device B's reading.
+
+    Examples
+    --------
+    Device A reads ``0.9 s - 10`` where device B reads ``s``:
+
+    >>> b = np.array([[-50.0, -60.0, -70.0], [-40.0, -55.0, -80.0]])
+    >>> cal = fit_pairwise(0.9 * b - 10, np.array([0, 1]), b, np.array([0, 1]))
+    >>> round(cal.beta, 3), round(cal.alpha, 3), cal.n_pairs
+    (1.111, 11.111, 6)
+    """
     n = int(max(np.max(loc_a, initial=-1), np.max(loc_b, initial=-1))) + 1
     return fit_linear_calibration(
         location_means(rssi_a, loc_a, n),
