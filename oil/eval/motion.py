@@ -13,6 +13,7 @@ import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -32,7 +33,14 @@ class LabelledLog:
     log: SensorLog
     labels: np.ndarray  # per frame
     table: FeatureTable | None = None
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def features(self) -> FeatureTable:
+        """The feature table (:func:`with_features` computes it)."""
+        if self.table is None:
+            raise ValueError(f"{self.name}: no feature table (call with_features first)")
+        return self.table
 
 
 def parse_ids(text: str | None) -> set[int] | None:
@@ -55,7 +63,7 @@ def parse_ids(text: str | None) -> set[int] | None:
 def with_features(
     items: list[LabelledLog],
     cfg: FeatureConfig | None = None,
-    progress: Callable[[Iterable], Iterable] | None = None,
+    progress: Callable[[Iterable[Any]], Iterable[Any]] | None = None,
 ) -> list[LabelledLog]:
     """Compute (once) each item's feature table."""
     it = progress(items) if progress else items
@@ -237,7 +245,7 @@ def ilc_items(
     site_dir: str | Path,
     floors: set[str] | None = None,
     frame_s: float = 1 / 3,
-    skipped: list | None = None,
+    skipped: list[tuple[Path, str]] | None = None,
 ) -> list[LabelledLog]:
     from oil.motion.features import frame_centres
 
@@ -273,16 +281,16 @@ def ilc_items(
 # training and scoring
 
 
-def train(items: list[LabelledLog], **params) -> MotionLabeller:
+def train(items: list[LabelledLog], **params: Any) -> MotionLabeller:
     cfg = params.pop("feature_config", None)
     model = MotionLabeller(feature_config=cfg, **params)
     with_features(items, model._cfg)
-    return model.fit([i.log for i in items], [i.labels for i in items], [i.table for i in items])
+    return model.fit([i.log for i in items], [i.labels for i in items], [i.features for i in items])
 
 
 def predict_items(model: MotionLabeller, items: list[LabelledLog]) -> list[np.ndarray]:
     with_features(items, model._cfg)
-    return [model.predict_table(_select(i.table, model.feature_names_)) for i in items]
+    return [model.predict_table(_select(i.features, model.feature_names_)) for i in items]
 
 
 def _select(table: FeatureTable, names: tuple[str, ...]) -> FeatureTable:
@@ -298,7 +306,7 @@ def _select(table: FeatureTable, names: tuple[str, ...]) -> FeatureTable:
     )
 
 
-def evaluate(model: MotionLabeller, items: list[LabelledLog], tolerance: int = 2) -> dict:
+def evaluate(model: MotionLabeller, items: list[LabelledLog], tolerance: int = 2) -> dict[str, Any]:
     """Scores over all items' labelled frames (see :func:`oil.motion.metrics.report`)."""
     preds = predict_items(model, items)
     true = np.concatenate([i.labels for i in items]) if items else np.array([], dtype=object)
@@ -326,21 +334,21 @@ def window_columns(table: FeatureTable, mode: str) -> tuple[str, ...]:
 def ablation(
     train_items: list[LabelledLog],
     test_items: list[LabelledLog],
-    progress: Callable[[Iterable], Iterable] | None = None,
-    **params,
-) -> dict:
+    progress: Callable[[Iterable[Any]], Iterable[Any]] | None = None,
+    **params: Any,
+) -> dict[str, Any]:
     """Figure 6-5: train/test with short-only, long-only and all windows."""
     cfg = params.pop("feature_config", None)
     with_features(train_items + test_items, cfg)
-    out = {}
+    out: dict[str, Any] = {}
     modes = ("short", "long", "all")
     for mode in progress(modes) if progress else modes:
-        cols = window_columns(train_items[0].table, mode)
+        cols = window_columns(train_items[0].features, mode)
         model = MotionLabeller(feature_config=cfg, **params)
         model.fit(
             [i.log for i in train_items],
             [i.labels for i in train_items],
-            [_select(i.table, cols) for i in train_items],
+            [_select(i.features, cols) for i in train_items],
         )
         r = evaluate(model, test_items)
         out[mode] = {
@@ -358,9 +366,9 @@ def ablation(
 def kfold(
     items: list[LabelledLog],
     k: int = 4,
-    progress: Callable[[Iterable], Iterable] | None = None,
-    **params,
-) -> dict:
+    progress: Callable[[Iterable[Any]], Iterable[Any]] | None = None,
+    **params: Any,
+) -> dict[str, Any]:
     """Leave-groups-out k-fold: groups (people) sorted and dealt into ``k`` folds."""
     groups = sorted({i.group for i in items}, key=lambda g: (len(g), g))
     folds = [groups[j::k] for j in range(k)]
@@ -393,7 +401,7 @@ def turn_detection(
     items: list[LabelledLog],
     slack_s: float = 1.0,
     min_angle_deg: float = 45.0,
-) -> dict:
+) -> dict[str, Any]:
     """Share of true turns over ``min_angle_deg`` detected with the right direction.
 
     A true turn is detected when a predicted turn run (frames whose lateral component is
@@ -408,7 +416,7 @@ def turn_detection(
     minutes = 0.0
     for item, pred in zip(items, preds, strict=True):
         minutes += item.log.duration / 60
-        ft = item.table.frame_t
+        ft = item.features.frame_t
         lat = [Motion.parse(p).lateral or "Straight" for p in pred]
         side = np.array(
             [1 if x.startswith("Left") else -1 if x.startswith("Right") else 0 for x in lat]
@@ -419,7 +427,7 @@ def turn_detection(
             for a, b in _runs(m):
                 runs.append([sgn, ft[a] - 1 / 6, ft[b - 1] + 1 / 6])
         runs.sort(key=lambda r: r[1])
-        bridged: list[list] = []
+        bridged: list[list[Any]] = []
         for r in runs:
             if bridged and bridged[-1][0] == r[0] and r[1] - bridged[-1][2] <= 2 / 3 + 1e-9:
                 bridged[-1][2] = r[2]
@@ -460,7 +468,7 @@ def turn_detection(
 # plots (matplotlib, Agg)
 
 
-def plot_confusion(rep: dict, path: str | Path, title: str = "") -> None:
+def plot_confusion(rep: dict[str, Any], path: str | Path, title: str = "") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -478,7 +486,7 @@ def plot_confusion(rep: dict, path: str | Path, title: str = "") -> None:
                 ax.text(
                     j,
                     i,
-                    int(cm[i, j]),
+                    str(int(cm[i, j])),
                     ha="center",
                     va="center",
                     fontsize=7,
@@ -497,7 +505,7 @@ def plot_confusion(rep: dict, path: str | Path, title: str = "") -> None:
     plt.close(fig)
 
 
-def plot_ablation(ab: dict, path: str | Path) -> None:
+def plot_ablation(ab: dict[str, Any], path: str | Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
