@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from scipy import sparse
@@ -115,7 +116,7 @@ class MatchConfig:
         if not 0 < lo <= self.mu_s <= hi:
             raise ValueError("MatchConfig: need 0 < mu_s_bounds[0] <= mu_s <= mu_s_bounds[1]")
 
-    def with_(self, **kw) -> MatchConfig:
+    def with_(self, **kw: Any) -> MatchConfig:
         return replace(self, **kw)
 
 
@@ -148,7 +149,23 @@ class Observation:
 
 
 def quantise_turn(rad: float) -> int:
-    """A turn angle as a multiple of pi/4 in -3..4 (§8.2.4: "quantized to a multiple")."""
+    """A turn angle as a multiple of pi/4 in -3..4 (§8.2.4: "quantized to a multiple").
+
+    Parameters
+    ----------
+    rad : float
+        The turn angle in radians, positive to the left.
+
+    Returns
+    -------
+    int
+        The nearest multiple of pi/4, wrapped to -3..4 (4: a U-turn).
+
+    Examples
+    --------
+    >>> quantise_turn(np.pi / 2), quantise_turn(-np.pi / 4), quantise_turn(np.pi)
+    (2, -1, 4)
+    """
     q = int(np.round(rad / (np.pi / 4)))
     return ((q + 3) % 8) - 3
 
@@ -164,7 +181,7 @@ def _classify(label: str, yaw_deg: float | None) -> tuple[str, int, int, float]:
         return "lift", 0, 1 if m.vertical == "ElevatorUp" else -1, 1.0
     if m.vertical in ("StairUp", "StairDown"):
         return "stair", 0, 1 if m.vertical == "StairUp" else -1, 1.0
-    if m.lateral != "Straight":
+    if m.lateral is not None and m.lateral != "Straight":  # set unless auxiliary
         rad = np.radians(yaw_deg) if yaw_deg is not None else _TURN_RAD[m.lateral]
         q = quantise_turn(rad)
         if q == 0:  # a weak turn while walking stays a walk
@@ -178,7 +195,7 @@ def _classify(label: str, yaw_deg: float | None) -> tuple[str, int, int, float]:
 
 
 def observations_from_motions(
-    motions: Sequence, cfg: MatchConfig | None = None
+    motions: Sequence[Any], cfg: MatchConfig | None = None
 ) -> list[Observation]:
     """Unit motions (``oil.motion.segmentation.UnitMotion`` or anything with ``label``,
     ``start_s``, ``end_s`` and optionally ``yaw_change_deg``) -> raw observations."""
@@ -211,7 +228,7 @@ def _merge_runs(obs: list[Observation]) -> list[Observation]:
         )
         if prev is not None and o.kind == "stationary" and prev.kind == "stationary":
             out[-1] = replace(prev, end_s=o.end_s)
-        elif same_vertical:
+        elif same_vertical and prev is not None:
             out[-1] = replace(prev, end_s=o.end_s, spiral=prev.spiral or o.spiral)
         else:
             out.append(o)
@@ -276,7 +293,7 @@ class MatchModel:
 
     def __post_init__(self) -> None:
         g = self.graph
-        self._cache: dict[tuple, Transitions] = {}
+        self._cache: dict[tuple[Any, ...], Transitions] = {}
         self._zeta = max(g.zeta, 1)
         self._eta = max(g.eta, 1)
         self.node_states = ~g.is_edge

@@ -13,6 +13,7 @@ evaluations use, and a reference for the server's bind transaction:
 from __future__ import annotations
 
 from collections.abc import Hashable, Iterable, Mapping, Sequence
+from typing import cast
 
 import numpy as np
 
@@ -28,7 +29,29 @@ def neighbour_graph(
     links: Iterable[tuple[str, str]] = (),
 ) -> dict[str, tuple[str, ...]]:
     """Neighbours of every space: same floor within ``radius`` or linked (e.g. by a portal),
-    nearest first. Vectorised per floor."""
+    nearest first. Vectorised per floor.
+
+    Parameters
+    ----------
+    centroids : mapping of space name to (x, y)
+        Space centroids in metres.
+    floors : mapping of space name to a floor key
+        Only spaces of one floor are neighbours by distance.
+    radius : float
+        Neighbour distance in metres.
+    links : iterable of (space, space), optional
+        Pairs that are neighbours whatever their distance (both ways).
+
+    Returns
+    -------
+    dict of space name to tuple of space names
+
+    Examples
+    --------
+    >>> centroids = {"a": (0.0, 0.0), "b": (5.0, 0.0), "c": (30.0, 0.0)}
+    >>> neighbour_graph(centroids, dict.fromkeys(centroids, 0), 10.0, links=[("b", "c")])
+    {'a': ('b',), 'b': ('a', 'c'), 'c': ('b',)}
+    """
     names = list(centroids)
     xy = np.array([centroids[s] for s in names], dtype=float).reshape(-1, 2)
     fl = np.array([hash(floors[s]) for s in names])
@@ -36,9 +59,9 @@ def neighbour_graph(
     for f in np.unique(fl):
         idx = np.flatnonzero(fl == f)
         d = np.linalg.norm(xy[idx, None] - xy[None, idx], axis=2)
-        for a, row in zip(idx, d, strict=True):
+        for i, row in zip(idx, d, strict=True):
             near = np.flatnonzero(row <= radius)
-            out[names[a]] = [(row[j], names[idx[j]]) for j in near if idx[j] != a]
+            out[names[i]] = [(row[j], names[idx[j]]) for j in near if idx[j] != i]
     pos = dict(zip(names, xy, strict=True))
     for a, b in links:
         if a in out and b in out and a != b:
@@ -143,7 +166,8 @@ class BindStore:
         s = self._space_codes.get(space, -1)
         mask = self._acc[:n] & (self._grp[:n] == g) & (self._sidx[:n] != s)
         rows = np.flatnonzero(mask)
-        return Binds(rows, self._vec[rows], stats=(self._sq[rows], self._nh[rows]))
+        ids = cast(Sequence[Hashable], rows)  # an index array serves as the ids
+        return Binds(ids, self._vec[rows], stats=(self._sq[rows], self._nh[rows]))
 
     # --- operations ----------------------------------------------------------------
     def add(

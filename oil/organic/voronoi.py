@@ -23,6 +23,7 @@ resolve identically.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -38,6 +39,19 @@ class VoronoiFloor:
         Space centroids in metres.
     names : sequence of str, optional
         Space names (default ``"0".."n-1"``).
+
+    Examples
+    --------
+    Four spaces in a row; binding ``a`` puts every space in its cell, binding ``d`` then
+    moves only the spaces nearer to ``d``:
+
+    >>> vf = VoronoiFloor(np.array([[0.0, 0.0], [1.0, 0.0], [5.0, 0.0], [6.0, 0.0]]), "abcd")
+    >>> vf.add_site("a")
+    >>> vf.n("a"), vf.r("a")  # Eq. 3.1: unbound spaces of the cell, farthest distance
+    (3, 6.0)
+    >>> vf.add_site("d")
+    >>> vf.to_state()["site"], vf.coverage
+    ({'a': 'a', 'b': 'a', 'c': 'd', 'd': 'd'}, 0.5)
     """
 
     def __init__(self, centroids: np.ndarray, names: Sequence[str] | None = None) -> None:
@@ -192,7 +206,7 @@ class VoronoiFloor:
         """Fraction of the floor's spaces that are bound."""
         return float(self.bound.mean()) if len(self) else 0.0
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """Serialisable form for the coverage endpoint: per site n, r and its cell."""
         sites = {}
         for s in sorted(self.members):
@@ -231,8 +245,8 @@ class VoronoiFloor:
                 s = int(self.owner[grp[0]])
                 self.members[s] = grp
                 self.reach2[s] = float(self.dist2[grp].max())
-        for s in np.flatnonzero(self.bound):  # a bound space that owns nothing (a tie)
-            self.members.setdefault(int(s), np.zeros(0, dtype=np.int64))
+        for b in np.flatnonzero(self.bound):  # a bound space that owns nothing (a tie)
+            self.members.setdefault(int(b), np.zeros(0, dtype=np.int64))
 
     @classmethod
     def from_bound(
@@ -252,7 +266,7 @@ class VoronoiFloor:
 
     @classmethod
     def from_state(
-        cls, centroids: np.ndarray, names: Sequence[str], state: dict | None
+        cls, centroids: np.ndarray, names: Sequence[str], state: dict[str, Any] | None
     ) -> VoronoiFloor:
         """Rebuild from :meth:`to_state` output (``{"bound": [...], "site": {space:
         site|None}}``) in O(n), with no distance search. A state that does not fit the
@@ -277,7 +291,7 @@ class VoronoiFloor:
         vf._adopt(mask, owner)
         return vf
 
-    def to_state(self) -> dict:
+    def to_state(self) -> dict[str, Any]:
         """``{"bound": sorted bound names, "site": {space: its site's name, or None}}``."""
         return {
             "bound": sorted(self.names[i] for i in np.flatnonzero(self.bound)),

@@ -14,15 +14,24 @@
 from __future__ import annotations
 
 import random
-from collections.abc import Callable
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from functools import partial
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from oil.organic.bind_vector import ApColumns, scans_bind_vector
 from oil.organic.prompting import Algorithm1
 from oil.organic.voronoi import NO_SITE, VoronoiFloor
+
+if TYPE_CHECKING:
+    from oil.eval.organic import OrganicBinds
+    from oil.floorplan.model import Building
+    from oil.organic.bind_filter import BindFilter
+    from oil.sim.devices import DeviceModel
+    from oil.sim.rf import RFModel
+    from oil.sim.users import UserProfile
 
 POLICIES = ("periodic", "inverse_coverage", "voronoi_passive", "voronoi_active")
 
@@ -164,12 +173,12 @@ def prompting_curves(
     policies: tuple[str, ...] = POLICIES,
     seed: int = 0,
     target: float = 0.8,
-    progress: Callable | None = None,
-    **kw,
-) -> dict:
+    progress: Callable[[int], object] | None = None,
+    **kw: Any,
+) -> dict[str, Any]:
     """Fig. 3-6 over ``runs`` runs: mean coverage against prompts and prompts to ``target``."""
     ss = np.random.SeedSequence(seed)
-    out: dict = {"runs": runs, "size": size, "target": target, "policies": {}}
+    out: dict[str, Any] = {"runs": runs, "size": size, "target": target, "policies": {}}
     seeds = ss.spawn(runs)
     for pol in policies:
         res = []
@@ -223,22 +232,23 @@ class BindSink:
     ) -> None:  # pragma: no cover - interface
         raise NotImplementedError
 
-    def coverage(self, floor: str) -> VoronoiFloor | None:  # pragma: no cover - interface
-        """The floor's current Voronoi diagram (the coverage endpoint), if known."""
+    def coverage(self, floor: str) -> VoronoiFloor:  # pragma: no cover - interface
+        """The floor's current Voronoi diagram (the coverage endpoint)."""
         raise NotImplementedError
 
 
 class InProcessSink(BindSink):
     """Binds into a :class:`BindStore` (filter included) with Voronoi coverage per floor."""
 
-    def __init__(self, building, bind_filter=None, radius: float = 20.0) -> None:
+    def __init__(
+        self, building: Building, bind_filter: BindFilter | None = None, radius: float = 20.0
+    ) -> None:
         from oil.organic.bind_filter import BindFilter
         from oil.organic.bind_store import BindStore, building_neighbours
-        from oil.organic.bind_vector import ApIndex
 
         self.building = building
         self.filter = bind_filter or BindFilter(method="contrast", radius=radius)
-        self.aps = ApIndex()
+        self.aps = ApColumns()
         self.neighbours = building_neighbours(building, self.filter.radius)
         self._n_aps = 0
         self.store = BindStore(
@@ -251,8 +261,17 @@ class InProcessSink(BindSink):
         self.floor_of = {s.name: f.name for f in building.floors for s in f.spaces}
         self.truth: dict[str, str] = {}
 
-    def submit(self, *, bind_id, space, scans, user, device, t) -> None:
-        v = self.aps.vector(scans)
+    def submit(
+        self,
+        *,
+        bind_id: str,
+        space: str,
+        scans: list[dict[str, float]],
+        user: str,
+        device: str,
+        t: float,
+    ) -> None:
+        v = scans_bind_vector(self.aps, scans)
         if len(v) > self.store.n_aps:
             raise ValueError("more than 256 access points: raise InProcessSink n_aps")
         vec = np.full(self.store.n_aps, -100.0)
@@ -278,9 +297,9 @@ class OrganicSimulation:
 
     def __init__(
         self,
-        building,
-        rf,
-        users,
+        building: Building,
+        rf: RFModel,
+        users: list[UserProfile],
         seed: int = 0,
         scans_per_bind: int = 8,
         p_spontaneous: float = 0.02,
@@ -299,7 +318,7 @@ class OrganicSimulation:
         self.walkers = [Walker(u, rooms[self.rng.integers(len(rooms))]) for u in users]
         self.prompters = [Prompter(Algorithm1(c_s_max=2, c_i_max=10**9, n_star=0)) for _ in users]
         self.level = {f.name: f.level for f in building.floors}
-        self.log: list[dict] = []
+        self.log: list[dict[str, Any]] = []
 
     def _points(self, space: str, n: int, rng: np.random.Generator | None = None) -> np.ndarray:
         """``n`` uniform points in ``space`` (from ``rng``, default the simulation's own)."""
@@ -316,7 +335,9 @@ class OrganicSimulation:
             pts = np.vstack([pts, cand[shapely.contains_xy(s.polygon, cand[:, 0], cand[:, 1])]])
         return pts[:n]
 
-    def make_scans(self, user, space: str, walk_away_to: str | None = None) -> list[dict]:
+    def make_scans(
+        self, user: UserProfile, space: str, walk_away_to: str | None = None
+    ) -> list[dict[str, float]]:
         n = self.scans_per_bind
         spaces = [space] * n
         if walk_away_to is not None:
@@ -332,7 +353,7 @@ class OrganicSimulation:
                 out.append({ids[j]: float(row[j]) for j in np.flatnonzero(~np.isnan(row))})
         return out
 
-    def _claim(self, user, space: str) -> str:
+    def _claim(self, user: UserProfile, space: str) -> str:
         if self.rng.random() >= user.p_error:
             return space
         if self.rng.random() < user.error_floor_share and len(self.building.floors) > 1:
@@ -345,7 +366,9 @@ class OrganicSimulation:
             pool = [s for s in self.graph.same_floor(space) if s != space]
         return pool[self.rng.integers(len(pool))] if pool else space
 
-    def run(self, sink: BindSink, steps: int, progress: Callable | None = None) -> list[dict]:
+    def run(
+        self, sink: BindSink, steps: int, progress: Callable[[int], object] | None = None
+    ) -> list[dict[str, Any]]:
         for t in range(steps):
             for w, pr in zip(self.walkers, self.prompters, strict=True):
                 w.step(self.graph, self.rng)
@@ -358,7 +381,8 @@ class OrganicSimulation:
                 est = int(vor.owner[i])
                 if est == NO_SITE:
                     # empty floor: nothing to localize against; dwelling users are asked
-                    kind, sugg = "bind_here", (w.space,)
+                    kind: str | None = "bind_here"
+                    sugg: tuple[Hashable, ...] = (w.space,)
                     fire = w.dwelling and self.rng.random() < 0.2
                 else:
                     prompt = pr.observe(
@@ -380,7 +404,7 @@ class OrganicSimulation:
                     and sugg
                     and self.rng.random() < 0.5
                 ):
-                    near = [s for s in sugg if s in self.graph.adj.get(w.space, ())]
+                    near = [str(s) for s in sugg if s in self.graph.adj.get(w.space, ())]
                     if near:
                         where = near[0]
                         w.go_to(where)
@@ -419,16 +443,16 @@ HELD_OUT = ("binds", "fresh")
 
 
 def simulated_organic_binds(
-    building,
-    rf,
-    devices: dict,
+    building: Building,
+    rf: RFModel,
+    devices: dict[str, DeviceModel],
     n_binds: int = 400,
     scans_per_bind: int = 10,
     seed: int = 0,
     binds_per_space: int | None = None,
     held_out: str = "binds",
     test_binds_per_space: int = 2,
-):
+) -> OrganicBinds:
     """Correct binds on a simulated building as :class:`oil.eval.organic.OrganicBinds`
     (same layout as the UJI stream: alternate scans held out), one random device each.
 
@@ -465,30 +489,17 @@ def simulated_organic_binds(
     sim = OrganicSimulation(building, rf, [], seed=seed, scans_per_bind=scans_per_bind)
     space = rng.integers(len(names), size=n_binds)
     device = rng.integers(len(dev_names), size=n_binds)
-    rows, bind_of = [], []
-    for b in range(n_binds):
-        sp = names[space[b]]
-        lvl = graph.floor_of[sp].level
-        true = rf.scans(sim._points(sp, scans_per_bind), lvl, rng)
-        rows.append(devices[dev_names[device[b]]].observe(true, rf.ap_bands, rng))
-        bind_of.append(np.full(scans_per_bind, b))
-    rssi, bind_of = np.vstack(rows), np.concatenate(bind_of)
+    rssi, bind_of = _scans_of_binds(
+        sim, graph, rf, [devices[dev_names[d]] for d in device], names, space, rng
+    )
     rank = np.tile(np.arange(scans_per_bind), n_binds)
     train = rank % 2 == 0
     _, vecs = bind_vectors(rssi[train], bind_of[train])
     test_rssi, test_space = rssi[~train], np.repeat(space, scans_per_bind)[~train]
     if held_out == "fresh":
-        t_rng = np.random.default_rng([seed, 1])
-        t_space = np.repeat(np.arange(len(names)), test_binds_per_space)
-        t_device = t_rng.integers(len(dev_names), size=len(t_space))
-        t_rows = []
-        for sp_i, dev in zip(t_space, t_device, strict=True):
-            sp = names[sp_i]
-            true = rf.scans(sim._points(sp, scans_per_bind, t_rng), graph.floor_of[sp].level, t_rng)
-            t_rows.append(devices[dev_names[dev]].observe(true, rf.ap_bands, t_rng))
-        t_rank = np.tile(np.arange(scans_per_bind), len(t_space))
-        test_rssi = np.vstack(t_rows)[t_rank % 2 == 1]
-        test_space = np.repeat(t_space, scans_per_bind)[t_rank % 2 == 1]
+        test_rssi, test_space = _fresh_test_scans(
+            sim, graph, rf, devices, names, seed, test_binds_per_space
+        )
     return OrganicBinds(
         vectors=vecs,
         space=space,
@@ -504,6 +515,54 @@ def simulated_organic_binds(
         test_space=test_space,
         ap_ids=rf.ap_ids,
     )
+
+
+def _fresh_test_scans(
+    sim: OrganicSimulation,
+    graph: Any,
+    rf: Any,
+    devices: dict[str, Any],
+    names: tuple[str, ...],
+    seed: int,
+    binds_per_space: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Held-out scans of their own: the odd-ranked scans of ``binds_per_space`` binds in
+    every room, each from a random device model, from the stream ``[seed, 1]``; (readings,
+    room index of each scan)."""
+    dev_names = sorted(devices)
+    n = sim.scans_per_bind
+    t_rng = np.random.default_rng([seed, 1])
+    t_space = np.repeat(np.arange(len(names)), binds_per_space)
+    t_device = t_rng.integers(len(dev_names), size=len(t_space))
+    t_devices = [devices[dev_names[d]] for d in t_device]
+    t_rssi, _ = _scans_of_binds(sim, graph, rf, t_devices, names, t_space, t_rng, fresh=True)
+    odd = np.tile(np.arange(n), len(t_space)) % 2 == 1
+    return t_rssi[odd], np.repeat(t_space, n)[odd]
+
+
+def _scans_of_binds(
+    sim: OrganicSimulation,
+    graph: Any,
+    rf: Any,
+    devices: list[Any],
+    names: tuple[str, ...],
+    space: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    fresh: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The scans of one bind per entry of ``space`` (a room index), each taken by its device
+    of ``devices``: (scans x APs readings, bind index of each scan). ``fresh`` draws the scan
+    points from ``rng`` too (the held-out binds' own stream); otherwise from the simulation's."""
+    n = sim.scans_per_bind
+    rows, bind_of = [], []
+    for b, (sp_i, dev) in enumerate(zip(space, devices, strict=True)):
+        sp = names[sp_i]
+        pts = sim._points(sp, n, rng) if fresh else sim._points(sp, n)
+        true = rf.scans(pts, graph.floor_of[sp].level, rng)
+        rows.append(dev.observe(true, rf.ap_bands, rng))
+        bind_of.append(np.full(n, b))
+    return np.vstack(rows), np.concatenate(bind_of)
 
 
 def simulate_deployment(

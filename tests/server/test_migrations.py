@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+from datetime import UTC, datetime
+
 import pytest
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
@@ -150,5 +153,55 @@ def test_0005_keeps_each_scan_with_its_earliest_bind(db_url: str) -> None:
             assert list(c.scalars(text("SELECT bind_id FROM bind_features"))) == [1]
         with pytest.raises(IntegrityError), engine.begin() as c:
             _insert(c, "bind_scans", {"bind_id": 1, "scan_id": 3})
+    finally:
+        engine.dispose()
+
+
+def test_0006_carries_stored_diagrams_to_cell_rows_and_back(db_url: str) -> None:
+    """0006 turns each floor's Voronoi JSON into one row per space; downgrading rebuilds it."""
+    from alembic import command
+    from sqlalchemy import text
+
+    engine = make_engine(db_url)
+    state = {"bound": ["a"], "site": {"a": "a", "b": "a", "c": None}}
+    try:
+        migrate(engine, "0003")
+        with engine.begin() as conn:
+            conn.execute(
+                text(
+                    "INSERT INTO buildings (id, name, plan_version, metadata_json, created_at,"
+                    " updated_at) VALUES (1, 'b', 1, '{}', :t, :t)"
+                ),
+                {"t": datetime(2026, 1, 1, tzinfo=UTC)},
+            )
+            conn.execute(
+                text(
+                    "INSERT INTO floors (id, building_id, name, level, elevation)"
+                    " VALUES (7, 1, 'F', 0, 0.0)"
+                )
+            )
+            conn.execute(
+                text(
+                    "INSERT INTO organic_floor_state (floor_id, building_id, fingerprint_version,"
+                    " coverage_version, voronoi, updated_at) VALUES (7, 1, 0, 3, :v, :t)"
+                ),
+                {"v": json.dumps(state), "t": datetime(2026, 1, 1, tzinfo=UTC)},
+            )
+        migrate(engine)
+        with engine.connect() as conn:
+            rows = conn.execute(
+                text("SELECT space, site, bound FROM organic_voronoi_cells WHERE floor_id = 7")
+            ).all()
+        assert sorted((r[0], r[1], bool(r[2])) for r in rows) == [
+            ("a", "a", True),
+            ("b", "a", False),
+            ("c", None, False),
+        ]
+        command.downgrade(alembic_config(engine), "0003")
+        with engine.connect() as conn:
+            back = conn.execute(
+                text("SELECT voronoi FROM organic_floor_state WHERE floor_id = 7")
+            ).scalar()
+        assert (json.loads(back) if isinstance(back, str) else back) == state
     finally:
         engine.dispose()
