@@ -18,27 +18,87 @@ def port_in_use(host: str, port: int) -> bool:
     return False
 
 
-def settings_for(database_url: str | None):
-    from server.settings import Settings, get_settings
+def settings_for(database_url: str | None, **overrides):
+    """The settings from the environment (and options), validated now: a bad value is a
+    one-line error naming its variable, not a traceback or a 500 per request."""
+    from server.settings import SettingsError, load_settings
 
     if database_url:
-        return Settings(database_url=database_url)
-    return get_settings()
+        overrides["database_url"] = database_url
+    try:
+        return load_settings(**{k: v for k, v in overrides.items() if v is not None})
+    except SettingsError as exc:
+        raise click.ClickException(str(exc)) from None
 
 
-def migrate_or_fail(database_url: str) -> None:
-    """Upgrade the database, turning connection errors into a clear CLI error."""
-    from sqlalchemy.exc import SQLAlchemyError
-
-    from server.db import migrate
+def _ping(engine, outcome: list) -> None:
+    from sqlalchemy import text
 
     try:
-        migrate(database_url)
+        with engine.connect() as conn:
+            conn.execute(text("SELECT 1"))
+        outcome.append(None)
+    except BaseException as exc:  # noqa: BLE001 - reported by the caller
+        outcome.append(exc)
+
+
+def wait_for_database(settings) -> None:
+    """Connect and ``SELECT 1`` within ``settings.db_start_timeout`` seconds (retrying
+    while the database is starting); a clear error otherwise. Each attempt runs in a
+    daemon thread and is waited for at most the time left, so a database that accepts
+    connections but never answers cannot hold ``oil serve`` at start."""
+    import threading
+    import time
+
+    from server.db import engine_from_settings
+
+    deadline = time.monotonic() + settings.db_start_timeout
+    last = "no answer"
+    while True:
+        engine = engine_from_settings(settings, immediate=False)
+        outcome: list[BaseException | None] = []
+        worker = threading.Thread(
+            target=_ping, args=(engine, outcome), daemon=True, name="oil-db-wait"
+        )
+        worker.start()
+        worker.join(max(0.5, deadline - time.monotonic()))
+        if outcome and outcome[0] is None:
+            engine.dispose()
+            return
+        if outcome:
+            exc = outcome[0]
+            last = f"{type(exc).__name__}: {(str(exc).splitlines() or [''])[0]}"
+            engine.dispose()
+        else:
+            last = "connected, but no answer (the database does not respond)"
+        if time.monotonic() >= deadline:
+            raise click.ClickException(
+                f"cannot reach the database at {_safe(settings.database_url)} within "
+                f"{settings.db_start_timeout:g} s (OIL_DB_START_TIMEOUT): {last}"
+            )
+        time.sleep(min(0.5, max(0.0, deadline - time.monotonic())))
+
+
+def migrate_or_fail(target) -> None:
+    """Upgrade the database (a URL, or settings: then with their timeouts), turning
+    connection errors into a clear CLI error."""
+    from sqlalchemy.exc import SQLAlchemyError
+
+    from server.db import engine_from_settings, make_engine, migrate
+
+    if isinstance(target, str):
+        database_url, engine = target, make_engine(target)
+    else:
+        database_url, engine = target.database_url, engine_from_settings(target)
+    try:
+        migrate(engine)
     except SQLAlchemyError as exc:
         raise click.ClickException(
             f"cannot migrate the database at {_safe(database_url)}: {exc.__class__.__name__}: "
             f"{str(exc).splitlines()[0]}"
         ) from exc
+    finally:
+        engine.dispose()
 
 
 def _safe(url: str) -> str:
@@ -50,9 +110,44 @@ def _safe(url: str) -> str:
         return "<invalid URL>"
 
 
+def _run(settings, *, host: str, port: int, workers: int, log_level: str) -> None:
+    import os
+
+    import uvicorn
+
+    from server.logs import configure_logging, uvicorn_log_config
+
+    configure_logging(settings.log_format, log_level)
+    common = {
+        "host": host,
+        "port": port,
+        "log_level": log_level,
+        "log_config": uvicorn_log_config(settings.log_format, log_level),
+        "access_log": False,  # server/request_log.py logs each request (with its id)
+        "timeout_graceful_shutdown": settings.shutdown_timeout,
+        "timeout_keep_alive": 5,
+    }
+    if workers == 1:
+        from server.main import create_app
+
+        uvicorn.run(create_app(settings.model_copy(update={"migrate_on_start": False})), **common)
+        return
+    # Workers import the app from the environment: hand them this process's settings.
+    os.environ["OIL_DATABASE_URL"] = settings.database_url
+    os.environ["OIL_MIGRATE_ON_START"] = "false"  # migrated above, once
+    os.environ["OIL_LOG_LEVEL"] = log_level
+    uvicorn.run("server.main:worker_app", factory=True, workers=workers, **common)
+
+
 @click.command()
 @click.option("--host", default="127.0.0.1", show_default=True, help="Address to listen on.")
 @click.option("--port", default=8000, show_default=True, type=click.IntRange(1, 65535))
+@click.option(
+    "--workers",
+    default=None,
+    type=click.IntRange(1, 256),
+    help="Worker processes (default: $OIL_WORKERS, else 1).",
+)
 @click.option(
     "--database-url",
     default=None,
@@ -64,19 +159,22 @@ def _safe(url: str) -> str:
     show_default=True,
     type=click.Choice(["critical", "error", "warning", "info", "debug"]),
 )
-def serve(host: str, port: int, database_url: str | None, log_level: str) -> None:
-    """Migrate the database, then serve the OIL API (docs at /docs)."""
-    import uvicorn
+def serve(
+    host: str, port: int, workers: int | None, database_url: str | None, log_level: str
+) -> None:
+    """Check the settings and the database, migrate, then serve the OIL API (docs at /docs).
 
-    from server.main import create_app
-
-    settings = settings_for(database_url)
+    Exits non-zero with a one-line message when a setting is invalid, the port is taken
+    or the database cannot be reached within $OIL_DB_START_TIMEOUT seconds.
+    """
+    settings = settings_for(database_url, workers=workers)
     if port_in_use(host, port):
         raise click.ClickException(f"port {port} on {host} is already in use; try --port")
-    migrate_or_fail(settings.database_url)
+    wait_for_database(settings)
+    migrate_or_fail(settings)
     click.echo(
-        f"OIL serving {_safe(settings.database_url)} at http://{host}:{port} "
-        f"(docs at http://{host}:{port}/docs)",
+        f"OIL serving {_safe(settings.database_url)} at http://{host}:{port} with "
+        f"{settings.workers} worker(s) (docs at http://{host}:{port}/docs)",
         err=True,
     )
-    uvicorn.run(create_app(settings), host=host, port=port, log_level=log_level)
+    _run(settings, host=host, port=port, workers=settings.workers, log_level=log_level)

@@ -8,6 +8,7 @@ schema is made: :func:`migrate` upgrades a database to the newest revision.
 from __future__ import annotations
 
 import fcntl
+import math
 import os
 import threading
 from collections.abc import Iterator
@@ -50,13 +51,24 @@ def sqlite_migration_lock(engine: Engine) -> Iterator[None]:
 
 
 def make_engine(
-    url: str, *, busy_timeout_ms: int = 10_000, immediate: bool = True, **kwargs: Any
+    url: str,
+    *,
+    busy_timeout_ms: int = 10_000,
+    immediate: bool = True,
+    connect_timeout: float | None = None,
+    statement_timeout: float | None = None,
+    pool_timeout: float | None = None,
+    **kwargs: Any,
 ) -> Engine:
     """An engine for ``url``; SQLite connections get WAL, foreign keys and a busy timeout.
 
     SQLite transactions begin ``IMMEDIATE`` (take the write lock first) unless
     ``immediate=False``: a read-only engine whose deferred transactions read a WAL snapshot
     without waiting for, or blocking, a writer.
+
+    PostgreSQL: ``connect_timeout`` (s) bounds opening a connection, ``statement_timeout``
+    (s, 0: none) each statement on the server, ``pool_timeout`` (s) the wait for a pooled
+    connection; a pooled connection is pinged before use.
     """
     if is_sqlite(url):
         sa_url = make_url(url)
@@ -95,7 +107,28 @@ def make_engine(
         SQLiteWriterQueue(busy_timeout_ms / 1000, lock_path_of=files).install(engine)
         return engine
     kwargs.setdefault("pool_pre_ping", True)
-    return create_engine(url, **kwargs)
+    if pool_timeout is not None:
+        kwargs.setdefault("pool_timeout", pool_timeout)
+    connect_args = dict(kwargs.pop("connect_args", {}))
+    if connect_timeout is not None and make_url(url).get_backend_name() == "postgresql":
+        # libpq takes whole seconds (at least 2); psycopg applies it to the whole connect
+        connect_args.setdefault("connect_timeout", max(2, math.ceil(connect_timeout)))
+    if statement_timeout and make_url(url).get_backend_name() == "postgresql":
+        ms = int(statement_timeout * 1000)
+        connect_args.setdefault("options", f"-c statement_timeout={ms}")
+    return create_engine(url, connect_args=connect_args, **kwargs)
+
+
+def engine_from_settings(settings: Any, *, immediate: bool = True) -> Engine:
+    """:func:`make_engine` with the timeouts of ``settings`` (a :class:`Settings`)."""
+    return make_engine(
+        settings.database_url,
+        busy_timeout_ms=settings.sqlite_busy_timeout_ms,
+        immediate=immediate,
+        connect_timeout=settings.db_connect_timeout,
+        statement_timeout=settings.db_statement_timeout,
+        pool_timeout=settings.db_pool_timeout,
+    )
 
 
 def make_sessionmaker(engine: Engine) -> sessionmaker[Session]:

@@ -16,10 +16,14 @@ from starlette.concurrency import run_in_threadpool
 from starlette.middleware.gzip import GZipMiddleware
 
 from server.api.main import api_router
-from server.db import is_sqlite, make_engine, make_sessionmaker, migrate
+from server.db import engine_from_settings, is_sqlite, make_sessionmaker, migrate
+from server.deadlines import BodyReadTimeoutMiddleware, RequestDeadlineMiddleware
+from server.health import ReadinessProbe
+from server.metrics import Metrics
 from server.middleware import BodySizeLimitMiddleware, RejectNulMiddleware
 from server.organic.pipeline import BindPipeline
 from server.problems import install_problem_handlers
+from server.request_log import RequestLogMiddleware
 from server.services.calibration import CalibrationCache
 from server.settings import Settings, get_settings
 
@@ -34,7 +38,7 @@ create-token`). Errors are `application/problem+json` naming the offending field
 def create_app(settings: Settings | None = None) -> FastAPI:
     """A new OIL app on its own engine and session factory."""
     settings = settings or get_settings()
-    engine = make_engine(settings.database_url, busy_timeout_ms=settings.sqlite_busy_timeout_ms)
+    engine = engine_from_settings(settings)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -65,11 +69,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # Reads on SQLite use deferred transactions on their own engine (WAL snapshot: they
     # neither wait for nor block a writer); elsewhere the one engine serves both.
     read_engine = (
-        make_engine(
-            settings.database_url,
-            busy_timeout_ms=settings.sqlite_busy_timeout_ms,
-            immediate=False,
-        )
+        engine_from_settings(settings, immediate=False)
         if is_sqlite(settings.database_url)
         else engine
     )
@@ -79,8 +79,34 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(BodySizeLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(RejectNulMiddleware)
     app.add_middleware(GZipMiddleware, minimum_size=1024)  # fingerprints, routes travel gzipped
+    install_operations(app, settings)
     app.include_router(api_router)
     return app
+
+
+def install_operations(app: FastAPI, settings: Settings) -> None:
+    """Readiness, metrics and the outer middleware (outermost last): body read timeout,
+    request deadline (floor-plan imports have their own budget), request id + log +
+    metrics + the 500 problem (server/request_log.py)."""
+    app.state.readiness = ReadinessProbe(app.state.read_engine)
+    app.state.metrics = Metrics() if settings.metrics else None
+    app.add_middleware(BodyReadTimeoutMiddleware, seconds=settings.body_read_timeout)
+    app.add_middleware(
+        RequestDeadlineMiddleware, seconds=settings.request_timeout, exempt_prefix="/v1/admin/"
+    )
+    app.add_middleware(RequestLogMiddleware, registry=app.state.metrics)
+
+
+def worker_app() -> FastAPI:
+    """The app of one ``oil serve --workers N`` worker process: settings and logging from
+    the environment (``oil serve`` hands its own to the workers that way)."""
+    import os
+
+    from server.logs import configure_logging
+
+    settings = get_settings()
+    configure_logging(settings.log_format, os.environ.get("OIL_LOG_LEVEL", "info"))
+    return create_app(settings)
 
 
 def __getattr__(name: str) -> FastAPI:

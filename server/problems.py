@@ -23,7 +23,8 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from sqlalchemy.exc import DataError, OperationalError
+from sqlalchemy.exc import DataError, DBAPIError, InterfaceError, OperationalError
+from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from server.errors import Conflict, DomainError, InvalidInput, NotFound
@@ -42,6 +43,7 @@ _TITLES = {
     415: "Unsupported media type",
     422: "Invalid input",
     500: "Internal server error",
+    503: "Service unavailable",
 }
 
 
@@ -199,20 +201,50 @@ async def _data_error_handler(request: Request, exc: Exception) -> JSONResponse:
     )
 
 
+#: SQLite errors that say "try again" (a lock not granted in time, the file unreachable);
+#: its other OperationalErrors ("no such table", syntax) are bugs, so 500s.
+_SQLITE_TRANSIENT = ("locked", "busy", "timeout", "disk i/o", "unable to open")
+
+
+def database_unavailable(exc: BaseException) -> bool:
+    """True if ``exc`` means the database cannot serve now (retry later): a pool timeout,
+    a connection refused, lost or invalidated, a statement or lock timeout, a deadlock, a
+    SQLite lock not granted within the busy timeout."""
+    if isinstance(exc, PoolTimeout):
+        return True
+    if not isinstance(exc, DBAPIError):
+        return False
+    if exc.connection_invalidated:
+        return True
+    if not isinstance(exc, OperationalError | InterfaceError):
+        return False
+    if type(exc.orig).__module__.startswith("sqlite3"):
+        text = str(exc.orig).lower()
+        return any(word in text for word in _SQLITE_TRANSIENT)
+    return True  # the PostgreSQL driver's OperationalError: connection, timeout, deadlock
+
+
+def unavailable_response(request: Request, detail: str) -> JSONResponse:
+    """503 problem with ``Retry-After: 1`` (binds and scans are idempotent: retry them)."""
+    return problem_response(
+        503,
+        detail=detail,
+        instance=request.url.path,
+        code="database-unavailable",
+        title="Service unavailable",
+        headers={"Retry-After": "1"},
+    )
+
+
 async def _operational_handler(request: Request, exc: Exception) -> JSONResponse:
-    # A lock not granted in time (SQLite "database is locked" past the busy timeout, a
-    # PostgreSQL lock or statement timeout) is transient: 503, retry (binds are idempotent).
-    text = str(exc).lower()
-    if "locked" in text or "lock timeout" in text or "deadlock" in text or "timeout" in text:
-        log.warning("database busy on %s %s: %s", request.method, request.url.path, exc)
-        return problem_response(
-            503,
-            detail="the database is busy; retry shortly",
-            instance=request.url.path,
-            code="database-busy",
-            title="Service unavailable",
-            headers={"Retry-After": "1"},
+    if database_unavailable(exc):
+        log.warning(
+            "database unavailable on %s %s: %s",
+            request.method,
+            request.url.path,
+            str(exc).splitlines()[0] if str(exc) else type(exc).__name__,
         )
+        return unavailable_response(request, "the database is unavailable; retry shortly")
     return await _unhandled_handler(request, exc)
 
 
@@ -226,5 +258,8 @@ def install_problem_handlers(app: FastAPI) -> None:
     app.add_exception_handler(DomainError, _domain_handler)
     app.add_exception_handler(RequestValidationError, _validation_handler)
     app.add_exception_handler(DataError, _data_error_handler)
-    app.add_exception_handler(OperationalError, _operational_handler)
-    app.add_exception_handler(Exception, _unhandled_handler)
+    for cls in (OperationalError, InterfaceError, DBAPIError, PoolTimeout):
+        app.add_exception_handler(cls, _operational_handler)
+    # Any other exception: server.request_log.RequestLogMiddleware answers a 500 problem
+    # (an ``Exception`` handler here would run in Starlette's ServerErrorMiddleware, which
+    # re-raises, and the server then drops the keep-alive connection).

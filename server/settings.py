@@ -8,9 +8,9 @@ group, :class:`OrganicSettings` (``OIL_FILTER_*``).
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import Literal
+from typing import Any, Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, ValidationError, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 _OFF = ("0", "none", "off", "false", "no")
@@ -86,9 +86,100 @@ class Settings(BaseSettings):
         "(a benchmark baseline).",
     )
     organic: OrganicSettings = Field(default_factory=OrganicSettings)
+    # Timeouts and budgets (docs/operations.md): every wait on the database, and every
+    # request, is bounded; a loss of the database is a 503 with Retry-After, not a hang.
+    db_connect_timeout: float = Field(
+        default=5.0, gt=0, le=600, description="seconds to open a database connection"
+    )
+    db_statement_timeout: float = Field(
+        default=30.0, ge=0, le=3600, description="PostgreSQL statement_timeout, s (0: none)"
+    )
+    db_pool_timeout: float = Field(
+        default=5.0, gt=0, le=600, description="seconds to wait for a pooled connection"
+    )
+    db_start_timeout: float = Field(
+        default=15.0, ge=0, le=3600, description="`oil serve` waits this long for the database"
+    )
+    request_timeout: float = Field(
+        default=30.0, ge=0, le=3600, description="a request not answered by then: 503 (0: none)"
+    )
+    body_read_timeout: float = Field(
+        default=15.0, gt=0, le=3600, description="seconds between body bytes before a 408"
+    )
+    shutdown_timeout: float = Field(
+        default=10.0, ge=0, le=3600, description="graceful shutdown: seconds before abandoning"
+    )
+    plan_max_coordinate: float = Field(
+        default=100_000.0, gt=0, description="floor-plan coordinates beyond +-this (m): 422"
+    )
+    plan_max_vertices: int = Field(
+        default=2_000_000, ge=1, description="floor-plan vertices (all polygons) at most"
+    )
+    route_build_seconds: float = Field(
+        default=120.0, gt=0, description="route-network build budget per import, s"
+    )
+    route_build_memory_mb: int = Field(
+        default=2048, ge=64, description="route-network build budget per import, MiB"
+    )
+    route_build_isolate_vertices: int = Field(
+        default=5_000,
+        ge=0,
+        description="plans with this many vertices build their routes in a child process "
+        "under the budget (smaller ones in the request's thread)",
+    )
+    workers: int = Field(default=1, ge=1, le=256, description="`oil serve` worker processes")
+    log_format: Literal["text", "json"] = Field(
+        default="text", description="json: one JSON object per line (request id, status...)"
+    )
+    metrics: bool = Field(default=True, description="serve Prometheus metrics at /metrics")
+
+
+class SettingsError(ValueError):
+    """A setting that does not validate: a one-line message naming the variable."""
+
+
+def _variable(title: str, loc: tuple[Any, ...]) -> str:
+    parts = [str(p) for p in loc if not isinstance(p, int)]
+    if title == "OrganicSettings" or (parts and parts[0] == "organic"):
+        parts = parts[1:] if parts and parts[0] == "organic" else parts
+        return "OIL_FILTER_" + "_".join(parts).upper()
+    return "OIL_" + "_".join(parts).upper()
+
+
+def settings_error(exc: ValidationError) -> SettingsError:
+    """The first error of ``exc`` as ``OIL_NAME=value: reason`` (one line)."""
+    err = exc.errors()[0]
+    name = _variable(exc.title, tuple(err.get("loc", ())))
+    value = err.get("input")
+    shown = f"={value!r}" if isinstance(value, str | int | float) else ""
+    reason = str(err.get("msg", "invalid")).splitlines()[0]
+    more = f" (and {len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
+    return SettingsError(f"invalid setting {name}{shown}: {reason}{more}")
+
+
+def load_settings(**overrides: Any) -> Settings:
+    """Settings from the environment (and ``overrides``), every field validated now;
+    :class:`SettingsError` with a one-line message naming the variable otherwise."""
+    try:
+        settings = Settings(**overrides)
+    except ValidationError as exc:
+        raise settings_error(exc) from None
+    _check_filter(settings.organic)
+    return settings
+
+
+def _check_filter(organic: OrganicSettings) -> None:
+    """The bind filter is built from these at start (so a bad value fails now, not per bind)."""
+    from server.organic.config import OrganicConfig
+
+    try:
+        OrganicConfig.from_settings(organic).bind_filter()
+    except (TypeError, ValueError) as exc:
+        raise SettingsError(f"invalid OIL_FILTER_* settings: {exc}") from None
 
 
 @lru_cache(maxsize=1)
 def get_settings() -> Settings:
-    """The process-wide settings, read once from the environment."""
-    return Settings()
+    """The process-wide settings, read once from the environment (validated: see
+    :func:`load_settings`)."""
+    return load_settings()

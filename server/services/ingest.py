@@ -14,6 +14,7 @@ Everything one step hands to the next is an explicit value: the
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -23,6 +24,7 @@ from sqlalchemy.orm import Session
 from oil.floorplan.io import detect_format
 from oil.floorplan.model import Building
 from oil.floorplan.validation import ImportResult
+from server import metrics
 from server.models import UserRow
 from server.organic.pipeline import BindPipeline, BindTransaction
 from server.services import binds, buildings, floorplans, routes
@@ -46,8 +48,11 @@ def ingest_bind(
             return outcome
         if pipeline is not None:
             tx = BindTransaction(outcome.bind, readings=outcome.readings)
+            t0 = time.perf_counter()
             pipeline.on_bind_stored(session, tx)
+            metrics.observe_filter(time.perf_counter() - t0)
         session.commit()
+        metrics.count_bind(str(outcome.bind.status))
     except IntegrityError:
         # Lost a race with an identical request: the unique constraint on client_uuid
         # fired. Nothing of ours is kept; answer with the winner's bind.

@@ -1,16 +1,50 @@
-"""``GET /healthz``: liveness and database reachability (no auth)."""
+"""Probes (no auth): ``GET /healthz`` (liveness: the process answers; never touches the
+database), ``GET /readyz`` (readiness: the database answered within a second) and
+``GET /metrics`` (Prometheus text format)."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter
-from sqlalchemy import text
+from fastapi import APIRouter, Request, Response
+from fastapi.responses import JSONResponse
 
-from server.api.deps import ReadSessionDep
+from server.metrics import CONTENT_TYPE_LATEST
+from server.problems import Problem, problem_response
 
 router = APIRouter(tags=["health"])
 
+READY_TIMEOUT_S = 1.0
 
-@router.get("/healthz")
-def healthz(session: ReadSessionDep) -> dict[str, str]:
-    session.execute(text("SELECT 1"))
+
+@router.get("/healthz", summary="Liveness")
+async def healthz() -> dict[str, str]:
+    """200 while the process serves requests (the database is not consulted: see
+    ``/readyz``)."""
     return {"status": "ok"}
+
+
+@router.get(
+    "/readyz",
+    summary="Readiness",
+    responses={503: {"description": "the database is unreachable or did not answer in 1 s"}},
+)
+async def readyz(request: Request) -> JSONResponse:
+    """200 if the database answered ``SELECT 1`` within a second; else 503 with
+    ``Retry-After``, within that second."""
+    why = await request.app.state.readiness.check(READY_TIMEOUT_S)
+    if why is None:
+        return JSONResponse({"status": "ready", "database": "ok"})
+    return problem_response(
+        503,
+        detail=why,
+        instance=request.url.path,
+        code="not-ready",
+        headers={"Retry-After": "1"},
+    )
+
+
+@router.get("/metrics", include_in_schema=False)
+async def metrics(request: Request) -> Response:
+    registry = request.app.state.metrics
+    if registry is None:
+        raise Problem(404, "metrics are switched off (OIL_METRICS=false)")
+    return Response(registry.render(), media_type=CONTENT_TYPE_LATEST)

@@ -1,0 +1,138 @@
+"""The outermost middleware: a request id, one log line and the metrics per request, and a
+500 problem for any unexpected error — on the same keep-alive connection.
+
+The request id is the client's ``X-Request-ID`` when it is a short token, else a new
+one; it is echoed in the response's ``X-Request-ID``, in every log line of the request
+and in the body of a 500. An exception that no handler took is logged with its traceback
+and answered ``500 application/problem+json`` here, and not re-raised: re-raised, it
+reaches the server, which then closes the connection (the next request on it would fail
+for a request the server never saw).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+import time
+import uuid
+from typing import Any
+
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from server import metrics
+from server.problems import PROBLEM_JSON
+
+log = logging.getLogger("oil.server")
+access = logging.getLogger("oil.request")
+_CLIENT_ID = re.compile(r"^[A-Za-z0-9._:-]{1,64}$")
+
+
+def request_id_of(scope: Scope) -> str:
+    """The request id of ``scope`` (set by :class:`RequestLogMiddleware`), or ``"-"``."""
+    return str(scope.get("state", {}).get("request_id", "-"))
+
+
+def _incoming_id(scope: Scope) -> str:
+    for key, value in scope.get("headers", ()):
+        if key == b"x-request-id":
+            text = value.decode("latin-1")
+            if _CLIENT_ID.match(text):
+                return text
+    return uuid.uuid4().hex
+
+
+def _route_of(scope: Scope) -> str:
+    """The matched route's template (``/v1/binds/{bind_id}``): bounded label values."""
+    route = scope.get("route")
+    path = getattr(route, "path", None)
+    return str(path) if path else "unmatched"
+
+
+class RequestLogMiddleware:
+    """Request id, access log line (``request_id``, method, path, status, duration) and
+    metrics; unexpected errors become a 500 problem without dropping the connection."""
+
+    def __init__(self, app: ASGIApp, *, registry: metrics.Metrics | None = None) -> None:
+        self.app = app
+        self.registry = registry
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        rid = _incoming_id(scope)
+        scope.setdefault("state", {})["request_id"] = rid
+        token = metrics.CURRENT.set(self.registry)
+        t0 = time.perf_counter()
+        status = 500
+        started = False
+
+        async def send_with_id(message: Message) -> None:
+            nonlocal status, started
+            if message["type"] == "http.response.start":
+                started = True
+                status = int(message["status"])
+                message = {
+                    **message,
+                    "headers": [*message.get("headers", ()), (b"x-request-id", rid.encode())],
+                }
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_with_id)
+        except Exception as exc:  # noqa: BLE001 - the last resort: logged, answered 500
+            log.error(
+                "unhandled error on %s %s [request %s]",
+                scope.get("method"),
+                scope.get("path"),
+                rid,
+                exc_info=exc,
+                extra={"request_id": rid},
+            )
+            if not started:
+                await _send_500(scope, send_with_id, rid)
+        finally:
+            metrics.CURRENT.reset(token)
+            seconds = time.perf_counter() - t0
+            route = _route_of(scope)
+            if self.registry is not None:
+                self.registry.observe_request(scope.get("method", ""), route, status, seconds)
+            access.info(
+                "%s %s %d %.1f ms",
+                scope.get("method"),
+                scope.get("path"),
+                status,
+                seconds * 1000,
+                extra={
+                    "request_id": rid,
+                    "method": scope.get("method"),
+                    "path": scope.get("path"),
+                    "route": route,
+                    "status": status,
+                    "duration_ms": round(seconds * 1000, 3),
+                },
+            )
+
+
+async def _send_500(scope: Scope, send: Send, rid: str) -> None:
+    body: dict[str, Any] = {
+        "type": "urn:oil:problem:server-error",
+        "title": "Internal server error",
+        "status": 500,
+        "detail": f"An unexpected error occurred (request id {rid}).",
+        "instance": scope.get("path", ""),
+        "request_id": rid,
+    }
+    raw = json.dumps(body).encode()
+    await send(
+        {
+            "type": "http.response.start",
+            "status": 500,
+            "headers": [
+                (b"content-type", PROBLEM_JSON.encode()),
+                (b"content-length", str(len(raw)).encode()),
+            ],
+        }
+    )
+    await send({"type": "http.response.body", "body": raw})
