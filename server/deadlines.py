@@ -58,14 +58,13 @@ def problem_message(
 class RequestDeadlineMiddleware:
     """503 + ``Retry-After`` for a request with no response after ``seconds`` (0: off)."""
 
-    def __init__(self, app: ASGIApp, *, seconds: float, exempt_prefix: str | None = None) -> None:
+    def __init__(self, app: ASGIApp, *, seconds: float, exempt: tuple[str, ...] = ()) -> None:
         self.app = app
         self.seconds = seconds
-        self.exempt_prefix = exempt_prefix
+        self.exempt = exempt  # path prefixes with bounds of their own
 
     def _exempt(self, scope: Scope) -> bool:
-        path = str(scope.get("path", ""))
-        return bool(self.exempt_prefix) and path.startswith(str(self.exempt_prefix))
+        return bool(self.exempt) and str(scope.get("path", "")).startswith(self.exempt)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http" or not self.seconds or self._exempt(scope):

@@ -86,13 +86,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
 def install_operations(app: FastAPI, settings: Settings) -> None:
     """Readiness, metrics and the outer middleware (outermost last): body read timeout,
-    request deadline (floor-plan imports have their own budget), request id + log +
-    metrics + the 500 problem (server/request_log.py)."""
+    request deadline (admin imports and readiness have bounds of their own), request
+    id + log + metrics + the 500 problem (server/request_log.py)."""
     app.state.readiness = ReadinessProbe(app.state.read_engine)
     app.state.metrics = Metrics() if settings.metrics else None
     app.add_middleware(BodyReadTimeoutMiddleware, seconds=settings.body_read_timeout)
     app.add_middleware(
-        RequestDeadlineMiddleware, seconds=settings.request_timeout, exempt_prefix="/v1/admin/"
+        RequestDeadlineMiddleware,
+        seconds=settings.request_timeout,
+        exempt=("/v1/admin/", "/readyz"),  # import budget; readiness answers within 1 s
     )
     app.add_middleware(RequestLogMiddleware, registry=app.state.metrics)
 
@@ -100,12 +102,10 @@ def install_operations(app: FastAPI, settings: Settings) -> None:
 def worker_app() -> FastAPI:
     """The app of one ``oil serve --workers N`` worker process: settings and logging from
     the environment (``oil serve`` hands its own to the workers that way)."""
-    import os
-
     from server.logs import configure_logging
 
     settings = get_settings()
-    configure_logging(settings.log_format, os.environ.get("OIL_LOG_LEVEL", "info"))
+    configure_logging(settings.log_format, settings.log_level)
     return create_app(settings)
 
 

@@ -131,6 +131,9 @@ class Settings(BaseSettings):
     log_format: Literal["text", "json"] = Field(
         default="text", description="json: one JSON object per line (request id, status...)"
     )
+    log_level: Literal["critical", "error", "warning", "info", "debug"] = Field(
+        default="info", description="`oil serve --log-level` hands it to its workers"
+    )
     metrics: bool = Field(default=True, description="serve Prometheus metrics at /metrics")
 
 

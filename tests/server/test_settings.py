@@ -84,3 +84,29 @@ def test_services_import_nothing_from_the_http_layer():
                     for m in mods:
                         assert not m.startswith(("fastapi", "starlette", "server.api")), (path, m)
                         assert m != "server.problems", path
+
+
+@pytest.mark.parametrize(
+    ("variable", "value", "shown"),
+    [
+        ("OIL_FILTER_METHOD", "contrasst", "OIL_FILTER_METHOD='contrasst'"),
+        ("OIL_MAX_BODY_BYTES", "abc", "OIL_MAX_BODY_BYTES='abc'"),
+        ("OIL_REQUEST_TIMEOUT", "-2", "OIL_REQUEST_TIMEOUT='-2'"),
+        ("OIL_WORKERS", "0", "OIL_WORKERS='0'"),
+        ("OIL_FILTER_D_STAR", "x", "OIL_FILTER_D_STAR='x'"),
+    ],
+)
+def test_a_bad_setting_is_one_line_naming_the_variable(monkeypatch, variable, value, shown):
+    from server.settings import SettingsError, get_settings, load_settings
+
+    monkeypatch.setenv(variable, value)
+    with pytest.raises(SettingsError) as err:
+        load_settings()
+    assert str(err.value).startswith(f"invalid setting {shown}: ")
+    assert "\n" not in str(err.value)
+    get_settings.cache_clear()
+    try:
+        with pytest.raises(SettingsError):
+            get_settings()  # what `uvicorn server.main:app` builds the app from
+    finally:
+        get_settings.cache_clear()
