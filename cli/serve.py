@@ -130,7 +130,9 @@ def _run(settings, *, host: str, port: int, workers: int, log_level: str) -> Non
     if workers == 1:
         from server.main import create_app
 
-        uvicorn.run(create_app(settings.model_copy(update={"migrate_on_start": False})), **common)
+        app = create_app(settings.model_copy(update={"migrate_on_start": False}))
+        app.state.exit_after_shutdown = True
+        uvicorn.run(app, **common)
         return
     # Workers import the app from the environment: hand them this process's settings.
     os.environ["OIL_DATABASE_URL"] = settings.database_url

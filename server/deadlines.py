@@ -163,3 +163,27 @@ async def _send_408(scope: Scope, send: Send, seconds: float) -> None:
         {"Connection": "close"},
     ):
         await send(message)
+
+
+def exit_after_shutdown(grace: float = 1.0) -> None:
+    """After the server's graceful shutdown: kill running route builds, and end the
+    process ``grace`` seconds later if threads still hold it (a request thread waiting on
+    a frozen database would otherwise keep it alive for as long as the database is)."""
+    import os
+    import threading
+    import time
+
+    from server.services.plan_limits import abandon_builds
+
+    killed = abandon_builds()
+    if killed:
+        log.warning("shutdown: abandoned %d route build(s)", killed)
+
+    def _exit() -> None:
+        time.sleep(grace)
+        busy = [t.name for t in threading.enumerate() if not t.daemon and t.is_alive()]
+        log.warning("shutdown: abandoning %d busy thread(s) after %.1f s", len(busy) - 1, grace)
+        logging.shutdown()
+        os._exit(0)
+
+    threading.Thread(target=_exit, daemon=True, name="oil-exit").start()

@@ -17,7 +17,11 @@ from starlette.middleware.gzip import GZipMiddleware
 
 from server.api.main import api_router
 from server.db import engine_from_settings, is_sqlite, make_sessionmaker, migrate
-from server.deadlines import BodyReadTimeoutMiddleware, RequestDeadlineMiddleware
+from server.deadlines import (
+    BodyReadTimeoutMiddleware,
+    RequestDeadlineMiddleware,
+    exit_after_shutdown,
+)
 from server.health import ReadinessProbe
 from server.metrics import Metrics
 from server.middleware import BodySizeLimitMiddleware, RejectNulMiddleware
@@ -49,6 +53,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         finally:
             engine.dispose()
             read_engine.dispose()
+            if app.state.exit_after_shutdown:
+                exit_after_shutdown(grace=1.0)
 
     app = FastAPI(
         title="OIL",
@@ -58,6 +64,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.state.settings = settings
+    # `oil serve` (and its workers) end the process at most a second after shutdown, even
+    # if a worker thread still waits on a frozen database (server/deadlines.py).
+    app.state.exit_after_shutdown = False
     # The bind pipeline (filter, fingerprints, coverage; route networks on import), built
     # once; absent when derived state is switched off.
     app.state.pipeline = (
@@ -106,7 +115,9 @@ def worker_app() -> FastAPI:
 
     settings = get_settings()
     configure_logging(settings.log_format, settings.log_level)
-    return create_app(settings)
+    app = create_app(settings)
+    app.state.exit_after_shutdown = True
+    return app
 
 
 def __getattr__(name: str) -> FastAPI:

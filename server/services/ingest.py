@@ -21,15 +21,17 @@ from typing import Any
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from oil.floorplan.errors import FloorPlanError
 from oil.floorplan.io import detect_format
 from oil.floorplan.model import Building
 from oil.floorplan.validation import ImportResult
 from server import metrics
 from server.models import UserRow
 from server.organic.pipeline import BindPipeline, BindTransaction
-from server.services import binds, buildings, floorplans, routes
+from server.services import binds, buildings, floorplans, plan_limits, routes
 from server.services.binds import BindOutcome, BindRequest
 from server.services.buildings import ImportOutcome
+from server.services.plan_limits import PlanLimits
 
 
 def ingest_bind(
@@ -84,11 +86,17 @@ def import_building(
     name: str,
     building: Building,
     source_format: str | None = None,
+    limits: PlanLimits | None = None,
 ) -> ImportOutcome:
     """Replace building ``name``'s plan with ``building``, with its route network and
-    derived state, in one transaction (commits)."""
+    derived state, in one transaction (commits). The plan is checked against ``limits``
+    and its network built within their budget (server/services/plan_limits.py)."""
     buildings.check_plan(building)
-    built = routes.build(building) if pipeline is not None else None  # no transaction yet
+    limits = limits or PlanLimits()
+    vertices = plan_limits.check_building(building, limits)
+    built = (  # no transaction yet
+        plan_limits.build_routes(building, limits, vertices) if pipeline is not None else None
+    )
     for attempt in (1, 2):
         try:
             outcome = buildings.store_plan(
@@ -119,11 +127,17 @@ def store_floorplan(
     name: str,
     result: ImportResult,
     format: str | None,
+    limits: PlanLimits | None = None,
 ) -> dict[str, Any]:
     """Store a parsed plan as building ``name``; the import report as a JSON-ready dict."""
     source_format = floorplans.source_format(result, format)
     outcome = import_building(
-        session, pipeline=pipeline, name=name, building=result.building, source_format=source_format
+        session,
+        pipeline=pipeline,
+        name=name,
+        building=result.building,
+        source_format=source_format,
+        limits=limits,
     )
     return floorplans.import_report(name, result, outcome, source_format)
 
@@ -137,11 +151,21 @@ def import_floorplan(
     format: str = "auto",
     units: str | float = "m",
     type_overrides: Mapping[str, str] | None = None,
+    limits: PlanLimits | None = None,
 ) -> dict[str, Any]:
-    """Parse ``data`` and store it as building ``name`` (see :func:`store_floorplan`)."""
+    """Check ``data`` against ``limits`` (before any geometry work), parse it and store it
+    as building ``name`` (see :func:`store_floorplan`)."""
+    limits = limits or PlanLimits()
+    try:
+        sniffed = detect_format(data) if format == "auto" else format
+    except FloorPlanError:
+        sniffed = format  # the parser reports it
+    plan_limits.check_document(data, sniffed, limits)
     result = floorplans.parse_floorplan(
         data, format=format, units=units, building_name=name, type_overrides=type_overrides
     )
     if format == "auto":
         format = detect_format(data)  # parsed already, so it is one of the formats
-    return store_floorplan(session, pipeline=pipeline, name=name, result=result, format=format)
+    return store_floorplan(
+        session, pipeline=pipeline, name=name, result=result, format=format, limits=limits
+    )

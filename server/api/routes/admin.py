@@ -15,6 +15,7 @@ from server.organic.pipeline import BindPipeline
 from server.problems import Problem
 from server.services.buildings import parse_overrides
 from server.services.ingest import import_floorplan as import_floorplan_service
+from server.services.plan_limits import PlanLimits
 
 router = APIRouter(prefix="/v1/admin", tags=["admin"])
 
@@ -78,6 +79,7 @@ def _do_import(
     fmt: str,
     units: str | float,
     overrides: dict[str, str],
+    limits: PlanLimits,
 ) -> ImportOut:
     return ImportOut.model_validate(
         import_floorplan_service(
@@ -88,6 +90,7 @@ def _do_import(
             format=fmt,
             units=units,
             type_overrides=overrides,
+            limits=limits,
         )
     )
 
@@ -129,6 +132,15 @@ async def import_floorplan(
     fmt = format
     if fmt == "auto" and MEDIA_TYPES[media_type] == "thesis-xml":
         fmt = "thesis-xml"
+    limits = PlanLimits.from_settings(request.app.state.settings)
     return await run_in_threadpool(
-        _do_import, session, pipeline, data, name=name, fmt=fmt, units=factor, overrides=overrides
+        _do_import,
+        session,
+        pipeline,
+        data,
+        name=name,
+        fmt=fmt,
+        units=factor,
+        overrides=overrides,
+        limits=limits,
     )

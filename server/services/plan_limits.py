@@ -1,0 +1,203 @@
+"""Bounded floor-plan imports: sanity checks before any geometry work, and a time and
+memory budget for the route-network build.
+
+:func:`check_document` scans the raw JSON document (OIL GeoJSON, mall GeoJSON) before it
+is parsed into geometry: every coordinate finite and in range (mall: longitude/latitude;
+OIL GeoJSON: within ``±max_coordinate`` metres) and at most ``max_vertices`` positions.
+:func:`check_building` applies the same bounds to the parsed plan of any format (thesis
+XML scaled by its units included), before its route network is built.
+
+:func:`build_routes` builds the route network (thesis §7.2) in the request's thread for a
+small plan and, for a plan of ``isolate_vertices`` or more, in a child process with an
+address-space limit, killed when it exceeds its time: the import then fails with a 422
+problem ``route-build-budget`` instead of pinning a core (a triangulation of a plan with
+wild coordinates ran for minutes and grew to 1.9 GB) and holding up shutdown.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import multiprocessing
+import threading
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+from oil.floorplan.model import Building
+from server.errors import InvalidInput
+from server.services import routes
+
+log = logging.getLogger("oil.server")
+
+#: Child processes building a route network now (killed on abandon_builds()).
+_CHILDREN: set[Any] = set()
+_CHILDREN_LOCK = threading.Lock()
+
+
+@dataclass(frozen=True)
+class PlanLimits:
+    max_coordinate: float = 100_000.0
+    max_vertices: int = 2_000_000
+    build_seconds: float = 120.0
+    build_memory_mb: int = 2048
+    isolate_vertices: int = 5_000
+
+    @classmethod
+    def from_settings(cls, s: Any) -> PlanLimits:
+        return cls(
+            max_coordinate=s.plan_max_coordinate,
+            max_vertices=s.plan_max_vertices,
+            build_seconds=s.route_build_seconds,
+            build_memory_mb=s.route_build_memory_mb,
+            isolate_vertices=s.route_build_isolate_vertices,
+        )
+
+
+class PlanTooLarge(InvalidInput):
+    """A plan beyond the limits (422)."""
+
+
+def _positions(node: Any, path: str) -> Iterator[tuple[str, list[Any]]]:
+    """Every GeoJSON position (a list of 2-3 numbers) under ``node``, with its path."""
+    stack = [(node, path)]
+    while stack:
+        item, where = stack.pop()
+        if isinstance(item, dict):
+            stack.extend((v, f"{where}.{k}") for k, v in item.items())
+        elif isinstance(item, list):
+            if 2 <= len(item) <= 3 and all(
+                isinstance(v, int | float) and not isinstance(v, bool) for v in item
+            ):
+                yield where, item
+            else:
+                stack.extend((v, f"{where}.{i}") for i, v in enumerate(item))
+
+
+def check_document(data: bytes, fmt: str, limits: PlanLimits) -> None:
+    """422 for a JSON plan with a non-finite, out-of-range coordinate or too many vertices
+    (no geometry is built before this)."""
+    if fmt not in ("geojson", "mall"):
+        return
+    try:
+        doc = json.loads(data)
+    except ValueError:
+        return  # the parser reports malformed JSON with its position
+    lon_lat = fmt == "mall"
+    bound = limits.max_coordinate
+    for n, (where, pos) in enumerate(_positions(doc, "body"), 1):
+        x, y = float(pos[0]), float(pos[1])
+        if not all(math.isfinite(float(v)) for v in pos):
+            raise PlanTooLarge(f"{where}: coordinate {pos} is not finite", field=where)
+        if lon_lat and not (-180.0 <= x <= 180.0 and -90.0 <= y <= 90.0):
+            raise PlanTooLarge(f"{where}: [{x:g}, {y:g}] is not a longitude/latitude", field=where)
+        if not lon_lat and max(abs(x), abs(y)) > bound:
+            raise PlanTooLarge(
+                f"{where}: coordinate [{x:g}, {y:g}] beyond ±{bound:g} m (OIL_PLAN_MAX_COORDINATE)",
+                field=where,
+            )
+        if n > limits.max_vertices:
+            raise PlanTooLarge(
+                f"the plan has more than {limits.max_vertices} vertices (OIL_PLAN_MAX_VERTICES)",
+                field="body",
+            )
+
+
+def vertex_count(building: Building) -> int:
+    return sum(
+        len(s.polygon.exterior.coords)
+        for f in building.floors
+        for s in f.spaces
+        if s.polygon is not None
+    )
+
+
+def check_building(building: Building, limits: PlanLimits) -> int:
+    """422 for a parsed plan beyond the coordinate or vertex limits; its vertex count."""
+    bound = limits.max_coordinate
+    for f in building.floors:
+        for s in f.spaces:
+            pts = (
+                [s.centroid] if s.polygon is None else [s.polygon.bounds[:2], s.polygon.bounds[2:]]
+            )
+            for x, y in pts:
+                if not (math.isfinite(x) and math.isfinite(y)) or max(abs(x), abs(y)) > bound:
+                    raise PlanTooLarge(
+                        f"space {s.name!r} on floor {f.name!r}: coordinates beyond ±{bound:g} m "
+                        "(OIL_PLAN_MAX_COORDINATE)",
+                        field="body",
+                        extra={"space": s.name},
+                    )
+    n = vertex_count(building)
+    if n > limits.max_vertices:
+        raise PlanTooLarge(
+            f"the plan has {n} vertices, more than {limits.max_vertices} (OIL_PLAN_MAX_VERTICES)",
+            field="body",
+        )
+    return n
+
+
+def _child(conn: Any, building: Building, memory_mb: int) -> None:  # pragma: no cover - child
+    import os
+    import resource
+
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    limit = memory_mb * 1024 * 1024
+    resource.setrlimit(resource.RLIMIT_DATA, (limit, limit))
+    try:
+        conn.send(("ok", routes.build(building)))
+    except MemoryError:
+        conn.send(("memory", None))
+    finally:
+        conn.close()
+
+
+def _budget_problem(detail: str) -> PlanTooLarge:
+    return PlanTooLarge(detail, field="body", code="route-build-budget")
+
+
+def build_routes(building: Building, limits: PlanLimits, vertices: int) -> routes.BuiltNetwork:
+    """:func:`server.services.routes.build` within the budget (see the module doc)."""
+    if vertices < limits.isolate_vertices:
+        return routes.build(building)
+    ctx = multiprocessing.get_context("spawn")  # safe from a threaded server
+    recv, send = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child, args=(send, building, limits.build_memory_mb), daemon=True)
+    with _CHILDREN_LOCK:
+        _CHILDREN.add(proc)
+    try:
+        proc.start()
+        send.close()
+        if not recv.poll(limits.build_seconds):
+            raise _budget_problem(
+                f"the route network was not built within {limits.build_seconds:g} s "
+                "(OIL_ROUTE_BUILD_SECONDS); the plan was not imported"
+            )
+        try:
+            kind, value = recv.recv()
+        except EOFError:
+            kind, value = "died", None
+        if kind == "ok":
+            return value
+        raise _budget_problem(
+            f"building the route network needed more than {limits.build_memory_mb} MiB "
+            "(OIL_ROUTE_BUILD_MEMORY_MB); the plan was not imported"
+        )
+    finally:
+        recv.close()
+        if proc.is_alive():
+            proc.kill()
+        proc.join(5)
+        with _CHILDREN_LOCK:
+            _CHILDREN.discard(proc)
+
+
+def abandon_builds() -> int:
+    """Kill every route build still running (shutdown); how many."""
+    with _CHILDREN_LOCK:
+        live = [p for p in _CHILDREN if p.is_alive()]
+    for p in live:
+        p.kill()
+    return len(live)
