@@ -13,9 +13,10 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-## make demo: start the server on SQLite, import a sample building, upload simulated binds, keep serving
+## make demo [PORT=8000]: start the server on SQLite, import a sample building, upload simulated binds, keep serving
+PORT ?=
 demo: $(STAMP)
-	$(PY) -m cli.demo
+	$(PY) -m cli.demo $(if $(PORT),--port $(PORT),)
 
 ## make test: the whole suite (SQLite and PostgreSQL; PostgreSQL tests skip outside CI if unreachable)
 test: $(STAMP)
@@ -51,8 +52,11 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy oil client server cli
 
+## make serve [PORT=8000]: `oil serve` on $$OIL_DATABASE_URL (default sqlite:///./oil.db)
 serve: $(STAMP)
-	$(VENV)/bin/oil serve
+	$(VENV)/bin/oil serve $(if $(PORT),--port $(PORT),)
 
+## make clean: the venv, caches, mutants, and the SQLite database with its side files and locks
 clean:
-	rm -rf $(VENV) .pytest_cache oil.db mutants
+	rm -rf $(VENV) .pytest_cache mutants
+	rm -f oil.db oil.db-wal oil.db-shm oil.db-journal oil.db.writers.lock oil.db.migrate.lock

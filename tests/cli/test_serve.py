@@ -92,3 +92,61 @@ def test_serve_exits_when_nothing_listens_at_the_database(tmp_path, black_hole):
         r = _serve(tmp_path, {"OIL_DB_START_TIMEOUT": "0.5"}, "--database-url", url)
     assert r.returncode != 0 and "Traceback" not in r.stderr
     assert "cannot reach the database" in r.stderr and "refused" in r.stderr
+
+
+def test_serve_shuts_down_in_bounded_time_with_a_request_stuck_on_the_database(tmp_path):
+    """A bind waits on a SQLite lock held by another process (busy timeout 60 s): the
+    client gets its 503 within the request deadline, and SIGTERM ends the server within
+    a few seconds, not when the lock is released."""
+    import signal
+    import sqlite3
+    import time
+
+    import httpx
+
+    from server.auth import create_token
+    from server.db import make_engine, make_sessionmaker, migrate
+    from tests.conftest import bearer
+    from tests.server.conftest import bind_payload
+
+    db = tmp_path / "oil.db"
+    engine = make_engine(f"sqlite:///{db}")
+    migrate(engine)
+    with make_sessionmaker(engine)() as s:
+        token = create_token(s, name="u", role="user").token
+    engine.dispose()
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {
+        **os.environ,
+        "OIL_DATABASE_URL": f"sqlite:///{db}",
+        "OIL_REQUEST_TIMEOUT": "0.5",
+        "OIL_SQLITE_BUSY_TIMEOUT_MS": "60000",
+        "OIL_SHUTDOWN_TIMEOUT": "1",
+    }
+    proc = subprocess.Popen(
+        [*SERVE, "--port", str(port)], env=env, cwd=tmp_path, stderr=subprocess.PIPE, text=True
+    )
+    holder = sqlite3.connect(db, isolation_level=None)
+    try:
+        base = f"http://127.0.0.1:{port}"
+        deadline = time.monotonic() + 60
+        while True:
+            assert proc.poll() is None and time.monotonic() < deadline, "server did not start"
+            try:
+                if httpx.get(base + "/healthz", timeout=1).status_code == 200:
+                    break
+            except httpx.TransportError:
+                time.sleep(0.1)
+        holder.execute("BEGIN EXCLUSIVE")
+        r = httpx.post(base + "/v1/binds", json=bind_payload(), headers=bearer(token), timeout=30)
+        assert r.status_code == 503 and r.headers["retry-after"] == "1"
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=20)  # the stuck thread would hold it for the 60 s busy timeout
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        holder.close()
+    assert "Traceback" not in proc.stderr.read()
