@@ -59,13 +59,19 @@ class PlanTooLarge(InvalidInput):
     """A plan beyond the limits (422)."""
 
 
+#: The keys leading to geometry; other members (``properties`` included, whose points may
+#: be in another frame) are not coordinates of the plan.
+_GEOMETRY_KEYS = ("features", "geometry", "geometries", "coordinates")
+
+
 def _positions(node: Any, path: str) -> Iterator[tuple[str, list[Any]]]:
-    """Every GeoJSON position (a list of 2-3 numbers) under ``node``, with its path."""
+    """Every GeoJSON position (a list of 2-3 numbers) in the geometries under ``node``,
+    with its path."""
     stack = [(node, path)]
     while stack:
         item, where = stack.pop()
         if isinstance(item, dict):
-            stack.extend((v, f"{where}.{k}") for k, v in item.items())
+            stack.extend((item[k], f"{where}.{k}") for k in _GEOMETRY_KEYS if k in item)
         elif isinstance(item, list):
             if 2 <= len(item) <= 3 and all(
                 isinstance(v, int | float) and not isinstance(v, bool) for v in item
@@ -139,11 +145,8 @@ def check_building(building: Building, limits: PlanLimits) -> int:
 
 
 def _child(conn: Any, building: Building, memory_mb: int) -> None:  # pragma: no cover - child
-    import os
     import resource
 
-    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
     limit = memory_mb * 1024 * 1024
     resource.setrlimit(resource.RLIMIT_DATA, (limit, limit))
     try:

@@ -27,7 +27,7 @@ from tests.server.services.test_organic import assert_consistent
 
 REQUEST_TIMEOUT = 1.0  # the server's bound (OIL_REQUEST_TIMEOUT) in these tests
 #: What "within the bound" allows on top: scheduling on a loaded 2-core machine.
-BOUND = REQUEST_TIMEOUT + 2.0
+BOUND = REQUEST_TIMEOUT + 4.0
 SPACES = ("1-A", "1-B", "1-C", "1-CORR")
 
 

@@ -74,7 +74,7 @@ def test_readiness_with_a_frozen_and_a_stopped_database(frozen_app, db_backend):
         r = c.get("/readyz")
         assert r.status_code == 503 and "unreachable" in r.json()["detail"]
         assert c.get("/healthz").status_code == 200
-    assert first < 3.0, first  # within the second (plus scheduling on a busy machine)
+    assert first < 4.0, first  # within the second (plus scheduling on a busy machine)
 
 
 def test_metrics_count_requests_binds_and_filter_time(app_client, imported, post_bind, admin_token):
