@@ -50,8 +50,16 @@ class FaultProxy:
 
     def close(self) -> None:
         self._call(self._down())
+        self._call(self._cancel_tasks())
         self.loop.call_soon_threadsafe(self.loop.stop)
         self._thread.join(5)
+
+    async def _cancel_tasks(self) -> None:
+        me = asyncio.current_task()
+        tasks = [t for t in asyncio.all_tasks() if t is not me]
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
 
     # ------------------------------------------------------------------ the loop
     def _call(self, coro: Any) -> Any:
@@ -96,15 +104,19 @@ class FaultProxy:
             w.transport.abort()
 
     async def _pump(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        while True:
-            await self.flowing.wait()
-            data = await reader.read(65536)
-            if not data:
-                break
-            await self.flowing.wait()  # frozen while reading: hold the bytes
-            writer.write(data)
-            await writer.drain()
-        writer.transport.abort()
+        try:
+            while True:
+                await self.flowing.wait()
+                data = await reader.read(65536)
+                if not data:
+                    break
+                await self.flowing.wait()  # frozen while reading: hold the bytes
+                writer.write(data)
+                await writer.drain()
+        except ConnectionError:
+            pass  # reset by a fault (or by the peer): the other side is reset too
+        finally:
+            writer.transport.abort()
 
 
 def proxied_url(url: str, port: int) -> str:
