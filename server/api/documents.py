@@ -21,6 +21,13 @@ class HealthOut(_Doc):
     status: Literal["ok"] = Field(examples=["ok"])
 
 
+class ReadyOut(_Doc):
+    """The database answered within the readiness bound."""
+
+    status: Literal["ready"] = Field(examples=["ready"])
+    database: Literal["ok"] = Field(examples=["ok"])
+
+
 class SpaceFingerprint(_Doc):
     """One space's fingerprint in the counts encoding of :mod:`oil.fingerprint.wire`."""
 

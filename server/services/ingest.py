@@ -14,6 +14,7 @@ Everything one step hands to the next is an explicit value: the
 
 from __future__ import annotations
 
+import time
 import uuid
 from collections.abc import Mapping
 from typing import Any
@@ -21,15 +22,18 @@ from typing import Any
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from oil.floorplan.errors import FloorPlanError
 from oil.floorplan.io import detect_format
 from oil.floorplan.model import Building
 from oil.floorplan.validation import ImportResult
+from server import metrics
 from server.models import UserRow
 from server.organic.derived import Outcome
 from server.organic.pipeline import BindPipeline, BindTransaction
-from server.services import bind_review, binds, buildings, floorplans, routes
+from server.services import bind_review, binds, buildings, floorplans, plan_limits, routes
 from server.services.binds import BindOutcome, BindRequest
 from server.services.buildings import ImportOutcome
+from server.services.plan_limits import PlanLimits
 
 
 def ingest_bind(
@@ -54,8 +58,11 @@ def ingest_bind(
                 return outcome
             if pipeline is not None:
                 tx = BindTransaction(outcome.bind, readings=outcome.readings)
+                t0 = time.perf_counter()
                 pipeline.on_bind_stored(session, tx)
+                metrics.observe_filter(time.perf_counter() - t0)
             session.commit()
+            metrics.count_bind(str(outcome.bind.status))
         except IntegrityError:
             _rolled_back(session, pipeline, tx)
             if attempt == 2:
@@ -85,11 +92,17 @@ def import_building(
     name: str,
     building: Building,
     source_format: str | None = None,
+    limits: PlanLimits | None = None,
 ) -> ImportOutcome:
     """Replace building ``name``'s plan with ``building``, with its route network and
-    derived state, in one transaction (commits)."""
+    derived state, in one transaction (commits). The plan is checked against ``limits``
+    and its network built within their budget (server/services/plan_limits.py)."""
     buildings.check_plan(building)
-    built = routes.build(building) if pipeline is not None else None  # no transaction yet
+    limits = limits or PlanLimits()
+    vertices = plan_limits.check_building(building, limits)
+    built = (  # no transaction yet
+        plan_limits.build_routes(building, limits, vertices) if pipeline is not None else None
+    )
     for attempt in (1, 2):
         try:
             outcome = buildings.store_plan(
@@ -120,11 +133,17 @@ def store_floorplan(
     name: str,
     result: ImportResult,
     format: str | None,
+    limits: PlanLimits | None = None,
 ) -> dict[str, Any]:
     """Store a parsed plan as building ``name``; the import report as a JSON-ready dict."""
     source_format = floorplans.source_format(result, format)
     outcome = import_building(
-        session, pipeline=pipeline, name=name, building=result.building, source_format=source_format
+        session,
+        pipeline=pipeline,
+        name=name,
+        building=result.building,
+        source_format=source_format,
+        limits=limits,
     )
     return floorplans.import_report(name, result, outcome, source_format)
 
@@ -139,10 +158,18 @@ def import_floorplan(
     units: str | float = "m",
     type_overrides: Mapping[str, str] | None = None,
     dry_run: bool = False,
+    limits: PlanLimits | None = None,
 ) -> dict[str, Any]:
-    """Parse ``data`` and store it as building ``name`` (see :func:`store_floorplan`);
-    ``dry_run``: check it the same way and report what the import would do, storing
-    nothing (:func:`server.services.floorplans.dry_run_report`)."""
+    """Check ``data`` against ``limits`` (before any geometry work), parse it and store it
+    as building ``name`` (see :func:`store_floorplan`); ``dry_run``: check it the same way
+    and report what the import would do, storing nothing
+    (:func:`server.services.floorplans.dry_run_report`)."""
+    limits = limits or PlanLimits()
+    try:
+        sniffed = detect_format(data) if format == "auto" else format
+    except FloorPlanError:
+        sniffed = format  # the parser reports it
+    plan_limits.check_document(data, sniffed, limits)
     result = floorplans.parse_floorplan(
         data, format=format, units=units, building_name=name, type_overrides=type_overrides
     )
@@ -159,7 +186,9 @@ def import_floorplan(
             )
         finally:
             session.rollback()  # (read only: nothing to keep)
-    return store_floorplan(session, pipeline=pipeline, name=name, result=result, format=format)
+    return store_floorplan(
+        session, pipeline=pipeline, name=name, result=result, format=format, limits=limits
+    )
 
 
 def override_bind(

@@ -17,6 +17,7 @@ from server.organic.pipeline import BindPipeline
 from server.problems import Problem
 from server.services.buildings import parse_overrides
 from server.services.ingest import import_floorplan as import_floorplan_service
+from server.services.plan_limits import PlanLimits
 
 router = APIRouter(prefix="/v1/admin", tags=["admin"])
 
@@ -81,6 +82,7 @@ def _do_import(
     units: str | float,
     overrides: dict[str, str],
     dry_run: bool,
+    limits: PlanLimits,
 ) -> DryRunImportOut:
     return DryRunImportOut.model_validate(
         import_floorplan_service(
@@ -92,6 +94,7 @@ def _do_import(
             units=units,
             type_overrides=overrides,
             dry_run=dry_run,
+            limits=limits,
         )
     )
 
@@ -156,6 +159,7 @@ async def import_floorplan(
     factor = _units(units)
     overrides = parse_overrides(override)
     fmt = _format(format, media_type, data)
+    limits = PlanLimits.from_settings(request.app.state.settings)
     return await run_in_threadpool(
         _do_import,
         session,
@@ -166,6 +170,7 @@ async def import_floorplan(
         units=factor,
         overrides=overrides,
         dry_run=dry_run,
+        limits=limits,
     )
 
 

@@ -1,0 +1,152 @@
+"""``oil serve`` at start: a bad setting or an unreachable database is a one-line error
+and a non-zero exit in bounded time (never a traceback, a hang or a 500 per request)."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import threading
+
+import pytest
+
+SERVE = [sys.executable, "-c", "from cli.main import main; main()", "serve"]
+
+
+def _serve(tmp_path, env: dict[str, str], *args: str) -> subprocess.CompletedProcess:
+    with socket.socket() as s:  # a free port (the check for a taken port runs first)
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    full = {**os.environ, **env}
+    full.setdefault("OIL_DATABASE_URL", f"sqlite:///{tmp_path / 'oil.db'}")
+    return subprocess.run(
+        [*SERVE, "--port", str(port), *args],
+        env=full,
+        capture_output=True,
+        text=True,
+        timeout=90,  # a hang is a failure, not a stuck suite
+        cwd=tmp_path,
+    )
+
+
+@pytest.mark.parametrize(
+    ("variable", "value"),
+    [
+        ("OIL_FILTER_METHOD", "contrasst"),
+        ("OIL_MAX_BODY_BYTES", "abc"),
+        ("OIL_DB_STATEMENT_TIMEOUT", "-1"),
+        ("OIL_LOG_FORMAT", "xml"),
+        ("OIL_FILTER_LOCAL_BINDS", "-3"),
+    ],
+)
+def test_an_invalid_setting_fails_at_start_naming_the_variable(tmp_path, variable, value):
+    r = _serve(tmp_path, {variable: value})
+    assert r.returncode != 0
+    assert "Traceback" not in r.stderr
+    (line,) = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert variable in line and "invalid" in line
+    assert not (tmp_path / "oil.db").exists()  # nothing touched the database
+
+
+@pytest.fixture
+def black_hole():
+    """A TCP server that accepts connections and never answers (a frozen database)."""
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(16)
+    held: list[socket.socket] = []
+    stop = threading.Event()
+
+    def accept() -> None:
+        srv.settimeout(0.2)
+        while not stop.is_set():
+            try:
+                held.append(srv.accept()[0])
+            except OSError:
+                continue
+
+    t = threading.Thread(target=accept, daemon=True)
+    t.start()
+    yield srv.getsockname()[1]
+    stop.set()
+    t.join(2)
+    for c in held:
+        c.close()
+    srv.close()
+
+
+def test_serve_exits_when_the_database_never_answers(tmp_path, black_hole):
+    url = f"postgresql+psycopg://oil:secret@127.0.0.1:{black_hole}/oil"
+    r = _serve(tmp_path, {"OIL_DB_START_TIMEOUT": "1"}, "--database-url", url)
+    assert r.returncode != 0 and "Traceback" not in r.stderr
+    assert "cannot reach the database" in r.stderr and "OIL_DB_START_TIMEOUT" in r.stderr
+    assert "secret" not in r.stderr  # the password is not printed
+
+
+def test_serve_exits_when_nothing_listens_at_the_database(tmp_path, black_hole):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        closed = s.getsockname()[1]  # bound, never listening: connection refused
+        url = f"postgresql+psycopg://oil@127.0.0.1:{closed}/oil"
+        r = _serve(tmp_path, {"OIL_DB_START_TIMEOUT": "0.5"}, "--database-url", url)
+    assert r.returncode != 0 and "Traceback" not in r.stderr
+    assert "cannot reach the database" in r.stderr and "refused" in r.stderr
+
+
+def test_serve_shuts_down_in_bounded_time_with_a_request_stuck_on_the_database(tmp_path):
+    """A bind waits on a SQLite lock held by another process (busy timeout 60 s): the
+    client gets its 503 within the request deadline, and SIGTERM ends the server within
+    a few seconds, not when the lock is released."""
+    import signal
+    import sqlite3
+    import time
+
+    import httpx
+
+    from server.auth import create_token
+    from server.db import make_engine, make_sessionmaker, migrate
+    from tests.conftest import bearer
+    from tests.server.conftest import bind_payload
+
+    db = tmp_path / "oil.db"
+    engine = make_engine(f"sqlite:///{db}")
+    migrate(engine)
+    with make_sessionmaker(engine)() as s:
+        token = create_token(s, name="u", role="user").token
+    engine.dispose()
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {
+        **os.environ,
+        "OIL_DATABASE_URL": f"sqlite:///{db}",
+        "OIL_REQUEST_TIMEOUT": "0.5",
+        "OIL_SQLITE_BUSY_TIMEOUT_MS": "60000",
+        "OIL_SHUTDOWN_TIMEOUT": "1",
+    }
+    proc = subprocess.Popen(
+        [*SERVE, "--port", str(port)], env=env, cwd=tmp_path, stderr=subprocess.PIPE, text=True
+    )
+    holder = sqlite3.connect(db, isolation_level=None)
+    try:
+        base = f"http://127.0.0.1:{port}"
+        deadline = time.monotonic() + 60
+        while True:
+            assert proc.poll() is None and time.monotonic() < deadline, "server did not start"
+            try:
+                if httpx.get(base + "/healthz", timeout=1).status_code == 200:
+                    break
+            except httpx.TransportError:
+                time.sleep(0.1)
+        holder.execute("BEGIN EXCLUSIVE")
+        r = httpx.post(base + "/v1/binds", json=bind_payload(), headers=bearer(token), timeout=30)
+        assert r.status_code == 503 and r.headers["retry-after"] == "1"
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=20)  # the stuck thread would hold it for the 60 s busy timeout
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        holder.close()
+    assert "Traceback" not in proc.stderr.read()
