@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: demo test bench lint serve clean mutation mutation-recheck mutation-score
+.PHONY: demo test bench lint serve clean mutation mutation-recheck mutation-score vendor screenshots
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -50,6 +50,32 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy oil client server cli
+
+## make vendor: the web map's third-party files from npm (exact versions in package.json and
+## package-lock.json) copied with their licences into the static folder, and their checksums
+## into the manifest that tests/server/web/test_vendor.py checks (CI needs no npm; docs/ui.md)
+WEB_VENDOR := server/web/static/vendor
+AXE_VENDOR := tests/browser/vendor
+vendor:
+	npm ci --ignore-scripts --no-audit --no-fund
+	rm -rf $(WEB_VENDOR) $(AXE_VENDOR)
+	mkdir -p $(WEB_VENDOR)/leaflet/images $(WEB_VENDOR)/swagger-ui $(AXE_VENDOR)/axe-core
+	cp node_modules/leaflet/dist/leaflet.js node_modules/leaflet/dist/leaflet.css \
+	   node_modules/leaflet/LICENSE $(WEB_VENDOR)/leaflet/
+	cp node_modules/leaflet/dist/images/*.png $(WEB_VENDOR)/leaflet/images/
+	cp node_modules/swagger-ui-dist/swagger-ui-bundle.js node_modules/swagger-ui-dist/swagger-ui.css \
+	   node_modules/swagger-ui-dist/swagger-ui-bundle.js.LICENSE.txt \
+	   node_modules/swagger-ui-dist/favicon-32x32.png \
+	   node_modules/swagger-ui-dist/LICENSE node_modules/swagger-ui-dist/NOTICE $(WEB_VENDOR)/swagger-ui/
+	sed -i '/^\/\/# sourceMappingURL=/d' $(WEB_VENDOR)/swagger-ui/swagger-ui-bundle.js $(WEB_VENDOR)/leaflet/leaflet.js
+	sed -i 's#/\*\# sourceMappingURL=[^*]*\*/##' $(WEB_VENDOR)/swagger-ui/swagger-ui.css
+	cp node_modules/axe-core/axe.min.js node_modules/axe-core/LICENSE $(AXE_VENDOR)/axe-core/
+	find $(WEB_VENDOR) $(AXE_VENDOR) -type f ! -name MANIFEST.sha256 | LC_ALL=C sort \
+	  | xargs sha256sum > server/web/vendor.sha256
+
+## make screenshots: a PNG per view of the web map in docs/ui/ (Chromium, the demo's data)
+screenshots: $(STAMP)
+	OIL_SCREENSHOTS=docs/ui $(PY) -m pytest tests/browser -q -p no:xdist -k screenshot
 
 serve: $(STAMP)
 	$(VENV)/bin/oil serve

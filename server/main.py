@@ -22,6 +22,7 @@ from server.organic.pipeline import BindPipeline
 from server.problems import install_problem_handlers
 from server.services.calibration import CalibrationCache
 from server.settings import Settings, get_settings
+from server.web import install_web
 
 DESCRIPTION = """\
 OIL — Organic Indoor Location. Upload WiFi scans and interval *binds* ("I am in this
@@ -52,6 +53,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         summary="Organic Indoor Location service",
         description=DESCRIPTION,
         lifespan=lifespan,
+        docs_url=None,  # served by install_web from the vendored Swagger UI (no CDN)
+        redoc_url=None,  # ReDoc would load its script from a CDN
     )
     app.state.settings = settings
     # The bind pipeline (filter, fingerprints, coverage; route networks on import), built
@@ -80,6 +83,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(RejectNulMiddleware)
     app.add_middleware(GZipMiddleware, minimum_size=1024)  # fingerprints, routes travel gzipped
     app.include_router(api_router)
+    install_web(app)  # the map at /ui, /docs, security headers (server/web)
     return app
 
 
