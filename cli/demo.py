@@ -12,7 +12,7 @@
    Bind ids are derived from the seed and the bind's rank, so a re-run replays them
    instead of storing them twice;
 6. prints the binds with their (final) statuses, localizes a few fresh scans on the device,
-   and keeps serving (docs at /docs) until Ctrl-C.
+   and keeps serving (the map at /ui/, docs at /docs) until Ctrl-C.
 
 :func:`run_demo_steps` is steps 4-6 against any :class:`client.OilClient` (the test runs it
 through the app's transport, without a port).
@@ -201,10 +201,12 @@ def print_summary(summary: DemoSummary, *, base_url: str, echo=click.echo) -> No
         echo("localize   on the device (prefetched fingerprints, no server round trip):")
         for fix in summary.device_fixes:
             echo(describe(fix))
-    echo(f"server     {base_url}  —  API docs at {base_url}/docs")
+    echo(f"server     {base_url}  —  map at {base_url}/ui/, API docs at {base_url}/docs")
 
 
-def _start_server(app, host: str, port: int):
+def start_server(app, host: str = "127.0.0.1", port: int = 0):
+    """uvicorn serving ``app`` in a daemon thread; ``port=0`` takes an ephemeral port.
+    Returns the server, its thread and its base URL (with the port it got)."""
     import uvicorn
 
     config = uvicorn.Config(app, host=host, port=port, log_level="warning")
@@ -216,7 +218,8 @@ def _start_server(app, host: str, port: int):
         if not thread.is_alive() or time.monotonic() > deadline:
             raise click.ClickException(f"the server did not start on {host}:{port}")
         time.sleep(0.05)
-    return server, thread
+    bound = server.servers[0].sockets[0].getsockname()[1]
+    return server, thread, f"http://{host}:{bound}"
 
 
 @click.command()
@@ -252,10 +255,10 @@ def demo(database: str, host: str, port: int, seed: int, n_binds: int, no_wait: 
     with app.state.sessionmaker() as session:
         admin_token = create_token(session, name="demo-admin", role="admin").token
         user_token = create_token(session, name="demo-user", role="user").token
-    base_url = f"http://{host}:{port}"
-    server, thread = _start_server(app, host, port)
+    server, thread, base_url = start_server(app, host, port)
     click.echo(f"OIL demo: database {database} (SQLite), server {base_url}")
     click.echo(f"tokens     admin {admin_token}\n           user  {user_token}")
+    click.echo(f"map        {base_url}/ui/  (log in with a token above; docs/ui.md)")
     try:
         with (
             OilClient(base_url=base_url, token=admin_token) as admin_client,

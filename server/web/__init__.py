@@ -27,6 +27,7 @@ _DOCS_HTML = """<!doctype html>
 <title>{title} — API docs</title>
 <link rel="icon" type="image/png" href="/ui/vendor/swagger-ui/favicon-32x32.png">
 <link rel="stylesheet" href="/ui/vendor/swagger-ui/swagger-ui.css">
+<link rel="stylesheet" href="/ui/docs.css">
 </head>
 <body>
 <main id="swagger-ui" data-openapi="{openapi_url}"></main>

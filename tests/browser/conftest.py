@@ -1,0 +1,238 @@
+"""The web map in a real browser: Debian's Chromium driven by Playwright (no browser
+download, ever), against one OIL server per session on 127.0.0.1 (an ephemeral port),
+seeded by the demo's steps (the sample building, simulated binds with known erroneous ones).
+
+Without /usr/bin/chromium (or without Playwright) the tests skip with the reason; under
+``CI=true`` they fail instead (``.ci/run`` installs Chromium when it is missing).
+
+Every page a test opens through :func:`open_ui` is guarded: a request to another origin is
+refused and recorded, console errors and CSP violations are recorded, and at the end of the
+test the vendored axe-core runs on the page; any of them fails the test
+(serious or critical axe violations only).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+AXE = Path(__file__).parent / "vendor/axe-core/axe.min.js"
+SHOTS = os.environ.get("OIL_SCREENSHOTS")  # make screenshots: a folder for the PNGs
+
+
+def _unavailable() -> str | None:
+    if not CHROMIUM.exists():
+        return f"{CHROMIUM} is missing (apt-get install -y --no-install-recommends chromium)"
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        return "playwright is not installed (the dev extra pins it)"
+    return None
+
+
+def pytest_collection_modifyitems(config, items):
+    reason = _unavailable()
+    if reason is None:
+        return
+    ci = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+    here = Path(__file__).parent
+    for item in items:
+        if here in Path(item.fspath).parents:
+            if ci:
+                item.add_marker(pytest.mark.usefixtures("_fail_in_ci"))
+            else:
+                item.add_marker(pytest.mark.skip(reason=reason))
+
+
+@pytest.fixture
+def _fail_in_ci():
+    pytest.fail(f"CI=true but the browser tests cannot run: {_unavailable()}")
+
+
+# ----------------------------------------------------------------- the server
+
+
+@dataclass
+class Web:
+    base_url: str
+    admin_token: str
+    user_token: str
+    building: str
+    summary: Any
+    admin: httpx.Client = field(repr=False)
+    user: httpx.Client = field(repr=False)
+
+
+@pytest.fixture(scope="session")
+def web() -> Iterator[Web]:
+    """One server for the session: SQLite in a temporary folder, the demo's data."""
+    from cli.demo import run_demo_steps, start_server
+    from client import OilClient
+    from server.auth import create_token
+    from server.db import migrate
+    from server.main import create_app
+    from server.settings import Settings
+
+    with tempfile.TemporaryDirectory(prefix="oil-web-") as tmp:
+        url = f"sqlite:///{tmp}/web.db"
+        migrate(url)
+        app = create_app(Settings(database_url=url, migrate_on_start=False))
+        with app.state.sessionmaker() as s:
+            admin_token = create_token(s, name="web-admin", role="admin").token
+            user_token = create_token(s, name="web-user", role="user").token
+        server, thread, base = start_server(app, "127.0.0.1", 0)
+        try:
+            with (
+                OilClient(base_url=base, token=admin_token) as a,
+                OilClient(
+                    base_url=base, token=user_token, device_id="web-phone", device_model="sim"
+                ) as u,
+            ):
+                summary = run_demo_steps(a, u, seed=0, n_binds=30)
+            with (
+                httpx.Client(base_url=base, headers=_bearer(admin_token), timeout=30) as admin,
+                httpx.Client(base_url=base, headers=_bearer(user_token), timeout=30) as user,
+            ):
+                yield Web(base, admin_token, user_token, summary.building, summary, admin, user)
+        finally:
+            server.should_exit = True
+            thread.join(10)
+
+
+def _bearer(token: str) -> dict[str, str]:
+    return {"Authorization": f"Bearer {token}"}
+
+
+# ----------------------------------------------------------------- the browser
+
+
+@pytest.fixture(scope="session")
+def browser_type_launch_args(browser_type_launch_args):
+    return {
+        **browser_type_launch_args,
+        "executable_path": str(CHROMIUM),
+        "args": CHROMIUM_ARGS,
+        "headless": True,
+    }
+
+
+@pytest.fixture(scope="session")
+def browser_context_args(browser_context_args):
+    return {**browser_context_args, "viewport": {"width": 1440, "height": 900}}
+
+
+@dataclass
+class Guard:
+    base_url: str
+    external: list[str] = field(default_factory=list)
+    console: list[str] = field(default_factory=list)
+    allowed: list[str] = field(default_factory=list)  # console text a test expects
+
+    def errors(self) -> list[str]:
+        return [m for m in self.console if not any(a in m for a in self.allowed)]
+
+
+_CSP_LISTENER = """
+window.__csp = [];
+document.addEventListener('securitypolicyviolation',
+  (e) => window.__csp.push(`${e.violatedDirective} ${e.blockedURI}`));
+"""
+
+_AXE_RUN = """async (skip) => {
+  const r = await axe.run(document, {resultTypes: ['violations']});
+  return r.violations.filter(v => v.impact === 'serious' || v.impact === 'critical')
+    .filter(v => !skip.includes(v.id))
+    .map(v => `${v.id} (${v.impact}): ${v.help} at ${v.nodes.map(n => n.target).join(' | ')}`);
+}"""
+
+
+def guard_page(page, base_url: str) -> Guard:
+    guard = Guard(base_url)
+
+    def route(r):
+        if r.request.url.startswith(base_url + "/") or r.request.url.startswith("data:"):
+            r.continue_()
+        else:
+            guard.external.append(r.request.url)
+            r.abort()
+
+    page.route("**/*", route)
+    page.on(
+        "console",
+        lambda m: guard.console.append(m.text) if m.type in ("error", "assert") else None,
+    )
+    page.on("pageerror", lambda e: guard.console.append(f"uncaught: {e}"))
+    page.add_init_script(_CSP_LISTENER)
+    return guard
+
+
+def check_page(page, guard: Guard, *, axe_skip: tuple[str, ...] = ()) -> None:
+    """The per-page checks: no foreign request, console error, CSP violation, or serious
+    or critical axe-core violation (but the rules in ``axe_skip``)."""
+    assert guard.external == [], f"requests left {guard.base_url}: {guard.external}"
+    assert guard.errors() == [], f"console errors: {guard.errors()}"
+    assert page.evaluate("window.__csp || []") == [], "CSP violations"
+    # Runtime evaluation (DevTools protocol) is not subject to the page's CSP; a script tag
+    # would be (and must be: the policy forbids inline scripts).
+    page.evaluate(AXE.read_text() + "\n;0")
+    violations = page.evaluate(_AXE_RUN, list(axe_skip))
+    assert violations == [], "\n".join(violations)
+
+
+@pytest.fixture
+def ui(page, web):
+    """A guarded page; ``ui.open(token, view)`` logs in through the form and waits for the
+    view to be ready. The checks run when the test ends (if it passed so far)."""
+    guard = guard_page(page, web.base_url)
+    helper = UI(page, web, guard)
+    yield helper
+    if not helper.skip_checks:
+        check_page(page, guard)
+
+
+class UI:
+    def __init__(self, page, web: Web, guard: Guard) -> None:
+        self.page, self.web, self.guard = page, web, guard
+        self.skip_checks = False
+
+    def login(self, token: str, view: str = "map") -> None:
+        p = self.page
+        p.goto(f"{self.web.base_url}/ui/#/{view}")
+        p.wait_for_selector('#app[data-ready="login"]')
+        p.fill("#token", token)
+        p.click("#login-form button[type=submit]")
+        self.wait_ready(view)
+
+    def wait_ready(self, view: str | None = None, floor: str | None = None) -> None:
+        sel = '#app[data-ready="true"]'
+        if view:
+            sel += f'[data-view="{view}"]'
+        if floor:
+            sel += f'[data-floor="{floor}"]'
+        self.page.wait_for_selector(sel, state="attached", timeout=15_000)
+
+    def shot(self, name: str) -> None:
+        """``make screenshots``: the page as a PNG in $OIL_SCREENSHOTS."""
+        if SHOTS:
+            Path(SHOTS).mkdir(parents=True, exist_ok=True)
+            self.page.screenshot(path=str(Path(SHOTS) / f"{name}.png"))
+
+    def floor(self) -> str:
+        return self.page.get_attribute("#app", "data-floor")

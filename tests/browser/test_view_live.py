@@ -1,0 +1,74 @@
+"""Live positions (js/view-live.js): a position posted through the API appears on the map
+within 2 s (polled with If-None-Match: 304 while nothing changes); a device's track
+between two times is drawn as a line."""
+
+from __future__ import annotations
+
+import time
+from datetime import UTC, datetime, timedelta
+
+
+def _iso(t):
+    return t.isoformat().replace("+00:00", "Z")
+
+
+def _device(web):
+    me = web.user.get("/v1/me").json()
+    device = next(d for d in me["devices"] if d["client_id"] == "web-phone")
+    r = web.user.put(f"/v1/devices/{device['id']}/positions-consent", json={"consent": True})
+    assert r.status_code == 200, r.text
+    return device["id"]
+
+
+def _room(web, floor):
+    spaces = web.user.get(f"/v1/buildings/{web.building}/floors/{floor}/spaces").json()
+    f = next(f for f in spaces["features"] if f["properties"]["category"] != "inaccessible")
+    return f["properties"]["name"], f["properties"]["centroid"]
+
+
+def test_a_posted_position_appears_within_two_seconds(ui, web):
+    device = _device(web)
+    ui.login(web.user_token, "live")
+    p = ui.page
+    floor = ui.floor()
+    statuses = []
+    p.on("response", lambda r: statuses.append(r.status) if "/positions" in r.url else None)
+    p.wait_for_timeout(1500)  # a few polls with nothing new
+    assert 304 in statuses or statuses.count(200) <= 1
+    name, (x, y) = _room(web, floor)
+    now = datetime.now(UTC)
+    points = [
+        {
+            "building": web.building,
+            "floor": floor,
+            "space": name,
+            "x": x + dx,
+            "y": y,
+            "probability": 0.8,
+            "uncertainty_m": 2.0,
+            "time": _iso(now + timedelta(seconds=i)),
+        }
+        for i, dx in enumerate((-1.0, 0.0, 1.0))
+    ]
+    r = web.user.post("/v1/positions", json={"device_id": device, "positions": points})
+    assert r.status_code == 201, r.text
+    posted = time.monotonic()
+    p.wait_for_selector(f'#map path.position[data-device="{device}"]', timeout=2000)
+    seen = time.monotonic() - posted
+    assert seen < 2.0
+    assert p.locator(f'#map path.trail[data-device="{device}"]').count() == 1
+    assert p.inner_text(f'#device-table tr[data-device="{device}"]').count(name) >= 1
+    ui.shot("live-positions")
+
+    p.select_option("#t-device", str(device))
+    p.fill("#t-start", _iso(now - timedelta(minutes=1))[:19])
+    p.fill("#t-end", _iso(now + timedelta(minutes=1))[:19])
+    p.click("#track-form button[type=submit]")
+    p.wait_for_selector(f'#map path.track[data-device="{device}"]')
+    ui.wait_ready("live")
+    track = web.user.get(
+        f"/v1/devices/{device}/track",
+        params={"start": _iso(now - timedelta(minutes=1)), "end": _iso(now + timedelta(minutes=1))},
+    ).json()
+    assert track["properties"]["count"] == 3
+    assert "3 positions" in p.inner_text("#track-out")
