@@ -75,7 +75,7 @@ vendor:
 
 ## make screenshots: a PNG per view of the web map in docs/ui/ (Chromium, the demo's data)
 screenshots: $(STAMP)
-	OIL_SCREENSHOTS=docs/ui $(PY) -m pytest tests/browser -q -p no:xdist -k screenshot
+	OIL_SCREENSHOTS=docs/ui $(PY) -m pytest tests/browser -q -p no:xdist
 
 serve: $(STAMP)
 	$(VENV)/bin/oil serve

@@ -196,21 +196,28 @@ def check_page(page, guard: Guard, *, axe_skip: tuple[str, ...] = ()) -> None:
     assert violations == [], "\n".join(violations)
 
 
+@pytest.hookimpl(wrapper=True, tryfirst=True)
+def pytest_runtest_makereport(item, call):
+    report = yield
+    if report.when == "call":
+        item.call_failed = report.failed  # the page checks only judge a test that passed
+    return report
+
+
 @pytest.fixture
-def ui(page, web):
+def ui(request, page, web):
     """A guarded page; ``ui.open(token, view)`` logs in through the form and waits for the
     view to be ready. The checks run when the test ends (if it passed so far)."""
     guard = guard_page(page, web.base_url)
     helper = UI(page, web, guard)
     yield helper
-    if not helper.skip_checks:
+    if not getattr(request.node, "call_failed", True):
         check_page(page, guard)
 
 
 class UI:
     def __init__(self, page, web: Web, guard: Guard) -> None:
         self.page, self.web, self.guard = page, web, guard
-        self.skip_checks = False
 
     def login(self, token: str, view: str = "map") -> None:
         p = self.page
@@ -226,7 +233,14 @@ class UI:
             sel += f'[data-view="{view}"]'
         if floor:
             sel += f'[data-floor="{floor}"]'
-        self.page.wait_for_selector(sel, state="attached", timeout=15_000)
+        try:
+            self.page.wait_for_selector(sel, state="attached", timeout=15_000)
+        except Exception as exc:
+            got = self.page.eval_on_selector("#app", "a => JSON.stringify(a.dataset)")
+            raise AssertionError(
+                f"{sel} not reached: #app is {got}; who: {self.page.inner_text('#who')!r}; "
+                f"console: {self.guard.console}"
+            ) from exc
 
     def shot(self, name: str) -> None:
         """``make screenshots``: the page as a PNG in $OIL_SCREENSHOTS."""

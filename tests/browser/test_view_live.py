@@ -13,8 +13,9 @@ def _iso(t):
 
 
 def _device(web):
-    me = web.user.get("/v1/me").json()
-    device = next(d for d in me["devices"] if d["client_id"] == "web-phone")
+    device = web.user.post("/v1/me/devices", json={"client_id": "web-phone", "model": "sim"})
+    assert device.status_code in (200, 201), device.text
+    device = device.json()
     r = web.user.put(f"/v1/devices/{device['id']}/positions-consent", json={"consent": True})
     assert r.status_code == 200, r.text
     return device["id"]
@@ -64,7 +65,7 @@ def test_a_posted_position_appears_within_two_seconds(ui, web):
     p.fill("#t-start", _iso(now - timedelta(minutes=1))[:19])
     p.fill("#t-end", _iso(now + timedelta(minutes=1))[:19])
     p.click("#track-form button[type=submit]")
-    p.wait_for_selector(f'#map path.track[data-device="{device}"]')
+    p.wait_for_selector(f'#map path.track[data-device="{device}"]', state="attached")
     ui.wait_ready("live")
     track = web.user.get(
         f"/v1/devices/{device}/track",

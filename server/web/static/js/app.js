@@ -46,6 +46,7 @@ function setReady(ready) {
 function showError(err) {
   const box = $("#who");
   box.textContent = `Error: ${err.message}`;
+  console.error(err.stack || err);
 }
 
 // ------------------------------------------------------------------ login

@@ -20,6 +20,7 @@ export class FloorMap {
       attributionControl: false, // no tiles, nothing to attribute (licences: docs/ui.md)
       renderer: L.svg({ padding: 0.5 }),
     });
+    this.map.setView([0, 0], 0); // a loaded map: layers are drawn (and tagged) as they are added
     L.control.scale({ metric: true, imperial: false, maxWidth: 160, position: "bottomleft" })
       .addTo(this.map);
     this.readout = this.addReadout();
