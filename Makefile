@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: demo test bench lint serve clean mutation mutation-recheck mutation-score vendor screenshots
+.PHONY: demo test bench lint serve clean mutation mutation-recheck mutation-score vendor screenshots lint-js
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -72,6 +72,12 @@ vendor:
 	cp node_modules/axe-core/axe.min.js node_modules/axe-core/LICENSE $(AXE_VENDOR)/axe-core/
 	find $(WEB_VENDOR) $(AXE_VENDOR) -type f ! -name MANIFEST.sha256 | LC_ALL=C sort \
 	  | xargs sha256sum > server/web/vendor.sha256
+
+## make lint-js: tsc --checkJs over the page's modules (typescript pinned in package.json;
+## needs npm, so not part of make lint)
+lint-js:
+	npm ci --ignore-scripts --no-audit --no-fund
+	node_modules/.bin/tsc -p server/web/tsconfig.json
 
 ## make screenshots: a PNG per view of the web map in docs/ui/ (Chromium, the demo's data)
 screenshots: $(STAMP)

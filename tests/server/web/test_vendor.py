@@ -50,10 +50,11 @@ def test_every_vendored_file_is_in_the_manifest():
 
 
 def test_versions_are_exact_and_locked():
-    deps = json.loads((ROOT / "package.json").read_text())["dependencies"]
+    pkg = json.loads((ROOT / "package.json").read_text())
+    deps = pkg["dependencies"]
     lock = json.loads((ROOT / "package-lock.json").read_text())["packages"]
     assert set(deps) == {"leaflet", "axe-core", "swagger-ui-dist"}
-    for name, version in deps.items():
+    for name, version in {**deps, **pkg.get("devDependencies", {})}.items():
         assert version[0].isdigit(), f"{name} must be pinned exactly, not {version!r}"
         assert lock[f"node_modules/{name}"]["version"] == version
 

@@ -10,6 +10,7 @@ import { ImportView } from "./view-import.js";
 import { LiveView } from "./view-live.js";
 
 const $ = (sel) => /** @type {HTMLElement} */ (document.querySelector(sel));
+const $$ = (sel) => /** @type {NodeListOf<HTMLElement>} */ (document.querySelectorAll(sel));
 
 const ctx = {
   me: null,
@@ -35,6 +36,7 @@ let current = null;
 let generation = 0; // a newer render makes an older one's completion moot
 
 function setReady(ready) {
+  $("#workspace").dataset.view = current || "";
   for (const el of [$("#app"), $("#map")]) {
     el.dataset.ready = String(ready);
     el.dataset.view = current || "";
@@ -75,7 +77,7 @@ async function start() {
   const admin = ctx.me.role === "admin";
   document.body.dataset.role = ctx.me.role;
   $("#who").textContent = `${ctx.me.name} (${ctx.me.role})`;
-  for (const a of document.querySelectorAll("#nav [data-admin]")) a.hidden = !admin;
+  for (const a of $$("#nav [data-admin]")) a.hidden = !admin;
   $("#login").hidden = true;
   $("#workspace").hidden = false;
   $("#nav").hidden = false;
@@ -205,7 +207,11 @@ async function render(force = false) {
       loaded = key;
     }
     if (mine !== generation) return;
-    await view.render(() => mine === generation);
+    if (!ctx.floor && current !== "import") {
+      $("#who").textContent = `${ctx.me.name} (${ctx.me.role}): no building with floors yet`;
+    } else {
+      await view.render(() => mine === generation);
+    }
     if (mine === generation) setReady(true);
   } catch (err) {
     if (err.status !== 401) showError(err);
@@ -218,15 +224,17 @@ async function route() {
   if (!(name in views) || (ADMIN_VIEWS.has(name) && ctx.me.role !== "admin")) name = "map";
   if (current && current !== name) views[current].leave();
   current = name;
-  for (const a of document.querySelectorAll("#nav a")) {
+  for (const a of $$("#nav a")) {
     if (a.dataset.view === name) a.setAttribute("aria-current", "page");
     else a.removeAttribute("aria-current");
   }
-  for (const s of document.querySelectorAll("[data-panel]")) s.hidden = s.dataset.panel !== name;
+  for (const s of $$("[data-panel]")) s.hidden = s.dataset.panel !== name;
   await render();
 }
 
 window.addEventListener("hashchange", () => route());
-window.addEventListener("oil:rerender", (e) => render(Boolean(e.detail?.reload)));
+window.addEventListener("oil:rerender", (e) =>
+  render(Boolean(/** @type {CustomEvent} */ (e).detail?.reload)),
+);
 
 start();

@@ -41,11 +41,12 @@ export function stepScale(lo, hi, how) {
   };
 }
 
-/** The dBm scale of one access point: whole 5 dB from the weakest to the strongest room. */
+/** The dBm scale of one access point: from the weakest room's value (down to whole 5 dB) in
+ * steps of whole dB, so that every tick is an integer. */
 export function dbmScale(values) {
   const lo = Math.floor(Math.min(...values) / 5) * 5;
-  let hi = Math.ceil(Math.max(...values) / 5) * 5;
-  if (hi <= lo) hi = lo + 5;
+  const step = Math.max(1, Math.ceil((Math.max(...values) - lo) / VIRIDIS.length));
+  const hi = lo + step * VIRIDIS.length;
   return stepScale(lo, hi, { unit: "dBm", format: (v) => `${Math.round(v)}` });
 }
 

@@ -22,6 +22,9 @@ export class LiveView {
       this.showTrack();
     });
     $("#delete-mine").addEventListener("click", () => this.deleteMine());
+    $("#t-device").addEventListener("change", (e) => {
+      e.target.dataset.picked = "true";
+    });
   }
 
   leave() {
@@ -100,13 +103,15 @@ export class LiveView {
       path.dataset.device = String(id);
     }
     $("#device-table tbody").replaceChildren(...rows);
-    $("#live-status").textContent = `${doc.devices.length} devices on this floor; updated every second.`;
-    this.fillDevicePicker();
+    const n = doc.devices.length;
+    $("#live-status").textContent = `${n} device${n === 1 ? "" : "s"} on this floor; updated every second.`;
+    this.fillDevicePicker(doc.devices[0]?.device_id);
   }
 
-  fillDevicePicker() {
+  /** The track's device picker; ``first``: the device to offer until one is picked. */
+  fillDevicePicker(first = undefined) {
     const select = $("#t-device");
-    const keep = select.value;
+    const keep = select.dataset.picked ? select.value : first !== undefined ? String(first) : select.value;
     select.replaceChildren(...[...this.devices].map(([id, label]) => new Option(label, String(id))));
     if (keep) select.value = keep;
   }

@@ -6,6 +6,7 @@ import { COVERAGE, NO_VALUE, dbmScale, percentScale } from "./colors.js";
 import { categoryLegend, el, scaleLegend } from "./legend.js";
 
 const $ = (sel) => /** @type {any} */ (document.querySelector(sel));
+const $$ = (sel) => /** @type {NodeListOf<HTMLElement>} */ (document.querySelectorAll(sel));
 
 export class MapView {
   constructor(ctx) {
@@ -98,7 +99,7 @@ export class MapView {
     }
     const doc = await api(`${base}/${enc(select.value)}`, { revalidate: true });
     if (!fresh()) return;
-    const metric = document.querySelector('input[name="ap-metric"]:checked').value;
+    const metric = $('input[name="ap-metric"]:checked').value;
     const by = new Map(doc.spaces.map((s) => [s.space, s[metric]]));
     const scale = metric === "mean_dbm" ? dbmScale([...by.values()]) : percentScale();
     const show = (v) => (metric === "mean_dbm" ? `${v.toFixed(1)} dBm` : `${Math.round(v * 100)} %`);
@@ -154,7 +155,7 @@ export class MapView {
       text = `${name} is in the Voronoi cell of ${site}, its nearest bound room (the cell holds ${cell.n} unbound rooms, r = ${cell.r.toFixed(1)} m).`;
     }
     box.replaceChildren(el("h3", {}, "Selected room"), el("p", { "data-site": site ?? "" }, text));
-    for (const tr of document.querySelectorAll("#room-table tbody tr")) {
+    for (const tr of $$("#room-table tbody tr")) {
       tr.classList.toggle("selected", tr.dataset.space === name);
     }
   }
