@@ -92,3 +92,23 @@ def test_busy_port_is_detected_and_reported():
         assert port_in_use("127.0.0.1", port)
         result = CliRunner().invoke(demo, ["--port", str(port), "--database", "unused.db"])
     assert result.exit_code != 0 and "already in use" in result.output
+
+
+def test_start_server_takes_an_ephemeral_port_and_serves_the_map(tmp_path):
+    import httpx
+
+    from cli.demo import start_server
+    from server.main import create_app
+    from server.settings import Settings
+
+    app = create_app(Settings(database_url=f"sqlite:///{tmp_path}/d.db", migrate_on_start=False))
+    server, thread, base = start_server(app, "127.0.0.1", 0)
+    try:
+        assert base.startswith("http://127.0.0.1:") and not base.endswith(":0")
+        r = httpx.get(f"{base}/ui/")
+        assert r.status_code == 200 and "js/app.js" in r.text
+        assert "unsafe-inline" not in r.headers["content-security-policy"]
+    finally:
+        server.should_exit = True
+        thread.join(10)
+    assert not thread.is_alive()

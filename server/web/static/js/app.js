@@ -229,6 +229,8 @@ async function route() {
     else a.removeAttribute("aria-current");
   }
   for (const s of $$("[data-panel]")) s.hidden = s.dataset.panel !== name;
+  $("#workspace").dataset.view = name; // the panel's width depends on the view
+  ctx.map.fit();
   await render();
 }
 

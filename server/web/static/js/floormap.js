@@ -73,10 +73,16 @@ export class FloorMap {
       path.dataset.space = name;
       path.classList.add("room");
     }
-    const bounds = this.roomLayer.getBounds();
-    if (bounds.isValid()) this.map.fitBounds(bounds, { padding: [12, 12] });
-    else this.map.setView([0, 0], 0);
+    this.fit();
     return fc;
+  }
+
+  /** Re-measure the container (its width depends on the view) and show the whole floor. */
+  fit() {
+    this.map.invalidateSize({ pan: false });
+    const bounds = this.roomLayer?.getBounds();
+    if (bounds?.isValid()) this.map.fitBounds(bounds, { padding: [12, 12] });
+    else this.map.setView([0, 0], 0);
   }
 
   /**
