@@ -123,6 +123,38 @@ def _bearer(token: str) -> dict[str, str]:
 # ----------------------------------------------------------------- the browser
 
 
+# Playwright's sync API keeps an event loop running on the main thread while it is started;
+# asyncio.run() there would then fail for every later test of the worker. So Playwright, the
+# browser type and the browser live for this package only (pytest-playwright makes them
+# session fixtures; these override them): stopped before the worker moves on.
+
+
+@pytest.fixture(scope="package")
+def playwright():
+    from playwright.sync_api import sync_playwright
+
+    pw = sync_playwright().start()
+    yield pw
+    pw.stop()
+
+
+@pytest.fixture(scope="package")
+def browser_type(playwright, browser_name):
+    return getattr(playwright, browser_name)
+
+
+@pytest.fixture(scope="package")
+def launch_browser(browser_type_launch_args, browser_type):
+    return lambda **kw: browser_type.launch(**{**browser_type_launch_args, **kw})
+
+
+@pytest.fixture(scope="package")
+def browser(launch_browser):
+    b = launch_browser()
+    yield b
+    b.close()
+
+
 @pytest.fixture(scope="session")
 def browser_type_launch_args(browser_type_launch_args):
     return {
@@ -133,9 +165,9 @@ def browser_type_launch_args(browser_type_launch_args):
     }
 
 
-@pytest.fixture(scope="session")
-def browser_context_args(browser_context_args):
-    return {**browser_context_args, "viewport": {"width": 1440, "height": 900}}
+@pytest.fixture(scope="package")
+def browser_context_args():
+    return {"viewport": {"width": 1440, "height": 900}}
 
 
 @dataclass

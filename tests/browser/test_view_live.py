@@ -73,3 +73,26 @@ def test_a_posted_position_appears_within_two_seconds(ui, web):
     ).json()
     assert track["properties"]["count"] == 3
     assert "3 positions" in p.inner_text("#track-out")
+
+
+def test_withdrawing_consent_and_deleting_positions_from_the_page(ui, web):
+    device = _device(web)
+    ui.login(web.user_token, "live")
+    p = ui.page
+    floor = ui.floor()
+    name, (x, y) = _room(web, floor)
+    now = datetime.now(UTC)
+    point = {"building": web.building, "floor": floor, "x": x, "y": y, "time": _iso(now)}
+    assert web.user.post(
+        "/v1/positions", json={"device_id": device, "positions": [point]}
+    ).is_success
+    window = {"start": _iso(now - timedelta(minutes=1)), "end": _iso(now + timedelta(minutes=1))}
+    assert web.user.get(f"/v1/devices/{device}/track", params=window).json()["features"]
+    with p.expect_response(lambda r: r.url.endswith(f"/v1/devices/{device}/positions-consent")):
+        p.uncheck(f"#consent-{device}")
+    me = web.user.get("/v1/me").json()
+    assert not next(d for d in me["devices"] if d["id"] == device)["positions_consent"]
+    assert web.user.get(f"/v1/devices/{device}/track", params=window).json()["features"] == []
+    p.wait_for_selector(f'#map path.position[data-device="{device}"]', state="detached")
+    p.click("#delete-mine")
+    p.wait_for_selector("#delete-out:has-text('positions deleted')")
