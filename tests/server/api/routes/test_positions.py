@@ -9,6 +9,7 @@ from datetime import UTC, datetime, timedelta
 import pytest
 from sqlalchemy import func, select
 
+from server.api.web_schemas import FloorPositionsOut
 from server.models import PositionRow
 from tests.server.conftest import iso
 
@@ -102,6 +103,7 @@ def test_posted_position_appears_with_a_trail_and_etag(imported, app_client, aut
     r = _floor(app_client, auth, user_token, trail=3)
     assert r.status_code == 200, r.text
     doc = r.json()
+    assert FloorPositionsOut.model_validate(doc).model_dump(mode="json") == doc  # as documented
     assert (doc["building"], doc["floor"]) == ("tiny", "1")
     (d,) = doc["devices"]
     assert d["device_id"] == dev and d["client_id"] == "phone-1" and d["model"] == "Pixel 7"
@@ -122,6 +124,8 @@ def test_a_device_that_moved_to_another_floor_is_shown_there(
     dev = _device(app_client, auth, user_token)
     t = _now() - timedelta(minutes=2)
     _post(app_client, auth, user_token, dev, pos(t=t))
+    etag = _floor(app_client, auth, user_token, floor="1").headers["ETag"]
+    assert _floor(app_client, auth, user_token, floor="1", etag=etag).status_code == 304
     _post(
         app_client,
         auth,
@@ -129,9 +133,14 @@ def test_a_device_that_moved_to_another_floor_is_shown_there(
         dev,
         pos(floor="2", space="2-HALL", t=t + timedelta(seconds=30)),
     )
-    assert _floor(app_client, auth, user_token, floor="1").json()["devices"] == []
+    r = _floor(app_client, auth, user_token, floor="1", etag=etag)  # moved: a new answer
+    assert r.status_code == 200 and r.json()["devices"] == []
     (d,) = _floor(app_client, auth, user_token, floor="2").json()["devices"]
     assert d["latest"]["space"] == "2-HALL"
+    etag = _floor(app_client, auth, user_token, floor="2").headers["ETag"]
+    app_client.delete(f"/v1/devices/{dev}/positions", headers=auth(user_token))
+    r = _floor(app_client, auth, user_token, floor="2", etag=etag)  # deleted: a new answer
+    assert r.status_code == 200 and r.json()["devices"] == []
 
 
 def test_users_see_their_own_admins_see_all(
