@@ -47,23 +47,26 @@ def _unavailable() -> str | None:
     return None
 
 
+def _ci() -> bool:
+    return os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+
 def pytest_collection_modifyitems(config, items):
     reason = _unavailable()
-    if reason is None:
+    if reason is None or _ci():
         return
-    ci = os.environ.get("CI", "").lower() in ("1", "true", "yes")
     here = Path(__file__).parent
     for item in items:
         if here in Path(item.fspath).parents:
-            if ci:
-                item.add_marker(pytest.mark.usefixtures("_fail_in_ci"))
-            else:
-                item.add_marker(pytest.mark.skip(reason=reason))
+            item.add_marker(pytest.mark.skip(reason=reason))
 
 
-@pytest.fixture
-def _fail_in_ci():
-    pytest.fail(f"CI=true but the browser tests cannot run: {_unavailable()}")
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    # under CI=true a missing browser fails each test before any fixture tries to launch it
+    here = Path(__file__).parent
+    if _ci() and here in Path(item.fspath).parents and (reason := _unavailable()):
+        pytest.fail(f"CI=true but the browser tests cannot run: {reason}")
 
 
 # ----------------------------------------------------------------- the server
