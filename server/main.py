@@ -31,6 +31,7 @@ from server.problems import install_problem_handlers
 from server.request_log import RequestLogMiddleware
 from server.services.calibration import CalibrationCache
 from server.settings import Settings, get_settings
+from server.web import install_web
 
 DESCRIPTION = """\
 OIL — Organic Indoor Location. Upload WiFi scans and interval *binds* ("I am in this
@@ -63,6 +64,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         summary="Organic Indoor Location service",
         description=DESCRIPTION,
         lifespan=lifespan,
+        docs_url=None,  # served by install_web from the vendored Swagger UI (no CDN)
+        redoc_url=None,  # ReDoc would load its script from a CDN
     )
     app.state.settings = settings
     # `oil serve` (and its workers) end the process at most a second after shutdown, even
@@ -92,6 +95,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(GZipMiddleware, minimum_size=1024)  # fingerprints, routes travel gzipped
     install_operations(app, settings)
     app.include_router(api_router)
+    install_web(app)  # the map at /ui, /docs, security headers (server/web)
     return app
 
 
