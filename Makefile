@@ -28,7 +28,7 @@ bench: $(STAMP)
 ## make mutation [MODULE=oil/organic] [MUTANTS='oil.organic.voronoi.*'] [JOBS=1]: mutmut over the
 ## science core with the fast tests of each module (config: [tool.mutmut] in pyproject.toml;
 ## not part of make test; docs/testing.md), then the score per module and the survivors
-MUTATION_MODULES := oil/organic oil/localize oil/routes oil/motion
+MUTATION_MODULES := oil/organic oil/localize oil/routes oil/motion oil/matching
 MODULE  ?=
 JOBS    ?= 1
 MUTANTS ?= $(if $(MODULE),$(subst /,.,$(MODULE)).*,)

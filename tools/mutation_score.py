@@ -16,7 +16,7 @@ from pathlib import Path
 
 from mutmut.stats import status_by_exit_code
 
-MODULES = ("oil/organic", "oil/localize", "oil/routes", "oil/motion")
+MODULES = ("oil/organic", "oil/localize", "oil/routes", "oil/motion", "oil/matching")
 KILLED = ("killed", "timeout", "caught by type check")
 
 

@@ -64,7 +64,7 @@ class Binds:
     def __post_init__(self) -> None:
         v = np.atleast_2d(np.asarray(self.vectors, dtype=float))
         if len(self.ids) == 0:
-            v = v.reshape(0, v.shape[-1] if v.size else 0)
+            v = v.reshape(0, v.shape[-1])  # keep the AP count of a (0, n) matrix
         object.__setattr__(self, "vectors", v)
         if v.shape[0] != len(self.ids):
             raise ValueError(f"{len(self.ids)} ids but {v.shape[0]} vectors")

@@ -225,3 +225,15 @@ def test_store_grows_past_its_first_block():
     assert len(store) == 70 and store.accepted.all()
     np.testing.assert_array_equal(store.vectors, vecs)
     assert store.binds_of("A").users[:4] == (0, 1, 2, 0)
+
+
+@pytest.mark.parametrize("n_aps", [0, 1, 7])
+def test_empty_binds_keep_the_ap_count(n_aps):
+    empty = Binds.empty(n_aps)
+    assert len(empty) == 0
+    assert empty.vectors.shape == (0, n_aps)
+    assert Binds((), np.zeros((0, n_aps))).vectors.shape == (0, n_aps)
+    assert Binds.concat([empty, Binds.empty(n_aps)], n_aps).vectors.shape == (0, n_aps)
+    # an empty subset of real binds keeps their columns too
+    three = Binds(("a", "b", "c"), np.full((3, n_aps), -70.0))
+    assert three.subset(np.zeros(3, dtype=bool)).vectors.shape == (0, n_aps)
