@@ -1,5 +1,5 @@
 """The organic bind pipeline: filter in the bind transaction, fingerprints from accepted
-binds only, incremental Voronoi == full recompute, reclassify, and concurrency."""
+binds only, stored Voronoi states, reclassify, and concurrency."""
 
 from __future__ import annotations
 
@@ -9,9 +9,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import given
-from hypothesis import settings as hypothesis_settings
-from hypothesis import strategies as st
 from sqlalchemy import select
 
 from oil.fingerprint import counts as fpc
@@ -255,46 +252,8 @@ def test_two_binds_to_one_space_at_the_same_moment_stay_consistent(
 # --------------------------------------------------------------------------- Voronoi
 
 
-@hypothesis_settings(max_examples=60, deadline=None)
-@given(
-    xy=st.lists(
-        st.tuples(st.integers(0, 20), st.integers(0, 20)), min_size=1, max_size=25, unique=True
-    ),
-    ops=st.lists(st.tuples(st.booleans(), st.integers(0, 24)), max_size=40),
-)
-def test_incremental_voronoi_equals_full_recompute(xy, ops):
-    """The server's path: the diagram rebuilt from its stored state before every update
-    (``from_state``), updated incrementally, stored (``to_state``) == a full recompute."""
-    from oil.organic.voronoi import VoronoiFloor
-
-    names = tuple(f"s{i:02d}" for i in range(len(xy)))
-    spaces = cov.FloorSpaces(names, np.array(xy, dtype=float))
-    bound: set[str] = set()
-    state = spaces.diagram(None).to_state()
-    assert state == {"bound": [], "site": dict.fromkeys(names)}
-    for add, i in ops:
-        name = names[i % len(names)]
-        vf = spaces.diagram(state)
-        if add:
-            vf.add_site(name)
-            bound.add(name)
-        else:
-            vf.remove_site(name)
-            bound.discard(name)
-        state = vf.to_state()
-        full = VoronoiFloor.from_bound(spaces.xy, names, sorted(bound))
-        assert state == full.to_state()
-        owner, _ = vf.full_recompute()
-        np.testing.assert_array_equal(vf.owner, owner)
-        # nearest site, ties to the name sorting first
-        for n, site in state["site"].items():
-            if bound:
-                p = spaces.xy[names.index(n)]
-                d = {b: float(np.sum((spaces.xy[names.index(b)] - p) ** 2)) for b in bound}
-                assert site == min(sorted(bound), key=lambda b: d[b])
-    for c in cov.cells(spaces.diagram(state)):
-        assert c["n"] == len(c["unbound"]) and c["r"] >= 0
-        assert not set(c["unbound"]) & bound
+# The bind pipeline's incremental path against a full recompute, on both back ends:
+# tests/server/services/test_diagrams.py::test_incremental_diagram_equals_full_recompute.
 
 
 def test_voronoi_state_that_does_not_fit_is_recomputed():
