@@ -14,8 +14,9 @@ from oil.floorplan.mall import load_mall_floor
 from oil.routes.build import build_route_network
 
 site = ilc_site("site1")
-needs_data = pytest.mark.skipif(
-    not (site / "F4" / "traces").is_dir(), reason=f"ILC mall traces not found in {site}"
+# skips without the traces, fails under CI=true (tests/conftest.py)
+needs_data = pytest.mark.data(
+    site / "F4" / "traces", site / "F4" / "geojson_map.json", site / "F4" / "floor_info.json"
 )
 
 
