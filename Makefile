@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: demo test bench lint serve clean mutation mutation-recheck mutation-score
+.PHONY: demo test bench lint serve clean mutation mutation-recheck mutation-sample mutation-score
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -39,6 +39,14 @@ mutation: $(STAMP)
 ## make mutation-recheck MODULE=oil/organic: re-run only the functions that had survivors
 mutation-recheck: $(STAMP)
 	$(VENV)/bin/mutmut run --max-children $(JOBS) $$($(PY) tools/mutation_score.py --survivor-globs $(MODULE))
+	$(PY) tools/mutation_score.py $(or $(MODULE),$(MUTATION_MODULES))
+
+## make mutation-sample MODULE=oil/routes N=200 [SEED=17]: N of the module's unchecked mutants,
+## drawn at random (when the whole module does not fit the time); the score says its sample
+N    ?= 200
+SEED ?= 17
+mutation-sample: $(STAMP)
+	$(VENV)/bin/mutmut run --max-children $(JOBS) $$($(PY) tools/mutation_score.py --sample $(N) --seed $(SEED) $(MODULE))
 	$(PY) tools/mutation_score.py $(or $(MODULE),$(MUTATION_MODULES))
 
 ## make mutation-score [MODULE=...]: print the scores of the last run again
