@@ -61,7 +61,12 @@ def test_run_and_plots(tmp_path) -> None:
     assert {"same_device", "different_model", "findings", "kl_error_correlation"} <= set(summ)
     # Eq. 4.4 undoes most of a pure 8 dB offset for the Gaussian estimator
     assert summ["different_model"]["gauss_linear"] <= summ["different_model"]["gauss"] + 1e-9
-    assert abs(res["pairs"][0]["linear"]["alpha"] - 8.0) < 4.0
+    # Eq. 4.4 fitted each way recovers the pure 8 dB offset at a typical -60 dB reading
+    # (measured 8.12 and -7.74 dB; beta 1.02 and 0.90 from the weak phone's missing APs)
+    for pair, offset in zip(res["pairs"][:2], (8.0, -8.0), strict=True):
+        lin = pair["linear"]
+        assert lin["alpha"] + (lin["beta"] - 1.0) * -60.0 == pytest.approx(offset, abs=0.5)
+        assert lin["beta"] == pytest.approx(1.0, abs=0.12)
     paths = plot(res, tmp_path)
     assert len(paths) == 4 and all(q.stat().st_size > 1000 for q in paths)
 
