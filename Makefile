@@ -25,20 +25,23 @@ test: $(STAMP)
 bench: $(STAMP)
 	set -e; for f in bench/bench_*.py; do echo "== $$f"; $(PY) $$f; done
 
-## make mutation [MODULE=oil/organic] [MUTANTS='oil.organic.voronoi.*'] [JOBS=1]: mutmut over the
+## make mutation [MODULE=oil/organic] [MUTANTS='oil.organic.voronoi.*'] [JOBS=2]: mutmut over the
 ## science core with the fast tests of each module (config: [tool.mutmut] in pyproject.toml;
 ## not part of make test; docs/testing.md), then the score per module and the survivors
 MUTATION_MODULES := oil/organic oil/localize oil/routes oil/motion oil/matching
 MODULE  ?=
-JOBS    ?= 1
+JOBS    ?= 2
 MUTANTS ?= $(if $(MODULE),$(subst /,.,$(MODULE)).*,)
+# derandomised hypothesis (the same examples every run); numba off: mutmut's trampolines in
+# oil/matching's jitted loops do not compile, and the loops are then mutated as Python
+MUTMUT  := HYPOTHESIS_PROFILE=ci NUMBA_DISABLE_JIT=1 nice -n 10 $(VENV)/bin/mutmut
 mutation: $(STAMP)
-	$(VENV)/bin/mutmut run --max-children $(JOBS) $(if $(MUTANTS),'$(MUTANTS)',)
+	$(MUTMUT) run --max-children $(JOBS) $(if $(MUTANTS),'$(MUTANTS)',)
 	$(PY) tools/mutation_score.py $(or $(MODULE),$(MUTATION_MODULES))
 
 ## make mutation-recheck MODULE=oil/organic: re-run only the functions that had survivors
 mutation-recheck: $(STAMP)
-	$(VENV)/bin/mutmut run --max-children $(JOBS) $$($(PY) tools/mutation_score.py --survivor-globs $(MODULE))
+	$(MUTMUT) run --max-children $(JOBS) $$($(PY) tools/mutation_score.py --survivor-globs $(MODULE))
 	$(PY) tools/mutation_score.py $(or $(MODULE),$(MUTATION_MODULES))
 
 ## make mutation-sample MODULE=oil/routes N=200 [SEED=17]: N of the module's unchecked mutants,
@@ -46,7 +49,7 @@ mutation-recheck: $(STAMP)
 N    ?= 200
 SEED ?= 17
 mutation-sample: $(STAMP)
-	$(VENV)/bin/mutmut run --max-children $(JOBS) $$($(PY) tools/mutation_score.py --sample $(N) --seed $(SEED) $(MODULE))
+	$(MUTMUT) run --max-children $(JOBS) $$($(PY) tools/mutation_score.py --sample $(N) --seed $(SEED) $(MODULE))
 	$(PY) tools/mutation_score.py $(or $(MODULE),$(MUTATION_MODULES))
 
 ## make mutation-score [MODULE=...]: print the scores of the last run again
