@@ -81,6 +81,7 @@ def test_concurrent_upgrades_of_one_database_all_succeed(db_url: str) -> None:
         t.start()
     for t in threads:
         t.join(120)
+    assert not any(t.is_alive() for t in threads), "a thread never finished"
     assert thread_errors == []
     engine = make_engine(db_url)
     try:

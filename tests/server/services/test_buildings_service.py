@@ -36,6 +36,7 @@ def test_concurrent_first_imports_both_succeed(engine, tiny_building):
         t.start()
     for t in threads:
         t.join(30)
+    assert not any(t.is_alive() for t in threads), "a thread never finished"
     assert errors == []
     with factory() as s:
         (b,) = s.scalars(select(BuildingRow)).all()

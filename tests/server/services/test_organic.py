@@ -223,7 +223,7 @@ def test_two_binds_to_one_space_at_the_same_moment_stay_consistent(
     ids: list[tuple[str, str]] = []
     for k in range(rounds):
         pair = [body("1-A", GOOD, shift=k), body("1-A", BAD, shift=k)]
-        barrier = threading.Barrier(2)
+        barrier = threading.Barrier(2, timeout=30)  # a thread that never starts: an error
         out: list = [None, None]
 
         def go(i: int, barrier=barrier, out=out, pair=pair) -> None:
@@ -234,7 +234,8 @@ def test_two_binds_to_one_space_at_the_same_moment_stay_consistent(
         for t in threads:
             t.start()
         for t in threads:
-            t.join()
+            t.join(60)
+        assert not any(t.is_alive() for t in threads), "a bind never returned (deadlock?)"
         assert [r.status_code for r in out] == [201, 201], [r.text for r in out]
         ids.append((pair[0]["id"], pair[1]["id"]))
         # Checked after every round: a later bind must not be what repairs an earlier race.
