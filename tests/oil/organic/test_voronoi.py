@@ -104,3 +104,70 @@ def test_incremental_work_is_local():
     v.work = 0
     v.add_site(int(np.flatnonzero(~v.bound)[0]))
     assert v.work < len(xy) / 10
+
+
+def _abc():
+    # a (0, 0), b (1, 0), c (5, 0): b is nearest a
+    return np.array([[0.0, 0.0], [1.0, 0.0], [5.0, 0.0]]), ("a", "b", "c")
+
+
+def test_from_state_adopts_the_stored_cells_without_a_distance_search():
+    """A fitting state is taken as stored (O(n), no search): b stays in c's cell although a
+    is nearer, which a recompute would change."""
+    xy, names = _abc()
+    stored = {"bound": ["a", "c"], "site": {"a": "a", "b": "c", "c": "c"}}
+    vf = VoronoiFloor.from_state(xy, names, stored)
+    assert vf.to_state() == stored
+    assert vf.bound.tolist() == [True, False, True]
+    assert [vf.site_of(k) for k in range(3)] == [0, 2, 2]
+    assert vf.cell("c").tolist() == [1, 2] and vf.cell("a").tolist() == [0]
+    assert vf.dist2.tolist() == [0.0, 16.0, 0.0] and vf.r("c") == 4.0
+    nothing = {"bound": [], "site": {"a": None, "b": None, "c": None}}
+    assert VoronoiFloor.from_state(xy, names, nothing).to_state() == nothing
+
+
+@pytest.mark.parametrize(
+    "site",
+    [
+        {"a": "a", "b": "x", "c": "c"},  # unknown site
+        {"a": "a", "b": "b", "c": "c"},  # b is not bound
+        {"a": "a", "b": None, "c": "c"},  # b in no cell while sites exist
+        {"a": "a"},  # another plan
+    ],
+)
+def test_from_state_recomputes_a_state_that_does_not_fit(site):
+    xy, names = _abc()
+    vf = VoronoiFloor.from_state(xy, names, {"bound": ["a", "c"], "site": site})
+    assert vf.to_state() == {"bound": ["a", "c"], "site": {"a": "a", "b": "a", "c": "c"}}
+    empty = VoronoiFloor.from_state(
+        xy, names, {"bound": [], "site": {"a": "a", "b": None, "c": None}}
+    )
+    assert empty.to_state() == {"bound": [], "site": dict.fromkeys(names)}
+
+
+def test_unbound_in_cell_nearest_first_ties_by_index():
+    # site 0 at (10, 10); unbound 1..8 alternately 1 m and 2 m away
+    xy = [(10, 10), (11, 10), (12, 10), (10, 11), (10, 12), (9, 10), (8, 10), (10, 9), (10, 8)]
+    v = VoronoiFloor(np.array(xy, dtype=float))
+    v.add_site(0)
+    assert v.unbound_in_cell(0).tolist() == [1, 3, 5, 7, 2, 4, 6, 8]
+    assert v.to_dict()["sites"]["0"]["unbound"] == ["1", "3", "5", "7", "2", "4", "6", "8"]
+
+
+def test_to_dict_of_a_cell_without_unbound_spaces():
+    v = VoronoiFloor(np.array([[0.0, 0.0], [4.0, 0.0]]), ["a", "b"])
+    v.add_site("a")
+    v.add_site("b")
+    d = v.to_dict()
+    assert d["sites"]["a"] == {"n": 0, "r": 0.0, "centroid": [0.0, 0.0], "unbound": []}
+    assert (d["coverage"], d["n_spaces"], d["version"]) == (1.0, 2, 2)
+
+
+def test_set_bound_changes_only_the_spaces_that_differ():
+    v = _line()
+    v.set_bound(["a", "d"])
+    assert v.version == 2 and v.bound.tolist() == [True, False, False, True, False]
+    v.set_bound(["d", "a"])  # nothing changes: no update
+    assert v.version == 2
+    v.set_bound(["d", "e"])  # one removal, one addition
+    assert v.version == 4 and [v.site_of(k) for k in range(5)] == [3, 3, 3, 3, 4]
