@@ -96,3 +96,41 @@ def test_offset_only_per_model_calibration() -> None:
         ).alpha
         == 7.5
     )
+
+
+def test_fit_pairwise_honours_max_difference_and_empty_devices() -> None:
+    # B reads 5 dB above A at locations 0-2; at location 3, 18 dB above (a bad pair)
+    a = np.array([[-70.0], [-60.0], [-50.0], [-80.0]])
+    b = np.array([[-65.0], [-55.0], [-45.0], [-62.0]])
+    loc = np.arange(4)
+    cal = fit_pairwise(a, loc, b, loc, max_difference=10.0)
+    assert (cal.alpha, cal.beta, cal.n_pairs) == (pytest.approx(5.0), pytest.approx(1.0), 3)
+    assert fit_pairwise(a, loc, b, loc).n_pairs == 4  # within the default 20 dB
+    none = np.empty((0, 1))
+    for cal in (fit_pairwise(a, loc, none, loc[:0]), fit_pairwise(none, loc[:0], b, loc)):
+        assert (cal.alpha, cal.beta, cal.n_pairs) == (0.0, 1.0, 0)  # no pairs: identity
+
+
+def test_device_calibration_excludes_pairs_beyond_max_difference() -> None:
+    # b reads 6 dB below a everywhere: a 5 dB limit excludes every pair (identity)
+    loc = np.repeat(np.arange(30), 2)
+    model = np.tile(np.array(["a", "b"]), 30)
+    rssi = np.linspace(-90, -40, 30)[loc][:, None] - 6.0 * (model == "b")[:, None]
+    near = DeviceCalibration(reference="a", min_pairs=5).fit(rssi, loc, model)
+    assert near.transforms_["b"].alpha == pytest.approx(6.0)
+    tight = DeviceCalibration(reference="a", min_pairs=5, max_difference=5.0)
+    assert tight.fit(rssi, loc, model).transforms_["b"].alpha == 0.0
+
+
+def test_fit_to_fingerprints_maps_each_model_onto_the_pooled_scale() -> None:
+    from oil.localize.calibration import fit_to_fingerprints
+
+    # 25 locations, one AP: a reads -60, b -66, the fingerprints pool both (mean -63)
+    ones = np.ones((25, 1))
+    models = {"a": (-60.0 * ones, ones), "b": (-66.0 * ones, ones)}
+    pool = (-126.0 * ones, 2 * ones)
+    cal = fit_to_fingerprints(*pool, models)
+    got = {m: (t.alpha, t.beta, t.n_pairs) for m, t in cal.transforms_.items()}
+    assert got == {"a": (-3.0, 1.0, 25), "b": (3.0, 1.0, 25)}
+    tight = fit_to_fingerprints(*pool, models, max_difference=2.5)  # 3 dB apart: excluded
+    assert tight.transforms_ == {} and tight.pairs_ == {"a": 0, "b": 0}

@@ -38,3 +38,11 @@ def test_detection_rates_are_smoothed() -> None:
     p = detection_rates(r, np.array([0, 0, 1]), 2)
     assert p[0, 0] == pytest.approx(2.5 / 3) and p[0, 1] == pytest.approx(0.5 / 3)
     assert np.all((p > 0) & (p < 1))
+
+
+def test_detection_rates_use_the_weight_and_prior() -> None:
+    # Eq. 2.5 m-estimate: (heard + weight * prior) / (scans + weight)
+    r = np.array([[-50.0, np.nan], [-60.0, -75.0], [np.nan, -70.0]])
+    p = detection_rates(r, np.array([0, 0, 1]), 3, weight=2.0, prior=0.2)
+    want = [[2.4 / 4, 1.4 / 4], [0.4 / 3, 1.4 / 3], [0.4 / 2, 0.4 / 2]]
+    np.testing.assert_allclose(p, want)
