@@ -39,16 +39,35 @@ def test_unlabelled_never_matches():
     assert report(true, pred)["n_frames"] == 1
 
 
-def test_report_keys():
+def test_report_values_by_hand():
+    # truth A, B; predicted A, A. Compensated, frame 1's A counts as correct (A is true
+    # one frame away), so the effective truth is A, A; supports stay the true 1 and 1.
     r = report(np.array([A, B], dtype=object), np.array([A, A], dtype=object))
-    for k in (
-        "f_compensated",
-        "f_uncompensated",
-        "f_macro",
-        "precision",
-        "recall",
-        "per_class",
-        "n_frames",
-    ):
-        assert k in r
-    assert r["per_class"][B]["recall"] == 0.0
+    # classes by true frequency, ties by name: B ("Standing...") before A ("Walking...")
+    assert (r["n_frames"], r["tolerance_frames"], r["classes"]) == (2, 2, [B, A])
+    assert r["confusion"] == [[0, 1], [0, 1]]
+    # uncompensated: A precision 1/2, recall 1, F 2/3; B 0, 0, 0
+    assert r["precision_uncompensated"] == pytest.approx(0.25)
+    assert r["recall_uncompensated"] == pytest.approx(0.5)
+    assert r["f_uncompensated"] == r["f_macro_uncompensated"] == pytest.approx(1 / 3)
+    assert r["accuracy"] == 0.5
+    # compensated: A precision 1, recall 1, F 1; B 0, 0, 0
+    assert (r["precision"], r["recall"]) == (pytest.approx(0.5), pytest.approx(0.5))
+    assert r["f_compensated"] == r["f_macro"] == pytest.approx(0.5)
+    assert r["accuracy_compensated"] == 1.0
+    assert r["per_class"][A] == pytest.approx(
+        {
+            "support": 1,
+            "precision": 1.0,
+            "recall": 1.0,
+            "f": 1.0,
+            "precision_uncompensated": 0.5,
+            "recall_uncompensated": 1.0,
+            "f_uncompensated": 2 / 3,
+        }
+    )
+    assert r["per_class"][B]["recall"] == 0.0 and r["per_class"][B]["support"] == 1
+    # a class only predicted (support 0) is listed; one neither true nor predicted is not
+    r2 = report(np.array([A, A], dtype=object), np.array([A, C], dtype=object), tolerance=0)
+    assert set(r2["per_class"]) == {A, C} and r2["per_class"][C]["support"] == 0
+    assert r2["accuracy"] == r2["accuracy_compensated"] == 0.5
