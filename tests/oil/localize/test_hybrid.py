@@ -93,10 +93,13 @@ def test_unknown_and_bad_params() -> None:
     loc = HybridLocalizer().fit(db, refs)
     res = loc.localize({"nope": -50.0})
     assert res.unknown and res.reason == "no_fingerprinted_ap"
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"blend must be in \[0, 1\], got 1.5"):
         HybridLocalizer(blend=1.5).fit(db, refs)
-    with pytest.raises(ValueError):
-        HybridLocalizer(k=0).fit(db, refs)
+    with pytest.raises(ValueError, match="floor_weight must be in"):
+        HybridLocalizer(floor_weight=-0.1).fit(db, refs)
+    for bad in ({"k": 0}, {"vote_floors": 0}):
+        with pytest.raises(ValueError, match="k and vote_floors must be >= 1"):
+            HybridLocalizer(**bad).fit(db, refs)
     with pytest.raises(RuntimeError):
         HybridLocalizer().localize({"ap0": -50.0})
 
