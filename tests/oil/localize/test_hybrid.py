@@ -86,6 +86,10 @@ def test_prior_restricts_the_floor() -> None:
     assert loc.localize(s).floor == "0"
     forced = loc.localize(s, prior=loc.nb_.floor_prior(floor="1"))
     assert forced.floor == "1" and all(sid.startswith("f1") for sid in forced.space_ids)
+    hier = HierarchicalLocalizer().fit(db)  # the same prior through the hierarchy
+    assert hier.localize(s).floor == "0"
+    forced = hier.localize(s, prior=hier.nb_.floor_prior(floor="1"))
+    assert forced.floor == "1" and all(sid.startswith("f1") for sid in forced.space_ids)
 
 
 def test_unknown_and_bad_params() -> None:
