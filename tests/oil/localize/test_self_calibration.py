@@ -144,3 +144,16 @@ def test_mapping_scans_match_matrix_rows() -> None:
         b = maps.localize_scan({APS[j]: float(r[j]) for j in np.flatnonzero(~np.isnan(r))})
         assert a.best == b.best
     assert maps.intercept_ == pytest.approx(rows.intercept_) and maps.intercept_ > 3.0
+
+
+def test_identity_before_any_scan_and_the_estimate_in_to_dict() -> None:
+    rng = np.random.default_rng(5)
+    means = _means(rng)
+    loc = _thesis(_db(means, rng, n=10))
+    fresh = SelfCalibration(loc, ap_ids=APS)
+    assert fresh.transform_scan({"ap0": -60.0, "ap3": -75.5}) == {"ap0": -60.0, "ap3": -75.5}
+    scans, _ = _device(means, rng, 40, alpha=6.0)
+    sc = SelfCalibration(loc, ap_ids=APS).partial_fit(scans)
+    d = sc.to_dict()
+    assert (d["beta"], d["alpha"], d["n_scans"]) == (sc.coef_, sc.intercept_, 40)
+    assert d["alpha"] > 2.0  # the device reads 6 dB low: the offset is lifted
