@@ -157,3 +157,6 @@ def test_identity_before_any_scan_and_the_estimate_in_to_dict() -> None:
     d = sc.to_dict()
     assert (d["beta"], d["alpha"], d["n_scans"]) == (sc.coef_, sc.intercept_, 40)
     assert d["alpha"] > 2.0  # the device reads 6 dB low: the offset is lifted
+    beta, alpha = sc.coef_, sc.intercept_
+    assert sc.transform_scan({"ap0": -60.0}) == {"ap0": pytest.approx(beta * -60.0 + alpha)}
+    assert (sc.coef_, sc.intercept_) == (beta, alpha)  # mapping a scan keeps the estimate
