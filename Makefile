@@ -5,7 +5,8 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: demo test bench lint serve clean mutation mutation-recheck mutation-score vendor screenshots lint-js
+.PHONY: demo test bench lint serve clean mutation mutation-recheck mutation-sample mutation-score \
+        vendor screenshots lint-js
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -26,20 +27,31 @@ test: $(STAMP)
 bench: $(STAMP)
 	set -e; for f in bench/bench_*.py; do echo "== $$f"; $(PY) $$f; done
 
-## make mutation [MODULE=oil/organic] [MUTANTS='oil.organic.voronoi.*'] [JOBS=1]: mutmut over the
+## make mutation [MODULE=oil/organic] [MUTANTS='oil.organic.voronoi.*'] [JOBS=2]: mutmut over the
 ## science core with the fast tests of each module (config: [tool.mutmut] in pyproject.toml;
 ## not part of make test; docs/testing.md), then the score per module and the survivors
-MUTATION_MODULES := oil/organic oil/localize oil/routes oil/motion
+MUTATION_MODULES := oil/organic oil/localize oil/routes oil/motion oil/matching
 MODULE  ?=
-JOBS    ?= 1
+JOBS    ?= 2
 MUTANTS ?= $(if $(MODULE),$(subst /,.,$(MODULE)).*,)
+# derandomised hypothesis (the same examples every run); numba off: mutmut's trampolines in
+# oil/matching's jitted loops do not compile, and the loops are then mutated as Python
+MUTMUT  := HYPOTHESIS_PROFILE=ci NUMBA_DISABLE_JIT=1 nice -n 10 $(VENV)/bin/mutmut
 mutation: $(STAMP)
-	$(VENV)/bin/mutmut run --max-children $(JOBS) $(if $(MUTANTS),'$(MUTANTS)',)
+	$(MUTMUT) run --max-children $(JOBS) $(if $(MUTANTS),'$(MUTANTS)',)
 	$(PY) tools/mutation_score.py $(or $(MODULE),$(MUTATION_MODULES))
 
 ## make mutation-recheck MODULE=oil/organic: re-run only the functions that had survivors
 mutation-recheck: $(STAMP)
-	$(VENV)/bin/mutmut run --max-children $(JOBS) $$($(PY) tools/mutation_score.py --survivor-globs $(MODULE))
+	$(MUTMUT) run --max-children $(JOBS) $$($(PY) tools/mutation_score.py --survivor-globs $(MODULE))
+	$(PY) tools/mutation_score.py $(or $(MODULE),$(MUTATION_MODULES))
+
+## make mutation-sample MODULE=oil/routes N=200 [SEED=17]: N of the module's unchecked mutants,
+## drawn at random (when the whole module does not fit the time); the score says its sample
+N    ?= 200
+SEED ?= 17
+mutation-sample: $(STAMP)
+	$(MUTMUT) run --max-children $(JOBS) $$($(PY) tools/mutation_score.py --sample $(N) --seed $(SEED) $(MODULE))
 	$(PY) tools/mutation_score.py $(or $(MODULE),$(MUTATION_MODULES))
 
 ## make mutation-score [MODULE=...]: print the scores of the last run again
