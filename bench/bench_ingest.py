@@ -3,7 +3,11 @@ sustained on SQLite and PostgreSQL, erroneous-bind filter and Voronoi updates in
 
 Run: .venv/bin/python bench/bench_ingest.py [--backend sqlite|postgres|both] [--binds 1500]
        [--clients 8] [--workers 2] [--scans 3] [--aps 12] [--p-error 0.1] [--no-hooks]
-       [--error-model floor|building] [--spaces N]
+       [--error-model floor|building] [--spaces N] [--adjacent N]
+
+Busy, adjacent rooms (issue 16): ``--adjacent 4 --binds 1600 --clients 8`` sends 8 users x
+200 binds to 4 neighbouring rooms of one floor (a room and its 3 nearest accessible rooms,
+by centroid), 10 % of them naming another of the 4 rooms.
 
 Starts ``uvicorn server.main:app`` on 127.0.0.1 with a free port (``--workers`` processes)
 on a fresh database (a temporary SQLite file, or a scratch PostgreSQL database
@@ -111,29 +115,6 @@ def postgres_cpu_s() -> float:
     return total
 
 
-def signals(plan, n_aps_per_floor: int = 6, seed: int = 0):
-    """Per space: {bssid: mean dBm} from a log-distance model (Eq. 2.1) with wall/floor loss."""
-    rng = np.random.default_rng(seed)
-    aps = []
-    for fi, f in enumerate(plan.floors):
-        xy = np.array([s.centroid for s in f.spaces])
-        lo, hi = xy.min(0), xy.max(0)
-        for k in range(n_aps_per_floor):
-            aps.append((f"0a:00:00:00:{fi:02x}:{k:02x}", fi, lo + (hi - lo) * rng.random(2)))
-    out = {}
-    for fi, f in enumerate(plan.floors):
-        for s in f.spaces:
-            c = np.asarray(s.centroid)
-            sig = {}
-            for b, af, p in aps:
-                d = max(float(np.linalg.norm(c - p)), 1.0)
-                rssi = -35 - 30 * np.log10(d) - 15 * abs(af - fi) + rng.normal(0, 3)
-                if rssi > -92:
-                    sig[b] = rssi
-            out[s.name] = sig
-    return out
-
-
 def _server_env(args: argparse.Namespace, db_url: str) -> dict[str, str]:
     """The server's environment: the database and the pipeline switches of the options."""
     env = {**os.environ, "OIL_DATABASE_URL": db_url, "OIL_MIGRATE_ON_START": "false"}
@@ -145,6 +126,9 @@ def _server_env(args: argparse.Namespace, db_url: str) -> dict[str, str]:
         env["OIL_FILTER_METHOD"] = args.method
     if args.local_binds is not None:
         env["OIL_FILTER_LOCAL_BINDS"] = str(args.local_binds)
+    for kv in args.env or ():
+        key, _, value = kv.partition("=")
+        env[key] = value
     return env
 
 
@@ -152,7 +136,10 @@ def _jobs(args: argparse.Namespace, plan: Any) -> tuple[list[tuple[Any, ...]], i
     """The binds to send: (claimed space, start, end, scans, id, wrong?), a share
     ``p_error`` of them claiming a wrong space (seeded); and the number of spaces bound."""
     from client import Reading, Scan
+    from oil.sim.bind_stream import signals
 
+    if args.adjacent:
+        return _adjacent_jobs(args, plan)
     sig = signals(plan)
     names = [s.name for f in plan.floors for s in f.spaces if s.category.accessible]
     if args.spaces:  # busy rooms: every bind (and every wrong claim) among a few spaces
@@ -192,6 +179,37 @@ def _jobs(args: argparse.Namespace, plan: Any) -> tuple[list[tuple[Any, ...]], i
             )
         )
     return jobs, len(names)
+
+
+def _adjacent_jobs(args: argparse.Namespace, plan: Any) -> tuple[list[tuple[Any, ...]], int]:
+    """Busy, adjacent rooms: ``oil.sim.bind_stream.busy_adjacent_stream`` as jobs."""
+    from client import Reading, Scan
+    from oil.sim.bind_stream import busy_adjacent_stream
+
+    stream = busy_adjacent_stream(
+        plan,
+        rooms=args.adjacent,
+        users=args.clients,
+        binds_per_user=args.binds // args.clients,
+        p_error=args.p_error,
+        scans=args.scans,
+        aps=args.aps,
+    )
+    jobs = [
+        (
+            b.claimed,
+            b.start,
+            b.start + timedelta(seconds=b.seconds),
+            [
+                Scan(b.start + timedelta(seconds=j), tuple(Reading(m, v) for m, v in sc))
+                for j, sc in enumerate(b.scans)
+            ],
+            uuid.uuid4(),
+            b.wrong,
+        )
+        for b in stream
+    ]
+    return jobs, args.adjacent
 
 
 def run(args: argparse.Namespace, backend: str) -> dict:
@@ -420,9 +438,22 @@ def main() -> None:
         "OIL_FILTER_MAX_SPACE_BINDS the filter's window; default: every accessible space)",
     )
     ap.add_argument(
+        "--adjacent",
+        type=int,
+        default=None,
+        help="bind to this many neighbouring rooms of one floor only; a wrong bind names "
+        "another of them (busy, adjacent rooms)",
+    )
+    ap.add_argument(
         "--no-hooks",
         action="store_true",
         help="OIL_FILTER_ENABLED=0: accept every bind (still fingerprints, Voronoi)",
+    )
+    ap.add_argument(
+        "--env",
+        action="append",
+        metavar="KEY=VALUE",
+        help="an extra server environment variable (e.g. OIL_FILTER_MARGIN=4); repeatable",
     )
     ap.add_argument("--json", type=Path, default=None, help="write the figures as JSON")
     args = ap.parse_args()

@@ -483,6 +483,13 @@ _ORGANIC_OPTIONS = (
         "floor(f * n) in a space of n binds (0: the nearest match alone).",
     ),
     click.option(
+        "--neighbour-support",
+        default="0.2",
+        show_default=True,
+        help="Contrast method: the per-neighbour support ratio's quantile q "
+        "(BindFilter(neighbour_support=q), used in spaces of >= 10 binds); 'none': off.",
+    ),
+    click.option(
         "--p-errors",
         default="0,0.1,0.2,0.3,0.4,0.5,0.6,0.8,1.0",
         show_default=True,
@@ -526,7 +533,9 @@ def _run_organic(data: Any, *, json_out: Path, png_dir: Path | None, **opts: Any
     from oil.eval.organic_study import OrganicEvalConfig, evaluate_organic
 
     try:
-        cfg = OrganicEvalConfig(p_errors=_floats(opts.pop("p_errors")), **opts)
+        q = opts.pop("neighbour_support")
+        q = None if str(q).strip().lower() in ("none", "off", "") else float(q)
+        cfg = OrganicEvalConfig(p_errors=_floats(opts.pop("p_errors")), neighbour_support=q, **opts)
     except ValueError as exc:
         raise click.UsageError(str(exc)) from None
     try:

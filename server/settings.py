@@ -39,6 +39,11 @@ class OrganicSettings(BaseSettings):
     )
     support_fraction: float = Field(default=0.025, ge=0)
     max_space_binds: int = Field(default=50, ge=1)
+    neighbour_support: float | None = Field(
+        default=0.2,
+        description="contrast method: per-neighbour support quantile; none/off: no ratio",
+    )
+    neighbour_min_binds: int = Field(default=10, ge=1)
     cache: bool = Field(default=True, description="the per-process accepted-bind cache")
     cache_max_binds: int = Field(
         default=200_000, ge=0, description="buildings with more accepted binds: from SQL"
@@ -58,6 +63,16 @@ class OrganicSettings(BaseSettings):
             return None
         if isinstance(raw, int) and raw < 1:
             raise ValueError(f"OIL_FILTER_LOCAL_BINDS must be >= 1 (or 0/none: off), got {raw}")
+        return raw
+
+    @field_validator("neighbour_support", mode="before")
+    @classmethod
+    def _neighbour_support(cls, raw: object) -> object:
+        """``none``/``off`` switch the per-neighbour ratio off (None); else in [0, 1)."""
+        if isinstance(raw, str) and raw.strip().lower() in ("none", "off", ""):
+            return None
+        if raw is not None and not 0 <= float(raw) < 1:  # type: ignore[arg-type]
+            raise ValueError(f"OIL_FILTER_NEIGHBOUR_SUPPORT must be in [0, 1), got {raw}")
         return raw
 
 

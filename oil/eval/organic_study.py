@@ -183,6 +183,9 @@ class OrganicEvalConfig:
         Contrast method: nearest neighbours only until this many binds are local.
     support_fraction : float, default=0.025
         Contrast method: a bind's match is its k-th nearest bind, k = 1 + floor(f * n).
+    neighbour_support : float or None, default=0.2
+        Contrast method: the per-neighbour support ratio's quantile
+        (``BindFilter(neighbour_support=q)``, in spaces of >= 10 binds); None: off.
     p_errors : tuple of float, default=(0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
         The Fig. 3-8 sweep (empty: skipped).
     n_test : int, default=1000
@@ -212,6 +215,7 @@ class OrganicEvalConfig:
     radius: float = 20.0
     local_binds: int | None = None
     support_fraction: float = 0.025
+    neighbour_support: float | None = 0.2
     p_errors: tuple[float, ...] = (0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
     n_test: int = 1000
     localizer: str = "thesis"
@@ -246,6 +250,7 @@ class OrganicEvalConfig:
             margin=self.margin,
             local_binds=self.local_binds,
             support_fraction=self.support_fraction,
+            neighbour_support=self.neighbour_support,
         )
 
     def filters(self) -> dict[str, BindFilter]:
@@ -257,6 +262,7 @@ class OrganicEvalConfig:
             margin=self.margin,
             local_binds=self.local_binds,
             support_fraction=self.support_fraction,
+            neighbour_support=self.neighbour_support,
         )
         return out
 
@@ -318,6 +324,7 @@ def evaluate_organic(
         "n_test_scans": len(ob.test_rssi),
         "local_binds": cfg.local_binds,
         "support_fraction": cfg.support_fraction,
+        "neighbour_support": cfg.neighbour_support,
         "mean_binds_per_bound_space": ob.n_binds / max(len(set(ob.space.tolist())), 1),
         "precision": comp[head]["precision"],
         "recall": comp[head]["recall"],

@@ -25,6 +25,21 @@ whole radius; in a dense one only the adjacent rooms, so a bind from a room 10-2
 inside the radius, where a same-floor error usually lands — no longer counts as a local
 match (measured in docs/organic.md, Fig. 3-8 on the simulator).
 
+``neighbour_support=q`` (beyond the thesis; off by default in the class) adds, in busy
+spaces, a contrast against each neighbouring space on its own — the bind's support inside
+its space against its support in the neighbour, a likelihood ratio in signal space::
+
+    s_S(b) = k_S-th smallest d_s(b, c), c in the space's other binds,  k_S = 1 + floor(q n_S)
+    s_m(b) = k_m-th smallest d_s(b, c), c in neighbour m's accepted binds, likewise
+    ratio(b) = s_S(b) - min_m s_m(b)                                             [dB]
+
+rejected when ``ratio > margin``, only where the space and the neighbour hold at least
+``neighbour_min_binds`` binds (so sparse databases such as UJIIndoorLoc, ~2 binds a space,
+are decided by the contrast alone). A quantile rather than the nearest match: in a busy
+room a few wrong binds from the same adjacent room match each other closely, but not a
+fifth of the room's binds; and against a neighbour's own binds rather than the pooled
+context, which a busy neighbour fills with binds as close as the room's own.
+
 Binds are kept with their status: the filter only decides, callers store. The incremental
 API is :meth:`BindFilter.examine` for one space; :class:`oil.organic.bind_store.BindStore`
 keeps the in-process state and does the bounded re-examination of neighbours.
@@ -166,6 +181,8 @@ class BindFilter:
         max_reexamine: int = 8,
         local_binds: int | None = None,
         support_fraction: float = 0.025,
+        neighbour_support: float | None = None,
+        neighbour_min_binds: int = 10,
     ) -> None:
         self.d_star = d_star
         self.radius = radius
@@ -174,6 +191,8 @@ class BindFilter:
         self.max_reexamine = max_reexamine
         self.local_binds = local_binds
         self.support_fraction = support_fraction
+        self.neighbour_support = neighbour_support
+        self.neighbour_min_binds = neighbour_min_binds
 
     def _check(self) -> None:
         if self.method not in METHODS:
@@ -184,6 +203,11 @@ class BindFilter:
             raise ValueError(f"local_binds must be >= 1 or None, got {self.local_binds}")
         if not 0 <= self.support_fraction < 1:
             raise ValueError(f"support_fraction must be in [0, 1), got {self.support_fraction}")
+        q = self.neighbour_support
+        if q is not None and not 0 <= q < 1:
+            raise ValueError(f"neighbour_support must be in [0, 1) or None, got {q}")
+        if self.neighbour_min_binds < 1:
+            raise ValueError(f"neighbour_min_binds must be >= 1, got {self.neighbour_min_binds}")
 
     # --- Eq. 3.2 + 3.3 -------------------------------------------------------------
     def cluster(self, vectors: np.ndarray) -> np.ndarray:
@@ -268,9 +292,30 @@ class BindFilter:
         no_info = ~np.isfinite(best_local)
         with np.errstate(invalid="ignore"):
             score = np.where(no_info, 0.0, best_local - best_any)
+        if self.neighbour_support is not None:
+            score = np.maximum(score, self._neighbour_ratio(d_own, binds, nbrs))
         accepted = score <= self.margin
         reason = "no-information" if no_info.all() else "contrast"
         return Decision(space, binds.ids, accepted, (~accepted).astype(int), 0, reason, score)
+
+    def _neighbour_ratio(
+        self, d_own: np.ndarray, binds: Binds, nbrs: Mapping[str, Binds]
+    ) -> np.ndarray:
+        """Per bind, its support in the space minus its best support in one neighbour
+        (``s_S - min_m s_m`` of the module doc); -inf where the space or every neighbour
+        holds too few binds."""
+        n, q, floor = len(binds), self.neighbour_support or 0.0, self.neighbour_min_binds
+        ratio = np.full(n, -np.inf)
+        if n - 1 < floor:
+            return ratio
+        own = _kth_smallest(d_own, 1 + int(q * (n - 1)))
+        best = np.full(n, np.inf)
+        for nb in nbrs.values():
+            if len(nb) >= floor:
+                d = pairwise_signal_distance(binds.vectors, nb.vectors)
+                best = np.minimum(best, _kth_smallest(d, 1 + int(q * len(nb))))
+        with np.errstate(invalid="ignore"):
+            return np.where(np.isfinite(best), own - best, -np.inf)
 
 
 def _kth_smallest(d: np.ndarray, k: int) -> np.ndarray:

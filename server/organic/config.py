@@ -38,6 +38,11 @@ class OrganicConfig:
     #: The filter decides a space's newest binds, at most this many (older ones keep their
     #: status; beyond the thesis): one examination of n binds is O(n^2).
     max_space_binds: int = 50
+    #: Contrast method: the per-neighbour support ratio's quantile q
+    #: (``BindFilter(neighbour_support=q)``; beyond the thesis); None: off.
+    neighbour_support: float | None = 0.2
+    #: ... used where the space and the neighbour hold at least this many binds.
+    neighbour_min_binds: int = 10
 
     @classmethod
     def from_settings(cls, s: OrganicSettings) -> OrganicConfig:
@@ -52,6 +57,8 @@ class OrganicConfig:
             local_binds=s.local_binds,
             support_fraction=s.support_fraction,
             max_space_binds=s.max_space_binds,
+            neighbour_support=s.neighbour_support,
+            neighbour_min_binds=s.neighbour_min_binds,
         )
 
     def bind_filter(self) -> BindFilter:
@@ -63,4 +70,6 @@ class OrganicConfig:
             max_reexamine=self.max_reexamine,
             local_binds=self.local_binds,
             support_fraction=self.support_fraction,
+            neighbour_support=self.neighbour_support,
+            neighbour_min_binds=self.neighbour_min_binds,
         )

@@ -105,6 +105,38 @@ def test_contrast_support_fraction_stops_wrong_binds_vouching_for_each_other():
         BindFilter(method="contrast", support_fraction=1.0).examine("A", _binds(own), {})
 
 
+A2 = A + np.array([7.0, -6.0, 5.0, 0.0, 0.0, 0.0])  # the adjacent room, 6 dB apart (Eq. 3.2)
+
+
+def test_neighbour_support_rejects_a_cluster_of_wrong_binds_from_the_adjacent_room():
+    # a busy room A: 40 correct binds and 4 from the adjacent room A2 that match each other
+    # closely (more than the support k = 2); A2 is a neighbour with 20 accepted binds and in
+    # the context. The pooled contrast keeps the 4; against A2 alone their support is a
+    # few tenths of a dB, inside A it is ~6 dB: rejected, and no bind of A is
+    own = np.vstack([_near(A, 40, 1.0), A2[None] + RNG.normal(0, 0.3, (4, 6))])
+    nbrs = {"A2": _binds(_near(A2, 20, 1.0), "n")}
+    context = _binds(np.vstack([_near(A2, 20, 1.0), _near(B, 6)]), "c")
+    pooled = BindFilter(method="contrast").examine("A", _binds(own), nbrs, context)
+    assert pooled.accepted.all()
+    ratio = BindFilter(method="contrast", neighbour_support=0.2)
+    d = ratio.examine("A", _binds(own), nbrs, context)
+    assert d.accepted.tolist() == [True] * 40 + [False] * 4
+    assert (d.scores[40:] > 3.0).all() and (d.scores[:40] <= 3.0).all()
+    # below neighbour_min_binds (here 5 binds in the space) the ratio is not used
+    few = np.vstack([_near(A, 5, 1.0), A2[None] + 0.1, A2[None] - 0.1])
+    d_few = ratio.examine("A", _binds(few), nbrs, context)
+    assert d_few.accepted.all()
+    # ... nor against a neighbour with fewer accepted binds than that
+    thin = {"A2": _binds(_near(A2, 9, 1.0), "n")}
+    assert ratio.examine("A", _binds(own), thin, context).accepted.all()
+    with pytest.raises(ValueError, match="neighbour_support"):
+        BindFilter(method="contrast", neighbour_support=1.0).examine("A", _binds(own), nbrs)
+    with pytest.raises(ValueError, match="neighbour_min_binds"):
+        BindFilter(method="contrast", neighbour_support=0.2, neighbour_min_binds=0).examine(
+            "A", _binds(own), nbrs
+        )
+
+
 def test_invalid_method():
     with pytest.raises(ValueError, match="method"):
         BindFilter(method="nope").examine("A", _binds(A[None]), {})
@@ -170,6 +202,7 @@ def test_documented_defaults():
     f = BindFilter()
     assert (f.d_star, f.radius, f.method) == (12.0, 20.0, "thesis")
     assert (f.margin, f.max_reexamine, f.local_binds, f.support_fraction) == (3.0, 8, None, 0.025)
+    assert (f.neighbour_support, f.neighbour_min_binds) == (None, 10)
 
 
 @pytest.mark.parametrize(

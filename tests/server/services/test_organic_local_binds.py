@@ -64,13 +64,35 @@ def test_env_local_binds(monkeypatch):
 
 def test_documented_filter_defaults(monkeypatch):
     """The documented defaults as literals: K = 24, window 50, support 0.025, margin 3 dB."""
-    for var in ("LOCAL_BINDS", "MAX_SPACE_BINDS", "SUPPORT_FRACTION", "MARGIN", "METHOD"):
+    for var in (
+        "LOCAL_BINDS",
+        "MAX_SPACE_BINDS",
+        "SUPPORT_FRACTION",
+        "MARGIN",
+        "METHOD",
+        "NEIGHBOUR_SUPPORT",
+        "NEIGHBOUR_MIN_BINDS",
+    ):
         monkeypatch.delenv(f"OIL_FILTER_{var}", raising=False)
     for cfg in (OrganicConfig(), _from_env()):
         assert (cfg.local_binds, cfg.max_space_binds) == (24, 50)
         assert (cfg.support_fraction, cfg.margin, cfg.method) == (0.025, 3.0, "contrast")
         f = cfg.bind_filter()
         assert (f.local_binds, f.support_fraction, f.margin) == (24, 0.025, 3.0)
+        assert (f.neighbour_support, f.neighbour_min_binds) == (0.2, 10)
+
+
+def test_env_neighbour_support(monkeypatch):
+    monkeypatch.setenv("OIL_FILTER_NEIGHBOUR_SUPPORT", "0.3")
+    assert _from_env().bind_filter().neighbour_support == 0.3
+    for off in ("none", "off"):
+        monkeypatch.setenv("OIL_FILTER_NEIGHBOUR_SUPPORT", off)
+        assert _from_env().bind_filter().neighbour_support is None
+    monkeypatch.setenv("OIL_FILTER_NEIGHBOUR_SUPPORT", "0")
+    assert _from_env().neighbour_support == 0.0  # the nearest match, not off
+    monkeypatch.setenv("OIL_FILTER_NEIGHBOUR_SUPPORT", "1.5")
+    with pytest.raises(ValueError, match="OIL_FILTER_NEIGHBOUR_SUPPORT"):
+        _from_env()
 
 
 def test_neighbours_reach_the_filter_nearest_first_on_both_paths(
