@@ -657,3 +657,122 @@ def organic_uji(
     if not data_path.exists():
         raise click.UsageError(f"DATA: no such file {str(data_path)!r}")
     _run_organic(data, seed=seed, **opts)
+
+
+@eval_.command("uji-service")
+@click.option(
+    "--train",
+    "train_path",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="UJIIndoorLoc-format training CSV(.gz) "
+    "[default: $OIL_DATA_DIR/ujiindoorloc/trainingData.csv.gz].",
+)
+@click.option(
+    "--test",
+    "test_path",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="A UJIIndoorLoc-format test file; without it a held-out --split of --train.",
+)
+@click.option(
+    "--split",
+    "split_kind",
+    type=click.Choice(["user", "phone", "time"]),
+    default="user",
+    show_default=True,
+)
+@click.option("--test-fraction", type=click.FloatRange(0.05, 0.5), default=0.25, show_default=True)
+@seed_option(help="Seed of the split and of the --max-test subset.")
+@max_test_option(help="Localize only this many test scans (random; the same in process).")
+@click.option(
+    "--buildings",
+    default=None,
+    help="Only these BUILDINGIDs, comma-separated (a smaller, faster run).",
+)
+@click.option(
+    "--database-url",
+    default=None,
+    help="The server's database (default: a temporary SQLite file).",
+)
+@click.option("--no-filter", is_flag=True, help="OIL_FILTER_ENABLED=0: accept every bind.")
+@click.option(
+    "--compare/--no-compare",
+    default=True,
+    show_default=True,
+    help="Also run `oil eval uji` in process (oil and hierarchical) on the same split.",
+)
+@json_option(help="Write the figures here.")
+def uji_service(
+    train_path: Path | None,
+    test_path: Path | None,
+    split_kind: str,
+    test_fraction: float,
+    seed: int,
+    max_test: int | None,
+    buildings: str | None,
+    database_url: str | None,
+    no_filter: bool,
+    compare: bool,
+    json_out: Path | None,
+) -> None:
+    """UJIIndoorLoc through the product: plan import, bind replay, SDK localization."""
+    import numpy as np
+
+    from cli.uji_service import run_uji_service
+    from oil.eval.uji import UjiEvalConfig, evaluate_uji, uji_protocol
+
+    cfg = UjiEvalConfig(split=split_kind, test_fraction=test_fraction, seed=seed, max_test=max_test)
+    train_path = train_path or _default_train()
+    data = _load(train_path)
+    given = _load(test_path) if test_path is not None else None
+    if buildings:
+        keep = [int(b) for b in buildings.split(",")]
+        data = data.subset(np.flatnonzero(np.isin(data.building, keep)))
+        if given is not None:
+            given = given.subset(np.flatnonzero(np.isin(given.building, keep)))
+    train, test, protocol = uji_protocol(
+        cfg, data, given, data_name=train_path.name, test_name=str(test_path)
+    )
+    n_work = len(test) + len(np.unique(train.bind_ids()))
+    with progress_bar("replay + localize", n_work, unit="item", leave=False) as step:
+        doc = run_uji_service(
+            train, test, database_url=database_url, filter_enabled=not no_filter, progress=step
+        )
+    doc = {"protocol": protocol, "buildings": buildings, **doc}
+    if compare:
+        doc["in_process"] = {}
+        for method in ("oil", "hierarchical"):
+            c = UjiEvalConfig(method=method, split=split_kind, seed=seed, max_test=max_test)
+            r = evaluate_uji(c, train, test, protocol=protocol)
+            doc["in_process"][method] = {k: r.get(k) for k in _SERVICE_ROWS}
+    _print_service(doc)
+    write_json(json_out, doc)
+
+
+_SERVICE_ROWS = ("building_hit", "floor_hit", "mean_error_m", "median_error_m", "p95_error_m")
+
+
+def _print_service(doc: dict[str, Any]) -> None:
+    rep = doc["replay"]
+    click.echo(f"protocol: {doc['protocol']}")
+    click.echo(
+        f"replay: {rep['binds']} binds ({rep['scans']} scans, {rep['devices']} devices) in "
+        f"{rep['wall_s']:.1f} s = {rep['binds_per_s']:.1f} binds/s; statuses "
+        f"{doc['bind_statuses']}; plan import {doc['import_s']:.1f} s ({doc['spaces']} spaces)"
+    )
+    size = doc["fingerprint_download"]
+    click.echo(
+        "fingerprints: "
+        + ", ".join(
+            f"{b} {v['bytes'] / 1e3:.0f} kB ({v['wire_bytes'] / 1e3:.0f} kB on the wire)"
+            for b, v in size.items()
+        )
+    )
+    rows = [("service (SDK)", doc)] + list(doc.get("in_process", {}).items())
+    click.echo(f"{'':16s} " + " ".join(f"{k:>14s}" for k in _SERVICE_ROWS))
+    for name, r in rows:
+        vals = " ".join(
+            f"{r[k]:14.4f}" if isinstance(r.get(k), float) else f"{'-':>14s}" for k in _SERVICE_ROWS
+        )
+        click.echo(f"{name:16s} {vals}")

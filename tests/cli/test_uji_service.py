@@ -1,0 +1,50 @@
+"""``oil eval uji-service``: UJIIndoorLoc through the product (import, replay, SDK)."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from oil.datasets import uji_training
+from oil.eval.uji import evaluate, load_uji, split
+from tests.oil.eval.test_uji import _synthetic_rows, _write
+
+
+def test_service_figures_on_a_synthetic_file(tmp_path):
+    from cli.main import cli
+
+    train = _write(tmp_path / "train.csv", _synthetic_rows(np.random.default_rng(0)))
+    test = _write(tmp_path / "test.csv", _synthetic_rows(np.random.default_rng(1), n_per=2))
+    out = tmp_path / "svc.json"
+    r = CliRunner().invoke(
+        cli,
+        ["eval", "uji-service", "--train", str(train), "--test", str(test), "--json", str(out)],
+    )
+    assert r.exit_code == 0, r.output
+    doc = json.loads(out.read_text())
+    assert doc["replay"]["binds"] == 24 and doc["bind_statuses"] == {"accepted": 24}
+    assert doc["spaces"] == 12 and doc["n_test"] == 48
+    assert set(doc["fingerprint_download"]) == {"uji-b0", "uji-b1"}
+    assert doc["building_hit"] == 1.0 and doc["floor_hit"] == 1.0
+    ref = doc["in_process"]["hierarchical"]
+    assert doc["mean_error_m"] == pytest.approx(ref["mean_error_m"], abs=0.5)
+    assert "service (SDK)" in r.output
+
+
+@pytest.mark.data(uji_training())
+def test_service_matches_in_process_on_a_real_floor():
+    """One UJI floor (building 0, floor 1), time split: the served fingerprints localize as
+    the in-process hierarchical localizer does (both from space centroids)."""
+    from cli.uji_service import run_uji_service
+
+    d = load_uji(uji_training())
+    d = d.subset(np.flatnonzero((d.building == 0) & (d.floor == 1)))
+    tr, te = split(d, "time", test_fraction=0.2)
+    train, test = d.subset(tr), d.subset(te[:: max(1, len(te) // 80)])
+    doc = run_uji_service(train, test)
+    ref = evaluate(train, test, method="hierarchical")
+    assert doc["building_hit"] == ref["building_hit"] == 1.0
+    assert doc["floor_hit"] == 1.0
+    assert doc["mean_error_m"] == pytest.approx(ref["mean_error_m"], abs=1.0)
+    assert doc["replay"]["binds"] > 50
