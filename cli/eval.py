@@ -87,6 +87,10 @@ def _print_uji(doc: dict[str, Any]) -> None:
         rows += [(f"covered {k}", v) for k, v in doc["covered"].items()]
     if "heard" in doc:
         rows += [(f"heard>=1 AP {k}", v) for k, v in doc["heard"].items()]
+    if "tail" in doc:
+        t = doc["tail"]
+        rows.append((f"errors > {t['threshold_m']:g} m", f"{t['n_tail']} ({t['tail_share']:.1%})"))
+        rows += [(f"  {k}", v) for k, v in t["causes"].items()]
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         click.echo(f"{k:<{width}}  {_fmt(v)}")

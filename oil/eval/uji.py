@@ -616,6 +616,9 @@ def evaluate(
             }
         )
     _subset_metrics(out, test, pred, covered, calibration)
+    from oil.eval.uji_tail import tail_breakdown  # (imports this module)
+
+    out["tail"] = tail_breakdown(train, test, pred)  # errors > 20 m: causes, attributes
     return out
 
 

@@ -1,0 +1,97 @@
+"""What makes the position tail on UJIIndoorLoc (issue 16): a breakdown of the scans whose
+error exceeds a threshold (20 m).
+
+Every tail scan gets one *cause*, the first that applies:
+
+* ``wrong_building`` / ``wrong_floor``: the building or floor decision was wrong (the
+  error is then measured across floors, as ``oil eval uji`` does: 2-D);
+* ``space_not_in_training``: right floor, but the true reference point has no training
+  scans (the localizer cannot name it);
+* ``wrong_wing``: right floor, the chosen space's centroid is itself more than the
+  threshold from the true position (a far space won the posterior);
+* ``position_blend``: right floor and a near space chosen, but the reported position
+  (posterior / k-NN blend) lies far away.
+
+and *attributes* compared between the tail and the rest: APs heard, the phone model or
+the user absent from training.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from oil.eval.uji import UJIData
+
+CAUSES = ("wrong_building", "wrong_floor", "space_not_in_training", "wrong_wing", "position_blend")
+
+
+def _centroids(train: UJIData) -> dict[str, tuple[float, float]]:
+    keys = train.space_keys()
+    uniq, inv = np.unique(keys, return_inverse=True)
+    n = np.bincount(inv)
+    cx, cy = np.bincount(inv, weights=train.x) / n, np.bincount(inv, weights=train.y) / n
+    return {str(k): (float(x), float(y)) for k, x, y in zip(uniq, cx, cy, strict=True)}
+
+
+def tail_breakdown(
+    train: UJIData, test: UJIData, pred: dict[str, np.ndarray], threshold: float = 20.0
+) -> dict[str, Any]:
+    """The causes and attributes of the scans with error above ``threshold`` metres."""
+    err = np.hypot(pred["xy"][:, 0] - test.x, pred["xy"][:, 1] - test.y)
+    placed = np.isfinite(err)
+    tail = placed & (err > threshold)
+    b_ok = pred["building"] == test.building
+    f_ok = b_ok & (pred["floor"] == test.floor)
+    covered = (
+        np.isin(test.space_keys(), train.space_keys())
+        if test.has_spaces
+        else np.ones(len(test), bool)
+    )
+    cent = _centroids(train)
+    space = pred.get("space")
+    far_space = np.zeros(len(test), bool)
+    if space is not None:
+        for i in np.flatnonzero(tail & f_ok):
+            c = cent.get(str(space[i]))
+            if c is not None:
+                far_space[i] = np.hypot(c[0] - test.x[i], c[1] - test.y[i]) > threshold
+    cause = np.full(len(test), "", dtype=object)
+    rules = (
+        ("wrong_building", ~b_ok),
+        ("wrong_floor", ~f_ok),
+        ("space_not_in_training", ~covered),
+        ("wrong_wing", far_space),
+        ("position_blend", np.ones(len(test), bool)),
+    )
+    for name, mask in reversed(rules):
+        cause[tail & mask] = name
+    n_aps = np.isfinite(test.rssi).sum(1)
+    new_phone = ~np.isin(test.phone, train.phone)
+    new_user = ~np.isin(test.user, train.user)
+
+    def attrs(m: np.ndarray) -> dict[str, float | None]:
+        if not m.any():
+            return {"n": 0, "median_aps": None, "share_le_5_aps": None}
+        return {
+            "n": int(m.sum()),
+            "median_aps": float(np.median(n_aps[m])),
+            "share_le_5_aps": float(np.mean(n_aps[m] <= 5)),
+            "share_new_phone": float(np.mean(new_phone[m])),
+            "share_new_user": float(np.mean(new_user[m])),
+            "share_space_not_in_training": float(np.mean(~covered[m])),
+        }
+
+    n_tail = int(tail.sum())
+    return {
+        "threshold_m": threshold,
+        "n_placed": int(placed.sum()),
+        "n_tail": n_tail,
+        "tail_share": n_tail / max(int(placed.sum()), 1),
+        "causes": {c: int((cause == c).sum()) for c in CAUSES},
+        "tail_mean_error_m": float(err[tail].mean()) if n_tail else None,
+        "tail_error_share_of_total": float(err[tail].sum() / err[placed].sum()) if n_tail else 0.0,
+        "tail": attrs(tail),
+        "rest": attrs(placed & ~tail),
+    }
