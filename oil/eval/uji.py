@@ -381,6 +381,7 @@ class _Predictions:
         self.space = np.full(n, "", dtype=object)
         self.unknown = np.zeros(n, dtype=bool)
         self.evidence = np.full(n, -np.inf)
+        self.spread = np.full(n, np.nan)
         self.seconds = np.zeros(n)
 
     def record(self, i: int, res, seconds: float) -> None:
@@ -393,6 +394,8 @@ class _Predictions:
             self.space[i] = res.best
             if res.position is not None:
                 self.xy[i] = res.position
+            if getattr(res, "spread", None) is not None:
+                self.spread[i] = res.spread
 
     def as_dict(self) -> dict[str, np.ndarray]:
         return {
@@ -402,6 +405,7 @@ class _Predictions:
             "space": self.space.astype(str),
             "unknown": self.unknown,
             "evidence": self.evidence,
+            "spread": self.spread,
             "seconds": self.seconds,
         }
 
@@ -619,6 +623,28 @@ def evaluate(
     from oil.eval.uji_tail import tail_breakdown  # (imports this module)
 
     out["tail"] = tail_breakdown(train, test, pred)  # errors > 20 m: causes, attributes
+    if "spread" in pred:
+        out["radius"] = radius_coverage(test, pred)
+    return out
+
+
+def radius_coverage(test: UJIData, pred: dict[str, Any]) -> dict[str, Any]:
+    """How often the true position lies inside :meth:`Localization.radius` at 68 % / 95 %
+    (over the scans with a position and a spread), with the median radii; ``errors`` and
+    ``spreads`` are kept for refitting :data:`~oil.localize.naive_bayes.RADIUS_MODEL`."""
+    from oil.localize.naive_bayes import RADIUS_MODEL
+
+    err = np.hypot(pred["xy"][:, 0] - test.x, pred["xy"][:, 1] - test.y)
+    s = pred["spread"]
+    ok = np.isfinite(err) & np.isfinite(s)
+    out: dict[str, Any] = {"n": int(ok.sum())}
+    for level, (a, b) in RADIUS_MODEL.items():
+        r = a + b * s[ok]
+        key = f"{round(level * 100)}"
+        out[f"inside_{key}"] = float(np.mean(err[ok] <= r)) if ok.any() else None
+        out[f"median_radius_{key}_m"] = float(np.median(r)) if ok.any() else None
+    out["errors"] = [round(float(e), 3) for e in err[ok]]
+    out["spreads"] = [round(float(v), 3) for v in s[ok]]
     return out
 
 

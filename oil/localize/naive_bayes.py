@@ -32,6 +32,9 @@ FEATURES: tuple[str, ...] = ("strength", "detection", "hybrid")
 #: in-coverage scans on the user, phone and time splits (so >= 99 % of them are accepted);
 #: it rejects 25-45 % of scans from a building that was not fingerprinted.
 DEFAULT_MIN_EVIDENCE = 0.15
+#: :meth:`Localization.radius`: level -> (a [m], b), radius = a + b * spread (UJIIndoorLoc,
+#: user / phone / time splits pooled, 2,989 scans; docs/localization.md).
+RADIUS_MODEL: dict[float, tuple[float, float]] = {0.68: (4.1, 0.5), 0.95: (15.5, 0.75)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,6 +62,20 @@ class Localization:
     #: Posterior mass of the chosen building / floor (hierarchical decisions), if computed.
     building_probability: float | None = None
     floor_probability: float | None = None
+    #: Posterior-weighted RMS distance (m) of the ``top_k`` space centroids from
+    #: ``position`` (beyond the thesis): the spread behind :meth:`radius`.
+    spread: float | None = None
+
+    def radius(self, level: float = 0.68) -> float | None:
+        """Uncertainty radius (m) around ``position`` holding the true position with
+        probability ``level`` (0.68 or 0.95): ``a + b * spread``, the constants of
+        :data:`RADIUS_MODEL` (fitted on UJIIndoorLoc's user, phone and time splits pooled;
+        held-out coverage per split in docs/localization.md "Uncertainty radius": not
+        calibrated per split, 0.53-0.83 at 68 %)."""
+        if self.spread is None or self.position is None:
+            return None
+        a, b = RADIUS_MODEL[level]
+        return a + b * self.spread
 
     def probability(self, space_id: str) -> float:
         """Posterior probability of ``space_id`` (0 for a non-candidate)."""
@@ -386,6 +403,11 @@ class NaiveBayesLocalizer:
             w = post[:k][ok]
             xy = (pos[ok] * w[:, None]).sum(axis=0) / w.sum()
             position = (float(xy[0]), float(xy[1]))
+        spread = None
+        if position is not None and ok.any():
+            w = post[:k][ok]
+            d2 = ((pos[ok] - np.asarray(position)) ** 2).sum(axis=1)
+            spread = float(np.sqrt((w * d2).sum() / w.sum()))
         if other_position is not None:
             if position is None:
                 position = other_position
@@ -410,4 +432,5 @@ class NaiveBayesLocalizer:
             floor=arr.floors[best],
             building_probability=building_probability,
             floor_probability=floor_probability,
+            spread=spread,
         )

@@ -157,3 +157,23 @@ def test_vectorised_equals_bruteforce_on_random_db() -> None:
         if si == 0:
             offset = ll[0] - ll_ref
         assert ll[si] - ll_ref == pytest.approx(offset, abs=1e-3)
+
+
+def test_spread_and_uncertainty_radius() -> None:
+    from oil.localize.naive_bayes import RADIUS_MODEL
+
+    loc = NaiveBayesLocalizer("strength", estimator=HIST, min_evidence=-np.inf, top_k=3)
+    res = loc.fit(_db()).localize({"x": -5, "y": -8})
+    pos = np.array([(0.0, 0.0), (10.0, 0.0), (0.0, 10.0)])
+    w = np.array([res.probability(s) for s in ("A", "B", "C")])
+    xy = np.asarray(res.position)
+    assert xy == pytest.approx(w @ pos / w.sum())
+    # the posterior-weighted RMS distance of the top-k centroids from the position
+    rms = np.sqrt((w * ((pos - xy) ** 2).sum(1)).sum() / w.sum())
+    assert res.spread == pytest.approx(rms) and res.spread > 0
+    for level, (a, b) in RADIUS_MODEL.items():
+        assert res.radius(level) == pytest.approx(a + b * rms)
+    assert res.radius(0.95) > res.radius(0.68)
+    # one candidate: no spread beyond the constant
+    one = loc.localize({"x": -5, "y": -8}, prior={"C": 1.0})
+    assert one.spread == pytest.approx(0.0) and one.radius() == pytest.approx(RADIUS_MODEL[0.68][0])
