@@ -29,15 +29,17 @@ from oil.floorplan.validation import (
     validate_and_repair,
 )
 
-FORMATS = ("auto", "thesis-xml", "geojson", "mall")
+FORMATS = ("auto", "thesis-xml", "geojson", "mall", "dxf")
 
 
 def detect_format(data: bytes | str) -> str:
-    """``thesis-xml``, ``geojson`` or ``mall`` from the document's content."""
+    """``thesis-xml``, ``geojson``, ``mall`` or ``dxf`` from the document's content."""
     text = data.decode("utf-8-sig", errors="replace") if isinstance(data, bytes) else data
     head = text.lstrip("\ufeff \t\r\n")
     if head.startswith("<"):
         return "thesis-xml"
+    if _is_ascii_dxf(head):
+        return "dxf"
     if head.startswith("{"):
         try:
             doc = json.loads(head)
@@ -87,10 +89,12 @@ def load_floorplan(
     ----------
     data : bytes
         The document.
-    format : {"auto", "thesis-xml", "geojson", "mall"}, default "auto"
+    format : {"auto", "thesis-xml", "geojson", "mall", "dxf"}, default "auto"
     units : str or float, default "m"
-        Units of the thesis XML ("ft" for the thesis corpus) or metres per unit. OIL GeoJSON is
-        always metres and mall GeoJSON is lon/lat, so both ignore it (reported if not metres).
+        Units of the thesis XML ("ft" for the thesis corpus) or DXF, or metres per unit;
+        ``"auto"``: metres, except DXF, whose ``$INSUNITS`` header then decides. OIL GeoJSON
+        is always metres and mall GeoJSON is lon/lat, so both ignore it (reported if not
+        metres).
     building_name : str, optional
         Names the resulting building (and picks one of a multi-building XML corpus).
     type_overrides : mapping of type code → category value, optional
@@ -112,9 +116,11 @@ def load_floorplan(
             code="unsupported-format",
             field="format",
         )
-    scale = metres_per_unit(units)
+    scale = 1.0 if units == "auto" else metres_per_unit(units)
     thesis_xml._check_overrides(type_overrides)
     fmt = detect_format(data) if format == "auto" else format
+    if fmt == "dxf":
+        return _load_dxf(data, units, building_name, type_overrides, floor_name, level)
     if fmt == "thesis-xml":
         return thesis_xml.load_thesis_xml(
             data,
@@ -141,6 +147,38 @@ def load_floorplan(
     if "format" not in b.metadata:
         b = replace(b, metadata={**b.metadata, "format": fmt})
     return ImportResult(b, _units_ignored(fmt, scale, units) + tuple(res.report))
+
+
+def _is_ascii_dxf(head: str) -> bool:
+    """An ASCII DXF opens with group code 0 and SECTION, after optional 999 comments."""
+    lines = [ln.strip() for ln in head[:4096].splitlines()]
+    while len(lines) >= 2 and lines[0] == "999":
+        lines = lines[2:]
+    return lines[:2] == ["0", "SECTION"]
+
+
+def _load_dxf(
+    data: bytes | str,
+    units: str | float,
+    building_name: str | None,
+    type_overrides: Mapping[str, str] | None,
+    floor_name: str | None,
+    level: int,
+) -> ImportResult:
+    """A DXF plan (:mod:`oil.floorplan.dxf`: one floor, or several by layer prefix)."""
+    from oil.floorplan.dxf import load_dxf
+
+    res = load_dxf(
+        data.encode() if isinstance(data, str) else data,
+        units=None if units == "auto" else units,
+        floor_name=floor_name or "F1",
+        level=level,
+        building_name=building_name,
+    )
+    b = apply_type_overrides(res.building, type_overrides) if type_overrides else res.building
+    if "format" not in b.metadata:
+        b = replace(b, metadata={**b.metadata, "format": "dxf"})
+    return ImportResult(b, tuple(res.report))
 
 
 def _units_ignored(fmt: str, scale: float, units: str | float) -> tuple[ValidationIssue, ...]:

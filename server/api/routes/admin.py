@@ -27,13 +27,17 @@ MEDIA_TYPES = {
     "text/xml": "thesis-xml",
     "application/geo+json": "geojson",
     "application/json": "geojson",
+    "application/dxf": "dxf",
+    "image/vnd.dxf": "dxf",
 }
 _BODY_DOC: dict[str, Any] = {
     "requestBody": {
         "required": True,
-        "description": "the floor plan file: thesis XML, OIL GeoJSON or a mall geojson_map.json",
+        "description": "the floor plan file: thesis XML, OIL GeoJSON, a mall "
+        "geojson_map.json or an ASCII DXF (layers: oil/floorplan/dxf.py)",
         "content": {
             "application/xml": {"schema": {"type": "string"}},
+            "application/dxf": {"schema": {"type": "string"}},
             "application/geo+json": {"schema": {"type": "object"}},
             "application/json": {"schema": {"type": "object"}},
         },
@@ -58,13 +62,13 @@ def _media_type(request: Request) -> str:
 
 
 def _units(value: str) -> str | float:
-    if value in ("m", "ft"):
+    if value in ("auto", "m", "ft", "mm", "cm", "in"):
         return value
     try:
         factor = float(value)
     except ValueError:
         raise InvalidInput(
-            f"units must be 'm', 'ft' or a positive factor to metres, not {value!r}",
+            f"units must be auto, m, ft, mm, cm, in or a positive factor to metres, not {value!r}",
             field="query.units",
         ) from None
     if not (factor > 0 and factor < float("inf")):
@@ -129,11 +133,16 @@ async def import_floorplan(
     pipeline: PipelineDep,
     _admin: AdminUser,
     format: Annotated[
-        Literal["auto", "thesis-xml", "geojson", "mall"], Query(description="file format")
+        Literal["auto", "thesis-xml", "geojson", "mall", "dxf"], Query(description="file format")
     ] = "auto",
     units: Annotated[
-        str, Query(max_length=32, description="'m', 'ft' or a factor to metres")
-    ] = "m",
+        str,
+        Query(
+            max_length=32,
+            description="'auto' (metres; DXF: its $INSUNITS header), 'm', 'ft', 'mm', 'cm', "
+            "'in' or a factor to metres",
+        ),
+    ] = "auto",
     override: Annotated[
         list[str], Query(description="type→category override, e.g. 'LAB SP=room'")
     ] = [],  # noqa: B006 - FastAPI copies defaults
@@ -179,8 +188,8 @@ def _format(format: str, media_type: str, data: bytes) -> str:
     sniffed among the JSON formats; a body that is not what its media type declares
     (XML sent as GeoJSON) is refused, not sniffed."""
     declared = MEDIA_TYPES[media_type]
-    if format == "auto" and declared == "thesis-xml":
-        return "thesis-xml"
+    if format == "auto" and declared in ("thesis-xml", "dxf"):
+        return declared
     if declared == "geojson" and format in ("auto", "geojson", "mall"):
         head = data.lstrip(b"\xef\xbb\xbf \t\r\n")[:1]
         if head != b"{":

@@ -59,7 +59,9 @@ def test_detects_each_format(office):
     assert detect_format(b"\xef\xbb\xbf  \n" + dump_thesis_xml(office)) == "thesis-xml"
     assert detect_format(dumps_geojson(office)) == "geojson"
     assert detect_format(_mall_doc()) == "mall"
-    for bad in (b"", b"hello", b"[]", b'{"type": "Feature"}'):
+    assert detect_format(b"  0\r\nSECTION\r\n  2\r\nHEADER\r\n") == "dxf"
+    assert detect_format(b"999\nmade by hand\n0\nSECTION\n") == "dxf"
+    for bad in (b"", b"hello", b"[]", b'{"type": "Feature"}', b"0\nEOF\n", b"999\n0\n"):
         with pytest.raises(FloorPlanError) as e:
             detect_format(bad)
         assert e.value.code in ("unsupported-format", "invalid-json")

@@ -6,7 +6,12 @@ import { el } from "./legend.js";
 
 const $ = (sel) => /** @type {any} */ (document.querySelector(sel));
 
-const TYPES = { xml: "application/xml", json: "application/geo+json", geojson: "application/geo+json" };
+const TYPES = {
+  xml: "application/xml",
+  json: "application/geo+json",
+  geojson: "application/geo+json",
+  dxf: "application/dxf",
+};
 
 export class ImportView {
   constructor(ctx) {

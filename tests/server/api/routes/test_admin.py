@@ -100,7 +100,7 @@ def test_type_override_changes_category(app_client, admin_token, auth, tiny_buil
         ({"override": "CONF=nonsense"}, "query.override.0"),
         ({"override": "CONF"}, "query.override.0"),
         ({"units": "furlongs"}, "query.units"),
-        ({"format": "dxf"}, "query.format"),
+        ({"format": "pdf"}, "query.format"),
     ],
 )
 def test_bad_query_parameters(app_client, admin_token, auth, tiny_building, params, field) -> None:
@@ -113,6 +113,43 @@ def test_unsupported_content_type_is_415(app_client, admin_token, auth, tiny_bui
     r = _post(app_client, admin_token, auth, dumps_geojson(tiny_building), content_type="text/csv")
     assert r.status_code == 415
     assert r.json()["field"] == "header.Content-Type"
+
+
+def _office_dxf(insunits: int, scale: float) -> bytes:
+    import io
+
+    from tests.oil.floorplan.test_dxf import office_doc
+
+    out = io.StringIO()
+    office_doc(insunits=insunits, scale=scale).write(out)
+    return out.getvalue().encode()
+
+
+def test_dxf_imports_with_its_header_units_dry_run_first(app_client, admin_token, auth) -> None:
+    body = _office_dxf(insunits=4, scale=1000.0)  # millimetres, said by $INSUNITS
+    headers = {**auth(admin_token), "Content-Type": "application/dxf"}
+    url = "/v1/admin/buildings/cad/floorplan"
+    dry = app_client.post(url, content=body, headers=headers, params={"dry_run": "true"})
+    assert dry.status_code == 200, dry.text
+    assert dry.json()["dry_run"] is True and dry.json()["spaces"] == 6
+    assert app_client.get("/v1/buildings/cad", headers=auth(admin_token)).status_code == 404
+    r = app_client.post(url, content=body, headers=headers)
+    assert r.status_code == 200, r.text
+    assert r.json()["format"] == "dxf" and r.json()["spaces"] == 6
+    spaces = app_client.get("/v1/buildings/cad/floors/F1/spaces", headers=auth(admin_token))
+    r1 = next(f for f in spaces.json()["features"] if f["properties"]["name"] == "R1")
+    xs = [p[0] for p in r1["geometry"]["coordinates"][0]]
+    assert (min(xs), max(xs)) == (0.0, 8.0)  # 0-8000 mm in metres
+
+
+def test_a_broken_dxf_is_422_not_500(app_client, admin_token, auth) -> None:
+    r = app_client.post(
+        "/v1/admin/buildings/cad/floorplan",
+        content=b"0\nSECTION\n2\nENTITIES\n0\nLWPOLYLINE\n10\nnot-a-number\n",
+        headers={**auth(admin_token), "Content-Type": "application/dxf"},
+    )
+    assert r.status_code == 422, r.text
+    assert r.json()["field"].startswith("body")
 
 
 def test_empty_body_is_422(app_client, admin_token, auth) -> None:
