@@ -67,6 +67,10 @@ class Load:
     answers: list[tuple[int, float, str | None]] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
     stored: int = 0
+    #: Set once the fault has begun: after the first binds, the senders wait for it, so
+    #: the rest of the load meets the fault however slow or fast the machine is.
+    fault_started: threading.Event = field(default_factory=threading.Event)
+    wait_after: int | None = None
 
     def run(self, threads: int = 4, give_up_s: float = 40.0) -> None:
         todo: queue.Queue[dict] = queue.Queue()
@@ -92,6 +96,8 @@ class Load:
             t.join()
 
     def _send(self, c: httpx.Client, b: dict, lock: threading.Lock) -> bool:
+        if self.wait_after is not None and self.stored >= self.wait_after:
+            self.fault_started.wait(20)
         t0 = time.monotonic()
         try:
             r = c.post("/v1/binds", json=b, headers=bearer(self.token))
@@ -113,13 +119,16 @@ def _bodies(n: int) -> list[dict]:
 
 
 def _with_fault(load: Load, start: Callable[[], None], stop: Callable[[], None]) -> None:
-    """Run ``load``; the fault begins after the first binds and lasts 1.5 s."""
+    """Run ``load``; the fault begins after the first binds and lasts 1.5 s (the senders
+    hold the rest of the load until it has begun)."""
+    load.wait_after = 3
     runner = threading.Thread(target=load.run)
     runner.start()
     deadline = time.monotonic() + 20
     while load.stored < 3 and time.monotonic() < deadline:
         time.sleep(0.01)
     start()
+    load.fault_started.set()
     time.sleep(1.5)
     stop()
     runner.join()

@@ -17,6 +17,7 @@ from oil.organic.voronoi import VoronoiFloor
 from server.models import BuildingRow, FloorRow, OrganicFloorStateRow, SpaceRow
 from server.organic.diagrams import DiagramMemo, update_floor
 from server.services import coverage as cov
+from server.services.coverage import read_cells
 from tests.conftest import bearer
 from tests.server.conftest import WrappedPipeline, bind_payload
 
@@ -190,7 +191,7 @@ def test_incremental_diagram_equals_full_recompute(engine, xy, ops):
         full = VoronoiFloor.from_bound(centroids, names, sorted(bound))
         with maker() as s:
             st_ = s.get(OrganicFloorStateRow, fid)
-            assert st_.voronoi == full.to_state()
+            assert read_cells(s, floor_id=fid) == full.to_state()
             assert st_.coverage_version == new.version
         assert held.to_state() == full.to_state()
         np.testing.assert_array_equal(held.dist2, full.dist2)
