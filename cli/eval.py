@@ -19,6 +19,7 @@ from cli.options import (
     png_option,
     progress_bar,
     seed_option,
+    uji_data_options,
     write_json,
 )
 
@@ -97,31 +98,10 @@ def _print_uji(doc: dict[str, Any]) -> None:
 
 
 @eval_.command("uji")
-@click.option(
-    "--train",
-    "train_path",
-    type=click.Path(path_type=Path),
-    default=None,
-    help="UJIIndoorLoc-format training CSV(.gz) "
-    "[default: $OIL_DATA_DIR/ujiindoorloc/trainingData.csv.gz].",
+@uji_data_options(
+    test_help="Any UJIIndoorLoc-format test file (e.g. the official validation split). "
+    "Without it, a held-out --split of the training file is used."
 )
-@click.option(
-    "--test",
-    "test_path",
-    type=click.Path(path_type=Path),
-    default=None,
-    help="Any UJIIndoorLoc-format test file (e.g. the official validation split). "
-    "Without it, a held-out --split of the training file is used.",
-)
-@click.option(
-    "--split",
-    "split_kind",
-    type=click.Choice(["user", "phone", "time"]),
-    default="user",
-    show_default=True,
-    help="Held-out split of --train (ignored with --test).",
-)
-@click.option("--test-fraction", type=click.FloatRange(0.05, 0.5), default=0.25, show_default=True)
 @seed_option(help="Seed of the user/phone split.")
 @click.option(
     "--method",
@@ -664,29 +644,9 @@ def organic_uji(
 
 
 @eval_.command("uji-service")
-@click.option(
-    "--train",
-    "train_path",
-    type=click.Path(path_type=Path),
-    default=None,
-    help="UJIIndoorLoc-format training CSV(.gz) "
-    "[default: $OIL_DATA_DIR/ujiindoorloc/trainingData.csv.gz].",
+@uji_data_options(
+    test_help="A UJIIndoorLoc-format test file; without it a held-out --split of --train."
 )
-@click.option(
-    "--test",
-    "test_path",
-    type=click.Path(path_type=Path),
-    default=None,
-    help="A UJIIndoorLoc-format test file; without it a held-out --split of --train.",
-)
-@click.option(
-    "--split",
-    "split_kind",
-    type=click.Choice(["user", "phone", "time"]),
-    default="user",
-    show_default=True,
-)
-@click.option("--test-fraction", type=click.FloatRange(0.05, 0.5), default=0.25, show_default=True)
 @seed_option(help="Seed of the split and of the --max-test subset.")
 @max_test_option(help="Localize only this many test scans (random; the same in process).")
 @click.option(

@@ -98,3 +98,42 @@ def progress_bar(description: str, total: int | None, **tqdm_options: Any) -> It
 
     with tqdm(total=total, desc=description, **tqdm_options) as bar:
         yield bar.update
+
+
+def uji_data_options(
+    *, test_help: str, split_help: str = "Held-out split of --train (ignored with --test)."
+) -> Callable[[F], F]:
+    """``--train``, ``--test``, ``--split`` and ``--test-fraction`` of the UJIIndoorLoc
+    evaluations (parameters ``train_path``, ``test_path``, ``split_kind``,
+    ``test_fraction``)."""
+    options = [
+        click.option(
+            "--train",
+            "train_path",
+            type=click.Path(path_type=Path),
+            default=None,
+            help="UJIIndoorLoc-format training CSV(.gz) "
+            "[default: $OIL_DATA_DIR/ujiindoorloc/trainingData.csv.gz].",
+        ),
+        click.option(
+            "--test", "test_path", type=click.Path(path_type=Path), default=None, help=test_help
+        ),
+        click.option(
+            "--split",
+            "split_kind",
+            type=click.Choice(["user", "phone", "time"]),
+            default="user",
+            show_default=True,
+            help=split_help,
+        ),
+        click.option(
+            "--test-fraction", type=click.FloatRange(0.05, 0.5), default=0.25, show_default=True
+        ),
+    ]
+
+    def apply(f: F) -> F:
+        for option in reversed(options):
+            f = option(f)
+        return f
+
+    return apply
