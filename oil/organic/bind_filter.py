@@ -94,8 +94,8 @@ class Binds:
     def subset(self, mask: np.ndarray) -> Binds:
         idx = np.flatnonzero(mask)
 
-        def pick(t: tuple[Any, ...]) -> tuple[Any, ...]:
-            return tuple(t[i] for i in idx) if t else ()
+        def pick(t: Sequence[Any]) -> tuple[Any, ...]:
+            return tuple(t[int(i)] for i in idx) if t else ()
 
         return Binds(pick(self.ids), self.vectors[idx], pick(self.users), pick(self.devices))
 
@@ -118,7 +118,7 @@ class Decision:
     """
 
     space: str
-    ids: tuple[Hashable, ...]
+    ids: Sequence[Hashable]
     accepted: np.ndarray
     labels: np.ndarray
     chosen: int | None
@@ -130,7 +130,7 @@ class Decision:
             i: ACCEPTED if a else REJECTED for i, a in zip(self.ids, self.accepted, strict=True)
         }
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "space": self.space,
             "statuses": {str(k): v for k, v in self.statuses().items()},
