@@ -28,12 +28,13 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from oil.fingerprint.database import FingerprintArrays, FingerprintDB
 from oil.localize.hierarchical import HierarchicalLocalizer
-from oil.localize.naive_bayes import Localization
+from oil.localize.naive_bayes import Features, Localization
 
 #: Added to dBm readings for the positive representation (UJIIndoorLoc's minimum is -104).
 POSITIVE_SHIFT = 105.0
@@ -205,14 +206,14 @@ class HybridLocalizer(HierarchicalLocalizer):
 
     def __init__(
         self,
-        features="hybrid",
+        features: Features = "hybrid",
         *,
         k: int = 10,
         vote_floors: int = 2,
         vote_min_mass: float = 0.05,
         floor_weight: float = 0.5,
         blend: float = 0.7,
-        **kwargs,
+        **kwargs: Any,
     ) -> None:
         super().__init__(features, **kwargs)
         self.k = k
@@ -256,7 +257,8 @@ class HybridLocalizer(HierarchicalLocalizer):
     def localize_indexed(
         self, cols: np.ndarray, rssi: np.ndarray, *, prior: np.ndarray | None = None
     ) -> Localization:
-        if getattr(self, "knn_", None) is None:
+        knn: ScanKNN | None = getattr(self, "knn_", None)
+        if knn is None:
             return super().localize_indexed(cols, rssi, prior=prior)
         cols = np.asarray(cols, dtype=np.int64)
         rssi = np.asarray(rssi, dtype=float)
@@ -271,9 +273,8 @@ class HybridLocalizer(HierarchicalLocalizer):
         # k-NN votes among the scans of the naive Bayes's most likely floors (bounded search)
         order = np.argsort(-nb_mass)[: self.vote_floors]
         searched = order[nb_mass[order] >= self.vote_min_mass * nb_mass[order[0]]]
-        q = rssi + self.knn_.shift  # positive(); encoded scans have no NaN
+        q = rssi + knn.shift  # positive(); encoded scans have no NaN
         np.maximum(q, 0.0, out=q)
-        knn = self.knn_
         if searched.size == 1:  # one floor worth searching: no vote needed
             f = j = int(searched[0])
             sim = knn.similarities(cols, q, searched)[0]
