@@ -38,14 +38,34 @@ of it (``rssi_offsets=(0.0,)``) it gives the same accuracy at a single offset's 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from oil.localize.calibration import MAX_PAIR_DIFFERENCE_DB, LinearCalibration
 
+if TYPE_CHECKING:
+    from oil.fingerprint.database import FingerprintArrays
+    from oil.localize.naive_bayes import Localization
+
 #: Centre (dBm) of the ridge prior's parametrisation (a typical reading).
 PRIOR_CENTRE_DBM = -75.0
+
+
+class FittedLocalizer(Protocol):
+    """What :class:`SelfCalibration` needs of a fitted localizer."""
+
+    @property
+    def ap_index_(self) -> Mapping[str, int]: ...
+
+    @property
+    def arrays_(self) -> FingerprintArrays: ...
+
+    def encode(self, scan: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def localize_indexed(
+        self, cols: np.ndarray, rssi: np.ndarray, *, prior: np.ndarray | None = None
+    ) -> Localization: ...
 
 
 class SelfCalibration:
@@ -83,7 +103,7 @@ class SelfCalibration:
 
     def __init__(
         self,
-        localizer,
+        localizer: FittedLocalizer,
         *,
         ap_ids: Sequence[str] | None = None,
         n_iter: int = 3,
@@ -162,7 +182,9 @@ class SelfCalibration:
         """The current estimate as a :class:`LinearCalibration` (reading -> reference)."""
         return LinearCalibration(self.coef_, self.intercept_, self.n_pairs_)
 
-    def _pairs(self, cols: np.ndarray, raw: np.ndarray, best: str | None):
+    def _pairs(
+        self, cols: np.ndarray, raw: np.ndarray, best: str | None
+    ) -> tuple[np.ndarray, np.ndarray] | None:
         """(reference mean, raw reading) pairs of a localized scan, after the exclusion."""
         row = self.space_row_.get(best) if best is not None else None
         if row is None or cols.size == 0:
@@ -194,14 +216,18 @@ class SelfCalibration:
             )
         return x
 
-    def _localize_row(self, r: np.ndarray, prior: np.ndarray | None = None):
+    def _localize_row(
+        self, r: np.ndarray, prior: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, Localization]:
         h = np.flatnonzero(~np.isnan(r) & (self.cols_ >= 0))
         cols, raw = self.cols_[h], r[h]
         res = self.localizer.localize_indexed(cols, self.coef_ * raw + self.intercept_, prior=prior)
         return cols, raw, res
 
     # -- sklearn-style API -------------------------------------------------------------------
-    def localize_and_update(self, scan: np.ndarray, *, prior: np.ndarray | None = None):
+    def localize_and_update(
+        self, scan: np.ndarray, *, prior: np.ndarray | None = None
+    ) -> Localization:
         """The on-device step, one localization per scan: localize the scan (one row over
         ``ap_ids``; ``prior`` over the localizer's spaces, optional) transformed with the
         estimate from the scans before it, then add its pairs to the estimate. Returns the
@@ -212,7 +238,9 @@ class SelfCalibration:
         cols, raw, res = self._localize_row(r, prior)
         return self._update(cols, raw, res)
 
-    def localize_scan(self, scan: Mapping[str, float], *, prior: np.ndarray | None = None):
+    def localize_scan(
+        self, scan: Mapping[str, float], *, prior: np.ndarray | None = None
+    ) -> Localization:
         """:meth:`localize_and_update` for a scan ``{ap_id: dBm}`` (the client's form; APs the
         localizer does not know are ignored)."""
         if not hasattr(self, "stats_"):
@@ -221,7 +249,7 @@ class SelfCalibration:
         res = self.localizer.localize_indexed(cols, self.coef_ * raw + self.intercept_, prior=prior)
         return self._update(cols, raw, res)
 
-    def _update(self, cols: np.ndarray, raw: np.ndarray, res):
+    def _update(self, cols: np.ndarray, raw: np.ndarray, res: Localization) -> Localization:
         self.n_scans_ += 1
         if res.best is not None and not res.unknown:
             self.n_localized_ += 1
@@ -285,7 +313,9 @@ class SelfCalibration:
         }
 
     @classmethod
-    def from_dict(cls, doc: Mapping[str, Any], localizer, **params) -> SelfCalibration:
+    def from_dict(
+        cls, doc: Mapping[str, Any], localizer: FittedLocalizer, **params: Any
+    ) -> SelfCalibration:
         """Resume a stream's estimate (``doc`` from :meth:`to_dict`) against ``localizer``."""
         self = cls(localizer, **params)
         self._setup()
