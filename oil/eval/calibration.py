@@ -187,10 +187,12 @@ def _scored_scans(
 def _fitted_localizer(train: UJIData, method: str, self_calibration: bool) -> Any:
     """``method``'s localizer fitted on the raw training scans (``oil``: with them as
     reference scans too); without the per-scan offset search unless ``self_calibration``."""
+    from oil.localize.hybrid import HybridLocalizer
+
     loc = make_localizer(method)
     if not self_calibration:
         loc.rssi_offsets = (0.0,)
-    if method == "oil":
+    if isinstance(loc, HybridLocalizer):  # method "oil"
         loc.fit(build_db(train), reference_scans(train))
     else:
         loc.fit(build_db(train))

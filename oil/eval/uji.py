@@ -15,12 +15,18 @@ import io
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from oil.fingerprint.database import FingerprintDB
 from oil.fingerprint.estimators import RSSIGrid
+
+if TYPE_CHECKING:
+    from oil.localize.hierarchical import HierarchicalLocalizer
+    from oil.localize.hybrid import ReferenceScans
+    from oil.localize.naive_bayes import Localization, NaiveBayesLocalizer
+    from oil.localize.self_calibration import FittedLocalizer
 
 NOT_DETECTED = 100
 META = (
@@ -103,7 +109,7 @@ def load_uji(path: str | Path) -> UJIData:
     if not path.exists():
         raise FileNotFoundError(f"no such file: {path}")
     opener = gzip.open if path.suffix == ".gz" else open
-    with opener(path, "rt") as fh:  # type: ignore[operator]
+    with opener(path, "rt") as fh:
         text = fh.read()
     header, _, body = text.partition("\n")
     cols = [c.strip().strip('"') for c in header.split(",")]
@@ -236,7 +242,7 @@ def make_localizer(
     m_weight: float | None = None,
     rssi_offsets: tuple[float, ...] | None = None,
     grid: RSSIGrid | None = None,
-):
+) -> NaiveBayesLocalizer | HierarchicalLocalizer:
     """The localizer behind ``--method``; unset options take the method's own defaults.
 
     ``oil``: :class:`~oil.localize.hybrid.HybridLocalizer` (hierarchical naive Bayes, position
@@ -264,7 +270,9 @@ def make_localizer(
             grid=grid,
         )
         cls = HybridLocalizer if method == "oil" else HierarchicalLocalizer
-        extra = {} if rssi_offsets is None else {"rssi_offsets": tuple(rssi_offsets)}
+        extra: dict[str, Any] = (
+            {} if rssi_offsets is None else {"rssi_offsets": tuple(rssi_offsets)}
+        )
         return cls(
             features or "hybrid",  # type: ignore[arg-type]
             alpha=0.3 if alpha is None else alpha,
@@ -325,7 +333,8 @@ def knn_predict(
     """
     if metric not in ("cosine", "euclidean"):
         raise ValueError(f"unknown metric {metric!r}")
-    rep = {"positive": positive_rep, "powed": powed}[representation]
+    reps: dict[str, Callable[[np.ndarray], np.ndarray]] = {"positive": positive_rep, "powed": powed}
+    rep = reps[representation]
     train = train.subset(np.flatnonzero((~np.isnan(train.rssi)).any(axis=1)))
     xtr = rep(train.rssi).astype(np.float32)
     col = {a: j for j, a in enumerate(test.ap_ids)}
@@ -364,7 +373,7 @@ def knn_predict(
     return out_b, out_f, out_xy
 
 
-def reference_scans(data: UJIData):
+def reference_scans(data: UJIData) -> ReferenceScans:
     """The training scans as :class:`~oil.localize.hybrid.ReferenceScans` (space = key)."""
     from oil.localize.hybrid import ReferenceScans
 
@@ -384,7 +393,7 @@ class _Predictions:
         self.spread = np.full(n, np.nan)
         self.seconds = np.zeros(n)
 
-    def record(self, i: int, res, seconds: float) -> None:
+    def record(self, i: int | np.integer[Any], res: Localization, seconds: float) -> None:
         self.seconds[i] = seconds
         self.unknown[i] = res.unknown
         self.evidence[i] = res.evidence
@@ -411,11 +420,11 @@ class _Predictions:
 
 
 def run_localizer(
-    localizer,
+    localizer: FittedLocalizer,
     test: UJIData,
     *,
-    progress=None,
-    self_calibration: dict | None = None,
+    progress: Callable[[int], object] | None = None,
+    self_calibration: dict[str, Any] | None = None,
     stream_window: float | None = None,
     stream_stay: float = 0.5,
 ) -> dict[str, np.ndarray]:
@@ -452,13 +461,13 @@ def run_localizer(
 
 
 def _run_stream(
-    localizer,
+    localizer: FittedLocalizer,
     test: UJIData,
-    params: dict | None,
+    params: dict[str, Any] | None,
     window: float | None,
     stay: float,
-    progress,
-) -> dict:
+    progress: Callable[[int], object] | None,
+) -> dict[str, Any]:
     import time
 
     from oil.localize.self_calibration import SelfCalibration
@@ -473,7 +482,8 @@ def _run_stream(
     ap_col = np.array([localizer.ap_index_.get(a, -1) for a in test.ap_ids])
 
     out = _Predictions(len(test))
-    estimates = {}
+    estimates: dict[str, dict[str, float]] = {}
+    step: Callable[..., Localization]
     for ph in np.unique(test.phone):
         rows = np.flatnonzero(test.phone == ph)
         rows = rows[np.argsort(test.timestamp[rows], kind="stable")]
@@ -483,7 +493,7 @@ def _run_stream(
         else:  # the floor stream alone
             sc = None
 
-            def step(r, prior=None):
+            def step(r: np.ndarray, prior: np.ndarray | None = None) -> Localization:
                 h = np.flatnonzero(~np.isnan(r) & (ap_col >= 0))
                 return localizer.localize_indexed(ap_col[h], r[h], prior=prior)
 
@@ -531,7 +541,7 @@ def with_rssi(data: UJIData, rssi: np.ndarray) -> UJIData:
     )
 
 
-def calibrate_devices(train: UJIData, test: UJIData) -> tuple[UJIData, UJIData, dict]:
+def calibrate_devices(train: UJIData, test: UJIData) -> tuple[UJIData, UJIData, dict[str, Any]]:
     """Per-phone-model offsets (``DeviceCalibration``) learned on ``train``'s co-located binds,
     applied to both files; phones unseen in ``train`` are left as they are."""
     from oil.localize.calibration import DeviceCalibration
@@ -554,12 +564,12 @@ def evaluate(
     *,
     method: str = "oil",
     calibrate: bool | None = None,
-    self_calibrate: bool | dict = False,
+    self_calibrate: bool | dict[str, Any] = False,
     stream_window: float | None = None,
     stream_stay: float = 0.5,
-    progress=None,
-    **options,
-) -> dict:
+    progress: Callable[[int], object] | None = None,
+    **options: Any,
+) -> dict[str, Any]:
     """Train on ``train`` (one bind per group), localize ``test``; the metrics dict.
 
     ``calibrate`` (default: on for ``oil`` and ``hierarchical``, off otherwise) puts every
@@ -573,6 +583,7 @@ def evaluate(
     import time
 
     calibration = None
+    pred: dict[str, Any]
     if calibrate if calibrate is not None else method in ("oil", "hierarchical"):
         train, test, calibration = calibrate_devices(train, test)
     covered = np.isin(test.space_keys(), train.space_keys()) if test.has_spaces else None
@@ -587,12 +598,14 @@ def evaluate(
                 train, test, metric="euclidean", representation="powed", floor_positions=False
             )
         ms = (time.perf_counter() - t0) / max(len(test), 1) * 1e3
-        out = metrics(test, b, f, xy)
+        out = cast(dict[str, Any], metrics(test, b, f, xy))
         out.update({"n_train": len(train), "localize_ms_median": ms, "n_unknown": 0})
         pred = {"building": b, "floor": f, "xy": xy}
     else:
+        from oil.localize.hybrid import HybridLocalizer
+
         loc = make_localizer(method, **options)
-        if method == "oil":
+        if isinstance(loc, HybridLocalizer):  # method "oil"
             loc.fit(build_db(train), reference_scans(train))
         else:
             loc.fit(build_db(train))
@@ -607,7 +620,10 @@ def evaluate(
             stream_window=stream_window,
             stream_stay=stream_stay,
         )
-        out = metrics(test, pred["building"], pred["floor"], pred["xy"], pred["space"])
+        out = cast(
+            dict[str, Any],
+            metrics(test, pred["building"], pred["floor"], pred["xy"], pred["space"]),
+        )
         if stream_window is not None:
             out["stream"] = {"window_s": stream_window, "stay": stream_stay}
         if sc is not None:
@@ -676,7 +692,7 @@ def _subset_metrics(
 
 
 def calibrate_unknown(
-    localizer,
+    localizer: NaiveBayesLocalizer | HierarchicalLocalizer,
     train: UJIData,
     test: UJIData,
     *,

@@ -60,7 +60,7 @@ class ReferenceScans:
     rssi: np.ndarray
     ap_ids: Sequence[str]
     positions: np.ndarray
-    space_ids: Sequence[str]
+    space_ids: Sequence[str] | np.ndarray
 
 
 class ScanKNN:
