@@ -20,6 +20,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Literal, overload
 
 import numpy as np
 
@@ -236,13 +237,13 @@ def run_filter_stream(
     n_checkpoints: int = 20,
     reexamine: str = "changed",
     final_reclassify: bool = False,
-    progress: Callable[[Iterable], Iterable] | None = None,
-) -> dict:
+    progress: Callable[[Iterable[Any]], Iterable[Any]] | None = None,
+) -> dict[str, Any]:
     """Replay the stream through a :class:`BindStore`; returns final statuses and the
     precision/recall curve over rounds. ``bind_filter=None`` accepts everything."""
     names = data.space_names
     accepted = np.ones(data.n_binds, dtype=bool)
-    curve: list[dict] = []
+    curve: list[dict[str, Any]] = []
     if bind_filter is None:
         return {"accepted": accepted, "curve": curve}
     if neighbours is None:
@@ -250,7 +251,7 @@ def run_filter_stream(
     groups = {s: int(data.space_group[i]) for i, s in enumerate(names)}
     store = BindStore(bind_filter, neighbours, data.vectors.shape[1], groups, reexamine)
     checkpoints = set(np.linspace(1, data.n_binds, n_checkpoints).astype(int).tolist())
-    it = enumerate(stream.order, start=1)
+    it: Iterable[tuple[int, Any]] = enumerate(stream.order, start=1)
     it = progress(it) if progress else it
     for rnd, i in it:
         store.add(
@@ -275,6 +276,29 @@ def run_filter_stream(
 # ---------------------------------------------------------------------------------------
 # Fig. 3-8: localization accuracy from the accepted binds
 # ---------------------------------------------------------------------------------------
+@overload
+def localization_accuracy(
+    data: OrganicBinds,
+    claimed: np.ndarray,
+    keep: np.ndarray,
+    test_idx: np.ndarray,
+    localizer: str = ...,
+    details: Literal[False] = ...,
+) -> float: ...
+
+
+@overload
+def localization_accuracy(
+    data: OrganicBinds,
+    claimed: np.ndarray,
+    keep: np.ndarray,
+    test_idx: np.ndarray,
+    localizer: str = ...,
+    *,
+    details: Literal[True],
+) -> dict[str, float]: ...
+
+
 def localization_accuracy(
     data: OrganicBinds,
     claimed: np.ndarray,
@@ -282,7 +306,7 @@ def localization_accuracy(
     test_idx: np.ndarray,
     localizer: str = "thesis",
     details: bool = False,
-) -> float | dict:
+) -> float | dict[str, float]:
     """Space hit rate of held-out scans ``test_idx`` when fingerprints are built from the
     train scans of the binds in ``keep``, each under its *claimed* space.
 
@@ -367,7 +391,7 @@ def accuracy_sweep(
     localizer: str = "thesis",
     progress: Callable[[int], object] | None = None,
     relabel: bool = False,
-) -> list[dict]:
+) -> list[dict[str, Any]]:
     """Fig. 3-8: accuracy against p_e for no filter, the clustering/contrast filter and an
     oracle (exactly the erroneous binds removed); with ``relabel`` also the filter with
     rejected binds moved to their best-matching space (:func:`relabel_rejected`)."""
@@ -380,7 +404,7 @@ def accuracy_sweep(
         )
         res = run_filter_stream(data, st, bind_filter)
         p, r = precision_recall(~res["accepted"], st.erroneous)
-        row: dict = {"p_error": float(pe), "precision": p, "recall": r}
+        row: dict[str, Any] = {"p_error": float(pe), "precision": p, "recall": r}
         for name, keep in (
             ("no_filter", np.ones(data.n_binds, dtype=bool)),
             ("filter", res["accepted"]),
@@ -420,7 +444,7 @@ def filter_comparison(
     seed: int = 0,
     n_checkpoints: int = 20,
     progress: Callable[[int], object] | None = None,
-) -> dict[str, dict]:
+) -> dict[str, dict[str, Any]]:
     """Fig. 3-7: precision/recall over rounds and at the end, for each named filter, on the
     same stream."""
     st = make_stream(data, p_error, error_model, np.random.default_rng(seed))
@@ -444,7 +468,7 @@ def filter_comparison(
     return out
 
 
-def _clean(x):
+def _clean(x: Any) -> Any:
     """JSON-safe: NaN → None, numpy scalars → Python."""
     if isinstance(x, dict):
         return {str(k): _clean(v) for k, v in x.items()}
@@ -457,7 +481,7 @@ def _clean(x):
     return x
 
 
-def plot_results(result: dict, out_dir: str | Path) -> list[Path]:
+def plot_results(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
     """PNG plots of Figs. 3-6, 3-7 and 3-8 from a result dict (Agg backend)."""
     import matplotlib
 
