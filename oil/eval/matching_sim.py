@@ -18,11 +18,13 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -31,6 +33,13 @@ from oil.matching.states import StateGraph, build_state_graph
 from oil.matching.tracker import OnlineTracker
 from oil.motion.segmentation import UnitMotion
 from oil.routes.network import RouteNetwork
+
+if TYPE_CHECKING:
+    from oil.matching.model import Observation
+    from oil.motion.labeller import MotionLabeller
+
+#: Single-source shortest paths from a node: (distances, predecessors), as scipy's dijkstra.
+DistFn = Callable[[int], tuple[np.ndarray, np.ndarray]]
 
 __all__ = [
     "SimConfig",
@@ -73,7 +82,7 @@ class SimWalk:
     salient: dict[str, list[float]] = field(default_factory=dict)  # kind -> times
     start_floor: str = ""
     vertical: bool = False
-    segments: list[tuple[str, float, dict]] = field(default_factory=list)  # true motions
+    segments: list[tuple[str, float, dict[str, Any]]] = field(default_factory=list)  # true motions
 
 
 class _Builder:
@@ -84,13 +93,13 @@ class _Builder:
         self.t = 0.0
         self.keys: list[tuple[float, float, float, float]] = []
         self.motions: list[tuple[str, float, float, float | None]] = []
-        self.params: list[dict] = []
+        self.params: list[dict[str, Any]] = []
         self.salient: dict[str, list[float]] = {"turn": [], "vertical": [], "door": []}
 
-    def key(self, xy, level) -> None:
+    def key(self, xy: Sequence[float] | np.ndarray, level: float) -> None:
         self.keys.append((self.t, float(xy[0]), float(xy[1]), float(level)))
 
-    def motion(self, label: str, dur: float, yaw: float | None = None, **params) -> None:
+    def motion(self, label: str, dur: float, yaw: float | None = None, **params: Any) -> None:
         self.motions.append((label, self.t, self.t + dur, yaw))
         if yaw is not None:
             params.setdefault("angle", abs(float(yaw)))
@@ -98,7 +107,7 @@ class _Builder:
         self.t += dur
 
 
-def _heading(a, b) -> float:
+def _heading(a: np.ndarray, b: np.ndarray) -> float:
     d = np.asarray(b) - np.asarray(a)
     return float(np.arctan2(d[1], d[0]))
 
@@ -122,7 +131,9 @@ def _graph(net: RouteNetwork, cfg: SimConfig, lift_m: float | None = None) -> cs
     return csr_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), (n, n))
 
 
-def _walk_path(net, rng, cfg, vertical: bool, dist_fn) -> list[int]:
+def _walk_path(
+    net: RouteNetwork, rng: np.random.Generator, cfg: SimConfig, vertical: bool, dist_fn: DistFn
+) -> list[int]:
     """Node path: a start node, then shortest paths to random destinations."""
     cand = np.flatnonzero((net.kind == "interior") & (net.category != "vertical"))
     cur = int(rng.choice(cand))
@@ -159,7 +170,7 @@ def _edge_index(net: RouteNetwork) -> dict[tuple[int, int], int]:
     return out
 
 
-def _vertical(b: _Builder, net, j, u, v) -> None:
+def _vertical(b: _Builder, net: RouteNetwork, j: int, u: int, v: int) -> None:
     rng = b.rng
     floors = abs(int(net.level[v]) - int(net.level[u]))
     up = net.level[v] > net.level[u]
@@ -182,7 +193,7 @@ def _vertical(b: _Builder, net, j, u, v) -> None:
         b.key(net.xy[v], net.level[v])
 
 
-def _node_events(b: _Builder, net, v, walk_end) -> bool:
+def _node_events(b: _Builder, net: RouteNetwork, v: int, walk_end: Callable[[], None]) -> bool:
     """Door openings and stops at node v; True if the walk run must end here."""
     cfg, rng = b.cfg, b.rng
     stop = False
@@ -208,15 +219,16 @@ def simulate_walk(
     *,
     vertical: bool,
     cfg: SimConfig | None = None,
-    dist_fn=None,
+    dist_fn: DistFn | None = None,
 ) -> SimWalk:
     """One simulated walk (see the module docstring)."""
     cfg = cfg or SimConfig()
     if dist_fn is None:
         g = _graph(net, cfg)
 
-        def dist_fn(src):
-            return dijkstra(g, indices=src, return_predecessors=True)
+        def dist_fn(src: int) -> tuple[np.ndarray, np.ndarray]:
+            # scipy-stubs lacks the scalar-``indices`` overload (1-D results)
+            return dijkstra(g, indices=src, return_predecessors=True)  # type: ignore[call-overload]
 
     path = _walk_path(net, rng, cfg, vertical, dist_fn)
     eidx = _edge_index(net)
@@ -228,7 +240,7 @@ def simulate_walk(
     run = [0.0]  # walk length pending
     heading: list[float | None] = [None]
 
-    def walk_end():
+    def walk_end() -> None:
         if run[0] > 0.05:
             v = speed * (1 + cfg.speed_jitter * float(rng.standard_normal()))
             b.motion("Walking,Straight,Flat", run[0] / max(v, 0.3))
@@ -258,7 +270,7 @@ def simulate_walk(
         run[0] += float(net.length[j])
 
         # keyframe at the node reached once the pending walk is emitted
-        def end_here(v=v):
+        def end_here(v: int = v) -> None:
             walk_end()
             b.key(net.xy[v], net.level[v])
 
@@ -275,7 +287,7 @@ def simulate_walk(
     return _finish(b, net, path, cfg)
 
 
-def _finish(b: _Builder, net, path, cfg: SimConfig) -> SimWalk:
+def _finish(b: _Builder, net: RouteNetwork, path: list[int], cfg: SimConfig) -> SimWalk:
     """Resolve keyframe times (nodes passed mid-walk: by distance) and jitter motions."""
     keys = np.array(b.keys, float)
     t = keys[:, 0].copy()
@@ -326,13 +338,16 @@ def simulate_walks(
     cfg = cfg or SimConfig()
     rng = np.random.default_rng(seed)
     graphs = {False: _graph(net, cfg), True: _graph(net, cfg, lift_m=2.0)}
-    caches: dict[bool, dict[int, tuple]] = {False: {}, True: {}}
+    caches: dict[bool, dict[int, tuple[np.ndarray, np.ndarray]]] = {False: {}, True: {}}
 
-    def dist_for(lift_user: bool):
-        def dist_fn(src):
+    def dist_for(lift_user: bool) -> DistFn:
+        def dist_fn(src: int) -> tuple[np.ndarray, np.ndarray]:
             cache = caches[lift_user]
             if src not in cache:
-                cache[src] = dijkstra(graphs[lift_user], indices=src, return_predecessors=True)
+                # scipy-stubs lacks the scalar-``indices`` overload (1-D results)
+                cache[src] = dijkstra(  # type: ignore[call-overload]
+                    graphs[lift_user], indices=src, return_predecessors=True
+                )
             return cache[src]
 
         return dist_fn
@@ -352,7 +367,7 @@ def simulate_walks(
 
 def train_labeller(
     n: int = 8, seed: int = 100, duration_s: float = 180.0, max_iterations: int = 80
-):
+) -> MotionLabeller:
     """A CRF motion labeller trained on the IMU simulator's own random scenarios."""
     from oil.motion.features import FeatureConfig, extract, labels_at
     from oil.motion.labeller import MotionLabeller
@@ -367,7 +382,7 @@ def train_labeller(
     return MotionLabeller(max_iterations=max_iterations).fit([r.log for r in recs], labels, tables)
 
 
-def end_to_end_motions(walk: SimWalk, labeller, seed: int = 0) -> list[UnitMotion]:
+def end_to_end_motions(walk: SimWalk, labeller: MotionLabeller, seed: int = 0) -> list[UnitMotion]:
     """The walk's true motions through the IMU simulator, the labeller and segmentation."""
     from oil.motion.segmentation import segment
     from oil.sim.imu import Segment, simulate
@@ -381,7 +396,13 @@ def end_to_end_motions(walk: SimWalk, labeller, seed: int = 0) -> list[UnitMotio
 # ---- running and scoring -----------------------------------------------------------------
 
 
-def _error_curve(tracker_states, graph, walk: SimWalk, obs, upto: float) -> float:
+def _error_curve(
+    tracker_states: np.ndarray,
+    graph: StateGraph,
+    walk: SimWalk,
+    obs: Sequence[Observation],
+    upto: float,
+) -> float:
     from oil.matching.tracker import _positions
 
     sel = walk.truth_t <= upto
@@ -449,7 +470,9 @@ def _time_to(median: np.ndarray, grid: np.ndarray, thr: float = 5.0) -> float | 
     return float(grid[k])
 
 
-def _salient_effect(walks, results, grid) -> dict[str, dict[str, float]]:
+def _salient_effect(
+    walks: Sequence[SimWalk], results: Sequence[dict[str, Any]], grid: np.ndarray
+) -> dict[str, dict[str, float]]:
     """Median error against the number of salient motions experienced (Fig. 8-7)."""
     out: dict[str, dict[str, float]] = {}
     for kind in ("turn", "vertical", "door"):
@@ -463,7 +486,9 @@ def _salient_effect(walks, results, grid) -> dict[str, dict[str, float]]:
     return out
 
 
-def summarise(walks, results, grid) -> dict[str, Any]:
+def summarise(
+    walks: Sequence[SimWalk], results: Sequence[dict[str, Any]], grid: np.ndarray
+) -> dict[str, Any]:
     curves = np.array([error_at(r, grid) for r in results])
     with np.errstate(invalid="ignore"):  # inf (no estimate yet) is a valid worst error
         med = np.median(curves, axis=0)
@@ -480,7 +505,7 @@ def summarise(walks, results, grid) -> dict[str, Any]:
     }
 
 
-def _finite(a) -> list[float | None]:
+def _finite(a: npt.ArrayLike) -> list[float | None]:
     return [float(v) if np.isfinite(v) else None for v in np.asarray(a, float)]
 
 
@@ -493,8 +518,8 @@ def evaluate(
     sim: SimConfig | None = None,
     graph: StateGraph | None = None,
     png_dir: str | Path | None = None,
-    progress=None,
-    labeller=None,
+    progress: Callable[[str], object] | None = None,
+    labeller: MotionLabeller | None = None,
 ) -> dict[str, Any]:
     """The 5(a) protocol: unknown start and known floor; errors, salient effects, timing.
     With a fitted ``labeller``, also end to end: each walk's true motions through the IMU
@@ -557,7 +582,13 @@ def evaluate(
     return out
 
 
-def _figures(d: Path, out, su, sf, res_u) -> None:
+def _figures(
+    d: Path,
+    out: dict[str, Any],
+    su: dict[str, Any],
+    sf: dict[str, Any],
+    res_u: Sequence[dict[str, Any]],
+) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
