@@ -67,7 +67,24 @@ REJECTED = "rejected"
 class Binds:
     """Binds as rows of one signal matrix (columns = a shared AP index).
 
-    ``users`` and ``devices`` are optional (empty tuple) or one entry per bind.
+    Parameters
+    ----------
+    ids : sequence of hashable
+        One id per bind (row).
+    vectors : array_like, shape (n_binds, n_aps)
+        The binds' signal vectors in dBm (NaN = AP not heard).
+    users, devices : tuple, default=()
+        Empty, or one entry per bind.
+    stats : (ndarray, ndarray) or None, default=None
+        ``signal_stats(vectors)``, if already known.
+
+    Examples
+    --------
+    >>> b = Binds(("a", "b", "c"), [[-50, -80], [-52, -78], [-85, -45]])
+    >>> len(b), b.vectors.shape
+    (3, (3, 2))
+    >>> b.subset(np.array([True, False, True])).ids
+    ('a', 'c')
     """
 
     ids: Sequence[Hashable]
@@ -115,6 +132,14 @@ class Decision:
     ``labels`` is the cluster of each bind (thesis) or 0/1 accepted/rejected (contrast);
     ``chosen`` the accepted cluster; ``scores`` the Eq. 3.4 sum per cluster (thesis) or the
     contrast score per bind; ``reason`` names the branch of Algorithm 2 taken.
+
+    Examples
+    --------
+    >>> d = Decision("kitchen", ("a", "b"), np.array([True, False]), np.array([0, 1]), 0, "eq3.4")
+    >>> d.statuses()
+    {'a': 'accepted', 'b': 'rejected'}
+    >>> d.to_dict()["clusters"]
+    {'a': 0, 'b': 1}
     """
 
     space: str
@@ -170,6 +195,21 @@ class BindFilter:
         simulator at 40 binds a room: 0.956 / 0.978 -> 0.948 / 0.985, and 0.934 / 0.985 at
         0.05); below 1 / support_fraction binds (40) k is 1, the nearest match. 0: always
         the nearest.
+    neighbour_support : float or None, default=None
+        Quantile ``q`` of the per-neighbour support ratio (module docstring); None: off.
+    neighbour_min_binds : int, default=10
+        The ratio applies only where the space and the neighbour hold this many binds.
+
+    Examples
+    --------
+    Two binds of the kitchen agree with its neighbour's accepted bind, the third does not
+    (Algorithm 2: two clusters, Eq. 3.4 picks the one closest to the neighbour):
+
+    >>> binds = Binds(("a", "b", "c"), [[-50, -80], [-52, -78], [-85, -45]])
+    >>> neighbours = {"hall": Binds(("n",), [[-51, -79]])}
+    >>> d = BindFilter().examine("kitchen", binds, neighbours)
+    >>> d.reason, d.statuses()
+    ('eq3.4', {'a': 'accepted', 'b': 'accepted', 'c': 'rejected'})
     """
 
     def __init__(
