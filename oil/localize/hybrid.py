@@ -43,6 +43,18 @@ POSITIVE_SHIFT = 105.0
 def positive(rssi: np.ndarray, shift: float = POSITIVE_SHIFT) -> np.ndarray:
     """Positive RSSI representation: ``max(rssi + shift, 0)``, NaN (undetected) -> 0.
 
+    Parameters
+    ----------
+    rssi : ndarray
+        Readings in dBm, NaN = not detected.
+    shift : float, default=POSITIVE_SHIFT
+        Added to every reading.
+
+    Returns
+    -------
+    ndarray
+        Non-negative values, the shape of ``rssi``.
+
     Examples
     --------
     >>> positive(np.array([-40.0, np.nan, -100.0]), shift=105.0).tolist()
@@ -54,8 +66,25 @@ def positive(rssi: np.ndarray, shift: float = POSITIVE_SHIFT) -> np.ndarray:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class ReferenceScans:
-    """Individual reference scans with positions: ``rssi`` (n, n_aps) dBm, NaN = undetected,
-    over ``ap_ids``; ``positions`` (n, 2); ``space_ids`` (n,) the space of each scan."""
+    """Individual reference scans with positions (the k-NN half of :class:`HybridLocalizer`).
+
+    Parameters
+    ----------
+    rssi : ndarray, shape (n, n_aps)
+        Readings in dBm, NaN = undetected, over ``ap_ids``.
+    ap_ids : sequence of str
+        The APs of the columns of ``rssi``.
+    positions : ndarray, shape (n, 2)
+        Where each scan was taken.
+    space_ids : sequence of str or ndarray, shape (n,)
+        The space of each scan.
+
+    Examples
+    --------
+    >>> s = ReferenceScans(np.full((2, 1), -60.0), ("aa",), np.zeros((2, 2)), ("k", "o"))
+    >>> s.rssi.shape, list(s.space_ids)
+    ((2, 1), ['k', 'o'])
+    """
 
     rssi: np.ndarray
     ap_ids: Sequence[str]
@@ -74,6 +103,18 @@ class ScanKNN:
     ----------
     shift : float, default=POSITIVE_SHIFT
         Offset of the positive representation.
+
+    Examples
+    --------
+    Three scans of one floor (group 0); a query close to the first and the third:
+
+    >>> x = np.array([[-50.0, -80.0], [-85.0, -45.0], [-52.0, -79.0]])
+    >>> knn = ScanKNN().fit(x, [[0, 0], [10, 0], [1, 0]], [0, 0, 0])
+    >>> sim = knn.similarity(np.array([0, 1]), positive(np.array([-51.0, -79.0])), 0)
+    >>> np.round(sim, 1).tolist()
+    [59.9, 41.7, 59.9]
+    >>> tuple(round(c, 1) for c in knn.position(sim, 0, k=2))
+    (0.5, 0.0)
     """
 
     def __init__(self, *, shift: float = POSITIVE_SHIFT) -> None:
@@ -184,8 +225,10 @@ class HybridLocalizer(HierarchicalLocalizer):
     """OIL's default where reference scans are kept: naive Bayes fused with a scan k-NN for
     the floor; spaces by naive Bayes on that floor; position blended (see the module doc).
 
-    Parameters are :class:`HierarchicalLocalizer`'s, plus
-
+    Parameters
+    ----------
+    features, **kwargs
+        As for :class:`HierarchicalLocalizer`.
     k : int, default=10
         Most similar reference scans (over the searched floors): they vote for the floor, and
         those on the chosen floor give the k-NN position (if none is, the chosen floor's own
@@ -202,6 +245,24 @@ class HybridLocalizer(HierarchicalLocalizer):
 
     ``fit(fingerprints, scans)``; without ``scans`` it is the hierarchical localizer exactly
     (e.g. on a client that has only the fingerprints).
+
+    Examples
+    --------
+    >>> from oil.fingerprint import FingerprintDB
+    >>> db = FingerprintDB()
+    >>> db.add_scans("kitchen", [{"aa": -50, "bb": -80}] * 5)
+    >>> db.add_scans("office", [{"aa": -85, "bb": -45}] * 5)
+    >>> for space, x in (("kitchen", 0.0), ("office", 10.0)):
+    ...     db.set_space_info(space, position=(x, 0.0), building="B", floor="1")
+    >>> scans = ReferenceScans(
+    ...     np.array([[-50.0, -80.0], [-85.0, -45.0]]),
+    ...     ("aa", "bb"),
+    ...     np.array([[0.5, 0.0], [9.5, 0.0]]),
+    ...     ("kitchen", "office"),
+    ... )
+    >>> r = HybridLocalizer().fit(db, scans).localize({"aa": -84, "bb": -46})
+    >>> r.best, r.floor, r.position[0] > 5.0
+    ('office', '1', True)
     """
 
     def __init__(
