@@ -53,7 +53,23 @@ PRIOR_CENTRE_DBM = -75.0
 
 
 class FittedLocalizer(Protocol):
-    """What :class:`SelfCalibration` needs of a fitted localizer."""
+    """What :class:`SelfCalibration` needs of a fitted localizer.
+
+    :class:`~oil.localize.naive_bayes.NaiveBayesLocalizer`,
+    :class:`~oil.localize.hierarchical.HierarchicalLocalizer` and
+    :class:`~oil.localize.hybrid.HybridLocalizer` have it once fitted: the AP column
+    index, the fingerprint arrays, scan encoding and localization by column.
+
+    Examples
+    --------
+    >>> from oil.fingerprint import FingerprintDB
+    >>> from oil.localize.naive_bayes import NaiveBayesLocalizer
+    >>> db = FingerprintDB()
+    >>> db.add_scans("kitchen", [{"aa": -50, "bb": -80}] * 5)
+    >>> loc: FittedLocalizer = NaiveBayesLocalizer().fit(db)
+    >>> dict(loc.ap_index_), loc.arrays_.space_ids
+    ({'aa': 0, 'bb': 1}, ('kitchen',))
+    """
 
     @property
     def ap_index_(self) -> Mapping[str, int]: ...
@@ -99,6 +115,24 @@ class SelfCalibration:
         bounds: readings are censored at the detection threshold, which flattens them).
     slope_bounds : (float, float), default=(0.7, 1.3)
         beta is clipped to this range.
+
+    Examples
+    --------
+    A phone that reads 6 dB low, calibrated on its own unlabelled scans (the toy localizer
+    accepts every scan; a weak ridge prior, ``prior_pairs=1``):
+
+    >>> from oil.fingerprint import FingerprintDB
+    >>> from oil.localize.naive_bayes import NaiveBayesLocalizer
+    >>> db = FingerprintDB()
+    >>> db.add_scans("kitchen", [{"aa": -50 + d, "bb": -80 - d} for d in (-2, -1, 0, 1, 2)])
+    >>> db.add_scans("office", [{"aa": -85 + d, "bb": -45 - d} for d in (-2, -1, 0, 1, 2)])
+    >>> loc = NaiveBayesLocalizer(min_evidence=-np.inf).fit(db)
+    >>> sc = SelfCalibration(loc, ap_ids=("aa", "bb"), prior_pairs=1.0)
+    >>> sc = sc.fit(np.array([[-56.0, -86.0], [-91.0, -51.0]] * 10))
+    >>> round(sc.intercept_), sc.coef_, sc.n_localized_
+    (6, 1.0, 20)
+    >>> sc.transform(np.array([-56.0, np.nan])).round().tolist()
+    [-50.0, nan]
     """
 
     def __init__(
