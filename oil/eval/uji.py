@@ -45,7 +45,37 @@ SPLITS: tuple[str, ...] = ("user", "phone", "time")
 
 @dataclass(frozen=True, eq=False)
 class UJIData:
-    """Scans as arrays. ``rssi`` is (n, n_aps) dBm with NaN where the AP was not detected."""
+    """Scans as arrays. ``rssi`` is (n, n_aps) dBm with NaN where the AP was not detected.
+
+    Parameters
+    ----------
+    rssi : ndarray, shape (n, n_aps)
+        Readings in dBm, NaN = not detected.
+    ap_ids : tuple of str
+        The WAP column names.
+    x, y, floor, building, space, relpos, user, phone, timestamp : ndarray, shape (n,)
+        The UJIIndoorLoc columns (LONGITUDE, LATITUDE, FLOOR, ...).
+
+    Examples
+    --------
+    >>> d = UJIData(
+    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
+    ...     y=np.zeros(4),
+    ...     floor=np.zeros(4, dtype=np.int64),
+    ...     building=np.zeros(4, dtype=np.int64),
+    ...     space=np.array([1, 1, 2, 2]),
+    ...     relpos=np.ones(4, dtype=np.int64),
+    ...     user=np.array([1, 2, 1, 2]),
+    ...     phone=np.array([7, 7, 8, 8]),
+    ...     timestamp=np.arange(4),
+    ... )
+    >>> len(d), d.has_spaces, d.space_keys()[:2].tolist()
+    (4, True, ['0/0/1/1', '0/0/1/1'])
+    >>> d.subset(np.array([2, 3])).x.tolist()
+    [10.0, 11.0]
+    """
 
     rssi: np.ndarray
     ap_ids: tuple[str, ...]
@@ -104,7 +134,30 @@ class UJIData:
 
 
 def load_uji(path: str | Path) -> UJIData:
-    """Read a UJIIndoorLoc-format CSV or CSV.gz file."""
+    """Read a UJIIndoorLoc-format CSV or CSV.gz file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (``.gz``: gzip-compressed); readings of 100 mean "not detected".
+
+    Returns
+    -------
+    UJIData
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> head = "WAP001,WAP002,LONGITUDE,LATITUDE,FLOOR,BUILDINGID,SPACEID,"
+    >>> head += "RELATIVEPOSITION,USERID,PHONEID,TIMESTAMP"
+    >>> rows = ["-50,100,0,0,0,0,1,1,1,7,10", "-85,-45,10,0,0,0,2,1,2,8,20"]
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     p = pathlib.Path(tmp, "scans.csv")
+    ...     _ = p.write_text("\\n".join([head, *rows]) + "\\n")
+    ...     d = load_uji(p)
+    >>> len(d), d.ap_ids, d.rssi[0].tolist()
+    (2, ('WAP001', 'WAP002'), [-50.0, nan])
+    """
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no such file: {path}")
@@ -168,6 +221,24 @@ def split(
     ``user`` / ``phone``: whole users / phone models held out (drawn at random with ``seed``
     until at least ``test_fraction`` of the scans are held out); ``time``: the latest
     ``test_fraction`` of the scans by TIMESTAMP are held out.
+
+    Examples
+    --------
+    >>> d = UJIData(
+    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
+    ...     y=np.zeros(4),
+    ...     floor=np.zeros(4, dtype=np.int64),
+    ...     building=np.zeros(4, dtype=np.int64),
+    ...     space=np.array([1, 1, 2, 2]),
+    ...     relpos=np.ones(4, dtype=np.int64),
+    ...     user=np.array([1, 2, 1, 2]),
+    ...     phone=np.array([7, 7, 8, 8]),
+    ...     timestamp=np.arange(4),
+    ... )
+    >>> [a.tolist() for a in split(d, "time", test_fraction=0.25)]
+    [[0, 1, 2], [3]]
     """
     if kind not in SPLITS:
         raise ValueError(f"unknown split {kind!r}; valid: {', '.join(SPLITS)}")
@@ -205,6 +276,26 @@ def metrics(
     when ``truth`` has no space labels) when the full space key is right. Scans the method
     could not place (NaN position) count as misses and are excluded from the error figures
     (their number is ``n_unplaced``).
+
+    Examples
+    --------
+    >>> d = UJIData(
+    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
+    ...     y=np.zeros(4),
+    ...     floor=np.zeros(4, dtype=np.int64),
+    ...     building=np.zeros(4, dtype=np.int64),
+    ...     space=np.array([1, 1, 2, 2]),
+    ...     relpos=np.ones(4, dtype=np.int64),
+    ...     user=np.array([1, 2, 1, 2]),
+    ...     phone=np.array([7, 7, 8, 8]),
+    ...     timestamp=np.arange(4),
+    ... )
+    >>> xy = np.c_[d.x + 3.0, d.y]  # every position 3 m off
+    >>> m = metrics(d, d.building, np.array([0, 0, 0, 1]), xy)
+    >>> m["floor_hit"], m["mean_error_m"], m["space_hit"]
+    (0.75, 3.0, None)
     """
     b_ok = pred_building == truth.building
     f_ok = b_ok & (pred_floor == truth.floor)
@@ -297,14 +388,26 @@ def make_localizer(
 
 
 def powed(rssi: np.ndarray, *, floor_dbm: float = -104.0, exponent: float = np.e) -> np.ndarray:
-    """The 'powed' RSSI representation of Torres-Sospedra et al. (undetected -> 0)."""
+    """The 'powed' RSSI representation of Torres-Sospedra et al. (undetected -> 0).
+
+    Examples
+    --------
+    >>> powed(np.array([-104.0, np.nan, 0.0])).tolist()
+    [0.0, 0.0, 1.0]
+    """
     r = np.asarray(rssi, dtype=float)
     v = np.clip((r - floor_dbm) / -floor_dbm, 0.0, 1.0) ** exponent
     return np.where(np.isnan(r), 0.0, v)
 
 
 def positive_rep(rssi: np.ndarray, *, shift: float = 105.0) -> np.ndarray:
-    """The 'positive' RSSI representation (``rssi + 105``, undetected -> 0)."""
+    """The 'positive' RSSI representation (``rssi + 105``, undetected -> 0).
+
+    Examples
+    --------
+    >>> positive_rep(np.array([-40.0, np.nan])).tolist()
+    [65.0, 0.0]
+    """
     r = np.asarray(rssi, dtype=float)
     return np.where(np.isnan(r), 0.0, np.maximum(r + shift, 0.0))
 
@@ -525,7 +628,26 @@ def _run_stream(
 
 
 def with_rssi(data: UJIData, rssi: np.ndarray) -> UJIData:
-    """``data`` with its RSSI matrix replaced."""
+    """``data`` with its RSSI matrix replaced.
+
+    Examples
+    --------
+    >>> d = UJIData(
+    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
+    ...     y=np.zeros(4),
+    ...     floor=np.zeros(4, dtype=np.int64),
+    ...     building=np.zeros(4, dtype=np.int64),
+    ...     space=np.array([1, 1, 2, 2]),
+    ...     relpos=np.ones(4, dtype=np.int64),
+    ...     user=np.array([1, 2, 1, 2]),
+    ...     phone=np.array([7, 7, 8, 8]),
+    ...     timestamp=np.arange(4),
+    ... )
+    >>> with_rssi(d, d.rssi + 5.0).rssi[0].tolist()
+    [-45.0, nan]
+    """
     return UJIData(
         rssi,
         data.ap_ids,
