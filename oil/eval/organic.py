@@ -43,7 +43,28 @@ class OrganicBinds:
 
     ``space`` indexes ``space_names``; ``space_xy``/``space_floor``/``space_group`` describe
     spaces (group = building). ``test_rssi`` rows are held-out scans (NaN = unheard) with
-    their true space ``test_space``.
+    their true space ``test_space``. Built by :func:`organic_binds`.
+
+    Examples
+    --------
+    >>> uji = UJIData(  # four scans, four binds (one per user and phone) in two spaces
+    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
+    ...     y=np.zeros(4),
+    ...     floor=np.zeros(4, dtype=np.int64),
+    ...     building=np.zeros(4, dtype=np.int64),
+    ...     space=np.array([1, 1, 2, 2]),
+    ...     relpos=np.ones(4, dtype=np.int64),
+    ...     user=np.array([1, 2, 1, 2]),
+    ...     phone=np.array([7, 7, 8, 8]),
+    ...     timestamp=np.arange(4),
+    ... )
+    >>> data = organic_binds(uji)
+    >>> data.n_binds, data.space_names, data.space.tolist()
+    (4, ('0/0/1/1', '0/0/2/1'), [0, 0, 1, 1])
+    >>> data.space_xy.tolist()
+    [[0.5, 0.0], [10.5, 0.0]]
     """
 
     vectors: np.ndarray
@@ -106,6 +127,25 @@ def organic_binds(
     touches them. The stream binds keep the even-ranked scans as bind vector and fingerprint
     rows (their odd-ranked scans are unused), so every stream bind is exactly as under
     ``"binds"`` and only the test scans differ.
+
+    Examples
+    --------
+    >>> uji = UJIData(  # four scans, four binds (one per user and phone) in two spaces
+    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
+    ...     y=np.zeros(4),
+    ...     floor=np.zeros(4, dtype=np.int64),
+    ...     building=np.zeros(4, dtype=np.int64),
+    ...     space=np.array([1, 1, 2, 2]),
+    ...     relpos=np.ones(4, dtype=np.int64),
+    ...     user=np.array([1, 2, 1, 2]),
+    ...     phone=np.array([7, 7, 8, 8]),
+    ...     timestamp=np.arange(4),
+    ... )
+    >>> data = organic_binds(uji)
+    >>> data.vectors.shape, data.test_rssi.shape  # one scan a bind: none held out
+    ((4, 2), (0, 2))
     """
     if held_out not in HELD_OUT:
         raise ValueError(f"held_out must be one of {HELD_OUT}, got {held_out!r}")
@@ -186,6 +226,15 @@ def load_uji_binds(
 # ---------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Stream:
+    """An organic stream of binds (:func:`make_stream`).
+
+    Examples
+    --------
+    >>> s = Stream(np.array([1, 0]), np.array([0, 0]), np.array([False, True]))
+    >>> int(s.erroneous.sum())
+    1
+    """
+
     order: np.ndarray  # bind indices in arrival order
     claimed: np.ndarray  # claimed space per bind (indexed like binds)
     erroneous: np.ndarray  # bool per bind
@@ -195,7 +244,28 @@ def make_stream(
     data: OrganicBinds, p_error: float, error_model: str, rng: np.random.Generator
 ) -> Stream:
     """Random arrival order; with probability ``p_error`` a bind's space is replaced by a
-    different space of the same building (``"building"``) or floor (``"floor"``)."""
+    different space of the same building (``"building"``) or floor (``"floor"``).
+
+    Examples
+    --------
+    >>> uji = UJIData(  # four scans, four binds (one per user and phone) in two spaces
+    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
+    ...     y=np.zeros(4),
+    ...     floor=np.zeros(4, dtype=np.int64),
+    ...     building=np.zeros(4, dtype=np.int64),
+    ...     space=np.array([1, 1, 2, 2]),
+    ...     relpos=np.ones(4, dtype=np.int64),
+    ...     user=np.array([1, 2, 1, 2]),
+    ...     phone=np.array([7, 7, 8, 8]),
+    ...     timestamp=np.arange(4),
+    ... )
+    >>> data = organic_binds(uji)
+    >>> st = make_stream(data, 1.0, "building", np.random.default_rng(0))
+    >>> st.claimed.tolist(), st.erroneous.tolist()  # every bind claims the other space
+    ([1, 1, 0, 0], [True, True, True, True])
+    """
     if error_model not in ERROR_MODELS:
         raise ValueError(f"error_model must be one of {ERROR_MODELS}, got {error_model!r}")
     if not 0.0 <= p_error <= 1.0:
@@ -215,7 +285,14 @@ def make_stream(
 
 
 def precision_recall(rejected: np.ndarray, erroneous: np.ndarray) -> tuple[float, float]:
-    """Positive = erroneous bind rejected. NaN precision when nothing is rejected."""
+    """Positive = erroneous bind rejected. NaN precision when nothing is rejected.
+
+    Examples
+    --------
+    >>> p, r = precision_recall(np.array([True, False, True]), np.array([True, True, False]))
+    >>> float(p), float(r)
+    (0.5, 0.5)
+    """
     tp = float((rejected & erroneous).sum())
     p = tp / rejected.sum() if rejected.any() else float("nan")
     r = tp / erroneous.sum() if erroneous.any() else float("nan")
@@ -223,6 +300,29 @@ def precision_recall(rejected: np.ndarray, erroneous: np.ndarray) -> tuple[float
 
 
 def space_neighbours(data: OrganicBinds, radius: float) -> dict[str, tuple[str, ...]]:
+    """The spaces within ``radius`` (m) of each space's centroid on its floor.
+
+    Examples
+    --------
+    >>> uji = UJIData(  # four scans, four binds (one per user and phone) in two spaces
+    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
+    ...     y=np.zeros(4),
+    ...     floor=np.zeros(4, dtype=np.int64),
+    ...     building=np.zeros(4, dtype=np.int64),
+    ...     space=np.array([1, 1, 2, 2]),
+    ...     relpos=np.ones(4, dtype=np.int64),
+    ...     user=np.array([1, 2, 1, 2]),
+    ...     phone=np.array([7, 7, 8, 8]),
+    ...     timestamp=np.arange(4),
+    ... )
+    >>> data = organic_binds(uji)
+    >>> space_neighbours(data, 20.0)
+    {'0/0/1/1': ('0/0/2/1',), '0/0/2/1': ('0/0/1/1',)}
+    >>> space_neighbours(data, 5.0)["0/0/1/1"]
+    ()
+    """
     names = data.space_names
     cents = {s: tuple(data.space_xy[i]) for i, s in enumerate(names)}
     floors = {s: int(data.space_floor[i]) for i, s in enumerate(names)}
