@@ -56,7 +56,14 @@ FLOOR_H = 3.5
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Simulated user and motion-labeller errors."""
+    """Simulated user and motion-labeller errors.
+
+    Examples
+    --------
+    >>> cfg = SimConfig(duration_s=60.0)
+    >>> cfg.duration_s, cfg.vertical_share
+    (60.0, 0.75)
+    """
 
     duration_s: float = 135.0
     speed_range: tuple[float, float] = (1.1, 1.5)  # each user's own mean speed (m/s)
@@ -75,6 +82,21 @@ class SimConfig:
 
 @dataclass
 class SimWalk:
+    """One simulated walk (:func:`simulate_walk`): the observed motions and the truth.
+
+    ``truth_t`` (s), ``truth_xy`` (m) and ``truth_level`` sample the true trajectory;
+    ``salient`` gives the times of the turns, vertical transitions and doors; ``segments``
+    the true motions ``(label, duration, parameters)`` for the IMU simulator.
+
+    Examples
+    --------
+    >>> from oil.motion.segmentation import UnitMotion
+    >>> stand = UnitMotion("Standing,Straight,Flat", 0.0, 2.0, "Straight")
+    >>> w = SimWalk([stand], np.array([0.0, 2.0]), np.zeros((2, 2)), np.zeros(2))
+    >>> len(w.motions), w.vertical
+    (1, False)
+    """
+
     motions: list[UnitMotion]
     truth_t: np.ndarray
     truth_xy: np.ndarray
@@ -451,7 +473,13 @@ def run_walk(
 
 
 def error_at(result: dict[str, Any], grid: np.ndarray) -> np.ndarray:
-    """The stair-step error curve on a time grid (inf before the first estimate)."""
+    """The stair-step error curve on a time grid (inf before the first estimate).
+
+    Examples
+    --------
+    >>> error_at({"times": [2.0, 5.0], "errors": [9.0, 3.0]}, np.array([0.0, 2.0, 6.0])).tolist()
+    [inf, 9.0, 3.0]
+    """
     t = np.asarray(result["times"])
     e = np.asarray(result["errors"])
     k = np.searchsorted(t, grid, side="right") - 1
@@ -489,6 +517,16 @@ def _salient_effect(
 def summarise(
     walks: Sequence[SimWalk], results: Sequence[dict[str, Any]], grid: np.ndarray
 ) -> dict[str, Any]:
+    """The error curves of ``results`` (one per walk) on ``grid``: median, quartiles, the
+    time after which the median stays under 5 m, and the share under 5 m at 120 s.
+
+    Examples
+    --------
+    >>> w = SimWalk([], np.arange(3.0), np.zeros((3, 2)), np.zeros(3))
+    >>> s = summarise([w], [{"times": [2.0, 5.0], "errors": [9.0, 3.0]}], np.arange(0.0, 10.0))
+    >>> s["time_to_5m_s"], s["median"][:6].tolist()
+    (5.0, [inf, inf, 9.0, 9.0, 9.0, 3.0])
+    """
     curves = np.array([error_at(r, grid) for r in results])
     with np.errstate(invalid="ignore"):  # inf (no estimate yet) is a valid worst error
         med = np.median(curves, axis=0)
@@ -637,4 +675,16 @@ def _figures(
 
 
 def write_json(out: dict[str, Any], path: str | Path) -> None:
+    """Write :func:`evaluate`'s result as indented JSON.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     write_json({"n_walks": 2}, pathlib.Path(tmp, "out.json"))
+    ...     print(pathlib.Path(tmp, "out.json").read_text())
+    {
+     "n_walks": 2
+    }
+    """
     Path(path).write_text(json.dumps(out, indent=1))
