@@ -13,6 +13,12 @@ import sys
 from pathlib import Path
 
 
+def _is_overload(decorator: ast.expr) -> bool:
+    """``@overload`` or ``@typing.overload``."""
+    name = decorator.attr if isinstance(decorator, ast.Attribute) else getattr(decorator, "id", "")
+    return name == "overload"
+
+
 def counts(root: Path) -> dict[str, list[int]]:
     """{package: [public names, with an example, with numpydoc sections]}."""
     rows: dict[str, list[int]] = {}
@@ -23,6 +29,8 @@ def counts(root: Path) -> dict[str, list[int]]:
         key = parts[1] if len(parts) > 2 else "/".join(parts)
         for node in ast.parse(p.read_text(encoding="utf-8")).body:
             if isinstance(node, ast.FunctionDef | ast.ClassDef) and not node.name.startswith("_"):
+                if any(_is_overload(d) for d in node.decorator_list):
+                    continue  # a typing stub: the implementation is counted
                 doc = ast.get_docstring(node) or ""
                 row = rows.setdefault(key, [0, 0, 0])
                 row[0] += 1
