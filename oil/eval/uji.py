@@ -198,7 +198,26 @@ def load_uji(path: str | Path) -> UJIData:
 
 
 def build_db(data: UJIData, *, grid: RSSIGrid | None = None) -> FingerprintDB:
-    """A :class:`FingerprintDB` of ``data`` added bind by bind (space centroid = mean x, y)."""
+    """A :class:`FingerprintDB` of ``data`` added bind by bind (space centroid = mean x, y).
+
+    Examples
+    --------
+    >>> d = UJIData(
+    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
+    ...     y=np.zeros(4),
+    ...     floor=np.zeros(4, dtype=np.int64),
+    ...     building=np.zeros(4, dtype=np.int64),
+    ...     space=np.array([1, 1, 2, 2]),
+    ...     relpos=np.ones(4, dtype=np.int64),
+    ...     user=np.array([1, 2, 1, 2]),
+    ...     phone=np.array([7, 7, 8, 8]),
+    ...     timestamp=np.arange(4),
+    ... )
+    >>> sorted(build_db(d).space_ids)
+    ['0/0/1/1', '0/0/2/1']
+    """
     db = FingerprintDB(grid)
     keys = data.space_keys()
     binds = data.bind_ids()
@@ -345,6 +364,14 @@ def make_localizer(
     ``rssi_offsets``: the per-scan offset search (oil / hierarchical: -6..+6 dB in 3 dB steps;
     thesis: none, ``(0,)``); ``(0,)`` with self-calibration replaces the search by a per-device
     estimate (docs/localization.md).
+
+    Examples
+    --------
+    >>> loc = make_localizer("thesis")
+    >>> type(loc).__name__, loc.rssi_offsets
+    ('NaiveBayesLocalizer', (0.0,))
+    >>> type(make_localizer("oil")).__name__
+    'HybridLocalizer'
     """
     from oil.fingerprint.estimators import EstimatorConfig
     from oil.localize.hierarchical import TUNED_ESTIMATOR, HierarchicalLocalizer
@@ -433,6 +460,25 @@ def knn_predict(
     scans that hear few APs anywhere (undetected = 0 is a small L2 distance from any weak
     scan), and was 2-3x worse (docs/localization.md). Training scans that heard no AP are
     dropped; test scans that hear none get the first training scan's guess, a miss.
+
+    Examples
+    --------
+    >>> d = UJIData(
+    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
+    ...     y=np.zeros(4),
+    ...     floor=np.zeros(4, dtype=np.int64),
+    ...     building=np.zeros(4, dtype=np.int64),
+    ...     space=np.array([1, 1, 2, 2]),
+    ...     relpos=np.ones(4, dtype=np.int64),
+    ...     user=np.array([1, 2, 1, 2]),
+    ...     phone=np.array([7, 7, 8, 8]),
+    ...     timestamp=np.arange(4),
+    ... )
+    >>> b, f, xy = knn_predict(d, d, k=1)  # each scan's nearest neighbour is itself
+    >>> b.tolist(), f.tolist(), xy[:, 0].round(1).tolist()
+    ([0, 0, 0, 0], [0, 0, 0, 0], [0.0, 1.0, 10.0, 11.0])
     """
     if metric not in ("cosine", "euclidean"):
         raise ValueError(f"unknown metric {metric!r}")
@@ -477,7 +523,26 @@ def knn_predict(
 
 
 def reference_scans(data: UJIData) -> ReferenceScans:
-    """The training scans as :class:`~oil.localize.hybrid.ReferenceScans` (space = key)."""
+    """The training scans as :class:`~oil.localize.hybrid.ReferenceScans` (space = key).
+
+    Examples
+    --------
+    >>> d = UJIData(
+    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
+    ...     y=np.zeros(4),
+    ...     floor=np.zeros(4, dtype=np.int64),
+    ...     building=np.zeros(4, dtype=np.int64),
+    ...     space=np.array([1, 1, 2, 2]),
+    ...     relpos=np.ones(4, dtype=np.int64),
+    ...     user=np.array([1, 2, 1, 2]),
+    ...     phone=np.array([7, 7, 8, 8]),
+    ...     timestamp=np.arange(4),
+    ... )
+    >>> reference_scans(d).space_ids.tolist()
+    ['0/0/1/1', '0/0/1/1', '0/0/2/1', '0/0/2/1']
+    """
     from oil.localize.hybrid import ReferenceScans
 
     return ReferenceScans(data.rssi, data.ap_ids, np.c_[data.x, data.y], data.space_keys())
@@ -545,6 +610,25 @@ def run_localizer(
     putting ``stream_stay`` of the mass on that scan's floor (uniform over its spaces) and
     the rest on all spaces (one forward step of a floor HMM). Separate from the per-scan
     figures: in UJIIndoorLoc consecutive scans are mostly taken in bursts at one spot.
+
+    Examples
+    --------
+    >>> d = UJIData(
+    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
+    ...     y=np.zeros(4),
+    ...     floor=np.zeros(4, dtype=np.int64),
+    ...     building=np.zeros(4, dtype=np.int64),
+    ...     space=np.array([1, 1, 2, 2]),
+    ...     relpos=np.ones(4, dtype=np.int64),
+    ...     user=np.array([1, 2, 1, 2]),
+    ...     phone=np.array([7, 7, 8, 8]),
+    ...     timestamp=np.arange(4),
+    ... )
+    >>> pred = run_localizer(make_localizer("thesis").fit(build_db(d)), d)
+    >>> pred["space"].tolist(), pred["floor"].tolist()
+    (['0/0/1/1', '0/0/1/1', '0/0/2/1', '0/0/2/1'], [0, 0, 0, 0])
     """
     import time
 
@@ -701,6 +785,25 @@ def evaluate(
     baselines) lets every test phone calibrate itself on its own unlabelled scans, causally
     (:func:`run_localizer`). ``stream_window`` / ``stream_stay``: the causal per-phone floor
     prior of :func:`run_localizer` (off by default; not for the k-NN baselines).
+
+    Examples
+    --------
+    >>> d = UJIData(
+    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
+    ...     y=np.zeros(4),
+    ...     floor=np.zeros(4, dtype=np.int64),
+    ...     building=np.zeros(4, dtype=np.int64),
+    ...     space=np.array([1, 1, 2, 2]),
+    ...     relpos=np.ones(4, dtype=np.int64),
+    ...     user=np.array([1, 2, 1, 2]),
+    ...     phone=np.array([7, 7, 8, 8]),
+    ...     timestamp=np.arange(4),
+    ... )
+    >>> out = evaluate(d, d, method="thesis")  # (train = test: a smoke run)
+    >>> out["n_test"], out["floor_hit"], out["space_hit"]
+    (4, 1.0, 1.0)
     """
     import time
 
