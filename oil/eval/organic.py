@@ -340,7 +340,30 @@ def run_filter_stream(
     progress: Callable[[Iterable[Any]], Iterable[Any]] | None = None,
 ) -> dict[str, Any]:
     """Replay the stream through a :class:`BindStore`; returns final statuses and the
-    precision/recall curve over rounds. ``bind_filter=None`` accepts everything."""
+    precision/recall curve over rounds. ``bind_filter=None`` accepts everything.
+
+    Examples
+    --------
+    >>> rssi = np.array([[-50.0, -80], [-52, -79], [-85, -45], [-84, -47]])
+    >>> uji = UJIData(  # four binds of two scans each (one held out), two spaces
+    ...     np.repeat(rssi, 2, axis=0) + np.tile([0.0, 1.0], 4)[:, None],
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.repeat([0.0, 1.0, 10.0, 11.0], 2),
+    ...     y=np.zeros(8),
+    ...     floor=np.zeros(8, dtype=np.int64),
+    ...     building=np.zeros(8, dtype=np.int64),
+    ...     space=np.repeat([1, 1, 2, 2], 2),
+    ...     relpos=np.ones(8, dtype=np.int64),
+    ...     user=np.repeat([1, 2, 1, 2], 2),
+    ...     phone=np.repeat([7, 7, 8, 8], 2),
+    ...     timestamp=np.arange(8),
+    ... )
+    >>> data = organic_binds(uji)
+    >>> st = make_stream(data, 1.0, "building", np.random.default_rng(0))
+    >>> res = run_filter_stream(data, st, BindFilter(), n_checkpoints=2)
+    >>> res["accepted"].tolist(), [c["round"] for c in res["curve"]]
+    ([True, True, True, True], [1, 4])
+    """
     names = data.space_names
     accepted = np.ones(data.n_binds, dtype=bool)
     curve: list[dict[str, Any]] = []
@@ -415,6 +438,27 @@ def localization_accuracy(
 
     Uses the localizer of :func:`oil.eval.uji.make_localizer` (``"thesis"``: naive Bayes,
     Eq. 2.4, KDE 4 dB, m-estimate; ``"oil"``: the tuned hierarchical one).
+
+    Examples
+    --------
+    >>> rssi = np.array([[-50.0, -80], [-52, -79], [-85, -45], [-84, -47]])
+    >>> uji = UJIData(  # four binds of two scans each (one held out), two spaces
+    ...     np.repeat(rssi, 2, axis=0) + np.tile([0.0, 1.0], 4)[:, None],
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.repeat([0.0, 1.0, 10.0, 11.0], 2),
+    ...     y=np.zeros(8),
+    ...     floor=np.zeros(8, dtype=np.int64),
+    ...     building=np.zeros(8, dtype=np.int64),
+    ...     space=np.repeat([1, 1, 2, 2], 2),
+    ...     relpos=np.ones(8, dtype=np.int64),
+    ...     user=np.repeat([1, 2, 1, 2], 2),
+    ...     phone=np.repeat([7, 7, 8, 8], 2),
+    ...     timestamp=np.arange(8),
+    ... )
+    >>> data = organic_binds(uji)
+    >>> keep = np.ones(data.n_binds, dtype=bool)
+    >>> localization_accuracy(data, data.space, keep, np.arange(4), details=True)
+    {'space': 1.0, 'floor': 1.0, 'error_m': 0.0}
     """
     from oil.eval.uji import make_localizer
     from oil.fingerprint.database import FingerprintDB
@@ -467,7 +511,28 @@ def _test_subset(data: OrganicBinds, n_test: int | None, rng: np.random.Generato
 
 def relabel_rejected(data: OrganicBinds, claimed: np.ndarray, accepted: np.ndarray) -> np.ndarray:
     """Beyond the thesis: move each rejected bind to the space of its nearest accepted bind
-    (Eq. 3.2) in the same building — the contrast method's "best match elsewhere"."""
+    (Eq. 3.2) in the same building — the contrast method's "best match elsewhere".
+
+    Examples
+    --------
+    >>> rssi = np.array([[-50.0, -80], [-52, -79], [-85, -45], [-84, -47]])
+    >>> uji = UJIData(  # four binds of two scans each (one held out), two spaces
+    ...     np.repeat(rssi, 2, axis=0) + np.tile([0.0, 1.0], 4)[:, None],
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.repeat([0.0, 1.0, 10.0, 11.0], 2),
+    ...     y=np.zeros(8),
+    ...     floor=np.zeros(8, dtype=np.int64),
+    ...     building=np.zeros(8, dtype=np.int64),
+    ...     space=np.repeat([1, 1, 2, 2], 2),
+    ...     relpos=np.ones(8, dtype=np.int64),
+    ...     user=np.repeat([1, 2, 1, 2], 2),
+    ...     phone=np.repeat([7, 7, 8, 8], 2),
+    ...     timestamp=np.arange(8),
+    ... )
+    >>> data = organic_binds(uji)
+    >>> relabel_rejected(data, np.array([0, 1, 1, 1]), np.array([True, False, True, True]))
+    array([0, 0, 1, 1])
+    """
     from oil.organic.signal_distance import pairwise_signal_distance
 
     out = claimed.copy()
@@ -494,7 +559,29 @@ def accuracy_sweep(
 ) -> list[dict[str, Any]]:
     """Fig. 3-8: accuracy against p_e for no filter, the clustering/contrast filter and an
     oracle (exactly the erroneous binds removed); with ``relabel`` also the filter with
-    rejected binds moved to their best-matching space (:func:`relabel_rejected`)."""
+    rejected binds moved to their best-matching space (:func:`relabel_rejected`).
+
+    Examples
+    --------
+    >>> rssi = np.array([[-50.0, -80], [-52, -79], [-85, -45], [-84, -47]])
+    >>> uji = UJIData(  # four binds of two scans each (one held out), two spaces
+    ...     np.repeat(rssi, 2, axis=0) + np.tile([0.0, 1.0], 4)[:, None],
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.repeat([0.0, 1.0, 10.0, 11.0], 2),
+    ...     y=np.zeros(8),
+    ...     floor=np.zeros(8, dtype=np.int64),
+    ...     building=np.zeros(8, dtype=np.int64),
+    ...     space=np.repeat([1, 1, 2, 2], 2),
+    ...     relpos=np.ones(8, dtype=np.int64),
+    ...     user=np.repeat([1, 2, 1, 2], 2),
+    ...     phone=np.repeat([7, 7, 8, 8], 2),
+    ...     timestamp=np.arange(8),
+    ... )
+    >>> data = organic_binds(uji)
+    >>> row = accuracy_sweep(data, [0.0], "building", BindFilter(), n_test=None)[0]
+    >>> row["accuracy_no_filter"], row["accuracy_oracle"], row["gain"]
+    (1.0, 1.0, 0.0)
+    """
     rng = np.random.default_rng(seed)
     test_idx = _test_subset(data, n_test, rng)
     out = []
@@ -546,7 +633,29 @@ def filter_comparison(
     progress: Callable[[int], object] | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Fig. 3-7: precision/recall over rounds and at the end, for each named filter, on the
-    same stream."""
+    same stream.
+
+    Examples
+    --------
+    >>> rssi = np.array([[-50.0, -80], [-52, -79], [-85, -45], [-84, -47]])
+    >>> uji = UJIData(  # four binds of two scans each (one held out), two spaces
+    ...     np.repeat(rssi, 2, axis=0) + np.tile([0.0, 1.0], 4)[:, None],
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.repeat([0.0, 1.0, 10.0, 11.0], 2),
+    ...     y=np.zeros(8),
+    ...     floor=np.zeros(8, dtype=np.int64),
+    ...     building=np.zeros(8, dtype=np.int64),
+    ...     space=np.repeat([1, 1, 2, 2], 2),
+    ...     relpos=np.ones(8, dtype=np.int64),
+    ...     user=np.repeat([1, 2, 1, 2], 2),
+    ...     phone=np.repeat([7, 7, 8, 8], 2),
+    ...     timestamp=np.arange(8),
+    ... )
+    >>> data = organic_binds(uji)
+    >>> out = filter_comparison(data, 0.5, "building", {"thesis": BindFilter()}, n_checkpoints=2)
+    >>> out["thesis"]["method"], out["thesis"]["n_erroneous"], out["thesis"]["n_rejected"]
+    ('thesis', 2, 0)
+    """
     st = make_stream(data, p_error, error_model, np.random.default_rng(seed))
     out = {}
     for name, f in filters.items():
