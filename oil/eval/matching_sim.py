@@ -243,7 +243,18 @@ def simulate_walk(
     cfg: SimConfig | None = None,
     dist_fn: DistFn | None = None,
 ) -> SimWalk:
-    """One simulated walk (see the module docstring)."""
+    """One simulated walk (see the module docstring).
+
+    Examples
+    --------
+    >>> from oil.routes.build import build_route_network
+    >>> from oil.sim.building import generate_office_building
+    >>> b = generate_office_building(seed=1, floors=2, rooms_per_side=1, stairwells=1)
+    >>> net = build_route_network(b)
+    >>> w = simulate_walk(net, np.random.default_rng(0), vertical=True, cfg=SimConfig(30.0))
+    >>> w.vertical, sorted(set(w.truth_level.tolist()))
+    (True, [0, 1])
+    """
     cfg = cfg or SimConfig()
     if dist_fn is None:
         g = _graph(net, cfg)
@@ -356,7 +367,18 @@ def _finish(b: _Builder, net: RouteNetwork, path: list[int], cfg: SimConfig) -> 
 def simulate_walks(
     net: RouteNetwork, n: int, seed: int = 0, cfg: SimConfig | None = None
 ) -> list[SimWalk]:
-    """``n`` walks, the first ``vertical_share`` of them with a vertical transition."""
+    """``n`` walks, the first ``vertical_share`` of them with a vertical transition.
+
+    Examples
+    --------
+    >>> from oil.routes.build import build_route_network
+    >>> from oil.sim.building import generate_office_building
+    >>> b = generate_office_building(seed=1, floors=2, rooms_per_side=1, stairwells=1)
+    >>> net = build_route_network(b)
+    >>> walks = simulate_walks(net, 4, seed=0, cfg=SimConfig(duration_s=30.0))
+    >>> [w.vertical for w in walks]  # ceil(0.75 * 4) vertical
+    [True, True, True, False]
+    """
     cfg = cfg or SimConfig()
     rng = np.random.default_rng(seed)
     graphs = {False: _graph(net, cfg), True: _graph(net, cfg, lift_m=2.0)}
