@@ -749,7 +749,27 @@ def with_rssi(data: UJIData, rssi: np.ndarray) -> UJIData:
 
 def calibrate_devices(train: UJIData, test: UJIData) -> tuple[UJIData, UJIData, dict[str, Any]]:
     """Per-phone-model offsets (``DeviceCalibration``) learned on ``train``'s co-located binds,
-    applied to both files; phones unseen in ``train`` are left as they are."""
+    applied to both files; phones unseen in ``train`` are left as they are.
+
+    Examples
+    --------
+    >>> d = UJIData(
+    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
+    ...     y=np.zeros(4),
+    ...     floor=np.zeros(4, dtype=np.int64),
+    ...     building=np.zeros(4, dtype=np.int64),
+    ...     space=np.array([1, 1, 2, 2]),
+    ...     relpos=np.ones(4, dtype=np.int64),
+    ...     user=np.array([1, 2, 1, 2]),
+    ...     phone=np.array([7, 7, 8, 8]),
+    ...     timestamp=np.arange(4),
+    ... )
+    >>> train, test, cal = calibrate_devices(d, d)
+    >>> cal["reference"], sorted(cal["transforms"])
+    ('7', ['7'])
+    """
     from oil.localize.calibration import DeviceCalibration
 
     dc = DeviceCalibration().fit(train.rssi, train.space_keys(), train.phone)
@@ -872,7 +892,28 @@ def evaluate(
 def radius_coverage(test: UJIData, pred: dict[str, Any]) -> dict[str, Any]:
     """How often the true position lies inside :meth:`Localization.radius` at 68 % / 95 %
     (over the scans with a position and a spread), with the median radii; ``errors`` and
-    ``spreads`` are kept for refitting :data:`~oil.localize.naive_bayes.RADIUS_MODEL`."""
+    ``spreads`` are kept for refitting :data:`~oil.localize.naive_bayes.RADIUS_MODEL`.
+
+    Examples
+    --------
+    >>> d = UJIData(
+    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
+    ...     y=np.zeros(4),
+    ...     floor=np.zeros(4, dtype=np.int64),
+    ...     building=np.zeros(4, dtype=np.int64),
+    ...     space=np.array([1, 1, 2, 2]),
+    ...     relpos=np.ones(4, dtype=np.int64),
+    ...     user=np.array([1, 2, 1, 2]),
+    ...     phone=np.array([7, 7, 8, 8]),
+    ...     timestamp=np.arange(4),
+    ... )
+    >>> pred = {"xy": np.c_[d.x + 1.0, d.y], "spread": np.ones(4)}  # every scan 1 m off
+    >>> out = radius_coverage(d, pred)
+    >>> out["n"], out["errors"]
+    (4, [1.0, 1.0, 1.0, 1.0])
+    """
     from oil.localize.naive_bayes import RADIUS_MODEL
 
     err = np.hypot(pred["xy"][:, 0] - test.x, pred["xy"][:, 1] - test.y)
@@ -1045,7 +1086,28 @@ def uji_protocol(
     test_name: str | None = None,
 ) -> tuple[UJIData, UJIData, str]:
     """``(train, test, protocol)``: ``data`` against ``test``, or ``cfg.split``'s held-out
-    part of ``data``; at most ``cfg.max_test`` test scans (seeded random subset)."""
+    part of ``data``; at most ``cfg.max_test`` test scans (seeded random subset).
+
+    Examples
+    --------
+    >>> d = UJIData(
+    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
+    ...     y=np.zeros(4),
+    ...     floor=np.zeros(4, dtype=np.int64),
+    ...     building=np.zeros(4, dtype=np.int64),
+    ...     space=np.array([1, 1, 2, 2]),
+    ...     relpos=np.ones(4, dtype=np.int64),
+    ...     user=np.array([1, 2, 1, 2]),
+    ...     phone=np.array([7, 7, 8, 8]),
+    ...     timestamp=np.arange(4),
+    ... )
+    >>> cfg = UjiEvalConfig(method="thesis", split="time", test_fraction=0.25)
+    >>> train, test, protocol = uji_protocol(cfg, d, data_name="toy.csv")
+    >>> len(train), len(test), protocol
+    (3, 1, 'held-out time split of toy.csv (fraction 0.25, seed 0)')
+    """
     if test is not None:
         train, protocol = data, f"test file {test_name}"
     else:
@@ -1069,7 +1131,27 @@ def evaluate_uji(
     protocol: str = "",
     progress: Callable[[int], object] | None = None,
 ) -> dict[str, Any]:
-    """:func:`evaluate` under ``cfg``: the metrics with the protocol and options used."""
+    """:func:`evaluate` under ``cfg``: the metrics with the protocol and options used.
+
+    Examples
+    --------
+    >>> d = UJIData(
+    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
+    ...     ("WAP001", "WAP002"),
+    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
+    ...     y=np.zeros(4),
+    ...     floor=np.zeros(4, dtype=np.int64),
+    ...     building=np.zeros(4, dtype=np.int64),
+    ...     space=np.array([1, 1, 2, 2]),
+    ...     relpos=np.ones(4, dtype=np.int64),
+    ...     user=np.array([1, 2, 1, 2]),
+    ...     phone=np.array([7, 7, 8, 8]),
+    ...     timestamp=np.arange(4),
+    ... )
+    >>> res = evaluate_uji(UjiEvalConfig(method="thesis"), d, d, protocol="train = test")
+    >>> res["method"], res["protocol"], res["floor_hit"]
+    ('thesis', 'train = test', 1.0)
+    """
     res = evaluate(
         train,
         test,
