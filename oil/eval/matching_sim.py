@@ -243,18 +243,7 @@ def simulate_walk(
     cfg: SimConfig | None = None,
     dist_fn: DistFn | None = None,
 ) -> SimWalk:
-    """One simulated walk (see the module docstring).
-
-    Examples
-    --------
-    >>> from oil.routes.build import build_route_network
-    >>> from oil.sim.building import generate_office_building
-    >>> b = generate_office_building(seed=1, floors=2, rooms_per_side=1, stairwells=1)
-    >>> net = build_route_network(b)
-    >>> w = simulate_walk(net, np.random.default_rng(0), vertical=True, cfg=SimConfig(30.0))
-    >>> w.vertical, sorted(set(w.truth_level.tolist()))
-    (True, [0, 1])
-    """
+    """One simulated walk (see the module docstring; example: :func:`simulate_walks`)."""
     cfg = cfg or SimConfig()
     if dist_fn is None:
         g = _graph(net, cfg)

@@ -126,26 +126,7 @@ def organic_binds(
     (``vectors``, ``train_rssi``), so no fingerprint and no erroneous-bind injection ever
     touches them. The stream binds keep the even-ranked scans as bind vector and fingerprint
     rows (their odd-ranked scans are unused), so every stream bind is exactly as under
-    ``"binds"`` and only the test scans differ.
-
-    Examples
-    --------
-    >>> uji = UJIData(  # four scans, four binds (one per user and phone) in two spaces
-    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
-    ...     y=np.zeros(4),
-    ...     floor=np.zeros(4, dtype=np.int64),
-    ...     building=np.zeros(4, dtype=np.int64),
-    ...     space=np.array([1, 1, 2, 2]),
-    ...     relpos=np.ones(4, dtype=np.int64),
-    ...     user=np.array([1, 2, 1, 2]),
-    ...     phone=np.array([7, 7, 8, 8]),
-    ...     timestamp=np.arange(4),
-    ... )
-    >>> data = organic_binds(uji)
-    >>> data.vectors.shape, data.test_rssi.shape  # one scan a bind: none held out
-    ((4, 2), (0, 2))
+    ``"binds"`` and only the test scans differ (example: :class:`OrganicBinds`).
     """
     if held_out not in HELD_OUT:
         raise ValueError(f"held_out must be one of {HELD_OUT}, got {held_out!r}")

@@ -468,8 +468,7 @@ def knn_predict(
     ...     ("WAP001", "WAP002"),
     ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
     ...     y=np.zeros(4),
-    ...     floor=np.zeros(4, dtype=np.int64),
-    ...     building=np.zeros(4, dtype=np.int64),
+    ...     floor=np.zeros(4, dtype=np.int64), building=np.zeros(4, dtype=np.int64),
     ...     space=np.array([1, 1, 2, 2]),
     ...     relpos=np.ones(4, dtype=np.int64),
     ...     user=np.array([1, 2, 1, 2]),
@@ -825,60 +824,20 @@ def evaluate(
     >>> out["n_test"], out["floor_hit"], out["space_hit"]
     (4, 1.0, 1.0)
     """
-    import time
-
     calibration = None
-    pred: dict[str, Any]
     if calibrate if calibrate is not None else method in ("oil", "hierarchical"):
         train, test, calibration = calibrate_devices(train, test)
     covered = np.isin(test.space_keys(), train.space_keys()) if test.has_spaces else None
     if method in ("knn", "knn-powed-l2"):
         if self_calibrate is not False or stream_window is not None:
             raise ValueError("self-calibration and streams need a naive-Bayes method (not knn)")
-        t0 = time.perf_counter()
-        if method == "knn":
-            b, f, xy = knn_predict(train, test)
-        else:
-            b, f, xy = knn_predict(
-                train, test, metric="euclidean", representation="powed", floor_positions=False
-            )
-        ms = (time.perf_counter() - t0) / max(len(test), 1) * 1e3
-        out = cast(dict[str, Any], metrics(test, b, f, xy))
-        out.update({"n_train": len(train), "localize_ms_median": ms, "n_unknown": 0})
-        pred = {"building": b, "floor": f, "xy": xy}
+        out, pred = _knn_baseline(train, test, method)
     else:
-        from oil.localize.hybrid import HybridLocalizer
-
-        loc = make_localizer(method, **options)
-        if isinstance(loc, HybridLocalizer):  # method "oil"
-            loc.fit(build_db(train), reference_scans(train))
-        else:
-            loc.fit(build_db(train))
         sc = None
         if self_calibrate is not False:
             sc = dict(self_calibrate) if isinstance(self_calibrate, dict) else {}
-        pred = run_localizer(
-            loc,
-            test,
-            progress=progress,
-            self_calibration=sc,
-            stream_window=stream_window,
-            stream_stay=stream_stay,
-        )
-        out = cast(
-            dict[str, Any],
-            metrics(test, pred["building"], pred["floor"], pred["xy"], pred["space"]),
-        )
-        if stream_window is not None:
-            out["stream"] = {"window_s": stream_window, "stay": stream_stay}
-        if sc is not None:
-            out["self_calibration"] = pred["self_calibration"]
-        out.update(
-            {
-                "n_train": len(train),
-                "localize_ms_median": float(np.median(pred["seconds"]) * 1e3),
-                "n_unknown": int(pred["unknown"].sum()),
-            }
+        out, pred = _naive_bayes_run(
+            train, test, make_localizer(method, **options), sc, stream_window, stream_stay, progress
         )
     _subset_metrics(out, test, pred, covered, calibration)
     from oil.eval.uji_tail import tail_breakdown  # (imports this module)
@@ -887,6 +846,67 @@ def evaluate(
     if "spread" in pred:
         out["radius"] = radius_coverage(test, pred)
     return out
+
+
+def _knn_baseline(
+    train: UJIData, test: UJIData, method: str
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """:func:`evaluate`'s metrics and predictions for the k-NN baselines."""
+    import time
+
+    t0 = time.perf_counter()
+    if method == "knn":
+        b, f, xy = knn_predict(train, test)
+    else:
+        b, f, xy = knn_predict(
+            train, test, metric="euclidean", representation="powed", floor_positions=False
+        )
+    ms = (time.perf_counter() - t0) / max(len(test), 1) * 1e3
+    out = cast(dict[str, Any], metrics(test, b, f, xy))
+    out.update({"n_train": len(train), "localize_ms_median": ms, "n_unknown": 0})
+    return out, {"building": b, "floor": f, "xy": xy}
+
+
+def _naive_bayes_run(
+    train: UJIData,
+    test: UJIData,
+    loc: NaiveBayesLocalizer | HierarchicalLocalizer,
+    sc: dict[str, Any] | None,
+    stream_window: float | None,
+    stream_stay: float,
+    progress: Callable[[int], object] | None,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """:func:`evaluate`'s metrics and predictions for a naive-Bayes localizer ``loc``."""
+    from oil.localize.hybrid import HybridLocalizer
+
+    if isinstance(loc, HybridLocalizer):  # method "oil"
+        loc.fit(build_db(train), reference_scans(train))
+    else:
+        loc.fit(build_db(train))
+    pred = run_localizer(
+        loc,
+        test,
+        progress=progress,
+        self_calibration=sc,
+        stream_window=stream_window,
+        stream_stay=stream_stay,
+    )
+    out = cast(
+        dict[str, Any],
+        metrics(test, pred["building"], pred["floor"], pred["xy"], pred["space"]),
+    )
+    if stream_window is not None:
+        out["stream"] = {"window_s": stream_window, "stay": stream_stay}
+    if sc is not None:
+        out["self_calibration"] = pred["self_calibration"]
+    out.update(
+        {
+            "n_train": len(train),
+            "localize_ms_median": float(np.median(pred["seconds"]) * 1e3),
+            "n_unknown": int(pred["unknown"].sum()),
+        }
+    )
+    return out, pred
 
 
 def radius_coverage(test: UJIData, pred: dict[str, Any]) -> dict[str, Any]:
