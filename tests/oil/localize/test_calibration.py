@@ -134,3 +134,21 @@ def test_fit_to_fingerprints_maps_each_model_onto_the_pooled_scale() -> None:
     assert got == {"a": (-3.0, 1.0, 25), "b": (3.0, 1.0, 25)}
     tight = fit_to_fingerprints(*pool, models, max_difference=2.5)  # 3 dB apart: excluded
     assert tight.transforms_ == {} and tight.pairs_ == {"a": 0, "b": 0}
+
+
+def test_device_calibration_counts_only_co_located_pairs() -> None:
+    # Model a (the reference) at locations 0-29, b at 20-59 and 6 dB lower: they share 10
+    # (location, AP) pairs, fewer than min_pairs = 20, however many each has alone. With
+    # 25 shared locations (b at 5-44) b is calibrated, +6 dB.
+    rng = np.random.default_rng(2)
+    truth = rng.uniform(-90, -40, (60, 1))
+    for b_from, calibrated in ((20, False), (5, True)):
+        loc = np.r_[np.arange(30), np.arange(b_from, b_from + 40)]
+        model = np.array(["a"] * 30 + ["b"] * 40)
+        rssi = truth[loc] - 6.0 * (model == "b")[:, None]
+        cal = DeviceCalibration(reference="a", min_pairs=20).fit(rssi, loc, model)
+        assert cal.uncalibrated_ == ([] if calibrated else ["b"])
+        assert ("b" in cal.transforms_) is calibrated
+        if calibrated:
+            assert cal.transforms_["b"].alpha == pytest.approx(6.0)
+            assert cal.transforms_["b"].n_pairs == 25

@@ -193,7 +193,15 @@ def _reference_localize(loc: HybridLocalizer, refs: ReferenceScans, scan: dict[s
     k = min(loc.top_k, c2.size)
     centroid = post[:k] @ arr.positions[c2[:k]] / post[:k].sum()
     xy = loc.blend * centroid + (1 - loc.blend) * kxy
-    return arr.space_ids[c2[0]], arr.floors[c2[0]], xy, [arr.space_ids[i] for i in c2], post
+    floor_p = float(fused[j] / fused.sum())  # one building: the fused floor mass
+    return (
+        arr.space_ids[c2[0]],
+        arr.floors[c2[0]],
+        xy,
+        [arr.space_ids[i] for i in c2],
+        post,
+        floor_p,
+    )
 
 
 @pytest.mark.parametrize("offsets", [None, (0.0,)])
@@ -207,8 +215,49 @@ def test_optimised_path_matches_reference(offsets) -> None:
         s = _scan(int(rng.integers(2)), float(rng.uniform(0, 50)), rng)
         for lz in (loc, one):
             got = lz.localize(s)
-            best, floor, xy, sids, post = _reference_localize(lz, refs, s)
+            best, floor, xy, sids, post, _ = _reference_localize(lz, refs, s)
             assert (got.best, got.floor) == (best, floor)
             assert got.position == pytest.approx(tuple(xy), abs=1e-9)
             assert list(got.space_ids) == sids
             np.testing.assert_allclose(got.posterior, post, rtol=1e-9, atol=1e-12)
+
+
+def test_weak_scans_vote_with_normalised_shares() -> None:
+    # Readings just above the positive representation's zero (-105 dBm): the k-NN votes
+    # sum to well under 1, and are still normalised to shares before fusing with naive Bayes.
+    db, refs = _building(3)
+    loc = HybridLocalizer(vote_min_mass=0.0).fit(db, refs)  # always search 2 floors
+    for floor, x in ((0, 20.0), (1, 35.0)):
+        s = {a: v for a, v in _scan(floor, x).items() if v > -90}
+        weak = {a: -104.999 + 0.0001 * (v + 90) for a, v in s.items()}
+        got = loc.localize(weak)
+        best, floor_id, xy, _, _, floor_p = _reference_localize(loc, refs, weak)
+        assert (got.best, got.floor) == (best, floor_id)
+        assert got.position == pytest.approx(tuple(xy), abs=1e-9)
+        assert got.floor_probability == pytest.approx(floor_p, rel=1e-9)
+
+
+def test_without_scans_the_prior_still_restricts_the_floor() -> None:
+    db, _ = _building()
+    loc = HybridLocalizer().fit(db)  # no reference scans: the hierarchical path
+    s = _scan(0, 20.0)
+    assert loc.localize(s).floor == "0"
+    forced = loc.localize(s, prior=loc.nb_.floor_prior(floor="1"))
+    assert forced.floor == "1" and all(sid.startswith("f1") for sid in forced.space_ids)
+
+
+@pytest.mark.parametrize("temperature", [0.3, 3.0])
+def test_second_stage_uses_the_temperature(temperature: float) -> None:
+    # floor_weight = 1 and blend = 1: the floor and the spaces are naive Bayes's alone, so
+    # the result is the hierarchical localizer's at the same temperature (module doc). The
+    # temperature is read when localizing: set after fitting, it needs no refit.
+    db, refs = _building()
+    hyb = HybridLocalizer(floor_weight=1.0, blend=1.0).fit(db, refs)
+    hyb.temperature = temperature
+    hier = HierarchicalLocalizer(temperature=temperature).fit(db)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        s = _scan(int(rng.integers(2)), float(rng.uniform(0, 50)), rng)
+        a, b = hyb.localize(s), hier.localize(s)
+        assert a.space_ids == b.space_ids and a.best == b.best
+        np.testing.assert_allclose(a.posterior, b.posterior, rtol=1e-9)

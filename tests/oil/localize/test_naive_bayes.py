@@ -177,3 +177,9 @@ def test_spread_and_uncertainty_radius() -> None:
     # one candidate: no spread beyond the constant
     one = loc.localize({"x": -5, "y": -8}, prior={"C": 1.0})
     assert one.spread == pytest.approx(0.0) and one.radius() == pytest.approx(RADIUS_MODEL[0.68][0])
+
+
+@pytest.mark.parametrize("params", [{"top_k": 0}, {"temperature": 0.0}])
+def test_bad_top_k_or_temperature_is_named(params) -> None:
+    with pytest.raises(ValueError, match=r"^top_k must be >= 1 and temperature > 0$"):
+        NaiveBayesLocalizer(**params).fit(_db())

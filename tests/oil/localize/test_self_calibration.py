@@ -160,3 +160,39 @@ def test_identity_before_any_scan_and_the_estimate_in_to_dict() -> None:
     beta, alpha = sc.coef_, sc.intercept_
     assert sc.transform_scan({"ap0": -60.0}) == {"ap0": pytest.approx(beta * -60.0 + alpha)}
     assert (sc.coef_, sc.intercept_) == (beta, alpha)  # mapping a scan keeps the estimate
+
+
+def _resumed(stats, **params) -> SelfCalibration:
+    """An estimate resumed from its five sufficient statistics (centred at -75 dBm)."""
+    rng = np.random.default_rng(5)
+    loc = _thesis(_db(_means(rng), rng, n=10))
+    doc = {"stats": stats, "n_scans": 3}
+    return SelfCalibration.from_dict(doc, loc, ap_ids=APS, slope=True, **params)
+
+
+def test_slope_fit_by_hand() -> None:
+    # Pairs (u = ref + 75, v = reading + 75) = (0, 0), (10, 10), (20, 20): the device reads
+    # the reference scale, so the ridge towards the identity is exact at any prior weight.
+    same = _resumed([3, 30, 30, 500, 500], prior_pairs=1.0, prior_spread=10.0)
+    assert (same.coef_, same.intercept_) == (pytest.approx(1.0), pytest.approx(0.0, abs=1e-9))
+    # (0, 0), (10, 5), (20, 10) without a prior: v = u / 2, beta = 2 is clipped to 1.3, and
+    # the offset refitted at c = 1 / 1.3: d = (sv - su / 1.3) / n = -35 / 13, so
+    # alpha = -75 - d * 1.3 - 1.3 * -75 = 26.
+    clipped = _resumed([3, 30, 15, 500, 250], prior_pairs=0.0)
+    assert clipped.coef_ == pytest.approx(1.3)
+    assert clipped.intercept_ == pytest.approx(26.0)
+    assert clipped.transform(np.array([-75.0])) == pytest.approx([-71.5])
+    # No pairs and no prior (singular: identity), with bounds that exclude 1: beta = 1.1,
+    # offset 0 around the centre: alpha = -75 - 1.1 * -75 = 7.5.
+    empty = _resumed([0, 0, 0, 0, 0], prior_pairs=0.0, slope_bounds=(1.1, 1.3))
+    assert (empty.coef_, empty.intercept_) == (pytest.approx(1.1), pytest.approx(7.5))
+
+
+def test_fit_counts_the_localized_scans() -> None:
+    rng = np.random.default_rng(6)
+    means = _means(rng)
+    loc = _thesis(_db(means, rng, n=10))
+    scans, _ = _device(means, rng, 8, alpha=4.0)
+    scans[[2, 5]] = np.nan  # two scans hear nothing: they cannot be localized
+    sc = SelfCalibration(loc, ap_ids=APS).fit(scans)
+    assert (sc.n_scans_, sc.n_localized_) == (8, 6)
