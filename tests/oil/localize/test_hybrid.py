@@ -237,6 +237,28 @@ def test_weak_scans_vote_with_normalised_shares() -> None:
         assert got.floor_probability == pytest.approx(floor_p, rel=1e-9)
 
 
+def test_outvoted_knn_positions_from_the_chosen_floors_own_scans() -> None:
+    # Reference scans labelled with the other floor's spaces: a floor-0 scan's nearest
+    # scans all sit on "floor 1", naive Bayes (floor_weight = 1) still picks floor 0, and the
+    # k-NN position (blend = 0: the position) comes from floor 0's own k most similar
+    # scans, weighted by cosine similarity (computed here densely).
+    db, refs = _building(3)
+    swap = np.array([f"f{1 - int(s[1])}{s[2:]}" for s in refs.space_ids])
+    swapped = ReferenceScans(refs.rssi, refs.ap_ids, refs.positions, swap)
+    loc = HybridLocalizer(floor_weight=1.0, blend=0.0, vote_min_mass=0.0).fit(db, swapped)
+    scan = _scan(0, 20.0)
+    got = loc.localize(scan)
+    assert got.floor == "0"
+    v = positive(refs.rssi)
+    v = (v / np.linalg.norm(v, axis=1, keepdims=True)).astype(np.float32).astype(float)
+    q = positive(np.array([scan[a] for a in APS]))
+    rows = np.flatnonzero(np.char.startswith(swap.astype(str), "f0"))
+    sim = v[rows] @ q
+    top = np.argsort(-sim, kind="stable")[: loc.k]
+    xy = sim[top] @ refs.positions[rows[top]] / sim[top].sum()
+    assert got.position == pytest.approx(tuple(xy), abs=1e-6)
+
+
 def test_without_scans_the_prior_still_restricts_the_floor() -> None:
     db, _ = _building()
     loc = HybridLocalizer().fit(db)  # no reference scans: the hierarchical path
