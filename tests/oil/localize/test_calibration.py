@@ -152,3 +152,25 @@ def test_device_calibration_counts_only_co_located_pairs() -> None:
         if calibrated:
             assert cal.transforms_["b"].alpha == pytest.approx(6.0)
             assert cal.transforms_["b"].n_pairs == 25
+
+
+def test_device_calibration_round_trips_through_its_document() -> None:
+    loc = np.repeat(np.arange(30), 2)
+    model = np.tile(np.array(["a", "b"]), 30)
+    rssi = np.random.default_rng(4).uniform(-90, -40, (30, 3))[loc] - 6.0 * (model == "b")[:, None]
+    cal = DeviceCalibration(reference="a").fit(rssi, loc, model)
+    doc = cal.to_dict()
+    assert doc["transforms"]["b"] == {"beta": 1.0, "alpha": pytest.approx(6.0), "n_pairs": 90}
+    back = DeviceCalibration.from_dict(doc)
+    assert (back.reference_, back.uncalibrated_, back.slope) == ("a", [], False)
+    b = back.transforms_["b"]
+    assert (b.beta, b.alpha, b.n_pairs) == (1.0, cal.transforms_["b"].alpha, 90)
+
+
+def test_slope_needs_min_pairs() -> None:
+    # t = 2 s + 3 on 5 pairs: below min_pairs = 10 only the offset is fitted (mean of t - s).
+    s = np.array([-80.0, -70.0, -60.0, -50.0, -40.0])
+    cal = fit_linear_calibration(s, 2 * s + 3, min_pairs=10, max_difference=np.inf)
+    assert (cal.beta, cal.alpha) == (1.0, pytest.approx(float(np.mean(s + 3))))
+    full = fit_linear_calibration(s, 2 * s + 3, min_pairs=5, max_difference=np.inf)
+    assert (full.beta, full.alpha) == (pytest.approx(2.0), pytest.approx(3.0))

@@ -12,7 +12,7 @@ from oil.localize.hybrid import positive
 APS = [f"ap{i}" for i in range(12)]
 
 
-def _building(seed: int = 0):
+def _building(seed: int = 0, *, located: bool = True):
     """Two floors of 6 spaces on a line; each floor hears its own 6 APs (plus a weak leak)."""
     rng = np.random.default_rng(seed)
     db = FingerprintDB()
@@ -26,7 +26,7 @@ def _building(seed: int = 0):
             mean[(own + 6) % 12] = -95
             r = mean[None, :] + rng.normal(0, 2, (15, len(APS)))
             pos = np.c_[10.0 * s + rng.uniform(-4, 4, 15), rng.uniform(0, 3, 15)]
-            db.add_matrix(sid, r, APS, positions=pos)
+            db.add_matrix(sid, r, APS, positions=pos if located else None)
             db.set_space_info(sid, building="0", floor=str(floor))
             rows.append(r)
             xy.append(pos)
@@ -283,3 +283,24 @@ def test_second_stage_uses_the_temperature(temperature: float) -> None:
         a, b = hyb.localize(s), hier.localize(s)
         assert a.space_ids == b.space_ids and a.best == b.best
         np.testing.assert_allclose(a.posterior, b.posterior, rtol=1e-9)
+
+
+def test_fingerprints_without_positions_take_the_knn_position() -> None:
+    # Spaces with no position: the position is the k-NN's alone, i.e. what blend = 0 gives
+    # (that does not depend on the spaces' positions).
+    db, refs = _building(3)
+    bare, _ = _building(3, located=False)
+    knn_only = HybridLocalizer(blend=0.0).fit(db, refs)
+    blended = HybridLocalizer().fit(bare, refs)
+    for floor, x in ((0, 12.0), (1, 30.0)):
+        s = _scan(floor, x)
+        want = knn_only.localize(s).position
+        assert want is not None
+        assert blended.localize(s).position == pytest.approx(want, abs=1e-12)
+
+
+def test_knn_drops_silent_scans_and_an_empty_query_is_zero() -> None:
+    x = np.array([[-50.0, -60.0], [np.nan, np.nan], [-70.0, np.nan]])
+    knn = ScanKNN().fit(x, np.zeros((3, 2)), np.zeros(3, dtype=int))
+    assert knn.sizes_ == [2]  # the scan that hears nothing is dropped
+    assert knn.similarity(np.array([], dtype=int), np.array([]), 0).tolist() == [0.0, 0.0]

@@ -183,3 +183,24 @@ def test_spread_and_uncertainty_radius() -> None:
 def test_bad_top_k_or_temperature_is_named(params) -> None:
     with pytest.raises(ValueError, match=r"^top_k must be >= 1 and temperature > 0$"):
         NaiveBayesLocalizer(**params).fit(_db())
+
+
+def test_top_k_one_and_an_unknown_scan() -> None:
+    loc = NaiveBayesLocalizer(top_k=1, min_evidence=-np.inf).fit(_db())
+    assert len(loc.localize({"x": -5.0}).top_k) == 1
+    res = loc.localize({"nobody-knows": -50.0})
+    assert res.unknown and res.best is None
+    assert res.posterior.shape == (0,) and res.evidence == float("-inf")
+
+
+def test_position_from_the_located_candidates_only() -> None:
+    # Two spaces, the second without a position: the position is the first one's.
+    db = FingerprintDB()
+    rng = np.random.default_rng(0)
+    db.add_matrix("p", np.array([[-50.0, -60.0]]) + rng.normal(0, 1, (10, 2)), ["a", "b"])
+    db.add_matrix("q", np.array([[-55.0, -58.0]]) + rng.normal(0, 1, (10, 2)), ["a", "b"])
+    db.set_space_info("p", position=(3.0, 4.0))
+    loc = NaiveBayesLocalizer(top_k=2, min_evidence=-np.inf).fit(db)
+    res = loc.localize({"a": -52.0, "b": -59.0})
+    assert len(res.top_k) == 2
+    assert res.position == (3.0, 4.0)

@@ -196,3 +196,51 @@ def test_fit_counts_the_localized_scans() -> None:
     scans[[2, 5]] = np.nan  # two scans hear nothing: they cannot be localized
     sc = SelfCalibration(loc, ap_ids=APS).fit(scans)
     assert (sc.n_scans_, sc.n_localized_) == (8, 6)
+
+
+def test_ridge_slope_and_refits_by_hand() -> None:
+    # (0, 0), (10, 11), (20, 22) with prior_pairs 1, spread 10 (slope weight 100):
+    # [[600, 30], [30, 4]] (c, d) = (650, 33): c = 1610 / 1500, d = 0.2, unclipped, so
+    # beta = 150 / 161 and alpha = -75 - d / c + 75 beta = -855 / 161.
+    ridge = _resumed([3, 30, 33, 500, 550], prior_pairs=1.0, prior_spread=10.0)
+    assert ridge.coef_ == pytest.approx(150 / 161)
+    assert ridge.intercept_ == pytest.approx(-855 / 161)
+    # Nothing to fit (singular, no prior): the identity.
+    none = _resumed([0, 0, 0, 0, 0], prior_pairs=0.0)
+    assert (none.coef_, none.intercept_) == (1.0, 0.0)
+    # One pair (10, 5), no prior: singular, so c = 1; bounds (1.1, 1.3) clip beta to 1.1 and
+    # the offset is refitted on the pair: d = 5 - 10 / 1.1, alpha = -75 - d * 1.1 + 82.5 = 12.
+    one = _resumed([1, 10, 5, 100, 50], prior_pairs=0.0, slope_bounds=(1.1, 1.3))
+    assert (one.coef_, one.intercept_) == (pytest.approx(1.1), pytest.approx(12.0))
+
+
+def test_resume_without_a_scan_count_and_weak_scans_teach_nothing() -> None:
+    rng = np.random.default_rng(6)
+    means = _means(rng)
+    loc = _thesis(_db(means, rng, n=10))
+    resumed = SelfCalibration.from_dict({"stats": [0, 0, 0, 0, 0]}, loc, ap_ids=APS)
+    assert resumed.n_scans_ == 0
+    # A localizer that calls every scan unknown (best space set, evidence too weak): no scan
+    # is localized, so the estimate stays the identity.
+    est = EstimatorConfig(kind="kde", kernel_width=2.0)
+    doubtful = NaiveBayesLocalizer("strength", estimator=est, min_evidence=np.inf).fit(
+        _db(means, rng, n=10)
+    )
+    scans, _ = _device(means, rng, 8, alpha=6.0)
+    sc = SelfCalibration(doubtful, ap_ids=APS).fit(scans)
+    assert (sc.n_localized_, sc.coef_, sc.intercept_) == (0, 1.0, 0.0)
+
+
+def test_online_counts_and_the_prior_reach_the_localizer() -> None:
+    rng = np.random.default_rng(6)
+    means = _means(rng)
+    loc = _thesis(_db(means, rng, n=10))
+    scans, truth = _device(means, rng, 8, alpha=4.0)
+    scans[[2, 5]] = np.nan
+    sc = SelfCalibration(loc, ap_ids=APS).partial_fit(scans)
+    assert (sc.n_scans_, sc.n_localized_) == (8, 6)
+    other = f"s{(truth[0] + 6) % N_SPACES}"  # a space far from the scan's own
+    res = SelfCalibration(loc, ap_ids=APS).localize_and_update(
+        scans[0], prior=loc.prior_vector({other: 1.0})
+    )
+    assert res.best == other
