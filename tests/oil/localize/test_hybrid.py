@@ -215,8 +215,10 @@ def test_optimised_path_matches_reference(offsets) -> None:
         s = _scan(int(rng.integers(2)), float(rng.uniform(0, 50)), rng)
         for lz in (loc, one):
             got = lz.localize(s)
-            best, floor, xy, sids, post, _ = _reference_localize(lz, refs, s)
+            best, floor, xy, sids, post, floor_p = _reference_localize(lz, refs, s)
             assert (got.best, got.floor) == (best, floor)
+            if lz is loc:  # two floors searched: the fused floor mass
+                assert got.floor_probability == pytest.approx(floor_p, rel=1e-9)
             assert got.position == pytest.approx(tuple(xy), abs=1e-9)
             assert list(got.space_ids) == sids
             np.testing.assert_allclose(got.posterior, post, rtol=1e-9, atol=1e-12)
