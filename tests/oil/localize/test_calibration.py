@@ -174,3 +174,18 @@ def test_slope_needs_min_pairs() -> None:
     assert (cal.beta, cal.alpha) == (1.0, pytest.approx(float(np.mean(s + 3))))
     full = fit_linear_calibration(s, 2 * s + 3, min_pairs=5, max_difference=np.inf)
     assert (full.beta, full.alpha) == (pytest.approx(2.0), pytest.approx(3.0))
+
+
+def test_inverse_unknown_models_and_the_slope_flag() -> None:
+    inv = LinearCalibration(2.0, 4.0, 7).inverse()  # r = 2 s + 4  <=>  s = r / 2 - 2
+    assert (inv.beta, inv.alpha, inv.n_pairs) == (0.5, -2.0, 7)
+    with pytest.raises(RuntimeError, match="^DeviceCalibration is not fitted$"):
+        DeviceCalibration().transform(np.array([-50.0]), "a")
+    loc = np.repeat(np.arange(30), 2)
+    model = np.tile(np.array(["a", "b"]), 30)
+    rssi = np.random.default_rng(4).uniform(-90, -40, (30, 3))[loc] - 6.0 * (model == "b")[:, None]
+    cal = DeviceCalibration(reference="a", slope=True).fit(rssi, loc, model)
+    assert cal.transform_scan({"x": -50.0}, "never-seen") == {"x": -50.0}
+    back = DeviceCalibration.from_dict(cal.to_dict())
+    assert back.slope is True
+    assert location_means(rssi, loc).shape == (30, 3)  # one row per location code 0..29

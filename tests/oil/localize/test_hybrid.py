@@ -306,3 +306,10 @@ def test_knn_drops_silent_scans_and_an_empty_query_is_zero() -> None:
     knn = ScanKNN().fit(x, np.zeros((3, 2)), np.zeros(3, dtype=int))
     assert knn.sizes_ == [2]  # the scan that hears nothing is dropped
     assert knn.similarity(np.array([], dtype=int), np.array([]), 0).tolist() == [0.0, 0.0]
+
+
+def test_knn_similarity_to_an_unknown_group_is_empty() -> None:
+    x = np.array([[-50.0, -60.0], [-70.0, np.nan]])
+    knn = ScanKNN().fit(x, np.zeros((2, 2)), np.zeros(2, dtype=int))
+    for g in (-1, 1):
+        assert knn.similarity(np.array([0]), np.array([10.0]), g).shape == (0,)

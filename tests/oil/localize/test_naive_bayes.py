@@ -204,3 +204,23 @@ def test_position_from_the_located_candidates_only() -> None:
     res = loc.localize({"a": -52.0, "b": -59.0})
     assert len(res.top_k) == 2
     assert res.position == (3.0, 4.0)
+
+
+def test_bins_round_and_clip_to_the_grid() -> None:
+    loc = NaiveBayesLocalizer(estimator=HIST).fit(_db())  # GRID: bins at -10..-1 dBm
+    x = np.array([-30.0, -10.4, -9.6, -9.2, -1.0, 0.0, 12.0])
+    assert loc._bins(x).tolist() == [0, 0, 0, 1, 9, 9, 9]
+    assert loc._bins(x).tolist() == GRID.index(x).tolist()
+
+
+def test_encode_nothing_known_and_offsets_and_building_prior() -> None:
+    loc = NaiveBayesLocalizer(estimator=HIST).fit(_db())
+    cols, rssi = loc.encode({"nobody-knows": -5.0})
+    assert (cols.shape, rssi.shape) == ((0,), (0,))
+    with pytest.raises(ValueError, match="^rssi_offsets must hold at least one offset"):
+        NaiveBayesLocalizer(estimator=HIST, rssi_offsets=()).fit(_db())
+    db = _db()
+    db.set_space_info("C", building="1")
+    two = NaiveBayesLocalizer(estimator=HIST).fit(db)
+    prior = dict(zip(two.arrays_.space_ids, two.floor_prior(building="1").tolist(), strict=True))
+    assert prior == {"A": 0.0, "B": 0.0, "C": pytest.approx(1.0)}
