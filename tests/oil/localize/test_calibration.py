@@ -134,3 +134,58 @@ def test_fit_to_fingerprints_maps_each_model_onto_the_pooled_scale() -> None:
     assert got == {"a": (-3.0, 1.0, 25), "b": (3.0, 1.0, 25)}
     tight = fit_to_fingerprints(*pool, models, max_difference=2.5)  # 3 dB apart: excluded
     assert tight.transforms_ == {} and tight.pairs_ == {"a": 0, "b": 0}
+
+
+def test_device_calibration_counts_only_co_located_pairs() -> None:
+    # Model a (the reference) at locations 0-29, b at 20-59 and 6 dB lower: they share 10
+    # (location, AP) pairs, fewer than min_pairs = 20, however many each has alone. With
+    # 25 shared locations (b at 5-44) b is calibrated, +6 dB.
+    rng = np.random.default_rng(2)
+    truth = rng.uniform(-90, -40, (60, 1))
+    for b_from, calibrated in ((20, False), (5, True)):
+        loc = np.r_[np.arange(30), np.arange(b_from, b_from + 40)]
+        model = np.array(["a"] * 30 + ["b"] * 40)
+        rssi = truth[loc] - 6.0 * (model == "b")[:, None]
+        cal = DeviceCalibration(reference="a", min_pairs=20).fit(rssi, loc, model)
+        assert cal.uncalibrated_ == ([] if calibrated else ["b"])
+        assert ("b" in cal.transforms_) is calibrated
+        if calibrated:
+            assert cal.transforms_["b"].alpha == pytest.approx(6.0)
+            assert cal.transforms_["b"].n_pairs == 25
+
+
+def test_device_calibration_round_trips_through_its_document() -> None:
+    loc = np.repeat(np.arange(30), 2)
+    model = np.tile(np.array(["a", "b"]), 30)
+    rssi = np.random.default_rng(4).uniform(-90, -40, (30, 3))[loc] - 6.0 * (model == "b")[:, None]
+    cal = DeviceCalibration(reference="a").fit(rssi, loc, model)
+    doc = cal.to_dict()
+    assert doc["transforms"]["b"] == {"beta": 1.0, "alpha": pytest.approx(6.0), "n_pairs": 90}
+    back = DeviceCalibration.from_dict(doc)
+    assert (back.reference_, back.uncalibrated_, back.slope) == ("a", [], False)
+    b = back.transforms_["b"]
+    assert (b.beta, b.alpha, b.n_pairs) == (1.0, cal.transforms_["b"].alpha, 90)
+
+
+def test_slope_needs_min_pairs() -> None:
+    # t = 2 s + 3 on 5 pairs: below min_pairs = 10 only the offset is fitted (mean of t - s).
+    s = np.array([-80.0, -70.0, -60.0, -50.0, -40.0])
+    cal = fit_linear_calibration(s, 2 * s + 3, min_pairs=10, max_difference=np.inf)
+    assert (cal.beta, cal.alpha) == (1.0, pytest.approx(float(np.mean(s + 3))))
+    full = fit_linear_calibration(s, 2 * s + 3, min_pairs=5, max_difference=np.inf)
+    assert (full.beta, full.alpha) == (pytest.approx(2.0), pytest.approx(3.0))
+
+
+def test_inverse_unknown_models_and_the_slope_flag() -> None:
+    inv = LinearCalibration(2.0, 4.0, 7).inverse()  # r = 2 s + 4  <=>  s = r / 2 - 2
+    assert (inv.beta, inv.alpha, inv.n_pairs) == (0.5, -2.0, 7)
+    with pytest.raises(RuntimeError, match="^DeviceCalibration is not fitted$"):
+        DeviceCalibration().transform(np.array([-50.0]), "a")
+    loc = np.repeat(np.arange(30), 2)
+    model = np.tile(np.array(["a", "b"]), 30)
+    rssi = np.random.default_rng(4).uniform(-90, -40, (30, 3))[loc] - 6.0 * (model == "b")[:, None]
+    cal = DeviceCalibration(reference="a", slope=True).fit(rssi, loc, model)
+    assert cal.transform_scan({"x": -50.0}, "never-seen") == {"x": -50.0}
+    back = DeviceCalibration.from_dict(cal.to_dict())
+    assert back.slope is True
+    assert location_means(rssi, loc).shape == (30, 3)  # one row per location code 0..29

@@ -12,7 +12,7 @@ from oil.localize.hybrid import positive
 APS = [f"ap{i}" for i in range(12)]
 
 
-def _building(seed: int = 0):
+def _building(seed: int = 0, *, located: bool = True):
     """Two floors of 6 spaces on a line; each floor hears its own 6 APs (plus a weak leak)."""
     rng = np.random.default_rng(seed)
     db = FingerprintDB()
@@ -26,7 +26,7 @@ def _building(seed: int = 0):
             mean[(own + 6) % 12] = -95
             r = mean[None, :] + rng.normal(0, 2, (15, len(APS)))
             pos = np.c_[10.0 * s + rng.uniform(-4, 4, 15), rng.uniform(0, 3, 15)]
-            db.add_matrix(sid, r, APS, positions=pos)
+            db.add_matrix(sid, r, APS, positions=pos if located else None)
             db.set_space_info(sid, building="0", floor=str(floor))
             rows.append(r)
             xy.append(pos)
@@ -193,7 +193,15 @@ def _reference_localize(loc: HybridLocalizer, refs: ReferenceScans, scan: dict[s
     k = min(loc.top_k, c2.size)
     centroid = post[:k] @ arr.positions[c2[:k]] / post[:k].sum()
     xy = loc.blend * centroid + (1 - loc.blend) * kxy
-    return arr.space_ids[c2[0]], arr.floors[c2[0]], xy, [arr.space_ids[i] for i in c2], post
+    floor_p = float(fused[j] / fused.sum())  # one building: the fused floor mass
+    return (
+        arr.space_ids[c2[0]],
+        arr.floors[c2[0]],
+        xy,
+        [arr.space_ids[i] for i in c2],
+        post,
+        floor_p,
+    )
 
 
 @pytest.mark.parametrize("offsets", [None, (0.0,)])
@@ -207,8 +215,101 @@ def test_optimised_path_matches_reference(offsets) -> None:
         s = _scan(int(rng.integers(2)), float(rng.uniform(0, 50)), rng)
         for lz in (loc, one):
             got = lz.localize(s)
-            best, floor, xy, sids, post = _reference_localize(lz, refs, s)
+            best, floor, xy, sids, post, floor_p = _reference_localize(lz, refs, s)
             assert (got.best, got.floor) == (best, floor)
+            if lz is loc:  # two floors searched: the fused floor mass
+                assert got.floor_probability == pytest.approx(floor_p, rel=1e-9)
             assert got.position == pytest.approx(tuple(xy), abs=1e-9)
             assert list(got.space_ids) == sids
             np.testing.assert_allclose(got.posterior, post, rtol=1e-9, atol=1e-12)
+
+
+def test_weak_scans_vote_with_normalised_shares() -> None:
+    # Readings just above the positive representation's zero (-105 dBm): the k-NN votes
+    # sum to well under 1, and are still normalised to shares before fusing with naive Bayes.
+    db, refs = _building(3)
+    loc = HybridLocalizer(vote_min_mass=0.0).fit(db, refs)  # always search 2 floors
+    for floor, x in ((0, 20.0), (1, 35.0)):
+        s = {a: v for a, v in _scan(floor, x).items() if v > -90}
+        weak = {a: -104.999 + 0.0001 * (v + 90) for a, v in s.items()}
+        got = loc.localize(weak)
+        best, floor_id, xy, _, _, floor_p = _reference_localize(loc, refs, weak)
+        assert (got.best, got.floor) == (best, floor_id)
+        assert got.position == pytest.approx(tuple(xy), abs=1e-9)
+        assert got.floor_probability == pytest.approx(floor_p, rel=1e-9)
+
+
+def test_outvoted_knn_positions_from_the_chosen_floors_own_scans() -> None:
+    # Reference scans labelled with the other floor's spaces: a floor-0 scan's nearest
+    # scans all sit on "floor 1", naive Bayes (floor_weight = 1) still picks floor 0, and the
+    # k-NN position (blend = 0: the position) comes from floor 0's own k most similar
+    # scans, weighted by cosine similarity (computed here densely).
+    db, refs = _building(3)
+    swap = np.array([f"f{1 - int(s[1])}{s[2:]}" for s in refs.space_ids])
+    swapped = ReferenceScans(refs.rssi, refs.ap_ids, refs.positions, swap)
+    loc = HybridLocalizer(floor_weight=1.0, blend=0.0, vote_min_mass=0.0).fit(db, swapped)
+    scan = _scan(0, 20.0)
+    got = loc.localize(scan)
+    assert got.floor == "0"
+    v = positive(refs.rssi)
+    v = (v / np.linalg.norm(v, axis=1, keepdims=True)).astype(np.float32).astype(float)
+    q = positive(np.array([scan[a] for a in APS]))
+    rows = np.flatnonzero(np.char.startswith(swap.astype(str), "f0"))
+    sim = v[rows] @ q
+    top = np.argsort(-sim, kind="stable")[: loc.k]
+    xy = sim[top] @ refs.positions[rows[top]] / sim[top].sum()
+    assert got.position == pytest.approx(tuple(xy), abs=1e-6)
+
+
+def test_without_scans_the_prior_still_restricts_the_floor() -> None:
+    db, _ = _building()
+    loc = HybridLocalizer().fit(db)  # no reference scans: the hierarchical path
+    s = _scan(0, 20.0)
+    assert loc.localize(s).floor == "0"
+    forced = loc.localize(s, prior=loc.nb_.floor_prior(floor="1"))
+    assert forced.floor == "1" and all(sid.startswith("f1") for sid in forced.space_ids)
+
+
+@pytest.mark.parametrize("temperature", [0.3, 3.0])
+def test_second_stage_uses_the_temperature(temperature: float) -> None:
+    # floor_weight = 1 and blend = 1: the floor and the spaces are naive Bayes's alone, so
+    # the result is the hierarchical localizer's at the same temperature (module doc). The
+    # temperature is read when localizing: set after fitting, it needs no refit.
+    db, refs = _building()
+    hyb = HybridLocalizer(floor_weight=1.0, blend=1.0).fit(db, refs)
+    hyb.temperature = temperature
+    hier = HierarchicalLocalizer(temperature=temperature).fit(db)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        s = _scan(int(rng.integers(2)), float(rng.uniform(0, 50)), rng)
+        a, b = hyb.localize(s), hier.localize(s)
+        assert a.space_ids == b.space_ids and a.best == b.best
+        np.testing.assert_allclose(a.posterior, b.posterior, rtol=1e-9)
+
+
+def test_fingerprints_without_positions_take_the_knn_position() -> None:
+    # Spaces with no position: the position is the k-NN's alone, i.e. what blend = 0 gives
+    # (that does not depend on the spaces' positions).
+    db, refs = _building(3)
+    bare, _ = _building(3, located=False)
+    knn_only = HybridLocalizer(blend=0.0).fit(db, refs)
+    blended = HybridLocalizer().fit(bare, refs)
+    for floor, x in ((0, 12.0), (1, 30.0)):
+        s = _scan(floor, x)
+        want = knn_only.localize(s).position
+        assert want is not None
+        assert blended.localize(s).position == pytest.approx(want, abs=1e-12)
+
+
+def test_knn_drops_silent_scans_and_an_empty_query_is_zero() -> None:
+    x = np.array([[-50.0, -60.0], [np.nan, np.nan], [-70.0, np.nan]])
+    knn = ScanKNN().fit(x, np.zeros((3, 2)), np.zeros(3, dtype=int))
+    assert knn.sizes_ == [2]  # the scan that hears nothing is dropped
+    assert knn.similarity(np.array([], dtype=int), np.array([]), 0).tolist() == [0.0, 0.0]
+
+
+def test_knn_similarity_to_an_unknown_group_is_empty() -> None:
+    x = np.array([[-50.0, -60.0], [-70.0, np.nan]])
+    knn = ScanKNN().fit(x, np.zeros((2, 2)), np.zeros(2, dtype=int))
+    for g in (-1, 1):
+        assert knn.similarity(np.array([0]), np.array([10.0]), g).shape == (0,)

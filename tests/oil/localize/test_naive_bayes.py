@@ -177,3 +177,50 @@ def test_spread_and_uncertainty_radius() -> None:
     # one candidate: no spread beyond the constant
     one = loc.localize({"x": -5, "y": -8}, prior={"C": 1.0})
     assert one.spread == pytest.approx(0.0) and one.radius() == pytest.approx(RADIUS_MODEL[0.68][0])
+
+
+@pytest.mark.parametrize("params", [{"top_k": 0}, {"temperature": 0.0}])
+def test_bad_top_k_or_temperature_is_named(params) -> None:
+    with pytest.raises(ValueError, match=r"^top_k must be >= 1 and temperature > 0$"):
+        NaiveBayesLocalizer(**params).fit(_db())
+
+
+def test_top_k_one_and_an_unknown_scan() -> None:
+    loc = NaiveBayesLocalizer(top_k=1, min_evidence=-np.inf).fit(_db())
+    assert len(loc.localize({"x": -5.0}).top_k) == 1
+    res = loc.localize({"nobody-knows": -50.0})
+    assert res.unknown and res.best is None
+    assert res.posterior.shape == (0,) and res.evidence == float("-inf")
+
+
+def test_position_from_the_located_candidates_only() -> None:
+    # Two spaces, the second without a position: the position is the first one's.
+    db = FingerprintDB()
+    rng = np.random.default_rng(0)
+    db.add_matrix("p", np.array([[-50.0, -60.0]]) + rng.normal(0, 1, (10, 2)), ["a", "b"])
+    db.add_matrix("q", np.array([[-55.0, -58.0]]) + rng.normal(0, 1, (10, 2)), ["a", "b"])
+    db.set_space_info("p", position=(3.0, 4.0))
+    loc = NaiveBayesLocalizer(top_k=2, min_evidence=-np.inf).fit(db)
+    res = loc.localize({"a": -52.0, "b": -59.0})
+    assert len(res.top_k) == 2
+    assert res.position == (3.0, 4.0)
+
+
+def test_bins_round_and_clip_to_the_grid() -> None:
+    loc = NaiveBayesLocalizer(estimator=HIST).fit(_db())  # GRID: bins at -10..-1 dBm
+    x = np.array([-30.0, -10.4, -9.6, -9.2, -1.0, 0.0, 12.0])
+    assert loc._bins(x).tolist() == [0, 0, 0, 1, 9, 9, 9]
+    assert loc._bins(x).tolist() == GRID.index(x).tolist()
+
+
+def test_encode_nothing_known_and_offsets_and_building_prior() -> None:
+    loc = NaiveBayesLocalizer(estimator=HIST).fit(_db())
+    cols, rssi = loc.encode({"nobody-knows": -5.0})
+    assert (cols.shape, rssi.shape) == ((0,), (0,))
+    with pytest.raises(ValueError, match="^rssi_offsets must hold at least one offset"):
+        NaiveBayesLocalizer(estimator=HIST, rssi_offsets=()).fit(_db())
+    db = _db()
+    db.set_space_info("C", building="1")
+    two = NaiveBayesLocalizer(estimator=HIST).fit(db)
+    prior = dict(zip(two.arrays_.space_ids, two.floor_prior(building="1").tolist(), strict=True))
+    assert prior == {"A": 0.0, "B": 0.0, "C": pytest.approx(1.0)}
