@@ -21,12 +21,15 @@ def port_in_use(host: str, port: int) -> bool:
 def settings_for(database_url: str | None, **overrides):
     """The settings from the environment (and options), validated now: a bad value is a
     one-line error naming its variable, not a traceback or a 500 per request."""
+    from server.organic.config import check_filter_settings
     from server.settings import SettingsError, load_settings
 
     if database_url:
         overrides["database_url"] = database_url
     try:
-        return load_settings(**{k: v for k, v in overrides.items() if v is not None})
+        settings = load_settings(**{k: v for k, v in overrides.items() if v is not None})
+        check_filter_settings(settings.organic)
+        return settings
     except SettingsError as exc:
         raise click.ClickException(str(exc)) from None
 

@@ -26,6 +26,7 @@ from server.deadlines import (
 from server.health import ReadinessProbe
 from server.metrics import Metrics
 from server.middleware import BodySizeLimitMiddleware, RejectNulMiddleware
+from server.organic.config import check_filter_settings
 from server.organic.pipeline import BindPipeline
 from server.problems import install_problem_handlers
 from server.request_log import RequestLogMiddleware
@@ -73,6 +74,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.exit_after_shutdown = False
     # The bind pipeline (filter, fingerprints, coverage; route networks on import), built
     # once; absent when derived state is switched off.
+    check_filter_settings(settings.organic)
     app.state.pipeline = (
         BindPipeline.from_settings(settings.organic) if settings.derived_state else None
     )

@@ -191,18 +191,7 @@ def load_settings(**overrides: Any) -> Settings:
         settings = Settings(**overrides)
     except ValidationError as exc:
         raise settings_error(exc) from None
-    _check_filter(settings.organic)
     return settings
-
-
-def _check_filter(organic: OrganicSettings) -> None:
-    """The bind filter is built from these at start (so a bad value fails now, not per bind)."""
-    from server.organic.config import OrganicConfig
-
-    try:
-        OrganicConfig.from_settings(organic).bind_filter()
-    except (TypeError, ValueError) as exc:
-        raise SettingsError(f"invalid OIL_FILTER_* settings: {exc}") from None
 
 
 @lru_cache(maxsize=1)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from oil.organic.bind_filter import BindFilter
-from server.settings import OrganicSettings
+from server.settings import OrganicSettings, SettingsError
 
 
 @dataclass(frozen=True)
@@ -73,3 +73,12 @@ class OrganicConfig:
             neighbour_support=self.neighbour_support,
             neighbour_min_binds=self.neighbour_min_binds,
         )
+
+
+def check_filter_settings(organic: OrganicSettings) -> None:
+    """Build the bind filter once from ``organic``, so that a combination of OIL_FILTER_*
+    values the filter refuses fails at start (one line), not on every bind."""
+    try:
+        OrganicConfig.from_settings(organic).bind_filter()
+    except (TypeError, ValueError) as exc:
+        raise SettingsError(f"invalid OIL_FILTER_* settings: {exc}") from None
