@@ -89,6 +89,27 @@ class UJIData:
     phone: np.ndarray
     timestamp: np.ndarray
 
+    @classmethod
+    def example(cls) -> UJIData:
+        """The four-scan, two-space set of the examples above (two users, two phones).
+
+        >>> UJIData.example().space.tolist()
+        [1, 1, 2, 2]
+        """
+        return cls(
+            np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
+            ("WAP001", "WAP002"),
+            x=np.array([0.0, 1.0, 10.0, 11.0]),
+            y=np.zeros(4),
+            floor=np.zeros(4, dtype=np.int64),
+            building=np.zeros(4, dtype=np.int64),
+            space=np.array([1, 1, 2, 2]),
+            relpos=np.ones(4, dtype=np.int64),
+            user=np.array([1, 2, 1, 2]),
+            phone=np.array([7, 7, 8, 8]),
+            timestamp=np.arange(4),
+        )
+
     def __len__(self) -> int:
         return self.rssi.shape[0]
 
@@ -202,19 +223,7 @@ def build_db(data: UJIData, *, grid: RSSIGrid | None = None) -> FingerprintDB:
 
     Examples
     --------
-    >>> d = UJIData(
-    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
-    ...     y=np.zeros(4),
-    ...     floor=np.zeros(4, dtype=np.int64),
-    ...     building=np.zeros(4, dtype=np.int64),
-    ...     space=np.array([1, 1, 2, 2]),
-    ...     relpos=np.ones(4, dtype=np.int64),
-    ...     user=np.array([1, 2, 1, 2]),
-    ...     phone=np.array([7, 7, 8, 8]),
-    ...     timestamp=np.arange(4),
-    ... )
+    >>> d = UJIData.example()  # four scans, two spaces
     >>> sorted(build_db(d).space_ids)
     ['0/0/1/1', '0/0/2/1']
     """
@@ -243,19 +252,7 @@ def split(
 
     Examples
     --------
-    >>> d = UJIData(
-    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
-    ...     y=np.zeros(4),
-    ...     floor=np.zeros(4, dtype=np.int64),
-    ...     building=np.zeros(4, dtype=np.int64),
-    ...     space=np.array([1, 1, 2, 2]),
-    ...     relpos=np.ones(4, dtype=np.int64),
-    ...     user=np.array([1, 2, 1, 2]),
-    ...     phone=np.array([7, 7, 8, 8]),
-    ...     timestamp=np.arange(4),
-    ... )
+    >>> d = UJIData.example()  # four scans, two spaces
     >>> [a.tolist() for a in split(d, "time", test_fraction=0.25)]
     [[0, 1, 2], [3]]
     """
@@ -298,19 +295,7 @@ def metrics(
 
     Examples
     --------
-    >>> d = UJIData(
-    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
-    ...     y=np.zeros(4),
-    ...     floor=np.zeros(4, dtype=np.int64),
-    ...     building=np.zeros(4, dtype=np.int64),
-    ...     space=np.array([1, 1, 2, 2]),
-    ...     relpos=np.ones(4, dtype=np.int64),
-    ...     user=np.array([1, 2, 1, 2]),
-    ...     phone=np.array([7, 7, 8, 8]),
-    ...     timestamp=np.arange(4),
-    ... )
+    >>> d = UJIData.example()  # four scans, two spaces
     >>> xy = np.c_[d.x + 3.0, d.y]  # every position 3 m off
     >>> m = metrics(d, d.building, np.array([0, 0, 0, 1]), xy)
     >>> m["floor_hit"], m["mean_error_m"], m["space_hit"]
@@ -526,19 +511,7 @@ def reference_scans(data: UJIData) -> ReferenceScans:
 
     Examples
     --------
-    >>> d = UJIData(
-    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
-    ...     y=np.zeros(4),
-    ...     floor=np.zeros(4, dtype=np.int64),
-    ...     building=np.zeros(4, dtype=np.int64),
-    ...     space=np.array([1, 1, 2, 2]),
-    ...     relpos=np.ones(4, dtype=np.int64),
-    ...     user=np.array([1, 2, 1, 2]),
-    ...     phone=np.array([7, 7, 8, 8]),
-    ...     timestamp=np.arange(4),
-    ... )
+    >>> d = UJIData.example()  # four scans, two spaces
     >>> reference_scans(d).space_ids.tolist()
     ['0/0/1/1', '0/0/1/1', '0/0/2/1', '0/0/2/1']
     """
@@ -612,19 +585,7 @@ def run_localizer(
 
     Examples
     --------
-    >>> d = UJIData(
-    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
-    ...     y=np.zeros(4),
-    ...     floor=np.zeros(4, dtype=np.int64),
-    ...     building=np.zeros(4, dtype=np.int64),
-    ...     space=np.array([1, 1, 2, 2]),
-    ...     relpos=np.ones(4, dtype=np.int64),
-    ...     user=np.array([1, 2, 1, 2]),
-    ...     phone=np.array([7, 7, 8, 8]),
-    ...     timestamp=np.arange(4),
-    ... )
+    >>> d = UJIData.example()  # four scans, two spaces
     >>> pred = run_localizer(make_localizer("thesis").fit(build_db(d)), d)
     >>> pred["space"].tolist(), pred["floor"].tolist()
     (['0/0/1/1', '0/0/1/1', '0/0/2/1', '0/0/2/1'], [0, 0, 0, 0])
@@ -715,19 +676,7 @@ def with_rssi(data: UJIData, rssi: np.ndarray) -> UJIData:
 
     Examples
     --------
-    >>> d = UJIData(
-    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
-    ...     y=np.zeros(4),
-    ...     floor=np.zeros(4, dtype=np.int64),
-    ...     building=np.zeros(4, dtype=np.int64),
-    ...     space=np.array([1, 1, 2, 2]),
-    ...     relpos=np.ones(4, dtype=np.int64),
-    ...     user=np.array([1, 2, 1, 2]),
-    ...     phone=np.array([7, 7, 8, 8]),
-    ...     timestamp=np.arange(4),
-    ... )
+    >>> d = UJIData.example()  # four scans, two spaces
     >>> with_rssi(d, d.rssi + 5.0).rssi[0].tolist()
     [-45.0, nan]
     """
@@ -752,19 +701,7 @@ def calibrate_devices(train: UJIData, test: UJIData) -> tuple[UJIData, UJIData, 
 
     Examples
     --------
-    >>> d = UJIData(
-    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
-    ...     y=np.zeros(4),
-    ...     floor=np.zeros(4, dtype=np.int64),
-    ...     building=np.zeros(4, dtype=np.int64),
-    ...     space=np.array([1, 1, 2, 2]),
-    ...     relpos=np.ones(4, dtype=np.int64),
-    ...     user=np.array([1, 2, 1, 2]),
-    ...     phone=np.array([7, 7, 8, 8]),
-    ...     timestamp=np.arange(4),
-    ... )
+    >>> d = UJIData.example()  # four scans, two spaces
     >>> train, test, cal = calibrate_devices(d, d)
     >>> cal["reference"], sorted(cal["transforms"])
     ('7', ['7'])
@@ -807,19 +744,7 @@ def evaluate(
 
     Examples
     --------
-    >>> d = UJIData(
-    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
-    ...     y=np.zeros(4),
-    ...     floor=np.zeros(4, dtype=np.int64),
-    ...     building=np.zeros(4, dtype=np.int64),
-    ...     space=np.array([1, 1, 2, 2]),
-    ...     relpos=np.ones(4, dtype=np.int64),
-    ...     user=np.array([1, 2, 1, 2]),
-    ...     phone=np.array([7, 7, 8, 8]),
-    ...     timestamp=np.arange(4),
-    ... )
+    >>> d = UJIData.example()  # four scans, two spaces
     >>> out = evaluate(d, d, method="thesis")  # (train = test: a smoke run)
     >>> out["n_test"], out["floor_hit"], out["space_hit"]
     (4, 1.0, 1.0)
@@ -916,19 +841,7 @@ def radius_coverage(test: UJIData, pred: dict[str, Any]) -> dict[str, Any]:
 
     Examples
     --------
-    >>> d = UJIData(
-    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
-    ...     y=np.zeros(4),
-    ...     floor=np.zeros(4, dtype=np.int64),
-    ...     building=np.zeros(4, dtype=np.int64),
-    ...     space=np.array([1, 1, 2, 2]),
-    ...     relpos=np.ones(4, dtype=np.int64),
-    ...     user=np.array([1, 2, 1, 2]),
-    ...     phone=np.array([7, 7, 8, 8]),
-    ...     timestamp=np.arange(4),
-    ... )
+    >>> d = UJIData.example()  # four scans, two spaces
     >>> pred = {"xy": np.c_[d.x + 1.0, d.y], "spread": np.ones(4)}  # every scan 1 m off
     >>> out = radius_coverage(d, pred)
     >>> out["n"], out["errors"]
@@ -1110,19 +1023,7 @@ def uji_protocol(
 
     Examples
     --------
-    >>> d = UJIData(
-    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
-    ...     y=np.zeros(4),
-    ...     floor=np.zeros(4, dtype=np.int64),
-    ...     building=np.zeros(4, dtype=np.int64),
-    ...     space=np.array([1, 1, 2, 2]),
-    ...     relpos=np.ones(4, dtype=np.int64),
-    ...     user=np.array([1, 2, 1, 2]),
-    ...     phone=np.array([7, 7, 8, 8]),
-    ...     timestamp=np.arange(4),
-    ... )
+    >>> d = UJIData.example()  # four scans, two spaces
     >>> cfg = UjiEvalConfig(method="thesis", split="time", test_fraction=0.25)
     >>> train, test, protocol = uji_protocol(cfg, d, data_name="toy.csv")
     >>> len(train), len(test), protocol
@@ -1155,19 +1056,7 @@ def evaluate_uji(
 
     Examples
     --------
-    >>> d = UJIData(
-    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
-    ...     y=np.zeros(4),
-    ...     floor=np.zeros(4, dtype=np.int64),
-    ...     building=np.zeros(4, dtype=np.int64),
-    ...     space=np.array([1, 1, 2, 2]),
-    ...     relpos=np.ones(4, dtype=np.int64),
-    ...     user=np.array([1, 2, 1, 2]),
-    ...     phone=np.array([7, 7, 8, 8]),
-    ...     timestamp=np.arange(4),
-    ... )
+    >>> d = UJIData.example()  # four scans, two spaces
     >>> res = evaluate_uji(UjiEvalConfig(method="thesis"), d, d, protocol="train = test")
     >>> res["method"], res["protocol"], res["floor_hit"]
     ('thesis', 'train = test', 1.0)
