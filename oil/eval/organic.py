@@ -47,19 +47,7 @@ class OrganicBinds:
 
     Examples
     --------
-    >>> uji = UJIData(  # four scans, four binds (one per user and phone) in two spaces
-    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
-    ...     y=np.zeros(4),
-    ...     floor=np.zeros(4, dtype=np.int64),
-    ...     building=np.zeros(4, dtype=np.int64),
-    ...     space=np.array([1, 1, 2, 2]),
-    ...     relpos=np.ones(4, dtype=np.int64),
-    ...     user=np.array([1, 2, 1, 2]),
-    ...     phone=np.array([7, 7, 8, 8]),
-    ...     timestamp=np.arange(4),
-    ... )
+    >>> uji = UJIData.example()  # four scans, four binds (one per user and phone)
     >>> data = organic_binds(uji)
     >>> data.n_binds, data.space_names, data.space.tolist()
     (4, ('0/0/1/1', '0/0/2/1'), [0, 0, 1, 1])
@@ -229,19 +217,7 @@ def make_stream(
 
     Examples
     --------
-    >>> uji = UJIData(  # four scans, four binds (one per user and phone) in two spaces
-    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
-    ...     y=np.zeros(4),
-    ...     floor=np.zeros(4, dtype=np.int64),
-    ...     building=np.zeros(4, dtype=np.int64),
-    ...     space=np.array([1, 1, 2, 2]),
-    ...     relpos=np.ones(4, dtype=np.int64),
-    ...     user=np.array([1, 2, 1, 2]),
-    ...     phone=np.array([7, 7, 8, 8]),
-    ...     timestamp=np.arange(4),
-    ... )
+    >>> uji = UJIData.example()  # four scans, four binds (one per user and phone)
     >>> data = organic_binds(uji)
     >>> st = make_stream(data, 1.0, "building", np.random.default_rng(0))
     >>> st.claimed.tolist(), st.erroneous.tolist()  # every bind claims the other space
@@ -285,19 +261,7 @@ def space_neighbours(data: OrganicBinds, radius: float) -> dict[str, tuple[str, 
 
     Examples
     --------
-    >>> uji = UJIData(  # four scans, four binds (one per user and phone) in two spaces
-    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
-    ...     y=np.zeros(4),
-    ...     floor=np.zeros(4, dtype=np.int64),
-    ...     building=np.zeros(4, dtype=np.int64),
-    ...     space=np.array([1, 1, 2, 2]),
-    ...     relpos=np.ones(4, dtype=np.int64),
-    ...     user=np.array([1, 2, 1, 2]),
-    ...     phone=np.array([7, 7, 8, 8]),
-    ...     timestamp=np.arange(4),
-    ... )
+    >>> uji = UJIData.example()  # four scans, four binds (one per user and phone)
     >>> data = organic_binds(uji)
     >>> space_neighbours(data, 20.0)
     {'0/0/1/1': ('0/0/2/1',), '0/0/2/1': ('0/0/1/1',)}
@@ -325,20 +289,7 @@ def run_filter_stream(
 
     Examples
     --------
-    >>> rssi = np.array([[-50.0, -80], [-52, -79], [-85, -45], [-84, -47]])
-    >>> uji = UJIData(  # four binds of two scans each (one held out), two spaces
-    ...     np.repeat(rssi, 2, axis=0) + np.tile([0.0, 1.0], 4)[:, None],
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.repeat([0.0, 1.0, 10.0, 11.0], 2),
-    ...     y=np.zeros(8),
-    ...     floor=np.zeros(8, dtype=np.int64),
-    ...     building=np.zeros(8, dtype=np.int64),
-    ...     space=np.repeat([1, 1, 2, 2], 2),
-    ...     relpos=np.ones(8, dtype=np.int64),
-    ...     user=np.repeat([1, 2, 1, 2], 2),
-    ...     phone=np.repeat([7, 7, 8, 8], 2),
-    ...     timestamp=np.arange(8),
-    ... )
+    >>> uji = UJIData.example_pairs()  # four binds of two scans each (one held out)
     >>> data = organic_binds(uji)
     >>> st = make_stream(data, 1.0, "building", np.random.default_rng(0))
     >>> res = run_filter_stream(data, st, BindFilter(), n_checkpoints=2)
@@ -422,20 +373,7 @@ def localization_accuracy(
 
     Examples
     --------
-    >>> rssi = np.array([[-50.0, -80], [-52, -79], [-85, -45], [-84, -47]])
-    >>> uji = UJIData(  # four binds of two scans each (one held out), two spaces
-    ...     np.repeat(rssi, 2, axis=0) + np.tile([0.0, 1.0], 4)[:, None],
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.repeat([0.0, 1.0, 10.0, 11.0], 2),
-    ...     y=np.zeros(8),
-    ...     floor=np.zeros(8, dtype=np.int64),
-    ...     building=np.zeros(8, dtype=np.int64),
-    ...     space=np.repeat([1, 1, 2, 2], 2),
-    ...     relpos=np.ones(8, dtype=np.int64),
-    ...     user=np.repeat([1, 2, 1, 2], 2),
-    ...     phone=np.repeat([7, 7, 8, 8], 2),
-    ...     timestamp=np.arange(8),
-    ... )
+    >>> uji = UJIData.example_pairs()  # four binds of two scans each (one held out)
     >>> data = organic_binds(uji)
     >>> keep = np.ones(data.n_binds, dtype=bool)
     >>> localization_accuracy(data, data.space, keep, np.arange(4), details=True)
@@ -496,20 +434,7 @@ def relabel_rejected(data: OrganicBinds, claimed: np.ndarray, accepted: np.ndarr
 
     Examples
     --------
-    >>> rssi = np.array([[-50.0, -80], [-52, -79], [-85, -45], [-84, -47]])
-    >>> uji = UJIData(  # four binds of two scans each (one held out), two spaces
-    ...     np.repeat(rssi, 2, axis=0) + np.tile([0.0, 1.0], 4)[:, None],
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.repeat([0.0, 1.0, 10.0, 11.0], 2),
-    ...     y=np.zeros(8),
-    ...     floor=np.zeros(8, dtype=np.int64),
-    ...     building=np.zeros(8, dtype=np.int64),
-    ...     space=np.repeat([1, 1, 2, 2], 2),
-    ...     relpos=np.ones(8, dtype=np.int64),
-    ...     user=np.repeat([1, 2, 1, 2], 2),
-    ...     phone=np.repeat([7, 7, 8, 8], 2),
-    ...     timestamp=np.arange(8),
-    ... )
+    >>> uji = UJIData.example_pairs()  # four binds of two scans each (one held out)
     >>> data = organic_binds(uji)
     >>> relabel_rejected(data, np.array([0, 1, 1, 1]), np.array([True, False, True, True]))
     array([0, 0, 1, 1])
@@ -544,20 +469,7 @@ def accuracy_sweep(
 
     Examples
     --------
-    >>> rssi = np.array([[-50.0, -80], [-52, -79], [-85, -45], [-84, -47]])
-    >>> uji = UJIData(  # four binds of two scans each (one held out), two spaces
-    ...     np.repeat(rssi, 2, axis=0) + np.tile([0.0, 1.0], 4)[:, None],
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.repeat([0.0, 1.0, 10.0, 11.0], 2),
-    ...     y=np.zeros(8),
-    ...     floor=np.zeros(8, dtype=np.int64),
-    ...     building=np.zeros(8, dtype=np.int64),
-    ...     space=np.repeat([1, 1, 2, 2], 2),
-    ...     relpos=np.ones(8, dtype=np.int64),
-    ...     user=np.repeat([1, 2, 1, 2], 2),
-    ...     phone=np.repeat([7, 7, 8, 8], 2),
-    ...     timestamp=np.arange(8),
-    ... )
+    >>> uji = UJIData.example_pairs()  # four binds of two scans each (one held out)
     >>> data = organic_binds(uji)
     >>> row = accuracy_sweep(data, [0.0], "building", BindFilter(), n_test=None)[0]
     >>> row["accuracy_no_filter"], row["accuracy_oracle"], row["gain"]
@@ -618,20 +530,7 @@ def filter_comparison(
 
     Examples
     --------
-    >>> rssi = np.array([[-50.0, -80], [-52, -79], [-85, -45], [-84, -47]])
-    >>> uji = UJIData(  # four binds of two scans each (one held out), two spaces
-    ...     np.repeat(rssi, 2, axis=0) + np.tile([0.0, 1.0], 4)[:, None],
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.repeat([0.0, 1.0, 10.0, 11.0], 2),
-    ...     y=np.zeros(8),
-    ...     floor=np.zeros(8, dtype=np.int64),
-    ...     building=np.zeros(8, dtype=np.int64),
-    ...     space=np.repeat([1, 1, 2, 2], 2),
-    ...     relpos=np.ones(8, dtype=np.int64),
-    ...     user=np.repeat([1, 2, 1, 2], 2),
-    ...     phone=np.repeat([7, 7, 8, 8], 2),
-    ...     timestamp=np.arange(8),
-    ... )
+    >>> uji = UJIData.example_pairs()  # four binds of two scans each (one held out)
     >>> data = organic_binds(uji)
     >>> out = filter_comparison(data, 0.5, "building", {"thesis": BindFilter()}, n_checkpoints=2)
     >>> out["thesis"]["method"], out["thesis"]["n_erroneous"], out["thesis"]["n_rejected"]

@@ -110,6 +110,30 @@ class UJIData:
             timestamp=np.arange(4),
         )
 
+    @classmethod
+    def example_pairs(cls) -> UJIData:
+        """Eight scans in pairs, 1 dB apart: four binds of two scans each in two spaces (a
+        bind's second scan can be held out), the organic examples' data.
+
+        >>> d = UJIData.example_pairs()
+        >>> len(d), d.space.tolist(), d.rssi[:2].tolist()
+        (8, [1, 1, 1, 1, 2, 2, 2, 2], [[-50.0, -80.0], [-49.0, -79.0]])
+        """
+        rssi = np.array([[-50.0, -80], [-52, -79], [-85, -45], [-84, -47]])
+        return cls(
+            np.repeat(rssi, 2, axis=0) + np.tile([0.0, 1.0], 4)[:, None],
+            ("WAP001", "WAP002"),
+            x=np.repeat([0.0, 1.0, 10.0, 11.0], 2),
+            y=np.zeros(8),
+            floor=np.zeros(8, dtype=np.int64),
+            building=np.zeros(8, dtype=np.int64),
+            space=np.repeat([1, 1, 2, 2], 2),
+            relpos=np.ones(8, dtype=np.int64),
+            user=np.repeat([1, 2, 1, 2], 2),
+            phone=np.repeat([7, 7, 8, 8], 2),
+            timestamp=np.arange(8),
+        )
+
     def __len__(self) -> int:
         return self.rssi.shape[0]
 
