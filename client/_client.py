@@ -25,10 +25,10 @@ import json
 import random
 import time
 import uuid
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from datetime import datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Self, overload
+from typing import TYPE_CHECKING, Any, Self, TypeVar, overload
 from urllib.parse import quote
 
 from client._exceptions import (
@@ -100,6 +100,9 @@ def _retry_after(r: httpx.Response) -> float | None:
         return max(0.0, float(value)) if value is not None else None
     except ValueError:
         return None
+
+
+_Doc = TypeVar("_Doc")
 
 
 def _etag(r: httpx.Response) -> str | None:
@@ -411,6 +414,22 @@ class OilClient:
 
     # -- versioned reads (ETag revalidation: None when ``etag`` is still current) --------
 
+    def _fetch(
+        self,
+        url: str,
+        etag: str | None,
+        parse: Callable[[Any], _Doc],
+        version: Callable[[_Doc], int],
+        params: Params | None = None,
+    ) -> Fetched[_Doc] | None:
+        """A versioned document, parsed, with its version and ETag; None for a 304 to
+        ``etag``."""
+        r = self._send("GET", url, idempotent=True, params=params, etag=etag)
+        if r is None:
+            return None
+        doc = parse(r.json())
+        return Fetched(doc, version(doc), _etag(r))
+
     @overload
     def fingerprints(
         self, building: str, *, floor: str | None = ..., since: int = ..., etag: None = ...
@@ -428,11 +447,9 @@ class OilClient:
             params.append(("floor", floor))
         if since:
             params.append(("since", since))
-        r = self._send("GET", "/v1/fingerprints", idempotent=True, params=params, etag=etag)
-        if r is None:
-            return None
-        fs = FingerprintSet.from_json(r.json())
-        return Fetched(fs, fs.version, _etag(r))
+        return self._fetch(
+            "/v1/fingerprints", etag, FingerprintSet.from_json, lambda fs: fs.version, params
+        )
 
     @overload
     def coverage(self, building: str, floor: str, *, etag: None = ...) -> Fetched[Coverage]: ...
@@ -443,11 +460,7 @@ class OilClient:
     ) -> Fetched[Coverage] | None:
         """The floor's Voronoi coverage (cells, n(b), r(b))."""
         url = f"/v1/buildings/{_seg(building)}/floors/{_seg(floor)}/coverage"
-        r = self._send("GET", url, idempotent=True, etag=etag)
-        if r is None:
-            return None
-        cov = Coverage.from_json(r.json())
-        return Fetched(cov, cov.version, _etag(r))
+        return self._fetch(url, etag, Coverage.from_json, lambda cov: cov.version)
 
     @overload
     def calibration(self, building: str, *, etag: None = ...) -> Fetched[Calibration]: ...
@@ -456,11 +469,7 @@ class OilClient:
     def calibration(self, building: str, *, etag: str | None = None) -> Fetched[Calibration] | None:
         """The building's per-device-model RSSI transforms (Eq. 4.4)."""
         url = f"/v1/buildings/{_seg(building)}/calibration"
-        r = self._send("GET", url, idempotent=True, etag=etag)
-        if r is None:
-            return None
-        cal = Calibration.from_json(r.json())
-        return Fetched(cal, cal.version, _etag(r))
+        return self._fetch(url, etag, Calibration.from_json, lambda cal: cal.version)
 
     @overload
     def routes(self, building: str, *, etag: None = ...) -> Fetched[RouteNetwork]: ...
@@ -471,11 +480,12 @@ class OilClient:
         from oil.routes.network import RouteNetwork
 
         url = f"/v1/buildings/{_seg(building)}/routes"
-        r = self._send("GET", url, idempotent=True, etag=etag)
-        if r is None:
-            return None
-        net = RouteNetwork.from_geojson(r.json())
-        return Fetched(net, int(net.metadata.get("plan_version", 0)), _etag(r))
+        return self._fetch(
+            url,
+            etag,
+            RouteNetwork.from_geojson,
+            lambda net: int(net.metadata.get("plan_version", 0)),
+        )
 
     # -- who am I; this device's positions (opt-in, personal data) ------------------------
 
