@@ -10,7 +10,8 @@
   (hmmlearn, or a dense numpy Viterbi if hmmlearn is absent) at about 4,000 states;
 - memory of the prepared transitions against a dense matrix.
 
-Single core: OMP/MKL threads set to 1 before numpy loads.
+Single core: OMP/MKL threads set to 1 before numpy loads. Each time is given as wall time
+and as the thread's CPU time (``time.thread_time``), which a loaded machine inflates less.
 """
 
 from __future__ import annotations
@@ -58,21 +59,24 @@ def online(net, g, n_walks: int = 4, known_floor: bool = False) -> dict:
     tr = OnlineTracker(g, model=model)
     tr.update(walks[0].motions)  # warm-up: JIT and the transition cache
     tr.flush()
-    ms = []
+    ms, cpu = [], []
     for w in walks[1:]:
         tr.reset(model.prior(floor=w.start_floor) if known_floor else None)
         for m in w.motions:
             n0 = tr.n_steps
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             tr.update(m)
-            dt = time.perf_counter() - t0
+            dt, dc = time.perf_counter() - t0, time.thread_time() - c0
             if tr.n_steps > n0:
                 ms.append(1e3 * dt / (tr.n_steps - n0))
-    a = np.array(ms)
+                cpu.append(1e3 * dc / (tr.n_steps - n0))
+    a, c = np.array(ms), np.array(cpu)
     return {
         "median_ms": float(np.median(a)),
         "mean_ms": float(a.mean()),
         "p90_ms": float(np.percentile(a, 90)),
+        "cpu_median_ms": float(np.median(c)),
+        "cpu_mean_ms": float(c.mean()),
         "n": len(a),
     }
 
@@ -85,14 +89,19 @@ def full_decode(net, g, n_motions: int = 400) -> dict:
     tr = OnlineTracker(g, model=model)
     tr.update(walk.motions[:30])  # warm-up
     tr.reset()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     for m in walk.motions:
         tr.update(m)
         if tr.n_steps >= n_motions:
             break
     path = tr.best_path()
-    dt = time.perf_counter() - t0
-    return {"motions": tr.n_steps, "seconds": dt, "path_found": bool(path[0] >= 0)}
+    dt, dc = time.perf_counter() - t0, time.thread_time() - c0
+    return {
+        "motions": tr.n_steps,
+        "seconds": dt,
+        "cpu_seconds": dc,
+        "path_found": bool(path[0] >= 0),
+    }
 
 
 def _fixed_hmm(g, n_t: int = 30, seed: int = 0):
@@ -169,13 +178,20 @@ def dense_vs_sparse(g) -> dict:
     }
 
 
+def _numba_used() -> bool:
+    from oil.matching import decode
+
+    return decode._kernel is not None
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="skip the 100k-state network")
+    ap.add_argument("--sizes", default="4k,10k,100k", help="comma-separated: 4k, 10k, 100k")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
-    out: dict = {}
-    for size in ("4k", "10k", "100k"):
+    out: dict = {"numba": _numba_used()}
+    for size in args.sizes.split(","):
         if args.quick and size == "100k":
             continue
         net, g, build_s = network(size)
@@ -204,6 +220,8 @@ def main() -> None:
     if "10k" in out and "100k" in out:
         a, b = out["10k"]["online"]["median_ms"], out["100k"]["online"]["median_ms"]
         out["growth_10k_to_100k"] = b / a
+        ca, cb = out["10k"]["online"]["cpu_median_ms"], out["100k"]["online"]["cpu_median_ms"]
+        out["cpu_growth_10k_to_100k"] = cb / ca
         out["states_ratio"] = out["100k"]["states"] / out["10k"]["states"]
         print(f"growth 10k -> 100k: {b / a:.1f}x for {out['states_ratio']:.1f}x the states")
     if args.json:

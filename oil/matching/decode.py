@@ -28,8 +28,9 @@ Sum-product step (forward): ``P^T alpha`` with P = exp(log_trans) as a CSR of th
 from __future__ import annotations
 
 import importlib
+import threading
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any, TypeAlias
 
@@ -88,6 +89,7 @@ class Transitions:
     dest: np.ndarray  # (S,) the non-empty columns
     seg: np.ndarray  # (nnz,) int32, position in ``dest`` of each entry's column
     _csr: sparse.csr_matrix | None = field(default=None, repr=False)
+    grouped: int = 0  # leading states in groups of eight (node-states), for numpy's step
 
     @property
     def nnz(self) -> int:
@@ -130,6 +132,11 @@ class Transitions:
         )
 
     @cached_property
+    def blocks(self) -> _Blocks:
+        """The block form for numpy's online step (:func:`_blocks`)."""
+        return _blocks(self)
+
+    @cached_property
     def prob(self) -> sparse.csr_matrix:
         """exp(log_trans) as CSR: ``prob @ b`` is the backward recursion."""
         return self.prob_t.T.tocsr()
@@ -137,7 +144,8 @@ class Transitions:
     def warm(self) -> Transitions:
         """Compute the derived forms now (the online step's compact and by-source arrays,
         the forward matrix) so that no later step pays for them."""
-        _ = self.compact, self.by_source, self.prob_t
+        _ = self.compact, self.prob_t
+        _ = self.by_source if _kernel is not None else self.blocks
         return self
 
     @property
@@ -145,15 +153,18 @@ class Transitions:
         """Bytes held by the prepared arrays and the derived forms computed so far
         (proportional to nnz + N)."""
         arrays = [self.src, self.log_p, self.indptr, self.starts, self.dest, self.seg]
-        for name in ("p", "compact", "by_source", "prob_t", "prob"):
+        extra = 0
+        for name in ("p", "compact", "by_source", "prob_t", "prob", "blocks"):
             v = self.__dict__.get(name)
-            if isinstance(v, np.ndarray):
+            if isinstance(v, _Blocks):
+                extra += v.nbytes
+            elif isinstance(v, np.ndarray):
                 arrays.append(v)
             elif isinstance(v, tuple):
                 arrays += list(v)
             elif v is not None:
                 arrays += [v.data, v.indices, v.indptr]
-        return int(sum(a.nbytes for a in arrays))
+        return int(sum(a.nbytes for a in arrays)) + extra
 
 
 #: A log-transition matrix: scipy.sparse, or prepared once by :func:`prepare`.
@@ -168,10 +179,31 @@ def _shape(m: sparse.spmatrix | sparse.sparray) -> tuple[int, int]:
     return int(shape[0]), int(shape[1])
 
 
-def prepare(log_trans: sparse.spmatrix | sparse.sparray | Transitions) -> Transitions:
-    """Prepare a sparse log-transition matrix once (column order, segment tables)."""
+def prepare(
+    log_trans: sparse.spmatrix | sparse.sparray | Transitions, *, grouped: int | None = None
+) -> Transitions:
+    """Prepare a sparse log-transition matrix once (column order, segment tables).
+
+    Parameters
+    ----------
+    log_trans : sparse (N, N) or Transitions
+        log p(x_t = j | x_{t-1} = i) at row i, column j (module docstring).
+    grouped : int, optional
+        The leading states form groups of eight (a route node's heading states): numpy's
+        online step then works on dense blocks between groups (a speed-up only, the same
+        results). Default 0, or the given Transitions' own.
+
+    Examples
+    --------
+    >>> from scipy import sparse
+    >>> tr = prepare(sparse.csr_matrix(np.log([[0.9, 0.1], [0.2, 0.8]])))
+    >>> tr.n, tr.nnz, tr.src.tolist(), tr.log_p.round(3).tolist()
+    (2, 4, [0, 1, 0, 1], [-0.105, -1.609, -2.303, -0.223])
+    """
     if isinstance(log_trans, Transitions):
-        return log_trans
+        if grouped is None or grouped == log_trans.grouped:
+            return log_trans
+        return replace(log_trans, grouped=grouped)
     if not sparse.issparse(log_trans):
         raise TypeError("log_trans must be a scipy.sparse matrix or a prepared Transitions")
     n_rows, n_cols = _shape(log_trans)
@@ -192,6 +224,7 @@ def prepare(log_trans: sparse.spmatrix | sparse.sparray | Transitions) -> Transi
         starts=indptr[dest],
         dest=dest,
         seg=seg,
+        grouped=grouped or 0,
     )
 
 
@@ -323,7 +356,7 @@ def maxplus_step(
     return out, back
 
 
-def _backtrack(back: np.ndarray | Sequence[np.ndarray], last: int) -> np.ndarray:
+def _backtrack(back: np.ndarray | Sequence[np.ndarray | _LazyBack], last: int) -> np.ndarray:
     states = np.empty(len(back) + 1, dtype=np.int64)
     states[-1] = last
     for t in range(len(back) - 1, -1, -1):
@@ -576,36 +609,278 @@ def k_best(
     return out
 
 
+# --- the numpy online step: dense small blocks ---------------------------------------------
+
+#: Numpy's online step works in float32 (half the memory traffic of float64).
+F32 = np.float32
+
+
+N_GROUP = 8  # states per group: a node's heading states
+_BUCKET_COST = 8192  # one bucket's fixed cost (numpy calls), in padded table entries
+
+
+@dataclass(frozen=True, eq=False)
+class _Bucket:
+    """Destinations with at most ``K`` source rows each, padded to exactly ``K`` (padding:
+    source 0 with ``-inf`` / 0 in the tables, which never wins a max nor adds mass).
+
+    ``src`` (K, d): the sources (groups or states; None: destination r's one source is
+    r); ``log_p`` / ``p``: float32 tables (*source cell, K, *destination cell, d), the axes
+    reduced first, destinations last: every numpy operation runs along long contiguous
+    rows; a destination axis of one is a table shared by every destination.
+    """
+
+    src: np.ndarray | None
+    log_p: np.ndarray
+    p: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class _Part:
+    """One class of stored entries (group/single -> group/single) in buckets; ``dst`` the
+    destinations, bucket after bucket (None: every destination, in order)."""
+
+    src_grouped: bool
+    dst_grouped: bool
+    buckets: tuple[_Bucket, ...]
+    dst: np.ndarray | None
+
+    @property
+    def nbytes(self) -> int:
+        arrays = [self.dst] + [a for b in self.buckets for a in (b.src, b.log_p, b.p)]
+        return int(sum(a.nbytes for a in arrays if a is not None))
+
+
+def _bucket_bounds(degree: np.ndarray, width: int) -> list[int]:
+    """Split destinations sorted by decreasing degree into buckets minimising the padded
+    entries plus a fixed cost per bucket (dynamic programme over the distinct degrees)."""
+    vals, first = np.unique(-degree, return_index=True)  # decreasing degrees
+    k_of, pos = -vals, np.r_[first, len(degree)]
+    n_v = len(k_of)
+    best = np.full(n_v + 1, np.inf)
+    best[0], cut = 0.0, np.zeros(n_v + 1, int)
+    for j in range(1, n_v + 1):  # bucket = distinct degrees i..j-1, padded to k_of[i]
+        i = np.arange(j)
+        cost = best[i] + _BUCKET_COST + k_of[i] * (pos[j] - pos[i]) * width
+        cut[j] = int(np.argmin(cost))
+        best[j] = cost[cut[j]]
+    bounds, j = [], n_v
+    while j > 0:
+        bounds.append(int(pos[j]))
+        j = cut[j]
+    return [0] + bounds[::-1]
+
+
+def _part(
+    keys: tuple[np.ndarray, np.ndarray],
+    cell: tuple[np.ndarray, np.ndarray],
+    log_p: np.ndarray,
+    grouped: tuple[bool, bool],
+    n_dst: int,
+) -> _Part | None:
+    """Entries (source key, destination key, heading cells) as padded bucket tables."""
+    src_key, dst_key = keys
+    if len(src_key) == 0:
+        return None
+    sg, dg = grouped
+    w_src, w_dst = (N_GROUP if sg else 1), (N_GROUP if dg else 1)
+    key = dst_key.astype(np.int64) * (int(src_key.max()) + 1) + src_key
+    uniq, row = np.unique(key, return_inverse=True)  # rows: (destination, source) pairs
+    first_entry = np.unique(row, return_index=True)[1]
+    rdst, rsrc = dst_key[first_entry], src_key[first_entry]
+    dests, d_first, d_count = np.unique(rdst, return_index=True, return_counts=True)
+    order = np.argsort(-d_count, kind="stable")  # by decreasing number of sources
+    bounds = _bucket_bounds(d_count[order], w_src * w_dst)
+    buckets = []
+    slot_of_row = np.arange(len(uniq)) - np.repeat(d_first, d_count)
+    col_of_dest = np.empty(len(dests), np.int64)
+    first_src = rsrc[d_first]
+    for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
+        sel = order[lo:hi]
+        sel = sel[np.argsort(first_src[sel], kind="stable")]  # gathers in source order
+        order[lo:hi] = sel
+        k = int(d_count[sel].max())
+        col_of_dest[sel] = np.arange(hi - lo)
+        src = np.zeros((k, hi - lo), np.int32)
+        table = np.full((w_src, k, w_dst, hi - lo), NEG_INF, F32)
+        in_b = np.isin(rdst, dests[sel])
+        r_d = np.searchsorted(dests, rdst[in_b])
+        src[slot_of_row[in_b], col_of_dest[r_d]] = rsrc[in_b]
+        e = np.isin(row, np.flatnonzero(in_b))
+        er = row[e]
+        ec = col_of_dest[np.searchsorted(dests, dst_key[e])]
+        table[cell[0][e], slot_of_row[er], cell[1][e], ec] = log_p[e]
+        buckets.append((src, table))
+    dst_all = dests[order]
+    diagonal = (
+        sg == dg and len(buckets) == 1 and buckets[0][0].shape[0] == 1
+        and len(dst_all) == n_dst and bool((buckets[0][0][0] == dst_all).all())
+    )  # fmt: skip
+    out = []
+    for src, table in buckets:
+        if w_src * w_dst > 1 and bool((table == table[..., :1]).all()):
+            table = table[..., :1].copy()  # one table for every destination
+        out.append(_Bucket(None if diagonal else src, table, np.exp(table)))
+    in_order = len(dst_all) == n_dst and bool((dst_all == np.arange(n_dst)).all())
+    return _Part(sg, dg, tuple(out), None if in_order else dst_all.astype(np.int32))
+
+
+@dataclass(frozen=True, eq=False)
+class _Blocks:
+    """A transition matrix for numpy's online step: the leading ``8 g`` states form groups
+    of eight (a node's heading states), the rest are single. Entries between groups are
+    8 x 8 blocks, from a single state into a group or from a group into a single state rows
+    of eight, between single states scalars: each a few contiguous numpy operations, with
+    index arrays per block rather than per entry."""
+
+    g: int
+    parts: tuple[_Part, ...]
+
+    @property
+    def nbytes(self) -> int:
+        return sum(p.nbytes for p in self.parts)
+
+
+def _blocks(tr: Transitions) -> _Blocks:
+    """The block form of ``tr`` with ``tr.grouped`` leading states in groups of eight."""
+    b, n_grp = N_GROUP, tr.grouped
+    if n_grp % b or n_grp > tr.n:
+        raise ValueError(f"grouped={n_grp} must be a multiple of {b} and at most {tr.n}")
+    g, ns = n_grp // b, tr.n - n_grp
+    src = tr.src.astype(np.int64)
+    dst = np.repeat(np.arange(tr.n), np.diff(tr.indptr))
+    si, dj = src < n_grp, dst < n_grp
+    zero = np.zeros(len(src), np.int64)
+    parts = []
+    for s_in, d_in in ((True, True), (False, True), (True, False), (False, False)):
+        k = (si == s_in) & (dj == d_in)
+        s, d = src[k], dst[k]
+        keys = (s // b if s_in else s - n_grp, d // b if d_in else d - n_grp)
+        cell = (s % b if s_in else zero[k], d % b if d_in else zero[k])
+        part = _part(keys, cell, tr.log_p[k], (s_in, d_in), g if d_in else ns)
+        if part is not None:
+            parts.append(part)
+    return _Blocks(g, tuple(parts))
+
+
+_POOL = threading.local()  # per-thread scratch buffers of numpy's step, grown as needed
+
+
+def _scratch(role: str, shape: tuple[int, ...]) -> np.ndarray:
+    """A float32 scratch array (valid until the next request for ``role``): no allocation
+    (and no page faults on fresh memory) per step."""
+    need = int(np.prod(shape))
+    flat = getattr(_POOL, role, None)
+    if flat is None or flat.size < need:
+        flat = np.empty(need, F32)
+        setattr(_POOL, role, flat)
+    return flat[:need].reshape(shape)
+
+
+def _bucket_step(
+    bk: _Bucket, x: np.ndarray, a: np.ndarray, best: np.ndarray, mass: np.ndarray
+) -> None:
+    """One bucket's max-plus and sum-product into ``best`` and ``mass`` (cell, d)."""
+    w_src, k, w_dst, _ = bk.log_p.shape
+    if bk.src is not None:
+        shape = (*x.shape[:-1], *bk.src.shape)
+        x = np.take(x, bk.src, axis=-1, out=_scratch("x", shape))
+        a = np.take(a, bk.src, axis=-1, out=_scratch("a", shape))
+    # x: (source cell, K, d) -> (source cell, K, 1, d) against (source cell, K, cell, d)
+    d = x.shape[-1]
+    x, a = x.reshape(w_src, k, 1, d), a.reshape(w_src, k, 1, d)
+    v = _scratch("v", (w_src, k, w_dst, d))
+    np.add(x, bk.log_p, out=v)
+    np.max(v, axis=(0, 1), out=best)
+    if k == 1 and w_src == N_GROUP and w_dst == N_GROUP and bk.p.shape[-1] == 1:
+        np.matmul(bk.p[:, 0, :, 0].T, a[:, 0, 0, :], out=mass)  # one shared block
+    else:
+        np.multiply(a, bk.p, out=v)
+        np.sum(v, axis=(0, 1), out=mass)
+
+
+def _blocks_step(
+    bl: _Blocks, delta: np.ndarray, alpha: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """max_i (delta[i] + log p(j | i)) and sum_i alpha[i] p(j | i) for every j (float32)."""
+    n, g = len(delta), bl.g
+    n_grp = g * N_GROUP
+    out, pred = np.full(n, NEG_INF, F32), np.zeros(n, F32)
+    # groups as (heading, node): every operation below runs along the nodes
+    dg, ag = _scratch("dg", (N_GROUP, g)), _scratch("ag", (N_GROUP, g))
+    dg[...], ag[...] = delta[:n_grp].reshape(g, N_GROUP).T, alpha[:n_grp].reshape(g, N_GROUP).T
+    xs = {True: (dg, ag), False: (delta[n_grp:], alpha[n_grp:])}
+    outs = {
+        True: (out[:n_grp].reshape(g, N_GROUP).T, pred[:n_grp].reshape(g, N_GROUP).T),
+        False: (out[n_grp:], pred[n_grp:]),
+    }
+    written = {True: False, False: False}
+    for part in bl.parts:
+        x, a = xs[part.src_grouped]
+        cell = (N_GROUP,) if part.dst_grouped else (1,)
+        n_d = sum(x.shape[-1] if bk.src is None else bk.src.shape[-1] for bk in part.buckets)
+        best, mass = _scratch("best", (*cell, n_d)), _scratch("mass", (*cell, n_d))
+        off = 0
+        for bk in part.buckets:
+            d = x.shape[-1] if bk.src is None else bk.src.shape[-1]
+            _bucket_step(bk, x, a, best[:, off : off + d], mass[:, off : off + d])
+            off += d
+        if not part.dst_grouped:
+            best, mass = best[0], mass[0]
+        t_max, t_sum = outs[part.dst_grouped]
+        first, written[part.dst_grouped] = not written[part.dst_grouped], True
+        idx = Ellipsis if part.dst is None else (Ellipsis, part.dst)
+        if first:  # the first part into these destinations: no max to take
+            t_max[idx], t_sum[idx] = best, mass
+        else:
+            t_max[idx] = np.maximum(t_max[idx], best)
+            t_sum[idx] += mass
+    return out, pred
+
+
 # --- online ------------------------------------------------------------------------------
 
 
 def _active_step(
     tr: Transitions, active: np.ndarray, prev: np.ndarray, alpha: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The online step over the out-moves of the ``active`` sources only: (Viterbi scores,
-    back-pointers, forward prediction) from the previous scores ``prev`` and filter
+    """The compiled online step over the out-moves of the ``active`` sources only: (Viterbi
+    scores, back-pointers, forward prediction) from the previous scores ``prev`` and filter
     ``alpha``."""
+    assert _active_kernel is not None
     indptr, dst, log_p, prob = tr.by_source
     delta = np.full(tr.n, NEG_INF)
     back = np.full(tr.n, -1, dtype=np.int32)
     pred = np.zeros(tr.n)
-    if _active_kernel is not None:
-        _active_kernel(indptr, dst, log_p, prob, active, prev, alpha, delta, back, pred)
-        return delta, back, pred
-    # numpy: the same scatter over the active rows' entries
-    counts = indptr[active + 1] - indptr[active]
-    rows = np.repeat(active, counts)
-    ent = np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
-    ent = ent + np.repeat(indptr[active], counts)
-    v = prev[rows] + log_p[ent]
-    j = dst[ent]
-    order = np.lexsort((-v, j))
-    j_sorted = j[order]
-    first = order[np.r_[True, j_sorted[1:] != j_sorted[:-1]]]
-    delta[j[first]] = v[first]
-    back[j[first]] = rows[first]
-    np.add.at(pred, j, alpha[rows] * prob[ent])
+    _active_kernel(indptr, dst, log_p, prob, active, prev, alpha, delta, back, pred)
     return delta, back, pred
+
+
+class _LazyBack:
+    """The back-pointers of one numpy step, computed when read: the arg-max source of
+    destination j is recomputed from the scores the step started from (the first in column
+    order among equals, as the compiled step), so a step stores N scores instead of
+    computing N back-pointers of which backtracking reads one."""
+
+    __slots__ = ("prev", "tr")
+
+    def __init__(self, prev: np.ndarray, tr: Transitions) -> None:
+        self.prev, self.tr = prev, tr
+
+    def __getitem__(self, j: int) -> int:
+        indptr, src, log_p, _ = self.tr.compact
+        a, b = indptr[j], indptr[j + 1]
+        if a == b:
+            return -1
+        v = self.prev[src[a:b]] + log_p[a:b]
+        k = int(np.argmax(v))
+        return int(src[a + k]) if v[k] > NEG_INF else -1
+
+
+def _masked(x: np.ndarray, keep: np.ndarray, fill: float) -> np.ndarray:
+    out = np.full_like(x, fill)
+    out[keep] = x[keep]
+    return out
 
 
 class OnlineDecoder:
@@ -614,11 +889,40 @@ class OnlineDecoder:
     The first step combines the prior with the first emission; each later step applies the
     transition (the constructor's, or ``log_trans`` given to that step, e.g. a
     motion-dependent one). ``posterior`` is the filtered p(x_t | z_{1:t}); ``best_path()``
-    the Viterbi path so far. Back-pointers grow by N int32 per step.
+    the Viterbi path so far. A step keeps N 4-byte values for backtracking.
+
+    Parameters
+    ----------
+    log_trans : sparse (N, N) or Transitions
+        The default transition (module docstring).
+    log_prior : array (N,)
+        log p(x_1).
+    beam : float, optional
+        Visit only the sources within ``beam`` nats of the best Viterbi score or with
+        filtered probability above exp(-beam), when they are under 30 % of the states. It
+        can lose a Viterbi path that was more than ``beam`` nats behind the best at some
+        step and filtered mass below N exp(-beam); None (default): exact.
+    accelerated : bool, default True
+        Use the compiled steps when numba is installed (float64 scores); False, or without
+        numba: numpy's block step in float32.
+
+    Examples
+    --------
+    >>> from scipy import sparse
+    >>> dec = OnlineDecoder(sparse.csr_matrix(np.log([[0.9, 0.1], [0.2, 0.8]])), np.log([0.5, 0.5]))
+    >>> for e in np.log([[0.9, 0.1], [0.2, 0.8], [0.2, 0.8]]):
+    ...     post = dec.step(e)
+    >>> post.round(2).tolist(), dec.best_path().states.tolist()
+    ([0.26, 0.74], [0, 1, 1])
     """
 
     def __init__(
-        self, log_trans: LogTrans, log_prior: np.ndarray, *, beam: float | None = None
+        self,
+        log_trans: LogTrans,
+        log_prior: np.ndarray,
+        *,
+        beam: float | None = None,
+        accelerated: bool = True,
     ) -> None:
         self.log_trans = log_trans
         self.log_prior = log_prior
@@ -629,10 +933,12 @@ class OnlineDecoder:
         if prior.shape != (n,):
             raise ValueError(f"log_prior must have shape ({n},), got {prior.shape}")
         self._log_prior = prior
+        self._compiled = accelerated and _kernel is not None
+        self._dtype: type[np.floating[Any]] = np.float64 if self._compiled else F32
         self._alpha: np.ndarray | None = None
         self._delta: np.ndarray | None = None
         self._delta_offset = 0.0
-        self._backs: list[np.ndarray] = []
+        self._backs: list[np.ndarray | _LazyBack] = []
         self.log_likelihood = 0.0
         self.n_steps = 0
 
@@ -642,40 +948,52 @@ class OnlineDecoder:
 
     def step(self, log_emis_t: np.ndarray, log_trans: LogTrans | None = None) -> np.ndarray:
         """Add one observation; return the filtered posterior (N,)."""
-        e = np.asarray(log_emis_t, dtype=np.float64)
+        e = np.asarray(log_emis_t, dtype=self._dtype)
         if e.shape != (self.n_states,):
             raise ValueError(f"log_emis_t must have shape ({self.n_states},), got {e.shape}")
-        emis, top = _scaled_emission(e)
+        top = float(np.max(e))
         if self._alpha is None or self._delta is None:  # set together, by the first step
-            pred = _prior_prob(self._log_prior)
+            pred = _prior_prob(self._log_prior).astype(self._dtype)
             self.log_likelihood = float(np.max(self._log_prior))
-            delta = self._log_prior + e
+            delta = (self._log_prior + e).astype(self._dtype)
         else:
             tr = self._trans if log_trans is None else prepare(log_trans)
-            alpha, prev = self._alpha, self._delta
-            active = self._active(prev, alpha, self.beam) if self.beam is not None else None
-            if active is not None:
-                delta, back, pred = _active_step(tr, active, prev, alpha)
-            elif _kernel is not None:  # one pass for the filter and the Viterbi step
-                delta = np.empty(tr.n)
-                back = np.empty(tr.n, dtype=np.int32)
-                pred = np.empty(tr.n)
-                ip, src, lp, p = tr.compact
-                _kernel(ip, src, lp, prev, alpha, p, delta, back, pred)
-            else:
-                pred = tr.prob_t @ alpha
-                delta, back = maxplus_step(tr, prev)
+            delta, back, pred = self._advance(tr, self._delta, self._alpha)
             delta += e
             self._backs.append(back)
-        self._alpha, log_s = _normalise(pred * emis)
+        if top == NEG_INF:
+            pred[:] = 0.0
+        else:
+            pred *= np.exp(e - e.dtype.type(top))
+        self._alpha, log_s = _normalise(pred)
         self.log_likelihood += top + log_s
         top_delta = float(np.max(delta))
         if np.isfinite(top_delta):  # keep delta near 0; the offset restores the score
-            delta -= top_delta
+            delta -= delta.dtype.type(top_delta)
             self._delta_offset += top_delta
         self._delta = delta
         self.n_steps += 1
         return self._alpha
+
+    def _advance(
+        self, tr: Transitions, prev: np.ndarray, alpha: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray | _LazyBack, np.ndarray]:
+        """One transition: (Viterbi scores, back-pointers, forward prediction)."""
+        active = self._active(prev, alpha, self.beam) if self.beam is not None else None
+        if not self._compiled:  # numpy: the block step, the beam as a mask
+            if active is not None:
+                prev, alpha = _masked(prev, active, NEG_INF), _masked(alpha, active, 0.0)
+            delta, pred = _blocks_step(tr.blocks, prev, alpha)
+            return delta, _LazyBack(prev, tr), pred
+        if active is not None:
+            return _active_step(tr, active, prev, alpha)
+        assert _kernel is not None
+        delta = np.empty(tr.n)
+        back = np.empty(tr.n, dtype=np.int32)
+        pred = np.empty(tr.n)
+        ip, src, lp, p = tr.compact
+        _kernel(ip, src, lp, prev, alpha, p, delta, back, pred)  # filter and Viterbi at once
+        return delta, back, pred
 
     def _active(self, delta: np.ndarray, alpha: np.ndarray, beam: float) -> np.ndarray | None:
         """Sources within ``beam`` nats of the best Viterbi score or with filtered

@@ -22,7 +22,7 @@ import numpy as np
 from scipy import sparse
 
 from oil.matching.decode import Transitions, prepare
-from oil.matching.states import StateGraph
+from oil.matching.states import N_HEADINGS, StateGraph
 from oil.motion.labels import Motion
 
 __all__ = [
@@ -366,7 +366,8 @@ class MatchModel:
             logp = -np.log(self._zeta) + log_f
         n = g.n_states
         # rows sum to nu <= 1 (Eq. 8.5); the rest is the dead-end state's, left implicit
-        return prepare(sparse.csr_matrix((logp, (src, dst)), shape=(n, n)))
+        m = sparse.csr_matrix((logp, (src, dst)), shape=(n, n))
+        return prepare(m, grouped=N_HEADINGS * g.n_nodes)  # node-states: numpy's block step
 
     # -- emissions (Eqs. 8.6-8.11)
     def log_emission(self, obs: Observation, mu_s: float | None = None) -> np.ndarray:

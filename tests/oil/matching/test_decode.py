@@ -6,6 +6,8 @@ import itertools
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import sparse
 
 from oil.matching.decode import (
@@ -239,23 +241,121 @@ def test_compiled_and_numpy_steps_agree():
 
 
 def test_beam_step_equals_full_step_on_the_active_set():
-    import oil.matching.decode as dec
-
     rng = np.random.default_rng(6)
     prior, trans, emis = random_hmm(rng, n=60, n_t=8, density=0.1, dead_end=0.1)
     emis[np.isinf(emis)] = LOG(1e-4)
     emis[0, 10:] = -np.inf  # few states start: the active set is small
-    exact = OnlineDecoder(trans, prior)
-    beamed = OnlineDecoder(trans, prior, beam=1e6)  # a beam that keeps every live state
+    for accelerated in (True, False):
+        exact = OnlineDecoder(trans, prior, accelerated=accelerated)
+        beamed = OnlineDecoder(trans, prior, beam=1e6, accelerated=accelerated)  # keeps all
+        for t in range(len(emis)):
+            np.testing.assert_allclose(beamed.step(emis[t]), exact.step(emis[t]), atol=1e-6)
+        assert beamed.best_path().states.tolist() == exact.best_path().states.tolist()
+
+
+# --- numpy's block step == the compiled step == a dense decoder ------------------------------
+
+
+def grouped_hmm(seed: int, g: int, n_single: int, n_t: int, density: float):
+    """A random HMM whose first 8 g states are groups of eight (as node-states): dense-ish
+    blocks between groups, rows into and out of groups, and single-to-single entries."""
+    rng = np.random.default_rng(seed)
+    n = 8 * g + n_single
+    mask = rng.random((n, n)) < density
+    for k in range(g):  # a mostly full diagonal block per group (turns on the spot)
+        mask[8 * k : 8 * k + 8, 8 * k : 8 * k + 8] |= rng.random((8, 8)) < 0.9
+    mask[np.arange(n), rng.integers(0, n, n)] = True
+    w = np.where(mask, rng.random((n, n)) + 0.05, 0.0)
+    w = w / w.sum(1, keepdims=True) * rng.uniform(0.5, 1.0, (n, 1))  # dead-end share
+    r, c = np.nonzero(mask)
+    trans = sparse.csr_matrix((LOG(w[r, c]), (r, c)), shape=(n, n))
+    emis = LOG(rng.random((n_t, n)) + 1e-3)
+    emis[rng.random((n_t, n)) < 0.2] = -np.inf
+    emis[:, rng.integers(0, n)] = 0.0  # one state always possible
+    prior = LOG(rng.dirichlet(np.ones(n)))
+    return prior, trans, emis
+
+
+def dense_decode(prior, trans, emis):
+    """Dense float64 Viterbi score and scaled forward filter (the brute-force reference)."""
+    d = np.full(trans.shape, -np.inf)
+    coo = trans.tocoo()
+    d[coo.row, coo.col] = coo.data
+    p = np.exp(d)
+    delta = prior + emis[0]
+    alpha = np.exp(prior) * np.exp(emis[0])
+    alphas = [alpha / alpha.sum()]
+    for t in range(1, len(emis)):
+        delta = (delta[:, None] + d).max(0) + emis[t]
+        alpha = (alphas[-1] @ p) * np.exp(emis[t])
+        alphas.append(alpha / alpha.sum() if alpha.sum() > 0 else alpha)
+    return float(delta.max()), np.array(alphas)
+
+
+def path_score(prior, trans, emis, states):
+    d = trans.toarray()
+    mask = np.zeros(trans.shape, bool)
+    coo = trans.tocoo()
+    mask[coo.row, coo.col] = True
+    s = prior[states[0]] + emis[0, states[0]]
+    for t in range(1, len(states)):
+        a, b = states[t - 1], states[t]
+        s += (d[a, b] if mask[a, b] else -np.inf) + emis[t, b]
+    return float(s)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    g=st.integers(0, 3),
+    n_single=st.integers(1, 12),
+    n_t=st.integers(1, 7),
+    density=st.floats(0.02, 0.4),
+)
+def test_block_step_equals_compiled_and_dense(seed, g, n_single, n_t, density):
+    prior, trans, emis = grouped_hmm(seed, g, n_single, n_t, density)
+    best, alphas = dense_decode(prior, trans, emis)
+    tr = prepare(trans, grouped=8 * g)
+    for accelerated in (False, True):
+        dec = OnlineDecoder(tr, prior, accelerated=accelerated)
+        for t in range(n_t):
+            np.testing.assert_allclose(dec.step(emis[t]), alphas[t], atol=2e-5)
+        res = dec.best_path()
+        if not np.isfinite(best):
+            assert res.log_score == -np.inf
+            continue
+        assert res.log_score == pytest.approx(best, rel=1e-5, abs=1e-4)
+        assert path_score(prior, trans, emis, res.states) == pytest.approx(best, rel=1e-5, abs=1e-4)
+        assert dec.log_likelihood == pytest.approx(forward(prior, trans, emis)[1], rel=1e-5)
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), g=st.integers(0, 3), n_single=st.integers(1, 12))
+def test_block_form_holds_every_entry(seed, g, n_single):
+    from oil.matching.decode import _blocks_step
+
+    _, trans, _ = grouped_hmm(seed, g, n_single, 1, 0.2)
+    tr = prepare(trans, grouped=8 * g)
+    n = tr.n
+    dense = np.full((n, n), -np.inf, np.float32)
+    coo = trans.tocoo()
+    dense[coo.row, coo.col] = coo.data
+    for i in range(n):  # unit vectors read out row i of the max-plus and sum-product steps
+        delta = np.full(n, -np.inf, np.float32)
+        delta[i] = 0.0
+        alpha = np.zeros(n, np.float32)
+        alpha[i] = 1.0
+        best, mass = _blocks_step(tr.blocks, delta, alpha)
+        np.testing.assert_array_equal(best, dense[i])
+        np.testing.assert_allclose(mass, np.exp(dense[i]), rtol=1e-6)
+
+
+def test_beam_numpy_equals_compiled_when_it_prunes():
+    prior, trans, emis = grouped_hmm(8, 3, 40, 10, 0.05)
+    emis[0, 5:] = -np.inf  # a narrow start: the active set stays under 30 %
+    tr = prepare(trans, grouped=24)
+    a = OnlineDecoder(tr, prior, beam=8.0, accelerated=False)
+    b = OnlineDecoder(tr, prior, beam=8.0, accelerated=True)
     for t in range(len(emis)):
-        np.testing.assert_allclose(beamed.step(emis[t]), exact.step(emis[t]), atol=1e-12)
-    assert beamed.best_path().states.tolist() == exact.best_path().states.tolist()
-    if dec._active_kernel is not None:  # the numpy scatter gives the same step
-        saved, dec._active_kernel = dec._active_kernel, None
-        try:
-            numpy_beam = OnlineDecoder(trans, prior, beam=1e6)
-            for t in range(len(emis)):
-                numpy_beam.step(emis[t])
-            assert numpy_beam.best_path().states.tolist() == exact.best_path().states.tolist()
-        finally:
-            dec._active_kernel = saved
+        np.testing.assert_allclose(a.step(emis[t]), b.step(emis[t]), atol=1e-5)
+    assert a.best_path().log_score == pytest.approx(b.best_path().log_score, rel=1e-5)
