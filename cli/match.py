@@ -101,10 +101,80 @@ def eval_cmd(
         click.echo(f"wrote {json_out}")
 
 
-def _register_mall() -> None:
-    from cli.match_mall import run
+@match.command("run")
+@click.argument("log", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--out", "out_dir", type=click.Path(path_type=Path), default=Path("."),
+              show_default=True, help="Folder for <log>.geojson and <log>.png.")  # fmt: skip
+@click.option("--routes", type=click.Path(exists=True, path_type=Path), default=None,
+              help="Sensor log: the route network (a network GeoJSON, or a building file "
+              "or folder as `oil routes build` reads).")  # fmt: skip
+@click.option("--building", default=None,
+              help="Sensor log: a building on the service, its network through the SDK cache.")  # fmt: skip
+@click.option("--server", default="http://127.0.0.1:8000", show_default=True, envvar="OIL_SERVER")
+@click.option("--token", default=None, envvar="OIL_TOKEN", help="With --building: a user token.")
+@click.option("--device-cache", type=click.Path(path_type=Path), default=None,
+              help="With --building: the SDK's cache folder (default per server).")  # fmt: skip
+@click.option("--labeller", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              default=None, help="Sensor log: a CRF motion labeller (`oil motion train`).")  # fmt: skip
+@click.option("--floor", default=None, help="Sensor log: the start floor, if known.")
+@click.option("--truth", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              default=None, help="Sensor log: a truth file (`oil match simulate`) to score.")  # fmt: skip
+@click.option("--state-cache", type=click.Path(path_type=Path), default=None,
+              help="Sensor log: keep the state graph here (built once per network).")  # fmt: skip
+@click.option("--json", "json_out", type=click.Path(path_type=Path), default=None,
+              help="Sensor log: write the summary as JSON here.")  # fmt: skip
+@click.option("--site", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Mall trace: site folder (default $OIL_DATA_DIR/ilc/site1).")  # fmt: skip
+@click.option("--train-limit", type=int, default=None, help="Mall trace: training walks per floor.")
+@click.option("--cache", "cache_dir", type=click.Path(path_type=Path), default=None,
+              help="Mall trace: cache of parsed traces (.npz).")  # fmt: skip
+def run(log: Path, out_dir: Path, routes: Path | None, building: str | None, server: str,
+        token: str | None, device_cache: Path | None, labeller: Path | None, floor: str | None,
+        truth: Path | None, state_cache: Path | None, json_out: Path | None,
+        site: Path | None, train_limit: int | None, cache_dir: Path | None) -> None:  # fmt: skip
+    """Match one recording LOG: a phone's sensor log (the CSV of `oil sim imu` / `oil match
+    simulate`, labelled by --labeller, on the network of --routes or --building), or a mall
+    trace (an ILC .txt[.gz], with --site). Writes a GeoJSON trajectory (3 Hz points: time,
+    x, y, floor, space, probability) and a PNG on the floor plan."""
+    from cli.match_sensor import is_sensor_log, load_network, run_sensor_log
 
-    match.add_command(run)
+    if not is_sensor_log(log):
+        from cli.match_mall import run as run_mall
+
+        assert run_mall.callback is not None
+        run_mall.callback(log=log, site=site, out_dir=out_dir, train_limit=train_limit,
+                          cache_dir=cache_dir)  # fmt: skip
+        return
+    if labeller is None:
+        raise click.UsageError("a sensor log needs --labeller MODEL (see `oil motion train`)")
+    nw = load_network(routes, building, server=server, token=token, device_cache=device_cache)
+    out = run_sensor_log(log, nw, labeller=labeller, floor=floor, out_dir=out_dir,
+                         state_cache=state_cache, truth_path=truth)  # fmt: skip
+    click.echo(
+        f"{log.name}: {out['duration_s']} s, {out['motions']} motions, {out['states']} states; "
+        f"floors {', '.join(out['floors'])}; final {out['final']['space']} "
+        f"(p {out['final']['probability']}); {out['per_motion_ms']} ms a motion"
+    )
+    if "truth" in out:
+        click.echo(f"  against the truth: {out['truth']}")
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(out, indent=1))
+        click.echo(f"wrote {json_out}")
+    click.echo(f"wrote {out['geojson']} and {out['png']}")
 
 
-_register_mall()
+@match.command("simulate")
+@click.argument("building", type=click.Path(exists=True, path_type=Path))
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="The sensor log to write (CSV); its truth goes next to it.")  # fmt: skip
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--duration", type=float, default=120.0, show_default=True, help="Seconds.")
+def simulate(building: Path, out: Path, seed: int, duration: float) -> None:
+    """Simulate one walk on BUILDING's route network through the IMU simulator: a sensor
+    log for `oil match run` and its truth (`--truth`)."""
+    from cli.match_sensor import simulate_log
+
+    res = simulate_log(building, out, seed=seed, duration_s=duration)
+    click.echo(f"wrote {res['log']} ({res['duration_s']} s, start floor {res['start_floor']}) "
+               f"and {res['truth']}")  # fmt: skip
