@@ -109,16 +109,16 @@ def eval_cmd(
               help="Sensor log: the route network (a network GeoJSON, or a building file "
               "or folder as `oil routes build` reads).")  # fmt: skip
 @click.option("--building", default=None,
-              help="Sensor log: a building on the service, its network through the SDK cache.")  # fmt: skip
+              help="Sensor log: a building on the service (via the SDK cache).")  # fmt: skip
 @click.option("--server", default="http://127.0.0.1:8000", show_default=True, envvar="OIL_SERVER")
 @click.option("--token", default=None, envvar="OIL_TOKEN", help="With --building: a user token.")
 @click.option("--device-cache", type=click.Path(path_type=Path), default=None,
               help="With --building: the SDK's cache folder (default per server).")  # fmt: skip
 @click.option("--labeller", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-              default=None, help="Sensor log: a CRF motion labeller (`oil motion train`).")  # fmt: skip
+              default=None, help="Sensor log: a CRF labeller (`oil motion train`).")  # fmt: skip
 @click.option("--floor", default=None, help="Sensor log: the start floor, if known.")
 @click.option("--truth", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-              default=None, help="Sensor log: a truth file (`oil match simulate`) to score.")  # fmt: skip
+              default=None, help="Sensor log: a truth file to score.")  # fmt: skip
 @click.option("--state-cache", type=click.Path(path_type=Path), default=None,
               help="Sensor log: keep the state graph here (built once per network).")  # fmt: skip
 @click.option("--json", "json_out", type=click.Path(path_type=Path), default=None,

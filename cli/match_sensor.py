@@ -229,8 +229,13 @@ def run_sensor_log(
         "floors": list(dict.fromkeys(traj.floor.tolist())),
         "rows_3hz": len(traj),
         "mean_probability": round(float(np.nanmean(traj.probability)), 4) if len(traj) else None,
-        "final": {"floor": last.floor, "space": last.space, "x": round(last.x, 2),
-                  "y": round(last.y, 2), "probability": round(last.probability, 4)},  # fmt: skip
+        "final": {
+            "floor": last.floor,
+            "space": last.space,
+            "x": round(last.x, 2),
+            "y": round(last.y, 2),
+            "probability": round(last.probability, 4),
+        },
         "label_s": round(t1 - t0, 3),
         "state_graph_s": round(t2 - t1, 3),
         "match_s": round(t3 - t2, 3),

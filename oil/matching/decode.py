@@ -65,6 +65,12 @@ class DecodeResult:
     runner-up (the thesis's confidence measure, §8.3.1), for the others how far they are
     behind the best; ``nan`` when not computed. A path with ``log_score == -inf`` means no
     state sequence is compatible with the observations ("no match", not an exception).
+
+    Examples
+    --------
+    >>> res = DecodeResult(np.array([0, 1, 1]), -3.771)
+    >>> res.states.tolist(), res.log_score, bool(np.isnan(res.gap))
+    ([0, 1, 1], -3.771, True)
     """
 
     states: np.ndarray  # (T,) int
@@ -79,6 +85,17 @@ class Transitions:
     Entries are stored in column order (CSC): ``src[e]`` is the source of entry e,
     ``log_p[e]`` its log-probability; the non-empty columns are ``dest`` with their entries
     starting at ``starts``; ``seg[e]`` is the index in ``dest`` of entry e's column.
+    ``grouped``: the leading states in groups of eight (see :func:`prepare`). The derived
+    forms (probabilities, the forward matrix, the online steps' arrays) are computed once,
+    when first needed, or all at once by :meth:`warm`.
+
+    Examples
+    --------
+    >>> from scipy import sparse
+    >>> moves = (np.log([0.5, 0.5, 1.0]), ([0, 0, 1], [0, 1, 1]))  # 0 -> 0, 0 -> 1, 1 -> 1
+    >>> tr = prepare(sparse.csr_matrix(moves, shape=(2, 2)))
+    >>> tr.nnz, tr.src.tolist(), tr.dest.tolist(), tr.p.tolist()
+    (3, [0, 0, 1], [0, 1], [0.5, 0.5, 1.0])
     """
 
     n: int
@@ -145,7 +162,10 @@ class Transitions:
         """Compute the derived forms now (the online step's compact and by-source arrays,
         the forward matrix) so that no later step pays for them."""
         _ = self.compact, self.prob_t
-        _ = self.by_source if _kernel is not None else self.blocks
+        if _kernel is not None:
+            _ = self.by_source
+        elif self.grouped:
+            _ = self.blocks
         return self
 
     @property
@@ -512,7 +532,15 @@ def fixed_lag(
     """Fixed-lag smoothed posteriors p(x_t | z_{1:min(t+lag, T)}) (T, N).
 
     ``lag=0`` is the filter, ``lag >= T-1`` the full forward-backward smoother; cost
-    O(T·lag·nnz).
+    O(T·lag·nnz). The other parameters are those of :func:`viterbi`.
+
+    Examples
+    --------
+    >>> from scipy import sparse
+    >>> log_trans = sparse.csr_matrix(np.log([[0.9, 0.1], [0.2, 0.8]]))
+    >>> log_emis = np.log([[0.9, 0.1], [0.2, 0.8], [0.2, 0.8]])
+    >>> fixed_lag(np.log([0.5, 0.5]), log_trans, log_emis, lag=1).round(2).tolist()
+    [[0.77, 0.23], [0.32, 0.68], [0.26, 0.74]]
     """
     if lag < 0:
         raise ValueError("lag must be >= 0")
@@ -856,6 +884,19 @@ def _active_step(
     return delta, back, pred
 
 
+def _flat_step(
+    tr: Transitions, delta: np.ndarray, alpha: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The numpy step of a matrix without groups: segment max and sum over the entries in
+    column order (nothing to build first, e.g. for a matrix made anew at every step)."""
+    out, pred = np.full(tr.n, NEG_INF, F32), np.zeros(tr.n, F32)
+    if tr.nnz:
+        _, src, log_p, p = tr.compact
+        out[tr.dest] = np.maximum.reduceat(delta[src] + log_p, tr.starts)
+        pred[tr.dest] = np.add.reduceat(alpha[src] * p, tr.starts)
+    return out, pred
+
+
 class _LazyBack:
     """The back-pointers of one numpy step, computed when read: the arg-max source of
     destination j is recomputed from the scores the step started from (the first in column
@@ -983,8 +1024,10 @@ class OnlineDecoder:
         if not self._compiled:  # numpy: the block step, the beam as a mask
             if active is not None:
                 prev, alpha = _masked(prev, active, NEG_INF), _masked(alpha, active, 0.0)
-            delta, pred = _blocks_step(tr.blocks, prev, alpha)
-            return delta, _LazyBack(prev, tr), pred
+            step = (
+                _blocks_step(tr.blocks, prev, alpha) if tr.grouped else _flat_step(tr, prev, alpha)
+            )
+            return step[0], _LazyBack(prev, tr), step[1]
         if active is not None:
             return _active_step(tr, active, prev, alpha)
         assert _kernel is not None

@@ -24,14 +24,25 @@ def setup(tmp_path_factory):
     (d / "building.geojson").write_bytes(dumps_geojson(b))
     recs = simulate_many(2, seed=3, duration_s=40.0)
     tables = [extract(r.log, FeatureConfig()) for r in recs]
-    labels = [labels_at(r.sample_t, r.sample_labels, t.frame_t) for r, t in zip(recs, tables)]
+    labels = [
+        labels_at(r.sample_t, r.sample_labels, t.frame_t) for r, t in zip(recs, tables, strict=True)
+    ]
     MotionLabeller(max_iterations=20).fit([r.log for r in recs], labels, tables).save(
         d / "labeller.zip"
     )
     res = CliRunner().invoke(
         cli,
-        ["match", "simulate", str(d / "building.geojson"), "--out", str(d / "walk.csv"),
-         "--seed", "1", "--duration", "45"],  # fmt: skip
+        [
+            "match",
+            "simulate",
+            str(d / "building.geojson"),
+            "--out",
+            str(d / "walk.csv"),
+            "--seed",
+            "1",
+            "--duration",
+            "45",
+        ],
     )
     assert res.exit_code == 0, res.output
     return d

@@ -359,3 +359,53 @@ def test_beam_numpy_equals_compiled_when_it_prunes():
     for t in range(len(emis)):
         np.testing.assert_allclose(a.step(emis[t]), b.step(emis[t]), atol=1e-5)
     assert a.best_path().log_score == pytest.approx(b.best_path().log_score, rel=1e-5)
+
+
+def test_tracker_numpy_path_equals_compiled_on_simulated_walks(monkeypatch):
+    """The device's numpy path and the compiled one track real model walks alike: the same
+    Viterbi paths, scores and filtered posteriors, beam included."""
+    import oil.matching.decode as dec
+    from oil.eval.matching_sim import SimConfig, simulate_walks
+    from oil.matching.model import MatchModel
+    from oil.matching.states import build_state_graph
+    from oil.matching.tracker import OnlineTracker
+    from oil.routes.build import build_route_network
+    from oil.sim.building import generate_office_building
+
+    net = build_route_network(generate_office_building(seed=1, floors=2, rooms_per_side=3))
+    g = build_state_graph(net)
+    model = MatchModel(g)
+    walks = simulate_walks(net, 3, seed=4, cfg=SimConfig(duration_s=60.0))
+
+    def track(walk):
+        tr = OnlineTracker(g, model=model)
+        posts = []
+        for m in walk.motions:
+            tr.update(m)
+            posts.append(tr.posterior.astype(float))
+        tr.flush()
+        return tr.best_path(), tr._dec.best_path().log_score, np.array(posts)
+
+    compiled = [track(w) for w in walks]
+    monkeypatch.setattr(dec, "_kernel", None)
+    monkeypatch.setattr(dec, "_active_kernel", None)
+    for w, (path, score, posts) in zip(walks, compiled, strict=True):
+        p2, s2, posts2 = track(w)
+        assert s2 == pytest.approx(score, rel=1e-5, abs=1e-3)
+        assert p2.tolist() == path.tolist()
+        np.testing.assert_allclose(posts2, posts, atol=1e-4)
+
+
+def test_beam_over_states_without_moves_is_no_match_not_an_error():
+    n = 20
+    r = np.arange(1, n)  # every state but 0 moves on; state 0 has no out-move
+    trans = sparse.csr_matrix((np.zeros(n - 1), (r, (r + 1) % n)), shape=(n, n))
+    emis = np.full((2, n), -np.inf)
+    emis[0, 0] = 0.0  # only state 0 at first: the active set is {0}
+    emis[1, :] = 0.0
+    for accelerated in (True, False):
+        dec = OnlineDecoder(trans, np.zeros(n), beam=5.0, accelerated=accelerated)
+        dec.step(emis[0])
+        post = dec.step(emis[1])
+        assert not post.any() and dec.log_likelihood == -np.inf
+        assert dec.best_path().log_score == -np.inf
