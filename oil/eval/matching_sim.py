@@ -35,6 +35,7 @@ from oil.motion.segmentation import UnitMotion
 from oil.routes.network import RouteNetwork
 
 if TYPE_CHECKING:
+    from oil.floorplan.model import Building
     from oil.matching.model import Observation
     from oil.motion.labeller import MotionLabeller
 
@@ -43,12 +44,16 @@ DistFn = Callable[[int], tuple[np.ndarray, np.ndarray]]
 
 __all__ = [
     "SimConfig",
+    "SimMotion",
     "SimWalk",
+    "WiFiSimConfig",
     "evaluate",
+    "heading_offset",
     "run_walk",
     "simulate_walk",
     "simulate_walks",
     "summarise",
+    "wifi_fusion",
 ]
 
 FLOOR_H = 3.5
@@ -78,6 +83,24 @@ class SimConfig:
     lift_weight_m: float = 25.0  # route cost of a lift ride (prefers stairs for one floor)
     lift_user_share: float = 0.5  # users who prefer lifts (a ride costs 2 m of walking)
     vertical_share: float = 0.75
+    # sensors beyond the thesis's motions (their own random stream: the walks stay the same)
+    cadence_range: tuple[float, float] = (1.75, 2.05)  # steps/s per user: stride = v / f
+    stride_jitter: float = 0.03  # per walk, besides half of the speed variation
+    step_count_sd: float = 1.0  # steps miscounted per walk
+    heading_device_sd_deg: float = 8.0  # per walk: the phone's heading error as held
+    heading_noise_deg: float = 10.0  # per walk segment
+    heading_disturbed: float = 0.15  # per walk segment: a magnetic disturbance ...
+    heading_disturbed_deg: float = 45.0  # ... of this spread
+
+
+@dataclass(frozen=True)
+class SimMotion(UnitMotion):
+    """A unit motion with what a phone's sensors add: the walk's mean heading from the
+    rotation vector (degrees, counter-clockwise from the magnetic frame's x; None: none)
+    and its step count (None: none)."""
+
+    heading_deg: float | None = None
+    steps: float | None = None
 
 
 @dataclass
@@ -116,6 +139,7 @@ class _Builder:
         self.keys: list[tuple[float, float, float, float]] = []
         self.motions: list[tuple[str, float, float, float | None]] = []
         self.params: list[dict[str, Any]] = []
+        self.sensed: dict[int, tuple[float, float]] = {}  # motion -> (heading_deg, steps)
         self.salient: dict[str, list[float]] = {"turn": [], "vertical": [], "door": []}
 
     def key(self, xy: Sequence[float] | np.ndarray, level: float) -> None:
@@ -235,6 +259,33 @@ def _node_events(b: _Builder, net: RouteNetwork, v: int, walk_end: Callable[[], 
     return stop
 
 
+class _Sensors:
+    """Heading and step counts of the walk segments, from their own random stream."""
+
+    def __init__(
+        self, rng: np.random.Generator, cfg: SimConfig, speed: float, offset_deg: float
+    ) -> None:
+        self.rng, self.cfg = rng, cfg
+        self.stride = speed / float(rng.uniform(*cfg.cadence_range))
+        self.offset = offset_deg + cfg.heading_device_sd_deg * float(rng.standard_normal())
+
+    def walk(
+        self, start: np.ndarray, end: np.ndarray, dist: float, z: float
+    ) -> tuple[float, float]:
+        """(heading_deg, steps) of a walk from ``start`` to ``end`` of length ``dist`` whose
+        speed deviates by ``z`` standard deviations (faster walking: longer strides)."""
+        c, rng = self.cfg, self.rng
+        stride = self.stride * (
+            1 + 0.5 * c.speed_jitter * z + c.stride_jitter * rng.standard_normal()
+        )
+        steps = max(dist / max(stride, 0.2) + c.step_count_sd * rng.standard_normal(), 0.0)
+        head = np.degrees(_heading(start, end)) + self.offset
+        head += c.heading_noise_deg * float(rng.standard_normal())
+        if rng.random() < c.heading_disturbed:
+            head += c.heading_disturbed_deg * float(rng.standard_normal())
+        return float((head + 180) % 360 - 180), float(steps)
+
+
 def simulate_walk(
     net: RouteNetwork,
     rng: np.random.Generator,
@@ -242,8 +293,13 @@ def simulate_walk(
     vertical: bool,
     cfg: SimConfig | None = None,
     dist_fn: DistFn | None = None,
+    sensor_rng: np.random.Generator | None = None,
+    heading_offset_deg: float = 0.0,
 ) -> SimWalk:
-    """One simulated walk (see the module docstring; example: :func:`simulate_walks`)."""
+    """One simulated walk (see the module docstring; example: :func:`simulate_walks`).
+    ``sensor_rng`` draws the heading and step counts (:class:`SimMotion`) apart from
+    ``rng``, so that they leave the walk and its motions unchanged;
+    ``heading_offset_deg`` is the building's offset of the heading sensor's frame."""
     cfg = cfg or SimConfig()
     if dist_fn is None:
         g = _graph(net, cfg)
@@ -256,15 +312,24 @@ def simulate_walk(
     eidx = _edge_index(net)
     b = _Builder(rng, cfg)
     speed = float(rng.uniform(*cfg.speed_range))
+    sensors = _Sensors(
+        sensor_rng if sensor_rng is not None else np.random.default_rng(0),
+        cfg,
+        speed,
+        heading_offset_deg,
+    )
     b.key(net.xy[path[0]], net.level[path[0]])
     b.motion("Standing,Straight,Flat", float(rng.uniform(2, 5)))
     b.key(net.xy[path[0]], net.level[path[0]])
     run = [0.0]  # walk length pending
+    ends = [net.xy[path[0]], net.xy[path[0]]]  # the pending walk's start and end points
     heading: list[float | None] = [None]
 
     def walk_end() -> None:
         if run[0] > 0.05:
-            v = speed * (1 + cfg.speed_jitter * float(rng.standard_normal()))
+            z = float(rng.standard_normal())
+            v = speed * (1 + cfg.speed_jitter * z)
+            b.sensed[len(b.motions)] = sensors.walk(ends[0], ends[1], run[0], z)
             b.motion("Walking,Straight,Flat", run[0] / max(v, 0.3))
             run[0] = 0.0
 
@@ -289,6 +354,7 @@ def simulate_walk(
                 yaw = np.degrees(delta) + cfg.turn_noise_deg * float(rng.standard_normal())
                 b.motion(_turn_label(delta), float(rng.uniform(1.0, 2.0)), float(yaw))
         heading[0] = h
+        ends[:] = [net.xy[u] if run[0] == 0.0 else ends[0], net.xy[v]]
         run[0] += float(net.length[j])
 
         # keyframe at the node reached once the pending walk is emitted
@@ -338,9 +404,12 @@ def _finish(b: _Builder, net: RouteNetwork, path: list[int], cfg: SimConfig) -> 
     jit = bounds + cfg.boundary_jitter_s * rng.standard_normal(len(bounds))
     jit[0], jit[-1] = bounds[0], bounds[-1]
     jit = np.maximum.accumulate(jit)
-    for (lab, _, _, yaw), s, e in zip(b.motions, jit[:-1], jit[1:], strict=True):
+    for k, ((lab, s0, e0, yaw), s, e) in enumerate(zip(b.motions, jit[:-1], jit[1:], strict=True)):
         if e - s > 0.2:
-            motions.append(UnitMotion(lab, float(s), float(e), "", yaw))
+            head, steps = b.sensed.get(k, (None, None))
+            if steps is not None:  # steps counted over the detected interval
+                steps *= (e - s) / max(e0 - s0, 1e-9)
+            motions.append(SimMotion(lab, float(s), float(e), "", yaw, head, steps))
     return SimWalk(
         motions=motions,
         truth_t=ft,
@@ -354,9 +423,15 @@ def _finish(b: _Builder, net: RouteNetwork, path: list[int], cfg: SimConfig) -> 
 
 
 def simulate_walks(
-    net: RouteNetwork, n: int, seed: int = 0, cfg: SimConfig | None = None
+    net: RouteNetwork,
+    n: int,
+    seed: int = 0,
+    cfg: SimConfig | None = None,
+    heading_offset_deg: float | None = None,
 ) -> list[SimWalk]:
-    """``n`` walks, the first ``vertical_share`` of them with a vertical transition.
+    """``n`` walks, the first ``vertical_share`` of them with a vertical transition; the
+    heading sensor's offset is the building's (:func:`heading_offset` of ``seed``) unless
+    given.
 
     Examples
     --------
@@ -386,13 +461,34 @@ def simulate_walks(
         return dist_fn
 
     n_vert = int(np.ceil(cfg.vertical_share * n))
+    offset = heading_offset(seed) if heading_offset_deg is None else heading_offset_deg
     out = []
     for i in range(n):
         lift_user = bool(rng.random() < cfg.lift_user_share)
         out.append(
-            simulate_walk(net, rng, vertical=i < n_vert, cfg=cfg, dist_fn=dist_for(lift_user))
+            simulate_walk(
+                net,
+                rng,
+                vertical=i < n_vert,
+                cfg=cfg,
+                dist_fn=dist_for(lift_user),
+                sensor_rng=np.random.default_rng([seed, 7, i]),
+                heading_offset_deg=offset,
+            )
         )
     return out
+
+
+def heading_offset(seed: int) -> float:
+    """The building's heading-sensor offset (degrees): magnetic north against the floor
+    plan's frame, drawn uniformly per building seed.
+
+    Examples
+    --------
+    >>> -180 <= heading_offset(0) < 180
+    True
+    """
+    return float(np.random.default_rng([seed, 7]).uniform(-180, 180))
 
 
 # ---- end to end: IMU simulator -> CRF labeller -> segmentation ---------------------------
@@ -424,6 +520,100 @@ def end_to_end_motions(walk: SimWalk, labeller: MotionLabeller, seed: int = 0) -
     table = labeller.features(rec.log)
     labels = labeller.predict_table(table)
     return segment(labels, table.frame_t - rec.log.t0)
+
+
+# ---- WiFi fusion ------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class WiFiSimConfig:
+    """WiFi along the walks and the organic room binds behind the fingerprints.
+
+    Examples
+    --------
+    >>> WiFiSimConfig().binds_per_space
+    3.0
+    """
+
+    aps_per_floor: int = 6
+    binds_per_space: float = 3.0  # organic binds per room, on average (rooms drawn uniformly)
+    scans_per_bind: int = 10
+    bind_error: float = 0.1  # binds claimed for a wrong room (no bind filter applied)
+    interval_s: tuple[float, float] = (2.0, 4.0)  # between scans along a walk
+    latency_s: tuple[float, float] = (0.2, 1.2)  # scan measured this long before reported
+    features: str = "strength"  # the naive-Bayes localizer's rule (Eq. 2.4 / 4.2 / 4.3)
+
+
+def wifi_fusion(
+    building: Building,
+    graph: StateGraph,
+    model: MatchModel,
+    walks: Sequence[SimWalk],
+    grid: np.ndarray,
+    seed: int,
+    cfg: WiFiSimConfig,
+    progress: Callable[[str], object] | None = None,
+) -> dict[str, Any]:
+    """The walks again with WiFi: simulated scans along each walk (a random device model
+    per walk), per-room fingerprints from simulated organic binds, each scan an extra
+    emission factor (:class:`~oil.matching.room_wifi.RoomWiFi`); unknown start."""
+    from oil.localize.naive_bayes import NaiveBayesLocalizer
+    from oil.matching.room_wifi import RoomWiFi
+    from oil.sim.devices import THESIS_DEVICES
+    from oil.sim.rf import RFModel, place_access_points
+    from oil.sim.walk_wifi import room_fingerprints, scans_along
+
+    rf = RFModel(building, place_access_points(building, cfg.aps_per_floor, seed=seed), seed=seed)
+    rb = room_fingerprints(
+        building,
+        rf,
+        THESIS_DEVICES,
+        binds_per_space=cfg.binds_per_space,
+        scans_per_bind=cfg.scans_per_bind,
+        p_error=cfg.bind_error,
+        seed=seed,
+    )
+    loc = NaiveBayesLocalizer(cfg.features).fit(rb.db)  # type: ignore[arg-type]
+    room = RoomWiFi(graph, loc)
+    temp = room.fit_temperature(rb.held_out_scans, rb.held_out_rooms)
+    names = sorted(THESIS_DEVICES)
+    res, n_scans = [], []
+    for i, w in enumerate(walks):
+        rng = np.random.default_rng([seed, 13, i])
+        dev = THESIS_DEVICES[names[int(rng.integers(len(names)))]]
+        scans = scans_along(
+            w.truth_t,
+            w.truth_xy,
+            w.truth_level,
+            rf,
+            dev,
+            rng,
+            interval_s=cfg.interval_s,
+            latency_s=cfg.latency_s,
+        )
+        n_scans.append(len(scans))
+        timed = [(t, room.timed(sc, t)) for t, sc in scans if sc]
+        res.append(run_walk(graph, model, w, timed=timed))
+        if progress:
+            progress(f"wifi {i + 1}/{len(walks)}: error at end {res[-1]['errors'][-1]:.1f} m")
+    sw = summarise(walks, res, grid)
+    return {
+        "wifi_error_median_by_time": _finite(sw["median"]),
+        "wifi_error_q1_by_time": _finite(sw["q1"]),
+        "wifi_error_q3_by_time": _finite(sw["q3"]),
+        "wifi_time_to_5m_s": sw["time_to_5m_s"],
+        "wifi_share_below_5m_at_120s": sw["share_below_5m_at_120s"],
+        "wifi_setup": {
+            **asdict(cfg),
+            "aps": len(rf.aps),
+            "binds": rb.n_binds,
+            "erroneous_binds": rb.n_erroneous,
+            "rooms_bound": rb.rooms_bound,
+            "rooms": rb.rooms,
+            "temperature": temp,
+            "scans_per_walk": float(np.mean(n_scans)),
+        },
+    }
 
 
 # ---- running and scoring -----------------------------------------------------------------
@@ -458,11 +648,16 @@ def run_walk(
     *,
     known_floor: bool = False,
     extra: list[np.ndarray] | None = None,
+    timed: Sequence[tuple[float, Callable[[Observation], np.ndarray]]] | None = None,
 ) -> dict[str, Any]:
-    """Feed one walk motion by motion; the trajectory error after each update."""
+    """Feed one walk motion by motion; the trajectory error after each update. ``timed``:
+    independent observations (time, factor) such as WiFi scans
+    (:meth:`OnlineTracker.add_timed_emission`)."""
     tr = OnlineTracker(graph, model.config, model=model)
     prior = model.prior(floor=walk.start_floor) if known_floor else None
     tr.reset(prior)
+    for t, f in timed or ():
+        tr.add_timed_emission(t, f)
     times, errors, step_ms = [], [], []
     for i, m in enumerate(walk.motions):
         n0 = tr.n_steps
@@ -569,13 +764,35 @@ def evaluate(
     png_dir: str | Path | None = None,
     progress: Callable[[str], object] | None = None,
     labeller: MotionLabeller | None = None,
+    heading_train: int = 10,
+    building: Building | None = None,
+    wifi: WiFiSimConfig | None = None,
 ) -> dict[str, Any]:
     """The 5(a) protocol: unknown start and known floor; errors, salient effects, timing.
     With a fitted ``labeller``, also end to end: each walk's true motions through the IMU
-    simulator, the labeller and segmentation into the matcher (unknown start)."""
+    simulator, the labeller and segmentation into the matcher (unknown start). With an
+    absolute heading (``config.heading_sigma``), the building's heading offset and spread
+    are first learned from ``heading_train`` other walks in the building. With ``wifi`` (and
+    the ``building``), also with WiFi fusion (:func:`wifi_fusion`), unknown start."""
     sim = sim or SimConfig()
     graph = graph or build_state_graph(net)
-    model = MatchModel(graph, config or MatchConfig()).precompute()
+    config = config or MatchConfig()
+    heading_fit = None
+    if config.heading_sigma is not None and heading_train > 0:
+        from oil.matching.tracker import TrajectoryMatcher
+
+        train = simulate_walks(
+            net, heading_train, seed=seed + 1000, cfg=sim, heading_offset_deg=heading_offset(seed)
+        )
+        off, sd = TrajectoryMatcher(graph, config).fit_heading([w.motions for w in train])
+        config = config.with_(heading_offset=off, heading_sigma=sd)
+        heading_fit = {
+            "offset_deg": float(np.degrees(off)),
+            "true_offset_deg": heading_offset(seed),
+            "sigma_deg": float(np.degrees(sd)),
+            "walks": heading_train,
+        }
+    model = MatchModel(graph, config).precompute()
     walks = simulate_walks(net, n_walks, seed=seed, cfg=sim)
     run_walk(graph, model, walks[0])  # warm-up (compiled kernels) before anything is timed
     grid = np.arange(0.0, 121.0, 1.0)
@@ -610,7 +827,17 @@ def evaluate(
         },
         "config": asdict(model.config),
         "sim": asdict(sim),
+        "heading_fit": heading_fit,
     }
+    if wifi is not None:
+        if building is None:
+            raise ValueError("evaluate: WiFi fusion needs the building")
+        out.update(wifi_fusion(building, graph, model, walks, grid, seed, wifi, progress))
+        out["wifi_gain_s"] = (
+            None
+            if out["wifi_time_to_5m_s"] is None or out["time_to_5m_s"] is None
+            else out["time_to_5m_s"] - out["wifi_time_to_5m_s"]
+        )
     if labeller is not None:
         res_e = []
         for i, w in enumerate(walks):

@@ -67,6 +67,22 @@ class MatchConfig:
         score or with filtered probability above exp(-beam) (None: every state, exact).
     angle_cutoff : moves whose angle compatibility (Eq. 8.3) is below this are not stored
         (their mass goes to the dead-end state): a sparsity cut, 0 keeps every move.
+
+    Beyond the thesis (each off by default, measured in docs/matching.md):
+
+    heading_sigma : spread (rad) of an absolute walking heading (rotation vector or
+        magnetometer, ``Observation.heading``) against the walk edge's direction; None: the
+        heading is not used (the thesis: relative turns only).
+    heading_offset : the building's offset (rad) between the measured heading and the
+        floor plan's frame (learned: :meth:`TrajectoryMatcher.fit_heading`).
+    heading_outlier : weight of the uniform part of the heading emission (magnetic
+        disturbances must not veto the motion).
+    stride_m : prior stride (m per step): a walk with a step count (``Observation.steps``)
+        covers ``steps * stride`` instead of Eq. 8.7's ``mu_s * duration``; None: durations.
+    online_rate : learn the user's stride (or walking speed, without step counts) online
+        from the walks of the current Viterbi path, shrunk towards the prior.
+    rate_prior_rel : relative spread of the prior stride / speed between users.
+    rate_jitter : relative spread of one walk's stride / speed around the user's own.
     """
 
     sigma_a: float = 0.7
@@ -87,6 +103,13 @@ class MatchConfig:
     mu_s_bounds: tuple[float, float] = (0.8, 1.8)
     angle_cutoff: float = 1e-8
     beam: float | None = 60.0
+    heading_sigma: float | None = None
+    heading_offset: float = 0.0
+    heading_outlier: float = 0.1
+    stride_m: float | None = None
+    online_rate: bool = False
+    rate_prior_rel: float = 0.15
+    rate_jitter: float = 0.08
 
     def __post_init__(self) -> None:
         positive = (
@@ -112,6 +135,14 @@ class MatchConfig:
             raise ValueError("MatchConfig: angle_cutoff must be in [0, 1)")
         if not 0 < self.spiral_mismatch <= 1:
             raise ValueError("MatchConfig: spiral_mismatch must be in (0, 1]")
+        if self.heading_sigma is not None and not self.heading_sigma > 0:
+            raise ValueError("MatchConfig: heading_sigma must be > 0 or None")
+        if not 0 < self.heading_outlier < 1:
+            raise ValueError("MatchConfig: heading_outlier must be in (0, 1)")
+        if self.stride_m is not None and not self.stride_m > 0:
+            raise ValueError("MatchConfig: stride_m must be > 0 or None")
+        if not (self.rate_prior_rel > 0 and self.rate_jitter > 0):
+            raise ValueError("MatchConfig: rate_prior_rel and rate_jitter must be > 0")
         lo, hi = self.mu_s_bounds
         if not 0 < lo <= self.mu_s <= hi:
             raise ValueError("MatchConfig: need 0 < mu_s_bounds[0] <= mu_s <= mu_s_bounds[1]")
@@ -127,7 +158,9 @@ class Observation:
     kind : one of :data:`KINDS`; turn_q : the turn quantised to multiples of pi/4, as an
     integer in -3..4 (turns only, else 0); vdir : +1 up, -1 down (vertical only);
     spiral : +1 counter-clockwise, -1 clockwise, 0 straight/unknown (stairs);
-    speed_factor : distance per second relative to walking (running).
+    speed_factor : distance per second relative to walking (running);
+    heading : measured absolute walking direction (rad, counter-clockwise from x, before
+    the building offset; NaN: none); steps : step count of a walk (NaN: none).
     """
 
     kind: str
@@ -138,6 +171,8 @@ class Observation:
     spiral: int = 0
     speed_factor: float = 1.0
     label: str = ""
+    heading: float = float("nan")
+    steps: float = float("nan")
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -198,7 +233,17 @@ def observations_from_motions(
     motions: Sequence[Any], cfg: MatchConfig | None = None
 ) -> list[Observation]:
     """Unit motions (``oil.motion.segmentation.UnitMotion`` or anything with ``label``,
-    ``start_s``, ``end_s`` and optionally ``yaw_change_deg``) -> raw observations."""
+    ``start_s``, ``end_s`` and optionally ``yaw_change_deg``, ``heading_deg`` and
+    ``steps``) -> raw observations.
+
+    Examples
+    --------
+    >>> from oil.motion.segmentation import UnitMotion
+    >>> [o.kind for o in observations_from_motions(
+    ...     [UnitMotion("Walking,Straight,Flat", 0.0, 5.0, ""),
+    ...      UnitMotion("Walking,LeftTurn,Flat", 5.0, 6.5, "", 80.0)])]
+    ['walk', 'turn']
+    """
     cfg = cfg or MatchConfig()
     out = []
     for m in motions:
@@ -208,8 +253,21 @@ def observations_from_motions(
         if kind == "stair" and yaw is not None and abs(yaw) > 90:
             spiral = 1 if yaw > 0 else -1
         sf = cfg.running_factor if sf < 0 else sf
+        head = getattr(m, "heading_deg", None)
+        steps = getattr(m, "steps", None)
         out.append(
-            Observation(kind, float(m.start_s), float(m.end_s), q, vdir, spiral, sf, m.label)
+            Observation(
+                kind,
+                float(m.start_s),
+                float(m.end_s),
+                q,
+                vdir,
+                spiral,
+                sf,
+                m.label,
+                float(np.radians(head)) if head is not None and kind == "walk" else np.nan,
+                float(steps) if steps is not None and kind == "walk" else np.nan,
+            )
         )
     return out
 
@@ -272,7 +330,11 @@ def precondition(obs: Sequence[Observation], cfg: MatchConfig | None = None) -> 
         if o.kind == "walk" and o.duration_s > cfg.max_walk_s:
             pieces = int(np.ceil(o.duration_s / cfg.max_walk_s - 1e-9))
             b = np.linspace(o.start_s, o.end_s, pieces + 1)
-            out += [replace(o, start_s=float(b[i]), end_s=float(b[i + 1])) for i in range(pieces)]
+            steps = o.steps / pieces  # NaN stays NaN
+            out += [
+                replace(o, start_s=float(b[i]), end_s=float(b[i + 1]), steps=steps)
+                for i in range(pieces)
+            ]
         else:
             out.append(o)
     return out
@@ -369,8 +431,57 @@ class MatchModel:
         return prepare(sparse.csr_matrix((logp, (src, dst)), shape=(n, n)))
 
     # -- emissions (Eqs. 8.6-8.11)
-    def log_emission(self, obs: Observation, mu_s: float | None = None) -> np.ndarray:
-        """log p(z_t | x_t) up to a constant, (N,); -inf where impossible."""
+    def walk_units(self, obs: Observation) -> tuple[float, bool]:
+        """(units, by_steps) of a walk: its step count if ``stride_m`` is set and it has
+        one, else its running-adjusted duration (s)."""
+        if self.config.stride_m is not None and np.isfinite(obs.steps):
+            return float(obs.steps), True
+        return obs.duration_s * obs.speed_factor, False
+
+    def prior_rate(self, by_steps: bool) -> float:
+        """The prior stride (by steps) or walking speed (by durations)."""
+        return (
+            float(self.config.stride_m) if by_steps and self.config.stride_m else self.config.mu_s
+        )
+
+    def _walk_distance(
+        self, obs: Observation, mu_s: float | None, rate: tuple[float, float] | None
+    ) -> tuple[float, float]:
+        """Expected walking distance and its spread (Eqs. 8.7-8.8, or steps x stride)."""
+        c = self.config
+        units, by_steps = self.walk_units(obs)
+        if rate is not None:  # a learned rate (mean, variance) per unit
+            r, var = rate
+            sd = np.sqrt((c.rate_jitter * r) ** 2 + var) * units
+            return r * units, max(float(sd), c.sigma_d_min)
+        if by_steps:
+            r = self.prior_rate(True)
+            sd = np.hypot(c.rate_jitter, c.rate_prior_rel) * r * units
+            return r * units, max(float(sd), c.sigma_d_min)
+        mu = (c.mu_s if mu_s is None else mu_s) * obs.speed_factor  # Eq. 8.7
+        dt = obs.duration_s
+        return mu * dt, max(c.sigma_s * obs.speed_factor * dt, c.sigma_d_min)  # Eq. 8.8
+
+    def _heading_term(self, obs: Observation, m: np.ndarray) -> np.ndarray | float:
+        """log of the absolute-heading compatibility on the walk states ``m``: a wrapped
+        Gaussian of spread ``heading_sigma`` mixed with a uniform part (beyond the thesis)."""
+        c = self.config
+        if c.heading_sigma is None or not np.isfinite(obs.heading):
+            return 0.0
+        d = np.angle(np.exp(1j * (obs.heading - c.heading_offset - self.graph.heading[m])))
+        g = np.exp(-(d**2) / (2 * c.heading_sigma**2))
+        val = np.log(c.heading_outlier + (1 - c.heading_outlier) * g)
+        return np.where(np.isnan(d), 0.0, val)
+
+    def log_emission(
+        self,
+        obs: Observation,
+        mu_s: float | None = None,
+        *,
+        rate: tuple[float, float] | None = None,
+    ) -> np.ndarray:
+        """log p(z_t | x_t) up to a constant, (N,); -inf where impossible. ``rate``: a
+        learned (stride or speed, variance) for walks (``MatchConfig.online_rate``)."""
         c = self.config
         g = self.graph
         out = np.full(g.n_states, -np.inf)
@@ -380,11 +491,10 @@ class MatchModel:
             out[self.node_states] = 0.0
             out[self.node_states & g.door] = np.log(c.alpha)
         elif obs.kind == "walk":  # Eqs. 8.7-8.9
-            mu = (c.mu_s if mu_s is None else mu_s) * obs.speed_factor
-            dt = obs.duration_s
-            sigma_d = max(c.sigma_s * obs.speed_factor * dt, c.sigma_d_min)
+            d_hat, sigma_d = self._walk_distance(obs, mu_s, rate)
             m = self.walk_states
-            out[m] = -((g.length[m] - mu * dt) ** 2) / (2 * sigma_d**2)
+            out[m] = -((g.length[m] - d_hat) ** 2) / (2 * sigma_d**2)
+            out[m] += self._heading_term(obs, m)
         else:  # vertical: floors from duration, Gaussian compatibility (§8.2.5)
             m = self._dest_mask(obs.kind, obs.vdir)
             if obs.kind == "lift":

@@ -10,7 +10,7 @@ the same code and learns the walking speed by hard EM (Viterbi training, §8.3.2
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -193,7 +193,9 @@ class OnlineTracker:
         self._raw_done = 0  # raw observations consumed by committed ones
         self.observations_: list[Observation] = []
         self._extra: list[np.ndarray | None] = []
+        self._rates: list[tuple[float, float] | None] = []  # learned walk rate per step
         self._pending_extra: dict[int, np.ndarray] = {}
+        self._timed: list[tuple[float, Callable[[Observation], np.ndarray]]] = []
         self.step_log_likelihood_: list[float] = []
         return self
 
@@ -215,6 +217,20 @@ class OnlineTracker:
         self._commit(flush=False)
         return self.current
 
+    def add_timed_emission(self, t: float, factor: Callable[[Observation], np.ndarray]) -> None:
+        """An independent observation at time ``t`` (e.g. a WiFi scan): ``factor(o)`` (N,)
+        is added to the log-emission of the committed observation ``o`` covering ``t``
+        (the first one ending at or after it), computed when ``o`` is committed."""
+        self._timed.append((float(t), factor))
+        self._timed.sort(key=lambda x: x[0])
+
+    def _take_timed(self, o: Observation) -> np.ndarray | None:
+        out = None
+        while self._timed and self._timed[0][0] <= o.end_s + 1e-9:
+            f = self._timed.pop(0)[1](o)
+            out = f if out is None else out + f
+        return out
+
     def flush(self) -> Estimate:
         """Commit motions held back for possible merging (end of a sequence)."""
         self._commit(flush=True)
@@ -235,6 +251,10 @@ class OnlineTracker:
                 if j <= i:
                     extra = e if extra is None else extra + e
                     del self._pending_extra[r]
+            if self._timed:
+                timed = self._take_timed(o)
+                if timed is not None:
+                    extra = timed if extra is None else extra + timed
             prev = self.observations_[-1].kind if self.observations_ else ""
             if self._junctions and o.kind in _EDGE_KINDS and prev in _EDGE_KINDS:
                 self._step(Observation("stationary", o.start_s, o.start_s), None)
@@ -253,7 +273,8 @@ class OnlineTracker:
     def _step(self, o: Observation, extra: np.ndarray | None) -> None:
         """One decoder step for one committed observation; if no state stays compatible,
         the path so far is kept and matching restarts from the uniform prior."""
-        emis = self.model.log_emission(o, self.mu_s)
+        rate = self.walk_rate(o) if o.kind == "walk" and self.config.online_rate else None
+        emis = self.model.log_emission(o, self.mu_s, rate=rate)
         if extra is not None:
             emis = emis + extra
         trans = self.model.transitions(o)
@@ -276,6 +297,30 @@ class OnlineTracker:
         self.step_log_likelihood_.append(self._dec.log_likelihood - before)
         self.observations_.append(o)
         self._extra.append(extra)
+        self._rates.append(rate)
+
+    def walk_rate(self, obs: Observation) -> tuple[float, float]:
+        """The user's stride (m/step) or walking speed (m/s), whichever ``obs`` is measured
+        in, learned from the walks of the Viterbi path so far (beyond the thesis): the
+        Gaussian posterior (mean, variance) of ``L = rate * units + e`` over the decoded
+        walk edges, ``e ~ N(0, (rate_jitter * r0 * units)^2 + sigma_d_min^2)``, from the
+        prior ``N(r0, (rate_prior_rel * r0)^2)``; the mean is kept within 0.6-1.4 r0."""
+        c, m = self.config, self.model
+        _, by_steps = m.walk_units(obs)
+        r0 = self.mu_s if (self.mu_s is not None and not by_steps) else m.prior_rate(by_steps)
+        prec = 1.0 / (c.rate_prior_rel * r0) ** 2
+        num = r0 * prec
+        walks = [i for i, o in enumerate(self.observations_) if o.kind == "walk"]
+        if walks and not self.lost:
+            states = self.best_path()[1:]
+            for i in walks:
+                u, steps_i = m.walk_units(self.observations_[i])
+                if steps_i != by_steps or states[i] < 0:
+                    continue
+                var = (c.rate_jitter * r0 * u) ** 2 + c.sigma_d_min**2
+                prec += u * u / var
+                num += u * float(self.graph.length[states[i]]) / var
+        return float(np.clip(num / prec, 0.6 * r0, 1.4 * r0)), 1.0 / prec
 
     # -- reading
     @property
@@ -347,10 +392,10 @@ class OnlineTracker:
 
     def _segment_posteriors(self, prior: np.ndarray, a: int, b: int) -> np.ndarray:
         n = self.model.n_states
-        obs, extra = self.observations_[a:b], self._extra[a:b]
+        obs, extra, rates = self.observations_[a:b], self._extra[a:b], self._rates[a:b]
         emis = np.zeros((len(obs) + 1, n))
-        for i, (o, e) in enumerate(zip(obs, extra, strict=True), start=1):
-            emis[i] = self.model.log_emission(o, self.mu_s)
+        for i, (o, e, r) in enumerate(zip(obs, extra, rates, strict=True), start=1):
+            emis[i] = self.model.log_emission(o, self.mu_s, rate=r)
             if e is not None:
                 emis[i] += e
         trans = [self.model.transitions(o) for o in obs]
@@ -442,6 +487,46 @@ class TrajectoryMatcher:
         self.mu_s_ = mu
         self.n_iter_ = len(self.mu_s_history_) - 1
         return self
+
+    def fit_heading(
+        self,
+        sequences: Sequence[Sequence[Any]],
+        log_priors: Sequence[np.ndarray | None] | None = None,
+        *,
+        inlier_rad: float = np.pi / 4,
+        widen: float = 1.5,
+        min_sigma: float = np.radians(15),
+    ) -> tuple[float, float]:
+        """The building's heading offset and spread (beyond the thesis), by hard EM: decode
+        every sequence without the heading, take the residuals of the walks' measured
+        headings against their decoded edges, and their robust circular mean (residuals
+        within ``inlier_rad`` of it, three passes) and spread (circular standard deviation
+        of the inliers, times ``widen``, at least ``min_sigma``). Sets ``heading_offset_``
+        and ``heading_sigma_`` and returns them (radians)."""
+        cfg = self._model().config
+        plain = TrajectoryMatcher(self.graph, cfg.with_(heading_sigma=None))
+        plain._model_ = MatchModel(self.graph, plain.config or cfg)
+        plain._model_._cache = self._model()._cache
+        res: list[float] = []
+        for i, seq in enumerate(sequences):
+            tr = plain.track(seq, None if log_priors is None else log_priors[i])
+            states = tr.best_path()
+            for o, s in zip(tr.observations_, states[1:], strict=True):
+                if o.kind == "walk" and np.isfinite(o.heading) and s >= 0:
+                    res.append(o.heading - float(self.graph.heading[s]))
+        z = np.exp(1j * np.asarray(res, float))
+        z = z[np.isfinite(z)]
+        if not len(z):
+            raise ValueError("fit_heading: no walk with a measured heading was decoded")
+        mean, inl = np.angle(z.mean()), z
+        for _ in range(3):
+            inl = z[np.abs(np.angle(z * np.exp(-1j * mean))) < inlier_rad]
+            mean = np.angle(inl.mean()) if len(inl) else mean
+        r = min(abs(inl.mean()), 1.0) if len(inl) else 0.0
+        sd = np.sqrt(-2 * np.log(r)) if r > 0 else np.pi
+        self.heading_offset_ = float(mean)
+        self.heading_sigma_ = float(max(widen * sd, min_sigma))
+        return self.heading_offset_, self.heading_sigma_
 
     def with_mu(self, mu_s: float) -> TrajectoryMatcher:
         out = TrajectoryMatcher(self.graph, self.config, max_iter=self.max_iter, tol=self.tol)
