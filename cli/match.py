@@ -27,6 +27,24 @@ def match() -> None:
     is_flag=True,
     help="Also through the IMU simulator and a CRF labeller trained on simulated scenarios.",
 )
+@click.option(
+    "--heading/--no-heading",
+    default=True,
+    show_default=True,
+    help="sim: the matcher uses the walks' absolute heading (offset learned on 10 other walks).",
+)
+@click.option(
+    "--wifi/--no-wifi",
+    default=True,
+    show_default=True,
+    help="sim: also with WiFi fusion (scans along the walks, organic room fingerprints).",
+)
+@click.option(
+    "--gyro-yaw/--no-gyro-yaw",
+    default=True,
+    show_default=True,
+    help="sim, end to end: turn angles from the gyroscope (else ±90°/180° by label).",
+)
 @click.option("--quiet", is_flag=True)
 @click.option("--site", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="mall: site folder (default $OIL_DATA_DIR/ilc/site1).")  # fmt: skip
@@ -43,6 +61,9 @@ def eval_cmd(
     json_out: Path | None,
     png_dir: Path | None,
     end_to_end: bool,
+    heading: bool,
+    wifi: bool,
+    gyro_yaw: bool,
     quiet: bool,
     site: Path | None,
     mall_floors: str | None,
@@ -57,7 +78,25 @@ def eval_cmd(
         mall_eval(site=site, floors=mall_floors, limit=limit, json_out=json_out,
                   png_dir=png_dir, cache_dir=cache_dir, quiet=quiet)  # fmt: skip
         return
-    from oil.eval.matching_sim import evaluate
+    _sim_eval(seed, floors, rooms_per_side, walks, json_out, png_dir, end_to_end, heading,
+              wifi, gyro_yaw, quiet)  # fmt: skip
+
+
+def _sim_eval(
+    seed: int,
+    floors: int,
+    rooms_per_side: int,
+    walks: int,
+    json_out: Path | None,
+    png_dir: Path | None,
+    end_to_end: bool,
+    heading: bool,
+    wifi: bool,
+    gyro_yaw: bool,
+    quiet: bool,
+) -> None:
+    from oil.eval.matching_sim import WiFiSimConfig, evaluate, thesis_summary
+    from oil.matching.model import MatchConfig
     from oil.matching.states import build_state_graph
     from oil.routes.build import build_route_network
     from oil.sim.building import generate_office_building
@@ -69,7 +108,7 @@ def eval_cmd(
     net = build_route_network(building)
     graph = build_state_graph(net)
     say = None if quiet else click.echo
-    click.echo(f"{data}: {net.n_nodes} nodes, {graph.n_states} states, {graph.n_moves} moves")
+    click.echo(f"sim: {net.n_nodes} nodes, {graph.n_states} states, {graph.n_moves} moves")
     labeller = None
     if end_to_end:
         from oil.eval.matching_sim import train_labeller
@@ -77,19 +116,37 @@ def eval_cmd(
         t1 = time.perf_counter()
         labeller = train_labeller(seed=seed + 100)
         click.echo(f"labeller trained on simulated scenarios in {time.perf_counter() - t1:.0f} s")
+    config = MatchConfig(heading_sigma=0.5) if heading else MatchConfig()
     out = evaluate(
-        net, n_walks=walks, seed=seed, graph=graph, png_dir=png_dir, progress=say, labeller=labeller
+        net,
+        n_walks=walks,
+        seed=seed,
+        config=config,
+        graph=graph,
+        png_dir=png_dir,
+        progress=say,
+        labeller=labeller,
+        building=building,
+        wifi=WiFiSimConfig() if wifi else None,
+        e2e_gyro_yaw=gyro_yaw,
     )
+    if heading:  # the thesis's model on the same walks, for comparison
+        out["thesis_model"] = thesis_summary(net, graph, n_walks=walks, seed=seed)
     out["wall_s"] = time.perf_counter() - t0
     keys = (
         "time_to_5m_s",
         "time_to_5m_known_floor_s",
         "share_below_5m_at_120s",
         "share_below_5m_at_120s_known_floor",
+        "wifi_time_to_5m_s",
+        "wifi_share_below_5m_at_120s",
+        "wifi_gain_s",
         "per_motion_ms",
+        "thesis_model",
     )
     for k in keys:
-        click.echo(f"{k}: {out[k]}")
+        if k in out:
+            click.echo(f"{k}: {out[k]}")
     if "end_to_end" in out:
         e = out["end_to_end"]
         click.echo(

@@ -52,7 +52,9 @@ __all__ = [
     "run_walk",
     "simulate_walk",
     "simulate_walks",
+    "split_turns",
     "summarise",
+    "thesis_summary",
     "wifi_fusion",
 ]
 
@@ -239,6 +241,20 @@ def _vertical(b: _Builder, net: RouteNetwork, j: int, u: int, v: int) -> None:
         b.key(net.xy[v], net.level[v])
 
 
+def _turn(
+    b: _Builder, delta: float, xy: np.ndarray, level: float, walk_end: Callable[[], None]
+) -> None:
+    """A heading change of ``delta`` at a node: a turn motion unless walked through."""
+    cfg, rng = b.cfg, b.rng
+    weak = abs(delta) < np.radians(60) and rng.random() < cfg.weak_turn_miss
+    if abs(delta) > np.radians(cfg.turn_threshold_deg) and not weak:
+        walk_end()
+        b.key(xy, level)
+        b.salient["turn"].append(b.t)
+        yaw = np.degrees(delta) + cfg.turn_noise_deg * float(rng.standard_normal())
+        b.motion(_turn_label(delta), float(rng.uniform(1.0, 2.0)), float(yaw))
+
+
 def _node_events(b: _Builder, net: RouteNetwork, v: int, walk_end: Callable[[], None]) -> bool:
     """Door openings and stops at node v; True if the walk run must end here."""
     cfg, rng = b.cfg, b.rng
@@ -345,14 +361,7 @@ def simulate_walk(
             continue
         h = _heading(net.xy[u], net.xy[v])
         if heading[0] is not None:
-            delta = _wrap(h - heading[0])
-            weak = abs(delta) < np.radians(60) and rng.random() < cfg.weak_turn_miss
-            if abs(delta) > np.radians(cfg.turn_threshold_deg) and not weak:
-                walk_end()
-                b.key(net.xy[u], net.level[u])
-                b.salient["turn"].append(b.t)
-                yaw = np.degrees(delta) + cfg.turn_noise_deg * float(rng.standard_normal())
-                b.motion(_turn_label(delta), float(rng.uniform(1.0, 2.0)), float(yaw))
+            _turn(b, _wrap(h - heading[0]), net.xy[u], net.level[u], walk_end)
         heading[0] = h
         ends[:] = [net.xy[u] if run[0] == 0.0 else ends[0], net.xy[v]]
         run[0] += float(net.length[j])
@@ -511,15 +520,98 @@ def train_labeller(
     return MotionLabeller(max_iterations=max_iterations).fit([r.log for r in recs], labels, tables)
 
 
-def end_to_end_motions(walk: SimWalk, labeller: MotionLabeller, seed: int = 0) -> list[UnitMotion]:
-    """The walk's true motions through the IMU simulator, the labeller and segmentation."""
+def end_to_end_motions(
+    walk: SimWalk,
+    labeller: MotionLabeller,
+    seed: int = 0,
+    *,
+    gyro_yaw: bool = False,
+    steps: bool = False,
+) -> list[UnitMotion]:
+    """The walk's true motions through the IMU simulator, the labeller and segmentation.
+
+    ``gyro_yaw``: each motion's heading change from the gyroscope's yaw rate about 'up'
+    (``oil.motion.preprocess``), so that turns are measured rather than ±90°/180° by label;
+    ``steps``: each motion's step count from the accelerometer (``oil.motion.pdr``)."""
     from oil.motion.segmentation import segment
     from oil.sim.imu import Segment, simulate
 
     rec = simulate([Segment(lab, dur, dict(p)) for lab, dur, p in walk.segments], seed=seed)
     table = labeller.features(rec.log)
     labels = labeller.predict_table(table)
-    return segment(labels, table.frame_t - rec.log.t0)
+    frame_t = table.frame_t - rec.log.t0
+    yaw = _frame_yaw(rec.log, table.frame_t) if gyro_yaw else None
+    motions = segment(labels, frame_t, yaw_rate=yaw)
+    if yaw is not None:
+        motions = split_turns(motions, frame_t, yaw)
+    if not steps:
+        return motions
+    from oil.motion.pdr import detect_steps
+
+    st = detect_steps(rec.log.acc.t, rec.log.acc.values) - rec.log.t0
+    out: list[UnitMotion] = []
+    for m in motions:
+        n = float(np.count_nonzero((st >= m.start_s) & (st < m.end_s)))
+        out.append(SimMotion(m.label, m.start_s, m.end_s, m.direction, m.yaw_change_deg, None, n))
+    return out
+
+
+def split_turns(
+    motions: Sequence[UnitMotion],
+    frame_t: np.ndarray,
+    yaw_rate: np.ndarray,
+    min_deg: float = 45.0,
+    frame_s: float = 1 / 3,
+) -> list[UnitMotion]:
+    """Walks whose gyroscope heading change is at least ``min_deg`` hold a turn the
+    labeller missed: each becomes walk, turn (where the heading changed, between 10 % and
+    90 % of the change, at least 1 s) and walk.
+
+    Examples
+    --------
+    >>> t = np.arange(0.0, 10.0, 1 / 3) + 1 / 6
+    >>> rate = np.where((t > 4) & (t < 6), np.radians(45.0), 0.0)  # 90 degrees left
+    >>> walk = UnitMotion("Walking,Straight,Flat", 0.0, 10.0, "", 90.0)
+    >>> [(m.label, round(m.start_s), round(m.end_s)) for m in split_turns([walk], t, rate)]
+    [('Walking,Straight,Flat', 0, 4), ('Walking,LeftTurn,Flat', 4, 6), ('Walking,Straight,Flat', 6, 10)]
+    """
+    cum = np.r_[0.0, np.cumsum(np.degrees(yaw_rate) * frame_s)]
+    edges = np.r_[frame_t - frame_s / 2, frame_t[-1] + frame_s / 2] if len(frame_t) else cum
+    out: list[UnitMotion] = []
+    for m in motions:
+        yaw = m.yaw_change_deg
+        if m.label != "Walking,Straight,Flat" or yaw is None or abs(yaw) < min_deg:
+            out.append(m)
+            continue
+        c = np.interp(np.linspace(m.start_s, m.end_s, 64), edges, cum)
+        frac = (c - c[0]) / yaw
+        grid = np.linspace(m.start_s, m.end_s, 64)
+        a = float(grid[np.argmax(frac >= 0.1)])
+        b = float(grid[np.argmax(frac >= 0.9)])
+        mid, half = (a + b) / 2, max(b - a, 1.0) / 2
+        a, b = max(m.start_s, mid - half), min(m.end_s, mid + half)
+        ya = float(np.interp(a, edges, cum) - np.interp(m.start_s, edges, cum))
+        yb = float(np.interp(m.end_s, edges, cum) - np.interp(b, edges, cum))
+        if a - m.start_s > 0.3:
+            out.append(UnitMotion(m.label, m.start_s, a, m.direction, ya))
+        out.append(UnitMotion(_turn_label(np.radians(yaw)), a, b, "", yaw - ya - yb))
+        if m.end_s - b > 0.3:
+            out.append(UnitMotion(m.label, b, m.end_s, m.direction, yb))
+    return out
+
+
+def _frame_yaw(log: Any, frame_t: np.ndarray, frame_s: float = 1 / 3) -> np.ndarray:
+    """Mean yaw rate (rad/s, about 'up') over each labeller frame centred at ``frame_t``."""
+    from oil.motion.preprocess import preprocess
+
+    pre = preprocess(log)
+    if pre.yaw is None:
+        return np.zeros(len(frame_t))
+    dt = np.diff(pre.t, prepend=pre.t[0])
+    cum = np.cumsum(pre.yaw * dt)
+    lo = np.interp(frame_t - frame_s / 2, pre.t, cum)
+    hi = np.interp(frame_t + frame_s / 2, pre.t, cum)
+    return (hi - lo) / frame_s
 
 
 # ---- WiFi fusion ------------------------------------------------------------------------
@@ -767,6 +859,8 @@ def evaluate(
     heading_train: int = 10,
     building: Building | None = None,
     wifi: WiFiSimConfig | None = None,
+    e2e_gyro_yaw: bool = False,
+    e2e_steps: bool = False,
 ) -> dict[str, Any]:
     """The 5(a) protocol: unknown start and known floor; errors, salient effects, timing.
     With a fitted ``labeller``, also end to end: each walk's true motions through the IMU
@@ -776,22 +870,9 @@ def evaluate(
     the ``building``), also with WiFi fusion (:func:`wifi_fusion`), unknown start."""
     sim = sim or SimConfig()
     graph = graph or build_state_graph(net)
-    config = config or MatchConfig()
-    heading_fit = None
-    if config.heading_sigma is not None and heading_train > 0:
-        from oil.matching.tracker import TrajectoryMatcher
-
-        train = simulate_walks(
-            net, heading_train, seed=seed + 1000, cfg=sim, heading_offset_deg=heading_offset(seed)
-        )
-        off, sd = TrajectoryMatcher(graph, config).fit_heading([w.motions for w in train])
-        config = config.with_(heading_offset=off, heading_sigma=sd)
-        heading_fit = {
-            "offset_deg": float(np.degrees(off)),
-            "true_offset_deg": heading_offset(seed),
-            "sigma_deg": float(np.degrees(sd)),
-            "walks": heading_train,
-        }
+    config, heading_fit = _learn_heading(
+        net, graph, config or MatchConfig(), sim, seed, heading_train
+    )
     model = MatchModel(graph, config).precompute()
     walks = simulate_walks(net, n_walks, seed=seed, cfg=sim)
     run_walk(graph, model, walks[0])  # warm-up (compiled kernels) before anything is timed
@@ -833,29 +914,84 @@ def evaluate(
         if building is None:
             raise ValueError("evaluate: WiFi fusion needs the building")
         out.update(wifi_fusion(building, graph, model, walks, grid, seed, wifi, progress))
-        out["wifi_gain_s"] = (
-            None
-            if out["wifi_time_to_5m_s"] is None or out["time_to_5m_s"] is None
-            else out["time_to_5m_s"] - out["wifi_time_to_5m_s"]
-        )
+        t_m, t_w = out["time_to_5m_s"], out["wifi_time_to_5m_s"]
+        out["wifi_gain_s"] = None if t_m is None or t_w is None else t_m - t_w
     if labeller is not None:
-        res_e = []
-        for i, w in enumerate(walks):
-            e2e = SimWalk(
-                end_to_end_motions(w, labeller, seed=seed + i), w.truth_t, w.truth_xy, w.truth_level
-            )
-            res_e.append(run_walk(graph, model, e2e))
-            if progress:
-                progress(f"end to end {i + 1}/{len(walks)}: {len(e2e.motions)} motions")
-        se = summarise(walks, res_e, grid)
-        out["end_to_end"] = {
-            "error_median_by_time": _finite(se["median"]),
-            "time_to_5m_s": se["time_to_5m_s"],
-            "share_below_5m_at_120s": se["share_below_5m_at_120s"],
-        }
+        e2e_opts = {"gyro_yaw": e2e_gyro_yaw, "steps": e2e_steps}
+        out["end_to_end"] = _end_to_end(
+            graph, model, walks, grid, seed, labeller, e2e_opts, progress
+        )
     if png_dir is not None:
         _figures(Path(png_dir), out, su, sf, res_u)
     return out
+
+
+def _learn_heading(
+    net: RouteNetwork,
+    graph: StateGraph,
+    config: MatchConfig,
+    sim: SimConfig,
+    seed: int,
+    n_train: int,
+) -> tuple[MatchConfig, dict[str, Any] | None]:
+    """The building's heading offset and spread learned on ``n_train`` other walks."""
+    if config.heading_sigma is None or n_train <= 0:
+        return config, None
+    from oil.matching.tracker import TrajectoryMatcher
+
+    train = simulate_walks(
+        net, n_train, seed=seed + 1000, cfg=sim, heading_offset_deg=heading_offset(seed)
+    )
+    off, sd = TrajectoryMatcher(graph, config).fit_heading([w.motions for w in train])
+    fit = {
+        "offset_deg": float(np.degrees(off)),
+        "true_offset_deg": heading_offset(seed),
+        "sigma_deg": float(np.degrees(sd)),
+        "walks": n_train,
+    }
+    return config.with_(heading_offset=off, heading_sigma=sd), fit
+
+
+def _end_to_end(
+    graph: StateGraph,
+    model: MatchModel,
+    walks: Sequence[SimWalk],
+    grid: np.ndarray,
+    seed: int,
+    labeller: MotionLabeller,
+    opts: dict[str, bool],
+    progress: Callable[[str], object] | None,
+) -> dict[str, Any]:
+    """Each walk's true motions through the IMU simulator and the labeller into the
+    matcher (unknown start)."""
+    res = []
+    for i, w in enumerate(walks):
+        motions = end_to_end_motions(w, labeller, seed=seed + i, **opts)
+        res.append(run_walk(graph, model, SimWalk(motions, w.truth_t, w.truth_xy, w.truth_level)))
+        if progress:
+            progress(f"end to end {i + 1}/{len(walks)}: {len(motions)} motions")
+    se = summarise(walks, res, grid)
+    return {
+        "error_median_by_time": _finite(se["median"]),
+        "time_to_5m_s": se["time_to_5m_s"],
+        "share_below_5m_at_120s": se["share_below_5m_at_120s"],
+        **opts,
+    }
+
+
+def thesis_summary(
+    net: RouteNetwork, graph: StateGraph, *, n_walks: int = 30, seed: int = 0
+) -> dict[str, Any]:
+    """The headline figures of the thesis's model (no extras) on the same walks."""
+    out = evaluate(net, n_walks=n_walks, seed=seed, graph=graph)
+    keys = (
+        "time_to_5m_s",
+        "time_to_5m_known_floor_s",
+        "share_below_5m_at_120s",
+        "share_below_5m_at_120s_known_floor",
+        "error_median_by_time",
+    )
+    return {k: out[k] for k in keys}
 
 
 def _figures(
@@ -900,6 +1036,9 @@ def _figures(
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(grid, np.minimum(su["median"], clip), label="floor unknown")
     ax.plot(grid, np.minimum(sf["median"], clip), label="floor known")
+    if "wifi_error_median_by_time" in out:
+        wm = np.array([np.inf if v is None else v for v in out["wifi_error_median_by_time"]])
+        ax.plot(grid, np.minimum(wm, clip), label="floor unknown, WiFi fusion")
     ax.axhline(5, ls=":", c="k")
     ax.set(xlabel="time (s)", ylabel="median trajectory error (m)", title="Fig. 8-8 analogue")
     ax.legend()

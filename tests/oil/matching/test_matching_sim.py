@@ -41,3 +41,42 @@ def test_evaluate_small(small_net):
     assert len(out["error_median_by_time"]) == len(out["grid_s"]) == 121
     assert out["error_median_by_time"][0] is None  # no estimate before the first motion
     assert out["n_walks"] == 2 and out["per_motion_ms"]["median"] > 0
+
+
+def test_sensor_channels_leave_the_walks_unchanged(small_net):
+    a = simulate_walks(small_net, 3, seed=5, cfg=SimConfig(duration_s=40.0), heading_offset_deg=0.0)
+    b = simulate_walks(small_net, 3, seed=5, cfg=SimConfig(duration_s=40.0), heading_offset_deg=90)
+    for wa, wb in zip(a, b, strict=True):
+        assert [(m.label, m.start_s, m.end_s) for m in wa.motions] == [
+            (m.label, m.start_s, m.end_s) for m in wb.motions
+        ]
+        walks = [(ma, mb) for ma, mb in zip(wa.motions, wb.motions) if ma.label.startswith("Walk")]
+        flat = [(ma, mb) for ma, mb in walks if ma.label == "Walking,Straight,Flat"]
+        assert flat and all(ma.steps == mb.steps and ma.steps >= 0 for ma, mb in flat)
+        d = [((mb.heading_deg - ma.heading_deg + 180) % 360) - 180 for ma, mb in flat]
+        np.testing.assert_allclose(d, 90.0, atol=1e-9)
+
+
+def test_evaluate_with_heading_and_wifi():
+    from oil.eval.matching_sim import WiFiSimConfig
+    from oil.matching.model import MatchConfig
+
+    b = generate_office_building(seed=1, floors=2, rooms_per_side=3, stairwells=2)
+    net = build_route_network(b)
+    out = evaluate(
+        net,
+        n_walks=2,
+        seed=0,
+        sim=SimConfig(duration_s=30.0),
+        config=MatchConfig(heading_sigma=0.5),
+        heading_train=2,
+        building=b,
+        wifi=WiFiSimConfig(binds_per_space=1.0, scans_per_bind=4),
+    )
+    assert out["heading_fit"]["walks"] == 2 and out["config"]["heading_sigma"] > 0
+    for key in ("wifi_error_median_by_time", "wifi_time_to_5m_s", "wifi_share_below_5m_at_120s"):
+        assert key in out
+    assert len(out["wifi_error_median_by_time"]) == 121
+    assert out["wifi_setup"]["scans_per_walk"] > 3
+    with pytest.raises(ValueError):
+        evaluate(net, n_walks=1, sim=SimConfig(duration_s=20.0), wifi=WiFiSimConfig())
