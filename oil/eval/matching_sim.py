@@ -408,7 +408,7 @@ def _finish(b: _Builder, net: RouteNetwork, path: list[int], cfg: SimConfig) -> 
     y = np.interp(ft, keys[:, 0], keys[:, 2])
     lev = np.interp(ft, keys[:, 0], keys[:, 3])
     rng = b.rng
-    motions = []
+    motions: list[UnitMotion] = []
     bounds = np.array([m[1] for m in b.motions] + [b.motions[-1][2]])
     jit = bounds + cfg.boundary_jitter_s * rng.standard_normal(len(bounds))
     jit[0], jit[-1] = bounds[0], bounds[-1]
@@ -572,8 +572,8 @@ def split_turns(
     >>> t = np.arange(0.0, 10.0, 1 / 3) + 1 / 6
     >>> rate = np.where((t > 4) & (t < 6), np.radians(45.0), 0.0)  # 90 degrees left
     >>> walk = UnitMotion("Walking,Straight,Flat", 0.0, 10.0, "", 90.0)
-    >>> [(m.label, round(m.start_s), round(m.end_s)) for m in split_turns([walk], t, rate)]
-    [('Walking,Straight,Flat', 0, 4), ('Walking,LeftTurn,Flat', 4, 6), ('Walking,Straight,Flat', 6, 10)]
+    >>> [(m.label[8:], round(m.start_s), round(m.end_s)) for m in split_turns([walk], t, rate)]
+    [('Straight,Flat', 0, 4), ('LeftTurn,Flat', 4, 6), ('Straight,Flat', 6, 10)]
     """
     cum = np.r_[0.0, np.cumsum(np.degrees(yaw_rate) * frame_s)]
     edges = np.r_[frame_t - frame_s / 2, frame_t[-1] + frame_s / 2] if len(frame_t) else cum

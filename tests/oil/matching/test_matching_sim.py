@@ -50,8 +50,8 @@ def test_sensor_channels_leave_the_walks_unchanged(small_net):
         assert [(m.label, m.start_s, m.end_s) for m in wa.motions] == [
             (m.label, m.start_s, m.end_s) for m in wb.motions
         ]
-        walks = [(ma, mb) for ma, mb in zip(wa.motions, wb.motions) if ma.label.startswith("Walk")]
-        flat = [(ma, mb) for ma, mb in walks if ma.label == "Walking,Straight,Flat"]
+        pairs = zip(wa.motions, wb.motions, strict=True)
+        flat = [(ma, mb) for ma, mb in pairs if ma.label == "Walking,Straight,Flat"]
         assert flat and all(ma.steps == mb.steps and ma.steps >= 0 for ma, mb in flat)
         d = [((mb.heading_deg - ma.heading_deg + 180) % 360) - 180 for ma, mb in flat]
         np.testing.assert_allclose(d, 90.0, atol=1e-9)
