@@ -146,7 +146,10 @@ def _sim_eval(
     )
     for k in keys:
         if k in out:
-            click.echo(f"{k}: {out[k]}")
+            v = out[k]
+            if isinstance(v, dict):  # not the curves
+                v = {a: b for a, b in v.items() if not isinstance(b, list)}
+            click.echo(f"{k}: {v}")
     if "end_to_end" in out:
         e = out["end_to_end"]
         click.echo(

@@ -527,12 +527,17 @@ def end_to_end_motions(
     *,
     gyro_yaw: bool = False,
     steps: bool = False,
+    heading_offset_deg: float | None = None,
+    sim: SimConfig | None = None,
 ) -> list[UnitMotion]:
     """The walk's true motions through the IMU simulator, the labeller and segmentation.
 
     ``gyro_yaw``: each motion's heading change from the gyroscope's yaw rate about 'up'
     (``oil.motion.preprocess``), so that turns are measured rather than ±90°/180° by label;
-    ``steps``: each motion's step count from the accelerometer (``oil.motion.pdr``)."""
+    ``steps``: each motion's step count from the accelerometer (``oil.motion.pdr``);
+    ``heading_offset_deg``: each walk's absolute heading, from the true trajectory over the
+    walk as segmented (the IMU simulator's heading is not tied to the floor plan) with the
+    heading errors of ``sim`` (:class:`SimConfig`) and this building offset."""
     from oil.motion.segmentation import segment
     from oil.sim.imu import Segment, simulate
 
@@ -544,15 +549,23 @@ def end_to_end_motions(
     motions = segment(labels, frame_t, yaw_rate=yaw)
     if yaw is not None:
         motions = split_turns(motions, frame_t, yaw)
-    if not steps:
+    if not steps and heading_offset_deg is None:
         return motions
     from oil.motion.pdr import detect_steps
 
     st = detect_steps(rec.log.acc.t, rec.log.acc.values) - rec.log.t0
+    sensors = _Sensors(np.random.default_rng([seed, 17]), sim or SimConfig(), 1.3, 0.0)
+    if heading_offset_deg is not None:
+        sensors.offset += heading_offset_deg
     out: list[UnitMotion] = []
     for m in motions:
-        n = float(np.count_nonzero((st >= m.start_s) & (st < m.end_s)))
-        out.append(SimMotion(m.label, m.start_s, m.end_s, m.direction, m.yaw_change_deg, None, n))
+        n = float(np.count_nonzero((st >= m.start_s) & (st < m.end_s))) if steps else None
+        head = None
+        if heading_offset_deg is not None and m.label == "Walking,Straight,Flat":
+            ends = [np.array([np.interp(t, walk.truth_t, walk.truth_xy[:, k]) for k in (0, 1)])
+                    for t in (m.start_s, m.end_s)]  # fmt: skip
+            head = sensors.walk(ends[0], ends[1], 1.0, 0.0)[0]
+        out.append(SimMotion(m.label, m.start_s, m.end_s, m.direction, m.yaw_change_deg, head, n))
     return out
 
 
@@ -634,6 +647,7 @@ class WiFiSimConfig:
     interval_s: tuple[float, float] = (2.0, 4.0)  # between scans along a walk
     latency_s: tuple[float, float] = (0.2, 1.2)  # scan measured this long before reported
     features: str = "strength"  # the naive-Bayes localizer's rule (Eq. 2.4 / 4.2 / 4.3)
+    temperature_scale: float = 1.0  # times the temperature fitted on single held-out scans
 
 
 def wifi_fusion(
@@ -668,6 +682,7 @@ def wifi_fusion(
     loc = NaiveBayesLocalizer(cfg.features).fit(rb.db)  # type: ignore[arg-type]
     room = RoomWiFi(graph, loc)
     temp = room.fit_temperature(rb.held_out_scans, rb.held_out_rooms)
+    room.temperature = temp * cfg.temperature_scale
     names = sorted(THESIS_DEVICES)
     res, n_scans = [], []
     for i, w in enumerate(walks):
@@ -884,8 +899,37 @@ def evaluate(
         if progress:
             progress(f"walk {i + 1}/{len(walks)}: error at end {res_u[-1]['errors'][-1]:.1f} m")
     su, sf = summarise(walks, res_u, grid), summarise(walks, res_f, grid)
+    out = _headline(walks, graph, grid, su, sf, res_u)
+    out.update(config=asdict(model.config), sim=asdict(sim), heading_fit=heading_fit)
+    if wifi is not None:
+        if building is None:
+            raise ValueError("evaluate: WiFi fusion needs the building")
+        out.update(wifi_fusion(building, graph, model, walks, grid, seed, wifi, progress))
+        t_m, t_w = out["time_to_5m_s"], out["wifi_time_to_5m_s"]
+        out["wifi_gain_s"] = None if t_m is None or t_w is None else t_m - t_w
+    if labeller is not None:
+        e2e_opts: dict[str, Any] = {"gyro_yaw": e2e_gyro_yaw, "steps": e2e_steps}
+        if config.heading_sigma is not None:
+            e2e_opts["heading_offset_deg"] = heading_offset(seed)
+        out["end_to_end"] = _end_to_end(
+            graph, model, walks, grid, seed, labeller, e2e_opts, progress
+        )
+    if png_dir is not None:
+        _figures(Path(png_dir), out, su, sf, res_u)
+    return out
+
+
+def _headline(
+    walks: Sequence[SimWalk],
+    graph: StateGraph,
+    grid: np.ndarray,
+    su: dict[str, Any],
+    sf: dict[str, Any],
+    res_u: Sequence[dict[str, Any]],
+) -> dict[str, Any]:
+    """The figures of the unknown-start (``su``) and known-floor (``sf``) runs."""
     step_ms = np.concatenate([r["step_ms"] for r in res_u])
-    out = {
+    return {
         "n_walks": len(walks),
         "n_vertical": int(sum(w.vertical for w in walks)),
         "mean_duration_s": float(np.mean([w.truth_t[-1] for w in walks])),
@@ -906,24 +950,7 @@ def evaluate(
             "median": float(np.median(step_ms)),
             "p95": float(np.percentile(step_ms, 95)),
         },
-        "config": asdict(model.config),
-        "sim": asdict(sim),
-        "heading_fit": heading_fit,
     }
-    if wifi is not None:
-        if building is None:
-            raise ValueError("evaluate: WiFi fusion needs the building")
-        out.update(wifi_fusion(building, graph, model, walks, grid, seed, wifi, progress))
-        t_m, t_w = out["time_to_5m_s"], out["wifi_time_to_5m_s"]
-        out["wifi_gain_s"] = None if t_m is None or t_w is None else t_m - t_w
-    if labeller is not None:
-        e2e_opts = {"gyro_yaw": e2e_gyro_yaw, "steps": e2e_steps}
-        out["end_to_end"] = _end_to_end(
-            graph, model, walks, grid, seed, labeller, e2e_opts, progress
-        )
-    if png_dir is not None:
-        _figures(Path(png_dir), out, su, sf, res_u)
-    return out
 
 
 def _learn_heading(
@@ -959,7 +986,7 @@ def _end_to_end(
     grid: np.ndarray,
     seed: int,
     labeller: MotionLabeller,
-    opts: dict[str, bool],
+    opts: dict[str, Any],
     progress: Callable[[str], object] | None,
 ) -> dict[str, Any]:
     """Each walk's true motions through the IMU simulator and the labeller into the
@@ -975,7 +1002,9 @@ def _end_to_end(
         "error_median_by_time": _finite(se["median"]),
         "time_to_5m_s": se["time_to_5m_s"],
         "share_below_5m_at_120s": se["share_below_5m_at_120s"],
-        **opts,
+        "gyro_yaw": opts["gyro_yaw"],
+        "steps": opts["steps"],
+        "heading": "heading_offset_deg" in opts,
     }
 
 
