@@ -83,6 +83,14 @@ class MatchConfig:
         from the walks of the current Viterbi path, shrunk towards the prior.
     rate_prior_rel : relative spread of the prior stride / speed between users.
     rate_jitter : relative spread of one walk's stride / speed around the user's own.
+
+    Examples
+    --------
+    >>> cfg = MatchConfig()
+    >>> cfg.sigma_d_min, cfg.heading_sigma is None  # the thesis's model: 3 ft, no heading
+    (0.9144000000000001, True)
+    >>> cfg.with_(heading_sigma=0.4, stride_m=0.7).stride_m
+    0.7
     """
 
     sigma_a: float = 0.7

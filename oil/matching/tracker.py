@@ -220,7 +220,22 @@ class OnlineTracker:
     def add_timed_emission(self, t: float, factor: Callable[[Observation], np.ndarray]) -> None:
         """An independent observation at time ``t`` (e.g. a WiFi scan): ``factor(o)`` (N,)
         is added to the log-emission of the committed observation ``o`` covering ``t``
-        (the first one ending at or after it), computed when ``o`` is committed."""
+        (the first one ending at or after it), computed when ``o`` is committed.
+
+        Examples
+        --------
+        >>> from oil.matching.states import build_state_graph
+        >>> from oil.motion.segmentation import UnitMotion
+        >>> from oil.routes.build import build_route_network
+        >>> from oil.sim.building import generate_office_building
+        >>> b = generate_office_building(seed=1, floors=2, rooms_per_side=1, stairwells=1)
+        >>> g = build_state_graph(build_route_network(b))
+        >>> top = g.level == g.level.max()
+        >>> tr = OnlineTracker(g)
+        >>> tr.add_timed_emission(1.0, lambda o: np.where(top, 0.0, -30.0))  # "upstairs"
+        >>> tr.update(UnitMotion("DoorOpen", 0.0, 1.5, "")).floor == g.floor[top][0]
+        True
+        """
         self._timed.append((float(t), factor))
         self._timed.sort(key=lambda x: x[0])
 
