@@ -661,6 +661,12 @@ def organic_uji(
 )
 @click.option("--no-filter", is_flag=True, help="OIL_FILTER_ENABLED=0: accept every bind.")
 @click.option(
+    "--reference-scans/--no-reference-scans",
+    default=True,
+    show_default=True,
+    help="The device downloads the reference scans (the default localizer's k-NN).",
+)
+@click.option(
     "--compare/--no-compare",
     default=True,
     show_default=True,
@@ -677,6 +683,7 @@ def uji_service(
     buildings: str | None,
     database_url: str | None,
     no_filter: bool,
+    reference_scans: bool,
     compare: bool,
     json_out: Path | None,
 ) -> None:
@@ -701,7 +708,12 @@ def uji_service(
     n_work = len(test) + len(np.unique(train.bind_ids()))
     with progress_bar("replay + localize", n_work, unit="item", leave=False) as step:
         doc = run_uji_service(
-            train, test, database_url=database_url, filter_enabled=not no_filter, progress=step
+            train,
+            test,
+            database_url=database_url,
+            filter_enabled=not no_filter,
+            reference_scans=reference_scans,
+            progress=step,
         )
     doc = {"protocol": protocol, "buildings": buildings, **doc}
     if compare:
@@ -725,14 +737,12 @@ def _print_service(doc: dict[str, Any]) -> None:
         f"{rep['wall_s']:.1f} s = {rep['binds_per_s']:.1f} binds/s; statuses "
         f"{doc['bind_statuses']}; plan import {doc['import_s']:.1f} s ({doc['spaces']} spaces)"
     )
-    size = doc["fingerprint_download"]
-    click.echo(
-        "fingerprints: "
-        + ", ".join(
-            f"{b} {v['bytes'] / 1e3:.0f} kB ({v['wire_bytes'] / 1e3:.0f} kB on the wire)"
-            for b, v in size.items()
+    for kind in ("fingerprints", "scans"):
+        click.echo(
+            f"download, {kind}: {doc['download_bytes'][kind] / 1e3:.0f} kB of JSON "
+            f"({doc['download_wire_bytes'][kind] / 1e3:.0f} kB on the wire)"
         )
-    )
+    click.echo(f"device: {doc['device_method']}, {doc['reference_scans']} reference scans")
     rows = [("service (SDK)", doc)] + list(doc.get("in_process", {}).items())
     click.echo(f"{'':16s} " + " ".join(f"{k:>14s}" for k in _SERVICE_ROWS))
     for name, r in rows:

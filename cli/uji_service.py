@@ -12,9 +12,10 @@ deployment, without sockets):
    timestamp order), scans inline, one SDK client per UJI user and phone (device model
    ``phone-<PHONEID>``), so the erroneous-bind filter and the per-model calibration run
    as they would in a deployment;
-3. each building's fingerprints and calibration are downloaded through the SDK and a
-   :class:`client.DeviceLocalizer` per phone model localizes the test scans on the
-   "device" (no network).
+3. each building's fingerprints, reference scans (``GET /v1/fingerprints/scans``) and
+   calibration are downloaded through the SDK and a :class:`client.DeviceLocalizer` per
+   phone model localizes the test scans on the "device" (no network) with the localizer
+   ``oil eval uji`` runs in process (:func:`oil.localize.defaults.make_localizer`).
 
 The figures (building / floor hit, errors) are computed as ``oil eval uji``'s
 (:func:`oil.eval.uji.metrics`) so the two can be compared on the same split.
@@ -89,24 +90,37 @@ def replay(
 
 
 def localize_on_device(
-    user: Any, buildings: list[str], test: UJIData, progress: Any = None
+    user: Any,
+    buildings: list[str],
+    test: UJIData,
+    progress: Any = None,
+    *,
+    method: str = "oil",
+    reference_scans: bool = True,
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """Download fingerprints and calibrations, localize ``test`` per phone model."""
+    """Download fingerprints, reference scans and calibrations, localize ``test`` per phone
+    model (``reference_scans=False``: fit on the fingerprints alone)."""
     from client import DeviceLocalizer
 
-    scopes, cals, size = [], {}, {}
+    scopes, refs, cals, size = [], [], {}, {}
     for b in buildings:
-        r = user._http.get("/v1/fingerprints", params={"building": b})
-        r.raise_for_status()
-        size[b] = {"bytes": len(r.content), "wire_bytes": r.num_bytes_downloaded}
+        size[b] = {}
+        for kind, url in (("fingerprints", "/v1/fingerprints"), ("scans", "/v1/fingerprints/scans")):
+            r = user._http.get(url, params={"building": b}, headers={"Accept-Encoding": "gzip"})
+            r.raise_for_status()
+            size[b][kind] = {"bytes": len(r.content), "wire_bytes": r.num_bytes_downloaded}
         scopes.append((b, user.fingerprints(b).value))
+        refs.append((b, user.reference_scans(b).value))
         cals[b] = user.calibration(b).value
     bssids = [bssid(a) for a in test.ap_ids]
     n = len(test)
     pb, pf, xy = np.full(n, -1), np.full(n, -1), np.full((n, 2), np.nan)
     ms = np.zeros(n)
+    n_refs = 0
     for phone in np.unique(test.phone):
-        loc = DeviceLocalizer(device_model=f"phone-{phone}").fit(scopes, calibrations=cals)
+        loc = DeviceLocalizer(device_model=f"phone-{phone}", method=method)
+        loc.fit(scopes, calibrations=cals, scans=refs if reference_scans else ())
+        n_refs = loc.n_reference_scans_
         for i in np.flatnonzero(test.phone == phone):
             scan = {
                 bssids[j]: float(test.rssi[i, j]) for j in np.flatnonzero(np.isfinite(test.rssi[i]))
@@ -121,7 +135,18 @@ def localize_on_device(
                 xy[i] = res.position
             if progress is not None:
                 progress(1)
-    out = {"fingerprint_download": size, "localize_ms_median": float(np.median(ms))}
+    out = {
+        "download": size,
+        "download_bytes": {
+            k: sum(v[k]["bytes"] for v in size.values()) for k in ("fingerprints", "scans")
+        },
+        "download_wire_bytes": {
+            k: sum(v[k]["wire_bytes"] for v in size.values()) for k in ("fingerprints", "scans")
+        },
+        "reference_scans": n_refs,
+        "device_method": method,
+        "localize_ms_median": float(np.median(ms)),
+    }
     return out, {"building": pb, "floor": pf, "xy": xy}
 
 
@@ -131,9 +156,11 @@ def run_uji_service(
     *,
     database_url: str | None = None,
     filter_enabled: bool = True,
+    reference_scans: bool = True,
     progress: Any = None,
 ) -> dict[str, Any]:
-    """Import, replay, localize (the module doc); the result document."""
+    """Import, replay, localize (the module doc); the result document.
+    ``reference_scans=False``: the device fits on the fingerprints alone."""
     from fastapi.testclient import TestClient
     from sqlalchemy import func, select
 
@@ -168,7 +195,13 @@ def run_uji_service(
             import_s = time.perf_counter() - t0
             rep = replay(base, tokens, train, progress)
             with OilClient(token=next(iter(tokens.values())), **base) as user:
-                dev, pred = localize_on_device(user, [p.name for p in plans], test, progress)
+                dev, pred = localize_on_device(
+                    user,
+                    [p.name for p in plans],
+                    test,
+                    progress,
+                    reference_scans=reference_scans,
+                )
         with app.state.sessionmaker() as s:
             statuses = dict(
                 s.execute(select(BindRow.status, func.count()).group_by(BindRow.status)).all()

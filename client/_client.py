@@ -46,6 +46,7 @@ from client._models import (
     Coverage,
     Fetched,
     FingerprintSet,
+    ReferenceScanSet,
     Floor,
     ImportReport,
     Nearby,
@@ -449,6 +450,33 @@ class OilClient:
             params.append(("since", since))
         return self._fetch(
             "/v1/fingerprints", etag, FingerprintSet.from_json, lambda fs: fs.version, params
+        )
+
+    @overload
+    def reference_scans(
+        self, building: str, *, floor: str | None = ..., per_space: int | None = ..., etag: None = ...
+    ) -> Fetched[ReferenceScanSet]: ...
+    @overload
+    def reference_scans(
+        self, building: str, *, floor: str | None = ..., per_space: int | None = ..., etag: str
+    ) -> Fetched[ReferenceScanSet] | None: ...
+    def reference_scans(
+        self,
+        building: str,
+        *,
+        floor: str | None = None,
+        per_space: int | None = None,
+        etag: str | None = None,
+    ) -> Fetched[ReferenceScanSet] | None:
+        """A scope's reference scans (its accepted binds' scans, at most ``per_space`` a
+        space; the server's default when None): what the default localizer's k-NN uses."""
+        params: Params = [("building", building)]
+        if floor is not None:
+            params.append(("floor", floor))
+        if per_space is not None:
+            params.append(("per_space", per_space))
+        return self._fetch(
+            "/v1/fingerprints/scans", etag, ReferenceScanSet.from_json, lambda rs: rs.version, params
         )
 
     @overload

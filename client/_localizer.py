@@ -1,10 +1,13 @@
 """On-device localization: ``oil.localize`` over cached fingerprints, no network.
 
-:class:`DeviceLocalizer` fits OIL's best measured localizer (``method="oil"``:
-:class:`oil.localize.HybridLocalizer`, the default of ``oil eval uji``; with only the
-fingerprints on the device, as here, it is the hierarchical naive Bayes exactly), or the
-thesis's :class:`oil.localize.NaiveBayesLocalizer` (``method="thesis"``, Eq. 2.4), on the
-fingerprint scopes it is given, and localizes a scan.
+:class:`DeviceLocalizer` fits the localizer that :func:`oil.localize.defaults.make_localizer`
+configures for its ``method`` — the same factory ``oil eval uji`` uses in process, so the
+device runs the same code with the same parameters: ``"oil"`` (the default,
+:class:`oil.localize.HybridLocalizer`: naive Bayes fused with a k-NN over reference scans;
+with the fingerprints alone it is the hierarchical naive Bayes exactly) or ``"thesis"``
+(:class:`oil.localize.NaiveBayesLocalizer`, Eq. 2.4) — on the fingerprint scopes it is
+given, with the reference scans (``GET /v1/fingerprints/scans``) when it is given them,
+and localizes a scan. A reference scan's position is its space's centroid.
 
 Space ids inside the fitted database are ``"<building>/<space>"`` so that several
 buildings can be held at once; results report building and space separately.
@@ -13,7 +16,8 @@ Device calibration (thesis §4.4.1, Eq. 4.4): before localizing, the scan's RSSI
 onto the fingerprints' scale with this device model's transform from the calibration of
 the building the scan is in (the building whose fingerprints hold most of the scan's
 access points). ``calibration=`` overrides it: an explicit :class:`~client.RSSITransform`,
-or ``None`` for raw RSSI.
+or ``None`` for raw RSSI. The reference scans are on the fingerprints' scale already (the
+server pools every model's raw readings into both).
 """
 
 from __future__ import annotations
@@ -23,11 +27,18 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal, Protocol, Self
 
-from client._models import Calibration, FingerprintSet, RSSITransform, Scan, UncertaintyRegion
+from client._models import (
+    Calibration,
+    FingerprintSet,
+    ReferenceScanSet,
+    RSSITransform,
+    Scan,
+    UncertaintyRegion,
+)
 
 if TYPE_CHECKING:  # numpy, scipy and oil.localize load on the first fit (a fast import)
     from oil.fingerprint.database import FingerprintDB
-    from oil.localize import Localization
+    from oil.localize import Localization, ReferenceScans
 
 #: ``method`` names: OIL's best measured localizer, and the thesis's naive Bayes.
 METHODS = ("oil", "thesis")
@@ -104,6 +115,54 @@ def combined_document(scopes: Iterable[tuple[str, FingerprintSet]]) -> dict[str,
     return doc
 
 
+def combined_scans(
+    sets: Iterable[tuple[str, ReferenceScanSet]],
+    positions: Mapping[str, object],
+) -> ReferenceScans | None:
+    """The reference scans of several scopes ``(building, set)`` as one
+    :class:`oil.localize.ReferenceScans`, ids namespaced by building, each scan at its
+    space's position in ``positions`` (NaN where it has none: the k-NN drops it). A space
+    held by two scopes is taken from the newer one. None when there are no scans."""
+    import numpy as np
+
+    from oil.localize import ReferenceScans
+
+    held = [(b, rs) for b, rs in sets if len(rs)]
+    owner: dict[str, tuple[int, int]] = {}
+    for k, (b, rs) in enumerate(held):
+        for sp in rs.spaces:
+            sid = f"{b}{SEP}{sp}"
+            owner[sid] = max(owner.get(sid, (-1, -1)), (rs.version, k))
+    aps = sorted({a for _, rs in held for a in rs.aps})
+    col = {a: j for j, a in enumerate(aps)}
+    blocks, ids, pos = [], [], []
+    for k, (b, rs) in enumerate(held):
+        names = np.array([f"{b}{SEP}{sp}" for sp in rs.spaces], dtype=object)
+        mine = np.array([owner[n][1] == k for n in names], dtype=bool)
+        xy = np.array([_position(positions.get(n)) for n in names], dtype=float).reshape(-1, 2)
+        space = np.asarray(rs.space, dtype=np.intp)
+        ptr = np.asarray(rs.ptr, dtype=np.intp)
+        x = np.full((len(rs), len(aps)), np.nan)
+        row = np.repeat(np.arange(len(rs)), np.diff(ptr))
+        cmap = np.array([col[a] for a in rs.aps], dtype=np.intp)
+        x[row, cmap[np.asarray(rs.ap, dtype=np.intp)]] = rs.rssi
+        keep = mine[space]
+        blocks.append(x[keep])
+        ids.append(names[space[keep]])
+        pos.append(xy[space[keep]])
+    if not held or not sum(len(i) for i in ids):
+        return None
+    return ReferenceScans(
+        np.concatenate(blocks), tuple(aps), np.concatenate(pos), np.concatenate(ids).astype(str)
+    )
+
+
+def _position(p: object) -> tuple[float, float]:
+    if isinstance(p, (list, tuple)) and len(p) == 2:
+        return float(p[0]), float(p[1])
+    return float("nan"), float("nan")
+
+
 def _check_choice(choice: object) -> None:
     if not (choice is None or choice == "auto" or isinstance(choice, RSSITransform)):
         raise ValueError(f"calibration must be 'auto', None or an RSSITransform, got {choice!r}")
@@ -116,11 +175,13 @@ class DeviceLocalizer:
     Parameters
     ----------
     method : {"oil", "thesis"}, default="oil"
-        ``"oil"``: :class:`~oil.localize.HybridLocalizer` with its defaults (OIL's best
-        measured method; fitted on fingerprints alone it is the hierarchical naive Bayes:
-        floor first, then spaces on that floor). ``"thesis"``:
+        The configuration of :func:`oil.localize.defaults.make_localizer` (the one
+        ``oil eval uji`` runs in process). ``"oil"``: :class:`~oil.localize.HybridLocalizer`
+        (OIL's best measured method: with reference scans, the floor and position fuse a
+        k-NN over them; on fingerprints alone it is the hierarchical naive Bayes: floor
+        first, then spaces on that floor). ``"thesis"``:
         :class:`~oil.localize.NaiveBayesLocalizer` (signal-strength naive Bayes, Eq. 2.4,
-        default KDE estimator), as the thesis defines it.
+        KDE 4 dB), as the thesis defines it.
     localizer : Localizer, optional
         An unfitted localizer to use instead; copied before every fit. Overrides ``method``.
     device_model : str, default="unknown"
@@ -147,29 +208,46 @@ class DeviceLocalizer:
         self.device_model = device_model
         self.calibration = calibration
         self.model_: Localizer | None = None
+        self.n_reference_scans_ = 0
         self.ap_building_: dict[str, str] = {}
         self.calibrations_: dict[str, Calibration] = {}
 
     def _unfitted(self) -> Localizer:
-        from oil.localize import HybridLocalizer, NaiveBayesLocalizer
+        from oil.localize.defaults import make_localizer
 
         if self.localizer is not None:
             return copy.deepcopy(self.localizer)
-        return HybridLocalizer() if self.method == "oil" else NaiveBayesLocalizer()
+        return make_localizer(self.method)  # the in-process evaluation's factory
 
     def fit(
         self,
         scopes: Iterable[tuple[str, FingerprintSet]],
         *,
         calibrations: Mapping[str, Calibration] | None = None,
+        scans: Iterable[tuple[str, ReferenceScanSet]] = (),
     ) -> Self:
-        """Fit on fingerprint scopes ``(building, snapshot)``; ``calibrations`` by building."""
+        """Fit on fingerprint scopes ``(building, snapshot)``; ``calibrations`` by building;
+        ``scans``: reference-scan scopes ``(building, set)`` for a localizer that uses them
+        (``method="oil"``; others ignore them)."""
         from oil.fingerprint.wire import from_wire
+        from oil.localize import HybridLocalizer
 
         doc = combined_document(scopes)
         spaces = doc["spaces"]
         assert isinstance(spaces, list)
-        self.model_ = self._unfitted().fit(from_wire(doc)) if spaces else None
+        self.model_ = None
+        self.n_reference_scans_ = 0
+        if spaces:
+            model, db = self._unfitted(), from_wire(doc)
+            refs = None
+            if isinstance(model, HybridLocalizer):
+                refs = combined_scans(scans, {str(s["id"]): s.get("position") for s in spaces})
+            if refs is not None:
+                assert isinstance(model, HybridLocalizer)
+                self.model_ = model.fit(db, refs)
+                self.n_reference_scans_ = len(refs.space_ids)
+            else:
+                self.model_ = model.fit(db)
         self.ap_building_ = {a: str(s["building"]) for s in spaces for a in s["aps"]}
         self.calibrations_ = dict(calibrations or {})
         return self

@@ -407,6 +407,86 @@ EMPTY_FINGERPRINTS = FingerprintSet(version=0, since=0, grid=(-110, 0), spaces=(
 
 
 @dataclass(frozen=True, slots=True)
+class ReferenceScanSet:
+    """A scope's reference scans (``GET /v1/fingerprints/scans``): the individual scans of
+    its accepted binds, readings only, in compressed sparse rows.
+
+    Scan ``i`` was taken in ``spaces[space[i]]``; its readings are ``aps[ap[j]]`` at
+    ``rssi[j]`` dBm for ``j`` in ``range(ptr[i], ptr[i + 1])``. ``version`` is the scope's
+    fingerprint version (the two change together).
+
+    Examples
+    --------
+    >>> rs = ReferenceScanSet.from_json(
+    ...     {"version": 3, "aps": ["aa", "bb"], "spaces": ["k"], "space": [0, 0],
+    ...      "ptr": [0, 2, 3], "ap": [0, 1, 1], "rssi": [-50, -70, -65]}
+    ... )
+    >>> len(rs), rs.readings(1)
+    (2, {'bb': -65.0})
+    """
+
+    version: int
+    aps: tuple[str, ...]
+    spaces: tuple[str, ...]
+    space: tuple[int, ...]
+    ptr: tuple[int, ...]
+    ap: tuple[int, ...]
+    rssi: tuple[float, ...]
+
+    FORMAT = "oil.reference_scans"
+    FORMAT_VERSION = 1
+
+    def __post_init__(self) -> None:
+        n, nnz = len(self.space), len(self.ap)
+        if len(self.ptr) != n + 1 or self.ptr[0] != 0 or self.ptr[-1] != nnz:
+            raise ValueError("reference scans: ptr must run from 0 to len(ap), one per scan")
+        if len(self.rssi) != nnz or any(b < a for a, b in zip(self.ptr, self.ptr[1:])):
+            raise ValueError("reference scans: rssi must match ap, ptr must not decrease")
+        for name, idx, size in (("space", self.space, self.spaces), ("ap", self.ap, self.aps)):
+            if idx and (min(idx) < 0 or max(idx) >= len(size)):
+                raise ValueError(f"reference scans: {name} index out of range")
+
+    @classmethod
+    def from_json(cls, data: JSONObject) -> ReferenceScanSet:
+        d: Any = data
+        if d.get("format", cls.FORMAT) != cls.FORMAT:
+            raise ValueError("not an oil.reference_scans document")
+        return cls(
+            version=int(d.get("version", 0)),
+            aps=tuple(str(a).lower() for a in d.get("aps", ())),
+            spaces=tuple(str(s) for s in d.get("spaces", ())),
+            space=tuple(int(i) for i in d.get("space", ())),
+            ptr=tuple(int(i) for i in d.get("ptr", (0,))),
+            ap=tuple(int(i) for i in d.get("ap", ())),
+            rssi=tuple(float(v) for v in d.get("rssi", ())),
+        )
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "format": self.FORMAT,
+            "format_version": self.FORMAT_VERSION,
+            "version": self.version,
+            "aps": list(self.aps),
+            "spaces": list(self.spaces),
+            "space": list(self.space),
+            "ptr": list(self.ptr),
+            "ap": list(self.ap),
+            "rssi": list(self.rssi),
+        }
+
+    def __len__(self) -> int:
+        return len(self.space)
+
+    def readings(self, i: int) -> dict[str, float]:
+        """Scan ``i``'s readings ``{bssid: dBm}``."""
+        lo, hi = self.ptr[i], self.ptr[i + 1]
+        return {self.aps[a]: v for a, v in zip(self.ap[lo:hi], self.rssi[lo:hi], strict=True)}
+
+
+EMPTY_REFERENCE_SCANS = ReferenceScanSet(0, (), (), (), (0,), (), ())
+
+
+@dataclass(frozen=True, slots=True)
 class UncertaintyRegion:
     """The Voronoi cell of a bound space (§3.1.1): its site, n(b), r(b) (Eq. 3.1) and
     the unbound members, nearest first."""

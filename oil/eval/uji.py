@@ -362,17 +362,9 @@ def make_localizer(
     rssi_offsets: tuple[float, ...] | None = None,
     grid: RSSIGrid | None = None,
 ) -> NaiveBayesLocalizer | HierarchicalLocalizer:
-    """The localizer behind ``--method``; unset options take the method's own defaults.
-
-    ``oil``: :class:`~oil.localize.hybrid.HybridLocalizer` (hierarchical naive Bayes, position
-    blended with a k-NN over the chosen floor's training scans; fit it with reference scans);
-    ``hierarchical``: :class:`~oil.localize.hierarchical.HierarchicalLocalizer` (tuned, hybrid
-    features, positions from space centroids only: the previous default);
-    ``thesis``: :class:`~oil.localize.naive_bayes.NaiveBayesLocalizer` as the thesis defines
-    it (strength, KDE 4 dB, m-estimate weight = number of bins, uniform prior, MAP space).
-    ``rssi_offsets``: the per-scan offset search (oil / hierarchical: -6..+6 dB in 3 dB steps;
-    thesis: none, ``(0,)``); ``(0,)`` with self-calibration replaces the search by a per-device
-    estimate (docs/localization.md).
+    """The localizer behind ``--method``: :func:`oil.localize.defaults.make_localizer`
+    (the factory the SDK's on-device localizer uses too); unset options take the method's
+    own defaults. ``oil`` is fitted with reference scans here (:func:`reference_scans`).
 
     Examples
     --------
@@ -382,45 +374,18 @@ def make_localizer(
     >>> type(make_localizer("oil")).__name__
     'HybridLocalizer'
     """
-    from oil.fingerprint.estimators import EstimatorConfig
-    from oil.localize.hierarchical import TUNED_ESTIMATOR, HierarchicalLocalizer
-    from oil.localize.hybrid import HybridLocalizer
-    from oil.localize.naive_bayes import NaiveBayesLocalizer
+    from oil.localize.defaults import make_localizer as configured
 
-    grid = grid or RSSIGrid()
-    if method in ("oil", "hierarchical"):
-        est = EstimatorConfig(
-            kind=estimator or TUNED_ESTIMATOR.kind,  # type: ignore[arg-type]
-            kernel_width=TUNED_ESTIMATOR.kernel_width if kernel_width is None else kernel_width,
-            m_weight=TUNED_ESTIMATOR.m_weight if m_weight is None else m_weight,
-            m_relative=TUNED_ESTIMATOR.m_relative if m_weight is None else 0.0,
-            grid=grid,
-        )
-        cls = HybridLocalizer if method == "oil" else HierarchicalLocalizer
-        extra: dict[str, Any] = (
-            {} if rssi_offsets is None else {"rssi_offsets": tuple(rssi_offsets)}
-        )
-        return cls(
-            features or "hybrid",  # type: ignore[arg-type]
-            alpha=0.3 if alpha is None else alpha,
-            estimator=est,
-            **extra,
-        )
-    if method == "thesis":
-        est = EstimatorConfig(
-            kind=estimator or "kde",  # type: ignore[arg-type]
-            kernel_width=4.0 if kernel_width is None else kernel_width,
-            m_weight=m_weight,
-            grid=grid,
-        )
-        return NaiveBayesLocalizer(
-            features or "strength",  # type: ignore[arg-type]
-            alpha=1.0 if alpha is None else alpha,
-            estimator=est,
-            top_k=3,
-            rssi_offsets=(0.0,) if rssi_offsets is None else tuple(rssi_offsets),
-        )
-    raise ValueError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
+    return configured(
+        method,
+        estimator=estimator,
+        kernel_width=kernel_width,
+        features=features,
+        alpha=alpha,
+        m_weight=m_weight,
+        rssi_offsets=rssi_offsets,
+        grid=grid,
+    )
 
 
 def powed(rssi: np.ndarray, *, floor_dbm: float = -104.0, exponent: float = np.e) -> np.ndarray:

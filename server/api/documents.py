@@ -42,6 +42,23 @@ class SpaceFingerprint(_Doc):
     aps: dict[str, Any] = Field(description="per BSSID: the trimmed signal-strength counts")
 
 
+class ReferenceScansOut(_Doc):
+    """An ``oil.reference_scans`` document: the accepted binds' scans (compressed rows)."""
+
+    format: str = Field(examples=["oil.reference_scans"])
+    format_version: int
+    version: int = Field(description="the scope's fingerprint version")
+    building: str
+    floor: str | None
+    per_space: int = Field(description="at most this many scans per space (the latest)")
+    aps: list[str] = Field(description="the BSSIDs the readings index")
+    spaces: list[str] = Field(description="the space names the scans index")
+    space: list[int] = Field(description="per scan: its space (an index into spaces)")
+    ptr: list[int] = Field(description="scan i's readings are ap/rssi[ptr[i]:ptr[i+1]]")
+    ap: list[int] = Field(description="per reading: its AP (an index into aps)")
+    rssi: list[int] = Field(description="per reading: dBm, rounded to whole dB")
+
+
 class FingerprintsOut(_Doc):
     """An ``oil.fingerprints`` wire document of a building or one floor."""
 

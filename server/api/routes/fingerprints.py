@@ -1,5 +1,6 @@
 """``GET /v1/fingerprints`` (versioned, ETag, ``since`` deltas) and
-``GET /v1/fingerprints/nearby`` (spaces sharing the given APs, for prefetch, §2.3.1)."""
+``GET /v1/fingerprints/nearby`` (spaces sharing the given APs, for prefetch, §2.3.1) and
+``GET /v1/fingerprints/scans`` (the accepted binds' reference scans, versioned with them)."""
 
 from __future__ import annotations
 
@@ -10,10 +11,11 @@ from fastapi.responses import JSONResponse
 
 from oil.floorplan.limits import MAX_NAME_LENGTH
 from server.api.deps import CurrentUser, SessionDep
-from server.api.documents import FingerprintsOut, NearbyOut
+from server.api.documents import FingerprintsOut, NearbyOut, ReferenceScansOut
 from server.api.responses import AUTH, errors
 from server.api.responses import not_modified as not_modified_doc
 from server.services import fingerprints as svc
+from server.services import reference_scans as ref
 from server.services.buildings import get_building, get_floor
 
 router = APIRouter(prefix="/v1/fingerprints", tags=["fingerprints"])
@@ -70,6 +72,41 @@ def get_fingerprints(
     if etag_matches(request, etag):
         return not_modified(etag)
     doc = svc.fingerprint_document(session, building=b, floor=f, since=since)
+    return JSONResponse(doc, headers={"ETag": etag, "Cache-Control": CACHE_CONTROL})
+
+
+@router.get(
+    "/scans",
+    response_model=ReferenceScansOut,
+    summary="Reference scans of a building or floor",
+    response_description="an oil.reference_scans document (compressed sparse rows)",
+    responses={**not_modified_doc(), **errors(*AUTH, 404)},
+)
+def get_reference_scans(
+    request: Request,
+    session: SessionDep,
+    _user: CurrentUser,
+    building: Annotated[
+        str, Query(min_length=1, max_length=MAX_NAME_LENGTH, description="the building's name")
+    ],
+    floor: Annotated[
+        str | None,
+        Query(min_length=1, max_length=MAX_NAME_LENGTH, description="one floor (default: all)"),
+    ] = None,
+    per_space: Annotated[
+        int, Query(ge=1, le=ref.MAX_PER_SPACE, description="at most this many scans a space")
+    ] = ref.DEFAULT_PER_SPACE,
+) -> Any:
+    """The individual scans of the scope's accepted binds (readings only: no device, user
+    or time), at most ``per_space`` a space, the latest: what the default localizer's
+    k-NN needs beside the fingerprints. Versioned (and ETagged) with the fingerprints."""
+    b = get_building(session, name=building)
+    f = get_floor(session, building=b, name=floor) if floor is not None else None
+    version = svc.scope_version(session, building=b, floor=f)
+    etag = f'"rs-{b.id}-{f.id if f else "all"}-{version}-{per_space}"'
+    if etag_matches(request, etag):
+        return not_modified(etag)
+    doc = ref.reference_scan_document(session, building=b, floor=f, per_space=per_space)
     return JSONResponse(doc, headers={"ETag": etag, "Cache-Control": CACHE_CONTROL})
 
 

@@ -1,0 +1,92 @@
+"""The configured localizers, one factory for every caller.
+
+``oil eval uji`` (in process) and the SDK's ``client.DeviceLocalizer`` (on the device) both
+build their localizer here, so whatever a method's configuration becomes, the two paths
+run the same code with the same parameters. ``"oil"`` is the default everywhere.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from oil.fingerprint.estimators import EstimatorConfig, RSSIGrid
+
+if TYPE_CHECKING:
+    from oil.localize.hierarchical import HierarchicalLocalizer
+    from oil.localize.naive_bayes import NaiveBayesLocalizer
+
+#: The naive-Bayes methods (``"oil"``: the default).
+LOCALIZER_METHODS: tuple[str, ...] = ("oil", "hierarchical", "thesis")
+DEFAULT_METHOD = "oil"
+
+
+def make_localizer(
+    method: str = DEFAULT_METHOD,
+    *,
+    estimator: str | None = None,
+    kernel_width: float | None = None,
+    features: str | None = None,
+    alpha: float | None = None,
+    m_weight: float | None = None,
+    rssi_offsets: tuple[float, ...] | None = None,
+    grid: RSSIGrid | None = None,
+) -> NaiveBayesLocalizer | HierarchicalLocalizer:
+    """An unfitted localizer of ``method``; unset options take the method's own defaults.
+
+    ``oil``: :class:`~oil.localize.hybrid.HybridLocalizer` (hierarchical naive Bayes, floor
+    and position fused with a k-NN over reference scans when it is fitted with them; fitted
+    on fingerprints alone it is the hierarchical localizer exactly);
+    ``hierarchical``: :class:`~oil.localize.hierarchical.HierarchicalLocalizer` (tuned, hybrid
+    features, positions from space centroids only);
+    ``thesis``: :class:`~oil.localize.naive_bayes.NaiveBayesLocalizer` as the thesis defines
+    it (strength features, Eq. 2.4; KDE 4 dB, Eq. 4.1; m-estimate weight = number of bins,
+    Eq. 2.5; uniform prior, MAP space).
+    ``rssi_offsets``: the per-scan offset search (oil / hierarchical: -6..+6 dB in 3 dB steps;
+    thesis: none, ``(0,)``).
+
+    Examples
+    --------
+    >>> loc = make_localizer("thesis")
+    >>> type(loc).__name__, loc.rssi_offsets
+    ('NaiveBayesLocalizer', (0.0,))
+    >>> type(make_localizer()).__name__
+    'HybridLocalizer'
+    """
+    from oil.localize.hierarchical import TUNED_ESTIMATOR, HierarchicalLocalizer
+    from oil.localize.hybrid import HybridLocalizer
+    from oil.localize.naive_bayes import NaiveBayesLocalizer
+
+    grid = grid or RSSIGrid()
+    if method in ("oil", "hierarchical"):
+        est = EstimatorConfig(
+            kind=estimator or TUNED_ESTIMATOR.kind,  # type: ignore[arg-type]
+            kernel_width=TUNED_ESTIMATOR.kernel_width if kernel_width is None else kernel_width,
+            m_weight=TUNED_ESTIMATOR.m_weight if m_weight is None else m_weight,
+            m_relative=TUNED_ESTIMATOR.m_relative if m_weight is None else 0.0,
+            grid=grid,
+        )
+        cls = HybridLocalizer if method == "oil" else HierarchicalLocalizer
+        extra: dict[str, Any] = (
+            {} if rssi_offsets is None else {"rssi_offsets": tuple(rssi_offsets)}
+        )
+        return cls(
+            features or "hybrid",  # type: ignore[arg-type]
+            alpha=0.3 if alpha is None else alpha,
+            estimator=est,
+            **extra,
+        )
+    if method == "thesis":
+        est = EstimatorConfig(
+            kind=estimator or "kde",  # type: ignore[arg-type]
+            kernel_width=4.0 if kernel_width is None else kernel_width,
+            m_weight=m_weight,
+            grid=grid,
+        )
+        return NaiveBayesLocalizer(
+            features or "strength",  # type: ignore[arg-type]
+            alpha=1.0 if alpha is None else alpha,
+            estimator=est,
+            top_k=3,
+            rssi_offsets=(0.0,) if rssi_offsets is None else tuple(rssi_offsets),
+        )
+    raise ValueError(f"unknown method {method!r}; valid: {', '.join(LOCALIZER_METHODS)}")
