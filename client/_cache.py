@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Literal, Self, get_args
 
 #: What the cache holds.
-Kind = Literal["fingerprints", "routes", "coverage", "calibration"]
+Kind = Literal["fingerprints", "routes", "coverage", "calibration", "scans"]
 KINDS: tuple[Kind, ...] = get_args(Kind)
 
 #: A cache key: (kind, building, floor or None).

@@ -78,6 +78,7 @@ from client._models import (
     Coverage,
     Fetched,
     FingerprintSet,
+    ReferenceScanSet,
 )
 from client._outbox import EntryKind, Outbox, OutboxEntry
 from client._positions import DeviceInfo, Position, PositionSource
@@ -164,6 +165,10 @@ class OilDevice:
         Prefetch: a floor must share at least this many access points with the scan.
     prefetch_coverage : bool, default=True
         Prefetch also the coverage of those floors (the uncertainty regions).
+    reference_scans : bool, default=True
+        Prefetch also those floors' reference scans (``GET /v1/fingerprints/scans``) and fit
+        the localizer with them (``method="oil"``: the k-NN half of the default localizer,
+        as ``oil eval uji`` runs it). False: fingerprints only (a smaller download).
     clock : callable, default=time.time
         For prompting's timers.
     outbox : Outbox, str or Path, optional
@@ -187,6 +192,7 @@ class OilDevice:
         max_floors: int = 3,
         min_shared: int = 1,
         prefetch_coverage: bool = True,
+        reference_scans: bool = True,
         clock: Callable[[], float] = time.time,
         outbox: Outbox | str | Path | None = None,
         delivery_horizon: float = 0.0,
@@ -206,8 +212,14 @@ class OilDevice:
         self.max_floors = max_floors
         self.min_shared = min_shared
         self.prefetch_coverage = prefetch_coverage
+        self.use_reference_scans = reference_scans
         # What the hot path holds in memory, with the cache generation it was read at.
-        self._seen: dict[Kind, int] = {"fingerprints": -1, "coverage": -1, "calibration": -1}
+        self._seen: dict[Kind, int] = {
+            "fingerprints": -1,
+            "scans": -1,
+            "coverage": -1,
+            "calibration": -1,
+        }
         self._coverage: dict[tuple[str, str], Coverage] = {}
         self._routes: dict[str, tuple[int, RouteNetwork]] = {}
         #: Whether this device reports its estimates (:meth:`enable_position_reports`).
@@ -349,6 +361,21 @@ class OilDevice:
         self.cache.put("fingerprints", building, floor, text, version=merged.version, etag=got.etag)
         return merged
 
+    def reference_scans(self, building: str, *, floor: str | None = None) -> ReferenceScanSet:
+        """A building's (or one floor's) reference scans, cached by version (revalidated
+        with the ETag; from the cache alone when offline)."""
+        rs, changed = self._revalidated(
+            "scans",
+            building,
+            floor,
+            lambda etag: self.client.reference_scans(building, floor=floor, etag=etag),
+            lambda text: ReferenceScanSet.from_json(json.loads(text)),
+        )
+        if changed is not None:
+            text = json.dumps(rs.to_json(), separators=(",", ":"))
+            self.cache.put("scans", building, floor, text, version=rs.version, etag=changed.etag)
+        return rs
+
     def coverage(self, building: str, floor: str) -> Coverage:
         """The floor's Voronoi coverage (cells, n(b), r(b)), cached by version."""
         cov, changed = self._revalidated(
@@ -415,7 +442,7 @@ class OilDevice:
         location, and by removing stale cached entries" (§2.3.1): the scan's BSSIDs go to
         ``GET /v1/fingerprints/nearby``; for the ``max_floors`` floors sharing most access
         points it fetches only what changed (nothing when the cached version is current, a
-        ``since`` delta otherwise), their coverage and their buildings' calibration, marks
+        ``since`` delta otherwise), their reference scans, their coverage and their buildings' calibration, marks
         them relevant and evicts stale and distant entries. Offline it does nothing and
         says so: localization keeps working from the cache.
         """
@@ -453,6 +480,11 @@ class OilDevice:
         else:
             self.fingerprints(b, floor=fl)
             report.fetched.append((b, fl))
+        if self.use_reference_scans:
+            if self.cache.version("scans", b, fl) == version:
+                self.cache.touch("scans", b, fl, relevant=True)
+            else:
+                self.reference_scans(b, floor=fl)
         if self.prefetch_coverage:
             self.coverage(b, fl)
             self.cache.touch("coverage", b, fl, relevant=True)
@@ -460,12 +492,24 @@ class OilDevice:
     # -- the hot path: no network, no disk write, refit only on new fingerprints ---------
     def _refresh(self) -> None:
         gen = self.cache.generation
-        if self._seen["fingerprints"] != gen("fingerprints"):
+        if (self._seen["fingerprints"], self._seen["scans"]) != (
+            gen("fingerprints"),
+            gen("scans"),
+        ):
             self._seen["fingerprints"] = gen("fingerprints")
+            self._seen["scans"] = gen("scans")
             scopes = [
                 (e.building, _fingerprints(e.text)) for e in self.cache.entries("fingerprints")
             ]
-            self.localizer.fit(scopes, calibrations=self.localizer.calibrations_)
+            refs = [
+                (e.building, ReferenceScanSet.from_json(json.loads(e.text)))
+                for e in self.cache.entries("scans")
+            ]
+            self.localizer.fit(
+                scopes,
+                calibrations=self.localizer.calibrations_,
+                scans=refs if self.use_reference_scans else (),
+            )
         if self._seen["calibration"] != gen("calibration"):
             self._seen["calibration"] = gen("calibration")
             self.localizer.set_calibrations(
