@@ -393,7 +393,7 @@ class NaiveBayesLocalizer:
         sids = self.space_id_array_[cand].tolist()
         top = tuple(zip(sids[:k], post[:k].tolist(), strict=True))
         pos = self.positions_[cand[:k]]
-        ok = ~np.isnan(pos[:, 0])
+        ok = ~np.isnan(pos).any(axis=1)  # both coordinates: a half-located space is unlocated
         position = None
         if ok.all():
             w = post[:k]

@@ -206,6 +206,22 @@ def test_position_from_the_located_candidates_only() -> None:
     assert res.position == (3.0, 4.0)
 
 
+@pytest.mark.parametrize("half", [(np.nan, 7.0), (7.0, np.nan)])
+def test_a_half_located_candidate_is_not_located(half) -> None:
+    # A candidate whose position has one NaN coordinate is as unlocated as one with two: the
+    # position (and its spread) come from the fully located candidates only, never NaN.
+    db = FingerprintDB()
+    rng = np.random.default_rng(0)
+    db.add_matrix("p", np.array([[-50.0, -60.0]]) + rng.normal(0, 1, (10, 2)), ["a", "b"])
+    db.add_matrix("q", np.array([[-55.0, -58.0]]) + rng.normal(0, 1, (10, 2)), ["a", "b"])
+    db.set_space_info("p", position=(3.0, 4.0))
+    db.set_space_info("q", position=half)
+    loc = NaiveBayesLocalizer(top_k=2, min_evidence=-np.inf).fit(db)
+    res = loc.localize({"a": -52.0, "b": -59.0})
+    assert len(res.top_k) == 2
+    assert res.position == (3.0, 4.0) and res.spread == 0.0
+
+
 def test_bins_round_and_clip_to_the_grid() -> None:
     loc = NaiveBayesLocalizer(estimator=HIST).fit(_db())  # GRID: bins at -10..-1 dBm
     x = np.array([-30.0, -10.4, -9.6, -9.2, -1.0, 0.0, 12.0])
