@@ -105,7 +105,10 @@ def localize_on_device(
     scopes, refs, cals, size = [], [], {}, {}
     for b in buildings:
         size[b] = {}
-        for kind, url in (("fingerprints", "/v1/fingerprints"), ("scans", "/v1/fingerprints/scans")):
+        for kind, url in (
+            ("fingerprints", "/v1/fingerprints"),
+            ("scans", "/v1/fingerprints/scans"),
+        ):
             r = user._http.get(url, params={"building": b}, headers={"Accept-Encoding": "gzip"})
             r.raise_for_status()
             size[b][kind] = {"bytes": len(r.content), "wire_bytes": r.num_bytes_downloaded}

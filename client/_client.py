@@ -26,6 +26,7 @@ import random
 import time
 import uuid
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import replace
 from datetime import datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Self, TypeVar, overload
@@ -46,10 +47,10 @@ from client._models import (
     Coverage,
     Fetched,
     FingerprintSet,
-    ReferenceScanSet,
     Floor,
     ImportReport,
     Nearby,
+    ReferenceScanSet,
     Scan,
     Space,
     iso,
@@ -454,7 +455,12 @@ class OilClient:
 
     @overload
     def reference_scans(
-        self, building: str, *, floor: str | None = ..., per_space: int | None = ..., etag: None = ...
+        self,
+        building: str,
+        *,
+        floor: str | None = ...,
+        per_space: int | None = ...,
+        etag: None = ...,
     ) -> Fetched[ReferenceScanSet]: ...
     @overload
     def reference_scans(
@@ -476,7 +482,11 @@ class OilClient:
         if per_space is not None:
             params.append(("per_space", per_space))
         return self._fetch(
-            "/v1/fingerprints/scans", etag, ReferenceScanSet.from_json, lambda rs: rs.version, params
+            "/v1/fingerprints/scans",
+            etag,
+            ReferenceScanSet.from_json,
+            lambda rs: rs.version,
+            params,
         )
 
     @overload
@@ -553,12 +563,24 @@ class OilClient:
 
     def report_positions(self, positions: Sequence[Position]) -> list[int]:
         """Report this device's location estimates (1..1000; the device must have opted
-        in: else :class:`~client.PermissionDeniedError`); the server's ids, in order."""
-        body = {
+        in: else :class:`~client.PermissionDeniedError`); the server's ids, in order.
+        Each report gets an id here (unless it has one) before the first attempt, so a
+        retry is a replay on the server, never a second copy."""
+        return self._post_positions(self._positions_body(positions))
+
+    def _positions_body(self, positions: Sequence[Position]) -> dict[str, object]:
+        return {
             "device_id": self._server_device_id(None),
-            "positions": [p.to_json() for p in positions],
+            "positions": [
+                (p if p.id is not None else replace(p, id=uuid.uuid4())).to_json()
+                for p in positions
+            ],
         }
-        r = self._call("POST", "/v1/positions", idempotent=False, json_body=body)
+
+    def _post_positions(
+        self, body: Mapping[str, object], *, horizon: float | None = None
+    ) -> list[int]:
+        r = self._call("POST", "/v1/positions", idempotent=True, json_body=body, horizon=horizon)
         return [int(i) for i in r.json()["ids"]]
 
     def delete_positions(self, *, device: int | None = None, all_devices: bool = False) -> int:

@@ -23,20 +23,22 @@ applies this device's to the scan first unless told otherwise (``calibration=``;
 default is the constructor's, kept in ``device.localizer.calibration``).
 
 Position reports (personal data) are off until :meth:`OilDevice.enable_position_reports`
-opts this device in on the server; then :meth:`OilDevice.report_position` sends a
-localize result's estimate (dropped, not queued, when offline).
+opts this device in on the server; then :meth:`OilDevice.report_position` (one localize
+result) and :meth:`OilDevice.report_positions` go through the outbox like binds (below),
+each report with its own id; opting out drops the reports still queued.
 
 The cache lives in ``OIL_CACHE_DIR`` (default ``~/.cache/oil``), one directory per server,
 unless ``cache=`` names another directory or cache.
 
 Writes made through the device (:meth:`OilDevice.submit_bind`,
-:meth:`OilDevice.upload_scans`) go to its outbox first (:mod:`client._outbox`, a file in
-the cache directory, on disk before the call goes on), ids and all, then are sent in the
-order they were made. What the server has not acknowledged stays queued — offline, after
-a lost response, across restarts — and is sent again by :meth:`OilDevice.flush` and after
-the next successful network call of the device; the server stores each id once, so every
-bind and scan is stored exactly once. Order matters and is kept: a bind over uploaded
-scans is sent only after those scans.
+:meth:`OilDevice.upload_scans`, the position reports) go to its outbox first
+(:mod:`client._outbox`, a file in the cache directory, on disk before the call goes on),
+ids and all, then are sent in the order they were made. What the server has not
+acknowledged stays queued — offline, after a lost response, across restarts — and is sent
+again by :meth:`OilDevice.flush` and after the next successful network call of the
+device; the server stores each id once, so every bind, scan and position report is stored
+exactly once. Order matters and is kept: a bind over uploaded scans is sent only after
+those scans.
 """
 
 from __future__ import annotations
@@ -115,11 +117,11 @@ class Delivery:
     """
 
     kind: EntryKind
-    id: uuid.UUID  #: the bind's UUID, or the batch's (the device's own)
+    id: uuid.UUID  #: the bind's UUID, or a batch's (the device's own)
     state: Literal["delivered", "queued", "failed"]
     bind: Bind | None = None  #: a delivered bind as the server answered it
     scan_ids: tuple[uuid.UUID, ...] = ()  #: the device's ids of the scans it carries
-    server_ids: tuple[int, ...] = ()  #: a delivered batch: the server's scan ids
+    server_ids: tuple[int, ...] = ()  #: a delivered batch: the server's scan / position ids
     error: str | None = None
 
 
@@ -288,9 +290,17 @@ class OilDevice:
                 bind = self.client._post_bind(entry.body, horizon=horizon)
                 self.outbox.done(entry.key)
                 return _delivery(entry, "delivered", bind=bind)
-            ids = self.client._post_scans(entry.body, horizon=horizon)
+            post = self.client._post_scans if entry.kind == "scans" else self.client._post_positions
+            ids = post(entry.body, horizon=horizon)
             self.outbox.done(entry.key)
             return _delivery(entry, "delivered", server_ids=tuple(ids))
+        except PermissionDeniedError as exc:
+            if entry.kind != "positions":
+                self.outbox.attempted(entry.key, str(exc))
+                return _delivery(entry, "queued", error=str(exc))
+            # positions: the device is no longer opted in; never sent without consent
+            self.outbox.failed(entry.key, str(exc))
+            return _delivery(entry, "failed", error=str(exc))
         except _TRANSIENT as exc:
             self.outbox.attempted(entry.key, str(exc))
             return _delivery(entry, "queued", error=str(exc))
@@ -442,9 +452,9 @@ class OilDevice:
         location, and by removing stale cached entries" (§2.3.1): the scan's BSSIDs go to
         ``GET /v1/fingerprints/nearby``; for the ``max_floors`` floors sharing most access
         points it fetches only what changed (nothing when the cached version is current, a
-        ``since`` delta otherwise), their reference scans, their coverage and their buildings' calibration, marks
-        them relevant and evicts stale and distant entries. Offline it does nothing and
-        says so: localization keeps working from the cache.
+        ``since`` delta otherwise), their reference scans, their coverage and their
+        buildings' calibration, marks them relevant and evicts stale and distant entries.
+        Offline it does nothing and says so: localization keeps working from the cache.
         """
         report = PrefetchReport()
         bssids = scan_mapping(scan)
@@ -549,9 +559,11 @@ class OilDevice:
     # -- position reports (opt-in) --------------------------------------------------------
     def enable_position_reports(self, enabled: bool = True) -> DeviceInfo:
         """Opt this device in to reporting its estimates to the server (``False``: out,
-        which also deletes the positions stored there)."""
+        which also deletes the positions stored there and drops those still queued)."""
         info = self.client.set_positions_consent(enabled)
         self.reports_positions = info.positions_consent
+        if not self.reports_positions:
+            self.outbox.discard("positions")
         return info
 
     def report_position(
@@ -560,10 +572,11 @@ class OilDevice:
         *,
         time: datetime | None = None,
         source: PositionSource = "wifi",
-    ) -> int | None:
+    ) -> Delivery | None:
         """Report a localize result's estimate (floor, space, x/y, probability, and the
-        uncertainty region's radius r(b), Eq. 3.1) if this device opted in; the server's
-        id, or None: not opted in, no position in the result, or offline (not queued)."""
+        uncertainty region's radius r(b), Eq. 3.1) through the outbox if this device opted
+        in (see :meth:`report_positions`); None: not opted in, or no position in the
+        result."""
         if not self.reports_positions or result.unknown or result.position is None:
             return None
         if result.building is None or result.floor is None:
@@ -579,11 +592,20 @@ class OilDevice:
             uncertainty_m=float(result.region.r) if result.region is not None else None,
             source=source,
         )
-        try:
-            (pid,) = self.client.report_positions([pos])
-        except NoResponseError:
+        return self.report_positions([pos])
+
+    def report_positions(self, positions: Sequence[Position]) -> Delivery | None:
+        """Report estimates (1..1000) through the outbox if this device opted in (None if
+        not): stored on the device with an id each, then sent in order with the binds and
+        scans; offline the :class:`Delivery` is ``"queued"`` and the reports go out with
+        the next flush, exactly once. ``"failed"``: refused for good (e.g. older than the
+        server's retention, or the device no longer opted in)."""
+        if not self.reports_positions:
             return None
-        return pid
+        body = self.client._positions_body(positions)
+        key = uuid.uuid4()
+        self.outbox.put("positions", key, body)
+        return self._sent("positions", key)
 
     # -- tracking (the matcher, online) ---------------------------------------------------
     def track(

@@ -440,7 +440,9 @@ class ReferenceScanSet:
         n, nnz = len(self.space), len(self.ap)
         if len(self.ptr) != n + 1 or self.ptr[0] != 0 or self.ptr[-1] != nnz:
             raise ValueError("reference scans: ptr must run from 0 to len(ap), one per scan")
-        if len(self.rssi) != nnz or any(b < a for a, b in zip(self.ptr, self.ptr[1:])):
+        if len(self.rssi) != nnz or any(
+            b < a for a, b in zip(self.ptr, self.ptr[1:], strict=False)
+        ):
             raise ValueError("reference scans: rssi must match ap, ptr must not decrease")
         for name, idx, size in (("space", self.space, self.spaces), ("ap", self.ap, self.aps)):
             if idx and (min(idx) < 0 or max(idx) >= len(size)):

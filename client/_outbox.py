@@ -1,16 +1,18 @@
-"""The device's outbox: binds and scan batches waiting for the server, on disk.
+"""The device's outbox: binds, scan batches and position reports waiting for the server,
+on disk.
 
 One SQLite file (standard library ``sqlite3``, ``synchronous=FULL``: a write is on disk
 when :meth:`Outbox.put` returns) in the device's cache directory holds, in the order they
 were made, the requests not yet acknowledged by the server: each the exact JSON body to
-send, ids included (the bind's UUID, every scan's UUID), so sending it again is a replay
+send, ids included (the bind's UUID, every scan's and position report's UUID), so sending
+it again is a replay
 on the server, never a second copy. An entry leaves the outbox only after a 2xx for it
 (a replay's too); an entry the server refuses for good (a 4xx other than 401/403/429)
 stays, marked ``failed`` with the server's reason, until discarded.
 
 Delivery is at least once (an entry is sent again until acknowledged; the process may die
 between the server's commit and the local delete) and the server stores each id once: the
-two together store every bind and scan exactly once.
+two together store every bind, scan and position report exactly once.
 """
 
 from __future__ import annotations
@@ -24,8 +26,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-#: What an entry holds: a bind, or a batch of scans.
-EntryKind = Literal["bind", "scans"]
+#: What an entry holds: a bind, a batch of scans, or a batch of position reports.
+EntryKind = Literal["bind", "scans", "positions"]
+_KINDS: dict[str, EntryKind] = {"bind": "bind", "scans": "scans", "positions": "positions"}
 
 
 @dataclass(frozen=True, slots=True)
@@ -34,7 +37,7 @@ class OutboxEntry:
 
     seq: int  #: its place in the order things were made
     kind: EntryKind
-    key: uuid.UUID  #: the bind's UUID, or the batch's (the outbox's own)
+    key: uuid.UUID  #: the bind's UUID, or a batch's (the outbox's own)
     body: dict[str, object]  #: the JSON to send, ids included
     created: float
     attempts: int
@@ -128,6 +131,13 @@ class Outbox:
         with self._lock:
             self._db.execute("DELETE FROM outbox WHERE key=?", (str(key),))
 
+    def discard(self, kind: EntryKind) -> int:
+        """Drop every entry of ``kind``, queued or failed (e.g. position reports once the
+        device opted out: they must not be sent); how many."""
+        with self._lock:
+            cur = self._db.execute("DELETE FROM outbox WHERE kind=?", (kind,))
+        return int(cur.rowcount)
+
     def discard_failed(self) -> int:
         """Drop the failed entries; how many."""
         with self._lock:
@@ -137,10 +147,10 @@ class Outbox:
 
 def _entry(row: tuple[int, str, str, str, float, int, str, str | None]) -> OutboxEntry:
     seq, kind, key, body, created, attempts, state, error = row
-    assert kind in ("bind", "scans") and state in ("queued", "failed")
+    assert kind in _KINDS and state in ("queued", "failed")
     return OutboxEntry(
         int(seq),
-        "bind" if kind == "bind" else "scans",
+        _KINDS[kind],
         uuid.UUID(key),
         json.loads(body),
         float(created),

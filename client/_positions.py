@@ -7,6 +7,7 @@ retention limit, and deletes them on request (:meth:`client.OilClient.delete_pos
 
 from __future__ import annotations
 
+import uuid
 from dataclasses import dataclass
 from datetime import datetime
 from typing import Any, Literal
@@ -78,6 +79,9 @@ class Position:
     probability: float | None = None
     uncertainty_m: float | None = None
     source: PositionSource = "wifi"
+    #: This device's own id of the report (a repeat is a replay on the server); assigned
+    #: when it is first sent if None.
+    id: uuid.UUID | None = None
 
     def to_json(self) -> dict[str, object]:
         out: dict[str, object] = {
@@ -94,6 +98,8 @@ class Position:
             out["probability"] = float(self.probability)
         if self.uncertainty_m is not None:
             out["uncertainty_m"] = float(self.uncertainty_m)
+        if self.id is not None:
+            out["id"] = str(self.id)
         return out
 
     @classmethod

@@ -363,6 +363,8 @@ class PositionRow(Base):
     time: Mapped[datetime] = mapped_column(UTCDateTime())
     source: Mapped[str] = mapped_column(String(16), default=PositionSource.WIFI.value)
     received_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    #: The device's own id of the report (migration 0007): a repeat is a replay.
+    client_uuid: Mapped[uuid.UUID | None] = mapped_column(Uuid(), unique=True, index=True)
 
 
 # --------------------------------------------------------------------------- derived state

@@ -115,6 +115,11 @@ class DryRunImportOut(ImportOut):
 
 # --------------------------------------------------------------------------- positions
 class PositionIn(_In):
+    id: uuid.UUID | None = Field(
+        default=None,
+        description="the device's own id of the report: a repeat of it is a replay (the "
+        "first stored copy's id is answered), so a retried batch stores nothing twice",
+    )
     building: Name
     floor: Name
     space: Name | None = None

@@ -9,6 +9,7 @@ device is answered as unknown (404), so its existence is not revealed.
 
 from __future__ import annotations
 
+import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
@@ -17,7 +18,7 @@ from typing import Any
 from sqlalchemy import Integer, bindparam, delete, func, insert, select
 from sqlalchemy.orm import Session
 
-from server.errors import Forbidden, InvalidInput, NotFound
+from server.errors import Conflict, Forbidden, InvalidInput, NotFound
 from server.models import (
     BuildingRow,
     DeviceRow,
@@ -48,6 +49,7 @@ class PositionData:
     uncertainty_m: float | None
     time: datetime
     source: str
+    client_uuid: uuid.UUID | None = None  #: the device's own id (a repeat: a replay)
 
 
 def _is_admin(user: UserRow) -> bool:
@@ -141,7 +143,8 @@ def store_positions(
     retention: timedelta,
 ) -> list[int]:
     """Store a consenting device's reports (its owner only) after purging expired rows
-    (no commit); their ids, in order."""
+    (no commit); their ids, in order. A report whose ``client_uuid`` this device already
+    stored (or sent earlier in the batch) is a replay: the stored copy's id, no new row."""
     dev = session.get(DeviceRow, device_id)
     if dev is None or dev.user_id != user.id:
         raise NotFound(f"no device {device_id} of yours", field="body.device_id")
@@ -154,39 +157,88 @@ def store_positions(
         )
     now = utcnow()
     memo: dict[tuple[str, str], tuple[int, int, set[str]]] = {}
-    rows = []
+    stored = _stored_ids(session, device=dev, positions=positions)
+    rows: list[dict[str, Any]] = []
+    row_of: dict[int, int] = {}  # report index -> its row in ``rows``
+    batch: dict[uuid.UUID, int] = {}  # ids first seen in this request -> their row
     for i, p in enumerate(positions):
-        if p.time < now - retention:
-            raise InvalidInput(
-                "older than the server's position retention limit",
-                field=f"body.positions.{i}.time",
-                code="position-expired",
-            )
-        if p.time > now + MAX_CLOCK_SKEW:
-            raise InvalidInput(
-                "more than 5 minutes in the future", field=f"body.positions.{i}.time"
-            )
+        u = p.client_uuid
+        if u is not None and (u in stored or u in batch):
+            continue  # a replay (of an earlier request, or earlier in this batch)
+        _check_time(p, i, now=now, retention=retention)
         bid, fid = _resolve(session, p, i, memo)
-        rows.append(
-            {
-                "device_id": dev.id,
-                "building_id": bid,
-                "floor_id": fid,
-                "space_name": p.space,
-                "x": p.x,
-                "y": p.y,
-                "probability": p.probability,
-                "uncertainty_m": p.uncertainty_m,
-                "time": p.time,
-                "source": p.source,
-                "received_at": now,
-            }
-        )
+        rows.append(_row(p, device_id=dev.id, building_id=bid, floor_id=fid, now=now))
+        row_of[i] = len(rows) - 1
+        if u is not None:
+            batch[u] = len(rows) - 1
     purge(session, retention=retention, now=now)
-    stmt = insert(table(PositionRow)).returning(
-        table(PositionRow).c.id, sort_by_parameter_order=True
-    )
-    return list(session.scalars(stmt, rows))
+    ids: list[int] = []
+    if rows:
+        stmt = insert(table(PositionRow)).returning(
+            table(PositionRow).c.id, sort_by_parameter_order=True
+        )
+        ids = list(session.scalars(stmt, rows))
+    out = []
+    for i, p in enumerate(positions):
+        if i in row_of:
+            out.append(ids[row_of[i]])
+        else:  # a replay: the stored copy's id
+            assert p.client_uuid is not None
+            u = p.client_uuid
+            out.append(stored[u] if u in stored else ids[batch[u]])
+    return out
+
+
+def _check_time(p: PositionData, i: int, *, now: datetime, retention: timedelta) -> None:
+    if p.time < now - retention:
+        raise InvalidInput(
+            "older than the server's position retention limit",
+            field=f"body.positions.{i}.time",
+            code="position-expired",
+        )
+    if p.time > now + MAX_CLOCK_SKEW:
+        raise InvalidInput("more than 5 minutes in the future", field=f"body.positions.{i}.time")
+
+
+def _row(
+    p: PositionData, *, device_id: int, building_id: int, floor_id: int, now: datetime
+) -> dict[str, Any]:
+    return {
+        "device_id": device_id,
+        "building_id": building_id,
+        "floor_id": floor_id,
+        "space_name": p.space,
+        "x": p.x,
+        "y": p.y,
+        "probability": p.probability,
+        "uncertainty_m": p.uncertainty_m,
+        "time": p.time,
+        "source": p.source,
+        "received_at": now,
+        "client_uuid": p.client_uuid,
+    }
+
+
+def _stored_ids(
+    session: Session, *, device: DeviceRow, positions: Sequence[PositionData]
+) -> dict[uuid.UUID, int]:
+    """The already stored reports among ``positions``' ids: {id: row id}; an id that
+    another device stored is a conflict (409 naming the report)."""
+    wanted = [p.client_uuid for p in positions if p.client_uuid is not None]
+    if not wanted:
+        return {}
+    got = session.execute(
+        select(PositionRow.client_uuid, PositionRow.id, PositionRow.device_id).where(
+            PositionRow.client_uuid.in_(set(wanted))
+        )
+    ).all()
+    theirs = {u for u, _, d in got if d != device.id}
+    if theirs:
+        i = next(i for i, p in enumerate(positions) if p.client_uuid in theirs)
+        raise Conflict(
+            "this position id was reported by another device", field=f"body.positions.{i}.id"
+        )
+    return {u: int(pid) for u, pid, _ in got if u is not None}
 
 
 def iso_z(t: datetime) -> str:

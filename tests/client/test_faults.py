@@ -1,9 +1,9 @@
 """Fault injection between the device and the server: a transport that drops requests
 (before they reach the server) and responses (after the server committed) at random,
-with a fixed seed, over many rounds of binds and scans made through the SDK — some while
-the server is down altogether (the outbox keeps them). Then the server's state is
-compared with what the device made: every bind and every scan stored exactly once, none
-lost, each bind with exactly its scans, and the derived state (bind features and
+with a fixed seed, over many rounds of binds, scans and position reports made through the
+SDK — some while the server is down altogether (the outbox keeps them). Then the server's
+state is compared with what the device made: every bind, scan and position report stored
+exactly once, none lost, each bind with exactly its scans, and the derived state (bind features and
 fingerprints: counts, ``n_scans``, ``n_binds``) equal to a recomputation from the raw
 scans. On SQLite and PostgreSQL."""
 
@@ -19,12 +19,13 @@ import httpx
 import pytest
 from sqlalchemy import select
 
-from client import NoResponseError, OilClient, OilDevice, Reading, Scan
+from client import NoResponseError, OilClient, OilDevice, Position, Reading, Scan
 from oil.fingerprint.counts import Readings, features_from_readings, sum_counts
 from server.models import (
     BindFeatureRow,
     BindRow,
     BindScanRow,
+    PositionRow,
     ReadingRow,
     ScanRow,
     SpaceFingerprintRow,
@@ -77,6 +78,7 @@ class Made:
     def __init__(self) -> None:
         self.binds: dict[uuid.UUID, set[uuid.UUID]] = {}
         self.scans: list[uuid.UUID] = []
+        self.positions: list[uuid.UUID] = []
 
 
 def _round(r: int, rng: random.Random, device: OilDevice, made: Made, resend: list) -> None:
@@ -87,6 +89,7 @@ def _round(r: int, rng: random.Random, device: OilDevice, made: Made, resend: li
     end = start + timedelta(seconds=50)
     scans = _scans(rng, room, start, rng.randint(2, 5))
     kind = rng.choice(["inline", "upload+bind", "upload", "direct"])
+    _report(r, room, device, made)
     if kind == "inline":
         d = device.submit_bind(room, start, end, scans=scans, building="tiny")
         made.binds[d.id] = set(d.scan_ids)
@@ -96,7 +99,7 @@ def _round(r: int, rng: random.Random, device: OilDevice, made: Made, resend: li
         made.scans += up.scan_ids
         if kind == "upload+bind":
             made.binds[device.submit_bind(room, start, end, building="tiny").id] = set(up.scan_ids)
-    else:
+    elif kind == "direct":
         body, bid, ids = device.client._bind_body(room, start, end, scans=scans, building="tiny")
         made.binds[bid], made.scans = set(ids), made.scans + list(ids)
         try:
@@ -108,8 +111,18 @@ def _round(r: int, rng: random.Random, device: OilDevice, made: Made, resend: li
             resend.append((room, start, end, scans, bid, ids))
 
 
+def _report(r: int, room: str, device: OilDevice, made: Made) -> None:
+    """A position report of the round through the device's outbox (it opted in)."""
+    now = datetime.now(UTC) - timedelta(seconds=ROUNDS - r)
+    pos = Position("tiny", room[0], float(r), 1.0, now, space=room, id=uuid.uuid4())
+    d = device.report_positions([pos])
+    assert d is not None and d.kind == "positions" and d.state in ("delivered", "queued")
+    made.positions.append(pos.id)
+
+
 def _assert_stored_exactly_once(app, made: Made) -> None:
     with app.state.sessionmaker() as s:
+        assert Counter(s.scalars(select(PositionRow.client_uuid))) == Counter(made.positions)
         stored = Counter(s.scalars(select(ScanRow.client_uuid)))
         assert stored == Counter(made.scans)  # none lost, none twice, none without an id
         binds = {u: i for i, u in s.execute(select(BindRow.id, BindRow.client_uuid))}
@@ -176,6 +189,9 @@ def test_dropped_requests_and_responses_lose_and_duplicate_nothing(
         seed=SEED,
     )
     device = OilDevice(c, cache=tmp_path / "device", delivery_horizon=0.02)
+    faults.p = 0.0
+    device.enable_position_reports()
+    faults.p = 0.3
     made, resend, queued_while_down = Made(), [], 0
     for r in range(ROUNDS):
         faults.down = r % 12 in (8, 9, 10)  # the server down for three rounds in twelve
@@ -193,6 +209,6 @@ def test_dropped_requests_and_responses_lose_and_duplicate_nothing(
     for room, start, end, scans, bid, ids in resend:
         c.submit_bind(room, start, end, scans=scans, building="tiny", bind_id=bid, scan_ids=ids)
     assert device.pending() == []
-    assert len(made.binds) > 20 and len(made.scans) > 80
+    assert len(made.binds) > 20 and len(made.scans) > 80 and len(made.positions) == ROUNDS
     _assert_stored_exactly_once(app, made)
     _assert_derived_state_recomputes(app)

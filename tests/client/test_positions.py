@@ -5,12 +5,25 @@ from __future__ import annotations
 
 from datetime import UTC, datetime, timedelta
 
+import httpx
 import pytest
+from sqlalchemy import func, select
 
-from client import DeviceInfo, Me, OilDevice, PermissionDeniedError, Position
+from client import (
+    DeviceInfo,
+    Me,
+    OilClient,
+    OilDevice,
+    PermissionDeniedError,
+    Position,
+    Reading,
+    Scan,
+)
+from server.models import PositionRow
 from tests.client.test_localize import SIG
 from tests.client.test_prefetch import scan
 from tests.server import conftest as _server_fixtures
+from tests.server.conftest import T0
 from tests.server.services.test_organic import body
 
 imported = _server_fixtures.imported
@@ -81,8 +94,9 @@ def test_device_reports_its_estimate_only_once_opted_in(
     assert dev.report_position(res) is None  # not opted in: nothing sent
     assert _floor(app_client, auth, user_token) == []
     assert dev.enable_position_reports().positions_consent and dev.reports_positions
-    pid = dev.report_position(res)
-    assert isinstance(pid, int)
+    sent = dev.report_position(res)
+    assert sent is not None and sent.state == "delivered" and sent.kind == "positions"
+    (pid,) = sent.server_ids
     (d,) = _floor(app_client, auth, user_token)
     got = d["latest"]
     assert got["id"] == pid and got["space"] == "1-A"
@@ -93,3 +107,65 @@ def test_device_reports_its_estimate_only_once_opted_in(
     assert dev.report_position(unknown) is None
     dev.enable_position_reports(False)
     assert not dev.reports_positions and dev.report_position(res) is None
+
+
+SCANS = [
+    Scan(T0 + timedelta(seconds=10 * i), (Reading("aa:bb:cc:00:00:01", -50.0 - i),))
+    for i in range(3)
+]
+
+
+class Switch(httpx.BaseTransport):
+    """The app's transport, or (``down``) no network at all."""
+
+    def __init__(self, inner: httpx.BaseTransport) -> None:
+        self.inner, self.down = inner, False
+
+    def handle_request(self, request: httpx.Request) -> httpx.Response:
+        if self.down:
+            raise httpx.ConnectError("network is down", request=request)
+        return self.inner.handle_request(request)
+
+
+def test_reports_made_offline_are_queued_and_sent_once(
+    imported, app, app_client, auth, user_token, tmp_path
+):
+    net = Switch(app_client._transport)
+    c = OilClient(base_url="http://testserver", token=user_token, transport=net, max_retries=0)
+    dev = OilDevice(c, cache=tmp_path)
+    dev.enable_position_reports()
+    net.down = True
+    queued = dev.report_positions([_here(), _here(source="matched")])
+    bind = dev.submit_bind("1-A", T0, T0 + timedelta(seconds=30), scans=SCANS, building="tiny")
+    assert queued is not None and queued.state == "queued" and bind.state == "queued"
+    assert [d.kind for d in dev.pending()] == ["positions", "bind"]
+    restarted = OilDevice(c, cache=tmp_path)  # the outbox is on disk
+    net.down = False
+    done = restarted.flush()
+    assert [(d.kind, d.state) for d in done] == [("positions", "delivered"), ("bind", "delivered")]
+    assert len(done[0].server_ids) == 2 and restarted.pending() == []
+    assert restarted.flush() == [] and len(_floor(app_client, auth, user_token)) == 1
+    with app.state.sessionmaker() as s:
+        assert s.scalar(select(func.count()).select_from(PositionRow)) == 2
+
+
+def test_without_consent_queued_reports_are_dropped_or_fail_without_blocking(
+    imported, app_client, auth, user_token, tmp_path, oil_client
+):
+    net = Switch(app_client._transport)
+    c = OilClient(base_url="http://testserver", token=user_token, transport=net, max_retries=0)
+    dev = OilDevice(c, cache=tmp_path)
+    info = dev.enable_position_reports()
+    net.down = True
+    dev.report_positions([_here()])
+    net.down = False
+    dev.enable_position_reports(False)  # opting out drops what is still queued
+    assert dev.pending() == [] and dev.report_positions([_here()]) is None
+    dev.enable_position_reports()
+    # consent withdrawn elsewhere (another client of the same user) while this device
+    # still believes it is opted in: the report fails for good, the bind after it goes
+    oil_client(user_token).set_positions_consent(False, device=info.id)
+    failed = dev.report_positions([_here()])
+    assert failed is not None and failed.state == "failed" and "opted in" in (failed.error or "")
+    later = dev.submit_bind("1-A", T0, T0 + timedelta(seconds=30), scans=SCANS, building="tiny")
+    assert later.state == "delivered"

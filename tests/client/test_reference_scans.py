@@ -36,9 +36,7 @@ def _post_all(post_bind) -> list[dict]:
     return bodies
 
 
-def test_device_default_equals_the_in_process_default(
-    imported, post_bind, oil_client, user_token
-):
+def test_device_default_equals_the_in_process_default(imported, post_bind, oil_client, user_token):
     bodies = _post_all(post_bind)
     c = oil_client(user_token)
     scopes = [("tiny", c.fingerprints("tiny").value)]

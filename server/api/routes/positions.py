@@ -37,8 +37,10 @@ FloorName = Annotated[str, Path(min_length=1, max_length=200)]
     "metres, probability, uncertainty radius, time, source `wifi` or `matched`). Only the "
     "device's owner, and only once the device opted in (403 "
     "`positions-consent-required`). Positions older than the server's retention limit "
-    "(`OIL_POSITION_RETENTION_HOURS`) are refused, and purged on every write.",
-    responses=errors(401, 403, 404, 415, 422),
+    "(`OIL_POSITION_RETENTION_HOURS`) are refused, and purged on every write. A report "
+    "with an `id` already stored for this device is a replay: its first copy's id is "
+    "answered and nothing is stored again (another device's id: 409).",
+    responses=errors(401, 403, 404, 409, 415, 422),
 )
 def post_positions(
     body: PositionBatchIn, session: SessionDep, user: CurrentUser, settings: SettingsDep
@@ -54,6 +56,7 @@ def post_positions(
             uncertainty_m=p.uncertainty_m,
             time=p.time,
             source=p.source,
+            client_uuid=p.id,
         )
         for p in body.positions
     ]

@@ -301,3 +301,26 @@ def test_bad_queries(imported, app_client, auth, user_token):
     assert app_client.get("/v1/buildings/tiny/floors/1/positions").status_code == 401
     r = app_client.post("/v1/me/devices", json={"client_id": ""}, headers=auth(user_token))
     assert r.status_code == 422 and r.json()["field"] == "body.client_id"
+
+
+def test_a_repeated_report_id_is_a_replay(imported, app, app_client, auth, user_token, make_token):
+    import uuid
+
+    dev = _device(app_client, auth, user_token)
+    a, b = str(uuid.uuid4()), str(uuid.uuid4())
+    first = _post(app_client, auth, user_token, dev, pos(1, 1, id=a), pos(2, 2))
+    assert first.status_code == 201, first.text
+    # the retry of a batch whose answer was lost: nothing stored twice, the same ids
+    again = _post(app_client, auth, user_token, dev, pos(1, 1, id=a), pos(3, 3, id=b))
+    assert again.status_code == 201 and again.json()["ids"][0] == first.json()["ids"][0]
+    twice = _post(app_client, auth, user_token, dev, pos(4, 4, id=b), pos(4, 4, id=b))
+    assert twice.json()["ids"] == [again.json()["ids"][1]] * 2  # in-batch repeats too
+    assert _count(app) == 3
+    with app.state.sessionmaker() as s:
+        ids = sorted(str(u) for u in s.scalars(select(PositionRow.client_uuid)))
+        assert ids == sorted([a, b, "None"])  # the report sent without an id has none
+    other = make_token("user")
+    theirs = _device(app_client, auth, other, client_id="phone-2")
+    r = _post(app_client, auth, other, theirs, pos(5, 5, id=a))  # another device's id
+    assert r.status_code == 409 and r.json()["field"] == "body.positions.0.id"
+    assert _count(app) == 3

@@ -24,7 +24,10 @@ def scans_of(doc) -> list[tuple[str, dict[str, int]]]:
         out.append(
             (
                 doc["spaces"][s],
-                {doc["aps"][a]: v for a, v in zip(doc["ap"][lo:hi], doc["rssi"][lo:hi], strict=True)},
+                {
+                    doc["aps"][a]: v
+                    for a, v in zip(doc["ap"][lo:hi], doc["rssi"][lo:hi], strict=True)
+                },
             )
         )
     return out
@@ -71,7 +74,10 @@ def test_per_space_keeps_the_latest_scans(
 ):
     body = make_bind("1-A", seconds=60)
     body["scans"] = [
-        {"timestamp": iso(T0 + timedelta(seconds=10 * i)), "readings": [{"bssid": AP.format(1), "rssi": -40 - i}]}
+        {
+            "timestamp": iso(T0 + timedelta(seconds=10 * i)),
+            "readings": [{"bssid": AP.format(1), "rssi": -40 - i}],
+        }
         for i in range(5)
     ]
     assert post_bind(body).status_code == 201
