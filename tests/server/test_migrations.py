@@ -206,3 +206,40 @@ def test_0006_carries_stored_diagrams_to_cell_rows_and_back(db_url: str) -> None
         assert (json.loads(back) if isinstance(back, str) else back) == state
     finally:
         engine.dispose()
+
+
+def test_0008_gives_unusable_floor_elevations_the_import_fallback(db_url: str) -> None:
+    """Elevations stored before validation refused them (NaN on PostgreSQL, ±inf, out of
+    range) become level x 3.5 m; usable ones are kept."""
+    from sqlalchemy import text
+
+    engine = make_engine(db_url)
+    bad = [float("inf"), float("-inf"), 1e12, -20_000.0]
+    if engine.dialect.name == "postgresql":
+        bad.append(float("nan"))
+    elevations = [7.0, -4.5, *bad]
+    try:
+        migrate(engine, "0007")
+        with engine.begin() as conn:
+            conn.execute(
+                text(
+                    "INSERT INTO buildings (id, name, plan_version, metadata_json, created_at,"
+                    " updated_at) VALUES (1, 'b', 1, '{}', :t, :t)"
+                ),
+                {"t": datetime(2026, 1, 1, tzinfo=UTC)},
+            )
+            for i, e in enumerate(elevations):
+                conn.execute(
+                    text(
+                        "INSERT INTO floors (id, building_id, name, level, elevation)"
+                        " VALUES (:i, 1, :n, :lv, :e)"
+                    ),
+                    {"i": i + 1, "n": f"F{i}", "lv": i - 1, "e": e},
+                )
+        migrate(engine)
+        with engine.connect() as conn:
+            got = conn.execute(text("SELECT level, elevation FROM floors ORDER BY id")).all()
+        assert [e for _, e in got] == [7.0, -4.5, *(3.5 * lv for lv, _ in got[2:])]
+        assert len(got) == len(elevations)
+    finally:
+        engine.dispose()
