@@ -1,8 +1,9 @@
 """Domain errors: what services raise (plain exceptions, no HTTP knowledge).
 
 One handler in the HTTP layer (:mod:`server.problems`) maps them to problem documents:
-:class:`Forbidden` 403, :class:`NotFound` 404, :class:`Conflict` 409, :class:`InvalidInput`
-422. ``field`` names the offending input (``body.space``, ``path.building``, ``query.units``...).
+:class:`Forbidden` 403, :class:`NotFound` 404, :class:`Conflict` 409, :class:`TooLarge` 413,
+:class:`InvalidInput` 422. ``field`` names the offending input (``body.space``,
+``path.building``, ``query.units``...).
 """
 
 from __future__ import annotations
@@ -53,6 +54,12 @@ class Conflict(DomainError):
     """The request contradicts the stored state (an id reused, derived state off...)."""
 
     default_code = "conflict"
+
+
+class TooLarge(DomainError):
+    """The input (or what it expands to: an archive's members) exceeds a size limit."""
+
+    default_code = "too-large"
 
 
 class InvalidInput(DomainError):

@@ -29,7 +29,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from server.auth import authenticate
-from server.errors import Conflict, DomainError, Forbidden, InvalidInput, NotFound
+from server.errors import Conflict, DomainError, Forbidden, InvalidInput, NotFound, TooLarge
 
 PROBLEM_JSON = "application/problem+json"
 log = logging.getLogger("oil.server")
@@ -180,6 +180,7 @@ DOMAIN_STATUS: dict[type[DomainError], int] = {
     Forbidden: 403,
     NotFound: 404,
     Conflict: 409,
+    TooLarge: 413,
     InvalidInput: 422,
 }
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -19,6 +19,9 @@ from oil.floorplan.validation import ImportResult
 from server.errors import InvalidInput
 from server.models import BindRow, BuildingRow
 from server.services.buildings import ImportOutcome
+
+if TYPE_CHECKING:
+    from server.services.plan_limits import PlanLimits
 
 log = logging.getLogger("oil.server")
 
@@ -46,6 +49,31 @@ def parse_floorplan(
         log.warning("floor-plan parser failed: %r", exc)
         raise InvalidInput(
             f"could not parse the floor plan: {exc}", field="body", code="unparseable"
+        ) from exc
+
+
+def parse_mall_zip(data: bytes, *, building_name: str, limits: PlanLimits) -> ImportResult:
+    """A zipped mall site or floor folder (:mod:`server.services.mall_zip`): members read
+    within bounds, each floor's GeoJSON checked as a plain mall body is, then parsed."""
+    from server.services import mall_zip, plan_limits
+
+    floors = mall_zip.read_mall_zip(
+        data, limits=mall_zip.ZipLimits.for_member_bytes(limits.zip_member_bytes)
+    )
+    for floor, files in floors.items():
+        try:
+            plan_limits.check_document(files["geojson_map.json"], "mall", limits)
+        except InvalidInput as exc:
+            exc.extra.setdefault("member", f"{floor}/geojson_map.json")
+            raise
+    try:
+        return mall_zip.load_mall_zip(floors, building_name=building_name)
+    except FloorPlanError as exc:
+        raise floorplan_problem(exc) from exc
+    except Exception as exc:  # the parsers must never turn bad input into a 500
+        log.warning("mall zip parser failed: %r", exc)
+        raise InvalidInput(
+            f"could not parse the zipped mall plan: {exc}", field="body", code="unparseable"
         ) from exc
 
 

@@ -165,14 +165,18 @@ def import_floorplan(
     and report what the import would do, storing nothing
     (:func:`server.services.floorplans.dry_run_report`)."""
     limits = limits or PlanLimits()
-    try:
-        sniffed = detect_format(data) if format == "auto" else format
-    except FloorPlanError:
-        sniffed = format  # the parser reports it
-    plan_limits.check_document(data, sniffed, limits)
-    result = floorplans.parse_floorplan(
-        data, format=format, units=units, building_name=name, type_overrides=type_overrides
-    )
+    if format == "mall-zip":
+        result = floorplans.parse_mall_zip(data, building_name=name, limits=limits)
+        format = "mall"
+    else:
+        try:
+            sniffed = detect_format(data) if format == "auto" else format
+        except FloorPlanError:
+            sniffed = format  # the parser reports it
+        plan_limits.check_document(data, sniffed, limits)
+        result = floorplans.parse_floorplan(
+            data, format=format, units=units, building_name=name, type_overrides=type_overrides
+        )
     if format == "auto":
         format = detect_format(data)  # parsed already, so it is one of the formats
     if dry_run:

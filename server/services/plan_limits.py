@@ -46,6 +46,9 @@ class PlanLimits:
     build_seconds: float = 120.0
     build_memory_mb: int = 2048
     isolate_vertices: int = 5_000
+    #: A zipped plan's members: each at most this many bytes inflated (the body limit),
+    #: all together four times that (server/services/mall_zip.py).
+    zip_member_bytes: int = 16 * 1024 * 1024
 
     @classmethod
     def from_settings(cls, s: Any) -> PlanLimits:
@@ -56,6 +59,7 @@ class PlanLimits:
             build_seconds=s.route_build_seconds,
             build_memory_mb=s.route_build_memory_mb,
             isolate_vertices=s.route_build_isolate_vertices,
+            zip_member_bytes=s.max_body_bytes,
         )
 
 

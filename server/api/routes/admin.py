@@ -29,15 +29,19 @@ MEDIA_TYPES = {
     "application/json": "geojson",
     "application/dxf": "dxf",
     "image/vnd.dxf": "dxf",
+    "application/zip": "mall-zip",
 }
 _BODY_DOC: dict[str, Any] = {
     "requestBody": {
         "required": True,
         "description": "the floor plan file: thesis XML, OIL GeoJSON, a mall "
-        "geojson_map.json or an ASCII DXF (layers: oil/floorplan/dxf.py)",
+        "geojson_map.json, a zip of a mall site or floor folder (geojson_map.json and "
+        "floor_info.json per floor; server/services/mall_zip.py) or an ASCII DXF (layers: "
+        "oil/floorplan/dxf.py)",
         "content": {
             "application/xml": {"schema": {"type": "string"}},
             "application/dxf": {"schema": {"type": "string"}},
+            "application/zip": {"schema": {"type": "string", "format": "binary"}},
             "application/geo+json": {"schema": {"type": "object"}},
             "application/json": {"schema": {"type": "object"}},
         },
@@ -113,7 +117,8 @@ def _do_import(
         *ADMIN,
         413,
         415,
-        s415="not XML, GeoJSON or JSON (field header.Content-Type)",
+        s413="the body, or a zip member inflated (code zip-too-large, member named)",
+        s415="not XML, GeoJSON, JSON, DXF or zip (field header.Content-Type)",
         s422="a plan that cannot be imported: `field` and `space` name the item",
     ),
 )
@@ -188,6 +193,12 @@ def _format(format: str, media_type: str, data: bytes) -> str:
     sniffed among the JSON formats; a body that is not what its media type declares
     (XML sent as GeoJSON) is refused, not sniffed."""
     declared = MEDIA_TYPES[media_type]
+    if declared == "mall-zip":
+        if format not in ("auto", "mall"):
+            raise InvalidInput(
+                f"a zip body holds a mall plan, not format {format!r}", field="query.format"
+            )
+        return declared
     if format == "auto" and declared in ("thesis-xml", "dxf"):
         return declared
     if declared == "geojson" and format in ("auto", "geojson", "mall"):
