@@ -25,17 +25,20 @@ def test_service_figures_on_a_synthetic_file(tmp_path):
     doc = json.loads(out.read_text())
     assert doc["replay"]["binds"] == 24 and doc["bind_statuses"] == {"accepted": 24}
     assert doc["spaces"] == 12 and doc["n_test"] == 48
-    assert set(doc["fingerprint_download"]) == {"uji-b0", "uji-b1"}
+    assert set(doc["download"]) == {"uji-b0", "uji-b1"}
+    assert doc["device_method"] == "oil" and doc["reference_scans"] == 24 * 6
+    assert doc["download_bytes"]["scans"] > 0
     assert doc["building_hit"] == 1.0 and doc["floor_hit"] == 1.0
-    ref = doc["in_process"]["hierarchical"]
+    ref = doc["in_process"]["oil"]
     assert doc["mean_error_m"] == pytest.approx(ref["mean_error_m"], abs=0.5)
     assert "service (SDK)" in r.output
 
 
 @pytest.mark.data(uji_training())
 def test_service_matches_in_process_on_a_real_floor():
-    """One UJI floor (building 0, floor 1), time split: the served fingerprints localize as
-    the in-process hierarchical localizer does (both from space centroids)."""
+    """One UJI floor (building 0, floor 1), time split: the served fingerprints and
+    reference scans localize as the in-process default does (the service's reference
+    scans sit at their space's centroid, so positions differ a little)."""
     from cli.uji_service import run_uji_service
 
     d = load_uji(uji_training())
@@ -43,8 +46,8 @@ def test_service_matches_in_process_on_a_real_floor():
     tr, te = split(d, "time", test_fraction=0.2)
     train, test = d.subset(tr), d.subset(te[:: max(1, len(te) // 80)])
     doc = run_uji_service(train, test)
-    ref = evaluate(train, test, method="hierarchical")
+    ref = evaluate(train, test, method="oil")
     assert doc["building_hit"] == ref["building_hit"] == 1.0
     assert doc["floor_hit"] == 1.0
     assert doc["mean_error_m"] == pytest.approx(ref["mean_error_m"], abs=1.0)
-    assert doc["replay"]["binds"] > 50
+    assert doc["replay"]["binds"] > 50 and doc["reference_scans"] > 300
