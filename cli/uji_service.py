@@ -27,7 +27,7 @@ import tempfile
 import time
 import uuid
 from datetime import UTC, datetime
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -95,14 +95,15 @@ def localize_on_device(
     test: UJIData,
     progress: Any = None,
     *,
-    method: str = "oil",
+    method: Literal["oil", "thesis"] = "oil",
     reference_scans: bool = True,
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """Download fingerprints, reference scans and calibrations, localize ``test`` per phone
     model (``reference_scans=False``: fit on the fingerprints alone)."""
     from client import DeviceLocalizer
 
-    scopes, refs, cals, size = [], [], {}, {}
+    scopes, refs, cals = [], [], {}
+    size: dict[str, dict[str, dict[str, int]]] = {}
     for b in buildings:
         size[b] = {}
         for kind, url in (

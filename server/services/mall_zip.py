@@ -34,7 +34,7 @@ from pathlib import Path, PurePosixPath
 
 from oil.floorplan.limits import name_problem
 from oil.floorplan.validation import ImportResult
-from server.errors import InvalidInput, TooLarge
+from server.errors import DomainError, InvalidInput, TooLarge
 
 FILES = ("geojson_map.json", "floor_info.json")
 ZIP_MAGIC = b"PK\x03\x04"
@@ -56,8 +56,8 @@ class ZipLimits:
         return cls(max_member_bytes=n, max_total_bytes=4 * n)
 
 
-def _refuse(detail: str, member: str, *, code: str, large: bool = False) -> InvalidInput:
-    cls = TooLarge if large else InvalidInput
+def _refuse(detail: str, member: str, *, code: str, large: bool = False) -> DomainError:
+    cls: type[DomainError] = TooLarge if large else InvalidInput
     return cls(f"{detail}: {member!r}", field="body", code=code, extra={"member": member})
 
 
