@@ -75,12 +75,19 @@ def test_zipped_mall_layouts_import(imported, app_client, auth, admin_token, mem
         ("a\x01b/geojson_map.json", "invalid-name"),
     ],
 )
-def test_unsafe_member_names_are_refused(imported, app_client, auth, admin_token, name, code):
+def test_unsafe_member_names_are_refused(name, code) -> None:
+    with pytest.raises(InvalidInput) as exc:
+        read_mall_zip(_zip({name: _floor_doc("F1")}))
+    assert (exc.value.code, exc.value.field, exc.value.extra["member"]) == (code, "body", name)
+
+
+def test_an_unsafe_member_is_a_problem_naming_it(imported, app_client, auth, admin_token):
+    name = "F1/../../etc/geojson_map.json"
     r = _post(app_client, auth, admin_token, _zip({name: _floor_doc("F1")}))
     assert r.status_code == 422, r.text
-    p = r.json()
     assert r.headers["content-type"].startswith("application/problem+json")
-    assert (p["type"], p["field"], p["member"]) == (f"urn:oil:problem:{code}", "body", name)
+    p = r.json()
+    assert (p["type"], p["field"], p["member"]) == ("urn:oil:problem:unsafe-zip-path", "body", name)
 
 
 def test_zip_bombs_and_oversize_members_are_413(imported, app_client, auth, admin_token):
