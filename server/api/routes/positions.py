@@ -11,6 +11,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Path, Query, Request, status
 from fastapi.responses import JSONResponse
+from sqlalchemy.exc import IntegrityError
 
 from server.api.deps import CurrentUser, JsonBody, ReadSessionDep, SessionDep, SettingsDep
 from server.api.responses import errors
@@ -60,19 +61,26 @@ def post_positions(
         )
         for p in body.positions
     ]
-    try:
-        ids = svc.store_positions(
-            session,
-            user=user,
-            device_id=body.device_id,
-            positions=data,
-            retention=timedelta(hours=settings.position_retention_hours),
-        )
-        session.commit()
-    except BaseException:
-        session.rollback()
-        raise
-    return PositionBatchOut(stored=len(ids), ids=ids)
+    for attempt in (1, 2):  # a lost race on a report id: once more, now a replay
+        try:
+            ids = svc.store_positions(
+                session,
+                user=user,
+                device_id=body.device_id,
+                positions=data,
+                retention=timedelta(hours=settings.position_retention_hours),
+            )
+            session.commit()
+        except IntegrityError:
+            session.rollback()
+            if attempt == 2:
+                raise
+            continue
+        except BaseException:
+            session.rollback()
+            raise
+        return PositionBatchOut(stored=len(ids), ids=ids)
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 @router.get(

@@ -324,3 +324,28 @@ def test_a_repeated_report_id_is_a_replay(imported, app, app_client, auth, user_
     r = _post(app_client, auth, other, theirs, pos(5, 5, id=a))  # another device's id
     assert r.status_code == 409 and r.json()["field"] == "body.positions.0.id"
     assert _count(app) == 3
+
+
+def test_a_lost_race_on_a_report_id_becomes_a_replay(
+    imported, app, app_client, auth, user_token, monkeypatch
+):
+    """Two requests with one report id in flight: the second's look-up ran before the
+    first committed, its insert hits the unique index; it runs once more and replays."""
+    import uuid
+
+    from server.services import positions as svc
+
+    dev = _device(app_client, auth, user_token)
+    u = str(uuid.uuid4())
+    first = _post(app_client, auth, user_token, dev, pos(1, 1, id=u))
+    real, calls = svc._stored_ids, []
+
+    def stale_once(session, **kw):
+        calls.append(1)
+        return {} if len(calls) == 1 else real(session, **kw)  # the winner not seen yet
+
+    monkeypatch.setattr(svc, "_stored_ids", stale_once)
+    again = _post(app_client, auth, user_token, dev, pos(1, 1, id=u))
+    assert again.status_code == 201, again.text
+    assert again.json()["ids"] == first.json()["ids"] and len(calls) == 2
+    assert _count(app) == 1
