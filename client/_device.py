@@ -23,20 +23,22 @@ applies this device's to the scan first unless told otherwise (``calibration=``;
 default is the constructor's, kept in ``device.localizer.calibration``).
 
 Position reports (personal data) are off until :meth:`OilDevice.enable_position_reports`
-opts this device in on the server; then :meth:`OilDevice.report_position` sends a
-localize result's estimate (dropped, not queued, when offline).
+opts this device in on the server; then :meth:`OilDevice.report_position` (one localize
+result) and :meth:`OilDevice.report_positions` go through the outbox like binds (below),
+each report with its own id; opting out drops the reports still queued.
 
 The cache lives in ``OIL_CACHE_DIR`` (default ``~/.cache/oil``), one directory per server,
 unless ``cache=`` names another directory or cache.
 
 Writes made through the device (:meth:`OilDevice.submit_bind`,
-:meth:`OilDevice.upload_scans`) go to its outbox first (:mod:`client._outbox`, a file in
-the cache directory, on disk before the call goes on), ids and all, then are sent in the
-order they were made. What the server has not acknowledged stays queued — offline, after
-a lost response, across restarts — and is sent again by :meth:`OilDevice.flush` and after
-the next successful network call of the device; the server stores each id once, so every
-bind and scan is stored exactly once. Order matters and is kept: a bind over uploaded
-scans is sent only after those scans.
+:meth:`OilDevice.upload_scans`, the position reports) go to its outbox first
+(:mod:`client._outbox`, a file in the cache directory, on disk before the call goes on),
+ids and all, then are sent in the order they were made. What the server has not
+acknowledged stays queued — offline, after a lost response, across restarts — and is sent
+again by :meth:`OilDevice.flush` and after the next successful network call of the
+device; the server stores each id once, so every bind, scan and position report is stored
+exactly once. Order matters and is kept: a bind over uploaded scans is sent only after
+those scans.
 """
 
 from __future__ import annotations
@@ -78,6 +80,7 @@ from client._models import (
     Coverage,
     Fetched,
     FingerprintSet,
+    ReferenceScanSet,
 )
 from client._outbox import EntryKind, Outbox, OutboxEntry
 from client._positions import DeviceInfo, Position, PositionSource
@@ -114,11 +117,11 @@ class Delivery:
     """
 
     kind: EntryKind
-    id: uuid.UUID  #: the bind's UUID, or the batch's (the device's own)
+    id: uuid.UUID  #: the bind's UUID, or a batch's (the device's own)
     state: Literal["delivered", "queued", "failed"]
     bind: Bind | None = None  #: a delivered bind as the server answered it
     scan_ids: tuple[uuid.UUID, ...] = ()  #: the device's ids of the scans it carries
-    server_ids: tuple[int, ...] = ()  #: a delivered batch: the server's scan ids
+    server_ids: tuple[int, ...] = ()  #: a delivered batch: the server's scan / position ids
     error: str | None = None
 
 
@@ -164,6 +167,10 @@ class OilDevice:
         Prefetch: a floor must share at least this many access points with the scan.
     prefetch_coverage : bool, default=True
         Prefetch also the coverage of those floors (the uncertainty regions).
+    reference_scans : bool, default=True
+        Prefetch also those floors' reference scans (``GET /v1/fingerprints/scans``) and fit
+        the localizer with them (``method="oil"``: the k-NN half of the default localizer,
+        as ``oil eval uji`` runs it). False: fingerprints only (a smaller download).
     clock : callable, default=time.time
         For prompting's timers.
     outbox : Outbox, str or Path, optional
@@ -187,6 +194,7 @@ class OilDevice:
         max_floors: int = 3,
         min_shared: int = 1,
         prefetch_coverage: bool = True,
+        reference_scans: bool = True,
         clock: Callable[[], float] = time.time,
         outbox: Outbox | str | Path | None = None,
         delivery_horizon: float = 0.0,
@@ -206,8 +214,14 @@ class OilDevice:
         self.max_floors = max_floors
         self.min_shared = min_shared
         self.prefetch_coverage = prefetch_coverage
+        self.use_reference_scans = reference_scans
         # What the hot path holds in memory, with the cache generation it was read at.
-        self._seen: dict[Kind, int] = {"fingerprints": -1, "coverage": -1, "calibration": -1}
+        self._seen: dict[Kind, int] = {
+            "fingerprints": -1,
+            "scans": -1,
+            "coverage": -1,
+            "calibration": -1,
+        }
         self._coverage: dict[tuple[str, str], Coverage] = {}
         self._routes: dict[str, tuple[int, RouteNetwork]] = {}
         #: Whether this device reports its estimates (:meth:`enable_position_reports`).
@@ -276,9 +290,17 @@ class OilDevice:
                 bind = self.client._post_bind(entry.body, horizon=horizon)
                 self.outbox.done(entry.key)
                 return _delivery(entry, "delivered", bind=bind)
-            ids = self.client._post_scans(entry.body, horizon=horizon)
+            post = self.client._post_scans if entry.kind == "scans" else self.client._post_positions
+            ids = post(entry.body, horizon=horizon)
             self.outbox.done(entry.key)
             return _delivery(entry, "delivered", server_ids=tuple(ids))
+        except PermissionDeniedError as exc:
+            if entry.kind != "positions":
+                self.outbox.attempted(entry.key, str(exc))
+                return _delivery(entry, "queued", error=str(exc))
+            # positions: the device is no longer opted in; never sent without consent
+            self.outbox.failed(entry.key, str(exc))
+            return _delivery(entry, "failed", error=str(exc))
         except _TRANSIENT as exc:
             self.outbox.attempted(entry.key, str(exc))
             return _delivery(entry, "queued", error=str(exc))
@@ -349,6 +371,21 @@ class OilDevice:
         self.cache.put("fingerprints", building, floor, text, version=merged.version, etag=got.etag)
         return merged
 
+    def reference_scans(self, building: str, *, floor: str | None = None) -> ReferenceScanSet:
+        """A building's (or one floor's) reference scans, cached by version (revalidated
+        with the ETag; from the cache alone when offline)."""
+        rs, changed = self._revalidated(
+            "scans",
+            building,
+            floor,
+            lambda etag: self.client.reference_scans(building, floor=floor, etag=etag),
+            lambda text: ReferenceScanSet.from_json(json.loads(text)),
+        )
+        if changed is not None:
+            text = json.dumps(rs.to_json(), separators=(",", ":"))
+            self.cache.put("scans", building, floor, text, version=rs.version, etag=changed.etag)
+        return rs
+
     def coverage(self, building: str, floor: str) -> Coverage:
         """The floor's Voronoi coverage (cells, n(b), r(b)), cached by version."""
         cov, changed = self._revalidated(
@@ -415,9 +452,9 @@ class OilDevice:
         location, and by removing stale cached entries" (§2.3.1): the scan's BSSIDs go to
         ``GET /v1/fingerprints/nearby``; for the ``max_floors`` floors sharing most access
         points it fetches only what changed (nothing when the cached version is current, a
-        ``since`` delta otherwise), their coverage and their buildings' calibration, marks
-        them relevant and evicts stale and distant entries. Offline it does nothing and
-        says so: localization keeps working from the cache.
+        ``since`` delta otherwise), their reference scans, their coverage and their
+        buildings' calibration, marks them relevant and evicts stale and distant entries.
+        Offline it does nothing and says so: localization keeps working from the cache.
         """
         report = PrefetchReport()
         bssids = scan_mapping(scan)
@@ -453,6 +490,11 @@ class OilDevice:
         else:
             self.fingerprints(b, floor=fl)
             report.fetched.append((b, fl))
+        if self.use_reference_scans:
+            if self.cache.version("scans", b, fl) == version:
+                self.cache.touch("scans", b, fl, relevant=True)
+            else:
+                self.reference_scans(b, floor=fl)
         if self.prefetch_coverage:
             self.coverage(b, fl)
             self.cache.touch("coverage", b, fl, relevant=True)
@@ -460,12 +502,24 @@ class OilDevice:
     # -- the hot path: no network, no disk write, refit only on new fingerprints ---------
     def _refresh(self) -> None:
         gen = self.cache.generation
-        if self._seen["fingerprints"] != gen("fingerprints"):
+        if (self._seen["fingerprints"], self._seen["scans"]) != (
+            gen("fingerprints"),
+            gen("scans"),
+        ):
             self._seen["fingerprints"] = gen("fingerprints")
+            self._seen["scans"] = gen("scans")
             scopes = [
                 (e.building, _fingerprints(e.text)) for e in self.cache.entries("fingerprints")
             ]
-            self.localizer.fit(scopes, calibrations=self.localizer.calibrations_)
+            refs = [
+                (e.building, ReferenceScanSet.from_json(json.loads(e.text)))
+                for e in self.cache.entries("scans")
+            ]
+            self.localizer.fit(
+                scopes,
+                calibrations=self.localizer.calibrations_,
+                scans=refs if self.use_reference_scans else (),
+            )
         if self._seen["calibration"] != gen("calibration"):
             self._seen["calibration"] = gen("calibration")
             self.localizer.set_calibrations(
@@ -505,9 +559,11 @@ class OilDevice:
     # -- position reports (opt-in) --------------------------------------------------------
     def enable_position_reports(self, enabled: bool = True) -> DeviceInfo:
         """Opt this device in to reporting its estimates to the server (``False``: out,
-        which also deletes the positions stored there)."""
+        which also deletes the positions stored there and drops those still queued)."""
         info = self.client.set_positions_consent(enabled)
         self.reports_positions = info.positions_consent
+        if not self.reports_positions:
+            self.outbox.discard("positions")
         return info
 
     def report_position(
@@ -516,10 +572,11 @@ class OilDevice:
         *,
         time: datetime | None = None,
         source: PositionSource = "wifi",
-    ) -> int | None:
+    ) -> Delivery | None:
         """Report a localize result's estimate (floor, space, x/y, probability, and the
-        uncertainty region's radius r(b), Eq. 3.1) if this device opted in; the server's
-        id, or None: not opted in, no position in the result, or offline (not queued)."""
+        uncertainty region's radius r(b), Eq. 3.1) through the outbox if this device opted
+        in (see :meth:`report_positions`); None: not opted in, or no position in the
+        result."""
         if not self.reports_positions or result.unknown or result.position is None:
             return None
         if result.building is None or result.floor is None:
@@ -535,11 +592,20 @@ class OilDevice:
             uncertainty_m=float(result.region.r) if result.region is not None else None,
             source=source,
         )
-        try:
-            (pid,) = self.client.report_positions([pos])
-        except NoResponseError:
+        return self.report_positions([pos])
+
+    def report_positions(self, positions: Sequence[Position]) -> Delivery | None:
+        """Report estimates (1..1000) through the outbox if this device opted in (None if
+        not): stored on the device with an id each, then sent in order with the binds and
+        scans; offline the :class:`Delivery` is ``"queued"`` and the reports go out with
+        the next flush, exactly once. ``"failed"``: refused for good (e.g. older than the
+        server's retention, or the device no longer opted in)."""
+        if not self.reports_positions:
             return None
-        return pid
+        body = self.client._positions_body(positions)
+        key = uuid.uuid4()
+        self.outbox.put("positions", key, body)
+        return self._sent("positions", key)
 
     # -- tracking (the matcher, online) ---------------------------------------------------
     def track(

@@ -11,6 +11,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Path, Query, Request, status
 from fastapi.responses import JSONResponse
+from sqlalchemy.exc import IntegrityError
 
 from server.api.deps import CurrentUser, JsonBody, ReadSessionDep, SessionDep, SettingsDep
 from server.api.responses import errors
@@ -37,8 +38,10 @@ FloorName = Annotated[str, Path(min_length=1, max_length=200)]
     "metres, probability, uncertainty radius, time, source `wifi` or `matched`). Only the "
     "device's owner, and only once the device opted in (403 "
     "`positions-consent-required`). Positions older than the server's retention limit "
-    "(`OIL_POSITION_RETENTION_HOURS`) are refused, and purged on every write.",
-    responses=errors(401, 403, 404, 415, 422),
+    "(`OIL_POSITION_RETENTION_HOURS`) are refused, and purged on every write. A report "
+    "with an `id` already stored for this device is a replay: its first copy's id is "
+    "answered and nothing is stored again (another device's id: 409).",
+    responses=errors(401, 403, 404, 409, 415, 422),
 )
 def post_positions(
     body: PositionBatchIn, session: SessionDep, user: CurrentUser, settings: SettingsDep
@@ -54,22 +57,30 @@ def post_positions(
             uncertainty_m=p.uncertainty_m,
             time=p.time,
             source=p.source,
+            client_uuid=p.id,
         )
         for p in body.positions
     ]
-    try:
-        ids = svc.store_positions(
-            session,
-            user=user,
-            device_id=body.device_id,
-            positions=data,
-            retention=timedelta(hours=settings.position_retention_hours),
-        )
-        session.commit()
-    except BaseException:
-        session.rollback()
-        raise
-    return PositionBatchOut(stored=len(ids), ids=ids)
+    for attempt in (1, 2):  # a lost race on a report id: once more, now a replay
+        try:
+            ids = svc.store_positions(
+                session,
+                user=user,
+                device_id=body.device_id,
+                positions=data,
+                retention=timedelta(hours=settings.position_retention_hours),
+            )
+            session.commit()
+        except IntegrityError:
+            session.rollback()
+            if attempt == 2:
+                raise
+            continue
+        except BaseException:
+            session.rollback()
+            raise
+        return PositionBatchOut(stored=len(ids), ids=ids)
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 @router.get(
