@@ -92,6 +92,10 @@ def _print_uji(doc: dict[str, Any]) -> None:
         t = doc["tail"]
         rows.append((f"errors > {t['threshold_m']:g} m", f"{t['n_tail']} ({t['tail_share']:.1%})"))
         rows += [(f"  {k}", v) for k, v in t["causes"].items()]
+    for name, block in doc.get("radius", {}).items():
+        if isinstance(block, dict):
+            inside = f"{block['inside_68']:.3f} / {block['inside_95']:.3f}"
+            rows.append((f"inside radius 68 / 95 % ({name})", inside))
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         click.echo(f"{k:<{width}}  {_fmt(v)}")
@@ -174,6 +178,14 @@ def _print_uji(doc: dict[str, Any]) -> None:
     is_flag=True,
     help="Treat each test phone as an unseen device that calibrates its RSSI offset on its own "
     "unlabelled scans, causally in TIMESTAMP order (SelfCalibration; not for knn).",
+)
+@click.option(
+    "--radius-folds",
+    type=click.IntRange(min=0),
+    default=4,
+    show_default=True,
+    help="Also fit the uncertainty radius on the training part alone, out of fold over this "
+    "many groups of phones, and report its coverage (0: the default radius only).",
 )
 @max_test_option(help="Localize only this many test scans (random).")
 @json_option(help="Write the metrics here.")

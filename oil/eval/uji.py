@@ -27,6 +27,7 @@ if TYPE_CHECKING:
     from oil.localize.hybrid import ReferenceScans
     from oil.localize.naive_bayes import Localization, NaiveBayesLocalizer
     from oil.localize.self_calibration import FittedLocalizer
+    from oil.localize.uncertainty import RadiusModel
 
 NOT_DETECTED = 100
 META = (
@@ -556,9 +557,11 @@ class _Predictions:
         self.evidence = np.full(n, -np.inf)
         self.spread = np.full(n, np.nan)
         self.seconds = np.zeros(n)
+        self.results: list[Localization | None] = [None] * n
 
     def record(self, i: int | np.integer[Any], res: Localization, seconds: float) -> None:
         self.seconds[i] = seconds
+        self.results[int(i)] = res
         self.unknown[i] = res.unknown
         self.evidence[i] = res.evidence
         if res.best is not None:
@@ -570,7 +573,7 @@ class _Predictions:
             if getattr(res, "spread", None) is not None:
                 self.spread[i] = res.spread
 
-    def as_dict(self) -> dict[str, np.ndarray]:
+    def as_dict(self) -> dict[str, Any]:
         return {
             "building": self.building,
             "floor": self.floor,
@@ -580,6 +583,7 @@ class _Predictions:
             "evidence": self.evidence,
             "spread": self.spread,
             "seconds": self.seconds,
+            "results": self.results,
         }
 
 
@@ -629,6 +633,32 @@ def run_localizer(
         if progress is not None:
             progress(1)
     return out.as_dict()
+
+
+def run_localizer_results(
+    localizer: FittedLocalizer,
+    test: UJIData,
+    *,
+    progress: Callable[[int], object] | None = None,
+) -> list[Localization]:
+    """The :class:`~oil.localize.naive_bayes.Localization` of every test scan, in order.
+
+    Examples
+    --------
+    >>> d = UJIData.example()  # four scans, two spaces
+    >>> res = run_localizer_results(make_localizer("thesis").fit(build_db(d)), d)
+    >>> [r.best for r in res]
+    ['0/0/1/1', '0/0/1/1', '0/0/2/1', '0/0/2/1']
+    """
+    ap_col = np.array([localizer.ap_index_.get(a, -1) for a in test.ap_ids])
+    out = []
+    for i in range(len(test)):
+        r = test.rssi[i]
+        h = np.flatnonzero(~np.isnan(r) & (ap_col >= 0))
+        out.append(localizer.localize_indexed(ap_col[h], r[h]))
+        if progress is not None:
+            progress(1)
+    return out
 
 
 def _run_stream(
@@ -753,6 +783,7 @@ def evaluate(
     self_calibrate: bool | dict[str, Any] = False,
     stream_window: float | None = None,
     stream_stay: float = 0.5,
+    radius_folds: int = 0,
     progress: Callable[[int], object] | None = None,
     **options: Any,
 ) -> dict[str, Any]:
@@ -765,11 +796,15 @@ def evaluate(
     baselines) lets every test phone calibrate itself on its own unlabelled scans, causally
     (:func:`run_localizer`). ``stream_window`` / ``stream_stay``: the causal per-phone floor
     prior of :func:`run_localizer` (off by default; not for the k-NN baselines).
+    ``radius`` reports how often the truth is inside the 68 % / 95 % uncertainty radius,
+    with the localizer's default model and (``radius_folds`` > 0) with one fitted on
+    ``train`` alone, out of fold over that many groups of phones
+    (:func:`oil.eval.uji_radius.fit_radius_cv`).
 
     Examples
     --------
     >>> d = UJIData.example()  # four scans, two spaces
-    >>> out = evaluate(d, d, method="thesis")  # (train = test: a smoke run)
+    >>> out = evaluate(d, d, method="thesis", radius_folds=0)  # (train = test: a smoke run)
     >>> out["n_test"], out["floor_hit"], out["space_hit"]
     (4, 1.0, 1.0)
     """
@@ -792,8 +827,13 @@ def evaluate(
     from oil.eval.uji_tail import tail_breakdown  # (imports this module)
 
     out["tail"] = tail_breakdown(train, test, pred)  # errors > 20 m: causes, attributes
-    if "spread" in pred:
-        out["radius"] = radius_coverage(test, pred)
+    if "results" in pred:
+        from oil.eval.uji_radius import fit_radius_cv, radius_coverage
+
+        models: dict[str, RadiusModel | None] = {"default": None}
+        if radius_folds > 0:
+            models["cv"] = fit_radius_cv(train, method, folds=radius_folds, options=options)
+        out["radius"] = radius_coverage(test, pred, models, covered)
     return out
 
 
@@ -856,35 +896,6 @@ def _naive_bayes_run(
         }
     )
     return out, pred
-
-
-def radius_coverage(test: UJIData, pred: dict[str, Any]) -> dict[str, Any]:
-    """How often the true position lies inside :meth:`Localization.radius` at 68 % / 95 %
-    (over the scans with a position and a spread), with the median radii; ``errors`` and
-    ``spreads`` are kept for refitting :data:`~oil.localize.naive_bayes.RADIUS_MODEL`.
-
-    Examples
-    --------
-    >>> d = UJIData.example()  # four scans, two spaces
-    >>> pred = {"xy": np.c_[d.x + 1.0, d.y], "spread": np.ones(4)}  # every scan 1 m off
-    >>> out = radius_coverage(d, pred)
-    >>> out["n"], out["errors"]
-    (4, [1.0, 1.0, 1.0, 1.0])
-    """
-    from oil.localize.naive_bayes import RADIUS_MODEL
-
-    err = np.hypot(pred["xy"][:, 0] - test.x, pred["xy"][:, 1] - test.y)
-    s = pred["spread"]
-    ok = np.isfinite(err) & np.isfinite(s)
-    out: dict[str, Any] = {"n": int(ok.sum())}
-    for level, (a, b) in RADIUS_MODEL.items():
-        r = a + b * s[ok]
-        key = f"{round(level * 100)}"
-        out[f"inside_{key}"] = float(np.mean(err[ok] <= r)) if ok.any() else None
-        out[f"median_radius_{key}_m"] = float(np.median(r)) if ok.any() else None
-    out["errors"] = [round(float(e), 3) for e in err[ok]]
-    out["spreads"] = [round(float(v), 3) for v in s[ok]]
-    return out
 
 
 def _subset_metrics(
@@ -974,6 +985,9 @@ class UjiEvalConfig:
         Each test phone calibrates its RSSI offset on its own unlabelled scans.
     max_test : int or None, default=None
         Localize only this many test scans (random).
+    radius_folds : int, default=0
+        Fit an uncertainty radius on the training part, out of fold over this many groups of
+        phones, and report its coverage (0: the localizer's default radius only).
 
     Examples
     --------
@@ -1000,6 +1014,7 @@ class UjiEvalConfig:
     stream_stay: float = 0.5
     self_calibrate: bool = False
     max_test: int | None = None
+    radius_folds: int = 0
 
     def __post_init__(self) -> None:
         knn = self.method.startswith("knn")
@@ -1031,6 +1046,8 @@ class UjiEvalConfig:
             opts["self_calibrate"] = True
         if self.stream_window is not None:
             opts.update(stream_window=self.stream_window, stream_stay=self.stream_stay)
+        if self.radius_folds:
+            opts["radius_folds"] = self.radius_folds
         return opts
 
 

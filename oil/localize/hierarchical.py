@@ -35,6 +35,7 @@ from oil.localize.naive_bayes import (
     Localization,
     NaiveBayesLocalizer,
 )
+from oil.localize.uncertainty import RadiusModel
 
 #: The tuned estimator of the default method (see the module docstring).
 TUNED_ESTIMATOR = EstimatorConfig(kind="kde", kernel_width=8.0, m_weight=0.0, m_relative=0.01)
@@ -68,6 +69,8 @@ class HierarchicalLocalizer:
         Unknown-location threshold (see :class:`NaiveBayesLocalizer`).
     rssi_offsets : tuple of float, default=TUNED_OFFSETS
         Per-scan device-offset self-calibration (see :class:`NaiveBayesLocalizer`).
+    radius_model : RadiusModel, optional
+        Behind :meth:`Localization.radius` (default: the shipped models).
 
     Examples
     --------
@@ -94,6 +97,7 @@ class HierarchicalLocalizer:
         top_k: int = 5,
         min_evidence: float = TUNED_MIN_EVIDENCE,
         rssi_offsets: tuple[float, ...] = TUNED_OFFSETS,
+        radius_model: RadiusModel | None = None,
     ) -> None:
         self.features = features
         self.alpha = alpha
@@ -104,6 +108,7 @@ class HierarchicalLocalizer:
         self.top_k = top_k
         self.min_evidence = min_evidence
         self.rssi_offsets = rssi_offsets
+        self.radius_model = radius_model
 
     def fit(self, fingerprints: FingerprintDB | FingerprintArrays) -> HierarchicalLocalizer:
         est = self.estimator
@@ -126,6 +131,7 @@ class HierarchicalLocalizer:
             temperature=self.temperature,
             min_evidence=self.min_evidence,
             rssi_offsets=self.rssi_offsets,
+            radius_model=getattr(self, "radius_model", None),
         ).fit(fingerprints)
         arr = self.nb_.arrays_
         self.building_code_ = np.unique(

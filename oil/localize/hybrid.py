@@ -341,6 +341,7 @@ class HybridLocalizer(HierarchicalLocalizer):
             sim = knn.similarities(cols, q, searched)[0]
             nn = ScanKNN.top(sim, self.k)
             kxy = knn.position_of(nn, sim[nn], f)
+            top_s = float(sim[nn].max()) if nn.size else 0.0
             on_b = self.floor_building_ == self.floor_building_[f]
             b_mass, f_mass, total = float(nb_mass[on_b].sum()), float(nb_mass[f]), 1.0
         else:  # all searched floors' similarities with one gather, then per-floor views
@@ -353,6 +354,7 @@ class HybridLocalizer(HierarchicalLocalizer):
             top_sim = np.concatenate([x[t] for x, t in zip(sims, tops, strict=True)])
             owner = np.repeat(np.arange(searched.size), [t.size for t in tops])
             best = ScanKNN.top(top_sim, self.k)
+            top_s = float(top_sim[best].max()) if best.size else 0.0
             votes = np.bincount(
                 owner[best], weights=np.maximum(top_sim[best], 0.0), minlength=searched.size
             )
@@ -370,6 +372,7 @@ class HybridLocalizer(HierarchicalLocalizer):
             else:  # naive Bayes outvoted the k-NN: the chosen floor's own best scans
                 kxy = knn.position_of(tops[j], sims[j][tops[j]], f)
         on_f = fc == f
+        qn = float(np.sqrt(q @ q))
         return self.nb_._result(
             cand[on_f],
             score[on_f],
@@ -379,4 +382,5 @@ class HybridLocalizer(HierarchicalLocalizer):
             floor_probability=f_mass / b_mass if b_mass > 0 else None,
             other_position=kxy if self.blend < 1.0 else None,
             blend=self.blend,
+            similarity=top_s / qn if qn > 0 else 0.0,
         )

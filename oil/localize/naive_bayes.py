@@ -22,6 +22,7 @@ import numpy as np
 
 from oil.fingerprint.database import FingerprintArrays, FingerprintDB
 from oil.fingerprint.estimators import EstimatorConfig, RSSIGrid, detection_probability, log_pmf
+from oil.localize.uncertainty import RadiusModel, default_radius_model
 
 Features = Literal["strength", "detection", "hybrid"]
 FEATURES: tuple[str, ...] = ("strength", "detection", "hybrid")
@@ -32,9 +33,6 @@ FEATURES: tuple[str, ...] = ("strength", "detection", "hybrid")
 #: in-coverage scans on the user, phone and time splits (so >= 99 % of them are accepted);
 #: it rejects 25-45 % of scans from a building that was not fingerprinted.
 DEFAULT_MIN_EVIDENCE = 0.15
-#: :meth:`Localization.radius`: level -> (a [m], b), radius = a + b * spread (UJIIndoorLoc,
-#: user / phone / time splits pooled, 2,989 scans; docs/localization.md).
-RADIUS_MODEL: dict[float, tuple[float, float]] = {0.68: (4.1, 0.5), 0.95: (15.5, 0.75)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,17 +63,26 @@ class Localization:
     #: Posterior-weighted RMS distance (m) of the ``top_k`` space centroids from
     #: ``position`` (beyond the thesis): the spread behind :meth:`radius`.
     spread: float | None = None
+    #: Distance (m) between the two position estimates that ``position`` blends (the
+    #: naive-Bayes centroid and, e.g., a k-NN position), or None if there was one estimate.
+    disagreement: float | None = None
+    #: Cosine similarity of the scan to its most similar reference scan (where reference
+    #: scans are kept, :class:`~oil.localize.hybrid.HybridLocalizer`), else None.
+    similarity: float | None = None
+    #: The model behind :meth:`radius` (None: the default for this kind of result,
+    #: :func:`~oil.localize.uncertainty.default_radius_model`).
+    radius_model: RadiusModel | None = None
 
     def radius(self, level: float = 0.68) -> float | None:
-        """Uncertainty radius (m) around ``position`` holding the true position with
-        probability ``level`` (0.68 or 0.95): ``a + b * spread``, the constants of
-        :data:`RADIUS_MODEL` (fitted on UJIIndoorLoc's user, phone and time splits pooled;
-        held-out coverage per split in docs/localization.md "Uncertainty radius": not
-        calibrated per split, 0.53-0.83 at 68 %)."""
+        """Uncertainty radius (m) around ``position`` meant to hold the true position with
+        probability ``level`` (0.68 or 0.95 for the default models): a quantile regression
+        on the spread, floor mass, evidence and, with reference scans, the k-NN agreement
+        (:mod:`oil.localize.uncertainty`; coverage per split in docs/localization.md).
+        None without a position."""
         if self.spread is None or self.position is None:
             return None
-        a, b = RADIUS_MODEL[level]
-        return a + b * self.spread
+        model = self.radius_model or default_radius_model(self)
+        return model.radius(self, level)
 
     def probability(self, space_id: str) -> float:
         """Posterior probability of ``space_id`` (0 for a non-candidate)."""
@@ -114,6 +121,9 @@ class NaiveBayesLocalizer:
         Beyond the thesis: the strength term of each space is the maximum over these global
         offsets (dB) added to the scan, a per-scan self-calibration against an unknown
         device's RSSI offset. ``(0.0,)`` is the thesis's model.
+    radius_model : RadiusModel, optional
+        Behind :meth:`Localization.radius` (default: the shipped models,
+        :func:`~oil.localize.uncertainty.default_radius_model`).
 
     Examples
     --------
@@ -138,6 +148,7 @@ class NaiveBayesLocalizer:
         temperature: float = 1.0,
         min_evidence: float = DEFAULT_MIN_EVIDENCE,
         rssi_offsets: tuple[float, ...] = (0.0,),
+        radius_model: RadiusModel | None = None,
     ) -> None:
         self.features = features
         self.alpha = alpha
@@ -148,6 +159,7 @@ class NaiveBayesLocalizer:
         self.temperature = temperature
         self.min_evidence = min_evidence
         self.rssi_offsets = rssi_offsets
+        self.radius_model = radius_model
 
     # -- fitting -------------------------------------------------------------------------
     def fit(self, fingerprints: FingerprintDB | FingerprintArrays) -> NaiveBayesLocalizer:
@@ -379,6 +391,7 @@ class NaiveBayesLocalizer:
         floor_probability: float | None = None,
         other_position: tuple[float, float] | None = None,
         blend: float = 1.0,
+        similarity: float | None = None,
     ) -> Localization:
         """The result over candidates ``cand``; with ``other_position`` (e.g. a k-NN estimate)
         the position is ``blend`` * the centroid + (1 - ``blend``) * ``other_position``."""
@@ -408,10 +421,14 @@ class NaiveBayesLocalizer:
             w = post[:k][ok]
             d2 = ((pos[ok] - np.asarray(position)) ** 2).sum(axis=1)
             spread = float(np.sqrt((w * d2).sum() / w.sum()))
+        disagreement = None
         if other_position is not None:
             if position is None:
                 position = other_position
             else:
+                disagreement = math.hypot(
+                    position[0] - other_position[0], position[1] - other_position[1]
+                )
                 a = blend
                 position = (
                     a * position[0] + (1 - a) * other_position[0],
@@ -433,4 +450,7 @@ class NaiveBayesLocalizer:
             building_probability=building_probability,
             floor_probability=floor_probability,
             spread=spread,
+            disagreement=disagreement,
+            similarity=similarity,
+            radius_model=getattr(self, "radius_model", None),
         )

@@ -1,5 +1,7 @@
 """The localizer against hand-computed examples (2-3 spaces, 2 APs)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -160,7 +162,7 @@ def test_vectorised_equals_bruteforce_on_random_db() -> None:
 
 
 def test_spread_and_uncertainty_radius() -> None:
-    from oil.localize.naive_bayes import RADIUS_MODEL
+    from oil.localize.uncertainty import DEFAULT_RADIUS_MODELS
 
     loc = NaiveBayesLocalizer("strength", estimator=HIST, min_evidence=-np.inf, top_k=3)
     res = loc.fit(_db()).localize({"x": -5, "y": -8})
@@ -171,12 +173,15 @@ def test_spread_and_uncertainty_radius() -> None:
     # the posterior-weighted RMS distance of the top-k centroids from the position
     rms = np.sqrt((w * ((pos - xy) ** 2).sum(1)).sum() / w.sum())
     assert res.spread == pytest.approx(rms) and res.spread > 0
-    for level, (a, b) in RADIUS_MODEL.items():
-        assert res.radius(level) == pytest.approx(a + b * rms)
+    model = DEFAULT_RADIUS_MODELS["fingerprints"]
+    for level in (0.68, 0.95):
+        assert res.radius(level) == pytest.approx(model.radius(res, level))
     assert res.radius(0.95) > res.radius(0.68)
-    # one candidate: no spread beyond the constant
+    # one candidate: no spread; a smaller radius than with the spread
     one = loc.localize({"x": -5, "y": -8}, prior={"C": 1.0})
-    assert one.spread == pytest.approx(0.0) and one.radius() == pytest.approx(RADIUS_MODEL[0.68][0])
+    assert one.spread == pytest.approx(0.0)
+    assert one.floor_probability is None
+    assert one.radius() < model.radius(dataclasses.replace(one, spread=res.spread), 0.68)
 
 
 @pytest.mark.parametrize("params", [{"top_k": 0}, {"temperature": 0.0}])

@@ -1,0 +1,155 @@
+"""The uncertainty radius on UJIIndoorLoc: fit it on training data only, measure coverage.
+
+:func:`fit_radius_cv` localizes the training file's own scans out of fold — the phone
+models are dealt into ``folds`` groups, each group held out in turn from the fingerprints
+(and reference scans) — and fits :func:`oil.localize.uncertainty.fit_radius_model` on those
+results and their errors. Holding out phones is the held-out data's character (other phones,
+later); the test scans of an evaluation are never used. :func:`radius_coverage` then counts
+how often the true position lies inside the radius on the test scans.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from oil.eval.uji import UJIData, build_db, make_localizer, reference_scans
+
+if TYPE_CHECKING:
+    from oil.localize.naive_bayes import Localization
+    from oil.localize.uncertainty import RadiusModel
+
+
+def out_of_fold(
+    train: UJIData,
+    method: str = "oil",
+    *,
+    folds: int = 4,
+    max_scans: int = 1200,
+    seed: int = 0,
+    options: dict[str, Any] | None = None,
+    progress: Callable[[int], object] | None = None,
+) -> tuple[list[Localization], np.ndarray]:
+    """Out-of-fold localizations of ``train``'s scans (phones held out ``folds`` groups at
+    a time, at most ``max_scans`` random scans a fold) and their errors (m).
+
+    Examples
+    --------
+    Two phones, each localized from the other's scans (which are in the other space, 10 m
+    away):
+
+    >>> d = UJIData.example()
+    >>> res, err = out_of_fold(d, "hierarchical", folds=2)
+    >>> len(res), err.round(1).tolist()
+    (4, [10.5, 9.5, 9.5, 10.5])
+    """
+    from oil.eval.uji import run_localizer_results
+
+    rng = np.random.default_rng(seed)
+    phones = rng.permutation(np.unique(train.phone))
+    results: list[Localization] = []
+    errors: list[np.ndarray] = []
+    for f in range(min(folds, phones.size)):
+        held = np.isin(train.phone, phones[f::folds])
+        fit_part, test_part = (
+            train.subset(np.flatnonzero(~held)),
+            train.subset(np.flatnonzero(held)),
+        )
+        if len(fit_part) == 0 or len(test_part) == 0:
+            continue
+        if len(test_part) > max_scans:
+            test_part = test_part.subset(np.sort(rng.choice(len(test_part), max_scans, False)))
+        loc = make_localizer(method, **(options or {}))
+        if method == "oil":
+            loc.fit(build_db(fit_part), reference_scans(fit_part))  # type: ignore[call-arg]
+        else:
+            loc.fit(build_db(fit_part))
+        res = run_localizer_results(loc, test_part, progress=progress)
+        xy = np.array([r.position if r.position is not None else (np.nan, np.nan) for r in res])
+        results += res
+        errors.append(np.hypot(xy[:, 0] - test_part.x, xy[:, 1] - test_part.y))
+    return results, np.concatenate(errors) if errors else np.zeros(0)
+
+
+def fit_radius_cv(
+    train: UJIData,
+    method: str = "oil",
+    *,
+    folds: int = 4,
+    max_scans: int = 1200,
+    seed: int = 0,
+    options: dict[str, Any] | None = None,
+    levels: Sequence[float] = (0.68, 0.95),
+    progress: Callable[[int], object] | None = None,
+) -> RadiusModel:
+    """A :class:`~oil.localize.uncertainty.RadiusModel` fitted on :func:`out_of_fold`
+    localizations of ``train`` (training data only).
+
+    Examples
+    --------
+    >>> d = UJIData.example()
+    >>> m = fit_radius_cv(d, "hierarchical", folds=2)
+    >>> m.features, sorted(m.coef)
+    (('spread', 'floor_doubt', 'evidence'), [0.68, 0.95])
+    """
+    from oil.localize.uncertainty import fit_radius_model
+
+    res, err = out_of_fold(
+        train,
+        method,
+        folds=folds,
+        max_scans=max_scans,
+        seed=seed,
+        options=options,
+        progress=progress,
+    )
+    return fit_radius_model(res, err, levels=levels)
+
+
+def radius_coverage(
+    test: UJIData,
+    pred: dict[str, Any],
+    models: dict[str, RadiusModel | None] | None = None,
+    covered: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """How often the true position lies inside the 68 % / 95 % radius, per model (``None``:
+    each result's own, i.e. the localizer's default), over the scans with a position, and
+    over those whose space has training data (``covered``); with the median radii.
+
+    Examples
+    --------
+    >>> from oil.eval.uji import run_localizer_results
+    >>> d = UJIData.example()  # four scans, two spaces
+    >>> loc = make_localizer("hierarchical").fit(build_db(d))
+    >>> res = run_localizer_results(loc, d)
+    >>> pred = {"xy": np.array([r.position for r in res]), "results": res}
+    >>> out = radius_coverage(d, pred)
+    >>> out["n"], out["default"]["inside_68"]
+    (4, 1.0)
+    """
+    results = pred["results"]
+    err = np.hypot(pred["xy"][:, 0] - test.x, pred["xy"][:, 1] - test.y)
+    ok = np.isfinite(err) & np.array([r.position is not None for r in results], dtype=bool)
+    out: dict[str, Any] = {"n": int(ok.sum())}
+    for name, model in (models or {"default": None}).items():
+        block: dict[str, Any] = {}
+        for level in (0.68, 0.95):
+            key = f"{round(level * 100)}"
+            r = np.array(
+                [
+                    (model.radius(x, level) if model is not None else x.radius(level)) or np.nan
+                    for x, k in zip(results, ok, strict=True)
+                    if k
+                ]
+            )
+            inside = err[ok] <= r
+            block[f"inside_{key}"] = float(inside.mean()) if r.size else None
+            block[f"median_radius_{key}_m"] = float(np.median(r)) if r.size else None
+            if covered is not None and covered[ok].any():
+                block[f"covered_inside_{key}"] = float(inside[covered[ok]].mean())
+        if model is not None:
+            block["model"] = model.to_dict()
+        out[name] = block
+    return out
