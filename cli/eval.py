@@ -180,6 +180,12 @@ def _print_uji(doc: dict[str, Any]) -> None:
     "unlabelled scans, causally in TIMESTAMP order (SelfCalibration; not for knn).",
 )
 @click.option(
+    "--knn-power",
+    type=click.FloatRange(min=0, min_open=True),
+    default=None,
+    help="oil: the k-NN compares (rssi + 105) ** P vectors [1].",
+)
+@click.option(
     "--radius-folds",
     type=click.IntRange(min=0),
     default=4,

@@ -361,6 +361,7 @@ def make_localizer(
     alpha: float | None = None,
     m_weight: float | None = None,
     rssi_offsets: tuple[float, ...] | None = None,
+    knn_power: float | None = None,
     grid: RSSIGrid | None = None,
 ) -> NaiveBayesLocalizer | HierarchicalLocalizer:
     """The localizer behind ``--method``; unset options take the method's own defaults.
@@ -373,7 +374,8 @@ def make_localizer(
     it (strength, KDE 4 dB, m-estimate weight = number of bins, uniform prior, MAP space).
     ``rssi_offsets``: the per-scan offset search (oil / hierarchical: -6..+6 dB in 3 dB steps;
     thesis: none, ``(0,)``); ``(0,)`` with self-calibration replaces the search by a per-device
-    estimate (docs/localization.md).
+    estimate (docs/localization.md). ``knn_power``: the ``oil`` method's k-NN representation
+    exponent (:class:`~oil.localize.hybrid.HybridLocalizer`).
 
     Examples
     --------
@@ -401,6 +403,10 @@ def make_localizer(
         extra: dict[str, Any] = (
             {} if rssi_offsets is None else {"rssi_offsets": tuple(rssi_offsets)}
         )
+        if knn_power is not None:
+            if method != "oil":
+                raise ValueError("knn_power applies to the oil method only")
+            extra["knn_power"] = knn_power
         return cls(
             features or "hybrid",  # type: ignore[arg-type]
             alpha=0.3 if alpha is None else alpha,
@@ -975,7 +981,7 @@ class UjiEvalConfig:
         Seed of the split and of the ``max_test`` subset.
     calibrate : bool or None, default=None
         Per-phone-model RSSI offsets (None: on for ``oil`` and ``hierarchical``).
-    estimator, kernel_width, features, alpha, m_weight, rssi_offsets : default=None
+    estimator, kernel_width, features, alpha, m_weight, rssi_offsets, knn_power : default=None
         Localizer options (None: the method's default); not for the k-NN baselines.
     stream_window : float or None, default=None
         Seconds: each test phone is a causal stream with a floor prior.
@@ -996,7 +1002,7 @@ class UjiEvalConfig:
     >>> UjiEvalConfig(method="knn", alpha=0.5)
     Traceback (most recent call last):
     ...
-    ValueError: estimator/kernel_width/features/alpha/m_weight/rssi_offsets do not apply to knn
+    ValueError: localizer options (estimator, alpha, ...) do not apply to knn
     """
 
     method: str = "oil"
@@ -1010,6 +1016,7 @@ class UjiEvalConfig:
     alpha: float | None = None
     m_weight: float | None = None
     rssi_offsets: tuple[float, ...] | None = None
+    knn_power: float | None = None
     stream_window: float | None = None
     stream_stay: float = 0.5
     self_calibrate: bool = False
@@ -1019,9 +1026,7 @@ class UjiEvalConfig:
     def __post_init__(self) -> None:
         knn = self.method.startswith("knn")
         if knn and self.localizer_options():
-            raise ValueError(
-                "estimator/kernel_width/features/alpha/m_weight/rssi_offsets do not apply to knn"
-            )
+            raise ValueError("localizer options (estimator, alpha, ...) do not apply to knn")
         if knn and self.self_calibrate:
             raise ValueError("self_calibrate does not apply to knn")
         if knn and self.stream_window is not None:
@@ -1036,6 +1041,7 @@ class UjiEvalConfig:
             "alpha": self.alpha,
             "m_weight": self.m_weight,
             "rssi_offsets": self.rssi_offsets,
+            "knn_power": self.knn_power,
         }
         return {k: v for k, v in opts.items() if v is not None}
 

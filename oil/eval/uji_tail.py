@@ -13,7 +13,8 @@ Every tail scan gets one *cause*, the first that applies:
   (posterior / k-NN blend) lies far away.
 
 and *attributes* compared between the tail and the rest: APs heard, the phone model or
-the user absent from training.
+the user absent from training; ``by_phone`` counts the tail per phone model (on UJI one
+phone carries most of it, docs/localization.md).
 """
 
 from __future__ import annotations
@@ -84,6 +85,12 @@ def tail_breakdown(
         }
 
     n_tail = int(tail.sum())
+    phones, n_phone = np.unique(test.phone[placed], return_counts=True)
+    tail_phone = {int(p): int((tail & (test.phone == p)).sum()) for p in phones}
+    by_phone = {
+        str(p): {"n_tail": tail_phone[int(p)], "n_scans": int(n)}
+        for p, n in sorted(zip(phones, n_phone, strict=True), key=lambda t: -tail_phone[int(t[0])])
+    }
     return {
         "threshold_m": threshold,
         "n_placed": int(placed.sum()),
@@ -94,4 +101,5 @@ def tail_breakdown(
         "tail_error_share_of_total": float(err[tail].sum() / err[placed].sum()) if n_tail else 0.0,
         "tail": attrs(tail),
         "rest": attrs(placed & ~tail),
+        "by_phone": by_phone,
     }

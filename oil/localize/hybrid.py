@@ -103,6 +103,9 @@ class ScanKNN:
     ----------
     shift : float, default=POSITIVE_SHIFT
         Offset of the positive representation.
+    power : float, default=1.0
+        Each positive value is raised to this power before the cosine (> 1 weighs the
+        strong, near APs more: :meth:`encode`).
 
     Examples
     --------
@@ -117,8 +120,22 @@ class ScanKNN:
     (0.5, 0.0)
     """
 
-    def __init__(self, *, shift: float = POSITIVE_SHIFT) -> None:
+    def __init__(self, *, shift: float = POSITIVE_SHIFT, power: float = 1.0) -> None:
         self.shift = shift
+        self.power = power
+
+    def encode(self, rssi: np.ndarray) -> np.ndarray:
+        """A scan's dBm readings (no NaN) as the vector the similarities use:
+        ``max(rssi + shift, 0) ** power``.
+
+        >>> ScanKNN(power=2.0).encode(np.array([-103.0, -200.0])).tolist()
+        [4.0, 0.0]
+        """
+        q = np.asarray(rssi, dtype=float) + self.shift
+        np.maximum(q, 0.0, out=q)
+        if self.power != 1.0:
+            q **= self.power
+        return q
 
     def fit(
         self,
@@ -136,6 +153,8 @@ class ScanKNN:
         pos = np.asarray(positions, dtype=float).reshape(-1, 2)
         groups = np.asarray(groups, dtype=np.int64)
         v = positive(x, self.shift)
+        if self.power != 1.0:
+            v **= self.power
         norm = np.linalg.norm(v, axis=1)
         ok = (norm > 0) & np.isfinite(pos).all(axis=1)
         v = v[ok] / norm[ok, None]
@@ -242,6 +261,9 @@ class HybridLocalizer(HierarchicalLocalizer):
         Weight of the naive-Bayes floor mass against the k-NN vote share (1 = naive Bayes).
     blend : float, default=0.7
         Weight of the naive-Bayes position (1 = naive Bayes only, 0 = k-NN only).
+    knn_power : float, default=1.0
+        The k-NN compares ``(rssi + 105) ** knn_power`` vectors (:class:`ScanKNN`'s
+        ``power``; 1 = the positive representation).
 
     ``fit(fingerprints, scans)``; without ``scans`` it is the hierarchical localizer exactly
     (e.g. on a client that has only the fingerprints).
@@ -274,6 +296,7 @@ class HybridLocalizer(HierarchicalLocalizer):
         vote_min_mass: float = 0.05,
         floor_weight: float = 0.5,
         blend: float = 0.7,
+        knn_power: float = 1.0,
         **kwargs: Any,
     ) -> None:
         super().__init__(features, **kwargs)
@@ -282,6 +305,7 @@ class HybridLocalizer(HierarchicalLocalizer):
         self.vote_min_mass = vote_min_mass
         self.floor_weight = floor_weight
         self.blend = blend
+        self.knn_power = knn_power
 
     def fit(
         self,
@@ -307,7 +331,7 @@ class HybridLocalizer(HierarchicalLocalizer):
         src = [j for j, a in enumerate(scans.ap_ids) if a in self.ap_index_]
         dst = [self.ap_index_[scans.ap_ids[j]] for j in src]
         x[:, dst] = np.asarray(scans.rssi, dtype=float)[keep][:, src]
-        self.knn_ = ScanKNN().fit(
+        self.knn_ = ScanKNN(power=self.knn_power).fit(
             x,
             np.asarray(scans.positions, dtype=float)[keep],
             self.floor_code_[rows[keep]],
@@ -334,8 +358,7 @@ class HybridLocalizer(HierarchicalLocalizer):
         # k-NN votes among the scans of the naive Bayes's most likely floors (bounded search)
         order = np.argsort(-nb_mass)[: self.vote_floors]
         searched = order[nb_mass[order] >= self.vote_min_mass * nb_mass[order[0]]]
-        q = rssi + knn.shift  # positive(); encoded scans have no NaN
-        np.maximum(q, 0.0, out=q)
+        q = knn.encode(rssi)  # encoded scans have no NaN
         if searched.size == 1:  # one floor worth searching: no vote needed
             f = j = int(searched[0])
             sim = knn.similarities(cols, q, searched)[0]

@@ -38,3 +38,8 @@ def test_each_tail_scan_gets_the_first_cause_that_applies(tmp_path):
         "position_blend": 1,
     }
     assert t["tail"]["n"] == 4 and t["rest"]["n"] == 2
+    by_phone = t["by_phone"]
+    assert sum(v["n_tail"] for v in by_phone.values()) == 4
+    assert sum(v["n_scans"] for v in by_phone.values()) == 6
+    n_tail = [v["n_tail"] for v in by_phone.values()]
+    assert n_tail == sorted(n_tail, reverse=True)  # the largest share first
