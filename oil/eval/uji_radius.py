@@ -152,4 +152,47 @@ def radius_coverage(
         if model is not None:
             block["model"] = model.to_dict()
         out[name] = block
+    if "floor" in pred and "building" in pred:
+        out["floor_reliability"] = floor_reliability(test, pred)
     return out
+
+
+def floor_reliability(
+    test: UJIData, pred: dict[str, Any], edges: Sequence[float] = (0.0, 0.5, 0.7, 0.9, 0.99, 1.0)
+) -> list[dict[str, Any]]:
+    """Does the reported floor probability mean what it says? Per bin of
+    ``floor_probability`` (building x floor mass of the chosen floor): the scans, their mean
+    reported probability and the share whose building and floor are right.
+
+    Examples
+    --------
+    >>> d = UJIData.example()
+    >>> loc = make_localizer("hierarchical").fit(build_db(d))
+    >>> from oil.eval.uji import run_localizer
+    >>> rows = floor_reliability(d, run_localizer(loc, d))
+    >>> sum(r["n"] for r in rows), rows[-1]["floor_hit"]
+    (4, 1.0)
+    """
+    p = np.array(
+        [
+            np.nan
+            if r is None or r.floor_probability is None
+            else r.floor_probability * (r.building_probability or 1.0)
+            for r in pred["results"]
+        ]
+    )
+    p = np.clip(p, 0.0, 1.0)
+    hit = (pred["building"] == test.building) & (pred["floor"] == test.floor)
+    rows = []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        m = np.isfinite(p) & (p >= lo) & ((p < hi) if hi < 1.0 else (p <= hi))
+        if m.any():
+            rows.append(
+                {
+                    "bin": [lo, hi],
+                    "n": int(m.sum()),
+                    "mean_probability": float(p[m].mean()),
+                    "floor_hit": float(hit[m].mean()),
+                }
+            )
+    return rows

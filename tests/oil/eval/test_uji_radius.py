@@ -24,7 +24,10 @@ def test_evaluate_reports_default_and_cross_validated_coverage(tmp_path):
     out = evaluate(train, test, method="hierarchical", radius_folds=2)
     r = out["radius"]
     assert r["n"] == len(test)
-    assert set(r) == {"n", "default", "cv"}
+    assert set(r) == {"n", "default", "cv", "floor_reliability"}
+    rel = r["floor_reliability"]
+    assert sum(row["n"] for row in rel) == len(test)
+    assert all(row["bin"][0] <= row["mean_probability"] <= row["bin"][1] for row in rel)
     assert r["cv"]["model"]["features"] == list(FINGERPRINT_FEATURES)
     for block in (r["default"], r["cv"]):
         assert 0.0 <= block["inside_68"] <= block["inside_95"] <= 1.0
