@@ -44,6 +44,18 @@ class Localization:
     have a position. ``unknown`` is set, with a ``reason``, when no fingerprinted AP is heard
     (``"no_fingerprinted_ap"``) or the evidence is below the threshold (``"weak_evidence"``);
     the posterior is still reported in the latter case.
+
+    Examples
+    --------
+    >>> from oil.fingerprint import FingerprintDB
+    >>> from oil.localize import HierarchicalLocalizer
+    >>> db = FingerprintDB()
+    >>> for space, x, r in (("kitchen", 0.0, -50), ("office", 10.0, -85)):
+    ...     db.add_scans(space, [{"aa": r, "bb": -130 - r}] * 5)
+    ...     db.set_space_info(space, position=(x, 0.0), building="B", floor="1")
+    >>> res = HierarchicalLocalizer().fit(db).localize({"aa": -52, "bb": -79})
+    >>> res.best, res.floor, 0 < res.radius(0.68) < res.radius(0.95)
+    ('kitchen', '1', True)
     """
 
     space_ids: tuple[str, ...]
