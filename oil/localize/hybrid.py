@@ -317,6 +317,8 @@ class HybridLocalizer(HierarchicalLocalizer):
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
         if min(self.k, self.vote_floors) < 1:
             raise ValueError("k and vote_floors must be >= 1")
+        if not self.knn_power > 0:
+            raise ValueError(f"knn_power must be > 0, got {self.knn_power}")
         super().fit(fingerprints)
         self.n_floors_ = int(self.floor_code_.max()) + 1 if self.floor_code_.size else 0
         self.floor_building_ = np.zeros(self.n_floors_, dtype=np.int64)

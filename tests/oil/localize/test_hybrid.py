@@ -313,3 +313,19 @@ def test_knn_similarity_to_an_unknown_group_is_empty() -> None:
     knn = ScanKNN().fit(x, np.zeros((2, 2)), np.zeros(2, dtype=int))
     for g in (-1, 1):
         assert knn.similarity(np.array([0]), np.array([10.0]), g).shape == (0,)
+
+
+def test_knn_power_is_cosine_on_powered_vectors_and_one_is_the_default() -> None:
+    rng = np.random.default_rng(3)
+    x = np.where(rng.random((30, 6)) < 0.3, np.nan, rng.uniform(-95, -40, (30, 6)))
+    q_dbm = rng.uniform(-95, -40, 6)
+    cols = np.arange(6)
+    for p in (1.0, 1.5):
+        knn = ScanKNN(power=p).fit(x, np.zeros((30, 2)), np.zeros(30, dtype=np.int64))
+        sim = knn.similarity(cols, knn.encode(q_dbm), 0)
+        v = positive(x) ** p
+        keep = np.linalg.norm(v, axis=1) > 0
+        ref = v[keep] @ (positive(q_dbm) ** p) / np.linalg.norm(v[keep], axis=1)
+        assert sim == pytest.approx(ref, rel=1e-5)
+    with pytest.raises(ValueError, match="knn_power must be > 0"):
+        HybridLocalizer(knn_power=0.0).fit(FingerprintDB())
