@@ -30,12 +30,35 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from oil.localize.naive_bayes import Localization
+
+class Localization(Protocol):
+    """What a radius needs of a result (:class:`oil.localize.naive_bayes.Localization` has it).
+
+    Examples
+    --------
+    >>> from oil.localize.naive_bayes import Localization as Result
+    >>> r: Localization = Result((), np.zeros(0), None, (), None, True, "x", 0.0, 0)
+    >>> r.spread is None and r.similarity is None
+    True
+    """
+
+    @property
+    def position(self) -> tuple[float, float] | None: ...
+    @property
+    def evidence(self) -> float: ...
+    @property
+    def floor_probability(self) -> float | None: ...
+    @property
+    def spread(self) -> float | None: ...
+    @property
+    def disagreement(self) -> float | None: ...
+    @property
+    def similarity(self) -> float | None: ...
+
 
 #: The signals of a fingerprints-only result (no reference scans).
 FINGERPRINT_FEATURES: tuple[str, ...] = ("spread", "floor_doubt", "evidence")
