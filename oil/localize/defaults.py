@@ -29,6 +29,7 @@ def make_localizer(
     alpha: float | None = None,
     m_weight: float | None = None,
     rssi_offsets: tuple[float, ...] | None = None,
+    knn_power: float | None = None,
     grid: RSSIGrid | None = None,
 ) -> NaiveBayesLocalizer | HierarchicalLocalizer:
     """An unfitted localizer of ``method``; unset options take the method's own defaults.
@@ -42,7 +43,8 @@ def make_localizer(
     it (strength features, Eq. 2.4; KDE 4 dB, Eq. 4.1; m-estimate weight = number of bins,
     Eq. 2.5; uniform prior, MAP space).
     ``rssi_offsets``: the per-scan offset search (oil / hierarchical: -6..+6 dB in 3 dB steps;
-    thesis: none, ``(0,)``).
+    thesis: none, ``(0,)``). ``knn_power``: the ``oil`` method's k-NN representation exponent
+    (:class:`~oil.localize.hybrid.HybridLocalizer`).
 
     Examples
     --------
@@ -69,6 +71,10 @@ def make_localizer(
         extra: dict[str, Any] = (
             {} if rssi_offsets is None else {"rssi_offsets": tuple(rssi_offsets)}
         )
+        if knn_power is not None:
+            if method != "oil":
+                raise ValueError("knn_power applies to the oil method only")
+            extra["knn_power"] = knn_power
         return cls(
             features or "hybrid",  # type: ignore[arg-type]
             alpha=0.3 if alpha is None else alpha,
