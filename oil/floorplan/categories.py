@@ -50,6 +50,22 @@ TABLE_7_1: Mapping[str, SpaceCategory] = {
 
 
 def normalize_type_code(code: str) -> str:
+    """A type code as Table 7.1 keys are written: upper case, ``_`` and blank runs → one blank.
+
+    Parameters
+    ----------
+    code : str
+        A source's space-type code.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> normalize_type_code("p_circ"), normalize_type_code("  Jan   cl ")
+    ('P CIRC', 'JAN CL')
+    """
     return " ".join(code.replace("_", " ").upper().split())
 
 
@@ -57,7 +73,26 @@ def categorize(
     code: str, overrides: Mapping[str, SpaceCategory | str] | None = None
 ) -> SpaceCategory:
     """Category of a space-type code: per-import ``overrides`` first, then Table 7.1,
-    else ``Other`` (Table 7.1's "other unclassified types")."""
+    else ``Other`` (Table 7.1's "other unclassified types").
+
+    Parameters
+    ----------
+    code : str
+        A space-type code, matched after :func:`normalize_type_code`.
+    overrides : mapping of type code to category (or its value), optional
+        Per-import corrections of Table 7.1.
+
+    Returns
+    -------
+    SpaceCategory
+
+    Examples
+    --------
+    >>> categorize("P_CIRC").value, categorize("off").value, categorize("KIOSK").value
+    ('corridor', 'room', 'other')
+    >>> categorize("KIOSK", {"kiosk": "common"}).value
+    'common'
+    """
     key = normalize_type_code(code)
     if overrides:
         norm = {normalize_type_code(k): SpaceCategory(v) for k, v in overrides.items()}

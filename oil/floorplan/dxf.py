@@ -85,7 +85,25 @@ INSUNITS = {
 
 @dataclass(frozen=True, slots=True)
 class DxfLayerMap:
-    """Which layers hold what (case-insensitive names or shell patterns)."""
+    """Which layers hold what (case-insensitive names or shell patterns).
+
+    Parameters
+    ----------
+    rooms, labels, doors : tuple of str
+        Layers of room outlines, of their name and type texts, of doors.
+    door_blocks : tuple of str
+        Block names of door INSERTs, on any layer.
+    ignore : tuple of str
+        Layers neither read nor reported.
+    floor_separator : str, optional
+        Layers named ``{floor}{floor_separator}{layer}`` belong to that floor.
+
+    Examples
+    --------
+    >>> lm = DxfLayerMap(floor_separator="$")
+    >>> lm.split("L2$A-DOOR"), lm.role("a-door"), lm.role("FURNITURE")
+    (('L2', 'A-DOOR'), 'doors', None)
+    """
 
     rooms: tuple[str, ...] = ("ROOMS", "A-AREA", "A-ROOM", "SPACES")
     labels: tuple[str, ...] = ("ROOM-TEXT", "A-AREA-IDEN", "LABELS")
@@ -112,6 +130,31 @@ class DxfLayerMap:
 
 @dataclass(frozen=True, slots=True)
 class DxfOptions:
+    """How DXF entities become spaces and portals.
+
+    Parameters
+    ----------
+    door_tolerance : float, default 1.0
+        Metres between a door's centre and the shared wall it opens.
+    min_implicit : float, default 0.5
+        Metres of shared wall for an implicit portal between open areas.
+    implicit_open : bool, default True
+        Join corridors and common areas that share a wall without a door.
+    default_type : str, default "OTHER"
+        The type code of a room without a type text.
+    type_codes : tuple of str
+        Type codes recognised in texts besides Table 7.1's.
+    type_overrides : mapping of type code to category value, optional
+    floor_height : float, default 3.5
+        Metres between floors.
+
+    Examples
+    --------
+    >>> res = load_dxf(example_dxf(), options=DxfOptions(default_type="LAB SP"))
+    >>> sorted(s.type_code for s in res.building.spaces().values())
+    ['OFF', 'OFF', 'STAIR']
+    """
+
     door_tolerance: float = 1.0  # m between a door's centre and the shared wall
     min_implicit: float = 0.5  # m of shared wall for an implicit portal
     implicit_open: bool = True
@@ -584,7 +627,35 @@ def load_dxf(
     floor_order: Sequence[str] | None = None,
     options: DxfOptions | None = None,
 ) -> ImportResult:
-    """A DXF floor plan: one floor, or several under the layer floor-prefix convention."""
+    """A DXF floor plan: one floor, or several under the layer floor-prefix convention.
+
+    Parameters
+    ----------
+    source : str, Path or bytes
+        A file name, or the document.
+    layers : DxfLayerMap, optional
+    units : str or float, optional
+        Without it, the header's ``$INSUNITS``.
+    floor_name, level : str and int, default "F1" and 0
+        The floor of a file without floor prefixes.
+    building_name : str, optional
+        Defaults to the file's stem.
+    floor_order : sequence of str, optional
+        The order of prefixed floors (natural order by name otherwise).
+    options : DxfOptions, optional
+
+    Returns
+    -------
+    ImportResult
+        Not validated yet: :func:`oil.floorplan.io.load_floorplan` does it.
+
+    Examples
+    --------
+    >>> res = load_dxf(example_dxf(), units="m")
+    >>> doors = {(p.source, p.target) for p in res.building.portals()}
+    >>> sorted(res.building.spaces()), sorted(doors)
+    (['101', '102', '1S'], [('101', '102'), ('102', '101')])
+    """
     lm = layers or DxfLayerMap()
     opt = options or DxfOptions()
     report: list[ValidationIssue] = []
@@ -621,8 +692,30 @@ def load_dxf_floors(
     building_name: str = "dxf",
     options: DxfOptions | None = None,
 ) -> ImportResult:
-    """One DXF file per floor: ``(source, floor name, level)`` items, ordered by level;
-    vertical portals between overlapping stairs/lifts of consecutive floors."""
+    """One DXF file per floor; vertical portals between overlapping stairs/lifts of
+    consecutive floors.
+
+    Parameters
+    ----------
+    files : iterable of (source, floor name, level)
+        Ordered by level.
+    layers : DxfLayerMap, optional
+    units : str or float, optional
+    building_name : str, default "dxf"
+    options : DxfOptions, optional
+
+    Returns
+    -------
+    ImportResult
+
+    Examples
+    --------
+    >>> res = load_dxf_floors([(example_dxf(1), "F1", 0), (example_dxf(2), "F2", 1)], units="m")
+    >>> [f.name for f in res.building.floors]
+    ['F1', 'F2']
+    >>> [(p.source, p.target, p.direction.value) for p in res.building.portals() if p.is_vertical]
+    [('1S', '2S', 'up'), ('2S', '1S', 'down')]
+    """
     floors: list[Floor] = []
     report: list[ValidationIssue] = []
     used: set[str] = set()
@@ -644,3 +737,41 @@ def load_dxf_floors(
         floors.append(_build_floor(drafts[fname], lvl, scale, opt, report, used))
     floors = _vertical(floors)
     return ImportResult(Building(building_name, tuple(floors), {"format": "dxf"}), tuple(report))
+
+
+def example_dxf(floor: int = 1) -> bytes:
+    """A toy DXF floor for examples and tests: two 4 x 3 m offices ``{floor}01`` and
+    ``{floor}02`` with a door between them, and a stairwell ``{floor}S`` north of them.
+
+    Parameters
+    ----------
+    floor : int, default 1
+        Prefixes the room names, so that floors of one building have distinct names.
+
+    Returns
+    -------
+    bytes
+        An ASCII DXF document (metres; layers ``ROOMS``, ``ROOM-TEXT``, ``DOORS``).
+
+    Examples
+    --------
+    >>> from oil.floorplan.io import detect_format
+    >>> detect_format(example_dxf())
+    'dxf'
+    """
+    import io
+
+    from ezdxf.filemanagement import new
+
+    doc = new()
+    msp = doc.modelspace()
+    rooms = [(f"{floor}01 OFF", (0, 0, 4, 3)), (f"{floor}02 OFF", (4, 0, 8, 3))]
+    rooms.append((f"{floor}S STAIR", (0, 3, 3, 6)))
+    for label, (x0, y0, x1, y1) in rooms:
+        outline = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+        msp.add_lwpolyline(outline, close=True, dxfattribs={"layer": "ROOMS"})
+        msp.add_text(label, dxfattribs={"layer": "ROOM-TEXT", "insert": (x0 + 0.5, y0 + 1)})
+    msp.add_line((4, 1), (4, 2), dxfattribs={"layer": "DOORS"})
+    out = io.StringIO()
+    doc.write(out)
+    return out.getvalue().encode()

@@ -14,7 +14,25 @@ from __future__ import annotations
 
 
 class FloorPlanError(ValueError):
-    """Unrecoverable floor-plan input."""
+    """Unrecoverable floor-plan input.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong, for people.
+    code : str
+        What is wrong, for programs (one of the module's codes).
+    field : str, optional
+        The input field at fault.
+    space : str, optional
+        The space at fault.
+
+    Examples
+    --------
+    >>> err = FloorPlanError("no polygon", code="missing-geometry", space="R1")
+    >>> isinstance(err, ValueError), err.as_dict()["code"], err.as_dict()["space"]
+    (True, 'missing-geometry', 'R1')
+    """
 
     def __init__(
         self, message: str, *, code: str, field: str | None = None, space: str | None = None
@@ -26,6 +44,7 @@ class FloorPlanError(ValueError):
         self.space = space
 
     def as_dict(self) -> dict[str, str | None]:
+        """``code``, ``message``, ``space`` and ``field``, as the HTTP layer reports them."""
         return {
             "code": self.code,
             "message": self.message,

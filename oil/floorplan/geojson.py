@@ -112,7 +112,26 @@ def _portal_feature(p: Portal, floor: str, k: int, spaces: Mapping[str, Space]) 
 
 
 def dump_geojson(building: Building) -> dict[str, Any]:
-    """The building as an OIL GeoJSON FeatureCollection (a JSON-ready dict)."""
+    """The building as an OIL GeoJSON FeatureCollection (a JSON-ready dict).
+
+    Lossless: :func:`building_from_geojson` gives the same building back.
+
+    Parameters
+    ----------
+    building : Building
+
+    Returns
+    -------
+    dict
+        One feature per space (its polygon) and per portal, floors and building metadata
+        in ``oil:`` members.
+
+    Examples
+    --------
+    >>> doc = dump_geojson(Building.example())
+    >>> doc["type"], doc["oil:floors"], len(doc["features"])
+    ('FeatureCollection', [{'name': 'F1', 'level': 0, 'elevation': 0.0}], 12)
+    """
     spaces = building.spaces()
     features: list[dict[str, Any]] = []
     for f in building.floors:
@@ -131,11 +150,43 @@ def dump_geojson(building: Building) -> dict[str, Any]:
 
 
 def dumps_geojson(building: Building, **kwargs: Any) -> bytes:
-    """:func:`dump_geojson` serialised to UTF-8 JSON bytes (NaN is not allowed)."""
+    """:func:`dump_geojson` serialised to UTF-8 JSON bytes (NaN is not allowed).
+
+    Parameters
+    ----------
+    building : Building
+    **kwargs
+        Passed to :func:`json.dumps` (``indent=2``, ...).
+
+    Returns
+    -------
+    bytes
+
+    Examples
+    --------
+    >>> dumps_geojson(Building.example())[:22]
+    b'{"type": "FeatureColle'
+    """
     return json.dumps(dump_geojson(building), allow_nan=False, **kwargs).encode()
 
 
 def is_oil_geojson(doc: Any) -> bool:
+    """Whether a parsed JSON document is OIL's own GeoJSON (it has ``oil:building``).
+
+    Parameters
+    ----------
+    doc : object
+        A parsed JSON document.
+
+    Returns
+    -------
+    bool
+
+    Examples
+    --------
+    >>> is_oil_geojson(dump_geojson(Building.example())), is_oil_geojson({"type": "Point"})
+    (True, False)
+    """
     return isinstance(doc, Mapping) and "oil:building" in doc
 
 
@@ -330,7 +381,28 @@ def _floors(floors_doc: list[Any], features: list[Any]) -> tuple[Floor, ...]:
 
 
 def building_from_geojson(data: bytes | str | Mapping[str, Any]) -> Building:
-    """The Building of an OIL GeoJSON document, exactly as written (no validation)."""
+    """The Building of an OIL GeoJSON document, exactly as written (no validation).
+
+    Parameters
+    ----------
+    data : bytes, str or mapping
+        The document, or its parsed JSON.
+
+    Returns
+    -------
+    Building
+
+    Raises
+    ------
+    FloorPlanError
+        Not OIL GeoJSON, another ``oil:version``, or malformed members.
+
+    Examples
+    --------
+    >>> b = Building.example()
+    >>> building_from_geojson(dumps_geojson(b)) == b
+    True
+    """
     doc = _parse(data)
     if not is_oil_geojson(doc):
         raise FloorPlanError(
@@ -368,7 +440,26 @@ def load_geojson(
     validate: bool = True,
     repair_options: RepairOptions | None = None,
 ) -> ImportResult:
-    """Parse OIL GeoJSON; with ``validate`` the building goes through
-    :func:`~oil.floorplan.validation.validate_and_repair` (a clean building is unchanged)."""
+    """Parse OIL GeoJSON, and validate and repair the building.
+
+    Parameters
+    ----------
+    data : bytes, str or mapping
+        The document, or its parsed JSON.
+    validate : bool, default True
+        Run :func:`~oil.floorplan.validation.validate_and_repair` (a clean building is
+        unchanged); without it the report is empty.
+    repair_options : RepairOptions, optional
+
+    Returns
+    -------
+    ImportResult
+
+    Examples
+    --------
+    >>> res = load_geojson(dumps_geojson(Building.example()))
+    >>> res.building.name, res.report
+    ('example', ())
+    """
     b = building_from_geojson(data)
     return validate_and_repair(b, options=repair_options) if validate else ImportResult(b, ())

@@ -33,7 +33,30 @@ FORMATS = ("auto", "thesis-xml", "geojson", "mall", "dxf")
 
 
 def detect_format(data: bytes | str) -> str:
-    """``thesis-xml``, ``geojson``, ``mall`` or ``dxf`` from the document's content."""
+    """``thesis-xml``, ``geojson``, ``mall`` or ``dxf`` from the document's content.
+
+    Parameters
+    ----------
+    data : bytes or str
+        The document.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    FloorPlanError
+        ``invalid-json`` or ``unsupported-format`` when none of them fits.
+
+    Examples
+    --------
+    >>> detect_format(b"<buildings/>"), detect_format('{"type": "FeatureCollection"}')
+    ('thesis-xml', 'mall')
+    >>> from oil.floorplan.geojson import dumps_geojson
+    >>> detect_format(dumps_geojson(Building.example()))
+    'geojson'
+    """
     text = data.decode("utf-8-sig", errors="replace") if isinstance(data, bytes) else data
     head = text.lstrip("\ufeff \t\r\n")
     if head.startswith("<"):
@@ -58,7 +81,24 @@ def detect_format(data: bytes | str) -> str:
 
 
 def apply_type_overrides(b: Building, overrides: Mapping[str, str]) -> Building:
-    """Re-categorise the spaces whose type code has an override (Table 7.1 otherwise kept)."""
+    """Re-categorise the spaces whose type code has an override (Table 7.1 otherwise kept).
+
+    Parameters
+    ----------
+    b : Building
+    overrides : mapping of type code to category value
+        Codes are matched after normalisation (``"jan_cl"`` is ``"JAN CL"``).
+
+    Returns
+    -------
+    Building
+
+    Examples
+    --------
+    >>> b = apply_type_overrides(Building.example(), {"jan_cl": "room"})
+    >>> b.spaces()["X"].category.value, b.spaces()["R1"].category.value
+    ('room', 'room')
+    """
     keys = {normalize_type_code(k) for k in overrides}
     floors = []
     for f in b.floors:
@@ -103,10 +143,22 @@ def load_floorplan(
     repair_options : RepairOptions, optional
         Tolerances of the validation, and ``synthesize_partners``.
 
+    Returns
+    -------
+    ImportResult
+        The building (``metadata["format"]`` names the format read) and the report.
+
     Raises
     ------
     FloorPlanError
         Unrecoverable input (``code``, ``field`` and ``space`` name the problem).
+
+    Examples
+    --------
+    >>> from oil.floorplan.geojson import dumps_geojson
+    >>> res = load_floorplan(dumps_geojson(Building.example()), building_name="HQ")
+    >>> res.building.name, res.building.metadata["format"], res.report
+    ('HQ', 'geojson', ())
     """
     from oil.floorplan import geojson, thesis_xml
 
@@ -139,6 +191,18 @@ def load_floorplan(
             level=level,
             options=repair_options,
         )
+    return _renamed(res, fmt, building_name, type_overrides, _units_ignored(fmt, scale, units))
+
+
+def _renamed(
+    res: ImportResult,
+    fmt: str,
+    building_name: str | None,
+    type_overrides: Mapping[str, str] | None,
+    issues: tuple[ValidationIssue, ...],
+) -> ImportResult:
+    """``res`` with the type overrides applied, the building named, the format recorded,
+    and ``issues`` in front of the report."""
     b = res.building
     if type_overrides:
         b = apply_type_overrides(b, type_overrides)
@@ -146,7 +210,7 @@ def load_floorplan(
         b = replace(b, name=building_name)
     if "format" not in b.metadata:
         b = replace(b, metadata={**b.metadata, "format": fmt})
-    return ImportResult(b, _units_ignored(fmt, scale, units) + tuple(res.report))
+    return ImportResult(b, issues + tuple(res.report))
 
 
 def _is_ascii_dxf(head: str) -> bool:

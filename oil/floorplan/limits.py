@@ -39,6 +39,18 @@ NameKind = Literal["building", "floor", "space"]
 def name_problem(name: object, kind: NameKind) -> str | None:
     """Why ``name`` is not acceptable as the name of a ``kind``, or None.
 
+    Parameters
+    ----------
+    name : object
+        The candidate name.
+    kind : {"building", "floor", "space"}
+        Building and floor names are URL path segments too: no ``/`` or ``..``.
+
+    Returns
+    -------
+    str or None
+        The problem, worded for an import report; None if the name is fine.
+
     Examples
     --------
     >>> name_problem("32-G825", "space") is None
@@ -69,6 +81,17 @@ def name_problem(name: object, kind: NameKind) -> str | None:
 def type_code_problem(code: object) -> str | None:
     """Why ``code`` is not acceptable as a space's type code, or None.
 
+    Parameters
+    ----------
+    code : object
+
+    Returns
+    -------
+    str or None
+        The problem; None if the code is fine.
+
+    Examples
+    --------
     >>> type_code_problem("LAB SP") is None
     True
     >>> type_code_problem("x" * 65)
@@ -87,6 +110,17 @@ def type_code_problem(code: object) -> str | None:
 def level_problem(level: object) -> str | None:
     """Why ``level`` is not an acceptable floor level, or None.
 
+    Parameters
+    ----------
+    level : object
+
+    Returns
+    -------
+    str or None
+        The problem; None for an integer within ±1000.
+
+    Examples
+    --------
     >>> level_problem(-2) is None
     True
     >>> level_problem(10**20)
@@ -102,6 +136,17 @@ def level_problem(level: object) -> str | None:
 def elevation_problem(elevation: object) -> str | None:
     """Why ``elevation`` is not an acceptable floor elevation (metres), or None.
 
+    Parameters
+    ----------
+    elevation : object
+
+    Returns
+    -------
+    str or None
+        The problem; None for a finite number of metres within the limit.
+
+    Examples
+    --------
     >>> elevation_problem(3.5) is None
     True
     >>> elevation_problem(float("nan"))

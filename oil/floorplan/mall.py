@@ -171,7 +171,31 @@ def _stretches(
 
 @dataclass(frozen=True, slots=True)
 class MallOptions:
-    """Tunables of the mall conversion (metres, m²)."""
+    """Tunables of the mall conversion (metres, m²).
+
+    Parameters
+    ----------
+    tolerance : float, default 0.5
+        Distance within which a unit edge counts as on the walkable area.
+    sliver : float, default 0.3
+        Opening radius removing slivers between units.
+    min_walk_area : float, default 4.0
+        Smaller walkable pieces are dropped.
+    min_portal : float, default 0.6
+        Shortest traversable stretch kept as an implicit portal.
+    min_unit_area : float, default 0.5
+        Smaller units are dropped (drawing artefacts).
+    store_area : float, default 500.0
+        Units at least this big are ``STORE`` (Common).
+
+    Examples
+    --------
+    >>> opts = MallOptions(store_area=50.0)
+    >>> res = load_mall_floor(example_mall_floor(), floor_name="F1", level=1,
+    ...                       width=40.0, height=30.0, options=opts)
+    >>> [s.type_code for s in res.building.floors[0].spaces]
+    ['CORR', 'STORE', 'STORE']
+    """
 
     tolerance: float = 0.5  # distance within which a unit edge counts as on the walkable area
     sliver: float = 0.3  # opening radius removing slivers between units
@@ -476,7 +500,34 @@ def build_mall_floor(
     elevation: float = 0.0,
     options: MallOptions | None = None,
 ) -> tuple[Floor, list[Any], dict[str, str]]:
-    """Convert one mall floor: the Floor, the report issues and frame metadata."""
+    """Convert one mall floor: the Floor, the report issues and frame metadata.
+
+    Parameters
+    ----------
+    data : bytes, str or mapping
+        A ``geojson_map.json`` document, or its parsed JSON.
+    floor_name : str
+    level : int
+    width, height : float, optional
+        The floor's extent in metres (``floor_info.json``); without them an
+        equirectangular approximation, reported.
+    elevation : float, default 0.0
+    options : MallOptions, optional
+
+    Returns
+    -------
+    floor : Floor
+    report : list of ValidationIssue
+    meta : dict of str to str
+        The lon/lat frame (``min_lon``, ..., ``frame``).
+
+    Examples
+    --------
+    >>> floor, report, meta = build_mall_floor(example_mall_floor(), floor_name="F1",
+    ...                                        level=1, width=40.0, height=30.0)
+    >>> floor.space_names, report, meta["min_lon"]
+    (('F1/walk#1', 'F1/Tea', 'F1/Books'), [], '116.0')
+    """
     opt = options or MallOptions()
     outline_geoms, units, report = _read_features(_parse(data))
     outline_ll = shapely.make_valid(shapely.union_all(outline_geoms))
@@ -556,7 +607,30 @@ def load_mall_floor(
     building_name: str | None = None,
     options: MallOptions | None = None,
 ) -> ImportResult:
-    """One mall floor (a ``geojson_map.json`` document) as a one-floor Building."""
+    """One mall floor (a ``geojson_map.json`` document) as a one-floor Building.
+
+    Parameters
+    ----------
+    data, floor_name, level, width, height, elevation, options
+        As :func:`build_mall_floor`.
+    building_name : str, optional
+        Defaults to ``floor_name``.
+
+    Returns
+    -------
+    ImportResult
+        Not validated yet: :func:`oil.floorplan.io.load_floorplan` does it.
+
+    Examples
+    --------
+    >>> res = load_mall_floor(example_mall_floor(), floor_name="F1", level=1,
+    ...                       width=40.0, height=30.0)
+    >>> walk = res.building.spaces()["F1/walk#1"]
+    >>> walk.category.value, round(walk.polygon.area, 3)
+    ('corridor', 1000.0)
+    >>> sorted({p.target for p in res.building.portals() if p.source == "F1/walk#1"})
+    ['F1/Books', 'F1/Tea']
+    """
     floor, report, meta = build_mall_floor(
         data,
         floor_name=floor_name,
@@ -586,7 +660,32 @@ def load_mall_site(
     path: str | Path, *, floor_height: float = 5.0, options: MallOptions | None = None
 ) -> ImportResult:
     """A mall site folder (one sub-folder per floor holding ``geojson_map.json`` and
-    ``floor_info.json``) as a Building; floors ordered B1 < F1 < F2 ..."""
+    ``floor_info.json``) as a Building; floors ordered B1 < F1 < F2 ...
+
+    Parameters
+    ----------
+    path : str or Path
+    floor_height : float, default 5.0
+        Metres between levels (elevation = level x floor_height).
+    options : MallOptions, optional
+
+    Returns
+    -------
+    ImportResult
+
+    Examples
+    --------
+    >>> import json, tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     for name in ("F1", "B1"):
+    ...         (Path(d) / name).mkdir()
+    ...         doc = json.dumps(example_mall_floor())
+    ...         _ = (Path(d) / name / "geojson_map.json").write_text(doc)
+    ...     res = load_mall_site(d)
+    ...     site = is_mall_site(d)
+    >>> [(f.name, f.level, f.elevation) for f in res.building.floors], site
+    ([('B1', -1, -5.0), ('F1', 1, 5.0)], True)
+    """
     root = Path(path)
     if not root.is_dir():
         raise ValueError(f"not a mall site folder: {root}")
@@ -625,6 +724,53 @@ def load_mall_site(
 
 
 def is_mall_site(path: str | Path) -> bool:
-    """True if ``path`` is a folder with at least one ``*/geojson_map.json``."""
+    """True if ``path`` is a folder with at least one ``*/geojson_map.json``.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    bool
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     is_mall_site(d)
+    False
+    """
     p = Path(path)
     return p.is_dir() and any((d / "geojson_map.json").is_file() for d in p.iterdir() if d.is_dir())
+
+
+def example_mall_floor() -> dict[str, Any]:
+    """A toy mall floor for examples and tests, in the ILC format: a 40 x 30 m outline
+    (lon/lat from 116.0 E, 40.0 N, 1e-5 degree a metre) with two 10 x 10 m shops, ``Tea``
+    and ``Books``, in its south corners.
+
+    Returns
+    -------
+    dict
+        A ``geojson_map.json`` document (``width=40.0, height=30.0`` give its frame).
+
+    Examples
+    --------
+    >>> doc = example_mall_floor()
+    >>> [f["geometry"]["type"] for f in doc["features"]]
+    ['MultiPolygon', 'Polygon', 'Polygon']
+    """
+
+    def ring(x0: float, y0: float, x1: float, y1: float) -> list[list[float]]:
+        pts = [(x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0)]
+        return [[116.0 + x * 1e-5, 40.0 + y * 1e-5] for x, y in pts]
+
+    outline = {"type": "MultiPolygon", "coordinates": [[ring(0, 0, 40, 30)]]}
+    features: list[dict[str, Any]] = [
+        {"type": "Feature", "properties": {"type": "floor"}, "geometry": outline}
+    ]
+    for name, box in (("Tea", (0, 0, 10, 10)), ("Books", (30, 0, 40, 10))):
+        poly = {"type": "Polygon", "coordinates": [ring(*box)]}
+        features.append({"type": "Feature", "properties": {"name": name}, "geometry": poly})
+    return {"type": "FeatureCollection", "features": features}

@@ -153,7 +153,32 @@ def _int(
 
 
 def parse_xml(data: bytes | str) -> Any:
-    """Parse with defusedxml, DTDs/entities/external references forbidden."""
+    """Parse with defusedxml, DTDs/entities/external references forbidden.
+
+    Parameters
+    ----------
+    data : bytes or str
+        An XML document.
+
+    Returns
+    -------
+    xml.etree.ElementTree.Element
+        Its root element.
+
+    Raises
+    ------
+    FloorPlanError
+        ``unsafe-xml`` (a DTD, an entity or an external reference) or ``invalid-xml``.
+
+    Examples
+    --------
+    >>> parse_xml(b"<corpus name='c'/>").attrib
+    {'name': 'c'}
+    >>> parse_xml(b"<!DOCTYPE x [<!ENTITY e 'boom'>]><x>&e;</x>")
+    Traceback (most recent call last):
+    ...
+    oil.floorplan.errors.FloorPlanError: unsafe XML rejected: DTDForbidden
+    """
     try:
         return DET.fromstring(data, forbid_dtd=True, forbid_entities=True, forbid_external=True)
     except defusedxml.DefusedXmlException as exc:
@@ -460,14 +485,37 @@ def load_thesis_xml(
     validate: bool = True,
     repair_options: RepairOptions | None = None,
 ) -> ImportResult:
-    """Parse a thesis floor-plan XML document into a validated Building (metres).
+    """Parse a thesis floor-plan XML document (Figure 7-1) into a validated Building (metres).
 
-    ``building_name`` picks a building of a multi-building corpus and names the result.
-    ``origin``: ``"keep"`` the document's frame; ``"min"`` moves the lower-left corner of all
-    contours to (0, 0); or an (x, y) in document units becomes (0, 0). The shift, in metres,
-    is kept in ``metadata["origin_x"/"origin_y"]`` (``dump_thesis_xml(origin="restore")``
-    writes the original coordinates back). ``repair_options`` tunes
-    :func:`~oil.floorplan.validation.validate_and_repair` (e.g. ``synthesize_partners``).
+    Parameters
+    ----------
+    data : bytes or str
+    units : str or float, default "m"
+        The document's units ("ft" for the thesis corpus), or metres per unit.
+    type_overrides : mapping of type code to category value, optional
+    building_name : str, optional
+        Picks a building of a multi-building corpus and names the result.
+    floor_height : float
+        Metres between floors, for floors without an elevation.
+    origin : "keep", "min" or (x, y), default "keep"
+        ``"keep"`` the document's frame; ``"min"`` moves the lower-left corner of all
+        contours to (0, 0); an (x, y) in document units becomes (0, 0). The shift, in
+        metres, is kept in ``metadata["origin_x"/"origin_y"]``.
+    validate : bool, default True
+        Run :func:`~oil.floorplan.validation.validate_and_repair`, tuned by
+        ``repair_options``.
+    repair_options : RepairOptions, optional
+
+    Returns
+    -------
+    ImportResult
+
+    Examples
+    --------
+    >>> xml = dump_thesis_xml(Building.example(), units="ft")
+    >>> b = load_thesis_xml(xml, units="ft").building
+    >>> b.name, sorted(b.spaces()), round(b.spaces()["R1"].polygon.area, 6)
+    ('example', ['C', 'R1', 'R2', 'X'], 40.0)
     """
     scale = metres_per_unit(units)
     _check_overrides(type_overrides)
@@ -489,32 +537,57 @@ def load_thesis_xml(
     }
     b = Building(name, b.floors, meta)
     if origin != "keep":
-        if origin == "min":
-            pts = [
-                s.contour if s.polygon is not None else np.asarray([s.centroid])
-                for f in b.floors
-                for s in f.spaces
-            ]
-            allp = np.vstack(pts) if pts else np.zeros((1, 2))
-            dx, dy = (float(v) for v in allp.min(axis=0))
-        elif isinstance(origin, tuple) and len(origin) == 2:
-            dx, dy = float(origin[0]) * scale, float(origin[1]) * scale
-        else:
-            raise FloorPlanError(
-                f"origin must be 'keep', 'min' or (x, y), got {origin!r}",
-                code="invalid-value",
-                field="origin",
-            )
-        b = translate_building(b, -dx, -dy)
-        b = Building(b.name, b.floors, {**meta, "origin_x": repr(dx), "origin_y": repr(dy)})
+        b = _move_origin(b, origin, scale)
     if not validate:
         return ImportResult(b, tuple(reader.report))
     res = validate_and_repair(b, options=repair_options)
     return ImportResult(res.building, tuple(reader.report) + res.report)
 
 
+def _move_origin(b: Building, origin: str | tuple[float, float], scale: float) -> Building:
+    """``b`` moved so that ``origin`` ("min" or (x, y) in document units) is (0, 0); the
+    shift, in metres, recorded in the metadata."""
+    if origin == "min":
+        pts = [
+            s.contour if s.polygon is not None else np.asarray([s.centroid])
+            for f in b.floors
+            for s in f.spaces
+        ]
+        allp = np.vstack(pts) if pts else np.zeros((1, 2))
+        dx, dy = (float(v) for v in allp.min(axis=0))
+    elif isinstance(origin, tuple) and len(origin) == 2:
+        dx, dy = float(origin[0]) * scale, float(origin[1]) * scale
+    else:
+        raise FloorPlanError(
+            f"origin must be 'keep', 'min' or (x, y), got {origin!r}",
+            code="invalid-value",
+            field="origin",
+        )
+    moved = translate_building(b, -dx, -dy)
+    return Building(
+        moved.name, moved.floors, {**b.metadata, "origin_x": repr(dx), "origin_y": repr(dy)}
+    )
+
+
 def translate_building(b: Building, dx: float, dy: float) -> Building:
-    """The building moved by (dx, dy) metres (polygons and centroids; portals are relative)."""
+    """The building moved by (dx, dy) metres (polygons and centroids; portals are relative).
+
+    Parameters
+    ----------
+    b : Building
+    dx, dy : float
+        The shift, in metres.
+
+    Returns
+    -------
+    Building
+
+    Examples
+    --------
+    >>> moved = translate_building(Building.example(), 100.0, -5.0)
+    >>> moved.spaces()["R1"].centroid, moved.spaces()["R1"].contour[0].tolist()
+    ((104.0, -2.5), [100.0, -5.0])
+    """
 
     def move(s: Space) -> Space:
         poly = (
@@ -604,6 +677,25 @@ def dump_thesis_xml(
     Written: corpus/building/floor (name, level, elevation)/space (type, name, category)/
     contour (centroid, extent, points with the closing point repeated), portals, triangles.
     Not representable and dropped: polygon holes and building metadata.
+
+    Parameters
+    ----------
+    building : Building
+    units : str or float, default "m"
+        The units to write in.
+    corpus_name : str, default "OIL"
+    origin : {"keep", "restore"}, default "keep"
+
+    Returns
+    -------
+    bytes
+        A UTF-8 XML document with its declaration.
+
+    Examples
+    --------
+    >>> xml = dump_thesis_xml(Building.example())
+    >>> xml.splitlines()[1], xml.count(b"<space "), xml.count(b"<portal ")
+    (b'<corpus name="OIL">', 4, 8)
     """
     scale = metres_per_unit(units)
     if origin == "restore" and "origin_x" in building.metadata:

@@ -22,7 +22,32 @@ UNITS: dict[str, float] = {
 
 
 def metres_per_unit(units: str | float) -> float:
-    """Scale factor of ``units`` ("m", "ft", ... or a positive float metres-per-unit)."""
+    """Scale factor of ``units`` ("m", "ft", ... or a positive float metres-per-unit).
+
+    Parameters
+    ----------
+    units : str or float
+        A name of :data:`UNITS` (any case), or a number of metres per unit.
+
+    Returns
+    -------
+    float
+        Metres per unit.
+
+    Raises
+    ------
+    FloorPlanError
+        ``invalid-units``: an unknown name, or a number that is not positive and finite.
+
+    Examples
+    --------
+    >>> metres_per_unit("ft"), metres_per_unit("M"), metres_per_unit(0.5)
+    (0.3048, 1.0, 0.5)
+    >>> metres_per_unit("furlong")
+    Traceback (most recent call last):
+    ...
+    oil.floorplan.errors.FloorPlanError: unknown units 'furlong'; ...
+    """
     if isinstance(units, bool):
         raise FloorPlanError(
             "units must be a name or a number", code="invalid-units", field="units"

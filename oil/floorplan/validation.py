@@ -45,7 +45,24 @@ Severity = Literal["repaired", "warning", "error"]
 
 @dataclass(frozen=True, slots=True)
 class ValidationIssue:
-    """One entry of an import report."""
+    """One entry of an import report.
+
+    Parameters
+    ----------
+    severity : {"repaired", "warning", "error"}
+        ``repaired``: changed and kept; ``warning``: kept as is; ``error``: dropped.
+    code : str
+        Machine-readable kind ("missing-partner", "unknown-target", ...).
+    message : str
+    space, field : str, optional
+        The space and the field concerned.
+
+    Examples
+    --------
+    >>> i = ValidationIssue("warning", "missing-partner", "no reverse portal", "R1")
+    >>> i.as_dict()["severity"], i.as_dict()["space"]
+    ('warning', 'R1')
+    """
 
     severity: Severity
     code: str
@@ -54,6 +71,7 @@ class ValidationIssue:
     field: str | None = None
 
     def as_dict(self) -> dict[str, str | None]:
+        """The issue as a JSON-ready dict (the import endpoint's report entries)."""
         return {
             "severity": self.severity,
             "code": self.code,
@@ -65,7 +83,21 @@ class ValidationIssue:
 
 @dataclass(frozen=True, slots=True)
 class ImportResult:
-    """A parsed, validated building and the report of what was repaired or dropped."""
+    """A parsed, validated building and the report of what was repaired or dropped.
+
+    Parameters
+    ----------
+    building : Building
+        The repaired building.
+    report : tuple of ValidationIssue
+        What was repaired, warned about or dropped, in the order found.
+
+    Examples
+    --------
+    >>> res = validate_and_repair(Building.example())
+    >>> res.counts(), res.issues("error")
+    ({'repaired': 0, 'warning': 0, 'error': 0}, ())
+    """
 
     building: Building
     report: tuple[ValidationIssue, ...] = ()
@@ -73,6 +105,7 @@ class ImportResult:
     def issues(
         self, severity: Severity | None = None, code: str | None = None
     ) -> tuple[ValidationIssue, ...]:
+        """The report's entries of one ``severity`` and/or ``code`` (all by default)."""
         return tuple(
             i
             for i in self.report
@@ -89,7 +122,26 @@ class ImportResult:
 
 @dataclass(frozen=True, slots=True)
 class RepairOptions:
-    """Tolerances of :func:`validate_and_repair` (metres unless stated)."""
+    """Tolerances of :func:`validate_and_repair` (metres unless stated).
+
+    Parameters
+    ----------
+    point_tolerance : float, default 1e-9
+        Contour points closer than this are duplicates.
+    partner_tolerance : float, default 0.5
+        Largest distance between a portal and its reverse portal.
+    area_tolerance : float, default 0.05
+        Largest relative area change accepted from ``make_valid``.
+    synthesize_partners : bool, default False
+        Create a missing reverse portal when it can be placed.
+    overlap_tolerance : float, default 0.05
+        Warn when two spaces share more than this fraction of the smaller.
+
+    Examples
+    --------
+    >>> RepairOptions(synthesize_partners=True).partner_tolerance
+    0.5
+    """
 
     point_tolerance: float = 1e-9  #: contour points closer than this are duplicates
     partner_tolerance: float = 0.5  #: max distance between a portal and its partner
@@ -103,7 +155,30 @@ class RepairOptions:
 
 
 def locate_on_contour(contour: np.ndarray, point: np.ndarray) -> tuple[int, float, float]:
-    """Nearest edge of a contour (n, 2) to ``point``: (edge index, param in [0, 1], distance)."""
+    """Nearest edge of a contour to ``point``, and where on it.
+
+    Parameters
+    ----------
+    contour : ndarray, shape (n, 2)
+        Contour points without the closing point; edge ``i`` runs from point ``i`` to
+        ``i + 1`` (wrapping).
+    point : ndarray, shape (2,)
+
+    Returns
+    -------
+    edge : int
+        Index of the nearest edge.
+    param : float
+        Position of the nearest point along it, in [0, 1].
+    distance : float
+        Distance from ``point`` to that edge.
+
+    Examples
+    --------
+    >>> square = np.array([[0, 0], [4, 0], [4, 4], [0, 4]])
+    >>> locate_on_contour(square, np.array([5.0, 1.0]))
+    (1, 0.25, 1.0)
+    """
     a = np.asarray(contour, dtype=float)
     b = np.roll(a, -1, axis=0)
     ab = b - a
@@ -119,9 +194,29 @@ def locate_on_contour(contour: np.ndarray, point: np.ndarray) -> tuple[int, floa
 def portal_points(
     space: Space, portal: Portal, contour: np.ndarray | None = None
 ) -> np.ndarray | None:
-    """World position of a portal on its source contour: (1, 2) for a door (param), (2, 2)
-    for an implicit segment (min, max), None without a position. ``contour`` may pass
-    ``space.contour`` precomputed."""
+    """World position of a portal on its source contour.
+
+    Parameters
+    ----------
+    space : Space
+        The portal's source space.
+    portal : Portal
+    contour : ndarray, optional
+        ``space.contour``, when the caller has it already.
+
+    Returns
+    -------
+    ndarray or None
+        Shape (1, 2) for a door (``param``), (2, 2) for an implicit segment
+        (``min_param``, ``max_param``); None without a position.
+
+    Examples
+    --------
+    >>> b = Building.example()
+    >>> door = b.portals()[0]
+    >>> door.source, door.target, portal_points(b.spaces()["R1"], door).tolist()
+    ('R1', 'C', [[4.0, 5.0]])
+    """
     if space.polygon is None or portal.edge_index is None:
         return None
     c = space.contour if contour is None else contour
@@ -166,6 +261,17 @@ def exceeds(distance: float, tolerance: float) -> bool:
     """Whether ``distance`` is beyond ``tolerance`` at the millimetre the report prints
     (``0.5004 m`` is ``0.500 m``: within a 0.5 m tolerance, not a warning).
 
+    Parameters
+    ----------
+    distance, tolerance : float
+        In metres.
+
+    Returns
+    -------
+    bool
+
+    Examples
+    --------
     >>> exceeds(0.5004, 0.5), exceeds(0.5006, 0.5), exceeds(0.2, 0.5)
     (False, True, False)
     """
@@ -1010,8 +1116,32 @@ def validate_and_repair(
 ) -> ImportResult:
     """Validate ``building`` and repair what can be repaired; see the module docstring.
 
-    Tolerances come from ``options`` (a :class:`RepairOptions`) or keyword overrides of its
-    fields, e.g. ``validate_and_repair(b, synthesize_partners=True)``.
+    Parameters
+    ----------
+    building : Building
+    options : RepairOptions, optional
+        Tolerances; the defaults of :class:`RepairOptions` without it.
+    **kwargs
+        Overrides of ``options``'s fields, e.g. ``synthesize_partners=True``.
+
+    Returns
+    -------
+    ImportResult
+        The repaired building and the report.
+
+    Examples
+    --------
+    A portal without its reverse is reported, or synthesised on request:
+
+    >>> from dataclasses import replace
+    >>> b = Building.example()
+    >>> f = b.floors[0]
+    >>> one_way = replace(b, floors=(replace(f, portals=f.portals[:-1]),))
+    >>> [(i.severity, i.code, i.space) for i in validate_and_repair(one_way).report]
+    [('warning', 'missing-partner', 'R1')]
+    >>> fixed = validate_and_repair(one_way, synthesize_partners=True)
+    >>> fixed.counts()["repaired"], len(fixed.building.portals())
+    (1, 8)
     """
     opts = replace(options or RepairOptions(), **cast(dict[str, Any], kwargs))
     r = _Repairer(building, opts)
@@ -1020,4 +1150,21 @@ def validate_and_repair(
 
 
 def merge_reports(*reports: Iterable[ValidationIssue]) -> tuple[ValidationIssue, ...]:
+    """The entries of several reports, one after another.
+
+    Parameters
+    ----------
+    *reports : iterable of ValidationIssue
+
+    Returns
+    -------
+    tuple of ValidationIssue
+
+    Examples
+    --------
+    >>> a = ValidationIssue("warning", "w", "first")
+    >>> b = ValidationIssue("error", "e", "second")
+    >>> [i.code for i in merge_reports([a], (), [b])]
+    ['w', 'e']
+    """
     return tuple(i for rep in reports for i in rep)
