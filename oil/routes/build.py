@@ -42,7 +42,44 @@ from oil.routes.space_graph import (
 
 @dataclass(frozen=True, slots=True)
 class RouteParams:
-    """Tunables, defaulted to the thesis's values (§7.2.1; metres)."""
+    """Tunables, defaulted to the thesis's values (§7.2.1; metres).
+
+    Parameters
+    ----------
+    contour_threshold, merge_threshold, dp_tolerance : float
+        Step 3a, 3b and 3c: 2, 3 and 1 ft.
+    implicit_spacing : float
+        Step 4: one implicit-portal node per 15 ft of traversable boundary.
+    k_links : int
+        Step 5: links per portal node (2).
+    match_tolerance, detour : float
+        §7.2.2: door nodes of a pair within 1 m are one; a straight edge is added above a
+        5 % detour.
+    simplify, refine : bool
+        Run step 3; add §7.2.2 step 2's straight edges.
+    link : {"project", "nearest"}
+        Step 5: ``"nearest"`` is the thesis's k nearest interior nodes; ``"project"``
+        (default, beyond the thesis) the foot of the perpendicular on the nearest
+        visible graph edge.
+    densify, smooth : float or None
+        Split contour edges longer than this / simplify contours by this before the CDT
+        (None: the thesis, as drawn).
+    prune : bool
+        Prune medial-axis spurs into convex corners (beyond the thesis).
+    inside_eps : float
+        Buffer of the "segment inside the space" tests.
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> thesis = RouteParams(link="nearest", densify=None, smooth=None, prune=False)
+    >>> build_route_network(Building.example(), thesis).n_nodes
+    6
+    >>> RouteParams(k_links=0)
+    Traceback (most recent call last):
+    ...
+    ValueError: RouteParams: implicit_spacing must be > 0 and k_links >= 1
+    """
 
     contour_threshold: float = CONTOUR_THRESHOLD  # step 3a: 2 ft
     merge_threshold: float = MERGE_THRESHOLD  # step 3b: 3 ft (no thesis figure)

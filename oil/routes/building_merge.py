@@ -30,8 +30,40 @@ from oil.floorplan.model import Direction, Portal, PortalKind, Space
 def vertical_landings(
     spaces: Sequence[Space], index: dict[str, int], portals: Sequence[Portal]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[int, int, str]]]:
-    """Landing nodes: positions (V, 2), space index (V,), kind (V,) and the vertical
-    (space, space, kind) pairs named by the portals (deduplicated, unordered)."""
+    """Landing nodes of the vertical portals, and the space pairs they join.
+
+    Parameters
+    ----------
+    spaces : sequence of Space
+    index : dict of str to int
+        Space name → index into ``spaces``.
+    portals : sequence of Portal
+        Horizontal ones are ignored.
+
+    Returns
+    -------
+    xy : ndarray, shape (V, 2)
+        Each landing at its portal's position, else inside its space.
+    space : ndarray of int, shape (V,)
+    kind : ndarray of object, shape (V,)
+        ``"stair"`` or ``"elevator"``.
+    pairs : list of (int, int, str)
+        The (space, space, kind) pairs named by the portals, deduplicated, unordered.
+
+    Examples
+    --------
+    A lift shaft over three floors:
+
+    >>> from shapely.geometry import Polygon
+    >>> from oil.floorplan.model import SpaceCategory
+    >>> box = Polygon([(0, 0), (3, 0), (3, 3), (0, 3)])
+    >>> lifts = [Space(f"E{k}", "ELEV", SpaceCategory.VERTICAL, (1.5, 1.5), box)
+    ...          for k in range(3)]
+    >>> up = [Portal(f"E{k}", f"E{k + 1}", PortalKind.ELEVATOR, Direction.UP) for k in range(2)]
+    >>> xy, space, kind, pairs = vertical_landings(lifts, {"E0": 0, "E1": 1, "E2": 2}, up)
+    >>> xy.tolist(), space.tolist(), pairs
+    ([[1.5, 1.5], [1.5, 1.5], [1.5, 1.5]], [0, 1, 2], [(0, 1, 'elevator'), (1, 2, 'elevator')])
+    """
     land: dict[tuple[int, str], np.ndarray] = {}
     pairs: set[tuple[int, int, str]] = set()
     for p in portals:
@@ -80,7 +112,31 @@ def vertical_edges(
     level: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Edges between landings (indices into the landing arrays) and their kinds. Stairs:
-    the named pairs; elevators: every pair of landings of one shaft."""
+    the named pairs; elevators: every pair of landings of one shaft.
+
+    Parameters
+    ----------
+    landing_space, landing_kind : ndarray
+        From :func:`vertical_landings`, with its ``pairs``.
+    pairs : list of (int, int, str)
+    level : ndarray of int
+        The floor level of every space.
+
+    Returns
+    -------
+    edges : ndarray of int, shape (E, 2)
+    kinds : ndarray of object, shape (E,)
+
+    Examples
+    --------
+    A lift stopping at three floors serves every pair of them:
+
+    >>> space, kind = np.array([0, 1, 2]), np.array(["elevator"] * 3, dtype=object)
+    >>> pairs = [(0, 1, "elevator"), (1, 2, "elevator")]
+    >>> edges, kinds = vertical_edges(space, kind, pairs, level=np.array([0, 1, 2]))
+    >>> edges.tolist(), kinds.tolist()
+    ([[0, 1], [0, 2], [1, 2]], ['elevator', 'elevator', 'elevator'])
+    """
     where = {
         (int(s), str(k)): i
         for i, (s, k) in enumerate(zip(landing_space, landing_kind, strict=True))

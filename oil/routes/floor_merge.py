@@ -39,7 +39,34 @@ def merge_portal_nodes(
     match_tolerance: float = MATCH_TOLERANCE,
 ) -> PortalNodes:
     """Merge the two directions' portal nodes; result: one node per physical portal
-    position, ``source``/``target`` = its two spaces (canonical order)."""
+    position, ``source``/``target`` = its two spaces (canonical order).
+
+    Parameters
+    ----------
+    nodes : PortalNodes
+        From :func:`~oil.routes.portals.portal_nodes`, with its ``positionless`` portals.
+    spaces : sequence of Space
+    index : dict of str to int
+    positionless : sequence of Portal
+    match_tolerance : float, default 1.0
+        Explicit nodes of the two directions closer than this (m) are the same door.
+
+    Returns
+    -------
+    PortalNodes
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> from oil.routes.portals import portal_nodes
+    >>> b = Building.example()
+    >>> spaces = b.floors[0].spaces
+    >>> index = {s.name: i for i, s in enumerate(spaces)}
+    >>> nodes, positionless = portal_nodes(spaces, index, b.portals())
+    >>> doors = merge_portal_nodes(nodes, spaces, index, positionless)
+    >>> len(nodes), len(doors), doors.xy.tolist()
+    (8, 4, [[4.0, 5.0], [14.0, 5.0], [6.5, 7.0], [8.0, 2.5]])
+    """
     area = np.array([s.polygon.area if s.polygon is not None else 0.0 for s in spaces])
     a, b = nodes.source, nodes.target
     lo, hi = np.minimum(a, b), np.maximum(a, b)
@@ -69,7 +96,14 @@ def merge_portal_nodes(
                 keep[others[hit]] = False
                 xy[keepers[j[hit]]] = (xy[keepers[j[hit]]] + xy[others[hit]]) / 2
     out = PortalNodes(xy[keep], a[keep], b[keep], nodes.kind[keep])
-    # fallback for pairs without any position
+    return _with_positionless(out, spaces, index, positionless)
+
+
+def _with_positionless(
+    out: PortalNodes, spaces: Sequence[Space], index: dict[str, int], positionless: Sequence[Portal]
+) -> PortalNodes:
+    """``out`` plus a node for every pair of spaces joined only by portals without a
+    position: half-way along the shortest line between the two spaces."""
     have = set(
         zip(
             np.minimum(out.source, out.target).tolist(),
@@ -117,7 +151,34 @@ def straight_edges(
     """§7.2.2 step 2. ``links``: (L, 2) rows (implicit portal node, interior node),
     ``link_space`` the space of the interior node. Returns new (interior, interior) edges
     across adjacent spaces: the segment stays inside the two spaces and passes within
-    ``max_offset`` of the portal node (so it crosses the traversable stretch)."""
+    ``max_offset`` of the portal node (so it crosses the traversable stretch).
+
+    Parameters
+    ----------
+    xy : ndarray, shape (N, 2)
+    links, link_space : ndarray of int, shape (L, 2) and (L,)
+    bpolys : ndarray of object
+        The spaces' buffered outlines (:func:`~oil.routes.simplify.buffered`).
+    detour : float, default 0.05
+        Relative detour through the portal node above which an edge is added.
+    max_offset : float, default inf
+
+    Returns
+    -------
+    ndarray of int, shape (E, 2)
+
+    Examples
+    --------
+    >>> from shapely.geometry import Polygon
+    >>> from oil.routes.simplify import buffered
+    >>> areas = buffered([Polygon([(0, 0), (5, 0), (5, 3), (0, 3)]),
+    ...                   Polygon([(5, 0), (10, 0), (10, 3), (5, 3)])])
+    >>> links, link_space = np.array([[0, 1], [0, 2]]), np.array([0, 1])  # 10 % detour:
+    >>> straight_edges(np.array([[5, 0.1], [2, 1.5], [8, 1.5]]), links, link_space, areas).tolist()
+    [[1, 2]]
+    >>> straight_edges(np.array([[5, 1.4], [2, 1.5], [8, 1.5]]), links, link_space, areas).tolist()
+    []
+    """
     if len(links) == 0:
         return np.empty((0, 2), int)
     order = np.lexsort((links[:, 1], links[:, 0]))

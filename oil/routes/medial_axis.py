@@ -17,13 +17,51 @@ def _cross2(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
 
 
+def _lone_nodes(
+    owner: np.ndarray, tri: np.ndarray, n_spaces: int, with_nodes: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(space, node position) for the spaces with triangles but no node among
+    ``with_nodes``: the centroid of their largest triangle."""
+    have = np.zeros(n_spaces, bool)
+    have[with_nodes] = True
+    present = np.zeros(n_spaces, bool)
+    present[owner] = True
+    lone = np.flatnonzero(present & ~have)
+    if not len(lone):
+        return lone, np.empty((0, 2))
+    area = 0.5 * np.abs(_cross2(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
+    order = np.lexsort((-area, owner))
+    first = order[np.searchsorted(owner[order], lone)]
+    return lone, tri[first].mean(axis=1)
+
+
 def medial_axis_graph(
     owner: np.ndarray, tri: np.ndarray, n_spaces: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Raw per-space graphs for triangles ``tri`` (T, 3, 2) owned by spaces ``owner`` (T,).
 
-    Returns ``(xy, node_owner, edges)``: node positions (N, 2), the owning space of each
-    node (N,), and undirected edges (M, 2) as node-index pairs (i < j), all spaces at once.
+    Parameters
+    ----------
+    owner, tri : ndarray
+        The spaces (T,) of triangles (T, 3, 2), from ``triangulate_spaces``.
+    n_spaces : int
+
+    Returns
+    -------
+    xy : ndarray, shape (N, 2)
+    node_owner : ndarray of int, shape (N,)
+        The space of each node.
+    edges : ndarray of int, shape (M, 2)
+        Undirected edges as node-index pairs (i < j), all spaces at once.
+
+    Examples
+    --------
+    >>> from shapely.geometry import Polygon
+    >>> from oil.routes.triangulation import triangulate_polygons
+    >>> hall = Polygon([(0, 0), (10, 0), (10, 2), (0, 2)])  # walls split every 2 m
+    >>> xy, node_owner, edges = medial_axis_graph(*triangulate_polygons([hall], 2.0), 1)
+    >>> xy.tolist()[:3], set(xy[:, 1].tolist()), len(edges)
+    ([[1.0, 1.0], [2.0, 1.0], [3.0, 1.0]], {1.0}, 8)
     """
     T = len(tri)
     if T == 0:
@@ -69,19 +107,9 @@ def medial_axis_graph(
         owners.append(owner[three])
         for k in range(3):
             edges.append(np.column_stack([nodes[three, k], cid]))
-    # spaces with no node at all: centroid of their largest triangle
-    have = np.zeros(n_spaces, bool)
-    have[node_owner] = True
-    have[owner[three]] = True
-    present = np.zeros(n_spaces, bool)
-    present[owner] = True
-    lone = np.flatnonzero(present & ~have)
-    if len(lone):
-        area = 0.5 * np.abs(_cross2(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
-        order = np.lexsort((-area, owner))
-        first = order[np.searchsorted(owner[order], lone)]
-        xy.append(tri[first].mean(axis=1))
-        owners.append(lone)
+    lone, lone_xy = _lone_nodes(owner, tri, n_spaces, np.r_[node_owner, owner[three]])
+    xy.append(lone_xy)
+    owners.append(lone)
     xy_all = np.concatenate(xy)
     owner_all = np.concatenate(owners).astype(int)
     E = np.concatenate(edges) if edges else np.empty((0, 2), int)

@@ -39,7 +39,42 @@ HORIZONTAL_KINDS = ("horizontal", "dual")
 @dataclass(frozen=True, eq=False)
 class RouteNetwork:
     """A building's route network. Arrays are aligned: node ``i`` is ``xy[i]``,
-    ``space[i]``...; edge ``j`` joins ``edges[j, 0]`` and ``edges[j, 1]``."""
+    ``space[i]``...; edge ``j`` joins ``edges[j, 0]`` and ``edges[j, 1]``.
+
+    Built by :func:`oil.routes.build.build_route_network`; the fields are its columns.
+
+    Attributes
+    ----------
+    xy : ndarray, shape (N, 2)
+        Node positions, metres.
+    floor, level, space, space_type, category : ndarray, shape (N,)
+        Where each node is: floor name, level, parent space, its type code and category.
+    kind : ndarray, shape (N,)
+        ``interior``, ``portal`` or ``vertical``.
+    portal_class, portal_kind, door, other_space : ndarray, shape (N,)
+        For portal nodes: horizontal/vertical, explicit/implicit/stair/elevator, whether
+        it is a door, and the space across it (``''`` elsewhere).
+    edges : ndarray of int, shape (M, 2)
+    length : ndarray, shape (M,)
+        Metres.
+    edge_kind, role, direction, floor_diff : ndarray, shape (M,)
+        ``horizontal``/``stair``/``elevator``/``dual``; ``intra``/``portal_link``/``merge``/
+        ``vertical``; ``up``/``down`` for vertical edges; floors climbed.
+    metadata : dict
+        Build parameters and statistics.
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> from oil.routes.build import build_route_network
+    >>> net = build_route_network(Building.example())
+    >>> net.n_nodes, net.components_per_floor(), sorted(set(net.space.tolist()))
+    (14, {'F1': 1}, ['C', 'R1', 'R2'])
+    >>> net.summary()["nodes_by_kind"]  # the closet is inaccessible: no node, no door
+    {'interior': 11, 'portal': 3, 'vertical': 0}
+    >>> RouteNetwork.from_geojson(net.to_geojson()).equals(net)
+    True
+    """
 
     xy: np.ndarray  # (N, 2) metres
     floor: np.ndarray  # (N,) floor name
@@ -62,10 +97,12 @@ class RouteNetwork:
 
     @property
     def n_nodes(self) -> int:
+        """Number of nodes."""
         return len(self.xy)
 
     @property
     def n_edges(self) -> int:
+        """Number of edges."""
         return len(self.edges)
 
     def adjacency(self, kinds: tuple[str, ...] | None = None, weighted: bool = True) -> csr_matrix:
@@ -80,6 +117,7 @@ class RouteNetwork:
         )
 
     def component_labels(self, kinds: tuple[str, ...] | None = None) -> np.ndarray:
+        """Connected-component label of every node, over the edges of ``kinds`` (all)."""
         if self.n_nodes == 0:
             return np.empty(0, int)
         return connected_components(self.adjacency(kinds), directed=False)[1]
@@ -117,9 +155,11 @@ class RouteNetwork:
         return out
 
     def floor_mask(self, floor: str) -> np.ndarray:
+        """Which nodes are on ``floor``."""
         return self.floor == floor
 
     def summary(self) -> dict[str, Any]:
+        """Counts of nodes and edges, by kind, and components per floor (JSON-ready)."""
         return {
             "nodes": self.n_nodes,
             "edges": self.n_edges,

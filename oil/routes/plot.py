@@ -45,7 +45,34 @@ def plot_floor(
     dpi: int = 110,
     ax: Axes | None = None,
 ) -> Figure:
-    """Draw one floor; saved to ``path`` (PNG) when given."""
+    """Draw one floor: its spaces by category, the network's nodes and edges by kind.
+
+    Parameters
+    ----------
+    net : RouteNetwork
+    floor : Floor
+    path : str or Path, optional
+        Saved there as PNG (and the figure closed) when given.
+    title : str, optional
+        Defaults to the floor's name and counts.
+    dpi : int, default 110
+    ax : matplotlib Axes, optional
+        Draw into a caller's axes (then never saved here).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> from oil.routes.build import build_route_network
+    >>> b = Building.example()
+    >>> fig = plot_floor(build_route_network(b), b.floors[0])
+    >>> fig.axes[0].get_title()
+    'F1: 14 nodes, 14 edges'
+    >>> plt.close(fig)
+    """
     own = ax is None
     if ax is None:
         fig, ax = _floor_figure(floor)

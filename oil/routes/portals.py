@@ -26,8 +26,22 @@ JOIN_GAP = 0.5
 
 @dataclass(frozen=True)
 class PortalNodes:
-    """Portal nodes on their source contours: positions, source and target space indices,
-    kind (explicit/implicit)."""
+    """Portal nodes on their source contours.
+
+    Parameters
+    ----------
+    xy : ndarray, shape (P, 2)
+        Positions.
+    source, target : ndarray of int, shape (P,)
+        Space indices.
+    kind : ndarray of object, shape (P,)
+        ``"explicit"`` or ``"implicit"``.
+
+    Examples
+    --------
+    >>> len(PortalNodes.empty())
+    0
+    """
 
     xy: np.ndarray
     source: np.ndarray
@@ -36,6 +50,7 @@ class PortalNodes:
 
     @classmethod
     def empty(cls) -> PortalNodes:
+        """No portal node."""
         return cls(np.empty((0, 2)), np.empty(0, int), np.empty(0, int), np.empty(0, object))
 
     def __len__(self) -> int:
@@ -72,8 +87,35 @@ def portal_nodes(
 ) -> tuple[PortalNodes, list[Portal]]:
     """Nodes of the horizontal ``portals`` that carry a position on their source contour.
 
-    Returns the nodes and the horizontal portals without a usable position (left to the
-    partner portal or the merge's fallback)."""
+    Parameters
+    ----------
+    spaces : sequence of Space
+    index : mapping of str to int
+        Space name → index into ``spaces``.
+    portals : sequence of Portal
+        Vertical ones are ignored.
+    spacing : float, default 15 ft
+        §7.2.1 step 4: one node per this length of an implicit portal's stretch.
+    join_gap : float, default 0.5
+        Consecutive implicit stretches closer than this are one.
+
+    Returns
+    -------
+    nodes : PortalNodes
+    positionless : list of Portal
+        The horizontal portals without a usable position (left to the partner portal or
+        the merge's fallback).
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> b = Building.example()
+    >>> spaces = b.floors[0].spaces
+    >>> nodes, positionless = portal_nodes(spaces, {s.name: i for i, s in enumerate(spaces)},
+    ...                                    b.portals())
+    >>> nodes.xy[:2].tolist(), nodes.kind[:2].tolist(), positionless
+    ([[4.0, 5.0], [4.0, 5.0]], ['explicit', 'explicit'], [])
+    """
     xs, src, tgt, kinds = [], [], [], []
     positionless: list[Portal] = []
     implicit: dict[tuple[int, int], list[tuple[int, float, float]]] = {}
@@ -103,24 +145,11 @@ def portal_nodes(
             hi = 1.0 if p.max_param is None else float(np.clip(p.max_param, 0, 1))
             implicit.setdefault((s, t), []).append((p.edge_index, min(lo, hi), max(lo, hi)))
     for s, t in sorted(implicit):
-        sp = spaces[s]
-        cum, perim = _ring_lengths(sp)
-        seg = np.diff(np.r_[cum, perim])
-        rows = np.array(implicit[(s, t)], dtype=float)
-        e = rows[:, 0].astype(int)
-        iv = np.column_stack([cum[e] + rows[:, 1] * seg[e], cum[e] + rows[:, 2] * seg[e]])
-        assert sp.polygon is not None  # implicit portals lie on a contour
-        ring = sp.polygon.exterior
-        for a, b in _merge_intervals(iv, perim, join_gap):
-            L = b - a
-            k = max(1, round(L / spacing))
-            pos = a + (np.arange(k) + 0.5) * L / k
-            pos = np.mod(pos, perim) if perim > 0 else pos
-            pts = shapely.get_coordinates(shapely.line_interpolate_point(ring, pos))
-            xs.extend(pts)
-            src.extend([s] * k)
-            tgt.extend([t] * k)
-            kinds.extend(["implicit"] * k)
+        pts = _implicit_points(spaces[s], implicit[(s, t)], spacing, join_gap)
+        xs.extend(pts)
+        src.extend([s] * len(pts))
+        tgt.extend([t] * len(pts))
+        kinds.extend(["implicit"] * len(pts))
     if not xs:
         return PortalNodes.empty(), positionless
     return PortalNodes(
@@ -129,3 +158,26 @@ def portal_nodes(
         np.asarray(tgt, int),
         np.asarray(kinds, dtype=object),
     ), positionless
+
+
+def _implicit_points(
+    sp: Space, stretches: list[tuple[int, float, float]], spacing: float, join_gap: float
+) -> np.ndarray:
+    """Nodes of one (source, target) pair's implicit stretches (edge, min, max param) on
+    ``sp``'s contour: the stretches joined across gaps below ``join_gap``, then one node per
+    ``spacing`` of each (§7.2.1 step 4), centred in its share."""
+    cum, perim = _ring_lengths(sp)
+    seg = np.diff(np.r_[cum, perim])
+    rows = np.array(stretches, dtype=float)
+    e = rows[:, 0].astype(int)
+    iv = np.column_stack([cum[e] + rows[:, 1] * seg[e], cum[e] + rows[:, 2] * seg[e]])
+    assert sp.polygon is not None  # implicit portals lie on a contour
+    ring = sp.polygon.exterior
+    out = []
+    for a, b in _merge_intervals(iv, perim, join_gap):
+        L = b - a
+        k = max(1, round(L / spacing))
+        pos = a + (np.arange(k) + 0.5) * L / k
+        pos = np.mod(pos, perim) if perim > 0 else pos
+        out.append(shapely.get_coordinates(shapely.line_interpolate_point(ring, pos)))
+    return np.concatenate(out) if out else np.empty((0, 2))

@@ -125,7 +125,27 @@ def _inside(a: np.ndarray, b: np.ndarray, polys: np.ndarray) -> np.ndarray:
 
 
 def buffered(polygons: Sequence[Polygon | None], eps: float = 1e-6) -> np.ndarray:
-    """Polygons grown by ``eps`` (for robust 'segment inside the space' tests), prepared."""
+    """Polygons grown by ``eps`` (for robust 'segment inside the space' tests), prepared.
+
+    Parameters
+    ----------
+    polygons : sequence of shapely.Polygon or None
+        None becomes an empty polygon.
+    eps : float, default 1e-6
+        Metres.
+
+    Returns
+    -------
+    ndarray of object
+        The grown polygons, prepared for repeated predicates.
+
+    Examples
+    --------
+    >>> room = Polygon([(0, 0), (4, 0), (4, 2), (0, 2)])
+    >>> grown = buffered([room, None])
+    >>> grown[0].covers(room.exterior), grown[1].is_empty
+    (True, True)
+    """
     arr = np.array([p if p is not None else Polygon() for p in polygons], dtype=object)
     out = shapely.buffer(arr, eps, quad_segs=1, join_style="mitre")
     shapely.prepare(out)
@@ -138,7 +158,31 @@ def remove_near_contour(
     bpolys: np.ndarray,
     threshold: float = CONTOUR_THRESHOLD,
 ) -> Graph:
-    """§7.2.1 step 3a, guarded so no space's graph empties or splits."""
+    """§7.2.1 step 3a: drop nodes nearer than ``threshold`` to their space's contour,
+    guarded so no space's graph empties or splits.
+
+    Parameters
+    ----------
+    graph : (xy, owner, edges)
+        Node positions (N, 2), owning space index (N,), undirected edges (M, 2).
+    polygons : sequence of shapely.Polygon or None
+        The spaces' outlines; ``bpolys`` the same, :func:`buffered`.
+    threshold : float, default 2 ft
+
+    Returns
+    -------
+    (xy, owner, edges)
+
+    Examples
+    --------
+    >>> room = [Polygon([(0, 0), (4, 0), (4, 2), (0, 2)])]
+    >>> xy = np.array([(0.2, 1), (1, 1), (2, 1), (3, 1), (3.8, 1)])
+    >>> graph = (xy, np.zeros(5, int), np.array([[0, 1], [1, 2], [2, 3], [3, 4]]))
+    >>> remove_near_contour(graph, room, buffered(room), 0.5)[0].tolist()
+    [[1.0, 1.0], [2.0, 1.0], [3.0, 1.0]]
+    >>> len(remove_near_contour(graph, room, buffered(room), 1.5)[0])  # would empty: undone
+    5
+    """
     xy, owner, edges = graph
     if len(xy) == 0 or threshold <= 0:
         return graph
@@ -151,7 +195,15 @@ def remove_near_contour(
     if not drop.any():
         return graph
     before = components_per_owner(owner, edges, n_spaces)
-    # bridge every blob of dropped nodes by joining the kept nodes around it
+    all_edges = _bridge_blobs(xy, owner, edges, drop, bpolys)
+    return _undo_where_broken(xy, owner, edges, all_edges, ~drop, before)
+
+
+def _bridge_blobs(
+    xy: np.ndarray, owner: np.ndarray, edges: np.ndarray, drop: np.ndarray, bpolys: np.ndarray
+) -> np.ndarray:
+    """``edges`` plus, for every blob of dropped nodes, edges joining the kept nodes around
+    it (those whose segment stays inside the space)."""
     n = len(xy)
     dd = drop[edges]
     inner = edges[dd.all(1)]
@@ -170,14 +222,24 @@ def remove_near_contour(
             ks = pairs[s:e, 1]
             i, j = np.triu_indices(len(ks), 1)
             new_edges.append(np.column_stack([ks[i], ks[j]]))
-    if new_edges:
-        ne = np.concatenate(new_edges)
-        ok = _inside(xy[ne[:, 0]], xy[ne[:, 1]], bpolys[owner[ne[:, 0]]])
-        ne = ne[ok]
-        all_edges = np.concatenate([edges, ne])
-    else:
-        all_edges = edges
-    keep = ~drop
+    if not new_edges:
+        return edges
+    ne = np.concatenate(new_edges)
+    ok = _inside(xy[ne[:, 0]], xy[ne[:, 1]], bpolys[owner[ne[:, 0]]])
+    return np.concatenate([edges, ne[ok]])
+
+
+def _undo_where_broken(
+    xy: np.ndarray,
+    owner: np.ndarray,
+    edges: np.ndarray,
+    all_edges: np.ndarray,
+    keep: np.ndarray,
+    before: np.ndarray,
+) -> Graph:
+    """The graph with the dropped nodes removed, except in spaces whose graph would empty or
+    split into more components than ``before``: there the step is undone."""
+    n_spaces = len(before)
     cand = _compact(xy, owner, all_edges, keep)
     after = components_per_owner(cand[1], cand[2], n_spaces)
     bad = (after == 0) | (after > before)
@@ -204,7 +266,29 @@ def merge_close(
 ) -> Graph:
     """§7.2.1 step 3b: repeatedly merge the closest pairs of nodes of a space within
     ``threshold`` (a greedy matching per round) into their midpoint, until none is left.
-    A merge whose node or re-routed edges would leave the space is skipped."""
+    A merge whose node or re-routed edges would leave the space is skipped.
+
+    Parameters
+    ----------
+    graph : (xy, owner, edges)
+        Node positions (N, 2), owning space index (N,), undirected edges (M, 2).
+    bpolys : ndarray of object
+        The spaces' outlines, :func:`buffered`.
+    threshold : float, default 3 ft
+    max_rounds : int, default 20
+
+    Returns
+    -------
+    (xy, owner, edges)
+
+    Examples
+    --------
+    >>> room = buffered([Polygon([(0, 0), (4, 0), (4, 2), (0, 2)])])
+    >>> xy = np.array([(1, 1), (1.5, 1), (3, 1)])
+    >>> merged = merge_close((xy, np.zeros(3, int), np.array([[0, 1], [1, 2]])), room, 0.9)
+    >>> merged[0].tolist(), merged[2].tolist()
+    ([[1.25, 1.0], [3.0, 1.0]], [[0, 1]])
+    """
     xy, owner, edges = graph
     if threshold <= 0:
         return graph
@@ -288,7 +372,25 @@ def _dp(points: np.ndarray, tol: float) -> np.ndarray:
 
 def chains(n: int, edges: np.ndarray) -> list[list[int]]:
     """Maximal chains through degree-2 nodes, as node sequences whose ends have degree != 2
-    (or, for a pure cycle, start and end at the same node)."""
+    (or, for a pure cycle, start and end at the same node).
+
+    Parameters
+    ----------
+    n : int
+        Number of nodes.
+    edges : ndarray of int, shape (M, 2)
+
+    Returns
+    -------
+    list of list of int
+
+    Examples
+    --------
+    >>> chains(5, np.array([[0, 1], [1, 2], [2, 3], [2, 4]]))  # a T: three chains
+    [[0, 1, 2], [2, 3], [2, 4]]
+    >>> chains(3, np.array([[0, 1], [1, 2], [2, 0]]))
+    [[0, 1, 2, 0]]
+    """
     adj: list[list[int]] = [[] for _ in range(n)]
     for i, j in edges:
         adj[i].append(int(j))
@@ -339,7 +441,29 @@ def douglas_peucker_chains(
     graph: Graph, bpolys: np.ndarray, tolerance: float = DP_TOLERANCE
 ) -> Graph:
     """§7.2.1 step 3c: replace every chain of degree-2 nodes by its Douglas-Peucker
-    simplification; a shortcut leaving the space keeps the chain's original nodes there."""
+    simplification; a shortcut leaving the space keeps the chain's original nodes there.
+
+    Parameters
+    ----------
+    graph : (xy, owner, edges)
+        Node positions (N, 2), owning space index (N,), undirected edges (M, 2).
+    bpolys : ndarray of object
+        The spaces' outlines, :func:`buffered`.
+    tolerance : float, default 1 ft
+
+    Returns
+    -------
+    (xy, owner, edges)
+
+    Examples
+    --------
+    >>> room = buffered([Polygon([(0, 0), (4, 0), (4, 2), (0, 2)])])
+    >>> xy = np.array([(0.2, 1), (1, 1), (2, 1.05), (3, 1), (3.8, 1)])
+    >>> graph = (xy, np.zeros(5, int), np.array([[0, 1], [1, 2], [2, 3], [3, 4]]))
+    >>> simple = douglas_peucker_chains(graph, room, 0.1)
+    >>> simple[0].tolist(), simple[2].tolist()
+    ([[0.2, 1.0], [3.8, 1.0]], [[0, 1]])
+    """
     xy, owner, edges = graph
     if tolerance <= 0 or len(edges) == 0:
         return graph
@@ -390,7 +514,31 @@ def prune_spurs(
     """Beyond the thesis: repeatedly remove leaves that are closer to the contour than their
     neighbour (by more than ``tolerance``): the medial-axis branches running into convex
     corners, which no one walks. A leaf of a two-node graph is removed only if it is the one
-    nearer the contour, so no space's graph empties; removing a leaf never disconnects."""
+    nearer the contour, so no space's graph empties; removing a leaf never disconnects.
+
+    Parameters
+    ----------
+    graph : (xy, owner, edges)
+        Node positions (N, 2), owning space index (N,), undirected edges (M, 2).
+    polygons : sequence of shapely.Polygon or None
+    tolerance : float, default 0.05
+        Metres by which the neighbour must be clearer.
+    max_rounds : int, default 50
+
+    Returns
+    -------
+    (xy, owner, edges)
+
+    Examples
+    --------
+    A hall's axis with a spur into its south wall:
+
+    >>> hall = [Polygon([(0, 0), (10, 0), (10, 2), (0, 2)])]
+    >>> xy = np.array([(1, 1), (5, 1), (9, 1), (5, 0.2)])
+    >>> graph = (xy, np.zeros(4, int), np.array([[0, 1], [1, 2], [1, 3]]))
+    >>> prune_spurs(graph, hall)[0].tolist()
+    [[1.0, 1.0], [5.0, 1.0], [9.0, 1.0]]
+    """
     xy, owner, edges = graph
     if len(edges) == 0:
         return graph
@@ -425,7 +573,30 @@ def smooth_chains(
     """Beyond the thesis: Laplacian smoothing of degree-2 nodes (each moves towards the
     mean of its two neighbours, ``iterations`` times), which removes the zigzag that fan
     triangulations at reflex corners leave in the medial axis; Douglas-Peucker then keeps
-    few nodes. A node whose move would take it or its edges out of the space stays put."""
+    few nodes. A node whose move would take it or its edges out of the space stays put.
+
+    Parameters
+    ----------
+    graph : (xy, owner, edges)
+        Node positions (N, 2), owning space index (N,), undirected edges (M, 2).
+    bpolys : ndarray of object
+        The spaces' outlines, :func:`buffered`.
+    iterations : int, default 10
+    weight : float, default 0.5
+        How far a node moves towards its neighbours' mean in one iteration.
+
+    Returns
+    -------
+    (xy, owner, edges)
+
+    Examples
+    --------
+    >>> hall = buffered([Polygon([(0, 0), (10, 0), (10, 2), (0, 2)])])
+    >>> xy = np.array([(1, 1), (2, 1.4), (3, 0.6), (4, 1.4), (5, 1)])  # a zigzag
+    >>> graph = (xy, np.zeros(5, int), np.array([[0, 1], [1, 2], [2, 3], [3, 4]]))
+    >>> float(np.abs(smooth_chains(graph, hall)[0][:, 1] - 1).max().round(2))
+    0.02
+    """
     xy, owner, edges = graph
     if len(edges) == 0 or iterations <= 0:
         return graph
@@ -470,7 +641,33 @@ def simplify_graph(
     bpolys: np.ndarray | None = None,
 ) -> Graph:
     """Steps 3a-3c of §7.2.1 in order (with ``prune``, beyond the thesis, spur pruning and
-    chain smoothing before 3c)."""
+    chain smoothing before 3c).
+
+    Parameters
+    ----------
+    graph : (xy, owner, edges)
+        Node positions (N, 2), owning space index (N,), undirected edges (M, 2).
+    polygons : sequence of shapely.Polygon or None
+    contour_threshold, merge_threshold, dp_tolerance : float
+        Of steps 3a, 3b and 3c (2, 3 and 1 ft by default).
+    prune : bool, default True
+    bpolys : ndarray of object, optional
+        ``buffered(polygons)``, when the caller has it.
+
+    Returns
+    -------
+    (xy, owner, edges)
+
+    Examples
+    --------
+    >>> from oil.routes.medial_axis import medial_axis_graph
+    >>> from oil.routes.triangulation import triangulate_polygons
+    >>> hall = [Polygon([(0, 0), (10, 0), (10, 2), (0, 2)])]
+    >>> raw = medial_axis_graph(*triangulate_polygons(hall, 2.0), 1)
+    >>> xy, owner, edges = simplify_graph(raw, hall)
+    >>> len(raw[0]), xy.tolist(), edges.tolist()
+    (9, [[1.0, 1.0], [9.0, 1.0]], [[0, 1]])
+    """
     bp = buffered(polygons) if bpolys is None else bpolys
     g = remove_near_contour(graph, polygons, bp, contour_threshold)
     g = merge_close(g, bp, merge_threshold)

@@ -39,9 +39,36 @@ def interior_graphs(
     return_raw: bool = False,
 ) -> tuple[Graph, dict[str, int]]:
     """Steps 1-3 of §7.2.1: interior (medial-axis) graphs of ``spaces``, owner = index into
-    ``spaces``. Spaces without a polygon get one node at their centroid. Also returns node
-    counts after each step (``raw``, ``simplified``); with ``return_raw`` also the raw
-    medial-axis graph (for :func:`route_via_raw`)."""
+    ``spaces``. Spaces without a polygon get one node at their centroid.
+
+    Parameters
+    ----------
+    spaces : sequence of Space
+    contour_threshold, merge_threshold, dp_tolerance, simplify, prune
+        Of step 3 (:func:`~oil.routes.simplify.simplify_graph`).
+    bpolys : ndarray of object, optional
+        The spaces' buffered outlines, when the caller has them.
+    densify, smooth : float, optional
+        Of step 1 (:func:`~oil.routes.triangulation.triangulate_spaces`).
+    return_raw : bool, default False
+        Also return the raw medial-axis graph (for :func:`route_via_raw`).
+
+    Returns
+    -------
+    graph : (xy, owner, edges)
+    stats : dict of str to int
+        Counts of triangles, raw and final nodes and edges.
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> spaces = Building.example().floors[0].spaces  # C, R1, R2, X
+    >>> (xy, owner, edges), stats = interior_graphs(spaces, densify=2.0)
+    >>> stats["raw_nodes"], stats["nodes"], np.bincount(owner).tolist()
+    (56, 18, [2, 6, 6, 4])
+    >>> xy[owner == 0].tolist()  # the corridor's axis, from end to end
+    [[1.0, 6.0], [19.0, 6.0]]
+    """
     owner, tri = triangulate_spaces(spaces, densify, smooth)
     xy, own, edges = medial_axis_graph(owner, tri, len(spaces))
     raw = (xy, own, edges)
@@ -101,36 +128,43 @@ def link_nodes(
     the (buffered) space polygon ``bpolys[space]``. When no candidate is visible, the
     nearest node is linked anyway (reported as ``outside`` by the caller's checks).
 
-    Returns ``(pairs, visible)``: (L, 2) rows (point index, node index) and a bool per row.
+    Parameters
+    ----------
+    points : ndarray, shape (P, 2)
+    space_of_point : ndarray of int, shape (P,)
+    xy, owner : ndarray
+        The interior graph's nodes and their spaces.
+    bpolys : ndarray of object
+        The spaces' buffered outlines (:func:`~oil.routes.simplify.buffered`).
+    k : int, default 2
+    candidates : int, default 8
+        Nearest nodes tried per point before trying them all.
+
+    Returns
+    -------
+    pairs : ndarray of int, shape (L, 2)
+        (point index, node index) rows.
+    visible : ndarray of bool, shape (L,)
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> from oil.routes.simplify import buffered
+    >>> spaces = Building.example().floors[0].spaces  # C, R1, R2, X
+    >>> (xy, owner, edges), stats = interior_graphs(spaces, densify=2.0)
+    >>> door = np.array([[4.0, 5.0]])  # R1's door on the corridor's south wall
+    >>> outlines = buffered([s.polygon for s in spaces])
+    >>> pairs, visible = link_nodes(door, np.array([0]), xy, owner, outlines)
+    >>> xy[pairs[:, 1]].tolist(), visible.tolist()
+    ([[1.0, 6.0], [19.0, 6.0]], [True, True])
     """
     P = len(points)
     if P == 0:
         return np.empty((0, 2), int), np.empty(0, bool)
-    order = np.argsort(owner, kind="stable")
-    so = owner[order]
-    starts = np.searchsorted(so, np.arange(len(bpolys)))
-    ends = np.searchsorted(so, np.arange(len(bpolys)), side="right")
-    req_p, req_n, req_rank = [], [], []
-    full = []
-    for s in np.unique(space_of_point):
-        ps = np.flatnonzero(space_of_point == s)
-        nodes = order[starts[s] : ends[s]]
-        if len(nodes) == 0:
-            continue
-        d = np.linalg.norm(points[ps, None, :] - xy[None, nodes, :], axis=2)
-        c = min(candidates, len(nodes))
-        idx = (
-            np.argsort(d, axis=1, kind="stable")[:, :c]
-            if c < len(nodes)
-            else np.argsort(d, axis=1, kind="stable")
-        )
-        req_p.append(np.repeat(ps, idx.shape[1]))
-        req_n.append(nodes[idx].reshape(-1))
-        req_rank.append(np.tile(np.arange(idx.shape[1]), len(ps)))
-        full.append((ps, nodes, d))
-    if not req_p:
+    cand = _nearest_nodes(points, space_of_point, xy, owner, len(bpolys), candidates)
+    if cand is None:
         return np.empty((0, 2), int), np.empty(0, bool)
-    rp, rn, rr = np.concatenate(req_p), np.concatenate(req_n), np.concatenate(req_rank)
+    rp, rn, rr, full = cand
     lines = shapely.linestrings(np.stack([points[rp], xy[rn]], axis=1))
     vis = shapely.covered_by(lines, bpolys[space_of_point[rp]])
     # first k visible per point (rows are grouped by point, ranked by distance)
@@ -148,23 +182,83 @@ def link_nodes(
     out_pairs = [pairs]
     missing = np.setdiff1d(np.unique(rp), np.flatnonzero(has_vis))
     if len(missing):
-        for ps, nodes, d in full:
-            m = np.isin(ps, missing)
-            if not m.any():
-                continue
-            for pi, row in zip(ps[m], d[m], strict=True):
-                o = np.argsort(row, kind="stable")
-                ln = shapely.linestrings(
-                    np.stack([np.repeat(points[pi][None], len(o), 0), xy[nodes[o]]], axis=1)
-                )
-                v = shapely.covered_by(ln, bpolys[space_of_point[pi]])
-                if v.any():
-                    out_pairs.append(np.array([[pi, nodes[o][np.argmax(v)]]]))
-                    out_vis.append(np.ones(1, bool))
-                else:
-                    out_pairs.append(np.array([[pi, nodes[o[0]]]]))
-                    out_vis.append(np.zeros(1, bool))
+        more_pairs, more_vis = _link_beyond_candidates(
+            points, space_of_point, xy, bpolys, full, missing
+        )
+        out_pairs += more_pairs
+        out_vis += more_vis
     return np.concatenate(out_pairs).astype(int), np.concatenate(out_vis)
+
+
+_Candidates = list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+def _nearest_nodes(
+    points: np.ndarray,
+    space_of_point: np.ndarray,
+    xy: np.ndarray,
+    owner: np.ndarray,
+    n_spaces: int,
+    candidates: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, _Candidates] | None:
+    """Per point, its ``candidates`` nearest nodes of its own space: (point, node, rank)
+    rows, and per space (points, nodes, distances) for the fallback; None if no point's
+    space has a node."""
+    order = np.argsort(owner, kind="stable")
+    so = owner[order]
+    starts = np.searchsorted(so, np.arange(n_spaces))
+    ends = np.searchsorted(so, np.arange(n_spaces), side="right")
+    req_p, req_n, req_rank = [], [], []
+    full: _Candidates = []
+    for s in np.unique(space_of_point):
+        ps = np.flatnonzero(space_of_point == s)
+        nodes = order[starts[s] : ends[s]]
+        if len(nodes) == 0:
+            continue
+        d = np.linalg.norm(points[ps, None, :] - xy[None, nodes, :], axis=2)
+        c = min(candidates, len(nodes))
+        idx = (
+            np.argsort(d, axis=1, kind="stable")[:, :c]
+            if c < len(nodes)
+            else np.argsort(d, axis=1, kind="stable")
+        )
+        req_p.append(np.repeat(ps, idx.shape[1]))
+        req_n.append(nodes[idx].reshape(-1))
+        req_rank.append(np.tile(np.arange(idx.shape[1]), len(ps)))
+        full.append((ps, nodes, d))
+    if not req_p:
+        return None
+    return np.concatenate(req_p), np.concatenate(req_n), np.concatenate(req_rank), full
+
+
+def _link_beyond_candidates(
+    points: np.ndarray,
+    space_of_point: np.ndarray,
+    xy: np.ndarray,
+    bpolys: np.ndarray,
+    full: _Candidates,
+    missing: np.ndarray,
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """For the ``missing`` points (no visible node among their candidates), the nearest
+    visible node of their space, else the nearest node (not visible): pairs and flags."""
+    out_pairs, out_vis = [], []
+    for ps, nodes, d in full:
+        m = np.isin(ps, missing)
+        if not m.any():
+            continue
+        for pi, row in zip(ps[m], d[m], strict=True):
+            o = np.argsort(row, kind="stable")
+            ln = shapely.linestrings(
+                np.stack([np.repeat(points[pi][None], len(o), 0), xy[nodes[o]]], axis=1)
+            )
+            v = shapely.covered_by(ln, bpolys[space_of_point[pi]])
+            if v.any():
+                out_pairs.append(np.array([[pi, nodes[o][np.argmax(v)]]]))
+                out_vis.append(np.ones(1, bool))
+            else:
+                out_pairs.append(np.array([[pi, nodes[o[0]]]]))
+                out_vis.append(np.zeros(1, bool))
+    return out_pairs, out_vis
 
 
 def project_links(
@@ -185,8 +279,37 @@ def project_links(
     visible edge (spaces whose graph is a single node) fall back to the thesis's k-nearest
     links (done by the caller): they are returned in ``unresolved``.
 
-    Returns ``((xy, owner, edges), links, unresolved)``: the grown interior graph,
-    (L, 2) rows (point index, node index), and the indices of unresolved points.
+    Parameters
+    ----------
+    points, space_of_point : ndarray
+        As :func:`link_nodes`.
+    xy, owner, edges : ndarray
+        The interior graph.
+    bpolys : ndarray of object
+    snap : float, default 0.9
+    candidates : int, default 4
+        Nearest edges tried per point.
+
+    Returns
+    -------
+    graph : (xy, owner, edges)
+        The grown interior graph.
+    links : ndarray of int, shape (L, 2)
+        (point index, node index) rows.
+    unresolved : ndarray of int
+        Points without a visible edge.
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> from oil.routes.simplify import buffered
+    >>> spaces = Building.example().floors[0].spaces  # C, R1, R2, X
+    >>> (xy, owner, edges), stats = interior_graphs(spaces, densify=2.0)
+    >>> door = np.array([[4.0, 5.0]])  # R1's door on the corridor's south wall
+    >>> outlines = buffered([s.polygon for s in spaces])
+    >>> graph, links, unresolved = project_links(door, np.array([0]), xy, owner, edges, outlines)
+    >>> graph[0][links[:, 1]].tolist(), len(graph[0]) - len(xy), unresolved.tolist()
+    ([[4.0, 6.0]], 1, [])
     """
     P = len(points)
     if P == 0 or len(edges) == 0:
@@ -327,14 +450,37 @@ def route_via_raw(
     space from the nearest raw node the portal sees to the raw node closest (along the raw
     graph plus a visible last hop) to a simplified node, and add that path to the graph.
 
-    Returns the grown graph, (L, 2) links (point index, node index) and the indices of the
-    points still unresolved (no visible raw node either)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import dijkstra
-    from scipy.spatial import cKDTree
+    Parameters
+    ----------
+    points, space_of_point : ndarray
+        As :func:`link_nodes`.
+    graph : (xy, owner, edges)
+        The simplified interior graph.
+    raw : (xy, owner, edges)
+        The raw medial-axis graph (``interior_graphs(..., return_raw=True)``).
+    bpolys : ndarray of object
 
+    Returns
+    -------
+    graph : (xy, owner, edges)
+        The grown graph.
+    links : ndarray of int, shape (L, 2)
+    unresolved : ndarray of int
+        Points still without a visible raw node.
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> from oil.routes.simplify import buffered
+    >>> spaces = Building.example().floors[0].spaces
+    >>> graph, stats, raw = interior_graphs(spaces, densify=2.0, return_raw=True)
+    >>> door = np.array([[4.0, 5.0]])
+    >>> grown, links, unresolved = route_via_raw(
+    ...     door, np.array([0]), graph, raw, buffered([s.polygon for s in spaces]))
+    >>> links.tolist(), len(grown[0]) - len(graph[0]), unresolved.tolist()
+    ([[0, 18]], 4, [])
+    """
     xy, owner, edges = graph
-    rxy, rown, redges = raw
     new_xy: list[np.ndarray] = []
     new_own: list[int] = []
     new_e: list[tuple[int, int]] = []
@@ -342,53 +488,64 @@ def route_via_raw(
     left: list[int] = []
     for pi in range(len(points)):
         s = int(space_of_point[pi])
-        R = np.flatnonzero(rown == s)
-        S = np.flatnonzero(owner == s)
-        if len(R) == 0 or len(S) == 0:
+        found = _raw_path(points[pi], s, graph, raw, bpolys[s])
+        if found is None:
             left.append(pi)
             continue
-        p = points[pi]
-        seg = shapely.linestrings(np.stack([np.repeat(p[None], len(R), 0), rxy[R]], axis=1))
-        vis = shapely.covered_by(seg, bpolys[s])
-        if not vis.any():
-            left.append(pi)
-            continue
-        d0 = np.linalg.norm(rxy[R] - p, axis=1)
-        r0 = int(np.flatnonzero(vis)[np.argmin(np.where(vis, d0, np.inf)[vis])])
-        local = {int(g): k for k, g in enumerate(R)}
-        m = np.isin(redges, R).all(1)
-        le = np.array([[local[int(a)], local[int(b)]] for a, b in redges[m]], int).reshape(-1, 2)
-        w = np.linalg.norm(rxy[R[le[:, 0]]] - rxy[R[le[:, 1]]], axis=1) if len(le) else []
-        A = coo_matrix(
-            (np.r_[w, w], (np.r_[le[:, 0], le[:, 1]], np.r_[le[:, 1], le[:, 0]])),
-            shape=(len(R), len(R)),
-        ).tocsr()
-        dists, preds = dijkstra(A, indices=[r0], return_predecessors=True)
-        dist, pred = dists[0], preds[0]
-        tree = cKDTree(xy[S])
-        dn, jq = tree.query(rxy[R])
-        jn = np.asarray(jq)
-        hop = shapely.linestrings(np.stack([rxy[R], xy[S[jn]]], axis=1))
-        ok = shapely.covered_by(hop, bpolys[s]) & np.isfinite(dist)
-        if not ok.any():
-            left.append(pi)
-            continue
-        cost = np.where(ok, dist + dn, np.inf)
-        rk = int(np.argmin(cost))
-        path = [rk]
-        while path[-1] != r0:
-            path.append(int(pred[path[-1]]))
-        path = path[::-1]
-        ids = []
-        for k in path:
-            ids.append(len(xy) + len(new_xy))
-            new_xy.append(rxy[R[k]])
-            new_own.append(s)
+        path_xy, node = found
+        ids = list(range(len(xy) + len(new_xy), len(xy) + len(new_xy) + len(path_xy)))
+        new_xy.extend(path_xy)
+        new_own.extend([s] * len(path_xy))
         new_e.extend(itertools.pairwise(ids))
-        new_e.append((ids[-1], int(S[jn[rk]])))
+        new_e.append((ids[-1], node))
         links.append((pi, ids[0]))
     if new_xy:
         xy = np.concatenate([xy, np.asarray(new_xy)])
         owner = np.concatenate([owner, np.asarray(new_own, int)])
         edges = np.concatenate([edges, np.asarray(new_e, int).reshape(-1, 2)])
     return (xy, owner, edges), np.asarray(links, int).reshape(-1, 2), np.asarray(left, int)
+
+
+def _raw_path(
+    p: np.ndarray, s: int, graph: Graph, raw: Graph, bpoly: shapely.Geometry
+) -> tuple[list[np.ndarray], int] | None:
+    """The raw medial-axis path of space ``s`` from the raw node nearest ``p`` that ``p``
+    sees to the raw node with the cheapest visible hop to a simplified node: the path's
+    positions and that simplified node; None without such a path."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+    from scipy.spatial import cKDTree
+
+    xy, owner, _ = graph
+    rxy, rown, redges = raw
+    R = np.flatnonzero(rown == s)
+    S = np.flatnonzero(owner == s)
+    if len(R) == 0 or len(S) == 0:
+        return None
+    seg = shapely.linestrings(np.stack([np.repeat(p[None], len(R), 0), rxy[R]], axis=1))
+    vis = shapely.covered_by(seg, bpoly)
+    if not vis.any():
+        return None
+    d0 = np.linalg.norm(rxy[R] - p, axis=1)
+    r0 = int(np.flatnonzero(vis)[np.argmin(np.where(vis, d0, np.inf)[vis])])
+    local = {int(g): k for k, g in enumerate(R)}
+    m = np.isin(redges, R).all(1)
+    le = np.array([[local[int(a)], local[int(b)]] for a, b in redges[m]], int).reshape(-1, 2)
+    w = np.linalg.norm(rxy[R[le[:, 0]]] - rxy[R[le[:, 1]]], axis=1) if len(le) else []
+    A = coo_matrix(
+        (np.r_[w, w], (np.r_[le[:, 0], le[:, 1]], np.r_[le[:, 1], le[:, 0]])),
+        shape=(len(R), len(R)),
+    ).tocsr()
+    dists, preds = dijkstra(A, indices=[r0], return_predecessors=True)
+    dist, pred = dists[0], preds[0]
+    dn, jq = cKDTree(xy[S]).query(rxy[R])
+    jn = np.asarray(jq)
+    hop = shapely.linestrings(np.stack([rxy[R], xy[S[jn]]], axis=1))
+    ok = shapely.covered_by(hop, bpoly) & np.isfinite(dist)
+    if not ok.any():
+        return None
+    rk = int(np.argmin(np.where(ok, dist + dn, np.inf)))
+    path = [rk]
+    while path[-1] != r0:
+        path.append(int(pred[path[-1]]))
+    return [rxy[R[k]] for k in path[::-1]], int(S[jn[rk]])

@@ -27,8 +27,31 @@ def triangulate_polygons(
     are first split into pieces no longer than that (beyond the thesis: long straight walls
     then give triangles across the space, so the medial axis runs along long spaces).
 
-    Returns ``(owner, tri)``: ``owner[t]`` is the index of the polygon triangle ``t`` belongs
-    to and ``tri[t]`` its three corner points, shape ``(T, 3, 2)``. Holes are respected.
+    Parameters
+    ----------
+    polygons : sequence of shapely.Polygon
+    densify : float, optional
+        Longest contour piece, in metres, before triangulating.
+    smooth : float, optional
+        Contour wiggles below this many metres are simplified away first (when the
+        simplified polygon stays valid and keeps more than half its area).
+
+    Returns
+    -------
+    owner : ndarray of int, shape (T,)
+        The index of the polygon each triangle belongs to.
+    tri : ndarray, shape (T, 3, 2)
+        The triangles' corner points. Holes are respected.
+
+    Examples
+    --------
+    >>> square = Polygon([(0, 0), (4, 0), (4, 4), (0, 4)])
+    >>> hall = Polygon([(0, 0), (10, 0), (10, 2), (0, 2)])
+    >>> owner, tri = triangulate_polygons([square, hall])
+    >>> owner.tolist(), tri.shape
+    ([0, 0, 1, 1], (4, 3, 2))
+    >>> len(triangulate_polygons([hall], densify=2.0)[0])  # walls split every 2 m
+    10
     """
     arr = np.array(list(polygons), dtype=object)
     if len(arr) == 0:
@@ -62,7 +85,28 @@ def triangulate_spaces(
     items when a space has them (the thesis), else the constrained Delaunay triangulation.
     With ``densify``, a space whose contour has an edge longer than ``densify`` is
     re-triangulated on its densified contour instead (its stored triangles cannot follow the
-    extra contour points)."""
+    extra contour points).
+
+    Parameters
+    ----------
+    spaces : sequence of Space
+        Spaces without a polygon get no triangle.
+    densify, smooth : float, optional
+        As :func:`triangulate_polygons`.
+
+    Returns
+    -------
+    owner : ndarray of int, shape (T,)
+        Index into ``spaces``, sorted.
+    tri : ndarray, shape (T, 3, 2)
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> owner, tri = triangulate_spaces(Building.example().floors[0].spaces)
+    >>> np.bincount(owner).tolist()  # two triangles per rectangular space
+    [2, 2, 2, 2]
+    """
     owners, tris = [], []
     todo: list[int] = []
     todo_polygons: list[Polygon] = []
