@@ -23,6 +23,17 @@ GRID = RSSIGrid()
 def trim(row: np.ndarray) -> list[int]:
     """``[first_bin, c_first, ..., c_last]`` of a dense count row (``[0]`` if empty).
 
+    Parameters
+    ----------
+    row : ndarray of int
+        Counts per bin of :data:`GRID`.
+
+    Returns
+    -------
+    list of int
+
+    Examples
+    --------
     >>> trim(np.array([0, 0, 2, 0, 1, 0]))
     [2, 2, 0, 1]
     """
@@ -36,6 +47,19 @@ def trim(row: np.ndarray) -> list[int]:
 def untrim(enc: Sequence[int], n_bins: int = GRID.n_bins) -> np.ndarray:
     """The dense count row of a trimmed one (ValueError if it does not fit the grid).
 
+    Parameters
+    ----------
+    enc : sequence of int
+        ``[first_bin, c_first, ..., c_last]``.
+    n_bins : int
+        The grid's size (:data:`GRID`'s by default).
+
+    Returns
+    -------
+    ndarray of int64
+
+    Examples
+    --------
     >>> untrim([2, 2, 0, 1], 6).tolist()
     [0, 0, 2, 0, 1, 0]
     """
@@ -49,7 +73,24 @@ def untrim(enc: Sequence[int], n_bins: int = GRID.n_bins) -> np.ndarray:
 
 
 def add_trimmed(a: list[int], b: Sequence[int]) -> list[int]:
-    """Two trimmed rows added (the result possibly with zero ends: see :func:`retrim`)."""
+    """Two trimmed rows added (the result possibly with zero ends: see :func:`retrim`).
+
+    Parameters
+    ----------
+    a, b : sequence of int
+        Trimmed rows; ``a`` is returned as is when ``b`` is empty.
+
+    Returns
+    -------
+    list of int
+
+    Examples
+    --------
+    >>> add_trimmed([2, 1], [4, 3, 1])  # bins 2 and 4-5
+    [2, 1, 0, 3, 1]
+    >>> add_trimmed([0], [5, 2])
+    [5, 2]
+    """
     na, nb = len(a) - 1, len(b) - 1
     if nb <= 0:
         return a
@@ -68,6 +109,17 @@ def add_trimmed(a: list[int], b: Sequence[int]) -> list[int]:
 def retrim(enc: list[int]) -> list[int]:
     """A trimmed row without zero counts at its ends.
 
+    Parameters
+    ----------
+    enc : list of int
+
+    Returns
+    -------
+    list of int
+        ``[0]`` when every count is zero.
+
+    Examples
+    --------
     >>> retrim([3, 0, 1, 0])
     [4, 1]
     """
@@ -85,6 +137,17 @@ def sum_counts(parts: Iterable[dict[str, list[int]]]) -> dict[str, list[int]]:
     """Sum trimmed count dictionaries AP by AP, APs sorted (plain lists: a fingerprint
     has tens of APs of tens of bins, where array set-up per AP costs more than the sums).
 
+    Parameters
+    ----------
+    parts : iterable of dict of str to list of int
+        Trimmed counts per AP, e.g. the binds of one space.
+
+    Returns
+    -------
+    dict of str to list of int
+
+    Examples
+    --------
     >>> sum_counts([{"a": [2, 1]}, {"a": [3, 1], "b": [0, 4]}])
     {'a': [2, 1, 1], 'b': [0, 4]}
     """
@@ -98,8 +161,25 @@ def sum_counts(parts: Iterable[dict[str, list[int]]]) -> dict[str, list[int]]:
 
 @dataclass(frozen=True, slots=True)
 class Readings:
-    """A bind's readings as parallel columns: the scan of each reading, its AP, its dBm;
-    ``n_scans`` counts scans that heard nothing too."""
+    """A bind's readings as parallel columns.
+
+    Parameters
+    ----------
+    scan_ids : sequence of int
+        The scan of each reading.
+    bssids : sequence of str
+        Its AP.
+    rssi : sequence of float
+        Its dBm.
+    n_scans : int
+        The bind's scans, those that heard nothing included.
+
+    Examples
+    --------
+    >>> r = Readings([1, 1, 2], ["a", "b", "a"], [-60.0, -70.0, -62.0], n_scans=3)
+    >>> features_from_readings(r).n_scans
+    3
+    """
 
     scan_ids: Sequence[int]
     bssids: Sequence[str]
@@ -109,7 +189,22 @@ class Readings:
 
 @dataclass(frozen=True, slots=True)
 class Features:
-    """A bind's summary: scans, mean dBm per AP (§3.2.1), trimmed 1 dB counts per AP."""
+    """A bind's summary (:func:`features_from_readings`).
+
+    Parameters
+    ----------
+    n_scans : int
+    mean : dict of str to float
+        Mean dBm per AP: the bind vector of §3.2.1.
+    counts : dict of str to list of int
+        Trimmed 1 dB counts per AP on :data:`GRID`.
+
+    Examples
+    --------
+    >>> f = Features(2, {"a": -61.0}, {"a": [49, 1, 0, 1]})
+    >>> untrim(f.counts["a"])[49:52].tolist()  # -61 dBm and -59 dBm, one scan each
+    [1, 0, 1]
+    """
 
     n_scans: int
     mean: dict[str, float]
@@ -123,6 +218,16 @@ def features_from_readings(readings: Readings) -> Features:
     Plain Python: a bind has tens of readings, where array set-up costs more than the
     arithmetic.
 
+    Parameters
+    ----------
+    readings : Readings
+
+    Returns
+    -------
+    Features
+
+    Examples
+    --------
     >>> f = features_from_readings(Readings([1, 1, 2], ["a", "b", "a"], [-60, -70, -62], 2))
     >>> f.mean, f.counts["a"][1:]
     ({'a': -61.0, 'b': -70.0}, [1, 0, 1])

@@ -22,7 +22,32 @@ from oil.fingerprint.estimators import RSSIGrid
 
 @dataclass
 class SpaceFingerprint:
-    """One space's counts. ``counts[ap]`` is an int64 row over the grid's bins."""
+    """One space's counts. ``counts[ap]`` is an int64 row over the grid's bins.
+
+    Parameters
+    ----------
+    space_id : str
+    n_scans : int, default 0
+        Scans added, those hearing nothing included (the denominator of Eq. 4.2).
+    counts : dict of str to ndarray
+        Per AP, readings per 1 dB bin.
+    version : int, default 0
+        The database version that last changed the space.
+    position : (float, float), optional
+        An explicit metric position.
+    building, floor : str, optional
+    pos_sum : (float, float, int)
+        Running sums of located scans' positions (x, y, count).
+
+    Examples
+    --------
+    >>> db = FingerprintDB()
+    >>> db.add_scans("kitchen", [{"ap1": -50}], positions=[(2.0, 4.0)])
+    >>> db.add_scans("kitchen", [{"ap1": -54}], positions=[(4.0, 6.0)])
+    >>> fp = db.space("kitchen")
+    >>> fp.n_scans, fp.version, fp.centroid
+    (2, 2, (3.0, 5.0))
+    """
 
     space_id: str
     n_scans: int = 0
@@ -49,6 +74,29 @@ class FingerprintArrays:
 
     Pairs (space, AP) with at least one reading are stored sorted by AP, so the pairs of
     AP ``a`` are ``ap_ptr[a]:ap_ptr[a+1]`` (CSR by AP).
+
+    Parameters
+    ----------
+    grid : RSSIGrid
+    space_ids, ap_ids : tuple of str
+    n_scans : ndarray of int, shape (n_spaces,)
+    positions : ndarray, shape (n_spaces, 2)
+        NaN when unknown.
+    buildings, floors : tuple of str or None
+    pair_space, pair_ap : ndarray of int32, shape (n_pairs,)
+    counts : ndarray of int32, shape (n_pairs, n_bins)
+    ap_ptr : ndarray of int64, shape (n_aps + 1,)
+
+    Examples
+    --------
+    >>> db = FingerprintDB()
+    >>> db.add_scans("hall", [{"ap1": -50, "ap2": -70}])
+    >>> db.add_scans("lab", [{"ap2": -60}, {}])
+    >>> fa = db.to_arrays()
+    >>> fa.ap_ids, fa.n_scans.tolist(), fa.ap_ptr.tolist()
+    (('ap1', 'ap2'), [1, 2], [0, 1, 3])
+    >>> [fa.space_ids[s] for s in fa.pair_space[fa.ap_ptr[1]:fa.ap_ptr[2]]]  # who hears ap2
+    ['hall', 'lab']
     """
 
     grid: RSSIGrid
@@ -65,14 +113,17 @@ class FingerprintArrays:
 
     @property
     def n_spaces(self) -> int:
+        """Number of spaces."""
         return len(self.space_ids)
 
     @property
     def n_aps(self) -> int:
+        """Number of APs."""
         return len(self.ap_ids)
 
     @property
     def n_detected(self) -> np.ndarray:
+        """Readings per (space, AP) pair: the numerator of the detection probability."""
         return self.counts.sum(axis=1)
 
 

@@ -34,6 +34,11 @@ class RSSIGrid:
 
     Readings outside the range are clipped into the end bins.
 
+    Parameters
+    ----------
+    lo, hi : int, default -110 and 0
+        The first and last bin centres, dBm.
+
     Examples
     --------
     >>> g = RSSIGrid(-100, -40)
@@ -50,10 +55,12 @@ class RSSIGrid:
 
     @property
     def n_bins(self) -> int:
+        """Number of bins, ``hi - lo + 1``."""
         return self.hi - self.lo + 1
 
     @property
     def centres(self) -> np.ndarray:
+        """The bins' centres, dBm."""
         return np.arange(self.lo, self.hi + 1, dtype=float)
 
     def index(self, rssi: np.ndarray | float) -> np.ndarray:
@@ -122,6 +129,14 @@ class EstimatorConfig:
 def histogram_pmf(counts: np.ndarray) -> np.ndarray:
     """Normalised histogram of each row (rows with no readings give zeros).
 
+    Parameters
+    ----------
+    counts : ndarray, shape (..., n_bins)
+
+    Returns
+    -------
+    ndarray of float, same shape
+
     Examples
     --------
     >>> histogram_pmf(np.array([[1, 3, 0], [0, 0, 0]])).tolist()
@@ -134,6 +149,18 @@ def histogram_pmf(counts: np.ndarray) -> np.ndarray:
 
 def gaussian_pmf(counts: np.ndarray, grid: RSSIGrid, *, min_std: float = 0.5) -> np.ndarray:
     """ML Gaussian of each row's readings, integrated over the 1 dB bins and renormalised.
+
+    Parameters
+    ----------
+    counts : ndarray, shape (..., n_bins)
+    grid : RSSIGrid
+    min_std : float, default 0.5
+        Floor of the fitted standard deviation, dB.
+
+    Returns
+    -------
+    ndarray of float, same shape
+        Zeros for rows with no readings.
 
     Examples
     --------
@@ -162,6 +189,16 @@ def kde_pmf(counts: np.ndarray, kernel_width: float) -> np.ndarray:
 
     Readings are integer dBm, so the estimate is the histogram convolved with the
     discretised kernel; mass falling off the grid is renormalised back onto it.
+
+    Parameters
+    ----------
+    counts : ndarray, shape (..., n_bins)
+    kernel_width : float
+        The kernel's standard deviation ``b``, dB; 0 or less gives the histogram.
+
+    Returns
+    -------
+    ndarray of float, same shape
 
     Examples
     --------
@@ -197,6 +234,21 @@ def m_estimate(
     prior; ``phi = 0`` returns ``pmf`` (where ``N > 0``). ``relative`` adds ``relative * N``
     to ``Phi`` (see :class:`EstimatorConfig`).
 
+    Parameters
+    ----------
+    pmf : ndarray, shape (..., n_bins)
+        The estimate ``p_hat``.
+    n : ndarray or float
+        Readings ``N`` behind each row.
+    phi : float
+        The weight ``Phi`` of the prior.
+    prior : ndarray, shape (n_bins,), optional
+    relative : float, default 0.0
+
+    Returns
+    -------
+    ndarray of float, same shape as ``pmf``
+
     Examples
     --------
     >>> m_estimate(np.array([1.0, 0.0]), n=2, phi=2).tolist()  # (2 * p + 2 * 0.5) / 4
@@ -220,6 +272,16 @@ def m_estimate(
 def estimate_pmf(counts: np.ndarray, config: EstimatorConfig) -> np.ndarray:
     """Regularised pmf of each count row under ``config`` (estimator + Eq. 2.5).
 
+    Parameters
+    ----------
+    counts : ndarray, shape (..., n_bins)
+        On ``config.grid``.
+    config : EstimatorConfig
+
+    Returns
+    -------
+    ndarray of float, same shape
+
     Examples
     --------
     >>> cfg = EstimatorConfig(kind="hist", m_weight=3.0, grid=RSSIGrid(-2, 0))
@@ -241,6 +303,16 @@ def estimate_pmf(counts: np.ndarray, config: EstimatorConfig) -> np.ndarray:
 def log_pmf(counts: np.ndarray, config: EstimatorConfig) -> np.ndarray:
     """``log`` of :func:`estimate_pmf` as float32 (the localizer's look-up table).
 
+    Parameters
+    ----------
+    counts : ndarray, shape (..., n_bins)
+    config : EstimatorConfig
+
+    Returns
+    -------
+    ndarray of float32, same shape
+        ``-inf`` where the probability is 0.
+
     Examples
     --------
     >>> cfg = EstimatorConfig(kind="hist", m_weight=0.0, grid=RSSIGrid(-1, 0))
@@ -259,6 +331,17 @@ def detection_probability(
 
     ``(n_detected + weight * prior) / (n_scans + weight)`` — Eq. 2.5 applied to the
     two-outcome (Bernoulli) distribution, so no probability is exactly 0 or 1.
+
+    Parameters
+    ----------
+    n_detected, n_scans : ndarray
+        Scans that heard the AP, and all scans, per pair.
+    weight : float, default 1.0
+    prior : float, default 0.5
+
+    Returns
+    -------
+    ndarray of float
 
     Examples
     --------

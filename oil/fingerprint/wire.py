@@ -51,7 +51,32 @@ def to_wire(
 ) -> dict[str, Any]:
     """The spaces changed after ``since`` (all of them for ``since=0``) as a JSON-able dict.
 
-    ``spaces`` restricts the document to those space ids (e.g. one building or floor).
+    Parameters
+    ----------
+    db : FingerprintDB
+    since : int, default 0
+        The version the client holds: only spaces stamped after it, and the spaces removed
+        after it, are written.
+    encoding : {"counts", "logprob"}, default "counts"
+    estimator : EstimatorConfig, optional
+        For ``logprob``: the estimator the log-probabilities come from.
+    spaces : iterable of str, optional
+        Restricts the document to those space ids (e.g. one building or floor).
+
+    Returns
+    -------
+    dict
+        The document of the module's layout.
+
+    Examples
+    --------
+    >>> db = FingerprintDB()
+    >>> db.add_scans("kitchen", [{"aa": -50}, {"aa": -52}, {}])
+    >>> doc = to_wire(db)
+    >>> doc["version"], doc["since"], doc["spaces"][0]["n_scans"], doc["spaces"][0]["aps"]
+    (1, 0, 3, {'aa': [58, 1, 0, 1]})
+    >>> to_wire(db, encoding="logprob")["spaces"][0]["aps"]["aa"][0]  # readings behind it
+    2
     """
     if encoding not in ("counts", "logprob"):
         raise ValueError(f"unknown encoding {encoding!r}; valid: counts, logprob")
@@ -123,6 +148,17 @@ def merge_wire(db: FingerprintDB, doc: dict[str, Any]) -> FingerprintDB:
     (applying it twice is harmless: each space is replaced wholesale). A gap — a delta from
     a version newer than ``db.version`` — raises ``ValueError``.
 
+    Parameters
+    ----------
+    db : FingerprintDB
+    doc : dict
+        A ``counts`` document of :func:`to_wire`.
+
+    Returns
+    -------
+    FingerprintDB
+        ``db`` itself.
+
     Examples
     --------
     >>> db = FingerprintDB()
@@ -159,6 +195,15 @@ def merge_wire(db: FingerprintDB, doc: dict[str, Any]) -> FingerprintDB:
 
 def from_wire(doc: dict[str, Any]) -> FingerprintDB:
     """A new :class:`FingerprintDB` from a full snapshot (``since == 0``) document.
+
+    Parameters
+    ----------
+    doc : dict
+        A ``counts`` snapshot of :func:`to_wire`.
+
+    Returns
+    -------
+    FingerprintDB
 
     Examples
     --------
