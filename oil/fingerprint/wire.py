@@ -88,28 +88,7 @@ def to_wire(
     est = estimator or EstimatorConfig(grid=db.grid)
     entries: list[dict[str, Any]] = []
     for sid in changed:
-        fp = db.space(sid)
-        if encoding == "counts":
-            aps = {a: trim(r) for a, r in sorted(fp.counts.items())}
-        else:
-            names = sorted(fp.counts)
-            rows = np.array([fp.counts[a] for a in names]).reshape(len(names), db.grid.n_bins)
-            lp = np.rint(1000 * log_pmf(rows, est)).astype(np.int64) if names else rows
-            aps = {}
-            for a, r, q in zip(names, rows, lp, strict=True):
-                aps[a] = [int(r.sum()), *(int(v) for v in q)]
-        entries.append(
-            {
-                "id": sid,
-                "version": fp.version,
-                "n_scans": fp.n_scans,
-                "position": list(fp.position) if fp.position is not None else None,
-                "pos_sum": [fp.pos_sum[0], fp.pos_sum[1], fp.pos_sum[2]],
-                "building": fp.building,
-                "floor": fp.floor,
-                "aps": aps,
-            }
-        )
+        entries.append(_space_entry(db.space(sid), encoding, est, db.grid.n_bins))
     doc: dict[str, Any] = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -128,6 +107,32 @@ def to_wire(
             "m_relative": est.m_relative,
         }
     return doc
+
+
+def _space_entry(
+    fp: SpaceFingerprint, encoding: str, est: EstimatorConfig, n_bins: int
+) -> dict[str, Any]:
+    """One space of the document: its metadata and its APs' trimmed counts (or
+    ``[n_readings, q...]`` log-probabilities)."""
+    if encoding == "counts":
+        aps = {a: trim(r) for a, r in sorted(fp.counts.items())}
+    else:
+        names = sorted(fp.counts)
+        rows = np.array([fp.counts[a] for a in names]).reshape(len(names), n_bins)
+        lp = np.rint(1000 * log_pmf(rows, est)).astype(np.int64) if names else rows
+        aps = {}
+        for a, r, q in zip(names, rows, lp, strict=True):
+            aps[a] = [int(r.sum()), *(int(v) for v in q)]
+    return {
+        "id": fp.space_id,
+        "version": fp.version,
+        "n_scans": fp.n_scans,
+        "position": list(fp.position) if fp.position is not None else None,
+        "pos_sum": [fp.pos_sum[0], fp.pos_sum[1], fp.pos_sum[2]],
+        "building": fp.building,
+        "floor": fp.floor,
+        "aps": aps,
+    }
 
 
 def _check(doc: dict[str, Any]) -> RSSIGrid:
