@@ -129,9 +129,21 @@ class Binds:
 class Decision:
     """The filter's verdict on all binds of one space.
 
-    ``labels`` is the cluster of each bind (thesis) or 0/1 accepted/rejected (contrast);
-    ``chosen`` the accepted cluster; ``scores`` the Eq. 3.4 sum per cluster (thesis) or the
-    contrast score per bind; ``reason`` names the branch of Algorithm 2 taken.
+    Parameters
+    ----------
+    space : str
+    ids : sequence of hashable
+        The binds examined.
+    accepted : ndarray of bool
+        One per bind.
+    labels : ndarray of int
+        The cluster of each bind (thesis) or 0/1 accepted/rejected (contrast).
+    chosen : int or None
+        The accepted cluster.
+    reason : str
+        The branch of Algorithm 2 taken.
+    scores : ndarray, optional
+        The Eq. 3.4 sum per cluster (thesis) or the contrast score per bind.
 
     Examples
     --------

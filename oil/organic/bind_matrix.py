@@ -22,6 +22,18 @@ def dense_bind_matrix(vectors: Sequence[SparseVector], unheard: float = UNHEARD_
     """Sparse bind vectors as rows over the union of their columns (in column order),
     ``unheard`` where a bind did not hear an AP (§3.2.1).
 
+    Parameters
+    ----------
+    vectors : sequence of (columns, dBm)
+        Sparse bind vectors (:meth:`ApColumns.vector`).
+    unheard : float, default -100
+
+    Returns
+    -------
+    ndarray, shape (len(vectors), n_columns)
+
+    Examples
+    --------
     >>> a = (np.array([3, 5]), np.array([-40.0, -70.0]))
     >>> b = (np.array([5]), np.array([-60.0]))
     >>> dense_bind_matrix([a, b]).tolist()
@@ -43,6 +55,14 @@ class BindMatrix:
     ``signal_stats`` (sum of squared shifted dBm, heard count), so Eq. 3.2 distances to
     its rows need no recomputation of their norms.
 
+    Parameters
+    ----------
+    rows, cols : int, default 256 and 16
+        Initial capacity (doubled as needed).
+    unheard : float, default -100
+
+    Examples
+    --------
     >>> m = BindMatrix()
     >>> m.add({"a": -40.0}), m.add({"b": -60.0, "a": -50.0})
     (0, 1)

@@ -73,7 +73,26 @@ def neighbour_graph(
 
 
 def building_neighbours(building: Building, radius: float = 20.0) -> dict[str, tuple[str, ...]]:
-    """:func:`neighbour_graph` of a floor-plan building: portals plus same-floor radius."""
+    """:func:`neighbour_graph` of a floor-plan building: portals plus same-floor radius.
+
+    Parameters
+    ----------
+    building : Building
+    radius : float, default 20.0
+        Metres between centroids.
+
+    Returns
+    -------
+    dict of space name to tuple of space names
+        Nearest first.
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> nb = building_neighbours(Building.example(), radius=5.0)
+    >>> nb["R1"], nb["X"]  # R1's doors lead to C and R2; X's centroid is 3.6 m from C's
+    (('C', 'R2'), ('C',))
+    """
     cents, floors = {}, {}
     for f in building.floors:
         for s in f.spaces:
@@ -97,6 +116,19 @@ class BindStore:
     reexamine : {"changed", "always"}, default="changed"
         Re-examine neighbours only when the space's accepted set changed (thesis), or
         after every bind (more recall while the database is sparse; still bounded).
+
+    Examples
+    --------
+    The hall holds one bind; of the kitchen's three, the third disagrees with the others
+    and with the hall:
+
+    >>> from oil.organic.bind_filter import BindFilter
+    >>> store = BindStore(BindFilter(), {"kitchen": ("hall",), "hall": ("kitchen",)}, n_aps=2)
+    >>> _ = store.add("hall", "n", np.array([-51.0, -79.0]))
+    >>> for bind, v in zip("abc", ([-50, -80], [-52, -78], [-85, -45])):
+    ...     decisions = store.add("kitchen", bind, np.array(v, float))
+    >>> [store.status(b) for b in "nabc"], decisions[0].reason
+    (['accepted', 'accepted', 'accepted', 'rejected'], 'eq3.4')
     """
 
     def __init__(

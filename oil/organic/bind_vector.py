@@ -52,7 +52,6 @@ def bind_vectors(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Bind vectors of many binds at once: ``groups[i]`` is the bind of scan row ``i``.
 
-    Returns ``(group_ids, vectors)`` with one row per distinct group, in sorted order.
     Vectorised with ``np.add.at`` (no loop over binds).
 
     Parameters
@@ -63,6 +62,13 @@ def bind_vectors(
         The bind of each scan.
     unheard : float, default=-100
         Value of APs a bind heard in none of its scans.
+
+    Returns
+    -------
+    group_ids : ndarray
+        One per distinct group, sorted.
+    vectors : ndarray, shape (n_groups, n_aps)
+        The mean dBm of each AP over the scans that heard it (§3.2.1).
 
     Examples
     --------
@@ -92,6 +98,8 @@ class ApColumns:
     """Stable column numbers for AP identifiers (BSSIDs), handed out once each, in order
     of first sight; safe to share between threads.
 
+    Examples
+    --------
     >>> cols = ApColumns()
     >>> cols.columns(["a", "b", "a"]).tolist()
     [0, 1, 0]
@@ -132,6 +140,18 @@ def scans_bind_vector(
     """The bind vector of scans given as ``{ap: rssi}`` mappings, over all of ``aps``'s
     columns (APs not seen before get new columns, so later vectors may be longer).
 
+    Parameters
+    ----------
+    aps : ApColumns
+    scans : sequence of mapping of str to float
+    unheard : float, default -100
+
+    Returns
+    -------
+    ndarray, shape (len(aps),)
+
+    Examples
+    --------
     >>> aps = ApColumns()
     >>> scans_bind_vector(aps, [{"a": -50.0}, {"a": -60.0, "b": -70.0}]).tolist()
     [-55.0, -70.0]

@@ -92,8 +92,24 @@ class Algorithm1:
 
 @dataclass(frozen=True)
 class Prompt:
-    """A prompt to show: ``kind`` is ``bind_here`` or ``bind_nearby``; ``suggestions`` are
-    space names, the current one first for ``bind_here``, nearest unbound first otherwise."""
+    """A prompt to show.
+
+    Parameters
+    ----------
+    kind : {"bind_here", "bind_nearby"}
+    reason : {"uncertainty", "instability"}
+        The branch of Algorithm 1 that fired.
+    estimate : hashable
+        The location estimate it fired on.
+    suggestions : tuple
+        Space names: the current one for ``bind_here``, nearest unbound first otherwise.
+
+    Examples
+    --------
+    >>> p = Prompt("bind_nearby", "uncertainty", "kitchen", ("pantry", "hall"))
+    >>> p.kind, p.suggestions[0]
+    ('bind_nearby', 'pantry')
+    """
 
     kind: str
     reason: str
@@ -106,6 +122,28 @@ class AdaptiveRate:
     """Per-user back-off: ignored prompts hold the next one back, helpful binds reset it.
 
     ``enabled=False`` gives the thesis's behaviour (no back-off).
+
+    Parameters
+    ----------
+    enabled : bool, default True
+    backoff : float, default 60.0
+        Seconds held back after the first ignored prompt; doubled after each further one.
+    max_backoff : float, default 4 hours
+    ignored, helpful, prompts : int
+        Counters (ignored in a row, helpful in all, all).
+    not_before : float
+        No prompt before this time (seconds).
+
+    Examples
+    --------
+    >>> rate = AdaptiveRate()
+    >>> rate.record(0.0, responded=False, helped=False)
+    >>> rate.record(100.0, responded=False, helped=False)  # held back 60 s, then 120 s
+    >>> rate.not_before, rate.allows(200.0), rate.allows(220.0)
+    (220.0, False, True)
+    >>> rate.record(300.0, responded=True, helped=True)
+    >>> rate.not_before, round(rate.response_rate, 3)
+    (-inf, 0.333)
     """
 
     enabled: bool = True
@@ -117,9 +155,12 @@ class AdaptiveRate:
     not_before: float = float("-inf")
 
     def allows(self, now: float) -> bool:
+        """Whether a prompt may be shown at ``now``."""
         return (not self.enabled) or now >= self.not_before
 
     def record(self, now: float, responded: bool, helped: bool) -> None:
+        """Count a prompt's outcome: a helpful bind resets the back-off, an ignored prompt
+        doubles it."""
         self.prompts += 1
         if helped:
             self.helpful += 1
@@ -132,12 +173,32 @@ class AdaptiveRate:
 
     @property
     def response_rate(self) -> float:
+        """Helpful binds per prompt (1.0 before any prompt)."""
         return self.helpful / self.prompts if self.prompts else 1.0
 
 
 @dataclass
 class Prompter:
-    """One user's prompting state: Algorithm 1 + suggestions + snooze + adaptive rate."""
+    """One user's prompting state: Algorithm 1 + suggestions + snooze + adaptive rate.
+
+    Parameters
+    ----------
+    algorithm : Algorithm1
+    rate : AdaptiveRate
+    snoozed_until : float
+        No prompt before this time (seconds).
+    max_suggestions : int, default 5
+
+    Examples
+    --------
+    >>> p = Prompter(Algorithm1(c_s_max=2))
+    >>> prompts = [p.observe(t, "kitchen", 3, ("pantry", "hall")) for t in range(4)]
+    >>> prompts[:3], prompts[3].kind, prompts[3].suggestions
+    ([None, None, None], 'bind_nearby', ('pantry', 'hall'))
+    >>> p.feedback(3.0, responded=False, helped=False)  # ignored: the next waits 60 s
+    >>> p.rate.allows(10.0), p.rate.allows(70.0)
+    (False, True)
+    """
 
     algorithm: Algorithm1 = field(default_factory=Algorithm1)
     rate: AdaptiveRate = field(default_factory=AdaptiveRate)

@@ -29,8 +29,29 @@ def labelled_pair_distances(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 3.2 distances of same-label pairs and of different-label pairs.
 
-    ``groups`` (e.g. building) restricts different-label pairs to the same group;
-    at most ``max_pairs`` different-label pairs are kept (random subset).
+    Parameters
+    ----------
+    vectors : ndarray, shape (n, n_aps)
+        Bind vectors (§3.2.1).
+    labels : ndarray, shape (n,)
+        Their true spaces.
+    groups : ndarray, shape (n,), optional
+        E.g. the building: different-label pairs only within a group.
+    max_pairs : int, default 200000
+        At most this many different-label pairs are kept (random subset).
+    seed : int, default 0
+
+    Returns
+    -------
+    d_same, d_diff : ndarray
+        Distances of the same-label and of the different-label pairs.
+
+    Examples
+    --------
+    >>> v = np.array([[-50, -80], [-52, -78], [-85, -45], [-83, -47.0]])
+    >>> d_same, d_diff = labelled_pair_distances(v, np.array(["k", "k", "h", "h"]))
+    >>> d_same.tolist(), d_diff.tolist()
+    ([2.0, 2.0], [35.0, 33.0, 33.0, 31.0])
     """
     labels = np.asarray(labels)
     d = pairwise_signal_distance(vectors)
@@ -57,6 +78,15 @@ class ThresholdTuner:
         Grid step in dB (and histogram bin width).
     bandwidth : float or None, default=None
         KDE bandwidth factor (scipy's ``bw_method``); None = Scott's rule.
+
+    Examples
+    --------
+    Same-space pairs about 6 dB apart, different-space pairs about 20 dB:
+
+    >>> rng = np.random.default_rng(0)
+    >>> tuner = ThresholdTuner().fit(rng.normal(6, 2, 500).clip(0), rng.normal(20, 4, 500))
+    >>> round(tuner.d_star(), 1), round(tuner.d_star(PRIOR_90PCT), 1)
+    (11.1, 12.0)
     """
 
     def __init__(
@@ -67,6 +97,7 @@ class ThresholdTuner:
         self.bandwidth = bandwidth
 
     def fit(self, d_same: np.ndarray, d_diff: np.ndarray) -> ThresholdTuner:
+        """Estimate P(d | H0) and P(d | H1) from same- and different-space distances."""
         if self.method not in ("kde", "hist"):
             raise ValueError("method must be 'kde' or 'hist'")
         d_same, d_diff = np.asarray(d_same, float), np.asarray(d_diff, float)
@@ -103,6 +134,7 @@ class ThresholdTuner:
         return float(self.grid_[j - 1] + t * self.bin_width)
 
     def report(self) -> dict[str, Any]:
+        """d* at equal priors and at 90 % correct binds beside the thesis's (JSON-ready)."""
         return {
             "method": self.method,
             "n_same_pairs": int(self.n_same_),
