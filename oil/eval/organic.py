@@ -45,6 +45,21 @@ class OrganicBinds:
     spaces (group = building). ``test_rssi`` rows are held-out scans (NaN = unheard) with
     their true space ``test_space``. Built by :func:`organic_binds`.
 
+    Parameters
+    ----------
+    vectors : ndarray, shape (n_binds, n_aps)
+        Bind vectors (§3.2.1) of the stream's binds.
+    space, user, device : ndarray, shape (n_binds,)
+        True space index, user and phone of each bind.
+    space_names : tuple of str
+    space_xy, space_floor, space_group : ndarray, one row per space
+        Centroid (m), floor key and group (building).
+    train_rssi, train_bind : ndarray
+        Fingerprint scans (NaN = unheard) and the bind of each.
+    test_rssi, test_space : ndarray
+        Held-out scans and their true space.
+    ap_ids : tuple of str
+
     Examples
     --------
     >>> uji = UJIData.example()  # four scans, four binds (one per user and phone)
@@ -71,6 +86,7 @@ class OrganicBinds:
 
     @property
     def n_binds(self) -> int:
+        """Number of binds in the stream."""
         return len(self.vectors)
 
 
@@ -93,6 +109,20 @@ def _whole_binds_held_out(
     return held
 
 
+def _bind_columns(uji: UJIData, max_binds: int | None, seed: int) -> tuple[np.ndarray, ...]:
+    """Per scan: bind id, space key, RSSI, position, building, floor, user and phone; with
+    ``max_binds`` only the scans of that many random binds (ids renumbered)."""
+    bind_of = uji.bind_ids()
+    cols: tuple[np.ndarray, ...] = (uji.space_keys(), uji.rssi, np.c_[uji.x, uji.y])
+    cols += (uji.building, uji.floor, uji.user, uji.phone)
+    if max_binds is not None and max_binds < bind_of.max() + 1:
+        keep = np.random.default_rng(seed).choice(bind_of.max() + 1, max_binds, replace=False)
+        rows = np.isin(bind_of, keep)
+        cols = tuple(x[rows] for x in cols)
+        bind_of = np.unique(bind_of[rows], return_inverse=True)[1].ravel()
+    return (bind_of, *cols)
+
+
 def organic_binds(
     uji: UJIData,
     max_binds: int | None = None,
@@ -100,36 +130,37 @@ def organic_binds(
     held_out: str = "binds",
     held_out_fraction: float = 0.15,
 ) -> OrganicBinds:
-    """UJIIndoorLoc scans (:func:`oil.eval.uji.load_uji`) → :class:`OrganicBinds`.
+    """UJIIndoorLoc scans (:func:`oil.eval.uji.load_uji`) → :class:`OrganicBinds`: a bind
+    per (building, floor, space, relative position, user, phone) (:meth:`UJIData.bind_ids`).
 
-    One bind per (building, floor, space, relative position, user, phone) group
-    (:meth:`UJIData.bind_ids`); space names are ``UJIData.space_keys`` (Mercator metres).
-    ``max_binds`` keeps a random subset of binds (for quick runs and tests).
+    Parameters
+    ----------
+    uji : UJIData
+    max_binds : int, optional
+        Keep a random subset of binds (for quick runs and tests).
+    seed : int, default 0
+    held_out : {"binds", "whole"}, default "binds"
+        Where the Fig. 3-8 test scans come from: ``"binds"``, the odd-ranked scans of every
+        bind (its own bind is in its space's fingerprint); ``"whole"``, all scans of
+        ``held_out_fraction`` of the binds, drawn with ``seed`` (never a space's last bind),
+        which are then not in the stream (stream binds are the same either way).
+    held_out_fraction : float, default 0.15
 
-    ``held_out`` says where the Fig. 3-8 test scans come from. ``"binds"`` (as before): the
-    odd-ranked scans of every bind, so each test scan's own bind (same phone, user, place
-    and minutes) is in its space's fingerprint. ``"whole"``: all scans of
-    ``held_out_fraction`` of the binds, drawn with ``seed`` (never a space's last bind, so
-    every test space keeps a fingerprint at p_e = 0); those binds are not in the stream
-    (``vectors``, ``train_rssi``), so no fingerprint and no erroneous-bind injection ever
-    touches them. The stream binds keep the even-ranked scans as bind vector and fingerprint
-    rows (their odd-ranked scans are unused), so every stream bind is exactly as under
-    ``"binds"`` and only the test scans differ (example: :class:`OrganicBinds`).
+    Returns
+    -------
+    OrganicBinds
+
+    Examples
+    --------
+    >>> data = organic_binds(UJIData.example_pairs())  # four binds of two scans each
+    >>> data.n_binds, len(data.train_rssi), len(data.test_rssi), data.train_bind.tolist()
+    (4, 4, 4, [0, 1, 2, 3])
     """
     if held_out not in HELD_OUT:
         raise ValueError(f"held_out must be one of {HELD_OUT}, got {held_out!r}")
     if not 0.0 < held_out_fraction < 1.0:
         raise ValueError(f"held_out_fraction must be in (0, 1), got {held_out_fraction}")
-    bind_of = uji.bind_ids()
-    keys = uji.space_keys()
-    rssi, xy = uji.rssi, np.c_[uji.x, uji.y]
-    b, fl, user, phone = uji.building, uji.floor, uji.user, uji.phone
-    if max_binds is not None and max_binds < bind_of.max() + 1:
-        keep = np.random.default_rng(seed).choice(bind_of.max() + 1, max_binds, replace=False)
-        rows = np.isin(bind_of, keep)
-        rssi, bind_of, xy, keys = rssi[rows], bind_of[rows], xy[rows], keys[rows]
-        b, fl, user, phone = (x[rows] for x in (b, fl, user, phone))
-        bind_of = np.unique(bind_of, return_inverse=True)[1].ravel()
+    bind_of, keys, rssi, xy, b, fl, user, phone = _bind_columns(uji, max_binds, seed)
     # alternate scans of each bind: even ranks train (bind vector), odd ranks held out
     order = np.argsort(bind_of, kind="stable")
     starts = np.searchsorted(bind_of[order], bind_of[order])
@@ -180,7 +211,32 @@ def load_uji_binds(
     held_out: str = "binds",
     held_out_fraction: float = 0.15,
 ) -> OrganicBinds:
-    """:func:`organic_binds` of a UJIIndoorLoc-format file."""
+    """:func:`organic_binds` of a UJIIndoorLoc-format file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``trainingData.csv(.gz)``-format file.
+    max_binds, seed, held_out, held_out_fraction
+        As :func:`organic_binds`.
+
+    Returns
+    -------
+    OrganicBinds
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> head = "WAP001,WAP002,LONGITUDE,LATITUDE,FLOOR,BUILDINGID,SPACEID,"
+    >>> head += "RELATIVEPOSITION,USERID,PHONEID,TIMESTAMP"
+    >>> rows = ["-50,100,0,0,0,0,1,1,1,7,10", "-85,-45,10,0,0,0,2,1,2,8,20"]
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = Path(tmp, "scans.csv")
+    ...     _ = path.write_text("\\n".join([head, *rows]) + "\\n")
+    ...     data = load_uji_binds(path)
+    >>> data.n_binds, data.space_names, data.vectors.tolist()
+    (2, ('0/0/1/1', '0/0/2/1'), [[-50.0, -100.0], [-85.0, -45.0]])
+    """
     return organic_binds(
         load_uji(path),
         max_binds=max_binds,
@@ -196,6 +252,15 @@ def load_uji_binds(
 @dataclass(frozen=True)
 class Stream:
     """An organic stream of binds (:func:`make_stream`).
+
+    Parameters
+    ----------
+    order : ndarray of int
+        Bind indices in arrival order.
+    claimed : ndarray of int
+        The space each bind claims (indexed like the binds).
+    erroneous : ndarray of bool
+        Whether the claim is wrong.
 
     Examples
     --------
@@ -214,6 +279,18 @@ def make_stream(
 ) -> Stream:
     """Random arrival order; with probability ``p_error`` a bind's space is replaced by a
     different space of the same building (``"building"``) or floor (``"floor"``).
+
+    Parameters
+    ----------
+    data : OrganicBinds
+    p_error : float
+        In [0, 1].
+    error_model : {"building", "floor"}
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    Stream
 
     Examples
     --------
@@ -244,6 +321,15 @@ def make_stream(
 def precision_recall(rejected: np.ndarray, erroneous: np.ndarray) -> tuple[float, float]:
     """Positive = erroneous bind rejected. NaN precision when nothing is rejected.
 
+    Parameters
+    ----------
+    rejected, erroneous : ndarray of bool
+        One per bind.
+
+    Returns
+    -------
+    precision, recall : float
+
     Examples
     --------
     >>> p, r = precision_recall(np.array([True, False, True]), np.array([True, True, False]))
@@ -258,6 +344,16 @@ def precision_recall(rejected: np.ndarray, erroneous: np.ndarray) -> tuple[float
 
 def space_neighbours(data: OrganicBinds, radius: float) -> dict[str, tuple[str, ...]]:
     """The spaces within ``radius`` (m) of each space's centroid on its floor.
+
+    Parameters
+    ----------
+    data : OrganicBinds
+    radius : float
+
+    Returns
+    -------
+    dict of space name to tuple of space names
+        Nearest first.
 
     Examples
     --------
@@ -286,6 +382,26 @@ def run_filter_stream(
 ) -> dict[str, Any]:
     """Replay the stream through a :class:`BindStore`; returns final statuses and the
     precision/recall curve over rounds. ``bind_filter=None`` accepts everything.
+
+    Parameters
+    ----------
+    data : OrganicBinds
+    stream : Stream
+    bind_filter : BindFilter or None
+    neighbours : dict, optional
+        Defaults to :func:`space_neighbours` at the filter's radius.
+    n_checkpoints : int, default 20
+        Points of the curve.
+    reexamine : {"changed", "always"}, default "changed"
+    final_reclassify : bool, default False
+        Re-run the filter over every space once the stream is in.
+    progress : callable, optional
+        Wraps the stream's iteration (e.g. ``tqdm``).
+
+    Returns
+    -------
+    dict
+        ``accepted`` (bool per bind) and ``curve`` (round, precision, recall, ...).
 
     Examples
     --------
@@ -371,6 +487,21 @@ def localization_accuracy(
     Uses the localizer of :func:`oil.eval.uji.make_localizer` (``"thesis"``: naive Bayes,
     Eq. 2.4, KDE 4 dB, m-estimate; ``"oil"``: the tuned hierarchical one).
 
+    Parameters
+    ----------
+    data : OrganicBinds
+    claimed : ndarray of int
+        The space each bind claims.
+    keep : ndarray of bool
+        The binds whose scans build the fingerprints.
+    test_idx : ndarray of int (rows of ``data.test_rssi``)
+    localizer : {"thesis", "oil"}, default "thesis"
+    details : bool, default False
+
+    Returns
+    -------
+    float or dict of str to float
+
     Examples
     --------
     >>> uji = UJIData.example_pairs()  # four binds of two scans each (one held out)
@@ -432,6 +563,17 @@ def relabel_rejected(data: OrganicBinds, claimed: np.ndarray, accepted: np.ndarr
     """Beyond the thesis: move each rejected bind to the space of its nearest accepted bind
     (Eq. 3.2) in the same building — the contrast method's "best match elsewhere".
 
+    Parameters
+    ----------
+    data : OrganicBinds
+    claimed : ndarray of int
+    accepted : ndarray of bool
+
+    Returns
+    -------
+    ndarray of int
+        The claimed spaces, rejected binds moved.
+
     Examples
     --------
     >>> uji = UJIData.example_pairs()  # four binds of two scans each (one held out)
@@ -466,6 +608,22 @@ def accuracy_sweep(
     """Fig. 3-8: accuracy against p_e for no filter, the clustering/contrast filter and an
     oracle (exactly the erroneous binds removed); with ``relabel`` also the filter with
     rejected binds moved to their best-matching space (:func:`relabel_rejected`).
+
+    Parameters
+    ----------
+    data : OrganicBinds
+    p_errors : sequence of float
+    error_model, bind_filter, seed
+        As :func:`make_stream` and :func:`run_filter_stream`.
+    n_test : int, optional
+        Held-out scans localized (a random subset; all with None).
+    localizer, progress, relabel
+        As :func:`localization_accuracy`; ``progress(1)`` after each p_e.
+
+    Returns
+    -------
+    list of dict
+        One row per p_e: precision, recall, accuracy, floor and error per variant, gains.
 
     Examples
     --------
@@ -528,6 +686,21 @@ def filter_comparison(
     """Fig. 3-7: precision/recall over rounds and at the end, for each named filter, on the
     same stream.
 
+    Parameters
+    ----------
+    data : OrganicBinds
+    p_error, error_model, seed
+        Of the stream (:func:`make_stream`).
+    filters : dict of str to BindFilter
+    n_checkpoints : int, default 20
+    progress : callable, optional
+        Called with 1 after each filter.
+
+    Returns
+    -------
+    dict of str to dict
+        Per filter: its settings, final precision and recall, counts and curve.
+
     Examples
     --------
     >>> uji = UJIData.example_pairs()  # four binds of two scans each (one held out)
@@ -571,7 +744,31 @@ def _clean(x: Any) -> Any:
 
 
 def plot_results(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
-    """PNG plots of Figs. 3-6, 3-7 and 3-8 from a result dict (Agg backend)."""
+    """PNG plots of Figs. 3-6, 3-7 and 3-8 from a result dict (Agg backend).
+
+    Parameters
+    ----------
+    result : dict
+        Of :func:`oil.eval.organic_study.evaluate_organic`: ``filters`` (Fig. 3-7),
+        ``accuracy`` (Fig. 3-8), ``prompting`` (Fig. 3-6), each optional.
+    out_dir : str or Path
+
+    Returns
+    -------
+    list of Path
+        The PNGs written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> rows = [{"p_error": pe, "accuracy_oracle": 0.9, "accuracy_filter": 0.85,
+    ...          "accuracy_no_filter": 0.8 - pe} for pe in (0.0, 0.2)]
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     paths = plot_results({"data_name": "toy", "error_model": "building",
+    ...                           "accuracy": rows}, d)
+    >>> [p.name for p in paths]
+    ['fig3-8_toy_building.png']
+    """
     import matplotlib
 
     matplotlib.use("Agg")
