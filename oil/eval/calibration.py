@@ -45,7 +45,27 @@ MIN_PAIRS = 20
 
 
 def reading_sums(data: UJIData, codes: np.ndarray, n_loc: int) -> tuple[np.ndarray, np.ndarray]:
-    """Sum and number of readings per (location code, AP); scans with code < 0 skipped."""
+    """Sum and number of readings per (location code, AP); scans with code < 0 skipped.
+
+    Parameters
+    ----------
+    data : UJIData
+    codes : ndarray of int
+        The location code of each scan.
+    n_loc : int
+        Number of codes.
+
+    Returns
+    -------
+    sums, counts : ndarray, shape (n_loc, n_aps)
+
+    Examples
+    --------
+    >>> data = UJIData.example_pairs()  # four binds: phone 7 in space 1, phone 8 in space 2
+    >>> sums, counts = reading_sums(data, np.array([0, 0, -1, -1, 1, 1, 1, 1]), 2)
+    >>> sums.tolist(), counts.tolist()
+    ([[-99.0, -159.0], [-336.0, -182.0]], [[2.0, 2.0], [4.0, 4.0]])
+    """
     keep = codes >= 0
     r = data.rssi[keep]
     loc = codes[keep]
@@ -58,7 +78,25 @@ def reading_sums(data: UJIData, codes: np.ndarray, n_loc: int) -> tuple[np.ndarr
 
 
 def draw_groups(test: UJIData, k_max: int, *, seed: int = 0) -> dict[int, list[np.ndarray]]:
-    """Per held-out phone, ``k_max`` of its binds (scan index arrays) in random order."""
+    """Per held-out phone, ``k_max`` of its binds (scan index arrays) in random order.
+
+    Parameters
+    ----------
+    test : UJIData
+        The held-out phones' scans.
+    k_max : int
+    seed : int, default 0
+
+    Returns
+    -------
+    dict of int to list of ndarray
+
+    Examples
+    --------
+    >>> data = UJIData.example_pairs()  # four binds: phone 7 in space 1, phone 8 in space 2
+    >>> {phone: [g.tolist() for g in groups] for phone, groups in draw_groups(data, 1).items()}
+    {7: [[0, 1]], 8: [[4, 5]]}
+    """
     rng = np.random.default_rng(seed)
     groups = test.bind_ids()
     out: dict[int, list[np.ndarray]] = {}
@@ -86,24 +124,39 @@ def evaluate_calibration(
 ) -> dict[str, Any]:
     """Floor hit and errors of the held-out phones against ``K`` calibration binds each.
 
-    Returns ``{"protocol", "phones", "n_train", "n_test", "results": [{"k", "scheme",
-    building_hit, floor_hit, mean_error_m, ..., "transforms": {phone: {beta, alpha,
-    n_pairs}}, "calibrated_phones"}]}``. ``method``: ``"oil"`` (with the training scans as
-    reference scans, as ``oil eval uji``) or ``"hierarchical"`` (fingerprints only: what the
-    client runs on the device). ``self_calibration=False`` turns off the localizer's per-scan
-    offset search (``rssi_offsets = (0,)``), to see what calibration does without it.
-    ``shift_db`` adds that many dB to every reading of the held-out phones (a stress test:
-    phones further off than the per-scan offset search reaches; detections are kept as
-    they are, so a weaker phone's lost weak APs are not simulated). ``max_test`` scores a
-    random subset of the test scans (fast runs). ``progress(n)`` is called per localized scan.
+    Parameters
+    ----------
+    data : UJIData
+    ks, schemes : sequences
+        Calibration binds per held-out phone, and Eq. 4.4 schemes ("offset", "linear").
+    split_seed, seed, test_fraction : of the phone split and of the binds drawn.
+    min_pairs : int
+        Fewest (location, AP) pairs a transform is fitted on.
+    method : {"oil", "hierarchical"}
+        With the training scans as reference scans (as ``oil eval uji``), or fingerprints
+        only (what the client runs on the device).
+    self_calibration : bool
+        False: no per-scan offset search (``rssi_offsets = (0,)``).
+    shift_db : float
+        Added to every reading of the held-out phones (a stress test beyond the offset
+        search's reach; detections are kept as they are).
+    max_test, progress : score a random subset of the test scans; call per scan.
+
+    Returns
+    -------
+    dict
+        ``protocol``, ``phones``, ``n_train``, ``n_test`` and ``results``: per (k, scheme)
+        the hit rates and errors of :func:`oil.eval.uji.metrics`, the transforms per phone
+        ({beta, alpha, n_pairs}) and ``calibrated_phones``.
+
+    Examples
+    --------
+    >>> doc = evaluate_calibration(UJIData.example_pairs(), ks=(0, 1), schemes=("offset",),
+    ...                            test_fraction=0.5, min_pairs=1)
+    >>> doc["phones"], doc["n_train"], [(r["k"], r["scheme"]) for r in doc["results"]]
+    ([7], 4, [(0, 'none'), (1, 'offset')])
     """
-    bad = [s for s in schemes if s not in SCHEMES]
-    if bad:
-        raise ValueError(f"unknown scheme(s) {bad}; valid: {', '.join(SCHEMES)}")
-    if any(k < 0 for k in ks):
-        raise ValueError("K must be >= 0")
-    if method not in ("oil", "hierarchical"):
-        raise ValueError(f"unknown method {method!r}; valid: oil, hierarchical")
+    _check_arguments(ks, schemes, method)
     tr, te = split(data, "phone", test_fraction=test_fraction, seed=split_seed)
     train, test = data.subset(tr), data.subset(te)
     if shift_db:
@@ -113,26 +166,11 @@ def evaluate_calibration(
     held, scored = _scored_scans(test, drawn, max_test, seed)
     loc = _fitted_localizer(train, method, self_calibration)
     scale = _FingerprintScale.of(train, test)
-    results: list[dict[str, Any]] = []
     runs = [(0, "none")] + [(k, s) for k in ks if k > 0 for s in schemes]
-    for k, scheme in runs:
-        rssi: np.ndarray = scored.rssi
-        transforms: dict[str, dict[str, float | int]] = {}
-        if k > 0:
-            rssi, transforms = _calibrated(scored, test, drawn, k, scheme, scale, min_pairs)
-        pred = run_localizer(loc, with_rssi(scored, rssi), progress=progress)
-        row: dict[str, Any] = dict(
-            metrics(scored, pred["building"], pred["floor"], pred["xy"], pred["space"])
-        )
-        row.update(
-            {
-                "k": k,
-                "scheme": scheme,
-                "calibrated_phones": sum(bool(t["calibrated"]) for t in transforms.values()),
-                "transforms": transforms,
-            }
-        )
-        results.append(row)
+    results = [
+        _score(loc, scored, test, drawn, k, scheme, scale, min_pairs, progress)
+        for k, scheme in runs
+    ]
     return {
         "protocol": _protocol(
             test_fraction, split_seed, k_max, seed, method, self_calibration, shift_db
@@ -257,13 +295,67 @@ def _calibrated(
     return rssi, transforms
 
 
+def _score(
+    loc: Any,
+    scored: UJIData,
+    test: UJIData,
+    drawn: dict[int, list[np.ndarray]],
+    k: int,
+    scheme: str,
+    scale: _FingerprintScale,
+    min_pairs: int,
+    progress: Callable[[int], Any] | None,
+) -> dict[str, Any]:
+    """One result row: the scored scans localized after calibrating each held-out phone
+    from ``k`` of its drawn binds (none for ``k = 0``)."""
+    rssi: np.ndarray = scored.rssi
+    transforms: dict[str, dict[str, float | int]] = {}
+    if k > 0:
+        rssi, transforms = _calibrated(scored, test, drawn, k, scheme, scale, min_pairs)
+    pred = run_localizer(loc, with_rssi(scored, rssi), progress=progress)
+    row: dict[str, Any] = dict(
+        metrics(scored, pred["building"], pred["floor"], pred["xy"], pred["space"])
+    )
+    calibrated = sum(bool(t["calibrated"]) for t in transforms.values())
+    row.update(k=k, scheme=scheme, calibrated_phones=calibrated, transforms=transforms)
+    return row
+
+
+def _check_arguments(ks: Sequence[int], schemes: Sequence[str], method: str) -> None:
+    """ValueError naming an unknown scheme or method, or a negative K."""
+    bad = [s for s in schemes if s not in SCHEMES]
+    if bad:
+        raise ValueError(f"unknown scheme(s) {bad}; valid: {', '.join(SCHEMES)}")
+    if any(k < 0 for k in ks):
+        raise ValueError("K must be >= 0")
+    if method not in ("oil", "hierarchical"):
+        raise ValueError(f"unknown method {method!r}; valid: oil, hierarchical")
+
+
 def _codes(data: UJIData, code_of: dict[str, int]) -> np.ndarray:
     """Location code of each scan (-1: a space without training data)."""
     return np.array([code_of.get(k, -1) for k in data.space_keys()], dtype=np.int64)
 
 
 def plot_calibration(doc: dict[str, Any]) -> Figure:
-    """Floor hit and mean error against K, one line per scheme (K = 0: no calibration)."""
+    """Floor hit and mean error against K, one line per scheme (K = 0: no calibration).
+
+    Parameters
+    ----------
+    doc : dict
+        Of :func:`evaluate_calibration`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> doc = evaluate_calibration(UJIData.example_pairs(), ks=(0, 1), schemes=("offset",),
+    ...                            test_fraction=0.5, min_pairs=1)
+    >>> plot_calibration(doc)._suptitle.get_text()
+    'UJIIndoorLoc phone split, oil: per-model calibration from K binds'
+    """
     import matplotlib
 
     matplotlib.use("Agg")

@@ -7,7 +7,32 @@ from typing import Any
 
 
 def save_figure(fig: Any, path: Path, *, dpi: int = 120) -> Path:
-    """Lay out ``fig``, write it to ``path`` as PNG, free it, and return ``path``."""
+    """Lay out ``fig``, write it to ``path`` as PNG, free it, and return ``path``.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    path : Path
+    dpi : int, default 120
+
+    Returns
+    -------
+    Path
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> fig, ax = plt.subplots()
+    >>> _ = ax.plot([0, 1], [1, 0])
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     out = save_figure(fig, Path(d) / "line.png")
+    ...     size = out.stat().st_size
+    >>> out.name, size > 0, plt.fignum_exists(fig.number)
+    ('line.png', True, False)
+    """
     import matplotlib.pyplot as plt
 
     fig.tight_layout()
