@@ -290,28 +290,13 @@ def _data_fields(data: SimBinds | UjiBinds) -> dict[str, Any]:
     }
 
 
-def evaluate_organic(
-    cfg: OrganicEvalConfig,
-    data: SimBinds | UjiBinds,
-    *,
-    binds: OrganicBinds | None = None,
-    progress: Progress | None = None,
+def _headline(
+    cfg: OrganicEvalConfig, data: SimBinds | UjiBinds, ob: OrganicBinds, comp: dict[str, Any]
 ) -> dict[str, Any]:
-    """Figures 3-6, 3-7 and 3-8 of ``data`` under ``cfg``: the result document.
-
-    ``binds`` are ``data.load()`` when already loaded. The document holds the headline
-    ``precision``/``recall`` (filter ``headline_filter``), every filter's curve under
-    ``filters``, the sweep under ``accuracy`` and the prompting curves under ``prompting``.
-    """
-    from oil.sim.organic import prompting_curves
-
-    bar = progress or _silent
-    ob = binds if binds is not None else data.load()
+    """The document's head: the data, the settings, the headline filter's precision and
+    recall, and every filter's results (``comp``, of :func:`filter_comparison`)."""
     head = cfg.headline_filter
-    filters = cfg.filters()
-    with bar("Fig. 3-7 filters", len(filters)) as step:
-        comp = filter_comparison(ob, cfg.p_error, cfg.error_model, filters, cfg.seed, progress=step)
-    result: dict[str, Any] = {
+    return {
         **_data_fields(data),
         "n_binds": ob.n_binds,
         "n_spaces": len(ob.space_names),
@@ -330,6 +315,51 @@ def evaluate_organic(
         "recall": comp[head]["recall"],
         "filters": comp,
     }
+
+
+def evaluate_organic(
+    cfg: OrganicEvalConfig,
+    data: SimBinds | UjiBinds,
+    *,
+    binds: OrganicBinds | None = None,
+    progress: Progress | None = None,
+) -> dict[str, Any]:
+    """Figures 3-6, 3-7 and 3-8 of ``data`` under ``cfg``: the result document.
+
+    Parameters
+    ----------
+    cfg : OrganicEvalConfig
+    data : SimBinds or UjiBinds
+    binds : OrganicBinds, optional
+        ``data.load()``, when already loaded.
+    progress : callable, optional
+        ``progress(label, total)``: a context manager giving a per-step callback.
+
+    Returns
+    -------
+    dict
+        The headline ``precision``/``recall`` (filter ``headline_filter``), every filter's
+        curve under ``filters``, the sweep under ``accuracy``, the prompting curves under
+        ``prompting``.
+
+    Examples
+    --------
+    >>> from oil.eval.organic import organic_binds
+    >>> from oil.eval.uji import UJIData
+    >>> cfg = OrganicEvalConfig(p_errors=(), prompting_runs=0)
+    >>> doc = evaluate_organic(cfg, UjiBinds(Path("toy.csv")),
+    ...                        binds=organic_binds(UJIData.example_pairs()))
+    >>> doc["n_binds"], doc["headline_filter"], sorted(doc["filters"])
+    (4, 'contrast_m3', ['contrast_m3', 'thesis_d12', 'thesis_d15'])
+    """
+    from oil.sim.organic import prompting_curves
+
+    bar = progress or _silent
+    ob = binds if binds is not None else data.load()
+    filters = cfg.filters()
+    with bar("Fig. 3-7 filters", len(filters)) as step:
+        comp = filter_comparison(ob, cfg.p_error, cfg.error_model, filters, cfg.seed, progress=step)
+    result = _headline(cfg, data, ob, comp)
     if cfg.p_errors:
         with bar("Fig. 3-8 p_e sweep", len(cfg.p_errors)) as step:
             acc = accuracy_sweep(
