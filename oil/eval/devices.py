@@ -45,15 +45,45 @@ _FEATURES = ("detection", "strength", "hybrid")
 
 @dataclass(frozen=True)
 class Device:
+    """One device of UJIIndoorLoc: a (user, phone) pair, as the thesis's §4.2 compares them.
+
+    Parameters
+    ----------
+    user, phone : int
+        UJI's USERID and PHONEID.
+
+    Examples
+    --------
+    >>> Device(1, 7).name
+    'u1/p7'
+    """
+
     user: int
     phone: int
 
     @property
     def name(self) -> str:
+        """``u{user}/p{phone}``."""
         return f"u{self.user}/p{self.phone}"
 
 
 def devices(data: UJIData) -> list[Device]:
+    """The devices of ``data``, sorted by user then phone.
+
+    Parameters
+    ----------
+    data : UJIData
+
+    Returns
+    -------
+    list of Device
+
+    Examples
+    --------
+    >>> data = UJIData.example_pairs()  # users 1, 2 with phone 7 in space 1, phone 8 in 2
+    >>> [d.name for d in devices(data)]
+    ['u1/p7', 'u1/p8', 'u2/p7', 'u2/p8']
+    """
     pairs = np.unique(np.c_[data.user, data.phone], axis=0)
     return [Device(int(u), int(p)) for u, p in pairs]
 
@@ -61,7 +91,27 @@ def devices(data: UJIData) -> list[Device]:
 def colocated_pairs(
     data: UJIData, *, min_spaces: int = 10, min_test_scans: int = 50
 ) -> list[tuple[Device, Device, np.ndarray]]:
-    """Ordered (train, test, shared space keys) pairs with enough co-located data."""
+    """Ordered (train, test, shared space keys) pairs with enough co-located data.
+
+    Parameters
+    ----------
+    data : UJIData
+    min_spaces : int, default 10
+        Spaces both devices measured.
+    min_test_scans : int, default 50
+        The test device's scans in those spaces.
+
+    Returns
+    -------
+    list of (Device, Device, ndarray of str)
+
+    Examples
+    --------
+    >>> data = UJIData.example_pairs()  # users 1, 2 with phone 7 in space 1, phone 8 in 2
+    >>> pairs = colocated_pairs(data, min_spaces=1, min_test_scans=1)
+    >>> [(t.name, s.name, shared.tolist()) for t, s, shared in pairs][:2]
+    [('u1/p7', 'u2/p7', ['0/0/1/1']), ('u1/p8', 'u2/p8', ['0/0/2/1'])]
+    """
     keys = data.space_keys()
     devs = devices(data)
     spaces = {d: set(keys[(data.user == d.user) & (data.phone == d.phone)]) for d in devs}
@@ -92,7 +142,24 @@ def _mean_error(loc: NaiveBayesLocalizer, test: UJIData) -> float:
 
 
 def self_split(data: UJIData, dev: Device) -> tuple[np.ndarray, np.ndarray]:
-    """Same-device reference: the earlier half of each bind's scans vs the later half."""
+    """Same-device reference: the earlier half of each bind's scans vs the later half.
+
+    Parameters
+    ----------
+    data : UJIData
+    dev : Device
+
+    Returns
+    -------
+    train, test : ndarray of int
+        Scan indices.
+
+    Examples
+    --------
+    >>> data = UJIData.example_pairs()  # users 1, 2 with phone 7 in space 1, phone 8 in 2
+    >>> [idx.tolist() for idx in self_split(data, Device(1, 7))]  # its bind's two scans
+    [[0], [1]]
+    """
     idx = _mask(data, dev)
     binds = data.bind_ids()[idx]
     order = np.lexsort((data.timestamp[idx], binds))
@@ -117,8 +184,29 @@ def evaluate_pair(
 ) -> dict[str, Any]:
     """Every configuration of Figs. 4-2, 4-4, 4-7 on one ordered device pair.
 
-    At most ``max_test`` test scans (drawn with ``seed``) are localized per configuration.
-    ``indices`` overrides the (train, test) scans (used for the same-device reference).
+    Parameters
+    ----------
+    data : UJIData
+    train_dev, test_dev, shared : Device, Device and the space keys both measured
+    kernel_widths : tuple of float (Fig. 4-4's KDE widths, dB)
+    max_test, seed : int
+        Test scans localized per configuration (300), drawn with ``seed`` (0).
+    indices : (ndarray, ndarray), optional
+        The (train, test) scans instead (the same-device reference).
+
+    Returns
+    -------
+    dict
+        The pair, its group, and the mean error of each configuration (``kde`` per width,
+        ``hist``, ``gauss``, ``gauss_linear``, ``features``), ``kl``, ``linear``.
+
+    Examples
+    --------
+    >>> data = UJIData.example_pairs()  # users 1, 2 with phone 7 in space 1, phone 8 in 2
+    >>> train_dev, test_dev, shared = colocated_pairs(data, min_spaces=1, min_test_scans=1)[0]
+    >>> r = evaluate_pair(data, train_dev, test_dev, shared, kernel_widths=(0.0, 4.0))
+    >>> r["group"], r["kde"], r["hist"]
+    ('same_model', {'0.0': 1.0, '4.0': 1.0}, 1.0)
     """
     tr_idx, te_idx = (
         indices if indices is not None else (_mask(data, train_dev), _mask(data, test_dev, shared))
@@ -234,7 +322,29 @@ def _pearson(x: list[float], y: list[float]) -> float | None:
 def summarise(
     pairs: list[dict[str, Any]], kernel_widths: tuple[float, ...] = KERNEL_WIDTHS
 ) -> dict[str, Any]:
-    """Means per group (same / different model) and the thesis's findings, checked."""
+    """Means per group (same / different model) and the thesis's findings, checked.
+
+    Parameters
+    ----------
+    pairs : list of dict
+        Of :func:`evaluate_pair`.
+    kernel_widths : tuple of float
+
+    Returns
+    -------
+    dict
+        Per group the mean errors; ``kl_error_correlation``; ``findings`` (best kernel
+        width, wide kernel beats histogram and Gaussian, ...) when different-model pairs
+        exist.
+
+    Examples
+    --------
+    >>> data = UJIData.example_pairs()  # users 1, 2 with phone 7 in space 1, phone 8 in 2
+    >>> t, s, shared = colocated_pairs(data, min_spaces=1, min_test_scans=1)[0]
+    >>> out = summarise([evaluate_pair(data, t, s, shared, kernel_widths=(4.0,))], (4.0,))
+    >>> out["same_model"]["n_pairs"], out["same_model"]["kde"], out["findings"]
+    (1, {'4.0': 1.0}, {})
+    """
     out: dict[str, Any] = {}
     for group in GROUPS:
         ps = [p for p in pairs if p["group"] == group]
@@ -283,7 +393,28 @@ def run(
     progress: Callable[[int], object] | None = None,
 ) -> dict[str, Any]:
     """Evaluate up to ``max_pairs`` ordered cross-device pairs (most co-located spaces first)
-    plus the same-device reference of every training device involved."""
+    plus the same-device reference of every training device involved.
+
+    Parameters
+    ----------
+    data : UJIData
+    max_pairs : int, optional
+    kernel_widths, max_test : as :func:`evaluate_pair`.
+    progress : callable, optional
+        Called with 1 after each pair.
+
+    Returns
+    -------
+    dict
+        As :func:`run_pairs`.
+
+    Examples
+    --------
+    Too few co-located spaces in the toy data for a pair (10 by default):
+
+    >>> run(UJIData.example_pairs())["pairs"]
+    []
+    """
     return run_pairs(
         data,
         plan(data, max_pairs=max_pairs),
@@ -294,7 +425,23 @@ def run(
 
 
 def plan(data: UJIData, *, max_pairs: int | None = 40) -> list[tuple[Device, Device, np.ndarray]]:
-    """The pairs :func:`run` evaluates: cross-device pairs, then same-device references."""
+    """The pairs :func:`run` evaluates: cross-device pairs, then same-device references.
+
+    Parameters
+    ----------
+    data : UJIData
+    max_pairs : int, optional
+        Cross-device pairs kept, most co-located spaces first.
+
+    Returns
+    -------
+    list of (Device, Device, ndarray of str)
+
+    Examples
+    --------
+    >>> plan(UJIData.example_pairs(), max_pairs=2)  # no pair shares 10 spaces
+    []
+    """
     cand = sorted(colocated_pairs(data), key=lambda c: -len(c[2]))
     if max_pairs is not None:
         cand = cand[:max_pairs]
@@ -313,6 +460,30 @@ def run_pairs(
     max_test: int = 300,
     progress: Callable[[int], object] | None = None,
 ) -> dict[str, Any]:
+    """Evaluate the given (train, test, shared) pairs; a pair of one device is its
+    same-device reference (:func:`self_split`).
+
+    Parameters
+    ----------
+    data : UJIData
+    pairs : list of (Device, Device, ndarray of str)
+    kernel_widths, max_test, progress : as :func:`run`.
+
+    Returns
+    -------
+    dict
+        ``pairs`` (of :func:`evaluate_pair`), ``summary`` (of :func:`summarise`) and
+        ``kernel_widths``.
+
+    Examples
+    --------
+    >>> data = UJIData.example_pairs()  # users 1, 2 with phone 7 in space 1, phone 8 in 2
+    >>> me = Device(1, 7)
+    >>> pairs = colocated_pairs(data, min_spaces=1, min_test_scans=1)[:1]
+    >>> res = run_pairs(data, pairs + [(me, me, np.array(["0/0/1/1"]))], kernel_widths=(4.0,))
+    >>> [p["group"] for p in res["pairs"]]
+    ['same_model', 'same_device']
+    """
     results = []
     for t, s, shared in pairs:
         idx = self_split(data, t) if t == s else None
@@ -331,7 +502,30 @@ def run_pairs(
 
 
 def plot(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
-    """Figures 4-2, 4-4, 4-7 and 4-8 as PNGs in ``out_dir``; returns the paths."""
+    """Figures 4-2, 4-4, 4-7 and 4-8 as PNGs in ``out_dir``; returns the paths.
+
+    Parameters
+    ----------
+    result : dict
+        Of :func:`run` or :func:`run_pairs`.
+    out_dir : str or Path
+
+    Returns
+    -------
+    list of Path
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> data = UJIData.example_pairs()  # users 1, 2 with phone 7 in space 1, phone 8 in 2
+    >>> me = Device(1, 7)
+    >>> pairs = colocated_pairs(data, min_spaces=1, min_test_scans=1)[:1]
+    >>> res = run_pairs(data, pairs + [(me, me, np.array(["0/0/1/1"]))], kernel_widths=(4.0,))
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     paths = plot(res, d)
+    >>> len(paths), paths[1].name
+    (4, 'fig4_4_kernel_width.png')
+    """
     import matplotlib
 
     matplotlib.use("Agg")
