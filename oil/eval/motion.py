@@ -28,6 +28,32 @@ from oil.motion.sensor_log import SensorLog, SensorLogError, read_csv
 
 @dataclass
 class LabelledLog:
+    """A sensor log with its per-frame labels and, once computed, its feature table.
+
+    Parameters
+    ----------
+    name : str
+    group : str
+        What folds split by (the person, the floor...).
+    log : SensorLog
+    labels : ndarray of object
+        One motion label (``"Walking,Straight,Flat"``...) per frame.
+    table : FeatureTable, optional
+        :func:`with_features` computes it.
+    extra : dict
+        E.g. the true ``turns`` of a mall trace.
+
+    Examples
+    --------
+    >>> items = sim_items(2, seed=0, duration_s=20.0)  # two short simulated logs
+    >>> items[0].name, items[0].group, items[0].labels[0]
+    ('sim-0-000', '0-0', 'Standing,Straight,Flat')
+    >>> items[0].features
+    Traceback (most recent call last):
+    ...
+    ValueError: sim-0-000: no feature table (call with_features first)
+    """
+
     name: str
     group: str
     log: SensorLog
@@ -44,7 +70,21 @@ class LabelledLog:
 
 
 def parse_ids(text: str | None) -> set[int] | None:
-    """``"1-18,20"`` → {1..18, 20}; ``None``/empty → ``None`` (all)."""
+    """``"1-18,20"`` → {1..18, 20}; ``None``/empty → ``None`` (all).
+
+    Parameters
+    ----------
+    text : str or None
+
+    Returns
+    -------
+    set of int or None
+
+    Examples
+    --------
+    >>> sorted(parse_ids("1-3,7")), parse_ids("")
+    ([1, 2, 3, 7], None)
+    """
     if not text:
         return None
     out: set[int] = set()
@@ -65,7 +105,27 @@ def with_features(
     cfg: FeatureConfig | None = None,
     progress: Callable[[Iterable[Any]], Iterable[Any]] | None = None,
 ) -> list[LabelledLog]:
-    """Compute (once) each item's feature table."""
+    """Compute (once) each item's feature table.
+
+    Parameters
+    ----------
+    items : list of LabelledLog
+    cfg : FeatureConfig, optional
+    progress : callable, optional
+        Wraps the iteration (e.g. ``tqdm``).
+
+    Returns
+    -------
+    list of LabelledLog
+        ``items``, each with its table.
+
+    Examples
+    --------
+    >>> items = sim_items(2, seed=0, duration_s=20.0)  # two short simulated logs
+    >>> table = with_features(items)[0].features
+    >>> table.values.shape[0] == len(items[0].labels), table.names[0]
+    (True, 'acc_range@1')
+    """
     it = progress(items) if progress else items
     for item in it:
         if item.table is None:
@@ -90,6 +150,27 @@ def hapt_items(
 def sim_items(
     n: int, seed: int = 0, duration_s: float = 180.0, frame_s: float = 1 / 3
 ) -> list[LabelledLog]:
+    """``n`` logs of the IMU simulator (:func:`oil.sim.imu.simulate_many`), labelled per
+    frame from the simulator's truth.
+
+    Parameters
+    ----------
+    n : int
+    seed : int, default 0
+    duration_s : float, default 180.0
+    frame_s : float, default 1/3
+        Frame length, seconds (thesis §6.3).
+
+    Returns
+    -------
+    list of LabelledLog
+
+    Examples
+    --------
+    >>> items = sim_items(2, seed=0, duration_s=20.0)  # two short simulated logs
+    >>> [(i.name, len(i.labels)) for i in items]
+    [('sim-0-000', 100), ('sim-0-001', 112)]
+    """
     from oil.motion.features import frame_centres
     from oil.sim.imu import simulate_many
 
@@ -133,6 +214,23 @@ def csv_items(directory: str | Path, frame_s: float = 1 / 3) -> list[LabelledLog
 
 @dataclass(frozen=True)
 class TurnEvent:
+    """One turn of a walker in a mall trace (:func:`ilc_turns`).
+
+    Parameters
+    ----------
+    start_s, end_s : float
+        Seconds into the log.
+    angle_deg : float
+        Net heading change, + left.
+    path_angle_deg : float or None
+        Course change of the waypoint path around it.
+
+    Examples
+    --------
+    >>> TurnEvent(3.0, 4.5, -88.0, -90.0).direction
+    'Right'
+    """
+
     start_s: float
     end_s: float
     angle_deg: float  # + left, - right
@@ -140,6 +238,7 @@ class TurnEvent:
 
     @property
     def direction(self) -> str:
+        """``"Left"`` or ``"Right"``."""
         return "Left" if self.angle_deg > 0 else "Right"
 
 
@@ -282,6 +381,25 @@ def ilc_items(
 
 
 def train(items: list[LabelledLog], **params: Any) -> MotionLabeller:
+    """A :class:`~oil.motion.labeller.MotionLabeller` fitted on ``items``.
+
+    Parameters
+    ----------
+    items : list of LabelledLog
+    **params
+        Of the labeller (``c1``, ``c2``, ``max_iterations``, ``feature_config``...).
+
+    Returns
+    -------
+    MotionLabeller
+
+    Examples
+    --------
+    >>> items = sim_items(2, seed=0, duration_s=20.0)  # two short simulated logs
+    >>> model = train(items[:1], max_iterations=20)
+    >>> len(model.feature_names_)
+    176
+    """
     cfg = params.pop("feature_config", None)
     model = MotionLabeller(feature_config=cfg, **params)
     with_features(items, model._cfg)
@@ -289,6 +407,24 @@ def train(items: list[LabelledLog], **params: Any) -> MotionLabeller:
 
 
 def predict_items(model: MotionLabeller, items: list[LabelledLog]) -> list[np.ndarray]:
+    """Per item, the predicted label of every frame (the model's feature columns).
+
+    Parameters
+    ----------
+    model : MotionLabeller
+    items : list of LabelledLog
+
+    Returns
+    -------
+    list of ndarray of object
+
+    Examples
+    --------
+    >>> items = sim_items(2, seed=0, duration_s=20.0)  # two short simulated logs
+    >>> pred = predict_items(train(items[:1], max_iterations=20), items[1:])
+    >>> len(pred[0]) == len(items[1].labels)
+    True
+    """
     with_features(items, model._cfg)
     return [model.predict_table(_select(i.features, model.feature_names_)) for i in items]
 
@@ -307,7 +443,27 @@ def _select(table: FeatureTable, names: tuple[str, ...]) -> FeatureTable:
 
 
 def evaluate(model: MotionLabeller, items: list[LabelledLog], tolerance: int = 2) -> dict[str, Any]:
-    """Scores over all items' labelled frames (see :func:`oil.motion.metrics.report`)."""
+    """Scores over all items' labelled frames (see :func:`oil.motion.metrics.report`).
+
+    Parameters
+    ----------
+    model : MotionLabeller
+    items : list of LabelledLog
+    tolerance : int, default 2
+        Frames of the ±k compensation of §6.5.1.
+
+    Returns
+    -------
+    dict
+        The report (``f_compensated``, ``f_uncompensated``, ``confusion``...) and ``n_logs``.
+
+    Examples
+    --------
+    >>> items = sim_items(2, seed=0, duration_s=20.0)  # two short simulated logs
+    >>> rep = evaluate(train(items[:1], max_iterations=20), items[1:])
+    >>> rep["n_logs"], 0.0 <= rep["f_uncompensated"] <= rep["f_compensated"] <= 1.0
+    (1, True)
+    """
     preds = predict_items(model, items)
     true = np.concatenate([i.labels for i in items]) if items else np.array([], dtype=object)
     pred = np.concatenate(preds) if preds else np.array([], dtype=object)
@@ -318,7 +474,26 @@ def evaluate(model: MotionLabeller, items: list[LabelledLog], tolerance: int = 2
 
 def window_columns(table: FeatureTable, mode: str) -> tuple[str, ...]:
     """Columns for the Figure 6-5 ablation: ``short`` (each feature's smallest window),
-    ``long`` (its largest) or ``all``."""
+    ``long`` (its largest) or ``all``.
+
+    Parameters
+    ----------
+    table : FeatureTable
+        Columns named ``{feature}@{window}``.
+    mode : {"short", "long", "all"}
+
+    Returns
+    -------
+    tuple of str
+
+    Examples
+    --------
+    >>> items = sim_items(2, seed=0, duration_s=20.0)  # two short simulated logs
+    >>> table = with_features(items)[0].features
+    >>> short = window_columns(table, "short")
+    >>> short[0], len(short), len(window_columns(table, "all"))
+    ('acc_range@1', 38, 176)
+    """
     if mode == "all":
         return table.names
     by_base: dict[str, list[tuple[int, str]]] = {}
@@ -337,7 +512,28 @@ def ablation(
     progress: Callable[[Iterable[Any]], Iterable[Any]] | None = None,
     **params: Any,
 ) -> dict[str, Any]:
-    """Figure 6-5: train/test with short-only, long-only and all windows."""
+    """Figure 6-5: train/test with short-only, long-only and all windows.
+
+    Parameters
+    ----------
+    train_items, test_items : list of LabelledLog
+    progress : callable, optional
+        Wraps the iteration over the three modes.
+    **params
+        Of the labeller.
+
+    Returns
+    -------
+    dict
+        Per mode: F scores, precision, recall, number of columns, F per class.
+
+    Examples
+    --------
+    >>> items = sim_items(2, seed=0, duration_s=20.0)  # two short simulated logs
+    >>> ab = ablation(items[:1], items[1:], max_iterations=10)
+    >>> {mode: r["n_columns"] for mode, r in ab.items()}
+    {'short': 38, 'long': 38, 'all': 176}
+    """
     cfg = params.pop("feature_config", None)
     with_features(train_items + test_items, cfg)
     out: dict[str, Any] = {}
@@ -369,7 +565,29 @@ def kfold(
     progress: Callable[[Iterable[Any]], Iterable[Any]] | None = None,
     **params: Any,
 ) -> dict[str, Any]:
-    """Leave-groups-out k-fold: groups (people) sorted and dealt into ``k`` folds."""
+    """Leave-groups-out k-fold: groups (people) sorted and dealt into ``k`` folds.
+
+    Parameters
+    ----------
+    items : list of LabelledLog
+    k : int, default 4
+    progress : callable, optional
+        Wraps the iteration over folds.
+    **params
+        Of the labeller.
+
+    Returns
+    -------
+    dict
+        The report over every fold's predictions, and ``folds`` (per fold F scores).
+
+    Examples
+    --------
+    >>> items = sim_items(2, seed=0, duration_s=20.0)  # two short simulated logs
+    >>> out = kfold(items, k=2, max_iterations=10)
+    >>> [f["test_groups"] for f in out["folds"]]
+    [['0-0'], ['0-1']]
+    """
     groups = sorted({i.group for i in items}, key=lambda g: (len(g), g))
     folds = [groups[j::k] for j in range(k)]
     cfg = params.get("feature_config")
@@ -469,6 +687,26 @@ def turn_detection(
 
 
 def plot_confusion(rep: dict[str, Any], path: str | Path, title: str = "") -> None:
+    """The confusion matrix of a report as a PNG (rows normalised, counts written).
+
+    Parameters
+    ----------
+    rep : dict
+        Of :func:`evaluate` (``confusion``, ``classes``, F scores).
+    path : str or Path
+    title : str, optional
+        Defaults to the F scores.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> rep = {"confusion": [[3, 1], [0, 4]], "classes": ["Walking,Straight,Flat", "Standing"],
+    ...        "f_compensated": 0.9, "f_uncompensated": 0.87}
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     plot_confusion(rep, Path(d) / "cm.png")
+    ...     print(sorted(p.name for p in Path(d).iterdir()))
+    ['cm.png']
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -506,6 +744,24 @@ def plot_confusion(rep: dict[str, Any], path: str | Path, title: str = "") -> No
 
 
 def plot_ablation(ab: dict[str, Any], path: str | Path) -> None:
+    """Figure 6-5 as a PNG: F per class for short-only, long-only and all windows.
+
+    Parameters
+    ----------
+    ab : dict
+        Of :func:`ablation`.
+    path : str or Path
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> ab = {m: {"per_class": {"Walking": f, "Standing": f}, "f_compensated": f}
+    ...       for m, f in (("short", 0.9), ("long", 0.8), ("all", 0.95))}
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     plot_ablation(ab, Path(d) / "ab.png")
+    ...     print(sorted(p.name for p in Path(d).iterdir()))
+    ['ab.png']
+    """
     import matplotlib
 
     matplotlib.use("Agg")
