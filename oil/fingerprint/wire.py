@@ -51,7 +51,32 @@ def to_wire(
 ) -> dict[str, Any]:
     """The spaces changed after ``since`` (all of them for ``since=0``) as a JSON-able dict.
 
-    ``spaces`` restricts the document to those space ids (e.g. one building or floor).
+    Parameters
+    ----------
+    db : FingerprintDB
+    since : int, default 0
+        The version the client holds: only spaces stamped after it, and the spaces removed
+        after it, are written.
+    encoding : {"counts", "logprob"}, default "counts"
+    estimator : EstimatorConfig, optional
+        For ``logprob``: the estimator the log-probabilities come from.
+    spaces : iterable of str, optional
+        Restricts the document to those space ids (e.g. one building or floor).
+
+    Returns
+    -------
+    dict
+        The document of the module's layout.
+
+    Examples
+    --------
+    >>> db = FingerprintDB()
+    >>> db.add_scans("kitchen", [{"aa": -50}, {"aa": -52}, {}])
+    >>> doc = to_wire(db)
+    >>> doc["version"], doc["since"], doc["spaces"][0]["n_scans"], doc["spaces"][0]["aps"]
+    (1, 0, 3, {'aa': [58, 1, 0, 1]})
+    >>> to_wire(db, encoding="logprob")["spaces"][0]["aps"]["aa"][0]  # readings behind it
+    2
     """
     if encoding not in ("counts", "logprob"):
         raise ValueError(f"unknown encoding {encoding!r}; valid: counts, logprob")
@@ -63,28 +88,7 @@ def to_wire(
     est = estimator or EstimatorConfig(grid=db.grid)
     entries: list[dict[str, Any]] = []
     for sid in changed:
-        fp = db.space(sid)
-        if encoding == "counts":
-            aps = {a: trim(r) for a, r in sorted(fp.counts.items())}
-        else:
-            names = sorted(fp.counts)
-            rows = np.array([fp.counts[a] for a in names]).reshape(len(names), db.grid.n_bins)
-            lp = np.rint(1000 * log_pmf(rows, est)).astype(np.int64) if names else rows
-            aps = {}
-            for a, r, q in zip(names, rows, lp, strict=True):
-                aps[a] = [int(r.sum()), *(int(v) for v in q)]
-        entries.append(
-            {
-                "id": sid,
-                "version": fp.version,
-                "n_scans": fp.n_scans,
-                "position": list(fp.position) if fp.position is not None else None,
-                "pos_sum": [fp.pos_sum[0], fp.pos_sum[1], fp.pos_sum[2]],
-                "building": fp.building,
-                "floor": fp.floor,
-                "aps": aps,
-            }
-        )
+        entries.append(_space_entry(db.space(sid), encoding, est, db.grid.n_bins))
     doc: dict[str, Any] = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -105,6 +109,32 @@ def to_wire(
     return doc
 
 
+def _space_entry(
+    fp: SpaceFingerprint, encoding: str, est: EstimatorConfig, n_bins: int
+) -> dict[str, Any]:
+    """One space of the document: its metadata and its APs' trimmed counts (or
+    ``[n_readings, q...]`` log-probabilities)."""
+    if encoding == "counts":
+        aps = {a: trim(r) for a, r in sorted(fp.counts.items())}
+    else:
+        names = sorted(fp.counts)
+        rows = np.array([fp.counts[a] for a in names]).reshape(len(names), n_bins)
+        lp = np.rint(1000 * log_pmf(rows, est)).astype(np.int64) if names else rows
+        aps = {}
+        for a, r, q in zip(names, rows, lp, strict=True):
+            aps[a] = [int(r.sum()), *(int(v) for v in q)]
+    return {
+        "id": fp.space_id,
+        "version": fp.version,
+        "n_scans": fp.n_scans,
+        "position": list(fp.position) if fp.position is not None else None,
+        "pos_sum": [fp.pos_sum[0], fp.pos_sum[1], fp.pos_sum[2]],
+        "building": fp.building,
+        "floor": fp.floor,
+        "aps": aps,
+    }
+
+
 def _check(doc: dict[str, Any]) -> RSSIGrid:
     if doc.get("format") != FORMAT:
         raise ValueError(f"not an {FORMAT} document (format={doc.get('format')!r})")
@@ -122,6 +152,17 @@ def merge_wire(db: FingerprintDB, doc: dict[str, Any]) -> FingerprintDB:
     A delta made ``since`` version ``v`` can be applied to a database at any version >= ``v``
     (applying it twice is harmless: each space is replaced wholesale). A gap — a delta from
     a version newer than ``db.version`` — raises ``ValueError``.
+
+    Parameters
+    ----------
+    db : FingerprintDB
+    doc : dict
+        A ``counts`` document of :func:`to_wire`.
+
+    Returns
+    -------
+    FingerprintDB
+        ``db`` itself.
 
     Examples
     --------
@@ -159,6 +200,15 @@ def merge_wire(db: FingerprintDB, doc: dict[str, Any]) -> FingerprintDB:
 
 def from_wire(doc: dict[str, Any]) -> FingerprintDB:
     """A new :class:`FingerprintDB` from a full snapshot (``since == 0``) document.
+
+    Parameters
+    ----------
+    doc : dict
+        A ``counts`` snapshot of :func:`to_wire`.
+
+    Returns
+    -------
+    FingerprintDB
 
     Examples
     --------
