@@ -32,6 +32,8 @@ def match() -> None:
               help="mall: site folder (default $OIL_DATA_DIR/ilc/site1).")  # fmt: skip
 @click.option("--mall-floors", default=None, help="mall: comma-separated floors (default all).")
 @click.option("--limit", type=int, default=None, help="mall: traces per floor (default all).")
+@click.option("--mall-folds", default=None,
+              help="mall: test only these folds, e.g. 0,1 (each trains on the rest).")  # fmt: skip
 @click.option("--cache", "cache_dir", type=click.Path(path_type=Path), default=None,
               help="mall: cache folder for parsed traces.")  # fmt: skip
 def eval_cmd(
@@ -47,6 +49,7 @@ def eval_cmd(
     site: Path | None,
     mall_floors: str | None,
     limit: int | None,
+    mall_folds: str | None,
     cache_dir: Path | None,
 ) -> None:
     """Evaluation 5(a): simulated walks on a generated building, motion only;
@@ -55,7 +58,8 @@ def eval_cmd(
         from cli.match_mall import mall_eval
 
         mall_eval(site=site, floors=mall_floors, limit=limit, json_out=json_out,
-                  png_dir=png_dir, cache_dir=cache_dir, quiet=quiet)  # fmt: skip
+                  png_dir=png_dir, cache_dir=cache_dir, quiet=quiet,
+                  folds=[int(k) for k in mall_folds.split(",")] if mall_folds else None)  # fmt: skip
         return
     from oil.eval.matching_sim import evaluate
     from oil.matching.states import build_state_graph

@@ -57,6 +57,7 @@ def mall_eval(
     png_dir: Path | None,
     cache_dir: Path | None,
     quiet: bool,
+    folds: list[int] | None = None,
 ) -> dict[str, Any]:
     """Evaluation 5(b): the mall traces, WiFi and motion, five folds per floor."""
     from tqdm import tqdm
@@ -80,6 +81,7 @@ def mall_eval(
         floors=floors.split(",") if floors else None,
         limit=limit,
         cache_dir=cache_dir,
+        run_folds=folds,
         progress=bar.update,
         on_total=on_total,
         errors_out=errors,

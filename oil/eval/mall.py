@@ -58,7 +58,15 @@ from oil.routes.network import RouteNetwork
 
 @dataclass(frozen=True, slots=True)
 class MallConfig:
-    """Everything the mall matcher and its evaluation are tuned by."""
+    """Everything the mall matcher and its evaluation are tuned by.
+
+    Examples
+    --------
+    >>> from oil.eval.mall import MallConfig
+    >>> cfg = MallConfig()
+    >>> cfg.cells, cfg.spacing, cfg.displacement.sigma0, cfg.wifi_scale, cfg.folds
+    ('area', 1.5, 0.5, 1.0, 5)
+    """
 
     cells: str = "area"  # "area": walkable grid around the network; "route": along its edges
     spacing: float = 1.5  # m, grid step ("area") or cell length along route edges ("route")
@@ -72,8 +80,12 @@ class MallConfig:
     #: ``None`` = the global mean
     local_radius: float | None = 6.0
     min_readings: int = 5  # APs heard fewer times in training are dropped
+    #: factor on the fitted WiFi inverse temperature in the fused HMM: the temperature is
+    #: fitted per scan, but consecutive scans share cached readings (``max_age`` spans
+    #: several scans), so a walk's scans are not independent evidence
+    wifi_scale: float = 1.0
     displacement: DisplacementParams = field(
-        default_factory=lambda: DisplacementParams(sigma0=0.3, sigma_per_m=0.1)
+        default_factory=lambda: DisplacementParams(sigma0=0.5, sigma_per_m=0.1)
     )
     pdr: PDRParams = field(default_factory=PDRParams)
     folds: int = 5
@@ -182,7 +194,7 @@ def fit_floor(
     fp = fit_cell_fingerprints(
         cells, placed, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight
     )
-    wifi = CellWiFiModel(fp, beta, eps)
+    wifi = CellWiFiModel(fp, beta * cfg.wifi_scale, eps)
     wifi.point_beta = point_beta
     return FloorModel(cells.floor, cells, fp, wifi, CellMotionModel(cells, cfg.displacement))
 
@@ -293,22 +305,25 @@ def evaluate_mall(
     limit: int | None = None,
     cfg: MallConfig | None = None,
     cache_dir: str | Path | None = None,
+    run_folds: Sequence[int] | None = None,
     progress: Callable[[int], None] | None = None,
     on_total: Callable[[int], None] | None = None,
     errors_out: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Run the protocol; returns the JSON-able report (fused and WiFi-only figures).
-    ``errors_out``, if given, receives every waypoint error by estimator."""
+    ``run_folds`` tests only these folds (a quicker run: each still trains on the other
+    folds); ``errors_out``, if given, receives every waypoint error by estimator."""
     cfg = cfg or MallConfig()
+    folds = _check_folds(run_folds, cfg.folds)
     names = list(floors) if floors else mall_floors(site_dir)
     traces = {f: list(iter_mall_traces(site_dir, f, limit, cache_dir)) for f in names}
     inputs = {f: [trace_input(tr, cfg) for tr in traces[f]] for f in names}
-    if on_total:
-        on_total(sum(len(v) for v in traces.values()))
-    by_name = {fl.name: fl for fl in building.floors}
-    cells = {f: floor_cells(net, by_name[f], cfg) for f in names}
     rng = np.random.default_rng(cfg.seed)
     fold_of = {f: rng.permutation(len(traces[f])) % cfg.folds for f in names}
+    if on_total:
+        on_total(sum(int(np.isin(v, folds).sum()) for v in fold_of.values()))
+    by_name = {fl.name: fl for fl in building.floors}
+    cells = {f: floor_cells(net, by_name[f], cfg) for f in names}
     errs: dict[str, list[np.ndarray]] = {
         k: [] for k in ("fused", "fused_online", "wifi", "wifi_online")
     }
@@ -317,7 +332,7 @@ def evaluate_mall(
     }
     floor_hit: list[bool] = []
     pdr_fits = []
-    for k in range(cfg.folds):
+    for k in folds:
         train_pairs = {
             f: [(inputs[f][i], traces[f][i]) for i in np.flatnonzero(fold_of[f] != k)]
             for f in names
@@ -348,7 +363,20 @@ def evaluate_mall(
     cat = {k: np.concatenate(v) if v else np.empty(0) for k, v in errs.items()}
     if errors_out is not None:
         errors_out.update(cat)
-    return _report(cat, floor_hit, per_floor, {f: len(v) for f, v in traces.items()}, pdr_fits, cfg)
+    n_test = {f: int(np.isin(fold_of[f], folds).sum()) for f in names}
+    report = _report(cat, floor_hit, per_floor, n_test, pdr_fits, cfg)
+    report["folds_tested"] = folds
+    return report
+
+
+def _check_folds(run_folds: Sequence[int] | None, n_folds: int) -> list[int]:
+    """The folds to test (all by default), validated."""
+    if run_folds is None:
+        return list(range(n_folds))
+    folds = sorted(set(int(k) for k in run_folds))
+    if not folds or folds[0] < 0 or folds[-1] >= n_folds:
+        raise ValueError(f"run_folds must be non-empty, within 0..{n_folds - 1}: {run_folds}")
+    return folds
 
 
 def _report(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -115,3 +116,64 @@ def test_trajectory_rows_and_geojson():
     assert kinds[:2] == ["smoothed", "online"] and kinds.count("estimate") == 10
     assert gj["features"][0]["geometry"]["coordinates"][-1] == [4.0, 0.0]
     assert gj["properties"]["waypoint_errors_m"] == {"fused": [1.0, 2.0]}
+
+
+def test_check_folds():
+    from oil.eval.mall import _check_folds
+
+    assert _check_folds(None, 5) == [0, 1, 2, 3, 4]
+    assert _check_folds([3, 1, 1], 5) == [1, 3]
+    for bad in ([], [5], [-1]):
+        with pytest.raises(ValueError):
+            _check_folds(bad, 5)
+
+
+def _corridor_walks(n_walks: int = 4):
+    """Cells along a 10 m corridor, two APs fading in opposite directions, walks along it."""
+    from scipy import sparse
+
+    from oil.eval.mall import TraceInput
+    from oil.eval.mall_data import MallTrace
+    from oil.fingerprint.cells import RouteCells
+    from oil.motion.pdr import StepTrack
+
+    n = 11
+    xy = np.column_stack([np.arange(n, dtype=float), np.zeros(n)])
+    adj = sparse.diags([np.ones(n - 1), np.ones(n - 1)], [1, -1], shape=(n, n), format="csr")
+    cells = RouteCells("F1", xy, np.zeros(n, int), xy[:, 0] / 10, np.full(n, "F1/c", object),
+                       adj.astype(bool), 1.0)  # fmt: skip
+    rng = np.random.default_rng(0)
+    pairs = []
+    for w in range(n_walks):
+        t = np.arange(0.5, 10.0, 1.0)  # 1 m/s from x = 0 to 10
+        scans = [(("a", "b"), np.array([-30 - 5 * x, -80 + 5 * x]) + rng.normal(0, 2, 2), x)
+                 for x in t]  # fmt: skip
+        e = np.empty(0)
+        tr = MallTrace(f"w{w}", "F1", e, np.empty((0, 3)), e, np.empty((0, 3)), e,
+                       np.empty((0, 4)), e, np.empty(0, object), e, e,
+                       np.array([0.0, 10.0]), np.array([[0.0, 0.0], [10.0, 0.0]]))  # fmt: skip
+        pairs.append((TraceInput(tr.name, 10.0, StepTrack(e, e), scans), tr))
+    return cells, pairs
+
+
+def test_wifi_scale_sharpens_the_fused_wifi_only():
+    from oil.eval.mall import fit_floor
+
+    cells, pairs = _corridor_walks()
+    cfg = MallConfig(min_readings=1)
+    m1 = fit_floor(cells, pairs, cfg)
+    m2 = fit_floor(cells, pairs, replace(cfg, wifi_scale=2.0))
+    assert m2.wifi.beta == pytest.approx(2.0 * m1.wifi.beta)
+    assert m2.wifi.eps == m1.wifi.eps and m2.wifi.point_beta == m1.wifi.point_beta
+    # the WiFi of the corridor places a scan heard at x = 7 near x = 7
+    scan = [(("a", "b"), np.array([-65.0, -45.0]))]
+    assert abs(m1.wifi.positions(m1.wifi.sq_distance(m1.wifi.batch(scan)))[0, 0] - 7.0) < 1.5
+
+
+@needs_data
+def test_mall_protocol_some_folds(f4):
+    building, net = f4
+    cfg = MallConfig(folds=3, spacing=2.0)
+    r = evaluate_mall(site, building, net, floors=["F4"], limit=12, cfg=cfg, run_folds=[1])
+    assert r["folds_tested"] == [1] and r["n_traces"] == 4  # a third of 12 walks
+    assert len(r["pdr_fits"]) == 1 and 0 < r["n_waypoints"] < 114
