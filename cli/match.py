@@ -57,9 +57,9 @@ def eval_cmd(
     if data == "mall":
         from cli.match_mall import mall_eval
 
+        folds = [int(k) for k in mall_folds.split(",")] if mall_folds else None
         mall_eval(site=site, floors=mall_floors, limit=limit, json_out=json_out,
-                  png_dir=png_dir, cache_dir=cache_dir, quiet=quiet,
-                  folds=[int(k) for k in mall_folds.split(",")] if mall_folds else None)  # fmt: skip
+                  png_dir=png_dir, cache_dir=cache_dir, quiet=quiet, folds=folds)  # fmt: skip
         return
     from oil.eval.matching_sim import evaluate
     from oil.matching.states import build_state_graph

@@ -373,7 +373,7 @@ def _check_folds(run_folds: Sequence[int] | None, n_folds: int) -> list[int]:
     """The folds to test (all by default), validated."""
     if run_folds is None:
         return list(range(n_folds))
-    folds = sorted(set(int(k) for k in run_folds))
+    folds = sorted({int(k) for k in run_folds})
     if not folds or folds[0] < 0 or folds[-1] >= n_folds:
         raise ValueError(f"run_folds must be non-empty, within 0..{n_folds - 1}: {run_folds}")
     return folds
