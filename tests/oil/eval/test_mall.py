@@ -59,10 +59,10 @@ def test_mall_protocol_one_floor(f4):
     r = evaluate_mall(site, building, net, floors=["F4"], limit=12, cfg=cfg, errors_out=errors)
     assert r["n_traces"] == 12 and r["n_waypoints"] == len(errors["fused"]) == 114
     assert r["floor_hit_trace"] == 1.0  # one floor
-    # measured: mean 7.16, median 3.93, online mean 8.53, WiFi-only mean 7.75 m
-    assert r["mean_error_m"] < 7.6
-    assert r["median_error_m"] < 4.3
-    assert r["online_mean_error_m"] < 9.0
+    # measured: mean 6.15, median 3.23, online mean 7.15, WiFi-only mean 7.75 m
+    assert r["mean_error_m"] < 6.8
+    assert r["median_error_m"] < 3.7
+    assert r["online_mean_error_m"] < 8.0
     assert r["mean_error_m"] < r["wifi_only"]["mean_error_m"]  # fusion beats WiFi alone
     s = r["pdr_fits"][0]
     assert 0.55 < s["stride_m"] < 0.75 and abs(s["heading_offset_rad"]) < 0.2
