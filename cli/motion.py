@@ -92,13 +92,21 @@ def _model_options(f):
         default="extended",
         show_default=True,
     )(f)
+    f = click.option(
+        "--transition-context/--no-transition-context",
+        default=False,
+        show_default=True,
+        help="Train on transitions tagged with the postures they connect.",
+    )(f)
     f = click.option("--max-iterations", default=150, show_default=True)(f)
     f = click.option("--c2", default=0.3, show_default=True, help="L2 regularisation.")(f)
     f = click.option("--c1", default=0.05, show_default=True, help="L1 regularisation.")(f)
     return f
 
 
-def _params(c1: float, c2: float, max_iterations: int, feature_set: str) -> dict:
+def _params(
+    c1: float, c2: float, max_iterations: int, feature_set: str, transition_context: bool
+) -> dict:
     from oil.motion.features import FeatureConfig
 
     return {
@@ -106,6 +114,7 @@ def _params(c1: float, c2: float, max_iterations: int, feature_set: str) -> dict
         "c2": c2,
         "max_iterations": max_iterations,
         "feature_config": FeatureConfig(feature_set=feature_set),
+        "transition_context": transition_context,
     }
 
 
@@ -127,13 +136,25 @@ def motion() -> None:
 @_model_options
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="Model file (.zip).")
 def train(
-    hapt, logs, sim, people, floors, seed, duration, c1, c2, max_iterations, feature_set, out
+    hapt,
+    logs,
+    sim,
+    people,
+    floors,
+    seed,
+    duration,
+    c1,
+    c2,
+    max_iterations,
+    transition_context,
+    feature_set,
+    out,
 ):
     """Train a labeller on HAPT, CSV/mall logs or simulated logs and save it as one file."""
     from oil.eval import motion as ev
 
     kind, items = _items(hapt, logs, sim, people, floors, seed, duration)
-    params = _params(c1, c2, max_iterations, feature_set)
+    params = _params(c1, c2, max_iterations, feature_set, transition_context)
     ev.with_features(items, params["feature_config"], _progress("features"))
     click.echo(f"training on {len(items)} {kind} logs ...", err=True)
     model = ev.train(items, **params)
@@ -210,6 +231,7 @@ def ablation(
     c1,
     c2,
     max_iterations,
+    transition_context,
     feature_set,
     test_people,
     test_sim,
@@ -231,7 +253,7 @@ def ablation(
     else:
         cut = max(1, len(train_items) // 3)
         train_items, test_items = train_items[cut:], train_items[:cut]
-    params = _params(c1, c2, max_iterations, feature_set)
+    params = _params(c1, c2, max_iterations, feature_set, transition_context)
     ab = ev.ablation(train_items, test_items, progress=_progress("windows"), **params)
     for mode in ("short", "long", "all"):
         v = ab[mode]
@@ -261,6 +283,7 @@ def kfold(
     c1,
     c2,
     max_iterations,
+    transition_context,
     feature_set,
     folds,
     json_out,
@@ -269,10 +292,14 @@ def kfold(
     from oil.eval import motion as ev
 
     kind, items = _items(hapt, logs, sim, people, floors, seed, duration)
-    params = _params(c1, c2, max_iterations, feature_set)
+    params = _params(c1, c2, max_iterations, feature_set, transition_context)
     ev.with_features(items, params["feature_config"], _progress("features"))
     r = ev.kfold(items, folds, progress=_progress("folds"), **params)
     click.echo(_summary(r))
+    for c, v in r["per_class"].items():
+        click.echo(
+            f"  {c:34s} n={v['support']:6d}  F {v['f']:.3f}  (uncomp. {v['f_uncompensated']:.3f})"
+        )
     for f in r["folds"]:
         click.echo(
             f"  test {','.join(f['test_groups'])}: F comp. {f['f_compensated']:.3f}, "

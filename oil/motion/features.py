@@ -32,6 +32,7 @@ from oil.motion.preprocess import PreprocessConfig, Preprocessed, lowpass, prepr
 from oil.motion.sensor_log import SensorLog
 
 EQUAL, SYMMETRIC, DISCRETE, QUANTILE = "equal", "symmetric", "discrete", "quantile"
+LOG = "log"  # equal-width bins of log1p(value): resolves small non-negative values
 THESIS_FEATURES = frozenset(
     {
         "acc_range",
@@ -57,7 +58,15 @@ THESIS_FEATURES = frozenset(
 
 @dataclass(frozen=True)
 class FeatureConfig:
-    """Feature parameters; defaults follow Table 6.1 and §6.4."""
+    """Feature parameters; defaults follow Table 6.1 and §6.4.
+
+    Examples
+    --------
+    >>> FeatureConfig().windows
+    (1, 2, 4, 8, 16)
+    >>> FeatureConfig(feature_set="thesis").feature_set
+    'thesis'
+    """
 
     frame_s: float = 1.0 / 3.0  # 333 ms frames (§6.2)
     windows: tuple[int, ...] = (1, 2, 4, 8, 16)  # "1-16" features
@@ -76,6 +85,11 @@ class FeatureConfig:
     gait_std: float = 1.0  # m/s², acc-magnitude std (2 s) above which a sample is "gait"
     posture_windows: tuple[int, ...] = ()  # extended: extra (longer) windows, orientation only
     extended_binning: str = "equal"  # non-thesis features: "equal" (7 equal bins) or "quantile"
+    log_binned: tuple[str, ...] = ()  # base names binned on a log1p scale (e.g. "rel_tilt")
+    rest_relative: bool = False  # extended: orientation relative to the log's quiet upright frames
+    rest_std: float = 0.15  # m/s², 2-s acc-magnitude std below which a sample is "quiet"
+    rest_change: bool = False  # extended: orientation change between successive rest periods
+    min_rest_s: float = 2.0  # shortest quiet run that counts as a rest period
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
 
     def __post_init__(self) -> None:
@@ -91,7 +105,14 @@ class FeatureConfig:
 
 @dataclass(frozen=True)
 class FeatureTable:
-    """Continuous/discrete feature values of one log: ``values`` (n_frames, n_cols)."""
+    """Continuous/discrete feature values of one log: ``values`` (n_frames, n_cols).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> FeatureTable(("a@1",), (EQUAL,), np.zeros((4, 1)), np.arange(4.0)).n_frames
+    4
+    """
 
     names: tuple[str, ...]
     kinds: tuple[str, ...]
@@ -104,13 +125,29 @@ class FeatureTable:
 
 
 def frame_centres(log: SensorLog, frame_s: float = 1.0 / 3.0) -> np.ndarray:
-    """Centre times of the log's frames: frame j spans ``t0 + [j, j+1) * frame_s``."""
+    """Centre times of the log's frames: frame j spans ``t0 + [j, j+1) * frame_s``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from oil.motion.sensor_log import SensorLog, Stream
+    >>> t = np.arange(0, 1.0, 0.02)
+    >>> frame_centres(SensorLog(Stream(t, np.zeros((len(t), 3))))).round(3).tolist()
+    [0.167, 0.5]
+    """
     n = int(np.floor(log.duration / frame_s + 1e-9))
     return log.t0 + (np.arange(n) + 0.5) * frame_s
 
 
 def labels_at(t: np.ndarray, labels: np.ndarray, frame_t: np.ndarray) -> np.ndarray:
-    """The label of the sample nearest each frame centre (labels given per sample)."""
+    """The label of the sample nearest each frame centre (labels given per sample).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> labels_at(np.array([0.0, 1.0]), np.array(["a", "b"]), np.array([0.2, 0.9])).tolist()
+    ['a', 'b']
+    """
     idx = np.clip(np.searchsorted(t, frame_t), 0, len(t) - 1)
     prev = np.clip(idx - 1, 0, len(t) - 1)
     idx = np.where(np.abs(t[prev] - frame_t) < np.abs(t[idx] - frame_t), prev, idx)
@@ -187,7 +224,19 @@ def extract(
     pre: Preprocessed | None = None,
     hard_iron: np.ndarray | None = None,
 ) -> FeatureTable:
-    """Table 6.1 features of every frame of ``log`` (``NaN`` where a sensor is missing)."""
+    """Table 6.1 features of every frame of ``log`` (``NaN`` where a sensor is missing).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from oil.motion.sensor_log import SensorLog, Stream
+    >>> t = np.arange(0, 10, 0.02)  # 10 s at 50 Hz, phone at rest, accelerometer only
+    >>> tab = extract(SensorLog(Stream(t, np.tile([0.0, 0.0, 9.81], (len(t), 1)))))
+    >>> tab.n_frames, "acc_var@16" in tab.names
+    (29, True)
+    >>> bool(np.isnan(tab.values[:, tab.names.index("yaw_mean@1")]).all())  # no gyroscope
+    True
+    """
     cfg = cfg or FeatureConfig()
     p = pre if pre is not None else preprocess(log, cfg.preprocess, hard_iron=hard_iron)
     frame_t = frame_centres(log, cfg.frame_s)
@@ -217,8 +266,13 @@ def extract(
         _long_window(add, p, win, tau, cfg, nan, (ud_c, du_c))
     if cfg.feature_set == "extended" and cfg.log_relative:
         _relative_cadence(add, cols, cfg)
+    if cfg.feature_set == "extended":
+        _rest_features(add, p, win, cfg, rel)
     if cfg.extended_binning == "quantile":
         cols = _quantile_kinds(cols)
+    if cfg.log_binned:
+        logged = set(cfg.log_binned)
+        cols = [(n, LOG if n.rsplit("@", 1)[0] in logged else k, v) for n, k, v in cols]
     names, kinds, vals = zip(*cols, strict=True) if cols else ((), (), ())
     values = np.stack(vals, axis=1) if vals else np.zeros((nf, 0))
     return FeatureTable(tuple(names), tuple(kinds), values, frame_t)
@@ -375,6 +429,97 @@ def _extended(
         add(f"gyro_tilt@{tau}", EQUAL, nan())
 
 
+def _moving_std(x: np.ndarray, W: int) -> np.ndarray:
+    """Std of ``x`` over a ``W``-sample window starting near each sample (cumulative sums)."""
+    c1, c2 = _csum(x), _csum(x**2)
+    lo = np.clip(np.arange(len(x)) - W // 2, 0, max(len(x) - W, 0))
+    hi = np.minimum(lo + W, len(x))
+    n = np.maximum(hi - lo, 1)
+    m1 = (c1[hi] - c1[lo]) / n
+    return np.sqrt(np.maximum((c2[hi] - c2[lo]) / n - m1**2, 0))
+
+
+def _rest_relative(
+    add: _Add, p: Preprocessed, win: _Windows, cfg: FeatureConfig, rel: dict[str, Any] | None
+) -> None:
+    """Orientation relative to the log's own quiet upright frames (per-log normalisation).
+
+    Quiet samples (2-s std of the acceleration magnitude below ``rest_std``) within 60° of
+    the gait 'up' (of the log's median quiet 'up' without gait) are the log's upright rest
+    postures; the median of their 'up' is the reference. Sitting and standing lie on
+    either side of it when a log holds both; a log without quiet frames gets ``NaN``.
+    """
+    names = [f"rest_{k}@{tau}" for tau in cfg.windows for k in ("tilt", "up_x", "up_y", "up_z")]
+    nf = len(win.centre)
+    quiet = _moving_std(p.acc_mag, max(2, int(2 * p.rate_hz))) < cfg.rest_std
+    ref = None
+    if quiet.sum() >= 5 * p.rate_hz:
+        anchor = rel["up"] if rel is not None else np.median(p.up[quiet], axis=0)
+        anchor = anchor / max(np.linalg.norm(anchor), 1e-9)
+        upright = quiet & (p.up @ anchor > np.cos(np.radians(60.0)))
+        if upright.sum() >= 5 * p.rate_hz:
+            ref = np.median(p.up[upright], axis=0)
+            ref /= max(np.linalg.norm(ref), 1e-9)
+    if ref is None:
+        for n_ in names:
+            add(n_, EQUAL if "tilt" in n_ else SYMMETRIC, np.full(nf, np.nan))
+        return
+    d = p.up - ref
+    ang = np.degrees(np.arccos(np.clip(p.up @ ref, -1, 1)))
+    for tau in cfg.windows:
+        add(f"rest_tilt@{tau}", EQUAL, win.gather(ang, tau).mean(axis=1))
+        for k, ax in enumerate("xyz"):
+            add(f"rest_up_{ax}@{tau}", SYMMETRIC, win.gather(d[:, k], tau).mean(axis=1))
+
+
+def _rest_features(
+    add: _Add, p: Preprocessed, win: _Windows, cfg: FeatureConfig, rel: dict[str, Any] | None
+) -> None:
+    """The optional rest-period features (per-log rest reference, posture change)."""
+    if cfg.rest_relative:
+        _rest_relative(add, p, win, cfg, rel)
+    if cfg.rest_change:
+        _rest_change(add, p, win, cfg)
+
+
+def _rest_change(add: _Add, p: Preprocessed, win: _Windows, cfg: FeatureConfig) -> None:
+    """Orientation change between successive rest periods (the posture a transition made).
+
+    Rest periods are quiet runs (2-s acc-magnitude std below ``rest_std``) of at least
+    ``min_rest_s``. Inside rest period ``r`` the feature is the change of the mean 'up'
+    from period ``r-1`` to ``r``; between periods, the change from the last one to the
+    next one. Sitting down and standing up tilt the pelvis in opposite directions, so the
+    sign of the change says which way the posture went, whatever the absolute orientation.
+    """
+    nf = len(win.centre)
+    quiet = _moving_std(p.acc_mag, max(2, int(2 * p.rate_hz))) < cfg.rest_std
+    m = np.concatenate([[False], quiet, [False]]).astype(np.int8)
+    d = np.diff(m)
+    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    keep = (ends - starts) >= cfg.min_rest_s * p.rate_hz
+    starts, ends = starts[keep], ends[keep]
+    names = ("rest_change_x", "rest_change_y", "rest_change_z", "rest_change")
+    if len(starts) < 2:
+        for n_ in names:
+            add(f"{n_}@1", EQUAL if n_ == "rest_change" else SYMMETRIC, np.full(nf, np.nan))
+        return
+    cs = np.concatenate([np.zeros((1, 3)), np.cumsum(p.up, axis=0)])
+    mean_up = (cs[ends] - cs[starts]) / (ends - starts)[:, None]
+    mean_up /= np.maximum(np.linalg.norm(mean_up, axis=1, keepdims=True), 1e-9)
+    i = win.centre
+    k = np.searchsorted(starts, i, side="right") - 1
+    inside = (k >= 0) & (i < ends[np.maximum(k, 0)])
+    a = np.where(inside, k - 1, k)
+    b = a + 1
+    ok = (a >= 0) & (b < len(starts))
+    a_, b_ = np.clip(a, 0, len(starts) - 1), np.clip(b, 0, len(starts) - 1)
+    delta = np.where(ok[:, None], mean_up[b_] - mean_up[a_], np.nan)
+    cosang = np.clip(np.einsum("ij,ij->i", mean_up[a_], mean_up[b_]), -1, 1)
+    for j, ax in enumerate("xyz"):
+        add(f"rest_change_{ax}@1", SYMMETRIC, delta[:, j])
+    add("rest_change@1", EQUAL, np.where(ok, np.degrees(np.arccos(cosang)), np.nan))
+
+
 def _gait_reference(p: Preprocessed, cfg: FeatureConfig) -> dict[str, Any] | None:
     """The log's own upright-gait reference: median 'up' and vertical-acc std while in gait.
 
@@ -450,7 +595,18 @@ def _relative_cadence(
 
 @dataclass
 class Binner:
-    """7-bin discretisation from the training data's 5th-95th percentiles (§6.4.3)."""
+    """7-bin discretisation from the training data's 5th-95th percentiles (§6.4.3).
+
+    Kinds: ``equal`` (equal-width), ``symmetric`` (equal-width, symmetric about zero),
+    ``log`` (equal-width on ``log1p``), ``quantile`` (equal-frequency), ``discrete`` (as is).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> tab = FeatureTable(("a@1",), (EQUAL,), np.arange(100.0)[:, None], np.arange(100.0))
+    >>> Binner().fit([tab]).transform(tab)[[0, 50, 99], 0].tolist()
+    [0, 3, 6]
+    """
 
     n_bins: int = 7
     percentiles: tuple[float, float] = (5.0, 95.0)
@@ -475,6 +631,9 @@ class Binner:
                 lo, hi = 0.0, 1.0
             else:
                 lo, hi = np.percentile(col, [lo_p, hi_p])
+            if kind == LOG:
+                col = np.log1p(np.maximum(col, 0.0))
+                lo, hi = np.percentile(col, [lo_p, hi_p]) if col.size else (0.0, 1.0)
             if kind == QUANTILE and col.size:
                 q = np.linspace(0, 100, self.n_bins + 1)[1:-1]
                 self.edges_[name] = np.percentile(col, q).tolist()
@@ -497,6 +656,9 @@ class Binner:
                 continue
             if self.kinds_[name] == DISCRETE:
                 out[ok, j] = col[ok].astype(np.int64)
+            elif self.kinds_[name] == LOG:
+                v = np.log1p(np.maximum(col[ok], 0.0))
+                out[ok, j] = np.searchsorted(np.asarray(self.edges_[name]), v, side="right")
             else:
                 out[ok, j] = np.searchsorted(np.asarray(self.edges_[name]), col[ok], side="right")
         return out
@@ -518,7 +680,14 @@ class Binner:
 
 
 def attributes(names: tuple[str, ...], bins: np.ndarray) -> list[list[str]]:
-    """CRF attribute strings ``name=bin`` per frame, plus the state-bias attribute."""
+    """CRF attribute strings ``name=bin`` per frame, plus the state-bias attribute.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> attributes(("a@1", "b@4"), np.array([[2, -1]]))
+    [['bias', 'a@1=2']]
+    """
     if bins.shape[1] == 0:
         return [["bias"] for _ in range(bins.shape[0])]
     strs = np.char.add(np.array([n + "=" for n in names])[None, :], bins.astype(str))

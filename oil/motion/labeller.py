@@ -28,11 +28,15 @@ import numpy as np
 import pycrfsuite
 
 from oil.motion.features import Binner, FeatureConfig, FeatureTable, attributes, extract
-from oil.motion.labels import UNLABELLED
+from oil.motion.labels import UNLABELLED, strip_context, with_transition_context
 from oil.motion.preprocess import PreprocessConfig
 from oil.motion.sensor_log import SensorLog, Stream
 
-FORMAT = "oil-motion-labeller/1"
+FORMAT = "oil-motion-labeller/2"
+READABLE_FORMATS = ("oil-motion-labeller/1", FORMAT)  # /2 adds transition_context
+# Feature options added after a model format was written: the values that reproduce the
+# features such a model was trained on when its file does not name them.
+_LEGACY_FEATURES: dict[str, Any] = {"log_binned": (), "rest_relative": False}
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -54,6 +58,28 @@ class MotionLabeller:
         Frames, windows, bins and feature set (defaults: Table 6.1 + extensions).
     conjunctions : sequence of (str, str), default=()
         Base feature-name pairs whose bins are conjoined at every shared window.
+    transition_context : bool, default=False
+        Train the CRF on postural transitions tagged with the postures they connect
+        (:func:`oil.motion.labels.with_transition_context`); predictions and marginals
+        are given in the public labels.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from oil.motion.features import frame_centres
+    >>> from oil.motion.sensor_log import SensorLog, Stream
+    >>> t = np.arange(0, 20, 0.02)  # 10 s standing, then 10 s of 2 Hz gait
+    >>> acc = np.tile([0.0, 0.0, 9.81], (len(t), 1))
+    >>> acc[t >= 10, 2] += 3.0 * np.sin(2 * np.pi * 2.0 * t[t >= 10])
+    >>> log = SensorLog(Stream(t, acc))
+    >>> ft = frame_centres(log)  # 59 frames of 333 ms
+    >>> frames = np.where(ft < 10, "Standing,Straight,Flat", "Walking,Straight,Flat")
+    >>> m = MotionLabeller(max_iterations=20).fit([log], [frames])
+    >>> m.classes_
+    ('Standing,Straight,Flat', 'Walking,Straight,Flat')
+    >>> pred = m.predict(log)
+    >>> pred[5], pred[55]
+    ('Standing,Straight,Flat', 'Walking,Straight,Flat')
     """
 
     def __init__(
@@ -63,12 +89,14 @@ class MotionLabeller:
         max_iterations: int = 150,
         feature_config: FeatureConfig | None = None,
         conjunctions: Sequence[tuple[str, str]] = (),
+        transition_context: bool = False,
     ) -> None:
         self.c1 = c1
         self.c2 = c2
         self.max_iterations = max_iterations
         self.feature_config = feature_config
         self.conjunctions = conjunctions
+        self.transition_context = transition_context
 
     # -- features ---------------------------------------------------------------------
     @property
@@ -114,6 +142,8 @@ class MotionLabeller:
         seen: set[str] = set()
         for tab, lab in zip(tables, labels, strict=True):
             lab = np.asarray(lab, dtype=object)
+            if self.transition_context:
+                lab = with_transition_context(lab)
             attrs = self._attrs(tab)
             for a, b in _runs(lab != UNLABELLED):
                 trainer.append(attrs[a:b], [str(x) for x in lab[a:b]])
@@ -141,7 +171,8 @@ class MotionLabeller:
     def _open(self) -> None:
         self.tagger_ = pycrfsuite.Tagger()
         self.tagger_.open_inmemory(self.model_bytes_)
-        self.classes_ = tuple(sorted(self.tagger_.labels()))
+        self.crf_labels_ = tuple(sorted(self.tagger_.labels()))  # internal (contextual) labels
+        self.classes_ = tuple(sorted(set(strip_context(self.crf_labels_).tolist())))
 
     def _check(self) -> None:
         if not hasattr(self, "tagger_"):
@@ -151,7 +182,7 @@ class MotionLabeller:
         self._check()
         if table.n_frames == 0:
             return np.array([], dtype=object)
-        return np.array(self.tagger_.tag(self._attrs(table)), dtype=object)
+        return strip_context(self.tagger_.tag(self._attrs(table)))
 
     def predict(self, log: SensorLog) -> np.ndarray:
         """Viterbi label of every frame of ``log`` (strings, see :mod:`oil.motion.labels`)."""
@@ -163,9 +194,11 @@ class MotionLabeller:
         attrs = self._attrs(self.features(log))
         self.tagger_.set(attrs)
         m = np.array(
-            [[self.tagger_.marginal(c, i) for c in self.classes_] for i in range(len(attrs))]
-        )
-        return self.classes_, m
+            [[self.tagger_.marginal(c, i) for c in self.crf_labels_] for i in range(len(attrs))]
+        ).reshape(len(attrs), len(self.crf_labels_))
+        public = strip_context(self.crf_labels_)
+        out = np.stack([m[:, public == c].sum(axis=1) for c in self.classes_], axis=1)
+        return self.classes_, out
 
     # -- persistence -----------------------------------------------------------------
     def get_params(self) -> dict[str, Any]:
@@ -176,6 +209,7 @@ class MotionLabeller:
             "max_iterations": self.max_iterations,
             "feature_config": cfg,
             "conjunctions": [list(p) for p in self.conjunctions],
+            "transition_context": self.transition_context,
         }
 
     def save(self, path: str | Path) -> None:
@@ -201,10 +235,10 @@ class MotionLabeller:
                 model = z.read("model.crfsuite")
         except (zipfile.BadZipFile, KeyError, OSError) as e:
             raise ValueError(f"{path}: not an OIL motion model ({e})") from e
-        if meta.get("format") != FORMAT:
+        if meta.get("format") not in READABLE_FORMATS:
             raise ValueError(f"{path}: unknown model format {meta.get('format')!r}")
         p = meta["params"]
-        fc = dict(p["feature_config"])
+        fc = {**_LEGACY_FEATURES, **p["feature_config"]}
         fc["preprocess"] = PreprocessConfig(**fc["preprocess"])
         for k, v in fc.items():
             if isinstance(v, list):
@@ -215,6 +249,7 @@ class MotionLabeller:
             p["max_iterations"],
             FeatureConfig(**fc),
             [tuple(c) for c in p["conjunctions"]],
+            bool(p.get("transition_context", False)),
         )
         obj.binner_ = Binner.from_dict(meta["binner"])
         obj.feature_names_ = tuple(meta["feature_names"])
@@ -236,6 +271,22 @@ class StreamingLabeller:
     ``lag`` further frames, from a Viterbi pass over the buffered frames (fixed-lag
     decoding). Emitted labels are never revised. The buffer keeps at most
     ``history_frames`` frames (older samples are dropped), bounding memory and work.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from oil.motion.features import frame_centres
+    >>> from oil.motion.sensor_log import SensorLog, Stream
+    >>> t = np.arange(0, 20, 0.02)
+    >>> acc = np.tile([0.0, 0.0, 9.81], (len(t), 1))
+    >>> acc[t >= 10, 2] += 3.0 * np.sin(2 * np.pi * 2.0 * t[t >= 10])
+    >>> log = SensorLog(Stream(t, acc))
+    >>> ft = frame_centres(log)  # 59 frames of 333 ms
+    >>> frames = np.where(ft < 10, "Standing,Straight,Flat", "Walking,Straight,Flat")
+    >>> s = StreamingLabeller(MotionLabeller(max_iterations=20).fit([log], [frames]))
+    >>> out = s.push(log.slice(0, 10)) + s.push(log.slice(10, 20)) + s.flush()
+    >>> [j for j, _ in out] == list(range(len(ft)))
+    True
     """
 
     def __init__(self, labeller: MotionLabeller, lag: int = 6, history_frames: int = 360):

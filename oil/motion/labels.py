@@ -172,3 +172,58 @@ def intervals_at(intervals: list[tuple[float, float, str]], t: np.ndarray) -> np
     for a, b, lab in intervals:
         out[(t >= a) & (t < b)] = lab
     return out
+
+
+# Postural transitions whose CRF label can carry the postures they connect.
+TRANSITIONS = ("SittingDown", "StandingUp")
+CONTEXT_SEP = "|"
+
+
+def with_transition_context(labels: np.ndarray | list[str]) -> np.ndarray:
+    """Tag each postural-transition frame with the postures it connects.
+
+    A frame of ``SittingDown`` or ``StandingUp`` becomes ``"<label>|<from>><to>"``, with
+    the principal components of the nearest labelled non-transition frames before and
+    after it (``?`` when there is none; unlabelled frames are skipped). A first-order CRF
+    over these finer labels remembers which posture a transition came from and leads to
+    (stand-to-sit and lie-to-sit are both "SittingDown"/"StandingUp" otherwise), so the
+    transitions' own signatures constrain the static postures around them.
+    :func:`strip_context` maps the labels back.
+
+    Examples
+    --------
+    >>> from oil.motion.labels import motion
+    >>> lab = [motion("Standing"), motion("SittingDown"), "", motion("Sitting")]
+    >>> with_transition_context(lab)[1]
+    'SittingDown,Straight,Flat|Standing>Sitting'
+    >>> strip_context(with_transition_context(lab)).tolist() == lab
+    True
+    """
+    lab = np.asarray(labels, dtype=object)
+    n = len(lab)
+    if n == 0:
+        return lab.copy()
+    principal = np.array([str(x).split(",", 1)[0] for x in lab], dtype=object)
+    trans = np.isin(principal, TRANSITIONS)
+    anchor = (lab != UNLABELLED) & ~trans
+    idx = np.arange(n)
+    prev = np.where(anchor, idx, -1)
+    np.maximum.accumulate(prev, out=prev)
+    nxt = np.where(anchor, idx, n)
+    nxt = np.minimum.accumulate(nxt[::-1])[::-1]
+    src = np.append(principal, "?")[np.where(prev >= 0, prev, n)]
+    dst = np.append(principal, "?")[nxt]
+    out = lab.copy()
+    out[trans] = lab[trans] + CONTEXT_SEP + src[trans] + ">" + dst[trans]
+    return out
+
+
+def strip_context(labels: np.ndarray | list[str]) -> np.ndarray:
+    """Public labels from contextual ones (the inverse of :func:`with_transition_context`).
+
+    Examples
+    --------
+    >>> strip_context(["StandingUp,Straight,Flat|Lying>Sitting"]).tolist()
+    ['StandingUp,Straight,Flat']
+    """
+    return np.array([str(x).split(CONTEXT_SEP, 1)[0] for x in labels], dtype=object)

@@ -3,6 +3,7 @@ import itertools
 import numpy as np
 import pytest
 
+from oil.motion.features import FeatureConfig, extract
 from oil.motion.labeller import MotionLabeller, StreamingLabeller
 from oil.motion.sensor_log import SensorLog, Stream
 from tests.oil.motion.conftest import frame_accuracy
@@ -119,3 +120,42 @@ def test_streaming_with_log_relative_features_is_close(sim_data, tiny_model):
     _, got, _ = _stream(tiny_model, log, 6, chunk_s=3.0)
     stream = np.array([got[j] for j in range(len(batch))], dtype=object)
     assert (stream == batch).mean() > 0.8
+
+
+def test_transition_context_predicts_public_labels(sim_data, tiny_model):
+    recs, tables, labels = sim_data
+    m = MotionLabeller(max_iterations=25, transition_context=True)
+    m.fit([r.log for r in recs[:4]], labels[:4], tables[:4])
+    assert any("|" in c for c in m.crf_labels_)  # sim logs sit down and stand up
+    assert not any("|" in c for c in m.classes_)
+    pred = m.predict_table(tables[4])
+    assert set(pred.tolist()) <= set(m.classes_)
+    classes, marg = m.predict_marginals(recs[4].log.slice(0, 20))
+    assert classes == m.classes_
+    np.testing.assert_allclose(marg.sum(axis=1), 1.0, atol=1e-6)
+
+
+def test_loads_format_1_models(tmp_path, sim_data):
+    import json
+    import zipfile
+
+    recs, tables, labels = sim_data
+    legacy = FeatureConfig(log_binned=(), rest_relative=False)  # the features before /2
+    model = MotionLabeller(max_iterations=15, feature_config=legacy)
+    model.fit([r.log for r in recs[:4]], labels[:4], [extract(r.log, legacy) for r in recs[:4]])
+    p, old = tmp_path / "new.zip", tmp_path / "old.zip"
+    model.save(p)
+    with zipfile.ZipFile(p) as z:
+        meta = json.loads(z.read("params.json"))
+        crf = z.read("model.crfsuite")
+    meta["format"] = "oil-motion-labeller/1"  # as written before transition_context
+    del meta["params"]["transition_context"]
+    for k in ("log_binned", "rest_relative", "rest_std"):
+        del meta["params"]["feature_config"][k]
+    with zipfile.ZipFile(old, "w") as z:
+        z.writestr("model.crfsuite", crf)
+        z.writestr("params.json", json.dumps(meta))
+    back = MotionLabeller.load(old)
+    assert back.transition_context is False
+    assert back._cfg.log_binned == () and back._cfg.rest_relative is False
+    np.testing.assert_array_equal(back.predict(recs[5].log), model.predict(recs[5].log))

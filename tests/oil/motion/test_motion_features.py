@@ -6,6 +6,7 @@ from hypothesis import strategies as st
 from oil.motion.features import (
     DISCRETE,
     EQUAL,
+    LOG,
     SYMMETRIC,
     Binner,
     FeatureConfig,
@@ -62,7 +63,7 @@ def test_gait_raises_variance_and_spectral_peak():
 @settings(max_examples=40, deadline=None)
 @given(
     st.lists(st.floats(-1e3, 1e3, allow_nan=False), min_size=20, max_size=200),
-    st.sampled_from([EQUAL, SYMMETRIC]),
+    st.sampled_from([EQUAL, SYMMETRIC, LOG]),
     st.integers(2, 9),
 )
 def test_binning_invariants(values, kind, n_bins):
