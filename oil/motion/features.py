@@ -85,11 +85,14 @@ class FeatureConfig:
     gait_std: float = 1.0  # m/s², acc-magnitude std (2 s) above which a sample is "gait"
     posture_windows: tuple[int, ...] = ()  # extended: extra (longer) windows, orientation only
     extended_binning: str = "equal"  # non-thesis features: "equal" (7 equal bins) or "quantile"
-    log_binned: tuple[str, ...] = ()  # base names binned on a log1p scale (e.g. "rel_tilt")
-    rest_relative: bool = False  # extended: orientation relative to the log's quiet upright frames
+    # base names binned on a log1p scale, e.g. ("rel_tilt", "tilt_change") (measured, docs)
+    log_binned: tuple[str, ...] = ()
+    # log-relative: orientation relative to the log's quiet upright frames (measured worse)
+    rest_relative: bool = False
     rest_std: float = 0.15  # m/s², 2-s acc-magnitude std below which a sample is "quiet"
-    rest_change: bool = False  # extended: orientation change between successive rest periods
+    rest_change: bool = True  # log-relative: orientation change between successive rests
     min_rest_s: float = 2.0  # shortest quiet run that counts as a rest period
+    max_transition_s: float = 10.0  # longest movement between rests given the posture change
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
 
     def __post_init__(self) -> None:
@@ -266,7 +269,7 @@ def extract(
         _long_window(add, p, win, tau, cfg, nan, (ud_c, du_c))
     if cfg.feature_set == "extended" and cfg.log_relative:
         _relative_cadence(add, cols, cfg)
-    if cfg.feature_set == "extended":
+    if cfg.feature_set == "extended" and cfg.log_relative:
         _rest_features(add, p, win, cfg, rel)
     if cfg.extended_binning == "quantile":
         cols = _quantile_kinds(cols)
@@ -490,6 +493,8 @@ def _rest_change(add: _Add, p: Preprocessed, win: _Windows, cfg: FeatureConfig) 
     from period ``r-1`` to ``r``; between periods, the change from the last one to the
     next one. Sitting down and standing up tilt the pelvis in opposite directions, so the
     sign of the change says which way the posture went, whatever the absolute orientation.
+    Movements longer than ``max_transition_s`` (walks) are not postural transitions: their
+    frames get no value (a per-walk constant would only identify the log).
     """
     nf = len(win.centre)
     quiet = _moving_std(p.acc_mag, max(2, int(2 * p.rate_hz))) < cfg.rest_std
@@ -512,6 +517,8 @@ def _rest_change(add: _Add, p: Preprocessed, win: _Windows, cfg: FeatureConfig) 
     a = np.where(inside, k - 1, k)
     b = a + 1
     ok = (a >= 0) & (b < len(starts))
+    gap = starts[np.clip(b, 0, len(starts) - 1)] - ends[np.clip(a, 0, len(starts) - 1)]
+    ok &= inside | (gap <= cfg.max_transition_s * p.rate_hz)
     a_, b_ = np.clip(a, 0, len(starts) - 1), np.clip(b, 0, len(starts) - 1)
     delta = np.where(ok[:, None], mean_up[b_] - mean_up[a_], np.nan)
     cosang = np.clip(np.einsum("ij,ij->i", mean_up[a_], mean_up[b_]), -1, 1)

@@ -36,7 +36,7 @@ FORMAT = "oil-motion-labeller/2"
 READABLE_FORMATS = ("oil-motion-labeller/1", FORMAT)  # /2 adds transition_context
 # Feature options added after a model format was written: the values that reproduce the
 # features such a model was trained on when its file does not name them.
-_LEGACY_FEATURES: dict[str, Any] = {"log_binned": (), "rest_relative": False}
+_LEGACY_FEATURES: dict[str, Any] = {"log_binned": (), "rest_relative": False, "rest_change": False}
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:

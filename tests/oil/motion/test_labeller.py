@@ -140,7 +140,7 @@ def test_loads_format_1_models(tmp_path, sim_data):
     import zipfile
 
     recs, tables, labels = sim_data
-    legacy = FeatureConfig(log_binned=(), rest_relative=False)  # the features before /2
+    legacy = FeatureConfig(log_binned=(), rest_change=False)  # the features before /2
     model = MotionLabeller(max_iterations=15, feature_config=legacy)
     model.fit([r.log for r in recs[:4]], labels[:4], [extract(r.log, legacy) for r in recs[:4]])
     p, old = tmp_path / "new.zip", tmp_path / "old.zip"
@@ -150,12 +150,12 @@ def test_loads_format_1_models(tmp_path, sim_data):
         crf = z.read("model.crfsuite")
     meta["format"] = "oil-motion-labeller/1"  # as written before transition_context
     del meta["params"]["transition_context"]
-    for k in ("log_binned", "rest_relative", "rest_std"):
+    for k in ("log_binned", "rest_relative", "rest_std", "rest_change", "min_rest_s"):
         del meta["params"]["feature_config"][k]
     with zipfile.ZipFile(old, "w") as z:
         z.writestr("model.crfsuite", crf)
         z.writestr("params.json", json.dumps(meta))
     back = MotionLabeller.load(old)
     assert back.transition_context is False
-    assert back._cfg.log_binned == () and back._cfg.rest_relative is False
+    assert back._cfg.log_binned == () and back._cfg.rest_change is False
     np.testing.assert_array_equal(back.predict(recs[5].log), model.predict(recs[5].log))

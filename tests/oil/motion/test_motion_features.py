@@ -121,3 +121,28 @@ def test_ablation_windows_config():
     assert {n.rsplit("@", 1)[1] for n in tab.names} == {"1", "4"}
     with pytest.raises(ValueError):
         FeatureConfig(feature_set="nope")
+
+
+def _posture_change_log(tilt_deg: float) -> SensorLog:
+    """12 s at rest, 3 s of movement while tilting about x by ``tilt_deg``, 12 s at rest."""
+    rng = np.random.default_rng(3)
+    t = np.arange(0, 27, 0.02)
+    ang = np.radians(tilt_deg) * np.clip((t - 12) / 3, 0, 1)
+    up = np.stack([np.zeros_like(t), np.sin(ang), np.cos(ang)], axis=1)
+    moving = (t > 12) & (t < 15)
+    acc = 9.81 * up + rng.normal(0, 0.02, (len(t), 3))
+    acc[moving] += 2.0 * np.sin(2 * np.pi * 2 * t[moving])[:, None]
+    return SensorLog(Stream(t, acc))
+
+
+@pytest.mark.parametrize("tilt", [25.0, -25.0])
+def test_rest_change_measures_the_posture_change(tilt):
+    tab = extract(_posture_change_log(tilt), FeatureConfig())
+    ang = tab.values[:, tab.names.index("rest_change@1")]
+    dy = tab.values[:, tab.names.index("rest_change_y@1")]
+    first, second = tab.frame_t < 10, tab.frame_t > 18
+    assert np.isnan(ang[first]).all()  # no earlier rest to compare with
+    assert np.nanmedian(ang[second]) == pytest.approx(abs(tilt), abs=4.0)
+    assert np.sign(np.nanmedian(dy[second])) == np.sign(tilt)  # which way it tilted
+    off = extract(_posture_change_log(tilt), FeatureConfig(rest_change=False))
+    assert "rest_change@1" not in off.names
