@@ -93,6 +93,13 @@ def _model_options(f):
         show_default=True,
     )(f)
     f = click.option(
+        "--feature",
+        "features",
+        multiple=True,
+        metavar="NAME=VALUE",
+        help="A FeatureConfig field, e.g. rest_change=false or log_binned=rel_tilt,tilt_change.",
+    )(f)
+    f = click.option(
         "--transition-context/--no-transition-context",
         default=False,
         show_default=True,
@@ -104,16 +111,51 @@ def _model_options(f):
     return f
 
 
-def _params(
-    c1: float, c2: float, max_iterations: int, feature_set: str, transition_context: bool
-) -> dict:
+def _feature_config(feature_set: str, features: tuple[str, ...]):
+    """FeatureConfig from ``--feature-set`` and ``--feature NAME=VALUE`` overrides."""
+    import dataclasses
+
     from oil.motion.features import FeatureConfig
 
+    base = FeatureConfig()
+    fields = {f.name for f in dataclasses.fields(FeatureConfig)} - {"preprocess"}
+    kw: dict = {"feature_set": feature_set}
+    for item in features:
+        name, sep, text = item.partition("=")
+        if not sep or name not in fields:
+            raise click.UsageError(f"--feature {item!r}: use NAME=VALUE, NAME in {sorted(fields)}")
+        cur = getattr(base, name)
+        if isinstance(cur, bool):
+            if text.lower() not in ("true", "false", "1", "0"):
+                raise click.UsageError(f"--feature {item!r}: expected true or false")
+            kw[name] = text.lower() in ("true", "1")
+        elif isinstance(cur, tuple):
+            parts = [p for p in text.split(",") if p]
+            kw[name] = tuple(type(cur[0])(p) for p in parts) if cur else tuple(parts)
+        else:
+            try:
+                kw[name] = type(cur)(text)
+            except ValueError as e:
+                raise click.UsageError(f"--feature {item!r}: {e}") from e
+    try:
+        return FeatureConfig(**kw)
+    except ValueError as e:
+        raise click.UsageError(str(e)) from e
+
+
+def _params(
+    c1: float,
+    c2: float,
+    max_iterations: int,
+    feature_set: str,
+    transition_context: bool,
+    features: tuple[str, ...] = (),
+) -> dict:
     return {
         "c1": c1,
         "c2": c2,
         "max_iterations": max_iterations,
-        "feature_config": FeatureConfig(feature_set=feature_set),
+        "feature_config": _feature_config(feature_set, features),
         "transition_context": transition_context,
     }
 
@@ -147,6 +189,7 @@ def train(
     c2,
     max_iterations,
     transition_context,
+    features,
     feature_set,
     out,
 ):
@@ -154,7 +197,7 @@ def train(
     from oil.eval import motion as ev
 
     kind, items = _items(hapt, logs, sim, people, floors, seed, duration)
-    params = _params(c1, c2, max_iterations, feature_set, transition_context)
+    params = _params(c1, c2, max_iterations, feature_set, transition_context, features)
     ev.with_features(items, params["feature_config"], _progress("features"))
     click.echo(f"training on {len(items)} {kind} logs ...", err=True)
     model = ev.train(items, **params)
@@ -232,6 +275,7 @@ def ablation(
     c2,
     max_iterations,
     transition_context,
+    features,
     feature_set,
     test_people,
     test_sim,
@@ -253,7 +297,7 @@ def ablation(
     else:
         cut = max(1, len(train_items) // 3)
         train_items, test_items = train_items[cut:], train_items[:cut]
-    params = _params(c1, c2, max_iterations, feature_set, transition_context)
+    params = _params(c1, c2, max_iterations, feature_set, transition_context, features)
     ab = ev.ablation(train_items, test_items, progress=_progress("windows"), **params)
     for mode in ("short", "long", "all"):
         v = ab[mode]
@@ -284,6 +328,7 @@ def kfold(
     c2,
     max_iterations,
     transition_context,
+    features,
     feature_set,
     folds,
     json_out,
@@ -292,7 +337,7 @@ def kfold(
     from oil.eval import motion as ev
 
     kind, items = _items(hapt, logs, sim, people, floors, seed, duration)
-    params = _params(c1, c2, max_iterations, feature_set, transition_context)
+    params = _params(c1, c2, max_iterations, feature_set, transition_context, features)
     ev.with_features(items, params["feature_config"], _progress("features"))
     r = ev.kfold(items, folds, progress=_progress("folds"), **params)
     click.echo(_summary(r))
