@@ -10,6 +10,7 @@ data had no lying); everything else is the thesis's vocabulary.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -179,7 +180,7 @@ TRANSITIONS = ("SittingDown", "StandingUp")
 CONTEXT_SEP = "|"
 
 
-def with_transition_context(labels: np.ndarray | list[str]) -> np.ndarray:
+def with_transition_context(labels: np.ndarray | Sequence[str]) -> np.ndarray:
     """Tag each postural-transition frame with the postures it connects.
 
     A frame of ``SittingDown`` or ``StandingUp`` becomes ``"<label>|<from>><to>"``, with
@@ -218,7 +219,7 @@ def with_transition_context(labels: np.ndarray | list[str]) -> np.ndarray:
     return out
 
 
-def strip_context(labels: np.ndarray | list[str]) -> np.ndarray:
+def strip_context(labels: np.ndarray | Sequence[str]) -> np.ndarray:
     """Public labels from contextual ones (the inverse of :func:`with_transition_context`).
 
     Examples
