@@ -19,9 +19,7 @@ MAX_SERVER_FILE_LINES = 500
 MAX_README_LINES = 120
 
 #: Import cycles still present, each a set of modules; the list only shrinks.
-KNOWN_CYCLES: frozenset[frozenset[str]] = frozenset(
-    {frozenset({"oil.eval.uji", "oil.eval.uji_tail"})}
-)
+KNOWN_CYCLES: frozenset[frozenset[str]] = frozenset()
 
 #: (path, variable) read from the environment outside server/settings.py, inside a
 #: function (at call time, never at import): where a library finds its data and its cache

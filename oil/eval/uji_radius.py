@@ -15,7 +15,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from oil.eval.uji import UJIData, build_db, make_localizer, reference_scans
+from oil.eval.uji_data import (
+    UJIData,
+    build_db,
+    make_localizer,
+    reference_scans,
+    run_localizer_results,
+)
 
 if TYPE_CHECKING:
     from oil.localize.naive_bayes import Localization
@@ -35,6 +41,34 @@ def out_of_fold(
     """Out-of-fold localizations of ``train``'s scans (phones held out ``folds`` groups at
     a time, at most ``max_scans`` random scans a fold) and their errors (m).
 
+    Holding out whole phones makes the errors those of an unseen device, as the test scans
+    of an evaluation are; a radius fitted on them is not fitted on its own training scans.
+
+    Parameters
+    ----------
+    train : UJIData
+        The training scans (the only data used).
+    method : str, default="oil"
+        The localizer of :func:`~oil.eval.uji_data.make_localizer`; ``"oil"`` is also given
+        the fold's training scans as reference scans.
+    folds : int, default=4
+        Groups of phone models, each held out in turn (fewer if there are fewer phones).
+    max_scans : int, default=1200
+        At most this many held-out scans localized per fold (seeded random subset).
+    seed : int, default=0
+        Seed of the phone grouping and of the subsets.
+    options : dict or None, default=None
+        Keyword arguments of the localizer factory.
+    progress : callable or None, default=None
+        Called with 1 after every localized scan.
+
+    Returns
+    -------
+    results : list of Localization
+        The localizations, fold after fold.
+    errors : ndarray, shape (len(results),)
+        The distance from each reported position to the true one (NaN without a position).
+
     Examples
     --------
     Two phones, each localized from the other's scans (which are in the other space, 10 m
@@ -45,8 +79,6 @@ def out_of_fold(
     >>> len(res), err.round(1).tolist()
     (4, [10.5, 9.5, 9.5, 10.5])
     """
-    from oil.eval.uji import run_localizer_results
-
     rng = np.random.default_rng(seed)
     phones = rng.permutation(np.unique(train.phone))
     results: list[Localization] = []
@@ -87,6 +119,22 @@ def fit_radius_cv(
     """A :class:`~oil.localize.uncertainty.RadiusModel` fitted on :func:`out_of_fold`
     localizations of ``train`` (training data only).
 
+    Parameters
+    ----------
+    train : UJIData
+        The training scans.
+    method : str, default="oil"
+        The localizer whose radius is fitted.
+    folds, max_scans, seed, options, progress
+        As for :func:`out_of_fold`.
+    levels : sequence of float, default=(0.68, 0.95)
+        The coverage levels fitted (one quantile regression each).
+
+    Returns
+    -------
+    RadiusModel
+        The radius as a function of each result's features, per level.
+
     Examples
     --------
     >>> d = UJIData.example()
@@ -118,9 +166,28 @@ def radius_coverage(
     each result's own, i.e. the localizer's default), over the scans with a position, and
     over those whose space has training data (``covered``); with the median radii.
 
+    Parameters
+    ----------
+    test : UJIData
+        The test scans (their true positions).
+    pred : dict
+        :func:`~oil.eval.uji_data.run_localizer`'s output: ``"xy"`` and ``"results"``
+        (and ``"building"``/``"floor"`` for the floor reliability).
+    models : dict of str to RadiusModel or None, default=None
+        The radius models compared, by name (default: ``{"default": None}``).
+    covered : ndarray of bool or None, default=None
+        Per test scan: its space has training scans.
+
+    Returns
+    -------
+    dict
+        ``n`` (scans with a position), per model ``inside_68``/``inside_95``, the median
+        radii (and ``covered_inside_*``, the fitted model's coefficients), and
+        ``floor_reliability`` (:func:`floor_reliability`) when floors were predicted.
+
     Examples
     --------
-    >>> from oil.eval.uji import run_localizer_results
+    >>> from oil.eval.uji_data import run_localizer_results
     >>> d = UJIData.example()  # four scans, two spaces
     >>> loc = make_localizer("hierarchical").fit(build_db(d))
     >>> res = run_localizer_results(loc, d)
@@ -164,11 +231,26 @@ def floor_reliability(
     ``floor_probability`` (building x floor mass of the chosen floor): the scans, their mean
     reported probability and the share whose building and floor are right.
 
+    Parameters
+    ----------
+    test : UJIData
+        The test scans (their true building and floor).
+    pred : dict
+        :func:`~oil.eval.uji_data.run_localizer`'s output (``results``, ``building``,
+        ``floor``).
+    edges : sequence of float, default=(0.0, 0.5, 0.7, 0.9, 0.99, 1.0)
+        Bin edges of the probability; the last bin includes 1.
+
+    Returns
+    -------
+    list of dict
+        One row per non-empty bin: ``bin``, ``n``, ``mean_probability``, ``floor_hit``.
+
     Examples
     --------
     >>> d = UJIData.example()
     >>> loc = make_localizer("hierarchical").fit(build_db(d))
-    >>> from oil.eval.uji import run_localizer
+    >>> from oil.eval.uji_data import run_localizer
     >>> rows = floor_reliability(d, run_localizer(loc, d))
     >>> sum(r["n"] for r in rows), rows[-1]["floor_hit"]
     (4, 1.0)

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from oil.eval.uji import UJIData
+from oil.eval.uji_data import UJIData
 
 CAUSES = ("wrong_building", "wrong_floor", "space_not_in_training", "wrong_wing", "position_blend")
 

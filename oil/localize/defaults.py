@@ -46,6 +46,38 @@ def make_localizer(
     thesis: none, ``(0,)``). ``knn_power``: the ``oil`` method's k-NN representation exponent
     (:class:`~oil.localize.hybrid.HybridLocalizer`).
 
+    Parameters
+    ----------
+    method : {"oil", "hierarchical", "thesis"}, default="oil"
+        The localizer (:data:`LOCALIZER_METHODS`).
+    estimator : str or None, default=None
+        The RSSI density estimator's kind (None: tuned for oil / hierarchical, ``"kde"``
+        for thesis).
+    kernel_width : float or None, default=None
+        The estimator's kernel width in dB (None: tuned, or 4 dB for thesis).
+    features : str or None, default=None
+        The naive-Bayes features (None: ``"hybrid"``, or ``"strength"`` for thesis).
+    alpha : float or None, default=None
+        The features' weight (None: 0.3, or 1 for thesis).
+    m_weight : float or None, default=None
+        The m-estimate weight (None: tuned, or the number of bins for thesis).
+    rssi_offsets : tuple of float or None, default=None
+        The per-scan offsets tried, in dB (None: the method's default, as above).
+    knn_power : float or None, default=None
+        The k-NN representation exponent (``oil`` only).
+    grid : RSSIGrid or None, default=None
+        The RSSI bins (None: the default grid).
+
+    Returns
+    -------
+    NaiveBayesLocalizer or HierarchicalLocalizer
+        Unfitted (``HybridLocalizer`` is a ``HierarchicalLocalizer``).
+
+    Raises
+    ------
+    ValueError
+        For an unknown method, or ``knn_power`` with a method other than ``oil``.
+
     Examples
     --------
     >>> loc = make_localizer("thesis")

@@ -20,7 +20,7 @@ and, where reference scans are kept (:class:`~oil.localize.hybrid.HybridLocalize
 ``radius = expm1(x . b_q)``, with ``b_q`` minimising the pinball loss at ``q``
 (:func:`fit_radius_model`, a linear programme). The coefficients are fitted on *training
 data only*, on out-of-fold localizations (phones held out in turn:
-:func:`oil.eval.uji.fit_radius_cv`), so the radius carries the error of unseen phones.
+:func:`oil.eval.uji_radius.fit_radius_cv`), so the radius carries the error of unseen phones.
 :data:`DEFAULT_RADIUS_MODELS` are those coefficients fitted on the whole UJIIndoorLoc
 training file; their coverage per proxy split is in docs/localization.md.
 """
@@ -76,6 +76,27 @@ LEVELS: tuple[float, ...] = (0.68, 0.95)
 
 def feature_value(res: Localization, name: str) -> float:
     """One transformed signal of ``res`` (see the module doc); missing values are neutral.
+
+    The transforms (``log1p`` of distances, clipping of the evidence and the similarity)
+    keep each signal's range bounded, so that a linear model in them stays sane on outliers.
+
+    Parameters
+    ----------
+    res : Localization
+        A localization result.
+    name : str
+        One of ``spread``, ``floor_doubt``, ``evidence``, ``disagreement``, ``similarity``.
+
+    Returns
+    -------
+    float
+        The signal (a missing one as if it were uninformative: no spread, no floor doubt,
+        full similarity; a non-finite evidence as -3).
+
+    Raises
+    ------
+    ValueError
+        For an unknown name.
 
     Examples
     --------
@@ -153,6 +174,19 @@ class RadiusModel:
 def design_matrix(results: Sequence[Localization], features: Sequence[str]) -> np.ndarray:
     """Rows ``[1, x_1, ..., x_p]`` of ``results``.
 
+    Parameters
+    ----------
+    results : sequence of Localization
+        The localizations, one row each.
+    features : sequence of str
+        Signal names (:func:`feature_value`).
+
+    Returns
+    -------
+    ndarray, shape (len(results), len(features) + 1)
+        The intercept column of ones, then one column per feature (empty rows for no
+        results).
+
     Examples
     --------
     >>> from oil.localize.naive_bayes import Localization
@@ -168,6 +202,28 @@ def design_matrix(results: Sequence[Localization], features: Sequence[str]) -> n
 def quantile_regression(x: np.ndarray, y: np.ndarray, level: float) -> np.ndarray:
     """Linear quantile regression: ``b`` minimising ``sum rho_level(y - x b)`` (the pinball
     loss), as a linear programme (HiGHS).
+
+    The pinball loss makes ``x b`` the ``level`` quantile of ``y`` given ``x``, so a fitted
+    radius covers that share of the errors without assuming their distribution.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n, p)
+        The design matrix (:func:`design_matrix`).
+    y : ndarray, shape (n,)
+        The responses (``log1p`` of the errors).
+    level : float
+        The quantile, in (0, 1).
+
+    Returns
+    -------
+    ndarray, shape (p,)
+        The coefficients.
+
+    Raises
+    ------
+    RuntimeError
+        If the linear programme fails.
 
     Examples
     --------
@@ -206,6 +262,22 @@ def fit_radius_model(
     Fit it on out-of-sample results (held-out phones), never on the scans it will be
     measured on.
 
+    Parameters
+    ----------
+    results : sequence of Localization
+        Localizations whose true errors are known.
+    errors : ndarray, shape (len(results),)
+        Their errors (m); NaN ones are skipped.
+    features : sequence of str or None, default=None
+        The signals (None: chosen from the results, as above).
+    levels : sequence of float, default=LEVELS
+        The coverage levels, one quantile regression each.
+
+    Returns
+    -------
+    RadiusModel
+        The fitted coefficients per level.
+
     Examples
     --------
     >>> from oil.localize.naive_bayes import Localization
@@ -232,7 +304,7 @@ def fit_radius_model(
 
 
 #: Fitted on the UJIIndoorLoc training file (all of it), out-of-fold over four groups of
-#: phones (:func:`oil.eval.uji.fit_radius_cv`); see docs/localization.md.
+#: phones (:func:`oil.eval.uji_radius.fit_radius_cv`); see docs/localization.md.
 DEFAULT_RADIUS_MODELS: dict[str, RadiusModel] = {
     "hybrid": RadiusModel(
         HYBRID_FEATURES,
@@ -253,6 +325,16 @@ DEFAULT_RADIUS_MODELS: dict[str, RadiusModel] = {
 
 def default_radius_model(res: Localization) -> RadiusModel:
     """The default model for ``res``: ``hybrid`` if it blended a k-NN, else ``fingerprints``.
+
+    Parameters
+    ----------
+    res : Localization
+        A localization result (a k-NN blend carries a ``similarity``).
+
+    Returns
+    -------
+    RadiusModel
+        One of :data:`DEFAULT_RADIUS_MODELS`.
 
     Examples
     --------
