@@ -16,24 +16,24 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from oil.eval.uji_data import (
-    build_db as build_db,
-    calibrate_devices as calibrate_devices,
-    knn_predict as knn_predict,
-    load_uji as load_uji,
-    make_localizer as make_localizer,
-    META as META,
-    METHODS as METHODS,
-    metrics as metrics,
-    NOT_DETECTED as NOT_DETECTED,
-    positive_rep as positive_rep,
-    powed as powed,
-    reference_scans as reference_scans,
-    run_localizer as run_localizer,
-    run_localizer_results as run_localizer_results,
-    split as split,
-    SPLITS as SPLITS,
-    UJIData as UJIData,
-    with_rssi as with_rssi,
+    META,
+    METHODS,
+    NOT_DETECTED,
+    SPLITS,
+    UJIData,
+    build_db,
+    calibrate_devices,
+    knn_predict,
+    load_uji,
+    make_localizer,
+    metrics,
+    positive_rep,
+    powed,
+    reference_scans,
+    run_localizer,
+    run_localizer_results,
+    split,
+    with_rssi,
 )
 from oil.eval.uji_radius import fit_radius_cv, radius_coverage
 from oil.eval.uji_tail import tail_breakdown
@@ -42,6 +42,33 @@ if TYPE_CHECKING:
     from oil.localize.hierarchical import HierarchicalLocalizer
     from oil.localize.naive_bayes import NaiveBayesLocalizer
     from oil.localize.uncertainty import RadiusModel
+
+#: The loader, splits, metrics and runs of :mod:`oil.eval.uji_data`, and the evaluation.
+__all__ = [
+    "META",
+    "METHODS",
+    "NOT_DETECTED",
+    "SPLITS",
+    "UJIData",
+    "UjiEvalConfig",
+    "build_db",
+    "calibrate_devices",
+    "calibrate_unknown",
+    "evaluate",
+    "evaluate_uji",
+    "knn_predict",
+    "load_uji",
+    "make_localizer",
+    "metrics",
+    "positive_rep",
+    "powed",
+    "reference_scans",
+    "run_localizer",
+    "run_localizer_results",
+    "split",
+    "uji_protocol",
+    "with_rssi",
+]
 
 
 def evaluate(

@@ -15,7 +15,7 @@ import io
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,7 +27,6 @@ if TYPE_CHECKING:
     from oil.localize.hybrid import ReferenceScans
     from oil.localize.naive_bayes import Localization, NaiveBayesLocalizer
     from oil.localize.self_calibration import FittedLocalizer
-    from oil.localize.uncertainty import RadiusModel
 
 NOT_DETECTED = 100
 META = (
