@@ -99,7 +99,27 @@ class SimConfig:
 class SimMotion(UnitMotion):
     """A unit motion with what a phone's sensors add: the walk's mean heading from the
     rotation vector (degrees, counter-clockwise from the magnetic frame's x; None: none)
-    and its step count (None: none)."""
+    and its step count (None: none).
+
+    The thesis's matcher uses the motion labels alone; the extra channels let the
+    absolute-heading and step-length options of :class:`~oil.matching.model.MatchConfig`
+    be measured on the same walks.
+
+    Parameters
+    ----------
+    label, start_s, end_s, direction, yaw_change_deg
+        As for :class:`~oil.motion.segmentation.UnitMotion`.
+    heading_deg : float or None, default=None
+        The walk's mean heading (degrees), in the phone's magnetic frame.
+    steps : float or None, default=None
+        The steps counted during the motion.
+
+    Examples
+    --------
+    >>> m = SimMotion("Walking,Straight,Flat", 0.0, 4.0, "", None, 90.0, 7.0)
+    >>> m.heading_deg, m.steps, isinstance(m, UnitMotion)
+    (90.0, 7.0, True)
+    """
 
     heading_deg: float | None = None
     steps: float | None = None
@@ -492,6 +512,16 @@ def heading_offset(seed: int) -> float:
     """The building's heading-sensor offset (degrees): magnetic north against the floor
     plan's frame, drawn uniformly per building seed.
 
+    Parameters
+    ----------
+    seed : int
+        The building's seed (the same offset for every walk in it).
+
+    Returns
+    -------
+    float
+        Degrees in [-180, 180).
+
     Examples
     --------
     >>> -180 <= heading_offset(0) < 180
@@ -580,6 +610,25 @@ def split_turns(
     labeller missed: each becomes walk, turn (where the heading changed, between 10 % and
     90 % of the change, at least 1 s) and walk.
 
+    Parameters
+    ----------
+    motions : sequence of UnitMotion
+        Segmented motions with their gyroscope heading change (``yaw_change_deg``).
+    frame_t : ndarray, shape (n,)
+        Labeller frame centres (s).
+    yaw_rate : ndarray, shape (n,)
+        Mean yaw rate per frame (rad/s, counter-clockwise).
+    min_deg : float, default=45.0
+        Smallest heading change of a walk that is split.
+    frame_s : float, default=1/3
+        Frame length (s).
+
+    Returns
+    -------
+    list of UnitMotion
+        The motions, each such walk replaced by walk, turn, walk (a walk part shorter than
+        0.3 s is left out); the heading change is shared out among the parts.
+
     Examples
     --------
     >>> t = np.arange(0.0, 10.0, 1 / 3) + 1 / 6
@@ -634,6 +683,25 @@ def _frame_yaw(log: Any, frame_t: np.ndarray, frame_s: float = 1 / 3) -> np.ndar
 class WiFiSimConfig:
     """WiFi along the walks and the organic room binds behind the fingerprints.
 
+    Parameters
+    ----------
+    aps_per_floor : int, default=6
+        Access points placed per floor.
+    binds_per_space : float, default=3.0
+        Organic binds per room, on average (rooms drawn uniformly).
+    scans_per_bind : int, default=10
+        Scans in each bind.
+    bind_error : float, default=0.1
+        Share of binds claimed for a wrong room (no bind filter is applied).
+    interval_s : tuple of float, default=(2.0, 4.0)
+        Range of the time between scans along a walk (s).
+    latency_s : tuple of float, default=(0.2, 1.2)
+        Range of the time a scan is measured before it is reported (s).
+    features : str, default="strength"
+        The naive-Bayes localizer's features (Eq. 2.4 / 4.2 / 4.3).
+    temperature_scale : float, default=1.0
+        Times the emission temperature fitted on single held-out scans.
+
     Examples
     --------
     >>> WiFiSimConfig().binds_per_space
@@ -662,7 +730,47 @@ def wifi_fusion(
 ) -> dict[str, Any]:
     """The walks again with WiFi: simulated scans along each walk (a random device model
     per walk), per-room fingerprints from simulated organic binds, each scan an extra
-    emission factor (:class:`~oil.matching.room_wifi.RoomWiFi`); unknown start."""
+    emission factor (:class:`~oil.matching.room_wifi.RoomWiFi`); unknown start.
+
+    Parameters
+    ----------
+    building : Building
+        The building whose rooms are fingerprinted and whose walls the RF model sees.
+    graph : StateGraph
+        The matcher's states on the building's route network.
+    model : MatchModel
+        The motion model (precomputed), as for the motion-only runs.
+    walks : sequence of SimWalk
+        The walks (:func:`simulate_walks`).
+    grid : ndarray
+        Times (s) at which the error curves are read.
+    seed : int
+        Seed of the access points, the binds and each walk's scans and device.
+    cfg : WiFiSimConfig
+        The WiFi and bind settings.
+    progress : callable or None, default=None
+        Called with a line after every walk.
+
+    Returns
+    -------
+    dict
+        ``wifi_error_median_by_time`` (and ``_q1_``/``_q3_``, None where no walk lasts),
+        ``wifi_time_to_5m_s``, ``wifi_share_below_5m_at_120s`` and ``wifi_setup`` (the
+        configuration, APs, binds, rooms bound, fitted temperature, scans per walk).
+
+    Examples
+    --------
+    >>> from oil.routes.build import build_route_network
+    >>> from oil.sim.building import generate_office_building
+    >>> b = generate_office_building(seed=1, floors=2, rooms_per_side=3, stairwells=2)
+    >>> net = build_route_network(b)
+    >>> graph = build_state_graph(net)
+    >>> model = MatchModel(graph, MatchConfig()).precompute()
+    >>> walks = simulate_walks(net, 1, seed=0, cfg=SimConfig(duration_s=30.0))
+    >>> out = wifi_fusion(b, graph, model, walks, np.arange(0.0, 31.0), 0, WiFiSimConfig())
+    >>> len(out["wifi_error_median_by_time"]), out["wifi_setup"]["rooms"]
+    (31, 36)
+    """
     from oil.localize.naive_bayes import NaiveBayesLocalizer
     from oil.matching.room_wifi import RoomWiFi
     from oil.sim.devices import THESIS_DEVICES
@@ -1011,7 +1119,40 @@ def _end_to_end(
 def thesis_summary(
     net: RouteNetwork, graph: StateGraph, *, n_walks: int = 30, seed: int = 0
 ) -> dict[str, Any]:
-    """The headline figures of the thesis's model (no extras) on the same walks."""
+    """The headline figures of the thesis's model (no extras) on the same walks.
+
+    The reference that every option beyond the thesis (absolute heading, steps, WiFi) is
+    compared with: :func:`evaluate` with the default :class:`MatchConfig` and
+    :class:`SimConfig`.
+
+    Parameters
+    ----------
+    net : RouteNetwork
+        The building's route network.
+    graph : StateGraph
+        Its matcher states (:func:`~oil.matching.states.build_state_graph`).
+    n_walks : int, default=30
+        Walks simulated.
+    seed : int, default=0
+        Seed of the walks (the same seed gives the same walks as :func:`evaluate`).
+
+    Returns
+    -------
+    dict
+        ``time_to_5m_s``, ``time_to_5m_known_floor_s``, ``share_below_5m_at_120s``,
+        ``share_below_5m_at_120s_known_floor`` and ``error_median_by_time`` (per second,
+        0-120 s).
+
+    Examples
+    --------
+    >>> from oil.routes.build import build_route_network
+    >>> from oil.sim.building import generate_office_building
+    >>> b = generate_office_building(seed=1, floors=2, rooms_per_side=3, stairwells=2)
+    >>> net = build_route_network(b)
+    >>> s = thesis_summary(net, build_state_graph(net), n_walks=1)
+    >>> sorted(s)[:2], len(s["error_median_by_time"])
+    (['error_median_by_time', 'share_below_5m_at_120s'], 121)
+    """
     out = evaluate(net, n_walks=n_walks, seed=seed, graph=graph)
     keys = (
         "time_to_5m_s",
