@@ -415,6 +415,29 @@ class ReferenceScanSet:
     ``rssi[j]`` dBm for ``j`` in ``range(ptr[i], ptr[i + 1])``. ``version`` is the scope's
     fingerprint version (the two change together).
 
+    Parameters
+    ----------
+    version : int
+        The scope's fingerprint version.
+    aps : tuple of str
+        The AP ids (BSSIDs) the scans hear.
+    spaces : tuple of str
+        The space keys the scans were taken in.
+    space : tuple of int
+        Per scan, its index into ``spaces``.
+    ptr : tuple of int
+        Row pointers: scan ``i``'s readings are ``ptr[i]:ptr[i + 1]`` (``len(space) + 1``
+        entries, from 0 to ``len(ap)``).
+    ap : tuple of int
+        Per reading, its index into ``aps``.
+    rssi : tuple of float
+        Per reading, dBm.
+
+    Raises
+    ------
+    ValueError
+        If the rows or the indices are inconsistent.
+
     Examples
     --------
     >>> rs = ReferenceScanSet.from_json(

@@ -44,6 +44,30 @@ def scans_along(
     Scans are reported every ``interval_s`` (uniform) seconds; each was measured
     ``latency_s`` (uniform) earlier, at the trajectory's position then.
 
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Times of the trajectory's samples (s, increasing).
+    xy : ndarray, shape (n, 2)
+        Positions (m) at ``t``.
+    level : ndarray, shape (n,)
+        Floor index at ``t`` (interpolated and rounded between samples).
+    rf : RFModel
+        The building's radio model.
+    device : DeviceModel
+        The phone that reports the scans (its offset, noise and detection floor).
+    rng : numpy.random.Generator
+        The random stream of the scan times, the latencies, the fading and the device.
+    interval_s : tuple of float, default=(2.0, 4.0)
+        Range of the time between reported scans (s).
+    latency_s : tuple of float, default=(0.2, 1.2)
+        Range of the time a scan is measured before it is reported (s).
+
+    Returns
+    -------
+    list of (float, dict)
+        ``(time reported, {ap id: dBm})`` in time order, the APs the device detected.
+
     Examples
     --------
     >>> from oil.sim.building import generate_office_building
@@ -83,7 +107,31 @@ def scans_along(
 
 @dataclass(frozen=True, eq=False)
 class RoomBinds:
-    """The fingerprints of organic room binds and held-out scans with their true rooms."""
+    """The fingerprints of organic room binds and held-out scans with their true rooms.
+
+    Parameters
+    ----------
+    db : FingerprintDB
+        The per-room fingerprints, under the rooms the binds *claimed*.
+    n_binds : int
+        Binds simulated.
+    n_erroneous : int
+        Binds claimed for a wrong room.
+    rooms_bound : int
+        Rooms with at least one bind's scans.
+    rooms : int
+        Rooms in the building.
+    held_out_scans : list of dict
+        Scans of one separate bind per room (two each), for calibration.
+    held_out_rooms : list of str
+        The true room of each held-out scan.
+
+    Examples
+    --------
+    >>> rb = RoomBinds(FingerprintDB(), 0, 0, 0, 2, [{"ap": -60.0}], ["r1"])
+    >>> rb.rooms - rb.rooms_bound, rb.held_out_rooms
+    (2, ['r1'])
+    """
 
     db: FingerprintDB
     n_binds: int
@@ -105,6 +153,28 @@ def room_fingerprints(
     seed: int = 0,
 ) -> RoomBinds:
     """Per-room fingerprints from ``binds_per_space`` x rooms organic binds (see module).
+
+    Parameters
+    ----------
+    building : Building
+        The building whose rooms are bound.
+    rf : RFModel
+        Its radio model.
+    devices : dict of str to DeviceModel
+        The phone models, one drawn per bind.
+    binds_per_space : float, default=3.0
+        Binds per room on average (rooms drawn uniformly, so some get none).
+    scans_per_bind : int, default=10
+        Scans per bind.
+    p_error : float, default=0.0
+        Probability that a bind is claimed for a wrong room.
+    seed : int, default=0
+        Seed of the binds.
+
+    Returns
+    -------
+    RoomBinds
+        The fingerprints, the bind counts and the held-out scans.
 
     Examples
     --------
