@@ -1,7 +1,7 @@
 """OIL client SDK: talk to an OIL server, and localize on the device.
 
 >>> from client import OilClient, OilDevice                          # doctest: +SKIP
->>> with OilClient(base_url="http://127.0.0.1:8000", token=TOKEN) as oil:
+>>> with OilClient(base_url="http://127.0.0.1:8000", token=TOKEN) as oil:  # doctest: +SKIP
 ...     device = OilDevice(oil, cache="~/.cache/oil-demo")
 ...     device.prefetch(scan)               # the floors this scan hears (§2.3.1)
 ...     device.localize(scan).space         # on the device, no network
