@@ -39,6 +39,12 @@ class OilError(Exception):
     send the very same write again (a replay, never a second copy): ``bind_id`` (by
     ``submit_bind``) and ``scan_ids`` (by ``upload_scans`` and ``submit_bind``'s inline
     scans). ``attempts``: how many requests were made (1 + retries).
+
+    Examples
+    --------
+    >>> err = NoResponseError("timeout")
+    >>> isinstance(err, OilError), err.attempts, err.bind_id, err.scan_ids
+    (True, 1, None, ())
     """
 
     bind_id: uuid.UUID | None = None
@@ -47,7 +53,23 @@ class OilError(Exception):
 
 
 class NoResponseError(OilError):
-    """The request got no response (connection refused, timeout, network down)."""
+    """The request got no response (connection refused, timeout, network down).
+
+    Parameters
+    ----------
+    message : str
+        What failed.
+    request : httpx.Request or None, default=None
+        The request that got no response.
+
+    Examples
+    --------
+    >>> import httpx
+    >>> req = httpx.Request("GET", "http://127.0.0.1:9/v1/buildings")
+    >>> err = NoResponseError("connection refused", request=req)
+    >>> str(err), err.request.url.path
+    ('connection refused', '/v1/buildings')
+    """
 
     def __init__(self, message: str, *, request: httpx.Request | None = None) -> None:
         super().__init__(message)
@@ -55,7 +77,25 @@ class NoResponseError(OilError):
 
 
 class APIError(OilError):
-    """The server answered with an error status; ``problem`` is its problem document."""
+    """The server answered with an error status; ``problem`` is its problem document.
+
+    Parameters
+    ----------
+    response : httpx.Response
+        The error response (with its request).
+    problem : dict
+        Its RFC 9457 problem document: ``detail`` (or ``title``) becomes ``detail``,
+        ``field`` the offending input, the last ``:`` part of ``type`` the ``code``.
+
+    Examples
+    --------
+    >>> import httpx
+    >>> req = httpx.Request("GET", "http://oil/v1/buildings/7")
+    >>> problem = {"type": "urn:oil:not-found", "title": "Not Found", "detail": "no building 7"}
+    >>> err = APIError(httpx.Response(404, json=problem, request=req), problem)
+    >>> err.status, err.code, str(err)
+    (404, 'not-found', '404 no building 7')
+    """
 
     def __init__(self, response: httpx.Response, problem: dict[str, object]) -> None:
         self.response = response
@@ -71,43 +111,135 @@ class APIError(OilError):
 
 
 class BadRequestError(APIError):
-    """400: the request is malformed."""
+    """400: the request is malformed.
+
+    Examples
+    --------
+    >>> import httpx
+    >>> req = httpx.Request("POST", "http://oil/v1/scans")
+    >>> e = error_for(httpx.Response(400, json={"detail": "body is not JSON"}, request=req))
+    >>> type(e).__name__, e.status, e.detail
+    ('BadRequestError', 400, 'body is not JSON')
+    """
 
 
 class AuthenticationError(APIError):
-    """401: no token, or a token the server does not know."""
+    """401: no token, or a token the server does not know.
+
+    Examples
+    --------
+    >>> import httpx
+    >>> req = httpx.Request("GET", "http://oil/v1/me")
+    >>> e = error_for(httpx.Response(401, json={"detail": "unknown token"}, request=req))
+    >>> type(e).__name__, e.status, isinstance(e, APIError)
+    ('AuthenticationError', 401, True)
+    """
 
 
 class PermissionDeniedError(APIError):
-    """403: the token may not do this (e.g. an admin endpoint)."""
+    """403: the token may not do this (e.g. an admin endpoint).
+
+    Examples
+    --------
+    >>> import httpx
+    >>> req = httpx.Request("POST", "http://oil/v1/buildings")
+    >>> e = error_for(httpx.Response(403, json={"detail": "admin only"}, request=req))
+    >>> type(e).__name__, e.status, e.detail
+    ('PermissionDeniedError', 403, 'admin only')
+    """
 
 
 class NotFoundError(APIError):
-    """404: no such building, floor, space or bind."""
+    """404: no such building, floor, space or bind.
+
+    Examples
+    --------
+    >>> import httpx
+    >>> req = httpx.Request("GET", "http://oil/v1/buildings/7")
+    >>> e = error_for(httpx.Response(404, json={"title": "Not Found"}, request=req))
+    >>> type(e).__name__, e.status, e.detail
+    ('NotFoundError', 404, 'Not Found')
+    """
 
 
 class ConflictError(APIError):
-    """409: the request contradicts stored state (e.g. a bind id reused with other data)."""
+    """409: the request contradicts stored state (e.g. a bind id reused with other data).
+
+    Examples
+    --------
+    >>> import httpx
+    >>> req = httpx.Request("POST", "http://oil/v1/binds")
+    >>> problem = {"type": "urn:oil:bind-conflict", "detail": "bind id reused"}
+    >>> e = error_for(httpx.Response(409, json=problem, request=req))
+    >>> type(e).__name__, e.status, e.code
+    ('ConflictError', 409, 'bind-conflict')
+    """
 
 
 class PayloadTooLargeError(APIError):
-    """413: the body exceeds the server's limit."""
+    """413: the body exceeds the server's limit.
+
+    Examples
+    --------
+    >>> import httpx
+    >>> req = httpx.Request("POST", "http://oil/v1/scans")
+    >>> e = error_for(httpx.Response(413, json={"detail": "body over 1 MiB"}, request=req))
+    >>> type(e).__name__, e.status, e.detail
+    ('PayloadTooLargeError', 413, 'body over 1 MiB')
+    """
 
 
 class UnsupportedMediaTypeError(APIError):
-    """415: the body's content type is not accepted here."""
+    """415: the body's content type is not accepted here.
+
+    Examples
+    --------
+    >>> import httpx
+    >>> req = httpx.Request("POST", "http://oil/v1/scans")
+    >>> e = error_for(httpx.Response(415, json={"detail": "JSON expected"}, request=req))
+    >>> type(e).__name__, e.status, e.detail
+    ('UnsupportedMediaTypeError', 415, 'JSON expected')
+    """
 
 
 class UnprocessableEntityError(APIError):
-    """422: a well-formed request with an invalid value; ``field`` names it."""
+    """422: a well-formed request with an invalid value; ``field`` names it.
+
+    Examples
+    --------
+    >>> import httpx
+    >>> req = httpx.Request("POST", "http://oil/v1/scans")
+    >>> problem = {"detail": "out of range", "field": "rssi"}
+    >>> e = error_for(httpx.Response(422, json=problem, request=req))
+    >>> type(e).__name__, e.status, e.field
+    ('UnprocessableEntityError', 422, 'rssi')
+    """
 
 
 class TooManyRequestsError(APIError):
-    """429: slow down (retried like a 5xx, after ``Retry-After`` if the server sent it)."""
+    """429: slow down (retried like a 5xx, after ``Retry-After`` if the server sent it).
+
+    Examples
+    --------
+    >>> import httpx
+    >>> req = httpx.Request("GET", "http://oil/v1/fingerprints")
+    >>> e = error_for(httpx.Response(429, json={"detail": "rate limit"}, request=req))
+    >>> type(e).__name__, e.status, isinstance(e, ServerError)
+    ('TooManyRequestsError', 429, False)
+    """
 
 
 class ServerError(APIError):
-    """5xx: the server failed (retried for idempotent requests)."""
+    """5xx: the server failed (retried for idempotent requests).
+
+    Examples
+    --------
+    >>> import httpx
+    >>> req = httpx.Request("GET", "http://oil/v1/fingerprints")
+    >>> e = error_for(httpx.Response(503, json={"detail": "database down"}, request=req))
+    >>> type(e).__name__, e.status, e.detail
+    ('ServerError', 503, 'database down')
+    """
 
 
 _BY_STATUS: dict[int, type[APIError]] = {
