@@ -32,7 +32,22 @@ def iso(t: datetime) -> str:
 
 @dataclass(frozen=True, slots=True)
 class Reading:
-    """One access point in a scan: BSSID, RSSI in dBm, frequency in MHz (optional)."""
+    """One access point in a scan: BSSID, RSSI in dBm, frequency in MHz (optional).
+
+    Parameters
+    ----------
+    bssid : str
+        The access point's MAC address.
+    rssi : float
+        Received signal strength (dBm).
+    frequency : int or None, default=None
+        Channel frequency (MHz), when the device reports it.
+
+    Examples
+    --------
+    >>> Reading("aa:bb:cc:dd:ee:01", -61, 2412).to_json()
+    {'bssid': 'aa:bb:cc:dd:ee:01', 'rssi': -61.0, 'frequency': 2412}
+    """
 
     bssid: str
     rssi: float
@@ -48,7 +63,23 @@ class Reading:
 @dataclass(frozen=True, slots=True)
 class Scan:
     """A WiFi scan: when, and what was seen; ``id``: the device's id of the scan (the
-    SDK assigns one before the first upload when it is None)."""
+    SDK assigns one before the first upload when it is None).
+
+    Parameters
+    ----------
+    timestamp : datetime
+        When the scan was taken (naive: UTC).
+    readings : tuple of Reading
+        The access points heard.
+    id : uuid.UUID or None, default=None
+        The device's id of the scan, which makes its upload idempotent.
+
+    Examples
+    --------
+    >>> s = Scan(datetime(2026, 1, 2, 9, 30), (Reading("aa:bb:cc:dd:ee:01", -61),))
+    >>> s.to_json()["timestamp"], s.to_json()["readings"]
+    ('2026-01-02T09:30:00Z', [{'bssid': 'aa:bb:cc:dd:ee:01', 'rssi': -61.0}])
+    """
 
     timestamp: datetime
     readings: tuple[Reading, ...]
@@ -66,7 +97,45 @@ class Scan:
 
 @dataclass(frozen=True, slots=True)
 class Bind:
-    """A stored interval bind as the server reports it."""
+    """A stored interval bind as the server reports it.
+
+    Parameters
+    ----------
+    id : uuid.UUID
+        The bind's id (chosen by the device: a replayed write names the same bind).
+    building, space : str
+        Where the user said they were.
+    start, end : datetime
+        The bind's interval.
+    status : str
+        The bind filter's decision: ``pending``, ``accepted`` or ``rejected``.
+    scan_count : int
+        Scans in the interval.
+    orphaned : bool, default=False
+        The space disappeared from a later plan (the bind keeps its name; ``space_id``
+        is then None).
+    cluster : int or None, default=None
+        The bind filter's cluster of the bind, if assigned.
+    space_id : int or None, default=None
+        The server's id of the space.
+    device : str, default=""
+        The device model that made it.
+    received_at : datetime or None, default=None
+        When the server stored it.
+    replayed : bool, default=False
+        The server answered an earlier identical request (nothing new was stored).
+    filter_details : mapping, default={}
+        The bind filter's reasons and scores.
+
+    Examples
+    --------
+    >>> b = Bind.from_json({"id": "6f1c2d3e-0000-4000-8000-000000000001", "building": "32",
+    ...                     "space": "32-G918", "start": "2026-01-02T09:30:00Z",
+    ...                     "end": "2026-01-02T09:31:00Z", "status": "accepted",
+    ...                     "scan_count": 12})
+    >>> b.space, b.status, (b.end - b.start).total_seconds(), b.replayed
+    ('32-G918', 'accepted', 60.0, False)
+    """
 
     id: uuid.UUID
     building: str
@@ -106,6 +175,25 @@ class Bind:
 
 @dataclass(frozen=True, slots=True)
 class Floor:
+    """A floor of a building as the server lists it.
+
+    Parameters
+    ----------
+    name : str
+        The floor's name in the plan (e.g. ``"9"``).
+    level : int
+        Its level in the building (the floors are listed in this order).
+    elevation : float
+        The floor's elevation (m).
+    space_count : int
+        Spaces on the floor.
+
+    Examples
+    --------
+    >>> Floor.from_json({"name": "9", "level": 9, "elevation": 31.5, "space_count": 40})
+    Floor(name='9', level=9, elevation=31.5, space_count=40)
+    """
+
     name: str
     level: int
     elevation: float
@@ -119,6 +207,32 @@ class Floor:
 
 @dataclass(frozen=True, slots=True)
 class Building:
+    """A building as the server lists it: its plan's version and its floors.
+
+    Parameters
+    ----------
+    name : str
+        The building's name (its key in every call).
+    plan_version : int
+        Version of the floor plan (a new upload increments it).
+    floor_count, space_count : int
+        Floors and spaces in the plan.
+    floors : tuple of Floor, default=()
+        The floors (when the server includes them).
+    source_format : str or None, default=None
+        The format the plan was imported from.
+    metadata : mapping, default={}
+        Free-form metadata stored with the plan.
+
+    Examples
+    --------
+    >>> b = Building.from_json({"name": "32", "plan_version": 2, "floor_count": 1,
+    ...                         "space_count": 40, "floors": [{"name": "9", "level": 9,
+    ...                         "elevation": 31.5, "space_count": 40}]})
+    >>> b.name, b.plan_version, [f.name for f in b.floors]
+    ('32', 2, ['9'])
+    """
+
     name: str
     plan_version: int
     floor_count: int
