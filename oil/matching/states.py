@@ -55,6 +55,8 @@ VERTICAL_KINDS = ("stair", "elevator", "dual")
 class StateParams:
     """State-model parameters (§8.2.3).
 
+    Parameters
+    ----------
     tolerance_m : float, default 1.0
         Douglas-Peucker criterion for express edges: the largest distance of an inner node
         from the chord (the thesis gives no figure; about half a corridor's width).
@@ -70,6 +72,15 @@ class StateParams:
         consecutive edge motions through a node-state at their junction (a zero-length
         stationary step), which needs far fewer moves in long corridors (k nodes in a line
         have ~k^2 express edges, and continuations would pair them all).
+
+    Examples
+    --------
+    >>> StateParams(express_max_m=20.0).tolerance_m
+    1.0
+    >>> StateParams(express_max_m=0.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: tolerance_m must be >= 0 and express_max_m > 0
     """
 
     tolerance_m: float = 1.0
@@ -384,7 +395,34 @@ def _moves(
 
 
 def build_state_graph(net: RouteNetwork, params: StateParams | None = None) -> StateGraph:
-    """The state graph of ``net`` (§8.2.3; see the module docstring)."""
+    """The state graph of ``net`` (§8.2.3; see the module docstring).
+
+    Parameters
+    ----------
+    net : RouteNetwork
+        The building's route network.
+    params : StateParams or None, default=None
+        The state-model parameters (None: the defaults).
+
+    Returns
+    -------
+    StateGraph
+        Eight heading node-states per node, the edge-states (local and express edges in
+        both directions, stairs and lifts) and the one-action moves between them; ``key``
+        is :func:`network_key` of ``net`` and ``params``.
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> from oil.routes.build import build_route_network
+    >>> net = build_route_network(Building.example())
+    >>> g = build_state_graph(net)
+    >>> g.n_nodes, g.n_states == 8 * g.n_nodes + int(g.is_edge.sum())
+    (14, True)
+    >>> short = build_state_graph(net, StateParams(express_max_m=5.0))
+    >>> int(short.express.sum()) < int(g.express.sum())  # shorter express edges: fewer
+    True
+    """
     p = params or StateParams()
     n_nodes = net.n_nodes
     paths, e_len, e_kind, e_exp = _edge_tables(net, p)
