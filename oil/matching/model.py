@@ -163,12 +163,37 @@ class MatchConfig:
 class Observation:
     """One preconditioned unit motion (§8.2.2).
 
-    kind : one of :data:`KINDS`; turn_q : the turn quantised to multiples of pi/4, as an
-    integer in -3..4 (turns only, else 0); vdir : +1 up, -1 down (vertical only);
-    spiral : +1 counter-clockwise, -1 clockwise, 0 straight/unknown (stairs);
-    speed_factor : distance per second relative to walking (running);
-    heading : measured absolute walking direction (rad, counter-clockwise from x, before
-    the building offset; NaN: none); steps : step count of a walk (NaN: none).
+    Parameters
+    ----------
+    kind : str
+        One of :data:`KINDS`.
+    start_s, end_s : float
+        The motion's interval (s).
+    turn_q : int, default=0
+        The turn quantised to multiples of pi/4, as an integer in -3..4 (turns only).
+    vdir : int, default=0
+        +1 up, -1 down (vertical only).
+    spiral : int, default=0
+        +1 counter-clockwise, -1 clockwise, 0 straight/unknown (stairs).
+    speed_factor : float, default=1.0
+        Distance per second relative to walking (running).
+    label : str, default=""
+        The motion labeller's label it came from.
+    heading : float, default=nan
+        Measured absolute walking direction (rad, counter-clockwise from x, before the
+        building offset; NaN: none).
+    steps : float, default=nan
+        Step count of a walk (NaN: none).
+
+    Examples
+    --------
+    >>> o = Observation("turn", 3.0, 4.5, turn_q=2)  # a left turn of 90 degrees
+    >>> o.duration_s, o.kind
+    (1.5, 'turn')
+    >>> Observation("jump", 0.0, 1.0)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: observation kind 'jump' not in ('stationary', 'turn', ...)
     """
 
     kind: str
@@ -310,6 +335,26 @@ def precondition(obs: Sequence[Observation], cfg: MatchConfig | None = None) -> 
     on its landings) is one abstract stair transit whose spiral sense is the landing turns'
     direction (§8.2.5); walks longer than ``max_walk_s`` are split into equal pieces
     (§8.2.6).
+
+    Parameters
+    ----------
+    obs : sequence of Observation
+        Raw observations, in time order.
+    cfg : MatchConfig or None, default=None
+        Thresholds ``min_lift_s``, ``min_stair_s`` and ``max_walk_s`` (None: the defaults).
+
+    Returns
+    -------
+    list of Observation
+        The preconditioned observations (a walk's step count shared among its pieces).
+
+    Examples
+    --------
+    >>> obs = [Observation("stationary", 0, 2), Observation("stationary", 2, 5),
+    ...        Observation("stair", 5, 10, vdir=1), Observation("turn", 10, 11, turn_q=2),
+    ...        Observation("stair", 11, 16, vdir=1), Observation("walk", 16, 46)]
+    >>> [(o.kind, o.start_s, o.end_s, o.spiral) for o in precondition(obs)]
+    [('stationary', 0, 5, 0), ('stair', 5, 16, 1), ('walk', 16.0, 31.0, 0), ('walk', 31.0, 46.0, 0)]
     """
     cfg = cfg or MatchConfig()
     # turns inside a flight (between stair motions of one direction) give its spiral sense
