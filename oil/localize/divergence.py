@@ -20,6 +20,19 @@ from oil.fingerprint.estimators import detection_probability
 def bernoulli_kl(p_s: np.ndarray | float, p_t: np.ndarray | float) -> np.ndarray:
     """Eq. 4.5 elementwise: KL divergence of Bernoulli(p_s) from Bernoulli(p_t), in nats.
 
+    Parameters
+    ----------
+    p_s : ndarray or float
+        Detection probabilities of the test device S.
+    p_t : ndarray or float
+        Those of the training device T (broadcast against ``p_s``; in (0, 1), as the
+        m-estimate makes them, for a finite result).
+
+    Returns
+    -------
+    ndarray
+        The divergence per element (0 where the two agree).
+
     Examples
     --------
     >>> bernoulli_kl([0.5, 0.9], [0.5, 0.5]).round(4).tolist()
@@ -43,6 +56,24 @@ def detection_rates(
 ) -> np.ndarray:
     """Smoothed p(J_i = 1 | l) per (location, AP) from scans (NaN = not detected).
 
+    Parameters
+    ----------
+    rssi : ndarray, shape (n_scans, n_aps)
+        Readings (dBm), NaN where the AP was not detected.
+    location : ndarray of int, shape (n_scans,)
+        Each scan's location index, in ``range(n_locations)``.
+    n_locations : int
+        Number of locations (rows of the result; one without scans gets the prior).
+    weight : float, default=1.0
+        The m-estimate's weight (Eq. 2.5).
+    prior : float, default=0.5
+        The m-estimate's prior detection probability.
+
+    Returns
+    -------
+    ndarray, shape (n_locations, n_aps)
+        ``(heard + weight * prior) / (scans + weight)``.
+
     Examples
     --------
     >>> rssi = np.array([[-60.0, np.nan], [-62.0, -80.0], [np.nan, -70.0]])
@@ -64,6 +95,20 @@ def device_divergence(
 
     ``p_s``, ``p_t``: (n_locations, n_aps) detection probabilities; ``locations`` optionally
     restricts the sum to locations both devices measured.
+
+    Parameters
+    ----------
+    p_s : ndarray, shape (n_locations, n_aps)
+        Detection probabilities of the test device S (:func:`detection_rates`).
+    p_t : ndarray, shape (n_locations, n_aps)
+        Those of the training device T.
+    locations : ndarray or None, default=None
+        Indices (or a boolean mask) of the locations summed over (None: all).
+
+    Returns
+    -------
+    float
+        The divergence in nats (0 for identical devices).
 
     Examples
     --------

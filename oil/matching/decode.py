@@ -360,7 +360,35 @@ _kernel: Callable[..., None] | None = (
 def maxplus_step(
     tr: Transitions, delta: np.ndarray, *, accelerated: bool = True
 ) -> tuple[np.ndarray, np.ndarray]:
-    """max_i (delta[i] + log p(j | i)) for every j, and the arg-max source (-1: none)."""
+    """max_i (delta[i] + log p(j | i)) for every j, and the arg-max source (-1: none).
+
+    The Viterbi recursion's step (and the online decoder's), O(nnz).
+
+    Parameters
+    ----------
+    tr : Transitions
+        The prepared log-transition matrix (:func:`prepare`).
+    delta : ndarray, shape (n,)
+        Log-scores of the states at the previous step.
+    accelerated : bool, default=True
+        Use the compiled kernel when it is available (the same result as numpy's).
+
+    Returns
+    -------
+    best : ndarray, shape (n,)
+        Best log-score of reaching each state (-inf: unreachable).
+    back : ndarray of int32, shape (n,)
+        The source state of that best (-1: unreachable).
+
+    Examples
+    --------
+    >>> from scipy import sparse
+    >>> moves = (np.log([0.5, 0.5, 1.0]), ([0, 0, 1], [0, 1, 1]))  # 0 -> 0, 0 -> 1, 1 -> 1
+    >>> tr = prepare(sparse.csr_matrix(moves, shape=(2, 2)))
+    >>> best, back = maxplus_step(tr, np.log([0.2, 0.8]))
+    >>> np.exp(best).round(6).tolist(), back.tolist()  # 1 stays 1: 0.8 beats 0.2 * 0.5
+    ([0.1, 0.8], [0, 1])
+    """
     if accelerated and _kernel is not None:
         out = np.empty(tr.n)
         back = np.empty(tr.n, dtype=np.int32)
