@@ -462,6 +462,25 @@ def simulate_walks(
     heading sensor's offset is the building's (:func:`heading_offset` of ``seed``) unless
     given.
 
+    Parameters
+    ----------
+    net : RouteNetwork
+        The building's route network.
+    n : int
+        Walks simulated.
+    seed : int, default=0
+        Seed of the walks (one random stream, walk after walk; the sensor channels have
+        their own per walk, so they leave the walks unchanged).
+    cfg : SimConfig or None, default=None
+        The user and sensor errors (None: the defaults).
+    heading_offset_deg : float or None, default=None
+        The heading sensor's offset (None: :func:`heading_offset` of ``seed``).
+
+    Returns
+    -------
+    list of SimWalk
+        The walks, with their observed motions and ground truth.
+
     Examples
     --------
     >>> from oil.routes.build import build_route_network
@@ -896,6 +915,19 @@ def run_walk(
 def error_at(result: dict[str, Any], grid: np.ndarray) -> np.ndarray:
     """The stair-step error curve on a time grid (inf before the first estimate).
 
+    Parameters
+    ----------
+    result : dict
+        :func:`run_walk`'s result: ``times`` (s, increasing) at which the estimate changed,
+        and its ``errors`` (m) from then on.
+    grid : ndarray
+        Times (s) to read the curve at.
+
+    Returns
+    -------
+    ndarray, shape grid.shape
+        The error in force at each time (inf before the first estimate or where NaN).
+
     Examples
     --------
     >>> error_at({"times": [2.0, 5.0], "errors": [9.0, 3.0]}, np.array([0.0, 2.0, 6.0])).tolist()
@@ -940,6 +972,22 @@ def summarise(
 ) -> dict[str, Any]:
     """The error curves of ``results`` (one per walk) on ``grid``: median, quartiles, the
     time after which the median stays under 5 m, and the share under 5 m at 120 s.
+
+    Parameters
+    ----------
+    walks : sequence of SimWalk
+        The walks the results belong to, one per result.
+    results : sequence of dict
+        :func:`run_walk`'s results (``times``, ``errors``).
+    grid : ndarray
+        Times (s) the curves are read at (:func:`error_at`).
+
+    Returns
+    -------
+    dict
+        ``grid_s``, ``median``, ``q1``, ``q3`` (arrays on the grid), ``time_to_5m_s``
+        (None if the median never stays under 5 m by 120 s), ``share_below_5m_at_120s``
+        and ``curves`` (one row per walk).
 
     Examples
     --------
@@ -1223,6 +1271,13 @@ def _figures(
 
 def write_json(out: dict[str, Any], path: str | Path) -> None:
     """Write :func:`evaluate`'s result as indented JSON.
+
+    Parameters
+    ----------
+    out : dict
+        The result (JSON-able: lists, not arrays).
+    path : str or Path
+        The file written (replaced if it exists).
 
     Examples
     --------
