@@ -65,6 +65,52 @@ FLOOR_H = 3.5
 class SimConfig:
     """Simulated user and motion-labeller errors.
 
+    Parameters
+    ----------
+    duration_s : float, default=135.0
+        Length of a walk (s).
+    speed_range : tuple of float, default=(1.1, 1.5)
+        Range of each user's own mean walking speed (m/s).
+    speed_jitter : float, default=0.08
+        Relative speed variation per walk segment.
+    boundary_jitter_s : float, default=0.3
+        Segmentation error of the motion boundaries (s).
+    turn_threshold_deg : float, default=35.0
+        Smaller heading changes are walked through (no turn reported).
+    turn_noise_deg : float, default=15.0
+        Noise of a reported turn angle.
+    weak_turn_miss : float, default=0.5
+        Probability that a turn under 60 degrees is missed.
+    door_detect : float, default=0.6
+        Probability that a door passed is reported as opened.
+    false_door : float, default=0.02
+        Per node passed, the probability of a spurious door opening.
+    stop_prob : float, default=0.04
+        Per node passed, the probability of a stop (Standing).
+    lift_weight_m : float, default=25.0
+        Route cost of a lift ride (m of walking), so one floor is taken by the stairs.
+    lift_user_share : float, default=0.5
+        Share of users who prefer lifts (for them a ride costs 2 m of walking).
+    vertical_share : float, default=0.75
+        Share of the walks with a vertical transition.
+    cadence_range : tuple of float, default=(1.75, 2.05)
+        Range of each user's step frequency (steps/s): stride = speed / cadence.
+    stride_jitter : float, default=0.03
+        Relative stride variation per walk, besides half of the speed variation.
+    step_count_sd : float, default=1.0
+        Steps miscounted per walk (standard deviation).
+    heading_device_sd_deg : float, default=8.0
+        Per walk, the phone's heading error as it is held.
+    heading_noise_deg : float, default=10.0
+        Heading noise per walk segment.
+    heading_disturbed : float, default=0.15
+        Per walk segment, the probability of a magnetic disturbance ...
+    heading_disturbed_deg : float, default=45.0
+        ... of this spread.
+
+    The sensor channels (cadence and after) draw from their own random stream: changing
+    them leaves the walks the same.
+
     Examples
     --------
     >>> cfg = SimConfig(duration_s=60.0)
@@ -132,6 +178,25 @@ class SimWalk:
     ``truth_t`` (s), ``truth_xy`` (m) and ``truth_level`` sample the true trajectory;
     ``salient`` gives the times of the turns, vertical transitions and doors; ``segments``
     the true motions ``(label, duration, parameters)`` for the IMU simulator.
+
+    Parameters
+    ----------
+    motions : list of UnitMotion
+        The motions the matcher observes (with the simulated labeller errors).
+    truth_t : ndarray, shape (n,)
+        Times of the true trajectory's samples (s, 3 Hz).
+    truth_xy : ndarray, shape (n, 2)
+        True positions (m).
+    truth_level : ndarray, shape (n,)
+        True floor level.
+    salient : dict of str to list of float, default={}
+        Times of the salient events by kind (turns, vertical transitions, doors).
+    start_floor : str, default=""
+        The floor the walk starts on.
+    vertical : bool, default=False
+        Whether the walk changes floor.
+    segments : list of (str, float, dict), default=[]
+        The true motions for the IMU simulator.
 
     Examples
     --------
