@@ -27,6 +27,17 @@ MAX_PAIR_DIFFERENCE_DB = 20.0
 class LinearCalibration:
     """``s_target = beta * s_source + alpha`` (Eq. 4.4).
 
+    Parameters
+    ----------
+    beta : float, default=1.0
+        The slope.
+    alpha : float, default=0.0
+        The offset (dB).
+    n_pairs : int, default=0
+        Paired means the fit used (0: not fitted).
+    residual_db : float, default=nan
+        RMS residual of the fit (dB).
+
     Examples
     --------
     >>> cal = LinearCalibration(beta=1.0, alpha=-3.0)
@@ -62,6 +73,24 @@ def fit_linear_calibration(
     Pairs with ``|source - target| > max_difference`` are excluded. With fewer than
     ``min_pairs`` usable pairs (or no spread in ``source``), or with ``slope=False``, the
     fit is a pure offset (beta = 1); with no pairs at all it is the identity.
+
+    Parameters
+    ----------
+    source_means : ndarray
+        Mean RSSI (dBm) of the source device, one per (location, AP) pair.
+    target_means : ndarray
+        The target device's means of the same pairs (same shape).
+    max_difference : float, default=MAX_PAIR_DIFFERENCE_DB
+        Pairs whose means differ by more (dB) are left out (§4.4.1).
+    min_pairs : int, default=3
+        Fewest usable pairs for a slope.
+    slope : bool, default=True
+        Fit the slope (False: an offset only).
+
+    Returns
+    -------
+    LinearCalibration
+        The fit, with the pairs used and the RMS residual.
 
     Examples
     --------
