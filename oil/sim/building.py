@@ -327,6 +327,18 @@ def generate_office_building(
     stairwells : {1, 2}, default 1
         With 2, an east core is added before the open area: a second stairwell (south, ``S2``)
         and a pantry (``FOOD``, north), 3.5 m wide each.
+
+    Returns
+    -------
+    Building
+        The floors ``F1``, ``F2``, ... with their spaces, doors and vertical links (the
+        same seed gives the same building).
+
+    Examples
+    --------
+    >>> b = generate_office_building(seed=1, floors=2, rooms_per_side=1)
+    >>> b.name, [f.name for f in b.floors]
+    ('OIL Sample Office', ['F1', 'F2'])
     """
     if floors < 1 or rooms_per_side < 1:
         raise ValueError("floors and rooms_per_side must be >= 1")

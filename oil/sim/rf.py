@@ -51,7 +51,31 @@ class AccessPoint:
 def place_access_points(
     building: Building, per_floor: int = 6, dual_band: float = 0.8, seed: int = 0
 ) -> list[AccessPoint]:
-    """APs spread over each floor's extent (stratified along x); a fraction also on 5 GHz."""
+    """APs spread over each floor's extent (stratified along x); a fraction also on 5 GHz.
+
+    Parameters
+    ----------
+    building : Building
+        The building whose floors get access points.
+    per_floor : int, default=6
+        Access points per floor (one per x stratum, at a random y).
+    dual_band : float, default=0.8
+        Share of them that also radiate on 5 GHz (a second AP at the same place).
+    seed : int, default=0
+        Seed of the positions, transmit-power offsets and bands.
+
+    Returns
+    -------
+    list of AccessPoint
+        Ids ``{floor}-ap{k}-24`` (2.4 GHz) and ``{floor}-ap{k}-5`` (5 GHz).
+
+    Examples
+    --------
+    >>> from oil.sim.building import generate_office_building
+    >>> b = generate_office_building(seed=1, floors=2, rooms_per_side=1)
+    >>> [a.id for a in place_access_points(b, per_floor=2, seed=0)][:3]
+    ['F1-ap0-24', 'F1-ap0-5', 'F1-ap1-24']
+    """
     rng = np.random.default_rng(seed)
     aps: list[AccessPoint] = []
     for f in building.floors:
@@ -85,6 +109,15 @@ class RFModel:
         Resolution of the shadowing field (metres).
     floor_height : float, default=3.5
     seed : int, default=0
+
+    Examples
+    --------
+    >>> from oil.sim.building import generate_office_building
+    >>> b = generate_office_building(seed=1, floors=2, rooms_per_side=1)
+    >>> rf = RFModel(b, place_access_points(b, per_floor=2, seed=0), seed=0)
+    >>> m = rf.mean_rssi(np.array([[5.0, 8.0]]), 0)  # a point on the first floor
+    >>> m.shape, rf.ap_ids[int(np.argmax(m))]  # loudest: the near AP of its own floor
+    ((1, 8), 'F1-ap0-24')
     """
 
     def __init__(
