@@ -19,6 +19,39 @@ PIVOT_DBM = -70.0
 
 @dataclass(frozen=True)
 class DeviceModel:
+    """How one phone or laptop model reports true RSSI (see the module docstring).
+
+    Parameters
+    ----------
+    name : str
+        The model's name.
+    offset : float, default=0.0
+        dB added at the pivot (-70 dBm).
+    scale : float, default=1.0
+        Slope of the reported against the true RSSI about the pivot.
+    dispersion : float, default=2.0
+        Standard deviation of the per-reading noise (dB).
+    threshold : float, default=-92.0
+        Weakest reading reported (dBm); weaker ones are not detected.
+    ceiling : float, default=-25.0
+        Strongest reading reported (dBm); stronger ones are clipped.
+    bands : tuple of str, default=("2.4",)
+        The WiFi bands the device scans.
+    miss_rate : float, default=0.1
+        Per scan and AP, the probability that a heard AP is missed.
+    scan_miss : float, default=0.0
+        Probability that a whole scan fails (all NaN).
+
+    Examples
+    --------
+    >>> d = DeviceModel("toy", offset=-5.0, dispersion=0.0, miss_rate=0.0)
+    >>> bands = np.array(["2.4", "2.4", "5"])
+    >>> d.observe(np.array([[-50.0, -90.0, -60.0]]), bands, np.random.default_rng(0)).tolist()
+    [[-55.0, nan, nan]]
+
+    -90 dBm becomes -95, below the threshold; the third AP is on a band it does not scan.
+    """
+
     name: str
     offset: float = 0.0
     scale: float = 1.0
@@ -58,7 +91,23 @@ THESIS_DEVICES: dict[str, DeviceModel] = {
 
 
 def aps_per_scan(scans: np.ndarray) -> float:
-    """Mean number of APs heard per (non-failed) scan (Fig. 4-5)."""
+    """Mean number of APs heard per (non-failed) scan (Fig. 4-5).
+
+    Parameters
+    ----------
+    scans : ndarray, shape (n, n_aps)
+        Reported scans, NaN = not heard (:meth:`DeviceModel.observe`).
+
+    Returns
+    -------
+    float
+        The mean over the scans that heard at least one AP (0 if none did).
+
+    Examples
+    --------
+    >>> aps_per_scan(np.array([[-60.0, -70.0], [-65.0, np.nan], [np.nan, np.nan]]))
+    1.5
+    """
     n = (~np.isnan(scans)).sum(1)
     n = n[n > 0]
     return float(n.mean()) if len(n) else 0.0
