@@ -37,7 +37,10 @@ from oil.routes.network import RouteNetwork
 if TYPE_CHECKING:
     from oil.floorplan.model import Building
     from oil.matching.model import Observation
+    from oil.matching.room_wifi import RoomWiFi
     from oil.motion.labeller import MotionLabeller
+    from oil.sim.rf import RFModel
+    from oil.sim.walk_wifi import RoomBinds
 
 #: Single-source shortest paths from a node: (distances, predecessors), as scipy's dijkstra.
 DistFn = Callable[[int], tuple[np.ndarray, np.ndarray]]
@@ -838,9 +841,8 @@ def wifi_fusion(
     Returns
     -------
     dict
-        ``wifi_error_median_by_time`` (and ``_q1_``/``_q3_``, None where no walk lasts),
-        ``wifi_time_to_5m_s``, ``wifi_share_below_5m_at_120s`` and ``wifi_setup`` (the
-        configuration, APs, binds, rooms bound, fitted temperature, scans per walk).
+        ``wifi_error_median_by_time`` (``_q1_``, ``_q3_``), ``wifi_time_to_5m_s``, ``..._at_120s``
+        and ``wifi_setup`` (configuration, APs, binds, rooms, temperature, scans per walk).
 
     Examples
     --------
@@ -855,26 +857,10 @@ def wifi_fusion(
     >>> len(out["wifi_error_median_by_time"]), out["wifi_setup"]["rooms"]
     (31, 36)
     """
-    from oil.localize.naive_bayes import NaiveBayesLocalizer
-    from oil.matching.room_wifi import RoomWiFi
     from oil.sim.devices import THESIS_DEVICES
-    from oil.sim.rf import RFModel, place_access_points
-    from oil.sim.walk_wifi import room_fingerprints, scans_along
+    from oil.sim.walk_wifi import scans_along
 
-    rf = RFModel(building, place_access_points(building, cfg.aps_per_floor, seed=seed), seed=seed)
-    rb = room_fingerprints(
-        building,
-        rf,
-        THESIS_DEVICES,
-        binds_per_space=cfg.binds_per_space,
-        scans_per_bind=cfg.scans_per_bind,
-        p_error=cfg.bind_error,
-        seed=seed,
-    )
-    loc = NaiveBayesLocalizer(cfg.features).fit(rb.db)  # type: ignore[arg-type]
-    room = RoomWiFi(graph, loc)
-    temp = room.fit_temperature(rb.held_out_scans, rb.held_out_rooms)
-    room.temperature = temp * cfg.temperature_scale
+    rf, rb, room, temp = _wifi_setup(building, graph, seed, cfg)
     names = sorted(THESIS_DEVICES)
     res, n_scans = [], []
     for i, w in enumerate(walks):
@@ -896,6 +882,46 @@ def wifi_fusion(
         if progress:
             progress(f"wifi {i + 1}/{len(walks)}: error at end {res[-1]['errors'][-1]:.1f} m")
     sw = summarise(walks, res, grid)
+    setup = {"aps": len(rf.aps), "binds": rb.n_binds, "erroneous_binds": rb.n_erroneous}
+    setup.update(rooms_bound=rb.rooms_bound, rooms=rb.rooms)
+    return _wifi_result(sw, cfg, setup, temp, n_scans)
+
+
+def _wifi_setup(
+    building: Building, graph: StateGraph, seed: int, cfg: WiFiSimConfig
+) -> tuple[RFModel, RoomBinds, RoomWiFi, float]:
+    """:func:`wifi_fusion`'s RF model, room binds and WiFi emission (temperature fitted)."""
+    from oil.localize.naive_bayes import NaiveBayesLocalizer
+    from oil.matching.room_wifi import RoomWiFi
+    from oil.sim.devices import THESIS_DEVICES
+    from oil.sim.rf import RFModel, place_access_points
+    from oil.sim.walk_wifi import room_fingerprints
+
+    rf = RFModel(building, place_access_points(building, cfg.aps_per_floor, seed=seed), seed=seed)
+    rb = room_fingerprints(
+        building,
+        rf,
+        THESIS_DEVICES,
+        binds_per_space=cfg.binds_per_space,
+        scans_per_bind=cfg.scans_per_bind,
+        p_error=cfg.bind_error,
+        seed=seed,
+    )
+    loc = NaiveBayesLocalizer(cfg.features).fit(rb.db)  # type: ignore[arg-type]
+    room = RoomWiFi(graph, loc)
+    temp = room.fit_temperature(rb.held_out_scans, rb.held_out_rooms)
+    room.temperature = temp * cfg.temperature_scale
+    return rf, rb, room, temp
+
+
+def _wifi_result(
+    sw: dict[str, Any],
+    cfg: WiFiSimConfig,
+    setup: dict[str, Any],
+    temp: float,
+    n_scans: list[int],
+) -> dict[str, Any]:
+    """:func:`wifi_fusion`'s figures from the summary ``sw`` of its runs."""
     return {
         "wifi_error_median_by_time": _finite(sw["median"]),
         "wifi_error_q1_by_time": _finite(sw["q1"]),
@@ -904,11 +930,7 @@ def wifi_fusion(
         "wifi_share_below_5m_at_120s": sw["share_below_5m_at_120s"],
         "wifi_setup": {
             **asdict(cfg),
-            "aps": len(rf.aps),
-            "binds": rb.n_binds,
-            "erroneous_binds": rb.n_erroneous,
-            "rooms_bound": rb.rooms_bound,
-            "rooms": rb.rooms,
+            **setup,
             "temperature": temp,
             "scans_per_walk": float(np.mean(n_scans)),
         },

@@ -50,33 +50,18 @@ def make_localizer(
     ----------
     method : {"oil", "hierarchical", "thesis"}, default="oil"
         The localizer (:data:`LOCALIZER_METHODS`).
-    estimator : str or None, default=None
-        The RSSI density estimator's kind (None: tuned for oil / hierarchical, ``"kde"``
-        for thesis).
-    kernel_width : float or None, default=None
-        The estimator's kernel width in dB (None: tuned, or 4 dB for thesis).
-    features : str or None, default=None
-        The naive-Bayes features (None: ``"hybrid"``, or ``"strength"`` for thesis).
-    alpha : float or None, default=None
-        The features' weight (None: 0.3, or 1 for thesis).
-    m_weight : float or None, default=None
-        The m-estimate weight (None: tuned, or the number of bins for thesis).
-    rssi_offsets : tuple of float or None, default=None
-        The per-scan offsets tried, in dB (None: the method's default, as above).
-    knn_power : float or None, default=None
-        The k-NN representation exponent (``oil`` only).
+    estimator, kernel_width, features, alpha, m_weight : optional
+        The density estimator's kind and kernel width (dB), the naive-Bayes features, their
+        weight and the m-estimate weight (None: the method's, as above).
+    rssi_offsets, knn_power : optional
+        As above (None: the method's default).
     grid : RSSIGrid or None, default=None
         The RSSI bins (None: the default grid).
 
     Returns
     -------
     NaiveBayesLocalizer or HierarchicalLocalizer
-        Unfitted (``HybridLocalizer`` is a ``HierarchicalLocalizer``).
-
-    Raises
-    ------
-    ValueError
-        For an unknown method, or ``knn_power`` with a method other than ``oil``.
+        Unfitted; ValueError for an unknown method, or ``knn_power`` not with ``oil``.
 
     Examples
     --------
@@ -88,7 +73,6 @@ def make_localizer(
     """
     from oil.localize.hierarchical import TUNED_ESTIMATOR, HierarchicalLocalizer
     from oil.localize.hybrid import HybridLocalizer
-    from oil.localize.naive_bayes import NaiveBayesLocalizer
 
     grid = grid or RSSIGrid()
     if method in ("oil", "hierarchical"):
@@ -114,17 +98,32 @@ def make_localizer(
             **extra,
         )
     if method == "thesis":
-        est = EstimatorConfig(
-            kind=estimator or "kde",  # type: ignore[arg-type]
-            kernel_width=4.0 if kernel_width is None else kernel_width,
-            m_weight=m_weight,
-            grid=grid,
-        )
-        return NaiveBayesLocalizer(
-            features or "strength",  # type: ignore[arg-type]
-            alpha=1.0 if alpha is None else alpha,
-            estimator=est,
-            top_k=3,
-            rssi_offsets=(0.0,) if rssi_offsets is None else tuple(rssi_offsets),
-        )
+        return _thesis(estimator, kernel_width, features, alpha, m_weight, rssi_offsets, grid)
     raise ValueError(f"unknown method {method!r}; valid: {', '.join(LOCALIZER_METHODS)}")
+
+
+def _thesis(
+    estimator: str | None,
+    kernel_width: float | None,
+    features: str | None,
+    alpha: float | None,
+    m_weight: float | None,
+    rssi_offsets: tuple[float, ...] | None,
+    grid: RSSIGrid,
+) -> NaiveBayesLocalizer:
+    """:func:`make_localizer`'s ``thesis`` method (unset options: the thesis's values)."""
+    from oil.localize.naive_bayes import NaiveBayesLocalizer
+
+    est = EstimatorConfig(
+        kind=estimator or "kde",  # type: ignore[arg-type]
+        kernel_width=4.0 if kernel_width is None else kernel_width,
+        m_weight=m_weight,
+        grid=grid,
+    )
+    return NaiveBayesLocalizer(
+        features or "strength",  # type: ignore[arg-type]
+        alpha=1.0 if alpha is None else alpha,
+        estimator=est,
+        top_k=3,
+        rssi_offsets=(0.0,) if rssi_offsets is None else tuple(rssi_offsets),
+    )

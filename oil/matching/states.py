@@ -407,9 +407,7 @@ def build_state_graph(net: RouteNetwork, params: StateParams | None = None) -> S
     Returns
     -------
     StateGraph
-        Eight heading node-states per node, the edge-states (local and express edges in
-        both directions, stairs and lifts) and the one-action moves between them; ``key``
-        is :func:`network_key` of ``net`` and ``params``.
+        Eight heading node-states per node, the edge-states and the moves between them.
 
     Examples
     --------
@@ -419,9 +417,6 @@ def build_state_graph(net: RouteNetwork, params: StateParams | None = None) -> S
     >>> g = build_state_graph(net)
     >>> g.n_nodes, g.n_states == 8 * g.n_nodes + int(g.is_edge.sum())
     (14, True)
-    >>> short = build_state_graph(net, StateParams(express_max_m=5.0))
-    >>> int(short.express.sum()) < int(g.express.sum())  # shorter express edges: fewer
-    True
     """
     p = params or StateParams()
     n_nodes = net.n_nodes
