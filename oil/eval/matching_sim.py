@@ -37,7 +37,10 @@ from oil.routes.network import RouteNetwork
 if TYPE_CHECKING:
     from oil.floorplan.model import Building
     from oil.matching.model import Observation
+    from oil.matching.room_wifi import RoomWiFi
     from oil.motion.labeller import MotionLabeller
+    from oil.sim.rf import RFModel
+    from oil.sim.walk_wifi import RoomBinds
 
 #: Single-source shortest paths from a node: (distances, predecessors), as scipy's dijkstra.
 DistFn = Callable[[int], tuple[np.ndarray, np.ndarray]]
@@ -64,6 +67,52 @@ FLOOR_H = 3.5
 @dataclass(frozen=True)
 class SimConfig:
     """Simulated user and motion-labeller errors.
+
+    Parameters
+    ----------
+    duration_s : float, default=135.0
+        Length of a walk (s).
+    speed_range : tuple of float, default=(1.1, 1.5)
+        Range of each user's own mean walking speed (m/s).
+    speed_jitter : float, default=0.08
+        Relative speed variation per walk segment.
+    boundary_jitter_s : float, default=0.3
+        Segmentation error of the motion boundaries (s).
+    turn_threshold_deg : float, default=35.0
+        Smaller heading changes are walked through (no turn reported).
+    turn_noise_deg : float, default=15.0
+        Noise of a reported turn angle.
+    weak_turn_miss : float, default=0.5
+        Probability that a turn under 60 degrees is missed.
+    door_detect : float, default=0.6
+        Probability that a door passed is reported as opened.
+    false_door : float, default=0.02
+        Per node passed, the probability of a spurious door opening.
+    stop_prob : float, default=0.04
+        Per node passed, the probability of a stop (Standing).
+    lift_weight_m : float, default=25.0
+        Route cost of a lift ride (m of walking), so one floor is taken by the stairs.
+    lift_user_share : float, default=0.5
+        Share of users who prefer lifts (for them a ride costs 2 m of walking).
+    vertical_share : float, default=0.75
+        Share of the walks with a vertical transition.
+    cadence_range : tuple of float, default=(1.75, 2.05)
+        Range of each user's step frequency (steps/s): stride = speed / cadence.
+    stride_jitter : float, default=0.03
+        Relative stride variation per walk, besides half of the speed variation.
+    step_count_sd : float, default=1.0
+        Steps miscounted per walk (standard deviation).
+    heading_device_sd_deg : float, default=8.0
+        Per walk, the phone's heading error as it is held.
+    heading_noise_deg : float, default=10.0
+        Heading noise per walk segment.
+    heading_disturbed : float, default=0.15
+        Per walk segment, the probability of a magnetic disturbance ...
+    heading_disturbed_deg : float, default=45.0
+        ... of this spread.
+
+    The sensor channels (cadence and after) draw from their own random stream: changing
+    them leaves the walks the same.
 
     Examples
     --------
@@ -99,7 +148,27 @@ class SimConfig:
 class SimMotion(UnitMotion):
     """A unit motion with what a phone's sensors add: the walk's mean heading from the
     rotation vector (degrees, counter-clockwise from the magnetic frame's x; None: none)
-    and its step count (None: none)."""
+    and its step count (None: none).
+
+    The thesis's matcher uses the motion labels alone; the extra channels let the
+    absolute-heading and step-length options of :class:`~oil.matching.model.MatchConfig`
+    be measured on the same walks.
+
+    Parameters
+    ----------
+    label, start_s, end_s, direction, yaw_change_deg
+        As for :class:`~oil.motion.segmentation.UnitMotion`.
+    heading_deg : float or None, default=None
+        The walk's mean heading (degrees), in the phone's magnetic frame.
+    steps : float or None, default=None
+        The steps counted during the motion.
+
+    Examples
+    --------
+    >>> m = SimMotion("Walking,Straight,Flat", 0.0, 4.0, "", None, 90.0, 7.0)
+    >>> m.heading_deg, m.steps, isinstance(m, UnitMotion)
+    (90.0, 7.0, True)
+    """
 
     heading_deg: float | None = None
     steps: float | None = None
@@ -112,6 +181,25 @@ class SimWalk:
     ``truth_t`` (s), ``truth_xy`` (m) and ``truth_level`` sample the true trajectory;
     ``salient`` gives the times of the turns, vertical transitions and doors; ``segments``
     the true motions ``(label, duration, parameters)`` for the IMU simulator.
+
+    Parameters
+    ----------
+    motions : list of UnitMotion
+        The motions the matcher observes (with the simulated labeller errors).
+    truth_t : ndarray, shape (n,)
+        Times of the true trajectory's samples (s, 3 Hz).
+    truth_xy : ndarray, shape (n, 2)
+        True positions (m).
+    truth_level : ndarray, shape (n,)
+        True floor level.
+    salient : dict of str to list of float, default={}
+        Times of the salient events by kind (turns, vertical transitions, doors).
+    start_floor : str, default=""
+        The floor the walk starts on.
+    vertical : bool, default=False
+        Whether the walk changes floor.
+    segments : list of (str, float, dict), default=[]
+        The true motions for the IMU simulator.
 
     Examples
     --------
@@ -442,6 +530,25 @@ def simulate_walks(
     heading sensor's offset is the building's (:func:`heading_offset` of ``seed``) unless
     given.
 
+    Parameters
+    ----------
+    net : RouteNetwork
+        The building's route network.
+    n : int
+        Walks simulated.
+    seed : int, default=0
+        Seed of the walks (one random stream, walk after walk; the sensor channels have
+        their own per walk, so they leave the walks unchanged).
+    cfg : SimConfig or None, default=None
+        The user and sensor errors (None: the defaults).
+    heading_offset_deg : float or None, default=None
+        The heading sensor's offset (None: :func:`heading_offset` of ``seed``).
+
+    Returns
+    -------
+    list of SimWalk
+        The walks, with their observed motions and ground truth.
+
     Examples
     --------
     >>> from oil.routes.build import build_route_network
@@ -491,6 +598,16 @@ def simulate_walks(
 def heading_offset(seed: int) -> float:
     """The building's heading-sensor offset (degrees): magnetic north against the floor
     plan's frame, drawn uniformly per building seed.
+
+    Parameters
+    ----------
+    seed : int
+        The building's seed (the same offset for every walk in it).
+
+    Returns
+    -------
+    float
+        Degrees in [-180, 180).
 
     Examples
     --------
@@ -580,6 +697,25 @@ def split_turns(
     labeller missed: each becomes walk, turn (where the heading changed, between 10 % and
     90 % of the change, at least 1 s) and walk.
 
+    Parameters
+    ----------
+    motions : sequence of UnitMotion
+        Segmented motions with their gyroscope heading change (``yaw_change_deg``).
+    frame_t : ndarray, shape (n,)
+        Labeller frame centres (s).
+    yaw_rate : ndarray, shape (n,)
+        Mean yaw rate per frame (rad/s, counter-clockwise).
+    min_deg : float, default=45.0
+        Smallest heading change of a walk that is split.
+    frame_s : float, default=1/3
+        Frame length (s).
+
+    Returns
+    -------
+    list of UnitMotion
+        The motions, each such walk replaced by walk, turn, walk (a walk part shorter than
+        0.3 s is left out); the heading change is shared out among the parts.
+
     Examples
     --------
     >>> t = np.arange(0.0, 10.0, 1 / 3) + 1 / 6
@@ -634,6 +770,25 @@ def _frame_yaw(log: Any, frame_t: np.ndarray, frame_s: float = 1 / 3) -> np.ndar
 class WiFiSimConfig:
     """WiFi along the walks and the organic room binds behind the fingerprints.
 
+    Parameters
+    ----------
+    aps_per_floor : int, default=6
+        Access points placed per floor.
+    binds_per_space : float, default=3.0
+        Organic binds per room, on average (rooms drawn uniformly).
+    scans_per_bind : int, default=10
+        Scans in each bind.
+    bind_error : float, default=0.1
+        Share of binds claimed for a wrong room (no bind filter is applied).
+    interval_s : tuple of float, default=(2.0, 4.0)
+        Range of the time between scans along a walk (s).
+    latency_s : tuple of float, default=(0.2, 1.2)
+        Range of the time a scan is measured before it is reported (s).
+    features : str, default="strength"
+        The naive-Bayes localizer's features (Eq. 2.4 / 4.2 / 4.3).
+    temperature_scale : float, default=1.0
+        Times the emission temperature fitted on single held-out scans.
+
     Examples
     --------
     >>> WiFiSimConfig().binds_per_space
@@ -662,27 +817,50 @@ def wifi_fusion(
 ) -> dict[str, Any]:
     """The walks again with WiFi: simulated scans along each walk (a random device model
     per walk), per-room fingerprints from simulated organic binds, each scan an extra
-    emission factor (:class:`~oil.matching.room_wifi.RoomWiFi`); unknown start."""
-    from oil.localize.naive_bayes import NaiveBayesLocalizer
-    from oil.matching.room_wifi import RoomWiFi
-    from oil.sim.devices import THESIS_DEVICES
-    from oil.sim.rf import RFModel, place_access_points
-    from oil.sim.walk_wifi import room_fingerprints, scans_along
+    emission factor (:class:`~oil.matching.room_wifi.RoomWiFi`); unknown start.
 
-    rf = RFModel(building, place_access_points(building, cfg.aps_per_floor, seed=seed), seed=seed)
-    rb = room_fingerprints(
-        building,
-        rf,
-        THESIS_DEVICES,
-        binds_per_space=cfg.binds_per_space,
-        scans_per_bind=cfg.scans_per_bind,
-        p_error=cfg.bind_error,
-        seed=seed,
-    )
-    loc = NaiveBayesLocalizer(cfg.features).fit(rb.db)  # type: ignore[arg-type]
-    room = RoomWiFi(graph, loc)
-    temp = room.fit_temperature(rb.held_out_scans, rb.held_out_rooms)
-    room.temperature = temp * cfg.temperature_scale
+    Parameters
+    ----------
+    building : Building
+        The building whose rooms are fingerprinted and whose walls the RF model sees.
+    graph : StateGraph
+        The matcher's states on the building's route network.
+    model : MatchModel
+        The motion model (precomputed), as for the motion-only runs.
+    walks : sequence of SimWalk
+        The walks (:func:`simulate_walks`).
+    grid : ndarray
+        Times (s) at which the error curves are read.
+    seed : int
+        Seed of the access points, the binds and each walk's scans and device.
+    cfg : WiFiSimConfig
+        The WiFi and bind settings.
+    progress : callable or None, default=None
+        Called with a line after every walk.
+
+    Returns
+    -------
+    dict
+        ``wifi_error_median_by_time`` (``_q1_``, ``_q3_``), ``wifi_time_to_5m_s``, ``..._at_120s``
+        and ``wifi_setup`` (configuration, APs, binds, rooms, temperature, scans per walk).
+
+    Examples
+    --------
+    >>> from oil.routes.build import build_route_network
+    >>> from oil.sim.building import generate_office_building
+    >>> b = generate_office_building(seed=1, floors=2, rooms_per_side=3, stairwells=2)
+    >>> net = build_route_network(b)
+    >>> graph = build_state_graph(net)
+    >>> model = MatchModel(graph, MatchConfig()).precompute()
+    >>> walks = simulate_walks(net, 1, seed=0, cfg=SimConfig(duration_s=30.0))
+    >>> out = wifi_fusion(b, graph, model, walks, np.arange(0.0, 31.0), 0, WiFiSimConfig())
+    >>> len(out["wifi_error_median_by_time"]), out["wifi_setup"]["rooms"]
+    (31, 36)
+    """
+    from oil.sim.devices import THESIS_DEVICES
+    from oil.sim.walk_wifi import scans_along
+
+    rf, rb, room, temp = _wifi_setup(building, graph, seed, cfg)
     names = sorted(THESIS_DEVICES)
     res, n_scans = [], []
     for i, w in enumerate(walks):
@@ -704,6 +882,46 @@ def wifi_fusion(
         if progress:
             progress(f"wifi {i + 1}/{len(walks)}: error at end {res[-1]['errors'][-1]:.1f} m")
     sw = summarise(walks, res, grid)
+    setup = {"aps": len(rf.aps), "binds": rb.n_binds, "erroneous_binds": rb.n_erroneous}
+    setup.update(rooms_bound=rb.rooms_bound, rooms=rb.rooms)
+    return _wifi_result(sw, cfg, setup, temp, n_scans)
+
+
+def _wifi_setup(
+    building: Building, graph: StateGraph, seed: int, cfg: WiFiSimConfig
+) -> tuple[RFModel, RoomBinds, RoomWiFi, float]:
+    """:func:`wifi_fusion`'s RF model, room binds and WiFi emission (temperature fitted)."""
+    from oil.localize.naive_bayes import NaiveBayesLocalizer
+    from oil.matching.room_wifi import RoomWiFi
+    from oil.sim.devices import THESIS_DEVICES
+    from oil.sim.rf import RFModel, place_access_points
+    from oil.sim.walk_wifi import room_fingerprints
+
+    rf = RFModel(building, place_access_points(building, cfg.aps_per_floor, seed=seed), seed=seed)
+    rb = room_fingerprints(
+        building,
+        rf,
+        THESIS_DEVICES,
+        binds_per_space=cfg.binds_per_space,
+        scans_per_bind=cfg.scans_per_bind,
+        p_error=cfg.bind_error,
+        seed=seed,
+    )
+    loc = NaiveBayesLocalizer(cfg.features).fit(rb.db)  # type: ignore[arg-type]
+    room = RoomWiFi(graph, loc)
+    temp = room.fit_temperature(rb.held_out_scans, rb.held_out_rooms)
+    room.temperature = temp * cfg.temperature_scale
+    return rf, rb, room, temp
+
+
+def _wifi_result(
+    sw: dict[str, Any],
+    cfg: WiFiSimConfig,
+    setup: dict[str, Any],
+    temp: float,
+    n_scans: list[int],
+) -> dict[str, Any]:
+    """:func:`wifi_fusion`'s figures from the summary ``sw`` of its runs."""
     return {
         "wifi_error_median_by_time": _finite(sw["median"]),
         "wifi_error_q1_by_time": _finite(sw["q1"]),
@@ -712,11 +930,7 @@ def wifi_fusion(
         "wifi_share_below_5m_at_120s": sw["share_below_5m_at_120s"],
         "wifi_setup": {
             **asdict(cfg),
-            "aps": len(rf.aps),
-            "binds": rb.n_binds,
-            "erroneous_binds": rb.n_erroneous,
-            "rooms_bound": rb.rooms_bound,
-            "rooms": rb.rooms,
+            **setup,
             "temperature": temp,
             "scans_per_walk": float(np.mean(n_scans)),
         },
@@ -788,6 +1002,19 @@ def run_walk(
 def error_at(result: dict[str, Any], grid: np.ndarray) -> np.ndarray:
     """The stair-step error curve on a time grid (inf before the first estimate).
 
+    Parameters
+    ----------
+    result : dict
+        :func:`run_walk`'s result: ``times`` (s, increasing) at which the estimate changed,
+        and its ``errors`` (m) from then on.
+    grid : ndarray
+        Times (s) to read the curve at.
+
+    Returns
+    -------
+    ndarray, shape grid.shape
+        The error in force at each time (inf before the first estimate or where NaN).
+
     Examples
     --------
     >>> error_at({"times": [2.0, 5.0], "errors": [9.0, 3.0]}, np.array([0.0, 2.0, 6.0])).tolist()
@@ -832,6 +1059,22 @@ def summarise(
 ) -> dict[str, Any]:
     """The error curves of ``results`` (one per walk) on ``grid``: median, quartiles, the
     time after which the median stays under 5 m, and the share under 5 m at 120 s.
+
+    Parameters
+    ----------
+    walks : sequence of SimWalk
+        The walks the results belong to, one per result.
+    results : sequence of dict
+        :func:`run_walk`'s results (``times``, ``errors``).
+    grid : ndarray
+        Times (s) the curves are read at (:func:`error_at`).
+
+    Returns
+    -------
+    dict
+        ``grid_s``, ``median``, ``q1``, ``q3`` (arrays on the grid), ``time_to_5m_s``
+        (None if the median never stays under 5 m by 120 s), ``share_below_5m_at_120s``
+        and ``curves`` (one row per walk).
 
     Examples
     --------
@@ -1011,7 +1254,40 @@ def _end_to_end(
 def thesis_summary(
     net: RouteNetwork, graph: StateGraph, *, n_walks: int = 30, seed: int = 0
 ) -> dict[str, Any]:
-    """The headline figures of the thesis's model (no extras) on the same walks."""
+    """The headline figures of the thesis's model (no extras) on the same walks.
+
+    The reference that every option beyond the thesis (absolute heading, steps, WiFi) is
+    compared with: :func:`evaluate` with the default :class:`MatchConfig` and
+    :class:`SimConfig`.
+
+    Parameters
+    ----------
+    net : RouteNetwork
+        The building's route network.
+    graph : StateGraph
+        Its matcher states (:func:`~oil.matching.states.build_state_graph`).
+    n_walks : int, default=30
+        Walks simulated.
+    seed : int, default=0
+        Seed of the walks (the same seed gives the same walks as :func:`evaluate`).
+
+    Returns
+    -------
+    dict
+        ``time_to_5m_s``, ``time_to_5m_known_floor_s``, ``share_below_5m_at_120s``,
+        ``share_below_5m_at_120s_known_floor`` and ``error_median_by_time`` (per second,
+        0-120 s).
+
+    Examples
+    --------
+    >>> from oil.routes.build import build_route_network
+    >>> from oil.sim.building import generate_office_building
+    >>> b = generate_office_building(seed=1, floors=2, rooms_per_side=3, stairwells=2)
+    >>> net = build_route_network(b)
+    >>> s = thesis_summary(net, build_state_graph(net), n_walks=1)
+    >>> sorted(s)[:2], len(s["error_median_by_time"])
+    (['error_median_by_time', 'share_below_5m_at_120s'], 121)
+    """
     out = evaluate(net, n_walks=n_walks, seed=seed, graph=graph)
     keys = (
         "time_to_5m_s",
@@ -1082,6 +1358,13 @@ def _figures(
 
 def write_json(out: dict[str, Any], path: str | Path) -> None:
     """Write :func:`evaluate`'s result as indented JSON.
+
+    Parameters
+    ----------
+    out : dict
+        The result (JSON-able: lists, not arrays).
+    path : str or Path
+        The file written (replaced if it exists).
 
     Examples
     --------
