@@ -398,7 +398,7 @@ def train(items: list[LabelledLog], **params: Any) -> MotionLabeller:
     >>> items = sim_items(2, seed=0, duration_s=20.0)  # two short simulated logs
     >>> model = train(items[:1], max_iterations=20)
     >>> len(model.feature_names_)
-    176
+    180
     """
     cfg = params.pop("feature_config", None)
     model = MotionLabeller(feature_config=cfg, **params)
@@ -492,7 +492,7 @@ def window_columns(table: FeatureTable, mode: str) -> tuple[str, ...]:
     >>> table = with_features(items)[0].features
     >>> short = window_columns(table, "short")
     >>> short[0], len(short), len(window_columns(table, "all"))
-    ('acc_range@1', 38, 176)
+    ('acc_range@1', 42, 180)
     """
     if mode == "all":
         return table.names
@@ -532,7 +532,7 @@ def ablation(
     >>> items = sim_items(2, seed=0, duration_s=20.0)  # two short simulated logs
     >>> ab = ablation(items[:1], items[1:], max_iterations=10)
     >>> {mode: r["n_columns"] for mode, r in ab.items()}
-    {'short': 38, 'long': 38, 'all': 176}
+    {'short': 42, 'long': 42, 'all': 180}
     """
     cfg = params.pop("feature_config", None)
     with_features(train_items + test_items, cfg)

@@ -191,6 +191,16 @@ def with_transition_context(labels: np.ndarray | Sequence[str]) -> np.ndarray:
     transitions' own signatures constrain the static postures around them.
     :func:`strip_context` maps the labels back.
 
+    Parameters
+    ----------
+    labels : array-like of str
+        Frame labels as :func:`motion` writes them (``""`` for unlabelled frames).
+
+    Returns
+    -------
+    numpy.ndarray of object
+        The same labels, the transition frames with their ``|<from>><to>`` context.
+
     Examples
     --------
     >>> from oil.motion.labels import motion
@@ -221,6 +231,16 @@ def with_transition_context(labels: np.ndarray | Sequence[str]) -> np.ndarray:
 
 def strip_context(labels: np.ndarray | Sequence[str]) -> np.ndarray:
     """Public labels from contextual ones (the inverse of :func:`with_transition_context`).
+
+    Parameters
+    ----------
+    labels : array-like of str
+        Labels, some of them with a ``|<from>><to>`` context.
+
+    Returns
+    -------
+    numpy.ndarray of object
+        The labels without their context.
 
     Examples
     --------
