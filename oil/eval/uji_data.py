@@ -22,10 +22,12 @@ import numpy as np
 from oil.fingerprint.database import FingerprintDB
 from oil.fingerprint.estimators import RSSIGrid
 
+# The localizer behind ``--method``: the factory the SDK's on-device localizer uses too.
+from oil.localize.defaults import make_localizer as make_localizer
+
 if TYPE_CHECKING:
-    from oil.localize.hierarchical import HierarchicalLocalizer
     from oil.localize.hybrid import ReferenceScans
-    from oil.localize.naive_bayes import Localization, NaiveBayesLocalizer
+    from oil.localize.naive_bayes import Localization
     from oil.localize.self_calibration import FittedLocalizer
 
 NOT_DETECTED = 100
@@ -349,47 +351,6 @@ def metrics(
 # --------------------------------------------------------------------------- evaluation
 
 METHODS: tuple[str, ...] = ("oil", "hierarchical", "thesis", "knn", "knn-powed-l2")
-
-
-def make_localizer(
-    method: str = "oil",
-    *,
-    estimator: str | None = None,
-    kernel_width: float | None = None,
-    features: str | None = None,
-    alpha: float | None = None,
-    m_weight: float | None = None,
-    rssi_offsets: tuple[float, ...] | None = None,
-    knn_power: float | None = None,
-    grid: RSSIGrid | None = None,
-) -> NaiveBayesLocalizer | HierarchicalLocalizer:
-    """The localizer behind ``--method``: :func:`oil.localize.defaults.make_localizer`
-    (the factory the SDK's on-device localizer uses too); unset options take the method's
-    own defaults. ``oil`` is fitted with reference scans here (:func:`reference_scans`).
-    ``knn_power``: the ``oil`` method's k-NN representation exponent
-    (:class:`~oil.localize.hybrid.HybridLocalizer`).
-
-    Examples
-    --------
-    >>> loc = make_localizer("thesis")
-    >>> type(loc).__name__, loc.rssi_offsets
-    ('NaiveBayesLocalizer', (0.0,))
-    >>> type(make_localizer("oil")).__name__
-    'HybridLocalizer'
-    """
-    from oil.localize.defaults import make_localizer as configured
-
-    return configured(
-        method,
-        estimator=estimator,
-        kernel_width=kernel_width,
-        features=features,
-        alpha=alpha,
-        m_weight=m_weight,
-        rssi_offsets=rssi_offsets,
-        knn_power=knn_power,
-        grid=grid,
-    )
 
 
 def powed(rssi: np.ndarray, *, floor_dbm: float = -104.0, exponent: float = np.e) -> np.ndarray:

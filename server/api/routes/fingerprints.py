@@ -34,6 +34,16 @@ def etag_matches(request: Request, etag: str) -> bool:
     return "*" in tags or etag in tags
 
 
+# The scope of a fingerprint read: a building, optionally one of its floors.
+BuildingQuery = Annotated[
+    str, Query(min_length=1, max_length=MAX_NAME_LENGTH, description="the building's name")
+]
+FloorQuery = Annotated[
+    str | None,
+    Query(min_length=1, max_length=MAX_NAME_LENGTH, description="one floor (default: all)"),
+]
+
+
 def not_modified(etag: str) -> Response:
     return Response(status_code=304, headers={"ETag": etag, "Cache-Control": CACHE_CONTROL})
 
@@ -49,13 +59,8 @@ def get_fingerprints(
     request: Request,
     session: SessionDep,
     _user: CurrentUser,
-    building: Annotated[
-        str, Query(min_length=1, max_length=MAX_NAME_LENGTH, description="the building's name")
-    ],
-    floor: Annotated[
-        str | None,
-        Query(min_length=1, max_length=MAX_NAME_LENGTH, description="one floor (default: all)"),
-    ] = None,
+    building: BuildingQuery,
+    floor: FloorQuery = None,
     since: Annotated[int, Query(ge=0, description="a version you hold: only later changes")] = 0,
 ) -> Any:
     """Fingerprints of a building (or one floor) in the ``oil.fingerprints`` wire form.
@@ -86,13 +91,8 @@ def get_reference_scans(
     request: Request,
     session: SessionDep,
     _user: CurrentUser,
-    building: Annotated[
-        str, Query(min_length=1, max_length=MAX_NAME_LENGTH, description="the building's name")
-    ],
-    floor: Annotated[
-        str | None,
-        Query(min_length=1, max_length=MAX_NAME_LENGTH, description="one floor (default: all)"),
-    ] = None,
+    building: BuildingQuery,
+    floor: FloorQuery = None,
     per_space: Annotated[
         int, Query(ge=1, le=ref.MAX_PER_SPACE, description="at most this many scans a space")
     ] = ref.DEFAULT_PER_SPACE,
