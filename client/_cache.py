@@ -39,7 +39,35 @@ _COLUMNS = "kind, building, floor, version, etag, size, last_used, last_relevant
 
 @dataclass(frozen=True, slots=True)
 class CacheEntry:
-    """One cached document: its scope, version, ETag, size, use times and JSON text."""
+    """One cached document: its scope, version, ETag, size, use times and JSON text.
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`KINDS`.
+    building : str
+        The building of the scope.
+    floor : str or None
+        The floor of the scope (None: building-wide).
+    version : int
+        The document's version on the server.
+    etag : str or None
+        The entity tag to revalidate it with.
+    size : int
+        Length of ``text`` (bytes of UTF-8).
+    last_used, last_relevant : float
+        Clock times it was last used, and last among the floors the device heard.
+    text : str
+        The document (JSON text).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d, DeviceCache(d, clock=lambda: 100.0) as c:
+    ...     e = c.put("coverage", "32", "9", '{"version": 7}', version=7, etag='"c7"')
+    >>> e.floor, e.version, e.etag, e.size, e.last_used
+    ('9', 7, '"c7"', 14, 100.0)
+    """
 
     kind: str
     building: str
@@ -64,6 +92,20 @@ class DeviceCache:
     max_age : float, default=30 days
         Entries not used for this many seconds are stale and evicted first.
     clock : callable, default=time.time
+        The time source (seconds), replaceable in tests.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> d = tempfile.TemporaryDirectory()
+    >>> cache = DeviceCache(d.name, max_bytes=20)
+    >>> _ = cache.put("fingerprints", "32", "9", '{"spaces": []}', version=3)
+    >>> _ = cache.put("routes", "32", None, '{"nodes": [], "edges": []}', version=1)
+    >>> cache.version("fingerprints", "32", "9"), cache.total_bytes()
+    (3, 40)
+    >>> cache.evict(keep={("32", "9")})  # over max_bytes: the distant entry goes
+    [('routes', '32', None)]
+    >>> cache.close(); d.cleanup()
     """
 
     def __init__(

@@ -144,6 +144,19 @@ class OilClient:
         that lost the server together do not come back together.
     seed : int, optional
         Seeds the jitter (reproducible tests).
+
+    Examples
+    --------
+    >>> import httpx
+    >>> def server(request):  # a stand-in for the OIL server
+    ...     if request.url.path == "/v1/buildings":
+    ...         return httpx.Response(200, json=[{"name": "32", "plan_version": 2,
+    ...                                           "floor_count": 1, "space_count": 40}])
+    ...     return httpx.Response(200, json={"status": "ok"})
+    >>> mock = httpx.MockTransport(server)
+    >>> with OilClient(base_url="http://oil.test", token="tok", transport=mock) as c:
+    ...     c.health(), [(b.name, b.plan_version) for b in c.buildings()]
+    (True, [('32', 2)])
     """
 
     def __init__(

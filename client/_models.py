@@ -257,7 +257,31 @@ class Building:
 
 @dataclass(frozen=True, slots=True)
 class Space:
-    """A space of a floor: polygon ring(s) in local metres (None for point-only spaces)."""
+    """A space of a floor: polygon ring(s) in local metres (None for point-only spaces).
+
+    Parameters
+    ----------
+    name : str
+        The space's name in the plan (e.g. ``"32-G918"``).
+    type_code : str
+        The plan's room type code.
+    category : str
+        The space's category (office, corridor, ...).
+    centroid : tuple of float
+        ``(x, y)`` of its centroid (m).
+    floor : str
+        The floor it is on.
+    polygon : tuple of rings or None, default=None
+        Its outline, rings of ``(x, y)`` points; None for a point-only space.
+
+    Examples
+    --------
+    >>> s = Space.from_feature({"type": "Feature", "properties": {"name": "32-G918",
+    ...     "type_code": "OFF", "category": "office", "centroid": [1.0, 1.5], "floor": "9"},
+    ...     "geometry": {"type": "Polygon", "coordinates": [[[0, 0], [2, 0], [2, 3], [0, 0]]]}})
+    >>> s.name, s.centroid, s.polygon[0][:2]
+    ('32-G918', (1.0, 1.5), ((0.0, 0.0), (2.0, 0.0)))
+    """
 
     name: str
     type_code: str
@@ -283,6 +307,28 @@ class Space:
 
 @dataclass(frozen=True, slots=True)
 class ValidationIssue:
+    """A problem a floor-plan import found (and repaired or reported).
+
+    Parameters
+    ----------
+    severity : str
+        ``"error"``, ``"warning"`` or ``"info"``.
+    code : str
+        A stable machine-readable code of the issue.
+    message : str
+        What is wrong, for a person.
+    space : str or None, default=None
+        The space concerned, if any.
+    field : str or None, default=None
+        The field concerned, if any.
+
+    Examples
+    --------
+    >>> i = ValidationIssue("warning", "self_intersection", "ring repaired", space="32-G918")
+    >>> i.severity, i.space, i.field
+    ('warning', '32-G918', None)
+    """
+
     severity: str
     code: str
     message: str
@@ -292,7 +338,34 @@ class ValidationIssue:
 
 @dataclass(frozen=True, slots=True)
 class ImportReport:
-    """What a floor-plan import did: counts, repairs, and binds orphaned by it."""
+    """What a floor-plan import did: counts, repairs, and binds orphaned by it.
+
+    Parameters
+    ----------
+    building : str
+        The building imported.
+    plan_version : int
+        The plan's new version.
+    format : str or None
+        The source format detected.
+    floors, spaces, portals : int
+        What the new plan holds.
+    issues : tuple of ValidationIssue
+        What validation found.
+    binds_linked, binds_relinked : int
+        Binds tied to a space of the new plan (relinked: moved to a new space id).
+    orphaned_binds : tuple of (str, str)
+        ``(bind id, space name)`` of binds whose space the new plan lacks.
+
+    Examples
+    --------
+    >>> r = ImportReport.from_json({"building": "32", "plan_version": 2, "floors": 1,
+    ...     "spaces": 40, "portals": 12, "binds_linked": 5, "binds_relinked": 1,
+    ...     "report": [{"severity": "warning", "code": "dup", "message": "duplicate name"}],
+    ...     "orphaned_binds": [{"id": "b1", "space": "32-G999"}]})
+    >>> r.plan_version, r.issues[0].code, r.orphaned_binds
+    (2, 'dup', (('b1', '32-G999'),))
+    """
 
     building: str
     plan_version: int
@@ -332,6 +405,23 @@ class RSSITransform:
     """``rssi_on_fingerprint_scale = beta * rssi + alpha`` for one device model (Eq. 4.4).
 
     ``calibrated`` False: the server had too little overlap for this model (identity).
+
+    Parameters
+    ----------
+    beta : float, default=1.0
+        Slope of the map.
+    alpha : float, default=0.0
+        Offset of the map (dB).
+    calibrated : bool, default=True
+        Whether the server fitted it from enough data.
+    n_pairs : int, default=0
+        The paired observations it was fitted on.
+
+    Examples
+    --------
+    >>> t = RSSITransform(beta=0.9, alpha=-4.0, n_pairs=120)
+    >>> t.apply(-60), t.is_identity, RSSITransform().is_identity
+    (-58.0, False, True)
     """
 
     beta: float = 1.0
@@ -353,7 +443,25 @@ IDENTITY = RSSITransform(calibrated=False)
 @dataclass(frozen=True, slots=True)
 class Calibration:
     """A building's per-device-model transforms onto its fingerprint scale
-    (``GET /v1/buildings/{b}/calibration``), at the building's fingerprint ``version``."""
+    (``GET /v1/buildings/{b}/calibration``), at the building's fingerprint ``version``.
+
+    Parameters
+    ----------
+    building : str
+        The building.
+    version : int
+        The fingerprint version the transforms were fitted at.
+    models : mapping of str to RSSITransform, default={}
+        Per device model, its transform.
+
+    Examples
+    --------
+    >>> c = Calibration.from_json({"building": "32", "version": 4, "models": {
+    ...     "Pixel 7": {"beta": 1.0, "alpha": 3.0, "n_pairs": 80},
+    ...     "Nexus": {"beta": 1.0, "alpha": 9.0, "calibrated": False}}})
+    >>> c.for_model("Pixel 7").apply(-70), c.for_model("Nexus").is_identity
+    (-67.0, True)
+    """
 
     building: str
     version: int
@@ -401,7 +509,23 @@ class Calibration:
 @dataclass(frozen=True, slots=True)
 class Fetched(Generic[T]):
     """A versioned download: the parsed ``value``, its ``version`` and the ``etag`` to
-    revalidate it with (``If-None-Match``)."""
+    revalidate it with (``If-None-Match``).
+
+    Parameters
+    ----------
+    value : T
+        The parsed document.
+    version : int
+        Its version on the server.
+    etag : str or None, default=None
+        The HTTP entity tag to send as ``If-None-Match`` next time.
+
+    Examples
+    --------
+    >>> f = Fetched(EMPTY_FINGERPRINTS, version=0, etag='"fp-0"')
+    >>> f.version, f.etag, len(f.value.spaces)
+    (0, '"fp-0"', 0)
+    """
 
     value: T
     version: int
@@ -411,7 +535,32 @@ class Fetched(Generic[T]):
 @dataclass(frozen=True, slots=True)
 class FingerprintSpace:
     """One space's fingerprint in the ``oil.fingerprints`` wire form (counts encoding):
-    per AP ``(first_bin, c0, c1, ...)``, run-length trimmed RSSI-bin counts."""
+    per AP ``(first_bin, c0, c1, ...)``, run-length trimmed RSSI-bin counts.
+
+    Parameters
+    ----------
+    id : str
+        The space's key.
+    version : int
+        The fingerprint version it last changed at.
+    n_scans : int
+        Scans aggregated into it.
+    aps : mapping of str to tuple of int
+        Per BSSID, ``(first_bin, c0, c1, ...)``.
+    position : tuple of float or None, default=None
+        Its ``(x, y)`` (m), when known.
+    pos_sum : tuple of float, default=(0.0, 0.0, 0.0)
+        Running sums ``(sum x, sum y, weight)`` of the scans' positions.
+    building, floor : str or None, default=None
+        Where the space is.
+
+    Examples
+    --------
+    >>> s = FingerprintSpace.from_json({"id": "32-G918", "version": 3, "n_scans": 4,
+    ...                                 "aps": {"aa": [50, 1, 3]}, "position": [2, 5]})
+    >>> s.aps["aa"], s.position, FingerprintSpace.from_json(s.to_json()) == s
+    ((50, 1, 3), (2.0, 5.0), True)
+    """
 
     id: str
     version: int
@@ -454,7 +603,30 @@ class FingerprintSpace:
 @dataclass(frozen=True, slots=True)
 class FingerprintSet:
     """A scope's fingerprints (``GET /v1/fingerprints``): a full snapshot (``since`` 0)
-    or the changes after version ``since`` with the spaces ``removed`` since then."""
+    or the changes after version ``since`` with the spaces ``removed`` since then.
+
+    Parameters
+    ----------
+    version : int
+        The scope's fingerprint version.
+    since : int
+        0 for a snapshot, else the version the delta starts after.
+    grid : tuple of int
+        ``(lo, hi)`` dBm of the RSSI bins.
+    spaces : tuple of FingerprintSpace
+        The spaces (changed ones, in a delta).
+    removed : tuple of str, default=()
+        Spaces removed since ``since`` (deltas only).
+
+    Examples
+    --------
+    >>> a = FingerprintSpace("a", 1, 2, {"aa": (50, 2)})
+    >>> b = FingerprintSpace("b", 2, 1, {"bb": (40, 1)})
+    >>> snap = FingerprintSet(1, 0, (-110, 0), (a,))
+    >>> new = snap.merged(FingerprintSet(2, 1, (-110, 0), (b,), removed=("a",)))
+    >>> new.version, [s.id for s in new.spaces]
+    (2, ['b'])
+    """
 
     version: int
     since: int
@@ -628,7 +800,29 @@ EMPTY_REFERENCE_SCANS = ReferenceScanSet(0, (), (), (), (0,), (), ())
 @dataclass(frozen=True, slots=True)
 class UncertaintyRegion:
     """The Voronoi cell of a bound space (§3.1.1): its site, n(b), r(b) (Eq. 3.1) and
-    the unbound members, nearest first."""
+    the unbound members, nearest first.
+
+    Parameters
+    ----------
+    site : str
+        The bound space the cell belongs to.
+    centroid : tuple of float
+        The site's ``(x, y)`` (m).
+    n : int
+        Spaces in the cell, n(b).
+    r : float
+        The cell's radius r(b) (m), the farthest member's distance.
+    unbound : tuple of str
+        The unbound spaces of the cell, nearest first.
+    coverage_version : int
+        The coverage version it belongs to.
+
+    Examples
+    --------
+    >>> u = UncertaintyRegion("32-G918", (2.0, 5.0), 3, 6.5, ("32-G920", "32-G922"), 7)
+    >>> u.n, u.unbound[0]
+    (3, '32-G920')
+    """
 
     site: str
     centroid: tuple[float, float]
@@ -641,7 +835,36 @@ class UncertaintyRegion:
 @dataclass(frozen=True, slots=True)
 class Coverage:
     """A floor's Voronoi coverage (``GET .../floors/{f}/coverage``): one cell per bound
-    space, and the site each space falls to."""
+    space, and the site each space falls to.
+
+    Parameters
+    ----------
+    building, floor : str
+        The floor.
+    version : int
+        The coverage version.
+    plan_version : int
+        The plan version it was computed on.
+    spaces, bound : int
+        Spaces on the floor, and those with accepted binds.
+    coverage : float
+        ``bound / spaces``.
+    cells : tuple of UncertaintyRegion
+        One cell per bound space.
+    unassigned : tuple of str
+        Spaces no cell reaches.
+    site_of : mapping of str to str or None
+        Per space, the site of its cell.
+
+    Examples
+    --------
+    >>> c = Coverage.from_json({"building": "32", "floor": "9", "version": 7, "spaces": 3,
+    ...     "bound": 1, "coverage": 0.33, "cells": [{"site": "A", "centroid": [0, 0],
+    ...     "n": 2, "r": 4.0, "unbound": ["B"]}], "unassigned": ["C"],
+    ...     "site_of": {"A": "A", "B": "A", "C": None}})
+    >>> c.region("B").site, c.region("C"), c.region("B").coverage_version
+    ('A', None, 7)
+    """
 
     building: str
     floor: str
@@ -719,7 +942,28 @@ class Coverage:
 
 @dataclass(frozen=True, slots=True)
 class NearbySpace:
-    """A fingerprinted space that heard some of the asked access points."""
+    """A fingerprinted space that heard some of the asked access points.
+
+    Parameters
+    ----------
+    building : str
+        Its building.
+    floor : str or None
+        Its floor.
+    space : str
+        The space's key.
+    shared : int
+        How many of the asked access points it holds.
+    version : int
+        The space's fingerprint version.
+    floor_version : int
+        Its floor's fingerprint version.
+
+    Examples
+    --------
+    >>> NearbySpace("32", "9", "32-G918", shared=4, version=3, floor_version=5).shared
+    4
+    """
 
     building: str
     floor: str | None
@@ -731,7 +975,26 @@ class NearbySpace:
 
 @dataclass(frozen=True, slots=True)
 class NearbyFloor:
-    """A floor holding nearby spaces, with its fingerprint version (what to prefetch)."""
+    """A floor holding nearby spaces, with its fingerprint version (what to prefetch).
+
+    Parameters
+    ----------
+    building : str
+        Its building.
+    floor : str or None
+        The floor.
+    version : int
+        The floor's fingerprint version.
+    spaces : int
+        Its spaces that share asked access points.
+    max_shared : int
+        The most asked access points any of them holds.
+
+    Examples
+    --------
+    >>> NearbyFloor("32", "9", version=5, spaces=2, max_shared=4)
+    NearbyFloor(building='32', floor='9', version=5, spaces=2, max_shared=4)
+    """
 
     building: str
     floor: str | None
@@ -743,7 +1006,25 @@ class NearbyFloor:
 @dataclass(frozen=True, slots=True)
 class Nearby:
     """``GET /v1/fingerprints/nearby``: spaces sharing the asked APs, most shared first,
-    and their floors ranked by shared APs."""
+    and their floors ranked by shared APs.
+
+    Parameters
+    ----------
+    bssids : int
+        How many access points were asked about.
+    spaces : tuple of NearbySpace
+        The spaces, most shared first.
+    floors : tuple of NearbyFloor
+        Their floors, ranked by shared access points.
+
+    Examples
+    --------
+    >>> n = Nearby.from_json({"bssids": 5, "spaces": [{"building": "32", "floor": "9",
+    ...     "space": "32-G918", "shared": 4, "version": 3}], "floors": [{"building": "32",
+    ...     "floor": "9", "version": 5, "spaces": 1, "max_shared": 4}]})
+    >>> n.spaces[0].space, n.floors[0].version
+    ('32-G918', 5)
+    """
 
     bssids: int
     spaces: tuple[NearbySpace, ...]

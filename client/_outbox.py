@@ -33,7 +33,37 @@ _KINDS: dict[str, EntryKind] = {"bind": "bind", "scans": "scans", "positions": "
 
 @dataclass(frozen=True, slots=True)
 class OutboxEntry:
-    """One request waiting in the outbox."""
+    """One request waiting in the outbox.
+
+    Parameters
+    ----------
+    seq : int
+        Its place in the order things were made.
+    kind : {"bind", "scans", "positions"}
+        What it holds.
+    key : uuid.UUID
+        The bind's UUID, or a batch's (the outbox's own).
+    body : dict
+        The JSON to send, ids included.
+    created : float
+        When it was queued (Unix seconds).
+    attempts : int
+        Attempts made so far.
+    state : {"queued", "failed"}
+        Waiting, or refused for good by the server.
+    error : str or None
+        The last attempt's error.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     box = Outbox(d)
+    ...     e = box.put("bind", uuid.UUID(int=1), {"space": "32-G918"})
+    ...     box.close()
+    >>> e.seq, e.kind, e.body, e.attempts, e.state
+    (1, 'bind', {'space': '32-G918'}, 0, 'queued')
+    """
 
     seq: int  #: its place in the order things were made
     kind: EntryKind
@@ -52,6 +82,21 @@ class Outbox:
     ----------
     directory : str or Path
         Where ``oil-outbox.sqlite3`` lives (created if missing).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> d = tempfile.TemporaryDirectory()
+    >>> box = Outbox(d.name)
+    >>> a, b = uuid.UUID(int=1), uuid.UUID(int=2)
+    >>> _ = box.put("bind", a, {"space": "32-G918"})
+    >>> _ = box.put("scans", b, {"scans": []})
+    >>> box.attempted(a, "no response"); box.failed(b, "422")
+    >>> box.queued(), [(e.kind, e.attempts, e.state) for e in box.entries()]
+    (1, [('bind', 1, 'queued'), ('scans', 1, 'failed')])
+    >>> box.done(a); box.discard_failed(), box.queued()
+    (1, 0)
+    >>> box.close(); d.cleanup()
     """
 
     def __init__(self, directory: str | Path) -> None:

@@ -19,7 +19,25 @@ PositionSource = Literal["wifi", "matched"]
 
 @dataclass(frozen=True, slots=True)
 class DeviceInfo:
-    """A device as the server knows it (``id`` is the server's, ``client_id`` its own)."""
+    """A device as the server knows it (``id`` is the server's, ``client_id`` its own).
+
+    Parameters
+    ----------
+    id : int
+        The server's id of the device.
+    client_id : str
+        The device's own stable id.
+    model : str
+        Its device model (what calibration is per).
+    positions_consent : bool
+        Whether it agreed to report its positions.
+
+    Examples
+    --------
+    >>> DeviceInfo.from_json({"id": 3, "client_id": "phone-1", "model": "Pixel 7",
+    ...                       "positions_consent": True})
+    DeviceInfo(id=3, client_id='phone-1', model='Pixel 7', positions_consent=True)
+    """
 
     id: int
     client_id: str
@@ -39,7 +57,26 @@ class DeviceInfo:
 
 @dataclass(frozen=True, slots=True)
 class Me:
-    """The token's user (``GET /v1/me``): id, name, role and devices."""
+    """The token's user (``GET /v1/me``): id, name, role and devices.
+
+    Parameters
+    ----------
+    id : int
+        The user's id.
+    name : str
+        The user's name.
+    role : {"admin", "user"}
+        What the token may do.
+    devices : tuple of DeviceInfo
+        The user's registered devices.
+
+    Examples
+    --------
+    >>> me = Me.from_json({"id": 1, "name": "ana", "role": "user", "devices": [
+    ...     {"id": 3, "client_id": "phone-1", "model": "Pixel 7", "positions_consent": False}]})
+    >>> me.is_admin, [d.client_id for d in me.devices]
+    (False, ['phone-1'])
+    """
 
     id: int
     name: str
@@ -68,6 +105,32 @@ class Position:
     ``x``/``y`` in metres in the building's local frame; ``uncertainty_m`` a radius in
     metres; ``source`` ``"wifi"`` (the localizer) or ``"matched"`` (the trajectory
     matcher, whose positions a track shows in preference).
+
+    Parameters
+    ----------
+    building, floor : str
+        Where the device is.
+    x, y : float
+        Its position (m, building-local frame).
+    time : datetime
+        When (naive: UTC).
+    space : str or None, default=None
+        The space it is in, if known.
+    probability : float or None, default=None
+        The localizer's probability of that space.
+    uncertainty_m : float or None, default=None
+        Radius of uncertainty (m).
+    source : {"wifi", "matched"}, default="wifi"
+        What produced it.
+    id : uuid.UUID or None, default=None
+        The device's id of the report (assigned when first sent if None).
+
+    Examples
+    --------
+    >>> p = Position("32", "9", 12.5, 3.0, datetime(2026, 1, 2, 9, 30), space="32-G918")
+    >>> j = p.to_json()
+    >>> j["time"], j["source"], j["space"], "probability" in j
+    ('2026-01-02T09:30:00Z', 'wifi', '32-G918', False)
     """
 
     building: str
