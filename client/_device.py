@@ -97,7 +97,29 @@ T = TypeVar("T")
 
 @dataclass
 class PrefetchReport:
-    """What one :meth:`OilDevice.prefetch` did."""
+    """What one :meth:`OilDevice.prefetch` did.
+
+    Parameters
+    ----------
+    offline : bool, default=False
+        The server could not be reached (the cache was left as it was).
+    floors : list of (str, str), default=[]
+        The relevant ``(building, floor)`` scopes: the floors sharing most access points.
+    fetched : list of (str, str), default=[]
+        The floors whose fingerprints were transferred.
+    up_to_date : list of (str, str), default=[]
+        The floors whose cached fingerprints were current.
+    evicted : list of (str, str, str or None), default=[]
+        The cache keys evicted afterwards.
+    spaces : int, default=0
+        Nearby spaces the server reported.
+
+    Examples
+    --------
+    >>> r = PrefetchReport(floors=[("32", "9"), ("32", "8")], fetched=[("32", "9")])
+    >>> r.offline, r.up_to_date, r.spaces
+    (False, [], 0)
+    """
 
     offline: bool = False
     floors: list[tuple[str, str]] = field(default_factory=list)  #: the relevant floors
@@ -114,6 +136,29 @@ class Delivery:
     ``state``: ``"delivered"`` (the server stored it, now or by an earlier attempt),
     ``"queued"`` (not acknowledged yet: it will be sent again) or ``"failed"`` (the server
     refused it for good; ``error`` says why; it stays in the outbox until discarded).
+
+    Parameters
+    ----------
+    kind : {"bind", "scans", "positions"}
+        What was handed over.
+    id : uuid.UUID
+        The bind's UUID, or the batch's (the device's own).
+    state : {"delivered", "queued", "failed"}
+        What became of it.
+    bind : Bind or None, default=None
+        A delivered bind as the server answered it.
+    scan_ids : tuple of uuid.UUID, default=()
+        The device's ids of the scans it carries.
+    server_ids : tuple of int, default=()
+        A delivered batch: the server's scan or position ids.
+    error : str or None, default=None
+        The last error, when not delivered.
+
+    Examples
+    --------
+    >>> d = Delivery("scans", uuid.UUID(int=7), "delivered", server_ids=(101, 102))
+    >>> d.state, d.server_ids, d.error
+    ('delivered', (101, 102), None)
     """
 
     kind: EntryKind
@@ -179,6 +224,26 @@ class OilDevice:
     delivery_horizon : float, default=0.0
         Retry horizon of each outbox delivery (seconds; 0: one attempt per entry and
         flush — the outbox itself is the retry: what fails stays queued).
+
+    Examples
+    --------
+    Offline, a bind waits in the outbox and localization runs from the (empty) cache:
+
+    >>> import httpx, tempfile
+    >>> def down(request):
+    ...     raise httpx.ConnectError("no route to host")
+    >>> c = OilClient(base_url="http://oil.test", token="tok",
+    ...               transport=httpx.MockTransport(down), retry_horizon=0)
+    >>> d = tempfile.TemporaryDirectory()
+    >>> dev = OilDevice(c, cache=d.name)
+    >>> t = datetime(2026, 1, 2, 9, 30)
+    >>> dev.submit_bind("32-G918", t, t.replace(minute=31), building="32").state
+    'queued'
+    >>> dev.prefetch({"aa:bb:cc:dd:ee:01": -50}).offline
+    True
+    >>> dev.localize({"aa:bb:cc:dd:ee:01": -50}).reason, [p.kind for p in dev.pending()]
+    ('no_fingerprints', ['bind'])
+    >>> dev.close(); d.cleanup()
     """
 
     def __init__(

@@ -65,7 +65,39 @@ class Localizer(Protocol):
 
 @dataclass(frozen=True, slots=True)
 class LocalizeResult:
-    """One on-device location estimate."""
+    """One on-device location estimate.
+
+    Parameters
+    ----------
+    building, floor, space : str or None
+        The best space and where it is (None when nothing could be localized).
+    probability : float
+        The best space's posterior.
+    position : tuple of float or None
+        The estimated ``(x, y)`` (m).
+    unknown : bool
+        The localizer declined to name a space (``reason`` says why).
+    reason : str or None
+        Why the estimate is unknown, if it is.
+    top_k : tuple of (str, str, float)
+        The most probable ``(building, space, posterior)``, best first.
+    region : UncertaintyRegion or None
+        The best space's uncertainty region (:class:`~client.OilDevice` adds it).
+    localization : oil.localize.Localization
+        The localizer's full answer.
+    calibration : RSSITransform or None, default=None
+        The transform applied to the scan's RSSI.
+
+    Examples
+    --------
+    >>> from client._models import FingerprintSpace
+    >>> a = FingerprintSpace("A", 1, 5, {"aa": (50, 5), "bb": (20, 5)}, (0.0, 0.0), floor="9")
+    >>> b = FingerprintSpace("B", 1, 5, {"aa": (20, 5), "bb": (50, 5)}, (10.0, 0.0), floor="9")
+    >>> fs = FingerprintSet(1, 0, (-110, 0), (a, b))
+    >>> r = DeviceLocalizer(method="thesis").fit([("32", fs)]).localize({"aa": -60, "bb": -90})
+    >>> r.building, r.floor, r.space, r.unknown, [s for _, s, _ in r.top_k]
+    ('32', '9', 'A', False, ['A', 'B'])
+    """
 
     building: str | None
     floor: str | None
@@ -190,6 +222,20 @@ class DeviceLocalizer:
         ``"auto"``: the transform of ``device_model`` in the scan's building (identity when
         none is held or the server could not calibrate the model); an
         :class:`~client.RSSITransform`: always that one; ``None``: no calibration.
+
+    Examples
+    --------
+    >>> from client._models import FingerprintSpace
+    >>> a = FingerprintSpace("A", 1, 5, {"aa": (50, 5), "bb": (20, 5)}, (0.0, 0.0), floor="9")
+    >>> b = FingerprintSpace("B", 1, 5, {"aa": (20, 5), "bb": (50, 5)}, (10.0, 0.0), floor="9")
+    >>> cal = Calibration("32", 1, {"phone": RSSITransform(1.0, 30.0)})
+    >>> loc = DeviceLocalizer(method="thesis", device_model="phone")
+    >>> loc = loc.fit([("32", FingerprintSet(1, 0, (-110, 0), (a, b)))], calibrations={"32": cal})
+    >>> r = loc.localize({"aa": -120, "bb": -90})  # read as -90 and -60 after calibration
+    >>> r.space, r.calibration.alpha
+    ('B', 30.0)
+    >>> DeviceLocalizer().localize({"aa": -60}).reason  # nothing fitted yet
+    'no_fingerprints'
     """
 
     def __init__(

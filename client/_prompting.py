@@ -28,6 +28,20 @@ class DevicePrompter:
     prompter : oil.organic.prompting.Prompter, optional
         Default: ``Prompter()`` (the thesis's Algorithm 1 defaults, adaptive rate on).
     clock : callable, default=time.time
+        The time source (seconds) of Algorithm 1's timers.
+
+    Examples
+    --------
+    >>> from client import LocalizeResult, UncertaintyRegion
+    >>> from oil.organic.prompting import Algorithm1, Prompter
+    >>> region = UncertaintyRegion("kitchen", (0.0, 0.0), 3, 5.0, ("pantry", "hall"), 1)
+    >>> here = LocalizeResult("32", "9", "kitchen", 0.9, (0.0, 0.0), False, None, (), region,
+    ...                       localization=None)
+    >>> ticks = iter(range(10))
+    >>> dp = DevicePrompter(prompter=Prompter(Algorithm1(c_s_max=2)), clock=lambda: next(ticks))
+    >>> prompts = [dp.observe(here) for _ in range(4)]  # asks once it has stayed long enough
+    >>> prompts[:3], prompts[3].kind, dp.last.suggestions
+    ([None, None, None], 'bind_nearby', ('pantry', 'hall'))
     """
 
     def __init__(

@@ -49,6 +49,23 @@ class DeviceTracker:
     wifi_floor : float, default=0.01
         Probability given to spaces outside the localizer's top candidates, so that one
         wrong scan cannot rule the true state out.
+
+    Examples
+    --------
+    >>> from client import LocalizeResult
+    >>> from oil.motion.segmentation import UnitMotion
+    >>> from oil.routes.build import build_route_network
+    >>> from oil.sim.building import generate_office_building
+    >>> net = build_route_network(generate_office_building(seed=1, floors=2, rooms_per_side=1,
+    ...                                                    stairwells=1))
+    >>> wifi = LocalizeResult("B1", "F2", "B2-02", 0.9, None, False, None,
+    ...                       (("B1", "B2-02", 0.9),), None, localization=None)
+    >>> tr = DeviceTracker("B1", net, localize=lambda scan: wifi)  # a stand-in localizer
+    >>> tr.add_scan({"aa:bb:cc:dd:ee:01": -50}).space
+    'B2-02'
+    >>> e = tr.add_motions(UnitMotion("DoorOpen", 0.0, 1.5, ""))  # the scan's factor attaches
+    >>> e.floor, e.space
+    ('F2', 'B2-02')
     """
 
     def __init__(
