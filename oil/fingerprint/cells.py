@@ -43,7 +43,35 @@ RSSI_FLOOR = -100.0  # dBm: "not heard"
 class RouteCells:
     """Cells along one floor's route network. ``edge[i]`` is the route edge of cell i,
     ``along[i]`` its position on that edge (0..1); ``adjacency`` links consecutive cells
-    of an edge and the end cells of edges meeting at a node (symmetric, boolean)."""
+    of an edge and the end cells of edges meeting at a node (symmetric, boolean).
+
+    Parameters
+    ----------
+    floor : str
+        The floor's name.
+    xy : numpy.ndarray
+        (N, 2) cell midpoints (m).
+    edge : numpy.ndarray
+        (N,) the route edge index of each cell.
+    along : numpy.ndarray
+        (N,) each cell's position on its edge (0..1).
+    space : numpy.ndarray
+        (N,) the parent space of each cell.
+    adjacency : scipy.sparse.csr_matrix
+        (N, N) boolean, symmetric: which cells are neighbours.
+    spacing : float
+        The cell size it was cut with (m).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy import sparse
+    >>> adj = sparse.csr_matrix(np.array([[0, 1], [1, 0]], bool))
+    >>> c = RouteCells("F1", np.array([[1.0, 0.0], [9.0, 0.0]]), np.array([0, 0]),
+    ...                np.array([0.1, 0.9]), np.array(["A", "A"], dtype=object), adj, 8.0)
+    >>> c.n, bool(c.adjacency[0, 1])
+    (2, True)
+    """
 
     floor: str
     xy: np.ndarray  # (N, 2)
@@ -59,7 +87,33 @@ class RouteCells:
 
 
 def route_cells(net: RouteNetwork, floor: str, spacing: float = 1.0) -> RouteCells:
-    """Cut the horizontal edges of ``floor`` into cells of at most ``spacing`` metres."""
+    """Cut the horizontal edges of ``floor`` into cells of at most ``spacing`` metres.
+
+    Parameters
+    ----------
+    net : RouteNetwork
+        The building's route network.
+    floor : str
+        The floor to cut.
+    spacing : float, default=1.0
+        The longest cell (m); each edge gets ``ceil(length / spacing)`` equal cells.
+
+    Returns
+    -------
+    RouteCells
+        The cells, with consecutive cells and the end cells meeting at a node adjacent.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from oil.routes.build import build_route_network
+    >>> from oil.sim.building import generate_office_building
+    >>> b = generate_office_building(seed=1, floors=1, rooms_per_side=1, stairwells=1)
+    >>> net = build_route_network(b)
+    >>> c = route_cells(net, "F1", spacing=1.0)
+    >>> c.n, c.floor, (c.adjacency != c.adjacency.T).nnz  # symmetric
+    (125, 'F1', 0)
+    """
     if spacing <= 0:
         raise ValueError("spacing must be > 0")
     on = net.floor == floor
@@ -123,7 +177,35 @@ def area_cells(
     ``radius`` m of one of its horizontal route edges: the walkable area discretised around
     the route network (wide halls are walked across, not only along their medial axis).
     Neighbours (8-connected) are adjacent when the midpoint between them is accessible too;
-    each cell records its nearest route edge (``edge``, ``along``) and its space."""
+    each cell records its nearest route edge (``edge``, ``along``) and its space.
+
+    Parameters
+    ----------
+    net : RouteNetwork
+        The building's route network.
+    floor : Floor
+        The floor plan's floor (its accessible space polygons bound the grid).
+    spacing : float, default=1.5
+        The grid step (m).
+    radius : float, default=6.0
+        Keep grid points within this distance of a horizontal route edge (m).
+
+    Returns
+    -------
+    RouteCells
+        The grid cells; the floor's :func:`route_cells` when it has no polygons.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from oil.routes.build import build_route_network
+    >>> from oil.sim.building import generate_office_building
+    >>> b = generate_office_building(seed=1, floors=1, rooms_per_side=1, stairwells=1)
+    >>> net = build_route_network(b)
+    >>> c = area_cells(net, b.floors[0], spacing=1.5, radius=3.0)
+    >>> c.n, c.spacing, "B1-01" in set(c.space)
+    (115, 1.5, True)
+    """
     if spacing <= 0 or radius < 0:
         raise ValueError("spacing must be > 0 and radius >= 0")
     polys = [s.polygon for s in floor.spaces if s.polygon is not None and s.category.accessible]
@@ -179,13 +261,59 @@ def area_cells(
 
 
 def positions_at(t: np.ndarray, way_t: np.ndarray, way_xy: np.ndarray) -> np.ndarray:
-    """Positions at times ``t`` interpolated linearly between waypoints (held at the ends)."""
+    """Positions at times ``t`` interpolated linearly between waypoints (held at the ends).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        (T,) the times.
+    way_t : numpy.ndarray
+        (W,) the waypoints' times, increasing.
+    way_xy : numpy.ndarray
+        (W, 2) the waypoints' positions (m).
+
+    Returns
+    -------
+    numpy.ndarray
+        (T, 2) the positions.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> positions_at(np.array([2.5, 20.0]), np.array([0.0, 10.0]),
+    ...              np.array([[0.0, 0.0], [10.0, 4.0]]))
+    array([[ 2.5,  1. ],
+           [10. ,  4. ]])
+    """
     return np.column_stack([np.interp(t, way_t, way_xy[:, 0]), np.interp(t, way_t, way_xy[:, 1])])
 
 
 @dataclass(frozen=True, eq=False)
 class PlacedScans:
-    """Scans as vectors over ``ap_ids`` with a position each (the survey's output)."""
+    """Scans as vectors over ``ap_ids`` with a position each (the survey's output).
+
+    Parameters
+    ----------
+    ap_ids : tuple of str
+        The access points, the columns of ``x``.
+    x : scipy.sparse.csr_matrix
+        (S, A) float32, ``rssi + 100`` (0 = not heard).
+    xy : numpy.ndarray
+        (S, 2) each scan's position (m).
+    group : numpy.ndarray
+        (S,) each scan's walk index (for splits by walk).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> scans = [(["aa", "bb"], np.array([-50.0, -80.0]), 1.0),
+    ...          (["aa", "bb"], np.array([-80.0, -50.0]), 9.0),
+    ...          (["aa"], np.array([-60.0]), 5.0)]
+    >>> way_t, way_xy = np.array([0.0, 10.0]), np.array([[0.0, 0.0], [10.0, 0.0]])
+    >>> p = place_scans([(scans, way_t, way_xy)], min_readings=1)
+    >>> p.ap_ids, p.x.shape, p.group.tolist()
+    (('aa', 'bb'), (3, 2), [0, 0, 0])
+    """
 
     ap_ids: tuple[str, ...]
     x: sparse.csr_matrix  # (S, A) float32, rssi + 100 (0 = not heard)
@@ -196,7 +324,28 @@ class PlacedScans:
 def scan_matrix(
     scans: Sequence[tuple[Sequence[str], np.ndarray]], ap_index: dict[str, int]
 ) -> sparse.csr_matrix:
-    """Rows ``max(rssi + 100, 0)`` over ``ap_index`` (unknown APs dropped)."""
+    """Rows ``max(rssi + 100, 0)`` over ``ap_index`` (unknown APs dropped).
+
+    Parameters
+    ----------
+    scans : sequence of (sequence of str, numpy.ndarray)
+        Per scan, its BSSIDs and their RSSI (dBm).
+    ap_index : dict of str to int
+        The column of each known access point.
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix
+        (len(scans), len(ap_index)) float32.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> m = scan_matrix([(["aa", "bb"], np.array([-60.0, -80.0])), (["cc"], np.array([-50.0]))],
+    ...                 {"aa": 0, "bb": 1})
+    >>> m.toarray().tolist()  # "cc" is unknown: dropped
+    [[40.0, 20.0], [0.0, 0.0]]
+    """
     rows, cols, vals = [], [], []
     for i, (bssids, rssi) in enumerate(scans):
         idx = np.array([ap_index.get(b, -1) for b in bssids], dtype=np.int64)
@@ -224,7 +373,32 @@ def place_scans(
 ) -> PlacedScans:
     """Place the scans of survey walks. Each walk is ``(scans, way_t, way_xy)`` with scans
     ``(bssids, rssi, heard_time)``; each scan goes to the waypoint-interpolated position at
-    its ``heard_time``. APs heard fewer than ``min_readings`` times are dropped."""
+    its ``heard_time``. APs heard fewer than ``min_readings`` times are dropped.
+
+    Parameters
+    ----------
+    walks : sequence of (scans, numpy.ndarray, numpy.ndarray)
+        Per walk, its scans ``(bssids, rssi, heard_time)``, waypoint times ``way_t`` and
+        positions ``way_xy``; scans outside the waypoints' time span are left out.
+    min_readings : int, default=5
+        Fewest readings an access point needs to be kept.
+
+    Returns
+    -------
+    PlacedScans
+        The placed scans over the kept access points.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> scans = [(["aa", "bb"], np.array([-50.0, -80.0]), 1.0),
+    ...          (["aa", "bb"], np.array([-80.0, -50.0]), 9.0),
+    ...          (["aa"], np.array([-60.0]), 5.0)]
+    >>> way_t, way_xy = np.array([0.0, 10.0]), np.array([[0.0, 0.0], [10.0, 0.0]])
+    >>> p = place_scans([(scans, way_t, way_xy)], min_readings=2)  # "bb" heard twice: kept
+    >>> p.ap_ids, p.xy[:, 0].tolist(), p.x.toarray()[2].tolist()
+    (('aa', 'bb'), [1.0, 9.0, 5.0], [40.0, 0.0])
+    """
     counts: dict[str, int] = {}
     for scans, _, _ in walks:
         for bssids, _, _ in scans:
@@ -254,7 +428,34 @@ def place_scans(
 @dataclass(frozen=True, eq=False)
 class CellFingerprints:
     """Per-cell mean scan vectors ``mu`` (N, A) over ``ap_ids``, with the support
-    ``weight`` (sum of kernel weights) of each cell and the cells' positions."""
+    ``weight`` (sum of kernel weights) of each cell and the cells' positions.
+
+    Parameters
+    ----------
+    floor : str
+        The floor's name.
+    ap_ids : tuple of str
+        The access points, the columns of ``mu``.
+    xy : numpy.ndarray
+        (N, 2) the cells' positions (m).
+    mu : numpy.ndarray
+        (N, A) float32 mean scan vectors (``rssi + 100``, 0 = not heard).
+    weight : numpy.ndarray
+        (N,) each cell's support: the sum of its kernel weights.
+    bandwidth : float
+        The kernel's bandwidth (m).
+    version : int, default=0
+        The fingerprints' version (for a device's cache).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> fp = CellFingerprints("F1", ("aa",), np.zeros((1, 2)), np.array([[40.04]], np.float32),
+    ...                       np.ones(1), 2.0, version=3)
+    >>> back = CellFingerprints.from_wire(fp.to_wire())  # 0.1 dB on the wire
+    >>> back.mu.round(1).tolist(), back.version
+    ([[40.0]], 3)
+    """
 
     floor: str
     ap_ids: tuple[str, ...]
@@ -309,7 +510,42 @@ def fit_cell_fingerprints(
     prior_weight: float = 0.05,
     version: int = 0,
 ) -> CellFingerprints:
-    """Kernel-weighted mean scan per cell, shrunk towards the floor mean (m-estimate)."""
+    """Kernel-weighted mean scan per cell, shrunk towards the floor mean (m-estimate).
+
+    Parameters
+    ----------
+    cells : RouteCells
+        The cells to fit.
+    placed : PlacedScans
+        The survey's placed scans.
+    bandwidth : float, default=2.0
+        The Gaussian kernel's bandwidth (m); scans beyond ``3 * bandwidth`` do not count.
+    prior_weight : float, default=0.05
+        The m-estimate's weight ``m`` of the floor's mean scan.
+    version : int, default=0
+        The version to stamp on the result.
+
+    Returns
+    -------
+    CellFingerprints
+        ``mu_c = (sum_s w_cs x_s + m xbar) / (sum_s w_cs + m)`` per cell.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> scans = [(["aa", "bb"], np.array([-50.0, -80.0]), 1.0),
+    ...          (["aa", "bb"], np.array([-80.0, -50.0]), 9.0),
+    ...          (["aa"], np.array([-60.0]), 5.0)]
+    >>> way_t, way_xy = np.array([0.0, 10.0]), np.array([[0.0, 0.0], [10.0, 0.0]])
+    >>> placed = place_scans([(scans, way_t, way_xy)], min_readings=1)
+    >>> from scipy import sparse
+    >>> cells = RouteCells("F1", np.array([[2.5, 0.0], [7.5, 0.0]]), np.array([0, 0]),
+    ...                    np.array([0.25, 0.75]), np.array(["A", "A"], dtype=object),
+    ...                    sparse.csr_matrix(np.array([[0, 1], [1, 0]], bool)), 5.0)
+    >>> fp = fit_cell_fingerprints(cells, placed, bandwidth=2.0)
+    >>> bool(fp.mu[0, 0] > fp.mu[1, 0]), bool(fp.mu[1, 1] > fp.mu[0, 1])  # "aa" west, "bb" east
+    (True, True)
+    """
     if bandwidth <= 0 or prior_weight < 0:
         raise ValueError("bandwidth must be > 0 and prior_weight >= 0")
     n, a = cells.n, len(placed.ap_ids)
