@@ -173,38 +173,27 @@ def area_cells(
     spacing: float = 1.5,
     radius: float = 6.0,
 ) -> RouteCells:
-    """Cells on a square grid of ``spacing`` m over the floor's accessible spaces, within
-    ``radius`` m of one of its horizontal route edges: the walkable area discretised around
-    the route network (wide halls are walked across, not only along their medial axis).
-    Neighbours (8-connected) are adjacent when the midpoint between them is accessible too;
-    each cell records its nearest route edge (``edge``, ``along``) and its space.
+    """Cells on a ``spacing`` m grid over the accessible spaces within ``radius`` m of a
+    route edge, with its nearest edge (``edge``, ``along``), space and accessible 8-neighbours.
 
     Parameters
     ----------
-    net : RouteNetwork
-        The building's route network.
-    floor : Floor
-        The floor plan's floor (its accessible space polygons bound the grid).
-    spacing : float, default=1.5
-        The grid step (m).
-    radius : float, default=6.0
-        Keep grid points within this distance of a horizontal route edge (m).
+    net, floor : RouteNetwork, Floor
+        The route network, and the plan's floor (its accessible polygons bound the grid).
+    spacing, radius : float, default=1.5, 6.0
+        The grid step, and the farthest distance from a horizontal route edge (m).
 
     Returns
     -------
     RouteCells
-        The grid cells; the floor's :func:`route_cells` when it has no polygons.
 
     Examples
     --------
-    >>> import numpy as np
     >>> from oil.routes.build import build_route_network
     >>> from oil.sim.building import generate_office_building
     >>> b = generate_office_building(seed=1, floors=1, rooms_per_side=1, stairwells=1)
-    >>> net = build_route_network(b)
-    >>> c = area_cells(net, b.floors[0], spacing=1.5, radius=3.0)
-    >>> c.n, c.spacing, "B1-01" in set(c.space)
-    (115, 1.5, True)
+    >>> sorted(set(area_cells(build_route_network(b), b.floors[0], radius=3.0).space))[:2]
+    ['B1-01', 'B1-02']
     """
     if spacing <= 0 or radius < 0:
         raise ValueError("spacing must be > 0 and radius >= 0")
