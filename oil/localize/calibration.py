@@ -326,23 +326,40 @@ def fit_to_fingerprints(
 ) -> DeviceCalibration:
     """Per-model Eq. 4.4 onto the scale the fingerprints are on (their pooled readings).
 
-    Fingerprints are built from every model's raw readings mixed together, so the scale a
-    scan must be mapped onto before it is compared with them is that mix, per (location,
-    AP): ``pool_sum / pool_count`` (sum and number of the readings behind the
-    fingerprints). ``models[m] = (sum, count)`` are model ``m``'s readings per (location,
-    AP) on the same grid; ``in_pool``: whether they are part of the pool (a server's
-    accepted binds: yes; binds held back only to calibrate, as in ``oil eval
-    calibration``: no). Model ``m`` is fitted on the (location, AP) pairs where it has
-    readings *and* the pool has readings of other models (its overlap: where it is alone
-    the pool is its own scale and says nothing); target = the pooled mean there (which
-    includes ``m``'s own share when ``in_pool``, as the fingerprints do). Pairs differing
-    by more than ``max_difference`` dB are excluded (§4.4.1). With fewer than
-    ``min_pairs`` usable pairs a model keeps the identity and is listed in
-    ``uncalibrated_``; ``pairs_[m]`` is every model's usable pair count.
+    The fingerprints mix every model's raw readings, so a scan must be mapped onto that
+    mix. Model ``m`` is fitted on the (location, AP) pairs where it has readings and the
+    pool has readings of other models (where it is alone the pool is its own scale);
+    target: the pooled mean there. Fitting against the pool of the *others* instead would
+    swap the scales of two models sharing every space evenly.
 
-    Fitting each model against the pool of the *others* instead would swap the scales of
-    two models that share every space evenly (each mapped onto the other's, while the
-    fingerprints are their mix): no better than no calibration.
+    Parameters
+    ----------
+    pool_sum, pool_count : numpy.ndarray
+        (L, A) sum and number of the readings behind the fingerprints per (location, AP).
+    models : mapping of str to (numpy.ndarray, numpy.ndarray)
+        Per model, its ``(sum, count)`` on the same grid.
+    in_pool : bool, default=True
+        The models' readings are part of the pool (a server's accepted binds; False for
+        binds held back only to calibrate, as in ``oil eval calibration``).
+    max_difference : float, default=MAX_PAIR_DIFFERENCE_DB
+        Pairs differing by more than this (dB) are excluded (§4.4.1).
+    min_pairs : int, default=20
+        A model with fewer usable pairs keeps the identity (in ``uncalibrated_``).
+    slope : bool, default=False
+        Fit ``beta`` too (else an offset only).
+
+    Returns
+    -------
+    DeviceCalibration
+        Fitted: ``transforms_``, ``pairs_`` (usable pairs per model), ``uncalibrated_``.
+
+    Examples
+    --------
+    >>> a = np.random.default_rng(0).uniform(-90, -40, (4, 5))
+    >>> b, ones = a - 6.0, np.ones_like(a)  # model b reads 6 dB lower
+    >>> cal = fit_to_fingerprints(a + b, 2 * ones, {"a": (a, ones), "b": (b, ones)}, min_pairs=5)
+    >>> {m: round(t.alpha, 3) for m, t in cal.transforms_.items()}  # onto their mean
+    {'a': -3.0, 'b': 3.0}
     """
     psum = np.asarray(pool_sum, dtype=float)
     pcnt = np.asarray(pool_count, dtype=float)
