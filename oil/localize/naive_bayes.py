@@ -45,6 +45,40 @@ class Localization:
     (``"no_fingerprinted_ap"``) or the evidence is below the threshold (``"weak_evidence"``);
     the posterior is still reported in the latter case.
 
+    Parameters
+    ----------
+    space_ids : tuple of str
+        The candidate spaces, by decreasing posterior.
+    posterior : numpy.ndarray
+        Their posterior probabilities (summing to 1).
+    best : str or None
+        The most probable space (None when nothing could be ranked).
+    top_k : tuple of (str, float)
+        The ``k`` most probable ``(space, posterior)``.
+    position : tuple of float or None
+        The posterior-weighted centroid of the ``top_k`` spaces with a position (m).
+    unknown : bool
+        No space is named (see ``reason``).
+    reason : str or None
+        ``"no_fingerprinted_ap"``, ``"weak_evidence"`` or None.
+    evidence : float
+        The best space's log-likelihood ratio against a uniform pmf, in nats per heard,
+        fingerprinted AP (``unknown`` below the localizer's threshold).
+    n_known_aps : int
+        How many of the scan's APs are in the fingerprints.
+    building, floor : str or None, default=None
+        The chosen building and floor.
+    building_probability, floor_probability : float or None, default=None
+        Their posterior mass (hierarchical decisions), if computed.
+    spread : float or None, default=None
+        Posterior-weighted RMS distance (m) of the ``top_k`` centroids from ``position``.
+    disagreement : float or None, default=None
+        Distance (m) between two blended position estimates, if there were two.
+    similarity : float or None, default=None
+        Cosine similarity to the most similar reference scan, where those are kept.
+    radius_model : RadiusModel or None, default=None
+        The model behind :meth:`radius` (None: the default for this kind of result).
+
     Examples
     --------
     >>> from oil.fingerprint import FingerprintDB
