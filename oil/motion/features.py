@@ -60,6 +60,42 @@ THESIS_FEATURES = frozenset(
 class FeatureConfig:
     """Feature parameters; defaults follow Table 6.1 and §6.4.
 
+    Attributes
+    ----------
+    frame_s : float
+        Frame length in seconds (333 ms, 3 Hz labelling).
+    windows, long_windows : tuple of int
+        Window lengths in frames for the short-window features and for the barometer
+        and up-down pattern features.
+    n_bins : int
+        Number of discretisation bins (at least 2).
+    percentiles : tuple of float
+        Percentile range of the training data that the bins span.
+    acc_dev_threshold, gyro_threshold_deg, pattern_threshold, hlh_high, hlh_low : float
+        Thresholds of the deviation count (m/s²), gyro activity (deg/s), up-down
+        patterns and the high-low-high flag (m/s²).
+    nfft : int
+        FFT length of the spectral peak; ``band_hz`` (tuple of float) is its search band.
+    feature_set : {"thesis", "extended"}
+        Table 6.1 only, or with the extra posture and gait features.
+    log_relative : bool
+        Also compute features relative to the log's own gait (samples whose 2 s
+        acceleration-magnitude std exceeds ``gait_std``, m/s²).
+    posture_windows : tuple of int
+        Extra longer windows for the orientation features only.
+    extended_binning : {"equal", "quantile"}
+        Binning of the non-thesis features.
+    log_binned : tuple of str
+        Base feature names binned on a ``log1p`` scale.
+    rest_relative, rest_change : bool
+        Orientation relative to the log's quiet frames, and orientation change between
+        successive rest periods.
+    rest_std, min_rest_s, max_transition_s : float
+        Quiet-sample std (m/s²), shortest rest period (s) and longest movement between
+        rests (s).
+    preprocess : PreprocessConfig
+        Filtering and resampling of the raw streams.
+
     Examples
     --------
     >>> FeatureConfig().windows
@@ -110,6 +146,18 @@ class FeatureConfig:
 class FeatureTable:
     """Continuous/discrete feature values of one log: ``values`` (n_frames, n_cols).
 
+    Attributes
+    ----------
+    names : tuple of str
+        Column names, ``<feature>@<window>``.
+    kinds : tuple of str
+        Binning kind of each column (``"equal"``, ``"symmetric"``, ``"discrete"``,
+        ``"quantile"`` or ``"log"``).
+    values : numpy.ndarray
+        Feature values, shape (n_frames, n_cols); ``NaN`` where a sensor is missing.
+    frame_t : numpy.ndarray
+        Frame centre times in seconds, shape (n_frames,).
+
     Examples
     --------
     >>> import numpy as np
@@ -130,6 +178,18 @@ class FeatureTable:
 def frame_centres(log: SensorLog, frame_s: float = 1.0 / 3.0) -> np.ndarray:
     """Centre times of the log's frames: frame j spans ``t0 + [j, j+1) * frame_s``.
 
+    Parameters
+    ----------
+    log : SensorLog
+        The recording; only its start time and duration are used.
+    frame_s : float
+        Frame length in seconds.
+
+    Returns
+    -------
+    numpy.ndarray
+        Centre time (s) of each whole frame inside the log.
+
     Examples
     --------
     >>> import numpy as np
@@ -144,6 +204,20 @@ def frame_centres(log: SensorLog, frame_s: float = 1.0 / 3.0) -> np.ndarray:
 
 def labels_at(t: np.ndarray, labels: np.ndarray, frame_t: np.ndarray) -> np.ndarray:
     """The label of the sample nearest each frame centre (labels given per sample).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sorted sample times (s).
+    labels : numpy.ndarray
+        One label per sample of ``t``.
+    frame_t : numpy.ndarray
+        Frame centre times (s).
+
+    Returns
+    -------
+    numpy.ndarray
+        Object array with the label of the nearest sample for each frame.
 
     Examples
     --------
@@ -228,6 +302,22 @@ def extract(
     hard_iron: np.ndarray | None = None,
 ) -> FeatureTable:
     """Table 6.1 features of every frame of ``log`` (``NaN`` where a sensor is missing).
+
+    Parameters
+    ----------
+    log : SensorLog
+        The recording.
+    cfg : FeatureConfig, optional
+        Feature parameters (defaults when omitted).
+    pre : Preprocessed, optional
+        Already preprocessed signals of ``log``, to skip preprocessing.
+    hard_iron : numpy.ndarray, optional
+        Magnetometer hard-iron offset (3,) to subtract when preprocessing.
+
+    Returns
+    -------
+    FeatureTable
+        One row per frame, one column per feature and window.
 
     Examples
     --------
@@ -607,6 +697,17 @@ class Binner:
     Kinds: ``equal`` (equal-width), ``symmetric`` (equal-width, symmetric about zero),
     ``log`` (equal-width on ``log1p``), ``quantile`` (equal-frequency), ``discrete`` (as is).
 
+    Attributes
+    ----------
+    n_bins : int
+        Number of bins per continuous column.
+    percentiles : tuple of float
+        Training-data percentile range the bins span; values beyond fall in the end bins.
+    edges_ : dict of str to list of float
+        Fitted inner bin edges per column name.
+    kinds_ : dict of str to str
+        Binning kind per column name, from the fitted tables.
+
     Examples
     --------
     >>> import numpy as np
@@ -688,6 +789,19 @@ class Binner:
 
 def attributes(names: tuple[str, ...], bins: np.ndarray) -> list[list[str]]:
     """CRF attribute strings ``name=bin`` per frame, plus the state-bias attribute.
+
+    Parameters
+    ----------
+    names : tuple of str
+        Column names of the binned table.
+    bins : numpy.ndarray
+        Integer bins, shape (n_frames, n_cols); a negative bin (missing value) gives no
+        attribute.
+
+    Returns
+    -------
+    list of list of str
+        The attributes of each frame, ``"bias"`` first.
 
     Examples
     --------

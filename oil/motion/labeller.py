@@ -272,6 +272,15 @@ class StreamingLabeller:
     decoding). Emitted labels are never revised. The buffer keeps at most
     ``history_frames`` frames (older samples are dropped), bounding memory and work.
 
+    Parameters
+    ----------
+    labeller : MotionLabeller
+        A fitted labeller.
+    lag : int
+        Frames between a frame's features becoming final and its label being emitted.
+    history_frames : int
+        Most frames kept in the buffer.
+
     Examples
     --------
     >>> import numpy as np

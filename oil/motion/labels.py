@@ -25,7 +25,29 @@ UNLABELLED = ""
 
 @dataclass(frozen=True, order=True)
 class Motion:
-    """A factorised motion label; ``auxiliary`` set means the other three are ``None``."""
+    """A factorised motion label; ``auxiliary`` set means the other three are ``None``.
+
+    Construction validates the components against the label vocabulary.
+
+    Attributes
+    ----------
+    principal : str or None
+        Body activity, one of ``PRINCIPAL`` (``"Walking"``, ``"Sitting"``, ...).
+    lateral : str or None
+        Turning, one of ``LATERAL`` (``"Straight"``, ``"LeftTurn"``, ...).
+    vertical : str or None
+        Height change, one of ``VERTICAL`` (``"Flat"``, ``"StairUp"``, ...).
+    auxiliary : str or None
+        An ``AUXILIARY`` action (``"DoorOpen"``, ``"ButtonPress"``), exclusive of the others.
+
+    Examples
+    --------
+    >>> m = Motion.parse("Walking,LeftTurn,Flat")
+    >>> m.principal, m.is_turn, str(m)
+    ('Walking', True, 'Walking,LeftTurn,Flat')
+    >>> str(Motion(auxiliary="DoorOpen"))
+    'DoorOpen'
+    """
 
     principal: str | None = None
     lateral: str | None = None
@@ -69,12 +91,50 @@ class Motion:
 
 
 def motion(principal: str, lateral: str = "Straight", vertical: str = "Flat") -> str:
-    """String form of a basic clause, validated."""
+    """String form of a basic clause, validated.
+
+    Parameters
+    ----------
+    principal : str
+        One of ``PRINCIPAL``.
+    lateral : str
+        One of ``LATERAL``.
+    vertical : str
+        One of ``VERTICAL``.
+
+    Returns
+    -------
+    str
+        The label as the CRF and label files use it.
+
+    Examples
+    --------
+    >>> motion("Walking", vertical="StairUp")
+    'Walking,Straight,StairUp'
+    """
     return str(Motion(principal, lateral, vertical))
 
 
 def all_labels(include_lying: bool = False) -> list[str]:
-    """All 152 thesis labels (6×5×5 + 2), optionally with the Lying clauses."""
+    """All 152 thesis labels (6×5×5 + 2), optionally with the Lying clauses.
+
+    Parameters
+    ----------
+    include_lying : bool
+        Also include the 25 ``Lying`` clauses (needed for HAPT).
+
+    Returns
+    -------
+    list of str
+        Every basic clause, then the auxiliary actions.
+
+    Examples
+    --------
+    >>> len(all_labels()), len(all_labels(include_lying=True))
+    (152, 177)
+    >>> all_labels()[-2:]
+    ['DoorOpen', 'ButtonPress']
+    """
     principals = PRINCIPAL if include_lying else PRINCIPAL[:-1]
     out = [f"{p},{lat},{v}" for p in principals for lat in LATERAL for v in VERTICAL]
     return out + list(AUXILIARY)
@@ -84,6 +144,23 @@ def component(labels: np.ndarray | list[str], axis: str) -> np.ndarray:
     """One component (``principal``/``lateral``/``vertical``/``auxiliary``) of each label.
 
     Auxiliary labels yield ``""`` on the three basic axes and vice versa.
+
+    Parameters
+    ----------
+    labels : numpy.ndarray or list of str
+        Label strings (``""`` for unlabelled frames).
+    axis : str
+        The component to take.
+
+    Returns
+    -------
+    numpy.ndarray of object
+        The component of each label, ``""`` where it has none.
+
+    Examples
+    --------
+    >>> component(["Walking,LeftTurn,Flat", "DoorOpen", ""], "lateral").tolist()
+    ['LeftTurn', '', '']
     """
     out = []
     for lab in labels:
@@ -128,7 +205,23 @@ HAPT_TO_MOTION = {
 
 
 def hapt_to_motion(codes: np.ndarray) -> np.ndarray:
-    """Map HAPT integer labels to motion strings (``-1`` → unlabelled ``""``)."""
+    """Map HAPT integer labels to motion strings (``-1`` → unlabelled ``""``).
+
+    Parameters
+    ----------
+    codes : numpy.ndarray
+        HAPT activity ids (1-12); other values are unlabelled.
+
+    Returns
+    -------
+    numpy.ndarray of object
+        Motion label strings of the same shape.
+
+    Examples
+    --------
+    >>> hapt_to_motion([2, 7, -1]).tolist()
+    ['Walking,Straight,StairUp', 'SittingDown,Straight,Flat', '']
+    """
     lut = np.array([UNLABELLED] * 13, dtype=object)
     for k, v in HAPT_TO_MOTION.items():
         lut[k] = v
@@ -140,7 +233,25 @@ def hapt_to_motion(codes: np.ndarray) -> np.ndarray:
 
 
 def write_intervals(intervals: list[tuple[float, float, str]], path: str | Path) -> None:
-    """Label file: header ``start_s,end_s,label`` then one labelled interval a row."""
+    """Label file: header ``start_s,end_s,label`` then one labelled interval a row.
+
+    Parameters
+    ----------
+    intervals : list of tuple of (float, float, str)
+        ``(start_s, end_s, label)`` of each labelled interval.
+    path : str or pathlib.Path
+        The CSV file to write (overwritten).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> path = Path(tempfile.mkdtemp()) / "labels.csv"
+    >>> write_intervals([(0.0, 2.5, "Standing,Straight,Flat")], path)
+    >>> print(path.read_text(), end="")
+    start_s,end_s,label
+    0.0000,2.5000,"Standing,Straight,Flat"
+    """
     from pathlib import Path
 
     rows = ["start_s,end_s,label"] + [f'{a:.4f},{b:.4f},"{lab}"' for a, b, lab in intervals]
@@ -148,7 +259,27 @@ def write_intervals(intervals: list[tuple[float, float, str]], path: str | Path)
 
 
 def read_intervals(path: str | Path) -> list[tuple[float, float, str]]:
-    """Inverse of :func:`write_intervals` (labels validated)."""
+    """Inverse of :func:`write_intervals` (labels validated).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        A label file with header ``start_s,end_s,label``.
+
+    Returns
+    -------
+    list of tuple of (float, float, str)
+        ``(start_s, end_s, label)`` of each row.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> path = Path(tempfile.mkdtemp()) / "labels.csv"
+    >>> write_intervals([(1.0, 3.0, "DoorOpen")], path)
+    >>> read_intervals(path)
+    [(1.0, 3.0, 'DoorOpen')]
+    """
     import csv
     from pathlib import Path
 
@@ -168,7 +299,26 @@ def read_intervals(path: str | Path) -> list[tuple[float, float, str]]:
 
 
 def intervals_at(intervals: list[tuple[float, float, str]], t: np.ndarray) -> np.ndarray:
-    """Label at each time ``t`` (``""`` outside every interval)."""
+    """Label at each time ``t`` (``""`` outside every interval).
+
+    Parameters
+    ----------
+    intervals : list of tuple of (float, float, str)
+        ``(start_s, end_s, label)``, each half-open ``[start_s, end_s)``; later ones win.
+    t : numpy.ndarray
+        Times in seconds.
+
+    Returns
+    -------
+    numpy.ndarray of object
+        The label at each time.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> intervals_at([(1.0, 2.0, "DoorOpen")], np.array([0.5, 1.0, 2.0])).tolist()
+    ['', 'DoorOpen', '']
+    """
     out = np.full(len(t), UNLABELLED, dtype=object)
     for a, b, lab in intervals:
         out[(t >= a) & (t < b)] = lab

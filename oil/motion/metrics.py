@@ -19,7 +19,29 @@ from oil.motion.labels import UNLABELLED
 
 
 def compensate(true: np.ndarray, pred: np.ndarray, tolerance: int = 2) -> np.ndarray:
-    """Effective truth: ``pred[i]`` wherever it occurs in ``true[i-tol : i+tol+1]``."""
+    """Effective truth: ``pred[i]`` wherever it occurs in ``true[i-tol : i+tol+1]``.
+
+    This forgives predictions that are off by a few frames at a class boundary.
+
+    Parameters
+    ----------
+    true : numpy.ndarray
+        True frame labels (``""`` unlabelled, never matched).
+    pred : numpy.ndarray
+        Predicted frame labels, same length.
+    tolerance : int
+        Misalignment in frames that still counts as correct (0 disables compensation).
+
+    Returns
+    -------
+    numpy.ndarray of object
+        The truth with matched frames replaced by the prediction.
+
+    Examples
+    --------
+    >>> compensate(["a", "a", "b", "b"], ["a", "b", "b", "b"], tolerance=1).tolist()
+    ['a', 'b', 'b', 'b']
+    """
     true = np.asarray(true, dtype=object)
     pred = np.asarray(pred, dtype=object)
     if tolerance <= 0 or len(true) == 0:
@@ -38,6 +60,26 @@ def compensate(true: np.ndarray, pred: np.ndarray, tolerance: int = 2) -> np.nda
 
 @dataclass(frozen=True)
 class Scores:
+    """Per-class precision, recall and F-measure with the confusion matrix they come from.
+
+    Attributes
+    ----------
+    classes : tuple of str
+        Row/column order of ``confusion`` (truth classes by frequency, then predicted-only).
+    confusion : numpy.ndarray
+        Frame counts, rows true and columns predicted.
+    precision, recall, f : numpy.ndarray
+        Per-class figures in ``classes`` order.
+    support : numpy.ndarray
+        True (uncompensated) frames per class.
+
+    Examples
+    --------
+    >>> s = scores(["a", "a", "b", "b"], ["a", "b", "b", "b"])
+    >>> s.classes, s.f.round(3).tolist(), round(s.weighted("f"), 3), s.accuracy
+    (('a', 'b'), [0.667, 0.8], 0.733, 0.75)
+    """
+
     classes: tuple[str, ...]  # row/column order of ``confusion`` (truth classes first)
     confusion: np.ndarray  # rows = true, cols = predicted
     precision: np.ndarray
@@ -66,7 +108,31 @@ class Scores:
 def confusion(
     true: np.ndarray, pred: np.ndarray, classes: tuple[str, ...] | None = None
 ) -> tuple[tuple[str, ...], np.ndarray]:
-    """Confusion matrix over labelled frames; ``classes`` sorted by true frequency."""
+    """Confusion matrix over labelled frames; ``classes`` sorted by true frequency.
+
+    Parameters
+    ----------
+    true : numpy.ndarray
+        True frame labels; unlabelled (``""``) frames are left out.
+    pred : numpy.ndarray
+        Predicted frame labels, same length.
+    classes : tuple of str, optional
+        Class order; predictions outside it are not counted. By default the truth's
+        classes by decreasing frequency, then the predicted-only ones sorted.
+
+    Returns
+    -------
+    classes : tuple of str
+        The row/column order.
+    matrix : numpy.ndarray
+        Frame counts, shape (k, k), rows true and columns predicted.
+
+    Examples
+    --------
+    >>> classes, cm = confusion(["a", "a", "b", ""], ["a", "b", "b", "a"])
+    >>> classes, cm.tolist()
+    (('a', 'b'), [[1, 1], [0, 1]])
+    """
     true = np.asarray(true, dtype=object)
     pred = np.asarray(pred, dtype=object)
     m = true != UNLABELLED
@@ -88,7 +154,30 @@ def confusion(
 def scores(
     true: np.ndarray, pred: np.ndarray, tolerance: int = 0, classes: tuple[str, ...] | None = None
 ) -> Scores:
-    """Per-class precision/recall/F (Eq. 6.3-6.5); ``tolerance=2`` for compensated."""
+    """Per-class precision/recall/F (Eq. 6.3-6.5); ``tolerance=2`` for compensated.
+
+    Parameters
+    ----------
+    true : numpy.ndarray
+        True frame labels.
+    pred : numpy.ndarray
+        Predicted frame labels, same length.
+    tolerance : int
+        Misalignment compensation in frames (:func:`compensate`); 0 for none.
+    classes : tuple of str, optional
+        Class order (see :func:`confusion`).
+
+    Returns
+    -------
+    Scores
+        The per-class figures; support counts the uncompensated truth.
+
+    Examples
+    --------
+    >>> true, pred = ["a", "a", "b", "b"], ["a", "b", "b", "b"]
+    >>> scores(true, pred).recall.tolist(), scores(true, pred, tolerance=1).recall.tolist()
+    ([0.5, 1.0], [1.0, 1.0])
+    """
     if len(true) != len(pred):
         raise ValueError(f"true has {len(true)} frames, pred {len(pred)}")
     eff = compensate(true, pred, tolerance) if tolerance else np.asarray(true, dtype=object)
@@ -108,7 +197,30 @@ def scores(
 
 
 def report(true: np.ndarray, pred: np.ndarray, tolerance: int = 2) -> dict[str, Any]:
-    """The evaluation JSON block: compensated and uncompensated, weighted and macro."""
+    """The evaluation JSON block: compensated and uncompensated, weighted and macro.
+
+    Parameters
+    ----------
+    true : numpy.ndarray
+        True frame labels.
+    pred : numpy.ndarray
+        Predicted frame labels, same length.
+    tolerance : int
+        Misalignment compensation in frames for the compensated figures.
+
+    Returns
+    -------
+    dict
+        Overall figures (``f_compensated``, ``f_uncompensated``, ``f_macro``,
+        ``accuracy``, ...), ``per_class`` figures, the ``classes`` and the uncompensated
+        ``confusion`` matrix, all JSON-serialisable.
+
+    Examples
+    --------
+    >>> r = report(["a", "a", "b", "b"], ["a", "b", "b", "b"])
+    >>> r["n_frames"], round(r["f_uncompensated"], 3), r["f_compensated"]
+    (4, 0.733, 1.0)
+    """
     s0 = scores(true, pred, 0)
     s2 = scores(true, pred, tolerance, s0.classes)
     per_class = {
