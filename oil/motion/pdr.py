@@ -29,7 +29,32 @@ GRAVITY = 9.80665
 
 @dataclass(frozen=True, slots=True)
 class PDRParams:
-    """Tunables of step detection and of the displacement model (SI units, radians)."""
+    """Tunables of step detection and of the displacement model (SI units, radians).
+
+    Attributes
+    ----------
+    rate_hz : float
+        Resampling rate of the accelerometer magnitude (Hz); above twice ``lowpass_hz``.
+    lowpass_hz : float
+        Cut-off of the causal Butterworth low-pass filter (Hz).
+    min_peak : float
+        Least filtered peak above gravity that counts as a step (m/s²).
+    min_step_interval : float
+        Least time between two steps (s).
+    stride : float
+        Walking distance per step (m).
+    heading_offset : float
+        Per-building offset added to the world heading (rad).
+
+    Examples
+    --------
+    >>> PDRParams().stride
+    0.66
+    >>> PDRParams(rate_hz=5.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: PDRParams: rate_hz must exceed twice lowpass_hz
+    """
 
     rate_hz: float = 50.0  # resampling rate of the accelerometer magnitude
     lowpass_hz: float = 3.0  # step frequency is about 1.6-2.2 Hz
@@ -48,7 +73,21 @@ class PDRParams:
 @dataclass(frozen=True, eq=False)
 class StepTrack:
     """Detected steps: times (s) and walking direction (radians, counter-clockwise from
-    the world x axis, before the building offset)."""
+    the world x axis, before the building offset).
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        Step times (s), shape (n,).
+    heading : numpy.ndarray
+        Walking direction at each step (rad), shape (n,).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> len(StepTrack(np.array([0.5, 1.0]), np.zeros(2)))
+    2
+    """
 
     t: np.ndarray
     heading: np.ndarray
@@ -58,7 +97,32 @@ class StepTrack:
 
 
 def detect_steps(acc_t: np.ndarray, acc: np.ndarray, params: PDRParams | None = None) -> np.ndarray:
-    """Step times (s) from accelerometer samples ``(t, (n, 3))`` (causal filter)."""
+    """Step times (s) from accelerometer samples ``(t, (n, 3))`` (causal filter).
+
+    Parameters
+    ----------
+    acc_t : numpy.ndarray
+        Sample times (s), shape (n,), increasing.
+    acc : numpy.ndarray
+        Accelerometer samples (m/s²), shape (n, 3).
+    params : PDRParams, optional
+        Detection tunables (defaults when omitted).
+
+    Returns
+    -------
+    numpy.ndarray
+        Times of the detected steps (s); empty for fewer than 4 samples.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(0, 5, 0.02)  # 5 s at 50 Hz, two steps a second
+    >>> acc = np.zeros((len(t), 3))
+    >>> acc[:, 2] = GRAVITY + 2.0 * np.sin(2 * np.pi * 2.0 * t)
+    >>> steps = detect_steps(t, acc)
+    >>> len(steps), steps[:3].round(2).tolist()
+    (10, [0.2, 0.7, 1.2])
+    """
     p = params or PDRParams()
     if len(acc_t) < 4:
         return np.empty(0)
@@ -74,7 +138,25 @@ def detect_steps(acc_t: np.ndarray, acc: np.ndarray, params: PDRParams | None = 
 
 def quaternion_heading(rot: np.ndarray) -> np.ndarray:
     """World heading (radians from east, counter-clockwise) of the device's y axis, from
-    unit quaternions ``(n, 4)`` in (x, y, z, w) order."""
+    unit quaternions ``(n, 4)`` in (x, y, z, w) order.
+
+    Parameters
+    ----------
+    rot : numpy.ndarray
+        Rotation-vector quaternions, shape (n, 4), (x, y, z, w).
+
+    Returns
+    -------
+    numpy.ndarray
+        Heading of each sample (rad), ``pi/2`` for magnetic north.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> q = np.array([[0, 0, 0, 1.0], [0, 0, np.sin(np.pi / 4), np.cos(np.pi / 4)]])
+    >>> quaternion_heading(q).round(3).tolist()  # north, then turned 90 degrees left: west
+    [1.571, 3.142]
+    """
     x, y, z, w = rot.T
     r01 = 2.0 * (x * y - z * w)  # rotation matrix column 1 (device y) in the world
     r11 = 1.0 - 2.0 * (x * x + z * z)
@@ -82,7 +164,27 @@ def quaternion_heading(rot: np.ndarray) -> np.ndarray:
 
 
 def gyro_heading(gyro_t: np.ndarray, gyro: np.ndarray) -> np.ndarray:
-    """Relative heading (radians) integrated from the gyroscope's z rate (phone flat)."""
+    """Relative heading (radians) integrated from the gyroscope's z rate (phone flat).
+
+    Parameters
+    ----------
+    gyro_t : numpy.ndarray
+        Sample times (s), shape (n,).
+    gyro : numpy.ndarray
+        Angular rates (rad/s), shape (n, 3).
+
+    Returns
+    -------
+    numpy.ndarray
+        Heading at each sample (rad), starting at ``pi/2``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> gyro = np.tile([0.0, 0.0, np.pi / 2], (3, 1))  # turning left at 90 deg/s
+    >>> gyro_heading(np.array([0.0, 0.5, 1.0]), gyro).round(3).tolist()
+    [1.571, 2.356, 3.142]
+    """
     if len(gyro_t) < 2:
         return np.zeros(len(gyro_t))
     dt = np.diff(gyro_t, prepend=gyro_t[0])
@@ -105,7 +207,35 @@ def step_track(
     gyro: np.ndarray | None = None,
     params: PDRParams | None = None,
 ) -> StepTrack:
-    """Steps and their headings (rotation vector if given, else integrated gyroscope)."""
+    """Steps and their headings (rotation vector if given, else integrated gyroscope).
+
+    Parameters
+    ----------
+    acc_t, acc : numpy.ndarray
+        Accelerometer times (s) and samples (n, 3).
+    rot_t, rot : numpy.ndarray, optional
+        Rotation-vector times and quaternions (m, 4), (x, y, z, w).
+    gyro_t, gyro : numpy.ndarray, optional
+        Gyroscope times and rates (k, 3), used without a rotation vector.
+    params : PDRParams, optional
+        Step detection tunables.
+
+    Returns
+    -------
+    StepTrack
+        The steps; headings are zero when neither orientation source is given.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(0, 5, 0.02)  # 5 s at 50 Hz, two steps a second
+    >>> acc = np.zeros((len(t), 3))
+    >>> acc[:, 2] = GRAVITY + 2.0 * np.sin(2 * np.pi * 2.0 * t)
+    >>> q = np.tile([0.0, 0.0, 0.0, 1.0], (len(t), 1))  # facing north
+    >>> tr = step_track(t, acc, rot_t=t, rot=q)
+    >>> len(tr), tr.heading[:2].round(3).tolist()
+    (10, [1.571, 1.571])
+    """
     t = detect_steps(acc_t, acc, params)
     if rot_t is not None and rot is not None and len(rot_t) >= 2:
         h = _interp_angle(t, rot_t, quaternion_heading(rot))
@@ -117,7 +247,27 @@ def step_track(
 
 
 def step_vectors(track: StepTrack, params: PDRParams | None = None) -> np.ndarray:
-    """(n, 2) displacement of each step: stride along heading + building offset."""
+    """(n, 2) displacement of each step: stride along heading + building offset.
+
+    Parameters
+    ----------
+    track : StepTrack
+        The steps.
+    params : PDRParams, optional
+        Stride and heading offset.
+
+    Returns
+    -------
+    numpy.ndarray
+        Step displacements (m), shape (n, 2), x east and y north.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> tr = StepTrack(np.array([0.5, 1.0]), np.array([0.0, np.pi / 2]))
+    >>> step_vectors(tr).round(2).tolist()
+    [[0.66, 0.0], [0.0, 0.66]]
+    """
     p = params or PDRParams()
     h = track.heading + p.heading_offset
     return p.stride * np.column_stack([np.cos(h), np.sin(h)])
@@ -127,7 +277,29 @@ def binned_displacement(
     track: StepTrack, edges: np.ndarray, params: PDRParams | None = None
 ) -> np.ndarray:
     """(len(edges) - 1, 2) summed step displacement within each time bin
-    ``[edges[k], edges[k+1])``."""
+    ``[edges[k], edges[k+1])``.
+
+    Parameters
+    ----------
+    track : StepTrack
+        The steps.
+    edges : numpy.ndarray
+        Increasing bin edges (s); steps outside them are ignored.
+    params : PDRParams, optional
+        Stride and heading offset.
+
+    Returns
+    -------
+    numpy.ndarray
+        Displacement per bin (m), shape (len(edges) - 1, 2).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> tr = StepTrack(np.array([0.5, 1.0, 1.5]), np.array([0.0, 0.0, np.pi / 2]))
+    >>> binned_displacement(tr, np.array([0.0, 1.0, 2.0])).round(2).tolist()
+    [[0.66, 0.0], [0.66, 0.66]]
+    """
     v = step_vectors(track, params)
     k = np.searchsorted(edges, track.t, side="right") - 1
     ok = (k >= 0) & (k < len(edges) - 1)
@@ -144,7 +316,31 @@ def fit_pdr(
     """``params`` with the stride and heading offset fitted to walks with waypoints
     ``(t, (w, 2) xy)``: the complex gain ``g = stride * exp(i offset)`` minimising
     ``sum |truth_k - g * pdr_k|^2`` over the legs between consecutive waypoints, where
-    ``pdr_k`` is the sum of unit step vectors of the leg."""
+    ``pdr_k`` is the sum of unit step vectors of the leg.
+
+    Parameters
+    ----------
+    tracks : sequence of StepTrack
+        The walks' steps.
+    waypoints : sequence of tuple of numpy.ndarray
+        Per walk, waypoint times (w,) and positions (w, 2) in plan metres.
+    params : PDRParams, optional
+        Starting parameters; the other fields are kept.
+
+    Returns
+    -------
+    PDRParams
+        ``params`` with the fitted ``stride`` and ``heading_offset`` (unchanged without
+        usable legs).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> tr = StepTrack(np.array([0.5, 1.0, 1.5, 1.7]), np.zeros(4))  # 4 steps "east"
+    >>> fit = fit_pdr([tr], [(np.array([0.0, 2.0]), np.array([[0.0, 0.0], [0.0, 2.8]]))])
+    >>> round(fit.stride, 3), round(fit.heading_offset, 3)  # the plan's y is 90 deg off
+    (0.7, 1.571)
+    """
     p = params or PDRParams()
     num, den = 0j, 0.0
     unit = replace(p, stride=1.0, heading_offset=0.0)
