@@ -19,7 +19,28 @@ GRAVITY = 9.80665
 
 @dataclass(frozen=True)
 class PreprocessConfig:
-    """Filter parameters; defaults are the thesis's (§6.4.2)."""
+    """Filter parameters; defaults are the thesis's (§6.4.2).
+
+    Attributes
+    ----------
+    order : int
+        Butterworth filter order.
+    noise_hz : float
+        Cut-off (Hz) of the noise-only low-pass (LPF).
+    trend_hz : float
+        Cut-off (Hz) of the trend filter that gives gravity and tilt.
+    heavy_hz : float
+        Cut-off (Hz) of LPF-H, below the typical gait frequency.
+    pressure_hz : float
+        Cut-off (Hz) of the pressure smoothing.
+    zero_phase : bool
+        Filter forwards and backwards (offline) instead of causally (as on the device).
+
+    Examples
+    --------
+    >>> PreprocessConfig().heavy_hz, PreprocessConfig(zero_phase=True).zero_phase
+    (1.0, True)
+    """
 
     order: int = 3  # 3rd-order Butterworth
     noise_hz: float = 3.0  # LPF: noise only (-3 dB)
@@ -32,7 +53,33 @@ class PreprocessConfig:
 def lowpass(
     x: np.ndarray, rate_hz: float, cutoff_hz: float, order: int = 3, zero_phase: bool = False
 ) -> np.ndarray:
-    """Butterworth low-pass along axis 0; initial state settled on the first sample."""
+    """Butterworth low-pass along axis 0; initial state settled on the first sample.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        Samples along axis 0 at a uniform rate.
+    rate_hz : float
+        Sampling rate (Hz).
+    cutoff_hz : float
+        -3 dB cut-off (Hz); at or near Nyquist the input is returned unfiltered.
+    order : int
+        Filter order.
+    zero_phase : bool
+        Use ``sosfiltfilt`` (no delay, not causal) instead of ``sosfilt``.
+
+    Returns
+    -------
+    numpy.ndarray
+        The filtered samples, same shape as ``x``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> step = np.r_[np.zeros(5), np.ones(45)]  # a unit step at 50 Hz
+    >>> lowpass(step, 50.0, 3.0)[[0, 5, 10, 49]].round(3).tolist()
+    [0.0, 0.005, 0.478, 1.0]
+    """
     x = np.asarray(x, dtype=np.float64)
     nyq = 0.5 * rate_hz
     if cutoff_hz >= nyq * 0.99:
@@ -50,7 +97,27 @@ def lowpass(
 
 
 def resample(s: Stream, t: np.ndarray) -> np.ndarray:
-    """Linear interpolation of each column of ``s`` at times ``t`` (held at the ends)."""
+    """Linear interpolation of each column of ``s`` at times ``t`` (held at the ends).
+
+    Parameters
+    ----------
+    s : Stream
+        The stream to resample.
+    t : numpy.ndarray
+        Target times (s).
+
+    Returns
+    -------
+    numpy.ndarray
+        Values at ``t``, shape (len(t), k).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> s = Stream(np.array([0.0, 1.0]), np.array([[0.0], [10.0]]))
+    >>> resample(s, np.array([-1.0, 0.25, 2.0])).tolist()
+    [[0.0], [2.5], [10.0]]
+    """
     return np.stack([np.interp(t, s.t, s.values[:, j]) for j in range(s.values.shape[1])], axis=1)
 
 
@@ -59,6 +126,27 @@ def gravity_direction(acc: np.ndarray, rate_hz: float, cfg: PreprocessConfig) ->
 
     At rest the accelerometer measures +g along the upward axis, so the normalised
     trend of the acceleration is the direction cosines of 'up' in the device frame.
+
+    Parameters
+    ----------
+    acc : numpy.ndarray
+        Accelerometer samples (m/s²), shape (n, 3), at a uniform rate.
+    rate_hz : float
+        Sampling rate (Hz).
+    cfg : PreprocessConfig
+        Filter parameters (``trend_hz``, ``order``, ``zero_phase``).
+
+    Returns
+    -------
+    numpy.ndarray
+        Unit 'up' vectors in device axes, shape (n, 3).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> acc = np.tile([0.0, 9.81, 0.0], (100, 1))  # phone upright, y axis up
+    >>> gravity_direction(acc, 50.0, PreprocessConfig())[-1].round(3).tolist()
+    [0.0, 1.0, 0.0]
     """
     g = lowpass(acc, rate_hz, cfg.trend_hz, cfg.order, cfg.zero_phase)
     n = np.linalg.norm(g, axis=1, keepdims=True)
@@ -66,12 +154,50 @@ def gravity_direction(acc: np.ndarray, rate_hz: float, cfg: PreprocessConfig) ->
 
 
 def tilt_angle(up: np.ndarray, axis: int = 2) -> np.ndarray:
-    """Angle (rad) between the device ``axis`` and the upward direction."""
+    """Angle (rad) between the device ``axis`` and the upward direction.
+
+    Parameters
+    ----------
+    up : numpy.ndarray
+        Unit 'up' vectors in device axes, shape (n, 3).
+    axis : int
+        Device axis (0 x, 1 y, 2 z).
+
+    Returns
+    -------
+    numpy.ndarray
+        Tilt angles (rad), shape (n,).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> tilt_angle(np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])).round(3).tolist()
+    [0.0, 1.571]
+    """
     return np.arccos(np.clip(up[:, axis], -1.0, 1.0))
 
 
 def yaw_rate(gyro: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """Angular rate about the gravity axis (rad/s); positive = counter-clockwise = left."""
+    """Angular rate about the gravity axis (rad/s); positive = counter-clockwise = left.
+
+    Parameters
+    ----------
+    gyro : numpy.ndarray
+        Angular velocities in device axes (rad/s), shape (n, 3).
+    up : numpy.ndarray
+        Unit 'up' vectors in device axes, shape (n, 3).
+
+    Returns
+    -------
+    numpy.ndarray
+        Yaw rates (rad/s), shape (n,).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> yaw_rate(np.array([[0.1, 0.0, 0.5]]), np.array([[0.0, 0.0, 1.0]])).tolist()
+    [0.5]
+    """
     return np.einsum("ij,ij->i", gyro, up)
 
 
@@ -81,6 +207,27 @@ def hard_iron_offset(mag: np.ndarray) -> tuple[np.ndarray, float]:
     Solves ``|m - b|² = r²`` linearly: ``2 m·b + (r² - |b|²) = |m|²``. Assumes the
     geomagnetic field magnitude constant and attributes the rest to the offset. Falls
     back to the mean-free solution when the orientations do not span 3-D well.
+
+    Parameters
+    ----------
+    mag : numpy.ndarray
+        Magnetometer samples (µT), shape (n, 3), over varied orientations.
+
+    Returns
+    -------
+    offset : numpy.ndarray
+        Hard-iron offset ``b`` (µT), shape (3,); zeros for the fallback.
+    radius : float
+        Field magnitude ``r`` (µT).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> d = np.random.default_rng(0).normal(size=(50, 3))
+    >>> m = 40.0 * d / np.linalg.norm(d, axis=1, keepdims=True) + [10.0, -5.0, 3.0]
+    >>> b, r = hard_iron_offset(m)
+    >>> b.round(3).tolist(), round(r, 3)
+    ([10.0, -5.0, 3.0], 40.0)
     """
     m = np.asarray(mag, dtype=np.float64)
     A = np.hstack([2.0 * m, np.ones((len(m), 1))])
@@ -101,6 +248,28 @@ def azimuth(mag: np.ndarray, up: np.ndarray, offset: np.ndarray | None = None) -
     projection on 'up', and the azimuth measured as the angle of a fixed device
     reference axis (y, or x when y is near vertical) against magnetic north, increasing
     counter-clockwise (left) like the yaw rate.
+
+    Parameters
+    ----------
+    mag : numpy.ndarray
+        Magnetometer samples in device axes (µT), shape (n, 3).
+    up : numpy.ndarray
+        Unit 'up' vectors in device axes, shape (n, 3).
+    offset : numpy.ndarray, optional
+        Hard-iron offset (3,) to subtract first.
+
+    Returns
+    -------
+    numpy.ndarray
+        Unwrapped azimuth (rad), shape (n,).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> up = np.tile([0.0, 0.0, 1.0], (2, 1))  # phone flat
+    >>> mag = np.array([[0.0, 30.0, -40.0], [30.0, 0.0, -40.0]])  # y north, then x north
+    >>> (azimuth(mag, up) + 0.0).round(3).tolist()  # turned left by 90 degrees
+    [0.0, 1.571]
     """
     m = mag - (offset if offset is not None else 0.0)
     h = m - np.einsum("ij,ij->i", m, up)[:, None] * up  # horizontal field = north dir
@@ -113,7 +282,38 @@ def azimuth(mag: np.ndarray, up: np.ndarray, offset: np.ndarray | None = None) -
 
 @dataclass(frozen=True)
 class Preprocessed:
-    """Signals resampled on the accelerometer clock, ready for feature extraction."""
+    """Signals resampled on the accelerometer clock, ready for feature extraction.
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        Accelerometer sample times (s), shape (n,).
+    rate_hz : float
+        Median accelerometer rate (Hz).
+    acc : numpy.ndarray
+        Raw acceleration (m/s²), shape (n, 3).
+    acc_mag, acc_mag_h : numpy.ndarray
+        Acceleration magnitude after LPF and after LPF-H.
+    up : numpy.ndarray
+        Unit 'up' vector in device axes, shape (n, 3).
+    acc_vert, acc_horiz : numpy.ndarray
+        LPF acceleration along 'up' minus its trend, and the horizontal magnitude (m/s²).
+    gyro_l1, gyro_tilt, yaw, yaw_h : numpy.ndarray or None
+        LPF L1 norm of the angular velocity, rate about the horizontal axes, yaw rate,
+        and the LPF-H yaw rate (rad/s); ``None`` without a gyroscope.
+    azimuth : numpy.ndarray or None
+        LPF-H compass azimuth (rad); ``None`` without a magnetometer.
+    pressure : numpy.ndarray or None
+        LPF pressure (Pa); ``None`` without a barometer.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(0, 4, 0.02)
+    >>> p = preprocess(SensorLog(Stream(t, np.tile([0.0, 0.0, 9.81], (len(t), 1)))))
+    >>> round(p.rate_hz), p.up[-1].round(3).tolist(), p.yaw is None
+    (50, [0.0, 0.0, 1.0], True)
+    """
 
     t: np.ndarray
     rate_hz: float
@@ -134,7 +334,31 @@ class Preprocessed:
 def preprocess(
     log: SensorLog, cfg: PreprocessConfig | None = None, hard_iron: np.ndarray | None = None
 ) -> Preprocessed:
-    """Run §6.4.2 on ``log``. Missing sensors give ``None`` signals."""
+    """Run §6.4.2 on ``log``. Missing sensors give ``None`` signals.
+
+    Parameters
+    ----------
+    log : SensorLog
+        The recording; every stream is resampled on the accelerometer clock.
+    cfg : PreprocessConfig, optional
+        Filter parameters.
+    hard_iron : numpy.ndarray, optional
+        Magnetometer offset (3,); fitted to the log itself when omitted.
+
+    Returns
+    -------
+    Preprocessed
+        The filtered signals.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(0, 4, 0.02)  # 4 s at rest, accelerometer and gyroscope
+    >>> acc, gyro = np.tile([0.0, 0.0, 9.81], (len(t), 1)), np.zeros((len(t), 3))
+    >>> p = preprocess(SensorLog(Stream(t, acc), gyro=Stream(t, gyro)))
+    >>> round(float(p.acc_mag[-1]), 2), float(np.abs(p.yaw).max()), p.azimuth is None
+    (9.81, 0.0, True)
+    """
     cfg = cfg or PreprocessConfig()
     t = log.acc.t
     rate = log.acc.rate_hz
