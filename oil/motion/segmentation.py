@@ -20,7 +20,25 @@ from oil.motion.labels import UNLABELLED, Motion
 
 @dataclass(frozen=True)
 class UnitMotion:
-    """One unit motion. ``direction``: the lateral component (turns) or vertical one."""
+    """One unit motion. ``direction``: the lateral component (turns) or vertical one.
+
+    Attributes
+    ----------
+    label : str
+        The motion label string.
+    start_s, end_s : float
+        Start and end time (s).
+    direction : str
+        The turn, the vertical motion, the auxiliary action, or ``"Straight"``.
+    yaw_change_deg : float or None
+        Heading change over the motion (degrees, left positive), when known.
+
+    Examples
+    --------
+    >>> m = UnitMotion("Walking,LeftTurn,Flat", 2.0, 3.5, "LeftTurn")
+    >>> m.duration_s, m.motion.is_turn
+    (1.5, True)
+    """
 
     label: str
     start_s: float
@@ -39,7 +57,27 @@ class UnitMotion:
 
 @dataclass(frozen=True)
 class SegmentationConfig:
-    """Minimum plausible durations (s) per motion kind, and the §8.2.6 walk split."""
+    """Minimum plausible durations (s) per motion kind, and the §8.2.6 walk split.
+
+    Attributes
+    ----------
+    min_elevator_s, min_stairs_s : float
+        Shortest lift ride and stair climb (s).
+    min_turn_s, min_uturn_s : float
+        Shortest turn and U-turn (s).
+    min_other_s : float
+        Shortest other motion (s).
+    max_walk_s : float
+        Straight flat walks longer than this are split into near-equal pieces (s).
+    kinds : dict of str to float
+        Per-label minimum overriding the above.
+
+    Examples
+    --------
+    >>> cfg = SegmentationConfig(kinds={"DoorOpen": 1.5})
+    >>> cfg.minimum("Walking,Straight,ElevatorUp"), cfg.minimum("DoorOpen")
+    (4.0, 1.5)
+    """
 
     min_elevator_s: float = 4.0
     min_stairs_s: float = 2.0
@@ -77,7 +115,23 @@ def _direction(label: str) -> str:
 
 
 def runs(labels: np.ndarray) -> list[tuple[str, int, int]]:
-    """Maximal runs ``(label, start_frame, end_frame_exclusive)``."""
+    """Maximal runs ``(label, start_frame, end_frame_exclusive)``.
+
+    Parameters
+    ----------
+    labels : numpy.ndarray
+        Per-frame labels.
+
+    Returns
+    -------
+    list of tuple of (str, int, int)
+        The runs of equal labels in order.
+
+    Examples
+    --------
+    >>> runs(["a", "a", "b", "b", "b", "a"])
+    [('a', 0, 2), ('b', 2, 5), ('a', 5, 6)]
+    """
     labels = np.asarray(labels, dtype=object)
     if len(labels) == 0:
         return []
@@ -94,11 +148,24 @@ def segment(
     yaw_rate: np.ndarray | None = None,
     cfg: SegmentationConfig | None = None,
 ) -> list[UnitMotion]:
-    """Unit motions from per-frame labels (``frame_t``: frame centres, default from 0).
+    """Unit motions from frame labels, too-short ones merged into the longer neighbour.
 
-    ``yaw_rate`` (per frame, rad/s), if given, fills ``yaw_change_deg`` of each motion.
-    Implausibly short motions are merged into the longer neighbour (repeatedly, shortest
-    first); unlabelled frames are dropped.
+    Parameters
+    ----------
+    labels : numpy.ndarray
+        Per-frame motion labels (unlabelled dropped); ``frame_t``: their centres (s, default
+        from 0), ``frame_s``: frame length, ``yaw_rate`` (rad/s) fills ``yaw_change_deg``,
+        ``cfg`` (:class:`SegmentationConfig`): minimum durations and the walk split.
+
+    Returns
+    -------
+    list of UnitMotion
+
+    Examples
+    --------
+    >>> w, t = "Walking,Straight,Flat", "Walking,LeftTurn,Flat"  # t for 1 frame, then 6
+    >>> [(m.direction, round(m.end_s, 2)) for m in segment([w] * 30 + [t] + [w] * 30 + [t] * 6)]
+    [('Straight', 10.0), ('Straight', 20.33), ('LeftTurn', 22.33)]
     """
     cfg = cfg or SegmentationConfig()
     labels = np.asarray(labels, dtype=object)
@@ -106,7 +173,6 @@ def segment(
     if frame_t is None:
         frame_t = (np.arange(n) + 0.5) * frame_s
     segs: list[list[Any]] = [[lab, a, b] for lab, a, b in runs(labels) if lab != UNLABELLED]
-    # merge implausibly short motions, shortest relative to its minimum first
     while len(segs) > 1:
         ratio = [(b - a) * frame_s / max(cfg.minimum(lab), 1e-9) for lab, a, b in segs]
         k = int(np.argmin(ratio))
