@@ -39,12 +39,36 @@ CSV_MAGIC = "# oil-sensor-log v1"
 
 
 class SensorLogError(ValueError):
-    """A sensor log (or its file) is malformed; the message names the problem."""
+    """A sensor log (or its file) is malformed; the message names the problem.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> SensorLog(Stream(np.array([0.0, 0.0]), np.zeros((2, 3))))  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    oil.motion.sensor_log.SensorLogError: acc: timestamps not strictly increasing at index 1 ...
+    """
 
 
 @dataclass(frozen=True)
 class Stream:
-    """One sensor stream: times ``t`` (n,) in seconds and ``values`` (n, k)."""
+    """One sensor stream: times ``t`` (n,) in seconds and ``values`` (n, k).
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        Sample times (s), shape (n,).
+    values : numpy.ndarray
+        Samples, shape (n, k).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> s = Stream(np.arange(0, 1, 0.02), np.zeros((50, 3)))
+    >>> len(s), round(s.rate_hz)
+    (50, 50)
+    """
 
     t: np.ndarray
     values: np.ndarray
@@ -93,7 +117,33 @@ def _check_stream(name: str, s: Stream, dim: int | None) -> Stream:
 
 @dataclass(frozen=True)
 class SensorLog:
-    """A validated multi-rate sensor log. ``acc`` is required; others may be ``None``."""
+    """A validated multi-rate sensor log. ``acc`` is required; others may be ``None``.
+
+    Construction converts the streams to float64 and checks them (:class:`SensorLogError`).
+
+    Attributes
+    ----------
+    acc : Stream
+        Accelerometer (m/s², 3 columns).
+    gyro, mag : Stream or None
+        Gyroscope (rad/s) and magnetometer (µT), 3 columns each.
+    pressure : Stream or None
+        Barometer (hPa, 1 column).
+    extras : dict of str to Stream
+        Further named streams (e.g. a rotation vector), checked but of any width.
+    meta : dict of str to str
+        Free-form metadata, kept in the CSV header.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(0, 2, 0.02)
+    >>> log = SensorLog(Stream(t, np.zeros((100, 3))), gyro=Stream(t, np.zeros((100, 3))))
+    >>> log.present, round(log.duration, 2), log.slice(0.5, 1.0).present
+    (('acc', 'gyro'), 1.98, ('acc', 'gyro'))
+    >>> log.without("gyro").present
+    ('acc',)
+    """
 
     acc: Stream
     gyro: Stream | None = None
@@ -153,7 +203,29 @@ class SensorLog:
 
 
 def write_csv(log: SensorLog, path: str | Path) -> None:
-    """Write ``log`` in the documented CSV form."""
+    """Write ``log`` in the documented CSV form.
+
+    Parameters
+    ----------
+    log : SensorLog
+        The log to write, extras and metadata included.
+    path : str or pathlib.Path
+        The file to write (overwritten).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> import numpy as np
+    >>> path = Path(tempfile.mkdtemp()) / "log.csv"
+    >>> log = SensorLog(Stream(np.array([0.0, 0.02]), np.zeros((2, 3))), meta={"phone": "x"})
+    >>> write_csv(log, path)
+    >>> print(path.read_text(), end="")
+    # oil-sensor-log v1
+    # phone: x
+    t_s,sensor,v0,v1,v2
+    0.000000,acc,0,0,0
+    0.020000,acc,0,0,0
+    """
     buf = io.StringIO()
     buf.write(CSV_MAGIC + "\n")
     for k, v in log.meta.items():
@@ -172,7 +244,28 @@ def write_csv(log: SensorLog, path: str | Path) -> None:
 
 
 def read_csv(path: str | Path) -> SensorLog:
-    """Read a log written by :func:`write_csv` (or by hand in that form)."""
+    """Read a log written by :func:`write_csv` (or by hand in that form).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        A CSV sensor log.
+
+    Returns
+    -------
+    SensorLog
+        The validated log; unknown sensor names become extras.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> path = Path(tempfile.mkdtemp()) / "log.csv"
+    >>> _ = path.write_text("# oil-sensor-log v1\\nt_s,sensor,v0,v1,v2\\n"
+    ...                     "0.0,acc,0,0,9.8\\n0.0,pressure,1013.2,,\\n0.02,acc,0,0,9.8\\n")
+    >>> log = read_csv(path)
+    >>> log.present, len(log.acc), log.pressure.values.tolist()
+    (('acc', 'pressure'), 2, [[1013.2]])
+    """
     text = Path(path).read_text()
     lines = text.splitlines()
     if not lines or lines[0].strip() != CSV_MAGIC:
