@@ -27,6 +27,25 @@ BANDS = ("2.4", "5")
 
 @dataclass(frozen=True)
 class BandParams:
+    """Path-loss parameters of one WiFi band.
+
+    Parameters
+    ----------
+    p0 : float
+        Received power at 1 m (dBm).
+    gamma : float
+        Path-loss exponent.
+    wall_loss : float
+        Loss per wall crossed (dB).
+    floor_loss : float
+        Loss per floor crossed (dB).
+
+    Examples
+    --------
+    >>> DEFAULT_BANDS["5"].wall_loss > DEFAULT_BANDS["2.4"].wall_loss
+    True
+    """
+
     p0: float  # dBm at d0 = 1 m
     gamma: float  # path-loss exponent
     wall_loss: float  # dB per wall
@@ -41,6 +60,27 @@ DEFAULT_BANDS = {
 
 @dataclass(frozen=True)
 class AccessPoint:
+    """One simulated access point.
+
+    Parameters
+    ----------
+    id : str
+        Its BSSID.
+    xy : tuple of float
+        Position in plan metres.
+    level : int
+        Floor level it is on.
+    band : {"2.4", "5"}
+        WiFi band.
+    tx_offset : float
+        Transmit-power difference from the band's ``p0`` (dB).
+
+    Examples
+    --------
+    >>> AccessPoint("0a:00:00:00:00:01", (3.0, 4.0), level=0, band="5").band
+    '5'
+    """
+
     id: str
     xy: tuple[float, float]
     level: int

@@ -24,6 +24,36 @@ ROLES = ("active", "passive", "localize")
 
 @dataclass(frozen=True)
 class UserProfile:
+    """Who one simulated user is: device, role and error behaviour.
+
+    Parameters
+    ----------
+    id : str
+        User name.
+    device : DeviceModel
+        The device that scans.
+    role : {"active", "passive", "localize"}
+        Whether the user follows bind prompts, binds only where it is, or never binds.
+    p_error : float
+        Probability that a bind names a wrong space.
+    error_floor_share : float
+        Share of the wrong binds that name a space on another floor.
+    p_walk_away : float
+        Probability that the user leaves the space during a bind.
+    dwell_mean : float
+        Mean number of steps spent at a destination.
+
+    Examples
+    --------
+    >>> from oil.sim.devices import DeviceModel
+    >>> UserProfile("u0", DeviceModel("toy"), role="active").role
+    'active'
+    >>> UserProfile("u1", DeviceModel("toy"), role="admin")
+    Traceback (most recent call last):
+    ...
+    ValueError: role must be one of ('active', 'passive', 'localize')
+    """
+
     id: str
     device: DeviceModel
     role: str = "passive"
@@ -38,7 +68,20 @@ class UserProfile:
 
 
 class SpaceGraph:
-    """Accessible spaces of a building and their portal adjacency (both directions)."""
+    """Accessible spaces of a building and their portal adjacency (both directions).
+
+    Parameters
+    ----------
+    building : Building
+        The floor plan; ``rooms`` are the accessible spaces with at least one portal.
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> g = SpaceGraph(Building.example())
+    >>> g.names, sorted(g.adj["C"]), g.path("R1", "C")
+    (('C', 'R1', 'R2'), ['R1', 'R2'], ['C'])
+    """
 
     def __init__(self, building: Building) -> None:
         self.building = building
@@ -81,7 +124,33 @@ class SpaceGraph:
 
 @dataclass
 class Walker:
-    """Position and plan of one user."""
+    """Position and plan of one user.
+
+    Each :meth:`step` moves one space along ``path``, or counts down the ``dwell`` at the
+    destination, then picks a new random room to walk to.
+
+    Parameters
+    ----------
+    user : UserProfile
+        Who walks.
+    space : str
+        The current space.
+    path : list of str
+        Spaces still to walk through, in order (empty when dwelling).
+    dwell : int
+        Steps left to stay in the current space.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from oil.floorplan.model import Building
+    >>> from oil.sim.devices import DeviceModel
+    >>> g = SpaceGraph(Building.example())
+    >>> w = Walker(UserProfile("u0", DeviceModel("toy")), "R1", path=["C"])
+    >>> w.step(g, np.random.default_rng(0))
+    >>> w.space, w.dwelling
+    ('C', True)
+    """
 
     user: UserProfile
     space: str
@@ -118,7 +187,34 @@ def make_users(
     p_error: float = 0.1,
     p_walk_away: float = 0.02,
 ) -> list[UserProfile]:
-    """A population: devices drawn uniformly, roles by share (the rest localize only)."""
+    """A population: devices drawn uniformly, roles by share (the rest localize only).
+
+    Parameters
+    ----------
+    n_users : int
+        Number of users, named ``u0``, ``u1``, ...
+    devices : dict of str to DeviceModel
+        Device models to draw from.
+    rng : numpy.random.Generator
+        Random source.
+    share_active, share_passive : float
+        Expected shares of active and passive contributors.
+    p_error, p_walk_away : float
+        Every user's bind error and walk-away probabilities.
+
+    Returns
+    -------
+    list of UserProfile
+        The users.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from oil.sim.devices import THESIS_DEVICES
+    >>> users = make_users(5, THESIS_DEVICES, np.random.default_rng(0))
+    >>> [u.role for u in users]
+    ['localize', 'active', 'active', 'localize', 'localize']
+    """
     names = sorted(devices)
     out = []
     for i in range(n_users):
