@@ -36,7 +36,41 @@ G = 9.80665
 
 @dataclass(frozen=True)
 class ImuConfig:
-    """Sensor and pedestrian parameters (noise levels from thesis Table 5.1)."""
+    """Sensor and pedestrian parameters (noise levels from thesis Table 5.1).
+
+    Attributes
+    ----------
+    base_hz : float
+        Rate of the simulated kinematics (Hz).
+    acc_hz, gyro_hz, mag_hz, baro_hz : float
+        Sensor output rates (Hz).
+    acc_noise, acc_bias : float
+        Accelerometer white-noise std and per-axis bias std (m/s²).
+    gyro_noise_deg, gyro_bias_deg, gyro_drift_deg : float
+        Gyroscope noise and bias std (deg/s) and bias random walk (deg/s per sqrt(s)).
+    mag_noise, hard_iron, mag_disturbance : float
+        Magnetometer noise, hard-iron offset std and indoor disturbance amplitude (µT).
+    earth_field : tuple of float
+        Geomagnetic field, east-north-up (µT).
+    baro_noise_pa, baro_drift_pa : float
+        Barometer noise (Pa) and weather drift (Pa per sqrt(minute)).
+    pa_per_floor, floor_h, p0_hpa : float
+        Pressure drop per floor (Pa), floor height (m) and ground pressure (hPa).
+    hold_pitch_deg : tuple of float
+        Range of the phone's tilt when held in front (deg).
+    wobble_deg : float
+        Amplitude of the slow hand wobble (deg).
+    step_hz, walk_amp : tuple of float
+        Ranges of the step frequency (Hz) and vertical gait acceleration (m/s²), drawn
+        per recording.
+    speed : float
+        Walking speed (m/s).
+
+    Examples
+    --------
+    >>> ImuConfig().acc_hz, ImuConfig(baro_hz=1.0).baro_hz
+    (100.0, 1.0)
+    """
 
     base_hz: float = 200.0
     acc_hz: float = 100.0
@@ -66,6 +100,23 @@ class ImuConfig:
 
 @dataclass(frozen=True)
 class Segment:
+    """One piece of a scenario: a motion held for a duration.
+
+    Parameters
+    ----------
+    label : str
+        Motion label string (:mod:`oil.motion.labels`).
+    duration : float
+        Length (s).
+    params : dict of str to float
+        Motion-specific parameters (e.g. the turn angle), read by the simulator.
+
+    Examples
+    --------
+    >>> Segment("Walking,LeftTurn,Flat", 2.0).duration
+    2.0
+    """
+
     label: str
     duration: float
     params: dict[str, float] = field(default_factory=dict)
@@ -73,6 +124,28 @@ class Segment:
 
 @dataclass(frozen=True)
 class SimRecording:
+    """A simulated recording with its ground truth.
+
+    Parameters
+    ----------
+    log : SensorLog
+        The accelerometer, gyroscope, magnetometer and barometer streams.
+    sample_t : numpy.ndarray
+        Accelerometer sample times (s).
+    sample_labels : numpy.ndarray
+        Motion label of each accelerometer sample.
+    segments : tuple of tuple of (float, float, str)
+        ``(start_s, end_s, label)`` of each scenario segment.
+
+    Examples
+    --------
+    >>> walk = [Segment("Standing,Straight,Flat", 3.0), Segment("Walking,Straight,Flat", 8.0),
+    ...         Segment("Standing,Straight,Flat", 3.0)]
+    >>> rec = simulate(walk, seed=0)
+    >>> rec.log.present, len(rec.sample_t) == len(rec.sample_labels), rec.segments[1]
+    (('acc', 'gyro', 'mag', 'pressure'), True, (3.0, 11.0, 'Walking,Straight,Flat'))
+    """
+
     log: SensorLog
     sample_t: np.ndarray  # acc clock
     sample_labels: np.ndarray
@@ -90,7 +163,32 @@ def _lab(p: str, lat: str = "Straight", vertical: str = "Flat") -> str:
 def random_scenario(
     rng: np.random.Generator, duration_s: float = 180.0, floor_h: float = 3.5
 ) -> list[Segment]:
-    """A plausible indoor walk covering the whole vocabulary, about ``duration_s`` long."""
+    """A plausible indoor walk covering the whole vocabulary, about ``duration_s`` long.
+
+    Walks alternate with episodes (turns, stairs, lifts, sitting, doors, buttons) until
+    ``duration_s`` is reached; the last episode may overrun it.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Random source.
+    duration_s : float
+        Least total duration (s).
+    floor_h : float
+        Floor height (m), for stair and lift durations.
+
+    Returns
+    -------
+    list of Segment
+        The scenario, starting and ending with standing.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> segs = random_scenario(np.random.default_rng(0), duration_s=20.0)
+    >>> segs[0].label, segs[-1].label, sum(s.duration for s in segs) >= 20.0
+    ('Standing,Straight,Flat', 'Standing,Straight,Flat', True)
+    """
     segs: list[Segment] = [Segment(_lab("Standing"), rng.uniform(2, 4))]
     total = segs[0].duration
     floor = 0
@@ -478,7 +576,30 @@ def _sensor_log(
 
 
 def simulate(segments: list[Segment], seed: int = 0, cfg: ImuConfig | None = None) -> SimRecording:
-    """Synthesise the sensor log and per-sample labels of a scenario."""
+    """Synthesise the sensor log and per-sample labels of a scenario.
+
+    Parameters
+    ----------
+    segments : list of Segment
+        The scenario, in time order.
+    seed : int
+        Seed of the person, the phone and all noise.
+    cfg : ImuConfig, optional
+        Sensor and pedestrian parameters.
+
+    Returns
+    -------
+    SimRecording
+        The log (time from 0 s) with per-sample labels.
+
+    Examples
+    --------
+    >>> walk = [Segment("Standing,Straight,Flat", 3.0), Segment("Walking,Straight,Flat", 8.0),
+    ...         Segment("Standing,Straight,Flat", 3.0)]
+    >>> rec = simulate(walk, seed=0)
+    >>> round(rec.log.duration), round(rec.log.acc.rate_hz), round(rec.log.gyro.rate_hz)
+    (14, 100, 200)
+    """
     cfg = cfg or ImuConfig()
     rng = np.random.default_rng(seed)
     fs = cfg.base_hz
@@ -515,7 +636,30 @@ def simulate(segments: list[Segment], seed: int = 0, cfg: ImuConfig | None = Non
 def simulate_many(
     n: int, seed: int = 0, duration_s: float = 180.0, cfg: ImuConfig | None = None
 ) -> list[SimRecording]:
-    """``n`` independent random walks (each its own person, phone and building)."""
+    """``n`` independent random walks (each its own person, phone and building).
+
+    Parameters
+    ----------
+    n : int
+        Number of recordings.
+    seed : int
+        Seed; recording ``i`` depends only on ``(seed, i)``.
+    duration_s : float
+        Least duration of each scenario (s).
+    cfg : ImuConfig, optional
+        Sensor and pedestrian parameters.
+
+    Returns
+    -------
+    list of SimRecording
+        The recordings.
+
+    Examples
+    --------
+    >>> recs = simulate_many(2, seed=0, duration_s=20.0)
+    >>> len(recs), all(r.log.duration >= 20.0 for r in recs)
+    (2, True)
+    """
     out = []
     for i in range(n):
         rng = np.random.default_rng([seed, i])
@@ -546,6 +690,29 @@ def statistics(logs: list[SensorLog], labels: list[np.ndarray]) -> dict[str, flo
 
     ``labels`` are per-acc-sample motion strings; walking = ``Walking,Straight,Flat``,
     rest = Standing/Sitting/Lying straight flat.
+
+    Parameters
+    ----------
+    logs : list of SensorLog
+        The recordings.
+    labels : list of numpy.ndarray
+        Per log, the label of each accelerometer sample.
+
+    Returns
+    -------
+    dict of str to float or None
+        ``step_hz``, ``walk_acc_std`` (m/s²), ``rest_acc_std`` (m/s²),
+        ``rest_gyro_std_deg`` (deg/s), ``None`` without such windows, and the window counts
+        ``n_walk_windows`` and ``n_rest_windows``.
+
+    Examples
+    --------
+    >>> walk = [Segment("Standing,Straight,Flat", 3.0), Segment("Walking,Straight,Flat", 8.0),
+    ...         Segment("Standing,Straight,Flat", 3.0)]
+    >>> rec = simulate(walk, seed=0)
+    >>> st = statistics([rec.log], [rec.sample_labels])
+    >>> round(st["step_hz"], 1), round(st["rest_acc_std"], 2), st["n_rest_windows"]
+    (1.9, 0.08, 2)
     """
     walk_f, walk_std, rest_acc, rest_gyro = [], [], [], []
     for log, lab in zip(logs, labels, strict=True):
