@@ -9,6 +9,15 @@
 * :class:`OrganicSimulation` — users with phones walk an RF-simulated building and
   contribute binds (some erroneous) to a *sink*: in process a :class:`BindStore`; the same
   interface (:class:`BindSink`) can wrap the client SDK to drive a running server.
+* :func:`simulated_organic_binds` — correct binds in the UJI stream's layout.
+  ``binds_per_space`` gives many binds per room, as in the thesis's 20-day deployment
+  (§3.3.3), rather than UJIIndoorLoc's two. With ``held_out="binds"`` each test scan's room
+  fingerprint contains its own bind and device model; that share, and with it the
+  accuracy, falls as binds per room grow (docs/organic.md, Fig. 3-8 on the simulator).
+  ``"fresh"`` draws the test scans from ``test_binds_per_space`` extra binds in every room,
+  each from a random device model, from their own random stream: the same test scans for
+  any number of training binds, never part of a fingerprint. The training binds are
+  identical in both modes.
 """
 
 from __future__ import annotations
@@ -37,7 +46,24 @@ POLICIES = ("periodic", "inverse_coverage", "voronoi_passive", "voronoi_active")
 
 
 def grid_floor(size: int = 100) -> VoronoiFloor:
-    """A ``size x size`` grid of unit spaces (Fig. 3-6's artificial floor)."""
+    """A ``size x size`` grid of unit spaces (Fig. 3-6's artificial floor).
+
+    Parameters
+    ----------
+    size : int
+        Spaces per side.
+
+    Returns
+    -------
+    VoronoiFloor
+        The floor with no bound space yet.
+
+    Examples
+    --------
+    >>> f = grid_floor(4)
+    >>> len(f.names), f.coverage
+    (16, 0.0)
+    """
     ij = np.stack(np.meshgrid(np.arange(size), np.arange(size), indexing="ij"), -1)
     return VoronoiFloor(ij.reshape(-1, 2).astype(float))
 
@@ -75,6 +101,26 @@ class _Walker:
 
 @dataclass
 class PromptingResult:
+    """Outcome of one :func:`simulate_prompting` run.
+
+    Attributes
+    ----------
+    policy : str
+        The prompting policy.
+    coverage : numpy.ndarray
+        Share of bound spaces after each prompt.
+    prompts_to_target : int or None
+        Prompts until coverage reached the target; ``None`` if it never did.
+    steps : int
+        Simulation steps walked.
+
+    Examples
+    --------
+    >>> r = simulate_prompting("periodic", size=5, n_users=2, seed=0)
+    >>> r.prompts_to_target, r.coverage[:3].tolist()
+    (37, [0.04, 0.08, 0.12])
+    """
+
     policy: str
     coverage: np.ndarray  # coverage after prompt k (k = 1..len)
     prompts_to_target: int | None
@@ -121,7 +167,30 @@ def simulate_prompting(
     p_move: float = 0.5,
     dwell_mean: float = 5.0,
 ) -> PromptingResult:
-    """One Fig. 3-6 run: prompts until coverage reaches ``target`` (or ``max_prompts``)."""
+    """One Fig. 3-6 run: prompts until coverage reaches ``target`` (or ``max_prompts``).
+
+    Parameters
+    ----------
+    policy : str
+        One of ``POLICIES`` (see the module docstring).
+    size, n_users, max_prompts : int
+        Side of the :func:`grid_floor`, walking users, most prompts (default 3 per space).
+    target, seed : float, int or numpy.random.Generator
+        Coverage at which the run stops; the random source.
+    period, inverse_rate, algorithm, p_move, dwell_mean
+        Steps between ``periodic`` prompts; ``inverse_coverage`` rate at zero coverage;
+        each user's :class:`Algorithm1` factory (Voronoi policies); probability that an
+        active user moves to a suggestion; mean dwell in steps.
+
+    Returns
+    -------
+    PromptingResult
+
+    Examples
+    --------
+    >>> simulate_prompting("voronoi_active", size=5, n_users=2, seed=0).prompts_to_target
+    23
+    """
     if policy not in POLICIES:
         raise ValueError(f"policy must be one of {POLICIES}, got {policy!r}")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
@@ -176,7 +245,34 @@ def prompting_curves(
     progress: Callable[[int], object] | None = None,
     **kw: Any,
 ) -> dict[str, Any]:
-    """Fig. 3-6 over ``runs`` runs: mean coverage against prompts and prompts to ``target``."""
+    """Fig. 3-6 over ``runs`` runs: mean coverage against prompts and prompts to ``target``.
+
+    Parameters
+    ----------
+    runs, size : int
+        Runs per policy and the grid side.
+    policies : tuple of str
+        Policies to compare.
+    seed : int
+        Seed; every policy sees the same per-run seeds.
+    target : float
+        Coverage to reach.
+    progress : callable, optional
+        Called with 1 after every run.
+    **kw
+        Further arguments of :func:`simulate_prompting`.
+
+    Returns
+    -------
+    dict
+        Per policy the mean and std of prompts to target, runs that reached it, mean
+        steps and a 50-point mean coverage curve; ``prompts_to_80pct_coverage`` sums up.
+
+    Examples
+    --------
+    >>> prompting_curves(runs=2, size=5, seed=0)["prompts_to_80pct_coverage"]
+    {'periodic': 45.0, 'inverse_coverage': 51.0, 'voronoi_passive': 38.5, 'voronoi_active': 24.5}
+    """
     ss = np.random.SeedSequence(seed)
     out: dict[str, Any] = {"runs": runs, "size": size, "target": target, "policies": {}}
     seeds = ss.spawn(runs)
@@ -218,7 +314,15 @@ def prompting_curves(
 # ---------------------------------------------------------------------------------------
 class BindSink:
     """Where simulated binds go. In process: :class:`InProcessSink`; a client-SDK sink can
-    implement the same two methods to drive a running server."""
+    implement the same two methods to drive a running server.
+
+    Examples
+    --------
+    >>> BindSink().submit(bind_id="b0", space="R1", scans=[], user="u", device="d", t=0.0)
+    Traceback (most recent call last):
+    ...
+    NotImplementedError
+    """
 
     def submit(
         self,
@@ -238,7 +342,27 @@ class BindSink:
 
 
 class InProcessSink(BindSink):
-    """Binds into a :class:`BindStore` (filter included) with Voronoi coverage per floor."""
+    """Binds into a :class:`BindStore` (filter included) with Voronoi coverage per floor.
+
+    Parameters
+    ----------
+    building : Building
+        The building whose spaces are bound.
+    bind_filter : BindFilter, optional
+        The bind filter (default: ``contrast`` with ``radius``).
+    radius : float
+        Neighbourhood radius (m) of the default filter.
+
+    Examples
+    --------
+    >>> from oil.sim.building import generate_office_building
+    >>> b = generate_office_building(seed=1, floors=1, rooms_per_side=2)
+    >>> sink = InProcessSink(b)
+    >>> sink.submit(bind_id="b0", space="B1-01", scans=[{"ap1": -50.0, "ap2": -60.0}],
+    ...             user="u0", device="toy", t=0.0)
+    >>> sink.store.status("b0"), round(sink.coverage("F1").coverage, 3)
+    ('accepted', 0.056)
+    """
 
     def __init__(
         self, building: Building, bind_filter: BindFilter | None = None, radius: float = 20.0
@@ -293,6 +417,36 @@ class OrganicSimulation:
     coverage, perfect localization) and submit binds, some erroneous.
 
     ``run(sink, steps)`` returns the list of submitted binds with their ground truth.
+
+    Parameters
+    ----------
+    building : Building
+        The building walked.
+    rf : RFModel
+        Radio model that produces the scans.
+    users : list of UserProfile
+        The users; each starts in a random room.
+    seed : int
+        Random seed.
+    scans_per_bind : int
+        Scans in each bind.
+    p_spontaneous : float
+        Per step, probability that a dwelling user binds unprompted.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from oil.sim.building import generate_office_building
+    >>> b = generate_office_building(seed=1, floors=1, rooms_per_side=2)
+    >>> from oil.sim.devices import DeviceModel
+    >>> from oil.sim.rf import RFModel, place_access_points
+    >>> rf = RFModel(b, place_access_points(b, per_floor=3, seed=0), seed=0)
+    >>> from oil.sim.users import make_users
+    >>> users = make_users(2, {"toy": DeviceModel("toy")}, np.random.default_rng(0),
+    ...                    share_active=1.0, p_error=0.0)
+    >>> log = OrganicSimulation(b, rf, users, scans_per_bind=4).run(InProcessSink(b), 10)
+    >>> len(log), log[0]["space"], log[0]["erroneous"]
+    (3, 'B1-02', False)
     """
 
     def __init__(
@@ -453,23 +607,30 @@ def simulated_organic_binds(
     held_out: str = "binds",
     test_binds_per_space: int = 2,
 ) -> OrganicBinds:
-    """Correct binds on a simulated building as :class:`oil.eval.organic.OrganicBinds`
-    (same layout as the UJI stream: alternate scans held out), one random device each.
+    """Correct binds on a simulated building as OrganicBinds, alternate scans held out.
 
-    Each bind's room is drawn uniformly from the building's rooms. ``binds_per_space``
-    (if given, instead of ``n_binds``) makes ``binds_per_space * rooms`` binds: on average
-    that many per room, as in the thesis's 20-day deployment with many binds per space
-    (§3.3.3), rather than UJIIndoorLoc's two.
+    Parameters
+    ----------
+    building, rf, devices : Building, RFModel, dict of str to DeviceModel
+        The building, its radio model and the device models to draw from (uniformly).
+    n_binds, scans_per_bind, seed, binds_per_space, test_binds_per_space : int
+        Binds (or ``binds_per_space`` per room), scans per bind, seed, fresh test binds.
+    held_out : {"binds", "fresh"}
+        Test scans: odd-ranked scans of the training binds, or of fresh binds per room.
 
-    ``held_out`` says where the held-out (test) scans come from. ``"binds"`` (as before):
-    the odd-ranked scans of the training binds themselves, so each test scan's room
-    fingerprint contains its own bind and device model; that share, and with it the
-    accuracy, falls as binds per room grow (docs/organic.md, Fig. 3-8 on the simulator).
-    ``"fresh"``: the odd-ranked scans of ``test_binds_per_space`` extra binds in *every*
-    room, each from a random device model, drawn from their own random stream: the same
-    test scans for any ``n_binds`` / ``binds_per_space`` (with the same building, RF,
-    devices and seed), never part of a fingerprint. The training binds are identical in
-    both modes."""
+    Returns
+    -------
+    OrganicBinds
+
+    Examples
+    --------
+    >>> from oil.sim import building, devices, rf as radio
+    >>> b = building.generate_office_building(seed=1, floors=1, rooms_per_side=2)
+    >>> rf = radio.RFModel(b, radio.place_access_points(b, per_floor=3, seed=0), seed=0)
+    >>> ob = simulated_organic_binds(b, rf, {"toy": devices.DeviceModel("toy")}, 6, 4)
+    >>> ob.vectors.shape[0], ob.test_rssi.shape[0]  # 6 binds of 4 scans, half held out
+    (6, 12)
+    """
     if held_out not in HELD_OUT:
         raise ValueError(f"held_out must be one of {HELD_OUT}, got {held_out!r}")
     if test_binds_per_space < 1:
@@ -582,6 +743,33 @@ def simulate_deployment(
     walk and bind for ``steps`` rounds into an :class:`InProcessSink` filtering with
     ``method``. Returns the counts of binds, erroneous, rejected and walked-away binds,
     the filter's precision and recall, the Voronoi coverage per floor and the users per role.
+
+    Parameters
+    ----------
+    seed : int
+        Seed of the building, access points, users and walks.
+    floors, rooms_per_side : int
+        Size of the generated office building.
+    n_users, steps : int
+        Users and simulation rounds.
+    p_error : float
+        Each user's probability of an erroneous bind.
+    method : str
+        Bind filter method.
+    progress : callable, optional
+        Called with 1 after every round.
+
+    Returns
+    -------
+    dict
+        ``binds``, ``erroneous``, ``rejected``, ``walked_away``, ``precision``, ``recall``,
+        ``method``, ``coverage`` (per floor) and ``users`` (per role).
+
+    Examples
+    --------
+    >>> r = simulate_deployment(seed=0, floors=1, rooms_per_side=2, n_users=3, steps=20)
+    >>> r["binds"], r["users"], round(r["coverage"]["F1"], 3)
+    (8, {'active': 2, 'passive': 0, 'localize': 1}, 0.278)
     """
     from oil.eval.organic import precision_recall
     from oil.organic.bind_filter import BindFilter
