@@ -66,6 +66,15 @@ class DecodeResult:
     behind the best; ``nan`` when not computed. A path with ``log_score == -inf`` means no
     state sequence is compatible with the observations ("no match", not an exception).
 
+    Parameters
+    ----------
+    states : array (T,) of int
+        The state at each step (``-1`` everywhere when no path exists).
+    log_score : float
+        log p(x_{1:T}, z_{1:T}) of the path.
+    gap : float
+        The log-score margin described above (default ``nan``).
+
     Examples
     --------
     >>> res = DecodeResult(np.array([0, 1, 1]), -3.771)
@@ -88,6 +97,21 @@ class Transitions:
     ``grouped``: the leading states in groups of eight (see :func:`prepare`). The derived
     forms (probabilities, the forward matrix, the online steps' arrays) are computed once,
     when first needed, or all at once by :meth:`warm`.
+
+    Parameters
+    ----------
+    n : int
+        The number of states N.
+    src, log_p : array (nnz,)
+        Each entry's source state and log-probability, in column order.
+    indptr : array (N + 1,)
+        The CSC column pointer.
+    starts, dest : array (S,)
+        The non-empty columns and where their entries start.
+    seg : array (nnz,)
+        The position in ``dest`` of each entry's column.
+    grouped : int
+        How many leading states come in groups of eight (0: none).
 
     Examples
     --------
@@ -212,6 +236,12 @@ def prepare(
         The leading states form groups of eight (a route node's heading states): numpy's
         online step then works on dense blocks between groups (a speed-up only, the same
         results). Default 0, or the given Transitions' own.
+
+    Returns
+    -------
+    Transitions
+        The matrix in column order with its segment tables (``log_trans`` itself when
+        it already is one with the same grouping).
 
     Examples
     --------
@@ -488,7 +518,21 @@ def forward(
 ) -> tuple[np.ndarray, float]:
     """Filtered posteriors p(x_t | z_{1:t}) (T, N) and the log-likelihood log p(z_{1:T}).
 
-    Parameters are those of :func:`viterbi`.
+    Parameters
+    ----------
+    log_prior : array (N,)
+        log p(x_1).
+    log_trans : sparse (N, N), Transitions, or a sequence of T-1 of them
+        log p(x_t = j | x_{t-1} = i) at row i, column j (module docstring).
+    log_emis : array (T, N)
+        log p(z_t | x_t).
+
+    Returns
+    -------
+    alphas : array (T, N)
+        p(x_t | z_{1:t}), each row summing to 1.
+    loglik : float
+        log p(z_{1:T}) (``-inf`` when no state sequence fits the observations).
 
     Examples
     --------
@@ -529,7 +573,19 @@ def forward_backward(
 ) -> np.ndarray:
     """Smoothed posteriors p(x_t | z_{1:T}) (T, N), scaled forward-backward.
 
-    Parameters are those of :func:`viterbi`.
+    Parameters
+    ----------
+    log_prior : array (N,)
+        log p(x_1).
+    log_trans : sparse (N, N), Transitions, or a sequence of T-1 of them
+        log p(x_t = j | x_{t-1} = i) at row i, column j (module docstring).
+    log_emis : array (T, N)
+        log p(z_t | x_t).
+
+    Returns
+    -------
+    array (T, N)
+        p(x_t | z_{1:T}), each row summing to 1.
 
     Examples
     --------
@@ -560,7 +616,23 @@ def fixed_lag(
     """Fixed-lag smoothed posteriors p(x_t | z_{1:min(t+lag, T)}) (T, N).
 
     ``lag=0`` is the filter, ``lag >= T-1`` the full forward-backward smoother; cost
-    O(T·lag·nnz). The other parameters are those of :func:`viterbi`.
+    O(T·lag·nnz).
+
+    Parameters
+    ----------
+    log_prior : array (N,)
+        log p(x_1).
+    log_trans : sparse (N, N), Transitions, or a sequence of T-1 of them
+        log p(x_t = j | x_{t-1} = i) at row i, column j (module docstring).
+    log_emis : array (T, N)
+        log p(z_t | x_t).
+    lag : int
+        How many later observations each posterior uses (default 3).
+
+    Returns
+    -------
+    array (T, N)
+        p(x_t | z_{1:min(t+lag, T)}), each row summing to 1.
 
     Examples
     --------
@@ -619,8 +691,23 @@ def k_best(
     """The k most likely distinct state paths, best first (parallel list Viterbi).
 
     The best result's ``gap`` is its log-score margin over the runner-up: a confidence
-    measure (§8.3.1). Fewer than k results when fewer compatible paths exist. The other
-    parameters are those of :func:`viterbi`.
+    measure (§8.3.1). Fewer than k results when fewer compatible paths exist.
+
+    Parameters
+    ----------
+    log_prior : array (N,)
+        log p(x_1).
+    log_trans : sparse (N, N), Transitions, or a sequence of T-1 of them
+        log p(x_t = j | x_{t-1} = i) at row i, column j (module docstring).
+    log_emis : array (T, N)
+        log p(z_t | x_t).
+    k : int
+        How many paths to keep (default 2).
+
+    Returns
+    -------
+    list of DecodeResult
+        At most k distinct paths, highest joint log-probability first.
 
     Examples
     --------

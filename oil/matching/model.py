@@ -48,41 +48,63 @@ _TURN_RAD = {
 class MatchConfig:
     """All matcher parameters, validated; defaults are the thesis's where it states them.
 
-    sigma_a : angle compatibility parameter of Eq. 8.3 (rad); the thesis gives no figure.
-    mu_s, sigma_s : walking speed N(mu_s, sigma_s^2) of Eq. 8.7 (m/s); §8.2.6's "15 s, about
-        20 m" gives mu_s ~ 1.33 m/s.
-    sigma_d_min : minimum spread of the projected walking distance, Eq. 8.8: 3 ft (0.91 m).
-    alpha : door preference of Eq. 8.11 (alpha >> 1).
-    max_walk_s : long walks are split into pieces of at most 15 s (§8.2.6).
-    stair_s_per_floor, stair_sigma_floors : Eq. 8.10's emission — floors climbed estimated
-        from a stair transit's duration, Gaussian compatibility with the edge's floors.
-    lift_overhead_s, lift_s_per_floor, lift_sigma_floors : the same for lift rides (§8.2.5).
-    spiral_mismatch : compatibility of a stair whose annotated spiral sense disagrees with
-        the observed one (1 = ignore spiral sense).
-    min_lift_s, min_stair_s : §8.1 smoothness: shorter vertical motions are erroneous and
-        treated as stationary (lift) or walking (stairs).
-    running_factor : a run covers this many times a walk's distance per second.
-    mu_s_bounds : the range hard-EM (§8.3.2) may move mu_s within.
-    beam : online steps visit only the states within ``beam`` nats of the best Viterbi
-        score or with filtered probability above exp(-beam) (None: every state, exact).
-    angle_cutoff : moves whose angle compatibility (Eq. 8.3) is below this are not stored
-        (their mass goes to the dead-end state): a sparsity cut, 0 keeps every move.
+    Parameters
+    ----------
+    sigma_a : float
+        Angle compatibility parameter of Eq. 8.3 (rad); the thesis gives no figure.
+    mu_s, sigma_s : float
+        Walking speed N(mu_s, sigma_s^2) of Eq. 8.7 (m/s); §8.2.6's "15 s, about 20 m"
+        gives mu_s ~ 1.33 m/s.
+    sigma_d_min : float
+        Minimum spread of the projected walking distance, Eq. 8.8: 3 ft (0.91 m).
+    alpha : float
+        Door preference of Eq. 8.11 (alpha >> 1).
+    max_walk_s : float
+        Long walks are split into pieces of at most 15 s (§8.2.6).
+    stair_s_per_floor, stair_sigma_floors : float
+        Eq. 8.10's emission: floors climbed estimated from a stair transit's duration,
+        Gaussian compatibility with the edge's floors.
+    lift_overhead_s, lift_s_per_floor, lift_sigma_floors : float
+        The same for lift rides (§8.2.5).
+    spiral_mismatch : float
+        Compatibility of a stair whose annotated spiral sense disagrees with the observed
+        one (1 = ignore spiral sense).
+    min_lift_s, min_stair_s : float
+        §8.1 smoothness: shorter vertical motions are erroneous and treated as stationary
+        (lift) or walking (stairs).
+    running_factor : float
+        A run covers this many times a walk's distance per second.
+    mu_s_bounds : tuple of float
+        The range hard-EM (§8.3.2) may move mu_s within.
+    angle_cutoff : float
+        Moves whose angle compatibility (Eq. 8.3) is below this are not stored (their mass
+        goes to the dead-end state): a sparsity cut, 0 keeps every move.
+    beam : float or None
+        Online steps visit only the states within ``beam`` nats of the best Viterbi score
+        or with filtered probability above exp(-beam) (None: every state, exact).
 
-    Beyond the thesis (each off by default, measured in docs/matching.md):
+    The rest go beyond the thesis (each off by default, measured in docs/matching.md):
 
-    heading_sigma : spread (rad) of an absolute walking heading (rotation vector or
-        magnetometer, ``Observation.heading``) against the walk edge's direction; None: the
-        heading is not used (the thesis: relative turns only).
-    heading_offset : the building's offset (rad) between the measured heading and the
-        floor plan's frame (learned: :meth:`TrajectoryMatcher.fit_heading`).
-    heading_outlier : weight of the uniform part of the heading emission (magnetic
-        disturbances must not veto the motion).
-    stride_m : prior stride (m per step): a walk with a step count (``Observation.steps``)
-        covers ``steps * stride`` instead of Eq. 8.7's ``mu_s * duration``; None: durations.
-    online_rate : learn the user's stride (or walking speed, without step counts) online
-        from the walks of the current Viterbi path, shrunk towards the prior.
-    rate_prior_rel : relative spread of the prior stride / speed between users.
-    rate_jitter : relative spread of one walk's stride / speed around the user's own.
+    heading_sigma : float or None
+        Spread (rad) of an absolute walking heading (rotation vector or magnetometer,
+        ``Observation.heading``) against the walk edge's direction; None: the heading is
+        not used (the thesis: relative turns only).
+    heading_offset : float
+        The building's offset (rad) between the measured heading and the floor plan's
+        frame (learned: :meth:`TrajectoryMatcher.fit_heading`).
+    heading_outlier : float
+        Weight of the uniform part of the heading emission (magnetic disturbances must
+        not veto the motion).
+    stride_m : float or None
+        Prior stride (m per step): a walk with a step count (``Observation.steps``) covers
+        ``steps * stride`` instead of Eq. 8.7's ``mu_s * duration``; None: durations.
+    online_rate : bool
+        Learn the user's stride (or walking speed, without step counts) online from the
+        walks of the current Viterbi path, shrunk towards the prior.
+    rate_prior_rel : float
+        Relative spread of the prior stride / speed between users.
+    rate_jitter : float
+        Relative spread of one walk's stride / speed around the user's own.
 
     Examples
     --------
@@ -269,6 +291,20 @@ def observations_from_motions(
     ``start_s``, ``end_s`` and optionally ``yaw_change_deg``, ``heading_deg`` and
     ``steps``) -> raw observations.
 
+    Parameters
+    ----------
+    motions : sequence of UnitMotion-like
+        The segmented motions in time order.
+    cfg : MatchConfig, optional
+        Supplies ``running_factor`` (a run's speed factor); default ``MatchConfig()``.
+
+    Returns
+    -------
+    list of Observation
+        One observation per motion (kind, times, quantised turn, vertical direction,
+        spiral sense, speed factor, heading in rad and steps for walks), before
+        :func:`precondition`.
+
     Examples
     --------
     >>> from oil.motion.segmentation import UnitMotion
@@ -401,6 +437,27 @@ class MatchModel:
     """Transitions and emissions over a state graph for a configuration (§8.2.4-8.2.6).
 
     Transition matrices are built once per (kind class, quantised turn) and cached.
+
+    Parameters
+    ----------
+    graph : StateGraph
+        The states (route nodes with headings, edges) to match over.
+    config : MatchConfig
+        The matcher's parameters (default ``MatchConfig()``).
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> from oil.routes.build import build_route_network
+    >>> from oil.matching.states import build_state_graph
+    >>> model = MatchModel(build_state_graph(build_route_network(Building.example())))
+    >>> model.n_states == model.graph.n_states
+    True
+    >>> walk = Observation("walk", 0.0, 3.0)
+    >>> model.transitions(walk).n == model.n_states
+    True
+    >>> bool(model.walk_states[model.transitions(walk).dest].all())  # walks end on edges
+    True
     """
 
     graph: StateGraph

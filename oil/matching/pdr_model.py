@@ -29,7 +29,25 @@ from oil.matching.decode import Transitions, prepare
 
 @dataclass(frozen=True, slots=True)
 class DisplacementParams:
-    """Noise of the observed displacement per bin and the reach of one transition."""
+    """Noise of the observed displacement per bin and the reach of one transition.
+
+    Parameters
+    ----------
+    sigma0 : float
+        Spread (m) of a bin's displacement at rest: heading bias, stride error, cell size.
+    sigma_per_m : float
+        Extra spread per metre of displacement (the ``k`` of the module's formula).
+    max_move : float
+        Euclidean reach (m) of one transition.
+    hops : int, optional
+        Network reach in cell adjacencies; None: ``max_move / spacing + 1``.
+
+    Examples
+    --------
+    >>> p = DisplacementParams(sigma_per_m=0.5)
+    >>> p.sigma0, p.max_move, p.hops
+    (1.0, 5.0, None)
+    """
 
     sigma0: float = 1.0  # m, per bin (heading bias, stride error, cell size)
     sigma_per_m: float = 0.25  # extra sigma per metre of displacement
@@ -42,7 +60,35 @@ class DisplacementParams:
 
 
 class CellMotionModel:
-    """Per-bin sparse log-transitions between cells from an observed displacement."""
+    """Per-bin sparse log-transitions between cells from an observed displacement.
+
+    The allowed moves (within ``hops`` adjacencies and ``max_move`` metres) are found once;
+    :meth:`transitions` only recomputes their log-probabilities for each displacement.
+
+    Parameters
+    ----------
+    cells : RouteCells
+        The cells of one floor's route network.
+    params : DisplacementParams, optional
+        Noise and reach (default ``DisplacementParams()``).
+
+    Examples
+    --------
+    Three cells a metre apart on one corridor; a 1 m step east from cell 0 lands on cell 1:
+
+    >>> from scipy import sparse
+    >>> from oil.fingerprint.cells import RouteCells
+    >>> adj = sparse.csr_matrix(np.array([[0, 1, 0], [1, 0, 1], [0, 1, 0]], dtype=bool))
+    >>> xy = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    >>> cells = RouteCells("F1", xy, np.zeros(3, int), np.full(3, 0.5), np.full(3, "c"), adj, 1.0)
+    >>> model = CellMotionModel(cells, DisplacementParams(max_move=2.0))
+    >>> model.nnz  # every pair is within reach
+    9
+    >>> tr = model.transitions(np.array([1.0, 0.0]))
+    >>> from_0 = tr.src == 0
+    >>> int(tr.dest[tr.seg[from_0]][tr.log_p[from_0].argmax()])
+    1
+    """
 
     def __init__(self, cells: RouteCells, params: DisplacementParams | None = None) -> None:
         self.cells = cells
