@@ -95,7 +95,48 @@ class StateParams:
 
 @dataclass(frozen=True, eq=False)
 class StateGraph:
-    """Node- and edge-states with their properties and the one-action moves (see module)."""
+    """Node- and edge-states with their properties and the one-action moves (see module).
+
+    Built by :func:`build_state_graph`; the per-state arrays have one entry per state S
+    (node-states first, eight headings per route node, then edge-states).
+
+    Parameters
+    ----------
+    n_nodes : int
+        Route nodes.
+    is_edge, node, heading_q : array (S,)
+        Edge-state or not; a node-state's node and heading sector 0..7 (-1 for edges).
+    src_node, dst_node : array (S,)
+        An edge-state's start and end node (a node-state's own node).
+    heading, length : array (S,)
+        Direction (rad, map frame, x east = 0, counter-clockwise; nan: vertical) and
+        length (m, 0 for node-states).
+    level, floor, space, category : array (S,)
+        Level, floor name, parent space and its category at the state's end.
+    door : array (S,) of bool
+        A node-state on a door node.
+    vkind, floor_diff, express, spiral : array (S,)
+        Vertical kind (``''``, stair, elevator, dual), signed level change, express edge,
+        and spiral sense (+1 counter-clockwise, -1 clockwise, 0 straight or unknown).
+    path_ptr, path_nodes : array
+        The nodes of edge-state e are ``path_nodes[path_ptr[e]:path_ptr[e + 1]]``.
+    node_xy, node_level, node_floor, node_space : array (n_nodes, ...)
+        Route node positions and attributes (for trajectories).
+    move_src, move_dst, move_psi : array (M,)
+        The moves: source and destination state, expected turn angle (nan: none).
+    key : str
+        The :func:`network_key` the graph was built for.
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> from oil.routes.build import build_route_network
+    >>> g = build_state_graph(build_route_network(Building.example()))
+    >>> bool((~g.is_edge[: 8 * g.n_nodes]).all()), g.heading_q[:8].tolist()
+    (True, [0, 1, 2, 3, 4, 5, 6, 7])
+    >>> bool((g.length[g.is_edge] > 0).all()), len(g.move_src) == len(g.move_dst)
+    (True, True)
+    """
 
     n_nodes: int
     # per state (S,)
@@ -203,7 +244,31 @@ class StateGraph:
 
 
 def network_key(net: RouteNetwork, params: StateParams | None = None) -> str:
-    """Content hash of a route network (and state parameters): the cache key."""
+    """Content hash of a route network (and state parameters): the cache key.
+
+    Parameters
+    ----------
+    net : RouteNetwork
+        The network whose nodes, edges and their attributes are hashed.
+    params : StateParams, optional
+        The state parameters, hashed too (default ``StateParams()``).
+
+    Returns
+    -------
+    str
+        20 hexadecimal digits, the same for equal networks and parameters.
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> from oil.routes.build import build_route_network
+    >>> net = build_route_network(Building.example())
+    >>> key = network_key(net)
+    >>> len(key), key == network_key(build_route_network(Building.example()))
+    (20, True)
+    >>> key == network_key(net, StateParams(express_max_m=10.0))
+    False
+    """
     h = hashlib.sha1()
     for a in (net.xy, net.level, net.edges, net.length, net.floor_diff, net.door):
         h.update(np.ascontiguousarray(a).tobytes())
@@ -240,6 +305,31 @@ def express_edges(
 
     Breadth-first search from every node over horizontal edges of one floor, extending a
     path while it stays straight; of several straight paths between two nodes the shortest.
+
+    Parameters
+    ----------
+    net : RouteNetwork
+        The route network.
+    params : StateParams, optional
+        ``express_max_m`` (longest express edge) and ``tolerance_m`` (how far inner nodes
+        may lie off the chord); default ``StateParams()``.
+
+    Returns
+    -------
+    list of (list of int, float)
+        Each express edge's node path (lower end node first) and its length in metres,
+        sorted by end-node pair.
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> from oil.routes.build import build_route_network
+    >>> net = build_route_network(Building.example())
+    >>> edges = express_edges(net)
+    >>> len(edges), all(len(path) >= 3 for path, _ in edges)
+    (35, True)
+    >>> len(express_edges(net, StateParams(express_max_m=5.0))) < len(edges)
+    True
     """
     p = params or StateParams()
     horiz = net.edge_kind == "horizontal"
@@ -287,7 +377,31 @@ def _ragged_pairs(
 def stair_chains(net: RouteNetwork) -> list[tuple[list[int], float]]:
     """Stairwell transits over more than one flight: chains of stair edges climbing one
     level each through shared landings (node path bottom to top, 3-D length). A stair
-    motion summarises a whole transit (§8.2.5), so it matches these like a single flight."""
+    motion summarises a whole transit (§8.2.5), so it matches these like a single flight.
+
+    Parameters
+    ----------
+    net : RouteNetwork
+        The route network (its ``stair`` edges are chained).
+
+    Returns
+    -------
+    list of (list of int, float)
+        Each chain's node path, bottom to top, and its 3-D length in metres.
+
+    Examples
+    --------
+    Three floors and one stairwell: one chain over both flights; two floors have none.
+
+    >>> from oil.routes.build import build_route_network
+    >>> from oil.sim.building import generate_office_building
+    >>> b = generate_office_building(seed=1, floors=3, rooms_per_side=1, stairwells=1)
+    >>> [(len(path), round(length, 1)) for path, length in stair_chains(build_route_network(b))]
+    [(3, 7.0)]
+    >>> b = generate_office_building(seed=1, floors=2, rooms_per_side=1, stairwells=1)
+    >>> stair_chains(build_route_network(b))
+    []
+    """
     st = np.flatnonzero(net.edge_kind == "stair")
     up: dict[int, list[tuple[int, float]]] = {}
     for j in st.tolist():
@@ -477,7 +591,34 @@ def build_state_graph(net: RouteNetwork, params: StateParams | None = None) -> S
 def cached_state_graph(
     net: RouteNetwork, cache_dir: str | Path | None, params: StateParams | None = None
 ) -> StateGraph:
-    """The state graph of ``net``, loaded from ``cache_dir/<key>.npz`` or built and saved."""
+    """The state graph of ``net``, loaded from ``cache_dir/<key>.npz`` or built and saved.
+
+    Parameters
+    ----------
+    net : RouteNetwork
+        The route network.
+    cache_dir : str or Path or None
+        Where graphs are cached as ``states-<network_key>.npz``; None: always build.
+    params : StateParams, optional
+        The state parameters (default ``StateParams()``).
+
+    Returns
+    -------
+    StateGraph
+        The graph, equal to ``build_state_graph(net, params)``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from oil.floorplan.model import Building
+    >>> from oil.routes.build import build_route_network
+    >>> net = build_route_network(Building.example())
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     built, loaded = cached_state_graph(net, d), cached_state_graph(net, d)
+    ...     files = [p.name for p in Path(d).iterdir()]
+    >>> files == [f"states-{network_key(net)}.npz"], loaded.n_states == built.n_states
+    (True, True)
+    """
     key = network_key(net, params)
     if cache_dir is None:
         return build_state_graph(net, params)
