@@ -33,7 +33,27 @@ __all__ = ["Estimate", "OnlineTracker", "Trajectory", "TrajectoryMatcher", "stab
 
 @dataclass(frozen=True)
 class Estimate:
-    """A point estimate: where the user is at ``t`` and the state's probability."""
+    """A point estimate: where the user is at ``t`` and the state's probability.
+
+    Parameters
+    ----------
+    t : float
+        Time (s) of the estimate.
+    state : int
+        The state of the state graph (``-1``: lost).
+    x, y : float
+        Position (m, the floor plan's frame).
+    floor, space : str
+        The floor's and the enclosing space's names.
+    probability : float
+        The state's filtered probability.
+
+    Examples
+    --------
+    >>> e = Estimate(6.0, 136, 11.0, 2.5, "F1", "R2", 0.04)
+    >>> e.floor, e.space, (e.x, e.y)
+    ('F1', 'R2', (11.0, 2.5))
+    """
 
     t: float
     state: int
@@ -46,7 +66,29 @@ class Estimate:
 
 @dataclass(frozen=True, eq=False)
 class Trajectory:
-    """A trajectory sampled at a fixed rate: (time, x, y, floor, space, probability)."""
+    """A trajectory sampled at a fixed rate: (time, x, y, floor, space, probability).
+
+    Parameters
+    ----------
+    t, x, y : array (K,)
+        Sample times (s) and positions (m).
+    floor, level, space : array (K,)
+        Floor name, level and enclosing space of each sample.
+    probability : array (K,)
+        Each sample's state probability (``nan``: not computed).
+    states : array (T + 1,)
+        The state path, one per observation (x_0 first).
+
+    Examples
+    --------
+    >>> tr = Trajectory(np.array([0.0, 1.0, 2.0]), np.array([0.0, 1.0, 1.0]),
+    ...                 np.zeros(3), np.array(["F1", "F1", "F2"]), np.array([0, 0, 1]),
+    ...                 np.array(["C", "C", "S"]), np.full(3, 0.5), np.array([3, 5]))
+    >>> len(tr), tr.rows()[1]
+    (3, (1.0, 1.0, 0.0, 'F1', 'C', 0.5))
+    >>> [f["properties"]["floor"] for f in tr.to_geojson()["features"]]  # one line per floor
+    ['F1', 'F2']
+    """
 
     t: np.ndarray
     x: np.ndarray
@@ -100,6 +142,22 @@ def stable_prefix(obs: Sequence[Observation]) -> int:
 
     A trailing stationary, stair or lift motion may still merge with the next one, and a
     turn after a stair transit may be a landing inside a flight (see ``precondition``).
+
+    Parameters
+    ----------
+    obs : sequence of Observation
+        Preconditioned observations, in time order.
+
+    Returns
+    -------
+    int
+        The length of the prefix that is final.
+
+    Examples
+    --------
+    >>> walk, stand = Observation("walk", 0.0, 5.0), Observation("stationary", 5.0, 8.0)
+    >>> stable_prefix([walk, stand]), stable_prefix([stand, walk]), stable_prefix([])
+    (1, 2, 0)
     """
     n = len(obs)
     if n == 0:
@@ -162,6 +220,24 @@ class OnlineTracker:
         A learned walking speed overriding ``config.mu_s`` (e.g. ``TrajectoryMatcher.mu_s_``).
     model : MatchModel, optional
         A model to share (its cached transition matrices) between trackers.
+
+    Examples
+    --------
+    A walk along the example building's corridor, a left turn and a walk into a room:
+
+    >>> from oil.floorplan.model import Building
+    >>> from oil.motion.segmentation import UnitMotion
+    >>> from oil.routes.build import build_route_network
+    >>> from oil.matching.states import build_state_graph
+    >>> graph = build_state_graph(build_route_network(Building.example()))
+    >>> walk = [UnitMotion("Walking,Straight,Flat", 0.0, 6.0, ""),
+    ...         UnitMotion("Walking,LeftTurn,Flat", 6.0, 7.5, "", 90.0),
+    ...         UnitMotion("Walking,Straight,Flat", 7.5, 12.0, "")]
+    >>> tracker = OnlineTracker(graph)
+    >>> [tracker.update(m).space for m in walk]  # the filtered estimate after each motion
+    ['R2', 'R2', 'R1']
+    >>> tracker.n_steps, tracker.lost, len(tracker.trajectory())  # 12 s at 3 Hz
+    (3, False, 37)
     """
 
     def __init__(
@@ -430,6 +506,20 @@ class TrajectoryMatcher:
         Hard-EM iterations at most.
     tol : float, default 1e-3
         Stop when the walking speed changes less than this (m/s).
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> from oil.motion.segmentation import UnitMotion
+    >>> from oil.routes.build import build_route_network
+    >>> from oil.matching.states import build_state_graph
+    >>> graph = build_state_graph(build_route_network(Building.example()))
+    >>> walk = [UnitMotion("Walking,Straight,Flat", 0.0, 6.0, ""),
+    ...         UnitMotion("Walking,LeftTurn,Flat", 6.0, 7.5, "", 90.0),
+    ...         UnitMotion("Walking,Straight,Flat", 7.5, 12.0, "")]
+    >>> traj = TrajectoryMatcher(graph).predict(walk)
+    >>> len(traj), traj.space[0], traj.space[-1]
+    (37, 'C', 'R1')
     """
 
     def __init__(
