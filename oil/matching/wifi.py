@@ -35,7 +35,24 @@ DEFAULT_BETA = 1.0 / (2 * 10.0**2)
 
 @dataclass(frozen=True, eq=False)
 class ScanBatch:
-    """Scans as vectors over one floor's APs plus the energy of the APs it does not know."""
+    """Scans as vectors over one floor's APs plus the energy of the APs it does not know.
+
+    Made by :meth:`CellWiFiModel.batch`.
+
+    Parameters
+    ----------
+    x : sparse (S, A)
+        ``max(rssi + 100, 0)`` of each scan over the floor's APs (0: not heard).
+    foreign : array (S,)
+        The sum of ``x^2`` over the APs of each scan the floor does not know.
+
+    Examples
+    --------
+    >>> from scipy import sparse
+    >>> b = ScanBatch(sparse.csr_matrix(np.array([[58.0, 12.0]])), np.array([2500.0]))
+    >>> b.x.shape, b.foreign.tolist()
+    ((1, 2), [2500.0])
+    """
 
     x: sparse.csr_matrix  # (S, A)
     foreign: np.ndarray  # (S,) sum of x^2 over unknown APs
@@ -50,6 +67,24 @@ class CellWiFiModel:
         The floor's per-cell mean scan vectors.
     beta : float, default=DEFAULT_BETA
         Inverse temperature of the Gaussian (1 / 2 sigma^2, per dB^2).
+    eps : float, default=1e-4
+        The outlier floor of the emission, in [0, 1).
+
+    Examples
+    --------
+    Two cells 10 m apart, each near one of two APs; the first scan is heard near cell 0,
+    the second near cell 1 with an AP this floor does not know:
+
+    >>> from oil.fingerprint.cells import CellFingerprints
+    >>> fp = CellFingerprints("F1", ("a", "b"), np.array([[0.0, 0.0], [10.0, 0.0]]),
+    ...                       np.array([[60.0, 10.0], [10.0, 60.0]]), np.ones(2), 2.0)
+    >>> m = CellWiFiModel(fp, beta=0.01)
+    >>> batch = m.batch([(["a", "b"], np.array([-42.0, -88.0])),
+    ...                  (["b", "zz"], np.array([-45.0, -50.0]))])
+    >>> batch.x.toarray().tolist(), batch.foreign.tolist()
+    ([[58.0, 12.0], [0.0, 55.0]], [0.0, 2500.0])
+    >>> m.log_emission(batch).round(2).tolist()
+    [[0.0, -9.21], [-9.21, 0.0]]
     """
 
     def __init__(
@@ -199,7 +234,34 @@ def floor_scores(
 ) -> np.ndarray:
     """(n_floors,) mean over the scans of the best cell's squared distance on each floor
     (lower is better); comparable across floors because unknown APs count as not heard.
-    ``distances``, if given, receives each floor's (S, N) squared distances."""
+    ``distances``, if given, receives each floor's (S, N) squared distances.
+
+    Parameters
+    ----------
+    models : sequence of CellWiFiModel
+        One model per floor.
+    scans : sequence of (bssids, rssi)
+        The scans, each its BSSIDs and their RSSI (dBm).
+    distances : list, optional
+        Appended with each floor's squared distances, in the order of ``models``.
+
+    Returns
+    -------
+    array (n_floors,)
+        The floors' scores (``inf`` without scans).
+
+    Examples
+    --------
+    A scan of AP ``zz`` only: the floor that knows it scores best (lowest).
+
+    >>> from oil.fingerprint.cells import CellFingerprints
+    >>> fp = CellFingerprints("F1", ("a", "b"), np.array([[0.0, 0.0], [10.0, 0.0]]),
+    ...                       np.array([[60.0, 10.0], [10.0, 60.0]]), np.ones(2), 2.0)
+    >>> fp2 = CellFingerprints("F2", ("zz",), np.zeros((1, 2)), np.array([[50.0]]),
+    ...                        np.ones(1), 2.0)
+    >>> floor_scores([CellWiFiModel(fp), CellWiFiModel(fp2)], [(["zz"], np.array([-50.0]))])
+    array([6200.,    0.])
+    """
     out = np.empty(len(models))
     for k, m in enumerate(models):
         d = m.sq_distance(m.batch(scans))
@@ -212,7 +274,26 @@ def floor_scores(
 def posterior_positions(log_emis: np.ndarray, xy: np.ndarray) -> np.ndarray:
     """(S, 2) posterior-mean positions of softmax(log_emis) per row (a WiFi-only estimate
     uses the Gaussian part alone, ``-beta * D``: the outlier floor would pull every mean
-    towards the middle of the floor)."""
+    towards the middle of the floor).
+
+    Parameters
+    ----------
+    log_emis : array (S, N)
+        Log-weights of the N cells for each of S scans (any per-row constant).
+    xy : array (N, 2)
+        The cells' positions.
+
+    Returns
+    -------
+    array (S, 2)
+        The posterior-mean position of each scan.
+
+    Examples
+    --------
+    >>> xy = np.array([[0.0, 0.0], [10.0, 0.0]])
+    >>> posterior_positions(np.log([[1.0, 1.0], [1.0, 3.0]]), xy).tolist()
+    [[5.0, 0.0], [7.5, 0.0]]
+    """
     p = np.exp(log_emis - log_emis.max(axis=1, keepdims=True))
     p /= p.sum(axis=1, keepdims=True)
     return p @ xy
