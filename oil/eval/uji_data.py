@@ -247,6 +247,18 @@ def load_uji(path: str | Path) -> UJIData:
 def build_db(data: UJIData, *, grid: RSSIGrid | None = None) -> FingerprintDB:
     """A :class:`FingerprintDB` of ``data`` added bind by bind (space centroid = mean x, y).
 
+    Parameters
+    ----------
+    data : UJIData
+        The scans.
+    grid : RSSIGrid, optional
+        The RSSI histogram grid of the database (its default when None).
+
+    Returns
+    -------
+    FingerprintDB
+        One space per space key of ``data``, fed with its scans.
+
     Examples
     --------
     >>> d = UJIData.example()  # four scans, two spaces
@@ -275,6 +287,22 @@ def split(
     ``user`` / ``phone``: whole users / phone models held out (drawn at random with ``seed``
     until at least ``test_fraction`` of the scans are held out); ``time``: the latest
     ``test_fraction`` of the scans by TIMESTAMP are held out.
+
+    Parameters
+    ----------
+    data : UJIData
+        The scans.
+    kind : {"user", "phone", "time"}
+        What is held out.
+    test_fraction : float
+        The least share of scans held out (default 0.25).
+    seed : int
+        Random seed of the users / phones drawn.
+
+    Returns
+    -------
+    train, test : array of int
+        Sorted scan indices of the two parts.
 
     Examples
     --------
@@ -319,6 +347,24 @@ def metrics(
     could not place (NaN position) count as misses and are excluded from the error figures
     (their number is ``n_unplaced``).
 
+    Parameters
+    ----------
+    truth : UJIData
+        The test scans with their true labels.
+    pred_building, pred_floor : array (n,) of int
+        Predicted building and floor per scan.
+    pred_xy : array (n, 2)
+        Predicted position per scan (NaN: not placed).
+    pred_space : array (n,) of str, optional
+        Predicted space key per scan.
+
+    Returns
+    -------
+    dict
+        ``n_test``, ``building_hit``, ``floor_hit``, ``space_hit``, ``mean_error_m``,
+        ``median_error_m``, ``p75_error_m``, ``p95_error_m`` (None without placed scans)
+        and ``n_unplaced``.
+
     Examples
     --------
     >>> d = UJIData.example()  # four scans, two spaces
@@ -356,6 +402,20 @@ METHODS: tuple[str, ...] = ("oil", "hierarchical", "thesis", "knn", "knn-powed-l
 def powed(rssi: np.ndarray, *, floor_dbm: float = -104.0, exponent: float = np.e) -> np.ndarray:
     """The 'powed' RSSI representation of Torres-Sospedra et al. (undetected -> 0).
 
+    Parameters
+    ----------
+    rssi : array
+        RSSI (dBm), NaN where not detected.
+    floor_dbm : float
+        The weakest reading, mapped to 0.
+    exponent : float
+        The power applied to the normalised value.
+
+    Returns
+    -------
+    array
+        ``((rssi - floor_dbm) / -floor_dbm) ** exponent`` in [0, 1], 0 where undetected.
+
     Examples
     --------
     >>> powed(np.array([-104.0, np.nan, 0.0])).tolist()
@@ -368,6 +428,18 @@ def powed(rssi: np.ndarray, *, floor_dbm: float = -104.0, exponent: float = np.e
 
 def positive_rep(rssi: np.ndarray, *, shift: float = 105.0) -> np.ndarray:
     """The 'positive' RSSI representation (``rssi + 105``, undetected -> 0).
+
+    Parameters
+    ----------
+    rssi : array
+        RSSI (dBm), NaN where not detected.
+    shift : float
+        Added to every reading.
+
+    Returns
+    -------
+    array
+        ``rssi + shift`` (clipped at 0), 0 where undetected.
 
     Examples
     --------
@@ -390,30 +462,36 @@ def knn_predict(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Baseline: similarity-weighted k-NN over individual training scans.
 
-    Returns ``(building, floor, xy)``: building and floor by weighted vote; position the
-    weighted mean of the positions of the neighbours *on the voted floor*
-    (``floor_positions``; otherwise of all k, which averages across buildings and floors).
-    ``metric="cosine"`` on the ``positive`` representation is the default; the first version
-    of this baseline (``metric="euclidean"``, ``representation="powed"``,
-    ``floor_positions=False``) made every test scan that hears few APs nearest to training
-    scans that hear few APs anywhere (undetected = 0 is a small L2 distance from any weak
-    scan), and was 2-3x worse (docs/localization.md). Training scans that heard no AP are
-    dropped; test scans that hear none get the first training scan's guess, a miss.
+    Building and floor by weighted vote; position the weighted mean of the neighbours'
+    positions *on the voted floor* (``floor_positions``; else of all k, across floors).
+    Cosine on the ``positive`` representation is the default: Euclidean on ``powed`` made
+    scans that hear few APs nearest to weak scans anywhere, 2-3x worse
+    (docs/localization.md). Training scans that heard no AP are dropped; test scans that
+    hear none get the first training scan's guess, a miss.
+
+    Parameters
+    ----------
+    train, test : UJIData
+        The reference scans and the scans to place.
+    k : int
+        Neighbours per test scan.
+    metric : {"cosine", "euclidean"}
+        The similarity.
+    representation : {"positive", "powed"}
+        The RSSI representation (:func:`positive_rep`, :func:`powed`).
+    floor_positions : bool
+        Average only the neighbours on the voted floor.
+    batch : int
+        Test scans per distance-matrix block (memory only).
+
+    Returns
+    -------
+    building, floor : array (n_test,) of int
+    xy : array (n_test, 2)
 
     Examples
     --------
-    >>> d = UJIData(
-    ...     np.array([[-50.0, np.nan], [-52.0, -90.0], [-85.0, -45.0], [-84.0, -47.0]]),
-    ...     ("WAP001", "WAP002"),
-    ...     x=np.array([0.0, 1.0, 10.0, 11.0]),
-    ...     y=np.zeros(4),
-    ...     floor=np.zeros(4, dtype=np.int64), building=np.zeros(4, dtype=np.int64),
-    ...     space=np.array([1, 1, 2, 2]),
-    ...     relpos=np.ones(4, dtype=np.int64),
-    ...     user=np.array([1, 2, 1, 2]),
-    ...     phone=np.array([7, 7, 8, 8]),
-    ...     timestamp=np.arange(4),
-    ... )
+    >>> d = UJIData.example()  # four scans, two spaces
     >>> b, f, xy = knn_predict(d, d, k=1)  # each scan's nearest neighbour is itself
     >>> b.tolist(), f.tolist(), xy[:, 0].round(1).tolist()
     ([0, 0, 0, 0], [0, 0, 0, 0], [0.0, 1.0, 10.0, 11.0])
@@ -462,6 +540,16 @@ def knn_predict(
 
 def reference_scans(data: UJIData) -> ReferenceScans:
     """The training scans as :class:`~oil.localize.hybrid.ReferenceScans` (space = key).
+
+    Parameters
+    ----------
+    data : UJIData
+        The training scans.
+
+    Returns
+    -------
+    ReferenceScans
+        One reference per scan, labelled with its space key.
 
     Examples
     --------
@@ -539,6 +627,26 @@ def run_localizer(
     putting ``stream_stay`` of the mass on that scan's floor (uniform over its spaces) and
     the rest on all spaces (one forward step of a floor HMM). Separate from the per-scan
     figures: in UJIIndoorLoc consecutive scans are mostly taken in bursts at one spot.
+
+    Parameters
+    ----------
+    localizer : FittedLocalizer
+        A localizer fitted on the training data.
+    test : UJIData
+        The scans to localize.
+    progress : callable, optional
+        Called with the number of scans done.
+    self_calibration : dict, optional
+        SelfCalibration parameters (see above); None: no self-calibration.
+    stream_window, stream_stay : float
+        The floor stream's window (s, None: off) and stay probability (see above).
+
+    Returns
+    -------
+    dict of str to array
+        Per scan ``building``, ``floor``, ``xy``, ``space``, ``unknown``, ``evidence``,
+        ``spread``, ``seconds`` and ``results`` (the Localizations); with
+        ``self_calibration`` also the final estimates.
 
     Examples
     --------
@@ -674,6 +782,18 @@ def _run_stream(
 def with_rssi(data: UJIData, rssi: np.ndarray) -> UJIData:
     """``data`` with its RSSI matrix replaced.
 
+    Parameters
+    ----------
+    data : UJIData
+        The scans and their labels.
+    rssi : array (n, n_aps)
+        The new RSSI matrix, of the same shape.
+
+    Returns
+    -------
+    UJIData
+        A copy of ``data`` with ``rssi``.
+
     Examples
     --------
     >>> d = UJIData.example()  # four scans, two spaces
@@ -698,6 +818,18 @@ def with_rssi(data: UJIData, rssi: np.ndarray) -> UJIData:
 def calibrate_devices(train: UJIData, test: UJIData) -> tuple[UJIData, UJIData, dict[str, Any]]:
     """Per-phone-model offsets (``DeviceCalibration``) learned on ``train``'s co-located binds,
     applied to both files; phones unseen in ``train`` are left as they are.
+
+    Parameters
+    ----------
+    train, test : UJIData
+        The training and test files.
+
+    Returns
+    -------
+    train, test : UJIData
+        Both files with calibrated RSSI.
+    calibration : dict
+        The reference phone, whether slopes were fitted and each phone's transform.
 
     Examples
     --------
