@@ -462,8 +462,6 @@ def knn_predict(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Baseline: similarity-weighted k-NN over individual training scans.
 
-    Building and floor by weighted vote; position the weighted mean of the neighbours'
-    positions *on the voted floor* (``floor_positions``; else of all k, across floors).
     Cosine on the ``positive`` representation is the default: Euclidean on ``powed`` made
     scans that hear few APs nearest to weak scans anywhere, 2-3x worse
     (docs/localization.md). Training scans that heard no AP are dropped; test scans that
@@ -473,21 +471,17 @@ def knn_predict(
     ----------
     train, test : UJIData
         The reference scans and the scans to place.
-    k : int
-        Neighbours per test scan.
-    metric : {"cosine", "euclidean"}
-        The similarity.
-    representation : {"positive", "powed"}
-        The RSSI representation (:func:`positive_rep`, :func:`powed`).
+    k, batch : int
+        Neighbours per test scan; test scans per distance block (memory only).
+    metric, representation : str
+        ``"cosine"`` or ``"euclidean"``; ``"positive"`` or ``"powed"`` RSSI.
     floor_positions : bool
-        Average only the neighbours on the voted floor.
-    batch : int
-        Test scans per distance-matrix block (memory only).
+        Average the positions of the neighbours on the voted floor only (else all k).
 
     Returns
     -------
-    building, floor : array (n_test,) of int
-    xy : array (n_test, 2)
+    building, floor, xy : array (n_test,), array (n_test,), array (n_test, 2)
+        Weighted votes and the weighted mean position.
 
     Examples
     --------
