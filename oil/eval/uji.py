@@ -86,17 +86,35 @@ def evaluate(
 ) -> dict[str, Any]:
     """Train on ``train`` (one bind per group), localize ``test``; the metrics dict.
 
-    ``calibrate`` (default: on for ``oil`` and ``hierarchical``, off otherwise) puts every
-    phone model's readings on a common scale first (:func:`calibrate_devices`).
-    ``self_calibrate`` (True or a dict of
-    :class:`~oil.localize.self_calibration.SelfCalibration` parameters; not for the k-NN
-    baselines) lets every test phone calibrate itself on its own unlabelled scans, causally
-    (:func:`run_localizer`). ``stream_window`` / ``stream_stay``: the causal per-phone floor
-    prior of :func:`run_localizer` (off by default; not for the k-NN baselines).
-    ``radius`` reports how often the truth is inside the 68 % / 95 % uncertainty radius,
-    with the localizer's default model and (``radius_folds`` > 0) with one fitted on
-    ``train`` alone, out of fold over that many groups of phones
-    (:func:`oil.eval.uji_radius.fit_radius_cv`).
+    Parameters
+    ----------
+    train, test : UJIData
+        The training and test scans.
+    method : str
+        One of :data:`METHODS` (:func:`make_localizer`, or a k-NN baseline).
+    calibrate : bool, optional
+        Put every phone model's readings on a common scale first
+        (:func:`calibrate_devices`); default: on for ``oil`` and ``hierarchical``.
+    self_calibrate : bool or dict
+        True or :class:`~oil.localize.self_calibration.SelfCalibration` parameters: every
+        test phone calibrates itself on its own unlabelled scans, causally
+        (:func:`run_localizer`); not for the k-NN baselines.
+    stream_window, stream_stay : float
+        The causal per-phone floor prior of :func:`run_localizer` (window None: off).
+    radius_folds : int
+        With > 0, also an uncertainty radius fitted on ``train`` alone, out of fold over
+        that many groups of phones (:func:`oil.eval.uji_radius.fit_radius_cv`).
+    progress : callable, optional
+        Called with the number of test scans done.
+    **options
+        Localizer options (:func:`make_localizer`).
+
+    Returns
+    -------
+    dict
+        :func:`metrics` plus ``n_train``, ``localize_ms_median``, ``n_unknown``, the
+        subsets' figures, ``tail`` (:func:`tail_breakdown`) and ``radius``: how often the
+        truth is inside the 68 % / 95 % uncertainty radius.
 
     Examples
     --------
@@ -230,6 +248,34 @@ def calibrate_unknown(
     building); the threshold is the ``quantile`` of the evidence of ``test`` scans in
     fingerprinted spaces (so ``1 - quantile`` of them are accepted), and the returned
     ``rejected_outside`` is the share of ``test`` scans from the held-out building it rejects.
+
+    Parameters
+    ----------
+    localizer : NaiveBayesLocalizer or HierarchicalLocalizer
+        Fitted here; its ``min_evidence`` is reset to ``-inf``.
+    train, test : UJIData
+        Training scans and the scans the threshold is calibrated on.
+    quantile : float
+        Share of in-building ``test`` scans to reject.
+    held_building : int, optional
+        The building left out of training (default: the last one).
+
+    Returns
+    -------
+    dict of str to float
+        ``threshold``, ``accepted_inside``, ``rejected_outside``, ``n_inside`` and
+        ``n_outside``.
+
+    Examples
+    --------
+    The example's second space moved to a building of its own, held out of training:
+
+    >>> from dataclasses import replace
+    >>> from oil.localize.naive_bayes import NaiveBayesLocalizer
+    >>> d = replace(UJIData.example(), building=np.array([0, 0, 1, 1]))
+    >>> out = calibrate_unknown(NaiveBayesLocalizer(), d, d, quantile=0.0)
+    >>> out["accepted_inside"], out["rejected_outside"], out["n_outside"]
+    (1.0, 1.0, 2)
     """
     held = int(train.building.max()) if held_building is None else held_building
     localizer.min_evidence = -np.inf
@@ -353,6 +399,24 @@ def uji_protocol(
     """``(train, test, protocol)``: ``data`` against ``test``, or ``cfg.split``'s held-out
     part of ``data``; at most ``cfg.max_test`` test scans (seeded random subset).
 
+    Parameters
+    ----------
+    cfg : UjiEvalConfig
+        The split, test fraction, seed and ``max_test``.
+    data : UJIData
+        The training file.
+    test : UJIData, optional
+        A separate test file (None: split ``data``).
+    data_name, test_name : str
+        The files' names for the protocol text.
+
+    Returns
+    -------
+    train, test : UJIData
+        The two parts.
+    protocol : str
+        A one-line description of the protocol.
+
     Examples
     --------
     >>> d = UJIData.example()  # four scans, two spaces
@@ -385,6 +449,22 @@ def evaluate_uji(
     progress: Callable[[int], object] | None = None,
 ) -> dict[str, Any]:
     """:func:`evaluate` under ``cfg``: the metrics with the protocol and options used.
+
+    Parameters
+    ----------
+    cfg : UjiEvalConfig
+        The method and its options.
+    train, test : UJIData
+        The training and test scans (:func:`uji_protocol`).
+    protocol : str
+        Recorded in the result.
+    progress : callable, optional
+        Called with the number of test scans done.
+
+    Returns
+    -------
+    dict
+        :func:`evaluate`'s metrics with ``method``, ``protocol`` and the options.
 
     Examples
     --------
