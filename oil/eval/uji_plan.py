@@ -24,16 +24,65 @@ from oil.floorplan.model import Building, Floor, Space, SpaceCategory
 
 
 def building_name(b: int | str) -> str:
+    """The plan's name of UJIIndoorLoc building ``b``.
+
+    Parameters
+    ----------
+    b : int or str
+        The BUILDINGID.
+
+    Returns
+    -------
+    str
+        ``"uji-b<b>"``.
+
+    Examples
+    --------
+    >>> building_name(0)
+    'uji-b0'
+    """
     return f"uji-b{b}"
 
 
 def space_name(floor: int | str, space: int | str, relpos: int | str) -> str:
-    """Unique in the building: ``"<floor>-<space>-<relpos>"`` (SPACEIDs repeat per floor)."""
+    """Unique in the building: ``"<floor>-<space>-<relpos>"`` (SPACEIDs repeat per floor).
+
+    Parameters
+    ----------
+    floor, space, relpos : int or str
+        The FLOOR, SPACEID and RELATIVEPOSITION of a reference point.
+
+    Returns
+    -------
+    str
+        The space's name.
+
+    Examples
+    --------
+    >>> space_name(2, 105, 1)
+    '2-105-1'
+    """
     return f"{floor}-{space}-{relpos}"
 
 
 def bssid(wap: str) -> str:
-    """``WAP001`` -> ``02:00:00:00:00:01`` (locally administered; the number in hex)."""
+    """``WAP001`` -> ``02:00:00:00:00:01`` (locally administered; the number in hex).
+
+    Parameters
+    ----------
+    wap : str
+        A UJIIndoorLoc AP column name, ``WAPnnn``.
+
+    Returns
+    -------
+    str
+        A stable MAC address for it.
+
+    Examples
+    --------
+    >>> bssid("WAP001"), bssid("WAP520")
+    ('02:00:00:00:00:01', '02:00:00:00:02:08')
+    """
     n = int(wap.removeprefix("WAP"))
     return "02:00:00:00:" + f"{n >> 8:02x}:{n & 0xFF:02x}"
 
@@ -58,7 +107,28 @@ def _cells(points: np.ndarray, margin: float) -> list[Polygon]:
 
 
 def uji_buildings(data: UJIData, *, margin: float = 5.0) -> list[Building]:
-    """One building per BUILDINGID of ``data`` (see the module doc)."""
+    """One building per BUILDINGID of ``data`` (see the module doc).
+
+    Parameters
+    ----------
+    data : UJIData
+        The scans with their reference points.
+    margin : float
+        How far (m) the spaces' Voronoi cells reach beyond the floor's reference points.
+
+    Returns
+    -------
+    list of Building
+        By BUILDINGID; a floor per FLOOR, a space per reference point.
+
+    Examples
+    --------
+    >>> d = UJIData.example()  # four scans, two reference points 10 m apart
+    >>> [b.name for b in uji_buildings(d)]
+    ['uji-b0']
+    >>> [(s.name, s.centroid) for s in uji_buildings(d)[0].floors[0].spaces]
+    [('0-1-1', (0.5, 0.0)), ('0-2-1', (10.5, 0.0))]
+    """
     out = []
     keys = np.c_[data.building, data.floor, data.space, data.relpos]
     uniq, inv = np.unique(keys, axis=0, return_inverse=True)
@@ -88,7 +158,24 @@ def uji_buildings(data: UJIData, *, margin: float = 5.0) -> list[Building]:
 
 @dataclass(frozen=True)
 class UJIBind:
-    """One bind of the replay: its scans (rows of the file) and who made it."""
+    """One bind of the replay: its scans (rows of the file) and who made it.
+
+    Parameters
+    ----------
+    building, floor, space : str
+        Where (:func:`building_name`, the FLOOR, :func:`space_name`).
+    user, phone : int
+        USERID and PHONEID.
+    rows : array of int
+        The bind's rows of the file, in timestamp order.
+
+    Examples
+    --------
+    >>> d = UJIData.example()
+    >>> b = UJIBind("uji-b0", "0", "0-2-1", 1, 8, np.array([2, 3]))
+    >>> b.start(d)  # the earliest TIMESTAMP of its scans
+    2
+    """
 
     building: str
     floor: str
@@ -102,7 +189,26 @@ class UJIBind:
 
 
 def uji_binds(data: UJIData, *, max_seconds: int = 3600) -> list[UJIBind]:
-    """The binds of ``data`` in timestamp order (see the module doc)."""
+    """The binds of ``data`` in timestamp order (see the module doc).
+
+    Parameters
+    ----------
+    data : UJIData
+        The scans.
+    max_seconds : int
+        The longest bind; a scan more than 60 s after the previous one starts a new bind.
+
+    Returns
+    -------
+    list of UJIBind
+        Sorted by start time.
+
+    Examples
+    --------
+    >>> d = UJIData.example()  # four scans by two users at two reference points
+    >>> [(b.space, b.user, b.rows.tolist()) for b in uji_binds(d)]
+    [('0-1-1', 1, [0]), ('0-1-1', 2, [1]), ('0-2-1', 1, [2]), ('0-2-1', 2, [3])]
+    """
     groups = data.bind_ids()
     out = []
     for g in np.unique(groups):
