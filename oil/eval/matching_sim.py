@@ -623,7 +623,30 @@ def heading_offset(seed: int) -> float:
 def train_labeller(
     n: int = 8, seed: int = 100, duration_s: float = 180.0, max_iterations: int = 80
 ) -> MotionLabeller:
-    """A CRF motion labeller trained on the IMU simulator's own random scenarios."""
+    """A CRF motion labeller trained on the IMU simulator's own random scenarios.
+
+    Parameters
+    ----------
+    n : int
+        Simulated recordings to train on.
+    seed : int
+        Seed of the scenarios.
+    duration_s : float
+        Length of each recording (s).
+    max_iterations : int
+        The CRF optimiser's iterations at most.
+
+    Returns
+    -------
+    MotionLabeller
+        The fitted labeller.
+
+    Examples
+    --------
+    >>> lab = train_labeller(n=1, duration_s=20.0, max_iterations=3)  # a tiny, quick fit
+    >>> type(lab).__name__
+    'MotionLabeller'
+    """
     from oil.motion.features import FeatureConfig, extract, labels_at
     from oil.motion.labeller import MotionLabeller
     from oil.sim.imu import simulate_many
@@ -654,7 +677,40 @@ def end_to_end_motions(
     ``steps``: each motion's step count from the accelerometer (``oil.motion.pdr``);
     ``heading_offset_deg``: each walk's absolute heading, from the true trajectory over the
     walk as segmented (the IMU simulator's heading is not tied to the floor plan) with the
-    heading errors of ``sim`` (:class:`SimConfig`) and this building offset."""
+    heading errors of ``sim`` (:class:`SimConfig`) and this building offset.
+
+    Parameters
+    ----------
+    walk : SimWalk
+        The walk (its true motions, ``segments``, drive the IMU simulator).
+    labeller : MotionLabeller
+        The fitted labeller (:func:`train_labeller`).
+    seed : int
+        Seed of the IMU simulation.
+    gyro_yaw, steps : bool
+        Measure turns from the gyroscope and count steps (see above).
+    heading_offset_deg : float, optional
+        The building's heading offset (None: no absolute heading).
+    sim : SimConfig, optional
+        The heading errors (default ``SimConfig()``).
+
+    Returns
+    -------
+    list of UnitMotion
+        The segmented motions, in time order.
+
+    Examples
+    --------
+    >>> from oil.routes.build import build_route_network
+    >>> from oil.sim.building import generate_office_building
+    >>> b = generate_office_building(seed=1, floors=2, rooms_per_side=1, stairwells=1)
+    >>> net = build_route_network(b)
+    >>> walk = simulate_walk(net, np.random.default_rng(0), vertical=False,
+    ...                      cfg=SimConfig(duration_s=30.0))
+    >>> motions = end_to_end_motions(walk, train_labeller(n=1, duration_s=20.0, max_iterations=3))
+    >>> all(isinstance(m, UnitMotion) for m in motions), motions[0].start_s
+    (True, 0.0)
+    """
     from oil.motion.segmentation import segment
     from oil.sim.imu import Segment, simulate
 
@@ -973,7 +1029,43 @@ def run_walk(
 ) -> dict[str, Any]:
     """Feed one walk motion by motion; the trajectory error after each update. ``timed``:
     independent observations (time, factor) such as WiFi scans
-    (:meth:`OnlineTracker.add_timed_emission`)."""
+    (:meth:`OnlineTracker.add_timed_emission`).
+
+    Parameters
+    ----------
+    graph : StateGraph
+        The network's state graph.
+    model : MatchModel
+        The model over ``graph`` (shared between walks).
+    walk : SimWalk
+        The simulated walk.
+    known_floor : bool
+        Start with the prior on the walk's start floor (else anywhere).
+    extra : list of array, optional
+        An extra log-emission per motion.
+    timed : sequence of (float, callable), optional
+        The timed observations.
+
+    Returns
+    -------
+    dict
+        ``times`` (end of each update, s), ``errors`` (the trajectory error then, m),
+        ``step_ms`` (time per matcher step) and ``final_ll`` (the log-likelihood).
+
+    Examples
+    --------
+    >>> from oil.matching.model import MatchModel
+    >>> from oil.routes.build import build_route_network
+    >>> from oil.sim.building import generate_office_building
+    >>> b = generate_office_building(seed=1, floors=2, rooms_per_side=1, stairwells=1)
+    >>> net = build_route_network(b)
+    >>> walk = simulate_walk(net, np.random.default_rng(0), vertical=False,
+    ...                      cfg=SimConfig(duration_s=30.0))
+    >>> graph = build_state_graph(net)
+    >>> res = run_walk(graph, MatchModel(graph), walk)
+    >>> len(res["times"]) == len(res["errors"]), res["errors"][-1] < res["errors"][0]
+    (True, True)
+    """
     tr = OnlineTracker(graph, model.config, model=model)
     prior = model.prior(floor=walk.start_floor) if known_floor else None
     tr.reset(prior)
@@ -1121,11 +1213,35 @@ def evaluate(
     e2e_steps: bool = False,
 ) -> dict[str, Any]:
     """The 5(a) protocol: unknown start and known floor; errors, salient effects, timing.
-    With a fitted ``labeller``, also end to end: each walk's true motions through the IMU
-    simulator, the labeller and segmentation into the matcher (unknown start). With an
-    absolute heading (``config.heading_sigma``), the building's heading offset and spread
-    are first learned from ``heading_train`` other walks in the building. With ``wifi`` (and
-    the ``building``), also with WiFi fusion (:func:`wifi_fusion`), unknown start."""
+
+    Parameters
+    ----------
+    net : RouteNetwork
+        The building's route network.
+    n_walks, seed, heading_train : int
+        Walks, their seed, and the walks that first learn the heading (``heading_sigma``).
+    config, sim, wifi : MatchConfig, SimConfig, WiFiSimConfig, optional
+        Matcher and walk simulator parameters; ``wifi``: also WiFi fusion (:func:`wifi_fusion`).
+    graph, building : StateGraph, Building, optional
+        The state graph (built when None); the building, for ``wifi``.
+    png_dir, progress : str or Path, callable, optional
+        Where to write the figures; called with a line per walk.
+    labeller, e2e_gyro_yaw, e2e_steps : MotionLabeller, bool, bool
+        Also end to end through the IMU simulator (:func:`end_to_end_motions`).
+
+    Returns
+    -------
+    dict
+        Error quartiles by time, time to 5 m, salient effects, timing and the settings.
+
+    Examples
+    --------
+    >>> from oil.routes.build import build_route_network as routes
+    >>> from oil.sim.building import generate_office_building as office
+    >>> net = routes(office(seed=1, floors=2, rooms_per_side=1, stairwells=1))
+    >>> evaluate(net, n_walks=2, sim=SimConfig(duration_s=30.0))["n_walks"]
+    2
+    """
     sim = sim or SimConfig()
     graph = graph or build_state_graph(net)
     config, heading_fit = _learn_heading(
