@@ -1222,10 +1222,8 @@ def evaluate(
         Walks, their seed, and the walks that first learn the heading (``heading_sigma``).
     config, sim, wifi : MatchConfig, SimConfig, WiFiSimConfig, optional
         Matcher and walk simulator parameters; ``wifi``: also WiFi fusion (:func:`wifi_fusion`).
-    graph, building : StateGraph, Building, optional
-        The state graph (built when None); the building, for ``wifi``.
-    png_dir, progress : str or Path, callable, optional
-        Where to write the figures; called with a line per walk.
+    graph, building, png_dir, progress : optional
+        State graph (built when None); building (for ``wifi``); figures' folder; a callback.
     labeller, e2e_gyro_yaw, e2e_steps : MotionLabeller, bool, bool
         Also end to end through the IMU simulator (:func:`end_to_end_motions`).
 
