@@ -30,7 +30,23 @@ _IMU = {
 
 @dataclass(frozen=True, eq=False)
 class Scan:
-    """One WiFi scan: its time and the readings kept (BSSIDs, RSSI dBm, when heard)."""
+    """One WiFi scan: its time and the readings kept (BSSIDs, RSSI dBm, when heard).
+
+    Parameters
+    ----------
+    t : float
+        Scan time (s from the trace's start).
+    bssids : tuple of str
+        The APs of the readings kept.
+    rssi, heard : array (k,)
+        Their RSSI (dBm) and when each was heard (``last_seen``, s).
+
+    Examples
+    --------
+    >>> sc = Scan(0.5, ("aa:bb",), np.array([-60.0]), np.array([0.4]))
+    >>> sc.bssids, round(float(sc.t - sc.heard[0]), 3)  # heard 0.1 s before the scan
+    (('aa:bb',), 0.1)
+    """
 
     t: float
     bssids: tuple[str, ...]
@@ -40,7 +56,35 @@ class Scan:
 
 @dataclass(frozen=True, eq=False)
 class MallTrace:
-    """One walk: IMU streams ``(t, values)``, WiFi readings, ground-truth waypoints."""
+    """One walk: IMU streams ``(t, values)``, WiFi readings, ground-truth waypoints.
+
+    Parameters
+    ----------
+    name, floor : str
+        The trace's file stem and its floor.
+    acc_t, acc, gyro_t, gyro : array
+        Accelerometer (m/s^2) and gyroscope (rad/s) samples (n, 3) and their times.
+    rot_t, rot : array
+        Rotation-vector times and unit quaternions (n, 4), x, y, z, w.
+    wifi_t, wifi_bssid, wifi_rssi, wifi_seen : array (m,)
+        Per reading: scan time, BSSID, RSSI (dBm) and ``last_seen`` (s).
+    way_t, way_xy : array
+        Waypoint times and positions (w, 2), metres in the floor's frame.
+    t0_unix_ms : int
+        The first accelerometer sample's Unix time (ms): time 0.
+
+    Examples
+    --------
+    A scan at 0.5 s with a fresh reading and a stale one (heard 10 s before the trace):
+
+    >>> z2, z3 = np.empty(0), np.empty((0, 3))
+    >>> tr = MallTrace("walk1", "F1", np.array([0.0, 2.0]), np.zeros((2, 3)), z2, z3,
+    ...                z2, np.empty((0, 4)), np.array([0.5, 0.5]),
+    ...                np.array(["aa:bb", "cc:dd"], dtype=object), np.array([-60.0, -75.0]),
+    ...                np.array([0.4, -10.0]), np.array([0.0, 2.0]), np.zeros((2, 2)))
+    >>> tr.duration, [(s.t, s.bssids) for s in tr.fresh_scans(max_age=5.0)]
+    (2.0, [(0.5, ('aa:bb',))])
+    """
 
     name: str
     floor: str
@@ -204,7 +248,37 @@ def load_mall_trace(
     path: str | Path, floor: str | None = None, cache_dir: str | Path | None = None
 ) -> MallTrace:
     """:func:`read_mall_trace`, through a cache of parsed arrays (``.npz`` per trace, keyed
-    by file name, size and mtime) in ``cache_dir`` when given."""
+    by file name, size and mtime) in ``cache_dir`` when given.
+
+    Parameters
+    ----------
+    path : str or Path
+        The trace file.
+    floor : str, optional
+        The floor's name (see :func:`read_mall_trace`).
+    cache_dir : str or Path, optional
+        The cache's folder; None: parse every time.
+
+    Returns
+    -------
+    MallTrace
+        The trace, the same parsed or cached.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> site = Path(tempfile.mkdtemp()) / "site1"
+    >>> (site / "F1" / "traces").mkdir(parents=True)
+    >>> lines = ["1000\\tTYPE_ACCELEROMETER\\t0.1\\t0.2\\t9.8", "1000\\tTYPE_WAYPOINT\\t1.0\\t2.0",
+    ...          "1500\\tTYPE_WIFI\\tcafe\\taa:bb\\t-60\\t2412\\t1400",
+    ...          "1500\\tTYPE_WIFI\\tcafe\\tcc:dd\\t-75\\t2412\\t-9000",
+    ...          "3000\\tTYPE_ACCELEROMETER\\t0.0\\t0.1\\t9.7", "3000\\tTYPE_WAYPOINT\\t4.0\\t6.0"]
+    >>> _ = (site / "F1" / "traces" / "walk1.txt").write_text("\\n".join(lines) + "\\n")
+    >>> f, cache = site / "F1" / "traces" / "walk1.txt", site / "cache"
+    >>> a, b = load_mall_trace(f, cache_dir=cache), load_mall_trace(f, cache_dir=cache)
+    >>> len(list(cache.iterdir())), b.floor, b.wifi_rssi.tolist() == a.wifi_rssi.tolist()
+    (1, 'F1', True)
+    """
     path = Path(path)
     if cache_dir is None:
         return read_mall_trace(path, floor)
@@ -228,7 +302,27 @@ def load_mall_trace(
 
 
 def mall_floors(site_dir: str | Path) -> list[str]:
-    """Floor folder names of a mall site that hold traces, sorted."""
+    """Floor folder names of a mall site that hold traces, sorted.
+
+    Parameters
+    ----------
+    site_dir : str or Path
+        The site's folder (``<floor>/traces/`` under it).
+
+    Returns
+    -------
+    list of str
+        The floors' names.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> site = Path(tempfile.mkdtemp())
+    >>> for d in ("F2/traces", "F1/traces", "notes"):
+    ...     (site / d).mkdir(parents=True)
+    >>> mall_floors(site)
+    ['F1', 'F2']
+    """
     return sorted(d.name for d in Path(site_dir).iterdir() if (d / "traces").is_dir())
 
 
@@ -239,7 +333,38 @@ def iter_mall_traces(
     cache_dir: str | Path | None = None,
 ) -> Iterator[MallTrace]:
     """The readable traces of one floor with waypoints and WiFi (sorted by file name), at
-    most ``limit``; parsed arrays cached in ``cache_dir`` if given."""
+    most ``limit``; parsed arrays cached in ``cache_dir`` if given.
+
+    Parameters
+    ----------
+    site_dir : str or Path
+        The site's folder.
+    floor : str
+        The floor folder.
+    limit : int, optional
+        The most traces yielded.
+    cache_dir : str or Path, optional
+        See :func:`load_mall_trace`.
+
+    Yields
+    ------
+    MallTrace
+        Traces with at least two waypoints and some WiFi; unreadable files are skipped.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> site = Path(tempfile.mkdtemp()) / "site1"
+    >>> (site / "F1" / "traces").mkdir(parents=True)
+    >>> lines = ["1000\\tTYPE_ACCELEROMETER\\t0.1\\t0.2\\t9.8", "1000\\tTYPE_WAYPOINT\\t1.0\\t2.0",
+    ...          "1500\\tTYPE_WIFI\\tcafe\\taa:bb\\t-60\\t2412\\t1400",
+    ...          "1500\\tTYPE_WIFI\\tcafe\\tcc:dd\\t-75\\t2412\\t-9000",
+    ...          "3000\\tTYPE_ACCELEROMETER\\t0.0\\t0.1\\t9.7", "3000\\tTYPE_WAYPOINT\\t4.0\\t6.0"]
+    >>> _ = (site / "F1" / "traces" / "walk1.txt").write_text("\\n".join(lines) + "\\n")
+    >>> _ = (site / "F1" / "traces" / "broken.txt").write_text("no sensor lines\\n")
+    >>> [tr.name for tr in iter_mall_traces(site, "F1")]
+    ['walk1']
+    """
     files = sorted((Path(site_dir) / floor / "traces").glob("*.txt*"))
     n = 0
     for f in files:
