@@ -60,6 +60,37 @@ from oil.routes.network import RouteNetwork
 class MallConfig:
     """Everything the mall matcher and its evaluation are tuned by.
 
+    Parameters
+    ----------
+    cells : {"area", "route"}
+        ``"area"``: a walkable grid around the route network; ``"route"``: along its edges.
+    spacing : float
+        Grid step or cell length along route edges (m).
+    area_radius : float
+        ``"area"`` cells lie within this distance (m) of a route edge.
+    bandwidth : float
+        The fingerprint kernel (m).
+    prior_weight : float
+        m-estimate weight of the floor's mean scan in each cell's fingerprint.
+    max_age : float
+        Readings older than this (s) at scan time are dropped.
+    bin_s : float
+        The HMM's time step (s).
+    local_radius : float or None
+        A posterior's point estimate is its mean over the cells within this radius (m) of
+        its mode (a multimodal posterior's mean can fall between the modes); None: the mean.
+    min_readings : int
+        APs heard fewer times in training are dropped.
+    wifi_scale : float
+        Factor on the fitted WiFi inverse temperature in the fused HMM (consecutive scans
+        share cached readings: they are not independent evidence).
+    displacement : DisplacementParams
+        The step-displacement transitions' noise and reach.
+    pdr : PDRParams
+        Step detection and stride (refitted per fold).
+    folds, seed : int
+        Cross-validation folds per floor and their seed.
+
     Examples
     --------
     >>> from oil.eval.mall import MallConfig
@@ -94,7 +125,27 @@ class MallConfig:
 
 @dataclass(frozen=True, eq=False)
 class TraceInput:
-    """What a phone has of one walk: its steps and its WiFi scans (no ground truth)."""
+    """What a phone has of one walk: its steps and its WiFi scans (no ground truth).
+
+    Parameters
+    ----------
+    name : str
+        The trace's name.
+    duration : float
+        The walk's length (s).
+    steps : StepTrack
+        The detected steps.
+    scans : list of (tuple of str, array, float)
+        Each scan's BSSIDs, RSSI (dBm) and when it was heard (s).
+
+    Examples
+    --------
+    >>> from oil.motion.pdr import StepTrack
+    >>> ti = TraceInput("w1", 10.0, StepTrack(np.empty(0), np.empty(0)),
+    ...                 [(("aa",), np.array([-50.0]), 0.8)])
+    >>> ti.duration, len(ti.scans), len(ti.steps.t)
+    (10.0, 1, 0)
+    """
 
     name: str
     duration: float
@@ -103,6 +154,33 @@ class TraceInput:
 
 
 def trace_input(tr: MallTrace, cfg: MallConfig) -> TraceInput:
+    """The phone's side of a trace: steps from the IMU, scans kept fresh (``cfg.max_age``).
+
+    Parameters
+    ----------
+    tr : MallTrace
+        The trace.
+    cfg : MallConfig
+        Supplies ``pdr`` and ``max_age``.
+
+    Returns
+    -------
+    TraceInput
+        Each scan heard at the median time of its readings.
+
+    Examples
+    --------
+    Four seconds of a 2 Hz bounce (eight steps) and one scan:
+
+    >>> at, e = np.arange(200) / 50.0, np.empty(0)
+    >>> acc = np.c_[np.zeros(200), np.zeros(200), 9.81 + 2.0 * np.sin(4 * np.pi * at)]
+    >>> tr = MallTrace("w", "F1", at, acc, e, np.empty((0, 3)), e, np.empty((0, 4)),
+    ...                np.array([1.0, 1.0]), np.array(["aa", "bb"], dtype=object),
+    ...                np.array([-50.0, -70.0]), np.array([0.8, 0.9]), e, np.empty((0, 2)))
+    >>> ti = trace_input(tr, MallConfig())
+    >>> ti.duration, len(ti.steps.t), [(b, round(h, 2)) for b, _, h in ti.scans]
+    (3.98, 8, [(('aa', 'bb'), 0.85)])
+    """
     steps = step_track(tr.acc_t, tr.acc, rot_t=tr.rot_t, rot=tr.rot, params=cfg.pdr)
     scans = [(s.bssids, s.rssi, float(np.median(s.heard))) for s in tr.fresh_scans(cfg.max_age)]
     return TraceInput(tr.name, tr.duration, steps, scans)
@@ -110,7 +188,40 @@ def trace_input(tr: MallTrace, cfg: MallConfig) -> TraceInput:
 
 @dataclass(frozen=True, eq=False)
 class FloorModel:
-    """One floor's device-side model: cells, fingerprints + WiFi emission, motion."""
+    """One floor's device-side model: cells, fingerprints + WiFi emission, motion.
+
+    Parameters
+    ----------
+    floor : str
+        The floor's name.
+    cells : RouteCells
+        The state cells.
+    fingerprints : CellFingerprints
+        Per-cell mean scans.
+    wifi : CellWiFiModel
+        The WiFi emission over the cells.
+    motion : CellMotionModel
+        The step-displacement transitions.
+
+    Examples
+    --------
+    >>> from scipy import sparse
+    >>> from oil.fingerprint.cells import RouteCells
+    >>> from oil.motion.pdr import StepTrack
+    >>> xy, e, t = np.c_[np.arange(11.0), np.zeros(11)], np.empty(0), np.arange(0.5, 10.0)
+    >>> adj = sparse.diags([np.ones(10), np.ones(10)], [1, -1], format="csr").astype(bool)
+    >>> cells = RouteCells("F1", xy, np.zeros(11, int), xy[:, 0] / 10, np.full(11, "c"), adj, 1.0)
+    >>> def walk(name):  # 1 m/s along a 10 m corridor; AP a fades, AP b grows
+    ...     scans = [(("a", "b"), np.array([-30 - 5 * x, -80 + 5 * x]), x) for x in t]
+    ...     z3, z4, zs = np.empty((0, 3)), np.empty((0, 4)), np.empty(0, object)
+    ...     tr = MallTrace(name, "F1", e, z3, e, z3, e, z4, e, zs, e, e, np.array([0.0, 10.0]),
+    ...                    np.array([[0.0, 0.0], [10.0, 0.0]]))
+    ...     return TraceInput(name, 10.0, StepTrack(e, e), scans), tr
+    >>> cfg = MallConfig(min_readings=1)
+    >>> m = fit_floor(cells, [walk(f"w{i}") for i in range(4)], cfg)
+    >>> m.floor, m.cells.n, m.fingerprints.ap_ids, m.wifi.n_cells
+    ('F1', 11, ('a', 'b'), 11)
+    """
 
     floor: str
     cells: RouteCells
@@ -122,7 +233,38 @@ class FloorModel:
 @dataclass(frozen=True, eq=False)
 class TrackEstimate:
     """A decoded walk: bin centres with smoothed / online positions and the WiFi-only
-    per-scan positions; ``floor`` the identified floor."""
+    per-scan positions; ``floor`` the identified floor.
+
+    Parameters
+    ----------
+    floor : str
+        The identified floor.
+    t : array (T,)
+        The time of each state (the end of its bin, s).
+    smoothed, online : array (T, 2)
+        Forward-backward and forward (causal) point estimates.
+    wifi_t, wifi_xy : array (S,), array (S, 2)
+        The scans' times and WiFi-only positions.
+    states : array (T,)
+        The smoothed posterior's most likely cell per bin.
+    pdr_t, pdr_cum : array (n,), array (n, 2)
+        Step times and the cumulative step displacement.
+    mass : array (T,)
+        Smoothed posterior mass near the estimate (a confidence).
+    first_fix : int
+        The first state with a WiFi emission.
+
+    Examples
+    --------
+    Walking east at 1 m/s, a step every second, the first scan in state 1:
+
+    >>> t, zeros = np.array([1.0, 2.0, 3.0, 4.0]), np.zeros(4)
+    >>> est = TrackEstimate("F1", t, np.c_[t, zeros], np.c_[t, zeros + 1.0], np.array([2.0]),
+    ...                     np.array([[2.0, 0.0]]), np.zeros(4, int), t - 0.5,
+    ...                     np.c_[t, zeros], np.full(4, 0.5), first_fix=1)
+    >>> est.online_at(np.array([3.2, 3.6, 0.0])).tolist()  # moved by steps since, or back
+    [[3.0, 1.0], [4.0, 1.0], [0.0, 1.0]]
+    """
 
     floor: str
     t: np.ndarray
@@ -159,7 +301,33 @@ def _truth_cells(cells: RouteCells, xy: np.ndarray) -> np.ndarray:
 
 
 def floor_cells(net: RouteNetwork, floor: Floor, cfg: MallConfig) -> RouteCells:
-    """The state cells of one floor, as configured."""
+    """The state cells of one floor, as configured.
+
+    Parameters
+    ----------
+    net : RouteNetwork
+        The building's route network.
+    floor : Floor
+        The floor.
+    cfg : MallConfig
+        ``cells``, ``spacing`` and ``area_radius``.
+
+    Returns
+    -------
+    RouteCells
+        Area or route cells.
+
+    Examples
+    --------
+    >>> from oil.floorplan.model import Building
+    >>> from oil.routes.build import build_route_network
+    >>> b = Building.example()
+    >>> net = build_route_network(b)
+    >>> floor_cells(net, b.floors[0], MallConfig(cells="route", spacing=2.0)).n
+    27
+    >>> floor_cells(net, b.floors[0], MallConfig()).n  # a 1.5 m walkable grid
+    65
+    """
     if cfg.cells == "area":
         return area_cells(net, floor, cfg.spacing, cfg.area_radius)
     if cfg.cells == "route":
@@ -172,7 +340,42 @@ def fit_floor(
     train: Sequence[tuple[TraceInput, MallTrace]],
     cfg: MallConfig,
 ) -> FloorModel:
-    """Fingerprints, WiFi temperature and motion model of one floor from training walks."""
+    """Fingerprints, WiFi temperature and motion model of one floor from training walks.
+
+    Parameters
+    ----------
+    cells : RouteCells
+        The floor's cells (:func:`floor_cells`).
+    train : sequence of (TraceInput, MallTrace)
+        The training walks with their waypoints (which place their scans).
+    cfg : MallConfig
+        Fingerprint, WiFi and motion settings.
+
+    Returns
+    -------
+    FloorModel
+        The floor's model.
+
+    Examples
+    --------
+    >>> from scipy import sparse
+    >>> from oil.fingerprint.cells import RouteCells
+    >>> from oil.motion.pdr import StepTrack
+    >>> xy, e, t = np.c_[np.arange(11.0), np.zeros(11)], np.empty(0), np.arange(0.5, 10.0)
+    >>> adj = sparse.diags([np.ones(10), np.ones(10)], [1, -1], format="csr").astype(bool)
+    >>> cells = RouteCells("F1", xy, np.zeros(11, int), xy[:, 0] / 10, np.full(11, "c"), adj, 1.0)
+    >>> def walk(name):  # 1 m/s along a 10 m corridor; AP a fades, AP b grows
+    ...     scans = [(("a", "b"), np.array([-30 - 5 * x, -80 + 5 * x]), x) for x in t]
+    ...     z3, z4, zs = np.empty((0, 3)), np.empty((0, 4)), np.empty(0, object)
+    ...     tr = MallTrace(name, "F1", e, z3, e, z3, e, z4, e, zs, e, e, np.array([0.0, 10.0]),
+    ...                    np.array([[0.0, 0.0], [10.0, 0.0]]))
+    ...     return TraceInput(name, 10.0, StepTrack(e, e), scans), tr
+    >>> cfg = MallConfig(min_readings=1)
+    >>> model = fit_floor(cells, [walk(f"w{i}") for i in range(4)], cfg)
+    >>> scan = [(("a", "b"), np.array([-65.0, -45.0]))]  # heard at x = 7 m
+    >>> round(float(model.wifi.positions(model.wifi.sq_distance(model.wifi.batch(scan)))[0, 0]))
+    7
+    """
     walks = [(ti.scans, tr.way_t, tr.way_xy) for ti, tr in train]
     placed = place_scans(walks, min_readings=cfg.min_readings)
     # temperature: fingerprints from even walks, scored on the odd ones
@@ -203,7 +406,33 @@ def identify_floor(
     models: Sequence[FloorModel], ti: TraceInput, distances: list[np.ndarray] | None = None
 ) -> int:
     """Index of the floor whose fingerprints fit the walk's scans best (``distances``
-    receives every floor's scan-to-cell squared distances, for :func:`track`)."""
+    receives every floor's scan-to-cell squared distances, for :func:`track`).
+
+    Parameters
+    ----------
+    models : sequence of FloorModel
+        One per floor.
+    ti : TraceInput
+        The walk.
+    distances : list, optional
+        Appended with each floor's (S, N) squared distances.
+
+    Returns
+    -------
+    int
+        The index in ``models``.
+
+    Examples
+    --------
+    >>> from oil.motion.pdr import StepTrack
+    >>> e = np.empty(0)
+    >>> fp = lambda ap: CellFingerprints("F", (ap,), np.zeros((1, 2)), np.array([[50.0]]),
+    ...                                  np.ones(1), 1.0)
+    >>> models = [FloorModel("F", None, fp(ap), CellWiFiModel(fp(ap)), None) for ap in "ab"]
+    >>> ti = TraceInput("w", 1.0, StepTrack(e, e), [(("b",), np.array([-50.0]), 0.5)])
+    >>> identify_floor(models, ti)  # only the second floor knows AP b
+    1
+    """
     scans = [(s[0], s[1]) for s in ti.scans]
     return int(np.argmin(floor_scores([m.wifi for m in models], scans, distances)))
 
@@ -212,7 +441,46 @@ def track(
     model: FloorModel, ti: TraceInput, cfg: MallConfig, distances: np.ndarray | None = None
 ) -> TrackEstimate:
     """Decode one walk on one floor (smoothed, online, WiFi-only); ``distances`` are the
-    scans' squared distances to the floor's cells if already computed."""
+    scans' squared distances to the floor's cells if already computed.
+
+    Parameters
+    ----------
+    model : FloorModel
+        The floor's model.
+    ti : TraceInput
+        The walk.
+    cfg : MallConfig
+        ``bin_s``, ``pdr`` and ``local_radius``.
+    distances : array (S, N), optional
+        Precomputed squared distances (:func:`identify_floor`).
+
+    Returns
+    -------
+    TrackEstimate
+        The decoded walk.
+
+    Examples
+    --------
+    A walk without steps: the fused track follows the WiFi along the corridor.
+
+    >>> from scipy import sparse
+    >>> from oil.fingerprint.cells import RouteCells
+    >>> from oil.motion.pdr import StepTrack
+    >>> xy, e, t = np.c_[np.arange(11.0), np.zeros(11)], np.empty(0), np.arange(0.5, 10.0)
+    >>> adj = sparse.diags([np.ones(10), np.ones(10)], [1, -1], format="csr").astype(bool)
+    >>> cells = RouteCells("F1", xy, np.zeros(11, int), xy[:, 0] / 10, np.full(11, "c"), adj, 1.0)
+    >>> def walk(name):  # 1 m/s along a 10 m corridor; AP a fades, AP b grows
+    ...     scans = [(("a", "b"), np.array([-30 - 5 * x, -80 + 5 * x]), x) for x in t]
+    ...     z3, z4, zs = np.empty((0, 3)), np.empty((0, 4)), np.empty(0, object)
+    ...     tr = MallTrace(name, "F1", e, z3, e, z3, e, z4, e, zs, e, e, np.array([0.0, 10.0]),
+    ...                    np.array([[0.0, 0.0], [10.0, 0.0]]))
+    ...     return TraceInput(name, 10.0, StepTrack(e, e), scans), tr
+    >>> cfg = MallConfig(min_readings=1)
+    >>> model = fit_floor(cells, [walk(f"w{i}") for i in range(4)], cfg)
+    >>> est = track(model, walk("test")[0], cfg)
+    >>> est.t[:3].tolist(), est.smoothed[[0, 4, 9], 0].round(1).tolist()
+    ([1.0, 2.0, 3.0], [1.0, 5.0, 9.4])
+    """
     n_bins = max(2, int(np.ceil(ti.duration / cfg.bin_s)))
     edges = np.arange(n_bins + 1) * cfg.bin_s
     times = edges[1:]  # state t is the position at the end of bin t
@@ -249,7 +517,33 @@ def point_estimates(
     post: np.ndarray, xy: np.ndarray, radius: float | None
 ) -> tuple[np.ndarray, np.ndarray]:
     """(T, 2) posterior means, over all cells or over the cells within ``radius`` of each
-    row's mode, and (T,) the posterior mass they stand for."""
+    row's mode, and (T,) the posterior mass they stand for.
+
+    Parameters
+    ----------
+    post : array (T, N)
+        Posteriors over the cells, one row per time.
+    xy : array (N, 2)
+        The cells' positions.
+    radius : float or None
+        The radius (m) around the mode; None: all cells.
+
+    Returns
+    -------
+    xy : array (T, 2)
+        The point estimates.
+    mass : array (T,)
+        The posterior mass each one stands for.
+
+    Examples
+    --------
+    >>> xy = np.array([[0.0, 0.0], [1.0, 0.0], [10.0, 0.0]])
+    >>> post = np.array([[0.5, 0.5, 0.0], [0.0, 0.2, 0.8]])
+    >>> [a.tolist() for a in point_estimates(post, xy, radius=2.0)]  # the far mode alone
+    [[[0.5, 0.0], [10.0, 0.0]], [1.0, 0.8]]
+    >>> point_estimates(post, xy, radius=None)[0].round(1).tolist()  # between the modes
+    [[0.5, 0.0], [8.2, 0.0]]
+    """
     if radius is None:
         return post @ xy, post.sum(axis=1)
     mode = xy[post.argmax(axis=1)]
@@ -270,7 +564,42 @@ def _hold_xy(t: np.ndarray, src_t: np.ndarray, xy: np.ndarray) -> np.ndarray:
 
 
 def waypoint_errors(est: TrackEstimate, tr: MallTrace) -> dict[str, np.ndarray]:
-    """Errors (m) at the trace's waypoints: fused smoothed/online, WiFi-only smoothed/online."""
+    """Errors (m) at the trace's waypoints: fused smoothed/online, WiFi-only smoothed/online.
+
+    Parameters
+    ----------
+    est : TrackEstimate
+        The decoded walk.
+    tr : MallTrace
+        The trace with its waypoints.
+
+    Returns
+    -------
+    dict of str to array
+        ``fused``, ``fused_online``, ``wifi`` and ``wifi_online`` errors per waypoint
+        (NaN for WiFi-only without scans).
+
+    Examples
+    --------
+    >>> from scipy import sparse
+    >>> from oil.fingerprint.cells import RouteCells
+    >>> from oil.motion.pdr import StepTrack
+    >>> xy, e, t = np.c_[np.arange(11.0), np.zeros(11)], np.empty(0), np.arange(0.5, 10.0)
+    >>> adj = sparse.diags([np.ones(10), np.ones(10)], [1, -1], format="csr").astype(bool)
+    >>> cells = RouteCells("F1", xy, np.zeros(11, int), xy[:, 0] / 10, np.full(11, "c"), adj, 1.0)
+    >>> def walk(name):  # 1 m/s along a 10 m corridor; AP a fades, AP b grows
+    ...     scans = [(("a", "b"), np.array([-30 - 5 * x, -80 + 5 * x]), x) for x in t]
+    ...     z3, z4, zs = np.empty((0, 3)), np.empty((0, 4)), np.empty(0, object)
+    ...     tr = MallTrace(name, "F1", e, z3, e, z3, e, z4, e, zs, e, e, np.array([0.0, 10.0]),
+    ...                    np.array([[0.0, 0.0], [10.0, 0.0]]))
+    ...     return TraceInput(name, 10.0, StepTrack(e, e), scans), tr
+    >>> cfg = MallConfig(min_readings=1)
+    >>> model = fit_floor(cells, [walk(f"w{i}") for i in range(4)], cfg)
+    >>> ti, tr = walk("test")
+    >>> err = waypoint_errors(track(model, ti, cfg), tr)  # waypoints at x = 0 and 10 m
+    >>> {k: v.round(1).tolist() for k, v in err.items()}
+    {'fused': [1.0, 0.6], 'fused_online': [0.1, 0.6], 'wifi': [0.4, 0.4], 'wifi_online': [0.4, 0.4]}
+    """
     wt, wxy = tr.way_t, tr.way_xy
     out = {"fused": _interp_xy(wt, est.t, est.smoothed), "fused_online": est.online_at(wt)}
     if len(est.wifi_t):
@@ -282,6 +611,23 @@ def waypoint_errors(est: TrackEstimate, tr: MallTrace) -> dict[str, np.ndarray]:
 
 
 def summarize(errors: np.ndarray) -> dict[str, float]:
+    """Mean, median and 90th percentile of the finite errors (m), rounded to mm.
+
+    Parameters
+    ----------
+    errors : array
+        Errors in metres (NaN: not placed, ignored).
+
+    Returns
+    -------
+    dict of str to float
+        ``mean_error_m``, ``median_error_m`` and ``p90_error_m`` (NaN without errors).
+
+    Examples
+    --------
+    >>> summarize(np.array([1.0, 2.0, 3.0, np.nan]))
+    {'mean_error_m': 2.0, 'median_error_m': 2.0, 'p90_error_m': 2.8}
+    """
     e = errors[np.isfinite(errors)]
     if len(e) == 0:
         return {
