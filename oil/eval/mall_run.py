@@ -47,7 +47,37 @@ def train_site(
     progress: Callable[[str], None] | None = None,
 ) -> tuple[list[FloorModel], MallConfig]:
     """Every floor's model from the site's walks except ``exclude`` (trace names), and the
-    configuration with the PDR stride and heading offset fitted to them."""
+    configuration with the PDR stride and heading offset fitted to them.
+
+    Parameters
+    ----------
+    site_dir : str or Path
+        The site's folder (``<floor>/traces/``).
+    building, net : Building, RouteNetwork
+        The site's floor plan and route network.
+    cfg : MallConfig
+        The settings.
+    exclude : set of str, optional
+        Trace names left out (the walk to decode).
+    limit : int, optional
+        At most this many traces per floor.
+    cache_dir : str or Path, optional
+        Parsed traces' cache.
+    progress : callable, optional
+        Called with a line per floor.
+
+    Returns
+    -------
+    models : list of FloorModel
+        One per floor with traces.
+    cfg : MallConfig
+        ``cfg`` with the fitted PDR parameters.
+
+    Examples
+    --------
+    >>> from oil.datasets import ilc_site  # needs the ILC mall traces
+    >>> models, cfg = train_site(ilc_site("site1"), building, net, MallConfig())  # doctest: +SKIP
+    """
     exclude = exclude or set()
     pairs = {}
     for f in mall_floors(site_dir):
@@ -64,7 +94,36 @@ def train_site(
 
 
 def trajectory_rows(est: TrackEstimate, model: FloorModel, hz: float = 3.0) -> list[dict[str, Any]]:
-    """The smoothed trajectory resampled at ``hz``: time, x, y, floor, space, probability."""
+    """The smoothed trajectory resampled at ``hz``: time, x, y, floor, space, probability.
+
+    Parameters
+    ----------
+    est : TrackEstimate
+        The decoded walk.
+    model : FloorModel
+        Its floor's model (``cells.xy`` and ``cells.space`` name each row's space).
+    hz : float
+        Rows per second.
+
+    Returns
+    -------
+    list of dict
+        One row per sample; ``probability`` is the posterior mass near the estimate.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> from oil.eval.mall import TrackEstimate
+    >>> t, zeros = np.array([1.0, 2.0, 3.0, 4.0]), np.zeros(4)  # east at 1 m/s
+    >>> est = TrackEstimate("F1", t, np.c_[t, zeros], np.c_[t, zeros + 1.0], np.array([2.0]),
+    ...                     np.array([[2.0, 0.0]]), np.zeros(4, int), t - 0.5, np.c_[t, zeros],
+    ...                     np.array([0.5, 0.6, 0.7, 0.8]), first_fix=1)
+    >>> cells = SimpleNamespace(xy=np.array([[1.0, 0.0], [4.0, 0.0]]),
+    ...                         space=np.array(["F1/a", "F1/b"], dtype=object))
+    >>> rows = trajectory_rows(est, SimpleNamespace(cells=cells), hz=1.0)
+    >>> [(r["t"], r["space"], r["probability"]) for r in rows]
+    [(1.0, 'F1/a', 0.5), (2.0, 'F1/a', 0.6), (3.0, 'F1/b', 0.7), (4.0, 'F1/b', 0.8)]
+    """
     t = np.arange(est.t[0], est.t[-1] + 1e-9, 1.0 / hz)
     xy = positions_at(t, est.t, est.smoothed)
     prob = np.interp(t, est.t, est.mass)
@@ -86,7 +145,39 @@ def trajectory_rows(est: TrackEstimate, model: FloorModel, hz: float = 3.0) -> l
 def trajectory_geojson(
     est: TrackEstimate, rows: list[dict[str, Any]], errors: dict[str, np.ndarray] | None
 ) -> dict[str, Any]:
-    """A FeatureCollection in the floor's metric frame (x east, y north, metres)."""
+    """A FeatureCollection in the floor's metric frame (x east, y north, metres).
+
+    Parameters
+    ----------
+    est : TrackEstimate
+        The decoded walk (its smoothed and online paths).
+    rows : list of dict
+        :func:`trajectory_rows`, one Point each.
+    errors : dict of str to array, optional
+        Waypoint errors by estimator, kept in the collection's properties.
+
+    Returns
+    -------
+    dict
+        The GeoJSON FeatureCollection.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> from oil.eval.mall import TrackEstimate
+    >>> t, zeros = np.array([1.0, 2.0, 3.0, 4.0]), np.zeros(4)  # east at 1 m/s
+    >>> est = TrackEstimate("F1", t, np.c_[t, zeros], np.c_[t, zeros + 1.0], np.array([2.0]),
+    ...                     np.array([[2.0, 0.0]]), np.zeros(4, int), t - 0.5, np.c_[t, zeros],
+    ...                     np.array([0.5, 0.6, 0.7, 0.8]), first_fix=1)
+    >>> cells = SimpleNamespace(xy=np.array([[1.0, 0.0], [4.0, 0.0]]),
+    ...                         space=np.array(["F1/a", "F1/b"], dtype=object))
+    >>> rows = trajectory_rows(est, SimpleNamespace(cells=cells), hz=1.0)
+    >>> gj = trajectory_geojson(est, rows, {"fused": np.array([1.0, 2.0])})
+    >>> [f["properties"]["feature_type"] for f in gj["features"]][:3], len(gj["features"])
+    (['smoothed', 'online', 'estimate'], 6)
+    >>> gj["properties"]["waypoint_errors_m"]
+    {'fused': [1.0, 2.0]}
+    """
 
     def line(xy: np.ndarray, kind: str) -> dict[str, Any]:
         return {
@@ -118,7 +209,38 @@ def plot_track(
     path: str | Path,
 ) -> None:
     """The floor plan with the smoothed and online estimates, the WiFi-only scan positions
-    and (if known) the ground-truth waypoints."""
+    and (if known) the ground-truth waypoints.
+
+    Parameters
+    ----------
+    net : RouteNetwork
+        The route network (drawn under the estimates).
+    floor : Floor
+        The floor to draw.
+    est : TrackEstimate
+        The decoded walk.
+    trace : MallTrace or None
+        The trace, for its waypoints.
+    path : str or Path
+        The image file written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from oil.floorplan.model import Building
+    >>> from oil.routes.build import build_route_network
+    >>> from types import SimpleNamespace
+    >>> from oil.eval.mall import TrackEstimate
+    >>> t, zeros = np.array([1.0, 2.0, 3.0, 4.0]), np.zeros(4)  # east at 1 m/s
+    >>> est = TrackEstimate("F1", t, np.c_[t, zeros], np.c_[t, zeros + 1.0], np.array([2.0]),
+    ...                     np.array([[2.0, 0.0]]), np.zeros(4, int), t - 0.5, np.c_[t, zeros],
+    ...                     np.array([0.5, 0.6, 0.7, 0.8]), first_fix=1)
+    >>> b = Building.example()
+    >>> png = Path(tempfile.mkdtemp()) / "track.png"
+    >>> plot_track(build_route_network(b), b.floors[0], est, None, png)
+    >>> png.stat().st_size > 0
+    True
+    """
     import matplotlib.pyplot as plt
 
     from oil.routes.plot import plot_floor
@@ -148,7 +270,32 @@ def run_trace(
     models: list[FloorModel],
     cfg: MallConfig,
 ) -> tuple[TrackEstimate, MallTrace, dict[str, np.ndarray] | None, FloorModel]:
-    """Decode one trace file: the floor from its WiFi, then the track on that floor."""
+    """Decode one trace file: the floor from its WiFi, then the track on that floor.
+
+    Parameters
+    ----------
+    trace_path : str or Path
+        The trace file.
+    models : list of FloorModel
+        Every floor's model (:func:`train_site`).
+    cfg : MallConfig
+        The fitted settings.
+
+    Returns
+    -------
+    est : TrackEstimate
+        The decoded walk.
+    trace : MallTrace
+        The parsed trace.
+    errors : dict of str to array or None
+        Waypoint errors (None without waypoints or on a wrongly identified floor).
+    model : FloorModel
+        The identified floor's model.
+
+    Examples
+    --------
+    >>> est, tr, errors, model = run_trace("walk.txt.gz", models, cfg)  # doctest: +SKIP
+    """
     tr = load_mall_trace(trace_path)
     ti = trace_input(tr, cfg)
     dists: list[np.ndarray] = []
