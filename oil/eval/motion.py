@@ -136,6 +136,35 @@ def with_features(
 def hapt_items(
     path: str | Path, people: set[int] | None = None, frame_s: float = 1 / 3
 ) -> list[LabelledLog]:
+    """The recordings of a HAPT-layout ``.npz`` file, labelled per frame.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.npz`` file (``acc`` in g, ``gyro``, ``label``, ``user``, ``start``,
+        ``rate_hz``).
+    people : set of int, optional
+        Only these users' recordings.
+    frame_s : float
+        Frame length, seconds.
+
+    Returns
+    -------
+    list of LabelledLog
+        One per recording, grouped by user.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> f = Path(tempfile.mkdtemp()) / "hapt.npz"
+    >>> np.savez(f, acc=np.tile([0.0, 0.0, 1.0], (500, 1)), gyro=np.zeros((500, 3)),
+    ...          label=np.ones(500, int), user=np.array([3]), start=np.array([0, 500]),
+    ...          rate_hz=50.0)  # 10 s of HAPT activity 1, walking, by user 3
+    >>> [(i.name, i.group, len(i.labels), i.labels[0]) for i in hapt_items(f)]
+    [('hapt-00', '3', 29, 'Walking,Straight,Flat')]
+    >>> hapt_items(f, people={4})
+    []
+    """
     out = []
     for r in read_hapt(path, people):
         from oil.motion.features import frame_centres
@@ -189,7 +218,31 @@ def sim_items(
 
 
 def csv_items(directory: str | Path, frame_s: float = 1 / 3) -> list[LabelledLog]:
-    """OIL CSV logs ``X.csv`` with label files ``X.labels.csv`` (as ``oil sim imu`` writes)."""
+    """OIL CSV logs ``X.csv`` with label files ``X.labels.csv`` (as ``oil sim imu`` writes).
+
+    Parameters
+    ----------
+    directory : str or Path
+        The folder of the logs.
+    frame_s : float
+        Frame length, seconds.
+
+    Returns
+    -------
+    list of LabelledLog
+        One per log, sorted by name; frames unlabelled without a label file.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from oil.motion.labels import write_intervals
+    >>> from oil.motion.sensor_log import SensorLog, Stream, write_csv
+    >>> d, t = Path(tempfile.mkdtemp()), np.arange(0, 10, 0.02)
+    >>> write_csv(SensorLog(Stream(t, np.tile([0.0, 0.0, 9.81], (len(t), 1)))), d / "a.csv")
+    >>> write_intervals([(0.0, 10.0, "Standing,Straight,Flat")], d / "a.labels.csv")
+    >>> [(i.name, len(i.labels), i.labels[0]) for i in csv_items(d)]
+    [('a', 29, 'Standing,Straight,Flat')]
+    """
     from oil.motion.features import frame_centres
 
     out = []
@@ -243,7 +296,31 @@ class TurnEvent:
 
 
 def rotvec_heading(log: SensorLog) -> tuple[np.ndarray, np.ndarray]:
-    """Heading (rad, unwrapped, + = left/CCW) of the device y axis from the rotation vector."""
+    """Heading (rad, unwrapped, + = left/CCW) of the device y axis from the rotation vector.
+
+    Parameters
+    ----------
+    log : SensorLog
+        A log with a ``rotvec`` extra stream (unit quaternions x, y, z, w).
+
+    Returns
+    -------
+    t, heading : array
+        The rotation vector's times and the heading there.
+
+    Examples
+    --------
+    >>> from oil.motion.sensor_log import SensorLog, Stream
+    >>> t = np.arange(0, 10, 0.02)  # 50 Hz; a 90 degree left turn from 4 s to 5 s
+    >>> yaw = np.radians(90.0) * np.clip(t - 4.0, 0.0, 1.0)
+    >>> q = np.c_[np.zeros((len(t), 2)), np.sin(yaw / 2), np.cos(yaw / 2)]
+    >>> bounce = np.where(t < 7, 2.0 * np.sin(4 * np.pi * t), 0.0)  # steps until 7 s
+    >>> acc = np.c_[np.zeros((len(t), 2)), 9.81 + bounce]
+    >>> log = SensorLog(Stream(t, acc), extras={"rotvec": Stream(t, q)})
+    >>> ht, h = rotvec_heading(log)
+    >>> (np.degrees(h[[0, 250, -1]]).round(1) + 0.0).tolist()  # at 0 s, 5 s and the end
+    [0.0, 90.0, 90.0]
+    """
     rv = log.extras["rotvec"]
     x, y, z, w = rv.values[:, 0], rv.values[:, 1], rv.values[:, 2], rv.values[:, 3]
     # second column of the device→world rotation matrix (image of device y)
@@ -280,6 +357,31 @@ def ilc_turns(
     ``|rate| > rate_thr_deg`` °/s, merged across gaps under ``gap_s``, whose net heading
     change exceeds ``min_angle_deg`` are turns. The waypoint path's course change around
     each turn is attached for agreement checks.
+
+    Parameters
+    ----------
+    log : SensorLog
+        A mall trace (``rotvec``, optionally ``waypoint`` extras).
+    rate_thr_deg, min_angle_deg, gap_s : float
+        The rate threshold (°/s), the least net turn (°) and the longest gap bridged (s).
+
+    Returns
+    -------
+    list of TurnEvent
+        In time order (empty without a rotation vector).
+
+    Examples
+    --------
+    >>> from oil.motion.sensor_log import SensorLog, Stream
+    >>> t = np.arange(0, 10, 0.02)  # 50 Hz; a 90 degree left turn from 4 s to 5 s
+    >>> yaw = np.radians(90.0) * np.clip(t - 4.0, 0.0, 1.0)
+    >>> q = np.c_[np.zeros((len(t), 2)), np.sin(yaw / 2), np.cos(yaw / 2)]
+    >>> bounce = np.where(t < 7, 2.0 * np.sin(4 * np.pi * t), 0.0)  # steps until 7 s
+    >>> acc = np.c_[np.zeros((len(t), 2)), 9.81 + bounce]
+    >>> log = SensorLog(Stream(t, acc), extras={"rotvec": Stream(t, q)})
+    >>> [(e.direction, round(e.start_s, 1), round(e.end_s, 1), round(e.angle_deg))
+    ...  for e in ilc_turns(log)]
+    [('Left', 3.9, 5.1, 89)]
     """
     if "rotvec" not in log.extras:
         return []
@@ -321,7 +423,36 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 def ilc_frame_labels(
     log: SensorLog, frame_t: np.ndarray, turns: list[TurnEvent], still_std: float = 0.4
 ) -> np.ndarray:
-    """Per-frame labels for a mall trace: Walking/Standing × Straight/turns, Flat."""
+    """Per-frame labels for a mall trace: Walking/Standing × Straight/turns, Flat.
+
+    Parameters
+    ----------
+    log : SensorLog
+        The trace.
+    frame_t : array
+        Frame centres (s).
+    turns : list of TurnEvent
+        The trace's turns (:func:`ilc_turns`).
+    still_std : float
+        Below this standard deviation (m/s^2) of the acceleration over 2 s: standing.
+
+    Returns
+    -------
+    array of str
+        One motion label per frame.
+
+    Examples
+    --------
+    >>> from oil.motion.sensor_log import SensorLog, Stream
+    >>> t = np.arange(0, 10, 0.02)  # 50 Hz; a 90 degree left turn from 4 s to 5 s
+    >>> yaw = np.radians(90.0) * np.clip(t - 4.0, 0.0, 1.0)
+    >>> q = np.c_[np.zeros((len(t), 2)), np.sin(yaw / 2), np.cos(yaw / 2)]
+    >>> bounce = np.where(t < 7, 2.0 * np.sin(4 * np.pi * t), 0.0)  # steps until 7 s
+    >>> acc = np.c_[np.zeros((len(t), 2)), 9.81 + bounce]
+    >>> log = SensorLog(Stream(t, acc), extras={"rotvec": Stream(t, q)})
+    >>> ilc_frame_labels(log, np.array([2.0, 4.5, 8.5]), ilc_turns(log)).tolist()
+    ['Walking,Straight,Flat', 'Walking,LeftTurn,Flat', 'Standing,Straight,Flat']
+    """
     a = np.linalg.norm(log.acc.values, axis=1)
     W = max(2, int(2 * log.acc.rate_hz))
     c1 = np.concatenate([[0], np.cumsum(a)])
@@ -346,6 +477,40 @@ def ilc_items(
     frame_s: float = 1 / 3,
     skipped: list[tuple[Path, str]] | None = None,
 ) -> list[LabelledLog]:
+    """The mall traces of an ILC site, labelled per frame (:func:`ilc_frame_labels`).
+
+    Parameters
+    ----------
+    site_dir : str or Path
+        The site (``<floor>/traces/*.txt[.gz]``).
+    floors : set of str, optional
+        Only these floors.
+    frame_s : float
+        Frame length, seconds.
+    skipped : list, optional
+        Appended with (file, reason) of each unreadable trace.
+
+    Returns
+    -------
+    list of LabelledLog
+        Traces of at least 6 s, grouped by floor, their turns in ``extra["turns"]``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> site, t = Path(tempfile.mkdtemp()), np.arange(0, 10, 0.02)
+    >>> (site / "F1" / "traces").mkdir(parents=True)
+    >>> z = np.sin(np.radians(45.0) * np.clip(t - 4.0, 0.0, 1.0))  # a left turn at 4-5 s
+    >>> a = 9.81 + 2 * np.sin(4 * np.pi * t)  # walking
+    >>> lines = [f"{int(1000 * s)}\\tTYPE_ACCELEROMETER\\t0\\t0\\t{v}" for s, v in zip(t, a)]
+    >>> lines += [f"{int(1000 * s)}\\tTYPE_ROTATION_VECTOR\\t0\\t0\\t{v}" for s, v in zip(t, z)]
+    >>> _ = (site / "F1" / "traces" / "w1.txt").write_text("\\n".join(lines) + "\\n")
+    >>> _ = (site / "F1" / "traces" / "empty.txt").write_text("")
+    >>> skipped = []
+    >>> [(i.name, i.group, [round(e.angle_deg) for e in i.extra["turns"]])
+    ...  for i in ilc_items(site, skipped=skipped)], [f.name for f, _ in skipped]
+    ([('w1', 'F1', [89])], ['empty.txt'])
+    """
     from oil.motion.features import frame_centres
 
     out = []
@@ -622,10 +787,24 @@ def turn_detection(
 ) -> dict[str, Any]:
     """Share of true turns over ``min_angle_deg`` detected with the right direction.
 
-    A true turn is detected when a predicted turn run (frames whose lateral component is
-    a turn, gaps of up to 2 frames bridged) of the same side overlaps it within
-    ``slack_s``. Predicted turn runs overlapping no true heading change of 20° or more
-    count as false alarms.
+    Detected: a predicted turn run of the same side (gaps of 2 frames bridged) overlaps it
+    within ``slack_s``; a run overlapping no true heading change of 20° is a false alarm.
+
+    Parameters
+    ----------
+    model, items, slack_s, min_angle_deg : MotionLabeller, list of LabelledLog, float, float
+        The labeller; logs with true turns in ``extra["turns"]``; overlap slack (s); least turn.
+
+    Returns
+    -------
+    dict
+        Turn counts, ``detection_rate``, false alarms (per minute) and path agreement.
+
+    Examples
+    --------
+    >>> items = sim_items(2, seed=0, duration_s=20.0)  # no true turns: nothing to detect
+    >>> turn_detection(train(items[:1], max_iterations=20), items[1:])["n_turns"]
+    0
     """
     preds = predict_items(model, items)
     n_true = hit = wrong = 0
