@@ -39,7 +39,20 @@ def _centroids(train: UJIData) -> dict[str, tuple[float, float]]:
 def tail_breakdown(
     train: UJIData, test: UJIData, pred: dict[str, np.ndarray], threshold: float = 20.0
 ) -> dict[str, Any]:
-    """The causes and attributes of the scans with error above ``threshold`` metres."""
+    """The causes and attributes of the scans with error above ``threshold`` metres.
+
+    Parameters
+    ----------
+    train, test, pred, threshold : UJIData, UJIData, dict of str to array, float
+        Training and test scans; per test scan ``building``, ``floor``, ``xy`` (``space``).
+
+    Examples
+    --------
+    >>> d = UJIData.example()  # every scan placed 30 m off, the last on the wrong floor
+    >>> pred = {"building": d.building, "floor": np.array([0, 0, 0, 1]), "xy": np.c_[d.x + 30, d.y]}
+    >>> list(tail_breakdown(d, d, pred)["causes"].values())  # counts in the order of CAUSES
+    [0, 1, 0, 0, 3]
+    """
     err = np.hypot(pred["xy"][:, 0] - test.x, pred["xy"][:, 1] - test.y)
     placed = np.isfinite(err)
     tail = placed & (err > threshold)
