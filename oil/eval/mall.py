@@ -656,9 +656,19 @@ def evaluate_mall(
     on_total: Callable[[int], None] | None = None,
     errors_out: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Run the protocol; returns the JSON-able report (fused and WiFi-only figures).
-    ``run_folds`` tests only these folds (a quicker run: each still trains on the other
-    folds); ``errors_out``, if given, receives every waypoint error by estimator."""
+    """Run the protocol on a mall site's traces (the module docstring). ``run_folds``
+    tests only these folds (each still trains on the other folds); ``errors_out``, if
+    given, receives every waypoint error by estimator.
+
+    Returns
+    -------
+    dict
+        The JSON-able report: fused and WiFi-only figures, per floor, the PDR fits.
+
+    Examples
+    --------
+    >>> report = evaluate_mall(site_dir, building, net, floors=["F4"])  # doctest: +SKIP
+    """
     cfg = cfg or MallConfig()
     folds = _check_folds(run_folds, cfg.folds)
     names = list(floors) if floors else mall_floors(site_dir)
