@@ -656,9 +656,8 @@ def evaluate_mall(
     on_total: Callable[[int], None] | None = None,
     errors_out: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Run the protocol on a mall site's traces (the module docstring). ``run_folds``
-    tests only these folds (each still trains on the other folds); ``errors_out``, if
-    given, receives every waypoint error by estimator.
+    """Run the protocol (module docstring); ``run_folds``: test only these folds (each still
+    trains on the others); ``errors_out`` receives every waypoint error by estimator.
 
     Returns
     -------
