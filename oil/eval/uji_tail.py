@@ -46,6 +46,12 @@ def tail_breakdown(
     train, test, pred, threshold : UJIData, UJIData, dict of str to array, float
         Training and test scans; per test scan ``building``, ``floor``, ``xy`` (``space``).
 
+    Returns
+    -------
+    dict
+        ``causes`` (a count per :data:`CAUSES`), the tail's share and mean error,
+        attributes of the tail and of the rest, and the tail per phone (``by_phone``).
+
     Examples
     --------
     >>> d = UJIData.example()  # every scan placed 30 m off, the last on the wrong floor
@@ -81,29 +87,7 @@ def tail_breakdown(
     )
     for name, mask in reversed(rules):
         cause[tail & mask] = name
-    n_aps = np.isfinite(test.rssi).sum(1)
-    new_phone = ~np.isin(test.phone, train.phone)
-    new_user = ~np.isin(test.user, train.user)
-
-    def attrs(m: np.ndarray) -> dict[str, float | None]:
-        if not m.any():
-            return {"n": 0, "median_aps": None, "share_le_5_aps": None}
-        return {
-            "n": int(m.sum()),
-            "median_aps": float(np.median(n_aps[m])),
-            "share_le_5_aps": float(np.mean(n_aps[m] <= 5)),
-            "share_new_phone": float(np.mean(new_phone[m])),
-            "share_new_user": float(np.mean(new_user[m])),
-            "share_space_not_in_training": float(np.mean(~covered[m])),
-        }
-
     n_tail = int(tail.sum())
-    phones, n_phone = np.unique(test.phone[placed], return_counts=True)
-    tail_phone = {int(p): int((tail & (test.phone == p)).sum()) for p in phones}
-    by_phone = {
-        str(p): {"n_tail": tail_phone[int(p)], "n_scans": int(n)}
-        for p, n in sorted(zip(phones, n_phone, strict=True), key=lambda t: -tail_phone[int(t[0])])
-    }
     return {
         "threshold_m": threshold,
         "n_placed": int(placed.sum()),
@@ -112,7 +96,34 @@ def tail_breakdown(
         "causes": {c: int((cause == c).sum()) for c in CAUSES},
         "tail_mean_error_m": float(err[tail].mean()) if n_tail else None,
         "tail_error_share_of_total": float(err[tail].sum() / err[placed].sum()) if n_tail else 0.0,
-        "tail": attrs(tail),
-        "rest": attrs(placed & ~tail),
-        "by_phone": by_phone,
+        "tail": _attributes(train, test, covered, tail),
+        "rest": _attributes(train, test, covered, placed & ~tail),
+        "by_phone": _by_phone(test, placed, tail),
+    }
+
+
+def _attributes(
+    train: UJIData, test: UJIData, covered: np.ndarray, m: np.ndarray
+) -> dict[str, float | None]:
+    """APs heard, new phone / user and uncovered space shares of the scans ``m``."""
+    if not m.any():
+        return {"n": 0, "median_aps": None, "share_le_5_aps": None}
+    n_aps = np.isfinite(test.rssi[m]).sum(1)
+    return {
+        "n": int(m.sum()),
+        "median_aps": float(np.median(n_aps)),
+        "share_le_5_aps": float(np.mean(n_aps <= 5)),
+        "share_new_phone": float(np.mean(~np.isin(test.phone[m], train.phone))),
+        "share_new_user": float(np.mean(~np.isin(test.user[m], train.user))),
+        "share_space_not_in_training": float(np.mean(~covered[m])),
+    }
+
+
+def _by_phone(test: UJIData, placed: np.ndarray, tail: np.ndarray) -> dict[str, dict[str, int]]:
+    """Tail and placed scans per phone, the phone with the most tail scans first."""
+    phones, n_phone = np.unique(test.phone[placed], return_counts=True)
+    tail_phone = {int(p): int((tail & (test.phone == p)).sum()) for p in phones}
+    return {
+        str(p): {"n_tail": tail_phone[int(p)], "n_scans": int(n)}
+        for p, n in sorted(zip(phones, n_phone, strict=True), key=lambda t: -tail_phone[int(t[0])])
     }
