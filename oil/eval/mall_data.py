@@ -156,10 +156,8 @@ def _quaternion(rv: np.ndarray) -> np.ndarray:
     return q / np.maximum(np.linalg.norm(q, axis=1, keepdims=True), 1e-12)
 
 
-def read_mall_trace(path: str | Path, floor: str | None = None) -> MallTrace:
-    """One ``*.txt[.gz]`` trace; ``floor`` defaults to the header's ``FloorName`` (else the
-    name of the folder above ``traces/``)."""
-    path = Path(path)
+def _read_rows(path: Path) -> tuple[dict[str, list[list[str]]], dict[str, list[str]], str | None]:
+    """The trace's lines by stream (IMU kinds, ``wifi``, ``way``), their times, the header floor."""
     opener = gzip.open if path.suffix == ".gz" else open
     rows: dict[str, list[list[str]]] = {k: [] for k in (*_IMU.values(), "wifi", "way")}
     times: dict[str, list[str]] = {k: [] for k in rows}
@@ -186,6 +184,38 @@ def read_mall_trace(path: str | Path, floor: str | None = None) -> MallTrace:
             else:
                 rows[name].append(parts[2:6])
             times[name].append(parts[0])
+    return rows, times, header_floor
+
+
+def read_mall_trace(path: str | Path, floor: str | None = None) -> MallTrace:
+    r"""One ILC trace file (``*.txt`` or ``*.txt.gz``) as arrays: IMU, WiFi readings, waypoints.
+
+    Parameters
+    ----------
+    path : str or Path
+        The trace; tab-separated lines ``time<TAB>TYPE_...<TAB>values`` (milliseconds).
+    floor : str, optional
+        Defaults to the header's ``FloorName``, else the folder above ``traces/``.
+
+    Returns
+    -------
+    MallTrace
+        Times in seconds from the first accelerometer sample, each stream sorted.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> lines = ["#\tFloorName:F1", "1000\tTYPE_ACCELEROMETER\t0\t0\t9.8\t3",
+    ...          "1500\tTYPE_WAYPOINT\t2.0\t3.0", "2000\tTYPE_WIFI\tnet\taa:bb\t-60\t2412\t1900"]
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     p = Path(d) / "t1.txt"
+    ...     _ = p.write_text("\n".join(lines) + "\n")
+    ...     tr = read_mall_trace(p)
+    >>> tr.floor, tr.way_t.tolist(), tr.wifi_rssi.tolist(), tr.wifi_seen.tolist()
+    ('F1', [0.5], [-60.0], [0.9])
+    """
+    path = Path(path)
+    rows, times, header_floor = _read_rows(path)
     if not rows["acc"]:
         raise ValueError(f"{path}: no TYPE_ACCELEROMETER lines")
     t0 = int(min(times["acc"], key=int))
