@@ -205,18 +205,7 @@ class FloorModel:
 
     Examples
     --------
-    >>> from scipy import sparse
-    >>> from oil.fingerprint.cells import RouteCells
-    >>> from oil.motion.pdr import StepTrack
-    >>> xy, e, t = np.c_[np.arange(11.0), np.zeros(11)], np.empty(0), np.arange(0.5, 10.0)
-    >>> adj = sparse.diags([np.ones(10), np.ones(10)], [1, -1], format="csr").astype(bool)
-    >>> cells = RouteCells("F1", xy, np.zeros(11, int), xy[:, 0] / 10, np.full(11, "c"), adj, 1.0)
-    >>> def walk(name):  # 1 m/s along a 10 m corridor; AP a fades, AP b grows
-    ...     scans = [(("a", "b"), np.array([-30 - 5 * x, -80 + 5 * x]), x) for x in t]
-    ...     z3, z4, zs = np.empty((0, 3)), np.empty((0, 4)), np.empty(0, object)
-    ...     tr = MallTrace(name, "F1", e, z3, e, z3, e, z4, e, zs, e, e, np.array([0.0, 10.0]),
-    ...                    np.array([[0.0, 0.0], [10.0, 0.0]]))
-    ...     return TraceInput(name, 10.0, StepTrack(e, e), scans), tr
+    >>> cells, walk = _example_corridor()  # 10 m corridor, 1 m/s walks; AP a fades, b grows
     >>> cfg = MallConfig(min_readings=1)
     >>> m = fit_floor(cells, [walk(f"w{i}") for i in range(4)], cfg)
     >>> m.floor, m.cells.n, m.fingerprints.ap_ids, m.wifi.n_cells
@@ -358,18 +347,7 @@ def fit_floor(
 
     Examples
     --------
-    >>> from scipy import sparse
-    >>> from oil.fingerprint.cells import RouteCells
-    >>> from oil.motion.pdr import StepTrack
-    >>> xy, e, t = np.c_[np.arange(11.0), np.zeros(11)], np.empty(0), np.arange(0.5, 10.0)
-    >>> adj = sparse.diags([np.ones(10), np.ones(10)], [1, -1], format="csr").astype(bool)
-    >>> cells = RouteCells("F1", xy, np.zeros(11, int), xy[:, 0] / 10, np.full(11, "c"), adj, 1.0)
-    >>> def walk(name):  # 1 m/s along a 10 m corridor; AP a fades, AP b grows
-    ...     scans = [(("a", "b"), np.array([-30 - 5 * x, -80 + 5 * x]), x) for x in t]
-    ...     z3, z4, zs = np.empty((0, 3)), np.empty((0, 4)), np.empty(0, object)
-    ...     tr = MallTrace(name, "F1", e, z3, e, z3, e, z4, e, zs, e, e, np.array([0.0, 10.0]),
-    ...                    np.array([[0.0, 0.0], [10.0, 0.0]]))
-    ...     return TraceInput(name, 10.0, StepTrack(e, e), scans), tr
+    >>> cells, walk = _example_corridor()  # 10 m corridor, 1 m/s walks; AP a fades, b grows
     >>> cfg = MallConfig(min_readings=1)
     >>> model = fit_floor(cells, [walk(f"w{i}") for i in range(4)], cfg)
     >>> scan = [(("a", "b"), np.array([-65.0, -45.0]))]  # heard at x = 7 m
@@ -463,18 +441,7 @@ def track(
     --------
     A walk without steps: the fused track follows the WiFi along the corridor.
 
-    >>> from scipy import sparse
-    >>> from oil.fingerprint.cells import RouteCells
-    >>> from oil.motion.pdr import StepTrack
-    >>> xy, e, t = np.c_[np.arange(11.0), np.zeros(11)], np.empty(0), np.arange(0.5, 10.0)
-    >>> adj = sparse.diags([np.ones(10), np.ones(10)], [1, -1], format="csr").astype(bool)
-    >>> cells = RouteCells("F1", xy, np.zeros(11, int), xy[:, 0] / 10, np.full(11, "c"), adj, 1.0)
-    >>> def walk(name):  # 1 m/s along a 10 m corridor; AP a fades, AP b grows
-    ...     scans = [(("a", "b"), np.array([-30 - 5 * x, -80 + 5 * x]), x) for x in t]
-    ...     z3, z4, zs = np.empty((0, 3)), np.empty((0, 4)), np.empty(0, object)
-    ...     tr = MallTrace(name, "F1", e, z3, e, z3, e, z4, e, zs, e, e, np.array([0.0, 10.0]),
-    ...                    np.array([[0.0, 0.0], [10.0, 0.0]]))
-    ...     return TraceInput(name, 10.0, StepTrack(e, e), scans), tr
+    >>> cells, walk = _example_corridor()  # 10 m corridor, 1 m/s walks; AP a fades, b grows
     >>> cfg = MallConfig(min_readings=1)
     >>> model = fit_floor(cells, [walk(f"w{i}") for i in range(4)], cfg)
     >>> est = track(model, walk("test")[0], cfg)
@@ -581,18 +548,7 @@ def waypoint_errors(est: TrackEstimate, tr: MallTrace) -> dict[str, np.ndarray]:
 
     Examples
     --------
-    >>> from scipy import sparse
-    >>> from oil.fingerprint.cells import RouteCells
-    >>> from oil.motion.pdr import StepTrack
-    >>> xy, e, t = np.c_[np.arange(11.0), np.zeros(11)], np.empty(0), np.arange(0.5, 10.0)
-    >>> adj = sparse.diags([np.ones(10), np.ones(10)], [1, -1], format="csr").astype(bool)
-    >>> cells = RouteCells("F1", xy, np.zeros(11, int), xy[:, 0] / 10, np.full(11, "c"), adj, 1.0)
-    >>> def walk(name):  # 1 m/s along a 10 m corridor; AP a fades, AP b grows
-    ...     scans = [(("a", "b"), np.array([-30 - 5 * x, -80 + 5 * x]), x) for x in t]
-    ...     z3, z4, zs = np.empty((0, 3)), np.empty((0, 4)), np.empty(0, object)
-    ...     tr = MallTrace(name, "F1", e, z3, e, z3, e, z4, e, zs, e, e, np.array([0.0, 10.0]),
-    ...                    np.array([[0.0, 0.0], [10.0, 0.0]]))
-    ...     return TraceInput(name, 10.0, StepTrack(e, e), scans), tr
+    >>> cells, walk = _example_corridor()  # 10 m corridor, 1 m/s walks; AP a fades, b grows
     >>> cfg = MallConfig(min_readings=1)
     >>> model = fit_floor(cells, [walk(f"w{i}") for i in range(4)], cfg)
     >>> ti, tr = walk("test")
@@ -771,6 +727,29 @@ def _report(
         ],
         "config": _config_dict(cfg),
     }
+
+
+def _example_corridor() -> tuple[RouteCells, Callable[[str], tuple[TraceInput, MallTrace]]]:
+    """The docstring examples' floor: 11 cells along a 10 m corridor, and a survey walk
+    along it at 1 m/s (scans every second; AP ``a`` fades, AP ``b`` grows)."""
+    from scipy import sparse
+
+    from oil.motion.pdr import StepTrack
+
+    xy, e, t = np.c_[np.arange(11.0), np.zeros(11)], np.empty(0), np.arange(0.5, 10.0)
+    i = np.r_[0:10, 1:11]  # each cell linked to its neighbours
+    adj = sparse.csr_matrix((np.ones(20, bool), (i, np.r_[1:11, 0:10])), shape=(11, 11))
+    cells = RouteCells("F1", xy, np.zeros(11, int), xy[:, 0] / 10, np.full(11, "c"), adj, 1.0)
+
+    def walk(name: str) -> tuple[TraceInput, MallTrace]:
+        aps: tuple[str, ...] = ("a", "b")
+        scans = [(aps, np.array([-30 - 5 * x, -80 + 5 * x]), float(x)) for x in t]
+        z3, z4, zs = np.empty((0, 3)), np.empty((0, 4)), np.empty(0, object)
+        way_t, way_xy = np.array([0.0, 10.0]), np.array([[0.0, 0.0], [10.0, 0.0]])
+        tr = MallTrace(name, "F1", e, z3, e, z3, e, z4, e, zs, e, e, way_t, way_xy)
+        return TraceInput(name, 10.0, StepTrack(e, e), scans), tr
+
+    return cells, walk
 
 
 def _config_dict(cfg: MallConfig) -> dict[str, Any]:
