@@ -100,3 +100,34 @@ def test_run_sensor_log_needs_a_labeller_and_one_network(setup):
     res = CliRunner().invoke(cli, ["match", "run", str(d / "walk.csv"), "--labeller",
                                    str(d / "labeller.zip")])  # fmt: skip
     assert res.exit_code != 0 and "--routes" in res.output
+
+
+def test_run_with_a_building_from_the_service_matches_the_file(setup, app, admin_token, user_token,
+                                                               tmp_path):  # fmt: skip
+    """``--building NAME``: the route network comes from a live service through the SDK's
+    device cache, and the trajectory equals the one matched on the same building's file."""
+    from client import OilClient
+    from oil.floorplan.geojson import load_geojson
+    from tests.server.faults import live_server
+
+    d = setup
+    name = load_geojson((d / "building.geojson").read_bytes()).building.name
+    local = _run(d, d / "building.geojson", tmp_path / "file")
+    with live_server(app) as base:
+        with OilClient(base_url=base, token=admin_token, timeout=120.0) as admin:
+            admin.import_floorplan(name, d / "building.geojson", format="geojson")
+        out = tmp_path / "service"
+        args = ["match", "run", str(d / "walk.csv"), "--building", name, "--server", base,
+                "--token", user_token, "--device-cache", str(tmp_path / "cache"),
+                "--labeller", str(d / "labeller.zip"), "--truth", str(d / "walk.truth.json"),
+                "--out", str(out), "--json", str(out / "summary.json")]  # fmt: skip
+        res = CliRunner().invoke(cli, args)
+        assert res.exit_code == 0, res.output
+    remote = json.loads((out / "summary.json").read_text())
+    assert remote["network"].startswith("service") and remote["states"] == local["states"]
+    assert remote["truth"] == local["truth"]
+    est = [
+        json.loads((p / "walk.geojson").read_text())["features"] for p in (tmp_path / "file", out)
+    ]
+    pick = [[f for f in fs if f["properties"]["feature_type"] == "estimate"] for fs in est]
+    assert pick[0] == pick[1]
