@@ -45,6 +45,18 @@ def match() -> None:
     show_default=True,
     help="sim, end to end: turn angles from the gyroscope (else ±90°/180° by label).",
 )
+@click.option(
+    "--speed-grid",
+    default=None,
+    help="sim: learn each user's walking speed with the path over these speeds (m/s, "
+    "comma-separated; MatchConfig.speed_grid, Eq. 8.12).",
+)
+@click.option(
+    "--thesis/--no-thesis",
+    default=True,
+    show_default=True,
+    help="sim: also the thesis's model on the same walks (with --heading).",
+)
 @click.option("--quiet", is_flag=True)
 @click.option("--site", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="mall: site folder (default $OIL_DATA_DIR/ilc/site1).")  # fmt: skip
@@ -66,6 +78,8 @@ def eval_cmd(
     heading: bool,
     wifi: bool,
     gyro_yaw: bool,
+    speed_grid: str | None,
+    thesis: bool,
     quiet: bool,
     site: Path | None,
     mall_floors: str | None,
@@ -82,8 +96,9 @@ def eval_cmd(
         mall_eval(site=site, floors=mall_floors, limit=limit, json_out=json_out,
                   png_dir=png_dir, cache_dir=cache_dir, quiet=quiet, folds=folds)  # fmt: skip
         return
+    grid = tuple(float(v) for v in speed_grid.split(",")) if speed_grid else None
     _sim_eval(seed, floors, rooms_per_side, walks, json_out, png_dir, end_to_end, heading,
-              wifi, gyro_yaw, quiet)  # fmt: skip
+              wifi, gyro_yaw, quiet, grid, thesis)  # fmt: skip
 
 
 def _sim_eval(
@@ -98,6 +113,8 @@ def _sim_eval(
     wifi: bool,
     gyro_yaw: bool,
     quiet: bool,
+    speed_grid: tuple[float, ...] | None = None,
+    thesis: bool = True,
 ) -> None:
     from oil.eval.matching_sim import WiFiSimConfig, evaluate, thesis_summary
     from oil.matching.model import MatchConfig
@@ -121,6 +138,7 @@ def _sim_eval(
         labeller = train_labeller(seed=seed + 100)
         click.echo(f"labeller trained on simulated scenarios in {time.perf_counter() - t1:.0f} s")
     config = MatchConfig(heading_sigma=0.5) if heading else MatchConfig()
+    config = config.with_(speed_grid=speed_grid)
     out = evaluate(
         net,
         n_walks=walks,
@@ -134,7 +152,7 @@ def _sim_eval(
         wifi=WiFiSimConfig() if wifi else None,
         e2e_gyro_yaw=gyro_yaw,
     )
-    if heading:  # the thesis's model on the same walks, for comparison
+    if heading and thesis:  # the thesis's model on the same walks, for comparison
         out["thesis_model"] = thesis_summary(net, graph, n_walks=walks, seed=seed)
     out["wall_s"] = time.perf_counter() - t0
     keys = (

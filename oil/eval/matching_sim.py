@@ -30,7 +30,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from oil.matching.model import MatchConfig, MatchModel
 from oil.matching.states import StateGraph, build_state_graph
-from oil.matching.tracker import OnlineTracker
+from oil.matching.user_speed import make_tracker
 from oil.motion.segmentation import UnitMotion
 from oil.routes.network import RouteNetwork
 
@@ -1066,7 +1066,7 @@ def run_walk(
     >>> len(res["times"]) == len(res["errors"]), res["errors"][-1] < res["errors"][0]
     (True, True)
     """
-    tr = OnlineTracker(graph, model.config, model=model)
+    tr = make_tracker(graph, model.config, model=model)
     prior = model.prior(floor=walk.start_floor) if known_floor else None
     tr.reset(prior)
     for t, f in timed or ():
@@ -1087,7 +1087,7 @@ def run_walk(
         "times": times,
         "errors": errors,
         "step_ms": step_ms,
-        "final_ll": tr._dec.log_likelihood,
+        "final_ll": tr.log_likelihood,
     }
 
 

@@ -105,6 +105,13 @@ class MatchConfig:
         Relative spread of the prior stride / speed between users.
     rate_jitter : float
         Relative spread of one walk's stride / speed around the user's own.
+    speed_grid : tuple of float or None
+        The user's walking speed learned with the path (Eq. 8.12 over this grid of mu_s,
+        m/s, within ``mu_s_bounds``): :class:`~oil.matching.user_speed.UserSpeedTracker`;
+        None: one speed, ``mu_s``.
+    speed_grid_sigma_s : float
+        With ``speed_grid``: Eq. 8.8's sigma_s, the spread of one walk's speed around
+        the user's own (m/s), in place of the population's ``sigma_s``.
 
     Examples
     --------
@@ -140,6 +147,8 @@ class MatchConfig:
     online_rate: bool = False
     rate_prior_rel: float = 0.15
     rate_jitter: float = 0.08
+    speed_grid: tuple[float, ...] | None = None
+    speed_grid_sigma_s: float = 0.12
 
     def __post_init__(self) -> None:
         positive = (
@@ -153,6 +162,7 @@ class MatchConfig:
             "lift_s_per_floor",
             "lift_sigma_floors",
             "running_factor",
+            "speed_grid_sigma_s",
         )
         bad = [k for k in positive if not getattr(self, k) > 0]
         if bad:
@@ -176,6 +186,8 @@ class MatchConfig:
         lo, hi = self.mu_s_bounds
         if not 0 < lo <= self.mu_s <= hi:
             raise ValueError("MatchConfig: need 0 < mu_s_bounds[0] <= mu_s <= mu_s_bounds[1]")
+        if self.speed_grid is not None and not all(lo <= v <= hi for v in self.speed_grid):
+            raise ValueError("MatchConfig: speed_grid must lie within mu_s_bounds")
 
     def with_(self, **kw: Any) -> MatchConfig:
         return replace(self, **kw)

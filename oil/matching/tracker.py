@@ -265,6 +265,7 @@ class OnlineTracker:
         self._seg_start = 0
         self._seg_prior = prior
         self.recoveries_ = 0
+        self._closed_score = 0.0  # Viterbi scores of the finished segments
         self.raw_: list[Observation] = []
         self._raw_done = 0  # raw observations consumed by committed ones
         self.observations_: list[Observation] = []
@@ -379,7 +380,9 @@ class OnlineTracker:
             if np.isfinite(fresh.log_likelihood):  # restart: close the segment so far
                 dec._delta, dec._alpha, dec._delta_offset, dec.log_likelihood, dec.n_steps = saved
                 dec._backs.pop()
-                self._segments.append((self._seg_start, self._seg_prior, dec.best_path().states))
+                closed = dec.best_path()
+                self._closed_score += closed.log_score
+                self._segments.append((self._seg_start, self._seg_prior, closed.states))
                 self._seg_start = len(self.observations_)
                 self._seg_prior = self.model.prior()
                 self._dec = fresh
@@ -427,6 +430,20 @@ class OnlineTracker:
     def lost(self) -> bool:
         """True when no state is compatible with the motions so far."""
         return not np.isfinite(self._dec.log_likelihood)
+
+    @property
+    def viterbi_score(self) -> float:
+        """log p(x_{0:T}, z_{1:T}) of the Viterbi path so far, over the joined segments
+        (-inf: lost): the score Eq. 8.12 maximises."""
+        dec = self._dec
+        if dec._delta is None:
+            return self._closed_score + float(np.max(dec.log_prior))
+        return self._closed_score + dec._delta_offset + float(np.max(dec._delta))
+
+    @property
+    def log_likelihood(self) -> float:
+        """The forward log-likelihood of the current segment's motions."""
+        return float(self._dec.log_likelihood)
 
     @property
     def current(self) -> Estimate:
