@@ -71,3 +71,15 @@ def test_make_tracker_follows_the_config(tiny_graph):
     tr = make_tracker(tiny_graph, MatchConfig(speed_grid=GRID))
     assert isinstance(tr, UserSpeedTracker) and tr.speeds == GRID
     assert all(t.config.sigma_s == 0.12 for t in tr.trackers)
+
+
+def test_the_evaluation_runs_the_speed_grid():
+    from oil.eval.matching_sim import SimConfig, evaluate
+    from oil.routes.build import build_route_network
+    from oil.sim.building import generate_office_building
+
+    net = build_route_network(generate_office_building(seed=1, floors=2, rooms_per_side=1))
+    cfg = MatchConfig(speed_grid=(1.1, 1.4))
+    out = evaluate(net, n_walks=2, sim=SimConfig(duration_s=30.0), config=cfg)
+    assert tuple(out["config"]["speed_grid"]) == (1.1, 1.4)
+    assert out["n_walks"] == 2 and len(out["error_median_by_time"]) == 121
