@@ -488,3 +488,8 @@ class RouteNetworkRow(Base):
     build_s: Mapped[float] = mapped_column(Float, default=0.0)
     error: Mapped[str | None] = mapped_column(Text)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+
+
+# Survey walks and cell fingerprints live in their own module; importing it here puts
+# their tables into ``Base.metadata`` wherever the models are loaded.
+from server import survey_models as _survey_models  # noqa: E402, F401

@@ -2,7 +2,8 @@
 
 :class:`Settings` is built once (``create_app`` or the CLI) and passed down; nothing in
 ``server/`` reads the environment elsewhere. The bind filter's parameters are a nested
-group, :class:`OrganicSettings` (``OIL_FILTER_*``).
+group, :class:`OrganicSettings` (``OIL_FILTER_*``), and so are the cell fingerprints'
+parameters, :class:`CellSettings` (``OIL_CELLS_*``).
 """
 
 from __future__ import annotations
@@ -76,6 +77,31 @@ class OrganicSettings(BaseSettings):
         return raw
 
 
+class CellSettings(BaseSettings):
+    """Per-cell fingerprints from survey walks (``OIL_CELLS_<NAME>``, issue 13 §3).
+
+    Defaults: those of ``oil.eval.mall.MallConfig``, measured on the mall (docs/mall.md).
+    """
+
+    model_config = SettingsConfigDict(env_prefix="OIL_CELLS_", extra="ignore", frozen=True)
+
+    spacing: float = Field(default=1.5, gt=0.1, le=50, description="the cell grid step, m")
+    radius: float = Field(
+        default=6.0, ge=0, le=100, description="cells lie within this distance of a route edge, m"
+    )
+    bandwidth: float = Field(default=1.5, gt=0, le=50, description="fingerprint kernel, m")
+    prior_weight: float = Field(
+        default=0.05, ge=0, description="m-estimate weight of the floor's mean scan"
+    )
+    max_age: float = Field(
+        default=8.0, gt=0, description="readings older than this at scan time are dropped, s"
+    )
+    min_readings: int = Field(default=5, ge=1, description="APs heard fewer times are dropped")
+    waypoint_margin: float = Field(
+        default=5.0, ge=0, description="waypoints may lie this far outside the floor's extent, m"
+    )
+
+
 class Settings(BaseSettings):
     """Configuration of the OIL service (each field is the env variable ``OIL_<NAME>``)."""
 
@@ -107,6 +133,7 @@ class Settings(BaseSettings):
         description="Positions (personal data) older than this are purged and never served.",
     )
     organic: OrganicSettings = Field(default_factory=OrganicSettings)
+    cells: CellSettings = Field(default_factory=CellSettings)
     # Timeouts and budgets (docs/operations.md): every wait on the database, and every
     # request, is bounded; a loss of the database is a 503 with Retry-After, not a hang.
     db_connect_timeout: float = Field(
@@ -170,6 +197,9 @@ def _variable(title: str, loc: tuple[Any, ...]) -> str:
     if title == "OrganicSettings" or (parts and parts[0] == "organic"):
         parts = parts[1:] if parts and parts[0] == "organic" else parts
         return "OIL_FILTER_" + "_".join(parts).upper()
+    if title == "CellSettings" or (parts and parts[0] == "cells"):
+        parts = parts[1:] if parts and parts[0] == "cells" else parts
+        return "OIL_CELLS_" + "_".join(parts).upper()
     return "OIL_" + "_".join(parts).upper()
 
 

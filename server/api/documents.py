@@ -1,5 +1,5 @@
-"""Response models of the derived-state documents (fingerprints, nearby, coverage, route
-networks, reclassify, the floor-plan export, health).
+"""Response models of the derived-state documents (fingerprints, cell fingerprints, nearby,
+coverage, route networks, reclassify, the floor-plan export, health).
 
 Their routes build the JSON themselves (cached, ETagged documents); these models are the
 contract the OpenAPI document states for them and that the schema-conformance fuzz test
@@ -140,6 +140,34 @@ class CoverageOut(_Doc):
     cells: list[CoverageCell]
     unassigned: list[str]
     site_of: dict[str, str | None]
+
+
+class CellGrid(_Doc):
+    kind: Literal["area"] = Field(description="oil.fingerprint.cells.area_cells")
+    spacing: float = Field(description="grid step, m")
+    radius: float = Field(description="cells lie within this distance of a route edge, m")
+
+
+class CellFingerprintsOut(_Doc):
+    """A floor's per-cell fingerprints (``oil.fingerprint.cells.CellFingerprints`` wire
+    form): cell ``i`` at ``xy[i]`` has the mean scan ``max(rssi + 100, 0)`` over ``ap_ids``
+    in tenths of a dB, as compressed sparse rows (``indptr``, ``indices``, ``mu_dB10``)."""
+
+    kind: Literal["cell_fingerprints"]
+    building: str
+    floor: str
+    version: int = Field(description="bumped by every rebuild (the ETag names it)")
+    plan_version: int
+    grid: CellGrid = Field(description="how the cells were cut (to rebuild them on a device)")
+    bandwidth: float = Field(description="the fingerprint kernel, m")
+    surveys: int = Field(description="survey walks learned from")
+    scans: int = Field(description="scans placed along them")
+    ap_ids: list[str]
+    xy: list[list[float]] = Field(description="per cell: [x, y], local metres")
+    weight: list[float] = Field(description="per cell: its support (sum of kernel weights)")
+    indptr: list[int]
+    indices: list[int]
+    mu_dB10: list[int]
 
 
 class GeoFeature(_Doc):

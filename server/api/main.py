@@ -20,6 +20,7 @@ from server.api.routes import (
     reclassify,
     routes,
     scans,
+    surveys,
 )
 
 api_router = APIRouter()
@@ -39,5 +40,6 @@ for _module in (
     positions,
     devices,
     access_points,
+    surveys,  # survey walks and the cell fingerprints they teach (issue 13 §3)
 ):
     api_router.include_router(_module.router)

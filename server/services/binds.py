@@ -234,7 +234,7 @@ def _link_scans(
     if not scan_ids and n_taken:
         raise Conflict(
             f"all {n_taken} scans this device uploaded in [start, end] already belong to "
-            "other binds",
+            "other binds or survey walks",
             field="body.start",
             code="scans-already-bound",
         )

@@ -23,6 +23,7 @@ from sqlalchemy.orm import Session
 
 from server.errors import Conflict, InvalidInput
 from server.models import BindScanRow, DeviceRow, ReadingRow, ScanRow, UserRow, table, utcnow
+from server.survey_models import SurveyScanRow
 
 
 @dataclass(frozen=True, slots=True)
@@ -242,15 +243,17 @@ def store_scans(
 def scans_in_interval(
     session: Session, *, device: DeviceRow, start: datetime, end: datetime
 ) -> tuple[list[int], int]:
-    """The device's uploaded scans with ``start <= timestamp <= end`` that no bind holds
-    yet, in time order; and how many in the interval another bind holds."""
+    """The device's uploaded scans with ``start <= timestamp <= end`` that no bind (nor
+    survey walk) holds yet, in time order; and how many in the interval are held."""
     rows = session.execute(
-        select(ScanRow.id, BindScanRow.bind_id)
+        select(ScanRow.id, BindScanRow.bind_id, SurveyScanRow.survey_id)
         .outerjoin(BindScanRow, BindScanRow.scan_id == ScanRow.id)
+        .outerjoin(SurveyScanRow, SurveyScanRow.scan_id == ScanRow.id)
         .where(ScanRow.device_id == device.id, ScanRow.timestamp >= start, ScanRow.timestamp <= end)
         .order_by(ScanRow.timestamp, ScanRow.id)
     ).all()
-    return [int(r[0]) for r in rows if r[1] is None], sum(1 for r in rows if r[1] is not None)
+    free = [r[1] is None and r[2] is None for r in rows]
+    return [int(r[0]) for r, ok in zip(rows, free, strict=True) if ok], free.count(False)
 
 
 def bound_scans(session: Session, *, scan_ids: Sequence[int]) -> set[int]:

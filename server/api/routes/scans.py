@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from fastapi import APIRouter, Request, Response, status
 from starlette.concurrency import run_in_threadpool
 
@@ -13,7 +15,7 @@ from server.services.scans import ReadingData, ScanData, StoredScans, store_scan
 router = APIRouter(prefix="/v1/scans", tags=["scans"], dependencies=[JsonBody])
 
 
-def to_scan_data(scans: list[ScanIn]) -> list[ScanData]:
+def to_scan_data(scans: Sequence[ScanIn]) -> list[ScanData]:
     return [
         ScanData(
             timestamp=s.timestamp,

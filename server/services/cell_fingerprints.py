@@ -1,0 +1,296 @@
+"""A floor's cell fingerprints, derived from its survey walks (issue 13 §3).
+
+The science is :mod:`oil.fingerprint.cells`, called as the mall evaluation calls it
+(``oil.eval.mall``): the floor's cells are :func:`~oil.fingerprint.cells.area_cells` of
+the stored route network and plan (a ``spacing`` m grid within ``radius`` m of a route
+edge); each survey's scans are placed along its path by
+:func:`~oil.fingerprint.cells.place_scans` at the time their fresh readings were heard
+(the scan's time less the median age of its readings at most ``max_age`` s old); the
+fingerprints are :func:`~oil.fingerprint.cells.fit_cell_fingerprints`. The parameters are
+:class:`server.settings.CellSettings` (``OIL_CELLS_*``, the mall's defaults).
+
+Rebuilt lazily: an upload only bumps the floor's survey counter (in its transaction); the
+first read that finds the stored document older than the counter or the plan rebuilds it
+from the raw surveys (outside any write transaction: seconds for a large floor, not under
+the writer lock), then stores it with the next ``version`` if no other reader stored one
+first (an optimistic compare on the version). A device caches the document by that
+version (its ETag). The floor's cells and the building's route network are kept per
+process by plan version, as the organic pipeline keeps its plan memo
+(:mod:`server.organic.plan`).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from sqlalchemy import select, update
+from sqlalchemy.orm import Session
+
+from oil.fingerprint.cells import RouteCells, area_cells, fit_cell_fingerprints, place_scans
+from oil.routes.network import RouteNetwork
+from server.errors import Conflict, NotFound
+from server.models import BuildingRow, FloorRow, ReadingRow, RouteNetworkRow, ScanRow, utcnow
+from server.services.buildings import load_building
+from server.settings import CellSettings
+from server.survey_models import CellFingerprintRow, SurveyRow, SurveyScanRow
+
+#: A placed scan: its BSSIDs, RSSI (dBm) and when it was heard (s after the survey start).
+Scan = tuple[tuple[str, ...], np.ndarray, float]
+
+
+@dataclass(frozen=True, eq=False)
+class Walk:
+    """One stored survey as :func:`oil.fingerprint.cells.place_scans` takes it.
+
+    Parameters
+    ----------
+    survey_id : int
+        The survey's row id.
+    scans : list of (tuple of str, numpy.ndarray, float)
+        Its scans with fresh readings, each heard ``t`` s after the survey's start.
+    way_t, way_xy : numpy.ndarray
+        (W,) waypoint times (s after the start) and (W, 2) positions (m).
+
+    Examples
+    --------
+    >>> w = Walk(1, [(("aa",), np.array([-50.0]), 3.0), (("aa",), np.array([-60.0]), 9.0)],
+    ...          np.array([0.0, 5.0]), np.zeros((2, 2)))
+    >>> len(w.placed())  # heard after the path's end: not placed
+    1
+    """
+
+    survey_id: int
+    scans: list[Scan]
+    way_t: np.ndarray
+    way_xy: np.ndarray
+
+    def placed(self) -> list[Scan]:
+        """The scans heard within the path's time span (those the fingerprints use)."""
+        return [s for s in self.scans if self.way_t[0] <= s[2] <= self.way_t[-1]]
+
+
+def heard_offset(ages: np.ndarray, max_age: float) -> float | None:
+    """How long before its timestamp a scan was heard: the median age of its readings at
+    most ``max_age`` s old (None: every reading is older).
+
+    Parameters
+    ----------
+    ages : numpy.ndarray
+        The readings' ages (s; 0 when the device gave none).
+    max_age : float
+        Older readings are stale (the mall's ``fresh_scans``).
+
+    Returns
+    -------
+    float or None
+
+    Examples
+    --------
+    >>> heard_offset(np.array([0.5, 1.5, 30.0]), 8.0), heard_offset(np.array([9.0]), 8.0)
+    (1.0, None)
+    """
+    fresh = ages[ages <= max_age]
+    return float(np.median(fresh)) if len(fresh) else None
+
+
+def survey_walks(
+    session: Session,
+    *,
+    floor_id: int | None = None,
+    survey_id: int | None = None,
+    max_age: float,
+) -> list[Walk]:
+    """The stored surveys of a floor (or one survey) as walks, in upload order; each scan
+    keeps only its readings at most ``max_age`` s old (scans left empty are dropped).
+
+    Parameters
+    ----------
+    session : Session
+        Any session.
+    floor_id, survey_id : int, optional
+        The floor whose surveys, or the one survey, to read.
+    max_age : float
+        Readings older than this (s) at scan time are dropped.
+
+    Returns
+    -------
+    list of Walk
+
+    Examples
+    --------
+    >>> survey_walks(session, floor_id=3, max_age=8.0)  # doctest: +SKIP
+    """
+    where = SurveyRow.floor_id == floor_id if survey_id is None else SurveyRow.id == survey_id
+    surveys = session.execute(
+        select(SurveyRow.id, SurveyRow.start_time, SurveyRow.waypoints)
+        .where(where)
+        .order_by(SurveyRow.id)
+    ).all()
+    rows = session.execute(
+        select(
+            SurveyScanRow.survey_id,
+            ScanRow.id,
+            ScanRow.timestamp,
+            SurveyScanRow.seen,
+            ReadingRow.bssid,
+            ReadingRow.rssi,
+        )
+        .join(SurveyRow, SurveyRow.id == SurveyScanRow.survey_id)
+        .join(ScanRow, ScanRow.id == SurveyScanRow.scan_id)
+        .join(ReadingRow, ReadingRow.scan_id == ScanRow.id)
+        .where(where)
+        .order_by(SurveyScanRow.survey_id, ScanRow.timestamp, ScanRow.id, ReadingRow.id)
+    ).all()
+    scans: dict[int, list[Scan]] = {sid: [] for sid, _, _ in surveys}
+    start = {sid: t0 for sid, t0, _ in surveys}
+    i = 0
+    while i < len(rows):  # one scan's readings are consecutive rows
+        j = i
+        while j < len(rows) and rows[j][1] == rows[i][1]:
+            j += 1
+        sv, _, ts, seen, *_ = rows[i]
+        bssids = np.array([r[4] for r in rows[i:j]], dtype=object)
+        rssi = np.array([r[5] for r in rows[i:j]], float)
+        ages = np.array([(seen or {}).get(b, 0.0) for b in bssids], float)
+        off = heard_offset(ages, max_age)
+        if off is not None:
+            keep = ages <= max_age
+            t = (ts - start[sv]).total_seconds() - off
+            scans[sv].append((tuple(bssids[keep].tolist()), rssi[keep], t))
+        i = j
+    return [
+        Walk(sid, scans[sid], np.array([w[0] for w in way], float), np.array([w[1:] for w in way]))
+        for sid, _, way in surveys
+    ]
+
+
+class _Memo:
+    """A small per-process LRU of values keyed by plan version (thread-safe)."""
+
+    def __init__(self, size: int = 16) -> None:
+        self.size = size
+        self._items: OrderedDict[tuple[Any, ...], Any] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key: tuple[Any, ...], make: Callable[[], Any]) -> Any:
+        with self._lock:
+            if key in self._items:
+                self._items.move_to_end(key)
+                return self._items[key]
+        value = make()
+        with self._lock:
+            self._items[key] = value
+            while len(self._items) > self.size:
+                self._items.popitem(last=False)
+        return value
+
+
+_CELLS = _Memo()
+
+
+def floor_cells(
+    session: Session, *, building: BuildingRow, floor: FloorRow, cells: CellSettings
+) -> RouteCells:
+    """The floor's cells from the stored plan and route network (kept by plan version)."""
+
+    def make() -> RouteCells:
+        net_row = session.get(RouteNetworkRow, building.id)
+        if net_row is None or net_row.error is not None:
+            raise Conflict(
+                f"building {building.name!r} has no route network to cut into cells",
+                field="query.building",
+                code="no-route-network",
+            )
+        net = RouteNetwork.from_geojson(net_row.geojson)
+        plan = load_building(session, name=building.name)
+        fl = next(f for f in plan.floors if f.name == floor.name)
+        return area_cells(net, fl, spacing=cells.spacing, radius=cells.radius)
+
+    key = (building.id, floor.id, building.plan_version, cells.spacing, cells.radius)
+    return _CELLS.get(key, make)  # type: ignore[no-any-return]
+
+
+def build_document(
+    session: Session,
+    *,
+    building: BuildingRow,
+    floor: FloorRow,
+    cells: CellSettings,
+    version: int,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The floor's cell fingerprints from its surveys: the wire document and a summary."""
+    t0 = time.perf_counter()
+    rc = floor_cells(session, building=building, floor=floor, cells=cells)
+    walks = survey_walks(session, floor_id=floor.id, max_age=cells.max_age)
+    placed = place_scans(
+        [(w.scans, w.way_t, w.way_xy) for w in walks], min_readings=cells.min_readings
+    )
+    fp = fit_cell_fingerprints(
+        rc, placed, bandwidth=cells.bandwidth, prior_weight=cells.prior_weight, version=version
+    )
+    doc = fp.to_wire()
+    summary = {
+        "surveys": len(walks),
+        "scans": len(placed.xy),
+        "cells": rc.n,
+        "aps": len(placed.ap_ids),
+        "build_s": round(time.perf_counter() - t0, 4),
+    }
+    doc.update(
+        building=building.name,
+        plan_version=building.plan_version,
+        grid={"kind": "area", "spacing": cells.spacing, "radius": cells.radius},
+        surveys=summary["surveys"],
+        scans=summary["scans"],
+    )
+    return doc, summary
+
+
+def fresh_document(
+    read: Session,
+    write: Callable[[], Session],
+    *,
+    building: BuildingRow,
+    floor: FloorRow,
+    cells: CellSettings,
+) -> tuple[dict[str, Any], int]:
+    """The floor's current cell-fingerprint document and its version, rebuilt first if
+    the stored one is older than the floor's surveys or plan (404 before any survey)."""
+    row = read.get(CellFingerprintRow, floor.id)
+    if row is None or row.survey_version == 0:
+        raise NotFound(
+            f"no survey walks on floor {floor.name!r} of {building.name!r} yet",
+            field="query.floor",
+            code="no-surveys",
+        )
+    sv, pv, v = row.survey_version, building.plan_version, row.version
+    if row.doc is not None and row.built_survey_version == sv and row.built_plan_version == pv:
+        return row.doc, v
+    doc, summary = build_document(read, building=building, floor=floor, cells=cells, version=v + 1)
+    read.rollback()  # end the read transaction before writing
+    c = CellFingerprintRow
+    with write() as ws:
+        stored = ws.execute(
+            update(c)
+            .where(c.floor_id == floor.id, c.version == v)
+            .values(
+                version=v + 1,
+                doc=doc,
+                built_survey_version=sv,
+                built_plan_version=pv,
+                summary=summary,
+                updated_at=utcnow(),
+            )
+        ).rowcount
+        ws.commit()
+        if stored:
+            return doc, v + 1
+        won = ws.get(c, floor.id)  # another reader rebuilt it first: theirs
+        assert won is not None and won.doc is not None
+        return won.doc, won.version
