@@ -20,67 +20,28 @@ text in metres in the building's local frame, plus its centroid and bounding box
 from __future__ import annotations
 
 import uuid
-from datetime import UTC, datetime
+from datetime import datetime
 from enum import StrEnum
-from typing import Any, cast
+from typing import Any
 
 from sqlalchemy import (
     JSON,
     Boolean,
     CheckConstraint,
-    DateTime,
     Float,
     ForeignKey,
     Index,
     Integer,
-    MetaData,
     String,
-    Table,
     Text,
-    TypeDecorator,
     UniqueConstraint,
     Uuid,
 )
-from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+from sqlalchemy.orm import Mapped, mapped_column, relationship
 
-NAMING_CONVENTION = {
-    "ix": "ix_%(column_0_label)s",
-    "uq": "uq_%(table_name)s_%(column_0_N_name)s",
-    "ck": "ck_%(table_name)s_%(constraint_name)s",
-    "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
-    "pk": "pk_%(table_name)s",
-}
-
-
-class UTCDateTime(TypeDecorator[datetime]):
-    """Timezone-aware UTC datetimes on every back end (SQLite stores naive UTC)."""
-
-    impl = DateTime(timezone=True)
-    cache_ok = True
-
-    def process_bind_param(self, value: datetime | None, dialect: Any) -> datetime | None:
-        if value is None:
-            return None
-        if value.tzinfo is None:
-            value = value.replace(tzinfo=UTC)
-        value = value.astimezone(UTC)
-        return value.replace(tzinfo=None) if dialect.name == "sqlite" else value
-
-    def process_result_value(self, value: datetime | None, dialect: Any) -> datetime | None:
-        if value is None:
-            return None
-        if value.tzinfo is None:
-            return value.replace(tzinfo=UTC)
-        return value.astimezone(UTC)
-
-
-def table(model: type[Base]) -> Table:
-    """A mapped class's table, typed as the ``Table`` it is (for Core statements)."""
-    return cast(Table, model.__table__)
-
-
-def utcnow() -> datetime:
-    return datetime.now(UTC)
+# The declarative base and column types live in server/model_base.py (shared with
+# server/survey_models.py); re-exported here, where the rest of the server imports them.
+from server.model_base import NAMING_CONVENTION, Base, UTCDateTime, table, utcnow
 
 
 class Role(StrEnum):
@@ -105,10 +66,6 @@ class BindOverride(StrEnum):
 class PositionSource(StrEnum):
     WIFI = "wifi"  #: the device's WiFi localizer
     MATCHED = "matched"  #: the on-device trajectory matcher's output
-
-
-class Base(DeclarativeBase):
-    metadata = MetaData(naming_convention=NAMING_CONVENTION)
 
 
 # --------------------------------------------------------------------------- floor plans
@@ -493,3 +450,5 @@ class RouteNetworkRow(Base):
 # Survey walks and cell fingerprints live in their own module; importing it here puts
 # their tables into ``Base.metadata`` wherever the models are loaded.
 from server import survey_models as _survey_models  # noqa: E402, F401
+
+__all__ = ["NAMING_CONVENTION", "Base", "UTCDateTime", "table", "utcnow"]

@@ -17,7 +17,7 @@ from typing import Any
 from sqlalchemy import JSON, CheckConstraint, ForeignKey, Index, Integer, String, Uuid
 from sqlalchemy.orm import Mapped, mapped_column
 
-from server.models import Base, UTCDateTime, utcnow
+from server.model_base import Base, UTCDateTime, utcnow
 
 
 class SurveyRow(Base):

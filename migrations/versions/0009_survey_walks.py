@@ -64,7 +64,10 @@ def upgrade() -> None:
             ondelete="CASCADE",
         ),
         sa.ForeignKeyConstraint(
-            ["floor_id"], ["floors.id"], name=op.f("fk_surveys_floor_id_floors"), ondelete="SET NULL"
+            ["floor_id"],
+            ["floors.id"],
+            name=op.f("fk_surveys_floor_id_floors"),
+            ondelete="SET NULL",
         ),
         sa.PrimaryKeyConstraint("id", name=op.f("pk_surveys")),
         sa.UniqueConstraint("client_uuid", name=op.f("uq_surveys_client_uuid")),
@@ -84,7 +87,10 @@ def upgrade() -> None:
             ondelete="CASCADE",
         ),
         sa.ForeignKeyConstraint(
-            ["scan_id"], ["scans.id"], name=op.f("fk_survey_scans_scan_id_scans"), ondelete="CASCADE"
+            ["scan_id"],
+            ["scans.id"],
+            name=op.f("fk_survey_scans_scan_id_scans"),
+            ondelete="CASCADE",
         ),
         sa.PrimaryKeyConstraint("survey_id", "scan_id", name=op.f("pk_survey_scans")),
     )

@@ -213,7 +213,8 @@ def floor_cells(
         return area_cells(net, fl, spacing=cells.spacing, radius=cells.radius)
 
     key = (building.id, floor.id, building.plan_version, cells.spacing, cells.radius)
-    return _CELLS.get(key, make)  # type: ignore[no-any-return]
+    cells_of: RouteCells = _CELLS.get(key, make)
+    return cells_of
 
 
 def build_document(
@@ -276,7 +277,7 @@ def fresh_document(
     read.rollback()  # end the read transaction before writing
     c = CellFingerprintRow
     with write() as ws:
-        stored = ws.execute(
+        res = ws.execute(
             update(c)
             .where(c.floor_id == floor.id, c.version == v)
             .values(
@@ -287,7 +288,8 @@ def fresh_document(
                 summary=summary,
                 updated_at=utcnow(),
             )
-        ).rowcount
+        )
+        stored = int(res.rowcount or 0)  # type: ignore[attr-defined]
         ws.commit()
         if stored:
             return doc, v + 1

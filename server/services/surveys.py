@@ -24,7 +24,6 @@ from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 
 import numpy as np
-
 from sqlalchemy import func, insert, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
@@ -110,7 +109,9 @@ def check_survey(
     for i in range(1, len(times)):
         if times[i] <= times[i - 1]:
             raise InvalidInput(
-                "waypoint times must increase", field=f"body.waypoints.{i}.time", code="not-monotone"
+                "waypoint times must increase",
+                field=f"body.waypoints.{i}.time",
+                code="not-monotone",
             )
     x0, y0, x1, y1 = session.execute(
         select(
@@ -251,7 +252,9 @@ def store_survey(
     if building is None:
         raise NotFound(f"unknown building {request.building!r}", field="body.building")
     floor = get_floor(session, building=building, name=request.floor, field="body.floor")
-    check_survey(session, request, floor=floor, max_seconds=max_seconds, margin=cells.waypoint_margin)
+    check_survey(
+        session, request, floor=floor, max_seconds=max_seconds, margin=cells.waypoint_margin
+    )
     device = get_or_create_device(
         session, user=user, client_id=request.client_id, model=request.model
     )

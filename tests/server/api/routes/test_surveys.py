@@ -204,9 +204,13 @@ def test_room_binds_unchanged_by_surveys(
     imported, post_survey, post_bind, make_bind, app_client, auth, user_token
 ):
     assert post_bind(make_bind("1-A")).status_code == 201
-    before = app_client.get("/v1/fingerprints", params={"building": "tiny"}, headers=auth(user_token))
+    before = app_client.get(
+        "/v1/fingerprints", params={"building": "tiny"}, headers=auth(user_token)
+    )
     assert post_survey(survey_body(1)).status_code == 201
-    after = app_client.get("/v1/fingerprints", params={"building": "tiny"}, headers=auth(user_token))
+    after = app_client.get(
+        "/v1/fingerprints", params={"building": "tiny"}, headers=auth(user_token)
+    )
     assert before.json() == after.json() and before.headers["ETag"] == after.headers["ETag"]
     # a bind without inline scans takes the device's free uploads, never a survey's
     t0 = T0 + timedelta(minutes=1)
