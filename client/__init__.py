@@ -15,6 +15,7 @@ server; it runs on a device with the base ``pip install oil``.
 """
 
 from client._cache import CacheEntry, DeviceCache
+from client._cells import CellFingerprintSet, Survey
 from client._client import OilClient
 from client._device import Delivery, OilDevice, PrefetchReport
 from client._exceptions import (
@@ -67,6 +68,7 @@ __all__ = [
     "Building",
     "CacheEntry",
     "Calibration",
+    "CellFingerprintSet",
     "ConflictError",
     "Coverage",
     "Delivery",
@@ -102,6 +104,7 @@ __all__ = [
     "Scan",
     "ServerError",
     "Space",
+    "Survey",
     "TooManyRequestsError",
     "UncertaintyRegion",
     "UnprocessableEntityError",

@@ -2,10 +2,10 @@
 
 One SQLite file (standard library ``sqlite3``) in a cache directory holds one entry per
 ``(kind, building, floor)`` scope — ``kind`` is ``fingerprints``, ``routes``,
-``coverage`` or ``calibration``; ``floor`` is ``""`` for a building-wide scope — with the
-document (JSON text, as the server sent it or merged), its version and ETag, its size,
-when it was last used and when it was last *relevant* (among the floors the device heard,
-§2.3.1). It survives restarts and needs no network.
+``coverage``, ``calibration``, ``scans`` or ``cells`` (per-cell fingerprints); ``floor``
+is ``""`` for a building-wide scope — with the document (JSON text, as the server sent it
+or merged), its version and ETag, its size, when it was last used and when it was last
+*relevant* (among the floors the device heard, §2.3.1). It survives restarts and needs no network.
 
 Reading never writes: "used" and "relevant" are marked by :meth:`DeviceCache.touch`
 (prefetch does it), so localizing from the cache costs no disk write. Each kind has a
@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Literal, Self, get_args
 
 #: What the cache holds.
-Kind = Literal["fingerprints", "routes", "coverage", "calibration", "scans"]
+Kind = Literal["fingerprints", "routes", "coverage", "calibration", "scans", "cells"]
 KINDS: tuple[Kind, ...] = get_args(Kind)
 
 #: A cache key: (kind, building, floor or None).

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Self, TypeVar, overload
 from urllib.parse import quote
 
+from client._cells import CellFingerprintSet, Survey, Waypoint, waypoints_json, with_ages
 from client._exceptions import (
     APIError,
     NoResponseError,
@@ -537,6 +538,69 @@ class OilClient:
             RouteNetwork.from_geojson,
             lambda net: int(net.metadata.get("plan_version", 0)),
         )
+
+    @overload
+    def cell_fingerprints(
+        self, building: str, floor: str, *, etag: None = ...
+    ) -> Fetched[CellFingerprintSet]: ...
+    @overload
+    def cell_fingerprints(
+        self, building: str, floor: str, *, etag: str
+    ) -> Fetched[CellFingerprintSet] | None: ...
+    def cell_fingerprints(
+        self, building: str, floor: str, *, etag: str | None = None
+    ) -> Fetched[CellFingerprintSet] | None:
+        """A floor's per-cell fingerprints, learned from its survey walks."""
+        params: Params = [("building", building), ("floor", floor)]
+        return self._fetch(
+            "/v1/fingerprints/cells",
+            etag,
+            CellFingerprintSet.from_json,
+            lambda cs: cs.version,
+            params=params,
+        )
+
+    # -- survey walks (positioned binds: they teach the cell fingerprints) ----------------
+
+    def submit_survey(
+        self,
+        building: str,
+        floor: str,
+        waypoints: Sequence[Waypoint],
+        scans: Sequence[ScanLike],
+        *,
+        ages: Sequence[Mapping[str, float] | None] | None = None,
+        survey_id: uuid.UUID | str | None = None,
+        scan_ids: Sequence[uuid.UUID | str] | None = None,
+    ) -> Survey:
+        """Store a survey walk over ``floor``: its path ``(time, x, y)`` and the scans
+        taken along it; ``ages[i]``: scan i's readings' ages ``{bssid: seconds before the
+        scan}`` (e.g. from Android's ``ScanResult.timestamp``).
+
+        The survey and scan ids are made here before the first attempt, so retries are
+        replays; on failure ``exc.bind_id`` (the survey's id) and ``exc.scan_ids`` are the
+        ids to send again.
+        """
+        sid = uuid.UUID(str(survey_id)) if survey_id is not None else uuid.uuid4()
+        items, ids = _with_ids(scans, scan_ids)
+        body: dict[str, object] = {
+            "id": str(sid),
+            "building": building,
+            "floor": floor,
+            "device": self._device,
+            "waypoints": waypoints_json(waypoints),
+            "scans": with_ages(items, ages),
+        }
+        try:
+            r = self._call("POST", "/v1/surveys", idempotent=True, json_body=body)
+        except OilError as exc:
+            exc.bind_id, exc.scan_ids = sid, ids
+            raise
+        return Survey.from_json(r.json(), replayed=r.headers.get("Idempotent-Replayed") == "true")
+
+    def survey(self, survey_id: uuid.UUID | str) -> Survey:
+        """A stored survey walk."""
+        return Survey.from_json(self._get(f"/v1/surveys/{uuid.UUID(str(survey_id))}").json())
 
     # -- who am I; this device's positions (opt-in, personal data) ------------------------
 

@@ -53,9 +53,10 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal, TypeVar
+from typing import TYPE_CHECKING, Any, Literal, TypeVar
 
 from client._cache import DeviceCache, Kind
+from client._cells import CellFingerprintSet
 from client._client import OilClient, ScanLike
 from client._exceptions import (
     APIError,
@@ -89,6 +90,7 @@ from client._prompting import DevicePrompter
 if TYPE_CHECKING:
     from client._tracking import DeviceTracker
     from oil.matching.model import MatchConfig
+    from oil.matching.wifi import CellWiFiModel
     from oil.organic.prompting import Prompt, Prompter
     from oil.routes.network import RouteNetwork
 
@@ -289,6 +291,7 @@ class OilDevice:
         }
         self._coverage: dict[tuple[str, str], Coverage] = {}
         self._routes: dict[str, tuple[int, RouteNetwork]] = {}
+        self._cell_models: dict[tuple[str, str], tuple[int, float | None, float, Any]] = {}
         #: Whether this device reports its estimates (:meth:`enable_position_reports`).
         self.reports_positions = False
         if not isinstance(outbox, Outbox):
@@ -507,6 +510,35 @@ class OilDevice:
             held = (cur.version, RouteNetwork.from_geojson(json.loads(cur.text)))
             self._routes[building] = held
         return held[1]
+
+    def cell_fingerprints(self, building: str, floor: str) -> CellFingerprintSet:
+        """A floor's per-cell fingerprints (learned from survey walks), cached by version
+        (revalidated with the ETag; from the cache alone when offline)."""
+        cs, changed = self._revalidated(
+            "cells",
+            building,
+            floor,
+            lambda etag: self.client.cell_fingerprints(building, floor, etag=etag),
+            lambda text: CellFingerprintSet.from_json(json.loads(text)),
+        )
+        if changed is not None:
+            text = json.dumps(cs.to_json(), separators=(",", ":"))
+            self.cache.put("cells", building, floor, text, version=cs.version, etag=changed.etag)
+        return cs
+
+    def cell_wifi_model(
+        self, building: str, floor: str, *, beta: float | None = None, eps: float = 1e-4
+    ) -> CellWiFiModel:
+        """The WiFi emission over the floor's cells (:class:`oil.matching.wifi.CellWiFiModel`)
+        from the cached cell fingerprints; kept in memory while their version holds."""
+        cs = self.cell_fingerprints(building, floor)
+        held = self._cell_models.get((building, floor))
+        if held is not None and held[:3] == (cs.version, beta, eps):
+            model: CellWiFiModel = held[3]
+            return model
+        model = cs.wifi_model(beta, eps)
+        self._cell_models[(building, floor)] = (cs.version, beta, eps, model)
+        return model
 
     # -- prefetch (§2.3.1) ----------------------------------------------------------------
     def prefetch(self, scan: ScanInput) -> PrefetchReport:

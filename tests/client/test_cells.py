@@ -1,0 +1,79 @@
+"""Cell fingerprints on the device: a survey walk uploaded with the SDK, the floor's cell
+fingerprints downloaded, cached by version (304 revalidation) and used offline."""
+
+from __future__ import annotations
+
+import uuid
+from datetime import timedelta
+
+import numpy as np
+
+from client import CellFingerprintSet, OilDevice, Reading, Scan
+from tests.client.conftest import offline_client
+from tests.server import conftest as _server_fixtures
+from tests.server.api.routes.test_surveys import WAY_T, WAY_XY, in_process, walk_scans
+
+imported = _server_fixtures.imported
+
+
+def submit(client, seed: int):
+    t0 = _server_fixtures.T0 + timedelta(minutes=seed)
+    scans = [
+        Scan(
+            t0 + timedelta(seconds=h),
+            tuple(Reading(b, float(r)) for b, r in zip(bs, rs, strict=True)),
+        )
+        for bs, rs, h in walk_scans(seed)
+    ]
+    way = [
+        (t0 + timedelta(seconds=float(t)), float(x), float(y))
+        for t, (x, y) in zip(WAY_T, WAY_XY, strict=True)
+    ]
+    return client.submit_survey("tiny", "1", way, scans, ages=[None] * len(scans))
+
+
+def test_device_caches_cell_fingerprints_and_uses_them_offline(
+    imported, oil_client, user_token, tmp_path, tiny_building
+):
+    client = oil_client(user_token)
+    assert submit(client, 1).placed_scans == 12
+    sid = uuid.uuid4()
+    first, again = (submit_with_id(client, 2, sid) for _ in range(2))
+    assert not first.replayed and again.replayed and again.id == sid
+    assert first.floor_surveys == again.floor_surveys == 2
+    assert submit(client, 3).floor_surveys == 3
+    assert client.survey(sid).floor_surveys == 3  # the floor's count now
+    dev = OilDevice(client, cache=tmp_path)
+    cs = dev.cell_fingerprints("tiny", "1")
+    assert isinstance(cs, CellFingerprintSet) and cs.grid["spacing"] == 1.5
+    ref = in_process(tiny_building, (1, 2, 3))
+    np.testing.assert_allclose(cs.fingerprints.mu, ref.mu, atol=0.1 + 1e-4)
+    entry = dev.cache.get("cells", "tiny", "1")
+    assert entry is not None and entry.version == cs.version and entry.etag
+    assert dev.cell_fingerprints("tiny", "1").version == cs.version  # a 304
+    off = OilDevice(offline_client(user_token), cache=tmp_path)
+    model = off.cell_wifi_model("tiny", "1")
+    assert model is off.cell_wifi_model("tiny", "1")  # held while the version holds
+    xy = model.positions(
+        model.sq_distance(
+            model.batch([(("aa:bb:cc:00:00:01", "aa:bb:cc:00:00:02"), np.array([-43.0, -73.0]))])
+        )
+    )
+    assert xy[0, 0] < 4.0  # heard at the west end
+
+
+def submit_with_id(client, seed: int, sid: uuid.UUID):
+    t0 = _server_fixtures.T0 + timedelta(minutes=seed)
+    scans = [
+        Scan(
+            t0 + timedelta(seconds=h),
+            tuple(Reading(b, float(r)) for b, r in zip(bs, rs, strict=True)),
+            id=uuid.uuid5(sid, str(i)),
+        )
+        for i, (bs, rs, h) in enumerate(walk_scans(seed))
+    ]
+    way = [
+        (t0 + timedelta(seconds=float(t)), float(x), float(y))
+        for t, (x, y) in zip(WAY_T, WAY_XY, strict=True)
+    ]
+    return client.submit_survey("tiny", "1", way, scans, survey_id=sid)
