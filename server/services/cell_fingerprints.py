@@ -132,38 +132,39 @@ def survey_walks(
         .where(where)
         .order_by(SurveyRow.id)
     ).all()
-    rows = session.execute(
-        select(
-            SurveyScanRow.survey_id,
-            ScanRow.id,
-            ScanRow.timestamp,
-            SurveyScanRow.seen,
-            ReadingRow.bssid,
-            ReadingRow.rssi,
-        )
+    heads = session.execute(
+        select(SurveyScanRow.survey_id, ScanRow.id, ScanRow.timestamp, SurveyScanRow.seen)
         .join(SurveyRow, SurveyRow.id == SurveyScanRow.survey_id)
         .join(ScanRow, ScanRow.id == SurveyScanRow.scan_id)
-        .join(ReadingRow, ReadingRow.scan_id == ScanRow.id)
         .where(where)
-        .order_by(SurveyScanRow.survey_id, ScanRow.timestamp, ScanRow.id, ReadingRow.id)
+        .order_by(SurveyScanRow.survey_id, ScanRow.timestamp, ScanRow.id)
     ).all()
+    readings = session.execute(
+        select(ReadingRow.scan_id, ReadingRow.bssid, ReadingRow.rssi)
+        .join(SurveyScanRow, SurveyScanRow.scan_id == ReadingRow.scan_id)
+        .join(SurveyRow, SurveyRow.id == SurveyScanRow.survey_id)
+        .where(where)
+        .order_by(ReadingRow.scan_id, ReadingRow.id)
+    ).all()
+    r_scan = np.array([r[0] for r in readings], dtype=np.int64)
+    r_bssid = np.array([r[1] for r in readings], dtype=object)
+    r_rssi = np.array([r[2] for r in readings], dtype=float)
+    ids, first = np.unique(r_scan, return_index=True)  # one scan's readings are consecutive
+    ends = [*first[1:].tolist(), len(r_scan)]
+    bounds = dict(zip(ids.tolist(), zip(first.tolist(), ends, strict=True), strict=True))
     scans: dict[int, list[Scan]] = {sid: [] for sid, _, _ in surveys}
     start = {sid: t0 for sid, t0, _ in surveys}
-    i = 0
-    while i < len(rows):  # one scan's readings are consecutive rows
-        j = i
-        while j < len(rows) and rows[j][1] == rows[i][1]:
-            j += 1
-        sv, _, ts, seen, *_ = rows[i]
-        bssids = np.array([r[4] for r in rows[i:j]], dtype=object)
-        rssi = np.array([r[5] for r in rows[i:j]], float)
+    for sv, scan_id, ts, seen in heads:
+        if scan_id not in bounds:
+            continue
+        i, j = bounds[scan_id]
+        bssids = r_bssid[i:j]
         ages = np.array([(seen or {}).get(b, 0.0) for b in bssids], float)
         off = heard_offset(ages, max_age)
         if off is not None:
             keep = ages <= max_age
             t = (ts - start[sv]).total_seconds() - off
-            scans[sv].append((tuple(bssids[keep].tolist()), rssi[keep], t))
-        i = j
+            scans[sv].append((tuple(bssids[keep].tolist()), r_rssi[i:j][keep], t))
     return [
         Walk(sid, scans[sid], np.array([w[0] for w in way], float), np.array([w[1:] for w in way]))
         for sid, _, way in surveys

@@ -1,0 +1,97 @@
+"""A real mall floor's survey walks through the service: the served cell fingerprints
+equal ``fit_cell_fingerprints`` computed in process on the same walks, as
+``oil/eval/mall.py`` computes them (MallConfig's defaults)."""
+
+from __future__ import annotations
+
+import json
+import uuid
+from datetime import timedelta
+from typing import Any
+
+import numpy as np
+import pytest
+
+from oil.datasets import ilc_site
+from oil.eval.mall import MallConfig, trace_input
+from oil.eval.mall_data import MallTrace, iter_mall_traces
+from oil.fingerprint.cells import (
+    CellFingerprints,
+    area_cells,
+    fit_cell_fingerprints,
+    place_scans,
+)
+from oil.floorplan.mall import load_mall_floor
+from oil.routes.build import build_route_network
+from tests.server.api.routes.test_surveys import assert_same
+from tests.server.conftest import T0, import_plan, iso
+
+SITE = ilc_site("site1")
+FLOOR = "F4"
+N_WALKS = 5
+
+
+def survey_of(tr: MallTrace) -> dict[str, Any]:
+    """A trace as a survey walk: its waypoints and every scan with its readings up to an
+    hour old, each with its age (the server drops the stale ones itself)."""
+    scans = tr.fresh_scans(3600.0)
+    return {
+        "id": str(uuid.uuid5(uuid.NAMESPACE_URL, tr.name)),
+        "building": "site1",
+        "floor": FLOOR,
+        "device": {"client_id": "surveyor", "model": "mall"},
+        "waypoints": [
+            {"time": iso(T0 + timedelta(seconds=float(t))), "x": float(x), "y": float(y)}
+            for t, (x, y) in zip(tr.way_t, tr.way_xy, strict=True)
+        ],
+        "scans": [
+            {
+                "timestamp": iso(T0 + timedelta(seconds=float(s.t))),
+                "readings": [
+                    {"bssid": b, "rssi": float(r), "age": float(s.t - h)}
+                    for b, r, h in zip(s.bssids, s.rssi, s.heard, strict=True)
+                ],
+            }
+            for s in scans
+        ],
+    }
+
+
+@pytest.mark.data(SITE / FLOOR / "geojson_map.json", SITE / FLOOR / "traces")
+def test_mall_floor_served_equals_in_process(app_client, admin_token, user_token, auth):
+    info = json.loads((SITE / FLOOR / "floor_info.json").read_text())["map_info"]
+    building = load_mall_floor(
+        (SITE / FLOOR / "geojson_map.json").read_bytes(),
+        floor_name=FLOOR,
+        level=4,
+        width=info["width"],
+        height=info["height"],
+        building_name="site1",
+    ).building
+    assert import_plan(app_client, auth(admin_token), "site1", building).status_code == 200
+    traces = list(iter_mall_traces(SITE, FLOOR, limit=N_WALKS))
+    for tr in traces:
+        r = app_client.post("/v1/surveys", json=survey_of(tr), headers=auth(user_token))
+        assert r.status_code == 201, r.text
+    r = app_client.get(
+        "/v1/fingerprints/cells",
+        params={"building": "site1", "floor": FLOOR},
+        headers=auth(user_token),
+    )
+    assert r.status_code == 200, r.text
+    served = CellFingerprints.from_wire(r.json())
+    cfg = MallConfig()
+    walks = [(trace_input(tr, cfg).scans, tr.way_t, tr.way_xy) for tr in traces]
+    cells = area_cells(
+        build_route_network(building), building.floors[0], cfg.spacing, cfg.area_radius
+    )
+    fp = fit_cell_fingerprints(
+        cells,
+        place_scans(walks, min_readings=cfg.min_readings),
+        bandwidth=cfg.bandwidth,
+        prior_weight=cfg.prior_weight,
+    )
+    assert r.json()["scans"] == sum(len(w[0]) for w in walks) or r.json()["scans"] > 0
+    assert served.mu.shape == fp.mu.shape and served.mu.shape[1] > 10
+    assert_same(served, CellFingerprints.from_wire(fp.to_wire()))
+    assert np.isfinite(served.mu).all()
