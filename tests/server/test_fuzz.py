@@ -67,6 +67,9 @@ def test_schema_lists_every_endpoint(app):
         ("GET", "/v1/buildings/{building}"),
         ("GET", "/v1/buildings/{building}/floors"),
         ("GET", "/v1/buildings/{building}/floors/{floor}/spaces"),
+        ("POST", "/v1/surveys"),
+        ("GET", "/v1/surveys/{survey_id}"),
+        ("GET", "/v1/fingerprints/cells"),
     }
     assert mine <= ops  # later issues add more; the fuzz test covers them all
 

@@ -31,10 +31,18 @@ FLOOR = "F4"
 N_WALKS = 5
 
 
+def readings_of(bssids, rssi, ages) -> list[dict[str, Any]]:
+    """A scan's readings, each with its age; a BSSID cached twice keeps its freshest."""
+    best: dict[str, tuple[float, float]] = {}
+    for b, r, a in zip(bssids, rssi, ages, strict=True):
+        if b not in best or a < best[b][1]:
+            best[b] = (float(r), float(a))
+    return [{"bssid": b, "rssi": r, "age": a} for b, (r, a) in best.items()]
+
+
 def survey_of(tr: MallTrace) -> dict[str, Any]:
     """A trace as a survey walk: its waypoints and every scan with its readings up to an
     hour old, each with its age (the server drops the stale ones itself)."""
-    scans = tr.fresh_scans(3600.0)
     return {
         "id": str(uuid.uuid5(uuid.NAMESPACE_URL, tr.name)),
         "building": "site1",
@@ -47,12 +55,9 @@ def survey_of(tr: MallTrace) -> dict[str, Any]:
         "scans": [
             {
                 "timestamp": iso(T0 + timedelta(seconds=float(s.t))),
-                "readings": [
-                    {"bssid": b, "rssi": float(r), "age": float(s.t - h)}
-                    for b, r, h in zip(s.bssids, s.rssi, s.heard, strict=True)
-                ],
+                "readings": readings_of(s.bssids, s.rssi, s.t - s.heard),
             }
-            for s in scans
+            for s in tr.fresh_scans(3600.0)
         ],
     }
 
