@@ -217,3 +217,18 @@ def test_room_binds_unchanged_by_surveys(
     body = make_bind("1-B", start=t0, seconds=11, scans=None, client_id="surveyor")
     r = post_bind(body)
     assert r.status_code == 409 and r.json()["field"] == "body.start"
+
+
+def test_new_plan_rebuilds_the_cells(
+    imported, post_survey, app_client, auth, user_token, admin_token, tiny_building
+):
+    from tests.server.conftest import import_plan
+
+    assert post_survey(survey_body(1)).status_code == 201
+    first = get_cells(app_client, auth, user_token)
+    assert first.status_code == 200 and first.json()["plan_version"] == 1
+    assert import_plan(app_client, auth(admin_token), "tiny", tiny_building).status_code == 200
+    again = get_cells(app_client, auth, user_token, etag=first.headers["ETag"])
+    assert again.status_code == 200 and again.json()["plan_version"] == 2
+    assert again.json()["version"] == first.json()["version"] + 1
+    assert again.json()["surveys"] == 1  # the survey survives the re-import
