@@ -85,6 +85,7 @@ def main() -> None:
             r = client.get("/v1/fingerprints/cells", params=params, headers=hdr)
             t_build = time.perf_counter() - t0
             assert r.status_code == 200, r.text
+            wire = int(r.headers.get("content-length") or len(gzip.compress(r.content)))
             t0 = time.perf_counter()
             r2 = client.get(
                 "/v1/fingerprints/cells",
@@ -100,10 +101,12 @@ def main() -> None:
             drop()
     doc = r.json()
     n_scans = sum(len(b["scans"]) for b in bodies)
+    n_readings = sum(len(s["readings"]) for b in bodies for s in b["scans"])
     print(f"{args.backend} {args.floor}: plan import {t_import:.1f} s")
     print(
         f"upload: {len(bodies)} walks ({n_scans} scans) in {t_up:.2f} s = "
-        f"{len(bodies) / t_up:.1f} walks/s, {n_scans / t_up:.0f} scans/s"
+        f"{len(bodies) / t_up:.1f} walks/s, {n_scans / t_up:.0f} scans/s, "
+        f"{n_readings / t_up:.0f} readings/s ({n_readings} readings)"
     )
     print(
         f"first read (build): {t_build:.2f} s; stored read {t_stored * 1000:.0f} ms; "
@@ -111,8 +114,7 @@ def main() -> None:
     )
     print(
         f"document: {len(doc['xy'])} cells x {len(doc['ap_ids'])} APs, {doc['scans']} scans "
-        f"placed; {len(r.content) / 1e6:.2f} MB JSON, "
-        f"{len(gzip.compress(r.content)) / 1e6:.2f} MB gzip"
+        f"placed; {len(r.content) / 1e6:.2f} MB JSON, {wire / 1e6:.2f} MB on the wire (gzip)"
     )
 
 

@@ -14,7 +14,16 @@ import uuid
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import JSON, CheckConstraint, ForeignKey, Index, Integer, String, Uuid
+from sqlalchemy import (
+    JSON,
+    CheckConstraint,
+    ForeignKey,
+    Index,
+    Integer,
+    LargeBinary,
+    String,
+    Uuid,
+)
 from sqlalchemy.orm import Mapped, mapped_column
 
 from server.model_base import Base, UTCDateTime, utcnow
@@ -70,9 +79,10 @@ class CellFingerprintRow(Base):
     """A floor's cell fingerprints (derived) and its survey counter.
 
     ``survey_version`` is bumped by every survey of the floor (in the upload's
-    transaction); ``doc`` is the wire form built from the floor's surveys at
-    ``built_survey_version`` on plan ``built_plan_version`` and carries ``version``, which
-    every rebuild bumps. The document is stale when either differs from the current one.
+    transaction); ``doc_gz`` is the wire form (gzip-compressed JSON) built from the floor's
+    surveys at ``built_survey_version`` on plan ``built_plan_version``; it carries
+    ``version``, which every rebuild bumps. The document is stale when either differs
+    from the current one.
     """
 
     __tablename__ = "cell_fingerprints"
@@ -87,7 +97,9 @@ class CellFingerprintRow(Base):
     version: Mapped[int] = mapped_column(Integer, default=0)
     built_survey_version: Mapped[int | None] = mapped_column(Integer)
     built_plan_version: Mapped[int | None] = mapped_column(Integer)
-    doc: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    #: The wire document as gzip-compressed JSON (served as stored: a mall floor's dense
+    #: means are tens of MB of JSON, about 30 times less compressed).
+    doc_gz: Mapped[bytes | None] = mapped_column(LargeBinary)
     #: What the last build saw and cost: surveys, scans placed, cells, APs, seconds.
     summary: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     updated_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)

@@ -8,10 +8,10 @@ of their readings (``seen``: ``{bssid: seconds before the scan}``, when the devi
 them). Raw data: never rebuilt.
 
 ``cell_fingerprints``: derived, one row per floor: ``survey_version`` counts the floor's
-surveys (bumped by every upload, in its transaction); ``doc`` is the floor's
-``CellFingerprints`` wire form built from ``built_survey_version`` surveys on plan
-``built_plan_version``, stamped ``version`` (bumped by every rebuild). Dropping its rows
-loses nothing: the next read rebuilds them.
+surveys (bumped by every upload, in its transaction); ``doc_gz`` is the floor's
+``CellFingerprints`` wire form (gzip-compressed JSON: served as it is stored) built from
+``built_survey_version`` surveys on plan ``built_plan_version``, stamped ``version``
+(bumped by every rebuild). Dropping its rows loses nothing: the next read rebuilds them.
 
 Revision ID: 0009
 Revises: 0008
@@ -103,7 +103,7 @@ def upgrade() -> None:
         sa.Column("version", sa.Integer(), nullable=False),
         sa.Column("built_survey_version", sa.Integer(), nullable=True),
         sa.Column("built_plan_version", sa.Integer(), nullable=True),
-        sa.Column("doc", sa.JSON(), nullable=True),
+        sa.Column("doc_gz", sa.LargeBinary(), nullable=True),
         sa.Column("summary", sa.JSON(), nullable=False),
         sa.Column("updated_at", sa.DateTime(timezone=True), nullable=False),
         sa.ForeignKeyConstraint(

@@ -21,6 +21,8 @@ process by plan version, as the organic pipeline keeps its plan memo
 
 from __future__ import annotations
 
+import gzip
+import json
 import threading
 import time
 from collections import OrderedDict
@@ -254,6 +256,33 @@ def build_document(
     return doc, summary
 
 
+@dataclass(frozen=True, slots=True)
+class CellState:
+    """A floor's cell-fingerprint state, without the document: enough for an ETag."""
+
+    survey_version: int
+    version: int
+    fresh: bool  #: the stored document is built from the current surveys and plan
+
+
+def cell_state(session: Session, *, building: BuildingRow, floor: FloorRow) -> CellState:
+    """The floor's state (404 before any survey); reads no document."""
+    c = CellFingerprintRow
+    row = session.execute(
+        select(c.survey_version, c.version, c.built_survey_version, c.built_plan_version).where(
+            c.floor_id == floor.id
+        )
+    ).first()
+    if row is None or row[0] == 0:
+        raise NotFound(
+            f"no survey walks on floor {floor.name!r} of {building.name!r} yet",
+            field="query.floor",
+            code="no-surveys",
+        )
+    sv, v, built_sv, built_pv = row
+    return CellState(int(sv), int(v), built_sv == sv and built_pv == building.plan_version)
+
+
 def fresh_document(
     read: Session,
     write: Callable[[], Session],
@@ -261,29 +290,28 @@ def fresh_document(
     building: BuildingRow,
     floor: FloorRow,
     cells: CellSettings,
-) -> tuple[dict[str, Any], int]:
-    """The floor's current cell-fingerprint document and its version, rebuilt first if
-    the stored one is older than the floor's surveys or plan (404 before any survey)."""
-    row = read.get(CellFingerprintRow, floor.id)
-    if row is None or row.survey_version == 0:
-        raise NotFound(
-            f"no survey walks on floor {floor.name!r} of {building.name!r} yet",
-            field="query.floor",
-            code="no-surveys",
-        )
-    sv, pv, v = row.survey_version, building.plan_version, row.version
-    if row.doc is not None and row.built_survey_version == sv and row.built_plan_version == pv:
-        return row.doc, v
-    doc, summary = build_document(read, building=building, floor=floor, cells=cells, version=v + 1)
-    read.rollback()  # end the read transaction before writing
+) -> tuple[bytes, int]:
+    """The floor's current cell-fingerprint document (gzip-compressed JSON) and its
+    version, rebuilt first if the stored one is older than the floor's surveys or plan
+    (404 before any survey)."""
     c = CellFingerprintRow
+    state = cell_state(read, building=building, floor=floor)
+    if state.fresh:
+        gz = read.scalar(select(c.doc_gz).where(c.floor_id == floor.id))
+        if gz is not None:
+            return gz, state.version
+    sv, pv, v = state.survey_version, building.plan_version, state.version
+    doc, summary = build_document(read, building=building, floor=floor, cells=cells, version=v + 1)
+    gz = gzip.compress(json.dumps(doc, separators=(",", ":")).encode(), compresslevel=6)
+    summary["gzip_bytes"] = len(gz)
+    read.rollback()  # end the read transaction before writing
     with write() as ws:
         res = ws.execute(
             update(c)
             .where(c.floor_id == floor.id, c.version == v)
             .values(
                 version=v + 1,
-                doc=doc,
+                doc_gz=gz,
                 built_survey_version=sv,
                 built_plan_version=pv,
                 summary=summary,
@@ -293,7 +321,7 @@ def fresh_document(
         stored = int(res.rowcount or 0)  # type: ignore[attr-defined]
         ws.commit()
         if stored:
-            return doc, v + 1
-        won = ws.get(c, floor.id)  # another reader rebuilt it first: theirs
-        assert won is not None and won.doc is not None
-        return won.doc, won.version
+            return gz, v + 1
+        won = ws.execute(select(c.doc_gz, c.version).where(c.floor_id == floor.id)).one()
+        assert won[0] is not None  # another reader rebuilt it first: theirs
+        return won[0], int(won[1])

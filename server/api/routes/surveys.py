@@ -3,11 +3,11 @@ and ``GET /v1/fingerprints/cells`` (a floor's cell fingerprints, versioned, ETag
 
 from __future__ import annotations
 
+import gzip
 import uuid
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request, Response, status
-from fastapi.responses import JSONResponse
 from sqlalchemy.orm import Session
 from starlette.concurrency import run_in_threadpool
 
@@ -204,10 +204,19 @@ def get_cell_fingerprints(
     ``version`` increases with every rebuild and the ETag names it."""
     b = get_building(session, name=building)
     f = get_floor(session, building=b, name=floor, field="query.floor")
-    doc, version = cells_svc.fresh_document(
+    state = cells_svc.cell_state(session, building=b, floor=f)
+    if state.fresh and etag_matches(request, f'"cf-{f.id}-{state.version}"'):
+        return not_modified(f'"cf-{f.id}-{state.version}"')  # no document read
+    gz, version = cells_svc.fresh_document(
         session, request.app.state.sessionmaker, building=b, floor=f, cells=settings.cells
     )
     etag = f'"cf-{f.id}-{version}"'
     if etag_matches(request, etag):
         return not_modified(etag)
-    return JSONResponse(doc, headers={"ETag": etag, "Cache-Control": CACHE_CONTROL})
+    headers = {"ETag": etag, "Cache-Control": CACHE_CONTROL, "Vary": "Accept-Encoding"}
+    if "gzip" in request.headers.get("accept-encoding", "").lower():
+        # stored compressed: sent as stored (the gzip middleware passes it through)
+        return Response(
+            gz, media_type="application/json", headers={**headers, "Content-Encoding": "gzip"}
+        )
+    return Response(gzip.decompress(gz), media_type="application/json", headers=headers)
