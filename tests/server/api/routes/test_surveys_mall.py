@@ -31,6 +31,13 @@ FLOOR = "F4"
 N_WALKS = 5
 
 
+@pytest.fixture
+def settings(settings):
+    """No request deadline: the first read builds a mall floor's cells, which takes
+    seconds (longer on a loaded machine); this test is about the result, not latency."""
+    return settings.model_copy(update={"request_timeout": 0})
+
+
 def readings_of(bssids, rssi, ages) -> list[dict[str, Any]]:
     """A scan's readings, each with its age; a BSSID cached twice keeps its freshest."""
     best: dict[str, tuple[float, float]] = {}
