@@ -110,3 +110,14 @@ def test_a_bad_setting_is_one_line_naming_the_variable(monkeypatch, variable, va
             get_settings()  # what `uvicorn server.main:app` builds the app from
     finally:
         get_settings.cache_clear()
+
+
+def test_cell_settings_are_read_from_oil_cells_variables(monkeypatch):
+    from server.settings import SettingsError, load_settings
+
+    assert Settings().cells.spacing == 1.5 and Settings().cells.max_age == 8.0  # MallConfig's
+    monkeypatch.setenv("OIL_CELLS_BANDWIDTH", "2.5")
+    assert Settings().cells.bandwidth == 2.5
+    monkeypatch.setenv("OIL_CELLS_SPACING", "0")
+    with pytest.raises(SettingsError, match="OIL_CELLS_SPACING"):
+        load_settings()
