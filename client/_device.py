@@ -713,10 +713,12 @@ class OilDevice:
         floor: str | None = None,
         wifi_weight: float = 1.0,
         wifi_floor: float = 0.01,
+        cells: Mapping[str, CellWiFiModel] | None = None,
     ) -> DeviceTracker:
         """Start tracking a walk in ``building`` (thesis ch. 8): the HMM over the cached
         route network, fed motions and WiFi scans as they come (see
-        :class:`~client.DeviceTracker`). Works offline once the network is cached."""
+        :class:`~client.DeviceTracker`). Works offline once the network is cached.
+        ``cells``: per floor a :meth:`cell_wifi_model`, for WiFi factors per cell."""
         from client._tracking import DeviceTracker
 
         return DeviceTracker(
@@ -728,6 +730,7 @@ class OilDevice:
             floor=floor,
             wifi_weight=wifi_weight,
             wifi_floor=wifi_floor,
+            cells=cells,
         )
 
 

@@ -10,7 +10,7 @@ motion cover each other's weak spots. Nothing here touches the network.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -21,6 +21,7 @@ if TYPE_CHECKING:
     from oil.matching.model import MatchConfig
     from oil.matching.states import StateGraph
     from oil.matching.tracker import Estimate, OnlineTracker, Trajectory
+    from oil.matching.wifi import CellWiFiModel
     from oil.motion.labeller import MotionLabeller
     from oil.motion.segmentation import UnitMotion
     from oil.motion.sensor_log import SensorLog
@@ -49,6 +50,11 @@ class DeviceTracker:
     wifi_floor : float, default=0.01
         Probability given to spaces outside the localizer's top candidates, so that one
         wrong scan cannot rule the true state out.
+    cells : mapping of str to CellWiFiModel, optional
+        Per floor, the WiFi emission over its cells (:meth:`client.OilDevice.cell_wifi_model`):
+        a scan's factor on a state of such a floor is then the emission at the cell
+        nearest the state's end (finer than its space), on other floors ``log
+        wifi_floor``; without it (default) the room localizer's factor.
 
     Examples
     --------
@@ -79,6 +85,7 @@ class DeviceTracker:
         floor: str | None = None,
         wifi_weight: float = 1.0,
         wifi_floor: float = 0.01,
+        cells: Mapping[str, CellWiFiModel] | None = None,
     ) -> None:
         import numpy as np
 
@@ -101,6 +108,7 @@ class DeviceTracker:
             self.graph.space.astype(str), return_inverse=True
         )
         self._pending: np.ndarray | None = None
+        self._cells = self._cell_index(cells or {})
 
     @property
     def n_states(self) -> int:
@@ -124,10 +132,45 @@ class DeviceTracker:
         labels = labeller.predict_table(table)
         return self.add_motions(segment(labels, table.frame_t - log.t0))
 
+    def _cell_index(
+        self, cells: Mapping[str, CellWiFiModel]
+    ) -> list[tuple[CellWiFiModel, np.ndarray, np.ndarray]]:
+        """Per floor with cells: its model, its states and each state's nearest cell."""
+        import numpy as np
+        from scipy.spatial import cKDTree
+
+        xy = self.graph.node_xy[self.graph.dst_node]
+        out = []
+        for fl, model in cells.items():
+            states = np.flatnonzero(self.graph.floor.astype(str) == fl)
+            if len(states) and model.n_cells:
+                near = cKDTree(model.fingerprints.xy).query(xy[states])[1]
+                out.append((model, states, np.asarray(near)))
+        return out
+
+    def cell_log_factor(self, scan: ScanInput) -> np.ndarray | None:
+        """log p(scan | state) up to a constant from the floors' cell fingerprints (see
+        ``cells``), to the power ``wifi_weight``; None without cells or weight."""
+        import numpy as np
+
+        from client._localizer import scan_mapping
+
+        if self.wifi_weight == 0 or not self._cells:
+            return None
+        m = scan_mapping(scan)
+        reading = (list(m), np.array(list(m.values()), float))
+        factor = np.full(self.n_states, np.log(self.wifi_floor))
+        for model, states, near in self._cells:
+            ll = model.log_emission(model.batch([reading]))[0]
+            factor[states] = np.maximum(ll[near], np.log(self.wifi_floor))
+        out: np.ndarray = self.wifi_weight * factor
+        return out
+
     def add_scan(self, scan: ScanInput) -> LocalizeResult:
-        """Localize ``scan`` on the device and hold its factor for the next motions."""
+        """Localize ``scan`` on the device and hold its factor for the next motions (from
+        the cell fingerprints when the tracker has them, else from the localizer)."""
         res = self._localize(scan)
-        factor = self.wifi_log_factor(res)
+        factor = self.cell_log_factor(scan) if self._cells else self.wifi_log_factor(res)
         if factor is not None:
             self._pending = factor if self._pending is None else self._pending + factor
         return res

@@ -77,3 +77,21 @@ def submit_with_id(client, seed: int, sid: uuid.UUID):
         for t, (x, y) in zip(WAY_T, WAY_XY, strict=True)
     ]
     return client.submit_survey("tiny", "1", way, scans, survey_id=sid)
+
+
+def test_tracker_takes_cell_factors(imported, oil_client, user_token, tmp_path):
+    client = oil_client(user_token)
+    for seed in (1, 2, 3):
+        submit(client, seed)
+    dev = OilDevice(client, cache=tmp_path)
+    tr = dev.track("tiny", cells={"1": dev.cell_wifi_model("tiny", "1", beta=0.01)})
+    scan = {"aa:bb:cc:00:00:01": -73.0, "aa:bb:cc:00:00:02": -43.0}  # the east end
+    f = tr.cell_log_factor(scan)
+    assert f is not None and f.shape == (tr.n_states,)
+    g = tr.graph
+    xy, on1 = g.node_xy[g.dst_node], g.floor.astype(str) == "1"
+    east, west = on1 & (xy[:, 0] > 9.0), on1 & (xy[:, 0] < 3.0)
+    assert east.any() and west.any() and f[east].max() > f[west].max()
+    assert np.all(f[~on1] == np.log(tr.wifi_floor))  # floor 2 has no cells: the floor
+    tr.add_scan(scan)  # held for the next motions, from the cells
+    assert tr._pending is not None and np.array_equal(tr._pending, f)
