@@ -153,6 +153,14 @@ def _print_uji(doc: dict[str, Any]) -> None:
     help="Per-phone-model RSSI offsets learned on the training binds [oil: on, others: off].",
 )
 @click.option(
+    "--calibration-scale",
+    type=click.Choice(["fingerprints", "reference"]),
+    default=None,
+    help="fingerprints: the service's design (training readings raw, each test scan mapped "
+    "onto their pool); reference: every phone's readings mapped onto one phone's scale "
+    "before the fingerprints are built [fingerprints].",
+)
+@click.option(
     "--stream-window",
     type=click.FloatRange(min=0),
     default=None,
@@ -210,6 +218,8 @@ def uji(
     """Localization accuracy on UJIIndoorLoc (errors in the data set's Mercator metres)."""
     from oil.eval.uji import UjiEvalConfig, evaluate_uji, uji_protocol
 
+    if options.get("calibration_scale") is None:
+        options.pop("calibration_scale", None)
     try:
         cfg = UjiEvalConfig(
             method=method,

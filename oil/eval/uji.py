@@ -16,6 +16,8 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from oil.eval.uji_data import (
+    CALIBRATION_SCALES,
+    DEFAULT_CALIBRATION_SCALE,
     META,
     METHODS,
     NOT_DETECTED,
@@ -23,6 +25,7 @@ from oil.eval.uji_data import (
     UJIData,
     build_db,
     calibrate_devices,
+    calibrate_to_fingerprints,
     knn_predict,
     load_uji,
     make_localizer,
@@ -45,6 +48,8 @@ if TYPE_CHECKING:
 
 #: The loader, splits, metrics and runs of :mod:`oil.eval.uji_data`, and the evaluation.
 __all__ = [
+    "CALIBRATION_SCALES",
+    "DEFAULT_CALIBRATION_SCALE",
     "META",
     "METHODS",
     "NOT_DETECTED",
@@ -53,6 +58,7 @@ __all__ = [
     "UjiEvalConfig",
     "build_db",
     "calibrate_devices",
+    "calibrate_to_fingerprints",
     "calibrate_unknown",
     "evaluate",
     "evaluate_uji",
@@ -77,6 +83,7 @@ def evaluate(
     *,
     method: str = "oil",
     calibrate: bool | None = None,
+    calibration_scale: str = DEFAULT_CALIBRATION_SCALE,
     self_calibrate: bool | dict[str, Any] = False,
     stream_window: float | None = None,
     stream_stay: float = 0.5,
@@ -93,8 +100,13 @@ def evaluate(
     method : str
         One of :data:`METHODS` (:func:`make_localizer`, or a k-NN baseline).
     calibrate : bool, optional
-        Put every phone model's readings on a common scale first
-        (:func:`calibrate_devices`); default: on for ``oil`` and ``hierarchical``.
+        Calibrate the phone models (Eq. 4.4 offsets); default: on for ``oil`` and
+        ``hierarchical``.
+    calibration_scale : {"fingerprints", "reference"}
+        How (:data:`CALIBRATION_SCALES`): ``fingerprints``, the service's design — training
+        readings raw, each test scan mapped onto their pool (:func:`calibrate_to_fingerprints`);
+        ``reference`` — every phone's readings, training and test, mapped onto one phone's
+        scale before the fingerprints are built (:func:`calibrate_devices`).
     self_calibrate : bool or dict
         True or :class:`~oil.localize.self_calibration.SelfCalibration` parameters: every
         test phone calibrates itself on its own unlabelled scans, causally
@@ -124,7 +136,12 @@ def evaluate(
     (4, 1.0, 1.0)
     """
     calibration = None
-    if calibrate if calibrate is not None else method in ("oil", "hierarchical"):
+    if calibration_scale not in CALIBRATION_SCALES:
+        raise ValueError(f"unknown calibration scale {calibration_scale!r}")
+    on = calibrate if calibrate is not None else method in ("oil", "hierarchical")
+    if on and calibration_scale == "fingerprints":
+        train, test, calibration = calibrate_to_fingerprints(train, test)
+    elif on and calibration_scale == "reference":
         train, test, calibration = calibrate_devices(train, test)
     covered = np.isin(test.space_keys(), train.space_keys()) if test.has_spaces else None
     if method in ("knn", "knn-powed-l2"):
@@ -312,6 +329,8 @@ class UjiEvalConfig:
         Seed of the split and of the ``max_test`` subset.
     calibrate : bool or None, default=None
         Per-phone-model RSSI offsets (None: on for ``oil`` and ``hierarchical``).
+    calibration_scale : str, default=DEFAULT_CALIBRATION_SCALE
+        Their design (:data:`CALIBRATION_SCALES`; :func:`evaluate`).
     estimator, kernel_width, features, alpha, m_weight, rssi_offsets, knn_power : default=None
         Localizer options (None: the method's default); not for the k-NN baselines.
     stream_window : float or None, default=None
@@ -341,6 +360,7 @@ class UjiEvalConfig:
     test_fraction: float = 0.25
     seed: int = 0
     calibrate: bool | None = None
+    calibration_scale: str = DEFAULT_CALIBRATION_SCALE
     estimator: str | None = None
     kernel_width: float | None = None
     features: str | None = None
@@ -355,6 +375,8 @@ class UjiEvalConfig:
     radius_folds: int = 0
 
     def __post_init__(self) -> None:
+        if self.calibration_scale not in CALIBRATION_SCALES:
+            raise ValueError(f"unknown calibration scale {self.calibration_scale!r}")
         knn = self.method.startswith("knn")
         if knn and self.localizer_options():
             raise ValueError("localizer options (estimator, alpha, ...) do not apply to knn")
@@ -478,6 +500,7 @@ def evaluate_uji(
         test,
         method=cfg.method,
         calibrate=cfg.calibrate,
+        calibration_scale=cfg.calibration_scale,
         progress=progress,
         **cfg.evaluate_options(),
     )
@@ -485,6 +508,7 @@ def evaluate_uji(
         "protocol": protocol,
         "method": cfg.method,
         "options": cfg.localizer_options(),
+        "calibration_scale": cfg.calibration_scale,
         "self_calibrate": cfg.self_calibrate,
         **res,
     }

@@ -844,3 +844,81 @@ def calibrate_devices(train: UJIData, test: UJIData) -> tuple[UJIData, UJIData, 
         return with_rssi(d, r)
 
     return apply(train), apply(test), dc.to_dict()
+
+
+#: How ``oil eval uji`` calibrates phone models (``oil.eval.uji.evaluate``): ``fingerprints`` is the
+#: service's design, ``reference`` every phone on one phone's scale.
+CALIBRATION_SCALES: tuple[str, ...] = ("fingerprints", "reference")
+#: The default design (docs/localization.md "Through the product").
+DEFAULT_CALIBRATION_SCALE = "fingerprints"
+
+
+def calibrate_to_fingerprints(
+    train: UJIData, test: UJIData, *, min_pairs: int = 20, slope: bool = False
+) -> tuple[UJIData, UJIData, dict[str, Any]]:
+    """The service's calibration design: ``train`` stays raw (the fingerprints and reference
+    scans pool every phone's readings), each ``test`` scan is mapped onto that pool by its
+    phone model's Eq. 4.4 transform; a model unseen in ``train`` keeps the identity.
+
+    As server/services/calibration.py does from the accepted binds:
+    :func:`oil.localize.calibration.fit_to_fingerprints` on the per-(space, AP) means of each
+    training phone against the pooled means of all training readings of the space, over the
+    pairs where other phones' readings are in the pool too (pairs > 20 dB apart excluded,
+    fewer than ``min_pairs`` pairs: identity; offsets only unless ``slope``).
+
+    Parameters
+    ----------
+    train, test : UJIData
+        The training and test files.
+    min_pairs : int, default=20
+        Usable (space, AP) pairs a phone needs (the service's ``MIN_PAIRS``).
+    slope : bool, default=False
+        Fit the slope too (the service's ``SLOPE``).
+
+    Returns
+    -------
+    train, test : UJIData
+        ``train`` unchanged and ``test`` with each phone's transform applied.
+    calibration : dict
+        ``reference`` (``"fingerprints"``), ``slope``, each training phone's transform and
+        the ``uncalibrated`` ones.
+
+    Examples
+    --------
+    Phone 8 reads 4 dB below phone 7 in the same two spaces; the pool is their mean:
+
+    >>> from dataclasses import replace
+    >>> rssi = np.array([[-50.0, -80.0], [-54.0, -84.0], [-85.0, -45.0], [-89.0, -49.0]])
+    >>> d = replace(UJIData.example(), rssi=rssi, phone=np.array([7, 8, 7, 8]))
+    >>> train, test, cal = calibrate_to_fingerprints(d, d, min_pairs=1)
+    >>> {m: t["alpha"] for m, t in cal["transforms"].items()}
+    {'7': -2.0, '8': 2.0}
+    >>> bool(np.array_equal(train.rssi, d.rssi)), float(test.rssi[0, 0] - d.rssi[0, 0])
+    (True, -2.0)
+    """
+    from oil.localize.calibration import fit_to_fingerprints
+
+    loc = np.unique(train.space_keys(), return_inverse=True)[1].ravel()
+    n_loc = int(loc.max()) + 1 if loc.size else 0
+    heard = ~np.isnan(train.rssi)
+    vals = np.where(heard, train.rssi, 0.0)
+
+    def sums(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        s = np.zeros((n_loc, train.rssi.shape[1]))
+        c = np.zeros_like(s)
+        np.add.at(s, loc[rows], vals[rows])
+        np.add.at(c, loc[rows], heard[rows])
+        return s, c
+
+    pool_sum, pool_cnt = sums(np.arange(len(train)))
+    models = {str(ph): sums(np.flatnonzero(train.phone == ph)) for ph in np.unique(train.phone)}
+    cal = fit_to_fingerprints(
+        pool_sum, pool_cnt, models, in_pool=True, min_pairs=min_pairs, slope=slope
+    )
+    rssi = test.rssi.copy()
+    for ph in np.unique(test.phone):
+        m = test.phone == ph
+        rssi[m] = cal.transform(rssi[m], str(ph))
+    doc = cal.to_dict()
+    doc["uncalibrated"] = list(cal.uncalibrated_)
+    return train, with_rssi(test, rssi), doc

@@ -182,7 +182,8 @@ def radius_coverage(
     -------
     dict
         ``n`` (scans with a position), per model ``inside_68``/``inside_95``, the median
-        radii (and ``covered_inside_*``, the fitted model's coefficients), and
+        radii, ``by_phone`` (:func:`_by_phone`; and ``covered_inside_*``, the fitted model's
+        coefficients), and
         ``floor_reliability`` (:func:`floor_reliability`) when floors were predicted.
 
     Examples
@@ -202,6 +203,7 @@ def radius_coverage(
     out: dict[str, Any] = {"n": int(ok.sum())}
     for name, model in (models or {"default": None}).items():
         block: dict[str, Any] = {}
+        insides: dict[str, np.ndarray] = {}
         for level in (0.68, 0.95):
             key = f"{round(level * 100)}"
             r = np.array(
@@ -211,17 +213,31 @@ def radius_coverage(
                     if k
                 ]
             )
-            inside = err[ok] <= r
+            inside = insides[key] = err[ok] <= r
             block[f"inside_{key}"] = float(inside.mean()) if r.size else None
             block[f"median_radius_{key}_m"] = float(np.median(r)) if r.size else None
             if covered is not None and covered[ok].any():
                 block[f"covered_inside_{key}"] = float(inside[covered[ok]].mean())
+        block["by_phone"] = _by_phone(test.phone[ok], insides)
         if model is not None:
             block["model"] = model.to_dict()
         out[name] = block
     if "floor" in pred and "building" in pred:
         out["floor_reliability"] = floor_reliability(test, pred)
     return out
+
+
+def _by_phone(phone: np.ndarray, insides: dict[str, np.ndarray]) -> dict[str, dict[str, Any]]:
+    """Per test phone: its scans and how often each radius held (``inside_68``, ...); the
+    coverage of a split is mostly its phones' mix (docs/localization.md)."""
+    return {
+        str(p): {
+            "n": int(m.sum()),
+            **{f"inside_{k}": float(v[m].mean()) for k, v in insides.items()},
+        }
+        for p in np.unique(phone)
+        if (m := phone == p).any()
+    }
 
 
 def floor_reliability(

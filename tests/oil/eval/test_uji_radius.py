@@ -1,6 +1,7 @@
 """The uncertainty radius fitted out of fold on training data, and its coverage."""
 
 import numpy as np
+import pytest
 
 from oil.eval.uji import evaluate, load_uji
 from oil.eval.uji_radius import fit_radius_cv, out_of_fold
@@ -33,3 +34,14 @@ def test_evaluate_reports_default_and_cross_validated_coverage(tmp_path):
         assert 0.0 <= block["inside_68"] <= block["inside_95"] <= 1.0
         assert block["median_radius_68_m"] < block["median_radius_95_m"]
     assert "cv" not in evaluate(train, test, method="hierarchical")["radius"]
+
+
+def test_coverage_is_reported_per_test_phone(tmp_path):
+    d = load_uji(_write(tmp_path / "t.csv", _synthetic_rows(np.random.default_rng(3))))
+    train, test = d.subset(np.arange(0, len(d), 2)), d.subset(np.arange(1, len(d), 2))
+    r = evaluate(train, test, method="hierarchical")["radius"]["default"]
+    by = r["by_phone"]
+    assert set(by) == {"11", "22"} and sum(v["n"] for v in by.values()) == len(test)
+    n = sum(v["n"] for v in by.values())
+    for key in ("inside_68", "inside_95"):  # the split's coverage is their scan-weighted mean
+        assert sum(v["n"] * v[key] for v in by.values()) / n == pytest.approx(r[key])
