@@ -135,14 +135,8 @@ def evaluate(
     >>> out["n_test"], out["floor_hit"], out["space_hit"]
     (4, 1.0, 1.0)
     """
-    calibration = None
-    if calibration_scale not in CALIBRATION_SCALES:
-        raise ValueError(f"unknown calibration scale {calibration_scale!r}")
     on = calibrate if calibrate is not None else method in ("oil", "hierarchical")
-    if on and calibration_scale == "fingerprints":
-        train, test, calibration = calibrate_to_fingerprints(train, test)
-    elif on and calibration_scale == "reference":
-        train, test, calibration = calibrate_devices(train, test)
+    train, test, calibration = _calibrated(train, test, on, calibration_scale)
     covered = np.isin(test.space_keys(), train.space_keys()) if test.has_spaces else None
     if method in ("knn", "knn-powed-l2"):
         if self_calibrate is not False or stream_window is not None:
@@ -163,6 +157,20 @@ def evaluate(
             models["cv"] = fit_radius_cv(train, method, folds=radius_folds, options=options)
         out["radius"] = radius_coverage(test, pred, models, covered)
     return out
+
+
+def _calibrated(
+    train: UJIData, test: UJIData, on: bool, scale: str
+) -> tuple[UJIData, UJIData, dict[str, Any] | None]:
+    """``train`` and ``test`` calibrated with the ``scale`` design if ``on`` (and the
+    calibration's document; None when off)."""
+    if scale not in CALIBRATION_SCALES:
+        raise ValueError(f"unknown calibration scale {scale!r}")
+    if not on:
+        return train, test, None
+    if scale == "fingerprints":
+        return calibrate_to_fingerprints(train, test)
+    return calibrate_devices(train, test)
 
 
 def _knn_baseline(

@@ -264,6 +264,13 @@ class HybridLocalizer(HierarchicalLocalizer):
     knn_power : float, default=1.0
         The k-NN compares ``(rssi + 105) ** knn_power`` vectors (:class:`ScanKNN`'s
         ``power``; 1 = the positive representation).
+    ap_floor_weight : float, default=0.0
+        Where the k-NN votes, weight of a third floor vote mixed into the fused score: the
+        share of the scan's ``ap_floor_top`` strongest APs whose *home floor* (the floor of
+        the space where the AP's fingerprint is strongest) is each searched floor. Off (0):
+        it did not help on every proxy split (docs/localization.md).
+    ap_floor_top : int, default=3
+        The strongest heard APs that vote (with ``ap_floor_weight``).
 
     ``fit(fingerprints, scans)``; without ``scans`` it is the hierarchical localizer exactly
     (e.g. on a client that has only the fingerprints).
@@ -297,9 +304,13 @@ class HybridLocalizer(HierarchicalLocalizer):
         floor_weight: float = 0.5,
         blend: float = 0.7,
         knn_power: float = 1.0,
+        ap_floor_weight: float = 0.0,
+        ap_floor_top: int = 3,
         **kwargs: Any,
     ) -> None:
         super().__init__(features, **kwargs)
+        self.ap_floor_weight = ap_floor_weight
+        self.ap_floor_top = ap_floor_top
         self.k = k
         self.vote_floors = vote_floors
         self.vote_min_mass = vote_min_mass
@@ -324,6 +335,7 @@ class HybridLocalizer(HierarchicalLocalizer):
         self.floor_building_ = np.zeros(self.n_floors_, dtype=np.int64)
         self.floor_building_[self.floor_code_] = self.building_code_
         self.knn_: ScanKNN | None = None
+        self.ap_floor_ = self._ap_home_floors() if self.ap_floor_weight > 0 else None
         if scans is None:
             return self
         space_row = {s: i for i, s in enumerate(self.arrays_.space_ids)}
@@ -340,6 +352,28 @@ class HybridLocalizer(HierarchicalLocalizer):
             n_groups=self.n_floors_,
         )
         return self
+
+    def _ap_home_floors(self) -> np.ndarray:
+        """Each AP's home floor: the floor of the space where its fingerprint's mean reading
+        is strongest (-1 for an AP no space heard)."""
+        fa = self.arrays_
+        n = fa.counts.sum(axis=1)
+        mean = (fa.counts @ fa.grid.centres) / np.maximum(n, 1)
+        mean = np.where(n > 0, mean, -np.inf)
+        home = np.full(fa.n_aps, -1, dtype=np.int64)
+        order = np.lexsort((mean, fa.pair_ap))  # by AP, then by mean: each AP's last is its best
+        last = np.r_[np.flatnonzero(np.diff(fa.pair_ap[order])), order.size - 1]
+        best = order[last]
+        home[fa.pair_ap[best]] = self.floor_code_[fa.pair_space[best]]
+        return home
+
+    def _ap_floor_share(self, cols: np.ndarray, rssi: np.ndarray, floors: np.ndarray) -> np.ndarray:
+        """Share of the scan's ``ap_floor_top`` strongest APs whose home floor is each of
+        ``floors`` (zeros when none is)."""
+        top = cols[np.argsort(-rssi)[: self.ap_floor_top]]
+        assert self.ap_floor_ is not None
+        hit = (self.ap_floor_[top][:, None] == floors[None, :]).sum(axis=0).astype(float)
+        return hit / hit.sum() if hit.sum() > 0 else hit
 
     def localize_indexed(
         self, cols: np.ndarray, rssi: np.ndarray, *, prior: np.ndarray | None = None
@@ -386,6 +420,9 @@ class HybridLocalizer(HierarchicalLocalizer):
             vsum = votes.sum()
             share = votes / vsum if vsum > 0 else votes
             fused = self.floor_weight * nb_mass[searched] + (1 - self.floor_weight) * share
+            if getattr(self, "ap_floor_", None) is not None:
+                w = self.ap_floor_weight
+                fused = (1 - w) * fused + w * self._ap_floor_share(cols, rssi, searched)
             j = int(np.argmax(fused))
             f = int(searched[j])
             on_b = self.floor_building_[searched] == self.floor_building_[f]

@@ -329,3 +329,18 @@ def test_knn_power_is_cosine_on_powered_vectors_and_one_is_the_default() -> None
         assert sim == pytest.approx(ref, rel=1e-5)
     with pytest.raises(ValueError, match="knn_power must be > 0"):
         HybridLocalizer(knn_power=0.0).fit(FingerprintDB())
+
+
+def test_ap_floor_vote_is_off_by_default_and_finds_home_floors():
+    db, refs = _building(3)
+    assert HybridLocalizer().fit(db, refs).ap_floor_ is None
+    loc = HybridLocalizer(ap_floor_weight=0.3).fit(db, refs)
+    home = loc.ap_floor_[[loc.ap_index_[a] for a in APS]]
+    floor_of = {str(f): c for f, c in zip(loc.arrays_.floors, loc.floor_code_, strict=True)}
+    # ap0-5 are strongest on floor 0, ap6-11 on floor 1 (each floor leaks the other's at -95)
+    assert home.tolist() == [floor_of["0"]] * 6 + [floor_of["1"]] * 6
+    cols = np.array([loc.ap_index_[a] for a in ("ap7", "ap1", "ap8")])
+    share = loc._ap_floor_share(cols, np.array([-40.0, -90.0, -50.0]), np.array([0, 1]))
+    assert share.tolist() == pytest.approx([1 / 3, 2 / 3])
+    r = loc.localize(_scan(1, 20.0))
+    assert r.floor == "1"
