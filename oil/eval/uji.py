@@ -16,6 +16,8 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from oil.eval.uji_data import (
+    CALIBRATION_SCALES,
+    DEFAULT_CALIBRATION_SCALE,
     META,
     METHODS,
     NOT_DETECTED,
@@ -23,6 +25,7 @@ from oil.eval.uji_data import (
     UJIData,
     build_db,
     calibrate_devices,
+    calibrate_to_fingerprints,
     knn_predict,
     load_uji,
     make_localizer,
@@ -45,6 +48,8 @@ if TYPE_CHECKING:
 
 #: The loader, splits, metrics and runs of :mod:`oil.eval.uji_data`, and the evaluation.
 __all__ = [
+    "CALIBRATION_SCALES",
+    "DEFAULT_CALIBRATION_SCALE",
     "META",
     "METHODS",
     "NOT_DETECTED",
@@ -53,6 +58,7 @@ __all__ = [
     "UjiEvalConfig",
     "build_db",
     "calibrate_devices",
+    "calibrate_to_fingerprints",
     "calibrate_unknown",
     "evaluate",
     "evaluate_uji",
@@ -77,6 +83,7 @@ def evaluate(
     *,
     method: str = "oil",
     calibrate: bool | None = None,
+    calibration_scale: str = DEFAULT_CALIBRATION_SCALE,
     self_calibrate: bool | dict[str, Any] = False,
     stream_window: float | None = None,
     stream_stay: float = 0.5,
@@ -93,8 +100,13 @@ def evaluate(
     method : str
         One of :data:`METHODS` (:func:`make_localizer`, or a k-NN baseline).
     calibrate : bool, optional
-        Put every phone model's readings on a common scale first
-        (:func:`calibrate_devices`); default: on for ``oil`` and ``hierarchical``.
+        Calibrate the phone models (Eq. 4.4 offsets); default: on for ``oil`` and
+        ``hierarchical``.
+    calibration_scale : {"fingerprints", "reference"}
+        How (:data:`CALIBRATION_SCALES`): ``fingerprints``, the service's design — training
+        readings raw, each test scan mapped onto their pool (:func:`calibrate_to_fingerprints`);
+        ``reference`` — every phone's readings, training and test, mapped onto one phone's
+        scale before the fingerprints are built (:func:`calibrate_devices`).
     self_calibrate : bool or dict
         True or :class:`~oil.localize.self_calibration.SelfCalibration` parameters: every
         test phone calibrates itself on its own unlabelled scans, causally
@@ -123,9 +135,8 @@ def evaluate(
     >>> out["n_test"], out["floor_hit"], out["space_hit"]
     (4, 1.0, 1.0)
     """
-    calibration = None
-    if calibrate if calibrate is not None else method in ("oil", "hierarchical"):
-        train, test, calibration = calibrate_devices(train, test)
+    on = calibrate if calibrate is not None else method in ("oil", "hierarchical")
+    train, test, calibration = _calibrated(train, test, on, calibration_scale)
     covered = np.isin(test.space_keys(), train.space_keys()) if test.has_spaces else None
     if method in ("knn", "knn-powed-l2"):
         if self_calibrate is not False or stream_window is not None:
@@ -146,6 +157,20 @@ def evaluate(
             models["cv"] = fit_radius_cv(train, method, folds=radius_folds, options=options)
         out["radius"] = radius_coverage(test, pred, models, covered)
     return out
+
+
+def _calibrated(
+    train: UJIData, test: UJIData, on: bool, scale: str
+) -> tuple[UJIData, UJIData, dict[str, Any] | None]:
+    """``train`` and ``test`` calibrated with the ``scale`` design if ``on`` (and the
+    calibration's document; None when off)."""
+    if scale not in CALIBRATION_SCALES:
+        raise ValueError(f"unknown calibration scale {scale!r}")
+    if not on:
+        return train, test, None
+    if scale == "fingerprints":
+        return calibrate_to_fingerprints(train, test)
+    return calibrate_devices(train, test)
 
 
 def _knn_baseline(
@@ -312,6 +337,8 @@ class UjiEvalConfig:
         Seed of the split and of the ``max_test`` subset.
     calibrate : bool or None, default=None
         Per-phone-model RSSI offsets (None: on for ``oil`` and ``hierarchical``).
+    calibration_scale : str, default=DEFAULT_CALIBRATION_SCALE
+        Their design (:data:`CALIBRATION_SCALES`; :func:`evaluate`).
     estimator, kernel_width, features, alpha, m_weight, rssi_offsets, knn_power : default=None
         Localizer options (None: the method's default); not for the k-NN baselines.
     stream_window : float or None, default=None
@@ -341,6 +368,7 @@ class UjiEvalConfig:
     test_fraction: float = 0.25
     seed: int = 0
     calibrate: bool | None = None
+    calibration_scale: str = DEFAULT_CALIBRATION_SCALE
     estimator: str | None = None
     kernel_width: float | None = None
     features: str | None = None
@@ -355,6 +383,8 @@ class UjiEvalConfig:
     radius_folds: int = 0
 
     def __post_init__(self) -> None:
+        if self.calibration_scale not in CALIBRATION_SCALES:
+            raise ValueError(f"unknown calibration scale {self.calibration_scale!r}")
         knn = self.method.startswith("knn")
         if knn and self.localizer_options():
             raise ValueError("localizer options (estimator, alpha, ...) do not apply to knn")
@@ -478,6 +508,7 @@ def evaluate_uji(
         test,
         method=cfg.method,
         calibrate=cfg.calibrate,
+        calibration_scale=cfg.calibration_scale,
         progress=progress,
         **cfg.evaluate_options(),
     )
@@ -485,6 +516,7 @@ def evaluate_uji(
         "protocol": protocol,
         "method": cfg.method,
         "options": cfg.localizer_options(),
+        "calibration_scale": cfg.calibration_scale,
         "self_calibrate": cfg.self_calibrate,
         **res,
     }
