@@ -400,20 +400,46 @@ def simulate_walk(
     sensor_rng: np.random.Generator | None = None,
     heading_offset_deg: float = 0.0,
 ) -> SimWalk:
-    """One simulated walk (see the module docstring; example: :func:`simulate_walks`).
-    ``sensor_rng`` draws the heading and step counts (:class:`SimMotion`) apart from
-    ``rng``, so that they leave the walk and its motions unchanged;
-    ``heading_offset_deg`` is the building's offset of the heading sensor's frame."""
+    """One simulated walk (see the module docstring): a node path, then the motions a
+    phone would report along it and the true trajectory at 3 Hz.
+
+    Parameters
+    ----------
+    net : RouteNetwork
+        The building's route network.
+    rng : numpy.random.Generator
+        The walk's random stream (path, speeds, turns, doors, stops, boundary jitter).
+    vertical : bool
+        Whether the walk first goes to another floor (stairs or lift).
+    cfg : SimConfig or None, default=None
+        The user and labeller errors (None: the defaults).
+    dist_fn : callable or None, default=None
+        Shortest paths from a node, as scipy's ``dijkstra`` (None: on the network with
+        ``cfg.lift_weight_m`` per lift ride).
+    sensor_rng : numpy.random.Generator or None, default=None
+        Draws the heading and step counts (:class:`SimMotion`) apart from ``rng``, so
+        that they leave the walk and its motions unchanged (None: a fixed stream).
+    heading_offset_deg : float, default=0.0
+        The building's offset of the heading sensor's frame.
+
+    Returns
+    -------
+    SimWalk
+        The observed motions and the ground truth.
+
+    Examples
+    --------
+    >>> from oil.routes.build import build_route_network
+    >>> from oil.sim.building import generate_office_building
+    >>> b = generate_office_building(seed=1, floors=2, rooms_per_side=1, stairwells=1)
+    >>> net = build_route_network(b)
+    >>> cfg = SimConfig(duration_s=30.0)
+    >>> w = simulate_walk(net, np.random.default_rng(0), vertical=True, cfg=cfg)
+    >>> w.vertical, w.motions[0].label, bool(np.all(np.diff(w.truth_t) > 0))
+    (True, 'Standing,Straight,Flat', True)
+    """
     cfg = cfg or SimConfig()
-    if dist_fn is None:
-        g = _graph(net, cfg)
-
-        def dist_fn(src: int) -> tuple[np.ndarray, np.ndarray]:
-            # scipy-stubs lacks the scalar-``indices`` overload (1-D results)
-            return dijkstra(g, indices=src, return_predecessors=True)  # type: ignore[call-overload]
-
-    path = _walk_path(net, rng, cfg, vertical, dist_fn)
-    eidx = _edge_index(net)
+    path = _walk_path(net, rng, cfg, vertical, dist_fn or _dijkstra_fn(net, cfg))
     b = _Builder(rng, cfg)
     speed = float(rng.uniform(*cfg.speed_range))
     sensors = _Sensors(
@@ -422,54 +448,84 @@ def simulate_walk(
         speed,
         heading_offset_deg,
     )
-    b.key(net.xy[path[0]], net.level[path[0]])
-    b.motion("Standing,Straight,Flat", float(rng.uniform(2, 5)))
-    b.key(net.xy[path[0]], net.level[path[0]])
-    run = [0.0]  # walk length pending
-    ends = [net.xy[path[0]], net.xy[path[0]]]  # the pending walk's start and end points
-    heading: list[float | None] = [None]
-
-    def walk_end() -> None:
-        if run[0] > 0.05:
-            z = float(rng.standard_normal())
-            v = speed * (1 + cfg.speed_jitter * z)
-            b.sensed[len(b.motions)] = sensors.walk(ends[0], ends[1], run[0], z)
-            b.motion("Walking,Straight,Flat", run[0] / max(v, 0.3))
-            run[0] = 0.0
-
+    walker = _Walker(b, net, speed, sensors, path[0])
+    walker.stand(net.xy[path[0]], net.level[path[0]], (2, 5))
+    eidx = _edge_index(net)
     for u, v in zip(path[:-1], path[1:], strict=True):
-        if b.t + run[0] / speed > cfg.duration_s:
+        if b.t + walker.run / speed > cfg.duration_s:
             break
-        j = eidx[(u, v)]
+        walker.edge(eidx[(u, v)], u, v)
+    walker.walk_end()
+    walker.stand(b.keys[-1][1:3], b.keys[-1][3], (2, 4))
+    return _finish(b, net, path, cfg)
+
+
+def _dijkstra_fn(net: RouteNetwork, cfg: SimConfig) -> DistFn:
+    """Shortest paths from a node on the network with ``cfg``'s lift cost."""
+    g = _graph(net, cfg)
+
+    def dist_fn(src: int) -> tuple[np.ndarray, np.ndarray]:
+        # scipy-stubs lacks the scalar-``indices`` overload (1-D results)
+        return dijkstra(g, indices=src, return_predecessors=True)  # type: ignore[call-overload]
+
+    return dist_fn
+
+
+class _Walker:
+    """The walk along a node path, edge by edge: the pending straight walk is emitted as
+    one motion when a turn, door, stop or vertical transition interrupts it."""
+
+    def __init__(
+        self, b: _Builder, net: RouteNetwork, speed: float, sensors: _Sensors, start: int
+    ) -> None:
+        self.b, self.net, self.speed, self.sensors = b, net, speed, sensors
+        self.run = 0.0  # walk length pending
+        self.ends = [net.xy[start], net.xy[start]]  # the pending walk's start and end points
+        self.heading: float | None = None
+
+    def stand(self, xy: Sequence[float] | np.ndarray, level: float, secs: tuple[int, int]) -> None:
+        """A stop of ``secs`` (uniform range, s) at ``xy``, keyframed on both sides."""
+        b = self.b
+        b.key(xy, level)
+        b.motion("Standing,Straight,Flat", float(b.rng.uniform(*secs)))
+        b.key(xy, level)
+
+    def walk_end(self) -> None:
+        """Emit the pending walk, if any, at this walk segment's speed."""
+        if self.run > 0.05:
+            b = self.b
+            z = float(b.rng.standard_normal())
+            v = self.speed * (1 + b.cfg.speed_jitter * z)
+            b.sensed[len(b.motions)] = self.sensors.walk(self.ends[0], self.ends[1], self.run, z)
+            b.motion("Walking,Straight,Flat", self.run / max(v, 0.3))
+            self.run = 0.0
+
+    def _end_at(self, v: int) -> None:
+        """Emit the pending walk with a keyframe at node v, which it reaches."""
+        self.walk_end()
+        self.b.key(self.net.xy[v], self.net.level[v])
+
+    def edge(self, j: int, u: int, v: int) -> None:
+        """Edge ``j`` from node u to v: a vertical transition, or walking with a turn at u
+        and the events at v."""
+        b, net = self.b, self.net
         if net.edge_kind[j] in ("stair", "elevator"):
-            walk_end()
+            self.walk_end()
             b.key(net.xy[u], net.level[u])
             _vertical(b, net, j, u, v)
-            heading[0] = None
-            continue
+            self.heading = None
+            return
         h = _heading(net.xy[u], net.xy[v])
-        if heading[0] is not None:
-            _turn(b, _wrap(h - heading[0]), net.xy[u], net.level[u], walk_end)
-        heading[0] = h
-        ends[:] = [net.xy[u] if run[0] == 0.0 else ends[0], net.xy[v]]
-        run[0] += float(net.length[j])
-
-        # keyframe at the node reached once the pending walk is emitted
-        def end_here(v: int = v) -> None:
-            walk_end()
+        if self.heading is not None:
+            _turn(b, _wrap(h - self.heading), net.xy[u], net.level[u], self.walk_end)
+        self.heading = h
+        self.ends[:] = [net.xy[u] if self.run == 0.0 else self.ends[0], net.xy[v]]
+        self.run += float(net.length[j])
+        if _node_events(b, net, v, lambda: self._end_at(v)):
             b.key(net.xy[v], net.level[v])
-
-        if _node_events(b, net, v, end_here):
-            b.key(net.xy[v], net.level[v])
-            continue
+            return
         # no event: keyframe at v when the walk ends later; track position by length
         b.keys.append((np.nan, float(net.xy[v][0]), float(net.xy[v][1]), float(net.level[v])))
-    walk_end()
-    last_xy, last_level = b.keys[-1][1:3], b.keys[-1][3]
-    b.key(last_xy, last_level)
-    b.motion("Standing,Straight,Flat", float(rng.uniform(2, 4)))
-    b.key(last_xy, last_level)
-    return _finish(b, net, path, cfg)
 
 
 def _finish(b: _Builder, net: RouteNetwork, path: list[int], cfg: SimConfig) -> SimWalk:
