@@ -1,4 +1,5 @@
-"""No function over 80 lines outside migrations/ and bench/ (CONTRIBUTING.md).
+"""No function over 80 lines outside migrations/ and bench/ (CONTRIBUTING.md): oil, server,
+client, cli, tools and the tests are scanned.
 
 A long function is split into named steps. ``KNOWN_LONG`` lists the functions still over the
 limit; it only shrinks: a listed function that is now short, or gone, fails the test too, so
@@ -12,7 +13,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 MAX_LINES = 80
-PACKAGES = ("oil", "server", "client", "cli", "tests")
+PACKAGES = ("oil", "server", "client", "cli", "tools", "tests")
 
 #: (path, qualified name) of functions still over MAX_LINES, to be split by their owners.
 KNOWN_LONG: frozenset[tuple[str, str]] = frozenset()

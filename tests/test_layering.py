@@ -40,6 +40,11 @@ def _imports(package: str) -> list[tuple[str, str]]:
             ),
         ),
         ("client", ("fastapi", "sqlalchemy", "alembic", "starlette", "uvicorn", "server", "cli")),
+        # services raise domain exceptions; only the HTTP layer (server/api) knows HTTP
+        ("server/services", ("fastapi", "starlette")),
+        ("server/organic", ("fastapi", "starlette")),
+        # the CLI drives the app in process through fastapi.testclient only (uji-service)
+        ("cli", ("starlette",)),
     ],
 )
 def test_layer_does_not_import(package: str, forbidden: tuple[str, ...]) -> None:

@@ -1,7 +1,7 @@
 """The rest of the mechanical quality bar (CONTRIBUTING.md, "What the checks hold you to").
 
 No file in ``server/`` over 500 lines; no import cycle among the modules of ``oil``,
-``server``, ``client`` and ``cli`` (imports inside functions count too); environment
+``server``, ``client``, ``cli`` and ``tools`` (imports inside functions count too); environment
 variables read only in ``server/settings.py``, apart from the listed library defaults read
 at call time; a README of at most 120 lines and a CONTRIBUTING.md with the layout, the
 checks and the commit-message rule. Function length, layering and docstrings have their
@@ -14,7 +14,7 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("oil", "server", "client", "cli")
+PACKAGES = ("oil", "server", "client", "cli", "tools")
 MAX_SERVER_FILE_LINES = 500
 MAX_README_LINES = 120
 

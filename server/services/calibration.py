@@ -43,6 +43,7 @@ from sqlalchemy import bindparam, select
 from sqlalchemy.orm import Session
 
 from oil.localize.calibration import MAX_PAIR_DIFFERENCE_DB, fit_to_fingerprints
+from oil.organic.bind_vector import ApColumns
 from server.models import BindFeatureRow, BindRow, BuildingRow, DeviceRow
 from server.services.fingerprints import scope_version
 
@@ -79,8 +80,7 @@ Contribution = tuple[np.ndarray, np.ndarray, np.ndarray]
 #: full). AP ids are this process's interning of BSSIDs.
 _CONTRIB: dict[Any, Contribution] = {}
 _CONTRIB_MAX = 200_000
-_AP: dict[str, int] = {}
-_LOCK = threading.Lock()
+_AP = ApColumns()
 
 
 def etag(building: BuildingRow, version: int, slope: bool = SLOPE) -> str:
@@ -95,8 +95,7 @@ def _contribution(
         z = np.zeros(0)
         return z.astype(np.int64), z, z
     counts = counts or {}
-    with _LOCK:
-        cols = np.fromiter((_AP.setdefault(a, len(_AP)) for a in mean), np.int64, len(mean))
+    cols = _AP.columns(mean)
     n = np.fromiter(
         ((sum(c) - c[0]) if (c := counts.get(a)) else 1 for a in mean), float, len(mean)
     )
