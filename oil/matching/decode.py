@@ -28,6 +28,7 @@ Sum-product step (forward): ``P^T alpha`` with P = exp(log_trans) as a CSR of th
 from __future__ import annotations
 
 import importlib
+import math
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
@@ -55,6 +56,13 @@ try:  # optional accelerator: the same loops compiled; numpy is the reference an
     _numba: Any = importlib.import_module("numba")
 except ImportError:  # pragma: no cover - exercised where numba is absent
     _numba = None
+
+try:  # scipy's CSR product loop itself: ``A @ x`` without its checks (70 us a step at 10k)
+    _csr_matvec: Callable[..., None] | None = importlib.import_module(
+        "scipy.sparse._sparsetools"
+    ).csr_matvec
+except (ImportError, AttributeError):  # pragma: no cover - another scipy layout
+    _csr_matvec = None
 
 
 @dataclass(frozen=True)
@@ -158,6 +166,13 @@ class Transitions:
         )
 
     @cached_property
+    def prob_t32(self) -> sparse.csr_matrix:
+        """``prob_t`` in float32 over the compact arrays (no copy): numpy's online
+        sum-product step, one sparse product in column order."""
+        indptr, src, _, p = self.compact
+        return sparse.csr_matrix((p, src, indptr), shape=(self.n, self.n), copy=False)
+
+    @cached_property
     def by_source(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Row (source) order: (indptr, destination, log p, p) for active-set steps."""
         csr = self.prob_t.T.tocsr()
@@ -188,8 +203,10 @@ class Transitions:
         _ = self.compact, self.prob_t
         if _kernel is not None:
             _ = self.by_source
-        elif self.grouped:
-            _ = self.blocks
+        else:
+            _ = self.prob_t32
+            if self.grouped:
+                _ = self.blocks
         return self
 
     @property
@@ -199,7 +216,7 @@ class Transitions:
         arrays = [self.src, self.log_p, self.indptr, self.starts, self.dest, self.seg]
         extra = 0
         for name in ("p", "compact", "by_source", "prob_t", "prob", "blocks"):
-            v = self.__dict__.get(name)
+            v = self.__dict__.get(name)  # prob_t32 shares the compact arrays
             if isinstance(v, _Blocks):
                 extra += v.nbytes
             elif isinstance(v, np.ndarray):
@@ -765,33 +782,38 @@ _BUCKET_COST = 8192  # one bucket's fixed cost (numpy calls), in padded table en
 @dataclass(frozen=True, eq=False)
 class _Bucket:
     """Destinations with at most ``K`` source rows each, padded to exactly ``K`` (padding:
-    source 0 with ``-inf`` / 0 in the tables, which never wins a max nor adds mass).
+    source 0 with ``-inf`` in the table, which never wins a max).
 
     ``src`` (K, d): the sources (groups or states; None: destination r's one source is
-    r); ``log_p`` / ``p``: float32 tables (*source cell, K, *destination cell, d), the axes
+    r); ``log_p``: a float32 table (*source cell, K, *destination cell, d), the axes
     reduced first, destinations last: every numpy operation runs along long contiguous
-    rows; a destination axis of one is a table shared by every destination.
+    rows; a destination axis of one is a table shared by every destination. ``lo``: the
+    first destination's position in the part; ``d`` how many.
     """
 
     src: np.ndarray | None
     log_p: np.ndarray
-    p: np.ndarray
+    lo: int
+    d: int
 
 
 @dataclass(frozen=True, eq=False)
 class _Part:
-    """One class of stored entries (group/single -> group/single) in buckets; ``dst`` the
-    destinations, bucket after bucket (None: every destination, in order)."""
+    """One class of stored entries (group/single -> group/single) in buckets. The buckets'
+    results, bucket after bucket, are read back in destination order through ``gather``:
+    destination r's column, or one past the last (a column of -inf) when r has no entry
+    here (None: every destination, in order)."""
 
     src_grouped: bool
     dst_grouped: bool
     buckets: tuple[_Bucket, ...]
-    dst: np.ndarray | None
+    gather: np.ndarray | None
 
     @property
     def nbytes(self) -> int:
-        arrays = [self.dst] + [a for b in self.buckets for a in (b.src, b.log_p, b.p)]
-        return int(sum(a.nbytes for a in arrays if a is not None))
+        arrays = [self.gather] + [a for b in self.buckets for a in (b.src, b.log_p)]
+        unique = {id(a): a for a in arrays if a is not None}  # shared tables once
+        return int(sum(a.nbytes for a in unique.values()))
 
 
 def _bucket_bounds(degree: np.ndarray, width: int) -> list[int]:
@@ -812,6 +834,23 @@ def _bucket_bounds(degree: np.ndarray, width: int) -> list[int]:
         bounds.append(int(pos[j]))
         j = cut[j]
     return [0] + bounds[::-1]
+
+
+_CHUNK = 32768  # a bucket's destinations split into pieces of at most this many entries
+
+
+def _chunks(src: np.ndarray | None, table: np.ndarray, lo: int, d: int) -> list[_Bucket]:
+    """One bucket as pieces of consecutive destinations, each of at most ``_CHUNK`` padded
+    entries (contiguous copies), so that a step's operands stay in the core's cache."""
+    w_src, k, w_dst, _ = table.shape
+    step = max(1, _CHUNK // (w_src * k * w_dst))
+    out = []
+    for a in range(0, d, step):
+        b = min(d, a + step)
+        tab = table if table.shape[-1] == 1 else np.ascontiguousarray(table[..., a:b])
+        piece = None if src is None else np.ascontiguousarray(src[:, a:b])
+        out.append(_Bucket(piece, tab, lo + a, b - a))
+    return out
 
 
 def _part(
@@ -859,28 +898,35 @@ def _part(
         sg == dg and len(buckets) == 1 and buckets[0][0].shape[0] == 1
         and len(dst_all) == n_dst and bool((buckets[0][0][0] == dst_all).all())
     )  # fmt: skip
-    out = []
+    out: list[_Bucket] = []
+    lo = 0
     for src, table in buckets:
         if w_src * w_dst > 1 and bool((table == table[..., :1]).all()):
             table = table[..., :1].copy()  # one table for every destination
-        out.append(_Bucket(None if diagonal else src, table, np.exp(table)))
+        out += _chunks(None if diagonal else src, table, lo, src.shape[1])
+        lo += src.shape[1]
     in_order = len(dst_all) == n_dst and bool((dst_all == np.arange(n_dst)).all())
-    return _Part(sg, dg, tuple(out), None if in_order else dst_all.astype(np.int32))
+    gather = np.full(n_dst, len(dst_all), np.int32)
+    gather[dst_all] = np.arange(len(dst_all), dtype=np.int32)
+    return _Part(sg, dg, tuple(out), None if in_order else gather)
 
 
 @dataclass(frozen=True, eq=False)
 class _Blocks:
     """A transition matrix for numpy's online step: the leading ``8 g`` states form groups
-    of eight (a node's heading states), the rest are single. Entries between groups are
-    8 x 8 blocks, from a single state into a group or from a group into a single state rows
-    of eight, between single states scalars: each a few contiguous numpy operations, with
-    index arrays per block rather than per entry."""
+    of eight (a node's heading states), the rest are single. For the max-plus step, entries
+    between groups are 8 x 8 blocks, from a single state into a group or from a group into
+    a single state rows of eight, between single states scalars: each a few contiguous
+    numpy operations, with index arrays per block rather than per entry. The sum-product
+    step is one float32 sparse product, ``prob_t`` (the matrix's ``prob_t32``)."""
 
     g: int
     parts: tuple[_Part, ...]
+    prob_t: sparse.csr_matrix
 
     @property
     def nbytes(self) -> int:
+        """The block tables' bytes (``prob_t`` shares the matrix's compact arrays)."""
         return sum(p.nbytes for p in self.parts)
 
 
@@ -903,7 +949,7 @@ def _blocks(tr: Transitions) -> _Blocks:
         part = _part(keys, cell, tr.log_p[k], (s_in, d_in), g if d_in else ns)
         if part is not None:
             parts.append(part)
-    return _Blocks(g, tuple(parts))
+    return _Blocks(g, tuple(parts), tr.prob_t32)
 
 
 _POOL = threading.local()  # per-thread scratch buffers of numpy's step, grown as needed
@@ -912,7 +958,7 @@ _POOL = threading.local()  # per-thread scratch buffers of numpy's step, grown a
 def _scratch(role: str, shape: tuple[int, ...]) -> np.ndarray:
     """A float32 scratch array (valid until the next request for ``role``): no allocation
     (and no page faults on fresh memory) per step."""
-    need = int(np.prod(shape))
+    need = math.prod(shape)
     flat = getattr(_POOL, role, None)
     if flat is None or flat.size < need:
         flat = np.empty(need, F32)
@@ -920,26 +966,30 @@ def _scratch(role: str, shape: tuple[int, ...]) -> np.ndarray:
     return flat[:need].reshape(shape)
 
 
-def _bucket_step(
-    bk: _Bucket, x: np.ndarray, a: np.ndarray, best: np.ndarray, mass: np.ndarray
-) -> None:
-    """One bucket's max-plus and sum-product into ``best`` and ``mass`` (cell, d)."""
+def _bucket_max(bk: _Bucket, x: np.ndarray, best: np.ndarray) -> None:
+    """One bucket's max-plus step into ``best`` (destination cell, d)."""
     w_src, k, w_dst, _ = bk.log_p.shape
-    if bk.src is not None:
-        shape = (*x.shape[:-1], *bk.src.shape)
-        x = np.take(x, bk.src, axis=-1, out=_scratch("x", shape))
-        a = np.take(a, bk.src, axis=-1, out=_scratch("a", shape))
+    d = bk.d
+    if bk.src is None:
+        x = x[..., bk.lo : bk.lo + d]
+    else:  # the padded sources, gathered (indices are in range: no checks)
+        shape = (*x.shape[:-1], k, d)
+        x = np.take(x, bk.src, axis=-1, out=_scratch("x", shape), mode="clip")
     # x: (source cell, K, d) -> (source cell, K, 1, d) against (source cell, K, cell, d)
-    d = x.shape[-1]
-    x, a = x.reshape(w_src, k, 1, d), a.reshape(w_src, k, 1, d)
-    v = _scratch("v", (w_src, k, w_dst, d))
+    x = x.reshape(w_src, k, 1, d)
+    v = x if w_dst == 1 and bk.src is not None else _scratch("v", (w_src, k, w_dst, d))
     np.add(x, bk.log_p, out=v)
-    np.max(v, axis=(0, 1), out=best)
-    if k == 1 and w_src == N_GROUP and w_dst == N_GROUP and bk.p.shape[-1] == 1:
-        np.matmul(bk.p[:, 0, :, 0].T, a[:, 0, 0, :], out=mass)  # one shared block
-    else:
-        np.multiply(a, bk.p, out=v)
-        np.sum(v, axis=(0, 1), out=mass)
+    np.maximum.reduce(v, axis=(0, 1), out=best)
+
+
+def _matvec(m: sparse.csr_matrix, x: np.ndarray) -> np.ndarray:
+    """``m @ x`` in float32 for a float32 CSR ``m`` (the sum-product step)."""
+    x = np.ascontiguousarray(x, dtype=F32)
+    if _csr_matvec is None:  # pragma: no cover - another scipy layout
+        return np.asarray(m @ x, dtype=F32)
+    out = np.zeros(m.shape[0], F32)
+    _csr_matvec(m.shape[0], m.shape[1], m.indptr, m.indices, m.data, x, out)
+    return out
 
 
 def _blocks_step(
@@ -948,36 +998,36 @@ def _blocks_step(
     """max_i (delta[i] + log p(j | i)) and sum_i alpha[i] p(j | i) for every j (float32)."""
     n, g = len(delta), bl.g
     n_grp = g * N_GROUP
-    out, pred = np.full(n, NEG_INF, F32), np.zeros(n, F32)
+    out = np.full(n, NEG_INF, F32)
+    pred = _matvec(bl.prob_t, alpha)
     # groups as (heading, node): every operation below runs along the nodes
-    dg, ag = _scratch("dg", (N_GROUP, g)), _scratch("ag", (N_GROUP, g))
-    dg[...], ag[...] = delta[:n_grp].reshape(g, N_GROUP).T, alpha[:n_grp].reshape(g, N_GROUP).T
-    xs = {True: (dg, ag), False: (delta[n_grp:], alpha[n_grp:])}
-    outs = {
-        True: (out[:n_grp].reshape(g, N_GROUP).T, pred[:n_grp].reshape(g, N_GROUP).T),
-        False: (out[n_grp:], pred[n_grp:]),
-    }
-    written = {True: False, False: False}
+    dg = _scratch("dg", (N_GROUP, g))
+    dg[...] = delta[:n_grp].reshape(g, N_GROUP).T
+    xs = (delta[n_grp:], dg)
+    outs = (out[n_grp:], _scratch("og", (N_GROUP, g)))
+    written = [False, False]
     for part in bl.parts:
-        x, a = xs[part.src_grouped]
-        cell = (N_GROUP,) if part.dst_grouped else (1,)
-        n_d = sum(x.shape[-1] if bk.src is None else bk.src.shape[-1] for bk in part.buckets)
-        best, mass = _scratch("best", (*cell, n_d)), _scratch("mass", (*cell, n_d))
-        off = 0
+        x, dst_g = xs[part.src_grouped], int(part.dst_grouped)
+        last = part.buckets[-1]
+        best = _scratch("best", (N_GROUP if dst_g else 1, last.lo + last.d + 1))
         for bk in part.buckets:
-            d = x.shape[-1] if bk.src is None else bk.src.shape[-1]
-            _bucket_step(bk, x, a, best[:, off : off + d], mass[:, off : off + d])
-            off += d
-        if not part.dst_grouped:
-            best, mass = best[0], mass[0]
-        t_max, t_sum = outs[part.dst_grouped]
-        first, written[part.dst_grouped] = not written[part.dst_grouped], True
-        idx = Ellipsis if part.dst is None else (Ellipsis, part.dst)
-        if first:  # the first part into these destinations: no max to take
-            t_max[idx], t_sum[idx] = best, mass
+            _bucket_max(bk, x, best[:, bk.lo : bk.lo + bk.d])
+        target = outs[dst_g]
+        if part.gather is not None:  # into destination order; -inf where no entry
+            best[:, -1] = NEG_INF
+            shape = (N_GROUP, len(part.gather)) if dst_g else (1, len(part.gather))
+            best = np.take(best, part.gather, axis=1, out=_scratch("ordered", shape), mode="clip")
         else:
-            t_max[idx] = np.maximum(t_max[idx], best)
-            t_sum[idx] += mass
+            best = best[:, :-1]
+        if not dst_g:
+            best = best[0]
+        if written[dst_g]:
+            np.maximum(target, best, out=target)
+        else:  # the first part into these destinations: no max to take
+            target[...] = best
+        written[dst_g] = True
+    if written[1]:
+        out[:n_grp].reshape(g, N_GROUP)[...] = outs[1].T
     return out, pred
 
 
@@ -1002,13 +1052,14 @@ def _active_step(
 def _flat_step(
     tr: Transitions, delta: np.ndarray, alpha: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The numpy step of a matrix without groups: segment max and sum over the entries in
-    column order (nothing to build first, e.g. for a matrix made anew at every step)."""
+    """The numpy step of a matrix without groups: a segment max over the entries in column
+    order and a sparse product (nothing to build first, e.g. for a matrix made anew at
+    every step)."""
     out, pred = np.full(tr.n, NEG_INF, F32), np.zeros(tr.n, F32)
     if tr.nnz:
-        _, src, log_p, p = tr.compact
+        _, src, log_p, _ = tr.compact
         out[tr.dest] = np.maximum.reduceat(delta[src] + log_p, tr.starts)
-        pred[tr.dest] = np.add.reduceat(alpha[src] * p, tr.starts)
+        pred = _matvec(tr.prob_t32, alpha)
     return out, pred
 
 
@@ -1031,12 +1082,6 @@ class _LazyBack:
         v = self.prev[src[a:b]] + log_p[a:b]
         k = int(np.argmax(v))
         return int(src[a + k]) if v[k] > NEG_INF else -1
-
-
-def _masked(x: np.ndarray, keep: np.ndarray, fill: float) -> np.ndarray:
-    out = np.full_like(x, fill)
-    out[keep] = x[keep]
-    return out
 
 
 class OnlineDecoder:
@@ -1135,16 +1180,16 @@ class OnlineDecoder:
         self, tr: Transitions, prev: np.ndarray, alpha: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray | _LazyBack, np.ndarray]:
         """One transition: (Viterbi scores, back-pointers, forward prediction)."""
-        active = self._active(prev, alpha, self.beam) if self.beam is not None else None
+        keep = self._active(prev, alpha, self.beam) if self.beam is not None else None
         if not self._compiled:  # numpy: the block step, the beam as a mask
-            if active is not None:
-                prev, alpha = _masked(prev, active, NEG_INF), _masked(alpha, active, 0.0)
+            if keep is not None:
+                prev, alpha = np.where(keep, prev, F32(NEG_INF)), np.where(keep, alpha, F32(0))
             step = (
                 _blocks_step(tr.blocks, prev, alpha) if tr.grouped else _flat_step(tr, prev, alpha)
             )
             return step[0], _LazyBack(prev, tr), step[1]
-        if active is not None:
-            return _active_step(tr, active, prev, alpha)
+        if keep is not None:
+            return _active_step(tr, np.flatnonzero(keep).astype(np.int32), prev, alpha)
         assert _kernel is not None
         delta = np.empty(tr.n)
         back = np.empty(tr.n, dtype=np.int32)
@@ -1154,12 +1199,12 @@ class OnlineDecoder:
         return delta, back, pred
 
     def _active(self, delta: np.ndarray, alpha: np.ndarray, beam: float) -> np.ndarray | None:
-        """Sources within ``beam`` nats of the best Viterbi score or with filtered
-        probability above exp(-beam); None when that is most states (a full step is
-        cheaper)."""
-        keep = (delta >= -beam) | (alpha > np.exp(-beam))
-        active = np.flatnonzero(keep).astype(np.int32)
-        return active if len(active) < 0.3 * self.n_states else None
+        """A mask of the sources within ``beam`` nats of the best Viterbi score or with
+        filtered probability above exp(-beam); None when that is most states (a full step
+        is cheaper)."""
+        keep = delta >= -beam
+        keep |= alpha > np.exp(-beam)
+        return keep if np.count_nonzero(keep) < 0.3 * self.n_states else None
 
     @property
     def posterior(self) -> np.ndarray:

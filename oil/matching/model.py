@@ -473,6 +473,9 @@ class MatchModel:
         self._stair = g.is_edge & np.isin(g.vkind, ("stair", "dual"))
         self._lift = g.is_edge & (g.vkind == "elevator")
         self._vertical_dst = np.isin(g.vkind[g.move_dst], ("stair", "elevator", "dual"))
+        self._fixed_emis: dict[str, np.ndarray] = {}  # stationary, turn, door: read-only
+        self._walk_idx = np.flatnonzero(self.walk_states)
+        self._walk_len = g.length[self._walk_idx].astype(float)
 
     @property
     def n_states(self) -> int:
@@ -592,20 +595,29 @@ class MatchModel:
         rate: tuple[float, float] | None = None,
     ) -> np.ndarray:
         """log p(z_t | x_t) up to a constant, (N,); -inf where impossible. ``rate``: a
-        learned (stride or speed, variance) for walks (``MatchConfig.online_rate``)."""
+        learned (stride or speed, variance) for walks (``MatchConfig.online_rate``). The
+        stationary, turn and door emissions do not depend on the motion's figures: one
+        read-only array each, computed once."""
         c = self.config
         g = self.graph
+        if obs.kind in ("stationary", "turn", "door"):
+            key = "door" if obs.kind == "door" else "node"
+            out = self._fixed_emis.get(key)
+            if out is None:
+                out = np.full(g.n_states, -np.inf)
+                out[self.node_states] = 0.0  # Eq. 8.6
+                if key == "door":  # Eq. 8.11
+                    out[self.node_states & g.door] = np.log(c.alpha)
+                out.flags.writeable = False
+                self._fixed_emis[key] = out
+            return out
         out = np.full(g.n_states, -np.inf)
-        if obs.kind in ("stationary", "turn"):  # Eq. 8.6
-            out[self.node_states] = 0.0
-        elif obs.kind == "door":  # Eq. 8.11
-            out[self.node_states] = 0.0
-            out[self.node_states & g.door] = np.log(c.alpha)
-        elif obs.kind == "walk":  # Eqs. 8.7-8.9
+        if obs.kind == "walk":  # Eqs. 8.7-8.9
             d_hat, sigma_d = self._walk_distance(obs, mu_s, rate)
-            m = self.walk_states
-            out[m] = -((g.length[m] - d_hat) ** 2) / (2 * sigma_d**2)
-            out[m] += self._heading_term(obs, m)
+            m = self._walk_idx
+            out[m] = -((self._walk_len - d_hat) ** 2) / (2 * sigma_d**2) + self._heading_term(
+                obs, m
+            )
         else:  # vertical: floors from duration, Gaussian compatibility (§8.2.5)
             m = self._dest_mask(obs.kind, obs.vdir)
             if obs.kind == "lift":

@@ -335,18 +335,20 @@ def test_block_step_equals_compiled_and_dense(seed, g, n_single, n_t, density):
     g=st.integers(0, 3),
     n_single=st.integers(1, 12),
     bucket_cost=st.sampled_from([0, 4, 8192]),
+    chunk=st.sampled_from([1, 16, 32768]),
 )
-def test_block_form_holds_every_entry(seed, g, n_single, bucket_cost):
+def test_block_form_holds_every_entry(seed, g, n_single, bucket_cost, chunk):
     import oil.matching.decode as dec
     from oil.matching.decode import _blocks_step
 
     _, trans, _ = grouped_hmm(seed, g, n_single, 1, 0.2)
-    saved, dec._BUCKET_COST = dec._BUCKET_COST, bucket_cost  # cheap buckets: many of them
+    saved = dec._BUCKET_COST, dec._CHUNK
+    dec._BUCKET_COST, dec._CHUNK = bucket_cost, chunk  # cheap buckets, small pieces: many
     try:
         tr = prepare(trans, grouped=8 * g)
         _ = tr.blocks
     finally:
-        dec._BUCKET_COST = saved
+        dec._BUCKET_COST, dec._CHUNK = saved
     n = tr.n
     dense = np.full((n, n), -np.inf, np.float32)
     coo = trans.tocoo()
