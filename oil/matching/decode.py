@@ -918,16 +918,25 @@ class _Blocks:
     between groups are 8 x 8 blocks, from a single state into a group or from a group into
     a single state rows of eight, between single states scalars: each a few contiguous
     numpy operations, with index arrays per block rather than per entry. The sum-product
-    step is one float32 sparse product, ``prob_t`` (the matrix's ``prob_t32``)."""
+    step is a float32 sparse product, ``prob_t`` (the transpose, CSR), plus, when every
+    group turns on the spot by one 8 x 8 block ``shared`` (p(h -> c) at [h, c]), a small
+    matrix product for those entries, which ``prob_t`` then leaves out."""
 
     g: int
     parts: tuple[_Part, ...]
     prob_t: sparse.csr_matrix
+    shared: np.ndarray | None = None
 
     @property
     def nbytes(self) -> int:
-        """The block tables' bytes (``prob_t`` shares the matrix's compact arrays)."""
-        return sum(p.nbytes for p in self.parts)
+        """The block tables' bytes, and ``prob_t``'s when it does not share the matrix's
+        compact arrays."""
+        own = 0
+        if self.shared is not None:
+            own = self.shared.nbytes + sum(
+                a.nbytes for a in (self.prob_t.data, self.prob_t.indices, self.prob_t.indptr)
+            )
+        return sum(p.nbytes for p in self.parts) + own
 
 
 def _blocks(tr: Transitions) -> _Blocks:
@@ -949,9 +958,23 @@ def _blocks(tr: Transitions) -> _Blocks:
         part = _part(keys, cell, tr.log_p[k], (s_in, d_in), g if d_in else ns)
         if part is not None:
             parts.append(part)
-    return _Blocks(g, tuple(parts), tr.prob_t32)
+    first = parts[0].buckets if parts and parts[0].src_grouped and parts[0].dst_grouped else ()
+    table = first[0].log_p if first else None
+    if (
+        table is None
+        or table.shape != (b, 1, b, 1)
+        or any(bk.src is not None or bk.log_p is not table for bk in first)
+    ):
+        return _Blocks(g, tuple(parts), tr.prob_t32)
+    # every group's own block is one shared table: a matrix product; the rest sparse
+    rest = ~(si & dj)
+    indptr = np.r_[0, np.cumsum(np.bincount(dst[rest], minlength=tr.n))].astype(np.int32)
+    _, _, _, p32 = tr.compact
+    csr = sparse.csr_matrix((p32[rest], tr.src[rest], indptr), shape=(tr.n, tr.n), copy=False)
+    return _Blocks(g, tuple(parts), csr, np.exp(table[:, 0, :, 0]))
 
 
+_MATMUL_ROWS = 2048  # m n k = 2048 x 8 x 8 stays under OpenBLAS's threading threshold
 _POOL = threading.local()  # per-thread scratch buffers of numpy's step, grown as needed
 
 
@@ -1000,6 +1023,10 @@ def _blocks_step(
     n_grp = g * N_GROUP
     out = np.full(n, NEG_INF, F32)
     pred = _matvec(bl.prob_t, alpha)
+    if bl.shared is not None:  # turning on the spot: (node, heading) @ 8 x 8, per 2048 nodes
+        pg, ag = pred[:n_grp].reshape(g, N_GROUP), alpha[:n_grp].reshape(g, N_GROUP)
+        for lo in range(0, g, _MATMUL_ROWS):  # small products: one BLAS thread (OpenBLAS)
+            pg[lo : lo + _MATMUL_ROWS] += ag[lo : lo + _MATMUL_ROWS] @ bl.shared
     # groups as (heading, node): every operation below runs along the nodes
     dg = _scratch("dg", (N_GROUP, g))
     dg[...] = delta[:n_grp].reshape(g, N_GROUP).T

@@ -256,9 +256,10 @@ def test_beam_step_equals_full_step_on_the_active_set():
 # --- numpy's block step == the compiled step == a dense decoder ------------------------------
 
 
-def grouped_hmm(seed: int, g: int, n_single: int, n_t: int, density: float):
+def grouped_hmm(seed: int, g: int, n_single: int, n_t: int, density: float, shared=False):
     """A random HMM whose first 8 g states are groups of eight (as node-states): dense-ish
-    blocks between groups, rows into and out of groups, and single-to-single entries."""
+    blocks between groups, rows into and out of groups, and single-to-single entries;
+    ``shared``: every group's own block is one table (as turning on the spot)."""
     rng = np.random.default_rng(seed)
     n = 8 * g + n_single
     mask = rng.random((n, n)) < density
@@ -267,6 +268,15 @@ def grouped_hmm(seed: int, g: int, n_single: int, n_t: int, density: float):
     mask[np.arange(n), rng.integers(0, n, n)] = True
     w = np.where(mask, rng.random((n, n)) + 0.05, 0.0)
     w = w / w.sum(1, keepdims=True) * rng.uniform(0.5, 1.0, (n, 1))  # dead-end share
+    if shared and g:
+        block = np.where(rng.random((8, 8)) < 0.9, rng.random((8, 8)) + 0.05, 0.0)
+        block = block / block.sum(1, keepdims=True).clip(1e-9) * 0.5
+        w *= 0.5
+        mask[: 8 * g, : 8 * g] = False  # groups move to other groups through single states
+        w[: 8 * g, : 8 * g] = 0.0
+        for k in range(g):
+            w[8 * k : 8 * k + 8, 8 * k : 8 * k + 8] = block
+            mask[8 * k : 8 * k + 8, 8 * k : 8 * k + 8] = block > 0
     r, c = np.nonzero(mask)
     trans = sparse.csr_matrix((LOG(w[r, c]), (r, c)), shape=(n, n))
     emis = LOG(rng.random((n_t, n)) + 1e-3)
@@ -311,9 +321,10 @@ def path_score(prior, trans, emis, states):
     n_single=st.integers(1, 12),
     n_t=st.integers(1, 7),
     density=st.floats(0.02, 0.4),
+    shared=st.booleans(),
 )
-def test_block_step_equals_compiled_and_dense(seed, g, n_single, n_t, density):
-    prior, trans, emis = grouped_hmm(seed, g, n_single, n_t, density)
+def test_block_step_equals_compiled_and_dense(seed, g, n_single, n_t, density, shared):
+    prior, trans, emis = grouped_hmm(seed, g, n_single, n_t, density, shared)
     best, alphas = dense_decode(prior, trans, emis)
     tr = prepare(trans, grouped=8 * g)
     for accelerated in (False, True):
@@ -336,12 +347,13 @@ def test_block_step_equals_compiled_and_dense(seed, g, n_single, n_t, density):
     n_single=st.integers(1, 12),
     bucket_cost=st.sampled_from([0, 4, 8192]),
     chunk=st.sampled_from([1, 16, 32768]),
+    shared=st.booleans(),
 )
-def test_block_form_holds_every_entry(seed, g, n_single, bucket_cost, chunk):
+def test_block_form_holds_every_entry(seed, g, n_single, bucket_cost, chunk, shared):
     import oil.matching.decode as dec
     from oil.matching.decode import _blocks_step
 
-    _, trans, _ = grouped_hmm(seed, g, n_single, 1, 0.2)
+    _, trans, _ = grouped_hmm(seed, g, n_single, 1, 0.2, shared)
     saved = dec._BUCKET_COST, dec._CHUNK
     dec._BUCKET_COST, dec._CHUNK = bucket_cost, chunk  # cheap buckets, small pieces: many
     try:
@@ -349,6 +361,8 @@ def test_block_form_holds_every_entry(seed, g, n_single, bucket_cost, chunk):
         _ = tr.blocks
     finally:
         dec._BUCKET_COST, dec._CHUNK = saved
+    if shared and g:  # one table for every group's own block: the matrix product
+        assert tr.blocks.shared is not None
     n = tr.n
     dense = np.full((n, n), -np.inf, np.float32)
     coo = trans.tocoo()
