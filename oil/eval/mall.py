@@ -40,6 +40,7 @@ from oil.fingerprint.cells import (
     place_scans,
     positions_at,
     route_cells,
+    survey_path,
 )
 from oil.floorplan.model import Building, Floor
 from oil.matching.decode import forward, forward_backward
@@ -88,6 +89,14 @@ class MallConfig:
         The step-displacement transitions' noise and reach.
     pdr : PDRParams
         Step detection and stride (refitted per fold).
+    dedup : bool
+        Enter each distinct reading (BSSID, last_seen) once: in the test walks' emissions
+        (and the held-out scans the WiFi temperature is fitted on), a reading an earlier
+        scan already reported counts neither as heard nor as missing, and a scan's time is
+        the median last_seen of its new readings.
+    survey_pdr : bool
+        Place the training scans along each survey walk's own steps fitted through its
+        waypoints (:func:`oil.fingerprint.cells.survey_path`) instead of straight lines.
     folds, seed : int
         Cross-validation folds per floor and their seed.
 
@@ -119,6 +128,14 @@ class MallConfig:
         default_factory=lambda: DisplacementParams(sigma0=0.5, sigma_per_m=0.1)
     )
     pdr: PDRParams = field(default_factory=PDRParams)
+    #: enter each distinct (BSSID, last_seen) reading once: a scan's readings already
+    #: reported by an earlier scan (the phone's cache) are left out of its emission, and
+    #: the scan is placed in time at the median last_seen of its new readings
+    dedup: bool = False
+    #: place the training scans along each survey walk's own dead reckoning fitted
+    #: through its waypoints (:func:`oil.fingerprint.cells.survey_path`), not along the
+    #: straight lines between them
+    survey_pdr: bool = False
     folds: int = 5
     seed: int = 0
 
@@ -137,6 +154,12 @@ class TraceInput:
         The detected steps.
     scans : list of (tuple of str, array, float)
         Each scan's BSSIDs, RSSI (dBm) and when it was heard (s).
+    new : tuple of array, optional
+        Per scan, a boolean mask of its readings (BSSID, last_seen) no earlier scan
+        reported (default: all new).
+    new_t : array, optional
+        Per scan, the median last_seen of its new readings (NaN without any; default: the
+        scans' heard times).
 
     Examples
     --------
@@ -151,6 +174,20 @@ class TraceInput:
     duration: float
     steps: StepTrack
     scans: list[tuple[tuple[str, ...], np.ndarray, float]]  # bssids, rssi, heard time
+    new: tuple[np.ndarray, ...] | None = None  # per scan: readings no earlier scan reported
+    new_t: np.ndarray | None = None  # per scan: median last_seen of its new readings
+
+    def phone_scans(
+        self, dedup: bool = False
+    ) -> tuple[list[tuple[tuple[str, ...], np.ndarray, float]], list[np.ndarray] | None]:
+        """The scans the matcher enters and the readings each leaves out: all of them as
+        reported (``None``), or, with ``dedup``, the scans with a new reading, at their
+        new readings' median time, leaving out the readings already reported."""
+        if not dedup or self.new is None or self.new_t is None:
+            return self.scans, None
+        keep = [i for i, m in enumerate(self.new) if m.any()]
+        scans = [(self.scans[i][0], self.scans[i][1], float(self.new_t[i])) for i in keep]
+        return scans, [~self.new[i] for i in keep]
 
 
 def trace_input(tr: MallTrace, cfg: MallConfig) -> TraceInput:
@@ -182,8 +219,18 @@ def trace_input(tr: MallTrace, cfg: MallConfig) -> TraceInput:
     (3.98, 8, [(('aa', 'bb'), 0.85)])
     """
     steps = step_track(tr.acc_t, tr.acc, rot_t=tr.rot_t, rot=tr.rot, params=cfg.pdr)
-    scans = [(s.bssids, s.rssi, float(np.median(s.heard))) for s in tr.fresh_scans(cfg.max_age)]
-    return TraceInput(tr.name, tr.duration, steps, scans)
+    fresh = tr.fresh_scans(cfg.max_age)
+    scans = [(s.bssids, s.rssi, float(np.median(s.heard))) for s in fresh]
+    seen: set[tuple[str, float]] = set()
+    new, new_t = [], np.full(len(fresh), np.nan)
+    for i, s in enumerate(fresh):  # a walk's few dozen scans
+        keys = list(zip(s.bssids, np.round(s.heard, 3).tolist(), strict=True))
+        m = np.array([k not in seen for k in keys], bool)
+        seen.update(keys)
+        new.append(m)
+        if m.any():
+            new_t[i] = float(np.median(s.heard[m]))
+    return TraceInput(tr.name, tr.duration, steps, scans, tuple(new), new_t)
 
 
 @dataclass(frozen=True, eq=False)
@@ -355,21 +402,29 @@ def fit_floor(
     7
     """
     walks = [(ti.scans, tr.way_t, tr.way_xy) for ti, tr in train]
-    placed = place_scans(walks, min_readings=cfg.min_readings)
+    paths = [_survey_path(ti, tr, cfg) for ti, tr in train] if cfg.survey_pdr else None
+    placed = place_scans(walks, min_readings=cfg.min_readings, paths=paths)
     # temperature: fingerprints from even walks, scored on the odd ones
     half = np.arange(len(walks)) % 2 == 0
-    a = place_scans([w for w, h in zip(walks, half, strict=True) if h], min_readings=1)
-    b_scans, b_xy = [], []
+    pick = np.flatnonzero(half)
+    a = place_scans(
+        [walks[i] for i in pick], min_readings=1, paths=[paths[i] for i in pick] if paths else None
+    )
+    b_scans, b_xy, b_ex = [], [], []
     for (ti, tr), h in zip(train, half, strict=True):
         if h:
             continue
-        t = np.array([s[2] for s in ti.scans])
+        sc, ex = ti.phone_scans(cfg.dedup)
+        t = np.array([s[2] for s in sc])
         ok = (t >= tr.way_t[0]) & (t <= tr.way_t[-1])
-        b_scans += [(s[0], s[1]) for s, k in zip(ti.scans, ok, strict=True) if k]
-        b_xy.append(positions_at(t[ok], tr.way_t, tr.way_xy))
+        b_scans += [(s[0], s[1]) for s, k in zip(sc, ok, strict=True) if k]
+        if ex is not None:
+            b_ex += [e for e, k in zip(ex, ok, strict=True) if k]
+        b_xy.append(positions_at(t[ok], *_survey_path(ti, tr, cfg)))
     fp_a = fit_cell_fingerprints(cells, a, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight)
     model_a = CellWiFiModel(fp_a)
-    batch_b, xy_b = model_a.batch(b_scans), np.concatenate(b_xy)
+    batch_b = model_a.batch(b_scans, exclude=b_ex or None)
+    xy_b = np.concatenate(b_xy)
     beta, eps = model_a.fit_beta(batch_b, xy_b)
     point_beta = model_a.fit_point_beta(batch_b, xy_b)
     fp = fit_cell_fingerprints(
@@ -380,8 +435,20 @@ def fit_floor(
     return FloorModel(cells.floor, cells, fp, wifi, CellMotionModel(cells, cfg.displacement))
 
 
+def _survey_path(ti: TraceInput, tr: MallTrace, cfg: MallConfig) -> tuple[np.ndarray, np.ndarray]:
+    """A training walk's timed path: its steps through its waypoints (``survey_pdr``) or
+    the straight lines between the waypoints."""
+    if not cfg.survey_pdr:
+        return tr.way_t, tr.way_xy
+    return survey_path(tr.way_t, tr.way_xy, ti.steps.t, step_vectors(ti.steps, cfg.pdr))
+
+
 def identify_floor(
-    models: Sequence[FloorModel], ti: TraceInput, distances: list[np.ndarray] | None = None
+    models: Sequence[FloorModel],
+    ti: TraceInput,
+    distances: list[np.ndarray] | None = None,
+    *,
+    dedup: bool = False,
 ) -> int:
     """Index of the floor whose fingerprints fit the walk's scans best (``distances``
     receives every floor's scan-to-cell squared distances, for :func:`track`).
@@ -394,6 +461,9 @@ def identify_floor(
         The walk.
     distances : list, optional
         Appended with each floor's (S, N) squared distances.
+    dedup : bool, default=False
+        Score the scans of :meth:`TraceInput.phone_scans` with ``dedup`` (as
+        :func:`track` with ``MallConfig.dedup`` enters them).
 
     Returns
     -------
@@ -411,8 +481,10 @@ def identify_floor(
     >>> identify_floor(models, ti)  # only the second floor knows AP b
     1
     """
-    scans = [(s[0], s[1]) for s in ti.scans]
-    return int(np.argmin(floor_scores([m.wifi for m in models], scans, distances)))
+    sc, ex = ti.phone_scans(dedup)
+    scans = [(s[0], s[1]) for s in sc]
+    wifi = [m.wifi for m in models]
+    return int(np.argmin(floor_scores(wifi, scans, distances, exclude=ex)))
 
 
 def track(
@@ -453,13 +525,14 @@ def track(
     times = edges[1:]  # state t is the position at the end of bin t
     disp = binned_displacement(ti.steps, edges, cfg.pdr)
     log_emis = np.zeros((n_bins, model.cells.n))
-    wifi_t = np.array([s[2] for s in ti.scans])
+    scans, exclude = ti.phone_scans(cfg.dedup)
+    wifi_t = np.array([s[2] for s in scans])
     wifi_xy = np.empty((0, 2))
     first_fix = 0
-    if ti.scans:
+    if scans:
         d = distances
         if d is None:
-            d = model.wifi.sq_distance(model.wifi.batch([(s[0], s[1]) for s in ti.scans]))
+            d = model.wifi.sq_distance(model.wifi.batch([s[:2] for s in scans], exclude=exclude))
         le = model.wifi.emission(d)
         k = np.clip(np.rint(wifi_t / cfg.bin_s).astype(int) - 1, 0, n_bins - 1)
         np.add.at(log_emis, k, le)
@@ -612,17 +685,53 @@ def evaluate_mall(
     on_total: Callable[[int], None] | None = None,
     errors_out: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Run the protocol (module docstring); ``run_folds``: test only these folds (each still
-    trains on the others); ``errors_out`` receives every waypoint error by estimator.
+    """Run the protocol of the module docstring: per floor, folds by trace; each test walk
+    localized from its own IMU and WiFi, every model learned from the training folds.
+
+    Parameters
+    ----------
+    site_dir : str or Path
+        The site folder (``ilc/site1``: one folder of traces per floor).
+    building : Building
+        The site's floor plan (:func:`oil.floorplan.mall.load_mall_site`).
+    net : RouteNetwork
+        Its route network (the state space comes from it).
+    floors : sequence of str, optional
+        The floors to evaluate (default: all of the site's); floor identification chooses
+        among these.
+    limit : int, optional
+        At most this many traces a floor (the first in name order).
+    cfg : MallConfig, optional
+        The matcher's settings (default ``MallConfig()``).
+    cache_dir : str or Path, optional
+        Where parsed traces are cached as ``.npz``.
+    run_folds : sequence of int, optional
+        Test only these folds (each still trains on the others); default all.
+    progress : callable, optional
+        Called with 1 after each test walk.
+    on_total : callable, optional
+        Called once with the number of test walks.
+    errors_out : dict, optional
+        Receives every waypoint error by estimator (``fused``, ``fused_online``, ``wifi``,
+        ``wifi_online``).
 
     Returns
     -------
     dict
-        The JSON-able report: fused and WiFi-only figures, per floor, the PDR fits.
+        The JSON-able report: fused and WiFi-only figures, per floor, the PDR fits, the
+        configuration and the folds tested.
 
     Examples
     --------
+    The folds are checked before any data is read:
+
+    >>> evaluate_mall("no/such/site", None, None, run_folds=[5])
+    Traceback (most recent call last):
+    ...
+    ValueError: run_folds must be non-empty, within 0..4: [5]
     >>> report = evaluate_mall(site_dir, building, net, floors=["F4"])  # doctest: +SKIP
+    >>> report["mean_error_m"], report["floor_hit_trace"]  # doctest: +SKIP
+    (3.70, 1.0)
     """
     cfg = cfg or MallConfig()
     folds = _check_folds(run_folds, cfg.folds)
@@ -635,49 +744,81 @@ def evaluate_mall(
         on_total(sum(int(np.isin(v, folds).sum()) for v in fold_of.values()))
     by_name = {fl.name: fl for fl in building.floors}
     cells = {f: floor_cells(net, by_name[f], cfg) for f in names}
-    errs: dict[str, list[np.ndarray]] = {
-        k: [] for k in ("fused", "fused_online", "wifi", "wifi_online")
-    }
-    per_floor: dict[str, dict[str, list[np.ndarray]]] = {
-        f: {"fused": [], "wifi": []} for f in names
-    }
-    floor_hit: list[bool] = []
-    pdr_fits = []
+    acc = _Tally(names)
+    pairs = {f: list(zip(inputs[f], traces[f], strict=True)) for f in names}
     for k in folds:
-        train_pairs = {
-            f: [(inputs[f][i], traces[f][i]) for i in np.flatnonzero(fold_of[f] != k)]
-            for f in names
-        }
-        all_train = [p for f in names for p in train_pairs[f]]
-        pdr = fit_pdr(
-            [ti.steps for ti, _ in all_train],
-            [(tr.way_t, tr.way_xy) for _, tr in all_train],
-            cfg.pdr,
-        )
-        pdr_fits.append((pdr.stride, pdr.heading_offset))
-        fcfg = replace(cfg, pdr=pdr)
-        models = [fit_floor(cells[f], train_pairs[f], fcfg) for f in names]
+        models, fcfg = _fit_fold(pairs, fold_of, k, cells, cfg, acc)
         for fi, f in enumerate(names):
             for i in np.flatnonzero(fold_of[f] == k):
-                ti, tr = inputs[f][i], traces[f][i]
-                dists: list[np.ndarray] = []
-                g = identify_floor(models, ti, dists)
-                floor_hit.append(g == fi)
-                est = track(models[g], ti, fcfg, dists[g] if ti.scans else None)
-                e = waypoint_errors(est, tr)
-                for key, v in e.items():
-                    errs[key].append(v)
-                per_floor[f]["fused"].append(e["fused"])
-                per_floor[f]["wifi"].append(e["wifi"])
+                _test_walk(models, fi, pairs[f][i], fcfg, acc)
                 if progress:
                     progress(1)
-    cat = {k: np.concatenate(v) if v else np.empty(0) for k, v in errs.items()}
+    cat = {k: np.concatenate(v) if v else np.empty(0) for k, v in acc.errs.items()}
     if errors_out is not None:
         errors_out.update(cat)
     n_test = {f: int(np.isin(fold_of[f], folds).sum()) for f in names}
-    report = _report(cat, floor_hit, per_floor, n_test, pdr_fits, cfg)
+    report = _report(cat, acc.floor_hit, acc.per_floor, n_test, acc.pdr_fits, cfg)
     report["folds_tested"] = folds
     return report
+
+
+class _Tally:
+    """What :func:`evaluate_mall` collects over the folds: waypoint errors by estimator
+    and by floor, floor hits and the PDR fits."""
+
+    def __init__(self, names: Sequence[str]) -> None:
+        self.names = list(names)
+        self.errs: dict[str, list[np.ndarray]] = {
+            k: [] for k in ("fused", "fused_online", "wifi", "wifi_online")
+        }
+        self.per_floor: dict[str, dict[str, list[np.ndarray]]] = {
+            f: {"fused": [], "wifi": []} for f in names
+        }
+        self.floor_hit: list[bool] = []
+        self.pdr_fits: list[tuple[float, float]] = []
+
+
+def _fit_fold(
+    pairs: dict[str, list[tuple[TraceInput, MallTrace]]],
+    fold_of: dict[str, np.ndarray],
+    k: int,
+    cells: dict[str, RouteCells],
+    cfg: MallConfig,
+    acc: _Tally,
+) -> tuple[list[FloorModel], MallConfig]:
+    """Fold ``k``'s models: the PDR stride / heading offset from every floor's training
+    walks, then each floor's model (:func:`fit_floor`) from its own."""
+    train = {f: [p for p, g in zip(pairs[f], fold_of[f], strict=True) if g != k] for f in pairs}
+    all_train = [p for f in acc.names for p in train[f]]
+    pdr = fit_pdr(
+        [ti.steps for ti, _ in all_train],
+        [(tr.way_t, tr.way_xy) for _, tr in all_train],
+        cfg.pdr,
+    )
+    acc.pdr_fits.append((pdr.stride, pdr.heading_offset))
+    fcfg = replace(cfg, pdr=pdr)
+    return [fit_floor(cells[f], train[f], fcfg) for f in acc.names], fcfg
+
+
+def _test_walk(
+    models: Sequence[FloorModel],
+    fi: int,
+    pair: tuple[TraceInput, MallTrace],
+    cfg: MallConfig,
+    acc: _Tally,
+) -> None:
+    """One test walk of floor ``fi``: identify its floor, track it there, tally errors."""
+    ti, tr = pair
+    dists: list[np.ndarray] = []
+    g = identify_floor(models, ti, dists, dedup=cfg.dedup)
+    acc.floor_hit.append(g == fi)
+    est = track(models[g], ti, cfg, dists[g] if dists[g].size else None)
+    e = waypoint_errors(est, tr)
+    for key, v in e.items():
+        acc.errs[key].append(v)
+    f = acc.names[fi]
+    acc.per_floor[f]["fused"].append(e["fused"])
+    acc.per_floor[f]["wifi"].append(e["wifi"])
 
 
 def _check_folds(run_folds: Sequence[int] | None, n_folds: int) -> list[int]:

@@ -299,8 +299,8 @@ def run_trace(
     tr = load_mall_trace(trace_path)
     ti = trace_input(tr, cfg)
     dists: list[np.ndarray] = []
-    g = identify_floor(models, ti, dists)
+    g = identify_floor(models, ti, dists, dedup=cfg.dedup)
     model = models[g]
-    est = track(model, ti, cfg, dists[g] if ti.scans else None)
+    est = track(model, ti, cfg, dists[g] if dists[g].size else None)
     errs = waypoint_errors(est, tr) if len(tr.way_t) >= 1 and est.floor == tr.floor else None
     return est, tr, errs, model

@@ -277,6 +277,55 @@ def positions_at(t: np.ndarray, way_t: np.ndarray, way_xy: np.ndarray) -> np.nda
     return np.column_stack([np.interp(t, way_t, way_xy[:, 0]), np.interp(t, way_t, way_xy[:, 1])])
 
 
+def survey_path(
+    way_t: np.ndarray, way_xy: np.ndarray, step_t: np.ndarray, step_xy: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """A survey walk's path through its waypoints from its own dead reckoning: between two
+    consecutive waypoints it follows the steps, and the leg's displacement error (the
+    waypoints' displacement minus the steps') is spread linearly in time over the leg, so
+    the path passes through every waypoint.
+
+    Parameters
+    ----------
+    way_t : numpy.ndarray
+        (W,) the waypoints' times, increasing.
+    way_xy : numpy.ndarray
+        (W, 2) the waypoints' positions (m).
+    step_t : numpy.ndarray
+        (n,) the step times (s), increasing.
+    step_xy : numpy.ndarray
+        (n, 2) each step's displacement (m).
+
+    Returns
+    -------
+    t : numpy.ndarray
+        (T,) the path's times: the waypoints' and the steps' within their span.
+    xy : numpy.ndarray
+        (T, 2) the positions there (for :func:`positions_at`).
+
+    Examples
+    --------
+    Two waypoints 4 m apart, four steps of 1 m, the first two to the north-east:
+
+    >>> import numpy as np
+    >>> st = np.array([1.0, 2.0, 3.0, 4.0])
+    >>> sv = np.array([[0.5, 0.5], [0.5, 0.5], [1.0, 0.0], [1.0, 0.0]])
+    >>> t, xy = survey_path(np.array([0.0, 4.0]), np.array([[0.0, 0.0], [4.0, 0.0]]), st, sv)
+    >>> t.tolist(), xy.round(2).tolist()  # off the straight line, and back on it at 4 s
+    ([0.0, 1.0, 2.0, 3.0, 4.0], [[0.0, 0.0], [0.75, 0.25], [1.5, 0.5], [2.75, 0.25], [4.0, 0.0]])
+    """
+    inside = (step_t > way_t[0]) & (step_t < way_t[-1])
+    t = np.union1d(way_t, step_t[inside])
+    if len(step_t) == 0:
+        return t, positions_at(t, way_t, way_xy)
+    # the cumulative displacement, linear in time within each step (half a second long)
+    st = np.r_[step_t[0] - 0.5, step_t]
+    cum = np.vstack([np.zeros((1, 2)), np.cumsum(step_xy, axis=0)])
+    c = np.column_stack([np.interp(t, st, cum[:, k]) for k in (0, 1)])
+    cw = np.column_stack([np.interp(way_t, st, cum[:, k]) for k in (0, 1)])
+    return t, positions_at(t, way_t, way_xy) + c - positions_at(t, way_t, cw)
+
+
 @dataclass(frozen=True, eq=False)
 class PlacedScans:
     """Scans as vectors over ``ap_ids`` with a position each (the survey's output).
@@ -359,6 +408,7 @@ def place_scans(
     ],
     *,
     min_readings: int = 5,
+    paths: Sequence[tuple[np.ndarray, np.ndarray] | None] | None = None,
 ) -> PlacedScans:
     """Place the scans of survey walks. Each walk is ``(scans, way_t, way_xy)`` with scans
     ``(bssids, rssi, heard_time)``; each scan goes to the waypoint-interpolated position at
@@ -371,6 +421,11 @@ def place_scans(
         positions ``way_xy``; scans outside the waypoints' time span are left out.
     min_readings : int, default=5
         Fewest readings an access point needs to be kept.
+    paths : sequence of (numpy.ndarray, numpy.ndarray) or None, optional
+        Per walk, a denser timed path ``(t, (n, 2) xy)`` through its waypoints (e.g. its
+        dead reckoning fitted to them, :func:`survey_path`) to place its scans by instead
+        of the straight lines between waypoints (``None`` for a walk: the straight lines).
+        Scans are still kept only within the waypoints' time span.
 
     Returns
     -------
@@ -403,7 +458,8 @@ def place_scans(
             continue
         t = np.array([s[2] for s in scans], float)
         inside = (t >= wt[0]) & (t <= wt[-1])  # only where the path is known
-        xy.append(positions_at(t[inside], wt, wxy))
+        path = paths[g] if paths is not None else None
+        xy.append(positions_at(t[inside], *(path if path is not None else (wt, wxy))))
         flat.extend((s[0], s[1]) for s, ok in zip(scans, inside, strict=True) if ok)
         group.append(np.full(int(inside.sum()), g))
     return PlacedScans(

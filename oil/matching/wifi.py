@@ -56,6 +56,9 @@ class ScanBatch:
 
     x: sparse.csr_matrix  # (S, A)
     foreign: np.ndarray  # (S,) sum of x^2 over unknown APs
+    #: (S, A) 1 where a known AP's reading is left out of the scan (already counted in an
+    #: earlier scan): that AP counts neither as heard nor as not heard; None: no such AP
+    masked: sparse.csr_matrix | None = None
 
 
 class CellWiFiModel:
@@ -100,17 +103,32 @@ class CellWiFiModel:
         self.mu_ = np.ascontiguousarray(fingerprints.mu, dtype=np.float32)
         self.mu_t_ = np.ascontiguousarray(self.mu_.T)  # (A, N) for sparse @ dense
         self.mu_sq_ = (self.mu_.astype(np.float64) ** 2).sum(axis=1)
+        self._mu_sq_t: np.ndarray | None = None  # (A, N) mu^2, made when first needed
 
     @property
     def n_cells(self) -> int:
         return len(self.mu_)
 
-    def batch(self, scans: Sequence[tuple[Sequence[str], np.ndarray]]) -> ScanBatch:
-        """Vectorise scans ``(bssids, rssi)`` over this floor's APs."""
+    def batch(
+        self,
+        scans: Sequence[tuple[Sequence[str], np.ndarray]],
+        *,
+        exclude: Sequence[np.ndarray] | None = None,
+    ) -> ScanBatch:
+        """Vectorise scans ``(bssids, rssi)`` over this floor's APs; ``exclude`` (one boolean
+        mask per scan over its readings) leaves readings out of the distance altogether
+        (neither heard nor missing: a phone's cached reading already entered with an
+        earlier scan)."""
         rows, cols, vals, foreign = [], [], [], np.zeros(len(scans))
+        m_rows, m_cols = [], []
         for i, (bssids, rssi) in enumerate(scans):
             v = np.maximum(np.asarray(rssi, float) - RSSI_FLOOR, 0.0)
             idx = np.array([self.index_.get(b, -1) for b in bssids], dtype=np.int64)
+            if exclude is not None:
+                ex = np.asarray(exclude[i], bool)
+                m_cols.append(np.unique(idx[ex & (idx >= 0)]))
+                m_rows.append(np.full(len(m_cols[-1]), i))
+                v, idx = v[~ex], idx[~ex]
             ok = idx >= 0
             # one value per AP (the strongest if a BSSID repeats)
             order = np.argsort(idx[ok], kind="stable")
@@ -124,14 +142,25 @@ class CellWiFiModel:
         c = np.concatenate(cols) if cols else np.empty(0, int)
         d = np.concatenate(vals) if vals else np.empty(0)
         x = sparse.csr_matrix((d, (r, c)), shape=(len(scans), self.mu_.shape[1]))
-        return ScanBatch(x, foreign)
+        masked = None
+        if m_rows and sum(len(m) for m in m_rows):
+            mr, mc = np.concatenate(m_rows), np.concatenate(m_cols)
+            masked = sparse.csr_matrix(
+                (np.ones(len(mr), np.float32), (mr, mc)), shape=x.shape, dtype=np.float32
+            )
+        return ScanBatch(x, foreign, masked)
 
     def sq_distance(self, batch: ScanBatch) -> np.ndarray:
         """(S, N) squared distance ``||x - mu_c||^2`` including the unknown APs' energy."""
         x = batch.x
         x_sq = np.asarray(x.multiply(x).sum(axis=1)).ravel() + batch.foreign
         cross = np.asarray(x.astype(np.float32) @ self.mu_t_, dtype=np.float64)
-        return np.maximum(x_sq[:, None] - 2.0 * cross + self.mu_sq_[None, :], 0.0)
+        d = x_sq[:, None] - 2.0 * cross + self.mu_sq_[None, :]
+        if batch.masked is not None:  # the left-out APs' mu^2 terms
+            if self._mu_sq_t is None:
+                self._mu_sq_t = self.mu_t_ * self.mu_t_
+            d -= np.asarray(batch.masked @ self._mu_sq_t, dtype=np.float64)
+        return np.maximum(d, 0.0)
 
     def log_emission(self, batch: ScanBatch) -> np.ndarray:
         """(S, N) robust log p(scan | cell), up to a per-scan constant:
@@ -231,6 +260,8 @@ def floor_scores(
     models: Sequence[CellWiFiModel],
     scans: Sequence[tuple[Sequence[str], np.ndarray]],
     distances: list[np.ndarray] | None = None,
+    *,
+    exclude: Sequence[np.ndarray] | None = None,
 ) -> np.ndarray:
     """(n_floors,) mean over the scans of the best cell's squared distance on each floor
     (lower is better); comparable across floors because unknown APs count as not heard.
@@ -244,6 +275,8 @@ def floor_scores(
         The scans, each its BSSIDs and their RSSI (dBm).
     distances : list, optional
         Appended with each floor's squared distances, in the order of ``models``.
+    exclude : sequence of array, optional
+        Per scan, the readings left out (:meth:`CellWiFiModel.batch`).
 
     Returns
     -------
@@ -264,7 +297,7 @@ def floor_scores(
     """
     out = np.empty(len(models))
     for k, m in enumerate(models):
-        d = m.sq_distance(m.batch(scans))
+        d = m.sq_distance(m.batch(scans, exclude=exclude))
         out[k] = float(np.mean(d.min(axis=1))) if len(d) else np.inf
         if distances is not None:
             distances.append(d)

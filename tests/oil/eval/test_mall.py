@@ -177,3 +177,28 @@ def test_mall_protocol_some_folds(f4):
     r = evaluate_mall(site, building, net, floors=["F4"], limit=12, cfg=cfg, run_folds=[1])
     assert r["folds_tested"] == [1] and r["n_traces"] == 4  # a third of 12 walks
     assert len(r["pdr_fits"]) == 1 and 0 < r["n_waypoints"] < 114
+
+
+def test_dedup_enters_each_reading_once():
+    from oil.eval.mall import trace_input
+    from oil.eval.mall_data import MallTrace
+
+    e, at = np.empty(0), np.arange(200) / 50.0
+    acc = np.c_[np.zeros(200), np.zeros(200), np.full(200, 9.81)]
+    # scan at 1 s hears a, b; the scan at 3 s repeats b's reading (cached) and hears a anew
+    tr = MallTrace(
+        "w", "F1", at, acc, e, np.empty((0, 3)), e, np.empty((0, 4)),
+        np.array([1.0, 1.0, 3.0, 3.0]), np.array(["a", "b", "a", "b"], dtype=object),
+        np.array([-50.0, -70.0, -55.0, -70.0]), np.array([0.8, 0.9, 2.6, 0.9]),
+        e, np.empty((0, 2)),
+    )  # fmt: skip
+    ti = trace_input(tr, MallConfig())
+    assert [m.tolist() for m in ti.new] == [[True, True], [True, False]]
+    scans, ex = ti.phone_scans(dedup=False)
+    assert ex is None and [s[2] for s in scans] == pytest.approx([0.85, 1.75])
+    scans, ex = ti.phone_scans(dedup=True)
+    assert [s[2] for s in scans] == pytest.approx([0.85, 2.6])  # the new readings' time
+    assert [m.tolist() for m in ex] == [[False, False], [False, True]]
+    # a scan with nothing new is not entered at all
+    tr2 = replace(tr, wifi_seen=np.array([0.8, 0.9, 0.8, 0.9]))
+    assert len(trace_input(tr2, MallConfig()).phone_scans(dedup=True)[0]) == 1

@@ -11,6 +11,7 @@ from oil.fingerprint.cells import (
     place_scans,
     positions_at,
     route_cells,
+    survey_path,
 )
 from oil.routes.network import RouteNetwork
 
@@ -109,3 +110,21 @@ def test_wire_round_trip():
     assert np.allclose(back.xy, fp.xy)
     with pytest.raises(ValueError):
         CellFingerprints.from_wire({"kind": "room"})
+
+
+def test_survey_path_follows_the_steps_through_the_waypoints():
+    # a zig-zag of 1 m steps between waypoints 0 and 6 m east: the path leaves the line
+    st = np.arange(1.0, 7.0)
+    sv = np.array([[0.8, 0.6], [0.8, -0.6]] * 3)
+    wt, wxy = np.array([0.0, 3.0, 6.0]), np.array([[0.0, 0.0], [2.4, 0.6], [4.8, 0.0]])
+    t, xy = survey_path(wt, wxy, st, sv)
+    assert np.allclose(positions_at(wt, t, xy), wxy)  # through every waypoint
+    assert np.allclose(positions_at(np.array([1.0, 2.0]), t, xy), [[0.8, 0.6], [1.6, 0.0]])
+    scans = [(("a",), np.array([-50.0]), 1.0), (("a",), np.array([-60.0]), 2.0)]
+    p = place_scans([(scans, wt, wxy)], min_readings=1, paths=[(t, xy)])
+    assert np.allclose(p.xy, [[0.8, 0.6], [1.6, 0.0]])
+    q = place_scans([(scans, wt, wxy)], min_readings=1, paths=[None])
+    assert np.allclose(q.xy, positions_at(np.array([1.0, 2.0]), wt, wxy))
+    # no steps: the straight lines
+    t0, xy0 = survey_path(wt, wxy, np.empty(0), np.empty((0, 2)))
+    assert np.allclose(xy0, wxy)

@@ -59,3 +59,19 @@ def test_posterior_positions():
     xy = np.array([[0.0, 0.0], [10.0, 0.0]])
     p = posterior_positions(np.array([[0.0, 0.0], [0.0, -np.inf]]), xy)
     assert np.allclose(p, [[5.0, 0.0], [0.0, 0.0]])
+
+
+def test_excluded_readings_count_neither_as_heard_nor_as_missing():
+    m = CellWiFiModel(_fp([[60.0, 40.0], [10.0, 0.0]]))
+    scan = [(("a", "b", "zz"), np.array([-42.0, -61.0, -50.0]))]
+    full = m.sq_distance(m.batch(scan))
+    # leaving out b: its (x_b - mu_b)^2 goes, and so does the mu_b^2 a missing b would cost
+    d = m.sq_distance(m.batch(scan, exclude=[np.array([False, True, False])]))
+    assert d[0].tolist() == pytest.approx([2.0**2 + 50.0**2, 48.0**2 + 50.0**2])
+    assert np.all(d <= full)
+    # an unknown AP left out no longer counts against the floor
+    d = m.sq_distance(m.batch(scan, exclude=[np.array([False, False, True])]))
+    assert d[0].tolist() == pytest.approx([2.0**2 + 1.0**2, 48.0**2 + 39.0**2])
+    assert m.batch(scan, exclude=[np.zeros(3, bool)]).masked is None
+    s = floor_scores([m], scan, exclude=[np.array([True, True, True])])
+    assert s[0] == pytest.approx(0.0 + 0.0)  # nothing left: every cell alike, best at 0
