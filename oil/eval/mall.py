@@ -11,7 +11,9 @@ IMU and WiFi only:
 1. the floor, from the WiFi of the whole walk against every floor's fingerprints;
 2. on that floor's route-network cells, an HMM with step-displacement transitions
    (:mod:`oil.matching.pdr_model`) and WiFi emissions (:mod:`oil.matching.wifi`) over time
-   bins of ``bin_s`` seconds, decoded by :mod:`oil.matching.decode`: the smoothed estimate
+   bins of ``bin_s`` seconds (with ``dedup``, each distinct reading enters once: a scan's
+   readings an earlier scan already reported are left out of its emission), decoded by
+   :mod:`oil.matching.decode`: the smoothed estimate
    is the forward-backward posterior mean, the online one the forward (causal) posterior
    mean of the bin in progress;
 3. the WiFi-only baseline: each scan's posterior-mean position from the same fingerprints,
@@ -90,7 +92,7 @@ class MallConfig:
     pdr : PDRParams
         Step detection and stride (refitted per fold).
     dedup : bool
-        Enter each distinct reading (BSSID, last_seen) once: in the test walks' emissions
+        (Default True.) Enter each distinct reading (BSSID, last_seen) once: in the test walks' emissions
         (and the held-out scans the WiFi temperature is fitted on), a reading an earlier
         scan already reported counts neither as heard nor as missing, and a scan's time is
         the median last_seen of its new readings.
@@ -131,7 +133,7 @@ class MallConfig:
     #: enter each distinct (BSSID, last_seen) reading once: a scan's readings already
     #: reported by an earlier scan (the phone's cache) are left out of its emission, and
     #: the scan is placed in time at the median last_seen of its new readings
-    dedup: bool = False
+    dedup: bool = True
     #: place the training scans along each survey walk's own dead reckoning fitted
     #: through its waypoints (:func:`oil.fingerprint.cells.survey_path`), not along the
     #: straight lines between them
@@ -713,7 +715,7 @@ def evaluate_mall(
         Called once with the number of test walks.
     errors_out : dict, optional
         Receives every waypoint error by estimator (``fused``, ``fused_online``, ``wifi``,
-        ``wifi_online``).
+        ``wifi_online``) and, under ``per_floor``, each floor's ``fused`` and ``wifi``.
 
     Returns
     -------
@@ -756,6 +758,10 @@ def evaluate_mall(
     cat = {k: np.concatenate(v) if v else np.empty(0) for k, v in acc.errs.items()}
     if errors_out is not None:
         errors_out.update(cat)
+        errors_out["per_floor"] = {
+            f: {k: np.concatenate(v) if v else np.empty(0) for k, v in d.items()}
+            for f, d in acc.per_floor.items()
+        }
     n_test = {f: int(np.isin(fold_of[f], folds).sum()) for f in names}
     report = _report(cat, acc.floor_hit, acc.per_floor, n_test, acc.pdr_fits, cfg)
     report["folds_tested"] = folds
