@@ -13,9 +13,8 @@ IMU and WiFi only:
    (:mod:`oil.matching.pdr_model`) and WiFi emissions (:mod:`oil.matching.wifi`) over time
    bins of ``bin_s`` seconds (with ``dedup``, each distinct reading enters once: a scan's
    readings an earlier scan already reported are left out of its emission), decoded by
-   :mod:`oil.matching.decode`: the smoothed estimate
-   is the forward-backward posterior mean, the online one the forward (causal) posterior
-   mean of the bin in progress;
+   :mod:`oil.matching.decode`: the smoothed estimate is the forward-backward posterior
+   mean, the online one the forward (causal) posterior mean of the bin in progress;
 3. the WiFi-only baseline: each scan's posterior-mean position from the same fingerprints,
    interpolated between scans (smoothed) or held since the last scan (online).
 
@@ -92,10 +91,10 @@ class MallConfig:
     pdr : PDRParams
         Step detection and stride (refitted per fold).
     dedup : bool
-        (Default True.) Enter each distinct reading (BSSID, last_seen) once: in the test walks' emissions
-        (and the held-out scans the WiFi temperature is fitted on), a reading an earlier
-        scan already reported counts neither as heard nor as missing, and a scan's time is
-        the median last_seen of its new readings.
+        (Default True.) Enter each distinct reading (BSSID, last_seen) once: in the test
+        walks' emissions (and the held-out scans the WiFi temperature is fitted on), a
+        reading an earlier scan already reported counts neither as heard nor as missing,
+        and a scan's time is the median last_seen of its new readings.
     survey_pdr : bool
         Place the training scans along each survey walk's own steps fitted through its
         waypoints (:func:`oil.fingerprint.cells.survey_path`) instead of straight lines.
