@@ -91,7 +91,7 @@ class MallConfig:
     pdr : PDRParams
         Step detection and stride (refitted per fold).
     dedup : bool
-        (Default True.) Enter each distinct reading (BSSID, last_seen) once: in the test
+        Enter each distinct reading (BSSID, last_seen) once (default off): in the test
         walks' emissions (and the held-out scans the WiFi temperature is fitted on), a
         reading an earlier scan already reported counts neither as heard nor as missing,
         and a scan's time is the median last_seen of its new readings.
@@ -132,7 +132,7 @@ class MallConfig:
     #: enter each distinct (BSSID, last_seen) reading once: a scan's readings already
     #: reported by an earlier scan (the phone's cache) are left out of its emission, and
     #: the scan is placed in time at the median last_seen of its new readings
-    dedup: bool = True
+    dedup: bool = False
     #: place the training scans along each survey walk's own dead reckoning fitted
     #: through its waypoints (:func:`oil.fingerprint.cells.survey_path`), not along the
     #: straight lines between them

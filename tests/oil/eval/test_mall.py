@@ -59,8 +59,8 @@ def test_mall_protocol_one_floor(f4):
     r = evaluate_mall(site, building, net, floors=["F4"], limit=12, cfg=cfg, errors_out=errors)
     assert r["n_traces"] == 12 and r["n_waypoints"] == len(errors["fused"]) == 114
     assert r["floor_hit_trace"] == 1.0  # one floor
-    # measured (dedup, the default): mean 6.68, median 3.14, online mean 7.13, WiFi-only
-    # mean 8.29 m (without dedup: 6.15 / 3.23 / 7.15 / 7.75 m)
+    # measured: mean 6.15, median 3.23, online mean 7.15, WiFi-only mean 7.75 m (with
+    # dedup=True: 6.68 / 3.14 / 7.13 / 8.29 m)
     assert r["mean_error_m"] < 6.8
     assert r["median_error_m"] < 3.7
     assert r["online_mean_error_m"] < 8.0
