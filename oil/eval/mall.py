@@ -698,8 +698,7 @@ def evaluate_mall(
     net : RouteNetwork
         Its route network (the state space comes from it).
     floors : sequence of str, optional
-        The floors to evaluate (default: all of the site's); floor identification chooses
-        among these.
+        The floors to evaluate and to identify among (default: all of the site's).
     limit : int, optional
         At most this many traces a floor (the first in name order).
     cfg : MallConfig, optional
@@ -708,10 +707,8 @@ def evaluate_mall(
         Where parsed traces are cached as ``.npz``.
     run_folds : sequence of int, optional
         Test only these folds (each still trains on the others); default all.
-    progress : callable, optional
-        Called with 1 after each test walk.
-    on_total : callable, optional
-        Called once with the number of test walks.
+    progress, on_total : callable, optional
+        Called with 1 after each test walk; once with the number of test walks.
     errors_out : dict, optional
         Receives every waypoint error by estimator (``fused``, ``fused_online``, ``wifi``,
         ``wifi_online``) and, under ``per_floor``, each floor's ``fused`` and ``wifi``.
@@ -719,8 +716,7 @@ def evaluate_mall(
     Returns
     -------
     dict
-        The JSON-able report: fused and WiFi-only figures, per floor, the PDR fits, the
-        configuration and the folds tested.
+        The JSON-able report: fused and WiFi-only figures, per floor, PDR fits, folds.
 
     Examples
     --------
@@ -730,23 +726,20 @@ def evaluate_mall(
     Traceback (most recent call last):
     ...
     ValueError: run_folds must be non-empty, within 0..4: [5]
-    >>> report = evaluate_mall(site_dir, building, net, floors=["F4"])  # doctest: +SKIP
-    >>> report["mean_error_m"], report["floor_hit_trace"]  # doctest: +SKIP
-    (3.70, 1.0)
+    >>> evaluate_mall(site_dir, building, net, floors=["F4"])["mean_error_m"]  # doctest: +SKIP
+    3.70
     """
     cfg = cfg or MallConfig()
     folds = _check_folds(run_folds, cfg.folds)
     names = list(floors) if floors else mall_floors(site_dir)
-    traces = {f: list(iter_mall_traces(site_dir, f, limit, cache_dir)) for f in names}
-    inputs = {f: [trace_input(tr, cfg) for tr in traces[f]] for f in names}
+    pairs = _load_walks(site_dir, names, limit, cache_dir, cfg)
     rng = np.random.default_rng(cfg.seed)
-    fold_of = {f: rng.permutation(len(traces[f])) % cfg.folds for f in names}
+    fold_of = {f: rng.permutation(len(pairs[f])) % cfg.folds for f in names}
     if on_total:
         on_total(sum(int(np.isin(v, folds).sum()) for v in fold_of.values()))
     by_name = {fl.name: fl for fl in building.floors}
     cells = {f: floor_cells(net, by_name[f], cfg) for f in names}
     acc = _Tally(names)
-    pairs = {f: list(zip(inputs[f], traces[f], strict=True)) for f in names}
     for k in folds:
         models, fcfg = _fit_fold(pairs, fold_of, k, cells, cfg, acc)
         for fi, f in enumerate(names):
@@ -754,6 +747,27 @@ def evaluate_mall(
                 _test_walk(models, fi, pairs[f][i], fcfg, acc)
                 if progress:
                     progress(1)
+    cat = _pooled(acc, errors_out)
+    n_test = {f: int(np.isin(fold_of[f], folds).sum()) for f in names}
+    report = _report(cat, acc.floor_hit, acc.per_floor, n_test, acc.pdr_fits, cfg)
+    report["folds_tested"] = folds
+    return report
+
+
+def _load_walks(
+    site_dir: str | Path,
+    names: Sequence[str],
+    limit: int | None,
+    cache_dir: str | Path | None,
+    cfg: MallConfig,
+) -> dict[str, list[tuple[TraceInput, MallTrace]]]:
+    """Each floor's traces with their matcher inputs, in name order."""
+    traces = {f: list(iter_mall_traces(site_dir, f, limit, cache_dir)) for f in names}
+    return {f: [(trace_input(tr, cfg), tr) for tr in traces[f]] for f in names}
+
+
+def _pooled(acc: _Tally, errors_out: dict[str, Any] | None) -> dict[str, np.ndarray]:
+    """The waypoint errors pooled by estimator; copied, with each floor's, to ``errors_out``."""
     cat = {k: np.concatenate(v) if v else np.empty(0) for k, v in acc.errs.items()}
     if errors_out is not None:
         errors_out.update(cat)
@@ -761,10 +775,7 @@ def evaluate_mall(
             f: {k: np.concatenate(v) if v else np.empty(0) for k, v in d.items()}
             for f, d in acc.per_floor.items()
         }
-    n_test = {f: int(np.isin(fold_of[f], folds).sum()) for f in names}
-    report = _report(cat, acc.floor_hit, acc.per_floor, n_test, acc.pdr_fits, cfg)
-    report["folds_tested"] = folds
-    return report
+    return cat
 
 
 class _Tally:
