@@ -215,7 +215,11 @@ def floor_cells(
         fl = next(f for f in plan.floors if f.name == floor.name)
         return area_cells(net, fl, spacing=cells.spacing, radius=cells.radius)
 
-    key = (building.id, floor.id, building.plan_version, cells.spacing, cells.radius)
+    # Row ids and versions repeat across databases (a restore, another deployment's file,
+    # tests), so the key also names the database and the building's creation time.
+    db = session.get_bind().engine.url.render_as_string(hide_password=True)
+    key = (db, building.id, building.created_at, floor.id, building.plan_version, cells.spacing,
+           cells.radius)  # fmt: skip
     cells_of: RouteCells = _CELLS.get(key, make)
     return cells_of
 

@@ -93,7 +93,7 @@ def test_the_token_is_needed_everywhere_but_health(doc):
 
 def test_path_parameters_have_one_name(doc):
     names = {n for path in doc["paths"] for n in re.findall(r"{(\w+)}", path)}
-    assert names == {"building", "floor", "bind_id", "device_id", "bssid"}
+    assert names == {"building", "floor", "bind_id", "device_id", "bssid", "survey_id"}
 
 
 def test_examples_are_given(doc):
