@@ -489,7 +489,14 @@ _ORGANIC_OPTIONS = (
         default="0.2",
         show_default=True,
         help="Contrast method: the per-neighbour support ratio's quantile q "
-        "(BindFilter(neighbour_support=q), used in spaces of >= 10 binds); 'none': off.",
+        "(BindFilter(neighbour_support=q), used in spaces of >= 20 binds); 'none': off.",
+    ),
+    click.option(
+        "--neighbour-outlier",
+        default="3",
+        show_default=True,
+        help="Contrast method: the ratio only for binds their space supports this many dB "
+        "worse than its median bind (BindFilter(neighbour_outlier=t)); 'none': every bind.",
     ),
     click.option(
         "--p-errors",
@@ -537,7 +544,14 @@ def _run_organic(data: Any, *, json_out: Path, png_dir: Path | None, **opts: Any
     try:
         q = opts.pop("neighbour_support")
         q = None if str(q).strip().lower() in ("none", "off", "") else float(q)
-        cfg = OrganicEvalConfig(p_errors=_floats(opts.pop("p_errors")), neighbour_support=q, **opts)
+        t = opts.pop("neighbour_outlier")
+        t = None if str(t).strip().lower() in ("none", "off") else float(t)
+        cfg = OrganicEvalConfig(
+            p_errors=_floats(opts.pop("p_errors")),
+            neighbour_support=q,
+            neighbour_outlier=t,
+            **opts,
+        )
     except ValueError as exc:
         raise click.UsageError(str(exc)) from None
     try:

@@ -43,7 +43,12 @@ class OrganicSettings(BaseSettings):
         default=0.2,
         description="contrast method: per-neighbour support quantile; none/off: no ratio",
     )
-    neighbour_min_binds: int = Field(default=10, ge=1)
+    neighbour_min_binds: int = Field(default=20, ge=1)
+    neighbour_outlier: float | None = Field(
+        default=3.0,
+        ge=0,
+        description="ratio only for binds this many dB below the space's median; none: all",
+    )
     cache: bool = Field(default=True, description="the per-process accepted-bind cache")
     cache_max_binds: int = Field(
         default=200_000, ge=0, description="buildings with more accepted binds: from SQL"
@@ -64,6 +69,14 @@ class OrganicSettings(BaseSettings):
         if isinstance(raw, int) and raw < 1:
             raise ValueError(f"OIL_FILTER_LOCAL_BINDS must be >= 1 (or 0/none: off), got {raw}")
         return raw
+
+    @field_validator("neighbour_outlier", mode="before")
+    @classmethod
+    def _neighbour_outlier(cls, raw: object) -> object:
+        """``none``/``off`` apply the per-neighbour ratio to every bind (None)."""
+        if isinstance(raw, str) and raw.strip().lower() in ("none", "off"):
+            return None
+        return 3.0 if isinstance(raw, str) and not raw.strip() else raw
 
     @field_validator("neighbour_support", mode="before")
     @classmethod

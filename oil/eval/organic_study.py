@@ -185,7 +185,10 @@ class OrganicEvalConfig:
         Contrast method: a bind's match is its k-th nearest bind, k = 1 + floor(f * n).
     neighbour_support : float or None, default=0.2
         Contrast method: the per-neighbour support ratio's quantile
-        (``BindFilter(neighbour_support=q)``, in spaces of >= 10 binds); None: off.
+        (``BindFilter(neighbour_support=q)``, in spaces of >= 20 binds); None: off.
+    neighbour_outlier : float or None, default=3.0
+        ... only for binds their space supports this many dB worse than its median bind
+        (``BindFilter(neighbour_outlier=t)``); None: every bind.
     p_errors : tuple of float, default=(0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
         The Fig. 3-8 sweep (empty: skipped).
     n_test : int, default=1000
@@ -216,6 +219,7 @@ class OrganicEvalConfig:
     local_binds: int | None = None
     support_fraction: float = 0.025
     neighbour_support: float | None = 0.2
+    neighbour_outlier: float | None = 3.0
     p_errors: tuple[float, ...] = (0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
     n_test: int = 1000
     localizer: str = "thesis"
@@ -251,6 +255,7 @@ class OrganicEvalConfig:
             local_binds=self.local_binds,
             support_fraction=self.support_fraction,
             neighbour_support=self.neighbour_support,
+            neighbour_outlier=self.neighbour_outlier,
         )
 
     def filters(self) -> dict[str, BindFilter]:
@@ -263,6 +268,7 @@ class OrganicEvalConfig:
             local_binds=self.local_binds,
             support_fraction=self.support_fraction,
             neighbour_support=self.neighbour_support,
+            neighbour_outlier=self.neighbour_outlier,
         )
         return out
 
@@ -310,6 +316,7 @@ def _headline(
         "local_binds": cfg.local_binds,
         "support_fraction": cfg.support_fraction,
         "neighbour_support": cfg.neighbour_support,
+        "neighbour_outlier": cfg.neighbour_outlier,
         "mean_binds_per_bound_space": ob.n_binds / max(len(set(ob.space.tolist())), 1),
         "precision": comp[head]["precision"],
         "recall": comp[head]["recall"],

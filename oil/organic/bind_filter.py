@@ -34,11 +34,19 @@ its space against its support in the neighbour, a likelihood ratio in signal spa
     ratio(b) = s_S(b) - min_m s_m(b)                                             [dB]
 
 rejected when ``ratio > margin``, only where the space and the neighbour hold at least
-``neighbour_min_binds`` binds (so sparse databases such as UJIIndoorLoc, ~2 binds a space,
-are decided by the contrast alone). A quantile rather than the nearest match: in a busy
+``neighbour_min_binds`` (20) binds (so sparse databases such as UJIIndoorLoc, ~2 binds a
+space, and the simulator at 8 binds a room, at most 14 with the wrong binds claimed into a
+room, are decided by the contrast alone). A quantile rather than the nearest match: in a busy
 room a few wrong binds from the same adjacent room match each other closely, but not a
 fifth of the room's binds; and against a neighbour's own binds rather than the pooled
 context, which a busy neighbour fills with binds as close as the room's own.
+
+``neighbour_outlier=t`` (default 3 dB) confines the ratio to the binds that are outliers of
+their own space, ``s_S(b) - median_S s_S > t``: a wrong bind in a busy room is supported by
+its room worse than the room's typical bind, while at a few binds a room (the simulator at
+8 binds a room, spread by devices over 10-15 dB) a correct bind often matches a neighbour
+better than its own, equally spread, room (measured in docs/results.md, "Neighbour support
+at 8 binds a room"). None: every bind, the rule as first written.
 
 Binds are kept with their status: the filter only decides, callers store. The incremental
 API is :meth:`BindFilter.examine` for one space; :class:`oil.organic.bind_store.BindStore`
@@ -209,8 +217,11 @@ class BindFilter:
         the nearest.
     neighbour_support : float or None, default=None
         Quantile ``q`` of the per-neighbour support ratio (module docstring); None: off.
-    neighbour_min_binds : int, default=10
+    neighbour_min_binds : int, default=20
         The ratio applies only where the space and the neighbour hold this many binds.
+    neighbour_outlier : float or None, default=3.0
+        The ratio applies only to a bind whose own support ``s_S`` is this many dB worse
+        than the space's median ``s_S`` (module docstring); None: to every bind.
 
     Examples
     --------
@@ -234,7 +245,8 @@ class BindFilter:
         local_binds: int | None = None,
         support_fraction: float = 0.025,
         neighbour_support: float | None = None,
-        neighbour_min_binds: int = 10,
+        neighbour_min_binds: int = 20,
+        neighbour_outlier: float | None = 3.0,
     ) -> None:
         self.d_star = d_star
         self.radius = radius
@@ -245,6 +257,7 @@ class BindFilter:
         self.support_fraction = support_fraction
         self.neighbour_support = neighbour_support
         self.neighbour_min_binds = neighbour_min_binds
+        self.neighbour_outlier = neighbour_outlier
 
     def _check(self) -> None:
         if self.method not in METHODS:
@@ -260,6 +273,9 @@ class BindFilter:
             raise ValueError(f"neighbour_support must be in [0, 1) or None, got {q}")
         if self.neighbour_min_binds < 1:
             raise ValueError(f"neighbour_min_binds must be >= 1, got {self.neighbour_min_binds}")
+        if self.neighbour_outlier is not None and self.neighbour_outlier < 0:
+            t = self.neighbour_outlier
+            raise ValueError(f"neighbour_outlier must be >= 0 or None, got {t}")
 
     # --- Eq. 3.2 + 3.3 -------------------------------------------------------------
     def cluster(self, vectors: np.ndarray) -> np.ndarray:
@@ -366,8 +382,12 @@ class BindFilter:
             if len(nb) >= floor:
                 d = pairwise_signal_distance(binds.vectors, nb.vectors)
                 best = np.minimum(best, _kth_smallest(d, 1 + int(q * len(nb))))
+        fires = np.isfinite(best)
+        if self.neighbour_outlier is not None:
+            # only a bind the space itself supports worse than it supports its typical bind
+            fires &= own - np.median(own) > self.neighbour_outlier
         with np.errstate(invalid="ignore"):
-            return np.where(np.isfinite(best), own - best, -np.inf)
+            return np.where(fires, own - best, -np.inf)
 
 
 def _kth_smallest(d: np.ndarray, k: int) -> np.ndarray:

@@ -42,7 +42,10 @@ class OrganicConfig:
     #: (``BindFilter(neighbour_support=q)``; beyond the thesis); None: off.
     neighbour_support: float | None = 0.2
     #: ... used where the space and the neighbour hold at least this many binds.
-    neighbour_min_binds: int = 10
+    neighbour_min_binds: int = 20
+    #: ... and only to binds their space supports this many dB worse than its median bind
+    #: (``BindFilter(neighbour_outlier=t)``); None: to every bind.
+    neighbour_outlier: float | None = 3.0
 
     @classmethod
     def from_settings(cls, s: OrganicSettings) -> OrganicConfig:
@@ -59,6 +62,7 @@ class OrganicConfig:
             max_space_binds=s.max_space_binds,
             neighbour_support=s.neighbour_support,
             neighbour_min_binds=s.neighbour_min_binds,
+            neighbour_outlier=s.neighbour_outlier,
         )
 
     def bind_filter(self) -> BindFilter:
@@ -72,6 +76,7 @@ class OrganicConfig:
             support_fraction=self.support_fraction,
             neighbour_support=self.neighbour_support,
             neighbour_min_binds=self.neighbour_min_binds,
+            neighbour_outlier=self.neighbour_outlier,
         )
 
 

@@ -137,6 +137,34 @@ def test_neighbour_support_rejects_a_cluster_of_wrong_binds_from_the_adjacent_ro
         )
 
 
+def test_neighbour_outlier_keeps_a_typical_bind_that_a_neighbour_matches_better():
+    # a room at simulator density (12 binds, spread over ~10 dB by devices and position;
+    # the gate lowered to 10 here)
+    # next to a room whose 12 accepted binds lie close to one of them, bind 0. The issue-16
+    # ratio alone rejects bind 0 (its support in the neighbour is better by more than the
+    # margin); but the room supports bind 0 as well as its typical bind, so it is no
+    # outlier of its space and neighbour_outlier (3 dB, the default) keeps it
+    rng = np.random.default_rng(3)
+    own = A + rng.normal(0, 4.0, (12, 6))
+    nbrs = {"A2": _binds(own[0] + rng.normal(0, 0.3, (12, 6)), "n")}
+    kw = {"method": "contrast", "neighbour_support": 0.2, "neighbour_min_binds": 10}
+    d_old = BindFilter(**kw, neighbour_outlier=None).examine("A", _binds(own), nbrs)
+    assert not d_old.accepted[0] and d_old.scores[0] > 3.0
+    new = BindFilter(**kw)
+    assert new.neighbour_outlier == 3.0
+    assert new.examine("A", _binds(own), nbrs).accepted.all()
+    # at the default gate (20 binds) neither rule looks at a room of 12
+    assert (
+        BindFilter(method="contrast", neighbour_support=0.2, neighbour_outlier=None)
+        .examine("A", _binds(own), nbrs)
+        .accepted.all()
+    )
+    with pytest.raises(ValueError, match="neighbour_outlier"):
+        BindFilter(method="contrast", neighbour_support=0.2, neighbour_outlier=-1.0).examine(
+            "A", _binds(own), nbrs
+        )
+
+
 def test_invalid_method():
     with pytest.raises(ValueError, match="method"):
         BindFilter(method="nope").examine("A", _binds(A[None]), {})
@@ -202,7 +230,7 @@ def test_documented_defaults():
     f = BindFilter()
     assert (f.d_star, f.radius, f.method) == (12.0, 20.0, "thesis")
     assert (f.margin, f.max_reexamine, f.local_binds, f.support_fraction) == (3.0, 8, None, 0.025)
-    assert (f.neighbour_support, f.neighbour_min_binds) == (None, 10)
+    assert (f.neighbour_support, f.neighbour_min_binds, f.neighbour_outlier) == (None, 20, 3.0)
 
 
 @pytest.mark.parametrize(

@@ -72,6 +72,7 @@ def test_documented_filter_defaults(monkeypatch):
         "METHOD",
         "NEIGHBOUR_SUPPORT",
         "NEIGHBOUR_MIN_BINDS",
+        "NEIGHBOUR_OUTLIER",
     ):
         monkeypatch.delenv(f"OIL_FILTER_{var}", raising=False)
     for cfg in (OrganicConfig(), _from_env()):
@@ -79,7 +80,18 @@ def test_documented_filter_defaults(monkeypatch):
         assert (cfg.support_fraction, cfg.margin, cfg.method) == (0.025, 3.0, "contrast")
         f = cfg.bind_filter()
         assert (f.local_binds, f.support_fraction, f.margin) == (24, 0.025, 3.0)
-        assert (f.neighbour_support, f.neighbour_min_binds) == (0.2, 10)
+        assert (f.neighbour_support, f.neighbour_min_binds, f.neighbour_outlier) == (0.2, 20, 3.0)
+
+
+def test_env_neighbour_outlier(monkeypatch):
+    monkeypatch.setenv("OIL_FILTER_NEIGHBOUR_OUTLIER", "5")
+    assert _from_env().bind_filter().neighbour_outlier == 5.0
+    for off in ("none", "off"):
+        monkeypatch.setenv("OIL_FILTER_NEIGHBOUR_OUTLIER", off)
+        assert _from_env().bind_filter().neighbour_outlier is None
+    monkeypatch.setenv("OIL_FILTER_NEIGHBOUR_OUTLIER", "-1")
+    with pytest.raises(ValueError, match="neighbour_outlier"):
+        _from_env()
 
 
 def test_env_neighbour_support(monkeypatch):
