@@ -137,6 +137,22 @@ def not_modified() -> dict[int | str, dict[str, Any]]:
     }
 
 
+def created(what: str) -> dict[int | str, dict[str, Any]]:
+    """``responses=`` of an idempotent create: its 201 names the new resource's URL and
+    says whether an identical earlier request was answered again."""
+    return {
+        201: {
+            "headers": {
+                "Idempotent-Replayed": {
+                    "description": "`true` when an identical earlier request is answered again",
+                    "schema": {"type": "string", "enum": ["true", "false"]},
+                },
+                "Location": {"description": f"the {what}'s URL", "schema": {"type": "string"}},
+            }
+        }
+    }
+
+
 def _problem_content(components: dict[str, Any]) -> dict[str, Any]:
     schemas = components.setdefault("schemas", {})
     for name, schema in (

@@ -34,6 +34,7 @@ from server.services import bind_review, binds, buildings, floorplans, plan_limi
 from server.services.binds import BindOutcome, BindRequest
 from server.services.buildings import ImportOutcome
 from server.services.plan_limits import PlanLimits
+from server.services.transactions import commit_with_retry
 
 
 def ingest_bind(
@@ -103,27 +104,20 @@ def import_building(
     built = (  # no transaction yet
         plan_limits.build_routes(building, limits, vertices) if pipeline is not None else None
     )
-    for attempt in (1, 2):
-        try:
-            outcome = buildings.store_plan(
-                session, name=name, building=building, source_format=source_format
-            )
-            if built is not None:
-                routes.store(session, row=outcome.building, built=built)
-            if pipeline is not None:
-                pipeline.after_import(session, outcome.building)
-            session.commit()
-            return outcome
-        except IntegrityError:
-            # Two first imports of one building raced on its unique name: the loser rolls
-            # back and retries once, now finding (and locking) the winner's row.
-            session.rollback()
-            if attempt == 2:
-                raise
-        except BaseException:
-            session.rollback()
-            raise
-    raise AssertionError("unreachable")  # pragma: no cover
+
+    def work() -> ImportOutcome:
+        outcome = buildings.store_plan(
+            session, name=name, building=building, source_format=source_format
+        )
+        if built is not None:
+            routes.store(session, row=outcome.building, built=built)
+        if pipeline is not None:
+            pipeline.after_import(session, outcome.building)
+        return outcome
+
+    # Two first imports of one building race on its unique name: the loser retries once,
+    # now finding (and locking) the winner's row.
+    return commit_with_retry(session, work)
 
 
 def store_floorplan(

@@ -23,6 +23,7 @@ from sqlalchemy.orm import Session
 
 from server.errors import Conflict, InvalidInput
 from server.models import BindScanRow, DeviceRow, ReadingRow, ScanRow, UserRow, table, utcnow
+from server.services.transactions import commit_with_retry
 from server.survey_models import SurveyScanRow
 
 
@@ -224,20 +225,12 @@ def store_scans(
     """Store a batch of scans from one device in one transaction (idempotent on the
     scans' ids; an identical batch racing this one is caught by the unique index and
     answered as a replay); their ids, in order."""
-    for attempt in (1, 2):
-        try:
-            device = get_or_create_device(session, user=user, client_id=client_id, model=model)
-            stored = put_scans(session, device=device, scans=scans)
-            session.commit()
-            return stored
-        except IntegrityError:
-            session.rollback()
-            if attempt == 2:
-                raise
-        except BaseException:
-            session.rollback()
-            raise
-    raise AssertionError("unreachable")  # pragma: no cover
+
+    def work() -> StoredScans:
+        device = get_or_create_device(session, user=user, client_id=client_id, model=model)
+        return put_scans(session, device=device, scans=scans)
+
+    return commit_with_retry(session, work)
 
 
 def scans_in_interval(

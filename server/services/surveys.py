@@ -25,7 +25,6 @@ from datetime import UTC, datetime, timedelta
 
 import numpy as np
 from sqlalchemy import func, insert, select, update
-from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from server.errors import Conflict, InvalidInput, NotFound
@@ -39,6 +38,7 @@ from server.services.scans import (
     put_scans,
     scan_digest,
 )
+from server.services.transactions import commit_with_retry
 from server.settings import CellSettings
 from server.survey_models import CellFingerprintRow, SurveyRow, SurveyScanRow
 
@@ -307,18 +307,9 @@ def ingest_survey(
     """Store a survey and commit; a lost race (a unique index: the survey's id, a scan's
     id or a scan another survey claimed, the floor's first counter row) rolls back and
     runs once more, now seeing the winner's rows (a replay, or a 409)."""
-    for attempt in (1, 2):
-        try:
-            outcome = store_survey(
-                session, user=user, request=request, max_seconds=max_seconds, cells=cells
-            )
-            session.commit()
-            return outcome
-        except IntegrityError:
-            session.rollback()
-            if attempt == 2:
-                raise
-        except BaseException:
-            session.rollback()
-            raise
-    raise AssertionError("unreachable")  # pragma: no cover
+    return commit_with_retry(
+        session,
+        lambda: store_survey(
+            session, user=user, request=request, max_seconds=max_seconds, cells=cells
+        ),
+    )

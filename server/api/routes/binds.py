@@ -17,7 +17,7 @@ from server.api.deps import (
     pipeline_of,
     writer_session,
 )
-from server.api.responses import AUTH, errors
+from server.api.responses import AUTH, created, errors
 from server.api.routes.scans import to_scan_data
 from server.api.schemas import BindIn, BindOut
 from server.models import BindRow, BuildingRow
@@ -55,15 +55,7 @@ def bind_out(session: Session, bind: BindRow, scan_count: int | None = None) -> 
     summary="Store an interval bind",
     response_description="stored (or an identical earlier request replayed)",
     responses={
-        201: {
-            "headers": {
-                "Idempotent-Replayed": {
-                    "description": "`true` when an identical earlier request is answered again",
-                    "schema": {"type": "string", "enum": ["true", "false"]},
-                },
-                "Location": {"description": "the bind's URL", "schema": {"type": "string"}},
-            }
-        },
+        **created("bind"),
         **errors(
             *AUTH,
             404,

@@ -21,7 +21,7 @@ from server.api.deps import (
     writer_session,
 )
 from server.api.documents import CellFingerprintsOut
-from server.api.responses import AUTH, errors
+from server.api.responses import AUTH, created, errors
 from server.api.responses import not_modified as not_modified_doc
 from server.api.routes.fingerprints import (
     CACHE_CONTROL,
@@ -80,15 +80,7 @@ def survey_out(
     summary="Store a survey walk (a timed path and its scans)",
     response_description="stored (or an identical earlier request replayed)",
     responses={
-        201: {
-            "headers": {
-                "Idempotent-Replayed": {
-                    "description": "`true` when an identical earlier request is answered again",
-                    "schema": {"type": "string", "enum": ["true", "false"]},
-                },
-                "Location": {"description": "the survey's URL", "schema": {"type": "string"}},
-            }
-        },
+        **created("survey"),
         **errors(
             *AUTH,
             404,
