@@ -52,6 +52,40 @@ def match() -> None:
     "comma-separated; MatchConfig.speed_grid, Eq. 8.12).",
 )
 @click.option(
+    "--stride",
+    type=float,
+    default=None,
+    help="sim: walking distance from the step count × this prior stride (m per step) "
+    "instead of duration × speed (MatchConfig.stride_m; beyond the thesis).",
+)
+@click.option(
+    "--online-rate",
+    is_flag=True,
+    help="sim: learn each user's stride (with --stride) or speed online from the Viterbi "
+    "path so far (MatchConfig.online_rate).",
+)
+@click.option(
+    "--rate-jitter",
+    type=float,
+    default=None,
+    help="sim: relative spread of one walk's stride / speed around the user's "
+    "(MatchConfig.rate_jitter, default 0.08).",
+)
+@click.option(
+    "--express-tolerance",
+    type=float,
+    default=None,
+    help="sim: how far (m) an express edge's inner nodes may lie off its chord "
+    "(StateParams.tolerance_m, default 1.0); wider: express edges through bends.",
+)
+@click.option(
+    "--bend-sigma",
+    type=float,
+    default=None,
+    help="sim: score the turns inside a walk's edge-state by Eq. 8.3 with this spread "
+    "(rad; MatchConfig.bend_sigma; beyond the thesis).",
+)
+@click.option(
     "--thesis/--no-thesis",
     default=True,
     show_default=True,
@@ -79,6 +113,11 @@ def eval_cmd(
     wifi: bool,
     gyro_yaw: bool,
     speed_grid: str | None,
+    stride: float | None,
+    online_rate: bool,
+    rate_jitter: float | None,
+    express_tolerance: float | None,
+    bend_sigma: float | None,
     thesis: bool,
     quiet: bool,
     site: Path | None,
@@ -97,8 +136,17 @@ def eval_cmd(
                   png_dir=png_dir, cache_dir=cache_dir, quiet=quiet, folds=folds)  # fmt: skip
         return
     grid = tuple(float(v) for v in speed_grid.split(",")) if speed_grid else None
+    overrides: dict[str, object] = {"speed_grid": grid, "stride_m": stride}
+    if bend_sigma is not None:
+        overrides["bend_sigma"] = bend_sigma
+    if express_tolerance is not None:
+        overrides["tolerance_m"] = express_tolerance  # a StateParams field: split off below
+    if online_rate:
+        overrides["online_rate"] = True
+    if rate_jitter is not None:
+        overrides["rate_jitter"] = rate_jitter
     _sim_eval(seed, floors, rooms_per_side, walks, json_out, png_dir, end_to_end, heading,
-              wifi, gyro_yaw, quiet, grid, thesis)  # fmt: skip
+              wifi, gyro_yaw, quiet, overrides, thesis)  # fmt: skip
 
 
 def _sim_eval(
@@ -113,21 +161,27 @@ def _sim_eval(
     wifi: bool,
     gyro_yaw: bool,
     quiet: bool,
-    speed_grid: tuple[float, ...] | None = None,
+    overrides: dict[str, object] | None = None,
     thesis: bool = True,
 ) -> None:
     from oil.eval.matching_sim import WiFiSimConfig, evaluate, thesis_summary
     from oil.matching.model import MatchConfig
-    from oil.matching.states import build_state_graph
+    from oil.matching.states import StateParams, build_state_graph
     from oil.routes.build import build_route_network
     from oil.sim.building import generate_office_building
 
+    overrides = dict(overrides or {})
+    tol = overrides.pop("tolerance_m", None)
+    try:
+        params = StateParams() if not isinstance(tol, float) else StateParams(tolerance_m=tol)
+    except ValueError as err:
+        raise click.BadParameter(str(err), param_hint="--express-tolerance") from err
     t0 = time.perf_counter()
     building = generate_office_building(
         seed=seed, floors=floors, rooms_per_side=rooms_per_side, stairwells=2
     )
     net = build_route_network(building)
-    graph = build_state_graph(net)
+    graph = build_state_graph(net, params)
     say = None if quiet else click.echo
     click.echo(f"sim: {net.n_nodes} nodes, {graph.n_states} states, {graph.n_moves} moves")
     labeller = None
@@ -138,7 +192,10 @@ def _sim_eval(
         labeller = train_labeller(seed=seed + 100)
         click.echo(f"labeller trained on simulated scenarios in {time.perf_counter() - t1:.0f} s")
     config = MatchConfig(heading_sigma=0.5) if heading else MatchConfig()
-    config = config.with_(speed_grid=speed_grid)
+    try:  # the options beyond the thesis (MatchConfig validates them)
+        config = config.with_(**overrides)
+    except ValueError as err:
+        raise click.BadParameter(str(err)) from err
     out = evaluate(
         net,
         n_walks=walks,
@@ -153,13 +210,18 @@ def _sim_eval(
         e2e_gyro_yaw=gyro_yaw,
     )
     if heading and thesis:  # the thesis's model on the same walks, for comparison
-        out["thesis_model"] = thesis_summary(net, graph, n_walks=walks, seed=seed)
+        thesis_graph = graph if tol is None else build_state_graph(net)
+        out["thesis_model"] = thesis_summary(net, thesis_graph, n_walks=walks, seed=seed)
+    out["state_params"] = {"tolerance_m": params.tolerance_m}
     out["wall_s"] = time.perf_counter() - t0
     keys = (
         "time_to_5m_s",
         "time_to_5m_known_floor_s",
         "share_below_5m_at_120s",
         "share_below_5m_at_120s_known_floor",
+        "time_to_5m_floor_equivalent_s",
+        "share_below_5m_at_120s_floor_equivalent",
+        "share_below_5m_at_120s_known_floor_floor_equivalent",
         "wifi_time_to_5m_s",
         "wifi_share_below_5m_at_120s",
         "wifi_gain_s",

@@ -1058,20 +1058,21 @@ def _error_curve(
     walk: SimWalk,
     obs: Sequence[Observation],
     upto: float,
-) -> float:
+) -> tuple[float, float]:
+    """(3-D, horizontal) trajectory error up to ``upto``: the median pointwise error with
+    a wrong floor costing ``FLOOR_H`` a floor (§8.4.2's metric, the targets'), and the same
+    with the floor ignored (the floor-equivalent error: the floors of a generated building
+    share one footprint, so a flat walk's floor is ambiguous from motion alone)."""
     from oil.matching.tracker import _positions
 
     sel = walk.truth_t <= upto
     if not sel.any():
-        return float("nan")
+        return float("nan"), float("nan")
     t = walk.truth_t[sel]
     x, y, level, _, _, _ = _positions(graph, tracker_states, obs, t)
-    d = np.sqrt(
-        (x - walk.truth_xy[sel, 0]) ** 2
-        + (y - walk.truth_xy[sel, 1]) ** 2
-        + (FLOOR_H * (level - walk.truth_level[sel])) ** 2
-    )
-    return float(np.median(d))
+    h2 = (x - walk.truth_xy[sel, 0]) ** 2 + (y - walk.truth_xy[sel, 1]) ** 2
+    d = np.sqrt(h2 + (FLOOR_H * (level - walk.truth_level[sel])) ** 2)
+    return float(np.median(d)), float(np.median(np.sqrt(h2)))
 
 
 def run_walk(
@@ -1106,7 +1107,8 @@ def run_walk(
     -------
     dict
         ``times`` (end of each update, s), ``errors`` (the trajectory error then, m),
-        ``step_ms`` (time per matcher step) and ``final_ll`` (the log-likelihood).
+        ``errors_horizontal`` (the same with the floor ignored, m), ``step_ms`` (time
+        per matcher step) and ``final_ll`` (the log-likelihood).
 
     Examples
     --------
@@ -1127,7 +1129,7 @@ def run_walk(
     tr.reset(prior)
     for t, f in timed or ():
         tr.add_timed_emission(t, f)
-    times, errors, step_ms = [], [], []
+    times, errors, errors_h, step_ms = [], [], [], []
     for i, m in enumerate(walk.motions):
         n0 = tr.n_steps
         t0 = time.perf_counter()
@@ -1136,12 +1138,15 @@ def run_walk(
         if tr.n_steps > n0:
             step_ms.append(1e3 * dt / (tr.n_steps - n0))
             upto = tr.observations_[-1].end_s
-            errors.append(_error_curve(tr.best_path(), graph, walk, tr.observations_, upto))
+            e3, eh = _error_curve(tr.best_path(), graph, walk, tr.observations_, upto)
+            errors.append(e3)
+            errors_h.append(eh)
             times.append(upto)
     tr.flush()
     return {
         "times": times,
         "errors": errors,
+        "errors_horizontal": errors_h,
         "step_ms": step_ms,
         "final_ll": tr.log_likelihood,
     }
@@ -1222,7 +1227,9 @@ def summarise(
     dict
         ``grid_s``, ``median``, ``q1``, ``q3`` (arrays on the grid), ``time_to_5m_s``
         (None if the median never stays under 5 m by 120 s), ``share_below_5m_at_120s``
-        and ``curves`` (one row per walk).
+        and ``curves`` (one row per walk); if every result has ``errors_horizontal``,
+        also ``time_to_5m_floor_equivalent_s`` and
+        ``share_below_5m_at_120s_floor_equivalent`` (the floor ignored).
 
     Examples
     --------
@@ -1236,15 +1243,24 @@ def summarise(
         med = np.median(curves, axis=0)
         q1, q3 = np.percentile(curves, [25, 75], axis=0, method="lower")
     i120 = int(np.searchsorted(grid, 120.0))
-    return {
+    upto = grid[: i120 + 1] if i120 < len(grid) else grid
+    at = min(i120, len(grid) - 1)
+    out = {
         "grid_s": grid.tolist(),
         "median": med,
         "q1": q1,
         "q3": q3,
-        "time_to_5m_s": _time_to(med, grid[: i120 + 1] if i120 < len(grid) else grid),
-        "share_below_5m_at_120s": float((curves[:, min(i120, len(grid) - 1)] < 5.0).mean()),
+        "time_to_5m_s": _time_to(med, upto),
+        "share_below_5m_at_120s": float((curves[:, at] < 5.0).mean()),
         "curves": curves,
     }
+    if results and all("errors_horizontal" in r for r in results):  # the floor ignored
+        hor = [{"times": r["times"], "errors": r["errors_horizontal"]} for r in results]
+        ch = np.array([error_at(r, grid) for r in hor])
+        with np.errstate(invalid="ignore"):
+            out["time_to_5m_floor_equivalent_s"] = _time_to(np.median(ch, axis=0), upto)
+        out["share_below_5m_at_120s_floor_equivalent"] = float((ch[:, at] < 5.0).mean())
+    return out
 
 
 def _finite(a: npt.ArrayLike) -> list[float | None]:
@@ -1357,6 +1373,15 @@ def _headline(
         "time_to_5m_known_floor_s": sf["time_to_5m_s"],
         "share_below_5m_at_120s": su["share_below_5m_at_120s"],
         "share_below_5m_at_120s_known_floor": sf["share_below_5m_at_120s"],
+        # the floor ignored (floors of one footprint: a flat walk's floor is ambiguous);
+        # reported beside the targets' 3-D metric, not in place of it
+        "time_to_5m_floor_equivalent_s": su.get("time_to_5m_floor_equivalent_s"),
+        "share_below_5m_at_120s_floor_equivalent": su.get(
+            "share_below_5m_at_120s_floor_equivalent"
+        ),
+        "share_below_5m_at_120s_known_floor_floor_equivalent": sf.get(
+            "share_below_5m_at_120s_floor_equivalent"
+        ),
         "salient": _salient_effect(walks, res_u, grid),
         "per_motion_ms": {
             "mean": float(step_ms.mean()),

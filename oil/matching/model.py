@@ -112,6 +112,12 @@ class MatchConfig:
     speed_grid_sigma_s : float
         With ``speed_grid``: Eq. 8.8's sigma_s, the spread of one walk's speed around
         the user's own (m/s), in place of the population's ``sigma_s``.
+    bend_sigma : float or None
+        Score the turns inside a walk edge-state (an express edge through bends, built
+        with a wider ``StateParams.tolerance_m``) as Eq. 8.3 does any turn against the
+        walk's observed turn of 0: each inner turn beta by ``exp(-beta^2 / bend_sigma^2)``
+        (rad; ``sigma_a`` is the thesis's figure); None: not scored (the thesis: express
+        edges are straight within the tolerance).
 
     Examples
     --------
@@ -149,6 +155,7 @@ class MatchConfig:
     rate_jitter: float = 0.08
     speed_grid: tuple[float, ...] | None = None
     speed_grid_sigma_s: float = 0.12
+    bend_sigma: float | None = None
 
     def __post_init__(self) -> None:
         positive = (
@@ -175,12 +182,12 @@ class MatchConfig:
             raise ValueError("MatchConfig: angle_cutoff must be in [0, 1)")
         if not 0 < self.spiral_mismatch <= 1:
             raise ValueError("MatchConfig: spiral_mismatch must be in (0, 1]")
-        if self.heading_sigma is not None and not self.heading_sigma > 0:
-            raise ValueError("MatchConfig: heading_sigma must be > 0 or None")
+        for k in ("heading_sigma", "bend_sigma", "stride_m"):
+            v = getattr(self, k)
+            if v is not None and not v > 0:
+                raise ValueError(f"MatchConfig: {k} must be > 0 or None")
         if not 0 < self.heading_outlier < 1:
             raise ValueError("MatchConfig: heading_outlier must be in (0, 1)")
-        if self.stride_m is not None and not self.stride_m > 0:
-            raise ValueError("MatchConfig: stride_m must be > 0 or None")
         if not (self.rate_prior_rel > 0 and self.rate_jitter > 0):
             raise ValueError("MatchConfig: rate_prior_rel and rate_jitter must be > 0")
         lo, hi = self.mu_s_bounds
@@ -488,6 +495,24 @@ class MatchModel:
         self._fixed_emis: dict[str, np.ndarray] = {}  # stationary, turn, door: read-only
         self._walk_idx = np.flatnonzero(self.walk_states)
         self._walk_len = g.length[self._walk_idx].astype(float)
+        self._walk_bend = None if self.config.bend_sigma is None else self._bend_term()
+
+    def _bend_term(self) -> np.ndarray:
+        """log of Eq. 8.3's compatibility of the turns inside each walk edge-state with
+        the walk's observed turn of 0 (``bend_sigma``; beyond the thesis)."""
+        g = self.graph
+        sig = float(self.config.bend_sigma or 1.0)
+        e = self._walk_idx - N_HEADINGS * g.n_nodes
+        out = np.zeros(len(e))
+        for k, j in enumerate(e.tolist()):
+            pts = g.node_xy[g.path_nodes[g.path_ptr[j] : g.path_ptr[j + 1]]]
+            if len(pts) < 3:
+                continue
+            d = np.diff(pts, axis=0)
+            h = np.arctan2(d[:, 1], d[:, 0])
+            beta = np.angle(np.exp(1j * np.diff(h)))
+            out[k] = -float((beta**2).sum()) / sig**2
+        return out
 
     @property
     def n_states(self) -> int:
@@ -630,6 +655,8 @@ class MatchModel:
             out[m] = -((self._walk_len - d_hat) ** 2) / (2 * sigma_d**2) + self._heading_term(
                 obs, m
             )
+            if self._walk_bend is not None:
+                out[m] += self._walk_bend
         else:  # vertical: floors from duration, Gaussian compatibility (§8.2.5)
             m = self._dest_mask(obs.kind, obs.vdir)
             if obs.kind == "lift":

@@ -115,3 +115,21 @@ def test_fit_heading_recovers_the_building_offset():
     )
     assert abs(np.degrees(off) - 40.0) < 10.0
     assert np.radians(15) <= sd < np.radians(60)
+
+
+def test_bend_sigma_scores_the_turns_inside_an_express_edge():
+    from oil.matching.states import StateParams, build_state_graph
+
+    from .conftest import tiny_network
+
+    # a wide tolerance makes the L's corner 1 -> 2 -> 3 (a 90-degree bend) an express edge
+    g = build_state_graph(tiny_network(), StateParams(tolerance_m=3.5))
+    bent, straight = _edge(g, 1, 3, express=True), _edge(g, 0, 2, express=True)
+    walk = _walk(9.0 / 1.33)
+    plain = MatchModel(g).log_emission(walk)
+    scored = MatchModel(g, MatchConfig(bend_sigma=1.0)).log_emission(walk)
+    assert scored[bent] - plain[bent] == pytest.approx(-((np.pi / 2) ** 2))  # Eq. 8.3, psi_c 0
+    assert scored[straight] == plain[straight]  # no inner turn, no cost
+    assert scored[_edge(g, 1, 2)] == plain[_edge(g, 1, 2)]  # local edges: none either
+    with pytest.raises(ValueError, match="bend_sigma"):
+        MatchConfig(bend_sigma=0.0)

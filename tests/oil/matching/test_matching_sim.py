@@ -41,6 +41,23 @@ def test_evaluate_small(small_net):
     assert len(out["error_median_by_time"]) == len(out["grid_s"]) == 121
     assert out["error_median_by_time"][0] is None  # no estimate before the first motion
     assert out["n_walks"] == 2 and out["per_motion_ms"]["median"] > 0
+    # the floor-equivalent share (floor ignored) is reported beside the 3-D one, never below
+    eq = out["share_below_5m_at_120s_floor_equivalent"]
+    assert eq >= out["share_below_5m_at_120s"]
+    known = out["share_below_5m_at_120s_known_floor"]
+    assert out["share_below_5m_at_120s_known_floor_floor_equivalent"] >= known
+
+
+def test_run_walk_horizontal_error_ignores_only_the_floor(small_net):
+    from oil.eval.matching_sim import run_walk
+    from oil.matching.model import MatchModel
+    from oil.matching.states import build_state_graph
+
+    g = build_state_graph(small_net)
+    walk = simulate_walks(small_net, 1, seed=3, cfg=SimConfig(duration_s=40.0))[0]
+    res = run_walk(g, MatchModel(g), walk)
+    e3, eh = np.array(res["errors"]), np.array(res["errors_horizontal"])
+    assert len(e3) == len(eh) and np.all(eh <= e3 + 1e-9)
 
 
 def test_sensor_channels_leave_the_walks_unchanged(small_net):

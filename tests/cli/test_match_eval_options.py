@@ -1,0 +1,33 @@
+"""``oil match eval --data sim`` options beyond the thesis: bad values are usage errors, and
+the options reach the state graph and the matcher's configuration."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from click.testing import CliRunner
+
+from cli.main import cli
+
+
+@pytest.mark.parametrize(
+    ("args", "name"),
+    [(["--express-tolerance", "-1"], "express-tolerance"), (["--bend-sigma", "0"], "bend_sigma")],
+)
+def test_bad_option_values_are_usage_errors(args, name):
+    res = CliRunner().invoke(cli, ["match", "eval", "--data", "sim", "--walks", "1", *args])
+    assert res.exit_code == 2, res.output
+    assert name in res.output
+
+
+def test_bend_options_reach_the_graph_and_the_config(tmp_path):
+    out = tmp_path / "out.json"
+    args = ["match", "eval", "--data", "sim", "--walks", "2", "--floors", "2",
+            "--rooms-per-side", "2", "--no-wifi", "--no-thesis", "--quiet",
+            "--express-tolerance", "2.0", "--bend-sigma", "1.0", "--json", str(out)]  # fmt: skip
+    res = CliRunner().invoke(cli, args)
+    assert res.exit_code == 0, res.output
+    d = json.loads(out.read_text())
+    assert d["state_params"]["tolerance_m"] == 2.0 and d["config"]["bend_sigma"] == 1.0
+    assert d["share_below_5m_at_120s_floor_equivalent"] >= d["share_below_5m_at_120s"]
