@@ -72,18 +72,27 @@ def match() -> None:
     "(MatchConfig.rate_jitter, default 0.08).",
 )
 @click.option(
+    "--bends/--no-bends",
+    default=True,
+    show_default=True,
+    help="sim: express edges also through bends (--express-tolerance) with their inner "
+    "turns scored (--bend-sigma); beyond the thesis. Off: straight within 1 m.",
+)
+@click.option(
     "--express-tolerance",
     type=float,
-    default=None,
-    help="sim: how far (m) an express edge's inner nodes may lie off its chord "
-    "(StateParams.tolerance_m, default 1.0); wider: express edges through bends.",
+    default=2.0,
+    show_default=True,
+    help="sim, with --bends: how far (m) an express edge's inner nodes may lie off its "
+    "chord (StateParams.tolerance_m; the thesis's model: 1.0).",
 )
 @click.option(
     "--bend-sigma",
     type=float,
-    default=None,
-    help="sim: score the turns inside a walk's edge-state by Eq. 8.3 with this spread "
-    "(rad; MatchConfig.bend_sigma; beyond the thesis).",
+    default=1.0,
+    show_default=True,
+    help="sim, with --bends: Eq. 8.3's spread (rad) for the turns inside a walk's "
+    "edge-state (MatchConfig.bend_sigma).",
 )
 @click.option(
     "--thesis/--no-thesis",
@@ -116,8 +125,9 @@ def eval_cmd(
     stride: float | None,
     online_rate: bool,
     rate_jitter: float | None,
-    express_tolerance: float | None,
-    bend_sigma: float | None,
+    bends: bool,
+    express_tolerance: float,
+    bend_sigma: float,
     thesis: bool,
     quiet: bool,
     site: Path | None,
@@ -137,9 +147,8 @@ def eval_cmd(
         return
     grid = tuple(float(v) for v in speed_grid.split(",")) if speed_grid else None
     overrides: dict[str, object] = {"speed_grid": grid, "stride_m": stride}
-    if bend_sigma is not None:
+    if bends:
         overrides["bend_sigma"] = bend_sigma
-    if express_tolerance is not None:
         overrides["tolerance_m"] = express_tolerance  # a StateParams field: split off below
     if online_rate:
         overrides["online_rate"] = True

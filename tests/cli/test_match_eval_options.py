@@ -25,9 +25,13 @@ def test_bend_options_reach_the_graph_and_the_config(tmp_path):
     out = tmp_path / "out.json"
     args = ["match", "eval", "--data", "sim", "--walks", "2", "--floors", "2",
             "--rooms-per-side", "2", "--no-wifi", "--no-thesis", "--quiet",
-            "--express-tolerance", "2.0", "--bend-sigma", "1.0", "--json", str(out)]  # fmt: skip
+            "--express-tolerance", "2.5", "--bend-sigma", "0.8", "--json", str(out)]  # fmt: skip
     res = CliRunner().invoke(cli, args)
     assert res.exit_code == 0, res.output
     d = json.loads(out.read_text())
-    assert d["state_params"]["tolerance_m"] == 2.0 and d["config"]["bend_sigma"] == 1.0
+    assert d["state_params"]["tolerance_m"] == 2.5 and d["config"]["bend_sigma"] == 0.8
     assert d["share_below_5m_at_120s_floor_equivalent"] >= d["share_below_5m_at_120s"]
+    res = CliRunner().invoke(cli, [*args[:-6], "--no-bends", "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    d = json.loads(out.read_text())  # the thesis's straight express edges, no bend scoring
+    assert d["state_params"]["tolerance_m"] == 1.0 and d["config"]["bend_sigma"] is None
