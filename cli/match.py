@@ -5,8 +5,13 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import click
+
+if TYPE_CHECKING:
+    from oil.matching.model import MatchConfig
+    from oil.matching.states import StateParams
 
 
 @click.group(help="Trajectory matching on a route network (thesis ch. 8).")
@@ -174,17 +179,11 @@ def _sim_eval(
     thesis: bool = True,
 ) -> None:
     from oil.eval.matching_sim import WiFiSimConfig, evaluate, thesis_summary
-    from oil.matching.model import MatchConfig
     from oil.matching.states import StateParams, build_state_graph
     from oil.routes.build import build_route_network
     from oil.sim.building import generate_office_building
 
-    overrides = dict(overrides or {})
-    tol = overrides.pop("tolerance_m", None)
-    try:
-        params = StateParams() if not isinstance(tol, float) else StateParams(tolerance_m=tol)
-    except ValueError as err:
-        raise click.BadParameter(str(err), param_hint="--express-tolerance") from err
+    config, params = _sim_options(heading, overrides or {})
     t0 = time.perf_counter()
     building = generate_office_building(
         seed=seed, floors=floors, rooms_per_side=rooms_per_side, stairwells=2
@@ -200,11 +199,6 @@ def _sim_eval(
         t1 = time.perf_counter()
         labeller = train_labeller(seed=seed + 100)
         click.echo(f"labeller trained on simulated scenarios in {time.perf_counter() - t1:.0f} s")
-    config = MatchConfig(heading_sigma=0.5) if heading else MatchConfig()
-    try:  # the options beyond the thesis (MatchConfig validates them)
-        config = config.with_(**overrides)
-    except ValueError as err:
-        raise click.BadParameter(str(err)) from err
     out = evaluate(
         net,
         n_walks=walks,
@@ -219,10 +213,35 @@ def _sim_eval(
         e2e_gyro_yaw=gyro_yaw,
     )
     if heading and thesis:  # the thesis's model on the same walks, for comparison
-        thesis_graph = graph if tol is None else build_state_graph(net)
+        thesis_graph = graph if params == StateParams() else build_state_graph(net)
         out["thesis_model"] = thesis_summary(net, thesis_graph, n_walks=walks, seed=seed)
     out["state_params"] = {"tolerance_m": params.tolerance_m}
     out["wall_s"] = time.perf_counter() - t0
+    _echo_summary(out, json_out)
+
+
+def _sim_options(heading: bool, overrides: dict[str, object]) -> tuple[MatchConfig, StateParams]:
+    """(MatchConfig, StateParams) of the sim eval: the heading and the options beyond the
+    thesis (``tolerance_m`` goes to the state graph); bad values are usage errors."""
+    from oil.matching.model import MatchConfig
+    from oil.matching.states import StateParams
+
+    kw = dict(overrides)
+    tol = kw.pop("tolerance_m", None)
+    try:
+        params = StateParams() if not isinstance(tol, float) else StateParams(tolerance_m=tol)
+    except ValueError as err:
+        raise click.BadParameter(str(err), param_hint="--express-tolerance") from err
+    config = MatchConfig(heading_sigma=0.5) if heading else MatchConfig()
+    try:  # MatchConfig validates the options
+        config = config.with_(**kw)
+    except ValueError as err:
+        raise click.BadParameter(str(err)) from err
+    return config, params
+
+
+def _echo_summary(out: dict[str, Any], json_out: Path | None) -> None:
+    """Print the headline figures of a sim eval and write its JSON."""
     keys = (
         "time_to_5m_s",
         "time_to_5m_known_floor_s",
