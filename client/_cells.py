@@ -21,6 +21,10 @@ if TYPE_CHECKING:
     from oil.matching.wifi import CellWiFiModel
 
 
+#: ``Accept`` of a cell-fingerprint read: the compact wire form 2 first, form 1 (a server
+#: before form 2) otherwise; :class:`CellFingerprintSet` reads both.
+CELLS_ACCEPT = "application/vnd.oil.cell-fingerprints.v2+json, application/json;q=0.5"
+
 #: A waypoint of a survey walk: when, and where (the floor's local metres).
 Waypoint = tuple[datetime, float, float]
 
@@ -144,8 +148,9 @@ class CellFingerprintSet:
     Parameters
     ----------
     doc : mapping
-        The server's document (the ``cell_fingerprints`` wire form and what it was built
-        from: ``building``, ``plan_version``, ``grid``, ``surveys``, ``scans``).
+        The server's document (the ``cell_fingerprints`` wire form, 1 or the compact 2,
+        and what it was built from: ``building``, ``plan_version``, ``grid``, ``surveys``,
+        ``scans``).
 
     Examples
     --------

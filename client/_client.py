@@ -32,7 +32,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Self, TypeVar, overload
 from urllib.parse import quote
 
-from client._cells import CellFingerprintSet, Survey, Waypoint, waypoints_json, with_ages
+from client._cells import (
+    CELLS_ACCEPT,
+    CellFingerprintSet,
+    Survey,
+    Waypoint,
+    waypoints_json,
+    with_ages,
+)
 from client._exceptions import (
     APIError,
     NoResponseError,
@@ -437,10 +444,11 @@ class OilClient:
         parse: Callable[[Any], _Doc],
         version: Callable[[_Doc], int],
         params: Params | None = None,
+        headers: Mapping[str, str] | None = None,
     ) -> Fetched[_Doc] | None:
         """A versioned document, parsed, with its version and ETag; None for a 304 to
         ``etag``."""
-        r = self._send("GET", url, idempotent=True, params=params, etag=etag)
+        r = self._send("GET", url, idempotent=True, params=params, etag=etag, headers=headers)
         if r is None:
             return None
         doc = parse(r.json())
@@ -550,7 +558,10 @@ class OilClient:
     def cell_fingerprints(
         self, building: str, floor: str, *, etag: str | None = None
     ) -> Fetched[CellFingerprintSet] | None:
-        """A floor's per-cell fingerprints, learned from its survey walks."""
+        """A floor's per-cell fingerprints, learned from its survey walks (asked for in
+        the compact wire form 2; a server without it sends form 1, read the same way).
+        While the floor's first document is being built the server answers 503 with a
+        ``Retry-After``, which the client's retries wait for."""
         params: Params = [("building", building), ("floor", floor)]
         return self._fetch(
             "/v1/fingerprints/cells",
@@ -558,6 +569,7 @@ class OilClient:
             CellFingerprintSet.from_json,
             lambda cs: cs.version,
             params=params,
+            headers={"Accept": CELLS_ACCEPT},
         )
 
     # -- survey walks (positioned binds: they teach the cell fingerprints) ----------------
@@ -581,6 +593,26 @@ class OilClient:
         replays; on failure ``exc.bind_id`` (the survey's id) and ``exc.scan_ids`` are the
         ids to send again.
         """
+        body, sid, ids = self._survey_body(
+            building, floor, waypoints, scans, ages=ages, survey_id=survey_id, scan_ids=scan_ids
+        )
+        try:
+            return self._post_survey(body)
+        except OilError as exc:
+            exc.bind_id, exc.scan_ids = sid, ids
+            raise
+
+    def _survey_body(
+        self,
+        building: str,
+        floor: str,
+        waypoints: Sequence[Waypoint],
+        scans: Sequence[ScanLike],
+        *,
+        ages: Sequence[Mapping[str, float] | None] | None = None,
+        survey_id: uuid.UUID | str | None = None,
+        scan_ids: Sequence[uuid.UUID | str] | None = None,
+    ) -> tuple[dict[str, object], uuid.UUID, tuple[uuid.UUID, ...]]:
         sid = uuid.UUID(str(survey_id)) if survey_id is not None else uuid.uuid4()
         items, ids = _with_ids(scans, scan_ids)
         body: dict[str, object] = {
@@ -591,11 +623,10 @@ class OilClient:
             "waypoints": waypoints_json(waypoints),
             "scans": with_ages(items, ages),
         }
-        try:
-            r = self._call("POST", "/v1/surveys", idempotent=True, json_body=body)
-        except OilError as exc:
-            exc.bind_id, exc.scan_ids = sid, ids
-            raise
+        return body, sid, ids
+
+    def _post_survey(self, body: Mapping[str, object], *, horizon: float | None = None) -> Survey:
+        r = self._call("POST", "/v1/surveys", idempotent=True, json_body=body, horizon=horizon)
         return Survey.from_json(r.json(), replayed=r.headers.get("Idempotent-Replayed") == "true")
 
     def survey(self, survey_id: uuid.UUID | str) -> Survey:

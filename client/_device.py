@@ -31,13 +31,14 @@ The cache lives in ``OIL_CACHE_DIR`` (default ``~/.cache/oil``), one directory p
 unless ``cache=`` names another directory or cache.
 
 Writes made through the device (:meth:`OilDevice.submit_bind`,
-:meth:`OilDevice.upload_scans`, the position reports) go to its outbox first
+:meth:`OilDevice.submit_survey`, :meth:`OilDevice.upload_scans`, the position reports) go
+to its outbox first
 (:mod:`client._outbox`, a file in the cache directory, on disk before the call goes on),
 ids and all, then are sent in the order they were made. What the server has not
 acknowledged stays queued — offline, after a lost response, across restarts — and is sent
 again by :meth:`OilDevice.flush` and after the next successful network call of the
-device; the server stores each id once, so every bind, scan and position report is stored
-exactly once. Order matters and is kept: a bind over uploaded scans is sent only after
+device; the server stores each id once, so every bind, survey, scan and position report
+is stored exactly once. Order matters and is kept: a bind over uploaded scans is sent only after
 those scans.
 """
 
@@ -56,7 +57,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, TypeVar
 
 from client._cache import DeviceCache, Kind
-from client._cells import CellFingerprintSet
+from client._cells import CellFingerprintSet, Survey, Waypoint
 from client._client import OilClient, ScanLike
 from client._exceptions import (
     APIError,
@@ -141,10 +142,10 @@ class Delivery:
 
     Parameters
     ----------
-    kind : {"bind", "scans", "positions"}
+    kind : {"bind", "survey", "scans", "positions"}
         What was handed over.
     id : uuid.UUID
-        The bind's UUID, or the batch's (the device's own).
+        The bind's or survey's UUID, or the batch's (the device's own).
     state : {"delivered", "queued", "failed"}
         What became of it.
     bind : Bind or None, default=None
@@ -155,6 +156,8 @@ class Delivery:
         A delivered batch: the server's scan or position ids.
     error : str or None, default=None
         The last error, when not delivered.
+    survey : Survey or None, default=None
+        A delivered survey walk as the server answered it.
 
     Examples
     --------
@@ -170,6 +173,7 @@ class Delivery:
     scan_ids: tuple[uuid.UUID, ...] = ()  #: the device's ids of the scans it carries
     server_ids: tuple[int, ...] = ()  #: a delivered batch: the server's scan / position ids
     error: str | None = None
+    survey: Survey | None = None  #: a delivered survey walk as the server answered it
 
 
 #: Errors after which an outbox entry stays queued (the next flush sends it again);
@@ -334,6 +338,27 @@ class OilDevice:
         self.outbox.put("scans", key, body)
         return self._sent("scans", key)
 
+    def submit_survey(
+        self,
+        building: str,
+        floor: str,
+        waypoints: Sequence[Waypoint],
+        scans: Sequence[ScanLike],
+        *,
+        ages: Sequence[Mapping[str, float] | None] | None = None,
+        survey_id: uuid.UUID | str | None = None,
+        scan_ids: Sequence[uuid.UUID | str] | None = None,
+    ) -> Delivery:
+        """Store a survey walk (as :meth:`OilClient.submit_survey`) through the outbox:
+        the survey's and its scans' ids are made and the request stored on the device
+        first, then sent after everything made before it; a repeat is a replay on the
+        server. Offline it answers ``"queued"``; a delivered one carries ``survey``."""
+        body, sid, _ = self.client._survey_body(
+            building, floor, waypoints, scans, ages=ages, survey_id=survey_id, scan_ids=scan_ids
+        )
+        self.outbox.put("survey", sid, body)
+        return self._sent("survey", sid)
+
     def flush(self, *, horizon: float | None = None) -> list[Delivery]:
         """Send the queued entries, oldest first, until one gets no answer (it and the
         rest stay queued, in order); entries the server refuses for good are marked
@@ -358,6 +383,10 @@ class OilDevice:
                 bind = self.client._post_bind(entry.body, horizon=horizon)
                 self.outbox.done(entry.key)
                 return _delivery(entry, "delivered", bind=bind)
+            if entry.kind == "survey":
+                survey = self.client._post_survey(entry.body, horizon=horizon)
+                self.outbox.done(entry.key)
+                return _delivery(entry, "delivered", survey=survey)
             post = self.client._post_scans if entry.kind == "scans" else self.client._post_positions
             ids = post(entry.body, horizon=horizon)
             self.outbox.done(entry.key)
@@ -741,10 +770,11 @@ def _delivery(
     bind: Bind | None = None,
     server_ids: tuple[int, ...] = (),
     error: str | None = None,
+    survey: Survey | None = None,
 ) -> Delivery:
     scans = entry.body.get("scans")
     ids = tuple(uuid.UUID(str(s["id"])) for s in scans) if isinstance(scans, list) else ()
-    return Delivery(entry.kind, entry.key, state, bind, ids, server_ids, error)
+    return Delivery(entry.kind, entry.key, state, bind, ids, server_ids, error, survey)
 
 
 def _fingerprints(text: str) -> FingerprintSet:

@@ -1,10 +1,11 @@
-"""The device's outbox: binds, scan batches and position reports waiting for the server,
-on disk.
+"""The device's outbox: binds, survey walks, scan batches and position reports waiting for
+the server, on disk.
 
 One SQLite file (standard library ``sqlite3``, ``synchronous=FULL``: a write is on disk
 when :meth:`Outbox.put` returns) in the device's cache directory holds, in the order they
 were made, the requests not yet acknowledged by the server: each the exact JSON body to
-send, ids included (the bind's UUID, every scan's and position report's UUID), so sending
+send, ids included (the bind's or survey's UUID, every scan's and position report's UUID),
+so sending
 it again is a replay
 on the server, never a second copy. An entry leaves the outbox only after a 2xx for it
 (a replay's too); an entry the server refuses for good (a 4xx other than 401/403/429)
@@ -12,7 +13,7 @@ stays, marked ``failed`` with the server's reason, until discarded.
 
 Delivery is at least once (an entry is sent again until acknowledged; the process may die
 between the server's commit and the local delete) and the server stores each id once: the
-two together store every bind, scan and position report exactly once.
+two together store every bind, survey, scan and position report exactly once.
 """
 
 from __future__ import annotations
@@ -26,9 +27,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-#: What an entry holds: a bind, a batch of scans, or a batch of position reports.
-EntryKind = Literal["bind", "scans", "positions"]
-_KINDS: dict[str, EntryKind] = {"bind": "bind", "scans": "scans", "positions": "positions"}
+#: What an entry holds: a bind, a survey walk, a batch of scans or of position reports.
+EntryKind = Literal["bind", "survey", "scans", "positions"]
+_KINDS: dict[str, EntryKind] = {
+    "bind": "bind",
+    "survey": "survey",
+    "scans": "scans",
+    "positions": "positions",
+}
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,10 +45,10 @@ class OutboxEntry:
     ----------
     seq : int
         Its place in the order things were made.
-    kind : {"bind", "scans", "positions"}
+    kind : {"bind", "survey", "scans", "positions"}
         What it holds.
     key : uuid.UUID
-        The bind's UUID, or a batch's (the outbox's own).
+        The bind's or survey's UUID, or a batch's (the outbox's own).
     body : dict
         The JSON to send, ids included.
     created : float
@@ -67,7 +73,7 @@ class OutboxEntry:
 
     seq: int  #: its place in the order things were made
     kind: EntryKind
-    key: uuid.UUID  #: the bind's UUID, or a batch's (the outbox's own)
+    key: uuid.UUID  #: the bind's or survey's UUID, or a batch's (the outbox's own)
     body: dict[str, object]  #: the JSON to send, ids included
     created: float
     attempts: int

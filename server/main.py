@@ -31,6 +31,7 @@ from server.organic.pipeline import BindPipeline
 from server.problems import install_problem_handlers
 from server.request_log import RequestLogMiddleware
 from server.services.calibration import CalibrationCache
+from server.services.cell_builds import CellBuilder
 from server.settings import Settings, get_settings
 from server.web import install_web
 
@@ -51,9 +52,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         if settings.migrate_on_start:
             await run_in_threadpool(migrate, engine)
+        if settings.cells.background:
+            app.state.cell_builder.start()  # its first pass picks up what a crash left stale
         try:
             yield
         finally:
+            await run_in_threadpool(app.state.cell_builder.stop)
             engine.dispose()
             read_engine.dispose()
             if app.state.exit_after_shutdown:
@@ -90,6 +94,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.read_engine = read_engine
     app.state.read_sessionmaker = make_sessionmaker(read_engine)
+    # Cell fingerprints are built after commit by this background builder, never on a read
+    # (server/services/cell_builds.py); started by the lifespan unless OIL_CELLS_BACKGROUND
+    # is off.
+    app.state.cell_builder = CellBuilder(
+        app.state.read_sessionmaker, app.state.sessionmaker, settings.cells
+    )
     install_problem_handlers(app)
     install_openapi(app)  # every error response documented as a Problem
     app.add_middleware(BodySizeLimitMiddleware, max_bytes=settings.max_body_bytes)

@@ -113,6 +113,31 @@ class CellSettings(BaseSettings):
     waypoint_margin: float = Field(
         default=5.0, ge=0, description="waypoints may lie this far outside the floor's extent, m"
     )
+    background: bool = Field(
+        default=True,
+        description="rebuild stale floors in a background thread of each app (off: none "
+        "runs; a floor is built only by `drain` in tests and tools)",
+    )
+    build_delay: float = Field(
+        default=2.0,
+        ge=0,
+        le=600,
+        description="after a survey commit, wait this long for more before building (a "
+        "burst coalesces into one build), s",
+    )
+    poll_seconds: float = Field(
+        default=10.0,
+        gt=0,
+        le=3600,
+        description="the builder also looks for stale floors this often (other processes' "
+        "commits, a crash before the build), s",
+    )
+    lease_seconds: float = Field(
+        default=600.0,
+        gt=0,
+        description="a build's claim on a floor expires after this long (a crashed builder's "
+        "floor is then taken over), s",
+    )
 
 
 class Settings(BaseSettings):

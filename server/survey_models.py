@@ -81,8 +81,9 @@ class CellFingerprintRow(Base):
     ``survey_version`` is bumped by every survey of the floor (in the upload's
     transaction); ``doc_gz`` is the wire form (gzip-compressed JSON) built from the floor's
     surveys at ``built_survey_version`` on plan ``built_plan_version``; it carries
-    ``version``, which every rebuild bumps. The document is stale when either differs
-    from the current one.
+    ``version``, which every rebuild bumps. The document is stale (the floor is "dirty",
+    durably: a background builder finds it after a crash) when either differs from the
+    current one.
     """
 
     __tablename__ = "cell_fingerprints"
@@ -100,6 +101,12 @@ class CellFingerprintRow(Base):
     #: The wire document as gzip-compressed JSON (served as stored: a mall floor's dense
     #: means are tens of MB of JSON, about 30 times less compressed).
     doc_gz: Mapped[bytes | None] = mapped_column(LargeBinary)
+    #: The same document in the compact wire form 2 (``Accept`` negotiated; migration 0010).
+    doc_compact_gz: Mapped[bytes | None] = mapped_column(LargeBinary)
+    #: The background build's claim (:mod:`server.services.cell_builds`): who builds the
+    #: floor and until when the claim holds (then a crashed builder's: taken over).
+    build_owner: Mapped[str | None] = mapped_column(String(200))
+    build_until: Mapped[datetime | None] = mapped_column(UTCDateTime())
     #: What the last build saw and cost: surveys, scans placed, cells, APs, seconds.
     summary: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     updated_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)

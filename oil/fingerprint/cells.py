@@ -20,6 +20,15 @@ every survey keeps the floor's mean, i.e. says little, rather than something wro
 The result (:class:`CellFingerprints`) is a plain array bundle with a JSON-able wire form
 (:meth:`CellFingerprints.to_wire`), versioned like the per-room fingerprints so a device
 can cache it; serving it from the server (survey binds) is not part of this module.
+
+**Wire forms.** Form 1 (the default) lists every non-zero ``mu`` entry: with the m-estimate
+that is every (cell, AP) pair the floor's mean scan hears, i.e. dense. Form 2
+(``to_wire(compact=True)``, ``"wire": 2``) sends the m-estimate's parts instead: the floor's
+mean scan ``prior`` (A values), ``prior_weight`` m, each cell's ``weight`` and its *local*
+kernel mean ``l_c = sum_s w_cs x_s / sum_s w_cs`` only where it is non-zero (APs heard by
+scans near the cell; nothing for a cell far from every survey); the reader recomputes
+``mu_c = (w_c l_c + m xbar) / (w_c + m)``. Both quantise to 0.1 dB, so both give ``mu``
+within 0.05 dB; :meth:`CellFingerprints.from_wire` reads either.
 """
 
 from __future__ import annotations
@@ -37,6 +46,7 @@ from oil.floorplan.model import Floor
 from oil.routes.network import HORIZONTAL_KINDS, RouteNetwork
 
 RSSI_FLOOR = -100.0  # dBm: "not heard"
+WIRE_COMPACT = 2  #: the ``wire`` field of the compact form (form 1 has none)
 
 
 @dataclass(frozen=True, eq=False)
@@ -491,6 +501,11 @@ class CellFingerprints:
         The kernel's bandwidth (m).
     version : int, default=0
         The fingerprints' version (for a device's cache).
+    prior : numpy.ndarray, optional
+        (A,) the floor's mean scan ``mu`` is shrunk towards (None: not kept; the compact
+        wire form then takes ``mu`` as the local means).
+    prior_weight : float, default=0.0
+        The m-estimate's weight of ``prior``.
 
     Examples
     --------
@@ -500,6 +515,8 @@ class CellFingerprints:
     >>> back = CellFingerprints.from_wire(fp.to_wire())  # 0.1 dB on the wire
     >>> back.mu.round(1).tolist(), back.version
     ([[40.0]], 3)
+    >>> fp.to_wire(compact=True)["wire"], CellFingerprints.from_wire(fp.to_wire(True)).version
+    (2, 3)
     """
 
     floor: str
@@ -509,12 +526,13 @@ class CellFingerprints:
     weight: np.ndarray  # (N,)
     bandwidth: float
     version: int = 0
+    prior: np.ndarray | None = None  # (A,)
+    prior_weight: float = 0.0
 
-    def to_wire(self) -> dict[str, Any]:
-        """A JSON-able form (RSSI means rounded to 0.1 dB, sparse rows)."""
-        q = np.rint(self.mu * 10).astype(np.int32)
-        m = sparse.csr_matrix(q)
-        return {
+    def to_wire(self, compact: bool = False) -> dict[str, Any]:
+        """A JSON-able form (RSSI means rounded to 0.1 dB, sparse rows); ``compact``: form 2
+        (the m-estimate's parts, see the module doc), else form 1 (every ``mu`` entry)."""
+        head = {
             "kind": "cell_fingerprints",
             "floor": self.floor,
             "version": self.version,
@@ -522,28 +540,102 @@ class CellFingerprints:
             "ap_ids": list(self.ap_ids),
             "xy": np.round(self.xy, 3).tolist(),
             "weight": np.round(self.weight, 4).tolist(),
-            "indptr": m.indptr.tolist(),
-            "indices": m.indices.tolist(),
-            "mu_dB10": m.data.tolist(),
         }
+        if not compact:
+            m = sparse.csr_matrix(np.rint(self.mu * 10).astype(np.int32))
+            return {
+                **head,
+                "indptr": m.indptr.tolist(),
+                "indices": m.indices.tolist(),
+                "mu_dB10": m.data.tolist(),
+            }
+        prior_q = np.rint(self._prior() * 10).astype(np.int32)
+        loc = sparse.csr_matrix(np.rint(self.local_means() * 10).astype(np.int32))
+        return {
+            **head,
+            "wire": WIRE_COMPACT,
+            "prior_weight": self.prior_weight,
+            "prior_dB10": prior_q.tolist(),
+            "indptr": loc.indptr.tolist(),
+            "indices": loc.indices.tolist(),
+            "local_dB10": loc.data.tolist(),
+        }
+
+    def _prior(self) -> np.ndarray:
+        return np.zeros(len(self.ap_ids)) if self.prior is None else np.asarray(self.prior, float)
+
+    def local_means(self) -> np.ndarray:
+        """(N, A) each cell's kernel mean of the scans near it (0 where none is): ``mu``
+        with the m-estimate undone, ``l_c = ((w_c + m) mu_c - m xbar) / w_c``.
+
+        Returns
+        -------
+        numpy.ndarray
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> fp = CellFingerprints("F1", ("aa",), np.zeros((2, 2)),
+        ...                       np.array([[30.0], [10.0]], np.float32), np.array([1.0, 0.0]),
+        ...                       2.0, prior=np.array([10.0]), prior_weight=1.0)
+        >>> fp.local_means().ravel().tolist()  # (1 * 50 + 1 * 10) / 2 = 30; no support: 0
+        [50.0, 0.0]
+        """
+        m, w = self.prior_weight, np.asarray(self.weight, float)[:, None]
+        if m == 0:
+            return np.where(w > 0, self.mu, 0.0)
+        num = (w + m) * self.mu - m * self._prior()[None, :]
+        return np.where(w > 0, num / np.where(w > 0, w, 1.0), 0.0)
 
     @classmethod
     def from_wire(cls, doc: dict[str, Any]) -> CellFingerprints:
+        """Either wire form (see :meth:`to_wire`) back into arrays.
+
+        Parameters
+        ----------
+        doc : dict
+            A ``cell_fingerprints`` document, form 1 or 2.
+
+        Returns
+        -------
+        CellFingerprints
+
+        Examples
+        --------
+        >>> doc = {"kind": "cell_fingerprints", "wire": 2, "floor": "F1", "version": 1,
+        ...        "bandwidth": 2.0, "ap_ids": ["aa"], "xy": [[0, 0], [5, 0]],
+        ...        "weight": [1.0, 0.0], "prior_weight": 1.0, "prior_dB10": [100],
+        ...        "indptr": [0, 1, 1], "indices": [0], "local_dB10": [500]}
+        >>> CellFingerprints.from_wire(doc).mu.ravel().tolist()
+        [30.0, 10.0]
+        """
         if doc.get("kind") != "cell_fingerprints":
             raise ValueError("not a cell_fingerprints document")
+        form = int(doc.get("wire", 1))
+        if form not in (1, WIRE_COMPACT):
+            raise ValueError(f"unknown cell_fingerprints wire form {form}")
         n, a = len(doc["xy"]), len(doc["ap_ids"])
+        key = "mu_dB10" if form == 1 else "local_dB10"
         m = sparse.csr_matrix(
-            (np.asarray(doc["mu_dB10"], np.float32) / 10, doc["indices"], doc["indptr"]),
-            shape=(n, a),
-        )
+            (np.asarray(doc[key], np.float32) / 10, doc["indices"], doc["indptr"]), shape=(n, a)
+        ).toarray()
+        weight = np.asarray(doc["weight"], float)
+        prior, pw = None, 0.0
+        if form == WIRE_COMPACT:
+            prior = np.asarray(doc["prior_dB10"], float) / 10
+            pw = float(doc["prior_weight"])
+            w = weight[:, None]
+            m = (w * m + pw * prior[None, :]) / (w + pw) if pw > 0 else np.where(w > 0, m, 0.0)
         return cls(
             floor=doc["floor"],
             ap_ids=tuple(doc["ap_ids"]),
             xy=np.asarray(doc["xy"], float).reshape(n, 2),
-            mu=m.toarray().astype(np.float32),
-            weight=np.asarray(doc["weight"], float),
+            mu=m.astype(np.float32),
+            weight=weight,
             bandwidth=float(doc["bandwidth"]),
             version=int(doc["version"]),
+            prior=prior,
+            prior_weight=pw,
         )
 
 
@@ -597,7 +689,7 @@ def fit_cell_fingerprints(
     if len(placed.xy) == 0:
         return CellFingerprints(
             cells.floor, placed.ap_ids, cells.xy, np.zeros((n, a), np.float32), np.zeros(n),
-            bandwidth, version,
+            bandwidth, version, np.zeros(a), prior_weight,
         )  # fmt: skip
     tree = cKDTree(placed.xy)
     w = tree.sparse_distance_matrix(cKDTree(cells.xy), 3 * bandwidth, output_type="coo_matrix")
@@ -617,5 +709,6 @@ def fit_cell_fingerprints(
     mu = (kern @ placed.x).toarray() + prior_weight * mean[None, :]
     mu /= (wsum + prior_weight)[:, None] if prior_weight > 0 else np.maximum(wsum, 1e-12)[:, None]
     return CellFingerprints(
-        cells.floor, placed.ap_ids, cells.xy, mu.astype(np.float32), wsum, bandwidth, version
-    )
+        cells.floor, placed.ap_ids, cells.xy, mu.astype(np.float32), wsum, bandwidth, version,
+        mean, prior_weight,
+    )  # fmt: skip

@@ -151,7 +151,11 @@ class CellGrid(_Doc):
 class CellFingerprintsOut(_Doc):
     """A floor's per-cell fingerprints (``oil.fingerprint.cells.CellFingerprints`` wire
     form): cell ``i`` at ``xy[i]`` has the mean scan ``max(rssi + 100, 0)`` over ``ap_ids``
-    in tenths of a dB, as compressed sparse rows (``indptr``, ``indices``, ``mu_dB10``)."""
+    in tenths of a dB, as compressed sparse rows (``indptr``, ``indices``, ``mu_dB10``).
+    Form 2 (``wire`` 2, ``Accept: application/vnd.oil.cell-fingerprints.v2+json``) sends
+    the m-estimate's parts instead: ``prior_dB10`` (the floor's mean scan), ``prior_weight``
+    m and the rows of each cell's local mean ``local_dB10``; ``mu = (weight * local + m *
+    prior) / (weight + m)``."""
 
     kind: Literal["cell_fingerprints"]
     building: str
@@ -167,7 +171,11 @@ class CellFingerprintsOut(_Doc):
     weight: list[float] = Field(description="per cell: its support (sum of kernel weights)")
     indptr: list[int]
     indices: list[int]
-    mu_dB10: list[int]
+    mu_dB10: list[int] | None = Field(default=None, description="form 1: the rows' means")
+    wire: Literal[2] | None = Field(default=None, description="2: the compact form")
+    prior_weight: float | None = Field(default=None, description="form 2: m")
+    prior_dB10: list[int] | None = Field(default=None, description="form 2: per AP")
+    local_dB10: list[int] | None = Field(default=None, description="form 2: the rows' means")
 
 
 class GeoFeature(_Doc):

@@ -9,14 +9,15 @@ edge); each survey's scans are placed along its path by
 fingerprints are :func:`~oil.fingerprint.cells.fit_cell_fingerprints`. The parameters are
 :class:`server.settings.CellSettings` (``OIL_CELLS_*``, the mall's defaults).
 
-Rebuilt lazily: an upload only bumps the floor's survey counter (in its transaction); the
-first read that finds the stored document older than the counter or the plan rebuilds it
-from the raw surveys (outside any write transaction: seconds for a large floor, not under
-the writer lock), then stores it with the next ``version`` if no other reader stored one
-first (an optimistic compare on the version). A device caches the document by that
-version (its ETag). The floor's cells and the building's route network are kept per
-process by plan version, as the organic pipeline keeps its plan memo
-(:mod:`server.organic.plan`).
+Built after commit, never on a read: an upload (or a plan import) only makes the floor's
+stored document stale — its ``survey_version`` (bumped in the upload's transaction) or the
+building's plan version differs from what the document was built from, a durable "dirty"
+mark — and the background builder (:mod:`server.services.cell_builds`) rebuilds it from
+the raw surveys and stores it with the next ``version``, in both wire forms (1: every
+``mu`` entry; 2: compact, see :mod:`oil.fingerprint.cells`). Reads serve the last stored
+document; a device caches it by that version (its ETag). The floor's cells and the
+building's route network are kept per process by plan version, as the organic pipeline
+keeps its plan memo (:mod:`server.organic.plan`).
 """
 
 from __future__ import annotations
@@ -31,13 +32,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from sqlalchemy import select, update
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from oil.fingerprint.cells import RouteCells, area_cells, fit_cell_fingerprints, place_scans
 from oil.routes.network import RouteNetwork
 from server.errors import Conflict, NotFound
-from server.models import BuildingRow, FloorRow, ReadingRow, RouteNetworkRow, ScanRow, utcnow
+from server.models import BuildingRow, FloorRow, ReadingRow, RouteNetworkRow, ScanRow
 from server.services.buildings import load_building
 from server.settings import CellSettings
 from server.survey_models import CellFingerprintRow, SurveyRow, SurveyScanRow
@@ -231,8 +232,9 @@ def build_document(
     floor: FloorRow,
     cells: CellSettings,
     version: int,
-) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The floor's cell fingerprints from its surveys: the wire document and a summary."""
+) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """The floor's cell fingerprints from its surveys: the wire document in form 1 and in
+    the compact form 2, and a summary of the build."""
     t0 = time.perf_counter()
     rc = floor_cells(session, building=building, floor=floor, cells=cells)
     walks = survey_walks(session, floor_id=floor.id, max_age=cells.max_age)
@@ -242,22 +244,26 @@ def build_document(
     fp = fit_cell_fingerprints(
         rc, placed, bandwidth=cells.bandwidth, prior_weight=cells.prior_weight, version=version
     )
-    doc = fp.to_wire()
     summary = {
         "surveys": len(walks),
         "scans": len(placed.xy),
         "cells": rc.n,
         "aps": len(placed.ap_ids),
-        "build_s": round(time.perf_counter() - t0, 4),
+        "fit_s": round(time.perf_counter() - t0, 4),
     }
-    doc.update(
-        building=building.name,
-        plan_version=building.plan_version,
-        grid={"kind": "area", "spacing": cells.spacing, "radius": cells.radius},
-        surveys=summary["surveys"],
-        scans=summary["scans"],
-    )
-    return doc, summary
+    extra = {
+        "building": building.name,
+        "plan_version": building.plan_version,
+        "grid": {"kind": "area", "spacing": cells.spacing, "radius": cells.radius},
+        "surveys": summary["surveys"],
+        "scans": summary["scans"],
+    }
+    return {**fp.to_wire(), **extra}, {**fp.to_wire(compact=True), **extra}, summary
+
+
+def gzip_json(doc: dict[str, Any]) -> bytes:
+    """A document as stored and sent: compact JSON, gzip level 6."""
+    return gzip.compress(json.dumps(doc, separators=(",", ":")).encode(), compresslevel=6)
 
 
 @dataclass(frozen=True, slots=True)
@@ -267,15 +273,25 @@ class CellState:
     survey_version: int
     version: int
     fresh: bool  #: the stored document is built from the current surveys and plan
+    built: bool  #: a document is stored (possibly stale)
+    compact: bool  #: the stored document has the compact form too
+    error: str | None  #: the last build's refusal (e.g. no route network), if any
+    build_s: float | None  #: what the last build took (s)
 
 
 def cell_state(session: Session, *, building: BuildingRow, floor: FloorRow) -> CellState:
     """The floor's state (404 before any survey); reads no document."""
     c = CellFingerprintRow
     row = session.execute(
-        select(c.survey_version, c.version, c.built_survey_version, c.built_plan_version).where(
-            c.floor_id == floor.id
-        )
+        select(
+            c.survey_version,
+            c.version,
+            c.built_survey_version,
+            c.built_plan_version,
+            c.doc_gz.is_not(None),
+            c.doc_compact_gz.is_not(None),
+            c.summary,
+        ).where(c.floor_id == floor.id)
     ).first()
     if row is None or row[0] == 0:
         raise NotFound(
@@ -283,49 +299,23 @@ def cell_state(session: Session, *, building: BuildingRow, floor: FloorRow) -> C
             field="query.floor",
             code="no-surveys",
         )
-    sv, v, built_sv, built_pv = row
-    return CellState(int(sv), int(v), built_sv == sv and built_pv == building.plan_version)
+    sv, v, built_sv, built_pv, has_doc, has_compact, summary = row
+    summary = summary or {}
+    return CellState(
+        survey_version=int(sv),
+        version=int(v),
+        fresh=built_sv == sv and built_pv == building.plan_version,
+        built=bool(has_doc),
+        compact=bool(has_compact),
+        error=summary.get("error"),
+        build_s=summary.get("build_s"),
+    )
 
 
-def fresh_document(
-    read: Session,
-    write: Callable[[], Session],
-    *,
-    building: BuildingRow,
-    floor: FloorRow,
-    cells: CellSettings,
-) -> tuple[bytes, int]:
-    """The floor's current cell-fingerprint document (gzip-compressed JSON) and its
-    version, rebuilt first if the stored one is older than the floor's surveys or plan
-    (404 before any survey)."""
+def stored_document(session: Session, *, floor: FloorRow, compact: bool) -> bytes | None:
+    """The floor's stored document (gzip-compressed JSON) in form 2 (``compact``) or 1;
+    None if none is stored in that form."""
     c = CellFingerprintRow
-    state = cell_state(read, building=building, floor=floor)
-    if state.fresh:
-        gz = read.scalar(select(c.doc_gz).where(c.floor_id == floor.id))
-        if gz is not None:
-            return gz, state.version
-    sv, pv, v = state.survey_version, building.plan_version, state.version
-    doc, summary = build_document(read, building=building, floor=floor, cells=cells, version=v + 1)
-    gz = gzip.compress(json.dumps(doc, separators=(",", ":")).encode(), compresslevel=6)
-    summary["gzip_bytes"] = len(gz)
-    read.rollback()  # end the read transaction before writing
-    with write() as ws:
-        res = ws.execute(
-            update(c)
-            .where(c.floor_id == floor.id, c.version == v)
-            .values(
-                version=v + 1,
-                doc_gz=gz,
-                built_survey_version=sv,
-                built_plan_version=pv,
-                summary=summary,
-                updated_at=utcnow(),
-            )
-        )
-        stored = int(res.rowcount or 0)  # type: ignore[attr-defined]
-        ws.commit()
-        if stored:
-            return gz, v + 1
-        won = ws.execute(select(c.doc_gz, c.version).where(c.floor_id == floor.id)).one()
-        assert won[0] is not None  # another reader rebuilt it first: theirs
-        return won[0], int(won[1])
+    col = c.doc_compact_gz if compact else c.doc_gz
+    gz: bytes | None = session.scalar(select(col).where(c.floor_id == floor.id))
+    return gz

@@ -174,7 +174,7 @@ async def import_floorplan(
     overrides = parse_overrides(override)
     fmt = _format(format, media_type, data)
     limits = PlanLimits.from_settings(request.app.state.settings)
-    return await run_in_threadpool(
+    report = await run_in_threadpool(
         _do_import,
         session,
         pipeline,
@@ -186,6 +186,9 @@ async def import_floorplan(
         dry_run=dry_run,
         limits=limits,
     )
+    if not dry_run:
+        request.app.state.cell_builder.wake()  # a new plan: the floors' cells are stale
+    return report
 
 
 def _format(format: str, media_type: str, data: bytes) -> str:

@@ -23,15 +23,11 @@ from server.api.deps import (
 from server.api.documents import CellFingerprintsOut
 from server.api.responses import AUTH, created, errors
 from server.api.responses import not_modified as not_modified_doc
-from server.api.routes.fingerprints import (
-    CACHE_CONTROL,
-    BuildingQuery,
-    etag_matches,
-    not_modified,
-)
+from server.api.routes.fingerprints import CACHE_CONTROL, BuildingQuery, etag_matches
 from server.api.routes.scans import to_scan_data
 from server.api.survey_schemas import SurveyIn, SurveyOut
 from server.models import BuildingRow, DeviceRow
+from server.problems import Problem
 from server.services import cell_fingerprints as cells_svc
 from server.services.buildings import get_building, get_floor
 from server.services.surveys import (
@@ -107,6 +103,8 @@ async def post_survey(
     repeating it with the same ``id`` answers 201 again with ``Idempotent-Replayed:
     true`` and stores nothing."""
     out, created = await run_in_threadpool(_store_survey, request, body, credentials, settings)
+    if created:
+        request.app.state.cell_builder.wake()  # committed: the floor's cells are rebuilt
     response.headers["Idempotent-Replayed"] = "false" if created else "true"
     response.headers["Location"] = f"/v1/surveys/{out.id}"
     return out
@@ -164,20 +162,53 @@ def read_survey(
     )
 
 
+#: The compact wire form 2 (``oil.fingerprint.cells``), asked for in ``Accept``; anything
+#: else gets form 1 as ``application/json`` (what clients before form 2 read).
+COMPACT_MEDIA_TYPE = "application/vnd.oil.cell-fingerprints.v2+json"
+
+
+def wants_compact(request: Request) -> bool:
+    """Whether ``Accept`` names the compact form (without ``q=0``)."""
+    for part in request.headers.get("accept", "").lower().split(","):
+        mt, *params = (p.strip() for p in part.split(";"))
+        if mt == COMPACT_MEDIA_TYPE and "q=0" not in params:
+            return True
+    return False
+
+
+def not_built(state: cells_svc.CellState, settings: Settings, floor: str) -> Problem:
+    """Nothing built yet: 409 with the build's refusal, else 503 ``cells-building`` with
+    a ``Retry-After`` (the builder's delay plus the last build's time, at least 1 s)."""
+    if state.error is not None:
+        return Problem(409, state.error, field="query.building", code="no-route-network")
+    wait = max(1, round(settings.cells.build_delay + (state.build_s or 2.0)))
+    return Problem(
+        503,
+        f"the cell fingerprints of floor {floor!r} are being built; retry in {wait} s",
+        field="query.floor",
+        code="cells-building",
+        headers={"Retry-After": str(wait)},
+    )
+
+
 @router.get(
     "/v1/fingerprints/cells",
     tags=["fingerprints"],
     response_model=CellFingerprintsOut,
     summary="Cell fingerprints of a floor (from survey walks)",
-    response_description="a cell_fingerprints wire document (oil.fingerprint.cells)",
+    response_description="a cell_fingerprints wire document (oil.fingerprint.cells); form 2 "
+    f"when `Accept: {COMPACT_MEDIA_TYPE}`",
     responses={
         **not_modified_doc(),
         **errors(
             *AUTH,
             404,
             409,
+            503,
             s404="unknown building or floor, or no survey walks on the floor yet",
             s409="the building has no route network to cut into cells",
+            s503="the floor's first document is still being built (code cells-building, "
+            "Retry-After)",
         ),
     },
 )
@@ -189,26 +220,35 @@ def get_cell_fingerprints(
     building: BuildingQuery,
     floor: FloorName,
 ) -> Any:
-    """The floor's per-cell fingerprints in the ``cell_fingerprints`` wire form
-    (``oil.fingerprint.cells.CellFingerprints.from_wire``): the cells' positions, the
-    floor's APs and each cell's mean scan, learned from the floor's survey walks. Rebuilt
-    on the first read after new surveys (or a new plan), then served from storage;
-    ``version`` increases with every rebuild and the ETag names it."""
+    """The floor's per-cell fingerprints (``oil.fingerprint.cells.CellFingerprints.from_wire``
+    reads both forms): the cells' positions, the floor's APs and each cell's mean scan,
+    learned from the floor's survey walks. Built in the background after each survey
+    commit or plan import; a read serves the last built document (``OIL-Cells-Stale:
+    true`` while a newer one is being built) and never builds. ``Accept:
+    application/vnd.oil.cell-fingerprints.v2+json`` asks for the compact form 2 (only the
+    cells' local means, not the dense shrunk means). ``version`` increases with every
+    build and the ETag names it and the form."""
     b = get_building(session, name=building)
     f = get_floor(session, building=b, name=floor, field="query.floor")
     state = cells_svc.cell_state(session, building=b, floor=f)
-    if state.fresh and etag_matches(request, f'"cf-{f.id}-{state.version}"'):
-        return not_modified(f'"cf-{f.id}-{state.version}"')  # no document read
-    gz, version = cells_svc.fresh_document(
-        session, request.app.state.sessionmaker, building=b, floor=f, cells=settings.cells
-    )
-    etag = f'"cf-{f.id}-{version}"'
+    if not state.built:
+        raise not_built(state, settings, floor)
+    compact = wants_compact(request) and state.compact
+    suffix = "-c" if compact else ""  # the forms are different representations
+    etag = f'"cf-{f.id}-{state.version}{suffix}"'
+    headers = {
+        "ETag": etag,
+        "Cache-Control": CACHE_CONTROL,
+        "Vary": "Accept, Accept-Encoding",
+        "OIL-Cells-Stale": "false" if state.fresh else "true",
+    }
     if etag_matches(request, etag):
-        return not_modified(etag)
-    headers = {"ETag": etag, "Cache-Control": CACHE_CONTROL, "Vary": "Accept-Encoding"}
+        return Response(status_code=304, headers=headers)  # no document read
+    gz = cells_svc.stored_document(session, floor=f, compact=compact)
+    if gz is None:  # rebuilt between the two reads (a document is never removed)
+        raise not_built(state, settings, floor)
+    media = COMPACT_MEDIA_TYPE if compact else "application/json"
     if "gzip" in request.headers.get("accept-encoding", "").lower():
         # stored compressed: sent as stored (the gzip middleware passes it through)
-        return Response(
-            gz, media_type="application/json", headers={**headers, "Content-Encoding": "gzip"}
-        )
-    return Response(gzip.decompress(gz), media_type="application/json", headers=headers)
+        return Response(gz, media_type=media, headers={**headers, "Content-Encoding": "gzip"})
+    return Response(gzip.decompress(gz), media_type=media, headers=headers)

@@ -74,10 +74,17 @@ def post_survey(app_client, user_token, auth):
     return _post
 
 
-def get_cells(app_client, auth, token, etag: str | None = None, **params):
+def built(app) -> int:
+    """Run the app's background cell builder to completion in this thread."""
+    return int(app.state.cell_builder.drain(timeout=30))
+
+
+def get_cells(app_client, auth, token, etag: str | None = None, compact: bool = False, **params):
     headers = auth(token)
     if etag:
         headers["If-None-Match"] = etag
+    if compact:
+        headers["Accept"] = "application/vnd.oil.cell-fingerprints.v2+json"
     params = {"building": "tiny", "floor": "1", **params}
     return app_client.get("/v1/fingerprints/cells", params=params, headers=headers)
 
@@ -99,7 +106,7 @@ def assert_same(served: CellFingerprints, ref: CellFingerprints) -> None:
 
 
 def test_survey_round_trip_equals_in_process(
-    imported, post_survey, app_client, auth, user_token, tiny_building
+    imported, post_survey, app, app_client, auth, user_token, tiny_building
 ):
     r = get_cells(app_client, auth, user_token)
     assert r.status_code == 404 and r.json()["field"] == "query.floor"
@@ -109,6 +116,7 @@ def test_survey_round_trip_equals_in_process(
         out = r.json()
         assert out["placed_scans"] == 12 and out["scan_count"] == 12 and out["waypoints"] == 2
         assert out["floor_surveys"] == seed and r.headers["Idempotent-Replayed"] == "false"
+    built(app)
     r = get_cells(app_client, auth, user_token)
     assert r.status_code == 200, r.text
     doc = r.json()
@@ -125,6 +133,7 @@ def test_survey_round_trip_equals_in_process(
     assert r304.status_code == 304 and r304.headers["ETag"] == etag
     # a new survey makes the document stale: rebuilt, a new version and ETag
     assert post_survey(survey_body(4)).status_code == 201
+    built(app)
     r2 = get_cells(app_client, auth, user_token, etag=etag)
     assert r2.status_code == 200 and r2.headers["ETag"] != etag
     assert r2.json()["version"] == doc["version"] + 1 and r2.json()["surveys"] == 4
@@ -220,14 +229,16 @@ def test_room_binds_unchanged_by_surveys(
 
 
 def test_new_plan_rebuilds_the_cells(
-    imported, post_survey, app_client, auth, user_token, admin_token, tiny_building
+    imported, post_survey, app, app_client, auth, user_token, admin_token, tiny_building
 ):
     from tests.server.conftest import import_plan
 
     assert post_survey(survey_body(1)).status_code == 201
+    built(app)
     first = get_cells(app_client, auth, user_token)
     assert first.status_code == 200 and first.json()["plan_version"] == 1
     assert import_plan(app_client, auth(admin_token), "tiny", tiny_building).status_code == 200
+    built(app)
     again = get_cells(app_client, auth, user_token, etag=first.headers["ETag"])
     assert again.status_code == 200 and again.json()["plan_version"] == 2
     assert again.json()["version"] == first.json()["version"] + 1

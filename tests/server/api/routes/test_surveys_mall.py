@@ -23,7 +23,7 @@ from oil.fingerprint.cells import (
 )
 from oil.floorplan.mall import load_mall_floor
 from oil.routes.build import build_route_network
-from tests.server.api.routes.test_surveys import assert_same
+from tests.server.api.routes.test_surveys import assert_same, built, get_cells
 from tests.server.conftest import T0, import_plan, iso
 
 SITE = ilc_site("site1")
@@ -70,7 +70,7 @@ def survey_of(tr: MallTrace) -> dict[str, Any]:
 
 
 @pytest.mark.data(SITE / FLOOR / "geojson_map.json", SITE / FLOOR / "traces")
-def test_mall_floor_served_equals_in_process(app_client, admin_token, user_token, auth):
+def test_mall_floor_served_equals_in_process(app, app_client, admin_token, user_token, auth):
     info = json.loads((SITE / FLOOR / "floor_info.json").read_text())["map_info"]
     building = load_mall_floor(
         (SITE / FLOOR / "geojson_map.json").read_bytes(),
@@ -85,13 +85,15 @@ def test_mall_floor_served_equals_in_process(app_client, admin_token, user_token
     for tr in traces:
         r = app_client.post("/v1/surveys", json=survey_of(tr), headers=auth(user_token))
         assert r.status_code == 201, r.text
-    r = app_client.get(
-        "/v1/fingerprints/cells",
-        params={"building": "site1", "floor": FLOOR},
-        headers=auth(user_token),
-    )
+    built(app)
+    r = get_cells(app_client, auth, user_token, building="site1", floor=FLOOR)
     assert r.status_code == 200, r.text
     served = CellFingerprints.from_wire(r.json())
+    rc = get_cells(app_client, auth, user_token, compact=True, building="site1", floor=FLOOR)
+    assert rc.status_code == 200 and rc.json()["wire"] == 2
+    assert len(rc.content) < len(r.content) / 4  # the dense shrunk means are not sent
+    compact = CellFingerprints.from_wire(rc.json())
+    np.testing.assert_allclose(compact.mu, served.mu, atol=0.1 + 1e-3)
     cfg = MallConfig()
     walks = [(trace_input(tr, cfg).scans, tr.way_t, tr.way_xy) for tr in traces]
     cells = area_cells(
