@@ -8,10 +8,12 @@ The app runs in process (``fastapi.testclient``) on a fresh database (a temporar
 file, or a scratch PostgreSQL database dropped afterwards); the floor's plan is imported
 (its route network built), then ``--walks`` traces of ``ilc/site1/<floor>`` are uploaded
 one survey each (waypoints and every scan with its readings' ages), then the floor's cell
-fingerprints are read: the first read builds them (timed), a second read with the ETag is
-a 304. Prints walks/s, scans/s, the build's seconds and the document's size (JSON bytes,
-and gzip-compressed, which is what an HTTP client that accepts gzip downloads).
-No assertions.
+fingerprints are read every 0.5 s until the app's background builder has stored them (the
+reads meanwhile answer 503 ``cells-building``: a read never builds), then read stored in
+both wire forms (1: dense; 2: compact, ``Accept: application/vnd.oil.cell-fingerprints.v2
++json``) and revalidated (304). Prints walks/s, scans/s, the reads' latency during the
+build, the build's seconds and each form's size (JSON bytes, and gzip-compressed, which is
+what an HTTP client that accepts gzip downloads). No assertions.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -81,25 +84,67 @@ def main() -> None:
                 assert r.status_code == 201, r.text
             t_up = time.perf_counter() - t0
             params = {"building": "site1", "floor": args.floor}
-            t0 = time.perf_counter()
-            r = client.get("/v1/fingerprints/cells", params=params, headers=hdr)
-            t_build = time.perf_counter() - t0
-            assert r.status_code == 200, r.text
-            wire = int(r.headers.get("content-length") or len(gzip.compress(r.content)))
-            t0 = time.perf_counter()
-            r2 = client.get(
-                "/v1/fingerprints/cells",
-                params=params,
-                headers={**hdr, "If-None-Match": r.headers["ETag"]},
-            )
-            t_304 = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            client.get("/v1/fingerprints/cells", params=params, headers=hdr)
-            t_stored = time.perf_counter() - t0
+            t_commit = time.perf_counter()
+            reads = during_build(client, app, params, hdr)  # the first reads, while building
+            t_built = time.perf_counter() - t_commit
+            summary = built_summary(app)
+            args.builds = app.state.cell_builder.builds  # during and after the uploads
+            r, t_stored = timed_get(client, params, hdr)
+            rc, t_stored_c = timed_get(client, params, {**hdr, "Accept": COMPACT})
+            r2, t_304 = timed_get(client, params, {**hdr, "If-None-Match": r.headers["ETag"]})
+            assert r.status_code == rc.status_code == 200 and r2.status_code == 304
         app.state.engine.dispose()
         if drop is not None:
             drop()
-    doc = r.json()
+    report(args, bodies, t_import, t_up, reads, t_built, summary, t_stored, t_stored_c, t_304)
+    for name, resp in (("form 1 (dense)", r), ("form 2 (compact)", rc)):
+        doc = resp.json()
+        wire = int(resp.headers.get("content-length") or len(gzip.compress(resp.content)))
+        entries = len(doc.get("indices") or doc["cell_deltas"])
+        print(
+            f"{name}: {len(doc['xy'])} cells x {len(doc['ap_ids'])} APs, {doc['scans']} scans "
+            f"placed, {entries} entries; {len(resp.content) / 1e6:.2f} MB JSON, "
+            f"{wire / 1e6:.3f} MB on the wire (gzip)"
+        )
+
+
+COMPACT = "application/vnd.oil.cell-fingerprints.v2+json"
+
+
+def timed_get(client: Any, params: dict[str, str], headers: dict[str, str]) -> tuple[Any, float]:
+    t0 = time.perf_counter()
+    r = client.get("/v1/fingerprints/cells", params=params, headers=headers)
+    return r, time.perf_counter() - t0
+
+
+def during_build(client: Any, app: Any, params: dict[str, str], hdr: dict[str, str]) -> list:
+    """Read every 0.5 s until the background builder stored the document of every upload
+    (``OIL-Cells-Stale: false``): (status or "stale", seconds) per read."""
+    reads: list[tuple[Any, float]] = []
+    while True:
+        r, dt = timed_get(client, params, hdr)
+        fresh = r.status_code == 200 and r.headers["OIL-Cells-Stale"] == "false"
+        reads.append((r.status_code if r.status_code != 200 or fresh else "stale", dt))
+        if fresh:
+            return reads
+        time.sleep(0.5)
+
+
+def built_summary(app: Any) -> dict[str, Any]:
+    from sqlalchemy import select
+
+    from server.survey_models import CellFingerprintRow
+
+    with app.state.sessionmaker() as s:
+        summary: dict[str, Any] = s.scalars(select(CellFingerprintRow.summary)).one()
+    return summary
+
+
+def summary_builds(args: Any) -> int:
+    return int(args.builds)
+
+
+def report(args, bodies, t_import, t_up, reads, t_built, summary, t_stored, t_stored_c, t_304):  # noqa: ANN001
     n_scans = sum(len(b["scans"]) for b in bodies)
     n_readings = sum(len(s["readings"]) for b in bodies for s in b["scans"])
     print(f"{args.backend} {args.floor}: plan import {t_import:.1f} s")
@@ -108,13 +153,20 @@ def main() -> None:
         f"{len(bodies) / t_up:.1f} walks/s, {n_scans / t_up:.0f} scans/s, "
         f"{n_readings / t_up:.0f} readings/s ({n_readings} readings)"
     )
+    waiting = [dt for st, dt in reads[:-1]]
     print(
-        f"first read (build): {t_build:.2f} s; stored read {t_stored * 1000:.0f} ms; "
-        f"304 {r2.status_code} in {t_304 * 1000:.0f} ms"
+        f"first read after the uploads: {reads[0][0]} in {reads[0][1] * 1000:.0f} ms; "
+        f"{len(waiting)} reads while building, {sorted({str(st) for st, _ in reads[:-1]})}, "
+        f"slowest {max(waiting, default=0) * 1000:.0f} ms; {summary_builds(args)} builds"
     )
     print(
-        f"document: {len(doc['xy'])} cells x {len(doc['ap_ids'])} APs, {doc['scans']} scans "
-        f"placed; {len(r.content) / 1e6:.2f} MB JSON, {wire / 1e6:.2f} MB on the wire (gzip)"
+        f"built in the background {t_built:.1f} s after the last commit (the coalescing "
+        f"delay included); the build itself {summary['build_s']:.1f} s (fit "
+        f"{summary['fit_s']:.1f} s, then both forms encoded and compressed)"
+    )
+    print(
+        f"stored read: form 1 {t_stored * 1000:.0f} ms, form 2 {t_stored_c * 1000:.0f} ms; "
+        f"304 in {t_304 * 1000:.0f} ms"
     )
 
 

@@ -352,7 +352,46 @@ class OilDevice:
         """Store a survey walk (as :meth:`OilClient.submit_survey`) through the outbox:
         the survey's and its scans' ids are made and the request stored on the device
         first, then sent after everything made before it; a repeat is a replay on the
-        server. Offline it answers ``"queued"``; a delivered one carries ``survey``."""
+        server. Offline it answers ``"queued"``; a delivered one carries ``survey``.
+
+        Parameters
+        ----------
+        building, floor : str
+            Where the walk was made.
+        waypoints : sequence of (datetime, float, float)
+            The timed path ``(time, x, y)``, times increasing (the floor's local metres).
+        scans : sequence of Scan or mapping
+            The scans taken along it.
+        ages : sequence of (mapping of str to float) or None, optional
+            Per scan, its readings' ages ``{bssid: seconds before the scan}``.
+        survey_id : uuid.UUID or str, optional
+            The survey's id (default: a new UUID).
+        scan_ids : sequence of uuid.UUID or str, optional
+            The scans' ids (default: their own, else new UUIDs).
+
+        Returns
+        -------
+        Delivery
+            ``kind`` ``"survey"``, its ``id`` the survey's.
+
+        Examples
+        --------
+        >>> import httpx, tempfile
+        >>> def down(request):
+        ...     raise httpx.ConnectError("no route to host")
+        >>> c = OilClient(base_url="http://oil.test", token="tok",
+        ...               transport=httpx.MockTransport(down), retry_horizon=0)
+        >>> d = tempfile.TemporaryDirectory()
+        >>> dev = OilDevice(c, cache=d.name)
+        >>> t = datetime(2026, 1, 2, 9, 30)
+        >>> way = [(t, 1.0, 5.0), (t.replace(second=10), 11.0, 5.0)]
+        >>> scan = {"timestamp": "2026-01-02T09:30:05Z",
+        ...         "readings": [{"bssid": "aa:bb:cc:dd:ee:01", "rssi": -60.0}]}
+        >>> s = dev.submit_survey("tiny", "1", way, [scan])
+        >>> s.kind, s.state, len(s.scan_ids)
+        ('survey', 'queued', 1)
+        >>> dev.close(); d.cleanup()
+        """
         body, sid, _ = self.client._survey_body(
             building, floor, waypoints, scans, ages=ages, survey_id=survey_id, scan_ids=scan_ids
         )

@@ -113,6 +113,12 @@ class CellSettings(BaseSettings):
     waypoint_margin: float = Field(
         default=5.0, ge=0, description="waypoints may lie this far outside the floor's extent, m"
     )
+    wire_step: float = Field(
+        default=0.1,
+        ge=0.01,
+        le=5.0,
+        description="the compact wire form's quantum of the cells' local means, dB",
+    )
     background: bool = Field(
         default=True,
         description="rebuild stale floors in a background thread of each app (off: none "

@@ -27,8 +27,9 @@ that is every (cell, AP) pair the floor's mean scan hears, i.e. dense. Form 2
 mean scan ``prior`` (A values), ``prior_weight`` m, each cell's ``weight`` and its *local*
 kernel mean ``l_c = sum_s w_cs x_s / sum_s w_cs`` only where it is non-zero (APs heard by
 scans near the cell; nothing for a cell far from every survey); the reader recomputes
-``mu_c = (w_c l_c + m xbar) / (w_c + m)``. Both quantise to 0.1 dB, so both give ``mu``
-within 0.05 dB; :meth:`CellFingerprints.from_wire` reads either.
+``mu_c = (w_c l_c + m xbar) / (w_c + m)``. Form 2 goes by AP (columns of cells), cell
+indices and values delta-coded down each column. Both quantise to 0.1 dB by default, so
+both give ``mu`` within about 0.05 dB; :meth:`CellFingerprints.from_wire` reads either.
 """
 
 from __future__ import annotations
@@ -515,8 +516,8 @@ class CellFingerprints:
     >>> back = CellFingerprints.from_wire(fp.to_wire())  # 0.1 dB on the wire
     >>> back.mu.round(1).tolist(), back.version
     ([[40.0]], 3)
-    >>> fp.to_wire(compact=True)["wire"], CellFingerprints.from_wire(fp.to_wire(True)).version
-    (2, 3)
+    >>> CellFingerprints.from_wire(fp.to_wire(compact=True)).mu.round(1).tolist()
+    [[40.0]]
     """
 
     floor: str
@@ -529,9 +530,33 @@ class CellFingerprints:
     prior: np.ndarray | None = None  # (A,)
     prior_weight: float = 0.0
 
-    def to_wire(self, compact: bool = False) -> dict[str, Any]:
-        """A JSON-able form (RSSI means rounded to 0.1 dB, sparse rows); ``compact``: form 2
-        (the m-estimate's parts, see the module doc), else form 1 (every ``mu`` entry)."""
+    def to_wire(self, compact: bool = False, step: float = 0.1) -> dict[str, Any]:
+        """A JSON-able form: form 1 (RSSI means rounded to 0.1 dB, sparse rows), or with
+        ``compact`` form 2 (the m-estimate's parts, see the module doc).
+
+        Parameters
+        ----------
+        compact : bool, default=False
+            Form 2: the floor's mean scan, ``prior_weight`` and each cell's local mean
+            where it is non-zero, per AP (columns), cells and values delta-coded down
+            each column (neighbouring cells are alike: small numbers, which gzip well).
+        step : float, default=0.1
+            Form 2: the local means' quantum (dB); the means are within ``step / 2``.
+
+        Returns
+        -------
+        dict
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> fp = CellFingerprints("F1", ("aa",), np.zeros((2, 2)),
+        ...                       np.array([[30.0], [10.0]], np.float32), np.array([1.0, 0.0]),
+        ...                       2.0, prior=np.array([10.0]), prior_weight=1.0)
+        >>> doc = fp.to_wire(compact=True)
+        >>> doc["wire"], doc["colptr"], doc["cell_deltas"], doc["local_deltas"]
+        (2, [0, 1], [0], [500])
+        """
         head = {
             "kind": "cell_fingerprints",
             "floor": self.floor,
@@ -549,16 +574,19 @@ class CellFingerprints:
                 "indices": m.indices.tolist(),
                 "mu_dB10": m.data.tolist(),
             }
-        prior_q = np.rint(self._prior() * 10).astype(np.int32)
-        loc = sparse.csr_matrix(np.rint(self.local_means() * 10).astype(np.int32))
+        if not step > 0:
+            raise ValueError("step must be > 0")
+        loc = sparse.csc_matrix(np.rint(self.local_means() / step).astype(np.int32))
+        loc.sort_indices()
         return {
             **head,
             "wire": WIRE_COMPACT,
             "prior_weight": self.prior_weight,
-            "prior_dB10": prior_q.tolist(),
-            "indptr": loc.indptr.tolist(),
-            "indices": loc.indices.tolist(),
-            "local_dB10": loc.data.tolist(),
+            "prior_dB10": np.rint(self._prior() * 10).astype(np.int32).tolist(),
+            "step_dB": step,
+            "colptr": loc.indptr.tolist(),
+            "cell_deltas": _column_deltas(loc.indices, loc.indptr).tolist(),
+            "local_deltas": _column_deltas(loc.data, loc.indptr).tolist(),
         }
 
     def _prior(self) -> np.ndarray:
@@ -605,7 +633,7 @@ class CellFingerprints:
         >>> doc = {"kind": "cell_fingerprints", "wire": 2, "floor": "F1", "version": 1,
         ...        "bandwidth": 2.0, "ap_ids": ["aa"], "xy": [[0, 0], [5, 0]],
         ...        "weight": [1.0, 0.0], "prior_weight": 1.0, "prior_dB10": [100],
-        ...        "indptr": [0, 1, 1], "indices": [0], "local_dB10": [500]}
+        ...        "step_dB": 0.1, "colptr": [0, 1], "cell_deltas": [0], "local_deltas": [500]}
         >>> CellFingerprints.from_wire(doc).mu.ravel().tolist()
         [30.0, 10.0]
         """
@@ -615,16 +643,21 @@ class CellFingerprints:
         if form not in (1, WIRE_COMPACT):
             raise ValueError(f"unknown cell_fingerprints wire form {form}")
         n, a = len(doc["xy"]), len(doc["ap_ids"])
-        key = "mu_dB10" if form == 1 else "local_dB10"
-        m = sparse.csr_matrix(
-            (np.asarray(doc[key], np.float32) / 10, doc["indices"], doc["indptr"]), shape=(n, a)
-        ).toarray()
         weight = np.asarray(doc["weight"], float)
         prior, pw = None, 0.0
-        if form == WIRE_COMPACT:
+        if form == 1:
+            m = sparse.csr_matrix(
+                (np.asarray(doc["mu_dB10"], np.float32) / 10, doc["indices"], doc["indptr"]),
+                shape=(n, a),
+            ).toarray()
+        else:
+            ptr = np.asarray(doc["colptr"], np.int64)
+            rows = _column_sums(np.asarray(doc["cell_deltas"], np.int64), ptr)
+            vals = _column_sums(np.asarray(doc["local_deltas"], np.int64), ptr)
+            loc = sparse.csc_matrix((vals * float(doc["step_dB"]), rows, ptr), shape=(n, a))
             prior = np.asarray(doc["prior_dB10"], float) / 10
-            pw = float(doc["prior_weight"])
-            w = weight[:, None]
+            pw, w = float(doc["prior_weight"]), weight[:, None]
+            m = loc.toarray()
             m = (w * m + pw * prior[None, :]) / (w + pw) if pw > 0 else np.where(w > 0, m, 0.0)
         return cls(
             floor=doc["floor"],
@@ -637,6 +670,21 @@ class CellFingerprints:
             prior=prior,
             prior_weight=pw,
         )
+
+
+def _column_deltas(x: np.ndarray, ptr: np.ndarray) -> np.ndarray:
+    """Each value less the one before it in its column (a column's first: as it is)."""
+    d = np.diff(np.asarray(x, np.int64), prepend=0)
+    starts = ptr[:-1][np.diff(ptr) > 0]
+    d[starts] = np.asarray(x)[starts]
+    return d
+
+
+def _column_sums(d: np.ndarray, ptr: np.ndarray) -> np.ndarray:
+    """The inverse of :func:`_column_deltas`: running sums restarted at each column."""
+    c = np.cumsum(d)
+    before = np.concatenate([[0], c])[ptr[:-1]]  # the running sum before each column
+    return c - np.repeat(before, np.diff(ptr))
 
 
 def fit_cell_fingerprints(

@@ -154,8 +154,9 @@ class CellFingerprintsOut(_Doc):
     in tenths of a dB, as compressed sparse rows (``indptr``, ``indices``, ``mu_dB10``).
     Form 2 (``wire`` 2, ``Accept: application/vnd.oil.cell-fingerprints.v2+json``) sends
     the m-estimate's parts instead: ``prior_dB10`` (the floor's mean scan), ``prior_weight``
-    m and the rows of each cell's local mean ``local_dB10``; ``mu = (weight * local + m *
-    prior) / (weight + m)``."""
+    m and, per AP (``colptr``), the cells where its local mean is non-zero and those means in
+    units of ``step_dB``, both delta-coded down the column (``cell_deltas``,
+    ``local_deltas``); ``mu = (weight * local + m * prior) / (weight + m)``."""
 
     kind: Literal["cell_fingerprints"]
     building: str
@@ -169,13 +170,16 @@ class CellFingerprintsOut(_Doc):
     ap_ids: list[str]
     xy: list[list[float]] = Field(description="per cell: [x, y], local metres")
     weight: list[float] = Field(description="per cell: its support (sum of kernel weights)")
-    indptr: list[int]
-    indices: list[int]
+    indptr: list[int] | None = Field(default=None, description="form 1: the rows")
+    indices: list[int] | None = Field(default=None, description="form 1: the rows' APs")
     mu_dB10: list[int] | None = Field(default=None, description="form 1: the rows' means")
     wire: Literal[2] | None = Field(default=None, description="2: the compact form")
     prior_weight: float | None = Field(default=None, description="form 2: m")
     prior_dB10: list[int] | None = Field(default=None, description="form 2: per AP")
-    local_dB10: list[int] | None = Field(default=None, description="form 2: the rows' means")
+    step_dB: float | None = Field(default=None, description="form 2: the local means' unit")
+    colptr: list[int] | None = Field(default=None, description="form 2: the APs' columns")
+    cell_deltas: list[int] | None = Field(default=None, description="form 2: the cells")
+    local_deltas: list[int] | None = Field(default=None, description="form 2: their means")
 
 
 class GeoFeature(_Doc):

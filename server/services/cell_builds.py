@@ -112,8 +112,9 @@ def build_floor(
     read: SessionFactory, write: SessionFactory, *, floor_id: int, owner: str, cells: CellSettings
 ) -> int | None:
     """Build a claimed floor's documents and store them with the next version, releasing
-    the claim; the new version (None: the claim was lost, or the floor is gone; a
-    refusal such as a missing route network is stored in ``summary.error``)."""
+    the claim; the new version (None: nothing new stored — the claim was lost, the floor
+    is gone, or the build was refused, e.g. no route network, which is stored in
+    ``summary.error`` until the plan changes)."""
     t0 = time.perf_counter()
     c = CellFingerprintRow
     with read() as rs:
@@ -157,7 +158,7 @@ def build_floor(
     if not res.rowcount:  # type: ignore[attr-defined]
         log.warning("cell build of floor %s lost its claim; result dropped", floor_id)
         return None
-    return v + 1 if "doc_gz" in values else v
+    return v + 1 if "doc_gz" in values else None
 
 
 def new_owner() -> str:

@@ -258,7 +258,8 @@ def build_document(
         "surveys": summary["surveys"],
         "scans": summary["scans"],
     }
-    return {**fp.to_wire(), **extra}, {**fp.to_wire(compact=True), **extra}, summary
+    compact = fp.to_wire(compact=True, step=cells.wire_step)
+    return {**fp.to_wire(), **extra}, {**compact, **extra}, summary
 
 
 def gzip_json(doc: dict[str, Any]) -> bytes:

@@ -9,9 +9,11 @@ from datetime import timedelta
 import numpy as np
 
 from client import CellFingerprintSet, OilDevice, Reading, Scan
+from server.models import ScanRow
+from server.survey_models import SurveyRow
 from tests.client.conftest import offline_client
 from tests.server import conftest as _server_fixtures
-from tests.server.api.routes.test_surveys import WAY_T, WAY_XY, in_process, walk_scans
+from tests.server.api.routes.test_surveys import WAY_T, WAY_XY, built, in_process, walk_scans
 
 imported = _server_fixtures.imported
 
@@ -33,7 +35,7 @@ def submit(client, seed: int):
 
 
 def test_device_caches_cell_fingerprints_and_uses_them_offline(
-    imported, oil_client, user_token, tmp_path, tiny_building
+    imported, app, oil_client, user_token, tmp_path, tiny_building
 ):
     client = oil_client(user_token)
     assert submit(client, 1).placed_scans == 12
@@ -43,8 +45,10 @@ def test_device_caches_cell_fingerprints_and_uses_them_offline(
     assert first.floor_surveys == again.floor_surveys == 2
     assert submit(client, 3).floor_surveys == 3
     assert client.survey(sid).floor_surveys == 3  # the floor's count now
+    built(app)
     dev = OilDevice(client, cache=tmp_path)
     cs = dev.cell_fingerprints("tiny", "1")
+    assert cs.doc["wire"] == 2  # the SDK asks for the compact form
     assert isinstance(cs, CellFingerprintSet) and cs.grid["spacing"] == 1.5
     ref = in_process(tiny_building, (1, 2, 3))
     np.testing.assert_allclose(cs.fingerprints.mu, ref.mu, atol=0.1 + 1e-4)
@@ -79,10 +83,11 @@ def submit_with_id(client, seed: int, sid: uuid.UUID):
     return client.submit_survey("tiny", "1", way, scans, survey_id=sid)
 
 
-def test_tracker_takes_cell_factors(imported, oil_client, user_token, tmp_path):
+def test_tracker_takes_cell_factors(imported, app, oil_client, user_token, tmp_path):
     client = oil_client(user_token)
     for seed in (1, 2, 3):
         submit(client, seed)
+    built(app)
     dev = OilDevice(client, cache=tmp_path)
     tr = dev.track("tiny", cells={"1": dev.cell_wifi_model("tiny", "1", beta=0.01)})
     scan = {"aa:bb:cc:00:00:01": -73.0, "aa:bb:cc:00:00:02": -43.0}  # the east end
@@ -95,3 +100,65 @@ def test_tracker_takes_cell_factors(imported, oil_client, user_token, tmp_path):
     assert np.all(f[~on1] == np.log(tr.wifi_floor))  # floor 2 has no cells: the floor
     tr.add_scan(scan)  # held for the next motions, from the cells
     assert tr._pending is not None and np.array_equal(tr._pending, f)
+
+
+def survey_args(seed: int) -> tuple:
+    t0 = _server_fixtures.T0 + timedelta(minutes=seed)
+    scans = [
+        Scan(
+            t0 + timedelta(seconds=h),
+            tuple(Reading(b, float(r)) for b, r in zip(bs, rs, strict=True)),
+        )
+        for bs, rs, h in walk_scans(seed)
+    ]
+    way = [
+        (t0 + timedelta(seconds=float(t)), float(x), float(y))
+        for t, (x, y) in zip(WAY_T, WAY_XY, strict=True)
+    ]
+    return "tiny", "1", way, scans
+
+
+def test_survey_through_the_outbox_survives_a_restart_and_a_lost_response(
+    imported, app, app_client, user_token, tmp_path
+):
+    from client import OilClient
+    from tests.client.test_outbox import Switch, _count
+
+    net = Switch(app_client._transport)
+
+    def device() -> OilDevice:
+        c = OilClient(
+            base_url="http://testserver", token=user_token, transport=net, retry_horizon=0
+        )
+        return OilDevice(c, cache=tmp_path)
+
+    net.up = False
+    dev = device()
+    queued = dev.submit_survey(*survey_args(1))
+    assert queued.state == "queued" and queued.kind == "survey" and len(queued.scan_ids) == 12
+    dev.close()  # killed offline: the survey waits on disk, ids and all
+    assert _count(app, SurveyRow) == 0
+    net.up, net.lose = True, 1
+    dev = device()
+    (lost,) = dev.flush()  # the server commits, the answer is lost: still queued
+    assert lost.state == "queued" and lost.id == queued.id and "reset" in (lost.error or "")
+    assert _count(app, SurveyRow) == 1
+    (sent,) = dev.flush()
+    assert sent.state == "delivered" and sent.survey is not None and sent.survey.replayed
+    assert sent.survey.id == queued.id and sent.survey.floor_surveys == 1
+    assert dev.pending() == [] and _count(app, SurveyRow) == 1 and _count(app, ScanRow) == 12
+    # a survey refused for good (its scans already surveyed) is kept aside, the rest flows
+    again = dev.submit_survey(*survey_args(1)[:3], sent_scans(app))
+    assert again.state == "failed" and again.error
+    assert dev.submit_survey(*survey_args(2)).state == "delivered"
+    assert [d.state for d in dev.pending()] == ["failed"] and _count(app, SurveyRow) == 2
+    dev.close()
+
+
+def sent_scans(app) -> list[Scan]:
+    """The stored scans again, with their ids (a second survey over them is refused)."""
+    from sqlalchemy import select
+
+    with app.state.sessionmaker() as s:
+        rows = s.execute(select(ScanRow.client_uuid, ScanRow.timestamp)).all()
+    return [Scan(t, (Reading("aa:bb:cc:00:00:01", -50.0),), id=u) for u, t in rows]

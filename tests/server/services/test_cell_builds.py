@@ -1,0 +1,175 @@
+"""Cell fingerprints built after commit (server/services/cell_builds.py): reads never build,
+a burst is one build, a crash before the build is picked up, two builders never build one
+floor twice nor clobber each other, a failed build backs off; both wire forms are served.
+SQLite and PostgreSQL (the fixtures' parametrisation)."""
+
+from __future__ import annotations
+
+import threading
+import time
+from datetime import timedelta
+
+import numpy as np
+import pytest
+from sqlalchemy import select, update
+
+from oil.fingerprint.cells import CellFingerprints
+from server.models import utcnow
+from server.services import cell_builds as cb
+from server.settings import CellSettings
+from server.survey_models import CellFingerprintRow
+from tests.server.api.routes.test_surveys import get_cells, post_survey, survey_body
+
+__all__ = ["post_survey"]  # a fixture
+
+COMPACT = "application/vnd.oil.cell-fingerprints.v2+json"
+
+
+@pytest.fixture
+def settings(settings):
+    """No builder thread: the tests drive builds themselves."""
+    return settings.model_copy(update={"cells": CellSettings(background=False)})
+
+
+def row(app) -> CellFingerprintRow:
+    with app.state.sessionmaker() as s:
+        r = s.scalars(select(CellFingerprintRow)).one()
+        s.expunge(r)
+        return r
+
+
+def builder(app, owner: str) -> cb.CellBuilder:
+    return cb.CellBuilder(
+        app.state.read_sessionmaker, app.state.sessionmaker, app.state.settings.cells, owner=owner
+    )
+
+
+def test_a_read_never_builds(imported, post_survey, app, app_client, auth, user_token):
+    assert post_survey(survey_body(1)).status_code == 201
+    r = get_cells(app_client, auth, user_token)
+    assert r.status_code == 503 and r.headers["content-type"].startswith("application/problem")
+    assert r.json()["type"].endswith(":cells-building") and r.json()["field"] == "query.floor"
+    assert int(r.headers["Retry-After"]) >= 1 and row(app).doc_gz is None
+    assert app.state.cell_builder.drain() == 1
+    first = get_cells(app_client, auth, user_token)
+    assert first.status_code == 200 and first.headers["OIL-Cells-Stale"] == "false"
+    assert post_survey(survey_body(2)).status_code == 201
+    stale = get_cells(app_client, auth, user_token)  # the last built one, not rebuilt
+    assert stale.status_code == 200 and stale.headers["OIL-Cells-Stale"] == "true"
+    assert stale.headers["ETag"] == first.headers["ETag"] and stale.json()["surveys"] == 1
+    r304 = get_cells(app_client, auth, user_token, etag=first.headers["ETag"])
+    assert r304.status_code == 304
+    assert row(app).version == 1 and app.state.cell_builder.drain() == 1
+    new = get_cells(app_client, auth, user_token, etag=first.headers["ETag"])
+    assert new.status_code == 200 and new.json()["version"] == 2 and new.json()["surveys"] == 2
+
+
+def test_a_burst_of_surveys_is_one_build(imported, post_survey, app):
+    for seed in (1, 2, 3, 4):
+        assert post_survey(survey_body(seed)).status_code == 201
+    assert app.state.cell_builder.drain() == 1
+    r = row(app)
+    assert r.version == 1 and r.built_survey_version == r.survey_version == 4
+    assert r.summary["surveys"] == 4 and r.build_owner is None
+    assert app.state.cell_builder.drain() == 0  # nothing stale
+
+
+def test_a_crash_before_the_build_is_picked_up_by_the_next_builder(imported, post_survey, app):
+    assert post_survey(survey_body(1)).status_code == 201  # committed; no builder ran
+    later = builder(app, "restarted")  # e.g. the process restarted, or another worker
+    later.start()
+    try:
+        t_end = time.monotonic() + 30
+        while later.builds == 0 and time.monotonic() < t_end:
+            time.sleep(0.05)
+    finally:
+        later.stop()
+    assert later.builds == 1 and row(app).version == 1
+
+
+def test_two_builders_never_build_a_floor_twice(imported, post_survey, app, monkeypatch):
+    assert post_survey(survey_body(1)).status_code == 201
+    entered, go = threading.Event(), threading.Event()
+    real = cb.cf.build_document
+
+    def slow(*args, **kwargs):
+        entered.set()
+        assert go.wait(30)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(cb.cf, "build_document", slow)
+    a, b = builder(app, "worker-a"), builder(app, "worker-b")
+    out: list[tuple[int, int]] = []
+    t = threading.Thread(target=lambda: out.append(a.run_once(raise_errors=True)))
+    t.start()
+    assert entered.wait(30)
+    assert b.run_once(raise_errors=True) == (0, 1)  # a holds the floor: b skips it
+    assert row(app).build_owner == "worker-a"
+    go.set()
+    t.join(30)
+    assert out == [(1, 0)] and row(app).version == 1 and row(app).build_owner is None
+
+
+def test_a_builder_that_lost_its_claim_stores_nothing(imported, post_survey, app):
+    assert post_survey(survey_body(1)).status_code == 201
+    with app.state.sessionmaker() as s:
+        assert cb.claim(s, floor_id=row(app).floor_id, owner="crashed", lease=600)
+        assert not cb.claim(s, floor_id=row(app).floor_id, owner="other", lease=600)
+        s.execute(update(CellFingerprintRow).values(build_until=utcnow() - timedelta(seconds=1)))
+        s.commit()
+    assert builder(app, "taker").run_once(raise_errors=True) == (1, 0)  # lease expired
+    taken = row(app)
+    assert post_survey(survey_body(2)).status_code == 201
+    late = cb.build_floor(
+        app.state.read_sessionmaker,
+        app.state.sessionmaker,
+        floor_id=taken.floor_id,
+        owner="crashed",
+        cells=app.state.settings.cells,
+    )
+    after = row(app)
+    assert late is None and after.version == 1 and after.doc_gz == taken.doc_gz
+
+
+def test_a_failed_build_backs_off(imported, post_survey, app, monkeypatch):
+    assert post_survey(survey_body(1)).status_code == 201
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(cb.cf, "build_document", broken)
+    with pytest.raises(RuntimeError, match="boom"):
+        app.state.cell_builder.drain()
+    r = row(app)
+    assert r.build_owner == app.state.cell_builder.owner and r.build_until > utcnow()
+    assert builder(app, "other").run_once() == (0, 1)  # held for the back-off
+    assert r.doc_gz is None and r.version == 0
+
+
+def test_no_route_network_is_stored_and_answered_409(
+    no_derived_hooks, imported, post_survey, app, app_client, auth, user_token
+):
+    assert post_survey(survey_body(1)).status_code == 201
+    assert app.state.cell_builder.drain() == 0  # refused: recorded, not retried
+    r = get_cells(app_client, auth, user_token)
+    assert r.status_code == 409 and r.json()["type"].endswith(":no-route-network")
+    assert row(app).summary["code"] == "no-route-network"
+
+
+def test_both_wire_forms_are_negotiated(imported, post_survey, app, app_client, auth, user_token):
+    for seed in (1, 2):
+        assert post_survey(survey_body(seed)).status_code == 201
+    app.state.cell_builder.drain()
+    dense = get_cells(app_client, auth, user_token)  # an old client: form 1
+    assert dense.headers["content-type"] == "application/json" and "wire" not in dense.json()
+    small = get_cells(app_client, auth, user_token, compact=True)
+    assert small.headers["content-type"] == COMPACT and small.json()["wire"] == 2
+    assert small.headers["ETag"] != dense.headers["ETag"] and "Accept" in small.headers["Vary"]
+    a, b = (CellFingerprints.from_wire(r.json()) for r in (dense, small))
+    assert a.ap_ids == b.ap_ids and a.version == b.version == small.json()["version"]
+    np.testing.assert_allclose(b.mu, a.mu, atol=0.1 + 1e-4)
+    np.testing.assert_allclose(b.weight, a.weight)
+    again = get_cells(app_client, auth, user_token, etag=small.headers["ETag"], compact=True)
+    assert again.status_code == 304
+    other = get_cells(app_client, auth, user_token, etag=small.headers["ETag"])
+    assert other.status_code == 200  # the compact ETag does not name form 1
