@@ -128,8 +128,14 @@ class CellSettings(BaseSettings):
         default=2.0,
         ge=0,
         le=600,
-        description="after a survey commit, wait this long for more before building (a "
-        "burst coalesces into one build), s",
+        description="build once no survey was committed for this long (a burst coalesces "
+        "into one build), s",
+    )
+    build_max_delay: float = Field(
+        default=30.0,
+        ge=0,
+        le=3600,
+        description="but wait at most this long after the first commit of a burst, s",
     )
     poll_seconds: float = Field(
         default=10.0,

@@ -22,8 +22,9 @@ expires after ``OIL_CELLS_LEASE_SECONDS``; a failed build keeps its claim for
 
 *Coalescing.* :class:`CellBuilder` runs one daemon thread per app. It wakes when this
 process commits a survey or imports a plan (:meth:`CellBuilder.wake`) and every
-``OIL_CELLS_POLL_SECONDS`` (others' commits, a restart), waits ``OIL_CELLS_BUILD_DELAY``
-for the rest of a burst, then builds each stale floor it can claim; whatever committed
+``OIL_CELLS_POLL_SECONDS`` (others' commits, a restart), waits until no commit came for
+``OIL_CELLS_BUILD_DELAY`` s (at most ``OIL_CELLS_BUILD_MAX_DELAY`` s: a steady stream is
+still built), then builds each stale floor it can claim; whatever committed
 meanwhile makes the floor stale again and is built by the next pass: a burst of uploads
 costs one or two builds, not one per upload. A build reads the floor's counter before its
 surveys, so a survey committed during a build is never counted as built.
@@ -219,13 +220,26 @@ class CellBuilder:
         while not self._stop.is_set():
             woken = self._wake.wait(self.cells.poll_seconds)
             self._wake.clear()
-            if woken and not first and self._stop.wait(self.cells.build_delay):
-                return  # the delay lets a burst of commits end; stopped meanwhile
+            if self._stop.is_set() or (woken and not first and not self._settle()):
+                return
             first = False
             try:
                 self.run_once()
             except Exception:  # noqa: BLE001 - a database outage: log, next poll retries
                 log.exception("cell fingerprint builder pass failed")
+
+    def _settle(self) -> bool:
+        """Wait for a burst of commits to end: until none came for ``build_delay`` s, at
+        most ``build_max_delay`` s in all (a steady stream still gets built); False if
+        stopped meanwhile."""
+        t_end = time.monotonic() + self.cells.build_max_delay
+        while (left := t_end - time.monotonic()) > 0:
+            if not self._wake.wait(min(self.cells.build_delay, left)):
+                break  # quiet for build_delay s
+            self._wake.clear()
+            if self._stop.is_set():
+                return False
+        return not self._stop.is_set()
 
     def run_once(self, *, raise_errors: bool = False) -> tuple[int, int]:
         """One pass: build every stale floor this builder can claim; (built, busy) counts,
