@@ -22,12 +22,13 @@ keeps its plan memo (:mod:`server.organic.plan`).
 
 from __future__ import annotations
 
-import gzip
+import functools
 import json
 import threading
 import time
+import zlib
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -262,9 +263,32 @@ def build_document(
     return {**fp.to_wire(), **extra}, {**compact, **extra}, summary
 
 
-def gzip_json(doc: dict[str, Any]) -> bytes:
-    """A document as stored and sent: compact JSON, gzip level 6."""
-    return gzip.compress(json.dumps(doc, separators=(",", ":")).encode(), compresslevel=6)
+def gzip_json(doc: dict[str, Any], chunk: int = 50_000) -> bytes:
+    """A document as stored and sent: compact JSON (as ``json.dumps`` with
+    ``separators=(",", ":")`` writes it), gzip level 6.
+
+    Long lists are encoded ``chunk`` items at a time: one ``json.dumps`` of a mall floor's
+    5.4 million means holds the GIL for seconds, and the builder runs in a thread of the
+    process that serves requests; between chunks the request threads get their turn.
+    """
+    z = zlib.compressobj(6, zlib.DEFLATED, 31)  # wbits 31: the gzip container
+    parts = [z.compress(piece) for piece in _json_pieces(doc, chunk)]
+    return b"".join([*parts, z.flush()])
+
+
+def _json_pieces(doc: dict[str, Any], chunk: int) -> Iterator[bytes]:
+    dumps = functools.partial(json.dumps, separators=(",", ":"))
+    yield b"{"
+    for i, (key, value) in enumerate(doc.items()):
+        yield f"{',' if i else ''}{dumps(key)}:".encode()
+        if isinstance(value, list) and len(value) > chunk:
+            yield b"["
+            for j in range(0, len(value), chunk):
+                yield (("," if j else "") + dumps(value[j : j + chunk])[1:-1]).encode()
+            yield b"]"
+        else:
+            yield dumps(value).encode()
+    yield b"}"
 
 
 @dataclass(frozen=True, slots=True)
