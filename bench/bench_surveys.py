@@ -2,7 +2,7 @@
 fingerprints' build time and download size (issue 13 §3).
 
 Run: OIL_DATA_DIR=... .venv/bin/python bench/bench_surveys.py [--floor F4] [--walks 20]
-       [--backend sqlite|postgres]
+       [--more 5] [--backend sqlite|postgres]
 
 The app runs in process (``fastapi.testclient``) on a fresh database (a temporary SQLite
 file, or a scratch PostgreSQL database dropped afterwards); the floor's plan is imported
@@ -13,7 +13,9 @@ reads meanwhile answer 503 ``cells-building``: a read never builds), then read s
 both wire forms (1: dense; 2: compact, ``Accept: application/vnd.oil.cell-fingerprints.v2
 +json``) and revalidated (304). Prints walks/s, scans/s, the reads' latency during the
 build, the build's seconds and each form's size (JSON bytes, and gzip-compressed, which is
-what an HTTP client that accepts gzip downloads). No assertions.
+what an HTTP client that accepts gzip downloads); then ``--more`` walks are uploaded and
+read until rebuilt (the reads meanwhile serve the first document, ``OIL-Cells-Stale``).
+No assertions.
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--floor", default="F4")
     ap.add_argument("--walks", type=int, default=20)
+    ap.add_argument("--more", type=int, default=5, help="a second burst after the first build")
     ap.add_argument("--backend", choices=("sqlite", "postgres"), default="sqlite")
     args = ap.parse_args()
     site = ilc_site("site1")
@@ -59,10 +62,11 @@ def main() -> None:
         height=info["height"],
         building_name="site1",
     ).building
-    traces = list(iter_mall_traces(site, args.floor, limit=args.walks))
+    traces = list(iter_mall_traces(site, args.floor, limit=args.walks + args.more))
     bodies = [survey_of(tr) for tr in traces]
     for b in bodies:
         b["floor"] = args.floor
+    bodies, more = bodies[: args.walks], bodies[args.walks :]
     drop = None
     with tempfile.TemporaryDirectory() as tmp:
         if args.backend == "postgres":
@@ -93,10 +97,22 @@ def main() -> None:
             rc, t_stored_c = timed_get(client, params, {**hdr, "Accept": COMPACT})
             r2, t_304 = timed_get(client, params, {**hdr, "If-None-Match": r.headers["ETag"]})
             assert r.status_code == rc.status_code == 200 and r2.status_code == 304
+            for b in more:  # a second burst: reads serve the first document meanwhile
+                assert client.post("/v1/surveys", json=b, headers=hdr).status_code == 201
+            t_commit = time.perf_counter()
+            reads2 = during_build(client, app, params, hdr)
+            t_built2 = time.perf_counter() - t_commit
         app.state.engine.dispose()
         if drop is not None:
             drop()
     report(args, bodies, t_import, t_up, reads, t_built, summary, t_stored, t_stored_c, t_304)
+    if more:
+        slow = max((dt for _, dt in reads2[:-1]), default=0.0)
+        print(
+            f"{len(more)} more walks: {len(reads2) - 1} reads while rebuilding, "
+            f"{sorted({str(st) for st, _ in reads2[:-1]})}, slowest {slow * 1000:.0f} ms; "
+            f"the new version {t_built2:.1f} s after the last commit"
+        )
     for name, resp in (("form 1 (dense)", r), ("form 2 (compact)", rc)):
         doc = resp.json()
         wire = int(resp.headers.get("content-length") or len(gzip.compress(resp.content)))

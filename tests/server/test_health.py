@@ -14,6 +14,7 @@ from tests.server.faults import FaultProxy, live_server, proxied_url
 
 
 def test_healthz_runs_no_statement(app, app_client):
+    app.state.cell_builder.stop()  # its own start-up pass queries the database
     statements: list[str] = []
     for engine in {app.state.engine, app.state.read_engine}:
         event.listen(engine, "before_cursor_execute", lambda *a: statements.append(a[2]))

@@ -75,8 +75,9 @@ def post_survey(app_client, user_token, auth):
 
 
 def built(app) -> int:
-    """Run the app's background cell builder to completion in this thread."""
-    return int(app.state.cell_builder.drain(timeout=30))
+    """Run the app's cell builder to completion in this thread (waiting for a build its
+    background thread has claimed: a mall floor's takes tens of seconds under load)."""
+    return int(app.state.cell_builder.drain(timeout=600))
 
 
 def get_cells(app_client, auth, token, etag: str | None = None, compact: bool = False, **params):

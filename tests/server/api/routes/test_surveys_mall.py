@@ -81,6 +81,7 @@ def test_mall_floor_served_equals_in_process(app, app_client, admin_token, user_
         building_name="site1",
     ).building
     assert import_plan(app_client, auth(admin_token), "site1", building).status_code == 200
+    app.state.cell_builder.stop()  # one build, by drain below (not one per pause)
     traces = list(iter_mall_traces(SITE, FLOOR, limit=N_WALKS))
     for tr in traces:
         r = app_client.post("/v1/surveys", json=survey_of(tr), headers=auth(user_token))
