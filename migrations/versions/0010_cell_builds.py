@@ -6,8 +6,9 @@ and the claim of a background build (``build_owner``, ``build_until``: one build
 time per floor across processes, taken by a conditional UPDATE; an expired claim is a
 crashed builder's and may be taken over). The floor's "dirty" mark needs no column: it is
 ``survey_version`` (bumped in every survey's transaction) or the building's plan version
-differing from what the stored document was built from. Derived columns only: dropping
-them loses nothing.
+differing from what the stored document was built from; the upgrade sets it on every
+floor built before, so form 2 gets built. Derived columns only: dropping them loses
+nothing.
 
 Revision ID: 0010
 Revises: 0009
@@ -32,6 +33,9 @@ def upgrade() -> None:
         batch.add_column(sa.Column("doc_compact_gz", sa.LargeBinary(), nullable=True))
         batch.add_column(sa.Column("build_owner", sa.String(length=200), nullable=True))
         batch.add_column(sa.Column("build_until", sa.DateTime(timezone=True), nullable=True))
+    # Documents built before form 2 are marked stale, so the builder adds form 2 to them
+    # (reads keep serving the stored form 1 meanwhile).
+    op.execute("UPDATE cell_fingerprints SET built_survey_version = NULL")
 
 
 def downgrade() -> None:

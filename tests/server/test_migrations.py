@@ -243,3 +243,46 @@ def test_0008_gives_unusable_floor_elevations_the_import_fallback(db_url: str) -
         assert len(got) == len(elevations)
     finally:
         engine.dispose()
+
+
+def test_0010_marks_floors_built_before_form_2_stale(db_url: str) -> None:
+    """A document stored at 0009 (form 1 only) is marked stale, kept, and unclaimed."""
+    from sqlalchemy import text
+
+    engine = make_engine(db_url)
+    t = {"t": datetime(2026, 1, 1, tzinfo=UTC)}
+    try:
+        migrate(engine, "0009")
+        with engine.begin() as conn:
+            conn.execute(
+                text(
+                    "INSERT INTO buildings (id, name, plan_version, metadata_json, created_at,"
+                    " updated_at) VALUES (1, 'b', 2, '{}', :t, :t)"
+                ),
+                t,
+            )
+            conn.execute(
+                text(
+                    "INSERT INTO floors (id, building_id, name, level, elevation)"
+                    " VALUES (1, 1, 'F', 0, 0)"
+                )
+            )
+            conn.execute(
+                text(
+                    "INSERT INTO cell_fingerprints (floor_id, building_id, survey_version, version,"
+                    " built_survey_version, built_plan_version, doc_gz, summary, updated_at)"
+                    " VALUES (1, 1, 3, 4, 3, 2, :doc, '{}', :t)"
+                ),
+                {**t, "doc": b"gz"},
+            )
+        migrate(engine)
+        with engine.connect() as conn:
+            got = conn.execute(
+                text(
+                    "SELECT built_survey_version, version, doc_gz, doc_compact_gz, build_owner"
+                    " FROM cell_fingerprints"
+                )
+            ).one()
+        assert tuple(got) == (None, 4, b"gz", None, None)
+    finally:
+        engine.dispose()
