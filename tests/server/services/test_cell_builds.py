@@ -185,3 +185,32 @@ def test_gzip_json_in_chunks_is_json_dumps(chunk):
     doc = {"a": list(range(30)), "b": {"x": [1.5]}, "c": "é", "e": [], "f": [[1, 2], [3]]}
     want = json.dumps(doc, separators=(",", ":")).encode()
     assert gzip.decompress(gzip_json(doc, chunk)) == want
+
+
+class FakeWake:
+    """An event whose ``wait`` answers from a script (True: a commit came)."""
+
+    def __init__(self, answers: list[bool]) -> None:
+        self.answers, self.timeouts = list(answers), []
+
+    def wait(self, timeout: float) -> bool:
+        self.timeouts.append(timeout)
+        return self.answers.pop(0) if self.answers else False
+
+    def clear(self) -> None:
+        pass
+
+    def set(self) -> None:
+        pass
+
+
+def test_the_builder_waits_for_a_burst_to_end():
+    b = cb.CellBuilder(None, None, CellSettings(build_delay=2.0, build_max_delay=60.0))  # type: ignore[arg-type]
+    b._wake = FakeWake([True, True, True])  # three more commits, then quiet
+    assert b._settle() is True
+    assert len(b._wake.timeouts) == 4 and max(b._wake.timeouts) <= 2.0
+    b._wake, b.cells = FakeWake([True] * 1000), CellSettings(build_delay=2.0, build_max_delay=0.0)
+    assert b._settle() is True and b._wake.timeouts == []  # a steady stream: no wait past max
+    b._stop.set()
+    b._wake, b.cells = FakeWake([True]), CellSettings(build_delay=2.0, build_max_delay=60.0)
+    assert b._settle() is False  # stopped meanwhile
