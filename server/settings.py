@@ -113,6 +113,43 @@ class CellSettings(BaseSettings):
     waypoint_margin: float = Field(
         default=5.0, ge=0, description="waypoints may lie this far outside the floor's extent, m"
     )
+    wire_step: float = Field(
+        default=0.1,
+        ge=0.01,
+        le=5.0,
+        description="the compact wire form's quantum of the cells' local means, dB",
+    )
+    background: bool = Field(
+        default=True,
+        description="rebuild stale floors in a background thread of each app (off: none "
+        "runs; a floor is built only by `drain` in tests and tools)",
+    )
+    build_delay: float = Field(
+        default=2.0,
+        ge=0,
+        le=600,
+        description="build once no survey was committed for this long (a burst coalesces "
+        "into one build), s",
+    )
+    build_max_delay: float = Field(
+        default=30.0,
+        ge=0,
+        le=3600,
+        description="but wait at most this long after the first commit of a burst, s",
+    )
+    poll_seconds: float = Field(
+        default=10.0,
+        gt=0,
+        le=3600,
+        description="the builder also looks for stale floors this often (other processes' "
+        "commits, a crash before the build), s",
+    )
+    lease_seconds: float = Field(
+        default=600.0,
+        gt=0,
+        description="a build's claim on a floor expires after this long (a crashed builder's "
+        "floor is then taken over), s",
+    )
 
 
 class Settings(BaseSettings):
