@@ -502,17 +502,17 @@ class MatchModel:
         the walk's observed turn of 0 (``bend_sigma``; beyond the thesis)."""
         g = self.graph
         sig = float(self.config.bend_sigma or 1.0)
+        ptr = np.asarray(g.path_ptr)
+        owner = np.repeat(np.arange(len(ptr) - 1), np.diff(ptr))  # edge-state of each entry
+        pts = g.node_xy[g.path_nodes]
+        d = np.diff(pts, axis=0)  # segment i joins entries i and i + 1
+        heading = np.arctan2(d[:, 1], d[:, 0])
+        beta = np.angle(np.exp(1j * np.diff(heading)))  # turn at entry i + 1
+        same = owner[1:] == owner[:-1]
+        inner = same[:-1] & same[1:]  # both segments inside one edge-state's path
+        sq = np.bincount(owner[1:-1][inner], weights=beta[inner] ** 2, minlength=len(ptr) - 1)
         e = self._walk_idx - N_HEADINGS * g.n_nodes
-        out = np.zeros(len(e))
-        for k, j in enumerate(e.tolist()):
-            pts = g.node_xy[g.path_nodes[g.path_ptr[j] : g.path_ptr[j + 1]]]
-            if len(pts) < 3:
-                continue
-            d = np.diff(pts, axis=0)
-            h = np.arctan2(d[:, 1], d[:, 0])
-            beta = np.angle(np.exp(1j * np.diff(h)))
-            out[k] = -float((beta**2).sum()) / sig**2
-        return out
+        return -sq[e] / sig**2
 
     @property
     def n_states(self) -> int:
