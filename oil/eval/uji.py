@@ -341,6 +341,9 @@ class UjiEvalConfig:
         Their design (:data:`CALIBRATION_SCALES`; :func:`evaluate`).
     estimator, kernel_width, features, alpha, m_weight, rssi_offsets, knn_power : default=None
         Localizer options (None: the method's default); not for the k-NN baselines.
+    floor_model : float or None, default=None
+        ``oil``: weight of the discriminative floor classifier in the floor vote
+        (:func:`make_localizer`; None: the default).
     stream_window : float or None, default=None
         Seconds: each test phone is a causal stream with a floor prior.
     stream_stay : float, default=0.5
@@ -376,6 +379,7 @@ class UjiEvalConfig:
     m_weight: float | None = None
     rssi_offsets: tuple[float, ...] | None = None
     knn_power: float | None = None
+    floor_model: float | None = None
     stream_window: float | None = None
     stream_stay: float = 0.5
     self_calibrate: bool = False
@@ -403,6 +407,7 @@ class UjiEvalConfig:
             "m_weight": self.m_weight,
             "rssi_offsets": self.rssi_offsets,
             "knn_power": self.knn_power,
+            "floor_model": self.floor_model,
         }
         return {k: v for k, v in opts.items() if v is not None}
 

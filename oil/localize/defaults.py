@@ -30,6 +30,7 @@ def make_localizer(
     m_weight: float | None = None,
     rssi_offsets: tuple[float, ...] | None = None,
     knn_power: float | None = None,
+    floor_model: float | None = None,
     grid: RSSIGrid | None = None,
 ) -> NaiveBayesLocalizer | HierarchicalLocalizer:
     """An unfitted localizer of ``method``; unset options take the method's own defaults.
@@ -55,13 +56,18 @@ def make_localizer(
         weight and the m-estimate weight (None: the method's, as above).
     rssi_offsets, knn_power : optional
         As above (None: the method's default).
+    floor_model : float, optional
+        ``oil`` only: the weight of the discriminative floor classifier in the floor vote
+        (:class:`~oil.localize.hybrid.HybridLocalizer`'s ``floor_model_weight``; None: its
+        default).
     grid : RSSIGrid or None, default=None
         The RSSI bins (None: the default grid).
 
     Returns
     -------
     NaiveBayesLocalizer or HierarchicalLocalizer
-        Unfitted; ValueError for an unknown method, or ``knn_power`` not with ``oil``.
+        Unfitted; ValueError for an unknown method, or ``knn_power`` / ``floor_model`` not
+        with ``oil``.
 
     Examples
     --------
@@ -84,13 +90,7 @@ def make_localizer(
             grid=grid,
         )
         cls = HybridLocalizer if method == "oil" else HierarchicalLocalizer
-        extra: dict[str, Any] = (
-            {} if rssi_offsets is None else {"rssi_offsets": tuple(rssi_offsets)}
-        )
-        if knn_power is not None:
-            if method != "oil":
-                raise ValueError("knn_power applies to the oil method only")
-            extra["knn_power"] = knn_power
+        extra = _extra_options(method, rssi_offsets, knn_power, floor_model)
         return cls(
             features or "hybrid",  # type: ignore[arg-type]
             alpha=0.3 if alpha is None else alpha,
@@ -100,6 +100,26 @@ def make_localizer(
     if method == "thesis":
         return _thesis(estimator, kernel_width, features, alpha, m_weight, rssi_offsets, grid)
     raise ValueError(f"unknown method {method!r}; valid: {', '.join(LOCALIZER_METHODS)}")
+
+
+def _extra_options(
+    method: str,
+    rssi_offsets: tuple[float, ...] | None,
+    knn_power: float | None,
+    floor_model: float | None,
+) -> dict[str, Any]:
+    """The options given for the ``oil`` / ``hierarchical`` localizer (ValueError for an
+    ``oil``-only option with another method)."""
+    extra: dict[str, Any] = {} if rssi_offsets is None else {"rssi_offsets": tuple(rssi_offsets)}
+    for name, key, value in (
+        ("knn_power", "knn_power", knn_power),
+        ("floor_model", "floor_model_weight", floor_model),
+    ):
+        if value is not None:
+            if method != "oil":
+                raise ValueError(f"{name} applies to the oil method only")
+            extra[key] = value
+    return extra
 
 
 def _thesis(

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from oil.fingerprint.database import FingerprintArrays, FingerprintDB
+from oil.localize.floor_model import DEFAULT_FLOOR_L2, FloorClassifier
 from oil.localize.hierarchical import HierarchicalLocalizer
 from oil.localize.naive_bayes import Features, Localization
 
@@ -271,6 +272,15 @@ class HybridLocalizer(HierarchicalLocalizer):
         it did not help on every proxy split (docs/localization.md).
     ap_floor_top : int, default=3
         The strongest heard APs that vote (with ``ap_floor_weight``).
+    floor_model_weight : float, default=0.0
+        With w > 0 (and reference scans), a discriminative floor classifier
+        (:class:`~oil.localize.floor_model.FloorClassifier`, multinomial logistic regression
+        per building fitted on the reference scans) is pooled log-linearly with the
+        naive-Bayes floor mass, ``nb_mass ** (1 - w) * (p_lr(floor | building) *
+        nb_building_mass) ** w`` (normalised), before the floors to search are chosen and
+        in the fused vote (docs/localization.md).
+    floor_model_l2 : float, default=DEFAULT_FLOOR_L2
+        The classifier's L2 weight.
 
     ``fit(fingerprints, scans)``; without ``scans`` it is the hierarchical localizer exactly
     (e.g. on a client that has only the fingerprints).
@@ -306,9 +316,13 @@ class HybridLocalizer(HierarchicalLocalizer):
         knn_power: float = 1.0,
         ap_floor_weight: float = 0.0,
         ap_floor_top: int = 3,
+        floor_model_weight: float = 0.0,
+        floor_model_l2: float = DEFAULT_FLOOR_L2,
         **kwargs: Any,
     ) -> None:
         super().__init__(features, **kwargs)
+        self.floor_model_weight = floor_model_weight
+        self.floor_model_l2 = floor_model_l2
         self.ap_floor_weight = ap_floor_weight
         self.ap_floor_top = ap_floor_top
         self.k = k
@@ -323,7 +337,7 @@ class HybridLocalizer(HierarchicalLocalizer):
         fingerprints: FingerprintDB | FingerprintArrays,
         scans: ReferenceScans | None = None,
     ) -> HybridLocalizer:
-        for name in ("blend", "floor_weight"):
+        for name in ("blend", "floor_weight", "floor_model_weight"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
         if min(self.k, self.vote_floors) < 1:
@@ -336,6 +350,7 @@ class HybridLocalizer(HierarchicalLocalizer):
         self.floor_building_[self.floor_code_] = self.building_code_
         self.knn_: ScanKNN | None = None
         self.ap_floor_ = self._ap_home_floors() if self.ap_floor_weight > 0 else None
+        self.floor_model_: FloorClassifier | None = None
         if scans is None:
             return self
         space_row = {s: i for i, s in enumerate(self.arrays_.space_ids)}
@@ -351,6 +366,11 @@ class HybridLocalizer(HierarchicalLocalizer):
             self.floor_code_[rows[keep]],
             n_groups=self.n_floors_,
         )
+        if self.floor_model_weight > 0:
+            fcode = self.floor_code_[rows[keep]]
+            self.floor_model_ = FloorClassifier(l2=self.floor_model_l2).fit(
+                x, fcode, self.floor_building_[fcode], n_floors=self.n_floors_
+            )
         return self
 
     def _ap_home_floors(self) -> np.ndarray:
@@ -375,6 +395,24 @@ class HybridLocalizer(HierarchicalLocalizer):
         hit = (self.ap_floor_[top][:, None] == floors[None, :]).sum(axis=0).astype(float)
         return hit / hit.sum() if hit.sum() > 0 else hit
 
+    def _pooled_floor_mass(
+        self, cols: np.ndarray, rssi: np.ndarray, nb_mass: np.ndarray, fc: np.ndarray
+    ) -> np.ndarray:
+        """The naive-Bayes floor mass pooled log-linearly with the floor classifier:
+        ``nb_mass ** (1 - w) * p_lr ** w``, normalised, over the floors with naive-Bayes
+        candidates; ``p_lr`` is the classifier's per-building probability times the
+        naive-Bayes building mass (the classifier does not choose the building)."""
+        fm = self.floor_model_
+        assert fm is not None
+        w = self.floor_model_weight
+        fb = self.floor_building_
+        lr = fm.proba_indexed(cols, rssi) * np.bincount(fb, weights=nb_mass)[fb]
+        ok = (np.bincount(fc, minlength=self.n_floors_) > 0) & (nb_mass > 0)
+        z = np.full(nb_mass.size, -np.inf)
+        z[ok] = (1 - w) * np.log(nb_mass[ok]) + w * np.log(np.maximum(lr[ok], 1e-12))
+        out = np.exp(z - z[ok].max())
+        return out / out.sum()
+
     def localize_indexed(
         self, cols: np.ndarray, rssi: np.ndarray, *, prior: np.ndarray | None = None
     ) -> Localization:
@@ -391,6 +429,8 @@ class HybridLocalizer(HierarchicalLocalizer):
         p /= p.sum()
         fc = self.floor_code_[cand]
         nb_mass = np.bincount(fc, weights=p, minlength=self.n_floors_)
+        if getattr(self, "floor_model_", None) is not None:
+            nb_mass = self._pooled_floor_mass(cols, rssi, nb_mass, fc)
         # k-NN votes among the scans of the naive Bayes's most likely floors (bounded search)
         order = np.argsort(-nb_mass)[: self.vote_floors]
         searched = order[nb_mass[order] >= self.vote_min_mass * nb_mass[order[0]]]

@@ -1,0 +1,207 @@
+"""A discriminative floor classifier: multinomial logistic regression per building.
+
+Beyond the thesis (issue 16). The naive-Bayes floor mass and the scan k-NN vote of
+:class:`~oil.localize.hybrid.HybridLocalizer` are both *generative / instance* estimates;
+the competitors of IPIN 2015 with 96 %+ floor hits on UJIIndoorLoc used discriminative
+models, which learn which APs *separate* the floors (an AP heard through a stairwell on
+two floors gets a small weight, one that stops at a slab a large one) rather than how every
+AP sounds on every floor.
+
+Per building, on that building's reference scans, the logit of floor ``f`` for a scan is
+
+``z_f = b_f + sum over heard APs j of (P[j, f] h_j + S[j, f] s_j)``,
+
+with ``h_j = 1 / sqrt(m)`` (m APs heard) and ``s_j = u_j^power / |u^power|``, ``u_j =
+max(rssi_j + 105, 0) / 105`` (the positive representation scaled to [0, 1]; power 3): both
+unit-norm, so a phone's gain and how many APs it hears matter little, and the strong, near
+APs dominate the strength part. ``P`` / ``S`` are the presence / strength weights and
+``p = softmax(z)`` over the building's floors. (Measured on UJIIndoorLoc, the floor alone
+with the building known: raw ``u`` and ``1`` features 82-85 %, unit-norm power 1 91.4 %,
+power 2 / 3 / 4 93.1-93.3 % on the user split, seed 0.) Fitted by L-BFGS
+(``scipy.optimize.minimize``) on the mean cross-entropy plus ``l2 * (|P|^2 + |S|^2)``
+(biases unpenalised). A scan costs one gather of its heard APs'
+rows and a softmax: a few microseconds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import optimize, sparse
+
+#: The positive representation's shift (as :data:`oil.localize.hybrid.POSITIVE_SHIFT`).
+POSITIVE_SHIFT = 105.0
+#: L2 weight of the floor classifier (chosen on the UJI proxy splits, docs/localization.md).
+DEFAULT_FLOOR_L2 = 1e-4
+
+
+def _scale(s: np.ndarray, heard: np.ndarray, power: float) -> tuple[np.ndarray, np.ndarray]:
+    """Presence ``heard / sqrt(#heard)`` and strength ``s ** power / |s ** power|`` of rows
+    (``s`` in [0, 1], ``heard`` 0/1): both unit-norm, so a phone's gain and the number of
+    APs it hears do not move the logits; the power weighs the strong (near) APs more."""
+    s = s**power
+    n = np.sqrt((s * s).sum(axis=-1, keepdims=True))
+    c = np.sqrt(heard.sum(axis=-1, keepdims=True))
+    return heard / np.maximum(c, 1e-12), s / np.maximum(n, 1e-12)
+
+
+def _features(x: np.ndarray, shift: float, power: float) -> sparse.csr_matrix:
+    """Sparse ``[presence | strength]`` features of dBm rows ``x`` (NaN = not heard)."""
+    heard = ~np.isnan(x)
+    s = np.where(heard, np.clip((x + shift) / shift, 0.0, None), 0.0)
+    h, s = _scale(s, heard.astype(float), power)
+    return sparse.hstack([sparse.csr_matrix(h), sparse.csr_matrix(s)], format="csr")
+
+
+class FloorClassifier:
+    """Multinomial logistic regression of the floor, one model per building.
+
+    Parameters
+    ----------
+    l2 : float, default=DEFAULT_FLOOR_L2
+        Weight of the squared-norm penalty on the AP weights.
+    shift : float, default=POSITIVE_SHIFT
+        ``rssi + shift`` is the strength feature (divided by ``shift``).
+    max_iter : int, default=300
+        L-BFGS iterations per building.
+    power : float, default=3.0
+        Exponent of the strength feature (see the module doc).
+
+    Examples
+    --------
+    Two floors of one building; AP 0 is heard on floor 0, AP 1 on floor 1:
+
+    >>> x = np.array([[-50.0, np.nan], [-55.0, -90.0], [np.nan, -48.0], [-92.0, -52.0]])
+    >>> fc = FloorClassifier(l2=1e-2).fit(x, floors=[0, 0, 1, 1], buildings=[0, 0, 0, 0])
+    >>> p = fc.proba_indexed(np.array([0, 1]), np.array([-91.0, -50.0]))
+    >>> bool(p[1] > 0.8), p.shape
+    (True, (2,))
+    """
+
+    def __init__(
+        self,
+        *,
+        l2: float = DEFAULT_FLOOR_L2,
+        shift: float = POSITIVE_SHIFT,
+        max_iter: int = 300,
+        power: float = 3.0,
+    ) -> None:
+        self.power = power
+        self.l2 = l2
+        self.shift = shift
+        self.max_iter = max_iter
+
+    def fit(
+        self,
+        x: np.ndarray,
+        floors: np.ndarray | list[int],
+        buildings: np.ndarray | list[int],
+        *,
+        n_floors: int = 0,
+    ) -> FloorClassifier:
+        """Fit on dBm rows ``x`` (n, n_aps; NaN = not heard) with floor codes ``floors`` and
+        the building code of each floor's scans ``buildings`` (n,); at least ``n_floors``
+        floor codes (a floor with no scans gets probability 0).
+
+        Parameters
+        ----------
+        x : ndarray, shape (n, n_aps)
+            Reference scans over the localizer's AP columns.
+        floors, buildings : array of int, shape (n,)
+            Each scan's (global) floor code and its building's code.
+        n_floors : int, default=0
+            The number of floor codes (at least ``max(floors) + 1``).
+
+        Returns
+        -------
+        FloorClassifier
+            ``self``, with ``weights_`` (2 n_aps, n_floors), ``bias_`` and
+            ``floor_building_`` (-1 for a floor without scans).
+        """
+        x = np.asarray(x, dtype=float)
+        floors = np.asarray(floors, dtype=np.int64)
+        buildings = np.asarray(buildings, dtype=np.int64)
+        n_aps = x.shape[1]
+        nf = max(int(floors.max()) + 1 if floors.size else 0, int(n_floors))
+        self.n_aps_ = n_aps
+        self.weights_ = np.zeros((2 * n_aps, nf))
+        self.bias_ = np.full(nf, -np.inf)
+        self.floor_building_ = np.full(nf, -1, dtype=np.int64)
+        for b in np.unique(buildings):
+            rows = np.flatnonzero(buildings == b)
+            fb = np.unique(floors[rows])
+            self.floor_building_[fb] = b
+            if fb.size == 1:  # one floor: certain
+                self.bias_[fb] = 0.0
+                continue
+            w, bias = self._fit_building(
+                _features(x[rows], self.shift, self.power), floors[rows], fb
+            )
+            self.weights_[:, fb] = w
+            self.bias_[fb] = bias
+        return self
+
+    def _fit_building(
+        self, feats: sparse.csr_matrix, floors: np.ndarray, fb: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """L-BFGS on one building's scans: the weights (d, k) and biases (k,) of floors ``fb``."""
+        n, d = feats.shape
+        k = fb.size
+        y = np.searchsorted(fb, floors)
+        onehot = np.zeros((n, k))
+        onehot[np.arange(n), y] = 1.0
+        used = np.asarray(feats.getnnz(axis=0) > 0)  # columns heard in this building
+        a = feats[:, used].tocsr()
+        at = a.T.tocsr()
+        m = int(used.sum())
+
+        def loss(theta: np.ndarray) -> tuple[float, np.ndarray]:
+            w = theta[: m * k].reshape(m, k)
+            bias = theta[m * k :]
+            z = a @ w + bias
+            z -= z.max(axis=1, keepdims=True)
+            lse = np.log(np.exp(z).sum(axis=1))
+            nll = float((lse - z[np.arange(n), y]).sum()) / n
+            g = (np.exp(z - lse[:, None]) - onehot) / n
+            grad_w = at @ g + 2 * self.l2 * w
+            return nll + self.l2 * float((w * w).sum()), np.r_[grad_w.ravel(), g.sum(axis=0)]
+
+        res = optimize.minimize(
+            loss,
+            np.zeros(m * k + k),
+            jac=True,
+            method="L-BFGS-B",
+            options={"maxiter": self.max_iter},
+        )
+        self.converged_ = getattr(self, "converged_", True) and bool(res.success)
+        self.n_iter_ = max(getattr(self, "n_iter_", 0), int(res.nit))
+        w = np.zeros((d, k))
+        w[used] = res.x[: m * k].reshape(m, k)
+        return w, res.x[m * k :]
+
+    def proba_indexed(self, cols: np.ndarray, rssi: np.ndarray) -> np.ndarray:
+        """Floor probabilities of one scan (AP columns ``cols``, readings ``rssi`` in dBm):
+        the softmax within each building, the sum per building 1 (building from the caller).
+
+        Parameters
+        ----------
+        cols : array of int
+            The heard APs' columns (the fit's AP columns).
+        rssi : ndarray
+            Their readings (dBm, no NaN).
+
+        Returns
+        -------
+        ndarray, shape (n_floors,)
+            ``p[f]``: the probability of floor ``f`` given its building; 0 for a floor
+            without scans.
+        """
+        cols = np.asarray(cols, dtype=np.intp)
+        s = np.clip((np.asarray(rssi, dtype=float) + self.shift) / self.shift, 0.0, None)
+        h, s = _scale(s, np.ones_like(s), self.power)
+        z = self.bias_ + h @ self.weights_[cols] + s @ self.weights_[cols + self.n_aps_]
+        p = np.zeros_like(z)
+        for b in np.unique(self.floor_building_[self.floor_building_ >= 0]):
+            on = self.floor_building_ == b
+            e = np.exp(z[on] - z[on].max())
+            p[on] = e / e.sum()
+        return p

@@ -1,0 +1,98 @@
+"""The discriminative floor classifier and its place in the hybrid localizer's floor vote."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from oil.fingerprint import FingerprintDB
+from oil.localize import HybridLocalizer, ReferenceScans
+from oil.localize.floor_model import FloorClassifier
+
+
+def _building(rng: np.random.Generator, n: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """Three floors, six APs: APs 2f and 2f+1 are loud on floor f, faint one floor away."""
+    floors = np.repeat(np.arange(3), n)
+    x = np.full((floors.size, 6), np.nan)
+    for i, f in enumerate(floors):
+        for a in range(6):
+            d = abs(a // 2 - f)
+            if d <= 1:
+                x[i, a] = -45.0 - 30.0 * d + rng.normal(0, 4)
+    return x, floors
+
+
+def test_it_separates_floors_and_is_a_distribution_per_building() -> None:
+    rng = np.random.default_rng(0)
+    x, floors = _building(rng)
+    # a second building (code 1) with two floors of its own APs appended as columns
+    x2 = np.full((40, 8), np.nan)
+    x2[:20, 6], x2[20:, 7] = -50.0, -50.0
+    xa = np.vstack([np.c_[x, np.full((x.shape[0], 2), np.nan)], x2])
+    fa = np.r_[floors, np.repeat([3, 4], 20)]
+    ba = np.r_[np.zeros(floors.size, int), np.ones(40, int)]
+    fc = FloorClassifier().fit(xa, fa, ba, n_floors=6)  # floor 5: no scans
+    assert list(fc.floor_building_) == [0, 0, 0, 1, 1, -1]
+    xt, ft = _building(np.random.default_rng(1), n=20)
+    hits = 0
+    for row, f in zip(xt, ft, strict=True):
+        h = np.flatnonzero(~np.isnan(row))
+        p = fc.proba_indexed(h, row[h])
+        assert p[:3].sum() == pytest.approx(1.0) and p[3:5].sum() == pytest.approx(1.0)
+        assert p[5] == 0.0
+        hits += int(np.argmax(p[:3]) == f)
+    assert hits >= 0.9 * ft.size
+    # a gain change of the whole scan barely moves it (unit-norm features)
+    h = np.array([0, 1, 2])
+    p1 = fc.proba_indexed(h, np.array([-50.0, -52.0, -80.0]))
+    p2 = fc.proba_indexed(h, np.array([-55.0, -57.0, -85.0]))
+    assert int(np.argmax(p1[:3])) == int(np.argmax(p2[:3])) == 0
+
+
+def test_stronger_l2_gives_flatter_probabilities() -> None:
+    x, floors = _building(np.random.default_rng(2))
+    b = np.zeros(floors.size, int)
+    row = x[0]
+    h = np.flatnonzero(~np.isnan(row))
+    sharp = FloorClassifier(l2=1e-5).fit(x, floors, b).proba_indexed(h, row[h])
+    flat = FloorClassifier(l2=1.0).fit(x, floors, b).proba_indexed(h, row[h])
+    assert sharp.max() > flat.max() > 1 / 3
+
+
+def _hybrid_inputs() -> tuple[FingerprintDB, ReferenceScans]:
+    x, floors = _building(np.random.default_rng(3), n=30)
+    aps = [f"ap{j}" for j in range(6)]
+    db = FingerprintDB()
+    for f in range(3):
+        rows = x[floors == f]
+        db.add_matrix(f"s{f}", rows, aps)
+        db.set_space_info(f"s{f}", position=(0.0, 0.0), building="B", floor=str(f))
+    refs = ReferenceScans(x, aps, np.zeros((x.shape[0], 2)), [f"s{f}" for f in floors])
+    return db, refs
+
+
+def test_the_hybrid_option_is_off_by_default_and_fits_when_on() -> None:
+    db, refs = _hybrid_inputs()
+    off = HybridLocalizer().fit(db, refs)
+    on = HybridLocalizer(floor_model_weight=0.3).fit(db, refs)
+    assert off.floor_model_ is None and on.floor_model_ is not None
+    scan = {"ap2": -50.0, "ap3": -52.0, "ap0": -78.0, "ap4": -80.0}
+    a, b = off.localize(scan), on.localize(scan)
+    assert a.floor == b.floor == "1"
+    # fingerprints alone: no classifier (nothing to fit it on), the hierarchical localizer
+    assert HybridLocalizer(floor_model_weight=0.3).fit(db).floor_model_ is None
+    with pytest.raises(ValueError, match="floor_model_weight"):
+        HybridLocalizer(floor_model_weight=1.5).fit(db, refs)
+
+
+def test_at_weight_one_the_floor_mass_is_the_classifier() -> None:
+    db, refs = _hybrid_inputs()
+    loc = HybridLocalizer(
+        floor_model_weight=1.0, floor_weight=1.0, vote_min_mass=0.0, vote_floors=3
+    ).fit(db, refs)
+    assert loc.floor_model_ is not None
+    for f in range(3):
+        scan = {f"ap{2 * f}": -48.0, f"ap{2 * f + 1}": -50.0}
+        cols, rssi = loc.encode(scan)
+        p = loc.floor_model_.proba_indexed(cols, rssi)
+        assert loc.localize(scan).floor == str(int(np.argmax(p))) == str(f)
