@@ -93,9 +93,20 @@ def _print_uji(doc: dict[str, Any]) -> None:
         rows.append((f"errors > {t['threshold_m']:g} m", f"{t['n_tail']} ({t['tail_share']:.1%})"))
         rows += [(f"  {k}", v) for k, v in t["causes"].items()]
     for name, block in doc.get("radius", {}).items():
-        if isinstance(block, dict):
+        if isinstance(block, dict) and "inside_68" in block:
             inside = f"{block['inside_68']:.3f} / {block['inside_95']:.3f}"
             rows.append((f"inside radius 68 / 95 % ({name})", inside))
+    for k, b in doc.get("radius", {}).get("device_scale", {}).get("binds", {}).items():
+        before, after = b["before"], b["after"]
+        if None in (before["inside_68"], after["inside_68"]):
+            continue
+        rows.append(
+            (
+                f"  after {k} binds a device, own scale",
+                f"{before['inside_68']:.3f} / {before['inside_95']:.3f} -> "
+                f"{after['inside_68']:.3f} / {after['inside_95']:.3f}",
+            )
+        )
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         click.echo(f"{k:<{width}}  {_fmt(v)}")
@@ -192,6 +203,13 @@ def _print_uji(doc: dict[str, Any]) -> None:
     type=click.FloatRange(min=0, min_open=True),
     default=None,
     help="oil: the k-NN compares (rssi + 105) ** P vectors [1].",
+)
+@click.option(
+    "--floor-model",
+    type=click.FloatRange(min=0, max=1),
+    default=None,
+    help="oil: weight W of the discriminative floor classifier (logistic regression per "
+    "building on the reference scans) in the floor vote [0: off].",
 )
 @click.option(
     "--radius-folds",

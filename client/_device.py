@@ -89,12 +89,20 @@ from client._prompting import DevicePrompter
 
 if TYPE_CHECKING:
     from client._tracking import DeviceTracker
+    from oil.localize.radius_scale import DeviceRadiusScale
     from oil.matching.model import MatchConfig
     from oil.matching.wifi import CellWiFiModel
     from oil.organic.prompting import Prompt, Prompter
     from oil.routes.network import RouteNetwork
 
 T = TypeVar("T")
+
+#: The device's radius scale (:class:`~oil.localize.radius_scale.DeviceRadiusScale`), a JSON
+#: file in the cache directory.
+RADIUS_SCALE_FILE = "radius_scale.json"
+#: A bind teaches the radius scale only if the device localized within this many seconds
+#: before it (the estimate it is compared with).
+RADIUS_BIND_WINDOW = 120.0
 
 
 @dataclass
@@ -227,6 +235,13 @@ class OilDevice:
         Retry horizon of each outbox delivery (seconds; 0: one attempt per entry and
         flush — the outbox itself is the retry: what fails stays queued).
 
+    Each bind also teaches the device its own radius scale: the localization made just
+    before it (within :data:`RADIUS_BIND_WINDOW` s) is compared with the bound space's
+    position (:meth:`DeviceLocalizer.observe_bind`,
+    :class:`~oil.localize.radius_scale.DeviceRadiusScale`), the scale is saved in the
+    cache directory (:data:`RADIUS_SCALE_FILE`) and :meth:`LocalizeResult.radius` applies
+    it; ``result.localization.radius()`` stays the population radius.
+
     Examples
     --------
     Offline, a bind waits in the outbox and localization runs from the (empty) cache:
@@ -299,6 +314,11 @@ class OilDevice:
         self.outbox = outbox
         self.delivery_horizon = float(delivery_horizon)
         self._flushing = threading.Lock()
+        # The radius scale learned from this device's binds persists in its cache directory.
+        self._clock = clock
+        self._last: tuple[float, LocalizeResult] | None = None
+        self._scale_path = self.cache.directory / RADIUS_SCALE_FILE
+        self.localizer.radius_scale_ = _load_scale(self._scale_path)
 
     def close(self) -> None:
         self.cache.close()
@@ -322,7 +342,23 @@ class OilDevice:
             space, start, end, scans=scans, bind_id=bind_id, building=building
         )
         self.outbox.put("bind", bid, body)
+        self._learn_radius(space, building)
         return self._sent("bind", bid)
+
+    def _learn_radius(self, space: str, building: str | None) -> None:
+        """The bind's truth against the localization just before it (within
+        :data:`RADIUS_BIND_WINDOW` s): one more residual for this device's radius scale,
+        saved in the cache directory."""
+        if self._last is None or self._clock() - self._last[0] > RADIUS_BIND_WINDOW:
+            return
+        res = self._last[1]
+        b = building if building is not None else res.building
+        if b is None or self.localizer.observe_bind(res, b, space) is None:
+            return
+        self._last = None  # one bind per localization
+        tmp = self._scale_path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(self.localizer.radius_scale_.to_dict()))
+        tmp.replace(self._scale_path)
 
     def upload_scans(
         self, scans: Iterable[ScanLike], *, scan_ids: Sequence[uuid.UUID | str] | None = None
@@ -644,6 +680,8 @@ class OilDevice:
         ``"auto"``, an :class:`~client.RSSITransform` or None for this call."""
         self._refresh()
         res = self.localizer.localize(scan, prior=prior, calibration=calibration)
+        if res.position is not None:
+            self._last = (self._clock(), res)
         if res.building is None or res.floor is None or res.space is None:
             return res
         cov = self._coverage.get((res.building, res.floor))
@@ -745,6 +783,16 @@ def _delivery(
     scans = entry.body.get("scans")
     ids = tuple(uuid.UUID(str(s["id"])) for s in scans) if isinstance(scans, list) else ()
     return Delivery(entry.kind, entry.key, state, bind, ids, server_ids, error)
+
+
+def _load_scale(path: Path) -> DeviceRadiusScale:
+    """The radius scale saved at ``path`` (a fresh one if there is none or it is unreadable)."""
+    from oil.localize.radius_scale import DeviceRadiusScale
+
+    try:
+        return DeviceRadiusScale.from_dict(json.loads(path.read_text()))
+    except (OSError, ValueError, TypeError, AssertionError, AttributeError):
+        return DeviceRadiusScale()
 
 
 def _fingerprints(text: str) -> FingerprintSet:

@@ -23,6 +23,7 @@ server pools every model's raw readings into both).
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal, Protocol, Self
@@ -39,6 +40,7 @@ from client._models import (
 if TYPE_CHECKING:  # numpy, scipy and oil.localize load on the first fit (a fast import)
     from oil.fingerprint.database import FingerprintDB
     from oil.localize import Localization, ReferenceScans
+    from oil.localize.radius_scale import DeviceRadiusScale
 
 #: ``method`` names: OIL's best measured localizer, and the thesis's naive Bayes.
 METHODS = ("oil", "thesis")
@@ -87,6 +89,10 @@ class LocalizeResult:
         The localizer's full answer.
     calibration : RSSITransform or None, default=None
         The transform applied to the scan's RSSI.
+    radius_shifts : mapping of float to float, default={}
+        The device's own radius shift per level at the time of the estimate
+        (:class:`~oil.localize.radius_scale.DeviceRadiusScale`, learned from its binds);
+        :meth:`radius` applies it. Empty: the population radius.
 
     Examples
     --------
@@ -113,6 +119,49 @@ class LocalizeResult:
     #: calibration of the scan's building is held; the identity with ``calibrated``
     #: False when the server could not calibrate this device model.
     calibration: RSSITransform | None = None
+    #: ``log(1 + radius)`` shift per level learned from this device's binds (see above).
+    radius_shifts: Mapping[float, float] = field(default_factory=dict)
+
+    def radius(self, level: float = 0.68) -> float | None:
+        """The uncertainty radius (m) at ``level`` (0.68 or 0.95) for *this device*: the
+        population radius of :meth:`oil.localize.Localization.radius` (the same for every
+        device) scaled by the device's own shift, learned from its binds
+        (``expm1(log1p(r) + shift)``; no shift before any bind). None without a position.
+
+        Parameters
+        ----------
+        level : float, default=0.68
+            Probability that the true position is inside.
+
+        Returns
+        -------
+        float or None
+            The radius in metres.
+
+        Examples
+        --------
+        >>> import math
+        >>> from dataclasses import replace
+        >>> import numpy as np
+        >>> from oil.localize import Localization
+        >>> loc = Localization((), np.zeros(0), None, (), (0.0, 0.0), False, None, 1.0, 3,
+        ...                    spread=2.0)
+        >>> r = LocalizeResult(None, None, None, 0.0, (0.0, 0.0), False, None, (), None, loc)
+        >>> r2 = replace(r, radius_shifts={0.68: math.log(2.0)})
+        >>> round(r2.radius() + 1, 3) == round(2 * (r.radius() + 1), 3)
+        True
+        """
+        base = self.localization.radius(level)
+        shift = self.radius_shifts.get(level, 0.0)
+        if base is None or shift == 0.0:
+            return base
+        return max(math.expm1(math.log1p(max(base, 0.0)) + shift), 0.0)
+
+
+def _radius_scale() -> DeviceRadiusScale:
+    from oil.localize.radius_scale import DeviceRadiusScale
+
+    return DeviceRadiusScale()
 
 
 def split_id(sid: str) -> tuple[str, str]:
@@ -257,6 +306,42 @@ class DeviceLocalizer:
         self.n_reference_scans_ = 0
         self.ap_building_: dict[str, str] = {}
         self.calibrations_: dict[str, Calibration] = {}
+        #: This device's own radius scale, learned from its binds (:meth:`observe_bind`);
+        #: kept across refits (it is a property of the device, not of the fingerprints).
+        self.radius_scale_ = _radius_scale()
+
+    def observe_bind(self, result: LocalizeResult, building: str, space: str) -> float | None:
+        """Learn from a bind: ``result`` is this device's localization just before it and
+        ``(building, space)`` the bound space, whose position is the truth. Adds the error
+        and ``result``'s population radii to :attr:`radius_scale_`; the error (m), or None
+        when the space's position is not held or ``result`` has no position.
+
+        Parameters
+        ----------
+        result : LocalizeResult
+            The estimate made just before the bind.
+        building, space : str
+            The bound space.
+
+        Returns
+        -------
+        float or None
+            The 2-D distance from the estimate to the space's position.
+        """
+        fa = getattr(self.model_, "arrays_", None)
+        if fa is None or result.position is None:
+            return None
+        try:
+            row = fa.space_ids.index(f"{building}{SEP}{space}")
+        except ValueError:
+            return None
+        x, y = (float(v) for v in fa.positions[row])
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return None
+        err = math.hypot(result.position[0] - x, result.position[1] - y)
+        loc = result.localization
+        self.radius_scale_.observe(err, {lv: loc.radius(lv) for lv in (0.68, 0.95)})
+        return err
 
     def _unfitted(self) -> Localizer:
         from oil.localize.defaults import make_localizer
@@ -359,4 +444,5 @@ class DeviceLocalizer:
             region=None,
             localization=loc,
             calibration=tf,
+            radius_shifts=self.radius_scale_.shifts() if self.radius_scale_.n_binds else {},
         )

@@ -224,6 +224,114 @@ def radius_coverage(
         out[name] = block
     if "floor" in pred and "building" in pred:
         out["floor_reliability"] = floor_reliability(test, pred)
+    if test.has_spaces:
+        out["device_scale"] = {
+            mode: device_scale_coverage(test, pred, mode=mode) for mode in ("binds", "scans")
+        }
+    return out
+
+
+def _device_streams(
+    test: UJIData, ok: np.ndarray, mode: str, k: int
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per test device (user, phone), in TIMESTAMP order: the scans that "bind" (``mode``
+    ``"scans"``: its first ``k`` scans; ``"binds"``: the first scan of each of its first
+    ``k`` visits, a visit a run of consecutive scans of one space) and the rest (``"scans"``:
+    every later scan; ``"binds"``: from its ``k + 1``-th visit on)."""
+    keys = test.space_keys()
+    device = test.user.astype(np.int64) * 1000 + test.phone.astype(np.int64)
+    out = []
+    for d in np.unique(device[ok]):
+        idx = np.flatnonzero((device == d) & ok)
+        idx = idx[np.argsort(test.timestamp[idx], kind="stable")]
+        if mode == "scans":
+            binds, rest = idx[:k], idx[k:]
+        else:
+            starts = np.flatnonzero(np.r_[True, keys[idx][1:] != keys[idx][:-1]])
+            binds = idx[starts[:k]]
+            rest = idx[starts[k] :] if starts.size > k else idx[:0]
+        if binds.size and rest.size:
+            out.append((binds, rest))
+    return out
+
+
+def device_scale_coverage(
+    test: UJIData,
+    pred: dict[str, Any],
+    *,
+    ks: Sequence[int] = (5, 10, 20),
+    mode: str = "binds",
+    prior_binds: float | None = None,
+) -> dict[str, Any]:
+    """Coverage of the radius learned per device from its own binds
+    (:class:`~oil.localize.radius_scale.DeviceRadiusScale`): each test device (user, phone)
+    "binds" its first ``k`` scans or visits in time order (``mode``, :func:`_device_streams`:
+    at a bind the truth is known), and the coverage of its remaining scans is counted with the
+    population radius (``before``) and with the device's scale (``after``).
+
+    Parameters
+    ----------
+    test : UJIData
+        The test scans (positions, users, phones, timestamps, spaces).
+    pred : dict
+        :func:`~oil.eval.uji_data.run_localizer`'s output (``"xy"``, ``"results"``).
+    ks : sequence of int, default=(5, 10, 20)
+        Binds per device.
+    mode : {"binds", "scans"}, default="binds"
+        One bind per visit of a space (its first scan), or the first ``k`` scans.
+    prior_binds : float or None, default=None
+        The scale's shrinkage (None: its default).
+
+    Returns
+    -------
+    dict
+        Per ``k``: ``n`` (scans scored), ``devices``, ``before`` and ``after`` with
+        ``inside_68`` / ``inside_95``.
+
+    Examples
+    --------
+    One device visiting two spaces (two scans each); it binds its first visit:
+
+    >>> from dataclasses import replace
+    >>> from oil.eval.uji_data import run_localizer
+    >>> d = UJIData.example()  # four scans, two spaces
+    >>> d = replace(d, user=np.zeros(4, dtype=int), phone=np.zeros(4, dtype=int))
+    >>> pred = run_localizer(make_localizer("hierarchical").fit(build_db(d)), d)
+    >>> out = device_scale_coverage(d, pred, ks=(1,))["1"]
+    >>> out["n"], out["devices"], out["before"]["inside_68"]
+    (2, 1, 1.0)
+    """
+    from oil.localize.radius_scale import DeviceRadiusScale
+
+    results = pred["results"]
+    err = np.hypot(pred["xy"][:, 0] - test.x, pred["xy"][:, 1] - test.y)
+    radii = {
+        lv: np.array([(r.radius(lv) if r is not None else None) or np.nan for r in results])
+        for lv in (0.68, 0.95)
+    }
+    ok = np.isfinite(err) & np.isfinite(radii[0.68]) & np.isfinite(radii[0.95])
+    out: dict[str, Any] = {}
+    for k in ks:
+        streams = _device_streams(test, ok, mode, k)
+        inside: dict[str, list[np.ndarray]] = {}
+        for binds, rest in streams:
+            sc = DeviceRadiusScale() if prior_binds is None else DeviceRadiusScale(prior_binds)
+            for i in binds:
+                sc.observe(float(err[i]), {lv: float(r[i]) for lv, r in radii.items()})
+            for lv, r in radii.items():
+                key = f"{round(lv * 100)}"
+                scaled = np.expm1(np.log1p(r[rest]) + sc.shift(lv))
+                inside.setdefault(f"before_{key}", []).append(err[rest] <= r[rest])
+                inside.setdefault(f"after_{key}", []).append(err[rest] <= scaled)
+        cov = {name: float(np.concatenate(v).mean()) for name, v in inside.items()}
+        out[str(k)] = {
+            "n": int(sum(r.size for _, r in streams)),
+            "devices": len(streams),
+            **{
+                when: {f"inside_{lv}": cov.get(f"{when}_{lv}") for lv in ("68", "95")}
+                for when in ("before", "after")
+            },
+        }
     return out
 
 

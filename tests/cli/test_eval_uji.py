@@ -19,7 +19,7 @@ def test_radius_coverage_and_knn_power_on_a_synthetic_file(tmp_path):
     assert r.exit_code == 0, r.output
     doc = json.loads(out.read_text())
     assert doc["options"] == {"knn_power": 1.25}
-    assert set(doc["radius"]) == {"n", "default", "cv", "floor_reliability"}
+    assert set(doc["radius"]) == {"n", "default", "cv", "floor_reliability", "device_scale"}
     assert "inside radius 68 / 95 % (cv)" in r.output
     assert set(doc["tail"]["by_phone"]) == {"11", "22"}
     bad = CliRunner().invoke(cli, [*args, "--method", "hierarchical", "--knn-power", "2"])

@@ -112,3 +112,34 @@ def test_malformed_documents_are_refused(bad) -> None:
     doc = {"version": 1, "aps": ["aa"], "spaces": ["k"], **bad}
     with pytest.raises(ValueError):
         ReferenceScanSet.from_json(doc)
+
+
+def test_binds_teach_the_device_its_radius_scale_and_it_persists(
+    imported, post_bind, oil_client, user_token, tmp_path
+):
+    from datetime import datetime
+
+    _post_all(post_bind)
+    now = [1000.0]
+    dev = OilDevice(oil_client(user_token), cache=tmp_path, clock=lambda: now[0])
+    dev.prefetch(scan(QUERIES[0]))
+    res = dev.localize(scan(QUERIES[0]))  # near 1-A
+    assert res.radius_shifts == {} and res.radius(0.68) == res.localization.radius(0.68)
+    t = datetime(2026, 1, 2, 9, 30)
+    dev.submit_bind("1-C", t, t.replace(minute=31), building="tiny")  # the truth: far away
+    sc = dev.localizer.radius_scale_
+    assert sc.n_binds == 1 and sc.shift(0.68) > 0
+    assert (tmp_path / "radius_scale.json").exists()
+    again = dev.localize(scan(QUERIES[0]))
+    assert again.radius(0.68) > again.localization.radius(0.68)
+    # one bind per localization, and only a recent one counts
+    dev.submit_bind("1-C", t, t.replace(minute=31), building="tiny")
+    dev.submit_bind("1-C", t, t.replace(minute=31), building="tiny")
+    assert sc.n_binds == 2
+    dev.localize(scan(QUERIES[0]))
+    now[0] += 1000.0
+    dev.submit_bind("1-C", t, t.replace(minute=31), building="tiny")
+    assert sc.n_binds == 2
+    # a new session on the same cache starts from the learned scale
+    off = OilDevice(offline_client(user_token), cache=tmp_path)
+    assert off.localizer.radius_scale_ == sc
