@@ -138,6 +138,12 @@ class FloorClassifier:
             )
             self.weights_[:, fb] = w
             self.bias_[fb] = bias
+        # the softmax per building as segment reductions over the floors sorted by building
+        valid = np.flatnonzero(self.floor_building_ >= 0)
+        self.order_ = valid[np.argsort(self.floor_building_[valid], kind="stable")]
+        sizes = np.unique(self.floor_building_[self.order_], return_counts=True)[1]
+        self.sizes_ = sizes
+        self.starts_ = (np.cumsum(sizes) - sizes).astype(np.intp)
         return self
 
     def _fit_building(
@@ -196,12 +202,18 @@ class FloorClassifier:
             without scans.
         """
         cols = np.asarray(cols, dtype=np.intp)
-        s = np.clip((np.asarray(rssi, dtype=float) + self.shift) / self.shift, 0.0, None)
-        h, s = _scale(s, np.ones_like(s), self.power)
-        z = self.bias_ + h @ self.weights_[cols] + s @ self.weights_[cols + self.n_aps_]
-        p = np.zeros_like(z)
-        for b in np.unique(self.floor_building_[self.floor_building_ >= 0]):
-            on = self.floor_building_ == b
-            e = np.exp(z[on] - z[on].max())
-            p[on] = e / e.sum()
+        u = (np.asarray(rssi, dtype=float) + self.shift) / self.shift
+        np.maximum(u, 0.0, out=u)
+        u **= self.power
+        norm = float(np.sqrt(u @ u))
+        # presence weights 1 / sqrt(m) and unit-norm strengths (as _scale): one gather, one
+        # product, then the softmax per building as segment reductions (no loop)
+        h = np.full(cols.size, 1.0 / np.sqrt(max(cols.size, 1)))
+        v = np.concatenate([h, u / norm if norm > 0 else u])
+        z = (v @ self.weights_[np.concatenate([cols, cols + self.n_aps_])])[self.order_]
+        z += self.bias_[self.order_]
+        z -= np.repeat(np.maximum.reduceat(z, self.starts_), self.sizes_)
+        e = np.exp(z)
+        p = np.zeros(self.bias_.size)
+        p[self.order_] = e / np.repeat(np.add.reduceat(e, self.starts_), self.sizes_)
         return p
