@@ -356,8 +356,10 @@ class OilDevice:
         if b is None or self.localizer.observe_bind(res, b, space) is None:
             return
         self._last = None  # one bind per localization
+        scale = self.localizer.radius_scale_
+        assert scale is not None  # observe_bind made it
         tmp = self._scale_path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(self.localizer.radius_scale_.to_dict()))
+        tmp.write_text(json.dumps(scale.to_dict()))
         tmp.replace(self._scale_path)
 
     def upload_scans(
@@ -785,14 +787,19 @@ def _delivery(
     return Delivery(entry.kind, entry.key, state, bind, ids, server_ids, error)
 
 
-def _load_scale(path: Path) -> DeviceRadiusScale:
-    """The radius scale saved at ``path`` (a fresh one if there is none or it is unreadable)."""
+def _load_scale(path: Path) -> DeviceRadiusScale | None:
+    """The radius scale saved at ``path`` (None if there is none or it is unreadable; the
+    module loads only then, so a device starts without numpy)."""
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
     from oil.localize.radius_scale import DeviceRadiusScale
 
     try:
-        return DeviceRadiusScale.from_dict(json.loads(path.read_text()))
-    except (OSError, ValueError, TypeError, AssertionError, AttributeError):
-        return DeviceRadiusScale()
+        return DeviceRadiusScale.from_dict(doc)
+    except (ValueError, TypeError, AssertionError, AttributeError):
+        return None
 
 
 def _fingerprints(text: str) -> FingerprintSet:

@@ -306,9 +306,10 @@ class DeviceLocalizer:
         self.n_reference_scans_ = 0
         self.ap_building_: dict[str, str] = {}
         self.calibrations_: dict[str, Calibration] = {}
-        #: This device's own radius scale, learned from its binds (:meth:`observe_bind`);
-        #: kept across refits (it is a property of the device, not of the fingerprints).
-        self.radius_scale_ = _radius_scale()
+        #: This device's own radius scale, learned from its binds (:meth:`observe_bind`;
+        #: None before the first); kept across refits (it is a property of the device, not
+        #: of the fingerprints).
+        self.radius_scale_: DeviceRadiusScale | None = None
 
     def observe_bind(self, result: LocalizeResult, building: str, space: str) -> float | None:
         """Learn from a bind: ``result`` is this device's localization just before it and
@@ -340,8 +341,14 @@ class DeviceLocalizer:
             return None
         err = math.hypot(result.position[0] - x, result.position[1] - y)
         loc = result.localization
+        if self.radius_scale_ is None:
+            self.radius_scale_ = _radius_scale()
         self.radius_scale_.observe(err, {lv: loc.radius(lv) for lv in (0.68, 0.95)})
         return err
+
+    def _radius_shifts(self) -> dict[float, float]:
+        sc = self.radius_scale_
+        return sc.shifts() if sc is not None and sc.n_binds else {}
 
     def _unfitted(self) -> Localizer:
         from oil.localize.defaults import make_localizer
@@ -444,5 +451,5 @@ class DeviceLocalizer:
             region=None,
             localization=loc,
             calibration=tf,
-            radius_shifts=self.radius_scale_.shifts() if self.radius_scale_.n_binds else {},
+            radius_shifts=self._radius_shifts(),
         )

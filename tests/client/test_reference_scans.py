@@ -125,10 +125,11 @@ def test_binds_teach_the_device_its_radius_scale_and_it_persists(
     dev.prefetch(scan(QUERIES[0]))
     res = dev.localize(scan(QUERIES[0]))  # near 1-A
     assert res.radius_shifts == {} and res.radius(0.68) == res.localization.radius(0.68)
+    assert dev.localizer.radius_scale_ is None  # nothing learned (nor loaded) yet
     t = datetime(2026, 1, 2, 9, 30)
     dev.submit_bind("1-C", t, t.replace(minute=31), building="tiny")  # the truth: far away
     sc = dev.localizer.radius_scale_
-    assert sc.n_binds == 1 and sc.shift(0.68) > 0
+    assert sc is not None and sc.n_binds == 1 and sc.shift(0.68) > 0
     assert (tmp_path / "radius_scale.json").exists()
     again = dev.localize(scan(QUERIES[0]))
     assert again.radius(0.68) > again.localization.radius(0.68)
