@@ -396,21 +396,21 @@ class HybridLocalizer(HierarchicalLocalizer):
         return hit / hit.sum() if hit.sum() > 0 else hit
 
     def _pooled_floor_mass(
-        self, cols: np.ndarray, rssi: np.ndarray, nb_mass: np.ndarray, fc: np.ndarray
+        self, cols: np.ndarray, rssi: np.ndarray, nb_mass: np.ndarray
     ) -> np.ndarray:
         """The naive-Bayes floor mass pooled log-linearly with the floor classifier:
         ``nb_mass ** (1 - w) * p_lr ** w``, normalised, over the floors with naive-Bayes
-        candidates; ``p_lr`` is the classifier's per-building probability times the
-        naive-Bayes building mass (the classifier does not choose the building)."""
+        mass (the floors of its candidates); ``p_lr`` is the classifier's
+        per-building probability times the naive-Bayes building mass (the classifier does
+        not choose the building)."""
         fm = self.floor_model_
         assert fm is not None
         w = self.floor_model_weight
         fb = self.floor_building_
         lr = fm.proba_indexed(cols, rssi) * np.bincount(fb, weights=nb_mass)[fb]
-        ok = (np.bincount(fc, minlength=self.n_floors_) > 0) & (nb_mass > 0)
-        z = np.full(nb_mass.size, -np.inf)
-        z[ok] = (1 - w) * np.log(nb_mass[ok]) + w * np.log(np.maximum(lr[ok], 1e-12))
-        out = np.exp(z - z[ok].max())
+        ok = nb_mass > 0  # the floors with (non-vanishing) candidates: bincount over them
+        z = (1 - w) * np.log(np.where(ok, nb_mass, 1.0)) + w * np.log(np.maximum(lr, 1e-12))
+        out = np.where(ok, np.exp(z - z[ok].max()), 0.0)
         return out / out.sum()
 
     def localize_indexed(
@@ -430,7 +430,7 @@ class HybridLocalizer(HierarchicalLocalizer):
         fc = self.floor_code_[cand]
         nb_mass = np.bincount(fc, weights=p, minlength=self.n_floors_)
         if getattr(self, "floor_model_", None) is not None:
-            nb_mass = self._pooled_floor_mass(cols, rssi, nb_mass, fc)
+            nb_mass = self._pooled_floor_mass(cols, rssi, nb_mass)
         # k-NN votes among the scans of the naive Bayes's most likely floors (bounded search)
         order = np.argsort(-nb_mass)[: self.vote_floors]
         searched = order[nb_mass[order] >= self.vote_min_mass * nb_mass[order[0]]]
