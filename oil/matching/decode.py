@@ -174,17 +174,17 @@ class Transitions:
 
     @cached_property
     def by_source(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Row (source) order: (indptr, destination, log p, p) for active-set steps."""
-        csr = self.prob_t.T.tocsr()
-        csr.sort_indices()
-        logp = sparse.csr_matrix((self.log_p, self.src, self.indptr), shape=(self.n, self.n))
-        logp = logp.T.tocsr()
-        logp.sort_indices()
+        """Row (source) order: (indptr, destination, log p, p) for active-set steps, 32-bit
+        (int64 pointers past 2**31 entries); within a row, destinations ascend."""
+        order = np.argsort(self.src, kind="stable")  # column order within each row
+        counts = np.bincount(self.src, minlength=self.n)
+        itype = np.int32 if self.nnz < 2**31 else np.int64
+        dst = np.repeat(np.arange(self.n, dtype=np.int32), np.diff(self.indptr))
         return (
-            csr.indptr.astype(np.int64),
-            csr.indices.astype(np.int32),
-            logp.data.astype(np.float32),
-            csr.data.astype(np.float32),
+            np.r_[0, np.cumsum(counts)].astype(itype),
+            dst[order],
+            self.log_p[order].astype(np.float32),
+            self.p[order].astype(np.float32),
         )
 
     @cached_property
@@ -200,10 +200,8 @@ class Transitions:
     def warm(self) -> Transitions:
         """Compute the derived forms now (the online step's compact and by-source arrays,
         the forward matrix) so that no later step pays for them."""
-        _ = self.compact, self.prob_t
-        if _kernel is not None:
-            _ = self.by_source
-        else:
+        _ = self.compact, self.prob_t, self.by_source
+        if _kernel is None:
             _ = self.prob_t32
             if self.grouped:
                 _ = self.blocks
@@ -1090,23 +1088,62 @@ def _flat_step(
     return out, pred
 
 
+#: numpy's beam step scatters the active sources' moves when they are under this share of
+#: the stored moves (measured break-even against the full block step, 0.16-0.22 at 100k
+#: states); above it, it masks the others and runs the full step: the same results.
+_SCATTER_SHARE = 0.16
+
+
+def _scatter_step(
+    tr: Transitions, active: np.ndarray, prev: np.ndarray, alpha: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """numpy's step over the out-moves of the ``active`` sources only (row order, float32):
+    the max-plus step by ``np.maximum.at`` (exactly the full step's maxima with the other
+    sources at -inf), the forward prediction by ``np.add.at`` (the same float32 terms, in
+    source order); returns (scores, prediction, lo, hi), nothing outside [lo, hi)."""
+    indptr, dst, log_p, prob = tr.by_source
+    out, pred = np.full(tr.n, NEG_INF, F32), np.zeros(tr.n, F32)
+    first = indptr[active]
+    lens = indptr[active + 1] - first
+    ends = np.cumsum(lens, dtype=indptr.dtype)
+    total = int(ends[-1]) if len(ends) else 0
+    if total == 0:
+        return out, pred, 0, 0
+    entry = np.arange(total, dtype=indptr.dtype)  # the entries' positions in row order
+    entry += np.repeat(first - (ends - lens), lens)
+    j = dst[entry]
+    v = np.repeat(prev[active], lens)
+    v += log_p[entry]
+    np.maximum.at(out, j, v)
+    w = np.repeat(alpha[active], lens)
+    w *= prob[entry]
+    np.add.at(pred, j, w)
+    return out, pred, int(j.min()), int(j.max()) + 1
+
+
 class _LazyBack:
     """The back-pointers of one numpy step, computed when read: the arg-max source of
     destination j is recomputed from the scores the step started from (the first in column
     order among equals, as the compiled step), so a step stores N scores instead of
-    computing N back-pointers of which backtracking reads one."""
+    computing N back-pointers of which backtracking reads one. ``active``: the sorted
+    sources a beam step visited (the others count as -inf), or None (all)."""
 
-    __slots__ = ("prev", "tr")
+    __slots__ = ("active", "prev", "tr")
 
-    def __init__(self, prev: np.ndarray, tr: Transitions) -> None:
-        self.prev, self.tr = prev, tr
+    def __init__(self, prev: np.ndarray, tr: Transitions, active: np.ndarray | None = None) -> None:
+        self.prev, self.tr, self.active = prev, tr, active
 
     def __getitem__(self, j: int) -> int:
         indptr, src, log_p, _ = self.tr.compact
         a, b = indptr[j], indptr[j + 1]
         if a == b:
             return -1
-        v = self.prev[src[a:b]] + log_p[a:b]
+        s = src[a:b]
+        v = self.prev[s] + log_p[a:b]
+        act = self.active
+        if act is not None:  # the sources outside the beam were not visited
+            pos = np.minimum(np.searchsorted(act, s), max(len(act) - 1, 0))
+            v[act[pos] != s if len(act) else slice(None)] = NEG_INF
         k = int(np.argmax(v))
         return int(src[a + k]) if v[k] > NEG_INF else -1
 
@@ -1180,19 +1217,20 @@ class OnlineDecoder:
         if e.shape != (self.n_states,):
             raise ValueError(f"log_emis_t must have shape ({self.n_states},), got {e.shape}")
         top = float(np.max(e))
+        lo, hi = 0, self.n_states  # the prediction is 0 outside [lo, hi)
         if self._alpha is None or self._delta is None:  # set together, by the first step
             pred = _prior_prob(self._log_prior).astype(self._dtype)
             self.log_likelihood = float(np.max(self._log_prior))
             delta = (self._log_prior + e).astype(self._dtype)
         else:
             tr = self._trans if log_trans is None else prepare(log_trans)
-            delta, back, pred = self._advance(tr, self._delta, self._alpha)
+            delta, back, pred, (lo, hi) = self._advance(tr, self._delta, self._alpha)
             delta += e
             self._backs.append(back)
         if top == NEG_INF:
             pred[:] = 0.0
-        else:
-            pred *= np.exp(e - e.dtype.type(top))
+        else:  # exp only where the prediction can be positive (0 * exp(.) = 0 elsewhere)
+            pred[lo:hi] *= np.exp(e[lo:hi] - e.dtype.type(top))
         self._alpha, log_s = _normalise(pred)
         self.log_likelihood += top + log_s
         top_delta = float(np.max(delta))
@@ -1205,25 +1243,32 @@ class OnlineDecoder:
 
     def _advance(
         self, tr: Transitions, prev: np.ndarray, alpha: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray | _LazyBack, np.ndarray]:
-        """One transition: (Viterbi scores, back-pointers, forward prediction)."""
+    ) -> tuple[np.ndarray, np.ndarray | _LazyBack, np.ndarray, tuple[int, int]]:
+        """One transition: (Viterbi scores, back-pointers, forward prediction, the range
+        of states outside which the prediction is 0)."""
         keep = self._active(prev, alpha, self.beam) if self.beam is not None else None
-        if not self._compiled:  # numpy: the block step, the beam as a mask
-            if keep is not None:
+        span = (int(tr.dest[0]), int(tr.dest[-1]) + 1) if tr.nnz else (0, 0)
+        if not self._compiled:
+            if keep is not None:  # numpy's beam: a scatter over few sources, else a mask
+                active = np.flatnonzero(keep).astype(np.int32)
+                ip = tr.by_source[0]
+                if int((ip[active + 1] - ip[active]).sum()) < _SCATTER_SHARE * tr.nnz:
+                    out, pred, lo, hi = _scatter_step(tr, active, prev, alpha)
+                    return out, _LazyBack(prev, tr, active), pred, (lo, hi)
                 prev, alpha = np.where(keep, prev, F32(NEG_INF)), np.where(keep, alpha, F32(0))
             step = (
                 _blocks_step(tr.blocks, prev, alpha) if tr.grouped else _flat_step(tr, prev, alpha)
             )
-            return step[0], _LazyBack(prev, tr), step[1]
+            return step[0], _LazyBack(prev, tr), step[1], span
         if keep is not None:
-            return _active_step(tr, np.flatnonzero(keep).astype(np.int32), prev, alpha)
+            return (*_active_step(tr, np.flatnonzero(keep).astype(np.int32), prev, alpha), span)
         assert _kernel is not None
         delta = np.empty(tr.n)
         back = np.empty(tr.n, dtype=np.int32)
         pred = np.empty(tr.n)
         ip, src, lp, p = tr.compact
         _kernel(ip, src, lp, prev, alpha, p, delta, back, pred)  # filter and Viterbi at once
-        return delta, back, pred
+        return delta, back, pred, span
 
     def _active(self, delta: np.ndarray, alpha: np.ndarray, beam: float) -> np.ndarray | None:
         """A mask of the sources within ``beam`` nats of the best Viterbi score or with

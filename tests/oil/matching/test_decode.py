@@ -436,3 +436,44 @@ def test_beam_over_states_without_moves_is_no_match_not_an_error():
         post = dec.step(emis[1])
         assert not post.any() and dec.log_likelihood == -np.inf
         assert dec.best_path().log_score == -np.inf
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    g=st.integers(0, 3),
+    n_single=st.integers(1, 12),
+    density=st.floats(0.02, 0.4),
+    shared=st.booleans(),
+)
+def test_numpy_beam_scatter_equals_the_masked_full_step(seed, g, n_single, density, shared):
+    """numpy's beam step over the active sources' moves only (a scatter) gives exactly the
+    Viterbi scores of the full step with the other sources masked, and the same filter up
+    to float32 rounding."""
+    import oil.matching.decode as dec
+
+    prior, trans, emis = grouped_hmm(seed, g, n_single, 6, density, shared)
+    emis[0, rng_pick(seed, len(prior))] = -np.inf  # a narrow start: the beam prunes
+    tr = prepare(trans, grouped=8 * g)
+    runs = []
+    for share in (np.inf, 0.0):  # always scatter; never (mask and run the full step)
+        saved = dec._SCATTER_SHARE
+        dec._SCATTER_SHARE = share
+        try:
+            d = OnlineDecoder(tr, prior, beam=3.0, accelerated=False)
+            posts = [d.step(e).copy() for e in emis]
+            runs.append((posts, d._delta.copy(), d.best_path(), d.log_likelihood))
+        finally:
+            dec._SCATTER_SHARE = saved
+    (pa, da, ra, la), (pb, db, rb, lb) = runs
+    np.testing.assert_array_equal(da, db)  # max-plus: the same float32 maxima
+    np.testing.assert_allclose(np.array(pa), np.array(pb), rtol=1e-5, atol=1e-7)
+    assert la == pytest.approx(lb, rel=1e-6, abs=1e-6)
+    assert ra.log_score == rb.log_score or (np.isnan(ra.log_score) and np.isnan(rb.log_score))
+    assert ra.states.tolist() == rb.states.tolist()
+
+
+def rng_pick(seed: int, n: int) -> np.ndarray:
+    """All but a few states (the ones that stay possible at the start)."""
+    keep = np.random.default_rng(seed + 1).choice(n, size=max(1, n // 6), replace=False)
+    return np.setdiff1d(np.arange(n), keep)
