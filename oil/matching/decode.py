@@ -514,10 +514,19 @@ def _scaled_emission(log_emis_t: np.ndarray) -> tuple[np.ndarray, float]:
     return out, top
 
 
-def _normalise(a: np.ndarray) -> tuple[np.ndarray, float]:
+def _floor_to(dtype: np.dtype[Any], x: float) -> np.floating[Any]:
+    """The largest number of ``dtype`` at most ``x``: ``a > _floor_to(a.dtype, x)`` is
+    ``a > x`` without converting ``a``."""
+    y = dtype.type(x)
+    return np.nextafter(y, dtype.type(NEG_INF)) if float(y) > x else y
+
+
+def _normalise(a: np.ndarray, *, inplace: bool = False) -> tuple[np.ndarray, float]:
     s = float(a.sum())
     if s <= 0.0 or not np.isfinite(s):
         return np.zeros_like(a), NEG_INF
+    if inplace:  # the caller's own array: no new N-array
+        return np.divide(a, a.dtype.type(s), out=a), float(np.log(s))
     return a / s, float(np.log(s))
 
 
@@ -1021,17 +1030,25 @@ def _blocks_step(
     n_grp = g * N_GROUP
     out = np.full(n, NEG_INF, F32)
     pred = _matvec(bl.prob_t, alpha)
-    if bl.shared is not None:  # turning on the spot: (node, heading) @ 8 x 8, per 2048 nodes
+    # a class of sources all at -inf (e.g. the node-states after a walk) adds nothing: skip it
+    live = (
+        n > n_grp and np.max(delta[n_grp:]) > NEG_INF,
+        g > 0 and np.max(delta[:n_grp]) > NEG_INF,
+    )
+    if bl.shared is not None and alpha[:n_grp].any():  # turning on the spot: (node, heading)
         pg, ag = pred[:n_grp].reshape(g, N_GROUP), alpha[:n_grp].reshape(g, N_GROUP)
-        for lo in range(0, g, _MATMUL_ROWS):  # small products: one BLAS thread (OpenBLAS)
+        for lo in range(0, g, _MATMUL_ROWS):  # @ 8 x 8 per 2048 nodes: one BLAS thread
             pg[lo : lo + _MATMUL_ROWS] += ag[lo : lo + _MATMUL_ROWS] @ bl.shared
     # groups as (heading, node): every operation below runs along the nodes
     dg = _scratch("dg", (N_GROUP, g))
-    dg[...] = delta[:n_grp].reshape(g, N_GROUP).T
+    if live[1]:
+        dg[...] = delta[:n_grp].reshape(g, N_GROUP).T
     xs = (delta[n_grp:], dg)
     outs = (out[n_grp:], _scratch("og", (N_GROUP, g)))
     written = [False, False]
     for part in bl.parts:
+        if not live[part.src_grouped]:
+            continue
         x, dst_g = xs[part.src_grouped], int(part.dst_grouped)
         last = part.buckets[-1]
         best = _scratch("best", (N_GROUP if dst_g else 1, last.lo + last.d + 1))
@@ -1211,6 +1228,12 @@ class OnlineDecoder:
     def n_states(self) -> int:
         return self._trans.n
 
+    @property
+    def dtype(self) -> type[np.floating[Any]]:
+        """The float type of the scores and the filter: float64 compiled, float32 numpy
+        (an emission in it is used as it is)."""
+        return self._dtype
+
     def step(self, log_emis_t: np.ndarray, log_trans: LogTrans | None = None) -> np.ndarray:
         """Add one observation; return the filtered posterior (N,)."""
         e = np.asarray(log_emis_t, dtype=self._dtype)
@@ -1231,7 +1254,7 @@ class OnlineDecoder:
             pred[:] = 0.0
         else:  # exp only where the prediction can be positive (0 * exp(.) = 0 elsewhere)
             pred[lo:hi] *= np.exp(e[lo:hi] - e.dtype.type(top))
-        self._alpha, log_s = _normalise(pred)
+        self._alpha, log_s = _normalise(pred, inplace=True)
         self.log_likelihood += top + log_s
         top_delta = float(np.max(delta))
         if np.isfinite(top_delta):  # keep delta near 0; the offset restores the score
@@ -1275,7 +1298,7 @@ class OnlineDecoder:
         filtered probability above exp(-beam); None when that is most states (a full step
         is cheaper)."""
         keep = delta >= -beam
-        keep |= alpha > np.exp(-beam)
+        keep |= alpha > _floor_to(alpha.dtype, math.exp(-beam))  # no cast of alpha
         return keep if np.count_nonzero(keep) < 0.3 * self.n_states else None
 
     @property

@@ -485,9 +485,16 @@ class MatchModel:
         self._stair = g.is_edge & np.isin(g.vkind, ("stair", "dual"))
         self._lift = g.is_edge & (g.vkind == "elevator")
         self._vertical_dst = np.isin(g.vkind[g.move_dst], ("stair", "elevator", "dual"))
-        self._fixed_emis: dict[str, np.ndarray] = {}  # stationary, turn, door: read-only
-        self._walk_idx = np.flatnonzero(self.walk_states)
-        self._walk_len = g.length[self._walk_idx].astype(float)
+        self._fixed_emis: dict[tuple[str, str], np.ndarray] = {}  # node, door: read-only
+        self._vertical_cache: dict[tuple[str, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        # the walk states' span (edge-states are contiguous, a few stair and lift edges
+        # among them): the walk emission as whole-slice operations, holes set afterwards
+        walk_idx = np.flatnonzero(self.walk_states)
+        lo = int(walk_idx[0]) if len(walk_idx) else 0
+        hi = int(walk_idx[-1]) + 1 if len(walk_idx) else 0
+        self._walk_span = slice(lo, hi)
+        self._walk_span_len = g.length[lo:hi].astype(float)
+        self._walk_holes = np.flatnonzero(~self.walk_states[lo:hi])
 
     @property
     def n_states(self) -> int:
@@ -588,7 +595,7 @@ class MatchModel:
         dt = obs.duration_s
         return mu * dt, max(c.sigma_s * obs.speed_factor * dt, c.sigma_d_min)  # Eq. 8.8
 
-    def _heading_term(self, obs: Observation, m: np.ndarray) -> np.ndarray | float:
+    def _heading_term(self, obs: Observation, m: np.ndarray | slice) -> np.ndarray | float:
         """log of the absolute-heading compatibility on the walk states ``m``: a wrapped
         Gaussian of spread ``heading_sigma`` mixed with a uniform part (beyond the thesis)."""
         c = self.config
@@ -605,47 +612,68 @@ class MatchModel:
         mu_s: float | None = None,
         *,
         rate: tuple[float, float] | None = None,
+        dtype: type[np.floating[Any]] = np.float64,
     ) -> np.ndarray:
         """log p(z_t | x_t) up to a constant, (N,); -inf where impossible. ``rate``: a
         learned (stride or speed, variance) for walks (``MatchConfig.online_rate``). The
         stationary, turn and door emissions do not depend on the motion's figures: one
-        read-only array each, computed once."""
+        read-only array each, computed once. ``dtype``: of the array (numpy's float32
+        online step asks for float32: the float64 values rounded, without an N-array of
+        float64 first)."""
         c = self.config
         g = self.graph
         if obs.kind in ("stationary", "turn", "door"):
-            key = "door" if obs.kind == "door" else "node"
+            key = ("door" if obs.kind == "door" else "node", np.dtype(dtype).str)
             out = self._fixed_emis.get(key)
             if out is None:
                 out = np.full(g.n_states, -np.inf)
                 out[self.node_states] = 0.0  # Eq. 8.6
-                if key == "door":  # Eq. 8.11
+                if key[0] == "door":  # Eq. 8.11
                     out[self.node_states & g.door] = np.log(c.alpha)
+                out = out.astype(dtype)
                 out.flags.writeable = False
                 self._fixed_emis[key] = out
             return out
-        out = np.full(g.n_states, -np.inf)
-        if obs.kind == "walk":  # Eqs. 8.7-8.9
+        out = np.full(g.n_states, -np.inf, dtype)
+        if obs.kind == "walk":  # Eqs. 8.7-8.9: -(length - d)^2 / (2 sigma_d^2), in place
             d_hat, sigma_d = self._walk_distance(obs, mu_s, rate)
-            m = self._walk_idx
-            out[m] = -((self._walk_len - d_hat) ** 2) / (2 * sigma_d**2) + self._heading_term(
-                obs, m
-            )
+            span = out[self._walk_span] if out.dtype == np.float64 else None
+            val = np.subtract(self._walk_span_len, d_hat, out=span)
+            np.multiply(val, val, out=val)
+            val /= -(2 * sigma_d**2)
+            head = self._heading_term(obs, self._walk_span)
+            if not isinstance(head, float):
+                val += head
+            if span is None:
+                out[self._walk_span] = val
+            out[self._walk_span][self._walk_holes] = -np.inf
         else:  # vertical: floors from duration, Gaussian compatibility (§8.2.5)
-            m = self._dest_mask(obs.kind, obs.vdir)
+            m, floors, spiral = self._vertical(obs.kind, obs.vdir)
             if obs.kind == "lift":
                 n_est = (obs.duration_s - c.lift_overhead_s) / c.lift_s_per_floor
                 sig = c.lift_sigma_floors
             else:
                 n_est = obs.duration_s / c.stair_s_per_floor
                 sig = c.stair_sigma_floors
-            floors = np.abs(g.floor_diff[m]).astype(float)
-            floors[g.vkind[m] == "dual"] = 0.5
             val = -((floors - n_est) ** 2) / (2 * sig**2)
             if obs.kind == "stair" and obs.spiral != 0:
-                clash = (g.spiral[m] != 0) & (g.spiral[m] != obs.spiral)
+                clash = (spiral != 0) & (spiral != obs.spiral)
                 val[clash] += np.log(c.spiral_mismatch)
             out[m] = val
         return out
+
+    def _vertical(self, kind: str, vdir: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The states a stair or lift motion can emit from (indices), their floors crossed
+        (0.5 for a half-stair) and spiral senses, computed once per (kind, direction)."""
+        key = (kind, vdir)
+        got = self._vertical_cache.get(key)
+        if got is None:
+            g = self.graph
+            m = np.flatnonzero(self._dest_mask(kind, vdir))
+            floors = np.abs(g.floor_diff[m]).astype(float)
+            floors[g.vkind[m] == "dual"] = 0.5
+            got = self._vertical_cache[key] = (m, floors, g.spiral[m])
+        return got
 
     # -- priors (§8.2.1, §8.4.5)
     def prior(

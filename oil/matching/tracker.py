@@ -366,11 +366,12 @@ class OnlineTracker:
         """One decoder step for one committed observation; if no state stays compatible,
         the path so far is kept and matching restarts from the uniform prior."""
         rate = self.walk_rate(o) if o.kind == "walk" and self.config.online_rate else None
-        emis = self.model.log_emission(o, self.mu_s, rate=rate)
+        dec = self._dec
+        dtype = dec.dtype if extra is None else np.float64  # the sum in float64, rounded once
+        emis = self.model.log_emission(o, self.mu_s, rate=rate, dtype=dtype)
         if extra is not None:
             emis = emis + extra
         trans = self.model.transitions(o)
-        dec = self._dec
         before = dec.log_likelihood
         saved = (dec._delta, dec._alpha, dec._delta_offset, dec.log_likelihood, dec.n_steps)
         dec.step(emis, log_trans=trans)
