@@ -173,19 +173,22 @@ class Transitions:
         return sparse.csr_matrix((p, src, indptr), shape=(self.n, self.n), copy=False)
 
     @cached_property
-    def by_source(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Row (source) order: (indptr, destination, log p, p) for active-set steps, 32-bit
-        (int64 pointers past 2**31 entries); within a row, destinations ascend."""
+    def rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Row (source) order for numpy's beam step: (indptr, destination, position of the
+        entry in column order), 32-bit (int64 past 2**31 entries); within a row,
+        destinations ascend. 8 bytes per entry: the probabilities are read from the
+        column-order arrays through the positions."""
         order = np.argsort(self.src, kind="stable")  # column order within each row
         counts = np.bincount(self.src, minlength=self.n)
         itype = np.int32 if self.nnz < 2**31 else np.int64
         dst = np.repeat(np.arange(self.n, dtype=np.int32), np.diff(self.indptr))
-        return (
-            np.r_[0, np.cumsum(counts)].astype(itype),
-            dst[order],
-            self.log_p[order].astype(np.float32),
-            self.p[order].astype(np.float32),
-        )
+        return np.r_[0, np.cumsum(counts)].astype(itype), dst[order], order.astype(itype)
+
+    @cached_property
+    def by_source(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Row (source) order for the compiled beam step: (indptr, destination, log p, p)."""
+        indptr, dst, pos = self.rows
+        return indptr, dst, self.log_p[pos].astype(np.float32), self.p[pos].astype(np.float32)
 
     @cached_property
     def blocks(self) -> _Blocks:
@@ -200,7 +203,8 @@ class Transitions:
     def warm(self) -> Transitions:
         """Compute the derived forms now (the online step's compact and by-source arrays,
         the forward matrix) so that no later step pays for them."""
-        _ = self.compact, self.prob_t, self.by_source
+        _ = self.compact, self.prob_t
+        _ = self.by_source if _kernel is not None else self.rows
         if _kernel is None:
             _ = self.prob_t32
             if self.grouped:
@@ -213,7 +217,7 @@ class Transitions:
         (proportional to nnz + N)."""
         arrays = [self.src, self.log_p, self.indptr, self.starts, self.dest, self.seg]
         extra = 0
-        for name in ("p", "compact", "by_source", "prob_t", "prob", "blocks"):
+        for name in ("p", "compact", "rows", "by_source", "prob_t", "prob", "blocks"):
             v = self.__dict__.get(name)  # prob_t32 shares the compact arrays
             if isinstance(v, _Blocks):
                 extra += v.nbytes
@@ -223,7 +227,19 @@ class Transitions:
                 arrays += list(v)
             elif v is not None:
                 arrays += [v.data, v.indices, v.indptr]
-        return int(sum(a.nbytes for a in arrays)) + extra
+        return _unique_bytes(arrays) + extra
+
+
+def _unique_bytes(arrays: Sequence[np.ndarray]) -> int:
+    """The bytes of ``arrays``, a buffer shared by several (a view, a matrix over another
+    form's arrays) counted once."""
+    seen: dict[int, int] = {}
+    for a in arrays:
+        base = a
+        while isinstance(base.base, np.ndarray):
+            base = base.base
+        seen[id(base)] = max(seen.get(id(base), 0), base.nbytes)
+    return sum(seen.values())
 
 
 #: A log-transition matrix: scipy.sparse, or prepared once by :func:`prepare`.
@@ -855,7 +871,7 @@ def _chunks(src: np.ndarray | None, table: np.ndarray, lo: int, d: int) -> list[
     for a in range(0, d, step):
         b = min(d, a + step)
         tab = table if table.shape[-1] == 1 else np.ascontiguousarray(table[..., a:b])
-        piece = None if src is None else np.ascontiguousarray(src[:, a:b])
+        piece = None if src is None else np.ascontiguousarray(src[:, a:b], dtype=np.intp)
         out.append(_Bucket(piece, tab, lo + a, b - a))
     return out
 
@@ -913,8 +929,8 @@ def _part(
         out += _chunks(None if diagonal else src, table, lo, src.shape[1])
         lo += src.shape[1]
     in_order = len(dst_all) == n_dst and bool((dst_all == np.arange(n_dst)).all())
-    gather = np.full(n_dst, len(dst_all), np.int32)
-    gather[dst_all] = np.arange(len(dst_all), dtype=np.int32)
+    gather = np.full(n_dst, len(dst_all), np.intp)
+    gather[dst_all] = np.arange(len(dst_all), dtype=np.intp)
     return _Part(sg, dg, tuple(out), None if in_order else gather)
 
 
@@ -927,12 +943,15 @@ class _Blocks:
     numpy operations, with index arrays per block rather than per entry. The sum-product
     step is a float32 sparse product, ``prob_t`` (the transpose, CSR), plus, when every
     group turns on the spot by one 8 x 8 block ``shared`` (p(h -> c) at [h, c]), a small
-    matrix product for those entries, which ``prob_t`` then leaves out."""
+    matrix product for those entries, which ``prob_t`` then leaves out. ``prob_src``:
+    whether ``prob_t`` has entries from single states, from groups (a product over sources
+    all at 0 is skipped)."""
 
     g: int
     parts: tuple[_Part, ...]
     prob_t: sparse.csr_matrix
     shared: np.ndarray | None = None
+    prob_src: tuple[bool, bool] = (True, True)
 
     @property
     def nbytes(self) -> int:
@@ -972,13 +991,14 @@ def _blocks(tr: Transitions) -> _Blocks:
         or table.shape != (b, 1, b, 1)
         or any(bk.src is not None or bk.log_p is not table for bk in first)
     ):
-        return _Blocks(g, tuple(parts), tr.prob_t32)
+        return _Blocks(g, tuple(parts), tr.prob_t32, None, (bool((~si).any()), bool(si.any())))
     # every group's own block is one shared table: a matrix product; the rest sparse
     rest = ~(si & dj)
     indptr = np.r_[0, np.cumsum(np.bincount(dst[rest], minlength=tr.n))].astype(np.int32)
     _, _, _, p32 = tr.compact
     csr = sparse.csr_matrix((p32[rest], tr.src[rest], indptr), shape=(tr.n, tr.n), copy=False)
-    return _Blocks(g, tuple(parts), csr, np.exp(table[:, 0, :, 0]))
+    classes = (bool((rest & ~si).any()), bool((rest & si).any()))
+    return _Blocks(g, tuple(parts), csr, np.exp(table[:, 0, :, 0]), classes)
 
 
 _MATMUL_ROWS = 2048  # m n k = 2048 x 8 x 8 stays under OpenBLAS's threading threshold
@@ -1029,13 +1049,17 @@ def _blocks_step(
     n, g = len(delta), bl.g
     n_grp = g * N_GROUP
     out = np.full(n, NEG_INF, F32)
-    pred = _matvec(bl.prob_t, alpha)
-    # a class of sources all at -inf (e.g. the node-states after a walk) adds nothing: skip it
+    # a class of sources all at -inf or 0 (e.g. the node-states after a walk) adds nothing
     live = (
         n > n_grp and np.max(delta[n_grp:]) > NEG_INF,
         g > 0 and np.max(delta[:n_grp]) > NEG_INF,
     )
-    if bl.shared is not None and alpha[:n_grp].any():  # turning on the spot: (node, heading)
+    mass = (n > n_grp and bool(alpha[n_grp:].any()), g > 0 and bool(alpha[:n_grp].any()))
+    if (bl.prob_src[0] and mass[0]) or (bl.prob_src[1] and mass[1]):
+        pred = _matvec(bl.prob_t, alpha)
+    else:
+        pred = np.zeros(n, F32)
+    if bl.shared is not None and mass[1]:  # turning on the spot: (node, heading)
         pg, ag = pred[:n_grp].reshape(g, N_GROUP), alpha[:n_grp].reshape(g, N_GROUP)
         for lo in range(0, g, _MATMUL_ROWS):  # @ 8 x 8 per 2048 nodes: one BLAS thread
             pg[lo : lo + _MATMUL_ROWS] += ag[lo : lo + _MATMUL_ROWS] @ bl.shared
@@ -1106,9 +1130,9 @@ def _flat_step(
 
 
 #: numpy's beam step scatters the active sources' moves when they are under this share of
-#: the stored moves (measured break-even against the full block step, 0.16-0.22 at 100k
-#: states); above it, it masks the others and runs the full step: the same results.
-_SCATTER_SHARE = 0.16
+#: the stored moves (measured break-even against the full block step: about 0.1 at 10k and
+#: 100k states); above it, it masks the others and runs the full step: the same results.
+_SCATTER_SHARE = 0.08
 
 
 def _scatter_step(
@@ -1118,7 +1142,8 @@ def _scatter_step(
     the max-plus step by ``np.maximum.at`` (exactly the full step's maxima with the other
     sources at -inf), the forward prediction by ``np.add.at`` (the same float32 terms, in
     source order); returns (scores, prediction, lo, hi), nothing outside [lo, hi)."""
-    indptr, dst, log_p, prob = tr.by_source
+    indptr, dst, pos = tr.rows
+    _, _, log_p, prob = tr.compact
     out, pred = np.full(tr.n, NEG_INF, F32), np.zeros(tr.n, F32)
     first = indptr[active]
     lens = indptr[active + 1] - first
@@ -1129,11 +1154,12 @@ def _scatter_step(
     entry = np.arange(total, dtype=indptr.dtype)  # the entries' positions in row order
     entry += np.repeat(first - (ends - lens), lens)
     j = dst[entry]
+    col = pos[entry]  # and in column order
     v = np.repeat(prev[active], lens)
-    v += log_p[entry]
+    v += log_p[col]
     np.maximum.at(out, j, v)
     w = np.repeat(alpha[active], lens)
-    w *= prob[entry]
+    w *= prob[col]
     np.add.at(pred, j, w)
     return out, pred, int(j.min()), int(j.max()) + 1
 
@@ -1274,7 +1300,7 @@ class OnlineDecoder:
         if not self._compiled:
             if keep is not None:  # numpy's beam: a scatter over few sources, else a mask
                 active = np.flatnonzero(keep).astype(np.int32)
-                ip = tr.by_source[0]
+                ip = tr.rows[0]
                 if int((ip[active + 1] - ip[active]).sum()) < _SCATTER_SHARE * tr.nnz:
                     out, pred, lo, hi = _scatter_step(tr, active, prev, alpha)
                     return out, _LazyBack(prev, tr, active), pred, (lo, hi)
