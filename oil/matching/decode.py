@@ -173,21 +173,21 @@ class Transitions:
         return sparse.csr_matrix((p, src, indptr), shape=(self.n, self.n), copy=False)
 
     @cached_property
-    def rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Row (source) order for numpy's beam step: (indptr, destination, position of the
-        entry in column order), 32-bit (int64 past 2**31 entries); within a row,
-        destinations ascend. 8 bytes per entry: the probabilities are read from the
-        column-order arrays through the positions."""
+    def rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """Row (source) order for numpy's beam step: (indptr, position of each entry in
+        column order), 32-bit (int64 past 2**31 entries); within a row, destinations
+        ascend. 4 bytes per entry: destinations and probabilities are read from the
+        column-order arrays (``dest[seg[pos]]``, ``compact``) through the positions."""
         order = np.argsort(self.src, kind="stable")  # column order within each row
         counts = np.bincount(self.src, minlength=self.n)
         itype = np.int32 if self.nnz < 2**31 else np.int64
-        dst = np.repeat(np.arange(self.n, dtype=np.int32), np.diff(self.indptr))
-        return np.r_[0, np.cumsum(counts)].astype(itype), dst[order], order.astype(itype)
+        return np.r_[0, np.cumsum(counts)].astype(itype), order.astype(itype)
 
     @cached_property
     def by_source(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Row (source) order for the compiled beam step: (indptr, destination, log p, p)."""
-        indptr, dst, pos = self.rows
+        indptr, pos = self.rows
+        dst = self.dest[self.seg[pos]].astype(np.int32)
         return indptr, dst, self.log_p[pos].astype(np.float32), self.p[pos].astype(np.float32)
 
     @cached_property
@@ -1142,7 +1142,7 @@ def _scatter_step(
     the max-plus step by ``np.maximum.at`` (exactly the full step's maxima with the other
     sources at -inf), the forward prediction by ``np.add.at`` (the same float32 terms, in
     source order); returns (scores, prediction, lo, hi), nothing outside [lo, hi)."""
-    indptr, dst, pos = tr.rows
+    indptr, pos = tr.rows
     _, _, log_p, prob = tr.compact
     out, pred = np.full(tr.n, NEG_INF, F32), np.zeros(tr.n, F32)
     first = indptr[active]
@@ -1153,8 +1153,8 @@ def _scatter_step(
         return out, pred, 0, 0
     entry = np.arange(total, dtype=indptr.dtype)  # the entries' positions in row order
     entry += np.repeat(first - (ends - lens), lens)
-    j = dst[entry]
     col = pos[entry]  # and in column order
+    j = tr.dest[tr.seg[col]]
     v = np.repeat(prev[active], lens)
     v += log_p[col]
     np.maximum.at(out, j, v)
