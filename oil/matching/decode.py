@@ -1197,7 +1197,8 @@ class OnlineDecoder:
     The first step combines the prior with the first emission; each later step applies the
     transition (the constructor's, or ``log_trans`` given to that step, e.g. a
     motion-dependent one). ``posterior`` is the filtered p(x_t | z_{1:t}); ``best_path()``
-    the Viterbi path so far. A step keeps N 4-byte values for backtracking.
+    the Viterbi path so far. A step keeps N 4-byte values for backtracking (and, numpy's
+    beam step over few sources, their indices).
 
     Parameters
     ----------
@@ -1207,9 +1208,11 @@ class OnlineDecoder:
         log p(x_1).
     beam : float, optional
         Visit only the sources within ``beam`` nats of the best Viterbi score or with
-        filtered probability above exp(-beam), when they are under 30 % of the states. It
-        can lose a Viterbi path that was more than ``beam`` nats behind the best at some
-        step and filtered mass below N exp(-beam); None (default): exact.
+        filtered probability above exp(-beam), when they are under 30 % of the states
+        (numpy: over those sources' moves only when they are few, else with the others
+        masked; the same results). It can lose a Viterbi path that was more than ``beam``
+        nats behind the best at some step and filtered mass below N exp(-beam); None
+        (default): exact.
     accelerated : bool, default True
         Use the compiled steps when numba is installed (float64 scores); False, or without
         numba: numpy's block step in float32.

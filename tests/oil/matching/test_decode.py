@@ -477,3 +477,17 @@ def rng_pick(seed: int, n: int) -> np.ndarray:
     """All but a few states (the ones that stay possible at the start)."""
     keep = np.random.default_rng(seed + 1).choice(n, size=max(1, n // 6), replace=False)
     return np.setdiff1d(np.arange(n), keep)
+
+
+def test_beam_probability_threshold_in_float32_is_the_float64_comparison():
+    """The beam compares float32 filtered mass with exp(-beam) without a float64 copy:
+    the same answer as the float64 comparison, also next to the threshold."""
+    import math
+
+    from oil.matching.decode import _floor_to
+
+    for beam in (60.0, 8.0, 3.0, 0.5):
+        t = math.exp(-beam)
+        y = np.float32(t)
+        near = np.array([np.nextafter(y, np.float32(k)) for k in (0, 1)] + [y], np.float32)
+        np.testing.assert_array_equal(near > _floor_to(near.dtype, t), near.astype(float) > t)

@@ -157,6 +157,27 @@ def test_emissions_and_transitions_values(tiny_graph):
     assert up.sum() == pytest.approx(up[:, s_up].sum())  # only the up stair is reachable
 
 
+def test_emissions_in_float32_are_the_float64_values_rounded(tiny_graph):
+    """numpy's online step asks the model for float32 emissions: the same values as the
+    float64 ones, rounded, for every kind (walks with and without an absolute heading)."""
+    obs = [
+        Observation("walk", 0.0, 10.0),
+        Observation("walk", 0.0, 4.0, heading=1.2),
+        Observation("stationary", 0.0, 1.0),
+        Observation("turn", 0.0, 1.0, turn_q=2),
+        Observation("door", 0.0, 1.0),
+        Observation("stair", 0.0, 11.0, vdir=1),
+        Observation("stair", 0.0, 11.0, vdir=-1, spiral=1),
+        Observation("lift", 0.0, 20.0, vdir=1),
+    ]
+    for cfg in (CFG, CFG.with_(heading_sigma=0.5)):
+        m = MatchModel(tiny_graph, cfg)
+        for o in obs:
+            e64, e32 = m.log_emission(o), m.log_emission(o, dtype=np.float32)
+            assert e64.dtype == np.float64 and e32.dtype == np.float32
+            np.testing.assert_array_equal(e32, e64.astype(np.float32))
+
+
 def test_tracker_recovers_the_l_path(tiny_graph):
     tr = OnlineTracker(tiny_graph, CFG)
     seq = motions(
