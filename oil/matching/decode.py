@@ -173,19 +173,22 @@ class Transitions:
         return sparse.csr_matrix((p, src, indptr), shape=(self.n, self.n), copy=False)
 
     @cached_property
+    def rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """Row (source) order for numpy's beam step: (indptr, position of each entry in
+        column order), 32-bit (int64 past 2**31 entries); within a row, destinations
+        ascend. 4 bytes per entry: destinations and probabilities are read from the
+        column-order arrays (``dest[seg[pos]]``, ``compact``) through the positions."""
+        order = np.argsort(self.src, kind="stable")  # column order within each row
+        counts = np.bincount(self.src, minlength=self.n)
+        itype = np.int32 if self.nnz < 2**31 else np.int64
+        return np.r_[0, np.cumsum(counts)].astype(itype), order.astype(itype)
+
+    @cached_property
     def by_source(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Row (source) order: (indptr, destination, log p, p) for active-set steps."""
-        csr = self.prob_t.T.tocsr()
-        csr.sort_indices()
-        logp = sparse.csr_matrix((self.log_p, self.src, self.indptr), shape=(self.n, self.n))
-        logp = logp.T.tocsr()
-        logp.sort_indices()
-        return (
-            csr.indptr.astype(np.int64),
-            csr.indices.astype(np.int32),
-            logp.data.astype(np.float32),
-            csr.data.astype(np.float32),
-        )
+        """Row (source) order for the compiled beam step: (indptr, destination, log p, p)."""
+        indptr, pos = self.rows
+        dst = self.dest[self.seg[pos]].astype(np.int32)
+        return indptr, dst, self.log_p[pos].astype(np.float32), self.p[pos].astype(np.float32)
 
     @cached_property
     def blocks(self) -> _Blocks:
@@ -201,9 +204,8 @@ class Transitions:
         """Compute the derived forms now (the online step's compact and by-source arrays,
         the forward matrix) so that no later step pays for them."""
         _ = self.compact, self.prob_t
-        if _kernel is not None:
-            _ = self.by_source
-        else:
+        _ = self.by_source if _kernel is not None else self.rows
+        if _kernel is None:
             _ = self.prob_t32
             if self.grouped:
                 _ = self.blocks
@@ -215,7 +217,7 @@ class Transitions:
         (proportional to nnz + N)."""
         arrays = [self.src, self.log_p, self.indptr, self.starts, self.dest, self.seg]
         extra = 0
-        for name in ("p", "compact", "by_source", "prob_t", "prob", "blocks"):
+        for name in ("p", "compact", "rows", "by_source", "prob_t", "prob", "blocks"):
             v = self.__dict__.get(name)  # prob_t32 shares the compact arrays
             if isinstance(v, _Blocks):
                 extra += v.nbytes
@@ -225,7 +227,19 @@ class Transitions:
                 arrays += list(v)
             elif v is not None:
                 arrays += [v.data, v.indices, v.indptr]
-        return int(sum(a.nbytes for a in arrays)) + extra
+        return _unique_bytes(arrays) + extra
+
+
+def _unique_bytes(arrays: Sequence[np.ndarray]) -> int:
+    """The bytes of ``arrays``, a buffer shared by several (a view, a matrix over another
+    form's arrays) counted once."""
+    seen: dict[int, int] = {}
+    for a in arrays:
+        base = a
+        while isinstance(base.base, np.ndarray):
+            base = base.base
+        seen[id(base)] = max(seen.get(id(base), 0), base.nbytes)
+    return sum(seen.values())
 
 
 #: A log-transition matrix: scipy.sparse, or prepared once by :func:`prepare`.
@@ -516,10 +530,19 @@ def _scaled_emission(log_emis_t: np.ndarray) -> tuple[np.ndarray, float]:
     return out, top
 
 
-def _normalise(a: np.ndarray) -> tuple[np.ndarray, float]:
+def _floor_to(dtype: np.dtype[Any], x: float) -> np.floating[Any]:
+    """The largest number of ``dtype`` at most ``x``: ``a > _floor_to(a.dtype, x)`` is
+    ``a > x`` without converting ``a``."""
+    y = dtype.type(x)
+    return np.nextafter(y, dtype.type(NEG_INF)) if float(y) > x else y
+
+
+def _normalise(a: np.ndarray, *, inplace: bool = False) -> tuple[np.ndarray, float]:
     s = float(a.sum())
     if s <= 0.0 or not np.isfinite(s):
         return np.zeros_like(a), NEG_INF
+    if inplace:  # the caller's own array: no new N-array
+        return np.divide(a, a.dtype.type(s), out=a), float(np.log(s))
     return a / s, float(np.log(s))
 
 
@@ -848,7 +871,7 @@ def _chunks(src: np.ndarray | None, table: np.ndarray, lo: int, d: int) -> list[
     for a in range(0, d, step):
         b = min(d, a + step)
         tab = table if table.shape[-1] == 1 else np.ascontiguousarray(table[..., a:b])
-        piece = None if src is None else np.ascontiguousarray(src[:, a:b])
+        piece = None if src is None else np.ascontiguousarray(src[:, a:b], dtype=np.intp)
         out.append(_Bucket(piece, tab, lo + a, b - a))
     return out
 
@@ -906,8 +929,8 @@ def _part(
         out += _chunks(None if diagonal else src, table, lo, src.shape[1])
         lo += src.shape[1]
     in_order = len(dst_all) == n_dst and bool((dst_all == np.arange(n_dst)).all())
-    gather = np.full(n_dst, len(dst_all), np.int32)
-    gather[dst_all] = np.arange(len(dst_all), dtype=np.int32)
+    gather = np.full(n_dst, len(dst_all), np.intp)
+    gather[dst_all] = np.arange(len(dst_all), dtype=np.intp)
     return _Part(sg, dg, tuple(out), None if in_order else gather)
 
 
@@ -920,12 +943,15 @@ class _Blocks:
     numpy operations, with index arrays per block rather than per entry. The sum-product
     step is a float32 sparse product, ``prob_t`` (the transpose, CSR), plus, when every
     group turns on the spot by one 8 x 8 block ``shared`` (p(h -> c) at [h, c]), a small
-    matrix product for those entries, which ``prob_t`` then leaves out."""
+    matrix product for those entries, which ``prob_t`` then leaves out. ``prob_src``:
+    whether ``prob_t`` has entries from single states, from groups (a product over sources
+    all at 0 is skipped)."""
 
     g: int
     parts: tuple[_Part, ...]
     prob_t: sparse.csr_matrix
     shared: np.ndarray | None = None
+    prob_src: tuple[bool, bool] = (True, True)
 
     @property
     def nbytes(self) -> int:
@@ -965,13 +991,14 @@ def _blocks(tr: Transitions) -> _Blocks:
         or table.shape != (b, 1, b, 1)
         or any(bk.src is not None or bk.log_p is not table for bk in first)
     ):
-        return _Blocks(g, tuple(parts), tr.prob_t32)
+        return _Blocks(g, tuple(parts), tr.prob_t32, None, (bool((~si).any()), bool(si.any())))
     # every group's own block is one shared table: a matrix product; the rest sparse
     rest = ~(si & dj)
     indptr = np.r_[0, np.cumsum(np.bincount(dst[rest], minlength=tr.n))].astype(np.int32)
     _, _, _, p32 = tr.compact
     csr = sparse.csr_matrix((p32[rest], tr.src[rest], indptr), shape=(tr.n, tr.n), copy=False)
-    return _Blocks(g, tuple(parts), csr, np.exp(table[:, 0, :, 0]))
+    classes = (bool((rest & ~si).any()), bool((rest & si).any()))
+    return _Blocks(g, tuple(parts), csr, np.exp(table[:, 0, :, 0]), classes)
 
 
 _MATMUL_ROWS = 2048  # m n k = 2048 x 8 x 8 stays under OpenBLAS's threading threshold
@@ -1022,18 +1049,30 @@ def _blocks_step(
     n, g = len(delta), bl.g
     n_grp = g * N_GROUP
     out = np.full(n, NEG_INF, F32)
-    pred = _matvec(bl.prob_t, alpha)
-    if bl.shared is not None:  # turning on the spot: (node, heading) @ 8 x 8, per 2048 nodes
+    # a class of sources all at -inf or 0 (e.g. the node-states after a walk) adds nothing
+    live = (
+        n > n_grp and np.max(delta[n_grp:]) > NEG_INF,
+        g > 0 and np.max(delta[:n_grp]) > NEG_INF,
+    )
+    mass = (n > n_grp and bool(alpha[n_grp:].any()), g > 0 and bool(alpha[:n_grp].any()))
+    if (bl.prob_src[0] and mass[0]) or (bl.prob_src[1] and mass[1]):
+        pred = _matvec(bl.prob_t, alpha)
+    else:
+        pred = np.zeros(n, F32)
+    if bl.shared is not None and mass[1]:  # turning on the spot: (node, heading)
         pg, ag = pred[:n_grp].reshape(g, N_GROUP), alpha[:n_grp].reshape(g, N_GROUP)
-        for lo in range(0, g, _MATMUL_ROWS):  # small products: one BLAS thread (OpenBLAS)
+        for lo in range(0, g, _MATMUL_ROWS):  # @ 8 x 8 per 2048 nodes: one BLAS thread
             pg[lo : lo + _MATMUL_ROWS] += ag[lo : lo + _MATMUL_ROWS] @ bl.shared
     # groups as (heading, node): every operation below runs along the nodes
     dg = _scratch("dg", (N_GROUP, g))
-    dg[...] = delta[:n_grp].reshape(g, N_GROUP).T
+    if live[1]:
+        dg[...] = delta[:n_grp].reshape(g, N_GROUP).T
     xs = (delta[n_grp:], dg)
     outs = (out[n_grp:], _scratch("og", (N_GROUP, g)))
     written = [False, False]
     for part in bl.parts:
+        if not live[part.src_grouped]:
+            continue
         x, dst_g = xs[part.src_grouped], int(part.dst_grouped)
         last = part.buckets[-1]
         best = _scratch("best", (N_GROUP if dst_g else 1, last.lo + last.d + 1))
@@ -1090,23 +1129,64 @@ def _flat_step(
     return out, pred
 
 
+#: numpy's beam step scatters the active sources' moves when they are under this share of
+#: the stored moves (measured break-even against the full block step: about 0.1 at 10k and
+#: 100k states); above it, it masks the others and runs the full step: the same results.
+_SCATTER_SHARE = 0.08
+
+
+def _scatter_step(
+    tr: Transitions, active: np.ndarray, prev: np.ndarray, alpha: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """numpy's step over the out-moves of the ``active`` sources only (row order, float32):
+    the max-plus step by ``np.maximum.at`` (exactly the full step's maxima with the other
+    sources at -inf), the forward prediction by ``np.add.at`` (the same float32 terms, in
+    source order); returns (scores, prediction, lo, hi), nothing outside [lo, hi)."""
+    indptr, pos = tr.rows
+    _, _, log_p, prob = tr.compact
+    out, pred = np.full(tr.n, NEG_INF, F32), np.zeros(tr.n, F32)
+    first = indptr[active]
+    lens = indptr[active + 1] - first
+    ends = np.cumsum(lens, dtype=indptr.dtype)
+    total = int(ends[-1]) if len(ends) else 0
+    if total == 0:
+        return out, pred, 0, 0
+    entry = np.arange(total, dtype=indptr.dtype)  # the entries' positions in row order
+    entry += np.repeat(first - (ends - lens), lens)
+    col = pos[entry]  # and in column order
+    j = tr.dest[tr.seg[col]]
+    v = np.repeat(prev[active], lens)
+    v += log_p[col]
+    np.maximum.at(out, j, v)
+    w = np.repeat(alpha[active], lens)
+    w *= prob[col]
+    np.add.at(pred, j, w)
+    return out, pred, int(j.min()), int(j.max()) + 1
+
+
 class _LazyBack:
     """The back-pointers of one numpy step, computed when read: the arg-max source of
     destination j is recomputed from the scores the step started from (the first in column
     order among equals, as the compiled step), so a step stores N scores instead of
-    computing N back-pointers of which backtracking reads one."""
+    computing N back-pointers of which backtracking reads one. ``active``: the sorted
+    sources a beam step visited (the others count as -inf), or None (all)."""
 
-    __slots__ = ("prev", "tr")
+    __slots__ = ("active", "prev", "tr")
 
-    def __init__(self, prev: np.ndarray, tr: Transitions) -> None:
-        self.prev, self.tr = prev, tr
+    def __init__(self, prev: np.ndarray, tr: Transitions, active: np.ndarray | None = None) -> None:
+        self.prev, self.tr, self.active = prev, tr, active
 
     def __getitem__(self, j: int) -> int:
         indptr, src, log_p, _ = self.tr.compact
         a, b = indptr[j], indptr[j + 1]
         if a == b:
             return -1
-        v = self.prev[src[a:b]] + log_p[a:b]
+        s = src[a:b]
+        v = self.prev[s] + log_p[a:b]
+        act = self.active
+        if act is not None:  # the sources outside the beam were not visited
+            pos = np.minimum(np.searchsorted(act, s), max(len(act) - 1, 0))
+            v[act[pos] != s if len(act) else slice(None)] = NEG_INF
         k = int(np.argmax(v))
         return int(src[a + k]) if v[k] > NEG_INF else -1
 
@@ -1117,7 +1197,8 @@ class OnlineDecoder:
     The first step combines the prior with the first emission; each later step applies the
     transition (the constructor's, or ``log_trans`` given to that step, e.g. a
     motion-dependent one). ``posterior`` is the filtered p(x_t | z_{1:t}); ``best_path()``
-    the Viterbi path so far. A step keeps N 4-byte values for backtracking.
+    the Viterbi path so far. A step keeps N 4-byte values for backtracking (and, numpy's
+    beam step over few sources, their indices).
 
     Parameters
     ----------
@@ -1127,9 +1208,11 @@ class OnlineDecoder:
         log p(x_1).
     beam : float, optional
         Visit only the sources within ``beam`` nats of the best Viterbi score or with
-        filtered probability above exp(-beam), when they are under 30 % of the states. It
-        can lose a Viterbi path that was more than ``beam`` nats behind the best at some
-        step and filtered mass below N exp(-beam); None (default): exact.
+        filtered probability above exp(-beam), when they are under 30 % of the states
+        (numpy: over those sources' moves only when they are few, else with the others
+        masked; the same results). It can lose a Viterbi path that was more than ``beam``
+        nats behind the best at some step and filtered mass below N exp(-beam); None
+        (default): exact.
     accelerated : bool, default True
         Use the compiled steps when numba is installed (float64 scores); False, or without
         numba: numpy's block step in float32.
@@ -1174,26 +1257,33 @@ class OnlineDecoder:
     def n_states(self) -> int:
         return self._trans.n
 
+    @property
+    def dtype(self) -> type[np.floating[Any]]:
+        """The float type of the scores and the filter: float64 compiled, float32 numpy
+        (an emission in it is used as it is)."""
+        return self._dtype
+
     def step(self, log_emis_t: np.ndarray, log_trans: LogTrans | None = None) -> np.ndarray:
         """Add one observation; return the filtered posterior (N,)."""
         e = np.asarray(log_emis_t, dtype=self._dtype)
         if e.shape != (self.n_states,):
             raise ValueError(f"log_emis_t must have shape ({self.n_states},), got {e.shape}")
         top = float(np.max(e))
+        lo, hi = 0, self.n_states  # the prediction is 0 outside [lo, hi)
         if self._alpha is None or self._delta is None:  # set together, by the first step
             pred = _prior_prob(self._log_prior).astype(self._dtype)
             self.log_likelihood = float(np.max(self._log_prior))
             delta = (self._log_prior + e).astype(self._dtype)
         else:
             tr = self._trans if log_trans is None else prepare(log_trans)
-            delta, back, pred = self._advance(tr, self._delta, self._alpha)
+            delta, back, pred, (lo, hi) = self._advance(tr, self._delta, self._alpha)
             delta += e
             self._backs.append(back)
         if top == NEG_INF:
             pred[:] = 0.0
-        else:
-            pred *= np.exp(e - e.dtype.type(top))
-        self._alpha, log_s = _normalise(pred)
+        else:  # exp only where the prediction can be positive (0 * exp(.) = 0 elsewhere)
+            pred[lo:hi] *= np.exp(e[lo:hi] - e.dtype.type(top))
+        self._alpha, log_s = _normalise(pred, inplace=True)
         self.log_likelihood += top + log_s
         top_delta = float(np.max(delta))
         if np.isfinite(top_delta):  # keep delta near 0; the offset restores the score
@@ -1205,32 +1295,39 @@ class OnlineDecoder:
 
     def _advance(
         self, tr: Transitions, prev: np.ndarray, alpha: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray | _LazyBack, np.ndarray]:
-        """One transition: (Viterbi scores, back-pointers, forward prediction)."""
+    ) -> tuple[np.ndarray, np.ndarray | _LazyBack, np.ndarray, tuple[int, int]]:
+        """One transition: (Viterbi scores, back-pointers, forward prediction, the range
+        of states outside which the prediction is 0)."""
         keep = self._active(prev, alpha, self.beam) if self.beam is not None else None
-        if not self._compiled:  # numpy: the block step, the beam as a mask
-            if keep is not None:
+        span = (int(tr.dest[0]), int(tr.dest[-1]) + 1) if tr.nnz else (0, 0)
+        if not self._compiled:
+            if keep is not None:  # numpy's beam: a scatter over few sources, else a mask
+                active = np.flatnonzero(keep).astype(np.int32)
+                ip = tr.rows[0]
+                if int((ip[active + 1] - ip[active]).sum()) < _SCATTER_SHARE * tr.nnz:
+                    out, pred, lo, hi = _scatter_step(tr, active, prev, alpha)
+                    return out, _LazyBack(prev, tr, active), pred, (lo, hi)
                 prev, alpha = np.where(keep, prev, F32(NEG_INF)), np.where(keep, alpha, F32(0))
             step = (
                 _blocks_step(tr.blocks, prev, alpha) if tr.grouped else _flat_step(tr, prev, alpha)
             )
-            return step[0], _LazyBack(prev, tr), step[1]
+            return step[0], _LazyBack(prev, tr), step[1], span
         if keep is not None:
-            return _active_step(tr, np.flatnonzero(keep).astype(np.int32), prev, alpha)
+            return (*_active_step(tr, np.flatnonzero(keep).astype(np.int32), prev, alpha), span)
         assert _kernel is not None
         delta = np.empty(tr.n)
         back = np.empty(tr.n, dtype=np.int32)
         pred = np.empty(tr.n)
         ip, src, lp, p = tr.compact
         _kernel(ip, src, lp, prev, alpha, p, delta, back, pred)  # filter and Viterbi at once
-        return delta, back, pred
+        return delta, back, pred, span
 
     def _active(self, delta: np.ndarray, alpha: np.ndarray, beam: float) -> np.ndarray | None:
         """A mask of the sources within ``beam`` nats of the best Viterbi score or with
         filtered probability above exp(-beam); None when that is most states (a full step
         is cheaper)."""
         keep = delta >= -beam
-        keep |= alpha > np.exp(-beam)
+        keep |= alpha > _floor_to(alpha.dtype, math.exp(-beam))  # no cast of alpha
         return keep if np.count_nonzero(keep) < 0.3 * self.n_states else None
 
     @property
