@@ -628,10 +628,17 @@ class MatchModel:
         c = self.config
         if c.heading_sigma is None or not np.isfinite(obs.heading):
             return 0.0
-        d = np.angle(np.exp(1j * (obs.heading - c.heading_offset - self.graph.heading[m])))
-        g = np.exp(-(d**2) / (2 * c.heading_sigma**2))
-        val = np.log(c.heading_outlier + (1 - c.heading_outlier) * g)
-        return np.where(np.isnan(d), 0.0, val)
+        # the wrapped difference by remainder, then in place: an N-array pass per step
+        d = np.remainder(obs.heading - c.heading_offset + np.pi - self.graph.heading[m], 2 * np.pi)
+        d -= np.pi
+        d *= d
+        d *= -1.0 / (2 * c.heading_sigma**2)
+        np.exp(d, out=d)
+        d *= 1 - c.heading_outlier
+        d += c.heading_outlier
+        np.log(d, out=d)
+        d[np.isnan(d)] = 0.0  # states without a heading
+        return d
 
     def log_emission(
         self,
