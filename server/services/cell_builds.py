@@ -241,14 +241,15 @@ class CellBuilder:
                 return False
         return not self._stop.is_set()
 
-    def run_once(self, *, raise_errors: bool = False) -> tuple[int, int]:
+    def run_once(self, *, raise_errors: bool = False, stoppable: bool = True) -> tuple[int, int]:
         """One pass: build every stale floor this builder can claim; (built, busy) counts,
-        ``busy``: stale floors another builder holds."""
+        ``busy``: stale floors another builder holds. ``stoppable``: the pass ends early
+        once :meth:`stop` was called (the thread's passes; :meth:`drain` builds anyway)."""
         with self.read() as rs:
             floors = pending_floors(rs)
         built = busy = 0
         for floor_id in floors:
-            if self._stop.is_set():
+            if stoppable and self._stop.is_set():
                 break
             with self.write() as ws:
                 if not claim(
@@ -277,7 +278,7 @@ class CellBuilder:
         caller's thread; how many documents this call stored. For tests and tools."""
         t_end, built = time.monotonic() + timeout, 0
         while True:
-            n, busy = self.run_once(raise_errors=True)
+            n, busy = self.run_once(raise_errors=True, stoppable=False)
             built += n
             if not n and not busy:
                 return built
