@@ -98,6 +98,17 @@ class MallConfig:
     survey_pdr : bool
         Place the training scans along each survey walk's own steps fitted through its
         waypoints (:func:`oil.fingerprint.cells.survey_path`) instead of straight lines.
+    point : {"local_mean", "median", "map"}
+        A posterior's point estimate: the mean within ``local_radius`` of its mode, its
+        spatial median (the point of least expected distance, :func:`spatial_median`) or
+        its most likely cell.
+    ends_pdr : bool
+        At times before the first state or after the last (the walk's ends), move the
+        smoothed estimate on by the steps taken in between instead of holding it.
+    adaptive_k : int or None
+        Fingerprints: a cell's kernel bandwidth is at least the distance to its
+        ``adaptive_k``-th nearest training scan (``fit_cell_fingerprints(adaptive_k=...)``);
+        None: ``bandwidth`` everywhere.
     folds, seed : int
         Cross-validation folds per floor and their seed.
 
@@ -137,6 +148,16 @@ class MallConfig:
     #: through its waypoints (:func:`oil.fingerprint.cells.survey_path`), not along the
     #: straight lines between them
     survey_pdr: bool = False
+    #: point estimate of each posterior: ``"local_mean"`` (the mean within
+    #: ``local_radius`` of the mode), ``"median"`` (the spatial median, least expected
+    #: distance) or ``"map"`` (the most likely cell)
+    point: str = "local_mean"
+    #: before the first state and after the last, move the smoothed estimate by the steps
+    #: taken in between (instead of holding the end state)
+    ends_pdr: bool = False
+    #: widen the fingerprint kernel where the survey is sparse: a cell's bandwidth is at
+    #: least the distance to its ``adaptive_k``-th nearest training scan (None: off)
+    adaptive_k: int | None = None
     folds: int = 5
     seed: int = 0
 
@@ -290,6 +311,8 @@ class TrackEstimate:
         Smoothed posterior mass near the estimate (a confidence).
     first_fix : int
         The first state with a WiFi emission.
+    ends_pdr : bool
+        :meth:`smoothed_at` moves the end states by the steps beyond them.
 
     Examples
     --------
@@ -301,6 +324,10 @@ class TrackEstimate:
     ...                     np.c_[t, zeros], np.full(4, 0.5), first_fix=1)
     >>> est.online_at(np.array([3.2, 3.6, 0.0])).tolist()  # moved by steps since, or back
     [[3.0, 1.0], [4.0, 1.0], [0.0, 1.0]]
+    >>> est.smoothed_at(np.array([0.0, 2.5])).tolist()  # held before the first state
+    [[1.0, 0.0], [2.5, 0.0]]
+    >>> replace(est, ends_pdr=True).smoothed_at(np.array([0.0, 2.5])).tolist()  # moved back
+    [[0.0, 0.0], [2.5, 0.0]]
     """
 
     floor: str
@@ -314,6 +341,18 @@ class TrackEstimate:
     pdr_cum: np.ndarray  # (n_steps, 2) cumulative step displacement
     mass: np.ndarray  # (T,) smoothed posterior mass near the estimate (a confidence)
     first_fix: int = 0  # first state with a WiFi emission
+    ends_pdr: bool = False  # smoothed_at: end states moved by the steps beyond them
+
+    def smoothed_at(self, t: np.ndarray) -> np.ndarray:
+        """Smoothed positions at times ``t``, interpolated between states; outside them
+        the end state, held or (``ends_pdr``) moved by the steps taken in between."""
+        xy = _interp_xy(t, self.t, self.smoothed)
+        if not self.ends_pdr or len(self.t) == 0:
+            return xy
+        for out, k in ((t < self.t[0], 0), (t > self.t[-1], len(self.t) - 1)):
+            if out.any():
+                xy[out] += self._cum(t[out]) - self._cum(self.t[k : k + 1])
+        return xy
 
     def online_at(self, t: np.ndarray) -> np.ndarray:
         """Causal positions at times ``t``: the last filtered estimate at or before each
@@ -422,15 +461,17 @@ def fit_floor(
         if ex is not None:
             b_ex += [e for e, k in zip(ex, ok, strict=True) if k]
         b_xy.append(positions_at(t[ok], *_survey_path(ti, tr, cfg)))
-    fp_a = fit_cell_fingerprints(cells, a, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight)
+    fit = partial(
+        fit_cell_fingerprints, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight,
+        adaptive_k=cfg.adaptive_k,
+    )  # fmt: skip
+    fp_a = fit(cells, a)
     model_a = CellWiFiModel(fp_a)
     batch_b = model_a.batch(b_scans, exclude=b_ex or None)
     xy_b = np.concatenate(b_xy)
     beta, eps = model_a.fit_beta(batch_b, xy_b)
     point_beta = model_a.fit_point_beta(batch_b, xy_b)
-    fp = fit_cell_fingerprints(
-        cells, placed, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight
-    )
+    fp = fit(cells, placed)
     wifi = CellWiFiModel(fp, beta * cfg.wifi_scale, eps)
     wifi.point_beta = point_beta
     return FloorModel(cells.floor, cells, fp, wifi, CellMotionModel(cells, cfg.displacement))
@@ -521,6 +562,78 @@ def track(
     >>> est.t[:3].tolist(), est.smoothed[[0, 4, 9], 0].round(1).tolist()
     ([1.0, 2.0, 3.0], [1.0, 5.0, 9.4])
     """
+    wp = walk_posteriors(model, ti, cfg, distances)
+    point = partial(point_estimates, xy=model.cells.xy, radius=cfg.local_radius, how=cfg.point)
+    vec = step_vectors(ti.steps, cfg.pdr)
+    (smooth, mass), (online, _) = point(wp.post), point(wp.alphas)
+    return TrackEstimate(
+        model.floor, wp.times, smooth, online, wp.wifi_t, wp.wifi_xy, wp.post.argmax(axis=1),
+        ti.steps.t, np.cumsum(vec, axis=0), mass, wp.first_fix, cfg.ends_pdr,
+    )  # fmt: skip
+
+
+@dataclass(frozen=True, eq=False)
+class WalkPosteriors:
+    """One walk's HMM posteriors on one floor, before any point estimate.
+
+    Parameters
+    ----------
+    times : array (T,)
+        The time of each state (the end of its bin, s).
+    post, alphas : array (T, N)
+        Smoothed (forward-backward) and filtered (forward) posteriors over the cells.
+    wifi_t, wifi_xy : array (S,), array (S, 2)
+        The scans' times and WiFi-only positions.
+    first_fix : int
+        The first state with a WiFi emission.
+
+    Examples
+    --------
+    >>> cells, walk = _example_corridor()  # 10 m corridor, 1 m/s walks; AP a fades, b grows
+    >>> cfg = MallConfig(min_readings=1)
+    >>> model = fit_floor(cells, [walk(f"w{i}") for i in range(4)], cfg)
+    >>> wp = walk_posteriors(model, walk("test")[0], cfg)
+    >>> wp.post.shape, wp.first_fix, float(wp.alphas[0].sum().round(6))
+    ((10, 11), 0, 1.0)
+    """
+
+    times: np.ndarray
+    post: np.ndarray
+    alphas: np.ndarray
+    wifi_t: np.ndarray
+    wifi_xy: np.ndarray
+    first_fix: int
+
+
+def walk_posteriors(
+    model: FloorModel, ti: TraceInput, cfg: MallConfig, distances: np.ndarray | None = None
+) -> WalkPosteriors:
+    """The smoothed and filtered cell posteriors of one walk (the HMM of :func:`track`).
+
+    Parameters
+    ----------
+    model : FloorModel
+        The floor's model.
+    ti : TraceInput
+        The walk.
+    cfg : MallConfig
+        ``bin_s``, ``pdr`` and ``dedup``.
+    distances : array (S, N), optional
+        Precomputed squared distances (:func:`identify_floor`).
+
+    Returns
+    -------
+    WalkPosteriors
+        The posteriors per 1 s bin and the WiFi-only positions.
+
+    Examples
+    --------
+    >>> cells, walk = _example_corridor()  # 10 m corridor, 1 m/s walks; AP a fades, b grows
+    >>> cfg = MallConfig(min_readings=1)
+    >>> model = fit_floor(cells, [walk(f"w{i}") for i in range(4)], cfg)
+    >>> int(walk_posteriors(model, walk("test")[0], cfg).post[9].argmax())  # near x = 10 m
+    9
+    """
     n_bins = max(2, int(np.ceil(ti.duration / cfg.bin_s)))
     edges = np.arange(n_bins + 1) * cfg.bin_s
     times = edges[1:]  # state t is the position at the end of bin t
@@ -544,21 +657,14 @@ def track(
     log_prior = np.zeros(model.cells.n)
     alphas, _ = forward(log_prior, trans, log_emis)
     post = forward_backward(log_prior, trans, log_emis)
-    xy = model.cells.xy
-    point = partial(point_estimates, xy=xy, radius=cfg.local_radius)
-    vec = step_vectors(ti.steps, cfg.pdr)
-    (smooth, mass), (online, _) = point(post), point(alphas)
-    return TrackEstimate(
-        model.floor, times, smooth, online, wifi_t, wifi_xy, post.argmax(axis=1),
-        ti.steps.t, np.cumsum(vec, axis=0), mass, first_fix,
-    )  # fmt: skip
+    return WalkPosteriors(times, post, alphas, wifi_t, wifi_xy, first_fix)
 
 
 def point_estimates(
-    post: np.ndarray, xy: np.ndarray, radius: float | None
+    post: np.ndarray, xy: np.ndarray, radius: float | None, how: str = "local_mean"
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(T, 2) posterior means, over all cells or over the cells within ``radius`` of each
-    row's mode, and (T,) the posterior mass they stand for.
+    """(T, 2) point estimates of posteriors over cells and (T,) the posterior mass within
+    ``radius`` of each (all of it with ``radius`` None).
 
     Parameters
     ----------
@@ -568,13 +674,16 @@ def point_estimates(
         The cells' positions.
     radius : float or None
         The radius (m) around the mode; None: all cells.
+    how : {"local_mean", "median", "map"}, default="local_mean"
+        The mean over the cells within ``radius`` of each row's mode; the spatial median
+        (:func:`spatial_median`); the mode's cell.
 
     Returns
     -------
     xy : array (T, 2)
         The point estimates.
     mass : array (T,)
-        The posterior mass each one stands for.
+        The posterior mass within ``radius`` of the mode (all of it for None).
 
     Examples
     --------
@@ -584,14 +693,74 @@ def point_estimates(
     [[[0.5, 0.0], [10.0, 0.0]], [1.0, 0.8]]
     >>> point_estimates(post, xy, radius=None)[0].round(1).tolist()  # between the modes
     [[0.5, 0.0], [8.2, 0.0]]
+    >>> point_estimates(post, xy, 2.0, how="map")[0].tolist()
+    [[0.0, 0.0], [10.0, 0.0]]
     """
-    if radius is None:
-        return post @ xy, post.sum(axis=1)
+    if how not in ("local_mean", "median", "map"):
+        raise ValueError(f"how must be 'local_mean', 'median' or 'map', not {how!r}")
     mode = xy[post.argmax(axis=1)]
-    near = ((xy[None, :, :] - mode[:, None, :]) ** 2).sum(axis=2) <= radius**2
-    w = np.where(near, post, 0.0)
-    mass = w.sum(axis=1)
-    return (w @ xy) / np.maximum(mass[:, None], 1e-300), mass
+    if radius is None:
+        est, mass = post @ xy, post.sum(axis=1)
+    else:
+        near = ((xy[None, :, :] - mode[:, None, :]) ** 2).sum(axis=2) <= radius**2
+        w = np.where(near, post, 0.0)
+        mass = w.sum(axis=1)
+        est = (w @ xy) / np.maximum(mass[:, None], 1e-300)
+    if how == "median":
+        return spatial_median(post, xy, start=est), mass
+    if how == "map":
+        return mode, mass
+    return est, mass
+
+
+def spatial_median(
+    post: np.ndarray,
+    xy: np.ndarray,
+    *,
+    start: np.ndarray | None = None,
+    iters: int = 30,
+    min_dist: float = 0.1,
+) -> np.ndarray:
+    """(T, 2) the spatial (geometric) median of each posterior row: the point of least
+    expected Euclidean distance to the position (the Bayes estimate for the mean error,
+    where the posterior mean is that for the mean *squared* error), by Weiszfeld's
+    iteration, each cell's distance clamped at ``min_dist``.
+
+    Parameters
+    ----------
+    post : array (T, N)
+        Posteriors over the cells, one row per time (need not be normalised).
+    xy : array (N, 2)
+        The cells' positions.
+    start : array (T, 2), optional
+        Where the iteration starts (default: the posterior means).
+    iters : int, default=30
+        Weiszfeld iterations.
+    min_dist : float, default=0.1
+        Distances (m) below this count as this (a cell under the estimate).
+
+    Returns
+    -------
+    array (T, 2)
+        The medians.
+
+    Examples
+    --------
+    Three cells on a line; 60 % of the mass on the last one: the median is that cell,
+    where the mean falls between the modes.
+
+    >>> xy = np.array([[0.0, 0.0], [1.0, 0.0], [10.0, 0.0]])
+    >>> post = np.array([[0.2, 0.2, 0.6]])
+    >>> spatial_median(post, xy).round().tolist(), (post @ xy).round(1).tolist()
+    ([[10.0, 0.0]], [[6.2, 0.0]])
+    """
+    y = post @ xy / np.maximum(post.sum(axis=1, keepdims=True), 1e-300) if start is None else start
+    keep = post > post.max(axis=1, keepdims=True) * 1e-8  # negligible cells left out
+    for _ in range(iters):
+        d = np.sqrt(((xy[None, :, :] - y[:, None, :]) ** 2).sum(axis=2))
+        w = np.where(keep, post / np.maximum(d, min_dist), 0.0)
+        y = (w @ xy) / np.maximum(w.sum(axis=1, keepdims=True), 1e-300)
+    return y
 
 
 def _interp_xy(t: np.ndarray, src_t: np.ndarray, xy: np.ndarray) -> np.ndarray:
@@ -631,7 +800,7 @@ def waypoint_errors(est: TrackEstimate, tr: MallTrace) -> dict[str, np.ndarray]:
     {'fused': [1.0, 0.6], 'fused_online': [0.1, 0.6], 'wifi': [0.4, 0.4], 'wifi_online': [0.4, 0.4]}
     """
     wt, wxy = tr.way_t, tr.way_xy
-    out = {"fused": _interp_xy(wt, est.t, est.smoothed), "fused_online": est.online_at(wt)}
+    out = {"fused": est.smoothed_at(wt), "fused_online": est.online_at(wt)}
     if len(est.wifi_t):
         out["wifi"] = _interp_xy(wt, est.wifi_t, est.wifi_xy)
         out["wifi_online"] = _hold_xy(wt, est.wifi_t, est.wifi_xy)

@@ -554,6 +554,7 @@ def fit_cell_fingerprints(
     bandwidth: float = 2.0,
     prior_weight: float = 0.05,
     version: int = 0,
+    adaptive_k: int | None = None,
 ) -> CellFingerprints:
     """Kernel-weighted mean scan per cell, shrunk towards the floor mean (m-estimate).
 
@@ -569,6 +570,11 @@ def fit_cell_fingerprints(
         The m-estimate's weight ``m`` of the floor's mean scan.
     version : int, default=0
         The version to stamp on the result.
+    adaptive_k : int, optional
+        Widen the kernel where the survey is sparse: a cell whose ``adaptive_k``-th
+        nearest scan is farther than ``bandwidth`` takes that distance as its bandwidth
+        (weights over its 64 nearest scans), so that it holds the nearby scans' mean
+        rather than the floor's. None (default): one bandwidth everywhere.
 
     Returns
     -------
@@ -612,6 +618,8 @@ def fit_cell_fingerprints(
         kern = kern + sparse.csr_matrix(
             (np.ones(hit.sum()), (np.flatnonzero(hit), np.asarray(exact_i)[hit])), shape=kern.shape
         )
+    if adaptive_k is not None:
+        kern = _widen_sparse(kern, tree, cells.xy, bandwidth, adaptive_k)
     wsum = np.asarray(kern.sum(axis=1)).ravel()
     mean = np.asarray(placed.x.mean(axis=0)).ravel()
     mu = (kern @ placed.x).toarray() + prior_weight * mean[None, :]
@@ -619,3 +627,28 @@ def fit_cell_fingerprints(
     return CellFingerprints(
         cells.floor, placed.ap_ids, cells.xy, mu.astype(np.float32), wsum, bandwidth, version
     )
+
+
+def _widen_sparse(
+    kern: sparse.csr_matrix, tree: cKDTree, xy: np.ndarray, bandwidth: float, k: int
+) -> sparse.csr_matrix:
+    """``kern`` (N, S) with the rows of the cells whose ``k``-th nearest scan lies beyond
+    ``bandwidth`` replaced by a Gaussian kernel of that distance over their 64 nearest
+    scans (the ``adaptive_k`` option of :func:`fit_cell_fingerprints`)."""
+    n_s = tree.n
+    kk = min(max(k, 1), n_s)
+    d_k = np.asarray(tree.query(xy, k=[kk])[0])[:, 0]
+    wide = np.flatnonzero(d_k > bandwidth)
+    if len(wide) == 0:
+        return kern
+    m = min(64, n_s)
+    d_i = tree.query(xy[wide], k=m)
+    d = np.asarray(d_i[0]).reshape(len(wide), m)
+    i = np.asarray(d_i[1]).reshape(len(wide), m)
+    h = d_k[wide][:, None]
+    w = np.exp(-0.5 * (d / h) ** 2)
+    rows = np.repeat(wide, m)
+    new = sparse.csr_matrix((w.ravel(), (rows, i.ravel())), shape=kern.shape)
+    keep = np.ones(kern.shape[0])
+    keep[wide] = 0.0
+    return sparse.diags(keep) @ kern + new

@@ -203,3 +203,32 @@ def test_dedup_enters_each_reading_once():
     # a scan with nothing new is not entered at all
     tr2 = replace(tr, wifi_seen=np.array([0.8, 0.9, 0.8, 0.9]))
     assert len(trace_input(tr2, MallConfig()).phone_scans(dedup=True)[0]) == 1
+
+
+def test_ends_pdr_moves_the_end_states_by_the_steps_beyond():
+    est = _estimate()  # states at 1..4 s, a 1 m step east at 0.5, 1.5, 2.5, 3.5 s
+    t = np.array([0.0, 2.5, 5.0])
+    held = est.smoothed_at(t)
+    assert np.allclose(held, [[1.0, 0.0], [2.5, 0.0], [4.0, 0.0]])
+    moved = replace(est, ends_pdr=True).smoothed_at(t)  # the step at 0.5 s taken back
+    assert np.allclose(moved, [[0.0, 0.0], [2.5, 0.0], [4.0, 0.0]])  # none after 4 s
+
+
+def test_spatial_median_is_the_least_expected_distance():
+    from oil.eval.mall import point_estimates, spatial_median
+
+    rng = np.random.default_rng(1)
+    xy = rng.uniform(0, 20, (60, 2))
+    post = rng.dirichlet(np.full(60, 0.3), size=3)
+    med = spatial_median(post, xy, min_dist=1e-6, iters=200)
+
+    def cost(p: np.ndarray) -> np.ndarray:
+        return (post * np.linalg.norm(xy[None] - p[:, None], axis=2)).sum(axis=1)
+
+    for d in ([0.3, 0.0], [0.0, -0.3], [0.2, 0.2]):  # no nearby point does better
+        assert np.all(cost(med) <= cost(med + d) + 1e-9)
+    assert np.all(cost(med) < cost(post @ xy))
+    got, mass = point_estimates(post, xy, radius=6.0, how="median")
+    assert got.shape == (3, 2) and np.all((mass > 0) & (mass <= 1 + 1e-9))
+    with pytest.raises(ValueError, match="how"):
+        point_estimates(post, xy, radius=6.0, how="mode")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from oil.fingerprint.cells import (
     CellFingerprints,
@@ -128,3 +129,21 @@ def test_survey_path_follows_the_steps_through_the_waypoints():
     # no steps: the straight lines
     t0, xy0 = survey_path(wt, wxy, np.empty(0), np.empty((0, 2)))
     assert np.allclose(xy0, wxy)
+
+
+def test_adaptive_k_widens_the_kernel_only_where_the_survey_is_sparse():
+    scans, wt, wxy = _survey()
+    placed = place_scans([(scans[:5], wt, wxy)], min_readings=1)  # only the first 4 m
+    cells = route_cells(l_network(), "F1", spacing=2.0)
+    fixed = fit_cell_fingerprints(cells, placed, bandwidth=1.0, prior_weight=0.05)
+    wide = fit_cell_fingerprints(cells, placed, bandwidth=1.0, prior_weight=0.05, adaptive_k=3)
+    mean = np.asarray(placed.x.mean(axis=0)).ravel()
+    assert fixed.weight[9] == 0.0 and wide.weight[9] > 0.05  # the far cell: nearest scans
+    # the far cell: a Gaussian of its 3rd-nearest scan's distance over the (five) scans
+    d = np.hypot(*(placed.xy - cells.xy[9]).T)
+    w = np.exp(-0.5 * (d / np.sort(d)[2]) ** 2)
+    x = placed.x.toarray()
+    assert np.allclose(wide.mu[9], (w @ x + 0.05 * mean) / (w.sum() + 0.05), atol=1e-3)
+    d3, _ = cKDTree(placed.xy).query(cells.xy, k=[3])  # the 3rd scan within the bandwidth:
+    same = d3[:, 0] <= 1.0  # the fixed kernel's fingerprint, unchanged
+    assert same.any() and np.allclose(wide.mu[same], fixed.mu[same])

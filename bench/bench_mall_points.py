@@ -1,0 +1,158 @@
+"""The mall's point-estimate variants from one decode per walk (docs/mall.md, fourth round).
+
+    OIL_DATA_DIR=/work/shared/data .venv/bin/python bench/bench_mall_points.py \\
+        --floors F2 --folds 0,1 --cache /tmp/mall/cache --json /tmp/mall/f2.json
+
+The protocol of :func:`oil.eval.mall.evaluate_mall` (folds by trace, every model from the
+training folds, the floor identified among ``--floors``), but each test walk's HMM is
+decoded once (:func:`oil.eval.mall.walk_posteriors`) and every variant's estimate is taken
+from the same posteriors: the point estimate (``MallConfig.point``) and the handling of
+the walk's ends (``MallConfig.ends_pdr``). Errors are also split by the waypoint's place in
+its walk (first, last, in between). Prints one line a variant; ``--json`` keeps them all
+and each test walk's mean errors (``walks``: the worst walks are the tails to look at).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from oil.eval.mall import (
+    MallConfig,
+    TrackEstimate,
+    _check_folds,
+    _fit_fold,
+    _load_walks,
+    _Tally,
+    floor_cells,
+    identify_floor,
+    point_estimates,
+    summarize,
+    walk_posteriors,
+    waypoint_errors,
+)
+from oil.motion.pdr import step_vectors
+
+#: (name, point, ends_pdr)
+VARIANTS = [
+    ("local_mean", "local_mean", False),
+    ("local_mean+ends", "local_mean", True),
+    ("median", "median", False),
+    ("median+ends", "median", True),
+    ("map+ends", "map", True),
+]
+
+
+def _estimate(wp, model, ti, cfg, how: str, ends: bool) -> TrackEstimate:  # type: ignore[no-untyped-def]
+    xy = model.cells.xy
+    smooth, mass = point_estimates(wp.post, xy, cfg.local_radius, how)
+    online, _ = point_estimates(wp.alphas, xy, cfg.local_radius, how)
+    vec = step_vectors(ti.steps, cfg.pdr)
+    return TrackEstimate(
+        model.floor, wp.times, smooth, online, wp.wifi_t, wp.wifi_xy, wp.post.argmax(axis=1),
+        ti.steps.t, np.cumsum(vec, axis=0), mass, wp.first_fix, ends,
+    )  # fmt: skip
+
+
+def run(floors: list[str], folds: list[int], cache: str | None, cfg: MallConfig) -> dict[str, Any]:
+    from cli.match_mall import _network
+    from oil.datasets import ilc_site
+
+    site = ilc_site("site1")
+    building, net = _network(site)
+    folds = _check_folds(folds, cfg.folds)
+    pairs = _load_walks(site, floors, None, cache, cfg)
+    rng = np.random.default_rng(cfg.seed)
+    fold_of = {f: rng.permutation(len(pairs[f])) % cfg.folds for f in floors}
+    by_name = {fl.name: fl for fl in building.floors}
+    cells = {f: floor_cells(net, by_name[f], cfg) for f in floors}
+    keys = [(v, e) for v, _, _ in VARIANTS for e in ("fused", "fused_online")]
+    errs: dict[tuple[str, str], list[np.ndarray]] = {k: [] for k in keys}
+    place: list[np.ndarray] = []  # 0 first, 1 in between, 2 last waypoint
+    floor_of: list[np.ndarray] = []
+    wifi: list[np.ndarray] = []
+    hits = []
+    walks: list[dict[str, Any]] = []  # per test walk: its floor, the found floor, mean errors
+    for k in folds:
+        models, fcfg = _fit_fold(pairs, fold_of, k, cells, cfg, _Tally(floors))
+        for fi, f in enumerate(floors):
+            for i in np.flatnonzero(fold_of[f] == k):
+                ti, tr = pairs[f][i]
+                dists: list[np.ndarray] = []
+                g = identify_floor(models, ti, dists, dedup=fcfg.dedup)
+                hits.append(g == fi)
+                wp = walk_posteriors(models[g], ti, fcfg, dists[g] if dists[g].size else None)
+                for name, how, ends in VARIANTS:
+                    e = waypoint_errors(_estimate(wp, models[g], ti, fcfg, how, ends), tr)
+                    errs[(name, "fused")].append(e["fused"])
+                    errs[(name, "fused_online")].append(e["fused_online"])
+                n = len(tr.way_t)
+                p = np.ones(n, int)
+                p[0], p[-1] = 0, 2
+                place.append(p)
+                floor_of.append(np.full(n, f))
+                wifi.append(e["wifi"])
+                walks.append({
+                    "name": tr.name, "floor": f, "found": models[g].floor, "n_way": n,
+                    "duration_s": round(float(ti.duration), 1),
+                    "wifi_mean": round(float(np.nanmean(e["wifi"])), 2),
+                    **{v: round(float(errs[(v, "fused")][-1].mean()), 2) for v, _, _ in VARIANTS},
+                })  # fmt: skip
+    pl, fl = np.concatenate(place), np.concatenate(floor_of)
+    out: dict[str, Any] = {"floors": floors, "folds": folds, "n_waypoints": int(len(pl))}
+    out["floor_hit_trace"] = float(np.mean(hits))
+    out["wifi_only"] = summarize(np.concatenate(wifi))
+    for name, _, _ in VARIANTS:
+        sm, on = np.concatenate(errs[(name, "fused")]), np.concatenate(errs[(name, "fused_online")])
+        out[name] = {
+            **summarize(sm),
+            "online_mean_error_m": summarize(on)["mean_error_m"],
+            "first_mean": summarize(sm[pl == 0])["mean_error_m"],
+            "middle_mean": summarize(sm[pl == 1])["mean_error_m"],
+            "last_mean": summarize(sm[pl == 2])["mean_error_m"],
+            "per_floor": {f: summarize(sm[fl == f]) for f in floors},
+        }
+    out["walks"] = walks
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--floors", default="F2")
+    ap.add_argument("--folds", default="0,1")
+    ap.add_argument("--cache", default=None)
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--dedup", action="store_true")
+    a = ap.parse_args()
+    t0 = time.perf_counter()
+    cfg = replace(MallConfig(), dedup=a.dedup)
+    out = run(a.floors.split(","), [int(k) for k in a.folds.split(",")], a.cache, cfg)
+    out["wall_s"] = round(time.perf_counter() - t0, 1)
+    out["load"] = os.getloadavg()
+    print(f"{out['floors']} folds {out['folds']}: {out['n_waypoints']} waypoints, "
+          f"floor {out['floor_hit_trace']:.4f}, WiFi only {out['wifi_only']}, "
+          f"{out['wall_s']} s, load {out['load'][0]:.1f}")  # fmt: skip
+    for name, _, _ in VARIANTS:
+        r = out[name]
+        print(f"  {name:16s} {r['mean_error_m']:.2f} / {r['median_error_m']:.2f} / "
+              f"{r['p90_error_m']:.2f}  online {r['online_mean_error_m']:.2f}  first "
+              f"{r['first_mean']:.2f} mid {r['middle_mean']:.2f} last {r['last_mean']:.2f}  "
+              + " ".join(f"{f} {v['mean_error_m']:.2f}/{v['median_error_m']:.2f}"
+                         for f, v in r["per_floor"].items()))  # fmt: skip
+    if a.json:
+        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(a.json).write_text(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
