@@ -9,7 +9,8 @@ decoded once (:func:`oil.eval.mall.walk_posteriors`) and every variant's estimat
 from the same posteriors: the point estimate (``MallConfig.point``) and the handling of
 the walk's ends (``MallConfig.ends_pdr``). Errors are also split by the waypoint's place in
 its walk (first, last, in between). Prints one line a variant; ``--json`` keeps them all
-and each test walk's mean errors (``walks``: the worst walks are the tails to look at).
+and each test walk's mean errors and training-scan density near its waypoints (``walks``:
+the worst walks are the tails to look at).
 """
 
 from __future__ import annotations
@@ -85,6 +86,7 @@ def run(floors: list[str], folds: list[int], cache: str | None, cfg: MallConfig)
     walks: list[dict[str, Any]] = []  # per test walk: its floor, the found floor, mean errors
     for k in folds:
         models, fcfg = _fit_fold(pairs, fold_of, k, cells, cfg, _Tally(floors))
+        dens = {f: _train_density(pairs[f], fold_of[f], k) for f in floors}
         for fi, f in enumerate(floors):
             for i in np.flatnonzero(fold_of[f] == k):
                 ti, tr = pairs[f][i]
@@ -106,6 +108,7 @@ def run(floors: list[str], folds: list[int], cache: str | None, cfg: MallConfig)
                     "name": tr.name, "floor": f, "found": models[g].floor, "n_way": n,
                     "duration_s": round(float(ti.duration), 1),
                     "wifi_mean": round(float(np.nanmean(e["wifi"])), 2),
+                    "train_scans_5m": round(float(np.mean(dens[f](tr.way_xy))), 1),
                     **{v: round(float(errs[(v, "fused")][-1].mean()), 2) for v, _, _ in VARIANTS},
                 })  # fmt: skip
     pl, fl = np.concatenate(place), np.concatenate(floor_of)
@@ -123,7 +126,28 @@ def run(floors: list[str], folds: list[int], cache: str | None, cfg: MallConfig)
             "per_floor": {f: summarize(sm[fl == f]) for f in floors},
         }
     out["walks"] = walks
+    f_err = np.array([w["local_mean"] for w in walks])
+    dens_w = np.log1p([w["train_scans_5m"] for w in walks])
+    out["corr_error_log_density"] = round(float(np.corrcoef(f_err, dens_w)[0, 1]), 2)
     return out
+
+
+def _train_density(pairs: list[Any], fold: np.ndarray, k: int) -> Any:
+    """A function of (W, 2) points: how many training scans (of the folds other than
+    ``k``, at their waypoint-interpolated positions) lie within 5 m of each."""
+    from scipy.spatial import cKDTree
+
+    from oil.fingerprint.cells import positions_at
+
+    pts = []
+    for (ti, tr), g in zip(pairs, fold, strict=True):
+        if g == k:
+            continue
+        t = np.array([s[2] for s in ti.scans])
+        ok = (t >= tr.way_t[0]) & (t <= tr.way_t[-1])
+        pts.append(positions_at(t[ok], tr.way_t, tr.way_xy))
+    tree = cKDTree(np.concatenate(pts))
+    return lambda xy: np.asarray(tree.query_ball_point(xy, 5.0, return_length=True))
 
 
 def main() -> None:
@@ -141,7 +165,8 @@ def main() -> None:
     out["load"] = os.getloadavg()
     print(f"{out['floors']} folds {out['folds']}: {out['n_waypoints']} waypoints, "
           f"floor {out['floor_hit_trace']:.4f}, WiFi only {out['wifi_only']}, "
-          f"{out['wall_s']} s, load {out['load'][0]:.1f}")  # fmt: skip
+          f"{out['wall_s']} s, load {out['load'][0]:.1f}; corr(walk error, log training "
+          f"scans within 5 m) {out['corr_error_log_density']}")  # fmt: skip
     for name, _, _ in VARIANTS:
         r = out[name]
         print(f"  {name:16s} {r['mean_error_m']:.2f} / {r['median_error_m']:.2f} / "

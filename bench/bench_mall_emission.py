@@ -1,0 +1,124 @@
+"""The mall's WiFi emission scored per scan (docs/mall.md, fourth round). Prints figures.
+
+    OIL_DATA_DIR=/work/shared/data .venv/bin/python bench/bench_mall_emission.py \\
+        --floors B1,F2 --fold 4 --cache /tmp/mall/cache
+
+Per floor, the fingerprints and WiFi temperature are fitted on the other folds' walks
+(:func:`oil.eval.mall.fit_floor`), and each test scan inside its walk's waypoints is scored
+at its waypoint-interpolated position: the mean log posterior mass within 3 m of the truth,
+the best cell's error and the WiFi-only posterior-mean error. Variants:
+
+- ``adaptive_k`` 3 / 5 / 10 (``MallConfig.adaptive_k``: wider kernels where the survey is
+  sparse);
+- a support prior ``gamma * log(min(weight_c / tau, 1))`` added to each scan's emission
+  (cells the training walks barely reach are less likely);
+- a per-walk RSSI offset of the test phone: the median over the walk of (cell mean minus
+  reading) on the APs heard at each scan's best cell (a device calibration from the walk's
+  own WiFi), and, as a ceiling, the offset in -8..8 dB that fits the truth best per walk.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from oil.eval.mall import MallConfig, _load_walks, fit_floor, floor_cells
+from oil.fingerprint.cells import positions_at
+
+
+def _scores(le: np.ndarray, xy: np.ndarray, truth: np.ndarray, near: Any) -> str:
+    p = np.exp(le - le.max(axis=1, keepdims=True))
+    p /= p.sum(axis=1, keepdims=True)
+    mass = np.array([p[i, n].sum() for i, n in enumerate(near)])
+    best = np.linalg.norm(xy[le.argmax(axis=1)] - truth, axis=1)
+    return (
+        f"log mass 3 m {np.log(np.maximum(mass, 1e-300)).mean():.2f}, best cell median "
+        f"{np.median(best):.2f} mean {best.mean():.2f} p90 {np.percentile(best, 90):.2f}"
+    )
+
+
+def _test_scans(pairs: list[Any], fold: np.ndarray, k: int) -> list[tuple[list[Any], np.ndarray]]:
+    """Per test walk: its scans inside the waypoints and their true positions."""
+    out = []
+    for (ti, tr), g in zip(pairs, fold, strict=True):
+        if g != k:
+            continue
+        t = np.array([s[2] for s in ti.scans])
+        ok = (t >= tr.way_t[0]) & (t <= tr.way_t[-1])
+        if ok.sum() >= 2:
+            sc = [(s[0], s[1]) for s, keep in zip(ti.scans, ok, strict=True) if keep]
+            out.append((sc, positions_at(t[ok], tr.way_t, tr.way_xy)))
+    return out
+
+
+def _offsets(m: Any, walks: list[tuple[list[Any], np.ndarray]]) -> str:
+    """WiFi-only per-scan error without, with the self-estimated and the best offset."""
+    e0, e1, best, deltas = [], [], [], []
+    for sc, truth in walks:
+        b = m.wifi.batch(sc)
+        d = m.wifi.sq_distance(b)
+        x, mu = b.x.toarray(), m.wifi.mu_[d.argmin(axis=1)]
+        heard = (x > 0) & (mu > 0)
+        dl = float(np.median((mu - x)[heard])) if heard.any() else 0.0
+        deltas.append(dl)
+
+        def err(delta: float, sc: list[Any] = sc, truth: np.ndarray = truth) -> float:
+            dd = m.wifi.sq_distance(m.wifi.batch([(s[0], s[1] + delta) for s in sc]))
+            return float(np.linalg.norm(m.wifi.positions(dd) - truth, axis=1).mean())
+
+        e0.append(err(0.0))
+        e1.append(err(dl))
+        best.append(min(err(float(v)) for v in np.arange(-8.0, 9.0, 2.0)))
+    q = np.percentile(deltas, [10, 50, 90]).round(1).tolist()
+    return (
+        f"per-walk offset (10/50/90 %: {q} dB): WiFi-only mean {np.mean(e0):.2f} -> "
+        f"{np.mean(e1):.2f} m; best offset per walk (a ceiling) {np.mean(best):.2f} m"
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--floors", default="B1,F2")
+    ap.add_argument("--fold", type=int, default=4)
+    ap.add_argument("--cache", default=None)
+    a = ap.parse_args()
+    from cli.match_mall import _network
+    from oil.datasets import ilc_site
+
+    site = ilc_site("site1")
+    building, net = _network(site)
+    cfg = MallConfig()
+    by_name = {f.name: f for f in building.floors}
+    for f in a.floors.split(","):
+        pairs = _load_walks(site, [f], None, a.cache, cfg)[f]
+        fold = np.random.default_rng(cfg.seed).permutation(len(pairs)) % cfg.folds
+        cells = floor_cells(net, by_name[f], cfg)
+        walks = _test_scans(pairs, fold, a.fold)
+        sc = [s for w, _ in walks for s in w]
+        truth = np.concatenate([t for _, t in walks])
+        near = cKDTree(cells.xy).query_ball_point(truth, 3.0)
+        train = [p for p, g in zip(pairs, fold, strict=True) if g != a.fold]
+        print(f"{f}, fold {a.fold}: {len(walks)} walks, {len(sc)} scans")
+        for ak in (None, 3, 5, 10):
+            m = fit_floor(cells, train, replace(cfg, adaptive_k=ak))
+            d = m.wifi.sq_distance(m.wifi.batch(sc))
+            print(f"  adaptive_k {ak}: {_scores(m.wifi.emission(d), cells.xy, truth, near)}")
+            if ak is None:
+                base, le0 = m, m.wifi.emission(d)
+        for gamma, tau in ((1.0, 0.5), (1.0, 2.0), (2.0, 1.0)):
+            le = le0 + gamma * np.log(np.minimum(base.fingerprints.weight / tau, 1.0) + 1e-3)
+            print(f"  support prior gamma {gamma} tau {tau}: "
+                  f"{_scores(le, cells.xy, truth, near)}")  # fmt: skip
+        print(f"  {_offsets(base, walks)}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
