@@ -10,7 +10,9 @@ from the same posteriors: the point estimate (``MallConfig.point``) and the hand
 the walk's ends (``MallConfig.ends_pdr``). Errors are also split by the waypoint's place in
 its walk (first, last, in between). Prints one line a variant; ``--json`` keeps them all
 and each test walk's mean errors and training-scan density near its waypoints (``walks``:
-the worst walks are the tails to look at).
+the worst walks are the tails to look at) and every waypoint's error;
+``--pool A.json B.json ...`` prints the variants over several runs' waypoints (folds run
+in separate processes).
 """
 
 from __future__ import annotations
@@ -124,6 +126,8 @@ def run(floors: list[str], folds: list[int], cache: str | None, cfg: MallConfig)
             "middle_mean": summarize(sm[pl == 1])["mean_error_m"],
             "last_mean": summarize(sm[pl == 2])["mean_error_m"],
             "per_floor": {f: summarize(sm[fl == f]) for f in floors},
+            "errors": sm.round(3).tolist(),  # every waypoint, for --pool
+            "online_errors": on.round(3).tolist(),
         }
     out["walks"] = walks
     f_err = np.array([w["local_mean"] for w in walks])
@@ -150,14 +154,32 @@ def _train_density(pairs: list[Any], fold: np.ndarray, k: int) -> Any:
     return lambda xy: np.asarray(tree.query_ball_point(xy, 5.0, return_length=True))
 
 
+def pool(paths: list[str]) -> None:
+    """Print each variant's figures over the waypoints of several ``--json`` outputs
+    (e.g. folds run in separate processes)."""
+    runs = [json.loads(Path(p).read_text()) for p in paths]
+    n = sum(r["n_waypoints"] for r in runs)
+    print(f"pooled {[r['folds'] for r in runs]}: {n} waypoints")
+    for name, _, _ in VARIANTS:
+        e = np.concatenate([r[name]["errors"] for r in runs])
+        on = np.concatenate([r[name]["online_errors"] for r in runs])
+        s, o = summarize(e), summarize(on)
+        print(f"  {name:16s} {s['mean_error_m']:.2f} / {s['median_error_m']:.2f} / "
+              f"{s['p90_error_m']:.2f}  online {o['mean_error_m']:.2f}")  # fmt: skip
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pool", nargs="+", default=None, help="pool these --json outputs")
     ap.add_argument("--floors", default="F2")
     ap.add_argument("--folds", default="0,1")
     ap.add_argument("--cache", default=None)
     ap.add_argument("--json", default=None)
     ap.add_argument("--dedup", action="store_true")
     a = ap.parse_args()
+    if a.pool:
+        pool(a.pool)
+        return
     t0 = time.perf_counter()
     cfg = replace(MallConfig(), dedup=a.dedup)
     out = run(a.floors.split(","), [int(k) for k in a.folds.split(",")], a.cache, cfg)
