@@ -745,21 +745,7 @@ def fit_cell_fingerprints(
             cells.floor, placed.ap_ids, cells.xy, np.zeros((n, a), np.float32), np.zeros(n),
             bandwidth, version, np.zeros(a), prior_weight,
         )  # fmt: skip
-    tree = cKDTree(placed.xy)
-    w = tree.sparse_distance_matrix(cKDTree(cells.xy), 3 * bandwidth, output_type="coo_matrix")
-    # (S, N) distances; zero distances are not stored by scipy: add them back
-    d = np.asarray(w.data)
-    kern = sparse.csr_matrix(
-        (np.exp(-0.5 * (d / bandwidth) ** 2), (w.col, w.row)), shape=(n, len(placed.xy))
-    )
-    exact_d, exact_i = tree.query(cells.xy, distance_upper_bound=1e-9)
-    hit = np.isfinite(exact_d)
-    if hit.any():
-        kern = kern + sparse.csr_matrix(
-            (np.ones(hit.sum()), (np.flatnonzero(hit), np.asarray(exact_i)[hit])), shape=kern.shape
-        )
-    if adaptive_k is not None:
-        kern = _widen_sparse(kern, tree, cells.xy, bandwidth, adaptive_k)
+    kern = _kernel(cells.xy, placed.xy, bandwidth, adaptive_k)
     wsum = np.asarray(kern.sum(axis=1)).ravel()
     mean = np.asarray(placed.x.mean(axis=0)).ravel()
     mu = (kern @ placed.x).toarray() + prior_weight * mean[None, :]
@@ -768,6 +754,29 @@ def fit_cell_fingerprints(
         cells.floor, placed.ap_ids, cells.xy, mu.astype(np.float32), wsum, bandwidth, version,
         mean, prior_weight,
     )  # fmt: skip
+
+
+def _kernel(
+    cell_xy: np.ndarray, scan_xy: np.ndarray, bandwidth: float, adaptive_k: int | None
+) -> sparse.csr_matrix:
+    """(N cells, S scans) Gaussian weights within ``3 * bandwidth`` (a scan exactly on a
+    cell weighs 1), widened where the survey is sparse with ``adaptive_k``."""
+    tree = cKDTree(scan_xy)
+    w = tree.sparse_distance_matrix(cKDTree(cell_xy), 3 * bandwidth, output_type="coo_matrix")
+    # (S, N) distances; zero distances are not stored by scipy: add them back
+    d = np.asarray(w.data)
+    kern = sparse.csr_matrix(
+        (np.exp(-0.5 * (d / bandwidth) ** 2), (w.col, w.row)), shape=(len(cell_xy), len(scan_xy))
+    )
+    exact_d, exact_i = tree.query(cell_xy, distance_upper_bound=1e-9)
+    hit = np.isfinite(exact_d)
+    if hit.any():
+        kern = kern + sparse.csr_matrix(
+            (np.ones(hit.sum()), (np.flatnonzero(hit), np.asarray(exact_i)[hit])), shape=kern.shape
+        )
+    if adaptive_k is not None:
+        kern = _widen_sparse(kern, tree, cell_xy, bandwidth, adaptive_k)
+    return kern
 
 
 def _widen_sparse(
