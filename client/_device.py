@@ -54,7 +54,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, TypeVar
+from typing import TYPE_CHECKING, Any, Literal, Protocol, TypeVar
 
 from client._cache import DeviceCache, Kind
 from client._cells import CellFingerprintSet, Survey, Waypoint
@@ -96,7 +96,17 @@ if TYPE_CHECKING:
     from oil.organic.prompting import Prompt, Prompter
     from oil.routes.network import RouteNetwork
 
-T = TypeVar("T")
+
+class _Document(Protocol):
+    """A served document the device caches as its JSON (its version stamped on the row)."""
+
+    @property
+    def version(self) -> int: ...
+
+    def to_json(self) -> Any: ...
+
+
+T = TypeVar("T", bound=_Document)
 
 #: The device's radius scale (:class:`~oil.localize.radius_scale.DeviceRadiusScale`), a JSON
 #: file in the cache directory.
@@ -504,21 +514,23 @@ class OilDevice:
         floor: str | None,
         fetch: Callable[[str | None], Fetched[T] | None],
         parse: Callable[[str], T],
-    ) -> tuple[T, Fetched[T] | None]:
-        """The cached value, revalidated against the server; (value, the download if
-        it changed)."""
+    ) -> T:
+        """The cached value, revalidated against the server; a changed download replaces
+        the cached copy."""
         cur = self.cache.get(kind, building, floor)
         try:
             got = fetch(cur.etag if cur is not None else None)
         except NoResponseError:
             if cur is None:
                 raise
-            return parse(cur.text), None
+            return parse(cur.text)
         self._online()
         if got is None:
             assert cur is not None  # a 304 answers only a revalidation
-            return parse(cur.text), None
-        return got.value, got
+            return parse(cur.text)
+        text = json.dumps(got.value.to_json(), separators=(",", ":"))
+        self.cache.put(kind, building, floor, text, version=got.value.version, etag=got.etag)
+        return got.value
 
     def fingerprints(self, building: str, *, floor: str | None = None) -> FingerprintSet:
         """A building's (or one floor's) fingerprints as a full snapshot, brought up to
@@ -548,49 +560,33 @@ class OilDevice:
     def reference_scans(self, building: str, *, floor: str | None = None) -> ReferenceScanSet:
         """A building's (or one floor's) reference scans, cached by version (revalidated
         with the ETag; from the cache alone when offline)."""
-        rs, changed = self._revalidated(
+        return self._revalidated(
             "scans",
             building,
             floor,
             lambda etag: self.client.reference_scans(building, floor=floor, etag=etag),
             lambda text: ReferenceScanSet.from_json(json.loads(text)),
         )
-        if changed is not None:
-            text = json.dumps(rs.to_json(), separators=(",", ":"))
-            self.cache.put("scans", building, floor, text, version=rs.version, etag=changed.etag)
-        return rs
 
     def coverage(self, building: str, floor: str) -> Coverage:
         """The floor's Voronoi coverage (cells, n(b), r(b)), cached by version."""
-        cov, changed = self._revalidated(
+        return self._revalidated(
             "coverage",
             building,
             floor,
             lambda etag: self.client.coverage(building, floor, etag=etag),
             lambda text: Coverage.from_json(json.loads(text)),
         )
-        if changed is not None:
-            text = json.dumps(cov.to_json(), separators=(",", ":"))
-            self.cache.put(
-                "coverage", building, floor, text, version=cov.version, etag=changed.etag
-            )
-        return cov
 
     def device_calibration(self, building: str) -> Calibration:
         """The building's per-device-model RSSI transforms (Eq. 4.4), cached by version."""
-        cal, changed = self._revalidated(
+        return self._revalidated(
             "calibration",
             building,
             None,
             lambda etag: self.client.calibration(building, etag=etag),
             lambda text: Calibration.from_json(json.loads(text)),
         )
-        if changed is not None:
-            text = json.dumps(cal.to_json(), separators=(",", ":"))
-            self.cache.put(
-                "calibration", building, None, text, version=cal.version, etag=changed.etag
-            )
-        return cal
 
     def routes(self, building: str) -> RouteNetwork:
         """The building's route network, cached by plan version (and held in memory)."""
@@ -620,17 +616,13 @@ class OilDevice:
     def cell_fingerprints(self, building: str, floor: str) -> CellFingerprintSet:
         """A floor's per-cell fingerprints (learned from survey walks), cached by version
         (revalidated with the ETag; from the cache alone when offline)."""
-        cs, changed = self._revalidated(
+        return self._revalidated(
             "cells",
             building,
             floor,
             lambda etag: self.client.cell_fingerprints(building, floor, etag=etag),
             lambda text: CellFingerprintSet.from_json(json.loads(text)),
         )
-        if changed is not None:
-            text = json.dumps(cs.to_json(), separators=(",", ":"))
-            self.cache.put("cells", building, floor, text, version=cs.version, etag=changed.etag)
-        return cs
 
     def cell_wifi_model(
         self, building: str, floor: str, *, beta: float | None = None, eps: float = 1e-4
