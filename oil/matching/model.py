@@ -123,6 +123,14 @@ class MatchConfig:
         edges are straight within the tolerance). Default 1.0, for the default
         ``StateParams.tolerance_m`` of 2 m; a graph of straight express edges has no inner
         turns, so there it costs nothing.
+    door_report : float or None
+        Probability that a door the user passes is reported (a door-opening motion):
+        a door node passed without one, inside a walk's edge-state or at its end, costs
+        ``1 - door_report`` (Eq. 8.11 scores reported doors only). With Eq. 8.11's
+        ``alpha`` as the likelihood ratio of a report at a door node against one
+        elsewhere, a spurious report has probability ``door_report / alpha`` at any other
+        node, and a node passed without a report costs ``1 - door_report / alpha``
+        there; a reported door keeps the preference alpha. None: off (the thesis).
 
     Examples
     --------
@@ -163,6 +171,7 @@ class MatchConfig:
     speed_grid: tuple[float, ...] | None = None
     speed_grid_sigma_s: float = 0.12
     bend_sigma: float | None = 1.0
+    door_report: float | None = None
 
     def __post_init__(self) -> None:
         positive = (
@@ -193,8 +202,7 @@ class MatchConfig:
             v = getattr(self, k)
             if v is not None and not v > 0:
                 raise ValueError(f"MatchConfig: {k} must be > 0 or None")
-        if not 0 < self.heading_outlier < 1:
-            raise ValueError("MatchConfig: heading_outlier must be in (0, 1)")
+        self._check_probabilities()
         if not (self.rate_prior_rel > 0 and self.rate_jitter > 0):
             raise ValueError("MatchConfig: rate_prior_rel and rate_jitter must be > 0")
         lo, hi = self.mu_s_bounds
@@ -203,13 +211,19 @@ class MatchConfig:
         if self.speed_grid is not None and not all(lo <= v <= hi for v in self.speed_grid):
             raise ValueError("MatchConfig: speed_grid must lie within mu_s_bounds")
 
+    def _check_probabilities(self) -> None:
+        if self.door_report is not None and not 0 < self.door_report < 1:
+            raise ValueError("MatchConfig: door_report must be in (0, 1) or None")
+        if not 0 < self.heading_outlier < 1:
+            raise ValueError("MatchConfig: heading_outlier must be in (0, 1)")
+
     def with_(self, **kw: Any) -> MatchConfig:
         return replace(self, **kw)
 
     @classmethod
     def thesis(cls, **kw: Any) -> MatchConfig:
-        """The thesis's model (ch. 8): the defaults without the bend scoring, with
-        ``kw`` on top; its state graph is ``StateParams.thesis()``'s.
+        """The thesis's model (ch. 8): the defaults without the bend scoring and the
+        unreported doors, with ``kw`` on top; its state graph is ``StateParams.thesis()``'s.
 
         Parameters
         ----------
@@ -219,14 +233,14 @@ class MatchConfig:
         Returns
         -------
         MatchConfig
-            ``bend_sigma`` None, the rest the defaults or ``kw``.
+            ``bend_sigma`` and ``door_report`` None, the rest the defaults or ``kw``.
 
         Examples
         --------
         >>> MatchConfig.thesis().bend_sigma is None, MatchConfig.thesis(alpha=30.0).alpha
         (True, 30.0)
         """
-        return cls(**{"bend_sigma": None, **kw})
+        return cls(**{"bend_sigma": None, "door_report": None, **kw})
 
 
 @dataclass(frozen=True)
@@ -531,10 +545,38 @@ class MatchModel:
         self._walk_span = slice(lo, hi)
         self._walk_span_len = g.length[lo:hi].astype(float)
         self._walk_holes = np.flatnonzero(~self.walk_states[lo:hi])
-        self._walk_bend: np.ndarray | None = None  # over the span, as the lengths
-        if self.config.bend_sigma is not None:
-            self._walk_bend = np.zeros(hi - lo)
-            self._walk_bend[walk_idx - lo] = self._bend_term(walk_idx)
+        # the walk emission's terms that do not depend on the motion (bends, doors passed
+        # without a report), summed over the span, as the lengths; None: none
+        self._walk_static: np.ndarray | None = None
+        if self.config.bend_sigma is not None or self.config.door_report is not None:
+            self._walk_static = np.zeros(hi - lo)
+            if self.config.bend_sigma is not None:
+                self._walk_static[walk_idx - lo] += self._bend_term(walk_idx)
+            if self.config.door_report is not None:
+                self._walk_static[walk_idx - lo] += self._unreported_term(walk_idx)
+
+    def _door_logs(self) -> tuple[float, float]:
+        """(log(1 - p_report), log(1 - p_spurious)): a door node and any other node passed
+        without a door-opening motion, p_spurious = p_report / alpha (``door_report``)."""
+        p = float(self.config.door_report or 0.0)
+        return float(np.log1p(-p)), float(np.log1p(-p / self.config.alpha))
+
+    def _unreported_term(self, walk_idx: np.ndarray) -> np.ndarray:
+        """log of the inner nodes a walk edge-state passes without a door report
+        (``door_report``); its end node is scored by the next motion (:meth:`log_emission`,
+        ``after_walk``), its start node was the previous motion's end."""
+        g = self.graph
+        ptr = np.asarray(g.path_ptr)
+        owner = np.repeat(np.arange(len(ptr) - 1), np.diff(ptr))
+        passed = np.ones(len(owner), bool)
+        ends = np.diff(ptr) > 0
+        passed[ptr[:-1][ends]] = False  # each path's start node ...
+        passed[ptr[1:][ends] - 1] = False  # ... and its end node
+        door_node = g.door[: N_HEADINGS * g.n_nodes : N_HEADINGS]
+        log_door, log_other = self._door_logs()
+        w = np.where(door_node[g.path_nodes], log_door, log_other)
+        term = np.bincount(owner[passed], weights=w[passed], minlength=len(ptr) - 1)
+        return term[walk_idx - N_HEADINGS * g.n_nodes]
 
     def _bend_term(self, walk_idx: np.ndarray) -> np.ndarray:
         """log of Eq. 8.3's compatibility of the turns inside each walk edge-state with
@@ -676,23 +718,32 @@ class MatchModel:
         *,
         rate: tuple[float, float] | None = None,
         dtype: type[np.floating[Any]] = np.float64,
+        after_walk: bool = False,
     ) -> np.ndarray:
         """log p(z_t | x_t) up to a constant, (N,); -inf where impossible. ``rate``: a
         learned (stride or speed, variance) for walks (``MatchConfig.online_rate``). The
         stationary, turn and door emissions do not depend on the motion's figures: one
         read-only array each, computed once. ``dtype``: of the array (numpy's float32
         online step asks for float32: the float64 values rounded, without an N-array of
-        float64 first)."""
+        float64 first). ``after_walk``: the previous motion was a walk, so a stationary
+        motion or a turn says that the node the walk ended at was passed without a door
+        report (``door_report``; a door opening there keeps Eq. 8.11)."""
         c = self.config
         g = self.graph
         if obs.kind in ("stationary", "turn", "door"):
-            key = ("door" if obs.kind == "door" else "node", np.dtype(dtype).str)
+            kind = "door" if obs.kind == "door" else "node"
+            if kind == "node" and after_walk and c.door_report is not None:
+                kind = "node_after_walk"
+            key = (kind, np.dtype(dtype).str)
             out = self._fixed_emis.get(key)
             if out is None:
                 out = np.full(g.n_states, -np.inf)
                 out[self.node_states] = 0.0  # Eq. 8.6
-                if key[0] == "door":  # Eq. 8.11
+                if kind == "door":  # Eq. 8.11
                     out[self.node_states & g.door] = np.log(c.alpha)
+                elif kind == "node_after_walk":  # the walk's end, not reported
+                    log_door, log_other = self._door_logs()
+                    out[self.node_states & g.door] = log_door - log_other
                 out = out.astype(dtype)
                 out.flags.writeable = False
                 self._fixed_emis[key] = out
@@ -707,8 +758,8 @@ class MatchModel:
             head = self._heading_term(obs, self._walk_span)
             if not isinstance(head, float):
                 val += head
-            if self._walk_bend is not None:
-                val += self._walk_bend
+            if self._walk_static is not None:
+                val += self._walk_static
             if span is None:
                 out[self._walk_span] = val
             out[self._walk_span][self._walk_holes] = -np.inf

@@ -409,7 +409,8 @@ class OnlineTracker:
         rate = self.walk_rate(o) if o.kind == "walk" and self.config.online_rate else None
         dec = self._dec
         dtype = dec.dtype if extra is None else np.float64  # the sum in float64, rounded once
-        emis = self.model.log_emission(o, self.mu_s, rate=rate, dtype=dtype)
+        after_walk = bool(self.observations_) and self.observations_[-1].kind == "walk"
+        emis = self.model.log_emission(o, self.mu_s, rate=rate, dtype=dtype, after_walk=after_walk)
         if extra is not None:
             emis = emis + extra
         trans = self.model.transitions(o)
@@ -545,7 +546,8 @@ class OnlineTracker:
         obs, extra, rates = self.observations_[a:b], self._extra[a:b], self._rates[a:b]
         emis = np.zeros((len(obs) + 1, n))
         for i, (o, e, r) in enumerate(zip(obs, extra, rates, strict=True), start=1):
-            emis[i] = self.model.log_emission(o, self.mu_s, rate=r)
+            after_walk = a + i >= 2 and self.observations_[a + i - 2].kind == "walk"
+            emis[i] = self.model.log_emission(o, self.mu_s, rate=r, after_walk=after_walk)
             if e is not None:
                 emis[i] += e
         trans = [self.model.transitions(o) for o in obs]
