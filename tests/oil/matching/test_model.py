@@ -155,3 +155,28 @@ def test_door_report_validation():
         with pytest.raises(ValueError, match="door_report"):
             MatchConfig(door_report=bad)
     assert MatchConfig.thesis(door_report=0.5).door_report == 0.5
+
+
+def test_tracker_scores_a_junction_between_two_walks_as_passed(fork):
+    """Two walks in a row meet at a node (the tracker's zero-length stop): passed there
+    without a report, so through the door node only by (1 - p) / (1 - p / alpha)."""
+    from oil.motion.segmentation import UnitMotion
+
+    g = fork
+    p = 0.6
+    seq = [
+        UnitMotion("Standing,Straight,Flat", 0.0, 1.0, ""),
+        UnitMotion("Walking,Straight,Flat", 1.0, 6.0, ""),
+        UnitMotion("Walking,Straight,Flat", 6.0, 11.0, ""),
+    ]
+    odds = {}
+    for cfg in (CFG, CFG.with_(door_report=p)):
+        tr = OnlineTracker(g, cfg)
+        tr.reset(tr.model.prior(start_node=0))
+        tr.update(seq)
+        tr.flush()
+        assert [o.kind for o in tr.observations_] == ["stationary", "walk", "stationary", "walk"]
+        post = tr.posterior
+        odds[cfg.door_report] = np.log(post[g.dst_node == 2].sum() / post[g.dst_node == 4].sum())
+    assert odds[None] == pytest.approx(0.0, abs=1e-6)
+    assert odds[p] == pytest.approx(np.log1p(-p) - np.log1p(-p / CFG.alpha), rel=1e-5)
