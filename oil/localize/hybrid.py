@@ -184,21 +184,27 @@ class ScanKNN:
         self.ptr_ = np.searchsorted(key, np.arange(self.n_groups_ * self.n_aps_ + 1)).astype(
             np.intp
         )
-        self.row_ = (row - first[groups[row]]).astype(np.intp)
+        local = row - first[groups[row]]  # the row within its group
         # float32-rounded values (the stored precision) held as float64: no cast per scan
-        self.val_ = v[row, ap].astype(np.float32).astype(np.float64)
+        val = v[row, ap].astype(np.float32).astype(np.float64)
         self.sizes_ = self.sizes_arr_.tolist()
         self.positions_ = [pos[first[g] : first[g] + self.sizes_[g]] for g in range(self.n_groups_)]
-        # per (group, AP) views of the CSR: a scan's entries are their concatenation
+        # per (group, AP) views of the CSR: a scan's entries are their concatenation. Each
+        # (group, AP) run is one (2, L) int64 block, the rows then the values' float64 bits,
+        # so that one concatenation gathers both (the values viewed back as float64).
         p = self.ptr_.tolist()
         na = self.n_aps_
         self.lengths_ = np.diff(self.ptr_).reshape(self.n_groups_, na)
-        self.row_views_ = [
-            [self.row_[p[g * na + a] : p[g * na + a + 1]] for a in range(na)]
-            for g in range(self.n_groups_)
-        ]
-        self.val_views_ = [
-            [self.val_[p[g * na + a] : p[g * na + a + 1]] for a in range(na)]
+        run_len = np.diff(self.ptr_)
+        at = self.ptr_[:-1].repeat(run_len) + np.arange(local.size)  # 2 p_key + i - p_key
+        packed = np.empty(2 * local.size, dtype=np.int64)
+        packed[at] = local
+        packed.view(np.float64)[at + run_len.repeat(run_len)] = val
+        self.packed_views_ = [
+            [
+                packed[2 * p[g * na + a] : 2 * p[g * na + a + 1]].reshape(2, -1)
+                for a in range(na)
+            ]
             for g in range(self.n_groups_)
         ]
         return self
@@ -209,11 +215,34 @@ class ScanKNN:
         with one ``bincount`` (in the order of ``cols``, then of the scans)."""
         if not cols:
             return np.zeros(self.sizes_[group])
-        vv, rv = self.val_views_[group], self.row_views_[group]
-        w = np.concatenate([vv[a] for a in cols])
+        pk = self.packed_views_[group]
+        x = np.concatenate([pk[a] for a in cols], axis=1)
+        w = x[1].view(np.float64)
         w *= q.repeat(self.lengths_[group].take(cols))
-        rows = np.concatenate([rv[a] for a in cols])
-        return np.bincount(rows, weights=w, minlength=self.sizes_[group])
+        return np.bincount(x[0], weights=w, minlength=self.sizes_[group])
+
+    def searched_similarity(
+        self, cols: np.ndarray, cl: list[int], q: np.ndarray, groups: list[int]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`similarity` to the scans of several valid ``groups`` in one array (their
+        runs concatenated and summed with one ``bincount``): ``(sims, starts)``, group
+        ``groups[i]``'s scans at ``sims[starts[i] : starts[i] + sizes_[groups[i]]]``.
+        ``cols``: the heard AP columns (intp), ``cl`` the same as a list."""
+        if len(groups) == 1:
+            return self.group_similarity(cl, q, groups[0]), np.zeros(1, dtype=np.intp)
+        pk, sz = self.packed_views_, self.sizes_
+        lens = self.lengths_[groups].take(cols, axis=1)  # (groups, heard APs)
+        x = np.concatenate([pk[g][a] for g in groups for a in cl], axis=1)
+        rows, w = x[0], x[1].view(np.float64)
+        w *= q[None, :].repeat(len(groups), axis=0).ravel().repeat(lens.ravel())
+        ends = lens.sum(axis=1).cumsum().tolist()
+        starts = [0] * len(groups)
+        for i in range(1, len(groups)):  # each group's rows after the groups before it
+            starts[i] = starts[i - 1] + sz[groups[i - 1]]
+            rows[ends[i - 1] : ends[i]] += starts[i]
+        return np.bincount(rows, weights=w, minlength=starts[-1] + sz[groups[-1]]), np.array(
+            starts, dtype=np.intp
+        )
 
     def similarities(
         self, cols: np.ndarray, q: np.ndarray, groups: np.ndarray
@@ -491,19 +520,10 @@ class HybridLocalizer(HierarchicalLocalizer):
         searched = order[nb_mass[order] >= self.vote_min_mass * nb_mass[order[0]]].tolist()
         q = knn.encode(rssi)  # encoded scans have no NaN
         cl = cols.tolist()
-        sims = [knn.group_similarity(cl, q, g) for g in searched]
-        nbrs = _nearest(sims, self.k)
-        if len(searched) == 1:  # one floor worth searching: no vote needed
-            f = searched[0]
-            nn, nn_sim = nbrs[0][0], nbrs[1]
-            kxy = knn.position_of(nn, nn_sim, f)
-            top_s = float(_MAX(nn_sim)) if nn.size else 0.0
-            on_b = self.floor_building_ == self.floor_building_[f]
-            b_mass, f_mass, total = float(nb_mass[on_b].sum()), float(nb_mass[f]), 1.0
-        else:
-            f, kxy, top_s, b_mass, f_mass, total = self._vote(
-                knn, sims, nbrs, searched, nb_mass, cols, rssi
-            )
+        decided = self._decide(knn, cols, cl, q, searched, nb_mass, rssi)
+        if decided is None:  # a tie at a k-th place: the per-floor path makes the choice
+            decided = self._decide_per_floor(knn, cols, cl, q, searched, nb_mass, rssi)
+        f, kxy, top_s, b_mass, f_mass, total = decided
         on_f = fc == f
         qn = math.sqrt(float(q @ q))
         res = self.nb_._result(
@@ -518,6 +538,117 @@ class HybridLocalizer(HierarchicalLocalizer):
             similarity=top_s / qn if qn > 0 else 0.0,
         )
         return self._weak_scan(res, pooled, cols, rssi, prior)
+
+    def _decide(
+        self,
+        knn: ScanKNN,
+        cols: np.ndarray,
+        cl: list[int],
+        q: np.ndarray,
+        searched: list[int],
+        nb_mass: np.ndarray,
+        rssi: np.ndarray,
+    ) -> tuple[int, tuple[float, float] | None, float, float, float, float] | None:
+        """The floor, the k-NN position and the masses (as :meth:`_decide_per_floor`) from
+        one similarity array over all ``searched`` floors (:meth:`ScanKNN.searched_similarity`)
+        and one top-``k`` among its positive entries: the ``k`` best of the floors' ``k``
+        best are the ``k`` best overall. None when the ``k``-th and the next tie (the
+        choice is then :meth:`_decide_per_floor`'s), or when the chosen floor, outvoted,
+        needs its own ``k`` best and those tie."""
+        sims, starts = knn.searched_similarity(cols, cl, q, searched)
+        k = self.k
+        nz = (sims > 0).nonzero()[0]  # (a bool mask: much cheaper than nonzero on floats)
+        if nz.size <= k:
+            best = nz
+        else:
+            sub = sims.take(nz)
+            part = (-sub).argpartition(k)  # the k largest, then the next one
+            if sub[part[k]] == _MIN(sub.take(part[:k])):
+                return None
+            best = nz.take(part[:k])
+        b_sim = sims.take(best)
+        top_s = float(_MAX(b_sim)) if best.size else 0.0
+        if len(searched) == 1:  # one floor worth searching: no vote needed
+            f = searched[0]
+            on_b = self.floor_building_ == self.floor_building_[f]
+            kxy = knn.position_of(best, b_sim, f)
+            return f, kxy, top_s, float(nb_mass[on_b].sum()), float(nb_mass[f]), 1.0
+        owner = np.searchsorted(starts, best, side="right")  # 1 + the floor's place
+        votes = [0.0] * (len(searched) + 1)
+        for o, w in zip(owner.tolist(), b_sim.tolist(), strict=True):
+            votes[o] += w  # (all positive)
+        j, fused = self._fuse(votes[1:], searched, nb_mass, cols, rssi)
+        f = searched[j]
+        b_mass = self._building_mass(fused, searched, f)
+        mine = owner == j + 1  # the neighbours on the chosen floor: the position
+        start = int(starts[j])
+        if mine.any():
+            kxy = knn.position_of(best[mine] - start, b_sim[mine], f)
+        else:  # naive Bayes outvoted the k-NN: the chosen floor's own best scans
+            own = sims[start : start + knn.sizes_[f]]
+            t = ScanKNN.top_checked(own, k, positive=True)
+            if t is None:
+                return None
+            kxy = knn.position_of(t, own.take(t), f)
+        return f, kxy, top_s, b_mass, fused[j], sum(fused)
+
+    def _fuse(
+        self,
+        votes: list[float],
+        searched: list[int],
+        nb_mass: np.ndarray,
+        cols: np.ndarray,
+        rssi: np.ndarray,
+    ) -> tuple[int, list[float]]:
+        """The fused score of each searched floor (the naive-Bayes mass and the k-NN vote
+        share, and the AP home-floor share with ``ap_floor_weight``) and the place of the
+        best (the first of equal maxima)."""
+        vsum = sum(votes)
+        fw = self.floor_weight
+        nbm = nb_mass.take(searched).tolist()
+        fused = [
+            fw * m + (1 - fw) * (v / vsum if vsum > 0 else v)
+            for m, v in zip(nbm, votes, strict=True)
+        ]
+        if getattr(self, "ap_floor_", None) is not None:
+            w = self.ap_floor_weight
+            share = self._ap_floor_share(cols, rssi, np.asarray(searched)).tolist()
+            fused = [(1 - w) * x + w * y for x, y in zip(fused, share, strict=True)]
+        return max(range(len(fused)), key=fused.__getitem__), fused
+
+    def _building_mass(self, fused: list[float], searched: list[int], f: int) -> float:
+        """The fused score summed over the searched floors of ``f``'s building."""
+        fb = self.floor_building_
+        b_mass = 0.0
+        for x, g in zip(fused, searched, strict=True):
+            if fb[g] == fb[f]:
+                b_mass += x
+        return float(b_mass)
+
+    def _decide_per_floor(
+        self,
+        knn: ScanKNN,
+        cols: np.ndarray,
+        cl: list[int],
+        q: np.ndarray,
+        searched: list[int],
+        nb_mass: np.ndarray,
+        rssi: np.ndarray,
+    ) -> tuple[int, tuple[float, float] | None, float, float, float, float]:
+        """``(floor, k-NN position, best similarity, building mass, floor mass, total
+        mass)`` from each searched floor's similarities and ``k`` best (:func:`_nearest`),
+        then the vote (:meth:`_vote`): the reference for :meth:`_decide`, and the choice
+        where its top-``k`` ties."""
+        sims = [knn.group_similarity(cl, q, g) for g in searched]
+        nbrs = _nearest(sims, self.k)
+        if len(searched) == 1:  # one floor worth searching: no vote needed
+            f = searched[0]
+            nn, nn_sim = nbrs[0][0], nbrs[1]
+            kxy = knn.position_of(nn, nn_sim, f)
+            top_s = float(_MAX(nn_sim)) if nn.size else 0.0
+            on_b = self.floor_building_ == self.floor_building_[f]
+            return f, kxy, top_s, float(nb_mass[on_b].sum()), float(nb_mass[f]), 1.0
+        return self._vote(knn, sims, nbrs, searched, nb_mass, cols, rssi)
 
     def _weak_scan(
         self,
@@ -558,31 +689,16 @@ class HybridLocalizer(HierarchicalLocalizer):
         votes = [0.0] * len(searched)  # (bincount's sums: the same order, the same floats)
         for o, w in zip(b_owner.tolist(), np.maximum(b_sim, 0.0).tolist(), strict=True):
             votes[o] += w
-        vsum = sum(votes)
-        fw = self.floor_weight
-        nbm = nb_mass.take(searched).tolist()
-        fused = [
-            fw * m + (1 - fw) * (v / vsum if vsum > 0 else v)
-            for m, v in zip(nbm, votes, strict=True)
-        ]
-        if getattr(self, "ap_floor_", None) is not None:
-            w = self.ap_floor_weight
-            share = self._ap_floor_share(cols, rssi, np.asarray(searched)).tolist()
-            fused = [(1 - w) * x + w * y for x, y in zip(fused, share, strict=True)]
-        j = max(range(len(fused)), key=fused.__getitem__)  # the first of equal maxima
+        j, fused = self._fuse(votes, searched, nb_mass, cols, rssi)
         f = searched[j]
-        fb = self.floor_building_
-        b_mass = 0.0
-        for x, g in zip(fused, searched, strict=True):
-            if fb[g] == fb[f]:
-                b_mass += x
+        b_mass = self._building_mass(fused, searched, f)
         mine = best[b_owner == j]  # the neighbours on the chosen floor: the position
         if mine.size:
             start = sum(t.size for t in tops[:j])
             kxy = knn.position_of(tops[j][mine - start], top_sim.take(mine), f)
         else:  # naive Bayes outvoted the k-NN: the chosen floor's own best scans
             kxy = knn.position_of(tops[j], sims[j].take(tops[j]), f)
-        return f, kxy, top_s, float(b_mass), fused[j], sum(fused)
+        return f, kxy, top_s, b_mass, fused[j], sum(fused)
 
 
 def _nearest(

@@ -283,18 +283,22 @@ class NaiveBayesLocalizer:
 
     def _compile_views(self) -> None:
         """Per-AP views of the pair arrays, so that a scan's pairs are gathered by
-        concatenating its heard APs' contiguous runs (a copy, no index arithmetic): the pair
-        indices, their spaces, and the detection terms (as float64: the float32 table's
-        values, exactly, so ``bincount`` needs no cast)."""
+        concatenating its heard APs' contiguous runs (a copy, no index arithmetic). Each
+        AP's run is one (3, L) int64 block: the pairs' spaces, their flat positions in the
+        strength table less the bin term (``pair + ptr[a] * (n_bins - 1)``, see
+        :meth:`_candidate_terms`) and the bits of their detection terms as float64 (the
+        float32 table's values, exactly, so ``bincount`` needs no cast): one concatenation
+        gathers the three."""
         ptr = self.ap_ptr_.tolist()
-        runs = list(zip(ptr[:-1], ptr[1:], strict=True))
-        pairs = np.arange(self.pair_space_.size, dtype=np.intp)
-        det = self.det_delta_.astype(np.float64)
         self.ap_len_ = np.diff(self.ap_ptr_)
-        self.ap_base_ = self.ap_ptr_[:-1] * (self.n_bins_ - 1)  # see log_likelihoods
-        self.pair_views_ = [pairs[a:b] for a, b in runs]
-        self.space_views_ = [self.pair_space_[a:b] for a, b in runs]
-        self.det_views_ = [det[a:b] for a, b in runs]
+        n, run = self.pair_space_.size, self.ap_len_
+        ap_of = np.arange(run.size).repeat(run)
+        at = self.ap_ptr_[:-1].repeat(run) * 2 + np.arange(n)  # 3 p_a + (i - p_a)
+        packed = np.empty(3 * n, dtype=np.int64)
+        packed[at] = self.pair_space_
+        packed[at + run[ap_of]] = np.arange(n) + self.ap_ptr_[ap_of] * (self.n_bins_ - 1)
+        packed.view(np.float64)[at + 2 * run[ap_of]] = self.det_delta_.astype(np.float64)
+        self.pair_views_ = [packed[3 * a : 3 * b].reshape(3, -1) for a, b in zip(ptr, ptr[1:])]
         self.offset_index_ = np.arange(self.offsets_.size, dtype=np.intp)
 
     def _check_fitted(self) -> None:
@@ -344,8 +348,9 @@ class NaiveBayesLocalizer:
         ``bincount`` over (candidate, offset) bins: the same sums, in the same order, as one
         ``bincount`` per offset over all spaces."""
         cl = cols.tolist()
-        sv = self.space_views_
-        sp = np.concatenate([sv[a] for a in cl])
+        pv = self.pair_views_
+        x = np.concatenate([pv[a] for a in cl], axis=1)  # (3, pairs): see _compile_views
+        sp = x[0]
         mark = np.zeros(self.arrays_.n_spaces, dtype=np.intp)
         mark[sp] = 1
         cand = np.flatnonzero(mark)
@@ -353,15 +358,13 @@ class NaiveBayesLocalizer:
         spc = mark.take(sp)
         spc -= 1
         nc, offs = cand.size, self.offsets_
-        pv = self.pair_views_
         lengths = self.ap_len_.take(cols)
         # flat position of (pair, bin) = pair + ptr[a] * (n_bins - 1) + bin * L_a (see fit),
         # offset-major (n_offsets, n_pairs): broadcasts and reductions along the long axis
         b = self._bins(offs[:, None] + rssi[None, :])
         b *= lengths
-        b += self.ap_base_.take(cols)
         flat = b.repeat(lengths, axis=1)
-        flat += np.concatenate([pv[a] for a in cl])
+        flat += x[1]
         vals = self.strength_flat_.take(flat)  # (n_offsets, n_pairs), float32
         if offs.size == 1:
             s_llr = np.bincount(spc, weights=vals[0], minlength=nc)
@@ -371,10 +374,9 @@ class NaiveBayesLocalizer:
             s_llr = np.maximum.reduce(s.reshape(offs.size, nc))
         if self.features == "strength":
             return cand, spc, s_llr, s_llr
-        dv = self.det_views_
         det = len(cl) * self.h0_.take(cand)
         det += self.l1m_.take(cand)  # (same operation order as l1m_ + m * h0_ + sum)
-        det += np.bincount(spc, weights=np.concatenate([dv[a] for a in cl]), minlength=nc)
+        det += np.bincount(spc, weights=x[2].view(np.float64), minlength=nc)
         if self.features == "hybrid":
             det += s_llr
         return cand, spc, det, s_llr

@@ -134,8 +134,12 @@ def test_knn_is_cosine_and_finds_itself(seed: int, gain: float) -> None:
     assert knn.position(sim, 0, 1) == pytest.approx(tuple(knn.positions_[0][np.argmax(sim)]))
 
 
-def _reference_localize(loc: HybridLocalizer, refs: ReferenceScans, scan: dict[str, float]):
-    """A straightforward (loops and dense matrices) version of the optimised localize path."""
+def _reference_localize(
+    loc: HybridLocalizer, refs: ReferenceScans, scan: dict[str, float], *, ties: bool = False
+):
+    """A straightforward (loops and dense matrices) version of the optimised localize path.
+    With ``ties``, the position is None where a positive similarity ties at a ``k``-th
+    place (which of the tied scans are among the ``k`` is then an arbitrary choice)."""
     nb, arr = loc.nb_, loc.nb_.arrays_
     cols, rssi = nb.encode(scan)
     n, offs = arr.n_spaces, nb.offsets_
@@ -169,17 +173,22 @@ def _reference_localize(loc: HybridLocalizer, refs: ReferenceScans, scan: dict[s
     row_floor = loc.floor_code_[[arr.space_ids.index(sid) for sid in refs.space_ids]]
     q = positive(rssi)
     per = {}
+    tied = False  # a positive tie at a k-th place: which scan is among the k is arbitrary
     for g in searched:
         rows = np.flatnonzero(row_floor == g)
         sim = v[np.ix_(rows, cols)] @ q
+        srt = np.sort(sim)[::-1]
+        tied |= bool(srt.size > loc.k and srt[loc.k] > 0 and srt[loc.k] == srt[loc.k - 1])
         top = np.argsort(-sim, kind="stable")[: loc.k]
         per[int(g)] = (rows[top], sim[top])
     allrows = np.concatenate([per[int(g)][0] for g in searched])
     allsim = np.concatenate([per[int(g)][1] for g in searched])
     owner = np.concatenate([np.full(per[int(g)][0].size, i) for i, g in enumerate(searched)])
     best = np.argsort(-allsim, kind="stable")[: loc.k]
+    srt = np.sort(allsim)[::-1]
+    tied |= bool(srt.size > loc.k and srt[loc.k] > 0 and srt[loc.k] == srt[loc.k - 1])
     votes = np.bincount(owner[best], weights=np.maximum(allsim[best], 0), minlength=searched.size)
-    share = votes / votes.sum()
+    share = votes / votes.sum() if votes.sum() > 0 else votes  # (no scan shares an AP)
     fused = loc.floor_weight * nb_mass[searched] + (1 - loc.floor_weight) * share
     if searched.size == 1:
         fused = nb_mass[searched]
@@ -187,7 +196,10 @@ def _reference_localize(loc: HybridLocalizer, refs: ReferenceScans, scan: dict[s
     f = int(searched[j])
     mine = best[owner[best] == j] if searched.size > 1 else best
     w = np.maximum(allsim[mine], 0)
-    kxy = w @ refs.positions[allrows[mine]] / w.sum()
+    rows_f = allrows[mine]
+    if w.sum() == 0:  # no neighbour on the chosen floor: that floor's own k best
+        rows_f, w = per[f][0], np.maximum(per[f][1], 0)
+    kxy = w @ refs.positions[rows_f] / w.sum() if w.sum() > 0 else None
     on_f = fc == f
     c2, s2 = cand[on_f], score[on_f]
     o = np.argsort(-s2, kind="stable")
@@ -196,12 +208,12 @@ def _reference_localize(loc: HybridLocalizer, refs: ReferenceScans, scan: dict[s
     post /= post.sum()
     k = min(loc.top_k, c2.size)
     centroid = post[:k] @ arr.positions[c2[:k]] / post[:k].sum()
-    xy = loc.blend * centroid + (1 - loc.blend) * kxy
+    xy = centroid if kxy is None else loc.blend * centroid + (1 - loc.blend) * kxy
     floor_p = float(fused[j] / fused.sum())  # one building: the fused floor mass
     return (
         arr.space_ids[c2[0]],
         arr.floors[c2[0]],
-        xy,
+        None if ties and tied else xy,
         [arr.space_ids[i] for i in c2],
         post,
         floor_p,
@@ -407,11 +419,12 @@ def test_fast_path_matches_the_reference_on_random_buildings(
         if not any(np.isfinite(v) and a in loc.ap_index_ for a, v in s.items()):
             continue
         got = loc.localize(s)
-        best, floor, xy, sids, post, floor_p = _reference_localize(loc, refs, s)
+        best, floor, xy, sids, post, floor_p = _reference_localize(loc, refs, s, ties=True)
         assert (got.best, got.floor) == (best, floor)
         assert list(got.space_ids) == sids
         np.testing.assert_allclose(got.posterior, post, rtol=1e-9, atol=1e-12)
-        assert got.position == pytest.approx(tuple(xy), rel=1e-9, abs=1e-9)
+        if xy is not None:  # (None: tied reference scans, an arbitrary choice)
+            assert got.position == pytest.approx(tuple(xy), rel=1e-9, abs=1e-9)
         if vote_min_mass < 1e-6 and n_floors > 1:  # two floors searched: the fused mass
             assert got.floor_probability == pytest.approx(floor_p, rel=1e-9)
 
