@@ -38,6 +38,7 @@ classifier's floor, which helps there (docs/localization.md).
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -45,6 +46,8 @@ from scipy import optimize, sparse
 
 if TYPE_CHECKING:
     from oil.localize.naive_bayes import Localization
+
+_MAX, _SUM = np.maximum.reduce, np.add.reduce  # (no Python wrapper)
 
 #: The positive representation's shift (as :data:`oil.localize.hybrid.POSITIVE_SHIFT`).
 POSITIVE_SHIFT = 105.0
@@ -207,7 +210,20 @@ class FloorClassifier:
         sizes = np.unique(self.floor_building_[self.order_], return_counts=True)[1]
         self.sizes_ = sizes
         self.starts_ = (np.cumsum(sizes) - sizes).astype(np.intp)
+        self._compile()
         return self
+
+    def _compile(self) -> None:
+        """What :meth:`proba_indexed` reads per scan: the weights' and biases' columns in
+        building order, and whether that order is every floor in code order within one
+        building of fewer than 8 floors (then the softmax is one max, one sum and no
+        scatter; ``np.add.reduce`` sums fewer than 8 values in order, as ``reduceat``)."""
+        self.w_ordered_ = np.ascontiguousarray(self.weights_[:, self.order_])
+        self.bias_ordered_ = self.bias_[self.order_]
+        nf = self.bias_.size
+        self.one_building_ = bool(
+            self.sizes_.size == 1 and nf < 8 and np.array_equal(self.order_, np.arange(nf))
+        )
 
     def _fit_building(
         self, feats: sparse.csr_matrix, floors: np.ndarray, fb: np.ndarray
@@ -264,19 +280,47 @@ class FloorClassifier:
             ``p[f]``: the probability of floor ``f`` given its building; 0 for a floor
             without scans.
         """
-        cols = np.asarray(cols, dtype=np.intp)
-        u = (np.asarray(rssi, dtype=float) + self.shift) / self.shift
-        np.maximum(u, 0.0, out=u)
-        u **= self.power
-        norm = float(np.sqrt(u @ u))
-        # presence weights 1 / sqrt(m) and unit-norm strengths (as _scale): one gather, one
-        # product, then the softmax per building as segment reductions (no loop)
-        h = np.full(cols.size, 1.0 / np.sqrt(max(cols.size, 1)))
-        v = np.concatenate([h, u / norm if norm > 0 else u])
-        z = (v @ self.weights_[np.concatenate([cols, cols + self.n_aps_])])[self.order_]
-        z += self.bias_[self.order_]
+        z = self._logits(cols, rssi)
+        if self.one_building_:  # every floor, in code order, one building
+            return np.array(self._softmax(z.tolist()))
         z -= np.repeat(np.maximum.reduceat(z, self.starts_), self.sizes_)
         e = np.exp(z)
         p = np.zeros(self.bias_.size)
         p[self.order_] = e / np.repeat(np.add.reduceat(e, self.starts_), self.sizes_)
         return p
+
+    def proba_list(self, cols: np.ndarray, rssi: np.ndarray) -> list[float]:
+        """:meth:`proba_indexed` as a list, for a classifier of one building (``one_building_``:
+        its few floors' softmax in plain floats)."""
+        assert self.one_building_
+        return self._softmax(self._logits(cols, rssi).tolist())
+
+    @staticmethod
+    def _softmax(z: list[float]) -> list[float]:
+        """The softmax of a few logits (the sum in order, as ``np.add.reduce`` below 8)."""
+        top = max(z)
+        e = [math.exp(x - top) for x in z]
+        total = 0.0
+        for x in e:
+            total += x
+        return [x / total for x in e]
+
+    def _logits(self, cols: np.ndarray, rssi: np.ndarray) -> np.ndarray:
+        """The floors' logits in building order (``order_``) of one scan."""
+        cols = np.asarray(cols, dtype=np.intp)
+        if not hasattr(self, "w_ordered_"):  # (fitted before _compile existed)
+            self._compile()
+        m = cols.size
+        u = (np.asarray(rssi, dtype=float) + self.shift) / self.shift
+        np.maximum(u, 0.0, out=u)
+        u **= self.power
+        norm = math.sqrt(float(u @ u))
+        # presence weights 1 / sqrt(m) and unit-norm strengths (as _scale): one gather, one
+        # product, then the softmax per building as segment reductions (no loop)
+        v = np.empty(2 * m)
+        v[:m] = 1.0 / math.sqrt(max(m, 1))  # (sqrt is correctly rounded: the same float)
+        v[m:] = u / norm if norm > 0 else u
+        rows = np.concatenate([cols, cols + self.n_aps_])
+        z = v @ self.w_ordered_.take(rows, axis=0)
+        z += self.bias_ordered_
+        return z

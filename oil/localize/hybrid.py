@@ -485,12 +485,24 @@ class HybridLocalizer(HierarchicalLocalizer):
         fm = self.floor_model_
         assert fm is not None
         w = self.floor_model_weight
-        fb = self.floor_building_
-        lr = fm.proba_indexed(cols, rssi) * np.bincount(fb, weights=nb_mass)[fb]
-        ok = nb_mass > 0  # the floors with (non-vanishing) candidates: bincount over them
-        z = (1 - w) * np.log(np.where(ok, nb_mass, 1.0)) + w * np.log(np.maximum(lr, 1e-12))
-        out = np.where(ok, np.exp(z - z[ok].max()), 0.0)
-        return out / out.sum()
+        if fm.one_building_:  # the building mass is the whole mass (summed in order)
+            total = 0.0
+            for x in nb_mass.tolist():
+                total += x
+            lr = [x * total for x in fm.proba_list(cols, rssi)]
+        else:
+            fb = self.floor_building_
+            lr = (fm.proba_indexed(cols, rssi) * np.bincount(fb, weights=nb_mass)[fb]).tolist()
+        # over the floors with (non-vanishing) candidates; a handful of floors: plain floats
+        log = math.log
+        z = [
+            (1 - w) * log(m) + w * log(max(x, 1e-12)) if m > 0 else None
+            for m, x in zip(nb_mass.tolist(), lr, strict=True)
+        ]
+        top = max(x for x in z if x is not None)
+        out = np.array([0.0 if x is None else math.exp(x - top) for x in z])
+        out /= _SUM(out)
+        return out
 
     def localize_indexed(
         self,
@@ -516,8 +528,9 @@ class HybridLocalizer(HierarchicalLocalizer):
         if pooled := floor_model and getattr(self, "floor_model_", None) is not None:
             nb_mass = self._pooled_floor_mass(cols, rssi, nb_mass)
         # k-NN votes among the scans of the naive Bayes's most likely floors (bounded search)
-        order = (-nb_mass).argsort()[: self.vote_floors]
-        searched = order[nb_mass[order] >= self.vote_min_mass * nb_mass[order[0]]].tolist()
+        ml = nb_mass.tolist()
+        order = sorted(range(len(ml)), key=lambda g: -ml[g])[: self.vote_floors]
+        searched = [g for g in order if ml[g] >= self.vote_min_mass * ml[order[0]]]
         q = knn.encode(rssi)  # encoded scans have no NaN
         cl = cols.tolist()
         decided = self._decide(knn, cols, cl, q, searched, nb_mass, rssi)
