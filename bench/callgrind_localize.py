@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/callgrind_localize.py [--case synthetic|uji] [--scans 100]
         [--base REV] [--localizer oil|hierarchical|thesis] [--dir DIR]
+        [--split user|phone|time] [--compare]
 
 For this tree (and, with ``--base REV``, for a ``git archive`` copy of ``oil/`` at ``REV``
 run with this tree's virtual environment), the localizer is fitted natively (the synthetic
@@ -11,6 +12,9 @@ from ``OIL_DATA_DIR``) and pickled with its test scans; then ``valgrind --tool=c
 then ``--scans`` scans with the instrumentation switched on around them only
 (``callgrind_control``). Printed: instructions per scan for each tree, their ratio, and
 whether the two trees' answers (posteriors, positions, floors) agree to float rounding.
+With ``--compare`` (and ``--base``) nothing runs under valgrind: the two trees' answers are
+compared on every test scan (all 500 synthetic ones, or every held-out scan of the UJI
+``--split``, seed 0), the check for an optimisation that must not change an answer.
 """
 
 from __future__ import annotations
@@ -55,16 +59,19 @@ def _synthetic(name: str, n: int):
     return loc, scans[: n + 5]
 
 
-def _uji(name: str, n: int):
+def _uji(name: str, n: int, which: str = "user"):
     import numpy as np
 
     from oil.datasets import uji_training
     from oil.eval.uji import build_db, load_uji, reference_scans, split
 
     data = load_uji(uji_training())
-    tr, te = split(data, "user")
+    tr, te = split(data, which)
     train, test = data.subset(tr), data.subset(te)
-    pick = np.random.default_rng(0).choice(len(test), min(n + 5, len(test)), replace=False)
+    if n <= 0:  # every test scan
+        pick = np.arange(len(test))
+    else:
+        pick = np.random.default_rng(0).choice(len(test), min(n + 5, len(test)), replace=False)
     loc = _make(name)
     db = build_db(train)
     loc.fit(db, reference_scans(train)) if name == "oil" else loc.fit(db)
@@ -88,7 +95,14 @@ def _answers(loc, scans) -> list[tuple]:
 
 def prep(args: argparse.Namespace) -> None:
     """Fit natively, pickle the localizer, its scans and its answers."""
-    loc, scans = (_synthetic if args.case == "synthetic" else _uji)(args.localizer, args.scans)
+    n = -1 if args.compare else args.scans
+    if args.case == "synthetic":
+        loc, scans = _synthetic(args.localizer, 10**6 if n < 0 else n)
+    else:
+        loc, scans = _uji(args.localizer, n, args.split)
+    if args.compare:  # answers only (no localizer in the pickle)
+        Path(args.out).write_bytes(pickle.dumps((None, None, _answers(loc, scans))))
+        return
     Path(args.out).write_bytes(pickle.dumps((loc, scans, _answers(loc, scans))))
 
 
@@ -109,7 +123,10 @@ def _run_tree(src: Path, tag: str, args: argparse.Namespace, tmp: Path) -> tuple
     env = {**os.environ, "PYTHONPATH": str(src)}
     me = [sys.executable, str(Path(__file__).resolve())]
     common = ["--case", args.case, "--scans", str(args.scans), "--localizer", args.localizer]
+    common += ["--split", args.split] + (["--compare"] if args.compare else [])
     subprocess.run([*me, "--prep", "--out", str(out), *common], check=True, env=env)
+    if args.compare:
+        return 0.0, pickle.loads(out.read_bytes())[2]
     cg = ["valgrind", "--tool=callgrind", "--instr-atstart=no", "--callgrind-out-file=/dev/null"]
     p = subprocess.run(
         [*cg, *me, "--work", "--out", str(out), *common],
@@ -137,7 +154,13 @@ def _same(a: list, b: list) -> str:
                 if u != v:
                     return f"DIFFERENT ({u!r} vs {v!r})"
                 continue
-            d = np.abs(np.asarray(u, dtype=float) - np.asarray(v, dtype=float))
+            a, b = np.asarray(u, dtype=float), np.asarray(v, dtype=float)
+            if a.shape != b.shape:
+                return f"DIFFERENT (shapes {a.shape} vs {b.shape})"
+            with np.errstate(invalid="ignore"):  # (equal infinities: no difference)
+                d = np.where(a == b, 0.0, np.abs(a - b))
+            if np.isnan(d).any():
+                return f"DIFFERENT ({u!r} vs {v!r})"
             worst = max(worst, float(d.max()) if d.size else 0.0)
     return f"same (largest difference {worst:.2e})"
 
@@ -149,6 +172,10 @@ def main() -> None:
     ap.add_argument("--localizer", default="oil", choices=("oil", "hierarchical", "thesis"))
     ap.add_argument("--base", default=None, help="also count this git revision's oil/")
     ap.add_argument("--dir", type=Path, default=None, help="scratch folder (default: a temp)")
+    ap.add_argument("--split", default="user", choices=("user", "phone", "time"))
+    ap.add_argument(
+        "--compare", action="store_true", help="with --base: the answers on every test scan"
+    )
     ap.add_argument("--prep", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--work", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--out", default=None, help=argparse.SUPPRESS)
@@ -173,10 +200,13 @@ def main() -> None:
         counts = {}
         for i, (tag, src) in enumerate(trees):
             counts[tag] = _run_tree(src, f"t{i}", args, tmp)
-            print(f"{args.case} {args.localizer}, {tag}: {counts[tag][0] / 1e3:,.0f} k instr/scan")
+            if not args.compare:
+                k = counts[tag][0] / 1e3
+                print(f"{args.case} {args.localizer}, {tag}: {k:,.0f} k instr/scan")
         if args.base:
             (b, ab), (n, an) = counts.values()
-            print(f"ratio this / base: {n / b:.3f}; answers: {_same(ab, an)}")
+            ratio = "" if args.compare else f"ratio this / base: {n / b:.3f}; "
+            print(f"{ratio}answers ({len(an)} scans): {_same(ab, an)}")
 
 
 if __name__ == "__main__":

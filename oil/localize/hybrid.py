@@ -201,10 +201,7 @@ class ScanKNN:
         packed[at] = local
         packed.view(np.float64)[at + run_len.repeat(run_len)] = val
         self.packed_views_ = [
-            [
-                packed[2 * p[g * na + a] : 2 * p[g * na + a + 1]].reshape(2, -1)
-                for a in range(na)
-            ]
+            [packed[2 * p[g * na + a] : 2 * p[g * na + a + 1]].reshape(2, -1) for a in range(na)]
             for g in range(self.n_groups_)
         ]
         return self
@@ -485,7 +482,7 @@ class HybridLocalizer(HierarchicalLocalizer):
         fm = self.floor_model_
         assert fm is not None
         w = self.floor_model_weight
-        if fm.one_building_:  # the building mass is the whole mass (summed in order)
+        if getattr(fm, "one_building_", False):  # the building mass is the whole mass
             total = 0.0
             for x in nb_mass.tolist():
                 total += x

@@ -298,7 +298,8 @@ class NaiveBayesLocalizer:
         packed[at] = self.pair_space_
         packed[at + run[ap_of]] = np.arange(n) + self.ap_ptr_[ap_of] * (self.n_bins_ - 1)
         packed.view(np.float64)[at + 2 * run[ap_of]] = self.det_delta_.astype(np.float64)
-        self.pair_views_ = [packed[3 * a : 3 * b].reshape(3, -1) for a, b in zip(ptr, ptr[1:])]
+        runs = zip(ptr[:-1], ptr[1:], strict=True)
+        self.pair_views_ = [packed[3 * a : 3 * b].reshape(3, -1) for a, b in runs]
         self.offset_index_ = np.arange(self.offsets_.size, dtype=np.intp)
 
     def _check_fitted(self) -> None:
