@@ -141,3 +141,64 @@ def test_at_weight_one_the_floor_mass_is_the_classifier() -> None:
         cols, rssi = loc.encode(scan)
         p = loc.floor_model_.proba_indexed(cols, rssi)
         assert loc.localize(scan).floor == str(int(np.argmax(p))) == str(f)
+
+
+def _dense_proba(fc: FloorClassifier, cols: np.ndarray, rssi: np.ndarray) -> np.ndarray:
+    """The classifier's probabilities the long way: the features of one dense row, the
+    logits of every floor, the softmax within each building (a floor without scans: 0)."""
+    row = np.full(fc.n_aps_, np.nan)
+    row[cols] = rssi
+    heard = ~np.isnan(row)
+    s = np.where(heard, np.clip((row + fc.shift) / fc.shift, 0.0, None), 0.0) ** fc.power
+    v = np.r_[heard / np.sqrt(max(heard.sum(), 1)), s / max(np.linalg.norm(s), 1e-12)]
+    z = v @ fc.weights_ + fc.bias_
+    p = np.zeros(z.size)
+    for b in set(fc.floor_building_.tolist()) - {-1}:
+        on = fc.floor_building_ == b
+        e = np.exp(z[on] - z[on].max())
+        p[on] = e / e.sum()
+    return p
+
+
+def test_one_building_softmax_in_floats_matches_the_dense_softmax() -> None:
+    rng = np.random.default_rng(4)
+    x, floors = _building(rng)
+    one = FloorClassifier().fit(x, floors, np.zeros(floors.size, int))
+    assert one.one_building_  # three floors in code order, one building: plain floats
+    two = FloorClassifier().fit(x, floors, (floors > 0).astype(int))  # {0}, {1, 2}
+    assert not two.one_building_
+    gap = FloorClassifier().fit(x, floors, np.zeros(floors.size, int), n_floors=4)
+    assert not gap.one_building_  # floor 3 has no scans
+    for row in _building(np.random.default_rng(5), n=5)[0]:
+        h = np.flatnonzero(~np.isnan(row))
+        for fc in (one, two, gap):
+            want = _dense_proba(fc, h, row[h])
+            np.testing.assert_allclose(fc.proba_indexed(h, row[h]), want, rtol=1e-12, atol=1e-15)
+        assert one.proba_list(h, row[h]) == one.proba_indexed(h, row[h]).tolist()
+
+
+def test_the_pooled_floor_mass_is_the_normalised_log_linear_pool() -> None:
+    # nb_mass ** (1 - w) * (p_lr * building mass) ** w over the floors with mass, normalised
+    rng = np.random.default_rng(6)
+    x, floors = _building(rng)
+    db = FingerprintDB()
+    for f in range(3):
+        for s in range(2):
+            rows = x[floors == f][s::2]
+            db.add_matrix(f"f{f}s{s}", rows, [f"a{a}" for a in range(6)])
+            db.set_space_info(f"f{f}s{s}", position=(float(s), 0.0), building="0", floor=str(f))
+    sids = [f"f{f}s{i % 2}" for f, i in zip(floors, range(floors.size), strict=True)]
+    refs = ReferenceScans(x, [f"a{a}" for a in range(6)], np.zeros((x.shape[0], 2)), sids)
+    loc = HybridLocalizer(floor_model_weight=0.3).fit(db, refs)
+    assert loc.floor_model_ is not None and loc.floor_model_.one_building_
+    cols = np.array([loc.ap_index_[a] for a in ("a0", "a2", "a3")])
+    rssi = np.array([-50.0, -70.0, -80.0])
+    code = {str(f): c for f, c in zip(loc.arrays_.floors, loc.floor_code_, strict=True)}
+    for nb_mass in (np.array([0.5, 0.3, 0.2]), np.array([0.0, 0.9, 0.1])):
+        m = np.zeros(loc.n_floors_)
+        m[[code["0"], code["1"], code["2"]]] = nb_mass
+        lr = np.maximum(loc.floor_model_.proba_indexed(cols, rssi) * m.sum(), 1e-12)
+        want = np.where(m > 0, m ** 0.7 * lr ** 0.3, 0.0)
+        got = loc._pooled_floor_mass(cols, rssi, m)
+        np.testing.assert_allclose(got, want / want.sum(), rtol=1e-12)
+        assert got[m == 0].tolist() == [0.0] * int((m == 0).sum())

@@ -463,3 +463,64 @@ def test_results_carry_every_field() -> None:
         res = loc.localize(_scan(0, 20.0))
         assert set(vars(res)) == {f.name for f in dataclasses.fields(Localization)}
         assert res.radius(0.68) is not None
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 4))
+def test_searched_similarity_is_each_groups_similarity_in_turn(seed: int, n_groups: int) -> None:
+    rng = np.random.default_rng(seed)
+    x = np.where(rng.random((40, 9)) < 0.5, np.nan, rng.uniform(-100, -30, (40, 9)))
+    x[:, 0] = rng.uniform(-90, -40, 40)  # every scan hears something
+    groups = rng.integers(0, n_groups, 40)
+    knn = ScanKNN().fit(x, rng.uniform(0, 10, (40, 2)), groups, n_groups=n_groups + 1)
+    cols = np.flatnonzero(rng.random(9) < 0.6).astype(np.intp)
+    q = knn.encode(rng.uniform(-95, -35, cols.size))
+    order = rng.permutation(n_groups + 1)[: int(rng.integers(1, n_groups + 2))].tolist()
+    sims, starts = knn.searched_similarity(cols, cols.tolist(), q, order)
+    assert sims.size == sum(knn.sizes_[g] for g in order)  # (the last group has no scans)
+    for g, s in zip(order, starts.tolist(), strict=True):
+        one = knn.group_similarity(cols.tolist(), q, g)
+        np.testing.assert_array_equal(sims[s : s + one.size], one)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.integers(0, 2**32 - 1),
+    st.integers(2, 3),
+    st.integers(1, 12),
+    st.sampled_from([0.0, 0.5, 1.0]),
+)
+def test_one_pass_decision_is_the_per_floor_decision(
+    seed: int, n_floors: int, k: int, floor_weight: float
+) -> None:
+    # The floor, the k-NN position, the best similarity and the masses from one similarity
+    # array and one top-k over all searched floors (_decide) against each floor's k best,
+    # then the k best of those (_decide_per_floor), wherever _decide answers (no tie);
+    # floor_weight = 1: naive Bayes outvotes the k-NN, the chosen floor's own k best.
+    rng = np.random.default_rng(seed)
+    db, refs, aps = _random_building(rng, n_floors)
+    loc = HybridLocalizer(
+        k=k, floor_weight=floor_weight, vote_min_mass=0.0, vote_floors=3, floor_model_weight=0.0
+    )
+    loc.fit(db, refs)
+    knn = loc.knn_
+    assert knn is not None
+    for _ in range(5):
+        heard = [a for a in aps if a in loc.ap_index_ and rng.random() < 0.6]
+        if not heard:
+            continue
+        cols = np.array([loc.ap_index_[a] for a in heard], dtype=np.intp)
+        rssi = rng.uniform(-100, -30, cols.size)
+        q, cl = knn.encode(rssi), cols.tolist()
+        nb_mass = rng.dirichlet(np.ones(loc.n_floors_))
+        searched = rng.permutation(loc.n_floors_)[: int(rng.integers(1, n_floors + 1))].tolist()
+        fast = loc._decide(knn, cols, cl, q, searched, nb_mass, rssi)
+        slow = loc._decide_per_floor(knn, cols, cl, q, searched, nb_mass, rssi)
+        if fast is None:  # a tie at a k-th place: the per-floor path chooses
+            continue
+        assert fast[0] == slow[0]
+        if slow[1] is None:
+            assert fast[1] is None
+        else:
+            assert fast[1] == pytest.approx(slow[1], rel=1e-12, abs=1e-12)
+        assert fast[2:] == pytest.approx(slow[2:], rel=1e-12, abs=1e-15)
