@@ -10,8 +10,10 @@
    (k = 1, the published baseline) ``predict`` on one scan, side by side, on the same
    training data and the same test scans. Target: >= 20x faster.
 
-Run: ``.venv/bin/python bench/bench_localize.py [--json OUT] [--scans N]``.
-Pins BLAS to one thread (set before numpy is imported).
+Run: ``.venv/bin/python bench/bench_localize.py [--json OUT] [--scans N] [--repeat R]``
+(``--repeat``: each localizer times its scans R times in a row, the median over all;
+a longer window is steadier on a shared machine). Pins BLAS to one thread (set before
+numpy is imported).
 """
 
 from __future__ import annotations
@@ -87,6 +89,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--scans", type=int, default=300, help="UJI test scans to time")
+    ap.add_argument("--repeat", type=int, default=1, help="time every scan this many times")
     args = ap.parse_args()
     _pin_one_core()
     out: dict = {}
@@ -104,7 +107,7 @@ def main() -> None:
             loc.fit(db)
         for s in scans[:20]:
             loc.localize(s)  # warm up
-        ms = _median_ms(loc.localize, scans)
+        ms = _median_ms(loc.localize, scans, args.repeat)
         out[f"synthetic_{name}_ms"] = ms
         print(
             f"synthetic 1000 spaces x 500 APs, {name:16s}: "
@@ -161,7 +164,7 @@ def main() -> None:
             ]
             for s in dicts[:20]:
                 loc.localize(s)
-            ms = _median_ms(loc.localize, dicts)
+            ms = _median_ms(loc.localize, dicts, args.repeat)
             out[f"uji_{name}_ms"] = ms
             out[f"uji_{name}_speedup_vs_sklearn"] = sk_ms / ms
             print(

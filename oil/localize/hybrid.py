@@ -572,10 +572,12 @@ class HybridLocalizer(HierarchicalLocalizer):
             best = nz
         else:
             sub = sims.take(nz)
-            part = (-sub).argpartition(k)  # the k largest, then the next one
-            if sub[part[k]] == _MIN(sub.take(part[:k])):
+            n = sub.size  # (kth = n - k - 1: 2-3x faster than (-sub).argpartition(k) here)
+            part = sub.argpartition(n - k - 1)  # the next one, then the k largest
+            top = part[n - k :]
+            if sub[part[n - k - 1]] == _MIN(sub.take(top)):
                 return None
-            best = nz.take(part[:k])
+            best = nz.take(top)
         b_sim = sims.take(best)
         top_s = float(_MAX(b_sim)) if best.size else 0.0
         if len(searched) == 1:  # one floor worth searching: no vote needed

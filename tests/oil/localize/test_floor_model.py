@@ -198,7 +198,7 @@ def test_the_pooled_floor_mass_is_the_normalised_log_linear_pool() -> None:
         m = np.zeros(loc.n_floors_)
         m[[code["0"], code["1"], code["2"]]] = nb_mass
         lr = np.maximum(loc.floor_model_.proba_indexed(cols, rssi) * m.sum(), 1e-12)
-        want = np.where(m > 0, m ** 0.7 * lr ** 0.3, 0.0)
+        want = np.where(m > 0, m**0.7 * lr**0.3, 0.0)
         got = loc._pooled_floor_mass(cols, rssi, m)
         np.testing.assert_allclose(got, want / want.sum(), rtol=1e-12)
         assert got[m == 0].tolist() == [0.0] * int((m == 0).sum())
