@@ -134,6 +134,31 @@ def test_knn_is_cosine_and_finds_itself(seed: int, gain: float) -> None:
     assert knn.position(sim, 0, 1) == pytest.approx(tuple(knn.positions_[0][np.argmax(sim)]))
 
 
+def _reference_neighbours(loc: HybridLocalizer, refs: ReferenceScans, cols, rssi, searched):
+    """Each searched floor's ``k`` most similar reference scans by a dense cosine (values
+    rounded to float32 as stored): ``{floor: (rows, similarities)}``, and whether a
+    positive similarity ties at a ``k``-th place."""
+    arr = loc.nb_.arrays_
+    x = np.full((len(refs.space_ids), arr.n_aps), np.nan)
+    for j, a in enumerate(refs.ap_ids):
+        if a in loc.ap_index_:  # (an AP no fingerprint has is not a column)
+            x[:, loc.ap_index_[a]] = refs.rssi[:, j]
+    v = positive(x)
+    v = (v / np.linalg.norm(v, axis=1, keepdims=True)).astype(np.float32).astype(float)
+    row_floor = loc.floor_code_[[arr.space_ids.index(sid) for sid in refs.space_ids]]
+    q = positive(rssi)
+    per = {}
+    tied = False  # a positive tie at a k-th place: which scan is among the k is arbitrary
+    for g in searched:
+        rows = np.flatnonzero(row_floor == g)
+        sim = v[np.ix_(rows, cols)] @ q
+        srt = np.sort(sim)[::-1]
+        tied |= bool(srt.size > loc.k and srt[loc.k] > 0 and srt[loc.k] == srt[loc.k - 1])
+        top = np.argsort(-sim, kind="stable")[: loc.k]
+        per[int(g)] = (rows[top], sim[top])
+    return per, tied
+
+
 def _reference_localize(
     loc: HybridLocalizer, refs: ReferenceScans, scan: dict[str, float], *, ties: bool = False
 ):
@@ -163,24 +188,7 @@ def _reference_localize(
     nb_mass = np.bincount(fc, weights=p, minlength=loc.n_floors_)
     order = np.argsort(-nb_mass, kind="stable")[: loc.vote_floors]
     searched = order[nb_mass[order] >= loc.vote_min_mass * nb_mass[order[0]]]
-    # dense cosine over the reference scans (values rounded to float32 as stored)
-    x = np.full((len(refs.space_ids), arr.n_aps), np.nan)
-    for j, a in enumerate(refs.ap_ids):
-        if a in loc.ap_index_:  # (an AP no fingerprint has is not a column)
-            x[:, loc.ap_index_[a]] = refs.rssi[:, j]
-    v = positive(x)
-    v = (v / np.linalg.norm(v, axis=1, keepdims=True)).astype(np.float32).astype(float)
-    row_floor = loc.floor_code_[[arr.space_ids.index(sid) for sid in refs.space_ids]]
-    q = positive(rssi)
-    per = {}
-    tied = False  # a positive tie at a k-th place: which scan is among the k is arbitrary
-    for g in searched:
-        rows = np.flatnonzero(row_floor == g)
-        sim = v[np.ix_(rows, cols)] @ q
-        srt = np.sort(sim)[::-1]
-        tied |= bool(srt.size > loc.k and srt[loc.k] > 0 and srt[loc.k] == srt[loc.k - 1])
-        top = np.argsort(-sim, kind="stable")[: loc.k]
-        per[int(g)] = (rows[top], sim[top])
+    per, tied = _reference_neighbours(loc, refs, cols, rssi, searched)
     allrows = np.concatenate([per[int(g)][0] for g in searched])
     allsim = np.concatenate([per[int(g)][1] for g in searched])
     owner = np.concatenate([np.full(per[int(g)][0].size, i) for i, g in enumerate(searched)])
