@@ -134,8 +134,37 @@ def test_knn_is_cosine_and_finds_itself(seed: int, gain: float) -> None:
     assert knn.position(sim, 0, 1) == pytest.approx(tuple(knn.positions_[0][np.argmax(sim)]))
 
 
-def _reference_localize(loc: HybridLocalizer, refs: ReferenceScans, scan: dict[str, float]):
-    """A straightforward (loops and dense matrices) version of the optimised localize path."""
+def _reference_neighbours(loc: HybridLocalizer, refs: ReferenceScans, cols, rssi, searched):
+    """Each searched floor's ``k`` most similar reference scans by a dense cosine (values
+    rounded to float32 as stored): ``{floor: (rows, similarities)}``, and whether a
+    positive similarity ties at a ``k``-th place."""
+    arr = loc.nb_.arrays_
+    x = np.full((len(refs.space_ids), arr.n_aps), np.nan)
+    for j, a in enumerate(refs.ap_ids):
+        if a in loc.ap_index_:  # (an AP no fingerprint has is not a column)
+            x[:, loc.ap_index_[a]] = refs.rssi[:, j]
+    v = positive(x)
+    v = (v / np.linalg.norm(v, axis=1, keepdims=True)).astype(np.float32).astype(float)
+    row_floor = loc.floor_code_[[arr.space_ids.index(sid) for sid in refs.space_ids]]
+    q = positive(rssi)
+    per = {}
+    tied = False  # a positive tie at a k-th place: which scan is among the k is arbitrary
+    for g in searched:
+        rows = np.flatnonzero(row_floor == g)
+        sim = v[np.ix_(rows, cols)] @ q
+        srt = np.sort(sim)[::-1]
+        tied |= bool(srt.size > loc.k and srt[loc.k] > 0 and srt[loc.k] == srt[loc.k - 1])
+        top = np.argsort(-sim, kind="stable")[: loc.k]
+        per[int(g)] = (rows[top], sim[top])
+    return per, tied
+
+
+def _reference_localize(
+    loc: HybridLocalizer, refs: ReferenceScans, scan: dict[str, float], *, ties: bool = False
+):
+    """A straightforward (loops and dense matrices) version of the optimised localize path.
+    With ``ties``, the position is None where a positive similarity ties at a ``k``-th
+    place (which of the tied scans are among the ``k`` is then an arbitrary choice)."""
     nb, arr = loc.nb_, loc.nb_.arrays_
     cols, rssi = nb.encode(scan)
     n, offs = arr.n_spaces, nb.offsets_
@@ -159,27 +188,15 @@ def _reference_localize(loc: HybridLocalizer, refs: ReferenceScans, scan: dict[s
     nb_mass = np.bincount(fc, weights=p, minlength=loc.n_floors_)
     order = np.argsort(-nb_mass, kind="stable")[: loc.vote_floors]
     searched = order[nb_mass[order] >= loc.vote_min_mass * nb_mass[order[0]]]
-    # dense cosine over the reference scans (values rounded to float32 as stored)
-    x = np.full((len(refs.space_ids), arr.n_aps), np.nan)
-    for j, a in enumerate(refs.ap_ids):
-        if a in loc.ap_index_:  # (an AP no fingerprint has is not a column)
-            x[:, loc.ap_index_[a]] = refs.rssi[:, j]
-    v = positive(x)
-    v = (v / np.linalg.norm(v, axis=1, keepdims=True)).astype(np.float32).astype(float)
-    row_floor = loc.floor_code_[[arr.space_ids.index(sid) for sid in refs.space_ids]]
-    q = positive(rssi)
-    per = {}
-    for g in searched:
-        rows = np.flatnonzero(row_floor == g)
-        sim = v[np.ix_(rows, cols)] @ q
-        top = np.argsort(-sim, kind="stable")[: loc.k]
-        per[int(g)] = (rows[top], sim[top])
+    per, tied = _reference_neighbours(loc, refs, cols, rssi, searched)
     allrows = np.concatenate([per[int(g)][0] for g in searched])
     allsim = np.concatenate([per[int(g)][1] for g in searched])
     owner = np.concatenate([np.full(per[int(g)][0].size, i) for i, g in enumerate(searched)])
     best = np.argsort(-allsim, kind="stable")[: loc.k]
+    srt = np.sort(allsim)[::-1]
+    tied |= bool(srt.size > loc.k and srt[loc.k] > 0 and srt[loc.k] == srt[loc.k - 1])
     votes = np.bincount(owner[best], weights=np.maximum(allsim[best], 0), minlength=searched.size)
-    share = votes / votes.sum()
+    share = votes / votes.sum() if votes.sum() > 0 else votes  # (no scan shares an AP)
     fused = loc.floor_weight * nb_mass[searched] + (1 - loc.floor_weight) * share
     if searched.size == 1:
         fused = nb_mass[searched]
@@ -187,7 +204,10 @@ def _reference_localize(loc: HybridLocalizer, refs: ReferenceScans, scan: dict[s
     f = int(searched[j])
     mine = best[owner[best] == j] if searched.size > 1 else best
     w = np.maximum(allsim[mine], 0)
-    kxy = w @ refs.positions[allrows[mine]] / w.sum()
+    rows_f = allrows[mine]
+    if w.sum() == 0:  # no neighbour on the chosen floor: that floor's own k best
+        rows_f, w = per[f][0], np.maximum(per[f][1], 0)
+    kxy = w @ refs.positions[rows_f] / w.sum() if w.sum() > 0 else None
     on_f = fc == f
     c2, s2 = cand[on_f], score[on_f]
     o = np.argsort(-s2, kind="stable")
@@ -196,12 +216,12 @@ def _reference_localize(loc: HybridLocalizer, refs: ReferenceScans, scan: dict[s
     post /= post.sum()
     k = min(loc.top_k, c2.size)
     centroid = post[:k] @ arr.positions[c2[:k]] / post[:k].sum()
-    xy = loc.blend * centroid + (1 - loc.blend) * kxy
+    xy = centroid if kxy is None else loc.blend * centroid + (1 - loc.blend) * kxy
     floor_p = float(fused[j] / fused.sum())  # one building: the fused floor mass
     return (
         arr.space_ids[c2[0]],
         arr.floors[c2[0]],
-        xy,
+        None if ties and tied else xy,
         [arr.space_ids[i] for i in c2],
         post,
         floor_p,
@@ -407,11 +427,12 @@ def test_fast_path_matches_the_reference_on_random_buildings(
         if not any(np.isfinite(v) and a in loc.ap_index_ for a, v in s.items()):
             continue
         got = loc.localize(s)
-        best, floor, xy, sids, post, floor_p = _reference_localize(loc, refs, s)
+        best, floor, xy, sids, post, floor_p = _reference_localize(loc, refs, s, ties=True)
         assert (got.best, got.floor) == (best, floor)
         assert list(got.space_ids) == sids
         np.testing.assert_allclose(got.posterior, post, rtol=1e-9, atol=1e-12)
-        assert got.position == pytest.approx(tuple(xy), rel=1e-9, abs=1e-9)
+        if xy is not None:  # (None: tied reference scans, an arbitrary choice)
+            assert got.position == pytest.approx(tuple(xy), rel=1e-9, abs=1e-9)
         if vote_min_mass < 1e-6 and n_floors > 1:  # two floors searched: the fused mass
             assert got.floor_probability == pytest.approx(floor_p, rel=1e-9)
 
@@ -450,3 +471,64 @@ def test_results_carry_every_field() -> None:
         res = loc.localize(_scan(0, 20.0))
         assert set(vars(res)) == {f.name for f in dataclasses.fields(Localization)}
         assert res.radius(0.68) is not None
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 4))
+def test_searched_similarity_is_each_groups_similarity_in_turn(seed: int, n_groups: int) -> None:
+    rng = np.random.default_rng(seed)
+    x = np.where(rng.random((40, 9)) < 0.5, np.nan, rng.uniform(-100, -30, (40, 9)))
+    x[:, 0] = rng.uniform(-90, -40, 40)  # every scan hears something
+    groups = rng.integers(0, n_groups, 40)
+    knn = ScanKNN().fit(x, rng.uniform(0, 10, (40, 2)), groups, n_groups=n_groups + 1)
+    cols = np.flatnonzero(rng.random(9) < 0.6).astype(np.intp)
+    q = knn.encode(rng.uniform(-95, -35, cols.size))
+    order = rng.permutation(n_groups + 1)[: int(rng.integers(1, n_groups + 2))].tolist()
+    sims, starts = knn.searched_similarity(cols, cols.tolist(), q, order)
+    assert sims.size == sum(knn.sizes_[g] for g in order)  # (the last group has no scans)
+    for g, s in zip(order, starts.tolist(), strict=True):
+        one = knn.group_similarity(cols.tolist(), q, g)
+        np.testing.assert_array_equal(sims[s : s + one.size], one)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.integers(0, 2**32 - 1),
+    st.integers(2, 3),
+    st.integers(1, 12),
+    st.sampled_from([0.0, 0.5, 1.0]),
+)
+def test_one_pass_decision_is_the_per_floor_decision(
+    seed: int, n_floors: int, k: int, floor_weight: float
+) -> None:
+    # The floor, the k-NN position, the best similarity and the masses from one similarity
+    # array and one top-k over all searched floors (_decide) against each floor's k best,
+    # then the k best of those (_decide_per_floor), wherever _decide answers (no tie);
+    # floor_weight = 1: naive Bayes outvotes the k-NN, the chosen floor's own k best.
+    rng = np.random.default_rng(seed)
+    db, refs, aps = _random_building(rng, n_floors)
+    loc = HybridLocalizer(
+        k=k, floor_weight=floor_weight, vote_min_mass=0.0, vote_floors=3, floor_model_weight=0.0
+    )
+    loc.fit(db, refs)
+    knn = loc.knn_
+    assert knn is not None
+    for _ in range(5):
+        heard = [a for a in aps if a in loc.ap_index_ and rng.random() < 0.6]
+        if not heard:
+            continue
+        cols = np.array([loc.ap_index_[a] for a in heard], dtype=np.intp)
+        rssi = rng.uniform(-100, -30, cols.size)
+        q, cl = knn.encode(rssi), cols.tolist()
+        nb_mass = rng.dirichlet(np.ones(loc.n_floors_))
+        searched = rng.permutation(loc.n_floors_)[: int(rng.integers(1, n_floors + 1))].tolist()
+        fast = loc._decide(knn, cols, cl, q, searched, nb_mass, rssi)
+        slow = loc._decide_per_floor(knn, cols, cl, q, searched, nb_mass, rssi)
+        if fast is None:  # a tie at a k-th place: the per-floor path chooses
+            continue
+        assert fast[0] == slow[0]
+        if slow[1] is None:
+            assert fast[1] is None
+        else:
+            assert fast[1] == pytest.approx(slow[1], rel=1e-12, abs=1e-12)
+        assert fast[2:] == pytest.approx(slow[2:], rel=1e-12, abs=1e-15)
