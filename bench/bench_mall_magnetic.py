@@ -29,13 +29,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from oil.eval.mall import (
     MallConfig,
-    _check_folds,
-    _fit_fold,
-    _load_walks,
-    _Tally,
     fit_floor_magnetic,
-    floor_cells,
     identify_floor,
+    mall_folds,
     summarize,
     track,
     waypoint_errors,
@@ -74,46 +70,36 @@ def run(
 
     site = ilc_site("site1")
     building, net = _network(site)
-    folds = _check_folds(folds, cfg.folds)
-    pairs = _load_walks(site, floors, None, cache, cfg)
-    rng = np.random.default_rng(cfg.seed)
-    fold_of = {f: rng.permutation(len(pairs[f])) % cfg.folds for f in floors}
-    by_name = {fl.name: fl for fl in building.floors}
-    cells = {f: floor_cells(net, by_name[f], cfg) for f in floors}
+    mf = mall_folds(site, building, net, cfg, floors=floors, cache_dir=cache, run_folds=folds)
+    folds = mf.folds
     vcfg = {n: replace(cfg, **{"magnetic": True, **VARIANTS[n]}) for n in names}
     errs: dict[tuple[str, str], list[np.ndarray]] = {
         (n, e): [] for n in names for e in ("fused", "fused_online")
     }
     floor_of, wifi, hits = [], [], []
     for k in folds:
-        models, fcfg = _fit_fold(
-            pairs, fold_of, k, cells, replace(cfg, magnetic=True), _Tally(floors)
-        )
-        train = {
-            f: [p for p, g in zip(pairs[f], fold_of[f], strict=True) if g != k] for f in floors
-        }
+        models, fcfg = mf.fit(k, replace(cfg, magnetic=True))
+        train = mf.train(k)
         mags: dict[tuple[str, str], Any] = {}
         for n in names:
             c = vcfg[n]
             for f, m in zip(floors, models, strict=True):
                 same = all(getattr(c, a) == getattr(cfg, a) for a in _REFIT)
                 mags[(n, f)] = m.magnetic if same else fit_floor_magnetic(m.cells, train[f], c)
-        for fi, f in enumerate(floors):
-            for i in np.flatnonzero(fold_of[f] == k):
-                ti, tr = pairs[f][i]
-                dists: list[np.ndarray] = []
-                g = identify_floor(models, ti, dists)
-                hits.append(g == fi)
-                d = dists[g] if dists[g].size else None
-                for n in names:
-                    c = replace(vcfg[n], pdr=fcfg.pdr)
-                    model = replace(models[g], magnetic=mags[(n, models[g].floor)])
-                    e = waypoint_errors(track(model, ti, c, d), tr)
-                    errs[(n, "fused")].append(e["fused"])
-                    errs[(n, "fused_online")].append(e["fused_online"])
-                floor_of.append(np.full(len(tr.way_t), f))
-                print(f"fold {k} {f} walk {i}: {time.perf_counter() - T0:.0f} s", flush=True)
-                wifi.append(e["wifi"])
+        for fi, f, i, (ti, tr) in mf.test_walks(k):
+            dists: list[np.ndarray] = []
+            g = identify_floor(models, ti, dists)
+            hits.append(g == fi)
+            d = dists[g] if dists[g].size else None
+            for n in names:
+                c = replace(vcfg[n], pdr=fcfg.pdr)
+                model = replace(models[g], magnetic=mags[(n, models[g].floor)])
+                e = waypoint_errors(track(model, ti, c, d), tr)
+                errs[(n, "fused")].append(e["fused"])
+                errs[(n, "fused_online")].append(e["fused_online"])
+            floor_of.append(np.full(len(tr.way_t), f))
+            print(f"fold {k} {f} walk {i}: {time.perf_counter() - T0:.0f} s", flush=True)
+            wifi.append(e["wifi"])
     fl = np.concatenate(floor_of)
     out: dict[str, Any] = {"floors": floors, "folds": folds, "n_waypoints": int(len(fl))}
     out["floor_hit_trace"] = float(np.mean(hits))

@@ -33,12 +33,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from oil.eval.mall import (
     MallConfig,
     TrackEstimate,
-    _check_folds,
-    _fit_fold,
-    _load_walks,
-    _Tally,
-    floor_cells,
     identify_floor,
+    mall_folds,
     point_estimates,
     summarize,
     walk_posteriors,
@@ -73,12 +69,8 @@ def run(floors: list[str], folds: list[int], cache: str | None, cfg: MallConfig)
 
     site = ilc_site("site1")
     building, net = _network(site)
-    folds = _check_folds(folds, cfg.folds)
-    pairs = _load_walks(site, floors, None, cache, cfg)
-    rng = np.random.default_rng(cfg.seed)
-    fold_of = {f: rng.permutation(len(pairs[f])) % cfg.folds for f in floors}
-    by_name = {fl.name: fl for fl in building.floors}
-    cells = {f: floor_cells(net, by_name[f], cfg) for f in floors}
+    mf = mall_folds(site, building, net, cfg, floors=floors, cache_dir=cache, run_folds=folds)
+    folds = mf.folds
     keys = [(v, e) for v, _, _ in VARIANTS for e in ("fused", "fused_online")]
     errs: dict[tuple[str, str], list[np.ndarray]] = {k: [] for k in keys}
     place: list[np.ndarray] = []  # 0 first, 1 in between, 2 last waypoint
@@ -87,32 +79,30 @@ def run(floors: list[str], folds: list[int], cache: str | None, cfg: MallConfig)
     hits = []
     walks: list[dict[str, Any]] = []  # per test walk: its floor, the found floor, mean errors
     for k in folds:
-        models, fcfg = _fit_fold(pairs, fold_of, k, cells, cfg, _Tally(floors))
-        dens = {f: _train_density(pairs[f], fold_of[f], k) for f in floors}
-        for fi, f in enumerate(floors):
-            for i in np.flatnonzero(fold_of[f] == k):
-                ti, tr = pairs[f][i]
-                dists: list[np.ndarray] = []
-                g = identify_floor(models, ti, dists, dedup=fcfg.dedup)
-                hits.append(g == fi)
-                wp = walk_posteriors(models[g], ti, fcfg, dists[g] if dists[g].size else None)
-                for name, how, ends in VARIANTS:
-                    e = waypoint_errors(_estimate(wp, models[g], ti, fcfg, how, ends), tr)
-                    errs[(name, "fused")].append(e["fused"])
-                    errs[(name, "fused_online")].append(e["fused_online"])
-                n = len(tr.way_t)
-                p = np.ones(n, int)
-                p[0], p[-1] = 0, 2
-                place.append(p)
-                floor_of.append(np.full(n, f))
-                wifi.append(e["wifi"])
-                walks.append({
-                    "name": tr.name, "floor": f, "found": models[g].floor, "n_way": n,
-                    "duration_s": round(float(ti.duration), 1),
-                    "wifi_mean": round(float(np.nanmean(e["wifi"])), 2),
-                    "train_scans_5m": round(float(np.mean(dens[f](tr.way_xy))), 1),
-                    **{v: round(float(errs[(v, "fused")][-1].mean()), 2) for v, _, _ in VARIANTS},
-                })  # fmt: skip
+        models, fcfg = mf.fit(k, cfg)
+        dens = {f: _train_density(mf.pairs[f], mf.fold_of[f], k) for f in floors}
+        for fi, f, _i, (ti, tr) in mf.test_walks(k):
+            dists: list[np.ndarray] = []
+            g = identify_floor(models, ti, dists, dedup=fcfg.dedup)
+            hits.append(g == fi)
+            wp = walk_posteriors(models[g], ti, fcfg, dists[g] if dists[g].size else None)
+            for name, how, ends in VARIANTS:
+                e = waypoint_errors(_estimate(wp, models[g], ti, fcfg, how, ends), tr)
+                errs[(name, "fused")].append(e["fused"])
+                errs[(name, "fused_online")].append(e["fused_online"])
+            n = len(tr.way_t)
+            p = np.ones(n, int)
+            p[0], p[-1] = 0, 2
+            place.append(p)
+            floor_of.append(np.full(n, f))
+            wifi.append(e["wifi"])
+            walks.append({
+                "name": tr.name, "floor": f, "found": models[g].floor, "n_way": n,
+                "duration_s": round(float(ti.duration), 1),
+                "wifi_mean": round(float(np.nanmean(e["wifi"])), 2),
+                "train_scans_5m": round(float(np.mean(dens[f](tr.way_xy))), 1),
+                **{v: round(float(errs[(v, "fused")][-1].mean()), 2) for v, _, _ in VARIANTS},
+            })  # fmt: skip
     pl, fl = np.concatenate(place), np.concatenate(floor_of)
     out: dict[str, Any] = {"floors": floors, "folds": folds, "n_waypoints": int(len(pl))}
     out["floor_hit_trace"] = float(np.mean(hits))

@@ -1112,28 +1112,117 @@ def evaluate_mall(
     3.70
     """
     cfg = cfg or MallConfig()
+    mf = mall_folds(
+        site_dir, building, net, cfg, floors=floors, limit=limit, cache_dir=cache_dir,
+        run_folds=run_folds,
+    )  # fmt: skip
+    if on_total:
+        on_total(sum(len(mf.test_walks(k)) for k in mf.folds))
+    acc = _Tally(mf.floors)
+    for k in mf.folds:
+        models, fcfg = mf.fit(k, cfg, acc)
+        for fi, _f, _i, pair in mf.test_walks(k):
+            _test_walk(models, fi, pair, fcfg, acc)
+            if progress:
+                progress(1)
+    cat = _pooled(acc, errors_out)
+    n_test = {f: int(np.isin(mf.fold_of[f], mf.folds).sum()) for f in mf.floors}
+    report = _report(cat, acc.floor_hit, acc.per_floor, n_test, acc.pdr_fits, cfg)
+    report["folds_tested"] = mf.folds
+    return report
+
+
+@dataclass(frozen=True, eq=False)
+class MallFolds:
+    """The protocol's set-up shared by :func:`evaluate_mall` and the mall benches: the
+    floors' walks, their fold of each walk (seeded permutation) and the floors' cells.
+
+    Parameters
+    ----------
+    floors : list of str
+        The floors evaluated and identified among.
+    folds : list of int
+        The folds to test.
+    pairs : dict of str to list of (TraceInput, MallTrace)
+        Each floor's walks, in name order.
+    fold_of : dict of str to array
+        Each floor's fold per walk.
+    cells : dict of str to RouteCells
+        Each floor's state cells.
+
+    Examples
+    --------
+    >>> cells, walk = _example_corridor()
+    >>> mf = MallFolds(["F1"], [0], {"F1": [walk(f"w{i}") for i in range(4)]},
+    ...                {"F1": np.array([0, 1, 0, 1])}, {"F1": cells})
+    >>> [len(mf.train(0)["F1"]), [(f, i) for _, f, i, _ in mf.test_walks(0)]]
+    [2, [('F1', 0), ('F1', 2)]]
+    >>> models, fcfg = mf.fit(0, MallConfig(min_readings=1))
+    >>> [m.floor for m in models], fcfg.pdr.stride  # no steps: the stride is kept
+    (['F1'], 0.66)
+    """
+
+    floors: list[str]
+    folds: list[int]
+    pairs: dict[str, list[tuple[TraceInput, MallTrace]]]
+    fold_of: dict[str, np.ndarray]
+    cells: dict[str, RouteCells]
+
+    def train(self, k: int) -> dict[str, list[tuple[TraceInput, MallTrace]]]:
+        """Each floor's training walks of fold ``k`` (the walks of the other folds)."""
+        return {
+            f: [p for p, g in zip(self.pairs[f], self.fold_of[f], strict=True) if g != k]
+            for f in self.floors
+        }
+
+    def test_walks(self, k: int) -> list[tuple[int, str, int, tuple[TraceInput, MallTrace]]]:
+        """Fold ``k``'s test walks as (floor index, floor, walk index, walk)."""
+        return [
+            (fi, f, int(i), self.pairs[f][i])
+            for fi, f in enumerate(self.floors)
+            for i in np.flatnonzero(self.fold_of[f] == k)
+        ]
+
+    def fit(
+        self, k: int, cfg: MallConfig, acc: _Tally | None = None
+    ) -> tuple[list[FloorModel], MallConfig]:
+        """Fold ``k``'s floor models and ``cfg`` with the PDR fitted (:func:`_fit_fold`)."""
+        return _fit_fold(self.pairs, self.fold_of, k, self.cells, cfg, acc or _Tally(self.floors))
+
+
+def mall_folds(
+    site_dir: str | Path,
+    building: Building,
+    net: RouteNetwork,
+    cfg: MallConfig,
+    *,
+    floors: Sequence[str] | None = None,
+    limit: int | None = None,
+    cache_dir: str | Path | None = None,
+    run_folds: Sequence[int] | None = None,
+) -> MallFolds:
+    """Load the walks and cells of the protocol (:func:`evaluate_mall`'s parameters).
+
+    Returns
+    -------
+    MallFolds
+        The walks, their folds (``cfg.folds``, ``cfg.seed``) and the cells.
+
+    Examples
+    --------
+    >>> mall_folds("no/such/site", None, None, MallConfig(), run_folds=[7])
+    Traceback (most recent call last):
+    ...
+    ValueError: run_folds must be non-empty, within 0..4: [7]
+    """
     folds = _check_folds(run_folds, cfg.folds)
     names = list(floors) if floors else mall_floors(site_dir)
     pairs = _load_walks(site_dir, names, limit, cache_dir, cfg)
     rng = np.random.default_rng(cfg.seed)
     fold_of = {f: rng.permutation(len(pairs[f])) % cfg.folds for f in names}
-    if on_total:
-        on_total(sum(int(np.isin(v, folds).sum()) for v in fold_of.values()))
     by_name = {fl.name: fl for fl in building.floors}
     cells = {f: floor_cells(net, by_name[f], cfg) for f in names}
-    acc = _Tally(names)
-    for k in folds:
-        models, fcfg = _fit_fold(pairs, fold_of, k, cells, cfg, acc)
-        for fi, f in enumerate(names):
-            for i in np.flatnonzero(fold_of[f] == k):
-                _test_walk(models, fi, pairs[f][i], fcfg, acc)
-                if progress:
-                    progress(1)
-    cat = _pooled(acc, errors_out)
-    n_test = {f: int(np.isin(fold_of[f], folds).sum()) for f in names}
-    report = _report(cat, acc.floor_hit, acc.per_floor, n_test, acc.pdr_fits, cfg)
-    report["folds_tested"] = folds
-    return report
+    return MallFolds(names, folds, pairs, fold_of, cells)
 
 
 def _load_walks(
