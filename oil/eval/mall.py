@@ -44,7 +44,7 @@ from oil.fingerprint.cells import (
     survey_path,
 )
 from oil.floorplan.model import Building, Floor
-from oil.matching.decode import forward, forward_backward
+from oil.matching.decode import forward, forward_backward, viterbi
 from oil.matching.magnetic import (
     FEATURES,
     MagFingerprints,
@@ -140,6 +140,34 @@ class MallConfig:
     mag_calibrate : int
         Rounds of removing each training walk's mean residual against the fingerprints
         before the final fit (a per-walk offset of the survey phone); 0: none.
+    mag_weight_fit : bool
+        Learn ``mag_weight`` per floor from the training walks (:func:`fit_mag_weight`:
+        fingerprints of one half, the other half's walks decoded with each weight of
+        ``mag_weight_grid``, the least mean error at their waypoints wins) instead of
+        the fixed ``mag_weight``.
+    mag_weight_grid : tuple of float
+        The weights tried by ``mag_weight_fit`` (0: the field unused on that floor).
+    mag_fit_walks : int
+        At most this many held-out walks a floor decoded by ``mag_weight_fit``.
+    walk_pdr : {"none", "em", "soft_em", "bank"}
+        Per-walk calibration of the test walk's stride and heading, a complex gain ``g``
+        on the building's fitted step vectors: ``"em"``: hard EM (Viterbi training,
+        thesis §8.3.2, Eq. 8.12), ``walk_pdr_iters`` rounds of a Viterbi decode and the
+        gain re-estimated from the decoded path (the transitions' weighted least
+        squares), bounded, then the final decode; ``"soft_em"``: the same from the
+        smoothed posterior's mean path; ``"bank"``: the gains of ``walk_pdr_scales`` x
+        ``walk_pdr_headings`` each decoded forward, the smoothed posterior the mixture
+        by each gain's walk likelihood and the online one by its likelihood so far
+        (causal). The EM variants leave the online estimate at ``g = 1`` (the walk's
+        future is not known online).
+    walk_pdr_iters : int
+        EM rounds.
+    walk_stride_range : (float, float)
+        Bounds of ``|g|`` (a factor on the building's stride).
+    walk_heading_range : float
+        Bound of ``|arg g|`` (rad, an offset on the building's heading offset).
+    walk_pdr_scales, walk_pdr_headings : tuple of float
+        The bank's stride factors and heading offsets (rad).
     folds, seed : int
         Cross-validation folds per floor and their seed.
 
@@ -203,6 +231,18 @@ class MallConfig:
     mag_offset_sd: float = 3.0  # µT, a walk's offset ("em")
     #: rounds of removing each training walk's mean residual before the final fit
     mag_calibrate: int = 0
+    #: learn mag_weight per floor on held-out training walks (fit_mag_weight)
+    mag_weight_fit: bool = False
+    mag_weight_grid: tuple[float, ...] = (0.0, 0.5, 1.0)
+    mag_fit_walks: int = 12
+    #: per-walk PDR calibration of the test walk: "none", "em" (hard EM, thesis §8.3.2),
+    #: "soft_em" (EM on the smoothed mean path) or "bank" (hypotheses by likelihood)
+    walk_pdr: str = "none"
+    walk_pdr_iters: int = 2
+    walk_stride_range: tuple[float, float] = (0.85, 1.15)  # bounds of |g|
+    walk_heading_range: float = 0.2  # rad, bound of |arg g|
+    walk_pdr_scales: tuple[float, ...] = (0.9, 1.0, 1.1)
+    walk_pdr_headings: tuple[float, ...] = (-0.1, 0.0, 0.1)  # rad
     folds: int = 5
     seed: int = 0
 
@@ -334,6 +374,8 @@ class FloorModel:
     magnetic : MagFingerprints, optional
         The magnetic fingerprints (all of :data:`~oil.matching.magnetic.FEATURES`), with
         ``MallConfig.magnetic``.
+    mag_weight : float, optional
+        The floor's learned magnetic weight (``MallConfig.mag_weight_fit``).
 
     Examples
     --------
@@ -350,6 +392,7 @@ class FloorModel:
     wifi: CellWiFiModel
     motion: CellMotionModel
     magnetic: MagFingerprints | None = None
+    mag_weight: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -540,7 +583,73 @@ def fit_floor(
     wifi.point_beta = point_beta
     mag = fit_floor_magnetic(cells, train, cfg) if cfg.magnetic else None
     motion = CellMotionModel(cells, cfg.displacement)
-    return FloorModel(cells.floor, cells, fp, wifi, motion, mag)
+    mag_weight = None
+    if cfg.magnetic and cfg.mag_weight_fit:
+        train_a = [train[int(i)] for i in pick]
+        half_model = FloorModel(
+            cells.floor, cells, fp_a, CellWiFiModel(fp_a, beta * cfg.wifi_scale, eps), motion,
+            fit_floor_magnetic(cells, train_a, cfg),
+        )  # fmt: skip
+        held = [p for p, h in zip(train, half, strict=True) if not h]
+        mag_weight = fit_mag_weight(half_model, held, cfg)[0]
+    return FloorModel(cells.floor, cells, fp, wifi, motion, mag, mag_weight)
+
+
+def fit_mag_weight(
+    model: FloorModel, held: Sequence[tuple[TraceInput, MallTrace]], cfg: MallConfig
+) -> tuple[float, dict[float, float]]:
+    """The floor's magnetic weight, learned as the WiFi temperature is: ``model`` fitted
+    on one half of the training walks, up to ``cfg.mag_fit_walks`` walks of the other
+    half (``held``, evenly picked) decoded with each weight of ``cfg.mag_weight_grid``
+    (0: WiFi and motion alone); the weight of the least mean smoothed error at their
+    waypoints wins (ties: the smaller weight).
+
+    Parameters
+    ----------
+    model : FloorModel
+        The half's model, with its magnetic fingerprints.
+    held : sequence of (TraceInput, MallTrace)
+        The other half's walks, with their waypoints.
+    cfg : MallConfig
+        The matcher's settings (``pdr`` fitted).
+
+    Returns
+    -------
+    weight : float
+        The chosen weight (``cfg.mag_weight`` without held-out walks).
+    errors : dict of float to float
+        The mean error (m) per weight.
+
+    Examples
+    --------
+    >>> cells, walk = _example_corridor()  # no magnetometer: every weight ties, 0 wins
+    >>> cfg = MallConfig(min_readings=1, magnetic=True)
+    >>> m = fit_floor(cells, [walk(f"w{i}") for i in range(4)], cfg)
+    >>> w, errs = fit_mag_weight(m, [walk("h0"), walk("h1")], cfg)
+    >>> w, sorted(errs)
+    (0.0, [0.0, 0.5, 1.0])
+    """
+    if not held or model.magnetic is None:
+        return cfg.mag_weight, {}
+    step = max(1, int(np.ceil(len(held) / max(cfg.mag_fit_walks, 1))))
+    walks = list(held)[::step][: cfg.mag_fit_walks]
+    errs: dict[float, list[np.ndarray]] = {float(w): [] for w in cfg.mag_weight_grid}
+    base = replace(cfg, mag_weight_fit=False, walk_pdr="none")
+    for ti, tr in walks:
+        sc, ex = ti.phone_scans(cfg.dedup)
+        d = (
+            model.wifi.sq_distance(model.wifi.batch([s[:2] for s in sc], exclude=ex))
+            if sc
+            else None
+        )
+        for w in errs:
+            c = replace(base, magnetic=w > 0, mag_weight=w)
+            wp = walk_posteriors(model, ti, c, d)
+            est, _ = point_estimates(wp.post, model.cells.xy, cfg.local_radius, cfg.point)
+            errs[w].append(np.linalg.norm(_interp_xy(tr.way_t, wp.times, est) - tr.way_xy, axis=1))
+    mean = {w: float(np.concatenate(v).mean()) for w, v in errs.items()}
+    best = min(mean, key=lambda w: (round(mean[w], 6), w))
+    return best, mean
 
 
 def fit_floor_magnetic(
@@ -709,6 +818,9 @@ class WalkPosteriors:
         The scans' times and WiFi-only positions.
     first_fix : int
         The first state with a WiFi emission.
+    gain : complex
+        The walk's PDR gain on the building's step vectors (``MallConfig.walk_pdr``: the
+        EM's estimate or the bank's most likely hypothesis; 1 without).
 
     Examples
     --------
@@ -726,6 +838,7 @@ class WalkPosteriors:
     wifi_t: np.ndarray
     wifi_xy: np.ndarray
     first_fix: int
+    gain: complex = 1.0 + 0.0j
 
 
 def walk_posteriors(
@@ -779,15 +892,218 @@ def walk_posteriors(
     trans = [model.motion.transitions(d) for d in disp[1:]]
     log_prior = np.zeros(model.cells.n)
     emis_s = emis_o = log_emis
-    if cfg.magnetic and model.magnetic is not None and cfg.mag_offset == "em":
-        off_s, off_o = _mag_offsets(model.magnetic, ti, edges, cfg, trans, log_emis)
-        emis_s = log_emis + magnetic_emission(model.magnetic, ti, edges, cfg, offset=off_s)
-        emis_o = log_emis + magnetic_emission(model.magnetic, ti, edges, cfg, offset=off_o)
-    elif cfg.magnetic and model.magnetic is not None:
-        emis_s = emis_o = log_emis + magnetic_emission(model.magnetic, ti, edges, cfg)
+    if cfg.magnetic and model.magnetic is not None:
+        if cfg.mag_weight_fit and model.mag_weight is not None:
+            cfg = replace(cfg, mag_weight=model.mag_weight)
+        if cfg.mag_offset == "em":
+            off_s, off_o = _mag_offsets(model.magnetic, ti, edges, cfg, trans, log_emis)
+            emis_s = log_emis + magnetic_emission(model.magnetic, ti, edges, cfg, offset=off_s)
+            emis_o = log_emis + magnetic_emission(model.magnetic, ti, edges, cfg, offset=off_o)
+        else:
+            emis_s = emis_o = log_emis + magnetic_emission(model.magnetic, ti, edges, cfg)
+    if cfg.walk_pdr == "bank":
+        post, alphas, gain = _pdr_bank(model, disp, emis_s, emis_o, cfg)
+        return WalkPosteriors(times, post, alphas, wifi_t, wifi_xy, first_fix, gain)
     alphas, _ = forward(log_prior, trans, emis_o)
-    post = forward_backward(log_prior, trans, emis_s)
-    return WalkPosteriors(times, post, alphas, wifi_t, wifi_xy, first_fix)
+    if cfg.walk_pdr == "none":
+        post = forward_backward(log_prior, trans, emis_s)
+        return WalkPosteriors(times, post, alphas, wifi_t, wifi_xy, first_fix)
+    post, gain = _pdr_em(model, disp, trans, emis_s, cfg)
+    return WalkPosteriors(times, post, alphas, wifi_t, wifi_xy, first_fix, gain)
+
+
+def _check_walk_pdr(cfg: MallConfig) -> None:
+    if cfg.walk_pdr not in ("none", "em", "soft_em", "bank"):
+        raise ValueError(
+            f"walk_pdr must be 'none', 'em', 'soft_em' or 'bank', not {cfg.walk_pdr!r}"
+        )
+    lo, hi = cfg.walk_stride_range
+    if not 0 < lo <= 1 <= hi or cfg.walk_heading_range < 0 or cfg.walk_pdr_iters < 1:
+        raise ValueError(
+            "walk_stride_range must hold 1 within (0, inf), walk_heading_range >= 0, "
+            "walk_pdr_iters >= 1"
+        )
+
+
+def scaled_displacement(disp: np.ndarray, gain: complex) -> np.ndarray:
+    """(B, 2) per-bin displacements times a complex gain (a stride factor ``|g|`` and a
+    heading rotation ``arg g``), the step vectors' form of :func:`~oil.motion.pdr.fit_pdr`.
+
+    Examples
+    --------
+    >>> scaled_displacement(np.array([[1.0, 0.0], [0.0, 2.0]]), 1.5j).round(6).tolist()
+    [[0.0, 1.5], [-3.0, 0.0]]
+    """
+    z = (disp[:, 0] + 1j * disp[:, 1]) * gain
+    return np.column_stack([z.real, z.imag])
+
+
+def path_gain(
+    xy: np.ndarray,
+    disp: np.ndarray,
+    sigma2: np.ndarray,
+    stride_range: tuple[float, float] = (0.85, 1.15),
+    heading_range: float = 0.2,
+) -> complex:
+    """The M-step of hard EM (thesis §8.3.2, Eq. 8.12) for the walk's PDR gain: given a
+    decoded path, the complex gain ``g`` maximising the step transitions' log-likelihood
+    ``sum_t -|x_t - x_{t-1} - g d_t|^2 / 2 sigma_t^2`` (the weighted least squares
+    ``g = sum w conj(d) dx / sum w |d|^2``, ``w = 1 / sigma^2``), its modulus clipped to
+    ``stride_range`` and its angle to ``+-heading_range`` (the thesis's bounded ranges).
+
+    Parameters
+    ----------
+    xy : array (T, 2)
+        The decoded positions, one per state.
+    disp : array (T, 2)
+        The step displacement carried by each state's transition (row 0 unused).
+    sigma2 : array (T,)
+        Each transition's variance (row 0 unused).
+    stride_range : (float, float)
+        Bounds of ``|g|``.
+    heading_range : float
+        Bound of ``|arg g|`` (rad).
+
+    Returns
+    -------
+    complex
+        The gain (1 without any displacement).
+
+    Examples
+    --------
+    A path 10 % longer than the steps and turned by 0.05 rad; then one turned too far:
+
+    >>> d = np.c_[np.ones(6), np.zeros(6)]
+    >>> g = 1.1 * np.exp(0.05j)
+    >>> xy = np.cumsum(scaled_displacement(d, g), axis=0)
+    >>> g = path_gain(xy, d, np.ones(6))
+    >>> round(abs(g), 3), round(float(np.angle(g)), 3)
+    (1.1, 0.05)
+    >>> xy = np.cumsum(scaled_displacement(d, 1.1 * np.exp(0.5j)), axis=0)
+    >>> round(float(np.angle(path_gain(xy, d, np.ones(6)))), 3)
+    0.2
+    """
+    dx = np.diff(xy, axis=0)
+    d, w = disp[1:], 1.0 / sigma2[1:]
+    dz, zz = d[:, 0] + 1j * d[:, 1], dx[:, 0] + 1j * dx[:, 1]
+    den = float(np.sum(w * np.abs(dz) ** 2))
+    if den <= 0:
+        return 1.0 + 0.0j
+    g = np.sum(w * np.conj(dz) * zz) / den
+    mod = float(np.clip(abs(g), *stride_range))
+    ang = float(np.clip(np.angle(g), -heading_range, heading_range))
+    return complex(mod * np.exp(1j * ang))
+
+
+def _sigma2(model: FloorModel, disp: np.ndarray) -> np.ndarray:
+    p = model.motion.params
+    return p.sigma0**2 + (p.sigma_per_m * np.hypot(disp[:, 0], disp[:, 1])) ** 2
+
+
+def _pdr_em(
+    model: FloorModel,
+    disp: np.ndarray,
+    trans: Sequence[Any],
+    log_emis: np.ndarray,
+    cfg: MallConfig,
+) -> tuple[np.ndarray, complex]:
+    """``walk_pdr="em"`` / ``"soft_em"``: the smoothed posterior after ``walk_pdr_iters``
+    rounds of decoding (Viterbi path / smoothed mean path) and re-estimating the walk's
+    gain from it (:func:`path_gain`), and that gain."""
+    _check_walk_pdr(cfg)
+    log_prior = np.zeros(model.cells.n)
+    xy, gain = model.cells.xy, 1.0 + 0.0j
+    post = None
+    for _ in range(cfg.walk_pdr_iters):
+        if cfg.walk_pdr == "em":
+            states = viterbi(log_prior, trans, log_emis).states
+            if states[0] < 0:
+                break
+            path = xy[states]
+        else:
+            post = forward_backward(log_prior, trans, log_emis)
+            path = post @ xy
+        d = scaled_displacement(disp, gain)
+        g = path_gain(path, d, _sigma2(model, d), (0.0, np.inf), np.pi) * gain
+        mod = float(np.clip(abs(g), *cfg.walk_stride_range))
+        ang = float(np.clip(np.angle(g), -cfg.walk_heading_range, cfg.walk_heading_range))
+        new = complex(mod * np.exp(1j * ang))
+        if abs(new - gain) < 1e-3 and post is not None:
+            return post, gain
+        gain = new
+        trans = [model.motion.transitions(v) for v in scaled_displacement(disp, gain)[1:]]
+    return forward_backward(log_prior, trans, log_emis), gain
+
+
+def _forward_cumulative(
+    log_prior: np.ndarray, trans: Sequence[Any], log_emis: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Filtered posteriors (T, N) and the log-likelihood so far, log p(z_{1:t}), per
+    state (T,) (the scaled forward pass of :func:`oil.matching.decode.forward`)."""
+    n_t, n = log_emis.shape
+    alphas, cum = np.zeros((n_t, n)), np.full(n_t, -np.inf)
+    top_e = log_emis.max(axis=1)
+    ll = float(log_prior.max())
+    pred = np.exp(log_prior - ll)
+    for t in range(n_t):
+        if t > 0:
+            pred = trans[t - 1].prob_t @ alphas[t - 1]
+        a = pred * np.exp(log_emis[t] - top_e[t])
+        s = float(a.sum())
+        if not s > 0:
+            break  # no path: the rest stays at -inf
+        alphas[t] = a / s
+        ll += float(top_e[t]) + np.log(s)
+        cum[t] = ll
+    return alphas, cum
+
+
+def _pdr_bank(
+    model: FloorModel,
+    disp: np.ndarray,
+    emis_s: np.ndarray,
+    emis_o: np.ndarray,
+    cfg: MallConfig,
+) -> tuple[np.ndarray, np.ndarray, complex]:
+    """``walk_pdr="bank"``: each gain of the bank decoded forward; the transitions are
+    unnormalised (Eqs. 8.4-8.5), so each bin's Gaussian normaliser ``-log(2 pi
+    sigma_t^2)`` is added to a hypothesis's log-likelihood. Online: the filtered
+    posteriors mixed by each gain's likelihood so far (uniform prior over the bank);
+    smoothed: the forward-backward posteriors of the gains holding at least 1e-3 of the
+    walk's likelihood, mixed by it. Returns (smoothed, filtered, the most likely gain)."""
+    _check_walk_pdr(cfg)
+    log_prior = np.zeros(model.cells.n)
+    gains = [s * np.exp(1j * h) for s in cfg.walk_pdr_scales for h in cfg.walk_pdr_headings]
+    alphas, cum, cum_s = [], [], []
+    for g in gains:
+        d = scaled_displacement(disp, g)
+        trans = [model.motion.transitions(v) for v in d[1:]]
+        a, c = _forward_cumulative(log_prior, trans, emis_o)
+        norm = np.r_[0.0, np.cumsum(-np.log(2 * np.pi * _sigma2(model, d)[1:]))]
+        alphas.append(a)
+        cum.append(c + norm)
+        if emis_s is not emis_o:  # mag_offset="em": the smoothed emissions' own likelihood
+            cum_s.append(_forward_cumulative(log_prior, trans, emis_s)[1][-1] + norm[-1])
+    ll = np.array(cum)  # (H, T)
+    w_on = _softmax_rows(ll.T)  # (T, H), causal
+    online = np.einsum("th,htn->tn", w_on, np.array(alphas))
+    del alphas
+    w = _softmax_rows((np.array(cum_s) if cum_s else ll[:, -1])[None, :])[0]
+    post = np.zeros_like(online)
+    keep = np.flatnonzero(w >= 1e-3 * w.max())
+    for h in keep:
+        trans = [model.motion.transitions(v) for v in scaled_displacement(disp, gains[h])[1:]]
+        post += w[h] / w[keep].sum() * forward_backward(log_prior, trans, emis_s)
+    return post, online, complex(gains[int(np.argmax(w))])
+
+
+def _softmax_rows(x: np.ndarray) -> np.ndarray:
+    """Each row's exp normalised (rows of -inf alone: uniform)."""
+    top = np.max(x, axis=1, keepdims=True)
+    top = np.where(np.isfinite(top), top, 0.0)
+    e = np.exp(x - top)
+    s = e.sum(axis=1, keepdims=True)
+    return np.where(s > 0, e / np.where(s > 0, s, 1.0), 1.0 / x.shape[1])
 
 
 def _mag_offsets(

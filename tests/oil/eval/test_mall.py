@@ -283,3 +283,132 @@ def test_magnetic_fingerprints_and_emission_on_a_corridor():
     assert wp.post.shape == (10, cells.n)
     with pytest.raises(ValueError, match="mag_offset"):
         magnetic_emission(fp, ti, edges, replace(cfg, mag_offset="bogus"))
+
+
+def _corridor_floor(length: int = 40):
+    """A straight corridor of 1 m cells, four APs along it (RSSI falls 1.5 dB a metre)."""
+    from scipy import sparse
+
+    from oil.fingerprint.cells import RouteCells
+
+    xy = np.c_[np.arange(length + 1.0), np.zeros(length + 1)]
+    i = np.r_[0:length, 1 : length + 1]
+    adj = sparse.csr_matrix(
+        (np.ones(2 * length, bool), (i, np.r_[1 : length + 1, 0:length])),
+        shape=(length + 1, length + 1),
+    )
+    n = length + 1
+    return RouteCells("F1", xy, np.zeros(n, int), xy[:, 0] / length, np.full(n, "c"), adj, 1.0)
+
+
+def _corridor_walk(name, speed, rng, *, wifi_noise=0.0, scan_dt=1.0, steps=True, field=None,
+                   length=40):  # fmt: skip
+    """A walk east along :func:`_corridor_floor` at ``speed`` m/s: a step a second (the
+    PDR's stride is 1 m), scans every ``scan_dt`` s, waypoints every 4 s, and optionally
+    a magnetometer (|B| = ``field(x)``, 10 Hz)."""
+    from oil.eval.mall import TraceInput
+    from oil.eval.mall_data import MallTrace
+    from oil.motion.pdr import StepTrack
+
+    aps, ap_x = ("a", "b", "c", "d"), np.array([0.0, 13.0, 27.0, 40.0])
+    dur = length / speed
+    e, z3, z4, zs = np.empty(0), np.empty((0, 3)), np.empty((0, 4)), np.empty(0, object)
+    scans = [
+        (aps, -30 - 1.5 * np.abs(speed * t - ap_x) + wifi_noise * rng.standard_normal(4), t)
+        for t in np.arange(0.5, dur, scan_dt)
+    ]
+    way_t = np.arange(0.0, dur + 1e-9, 4.0)
+    tr = MallTrace(name, "F1", e, z3, e, z3, e, z4, e, zs, e, e, way_t,
+                   np.c_[speed * way_t, np.zeros(len(way_t))])  # fmt: skip
+    st = np.arange(0.5, dur, 1.0)
+    steps_ = StepTrack(st, np.zeros(len(st))) if steps else StepTrack(e, e)
+    mag_t = mag_f = None
+    if field is not None:
+        mag_t = np.arange(0.0, dur, 0.1)
+        norm = field(speed * mag_t, rng)
+        mag_f = np.c_[norm, norm, np.zeros(len(norm))]
+    return TraceInput(name, float(dur), steps_, scans, mag_t=mag_t, mag_f=mag_f), tr
+
+
+def test_path_gain_is_the_transitions_least_squares_within_bounds():
+    from oil.eval.mall import path_gain, scaled_displacement
+
+    rng = np.random.default_rng(1)
+    d = rng.normal(size=(50, 2))
+    g = 0.93 * np.exp(-0.08j)
+    xy = np.cumsum(scaled_displacement(d, g), axis=0) + 0.01 * rng.normal(size=(50, 2))
+    got = path_gain(xy, d, np.ones(50))
+    assert abs(got - g) < 0.01
+    far = np.cumsum(scaled_displacement(d, 1.5 * np.exp(-0.5j)), axis=0)
+    got = path_gain(far, d, np.ones(50), (0.8, 1.2), 0.1)
+    assert np.isclose(abs(got), 1.2) and np.isclose(np.angle(got), -0.1)
+    assert path_gain(xy, np.zeros((50, 2)), np.ones(50)) == 1.0  # no steps: unchanged
+
+
+def test_walk_pdr_recovers_a_walks_longer_strides():
+    """The test walk covers 1.12 m a step where the building's stride is 1 m: the EM
+    variants estimate the gain from the decoded path, the bank picks its 1.1."""
+    from oil.eval.mall import fit_floor, track, walk_posteriors
+    from oil.motion.pdr import PDRParams
+
+    rng = np.random.default_rng(0)
+    cells = _corridor_floor()
+    cfg = MallConfig(min_readings=1, pdr=PDRParams(stride=1.0))
+    model = fit_floor(cells, [_corridor_walk(f"w{k}", 1.0, rng, steps=False) for k in range(4)],
+                      cfg)  # fmt: skip
+    ti, tr = _corridor_walk("t", 1.12, rng, wifi_noise=4.0, scan_dt=3.0)
+    got = {}
+    for v in ("none", "em", "soft_em", "bank"):
+        c = replace(cfg, walk_pdr=v)
+        got[v] = (walk_posteriors(model, ti, c).gain, track(model, ti, c))
+    assert got["none"][0] == 1.0
+    assert 1.05 < abs(got["em"][0]) <= 1.15 and abs(got["soft_em"][0] - 1.12) < 0.03
+    assert got["bank"][0] == pytest.approx(1.1)
+    # the EM variants leave the online estimate as it was (it cannot see the future)
+    assert np.array_equal(got["em"][1].online, got["none"][1].online)
+    with pytest.raises(ValueError, match="walk_pdr"):
+        walk_posteriors(model, ti, replace(cfg, walk_pdr="oracle"))
+
+
+def test_bank_online_is_causal():
+    """The bank's filtered posterior at a time does not depend on later scans or steps."""
+    from oil.eval.mall import TraceInput, fit_floor, walk_posteriors
+    from oil.motion.pdr import PDRParams, StepTrack
+
+    rng = np.random.default_rng(2)
+    cells = _corridor_floor()
+    cfg = MallConfig(min_readings=1, pdr=PDRParams(stride=1.0), walk_pdr="bank")
+    model = fit_floor(cells, [_corridor_walk(f"w{k}", 1.0, rng, steps=False) for k in range(4)],
+                      cfg)  # fmt: skip
+    ti, _ = _corridor_walk("t", 1.1, rng, wifi_noise=3.0, scan_dt=2.0)
+    cut = TraceInput(
+        "cut", 20.0, StepTrack(ti.steps.t[ti.steps.t < 20], ti.steps.heading[ti.steps.t < 20]),
+        [s for s in ti.scans if s[2] < 19.5],
+    )  # fmt: skip
+    full, part = walk_posteriors(model, ti, cfg), walk_posteriors(model, cut, cfg)
+    assert np.allclose(full.alphas[:19], part.alphas[:19])
+    assert not np.allclose(full.post[:19], part.post[:19])  # the smoother does look ahead
+
+
+def test_mag_weight_learned_per_floor():
+    """A field that tells the cells apart (and WiFi that barely does) earns a weight; a
+    field unrelated to the position gets 0."""
+    from oil.eval.mall import fit_floor
+
+    cells = _corridor_floor()
+    cfg = MallConfig(min_readings=1, magnetic=True, mag_weight_fit=True,
+                     mag_weight_grid=(0.0, 1.0))  # fmt: skip
+
+    def good(x, rng):
+        return 45.0 + 8.0 * np.sin(x / 2.0) + 0.3 * rng.standard_normal(len(x))
+
+    def noise(x, rng):
+        return 45.0 + 8.0 * rng.standard_normal(len(x))
+
+    got = {}
+    for name, field in (("good", good), ("noise", noise)):
+        rng = np.random.default_rng(3)
+        walks = [_corridor_walk(f"w{k}", 1.0, rng, wifi_noise=8.0, scan_dt=4.0, field=field)
+                 for k in range(8)]  # fmt: skip
+        got[name] = fit_floor(cells, walks, cfg).mag_weight
+    assert got == {"good": 1.0, "noise": 0.0}

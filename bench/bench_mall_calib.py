@@ -1,0 +1,200 @@
+"""The mall's per-walk PDR calibration and learned magnetic weight (docs/mall.md, sixth round).
+
+    OIL_DATA_DIR=/work/shared/data .venv/bin/python bench/bench_mall_calib.py \\
+        --floors B1,F1,F2,F3,F4 --folds 4 --cache /tmp/mall17/cache --json /tmp/mall17/f4.json
+
+The protocol of :func:`oil.eval.mall.evaluate_mall` (:func:`oil.eval.mall.mall_folds`:
+folds by trace, every model from the training folds, the floor identified among
+``--floors`` by WiFi), each fold's models fitted once (with the magnetic fingerprints and,
+if a variant asks for it, each floor's learned magnetic weight) and every variant of
+``VARIANTS`` (``MallConfig`` overrides: ``walk_pdr``, ``magnetic``, ``mag_weight_fit``)
+decoding each test walk with the same WiFi distances. ``--variants a,b`` picks some.
+Prints one line a variant (mean / median / p90, online mean, per floor), the learned
+weights and the walks' fitted PDR gains; ``--json`` keeps them and every waypoint's
+error; ``--pool A.json B.json`` pools runs (e.g. folds in separate processes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from oil.eval.mall import (
+    MallConfig,
+    identify_floor,
+    mall_folds,
+    point_estimates,
+    summarize,
+    walk_posteriors,
+    waypoint_errors,
+)
+from oil.motion.pdr import step_vectors
+
+_FIT = {"magnetic": True, "mag_weight_fit": True}
+VARIANTS: dict[str, dict[str, Any]] = {
+    "wifi_motion": {},
+    "em": {"walk_pdr": "em"},
+    "soft_em": {"walk_pdr": "soft_em"},
+    "bank": {"walk_pdr": "bank"},
+    "mag": {"magnetic": True},
+    "mag_fit": {**_FIT},
+    "mag_fit+em": {**_FIT, "walk_pdr": "em"},
+    "mag_fit+soft_em": {**_FIT, "walk_pdr": "soft_em"},
+    "mag_fit+bank": {**_FIT, "walk_pdr": "bank"},
+    "mag+soft_em": {"magnetic": True, "walk_pdr": "soft_em"},
+    "mag+bank": {"magnetic": True, "walk_pdr": "bank"},
+}
+
+T0 = time.perf_counter()
+
+
+def _estimate(wp, model, ti, cfg):  # type: ignore[no-untyped-def]
+    from oil.eval.mall import TrackEstimate
+
+    xy = model.cells.xy
+    smooth, mass = point_estimates(wp.post, xy, cfg.local_radius, cfg.point)
+    online, _ = point_estimates(wp.alphas, xy, cfg.local_radius, cfg.point)
+    vec = step_vectors(ti.steps, cfg.pdr)
+    return TrackEstimate(
+        model.floor, wp.times, smooth, online, wp.wifi_t, wp.wifi_xy, wp.post.argmax(axis=1),
+        ti.steps.t, np.cumsum(vec, axis=0), mass, wp.first_fix, cfg.ends_pdr,
+    )  # fmt: skip
+
+
+def run(
+    floors: list[str], folds: list[int], cache: str | None, cfg: MallConfig, names: list[str]
+) -> dict[str, Any]:
+    from cli.match_mall import _network
+    from oil.datasets import ilc_site
+
+    site = ilc_site("site1")
+    building, net = _network(site)
+    mf = mall_folds(site, building, net, cfg, floors=floors, cache_dir=cache, run_folds=folds)
+    vcfg = {n: replace(cfg, **VARIANTS[n]) for n in names}
+    need_mag = any(c.magnetic for c in vcfg.values())
+    need_fit = any(c.mag_weight_fit for c in vcfg.values())
+    fit_cfg = replace(cfg, magnetic=need_mag, mag_weight_fit=need_fit)
+    errs: dict[tuple[str, str], list[np.ndarray]] = {
+        (n, e): [] for n in names for e in ("fused", "fused_online")
+    }
+    gains: dict[str, list[list[float]]] = {n: [] for n in names}
+    floor_of, wifi, hits = [], [], []
+    weights: dict[str, dict[str, float | None]] = {}
+    for k in mf.folds:
+        models, fcfg = mf.fit(k, fit_cfg)
+        weights[str(k)] = {m.floor: m.mag_weight for m in models}
+        print(f"fold {k} fitted, weights {weights[str(k)]}: {time.perf_counter() - T0:.0f} s")
+        for fi, f, i, (ti, tr) in mf.test_walks(k):
+            dists: list[np.ndarray] = []
+            g = identify_floor(models, ti, dists)
+            hits.append(g == fi)
+            d = dists[g] if dists[g].size else None
+            for n in names:
+                c = replace(vcfg[n], pdr=fcfg.pdr)
+                wp = walk_posteriors(models[g], ti, c, d)
+                e = waypoint_errors(_estimate(wp, models[g], ti, c), tr)
+                errs[(n, "fused")].append(e["fused"])
+                errs[(n, "fused_online")].append(e["fused_online"])
+                gains[n].append([abs(wp.gain), float(np.angle(wp.gain))])
+            floor_of.append(np.full(len(tr.way_t), f))
+            print(f"fold {k} {f} walk {i}: {time.perf_counter() - T0:.0f} s", flush=True)
+            wifi.append(e["wifi"])
+    fl = np.concatenate(floor_of)
+    out: dict[str, Any] = {"floors": floors, "folds": mf.folds, "n_waypoints": int(len(fl))}
+    out["floor_hit_trace"] = float(np.mean(hits))
+    out["wifi_only"] = summarize(np.concatenate(wifi))
+    out["floor_of"] = fl.tolist()
+    out["mag_weights"] = weights
+    for n in names:
+        sm, on = np.concatenate(errs[(n, "fused")]), np.concatenate(errs[(n, "fused_online")])
+        ga = np.array(gains[n])
+        out[n] = {
+            **summarize(sm),
+            "online_mean_error_m": summarize(on)["mean_error_m"],
+            "online_median_error_m": summarize(on)["median_error_m"],
+            "per_floor": {f: summarize(sm[fl == f]) for f in floors},
+            "per_floor_online": {f: summarize(on[fl == f]) for f in floors},
+            "gain_scale_q": np.percentile(ga[:, 0], [10, 50, 90]).round(3).tolist(),
+            "gain_angle_q": np.percentile(ga[:, 1], [10, 50, 90]).round(3).tolist(),
+            "errors": sm.round(3).tolist(),
+            "online_errors": on.round(3).tolist(),
+        }
+    return out
+
+
+def _line(name: str, r: dict[str, Any]) -> str:
+    return (
+        f"  {name:16s} {r['mean_error_m']:.2f} / {r['median_error_m']:.2f} / "
+        f"{r['p90_error_m']:.2f}  online {r['online_mean_error_m']:.2f}  "
+        + " ".join(
+            f"{f} {v['mean_error_m']:.2f}/{v['median_error_m']:.2f}/{v['p90_error_m']:.2f}"
+            for f, v in r["per_floor"].items()
+        )
+        + (f"  gain |g| {r['gain_scale_q']} arg {r['gain_angle_q']}" if "gain_scale_q" in r else "")
+    )
+
+
+def pool(paths: list[str]) -> None:
+    """Print each variant's figures over the waypoints of several ``--json`` outputs."""
+    runs = [json.loads(Path(p).read_text()) for p in paths]
+    names = [n for n in VARIANTS if all(n in r for r in runs)]
+    fl = np.concatenate([r["floor_of"] for r in runs])
+    print(f"pooled {[r['folds'] for r in runs]}: {len(fl)} waypoints")
+    for n in names:
+        e = np.concatenate([r[n]["errors"] for r in runs])
+        on = np.concatenate([r[n]["online_errors"] for r in runs])
+        r = {**summarize(e), "online_mean_error_m": summarize(on)["mean_error_m"]}
+        r["per_floor"] = {f: summarize(e[fl == f]) for f in sorted(set(fl.tolist()))}
+        print(_line(n, r))
+        print(
+            "    online per floor "
+            + " ".join(
+                f"{f} {summarize(on[fl == f])['mean_error_m']:.2f}"
+                for f in sorted(set(fl.tolist()))
+            )
+        )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pool", nargs="+", default=None, help="pool these --json outputs")
+    ap.add_argument("--floors", default="F2")
+    ap.add_argument("--folds", default="0,1")
+    ap.add_argument("--cache", default=None)
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--variants", default="wifi_motion,em,soft_em,bank")
+    a = ap.parse_args()
+    if a.pool:
+        pool(a.pool)
+        return
+    t0 = time.perf_counter()
+    names = a.variants.split(",")
+    out = run(
+        a.floors.split(","), [int(k) for k in a.folds.split(",")], a.cache, MallConfig(), names
+    )
+    out["wall_s"] = round(time.perf_counter() - t0, 1)
+    out["load"] = os.getloadavg()
+    print(
+        f"{out['floors']} folds {out['folds']}: {out['n_waypoints']} waypoints, floor "
+        f"{out['floor_hit_trace']:.4f}, WiFi only {out['wifi_only']}, {out['wall_s']} s, "
+        f"load {out['load'][0]:.1f}; magnetic weights {out['mag_weights']}"
+    )
+    for n in names:
+        print(_line(n, out[n]))
+    if a.json:
+        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(a.json).write_text(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
