@@ -38,7 +38,7 @@ from oil.eval.mall import (
     walk_posteriors,
     waypoint_errors,
 )
-from oil.motion.pdr import step_vectors
+from oil.motion.pdr import fit_pdr, step_vectors
 
 _FIT = {"magnetic": True, "mag_weight_fit": True}
 VARIANTS: dict[str, dict[str, Any]] = {
@@ -53,6 +53,16 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "mag_fit+bank": {**_FIT, "walk_pdr": "bank"},
     "mag+soft_em": {"magnetic": True, "walk_pdr": "soft_em"},
     "mag+bank": {"magnetic": True, "walk_pdr": "bank"},
+    "em_sd0.05": {"walk_pdr": "em", "walk_pdr_prior_sd": 0.05},
+    "soft_em_sd0.05": {"walk_pdr": "soft_em", "walk_pdr_prior_sd": 0.05},
+    "em_sd0.1": {"walk_pdr": "em", "walk_pdr_prior_sd": 0.1},
+    "bank_sd0.05": {"walk_pdr": "bank", "walk_pdr_prior_sd": 0.05},
+    "bank_fine_sd0.05": {
+        "walk_pdr": "bank",
+        "walk_pdr_prior_sd": 0.05,
+        "walk_pdr_scales": (0.95, 1.0, 1.05),
+        "walk_pdr_headings": (-0.05, 0.0, 0.05),
+    },
 }
 
 T0 = time.perf_counter()
@@ -88,7 +98,7 @@ def run(
         (n, e): [] for n in names for e in ("fused", "fused_online")
     }
     gains: dict[str, list[list[float]]] = {n: [] for n in names}
-    floor_of, wifi, hits = [], [], []
+    floor_of, wifi, hits, oracle = [], [], [], []
     weights: dict[str, dict[str, float | None]] = {}
     for k in mf.folds:
         models, fcfg = mf.fit(k, fit_cfg)
@@ -106,6 +116,8 @@ def run(
                 errs[(n, "fused")].append(e["fused"])
                 errs[(n, "fused_online")].append(e["fused_online"])
                 gains[n].append([abs(wp.gain), float(np.angle(wp.gain))])
+            o = fit_pdr([ti.steps], [(tr.way_t, tr.way_xy)], fcfg.pdr)  # the oracle's gain
+            oracle.append([o.stride / fcfg.pdr.stride, o.heading_offset - fcfg.pdr.heading_offset])
             floor_of.append(np.full(len(tr.way_t), f))
             print(f"fold {k} {f} walk {i}: {time.perf_counter() - T0:.0f} s", flush=True)
             wifi.append(e["wifi"])
@@ -117,7 +129,7 @@ def run(
     out["mag_weights"] = weights
     for n in names:
         sm, on = np.concatenate(errs[(n, "fused")]), np.concatenate(errs[(n, "fused_online")])
-        ga = np.array(gains[n])
+        ga, orc = np.array(gains[n]), np.array(oracle)
         out[n] = {
             **summarize(sm),
             "online_mean_error_m": summarize(on)["mean_error_m"],
@@ -126,10 +138,18 @@ def run(
             "per_floor_online": {f: summarize(on[fl == f]) for f in floors},
             "gain_scale_q": np.percentile(ga[:, 0], [10, 50, 90]).round(3).tolist(),
             "gain_angle_q": np.percentile(ga[:, 1], [10, 50, 90]).round(3).tolist(),
+            "corr_oracle": [_corr(ga[:, j], orc[:, j]) for j in (0, 1)],
             "errors": sm.round(3).tolist(),
             "online_errors": on.round(3).tolist(),
         }
     return out
+
+
+def _corr(a: np.ndarray, b: np.ndarray) -> float:
+    """Correlation of a walk's fitted and oracle gain (NaN when one is constant)."""
+    if np.std(a) == 0 or np.std(b) == 0:
+        return float("nan")
+    return round(float(np.corrcoef(a, b)[0, 1]), 2)
 
 
 def _line(name: str, r: dict[str, Any]) -> str:
@@ -140,7 +160,11 @@ def _line(name: str, r: dict[str, Any]) -> str:
             f"{f} {v['mean_error_m']:.2f}/{v['median_error_m']:.2f}/{v['p90_error_m']:.2f}"
             for f, v in r["per_floor"].items()
         )
-        + (f"  gain |g| {r['gain_scale_q']} arg {r['gain_angle_q']}" if "gain_scale_q" in r else "")
+        + (
+            f"  gain |g| {r['gain_scale_q']} arg {r['gain_angle_q']} corr {r['corr_oracle']}"
+            if "gain_scale_q" in r
+            else ""
+        )
     )
 
 

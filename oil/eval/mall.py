@@ -168,6 +168,10 @@ class MallConfig:
         Bound of ``|arg g|`` (rad, an offset on the building's heading offset).
     walk_pdr_scales, walk_pdr_headings : tuple of float
         The bank's stride factors and heading offsets (rad).
+    walk_pdr_prior_sd : float or None
+        A Gaussian prior on the walk's gain around 1 (the building's fit) with this
+        spread: the EM's M-step is its MAP estimate, the bank's hypotheses are weighted
+        by it; None: none (flat within the bounds).
     folds, seed : int
         Cross-validation folds per floor and their seed.
 
@@ -243,6 +247,7 @@ class MallConfig:
     walk_heading_range: float = 0.2  # rad, bound of |arg g|
     walk_pdr_scales: tuple[float, ...] = (0.9, 1.0, 1.1)
     walk_pdr_headings: tuple[float, ...] = (-0.1, 0.0, 0.1)  # rad
+    walk_pdr_prior_sd: float | None = None  # prior spread of the gain around 1
     folds: int = 5
     seed: int = 0
 
@@ -944,6 +949,7 @@ def path_gain(
     sigma2: np.ndarray,
     stride_range: tuple[float, float] = (0.85, 1.15),
     heading_range: float = 0.2,
+    prior_sd: float | None = None,
 ) -> complex:
     """The M-step of hard EM (thesis §8.3.2, Eq. 8.12) for the walk's PDR gain: given a
     decoded path, the complex gain ``g`` maximising the step transitions' log-likelihood
@@ -963,6 +969,9 @@ def path_gain(
         Bounds of ``|g|``.
     heading_range : float
         Bound of ``|arg g|`` (rad).
+    prior_sd : float, optional
+        A Gaussian prior ``-|g - 1|^2 / 2 prior_sd^2`` added: the MAP estimate
+        ``(sum w conj(d) dx + 1 / sd^2) / (sum w |d|^2 + 1 / sd^2)``.
 
     Returns
     -------
@@ -986,10 +995,11 @@ def path_gain(
     dx = np.diff(xy, axis=0)
     d, w = disp[1:], 1.0 / sigma2[1:]
     dz, zz = d[:, 0] + 1j * d[:, 1], dx[:, 0] + 1j * dx[:, 1]
-    den = float(np.sum(w * np.abs(dz) ** 2))
+    lam = 0.0 if prior_sd is None else 1.0 / prior_sd**2
+    den = float(np.sum(w * np.abs(dz) ** 2)) + lam
     if den <= 0:
         return 1.0 + 0.0j
-    g = np.sum(w * np.conj(dz) * zz) / den
+    g = (np.sum(w * np.conj(dz) * zz) + lam) / den
     mod = float(np.clip(abs(g), *stride_range))
     ang = float(np.clip(np.angle(g), -heading_range, heading_range))
     return complex(mod * np.exp(1j * ang))
@@ -1023,11 +1033,10 @@ def _pdr_em(
         else:
             post = forward_backward(log_prior, trans, log_emis)
             path = post @ xy
-        d = scaled_displacement(disp, gain)
-        g = path_gain(path, d, _sigma2(model, d), (0.0, np.inf), np.pi) * gain
-        mod = float(np.clip(abs(g), *cfg.walk_stride_range))
-        ang = float(np.clip(np.angle(g), -cfg.walk_heading_range, cfg.walk_heading_range))
-        new = complex(mod * np.exp(1j * ang))
+        s2 = _sigma2(model, scaled_displacement(disp, gain))
+        new = path_gain(
+            path, disp, s2, cfg.walk_stride_range, cfg.walk_heading_range, cfg.walk_pdr_prior_sd
+        )
         if abs(new - gain) < 1e-3 and post is not None:
             return post, gain
         gain = new
@@ -1085,6 +1094,10 @@ def _pdr_bank(
         if emis_s is not emis_o:  # mag_offset="em": the smoothed emissions' own likelihood
             cum_s.append(_forward_cumulative(log_prior, trans, emis_s)[1][-1] + norm[-1])
     ll = np.array(cum)  # (H, T)
+    if cfg.walk_pdr_prior_sd is not None:  # the gains' prior around 1
+        log_p = -(np.abs(np.array(gains) - 1.0) ** 2) / (2 * cfg.walk_pdr_prior_sd**2)
+        ll = ll + log_p[:, None]
+        cum_s = [c + lp for c, lp in zip(cum_s, log_p, strict=False)]
     w_on = _softmax_rows(ll.T)  # (T, H), causal
     online = np.einsum("th,htn->tn", w_on, np.array(alphas))
     del alphas
