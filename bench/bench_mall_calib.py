@@ -48,6 +48,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "bank": {"walk_pdr": "bank"},
     "mag": {"magnetic": True},
     "mag_fit": {**_FIT},
+    "mag_fit_swap": {**_FIT, "mag_fit_swap": True},
     "mag_fit+em": {**_FIT, "walk_pdr": "em"},
     "mag_fit+soft_em": {**_FIT, "walk_pdr": "soft_em"},
     "mag_fit+bank": {**_FIT, "walk_pdr": "bank"},
@@ -93,7 +94,8 @@ def run(
     vcfg = {n: replace(cfg, **VARIANTS[n]) for n in names}
     need_mag = any(c.magnetic for c in vcfg.values())
     need_fit = any(c.mag_weight_fit for c in vcfg.values())
-    fit_cfg = replace(cfg, magnetic=need_mag, mag_weight_fit=need_fit)
+    swap = any(c.mag_fit_swap for c in vcfg.values())
+    fit_cfg = replace(cfg, magnetic=need_mag, mag_weight_fit=need_fit, mag_fit_swap=swap)
     errs: dict[tuple[str, str], list[np.ndarray]] = {
         (n, e): [] for n in names for e in ("fused", "fused_online")
     }

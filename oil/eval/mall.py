@@ -149,6 +149,9 @@ class MallConfig:
         The weights tried by ``mag_weight_fit`` (0: the field unused on that floor).
     mag_fit_walks : int
         At most this many held-out walks a floor decoded by ``mag_weight_fit``.
+    mag_fit_swap : bool
+        ``mag_weight_fit`` also with the halves' roles swapped (twice the walks), the
+        two halves' mean errors averaged.
     walk_pdr : {"none", "em", "soft_em", "bank"}
         Per-walk calibration of the test walk's stride and heading, a complex gain ``g``
         on the building's fitted step vectors: ``"em"``: hard EM (Viterbi training,
@@ -239,6 +242,7 @@ class MallConfig:
     mag_weight_fit: bool = False
     mag_weight_grid: tuple[float, ...] = (0.0, 0.5, 1.0)
     mag_fit_walks: int = 12
+    mag_fit_swap: bool = False
     #: per-walk PDR calibration of the test walk: "none", "em" (hard EM, thesis §8.3.2),
     #: "soft_em" (EM on the smoothed mean path) or "bank" (hypotheses by likelihood)
     walk_pdr: str = "none"
@@ -596,7 +600,18 @@ def fit_floor(
             fit_floor_magnetic(cells, train_a, cfg),
         )  # fmt: skip
         held = [p for p, h in zip(train, half, strict=True) if not h]
-        mag_weight = fit_mag_weight(half_model, held, cfg)[0]
+        w, mean = fit_mag_weight(half_model, held, cfg)
+        if cfg.mag_fit_swap and mean:  # and the halves' roles swapped, the errors averaged
+            fp_b = fit(cells, place_scans([walks[i] for i in range(len(walks)) if not half[i]],
+                                          min_readings=1))  # fmt: skip
+            other = FloorModel(
+                cells.floor, cells, fp_b, CellWiFiModel(fp_b, beta * cfg.wifi_scale, eps), motion,
+                fit_floor_magnetic(cells, held, cfg),
+            )  # fmt: skip
+            _, mean_b = fit_mag_weight(other, train_a, cfg)
+            mean = {k: 0.5 * (v + mean_b[k]) for k, v in mean.items()}
+            w = min(mean, key=lambda k: (round(mean[k], 6), k))
+        mag_weight = w
     return FloorModel(cells.floor, cells, fp, wifi, motion, mag, mag_weight)
 
 

@@ -405,10 +405,11 @@ def test_mag_weight_learned_per_floor():
     def noise(x, rng):
         return 45.0 + 8.0 * rng.standard_normal(len(x))
 
-    got = {}
-    for name, field in (("good", good), ("noise", noise)):
-        rng = np.random.default_rng(3)
-        walks = [_corridor_walk(f"w{k}", 1.0, rng, wifi_noise=8.0, scan_dt=4.0, field=field)
-                 for k in range(8)]  # fmt: skip
-        got[name] = fit_floor(cells, walks, cfg).mag_weight
-    assert got == {"good": 1.0, "noise": 0.0}
+    for swap in (False, True):  # one half held out, or each half in turn
+        got = {}
+        for name, field in (("good", good), ("noise", noise)):
+            rng = np.random.default_rng(3)
+            walks = [_corridor_walk(f"w{k}", 1.0, rng, wifi_noise=8.0, scan_dt=4.0, field=field)
+                     for k in range(8)]  # fmt: skip
+            got[name] = fit_floor(cells, walks, replace(cfg, mag_fit_swap=swap)).mag_weight
+        assert got == {"good": 1.0, "noise": 0.0}
