@@ -8,7 +8,9 @@ folds by trace, every model from the training folds, the floor identified among
 ``--floors`` by WiFi), each fold's models fitted once (with the magnetic fingerprints and,
 if a variant asks for it, each floor's learned magnetic weight) and every variant of
 ``VARIANTS`` (``MallConfig`` overrides: ``walk_pdr``, ``magnetic``, ``mag_weight_fit``)
-decoding each test walk with the same WiFi distances. ``--variants a,b`` picks some.
+decoding each test walk with the same WiFi distances. ``--variants a,b`` picks some (the
+learned weights are fitted once a fold: ``mag_fit`` and ``mag_fit_swap`` belong in
+separate runs, since with both every ``mag_fit*`` variant takes the swapped weights).
 Prints one line a variant (mean / median / p90, online mean, per floor), the learned
 weights and the walks' fitted PDR gains; ``--json`` keeps them and every waypoint's
 error; ``--pool A.json B.json`` pools runs (e.g. folds in separate processes).
