@@ -594,25 +594,46 @@ def fit_floor(
     motion = CellMotionModel(cells, cfg.displacement)
     mag_weight = None
     if cfg.magnetic and cfg.mag_weight_fit:
-        train_a = [train[int(i)] for i in pick]
-        half_model = FloorModel(
-            cells.floor, cells, fp_a, CellWiFiModel(fp_a, beta * cfg.wifi_scale, eps), motion,
-            fit_floor_magnetic(cells, train_a, cfg),
-        )  # fmt: skip
-        held = [p for p, h in zip(train, half, strict=True) if not h]
-        w, mean = fit_mag_weight(half_model, held, cfg)
-        if cfg.mag_fit_swap and mean:  # and the halves' roles swapped, the errors averaged
-            fp_b = fit(cells, place_scans([walks[i] for i in range(len(walks)) if not half[i]],
-                                          min_readings=1))  # fmt: skip
-            other = FloorModel(
-                cells.floor, cells, fp_b, CellWiFiModel(fp_b, beta * cfg.wifi_scale, eps), motion,
-                fit_floor_magnetic(cells, held, cfg),
-            )  # fmt: skip
-            _, mean_b = fit_mag_weight(other, train_a, cfg)
-            mean = {k: 0.5 * (v + mean_b[k]) for k, v in mean.items()}
-            w = min(mean, key=lambda k: (round(mean[k], 6), k))
-        mag_weight = w
+        mag_weight = _fit_floor_mag_weight(
+            cells, train, walks, half, fp_a, (beta * cfg.wifi_scale, eps), motion, cfg
+        )
     return FloorModel(cells.floor, cells, fp, wifi, motion, mag, mag_weight)
+
+
+def _fit_floor_mag_weight(
+    cells: RouteCells,
+    train: Sequence[tuple[TraceInput, MallTrace]],
+    walks: Sequence[tuple[Any, np.ndarray, np.ndarray]],
+    half: np.ndarray,
+    fp_a: CellFingerprints,
+    temperature: tuple[float, float],
+    motion: CellMotionModel,
+    cfg: MallConfig,
+) -> float:
+    """The floor's magnetic weight, fitted on the held-out half (``cfg.mag_weight_fit``)."""
+    pick = np.flatnonzero(half)
+    fit = partial(
+        fit_cell_fingerprints, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight,
+        adaptive_k=cfg.adaptive_k,
+    )  # fmt: skip
+    train_a = [train[int(i)] for i in pick]
+    half_model = FloorModel(
+        cells.floor, cells, fp_a, CellWiFiModel(fp_a, *temperature), motion,
+        fit_floor_magnetic(cells, train_a, cfg),
+    )  # fmt: skip
+    held = [p for p, h in zip(train, half, strict=True) if not h]
+    w, mean = fit_mag_weight(half_model, held, cfg)
+    if cfg.mag_fit_swap and mean:  # and the halves' roles swapped, the errors averaged
+        fp_b = fit(cells, place_scans([walks[i] for i in range(len(walks)) if not half[i]],
+                                      min_readings=1))  # fmt: skip
+        other = FloorModel(
+            cells.floor, cells, fp_b, CellWiFiModel(fp_b, *temperature), motion,
+            fit_floor_magnetic(cells, held, cfg),
+        )  # fmt: skip
+        _, mean_b = fit_mag_weight(other, train_a, cfg)
+        mean = {k: 0.5 * (v + mean_b[k]) for k, v in mean.items()}
+        w = min(mean, key=lambda k: (round(mean[k], 6), k))
+    return w
 
 
 def fit_mag_weight(
@@ -948,6 +969,18 @@ def _check_walk_pdr(cfg: MallConfig) -> None:
 def scaled_displacement(disp: np.ndarray, gain: complex) -> np.ndarray:
     """(B, 2) per-bin displacements times a complex gain (a stride factor ``|g|`` and a
     heading rotation ``arg g``), the step vectors' form of :func:`~oil.motion.pdr.fit_pdr`.
+
+    Parameters
+    ----------
+    disp : ndarray, shape (B, 2)
+        Per-bin displacements (m).
+    gain : complex
+        The walk's gain: stride factor and heading rotation in one number.
+
+    Returns
+    -------
+    ndarray, shape (B, 2)
+        The displacements scaled and rotated.
 
     Examples
     --------
@@ -1546,6 +1579,25 @@ def mall_folds(
     run_folds: Sequence[int] | None = None,
 ) -> MallFolds:
     """Load the walks and cells of the protocol (:func:`evaluate_mall`'s parameters).
+
+    Parameters
+    ----------
+    site_dir : str or Path
+        The site's folder of walks (one sub-folder per floor).
+    building : Building
+        The site's floor plan.
+    net : RouteNetwork
+        Its route network (the cells lie around it).
+    cfg : MallConfig
+        Folds, seed and cell settings.
+    floors : sequence of str, optional
+        The floors to load (default: every floor of the site).
+    limit : int, optional
+        At most this many walks a floor.
+    cache_dir : str or Path, optional
+        Where parsed walks are cached.
+    run_folds : sequence of int, optional
+        The folds to run (default: all).
 
     Returns
     -------
