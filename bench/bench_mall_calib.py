@@ -18,9 +18,6 @@ error; ``--pool A.json B.json`` pools runs (e.g. folds in separate processes).
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
 import sys
 import time
 from dataclasses import replace
@@ -30,6 +27,15 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from _mall_bench import (
+    load_runs,
+    mall_bench_parser,
+    pooled_summary,
+    timed_run,
+    variant_line,
+    write_json,
+)
 
 from oil.eval.mall import (
     MallConfig,
@@ -157,61 +163,36 @@ def _corr(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _line(name: str, r: dict[str, Any]) -> str:
-    return (
-        f"  {name:16s} {r['mean_error_m']:.2f} / {r['median_error_m']:.2f} / "
-        f"{r['p90_error_m']:.2f}  online {r['online_mean_error_m']:.2f}  "
-        + " ".join(
-            f"{f} {v['mean_error_m']:.2f}/{v['median_error_m']:.2f}/{v['p90_error_m']:.2f}"
-            for f, v in r["per_floor"].items()
-        )
-        + (
-            f"  gain |g| {r['gain_scale_q']} arg {r['gain_angle_q']} corr {r['corr_oracle']}"
-            if "gain_scale_q" in r
-            else ""
-        )
+    return variant_line(name, r) + (
+        f"  gain |g| {r['gain_scale_q']} arg {r['gain_angle_q']} corr {r['corr_oracle']}"
+        if "gain_scale_q" in r
+        else ""
     )
 
 
 def pool(paths: list[str]) -> None:
     """Print each variant's figures over the waypoints of several ``--json`` outputs."""
-    runs = [json.loads(Path(p).read_text()) for p in paths]
+    runs = load_runs(paths)
     names = [n for n in VARIANTS if all(n in r for r in runs)]
-    fl = np.concatenate([r["floor_of"] for r in runs])
-    print(f"pooled {[r['folds'] for r in runs]}: {len(fl)} waypoints")
+    print(f"pooled {[r['folds'] for r in runs]}: {sum(len(r['floor_of']) for r in runs)} waypoints")
     for n in names:
-        e = np.concatenate([r[n]["errors"] for r in runs])
-        on = np.concatenate([r[n]["online_errors"] for r in runs])
-        r = {**summarize(e), "online_mean_error_m": summarize(on)["mean_error_m"]}
-        r["per_floor"] = {f: summarize(e[fl == f]) for f in sorted(set(fl.tolist()))}
+        r = pooled_summary(runs, n)
         print(_line(n, r))
         print(
             "    online per floor "
-            + " ".join(
-                f"{f} {summarize(on[fl == f])['mean_error_m']:.2f}"
-                for f in sorted(set(fl.tolist()))
-            )
+            + " ".join(f"{f} {m:.2f}" for f, m in r["online_per_floor"].items())
         )
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--pool", nargs="+", default=None, help="pool these --json outputs")
-    ap.add_argument("--floors", default="F2")
-    ap.add_argument("--folds", default="0,1")
-    ap.add_argument("--cache", default=None)
-    ap.add_argument("--json", default=None)
+    ap = mall_bench_parser(__doc__)
     ap.add_argument("--variants", default="wifi_motion,em,soft_em,bank")
     a = ap.parse_args()
     if a.pool:
         pool(a.pool)
         return
-    t0 = time.perf_counter()
     names = a.variants.split(",")
-    out = run(
-        a.floors.split(","), [int(k) for k in a.folds.split(",")], a.cache, MallConfig(), names
-    )
-    out["wall_s"] = round(time.perf_counter() - t0, 1)
-    out["load"] = os.getloadavg()
+    out = timed_run(a, lambda floors, folds: run(floors, folds, a.cache, MallConfig(), names))
     print(
         f"{out['floors']} folds {out['folds']}: {out['n_waypoints']} waypoints, floor "
         f"{out['floor_hit_trace']:.4f}, WiFi only {out['wifi_only']}, {out['wall_s']} s, "
@@ -219,9 +200,7 @@ def main() -> None:
     )
     for n in names:
         print(_line(n, out[n]))
-    if a.json:
-        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.json).write_text(json.dumps(out))
+    write_json(out, a.json)
 
 
 if __name__ == "__main__":

@@ -14,9 +14,6 @@ picks some. Prints one line a variant (mean / median / p90, online mean, per flo
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
 import sys
 import time
 from dataclasses import replace
@@ -26,6 +23,15 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from _mall_bench import (
+    load_runs,
+    mall_bench_parser,
+    pooled_summary,
+    timed_run,
+    variant_line,
+    write_json,
+)
 
 from oil.eval.mall import (
     MallConfig,
@@ -119,60 +125,32 @@ def run(
     return out
 
 
-def _line(name: str, r: dict[str, Any]) -> str:
-    return (
-        f"  {name:14s} {r['mean_error_m']:.2f} / {r['median_error_m']:.2f} / "
-        f"{r['p90_error_m']:.2f}  online {r['online_mean_error_m']:.2f}  "
-        + " ".join(
-            f"{f} {v['mean_error_m']:.2f}/{v['median_error_m']:.2f}/{v['p90_error_m']:.2f}"
-            for f, v in r["per_floor"].items()
-        )
-    )
-
-
 def pool(paths: list[str]) -> None:
     """Print each variant's figures over the waypoints of several ``--json`` outputs."""
-    runs = [json.loads(Path(p).read_text()) for p in paths]
+    runs = load_runs(paths)
     names = [n for n in VARIANTS if all(n in r for r in runs)]
-    fl = np.concatenate([r["floor_of"] for r in runs])
-    print(f"pooled {[r['folds'] for r in runs]}: {len(fl)} waypoints")
+    print(f"pooled {[r['folds'] for r in runs]}: {sum(len(r['floor_of']) for r in runs)} waypoints")
     for n in names:
-        e = np.concatenate([r[n]["errors"] for r in runs])
-        on = np.concatenate([r[n]["online_errors"] for r in runs])
-        r = {**summarize(e), "online_mean_error_m": summarize(on)["mean_error_m"]}
-        r["per_floor"] = {f: summarize(e[fl == f]) for f in sorted(set(fl.tolist()))}
-        print(_line(n, r))
+        print(variant_line(n, pooled_summary(runs, n), 14))
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--pool", nargs="+", default=None, help="pool these --json outputs")
-    ap.add_argument("--floors", default="F2")
-    ap.add_argument("--folds", default="0,1")
-    ap.add_argument("--cache", default=None)
-    ap.add_argument("--json", default=None)
+    ap = mall_bench_parser(__doc__)
     ap.add_argument("--variants", default=",".join(VARIANTS))
     a = ap.parse_args()
     if a.pool:
         pool(a.pool)
         return
-    t0 = time.perf_counter()
     names = a.variants.split(",")
-    out = run(
-        a.floors.split(","), [int(k) for k in a.folds.split(",")], a.cache, MallConfig(), names
-    )
-    out["wall_s"] = round(time.perf_counter() - t0, 1)
-    out["load"] = os.getloadavg()
+    out = timed_run(a, lambda floors, folds: run(floors, folds, a.cache, MallConfig(), names))
     print(
         f"{out['floors']} folds {out['folds']}: {out['n_waypoints']} waypoints, floor "
         f"{out['floor_hit_trace']:.4f}, WiFi only {out['wifi_only']}, {out['wall_s']} s, "
         f"load {out['load'][0]:.1f}"
     )
     for n in names:
-        print(_line(n, out[n]))
-    if a.json:
-        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.json).write_text(json.dumps(out))
+        print(variant_line(n, out[n], 14))
+    write_json(out, a.json)
 
 
 if __name__ == "__main__":

@@ -17,11 +17,7 @@ in separate processes).
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
 import sys
-import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -29,6 +25,8 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from _mall_bench import load_runs, mall_bench_parser, pooled_errors, timed_run, write_json
 
 from oil.eval.mall import (
     MallConfig,
@@ -147,34 +145,25 @@ def _train_density(pairs: list[Any], fold: np.ndarray, k: int) -> Any:
 def pool(paths: list[str]) -> None:
     """Print each variant's figures over the waypoints of several ``--json`` outputs
     (e.g. folds run in separate processes)."""
-    runs = [json.loads(Path(p).read_text()) for p in paths]
+    runs = load_runs(paths)
     n = sum(r["n_waypoints"] for r in runs)
     print(f"pooled {[r['folds'] for r in runs]}: {n} waypoints")
     for name, _, _ in VARIANTS:
-        e = np.concatenate([r[name]["errors"] for r in runs])
-        on = np.concatenate([r[name]["online_errors"] for r in runs])
+        e, on = pooled_errors(runs, name)
         s, o = summarize(e), summarize(on)
         print(f"  {name:16s} {s['mean_error_m']:.2f} / {s['median_error_m']:.2f} / "
               f"{s['p90_error_m']:.2f}  online {o['mean_error_m']:.2f}")  # fmt: skip
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--pool", nargs="+", default=None, help="pool these --json outputs")
-    ap.add_argument("--floors", default="F2")
-    ap.add_argument("--folds", default="0,1")
-    ap.add_argument("--cache", default=None)
-    ap.add_argument("--json", default=None)
+    ap = mall_bench_parser(__doc__)
     ap.add_argument("--dedup", action="store_true")
     a = ap.parse_args()
     if a.pool:
         pool(a.pool)
         return
-    t0 = time.perf_counter()
     cfg = replace(MallConfig(), dedup=a.dedup)
-    out = run(a.floors.split(","), [int(k) for k in a.folds.split(",")], a.cache, cfg)
-    out["wall_s"] = round(time.perf_counter() - t0, 1)
-    out["load"] = os.getloadavg()
+    out = timed_run(a, lambda floors, folds: run(floors, folds, a.cache, cfg))
     print(f"{out['floors']} folds {out['folds']}: {out['n_waypoints']} waypoints, "
           f"floor {out['floor_hit_trace']:.4f}, WiFi only {out['wifi_only']}, "
           f"{out['wall_s']} s, load {out['load'][0]:.1f}; corr(walk error, log training "
@@ -186,9 +175,7 @@ def main() -> None:
               f"{r['first_mean']:.2f} mid {r['middle_mean']:.2f} last {r['last_mean']:.2f}  "
               + " ".join(f"{f} {v['mean_error_m']:.2f}/{v['median_error_m']:.2f}"
                          for f, v in r["per_floor"].items()))  # fmt: skip
-    if a.json:
-        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.json).write_text(json.dumps(out, indent=1))
+    write_json(out, a.json, indent=1)
 
 
 if __name__ == "__main__":
