@@ -175,6 +175,7 @@ def import_floorplan(
         format = detect_format(data)  # parsed already, so it is one of the formats
     if dry_run:
         buildings.check_plan(result.building)
+        plan_limits.check_building(result.building, limits)  # as import_building does
         try:
             return floorplans.dry_run_report(
                 session,

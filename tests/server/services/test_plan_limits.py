@@ -125,3 +125,30 @@ def test_a_route_build_beyond_its_memory_budget_is_a_422(tiny_building):
             vertices=100,
         )
     assert err.value.code == "route-build-budget"
+
+
+def _room_xml(x0: float, x1: float) -> bytes:
+    return (
+        '<corpus><building name="b"><floor name="f" level="0"><space name="s" type="OFF">'
+        f'<contour><point x="{x0}" y="0"/><point x="{x1}" y="0"/><point x="{x1}" y="5"/>'
+        f'<point x="{x0}" y="5"/></contour></space></floor></building></corpus>'
+    ).encode()
+
+
+@pytest.mark.parametrize(
+    ("x0", "x1", "words"),
+    [
+        (0.0, 6000.0, "spans 6000 m, more than 5000 m (OIL_PLAN_MAX_EXTENT)"),
+        (2.0e7, 2.0e7 + 5.0, "beyond ±10000000 m (OIL_PLAN_MAX_COORDINATE)"),
+    ],
+)
+@pytest.mark.parametrize("dry_run", ["true", "false"])
+def test_a_dry_run_refuses_what_the_import_refuses(
+    app_client, admin_token, auth, x0, x1, words, dry_run
+):
+    # A thesis XML plan is checked after parsing (check_building); the dry run used to
+    # skip that check and answer 200 for a plan the import then refused.
+    r = _post(app_client, auth(admin_token), _room_xml(x0, x1), "application/xml", dry_run=dry_run)
+    assert r.status_code == 422, r.text
+    assert r.json()["field"] == "body" and words in r.json()["detail"]
+    assert app_client.get("/v1/buildings/mall", headers=auth(admin_token)).status_code == 404
