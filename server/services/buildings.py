@@ -57,10 +57,11 @@ def list_buildings(session: Session) -> list[tuple[BuildingRow, int, int]]:
     return [(b, int(nf), int(ns)) for b, nf, ns in rows]
 
 
-def get_building(session: Session, *, name: str) -> BuildingRow:
+def get_building(session: Session, *, name: str, field: str = "path.building") -> BuildingRow:
+    """The building ``name`` (404 naming ``field``, the input that named it)."""
     b = session.scalar(select(BuildingRow).where(BuildingRow.name == name))
     if b is None:
-        raise NotFound(f"unknown building {name!r}", field="path.building")
+        raise NotFound(f"unknown building {name!r}", field=field)
     return b
 
 

@@ -69,8 +69,8 @@ def get_fingerprints(
     after ``v`` and the names of spaces removed after ``v`` (merge with
     ``oil.fingerprint.wire.merge_wire``). The ETag is the scope, version and ``since``.
     """
-    b = get_building(session, name=building)
-    f = get_floor(session, building=b, name=floor) if floor is not None else None
+    b = get_building(session, name=building, field="query.building")
+    f = get_floor(session, building=b, name=floor, field="query.floor") if floor else None
     version = svc.scope_version(session, building=b, floor=f)
     eff_since = since if since <= version else 0
     etag = f'"fp-{b.id}-{f.id if f else "all"}-{version}-{eff_since}"'
@@ -100,8 +100,8 @@ def get_reference_scans(
     """The individual scans of the scope's accepted binds (readings only: no device, user
     or time), at most ``per_space`` a space, the latest: what the default localizer's
     k-NN needs beside the fingerprints. Versioned (and ETagged) with the fingerprints."""
-    b = get_building(session, name=building)
-    f = get_floor(session, building=b, name=floor) if floor is not None else None
+    b = get_building(session, name=building, field="query.building")
+    f = get_floor(session, building=b, name=floor, field="query.floor") if floor else None
     version = svc.scope_version(session, building=b, floor=f)
     etag = f'"rs-{b.id}-{f.id if f else "all"}-{version}-{per_space}"'
     if etag_matches(request, etag):

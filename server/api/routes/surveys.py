@@ -228,7 +228,7 @@ def get_cell_fingerprints(
     application/vnd.oil.cell-fingerprints.v2+json`` asks for the compact form 2 (only the
     cells' local means, not the dense shrunk means). ``version`` increases with every
     build and the ETag names it and the form."""
-    b = get_building(session, name=building)
+    b = get_building(session, name=building, field="query.building")
     f = get_floor(session, building=b, name=floor, field="query.floor")
     state = cells_svc.cell_state(session, building=b, floor=f)
     if not state.built:

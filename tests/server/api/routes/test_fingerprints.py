@@ -108,7 +108,9 @@ def test_floor_scope(imported, post_bind, make_bind, app_client, auth, user_toke
     r = get(app_client, auth, user_token, building="tiny", floor="2", if_none_match=etag2)
     assert r.status_code == 304
     r = get(app_client, auth, user_token, building="tiny", floor="nope")
-    assert r.status_code == 404 and r.json()["field"] == "path.floor"
+    assert r.status_code == 404 and r.json()["field"] == "query.floor"  # a query parameter
+    r = get(app_client, auth, user_token, building="nope")
+    assert r.status_code == 404 and r.json()["field"] == "query.building"
 
 
 def test_reimport_without_a_space_sends_its_removal(

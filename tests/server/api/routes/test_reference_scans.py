@@ -104,6 +104,6 @@ def test_rejected_binds_are_not_served(
 def test_auth_and_unknown_scope(imported, app_client, auth, user_token):
     assert app_client.get("/v1/fingerprints/scans", params={"building": "tiny"}).status_code == 401
     r = get(app_client, auth, user_token, building="nope")
-    assert r.status_code == 404
+    assert r.status_code == 404 and r.json()["field"] == "query.building"  # query parameters
     r = get(app_client, auth, user_token, building="tiny", floor="nope")
-    assert r.status_code == 404 and r.json()["field"] == "path.floor"
+    assert r.status_code == 404 and r.json()["field"] == "query.floor"

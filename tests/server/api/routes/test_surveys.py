@@ -202,6 +202,13 @@ def test_bad_survey_names_the_field(imported, post_survey, path, value, status, 
     assert r.json()["field"] == field
 
 
+def test_unknown_cells_scope_names_the_query_parameter(imported, app_client, auth, user_token):
+    r = get_cells(app_client, auth, user_token, building="nope")
+    assert r.status_code == 404 and r.json()["field"] == "query.building"
+    r = get_cells(app_client, auth, user_token, floor="nope")
+    assert r.status_code == 404 and r.json()["field"] == "query.floor"
+
+
 def test_rejected_survey_stores_nothing(imported, post_survey, app_client, auth, user_token):
     body = _bad(survey_body(1), "waypoints.1.x", 500.0)
     assert post_survey(body).status_code == 422
