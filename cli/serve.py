@@ -31,6 +31,9 @@ def settings_for(database_url: str | None, **overrides):
         check_filter_settings(settings.organic)
         return settings
     except SettingsError as exc:
+        if database_url and exc.variable == "OIL_DATABASE_URL":  # the option's value: usage
+            message = str(exc).replace("invalid setting OIL_DATABASE_URL=", "", 1)
+            raise click.BadParameter(message, param_hint="'--database-url'") from None
         raise click.ClickException(str(exc)) from None
 
 

@@ -8,6 +8,7 @@ parameters, :class:`CellSettings` (``OIL_CELLS_*``).
 
 from __future__ import annotations
 
+import re
 from functools import lru_cache
 from typing import Any, Literal
 
@@ -15,6 +16,7 @@ from pydantic import Field, ValidationError, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 _OFF = ("0", "none", "off", "false", "no")
+_URL_FORMS = "sqlite:///PATH or postgresql+psycopg://USER:PASSWORD@HOST:PORT/NAME"
 
 
 class OrganicSettings(BaseSettings):
@@ -250,9 +252,34 @@ class Settings(BaseSettings):
     )
     metrics: bool = Field(default=True, description="serve Prometheus metrics at /metrics")
 
+    @field_validator("database_url")
+    @classmethod
+    def _database_url(cls, raw: str) -> str:
+        """A URL SQLAlchemy parses, of a back end OIL runs on, whose driver is installed
+        (else a one-line error at start, not a traceback from the first connection)."""
+        from sqlalchemy.engine import make_url
+        from sqlalchemy.exc import ArgumentError, NoSuchModuleError
+
+        try:
+            url = make_url(raw)
+        except ArgumentError:
+            raise ValueError(f"not a database URL; use {_URL_FORMS}") from None
+        if url.get_backend_name() not in ("sqlite", "postgresql"):
+            raise ValueError(f"unsupported database {url.get_backend_name()!r}; use {_URL_FORMS}")
+        try:
+            url.get_dialect().import_dbapi()
+        except (NoSuchModuleError, ImportError) as exc:
+            raise ValueError(f"no driver {url.drivername!r} ({exc}); use {_URL_FORMS}") from None
+        return raw
+
 
 class SettingsError(ValueError):
-    """A setting that does not validate: a one-line message naming the variable."""
+    """A setting that does not validate: a one-line message naming the variable
+    (``variable``: its name, e.g. ``OIL_DATABASE_URL``)."""
+
+    def __init__(self, message: str, variable: str = "") -> None:
+        super().__init__(message)
+        self.variable = variable
 
 
 def _variable(title: str, loc: tuple[Any, ...]) -> str:
@@ -271,10 +298,12 @@ def settings_error(exc: ValidationError) -> SettingsError:
     err = exc.errors()[0]
     name = _variable(exc.title, tuple(err.get("loc", ())))
     value = err.get("input")
+    if name == "OIL_DATABASE_URL" and isinstance(value, str):
+        value = re.sub(r"(://[^:/@]*):[^@]*@", r"\1:***@", value)  # never print a password
     shown = f"={value!r}" if isinstance(value, str | int | float) else ""
-    reason = str(err.get("msg", "invalid")).splitlines()[0]
+    reason = str(err.get("msg", "invalid")).splitlines()[0].removeprefix("Value error, ")
     more = f" (and {len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
-    return SettingsError(f"invalid setting {name}{shown}: {reason}{more}")
+    return SettingsError(f"invalid setting {name}{shown}: {reason}{more}", variable=name)
 
 
 def load_settings(**overrides: Any) -> Settings:

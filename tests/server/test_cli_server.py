@@ -136,3 +136,14 @@ def test_bad_invocations_are_clear_errors(tmp_path, db_backend):
         cli, ["serve", "--database-url", "postgresql+psycopg://nobody@127.0.0.1:1/x", "--port", "1"]
     )
     assert r.exit_code != 0 and "Traceback" not in r.output
+    for args in (  # a URL SQLAlchemy cannot use: a usage error (exit 2), one line
+        ["serve"],
+        ["admin", "create-token", "--role", "user", "--name", "u"],
+        ["admin", "revoke-tokens", "--name", "u"],
+        ["import-floorplan", str(f), "--building", "b"],
+    ):
+        r = runner.invoke(cli, [*args, "--database-url", "nonsense://x"])
+        assert r.exit_code == 2 and r.exception is not None, (args, r.output)
+        assert "Invalid value for '--database-url': 'nonsense://x': unsupported database" in (
+            r.output
+        ), r.output

@@ -112,6 +112,30 @@ def test_a_bad_setting_is_one_line_naming_the_variable(monkeypatch, variable, va
         get_settings.cache_clear()
 
 
+@pytest.mark.parametrize(
+    ("url", "words"),
+    [
+        ("nonsense://x", "OIL_DATABASE_URL='nonsense://x': unsupported database 'nonsense'"),
+        ("not a url", "OIL_DATABASE_URL='not a url': not a database URL"),
+        ("mysql://u:secret@h/x", "OIL_DATABASE_URL='mysql://u:***@h/x': unsupported database"),
+        ("postgresql+psycopg2://u:secret@h/x", "no driver 'postgresql+psycopg2'"),
+    ],
+)
+def test_a_bad_database_url_is_one_line_without_its_password(monkeypatch, url, words):
+    # These used to pass validation and raise a traceback at the first connection.
+    from server.settings import SettingsError, load_settings
+
+    monkeypatch.setenv("OIL_DATABASE_URL", url)
+    with pytest.raises(SettingsError) as err:
+        load_settings()
+    message = str(err.value)
+    assert message.startswith("invalid setting ") and words in message, message
+    assert "secret" not in message and "\n" not in message
+    assert "postgresql+psycopg://USER:PASSWORD@HOST:PORT/NAME" in message
+    monkeypatch.setenv("OIL_DATABASE_URL", "postgresql://u:p@127.0.0.1:1/x")  # psycopg 3
+    assert load_settings().database_url == "postgresql://u:p@127.0.0.1:1/x"
+
+
 def test_cell_settings_are_read_from_oil_cells_variables(monkeypatch):
     from server.settings import SettingsError, load_settings
 
