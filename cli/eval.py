@@ -703,6 +703,18 @@ def organic_uji(
     _run_organic(data, seed=seed, **opts)
 
 
+def _building_ids(value: str | None) -> str | None:
+    """``--buildings``: comma-separated integers, checked before any data is read."""
+    if value is not None:
+        try:
+            [int(b) for b in value.split(",")]
+        except ValueError:
+            raise click.BadParameter(
+                f"{value!r} is not comma-separated BUILDINGIDs (e.g. 0,2)"
+            ) from None
+    return value
+
+
 @eval_.command("uji-service")
 @uji_data_options(
     test_help="A UJIIndoorLoc-format test file; without it a held-out --split of --train."
@@ -712,6 +724,7 @@ def organic_uji(
 @click.option(
     "--buildings",
     default=None,
+    callback=lambda _ctx, _param, value: _building_ids(value),
     help="Only these BUILDINGIDs, comma-separated (a smaller, faster run).",
 )
 @click.option(
@@ -758,7 +771,7 @@ def uji_service(
     data = _load(train_path)
     given = _load(test_path) if test_path is not None else None
     if buildings:
-        keep = [int(b) for b in buildings.split(",")]
+        keep = [int(b) for b in buildings.split(",")]  # checked by _building_ids
         data = data.subset(np.flatnonzero(np.isin(data.building, keep)))
         if given is not None:
             given = given.subset(np.flatnonzero(np.isin(given.building, keep)))

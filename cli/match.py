@@ -21,10 +21,11 @@ def match() -> None:
 
 @match.command("eval")
 @click.option("--data", type=click.Choice(["sim", "mall"]), default="sim", show_default=True)
-@click.option("--walks", type=int, default=30, show_default=True, help="Simulated walks.")
+@click.option("--walks", type=click.IntRange(min=1), default=30, show_default=True,
+              help="Simulated walks.")  # fmt: skip
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--floors", type=int, default=4, show_default=True)
-@click.option("--rooms-per-side", type=int, default=8, show_default=True)
+@click.option("--floors", type=click.IntRange(1, 200), default=4, show_default=True)
+@click.option("--rooms-per-side", type=click.IntRange(1, 500), default=8, show_default=True)
 @click.option("--json", "json_out", type=click.Path(path_type=Path), default=None)
 @click.option("--png", "png_dir", type=click.Path(path_type=Path), default=None)
 @click.option(

@@ -17,7 +17,10 @@ def _network(site: Path) -> tuple[Any, Any]:
     from oil.floorplan.mall import load_mall_site
     from oil.routes.build import build_route_network
 
-    building = load_mall_site(site).building
+    try:
+        building = load_mall_site(site).building
+    except (OSError, ValueError) as exc:  # no data here: one line, not a traceback
+        raise click.ClickException(f"cannot read the mall site {site}: {exc} (--site)") from None
     return building, build_route_network(building)
 
 

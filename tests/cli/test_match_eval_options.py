@@ -35,3 +35,24 @@ def test_bend_options_reach_the_graph_and_the_config(tmp_path):
     assert res.exit_code == 0, res.output
     d = json.loads(out.read_text())  # the thesis's straight express edges, no bend scoring
     assert d["state_params"]["tolerance_m"] == 1.0 and d["config"]["bend_sigma"] is None
+
+
+@pytest.mark.parametrize("args", [["--floors", "0"], ["--rooms-per-side", "0"], ["--walks", "0"]])
+def test_sizes_below_one_are_usage_errors(args):
+    # --floors 0 used to reach generate_office_building and end in a ValueError traceback.
+    res = CliRunner().invoke(cli, ["match", "eval", "--data", "sim", *args])
+    assert res.exit_code == 2, res.output
+    assert f"Invalid value for '{args[0]}'" in res.output
+
+
+@pytest.mark.parametrize(
+    "args",
+    [["match", "eval", "--data", "mall"], ["match", "run", "trace.txt"]],
+)
+def test_a_missing_mall_site_is_a_one_line_error(tmp_path, args):
+    # Without the ILC data (or with a wrong --site) both used to end in a traceback.
+    (tmp_path / "trace.txt").write_text("not a sensor log\n")
+    args = [str(tmp_path / a) if a == "trace.txt" else a for a in args]
+    res = CliRunner().invoke(cli, [*args, "--site", str(tmp_path / "nowhere")])
+    assert res.exit_code == 1 and isinstance(res.exception, SystemExit), res.output
+    assert "Error: cannot read the mall site" in res.output and "(--site)" in res.output

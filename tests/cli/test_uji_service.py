@@ -51,3 +51,14 @@ def test_service_matches_in_process_on_a_real_floor():
     assert doc["floor_hit"] == 1.0
     assert doc["mean_error_m"] == pytest.approx(ref["mean_error_m"], abs=1.0)
     assert doc["replay"]["binds"] > 50 and doc["reference_scans"] > 300
+
+
+def test_bad_building_ids_are_a_usage_error_before_any_data_is_read(tmp_path):
+    from cli.main import cli
+
+    missing = tmp_path / "absent.csv"  # never opened: the option is checked first
+    r = CliRunner().invoke(
+        cli, ["eval", "uji-service", "--train", str(missing), "--buildings", "x"]
+    )
+    assert r.exit_code == 2, r.output
+    assert "Invalid value for '--buildings': 'x' is not comma-separated BUILDINGIDs" in r.output
