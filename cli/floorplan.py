@@ -14,7 +14,9 @@ _CONTENT_TYPES = {
     "thesis-xml": "application/xml",
     "geojson": "application/geo+json",
     "mall": "application/geo+json",
+    "dxf": "application/dxf",
 }
+_UNIT_NAMES = ("auto", "m", "ft", "mm", "cm", "in")  # as the server's import endpoint
 
 
 def format_report(out: dict[str, Any]) -> str:
@@ -53,12 +55,17 @@ def _parse_overrides(items: tuple[str, ...]) -> dict[str, str]:
 
 
 def _units(value: str) -> str | float:
-    if value in ("m", "ft"):
+    if value in _UNIT_NAMES:
         return value
     try:
-        return float(value)
+        factor = float(value)
     except ValueError:
-        raise click.BadParameter("use m, ft or a factor to metres", param_hint="--units") from None
+        factor = float("nan")
+    if not 0 < factor < float("inf"):
+        raise click.BadParameter(
+            "use auto, m, ft, mm, cm, in or a positive factor to metres", param_hint="--units"
+        )
+    return factor
 
 
 @click.command("import-floorplan")
@@ -69,13 +76,14 @@ def _units(value: str) -> str | float:
     "fmt",
     default="auto",
     show_default=True,
-    type=click.Choice(["auto", "thesis-xml", "geojson", "mall"]),
+    type=click.Choice(["auto", "thesis-xml", "geojson", "mall", "dxf"]),
 )
 @click.option(
     "--units",
-    default="m",
+    default="auto",
     show_default=True,
-    help="Units of the file: m, ft (the thesis corpus) or a factor to metres.",
+    help="Units of the file: auto (metres; a DXF file by its $INSUNITS header), m, ft (the "
+    "thesis corpus), mm, cm, in, or a factor to metres.",
 )
 @click.option(
     "--override",
@@ -171,9 +179,7 @@ def _via_server(path, result, *, server, token, building, fmt, units, overrides)
                 )
             else:
                 data = path.read_bytes()
-                ctype = _CONTENT_TYPES.get(fmt) or (
-                    "application/xml" if data.lstrip()[:1] == b"<" else "application/geo+json"
-                )
+                ctype = _CONTENT_TYPES.get(fmt)  # auto: the SDK tells by the bytes
                 report = oil.import_floorplan(
                     building, data, format=fmt, units=units, overrides=overrides, content_type=ctype
                 )

@@ -120,6 +120,38 @@ def _etag(r: httpx.Response) -> str | None:
     return etag
 
 
+def _plan_media_type(data: bytes) -> str:
+    """The media type of a floor-plan file from its first bytes: thesis XML, ASCII DXF
+    (group code 0 and SECTION, after optional 999 comments), a zipped mall folder, else
+    GeoJSON (the server checks the body against it).
+
+    Parameters
+    ----------
+    data : bytes
+        The file's content.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> _plan_media_type(b"<corpus/>"), _plan_media_type(b"999\\nmade by CAD\\n0\\nSECTION\\n")
+    ('application/xml', 'application/dxf')
+    >>> _plan_media_type(b'{"type": "FeatureCollection"}'), _plan_media_type(b"PK\\x03\\x04...")
+    ('application/geo+json', 'application/zip')
+    """
+    if data.startswith(b"PK\x03\x04"):
+        return "application/zip"
+    head = data[:4096].decode("utf-8-sig", errors="replace").lstrip("\ufeff \t\r\n")
+    if head.startswith("<"):
+        return "application/xml"
+    lines = [line.strip() for line in head.splitlines()]
+    while len(lines) >= 2 and lines[0] == "999":
+        lines = lines[2:]
+    return "application/dxf" if lines[:2] == ["0", "SECTION"] else "application/geo+json"
+
+
 class OilClient:
     """A client of one OIL server, acting as one user (bearer ``token``) on one device.
 
@@ -708,11 +740,15 @@ class OilClient:
         data: bytes | str | Path | Mapping[str, object],
         *,
         format: str = "auto",
-        units: str | float = "m",
+        units: str | float = "auto",
         overrides: Mapping[str, str] | None = None,
         content_type: str | None = None,
     ) -> ImportReport:
-        """(Re-)import a building's floor plan (admin token); the repair report."""
+        """(Re-)import a building's floor plan (admin token); the repair report.
+
+        ``units`` ``"auto"``: metres, a DXF file by its ``$INSUNITS`` header (the server's
+        default); ``content_type`` defaults to what the bytes are (:func:`_plan_media_type`).
+        """
         if isinstance(data, Path):
             data = data.read_bytes()
         elif isinstance(data, Mapping):
@@ -720,8 +756,7 @@ class OilClient:
         elif isinstance(data, str):
             data = data.encode()
         if content_type is None:
-            head = data.lstrip()[:1]
-            content_type = "application/xml" if head == b"<" else "application/geo+json"
+            content_type = _plan_media_type(data)
         params: Params = [("format", format), ("units", str(units))]
         params += [("override", f"{k}={v}") for k, v in (overrides or {}).items()]
         r = self._call(

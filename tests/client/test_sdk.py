@@ -240,3 +240,19 @@ def test_one_funnel_retries_revalidations_with_backoff(monkeypatch):
             jitter=0,
         ).coverage("b", "1")
     assert sleeps == [0.2, 0.4, 0.5]
+
+
+def test_import_floorplan_sends_a_dxf_file_as_dxf_in_its_own_units(oil_client, admin_token):
+    # The SDK used to label every non-XML body GeoJSON (a DXF file: 422) and to send
+    # units=m, overriding the DXF's $INSUNITS header (millimetres: a floor 20 km wide).
+    import io
+
+    from client._client import _plan_media_type
+    from tests.oil.floorplan.test_dxf import office_doc
+
+    buf = io.StringIO()
+    office_doc(insunits=4, scale=1000.0).write(buf)
+    data = buf.getvalue().encode()
+    assert _plan_media_type(data) == "application/dxf"
+    report = oil_client(admin_token).import_floorplan("dxf-mm", data)
+    assert (report.format, report.floors, report.spaces) == ("dxf", 1, 6)

@@ -123,6 +123,38 @@ def test_import_floorplan_through_server(
     assert r.exit_code != 0 and "422" in r.output and "Traceback" not in r.output
 
 
+@pytest.mark.parametrize("via", ["database", "server"])
+def test_import_floorplan_of_a_dxf_file_reads_its_units(
+    via, migrated_url, tmp_path, app_client, admin_token, auth, monkeypatch
+):
+    # A DXF drawn in millimetres ($INSUNITS 4): it used to go to the server as GeoJSON
+    # (422), and into the database at the CLI's default --units m (a 20 km floor: 422).
+    import client
+    from tests.oil.floorplan.test_dxf import office_doc
+
+    monkeypatch.setattr(
+        client, "OilClient", functools.partial(client.OilClient, transport=app_client._transport)
+    )
+    f = tmp_path / "office.dxf"
+    office_doc(insunits=4, scale=1000.0).saveas(f)
+    where = (
+        ["--database-url", migrated_url]
+        if via == "database"
+        else ["--server", "http://testserver", "--token", admin_token]
+    )
+    r = CliRunner().invoke(cli, ["import-floorplan", str(f), "--building", "dxf", *where])
+    assert r.exit_code == 0, r.output
+    assert "building 'dxf': plan version 1 (dxf)" in r.output and "6 spaces" in r.output
+    plan = app_client.get("/v1/buildings/dxf/floorplan", headers=auth(admin_token)).json()
+    xs = [
+        x
+        for feat in plan["features"]
+        if (feat.get("geometry") or {}).get("type") == "Polygon"
+        for x, _ in feat["geometry"]["coordinates"][0]
+    ]
+    assert max(xs) - min(xs) == pytest.approx(20.0)  # metres, not millimetres
+
+
 @pytest.mark.parametrize("db_backend", ["sqlite"], indirect=True)
 def test_bad_invocations_are_clear_errors(tmp_path, db_backend):
     runner = CliRunner()
@@ -130,8 +162,9 @@ def test_bad_invocations_are_clear_errors(tmp_path, db_backend):
     f.write_text("<corpus/>")
     r = runner.invoke(cli, ["import-floorplan", str(f), "--building", "b", "--server", "http://x"])
     assert r.exit_code == 2 and "--token" in r.output
-    r = runner.invoke(cli, ["import-floorplan", str(f), "--building", "b", "--units", "furlong"])
-    assert r.exit_code == 2
+    for units in ("furlong", "0", "-2", "inf"):
+        r = runner.invoke(cli, ["import-floorplan", str(f), "--building", "b", "--units", units])
+        assert r.exit_code == 2 and "Invalid value for --units" in r.output, r.output
     r = runner.invoke(
         cli, ["serve", "--database-url", "postgresql+psycopg://nobody@127.0.0.1:1/x", "--port", "1"]
     )
