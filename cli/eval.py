@@ -294,7 +294,7 @@ def uji(
 )
 @json_option(help="Write all results here.")
 def devices(train_path, out_dir, max_pairs, max_test, quick, json_out) -> None:
-    """Cross-device localization on the UJI phones: Figs. 4-2, 4-4, 4-7, 4-8 of the thesis."""
+    """Cross-device localization on the UJI phones: Figures 4-2, 4-4, 4-7 and 4-8 of the thesis."""
     from tqdm import tqdm
 
     from oil.eval import devices as dev

@@ -14,7 +14,7 @@ if TYPE_CHECKING:
     from oil.matching.states import StateParams
 
 
-@click.group(help="Trajectory matching on a route network (thesis ch. 8).")
+@click.group(help="Trajectory matching on a route network (thesis chapter 8).")
 def match() -> None:
     pass
 

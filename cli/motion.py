@@ -170,7 +170,7 @@ def _summary(r: dict) -> str:
 
 @click.group()
 def motion() -> None:
-    """Motion classification: CRF labeller of navigational motions (thesis ch. 6)."""
+    """Motion classification: CRF labeller of navigational motions (thesis chapter 6)."""
 
 
 @motion.command()

@@ -142,7 +142,7 @@ def summary(net: Any, building: Any, build_s: float) -> dict[str, Any]:
 
 @click.group("routes")
 def routes() -> None:
-    """Route networks from floor plans (thesis ch. 7)."""
+    """Route networks from floor plans (thesis chapter 7)."""
 
 
 @routes.command("build")

@@ -276,7 +276,7 @@ def sim_organic(
     max_binds,
 ) -> None:
     """Simulate an organic deployment in process, or against a running server with --server
-    (or, with --prompting, Fig. 3-6)."""
+    (or, with --prompting, Figure 3-6)."""
     from oil.eval.organic import plot_results
 
     if prompting:
