@@ -68,9 +68,25 @@ def _units(value: str) -> str | float:
     return factor
 
 
+def _building_name(value: str) -> str:
+    """``--building``: a name the API takes as a path segment (oil/floorplan/limits.py),
+    checked before any file is read, the same for --server and --database-url."""
+    from oil.floorplan.limits import name_problem
+
+    problem = name_problem(value, "building")
+    if problem:
+        raise click.BadParameter(problem)
+    return value
+
+
 @click.command("import-floorplan")
 @click.argument("path", type=click.Path(exists=True, path_type=Path))
-@click.option("--building", required=True, help="Name to store the building under.")
+@click.option(
+    "--building",
+    required=True,
+    callback=lambda _ctx, _param, value: _building_name(value),
+    help="Name to store the building under.",
+)
 @click.option(
     "--format",
     "fmt",

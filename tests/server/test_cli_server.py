@@ -169,6 +169,13 @@ def test_bad_invocations_are_clear_errors(tmp_path, db_backend):
         cli, ["serve", "--database-url", "postgresql+psycopg://nobody@127.0.0.1:1/x", "--port", "1"]
     )
     assert r.exit_code != 0 and "Traceback" not in r.output
+    for name, words in (("a/b", "contains '/'"), ("..", "contains '..'"), (" ", "white space")):
+        # through --server, a '/' in the name used to be a bare "404 Not Found"
+        r = runner.invoke(
+            cli, ["import-floorplan", str(f), "--building", name, "--server", "http://x"]
+        )
+        assert r.exit_code == 2 and "Invalid value for '--building'" in r.output, r.output
+        assert words in r.output, r.output
     for args in (  # a URL SQLAlchemy cannot use: a usage error (exit 2), one line
         ["serve"],
         ["admin", "create-token", "--role", "user", "--name", "u"],
