@@ -14,6 +14,7 @@ from server.api.deps import CurrentUser, SessionDep
 from server.api.documents import FingerprintsOut, NearbyOut, ReferenceScansOut
 from server.api.responses import AUTH, errors
 from server.api.responses import not_modified as not_modified_doc
+from server.api.schemas import BSSID
 from server.services import fingerprints as svc
 from server.services import reference_scans as ref
 from server.services.buildings import get_building, get_floor
@@ -120,7 +121,7 @@ def nearby(
     session: SessionDep,
     _user: CurrentUser,
     bssid: Annotated[
-        list[str],
+        list[BSSID],
         Query(
             min_length=1,
             max_length=MAX_NEARBY_BSSIDS,

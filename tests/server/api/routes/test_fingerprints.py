@@ -6,6 +6,7 @@ from dataclasses import replace
 from datetime import timedelta
 
 import numpy as np
+import pytest
 
 from oil.fingerprint.wire import from_wire, merge_wire
 
@@ -143,6 +144,19 @@ def test_reimport_without_a_space_sends_its_removal(
     assert delta["removed"] == ["1-C"] and delta["version"] > v
     full = get(app_client, auth, user_token, building="tiny").json()
     assert [s["id"] for s in full["spaces"]] == ["1-A"]
+
+
+@pytest.mark.parametrize("bad", ["aa-bb-cc-dd-ee-ff", "zz", ""])
+def test_nearby_refuses_a_malformed_bssid_naming_it(imported, app_client, auth, user_token, bad):
+    # It used to answer 200 with nothing nearby: a device sending dash-separated BSSIDs
+    # would silently never prefetch (POST /v1/scans refuses the same BSSID with a 422).
+    r = app_client.get(
+        "/v1/fingerprints/nearby",
+        params=[("bssid", AP.format(1)), ("bssid", bad)],
+        headers=auth(user_token),
+    )
+    assert r.status_code == 422, r.text
+    assert r.json()["field"] == "query.bssid.1"
 
 
 def test_nearby_ranks_spaces_by_shared_aps(
