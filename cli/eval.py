@@ -269,7 +269,7 @@ def uji(
 @click.option(
     "--train",
     "train_path",
-    type=click.Path(path_type=Path),
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
     default=None,
     help="UJIIndoorLoc-format file [default: $OIL_DATA_DIR/ujiindoorloc/trainingData.csv.gz].",
 )
@@ -338,7 +338,7 @@ def devices(train_path, out_dir, max_pairs, max_test, quick, json_out) -> None:
 @click.option(
     "--train",
     "train_path",
-    type=click.Path(path_type=Path),
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
     default=None,
     help="UJIIndoorLoc-format file [default: $OIL_DATA_DIR/ujiindoorloc/trainingData.csv.gz].",
 )

@@ -110,13 +110,17 @@ def uji_data_options(
         click.option(
             "--train",
             "train_path",
-            type=click.Path(path_type=Path),
+            type=click.Path(exists=True, dir_okay=False, path_type=Path),
             default=None,
             help="UJIIndoorLoc-format training CSV(.gz) "
             "[default: $OIL_DATA_DIR/ujiindoorloc/trainingData.csv.gz].",
         ),
         click.option(
-            "--test", "test_path", type=click.Path(path_type=Path), default=None, help=test_help
+            "--test",
+            "test_path",
+            type=click.Path(exists=True, dir_okay=False, path_type=Path),
+            default=None,
+            help=test_help,
         ),
         click.option(
             "--split",

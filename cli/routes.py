@@ -140,6 +140,20 @@ def summary(net: Any, building: Any, build_s: float) -> dict[str, Any]:
     }
 
 
+def _units(value: str) -> str:
+    """``--units``: auto, a unit name or a positive factor, checked before any file is read."""
+    if value == "auto":
+        return value
+    from oil.floorplan.errors import FloorPlanError
+    from oil.floorplan.units import metres_per_unit
+
+    try:
+        metres_per_unit(value)
+    except FloorPlanError as exc:
+        raise click.BadParameter(str(exc)) from None
+    return value
+
+
 @click.group("routes")
 def routes() -> None:
     """Route networks from floor plans (thesis chapter 7)."""
@@ -176,6 +190,7 @@ def routes() -> None:
     "--units",
     default="auto",
     show_default=True,
+    callback=lambda _ctx, _param, value: _units(value),
     help="Units of a thesis XML or DXF file (m, ft, mm...); auto = metres for XML, "
     "$INSUNITS for DXF.",
 )

@@ -34,3 +34,21 @@ def test_every_command_answers_help():
     for path, _ in _commands(cli, None, []):
         res = runner.invoke(cli, [*path, "--help"], prog_name="oil")
         assert res.exit_code == 0 and res.output.startswith("Usage: oil "), (path, res.output)
+
+
+def test_a_missing_file_or_bad_units_are_usage_errors(tmp_path):
+    # exit 2 with a one-line reason, before any data is read (was exit 1 for --train and
+    # for routes --units, the latter only after the file was parsed)
+    runner = CliRunner()
+    missing = str(tmp_path / "absent.csv")
+    for args, words in (
+        (["eval", "uji", "--train", missing], "Invalid value for '--train'"),
+        (["eval", "uji", "--test", missing], "Invalid value for '--test'"),
+        (["eval", "devices", "--train", missing], "Invalid value for '--train'"),
+        (["eval", "calibration", "--train", missing], "Invalid value for '--train'"),
+        (["routes", "build", missing, "--units", "ft"], "Invalid value for '[FILE]'"),
+        (["routes", "build", __file__, "--units", "furlong"], "unknown units 'furlong'"),
+        (["routes", "build", __file__, "--units", "-1"], "Invalid value for '--units'"),
+    ):
+        res = runner.invoke(cli, args, prog_name="oil")
+        assert res.exit_code == 2 and words in res.output, (args, res.output)

@@ -86,4 +86,4 @@ def test_cli_writes_json_and_png(tmp_path):
     assert (tmp_path / "calibration_k_hierarchical.png").stat().st_size > 1000
     assert "floor" in res.output and "Traceback" not in res.output
     bad = CliRunner().invoke(calibration, ["--train", str(tmp_path / "nope.csv")])
-    assert bad.exit_code != 0 and "no such file" in bad.output
+    assert bad.exit_code == 2 and "does not exist" in bad.output  # a usage error

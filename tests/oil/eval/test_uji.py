@@ -173,7 +173,8 @@ def test_cli_with_test_file(tmp_path) -> None:
     assert doc["p75_error_m"] == pytest.approx(4.26, abs=0.4)
     assert doc["localize_ms_median"] > 0
     bad = CliRunner().invoke(uji, ["--train", str(tmp_path / "nope.csv")])
-    assert bad.exit_code != 0 and "no such file" in bad.output and "Traceback" not in bad.output
+    assert bad.exit_code == 2 and "Invalid value for '--train'" in bad.output  # usage error
+    assert "does not exist" in bad.output and "Traceback" not in bad.output
 
 
 @pytest.mark.data(uji_training())
