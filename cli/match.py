@@ -350,6 +350,9 @@ def simulate(building: Path, out: Path, seed: int, duration: float) -> None:
     log for `oil match run` and its truth (`--truth`)."""
     from cli.match_sensor import simulate_log
 
-    res = simulate_log(building, out, seed=seed, duration_s=duration)
+    try:
+        res = simulate_log(building, out, seed=seed, duration_s=duration)
+    except OSError as exc:  # the log or its truth cannot be written there
+        raise click.ClickException(f"cannot write {out}: {exc}") from None
     click.echo(f"wrote {res['log']} ({res['duration_s']} s, start floor {res['start_floor']}) "
                f"and {res['truth']}")  # fmt: skip

@@ -139,9 +139,14 @@ def run(
         trajectory_rows,
     )
 
+    try:  # before the site is read: a file that is no trace is a one-line error
+        name = load_mall_trace(log).name
+    except (OSError, ValueError) as exc:
+        raise click.ClickException(
+            f"{log} is neither a sensor log (CSV) nor a mall trace: {exc}"
+        ) from None
     site = site or ilc_site("site1")
     building, net = _network(site)
-    name = load_mall_trace(log).name
     models, cfg = train_site(
         site, building, net, MallConfig(), exclude={name}, limit=train_limit, cache_dir=cache_dir,
         progress=click.echo,

@@ -381,7 +381,10 @@ def sim_imu(seed, out, n_logs, duration, compare, json_out):
 
     if n_logs < 1 or duration <= 10:
         raise click.UsageError("--n must be >= 1 and --duration > 10 s")
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise click.ClickException(f"cannot create {out}: {exc}") from None
     recs = simulate_many(n_logs, seed, duration)
     for i, r in enumerate(recs):
         write_csv(r.log, out / f"sim-{i:03d}.csv")

@@ -45,14 +45,36 @@ def test_sizes_below_one_are_usage_errors(args):
     assert f"Invalid value for '{args[0]}'" in res.output
 
 
-@pytest.mark.parametrize(
-    "args",
-    [["match", "eval", "--data", "mall"], ["match", "run", "trace.txt"]],
-)
-def test_a_missing_mall_site_is_a_one_line_error(tmp_path, args):
-    # Without the ILC data (or with a wrong --site) both used to end in a traceback.
-    (tmp_path / "trace.txt").write_text("not a sensor log\n")
-    args = [str(tmp_path / a) if a == "trace.txt" else a for a in args]
-    res = CliRunner().invoke(cli, [*args, "--site", str(tmp_path / "nowhere")])
+def test_a_missing_mall_site_is_a_one_line_error(tmp_path):
+    # Without the ILC data (or with a wrong --site) this used to end in a traceback.
+    args = ["match", "eval", "--data", "mall", "--site", str(tmp_path / "nowhere")]
+    res = CliRunner().invoke(cli, args)
     assert res.exit_code == 1 and isinstance(res.exception, SystemExit), res.output
     assert "Error: cannot read the mall site" in res.output and "(--site)" in res.output
+
+
+def test_a_file_that_is_no_recording_is_a_one_line_error(tmp_path):
+    # `oil match run` took it for a mall trace, read and built the mall site, then ended in
+    # "ValueError: ... no TYPE_ACCELEROMETER lines" with a traceback.
+    (tmp_path / "notes.txt").write_text("not a sensor log\n")
+    args = ["match", "run", str(tmp_path / "notes.txt"), "--site", str(tmp_path / "nowhere")]
+    res = CliRunner().invoke(cli, args)
+    assert res.exit_code == 1 and isinstance(res.exception, SystemExit), res.output
+    assert "is neither a sensor log (CSV) nor a mall trace" in res.output
+
+
+def test_an_output_that_cannot_be_written_is_a_one_line_error(tmp_path):
+    from oil.floorplan.geojson import dumps_geojson
+    from oil.sim.building import generate_office_building
+
+    plan = tmp_path / "plan.geojson"
+    plan.write_bytes(dumps_geojson(generate_office_building(floors=2, rooms_per_side=2)))
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")  # a file where a folder should be made
+    for args in (
+        ["sim", "imu", "--out", str(blocked / "logs"), "--n", "1"],
+        ["match", "simulate", str(plan), "--out", str(blocked / "walk.csv"), "--duration", "20"],
+    ):
+        res = CliRunner().invoke(cli, args)
+        assert res.exit_code == 1 and isinstance(res.exception, SystemExit), (args, res.output)
+        assert res.output.startswith("Error: cannot ") and str(blocked) in res.output
