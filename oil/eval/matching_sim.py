@@ -282,6 +282,8 @@ def _walk_path(
         if need_vertical:
             pool = cand[net.level[cand] != here]
             need_vertical = False
+            if not pool.size:  # a one-floor building: the walk stays flat
+                pool = cand
         else:
             same_floor = not vertical or rng.random() < 0.8  # a flat walk stays on its floor
             pool = cand[net.level[cand] == here] if same_floor else cand

@@ -81,3 +81,13 @@ PINNED_HEAD = [
 ]
 PINNED_SHAPE = (13, 127, "F1")
 PINNED_XY_SUM = 1283.707361
+
+
+def test_walks_on_a_one_floor_building_stay_on_it():
+    # A walk meant to change floors drew its destination from the other floors' nodes:
+    # with one floor that pool was empty ("a cannot be empty unless no samples are
+    # taken"), so `oil match simulate` failed on any one-floor plan.
+    net = build_route_network(generate_office_building(floors=1, rooms_per_side=2))
+    walks = simulate_walks(net, 4, seed=0, cfg=SimConfig(duration_s=20))
+    assert [w.vertical for w in walks] == [False] * 4
+    assert all(set(w.truth_level.tolist()) == {0} and w.motions for w in walks)
