@@ -177,7 +177,12 @@ def import_floorplan(
     out["report"] = local_report + [i for i in out["report"] if i not in local_report]
     click.echo(format_report(out))
     if json_out:
-        json_out.write_text(json.dumps(out, indent=2))
+        try:
+            json_out.write_text(json.dumps(out, indent=2))
+        except OSError as exc:  # the import is stored: say so, in one line
+            raise click.ClickException(
+                f"imported, but cannot write the report to {json_out}: {exc}"
+            ) from None
 
 
 def _via_server(path, result, *, server, token, building, fmt, units, overrides):

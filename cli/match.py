@@ -271,8 +271,11 @@ def _echo_summary(out: dict[str, Any], json_out: Path | None) -> None:
             f"end to end: time_to_5m_s {e['time_to_5m_s']}, share {e['share_below_5m_at_120s']}"
         )
     if json_out is not None:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(out, indent=1))
+        try:
+            json_out.parent.mkdir(parents=True, exist_ok=True)
+            json_out.write_text(json.dumps(out, indent=1))
+        except OSError as exc:
+            raise click.ClickException(f"cannot write {json_out}: {exc}") from None
         click.echo(f"wrote {json_out}")
 
 
@@ -333,8 +336,11 @@ def run(log: Path, out_dir: Path, routes: Path | None, building: str | None, ser
     if "truth" in out:
         click.echo(f"  against the truth: {out['truth']}")
     if json_out is not None:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(out, indent=1))
+        try:
+            json_out.parent.mkdir(parents=True, exist_ok=True)
+            json_out.write_text(json.dumps(out, indent=1))
+        except OSError as exc:
+            raise click.ClickException(f"cannot write {json_out}: {exc}") from None
         click.echo(f"wrote {json_out}")
     click.echo(f"wrote {out['geojson']} and {out['png']}")
 

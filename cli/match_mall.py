@@ -101,8 +101,11 @@ def mall_eval(
         f"  floor per trace {report['floor_hit_trace']}, {report['wall_s']} s"
     )
     if json_out is not None:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(report, indent=1))
+        try:
+            json_out.parent.mkdir(parents=True, exist_ok=True)
+            json_out.write_text(json.dumps(report, indent=1))
+        except OSError as exc:
+            raise click.ClickException(f"cannot write {json_out}: {exc}") from None
         click.echo(f"wrote {json_out}")
     if png_dir is not None:
         png_dir.mkdir(parents=True, exist_ok=True)

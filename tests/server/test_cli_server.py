@@ -93,6 +93,23 @@ def test_import_floorplan_into_database(
     )
 
 
+def test_import_floorplan_with_an_unwritable_report_says_it_imported(
+    migrated_url, tiny_building, tmp_path, app_client, user_token, auth
+):
+    # The import committed, then writing --json ended in a NotADirectoryError traceback.
+    from oil.floorplan.geojson import dumps_geojson
+
+    f = tmp_path / "tiny.geojson"
+    f.write_bytes(dumps_geojson(tiny_building))
+    (tmp_path / "a-file").write_text("")
+    out = tmp_path / "a-file" / "r.json"
+    args = ["import-floorplan", str(f), "--building", "cli-j", "--database-url", migrated_url]
+    r = CliRunner().invoke(cli, [*args, "--json", str(out)])
+    assert r.exit_code == 1 and isinstance(r.exception, SystemExit), r.output
+    assert "Error: imported, but cannot write the report to " in r.output
+    assert app_client.get("/v1/buildings/cli-j", headers=auth(user_token)).status_code == 200
+
+
 def test_import_floorplan_through_server(
     tiny_building, tmp_path, app_client, admin_token, monkeypatch
 ):
