@@ -116,7 +116,7 @@ class DeviceCache:
         max_age: float = 30 * 86400.0,
         clock: Callable[[], float] = time.time,
     ) -> None:
-        self.directory = Path(directory)
+        self.directory = Path(directory).expanduser()  # "~/.cache/oil" as the README writes it
         self.max_bytes = int(max_bytes)
         self.max_age = float(max_age)
         self.clock = clock

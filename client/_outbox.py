@@ -106,7 +106,7 @@ class Outbox:
     """
 
     def __init__(self, directory: str | Path) -> None:
-        self.directory = Path(directory)
+        self.directory = Path(directory).expanduser()
         self.directory.mkdir(parents=True, exist_ok=True)
         self.path = self.directory / "oil-outbox.sqlite3"
         self._lock = threading.Lock()

@@ -128,3 +128,20 @@ def test_client_answers_from_the_cache_offline(
         off.fingerprints("tiny", floor="2")  # never fetched: nothing to answer with
     res = off.localize({"00:11:22:33:44:00": -60, "00:11:22:33:44:01": -65})
     assert res.space == "1-A" and res.building == "tiny"
+
+
+def test_a_cache_directory_under_home_is_expanded(tmp_path, monkeypatch):
+    # The README writes OilDevice(oil, cache="~/.cache/oil"); that used to make a folder
+    # named "~" in the working directory.
+    from client import DeviceCache, Outbox
+
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    monkeypatch.chdir(tmp_path)
+    cache, outbox = DeviceCache("~/.cache/oil"), Outbox("~/.cache/oil")
+    try:
+        assert cache.directory == outbox.directory == tmp_path / "home" / ".cache" / "oil"
+        assert cache.path.is_file() and outbox.path.is_file()
+        assert not (tmp_path / "~").exists()
+    finally:
+        cache.close()
+        outbox.close()
