@@ -56,9 +56,8 @@ def test_service_matches_in_process_on_a_real_floor():
 def test_bad_building_ids_are_a_usage_error_before_any_data_is_read(tmp_path):
     from cli.main import cli
 
-    missing = tmp_path / "absent.csv"  # never opened: the option is checked first
-    r = CliRunner().invoke(
-        cli, ["eval", "uji-service", "--train", str(missing), "--buildings", "x"]
-    )
+    train = tmp_path / "train.csv"
+    train.write_text("never read: the option is checked first\n")
+    r = CliRunner().invoke(cli, ["eval", "uji-service", "--train", str(train), "--buildings", "x"])
     assert r.exit_code == 2, r.output
     assert "Invalid value for '--buildings': 'x' is not comma-separated BUILDINGIDs" in r.output
