@@ -2,19 +2,25 @@
 
 from __future__ import annotations
 
+import errno
 import socket
 
 import click
 
 
 def port_in_use(host: str, port: int) -> bool:
-    """True if something already listens on ``host:port``."""
+    """True if something already listens on ``host:port``; any other reason the address
+    cannot be listened on (an unknown host, an address not on this machine, a port below
+    1024 without the right) is a one-line :class:`click.ClickException` saying which."""
     with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             s.bind((host, port))
-        except OSError:
-            return True
+        except OSError as exc:
+            if exc.errno == errno.EADDRINUSE:
+                return True
+            reason = exc.strerror or str(exc)
+            raise click.ClickException(f"cannot listen on {host}:{port}: {reason}") from None
     return False
 
 

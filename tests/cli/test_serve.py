@@ -150,3 +150,16 @@ def test_serve_shuts_down_in_bounded_time_with_a_request_stuck_on_the_database(t
             proc.wait()
         holder.close()
     assert "Traceback" not in proc.stderr.read()
+
+
+@pytest.mark.parametrize(
+    ("host", "reason"),
+    [("nosuch.invalid", "cannot listen on nosuch.invalid:"), ("192.0.2.1", "cannot listen on ")],
+)
+def test_an_address_that_cannot_be_listened_on_is_not_called_a_taken_port(tmp_path, host, reason):
+    # An unknown host or an address not on this machine used to be reported as "port ...
+    # is already in use; try --port".
+    r = _serve(tmp_path, {}, "--host", host)
+    assert r.returncode == 1, r.stderr
+    assert r.stderr.startswith(f"Error: {reason}") and "already in use" not in r.stderr
+    assert "Traceback" not in r.stderr and r.stderr.count("\n") == 1, r.stderr
