@@ -36,6 +36,10 @@ class IssuedToken:
     token: str  #: the clear token: show it once, never store it
 
 
+#: Longest user name (``users.name`` is ``String(200)``; SQLite would not enforce it).
+USER_NAME_LENGTH = 200
+
+
 def create_token(session: Session, *, name: str, role: Role | str) -> IssuedToken:
     """Issue a token for user ``name`` (created with ``role`` if new) and commit.
 
@@ -45,6 +49,8 @@ def create_token(session: Session, *, name: str, role: Role | str) -> IssuedToke
     name = name.strip()
     if not name:
         raise ValueError("user name must not be empty")
+    if len(name) > USER_NAME_LENGTH:  # the column's bound; PostgreSQL would refuse it late
+        raise ValueError(f"user name must be at most {USER_NAME_LENGTH} characters")
     user = session.scalar(select(UserRow).where(UserRow.name == name))
     if user is None:
         user = UserRow(name=name, role=role.value)

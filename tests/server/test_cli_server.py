@@ -50,6 +50,16 @@ def test_create_token_prints_a_working_token(migrated_url, app_client):
     assert r.exit_code != 0 and "role" in r.output and "Traceback" not in r.output
 
 
+def test_create_token_refuses_a_name_longer_than_the_column_on_both_back_ends(migrated_url):
+    # SQLite stored a 300-character name; PostgreSQL refused it with a DataError traceback.
+    args = ["admin", "create-token", "--role", "user", "--database-url", migrated_url]
+    r = CliRunner().invoke(cli, [*args, "--name", "x" * 201])
+    assert r.exit_code == 1 and isinstance(r.exception, SystemExit), r.output
+    assert r.output == "Error: user name must be at most 200 characters\n"
+    r = CliRunner().invoke(cli, [*args, "--name", "x" * 200])
+    assert r.exit_code == 0 and r.output.strip().splitlines()[-1].startswith("oil_"), r.output
+
+
 def test_revoke_tokens(migrated_url, app_client):
     runner = CliRunner()
     args = ["--database-url", migrated_url]
