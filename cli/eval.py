@@ -715,6 +715,15 @@ def _building_ids(value: str | None) -> str | None:
     return value
 
 
+def _database_url(value: str | None) -> str | None:
+    """``--database-url``: a URL the server's settings take, checked before any data is read."""
+    if value is not None:
+        from cli.serve import settings_for
+
+        settings_for(value)  # a bad URL: click.BadParameter naming --database-url
+    return value
+
+
 @eval_.command("uji-service")
 @uji_data_options(
     test_help="A UJIIndoorLoc-format test file; without it a held-out --split of --train."
@@ -730,6 +739,7 @@ def _building_ids(value: str | None) -> str | None:
 @click.option(
     "--database-url",
     default=None,
+    callback=lambda _ctx, _param, value: _database_url(value),
     help="The server's database (default: a temporary SQLite file).",
 )
 @click.option("--no-filter", is_flag=True, help="OIL_FILTER_ENABLED=0: accept every bind.")

@@ -61,3 +61,15 @@ def test_bad_building_ids_are_a_usage_error_before_any_data_is_read(tmp_path):
     r = CliRunner().invoke(cli, ["eval", "uji-service", "--train", str(train), "--buildings", "x"])
     assert r.exit_code == 2, r.output
     assert "Invalid value for '--buildings': 'x' is not comma-separated BUILDINGIDs" in r.output
+
+
+def test_a_bad_database_url_is_a_usage_error_before_any_data_is_read(tmp_path):
+    # It used to load the training file, then end in a pydantic ValidationError traceback.
+    from cli.main import cli
+
+    train = tmp_path / "train.csv"
+    train.write_text("never read: the option is checked first\n")
+    args = ["eval", "uji-service", "--train", str(train), "--database-url", "nonsense://x"]
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 2, r.output
+    assert "Invalid value for '--database-url': 'nonsense://x': unsupported database" in r.output
