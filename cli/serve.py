@@ -98,19 +98,19 @@ def migrate_or_fail(target) -> None:
 
     from server.db import engine_from_settings, make_engine, migrate
 
-    if isinstance(target, str):
-        database_url, engine = target, make_engine(target)
-    else:
-        database_url, engine = target.database_url, engine_from_settings(target)
+    database_url = target if isinstance(target, str) else target.database_url
+    engine = None
     try:
+        engine = make_engine(target) if isinstance(target, str) else engine_from_settings(target)
         migrate(engine)
-    except SQLAlchemyError as exc:
+    except (SQLAlchemyError, OSError) as exc:  # OSError: an SQLite folder or lock file
         raise click.ClickException(
             f"cannot migrate the database at {_safe(database_url)}: {exc.__class__.__name__}: "
             f"{str(exc).splitlines()[0]}"
         ) from exc
     finally:
-        engine.dispose()
+        if engine is not None:
+            engine.dispose()
 
 
 def _safe(url: str) -> str:

@@ -60,6 +60,24 @@ def test_create_token_refuses_a_name_longer_than_the_column_on_both_back_ends(mi
     assert r.exit_code == 0 and r.output.strip().splitlines()[-1].startswith("oil_"), r.output
 
 
+@pytest.mark.parametrize("db_backend", ["sqlite"], indirect=True)
+def test_an_sqlite_file_that_cannot_be_made_is_one_line(tmp_path, db_backend):
+    # A folder that cannot hold the database (here: a file in its way) ended in a
+    # FileExistsError / FileNotFoundError traceback from the engine or the migration lock.
+    (tmp_path / "a-file").write_text("")
+    url = f"sqlite:///{tmp_path / 'a-file' / 'oil.db'}"
+    plan = tmp_path / "p.xml"
+    plan.write_text("<corpus/>")
+    for args in (
+        ["admin", "create-token", "--role", "user", "--name", "u"],
+        ["admin", "revoke-tokens", "--name", "u"],
+        ["import-floorplan", str(plan), "--building", "b"],
+    ):
+        r = CliRunner().invoke(cli, [*args, "--database-url", url])
+        assert r.exit_code == 1 and isinstance(r.exception, SystemExit), (args, r.output)
+        assert r.output.startswith(f"Error: cannot migrate the database at {url}: "), r.output
+
+
 def test_revoke_tokens(migrated_url, app_client):
     runner = CliRunner()
     args = ["--database-url", migrated_url]
