@@ -269,7 +269,7 @@ def uji(
 @click.option(
     "--train",
     "train_path",
-    type=click.Path(path_type=Path),
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
     default=None,
     help="UJIIndoorLoc-format file [default: $OIL_DATA_DIR/ujiindoorloc/trainingData.csv.gz].",
 )
@@ -294,7 +294,7 @@ def uji(
 )
 @json_option(help="Write all results here.")
 def devices(train_path, out_dir, max_pairs, max_test, quick, json_out) -> None:
-    """Cross-device localization on the UJI phones: Figs. 4-2, 4-4, 4-7, 4-8 of the thesis."""
+    """Cross-device localization on the UJI phones: Figures 4-2, 4-4, 4-7 and 4-8 of the thesis."""
     from tqdm import tqdm
 
     from oil.eval import devices as dev
@@ -338,7 +338,7 @@ def devices(train_path, out_dir, max_pairs, max_test, quick, json_out) -> None:
 @click.option(
     "--train",
     "train_path",
-    type=click.Path(path_type=Path),
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
     default=None,
     help="UJIIndoorLoc-format file [default: $OIL_DATA_DIR/ujiindoorloc/trainingData.csv.gz].",
 )
@@ -703,6 +703,27 @@ def organic_uji(
     _run_organic(data, seed=seed, **opts)
 
 
+def _building_ids(value: str | None) -> str | None:
+    """``--buildings``: comma-separated integers, checked before any data is read."""
+    if value is not None:
+        try:
+            [int(b) for b in value.split(",")]
+        except ValueError:
+            raise click.BadParameter(
+                f"{value!r} is not comma-separated BUILDINGIDs (e.g. 0,2)"
+            ) from None
+    return value
+
+
+def _database_url(value: str | None) -> str | None:
+    """``--database-url``: a URL the server's settings take, checked before any data is read."""
+    if value is not None:
+        from cli.serve import settings_for
+
+        settings_for(value)  # a bad URL: click.BadParameter naming --database-url
+    return value
+
+
 @eval_.command("uji-service")
 @uji_data_options(
     test_help="A UJIIndoorLoc-format test file; without it a held-out --split of --train."
@@ -712,11 +733,13 @@ def organic_uji(
 @click.option(
     "--buildings",
     default=None,
+    callback=lambda _ctx, _param, value: _building_ids(value),
     help="Only these BUILDINGIDs, comma-separated (a smaller, faster run).",
 )
 @click.option(
     "--database-url",
     default=None,
+    callback=lambda _ctx, _param, value: _database_url(value),
     help="The server's database (default: a temporary SQLite file).",
 )
 @click.option("--no-filter", is_flag=True, help="OIL_FILTER_ENABLED=0: accept every bind.")
@@ -758,7 +781,7 @@ def uji_service(
     data = _load(train_path)
     given = _load(test_path) if test_path is not None else None
     if buildings:
-        keep = [int(b) for b in buildings.split(",")]
+        keep = [int(b) for b in buildings.split(",")]  # checked by _building_ids
         data = data.subset(np.flatnonzero(np.isin(data.building, keep)))
         if given is not None:
             given = given.subset(np.flatnonzero(np.isin(given.building, keep)))

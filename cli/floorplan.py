@@ -14,7 +14,9 @@ _CONTENT_TYPES = {
     "thesis-xml": "application/xml",
     "geojson": "application/geo+json",
     "mall": "application/geo+json",
+    "dxf": "application/dxf",
 }
+_UNIT_NAMES = ("auto", "m", "ft", "mm", "cm", "in")  # as the server's import endpoint
 
 
 def format_report(out: dict[str, Any]) -> str:
@@ -53,29 +55,51 @@ def _parse_overrides(items: tuple[str, ...]) -> dict[str, str]:
 
 
 def _units(value: str) -> str | float:
-    if value in ("m", "ft"):
+    if value in _UNIT_NAMES:
         return value
     try:
-        return float(value)
+        factor = float(value)
     except ValueError:
-        raise click.BadParameter("use m, ft or a factor to metres", param_hint="--units") from None
+        factor = float("nan")
+    if not 0 < factor < float("inf"):
+        raise click.BadParameter(
+            "use auto, m, ft, mm, cm, in or a positive factor to metres", param_hint="--units"
+        )
+    return factor
+
+
+def _building_name(value: str) -> str:
+    """``--building``: a name the API takes as a path segment (oil/floorplan/limits.py),
+    checked before any file is read, the same for --server and --database-url."""
+    from oil.floorplan.limits import name_problem
+
+    problem = name_problem(value, "building")
+    if problem:
+        raise click.BadParameter(problem)
+    return value
 
 
 @click.command("import-floorplan")
 @click.argument("path", type=click.Path(exists=True, path_type=Path))
-@click.option("--building", required=True, help="Name to store the building under.")
+@click.option(
+    "--building",
+    required=True,
+    callback=lambda _ctx, _param, value: _building_name(value),
+    help="Name to store the building under.",
+)
 @click.option(
     "--format",
     "fmt",
     default="auto",
     show_default=True,
-    type=click.Choice(["auto", "thesis-xml", "geojson", "mall"]),
+    type=click.Choice(["auto", "thesis-xml", "geojson", "mall", "dxf"]),
 )
 @click.option(
     "--units",
-    default="m",
+    default="auto",
     show_default=True,
-    help="Units of the file: m, ft (the thesis corpus) or a factor to metres.",
+    help="Units of the file: auto (metres; a DXF file by its $INSUNITS header), m, ft (the "
+    "thesis corpus), mm, cm, in, or a factor to metres.",
 )
 @click.option(
     "--override",
@@ -153,7 +177,12 @@ def import_floorplan(
     out["report"] = local_report + [i for i in out["report"] if i not in local_report]
     click.echo(format_report(out))
     if json_out:
-        json_out.write_text(json.dumps(out, indent=2))
+        try:
+            json_out.write_text(json.dumps(out, indent=2))
+        except OSError as exc:  # the import is stored: say so, in one line
+            raise click.ClickException(
+                f"imported, but cannot write the report to {json_out}: {exc}"
+            ) from None
 
 
 def _via_server(path, result, *, server, token, building, fmt, units, overrides):
@@ -171,9 +200,7 @@ def _via_server(path, result, *, server, token, building, fmt, units, overrides)
                 )
             else:
                 data = path.read_bytes()
-                ctype = _CONTENT_TYPES.get(fmt) or (
-                    "application/xml" if data.lstrip()[:1] == b"<" else "application/geo+json"
-                )
+                ctype = _CONTENT_TYPES.get(fmt)  # auto: the SDK tells by the bytes
                 report = oil.import_floorplan(
                     building, data, format=fmt, units=units, overrides=overrides, content_type=ctype
                 )

@@ -14,17 +14,18 @@ if TYPE_CHECKING:
     from oil.matching.states import StateParams
 
 
-@click.group(help="Trajectory matching on a route network (thesis ch. 8).")
+@click.group(help="Trajectory matching on a route network (thesis chapter 8).")
 def match() -> None:
     pass
 
 
 @match.command("eval")
 @click.option("--data", type=click.Choice(["sim", "mall"]), default="sim", show_default=True)
-@click.option("--walks", type=int, default=30, show_default=True, help="Simulated walks.")
+@click.option("--walks", type=click.IntRange(min=1), default=30, show_default=True,
+              help="Simulated walks.")  # fmt: skip
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--floors", type=int, default=4, show_default=True)
-@click.option("--rooms-per-side", type=int, default=8, show_default=True)
+@click.option("--floors", type=click.IntRange(1, 200), default=4, show_default=True)
+@click.option("--rooms-per-side", type=click.IntRange(1, 500), default=8, show_default=True)
 @click.option("--json", "json_out", type=click.Path(path_type=Path), default=None)
 @click.option("--png", "png_dir", type=click.Path(path_type=Path), default=None)
 @click.option(
@@ -270,8 +271,11 @@ def _echo_summary(out: dict[str, Any], json_out: Path | None) -> None:
             f"end to end: time_to_5m_s {e['time_to_5m_s']}, share {e['share_below_5m_at_120s']}"
         )
     if json_out is not None:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(out, indent=1))
+        try:
+            json_out.parent.mkdir(parents=True, exist_ok=True)
+            json_out.write_text(json.dumps(out, indent=1))
+        except OSError as exc:
+            raise click.ClickException(f"cannot write {json_out}: {exc}") from None
         click.echo(f"wrote {json_out}")
 
 
@@ -332,8 +336,11 @@ def run(log: Path, out_dir: Path, routes: Path | None, building: str | None, ser
     if "truth" in out:
         click.echo(f"  against the truth: {out['truth']}")
     if json_out is not None:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(out, indent=1))
+        try:
+            json_out.parent.mkdir(parents=True, exist_ok=True)
+            json_out.write_text(json.dumps(out, indent=1))
+        except OSError as exc:
+            raise click.ClickException(f"cannot write {json_out}: {exc}") from None
         click.echo(f"wrote {json_out}")
     click.echo(f"wrote {out['geojson']} and {out['png']}")
 
@@ -349,6 +356,9 @@ def simulate(building: Path, out: Path, seed: int, duration: float) -> None:
     log for `oil match run` and its truth (`--truth`)."""
     from cli.match_sensor import simulate_log
 
-    res = simulate_log(building, out, seed=seed, duration_s=duration)
+    try:
+        res = simulate_log(building, out, seed=seed, duration_s=duration)
+    except OSError as exc:  # the log or its truth cannot be written there
+        raise click.ClickException(f"cannot write {out}: {exc}") from None
     click.echo(f"wrote {res['log']} ({res['duration_s']} s, start floor {res['start_floor']}) "
                f"and {res['truth']}")  # fmt: skip

@@ -17,7 +17,10 @@ def _network(site: Path) -> tuple[Any, Any]:
     from oil.floorplan.mall import load_mall_site
     from oil.routes.build import build_route_network
 
-    building = load_mall_site(site).building
+    try:
+        building = load_mall_site(site).building
+    except (OSError, ValueError) as exc:  # no data here: one line, not a traceback
+        raise click.ClickException(f"cannot read the mall site {site}: {exc} (--site)") from None
     return building, build_route_network(building)
 
 
@@ -98,8 +101,11 @@ def mall_eval(
         f"  floor per trace {report['floor_hit_trace']}, {report['wall_s']} s"
     )
     if json_out is not None:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(report, indent=1))
+        try:
+            json_out.parent.mkdir(parents=True, exist_ok=True)
+            json_out.write_text(json.dumps(report, indent=1))
+        except OSError as exc:
+            raise click.ClickException(f"cannot write {json_out}: {exc}") from None
         click.echo(f"wrote {json_out}")
     if png_dir is not None:
         png_dir.mkdir(parents=True, exist_ok=True)
@@ -136,9 +142,14 @@ def run(
         trajectory_rows,
     )
 
+    try:  # before the site is read: a file that is no trace is a one-line error
+        name = load_mall_trace(log).name
+    except (OSError, ValueError) as exc:
+        raise click.ClickException(
+            f"{log} is neither a sensor log (CSV) nor a mall trace: {exc}"
+        ) from None
     site = site or ilc_site("site1")
     building, net = _network(site)
-    name = load_mall_trace(log).name
     models, cfg = train_site(
         site, building, net, MallConfig(), exclude={name}, limit=train_limit, cache_dir=cache_dir,
         progress=click.echo,

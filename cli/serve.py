@@ -2,19 +2,25 @@
 
 from __future__ import annotations
 
+import errno
 import socket
 
 import click
 
 
 def port_in_use(host: str, port: int) -> bool:
-    """True if something already listens on ``host:port``."""
+    """True if something already listens on ``host:port``; any other reason the address
+    cannot be listened on (an unknown host, an address not on this machine, a port below
+    1024 without the right) is a one-line :class:`click.ClickException` saying which."""
     with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             s.bind((host, port))
-        except OSError:
-            return True
+        except OSError as exc:
+            if exc.errno == errno.EADDRINUSE:
+                return True
+            reason = exc.strerror or str(exc)
+            raise click.ClickException(f"cannot listen on {host}:{port}: {reason}") from None
     return False
 
 
@@ -31,6 +37,9 @@ def settings_for(database_url: str | None, **overrides):
         check_filter_settings(settings.organic)
         return settings
     except SettingsError as exc:
+        if database_url and exc.variable == "OIL_DATABASE_URL":  # the option's value: usage
+            message = str(exc).replace("invalid setting OIL_DATABASE_URL=", "", 1)
+            raise click.BadParameter(message, param_hint="'--database-url'") from None
         raise click.ClickException(str(exc)) from None
 
 
@@ -89,19 +98,19 @@ def migrate_or_fail(target) -> None:
 
     from server.db import engine_from_settings, make_engine, migrate
 
-    if isinstance(target, str):
-        database_url, engine = target, make_engine(target)
-    else:
-        database_url, engine = target.database_url, engine_from_settings(target)
+    database_url = target if isinstance(target, str) else target.database_url
+    engine = None
     try:
+        engine = make_engine(target) if isinstance(target, str) else engine_from_settings(target)
         migrate(engine)
-    except SQLAlchemyError as exc:
+    except (SQLAlchemyError, OSError) as exc:  # OSError: an SQLite folder or lock file
         raise click.ClickException(
             f"cannot migrate the database at {_safe(database_url)}: {exc.__class__.__name__}: "
             f"{str(exc).splitlines()[0]}"
         ) from exc
     finally:
-        engine.dispose()
+        if engine is not None:
+            engine.dispose()
 
 
 def _safe(url: str) -> str:
