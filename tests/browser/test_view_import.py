@@ -62,3 +62,20 @@ def test_dry_run_lists_the_binds_a_plan_would_orphan(ui, web, tmp_path):
     want = web.admin.get("/v1/admin/binds", params=params).json()["items"]
     assert listed and sorted(listed) == sorted(b["id"] for b in want)
     assert web.admin.get(f"/v1/buildings/{web.building}").json()["plan_version"] == before
+
+
+def test_an_emptied_units_field_sends_auto(ui, web, tmp_path):
+    """The units field defaults to 'auto'; emptied, it must mean the same, not metres."""
+    from oil.sim.building import generate_office_building
+
+    name = "Web Import Units"
+    plan = generate_office_building(seed=6, floors=1, rooms_per_side=2, name=name)
+    ui.login(web.admin_token, "import")
+    p = ui.page
+    p.fill("#i-building", name)
+    p.set_input_files("#i-file", str(_plan_file(tmp_path, "units", plan)))
+    p.fill("#i-units", "")
+    with p.expect_request(lambda r: r.method == "POST" and "/floorplan" in r.url) as sent:
+        p.click("#i-dry")
+    p.wait_for_selector('.import-summary[data-dry-run="true"]')
+    assert "units=auto" in sent.value.url

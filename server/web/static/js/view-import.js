@@ -48,7 +48,7 @@ export class ImportView {
       file,
       building: f.building.value.trim(),
       type: TYPES[ext] || file?.type || "application/octet-stream",
-      query: { format: f.format.value, units: f.units.value.trim() || "m", override: overrides },
+      query: { format: f.format.value, units: f.units.value.trim() || "auto", override: overrides },
     };
   }
 
