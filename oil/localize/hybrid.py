@@ -41,6 +41,7 @@ from oil.localize.floor_model import (
     weak_scan_position,
 )
 from oil.localize.hierarchical import HierarchicalLocalizer
+from oil.localize.kernels import run_sums
 from oil.localize.naive_bayes import Features, Localization
 
 _MAX, _MIN, _SUM = np.maximum.reduce, np.minimum.reduce, np.add.reduce  # (no Python wrapper)
@@ -189,57 +190,47 @@ class ScanKNN:
         val = v[row, ap].astype(np.float32).astype(np.float64)
         self.sizes_ = self.sizes_arr_.tolist()
         self.positions_ = [pos[first[g] : first[g] + self.sizes_[g]] for g in range(self.n_groups_)]
-        # per (group, AP) views of the CSR: a scan's entries are their concatenation. Each
-        # (group, AP) run is one (2, L) int64 block, the rows then the values' float64 bits,
-        # so that one concatenation gathers both (the values viewed back as float64).
-        p = self.ptr_.tolist()
-        na = self.n_aps_
-        self.lengths_ = np.diff(self.ptr_).reshape(self.n_groups_, na)
-        run_len = np.diff(self.ptr_)
-        at = self.ptr_[:-1].repeat(run_len) + np.arange(local.size)  # 2 p_key + i - p_key
-        packed = np.empty(2 * local.size, dtype=np.int64)
-        packed[at] = local
-        packed.view(np.float64)[at + run_len.repeat(run_len)] = val
-        self.packed_views_ = [
-            [packed[2 * p[g * na + a] : 2 * p[g * na + a + 1]].reshape(2, -1) for a in range(na)]
-            for g in range(self.n_groups_)
-        ]
+        # the CSR's rows and values; a scan's (group, AP) runs are summed where they lie
+        # (:func:`~oil.localize.kernels.run_sums`), from the last heard AP to the first
+        self.rows_ = np.ascontiguousarray(local, dtype=np.intp)
+        self.values_ = np.ascontiguousarray(val)
+        self.lengths_ = np.diff(self.ptr_).reshape(self.n_groups_, self.n_aps_)
         return self
+
+    def _add_similarity(self, out: np.ndarray, desc: np.ndarray, q: np.ndarray, group: int) -> None:
+        """Adds to ``out`` (``group``'s size) the similarities to ``group``'s scans: the runs
+        of the heard AP columns ``desc`` (decreasing), ``q`` their readings' vector."""
+        key = desc + group * self.n_aps_
+        run_sums(self.ptr_.take(key), self.ptr_.take(key + 1), self.rows_, self.values_, q, out)
 
     def group_similarity(self, cols: list[int], q: np.ndarray, group: int) -> np.ndarray:
         """:meth:`similarity` to the scans of one valid ``group``, ``cols`` a list of AP
-        columns: the heard APs' runs of the group's CSR concatenated and summed per scan
-        with one ``bincount`` (in the order of ``cols``, then of the scans)."""
-        if not cols:
-            return np.zeros(self.sizes_[group])
-        pk = self.packed_views_[group]
-        x = np.concatenate([pk[a] for a in cols], axis=1)
-        w = x[1].view(np.float64)
-        w *= q.repeat(self.lengths_[group].take(cols))
-        return np.bincount(x[0], weights=w, minlength=self.sizes_[group])
+        columns: the heard APs' runs of the group's CSR summed per scan where they lie
+        (:func:`~oil.localize.kernels.run_sums`), each scan's terms from the last heard AP
+        column to the first."""
+        out = np.zeros(self.sizes_[group])
+        if cols:
+            o = np.argsort(cols)[::-1]  # the heard APs from the last to the first
+            self._add_similarity(out, np.asarray(cols, dtype=np.intp).take(o), q.take(o), group)
+        return out
 
     def searched_similarity(
         self, cols: np.ndarray, cl: list[int], q: np.ndarray, groups: list[int]
     ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`similarity` to the scans of several valid ``groups`` in one array (their
-        runs concatenated and summed with one ``bincount``): ``(sims, starts)``, group
-        ``groups[i]``'s scans at ``sims[starts[i] : starts[i] + sizes_[groups[i]]]``.
-        ``cols``: the heard AP columns (intp), ``cl`` the same as a list."""
-        if len(groups) == 1:
-            return self.group_similarity(cl, q, groups[0]), np.zeros(1, dtype=np.intp)
-        pk, sz = self.packed_views_, self.sizes_
-        lens = self.lengths_[groups].take(cols, axis=1)  # (groups, heard APs)
-        x = np.concatenate([pk[g][a] for g in groups for a in cl], axis=1)
-        rows, w = x[0], x[1].view(np.float64)
-        w *= q[None, :].repeat(len(groups), axis=0).ravel().repeat(lens.ravel())
-        ends = lens.sum(axis=1).cumsum().tolist()
+        """:meth:`similarity` to the scans of several valid ``groups`` in one array (each
+        group's runs summed into its part, :meth:`group_similarity`): ``(sims, starts)``,
+        group ``groups[i]``'s scans at ``sims[starts[i] : starts[i] + sizes_[groups[i]]]``.
+        ``cols``: the heard AP columns (intp, not empty), ``cl`` the same as a list."""
+        sz = self.sizes_
         starts = [0] * len(groups)
-        for i in range(1, len(groups)):  # each group's rows after the groups before it
+        for i in range(1, len(groups)):  # each group's scans after the groups before it
             starts[i] = starts[i - 1] + sz[groups[i - 1]]
-            rows[ends[i - 1] : ends[i]] += starts[i]
-        return np.bincount(rows, weights=w, minlength=starts[-1] + sz[groups[-1]]), np.array(
-            starts, dtype=np.intp
-        )
+        sims = np.zeros(starts[-1] + sz[groups[-1]])
+        o = cols.argsort()[::-1]  # the heard APs from the last to the first
+        desc, qd = cols.take(o), q.take(o)
+        for g, a in zip(groups, starts, strict=True):
+            self._add_similarity(sims[a : a + sz[g]], desc, qd, g)
+        return sims, np.array(starts, dtype=np.intp)
 
     def similarities(
         self, cols: np.ndarray, q: np.ndarray, groups: np.ndarray

@@ -22,6 +22,7 @@ import numpy as np
 
 from oil.fingerprint.database import FingerprintArrays, FingerprintDB
 from oil.fingerprint.estimators import EstimatorConfig, RSSIGrid, detection_probability, log_pmf
+from oil.localize.kernels import row_sums
 from oil.localize.uncertainty import RadiusModel, default_radius_model
 
 Features = Literal["strength", "detection", "hybrid"]
@@ -300,7 +301,6 @@ class NaiveBayesLocalizer:
         packed.view(np.float64)[at + 2 * run[ap_of]] = self.det_delta_.astype(np.float64)
         runs = zip(ptr[:-1], ptr[1:], strict=True)
         self.pair_views_ = [packed[3 * a : 3 * b].reshape(3, -1) for a, b in runs]
-        self.offset_index_ = np.arange(self.offsets_.size, dtype=np.intp)
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "arrays_"):
@@ -345,8 +345,8 @@ class NaiveBayesLocalizer:
         candidate (position in ``cand``) of each gathered pair. ``cols`` (intp) non-empty.
 
         The heard APs' pairs are their contiguous runs (:meth:`_compile_views`), summed per
-        candidate with ``bincount`` in pair order, the strength terms of all offsets with one
-        ``bincount`` over (candidate, offset) bins: the same sums, in the same order, as one
+        candidate in pair order (:func:`~oil.localize.kernels.row_sums`, each device offset's
+        strength terms and the detection terms): the same sums, in the same order, as one
         ``bincount`` per offset over all spaces."""
         cl = cols.tolist()
         pv = self.pair_views_
@@ -367,17 +367,13 @@ class NaiveBayesLocalizer:
         flat = b.repeat(lengths, axis=1)
         flat += x[1]
         vals = self.strength_flat_.take(flat)  # (n_offsets, n_pairs), float32
-        if offs.size == 1:
-            s_llr = np.bincount(spc, weights=vals[0], minlength=nc)
-        else:  # per-candidate max over the device offsets (max is exact: order-free)
-            key = self.offset_index_[:, None] * nc + spc  # (offset, candidate) bins
-            s = np.bincount(key.ravel(), weights=vals.ravel(), minlength=nc * offs.size)
-            s_llr = np.maximum.reduce(s.reshape(offs.size, nc))
+        # per-candidate max over the device offsets (max is exact: order-free)
+        s_llr = np.maximum.reduce(row_sums(spc, vals, nc))
         if self.features == "strength":
             return cand, spc, s_llr, s_llr
         det = len(cl) * self.h0_.take(cand)
         det += self.l1m_.take(cand)  # (same operation order as l1m_ + m * h0_ + sum)
-        det += np.bincount(spc, weights=x[2].view(np.float64), minlength=nc)
+        det += row_sums(spc, x[2].view(np.float64)[None, :], nc)[0]
         if self.features == "hybrid":
             det += s_llr
         return cand, spc, det, s_llr
