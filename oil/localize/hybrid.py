@@ -295,7 +295,7 @@ class ScanKNN:
     ) -> tuple[float, float] | None:
         """Mean position of ``group``'s scans ``rows`` weighted by their similarities."""
         w = np.maximum(np.asarray(sim, dtype=float), 0.0)
-        total = w.sum()
+        total = _SUM(w)
         if rows.size == 0 or total <= 0:
             return None
         xy = w @ self.positions_[group][rows] / total
@@ -525,12 +525,12 @@ class HybridLocalizer(HierarchicalLocalizer):
         if decided is None:  # a tie at a k-th place: the per-floor path makes the choice
             decided = self._decide_per_floor(knn, cols, cl, q, searched, nb_mass, rssi)
         f, kxy, top_s, b_mass, f_mass, total = decided
-        on_f = fc == f
+        on_f = (fc == f).nonzero()[0]
         qn = math.sqrt(float(q @ q))
         res = self.nb_._result(
-            cand[on_f],
-            score[on_f],
-            s_llr[on_f],
+            cand.take(on_f),
+            score.take(on_f),
+            s_llr.take(on_f),
             len(cl),
             building_probability=b_mass / total,
             floor_probability=f_mass / b_mass if b_mass > 0 else None,

@@ -64,6 +64,35 @@ def row_sums(keys: np.ndarray, vals: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
+def key_sums(keys: np.ndarray, vals: np.ndarray, n: int) -> np.ndarray:
+    """:func:`row_sums` of one row: ``np.bincount(keys, vals, n)``, the same floats.
+
+    Parameters
+    ----------
+    keys : ndarray of intp, shape (m,)
+        Each entry's bin, ``0 <= keys < n``.
+    vals : ndarray of float64, shape (m,)
+        The values.
+    n : int
+        The number of bins.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The sums.
+
+    Examples
+    --------
+    >>> key_sums(np.array([1, 0, 1]), np.array([1.0, 2.0, 3.0]), 3).tolist()
+    [2.0, 4.0, 0.0]
+    """
+    if _csc_matvec is None:  # pragma: no cover - the reference, where scipy's layout differs
+        return np.bincount(keys, weights=vals, minlength=n)
+    out = np.zeros(n)
+    _csc_matvec(n, 1, np.array([0, keys.size], dtype=np.intp), keys, vals, _ONE, out)
+    return out
+
+
 def run_sums(
     starts: np.ndarray,
     ends: np.ndarray,

@@ -22,7 +22,7 @@ import numpy as np
 
 from oil.fingerprint.database import FingerprintArrays, FingerprintDB
 from oil.fingerprint.estimators import EstimatorConfig, RSSIGrid, detection_probability, log_pmf
-from oil.localize.kernels import row_sums
+from oil.localize.kernels import key_sums, row_sums
 from oil.localize.uncertainty import RadiusModel, default_radius_model
 
 Features = Literal["strength", "detection", "hybrid"]
@@ -354,7 +354,7 @@ class NaiveBayesLocalizer:
         sp = x[0]
         mark = np.zeros(self.arrays_.n_spaces, dtype=np.intp)
         mark[sp] = 1
-        cand = np.flatnonzero(mark)
+        cand = mark.nonzero()[0]
         np.cumsum(mark, out=mark)
         spc = mark.take(sp)
         spc -= 1
@@ -373,7 +373,7 @@ class NaiveBayesLocalizer:
             return cand, spc, s_llr, s_llr
         det = len(cl) * self.h0_.take(cand)
         det += self.l1m_.take(cand)  # (same operation order as l1m_ + m * h0_ + sum)
-        det += row_sums(spc, x[2].view(np.float64)[None, :], nc)[0]
+        det += key_sums(spc, x[2].view(np.float64), nc)
         if self.features == "hybrid":
             det += s_llr
         return cand, spc, det, s_llr

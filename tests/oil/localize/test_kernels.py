@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from oil.localize import kernels
 from oil.localize.hybrid import ScanKNN
-from oil.localize.kernels import row_sums, run_sums
+from oil.localize.kernels import key_sums, row_sums, run_sums
 
 
 @pytest.fixture(params=["scipy", "numpy"])
@@ -32,6 +32,8 @@ def test_row_sums_are_bincounts_of_each_row_in_float64(kernel: str) -> None:
     for r in range(3):
         np.testing.assert_array_equal(got[r], np.bincount(keys, weights=vals[r], minlength=9))
     assert got[:, 7:].tolist() == [[0.0, 0.0]] * 3  # bins no key reaches
+    one = key_sums(keys, vals[1].astype(np.float64), 9)
+    np.testing.assert_array_equal(one, np.bincount(keys, weights=vals[1], minlength=9))
 
 
 @settings(max_examples=40, deadline=None)
