@@ -219,6 +219,8 @@ class FloorClassifier:
         building of fewer than 8 floors (then the softmax is one max, one sum and no
         scatter; ``np.add.reduce`` sums fewer than 8 values in order, as ``reduceat``)."""
         self.w_ordered_ = np.ascontiguousarray(self.weights_[:, self.order_])
+        # (presence | strength, AP, floor): one take of a scan's APs gives its rows of both
+        self.w_split_ = self.w_ordered_.reshape(2, -1, self.order_.size)
         self.bias_ordered_ = self.bias_[self.order_]
         nf = self.bias_.size
         self.one_building_ = bool(
@@ -308,7 +310,7 @@ class FloorClassifier:
     def _logits(self, cols: np.ndarray, rssi: np.ndarray) -> np.ndarray:
         """The floors' logits in building order (``order_``) of one scan."""
         cols = np.asarray(cols, dtype=np.intp)
-        if not hasattr(self, "w_ordered_"):  # (fitted before _compile existed)
+        if not hasattr(self, "w_split_"):  # (fitted before _compile made it)
             self._compile()
         m = cols.size
         u = (np.asarray(rssi, dtype=float) + self.shift) / self.shift
@@ -320,7 +322,7 @@ class FloorClassifier:
         v = np.empty(2 * m)
         v[:m] = 1.0 / math.sqrt(max(m, 1))  # (sqrt is correctly rounded: the same float)
         v[m:] = u / norm if norm > 0 else u
-        rows = np.concatenate([cols, cols + self.n_aps_])
-        z = v @ self.w_ordered_.take(rows, axis=0)
+        # the presence rows of cols, then their strength rows (as in ``v``)
+        z = v @ self.w_split_.take(cols, axis=1).reshape(2 * m, self.w_split_.shape[2])
         z += self.bias_ordered_
         return z
