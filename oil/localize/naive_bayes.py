@@ -367,8 +367,10 @@ class NaiveBayesLocalizer:
         flat = b.repeat(lengths, axis=1)
         flat += x[1]
         vals = self.strength_flat_.take(flat)  # (n_offsets, n_pairs), float32
-        # per-candidate max over the device offsets (max is exact: order-free)
-        s_llr = np.maximum.reduce(row_sums(spc, vals, nc))
+        if offs.size == 1:  # (one call: fewer than row_sums's for one row)
+            s_llr = np.bincount(spc, weights=vals[0], minlength=nc)
+        else:  # per-candidate max over the device offsets (max is exact: order-free)
+            s_llr = np.maximum.reduce(row_sums(spc, vals, nc))
         if self.features == "strength":
             return cand, spc, s_llr, s_llr
         det = len(cl) * self.h0_.take(cand)
