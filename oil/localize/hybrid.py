@@ -41,7 +41,7 @@ from oil.localize.floor_model import (
     weak_scan_position,
 )
 from oil.localize.hierarchical import HierarchicalLocalizer
-from oil.localize.kernels import run_sums
+from oil.localize.kernels import run_sums, spread
 from oil.localize.naive_bayes import Features, Localization
 
 _MAX, _MIN, _SUM = np.maximum.reduce, np.minimum.reduce, np.add.reduce  # (no Python wrapper)
@@ -197,11 +197,23 @@ class ScanKNN:
         self.lengths_ = np.diff(self.ptr_).reshape(self.n_groups_, self.n_aps_)
         return self
 
-    def _add_similarity(self, out: np.ndarray, desc: np.ndarray, q: np.ndarray, group: int) -> None:
-        """Adds to ``out`` (``group``'s size) the similarities to ``group``'s scans: the runs
-        of the heard AP columns ``desc`` (decreasing), ``q`` their readings' vector."""
-        key = desc + group * self.n_aps_
-        run_sums(self.ptr_.take(key), self.ptr_.take(key + 1), self.rows_, self.values_, q, out)
+    def _add_similarity(
+        self, out: np.ndarray, runs: np.ndarray, xs: np.ndarray, group: int
+    ) -> None:
+        """Adds to ``out`` (``group``'s size) the similarities to ``group``'s scans:
+        ``runs`` the heard AP columns from the last to the first, each twice, the second
+        time plus one (their runs' starts and ends), ``xs`` their readings' vector,
+        :func:`~oil.localize.kernels.spread`."""
+        run_sums(self.ptr_.take(runs + group * self.n_aps_), self.rows_, self.values_, xs, out)
+
+    @staticmethod
+    def _runs(cols: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_add_similarity`'s ``runs`` and ``xs`` for the heard AP columns ``cols``
+        (intp, not empty) and their vector ``q``."""
+        o = cols.argsort()[::-1]  # the heard APs from the last to the first
+        runs = cols.take(o).repeat(2)
+        runs[1::2] += 1
+        return runs, spread(q.take(o))
 
     def group_similarity(self, cols: list[int], q: np.ndarray, group: int) -> np.ndarray:
         """:meth:`similarity` to the scans of one valid ``group``, ``cols`` a list of AP
@@ -210,8 +222,7 @@ class ScanKNN:
         column to the first."""
         out = np.zeros(self.sizes_[group])
         if cols:
-            o = np.argsort(cols)[::-1]  # the heard APs from the last to the first
-            self._add_similarity(out, np.asarray(cols, dtype=np.intp).take(o), q.take(o), group)
+            self._add_similarity(out, *self._runs(np.asarray(cols, dtype=np.intp), q), group)
         return out
 
     def searched_similarity(
@@ -226,10 +237,9 @@ class ScanKNN:
         for i in range(1, len(groups)):  # each group's scans after the groups before it
             starts[i] = starts[i - 1] + sz[groups[i - 1]]
         sims = np.zeros(starts[-1] + sz[groups[-1]])
-        o = cols.argsort()[::-1]  # the heard APs from the last to the first
-        desc, qd = cols.take(o), q.take(o)
+        runs, xs = self._runs(cols, q)
         for g, a in zip(groups, starts, strict=True):
-            self._add_similarity(sims[a : a + sz[g]], desc, qd, g)
+            self._add_similarity(sims[a : a + sz[g]], runs, xs, g)
         return sims, np.array(starts, dtype=np.intp)
 
     def similarities(

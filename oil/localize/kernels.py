@@ -94,30 +94,26 @@ def key_sums(keys: np.ndarray, vals: np.ndarray, n: int) -> np.ndarray:
 
 
 def run_sums(
-    starts: np.ndarray,
-    ends: np.ndarray,
-    rows: np.ndarray,
-    vals: np.ndarray,
-    x: np.ndarray,
-    out: np.ndarray,
+    bounds: np.ndarray, rows: np.ndarray, vals: np.ndarray, xs: np.ndarray, out: np.ndarray
 ) -> None:
-    """``out[rows[i]] += vals[i] * x[j]`` for the entries ``i`` of each run
-    ``starts[j] <= i < ends[j]`` of the arrays ``rows`` / ``vals``, run after run, without
-    gathering the runs: a CSC product whose columns are the runs and, between two runs,
-    an empty column from ``ends[j]`` back to ``starts[j + 1]``, so the runs must come in
-    *decreasing* order (``starts[j + 1] <= ends[j]``; e.g. the runs of a CSR's rows taken
-    from the last to the first). Each ``out[r]`` gets its terms in the order of the runs.
+    """``out[rows[i]] += vals[i] * x[j]`` for the entries ``i`` of each run ``j``,
+    ``bounds[2 j] <= i < bounds[2 j + 1]``, of the arrays ``rows`` / ``vals``, run after
+    run, without gathering the runs: a CSC product whose columns are the runs and, between
+    two runs, an empty column from the end of one back to the start of the next, so the
+    runs must come in *decreasing* order (``bounds[2 j + 2] <= bounds[2 j + 1]``; e.g. the
+    runs of a CSR's rows taken from the last to the first). Each ``out[r]`` gets its terms
+    in the order of the runs. ``xs`` is :func:`spread` ``(x)``.
 
     Parameters
     ----------
-    starts, ends : ndarray of intp, shape (m,)
-        The runs, in decreasing order (``m >= 1``).
+    bounds : ndarray of intp, shape (2 m,)
+        Each run's start and end, the runs in decreasing order (``m >= 1``).
     rows : ndarray of intp
         Each entry's row in ``out``.
     vals : ndarray of float64
         Each entry's value.
-    x : ndarray of float64, shape (m,)
-        Each run's factor.
+    xs : ndarray of float64, shape (2 m - 1,)
+        Each run's factor at the even places, 0 between (:func:`spread`).
     out : ndarray of float64
         Added to in place (a contiguous array, e.g. a slice of a larger one).
 
@@ -125,20 +121,38 @@ def run_sums(
     --------
     >>> out = np.zeros(3)
     >>> rows, vals = np.array([0, 1, 2, 0]), np.array([1.0, 2.0, 3.0, 4.0])
-    >>> run_sums(np.array([3, 0]), np.array([4, 2]), rows, vals, np.array([10.0, 1.0]), out)
+    >>> run_sums(np.array([3, 4, 0, 2]), rows, vals, spread(np.array([10.0, 1.0])), out)
     >>> out.tolist()
     [41.0, 2.0, 0.0]
     """
-    m = starts.size
     if _csc_matvec is None:  # pragma: no cover - the reference, where scipy's layout differs
+        starts, ends, x = bounds[0::2], bounds[1::2], xs[0::2]
         runs = zip(starts.tolist(), ends.tolist(), strict=True)
         at = np.concatenate([np.arange(a, b) for a, b in runs])
         w = vals.take(at) * x.repeat(ends - starts)
         out += np.bincount(rows.take(at), weights=w, minlength=out.size)
         return
-    ptr = np.empty(2 * m, dtype=np.intp)
-    ptr[0::2] = starts
-    ptr[1::2] = ends
-    xs = np.zeros(2 * m - 1)
+    _csc_matvec(out.size, xs.size, bounds, rows, vals, xs, out)
+
+
+def spread(x: np.ndarray) -> np.ndarray:
+    """:func:`run_sums`'s factors: ``x`` at the even places of ``2 x.size - 1``, 0 between
+    (the empty columns').
+
+    Parameters
+    ----------
+    x : ndarray of float64, shape (m,)
+        Each run's factor (``m >= 1``).
+
+    Returns
+    -------
+    ndarray, shape (2 m - 1,)
+
+    Examples
+    --------
+    >>> spread(np.array([1.0, 2.0, 3.0])).tolist()
+    [1.0, 0.0, 2.0, 0.0, 3.0]
+    """
+    xs = np.zeros(2 * x.size - 1)
     xs[0::2] = x
-    _csc_matvec(out.size, 2 * m - 1, ptr, rows, vals, xs, out)
+    return xs

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from oil.localize import kernels
 from oil.localize.hybrid import ScanKNN
-from oil.localize.kernels import key_sums, row_sums, run_sums
+from oil.localize.kernels import key_sums, row_sums, run_sums, spread
 
 
 @pytest.fixture(params=["scipy", "numpy"])
@@ -55,7 +55,8 @@ def test_run_sums_add_the_runs_in_place_in_their_order(seed: int) -> None:
         if name == "numpy":
             kernels._csc_matvec = None
         try:
-            run_sums(starts, ends, rows, vals, x, big[2 : 2 + n])  # a slice: in place
+            bounds = np.c_[starts, ends].ravel().astype(np.intp)
+            run_sums(bounds, rows, vals, spread(x), big[2 : 2 + n])  # a slice: in place
         finally:
             kernels._csc_matvec = saved
         np.testing.assert_allclose(big[2 : 2 + n], 0.5 + want, rtol=0, atol=1e-12)
@@ -67,7 +68,7 @@ def test_run_sums_on_zeros_are_the_bincount_of_the_runs_exactly(kernel: str) -> 
     vals = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
     out = np.zeros(3)
     # the runs of "APs" 2 and 0 of a CSR with runs [0, 3), [3, 5), [5, 6)
-    run_sums(np.array([5, 0]), np.array([6, 3]), rows, vals, np.array([10.0, 100.0]), out)
+    run_sums(np.array([5, 6, 0, 3]), rows, vals, spread(np.array([10.0, 100.0])), out)
     assert out.tolist() == [100.0, 260.0, 300.0]
 
 
