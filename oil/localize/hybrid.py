@@ -19,8 +19,8 @@ space vary), a k-NN over those scans errs differently, and the two are combined:
 
 The k-NN uses cosine similarity on the positive representation ``rssi + 105`` (undetected =
 0), which is insensitive to a global gain factor between phones. Each floor's scans are one
-sparse AP-major matrix: a scan costs, per searched floor, a gather over its heard APs and one
-``bincount`` (no loop over scans or spaces). The defaults were chosen on the user, phone
+sparse AP-major matrix: a scan costs, per searched floor, one compiled pass over its heard
+APs' runs of it (:func:`~oil.localize.kernels.run_sums`; no loop over scans or spaces). The defaults were chosen on the user, phone
 and time splits of UJIIndoorLoc together (docs/localization.md).
 """
 
@@ -106,8 +106,9 @@ class ScanKNN:
     """Cosine similarity of a scan to reference scans, one sparse AP-major matrix per group.
 
     Each group's (floor's) normalised scans are stored by AP (CSR: for each AP, the scans that
-    heard it and their values), so a scan costs, per searched group, one gather over its heard
-    APs and one ``bincount``: bounded by the searched groups' scans, with no dense matrix.
+    heard it and their values), so a scan costs, per searched group, one pass over its heard
+    APs' runs (:func:`~oil.localize.kernels.run_sums`): bounded by the searched groups'
+    scans, with no dense matrix.
 
     Parameters
     ----------
@@ -172,8 +173,7 @@ class ScanKNN:
         self.n_groups_ = max(int(groups.max()) + 1 if groups.size else 0, int(n_groups))
         self.n_aps_ = x.shape[1]
         # One (group, AP)-major CSR for all groups: key = group * n_aps + AP, and for each key
-        # the group's scans (local row numbers) that heard the AP, with their values. Several
-        # groups are then searched with one gather and one bincount.
+        # the group's scans (local row numbers) that heard the AP, with their values.
         order = np.argsort(groups, kind="stable")
         v, pos, groups = v[order], pos[order], groups[order]
         self.sizes_arr_ = np.bincount(groups, minlength=self.n_groups_).astype(np.intp)
