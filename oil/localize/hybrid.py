@@ -19,9 +19,10 @@ space vary), a k-NN over those scans errs differently, and the two are combined:
 
 The k-NN uses cosine similarity on the positive representation ``rssi + 105`` (undetected =
 0), which is insensitive to a global gain factor between phones. Each floor's scans are one
-sparse AP-major matrix: a scan costs, per searched floor, a gather over its heard APs and one
-``bincount`` (no loop over scans or spaces). The defaults were chosen on the user, phone
-and time splits of UJIIndoorLoc together (docs/localization.md).
+sparse AP-major matrix: a scan costs, per searched floor, one compiled pass over its heard
+APs' runs of it (:func:`~oil.localize.kernels.run_sums`; no loop over scans or spaces). The
+defaults were chosen on the user, phone and time splits of UJIIndoorLoc together
+(docs/localization.md).
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ from oil.localize.floor_model import (
     weak_scan_position,
 )
 from oil.localize.hierarchical import HierarchicalLocalizer
+from oil.localize.kernels import run_sums, spread
 from oil.localize.naive_bayes import Features, Localization
 
 _MAX, _MIN, _SUM = np.maximum.reduce, np.minimum.reduce, np.add.reduce  # (no Python wrapper)
@@ -105,8 +107,9 @@ class ScanKNN:
     """Cosine similarity of a scan to reference scans, one sparse AP-major matrix per group.
 
     Each group's (floor's) normalised scans are stored by AP (CSR: for each AP, the scans that
-    heard it and their values), so a scan costs, per searched group, one gather over its heard
-    APs and one ``bincount``: bounded by the searched groups' scans, with no dense matrix.
+    heard it and their values), so a scan costs, per searched group, one pass over its heard
+    APs' runs (:func:`~oil.localize.kernels.run_sums`): bounded by the searched groups'
+    scans, with no dense matrix.
 
     Parameters
     ----------
@@ -171,8 +174,7 @@ class ScanKNN:
         self.n_groups_ = max(int(groups.max()) + 1 if groups.size else 0, int(n_groups))
         self.n_aps_ = x.shape[1]
         # One (group, AP)-major CSR for all groups: key = group * n_aps + AP, and for each key
-        # the group's scans (local row numbers) that heard the AP, with their values. Several
-        # groups are then searched with one gather and one bincount.
+        # the group's scans (local row numbers) that heard the AP, with their values.
         order = np.argsort(groups, kind="stable")
         v, pos, groups = v[order], pos[order], groups[order]
         self.sizes_arr_ = np.bincount(groups, minlength=self.n_groups_).astype(np.intp)
@@ -189,57 +191,57 @@ class ScanKNN:
         val = v[row, ap].astype(np.float32).astype(np.float64)
         self.sizes_ = self.sizes_arr_.tolist()
         self.positions_ = [pos[first[g] : first[g] + self.sizes_[g]] for g in range(self.n_groups_)]
-        # per (group, AP) views of the CSR: a scan's entries are their concatenation. Each
-        # (group, AP) run is one (2, L) int64 block, the rows then the values' float64 bits,
-        # so that one concatenation gathers both (the values viewed back as float64).
-        p = self.ptr_.tolist()
-        na = self.n_aps_
-        self.lengths_ = np.diff(self.ptr_).reshape(self.n_groups_, na)
-        run_len = np.diff(self.ptr_)
-        at = self.ptr_[:-1].repeat(run_len) + np.arange(local.size)  # 2 p_key + i - p_key
-        packed = np.empty(2 * local.size, dtype=np.int64)
-        packed[at] = local
-        packed.view(np.float64)[at + run_len.repeat(run_len)] = val
-        self.packed_views_ = [
-            [packed[2 * p[g * na + a] : 2 * p[g * na + a + 1]].reshape(2, -1) for a in range(na)]
-            for g in range(self.n_groups_)
-        ]
+        # the CSR's rows and values; a scan's (group, AP) runs are summed where they lie
+        # (:func:`~oil.localize.kernels.run_sums`), from the last heard AP to the first
+        self.rows_ = np.ascontiguousarray(local, dtype=np.intp)
+        self.values_ = np.ascontiguousarray(val)
+        self.lengths_ = np.diff(self.ptr_).reshape(self.n_groups_, self.n_aps_)
         return self
+
+    def _add_similarity(
+        self, out: np.ndarray, runs: np.ndarray, xs: np.ndarray, group: int
+    ) -> None:
+        """Adds to ``out`` (``group``'s size) the similarities to ``group``'s scans:
+        ``runs`` the heard AP columns from the last to the first, each twice, the second
+        time plus one (their runs' starts and ends), ``xs`` their readings' vector,
+        :func:`~oil.localize.kernels.spread`."""
+        run_sums(self.ptr_.take(runs + group * self.n_aps_), self.rows_, self.values_, xs, out)
+
+    @staticmethod
+    def _runs(cols: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_add_similarity`'s ``runs`` and ``xs`` for the heard AP columns ``cols``
+        (intp, not empty) and their vector ``q``."""
+        o = cols.argsort()[::-1]  # the heard APs from the last to the first
+        runs = cols.take(o).repeat(2)
+        runs[1::2] += 1
+        return runs, spread(q.take(o))
 
     def group_similarity(self, cols: list[int], q: np.ndarray, group: int) -> np.ndarray:
         """:meth:`similarity` to the scans of one valid ``group``, ``cols`` a list of AP
-        columns: the heard APs' runs of the group's CSR concatenated and summed per scan
-        with one ``bincount`` (in the order of ``cols``, then of the scans)."""
-        if not cols:
-            return np.zeros(self.sizes_[group])
-        pk = self.packed_views_[group]
-        x = np.concatenate([pk[a] for a in cols], axis=1)
-        w = x[1].view(np.float64)
-        w *= q.repeat(self.lengths_[group].take(cols))
-        return np.bincount(x[0], weights=w, minlength=self.sizes_[group])
+        columns: the heard APs' runs of the group's CSR summed per scan where they lie
+        (:func:`~oil.localize.kernels.run_sums`), each scan's terms from the last heard AP
+        column to the first."""
+        out = np.zeros(self.sizes_[group])
+        if cols:
+            self._add_similarity(out, *self._runs(np.asarray(cols, dtype=np.intp), q), group)
+        return out
 
     def searched_similarity(
         self, cols: np.ndarray, cl: list[int], q: np.ndarray, groups: list[int]
     ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`similarity` to the scans of several valid ``groups`` in one array (their
-        runs concatenated and summed with one ``bincount``): ``(sims, starts)``, group
-        ``groups[i]``'s scans at ``sims[starts[i] : starts[i] + sizes_[groups[i]]]``.
-        ``cols``: the heard AP columns (intp), ``cl`` the same as a list."""
-        if len(groups) == 1:
-            return self.group_similarity(cl, q, groups[0]), np.zeros(1, dtype=np.intp)
-        pk, sz = self.packed_views_, self.sizes_
-        lens = self.lengths_[groups].take(cols, axis=1)  # (groups, heard APs)
-        x = np.concatenate([pk[g][a] for g in groups for a in cl], axis=1)
-        rows, w = x[0], x[1].view(np.float64)
-        w *= q[None, :].repeat(len(groups), axis=0).ravel().repeat(lens.ravel())
-        ends = lens.sum(axis=1).cumsum().tolist()
+        """:meth:`similarity` to the scans of several valid ``groups`` in one array (each
+        group's runs summed into its part, :meth:`group_similarity`): ``(sims, starts)``,
+        group ``groups[i]``'s scans at ``sims[starts[i] : starts[i] + sizes_[groups[i]]]``.
+        ``cols``: the heard AP columns (intp, not empty), ``cl`` the same as a list."""
+        sz = self.sizes_
         starts = [0] * len(groups)
-        for i in range(1, len(groups)):  # each group's rows after the groups before it
+        for i in range(1, len(groups)):  # each group's scans after the groups before it
             starts[i] = starts[i - 1] + sz[groups[i - 1]]
-            rows[ends[i - 1] : ends[i]] += starts[i]
-        return np.bincount(rows, weights=w, minlength=starts[-1] + sz[groups[-1]]), np.array(
-            starts, dtype=np.intp
-        )
+        sims = np.zeros(starts[-1] + sz[groups[-1]])
+        runs, xs = self._runs(cols, q)
+        for g, a in zip(groups, starts, strict=True):
+            self._add_similarity(sims[a : a + sz[g]], runs, xs, g)
+        return sims, np.array(starts, dtype=np.intp)
 
     def similarities(
         self, cols: np.ndarray, q: np.ndarray, groups: np.ndarray
@@ -304,7 +306,7 @@ class ScanKNN:
     ) -> tuple[float, float] | None:
         """Mean position of ``group``'s scans ``rows`` weighted by their similarities."""
         w = np.maximum(np.asarray(sim, dtype=float), 0.0)
-        total = w.sum()
+        total = _SUM(w)
         if rows.size == 0 or total <= 0:
             return None
         xy = w @ self.positions_[group][rows] / total
@@ -534,12 +536,12 @@ class HybridLocalizer(HierarchicalLocalizer):
         if decided is None:  # a tie at a k-th place: the per-floor path makes the choice
             decided = self._decide_per_floor(knn, cols, cl, q, searched, nb_mass, rssi)
         f, kxy, top_s, b_mass, f_mass, total = decided
-        on_f = fc == f
+        on_f = (fc == f).nonzero()[0]
         qn = math.sqrt(float(q @ q))
         res = self.nb_._result(
-            cand[on_f],
-            score[on_f],
-            s_llr[on_f],
+            cand.take(on_f),
+            score.take(on_f),
+            s_llr.take(on_f),
             len(cl),
             building_probability=b_mass / total,
             floor_probability=f_mass / b_mass if b_mass > 0 else None,
