@@ -66,6 +66,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "soft_em_sd0.05": {"walk_pdr": "soft_em", "walk_pdr_prior_sd": 0.05},
     "em_sd0.1": {"walk_pdr": "em", "walk_pdr_prior_sd": 0.1},
     "bank_sd0.05": {"walk_pdr": "bank", "walk_pdr_prior_sd": 0.05},
+    "wifi_support": {"wifi_support": True},
+    "wifi_support+mag_fit": {**_FIT, "wifi_support": True},
     "bank_fine_sd0.05": {
         "walk_pdr": "bank",
         "walk_pdr_prior_sd": 0.05,
@@ -104,16 +106,28 @@ def run(
     need_fit = any(c.mag_weight_fit for c in vcfg.values())
     swap = any(c.mag_fit_swap for c in vcfg.values())
     fit_cfg = replace(cfg, magnetic=need_mag, mag_weight_fit=need_fit, mag_fit_swap=swap)
+    # the variants' WiFi fits: plain, and with the support variance (seventh round)
+    supports = sorted({c.wifi_support for c in vcfg.values()})
     errs: dict[tuple[str, str], list[np.ndarray]] = {
         (n, e): [] for n in names for e in ("fused", "fused_online")
     }
     gains: dict[str, list[list[float]]] = {n: [] for n in names}
     floor_of, wifi, hits, oracle = [], [], [], []
     weights: dict[str, dict[str, float | None]] = {}
+    support: dict[str, Any] = {}
     for k in mf.folds:
-        models, fcfg = mf.fit(k, fit_cfg)
+        fits = {s: mf.fit(k, replace(fit_cfg, wifi_support=s)) for s in supports}
+        models, fcfg = fits[supports[0]]
         weights[str(k)] = {m.floor: m.mag_weight for m in models}
-        print(f"fold {k} fitted, weights {weights[str(k)]}: {time.perf_counter() - T0:.0f} s")
+        if True in fits:
+            support[str(k)] = {
+                m.floor: [m.wifi.beta, m.wifi.eps, m.wifi.kappa, m.wifi.alpha]
+                for m in fits[True][0]
+            }
+        print(
+            f"fold {k} fitted, weights {weights[str(k)]}, support {support.get(str(k))}: "
+            f"{time.perf_counter() - T0:.0f} s"
+        )
         for fi, f, i, (ti, tr) in mf.test_walks(k):
             dists: list[np.ndarray] = []
             g = identify_floor(models, ti, dists)
@@ -121,8 +135,9 @@ def run(
             d = dists[g] if dists[g].size else None
             for n in names:
                 c = replace(vcfg[n], pdr=fcfg.pdr)
-                wp = walk_posteriors(models[g], ti, c, d)
-                e = waypoint_errors(_estimate(wp, models[g], ti, c), tr)
+                mg = fits[c.wifi_support][0][g]
+                wp = walk_posteriors(mg, ti, c, d)
+                e = waypoint_errors(_estimate(wp, mg, ti, c), tr)
                 errs[(n, "fused")].append(e["fused"])
                 errs[(n, "fused_online")].append(e["fused_online"])
                 gains[n].append([abs(wp.gain), float(np.angle(wp.gain))])
@@ -137,6 +152,7 @@ def run(
     out["wifi_only"] = summarize(np.concatenate(wifi))
     out["floor_of"] = fl.tolist()
     out["mag_weights"] = weights
+    out["support_fits"] = support  # per fold and floor: beta, eps, kappa, alpha
     for n in names:
         sm, on = np.concatenate(errs[(n, "fused")]), np.concatenate(errs[(n, "fused_online")])
         ga, orc = np.array(gains[n]), np.array(oracle)
@@ -196,7 +212,8 @@ def main() -> None:
     print(
         f"{out['floors']} folds {out['folds']}: {out['n_waypoints']} waypoints, floor "
         f"{out['floor_hit_trace']:.4f}, WiFi only {out['wifi_only']}, {out['wall_s']} s, "
-        f"load {out['load'][0]:.1f}; magnetic weights {out['mag_weights']}"
+        f"load {out['load'][0]:.1f}; magnetic weights {out['mag_weights']}; "
+        f"support fits {out['support_fits']}"
     )
     for n in names:
         print(_line(n, out[n]))

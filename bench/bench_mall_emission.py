@@ -14,7 +14,12 @@ the best cell's error and the WiFi-only posterior-mean error. Variants:
   (cells the training walks barely reach are less likely);
 - a per-walk RSSI offset of the test phone: the median over the walk of (cell mean minus
   reading) on the APs heard at each scan's best cell (a device calibration from the walk's
-  own WiFi), and, as a ceiling, the offset in -8..8 dB that fits the truth best per walk.
+  own WiFi), and, as a ceiling, the offset in -8..8 dB that fits the truth best per walk;
+- ``wifi_support`` (``MallConfig.wifi_support``, seventh round): each cell's variance from
+  its survey support, ``kappa`` and ``alpha`` fitted on the held-out half.
+
+``--variants`` picks some of ``adaptive``, ``support_prior``, ``offset``, ``wifi_support``
+(default all).
 """
 
 from __future__ import annotations
@@ -89,7 +94,9 @@ def main() -> None:
     ap.add_argument("--floors", default="B1,F2")
     ap.add_argument("--fold", type=int, default=4)
     ap.add_argument("--cache", default=None)
+    ap.add_argument("--variants", default="adaptive,support_prior,offset,wifi_support")
     a = ap.parse_args()
+    variants = set(a.variants.split(","))
     from cli.match_mall import _network
     from oil.datasets import ilc_site
 
@@ -107,17 +114,26 @@ def main() -> None:
         near = cKDTree(cells.xy).query_ball_point(truth, 3.0)
         train = [p for p, g in zip(pairs, fold, strict=True) if g != a.fold]
         print(f"{f}, fold {a.fold}: {len(walks)} walks, {len(sc)} scans")
-        for ak in (None, 3, 5, 10):
+        for ak in (None, 3, 5, 10) if "adaptive" in variants else (None,):
             m = fit_floor(cells, train, replace(cfg, adaptive_k=ak))
             d = m.wifi.sq_distance(m.wifi.batch(sc))
             print(f"  adaptive_k {ak}: {_scores(m.wifi.emission(d), cells.xy, truth, near)}")
             if ak is None:
                 base, le0 = m, m.wifi.emission(d)
-        for gamma, tau in ((1.0, 0.5), (1.0, 2.0), (2.0, 1.0)):
+        print(f"  (beta {base.wifi.beta:.2g}, eps {base.wifi.eps:.0e})")
+        priors = ((1.0, 0.5), (1.0, 2.0), (2.0, 1.0)) if "support_prior" in variants else ()
+        for gamma, tau in priors:
             le = le0 + gamma * np.log(np.minimum(base.fingerprints.weight / tau, 1.0) + 1e-3)
             print(f"  support prior gamma {gamma} tau {tau}: "
                   f"{_scores(le, cells.xy, truth, near)}")  # fmt: skip
-        print(f"  {_offsets(base, walks)}", flush=True)
+        if "offset" in variants:
+            print(f"  {_offsets(base, walks)}", flush=True)
+        if "wifi_support" in variants:
+            m = fit_floor(cells, train, replace(cfg, wifi_support=True)).wifi
+            d = m.sq_distance(m.batch(sc))
+            print(f"  wifi_support (beta {m.beta:.2g}, eps {m.eps:.0e}, kappa {m.kappa}, "
+                  f"alpha {m.alpha}): {_scores(m.emission(d), cells.xy, truth, near)}",
+                  flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -119,6 +119,14 @@ class MallConfig:
         Fingerprints: a cell's kernel bandwidth is at least the distance to its
         ``adaptive_k``-th nearest training scan (``fit_cell_fingerprints(adaptive_k=...)``);
         None: ``bandwidth`` everywhere.
+    wifi_support : bool
+        The WiFi emission's support variance (:class:`oil.matching.wifi.CellWiFiModel`
+        ``kappa``, ``alpha``): a cell's variance grows as its survey support (kernel
+        weight) falls, ``kappa`` of ``wifi_support_kappas`` and ``alpha`` of
+        ``wifi_support_alphas`` fitted with the temperature on the held-out half (default
+        off).
+    wifi_support_kappas, wifi_support_alphas : tuple of float
+        The grids of ``kappa`` and ``alpha`` tried by ``wifi_support``.
     magnetic : bool
         Add the magnetometer's emission (:mod:`oil.matching.magnetic`): per bin, the
         world-frame field's ``mag_features`` against per-cell fingerprints of the
@@ -224,6 +232,10 @@ class MallConfig:
     #: widen the fingerprint kernel where the survey is sparse: a cell's bandwidth is at
     #: least the distance to its ``adaptive_k``-th nearest training scan (None: off)
     adaptive_k: int | None = None
+    #: a WiFi variance per cell from its survey support, fitted on the held-out half
+    wifi_support: bool = False
+    wifi_support_kappas: tuple[float, ...] = (0.05, 0.1, 0.25, 1.0, 4.0)
+    wifi_support_alphas: tuple[float, ...] = (0.0, 2.0, 5.0, 10.0, 20.0)
     #: the magnetometer's emission (:mod:`oil.matching.magnetic`) in the HMM
     magnetic: bool = False
     mag_features: tuple[str, ...] = ("norm",)
@@ -585,18 +597,23 @@ def fit_floor(
     model_a = CellWiFiModel(fp_a)
     batch_b = model_a.batch(b_scans, exclude=b_ex or None)
     xy_b = np.concatenate(b_xy)
-    beta, eps = model_a.fit_beta(batch_b, xy_b)
+    beta, eps = model_a.fit_beta(
+        batch_b, xy_b, kappas=cfg.wifi_support_kappas if cfg.wifi_support else (),
+        alphas=cfg.wifi_support_alphas,
+    )  # fmt: skip
+    kappa, alpha = model_a.kappa, model_a.alpha * cfg.wifi_scale
     point_beta = model_a.fit_point_beta(batch_b, xy_b)
     fp = fit(cells, placed)
-    wifi = CellWiFiModel(fp, beta * cfg.wifi_scale, eps)
+    wifi = CellWiFiModel(fp, beta * cfg.wifi_scale, eps, kappa=kappa, alpha=alpha)
     wifi.point_beta = point_beta
     mag = fit_floor_magnetic(cells, train, cfg) if cfg.magnetic else None
     motion = CellMotionModel(cells, cfg.displacement)
     mag_weight = None
     if cfg.magnetic and cfg.mag_weight_fit:
         mag_weight = _fit_floor_mag_weight(
-            cells, train, walks, half, fp_a, (beta * cfg.wifi_scale, eps), motion, cfg
-        )
+            cells, train, walks, half, fp_a, (beta * cfg.wifi_scale, eps, kappa, alpha), motion,
+            cfg,
+        )  # fmt: skip
     return FloorModel(cells.floor, cells, fp, wifi, motion, mag, mag_weight)
 
 
@@ -606,11 +623,17 @@ def _fit_floor_mag_weight(
     walks: Sequence[tuple[Any, np.ndarray, np.ndarray]],
     half: np.ndarray,
     fp_a: CellFingerprints,
-    temperature: tuple[float, float],
+    temperature: tuple[float, float, float, float],
     motion: CellMotionModel,
     cfg: MallConfig,
 ) -> float:
-    """The floor's magnetic weight, fitted on the held-out half (``cfg.mag_weight_fit``)."""
+    """The floor's magnetic weight, fitted on the held-out half (``cfg.mag_weight_fit``);
+    ``temperature`` is the WiFi's beta, eps, kappa and alpha."""
+    beta, eps, kappa, alpha = temperature
+
+    def wifi(fp: CellFingerprints) -> CellWiFiModel:
+        return CellWiFiModel(fp, beta, eps, kappa=kappa, alpha=alpha)
+
     pick = np.flatnonzero(half)
     fit = partial(
         fit_cell_fingerprints, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight,
@@ -618,7 +641,7 @@ def _fit_floor_mag_weight(
     )  # fmt: skip
     train_a = [train[int(i)] for i in pick]
     half_model = FloorModel(
-        cells.floor, cells, fp_a, CellWiFiModel(fp_a, *temperature), motion,
+        cells.floor, cells, fp_a, wifi(fp_a), motion,
         fit_floor_magnetic(cells, train_a, cfg),
     )  # fmt: skip
     held = [p for p, h in zip(train, half, strict=True) if not h]
@@ -627,7 +650,7 @@ def _fit_floor_mag_weight(
         fp_b = fit(cells, place_scans([walks[i] for i in range(len(walks)) if not half[i]],
                                       min_readings=1))  # fmt: skip
         other = FloorModel(
-            cells.floor, cells, fp_b, CellWiFiModel(fp_b, *temperature), motion,
+            cells.floor, cells, fp_b, wifi(fp_b), motion,
             fit_floor_magnetic(cells, held, cfg),
         )  # fmt: skip
         _, mean_b = fit_mag_weight(other, train_a, cfg)

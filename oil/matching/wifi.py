@@ -15,6 +15,18 @@ it counts against the floor when floors are compared (:func:`floor_scores`). ``b
 maximising the posterior mass near the true positions: per-AP readings are far from
 independent, and their nominal variance would make the HMM trust each scan too much.
 
+Optionally (``kappa > 0``) the emission knows how well each cell is surveyed: a cell's mean
+is an estimate from a kernel weight ``w_c`` of scans (plus the m-estimate's ``m`` towards
+the floor's mean), so a scan's predictive variance there is the noise times
+``v_c = 1 + kappa / (w_c + m)`` (the Gaussian predictive of a mean estimated from ``w_c + m``
+samples: ``kappa = 1`` nominally), and
+
+    log p(x | c) = -beta D_c / v_c - alpha log v_c
+
+with ``alpha`` the (tempered) half-dimension of the Gaussian's normaliser: a sparsely
+surveyed cell gets a wider, flatter likelihood, neither sharp at a shrunk mean nor vetoed.
+``kappa`` and ``alpha`` are fitted with ``beta`` on held-out survey walks.
+
 Everything is a matrix product over (scans x APs) x (APs x cells): no loop over cells.
 """
 
@@ -72,6 +84,11 @@ class CellWiFiModel:
         Inverse temperature of the Gaussian (1 / 2 sigma^2, per dB^2).
     eps : float, default=1e-4
         The outlier floor of the emission, in [0, 1).
+    kappa : float, default=0.0
+        The survey-support variance factor: a cell's variance is ``1 + kappa / (w_c + m)``
+        times the noise (0: every cell alike, the plain emission).
+    alpha : float, default=0.0
+        The weight of ``log v_c`` (the Gaussian normaliser's tempered half-dimension).
 
     Examples
     --------
@@ -88,16 +105,31 @@ class CellWiFiModel:
     ([[58.0, 12.0], [0.0, 55.0]], [0.0, 2500.0])
     >>> m.log_emission(batch).round(2).tolist()
     [[0.0, -9.21], [-9.21, 0.0]]
+
+    With the support variance, a barely surveyed cell (weight 0.1) is flatter (-8.08
+    against -9.21 for the first scan there):
+
+    >>> fq = CellFingerprints("F1", ("a", "b"), fp.xy, fp.mu, np.array([4.0, 0.1]), 2.0)
+    >>> CellWiFiModel(fq, beta=0.01, kappa=1.0, alpha=2.0).log_emission(batch).round(2).tolist()
+    [[0.0, -8.08], [-9.21, 0.0]]
     """
 
     def __init__(
-        self, fingerprints: CellFingerprints, beta: float = DEFAULT_BETA, eps: float = 1e-4
+        self,
+        fingerprints: CellFingerprints,
+        beta: float = DEFAULT_BETA,
+        eps: float = 1e-4,
+        *,
+        kappa: float = 0.0,
+        alpha: float = 0.0,
     ) -> None:
-        if beta <= 0 or not 0 <= eps < 1:
-            raise ValueError("beta must be > 0 and eps in [0, 1)")
+        if beta <= 0 or not 0 <= eps < 1 or kappa < 0 or alpha < 0:
+            raise ValueError("beta must be > 0, eps in [0, 1), kappa and alpha >= 0")
         self.fingerprints = fingerprints
         self.beta = beta
         self.eps = eps
+        self.kappa = kappa
+        self.alpha = alpha
         self.point_beta = 10 * beta
         self.index_ = {b: j for j, b in enumerate(fingerprints.ap_ids)}
         self.mu_ = np.ascontiguousarray(fingerprints.mu, dtype=np.float32)
@@ -108,6 +140,13 @@ class CellWiFiModel:
     @property
     def n_cells(self) -> int:
         return len(self.mu_)
+
+    def support_variance(self, kappa: float | None = None) -> np.ndarray:
+        """(N,) each cell's variance factor ``v_c = 1 + kappa / (w_c + m)`` (``kappa``:
+        this model's unless given)."""
+        k = self.kappa if kappa is None else kappa
+        fp = self.fingerprints
+        return 1.0 + k / np.maximum(np.asarray(fp.weight, float) + fp.prior_weight, 1e-3)
 
     def batch(
         self,
@@ -169,6 +208,9 @@ class CellWiFiModel:
 
     def emission(self, d: np.ndarray) -> np.ndarray:
         """:meth:`log_emission` from precomputed squared distances ``d`` (S, N)."""
+        if self.kappa > 0:
+            v = self.support_variance()
+            return _robust_z(-self.beta * d / v - self.alpha * np.log(v), self.eps)
         return _robust(d, self.beta, self.eps)
 
     def fit_beta(
@@ -179,11 +221,16 @@ class CellWiFiModel:
         betas: np.ndarray | None = None,
         epss: np.ndarray | None = None,
         max_scans: int = 300,
+        *,
+        kappas: Sequence[float] = (),
+        alphas: Sequence[float] = (0.0,),
     ) -> tuple[float, float]:
         """The (beta, eps) maximising the mean log posterior mass of the cells within
         ``radius`` m of the true positions of held-out scans (their fingerprints must not
         include them); sets and returns them. At most ``max_scans`` scans (evenly spaced)
-        are scored."""
+        are scored. With ``kappas``, the support variance's ``kappa`` and ``alpha`` (of
+        ``alphas``) are fitted too, with ``beta`` and at the plain fit's ``eps``, and kept
+        if they score better than the plain emission (``kappa = 0``)."""
         batch, true_xy = _subsample(batch, true_xy, max_scans)
         d = self.sq_distance(batch)
         near = cKDTree(self.fingerprints.xy).query_ball_point(true_xy, radius)
@@ -196,20 +243,21 @@ class CellWiFiModel:
         betas = np.geomspace(1e-4, 1e-1, 13) if betas is None else betas
         epss = np.array([1e-6, 1e-4, 1e-3, 1e-2]) if epss is None else epss
         delta = d - d.min(axis=1, keepdims=True)
-        n_near = mask.sum(axis=1)
-        best, arg = -np.inf, (self.beta, self.eps)
+        best, arg = -np.inf, (self.beta, self.eps, 0.0, 0.0)
         for b in betas:
-            g = np.exp(-float(b) * delta)  # the Gaussian part, 1 at the best cell
-            g_all, g_near = g.sum(axis=1), np.where(mask, g, 0.0).sum(axis=1)
-            for e in epss:
-                # sum_c eps + (1 - eps) g_c, over the near cells and over all cells
-                near = n_near * e + (1 - e) * g_near
-                total = d.shape[1] * e + (1 - e) * g_all
-                score = float(np.mean(np.log(near) - np.log(total)))
+            for e, score in zip(epss, _mass_scores(-float(b) * delta, mask, epss), strict=True):
                 if score > best:
-                    best, arg = score, (float(b), float(e))
-        self.beta, self.eps = arg
-        return arg
+                    best, arg = score, (float(b), float(e), 0.0, 0.0)
+        e0 = np.array([arg[1]])
+        for k in kappas:
+            v = self.support_variance(float(k))
+            for a in alphas:
+                for b in betas:
+                    score = _mass_scores(-float(b) * d / v - float(a) * np.log(v), mask, e0)[0]
+                    if score > best:
+                        best, arg = score, (float(b), arg[1], float(k), float(a))
+        self.beta, self.eps, self.kappa, self.alpha = arg
+        return arg[0], arg[1]
 
     def fit_point_beta(
         self,
@@ -253,6 +301,25 @@ def _subsample(
 
 def _robust(d: np.ndarray, beta: float, eps: float) -> np.ndarray:
     z = -beta * (d - d.min(axis=1, keepdims=True))
+    return np.logaddexp(np.log(eps), np.log1p(-eps) + z) if eps > 0 else z
+
+
+def _mass_scores(z: np.ndarray, mask: np.ndarray, epss: np.ndarray) -> list[float]:
+    """Per outlier floor ``eps``, the mean log posterior mass of the ``mask`` cells under
+    the robust emission of the log-likelihoods ``z`` (S, N)."""
+    g = np.exp(z - z.max(axis=1, keepdims=True))  # the Gaussian part, 1 at the best cell
+    g_all, g_near = g.sum(axis=1), np.where(mask, g, 0.0).sum(axis=1)
+    n_near, n = mask.sum(axis=1), z.shape[1]
+    # sum_c eps + (1 - eps) g_c, over the near cells and over all cells
+    return [
+        float(np.mean(np.log(n_near * e + (1 - e) * g_near) - np.log(n * e + (1 - e) * g_all)))
+        for e in epss
+    ]
+
+
+def _robust_z(z: np.ndarray, eps: float) -> np.ndarray:
+    """The outlier floor on log-likelihoods ``z`` (S, N), relative to each row's best."""
+    z = z - z.max(axis=1, keepdims=True)
     return np.logaddexp(np.log(eps), np.log1p(-eps) + z) if eps > 0 else z
 
 

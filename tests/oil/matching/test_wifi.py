@@ -75,3 +75,47 @@ def test_excluded_readings_count_neither_as_heard_nor_as_missing():
     assert m.batch(scan, exclude=[np.zeros(3, bool)]).masked is None
     s = floor_scores([m], scan, exclude=[np.array([True, True, True])])
     assert s[0] == pytest.approx(0.0 + 0.0)  # nothing left: every cell alike, best at 0
+
+
+def test_support_variance_flattens_barely_surveyed_cells():
+    fp = CellFingerprints(
+        "F1", ("a", "b"), np.array([[0.0, 0.0], [1.0, 0.0]]),
+        np.array([[60.0, 0.0], [0.0, 60.0]], np.float32), np.array([3.95, 0.0]), 2.0,
+        prior_weight=0.05,
+    )  # fmt: skip
+    m = CellWiFiModel(fp, beta=0.01, eps=0.0, kappa=2.0, alpha=3.0)
+    # v_c = 1 + kappa / (w_c + m): 1 + 2 / 4 and 1 + 2 / 0.05
+    assert m.support_variance().tolist() == pytest.approx([1.5, 41.0])
+    le = m.log_emission(m.batch([(("a",), np.array([-40.0]))]))  # D = 0 and 7200
+    z = [-3.0 * np.log(1.5), -0.01 * 7200 / 41.0 - 3.0 * np.log(41.0)]
+    assert le[0].tolist() == pytest.approx([0.0, z[1] - z[0]])
+    # kappa 0: the plain emission, whatever alpha
+    plain = CellWiFiModel(fp, beta=0.01, eps=0.0, alpha=3.0)
+    assert plain.log_emission(plain.batch([(("a",), np.array([-40.0]))]))[0, 1] == -72.0
+    with pytest.raises(ValueError):
+        CellWiFiModel(fp, kappa=-1.0)
+
+
+def test_fit_beta_takes_the_support_variance_where_sparse_cells_mislead():
+    # ten cells 1 m apart, AP a falling and b rising 6 dB a metre; cells 5-9 barely
+    # surveyed, their fingerprints shrunk half-way to the floor's mean scan
+    true_mu = np.column_stack([60.0 - 6 * np.arange(10), 6 * np.arange(10)])
+    mu = true_mu.copy()
+    mu[5:] = 0.5 * true_mu[5:] + 0.5 * true_mu.mean(axis=0)
+    w = np.where(np.arange(10) < 5, 4.0, 0.1)
+    xy = np.column_stack([np.arange(10, dtype=float), np.zeros(10)])
+    fp = CellFingerprints("F1", ("a", "b"), xy, mu.astype(np.float32), w, 2.0, prior_weight=0.05)
+    rng = np.random.default_rng(0)
+    scans = [
+        (("a", "b"), true_mu[c] - 100 + rng.normal(0, 3, 2)) for c in range(10) for _ in range(3)
+    ]
+    truth = xy[np.repeat(np.arange(10), 3)]
+    plain = CellWiFiModel(fp)
+    plain.fit_beta(plain.batch(scans), truth, radius=1.1)
+    m = CellWiFiModel(fp)
+    m.fit_beta(m.batch(scans), truth, radius=1.1, kappas=(0.1, 1.0), alphas=(0.0, 1.0))
+    assert (plain.kappa, plain.alpha) == (0.0, 0.0)
+    assert plain.beta == pytest.approx(10**-1.75)
+    # the sparse cells' wider likelihood lets a sharper beta fit the well-surveyed ones
+    assert (m.kappa, m.alpha) == (1.0, 1.0)
+    assert m.beta == pytest.approx(10**-1.25) and m.eps == pytest.approx(1e-6)
