@@ -1,4 +1,4 @@
-"""The mall's per-walk PDR calibration and learned magnetic weight (docs/mall.md, sixth round).
+"""The mall's per-walk PDR calibration, learned magnetic weight and WiFi support variance.
 
     OIL_DATA_DIR=/work/shared/data .venv/bin/python bench/bench_mall_calib.py \\
         --floors B1,F1,F2,F3,F4 --folds 4 --cache /tmp/mall17/cache --json /tmp/mall17/f4.json
@@ -8,7 +8,10 @@ folds by trace, every model from the training folds, the floor identified among
 ``--floors`` by WiFi), each fold's models fitted once (with the magnetic fingerprints and,
 if a variant asks for it, each floor's learned magnetic weight) and every variant of
 ``VARIANTS`` (``MallConfig`` overrides: ``walk_pdr``, ``magnetic``, ``mag_weight_fit``)
-decoding each test walk with the same WiFi distances. ``--variants a,b`` picks some (the
+decoding each test walk with the same WiFi distances (docs/mall.md, sixth and seventh
+rounds). A variant with ``wifi_support`` (the seventh round's support variance of the WiFi
+emission) decodes with models fitted with it; each fold is then fitted twice, with and
+without (the same fingerprints and distances). ``--variants a,b`` picks some (the
 learned weights are fitted once a fold: ``mag_fit`` and ``mag_fit_swap`` belong in
 separate runs, since with both every ``mag_fit*`` variant takes the swapped weights).
 Prints one line a variant (mean / median / p90, online mean, per floor), the learned
@@ -67,6 +70,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "em_sd0.1": {"walk_pdr": "em", "walk_pdr_prior_sd": 0.1},
     "bank_sd0.05": {"walk_pdr": "bank", "walk_pdr_prior_sd": 0.05},
     "wifi_support": {"wifi_support": True},
+    "plain_wifi": {"wifi_support": False},  # the emission before the seventh round
     "wifi_support+mag_fit": {**_FIT, "wifi_support": True},
     "bank_fine_sd0.05": {
         "walk_pdr": "bank",

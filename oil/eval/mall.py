@@ -124,7 +124,7 @@ class MallConfig:
         ``kappa``, ``alpha``): a cell's variance grows as its survey support (kernel
         weight) falls, ``kappa`` of ``wifi_support_kappas`` and ``alpha`` of
         ``wifi_support_alphas`` fitted with the temperature on the held-out half (default
-        off).
+        on since the seventh round of docs/mall.md).
     wifi_support_kappas, wifi_support_alphas : tuple of float
         The grids of ``kappa`` and ``alpha`` tried by ``wifi_support``.
     magnetic : bool
@@ -232,9 +232,10 @@ class MallConfig:
     #: widen the fingerprint kernel where the survey is sparse: a cell's bandwidth is at
     #: least the distance to its ``adaptive_k``-th nearest training scan (None: off)
     adaptive_k: int | None = None
-    #: a WiFi variance per cell from its survey support, fitted on the held-out half
-    wifi_support: bool = False
-    wifi_support_kappas: tuple[float, ...] = (0.05, 0.1, 0.25, 1.0, 4.0)
+    #: a WiFi variance per cell from its survey support, fitted on the held-out half (the
+    #: kappa grid stops at 0.25: a fit at kappa 1 lost one F3 walk by 80 m, docs/mall.md)
+    wifi_support: bool = True
+    wifi_support_kappas: tuple[float, ...] = (0.02, 0.05, 0.1, 0.25)
     wifi_support_alphas: tuple[float, ...] = (0.0, 2.0, 5.0, 10.0, 20.0)
     #: the magnetometer's emission (:mod:`oil.matching.magnetic`) in the HMM
     magnetic: bool = False

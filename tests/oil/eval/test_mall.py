@@ -59,8 +59,8 @@ def test_mall_protocol_one_floor(f4):
     r = evaluate_mall(site, building, net, floors=["F4"], limit=12, cfg=cfg, errors_out=errors)
     assert r["n_traces"] == 12 and r["n_waypoints"] == len(errors["fused"]) == 114
     assert r["floor_hit_trace"] == 1.0  # one floor
-    # measured: mean 6.15, median 3.23, online mean 7.15, WiFi-only mean 7.75 m (with
-    # dedup=True: 6.68 / 3.14 / 7.13 / 8.29 m)
+    # measured: mean 6.07, median 3.10, online mean 7.06, WiFi-only mean 7.75 m (without
+    # wifi_support: 6.15 / 3.23 / 7.15 / 7.75 m; with dedup=True: 6.68 / 3.14 / 7.13 / 8.29 m)
     assert r["mean_error_m"] < 6.8
     assert r["median_error_m"] < 3.7
     assert r["online_mean_error_m"] < 8.0
@@ -169,6 +169,23 @@ def test_wifi_scale_sharpens_the_fused_wifi_only():
     # the WiFi of the corridor places a scan heard at x = 7 near x = 7
     scan = [(("a", "b"), np.array([-65.0, -45.0]))]
     assert abs(m1.wifi.positions(m1.wifi.sq_distance(m1.wifi.batch(scan)))[0, 0] - 7.0) < 1.5
+
+
+def test_wifi_support_is_fitted_on_the_held_out_half_and_tempered():
+    from oil.eval.mall import fit_floor
+
+    cells, pairs = _corridor_walks()
+    cfg = MallConfig(min_readings=1)
+    assert cfg.wifi_support  # the default
+    plain = fit_floor(cells, pairs, replace(cfg, wifi_support=False)).wifi
+    m1 = fit_floor(cells, pairs, cfg).wifi
+    m2 = fit_floor(cells, pairs, replace(cfg, wifi_scale=2.0)).wifi
+    assert (plain.kappa, plain.alpha) == (0.0, 0.0) and plain.beta == pytest.approx(10**-1.25)
+    # the corridor's sparse ends: the widest support variance of the grid
+    assert (m1.kappa, m1.alpha, m1.eps) == (0.25, 20.0, 1e-6)
+    assert m1.beta == pytest.approx(10**-1.25)
+    # wifi_scale tempers the whole log-likelihood: beta and alpha alike
+    assert (m2.kappa, m2.alpha) == (0.25, 40.0) and m2.beta == pytest.approx(2 * 10**-1.25)
 
 
 @needs_data
