@@ -102,7 +102,7 @@ def main() -> None:
 
     site = ilc_site("site1")
     building, net = _network(site)
-    cfg = MallConfig()
+    cfg = MallConfig(wifi_support=False)  # the plain emission; the variant below adds it
     by_name = {f.name: f for f in building.floors}
     for f in a.floors.split(","):
         pairs = _load_walks(site, [f], None, a.cache, cfg)[f]
