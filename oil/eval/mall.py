@@ -1812,11 +1812,37 @@ def mall_folds(
     folds = _check_folds(run_folds, cfg.folds)
     names = list(floors) if floors else mall_floors(site_dir)
     pairs = _load_walks(site_dir, names, limit, cache_dir, cfg)
-    rng = np.random.default_rng(cfg.seed)
-    fold_of = {f: rng.permutation(len(pairs[f])) % cfg.folds for f in names}
+    fold_of = _fold_assignment(site_dir, pairs, cfg, limit)
     by_name = {fl.name: fl for fl in building.floors}
     cells = {f: floor_cells(net, by_name[f], cfg) for f in names}
     return MallFolds(names, folds, pairs, fold_of, cells)
+
+
+def _fold_assignment(
+    site_dir: str | Path,
+    pairs: dict[str, list[tuple[TraceInput, MallTrace]]],
+    cfg: MallConfig,
+    limit: int | None,
+) -> dict[str, np.ndarray]:
+    """Each loaded floor's fold per walk, drawn as a run over every floor of the site draws
+    it: one generator (``cfg.seed``) through the site's floors in name order, a floor not
+    loaded taking as many draws as it has trace files (at most ``limit``). So a run on
+    some floors, in any order, tests the same walks in each fold as the full run does
+    (exactly so when every trace file of the floors left out is readable, as in ILC
+    site1)."""
+    rng = np.random.default_rng(cfg.seed)
+    site = mall_floors(site_dir)
+    fold_of = {}
+    for f in site + sorted(set(pairs) - set(site)):
+        if f in pairs:
+            n = len(pairs[f])
+        else:
+            n = len(list((Path(site_dir) / f / "traces").glob("*.txt*")))
+            n = n if limit is None else min(n, limit)
+        perm = rng.permutation(n) % cfg.folds
+        if f in pairs:
+            fold_of[f] = perm
+    return fold_of
 
 
 def _load_walks(

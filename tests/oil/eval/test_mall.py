@@ -59,8 +59,9 @@ def test_mall_protocol_one_floor(f4):
     r = evaluate_mall(site, building, net, floors=["F4"], limit=12, cfg=cfg, errors_out=errors)
     assert r["n_traces"] == 12 and r["n_waypoints"] == len(errors["fused"]) == 114
     assert r["floor_hit_trace"] == 1.0  # one floor
-    # measured: mean 6.07, median 3.10, online mean 7.06, WiFi-only mean 7.75 m (without
-    # wifi_support: 6.15 / 3.23 / 7.15 / 7.75 m; with dedup=True: 6.68 / 3.14 / 7.13 / 8.29 m)
+    # measured with F4's folds as a run over every floor draws them: mean 5.83, median
+    # 2.82, online mean 6.61, WiFi-only mean 20.86 m (a test walk far from the 8 training
+    # walks); with F4's folds drawn first, as before: 6.07 / 3.10 / 7.06 / 7.75 m
     assert r["mean_error_m"] < 6.8
     assert r["median_error_m"] < 3.7
     assert r["online_mean_error_m"] < 8.0
@@ -127,6 +128,34 @@ def test_check_folds():
     for bad in ([], [5], [-1]):
         with pytest.raises(ValueError):
             _check_folds(bad, 5)
+
+
+@pytest.mark.parametrize("loaded", [["F2"], ["F3", "B1"], ["F3"]])
+def test_a_floor_has_the_full_runs_folds_whatever_else_is_loaded(tmp_path, loaded):
+    from oil.eval.mall import _fold_assignment
+
+    sizes = {"B1": 7, "F1": 5, "F2": 9, "F3": 6}
+    for f, n in sizes.items():
+        (tmp_path / f / "traces").mkdir(parents=True)
+        for i in range(n):
+            (tmp_path / f / "traces" / f"w{i}.txt").write_text("")
+    cfg = MallConfig(folds=3)
+    full = _fold_assignment(tmp_path, {f: [None] * n for f, n in sizes.items()}, cfg, None)
+    rng = np.random.default_rng(cfg.seed)  # the full run's folds are the draws as before
+    for f, n in sizes.items():
+        np.testing.assert_array_equal(full[f], rng.permutation(n) % cfg.folds)
+    part = _fold_assignment(tmp_path, {f: [None] * sizes[f] for f in loaded}, cfg, None)
+    assert list(part) == sorted(loaded)
+    for f in loaded:
+        np.testing.assert_array_equal(part[f], full[f])
+    # the draws used to follow the loaded floors only: F3 alone would take B1's draw
+    alone = np.random.default_rng(cfg.seed).permutation(sizes["F3"]) % cfg.folds
+    assert not np.array_equal(full["F3"], alone)
+    # a limit caps the draws of the floors left out as it caps the loaded ones
+    capped = _fold_assignment(tmp_path, {f: [None] * min(n, 4) for f, n in sizes.items()},
+                              cfg, 4)  # fmt: skip
+    one = _fold_assignment(tmp_path, {"F3": [None] * 4}, cfg, 4)
+    np.testing.assert_array_equal(one["F3"], capped["F3"])
 
 
 def _corridor_walks(n_walks: int = 4):
