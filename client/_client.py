@@ -132,6 +132,20 @@ def _parsed(r: httpx.Response, parse: Callable[[Any], _Doc], *, body: Any = None
         ) from exc
 
 
+def _redirected(r: httpx.Response) -> UnreadableResponseError:
+    """A 3xx (other than a revalidation's 304): a captive portal sending the device to its
+    login page, or a server moved. Not followed (the bearer token and a write's body would
+    go to wherever it points) and not an error of the request: the device is offline as
+    behind a portal's 200 page, so an outbox entry stays queued and a cached read answers
+    from the cache; the message names the target."""
+    where = r.headers.get("Location") or "no Location"
+    return UnreadableResponseError(
+        f"{r.request.method} {r.request.url.path}: {r.status_code} redirect to {where}, not "
+        "followed (a captive portal, or a server moved: check base_url)",
+        response=r,
+    )
+
+
 def _etag(r: httpx.Response) -> str | None:
     etag: str | None = r.headers.get("ETag")
     return etag
@@ -323,6 +337,10 @@ class OilClient:
                     return None
                 if r.is_success:
                     return r
+                if 300 <= r.status_code < 400:  # not followed: see _redirected
+                    redirect = _redirected(r)
+                    redirect.attempts = retry + 1
+                    raise redirect
                 failure = error_for(r)
                 if not isinstance(failure, ServerError | TooManyRequestsError):
                     raise failure

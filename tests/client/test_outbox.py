@@ -20,6 +20,7 @@ from client import (
     Scan,
     ServerError,
     TooManyRequestsError,
+    UnreadableResponseError,
 )
 from server.models import BindRow, BindScanRow, ScanRow
 
@@ -52,6 +53,7 @@ class Switch(httpx.BaseTransport):
     def __init__(self, inner: httpx.BaseTransport) -> None:
         self.inner, self.up, self.lose, self.portal = inner, True, 0, False
         self.status: int | None = None
+        self.redirect: int | None = None  # e.g. 302: a portal redirecting to its login page
         self.paths: list[str] = []
 
     def handle_request(self, request: httpx.Request) -> httpx.Response:
@@ -59,6 +61,8 @@ class Switch(httpx.BaseTransport):
             raise httpx.ConnectError("network is down", request=request)
         if self.portal:
             return httpx.Response(200, html="<html>Sign in to the Wi-Fi</html>")
+        if self.redirect is not None:
+            return httpx.Response(self.redirect, headers={"Location": "http://portal.test/login"})
         if self.status is not None:
             problem = {"title": "Service Unavailable", "detail": "database unreachable"}
             return httpx.Response(self.status, json=problem)
@@ -201,6 +205,24 @@ def test_behind_a_captive_portal_writes_wait_and_reads_come_from_the_cache(
     out = device.flush()
     assert [x.state for x in out] == ["delivered", "delivered"] and device.pending() == []
     assert _count(app, BindRow) == 1 and _count(app, ScanRow) == 3
+
+
+@pytest.mark.parametrize("status", [302, 307])
+def test_a_redirect_is_offline_not_a_refusal(net, user_token, tmp_path, app, status):
+    device = _device(net, user_token, tmp_path)
+    cov = device.coverage("tiny", "1")
+    net.redirect = status  # a portal's redirect: the bind was "failed" for good, reads raised
+    d = device.submit_bind("1-A", T0, T0 + timedelta(seconds=5), scans=_scans(2), building="tiny")
+    assert d.state == "queued" and "portal.test/login" in (d.error or "")
+    assert device.coverage("tiny", "1") == cov
+    assert device.prefetch({"00:11:22:33:44:55": -50.0}).offline
+    with pytest.raises(UnreadableResponseError, match="not followed"):
+        device.client.buildings()
+    assert _count(app, BindRow) == 0 and "/login" not in " ".join(net.paths)
+    net.redirect = None
+    assert [x.state for x in device.flush()] == ["delivered"] and device.pending() == []
+    assert _count(app, BindRow) == 1 and _count(app, ScanRow) == 2
+    device.close()
 
 
 @pytest.mark.parametrize("status", [503, 429])
