@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Self, get_args
 
-from client._sqlite import SQLiteFile
+from client._sqlite import SQLiteFile, log
 
 #: What the cache holds.
 Kind = Literal["fingerprints", "routes", "coverage", "calibration", "scans", "cells"]
@@ -38,15 +38,25 @@ Key = tuple[str, str, str | None]
 _COLUMNS = "kind, building, floor, version, etag, size, last_used, last_relevant, doc"
 
 
+_CREATE = (
+    "CREATE TABLE IF NOT EXISTS entries ("
+    " kind TEXT NOT NULL, building TEXT NOT NULL, floor TEXT NOT NULL,"
+    " version INTEGER NOT NULL, etag TEXT, size INTEGER NOT NULL,"
+    " last_used REAL NOT NULL, last_relevant REAL NOT NULL, doc TEXT NOT NULL,"
+    " PRIMARY KEY (kind, building, floor))"
+)
+
+
 def _setup(db: sqlite3.Connection) -> None:
     db.execute("PRAGMA journal_mode=WAL")
-    db.execute(
-        "CREATE TABLE IF NOT EXISTS entries ("
-        " kind TEXT NOT NULL, building TEXT NOT NULL, floor TEXT NOT NULL,"
-        " version INTEGER NOT NULL, etag TEXT, size INTEGER NOT NULL,"
-        " last_used REAL NOT NULL, last_relevant REAL NOT NULL, doc TEXT NOT NULL,"
-        " PRIMARY KEY (kind, building, floor))"
-    )
+    db.execute(_CREATE)
+    columns = {row[1] for row in db.execute("PRAGMA table_info(entries)")}
+    if not set(_COLUMNS.split(", ")) <= columns:
+        # a file of another SDK version without these columns: every read raised
+        # "no such column"; all of it can be fetched again, so it starts anew
+        log.warning("oil-cache.sqlite3 of another version (columns %s): starting anew", columns)
+        db.execute("DROP TABLE entries")
+        db.execute(_CREATE)
 
 
 @dataclass(frozen=True, slots=True)

@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import threading
 import time
@@ -56,7 +57,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, Protocol, TypeVar
 
-from client._cache import DeviceCache, Kind
+from client._cache import CacheEntry, DeviceCache, Kind
 from client._cells import CellFingerprintSet, Survey, Waypoint
 from client._client import OilClient, ScanLike
 from client._clock import shifted
@@ -110,6 +111,13 @@ class _Document(Protocol):
 
 
 T = TypeVar("T", bound=_Document)
+P = TypeVar("P")
+
+log = logging.getLogger("client")
+
+#: What a parser of a cached document raises when the text is not what the SDK wrote
+#: (truncated, damaged, or of another SDK version): the entry is dropped and fetched again.
+_UNREADABLE = (ValueError, KeyError, TypeError, IndexError, AttributeError)
 
 #: The device's radius scale (:class:`~oil.localize.radius_scale.DeviceRadiusScale`), a JSON
 #: file in the cache directory.
@@ -604,6 +612,43 @@ class OilDevice:
             self.flush()
 
     # -- cached reads (offline: from the cache) -------------------------------------------
+    def _cached(
+        self, kind: Kind, building: str, floor: str | None, parse: Callable[[str], P]
+    ) -> tuple[CacheEntry | None, P | None]:
+        """A scope's cache entry and its document parsed; an entry whose text cannot be
+        read (truncated, damaged, of another SDK version) is deleted with a warning and
+        counts as not cached (fetched again in full; offline: nothing cached)."""
+        entry = self.cache.get(kind, building, floor)
+        held = None if entry is None else self._readable_entry(entry, parse)
+        return (entry, held) if held is not None else (None, None)
+
+    def _readable_entry(self, entry: CacheEntry, parse: Callable[[str], P]) -> P | None:
+        """``parse(entry.text)``, or None after dropping an unreadable entry."""
+        try:
+            return parse(entry.text)
+        except _UNREADABLE as exc:
+            self._drop(entry, exc)
+            return None
+
+    def _drop(self, entry: CacheEntry, exc: Exception) -> None:
+        log.warning(
+            "cached %s of %s/%s cannot be read (%r): dropped, fetched again",
+            entry.kind,
+            entry.building,
+            entry.floor or "",
+            exc,
+        )
+        self.cache.delete(entry.kind, entry.building, entry.floor)  # type: ignore[arg-type]
+
+    def _readable(self, kind: Kind, parse: Callable[[str], P]) -> list[tuple[CacheEntry, P]]:
+        """Every entry of ``kind`` with its parsed document; unreadable ones dropped."""
+        out = []
+        for e in self.cache.entries(kind):
+            value = self._readable_entry(e, parse)
+            if value is not None:
+                out.append((e, value))
+        return out
+
     def _revalidated(
         self,
         kind: Kind,
@@ -620,11 +665,15 @@ class OilDevice:
         except _UNAVAILABLE:
             if cur is None:
                 raise
-            return parse(cur.text)
-        self._online()
+            got = None
+        else:
+            self._online()
         if got is None:
             assert cur is not None  # a 304 answers only a revalidation
-            return parse(cur.text)
+            held = self._readable_entry(cur, parse)
+            if held is None:  # dropped: fetched again in full (offline: raises)
+                return self._revalidated(kind, building, floor, fetch, parse)
+            return held
         text = json.dumps(got.value.to_json(), separators=(",", ":"))
         self.cache.put(kind, building, floor, text, version=got.value.version, etag=got.etag)
         return got.value
@@ -632,8 +681,8 @@ class OilDevice:
     def fingerprints(self, building: str, *, floor: str | None = None) -> FingerprintSet:
         """A building's (or one floor's) fingerprints as a full snapshot, brought up to
         date with a ``since`` delta; from the cache alone when offline."""
-        cur = self.cache.get("fingerprints", building, floor)
-        base = _fingerprints(cur.text) if cur is not None else EMPTY_FINGERPRINTS
+        cur, held = self._cached("fingerprints", building, floor, _fingerprints)
+        base = held if held is not None else EMPTY_FINGERPRINTS
         try:
             got = self.client.fingerprints(
                 building, floor=floor, since=base.version, etag=cur.etag if cur else None
@@ -687,8 +736,6 @@ class OilDevice:
 
     def routes(self, building: str) -> RouteNetwork:
         """The building's route network, cached by plan version (and held in memory)."""
-        from oil.routes.network import RouteNetwork
-
         cur = self.cache.get("routes", building)
         try:
             got = self.client.routes(building, etag=cur.etag if cur is not None else None)
@@ -706,7 +753,10 @@ class OilDevice:
         assert cur is not None
         held = self._routes.get(building)
         if held is None or held[0] != cur.version:
-            held = (cur.version, RouteNetwork.from_geojson(json.loads(cur.text)))
+            net = self._readable_entry(cur, _network)
+            if net is None:  # dropped: fetched again in full (offline: raises)
+                return self.routes(building)
+            held = (cur.version, net)
             self._routes[building] = held
         return held[1]
 
@@ -808,34 +858,23 @@ class OilDevice:
             gen("fingerprints"),
             gen("scans"),
         ):
-            self._seen["fingerprints"] = gen("fingerprints")
+            scopes = [(e.building, fs) for e, fs in self._readable("fingerprints", _fingerprints)]
+            refs = [(e.building, rs) for e, rs in self._readable("scans", _reference_scans)]
+            self._seen["fingerprints"] = gen("fingerprints")  # after dropping unreadable ones
             self._seen["scans"] = gen("scans")
-            scopes = [
-                (e.building, _fingerprints(e.text)) for e in self.cache.entries("fingerprints")
-            ]
-            refs = [
-                (e.building, ReferenceScanSet.from_json(json.loads(e.text)))
-                for e in self.cache.entries("scans")
-            ]
             self.localizer.fit(
                 scopes,
                 calibrations=self.localizer.calibrations_,
                 scans=refs if self.use_reference_scans else (),
             )
         if self._seen["calibration"] != gen("calibration"):
+            cals = {e.building: c for e, c in self._readable("calibration", _calibration)}
             self._seen["calibration"] = gen("calibration")
-            self.localizer.set_calibrations(
-                {
-                    e.building: Calibration.from_json(json.loads(e.text))
-                    for e in self.cache.entries("calibration")
-                }
-            )
+            self.localizer.set_calibrations(cals)
         if self._seen["coverage"] != gen("coverage"):
+            covs = self._readable("coverage", _coverage)
             self._seen["coverage"] = gen("coverage")
-            self._coverage = {
-                (e.building, e.floor or ""): Coverage.from_json(json.loads(e.text))
-                for e in self.cache.entries("coverage")
-            }
+            self._coverage = {(e.building, e.floor or ""): cov for e, cov in covs}
 
     def localize(
         self,
@@ -976,3 +1015,21 @@ def _load_scale(path: Path) -> DeviceRadiusScale | None:
 
 def _fingerprints(text: str) -> FingerprintSet:
     return FingerprintSet.from_json(json.loads(text))
+
+
+def _reference_scans(text: str) -> ReferenceScanSet:
+    return ReferenceScanSet.from_json(json.loads(text))
+
+
+def _calibration(text: str) -> Calibration:
+    return Calibration.from_json(json.loads(text))
+
+
+def _coverage(text: str) -> Coverage:
+    return Coverage.from_json(json.loads(text))
+
+
+def _network(text: str) -> RouteNetwork:
+    from oil.routes.network import RouteNetwork
+
+    return RouteNetwork.from_geojson(json.loads(text))

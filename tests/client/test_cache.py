@@ -145,3 +145,64 @@ def test_a_cache_directory_under_home_is_expanded(tmp_path, monkeypatch):
     finally:
         cache.close()
         outbox.close()
+
+
+def _damage(cache: DeviceCache, kind: str, building: str, floor: str | None) -> None:
+    """Cut a cached document in half (the row stays sound: SQLite sees nothing wrong)."""
+    e = cache.get(kind, building, floor)
+    assert e is not None
+    cache.put(kind, building, floor, e.text[: len(e.text) // 2], version=e.version, etag=e.etag)
+
+
+def test_an_unreadable_cached_document_is_dropped_and_fetched_again(
+    imported, post_bind, make_bind, oil_client, user_token, tmp_path, caplog
+):
+    post_bind(make_bind("1-A"))
+    online = OilDevice(oil_client(user_token), cache=tmp_path)
+    fps, cov = online.fingerprints("tiny"), online.coverage("tiny", "1")
+    routes = online.routes("tiny")
+    scan = {"00:11:22:33:44:00": -60, "00:11:22:33:44:01": -65}
+    assert online.localize(scan).space == "1-A"
+    for kind, floor in [("fingerprints", None), ("coverage", "1"), ("routes", None)]:
+        _damage(online.cache, kind, "tiny", floor)
+    online.close()
+    # Offline, a damaged document was a raw json.JSONDecodeError out of every read and of
+    # localize; now it is dropped: nothing cached (NoResponseError), localize says so.
+    off = OilDevice(offline_client(user_token), cache=tmp_path)
+    assert off.localize(scan).reason == "no_fingerprints"
+    with pytest.raises(NoResponseError):
+        off.coverage("tiny", "1")
+    with pytest.raises(NoResponseError):
+        off.routes("tiny")
+    assert off.cache.entries("fingerprints") == off.cache.entries("routes") == []
+    assert "cannot be read" in caplog.text
+    off.close()
+    # Online, the damaged copy is not revalidated (a 304 would keep it): fetched in full.
+    online = OilDevice(oil_client(user_token), cache=tmp_path)
+    online.coverage("tiny", "1"), online.routes("tiny")
+    _damage(online.cache, "coverage", "tiny", "1")
+    assert online.coverage("tiny", "1") == cov and online.fingerprints("tiny") == fps
+    _damage(online.cache, "routes", "tiny", None)
+    online.close()
+    online = OilDevice(oil_client(user_token), cache=tmp_path)  # reads the network from disk
+    assert online.routes("tiny").equals(routes)
+    assert online.localize(scan).space == "1-A"
+    assert json.loads(online.cache.get("coverage", "tiny", "1").text)["version"] == cov.version
+    online.close()
+
+
+def test_a_cache_file_of_another_version_starts_anew(tmp_path, caplog):
+    import sqlite3
+
+    db = sqlite3.connect(tmp_path / "oil-cache.sqlite3")  # a table without size, last_used, ...
+    db.execute("CREATE TABLE entries (kind TEXT, building TEXT, floor TEXT, version INT, doc TEXT)")
+    db.execute("INSERT INTO entries VALUES ('coverage', 'B', '1', 3, '{}')")
+    db.commit()
+    db.close()
+    with DeviceCache(tmp_path) as c:  # was sqlite3.OperationalError "no such column: size"
+        assert c.entries() == [] and c.get("coverage", "B", "1") is None
+        c.put("coverage", "B", "1", '{"version": 4}', version=4)
+        assert c.version("coverage", "B", "1") == 4
+    assert "another version" in caplog.text
+    with DeviceCache(tmp_path) as c:  # the new table is kept
+        assert c.version("coverage", "B", "1") == 4
