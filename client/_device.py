@@ -48,6 +48,7 @@ import hashlib
 import json
 import logging
 import os
+import sqlite3
 import threading
 import time
 import uuid
@@ -409,7 +410,10 @@ class OilDevice:
                 pass  # an answer all the same
         offset = self.clock_offset or 0.0
         body = shifted(entry.kind, entry.body, offset) if offset else entry.body
-        return self.outbox.corrected(entry.key, body, offset) or entry
+        try:
+            return self.outbox.corrected(entry.key, body, offset) or entry
+        except sqlite3.Error as exc:  # not stored: sent later, once the body sent is kept
+            return f"cannot store the body to send: {exc}"
 
     def _recorrected(self, entry: OutboxEntry, exc: APIError) -> OutboxEntry | None:
         """After a 422 for a device time off the server's clock (nothing was stored): the
@@ -457,9 +461,12 @@ class OilDevice:
         self._last = None  # one bind per localization
         scale = self.localizer.radius_scale_
         assert scale is not None  # observe_bind made it
-        tmp = self._scale_path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(scale.to_dict()))
-        tmp.replace(self._scale_path)
+        try:
+            tmp = self._scale_path.with_suffix(".tmp")
+            tmp.write_text(json.dumps(scale.to_dict()))
+            tmp.replace(self._scale_path)
+        except OSError as exc:  # the bind is queued already: a full disk must not say otherwise
+            log.warning("cannot save the radius scale to %s (%s): kept in memory", tmp, exc)
 
     def upload_scans(
         self, scans: Iterable[ScanLike], *, scan_ids: Sequence[uuid.UUID | str] | None = None
@@ -552,7 +559,7 @@ class OilDevice:
     def _deliver(self, entry: OutboxEntry, horizon: float) -> Delivery:
         sent = self._corrected(entry)
         if isinstance(sent, str):  # no answer to the clock's question: try later
-            self.outbox.attempted(entry.key, sent)
+            self._mark("attempted", entry.key, sent)
             return _delivery(entry, "queued", error=sent)
         entry = sent
         for first in (True, False):
@@ -561,7 +568,7 @@ class OilDevice:
             except UnprocessableEntityError as exc:
                 again = self._recorrected(entry, exc) if first else None
                 if again is None:
-                    self.outbox.failed(entry.key, str(exc))
+                    self._mark("failed", entry.key, str(exc))
                     return _delivery(entry, "failed", error=str(exc))
                 entry = again  # its times were off the server's clock: once more, moved
         raise AssertionError("unreachable")
@@ -571,31 +578,49 @@ class OilDevice:
         try:
             if entry.kind == "bind":
                 bind = self.client._post_bind(entry.body, horizon=horizon)
-                self.outbox.done(entry.key)
+                self._mark("done", entry.key)
                 return _delivery(entry, "delivered", bind=bind)
             if entry.kind == "survey":
                 survey = self.client._post_survey(entry.body, horizon=horizon)
-                self.outbox.done(entry.key)
+                self._mark("done", entry.key)
                 return _delivery(entry, "delivered", survey=survey)
             post = self.client._post_scans if entry.kind == "scans" else self.client._post_positions
             ids = post(entry.body, horizon=horizon)
-            self.outbox.done(entry.key)
+            self._mark("done", entry.key)
             return _delivery(entry, "delivered", server_ids=tuple(ids))
         except PermissionDeniedError as exc:
             if entry.kind != "positions":
-                self.outbox.attempted(entry.key, str(exc))
+                self._mark("attempted", entry.key, str(exc))
                 return _delivery(entry, "queued", error=str(exc))
             # positions: the device is no longer opted in; never sent without consent
-            self.outbox.failed(entry.key, str(exc))
+            self._mark("failed", entry.key, str(exc))
             return _delivery(entry, "failed", error=str(exc))
         except _TRANSIENT as exc:
-            self.outbox.attempted(entry.key, str(exc))
+            self._mark("attempted", entry.key, str(exc))
             return _delivery(entry, "queued", error=str(exc))
         except UnprocessableEntityError:
             raise
         except APIError as exc:
-            self.outbox.failed(entry.key, str(exc))
+            self._mark("failed", entry.key, str(exc))
             return _delivery(entry, "failed", error=str(exc))
+
+    def _mark(
+        self, outcome: Literal["done", "attempted", "failed"], key: uuid.UUID, error: str = ""
+    ) -> None:
+        """Book an attempt's outcome in the outbox. A file that cannot be written (a full
+        disk) leaves the entry as it was, queued: it is sent again, a replay on the server,
+        and the caller hears what the server did, not an ``sqlite3`` error after the fact."""
+        try:
+            if outcome == "done":
+                self.outbox.done(key)
+            elif outcome == "failed":
+                self.outbox.failed(key, error)
+            else:
+                self.outbox.attempted(key, error)
+        except sqlite3.Error as exc:
+            log.warning(
+                "outbox entry %s %s, but the outbox cannot be written: %s", key, outcome, exc
+            )
 
     def _sent(self, kind: EntryKind, key: uuid.UUID) -> Delivery:
         for d in self.flush():
@@ -629,6 +654,23 @@ class OilDevice:
         except _UNREADABLE as exc:
             self._drop(entry, exc)
             return None
+
+    def _store(
+        self,
+        kind: Kind,
+        building: str,
+        floor: str | None,
+        text: str,
+        *,
+        version: int,
+        etag: str | None,
+    ) -> None:
+        """Cache a downloaded document; a cache that cannot be written (a full disk, a
+        read-only directory) costs the copy, not the read: the caller still gets the value."""
+        try:
+            self.cache.put(kind, building, floor, text, version=version, etag=etag)
+        except (sqlite3.Error, OSError) as exc:
+            log.warning("cannot cache %s of %s/%s (%s): not kept", kind, building, floor or "", exc)
 
     def _drop(self, entry: CacheEntry, exc: Exception) -> None:
         log.warning(
@@ -675,7 +717,7 @@ class OilDevice:
                 return self._revalidated(kind, building, floor, fetch, parse)
             return held
         text = json.dumps(got.value.to_json(), separators=(",", ":"))
-        self.cache.put(kind, building, floor, text, version=got.value.version, etag=got.etag)
+        self._store(kind, building, floor, text, version=got.value.version, etag=got.etag)
         return got.value
 
     def fingerprints(self, building: str, *, floor: str | None = None) -> FingerprintSet:
@@ -700,7 +742,7 @@ class OilDevice:
             got = self.client.fingerprints(building, floor=floor)
             merged = got.value
         text = json.dumps(merged.to_json(), separators=(",", ":"))
-        self.cache.put("fingerprints", building, floor, text, version=merged.version, etag=got.etag)
+        self._store("fingerprints", building, floor, text, version=merged.version, etag=got.etag)
         return merged
 
     def reference_scans(self, building: str, *, floor: str | None = None) -> ReferenceScanSet:
@@ -747,7 +789,7 @@ class OilDevice:
             self._online()
         if got is not None:
             text = json.dumps(got.value.to_geojson(), separators=(",", ":"))
-            self.cache.put("routes", building, None, text, version=got.version, etag=got.etag)
+            self._store("routes", building, None, text, version=got.version, etag=got.etag)
             self._routes[building] = (got.version, got.value)
             return got.value
         assert cur is not None
