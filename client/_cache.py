@@ -147,6 +147,7 @@ class DeviceCache:
         self._generation = dict.fromkeys(KINDS, 0)
         # a damaged file is deleted and the cache starts empty: all of it can be fetched again
         self._file = SQLiteFile(self.path, _setup, on_reset=self._all_changed)
+        self._data_version = self._read_data_version()
 
     @property
     def resets(self) -> int:
@@ -183,10 +184,23 @@ class DeviceCache:
         for k in KINDS:
             self._generation[k] += 1
 
+    def _read_data_version(self) -> int:
+        return int(self._file.run(lambda db: db.execute("PRAGMA data_version").fetchone()[0]))
+
     # -- reading (never writes) -----------------------------------------------------------
     def generation(self, kind: Kind) -> int:
-        """How many writes of ``kind`` this cache object has made (in memory, no I/O)."""
-        return self._generation[kind]
+        """A counter that moves with every write of ``kind`` by this cache object, and of
+        every kind when another connection (another process or ``DeviceCache`` on the same
+        directory) wrote the file: SQLite's ``PRAGMA data_version``, one read, no write."""
+        return self.generations()[kind]
+
+    def generations(self) -> dict[Kind, int]:
+        """Every kind's :meth:`generation`, for one read of ``data_version``."""
+        version = self._read_data_version()
+        if version != self._data_version:
+            self._data_version = version
+            self._all_changed()
+        return dict(self._generation)
 
     def get(self, kind: Kind, building: str, floor: str | None = None) -> CacheEntry | None:
         """The cached entry of a scope, or None."""

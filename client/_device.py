@@ -895,27 +895,24 @@ class OilDevice:
 
     # -- the hot path: no network, no disk write, refit only on new fingerprints ---------
     def _refresh(self) -> None:
-        gen = self.cache.generation
-        if (self._seen["fingerprints"], self._seen["scans"]) != (
-            gen("fingerprints"),
-            gen("scans"),
-        ):
+        gen = self.cache.generations()  # one read: another process's writes count too
+        if (self._seen["fingerprints"], self._seen["scans"]) != (gen["fingerprints"], gen["scans"]):
             scopes = [(e.building, fs) for e, fs in self._readable("fingerprints", _fingerprints)]
             refs = [(e.building, rs) for e, rs in self._readable("scans", _reference_scans)]
-            self._seen["fingerprints"] = gen("fingerprints")  # after dropping unreadable ones
-            self._seen["scans"] = gen("scans")
+            after = self.cache.generations()  # after dropping unreadable ones
+            self._seen["fingerprints"], self._seen["scans"] = after["fingerprints"], after["scans"]
             self.localizer.fit(
                 scopes,
                 calibrations=self.localizer.calibrations_,
                 scans=refs if self.use_reference_scans else (),
             )
-        if self._seen["calibration"] != gen("calibration"):
+        if self._seen["calibration"] != gen["calibration"]:
             cals = {e.building: c for e, c in self._readable("calibration", _calibration)}
-            self._seen["calibration"] = gen("calibration")
+            self._seen["calibration"] = self.cache.generation("calibration")
             self.localizer.set_calibrations(cals)
-        if self._seen["coverage"] != gen("coverage"):
+        if self._seen["coverage"] != gen["coverage"]:
             covs = self._readable("coverage", _coverage)
-            self._seen["coverage"] = gen("coverage")
+            self._seen["coverage"] = self.cache.generation("coverage")
             self._coverage = {(e.building, e.floor or ""): cov for e, cov in covs}
 
     def localize(

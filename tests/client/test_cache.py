@@ -206,3 +206,21 @@ def test_a_cache_file_of_another_version_starts_anew(tmp_path, caplog):
     assert "another version" in caplog.text
     with DeviceCache(tmp_path) as c:  # the new table is kept
         assert c.version("coverage", "B", "1") == 4
+
+
+def test_a_device_sees_what_another_process_cached(
+    imported, post_bind, make_bind, oil_client, user_token, tmp_path
+):
+    post_bind(make_bind("1-A"))
+    heard = {"00:11:22:33:44:00": -60, "00:11:22:33:44:01": -65}
+    ui = OilDevice(offline_client(user_token), cache=tmp_path)  # e.g. the app's UI process
+    assert ui.localize(heard).reason == "no_fingerprints"
+    service = OilDevice(oil_client(user_token), cache=tmp_path)  # its background service
+    service.fingerprints("tiny")
+    service.coverage("tiny", "1")
+    res = ui.localize(heard)  # was "no_fingerprints" until a write of its own
+    assert res.space == "1-A" and res.region is not None
+    gen = ui.cache.generation("fingerprints")
+    assert ui.cache.generation("fingerprints") == gen  # no other write: no refit
+    service.close()
+    ui.close()
