@@ -461,11 +461,13 @@ class OilDevice:
         self._last = None  # one bind per localization
         scale = self.localizer.radius_scale_
         assert scale is not None  # observe_bind made it
+        # a temporary name of this writer's own (two processes on one directory), replaced whole
+        tmp = self._scale_path.with_name(f"radius_scale.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp")
         try:
-            tmp = self._scale_path.with_suffix(".tmp")
             tmp.write_text(json.dumps(scale.to_dict()))
             tmp.replace(self._scale_path)
         except OSError as exc:  # the bind is queued already: a full disk must not say otherwise
+            tmp.unlink(missing_ok=True)
             log.warning("cannot save the radius scale to %s (%s): kept in memory", tmp, exc)
 
     def upload_scans(

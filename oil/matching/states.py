@@ -26,6 +26,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
+import os
+import uuid
 import zipfile
 from collections import deque
 from dataclasses import dataclass, fields
@@ -46,6 +49,8 @@ __all__ = [
     "stair_chains",
     "network_key",
 ]
+
+log = logging.getLogger(__name__)
 
 N_HEADINGS = 8  # §8.2.3: eight relative headings per node
 FORMAT_VERSION = 4
@@ -651,9 +656,17 @@ def cached_state_graph(
             g = None  # truncated or overwritten (a device's storage): built again below
         if g is not None and g.key == key:
             return g
-    path.parent.mkdir(parents=True, exist_ok=True)
     g = build_state_graph(net, params)
-    tmp = path.with_name(path.stem + ".tmp.npz")
-    g.save(tmp)
-    tmp.replace(path)
+    # A temporary name of this writer's own: two processes building the same graph at once
+    # (two apps, or an app and its service, on one cache directory) each replace the file
+    # whole; with one shared name one of them found it gone (FileNotFoundError). Saving is
+    # only a cache: a full disk or a read-only directory costs the copy, not the graph.
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp.npz")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        g.save(tmp)
+        tmp.replace(path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        log.warning("cannot keep the state graph in %s (%s): built, not cached", path, exc)
     return g

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -278,3 +280,37 @@ def test_landing_reach(tiny_net):
     assert set(far.node[far.move_src[far.move_dst == up]].tolist()) == {0}
     pairs = np.column_stack([near.move_src, near.move_dst])
     assert len(np.unique(pairs, axis=0)) == len(pairs)
+
+
+def test_two_writers_of_one_state_graph_both_keep_it(tiny_net, tmp_path, monkeypatch):
+    # Another process builds and saves the same graph while this one is saving: with one
+    # shared temporary name, its replace took our file and ours raised FileNotFoundError.
+    from oil.matching.states import StateGraph
+
+    save, other_done = StateGraph.save, []
+
+    def save_then_the_other_process_finishes(self, path):
+        out = save(self, path)
+        if not other_done:
+            other_done.append(None)  # the other process's own save is a plain one
+            other_done[0] = cached_state_graph(tiny_net, tmp_path)
+        return out
+
+    monkeypatch.setattr(StateGraph, "save", save_then_the_other_process_finishes)
+    g = cached_state_graph(tiny_net, tmp_path)
+    np.testing.assert_array_equal(g.move_src, other_done[0].move_src)
+    assert [p.name for p in tmp_path.iterdir()] == [f"states-{network_key(tiny_net)}.npz"]
+
+
+def test_a_state_graph_that_cannot_be_saved_is_built_all_the_same(tiny_net, tmp_path, monkeypatch):
+    import errno
+
+    from oil.matching.states import StateGraph
+
+    def full(self, path):
+        Path(path).write_bytes(b"PK\x03\x04 half")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(StateGraph, "save", full)
+    assert cached_state_graph(tiny_net, tmp_path).n_states > 0  # raised OSError
+    assert list(tmp_path.iterdir()) == []  # no half file left behind
