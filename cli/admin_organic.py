@@ -13,6 +13,7 @@ from pathlib import Path
 
 import click
 
+from cli.options import write_output
 from cli.serve import existing_database_or_fail, migrate_or_fail, settings_for
 
 #: The server's default filter method (``OrganicSettings.method``; the server is imported
@@ -98,7 +99,4 @@ def reclassify(
         + (" (dry run: nothing stored)" if dry_run else "")
     )
     if json_out is not None:
-        try:
-            json_out.write_text(json.dumps(out, indent=2))
-        except OSError as exc:
-            raise click.ClickException(f"cannot write {json_out}: {exc}") from exc
+        write_output(json_out, json.dumps(out, indent=2))

@@ -8,6 +8,7 @@ from typing import Any
 
 import click
 
+from cli.options import write_output
 from cli.serve import migrate_or_fail, settings_for
 
 _CONTENT_TYPES = {
@@ -177,12 +178,9 @@ def import_floorplan(
     out["report"] = local_report + [i for i in out["report"] if i not in local_report]
     click.echo(format_report(out))
     if json_out:
-        try:
-            json_out.write_text(json.dumps(out, indent=2))
-        except OSError as exc:  # the import is stored: say so, in one line
-            raise click.ClickException(
-                f"imported, but cannot write the report to {json_out}: {exc}"
-            ) from None
+        # the import is stored: say so, in one line
+        error = "imported, but cannot write the report to {path}"
+        write_output(json_out, json.dumps(out, indent=2), error=error)
 
 
 def _via_server(path, result, *, server, token, building, fmt, units, overrides):

@@ -11,7 +11,7 @@ from typing import Any
 
 import click
 
-from cli.options import json_text, write_json
+from cli.options import json_text, write_json, write_output
 from oil.datasets import ilc_site
 
 
@@ -206,7 +206,7 @@ def run(
     rows = trajectory_rows(est, model)
     out_dir.mkdir(parents=True, exist_ok=True)
     gj = out_dir / f"{name}.geojson"
-    gj.write_text(json_text(trajectory_geojson(est, rows, errs)))
+    write_output(gj, json_text(trajectory_geojson(est, rows, errs)))
     floor = next(f for f in building.floors if f.name == est.floor)
     png = out_dir / f"{name}.png"
     plot_track(net, floor, est, tr if est.floor == tr.floor else None, png)

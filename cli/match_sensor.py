@@ -23,7 +23,7 @@ from typing import Any
 import click
 import numpy as np
 
-from cli.options import json_text
+from cli.options import json_text, write_output
 from oil.motion.sensor_log import CSV_MAGIC
 
 
@@ -215,7 +215,7 @@ def run_sensor_log(
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = log_path.name.removesuffix(".csv")
     gj, png = out_dir / f"{stem}.geojson", out_dir / f"{stem}.png"
-    gj.write_text(json_text(_geojson(traj, online)))
+    write_output(gj, json_text(_geojson(traj, online)))
     truth = json.loads(truth_path.read_text()) if truth_path is not None else None
     plot(nw, traj, truth, png)
     last = tracker.current
@@ -275,6 +275,6 @@ def simulate_log(building: Path, out: Path, *, seed: int, duration_s: float) -> 
         "start_floor": walk.start_floor,
     }
     truth_path = out.with_name(out.name.removesuffix(".csv") + ".truth.json")
-    truth_path.write_text(json_text(truth))
+    write_output(truth_path, json_text(truth))
     return {"log": str(out), "truth": str(truth_path), "duration_s": round(rec.log.duration, 1),
             "start_floor": walk.start_floor, "vertical": walk.vertical}  # fmt: skip

@@ -7,8 +7,10 @@ path handling are the same everywhere (``json_out``, ``png_dir``, ``seed``, ``ma
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -97,18 +99,51 @@ def json_text(doc: Any, indent: int | None = None) -> str:
     return json.dumps(_finite(doc), indent=indent, allow_nan=False)
 
 
-def write_json(path: Path | str | None, doc: dict[str, Any]) -> None:
-    """Write ``doc`` to ``path`` (parents created; nothing when ``path`` is None) and say so;
-    a path that cannot be written is a clear error, not a traceback."""
-    if path is None:
-        return
+def write_output(
+    path: Path | str, data: str | bytes, *, error: str = "cannot write {path}"
+) -> Path:
+    """Write an output file whole or not at all: ``data`` goes to a temporary file beside
+    ``path`` (parents created), which then replaces ``path`` in one rename, so Ctrl-C or a
+    full disk mid-write leaves the previous file (or none), never a half-written one, and
+    no temporary file behind. A path that cannot be written is one ``Error:`` line (exit
+    1): ``error`` (``{path}`` filled in) and the OS's reason, not a traceback.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     p = write_output(Path(d) / "out" / "a.json", "{}")
+    ...     p.read_text(), sorted(x.name for x in p.parent.iterdir())
+    ('{}', ['a.json'])
+    """
     path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json_text(doc, indent=2) + "\n")
+        with open(tmp, "wb") as fh:
+            fh.write(data.encode() if isinstance(data, str) else data)
+        os.replace(tmp, path)
     except OSError as exc:
-        raise click.ClickException(f"cannot write {path}: {exc}") from None
-    click.echo(f"wrote {path}")
+        _remove(tmp)
+        raise click.ClickException(f"{error.format(path=path)}: {exc}") from None
+    except BaseException:  # Ctrl-C: the old file stays, the partial one goes
+        _remove(tmp)
+        raise
+    return path
+
+
+def _remove(path: Path) -> None:
+    with contextlib.suppress(OSError):  # e.g. its folder is a file: nothing was made
+        path.unlink(missing_ok=True)
+
+
+def write_json(path: Path | str | None, doc: dict[str, Any]) -> None:
+    """Write ``doc`` to ``path`` (parents created, whole or not at all: :func:`write_output`;
+    nothing when ``path`` is None) and say so; a path that cannot be written is a clear
+    error, not a traceback."""
+    if path is None:
+        return
+    click.echo(f"wrote {write_output(path, json_text(doc, indent=2) + chr(10))}")
 
 
 @contextmanager

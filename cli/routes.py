@@ -11,7 +11,7 @@ from typing import Any, cast
 
 import click
 
-from cli.options import json_option, png_option, write_json
+from cli.options import json_option, png_option, write_json, write_output
 
 
 def load_building(
@@ -269,8 +269,7 @@ def build(
     try:
         write_json(json_out, out)
         if geojson_out:
-            geojson_out.parent.mkdir(parents=True, exist_ok=True)
-            geojson_out.write_text(json.dumps(net.to_geojson()))
+            write_output(geojson_out, json.dumps(net.to_geojson()))
         if png_dir:
             from oil.routes.plot import plot_floor
 

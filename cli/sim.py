@@ -21,6 +21,7 @@ from cli.options import (
     progress_bar,
     seed_option,
     write_json,
+    write_output,
 )
 
 if TYPE_CHECKING:
@@ -58,10 +59,7 @@ def summarize(building: Building) -> dict[str, Any]:
 
 
 def _write(path: Path, data: bytes) -> None:
-    try:
-        path.write_bytes(data)
-    except OSError as exc:
-        raise click.ClickException(f"cannot write {path}: {exc}") from None
+    write_output(path, data)
 
 
 #: Figure 7-6's colours by category.
