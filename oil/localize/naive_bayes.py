@@ -308,11 +308,12 @@ class NaiveBayesLocalizer:
 
     # -- scoring -------------------------------------------------------------------------
     def _bins(self, x: np.ndarray) -> np.ndarray:
-        """:meth:`RSSIGrid.index` (round to the nearest dB, clip to the grid), with ufuncs."""
-        r = np.rint(x).astype(np.intp)
-        r -= self.grid_lo_
-        np.maximum(r, 0, out=r)
-        np.minimum(r, self.n_bins_ - 1, out=r)
+        """:meth:`RSSIGrid.index` (round to the nearest dB, clip to the grid), with ufuncs.
+        Clipped before the cast: a level beyond an integer (1e300, a driver's garbage) was
+        cast to an arbitrary bin, not to the grid's end."""
+        lo = self.grid_lo_
+        r = np.rint(np.clip(x, lo, lo + self.n_bins_ - 1)).astype(np.intp)
+        r -= lo
         return r
 
     def log_likelihoods(

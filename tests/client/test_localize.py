@@ -121,3 +121,25 @@ def test_localize_refits_only_when_fingerprints_change(
     dev.fingerprints("tiny")
     assert dev.localize(scan({1: -85.0, 2: -70.0, 3: -45.0})).space == "1-C"
     assert dev.localizer.model_ is not model  # refitted on the new fingerprints
+
+
+@pytest.mark.parametrize("level", [1e300, 1e20, 60.0, float("inf"), float("-inf")])
+def test_a_level_beyond_the_grid_counts_as_its_end(
+    imported, post_bind, oil_client, user_token, tmp_path, level
+):
+    # 1e300 dBm (a driver's garbage) was cast to an arbitrary bin before the clip: 1-C at
+    # 0.94, weak evidence, where a level at the grid's end (0 dBm) gives 0.89
+    for sp, aps in SIG.items():
+        post_bind(body(sp, aps))
+    device = OilDevice(oil_client(user_token), cache=tmp_path)
+    device.fingerprints("tiny")
+    end = 0.0  # the served grid's top: -110..0 dBm
+    for query in ({3: -47.0}, {2: -70.0}, {7: -52.0}):
+        res = device.localize(scan({**query, 1: level}))
+        if abs(level) == float("inf"):  # no level at all: dropped, as NaN is
+            ref = device.localize(scan(query))
+        else:
+            ref = device.localize(scan({**query, 1: end}))
+        assert (res.space, res.unknown) == (ref.space, ref.unknown)
+        assert res.top_k == ref.top_k
+    device.close()
