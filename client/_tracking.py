@@ -117,6 +117,8 @@ class DeviceTracker:
         )
         self._pending: np.ndarray | None = None
         self._cells = self._cell_index(cells or {})
+        self._end: float | None = None  #: when the last motion added ended (s)
+        self._t0: float | None = None  #: the first sensor log's start: the time base
 
     @property
     def n_states(self) -> int:
@@ -128,17 +130,22 @@ class DeviceTracker:
         items = [motions] if not isinstance(motions, Sequence) else list(motions)
         if not items:
             return self.tracker.current
+        self._end = _checked(items, self._end)
         extra, self._pending = self._pending, None
         return self.tracker.update(items, extra_log_emis=extra)
 
     def add_sensor_log(self, log: SensorLog, labeller: MotionLabeller) -> Estimate:
         """Label ``log`` with a fitted motion labeller, segment it into unit motions
-        (§8.2.6) and advance the decode by them."""
+        (§8.2.6) and advance the decode by them. Times count from the first log's start,
+        so a later log continues the walk (one that overlaps the last is refused)."""
         from oil.motion.segmentation import segment
 
         table = labeller.features(log)
         labels = labeller.predict_table(table)
-        return self.add_motions(segment(labels, table.frame_t - log.t0))
+        t0 = log.t0 if self._t0 is None else self._t0
+        estimate = self.add_motions(segment(labels, table.frame_t - t0))
+        self._t0 = t0
+        return estimate
 
     def _cell_index(
         self, cells: Mapping[str, CellWiFiModel]
@@ -217,3 +224,33 @@ class DeviceTracker:
         """The smoothed trajectory so far: rows (time, x, y, floor, space, probability)
         at ``hz``, and ``to_geojson()``."""
         return self.tracker.trajectory(hz)
+
+
+#: Slack on "starts before the last one ended" (float noise of segment boundaries).
+_ORDER_SLACK_S = 1e-6
+
+
+def _checked(motions: Sequence[UnitMotion], end: float | None) -> float | None:
+    """Check unit motions before the decoder takes them: finite times, each ending no
+    earlier than it starts and starting no earlier than the last one ended (in time order,
+    without overlap: the decoder has no way back), a finite turn or none. A ``ValueError``
+    naming the motion; nothing is taken from a refused batch. The new last end."""
+    import math
+
+    for i, m in enumerate(motions):
+        start, stop = float(m.start_s), float(m.end_s)
+        what = f"motion {i} ({m.label!r}, {start} to {stop} s)"
+        if not (math.isfinite(start) and math.isfinite(stop)):
+            raise ValueError(f"{what}: start_s and end_s must be finite")
+        if stop < start:
+            raise ValueError(f"{what}: ends before it starts")
+        if end is not None and start < end - _ORDER_SLACK_S:
+            raise ValueError(
+                f"{what}: starts before the previous motion ended ({end} s); motions go in "
+                "time order, without overlap"
+            )
+        yaw = getattr(m, "yaw_change_deg", None)
+        if yaw is not None and not math.isfinite(float(yaw)):
+            raise ValueError(f"{what}: yaw_change_deg must be finite or None, got {yaw}")
+        end = stop
+    return end

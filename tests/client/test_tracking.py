@@ -108,3 +108,37 @@ def test_an_unknown_start_floor_is_named(offline_device):
     # was "prior: no state is compatible with the given start information"
     with pytest.raises(ValueError, match=r"no floor 'nope' in 'tiny'; its floors: \['1', '2'\]"):
         offline_device.track("tiny", floor="nope")
+
+
+WALK = "Walking,Straight,Flat"
+
+
+@pytest.mark.parametrize(
+    ("motions", "message"),
+    [
+        ([(10.0, 12.0), (2.0, 4.0)], "motion 1 .* starts before the previous motion ended"),
+        ([(2.0, 4.0), (2.0, 4.0)], "motion 1 .* starts before"),  # the same motion twice
+        ([(5.0, 3.0)], "motion 0 .* ends before it starts"),
+        ([(float("nan"), 4.0)], "motion 0 .* must be finite"),  # was probability 0 everywhere
+        ([(0.0, float("inf"))], "motion 0 .* must be finite"),  # was an OverflowError
+        ([(0.0, 2.0, float("nan"))], "motion 0 .* yaw_change_deg"),  # "cannot convert NaN"
+    ],
+)
+def test_motions_out_of_order_or_not_finite_are_refused_by_name(offline_device, motions, message):
+    tr = offline_device.track("tiny")
+    items = [UnitMotion(WALK, *m[:2], "Straight", *m[2:]) for m in motions]
+    with pytest.raises(ValueError, match=message):
+        tr.add_motions(items)
+    # nothing of a refused batch was taken: the walk goes on from its start
+    assert tr.tracker.raw_ == [] and tr.add_motions(UnitMotion(STAND, 0.0, 2.0, "Straight"))
+    with pytest.raises(ValueError, match="starts before"):
+        tr.add_motions(UnitMotion(STAND, 1.0, 3.0, "Straight"))
+
+
+def test_motions_back_to_back_or_after_a_gap_are_taken(offline_device):
+    tr = offline_device.track("tiny")
+    tr.add_motions(
+        [UnitMotion(WALK, 0.0, 2.0, "Straight"), UnitMotion(STAND, 2.0, 5.0, "Straight")]
+    )
+    tr.add_motions(UnitMotion(WALK, 600.0, 602.0, "Straight"))  # ten minutes later
+    assert tr.finish().t == 602.0 and tr.trajectory().t[-1] == pytest.approx(602.0, abs=0.4)
