@@ -21,11 +21,12 @@ Naming: reads are nouns (``building``, ``bind``, ``coverage``), writes are verbs
 
 from __future__ import annotations
 
+import functools
 import json
 import random
 import time
 import uuid
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import replace
 from datetime import datetime
 from pathlib import Path
@@ -132,6 +133,42 @@ def _parsed(r: httpx.Response, parse: Callable[[Any], _Doc], *, body: Any = None
         ) from exc
 
 
+#: The request extension holding an attempt's deadline (``time.monotonic()`` seconds).
+_DEADLINE = "oil_deadline"
+
+
+@functools.cache
+def _deadline_stream() -> Any:
+    """The class of a response body stream that raises ``httpx.ReadTimeout`` once the
+    attempt's deadline has passed between two chunks: the bound on the whole body (made on
+    first use: httpx loads with the first client)."""
+    import httpx
+
+    class DeadlineStream(httpx.SyncByteStream):
+        def __init__(self, inner: Any, request: httpx.Request, deadline: float) -> None:
+            self._inner, self._request, self._deadline = inner, request, deadline
+
+        def __iter__(self) -> Iterator[bytes]:
+            for chunk in self._inner:
+                if time.monotonic() > self._deadline:
+                    raise httpx.ReadTimeout(
+                        "the body took longer than timeout", request=self._request
+                    )
+                yield chunk
+
+        def close(self) -> None:
+            self._inner.close()
+
+    return DeadlineStream
+
+
+def _bound_body(response: httpx.Response) -> None:
+    """httpx's response hook (before the body is read): bound the body by the deadline."""
+    deadline = response.request.extensions.get(_DEADLINE)
+    if deadline is not None:
+        response.stream = _deadline_stream()(response.stream, response.request, deadline)
+
+
 def _redirected(r: httpx.Response) -> UnreadableResponseError:
     """A 3xx (other than a revalidation's 304): a captive portal sending the device to its
     login page, or a server moved. Not followed (the bearer token and a write's body would
@@ -199,7 +236,9 @@ class OilClient:
     device_model : str, default="unknown"
         Sent with scans and binds (the server calibrates per device model).
     timeout : float, default=10.0
-        Seconds per request.
+        Seconds per attempt: to connect, for each read of the status line and headers,
+        and for the whole body (a server trickling it a byte at a time gets no longer;
+        httpx alone bounds each read, so a slow body took as long as the server liked).
     retry_horizon : float, default=30.0
         Idempotent requests (reads, ``submit_bind``, ``upload_scans``) are retried after
         no response, a 5xx or a 429 until this many seconds have passed since the first
@@ -266,6 +305,9 @@ class OilClient:
         self._rng = random.Random(seed)
         #: The server's clock as this device sees it (from every response's ``Date``).
         self.server_clock = ServerClock(clock=clock)
+        if not timeout > 0:
+            raise ValueError(f"timeout must be > 0 seconds, got {timeout}")
+        self.timeout = float(timeout)
         if not (token.isascii() and token.isprintable()) or any(c.isspace() for c in token):
             # an HTTP header takes neither (httpx raised UnicodeEncodeError, or sent "\n")
             raise ValueError("token must be printable ASCII without spaces, as OIL tokens are")
@@ -277,6 +319,7 @@ class OilClient:
                 headers={"Authorization": f"Bearer {token}", "Accept": "application/json"},
                 transport=transport,
                 timeout=timeout,
+                event_hooks={"response": [_bound_body]},
             )
         except httpx.InvalidURL as exc:  # not a ValueError: callers expect one
             raise ValueError(f"base_url {base_url!r} is not a URL: {exc}") from None
@@ -326,7 +369,13 @@ class OilClient:
             sent = self.server_clock.clock()
             try:
                 r = self._http.request(
-                    method, url, params=params, json=json_body, content=content, headers=hdrs
+                    method,
+                    url,
+                    params=params,
+                    json=json_body,
+                    content=content,
+                    headers=hdrs,
+                    extensions={_DEADLINE: time.monotonic() + self.timeout},
                 )
             except httpx.RequestError as exc:  # no response, or a body that cannot be decoded
                 failure: OilError = NoResponseError(f"{method} {url}: {exc}", request=exc.request)

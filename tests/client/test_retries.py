@@ -4,6 +4,7 @@ backoff with jitter, ``Retry-After``, idempotent scan uploads, and the ids on th
 
 from __future__ import annotations
 
+import time
 import uuid
 from datetime import UTC, datetime, timedelta
 
@@ -215,3 +216,39 @@ def test_retry_after_lengthens_a_wait_and_4xx_is_not_retried(monkeypatch):
             transport=httpx.MockTransport(lambda r: httpx.Response(500)),
             max_retries=0,
         ).buildings()
+
+
+class _Trickle(httpx.SyncByteStream):
+    """A body sent a few bytes at a time, ``pause`` seconds apart (a server or a link that
+    is alive but very slow: each read gets its bytes well within httpx's read timeout)."""
+
+    def __init__(self, body: bytes, pause: float) -> None:
+        self.body, self.pause, self.sent = body, pause, 0
+
+    def __iter__(self):
+        for i in range(0, len(self.body), 4):
+            time.sleep(self.pause)
+            self.sent += 1
+            yield self.body[i : i + 4]
+
+
+def test_timeout_bounds_the_whole_body_not_each_read():
+    streams: list[_Trickle] = []
+
+    def slow(request: httpx.Request) -> httpx.Response:
+        streams.append(_Trickle(b"[" + b" " * 80 + b"]", pause=0.02))  # 21 chunks: 0.42 s
+        return httpx.Response(200, headers={"Content-Type": "application/json"}, stream=streams[-1])
+
+    c = OilClient(
+        base_url="http://oil.test", token="t", transport=httpx.MockTransport(slow), timeout=0.1,
+        retry_horizon=0,
+    )  # fmt: skip
+    with pytest.raises(NoResponseError, match="took longer than timeout"):
+        c.buildings()  # was answered [] after the whole body, however long it took
+    assert streams[0].sent < 21  # the rest was not waited for
+    patient = OilClient(
+        base_url="http://oil.test", token="t", transport=httpx.MockTransport(slow), timeout=5.0
+    )
+    assert patient.buildings() == [] and streams[1].sent == 21
+    with pytest.raises(ValueError, match="timeout"):
+        OilClient(base_url="http://oil.test", token="t", timeout=0)
