@@ -76,7 +76,7 @@ def load_network(
         raise click.UsageError("a sensor log needs either --routes FILE or --building NAME")
     if routes is not None:
         return _from_file(routes)
-    from client import OilClient, OilDevice
+    from client import OilClient, OilDevice, OilError
     from client._device import default_cache_dir
 
     assert building is not None
@@ -88,6 +88,10 @@ def load_network(
     device = OilDevice(oil, cache=cache)
     try:
         net = device.routes(building)
+    except OilError as exc:  # unreachable, unknown building, bad token: one line, exit 1
+        raise click.ClickException(
+            f"cannot get the route network of {building!r} from {server}: {exc}"
+        ) from None
     finally:
         device.close()
     return Network(net, {}, f"service {server}, building {building} (cache {cache})")

@@ -168,3 +168,20 @@ def test_mall_options_set_the_config_and_bad_ones_are_usage_errors(tmp_path):
         res = CliRunner().invoke(cli, args)
         assert res.exit_code == 2, (bad, res.output)  # before the site is read
         assert "--mall-option" in res.output and name in res.output, (bad, res.output)
+
+
+def test_match_run_through_an_unreachable_server_is_one_line(tmp_path, monkeypatch):
+    import client._client as funnel
+
+    monkeypatch.setattr(funnel.time, "sleep", lambda s: None)  # the retries, without waiting
+    log = tmp_path / "walk.csv"
+    log.write_text("# oil-sensor-log v1\n")
+    args = ["match", "run", str(log), "--building", "b", "--server", "http://127.0.0.1:9",
+            "--token", "t", "--labeller", str(log),
+            "--device-cache", str(tmp_path / "c")]  # fmt: skip
+    res = CliRunner().invoke(cli, args)
+    assert res.exit_code == 1, res.output  # was NoResponseError's traceback
+    assert res.output.startswith(
+        "Error: cannot get the route network of 'b' from http://127.0.0.1:9"
+    )
+    assert res.exception is None or isinstance(res.exception, SystemExit)
