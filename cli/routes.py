@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import time
 from pathlib import Path
@@ -62,12 +61,24 @@ def _get(client: Any, path: str) -> Any:
         r = client.get(path)
     except httpx.HTTPError as exc:
         raise click.ClickException(f"GET {path}: {exc}") from None
+    try:
+        doc = r.json()
+    except ValueError:  # a captive portal's login page, a proxy's: not the OIL server
+        doc = None
+        if r.status_code == 200:
+            kind = r.headers.get("content-type", "no content type")
+            raise click.ClickException(
+                f"GET {path}: 200 with a body that is not JSON ({kind}): "
+                "a captive portal or a proxy, not the OIL server? (--server)"
+            ) from None
     if r.status_code != 200:
         detail = r.text[:300]
-        with contextlib.suppress(ValueError):
-            detail = r.json().get("detail") or r.json().get("title") or detail
+        if isinstance(doc, dict):
+            detail = doc.get("detail") or doc.get("title") or detail
+        if 300 <= r.status_code < 400:
+            detail = f"redirect to {r.headers.get('location', 'nowhere')}, not followed"
         raise click.ClickException(f"GET {path}: HTTP {r.status_code}: {detail}")
-    return r.json()
+    return doc
 
 
 def fetch_building(client: Any, name: str) -> tuple[Any, Any]:
@@ -230,7 +241,13 @@ def build(
         raise click.UsageError("give either FILE or --building B")
     if building_name is not None:
         with http_client(server, token) as client:
-            building, net = fetch_building(client, building_name)
+            try:
+                building, net = fetch_building(client, building_name)
+            except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+                # JSON of another shape (another server, another version): one line
+                raise click.ClickException(
+                    f"{server} answered with a building the command cannot read: {exc!r}"
+                ) from None
         build_s = float(net.metadata.get("build_s") or 0.0)
     else:
         assert file is not None  # one of FILE and --building, checked above

@@ -1,5 +1,8 @@
 import json
+import re
 
+import httpx
+import pytest
 from click.testing import CliRunner
 
 from cli.main import cli
@@ -173,3 +176,29 @@ def test_routes_build_from_the_real_app(
     s = json.loads(out.read_text())
     assert s["nodes"] > 0
     assert s["unreachable_spaces"] == ["2-HALL"]  # the fixture gives the hall no portal
+
+
+@pytest.mark.parametrize(
+    ("answer", "message"),
+    [
+        (
+            lambda: httpx.Response(200, html="<html>Sign in</html>"),
+            "200 with a body that is not JSON",
+        ),
+        (lambda: httpx.Response(200, json=[1, 2]), "a building the command cannot read"),
+        (lambda: httpx.Response(500, json=[1]), "HTTP 500: \\[1\\]"),
+        (lambda: httpx.Response(302, headers={"Location": "http://portal/login"}), "redirect to"),
+    ],
+)
+def test_routes_build_behind_a_portal_or_another_server_is_one_line(monkeypatch, answer, message):
+    # a portal's 200 page was a json.JSONDecodeError traceback, JSON of another shape (or
+    # a 5xx with a list body) an AttributeError
+    import cli.routes as cr
+
+    client = httpx.Client(base_url="http://x", transport=httpx.MockTransport(lambda r: answer()))
+    monkeypatch.setattr(cr, "http_client", lambda server, token: client)
+    res = CliRunner().invoke(
+        cli, ["routes", "build", "--building", "tower", "--server", "http://x"]
+    )
+    assert res.exit_code == 1 and isinstance(res.exception, SystemExit), res.output
+    assert re.search(message, res.output.splitlines()[-1]), res.output
