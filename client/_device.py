@@ -56,7 +56,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, Protocol, TypeVar
+from typing import TYPE_CHECKING, Any, Literal, Protocol, TypeVar, cast
 
 from client._cache import CacheEntry, DeviceCache, Kind
 from client._cells import CellFingerprintSet, Survey, Waypoint
@@ -682,7 +682,7 @@ class OilDevice:
             entry.floor or "",
             exc,
         )
-        self.cache.delete(entry.kind, entry.building, entry.floor)  # type: ignore[arg-type]
+        self.cache.delete(cast(Kind, entry.kind), entry.building, entry.floor)
 
     def _readable(self, kind: Kind, parse: Callable[[str], P]) -> list[tuple[CacheEntry, P]]:
         """Every entry of ``kind`` with its parsed document; unreadable ones dropped."""
