@@ -23,7 +23,7 @@ from typing import Any
 import click
 import numpy as np
 
-from cli.options import json_text
+from cli.options import json_text, write_output
 from oil.motion.sensor_log import CSV_MAGIC
 
 
@@ -76,7 +76,7 @@ def load_network(
         raise click.UsageError("a sensor log needs either --routes FILE or --building NAME")
     if routes is not None:
         return _from_file(routes)
-    from client import OilClient, OilDevice
+    from client import OilClient, OilDevice, OilError
     from client._device import default_cache_dir
 
     assert building is not None
@@ -88,6 +88,10 @@ def load_network(
     device = OilDevice(oil, cache=cache)
     try:
         net = device.routes(building)
+    except OilError as exc:  # unreachable, unknown building, bad token: one line, exit 1
+        raise click.ClickException(
+            f"cannot get the route network of {building!r} from {server}: {exc}"
+        ) from None
     finally:
         device.close()
     return Network(net, {}, f"service {server}, building {building} (cache {cache})")
@@ -215,7 +219,7 @@ def run_sensor_log(
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = log_path.name.removesuffix(".csv")
     gj, png = out_dir / f"{stem}.geojson", out_dir / f"{stem}.png"
-    gj.write_text(json_text(_geojson(traj, online)))
+    write_output(gj, json_text(_geojson(traj, online)))
     truth = json.loads(truth_path.read_text()) if truth_path is not None else None
     plot(nw, traj, truth, png)
     last = tracker.current
@@ -275,6 +279,6 @@ def simulate_log(building: Path, out: Path, *, seed: int, duration_s: float) -> 
         "start_floor": walk.start_floor,
     }
     truth_path = out.with_name(out.name.removesuffix(".csv") + ".truth.json")
-    truth_path.write_text(json_text(truth))
+    write_output(truth_path, json_text(truth))
     return {"log": str(out), "truth": str(truth_path), "duration_s": round(rec.log.duration, 1),
             "start_floor": walk.start_floor, "vertical": walk.vertical}  # fmt: skip

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Self, get_args
 
-from client._sqlite import SQLiteFile
+from client._sqlite import SQLiteFile, log
 
 #: What the cache holds.
 Kind = Literal["fingerprints", "routes", "coverage", "calibration", "scans", "cells"]
@@ -38,15 +38,25 @@ Key = tuple[str, str, str | None]
 _COLUMNS = "kind, building, floor, version, etag, size, last_used, last_relevant, doc"
 
 
+_CREATE = (
+    "CREATE TABLE IF NOT EXISTS entries ("
+    " kind TEXT NOT NULL, building TEXT NOT NULL, floor TEXT NOT NULL,"
+    " version INTEGER NOT NULL, etag TEXT, size INTEGER NOT NULL,"
+    " last_used REAL NOT NULL, last_relevant REAL NOT NULL, doc TEXT NOT NULL,"
+    " PRIMARY KEY (kind, building, floor))"
+)
+
+
 def _setup(db: sqlite3.Connection) -> None:
     db.execute("PRAGMA journal_mode=WAL")
-    db.execute(
-        "CREATE TABLE IF NOT EXISTS entries ("
-        " kind TEXT NOT NULL, building TEXT NOT NULL, floor TEXT NOT NULL,"
-        " version INTEGER NOT NULL, etag TEXT, size INTEGER NOT NULL,"
-        " last_used REAL NOT NULL, last_relevant REAL NOT NULL, doc TEXT NOT NULL,"
-        " PRIMARY KEY (kind, building, floor))"
-    )
+    db.execute(_CREATE)
+    columns = {row[1] for row in db.execute("PRAGMA table_info(entries)")}
+    if not set(_COLUMNS.split(", ")) <= columns:
+        # a file of another SDK version without these columns: every read raised
+        # "no such column"; all of it can be fetched again, so it starts anew
+        log.warning("oil-cache.sqlite3 of another version (columns %s): starting anew", columns)
+        db.execute("DROP TABLE entries")
+        db.execute(_CREATE)
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,6 +147,7 @@ class DeviceCache:
         self._generation = dict.fromkeys(KINDS, 0)
         # a damaged file is deleted and the cache starts empty: all of it can be fetched again
         self._file = SQLiteFile(self.path, _setup, on_reset=self._all_changed)
+        self._data_version = self._read_data_version()
 
     @property
     def resets(self) -> int:
@@ -173,10 +184,23 @@ class DeviceCache:
         for k in KINDS:
             self._generation[k] += 1
 
+    def _read_data_version(self) -> int:
+        return int(self._file.run(lambda db: db.execute("PRAGMA data_version").fetchone()[0]))
+
     # -- reading (never writes) -----------------------------------------------------------
     def generation(self, kind: Kind) -> int:
-        """How many writes of ``kind`` this cache object has made (in memory, no I/O)."""
-        return self._generation[kind]
+        """A counter that moves with every write of ``kind`` by this cache object, and of
+        every kind when another connection (another process or ``DeviceCache`` on the same
+        directory) wrote the file: SQLite's ``PRAGMA data_version``, one read, no write."""
+        return self.generations()[kind]
+
+    def generations(self) -> dict[Kind, int]:
+        """Every kind's :meth:`generation`, for one read of ``data_version``."""
+        version = self._read_data_version()
+        if version != self._data_version:
+            self._data_version = version
+            self._all_changed()
+        return dict(self._generation)
 
     def get(self, kind: Kind, building: str, floor: str | None = None) -> CacheEntry | None:
         """The cached entry of a scope, or None."""

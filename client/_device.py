@@ -46,7 +46,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
+import sqlite3
 import threading
 import time
 import uuid
@@ -54,9 +56,9 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, Protocol, TypeVar
+from typing import TYPE_CHECKING, Any, Literal, Protocol, TypeVar, cast
 
-from client._cache import DeviceCache, Kind
+from client._cache import CacheEntry, DeviceCache, Kind
 from client._cells import CellFingerprintSet, Survey, Waypoint
 from client._client import OilClient, ScanLike
 from client._clock import shifted
@@ -110,6 +112,13 @@ class _Document(Protocol):
 
 
 T = TypeVar("T", bound=_Document)
+P = TypeVar("P")
+
+log = logging.getLogger("client")
+
+#: What a parser of a cached document raises when the text is not what the SDK wrote
+#: (truncated, damaged, or of another SDK version): the entry is dropped and fetched again.
+_UNREADABLE = (ValueError, KeyError, TypeError, IndexError, AttributeError)
 
 #: The device's radius scale (:class:`~oil.localize.radius_scale.DeviceRadiusScale`), a JSON
 #: file in the cache directory.
@@ -401,7 +410,10 @@ class OilDevice:
                 pass  # an answer all the same
         offset = self.clock_offset or 0.0
         body = shifted(entry.kind, entry.body, offset) if offset else entry.body
-        return self.outbox.corrected(entry.key, body, offset) or entry
+        try:
+            return self.outbox.corrected(entry.key, body, offset) or entry
+        except sqlite3.Error as exc:  # not stored: sent later, once the body sent is kept
+            return f"cannot store the body to send: {exc}"
 
     def _recorrected(self, entry: OutboxEntry, exc: APIError) -> OutboxEntry | None:
         """After a 422 for a device time off the server's clock (nothing was stored): the
@@ -449,9 +461,14 @@ class OilDevice:
         self._last = None  # one bind per localization
         scale = self.localizer.radius_scale_
         assert scale is not None  # observe_bind made it
-        tmp = self._scale_path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(scale.to_dict()))
-        tmp.replace(self._scale_path)
+        # a temporary name of this writer's own (two processes on one directory), replaced whole
+        tmp = self._scale_path.with_name(f"radius_scale.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp")
+        try:
+            tmp.write_text(json.dumps(scale.to_dict()))
+            tmp.replace(self._scale_path)
+        except OSError as exc:  # the bind is queued already: a full disk must not say otherwise
+            tmp.unlink(missing_ok=True)
+            log.warning("cannot save the radius scale to %s (%s): kept in memory", tmp, exc)
 
     def upload_scans(
         self, scans: Iterable[ScanLike], *, scan_ids: Sequence[uuid.UUID | str] | None = None
@@ -544,7 +561,7 @@ class OilDevice:
     def _deliver(self, entry: OutboxEntry, horizon: float) -> Delivery:
         sent = self._corrected(entry)
         if isinstance(sent, str):  # no answer to the clock's question: try later
-            self.outbox.attempted(entry.key, sent)
+            self._mark("attempted", entry.key, sent)
             return _delivery(entry, "queued", error=sent)
         entry = sent
         for first in (True, False):
@@ -553,7 +570,7 @@ class OilDevice:
             except UnprocessableEntityError as exc:
                 again = self._recorrected(entry, exc) if first else None
                 if again is None:
-                    self.outbox.failed(entry.key, str(exc))
+                    self._mark("failed", entry.key, str(exc))
                     return _delivery(entry, "failed", error=str(exc))
                 entry = again  # its times were off the server's clock: once more, moved
         raise AssertionError("unreachable")
@@ -563,31 +580,49 @@ class OilDevice:
         try:
             if entry.kind == "bind":
                 bind = self.client._post_bind(entry.body, horizon=horizon)
-                self.outbox.done(entry.key)
+                self._mark("done", entry.key)
                 return _delivery(entry, "delivered", bind=bind)
             if entry.kind == "survey":
                 survey = self.client._post_survey(entry.body, horizon=horizon)
-                self.outbox.done(entry.key)
+                self._mark("done", entry.key)
                 return _delivery(entry, "delivered", survey=survey)
             post = self.client._post_scans if entry.kind == "scans" else self.client._post_positions
             ids = post(entry.body, horizon=horizon)
-            self.outbox.done(entry.key)
+            self._mark("done", entry.key)
             return _delivery(entry, "delivered", server_ids=tuple(ids))
         except PermissionDeniedError as exc:
             if entry.kind != "positions":
-                self.outbox.attempted(entry.key, str(exc))
+                self._mark("attempted", entry.key, str(exc))
                 return _delivery(entry, "queued", error=str(exc))
             # positions: the device is no longer opted in; never sent without consent
-            self.outbox.failed(entry.key, str(exc))
+            self._mark("failed", entry.key, str(exc))
             return _delivery(entry, "failed", error=str(exc))
         except _TRANSIENT as exc:
-            self.outbox.attempted(entry.key, str(exc))
+            self._mark("attempted", entry.key, str(exc))
             return _delivery(entry, "queued", error=str(exc))
         except UnprocessableEntityError:
             raise
         except APIError as exc:
-            self.outbox.failed(entry.key, str(exc))
+            self._mark("failed", entry.key, str(exc))
             return _delivery(entry, "failed", error=str(exc))
+
+    def _mark(
+        self, outcome: Literal["done", "attempted", "failed"], key: uuid.UUID, error: str = ""
+    ) -> None:
+        """Book an attempt's outcome in the outbox. A file that cannot be written (a full
+        disk) leaves the entry as it was, queued: it is sent again, a replay on the server,
+        and the caller hears what the server did, not an ``sqlite3`` error after the fact."""
+        try:
+            if outcome == "done":
+                self.outbox.done(key)
+            elif outcome == "failed":
+                self.outbox.failed(key, error)
+            else:
+                self.outbox.attempted(key, error)
+        except sqlite3.Error as exc:
+            log.warning(
+                "outbox entry %s %s, but the outbox cannot be written: %s", key, outcome, exc
+            )
 
     def _sent(self, kind: EntryKind, key: uuid.UUID) -> Delivery:
         for d in self.flush():
@@ -604,6 +639,60 @@ class OilDevice:
             self.flush()
 
     # -- cached reads (offline: from the cache) -------------------------------------------
+    def _cached(
+        self, kind: Kind, building: str, floor: str | None, parse: Callable[[str], P]
+    ) -> tuple[CacheEntry | None, P | None]:
+        """A scope's cache entry and its document parsed; an entry whose text cannot be
+        read (truncated, damaged, of another SDK version) is deleted with a warning and
+        counts as not cached (fetched again in full; offline: nothing cached)."""
+        entry = self.cache.get(kind, building, floor)
+        held = None if entry is None else self._readable_entry(entry, parse)
+        return (entry, held) if held is not None else (None, None)
+
+    def _readable_entry(self, entry: CacheEntry, parse: Callable[[str], P]) -> P | None:
+        """``parse(entry.text)``, or None after dropping an unreadable entry."""
+        try:
+            return parse(entry.text)
+        except _UNREADABLE as exc:
+            self._drop(entry, exc)
+            return None
+
+    def _store(
+        self,
+        kind: Kind,
+        building: str,
+        floor: str | None,
+        text: str,
+        *,
+        version: int,
+        etag: str | None,
+    ) -> None:
+        """Cache a downloaded document; a cache that cannot be written (a full disk, a
+        read-only directory) costs the copy, not the read: the caller still gets the value."""
+        try:
+            self.cache.put(kind, building, floor, text, version=version, etag=etag)
+        except (sqlite3.Error, OSError) as exc:
+            log.warning("cannot cache %s of %s/%s (%s): not kept", kind, building, floor or "", exc)
+
+    def _drop(self, entry: CacheEntry, exc: Exception) -> None:
+        log.warning(
+            "cached %s of %s/%s cannot be read (%r): dropped, fetched again",
+            entry.kind,
+            entry.building,
+            entry.floor or "",
+            exc,
+        )
+        self.cache.delete(cast(Kind, entry.kind), entry.building, entry.floor)
+
+    def _readable(self, kind: Kind, parse: Callable[[str], P]) -> list[tuple[CacheEntry, P]]:
+        """Every entry of ``kind`` with its parsed document; unreadable ones dropped."""
+        out = []
+        for e in self.cache.entries(kind):
+            value = self._readable_entry(e, parse)
+            if value is not None:
+                out.append((e, value))
+        return out
+
     def _revalidated(
         self,
         kind: Kind,
@@ -620,20 +709,24 @@ class OilDevice:
         except _UNAVAILABLE:
             if cur is None:
                 raise
-            return parse(cur.text)
-        self._online()
+            got = None
+        else:
+            self._online()
         if got is None:
             assert cur is not None  # a 304 answers only a revalidation
-            return parse(cur.text)
+            held = self._readable_entry(cur, parse)
+            if held is None:  # dropped: fetched again in full (offline: raises)
+                return self._revalidated(kind, building, floor, fetch, parse)
+            return held
         text = json.dumps(got.value.to_json(), separators=(",", ":"))
-        self.cache.put(kind, building, floor, text, version=got.value.version, etag=got.etag)
+        self._store(kind, building, floor, text, version=got.value.version, etag=got.etag)
         return got.value
 
     def fingerprints(self, building: str, *, floor: str | None = None) -> FingerprintSet:
         """A building's (or one floor's) fingerprints as a full snapshot, brought up to
         date with a ``since`` delta; from the cache alone when offline."""
-        cur = self.cache.get("fingerprints", building, floor)
-        base = _fingerprints(cur.text) if cur is not None else EMPTY_FINGERPRINTS
+        cur, held = self._cached("fingerprints", building, floor, _fingerprints)
+        base = held if held is not None else EMPTY_FINGERPRINTS
         try:
             got = self.client.fingerprints(
                 building, floor=floor, since=base.version, etag=cur.etag if cur else None
@@ -651,7 +744,7 @@ class OilDevice:
             got = self.client.fingerprints(building, floor=floor)
             merged = got.value
         text = json.dumps(merged.to_json(), separators=(",", ":"))
-        self.cache.put("fingerprints", building, floor, text, version=merged.version, etag=got.etag)
+        self._store("fingerprints", building, floor, text, version=merged.version, etag=got.etag)
         return merged
 
     def reference_scans(self, building: str, *, floor: str | None = None) -> ReferenceScanSet:
@@ -687,8 +780,6 @@ class OilDevice:
 
     def routes(self, building: str) -> RouteNetwork:
         """The building's route network, cached by plan version (and held in memory)."""
-        from oil.routes.network import RouteNetwork
-
         cur = self.cache.get("routes", building)
         try:
             got = self.client.routes(building, etag=cur.etag if cur is not None else None)
@@ -700,13 +791,16 @@ class OilDevice:
             self._online()
         if got is not None:
             text = json.dumps(got.value.to_geojson(), separators=(",", ":"))
-            self.cache.put("routes", building, None, text, version=got.version, etag=got.etag)
+            self._store("routes", building, None, text, version=got.version, etag=got.etag)
             self._routes[building] = (got.version, got.value)
             return got.value
         assert cur is not None
         held = self._routes.get(building)
         if held is None or held[0] != cur.version:
-            held = (cur.version, RouteNetwork.from_geojson(json.loads(cur.text)))
+            net = self._readable_entry(cur, _network)
+            if net is None:  # dropped: fetched again in full (offline: raises)
+                return self.routes(building)
+            held = (cur.version, net)
             self._routes[building] = held
         return held[1]
 
@@ -803,39 +897,25 @@ class OilDevice:
 
     # -- the hot path: no network, no disk write, refit only on new fingerprints ---------
     def _refresh(self) -> None:
-        gen = self.cache.generation
-        if (self._seen["fingerprints"], self._seen["scans"]) != (
-            gen("fingerprints"),
-            gen("scans"),
-        ):
-            self._seen["fingerprints"] = gen("fingerprints")
-            self._seen["scans"] = gen("scans")
-            scopes = [
-                (e.building, _fingerprints(e.text)) for e in self.cache.entries("fingerprints")
-            ]
-            refs = [
-                (e.building, ReferenceScanSet.from_json(json.loads(e.text)))
-                for e in self.cache.entries("scans")
-            ]
+        gen = self.cache.generations()  # one read: another process's writes count too
+        if (self._seen["fingerprints"], self._seen["scans"]) != (gen["fingerprints"], gen["scans"]):
+            scopes = [(e.building, fs) for e, fs in self._readable("fingerprints", _fingerprints)]
+            refs = [(e.building, rs) for e, rs in self._readable("scans", _reference_scans)]
+            after = self.cache.generations()  # after dropping unreadable ones
+            self._seen["fingerprints"], self._seen["scans"] = after["fingerprints"], after["scans"]
             self.localizer.fit(
                 scopes,
                 calibrations=self.localizer.calibrations_,
                 scans=refs if self.use_reference_scans else (),
             )
-        if self._seen["calibration"] != gen("calibration"):
-            self._seen["calibration"] = gen("calibration")
-            self.localizer.set_calibrations(
-                {
-                    e.building: Calibration.from_json(json.loads(e.text))
-                    for e in self.cache.entries("calibration")
-                }
-            )
-        if self._seen["coverage"] != gen("coverage"):
-            self._seen["coverage"] = gen("coverage")
-            self._coverage = {
-                (e.building, e.floor or ""): Coverage.from_json(json.loads(e.text))
-                for e in self.cache.entries("coverage")
-            }
+        if self._seen["calibration"] != gen["calibration"]:
+            cals = {e.building: c for e, c in self._readable("calibration", _calibration)}
+            self._seen["calibration"] = self.cache.generation("calibration")
+            self.localizer.set_calibrations(cals)
+        if self._seen["coverage"] != gen["coverage"]:
+            covs = self._readable("coverage", _coverage)
+            self._seen["coverage"] = self.cache.generation("coverage")
+            self._coverage = {(e.building, e.floor or ""): cov for e, cov in covs}
 
     def localize(
         self,
@@ -976,3 +1056,21 @@ def _load_scale(path: Path) -> DeviceRadiusScale | None:
 
 def _fingerprints(text: str) -> FingerprintSet:
     return FingerprintSet.from_json(json.loads(text))
+
+
+def _reference_scans(text: str) -> ReferenceScanSet:
+    return ReferenceScanSet.from_json(json.loads(text))
+
+
+def _calibration(text: str) -> Calibration:
+    return Calibration.from_json(json.loads(text))
+
+
+def _coverage(text: str) -> Coverage:
+    return Coverage.from_json(json.loads(text))
+
+
+def _network(text: str) -> RouteNetwork:
+    from oil.routes.network import RouteNetwork
+
+    return RouteNetwork.from_geojson(json.loads(text))
