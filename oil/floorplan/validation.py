@@ -260,6 +260,78 @@ def _dedupe_ring(pts: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray, n
     return pts[keep], new_idx, edge_map
 
 
+def clean_spaces(spaces: tuple[Space, ...] | list[Space], tol: float) -> np.ndarray:
+    """Which spaces :meth:`_Repairer.repair_space` would return unchanged and unreported,
+    by array operations over all of them (shapely 2, numpy; no per-space call).
+
+    A space is clean when it has a non-empty polygon whose exterior's points are finite,
+    at least 3 and cyclically distinct (no step of ``tol`` or less, the closing point
+    aside: ``_dedupe_ring`` is then the identity), the polygon is valid, it has no
+    triangles (``()``) and a finite centroid. Everything else (a repair, a report entry
+    or an error) is left to the per-space path.
+
+    Parameters
+    ----------
+    spaces : sequence of Space
+    tol : float
+        ``RepairOptions.point_tolerance``.
+
+    Returns
+    -------
+    ndarray of bool, shape (len(spaces),)
+
+    Examples
+    --------
+    >>> b = Building.example()
+    >>> clean_spaces(b.floors[0].spaces, 1e-9).all()
+    np.True_
+    """
+    n = len(spaces)
+    ok = np.zeros(n, dtype=bool)
+    if not n:
+        return ok
+    polys = np.array([s.polygon for s in spaces], dtype=object)
+    cand = np.array(
+        [
+            s.polygon is not None and isinstance(s.triangles, tuple) and not s.triangles
+            for s in spaces
+        ],
+        dtype=bool,
+    )
+    centroids = np.array([s.centroid for s in spaces], dtype=float).reshape(n, 2)
+    cand &= np.isfinite(centroids).all(axis=1)
+    idx = np.flatnonzero(cand)
+    if not len(idx):
+        return ok
+    geoms = polys[idx]
+    cand_ok = ~shapely.is_empty(geoms)
+    pts, owner = shapely.get_coordinates(shapely.get_exterior_ring(geoms), return_index=True)
+    counts = np.bincount(owner, minlength=len(geoms))
+    ends = np.cumsum(counts)  # one past each ring's closing point
+    bad = ~np.isfinite(pts).all(axis=1)  # the closing point included
+    cand_ok &= np.bincount(owner, weights=bad, minlength=len(geoms)) == 0
+    # drop each ring's closing point, as repair_space does (shapely rings are closed)
+    keep = np.ones(len(pts), dtype=bool)
+    keep[ends[counts > 1] - 1] = False
+    pts, owner = pts[keep], owner[keep]
+    m = np.bincount(owner, minlength=len(geoms))
+    cand_ok &= m >= 3
+    # the cyclic predecessor of each point inside its ring: the previous point, or the
+    # ring's last point for its first one
+    first = np.cumsum(m) - m
+    prev = np.arange(len(pts)) - 1
+    has = m > 0
+    prev[first[has]] = first[has] + m[has] - 1
+    with np.errstate(invalid="ignore"):
+        step = np.linalg.norm(pts - pts[prev], axis=1) if len(pts) else np.zeros(0)
+    dup = ~(step > tol)  # NaN steps count as duplicates (those rings are not finite)
+    cand_ok &= np.bincount(owner, weights=dup, minlength=len(geoms)) == 0
+    sub = np.flatnonzero(cand_ok)
+    cand_ok[sub] = shapely.is_valid(geoms[sub])
+    ok[idx] = cand_ok
+    return ok
+
+
 def exceeds(distance: float, tolerance: float) -> bool:
     """Whether ``distance`` is beyond ``tolerance`` at the millimetre the report prints
     (``0.5004 m`` is ``0.500 m``: within a 0.5 m tolerance, not a warning).
@@ -373,6 +445,17 @@ class _Repairer:
                         space=s.name,
                         field=f"{where}.spaces.{i}.type_code",
                     )
+
+    def repair_spaces(self, spaces: tuple[Space, ...]) -> tuple[Space, ...]:
+        """:meth:`repair_space` over one floor's spaces, vectorised: the spaces that need
+        nothing (:func:`clean_spaces`) come back as they are, without a per-space call; the
+        others go through :meth:`repair_space`, in the floor's order, so the report and the
+        first error raised are the ones the per-space loop gives."""
+        self.old_spaces.update((s.name, s) for s in spaces)
+        out = list(spaces)
+        for k in np.flatnonzero(~clean_spaces(spaces, self.o.point_tolerance)).tolist():
+            out[k] = self.repair_space(spaces[k])
+        return tuple(out)
 
     def repair_space(self, s: Space) -> Space:
         self.old_spaces[s.name] = s
@@ -1067,9 +1150,7 @@ class _Repairer:
 
     def run(self) -> Building:
         self.check_names()
-        floors = [
-            replace(f, spaces=tuple(self.repair_space(s) for s in f.spaces)) for f in self.b.floors
-        ]
+        floors = [replace(f, spaces=self.repair_spaces(f.spaces)) for f in self.b.floors]
         for f in floors:
             self.check_overlaps(f)
         spaces = {s.name: s for f in floors for s in f.spaces}

@@ -13,7 +13,9 @@ the route network's triangulation costs grows with), before its route network is
 small plan and, for a plan of ``isolate_vertices`` or more, in a child process with an
 address-space limit, killed when it exceeds its time: the import then fails with a 422
 problem ``route-build-budget`` instead of pinning a core (a triangulation of a plan with
-wild coordinates ran for minutes and grew to 1.9 GB) and holding up shutdown.
+wild coordinates ran for minutes and grew to 1.9 GB) and holding up shutdown. The child is
+forked from a fork server that has the route builder imported already (:func:`_context`,
+started with the app: :func:`warm_builder`).
 """
 
 from __future__ import annotations
@@ -186,7 +188,11 @@ def _child(conn: Any, building: Building, memory_mb: int) -> None:  # pragma: no
     limit = memory_mb * 1024 * 1024
     resource.setrlimit(resource.RLIMIT_DATA, (limit, limit))
     try:
-        conn.send(("ok", routes.build(building)))
+        built = routes.build(building)
+        # the builder records its errors; running out of the budget is not one of the plan's
+        if built.error is not None and ("MemoryError" in built.error or "bad_alloc" in built.error):
+            raise MemoryError(built.error)
+        conn.send(("ok", built))
     except MemoryError:
         conn.send(("memory", None))
     finally:
@@ -197,11 +203,38 @@ def _budget_problem(detail: str) -> PlanTooLarge:
     return PlanTooLarge(detail, field="body", code="route-build-budget")
 
 
+#: What a route-build child imports: once, in the fork server, rather than in each child.
+_PRELOAD = ("server.services.plan_limits", "oil.routes.build")
+
+
+def _context() -> Any:
+    """``forkserver`` where there is one (POSIX): each child is forked from a server process
+    started once, single-threaded, that has imported :data:`_PRELOAD` already, so a child
+    starts in milliseconds instead of importing the server's modules again (1-3 s a build
+    with ``spawn``). Both are safe from a threaded server; ``spawn`` elsewhere."""
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")  # pragma: no cover - not on Linux
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(list(_PRELOAD))
+    return ctx
+
+
+def warm_builder() -> None:
+    """Start the route builders' fork server now (the app's start-up, with derived state):
+    its imports then run beside the first import's parsing, not after it. Returns at once;
+    the server ends with this process."""
+    ctx = _context()
+    if ctx.get_start_method() == "forkserver":
+        from multiprocessing import forkserver
+
+        forkserver.ensure_running()
+
+
 def build_routes(building: Building, limits: PlanLimits, vertices: int) -> routes.BuiltNetwork:
     """:func:`server.services.routes.build` within the budget (see the module doc)."""
     if vertices < limits.isolate_vertices:
         return routes.build(building)
-    ctx = multiprocessing.get_context("spawn")  # safe from a threaded server
+    ctx = _context()
     recv, send = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_child, args=(send, building, limits.build_memory_mb), daemon=True)
     with _CHILDREN_LOCK:

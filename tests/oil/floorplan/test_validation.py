@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import replace as _replace
 
 import numpy as np
 import pytest
+import shapely
 from floorplan_strategies import buildings
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -422,3 +424,151 @@ def test_dedupe_ring_maps_every_edge_and_point(repeats, closing):
         else:
             np.testing.assert_array_equal(out[e], pts[j])
             np.testing.assert_array_equal(out[(e + 1) % len(out)], nxt[j])
+
+
+# -- the vectorised repair (repair_spaces / clean_spaces) against the per-space oracle ----
+
+# Polygons with what floor-plan sources get wrong, as rings of small integer points (so
+# that coincidences happen): bow ties, duplicate and closing points, zero-area spikes,
+# holes touching or crossing the shell, non-finite points, random (often self-crossing)
+# rings; and clean rectangles, so that clean and dirty spaces interleave.
+_BOW_TIE = [(0, 0), (2, 2), (2, 0), (0, 2)]
+_SPIKE = [(0, 0), (4, 0), (4, 2), (6, 2), (4, 2), (4, 4), (0, 4)]
+_SQUARE = [(0, 0), (4, 0), (4, 4), (0, 4)]
+_HOLES = {
+    "inside": [(1, 1), (2, 1), (2, 2), (1, 2)],
+    "touching": [(0, 1), (2, 1), (2, 2)],  # a hole vertex on the shell (valid)
+    "on-edge": [(0, 1), (2, 1), (2, 2), (0, 2)],  # a hole edge along the shell (invalid)
+    "crossing": [(3, 1), (5, 1), (5, 2), (3, 2)],  # out through the shell (invalid)
+}
+_grid = st.integers(0, 5).map(float)
+
+
+@st.composite
+def _ring(draw: st.DrawFn) -> tuple[list[tuple[float, float]], list[list[tuple[float, float]]]]:
+    kind = draw(st.sampled_from(["square", "bow-tie", "spike", "random", "hole", "tiny"]))
+    holes: list[list[tuple[float, float]]] = []
+    if kind == "bow-tie":
+        ring = list(_BOW_TIE)
+    elif kind == "spike":
+        ring = list(_SPIKE)
+    elif kind == "random":
+        ring = draw(st.lists(st.tuples(_grid, _grid), min_size=3, max_size=8))
+    elif kind == "tiny":  # collapses to fewer than 3 distinct points, or a line
+        ring = [(0.0, 0.0), (1.0, 1.0), (2.0, 2.0), (1.0, 1.0)]
+    else:
+        ring = list(_SQUARE)
+        if kind == "hole":
+            holes = [_HOLES[draw(st.sampled_from(sorted(_HOLES)))]]
+    ring = [(float(x), float(y)) for x, y in ring]
+    for _ in range(draw(st.integers(0, 2))):  # duplicate points, the closing one included
+        k = draw(st.integers(0, len(ring) - 1))
+        ring.insert(k, ring[k])
+    if draw(st.booleans()):
+        ring.append(ring[0])
+    if draw(st.integers(0, 20)) == 0:
+        ring[draw(st.integers(0, len(ring) - 1))] = (math.nan, 0.0)
+    return ring, holes
+
+
+@st.composite
+def _faulty_space(draw: st.DrawFn, name: str, dx: float) -> Space:
+    centroid = (math.nan, math.nan) if draw(st.integers(0, 5)) == 0 else (dx + 2.0, 2.0)
+    n_tris = draw(st.sampled_from([0, 0, 0, 1, 3]))
+    tris = tuple(draw(st.tuples(*[st.integers(-1, 8)] * 3)) for _ in range(n_tris))
+    if draw(st.integers(0, 12)) == 0:  # point-only space
+        return Space(name, "OFF", SpaceCategory.ROOM, centroid, None, tris)
+    ring, holes = draw(_ring())
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # NaN points: intended
+            poly = Polygon(
+                [(x + dx, y) for x, y in ring], [[(x + dx, y) for x, y in h] for h in holes]
+            )
+    except (ValueError, shapely.errors.GEOSException):  # shapely refuses it outright
+        poly = Polygon([(x + dx, y) for x, y in _SQUARE])
+    return Space(name, "OFF", SpaceCategory.ROOM, centroid, poly, tris)
+
+
+@st.composite
+def _dirty_plans(draw: st.DrawFn) -> Building:
+    floors = []
+    for f in range(draw(st.integers(1, 2))):
+        n = draw(st.integers(1, 6))
+        spaces = [draw(_faulty_space(f"s{f}-{i}", 10.0 * i)) for i in range(n)]
+        portals = []
+        for _ in range(draw(st.integers(0, 4))):
+            a, b = draw(st.integers(0, n - 1)), draw(st.integers(0, n - 1))
+            portals.append(
+                Portal(
+                    spaces[a].name,
+                    spaces[b].name,
+                    E,
+                    edge_index=draw(st.integers(0, 7)),
+                    param=draw(st.floats(0, 1)),
+                )
+            )
+        floors.append(Floor(f"F{f}", f, 3.0 * f, tuple(spaces), tuple(portals)))
+    return Building("t", tuple(floors))
+
+
+def _outcome(repairer: type, b: Building) -> tuple:
+    from oil.floorplan.validation import RepairOptions
+
+    r = repairer(b, RepairOptions())
+    try:
+        out = r.run()
+    except FloorPlanError as exc:
+        return ("raised", exc.code, exc.space, exc.field, str(exc))
+    wkb = [None if s.polygon is None else s.polygon.wkb_hex for f in out.floors for s in f.spaces]
+    return ("ok", out, wkb, tuple(r.report))
+
+
+def _per_space_repairer() -> type:
+    """Today's loop, one ``repair_space`` call per space: the oracle."""
+    from oil.floorplan.validation import _Repairer
+
+    class PerSpace(_Repairer):
+        def repair_spaces(self, spaces):
+            return tuple(self.repair_space(s) for s in spaces)
+
+    return PerSpace
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_dirty_plans())
+def test_vectorised_repair_equals_the_per_space_repair(b):
+    from oil.floorplan.validation import _Repairer
+
+    assert _outcome(_Repairer, b) == _outcome(_per_space_repairer(), b)
+
+
+@settings(max_examples=50, deadline=None)
+@given(buildings(holes=True))
+def test_clean_spaces_finds_every_space_of_a_clean_building_clean(b):
+    from oil.floorplan.validation import clean_spaces
+
+    for f in b.floors:
+        want = [s.polygon is not None and not s.triangles for s in f.spaces]
+        assert clean_spaces(f.spaces, 1e-9).tolist() == want
+
+
+@pytest.mark.parametrize(
+    ("coords", "holes", "centroid", "tris"),
+    [
+        (_BOW_TIE, [], (1.0, 1.0), ()),  # invalid
+        (_SPIKE, [], (2.0, 2.0), ()),  # zero-area spike: invalid
+        ([(0, 0), (4, 0), (4, 0), (4, 4), (0, 4)], [], (2.0, 2.0), ()),  # duplicate point
+        ([(0, 0), (4, 0), (4, 4), (0, 4), (0, 1e-10)], [], (2.0, 2.0), ()),  # closing dup
+        (_SQUARE, [_HOLES["on-edge"]], (2.0, 2.0), ()),  # hole along the shell
+        (_SQUARE, [], (math.nan, math.nan), ()),  # centroid to recompute
+        (_SQUARE, [], (2.0, 2.0), ((0, 1, 2),)),  # triangles: left to repair_space
+        ([(0, 0), (4, 0), (math.inf, 4), (0, 4)], [], (2.0, 2.0), ()),  # non-finite
+    ],
+)
+def test_clean_spaces_leaves_each_repair_to_repair_space(coords, holes, centroid, tris):
+    from oil.floorplan.validation import clean_spaces
+
+    s = Space("a", "OFF", SpaceCategory.ROOM, centroid, Polygon(coords, holes), tris)
+    ok = Space("b", "OFF", SpaceCategory.ROOM, (2.0, 2.0), Polygon(_SQUARE))
+    assert clean_spaces((ok, s, ok), 1e-9).tolist() == [True, False, True]

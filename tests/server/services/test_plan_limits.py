@@ -5,9 +5,12 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
+from shapely.geometry import Polygon
 
 from oil.floorplan.geojson import dumps_geojson
+from oil.floorplan.model import Building, Floor, Space, SpaceCategory
 from server.services import plan_limits
 from server.services.plan_limits import PlanLimits, PlanTooLarge
 from tests.oil.floorplan.test_mall import mall_doc
@@ -117,12 +120,25 @@ def test_a_route_build_beyond_its_time_budget_is_a_422_and_nothing_is_stored(
     assert plan_limits.abandon_builds() == 0  # the child was killed and reaped
 
 
-def test_a_route_build_beyond_its_memory_budget_is_a_422(tiny_building):
+def _hall(n: int) -> Building:
+    """One floor, one round hall of ``n`` vertices (its triangulation needs memory)."""
+    t = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    hall = Polygon(np.column_stack((50 * np.cos(t), 50 * np.sin(t))))
+    s = Space("hall", "LOBBY", SpaceCategory.COMMON, (0.0, 0.0), hall)
+    return Building("b", (Floor("F1", 0, 0.0, (s,)),))
+
+
+def test_a_route_build_beyond_its_memory_budget_is_a_422():
+    # the child forks from a server that has the builder imported: the budget is met or
+    # not by the build itself (here GEOS's allocations), not by its imports
+    hall = _hall(20_000)
+    budget = PlanLimits(isolate_vertices=0, build_memory_mb=2048, build_seconds=120)
+    assert plan_limits.build_routes(hall, budget, vertices=20_000).error is None
     with pytest.raises(PlanTooLarge, match="more than 64 MiB") as err:
         plan_limits.build_routes(
-            tiny_building,
+            hall,
             PlanLimits(isolate_vertices=0, build_memory_mb=64, build_seconds=120),
-            vertices=100,
+            vertices=20_000,
         )
     assert err.value.code == "route-build-budget"
 
