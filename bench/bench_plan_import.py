@@ -128,7 +128,7 @@ def _report(args: argparse.Namespace, body: bytes, r: Any, seconds: float, k: in
         f"{args.backend}: {args.side * args.side} rooms, {len(body) / 1e6:.1f} MB, "
         f"derived state {'off' if args.no_derived else 'on'}"
         + (f", import {k + 1} of {args.repeat}" if args.repeat > 1 else "")
-        + f": {r.status_code} in {seconds:.1f} s"
+        + f": {r.status_code} in {seconds:.2f} s"
         + (f" ({out['spaces']} spaces stored)" if r.status_code == 200 else f" ({out})")
     )
 

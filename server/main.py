@@ -30,7 +30,6 @@ from server.organic.config import check_filter_settings
 from server.organic.pipeline import BindPipeline
 from server.problems import install_problem_handlers
 from server.request_log import RequestLogMiddleware
-from server.services import plan_limits
 from server.services.calibration import CalibrationCache
 from server.services.cell_builds import CellBuilder
 from server.services.cell_process import ProcessRunner
@@ -57,8 +56,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             await run_in_threadpool(migrate, engine)
         if settings.cells.background:
             app.state.cell_builder.start()  # its first pass picks up what a crash left stale
-        if settings.derived_state:
-            plan_limits.warm_builder()  # large plans' route builds fork from it
         try:
             yield
         finally:

@@ -14,8 +14,9 @@ small plan and, for a plan of ``isolate_vertices`` or more, in a child process w
 address-space limit, killed when it exceeds its time: the import then fails with a 422
 problem ``route-build-budget`` instead of pinning a core (a triangulation of a plan with
 wild coordinates ran for minutes and grew to 1.9 GB) and holding up shutdown. The child is
-forked from a fork server that has the route builder imported already (:func:`_context`,
-started with the app: :func:`warm_builder`).
+forked from a fork server that has the route builder imported already (:func:`_context`):
+the first large import of a process starts that server (what a spawned child cost every
+build: 1-3 s of imports), the later ones fork from it.
 """
 
 from __future__ import annotations
@@ -209,25 +210,16 @@ _PRELOAD = ("server.services.plan_limits", "oil.routes.build")
 
 def _context() -> Any:
     """``forkserver`` where there is one (POSIX): each child is forked from a server process
-    started once, single-threaded, that has imported :data:`_PRELOAD` already, so a child
-    starts in milliseconds instead of importing the server's modules again (1-3 s a build
-    with ``spawn``). Both are safe from a threaded server; ``spawn`` elsewhere."""
+    started at the first build, single-threaded, that has imported :data:`_PRELOAD`, so a
+    later child starts in milliseconds instead of importing the server's modules again (1-3
+    s a build with ``spawn``). Both are safe from a threaded server; ``spawn`` elsewhere.
+    The server is not started with the app: on a busy machine its imports would compete
+    with the first import's parsing (measured: docs/floorplans.md, "Import cost")."""
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return multiprocessing.get_context("spawn")  # pragma: no cover - not on Linux
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(list(_PRELOAD))
     return ctx
-
-
-def warm_builder() -> None:
-    """Start the route builders' fork server now (the app's start-up, with derived state):
-    its imports then run beside the first import's parsing, not after it. Returns at once;
-    the server ends with this process."""
-    ctx = _context()
-    if ctx.get_start_method() == "forkserver":
-        from multiprocessing import forkserver
-
-        forkserver.ensure_running()
 
 
 def build_routes(building: Building, limits: PlanLimits, vertices: int) -> routes.BuiltNetwork:
