@@ -30,6 +30,7 @@ import math
 from collections import defaultdict
 from collections.abc import Iterable
 from dataclasses import dataclass, replace
+from itertools import chain
 from typing import Any, Literal, cast
 
 import numpy as np
@@ -266,9 +267,9 @@ def clean_spaces(spaces: tuple[Space, ...] | list[Space], tol: float) -> np.ndar
 
     A space is clean when it has a non-empty polygon whose exterior's points are finite,
     at least 3 and cyclically distinct (no step of ``tol`` or less, the closing point
-    aside: ``_dedupe_ring`` is then the identity), the polygon is valid, it has no
-    triangles (``()``) and a finite centroid. Everything else (a repair, a report entry
-    or an error) is left to the per-space path.
+    aside: ``_dedupe_ring`` is then the identity), the polygon is valid, its triangles (a
+    tuple) need nothing (:func:`_clean_triangles`) and its centroid is finite. Everything
+    else (a repair, a report entry or an error) is left to the per-space path.
 
     Parameters
     ----------
@@ -292,11 +293,7 @@ def clean_spaces(spaces: tuple[Space, ...] | list[Space], tol: float) -> np.ndar
         return ok
     polys = np.array([s.polygon for s in spaces], dtype=object)
     cand = np.array(
-        [
-            s.polygon is not None and isinstance(s.triangles, tuple) and not s.triangles
-            for s in spaces
-        ],
-        dtype=bool,
+        [s.polygon is not None and isinstance(s.triangles, tuple) for s in spaces], dtype=bool
     )
     centroids = np.array([s.centroid for s in spaces], dtype=float).reshape(n, 2)
     cand &= np.isfinite(centroids).all(axis=1)
@@ -326,10 +323,42 @@ def clean_spaces(spaces: tuple[Space, ...] | list[Space], tol: float) -> np.ndar
         step = np.linalg.norm(pts - pts[prev], axis=1) if len(pts) else np.zeros(0)
     dup = ~(step > tol)  # NaN steps count as duplicates (those rings are not finite)
     cand_ok &= np.bincount(owner, weights=dup, minlength=len(geoms)) == 0
+    cand_ok &= _clean_triangles([spaces[k].triangles for k in idx], m)
     sub = np.flatnonzero(cand_ok)
     cand_ok[sub] = shapely.is_valid(geoms[sub])
     ok[idx] = cand_ok
     return ok
+
+
+def _clean_triangles(tris: list[tuple[Any, ...]], m: np.ndarray) -> np.ndarray:
+    """Whether each space's triangles come out of ``remap_triangles`` as they went in, for
+    rings of ``m`` points that the dedupe leaves alone: tuples of three Python ints within
+    0..m-1, three distinct indices, no two triangles of a space on the same three points.
+    Any other element type anywhere sends every space with triangles to the per-space path
+    (which would rebuild them as int tuples)."""
+    counts = np.fromiter(map(len, tris), dtype=np.int64, count=len(tris))
+    if not counts.any():
+        return np.ones(len(tris), dtype=bool)
+    flat = [t for ts in tris for t in ts]
+    if (
+        set(map(type, flat)) != {tuple}
+        or set(map(len, flat)) != {3}
+        or set(map(type, chain.from_iterable(flat))) != {int}
+    ):
+        return counts == 0
+    t = np.array(flat, dtype=np.int64)
+    owner = np.repeat(np.arange(len(tris)), counts)
+    bad = ((t < 0) | (t >= m[owner][:, None])).any(axis=1)
+    bad |= (t[:, 0] == t[:, 1]) | (t[:, 1] == t[:, 2]) | (t[:, 0] == t[:, 2])
+    # a duplicate: the same space and the same three points (frozenset keys, as sorted rows)
+    _, inverse, seen = np.unique(
+        np.column_stack((owner, np.sort(t, axis=1))),
+        axis=0,
+        return_inverse=True,
+        return_counts=True,
+    )
+    bad |= seen[inverse.reshape(-1)] > 1
+    return np.bincount(owner, weights=bad, minlength=len(tris)) == 0
 
 
 def exceeds(distance: float, tolerance: float) -> bool:

@@ -549,7 +549,7 @@ def test_clean_spaces_finds_every_space_of_a_clean_building_clean(b):
     from oil.floorplan.validation import clean_spaces
 
     for f in b.floors:
-        want = [s.polygon is not None and not s.triangles for s in f.spaces]
+        want = [s.polygon is not None for s in f.spaces]
         assert clean_spaces(f.spaces, 1e-9).tolist() == want
 
 
@@ -562,7 +562,11 @@ def test_clean_spaces_finds_every_space_of_a_clean_building_clean(b):
         ([(0, 0), (4, 0), (4, 4), (0, 4), (0, 1e-10)], [], (2.0, 2.0), ()),  # closing dup
         (_SQUARE, [_HOLES["on-edge"]], (2.0, 2.0), ()),  # hole along the shell
         (_SQUARE, [], (math.nan, math.nan), ()),  # centroid to recompute
-        (_SQUARE, [], (2.0, 2.0), ((0, 1, 2),)),  # triangles: left to repair_space
+        (_SQUARE, [], (2.0, 2.0), ((0, 1, 1),)),  # degenerate triangle
+        (_SQUARE, [], (2.0, 2.0), ((0, 1, 4),)),  # index beyond the 4 points
+        (_SQUARE, [], (2.0, 2.0), ((0, 1, 2), (2, 0, 1))),  # duplicate triangle
+        (_SQUARE, [], (2.0, 2.0), ([0, 1, 2],)),  # a list: rebuilt as a tuple
+        (_SQUARE, [], (2.0, 2.0), ((0, 1, np.int64(2)),)),  # rebuilt as Python ints
         ([(0, 0), (4, 0), (math.inf, 4), (0, 4)], [], (2.0, 2.0), ()),  # non-finite
     ],
 )
@@ -571,4 +575,8 @@ def test_clean_spaces_leaves_each_repair_to_repair_space(coords, holes, centroid
 
     s = Space("a", "OFF", SpaceCategory.ROOM, centroid, Polygon(coords, holes), tris)
     ok = Space("b", "OFF", SpaceCategory.ROOM, (2.0, 2.0), Polygon(_SQUARE))
-    assert clean_spaces((ok, s, ok), 1e-9).tolist() == [True, False, True]
+    with_tris = Space("c", "OFF", SpaceCategory.ROOM, (2.0, 2.0), Polygon(_SQUARE), ((0, 1, 2),))
+    got = clean_spaces((ok, s, with_tris), 1e-9).tolist()
+    # odd triangle types anywhere send every space with triangles to repair_space
+    odd = any(type(t) is not tuple or any(type(v) is not int for v in t) for t in tris)
+    assert got == [True, False, not odd]
