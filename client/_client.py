@@ -169,6 +169,12 @@ def _plan_media_type(data: bytes) -> str:
     return "application/dxf" if lines[:2] == ["0", "SECTION"] else "application/geo+json"
 
 
+def _check_token(token: str) -> None:
+    if not (token.isascii() and token.isprintable()) or any(c.isspace() for c in token):
+        # an HTTP header takes neither (httpx raised UnicodeEncodeError, or sent "\n")
+        raise ValueError("token must be printable ASCII without spaces, as OIL tokens are")
+
+
 class OilClient:
     """A client of one OIL server, acting as one user (bearer ``token``) on one device.
 
@@ -252,9 +258,7 @@ class OilClient:
         self._rng = random.Random(seed)
         #: The server's clock as this device sees it (from every response's ``Date``).
         self.server_clock = ServerClock(clock=clock)
-        if not (token.isascii() and token.isprintable()) or any(c.isspace() for c in token):
-            # an HTTP header takes neither (httpx raised UnicodeEncodeError, or sent "\n")
-            raise ValueError("token must be printable ASCII without spaces, as OIL tokens are")
+        _check_token(token)
         import httpx
 
         try:
@@ -268,6 +272,25 @@ class OilClient:
             raise ValueError(f"base_url {base_url!r} is not a URL: {exc}") from None
 
     # -- plumbing -------------------------------------------------------------------------
+
+    def set_token(self, token: str) -> None:
+        """Act with a new bearer token from the next request on (e.g. after a
+        :class:`~client.TokenExpiredError`); an :class:`~client.OilDevice` using this client
+        sends what waits in its outbox with it at its next flush.
+
+        Examples
+        --------
+        >>> import httpx
+        >>> seen = []
+        >>> mock = httpx.MockTransport(
+        ...     lambda r: seen.append(r.headers["Authorization"]) or httpx.Response(200, json={}))
+        >>> with OilClient(base_url="http://oil.test", token="old", transport=mock) as c:
+        ...     _ = c.health(); c.set_token("new"); _ = c.health()
+        >>> seen
+        ['Bearer old', 'Bearer new']
+        """
+        _check_token(token)
+        self._http.headers["Authorization"] = f"Bearer {token}"
 
     def close(self) -> None:
         self._http.close()

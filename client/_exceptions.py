@@ -8,7 +8,8 @@
     │                                   (a captive portal's page; ``.response``)
     └── APIError                    an error response (``.status``, ``.problem``, ``.response``)
         ├── BadRequestError             400
-        ├── AuthenticationError         401
+        ├── AuthenticationError         401: no token, unknown or revoked
+        │   └── TokenExpiredError           401, the token expired (get a new one)
         ├── PermissionDeniedError       403
         ├── NotFoundError               404
         ├── ConflictError               409
@@ -166,6 +167,23 @@ class AuthenticationError(APIError):
     """
 
 
+class TokenExpiredError(AuthenticationError):
+    """401 ``token-expired``: the token was good but its lifetime is over. Unlike a revoked
+    or unknown token (a plain :class:`AuthenticationError`: the server does not say which),
+    this asks the app to get a new token and go on (:meth:`client.OilClient.set_token`);
+    an :class:`~client.OilDevice`'s outbox keeps what waits meanwhile, for the next flush.
+
+    Examples
+    --------
+    >>> import httpx
+    >>> req = httpx.Request("GET", "http://oil/v1/me")
+    >>> problem = {"type": "urn:oil:problem:token-expired", "detail": "the token has expired"}
+    >>> e = error_for(httpx.Response(401, json=problem, request=req))
+    >>> type(e).__name__, e.code, isinstance(e, AuthenticationError)
+    ('TokenExpiredError', 'token-expired', True)
+    """
+
+
 class PermissionDeniedError(APIError):
     """403: the token may not do this (e.g. an admin endpoint).
 
@@ -295,6 +313,8 @@ def error_for(response: httpx.Response) -> APIError:
     except ValueError:
         problem = {"detail": response.text[:500] or response.reason_phrase}
     cls = _BY_STATUS.get(response.status_code)
+    if cls is AuthenticationError and str(problem.get("type", "")).endswith(":token-expired"):
+        cls = TokenExpiredError
     if cls is None:
         cls = ServerError if response.status_code >= 500 else APIError
     return cls(response, problem)

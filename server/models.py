@@ -172,15 +172,27 @@ class UserRow(Base):
 
 
 class ApiTokenRow(Base):
-    """A bearer token, stored only as the SHA-256 hex digest of the clear token."""
+    """A bearer token, stored only as the SHA-256 hex digest of the clear token.
+
+    ``token_id`` is its public name (shown to admins, given to ``oil admin revoke-token``):
+    8 random characters of ``[a-z0-9]`` that a token made since revision 0011 also
+    carries in clear (``oil_<token_id>_<secret>``); it is not part of the secret, so it
+    authenticates nothing. ``expires_at`` None: never expires. ``last_used_at`` is
+    updated at most once per ``OIL_TOKEN_TOUCH_SECONDS`` (server/auth.py).
+    """
 
     __tablename__ = "api_tokens"
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     user_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"), index=True)
     token_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    token_id: Mapped[str] = mapped_column(String(16), unique=True)
+    label: Mapped[str | None] = mapped_column(String(200))
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    expires_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
+    last_used_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
     revoked: Mapped[bool] = mapped_column(Boolean, default=False)
+    revoked_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
 
     user: Mapped[UserRow] = relationship()
 

@@ -28,7 +28,7 @@ from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from server.auth import authenticate
+from server.auth import check_token
 from server.errors import Conflict, DomainError, Forbidden, InvalidInput, NotFound, TooLarge
 
 PROBLEM_JSON = "application/problem+json"
@@ -207,10 +207,28 @@ async def _domain_handler(request: Request, exc: Exception) -> JSONResponse:
 
 
 _CHALLENGE = {"WWW-Authenticate": 'Bearer realm="oil"'}
+#: RFC 6750 §3: an expired token is an ``invalid_token`` with a description.
+_EXPIRED_CHALLENGE = {
+    "WWW-Authenticate": 'Bearer realm="oil", error="invalid_token", '
+    'error_description="the token has expired"'
+}
+EXPIRED_DETAIL = "the token has expired; ask an administrator for a new one"
+
+
+def expired_token_problem() -> Problem:
+    """The 401 of an expired token (``urn:oil:problem:token-expired``): told apart from an
+    unknown or revoked token, which only the holder of the token's secret can see."""
+    return Problem(
+        401,
+        EXPIRED_DETAIL,
+        code="token-expired",
+        field="header.Authorization",
+        headers=_EXPIRED_CHALLENGE,
+    )
 
 
 async def _bad_token(request: Request) -> JSONResponse | None:
-    """A 401 when the request carries a bearer token that is unknown or revoked.
+    """A 401 when the request carries a bearer token that is unknown, revoked or expired.
 
     Authentication comes before validation: endpoints that look their token up late
     (binds and scans, in their one worker-thread hop) would otherwise answer a request
@@ -224,12 +242,24 @@ async def _bad_token(request: Request) -> JSONResponse | None:
     if maker is None:
         return None
 
-    def lookup() -> bool:
+    def lookup() -> str:
         with maker() as session:
-            return authenticate(session, token.strip()) is not None
+            return check_token(session, token.strip()).status
 
-    if await run_in_threadpool(lookup):
+    status = await run_in_threadpool(lookup)
+    if status == "ok":
         return None
+    if status == "expired":
+        p = expired_token_problem()
+        return problem_response(
+            401,
+            detail=str(p.detail),
+            instance=request.url.path,
+            code=p.code,
+            field=p.field,
+            errors=p.errors,
+            headers=dict(p.headers or {}),
+        )
     return problem_response(
         401,
         detail="invalid or revoked token",

@@ -9,7 +9,7 @@ parameters, :class:`CellSettings` (``OIL_CELLS_*``).
 from __future__ import annotations
 
 import re
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 from functools import lru_cache
 from typing import Any, Literal
 
@@ -18,6 +18,41 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 
 _OFF = ("0", "none", "off", "false", "no")
 _URL_FORMS = "sqlite:///PATH or postgresql+psycopg://USER:PASSWORD@HOST:PORT/NAME"
+
+
+#: A duration as the token commands take it: a whole number and one unit (s, m, h, d).
+_DURATION = re.compile(r"(\d{1,15})([smhd])")
+_UNIT_SECONDS = {"s": 1, "m": 60, "h": 3600, "d": 86400}
+#: The longest token lifetime accepted (beyond it, "never" says what is meant).
+MAX_DURATION = timedelta(days=36600)
+#: The words that mean "no expiry".
+NEVER = ("never", "none", "off", "0")
+
+
+def parse_duration(text: str) -> timedelta | None:
+    """``"90d"`` → 90 days; units ``s``, ``m``, ``h``, ``d``; ``never``/``none``/``off``/
+    ``0`` → None (no expiry). ``ValueError`` with the accepted forms otherwise.
+
+    Examples
+    --------
+    >>> parse_duration("90d"), parse_duration("15m"), parse_duration("never")
+    (datetime.timedelta(days=90), datetime.timedelta(seconds=900), None)
+    """
+    raw = text.strip().lower()
+    if raw in NEVER:
+        return None
+    m = _DURATION.fullmatch(raw)
+    if m is None:
+        raise ValueError(
+            f"not a duration: {text!r}; use a whole number and a unit s, m, h or d "
+            "(e.g. 90d, 12h, 30m) or 'never'"
+        )
+    seconds = int(m.group(1)) * _UNIT_SECONDS[m.group(2)]
+    if not seconds:
+        raise ValueError(f"duration {text!r} is zero; use a positive one, or 'never'")
+    if seconds > MAX_DURATION.total_seconds():  # (before timedelta: it would overflow)
+        raise ValueError(f"duration {text!r} is longer than {MAX_DURATION.days} days; use 'never'")
+    return timedelta(seconds=seconds)
 
 
 class OrganicSettings(BaseSettings):
@@ -263,6 +298,18 @@ class Settings(BaseSettings):
         default="info", description="`oil serve --log-level` hands it to its workers"
     )
     metrics: bool = Field(default=True, description="serve Prometheus metrics at /metrics")
+    token_ttl: timedelta | None = Field(
+        default=None,
+        description="lifetime of a token made without --expires-in (90d, 12h, 30m, 45s; "
+        "none/never: tokens never expire)",
+    )
+    token_touch_seconds: float = Field(
+        default=300.0,
+        ge=0,
+        le=86400,
+        description="a token's last use is recorded at most once per this many seconds "
+        "(0: on every request, a write each)",
+    )
 
     @field_validator("database_url")
     @classmethod
@@ -283,6 +330,21 @@ class Settings(BaseSettings):
         except (NoSuchModuleError, ImportError) as exc:
             raise ValueError(f"no driver {url.drivername!r} ({exc}); use {_URL_FORMS}") from None
         return raw
+
+    @field_validator("token_ttl", mode="before")
+    @classmethod
+    def _token_ttl(cls, raw: object) -> object:
+        """A duration of :func:`parse_duration` (``90d``); empty or ``never``: None."""
+        if isinstance(raw, str):
+            return parse_duration(raw) if raw.strip() else None
+        return raw
+
+    @field_validator("token_ttl")
+    @classmethod
+    def _token_ttl_positive(cls, value: timedelta | None) -> timedelta | None:
+        if value is not None and not timedelta(0) < value <= MAX_DURATION:
+            raise ValueError(f"must be positive and at most {MAX_DURATION.days} days")
+        return value
 
     @field_validator("earliest_time")
     @classmethod

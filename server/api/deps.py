@@ -2,19 +2,21 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Annotated
 
-from fastapi import Depends, Path, Request
+from fastapi import BackgroundTasks, Depends, Path, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session
 
 from oil.floorplan.limits import MAX_NAME_LENGTH
-from server.auth import authenticate
+from server.auth import TokenCheck, check_token, touch_token
 from server.models import Role, UserRow
 from server.organic.pipeline import BindPipeline
-from server.problems import Problem
+from server.problems import Problem, expired_token_problem
 from server.settings import Settings
 
 bearer = HTTPBearer(auto_error=False, description="an OIL API token (`oil admin create-token`)")
@@ -52,31 +54,71 @@ ReadSessionDep = Annotated[Session, Depends(get_read_session)]
 Credentials = Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]
 
 _CHALLENGE = {"WWW-Authenticate": 'Bearer realm="oil"'}
+log = logging.getLogger("oil.server")
 
 
-def _token_user(session: Session, credentials: HTTPAuthorizationCredentials | None) -> UserRow:
-    """The user of a bearer token, looked up in ``session`` (401 if missing, unknown or
-    revoked)."""
+def _refusal(check: TokenCheck) -> Problem:
+    """The 401 of a refused token: ``token-expired`` for an expired one, one answer for an
+    unknown or revoked one (which of the two is not told)."""
+    if check.status == "expired":
+        return expired_token_problem()
+    return Problem(
+        401, "invalid or revoked token", field="header.Authorization", headers=_CHALLENGE
+    )
+
+
+def _token_check(
+    request: Request, session: Session, credentials: HTTPAuthorizationCredentials | None
+) -> TokenCheck:
+    """The lookup of the request's bearer token in ``session`` (401 if missing, unknown,
+    revoked or expired)."""
     if credentials is None or not credentials.credentials:
         raise Problem(401, "missing bearer token", field="header.Authorization", headers=_CHALLENGE)
-    user = authenticate(session, credentials.credentials)
-    if user is None:
-        raise Problem(
-            401, "invalid or revoked token", field="header.Authorization", headers=_CHALLENGE
-        )
-    return user
+    touch = request.app.state.settings.token_touch_seconds
+    check = check_token(session, credentials.credentials, touch_seconds=touch)
+    if check.status != "ok":
+        raise _refusal(check)
+    return check
 
 
-def current_user(request: Request, credentials: Credentials) -> UserRow:
-    """The user of the request's bearer token (401 if missing, unknown or revoked).
+def _touch_after_response(request: Request, check: TokenCheck) -> None:
+    """Record a token's use in a short write transaction of its own, after the response
+    (a background task): best effort, never a failed request; what is logged names the
+    token's row, never its secret."""
+    touch = request.app.state.settings.token_touch_seconds
+    try:
+        with request.app.state.sessionmaker() as session:
+            touch_token(session, check, touch_seconds=touch)
+            session.commit()
+    except SQLAlchemyError as exc:
+        log.warning("token %s: last use not recorded: %s", check.token_pk, type(exc).__name__)
+
+
+def _read_check(request: Request, credentials: HTTPAuthorizationCredentials | None) -> TokenCheck:
+    """:func:`_token_check` in a short read-only session of its own (no write lock on
+    SQLite); the user is returned detached, with its columns loaded."""
+    with request.app.state.read_sessionmaker() as session:
+        check = _token_check(request, session, credentials)
+        assert check.user is not None
+        session.expunge(check.user)
+    return check
+
+
+def current_user(
+    request: Request, credentials: Credentials, background: BackgroundTasks
+) -> UserRow:
+    """The user of the request's bearer token (401 if missing, unknown, revoked or
+    expired).
 
     Looked up in a short read-only session of its own (no write lock on SQLite); the user
-    is returned detached, with its columns loaded.
+    is returned detached, with its columns loaded. When the token's last use is due to be
+    recorded (once per ``OIL_TOKEN_TOUCH_SECONDS``), that write runs after the response.
     """
-    with request.app.state.read_sessionmaker() as session:
-        user = _token_user(session, credentials)
-        session.expunge(user)
-    return user
+    check = _read_check(request, credentials)
+    if check.touch_due:
+        background.add_task(_touch_after_response, request, check)
+    assert check.user is not None
+    return check.user
 
 
 def writer_user_in(
@@ -87,14 +129,20 @@ def writer_user_in(
     instead of two (no second pool ping, no second rollback); on SQLite in the read
     session as before, since a write session's first statement takes the writer lock,
     which would then be held through the rest of the request's set-up (measured: fewer
-    binds/s)."""
+    binds/s). A due record of the token's use is part of the request's transaction
+    (committed with it, once per ``OIL_TOKEN_TOUCH_SECONDS``)."""
     if session.get_bind().dialect.name == "sqlite":
-        return current_user(request, credentials)
-    try:
-        return _token_user(session, credentials)
-    except Problem:
-        session.rollback()
-        raise
+        check = _read_check(request, credentials)
+    else:
+        try:
+            check = _token_check(request, session, credentials)
+        except Problem:
+            session.rollback()
+            raise
+    if check.touch_due:
+        touch_token(session, check, touch_seconds=request.app.state.settings.token_touch_seconds)
+    assert check.user is not None
+    return check.user
 
 
 async def bearer_credentials(credentials: Credentials) -> HTTPAuthorizationCredentials:
