@@ -219,3 +219,45 @@ def test_a_server_that_cannot_serve_leaves_cached_reads_to_the_cache(
     )
     with pytest.raises(ServerError if status == 503 else TooManyRequestsError):
         device.coverage("tiny", "2")  # nothing cached: the server's answer
+
+
+@pytest.mark.parametrize("why", ["expired", "revoked"])
+def test_a_refused_token_keeps_every_upload_queued_until_a_new_token_sends_them(
+    net, app, make_token, tmp_path, why
+):
+    """A token that expires (or is revoked) meanwhile: reads raise ``TokenExpiredError``
+    (or a plain ``AuthenticationError``, so the app tells "get a new token" from "this
+    token is gone"); uploads stay queued, in order, nothing lost; with a new token
+    (``set_token``) the next flush delivers them all, once."""
+    from sqlalchemy import update
+
+    from client import AuthenticationError, TokenExpiredError
+    from server.auth import hash_token
+    from server.model_base import utcnow
+    from server.models import ApiTokenRow
+
+    token = make_token("user", name="nurse")
+    device = _device(net, token, tmp_path)
+    assert device.upload_scans(_scans(1)).state == "delivered"
+    gone = {"revoked": True} if why == "revoked" else {"expires_at": utcnow()}
+    with app.state.sessionmaker() as s:
+        s.execute(
+            update(ApiTokenRow).where(ApiTokenRow.token_hash == hash_token(token)).values(**gone)
+        )
+        s.commit()
+    batch = device.upload_scans(_scans(2, T0 + timedelta(minutes=1)))
+    bind = device.submit_bind(
+        "1-A", T0, T0 + timedelta(seconds=20), scans=_scans(2), building="tiny"
+    )
+    assert (batch.state, bind.state) == ("queued", "queued")
+    assert "401" in (batch.error or "") and bind.error is None  # FIFO: behind the batch
+    assert device.flush()[0].state == "queued" and len(device.pending()) == 2
+    with pytest.raises(AuthenticationError) as err:
+        device.client.me()
+    assert isinstance(err.value, TokenExpiredError) == (why == "expired")
+    assert err.value.code == ("token-expired" if why == "expired" else "unauthenticated")
+    assert _count(app, ScanRow) == 1 and _count(app, BindRow) == 0
+    device.client.set_token(make_token("user", name="nurse"))
+    out = device.flush()
+    assert [(d.id, d.state) for d in out] == [(batch.id, "delivered"), (bind.id, "delivered")]
+    assert device.pending() == [] and _count(app, ScanRow) == 5 and _count(app, BindRow) == 1

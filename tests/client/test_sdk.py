@@ -65,6 +65,7 @@ def test_exception_tree():
         assert issubclass(cls, APIError) and issubclass(cls, OilError)
     assert issubclass(NoResponseError, OilError) and not issubclass(NoResponseError, APIError)
     assert issubclass(UnreadableResponseError, NoResponseError)
+    assert issubclass(client.TokenExpiredError, AuthenticationError)
 
 
 def test_import_read_and_bind(oil_client, admin_token, user_token, tiny_building):

@@ -357,3 +357,60 @@ def test_0010_marks_floors_built_before_form_2_stale(db_url: str) -> None:
         assert tuple(got) == (None, 4, b"gz", None, None)
     finally:
         engine.dispose()
+
+
+def test_0011_keeps_old_tokens_working_gives_them_an_id_and_downgrades(db_url: str) -> None:
+    """Tokens stored at 0010 (``oil_`` + 43 characters) authenticate after 0011, never
+    expire, and each got a distinct public id of ``[a-z0-9]{8}``; downgrading to 0010
+    keeps them (and their hashes)."""
+    import re
+
+    from alembic import command
+    from sqlalchemy import text
+
+    from server.auth import authenticate, hash_token
+    from server.db import make_sessionmaker
+
+    engine = make_engine(db_url)
+    t = datetime(2026, 1, 1, tzinfo=UTC)
+    tokens = [f"oil_{c * 43}" for c in "abc"]
+    try:
+        migrate(engine, "0010")
+        with engine.begin() as conn:
+            _insert(conn, "users", {"id": 1, "name": "old", "role": "user", "created_at": t})
+            _insert(
+                conn,
+                "api_tokens",
+                *(
+                    {
+                        "id": i + 1,
+                        "user_id": 1,
+                        "token_hash": hash_token(tok),
+                        "created_at": t,
+                        "revoked": i == 2,
+                    }
+                    for i, tok in enumerate(tokens)
+                ),
+            )
+        migrate(engine)
+        with engine.connect() as conn:
+            rows = conn.execute(
+                text("SELECT token_id, expires_at, last_used_at, label FROM api_tokens ORDER BY id")
+            ).all()
+        ids = [r[0] for r in rows]
+        assert all(re.fullmatch(r"[a-z0-9]{8}", i) for i in ids) and len(set(ids)) == 3
+        assert [tuple(r[1:]) for r in rows] == [(None, None, None)] * 3
+        with make_sessionmaker(engine)() as s:
+            assert [getattr(authenticate(s, tok), "name", None) for tok in tokens] == [
+                "old",
+                "old",
+                None,  # revoked stays revoked
+            ]
+        command.downgrade(alembic_config(engine), "0010")
+        with engine.connect() as conn:
+            hashes = conn.execute(text("SELECT token_hash FROM api_tokens ORDER BY id")).scalars()
+            assert list(hashes) == [hash_token(tok) for tok in tokens]
+        cols = {c["name"] for c in inspect(engine).get_columns("api_tokens")}
+        assert cols == {"id", "user_id", "token_hash", "created_at", "revoked"}
+    finally:
+        engine.dispose()

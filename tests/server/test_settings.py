@@ -6,6 +6,8 @@ import ast
 from pathlib import Path
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from server.errors import Conflict, DomainError, InvalidInput, NotFound
 from server.problems import domain_status
@@ -161,4 +163,45 @@ def test_device_clock_bounds_are_read_from_oil_variables(monkeypatch):
     assert b.earliest == datetime(2020, 6, 1, tzinfo=UTC)
     monkeypatch.setenv("OIL_MAX_CLOCK_SKEW", "-1")
     with pytest.raises(ValueError, match="OIL_MAX_CLOCK_SKEW"):
+        load_settings()
+
+
+@given(st.integers(min_value=1, max_value=10**6), st.sampled_from(["s", "m", "h", "d"]))
+def test_a_duration_is_its_number_times_its_unit(n, unit):
+    from datetime import timedelta
+
+    from server.settings import parse_duration
+
+    seconds = n * {"s": 1, "m": 60, "h": 3600, "d": 86400}[unit]
+    if seconds > 36600 * 86400:
+        with pytest.raises(ValueError, match="longer"):
+            parse_duration(f"{n}{unit}")
+    else:
+        assert parse_duration(f" {n}{unit.upper()} ") == timedelta(seconds=seconds)
+
+
+@pytest.mark.parametrize(
+    "raw", ["", "90", "d", "1.5d", "-1d", "1w", "90 d", "1d2h", "1" * 16 + "s"]
+)
+def test_a_bad_duration_names_the_accepted_forms(raw):
+    from server.settings import parse_duration
+
+    with pytest.raises(ValueError, match="not a duration"):
+        parse_duration(raw)
+
+
+def test_token_lifetime_and_touch_interval_are_read_from_oil_variables(monkeypatch):
+    from datetime import timedelta
+
+    from server.settings import SettingsError, load_settings
+
+    assert (Settings().token_ttl, Settings().token_touch_seconds) == (None, 300.0)
+    monkeypatch.setenv("OIL_TOKEN_TTL", "90d")
+    monkeypatch.setenv("OIL_TOKEN_TOUCH_SECONDS", "60")
+    assert (Settings().token_ttl, Settings().token_touch_seconds) == (timedelta(days=90), 60.0)
+    for never in ("never", "none", ""):
+        monkeypatch.setenv("OIL_TOKEN_TTL", never)
+        assert Settings().token_ttl is None
+    monkeypatch.setenv("OIL_TOKEN_TTL", "90x")
+    with pytest.raises(SettingsError, match="OIL_TOKEN_TTL='90x': not a duration"):
         load_settings()
