@@ -8,9 +8,11 @@ scratch PostgreSQL database: ``GET /healthz`` (no token: the request floor) and
 ``GET /v1/me`` (one token lookup and the user's devices), each timed over ``--requests``
 requests after a warm-up; prints the median and p95 per request, the difference
 (``/v1/me`` - ``/healthz``: the token lookup and the endpoint's read) and the process
-CPU per request. ``--touch-seconds``: ``OIL_TOKEN_TOUCH_SECONDS`` (0: a write on every
-request, to see what the throttle saves; ignored by code without it). Runs on the code
-before tokens had a lifetime too (it uses only ``create_token(name=, role=)``).
+CPU per request, and ``authenticate()`` alone (the lookup in a read session, rolled back
+each time as a request's session is; ``5 x --requests`` calls). ``--touch-seconds``:
+``OIL_TOKEN_TOUCH_SECONDS`` (0: a write on every request, to see what the throttle saves;
+ignored by code without it). Runs on the code before tokens had a lifetime too (it uses
+only ``create_token(name=, role=)`` and ``authenticate``).
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ def _timed(get: Callable[[], object], n: int) -> tuple[float, float, float]:
 def run(backend: str, n: int, touch: float | None) -> None:
     from fastapi.testclient import TestClient
 
-    from server.auth import create_token
+    from server.auth import authenticate, create_token
     from server.main import create_app
     from server.settings import Settings
 
@@ -70,11 +72,14 @@ def run(backend: str, n: int, touch: float | None) -> None:
                 client.get("/v1/me", headers=headers)
             h = _timed(lambda: client.get("/healthz"), n)
             m = _timed(lambda: client.get("/v1/me", headers=headers), n)
+            with app.state.read_sessionmaker() as s:
+                lookup = _timed(lambda: (authenticate(s, token), s.rollback()), 5 * n)
         app.state.engine.dispose()
         print(
             f"{backend:8s} /healthz median {h[0]:.3f} ms p95 {h[1]:.3f} cpu {h[2]:.3f} | "
             f"/v1/me median {m[0]:.3f} ms p95 {m[1]:.3f} cpu {m[2]:.3f} | "
-            f"difference median {m[0] - h[0]:.3f} ms"
+            f"difference median {m[0] - h[0]:.3f} ms | "
+            f"authenticate() alone median {lookup[0] * 1000:.0f} us cpu {lookup[2] * 1000:.0f} us"
         )
     finally:
         if drop is not None:

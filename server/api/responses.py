@@ -72,7 +72,8 @@ class ProblemOut(BaseModel):
 #: What each status means in this API (the description of a declared error response).
 ERROR_DESCRIPTIONS = {
     400: "the request cannot be read",
-    401: "no, unknown or revoked bearer token (`WWW-Authenticate: Bearer`)",
+    401: "no, unknown or revoked bearer token (`WWW-Authenticate: Bearer`); an expired "
+    "one: `urn:oil:problem:token-expired`",
     403: "the token's role may not do this (an admin token is needed)",
     404: "a building, floor, space or bind named by the request does not exist",
     409: "the request contradicts the stored state",
