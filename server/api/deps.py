@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Annotated
@@ -81,10 +82,18 @@ def _token_check(
     return check
 
 
+#: One background record of a token's use at a time per process: while one waits (e.g.
+#: for SQLite's writer lock behind a long import), others are skipped rather than piling
+#: up worker threads; a skipped token is still due, so a later request records it.
+_touching = threading.Lock()
+
+
 def _touch_after_response(request: Request, check: TokenCheck) -> None:
     """Record a token's use in a short write transaction of its own, after the response
     (a background task): best effort, never a failed request; what is logged names the
     token's row, never its secret."""
+    if not _touching.acquire(blocking=False):
+        return
     touch = request.app.state.settings.token_touch_seconds
     try:
         with request.app.state.sessionmaker() as session:
@@ -92,6 +101,8 @@ def _touch_after_response(request: Request, check: TokenCheck) -> None:
             session.commit()
     except SQLAlchemyError as exc:
         log.warning("token %s: last use not recorded: %s", check.token_pk, type(exc).__name__)
+    finally:
+        _touching.release()
 
 
 def _read_check(request: Request, credentials: HTTPAuthorizationCredentials | None) -> TokenCheck:

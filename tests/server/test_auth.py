@@ -320,3 +320,18 @@ def test_list_and_revoke_one_token(session):
         revoke_token(session, token_id="zzzzzzzz")
     assert revoke_tokens(session, name="zed") == 1
     assert all(i.revoked_at is not None for i in list_tokens(session, name="zed"))
+
+
+def test_a_background_touch_is_skipped_while_another_is_in_flight(
+    app_client, app, make_token, auth
+):
+    """At most one background record of a token's use per process at a time; a skipped
+    token is still due, so its next request records it."""
+    from server.api import deps
+
+    token = make_token("user")
+    with deps._touching:  # another record in flight (e.g. waiting for SQLite's writer)
+        assert app_client.get("/v1/buildings", headers=auth(token)).status_code == 200
+    assert _row(app, token).last_used_at is None
+    assert app_client.get("/v1/buildings", headers=auth(token)).status_code == 200
+    assert _row(app, token).last_used_at is not None

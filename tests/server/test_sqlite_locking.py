@@ -41,6 +41,20 @@ def test_reads_do_not_wait_for_a_writer(locked_client):
     assert r.status_code == 200 and r.json() == []
 
 
+def test_a_read_answers_though_its_tokens_last_use_cannot_be_recorded(locked_client, caplog):
+    """The record of a token's first use needs the writer lock, held elsewhere: the read
+    is answered anyway, the failure is logged without the token, and it stays due."""
+    import logging
+
+    client, headers = locked_client
+    with caplog.at_level(logging.WARNING, logger="oil.server"):
+        r = client.get("/v1/buildings", headers=headers)
+    assert r.status_code == 200 and r.json() == []
+    (record,) = [m for m in caplog.messages if "last use not recorded" in m]
+    assert "OperationalError" in record
+    assert headers["Authorization"].split()[1] not in caplog.text
+
+
 def test_writers_past_the_busy_timeout_get_503(locked_client):
     client, headers = locked_client
     body = {
