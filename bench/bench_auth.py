@@ -8,7 +8,8 @@ scratch PostgreSQL database: ``GET /healthz`` (no token: the request floor) and
 ``GET /v1/me`` (one token lookup and the user's devices), each timed over ``--requests``
 requests after a warm-up; prints the median and p95 per request, the difference
 (``/v1/me`` - ``/healthz``: the token lookup and the endpoint's read) and the process
-CPU per request, and ``authenticate()`` alone (the lookup in a read session, rolled back
+CPU per request, the SQL statements per ``/v1/me`` and how many wrote a token's last use,
+and ``authenticate()`` alone (the lookup in a read session, rolled back
 each time as a request's session is; ``5 x --requests`` calls). ``--touch-seconds``:
 ``OIL_TOKEN_TOUCH_SECONDS`` (0: a write on every request, to see what the throttle saves;
 ignored by code without it). Runs on the code before tokens had a lifetime too (it uses
@@ -45,6 +46,7 @@ def _timed(get: Callable[[], object], n: int) -> tuple[float, float, float]:
 
 def run(backend: str, n: int, touch: float | None) -> None:
     from fastapi.testclient import TestClient
+    from sqlalchemy import event
 
     from server.auth import authenticate, create_token
     from server.main import create_app
@@ -70,8 +72,12 @@ def run(backend: str, n: int, touch: float | None) -> None:
             for _ in range(200):  # warm-up
                 client.get("/healthz")
                 client.get("/v1/me", headers=headers)
+            statements: list[str] = []
+            for engine in {app.state.engine, app.state.read_engine}:
+                event.listen(engine, "before_cursor_execute", lambda *a: statements.append(a[2]))
             h = _timed(lambda: client.get("/healthz"), n)
             m = _timed(lambda: client.get("/v1/me", headers=headers), n)
+            writes = sum(q.lstrip().upper().startswith("UPDATE API_TOKENS") for q in statements)
             with app.state.read_sessionmaker() as s:
                 lookup = _timed(lambda: (authenticate(s, token), s.rollback()), 5 * n)
         app.state.engine.dispose()
@@ -79,6 +85,7 @@ def run(backend: str, n: int, touch: float | None) -> None:
             f"{backend:8s} /healthz median {h[0]:.3f} ms p95 {h[1]:.3f} cpu {h[2]:.3f} | "
             f"/v1/me median {m[0]:.3f} ms p95 {m[1]:.3f} cpu {m[2]:.3f} | "
             f"difference median {m[0] - h[0]:.3f} ms | "
+            f"statements per /v1/me {len(statements) / n:.2f}, token writes {writes} | "
             f"authenticate() alone median {lookup[0] * 1000:.0f} us cpu {lookup[2] * 1000:.0f} us"
         )
     finally:
