@@ -8,10 +8,10 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Annotated
 
-from fastapi import BackgroundTasks, Depends, Path, Request
+from fastapi import Depends, Path, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.exc import SQLAlchemyError
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, sessionmaker
 
 from oil.floorplan.limits import MAX_NAME_LENGTH
 from server.auth import TokenCheck, check_token, touch_token
@@ -82,27 +82,44 @@ def _token_check(
     return check
 
 
-#: One background record of a token's use at a time per process: while one waits (e.g.
-#: for SQLite's writer lock behind a long import), others are skipped rather than piling
-#: up worker threads; a skipped token is still due, so a later request records it.
+#: One background record of a token's use at a time per process, held by its thread from
+#: the request that starts it until the record is done: while one waits (e.g. for
+#: SQLite's writer lock behind a long write), others are skipped rather than piling up
+#: threads; a skipped token is still due, so a later request records it.
 _touching = threading.Lock()
 
 
-def _touch_after_response(request: Request, check: TokenCheck) -> None:
-    """Record a token's use in a short write transaction of its own, after the response
-    (a background task): best effort, never a failed request; what is logged names the
-    token's row, never its secret."""
-    if not _touching.acquire(blocking=False):
-        return
-    touch = request.app.state.settings.token_touch_seconds
+def _touch(maker: sessionmaker[Session], check: TokenCheck, touch: float) -> None:
+    """Record a token's use in a short write transaction of its own: best effort, never a
+    failed request; what is logged names the token's row, never its secret. Releases
+    :data:`_touching`."""
     try:
-        with request.app.state.sessionmaker() as session:
+        with maker() as session:
             touch_token(session, check, touch_seconds=touch)
             session.commit()
     except SQLAlchemyError as exc:
         log.warning("token %s: last use not recorded: %s", check.token_pk, type(exc).__name__)
     finally:
         _touching.release()
+
+
+def _touch_in_background(request: Request, check: TokenCheck) -> None:
+    """:func:`_touch` in a thread of its own, so the request never waits for it — not
+    even for a writer lock its own write session holds until it ends (a FastAPI
+    background task would run before that session is closed, and wait for it)."""
+    if not _touching.acquire(blocking=False):
+        return
+    args = (request.app.state.sessionmaker, check, request.app.state.settings.token_touch_seconds)
+    try:
+        threading.Thread(target=_touch, args=args, name="oil-token-touch", daemon=True).start()
+    except RuntimeError:  # no thread to be had (interpreter shutting down): not recorded
+        _touching.release()
+
+
+def wait_for_touches() -> None:
+    """Block until no background record of a token's use is in flight (tests, tools)."""
+    with _touching:
+        pass
 
 
 def _read_check(request: Request, credentials: HTTPAuthorizationCredentials | None) -> TokenCheck:
@@ -115,19 +132,17 @@ def _read_check(request: Request, credentials: HTTPAuthorizationCredentials | No
     return check
 
 
-def current_user(
-    request: Request, credentials: Credentials, background: BackgroundTasks
-) -> UserRow:
+def current_user(request: Request, credentials: Credentials) -> UserRow:
     """The user of the request's bearer token (401 if missing, unknown, revoked or
     expired).
 
     Looked up in a short read-only session of its own (no write lock on SQLite); the user
     is returned detached, with its columns loaded. When the token's last use is due to be
-    recorded (once per ``OIL_TOKEN_TOUCH_SECONDS``), that write runs after the response.
+    recorded (once per ``OIL_TOKEN_TOUCH_SECONDS``), that write runs in a thread of its own.
     """
     check = _read_check(request, credentials)
     if check.touch_due:
-        background.add_task(_touch_after_response, request, check)
+        _touch_in_background(request, check)
     assert check.user is not None
     return check.user
 

@@ -12,6 +12,7 @@ import pytest
 from click.testing import CliRunner
 
 from cli.main import cli
+from server.api.deps import wait_for_touches
 
 
 def _create(url: str, *args: str) -> tuple[str, str]:
@@ -36,6 +37,7 @@ def test_create_list_and_revoke_one_token(migrated_url, app_client):
     for token in (short, forever):
         r = app_client.get("/v1/me", headers={"Authorization": f"Bearer {token}"})
         assert r.status_code == 200
+    wait_for_touches()
     r = runner.invoke(cli, ["admin", "list-tokens", "--json", *db])
     assert r.exit_code == 0, r.output
     listed = json.loads(r.stdout)

@@ -243,20 +243,23 @@ def test_an_expired_token_is_refused_on_uploads_before_their_body(
 def test_last_use_is_recorded_at_most_once_per_touch_interval(
     app_client, app, make_token, auth, imported, make_bind
 ):
-    """A read records the token's first use (after its response), a second read within
+    """A read records the token's first use (in a thread of its own), a second read within
     the interval writes nothing; once the interval has passed, the next read or upload
     records it again."""
     from datetime import timedelta
 
+    from server.api.deps import wait_for_touches
     from server.model_base import utcnow
 
     token = make_token("user")
     assert _row(app, token).last_used_at is None
     t0 = utcnow()
     assert app_client.get("/v1/buildings", headers=auth(token)).status_code == 200
+    wait_for_touches()
     first = _row(app, token).last_used_at
     assert first is not None and t0 <= first <= utcnow()
     assert app_client.get("/v1/buildings", headers=auth(token)).status_code == 200
+    wait_for_touches()
     assert _row(app, token).last_used_at == first  # within 300 s: no write
     old = utcnow() - timedelta(seconds=301)
     _set(app, token, last_used_at=old)
@@ -265,7 +268,27 @@ def test_last_use_is_recorded_at_most_once_per_touch_interval(
     assert _row(app, token).last_used_at > old  # the upload's own transaction recorded it
     _set(app, token, last_used_at=old)
     assert app_client.get("/v1/me", headers=auth(token)).status_code == 200
+    wait_for_touches()
     assert _row(app, token).last_used_at > old
+
+
+def test_a_write_endpoint_on_its_own_write_session_does_not_wait_for_the_record(
+    app_client, app, make_token, auth, tiny_building
+):
+    """An admin import holds its write session (SQLite: the writer lock) until the request
+    ends; the record of its token's first use, in a thread of its own, waits for that and
+    lands, instead of the request waiting for it (a deadlock until the busy timeout)."""
+    import time
+
+    from server.api.deps import wait_for_touches
+    from tests.server.conftest import import_plan
+
+    token = make_token("admin")
+    t0 = time.monotonic()
+    assert import_plan(app_client, auth(token), "tiny", tiny_building).status_code == 200
+    assert time.monotonic() - t0 < 5  # (the busy timeout is 10 s)
+    wait_for_touches()
+    assert _row(app, token).last_used_at is not None
 
 
 def test_touch_is_conditional_so_racing_requests_write_once(session):
@@ -334,4 +357,5 @@ def test_a_background_touch_is_skipped_while_another_is_in_flight(
         assert app_client.get("/v1/buildings", headers=auth(token)).status_code == 200
     assert _row(app, token).last_used_at is None
     assert app_client.get("/v1/buildings", headers=auth(token)).status_code == 200
+    deps.wait_for_touches()
     assert _row(app, token).last_used_at is not None

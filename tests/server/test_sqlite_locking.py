@@ -46,9 +46,12 @@ def test_a_read_answers_though_its_tokens_last_use_cannot_be_recorded(locked_cli
     is answered anyway, the failure is logged without the token, and it stays due."""
     import logging
 
+    from server.api.deps import wait_for_touches
+
     client, headers = locked_client
     with caplog.at_level(logging.WARNING, logger="oil.server"):
         r = client.get("/v1/buildings", headers=headers)
+        wait_for_touches()
     assert r.status_code == 200 and r.json() == []
     (record,) = [m for m in caplog.messages if "last use not recorded" in m]
     assert "OperationalError" in record

@@ -202,14 +202,20 @@ def test_mall_floor_import_over_http(app_client, admin_token, auth):
 
 
 def _snapshot(app) -> dict:
-    """Every table's rows (what a dry run must leave as it was)."""
+    """Every table's rows (what a dry run must leave as it was), but a token's
+    ``last_used_at``: access bookkeeping that any request may record (the dry run's own,
+    when it is its token's first use)."""
     from sqlalchemy import select
 
+    from server.api.deps import wait_for_touches
     from server.models import Base
 
+    wait_for_touches()
     with app.state.sessionmaker() as s:
         return {
-            name: sorted(map(repr, s.execute(select(t)).all()))
+            name: sorted(
+                map(repr, s.execute(select(*(c for c in t.c if c.name != "last_used_at"))).all())
+            )
             for name, t in Base.metadata.tables.items()
         }
 
