@@ -277,10 +277,12 @@ def settings(migrated_url: str):
 
 @pytest.fixture
 def app(settings):
+    from server.api.deps import wait_for_touches
     from server.main import create_app
 
     application = create_app(settings)
     yield application
+    wait_for_touches()  # a token's last use being recorded lands in this test's database
     application.state.engine.dispose()
 
 
