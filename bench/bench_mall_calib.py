@@ -1,4 +1,4 @@
-"""The mall's per-walk PDR calibration, learned magnetic weight and WiFi support variance.
+"""The mall's per-walk PDR calibration, learned magnetic weight and WiFi emission variants.
 
     OIL_DATA_DIR=/work/shared/data .venv/bin/python bench/bench_mall_calib.py \\
         --floors B1,F1,F2,F3,F4 --folds 4 --cache /tmp/mall17/cache --json /tmp/mall17/f4.json
@@ -90,6 +90,11 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "blend_w0": {"wifi_blend": True, "wifi_blend_weights": (0.0,)},
     # w = 0 refitted as a candidate too: the mixture only where it adds to the best kernel fit
     "blend_free": {"wifi_blend": True, "wifi_blend_weights": (0.0, 0.25, 0.5, 0.75, 1.0)},
+    # per-access-point noise: the distance weighted per AP (and reading level) by the
+    # inverse residual variance, kept per floor where it scores better on the held-out half
+    "ap_noise": {"wifi_ap_noise": "ap"},
+    "ap_noise_level": {"wifi_ap_noise": "ap_level"},
+    "ap_noise_drop": {"wifi_ap_noise": "ap", "wifi_ap_noise_drop": 1.0},
     "bank_fine_sd0.05": {
         "walk_pdr": "bank",
         "walk_pdr_prior_sd": 0.05,
@@ -147,7 +152,7 @@ def run(
             str(s): {
                 m.floor: [m.wifi.beta, m.wifi.eps, m.wifi.kappa, m.wifi.alpha,
                           m.wifi.heading_kappa, m.wifi.blend, m.wifi.blend_scale,
-                          m.wifi.mixture_beta]
+                          m.wifi.mixture_beta, _noise_summary(m.wifi.noise)]
                 for m in fits[s][0]
             }
             for s in supports
@@ -203,22 +208,39 @@ def run(
     return out
 
 
-_WifiKey = tuple[bool, bool, tuple[float, ...], float | None, bool, tuple[float, ...], bool]
+_WifiKey = tuple[bool, bool, tuple[float, ...], float | None, bool, tuple[float, ...], bool, Any]
+
+
+def _noise_summary(noise: Any) -> Any:
+    """A fitted APNoise as [APs, weight median, APs left out, level factors] (None: none)."""
+    if noise is None:
+        return None
+    w = noise.weight
+    return [len(w), round(float(np.median(w)), 3), int(np.sum(w == 0)),
+            [round(v, 3) for v in noise.level]]  # fmt: skip
 
 
 def _wifi_key(c: MallConfig) -> _WifiKey:
     """What a variant's WiFi fit depends on: support variance, mixture, its heading grid
-    and kernel, the blend (ninth round), eps searched jointly (tenth round)."""
+    and kernel, the blend (ninth round), eps searched jointly (tenth round), the
+    per-access-point noise."""
     joint = c.wifi_support and c.wifi_support_joint_eps
+    noise = (c.wifi_ap_noise, c.wifi_ap_noise_powers, c.wifi_ap_noise_m,
+             c.wifi_ap_noise_expected, c.wifi_ap_noise_drop)  # fmt: skip
     if not (c.wifi_mixture or c.wifi_blend):
-        return (c.wifi_support, False, (), None, False, (), joint)
+        return (c.wifi_support, False, (), None, False, (), joint, noise)
     return (c.wifi_support, c.wifi_mixture, c.wifi_mixture_headings, c.wifi_mixture_bandwidth,
-            c.wifi_blend, c.wifi_blend_weights if c.wifi_blend else (), joint)  # fmt: skip
+            c.wifi_blend, c.wifi_blend_weights if c.wifi_blend else (), joint, noise)  # fmt: skip
 
 
 def _wifi_fields(key: _WifiKey) -> dict[str, Any]:
-    s, mix, hk, bw, blend, weights, joint = key
+    s, mix, hk, bw, blend, weights, joint, (noise, powers, m, expected, drop) = key
     return {
+        "wifi_ap_noise": noise,
+        "wifi_ap_noise_powers": powers,
+        "wifi_ap_noise_m": m,
+        "wifi_ap_noise_expected": expected,
+        "wifi_ap_noise_drop": drop,
         "wifi_support_joint_eps": joint,
         "wifi_blend_weights": weights,
         "wifi_support": s,

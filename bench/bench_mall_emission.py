@@ -33,11 +33,14 @@ the best cell's error and the WiFi-only posterior-mean error. Variants:
   blend with that control among its candidates.
 - ``wifi_support_joint_eps`` (``MallConfig.wifi_support_joint_eps``, tenth round): the
   support variance with ``eps`` searched jointly with ``kappa``, ``alpha`` and ``beta``.
+- ``ap_noise``, ``ap_noise_level``, ``ap_noise_drop`` (``MallConfig.wifi_ap_noise``, the
+  "per-access-point noise" round): the support variance's distance weighted per AP (and
+  reading level; or with the uninformative APs left out).
 
 ``--variants`` picks some of ``adaptive``, ``support_prior``, ``offset``, ``wifi_support``,
 ``mixture``, ``mixture_heading``, ``mixture_heading_oracle``, ``blend``, ``blend_bw0.75``,
-``blend_w0``, ``blend_free``, ``blend_oracle``, ``wifi_support_joint_eps`` (default the
-first four).
+``blend_w0``, ``blend_free``, ``blend_oracle``, ``wifi_support_joint_eps``, ``ap_noise``,
+``ap_noise_level``, ``ap_noise_drop`` (default the first four).
 """
 
 from __future__ import annotations
@@ -229,6 +232,35 @@ def main() -> None:
             print(f"  {name} (beta {m.beta:.2g}, eps {m.eps:.0e}, kappa {m.kappa}, "
                   f"alpha {m.alpha}): {_scores(m.emission(d), cells.xy, truth, near)}",
                   flush=True)  # fmt: skip
+        _ap_noise(cfg, variants, cells, train, sc, scores)
+
+
+#: the per-access-point noise variants: MallConfig overrides (with the support variance)
+AP_NOISE: dict[str, dict[str, Any]] = {
+    "ap_noise": {"wifi_ap_noise": "ap"},
+    "ap_noise_level": {"wifi_ap_noise": "ap_level"},
+    "ap_noise_drop": {"wifi_ap_noise": "ap", "wifi_ap_noise_drop": 1.0},
+}
+
+
+def _ap_noise(
+    cfg: MallConfig, variants: set[str], cells: Any, train: list[Any], sc: list[Any], scores: Any
+) -> None:
+    """The per-access-point noise variants' lines."""
+    for name, over in AP_NOISE.items():
+        if name not in variants:
+            continue
+        t0 = time.perf_counter()
+        m = fit_floor(cells, train, replace(cfg, wifi_support=True, **over)).wifi
+        n = m.noise
+        desc = "none kept" if n is None else (
+            f"{len(n.weight)} APs, weight 10/50/90 % "
+            f"{np.percentile(n.weight, [10, 50, 90]).round(2).tolist()}, "
+            f"{int(np.sum(n.weight == 0))} left out, level {[round(v, 2) for v in n.level]}"
+        )  # fmt: skip
+        print(f"  {name} (beta {m.beta:.2g}, eps {m.eps:.0e}, kappa {m.kappa}, alpha {m.alpha}; "
+              f"{desc}; {time.perf_counter() - t0:.0f} s): {scores(m.scan_emission(m.batch(sc)))}",
+              flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":

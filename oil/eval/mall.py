@@ -46,7 +46,16 @@ from oil.fingerprint.cells import (
 )
 from oil.floorplan.model import Building, Floor
 from oil.matching.decode import forward, forward_backward, viterbi
-from oil.matching.emission import SUPPORT_ALPHAS, SUPPORT_KAPPAS, HeldOutHalf, held_out_half
+from oil.matching.emission import (
+    SUPPORT_ALPHAS,
+    SUPPORT_KAPPAS,
+    EmissionParams,
+    HeldOutHalf,
+    fit_ap_noise,
+    fit_noise_emission,
+    held_out_half,
+    swapped_half,
+)
 from oil.matching.magnetic import (
     FEATURES,
     MagFingerprints,
@@ -162,6 +171,22 @@ class MallConfig:
         ``eps``) is always a candidate; a 0 in the weights adds it with every ``s`` and
         ``eps`` of the grid (the kernel-mean emission refitted without the mixture: a
         control for what the blend's own ``s`` and ``eps`` bring).
+    wifi_ap_noise : {"none", "ap", "ap_level"}
+        Per-access-point noise (docs/mall.md, "per-access-point noise"; default off):
+        the WiFi distance weighs each AP (``"ap_level"``: and each reading's level, not
+        heard / weak / strong) by its pooled over its own residual variance
+        (:func:`oil.matching.emission.fit_ap_noise`, from the kernel mean's residuals on
+        the swapped held-out half), kept per floor only if it scores better on the
+        held-out half (:func:`oil.matching.emission.fit_noise_emission`).
+    wifi_ap_noise_m : float
+        The m-estimate's weight (readings) of the pooled variance in each AP's.
+    wifi_ap_noise_powers : tuple of float
+        The powers of the weights tried (0.5: their square roots, a tempered weighting).
+    wifi_ap_noise_expected : float
+        A cell expecting an AP above this (``rssi + 100``) counts a scan not hearing it.
+    wifi_ap_noise_drop : float or None
+        Leave out an AP whose residual variance is at least this times its variance about
+        the floor's mean scan (no spatial information); None: keep every AP.
     heading_window : float
         A scan's walking heading: the circular mean of its walk's step headings within
         this many seconds before it (:func:`oil.motion.pdr.heading_at`).
@@ -287,6 +312,13 @@ class MallConfig:
     wifi_blend: bool = False
     wifi_blend_weights: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
     wifi_blend_scales: tuple[float, ...] = (0.5, 0.71, 1.0, 1.41, 2.0)
+    #: per-AP weights of the WiFi distance from residual variances ("none", "ap",
+    #: "ap_level"; docs/mall.md, "per-access-point noise")
+    wifi_ap_noise: str = "none"
+    wifi_ap_noise_m: float = 20.0
+    wifi_ap_noise_powers: tuple[float, ...] = (0.5, 1.0)
+    wifi_ap_noise_expected: float = 5.0
+    wifi_ap_noise_drop: float | None = None
     heading_window: float = 2.0  # s, the steps before a scan that give its heading
     #: the magnetometer's emission (:mod:`oil.matching.magnetic`) in the HMM
     magnetic: bool = False
@@ -621,8 +653,7 @@ def fit_floor(
     >>> round(float(model.wifi.positions(model.wifi.sq_distance(model.wifi.batch(scan)))[0, 0]))
     7
     """
-    if cfg.wifi_blend and cfg.wifi_mixture:
-        raise ValueError("MallConfig.wifi_blend blends the mixture in: without wifi_mixture")
+    _check_wifi_options(cfg)
     walks = [(ti.scans, tr.way_t, tr.way_xy) for ti, tr in train]
     paths = [_survey_path(ti, tr, cfg) for ti, tr in train] if cfg.survey_pdr else None
     placed = place_scans(walks, min_readings=cfg.min_readings, paths=paths)
@@ -635,8 +666,11 @@ def fit_floor(
     )  # fmt: skip
     if isinstance(half_fit, str):
         raise ValueError(f"floor {cells.floor!r}: cannot fit the WiFi emission ({half_fit})")
-    em = half_fit.fit(cfg.wifi_support_kappas if cfg.wifi_support else (), cfg.wifi_support_alphas,
-                      joint_eps=cfg.wifi_support_joint_eps)  # fmt: skip
+    kappas = cfg.wifi_support_kappas if cfg.wifi_support else ()
+    if cfg.wifi_ap_noise != "none":
+        em = _fit_ap_noise(cells, walks, paths, train, half_fit, cfg)
+    else:
+        em = half_fit.fit(kappas, cfg.wifi_support_alphas, joint_eps=cfg.wifi_support_joint_eps)
     beta, eps, kappa, alpha = em.beta, em.eps, em.kappa, em.alpha * cfg.wifi_scale
     point_beta = half_fit.model.fit_point_beta(half_fit.batch, half_fit.xy)
     fp_a = half_fit.model.fingerprints
@@ -655,7 +689,7 @@ def fit_floor(
     )
     wifi = CellWiFiModel(
         fp, beta * cfg.wifi_scale, eps, kappa=kappa, alpha=alpha, mixture=mixture,
-        heading_kappa=heading_kappa, **blend,
+        heading_kappa=heading_kappa, noise=em.ap_noise, **blend,
     )  # fmt: skip
     wifi.point_beta = point_beta
     mag = fit_floor_magnetic(cells, train, cfg) if cfg.magnetic else None
@@ -667,6 +701,44 @@ def fit_floor(
             (beta * cfg.wifi_scale, eps, kappa, alpha, heading_kappa), motion, cfg, blend,
         )  # fmt: skip
     return FloorModel(cells.floor, cells, fp, wifi, motion, mag, mag_weight)
+
+
+def _check_wifi_options(cfg: MallConfig) -> None:
+    """The WiFi options :func:`fit_floor` cannot combine."""
+    if cfg.wifi_blend and cfg.wifi_mixture:
+        raise ValueError("MallConfig.wifi_blend blends the mixture in: without wifi_mixture")
+    if cfg.wifi_ap_noise not in ("none", "ap", "ap_level"):
+        raise ValueError(f"MallConfig.wifi_ap_noise must be 'none', 'ap' or 'ap_level', "
+                         f"not {cfg.wifi_ap_noise!r}")  # fmt: skip
+    if cfg.wifi_ap_noise != "none" and (cfg.wifi_mixture or cfg.wifi_blend or cfg.mag_weight_fit):
+        raise ValueError("MallConfig.wifi_ap_noise is not combined with wifi_mixture, "
+                         "wifi_blend or mag_weight_fit")  # fmt: skip
+
+
+def _fit_ap_noise(
+    cells: RouteCells,
+    walks: Sequence[Any],
+    paths: Sequence[tuple[np.ndarray, np.ndarray]] | None,
+    train: Sequence[tuple[TraceInput, MallTrace]],
+    half_fit: HeldOutHalf,
+    cfg: MallConfig,
+) -> EmissionParams:
+    """``cfg.wifi_ap_noise``: per-AP weights from the swapped half's residuals, kept if
+    they score better on ``half_fit`` (:func:`oil.matching.emission.fit_noise_emission`)."""
+    swapped = swapped_half(
+        cells, walks, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight,
+        adaptive_k=cfg.adaptive_k, paths=paths,
+        held=[ti.phone_scans(cfg.dedup) for ti, _ in train],
+    )  # fmt: skip
+    kappas = cfg.wifi_support_kappas if cfg.wifi_support else ()
+    if isinstance(swapped, str):
+        return half_fit.fit(kappas, cfg.wifi_support_alphas, joint_eps=cfg.wifi_support_joint_eps)
+    noise = fit_ap_noise(swapped, prior_count=cfg.wifi_ap_noise_m,
+                         expected=cfg.wifi_ap_noise_expected,
+                         levels=cfg.wifi_ap_noise == "ap_level",
+                         drop_ratio=cfg.wifi_ap_noise_drop)  # fmt: skip
+    return fit_noise_emission(half_fit, noise, cfg.wifi_ap_noise_powers, kappas,
+                              cfg.wifi_support_alphas, cfg.wifi_support_joint_eps)  # fmt: skip
 
 
 def _fit_wifi_options(

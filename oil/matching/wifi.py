@@ -55,14 +55,27 @@ relative weight of its terms would move with each scan's constants). ``w``, ``sc
 ``eps`` are fitted on held-out survey walks (:meth:`CellWiFiModel.fit_blend`), ``w = 0``
 (the kernel-mean emission as it is) unless a blend scores better.
 
+Optionally (``noise``, an :class:`APNoise`) the squared distance weighs each AP (and each
+reading's level) by the inverse of its residual variance, a diagonal Gaussian (naive Bayes
+over the APs, after the per-AP histograms of thesis Eq. 2.5):
+
+    D_c = sum_a w_a h(x_a) (x_a - mu_ca)^2,   w_a = s0^2 / s_a^2
+
+with ``s_a^2`` the AP's residual variance against the kernel mean on held-out survey walks
+(shrunk towards the pooled ``s0^2``; :func:`oil.matching.emission.fit_ap_noise`) and
+``h(x)`` a factor per level of the reading (not heard / heard weakly / heard strongly);
+``w_a = h = 1``: the plain distance, bit for bit. Floor scores and the WiFi-only positions
+stay on the plain distance.
+
 Everything is a matrix product over (scans x APs) x (APs x cells), or (scans x survey
 scans) x (survey scans x cells) for the mixture: no loop over cells.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy import sparse
@@ -100,6 +113,77 @@ class ScanBatch:
     #: (S, A) 1 where a known AP's reading is left out of the scan (already counted in an
     #: earlier scan): that AP counts neither as heard nor as not heard; None: no such AP
     masked: sparse.csr_matrix | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class APNoise:
+    """Per-AP weights of the emission's squared distance, and per reading level.
+
+    The weight of AP ``a`` at a reading ``x`` is ``weight[a] * level[l(x)]`` with ``l(x)``
+    0 where the scan does not hear ``a`` (``x = 0``), 1 for ``0 < x <= split`` (heard
+    weakly) and 2 above (heard strongly).
+
+    Parameters
+    ----------
+    ap_ids : tuple of str
+        The access points of ``weight``.
+    weight : array (A,)
+        Each AP's weight ``w_a >= 0`` (the pooled residual variance over its own; 0: the
+        AP left out of the distance). An AP not listed weighs 1.
+    level : (float, float, float), default=(1.0, 1.0, 1.0)
+        The factors ``h`` for not heard, heard weakly, heard strongly.
+    split : float, default=25.0
+        The weak / strong boundary in ``rssi + 100`` (25: -75 dBm).
+
+    Examples
+    --------
+    >>> n = APNoise(("a", "b"), np.array([2.0, 0.5]), (1.0, 0.5, 1.0))
+    >>> n.aligned(("b", "zz", "a")).tolist()
+    [0.5, 1.0, 2.0]
+    >>> APNoise.from_wire(n.to_wire()).level, n.power(0.5).weight.tolist()
+    ((1.0, 0.5, 1.0), [1.4142135623730951, 0.7071067811865476])
+    """
+
+    ap_ids: tuple[str, ...]
+    weight: np.ndarray  # (A,)
+    level: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    split: float = 25.0
+
+    def __post_init__(self) -> None:
+        w = np.asarray(self.weight, float)
+        if w.shape != (len(self.ap_ids),) or not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise ValueError("APNoise.weight must be one finite weight >= 0 per AP")
+        if len(self.level) != 3 or min(self.level) < 0 or not np.all(np.isfinite(self.level)):
+            raise ValueError("APNoise.level must be three finite factors >= 0")
+        object.__setattr__(self, "weight", w)
+        object.__setattr__(self, "level", tuple(float(v) for v in self.level))
+
+    def aligned(self, ap_ids: Sequence[str]) -> np.ndarray:
+        """(len(ap_ids),) the weights of ``ap_ids`` (1 for an AP not listed)."""
+        index = {b: j for j, b in enumerate(self.ap_ids)}
+        return np.array([self.weight[index[b]] if b in index else 1.0 for b in ap_ids], float)
+
+    def power(self, p: float) -> APNoise:
+        """The weights and level factors to the power ``p`` (0: every weight 1)."""
+        lv = tuple(float(v) ** p for v in self.level)
+        return APNoise(self.ap_ids, self.weight**p, (lv[0], lv[1], lv[2]), self.split)
+
+    @property
+    def is_unit(self) -> bool:
+        """Every weight and factor 1 (the plain distance)."""
+        return bool(np.all(self.weight == 1.0)) and self.level == (1.0, 1.0, 1.0)
+
+    def to_wire(self) -> dict[str, Any]:
+        """A JSON object (the ``ap_noise`` of a served ``emission``)."""
+        return {"ap_ids": list(self.ap_ids), "weight": [round(float(w), 6) for w in self.weight],
+                "level": list(self.level), "split": self.split}  # fmt: skip
+
+    @classmethod
+    def from_wire(cls, doc: Mapping[str, Any]) -> APNoise:
+        """From :meth:`to_wire`'s object."""
+        lv = [float(v) for v in doc.get("level", (1.0, 1.0, 1.0))]
+        return cls(tuple(str(b) for b in doc["ap_ids"]), np.asarray(doc["weight"], float),
+                   (lv[0], lv[1], lv[2]), float(doc.get("split", 25.0)))  # fmt: skip
 
 
 @dataclass(frozen=True, eq=False)
@@ -226,6 +310,10 @@ class CellWiFiModel:
         The blend's factor on both log-likelihoods.
     mixture_beta : float, optional
         The mixture's inverse temperature in the blend (``beta`` stays the kernel mean's).
+    noise : APNoise, optional
+        Per-AP (and per-level) weights of the kernel-mean emission's squared distance
+        (:meth:`emission_distance`; not with the mixture); floor scores and WiFi-only
+        positions stay on the plain :meth:`sq_distance`.
 
     Examples
     --------
@@ -285,6 +373,7 @@ class CellWiFiModel:
         blend: float = 0.0,
         blend_scale: float = 1.0,
         mixture_beta: float | None = None,
+        noise: APNoise | None = None,
     ) -> None:
         if beta <= 0 or not 0 <= eps < 1 or min(kappa, alpha, heading_kappa) < 0:
             raise ValueError("beta must be > 0, eps in [0, 1), kappa, alpha and heading_kappa >= 0")
@@ -293,6 +382,8 @@ class CellWiFiModel:
             raise ValueError("blend must be in [0, 1], blend_scale and mixture_beta > 0")
         if blend > 0 and (mixture is None or mixture_beta is None):
             raise ValueError("a blend needs a mixture and its mixture_beta")
+        if noise is not None and mixture is not None:
+            raise ValueError("per-AP noise weights the kernel-mean emission: not with a mixture")
         self.fingerprints = fingerprints
         self.beta = beta
         self.eps = eps
@@ -309,6 +400,15 @@ class CellWiFiModel:
         self.mu_t_ = np.ascontiguousarray(self.mu_.T)  # (A, N) for sparse @ dense
         self.mu_sq_ = (self.mu_.astype(np.float64) ** 2).sum(axis=1)
         self._mu_sq_t: np.ndarray | None = None  # (A, N) mu^2, made when first needed
+        self.noise = noise
+        self.ap_weight_: np.ndarray | None = None  # (A,) w_a over this floor's APs
+        if noise is not None:
+            g = noise.aligned(fingerprints.ap_ids)
+            self.ap_weight_ = g
+            g32 = g.astype(np.float32)
+            # w_a mu_ca^2 summed as mu_sq_ is (so unit weights give the same bits)
+            self.mu_sq_w_ = ((self.mu_.astype(np.float64) ** 2) * g[None, :]).sum(axis=1)
+            self.mu_sq_w_t_ = np.ascontiguousarray((self.mu_t_ * self.mu_t_) * g32[:, None])
 
     @property
     def n_cells(self) -> int:
@@ -374,10 +474,35 @@ class CellWiFiModel:
             d -= np.asarray(batch.masked @ self._mu_sq_t, dtype=np.float64)
         return np.maximum(d, 0.0)
 
+    def emission_distance(self, batch: ScanBatch) -> np.ndarray:
+        """(S, N) the distance the emission uses: :meth:`sq_distance`, or with ``noise`` the
+        weighted ``sum_a w_a h(x_a) (x_a - mu_ca)^2`` (module doc) plus the unknown APs'
+        energy (unweighted: the same for every cell). A left-out reading's AP counts on
+        neither side, as in :meth:`sq_distance`."""
+        if self.noise is None or self.ap_weight_ is None:
+            return self.sq_distance(batch)
+        h0, h1, h2 = self.noise.level
+        x = batch.x.tocsr()
+        vals = np.asarray(x.data, np.float64)
+        h = np.where(vals <= 0, h0, np.where(vals > self.noise.split, h2, h1))
+        w = self.ap_weight_[x.indices] * h  # each stored reading's weight
+        xw = sparse.csr_matrix((vals * w, x.indices, x.indptr), shape=x.shape)
+        sq = sparse.csr_matrix((vals * vals * w, x.indices, x.indptr), shape=x.shape)
+        x_sq = np.asarray(sq.sum(axis=1)).ravel() + batch.foreign
+        cross = np.asarray(xw.astype(np.float32) @ self.mu_t_, dtype=np.float64)
+        d = x_sq[:, None] - 2.0 * cross + h0 * self.mu_sq_w_[None, :]
+        if not h1 == h2 == h0:  # the heard readings' mu^2 terms at their own level's factor
+            dh = sparse.csr_matrix(((h - h0).astype(np.float32), x.indices, x.indptr),
+                                   shape=x.shape)  # fmt: skip
+            d += np.asarray(dh @ self.mu_sq_w_t_, dtype=np.float64)
+        if batch.masked is not None:  # the left-out APs' mu^2 terms (not heard: h0)
+            d -= h0 * np.asarray(batch.masked @ self.mu_sq_w_t_, dtype=np.float64)
+        return np.maximum(d, 0.0)
+
     def log_emission(self, batch: ScanBatch) -> np.ndarray:
         """(S, N) robust log p(scan | cell), up to a per-scan constant:
-        ``log(eps + (1 - eps) exp(-beta (D_c - min D)))``."""
-        return self.emission(self.sq_distance(batch))
+        ``log(eps + (1 - eps) exp(-beta (D_c - min D)))`` (D: :meth:`emission_distance`)."""
+        return self.emission(self.emission_distance(batch))
 
     def emission(self, d: np.ndarray) -> np.ndarray:
         """:meth:`log_emission` from precomputed squared distances ``d`` (S, N)."""
@@ -503,11 +628,14 @@ class CellWiFiModel:
     ) -> np.ndarray:
         """(S, N) the emission this model is set up for: the blend's if ``blend`` > 0, the
         mixture's if it has one (without ``mixture_beta``), else :meth:`emission` of the
-        kernel-mean distances ``d`` (computed if not given)."""
+        kernel-mean distances ``d`` (the plain :meth:`sq_distance`, computed if not given;
+        with ``noise`` the weighted :meth:`emission_distance` is computed instead)."""
         if self.mixture is not None and self.blend > 0:
             return self.blend_emission(batch, d, heading)
         if self.mixture is not None and self.mixture_beta is None:
             return self.mixture_emission(batch, heading)
+        if self.noise is not None:
+            return self.emission(self.emission_distance(batch))
         return self.emission(self.sq_distance(batch) if d is None else d)
 
     def _need_mixture(self) -> ScanMixture:
@@ -593,7 +721,7 @@ class CellWiFiModel:
         and the choice is the plain loops' over the grid, which only rescore near ties
         (:func:`_first_best`)."""
         batch, true_xy = _subsample(batch, true_xy, max_scans)
-        d = self.sq_distance(batch)
+        d = self.emission_distance(batch)
         mask = self._near_mask(true_xy, radius)
         ok = mask.any(axis=1)
         d, mask = d[ok], mask[ok]
@@ -646,6 +774,19 @@ class CellWiFiModel:
                 arg = (float(betas[b]), float(e0[e]), float(kappas[k]), float(alphas[a]))
         self.beta, self.eps, self.kappa, self.alpha = arg
         return arg[0], arg[1]
+
+    def mass_score(
+        self, batch: ScanBatch, true_xy: np.ndarray, radius: float = 3.0, max_scans: int = 300
+    ) -> float:
+        """:meth:`fit_beta`'s objective at this model's parameters: the mean log posterior
+        mass of the cells within ``radius`` m of the true positions of held-out scans (the
+        same scans: at most ``max_scans``, evenly spaced, those with a cell that near)."""
+        batch, true_xy = _subsample(batch, true_xy, max_scans)
+        mask = self._near_mask(true_xy, radius)
+        ok = mask.any(axis=1)
+        d = self.emission_distance(_take(batch, np.flatnonzero(ok)))
+        z = self.kernel_loglik(d)
+        return _mass_scores(z, mask[ok], np.array([self.eps]))[0]
 
     def fit_point_beta(
         self,

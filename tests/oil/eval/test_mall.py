@@ -520,3 +520,36 @@ def test_mag_weight_learned_per_floor():
                      for k in range(8)]  # fmt: skip
             got[name] = fit_floor(cells, walks, replace(cfg, mag_fit_swap=swap)).mag_weight
         assert got == {"good": 1.0, "noise": 0.0}
+
+
+def test_wifi_ap_noise_reaches_the_fused_emission(monkeypatch):
+    import oil.eval.mall as mall
+    from oil.matching.emission import fit_noise_emission
+
+    seen = []
+
+    def spy(half, noise, powers, *a):  # type: ignore[no-untyped-def]
+        seen.append((noise.ap_ids, tuple(powers)))
+        # the clean corridor keeps no weights: force the fitted ones to test the plumbing
+        return replace(fit_noise_emission(half, noise, powers, *a), ap_noise=noise)
+
+    monkeypatch.setattr(mall, "fit_noise_emission", spy)
+    cells, pairs = _corridor_walks(6)
+    cfg = MallConfig(min_readings=1)
+    assert cfg.wifi_ap_noise == "none"  # the default
+    base = mall.fit_floor(cells, pairs, cfg).wifi
+    over = replace(cfg, wifi_ap_noise="ap", wifi_ap_noise_powers=(1.0,))
+    model = mall.fit_floor(cells, pairs, over)
+    m = model.wifi
+    assert seen == [(("a", "b"), (1.0,))] and base.noise is None and m.noise is not None
+    # the fused emission weighs the distance; floor scores and positions do not
+    b = m.batch([(("a", "b"), np.array([-50.0, -60.0]))])
+    assert not np.array_equal(m.emission_distance(b), m.sq_distance(b))
+    assert np.array_equal(m.sq_distance(b), base.sq_distance(b))
+    assert m.point_beta == base.point_beta
+    est = mall.track(model, pairs[0][0], over)
+    assert np.all(np.isfinite(est.smoothed))
+    with pytest.raises(ValueError, match="wifi_ap_noise must be"):
+        mall.fit_floor(cells, pairs, replace(cfg, wifi_ap_noise="yes"))
+    with pytest.raises(ValueError, match="not combined"):
+        mall.fit_floor(cells, pairs, replace(cfg, wifi_ap_noise="ap", wifi_mixture=True))

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy import sparse
 
 from oil.fingerprint.cells import CellFingerprints
-from oil.matching.wifi import CellWiFiModel, floor_scores, posterior_positions
+from oil.matching.wifi import APNoise, CellWiFiModel, ScanMixture, floor_scores, posterior_positions
 
 
 def _fp(mu, floor="F1", aps=("a", "b")) -> CellFingerprints:
@@ -486,3 +487,68 @@ def test_fit_blend_takes_the_mixture_only_where_it_helps():
     assert m.fit_blend(b, truth, radius=1.0, weights=(0.0,), scales=(1.0, 4.0))[:2] == (0.0, 4.0)
     with pytest.raises(ValueError, match="mixture_beta"):
         CellWiFiModel(fp, mixture=mix).fit_blend(CellWiFiModel(fp).batch([]), np.zeros((0, 2)))
+
+
+def _noise_floor(seed: int, n_cells: int = 7, n_aps: int = 5):
+    rng = np.random.default_rng(seed)
+    aps = tuple(f"ap{j}" for j in range(n_aps))
+    mu = rng.uniform(0, 60, (n_cells, n_aps)) * (rng.random((n_cells, n_aps)) < 0.7)
+    scans, exclude = [], []
+    for _ in range(4):
+        k = int(rng.integers(1, n_aps + 1))
+        ids = [str(b) for b in rng.choice(list(aps) + ["zz"], k, replace=False)]
+        scans.append((ids, rng.uniform(-100, -30, k)))
+        exclude.append(rng.random(k) < 0.3)
+    return _fp(mu, aps=aps), scans, exclude, rng
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.booleans())
+def test_unit_ap_noise_is_the_plain_distance_bit_for_bit(seed, masked):
+    fp, scans, exclude, _ = _noise_floor(seed)
+    plain = CellWiFiModel(fp, beta=0.003, eps=1e-3, kappa=0.1, alpha=5.0)
+    unit = CellWiFiModel(fp, beta=0.003, eps=1e-3, kappa=0.1, alpha=5.0,
+                         noise=APNoise(fp.ap_ids, np.ones(len(fp.ap_ids))))  # fmt: skip
+    b = plain.batch(scans, exclude=exclude if masked else None)
+    assert np.array_equal(unit.emission_distance(b), plain.sq_distance(b))
+    assert np.array_equal(unit.log_emission(b), plain.log_emission(b))
+    assert np.array_equal(unit.scan_emission(b), plain.scan_emission(b))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.booleans())
+def test_weighted_distance_is_the_per_reading_sum(seed, masked):
+    fp, scans, exclude, rng = _noise_floor(seed)
+    noise = APNoise(fp.ap_ids, rng.uniform(0, 3, len(fp.ap_ids)),
+                    tuple(rng.uniform(0.2, 2, 3)), split=30.0)  # fmt: skip
+    m = CellWiFiModel(fp, noise=noise)
+    b = m.batch(scans, exclude=exclude if masked else None)
+    x, mu = b.x.toarray(), np.asarray(fp.mu, float)
+    keep = np.ones_like(x) if b.masked is None else 1.0 - b.masked.toarray()
+    h = np.where(x <= 0, noise.level[0], np.where(x > 30.0, noise.level[2], noise.level[1]))
+    w = noise.weight[None, :] * h * keep  # (S, A); a left-out reading counts nowhere
+    want = (w[:, None, :] * (x[:, None, :] - mu[None, :, :]) ** 2).sum(axis=2)
+    np.testing.assert_allclose(m.emission_distance(b), want + b.foreign[:, None], rtol=1e-5,
+                               atol=1e-2)  # fmt: skip
+    # floor scores and WiFi-only positions stay on the plain distance
+    assert np.array_equal(m.sq_distance(b), CellWiFiModel(fp).sq_distance(b))
+
+
+def test_ap_noise_is_checked_and_not_with_a_mixture():
+    with pytest.raises(ValueError, match="one finite weight"):
+        APNoise(("a", "b"), np.array([1.0, -1.0]))
+    with pytest.raises(ValueError, match="three finite factors"):
+        APNoise(("a",), np.ones(1), (1.0, 1.0))  # type: ignore[arg-type]
+    fp = _fp([[60.0, 0.0], [0.0, 60.0]])
+    mix = ScanMixture(sparse.csr_matrix(fp.mu.astype(float)), sparse.csr_matrix(np.eye(2)),
+                      np.array([30.0, 30.0]), 0.05)  # fmt: skip
+    with pytest.raises(ValueError, match="not with a mixture"):
+        CellWiFiModel(fp, mixture=mix, noise=APNoise(fp.ap_ids, np.ones(2)))
+
+
+def test_a_left_out_ap_does_not_count():
+    # cells differ only in b; with b's weight 0 a scan cannot tell them apart
+    fp = _fp([[60.0, 0.0], [60.0, 60.0]])
+    m = CellWiFiModel(fp, beta=0.01, eps=0.0, noise=APNoise(("b",), np.zeros(1)))
+    d = m.emission_distance(m.batch([(("a", "b"), np.array([-40.0, -40.0]))]))
+    assert d[0, 0] == d[0, 1] == 0.0
