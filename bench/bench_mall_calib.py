@@ -95,6 +95,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "ap_noise": {"wifi_ap_noise": "ap"},
     "ap_noise_level": {"wifi_ap_noise": "ap_level"},
     "ap_noise_drop": {"wifi_ap_noise": "ap", "wifi_ap_noise_drop": 1.0},
+    # the weights with kappa and alpha held at the plain fit's (beta, eps refitted)
+    "ap_noise_fixed": {"wifi_ap_noise": "ap", "wifi_ap_noise_fixed_support": True},
     "bank_fine_sd0.05": {
         "walk_pdr": "bank",
         "walk_pdr_prior_sd": 0.05,
@@ -226,7 +228,8 @@ def _wifi_key(c: MallConfig) -> _WifiKey:
     per-access-point noise."""
     joint = c.wifi_support and c.wifi_support_joint_eps
     noise = (c.wifi_ap_noise, c.wifi_ap_noise_powers, c.wifi_ap_noise_m,
-             c.wifi_ap_noise_expected, c.wifi_ap_noise_drop)  # fmt: skip
+             c.wifi_ap_noise_expected, c.wifi_ap_noise_drop,
+             c.wifi_ap_noise_fixed_support)  # fmt: skip
     if not (c.wifi_mixture or c.wifi_blend):
         return (c.wifi_support, False, (), None, False, (), joint, noise)
     return (c.wifi_support, c.wifi_mixture, c.wifi_mixture_headings, c.wifi_mixture_bandwidth,
@@ -234,8 +237,9 @@ def _wifi_key(c: MallConfig) -> _WifiKey:
 
 
 def _wifi_fields(key: _WifiKey) -> dict[str, Any]:
-    s, mix, hk, bw, blend, weights, joint, (noise, powers, m, expected, drop) = key
+    s, mix, hk, bw, blend, weights, joint, (noise, powers, m, expected, drop, fixed) = key
     return {
+        "wifi_ap_noise_fixed_support": fixed,
         "wifi_ap_noise": noise,
         "wifi_ap_noise_powers": powers,
         "wifi_ap_noise_m": m,

@@ -187,6 +187,9 @@ class MallConfig:
     wifi_ap_noise_drop : float or None
         Leave out an AP whose residual variance is at least this times its variance about
         the floor's mean scan (no spatial information); None: keep every AP.
+    wifi_ap_noise_fixed_support : bool
+        With the weights, keep the plain fit's ``kappa`` and ``alpha`` (refit only the
+        temperature and ``eps``).
     heading_window : float
         A scan's walking heading: the circular mean of its walk's step headings within
         this many seconds before it (:func:`oil.motion.pdr.heading_at`).
@@ -319,6 +322,7 @@ class MallConfig:
     wifi_ap_noise_powers: tuple[float, ...] = (0.5, 1.0)
     wifi_ap_noise_expected: float = 5.0
     wifi_ap_noise_drop: float | None = None
+    wifi_ap_noise_fixed_support: bool = False
     heading_window: float = 2.0  # s, the steps before a scan that give its heading
     #: the magnetometer's emission (:mod:`oil.matching.magnetic`) in the HMM
     magnetic: bool = False
@@ -738,7 +742,8 @@ def _fit_ap_noise(
                          levels=cfg.wifi_ap_noise == "ap_level",
                          drop_ratio=cfg.wifi_ap_noise_drop)  # fmt: skip
     return fit_noise_emission(half_fit, noise, cfg.wifi_ap_noise_powers, kappas,
-                              cfg.wifi_support_alphas, cfg.wifi_support_joint_eps)  # fmt: skip
+                              cfg.wifi_support_alphas, cfg.wifi_support_joint_eps,
+                              cfg.wifi_ap_noise_fixed_support)  # fmt: skip
 
 
 def _fit_wifi_options(

@@ -335,6 +335,7 @@ def fit_noise_emission(
     kappas: Sequence[float] = SUPPORT_KAPPAS,
     alphas: Sequence[float] = SUPPORT_ALPHAS,
     joint_eps: bool = False,
+    fixed_support: bool = False,
 ) -> EmissionParams:
     """The emission fitted on ``half`` (:meth:`HeldOutHalf.fit`) and, for each of
     ``powers``, with the weights ``noise`` to that power (beta, eps, kappa, alpha refitted
@@ -354,6 +355,10 @@ def fit_noise_emission(
         The support variance's grids (as :meth:`HeldOutHalf.fit` takes them).
     joint_eps : bool, default=False
         ``eps`` searched with the support variance.
+    fixed_support : bool, default=False
+        With the weights, ``kappa`` and ``alpha`` stay the plain fit's (only ``beta`` and
+        ``eps`` refitted; the weighted emission without the support variance is still a
+        candidate of :meth:`~oil.matching.wifi.CellWiFiModel.fit_beta`).
 
     Returns
     -------
@@ -370,6 +375,8 @@ def fit_noise_emission(
     """
     plain = half.fit(kappas, alphas, joint_eps=joint_eps)
     best, score = plain, half.model.mass_score(half.batch, half.xy)
+    if fixed_support:
+        kappas, alphas = ((plain.kappa,), (plain.alpha,)) if plain.kappa > 0 else ((), (0.0,))
     for p in powers:
         m = CellWiFiModel(half.model.fingerprints, noise=noise.power(float(p)))
         beta, eps = m.fit_beta(half.batch, half.xy, kappas=kappas, alphas=alphas,

@@ -114,3 +114,24 @@ def test_ap_noise_on_the_wire():
     m = back.model(_example_fingerprints())  # its APs ("a", "b")
     assert m.ap_weight_ is not None and m.ap_weight_.tolist() == [2.0, 0.0]
     assert "ap_noise" not in EmissionParams(0.02).to_wire()  # older documents unchanged
+
+
+def test_fixed_support_keeps_the_plain_fits_kappa_and_alpha(monkeypatch):
+    from oil.matching.emission import fit_ap_noise, fit_noise_emission, swapped_half
+    from oil.matching.wifi import CellWiFiModel
+
+    grids, fit_beta = [], CellWiFiModel.fit_beta
+
+    def spy(self, *a, **k):  # type: ignore[no-untyped-def]
+        grids.append((tuple(k["kappas"]), tuple(k["alphas"]), self.noise is not None))
+        return fit_beta(self, *a, **k)
+
+    monkeypatch.setattr(CellWiFiModel, "fit_beta", spy)
+    cells, walks = _noisy_ap_walks(8, seed=1)
+    kw = {"bandwidth": 1.5, "prior_weight": 0.05}
+    noise = fit_ap_noise(swapped_half(cells, walks, **kw))
+    fixed = fit_noise_emission(held_out_half(cells, walks, **kw), noise, fixed_support=True)
+    plain_grid = grids[0]  # the plain fit (kappa 0.25, alpha 20 on this corridor)
+    assert not plain_grid[2] and len(plain_grid[0]) > 1
+    assert grids[1:] == [((0.25,), (20.0,), True)] * 2  # both powers: the plain fit's
+    assert fixed.ap_noise is not None and (fixed.kappa, fixed.alpha) in {(0.25, 20.0), (0.0, 0.0)}
