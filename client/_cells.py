@@ -264,4 +264,5 @@ class CellFingerprintSet:
             p.eps if eps is None else eps,
             kappa=p.kappa if kappa is None else kappa,
             alpha=p.alpha if alpha is None else alpha,
+            noise=p.ap_noise,  # per-AP weights, when the emission carries them
         )

@@ -205,3 +205,19 @@ def sent_scans(app) -> list[Scan]:
     with app.state.sessionmaker() as s:
         rows = s.execute(select(ScanRow.client_uuid, ScanRow.timestamp)).all()
     return [Scan(t, (Reading("aa:bb:cc:00:00:01", -50.0),), id=u) for u, t in rows]
+
+
+def test_served_ap_noise_weights_reach_the_device_model():
+    doc = {"kind": "cell_fingerprints", "floor": "F1", "version": 1, "bandwidth": 1.5,
+           "ap_ids": ["aa", "bb"], "xy": [[0, 0], [9, 0]], "weight": [1, 1],
+           "indptr": [0, 2, 4], "indices": [0, 1, 0, 1], "mu_dB10": [600, 100, 100, 600],
+           "emission": {"beta": 0.02, "eps": 0.001, "kappa": 0.0, "alpha": 0.0,
+                        "fitted": "held_out", "walks": 4,
+                        "ap_noise": {"ap_ids": ["bb"], "weight": [0.0]}}}  # fmt: skip
+    m = CellFingerprintSet.from_json(doc).wifi_model()
+    assert m.ap_weight_ is not None and m.ap_weight_.tolist() == [1.0, 0.0]
+    # bb left out: aa heard halfway between the cells' means (60, 10) cannot tell them apart
+    le = m.log_emission(m.batch([(["aa", "bb"], np.array([-65.0, -40.0]))]))
+    assert le[0, 0] == le[0, 1]
+    del doc["emission"]["ap_noise"]
+    assert CellFingerprintSet.from_json(doc).wifi_model().noise is None
