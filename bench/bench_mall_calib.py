@@ -90,6 +90,15 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "blend_w0": {"wifi_blend": True, "wifi_blend_weights": (0.0,)},
     # w = 0 refitted as a candidate too: the mixture only where it adds to the best kernel fit
     "blend_free": {"wifi_blend": True, "wifi_blend_weights": (0.0, 0.25, 0.5, 0.75, 1.0)},
+    # the eleventh round: each training reading placed at its own heard time
+    "reading_times": {"reading_times": True},
+    "reading_times_bw1.0": {"reading_times": True, "bandwidth": 1.0},
+    "reading_times_bw2.0": {"reading_times": True, "bandwidth": 2.0},
+    "reading_times_age5": {"reading_times": True, "survey_max_age": 5.0},
+    "reading_times_age12": {"reading_times": True, "survey_max_age": 12.0},
+    # and its test side: each test reading's share of its scan's emission at its own bin
+    "reading_bins": {"reading_bins": True},
+    "reading_times+bins": {"reading_times": True, "reading_bins": True},
     "bank_fine_sd0.05": {
         "walk_pdr": "bank",
         "walk_pdr_prior_sd": 0.05,
@@ -130,7 +139,8 @@ def run(
     fit_cfg = replace(cfg, magnetic=need_mag, mag_weight_fit=need_fit, mag_fit_swap=swap)
     # the variants' WiFi fits: plain, with the support variance (seventh round), as a
     # mixture over the survey scans (eighth round)
-    supports = sorted({_wifi_key(c) for c in vcfg.values()}, key=str)
+    first = _wifi_key(vcfg[names[0]])  # the first variant's fit finds the floor
+    supports = sorted({_wifi_key(c) for c in vcfg.values()}, key=lambda k: (k != first, str(k)))
     errs: dict[tuple[str, str], list[np.ndarray]] = {
         (n, e): [] for n in names for e in ("fused", "fused_online")
     }
@@ -160,10 +170,20 @@ def run(
             dists: list[np.ndarray] = []
             g = identify_floor(models, ti, dists)
             hits.append(g == fi)
-            d = dists[g] if dists[g].size else None
+            # a variant with other fingerprints (eleventh round) finds the floor and the
+            # scans' distances with its own
+            own: dict[Any, tuple[int, np.ndarray | None]] = {
+                _fp_key(supports[0]): (g, dists[g] if dists[g].size else None)
+            }
             for n in names:
                 c = replace(vcfg[n], pdr=fcfg.pdr)
-                mg = fits[_wifi_key(c)][0][g]
+                fk = _fp_key(_wifi_key(c))
+                if fk not in own:
+                    dd: list[np.ndarray] = []
+                    gk = identify_floor(fits[_wifi_key(c)][0], ti, dd)
+                    own[fk] = (gk, dd[gk] if dd[gk].size else None)
+                gv, d = own[fk]
+                mg = fits[_wifi_key(c)][0][gv]
                 t1 = time.perf_counter()
                 wp = walk_posteriors(mg, ti, c, d)
                 decode_s[n].append(time.perf_counter() - t1)
@@ -203,22 +223,35 @@ def run(
     return out
 
 
-_WifiKey = tuple[bool, bool, tuple[float, ...], float | None, bool, tuple[float, ...], bool]
+_WifiKey = tuple[
+    bool, bool, tuple[float, ...], float | None, bool, tuple[float, ...], bool,
+    tuple[bool, float, float | None],
+]  # fmt: skip
 
 
 def _wifi_key(c: MallConfig) -> _WifiKey:
     """What a variant's WiFi fit depends on: support variance, mixture, its heading grid
-    and kernel, the blend (ninth round), eps searched jointly (tenth round)."""
+    and kernel, the blend (ninth round), eps searched jointly (tenth round), and the
+    fingerprints' reading placement, bandwidth and training max age (eleventh round)."""
     joint = c.wifi_support and c.wifi_support_joint_eps
+    fp = (c.reading_times, c.bandwidth, c.survey_max_age)
     if not (c.wifi_mixture or c.wifi_blend):
-        return (c.wifi_support, False, (), None, False, (), joint)
+        return (c.wifi_support, False, (), None, False, (), joint, fp)
     return (c.wifi_support, c.wifi_mixture, c.wifi_mixture_headings, c.wifi_mixture_bandwidth,
-            c.wifi_blend, c.wifi_blend_weights if c.wifi_blend else (), joint)  # fmt: skip
+            c.wifi_blend, c.wifi_blend_weights if c.wifi_blend else (), joint, fp)  # fmt: skip
+
+
+def _fp_key(key: _WifiKey) -> tuple[bool, float, float | None]:
+    """The part of a WiFi fit's key the fingerprints (and so the scans' distances) depend on."""
+    return key[-1]
 
 
 def _wifi_fields(key: _WifiKey) -> dict[str, Any]:
-    s, mix, hk, bw, blend, weights, joint = key
+    s, mix, hk, bw, blend, weights, joint, (rt, band, age) = key
     return {
+        "reading_times": rt,
+        "bandwidth": band,
+        "survey_max_age": age,
         "wifi_support_joint_eps": joint,
         "wifi_blend_weights": weights,
         "wifi_support": s,

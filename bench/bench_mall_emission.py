@@ -34,10 +34,17 @@ the best cell's error and the WiFi-only posterior-mean error. Variants:
 - ``wifi_support_joint_eps`` (``MallConfig.wifi_support_joint_eps``, tenth round): the
   support variance with ``eps`` searched jointly with ``kappa``, ``alpha`` and ``beta``.
 
+- ``reading_times`` (``MallConfig.reading_times``, eleventh round): each training reading
+  placed at its own heard time (with the support variance; ``reading_times_bw1.0``,
+  ``_bw2.0``: kernel bandwidth 1.0 / 2.0 m, ``reading_times_age5``, ``_age12``: training
+  readings at most 5 / 12 s old), each printed after the same fit with the whole scan at
+  its median heard time (``wifi_support``, ``wifi_support_bw1.0``, ...).
+
 ``--variants`` picks some of ``adaptive``, ``support_prior``, ``offset``, ``wifi_support``,
 ``mixture``, ``mixture_heading``, ``mixture_heading_oracle``, ``blend``, ``blend_bw0.75``,
-``blend_w0``, ``blend_free``, ``blend_oracle``, ``wifi_support_joint_eps`` (default the
-first four).
+``blend_w0``, ``blend_free``, ``blend_oracle``, ``wifi_support_joint_eps``,
+``reading_times``, ``reading_times_bw1.0``, ``reading_times_bw2.0``, ``reading_times_age5``,
+``reading_times_age12`` (default the first four).
 """
 
 from __future__ import annotations
@@ -145,6 +152,34 @@ def _blends(
                   f"{scores(_robust_z(_blend(z_k, z_m, wt, 1.0), w.eps))}", flush=True)  # fmt: skip
 
 
+#: the eleventh round's variants: MallConfig overrides (on top of the support variance)
+READINGS: dict[str, dict[str, Any]] = {
+    "reading_times": {},
+    "reading_times_bw1.0": {"bandwidth": 1.0},
+    "reading_times_bw2.0": {"bandwidth": 2.0},
+    "reading_times_age5": {"survey_max_age": 5.0},
+    "reading_times_age12": {"survey_max_age": 12.0},
+}
+
+
+def _readings(
+    cfg: MallConfig, variants: set[str], cells: Any, train: list[Any], sc: list[Any],
+    scores: Any,
+) -> None:  # fmt: skip
+    """The reading-time variants' lines (eleventh round), each after its control: the same
+    settings with every reading of a scan at the scan's median heard time."""
+    for name, over in READINGS.items():
+        if name not in variants:
+            continue
+        for rt in (False, True):
+            c = replace(cfg, wifi_support=True, reading_times=rt, **over)
+            w = fit_floor(cells, train, c).wifi
+            label = name if rt else name.replace("reading_times", "wifi_support")
+            print(f"  {label} (beta {w.beta:.2g}, eps {w.eps:.0e}, kappa {w.kappa}, "
+                  f"alpha {w.alpha}): {scores(w.emission(w.sq_distance(w.batch(sc))))}",
+                  flush=True)  # fmt: skip
+
+
 def _offsets(m: Any, walks: list[tuple[list[Any], np.ndarray]]) -> str:
     """WiFi-only per-scan error without, with the self-estimated and the best offset."""
     e0, e1, best, deltas = [], [], [], []
@@ -206,6 +241,10 @@ def main() -> None:
             _mixtures(cfg, variants, cells, train, sc, heading, scores)
         if any(v.startswith("blend") for v in variants):
             _blends(cfg, variants, cells, train, sc, heading, scores)
+        if any(v.startswith("reading_times") for v in variants):
+            _readings(cfg, variants, cells, train, sc, scores)
+            if not variants & {"adaptive", "support_prior", "offset", "wifi_support"}:
+                continue
         for ak in (None, 3, 5, 10) if "adaptive" in variants else (None,):
             m = fit_floor(cells, train, replace(cfg, adaptive_k=ak))
             d = m.wifi.sq_distance(m.wifi.batch(sc))
@@ -220,15 +259,22 @@ def main() -> None:
                   f"{_scores(le, cells.xy, truth, near)}")  # fmt: skip
         if "offset" in variants:
             print(f"  {_offsets(base, walks)}", flush=True)
-        for name, joint in (("wifi_support", False), ("wifi_support_joint_eps", True)):
-            if name not in variants:
-                continue
-            c = replace(cfg, wifi_support=True, wifi_support_joint_eps=joint)
-            m = fit_floor(cells, train, c).wifi
-            d = m.sq_distance(m.batch(sc))
-            print(f"  {name} (beta {m.beta:.2g}, eps {m.eps:.0e}, kappa {m.kappa}, "
-                  f"alpha {m.alpha}): {_scores(m.emission(d), cells.xy, truth, near)}",
-                  flush=True)  # fmt: skip
+        _supports(cfg, variants, cells, train, sc, scores)
+
+
+def _supports(
+    cfg: MallConfig, variants: set[str], cells: Any, train: list[Any], sc: list[Any],
+    scores: Any,
+) -> None:  # fmt: skip
+    """The support-variance variants' lines (seventh and tenth rounds)."""
+    for name, joint in (("wifi_support", False), ("wifi_support_joint_eps", True)):
+        if name not in variants:
+            continue
+        c = replace(cfg, wifi_support=True, wifi_support_joint_eps=joint)
+        m = fit_floor(cells, train, c).wifi
+        d = m.sq_distance(m.batch(sc))
+        print(f"  {name} (beta {m.beta:.2g}, eps {m.eps:.0e}, kappa {m.kappa}, "
+              f"alpha {m.alpha}): {scores(m.emission(d))}", flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -111,6 +111,19 @@ class MallConfig:
     survey_pdr : bool
         Place the training scans along each survey walk's own steps fitted through its
         waypoints (:func:`oil.fingerprint.cells.survey_path`) instead of straight lines.
+    reading_times : bool
+        Place each training reading where it was heard (its own ``last_seen`` along the
+        survey path), a scan's "not heard" zeros at its median heard time
+        (:func:`oil.fingerprint.cells.place_scans` with each reading's time; eleventh
+        round of docs/mall.md). Default off: the whole scan at its median heard time.
+    survey_max_age : float or None
+        The training scans keep readings at most this old (s; None: ``max_age``, which
+        the test walks' scans keep).
+    reading_bins : bool
+        The test side of ``reading_times``: in the HMM, each heard reading's part of its
+        scan's kernel-mean log-likelihood enters at the bin of its own heard time, the rest
+        (the "not heard" terms, the outlier floor) at the scan's
+        (:meth:`oil.matching.wifi.CellWiFiModel.reading_shift`). Default off.
     point : {"local_mean", "median", "map"}
         A posterior's point estimate: the mean within ``local_radius`` of its mode, its
         spatial median (the point of least expected distance, :func:`spatial_median`) or
@@ -260,6 +273,13 @@ class MallConfig:
     #: through its waypoints (:func:`oil.fingerprint.cells.survey_path`), not along the
     #: straight lines between them
     survey_pdr: bool = False
+    #: place each training reading at its own heard time along the survey path (the
+    #: scan's "not heard" zeros at its median heard time; eleventh round of docs/mall.md)
+    reading_times: bool = False
+    survey_max_age: float | None = None  # s, training readings' max age (None: max_age)
+    #: the test side: each heard reading's share of its scan's (kernel-mean) emission
+    #: enters at its own heard-time bin, the rest at the scan's (CellWiFiModel.reading_shift)
+    reading_bins: bool = False
     #: point estimate of each posterior: ``"local_mean"`` (the mean within
     #: ``local_radius`` of the mode), ``"median"`` (the spatial median, least expected
     #: distance) or ``"map"`` (the most likely cell)
@@ -343,6 +363,8 @@ class TraceInput:
     mag_t, mag_f : array (n,), array (n, 3), optional
         Magnetometer sample times and their world-frame features, the columns
         :data:`oil.matching.magnetic.FEATURES` (default: none).
+    heard : tuple of array, optional
+        Per scan, each reading's heard time (``last_seen``, s; default: unknown).
 
     Examples
     --------
@@ -361,6 +383,17 @@ class TraceInput:
     new_t: np.ndarray | None = None  # per scan: median last_seen of its new readings
     mag_t: np.ndarray | None = None  # magnetometer sample times
     mag_f: np.ndarray | None = None  # (n, 3) world-frame features, columns FEATURES
+    heard: tuple[np.ndarray, ...] | None = None  # per scan: each reading's last_seen
+
+    def phone_heard(self, dedup: bool = False) -> list[np.ndarray]:
+        """Per scan of :meth:`phone_scans`, each reading's heard time (``last_seen``; the
+        scan's time for every reading where they are not known)."""
+        scans, _ = self.phone_scans(dedup)
+        if self.heard is None:
+            return [np.full(len(s[0]), s[2]) for s in scans]
+        if not dedup or self.new is None or self.new_t is None:
+            return list(self.heard)
+        return [self.heard[i] for i, m in enumerate(self.new) if m.any()]
 
     def phone_scans(
         self, dedup: bool = False
@@ -425,7 +458,8 @@ def trace_input(tr: MallTrace, cfg: MallConfig) -> TraceInput:
     world = world_field(tr.mag_t, tr.mag, tr.rot_t, tr.rot)
     mag_t = tr.mag_t if len(world) else np.empty(0)
     mag_f = world_features(world, FEATURES)
-    return TraceInput(tr.name, tr.duration, steps, scans, tuple(new), new_t, mag_t, mag_f)
+    heard = tuple(np.asarray(s.heard, float) for s in fresh)
+    return TraceInput(tr.name, tr.duration, steps, scans, tuple(new), new_t, mag_t, mag_f, heard)
 
 
 @dataclass(frozen=True, eq=False)
@@ -591,6 +625,50 @@ def floor_cells(net: RouteNetwork, floor: Floor, cfg: MallConfig) -> RouteCells:
     raise ValueError(f"MallConfig.cells must be 'area' or 'route', not {cfg.cells!r}")
 
 
+def survey_scans(ti: TraceInput, tr: MallTrace, cfg: MallConfig) -> list[tuple[Any, ...]]:
+    """A training walk's scans as :func:`oil.fingerprint.cells.place_scans` takes them:
+    the phone's (``ti.scans``), or with ``cfg.survey_max_age`` those of the trace kept that
+    fresh, and with ``cfg.reading_times`` each with its readings' heard times.
+
+    Parameters
+    ----------
+    ti : TraceInput
+        The walk's phone side.
+    tr : MallTrace
+        The trace (its readings and their ``last_seen``).
+    cfg : MallConfig
+        ``max_age``, ``survey_max_age`` and ``reading_times``.
+
+    Returns
+    -------
+    list of tuple
+        ``(bssids, rssi, heard_time)``, with ``reading_times`` and a fourth element, the
+        readings' heard times.
+
+    Examples
+    --------
+    >>> e = np.empty(0)
+    >>> tr = MallTrace("w", "F1", e, np.empty((0, 3)), e, np.empty((0, 3)), e,
+    ...                np.empty((0, 4)), np.array([4.0, 4.0]), np.array(["aa", "bb"]),
+    ...                np.array([-50.0, -70.0]), np.array([1.0, 3.0]), e, np.empty((0, 2)))
+    >>> ti = trace_input(tr, MallConfig())
+    >>> [s[2] for s in survey_scans(ti, tr, MallConfig())]
+    [2.0]
+    >>> survey_scans(ti, tr, MallConfig(reading_times=True))[0][3].tolist()
+    [1.0, 3.0]
+    >>> len(survey_scans(ti, tr, MallConfig(survey_max_age=2.0))[0][0])  # "aa" is 3 s old
+    1
+    """
+    if not cfg.reading_times and cfg.survey_max_age is None:
+        return list(ti.scans)
+    age = cfg.max_age if cfg.survey_max_age is None else cfg.survey_max_age
+    out: list[tuple[Any, ...]] = []
+    for s in tr.fresh_scans(age):
+        sc = (s.bssids, s.rssi, float(np.median(s.heard)))
+        out.append((*sc, s.heard) if cfg.reading_times else sc)
+    return out
+
+
 def fit_floor(
     cells: RouteCells,
     train: Sequence[tuple[TraceInput, MallTrace]],
@@ -623,7 +701,7 @@ def fit_floor(
     """
     if cfg.wifi_blend and cfg.wifi_mixture:
         raise ValueError("MallConfig.wifi_blend blends the mixture in: without wifi_mixture")
-    walks = [(ti.scans, tr.way_t, tr.way_xy) for ti, tr in train]
+    walks = [(survey_scans(ti, tr, cfg), tr.way_t, tr.way_xy) for ti, tr in train]
     paths = [_survey_path(ti, tr, cfg) for ti, tr in train] if cfg.survey_pdr else None
     placed = place_scans(walks, min_readings=cfg.min_readings, paths=paths)
     # temperature: fingerprints from even walks, scored on the odd ones (as the service
@@ -1125,6 +1203,11 @@ def walk_posteriors(
         le = model.wifi.scan_emission(batch, d, heading)
         k = np.clip(np.rint(wifi_t / cfg.bin_s).astype(int) - 1, 0, n_bins - 1)
         np.add.at(log_emis, k, le)
+        if cfg.reading_bins:  # each heard reading's share at its own bin
+            own = [np.rint(h / cfg.bin_s).astype(int) - 1 for h in ti.phone_heard(cfg.dedup)]
+            log_emis += model.wifi.reading_shift(
+                [s[:2] for s in scans], own, k, n_bins, exclude=exclude
+            )
         first_fix = int(k.min())
         wifi_xy = model.wifi.positions(d)
     # the transition into state t carries the steps of bin t (uniform prior at state 0)

@@ -17,6 +17,23 @@ towards the floor's mean scan by an m-estimate (in the manner of Eq. 2.5) of wei
 ``prior_weight``: ``mu_c = (sum_s w_cs x_s + m xbar) / (sum_s w_cs + m)``. A cell far from
 every survey keeps the floor's mean, i.e. says little, rather than something wrong.
 
+**Readings at their own time** (an option, off by default). A phone's scan reports
+readings heard over the few seconds before it (on the mall traces a reading's heard time
+is a median 3.2 s after its scan's earliest, 3-4 m at walking speed), so one position for
+all of them blurs the fingerprint along the survey path. Given each reading's heard time
+(:func:`place_scans`), a heard entry ``x_sa`` is placed where *it* was heard and weighs
+``v_csa``, the kernel there, while the scan's "not heard" zeros (heard at no time) stay at
+the scan's median heard time with weight ``w_cs``::
+
+    mu_ca = (sum_{s heard a} v_csa x_sa + m xbar_a)
+            / (sum_s w_cs + sum_{s heard a} (v_csa - w_cs) + m)
+
+i.e. the sums above corrected on the heard entries (sparse: one kernel per stored entry).
+A cell's ``weight`` stays ``sum_s w_cs``, and a cell no scan reaches (``weight`` 0) keeps
+the floor's mean, as without (so both wire forms still carry ``mu``; the compact one is
+less exact on cells barely reached, whose local mean is then far from ``mu``). With every
+reading at its scan's time the corrections are exactly zero: the same ``mu`` bit for bit.
+
 The result (:class:`CellFingerprints`) is a plain array bundle with a JSON-able wire form
 (:meth:`CellFingerprints.to_wire`), versioned like the per-room fingerprints so a device
 can cache it; serving it from the server (survey binds) is not part of this module.
@@ -351,6 +368,10 @@ class PlacedScans:
         (S, 2) each scan's position (m).
     group : numpy.ndarray
         (S,) each scan's walk index (for splits by walk).
+    reading_xy : numpy.ndarray, optional
+        (nnz, 2) the position of each stored entry of ``x`` (``x.data``'s order) where
+        its reading was heard (:func:`place_scans` with each reading's heard time);
+        None: every reading of a scan at the scan's ``xy``.
 
     Examples
     --------
@@ -368,6 +389,9 @@ class PlacedScans:
     x: sparse.csr_matrix  # (S, A) float32, rssi + 100 (0 = not heard)
     xy: np.ndarray  # (S, 2)
     group: np.ndarray  # (S,) walk index (for splits by walk)
+    #: (nnz, 2) where each stored entry of ``x`` (in ``x.data``'s order) was heard, when
+    #: the scans carried each reading's heard time (None: every reading at ``xy``)
+    reading_xy: np.ndarray | None = None
 
 
 def scan_matrix(
@@ -425,6 +449,10 @@ def place_scans(
     ``(bssids, rssi, heard_time)``; each scan goes to the waypoint-interpolated position at
     its ``heard_time``. APs heard fewer than ``min_readings`` times are dropped.
 
+    A scan may carry a fourth element, each reading's heard time (aligned with its
+    BSSIDs): if every scan does, each reading is also placed where it was heard
+    (``PlacedScans.reading_xy``; module doc, "Readings at their own time").
+
     Parameters
     ----------
     walks : sequence of (scans, numpy.ndarray, numpy.ndarray)
@@ -453,32 +481,76 @@ def place_scans(
     >>> p = place_scans([(scans, way_t, way_xy)], min_readings=2)  # "bb" heard twice: kept
     >>> p.ap_ids, p.xy[:, 0].tolist(), p.x.toarray()[2].tolist()
     (('aa', 'bb'), [1.0, 9.0, 5.0], [40.0, 0.0])
+
+    With each reading's heard time, "aa" of the first scan was heard at 0.2 s, "bb" at 1.8 s:
+
+    >>> timed = [(b, r, t, np.array([t - 0.8, t + 0.8])[: len(b)]) for b, r, t in scans]
+    >>> place_scans([(timed, way_t, way_xy)], min_readings=2).reading_xy[:, 0].round(1).tolist()
+    [0.2, 1.8, 8.2, 9.8, 4.2]
     """
-    counts: dict[str, int] = {}
-    for scans, _, _ in walks:
-        for bssids, _, _ in scans:
-            for b in bssids:
-                counts[b] = counts.get(b, 0) + 1
-    ap_ids = tuple(sorted(b for b, c in counts.items() if c >= min_readings))
+    ap_ids = _kept_aps(walks, min_readings)
     index = {b: j for j, b in enumerate(ap_ids)}
+    timed = all(len(s) > 3 for sc, _, _ in walks for s in sc) and any(sc for sc, _, _ in walks)
     flat: list[tuple[Sequence[str], np.ndarray]] = []
     xy: list[np.ndarray] = []
     group: list[np.ndarray] = []
+    r_xy: list[np.ndarray] = []  # each kept scan's readings' positions (timed)
     for g, (scans, wt, wxy) in enumerate(walks):
         if not scans:
             continue
         t = np.array([s[2] for s in scans], float)
         inside = (t >= wt[0]) & (t <= wt[-1])  # only where the path is known
         path = paths[g] if paths is not None else None
-        xy.append(positions_at(t[inside], *(path if path is not None else (wt, wxy))))
-        flat.extend((s[0], s[1]) for s, ok in zip(scans, inside, strict=True) if ok)
-        group.append(np.full(int(inside.sum()), g))
+        where = path if path is not None else (wt, wxy)
+        xy.append(positions_at(t[inside], *where))
+        kept = [s for s, ok in zip(scans, inside, strict=True) if ok]
+        flat.extend((s[0], s[1]) for s in kept)
+        group.append(np.full(len(kept), g))
+        if timed and kept:
+            rt = [s[3] for s in kept]  # type: ignore[misc]  # each reading's heard time
+            r_xy.append(positions_at(np.concatenate(rt).astype(float), *where))
+    x = scan_matrix(flat, index)
     return PlacedScans(
         ap_ids=ap_ids,
-        x=scan_matrix(flat, index),
+        x=x,
         xy=np.concatenate(xy) if xy else np.empty((0, 2)),
         group=np.concatenate(group) if group else np.empty(0, int),
+        reading_xy=_entry_positions(flat, index, np.concatenate(r_xy), x) if r_xy else None,
     )
+
+
+def _kept_aps(
+    walks: Sequence[tuple[Sequence[Any], Any, Any]], min_readings: int
+) -> tuple[str, ...]:
+    """The access points heard at least ``min_readings`` times over the walks, sorted."""
+    counts: dict[str, int] = {}
+    for scans, _, _ in walks:
+        for sc in scans:
+            for b in sc[0]:
+                counts[b] = counts.get(b, 0) + 1
+    return tuple(sorted(b for b, c in counts.items() if c >= min_readings))
+
+
+def _entry_positions(
+    scans: Sequence[tuple[Sequence[str], np.ndarray]],
+    ap_index: dict[str, int],
+    reading_xy: np.ndarray,
+    x: sparse.csr_matrix,
+) -> np.ndarray:
+    """(nnz, 2) the position of each stored entry of ``x = scan_matrix(scans, ap_index)``,
+    in ``x.data``'s order, from ``reading_xy`` (one row per reading of ``scans``, in
+    order); a BSSID twice in one scan (one entry) at its readings' mean position."""
+    n_ap = max(len(ap_index), 1)
+    rows = np.repeat(np.arange(len(scans)), [len(b) for b, _ in scans])
+    cols = np.array([ap_index.get(b, -1) for bs, _ in scans for b in bs], dtype=np.int64)
+    ok = cols >= 0
+    # x.data is in row-major order, columns sorted, duplicates summed: the unique keys
+    key, inv = np.unique(rows[ok] * n_ap + cols[ok], return_inverse=True)
+    if len(key) != x.nnz:
+        raise ValueError("the readings' positions do not match the scans' entries")
+    cnt = np.bincount(inv, minlength=len(key)).astype(float)
+    xy = reading_xy[ok]
+    return np.column_stack([np.bincount(inv, xy[:, k], len(key)) / cnt for k in (0, 1)])
 
 
 @dataclass(frozen=True, eq=False)
@@ -742,6 +814,9 @@ def fit_cell_fingerprints(
     CellFingerprints
         ``mu_c = (sum_s w_cs x_s + m xbar) / (sum_s w_cs + m)`` per cell.
 
+    With ``placed.reading_xy``, each heard entry weighs the kernel at its own position
+    (module doc, "Readings at their own time"); not with ``adaptive_k``.
+
     Examples
     --------
     >>> import numpy as np
@@ -766,15 +841,48 @@ def fit_cell_fingerprints(
             cells.floor, placed.ap_ids, cells.xy, np.zeros((n, a), np.float32), np.zeros(n),
             bandwidth, version, np.zeros(a), prior_weight,
         )  # fmt: skip
+    if placed.reading_xy is not None and adaptive_k is not None:
+        raise ValueError("adaptive_k does not go with readings placed at their own times")
     kern = _kernel(cells.xy, placed.xy, bandwidth, adaptive_k)
     wsum = np.asarray(kern.sum(axis=1)).ravel()
     mean = np.asarray(placed.x.mean(axis=0)).ravel()
-    mu = (kern @ placed.x).toarray() + prior_weight * mean[None, :]
-    mu /= (wsum + prior_weight)[:, None] if prior_weight > 0 else np.maximum(wsum, 1e-12)[:, None]
+    mu = (kern @ placed.x).toarray()
+    den = wsum[:, None]
+    if placed.reading_xy is not None:
+        num_c, den_c = _reading_corrections(cells.xy, placed, kern, bandwidth, wsum > 0)
+        mu += num_c
+        den = den + den_c
+    mu += prior_weight * mean[None, :]
+    mu /= (den + prior_weight) if prior_weight > 0 else np.maximum(den, 1e-12)
     return CellFingerprints(
         cells.floor, placed.ap_ids, cells.xy, mu.astype(np.float32), wsum, bandwidth, version,
         mean, prior_weight,
     )  # fmt: skip
+
+
+def _reading_corrections(
+    cell_xy: np.ndarray,
+    placed: PlacedScans,
+    kern: sparse.csr_matrix,
+    bandwidth: float,
+    reached: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(N, A) the numerator's and the denominator's corrections of
+    :func:`fit_cell_fingerprints` for readings placed at their own positions: over the
+    heard entries e = (s, a), ``sum_e (v_ce - w_cs) x_e`` and ``sum_e (v_ce - w_cs)``,
+    ``v`` the kernel at the reading, ``w = kern`` at its scan; zero on the cells not
+    ``reached`` by any scan."""
+    x = placed.x
+    n_e = x.nnz
+    scan_of = np.repeat(np.arange(x.shape[0]), np.diff(x.indptr))
+    pick = sparse.csr_matrix((np.ones(n_e), (scan_of, np.arange(n_e))), shape=(x.shape[0], n_e))
+    v = _kernel(cell_xy, placed.reading_xy, bandwidth, None)  # type: ignore[arg-type]
+    delta = (v - kern @ pick).tocsr()  # (N, E)
+    delta = sparse.diags(reached.astype(float)) @ delta
+    e = np.arange(n_e)
+    heard = sparse.csr_matrix((x.data.astype(float), (e, x.indices)), shape=(n_e, x.shape[1]))
+    ones = sparse.csr_matrix((np.ones(n_e), (e, x.indices)), shape=(n_e, x.shape[1]))
+    return (delta @ heard).toarray(), (delta @ ones).toarray()
 
 
 def kernel_weights(cell_xy: np.ndarray, scan_xy: np.ndarray, bandwidth: float) -> sparse.csr_matrix:

@@ -510,6 +510,83 @@ class CellWiFiModel:
             return self.mixture_emission(batch, heading)
         return self.emission(self.sq_distance(batch) if d is None else d)
 
+    def reading_shift(
+        self,
+        scans: Sequence[tuple[Sequence[str], np.ndarray]],
+        own_bin: Sequence[np.ndarray],
+        scan_bin: np.ndarray,
+        n_bins: int,
+        *,
+        exclude: Sequence[np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """(n_bins, N) what moves each heard reading's share of its scan's kernel-mean
+        log-likelihood from the scan's bin to its own (the test side of the eleventh round
+        of docs/mall.md). The squared distance decomposes over APs,
+        ``D_sc = ||mu_c||^2 + foreign_s + sum_{a heard} (x_sa^2 - 2 x_sa mu_ca)``, so its
+        log-likelihood ``-beta D_sc / v_c`` splits into a part per heard reading,
+        ``-beta (x_sa^2 - 2 x_sa mu_ca) / v_c``; added to :meth:`scan_emission` binned at
+        ``scan_bin``, the returned array takes those parts out of the scan's bin and puts
+        them into each reading's ``own_bin`` (the scan's total, with its outlier floor,
+        is unchanged: all in one bin it is zero). Only for the kernel-mean emission.
+
+        Parameters
+        ----------
+        scans : sequence of (sequence of str, numpy.ndarray)
+            The scans' BSSIDs and RSSI (dBm), as :meth:`batch` takes them.
+        own_bin : sequence of numpy.ndarray
+            Per scan, each reading's time bin (aligned with its BSSIDs).
+        scan_bin : numpy.ndarray
+            (S,) each scan's bin (where its emission enters).
+        n_bins : int
+            The walk's bins.
+        exclude : sequence of numpy.ndarray, optional
+            Per scan, the readings left out (:meth:`batch`'s ``exclude``).
+
+        Returns
+        -------
+        numpy.ndarray
+
+        Examples
+        --------
+        Two cells, AP ``a`` strong at cell 0; one scan binned at 1 whose reading of ``a``
+        was heard in bin 0: bin 0 gains ``beta (2 x mu_c - x^2)`` (x = 58), bin 1 loses as
+        much:
+
+        >>> from oil.fingerprint.cells import CellFingerprints
+        >>> fp = CellFingerprints("F1", ("a",), np.zeros((2, 2)), np.array([[60.0], [10.0]]),
+        ...                       np.ones(2), 2.0)
+        >>> m = CellWiFiModel(fp, beta=0.01)
+        >>> m.reading_shift([(["a"], np.array([-42.0]))], [np.array([0])], np.array([1]),
+        ...                 2).round(2).tolist()
+        [[35.96, -22.04], [-35.96, 22.04]]
+        """
+        if self.mixture is not None:
+            raise ValueError("reading_shift is for the kernel-mean emission (no mixture)")
+        rows, cols, vals = [], [], []
+        for i, (bssids, rssi) in enumerate(scans):
+            v = np.maximum(np.asarray(rssi, float) - RSSI_FLOOR, 0.0)
+            idx = np.array([self.index_.get(b, -1) for b in bssids], dtype=np.int64)
+            ok = idx >= 0
+            if exclude is not None:
+                ok &= ~np.asarray(exclude[i], bool)
+            # one reading per AP, the strongest (as :meth:`batch` keeps it)
+            j = np.flatnonzero(ok)[np.argsort(-v[ok], kind="stable")]
+            _, first = np.unique(idx[j], return_index=True)
+            j = j[first]
+            own = np.clip(np.asarray(own_bin[i], np.int64)[j], 0, n_bins - 1)
+            moved = own != int(scan_bin[i])  # the others stay: exactly nothing to add
+            j, own = j[moved], own[moved]
+            rows += [own, np.full(len(j), int(scan_bin[i]))]
+            cols += [idx[j], idx[j]]
+            vals += [v[j], -v[j]]
+        r, c, x = (np.concatenate(a) if a else np.empty(0) for a in (rows, cols, vals))
+        h = sparse.csr_matrix((x, (r.astype(np.int64), c.astype(np.int64))),
+                              shape=(n_bins, self.mu_.shape[1]))  # fmt: skip
+        q = np.bincount(r.astype(np.int64), np.sign(x) * x * x, minlength=n_bins)
+        z = q[:, None] - 2.0 * np.asarray(h @ self.mu_t_, dtype=np.float64)
+        v_c = self.support_variance() if self.kappa > 0 else np.ones(self.n_cells)
+        return -self.beta * z / v_c[None, :]
+
     def _need_mixture(self) -> ScanMixture:
         if self.mixture is None:
             raise ValueError("this model has no ScanMixture")

@@ -520,3 +520,68 @@ def test_mag_weight_learned_per_floor():
                      for k in range(8)]  # fmt: skip
             got[name] = fit_floor(cells, walks, replace(cfg, mag_fit_swap=swap)).mag_weight
         assert got == {"good": 1.0, "noise": 0.0}
+
+
+def _late_walk(name: str, late: float):
+    """A corridor survey at 1 m/s, a scan a second: AP a (fading along x) heard ``late`` s
+    before each scan, AP b on time; the phone side and the trace with its readings."""
+    from oil.eval.mall import trace_input
+    from oil.eval.mall_data import MallTrace
+
+    e, at = np.empty(0), np.arange(600) / 50.0
+    acc = np.c_[np.zeros(600), np.zeros(600), np.full(600, 9.81)]
+    t = np.repeat(np.arange(1.0, 12.0), 2)
+    seen = t - np.tile([late, 0.0], 11)
+    rssi = np.where(np.tile([True, False], 11), -30 - 5 * seen, -80 + 5 * seen)
+    tr = MallTrace(
+        name, "F1", at, acc, e, np.empty((0, 3)), e, np.empty((0, 4)), t,
+        np.tile(np.array(["a", "b"], dtype=object), 11), rssi, seen,
+        np.array([0.0, 12.0]), np.array([[0.0, 0.0], [12.0, 0.0]]),
+    )  # fmt: skip
+    return trace_input(tr, MallConfig(min_readings=1)), tr
+
+
+def test_reading_times_place_each_training_reading_where_it_was_heard():
+    from scipy import sparse
+
+    from oil.eval.mall import fit_floor
+    from oil.fingerprint.cells import RouteCells
+
+    xy = np.c_[np.arange(13.0), np.zeros(13)]
+    i = np.r_[0:12, 1:13]
+    adj = sparse.csr_matrix((np.ones(24, bool), (i, np.r_[1:13, 0:12])), shape=(13, 13))
+    cells = RouteCells("F1", xy, np.zeros(13, int), xy[:, 0] / 12, np.full(13, "c"), adj, 1.0)
+    cfg = MallConfig(min_readings=1, wifi_support=False)
+    truth = 70 - 5 * xy[4:7, 0]  # AP a where it was heard, well inside the readings' span
+    err = {}
+    for late in (0.0, 2.0):
+        train = [_late_walk(f"w{k}", late) for k in range(4)]
+        a, b = (fit_floor(cells, train, replace(cfg, reading_times=rt)).fingerprints
+                for rt in (False, True))  # fmt: skip
+        err[late] = [float(np.abs(fp.mu[4:7, 0] - truth).max()) for fp in (a, b)]
+        if late == 0.0:  # every reading heard at its scan's time: the same fingerprints
+            assert np.array_equal(a.mu, b.mu)
+    # 2 s late: at the scan's median heard time AP a is placed 1 m on (5 dB off); at its
+    # own time where it was heard
+    assert err[2.0][0] > 4.0 and err[2.0][1] < 0.5
+
+
+def test_reading_bins_move_each_test_readings_share_to_its_own_bin():
+    from oil.eval.mall import _example_corridor, fit_floor, walk_posteriors
+
+    cells, walk = _example_corridor()
+    cfg = MallConfig(min_readings=1)
+    model = fit_floor(cells, [walk(f"w{i}") for i in range(4)], cfg)
+    ti = walk("test")[0]
+    base = walk_posteriors(model, ti, cfg)
+    on = replace(cfg, reading_bins=True)
+    # heard times unknown, or all at the scan's time: bit for bit the default
+    same = replace(ti, heard=tuple(np.full(2, s[2]) for s in ti.scans))
+    for t in (ti, same):
+        wp = walk_posteriors(model, t, on)
+        assert np.array_equal(wp.post, base.post) and np.array_equal(wp.alphas, base.alphas)
+    # AP a heard 3 s before each scan: its evidence moves to an earlier bin
+    late = replace(ti, heard=tuple(np.array([s[2] - 3.0, s[2]]) for s in ti.scans))
+    wp = walk_posteriors(model, late, on)
+    assert not np.allclose(wp.post, base.post)
+    assert np.allclose(wp.post.sum(axis=1), 1.0)

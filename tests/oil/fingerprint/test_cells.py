@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -193,3 +195,118 @@ def test_adaptive_k_widens_the_kernel_only_where_the_survey_is_sparse():
     d3, _ = cKDTree(placed.xy).query(cells.xy, k=[3])  # the 3rd scan within the bandwidth:
     same = d3[:, 0] <= 1.0  # the fixed kernel's fingerprint, unchanged
     assert same.any() and np.allclose(wide.mu[same], fixed.mu[same])
+
+
+@st.composite
+def _timed_survey(draw, spread: bool):
+    """A random walk along x (0..12 m in 12 s): scans of random APs, each reading heard up
+    to 4 s before its scan's time (``spread``) or exactly at it."""
+    n = draw(st.integers(1, 12))
+    aps = ["a", "b", "c", "d"]
+    scans = []
+    for _ in range(n):
+        t = draw(st.floats(0.0, 12.0))
+        heard = draw(st.lists(st.sampled_from(aps), min_size=1, max_size=4, unique=True))
+        rssi = np.array(draw(st.lists(st.floats(-99.0, -30.0), min_size=len(heard),
+                                      max_size=len(heard))))  # fmt: skip
+        lag = np.array(draw(st.lists(st.floats(0.0, 4.0), min_size=len(heard),
+                                     max_size=len(heard))))  # fmt: skip
+        scans.append((tuple(heard), rssi, t, t - lag if spread else np.full(len(heard), t)))
+    return scans
+
+
+_WAY_T, _WAY_XY = np.array([0.0, 12.0]), np.array([[0.0, 0.0], [12.0, 0.0]])
+
+
+def _line_cells():
+    return route_cells(_line_network(), "F1", spacing=1.0)
+
+
+def _line_network() -> RouteNetwork:
+    """A 14 m corridor along x from -1 m (one edge)."""
+    net = l_network()
+    xy = net.xy.copy()
+    xy[0], xy[1] = [-1.0, 0.0], [13.0, 0.0]
+    return replace(net, xy=xy, length=np.array([14.0, 10.0, 5.0]))
+
+
+@settings(max_examples=40, deadline=None)
+@given(_timed_survey(spread=False), st.sampled_from([0.0, 0.05]), st.floats(0.5, 3.0))
+def test_readings_at_their_scans_time_fit_bit_for_bit_as_today(scans, m, bw):
+    cells = _line_cells()
+    today = place_scans([([s[:3] for s in scans], _WAY_T, _WAY_XY)], min_readings=1)
+    timed = place_scans([(scans, _WAY_T, _WAY_XY)], min_readings=1)
+    assert today.reading_xy is None and timed.reading_xy is not None
+    assert np.array_equal(timed.reading_xy, np.repeat(timed.xy, np.diff(timed.x.indptr), 0))
+    a = fit_cell_fingerprints(cells, today, bandwidth=bw, prior_weight=m)
+    b = fit_cell_fingerprints(cells, timed, bandwidth=bw, prior_weight=m)
+    assert np.array_equal(a.mu, b.mu) and np.array_equal(a.weight, b.weight)
+
+
+def _dense_fit(cells, placed, bw, m):
+    """The reading-time fingerprint by its definition, densely: a heard entry weighs the
+    kernel at its reading's position, a "not heard" zero the kernel at its scan's."""
+
+    def k(p):
+        d = np.linalg.norm(cells.xy[:, None, :] - p[None, :, :], axis=2)
+        return np.where(d <= 3 * bw, np.exp(-0.5 * (d / bw) ** 2), 0.0)
+
+    x = placed.x.toarray().astype(float)
+    heard = np.zeros(x.shape, bool)
+    heard[np.repeat(np.arange(x.shape[0]), np.diff(placed.x.indptr)), placed.x.indices] = True
+    w = k(placed.xy)  # (N, S)
+    pos = np.zeros(x.shape + (2,))
+    pos[heard] = placed.reading_xy  # row-major, as x.data
+    mean = x.mean(axis=0)
+    mu = np.empty((cells.n, x.shape[1]))
+    for a in range(x.shape[1]):
+        wa = np.where(heard[:, a][None, :], k(pos[:, a]), w)
+        wa = np.where(w.sum(axis=1, keepdims=True) > 0, wa, 0.0)  # unreached: the prior
+        mu[:, a] = (wa @ x[:, a] + m * mean[a]) / (wa.sum(axis=1) + m)
+    return mu
+
+
+@settings(max_examples=40, deadline=None)
+@given(_timed_survey(spread=True), st.floats(1.0, 3.0))
+def test_readings_at_their_own_time_fit_the_definition(scans, bw):
+    cells = _line_cells()
+    placed = place_scans([(scans, _WAY_T, _WAY_XY)], min_readings=1)
+    fp = fit_cell_fingerprints(cells, placed, bandwidth=bw, prior_weight=0.05)
+    assert np.allclose(fp.mu, _dense_fit(cells, placed, bw, 0.05), atol=1e-3)
+    x = placed.x.toarray()
+    top = np.maximum(x.max(axis=0), x.mean(axis=0))  # a weighted mean of readings and prior
+    assert (fp.mu >= -1e-4).all() and (fp.mu <= top[None, :] + 1e-3).all()
+    # the compact form still carries mu (a barely reached cell's local mean is far from
+    # its mu, so the weight's rounding to 1e-4 costs more there: within 0.06 dB from 0.1)
+    back = CellFingerprints.from_wire(fp.to_wire(compact=True))
+    ok = fp.weight >= 0.1
+    assert np.allclose(back.mu[ok], fp.mu[ok], atol=0.06)
+    assert np.allclose(back.mu, fp.mu, atol=1.0)
+
+
+def test_readings_heard_before_the_scan_are_placed_back_where_they_were():
+    """AP 'a' peaks at x = 4 m but the phone reports it 3 s late (with 'b', heard on
+    time): with the scan at its median heard time 'a' is smeared 1.5 m on; placed at its
+    own time it peaks where it is."""
+    scans = []
+    for t in np.arange(0.0, 12.0, 0.5):
+        ra = -40.0 - 4.0 * abs((t - 3.0) - 4.0)  # heard at t - 3 (walking 1 m/s along x)
+        scans.append((("a", "b"), np.array([ra, -60.0]), t - 1.5, np.array([t - 3.0, t])))
+    cells = _line_cells()
+    peak = {}
+    for timed in (False, True):
+        sc = scans if timed else [s[:3] for s in scans]
+        fp = fit_cell_fingerprints(cells, place_scans([(sc, _WAY_T, _WAY_XY)], min_readings=1),
+                                   bandwidth=1.0, prior_weight=0.05)  # fmt: skip
+        peak[timed] = float(cells.xy[np.argmax(fp.mu[:, 0]), 0])
+    assert abs(peak[True] - 4.0) <= 0.5 and abs(peak[False] - 5.5) <= 0.5
+
+
+def test_reading_times_need_every_scan_and_no_adaptive_kernel():
+    scans = [(("a",), np.array([-50.0]), 2.0, np.array([1.0])), (("a",), np.array([-60.0]), 4.0)]
+    assert place_scans([(scans, _WAY_T, _WAY_XY)], min_readings=1).reading_xy is None
+    dup = [(("a", "a", "z"), np.array([-50.0, -50.0, -70.0]), 2.0, np.array([1.0, 3.0, 0.0]))]
+    p = place_scans([(dup, _WAY_T, _WAY_XY)], min_readings=2)  # "a" twice: its mean position
+    assert p.ap_ids == ("a",) and p.reading_xy.tolist() == [[2.0, 0.0]]
+    with pytest.raises(ValueError, match="adaptive_k"):
+        fit_cell_fingerprints(_line_cells(), p, adaptive_k=3)

@@ -486,3 +486,47 @@ def test_fit_blend_takes_the_mixture_only_where_it_helps():
     assert m.fit_blend(b, truth, radius=1.0, weights=(0.0,), scales=(1.0, 4.0))[:2] == (0.0, 4.0)
     with pytest.raises(ValueError, match="mixture_beta"):
         CellWiFiModel(fp, mixture=mix).fit_blend(CellWiFiModel(fp).batch([]), np.zeros((0, 2)))
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.lists(st.sampled_from(["a", "b", "c", "zz"]), min_size=1, max_size=5),
+            st.integers(0, 5),
+        ),
+        min_size=1,
+        max_size=6,
+    ),
+    st.floats(0.0, 1.0),
+    st.integers(0, 2**31 - 1),
+)
+def test_reading_shift_moves_each_readings_share_and_keeps_the_scans_total(scans, kappa, seed):
+    rng = np.random.default_rng(seed)
+    mu = rng.uniform(0, 70, (4, 3)).astype(np.float32)
+    fp = CellFingerprints("F1", ("a", "b", "c"), np.zeros((4, 2)), mu, rng.uniform(0, 3, 4), 2.0,
+                          prior=np.zeros(3), prior_weight=0.05)  # fmt: skip
+    m = CellWiFiModel(fp, beta=0.01, kappa=kappa)
+    sc = [(b, rng.uniform(-95, -30, len(b))) for b, _ in scans]
+    k = np.array([kb for _, kb in scans])
+    own = [
+        np.clip(kb + rng.integers(-3, 1, len(b)), 0, 5)
+        for (b, _), (_, kb) in zip(sc, scans, strict=True)
+    ]
+    shift = m.reading_shift(sc, own, k, 6)
+    assert np.allclose(shift.sum(axis=0), 0.0, atol=1e-6)  # the walk's total is kept
+    at_scan = [np.full(len(b), kb) for (b, _), kb in zip(sc, k, strict=True)]
+    assert np.array_equal(m.reading_shift(sc, at_scan, k, 6), np.zeros((6, 4)))
+    # each bin's share is the heard part of -beta D / v: (x^2 - 2 x mu) by hand
+    v = m.support_variance() if kappa > 0 else np.ones(4)
+    want = np.zeros((6, 4))
+    for (b, r), o, kb in zip(sc, own, k, strict=True):
+        best: dict[str, tuple[float, int]] = {}
+        for bs, rr, oo in zip(b, r, o, strict=True):
+            if bs != "zz" and (bs not in best or rr + 100 > best[bs][0]):
+                best[bs] = (rr + 100, int(oo))
+        for bs, (x, oo) in best.items():
+            part = -0.01 * (x * x - 2 * x * mu[:, "abc".index(bs)].astype(float)) / v
+            want[oo] += part
+            want[kb] -= part
+    assert np.allclose(shift, want, atol=1e-6)
