@@ -81,6 +81,7 @@ class Web:
     summary: Any
     admin: httpx.Client = field(repr=False)
     user: httpx.Client = field(repr=False)
+    sessionmaker: Any = field(repr=False)  # the server's database, for tokens made by tests
 
 
 @pytest.fixture(scope="session")
@@ -113,7 +114,16 @@ def web() -> Iterator[Web]:
                 httpx.Client(base_url=base, headers=_bearer(admin_token), timeout=30) as admin,
                 httpx.Client(base_url=base, headers=_bearer(user_token), timeout=30) as user,
             ):
-                yield Web(base, admin_token, user_token, summary.building, summary, admin, user)
+                yield Web(
+                    base,
+                    admin_token,
+                    user_token,
+                    summary.building,
+                    summary,
+                    admin,
+                    user,
+                    app.state.sessionmaker,
+                )
         finally:
             server.should_exit = True
             thread.join(10)

@@ -1,7 +1,33 @@
-"""The page shell (js/app.js): login through the form, 401 back to the login form, admin
-views hidden for a user token, the floor switcher (top floor on top; click and keyboard)."""
+"""The page shell (js/app.js): login through the form, 401 back to the login form (an
+expired token said apart from an unknown one), admin views hidden for a user token, the
+floor switcher (top floor on top; click and keyboard)."""
 
 from __future__ import annotations
+
+from datetime import timedelta
+
+from sqlalchemy import update
+
+from server.auth import create_token
+from server.model_base import utcnow
+from server.models import ApiTokenRow
+
+
+def _token(web, name: str, **kw) -> str:
+    with web.sessionmaker() as s:
+        return create_token(s, name=name, role="user", **kw).token
+
+
+def _expire(web, token: str) -> None:
+    """End ``token``'s lifetime now, as time passing would."""
+    with web.sessionmaker() as s:
+        token_id = token.split("_")[1]
+        s.execute(
+            update(ApiTokenRow)
+            .where(ApiTokenRow.token_id == token_id)
+            .values(expires_at=utcnow() - timedelta(seconds=1))
+        )
+        s.commit()
 
 
 def _floors(web):
@@ -18,6 +44,7 @@ def test_no_token_shows_the_login_form_and_an_unknown_token_is_refused(ui):
     p.fill("#token", "oil_not-a-token")
     p.click("#login-form button[type=submit]")
     p.wait_for_selector("#login-error:has-text('not accepted')")
+    assert "expired" not in p.inner_text("#login-error")
     assert p.is_visible("#login-form")
     assert p.evaluate("sessionStorage.getItem('oil.token')") is None
     assert p.context.cookies() == []
@@ -32,6 +59,39 @@ def test_a_401_during_use_shows_the_login_form(ui, web):
     p.wait_for_selector('#app[data-ready="login"]')
     assert p.is_visible("#login-form") and p.is_hidden("#workspace")
     assert "401" in p.inner_text("#login-error")
+    assert "expired" not in p.inner_text("#login-error")  # unknown or revoked: not told which
+
+
+def test_an_expired_token_is_told_apart_at_login(ui, web):
+    p = ui.page
+    expired = _token(
+        web, "web-expired", expires_in=timedelta(hours=1), now=utcnow() - timedelta(hours=2)
+    )
+    p.goto(f"{web.base_url}/ui/")
+    p.wait_for_selector('#app[data-ready="login"]')
+    ui.guard.allowed.append("401")
+    p.fill("#token", expired)
+    p.click("#login-form button[type=submit]")
+    p.wait_for_selector("#login-error:has-text('expired')")
+    text = p.inner_text("#login-error")
+    assert "ask an administrator for a new one" in text and "not accepted" not in text
+    assert p.is_visible("#login-form") and p.is_hidden("#workspace")
+    assert p.evaluate("sessionStorage.getItem('oil.token')") is None
+
+
+def test_a_token_expiring_during_use_says_so(ui, web):
+    token = _token(web, "web-expiring", expires_in=timedelta(hours=1))
+    ui.login(token)
+    p = ui.page
+    ui.guard.allowed.append("401")
+    _expire(web, token)
+    p.select_option("#layer", "coverage")  # the next request meets the expired token
+    p.wait_for_selector('#app[data-ready="login"]')
+    text = p.inner_text("#login-error")
+    assert "expired" in text and "401" in text and "ask an administrator" in text
+    assert "did not accept" not in text
+    assert p.is_hidden("#workspace")
+    assert p.evaluate("sessionStorage.getItem('oil.token')") is None
 
 
 def test_admin_views_hidden_for_a_user_token(ui, web):

@@ -1,7 +1,10 @@
 // The one request funnel of the page: Bearer token from sessionStorage (never a cookie),
-// problem+json errors as ApiError, 401 as an "oil:unauthorized" event, ETag revalidation.
+// problem+json errors as ApiError, 401 as an "oil:unauthorized" event (detail.expired: the
+// token has expired rather than being unknown or revoked), ETag revalidation.
 
 const KEY = "oil.token";
+/** The problem type of a 401 for an expired token (server/problems.py). */
+export const TOKEN_EXPIRED = "urn:oil:problem:token-expired";
 
 export const getToken = () => sessionStorage.getItem(KEY);
 export const setToken = (token) => sessionStorage.setItem(KEY, token);
@@ -13,6 +16,11 @@ export class ApiError extends Error {
     super(`${status}: ${detail || "request failed"}`);
     this.status = status;
     this.problem = problem;
+  }
+
+  /** A 401 for an expired token (a new one is needed), not an unknown or revoked one. */
+  get expired() {
+    return this.status === 401 && this.problem?.type === TOKEN_EXPIRED;
   }
 }
 
@@ -48,7 +56,10 @@ export async function api(path, opts = {}) {
   });
   if (response.status === 304 && cached) return cached.data;
   if (response.status === 401) {
-    window.dispatchEvent(new CustomEvent("oil:unauthorized"));
+    const problem = await response.json().catch(() => null); // problem+json, or a proxy's page
+    const err = new ApiError(401, problem || "unauthorized");
+    window.dispatchEvent(new CustomEvent("oil:unauthorized", { detail: { expired: err.expired } }));
+    throw err;
   }
   const type = response.headers.get("content-type") || "";
   const data = type.includes("json") ? await response.json() : await response.text();

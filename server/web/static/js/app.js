@@ -75,12 +75,19 @@ function showLogin(message) {
   $("#token").focus();
 }
 
+/** Why the token typed in was refused: expired (a new one is needed) or not accepted. */
+function refusedAtLogin(err) {
+  return err.expired
+    ? "That token has expired: ask an administrator for a new one."
+    : "That token was not accepted.";
+}
+
 async function start() {
   if (!getToken()) return showLogin("");
   try {
     ctx.me = await api("/v1/me");
   } catch (err) {
-    return showLogin(err.status === 401 ? "That token was not accepted." : err.message);
+    return showLogin(err.status === 401 ? refusedAtLogin(err) : err.message);
   }
   const admin = ctx.me.role === "admin";
   document.body.dataset.role = ctx.me.role;
@@ -116,9 +123,13 @@ $("#logout").addEventListener("click", () => {
   showLogin("Logged out.");
 });
 
-window.addEventListener("oil:unauthorized", () => {
+window.addEventListener("oil:unauthorized", (e) => {
   clearToken();
-  showLogin("The server did not accept the token (401): log in again.");
+  showLogin(
+    /** @type {CustomEvent} */ (e).detail?.expired
+      ? "Your token has expired (401): ask an administrator for a new one, then log in again."
+      : "The server did not accept the token (401): log in again.",
+  );
 });
 
 // ------------------------------------------------------------------ building and floor
