@@ -65,6 +65,7 @@ from client._clock import shifted
 from client._exceptions import (
     APIError,
     AuthenticationError,
+    LocalStorageError,
     NoResponseError,
     PermissionDeniedError,
     ServerError,
@@ -441,12 +442,29 @@ class OilDevice:
         """Bind "I am in ``space`` since ``start`` until ``end``" (as
         :meth:`OilClient.submit_bind`), through the outbox: stored on the device first,
         then sent after everything made before it. Offline it answers ``"queued"``."""
-        body, bid, _ = self.client._bind_body(
+        body, bid, ids = self.client._bind_body(
             space, start, end, scans=scans, bind_id=bind_id, building=building
         )
-        self.outbox.put("bind", bid, body)
+        self._enqueue("bind", bid, body, bind_id=bid, scan_ids=ids)
         self._learn_radius(space, building)
         return self._sent("bind", bid)
+
+    def _enqueue(
+        self,
+        kind: EntryKind,
+        key: uuid.UUID,
+        body: dict[str, object],
+        *,
+        bind_id: uuid.UUID | None = None,
+        scan_ids: tuple[uuid.UUID, ...] = (),
+    ) -> None:
+        """Store a write in the outbox; one it cannot store (a full disk) raises
+        :class:`LocalStorageError` carrying the ids to make the same write again with."""
+        try:
+            self.outbox.put(kind, key, body)
+        except LocalStorageError as exc:
+            exc.bind_id, exc.scan_ids = bind_id, scan_ids
+            raise
 
     def _learn_radius(self, space: str, building: str | None) -> None:
         """The bind's truth against the localization just before it (within
@@ -475,9 +493,9 @@ class OilDevice:
     ) -> Delivery:
         """Upload a batch of scans (as :meth:`OilClient.upload_scans`), through the
         outbox: ids assigned and stored on the device first, then sent in order."""
-        body, _ = self.client._scans_body(scans, scan_ids)
+        body, ids = self.client._scans_body(scans, scan_ids)
         key = uuid.uuid4()
-        self.outbox.put("scans", key, body)
+        self._enqueue("scans", key, body, scan_ids=ids)
         return self._sent("scans", key)
 
     def submit_survey(
@@ -534,10 +552,10 @@ class OilDevice:
         ('survey', 'queued', 1)
         >>> dev.close(); d.cleanup()
         """
-        body, sid, _ = self.client._survey_body(
+        body, sid, ids = self.client._survey_body(
             building, floor, waypoints, scans, ages=ages, survey_id=survey_id, scan_ids=scan_ids
         )
-        self.outbox.put("survey", sid, body)
+        self._enqueue("survey", sid, body, bind_id=sid, scan_ids=ids)
         return self._sent("survey", sid)
 
     def flush(self, *, horizon: float | None = None) -> list[Delivery]:
@@ -988,7 +1006,7 @@ class OilDevice:
             return None
         body = self.client._positions_body(positions)
         key = uuid.uuid4()
-        self.outbox.put("positions", key, body)
+        self._enqueue("positions", key, body)
         return self._sent("positions", key)
 
     # -- tracking (the matcher, online) ---------------------------------------------------

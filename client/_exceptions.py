@@ -1,8 +1,11 @@
-"""The SDK's one exception tree; every error carries the request (and response) it came from.
+"""The SDK's one exception tree; every error of a request carries the request (and response)
+it came from.
 
 ::
 
     OilError
+    ├── LocalStorageError           a write the device's outbox could not store (a full
+    │                               disk): nothing queued, nothing sent (``.path``)
     ├── NoResponseError             no response: connection refused, timeout (``.request``)
     │   └── UnreadableResponseError     a 2xx the SDK cannot read: not JSON, fields missing
     │                                   (a captive portal's page; ``.response``)
@@ -32,6 +35,8 @@ import uuid
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from pathlib import Path
+
     import httpx
 
 
@@ -53,6 +58,35 @@ class OilError(Exception):
     bind_id: uuid.UUID | None = None
     scan_ids: tuple[uuid.UUID, ...] = ()
     attempts: int = 1
+
+
+class LocalStorageError(OilError):
+    """A write (:meth:`client.OilDevice.submit_bind`, ``upload_scans``, ``submit_survey``,
+    ``report_positions``) that could not enter the device's outbox: the disk is full
+    (SQLite's ``database or disk is full``, ``OSError`` ENOSPC) or the file cannot be
+    written. Nothing was queued and nothing sent: the write is not on the device, so the
+    app must keep it (or tell the user) and try again once there is room; ``bind_id`` and
+    ``scan_ids`` are the ids to send it again with (a replay if it ever got through).
+    The storage error is its ``__cause__``.
+
+    Parameters
+    ----------
+    message : str
+        What could not be stored.
+    path : Path or None, default=None
+        The outbox file.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> err = LocalStorageError("outbox full", path=Path("oil-outbox.sqlite3"))
+    >>> isinstance(err, OilError), str(err), err.path.name
+    (True, 'outbox full', 'oil-outbox.sqlite3')
+    """
+
+    def __init__(self, message: str, *, path: Path | None = None) -> None:
+        super().__init__(message)
+        self.path = path
 
 
 class NoResponseError(OilError):

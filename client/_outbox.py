@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
+from client._exceptions import LocalStorageError
 from client._sqlite import SQLiteFile
 
 #: What an entry holds: a bind, a survey walk, a batch of scans or of position reports.
@@ -156,10 +157,21 @@ class Outbox:
         self._file.close()
 
     def put(self, kind: EntryKind, key: uuid.UUID, body: dict[str, object]) -> OutboxEntry:
-        """Append a request (durable on return). The same ``key`` again is a no-op."""
+        """Append a request (durable on return). The same ``key`` again is a no-op.
+
+        Raises :class:`~client.LocalStorageError` (chained to the ``sqlite3`` or ``OSError``)
+        when the row cannot be written, e.g. on a full disk: the insert is one SQLite
+        transaction, so then nothing was queued."""
         row = (kind, str(key), json.dumps(body, separators=(",", ":")), time.time())
         q = "INSERT OR IGNORE INTO outbox (kind, key, body, created) VALUES (?, ?, ?, ?)"
-        self._file.run(lambda db: db.execute(q, row))
+        try:
+            self._file.run(lambda db: db.execute(q, row))
+        except (sqlite3.Error, OSError) as exc:
+            raise LocalStorageError(
+                f"cannot store the {kind} in the outbox {self.path} ({exc}): nothing was "
+                "queued, nothing sent",
+                path=self.path,
+            ) from exc
         entry = self.get(key)
         assert entry is not None
         return entry

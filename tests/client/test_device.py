@@ -11,7 +11,16 @@ from pathlib import Path
 
 import pytest
 
-from client import DeviceCache, NoResponseError, OilDevice, Outbox
+from client import (
+    DeviceCache,
+    LocalStorageError,
+    NoResponseError,
+    OilDevice,
+    OilError,
+    Outbox,
+    Position,
+)
+from client._sqlite import SQLiteFile
 from tests.client.conftest import offline_client
 from tests.client.test_prefetch import scan
 from tests.client.test_reference_scans import QUERIES, _post_all
@@ -90,5 +99,71 @@ def test_an_outbox_that_cannot_be_written_after_delivery_replays(
         assert [p.state for p in device.pending()] == ["queued"]  # kept: it is sent again
     (again,) = device.flush()  # a replay on the server, then gone
     assert again.state == "delivered" and again.bind.replayed and again.bind.id == d.bind.id
+    assert device.pending() == []
+    device.close()
+
+
+def _no_room_for_more(device: OilDevice) -> None:
+    """The outbox file may not grow (SQLite's own "database or disk is full")."""
+    db = device.outbox._db
+    (pages,) = db.execute("PRAGMA page_count").fetchone()
+    db.execute(f"PRAGMA max_page_count={pages}")
+
+
+def test_a_bind_the_full_outbox_cannot_take_is_a_local_storage_error(
+    imported, oil_client, user_token, tmp_path
+):
+    device = OilDevice(oil_client(user_token), cache=tmp_path)
+    _no_room_for_more(device)
+    big = [dict(s, readings=s["readings"] * 2000) for s in _scans()]  # more than a page
+    with pytest.raises(LocalStorageError) as info:
+        device.submit_bind("1-A", T0, T0 + timedelta(minutes=1), scans=big, building="tiny")
+    err = info.value
+    assert isinstance(err, OilError) and "nothing was queued" in str(err)
+    assert isinstance(err.__cause__, sqlite3.OperationalError)
+    assert "full" in str(err.__cause__)
+    assert err.path == device.outbox.path and err.bind_id is not None and len(err.scan_ids) == 1
+    assert device.pending() == []  # not queued, so not sent later either
+    device.outbox._db.execute("PRAGMA max_page_count=1073741823")  # room again
+    d = device.submit_bind(
+        "1-A",
+        T0,
+        T0 + timedelta(minutes=1),
+        scans=_scans(),
+        building="tiny",
+        bind_id=err.bind_id,
+    )
+    assert d.state == "delivered" and d.id == err.bind_id and not d.bind.replayed
+    device.close()
+
+
+@pytest.mark.parametrize("write", ["scans", "survey", "positions"])
+def test_every_outbox_write_on_a_full_disk_raises_local_storage_error(
+    write, oil_client, user_token, tmp_path, monkeypatch
+):
+    device = OilDevice(oil_client(user_token), cache=tmp_path)
+    device.client.register_device()  # the positions' device id, before the disk fills
+    device.reports_positions = True
+    enospc = OSError(errno.ENOSPC, "No space left on device")
+
+    def full(self, fn):
+        raise enospc
+
+    monkeypatch.setattr(SQLiteFile, "run", full)
+    calls = {
+        "scans": lambda: device.upload_scans(_scans()),
+        "survey": lambda: device.submit_survey(
+            "tiny", "1", [(T0, 1.0, 5.0), (T0 + timedelta(seconds=20), 9.0, 5.0)], _scans()
+        ),
+        "positions": lambda: device.report_positions(
+            [Position(building="tiny", floor="1", x=1.0, y=2.0, time=T0)]
+        ),
+    }
+    with pytest.raises(LocalStorageError, match="nothing was queued") as info:
+        calls[write]()
+    assert info.value.__cause__ is enospc
+    assert f"cannot store the {write}" in str(info.value)
+    assert len(info.value.scan_ids) == (0 if write == "positions" else 1)
+    monkeypatch.undo()
     assert device.pending() == []
     device.close()

@@ -66,6 +66,8 @@ def test_exception_tree():
     assert issubclass(NoResponseError, OilError) and not issubclass(NoResponseError, APIError)
     assert issubclass(UnreadableResponseError, NoResponseError)
     assert issubclass(client.TokenExpiredError, AuthenticationError)
+    assert issubclass(client.LocalStorageError, OilError)
+    assert not issubclass(client.LocalStorageError, APIError | NoResponseError)
 
 
 def test_import_read_and_bind(oil_client, admin_token, user_token, tiny_building):
