@@ -11,7 +11,7 @@ from typing import Any
 
 import click
 
-from cli.options import json_text, write_json, write_output
+from cli.options import json_text, write_json, write_output, write_png
 from oil.datasets import ilc_site
 
 
@@ -90,8 +90,7 @@ def _plot_errors(report: dict[str, Any], errors: dict[str, Any], png_dir: Path) 
     ax.legend(fontsize=7, loc="lower right")
     ax.set_title(f"mall, {report['n_traces']} traces, five folds per floor", fontsize=9)
     fig.tight_layout()
-    fig.savefig(png_dir / "mall_error_cdf.png", dpi=120)
-    plt.close(fig)
+    write_png(png_dir / "mall_error_cdf.png", fig, dpi=120)
 
 
 def mall_eval(

@@ -23,7 +23,7 @@ from typing import Any
 import click
 import numpy as np
 
-from cli.options import json_text, write_output
+from cli.options import json_text, write_output, write_png
 from oil.motion.sensor_log import CSV_MAGIC
 
 
@@ -165,8 +165,7 @@ def plot(nw: Network, traj: Any, truth: dict[str, Any] | None, path: Path) -> No
         ax.set_title(f"floor {fl}", fontsize=9)
         ax.legend(loc="lower left", fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    write_png(path, fig, dpi=110)
 
 
 def _errors(traj: Any, truth: dict[str, Any]) -> dict[str, Any]:

@@ -7,16 +7,16 @@ path handling are the same everywhere (``json_out``, ``png_dir``, ``seed``, ``ma
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-import os
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TypeVar
 
 import click
+
+from oil.files import figure_bytes, write_atomic
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -102,11 +102,12 @@ def json_text(doc: Any, indent: int | None = None) -> str:
 def write_output(
     path: Path | str, data: str | bytes, *, error: str = "cannot write {path}"
 ) -> Path:
-    """Write an output file whole or not at all: ``data`` goes to a temporary file beside
-    ``path`` (parents created), which then replaces ``path`` in one rename, so Ctrl-C or a
-    full disk mid-write leaves the previous file (or none), never a half-written one, and
-    no temporary file behind. A path that cannot be written is one ``Error:`` line (exit
-    1): ``error`` (``{path}`` filled in) and the OS's reason, not a traceback.
+    """Write an output file whole or not at all (:func:`oil.files.write_atomic`): ``data``
+    goes to a temporary file beside ``path`` (parents created), which then replaces
+    ``path`` in one rename, so Ctrl-C or a full disk mid-write leaves the previous file (or
+    none), never a half-written one, and no temporary file behind. A path that cannot be
+    written is one ``Error:`` line (exit 1): ``error`` (``{path}`` filled in) and the OS's
+    reason, not a traceback.
 
     Examples
     --------
@@ -116,25 +117,23 @@ def write_output(
     ...     p.read_text(), sorted(x.name for x in p.parent.iterdir())
     ('{}', ['a.json'])
     """
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "wb") as fh:
-            fh.write(data.encode() if isinstance(data, str) else data)
-        os.replace(tmp, path)
+        return write_atomic(path, data)
     except OSError as exc:
-        _remove(tmp)
-        raise click.ClickException(f"{error.format(path=path)}: {exc}") from None
-    except BaseException:  # Ctrl-C: the old file stays, the partial one goes
-        _remove(tmp)
-        raise
-    return path
+        raise click.ClickException(f"{error.format(path=Path(path))}: {exc}") from None
 
 
-def _remove(path: Path) -> None:
-    with contextlib.suppress(OSError):  # e.g. its folder is a file: nothing was made
-        path.unlink(missing_ok=True)
+def write_png(path: Path | str, fig: Any, *, dpi: int, error: str = "cannot write {path}") -> Path:
+    """Render the matplotlib figure ``fig`` and write it to ``path`` through
+    :func:`write_output` (whole or not at all; one ``Error:`` line if it cannot be
+    written), then close it."""
+    import matplotlib.pyplot as plt
+
+    try:
+        data = figure_bytes(fig, dpi=dpi, fmt=Path(path).suffix.lstrip(".").lower() or "png")
+    finally:
+        plt.close(fig)
+    return write_output(path, data, error=error)
 
 
 def write_json(path: Path | str | None, doc: dict[str, Any]) -> None:

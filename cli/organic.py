@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from cli.options import json_option, png_option, seed_option, write_json
+from cli.options import json_option, png_option, seed_option, write_json, write_png
 
 if TYPE_CHECKING:
     from oil.eval.organic import OrganicBinds
@@ -69,9 +69,8 @@ def tune_threshold(data: str, json_out: Path, method: str, seed: int, png_dir: P
             ax.axvline(rep[k], color="k", ls=ls, lw=0.8, label=f"{k} = {rep[k]:.1f}")
         ax.set_xlabel("signal distance d (dB, Eq. 3.2)")
         ax.legend(fontsize=8)
-        Path(png_dir).mkdir(parents=True, exist_ok=True)
         p = Path(png_dir) / f"fig3-5_threshold_{name}.png"
         fig.tight_layout()
-        fig.savefig(p, dpi=110)
+        write_png(p, fig, dpi=110)
         rep["png"] = str(p)
     write_json(json_out, rep)

@@ -22,6 +22,7 @@ from cli.options import (
     seed_option,
     write_json,
     write_output,
+    write_png,
 )
 
 if TYPE_CHECKING:
@@ -115,8 +116,7 @@ def plot_building(building: Building, path: Path) -> None:
         ax.set_ylabel("y (m)", fontsize=7)
         ax.tick_params(labelsize=6)
     fig.tight_layout()
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    write_png(path, fig, dpi=150)
 
 
 @sim.command("building")

@@ -5,9 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from oil.files import write_figure
+
 
 def save_figure(fig: Any, path: Path, *, dpi: int = 120) -> Path:
-    """Lay out ``fig``, write it to ``path`` as PNG, free it, and return ``path``.
+    """Lay out ``fig``, write it to ``path`` as PNG (whole or not at all:
+    :func:`oil.files.write_figure`), free it, and return ``path``.
 
     Parameters
     ----------
@@ -35,7 +38,9 @@ def save_figure(fig: Any, path: Path, *, dpi: int = 120) -> Path:
     """
     import matplotlib.pyplot as plt
 
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
+    try:
+        fig.tight_layout()
+        write_figure(fig, path, dpi=dpi)
+    finally:
+        plt.close(fig)
     return path

@@ -29,6 +29,7 @@ from oil.eval.mall import (
     waypoint_errors,
 )
 from oil.eval.mall_data import MallTrace, iter_mall_traces, load_mall_trace, mall_floors
+from oil.files import write_figure
 from oil.fingerprint.cells import positions_at
 from oil.floorplan.model import Building
 from oil.motion.pdr import fit_pdr
@@ -261,8 +262,10 @@ def plot_track(
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
     ax.legend(loc="lower left", fontsize=7, frameon=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    try:
+        write_figure(fig, path, dpi=120)
+    finally:
+        plt.close(fig)
 
 
 def run_trace(

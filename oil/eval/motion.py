@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from oil.files import write_figure
 from oil.motion.features import FeatureConfig, FeatureTable, extract, labels_at
 from oil.motion.labeller import MotionLabeller
 from oil.motion.labels import UNLABELLED, Motion, intervals_at, read_intervals
@@ -918,8 +919,10 @@ def plot_confusion(rep: dict[str, Any], path: str | Path, title: str = "") -> No
         title or f"F comp. {rep['f_compensated']:.3f}, uncomp. {rep['f_uncompensated']:.3f}"
     )
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    try:
+        write_figure(fig, path, dpi=120)
+    finally:
+        plt.close(fig)
 
 
 def plot_ablation(ab: dict[str, Any], path: str | Path) -> None:
@@ -966,5 +969,7 @@ def plot_ablation(ab: dict[str, Any], path: str | Path) -> None:
     ax.legend(fontsize=8, loc="lower center", ncol=3, framealpha=0.9)
     ax.set_title("Feature windows (cf. thesis Figure 6-5)")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    try:
+        write_figure(fig, path, dpi=120)
+    finally:
+        plt.close(fig)

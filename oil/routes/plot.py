@@ -16,6 +16,7 @@ from matplotlib.axes import Axes
 from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.figure import Figure
 
+from oil.files import write_figure
 from oil.floorplan.model import Floor, SpaceCategory
 from oil.routes.network import RouteNetwork
 
@@ -88,8 +89,10 @@ def plot_floor(
         ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, frameon=False)
         fig.tight_layout()
         if path is not None:
-            fig.savefig(path, dpi=dpi)
-            plt.close(fig)
+            try:
+                write_figure(fig, path, dpi=dpi)  # whole or not at all
+            finally:
+                plt.close(fig)
     return fig
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 import pytest
 
-from cli.options import write_json, write_output
+from cli.options import write_json, write_output, write_png
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -27,6 +27,58 @@ def main():
 
 main()
 """
+
+
+_PNG_CUT_SHORT = """
+import os, resource, signal
+import click, matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+from cli.options import write_png
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+
+@click.command()
+def main():
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(range(100), [i * i % 17 for i in range(100)])
+    resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))  # the disk is full after 4 KiB
+    write_png(os.environ["OUT"], fig, dpi=100)
+
+main()
+"""
+
+
+def test_a_png_cut_short_leaves_the_old_figure_and_no_temporary(tmp_path):
+    out = tmp_path / "fig.png"
+    out.write_bytes(b"old figure")
+    r = subprocess.run(
+        [sys.executable, "-c", _PNG_CUT_SHORT],
+        env={**os.environ, "OUT": str(out)},
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=60,
+    )
+    assert r.returncode == 1, r.stderr
+    assert r.stderr.startswith(f"Error: cannot write {out}: ") and "Traceback" not in r.stderr
+    assert out.read_bytes() == b"old figure"  # savefig in place left the first 4 KiB
+    assert [p.name for p in tmp_path.iterdir()] == ["fig.png"]
+
+
+def test_an_unwritable_png_is_one_error_and_the_figure_is_closed(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    (tmp_path / "file").write_text("")
+    fig, _ = plt.subplots()
+    with pytest.raises(click.ClickException, match=r"^cannot write .*a\.png: "):
+        write_png(tmp_path / "file" / "a.png", fig, dpi=50)
+    assert not plt.fignum_exists(fig.number)
+    fig, _ = plt.subplots()
+    assert write_png(tmp_path / "ok" / "a.png", fig, dpi=50).read_bytes()[:4] == b"\x89PNG"
+    assert not plt.fignum_exists(fig.number)
 
 
 def test_an_output_cut_short_leaves_the_old_file_and_no_temporary(tmp_path):
