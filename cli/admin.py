@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
+from contextlib import contextmanager
 from datetime import UTC, datetime, timedelta
 from typing import TYPE_CHECKING
 
@@ -12,6 +14,8 @@ from cli.admin_organic import reclassify as _reclassify
 from cli.serve import existing_database_or_fail, migrate_or_fail, settings_for
 
 if TYPE_CHECKING:
+    from sqlalchemy.orm import Session
+
     from server.auth import TokenInfo
 
 
@@ -21,6 +25,24 @@ def admin() -> None:
 
 
 _DB_HELP = "SQLAlchemy URL (default: $OIL_DATABASE_URL, else sqlite:///./oil.db)."
+
+
+@contextmanager
+def _token_session(database_url: str, *, existing: str | None = None) -> Iterator[Session]:
+    """A session on the migrated database, its engine disposed after. ``existing``: the
+    verb of a command that needs a database already there (a missing SQLite file fails
+    with it instead of being made empty)."""
+    from server.db import make_engine, make_sessionmaker
+
+    if existing is not None:
+        existing_database_or_fail(database_url, existing)
+    migrate_or_fail(database_url)
+    engine = make_engine(database_url)
+    try:
+        with make_sessionmaker(engine)() as session:
+            yield session
+    finally:
+        engine.dispose()
 
 
 def _expires_in(raw: str | None, default: timedelta | None) -> timedelta | None:
@@ -60,19 +82,14 @@ def create_token_cmd(
 ) -> None:
     """Create an API token and print it (shown once; only its hash is stored)."""
     from server.auth import create_token
-    from server.db import make_engine, make_sessionmaker
 
     settings = settings_for(database_url)
     lifetime = _expires_in(expires_in, settings.token_ttl)
-    migrate_or_fail(settings.database_url)
-    engine = make_engine(settings.database_url)
     try:
-        with make_sessionmaker(engine)() as session:
+        with _token_session(settings.database_url) as session:
             issued = create_token(session, name=name, role=role, expires_in=lifetime, label=label)
     except ValueError as exc:
         raise click.ClickException(str(exc)) from exc
-    finally:
-        engine.dispose()
     until = f"expires {_iso(issued.expires_at)}" if issued.expires_at else "never expires"
     click.echo(
         f"created {role} token {issued.token_id} for {name!r} ({until}; store it now: it is "
@@ -118,20 +135,13 @@ def list_tokens_cmd(name: str | None, as_json: bool, database_url: str | None) -
     a secret). State: active, expired or revoked; 'last used' is recorded at most once
     per $OIL_TOKEN_TOUCH_SECONDS (default 300 s)."""
     from server.auth import list_tokens
-    from server.db import make_engine, make_sessionmaker
     from server.model_base import utcnow
 
-    settings = settings_for(database_url)
-    existing_database_or_fail(settings.database_url, "to list")
-    migrate_or_fail(settings.database_url)
-    engine = make_engine(settings.database_url)
     try:
-        with make_sessionmaker(engine)() as session:
-            infos = list_tokens(session, name=name)
+        with _token_session(settings_for(database_url).database_url, existing="to list") as s:
+            infos = list_tokens(s, name=name)
     except KeyError:
         raise click.ClickException(f"no user {name!r}") from None
-    finally:
-        engine.dispose()
     now = utcnow()
     records = [_token_record(i, now) for i in infos]
     if as_json:
@@ -148,7 +158,6 @@ def list_tokens_cmd(name: str | None, as_json: bool, database_url: str | None) -
 def revoke_token_cmd(token_id: str, database_url: str | None) -> None:
     """Revoke one API token by its id (see list-tokens); it answers 401 from now on."""
     from server.auth import revoke_token
-    from server.db import make_engine, make_sessionmaker
 
     if token_id.startswith("oil_"):
         raise click.BadParameter(
@@ -156,17 +165,11 @@ def revoke_token_cmd(token_id: str, database_url: str | None) -> None:
             "characters after 'oil_'), not the token itself",
             param_hint="'ID'",
         )
-    settings = settings_for(database_url)
-    existing_database_or_fail(settings.database_url, "to revoke")
-    migrate_or_fail(settings.database_url)
-    engine = make_engine(settings.database_url)
     try:
-        with make_sessionmaker(engine)() as session:
-            info, was_active = revoke_token(session, token_id=token_id)
+        with _token_session(settings_for(database_url).database_url, existing="to revoke") as s:
+            info, was_active = revoke_token(s, token_id=token_id)
     except KeyError:
         raise click.ClickException(f"no token with id {token_id!r} (see list-tokens)") from None
-    finally:
-        engine.dispose()
     if was_active:
         click.echo(f"revoked token {info.token_id} of {info.user_name!r}")
     else:
@@ -183,19 +186,12 @@ def revoke_token_cmd(token_id: str, database_url: str | None) -> None:
 def revoke_tokens_cmd(name: str, database_url: str | None) -> None:
     """Revoke every API token of a user (they answer 401 from now on)."""
     from server.auth import revoke_tokens
-    from server.db import make_engine, make_sessionmaker
 
-    settings = settings_for(database_url)
-    existing_database_or_fail(settings.database_url, "to revoke")
-    migrate_or_fail(settings.database_url)
-    engine = make_engine(settings.database_url)
     try:
-        with make_sessionmaker(engine)() as session:
-            n = revoke_tokens(session, name=name)
+        with _token_session(settings_for(database_url).database_url, existing="to revoke") as s:
+            n = revoke_tokens(s, name=name)
     except KeyError:
         raise click.ClickException(f"no user {name!r}") from None
-    finally:
-        engine.dispose()
     click.echo(f"revoked {n} token(s) of {name!r}")
 
 
