@@ -48,11 +48,10 @@ main()
 """
 
 
-def test_a_png_cut_short_leaves_the_old_figure_and_no_temporary(tmp_path):
-    out = tmp_path / "fig.png"
-    out.write_bytes(b"old figure")
+def _run_cut_short(script: str, out: Path) -> None:
+    """Run ``script`` writing ``out`` in a child; it must fail with one ``Error:`` line."""
     r = subprocess.run(
-        [sys.executable, "-c", _PNG_CUT_SHORT],
+        [sys.executable, "-c", script],
         env={**os.environ, "OUT": str(out)},
         capture_output=True,
         text=True,
@@ -61,6 +60,12 @@ def test_a_png_cut_short_leaves_the_old_figure_and_no_temporary(tmp_path):
     )
     assert r.returncode == 1, r.stderr
     assert r.stderr.startswith(f"Error: cannot write {out}: ") and "Traceback" not in r.stderr
+
+
+def test_a_png_cut_short_leaves_the_old_figure_and_no_temporary(tmp_path):
+    out = tmp_path / "fig.png"
+    out.write_bytes(b"old figure")
+    _run_cut_short(_PNG_CUT_SHORT, out)
     assert out.read_bytes() == b"old figure"  # savefig in place left the first 4 KiB
     assert [p.name for p in tmp_path.iterdir()] == ["fig.png"]
 
@@ -84,16 +89,7 @@ def test_an_unwritable_png_is_one_error_and_the_figure_is_closed(tmp_path):
 def test_an_output_cut_short_leaves_the_old_file_and_no_temporary(tmp_path):
     out = tmp_path / "metrics.json"
     out.write_text('{"old": true}\n')
-    r = subprocess.run(
-        [sys.executable, "-c", _CUT_SHORT],
-        env={**os.environ, "OUT": str(out)},
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=60,
-    )
-    assert r.returncode == 1, r.stderr
-    assert r.stderr.startswith(f"Error: cannot write {out}: ") and "Traceback" not in r.stderr
+    _run_cut_short(_CUT_SHORT, out)
     # it was truncated and left half-written (the first 4,096 bytes of the new JSON)
     assert out.read_text() == '{"old": true}\n'
     assert [p.name for p in tmp_path.iterdir()] == ["metrics.json"]
