@@ -1,0 +1,65 @@
+"""Every endpoint the documents name (``GET /v1/buildings/{b}``, ``POST /v1/binds``, ...)
+is one the app serves with that method: the routes of every router in
+``server/api/routes/`` (those left out of the OpenAPI document, such as ``/metrics``,
+included) and the app's own (``/docs``, ``/ui``)."""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+import re
+from pathlib import Path
+
+import pytest
+
+import server.api.routes as routes_pkg
+
+ROOT = Path(__file__).resolve().parents[2]
+DOCS = sorted([ROOT / "README.md", ROOT / "CONTRIBUTING.md", *(ROOT / "docs").glob("*.md")])
+ENDPOINT = re.compile(r"\b(GET|POST|PUT|DELETE|PATCH|HEAD) (/[\w/{}.-]*\w[}/]?)")
+
+
+def _norm(path: str) -> str:
+    """A path with its parameters unnamed: ``/v1/binds/{id}`` == ``/v1/binds/{bind_id}``."""
+    return re.sub(r"\{[^}]*\}", "{}", path.rstrip("/")) or "/"
+
+
+def _served(app_paths: set[tuple[str, str]]) -> set[tuple[str, str]]:
+    out = set(app_paths)
+    for info in pkgutil.iter_modules(routes_pkg.__path__):
+        module = importlib.import_module(f"{routes_pkg.__name__}.{info.name}")
+        router = getattr(module, "router", None)
+        for route in getattr(router, "routes", []):
+            out |= {(m, _norm(route.path)) for m in getattr(route, "methods", ())}
+    return out | {("HEAD", p) for m, p in out if m == "GET"}
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory) -> set[tuple[str, str]]:
+    from server.main import create_app
+    from server.settings import Settings
+
+    url = f"sqlite:///{tmp_path_factory.mktemp('db') / 'oil.db'}"
+    app = create_app(Settings(database_url=url))
+    spec = app.openapi()
+    own = {(m.upper(), _norm(p)) for p, ops in spec["paths"].items() for m in ops}
+    own |= {("GET", "/docs"), ("GET", "/ui"), ("GET", "/openapi.json")}
+    app.state.engine.dispose()
+    return _served(own)
+
+
+def _unserved(text: str, served: set[tuple[str, str]]) -> list[str]:
+    return [
+        f"{m} {p}" for m, p in ENDPOINT.findall(text) if (m, _norm(p.split("?")[0])) not in served
+    ]
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_every_endpoint_named_is_served(doc: Path, served) -> None:
+    missing = _unserved(doc.read_text(encoding="utf-8"), served)
+    assert not missing, "\n".join(missing)
+
+
+def test_the_check_catches_a_wrong_method_and_a_wrong_path(served):
+    text = "`POST /v1/binds` and `GET /v1/binds/{id}`; `GET /v1/bindz`, `DELETE /v1/binds`."
+    assert _unserved(text, served) == ["GET /v1/bindz", "DELETE /v1/binds"]
