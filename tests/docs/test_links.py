@@ -9,7 +9,8 @@ A path counts when it starts with a top-level folder of the repository (``oil/``
 ``<placeholders>`` are skipped, ``path:line`` and ``path::test`` keep only the path. A
 backticked bare module name (``voronoi.py``) must be the name of some file in the
 repository; a web path under ``/ui/`` must be a file the server serves from
-``server/web/static/``. Fenced code blocks are left out: their commands write files.
+``server/web/static/``. In fenced code blocks a path counts unless it follows an option or a
+redirection (``--json docs/x.json``, ``> out.txt``: what the command writes).
 """
 
 from __future__ import annotations
@@ -111,7 +112,18 @@ def _path_tokens(path: Path) -> list[str]:
         repo_path = "/" in token and head in prefixes or token.startswith("/ui/")
         if repo_path or re.fullmatch(r"[\w.-]+\.(py|md)", token):
             out.append(token)
-    return list(dict.fromkeys(out + PLAIN.findall(_prose(path))))
+    return list(dict.fromkeys(out + PLAIN.findall(_prose(path)) + _code_inputs(path)))
+
+
+def _code_inputs(path: Path) -> list[str]:
+    """The repository paths of a document's fenced code, but for a command's outputs."""
+    out = []
+    for block in FENCE.finditer(path.read_text(encoding="utf-8")):
+        for line in block.group(0).splitlines():
+            for m in PLAIN.finditer(line):
+                if not re.search(r"(--[\w-]+[ =]|>\s*|-o\s+)$", line[: m.start()]):
+                    out.append(m.group(1))
+    return out
 
 
 def _broken_paths(path: Path, names: set[str]) -> list[str]:
@@ -155,7 +167,8 @@ def test_the_checks_catch_a_broken_link_a_missing_path_and_a_missing_heading(tmp
     doc.write_text(
         "# A page\n\n[ok](#a-page) [gone](nowhere.md) [bad](#no-such-heading)\n"
         "`oil/no_such_module.py`, `oil/{localize,nowhere}/`, `no_such_file.py`,\n"
-        "run tests/oil/test_nowhere.py; `oil/localize/` and `x.py` exist.\n",
+        "run tests/oil/test_nowhere.py; `oil/localize/` and `x.py` exist.\n"
+        "```sh\npython bench/no_bench.py --json docs/new.json > docs/new.txt\n```\n",
         encoding="utf-8",
     )
     assert _broken_links(doc) == ["nowhere.md (no such file)", "#no-such-heading (no such heading)"]
@@ -164,4 +177,5 @@ def test_the_checks_catch_a_broken_link_a_missing_path_and_a_missing_heading(tmp
         "oil/{localize,nowhere}/ -> oil/nowhere/",
         "no_such_file.py",
         "tests/oil/test_nowhere.py",
+        "bench/no_bench.py",
     ]
