@@ -6,11 +6,12 @@ repository, so a renamed module breaks a test, not a reader.
 A path counts when it starts with a top-level folder of the repository (``oil/``,
 ``server/``, ...) or, backticked in docs/, with one of docs/'s own folders. Braces expand
 (``oil/localize/{hybrid,naive_bayes}.py``), an optional ``[part]`` and ``*`` are globs,
-``<placeholders>`` are skipped, ``path:line`` and ``path::test`` keep only the path. A
-backticked bare module name (``voronoi.py``) must be the name of some file in the
-repository; a web path under ``/ui/`` must be a file the server serves from
-``server/web/static/``. In fenced code blocks a path counts unless it follows an option or a
-redirection (``--json docs/x.json``, ``> out.txt``: what the command writes).
+``<placeholders>`` are skipped, ``path:line`` keeps only the path, and ``path::test`` must
+name a test (or class) of that file. A backticked bare module name (``voronoi.py``) must be
+the name of some file in the repository; a web path under ``/ui/`` must be a file the
+server serves from ``server/web/static/``. In fenced code blocks a path counts unless it
+follows an option or a redirection (``--json docs/x.json``, ``> out.txt``: what the
+command writes).
 """
 
 from __future__ import annotations
@@ -31,6 +32,10 @@ LINK = re.compile(r"(?<!!)\[[^\]]*\]\(([^)\s]+)\)|!\[[^\]]*\]\(([^)\s]+)\)")
 TICKED = re.compile(r"`([^`\s]+)`")
 #: a repository path in plain prose (``tests/client/test_clock.py``), not inside a longer word
 PLAIN = re.compile(rf"(?<![\w/.{{-])((?:{'|'.join(TOP[:-2])})/(?>[\w./-]*\w))(?![\w{{<*/])")
+#: test ids named as they were, in the sentence that says what they became
+RENAMED_TESTS = {
+    "tests/browser/test_view_live.py::test_a_posted_position_appears_within_two_seconds",
+}
 SKIP_EXTERNAL = re.compile(r"^(https?:|mailto:)")
 
 
@@ -141,6 +146,11 @@ def _broken_paths(path: Path, names: set[str]) -> list[str]:
                 ok = _exists(ROOT, rel) or _exists(path.parent, rel)
             if not ok:
                 out.append(token if rel == bare else f"{token} -> {rel}")
+        if "::" in token and (ROOT / bare).is_file() and token not in RENAMED_TESTS:
+            test = re.split(r"[\[(]", token.split("::")[-1])[0]
+            text = (ROOT / bare).read_text(encoding="utf-8")
+            if not re.search(rf"^\s*(?:async )?(?:def|class) {re.escape(test)}\b", text, re.M):
+                out.append(f"{token} (no such test)")
     return out
 
 
@@ -168,6 +178,7 @@ def test_the_checks_catch_a_broken_link_a_missing_path_and_a_missing_heading(tmp
         "# A page\n\n[ok](#a-page) [gone](nowhere.md) [bad](#no-such-heading)\n"
         "`oil/no_such_module.py`, `oil/{localize,nowhere}/`, `no_such_file.py`,\n"
         "run tests/oil/test_nowhere.py; `oil/localize/` and `x.py` exist.\n"
+        "`tests/docs/test_links.py::test_no_such_test`, `tests/docs/test_links.py::_slug`\n"
         "```sh\npython bench/no_bench.py --json docs/new.json > docs/new.txt\n```\n",
         encoding="utf-8",
     )
@@ -176,6 +187,7 @@ def test_the_checks_catch_a_broken_link_a_missing_path_and_a_missing_heading(tmp
         "oil/no_such_module.py",
         "oil/{localize,nowhere}/ -> oil/nowhere/",
         "no_such_file.py",
+        "tests/docs/test_links.py::test_no_such_test (no such test)",
         "tests/oil/test_nowhere.py",
         "bench/no_bench.py",
     ]
