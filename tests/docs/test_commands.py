@@ -18,6 +18,7 @@ import pytest
 import yaml
 
 from cli.main import cli as oil
+from tests.docs import doc_text
 from tests.test_compose import _settings_env_names
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -88,7 +89,7 @@ def _read_names() -> set[str]:
 
 @pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.relative_to(ROOT).as_posix())
 def test_every_option_named_is_an_option_of_its_command(doc: Path) -> None:
-    wrong = _wrong_options(doc.read_text(encoding="utf-8"))
+    wrong = _wrong_options(doc_text(doc))
     assert not wrong, "\n".join(wrong)
 
 
@@ -97,7 +98,7 @@ def test_every_oil_variable_named_is_read_by_something() -> None:
     named = {
         (doc.name, v)
         for doc in DOCS
-        for v in re.findall(r"\bOIL_[A-Z0-9_]*[A-Z0-9]\b(?!_?<)", doc.read_text(encoding="utf-8"))
+        for v in re.findall(r"\bOIL_[A-Z0-9_]*[A-Z0-9]\b(?!_?<)", doc_text(doc))
     }
     unread = sorted((d, v) for d, v in named if v not in read and v not in NOT_SETTINGS)
     assert not unread, unread
@@ -133,7 +134,7 @@ def _table_defaults() -> list[tuple[str, str, str, str]]:
     out = []
     for doc in DOCS:
         section = ""
-        for line in doc.read_text(encoding="utf-8").splitlines():
+        for line in doc_text(doc).splitlines():
             if line.startswith("#"):
                 section = line.lstrip("# ")
             m = re.match(r"\| (`OIL_\w+`(?:, `OIL_\w+`)*) \| ([^|]+) \|", line)

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 import server.api.routes as routes_pkg
+from tests.docs import doc_text
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = sorted([ROOT / "README.md", ROOT / "CONTRIBUTING.md", *(ROOT / "docs").glob("*.md")])
@@ -63,7 +64,7 @@ def _unserved(text: str, served: set[tuple[str, str]]) -> list[str]:
 
 @pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.relative_to(ROOT).as_posix())
 def test_every_endpoint_named_is_served(doc: Path, served) -> None:
-    missing = _unserved(doc.read_text(encoding="utf-8"), served)
+    missing = _unserved(doc_text(doc), served)
     assert not missing, "\n".join(missing)
 
 
@@ -87,7 +88,7 @@ def _unknown_parameters(text: str, spec: dict) -> list[str]:
 
 @pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.relative_to(ROOT).as_posix())
 def test_every_query_parameter_named_is_one_of_its_operation(doc: Path, spec) -> None:
-    unknown = _unknown_parameters(doc.read_text(encoding="utf-8"), spec)
+    unknown = _unknown_parameters(doc_text(doc), spec)
     assert not unknown, "\n".join(unknown)
 
 

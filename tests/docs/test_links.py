@@ -23,6 +23,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.docs import doc_text
+
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = sorted([ROOT / "README.md", ROOT / "CONTRIBUTING.md", *(ROOT / "docs").glob("*.md")])
 TOP = ("oil", "server", "client", "cli", "tests", "docs", "bench", "migrations", "examples")
@@ -41,7 +43,7 @@ SKIP_EXTERNAL = re.compile(r"^(https?:|mailto:)")
 
 def _prose(path: Path) -> str:
     """The document without its fenced code blocks (commands are checked elsewhere)."""
-    return FENCE.sub("", path.read_text(encoding="utf-8"))
+    return FENCE.sub("", doc_text(path))
 
 
 def _slug(heading: str) -> str:
@@ -111,7 +113,7 @@ def _path_tokens(path: Path) -> list[str]:
     local = {p.name for p in (ROOT / "docs").iterdir() if p.is_dir()}
     prefixes = TOP + tuple(local) if path.parent.name == "docs" else TOP
     out = []
-    for token in TICKED.findall(path.read_text(encoding="utf-8")):
+    for token in TICKED.findall(doc_text(path)):
         token = token.strip(".,;").removeprefix("./")
         head = token.split("/", 1)[0]
         repo_path = "/" in token and head in prefixes or token.startswith("/ui/")
@@ -123,7 +125,7 @@ def _path_tokens(path: Path) -> list[str]:
 def _code_inputs(path: Path) -> list[str]:
     """The repository paths of a document's fenced code, but for a command's outputs."""
     out = []
-    for block in FENCE.finditer(path.read_text(encoding="utf-8")):
+    for block in FENCE.finditer(doc_text(path)):
         for line in block.group(0).splitlines():
             for m in PLAIN.finditer(line):
                 if not re.search(r"(--[\w-]+[ =]|>\s*|-o\s+)$", line[: m.start()]):
@@ -179,7 +181,8 @@ def test_the_checks_catch_a_broken_link_a_missing_path_and_a_missing_heading(tmp
         "`oil/no_such_module.py`, `oil/{localize,nowhere}/`, `no_such_file.py`,\n"
         "run tests/oil/test_nowhere.py; `oil/localize/` and `x.py` exist.\n"
         "`tests/docs/test_links.py::test_no_such_test`, `tests/docs/test_links.py::_slug`\n"
-        "```sh\npython bench/no_bench.py --json docs/new.json > docs/new.txt\n```\n",
+        "```sh\npython bench/no_bench.py --json docs/new.json > docs/new.txt\n```\n"
+        "It said ~~`oil/gone.py`, [gone](gone.md)~~ before.\n",
         encoding="utf-8",
     )
     assert _broken_links(doc) == ["nowhere.md (no such file)", "#no-such-heading (no such heading)"]

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.docs import doc_text
+
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = sorted([ROOT / "README.md", ROOT / "CONTRIBUTING.md", *(ROOT / "docs").glob("*.md")])
 PACKAGES = ("oil", "server", "client", "cli")
@@ -117,7 +119,7 @@ def _unknown(text: str, members: dict[str, set[str]]) -> list[str]:
 
 @pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.relative_to(ROOT).as_posix())
 def test_every_code_name_exists(doc: Path, members) -> None:
-    unknown = _unknown(doc.read_text(encoding="utf-8"), members)
+    unknown = _unknown(doc_text(doc), members)
     assert not unknown, "\n".join(unknown)
 
 
@@ -128,6 +130,6 @@ def test_the_check_catches_a_moved_name_and_a_missing_member(members):
 
 
 def test_the_exceptions_are_still_named():
-    text = " ".join(d.read_text(encoding="utf-8") for d in DOCS)
+    text = " ".join(doc_text(d) for d in DOCS)
     named = set(DOTTED.findall(text)) | {f"{c}.{a}" for c, a in MEMBER.findall(text)}
     assert set(NOT_CODE) <= named, sorted(set(NOT_CODE) - named)
