@@ -193,19 +193,19 @@ def _run(settings, *, host: str, port: int, workers: int, log_level: str) -> Non
 )
 @click.option(
     "--log-level",
-    default="info",
-    show_default=True,
+    default=None,
     type=click.Choice(["critical", "error", "warning", "info", "debug"]),
+    help="Log level (default: $OIL_LOG_LEVEL, else info).",
 )
 def serve(
-    host: str, port: int, workers: int | None, database_url: str | None, log_level: str
+    host: str, port: int, workers: int | None, database_url: str | None, log_level: str | None
 ) -> None:
     """Check the settings and the database, migrate, then serve the OIL API (docs at /docs).
 
     Exits non-zero with a one-line message when a setting is invalid, the port is taken
     or the database cannot be reached within $OIL_DB_START_TIMEOUT seconds.
     """
-    settings = settings_for(database_url, workers=workers)
+    settings = settings_for(database_url, workers=workers, log_level=log_level)
     if port_in_use(host, port):
         raise click.ClickException(f"port {port} on {host} is already in use; try --port")
     wait_for_database(settings)
@@ -215,4 +215,4 @@ def serve(
         f"{settings.workers} worker(s) (docs at http://{host}:{port}/docs)",
         err=True,
     )
-    _run(settings, host=host, port=port, workers=settings.workers, log_level=log_level)
+    _run(settings, host=host, port=port, workers=settings.workers, log_level=settings.log_level)

@@ -163,3 +163,29 @@ def test_an_address_that_cannot_be_listened_on_is_not_called_a_taken_port(tmp_pa
     assert r.returncode == 1, r.stderr
     assert r.stderr.startswith(f"Error: {reason}") and "already in use" not in r.stderr
     assert "Traceback" not in r.stderr and r.stderr.count("\n") == 1, r.stderr
+
+
+@pytest.mark.parametrize(
+    ("env", "args", "level"),
+    [
+        ({}, [], "info"),
+        ({"OIL_LOG_LEVEL": "debug"}, [], "debug"),  # docs/operations.md, "Logs"
+        ({"OIL_LOG_LEVEL": "debug"}, ["--log-level", "warning"], "warning"),
+        ({}, ["--log-level", "error"], "error"),
+    ],
+)
+def test_the_log_level_is_the_option_else_oil_log_level(monkeypatch, tmp_path, env, args, level):
+    from click.testing import CliRunner
+
+    import cli.serve
+
+    ran = []
+    monkeypatch.setattr(cli.serve, "port_in_use", lambda host, port: False)
+    monkeypatch.setattr(cli.serve, "wait_for_database", lambda settings: None)
+    monkeypatch.setattr(cli.serve, "migrate_or_fail", lambda settings: None)
+    monkeypatch.setattr(cli.serve, "_run", lambda settings, **kw: ran.append(kw["log_level"]))
+    monkeypatch.delenv("OIL_LOG_LEVEL", raising=False)
+    full = {"OIL_DATABASE_URL": f"sqlite:///{tmp_path / 'oil.db'}", **env}
+    r = CliRunner().invoke(cli.serve.serve, args, env=full)
+    assert r.exit_code == 0, r.output
+    assert ran == [level]
