@@ -62,7 +62,9 @@ class OrganicSettings(BaseSettings):
     bounds of docs/organic-service.md.
     """
 
-    model_config = SettingsConfigDict(env_prefix="OIL_FILTER_", extra="ignore", frozen=True)
+    model_config = SettingsConfigDict(
+        env_prefix="OIL_FILTER_", extra="ignore", frozen=True, allow_inf_nan=False
+    )
 
     method: Literal["thesis", "contrast"] = Field(
         default="contrast", description="thesis: Algorithm 2 as written; contrast: the default"
@@ -134,7 +136,9 @@ class CellSettings(BaseSettings):
     Defaults: those of ``oil.eval.mall.MallConfig``, measured on the mall (docs/mall.md).
     """
 
-    model_config = SettingsConfigDict(env_prefix="OIL_CELLS_", extra="ignore", frozen=True)
+    model_config = SettingsConfigDict(
+        env_prefix="OIL_CELLS_", extra="ignore", frozen=True, allow_inf_nan=False
+    )
 
     spacing: float = Field(default=1.5, gt=0.1, le=50, description="the cell grid step, m")
     radius: float = Field(
@@ -142,7 +146,7 @@ class CellSettings(BaseSettings):
     )
     bandwidth: float = Field(default=1.5, gt=0, le=50, description="fingerprint kernel, m")
     prior_weight: float = Field(
-        default=0.05, ge=0, description="m-estimate weight of the floor's mean scan"
+        default=0.05, ge=0, le=1e6, description="m-estimate weight of the floor's mean scan"
     )
     max_age: float = Field(
         default=8.0, gt=0, description="readings older than this at scan time are dropped, s"
@@ -198,6 +202,7 @@ class CellSettings(BaseSettings):
     lease_seconds: float = Field(
         default=600.0,
         gt=0,
+        le=86400,
         description="a build's claim on a floor expires after this long (a crashed builder's "
         "floor is then taken over), s",
     )
@@ -206,7 +211,11 @@ class CellSettings(BaseSettings):
 class Settings(BaseSettings):
     """Configuration of the OIL service (each field is the env variable ``OIL_<NAME>``)."""
 
-    model_config = SettingsConfigDict(env_prefix="OIL_", extra="ignore", frozen=True)
+    # ``nan``/``inf`` are refused in every group (``1e400`` parses as ``inf``): a NaN
+    # margin rejected every bind, an infinite lease or build budget raised on each use.
+    model_config = SettingsConfigDict(
+        env_prefix="OIL_", extra="ignore", frozen=True, allow_inf_nan=False
+    )
 
     database_url: str = Field(
         default="sqlite:///./oil.db",
@@ -279,7 +288,7 @@ class Settings(BaseSettings):
         default=2_000_000, ge=1, description="floor-plan vertices (all polygons) at most"
     )
     route_build_seconds: float = Field(
-        default=120.0, gt=0, description="route-network build budget per import, s"
+        default=120.0, gt=0, le=3600, description="route-network build budget per import, s"
     )
     route_build_memory_mb: int = Field(
         default=2048, ge=64, description="route-network build budget per import, MiB"

@@ -96,6 +96,15 @@ def test_services_import_nothing_from_the_http_layer():
         ("OIL_REQUEST_TIMEOUT", "-2", "OIL_REQUEST_TIMEOUT='-2'"),
         ("OIL_WORKERS", "0", "OIL_WORKERS='0'"),
         ("OIL_FILTER_D_STAR", "x", "OIL_FILTER_D_STAR='x'"),
+        # Accepted before ops22: a NaN margin rejected every bind; an infinite (or
+        # overflowing) lease made every cell build raise, an infinite route budget every
+        # isolated import a 500; an infinite prior weight served NaN fingerprints.
+        ("OIL_FILTER_MARGIN", "nan", "OIL_FILTER_MARGIN='nan'"),
+        ("OIL_CELLS_LEASE_SECONDS", "inf", "OIL_CELLS_LEASE_SECONDS='inf'"),
+        ("OIL_CELLS_LEASE_SECONDS", "1e12", "OIL_CELLS_LEASE_SECONDS='1e12'"),
+        ("OIL_ROUTE_BUILD_SECONDS", "1e400", "OIL_ROUTE_BUILD_SECONDS='1e400'"),
+        ("OIL_CELLS_PRIOR_WEIGHT", "inf", "OIL_CELLS_PRIOR_WEIGHT='inf'"),
+        ("OIL_MAX_BIND_SECONDS", "inf", "OIL_MAX_BIND_SECONDS='inf'"),
     ],
 )
 def test_a_bad_setting_is_one_line_naming_the_variable(monkeypatch, variable, value, shown):
