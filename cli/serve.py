@@ -97,13 +97,17 @@ def migrate_or_fail(target) -> None:
     connection errors into a clear CLI error."""
     from sqlalchemy.exc import SQLAlchemyError
 
-    from server.db import engine_from_settings, make_engine, migrate
+    from server.db import SchemaRevisionError, engine_from_settings, make_engine, migrate
 
     database_url = target if isinstance(target, str) else target.database_url
     engine = None
     try:
         engine = make_engine(target) if isinstance(target, str) else engine_from_settings(target)
         migrate(engine)
+    except SchemaRevisionError as exc:  # a newer OIL's database
+        raise click.ClickException(
+            f"cannot migrate the database at {_safe(database_url)}: {exc}"
+        ) from None
     except (SQLAlchemyError, OSError) as exc:  # OSError: an SQLite folder or lock file
         raise click.ClickException(
             f"cannot migrate the database at {_safe(database_url)}: {exc.__class__.__name__}: "

@@ -13,10 +13,11 @@ import os
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import Engine, create_engine, event
+from sqlalchemy import Connection, Engine, create_engine, event, text
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -161,18 +162,64 @@ def alembic_config(engine: Engine | None = None) -> Any:
 _MIGRATE_LOCK = threading.Lock()
 
 
+class SchemaRevisionError(RuntimeError):
+    """The database's schema is at a revision this code cannot migrate from (a newer
+    OIL's, or one unknown): one line naming it, for ``oil serve`` and the app's start."""
+
+
+@lru_cache(maxsize=1)
+def head_revision() -> str:
+    """The newest revision of ``migrations/`` (what this code serves)."""
+    from alembic.script import ScriptDirectory
+
+    head = ScriptDirectory.from_config(alembic_config()).get_current_head()
+    assert head is not None, "migrations/ has no revision"
+    return head
+
+
+def revision_problem(conn: Connection) -> str | None:
+    """None if the database is at :func:`head_revision`, else why not (one line): not
+    migrated, behind (``OIL_MIGRATE_ON_START=false`` and nobody migrated it) or ahead
+    (a newer OIL migrated it). Database errors that are not about the schema propagate."""
+    from sqlalchemy.exc import DBAPIError
+
+    from server.problems import database_unavailable
+
+    try:
+        found = sorted(conn.execute(text("SELECT version_num FROM alembic_version")).scalars())
+    except DBAPIError as exc:
+        if database_unavailable(exc):
+            raise
+        return f"the database has no OIL schema (not migrated; this server needs {head_revision()})"
+    if found == [head_revision()]:
+        return None
+    at = ", ".join(found) or "none"
+    return (
+        f"the database is at revision {at}; this server needs {head_revision()} "
+        "(`oil serve` migrates at start; a newer OIL's database needs that OIL)"
+    )
+
+
 def migrate(engine_or_url: Engine | str, revision: str = "head") -> None:
     """Upgrade the database to ``revision`` (default: the newest).
 
     Alembic's ``context`` is process-global, so upgrades in one process run one at a time;
-    across processes the database serialises them (see ``migrations/env.py``).
+    across processes the database serialises them (see ``migrations/env.py``). A database
+    at a revision ``migrations/`` does not know (a newer OIL's) is a
+    :class:`SchemaRevisionError` naming it, not Alembic's traceback.
     """
     from alembic import command
+    from alembic.util import CommandError
 
     engine = make_engine(engine_or_url) if isinstance(engine_or_url, str) else engine_or_url
     try:
         with _MIGRATE_LOCK:
             command.upgrade(alembic_config(engine), revision)
+    except CommandError as exc:
+        raise SchemaRevisionError(
+            f"{exc}: the database was migrated by a newer OIL (run that version, or "
+            "restore a backup made before it)"
+        ) from exc
     finally:
         if isinstance(engine_or_url, str):
             engine.dispose()

@@ -8,16 +8,25 @@ revision when the app starts (``oil serve`` migrates before starting, too).
 
 from __future__ import annotations
 
+import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from sqlalchemy import Engine
 from starlette.concurrency import run_in_threadpool
 from starlette.middleware.gzip import GZipMiddleware
 
 from server.api.main import api_router
 from server.api.responses import install_openapi
-from server.db import engine_from_settings, is_sqlite, make_sessionmaker, migrate
+from server.db import (
+    engine_from_settings,
+    head_revision,
+    is_sqlite,
+    make_sessionmaker,
+    migrate,
+    revision_problem,
+)
 from server.deadlines import (
     BodyReadTimeoutMiddleware,
     RequestDeadlineMiddleware,
@@ -37,6 +46,8 @@ from server.services.cell_process import shared as shared_database
 from server.settings import Settings, get_settings
 from server.web import install_web
 
+log = logging.getLogger("oil.server")
+
 DESCRIPTION = """\
 OIL — Organic Indoor Location. Upload WiFi scans and interval *binds* ("I am in this
 space, since T1 until T2"), read buildings, floors and spaces (GeoJSON, local metres);
@@ -54,6 +65,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         if settings.migrate_on_start:
             await run_in_threadpool(migrate, engine)
+        else:
+            await run_in_threadpool(warn_if_not_migrated, read_engine)
         if settings.cells.background:
             app.state.cell_builder.start()  # its first pass picks up what a crash left stale
         try:
@@ -119,10 +132,24 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     return app
 
 
+def warn_if_not_migrated(engine: Engine) -> None:
+    """With ``OIL_MIGRATE_ON_START=false``: log an error when the database is not at this
+    code's revision (every request would fail on a missing column; ``/readyz`` says 503
+    until it is). A database that cannot be reached now is left to readiness."""
+    try:
+        with engine.connect() as conn:
+            why = revision_problem(conn)
+    except Exception:  # noqa: BLE001 - unreachable now: readiness reports it
+        return
+    if why is not None:
+        log.error("%s; /readyz answers 503 until it is migrated", why)
+
+
 def install_operations(app: FastAPI, settings: Settings) -> None:
     """Readiness, metrics and the outer middleware (outermost last): body read timeout,
     request deadline (admin imports and readiness have bounds of their own), request
     id + log + metrics + the 500 problem (server/request_log.py)."""
+    head_revision()  # read migrations/ once now, not in the first readiness check
     app.state.readiness = ReadinessProbe(app.state.read_engine)
     app.state.metrics = Metrics() if settings.metrics else None
     app.add_middleware(BodyReadTimeoutMiddleware, seconds=settings.body_read_timeout)

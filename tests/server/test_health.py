@@ -102,3 +102,62 @@ def test_metrics_can_be_switched_off(settings):
             assert c.get("/metrics").status_code == 404
     finally:
         off.state.engine.dispose()
+
+
+def _stamp(url: str, revision: str) -> None:
+    from sqlalchemy import text
+
+    from server.db import make_engine
+
+    engine = make_engine(url)
+    with engine.begin() as conn:
+        conn.execute(text("UPDATE alembic_version SET version_num = :r"), {"r": revision})
+    engine.dispose()
+
+
+def test_readiness_is_not_ready_while_the_database_is_not_at_this_revision(db_url, caplog):
+    """``OIL_MIGRATE_ON_START=false`` on a database nobody migrated (or a newer OIL's):
+    ``/readyz`` said ready (``SELECT 1``) while every request was a 500 (no such column)."""
+    from fastapi.testclient import TestClient
+
+    from server.db import head_revision, migrate
+    from server.main import create_app
+    from server.settings import Settings
+
+    settings = Settings(database_url=db_url, migrate_on_start=False)
+    settings = settings.model_copy(
+        update={"cells": settings.cells.model_copy(update={"background": False})}
+    )
+    head = head_revision()
+    with TestClient(create_app(settings)) as c:  # no schema at all
+        r = c.get("/readyz")
+        assert r.status_code == 503 and r.headers["retry-after"] == "1"
+        assert "no OIL schema" in r.json()["detail"] and head in r.json()["detail"]
+    migrate(db_url, "0010")
+    caplog.clear()
+    with caplog.at_level("ERROR", logger="oil.server"), TestClient(create_app(settings)) as c:
+        r = c.get("/readyz")
+        assert r.status_code == 503
+        assert f"at revision 0010; this server needs {head}" in r.json()["detail"]
+        assert any("at revision 0010" in m for m in caplog.messages)  # said at start too
+        migrate(db_url)
+        assert c.get("/readyz").json() == {"status": "ready", "database": "ok"}
+        _stamp(db_url, "0099_future")
+        r = c.get("/readyz")
+        assert r.status_code == 503 and "at revision 0099_future" in r.json()["detail"]
+
+
+def test_serve_refuses_a_newer_oils_database_in_one_line(db_url):
+    """A database migrated by a newer OIL (a revision ``migrations/`` does not know):
+    ``oil serve`` printed Alembic's 80-line traceback."""
+    import click
+
+    from cli.serve import migrate_or_fail
+    from server.db import migrate
+
+    migrate(db_url)
+    _stamp(db_url, "0099_future")
+    with pytest.raises(click.ClickException) as err:
+        migrate_or_fail(db_url)
+    message = err.value.format_message()
+    assert "0099_future" in message and "newer OIL" in message and "\n" not in message

@@ -1,5 +1,6 @@
 """Probes (no auth): ``GET /healthz`` (liveness: the process answers; never touches the
-database), ``GET /readyz`` (readiness: the database answered within a second) and
+database), ``GET /readyz`` (readiness: the database answered within a second, at this
+server's schema revision) and
 ``GET /metrics`` (Prometheus text format)."""
 
 from __future__ import annotations
@@ -31,8 +32,8 @@ async def healthz() -> HealthOut:
     responses=errors(s503="the database is unreachable or did not answer in 1 s"),
 )
 async def readyz(request: Request) -> JSONResponse:
-    """200 if the database answered ``SELECT 1`` within a second; else 503 with
-    ``Retry-After``, within that second."""
+    """200 if the database answered within a second and is at this server's schema
+    revision; else 503 with ``Retry-After``, within that second."""
     why = await request.app.state.readiness.check(READY_TIMEOUT_S)
     if why is None:
         return JSONResponse(ReadyOut(status="ready", database="ok").model_dump())
