@@ -244,15 +244,22 @@ class CellBuilder:
             self._thread.start()
 
     def stop(self, timeout: float = 10.0) -> None:
-        """Stop the thread (a build in progress finishes first, within ``timeout``)."""
+        """Stop the thread. A build in a child process is abandoned at once (the child is
+        ended; the claim released, so the floor, still stale, is built by the next
+        builder, e.g. after a restart, without waiting for its lease); one in the
+        thread itself finishes first, within ``timeout``. Shutdown must not wait for a
+        build: a process manager (Docker: 10 s) kills a server that takes too long,
+        leaving the claim for ``lease_seconds``."""
         self._stop.set()
         self._wake.set()
+        close = getattr(self.runner, "close", None)
+        if close is not None:
+            close()  # ends the child (server/services/cell_process.py): the wait returns
         if self._thread is not None:
             self._thread.join(timeout)
             self._thread = None
-        close = getattr(self.runner, "close", None)
         if close is not None:
-            close()  # the child process of the builds (server/services/cell_process.py)
+            close()  # a child the thread's last pass may have started meanwhile
 
     def _run(self) -> None:
         first = True
@@ -306,10 +313,15 @@ class CellBuilder:
                     runner=self.runner,
                 )
             except Exception:
+                stopped = self._stop.is_set()  # abandoned by stop(): no back-off
                 with self.write() as ws:  # back off: the claim holds for a poll interval
-                    release(ws, floor_id=floor_id, owner=self.owner, hold=self.cells.poll_seconds)
+                    hold = 0.0 if stopped else self.cells.poll_seconds
+                    release(ws, floor_id=floor_id, owner=self.owner, hold=hold)
                 if raise_errors:
                     raise
+                if stopped:
+                    log.info("cell build of floor %s abandoned at shutdown; still stale", floor_id)
+                    break
                 log.exception("cell fingerprints of floor %s failed to build", floor_id)
                 continue
             if v is not None:

@@ -129,9 +129,10 @@ class ProcessRunner:
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
 
-    def close(self) -> None:
-        """End the child process (:func:`shutdown`); the next build starts another."""
-        shutdown()
+    def close(self, timeout: float = 0.5) -> None:
+        """End the child process (:func:`shutdown`), a build in progress with it (its
+        wait raises ``BrokenProcessPool``); the next build starts another."""
+        shutdown(timeout)
 
     def __call__(self, building_id: int, floor_id: int, version: int) -> dict[str, Any]:
         pool = _pool(self.settings.cells.process_nice)

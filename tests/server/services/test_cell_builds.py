@@ -265,3 +265,67 @@ def test_the_builder_waits_for_a_burst_to_end():
     b._stop.set()
     b._wake, b.cells = FakeWake([True]), CellSettings(build_delay=2.0, build_max_delay=60.0)
     assert b._settle() is False  # stopped meanwhile
+
+
+class BlockingRunner:
+    """A runner whose build waits until it is closed, then fails as the real one does when
+    its child is ended (``BrokenProcessPool``)."""
+
+    def __init__(self) -> None:
+        self.started, self.closed = threading.Event(), threading.Event()
+
+    def __call__(self, building_id: int, floor_id: int, version: int) -> dict:
+        from concurrent.futures.process import BrokenProcessPool
+
+        self.started.set()
+        self.closed.wait(60)
+        raise BrokenProcessPool("the child process was ended")
+
+    def close(self) -> None:
+        self.closed.set()
+
+
+def test_a_stop_during_a_build_abandons_it_and_releases_the_claim(
+    imported, post_survey, app, caplog
+):
+    """SIGTERM while a floor builds: the shutdown waited 10 s for the build, then 5 s for
+    the child, logged the abandonment as a failed build (a traceback) and held the claim
+    for a poll interval as a back-off (past Docker's 10 s stop timeout: SIGKILL, and the
+    claim held for the whole lease)."""
+    assert post_survey(survey_body(1)).status_code == 201
+    runner = BlockingRunner()
+    cells = CellSettings(background=True, build_delay=0.0, poll_seconds=120.0)
+    b = cb.CellBuilder(
+        app.state.read_sessionmaker, app.state.sessionmaker, cells, owner="a", runner=runner
+    )
+    b.start()
+    assert runner.started.wait(30)
+    assert row(app).build_owner == "a"
+    t0 = time.monotonic()
+    with caplog.at_level("INFO", logger="oil.cells"):
+        b.stop()
+    assert time.monotonic() - t0 < 3.0
+    r = row(app)
+    assert r.build_owner is None and r.build_until is None and r.doc_gz is None  # released
+    assert not [rec for rec in caplog.records if rec.levelname == "ERROR"]
+    assert any("abandoned at shutdown" in m for m in caplog.messages)
+    assert builder(app, "b").drain(timeout=10) == 1  # the next start builds it at once
+
+
+def test_closing_the_process_runner_ends_a_build_in_progress(tmp_path):
+    """What stop() relies on: ``ProcessRunner.close`` ends a busy child at once, and the
+    build's wait raises instead of waiting for it."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    from server.services import cell_process
+
+    pool = cell_process._pool(0)
+    busy = pool.submit(time.sleep, 60)
+    deadline = time.monotonic() + 30
+    while not busy.running() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    t0 = time.monotonic()
+    cell_process.ProcessRunner(None).close()  # type: ignore[arg-type]
+    with pytest.raises(BrokenProcessPool):
+        busy.result(10)
+    assert time.monotonic() - t0 < 5.0
