@@ -8,6 +8,7 @@ schema is made: :func:`migrate` upgrades a database to the newest revision.
 from __future__ import annotations
 
 import fcntl
+import logging
 import math
 import os
 import threading
@@ -23,6 +24,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from server.sqlite_writer import SQLiteWriterQueue
 
+_log = logging.getLogger("oil.server")
 MIGRATIONS_DIR = Path(__file__).resolve().parents[1] / "migrations"
 
 
@@ -132,8 +134,32 @@ def engine_from_settings(settings: Any, *, immediate: bool = True) -> Engine:
     )
 
 
-def make_sessionmaker(engine: Engine) -> sessionmaker[Session]:
-    return sessionmaker(bind=engine, expire_on_commit=False)
+class OilSession(Session):
+    """A session whose :meth:`close` survives a connection the database dropped.
+
+    Closing rolls back what is open; when the database ended the connection meanwhile (a
+    restart, ``pg_terminate_backend``) that ROLLBACK fails, after the work it closes was
+    done: a read's answer was made, a write committed or raised before. The server side of
+    the transaction is gone with the connection, the pool discards it, and the failure is
+    logged as a warning rather than turning a 200 into a 503 (or, after the response
+    started, into an "unhandled error")."""
+
+    def close(self) -> None:
+        from sqlalchemy.exc import SQLAlchemyError
+
+        from server.problems import database_unavailable
+
+        try:
+            super().close()
+        except SQLAlchemyError as exc:
+            if not database_unavailable(exc):
+                raise
+            first = (str(exc).splitlines() or [type(exc).__name__])[0]
+            _log.warning("database connection lost while closing a session: %s", first)
+
+
+def make_sessionmaker(engine: Engine) -> sessionmaker[OilSession]:
+    return sessionmaker(bind=engine, class_=OilSession, expire_on_commit=False)
 
 
 @contextmanager

@@ -218,3 +218,40 @@ def test_a_lost_database_is_503_not_500(pg_only, proxy, app, imported, user_toke
             assert r.headers["content-type"] == "application/problem+json"
         assert c.get("/healthz").status_code == 200
         assert c.get("/readyz").status_code == 503
+
+
+@pytest.mark.parametrize("path", ["/v1/buildings", "/v1/buildings/nope"])
+def test_a_connection_terminated_before_its_session_closes_is_no_error(
+    pg_only, app, app_client, imported, user_token, caplog, path
+):
+    """``pg_terminate_backend`` (a PostgreSQL restart, an admin) on a read's connection
+    after its answer was made: the session's ROLLBACK at close fails. That turned the
+    answer into a 503 (here, and for the token lookup's session), or, under uvicorn once
+    the response had started, an ``unhandled error`` logged with its traceback for a
+    request answered 200 (probe: `oil serve --workers 2`, 6 rounds of terminating every
+    backend during a bind load); it is a warning, and the pool drops the connection."""
+    import psycopg
+    from sqlalchemy.orm import sessionmaker
+
+    from server.db import OilSession, make_sessionmaker
+    from tests.conftest import PG_ADMIN_URL
+
+    class TerminatedAtClose(OilSession):
+        def close(self) -> None:
+            if self.in_transaction():
+                pid = self.connection().exec_driver_sql("SELECT pg_backend_pid()").scalar()
+                dsn = PG_ADMIN_URL.replace("postgresql+psycopg://", "postgresql://")
+                with psycopg.connect(dsn, autocommit=True) as admin:
+                    admin.execute("SELECT pg_terminate_backend(%s)", (pid,))
+            super().close()
+
+    app.state.read_sessionmaker = sessionmaker(
+        bind=app.state.read_engine, class_=TerminatedAtClose, expire_on_commit=False
+    )
+    with caplog.at_level("WARNING"):
+        r = app_client.get(path, headers=bearer(user_token))
+    assert r.status_code == (200 if path == "/v1/buildings" else 404), r.text
+    assert not [rec for rec in caplog.records if rec.levelname == "ERROR"], caplog.text
+    assert any("connection lost" in m for m in caplog.messages)
+    app.state.read_sessionmaker = make_sessionmaker(app.state.read_engine)
+    assert app_client.get(path, headers=bearer(user_token)).status_code == r.status_code
