@@ -139,6 +139,26 @@ def existing_database_or_fail(database_url: str, what: str) -> None:
         )
 
 
+def refuse_a_memory_database(database_url: str, *, option: bool) -> None:
+    """An in-memory SQLite database (``sqlite://``, ``:memory:``, ``mode=memory``) lives
+    in one connection: the one ``oil serve`` migrates is gone before the app opens its own
+    (empty) ones, and every request failed on a missing table. A usage error instead."""
+    from sqlalchemy.engine import make_url
+
+    url = make_url(database_url)
+    db = url.database or ""
+    memory = db in ("", ":memory:") or "mode=memory" in db or url.query.get("mode") == "memory"
+    if url.get_backend_name() != "sqlite" or not memory:
+        return
+    why = (
+        f"{_safe(database_url)!r} is an in-memory SQLite database, which one process's "
+        "migration cannot share with the server's connections; use sqlite:///PATH"
+    )
+    if option:
+        raise click.BadParameter(why, param_hint="'--database-url'")
+    raise click.ClickException(f"invalid setting OIL_DATABASE_URL: {why}")
+
+
 def _safe(url: str) -> str:
     from sqlalchemy.engine import make_url
 
@@ -210,6 +230,7 @@ def serve(
     or the database cannot be reached within $OIL_DB_START_TIMEOUT seconds.
     """
     settings = settings_for(database_url, workers=workers)
+    refuse_a_memory_database(settings.database_url, option=bool(database_url))
     if port_in_use(host, port):
         raise click.ClickException(f"port {port} on {host} is already in use; try --port")
     wait_for_database(settings)

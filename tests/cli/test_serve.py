@@ -14,7 +14,9 @@ import pytest
 SERVE = [sys.executable, "-c", "from cli.main import main; main()", "serve"]
 
 
-def _serve(tmp_path, env: dict[str, str], *args: str) -> subprocess.CompletedProcess:
+def _serve(
+    tmp_path, env: dict[str, str], *args: str, timeout: float = 90
+) -> subprocess.CompletedProcess:
     with socket.socket() as s:  # a free port (the check for a taken port runs first)
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
@@ -25,7 +27,7 @@ def _serve(tmp_path, env: dict[str, str], *args: str) -> subprocess.CompletedPro
         env=full,
         capture_output=True,
         text=True,
-        timeout=90,  # a hang is a failure, not a stuck suite
+        timeout=timeout,  # a hang is a failure, not a stuck suite
         cwd=tmp_path,
     )
 
@@ -163,3 +165,14 @@ def test_an_address_that_cannot_be_listened_on_is_not_called_a_taken_port(tmp_pa
     assert r.returncode == 1, r.stderr
     assert r.stderr.startswith(f"Error: {reason}") and "already in use" not in r.stderr
     assert "Traceback" not in r.stderr and r.stderr.count("\n") == 1, r.stderr
+
+
+@pytest.mark.parametrize("url", ["sqlite://", "sqlite:///:memory:"])
+def test_an_in_memory_database_is_refused_before_serving(tmp_path, url):
+    """``oil serve --database-url sqlite://`` migrated one in-memory database and served
+    another, empty one: /readyz not ready and every request a 500 (no such table)."""
+    r = _serve(tmp_path, {}, "--database-url", url, timeout=30)  # it served for ever
+    assert r.returncode == 2 and "in-memory SQLite database" in r.stderr, r.stderr
+    assert "sqlite:///PATH" in r.stderr and "Traceback" not in r.stderr
+    r = _serve(tmp_path, {"OIL_DATABASE_URL": url}, timeout=30)
+    assert r.returncode == 1 and "invalid setting OIL_DATABASE_URL" in r.stderr, r.stderr
