@@ -81,7 +81,13 @@ class RequestDeadlineMiddleware:
             await send(message)
 
         task = asyncio.ensure_future(self.app(scope, receive, guarded_send))
-        done, _ = await asyncio.wait({task}, timeout=self.seconds)
+        try:
+            done, _ = await asyncio.wait({task}, timeout=self.seconds)
+        except asyncio.CancelledError:  # shutdown: the answer is the outer layer's 503
+            abandoned = True
+            _ABANDONED.add(task)
+            task.add_done_callback(_forget)
+            raise
         if task in done or started:
             await task  # finished (its exception propagates), or already answering
             return

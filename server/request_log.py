@@ -11,6 +11,7 @@ for a request the server never saw).
 
 from __future__ import annotations
 
+import asyncio
 import json
 import logging
 import re
@@ -81,6 +82,20 @@ class RequestLogMiddleware:
 
         try:
             await self.app(scope, receive, send_with_id)
+        except asyncio.CancelledError:
+            # uvicorn cancels what still runs OIL_SHUTDOWN_TIMEOUT s after SIGTERM; it would
+            # log a traceback and answer a text/plain 500. A 503 problem says "retry"
+            # (binds are idempotent); the task ends answered.
+            if started:
+                raise
+            log.warning(
+                "%s %s abandoned: the server is shutting down [request %s]",
+                scope.get("method"),
+                scope.get("path"),
+                rid,
+                extra={"request_id": rid},
+            )
+            await _send_problem(scope, send_with_id, rid, 503, SHUTTING_DOWN)
         except Exception as exc:  # noqa: BLE001 - the last resort: logged, answered 500
             log.error(
                 "unhandled error on %s %s [request %s]",
@@ -91,7 +106,7 @@ class RequestLogMiddleware:
                 extra={"request_id": rid},
             )
             if not started:
-                await _send_500(scope, send_with_id, rid)
+                await _send_problem(scope, send_with_id, rid, 500, SERVER_ERROR)
         finally:
             metrics.CURRENT.reset(token)
             seconds = time.perf_counter() - t0
@@ -115,12 +130,30 @@ class RequestLogMiddleware:
             )
 
 
-async def _send_500(scope: Scope, send: Send, rid: str) -> None:
+#: (code, title, detail, headers) of the two answers made here.
+SERVER_ERROR = (
+    "server-error",
+    "Internal server error",
+    "An unexpected error occurred (request id {rid}).",
+    {},
+)
+SHUTTING_DOWN = (
+    "shutting-down",
+    "Service unavailable",
+    "the server is shutting down; retry shortly (request id {rid})",
+    {"Retry-After": "1"},
+)
+
+
+async def _send_problem(
+    scope: Scope, send: Send, rid: str, status: int, what: tuple[str, str, str, dict[str, str]]
+) -> None:
+    code, title, detail, headers = what
     body: dict[str, Any] = {
-        "type": "urn:oil:problem:server-error",
-        "title": "Internal server error",
-        "status": 500,
-        "detail": f"An unexpected error occurred (request id {rid}).",
+        "type": f"urn:oil:problem:{code}",
+        "title": title,
+        "status": status,
+        "detail": detail.format(rid=rid),
         "instance": scope.get("path", ""),
         "request_id": rid,
     }
@@ -128,10 +161,11 @@ async def _send_500(scope: Scope, send: Send, rid: str) -> None:
     await send(
         {
             "type": "http.response.start",
-            "status": 500,
+            "status": status,
             "headers": [
                 (b"content-type", PROBLEM_JSON.encode()),
                 (b"content-length", str(len(raw)).encode()),
+                *((k.lower().encode(), v.encode()) for k, v in headers.items()),
             ],
         }
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import threading
 from collections.abc import Iterator
@@ -28,15 +29,30 @@ async def get_settings_dep(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def get_session(request: Request) -> Iterator[Session]:
-    with request.app.state.sessionmaker() as session:
+def _request_session(maker: sessionmaker[Session]) -> Iterator[Session]:
+    """A request's session, closed after it, except when the request was cancelled (the
+    server shutting down): its worker thread may still be using the session, and closing
+    it from here raised ``IllegalStateChangeError`` (a 500 instead of the shutdown's 503).
+    The thread's own work ends with it, or with the process."""
+    session = maker()
+    cancelled = False
+    try:
         yield session
+    except asyncio.CancelledError:
+        cancelled = True
+        raise
+    finally:
+        if not cancelled:
+            session.close()
+
+
+def get_session(request: Request) -> Iterator[Session]:
+    yield from _request_session(request.app.state.sessionmaker)
 
 
 def get_read_session(request: Request) -> Iterator[Session]:
     """A session for read-only endpoints (on SQLite: deferred, never waits for a writer)."""
-    with request.app.state.read_sessionmaker() as session:
-        yield session
+    yield from _request_session(request.app.state.read_sessionmaker)
 
 
 async def get_pipeline(request: Request) -> BindPipeline | None:

@@ -176,3 +176,84 @@ def test_an_in_memory_database_is_refused_before_serving(tmp_path, url):
     assert "sqlite:///PATH" in r.stderr and "Traceback" not in r.stderr
     r = _serve(tmp_path, {"OIL_DATABASE_URL": url}, timeout=30)
     assert r.returncode == 1 and "invalid setting OIL_DATABASE_URL" in r.stderr, r.stderr
+
+
+def test_a_request_still_running_at_shutdown_gets_a_503_problem(tmp_path, tiny_building):
+    """SIGTERM while a floor-plan import waits on a SQLite lock another process holds
+    (imports have no request deadline): after ``OIL_SHUTDOWN_TIMEOUT`` uvicorn cancels
+    it, which logged "Exception in ASGI application" with a traceback and answered a
+    text/plain 500. Now a 503 problem with ``Retry-After``, a warning, nothing stored."""
+    import signal
+    import sqlite3
+    import threading
+    import time
+
+    import httpx
+
+    from oil.floorplan.geojson import dumps_geojson
+    from server.auth import create_token
+    from server.db import make_engine, make_sessionmaker, migrate
+    from tests.conftest import bearer
+
+    db = tmp_path / "oil.db"
+    engine = make_engine(f"sqlite:///{db}")
+    migrate(engine)
+    with make_sessionmaker(engine)() as s:
+        token = create_token(s, name="a", role="admin").token
+    engine.dispose()
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {
+        **os.environ,
+        "OIL_DATABASE_URL": f"sqlite:///{db}",
+        "OIL_SQLITE_BUSY_TIMEOUT_MS": "60000",
+        "OIL_SHUTDOWN_TIMEOUT": "1",
+    }
+    proc = subprocess.Popen(
+        [*SERVE, "--port", str(port)], env=env, cwd=tmp_path, stderr=subprocess.PIPE, text=True
+    )
+    holder = sqlite3.connect(db, isolation_level=None)
+    answer: list[httpx.Response] = []
+    plan = dumps_geojson(tiny_building)
+    try:
+        base = f"http://127.0.0.1:{port}"
+        deadline = time.monotonic() + 60
+        while True:
+            assert proc.poll() is None and time.monotonic() < deadline, "server did not start"
+            try:
+                if httpx.get(base + "/healthz", timeout=1).status_code == 200:
+                    break
+            except httpx.TransportError:
+                time.sleep(0.1)
+        holder.execute("BEGIN EXCLUSIVE")
+        headers = {**bearer(token), "Content-Type": "application/geo+json"}
+        post = threading.Thread(
+            target=lambda: answer.append(
+                httpx.post(
+                    f"{base}/v1/admin/buildings/tiny/floorplan",
+                    content=plan,
+                    headers=headers,
+                    timeout=30,
+                )
+            )
+        )
+        post.start()
+        time.sleep(2.0)  # the import now waits for the writer lock
+        proc.send_signal(signal.SIGTERM)
+        post.join(30)
+        proc.wait(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        holder.close()
+    stderr = proc.stderr.read()
+    (r,) = answer
+    assert r.status_code == 503, (r.status_code, r.text)
+    assert r.headers["content-type"] == "application/problem+json"
+    assert r.headers["retry-after"] == "1" and r.json()["type"].endswith(":shutting-down")
+    assert "Traceback" not in stderr and "abandoned: the server is shutting down" in stderr
+    check = sqlite3.connect(db)
+    assert check.execute("SELECT count(*) FROM buildings").fetchone() == (0,)
+    check.close()
