@@ -131,13 +131,14 @@ class RequestLogMiddleware:
 
 
 #: (code, title, detail, headers) of the two answers made here.
-SERVER_ERROR = (
+Answer = tuple[str, str, str, dict[str, str]]
+SERVER_ERROR: Answer = (
     "server-error",
     "Internal server error",
     "An unexpected error occurred (request id {rid}).",
     {},
 )
-SHUTTING_DOWN = (
+SHUTTING_DOWN: Answer = (
     "shutting-down",
     "Service unavailable",
     "the server is shutting down; retry shortly (request id {rid})",
@@ -145,9 +146,7 @@ SHUTTING_DOWN = (
 )
 
 
-async def _send_problem(
-    scope: Scope, send: Send, rid: str, status: int, what: tuple[str, str, str, dict[str, str]]
-) -> None:
+async def _send_problem(scope: Scope, send: Send, rid: str, status: int, what: Answer) -> None:
     code, title, detail, headers = what
     body: dict[str, Any] = {
         "type": f"urn:oil:problem:{code}",
