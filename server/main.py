@@ -38,7 +38,7 @@ from server.middleware import BodySizeLimitMiddleware, RejectNulMiddleware
 from server.organic.config import check_filter_settings
 from server.organic.pipeline import BindPipeline
 from server.problems import install_problem_handlers
-from server.request_log import RequestLogMiddleware
+from server.request_log import InFlight, RequestLogMiddleware
 from server.services.calibration import CalibrationCache
 from server.services.cell_builds import CellBuilder
 from server.services.cell_process import ProcessRunner
@@ -72,6 +72,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         try:
             yield
         finally:
+            await app.state.in_flight.drained(1.0)  # cancelled requests send their 503
             await run_in_threadpool(app.state.cell_builder.stop)
             engine.dispose()
             read_engine.dispose()
@@ -158,7 +159,10 @@ def install_operations(app: FastAPI, settings: Settings) -> None:
         seconds=settings.request_timeout,
         exempt=("/v1/admin/", "/readyz"),  # import budget; readiness answers within 1 s
     )
-    app.add_middleware(RequestLogMiddleware, registry=app.state.metrics)
+    app.state.in_flight = InFlight()
+    app.add_middleware(
+        RequestLogMiddleware, registry=app.state.metrics, in_flight=app.state.in_flight
+    )
 
 
 def worker_app() -> FastAPI:

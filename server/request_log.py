@@ -50,18 +50,47 @@ def _route_of(scope: Scope) -> str:
     return str(path) if path else "unmatched"
 
 
+class InFlight:
+    """The requests this app is answering (the event loop's thread alone counts them)."""
+
+    def __init__(self) -> None:
+        self.count = 0
+
+    async def drained(self, timeout: float) -> None:
+        """Wait until none is left, at most ``timeout`` s: at shutdown, the requests uvicorn
+        cancelled are still sending their 503 when the lifespan ends, and the loop's end
+        would cancel them again before it went out."""
+        end = time.monotonic() + timeout
+        while self.count and time.monotonic() < end:
+            await asyncio.sleep(0.01)
+
+
 class RequestLogMiddleware:
     """Request id, access log line (``request_id``, method, path, status, duration) and
     metrics; unexpected errors become a 500 problem without dropping the connection."""
 
-    def __init__(self, app: ASGIApp, *, registry: metrics.Metrics | None = None) -> None:
+    def __init__(
+        self,
+        app: ASGIApp,
+        *,
+        registry: metrics.Metrics | None = None,
+        in_flight: InFlight | None = None,
+    ) -> None:
         self.app = app
         self.registry = registry
+        self.in_flight = in_flight or InFlight()
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        self.in_flight.count += 1
+        try:
+            await self._answer(scope, receive, send)
+        finally:
+            self.in_flight.count -= 1
+
+    async def _answer(self, scope: Scope, receive: Receive, send: Send) -> None:
         rid = _incoming_id(scope)
         scope.setdefault("state", {})["request_id"] = rid
         token = metrics.CURRENT.set(self.registry)

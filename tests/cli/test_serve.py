@@ -178,6 +178,27 @@ def test_an_in_memory_database_is_refused_before_serving(tmp_path, url):
     assert r.returncode == 1 and "invalid setting OIL_DATABASE_URL" in r.stderr, r.stderr
 
 
+def _wait_until_the_server_writes(lock_file, proc, seconds: float = 60.0) -> None:
+    """Until the server holds its writer file lock (the import is inside its
+    transaction, waiting on the database's lock): a fixed sleep was too short on a
+    loaded machine, and SIGTERM then closed the idle connection instead."""
+    import fcntl
+    import time
+
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, "the server ended"
+        if lock_file.exists():
+            with open(lock_file, "rb") as f:
+                try:
+                    fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except BlockingIOError:
+                    return
+                fcntl.flock(f, fcntl.LOCK_UN)
+        time.sleep(0.02)
+    raise AssertionError("the import never reached the database")
+
+
 def test_a_request_still_running_at_shutdown_gets_a_503_problem(tmp_path, tiny_building):
     """SIGTERM while a floor-plan import waits on a SQLite lock another process holds
     (imports have no request deadline): after ``OIL_SHUTDOWN_TIMEOUT`` uvicorn cancels
@@ -239,7 +260,7 @@ def test_a_request_still_running_at_shutdown_gets_a_503_problem(tmp_path, tiny_b
             )
         )
         post.start()
-        time.sleep(2.0)  # the import now waits for the writer lock
+        _wait_until_the_server_writes(tmp_path / "oil.db.writers.lock", proc)
         proc.send_signal(signal.SIGTERM)
         post.join(30)
         proc.wait(timeout=20)
