@@ -97,13 +97,17 @@ def migrate_or_fail(target) -> None:
     connection errors into a clear CLI error."""
     from sqlalchemy.exc import SQLAlchemyError
 
-    from server.db import engine_from_settings, make_engine, migrate
+    from server.db import SchemaRevisionError, engine_from_settings, make_engine, migrate
 
     database_url = target if isinstance(target, str) else target.database_url
     engine = None
     try:
         engine = make_engine(target) if isinstance(target, str) else engine_from_settings(target)
         migrate(engine)
+    except SchemaRevisionError as exc:  # a newer OIL's database
+        raise click.ClickException(
+            f"cannot migrate the database at {_safe(database_url)}: {exc}"
+        ) from None
     except (SQLAlchemyError, OSError) as exc:  # OSError: an SQLite folder or lock file
         raise click.ClickException(
             f"cannot migrate the database at {_safe(database_url)}: {exc.__class__.__name__}: "
@@ -133,6 +137,26 @@ def existing_database_or_fail(database_url: str, what: str) -> None:
             f"no database at {Path(db).expanduser()}: nothing {what} "
             "(check --database-url or OIL_DATABASE_URL)"
         )
+
+
+def refuse_a_memory_database(database_url: str, *, option: bool) -> None:
+    """An in-memory SQLite database (``sqlite://``, ``:memory:``, ``mode=memory``) lives
+    in one connection: the one ``oil serve`` migrates is gone before the app opens its own
+    (empty) ones, and every request failed on a missing table. A usage error instead."""
+    from sqlalchemy.engine import make_url
+
+    url = make_url(database_url)
+    db = url.database or ""
+    memory = db in ("", ":memory:") or "mode=memory" in db or url.query.get("mode") == "memory"
+    if url.get_backend_name() != "sqlite" or not memory:
+        return
+    why = (
+        f"{_safe(database_url)!r} is an in-memory SQLite database, which one process's "
+        "migration cannot share with the server's connections; use sqlite:///PATH"
+    )
+    if option:
+        raise click.BadParameter(why, param_hint="'--database-url'")
+    raise click.ClickException(f"invalid setting OIL_DATABASE_URL: {why}")
 
 
 def _safe(url: str) -> str:
@@ -206,6 +230,7 @@ def serve(
     or the database cannot be reached within $OIL_DB_START_TIMEOUT seconds.
     """
     settings = settings_for(database_url, workers=workers, log_level=log_level)
+    refuse_a_memory_database(settings.database_url, option=bool(database_url))
     if port_in_use(host, port):
         raise click.ClickException(f"port {port} on {host} is already in use; try --port")
     wait_for_database(settings)

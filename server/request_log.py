@@ -11,6 +11,7 @@ for a request the server never saw).
 
 from __future__ import annotations
 
+import asyncio
 import json
 import logging
 import re
@@ -49,18 +50,47 @@ def _route_of(scope: Scope) -> str:
     return str(path) if path else "unmatched"
 
 
+class InFlight:
+    """The requests this app is answering (the event loop's thread alone counts them)."""
+
+    def __init__(self) -> None:
+        self.count = 0
+
+    async def drained(self, timeout: float) -> None:
+        """Wait until none is left, at most ``timeout`` s: at shutdown, the requests uvicorn
+        cancelled are still sending their 503 when the lifespan ends, and the loop's end
+        would cancel them again before it went out."""
+        end = time.monotonic() + timeout
+        while self.count and time.monotonic() < end:
+            await asyncio.sleep(0.01)
+
+
 class RequestLogMiddleware:
     """Request id, access log line (``request_id``, method, path, status, duration) and
     metrics; unexpected errors become a 500 problem without dropping the connection."""
 
-    def __init__(self, app: ASGIApp, *, registry: metrics.Metrics | None = None) -> None:
+    def __init__(
+        self,
+        app: ASGIApp,
+        *,
+        registry: metrics.Metrics | None = None,
+        in_flight: InFlight | None = None,
+    ) -> None:
         self.app = app
         self.registry = registry
+        self.in_flight = in_flight or InFlight()
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        self.in_flight.count += 1
+        try:
+            await self._answer(scope, receive, send)
+        finally:
+            self.in_flight.count -= 1
+
+    async def _answer(self, scope: Scope, receive: Receive, send: Send) -> None:
         rid = _incoming_id(scope)
         scope.setdefault("state", {})["request_id"] = rid
         token = metrics.CURRENT.set(self.registry)
@@ -81,6 +111,20 @@ class RequestLogMiddleware:
 
         try:
             await self.app(scope, receive, send_with_id)
+        except asyncio.CancelledError:
+            # uvicorn cancels what still runs OIL_SHUTDOWN_TIMEOUT s after SIGTERM; it would
+            # log a traceback and answer a text/plain 500. A 503 problem says "retry"
+            # (binds are idempotent); the task ends answered.
+            if started:
+                raise
+            log.warning(
+                "%s %s abandoned: the server is shutting down [request %s]",
+                scope.get("method"),
+                scope.get("path"),
+                rid,
+                extra={"request_id": rid},
+            )
+            await _send_problem(scope, send_with_id, rid, 503, SHUTTING_DOWN)
         except Exception as exc:  # noqa: BLE001 - the last resort: logged, answered 500
             log.error(
                 "unhandled error on %s %s [request %s]",
@@ -91,7 +135,7 @@ class RequestLogMiddleware:
                 extra={"request_id": rid},
             )
             if not started:
-                await _send_500(scope, send_with_id, rid)
+                await _send_problem(scope, send_with_id, rid, 500, SERVER_ERROR)
         finally:
             metrics.CURRENT.reset(token)
             seconds = time.perf_counter() - t0
@@ -115,12 +159,29 @@ class RequestLogMiddleware:
             )
 
 
-async def _send_500(scope: Scope, send: Send, rid: str) -> None:
+#: (code, title, detail, headers) of the two answers made here.
+Answer = tuple[str, str, str, dict[str, str]]
+SERVER_ERROR: Answer = (
+    "server-error",
+    "Internal server error",
+    "An unexpected error occurred (request id {rid}).",
+    {},
+)
+SHUTTING_DOWN: Answer = (
+    "shutting-down",
+    "Service unavailable",
+    "the server is shutting down; retry shortly (request id {rid})",
+    {"Retry-After": "1"},
+)
+
+
+async def _send_problem(scope: Scope, send: Send, rid: str, status: int, what: Answer) -> None:
+    code, title, detail, headers = what
     body: dict[str, Any] = {
-        "type": "urn:oil:problem:server-error",
-        "title": "Internal server error",
-        "status": 500,
-        "detail": f"An unexpected error occurred (request id {rid}).",
+        "type": f"urn:oil:problem:{code}",
+        "title": title,
+        "status": status,
+        "detail": detail.format(rid=rid),
         "instance": scope.get("path", ""),
         "request_id": rid,
     }
@@ -128,10 +189,11 @@ async def _send_500(scope: Scope, send: Send, rid: str) -> None:
     await send(
         {
             "type": "http.response.start",
-            "status": 500,
+            "status": status,
             "headers": [
                 (b"content-type", PROBLEM_JSON.encode()),
                 (b"content-length", str(len(raw)).encode()),
+                *((k.lower().encode(), v.encode()) for k, v in headers.items()),
             ],
         }
     )
