@@ -106,6 +106,17 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # and its test side: each test reading's share of its scan's emission at its own bin
     "reading_bins": {"reading_bins": True},
     "reading_times+bins": {"reading_times": True, "reading_bins": True},
+    # the thirteenth round: the decode's reset, rho a bin, uniform or by the bin's WiFi
+    "reset1e-3": {"reset": 1e-3},
+    "reset1e-2": {"reset": 1e-2},
+    "reset_wifi1e-3": {"reset": 1e-3, "reset_to": "wifi"},
+    "reset_wifi1e-2": {"reset": 1e-2, "reset_to": "wifi"},
+    "reset_fit": {"reset_fit": True},  # rho of (0, 1e-3, 1e-2) per floor, held-out half
+    # with the options that lose F3's fold-0 walk
+    "reading_times+reset1e-3": {"reading_times": True, "reset": 1e-3},
+    "reading_times+reset_wifi1e-3": {"reading_times": True, "reset": 1e-3, "reset_to": "wifi"},
+    "ap_noise+reset1e-3": {"wifi_ap_noise": "ap", "reset": 1e-3},
+    "ap_noise+reset_wifi1e-3": {"wifi_ap_noise": "ap", "reset": 1e-3, "reset_to": "wifi"},
     "bank_fine_sd0.05": {
         "walk_pdr": "bank",
         "walk_pdr_prior_sd": 0.05,
@@ -144,6 +155,7 @@ def run(
     need_fit = any(c.mag_weight_fit for c in vcfg.values())
     swap = any(c.mag_fit_swap for c in vcfg.values())
     fit_cfg = replace(cfg, magnetic=need_mag, mag_weight_fit=need_fit, mag_fit_swap=swap)
+    fit_cfg = replace(fit_cfg, reset_fit=any(c.reset_fit for c in vcfg.values()))
     # the variants' WiFi fits: plain, with the support variance (seventh round), as a
     # mixture over the survey scans (eighth round)
     first = _wifi_key(vcfg[names[0]])  # the first variant's fit finds the floor
@@ -155,11 +167,15 @@ def run(
     decode_s: dict[str, list[float]] = {n: [] for n in names}
     floor_of, wifi, hits, oracle = [], [], [], []
     weights: dict[str, dict[str, float | None]] = {}
+    resets: dict[str, dict[str, float | None]] = {}
     support: dict[str, Any] = {}
     for k in mf.folds:
         fits = {s: mf.fit(k, replace(fit_cfg, **_wifi_fields(s))) for s in supports}
         models, fcfg = fits[supports[0]]
         weights[str(k)] = {m.floor: m.mag_weight for m in models}
+        if fit_cfg.reset_fit:
+            resets[str(k)] = {m.floor: m.reset for m in models}
+            print(f"fold {k} reset fits {resets[str(k)]}")
         support[str(k)] = {
             str(s): {
                 m.floor: [m.wifi.beta, m.wifi.eps, m.wifi.kappa, m.wifi.alpha,
@@ -209,6 +225,7 @@ def run(
     out["wifi_only"] = summarize(np.concatenate(wifi))
     out["floor_of"] = fl.tolist()
     out["mag_weights"] = weights
+    out["reset_fits"] = resets  # per fold and floor: rho chosen on the held-out half
     out["support_fits"] = support  # per fold and floor: beta, eps, kappa, alpha, ..., blend
     for n in names:
         sm, on = np.concatenate(errs[(n, "fused")]), np.concatenate(errs[(n, "fused_online")])

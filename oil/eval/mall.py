@@ -262,6 +262,25 @@ class MallConfig:
         A Gaussian prior on the walk's gain around 1 (the building's fit) with this
         spread: the EM's M-step is its MAP estimate, the bank's hypotheses are weighted
         by it; None: none (flat within the bounds).
+    reset : float
+        rho, a per-bin probability of the decode jumping to a broad distribution (the
+        reset of :mod:`oil.matching.decode`: ``(1 - rho) P_t + rho 1 r_t^T``, a rank-1
+        term, O(N) a bin), so a walk matched to a wrong basin can leave it (thirteenth
+        round of docs/mall.md). The PDR transitions are unnormalised Gaussians of peak 1
+        (a row sums to about one on open floor), so rho is on their scale. Default 0: the
+        plain decode, bit for bit.
+    reset_to : {"uniform", "wifi"}
+        Where a reset lands: uniform over the floor's cells, or in proportion to the
+        bin's WiFi likelihood (uniform in a bin without a scan).
+    reset_fit : bool
+        Choose rho per floor from ``reset_grid`` on the training walks' held-out half
+        (:func:`fit_reset`: fingerprints of one half, up to ``reset_fit_walks`` walks of
+        the other decoded with each rho, the least mean smoothed error wins; ties: the
+        smaller) instead of the fixed ``reset``.
+    reset_grid : tuple of float
+        The rho values tried by ``reset_fit``.
+    reset_fit_walks : int
+        At most this many held-out walks a floor decoded by ``reset_fit``.
     folds, seed : int
         Cross-validation folds per floor and their seed.
 
@@ -372,6 +391,13 @@ class MallConfig:
     walk_pdr_scales: tuple[float, ...] = (0.9, 1.0, 1.1)
     walk_pdr_headings: tuple[float, ...] = (-0.1, 0.0, 0.1)  # rad
     walk_pdr_prior_sd: float | None = None  # prior spread of the gain around 1
+    #: the decode's reset (thirteenth round of docs/mall.md): a per-bin probability of
+    #: jumping to the floor's cells uniformly ("uniform") or by the bin's WiFi ("wifi")
+    reset: float = 0.0
+    reset_to: str = "uniform"
+    reset_fit: bool = False  # rho per floor from reset_grid on the held-out half
+    reset_grid: tuple[float, ...] = (0.0, 1e-3, 1e-2)
+    reset_fit_walks: int = 12
     folds: int = 5
     seed: int = 0
 
@@ -519,6 +545,8 @@ class FloorModel:
         ``MallConfig.magnetic``.
     mag_weight : float, optional
         The floor's learned magnetic weight (``MallConfig.mag_weight_fit``).
+    reset : float, optional
+        The floor's reset probability chosen on the held-out half (``MallConfig.reset_fit``).
 
     Examples
     --------
@@ -536,6 +564,7 @@ class FloorModel:
     motion: CellMotionModel
     magnetic: MagFingerprints | None = None
     mag_weight: float | None = None
+    reset: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -776,13 +805,15 @@ def fit_floor(
     wifi.point_beta = point_beta
     mag = fit_floor_magnetic(cells, train, cfg) if cfg.magnetic else None
     motion = CellMotionModel(cells, cfg.displacement)
-    mag_weight = None
-    if cfg.magnetic and cfg.mag_weight_fit:
-        mag_weight = _fit_floor_mag_weight(
-            cells, train, walks, half, (fp_a, a),
-            (beta * cfg.wifi_scale, eps, kappa, alpha, heading_kappa), motion, cfg, blend,
-        )  # fmt: skip
-    return FloorModel(cells.floor, cells, fp, wifi, motion, mag, mag_weight)
+    temperature = (beta * cfg.wifi_scale, eps, kappa, alpha, heading_kappa)
+    mag_weight = (
+        _fit_floor_mag_weight(cells, train, walks, half, (fp_a, a), temperature, motion, cfg, blend)
+        if cfg.magnetic and cfg.mag_weight_fit else None
+    )  # fmt: skip
+    reset = _fit_floor_reset(
+        cells, train, half, (fp_a, a), temperature, motion, cfg, blend, mag_weight
+    )
+    return FloorModel(cells.floor, cells, fp, wifi, motion, mag, mag_weight, reset)
 
 
 def _check_wifi_options(cfg: MallConfig) -> None:
@@ -950,43 +981,82 @@ def _fit_floor_mag_weight(
     ``half_a`` the first half's fingerprints and placed scans, ``temperature`` the WiFi's
     beta, eps, kappa, alpha and (``wifi_mixture``) heading concentration, ``blend`` the
     WiFi blend's keywords (``wifi_blend``; empty: none)."""
-    beta, eps, kappa, alpha, heading_kappa = temperature
-    fp_a, placed_a = half_a
-    blend = blend or {}
-
-    def wifi(
-        fp: CellFingerprints, placed: PlacedScans, walks: Sequence[tuple[TraceInput, MallTrace]]
-    ) -> CellWiFiModel:
-        mix = _mixture(fp, placed, walks, cfg) if cfg.wifi_mixture or blend else None
-        return CellWiFiModel(
-            fp, beta, eps, kappa=kappa, alpha=alpha, mixture=mix, heading_kappa=heading_kappa,
-            **blend,
-        )  # fmt: skip
-
-    pick = np.flatnonzero(half)
-    fit = partial(
-        fit_cell_fingerprints, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight,
-        adaptive_k=cfg.adaptive_k,
-    )  # fmt: skip
-    train_a = [train[int(i)] for i in pick]
-    half_model = FloorModel(
-        cells.floor, cells, fp_a, wifi(fp_a, placed_a, train_a), motion,
-        fit_floor_magnetic(cells, train_a, cfg),
-    )  # fmt: skip
-    held = [p for p, h in zip(train, half, strict=True) if not h]
+    half_model, held = _half_model(cells, train, half, half_a, temperature, motion, cfg, blend)
     w, mean = fit_mag_weight(half_model, held, cfg)
     if cfg.mag_fit_swap and mean:  # and the halves' roles swapped, the errors averaged
         placed_b = place_scans([walks[i] for i in range(len(walks)) if not half[i]],
                                min_readings=1)  # fmt: skip
-        fp_b = fit(cells, placed_b)
-        other = FloorModel(
-            cells.floor, cells, fp_b, wifi(fp_b, placed_b, held), motion,
-            fit_floor_magnetic(cells, held, cfg),
+        fp_b = fit_cell_fingerprints(
+            cells, placed_b, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight,
+            adaptive_k=cfg.adaptive_k,
         )  # fmt: skip
+        other = FloorModel(
+            cells.floor, cells, fp_b, _half_wifi(fp_b, placed_b, held, temperature, cfg, blend),
+            motion, fit_floor_magnetic(cells, held, cfg),
+        )  # fmt: skip
+        train_a = [p for p, h in zip(train, half, strict=True) if h]
         _, mean_b = fit_mag_weight(other, train_a, cfg)
         mean = {k: 0.5 * (v + mean_b[k]) for k, v in mean.items()}
         w = min(mean, key=lambda k: (round(mean[k], 6), k))
     return w
+
+
+def _fit_floor_reset(
+    cells: RouteCells,
+    train: Sequence[tuple[TraceInput, MallTrace]],
+    half: np.ndarray,
+    half_a: tuple[CellFingerprints, PlacedScans],
+    temperature: tuple[float, float, float, float, float],
+    motion: CellMotionModel,
+    cfg: MallConfig,
+    blend: dict[str, Any] | None,
+    mag_weight: float | None,
+) -> float | None:
+    """The floor's reset probability fitted on the held-out half (:func:`fit_reset`, with
+    ``cfg.reset_fit``; None without), the half's model decoding with the floor's learned
+    magnetic weight if any."""
+    if not cfg.reset_fit:
+        return None
+    hm, held = _half_model(cells, train, half, half_a, temperature, motion, cfg, blend)
+    return fit_reset(replace(hm, mag_weight=mag_weight), held, cfg)[0]
+
+
+def _half_wifi(
+    fp: CellFingerprints,
+    placed: PlacedScans,
+    walks: Sequence[tuple[TraceInput, MallTrace]],
+    temperature: tuple[float, float, float, float, float],
+    cfg: MallConfig,
+    blend: dict[str, Any] | None,
+) -> CellWiFiModel:
+    """A half's WiFi emission with the floor's fitted temperature (and mixture, blend)."""
+    beta, eps, kappa, alpha, heading_kappa = temperature
+    blend = blend or {}
+    mix = _mixture(fp, placed, walks, cfg) if cfg.wifi_mixture or blend else None
+    return CellWiFiModel(
+        fp, beta, eps, kappa=kappa, alpha=alpha, mixture=mix, heading_kappa=heading_kappa,
+        **blend,
+    )  # fmt: skip
+
+
+def _half_model(
+    cells: RouteCells,
+    train: Sequence[tuple[TraceInput, MallTrace]],
+    half: np.ndarray,
+    half_a: tuple[CellFingerprints, PlacedScans],
+    temperature: tuple[float, float, float, float, float],
+    motion: CellMotionModel,
+    cfg: MallConfig,
+    blend: dict[str, Any] | None = None,
+) -> tuple[FloorModel, list[tuple[TraceInput, MallTrace]]]:
+    """The model of the first half of the training walks (``half`` True) and the other
+    half's walks, which it decodes to learn a setting (magnetic weight, reset)."""
+    fp_a, placed_a = half_a
+    train_a = [p for p, h in zip(train, half, strict=True) if h]
+    mag = fit_floor_magnetic(cells, train_a, cfg) if cfg.magnetic else None
+    wifi = _half_wifi(fp_a, placed_a, train_a, temperature, cfg, blend)
+    held = [p for p, h in zip(train, half, strict=True) if not h]
+    return FloorModel(cells.floor, cells, fp_a, wifi, motion, mag), held
 
 
 def fit_mag_weight(
@@ -1044,6 +1114,71 @@ def fit_mag_weight(
     mean = {w: float(np.concatenate(v).mean()) for w, v in errs.items()}
     best = min(mean, key=lambda w: (round(mean[w], 6), w))
     return best, mean
+
+
+def fit_reset(
+    model: FloorModel, held: Sequence[tuple[TraceInput, MallTrace]], cfg: MallConfig
+) -> tuple[float, dict[float, float]]:
+    """The floor's reset probability, learned as the magnetic weight is
+    (:func:`fit_mag_weight`): ``model`` fitted on one half of the training walks, up to
+    ``cfg.reset_fit_walks`` walks of the other half decoded with each rho of
+    ``cfg.reset_grid``; the rho of the least mean smoothed error at their waypoints wins
+    (ties: the smaller).
+
+    Parameters
+    ----------
+    model : FloorModel
+        The half's model.
+    held : sequence of (TraceInput, MallTrace)
+        The other half's walks, with their waypoints.
+    cfg : MallConfig
+        The matcher's settings (``pdr`` fitted; ``reset_to`` where a reset lands).
+
+    Returns
+    -------
+    reset : float
+        The chosen rho (``cfg.reset`` without held-out walks).
+    errors : dict of float to float
+        The mean error (m) per rho.
+
+    Examples
+    --------
+    >>> cells, walk = _example_corridor()  # a clean corridor: no reset needed
+    >>> cfg = MallConfig(min_readings=1, reset_grid=(0.0, 0.01))
+    >>> m = fit_floor(cells, [walk(f"w{i}") for i in range(4)], cfg)
+    >>> rho, errs = fit_reset(m, [walk("h0"), walk("h1")], cfg)
+    >>> sorted(errs), bool(errs[0.0] <= errs[0.01] + 0.5)
+    ([0.0, 0.01], True)
+    """
+    if not held:
+        return cfg.reset, {}
+    step = max(1, int(np.ceil(len(held) / max(cfg.reset_fit_walks, 1))))
+    walks = list(held)[::step][: cfg.reset_fit_walks]
+    errs: dict[float, list[np.ndarray]] = {float(r): [] for r in cfg.reset_grid}
+    base = replace(cfg, reset_fit=False, walk_pdr="none")
+    for ti, tr in walks:
+        sc, ex = ti.phone_scans(cfg.dedup)
+        batch = model.wifi.batch([s[:2] for s in sc], exclude=ex) if sc else None
+        d = model.wifi.sq_distance(batch) if batch is not None else None
+        for r in errs:
+            wp = walk_posteriors(model, ti, replace(base, reset=r), d)
+            est, _ = point_estimates(wp.post, model.cells.xy, cfg.local_radius, cfg.point)
+            errs[r].append(np.linalg.norm(_interp_xy(tr.way_t, wp.times, est) - tr.way_xy, axis=1))
+    mean = {r: float(np.concatenate(v).mean()) for r, v in errs.items()}
+    best = min(mean, key=lambda r: (round(mean[r], 6), r))
+    return best, mean
+
+
+def _reset_args(model: FloorModel, cfg: MallConfig, wifi_emis: np.ndarray) -> dict[str, Any]:
+    """The decoders' reset keywords for one walk: rho (the floor's fitted one with
+    ``reset_fit``) and where a reset lands (``reset_to``: None, uniform; or the bins' WiFi
+    log-likelihoods, a bin without a scan all zeros: uniform too)."""
+    if cfg.reset_to not in ("uniform", "wifi"):
+        raise ValueError(f"MallConfig.reset_to must be 'uniform' or 'wifi', not {cfg.reset_to!r}")
+    rho = model.reset if cfg.reset_fit and model.reset is not None else cfg.reset
+    if rho == 0.0:
+        return {}
+    return {"reset": rho, "log_reset": wifi_emis if cfg.reset_to == "wifi" else None}
 
 
 def fit_floor_magnetic(
@@ -1300,14 +1435,17 @@ def walk_posteriors(
             emis_o = log_emis + magnetic_emission(model.magnetic, ti, edges, cfg, offset=off_o)
         else:
             emis_s = emis_o = log_emis + magnetic_emission(model.magnetic, ti, edges, cfg)
+    rk = _reset_args(model, cfg, log_emis)
     if cfg.walk_pdr == "bank":
+        if rk:
+            raise ValueError("MallConfig.reset is not combined with walk_pdr='bank'")
         post, alphas, gain = _pdr_bank(model, disp, emis_s, emis_o, cfg)
         return WalkPosteriors(times, post, alphas, wifi_t, wifi_xy, first_fix, gain)
-    alphas, _ = forward(log_prior, trans, emis_o)
+    alphas, _ = forward(log_prior, trans, emis_o, **rk)
     if cfg.walk_pdr == "none":
-        post = forward_backward(log_prior, trans, emis_s)
+        post = forward_backward(log_prior, trans, emis_s, **rk)
         return WalkPosteriors(times, post, alphas, wifi_t, wifi_xy, first_fix)
-    post, gain = _pdr_em(model, disp, trans, emis_s, cfg)
+    post, gain = _pdr_em(model, disp, trans, emis_s, cfg, rk)
     return WalkPosteriors(times, post, alphas, wifi_t, wifi_xy, first_fix, gain)
 
 
@@ -1422,22 +1560,24 @@ def _pdr_em(
     trans: Sequence[Any],
     log_emis: np.ndarray,
     cfg: MallConfig,
+    rk: dict[str, Any] | None = None,
 ) -> tuple[np.ndarray, complex]:
     """``walk_pdr="em"`` / ``"soft_em"``: the smoothed posterior after ``walk_pdr_iters``
     rounds of decoding (Viterbi path / smoothed mean path) and re-estimating the walk's
-    gain from it (:func:`path_gain`), and that gain."""
+    gain from it (:func:`path_gain`), and that gain; ``rk`` the decoders' reset keywords."""
+    rk = rk or {}
     _check_walk_pdr(cfg)
     log_prior = np.zeros(model.cells.n)
     xy, gain = model.cells.xy, 1.0 + 0.0j
     post = None
     for _ in range(cfg.walk_pdr_iters):
         if cfg.walk_pdr == "em":
-            states = viterbi(log_prior, trans, log_emis).states
+            states = viterbi(log_prior, trans, log_emis, **rk).states
             if states[0] < 0:
                 break
             path = xy[states]
         else:
-            post = forward_backward(log_prior, trans, log_emis)
+            post = forward_backward(log_prior, trans, log_emis, **rk)
             path = post @ xy
         s2 = _sigma2(model, scaled_displacement(disp, gain))
         new = path_gain(
@@ -1447,7 +1587,7 @@ def _pdr_em(
             return post, gain
         gain = new
         trans = [model.motion.transitions(v) for v in scaled_displacement(disp, gain)[1:]]
-    return forward_backward(log_prior, trans, log_emis), gain
+    return forward_backward(log_prior, trans, log_emis, **rk), gain
 
 
 def _forward_cumulative(

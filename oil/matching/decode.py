@@ -23,6 +23,16 @@ entries are kept in column (destination) order, so ``np.maximum.reduceat`` gives
 destination's best and the first entry equal to it is the back-pointer.
 Sum-product step (forward): ``P^T alpha`` with P = exp(log_trans) as a CSR of the transpose
 (the CSC arrays read as CSR), in scaled probability space.
+
+Reset (``reset=rho``, ``log_reset``; :func:`viterbi`, :func:`forward`,
+:func:`forward_backward`): each step, with probability rho the state jumps to a broad
+distribution r_t (uniform, or ``log_reset`` normalised) whatever it was, so the transition
+is ``(1 - rho) P_t + rho 1 r_t^T``: a rank-1 term the recursions add in O(N) a step,
+``(1 - rho) P^T alpha + rho (sum alpha) r_t`` forward, ``(1 - rho) P b + rho (r_t . b) 1``
+backward; max-plus, the stored moves' log((1 - rho) p_ij + rho r_t(j)) (O(nnz)) against the
+jump from the best source, log(rho r_t(j)) + max_i delta_i. The transitions stay sparse.
+It lets a decode leave a wrong basin the sparse moves alone cannot (the dead-end mass of
+Eqs. 8.4-8.5 is still lost first). ``reset=0`` runs the plain code.
 """
 
 from __future__ import annotations
@@ -473,7 +483,58 @@ def _backtrack(back: np.ndarray | Sequence[np.ndarray | _LazyBack], last: int) -
     return states
 
 
-def viterbi(log_prior: np.ndarray, log_trans: LogTransSteps, log_emis: np.ndarray) -> DecodeResult:
+def _reset_rows(
+    reset: float, log_reset: np.ndarray | None, n: int, n_t: int
+) -> Callable[[int], np.ndarray] | None:
+    """The reset's landing distribution of the transition into step t, r_t (N,) summing
+    to 1 (zeros: no landing at that step), as a function of t; None when ``reset`` is 0.
+    ``log_reset`` (N,) or (T, N) unnormalised log weights (row t for the step into t; row 0
+    unused), None: uniform."""
+    if not 0.0 <= reset < 1.0:
+        raise ValueError(f"reset must be in [0, 1), got {reset}")
+    if reset == 0.0:
+        return None
+    if log_reset is None:
+        uniform = np.full(n, 1.0 / n)
+        return lambda t: uniform
+    lr = np.asarray(log_reset, dtype=np.float64)
+    if lr.shape not in ((n,), (n_t, n)):
+        raise ValueError(f"log_reset must have shape ({n},) or ({n_t}, {n}), got {lr.shape}")
+    rows = np.atleast_2d(lr)
+    top = rows.max(axis=1, keepdims=True)
+    w = np.exp(rows - np.where(np.isfinite(top), top, 0.0))
+    s = w.sum(axis=1, keepdims=True)
+    w = np.divide(w, s, out=np.zeros_like(w), where=s > 0)
+    return (lambda t: w[0]) if lr.ndim == 1 else (lambda t: w[t])
+
+
+def _reset_maxplus(
+    tr: Transitions, delta: np.ndarray, reset: float, r: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The exact max-plus step of ``(1 - rho) P + rho 1 r^T``: a stored move i -> j scores
+    log((1 - rho) p_ij + rho r_j) (O(nnz), the step's own cost), any other source the jump
+    log(rho r_j), whose best is the best source overall (if that source has a stored move
+    into j, its stored score is the larger: the maximum is the same)."""
+    with np.errstate(divide="ignore"):
+        log_r = math.log(reset) + np.log(r)
+        lp = np.logaddexp(tr.log_p + math.log1p(-reset), log_r[tr.dest[tr.seg]])
+    best, back = maxplus_step(replace(tr, log_p=lp), delta)
+    i = int(np.argmax(delta))
+    jump = delta[i] + log_r
+    win = jump > best
+    best[win] = jump[win]
+    back[win] = i
+    return best, back
+
+
+def viterbi(
+    log_prior: np.ndarray,
+    log_trans: LogTransSteps,
+    log_emis: np.ndarray,
+    *,
+    reset: float = 0.0,
+    log_reset: np.ndarray | None = None,
+) -> DecodeResult:
     """The most likely state path (max-plus Viterbi, O(nnz) per step, O(N·T) back-pointers).
 
     Parameters
@@ -484,6 +545,12 @@ def viterbi(log_prior: np.ndarray, log_trans: LogTransSteps, log_emis: np.ndarra
         log p(x_t = j | x_{t-1} = i) at row i, column j (module docstring).
     log_emis : array (T, N)
         log p(z_t | x_t).
+    reset : float, default 0.0
+        rho, the probability a step of jumping to ``log_reset``'s distribution (module
+        docstring: a rank-1 term, O(N) a step); 0: the plain recursion, bit for bit.
+    log_reset : array (N,) or (T, N), optional
+        Unnormalised log weights of where a reset lands (row t: the step into t); None:
+        uniform over the states.
 
     Returns
     -------
@@ -504,10 +571,14 @@ def viterbi(log_prior: np.ndarray, log_trans: LogTransSteps, log_emis: np.ndarra
     n = _n_states(log_trans)
     log_prior, log_emis = _check(log_prior, log_emis, n)
     steps = _per_step(log_trans, len(log_emis) - 1)
+    jump = _reset_rows(reset, log_reset, n, len(log_emis))
     delta = log_prior + log_emis[0]
     back = np.empty((len(log_emis) - 1, n), dtype=np.int32)
     for t, tr in enumerate(steps, start=1):
-        delta, back[t - 1] = maxplus_step(tr, delta)
+        if jump is None:
+            delta, back[t - 1] = maxplus_step(tr, delta)
+        else:
+            delta, back[t - 1] = _reset_maxplus(tr, delta, reset, jump(t))
         delta += log_emis[t]
     last = int(np.argmax(delta))
     score = float(delta[last])
@@ -554,7 +625,12 @@ def _prior_prob(log_prior: np.ndarray) -> np.ndarray:
 
 
 def forward(
-    log_prior: np.ndarray, log_trans: LogTransSteps, log_emis: np.ndarray
+    log_prior: np.ndarray,
+    log_trans: LogTransSteps,
+    log_emis: np.ndarray,
+    *,
+    reset: float = 0.0,
+    log_reset: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
     """Filtered posteriors p(x_t | z_{1:t}) (T, N) and the log-likelihood log p(z_{1:T}).
 
@@ -566,6 +642,12 @@ def forward(
         log p(x_t = j | x_{t-1} = i) at row i, column j (module docstring).
     log_emis : array (T, N)
         log p(z_t | x_t).
+    reset : float, default 0.0
+        rho, the probability a step of jumping to ``log_reset``'s distribution (module
+        docstring: a rank-1 term, O(N) a step); 0: the plain recursion, bit for bit.
+    log_reset : array (N,) or (T, N), optional
+        Unnormalised log weights of where a reset lands (row t: the step into t); None:
+        uniform over the states.
 
     Returns
     -------
@@ -585,14 +667,21 @@ def forward(
     """
     n = _n_states(log_trans)
     log_prior, log_emis = _check(log_prior, log_emis, n)
-    alphas, _, loglik = _forward_pass(log_prior, _per_step(log_trans, len(log_emis) - 1), log_emis)
+    jump = _reset_rows(reset, log_reset, n, len(log_emis))
+    steps = _per_step(log_trans, len(log_emis) - 1)
+    alphas, _, loglik = _forward_pass(log_prior, steps, log_emis, reset, jump)
     return alphas, loglik
 
 
 def _forward_pass(
-    log_prior: np.ndarray, steps: Sequence[Transitions], log_emis: np.ndarray
+    log_prior: np.ndarray,
+    steps: Sequence[Transitions],
+    log_emis: np.ndarray,
+    reset: float = 0.0,
+    jump: Callable[[int], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, float]:
-    """Scaled forward pass: alphas (T, N) normalised, emissions exp-scaled, log-likelihood."""
+    """Scaled forward pass: alphas (T, N) normalised, emissions exp-scaled, log-likelihood;
+    ``jump`` (:func:`_reset_rows`) adds the reset's rank-1 term."""
     n_t, n = log_emis.shape
     alphas = np.empty((n_t, n))
     emis = np.empty((n_t, n))
@@ -602,6 +691,8 @@ def _forward_pass(
     for t in range(n_t):
         if t > 0:
             pred = steps[t - 1].prob_t @ alphas[t - 1]
+            if jump is not None:  # (1 - rho) P^T alpha + rho (sum alpha) r_t
+                pred = (1.0 - reset) * pred + (reset * float(alphas[t - 1].sum())) * jump(t)
         emis[t], top = _scaled_emission(log_emis[t])
         alphas[t], log_s = _normalise(pred * emis[t])
         loglik += top + log_s
@@ -609,7 +700,12 @@ def _forward_pass(
 
 
 def forward_backward(
-    log_prior: np.ndarray, log_trans: LogTransSteps, log_emis: np.ndarray
+    log_prior: np.ndarray,
+    log_trans: LogTransSteps,
+    log_emis: np.ndarray,
+    *,
+    reset: float = 0.0,
+    log_reset: np.ndarray | None = None,
 ) -> np.ndarray:
     """Smoothed posteriors p(x_t | z_{1:T}) (T, N), scaled forward-backward.
 
@@ -621,6 +717,12 @@ def forward_backward(
         log p(x_t = j | x_{t-1} = i) at row i, column j (module docstring).
     log_emis : array (T, N)
         log p(z_t | x_t).
+    reset : float, default 0.0
+        rho, the probability a step of jumping to ``log_reset``'s distribution (module
+        docstring: a rank-1 term, O(N) a step); 0: the plain recursion, bit for bit.
+    log_reset : array (N,) or (T, N), optional
+        Unnormalised log weights of where a reset lands (row t: the step into t); None:
+        uniform over the states.
 
     Returns
     -------
@@ -638,12 +740,17 @@ def forward_backward(
     n = _n_states(log_trans)
     log_prior, log_emis = _check(log_prior, log_emis, n)
     steps = _per_step(log_trans, len(log_emis) - 1)
-    alphas, emis, _ = _forward_pass(log_prior, steps, log_emis)
+    jump = _reset_rows(reset, log_reset, n, len(log_emis))
+    alphas, emis, _ = _forward_pass(log_prior, steps, log_emis, reset, jump)
     post = np.empty_like(alphas)
     beta = np.ones(n)
     post[-1] = alphas[-1]
     for t in range(len(log_emis) - 2, -1, -1):
-        beta = steps[t].prob @ (beta * emis[t + 1])
+        if jump is None:
+            beta = steps[t].prob @ (beta * emis[t + 1])
+        else:  # (1 - rho) P b + rho (r_{t+1} . b) 1
+            b = beta * emis[t + 1]
+            beta = (1.0 - reset) * (steps[t].prob @ b) + reset * float(jump(t + 1) @ b)
         m = beta.max()
         beta = beta / m if m > 0 else beta
         post[t], _ = _normalise(alphas[t] * beta)

@@ -647,3 +647,49 @@ def test_reading_bins_move_each_test_readings_share_to_its_own_bin():
     wp = walk_posteriors(model, late, on)
     assert not np.allclose(wp.post, base.post)
     assert np.allclose(wp.post.sum(axis=1), 1.0)
+
+
+def _cut_corridor():
+    """:func:`_corridor_floor` with the link between x = 20 and 21 m missing: a walk along
+    the whole corridor crosses where the network has no move (a wrong basin for a decoder
+    that follows the moves only)."""
+    cells = _corridor_floor()
+    adj = cells.adjacency.tolil()
+    adj[20, 21] = adj[21, 20] = False
+    return replace(cells, adjacency=adj.tocsr())
+
+
+def test_reset_leaves_a_wrong_basin_and_zero_is_the_plain_decode():
+    from oil.eval.mall import fit_floor, fit_reset, point_estimates, walk_posteriors
+    from oil.motion.pdr import PDRParams
+
+    rng = np.random.default_rng(0)
+    cfg = MallConfig(min_readings=1, pdr=PDRParams(stride=1.0))
+    walks = [_corridor_walk(f"w{k}", 1.0, rng, wifi_noise=2.0) for k in range(4)]
+    model = fit_floor(_cut_corridor(), walks, cfg)
+    ti, tr = _corridor_walk("t", 1.0, rng, wifi_noise=2.0, scan_dt=2.0)
+    plain = walk_posteriors(model, ti, cfg)
+    for to in ("uniform", "wifi"):  # rho = 0: the plain decode, bit for bit
+        zero = walk_posteriors(model, ti, replace(cfg, reset=0.0, reset_to=to))
+        assert np.array_equal(zero.post, plain.post) and np.array_equal(zero.alphas, plain.alphas)
+
+    def worst(wp):  # (smoothed, online) worst error beyond the gap, m
+        late = tr.way_t >= 28
+        out = []
+        for p in (wp.post, wp.alphas):
+            est, _ = point_estimates(p, model.cells.xy, cfg.local_radius, cfg.point)
+            x = np.interp(tr.way_t[late], wp.times, est[:, 0])
+            out.append(float(np.max(np.abs(x - tr.way_xy[late, 0]))))
+        return out
+
+    assert min(worst(plain)) > 10  # stuck at the gap's end
+    for to in ("uniform", "wifi"):
+        assert max(worst(walk_posteriors(model, ti, replace(cfg, reset=1e-3, reset_to=to)))) < 2
+    rho, errs = fit_reset(model, walks[:2], replace(cfg, reset_grid=(0.0, 1e-3)))
+    assert rho == 1e-3 and errs[1e-3] < errs[0.0] - 3
+    fitted = fit_floor(_cut_corridor(), walks, replace(cfg, reset_fit=True, reset_grid=(0.0, 1e-3)))
+    assert fitted.reset == 1e-3
+    with pytest.raises(ValueError, match="reset_to"):
+        walk_posteriors(model, ti, replace(cfg, reset=1e-3, reset_to="nowhere"))
+    with pytest.raises(ValueError, match="bank"):
+        walk_posteriors(model, ti, replace(cfg, reset=1e-3, walk_pdr="bank"))

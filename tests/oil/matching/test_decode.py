@@ -494,3 +494,111 @@ def test_beam_probability_threshold_in_float32_is_the_float64_comparison():
         y = np.float32(t)
         near = np.array([np.nextafter(y, np.float32(k)) for k in (0, 1)] + [y], np.float32)
         np.testing.assert_array_equal(near > _floor_to(near.dtype, t), near.astype(float) > t)
+
+
+# --- the reset: a rank-1 jump added to the sparse recursions --------------------------------
+
+
+def _dense_reset(log_trans, reset, log_reset, n_t):
+    """(T-1) dense matrices (1 - rho) P + rho 1 r_t^T: the reset as a full transition."""
+    dense = np.zeros(log_trans.shape)
+    coo = log_trans.tocoo()
+    dense[coo.row, coo.col] = np.exp(coo.data)
+    n = dense.shape[0]
+    lr = np.zeros((n_t, n)) if log_reset is None else np.broadcast_to(log_reset, (n_t, n))
+    r = np.exp(lr - lr.max(axis=1, keepdims=True))
+    r /= r.sum(axis=1, keepdims=True)
+    return [(1 - reset) * dense + reset * np.outer(np.ones(n), r[t]) for t in range(1, n_t)]
+
+
+def _dense_smoother(prior, mats, emis):
+    """Unscaled dense forward-backward: filtered, smoothed and log-likelihood."""
+    e = np.exp(emis)
+    a = [np.exp(prior) * e[0]]
+    for t, m in enumerate(mats, start=1):
+        a.append((m.T @ a[-1]) * e[t])
+    b = [np.ones(len(prior))]
+    for t in range(len(mats) - 1, -1, -1):
+        b.insert(0, mats[t] @ (b[0] * e[t + 1]))
+    alphas = np.array([x / x.sum() for x in a])
+    post = np.array([x * y / (x * y).sum() for x, y in zip(a, b, strict=True)])
+    return alphas, post, float(np.log(a[-1].sum()))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    reset=st.sampled_from([1e-4, 0.01, 0.2, 0.7]),
+    kind=st.sampled_from(["uniform", "vector", "per_step"]),
+)
+def test_reset_forward_backward_equal_the_dense_reference(seed, reset, kind):
+    rng = np.random.default_rng(seed)
+    n, n_t = 5, 6
+    prior, trans, emis = random_hmm(rng, n=n, n_t=n_t, density=0.3)
+    emis[emis == -np.inf] = np.log(1e-3)  # keep every step possible for the dense sums
+    log_reset = {
+        "uniform": None,
+        "vector": LOG(rng.random(n) + 0.05),
+        "per_step": LOG(rng.random((n_t, n)) + 0.05),
+    }[kind]
+    mats = _dense_reset(trans, reset, log_reset, n_t)
+    alphas_ref, post_ref, ll_ref = _dense_smoother(prior, mats, emis)
+    alphas, ll = forward(prior, trans, emis, reset=reset, log_reset=log_reset)
+    np.testing.assert_allclose(alphas, alphas_ref, rtol=1e-9, atol=1e-12)
+    assert ll == pytest.approx(ll_ref, rel=1e-9)
+    post = forward_backward(prior, trans, emis, reset=reset, log_reset=log_reset)
+    np.testing.assert_allclose(post, post_ref, rtol=1e-9, atol=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), reset=st.sampled_from([1e-3, 0.05, 0.5]))
+def test_reset_viterbi_equals_brute_force_over_the_dense_transition(seed, reset):
+    rng = np.random.default_rng(seed)
+    n, n_t = 4, 5
+    prior, trans, emis = random_hmm(rng, n=n, n_t=n_t, density=0.3)
+    log_reset = LOG(rng.random((n_t, n)) + 0.05)
+    mats = _dense_reset(trans, reset, log_reset, n_t)
+    paths = np.array(list(itertools.product(range(n), repeat=n_t)))
+    with np.errstate(divide="ignore"):
+        score = prior[paths[:, 0]] + emis[0, paths[:, 0]]
+        for t in range(1, n_t):
+            score = score + LOG(mats[t - 1][paths[:, t - 1], paths[:, t]]) + emis[t, paths[:, t]]
+    res = viterbi(prior, trans, emis, reset=reset, log_reset=log_reset)
+    best = float(score.max())
+    assert res.log_score == pytest.approx(best, rel=1e-9)
+    if np.isfinite(best):
+        hit = np.flatnonzero(np.isclose(score, best, rtol=1e-9))
+        assert any((paths[j] == res.states).all() for j in hit)
+
+
+def test_reset_leaves_a_basin_the_sparse_moves_cannot():
+    """Two states that only stay put; the observations switch: without a reset the filter
+    keeps its first state, with one it follows the evidence."""
+    trans = sparse.csr_matrix((np.zeros(2), ([0, 1], [0, 1])), shape=(2, 2))
+    emis = LOG([[0.99, 0.01]] * 10 + [[0.1, 0.9]] * 6)
+    prior = LOG([0.5, 0.5])
+    stuck, _ = forward(prior, trans, emis)
+    moved, _ = forward(prior, trans, emis, reset=0.01)
+    assert stuck[-1, 0] > 0.99 and moved[-1, 1] > 0.99
+    smooth = forward_backward(prior, trans, emis, reset=0.01)
+    assert (smooth[:10, 0] > 0.99).all() and (smooth[-4:, 1] > 0.99).all()
+    assert viterbi(prior, trans, emis).states.tolist() == [0] * 16  # no move: one state
+    assert viterbi(prior, trans, emis, reset=0.01).states.tolist() == [0] * 10 + [1] * 6
+
+
+def test_reset_zero_is_bit_identical_and_bad_values_are_refused():
+    rng = np.random.default_rng(11)
+    prior, trans, emis = random_hmm(rng, n=6, n_t=7)
+    steps = [trans] * 6
+    a0, l0 = forward(prior, steps, emis)
+    a1, l1 = forward(prior, steps, emis, reset=0.0, log_reset=np.zeros(6))
+    assert np.array_equal(a0, a1) and l0 == l1
+    p0 = forward_backward(prior, steps, emis)
+    assert np.array_equal(p0, forward_backward(prior, steps, emis, reset=0.0))
+    v0, v1 = viterbi(prior, trans, emis), viterbi(prior, trans, emis, reset=0.0)
+    assert np.array_equal(v0.states, v1.states) and v0.log_score == v1.log_score
+    for bad in (-0.1, 1.0):
+        with pytest.raises(ValueError, match="reset"):
+            forward(prior, trans, emis, reset=bad)
+    with pytest.raises(ValueError, match="log_reset"):
+        forward_backward(prior, trans, emis, reset=0.1, log_reset=np.zeros(5))
