@@ -96,6 +96,13 @@ class MallConfig:
         The fingerprint kernel (m).
     prior_weight : float
         m-estimate weight of the floor's mean scan in each cell's fingerprint.
+    spatial_prior : {"floor_mean", "path_loss"}
+        What a cell's fingerprint is shrunk towards: the floor's mean scan, or each AP's
+        log-distance model (thesis Eq. 2.1) fitted to the kernel means
+        (:mod:`oil.fingerprint.path_loss`; thirteenth round of docs/mall.md).
+    path_loss_prior_weight : float
+        The m-estimate's weight with ``spatial_prior="path_loss"`` (instead of
+        ``prior_weight``).
     max_age : float
         Readings older than this (s) at scan time are dropped.
     bin_s : float
@@ -278,6 +285,10 @@ class MallConfig:
     area_radius: float = 6.0  # m, "area" cells lie within this distance of a route edge
     bandwidth: float = 1.5  # m, fingerprint kernel
     prior_weight: float = 0.05  # m-estimate weight towards the floor's mean scan
+    #: what a cell's fingerprint is shrunk towards: "floor_mean" or "path_loss" (each AP's
+    #: log-distance model, thesis Eq. 2.1, fitted to the kernel means), with its own weight
+    spatial_prior: str = "floor_mean"
+    path_loss_prior_weight: float = 0.5
     max_age: float = 8.0  # s, readings older than this at scan time are dropped
     bin_s: float = 1.0  # s, HMM time step
     #: point estimate of a posterior: its mean over the cells within this radius (m) of
@@ -626,6 +637,34 @@ def _truth_cells(cells: RouteCells, xy: np.ndarray) -> np.ndarray:
     return np.asarray(cKDTree(cells.xy).query(xy)[1])
 
 
+def fingerprint_args(cfg: MallConfig) -> dict[str, Any]:
+    """The keyword arguments of :func:`oil.fingerprint.cells.fit_cell_fingerprints` (and of
+    the held-out halves of :mod:`oil.matching.emission`) that ``cfg`` sets.
+
+    Examples
+    --------
+    >>> fingerprint_args(MallConfig(spatial_prior="path_loss"))["prior_weight"]
+    0.5
+    """
+    path_loss = cfg.spatial_prior == "path_loss"
+    return {
+        "bandwidth": cfg.bandwidth,
+        "prior_weight": cfg.path_loss_prior_weight if path_loss else cfg.prior_weight,
+        "adaptive_k": cfg.adaptive_k,
+        "prior": cfg.spatial_prior,
+    }
+
+
+def _fingerprint_fit(cfg: MallConfig) -> Callable[[RouteCells, PlacedScans], CellFingerprints]:
+    """:func:`oil.fingerprint.cells.fit_cell_fingerprints` with ``cfg``'s settings."""
+    args = fingerprint_args(cfg)
+
+    def fit(cells: RouteCells, placed: PlacedScans) -> CellFingerprints:
+        return fit_cell_fingerprints(cells, placed, **args)
+
+    return fit
+
+
 def floor_cells(net: RouteNetwork, floor: Floor, cfg: MallConfig) -> RouteCells:
     """The state cells of one floor, as configured.
 
@@ -742,8 +781,7 @@ def fit_floor(
     # temperature: fingerprints from even walks, scored on the odd ones (as the service
     # fits the emission it serves with a floor's cell fingerprints)
     half_fit = held_out_half(
-        cells, walks, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight,
-        adaptive_k=cfg.adaptive_k, paths=paths,
+        cells, walks, **fingerprint_args(cfg), paths=paths,
         held=[ti.phone_scans(cfg.dedup) for ti, _ in train],
     )  # fmt: skip
     if isinstance(half_fit, str):
@@ -761,10 +799,7 @@ def fit_floor(
     a = place_scans(
         [walks[i] for i in pick], min_readings=1, paths=[paths[i] for i in pick] if paths else None
     )
-    fit = partial(
-        fit_cell_fingerprints, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight,
-        adaptive_k=cfg.adaptive_k,
-    )  # fmt: skip
+    fit = _fingerprint_fit(cfg)
     fp = fit(cells, placed)
     (beta, eps, kappa, alpha, heading_kappa), mixture, blend = _fit_wifi_options(
         half_fit, (fp, placed), (fp_a, a), train, half, (beta, eps, kappa, alpha), cfg
@@ -808,8 +843,7 @@ def _fit_ap_noise(
     """``cfg.wifi_ap_noise``: per-AP weights from the swapped half's residuals, kept if
     they score better on ``half_fit`` (:func:`oil.matching.emission.fit_noise_emission`)."""
     swapped = swapped_half(
-        cells, walks, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight,
-        adaptive_k=cfg.adaptive_k, paths=paths,
+        cells, walks, **fingerprint_args(cfg), paths=paths,
         held=[ti.phone_scans(cfg.dedup) for ti, _ in train],
     )  # fmt: skip
     kappas = cfg.wifi_support_kappas if cfg.wifi_support else ()
@@ -964,10 +998,7 @@ def _fit_floor_mag_weight(
         )  # fmt: skip
 
     pick = np.flatnonzero(half)
-    fit = partial(
-        fit_cell_fingerprints, bandwidth=cfg.bandwidth, prior_weight=cfg.prior_weight,
-        adaptive_k=cfg.adaptive_k,
-    )  # fmt: skip
+    fit = _fingerprint_fit(cfg)
     train_a = [train[int(i)] for i in pick]
     half_model = FloorModel(
         cells.floor, cells, fp_a, wifi(fp_a, placed_a, train_a), motion,

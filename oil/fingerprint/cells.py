@@ -60,10 +60,12 @@ import shapely
 from scipy import sparse
 from scipy.spatial import cKDTree
 
+from oil.fingerprint.path_loss import PathLossPrior, fit_path_loss
 from oil.floorplan.model import Floor
 from oil.routes.network import HORIZONTAL_KINDS, RouteNetwork
 
 RSSI_FLOOR = -100.0  # dBm: "not heard"
+PRIORS = ("floor_mean", "path_loss")  #: what :func:`fit_cell_fingerprints` shrinks towards
 WIRE_COMPACT = 2  #: the ``wire`` field of the compact form (form 1 has none)
 
 
@@ -579,6 +581,9 @@ class CellFingerprints:
         wire form then takes ``mu`` as the local means).
     prior_weight : float, default=0.0
         The m-estimate's weight of ``prior``.
+    path_loss : PathLossPrior, optional
+        With ``fit_cell_fingerprints(prior="path_loss")``: the per-AP model ``mu`` was
+        shrunk towards instead of ``prior`` (which stays for the APs it did not fit).
 
     Examples
     --------
@@ -601,6 +606,7 @@ class CellFingerprints:
     version: int = 0
     prior: np.ndarray | None = None  # (A,)
     prior_weight: float = 0.0
+    path_loss: PathLossPrior | None = None
 
     def to_wire(
         self, compact: bool = False, step: float = 0.1, arrays: bool = False
@@ -647,6 +653,8 @@ class CellFingerprints:
             "xy": np.round(self.xy, 3).tolist(),
             "weight": np.round(self.weight, 4).tolist(),
         }
+        if self.path_loss is not None:
+            head["path_loss"] = self.path_loss.to_wire()
         if not compact:
             ptr, cols, vals = _sparse_rows(np.rint(self.mu * 10).astype(np.int32))
             return {
@@ -673,6 +681,11 @@ class CellFingerprints:
     def _prior(self) -> np.ndarray:
         return np.zeros(len(self.ap_ids)) if self.prior is None else np.asarray(self.prior, float)
 
+    def prior_at(self) -> np.ndarray:
+        """What each cell was shrunk towards: (1, A) the floor's mean scan, or (N, A) the
+        path-loss prediction at every cell."""
+        return _prior_at(self.xy, self._prior(), self.path_loss)
+
     def local_means(self) -> np.ndarray:
         """(N, A) each cell's kernel mean of the scans near it (0 where none is): ``mu``
         with the m-estimate undone, ``l_c = ((w_c + m) mu_c - m xbar) / w_c``.
@@ -693,7 +706,7 @@ class CellFingerprints:
         m, w = self.prior_weight, np.asarray(self.weight, float)[:, None]
         if m == 0:
             return np.where(w > 0, self.mu, 0.0)
-        num = (w + m) * self.mu - m * self._prior()[None, :]
+        num = (w + m) * self.mu - m * self.prior_at()
         return np.where(w > 0, num / np.where(w > 0, w, 1.0), 0.0)
 
     @classmethod
@@ -726,6 +739,8 @@ class CellFingerprints:
         n, a = len(doc["xy"]), len(doc["ap_ids"])
         weight = np.asarray(doc["weight"], float)
         prior, pw = None, 0.0
+        pl = doc.get("path_loss")
+        path_loss = None if pl is None else PathLossPrior.from_wire(pl, a)
         if form == 1:
             m = sparse.csr_matrix(
                 (np.asarray(doc["mu_dB10"], np.float32) / 10, doc["indices"], doc["indptr"]),
@@ -739,7 +754,8 @@ class CellFingerprints:
             prior = np.asarray(doc["prior_dB10"], float) / 10
             pw, w = float(doc["prior_weight"]), weight[:, None]
             m = loc.toarray()
-            m = (w * m + pw * prior[None, :]) / (w + pw) if pw > 0 else np.where(w > 0, m, 0.0)
+            p_c = _prior_at(np.asarray(doc["xy"], float).reshape(n, 2), prior, path_loss)
+            m = (w * m + pw * p_c) / (w + pw) if pw > 0 else np.where(w > 0, m, 0.0)
         return cls(
             floor=doc["floor"],
             ap_ids=tuple(doc["ap_ids"]),
@@ -750,7 +766,13 @@ class CellFingerprints:
             version=int(doc["version"]),
             prior=prior,
             prior_weight=pw,
+            path_loss=path_loss,
         )
+
+
+def _prior_at(xy: np.ndarray, prior: np.ndarray, path_loss: PathLossPrior | None) -> np.ndarray:
+    """(1, A) the floor's mean scan, or (N, A) the path-loss prediction at ``xy``."""
+    return prior[None, :] if path_loss is None else path_loss.predict(xy, prior)
 
 
 def _as_list(a: np.ndarray, arrays: bool) -> Any:
@@ -788,8 +810,10 @@ def fit_cell_fingerprints(
     prior_weight: float = 0.05,
     version: int = 0,
     adaptive_k: int | None = None,
+    prior: str = "floor_mean",
 ) -> CellFingerprints:
-    """Kernel-weighted mean scan per cell, shrunk towards the floor mean (m-estimate).
+    """Kernel-weighted mean scan per cell, shrunk towards the floor mean or a path-loss
+    prediction (m-estimate).
 
     Parameters
     ----------
@@ -808,11 +832,17 @@ def fit_cell_fingerprints(
         nearest scan is farther than ``bandwidth`` takes that distance as its bandwidth
         (weights over its 64 nearest scans), so that it holds the nearby scans' mean
         rather than the floor's. None (default): one bandwidth everywhere.
+    prior : {"floor_mean", "path_loss"}, default="floor_mean"
+        What a cell is shrunk towards: the floor's mean scan ``xbar``, the same everywhere,
+        or ``p_c``, each AP's log-distance model (:mod:`oil.fingerprint.path_loss`) fitted
+        to the local means and evaluated at the cell (the floor's mean for the APs too
+        rarely heard to fit).
 
     Returns
     -------
     CellFingerprints
-        ``mu_c = (sum_s w_cs x_s + m xbar) / (sum_s w_cs + m)`` per cell.
+        ``mu_c = (sum_s w_cs x_s + m p_c) / (sum_s w_cs + m)`` per cell, ``p_c = xbar``
+        with the floor's mean.
 
     With ``placed.reading_xy``, each heard entry weighs the kernel at its own position
     (module doc, "Readings at their own time"); not with ``adaptive_k``.
@@ -835,6 +865,8 @@ def fit_cell_fingerprints(
     """
     if bandwidth <= 0 or prior_weight < 0:
         raise ValueError("bandwidth must be > 0 and prior_weight >= 0")
+    if prior not in PRIORS:
+        raise ValueError(f"prior must be one of {PRIORS}, not {prior!r}")
     n, a = cells.n, len(placed.ap_ids)
     if len(placed.xy) == 0:
         return CellFingerprints(
@@ -852,11 +884,16 @@ def fit_cell_fingerprints(
         num_c, den_c = _reading_corrections(cells.xy, placed, kern, bandwidth, wsum > 0)
         mu += num_c
         den = den + den_c
-    mu += prior_weight * mean[None, :]
+    path_loss, p_c = None, mean[None, :]
+    if prior == "path_loss":
+        local = np.divide(mu, den, out=np.zeros_like(mu), where=den > 0)
+        path_loss = fit_path_loss(cells.xy, local, wsum)
+        p_c = path_loss.predict(cells.xy, mean)
+    mu += prior_weight * p_c
     mu /= (den + prior_weight) if prior_weight > 0 else np.maximum(den, 1e-12)
     return CellFingerprints(
         cells.floor, placed.ap_ids, cells.xy, mu.astype(np.float32), wsum, bandwidth, version,
-        mean, prior_weight,
+        mean, prior_weight, path_loss,
     )  # fmt: skip
 
 

@@ -154,6 +154,7 @@ def held_out_half(
     adaptive_k: int | None = None,
     paths: Sequence[tuple[np.ndarray, np.ndarray]] | None = None,
     held: Sequence[tuple[Sequence[Any], Sequence[np.ndarray] | None]] | None = None,
+    prior: str = "floor_mean",
 ) -> HeldOutHalf | str:
     """Fingerprints of the even-numbered walks (every AP kept) and the scans of the odd ones
     placed at their true positions; or why not (``"too_few_walks"``, ``"no_held_out_scans"``).
@@ -164,7 +165,7 @@ def held_out_half(
         The floor's cells.
     walks : sequence of (scans, way_t, way_xy)
         The survey walks (:func:`oil.fingerprint.cells.place_scans`' form).
-    bandwidth, prior_weight, adaptive_k
+    bandwidth, prior_weight, adaptive_k, prior
         :func:`oil.fingerprint.cells.fit_cell_fingerprints`' settings.
     paths : sequence of (t, xy), optional
         Each walk's timed path (default: the lines between its waypoints).
@@ -201,8 +202,9 @@ def held_out_half(
     if not b_scans or not len(a.xy):
         return "no_held_out_scans"
     fp_a = fit_cell_fingerprints(
-        cells, a, bandwidth=bandwidth, prior_weight=prior_weight, adaptive_k=adaptive_k
-    )
+        cells, a, bandwidth=bandwidth, prior_weight=prior_weight, adaptive_k=adaptive_k,
+        prior=prior,
+    )  # fmt: skip
     model = CellWiFiModel(fp_a)
     return HeldOutHalf(model, model.batch(b_scans, exclude=b_ex or None), np.concatenate(b_xy),
                        len(walks))  # fmt: skip
@@ -217,13 +219,14 @@ def swapped_half(
     adaptive_k: int | None = None,
     paths: Sequence[tuple[np.ndarray, np.ndarray]] | None = None,
     held: Sequence[tuple[Sequence[Any], Sequence[np.ndarray] | None]] | None = None,
+    prior: str = "floor_mean",
 ) -> HeldOutHalf | str:
     """:func:`held_out_half` with the halves' roles swapped: fingerprints of the odd walks
     (and of the last walk when there is an odd number), the even walks' scans held out.
 
     Parameters
     ----------
-    cells, walks, bandwidth, prior_weight, adaptive_k, paths, held
+    cells, walks, bandwidth, prior_weight, adaptive_k, paths, held, prior
         As :func:`held_out_half` takes them (in the walks' own order).
 
     Returns
@@ -246,7 +249,7 @@ def swapped_half(
 
     return held_out_half(cells, [walks[int(i)] for i in order], bandwidth=bandwidth,
                          prior_weight=prior_weight, adaptive_k=adaptive_k, paths=pick(paths),
-                         held=pick(held))  # fmt: skip
+                         held=pick(held), prior=prior)  # fmt: skip
 
 
 def fit_ap_noise(
@@ -397,6 +400,7 @@ def fit_emission(
     adaptive_k: int | None = None,
     kappas: Sequence[float] = SUPPORT_KAPPAS,
     alphas: Sequence[float] = SUPPORT_ALPHAS,
+    prior: str = "floor_mean",
 ) -> EmissionParams:
     """A floor's emission parameters from its survey walks (:func:`held_out_half`, then
     :meth:`HeldOutHalf.fit`); the defaults, saying why, when they cannot be fitted.
@@ -407,7 +411,7 @@ def fit_emission(
         The floor's cells.
     walks : sequence of (scans, way_t, way_xy)
         The survey walks.
-    bandwidth, prior_weight, adaptive_k
+    bandwidth, prior_weight, adaptive_k, prior
         The fingerprints' settings (as the floor's served fingerprints are fitted).
     kappas, alphas : sequence of float
         The support variance's grids (``kappas=()``: no support variance).
@@ -428,8 +432,9 @@ def fit_emission(
     'too_few_walks'
     """
     half = held_out_half(
-        cells, walks, bandwidth=bandwidth, prior_weight=prior_weight, adaptive_k=adaptive_k
-    )
+        cells, walks, bandwidth=bandwidth, prior_weight=prior_weight, adaptive_k=adaptive_k,
+        prior=prior,
+    )  # fmt: skip
     if isinstance(half, str):
         return EmissionParams(fitted=half, walks=len(walks))
     return half.fit(kappas, alphas)
