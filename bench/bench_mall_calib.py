@@ -106,6 +106,10 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # and its test side: each test reading's share of its scan's emission at its own bin
     "reading_bins": {"reading_bins": True},
     "reading_times+bins": {"reading_times": True, "reading_bins": True},
+    # the thirteenth round: cells shrunk towards each AP's log-distance model (Eq. 2.1)
+    "path_loss": {"spatial_prior": "path_loss"},
+    "path_loss_m0.25": {"spatial_prior": "path_loss", "path_loss_prior_weight": 0.25},
+    "path_loss_m1": {"spatial_prior": "path_loss", "path_loss_prior_weight": 1.0},
     "bank_fine_sd0.05": {
         "walk_pdr": "bank",
         "walk_pdr_prior_sd": 0.05,
@@ -230,9 +234,9 @@ def run(
     return out
 
 
+_FpKey = tuple[bool, float, float | None, str, float]
 _WifiKey = tuple[
-    bool, bool, tuple[float, ...], float | None, bool, tuple[float, ...], bool, Any,
-    tuple[bool, float, float | None],
+    bool, bool, tuple[float, ...], float | None, bool, tuple[float, ...], bool, Any, _FpKey
 ]  # fmt: skip
 
 
@@ -249,12 +253,13 @@ def _wifi_key(c: MallConfig) -> _WifiKey:
     """What a variant's WiFi fit depends on: support variance, mixture, its heading grid
     and kernel, the blend (ninth round), eps searched jointly (tenth round), the
     per-access-point noise (eleventh round), and the fingerprints' reading placement,
-    bandwidth and training max age (twelfth round)."""
+    bandwidth and training max age (twelfth round) and spatial prior (thirteenth)."""
     joint = c.wifi_support and c.wifi_support_joint_eps
     noise = (c.wifi_ap_noise, c.wifi_ap_noise_powers, c.wifi_ap_noise_m,
              c.wifi_ap_noise_expected, c.wifi_ap_noise_drop,
              c.wifi_ap_noise_fixed_support)  # fmt: skip
-    fp = (c.reading_times, c.bandwidth, c.survey_max_age)
+    fp = (c.reading_times, c.bandwidth, c.survey_max_age, c.spatial_prior,
+          c.path_loss_prior_weight)  # fmt: skip
     if not (c.wifi_mixture or c.wifi_blend):
         return (c.wifi_support, False, (), None, False, (), joint, noise, fp)
     return (c.wifi_support, c.wifi_mixture, c.wifi_mixture_headings, c.wifi_mixture_bandwidth,
@@ -262,13 +267,13 @@ def _wifi_key(c: MallConfig) -> _WifiKey:
             fp)  # fmt: skip
 
 
-def _fp_key(key: _WifiKey) -> tuple[bool, float, float | None]:
+def _fp_key(key: _WifiKey) -> _FpKey:
     """The part of a WiFi fit's key the fingerprints (and so the scans' distances) depend on."""
     return key[-1]
 
 
 def _wifi_fields(key: _WifiKey) -> dict[str, Any]:
-    s, mix, hk, bw, blend, weights, joint, noise_key, (rt, band, age) = key
+    s, mix, hk, bw, blend, weights, joint, noise_key, (rt, band, age, sp, spw) = key
     noise, powers, m, expected, drop, fixed = noise_key
     return {
         "wifi_ap_noise_fixed_support": fixed,
@@ -280,6 +285,8 @@ def _wifi_fields(key: _WifiKey) -> dict[str, Any]:
         "reading_times": rt,
         "bandwidth": band,
         "survey_max_age": age,
+        "spatial_prior": sp,
+        "path_loss_prior_weight": spw,
         "wifi_support_joint_eps": joint,
         "wifi_blend_weights": weights,
         "wifi_support": s,

@@ -144,6 +144,14 @@ class CellSettings(BaseSettings):
     prior_weight: float = Field(
         default=0.05, ge=0, description="m-estimate weight of the floor's mean scan"
     )
+    prior: Literal["floor_mean", "path_loss"] = Field(
+        default="floor_mean",
+        description="what a cell is shrunk towards: the floor's mean scan, or each AP's "
+        "log-distance model fitted to the survey (oil.fingerprint.path_loss)",
+    )
+    path_loss_weight: float = Field(
+        default=0.5, ge=0, description="the m-estimate's weight with prior=path_loss"
+    )
     max_age: float = Field(
         default=8.0, gt=0, description="readings older than this at scan time are dropped, s"
     )

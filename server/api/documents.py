@@ -162,6 +162,17 @@ class CellEmission(_Doc):
     walks: int = Field(description="survey walks the fit saw")
 
 
+class CellPathLoss(_Doc):
+    """Each fitted AP's log-distance model (``oil.fingerprint.path_loss``): the cells are
+    shrunk towards ``max(intercept + slope * log10(|xy - source_xy| + 1), 0)`` for the APs
+    listed (indices into ``ap_ids``), towards ``prior_dB10`` for the others."""
+
+    aps: list[int]
+    source_xy: list[list[float]]
+    intercept: list[float]
+    slope: list[float]
+
+
 class CellFingerprintsOut(_Doc):
     """A floor's per-cell fingerprints (``oil.fingerprint.cells.CellFingerprints`` wire
     form): cell ``i`` at ``xy[i]`` has the mean scan ``max(rssi + 100, 0)`` over ``ap_ids``
@@ -187,6 +198,9 @@ class CellFingerprintsOut(_Doc):
     ap_ids: list[str]
     xy: list[list[float]] = Field(description="per cell: [x, y], local metres")
     weight: list[float] = Field(description="per cell: its support (sum of kernel weights)")
+    path_loss: CellPathLoss | None = Field(
+        default=None, description="OIL_CELLS_PRIOR=path_loss: the prior's per-AP models"
+    )
     indptr: list[int] | None = Field(default=None, description="form 1: the rows")
     indices: list[int] | None = Field(default=None, description="form 1: the rows' APs")
     mu_dB10: list[int] | None = Field(default=None, description="form 1: the rows' means")

@@ -244,14 +244,16 @@ def build_document(
     placed = place_scans(
         [(w.scans, w.way_t, w.way_xy) for w in walks], min_readings=cells.min_readings
     )
+    m = cells.path_loss_weight if cells.prior == "path_loss" else cells.prior_weight
     fp = fit_cell_fingerprints(
-        rc, placed, bandwidth=cells.bandwidth, prior_weight=cells.prior_weight, version=version
+        rc, placed, bandwidth=cells.bandwidth, prior_weight=m, version=version, prior=cells.prior
     )
     emission = fit_emission(
         rc,
         [(w.scans, w.way_t, w.way_xy) for w in walks],
         bandwidth=cells.bandwidth,
-        prior_weight=cells.prior_weight,
+        prior_weight=m,
+        prior=cells.prior,
     )
     summary = {
         "surveys": len(walks),
