@@ -11,7 +11,8 @@ to propagation models (walls and furniture break Eq. 2.1) holds near the survey,
 why the kernel means keep the say there: the model is only the prior.
 
 The fit is to the surveyed cells' local means (values ``rssi + 100``, 0 = not heard, so a
-mean already counts how often the AP was missed), thinned to one cell per ``grid`` square:
+mean already counts how often the AP was missed; the cells that never heard the AP count,
+with their 0), thinned to one cell per ``grid`` square:
 for each AP, weighted least squares of ``v = a + b log10(d + 1)`` (Eq. 2.1, ``d_0`` 1 m)
 over the cells hearing it, ``d`` the distance to a candidate source, the source searched
 on a coarse lattice around the strongest cell and then refined; ``a``, ``b`` in closed
@@ -109,7 +110,8 @@ def fit_path_loss(
         One observation cell per ``grid`` square (neighbouring kernel means are alike).
     radius : float, default=20.0
         The source is searched within ``radius`` of the AP's strongest cell (4 m lattice,
-        then 1 m around the best), over the cells within ``2 * radius`` of it.
+        then a 5 x 5 lattice of 1 m around the best), fitted to the observation cells
+        within ``2 * radius`` of it (hearing it or not).
     min_cells : int, default=6
         An AP heard at fewer observation cells is not fitted.
     chunk : int, default=8
@@ -141,10 +143,11 @@ def fit_path_loss(
     if len(aps) == 0:
         return PathLossPrior(src, icpt, slope, fitted)
     peak = o_xy[np.argmax(np.where(heard, o_v, -1.0), axis=0)]  # (A, 2)
-    near = heard & (((o_xy[:, None, :] - peak[None, :, :]) ** 2).sum(axis=2) < (2 * radius) ** 2)
-    use = np.where(near.sum(axis=0) >= min_cells, near, heard)  # (R, A)
+    # every observation cell near the peak, those not hearing the AP too (a mean of 0 there:
+    # without them nothing holds the model down where the AP is out of range)
+    use = ((o_xy[:, None, :] - peak[None, :, :]) ** 2).sum(axis=2) < (2 * radius) ** 2  # (R, A)
     coarse = _lattice(radius, 4.0)
-    fine = _lattice(2.0, 1.0)
+    fine = _lattice(2.0, 1.0, square=True)
     aps = aps[np.argsort(use[:, aps].sum(axis=0), kind="stable")]  # similar sizes together
     for lo in range(0, len(aps), chunk):
         a = aps[lo : lo + chunk]
@@ -157,11 +160,12 @@ def fit_path_loss(
     return PathLossPrior(np.round(src, 2), np.round(icpt, 3), np.round(slope, 3), fitted)
 
 
-def _lattice(radius: float, step: float) -> np.ndarray:
-    """(K, 2) the offsets of a square lattice of ``step`` within ``radius`` of 0."""
+def _lattice(radius: float, step: float, square: bool = False) -> np.ndarray:
+    """(K, 2) the offsets of a square lattice of ``step`` within ``radius`` of 0 (with
+    ``square``: within the square of half-side ``radius``)."""
     r = np.arange(-radius, radius + 1e-9, step)
     off = np.stack(np.meshgrid(r, r), axis=-1).reshape(-1, 2)
-    return off[(off**2).sum(axis=1) <= radius**2 + 1e-9]
+    return off if square else off[(off**2).sum(axis=1) <= radius**2 + 1e-9]
 
 
 def _padded(use: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -41,7 +41,7 @@ def _reference(xy, local, weight, min_weight=0.3, grid=2.0, radius=20.0, min_cel
         best = None
         for cand in (peak + _lattice(radius, 4.0), None):
             if cand is None:
-                cand = best[0] + _lattice(2.0, 1.0)
+                cand = best[0] + _lattice(2.0, 1.0, square=True)
             fits = []
             for c in cand:
                 g = np.log10(np.linalg.norm(p - c, axis=1) + 1.0)
