@@ -33,11 +33,9 @@ def _reference(xy, local, weight, min_weight=0.3, grid=2.0, radius=20.0, min_cel
         if ok.sum() < min_cells:
             out.append(None)
             continue
-        p, val, w = xy[obs][ok], v[ok], weight[obs][ok]
-        peak = p[np.argmax(val)]
-        near = ((p - peak) ** 2).sum(axis=1) < (2 * radius) ** 2
-        if near.sum() >= min_cells:
-            p, val, w = p[near], val[near], w[near]
+        peak = xy[obs][ok][np.argmax(v[ok])]
+        near = ((xy[obs] - peak) ** 2).sum(axis=1) < (2 * radius) ** 2  # heard or not
+        p, val, w = xy[obs][near], v[near], weight[obs][near]
         best = None
         for cand in (peak + _lattice(radius, 4.0), None):
             if cand is None:
