@@ -812,8 +812,7 @@ def fit_cell_fingerprints(
     adaptive_k: int | None = None,
     prior: str = "floor_mean",
 ) -> CellFingerprints:
-    """Kernel-weighted mean scan per cell, shrunk towards the floor mean or a path-loss
-    prediction (m-estimate).
+    """Kernel-weighted mean scan per cell, shrunk towards a prior (m-estimate).
 
     Parameters
     ----------
@@ -829,20 +828,16 @@ def fit_cell_fingerprints(
         The version to stamp on the result.
     adaptive_k : int, optional
         Widen the kernel where the survey is sparse: a cell whose ``adaptive_k``-th
-        nearest scan is farther than ``bandwidth`` takes that distance as its bandwidth
-        (weights over its 64 nearest scans), so that it holds the nearby scans' mean
-        rather than the floor's. None (default): one bandwidth everywhere.
+        nearest scan is farther than ``bandwidth`` takes that distance (weights over its
+        64 nearest scans). None (default): one bandwidth everywhere.
     prior : {"floor_mean", "path_loss"}, default="floor_mean"
-        What a cell is shrunk towards: the floor's mean scan ``xbar``, the same everywhere,
-        or ``p_c``, each AP's log-distance model (:mod:`oil.fingerprint.path_loss`) fitted
-        to the local means and evaluated at the cell (the floor's mean for the APs too
-        rarely heard to fit).
+        What a cell is shrunk towards: the floor's mean scan ``xbar``, or ``p_c``, each AP's
+        log-distance model (:mod:`oil.fingerprint.path_loss`) at the cell.
 
     Returns
     -------
     CellFingerprints
-        ``mu_c = (sum_s w_cs x_s + m p_c) / (sum_s w_cs + m)`` per cell, ``p_c = xbar``
-        with the floor's mean.
+        ``mu_c = (sum_s w_cs x_s + m p_c) / (sum_s w_cs + m)`` per cell (``p_c = xbar``).
 
     With ``placed.reading_xy``, each heard entry weighs the kernel at its own position
     (module doc, "Readings at their own time"); not with ``adaptive_k``.
@@ -863,10 +858,8 @@ def fit_cell_fingerprints(
     >>> bool(fp.mu[0, 0] > fp.mu[1, 0]), bool(fp.mu[1, 1] > fp.mu[0, 1])  # "aa" west, "bb" east
     (True, True)
     """
-    if bandwidth <= 0 or prior_weight < 0:
-        raise ValueError("bandwidth must be > 0 and prior_weight >= 0")
-    if prior not in PRIORS:
-        raise ValueError(f"prior must be one of {PRIORS}, not {prior!r}")
+    if bandwidth <= 0 or prior_weight < 0 or prior not in PRIORS:
+        raise ValueError(f"bandwidth must be > 0, prior_weight >= 0 and prior one of {PRIORS}")
     n, a = cells.n, len(placed.ap_ids)
     if len(placed.xy) == 0:
         return CellFingerprints(
@@ -884,17 +877,33 @@ def fit_cell_fingerprints(
         num_c, den_c = _reading_corrections(cells.xy, placed, kern, bandwidth, wsum > 0)
         mu += num_c
         den = den + den_c
-    path_loss, p_c = None, mean[None, :]
-    if prior == "path_loss":
-        local = np.divide(mu, den, out=np.zeros_like(mu), where=den > 0)
-        path_loss = fit_path_loss(cells.xy, local, wsum)
-        p_c = path_loss.predict(cells.xy, mean)
-    mu += prior_weight * p_c
-    mu /= (den + prior_weight) if prior_weight > 0 else np.maximum(den, 1e-12)
+    path_loss, mu = _shrink(cells.xy, mu, den, wsum, mean, prior, prior_weight)
     return CellFingerprints(
         cells.floor, placed.ap_ids, cells.xy, mu.astype(np.float32), wsum, bandwidth, version,
         mean, prior_weight, path_loss,
     )  # fmt: skip
+
+
+def _shrink(
+    xy: np.ndarray,
+    num: np.ndarray,
+    den: np.ndarray,
+    wsum: np.ndarray,
+    mean: np.ndarray,
+    prior: str,
+    m: float,
+) -> tuple[PathLossPrior | None, np.ndarray]:
+    """The m-estimate ``(num + m p_c) / (den + m)`` of :func:`fit_cell_fingerprints`, ``p_c``
+    the floor's mean or the path-loss model fitted to the local means ``num / den``
+    (``num`` is overwritten)."""
+    path_loss, p_c = None, mean[None, :]
+    if prior == "path_loss":
+        local = np.divide(num, den, out=np.zeros_like(num), where=den > 0)
+        path_loss = fit_path_loss(xy, local, wsum)
+        p_c = path_loss.predict(xy, mean)
+    num += m * p_c
+    num /= (den + m) if m > 0 else np.maximum(den, 1e-12)
+    return path_loss, num
 
 
 def _reading_corrections(

@@ -143,7 +143,7 @@ def test_the_floor_mean_prior_is_unchanged_and_bad_priors_are_refused():
     fp = fit_cell_fingerprints(_cells(xy), placed, bandwidth=1.5, prior_weight=0.05)
     assert fp.path_loss is None and "path_loss" not in fp.to_wire(compact=True)
     assert fp.prior_at().shape == (1, 2)
-    with pytest.raises(ValueError, match="prior must be one of"):
+    with pytest.raises(ValueError, match="prior one of"):
         fit_cell_fingerprints(_cells(xy), placed, prior="gaussian_process")
 
 
