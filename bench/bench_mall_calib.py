@@ -106,7 +106,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # and its test side: each test reading's share of its scan's emission at its own bin
     "reading_bins": {"reading_bins": True},
     "reading_times+bins": {"reading_times": True, "reading_bins": True},
-    # the thirteenth round: cells shrunk towards each AP's log-distance model (Eq. 2.1)
+    # the fourteenth round: cells shrunk towards each AP's log-distance model (Eq. 2.1)
     "path_loss": {"spatial_prior": "path_loss"},
     "path_loss_m0.25": {"spatial_prior": "path_loss", "path_loss_prior_weight": 0.25},
     "path_loss_m1": {"spatial_prior": "path_loss", "path_loss_prior_weight": 1.0},
@@ -253,7 +253,7 @@ def _wifi_key(c: MallConfig) -> _WifiKey:
     """What a variant's WiFi fit depends on: support variance, mixture, its heading grid
     and kernel, the blend (ninth round), eps searched jointly (tenth round), the
     per-access-point noise (eleventh round), and the fingerprints' reading placement,
-    bandwidth and training max age (twelfth round) and spatial prior (thirteenth)."""
+    bandwidth and training max age (twelfth round) and spatial prior (fourteenth)."""
     joint = c.wifi_support and c.wifi_support_joint_eps
     noise = (c.wifi_ap_noise, c.wifi_ap_noise_powers, c.wifi_ap_noise_m,
              c.wifi_ap_noise_expected, c.wifi_ap_noise_drop,

@@ -99,7 +99,7 @@ class MallConfig:
     spatial_prior : {"floor_mean", "path_loss"}
         What a cell's fingerprint is shrunk towards: the floor's mean scan, or each AP's
         log-distance model (thesis Eq. 2.1) fitted to the kernel means
-        (:mod:`oil.fingerprint.path_loss`; thirteenth round of docs/mall.md).
+        (:mod:`oil.fingerprint.path_loss`; fourteenth round of docs/mall.md).
     path_loss_prior_weight : float
         The m-estimate's weight with ``spatial_prior="path_loss"`` (instead of
         ``prior_weight``).

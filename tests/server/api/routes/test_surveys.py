@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from oil.eval.mall import MallConfig, fingerprint_args
 from oil.fingerprint.cells import (
     CellFingerprints,
     area_cells,
@@ -96,7 +97,7 @@ def in_process(building, seeds) -> CellFingerprints:
     net = build_route_network(building)
     cells = area_cells(net, building.floors[0], spacing=1.5, radius=6.0)
     placed = place_scans([(walk_scans(s), WAY_T, WAY_XY) for s in seeds], min_readings=5)
-    fp = fit_cell_fingerprints(cells, placed, bandwidth=1.5, prior_weight=0.05)
+    fp = fit_cell_fingerprints(cells, placed, **fingerprint_args(MallConfig()))
     return CellFingerprints.from_wire(fp.to_wire())  # the wire's 0.1 dB
 
 
@@ -104,7 +105,9 @@ def in_process_emission(building, seeds) -> EmissionParams:
     """The WiFi emission's parameters oil/eval/mall.py fits on the same walks."""
     cells = area_cells(build_route_network(building), building.floors[0], spacing=1.5, radius=6.0)
     walks = [(walk_scans(s), WAY_T, WAY_XY) for s in seeds]
-    return fit_emission(cells, walks, bandwidth=1.5, prior_weight=0.05)
+    args = fingerprint_args(MallConfig())
+    return fit_emission(cells, walks, bandwidth=args["bandwidth"],
+                        prior_weight=args["prior_weight"], prior=args["prior"])  # fmt: skip
 
 
 def assert_same(served: CellFingerprints, ref: CellFingerprints) -> None:
@@ -132,6 +135,7 @@ def test_survey_round_trip_equals_in_process(
     assert doc["kind"] == "cell_fingerprints" and doc["surveys"] == 3 and doc["scans"] == 36
     assert doc["grid"] == {"kind": "area", "spacing": 1.5, "radius": 6.0}
     served = CellFingerprints.from_wire(doc)
+    assert served.path_loss is None  # the default prior (OIL_CELLS_PRIOR): the floor mean
     assert_same(served, in_process(tiny_building, (1, 2, 3)))
     emission = EmissionParams.from_wire(doc["emission"])
     assert emission == in_process_emission(tiny_building, (1, 2, 3))

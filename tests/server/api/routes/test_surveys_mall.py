@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from oil.datasets import ilc_site
-from oil.eval.mall import MallConfig, fit_floor, trace_input
+from oil.eval.mall import MallConfig, fingerprint_args, fit_floor, trace_input
 from oil.eval.mall_data import MallTrace, iter_mall_traces
 from oil.fingerprint.cells import (
     CellFingerprints,
@@ -103,10 +103,7 @@ def test_mall_floor_served_equals_in_process(app, app_client, admin_token, user_
         build_route_network(building), building.floors[0], cfg.spacing, cfg.area_radius
     )
     fp = fit_cell_fingerprints(
-        cells,
-        place_scans(walks, min_readings=cfg.min_readings),
-        bandwidth=cfg.bandwidth,
-        prior_weight=cfg.prior_weight,
+        cells, place_scans(walks, min_readings=cfg.min_readings), **fingerprint_args(cfg)
     )
     assert r.json()["scans"] == sum(len(w[0]) for w in walks) or r.json()["scans"] > 0
     assert served.mu.shape == fp.mu.shape and served.mu.shape[1] > 10
