@@ -670,6 +670,17 @@ def fingerprint_args(cfg: MallConfig) -> dict[str, Any]:
     """The keyword arguments of :func:`oil.fingerprint.cells.fit_cell_fingerprints` (and of
     the held-out halves of :mod:`oil.matching.emission`) that ``cfg`` sets.
 
+    Parameters
+    ----------
+    cfg : MallConfig
+        ``bandwidth``, ``spatial_prior`` and its weight (``prior_weight`` or
+        ``path_loss_prior_weight``), ``adaptive_k``.
+
+    Returns
+    -------
+    dict
+        ``bandwidth``, ``prior_weight``, ``adaptive_k`` and ``prior``.
+
     Examples
     --------
     >>> fingerprint_args(MallConfig(spatial_prior="path_loss"))["prior_weight"]

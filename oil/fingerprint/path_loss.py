@@ -38,6 +38,16 @@ class PathLossPrior:
     decade of distance (+1 m), and whether it was fitted (``fitted``; the others keep the
     floor's mean).
 
+    Parameters
+    ----------
+    source : numpy.ndarray
+        (A, 2) each AP's fitted source position (m).
+    intercept, slope : numpy.ndarray
+        (A,) the model ``max(intercept + slope * log10(d + 1), 0)`` of the mean
+        ``rssi + 100`` at distance ``d`` (m).
+    fitted : numpy.ndarray
+        (A,) bool, the APs heard at enough cells to fit.
+
     Examples
     --------
     >>> import numpy as np
