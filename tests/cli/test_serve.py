@@ -96,6 +96,31 @@ def test_serve_exits_when_nothing_listens_at_the_database(tmp_path, black_hole):
     assert "cannot reach the database" in r.stderr and "refused" in r.stderr
 
 
+def _lockable_server(db, role: str, **extra: str) -> tuple[str, int, dict[str, str]]:
+    """A migrated SQLite database at ``db`` with one token of ``role``, a free port and the
+    environment of a server that waits up to 60 s on a lock and gives up a request 1 s
+    into a shutdown (the shutdown tests' set-up)."""
+    from server.auth import create_token
+    from server.db import make_engine, make_sessionmaker, migrate
+
+    engine = make_engine(f"sqlite:///{db}")
+    migrate(engine)
+    with make_sessionmaker(engine)() as s:
+        token = create_token(s, name="u" if role == "user" else "a", role=role).token
+    engine.dispose()
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {
+        **os.environ,
+        "OIL_DATABASE_URL": f"sqlite:///{db}",
+        "OIL_SQLITE_BUSY_TIMEOUT_MS": "60000",
+        "OIL_SHUTDOWN_TIMEOUT": "1",
+        **extra,
+    }
+    return token, port, env
+
+
 def test_serve_shuts_down_in_bounded_time_with_a_request_stuck_on_the_database(tmp_path):
     """A bind waits on a SQLite lock held by another process (busy timeout 60 s): the
     client gets its 503 within the request deadline, and SIGTERM ends the server within
@@ -106,27 +131,11 @@ def test_serve_shuts_down_in_bounded_time_with_a_request_stuck_on_the_database(t
 
     import httpx
 
-    from server.auth import create_token
-    from server.db import make_engine, make_sessionmaker, migrate
     from tests.conftest import bearer
     from tests.server.conftest import bind_payload
 
     db = tmp_path / "oil.db"
-    engine = make_engine(f"sqlite:///{db}")
-    migrate(engine)
-    with make_sessionmaker(engine)() as s:
-        token = create_token(s, name="u", role="user").token
-    engine.dispose()
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    env = {
-        **os.environ,
-        "OIL_DATABASE_URL": f"sqlite:///{db}",
-        "OIL_REQUEST_TIMEOUT": "0.5",
-        "OIL_SQLITE_BUSY_TIMEOUT_MS": "60000",
-        "OIL_SHUTDOWN_TIMEOUT": "1",
-    }
+    token, port, env = _lockable_server(db, "user", OIL_REQUEST_TIMEOUT="0.5")
     proc = subprocess.Popen(
         [*SERVE, "--port", str(port)], env=env, cwd=tmp_path, stderr=subprocess.PIPE, text=True
     )
@@ -238,25 +247,10 @@ def test_a_request_still_running_at_shutdown_gets_a_503_problem(tmp_path, tiny_b
     import httpx
 
     from oil.floorplan.geojson import dumps_geojson
-    from server.auth import create_token
-    from server.db import make_engine, make_sessionmaker, migrate
     from tests.conftest import bearer
 
     db = tmp_path / "oil.db"
-    engine = make_engine(f"sqlite:///{db}")
-    migrate(engine)
-    with make_sessionmaker(engine)() as s:
-        token = create_token(s, name="a", role="admin").token
-    engine.dispose()
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    env = {
-        **os.environ,
-        "OIL_DATABASE_URL": f"sqlite:///{db}",
-        "OIL_SQLITE_BUSY_TIMEOUT_MS": "60000",
-        "OIL_SHUTDOWN_TIMEOUT": "1",
-    }
+    token, port, env = _lockable_server(db, "admin")
     proc = subprocess.Popen(
         [*SERVE, "--port", str(port)], env=env, cwd=tmp_path, stderr=subprocess.PIPE, text=True
     )
